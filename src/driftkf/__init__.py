@@ -1,0 +1,26 @@
+"""driftkf: gyroscope random drift models, their Kalman-filter states, and log correction.
+
+The package is arranged by concern:
+
+- :mod:`driftkf.series` -- input series, units and block averaging;
+- :mod:`driftkf.models` -- drift models (the paper's ARIMA and wavelet-AR, noise models);
+- :mod:`driftkf.statespace` -- the (F, Q, H, x0, P0) form every model turns into;
+- :mod:`driftkf.cli` -- the ``driftkf`` command.
+"""
+
+__version__ = "0.1.0"
+
+from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedError,
+                      OutputExistsError, StepError)
+from .models import DriftModel, load_model, model_from_dict
+from .series import Series, block_average, load_series
+from .statespace import StateSpace, block_diag
+
+__all__ = [
+    "__version__",
+    "DriftKFError", "InputError", "LogError", "ModelError", "NotFittedError",
+    "OutputExistsError", "StepError",
+    "DriftModel", "load_model", "model_from_dict",
+    "Series", "block_average", "load_series",
+    "StateSpace", "block_diag",
+]

@@ -1,0 +1,235 @@
+"""The interface every drift model shares, and versioned JSON persistence.
+
+A drift model follows scikit-learn's estimator conventions: hyper-parameters
+are the ``__init__`` arguments and are stored unchanged; :meth:`fit` returns
+``self``; learned values end with ``_``. Every model knows its own step
+``dt_`` in seconds (``average / fs``), so a model fitted on block averages
+says so and runs at that step unless converted.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+import os
+
+import numpy as np
+
+from .._errors import InputError, ModelError, NotFittedError
+from .._units import to_rad_s
+from ..series import block_average, check_series
+
+__all__ = ["DriftModel", "register_model", "load_model", "model_from_dict",
+           "MODEL_FORMAT", "MODEL_FORMAT_VERSION"]
+
+MODEL_FORMAT = "driftkf-model"
+MODEL_FORMAT_VERSION = 1
+
+_REGISTRY = {}
+
+
+def register_model(cls):
+    """Class decorator: make ``cls`` loadable from JSON under ``cls.kind``."""
+    if cls.kind in _REGISTRY and _REGISTRY[cls.kind] is not cls:
+        raise RuntimeError(f"model kind {cls.kind!r} registered twice")
+    _REGISTRY[cls.kind] = cls
+    return cls
+
+
+def _jsonable(value):
+    """Convert numpy values (arrays, scalars) in nested containers to plain Python."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    return value
+
+
+class DriftModel:
+    """Base class of drift models.
+
+    Subclasses set ``kind`` (the JSON tag), implement ``_fit(y)`` on a
+    checked series at the model step, ``forecast``, ``state_space``,
+    ``_fitted_state()`` / ``_set_fitted_state(d)`` for JSON, and may extend
+    ``summary``.
+
+    Parameters common to all models
+    -------------------------------
+    average : int
+        Number of input samples averaged into one model step. The model's
+        step is ``dt_ = average / fs``.
+    """
+
+    kind = "base"
+    #: Smallest number of samples (at the model step) ``fit`` accepts.
+    min_samples = 2
+
+    # ---- scikit-learn style parameters ------------------------------------------------
+    @classmethod
+    def _param_names(cls):
+        sig = inspect.signature(cls.__init__)
+        return [p.name for p in sig.parameters.values()
+                if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+
+    def get_params(self):
+        """Hyper-parameters as a dict (the ``__init__`` arguments)."""
+        return {name: getattr(self, name) for name in self._param_names()}
+
+    def __repr__(self):
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"
+
+    # ---- fitting ------------------------------------------------------------------------
+    def fit(self, y, fs, *, units="rad/s"):
+        """Fit the model to a stationary-recording series.
+
+        Parameters
+        ----------
+        y : array_like, shape (n,)
+            Gyro output of one axis, at ``fs`` Hz.
+        fs : float
+            Sample rate of ``y`` in Hz.
+        units : str
+            Units of ``y``; converted to rad/s.
+
+        Returns
+        -------
+        self
+        """
+        try:
+            fs = float(fs)
+        except (TypeError, ValueError):
+            raise InputError(f"fs must be a number in Hz, got {fs!r}") from None
+        if not (math.isfinite(fs) and fs > 0):
+            raise InputError(f"fs must be positive and finite, got {fs!r}")
+        average = getattr(self, "average", 1)
+        y = check_series(to_rad_s(check_series(y, name="fit series"), units), name="fit series")
+        if average != 1:
+            y = block_average(y, average)
+        if y.size < self.min_samples:
+            raise ModelError(
+                f"{type(self).__name__} needs at least {self.min_samples} samples at its step "
+                f"to fit; got {y.size}" + (f" (after averaging over {average})" if average != 1 else ""))
+        check_series(y, name="fit series")
+        self.fs_in_ = fs
+        self.dt_ = average / fs
+        self.n_fit_ = int(y.size)
+        self._fit(y)
+        return self
+
+    def _fit(self, y):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _check_fitted(self):
+        if not hasattr(self, "dt_"):
+            raise NotFittedError(f"{type(self).__name__} is not fitted; call fit() first")
+
+    # ---- use ----------------------------------------------------------------------------
+    def forecast(self, steps, history=None):
+        """Forecast the drift 1..``steps`` model steps ahead.
+
+        Parameters
+        ----------
+        steps : int
+        history : array_like, optional
+            Series at the model step (already averaged, rad/s), newest last.
+            The forecast starts after its last value and reads nothing else.
+            By default it starts after the end of the fit data.
+
+        Returns
+        -------
+        ndarray, shape (steps,)
+        """
+        raise NotImplementedError
+
+    def state_space(self):
+        """The fitted model as a :class:`driftkf.StateSpace` at step ``dt_``."""
+        raise NotImplementedError
+
+    def summary(self):
+        """Readable multi-line description of the fitted model."""
+        self._check_fitted()
+        lines = [f"{type(self).__name__}  ({self.kind})",
+                 f"  step dt = {self.dt_:g} s  (average {getattr(self, 'average', 1)} samples"
+                 f" at {self.fs_in_:g} Hz), fitted on {self.n_fit_} steps"]
+        return "\n".join(lines)
+
+    # ---- persistence ----------------------------------------------------------------------
+    def _fitted_state(self):
+        """Learned values as a JSON-ready dict (subclasses extend)."""
+        return {}
+
+    def _set_fitted_state(self, state):
+        """Inverse of :meth:`_fitted_state`."""
+
+    def to_dict(self):
+        """Versioned JSON-ready description: hyper-parameters and learned values."""
+        d = {"format": MODEL_FORMAT, "version": MODEL_FORMAT_VERSION, "kind": self.kind,
+             "params": _jsonable(self.get_params())}
+        if hasattr(self, "dt_"):
+            fitted = {"dt": self.dt_, "fs_in": self.fs_in_, "n_fit": self.n_fit_}
+            fitted.update(self._fitted_state())
+            d["fitted"] = _jsonable(fitted)
+        return d
+
+    def save(self, path, *, force=False):
+        """Write :meth:`to_dict` as JSON to ``path`` (atomically; refuses to overwrite)."""
+        from .._output import atomic_write_text
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=2) + "\n", force=force)
+
+    @classmethod
+    def _from_params(cls, params):
+        return cls(**params)
+
+
+def model_from_dict(d):
+    """Rebuild a model (fitted or not) from :meth:`DriftModel.to_dict` output.
+
+    Raises
+    ------
+    InputError
+        Not a driftkf model, unknown kind or a newer format version.
+    """
+    if not isinstance(d, dict) or d.get("format") != MODEL_FORMAT:
+        raise InputError("not a driftkf model description (missing format: driftkf-model)")
+    version = d.get("version")
+    if not isinstance(version, int) or version > MODEL_FORMAT_VERSION:
+        raise InputError(f"model format version {version!r} is not supported "
+                         f"(this driftkf reads up to {MODEL_FORMAT_VERSION})")
+    kind = d.get("kind")
+    if kind not in _REGISTRY:
+        raise InputError(f"unknown model kind {kind!r}; known: {', '.join(sorted(_REGISTRY))}")
+    cls = _REGISTRY[kind]
+    params = d.get("params", {})
+    try:
+        model = cls._from_params(params)
+    except TypeError as exc:
+        raise InputError(f"bad parameters for {kind}: {exc}") from None
+    fitted = d.get("fitted")
+    if fitted is not None:
+        try:
+            model.dt_ = float(fitted["dt"])
+            model.fs_in_ = float(fitted["fs_in"])
+            model.n_fit_ = int(fitted["n_fit"])
+            model._set_fitted_state(fitted)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"bad fitted state for {kind}: {exc!r}") from None
+    return model
+
+
+def load_model(path):
+    """Load a model saved with :meth:`DriftModel.save` (JSON, never pickle)."""
+    path = os.fspath(path)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            d = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path} is not valid JSON: {exc}") from None
+    return model_from_dict(d)

@@ -1,0 +1,39 @@
+"""Atomic outputs: never half-written, never over an existing file without force."""
+
+import os
+
+import pytest
+
+from driftkf import OutputExistsError
+from driftkf._output import atomic_dir, atomic_write_text
+
+
+def test_refuses_existing_file_without_force(tmp_path):
+    p = tmp_path / "a.txt"
+    atomic_write_text(p, "one")
+    with pytest.raises(OutputExistsError):
+        atomic_write_text(p, "two")
+    atomic_write_text(p, "two", force=True)
+    assert p.read_text() == "two"
+
+
+def test_failed_write_leaves_nothing(tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError):
+        with atomic_dir(out) as tmp:
+            (open(os.path.join(tmp, "x"), "w")).close()
+            raise RuntimeError("boom")
+    assert os.listdir(tmp_path) == []
+
+
+def test_dir_replaced_only_when_complete(tmp_path):
+    out = tmp_path / "out"
+    with atomic_dir(out) as tmp:
+        open(os.path.join(tmp, "old"), "w").close()
+    with pytest.raises(OutputExistsError):
+        with atomic_dir(out):
+            pass
+    with atomic_dir(out, force=True) as tmp:
+        open(os.path.join(tmp, "new"), "w").close()
+    assert os.listdir(out) == ["new"]
+    assert sorted(os.listdir(tmp_path)) == ["out"]
