@@ -1,0 +1,3 @@
+"""MAVLink log I/O: ArduPilot DataFlash (.bin/.log) and telemetry (.tlog) gyro channels."""
+
+__all__ = []
