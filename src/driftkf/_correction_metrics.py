@@ -1,0 +1,155 @@
+"""Metrics of a log correction, computed without ground truth.
+
+- Residual mean on still segments, before and after: on a still vehicle the
+  gyro should read zero, so whatever mean is left is drift not removed.
+- Allan deviation on still segments, before and after (the overlapping
+  estimator of :func:`overlapping_adev`).
+- Between IMUs: both see the same motion, so the difference of two IMUs'
+  gyros low-passed below 0.1 Hz is (mostly) the difference of their drifts;
+  its RMS before and after says how much drift the correction removed.
+- Agreement with the autopilot's own gyro-bias estimate (EKF3 ``XKF1``
+  GX/GY/GZ) where it was logged.
+
+The between-IMU and XKF1 metrics interpolate one series at the other's
+times (linear): that is for the metric only, never for the corrected data.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.signal
+
+__all__ = ["still_residuals", "overlapping_adev", "inter_imu_lowpass_rms", "bias_agreement",
+           "octave_taus"]
+
+
+def _finite_or_none(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def still_residuals(t, raw, corrected, segments):
+    """Mean of raw and corrected gyro over the samples inside ``segments``.
+
+    Returns
+    -------
+    dict or None
+        ``{"samples", "raw_mean", "corrected_mean", "raw_abs_mean_reduced"}``
+        (rad/s); None when no sample is inside a segment.
+    """
+    t = np.asarray(t)
+    mask = np.zeros(t.shape, bool)
+    for t0, t1 in segments:
+        mask |= (t >= t0) & (t <= t1)
+    if not mask.any():
+        return None
+    rm = float(np.mean(raw[mask]))
+    cm = float(np.mean(corrected[mask]))
+    return {"samples": int(mask.sum()), "raw_mean": rm, "corrected_mean": cm,
+            "reduced": bool(abs(cm) < abs(rm))}
+
+
+def octave_taus(n, fs):
+    """Octave-spaced averaging times (s) from 1/fs up to a tenth of the record."""
+    m = []
+    k = 1
+    while k <= max(1, n // 10):
+        m.append(k)
+        k *= 2
+    return np.asarray(m, dtype=np.float64) / fs
+
+
+def overlapping_adev(y, fs, taus=None):
+    """Overlapping Allan deviation of the rate series ``y`` (rad/s) at ``fs`` Hz.
+
+    ``sigma^2(tau) = 1 / (2 tau^2 (N - 2m)) * sum_k (theta[k+2m] - 2 theta[k+m] + theta[k])^2``
+    with ``theta`` the cumulative angle and ``m = tau * fs`` (IEEE Std 952).
+
+    Uses the noise-model package's implementation when it is present.
+
+    Returns
+    -------
+    taus, adev : ndarray
+    """
+    y = np.asarray(y, dtype=np.float64)
+    if taus is None:
+        taus = octave_taus(y.size, fs)
+    ms = np.unique(np.maximum(1, np.rint(np.asarray(taus) * fs).astype(np.int64)))
+    ms = ms[2 * ms < y.size]
+    theta = np.concatenate([[0.0], np.cumsum(y)]) / fs
+    out = np.empty(ms.size)
+    for i, m in enumerate(ms):
+        d = theta[2 * m:] - 2.0 * theta[m:-m] + theta[:-2 * m]
+        tau = m / fs
+        out[i] = math.sqrt(np.sum(d * d) / (2.0 * tau * tau * d.size))
+    return ms / fs, out
+
+
+def _lowpass(y, fs, cutoff, order=4):
+    sos = scipy.signal.butter(order, cutoff, btype="low", fs=fs, output="sos")
+    padlen = 3 * (2 * len(sos) + 1)
+    if y.size <= padlen:
+        return None
+    return scipy.signal.sosfiltfilt(sos, y)
+
+
+def inter_imu_lowpass_rms(t_a, a_raw, a_corr, t_b, b_raw, b_corr, *, cutoff=0.1):
+    """RMS of (IMU A - IMU B) low-passed below ``cutoff`` Hz, before and after correction.
+
+    B is interpolated linearly at A's times inside their common span; the
+    difference is low-passed with a zero-phase 4th-order Butterworth
+    (``scipy.signal.sosfiltfilt``) at A's nominal rate.
+
+    Returns
+    -------
+    dict or None
+        ``{"cutoff_hz", "samples", "raw_rms", "corrected_rms"}``; None if
+        the overlap is too short to filter or the rate too low for the cutoff.
+    """
+    t_a = np.asarray(t_a, dtype=np.float64)
+    t_b = np.asarray(t_b, dtype=np.float64)
+    lo, hi = max(t_a[0], t_b[0]), min(t_a[-1], t_b[-1])
+    sel = (t_a >= lo) & (t_a <= hi)
+    if sel.sum() < 16:
+        return None
+    t = t_a[sel]
+    fs = 1.0 / float(np.median(np.diff(t)))
+    if not cutoff < fs / 2:
+        return None
+    res = {"cutoff_hz": cutoff, "samples": int(sel.sum())}
+    for key, a, b in (("raw_rms", a_raw, b_raw), ("corrected_rms", a_corr, b_corr)):
+        diff = np.asarray(a)[sel] - np.interp(t, t_b, np.asarray(b))
+        low = _lowpass(diff, fs, cutoff)
+        if low is None:
+            return None
+        res[key] = float(np.sqrt(np.mean(low * low)))
+    return res
+
+
+def bias_agreement(t, drift, t_ref, bias):
+    """Compare our drift estimate with an autopilot's logged bias estimate.
+
+    Our drift is interpolated at ``t_ref`` inside our time span.
+
+    Returns
+    -------
+    dict or None
+        ``{"samples", "rms_difference", "mean_ours", "mean_autopilot",
+        "correlation"}`` (rad/s); None without overlap.
+    """
+    t_ref = np.asarray(t_ref, dtype=np.float64)
+    bias = np.asarray(bias, dtype=np.float64)
+    sel = (t_ref >= t[0]) & (t_ref <= t[-1]) & np.isfinite(bias)
+    if sel.sum() < 2:
+        return None
+    ours = np.interp(t_ref[sel], t, drift)
+    theirs = bias[sel]
+    corr = None
+    if np.std(ours) > 0 and np.std(theirs) > 0:
+        corr = _finite_or_none(np.corrcoef(ours, theirs)[0, 1])
+    return {"samples": int(sel.sum()),
+            "rms_difference": float(np.sqrt(np.mean((ours - theirs) ** 2))),
+            "mean_ours": float(np.mean(ours)), "mean_autopilot": float(np.mean(theirs)),
+            "correlation": corr}

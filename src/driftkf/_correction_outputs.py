@@ -1,0 +1,255 @@
+"""Writing a log correction to a folder, and correcting many logs in parallel.
+
+OUTDIR holds (written into a temporary folder renamed at the end, so a
+reader never sees half of it; an existing OUTDIR is refused unless
+``force``):
+
+``corrected.csv``
+    One row per sample of each gyro sensor: ``imu, time_s`` and per axis
+    ``<a>_raw, <a>_drift, <a>_drift_std, <a>_corrected`` (rad/s). ``drift``
+    is exactly ``raw - corrected`` (both as stored in the corrected log).
+    ``corrected.parquet`` too where pyarrow is installed.
+``corrected.bin`` / ``corrected.tlog``
+    The log with its gyro fields replaced (see :mod:`driftkf._log_rewrite`).
+``summary.json``
+    Input and its SHA-256, models, mode, observability, metrics, warnings.
+``raw_vs_corrected.png``, ``drift.png``, ``allan.png``
+    Plots (see :mod:`driftkf._plots_correction`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import traceback
+
+import numpy as np
+
+from ._errors import DriftKFError
+from ._output import atomic_dir
+
+__all__ = ["write_correction", "correct_logs", "CSV_NAME", "SUMMARY_NAME"]
+
+CSV_NAME = "corrected.csv"
+PARQUET_NAME = "corrected.parquet"
+SUMMARY_NAME = "summary.json"
+
+
+def _clean(obj):
+    """JSON-ready copy: numpy -> Python, non-finite floats -> None."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _clean(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _imu_tables(result):
+    """(imu name, times, {axis: ChannelCorrection}) for each sensor, axes x, y, z."""
+    by_imu = {}
+    for c in result.channels:
+        by_imu.setdefault(c.imu, {})[c.axis] = c
+    out = []
+    for imu, axes in by_imu.items():
+        first = next(iter(axes.values()))
+        out.append((imu, first.times, axes))
+    return out
+
+
+def _csv_columns(result):
+    header = ["imu", "time_s"]
+    for ax in "xyz":
+        header += [f"{ax}_raw", f"{ax}_drift", f"{ax}_drift_std", f"{ax}_corrected"]
+    blocks = []
+    for imu, times, axes in _imu_tables(result):
+        cols = [times]
+        for ax in "xyz":
+            c = axes.get(ax)
+            if c is None:
+                cols += [np.full(times.shape, np.nan)] * 4
+            else:
+                cols += [c.raw, c.drift, c.drift_std, c.corrected]
+        blocks.append((imu, np.stack(cols, axis=1)))
+    return header, blocks
+
+
+def write_csv(path, result):
+    """Write ``corrected.csv`` (values with 17 significant digits: exact round trip)."""
+    from ._fastcsv import format_rows
+    header, blocks = _csv_columns(result)
+    with open(path, "wb") as fh:
+        fh.write((",".join(header) + "\n").encode())
+        for imu, table in blocks:
+            for start in range(0, table.shape[0], 200_000):
+                fh.write(format_rows(imu, table[start:start + 200_000]))
+
+
+def write_parquet(path, result):
+    """Write ``corrected.parquet`` when pyarrow is installed; return False otherwise."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return False
+    header, blocks = _csv_columns(result)
+    imus = np.concatenate([np.full(t.shape[0], imu, dtype=object) for imu, t in blocks])
+    table = np.concatenate([t for _, t in blocks]) if blocks else np.empty((0, len(header) - 1))
+    arrays = [pa.array(imus.tolist())] + [pa.array(table[:, i]) for i in range(table.shape[1])]
+    pq.write_table(pa.Table.from_arrays(arrays, names=header), path)
+    return True
+
+
+def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_copy=True):
+    """Write the outputs of :func:`driftkf.correct_log` into ``outdir``.
+
+    Parameters
+    ----------
+    result : CorrectionResult
+        Modified in place: ``drift`` becomes exactly ``raw - corrected`` as
+        stored in the corrected log, and the metrics are recomputed.
+    outdir : str or path-like
+    force : bool
+        Replace an existing ``outdir``.
+    plots, csv, log_copy : bool
+        Which outputs to write (all by default).
+
+    Returns
+    -------
+    dict
+        Output kind -> file name inside ``outdir``.
+
+    Raises
+    ------
+    OutputExistsError
+        ``outdir`` exists and ``force`` is false.
+    """
+    from ._log_rewrite import write_corrected_log
+    from .correction import compute_metrics
+
+    written = {}
+    with atomic_dir(outdir, force=force) as tmp:
+        if log_copy:
+            name, note = write_corrected_log(result, tmp)
+            if name:
+                written["log"] = name
+            if note:
+                result.warnings.append(note)
+            result.metrics = compute_metrics(result)
+        if csv:
+            write_csv(os.path.join(tmp, CSV_NAME), result)
+            written["csv"] = CSV_NAME
+            if write_parquet(os.path.join(tmp, PARQUET_NAME), result):
+                written["parquet"] = PARQUET_NAME
+        if plots:
+            from ._plots_correction import write_plots
+            written.update(write_plots(result, tmp))
+        summary = result.summary()
+        summary["outputs"] = dict(written, summary=SUMMARY_NAME)
+        with open(os.path.join(tmp, SUMMARY_NAME), "w", encoding="utf-8") as fh:
+            json.dump(_clean(summary), fh, indent=2, allow_nan=False)
+            fh.write("\n")
+    return written
+
+
+# ------------------------------------------------------------------- many logs at once
+
+def _subfolder_names(paths):
+    """One sub-folder name per log: its base name without extension, made unique."""
+    names, seen = [], {}
+    for p in paths:
+        stem = os.path.splitext(os.path.basename(os.fspath(p)))[0] or "log"
+        k = seen.get(stem, 0)
+        seen[stem] = k + 1
+        names.append(stem if k == 0 else f"{stem}-{k + 1}")
+    return names
+
+
+def _run_one(path, outdir, kwargs, force, plots):
+    """Correct one log into ``outdir``; returns a small JSON-ready outcome (never raises)."""
+    from .correction import correct_log
+    try:
+        result = correct_log(path, **kwargs)
+        written = write_correction(result, outdir, force=force, plots=plots)
+        return {"input": os.fspath(path), "outdir": os.fspath(outdir), "ok": True,
+                "mode": result.mode, "mode_reason": result.mode_reason,
+                "channels": len(result.channels), "outputs": written,
+                "warnings": list(result.warnings)}
+    except (DriftKFError, OSError) as exc:
+        return {"input": os.fspath(path), "outdir": os.fspath(outdir), "ok": False,
+                "error": f"{type(exc).__name__}: {exc}"}
+    except Exception as exc:  # a bug in driftkf: report it, keep the other logs going
+        return {"input": os.fspath(path), "outdir": os.fspath(outdir), "ok": False,
+                "error": f"internal error {type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc()}
+
+
+def correct_logs(paths, outdir, *, workers=None, force=False, plots=True, progress=False,
+                 **kwargs):
+    """Correct several logs, one sub-folder of ``outdir`` each, in parallel processes.
+
+    A log that fails is reported in its outcome and does not stop the others.
+
+    Parameters
+    ----------
+    paths : sequence of str or path-like
+    outdir : str or path-like
+        Created if needed; each log goes to ``outdir/<log base name>``
+        (refused when it exists, unless ``force``).
+    workers : int, optional
+        Number of processes (default: ``min(len(paths), os.cpu_count())``);
+        1 runs in this process.
+    **kwargs
+        Passed to :func:`driftkf.correct_log` (models, fit, reference...).
+
+    Returns
+    -------
+    list of dict
+        One outcome per log, in input order: ``ok``, ``outdir``, ``mode`` or
+        ``error``.
+    """
+    paths = [os.fspath(p) for p in paths]
+    outdir = os.fspath(outdir)
+    os.makedirs(outdir, exist_ok=True)
+    subdirs = [os.path.join(outdir, n) for n in _subfolder_names(paths)]
+    if workers is None:
+        workers = max(1, min(len(paths), os.cpu_count() or 1))
+    workers = max(1, int(workers))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(paths), desc="logs", unit="log", file=sys.stderr)
+    outcomes = [None] * len(paths)
+    try:
+        if workers == 1 or len(paths) == 1:
+            for i, (p, d) in enumerate(zip(paths, subdirs)):
+                outcomes[i] = _run_one(p, d, kwargs, force, plots)
+                if bar is not None:
+                    bar.update(1)
+        else:
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+            import multiprocessing
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                futures = {pool.submit(_run_one, p, d, kwargs, force, plots): i
+                           for i, (p, d) in enumerate(zip(paths, subdirs))}
+                for fut in as_completed(futures):
+                    i = futures[fut]
+                    try:
+                        outcomes[i] = fut.result()
+                    except Exception as exc:  # the worker process died
+                        outcomes[i] = {"input": paths[i], "outdir": subdirs[i], "ok": False,
+                                       "error": f"worker failed: {type(exc).__name__}: {exc}"}
+                    if bar is not None:
+                        bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return outcomes

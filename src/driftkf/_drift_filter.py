@@ -1,0 +1,171 @@
+"""The two Kalman-filter set-ups of log correction, and the run that reads the drift out.
+
+Still-segment mode (measurement coupling)
+    The drift model's states ``x`` and, on still samples, the gyro as a
+    measurement of the drift: ``z = H x + v``, ``v ~ N(0, r)`` with ``r``
+    the gyro's white-noise variance at the log step. Outside still segments
+    the gyro also measures the vehicle's motion, so those steps are
+    predict-only (NaN measurement).
+
+Attitude-reference mode (input coupling)
+    One host state per axis, ``a = -(integral of the drift)``, driven by the
+    gyro: ``a[k+1] = a[k] - dt * H x[k] + w`` (the drift enters the host's
+    row of F: the off-diagonal block of ``driftkf.augment``'s input
+    coupling), measured where a reference attitude sample falls:
+    ``z = a + v``. ``z`` is the integrated reference body rotation minus the
+    integrated gyro (:mod:`driftkf._attitude_ref`), so the known input is
+    folded into the measurement and the model stays time-invariant.
+
+Both run through :func:`run_readout`, which returns only the filtered drift
+``H x`` and its variance per step (the readout), never the full state
+history, so an hour at 400 Hz stays small in memory.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._errors import ModelError, StepError
+
+__all__ = ["StepPlan", "plan_step", "still_model", "attitude_model", "run_readout"]
+
+#: The host angle's initial variance (rad^2) in attitude mode: diffuse, so the
+#: first reference sample sets it.
+HOST_P0 = 1.0
+
+
+@dataclass
+class StepPlan:
+    """A drift model made ready to run at the log's step.
+
+    ``F``/``Q`` are ``(n, n)``, or ``(k, n, n)`` for a model held between its
+    steps (step ``i`` uses index ``i % k``). ``R`` is the model's white part
+    at the log step. ``how`` says in words what was done.
+    """
+
+    F: np.ndarray
+    Q: np.ndarray
+    H: np.ndarray
+    R: float
+    x0: np.ndarray
+    P0: np.ndarray
+    dt: float
+    model_dt: float
+    how: str
+
+    @property
+    def n_states(self):
+        return self.H.shape[0]
+
+    def to_dict(self):
+        return {"model_step_s": self.model_dt, "log_step_s": self.dt, "conversion": self.how,
+                "states": int(self.n_states)}
+
+
+def _same_step(a, b, rtol=1e-9):
+    return math.isclose(a, b, rel_tol=rtol, abs_tol=0.0)
+
+
+def plan_step(ss, dt_log):
+    """Reconcile a drift model's step with the log's step ``dt_log`` (seconds).
+
+    - same step: used as is;
+    - otherwise :meth:`StateSpace.to_step`: exact for an integer multiple of
+      the model step or any step when the model has a continuous form
+      (Gauss-Markov, random walk, rate ramp);
+    - a log ``k`` times faster than a model without a continuous form: the
+      drift is held between model steps (``to_step(dt, method="hold")``);
+    - anything else: :class:`StepError`, never a silent same-rate assumption.
+    """
+    dt_log = float(dt_log)
+    if _same_step(ss.dt, dt_log):
+        return StepPlan(ss.F, ss.Q, ss.H, ss.R, ss.x0, ss.P0, dt_log, ss.dt, "none (same step)")
+    to_step = getattr(ss, "to_step", None)
+    if to_step is None:
+        raise StepError(f"model step {ss.dt:g} s differs from the log step {dt_log:g} s and this "
+                        f"driftkf has no step conversion")
+    try:
+        conv = to_step(dt_log)
+        how = ("exact: integer multiple of the model step" if _is_multiple(dt_log, ss.dt)
+               else "exact: continuous-time form discretised at the log step")
+        return StepPlan(conv.F, conv.Q, conv.H, conv.R, conv.x0, conv.P0, dt_log, ss.dt, how)
+    except StepError as exc_exact:
+        try:
+            sched = to_step(dt_log, method="hold")
+        except StepError:
+            raise StepError(f"model step {ss.dt:g} s and log step {dt_log:g} s cannot be "
+                            f"reconciled: {exc_exact}") from None
+    Fs, Qs = sched.periodic()
+    return StepPlan(Fs, Qs, sched.move.H, sched.move.R, sched.model.x0, sched.model.P0, dt_log,
+                    ss.dt, f"hold: drift held over {sched.k} log steps per model step")
+
+
+def _is_multiple(dt_big, dt_small):
+    r = dt_big / dt_small
+    return round(r) >= 1 and abs(r - round(r)) <= 1e-9 * r
+
+
+def still_model(plan, r_white):
+    """Matrices of the still-segment filter (measurement coupling).
+
+    ``r_white`` adds to the model's own white part ``plan.R`` (e.g. the
+    quantisation noise of the logged values).
+    """
+    r = float(r_white) + float(plan.R)
+    if not r > 0:
+        raise ModelError("still-segment filter needs a positive measurement noise variance")
+    return {"F": plan.F, "Q": plan.Q, "Hm": plan.H.copy(), "R": r, "x0": plan.x0,
+            "P0": plan.P0, "readout": plan.H.copy()}
+
+
+def attitude_model(plan, r_att, q_angle):
+    """Matrices of the attitude-reference filter: host angle state + drift states.
+
+    Parameters
+    ----------
+    plan : StepPlan
+    r_att : float
+        Variance (rad^2) of the reference attitude's noise.
+    q_angle : float
+        Variance (rad^2) per step of the host angle from the gyro's white
+        noise, ``dt**2 * r_white``; the model's white part adds to it.
+    """
+    n = plan.n_states
+    dt = plan.dt
+    Fd = plan.F if plan.F.ndim == 3 else plan.F[None]
+    Qd = plan.Q if plan.Q.ndim == 3 else plan.Q[None]
+    p = Fd.shape[0]
+    F = np.zeros((p, n + 1, n + 1))
+    F[:, 0, 0] = 1.0
+    F[:, 0, 1:] = -dt * plan.H          # input coupling: angle -= dt * drift
+    F[:, 1:, 1:] = Fd
+    Q = np.zeros((p, n + 1, n + 1))
+    Q[:, 0, 0] = float(q_angle) + dt * dt * float(plan.R)
+    Q[:, 1:, 1:] = Qd
+    Hm = np.zeros(n + 1)
+    Hm[0] = 1.0
+    x0 = np.concatenate([[0.0], plan.x0])
+    P0 = np.zeros((n + 1, n + 1))
+    P0[0, 0] = HOST_P0
+    P0[1:, 1:] = plan.P0
+    readout = np.concatenate([[0.0], plan.H])
+    if p == 1:
+        F, Q = F[0], Q[0]
+    return {"F": F, "Q": Q, "Hm": Hm, "R": float(r_att), "x0": x0, "P0": P0,
+            "readout": readout}
+
+
+def run_readout(model, zs, *, progress=None):
+    """Filter scalar measurements ``zs`` (NaN = missing) and read the drift out.
+
+    Returns
+    -------
+    mean, var : ndarray, shape (n_steps,)
+        Filtered (a-posteriori) drift ``readout @ x`` and its variance.
+    """
+    from ._kalman_backend import filter_readout
+    return filter_readout(model["F"], model["Q"], model["Hm"], model["R"], model["x0"],
+                          model["P0"], zs, model["readout"], progress=progress)

@@ -1,0 +1,255 @@
+"""Fitting drift models from a log: one model per gyro axis and sensor, on still segments.
+
+The samples of a still segment are the gyro's output with the vehicle at
+rest: drift plus noise, what a drift model is fitted on. The segment used
+is the longest detected one (``segment="auto"``) or the interval given;
+the model's step is the channel's nominal step times ``average``.
+
+Methods
+-------
+``gm``
+    White noise + one Gauss-Markov term (+ constant bias), fitted by GMWM
+    (:class:`driftkf.models.NoiseSum`): the classical model of the
+    autopilots' EKFs, robust on the short still periods of flight logs.
+``arima``
+    :class:`driftkf.ARIMADrift` (order selected by AIC).
+``wavelet-ar``
+    :class:`driftkf.WaveletARDrift` (causal protocol).
+``auto``
+    Fits every method the segment is long enough for and keeps the one
+    with the smallest causal forecast error on the last third of the segment
+    (models fitted on the first two thirds, forecasts from rolling origins
+    that read only the past), with the information criteria where the
+    models report them; the reason is recorded in the provenance.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from ._errors import InputError, ModelError
+
+__all__ = ["fit_log", "FIT_METHODS", "MIN_SAMPLES", "parse_segment"]
+
+#: Smallest number of samples at the model step each method is fitted on.
+MIN_SAMPLES = {"gm": 64, "arima": 128, "wavelet-ar": 256}
+
+FIT_METHODS = ("auto", "gm", "arima", "wavelet-ar")
+
+#: Horizon (model steps) of the causal forecast evaluation of ``auto``.
+AUTO_HORIZON = 10
+
+
+def _make_model(method, average):
+    from . import models
+    if method == "gm":
+        return models.NoiseSum(components="wn+gm", average=average)
+    if method == "arima":
+        return models.ARIMADrift(average=average)
+    if method == "wavelet-ar":
+        return models.WaveletARDrift(average=average)
+    raise InputError(f"unknown fit method {method!r}; use one of {', '.join(FIT_METHODS)}")
+
+
+def parse_segment(text):
+    """``"auto"`` -> None; ``"T0:T1"`` (seconds) -> (t0, t1). InputError otherwise."""
+    if text is None or text == "auto":
+        return None
+    if isinstance(text, (tuple, list)) and len(text) == 2:
+        t0, t1 = float(text[0]), float(text[1])
+    else:
+        try:
+            a, b = str(text).split(":")
+            t0, t1 = float(a), float(b)
+        except ValueError:
+            raise InputError(f"segment must be 'auto' or T0:T1 in seconds, got {text!r}") from None
+    if not (math.isfinite(t0) and math.isfinite(t1) and t1 > t0):
+        raise InputError(f"segment {text!r}: need finite T0 < T1")
+    return (t0, t1)
+
+
+def _segment_for(log, segment):
+    if segment is not None:
+        return segment, "given"
+    if not log.still_segments:
+        raise ModelError(f"{log.path}: no still segment detected to fit drift models on; give "
+                         f"one with --segment T0:T1 or fit on a stationary recording")
+    seg = max(log.still_segments, key=lambda s: s[1] - s[0])
+    return seg, "longest detected still segment"
+
+
+def _samples(channel, seg):
+    sel = (channel.times >= seg[0]) & (channel.times <= seg[1])
+    return channel.values[sel], channel.times[sel]
+
+
+def _nominal_fs(times):
+    d = np.diff(times)
+    d = d[d > 0]
+    if d.size == 0:
+        raise ModelError("still segment has fewer than two distinct timestamps")
+    return 1.0 / float(np.median(d))
+
+
+def _check_length(method, n, dt_model, channel_name, seg):
+    need = MIN_SAMPLES[method]
+    if n < need:
+        raise ModelError(
+            f"{channel_name}: the still segment {seg[0]:.1f}-{seg[1]:.1f} s has {n} samples at "
+            f"the model step {dt_model:g} s ({n * dt_model:.1f} s); method {method} needs at "
+            f"least {need} samples = {need * dt_model:.1f} s of still data")
+
+
+def _causal_forecast_rmse(model, y, horizon):
+    """RMSE of 1..horizon-step forecasts from rolling origins in the last third of ``y``.
+
+    Each forecast reads only samples before its origin (``history``).
+    """
+    n = y.size
+    start = int(n * 2 / 3)
+    origins = range(start, n - horizon, max(1, (n - horizon - start) // 20))
+    errs = []
+    for o in origins:
+        f = np.asarray(model.forecast(horizon, history=y[:o]), dtype=np.float64)
+        errs.append(f - y[o:o + horizon])
+    if not errs:
+        return math.nan
+    e = np.concatenate(errs)
+    return float(np.sqrt(np.mean(e * e)))
+
+
+def _information_criterion(model):
+    for attr in ("aic_", "bic_"):
+        v = getattr(model, attr, None)
+        if v is not None:
+            return attr.rstrip("_"), float(v)
+    g = getattr(model, "gmwm_", None)
+    if isinstance(g, dict):
+        for k in ("aic", "criterion_value"):
+            if k in g and isinstance(g[k], (int, float)):
+                return k, float(g[k])
+    return None, None
+
+
+def _auto_select(values, fs, average, channel_name, seg):
+    """Fit the candidates on 2/3 of the segment, compare causal forecasts on the rest."""
+    n_model = values.size // average
+    dt_model = average / fs
+    tried, skipped = [], []
+    for method in ("gm", "arima", "wavelet-ar"):
+        if n_model < MIN_SAMPLES[method] * 3 // 2:
+            skipped.append(f"{method} (needs {MIN_SAMPLES[method] * 3 // 2} samples for "
+                           f"fit + evaluation, have {n_model})")
+            continue
+        y = values[: n_model * average].reshape(n_model, average).mean(axis=1)
+        cut = int(n_model * 2 / 3)
+        try:
+            m = _make_model(method, average=1).fit(y[:cut], 1.0 / dt_model)
+            rmse = _causal_forecast_rmse(m, y, AUTO_HORIZON)
+        except (ModelError, InputError) as exc:
+            skipped.append(f"{method} ({exc})")
+            continue
+        crit, value = _information_criterion(m)
+        tried.append({"method": method, "forecast_rmse": rmse, "criterion": crit,
+                      "criterion_value": value})
+    if not tried:
+        _check_length("gm", n_model, dt_model, channel_name, seg)
+        raise ModelError(f"{channel_name}: no method could be fitted: {'; '.join(skipped)}")
+    # Past mean as the naive yardstick (what a constant-bias calibration does).
+    y = values[: n_model * average].reshape(n_model, average).mean(axis=1)
+    best = min((t for t in tried if math.isfinite(t["forecast_rmse"])),
+               key=lambda t: t["forecast_rmse"], default=tried[0])
+    reason = (f"{best['method']}: smallest causal {AUTO_HORIZON}-step forecast RMSE "
+              f"({best['forecast_rmse']:.3g} rad/s) on the last third of the segment among "
+              + ", ".join(f"{t['method']} {t['forecast_rmse']:.3g}" for t in tried))
+    if skipped:
+        reason += "; not tried: " + "; ".join(skipped)
+    return best["method"], {"chosen": best["method"], "reason": reason, "candidates": tried,
+                            "skipped": skipped, "naive_mean_rmse": _naive_rmse(y)}
+
+
+def _naive_rmse(y, horizon=AUTO_HORIZON):
+    n = y.size
+    start = int(n * 2 / 3)
+    errs = [np.mean(y[:o]) - y[o:o + horizon] for o in range(start, n - horizon)]
+    if not errs:
+        return None
+    e = np.concatenate(errs)
+    return float(np.sqrt(np.mean(e * e)))
+
+
+def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, warnings=None):
+    """Fit one drift model per gyro channel of a log on a still segment.
+
+    Parameters
+    ----------
+    log : str, path-like or LogInput
+        The log (DataFlash or tlog), or what :func:`driftkf._log_input.load_log_input` gave.
+    method : {"auto", "gm", "arima", "wavelet-ar"}
+    channels : sequence of str, optional
+        Channel names (``IMU[0].GyrX``) or sensor names (``IMU[0]``) to fit;
+        default every gyro channel that will be corrected.
+    segment : "auto" or (t0, t1) or "T0:T1"
+        Still interval in seconds; ``auto`` takes the longest detected one.
+    average : int
+        Block averaging; the model step is ``average`` nominal log steps.
+    warnings : list, optional
+        Appended with what was noticed.
+
+    Returns
+    -------
+    ModelSet
+        Models by channel name, provenance: log, sha256, segment, step, method
+        (and for ``auto`` the reason per channel).
+
+    Raises
+    ------
+    ModelError
+        No still segment, or the segment is too short for the method (the
+        message says how long it must be).
+    InputError
+        Unknown method or channel, bad segment.
+    """
+    from ._log_input import LogInput, load_log_input
+    from ._modelset import ModelSet, sha256_file
+
+    if method not in FIT_METHODS:
+        raise InputError(f"unknown fit method {method!r}; use one of {', '.join(FIT_METHODS)}")
+    if isinstance(average, bool) or int(average) != average or average < 1:
+        raise InputError(f"average must be a positive integer, got {average!r}")
+    average = int(average)
+    if not isinstance(log, LogInput):
+        log = load_log_input(os.fspath(log))
+    seg, seg_how = _segment_for(log, parse_segment(segment))
+    chans = [c for imu in log.imus for c in imu.gyro]
+    if channels:
+        wanted = set(channels)
+        chans = [c for imu in log.imus for c in imu.gyro
+                 if c.name in wanted or imu.name in wanted]
+        known = {c.name for imu in log.imus for c in imu.gyro} | {imu.name for imu in log.imus}
+        unknown = sorted(wanted - known)
+        if unknown:
+            raise InputError(f"no gyro channel {', '.join(unknown)} in {log.path}; "
+                             f"channels: {', '.join(sorted(known))}")
+    fitted, selection, steps = {}, {}, {}
+    for ch in chans:
+        values, times = _samples(ch, seg)
+        if values.size < 2:
+            raise ModelError(f"{ch.name}: no samples in the segment {seg[0]:.1f}-{seg[1]:.1f} s")
+        fs = _nominal_fs(times)
+        dt_model = average / fs
+        chosen = method
+        if method == "auto":
+            chosen, selection[ch.name] = _auto_select(values, fs, average, ch.name, seg)
+        _check_length(chosen, values.size // average, dt_model, ch.name, seg)
+        fitted[ch.name] = _make_model(chosen, average).fit(values, fs)
+        steps[ch.name] = dt_model
+    provenance = {"log": os.path.abspath(log.path), "sha256": sha256_file(log.path),
+                  "segments": [[float(seg[0]), float(seg[1])]], "segment_choice": seg_how,
+                  "step": steps, "average": average, "method": method}
+    if selection:
+        provenance["selection"] = selection
+    return ModelSet(fitted, provenance)

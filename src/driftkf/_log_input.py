@@ -1,0 +1,127 @@
+"""What log correction needs from a log, gathered from :func:`driftkf.logio.read_log`.
+
+- the gyro sensors to correct (dead ones and batch-sampled ``ISBD`` bursts
+  are left alone, with a warning saying so);
+- the still segments (:func:`driftkf.logio.detect_still_segments`);
+- the attitude references by message (``ATT``, ``AHR2``, ``ATTITUDE``), in rad;
+- the autopilot's own gyro-bias estimates by EKF core (``XKF1``/``NKF1``/
+  ``EKF1`` GX/GY/GZ, rad/s; tlog ``AHRS.omegaI``, whose sign is opposite:
+  DCM adds ``omegaI`` to the gyro, so the bias it estimates is ``-omegaI``).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._errors import LogError
+
+__all__ = ["LogInput", "load_log_input"]
+
+_ATT_COLUMNS = {"ATT": ("Roll", "Pitch", "Yaw"), "AHR2": ("Roll", "Pitch", "Yaw"),
+                "ATTITUDE": ("roll", "pitch", "yaw")}
+
+
+@dataclass
+class LogInput:
+    path: str
+    format: str
+    imus: list
+    still_segments: list
+    attitude: dict
+    bias: dict
+    warnings: list = field(default_factory=list)
+    skipped_imus: dict = field(default_factory=dict)
+    data: object = None
+
+    @property
+    def time_span(self):
+        t0 = min(c.t0 for imu in self.imus for c in imu.gyro)
+        t1 = max(c.t1 for imu in self.imus for c in imu.gyro)
+        return t0, t1
+
+
+def _attitude_refs(refs):
+    out = {}
+    for name, cols in _ATT_COLUMNS.items():
+        chans = [refs.get(f"{name}.{c}") for c in cols]
+        if any(c is None or len(c) < 2 for c in chans):
+            continue
+        out[name] = {"t": chans[0].times, "roll": chans[0].values, "pitch": chans[1].values,
+                     "yaw": chans[2].values}
+    return out
+
+
+_CORE = re.compile(r"^(XKF1|NKF1|EKF1)(?:\[(\d+)\])?\.GX$")
+
+
+def _bias_refs(refs):
+    out = {}
+    for name, ch in refs.items():
+        m = _CORE.match(name)
+        if m is None:
+            continue
+        prefix = name[:-3]
+        core = int(m.group(2) or 0)
+        chans = [refs.get(f"{prefix}.{c}") for c in ("GX", "GY", "GZ")]
+        if any(c is None for c in chans) or core in out:
+            continue
+        out[core] = {"t": chans[0].times, "values": np.stack([c.values for c in chans], axis=1),
+                     "source": prefix}
+    if 0 not in out and all(f"AHRS.omegaI{a}" in refs for a in "xyz"):
+        chans = [refs[f"AHRS.omegaI{a}"] for a in "xyz"]
+        out[0] = {"t": chans[0].times, "values": -np.stack([c.values for c in chans], axis=1),
+                  "source": "AHRS.omegaI (sign flipped: bias = -omegaI)"}
+    return out
+
+
+def _union(segments):
+    """Sorted, non-overlapping union of intervals."""
+    out = []
+    for a, b in sorted((float(a), float(b)) for a, b in segments):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
+def _still_segments(log):
+    from .logio import detect_still_segments
+    segs = detect_still_segments(log)
+    return _union(getattr(segs, "segments", segs))
+
+
+def load_log_input(path):
+    """Read ``path`` and gather what correction needs (see the module docstring).
+
+    Raises
+    ------
+    LogError
+        Nothing to correct: no gyro sensor with live samples.
+    """
+    from .logio import read_log
+
+    log = read_log(path)
+    warnings = list(log.warnings)
+    imus, skipped = [], {}
+    for imu in log.imus:
+        if imu.name.startswith("ISBD"):
+            skipped[imu.name] = ("batch-sampled bursts (ISBH/ISBD) are not corrected: they are "
+                                 "short raw snapshots for vibration analysis")
+        elif imu.dead:
+            skipped[imu.name] = "dead sensor (all gyro samples zero or constant)"
+        elif min(len(c) for c in imu.gyro) < 2:
+            skipped[imu.name] = "fewer than two samples"
+        else:
+            imus.append(imu)
+    for name, why in skipped.items():
+        warnings.append(f"{name} not corrected: {why}")
+    if not imus:
+        raise LogError(f"{path}: no gyro sensor with usable samples to correct")
+    return LogInput(path=log.path, format=log.format, imus=imus,
+                    still_segments=_still_segments(log), attitude=_attitude_refs(log.references),
+                    bias=_bias_refs(log.references), warnings=warnings, skipped_imus=skipped,
+                    data=log)

@@ -1,0 +1,78 @@
+"""The corrected copy of a log, in the log's own format.
+
+DataFlash (``corrected.bin``)
+    The gyro columns of the corrected sensors' messages (``IMU``, ``IMU2``,
+    ``IMU3``, ``GYR``) are replaced through
+    :func:`driftkf.logio.rewrite_dataflash`: every other byte is identical
+    and pymavlink (so MAVExplorer and the other ArduPilot tools) reads it.
+    The corrected values are stored in the column's own type (float32 for
+    ``IMU.GyrX``), so the copy is read back and each channel's drift is set
+    to ``raw - stored`` exactly: the drift reported is the one applied.
+tlog (``corrected.tlog``)
+    See :mod:`driftkf._tlog_rewrite`: packets re-encoded with their CRC
+    recomputed, where that is possible; otherwise a note says why not.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["write_corrected_log", "corrected_log_name"]
+
+
+def corrected_log_name(result):
+    ext = ".tlog" if result.log_format == "tlog" else ".bin"
+    return "corrected" + ext
+
+
+def _replacements(result, base_values):
+    """(message, column) -> full column of new values, for every corrected channel."""
+    repl = {}
+    for c in result.channels:
+        if not c.observable or c.rows is None:
+            continue
+        key = tuple(c.source)
+        if key not in repl:
+            repl[key] = np.array(base_values(key), dtype=np.float64)
+        # Channel values are logged value * scale; the column holds logged units.
+        scale = _scale(result, c)
+        repl[key][c.rows] = c.corrected / scale
+    return repl
+
+
+def _scale(result, c):
+    ch = result.log.data.channels.get(c.name) if result.log is not None else None
+    return float(getattr(ch, "scale", 1.0) or 1.0)
+
+
+def _apply_stored(result, stored_of):
+    """Set each channel's drift to raw - (value stored in the corrected copy)."""
+    for c in result.channels:
+        if not c.observable or c.rows is None:
+            continue
+        stored = np.asarray(stored_of(tuple(c.source))[c.rows], dtype=np.float64) * _scale(result, c)
+        c.drift = c.raw - stored
+
+
+def write_corrected_log(result, outdir):
+    """Write the corrected copy into ``outdir``; returns (file name or None, note or None)."""
+    name = corrected_log_name(result)
+    dst = os.path.join(outdir, name)
+    if result.log_format == "dataflash":
+        from .logio import decode_dataflash, rewrite_dataflash
+        data = result.log.data
+        repl = _replacements(result, lambda key: data.messages(key[0])[key[1]])
+        rewrite_dataflash(result.input, dst, repl)
+        out = decode_dataflash(dst)
+        try:
+            _apply_stored(result, lambda key: out.messages(key[0])[key[1]])
+        finally:
+            out.close()
+        return name, None
+    from ._tlog_rewrite import rewrite_tlog_gyro
+    note = rewrite_tlog_gyro(result, dst)
+    if note is not None and not os.path.exists(dst):
+        return None, note
+    return name, note

@@ -1,0 +1,111 @@
+"""PNG plots of a log correction (matplotlib, Agg backend; no display needed).
+
+- ``raw_vs_corrected.png``: per sensor and axis, the raw and corrected gyro,
+  still segments shaded;
+- ``drift.png``: the drift estimate with its 2-sigma band;
+- ``allan.png``: Allan deviation on the longest still segment, before and
+  after correction.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["write_plots"]
+
+# Plot at most this many points per line: a 1-hour 400 Hz log would
+# otherwise make matplotlib draw 1.4 million points per axis.
+_MAX_POINTS = 20_000
+
+
+def _decimate(t, *ys):
+    step = max(1, t.size // _MAX_POINTS)
+    return (t[::step],) + tuple(y[::step] for y in ys)
+
+
+def _by_imu(result):
+    out = {}
+    for c in result.channels:
+        out.setdefault(c.imu, []).append(c)
+    return out
+
+
+def _grid(n_rows):
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(n_rows, 3, figsize=(13, 2.6 * n_rows + 0.6), squeeze=False,
+                             sharex="row")
+    return plt, fig, axes
+
+
+def _shade(ax, segments):
+    for a, b in segments:
+        ax.axvspan(a, b, color="0.9", zorder=0)
+
+
+def write_plots(result, outdir):
+    """Write the three plots into ``outdir``; returns {kind: file name}."""
+    imus = _by_imu(result)
+    out = {}
+    plt, fig, axes = _grid(len(imus))
+    for r, (imu, chans) in enumerate(imus.items()):
+        for c in chans:
+            ax = axes[r, "xyz".index(c.axis)]
+            t, raw, cor = _decimate(c.times, c.raw, c.corrected)
+            _shade(ax, result.still_segments)
+            ax.plot(t, raw, lw=0.6, label="raw")
+            ax.plot(t, cor, lw=0.6, label="corrected")
+            ax.set_title(c.name + ("" if c.observable else " (not observable)"), fontsize=9)
+            ax.set_xlabel("time (s)")
+            ax.set_ylabel("rad/s")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"{os.path.basename(result.input)}: raw vs corrected gyro ({result.mode} mode)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(outdir, "raw_vs_corrected.png"), dpi=90)
+    plt.close(fig)
+    out["plot_raw_vs_corrected"] = "raw_vs_corrected.png"
+
+    plt, fig, axes = _grid(len(imus))
+    for r, (imu, chans) in enumerate(imus.items()):
+        for c in chans:
+            ax = axes[r, "xyz".index(c.axis)]
+            t, d, s = _decimate(c.times, c.drift, c.drift_std)
+            _shade(ax, result.still_segments)
+            ax.fill_between(t, d - 2 * s, d + 2 * s, alpha=0.3, lw=0, label="2 sigma")
+            ax.plot(t, d, lw=0.8, label="drift estimate")
+            ax.set_title(c.name, fontsize=9)
+            ax.set_xlabel("time (s)")
+            ax.set_ylabel("rad/s")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("drift estimate with 2-sigma band (still segments shaded)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(outdir, "drift.png"), dpi=90)
+    plt.close(fig)
+    out["plot_drift"] = "drift.png"
+
+    allan = result.metrics.get("allan", {})
+    if allan:
+        plt, fig, axes = _grid(len(imus))
+        for r, (imu, chans) in enumerate(imus.items()):
+            for c in chans:
+                a = allan.get(c.name)
+                ax = axes[r, "xyz".index(c.axis)]
+                if a is None:
+                    ax.set_visible(False)
+                    continue
+                tau = np.asarray(a["tau_s"])
+                ax.loglog(tau, a["raw"], "o-", ms=3, label="raw")
+                ax.loglog(tau, a["corrected"], "s-", ms=3, label="corrected")
+                ax.set_title(c.name, fontsize=9)
+                ax.set_xlabel("tau (s)")
+                ax.set_ylabel("Allan dev (rad/s)")
+        axes[0, 0].legend(fontsize=8)
+        fig.suptitle("Allan deviation on the longest still segment")
+        fig.tight_layout()
+        fig.savefig(os.path.join(outdir, "allan.png"), dpi=90)
+        plt.close(fig)
+        out["plot_allan"] = "allan.png"
+    return out

@@ -1,0 +1,98 @@
+"""``driftkf correct LOG... -o OUTDIR``: correct the gyro channels of MAVLink logs.
+
+Exit codes: 0 when every log was corrected; 1 when some logs failed and
+others were corrected (each failure is reported on stderr); 2 when no log
+could be corrected, or on bad arguments.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+NAME = "correct"
+HELP = ("correct the gyro channels of DataFlash/tlog logs: drift estimate, its std and "
+        "corrected gyro per sample, a corrected copy of the log, summary.json and plots")
+
+
+def add_arguments(parser):
+    from ..correction import FIT_METHODS, REFERENCES
+    parser.add_argument("logs", nargs="+", metavar="LOG",
+                        help="DataFlash .bin/.log or telemetry .tlog (several: run in parallel, "
+                             "one sub-folder of OUTDIR each)")
+    src = parser.add_mutually_exclusive_group()
+    src.add_argument("--model", metavar="FILE",
+                     help="drift models (driftkf fit LOG -o FILE; or one driftkf-model for "
+                          "every channel)")
+    src.add_argument("--fit", choices=FIT_METHODS, default="gm",
+                     help="fit the models on the log's own still segments with this method "
+                          "(default gm: white noise + Gauss-Markov)")
+    parser.add_argument("--average", type=int, default=1, metavar="N",
+                        help="with --fit: block-average N samples (model step N log steps)")
+    parser.add_argument("--reference", choices=REFERENCES, default="auto",
+                        help="attitude reference: auto (default) picks the mode, none = still "
+                             "segments only, or a message (ATT, AHR2, ATTITUDE)")
+    parser.add_argument("-o", "--output", required=True, metavar="OUTDIR",
+                        help="output folder (refused if it exists, unless --force)")
+    parser.add_argument("--force", action="store_true", help="replace existing outputs")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar and no report (errors are still printed)")
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="parallel processes for several logs (default: number of CPUs)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+
+def _fmt(x):
+    return "-" if x is None else f"{x:+.3e}"
+
+
+def _report(result, outdir, written):
+    print(f"{result.input}: {result.mode} mode ({result.mode_reason})")
+    for imu, axes in result.observability.items():
+        print(f"  {imu}: " + "; ".join(f"{ax}: {why}" for ax, why in axes.items()))
+    still = result.metrics.get("still", {})
+    if still:
+        print("  residual mean on still segments (rad/s), raw -> corrected:")
+        for name, m in still.items():
+            print(f"    {name:<16} {_fmt(m['raw_mean'])} -> {_fmt(m['corrected_mean'])}")
+    between = result.metrics.get("between_imus", {})
+    for name, m in between.items():
+        print(f"  between IMUs {name} (< {m['cutoff_hz']} Hz) RMS: "
+              f"{m['raw_rms']:.3e} -> {m['corrected_rms']:.3e} rad/s")
+    for w in result.warnings:
+        print(f"  warning: {w}")
+    print(f"  wrote {outdir}/: {', '.join(sorted(written.values()))}, summary.json")
+
+
+def run(args):
+    from ..correction import correct_log, correct_logs, load_models, write_correction
+    from .._errors import InputError
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers must be at least 1")
+    if args.average < 1:
+        raise InputError("--average must be at least 1")
+    models = load_models(args.model) if args.model else None
+    kwargs = {"models": models, "fit": None if models is not None else args.fit,
+              "average": args.average, "reference": args.reference}
+    if len(args.logs) == 1:
+        result = correct_log(args.logs[0], progress=not args.quiet, **kwargs)
+        written = write_correction(result, args.output, force=args.force,
+                                   plots=not args.no_plots)
+        if not args.quiet:
+            _report(result, args.output, written)
+        return 0
+    outcomes = correct_logs(args.logs, args.output, workers=args.workers, force=args.force,
+                            plots=not args.no_plots, progress=not args.quiet, **kwargs)
+    ok = [o for o in outcomes if o["ok"]]
+    for o in outcomes:
+        if o["ok"]:
+            if not args.quiet:
+                print(f"{o['input']}: {o['mode']} mode -> {o['outdir']}/")
+        else:
+            print(f"driftkf correct: error: {o['input']}: {o['error']}", file=sys.stderr)
+    if not args.quiet:
+        print(f"{len(ok)} of {len(outcomes)} logs corrected into {os.fspath(args.output)}/")
+    if len(ok) == len(outcomes):
+        return 0
+    return 1 if ok else 2

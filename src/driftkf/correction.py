@@ -1,0 +1,471 @@
+"""Offline correction of the gyro channels of a MAVLink log.
+
+:func:`correct_log` runs the augmented Kalman filter over every gyro channel
+of a DataFlash (``.bin``) or telemetry (``.tlog``) log and gives, per
+sample, the drift estimate, its standard deviation and the corrected gyro
+``raw - drift``. :func:`write_correction` writes the outputs (CSV/Parquet
+table, a corrected copy of the log in its own format, ``summary.json``,
+plots); :func:`correct_logs` does many logs in parallel processes;
+:func:`fit_log` fits one drift model per gyro channel from the log's still
+segments.
+
+Two modes, chosen automatically (``reference="auto"``) and reported:
+
+``still``
+    On still segments the gyro measures drift + white noise (measurement
+    coupling); elsewhere the drift is predicted by its model. Every axis is
+    observable on still segments.
+``attitude``
+    The gyro drives an attitude propagation and the logged attitude (ATT,
+    AHR2, ATTITUDE) is the measurement; the drift states are augmented by
+    input coupling (the "plug into an attitude estimator" path). The x and
+    y axes need roll and pitch; z (yaw) needs a heading reference: a logged
+    yaw that is constant or zero is none, and that axis is then left
+    uncorrected (drift 0, reported unobservable).
+
+``auto`` picks ``attitude`` when an attitude reference is logged and the
+vehicle moves for more than 20 % of the log, ``still`` when there is a still
+segment, and fails clearly when there is neither.
+
+Steps: a model fitted at one step and a log at another are reconciled by
+:meth:`driftkf.StateSpace.to_step` (exact conversion or an explicit hold),
+never by assuming the same rate. Irregular timestamps are placed on the
+log's nominal step as :mod:`driftkf._timegrid` documents (jitter absorbed,
+gaps become predict-only steps, duplicates keep their own step).
+
+References
+----------
+.. [1] Xie, Zhu, Hu, "Data processing of gyro random drift as a
+   non-stationary time series", J. Air Force Eng. Univ., 2008.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._attitude_ref import (drift_measurements, estimate_reference_noise, euler_to_quat)
+from ._correction_metrics import (bias_agreement, inter_imu_lowpass_rms, overlapping_adev,
+                                  still_residuals)
+from ._drift_filter import attitude_model, plan_step, run_readout, still_model
+from ._errors import InputError, LogError, ModelError
+from ._log_input import load_log_input
+from ._log_fit import FIT_METHODS, fit_log
+from ._modelset import ModelSet, load_models, sha256_file
+from ._timegrid import place_on_grid
+
+__all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "write_correction",
+           "correct_logs", "fit_log", "FIT_METHODS", "ModelSet", "load_models", "MODES",
+           "REFERENCES"]
+
+MODES = ("still", "attitude")
+REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE")
+
+#: ``auto`` picks the attitude mode when the vehicle moves for more than this
+#: fraction of the log (and an attitude reference is logged).
+MOVING_FRACTION_FOR_ATTITUDE = 0.2
+
+#: Variance floor (rad/s)^2 of the still-mode measurement noise, so a model
+#: with no white part still has a well-posed update.
+_R_FLOOR = 1e-14
+
+
+@dataclass
+class ChannelCorrection:
+    """Correction of one gyro channel.
+
+    Attributes
+    ----------
+    name : str
+        Channel name (``IMU[0].GyrX``).
+    imu : str
+        Sensor name (``IMU[0]``).
+    axis : str
+        ``x``, ``y`` or ``z``.
+    times : ndarray, shape (n,)
+        Sample times (s since the log's time origin), as logged.
+    raw : ndarray
+        Logged gyro (rad/s).
+    drift : ndarray
+        Drift estimate applied (rad/s): ``raw - corrected`` exactly, after the
+        corrected value is rounded to the log's stored type.
+    drift_std : ndarray
+        Standard deviation of the drift estimate (rad/s).
+    corrected : ndarray
+        ``raw - drift`` as stored in the corrected log.
+    observable : bool
+        False when the mode cannot estimate this axis; then it is not
+        corrected (drift 0) and ``drift_std`` is NaN.
+    step : dict
+        Model step, log step and how they were reconciled.
+    grid : dict
+        Timestamp handling report (:mod:`driftkf._timegrid`).
+    """
+
+    name: str
+    imu: str
+    axis: str
+    times: np.ndarray
+    raw: np.ndarray
+    drift: np.ndarray
+    drift_std: np.ndarray
+    observable: bool = True
+    step: dict = field(default_factory=dict)
+    grid: dict = field(default_factory=dict)
+    source: tuple = ("", "")
+    rows: np.ndarray | None = None
+
+    @property
+    def corrected(self):
+        return self.raw - self.drift
+
+
+@dataclass
+class CorrectionResult:
+    """Everything :func:`correct_log` found and computed (see :meth:`summary`)."""
+
+    input: str
+    sha256: str
+    log_format: str
+    mode: str
+    mode_reason: str
+    reference: str | None
+    channels: list
+    models: ModelSet
+    still_segments: list
+    observability: dict
+    metrics: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    log: object = None
+
+    def channel(self, name):
+        for c in self.channels:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def summary(self):
+        """JSON-ready dict: input and its hash, models, mode, metrics, warnings."""
+        return {
+            "input": os.path.abspath(self.input),
+            "sha256": self.sha256,
+            "log_format": self.log_format,
+            "mode": self.mode,
+            "mode_reason": self.mode_reason,
+            "reference": self.reference,
+            "still_segments": [[float(a), float(b)] for a, b in self.still_segments],
+            "observability": self.observability,
+            "channels": {c.name: {"imu": c.imu, "axis": c.axis, "samples": int(c.raw.size),
+                                  "observable": c.observable, "step": c.step,
+                                  "timestamps": c.grid}
+                         for c in self.channels},
+            "models": self.models.to_dict(),
+            "metrics": self.metrics,
+            "warnings": list(self.warnings),
+        }
+
+
+# ------------------------------------------------------------------------------- modes
+
+def _moving_fraction(t0, t1, segments):
+    span = max(t1 - t0, 1e-12)
+    still = sum(max(0.0, min(b, t1) - max(a, t0)) for a, b in segments)
+    return max(0.0, 1.0 - still / span)
+
+
+def _choose_mode(log, reference):
+    """(mode, reference name or None, reason) for ``reference`` in REFERENCES."""
+    if reference not in REFERENCES:
+        raise InputError(f"unknown reference {reference!r}; use one of {', '.join(REFERENCES)}")
+    t0, t1 = log.time_span
+    segments = log.still_segments
+    if reference == "none":
+        if not segments:
+            raise LogError(f"{log.path}: no still segment was detected and --reference none "
+                           f"forbids an attitude reference: the drift cannot be estimated")
+        return "still", None, "reference 'none' asked: still segments only"
+    if reference != "auto":
+        if reference not in log.attitude:
+            have = ", ".join(sorted(log.attitude)) or "none"
+            raise LogError(f"{log.path}: no {reference} attitude reference in this log "
+                           f"(attitude references found: {have})")
+        return "attitude", reference, f"reference {reference} asked"
+    ref = next((r for r in ("ATT", "AHR2", "ATTITUDE") if r in log.attitude), None)
+    moving = _moving_fraction(t0, t1, segments)
+    if ref is not None and moving > MOVING_FRACTION_FOR_ATTITUDE:
+        return "attitude", ref, (f"the vehicle moves for {moving:.0%} of the log and {ref} "
+                                 f"is logged: attitude-reference mode")
+    if segments:
+        return "still", None, (f"still segments cover {1 - moving:.0%} of the log: "
+                               f"still-segment mode")
+    if ref is not None:
+        return "attitude", ref, f"no still segment; {ref} is logged: attitude-reference mode"
+    raise LogError(f"{log.path}: no still segment and no attitude reference (ATT, AHR2, "
+                   f"ATTITUDE): the drift cannot be estimated")
+
+
+# ------------------------------------------------------------------------- filtering
+
+def _still_mask(times, segments):
+    mask = np.zeros(times.shape, bool)
+    for a, b in segments:
+        mask |= (times >= a) & (times <= b)
+    return mask
+
+
+def _r_white(channel):
+    """Measurement noise of the logged value itself: its quantisation (uniform, q^2/12)."""
+    q = channel.quantisation
+    return (q * q / 12.0 if q else 0.0) + _R_FLOOR
+
+
+def _white_variance_on_still(values, mask):
+    """White-noise variance of the still samples: var(first differences) / 2.
+
+    First differences of white noise have twice its variance, while a slow
+    drift barely changes from one sample to the next; only pairs of
+    consecutive still samples are used.
+    """
+    both = mask[1:] & mask[:-1]
+    d = np.diff(values)[both]
+    return float(np.var(d) / 2.0) if d.size >= 2 else 0.0
+
+
+def _filter_still(channel, model, segments, progress):
+    grid = place_on_grid(channel.times)
+    plan = plan_step(model.state_space(), grid.dt)
+    mask = _still_mask(channel.times, segments)
+    z = np.where(mask, channel.values, np.nan)
+    r = _r_white(channel)
+    if not plan.R > 0:
+        # A model without a white part (ARIMA, wavelet-AR) describes the whole
+        # signal as drift; the gyro's own white noise is then estimated from
+        # the still samples, so the filter does not copy every sample into
+        # the drift.
+        r += _white_variance_on_still(channel.values, mask)
+    mean, var = run_readout(still_model(plan, r), grid.scatter(z), progress=progress)
+    return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), plan, grid
+
+
+def _filter_attitude_axis(times, z_ref_slots, z_ref, r_att, channel, model, progress):
+    grid = place_on_grid(times)
+    plan = plan_step(model.state_space(), grid.dt)
+    zs = np.full(grid.n_grid, np.nan)
+    # Each reference sample measures the host angle at the gyro step it falls in.
+    slot = np.clip(np.searchsorted(times, z_ref_slots), 0, times.size - 1)
+    zs[grid.slots[slot]] = z_ref
+    m = attitude_model(plan, r_att, grid.dt * grid.dt * _r_white(channel))
+    mean, var = run_readout(m, zs, progress=progress)
+    return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), plan, grid
+
+
+def _yaw_is_heading(yaw):
+    yaw = np.asarray(yaw)
+    return bool(yaw.size > 1 and np.ptp(yaw) > 0 and np.any(yaw != 0))
+
+
+def _attitude_observability(log, ref):
+    att = log.attitude[ref]
+    obs = {"x": True, "y": True, "z": _yaw_is_heading(att["yaw"])}
+    why = {"x": f"roll/pitch from {ref}", "y": f"roll/pitch from {ref}",
+           "z": (f"heading from {ref}.yaw" if obs["z"] else
+                 f"{ref}.yaw is constant or zero: no heading reference, yaw drift not observable")}
+    return obs, why
+
+
+# --------------------------------------------------------------------------- the job
+
+def _resolve_models(log, models, fit, average, warnings):
+    if models is not None:
+        if not isinstance(models, ModelSet):
+            models = load_models(models)
+        return models
+    if fit is None:
+        raise InputError("give a model file (models=...) or fit='auto'/a fit method")
+    return fit_log(log, method=fit, average=average, warnings=warnings)
+
+
+def correct_log(path, *, models=None, fit="auto", average=1, reference="auto", progress=False):
+    """Correct the gyro channels of one log.
+
+    Parameters
+    ----------
+    path : str or path-like
+        DataFlash ``.bin``/``.log`` or telemetry ``.tlog`` (recognised by
+        content). Never modified.
+    models : ModelSet, str or path-like, optional
+        Drift models by channel (a ``driftkf-models`` file, or one
+        ``driftkf-model`` for all channels). By default they are fitted on
+        the log's own still segments with method ``fit``.
+    fit : {"auto", "gm", "arima", "wavelet-ar"}
+        Fit method when ``models`` is not given.
+    average : int
+        Block averaging of the fit (model step ``average / fs``).
+    reference : {"auto", "none", "ATT", "AHR2", "ATTITUDE"}
+    progress : bool
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    CorrectionResult
+
+    Raises
+    ------
+    LogError
+        No gyro channel, or nothing to estimate the drift from.
+    ModelError
+        No still segment long enough to fit the models.
+    StepError
+        A model's step cannot be reconciled with the log's.
+    InputError
+        Bad arguments or model file.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no such file: {path}")
+    digest = sha256_file(path)
+    log = load_log_input(path)
+    warnings = list(log.warnings)
+    mode, ref, reason = _choose_mode(log, reference)
+    modelset = _resolve_models(log, models, fit, average, warnings)
+    missing = [c.name for imu in log.imus for c in imu.gyro if modelset.for_channel(c.name) is None]
+    if missing:
+        raise InputError(f"the model file has no model for {', '.join(missing)} (and no '*' "
+                         f"model for any channel)")
+    total = sum(len(c) for imu in log.imus for c in imu.gyro)
+    bar = _progress_bar(total, progress, os.path.basename(path))
+    tick = bar.update if bar is not None else None
+    channels = []
+    try:
+        if mode == "still":
+            observability = {imu.name: {ax: "measured on still segments" for ax in "xyz"}
+                             for imu in log.imus}
+            for imu in log.imus:
+                for ch in imu.gyro:
+                    drift, std, plan, grid = _filter_still(ch, modelset.for_channel(ch.name),
+                                                           log.still_segments, tick)
+                    channels.append(_channel_result(imu, ch, drift, std, True, plan, grid))
+                    warnings.extend(f"{ch.name}: {w}" for w in grid.warnings)
+        else:
+            obs, why = _attitude_observability(log, ref)
+            observability = {imu.name: why for imu in log.imus}
+            att = log.attitude[ref]
+            q_ref = euler_to_quat(att["roll"], att["pitch"],
+                                  att["yaw"] if obs["z"] else np.zeros_like(att["yaw"]))
+            for imu in log.imus:
+                times = imu.gyro[0].times
+                gyro = np.stack([c.values for c in imu.gyro], axis=1)
+                order_ok = bool(np.all(np.diff(times) > 0))
+                if not order_ok:
+                    warnings.append(f"{imu.name}: timestamps not increasing; attitude-mode "
+                                    f"integration uses them in logging order")
+                t_ref, z = drift_measurements(times, gyro, att["t"], q_ref)
+                if t_ref.size < 2:
+                    raise LogError(f"{path}: {ref} does not overlap {imu.name}'s samples")
+                r_att = estimate_reference_noise(z)
+                for i, ch in enumerate(imu.gyro):
+                    if not obs[ch.axis]:
+                        channels.append(_channel_result(imu, ch, np.zeros(len(ch)),
+                                                        np.full(len(ch), np.nan), False,
+                                                        None, None))
+                        if tick:
+                            tick(len(ch))
+                        continue
+                    drift, std, plan, grid = _filter_attitude_axis(
+                        times, t_ref, z[:, i], float(r_att[i]), ch,
+                        modelset.for_channel(ch.name), tick)
+                    channels.append(_channel_result(imu, ch, drift, std, True, plan, grid))
+                    warnings.extend(f"{ch.name}: {w}" for w in grid.warnings)
+    finally:
+        if bar is not None:
+            bar.close()
+    result = CorrectionResult(path, digest, log.format, mode, reason, ref, channels, modelset,
+                              list(log.still_segments), observability, warnings=warnings, log=log)
+    result.metrics = compute_metrics(result)
+    return result
+
+
+def _channel_result(imu, ch, drift, std, observable, plan, grid):
+    return ChannelCorrection(
+        name=ch.name, imu=imu.name, axis=ch.axis, times=ch.times, raw=ch.values,
+        drift=np.asarray(drift, dtype=np.float64), drift_std=np.asarray(std, dtype=np.float64),
+        observable=observable, step=plan.to_dict() if plan is not None else {},
+        grid=grid.report if grid is not None else {}, source=tuple(ch.source), rows=ch.rows)
+
+
+def _progress_bar(total, enabled, desc):
+    if not enabled or total <= 0:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, desc=f"correct {desc}", unit="sample", unit_scale=True,
+                leave=False)
+
+
+# ----------------------------------------------------------------------------- metrics
+
+def compute_metrics(result):
+    """Still-segment residuals and Allan deviation, between-IMU RMS, XKF1 agreement."""
+    metrics = {"still": {}, "allan": {}, "between_imus": {}, "autopilot_bias": {}}
+    segs = result.still_segments
+    longest = max(segs, key=lambda s: s[1] - s[0]) if segs else None
+    for c in result.channels:
+        if segs:
+            r = still_residuals(c.times, c.raw, c.corrected, segs)
+            if r is not None:
+                metrics["still"][c.name] = r
+        if longest is not None:
+            sel = (c.times >= longest[0]) & (c.times <= longest[1])
+            if sel.sum() >= 8:
+                fs = 1.0 / float(np.median(np.diff(c.times[sel])))
+                taus, before = overlapping_adev(c.raw[sel], fs)
+                _, after = overlapping_adev(c.corrected[sel], fs, taus)
+                metrics["allan"][c.name] = {"segment": [float(longest[0]), float(longest[1])],
+                                            "tau_s": taus.tolist(), "raw": before.tolist(),
+                                            "corrected": after.tolist()}
+    by_imu = {}
+    for c in result.channels:
+        by_imu.setdefault(c.imu, {})[c.axis] = c
+    imus = list(by_imu)
+    for i in range(len(imus)):
+        for j in range(i + 1, len(imus)):
+            for ax in "xyz":
+                a, b = by_imu[imus[i]].get(ax), by_imu[imus[j]].get(ax)
+                if a is None or b is None:
+                    continue
+                r = inter_imu_lowpass_rms(a.times, a.raw, a.corrected, b.times, b.raw,
+                                          b.corrected)
+                if r is not None:
+                    metrics["between_imus"][f"{imus[i]}-{imus[j]}.{ax}"] = r
+    log = result.log
+    for core, bias in (log.bias.items() if log is not None else ()):
+        imu = _imu_for_core(imus, core)
+        if imu is None:
+            continue
+        for k, ax in enumerate("xyz"):
+            c = by_imu[imu].get(ax)
+            if c is None:
+                continue
+            r = bias_agreement(c.times, c.drift, bias["t"], bias["values"][:, k])
+            if r is not None:
+                r["source"] = bias["source"]
+                metrics["autopilot_bias"][c.name] = r
+    return metrics
+
+
+def _imu_for_core(imus, core):
+    """The IMU an EKF core's bias refers to (core k uses IMU k by ArduPilot's default)."""
+    for name in imus:
+        if name.endswith(f"[{core}]"):
+            return name
+    if core == 0 and imus:
+        return imus[0]
+    if 0 < core < len(imus) and not any("[" in n for n in imus):
+        return imus[core]
+    return None
+
+
+# Outputs and batch running live in their own private modules.
+from ._correction_outputs import correct_logs, write_correction  # noqa: E402
