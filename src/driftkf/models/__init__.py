@@ -1,5 +1,17 @@
 """Drift models: the paper's ARIMA and wavelet-AR models and the classical gyro noise models."""
 
+from ._ar import AR_METHODS, fit_ar, select_ar_order
+from ._ar_ols import ar_ols
+from ._ar_result import ARResult
+from ._arima import (ARIMADrift, LevelsAR, differences_from_levels, levels_from_differences,
+                     select_differencing)
+from ._arma_ss import DIFFUSE_FACTOR, arima_state_space, arma_harvey
 from ._base import DriftModel, load_model, model_from_dict, register_model
+from ._burg import ar_burg
+from ._yule_walker import ar_yule_walker
 
-__all__ = ["DriftModel", "load_model", "model_from_dict", "register_model"]
+__all__ = ["DriftModel", "load_model", "model_from_dict", "register_model",
+           "ARIMADrift", "LevelsAR", "levels_from_differences", "differences_from_levels",
+           "select_differencing",
+           "ARResult", "ar_ols", "ar_yule_walker", "ar_burg", "fit_ar", "select_ar_order",
+           "AR_METHODS", "arima_state_space", "arma_harvey", "DIFFUSE_FACTOR"]
