@@ -8,10 +8,11 @@ from ._arima import (ARIMADrift, LevelsAR, differences_from_levels, levels_from_
 from ._arma_ss import DIFFUSE_FACTOR, arima_state_space, arma_harvey
 from ._base import DriftModel, load_model, model_from_dict, register_model
 from ._burg import ar_burg
+from ._wavelet_ar import PROTOCOLS, WaveletARDrift, part_names, wavelet_parts
 from ._yule_walker import ar_yule_walker
 
 __all__ = ["DriftModel", "load_model", "model_from_dict", "register_model",
-           "ARIMADrift", "LevelsAR", "levels_from_differences", "differences_from_levels",
+           "ARIMADrift", "WaveletARDrift", "wavelet_parts", "part_names", "PROTOCOLS", "LevelsAR", "levels_from_differences", "differences_from_levels",
            "select_differencing",
            "ARResult", "ar_ols", "ar_yule_walker", "ar_burg", "fit_ar", "select_ar_order",
            "AR_METHODS", "arima_state_space", "arma_harvey", "DIFFUSE_FACTOR"]

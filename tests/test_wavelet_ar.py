@@ -1,0 +1,147 @@
+"""WaveletARDrift: parts that add up, the AR per part, the two protocols, causality, JSON."""
+
+import json
+
+import numpy as np
+import pytest
+import pywt
+from numpy.testing import assert_allclose
+
+from driftkf import InputError, ModelError, WaveletARDrift, load_model, model_from_dict
+from driftkf.models import ar_ols, wavelet_parts
+
+WAVELETS = ["haar", "db3", "db8", "sym5", "coif2", "bior3.5"]
+MODES = ["symmetric", "periodization", "zero", "reflect", "periodic", "smooth", "constant",
+         "antisymmetric"]
+
+
+def drift(n=4000, seed=0):
+    rng = np.random.default_rng(seed)
+    return 1e-3 + np.cumsum(rng.normal(0, 2e-6, n)) + rng.normal(0, 5e-5, n)
+
+
+@pytest.mark.parametrize("wavelet", WAVELETS)
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("n", [1000, 1001])
+def test_parts_add_up_to_the_input(wavelet, mode, n):
+    x = drift(n, seed=n)
+    parts = wavelet_parts(x, wavelet, 3, mode)
+    assert parts.shape == (4, n)
+    assert_allclose(parts.sum(axis=0), x, rtol=1e-10, atol=0)
+
+
+@pytest.mark.parametrize("wavelet", ["haar", "db3", "sym5"])
+def test_each_part_is_one_level_reconstructed_alone(wavelet):
+    # independent route: pywt.upcoef rebuilds one coefficient band at a time; its alignment
+    # equals waverec's for the periodization mode (other modes trim differently at each level)
+    x = drift(2048, seed=5)
+    coeffs = pywt.wavedec(x, wavelet, mode="periodization", level=4)
+    parts = wavelet_parts(x, wavelet, 4, "periodization")
+    for j in range(1, 5):  # detail d_j is coeffs[-j]
+        ref = pywt.upcoef("d", coeffs[-j], wavelet, level=j, take=x.size)
+        assert_allclose(parts[j - 1], ref, rtol=1e-10, atol=1e-12 * np.abs(x).max())
+    ref = pywt.upcoef("a", coeffs[0], wavelet, level=4, take=x.size)
+    assert_allclose(parts[4], ref, rtol=1e-10, atol=1e-12 * np.abs(x).max())
+
+
+def test_stacked_series_decompose_like_single_ones():
+    x = drift(1500, seed=7)
+    stacked = wavelet_parts(np.stack([x, 2 * x[::-1]]), "db3", 4, "symmetric")
+    assert_allclose(stacked[:, 0], wavelet_parts(x, "db3", 4, "symmetric"), rtol=1e-13, atol=1e-18)
+    assert_allclose(stacked[:, 1], wavelet_parts(2 * x[::-1], "db3", 4, "symmetric"),
+                    rtol=1e-13, atol=1e-18)
+
+
+def test_ar_per_part_and_forecast_is_sum_of_part_forecasts():
+    y = drift(3000, seed=1)
+    m = WaveletARDrift(protocol="whole-record").fit(y, fs=1.0)
+    parts = wavelet_parts(y, "db3", 4, "symmetric")
+    for k, part in enumerate(parts):
+        ref = ar_ols(part, 3)
+        assert_allclose(m.ar_[k], ref.params, rtol=1e-12)
+        assert_allclose(m.sigma2_[k], ref.sigma2, rtol=1e-12)
+    per_part = m.forecast(10, parts=True)
+    assert per_part.shape == (5, 10)
+    assert_allclose(per_part.sum(axis=0), m.forecast(10), rtol=1e-15)
+    # each part's forecast is its own AR recursion (eq. 8)
+    for k, part in enumerate(parts):
+        hist = list(part[-3:] - m.means_[k])
+        for s in range(10):
+            hist.append(np.dot(m.ar_[k], hist[::-1][:3]))
+        assert_allclose(per_part[k], np.array(hist[3:]) + m.means_[k], rtol=1e-10, atol=1e-18)
+
+
+def test_causal_forecast_ignores_samples_after_the_origin():
+    y = drift(4000, seed=2)
+    m = WaveletARDrift(protocol="causal").fit(y[:2000], fs=1.0)
+    origins = np.array([2100, 2500, 3000])
+    f = m.forecast_origins(y, origins, 10)
+    for o, fo in zip(origins, f):
+        changed = y.copy()
+        changed[o + 1:] = np.random.default_rng(o).normal(0, 1, y.size - o - 1)
+        assert_allclose(m.forecast_origins(changed, [o], 10)[0], fo, rtol=0, atol=0)
+        assert_allclose(m.forecast(10, history=changed[: o + 1]), fo, rtol=1e-13)
+        assert_allclose(m.forecast(10, history=changed, origin=o), fo, rtol=1e-13)
+
+
+def test_whole_record_forecast_has_seen_the_future():
+    # the reason the protocols exist: the whole-record parts at the origin depend on later samples
+    y = drift(4000, seed=3)
+    m = WaveletARDrift(protocol="whole-record").fit(y[:2000], fs=1.0)
+    o = 3000
+    changed = y.copy()
+    changed[o + 1:] += 1e-3
+    assert not np.allclose(m.forecast(10, history=changed, origin=o),
+                           m.forecast(10, history=y, origin=o), rtol=1e-6, atol=0)
+
+
+@pytest.mark.parametrize("protocol", ["causal", "whole-record"])
+@pytest.mark.parametrize("ar_order", [3, "auto"])
+def test_state_space_forecast_equals_model_forecast(protocol, ar_order):
+    y = drift(3000, seed=4)
+    m = WaveletARDrift(protocol=protocol, ar_order=ar_order, max_ar=6).fit(y, fs=2.0)
+    ss = m.state_space()
+    assert ss.dt == 0.5
+    assert ss.names[0].startswith("d1.") and any(nm.startswith("a4.") for nm in ss.names)
+    assert_allclose(ss.forecast(15), m.forecast(15), rtol=1e-10, atol=1e-16)
+    # H adds the parts: at the fit end it reads out the sum of the parts' last values
+    assert_allclose(ss.H @ ss.x0, sum(t[-1] for t in m.tails_), rtol=1e-12)
+
+
+@pytest.mark.parametrize("protocol", ["causal", "whole-record"])
+def test_json_round_trip_keeps_protocol(tmp_path, protocol):
+    y = drift(3000, seed=6)
+    m = WaveletARDrift(protocol=protocol, ar_order="auto", max_ar=5, window=256).fit(y, fs=1.0)
+    m.save(tmp_path / "w.json")
+    back = load_model(tmp_path / "w.json")
+    assert back.protocol == protocol and back.to_dict()["fitted"]["protocol"] == protocol
+    assert_allclose(back.forecast(8), m.forecast(8), rtol=0)
+    assert back.summary() == m.summary() and protocol in m.summary()
+    assert json.loads(json.dumps(back.to_dict())) == m.to_dict()
+
+
+def test_bad_input_raises_documented_errors():
+    y = drift(3000)
+    with pytest.raises(ModelError, match="protocol"):
+        WaveletARDrift(protocol="future").fit(y, fs=1.0)
+    with pytest.raises(ModelError, match="unknown wavelet"):
+        WaveletARDrift(wavelet="nope").fit(y, fs=1.0)
+    with pytest.raises(ModelError, match="mode"):
+        WaveletARDrift(mode="nope").fit(y, fs=1.0)
+    with pytest.raises(ModelError, match="too few"):
+        WaveletARDrift(level=4, window=40).fit(y, fs=1.0)
+    with pytest.raises(ModelError, match="window"):
+        WaveletARDrift().fit(y[:300], fs=1.0)
+    with pytest.raises(InputError, match="NaN"):
+        WaveletARDrift().fit(np.r_[y, np.nan], fs=1.0)
+    with pytest.raises(InputError, match="constant"):
+        WaveletARDrift().fit(np.zeros(3000), fs=1.0)
+    m = WaveletARDrift().fit(y, fs=1.0)
+    with pytest.raises(ModelError, match="window"):
+        m.forecast(5, history=y[:100])
+    with pytest.raises(InputError, match="NaN"):
+        m.forecast(5, history=np.r_[y[:1000], np.nan])
+    bad = m.to_dict()
+    bad["fitted"]["tails"] = bad["fitted"]["tails"][:2]
+    with pytest.raises(InputError, match="fitted state"):
+        model_from_dict(bad)
