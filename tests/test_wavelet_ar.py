@@ -34,14 +34,17 @@ def test_parts_add_up_to_the_input(wavelet, mode, n):
 def test_each_part_is_one_level_reconstructed_alone(wavelet):
     # independent route: pywt.upcoef rebuilds one coefficient band at a time; its alignment
     # equals waverec's for the periodization mode (other modes trim differently at each level)
+    # away from the ends, where periodization wraps around and upcoef does not
     x = drift(2048, seed=5)
+    edge = pywt.Wavelet(wavelet).dec_len * 2 ** 4
+    inner = slice(edge, -edge)
     coeffs = pywt.wavedec(x, wavelet, mode="periodization", level=4)
     parts = wavelet_parts(x, wavelet, 4, "periodization")
     for j in range(1, 5):  # detail d_j is coeffs[-j]
         ref = pywt.upcoef("d", coeffs[-j], wavelet, level=j, take=x.size)
-        assert_allclose(parts[j - 1], ref, rtol=1e-10, atol=1e-12 * np.abs(x).max())
+        assert_allclose(parts[j - 1][inner], ref[inner], rtol=1e-10, atol=1e-12 * np.abs(x).max())
     ref = pywt.upcoef("a", coeffs[0], wavelet, level=4, take=x.size)
-    assert_allclose(parts[4], ref, rtol=1e-10, atol=1e-12 * np.abs(x).max())
+    assert_allclose(parts[4][inner], ref[inner], rtol=1e-10, atol=1e-12 * np.abs(x).max())
 
 
 def test_stacked_series_decompose_like_single_ones():
