@@ -5,6 +5,8 @@ The package is arranged by concern:
 - :mod:`driftkf.series` -- input series, units and block averaging;
 - :mod:`driftkf.models` -- drift models (the paper's ARIMA and wavelet-AR, noise models);
 - :mod:`driftkf.statespace` -- the (F, Q, H, x0, P0) form every model turns into;
+- :mod:`driftkf.augment` -- drift states added to a filterpy filter (:func:`augment`);
+- :mod:`driftkf.kalman` -- fast exact batch Kalman filter and RTS smoother;
 - :mod:`driftkf.cli` -- the ``driftkf`` command.
 """
 
@@ -14,7 +16,9 @@ from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedE
                       OutputExistsError, StepError)
 from .models import DriftModel, load_model, model_from_dict
 from .series import Series, block_average, load_series
-from .statespace import StateSpace, block_diag
+from .statespace import HoldSchedule, StateSpace, block_diag
+from .augment import AugmentIndex, augment
+from . import kalman
 
 __all__ = [
     "__version__",
@@ -22,5 +26,6 @@ __all__ = [
     "OutputExistsError", "StepError",
     "DriftModel", "load_model", "model_from_dict",
     "Series", "block_average", "load_series",
-    "StateSpace", "block_diag",
+    "StateSpace", "HoldSchedule", "block_diag",
+    "augment", "AugmentIndex", "kalman",
 ]

@@ -10,18 +10,41 @@ the variance of any white part of the drift model itself (e.g. a
 :class:`WhiteNoise` term; it is 0 for a pure ARIMA model). Vectors have
 shape ``(n,)`` and ``H`` has shape ``(n,)`` too: it is one row that reads the
 drift out of the state.
+
+Step conversion (:meth:`StateSpace.to_step`)
+--------------------------------------------
+A model knows its step ``dt``. Converting it to another step ``dt_new``:
+
+- ``dt_new = k dt`` with ``k`` a positive integer: exact, ``F_k = F^k`` and
+  ``Q_k = sum_{i<k} F^i Q F^i'`` (the state sampled every k-th model step).
+- any ``dt_new`` when the model has a continuous form ``(A, Qc)``
+  (Gauss-Markov / AR(1) with phi > 0, random walk, rate ramp): exact,
+  ``F = expm(A dt_new)`` and ``Q = int_0^dt_new e^{As} Qc e^{A's} ds`` (Van Loan).
+- ``dt_new = dt / k`` without a continuous form: only with ``method="hold"``,
+  which returns a :class:`HoldSchedule` (the drift is held constant between
+  model steps and moves on every k-th filter step).
+- anything else raises :class:`~driftkf.StepError`.
+
+The white part ``R`` follows the angle-random-walk convention of gyro data:
+each sample is the mean of a white rate noise over its step, so its variance
+scales as ``1/dt`` (``R_new = R dt / dt_new``; a k-step sample has ``R/k``).
+The correlated states are point samples of a slow process, which is what
+``F^k`` describes.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import math
+
 import numpy as np
 import scipy.linalg
 
-from ._errors import ModelError
+from ._errors import ModelError, StepError
 
-__all__ = ["StateSpace", "block_diag"]
+__all__ = ["StateSpace", "HoldSchedule", "block_diag", "discretize", "continuous_ar1",
+           "continuous_random_walk", "step_ratio"]
 
 
 @dataclass
@@ -107,6 +130,70 @@ class StateSpace:
             out[k] = self.H @ x
         return out
 
+    def to_step(self, dt, method="exact"):
+        """The same model at step ``dt`` seconds.
+
+        Parameters
+        ----------
+        dt : float
+            The new step in seconds (> 0).
+        method : {"exact", "hold"}
+            ``"exact"`` (default): an integer multiple ``dt = k * self.dt`` gives
+            ``F^k`` and the accumulated ``Q_k = sum_{i<k} F^i Q F^i'``; any other
+            ``dt`` needs the continuous form (``self.continuous``) and is
+            computed with the Van Loan matrix exponential.
+            ``"hold"``: the step ``dt = self.dt / k`` (k a positive integer) of
+            a filter running faster than the model; returns a
+            :class:`HoldSchedule` where the drift is held between model steps.
+            A ``dt`` that is an integer multiple of the model step is converted
+            exactly even with ``"hold"``.
+
+        Returns
+        -------
+        StateSpace or HoldSchedule
+            A :class:`StateSpace` at step ``dt`` (``x0``, ``P0``, names and the
+            continuous form unchanged; ``R`` scaled by ``self.dt / dt``, the
+            variance of a ``dt`` mean of the white part), or for ``"hold"`` a
+            :class:`HoldSchedule` whose two per-filter-step models have step
+            ``dt``.
+
+        Raises
+        ------
+        StepError
+            ``dt`` not positive, an unknown method, or a ``dt`` that is neither
+            an integer multiple of ``self.dt`` nor reachable through a
+            continuous form (nor, with ``"hold"``, an integer fraction).
+        """
+        if method not in ("exact", "hold"):
+            raise StepError(f"unknown step conversion method {method!r}; use 'exact' or 'hold'")
+        dt = float(dt)
+        if not dt > 0 or not math.isfinite(dt):
+            raise StepError(f"the new step must be a positive number of seconds, got {dt}")
+        k = step_ratio(dt, self.dt)
+        if k is not None:
+            F, Q = _power_and_accumulate(self.F, self.Q, k)
+            return self._with(F=F, Q=Q, dt=dt)
+        k_fast = step_ratio(self.dt, dt)
+        if method == "hold":
+            if k_fast is None:
+                raise StepError(
+                    f"cannot hold a model of step {self.dt} s at a filter step of {dt} s: "
+                    f"the model step must be an integer multiple of the filter step")
+            return HoldSchedule(self, k_fast)
+        if self.continuous is not None:
+            F, Q = discretize(self.continuous[0], self.continuous[1], dt)
+            return self._with(F=F, Q=Q, dt=dt)
+        hint = (f" (the filter runs {k_fast}x faster than the model: use method='hold')"
+                if k_fast is not None else "")
+        raise StepError(
+            f"cannot convert a model of step {self.dt} s to {dt} s exactly: {dt / self.dt:.6g} is "
+            f"not an integer and the model has no continuous-time form{hint}")
+
+    def _with(self, F, Q, dt):
+        return StateSpace(F=F, Q=Q, H=self.H.copy(), x0=self.x0.copy(), P0=self.P0.copy(),
+                          dt=dt, names=list(self.names), R=self.R * self.dt / dt,
+                          continuous=self.continuous)
+
     def to_dict(self):
         """JSON-ready dict (lists of floats)."""
         d = {"F": self.F.tolist(), "Q": self.Q.tolist(), "H": self.H.tolist(),
@@ -158,3 +245,165 @@ def block_diag(*models, prefixes=None):
         R=sum(m.R for m in models),
         continuous=cont,
     )
+
+
+def step_ratio(dt_big, dt_small, rtol=1e-9):
+    """The integer ``k >= 1`` with ``dt_big = k * dt_small`` (to ``rtol``), else None."""
+    r = float(dt_big) / float(dt_small)
+    k = round(r)
+    if k >= 1 and abs(r - k) <= rtol * r:
+        return int(k)
+    return None
+
+
+def _power_and_accumulate(F, Q, k):
+    """``F^k`` and ``sum_{i<k} F^i Q F^i'`` by repeated doubling (log2(k) products).
+
+    Doubling uses ``(F_2m, Q_2m) = (F_m F_m, F_m Q_m F_m' + Q_m)`` and adding one
+    step ``(F_{m+1}, Q_{m+1}) = (F F_m, F Q_m F' + Q)``.
+    """
+    Fk, Qk = np.eye(F.shape[0]), np.zeros_like(Q)
+    for bit in bin(int(k))[2:]:
+        Qk = Fk @ Qk @ Fk.T + Qk
+        Fk = Fk @ Fk
+        if bit == "1":
+            Qk = F @ Qk @ F.T + Q
+            Fk = F @ Fk
+    return Fk, 0.5 * (Qk + Qk.T)
+
+
+def discretize(A, Qc, dt):
+    """Exact discretization of ``dx = A x dt + dW``, ``E[dW dW'] = Qc dt`` (Van Loan).
+
+    Returns
+    -------
+    F : ndarray, shape (n, n)
+        ``expm(A dt)``.
+    Q : ndarray, shape (n, n)
+        ``int_0^dt expm(A s) Qc expm(A s)' ds``.
+
+    References
+    ----------
+    C. F. Van Loan, "Computing integrals involving the matrix exponential",
+    IEEE Trans. Automatic Control 23(3), 1978.
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=np.float64))
+    Qc = np.atleast_2d(np.asarray(Qc, dtype=np.float64))
+    n = A.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = -A
+    M[:n, n:] = Qc
+    M[n:, n:] = A.T
+    G = scipy.linalg.expm(M * float(dt))
+    F = G[n:, n:].T
+    Q = F @ G[:n, n:]
+    return F, 0.5 * (Q + Q.T)
+
+
+def continuous_ar1(phi, q, dt):
+    """Continuous form ``(A, Qc)`` of the AR(1) ``x[k+1] = phi x[k] + w``, ``var(w) = q``.
+
+    For ``0 < phi < 1`` this is the Gauss-Markov process with time constant
+    ``tau = -dt / ln(phi)``: ``A = -1/tau`` and ``Qc = 2 sigma^2 / tau`` with the
+    stationary variance ``sigma^2 = q / (1 - phi^2)``. ``phi = 1`` is the random
+    walk (``A = 0``, ``Qc = q / dt``). Discretizing the result at ``dt`` gives
+    back ``(phi, q)``.
+
+    Raises
+    ------
+    StepError
+        ``phi <= 0`` (an AR(1) with a negative or zero root has no
+        continuous-time equivalent), or ``q < 0`` / ``dt <= 0``.
+    """
+    phi, q, dt = float(phi), float(q), float(dt)
+    if not phi > 0:
+        raise StepError(f"an AR(1) with phi = {phi} <= 0 has no continuous-time form")
+    if not q >= 0 or not dt > 0:
+        raise StepError(f"need q >= 0 and dt > 0, got q = {q}, dt = {dt}")
+    a = math.log(phi) / dt
+    if abs(a * dt) < 1e-12:
+        return continuous_random_walk(q, dt)
+    # Q = Qc (phi^2 - 1) / (2a)  for  Q = int_0^dt e^{2as} Qc ds
+    qc = 2.0 * a * q / math.expm1(2.0 * a * dt)
+    return np.array([[a]]), np.array([[qc]])
+
+
+def continuous_random_walk(q, dt):
+    """Continuous form ``(A, Qc) = ([[0]], [[q / dt]])`` of a random walk with step variance ``q``."""
+    q, dt = float(q), float(dt)
+    if not q >= 0 or not dt > 0:
+        raise StepError(f"need q >= 0 and dt > 0, got q = {q}, dt = {dt}")
+    return np.zeros((1, 1)), np.array([[q / dt]])
+
+
+class HoldSchedule:
+    """A drift model held constant between its steps, for a filter ``k`` times faster.
+
+    The filter runs at ``dt = model.dt / k``. On most filter steps the drift
+    states do not move (``F = I``, ``Q = 0``: :attr:`hold`); on every k-th step
+    they take one model step (``F``, ``Q`` of the model: :attr:`move`). Filter
+    step ``i`` (0-based; the predict from ``t = i dt`` to ``(i + 1) dt``) moves the
+    drift when ``(i + 1 - phase) % k == 0``, i.e. the drift changes when the
+    time crosses a multiple of the model step.
+
+    A filter uses it in one of two ways:
+
+    - step by step: ``F, Q = schedule.step_matrices(i)`` before each predict
+      (with filterpy: ``kf.predict(F=..., Q=...)``);
+    - as a periodic model: :meth:`periodic` returns ``(Fs, Qs)`` of shape
+      ``(k, n, n)`` with step ``i`` using ``Fs[i % k]``, which
+      :func:`driftkf.kalman.batch_filter` accepts directly.
+
+    ``R`` of both models is the white part at the fast step (``model.R * k``).
+
+    Attributes
+    ----------
+    model : StateSpace
+        The model at its own step.
+    k : int
+        Filter steps per model step.
+    dt : float
+        The filter step ``model.dt / k``.
+    hold, move : StateSpace
+        The per-filter-step models (both with step ``dt``).
+    phase : int
+        Offset of the move steps (default 0).
+    """
+
+    def __init__(self, model, k, phase=0):
+        self.model = model
+        self.k = int(k)
+        if self.k < 1:
+            raise StepError(f"hold factor must be a positive integer, got {k}")
+        self.phase = int(phase) % self.k
+        self.dt = model.dt / self.k
+        n = model.n_states
+        r = model.R * self.k
+        self.hold = StateSpace(np.eye(n), np.zeros((n, n)), model.H, model.x0, model.P0, self.dt,
+                               list(model.names), r)
+        self.move = StateSpace(model.F, model.Q, model.H, model.x0, model.P0, self.dt,
+                               list(model.names), r)
+
+    @property
+    def n_states(self):
+        return self.model.n_states
+
+    def is_move_step(self, i):
+        """True when filter step ``i`` advances the drift by one model step."""
+        return (int(i) + 1 - self.phase) % self.k == 0
+
+    def step_matrices(self, i):
+        """``(F, Q)`` for filter step ``i``."""
+        m = self.move if self.is_move_step(i) else self.hold
+        return m.F, m.Q
+
+    def periodic(self):
+        """``(Fs, Qs)``, each of shape ``(k, n, n)``: step ``i`` uses index ``i % k``."""
+        Fs = np.empty((self.k, self.n_states, self.n_states))
+        Qs = np.empty_like(Fs)
+        for i in range(self.k):
+            Fs[i], Qs[i] = self.step_matrices(i)
+        return Fs, Qs
+
+    def __repr__(self):
+        return f"HoldSchedule(k={self.k}, dt={self.dt!r}, model_dt={self.model.dt!r})"

@@ -1,0 +1,571 @@
+"""Drift models as extra states of someone else's filterpy filter.
+
+:func:`augment` takes a filterpy ``KalmanFilter``, ``ExtendedKalmanFilter``
+or ``UnscentedKalmanFilter`` (the *host*) and one drift model per gyro axis,
+and returns a new filter of the same kind whose state is ``[host; drift_0;
+drift_1; ...]`` (filterpy fixes the dimension at construction, so the host
+itself is left untouched), plus an :class:`AugmentIndex` saying where each
+block lives.
+
+Two couplings, both used by real estimators (equations in
+``docs/state_space.md``):
+
+measurement coupling
+    The gyro is a measurement: row ``r`` of ``z`` reads the true rate plus
+    the drift, ``z_r = H_host[r] x_host + H_d x_d + v``. So
+    ``H_new[r, block] = H_d`` and the drift's white part adds to the noise:
+    ``R_new[r, r] += R_d``.
+input coupling
+    The gyro drives the host states: ``angle += dt * (gyro - drift)``. So
+    ``F_new[s, block] = -dt * H_d`` for each driven host state ``s`` (``dt``
+    the host's step), and the drift's white part becomes process noise of
+    the driven states: ``Q_new[s, s'] += dt^2 R_d``.
+
+P and Q are block diagonal apart from the white-noise terms above; the
+host's own F, H, Q, R, P, x, B and other settings (``alpha``, ``inv``,
+user-added attributes) are kept.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from ._errors import InputError, StepError
+from .statespace import HoldSchedule, StateSpace, step_ratio
+
+__all__ = ["augment", "AugmentIndex"]
+
+
+@dataclass
+class AugmentIndex:
+    """Where each block of an augmented filter lives.
+
+    Attributes
+    ----------
+    host : slice
+        The host's states (``slice(0, n_host)``).
+    drifts : list of slice
+        One slice per drift model, in the order given.
+    names : list of str
+        One name per state: ``host.<i>`` (or the host's names) then
+        ``drift<j>.<model state name>``.
+    n_states : int
+        Total number of states.
+    dt : float
+        The filter step every block was converted to (seconds).
+    models : list of StateSpace or HoldSchedule
+        The drift models at the filter step.
+    measurement_rows, input_states : list of list of int
+        The couplings of each drift model (empty lists where not coupled).
+    periodic : tuple (Fs, Qs) or None
+        When a drift model is held between its steps (``step_method="hold"``):
+        the augmented ``F`` and ``Q`` of every filter step in one period,
+        shape ``(period, n, n)``; step ``i`` uses index ``i % period``. The
+        filter's own ``F``/``Q`` are then those of step 0. ``None`` otherwise.
+    """
+
+    host: slice
+    drifts: list
+    names: list
+    n_states: int
+    dt: float
+    models: list
+    measurement_rows: list
+    input_states: list
+    periodic: tuple | None = None
+    _H_drift: list = field(default_factory=list, repr=False)
+
+    def readout(self, i=0):
+        """Row ``r`` of shape ``(n_states,)`` with ``r @ x`` = drift ``i`` (rad/s).
+
+        Pass it as ``readout=`` to :func:`driftkf.kalman.batch_filter`.
+        """
+        r = np.zeros(self.n_states)
+        r[self.drifts[i]] = self._H_drift[i]
+        return r
+
+    def readouts(self):
+        """Matrix of shape ``(n_drifts, n_states)``: one :meth:`readout` row per drift."""
+        return np.vstack([self.readout(i) for i in range(len(self.drifts))])
+
+    def step_matrices(self, i):
+        """``(F, Q)`` of the augmented model at filter step ``i``.
+
+        Only needed with held drift models (:attr:`periodic`); otherwise the
+        filter's own ``F`` and ``Q`` for every step.
+        """
+        if self.periodic is None:
+            raise StepError("no drift model is held: the filter's own F and Q apply to every step")
+        Fs, Qs = self.periodic
+        j = int(i) % Fs.shape[0]
+        return Fs[j], Qs[j]
+
+
+def augment(kf, drift, *, measurement_rows=None, input_states=None, dt=None,
+            step_method="exact", add_white=True, host_names=None):
+    """A copy of filterpy filter ``kf`` with drift states added.
+
+    Parameters
+    ----------
+    kf : filterpy.kalman.KalmanFilter, ExtendedKalmanFilter or UnscentedKalmanFilter
+        The host filter; it is not modified.
+    drift : DriftModel, StateSpace, or list of them
+        One drift model per coupled gyro axis. A fitted
+        :class:`~driftkf.DriftModel` is turned into its ``state_space()``.
+    measurement_rows : int, or sequence with one entry per drift model, optional
+        Rows of ``z`` the drift adds to (each entry an int, a sequence of
+        ints, or None). A bare int is accepted for a single drift model.
+    input_states : int, or sequence with one entry per drift model, optional
+        Host states driven by the gyro the drift is subtracted from
+        (``state += dt * (gyro - drift)``); same format as ``measurement_rows``.
+    dt : float
+        The host filter's step in seconds. Required for ``KalmanFilter`` and
+        ``ExtendedKalmanFilter`` (they do not store one); for the UKF it
+        defaults to the filter's own ``dt`` and must agree with it.
+    step_method : {"exact", "hold"}
+        How a drift model whose step differs from ``dt`` is converted (see
+        :meth:`StateSpace.to_step`). With ``"hold"`` a model ``k`` times
+        slower than the filter is held between its steps and the index map's
+        :attr:`AugmentIndex.periodic` gives the per-step matrices
+        (KalmanFilter and ExtendedKalmanFilter only).
+    add_white : bool
+        Add the drift models' white part ``R`` to the coupled rows of ``R``
+        (measurement coupling) and ``dt^2 R`` to the driven states' ``Q``
+        (input coupling). Set False when the host already accounts for the
+        gyro's white noise.
+    host_names : list of str, optional
+        Names of the host states for :attr:`AugmentIndex.names`.
+
+    Returns
+    -------
+    new_kf : same filterpy type as ``kf``
+        The augmented filter. For EKF and UKF it is a subclass that wraps the
+        host-sized functions you pass (``HJacobian``/``Hx`` to ``update`` and
+        ``predict_update``; ``fx``/``hx`` stored or passed to ``predict`` /
+        ``update``), so your code keeps calling it as before. Assigning a
+        host-sized matrix to the EKF's ``F`` replaces the host block only.
+    index : AugmentIndex
+
+    Raises
+    ------
+    InputError
+        Unknown filter type, a drift that is not a model, couplings of the
+        wrong length or out of range, a drift coupled to nothing.
+    StepError
+        ``dt`` missing, or a drift model that cannot be brought to ``dt``.
+    """
+    kind = _filter_kind(kf)
+    models = _as_state_spaces(drift)
+    n_d = len(models)
+    meas = _per_drift(measurement_rows, n_d, "measurement_rows")
+    inp = _per_drift(input_states, n_d, "input_states")
+    dim_x, dim_z = _dims(kf, kind)
+    for j in range(n_d):
+        if not meas[j] and not inp[j]:
+            raise InputError(f"drift model {j} is coupled to nothing: give measurement_rows or "
+                             f"input_states for it")
+        _check_range(meas[j], dim_z, f"measurement_rows for drift {j}", "measurement rows")
+        _check_range(inp[j], dim_x, f"input_states for drift {j}", "host states")
+    dt = _host_dt(kf, kind, dt)
+    stepped = [_to_filter_step(m, dt, step_method) for m in models]
+    if kind == "ukf" and any(isinstance(m, HoldSchedule) for m in stepped):
+        raise StepError("held drift models (step_method='hold') are supported for KalmanFilter and "
+                        "ExtendedKalmanFilter only; give the UKF a drift model at its own step")
+
+    sizes = [m.n_states for m in stepped]
+    starts = np.concatenate([[dim_x], dim_x + np.cumsum(sizes)]).astype(int)
+    n = int(starts[-1])
+    blocks = [slice(int(starts[j]), int(starts[j + 1])) for j in range(n_d)]
+
+    # Coupling matrices: C_meas (dim_z, n), C_in (dim_x, n) hold the drift columns only.
+    C_meas = np.zeros((dim_z, n))
+    C_in = np.zeros((dim_x, n))
+    R_add = np.zeros((dim_z, dim_z))
+    Q_add = np.zeros((n, n))
+    for j, m in enumerate(stepped):
+        for r in meas[j]:
+            C_meas[r, blocks[j]] += m.H
+        for s in inp[j]:
+            C_in[s, blocks[j]] += -dt * m.H
+        if add_white:
+            if meas[j]:
+                R_add[np.ix_(meas[j], meas[j])] += m.R
+            if inp[j]:
+                Q_add[np.ix_(inp[j], inp[j])] += dt * dt * m.R
+
+    names = list(host_names) if host_names is not None else [f"host.{i}" for i in range(dim_x)]
+    if len(names) != dim_x:
+        raise InputError(f"{len(names)} host_names for {dim_x} host states")
+    for j, m in enumerate(stepped):
+        names += [f"drift{j}.{nm}" for nm in m.names]
+
+    def full_FQ(F_host, Q_host, drift_FQ):
+        F = scipy.linalg.block_diag(F_host, *(f for f, _ in drift_FQ))
+        F[:dim_x] += C_in
+        Q = scipy.linalg.block_diag(Q_host, *(q for _, q in drift_FQ)) + Q_add
+        return F, Q
+
+    host_F, host_Q = _host_FQ(kf, kind, dim_x)
+    periodic = None
+    if any(isinstance(m, HoldSchedule) for m in stepped):
+        period = math.lcm(*(m.k for m in stepped if isinstance(m, HoldSchedule)))
+        Fs = np.empty((period, n, n))
+        Qs = np.empty((period, n, n))
+        for i in range(period):
+            Fs[i], Qs[i] = full_FQ(host_F, host_Q, [_step_FQ(m, i) for m in stepped])
+        periodic = (Fs, Qs)
+        F_new, Q_new = Fs[0].copy(), Qs[0].copy()
+    else:
+        F_new, Q_new = full_FQ(host_F, host_Q, [(m.F, m.Q) for m in stepped])
+
+    x_d = np.concatenate([m.model.x0 if isinstance(m, HoldSchedule) else m.x0 for m in stepped])
+    P_d = [m.model.P0 if isinstance(m, HoldSchedule) else m.P0 for m in stepped]
+    index = AugmentIndex(host=slice(0, dim_x), drifts=blocks, names=names, n_states=n, dt=dt,
+                         models=stepped, measurement_rows=meas, input_states=inp,
+                         periodic=periodic,
+                         _H_drift=[m.model.H if isinstance(m, HoldSchedule) else m.H
+                                   for m in stepped])
+    parts = dict(F=F_new, Q=Q_new, C_meas=C_meas, R_add=R_add, x_d=x_d, P_d=P_d, n=n)
+    if kind == "kf":
+        new = _augment_kf(kf, parts)
+    elif kind == "ekf":
+        new = _augment_ekf(kf, parts, dim_x)
+    else:
+        new = _augment_ukf(kf, parts, dim_x, stepped, C_in, dt)
+    return new, index
+
+
+# ---------------------------------------------------------------- checks
+
+def _filter_kind(kf):
+    from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, UnscentedKalmanFilter
+    if isinstance(kf, UnscentedKalmanFilter):
+        return "ukf"
+    if isinstance(kf, ExtendedKalmanFilter):
+        return "ekf"
+    if isinstance(kf, KalmanFilter):
+        return "kf"
+    raise InputError(f"augment needs a filterpy KalmanFilter, ExtendedKalmanFilter or "
+                     f"UnscentedKalmanFilter, got {type(kf).__name__}")
+
+
+def _as_state_spaces(drift):
+    items = list(drift) if isinstance(drift, (list, tuple)) else [drift]
+    if not items:
+        raise InputError("augment needs at least one drift model")
+    out = []
+    for j, d in enumerate(items):
+        if isinstance(d, StateSpace):
+            out.append(d)
+        elif hasattr(d, "state_space") and callable(d.state_space):
+            ss = d.state_space()
+            if not isinstance(ss, StateSpace):
+                raise InputError(f"drift {j}: state_space() returned {type(ss).__name__}, "
+                                 f"not a StateSpace")
+            out.append(ss)
+        else:
+            raise InputError(f"drift {j} is a {type(d).__name__}: give a DriftModel or a StateSpace")
+    return out
+
+
+def _per_drift(spec, n_d, what):
+    """Normalize a coupling argument to one list of ints per drift model."""
+    if spec is None:
+        return [[] for _ in range(n_d)]
+    if isinstance(spec, (int, np.integer)):
+        if n_d != 1:
+            raise InputError(f"{what}: a single int is only accepted with one drift model, "
+                             f"got {n_d} models; give one entry per model")
+        return [[int(spec)]]
+    spec = list(spec)
+    if len(spec) != n_d:
+        raise InputError(f"{what} needs one entry per drift model ({n_d}), got {len(spec)}")
+    out = []
+    for e in spec:
+        if e is None:
+            out.append([])
+        elif isinstance(e, (int, np.integer)):
+            out.append([int(e)])
+        else:
+            out.append([int(v) for v in e])
+    return out
+
+
+def _check_range(idx, size, what, kind):
+    for v in idx:
+        if not 0 <= v < size:
+            raise InputError(f"{what}: {v} is out of range (the host has {size} {kind})")
+    if len(set(idx)) != len(idx):
+        raise InputError(f"{what}: repeated index in {idx}")
+
+
+def _dims(kf, kind):
+    if kind == "ukf":
+        return int(kf._dim_x), int(kf._dim_z)
+    return int(kf.dim_x), int(kf.dim_z)
+
+
+def _host_dt(kf, kind, dt):
+    if kind == "ukf":
+        own = float(kf._dt)
+        if dt is not None and step_ratio(float(dt), own) != 1:
+            raise StepError(f"dt={dt} s disagrees with the UKF's own step {own} s")
+        return own
+    if dt is None:
+        raise StepError("augment needs the host filter's step: pass dt= in seconds "
+                        "(filterpy's KalmanFilter does not store one)")
+    dt = float(dt)
+    if not dt > 0 or not math.isfinite(dt):
+        raise StepError(f"dt must be a positive number of seconds, got {dt}")
+    return dt
+
+
+def _to_filter_step(model, dt, step_method):
+    if step_ratio(dt, model.dt) == 1:
+        return model
+    return model.to_step(dt, method=step_method)
+
+
+def _step_FQ(m, i):
+    if isinstance(m, HoldSchedule):
+        return m.step_matrices(i)
+    return m.F, m.Q
+
+
+def _host_FQ(kf, kind, dim_x):
+    Q = np.asarray(kf.Q, dtype=np.float64)
+    if Q.shape != (dim_x, dim_x):
+        raise InputError(f"the host's Q must be a ({dim_x}, {dim_x}) matrix, got shape {Q.shape}")
+    if kind == "ukf":
+        return np.eye(dim_x), Q
+    F = np.asarray(kf.F, dtype=np.float64)
+    if F.shape != (dim_x, dim_x):
+        raise InputError(f"the host's F must be ({dim_x}, {dim_x}), got shape {F.shape}")
+    return F, Q
+
+
+def _host_R(kf, dim_z):
+    R = np.asarray(kf.R, dtype=np.float64)
+    if R.ndim == 0 and dim_z == 1:
+        R = R.reshape(1, 1)
+    if R.shape != (dim_z, dim_z):
+        raise InputError(f"the host's R must be ({dim_z}, {dim_z}), got shape {R.shape}")
+    return R
+
+
+def _stack_x(x_host, x_d):
+    x_host = np.asarray(x_host, dtype=np.float64)
+    flat = np.concatenate([x_host.reshape(-1), x_d])
+    return flat.reshape(-1, 1) if x_host.ndim == 2 else flat
+
+
+def _copy_extra(src, dst, skip):
+    """Carry over the host's own settings that do not depend on the state size."""
+    for name, value in vars(src).items():
+        if name not in skip:
+            try:
+                setattr(dst, name, copy.deepcopy(value))
+            except Exception:  # e.g. an attribute holding a module or a lock: share it
+                setattr(dst, name, value)
+
+
+# ---------------------------------------------------------------- KalmanFilter
+
+_KF_SIZED = {"dim_x", "dim_z", "dim_u", "x", "P", "Q", "B", "F", "H", "R", "M", "z", "K", "y",
+             "S", "SI", "_I", "x_prior", "P_prior", "x_post", "P_post", "_log_likelihood",
+             "_likelihood", "_mahalanobis"}
+
+
+def _augment_kf(kf, parts):
+    from filterpy.kalman import KalmanFilter
+    n, dim_x, dim_z = parts["n"], kf.dim_x, kf.dim_z
+    new = KalmanFilter(dim_x=n, dim_z=dim_z, dim_u=kf.dim_u)
+    _copy_extra(kf, new, _KF_SIZED)
+    _fill_linear(new, kf, parts, dim_x, dim_z)
+    if kf.B is not None:
+        B = np.asarray(kf.B, dtype=np.float64)
+        B2 = B.reshape(dim_x, -1)
+        new.B = np.vstack([B2, np.zeros((n - dim_x, B2.shape[1]))])
+    else:
+        new.B = None
+    M = np.asarray(kf.M, dtype=np.float64).reshape(dim_x, dim_z)
+    new.M = np.vstack([M, np.zeros((n - dim_x, dim_z))])
+    return new
+
+
+def _fill_linear(new, kf, parts, dim_x, dim_z):
+    """x, P, F, Q, H, R and the saved priors/posteriors of a KF or EKF."""
+    n = parts["n"]
+    new.x = _stack_x(kf.x, parts["x_d"])
+    new.P = scipy.linalg.block_diag(np.asarray(kf.P, dtype=np.float64), *parts["P_d"])
+    new.F = parts["F"]
+    new.Q = parts["Q"]
+    new.R = _host_R(kf, dim_z) + parts["R_add"]
+    if hasattr(kf, "H") and not callable(kf.H):
+        H = np.asarray(kf.H, dtype=np.float64).reshape(dim_z, dim_x)
+        new.H = np.hstack([H, np.zeros((dim_z, n - dim_x))]) + parts["C_meas"]
+    new._I = np.eye(n)
+    new.K = np.zeros((n, dim_z))
+    new.x_prior, new.P_prior = new.x.copy(), new.P.copy()
+    new.x_post, new.P_post = new.x.copy(), new.P.copy()
+
+
+# ---------------------------------------------------------------- EKF
+
+def _augment_ekf(kf, parts, dim_x):
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    class AugmentedEKF(ExtendedKalmanFilter):
+        """ExtendedKalmanFilter with drift states; takes the host's HJacobian/Hx."""
+
+        _n_host = dim_x
+        _C_meas = parts["C_meas"]
+
+        def _wrap(self, HJacobian, Hx):
+            return _wrap_HJacobian(HJacobian, self._n_host, self._C_meas), \
+                _wrap_Hx(Hx, self._n_host, self._C_meas)
+
+        def update(self, z, HJacobian, Hx, R=None, args=(), hx_args=(), residual=np.subtract):
+            HJ, H = self._wrap(HJacobian, Hx)
+            return super().update(z, HJ, H, R=R, args=args, hx_args=hx_args, residual=residual)
+
+        def predict_update(self, z, HJacobian, Hx, args=(), hx_args=(), u=0):
+            HJ, H = self._wrap(HJacobian, Hx)
+            return super().predict_update(z, HJ, H, args=args, hx_args=hx_args, u=u)
+
+        def __setattr__(self, name, value):
+            # A host-sized Jacobian assigned to F replaces the host block only.
+            if name == "F" and "F" in self.__dict__:
+                value = np.asarray(value, dtype=np.float64)
+                if value.shape == (self._n_host, self._n_host):
+                    full = self.__dict__["F"].copy()
+                    full[:self._n_host, :self._n_host] = value
+                    value = full
+            object.__setattr__(self, name, value)
+
+    n, dim_z = parts["n"], kf.dim_z
+    new = AugmentedEKF(dim_x=n, dim_z=dim_z, dim_u=kf.dim_u)
+    _copy_extra(kf, new, _KF_SIZED)
+    _fill_linear(new, kf, parts, dim_x, dim_z)
+    B = np.asarray(kf.B, dtype=np.float64)
+    if B.ndim == 0:
+        new.B = np.vstack([np.full((dim_x, 1), float(B)), np.zeros((n - dim_x, 1))]) \
+            if float(B) != 0.0 else 0
+    else:
+        B2 = B.reshape(dim_x, -1)
+        new.B = np.vstack([B2, np.zeros((n - dim_x, B2.shape[1]))])
+    return new
+
+
+def _host_part(x, n_host):
+    x = np.asarray(x)
+    return x[:n_host]
+
+
+def _wrap_HJacobian(HJacobian, n_host, C_meas):
+    def HJacobian_augmented(x, *args):
+        Hh = np.atleast_2d(np.asarray(HJacobian(_host_part(x, n_host), *args), dtype=np.float64))
+        H = C_meas.copy()
+        H[:, :n_host] += Hh.reshape(C_meas.shape[0], n_host)
+        return H
+    return HJacobian_augmented
+
+
+def _wrap_Hx(Hx, n_host, C_meas):
+    def Hx_augmented(x, *args, **kwargs):
+        zh = np.asarray(Hx(_host_part(x, n_host), *args, **kwargs), dtype=np.float64)
+        add = C_meas @ np.asarray(x, dtype=np.float64).reshape(-1)
+        return zh + add.reshape(zh.shape) if zh.size == add.size else zh + add
+    return Hx_augmented
+
+
+# ---------------------------------------------------------------- UKF
+
+_UKF_SIZED = {"x", "P", "x_prior", "P_prior", "x_post", "P_post", "Q", "R", "_dim_x", "_dim_z",
+              "points_fn", "_dt", "_num_sigmas", "hx", "fx", "x_mean", "z_mean", "msqrt",
+              "Wm", "Wc", "residual_x", "residual_z", "state_add", "sigmas_f", "sigmas_h", "K",
+              "y", "z", "S", "SI", "_log_likelihood", "_likelihood", "_mahalanobis"}
+
+
+def _augment_ukf(kf, parts, dim_x, stepped, C_in, dt):
+    from filterpy.kalman import UnscentedKalmanFilter
+
+    n = parts["n"]
+    F_drift = scipy.linalg.block_diag(*(m.F for m in stepped))
+    C_in_drift = C_in[:, dim_x:]
+    C_meas = parts["C_meas"]
+
+    def wrap_fx(fx):
+        def fx_augmented(x, step, **fx_args):
+            if step_ratio(float(step), dt) != 1:
+                raise StepError(f"the augmented UKF's drift states are built for dt = {dt} s, "
+                                f"predict was called with dt = {step} s")
+            x = np.asarray(x, dtype=np.float64)
+            xh = np.asarray(fx(x[:dim_x], step, **fx_args), dtype=np.float64).reshape(dim_x)
+            xd = x[dim_x:]
+            return np.concatenate([xh + C_in_drift @ xd, F_drift @ xd])
+        return fx_augmented
+
+    def wrap_hx(hx):
+        def hx_augmented(x, **hx_args):
+            x = np.asarray(x, dtype=np.float64)
+            zh = np.asarray(hx(x[:dim_x], **hx_args), dtype=np.float64).reshape(-1)
+            return zh + C_meas @ x
+        return hx_augmented
+
+    def wrap_binary(f):
+        if f is np.subtract or f is np.add:
+            return f
+
+        def augmented(a, b):
+            a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+            head = np.asarray(f(a[:dim_x], b[:dim_x]), dtype=np.float64).reshape(dim_x)
+            tail = a[dim_x:] - b[dim_x:] if f_is_sub[f] else a[dim_x:] + b[dim_x:]
+            return np.concatenate([head, tail])
+        return augmented
+
+    f_is_sub = {kf.residual_x: True, kf.state_add: False}
+    x_mean = kf.x_mean
+    if x_mean is not None:
+        host_mean = x_mean
+
+        def x_mean(sigmas, Wm):
+            sigmas = np.asarray(sigmas, dtype=np.float64)
+            head = np.asarray(host_mean(sigmas[:, :dim_x], Wm), dtype=np.float64).reshape(dim_x)
+            return np.concatenate([head, Wm @ sigmas[:, dim_x:]])
+
+    points = copy.copy(kf.points_fn)
+    points.n = n
+    if getattr(points, "subtract", np.subtract) is not np.subtract:
+        f_is_sub[points.subtract] = True
+        points.subtract = wrap_binary(points.subtract)
+    points._compute_weights()
+
+    class AugmentedUKF(UnscentedKalmanFilter):
+        """UnscentedKalmanFilter with drift states; takes the host's fx/hx."""
+
+        def predict(self, dt=None, UT=None, fx=None, **fx_args):
+            return super().predict(dt=dt, UT=UT, fx=None if fx is None else wrap_fx(fx),
+                                   **fx_args)
+
+        def update(self, z, R=None, UT=None, hx=None, **hx_args):
+            return super().update(z, R=R, UT=UT, hx=None if hx is None else wrap_hx(hx),
+                                  **hx_args)
+
+    new = AugmentedUKF(dim_x=n, dim_z=kf._dim_z, dt=dt, hx=wrap_hx(kf.hx), fx=wrap_fx(kf.fx),
+                       points=points, sqrt_fn=kf.msqrt, x_mean_fn=x_mean, z_mean_fn=kf.z_mean,
+                       residual_x=wrap_binary(kf.residual_x), residual_z=kf.residual_z,
+                       state_add=wrap_binary(kf.state_add))
+    _copy_extra(kf, new, _UKF_SIZED)
+    new.x = np.concatenate([np.asarray(kf.x, dtype=np.float64).reshape(-1), parts["x_d"]])
+    new.P = scipy.linalg.block_diag(np.asarray(kf.P, dtype=np.float64), *parts["P_d"])
+    new.Q = parts["Q"]
+    new.R = _host_R(kf, kf._dim_z) + parts["R_add"]
+    new.x_prior, new.P_prior = new.x.copy(), new.P.copy()
+    new.x_post, new.P_post = new.x.copy(), new.P.copy()
+    return new

@@ -1,0 +1,537 @@
+"""Fast exact Kalman filter and RTS smoother for time-invariant (or periodic) linear models.
+
+:func:`batch_filter` and :func:`rts_smoother` give the same results as
+filterpy's ``KalmanFilter.batch_filter`` and ``KalmanFilter.rts_smoother`` on
+the same filter (to about 1e-12 relative; tested to 1e-9), compiled with
+numba. What makes them fast without changing the answer:
+
+- ``F`` is applied as a list of its non-zero entries (companion and block
+  diagonal drift models are mostly zeros): ``F P F'`` costs ``2 nnz(F) n``
+  instead of ``2 n^3``;
+- the update is the Joseph form evaluated as rank-m corrections, ``O(n^2 m)``,
+  with no matrix inverse for scalar measurements;
+- steady state: once the covariance carried from one step to the next
+  repeats to ``steady_tol`` (relative, default 1e-15, i.e. a few ulps), the
+  filter stops propagating it and reuses the gain, so a step costs one
+  ``F x`` and one ``K y``. A missing measurement breaks the steady state
+  (the covariance grows) and the full recursion resumes from the frozen
+  covariance until it has converged again.
+
+Shapes follow the package convention: vectors are ``(n,)``, so filtered
+means are ``(n_steps, n)`` even when the filterpy host keeps ``x`` as a
+column ``(n, 1)`` (filterpy's batch_filter then returns ``(n_steps, n, 1)``).
+
+Missing measurements: ``zs`` may be a list with ``None`` entries (filterpy's
+convention: the update is skipped) or a float array with NaN. A step whose
+measurement is all NaN is skipped exactly like ``None``. A step where only
+some components are NaN is updated with the observed components (the same
+as filterpy's ``update`` with ``H`` and ``R`` restricted to those rows).
+
+References
+----------
+R. E. Kalman, "A new approach to linear filtering and prediction problems", 1960.
+H. E. Rauch, F. Tung, C. T. Striebel, "Maximum likelihood estimates of linear
+dynamic systems", AIAA Journal 3(8), 1965.
+R. Labbe, FilterPy, https://github.com/rlabbe/filterpy (the reference results).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._errors import InputError, ModelError
+
+__all__ = ["batch_filter", "rts_smoother", "FilterResult", "SmoothResult", "LinearModel"]
+
+_STORES = ("full", "states", "readout")
+
+
+@dataclass
+class LinearModel:
+    """The matrices a filter ran with (all float64).
+
+    Attributes
+    ----------
+    F : ndarray, shape (p, n, n)
+        Transition; step ``i`` (0-based) uses ``F[i % p]``; ``p = 1`` for a
+        time-invariant model, ``p > 1`` for a periodic one (a held drift model,
+        :class:`~driftkf.statespace.HoldSchedule`).
+    Q : ndarray, shape (p, n, n)
+    H : ndarray, shape (m, n)
+    R : ndarray, shape (m, m)
+    x0 : ndarray, shape (n,)
+        State before the first step.
+    P0 : ndarray, shape (n, n)
+    B : ndarray, shape (n, n_u) or None
+    alpha_sq : float
+        filterpy's fading-memory factor ``alpha**2`` (1 = ordinary filter).
+    """
+
+    F: np.ndarray
+    Q: np.ndarray
+    H: np.ndarray
+    R: np.ndarray
+    x0: np.ndarray
+    P0: np.ndarray
+    B: np.ndarray | None = None
+    alpha_sq: float = 1.0
+
+    @property
+    def n_states(self):
+        return self.F.shape[1]
+
+    @property
+    def period(self):
+        return self.F.shape[0]
+
+
+@dataclass
+class FilterResult:
+    """What :func:`batch_filter` returns.
+
+    Attributes
+    ----------
+    x : ndarray, shape (n_steps, n), or None
+        Filtered (posterior) means, as filterpy's ``means``.
+    P : ndarray, shape (n_steps, n, n), or None
+        Filtered covariances (``store="full"`` only).
+    x_prior : ndarray, shape (n_steps, n), or None
+        Predicted (prior) means, as filterpy's ``means_p``.
+    P_prior : ndarray, shape (n_steps, n, n), or None
+        Predicted covariances (``store="full"`` only).
+    loglik : float
+        Sum over the updated steps of ``log N(y; 0, S)`` (the innovations),
+        what summing filterpy's ``kf.log_likelihood`` after each update gives.
+        Skipped steps add nothing.
+    readout_mean : ndarray, shape (n_steps,) or (n_steps, n_readout), or None
+        ``r @ x`` of the filtered means for the ``readout`` row(s) ``r``.
+    readout_var : ndarray, same shape as readout_mean, or None
+        ``r @ P @ r`` of the filtered covariances.
+    x_last : ndarray, shape (n,)
+        Filtered mean after the last step (``x_prior`` of the last step with
+        ``update_first=True``): where a following batch starts.
+    P_last : ndarray, shape (n, n)
+    n_steady : int
+        Steps served from the steady state (diagnostic; 0 with
+        ``steady_state=False``).
+    model : LinearModel
+        The matrices used (what :func:`rts_smoother` needs).
+    update_first : bool
+    """
+
+    x: np.ndarray | None
+    P: np.ndarray | None
+    x_prior: np.ndarray | None
+    P_prior: np.ndarray | None
+    loglik: float
+    readout_mean: np.ndarray | None
+    readout_var: np.ndarray | None
+    x_last: np.ndarray
+    P_last: np.ndarray
+    n_steady: int
+    model: LinearModel
+    update_first: bool = False
+
+    @property
+    def n_steps(self):
+        return self._n_steps
+
+    def __repr__(self):
+        stored = [k for k in ("x", "P", "x_prior", "P_prior", "readout_mean")
+                  if getattr(self, k) is not None]
+        return (f"FilterResult(n_states={self.model.n_states}, loglik={self.loglik!r}, "
+                f"n_steady={self.n_steady}, stored={stored})")
+
+
+@dataclass
+class SmoothResult:
+    """What :func:`rts_smoother` returns.
+
+    Attributes
+    ----------
+    x : ndarray, shape (n_steps, n), or None
+        Smoothed means (filterpy's first output).
+    P : ndarray, shape (n_steps, n, n), or None
+        Smoothed covariances (``store="full"``).
+    K : ndarray, shape (n_steps, n, n), or None
+        Smoother gains, ``K[-1] = 0`` (``store="full"``).
+    P_pred : ndarray, shape (n_steps, n, n), or None
+        ``F P_k F' + Q`` used at each step, ``P_pred[-1]`` = the last filtered
+        covariance, as filterpy's ``Pp`` (``store="full"``).
+    readout_mean, readout_var : ndarray, shape (n_steps,) or (n_steps, n_readout), or None
+        ``r @ x`` and ``r @ P @ r`` of the smoothed states.
+    """
+
+    x: np.ndarray | None
+    P: np.ndarray | None
+    K: np.ndarray | None
+    P_pred: np.ndarray | None
+    readout_mean: np.ndarray | None
+    readout_var: np.ndarray | None
+
+
+# ---------------------------------------------------------------- inputs
+
+def _as_float(a, what):
+    try:
+        return np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{what} must be numeric: {exc}") from None
+
+
+def _model_from(kf, F, H, Q, R, x0, P0, B, alpha):
+    """Merge a filterpy KalmanFilter with explicit matrices (explicit ones win)."""
+    if kf is not None:
+        F = kf.F if F is None else F
+        H = kf.H if H is None else H
+        Q = kf.Q if Q is None else Q
+        R = kf.R if R is None else R
+        x0 = kf.x if x0 is None else x0
+        P0 = kf.P if P0 is None else P0
+        B = kf.B if B is None else B
+        alpha_sq = float(getattr(kf, "_alpha_sq", 1.0)) if alpha is None else float(alpha) ** 2
+    else:
+        missing = [nm for nm, v in (("F", F), ("H", H), ("Q", Q), ("R", R), ("x0", x0),
+                                    ("P0", P0)) if v is None]
+        if missing:
+            raise InputError(f"give a filterpy KalmanFilter or all of F, H, Q, R, x0, P0 "
+                             f"(missing: {', '.join(missing)})")
+        alpha_sq = 1.0 if alpha is None else float(alpha) ** 2
+    x0 = _as_float(x0, "x0").reshape(-1)
+    n = x0.size
+    F = _as_float(F, "F")
+    if F.ndim == 2:
+        F = F[None]
+    if F.ndim != 3 or F.shape[1:] != (n, n):
+        raise InputError(f"F must be ({n}, {n}) or (period, {n}, {n}), got shape {F.shape}")
+    Q = _as_float(Q, "Q")
+    if Q.ndim == 2:
+        Q = np.broadcast_to(Q, (F.shape[0],) + Q.shape).copy()
+    if Q.shape != F.shape:
+        raise InputError(f"Q must be ({n}, {n}) or match F's shape {F.shape}, got {Q.shape}")
+    H = _as_float(H, "H")
+    if H.ndim == 1:
+        H = H.reshape(1, -1)
+    if H.ndim != 2 or H.shape[1] != n:
+        raise InputError(f"H must be (m, {n}), got shape {H.shape}")
+    m = H.shape[0]
+    R = _as_float(R, "R")
+    if R.ndim == 0 and m == 1:
+        R = R.reshape(1, 1)
+    if R.shape != (m, m):
+        raise InputError(f"R must be ({m}, {m}), got shape {R.shape}")
+    P0 = _as_float(P0, "P0")
+    if P0.shape != (n, n):
+        raise InputError(f"P0 must be ({n}, {n}), got shape {P0.shape}")
+    if B is not None:
+        B = _as_float(B, "B")
+        if B.ndim == 1:
+            B = B.reshape(n, -1) if B.size % n == 0 else B
+        if B.ndim != 2 or B.shape[0] != n:
+            raise InputError(f"B must be ({n}, n_u), got shape {B.shape}")
+    for nm, a in (("F", F), ("Q", Q), ("H", H), ("R", R), ("x0", x0), ("P0", P0)):
+        if not np.all(np.isfinite(a)):
+            raise InputError(f"{nm} has NaN or infinite entries")
+    if not alpha_sq > 0:
+        raise InputError(f"alpha must be non-zero, got alpha**2 = {alpha_sq}")
+    return LinearModel(F=np.ascontiguousarray(F), Q=np.ascontiguousarray(Q),
+                       H=np.ascontiguousarray(H), R=np.ascontiguousarray(R), x0=x0.copy(),
+                       P0=np.ascontiguousarray(P0), B=B, alpha_sq=alpha_sq)
+
+
+def _measurements(zs, m):
+    """zs as an (n_steps, m) float array, NaN where missing (None entries included)."""
+    if isinstance(zs, np.ndarray) and zs.dtype != object:
+        Z = zs.astype(np.float64, copy=False)
+    else:
+        rows = []
+        for k, z in enumerate(zs):
+            if z is None:
+                rows.append(np.full(m, np.nan))
+                continue
+            a = np.asarray(z, dtype=object).reshape(-1)
+            if a.size != m:
+                raise InputError(f"measurement {k} has {a.size} values, the filter expects {m}")
+            rows.append(np.array([np.nan if v is None else float(v) for v in a]))
+        Z = np.array(rows, dtype=np.float64).reshape(len(rows), m)
+    if Z.ndim == 1 and m == 1:
+        Z = Z.reshape(-1, 1)
+    elif Z.ndim == 3 and Z.shape[1:] == (m, 1):
+        Z = Z[:, :, 0]
+    if Z.ndim != 2 or Z.shape[1] != m:
+        raise InputError(f"zs must be (n_steps, {m}) (or (n_steps,) for scalar measurements), "
+                         f"got shape {Z.shape}")
+    if np.isinf(Z).any():
+        raise InputError("zs has infinite values (use NaN or None for a missing measurement)")
+    return np.ascontiguousarray(Z)
+
+
+def _inputs(us, model, n_steps):
+    if us is None:
+        return np.zeros((0, 0)), False
+    if model.B is None:
+        raise InputError("inputs us were given but the model has no B")
+    n_u = model.B.shape[1]
+    U = _as_float(us, "us")
+    if U.ndim == 1 and n_u == 1:
+        U = U.reshape(-1, 1)
+    elif U.ndim == 3 and U.shape[1:] == (n_u, 1):
+        U = U[:, :, 0]
+    if U.shape != (n_steps, n_u):
+        raise InputError(f"us must be ({n_steps}, {n_u}), got shape {U.shape}")
+    if not np.all(np.isfinite(U)):
+        raise InputError("us has NaN or infinite values")
+    return np.ascontiguousarray(U), True
+
+
+def _readout_rows(readout, n):
+    if readout is None:
+        return np.zeros((0, n)), False, False
+    r = _as_float(readout, "readout")
+    vector = r.ndim == 1
+    r = r.reshape(1, -1) if vector else r
+    if r.ndim != 2 or r.shape[1] != n:
+        raise InputError(f"readout must be ({n},) or (n_readout, {n}), got shape {r.shape}")
+    return np.ascontiguousarray(r), True, vector
+
+
+def _sparse_F(F):
+    """Non-zeros of each F[phase] as padded (rows, cols, vals) arrays."""
+    p = F.shape[0]
+    nnz = np.array([np.count_nonzero(F[k]) for k in range(p)], dtype=np.int64)
+    w = max(int(nnz.max()), 1)
+    rows = np.zeros((p, w), dtype=np.int64)
+    cols = np.zeros((p, w), dtype=np.int64)
+    vals = np.zeros((p, w))
+    for k in range(p):
+        r, c = np.nonzero(F[k])
+        rows[k, :r.size], cols[k, :r.size], vals[k, :r.size] = r, c, F[k][r, c]
+    return rows, cols, vals, nnz
+
+
+# ---------------------------------------------------------------- public functions
+
+def batch_filter(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=None, B=None,
+                 us=None, alpha=None, update_first=False, store="full", readout=None,
+                 steady_state=True, steady_tol=1e-15):
+    """Run a linear Kalman filter over a batch of measurements.
+
+    The same recursion as filterpy's ``KalmanFilter.batch_filter`` (predict
+    then update, Joseph-form covariance update, fading memory ``alpha``), so
+    the same results; ``kf`` itself is not modified.
+
+    Parameters
+    ----------
+    zs : array_like, shape (n_steps,) or (n_steps, m), or list
+        Measurements; ``None`` entries or NaN rows are missing (no update);
+        NaN in some components only updates with the others.
+    kf : filterpy.kalman.KalmanFilter, optional
+        Supplies F, H, Q, R, x (as ``x0``), P (as ``P0``), B and alpha; any
+        matrix given explicitly overrides the filter's.
+    F : array_like, shape (n, n) or (p, n, n)
+        Transition; a stack of ``p`` matrices is a periodic model (step ``i``
+        uses ``F[i % p]``), e.g. :attr:`driftkf.augment.AugmentIndex.periodic`.
+    H : array_like, shape (m, n)
+    Q : array_like, shape (n, n) or (p, n, n)
+    R : array_like, shape (m, m) (a scalar when m = 1)
+    x0 : array_like, shape (n,) or (n, 1)
+        State before the first step (filterpy's ``kf.x``).
+    P0 : array_like, shape (n, n)
+    B : array_like, shape (n, n_u), optional
+    us : array_like, shape (n_steps, n_u) (or (n_steps,) when n_u = 1), optional
+        Control inputs: ``x = F x + B u`` at each predict.
+    alpha : float, optional
+        Fading-memory factor (``P = alpha^2 F P F' + Q``); default the
+        filter's, else 1.
+    update_first : bool
+        Update then predict at each step (filterpy's ``update_first``).
+    store : {"full", "states", "readout"}
+        What to keep per step: ``"full"`` the means and covariances (memory
+        ``2 n_steps n^2`` floats), ``"states"`` the means only, ``"readout"``
+        nothing but the readout (an hour of 400 Hz data with 17 states needs
+        3 GB per covariance array: use ``"readout"`` or ``"states"``).
+    readout : array_like, shape (n,) or (n_readout, n), optional
+        Row(s) ``r``: the result then has ``r @ x`` and ``r @ P @ r`` of the
+        filtered states at every step (e.g. ``AugmentIndex.readout(0)``).
+    steady_state : bool
+        Freeze the covariance once it has converged (see the module notes).
+    steady_tol : float
+        Convergence test: the carried covariance changed by at most
+        ``steady_tol * max|diag P|`` element-wise over one period of
+        fully observed steps. 0 means bitwise equality.
+
+    Returns
+    -------
+    FilterResult
+
+    Raises
+    ------
+    InputError
+        Inconsistent shapes, non-finite matrices or inputs, an unknown store.
+    ModelError
+        The innovation covariance is not positive definite at some step.
+    """
+    if store not in _STORES:
+        raise InputError(f"store must be one of {_STORES}, got {store!r}")
+    model = _model_from(kf, F, H, Q, R, x0, P0, B, alpha)
+    m, n = model.H.shape
+    Z = _measurements(zs, m)
+    n_steps = Z.shape[0]
+    U, has_u = _inputs(us, model, n_steps)
+    Rr, has_ro, ro_vector = _readout_rows(readout, n)
+    steady_tol = float(steady_tol)
+    if not steady_tol >= 0:
+        raise InputError(f"steady_tol must be >= 0, got {steady_tol}")
+    store_x = store in ("full", "states")
+    store_P = store == "full"
+    return _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, bool(update_first),
+                       store_x, store_P, bool(steady_state), steady_tol)
+
+
+def rts_smoother(filtered, kf=None, *, F=None, Q=None, store="full", readout=None):
+    """Rauch-Tung-Striebel smoother over a filtered batch.
+
+    The same recursion as filterpy's ``KalmanFilter.rts_smoother`` (which
+    ignores ``alpha``), so the same results.
+
+    Parameters
+    ----------
+    filtered : FilterResult or tuple (Xs, Ps)
+        A :func:`batch_filter` result with ``store="full"``, or filterpy's
+        ``(means, covariances)`` (``Xs`` of shape ``(n_steps, n)`` or
+        ``(n_steps, n, 1)``, ``Ps`` of shape ``(n_steps, n, n)``).
+    kf : filterpy.kalman.KalmanFilter, optional
+        Supplies F and Q when ``filtered`` is a tuple.
+    F, Q : array_like, shape (n, n) or (p, n, n), optional
+        Override the model's (step ``k`` uses ``F[k % p]``).
+    store : {"full", "states", "readout"}
+        ``"full"``: smoothed means, covariances, gains and predicted
+        covariances; ``"states"``: the means only; ``"readout"``: the readout
+        only (the smoothed covariance is then carried, not stored).
+    readout : array_like, shape (n,) or (n_readout, n), optional
+
+    Returns
+    -------
+    SmoothResult
+
+    Raises
+    ------
+    InputError
+        A result without covariances, inconsistent shapes, no F/Q.
+    ModelError
+        A predicted covariance that is not positive definite.
+    """
+    if store not in _STORES:
+        raise InputError(f"store must be one of {_STORES}, got {store!r}")
+    if isinstance(filtered, FilterResult):
+        if filtered.P is None or filtered.x is None:
+            raise InputError("rts_smoother needs the filtered covariances: run batch_filter "
+                             "with store='full'")
+        if filtered.update_first:
+            raise InputError("rts_smoother needs a predict-then-update filter "
+                             "(batch_filter with update_first=False)")
+        Xs, Ps = filtered.x, filtered.P
+        F = filtered.model.F if F is None else F
+        Q = filtered.model.Q if Q is None else Q
+    else:
+        try:
+            Xs, Ps = filtered
+        except (TypeError, ValueError):
+            raise InputError("filtered must be a FilterResult or a tuple (Xs, Ps)") from None
+        if kf is not None:
+            F = kf.F if F is None else F
+            Q = kf.Q if Q is None else Q
+        if F is None or Q is None:
+            raise InputError("give F and Q (or kf) with a (Xs, Ps) tuple")
+    Xs = _as_float(Xs, "Xs")
+    if Xs.ndim == 3 and Xs.shape[2] == 1:
+        Xs = Xs[:, :, 0]
+    Ps = _as_float(Ps, "Ps")
+    if Xs.ndim != 2 or Ps.shape != (Xs.shape[0], Xs.shape[1], Xs.shape[1]):
+        raise InputError(f"Xs must be (n_steps, n) and Ps (n_steps, n, n), got {Xs.shape} "
+                         f"and {Ps.shape}")
+    n = Xs.shape[1]
+    F = _as_float(F, "F")
+    F = F[None] if F.ndim == 2 else F
+    Q = _as_float(Q, "Q")
+    Q = np.broadcast_to(Q, F.shape).copy() if Q.ndim == 2 else Q
+    if F.ndim != 3 or F.shape[1:] != (n, n) or Q.shape != F.shape:
+        raise InputError(f"F and Q must be ({n}, {n}) or (p, {n}, {n}), got {F.shape}, {Q.shape}")
+    Rr, has_ro, ro_vector = _readout_rows(readout, n)
+    return _run_smoother(np.ascontiguousarray(Xs), np.ascontiguousarray(Ps),
+                         np.ascontiguousarray(F), np.ascontiguousarray(Q), store, Rr, has_ro,
+                         ro_vector)
+
+
+# ---------------------------------------------------------------- drivers
+
+def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x, store_P,
+                steady_state, steady_tol):
+    from . import _kalman_numba as kn
+
+    n_steps, m = Z.shape
+    n = model.n_states
+    p = model.period
+    rows, cols, vals, nnz = _sparse_F(model.F)
+    B = model.B if model.B is not None else np.zeros((n, 0))
+    B = np.ascontiguousarray(B)
+    ns = n_steps if store_x else 0
+    nP = n_steps if store_P else 0
+    xs = np.empty((ns, n))
+    xps = np.empty((ns, n))
+    Ps = np.empty((nP, n, n))
+    Pps = np.empty((nP, n, n))
+    nr = Rr.shape[0]
+    ro_m = np.empty((n_steps if has_ro else 0, nr))
+    ro_v = np.empty_like(ro_m)
+    x_last = np.empty(n)
+    P_last = np.empty((n, n))
+    status, loglik, n_steady = kn.filter_kernel(
+        rows, cols, vals, nnz, model.Q, model.H, model.R, model.x0, model.P0, B, U, has_u, Z,
+        model.alpha_sq, update_first, steady_state, steady_tol, Rr, store_x, store_P,
+        xs, Ps, xps, Pps, ro_m, ro_v, x_last, P_last)
+    if status >= 0:
+        raise ModelError(f"the innovation covariance S is not positive definite at step {status}: "
+                         f"check R and P0")
+    if has_ro and ro_vector:
+        ro_m, ro_v = ro_m[:, 0], ro_v[:, 0]
+    res = FilterResult(x=xs if store_x else None, P=Ps if store_P else None,
+                       x_prior=xps if store_x else None, P_prior=Pps if store_P else None,
+                       loglik=float(loglik), readout_mean=ro_m if has_ro else None,
+                       readout_var=ro_v if has_ro else None, x_last=x_last, P_last=P_last,
+                       n_steady=int(n_steady), model=model, update_first=update_first)
+    res._n_steps = n_steps
+    return res
+
+
+def _run_smoother(Xs, Ps, F, Q, store, Rr, has_ro, ro_vector):
+    from . import _kalman_numba as kn
+
+    n_steps, n = Xs.shape
+    full = store == "full"
+    keep_x = store in ("full", "states")
+    rows, cols, vals, nnz = _sparse_F(F)
+    xs = np.empty((n_steps if keep_x else 0, n))
+    Pss = np.empty((n_steps if full else 0, n, n))
+    Ks = np.empty_like(Pss)
+    Pps = np.empty_like(Pss)
+    nr = Rr.shape[0]
+    ro_m = np.empty((n_steps if has_ro else 0, nr))
+    ro_v = np.empty_like(ro_m)
+    status = kn.smoother_kernel(rows, cols, vals, nnz, F, Q, Xs, Ps, Rr, keep_x, full,
+                                xs, Pss, Ks, Pps, ro_m, ro_v)
+    if status >= 0:
+        raise ModelError(f"the predicted covariance F P F' + Q is not positive definite at step "
+                         f"{status}")
+    if has_ro and ro_vector:
+        ro_m, ro_v = ro_m[:, 0], ro_v[:, 0]
+    return SmoothResult(x=xs if keep_x else None, P=Pss if full else None,
+                        K=Ks if full else None, P_pred=Pps if full else None,
+                        readout_mean=ro_m if has_ro else None,
+                        readout_var=ro_v if has_ro else None)
+
+
+_LOG_2PI = math.log(2.0 * math.pi)
