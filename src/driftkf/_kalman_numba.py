@@ -1,0 +1,590 @@
+"""numba kernels of :mod:`driftkf.kalman` (private).
+
+Conventions: ``F`` is given as its non-zeros per phase (``rows[k, t]``,
+``cols[k, t]``, ``vals[k, t]`` for ``t < nnz[k]``), every other matrix dense.
+Kernels return a status: -1 on success, else the step index where a
+covariance that must be positive definite was not.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["filter_kernel", "smoother_kernel"]
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+@njit(cache=True)
+def _sym(A):
+    n = A.shape[0]
+    for a in range(n):
+        for b in range(a + 1, n):
+            v = 0.5 * (A[a, b] + A[b, a])
+            A[a, b] = v
+            A[b, a] = v
+
+
+@njit(cache=True)
+def _F_x(rows, cols, vals, nnz, x, out):
+    out[:] = 0.0
+    for t in range(nnz):
+        out[rows[t]] += vals[t] * x[cols[t]]
+
+
+@njit(cache=True)
+def _F_P_Ft(rows, cols, vals, nnz, P, Q, alpha_sq, tmp, out):
+    """out = alpha_sq * F P F' + Q, symmetric."""
+    n = P.shape[0]
+    tmp[:, :] = 0.0
+    for t in range(nnz):
+        i = rows[t]
+        j = cols[t]
+        v = vals[t]
+        for b in range(n):
+            tmp[i, b] += v * P[j, b]
+    out[:, :] = 0.0
+    for t in range(nnz):
+        i = rows[t]
+        j = cols[t]
+        v = vals[t]
+        for a in range(n):
+            out[a, i] += tmp[a, j] * v
+    for a in range(n):
+        for b in range(a, n):
+            v = alpha_sq * 0.5 * (out[a, b] + out[b, a])
+            out[a, b] = v + Q[a, b]
+            out[b, a] = v + Q[b, a]
+
+
+@njit(cache=True)
+def _cholesky_inverse(S, Sinv, L):
+    """Sinv = S^-1 through the Cholesky factor; returns log det S, or NaN when S is not PD."""
+    m = S.shape[0]
+    L[:, :] = 0.0
+    for j in range(m):
+        d = S[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return np.nan
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, m):
+            s = S[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    logdet = 0.0
+    for j in range(m):
+        logdet += 2.0 * math.log(L[j, j])
+    # Sinv = L^-T L^-1: invert L (lower) in place into Linv, then multiply.
+    Linv = np.zeros((m, m))
+    for j in range(m):
+        Linv[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, m):
+            s = 0.0
+            for k in range(j, i):
+                s -= L[i, k] * Linv[k, j]
+            Linv[i, j] = s / L[i, i]
+    for a in range(m):
+        for b in range(a, m):
+            s = 0.0
+            for k in range(b, m):
+                s += Linv[k, a] * Linv[k, b]
+            Sinv[a, b] = s
+            Sinv[b, a] = s
+    return logdet
+
+
+@njit(cache=True)
+def _update_cov(P, Ho, Ro, P_out, K, Sinv, A, W, WH, KR, S, L):
+    """Joseph-form update with the observed rows ``Ho`` (mo, n) and their noise ``Ro``.
+
+    ``P_out = (I - K H) P (I - K H)' + K R K'`` evaluated as rank-mo
+    corrections: W = P - K (H P), P_out = W - (W H') K' + K R K'.
+    Fills K (n, mo) and Sinv (mo, mo); returns log det S (NaN if S is not PD).
+    """
+    n = P.shape[0]
+    mo = Ho.shape[0]
+    for a in range(n):
+        for c in range(mo):
+            s = 0.0
+            for j in range(n):
+                s += P[a, j] * Ho[c, j]
+            A[a, c] = s
+    for c in range(mo):
+        for d in range(mo):
+            s = Ro[c, d]
+            for j in range(n):
+                s += Ho[c, j] * A[j, d]
+            S[c, d] = s
+    for c in range(mo):
+        for d in range(c + 1, mo):
+            v = 0.5 * (S[c, d] + S[d, c])
+            S[c, d] = v
+            S[d, c] = v
+    logdet = _cholesky_inverse(S, Sinv, L)
+    if math.isnan(logdet):
+        return logdet
+    for a in range(n):
+        for c in range(mo):
+            s = 0.0
+            for d in range(mo):
+                s += A[a, d] * Sinv[d, c]
+            K[a, c] = s
+    # W = P - K A'   (H P = A' because P is symmetric)
+    for a in range(n):
+        for b in range(n):
+            s = P[a, b]
+            for c in range(mo):
+                s -= K[a, c] * A[b, c]
+            W[a, b] = s
+    for a in range(n):
+        for c in range(mo):
+            s = 0.0
+            for j in range(n):
+                s += W[a, j] * Ho[c, j]
+            WH[a, c] = s
+    for a in range(n):
+        for c in range(mo):
+            s = 0.0
+            for d in range(mo):
+                s += K[a, d] * Ro[d, c]
+            KR[a, c] = s
+    for a in range(n):
+        for b in range(n):
+            s = W[a, b]
+            for c in range(mo):
+                s += KR[a, c] * K[b, c] - WH[a, c] * K[b, c]
+            P_out[a, b] = s
+    _sym(P_out)
+    return logdet
+
+
+@njit(cache=True)
+def _update_mean(x, K, Ho, zo, Sinv, logdet, y):
+    """x += K (zo - Ho x); returns the log-likelihood of the innovation."""
+    n = x.shape[0]
+    mo = zo.shape[0]
+    for c in range(mo):
+        s = zo[c]
+        for j in range(n):
+            s -= Ho[c, j] * x[j]
+        y[c] = s
+    for a in range(n):
+        s = 0.0
+        for c in range(mo):
+            s += K[a, c] * y[c]
+        x[a] += s
+    q = 0.0
+    for c in range(mo):
+        for d in range(mo):
+            q += y[c] * Sinv[c, d] * y[d]
+    return -0.5 * (mo * _LOG_2PI + logdet + q)
+
+
+@njit(cache=True)
+def _readout(Rr, x, P, ro_m, ro_v, i, tmp):
+    nr, n = Rr.shape
+    for r in range(nr):
+        s = 0.0
+        for j in range(n):
+            s += Rr[r, j] * x[j]
+        ro_m[i, r] = s
+        if P.shape[0] > 0:
+            v = 0.0
+            for a in range(n):
+                t = 0.0
+                for b in range(n):
+                    t += P[a, b] * Rr[r, b]
+                v += Rr[r, a] * t
+            ro_v[i, r] = v
+
+
+@njit(cache=True)
+def _readout_var(Rr, P, out):
+    nr, n = Rr.shape
+    for r in range(nr):
+        v = 0.0
+        for a in range(n):
+            t = 0.0
+            for b in range(n):
+                t += P[a, b] * Rr[r, b]
+            v += Rr[r, a] * t
+        out[r] = v
+
+
+@njit(cache=True)
+def _converged(P_new, P_old, tol):
+    n = P_new.shape[0]
+    scale = 0.0
+    for a in range(n):
+        v = abs(P_new[a, a])
+        if v > scale:
+            scale = v
+    lim = tol * scale
+    for a in range(n):
+        for b in range(a, n):
+            if not abs(P_new[a, b] - P_old[a, b]) <= lim:
+                return False
+    return True
+
+
+@njit(cache=True)
+def filter_kernel(rows, cols, vals, nnz, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
+                  update_first, steady_state, steady_tol, Rr, store_x, store_P,
+                  xs, Ps, xps, Pps, ro_m, ro_v, x_last, P_last):
+    n_steps, m = Z.shape
+    n = x0.shape[0]
+    p = nnz.shape[0]
+    n_u = B.shape[1]
+    nr = Rr.shape[0]
+    has_ro = ro_m.shape[0] > 0
+
+    x = x0.copy()
+    xt = np.empty(n)
+    P = P0.copy()
+    P_a = np.empty((n, n))   # scratch covariance
+    tmp = np.empty((n, n))
+    # per-step update scratch (full measurement size; partial steps use leading blocks)
+    Ho = np.empty((m, n))
+    Ro = np.empty((m, m))
+    zo = np.empty(m)
+    y = np.empty(m)
+    Kc = np.empty((n, m))
+    Sinv = np.empty((m, m))
+    A = np.empty((n, m))
+    WH = np.empty((n, m))
+    KR = np.empty((n, m))
+    S = np.empty((m, m))
+    L = np.empty((m, m))
+    logdet = 0.0
+    saved = np.empty((n, n))
+    # steady-state cache, one entry per phase
+    cK = np.empty((p, n, m))
+    cSinv = np.empty((p, m, m))
+    cLogdet = np.empty(p)
+    cPprior = np.full((p, n, n), np.nan)
+    cPpost = np.full((p, n, n), np.nan)
+    cRoVar = np.empty((p, max(nr, 1)))
+    ro_tmp = np.empty(max(nr, 1))
+    n_conv = 0
+    steady = False
+    n_steady = 0
+    loglik = 0.0
+
+    for i in range(n_steps):
+        ph = i % p
+        ph_prev = (i - 1) % p   # phase of the predict used before an update-first update
+        # observed components of this step
+        mo = 0
+        for c in range(m):
+            if not math.isnan(Z[i, c]):
+                mo += 1
+        full = mo == m
+
+        if steady and not full:
+            # leave the steady state: carry the frozen covariance of the last step
+            steady = False
+            n_conv = 0
+            last = (i - 1) % p
+            if update_first:
+                P[:, :] = cPprior[last]
+            else:
+                P[:, :] = cPpost[last]
+
+        if steady:
+            n_steady += 1
+            for c in range(m):
+                zo[c] = Z[i, c]
+            if update_first:
+                loglik += _update_mean(x, cK[ph], H, zo, cSinv[ph], cLogdet[ph], y)
+                if store_x:
+                    xs[i, :] = x
+                if store_P:
+                    Ps[i, :, :] = cPpost[ph]
+                if has_ro:
+                    _readout(Rr, x, P[:0], ro_m, ro_v, i, tmp)
+                    for r in range(nr):
+                        ro_v[i, r] = cRoVar[ph, r]
+                _F_x(rows[ph], cols[ph], vals[ph], nnz[ph], x, xt)
+                if n_u > 0 and has_u:
+                    for a in range(n):
+                        s = 0.0
+                        for c in range(n_u):
+                            s += B[a, c] * U[i, c]
+                        xt[a] += s
+                x[:] = xt
+                if store_x:
+                    xps[i, :] = x
+                if store_P:
+                    Pps[i, :, :] = cPprior[ph]
+            else:
+                _F_x(rows[ph], cols[ph], vals[ph], nnz[ph], x, xt)
+                if n_u > 0 and has_u:
+                    for a in range(n):
+                        s = 0.0
+                        for c in range(n_u):
+                            s += B[a, c] * U[i, c]
+                        xt[a] += s
+                x[:] = xt
+                if store_x:
+                    xps[i, :] = x
+                if store_P:
+                    Pps[i, :, :] = cPprior[ph]
+                loglik += _update_mean(x, cK[ph], H, zo, cSinv[ph], cLogdet[ph], y)
+                if store_x:
+                    xs[i, :] = x
+                if store_P:
+                    Ps[i, :, :] = cPpost[ph]
+                if has_ro:
+                    _readout(Rr, x, P[:0], ro_m, ro_v, i, tmp)
+                    for r in range(nr):
+                        ro_v[i, r] = cRoVar[ph, r]
+            continue
+
+        # ---- full recursion
+        if not update_first:
+            # predict
+            _F_x(rows[ph], cols[ph], vals[ph], nnz[ph], x, xt)
+            if n_u > 0 and has_u:
+                for a in range(n):
+                    s = 0.0
+                    for c in range(n_u):
+                        s += B[a, c] * U[i, c]
+                    xt[a] += s
+            x[:] = xt
+            _F_P_Ft(rows[ph], cols[ph], vals[ph], nnz[ph], P, Q[ph], alpha_sq, tmp, P_a)
+            P[:, :] = P_a
+            if store_x:
+                xps[i, :] = x
+            if store_P:
+                Pps[i, :, :] = P
+            saved[:, :] = P
+
+        # update
+        if mo > 0:
+            k = 0
+            for c in range(m):
+                if not math.isnan(Z[i, c]):
+                    zo[k] = Z[i, c]
+                    for j in range(n):
+                        Ho[k, j] = H[c, j]
+                    kk = 0
+                    for d in range(m):
+                        if not math.isnan(Z[i, d]):
+                            Ro[k, kk] = R[c, d]
+                            kk += 1
+                    k += 1
+            if mo == m:
+                logdet = _update_cov(P, Ho, Ro, P_a, Kc, Sinv, A, tmp, WH, KR, S, L)
+                if math.isnan(logdet):
+                    return i, loglik, n_steady
+                loglik += _update_mean(x, Kc, Ho, zo, Sinv, logdet, y)
+            else:
+                # partial step: fresh buffers of the observed size
+                Kp = np.empty((n, mo))
+                Sip = np.empty((mo, mo))
+                ld = _update_cov(P, Ho[:mo].copy(), Ro[:mo, :mo].copy(), P_a, Kp, Sip,
+                                 np.empty((n, mo)), tmp, np.empty((n, mo)), np.empty((n, mo)),
+                                 np.empty((mo, mo)), np.empty((mo, mo)))
+                if math.isnan(ld):
+                    return i, loglik, n_steady
+                loglik += _update_mean(x, Kp, Ho[:mo].copy(), zo[:mo].copy(), Sip, ld,
+                                       np.empty(mo))
+            P[:, :] = P_a
+        if store_x:
+            xs[i, :] = x
+        if store_P:
+            Ps[i, :, :] = P
+        if has_ro:
+            _readout(Rr, x, P, ro_m, ro_v, i, tmp)
+
+        if update_first:
+            # the covariance this update started from was the prior of phase ph_prev
+            _F_x(rows[ph], cols[ph], vals[ph], nnz[ph], x, xt)
+            if n_u > 0 and has_u:
+                for a in range(n):
+                    s = 0.0
+                    for c in range(n_u):
+                        s += B[a, c] * U[i, c]
+                    xt[a] += s
+            x[:] = xt
+            saved[:, :] = P
+            _F_P_Ft(rows[ph], cols[ph], vals[ph], nnz[ph], P, Q[ph], alpha_sq, tmp, P_a)
+            P[:, :] = P_a
+            if store_x:
+                xps[i, :] = x
+            if store_P:
+                Pps[i, :, :] = P
+
+        # ---- steady-state bookkeeping
+        if steady_state:
+            if full:
+                # P is the covariance carried to the next step; compare with one period ago
+                if update_first:
+                    same = _converged(P, cPprior[ph], steady_tol)
+                    cPprior[ph] = P
+                    cPpost[ph] = saved
+                else:
+                    same = _converged(P, cPpost[ph], steady_tol)
+                    cPpost[ph] = P
+                    cPprior[ph] = saved
+                cK[ph] = Kc
+                cSinv[ph] = Sinv
+                cLogdet[ph] = logdet
+                if nr > 0:
+                    _readout_var(Rr, cPpost[ph], ro_tmp)
+                    cRoVar[ph, :nr] = ro_tmp[:nr]
+                n_conv = n_conv + 1 if same else 0
+                if n_conv >= p:
+                    steady = True
+            else:
+                n_conv = 0
+                # a partial or missing step invalidates the cache of its phase
+                cPpost[ph] = np.nan
+                cPprior[ph] = np.nan
+
+    x_last[:] = x
+    if steady:
+        last = (n_steps - 1) % p
+        if update_first:
+            P_last[:, :] = cPprior[last]
+        else:
+            P_last[:, :] = cPpost[last]
+    else:
+        P_last[:, :] = P
+    return -1, loglik, n_steady
+
+
+@njit(cache=True)
+def _chol_solve_sym(Pp, Bm, X, L):
+    """X = Pp^-1 Bm for symmetric PD Pp (n, n), Bm (n, k); False if Pp is not PD."""
+    n = Pp.shape[0]
+    L[:, :] = 0.0
+    for j in range(n):
+        d = Pp[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            s = Pp[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    kcols = Bm.shape[1]
+    for c in range(kcols):
+        for i in range(n):           # forward: L w = b
+            s = Bm[i, c]
+            for k in range(i):
+                s -= L[i, k] * X[k, c]
+            X[i, c] = s / L[i, i]
+        for i in range(n - 1, -1, -1):   # backward: L' x = w
+            s = X[i, c]
+            for k in range(i + 1, n):
+                s -= L[k, i] * X[k, c]
+            X[i, c] = s / L[i, i]
+    return True
+
+
+@njit(cache=True)
+def smoother_kernel(rows, cols, vals, nnz, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss, Ks, Pps,
+                    ro_m, ro_v):
+    n_steps, n = Xs.shape
+    p = nnz.shape[0]
+    nr = Rr.shape[0]
+    has_ro = ro_m.shape[0] > 0
+    if n_steps == 0:
+        return -1
+    xn = Xs[n_steps - 1].copy()          # smoothed mean of step k+1
+    Pn = Ps[n_steps - 1].copy()          # smoothed covariance of step k+1
+    if keep_x:
+        xs[n_steps - 1] = xn
+    if full:
+        Pss[n_steps - 1] = Pn
+        Ks[n_steps - 1] = 0.0
+        Pps[n_steps - 1] = Ps[n_steps - 1]
+    if has_ro:
+        _readout(Rr, xn, Pn, ro_m, ro_v, n_steps - 1, Pn)
+    Pp = np.empty((n, n))
+    K = np.empty((n, n))
+    FP = np.empty((n, n))
+    Kt = np.empty((n, n))
+    L = np.empty((n, n))
+    tmp = np.empty((n, n))
+    D = np.empty((n, n))
+    Fx = np.empty(n)
+    Zeros = np.zeros((n, n))
+    have_gain = False
+    for k in range(n_steps - 2, -1, -1):
+        ph = (k + 1) % p
+        Pk = Ps[k]
+        # reuse the gain when the filtered covariance repeats (steady state), same F
+        reuse = have_gain and p == 1
+        if reuse:
+            for a in range(n):
+                for b in range(n):
+                    if Pk[a, b] != Ps[k + 1, a, b]:
+                        reuse = False
+                        break
+                if not reuse:
+                    break
+        if not reuse:
+            _F_P_Ft(rows[ph], cols[ph], vals[ph], nnz[ph], Pk, Q[ph], 1.0, tmp, Pp)
+            # K = P F' Pp^-1  <=>  Pp K' = F P
+            for a in range(n):
+                for b in range(n):
+                    FP[a, b] = 0.0
+            for t in range(nnz[ph]):
+                i = rows[ph, t]
+                j = cols[ph, t]
+                v = vals[ph, t]
+                for b in range(n):
+                    FP[i, b] += v * Pk[j, b]
+            if not _chol_solve_sym(Pp, FP, Kt, L):
+                return k
+            for a in range(n):
+                for b in range(n):
+                    K[a, b] = Kt[b, a]
+            have_gain = True
+        # x_k = x_f + K (x_{k+1} - F x_f)
+        _F_x(rows[ph], cols[ph], vals[ph], nnz[ph], Xs[k], Fx)
+        xk = Xs[k].copy()
+        for a in range(n):
+            s = 0.0
+            for b in range(n):
+                s += K[a, b] * (xn[b] - Fx[b])
+            xk[a] += s
+        # P_k = P_f + K (P_{k+1} - Pp) K'
+        for a in range(n):
+            for b in range(n):
+                D[a, b] = Pn[a, b] - Pp[a, b]
+        for a in range(n):
+            for b in range(n):
+                s = 0.0
+                for c in range(n):
+                    s += K[a, c] * D[c, b]
+                tmp[a, b] = s
+        for a in range(n):
+            for b in range(a, n):
+                s = 0.0
+                for c in range(n):
+                    s += tmp[a, c] * K[b, c]
+                FP[a, b] = s
+        for a in range(n):
+            for b in range(a, n):
+                Pn[a, b] = Pk[a, b] + FP[a, b]
+                Pn[b, a] = Pn[a, b]
+        xn[:] = xk
+        if keep_x:
+            xs[k] = xk
+        if full:
+            Pss[k] = Pn
+            Ks[k] = K
+            Pps[k] = Pp
+        if has_ro:
+            _readout(Rr, xn, Pn, ro_m, ro_v, k, tmp)
+    return -1
