@@ -188,10 +188,11 @@ def augment(kf, drift, *, measurement_rows=None, input_states=None, dt=None,
     R_add = np.zeros((dim_z, dim_z))
     Q_add = np.zeros((n, n))
     for j, m in enumerate(stepped):
+        H_d = m.model.H if isinstance(m, HoldSchedule) else m.H
         for r in meas[j]:
-            C_meas[r, blocks[j]] += m.H
+            C_meas[r, blocks[j]] += H_d
         for s in inp[j]:
-            C_in[s, blocks[j]] += -dt * m.H
+            C_in[s, blocks[j]] += -dt * H_d
         if add_white:
             if meas[j]:
                 R_add[np.ix_(meas[j], meas[j])] += m.R

@@ -388,6 +388,20 @@ class HoldSchedule:
     def n_states(self):
         return self.model.n_states
 
+    @property
+    def H(self):
+        """Read-out row of the model."""
+        return self.model.H
+
+    @property
+    def R(self):
+        """White part at the filter step (``model.R * k``)."""
+        return self.hold.R
+
+    @property
+    def names(self):
+        return self.model.names
+
     def is_move_step(self, i):
         """True when filter step ``i`` advances the drift by one model step."""
         return (int(i) + 1 - self.phase) % self.k == 0
