@@ -5,6 +5,7 @@ The package is arranged by concern:
 - :mod:`driftkf.series` -- input series, units and block averaging;
 - :mod:`driftkf.models` -- drift models (the paper's ARIMA and wavelet-AR, noise models);
 - :mod:`driftkf.statespace` -- the (F, Q, H, x0, P0) form every model turns into;
+- :mod:`driftkf.logio` -- MAVLink logs (DataFlash, tlog): gyro channels, still segments;
 - :mod:`driftkf.cli` -- the ``driftkf`` command.
 """
 
@@ -12,6 +13,7 @@ __version__ = "0.1.0"
 
 from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedError,
                       OutputExistsError, StepError)
+from .logio import Channel, LogData, detect_still_segments, read_log, rewrite_dataflash
 from .models import DriftModel, load_model, model_from_dict
 from .series import Series, block_average, load_series
 from .statespace import StateSpace, block_diag
@@ -23,4 +25,5 @@ __all__ = [
     "DriftModel", "load_model", "model_from_dict",
     "Series", "block_average", "load_series",
     "StateSpace", "block_diag",
+    "read_log", "LogData", "Channel", "detect_still_segments", "rewrite_dataflash",
 ]

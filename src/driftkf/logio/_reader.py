@@ -1,0 +1,532 @@
+"""``read_log``: a MAVLink log (DataFlash .bin or telemetry .tlog) -> gyro channels and references.
+
+The format is recognised by content, not by extension. DataFlash logs are decoded by
+:mod:`driftkf.logio._dataflash` (values identical to pymavlink's); tlogs are read with
+pymavlink's parser (:mod:`driftkf.logio._tlog`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from .._errors import LogError
+from ._channels import Channel, ImuChannels
+from ._dataflash import decode_dataflash, looks_like_dataflash, text
+from ._tlog import looks_like_tlog, read_tlog
+
+__all__ = ["LogData", "read_log", "detect_format"]
+
+GRAVITY = 9.80665
+_DEG = math.pi / 180.0
+# ArduPilot's LogEvent ids for arming
+_EV_ARMED, _EV_DISARMED = 10, 11
+_MAV_MODE_FLAG_SAFETY_ARMED = 128
+_MAV_AUTOPILOT_INVALID = 8
+_MAV_TYPE_GCS = 6
+
+
+class LogData:
+    """What driftkf read from one log.
+
+    Attributes
+    ----------
+    path : str
+    format : str
+        'dataflash' or 'tlog'.
+    imus : list of ImuChannels
+        One entry per inertial sensor stream, each with its three gyro axes (rad/s), its
+        accelerometer axes (m/s^2) and temperature (degC) where logged. DataFlash: ``IMU[i]``
+        (new firmware), ``IMU``/``IMU2``/``IMU3`` (old firmware), ``GYR[i]`` (high-rate),
+        ``ISBD[i]`` (batch-sampled bursts); tlog: ``RAW_IMU``, ``SCALED_IMU``, ``SCALED_IMU2``,
+        ``SCALED_IMU3``, ``HIGHRES_IMU``.
+    channels : dict
+        Channel name -> :class:`Channel`, every channel of every IMU.
+    references : dict
+        Channel name -> Channel: attitude (``ATT.Roll``, ``AHR2.Roll``, ``ATTITUDE.roll``; rad)
+        and the autopilot's own gyro bias estimates (``XKF1[0].GX``, ``NKF1.GX``, ``EKF1.GX``,
+        ``AHRS.omegaIx``; rad/s).
+    params : dict
+        Parameter name -> last logged value (PARM / PARAM_VALUE).
+    armed : list of (float, float) or None
+        Intervals (seconds) during which the vehicle was armed; None when the log does not say.
+    time_origin : float
+        What ``t = 0`` is on the log's own clock: DataFlash seconds since boot of the first
+        message, tlog Unix seconds of the first packet. Log clock = times + time_origin.
+    duration : float
+        Last minus first timestamp over all channels (seconds).
+    warnings : list of str
+        What was skipped and why (counts of skipped bytes, bad packets...).
+    skipped_bytes : int
+        DataFlash: bytes outside any message. tlog: 0 (see bad_packets).
+    bad_packets : int
+        tlog: packets with bad checksums or framing. DataFlash: 0.
+    """
+
+    def __init__(self, path, fmt, imus, references, params, armed, time_origin, warnings,
+                 skipped_bytes=0, bad_packets=0, source=None):
+        self.path = path
+        self.format = fmt
+        self.imus = imus
+        self.references = references
+        self.params = params
+        self.armed = armed
+        self.time_origin = time_origin
+        self.warnings = warnings
+        self.skipped_bytes = skipped_bytes
+        self.bad_packets = bad_packets
+        self._source = source
+        self.channels = {c.name: c for imu in imus for c in imu.channels}
+
+    @property
+    def duration(self):
+        ts = [c.times for c in list(self.channels.values()) + list(self.references.values())
+              if len(c)]
+        if not ts:
+            return 0.0
+        return float(max(t.max() for t in ts) - min(t.min() for t in ts))
+
+    @property
+    def gyro_offsets(self):
+        """The gyro calibration offsets in the parameters, rad/s: {instance: (x, y, z)}.
+
+        ArduPilot subtracts these before logging, so a still period's mean is the residual.
+        """
+        out = {}
+        for inst, prefix in enumerate(("INS_GYROFFS_", "INS_GYR2OFFS_", "INS_GYR3OFFS_")):
+            vals = [self.params.get(prefix + a) for a in "XYZ"]
+            if all(v is not None for v in vals):
+                out[inst] = tuple(float(v) for v in vals)
+        return out
+
+    def messages(self, name):
+        """DataFlash: every ``name`` message as a structured array (pymavlink's values).
+
+        Raises
+        ------
+        LogError
+            For a tlog (only the message types driftkf uses are kept: see ``tlog_messages``).
+        """
+        if self.format != "dataflash":
+            raise LogError("messages() is for DataFlash logs; use tlog_messages() for a tlog")
+        return self._source.messages(name)
+
+    def offsets(self, name):
+        """DataFlash: file byte offset of every ``name`` message (aligned with messages())."""
+        if self.format != "dataflash":
+            raise LogError("offsets() is for DataFlash logs")
+        return self._source.offsets(name)
+
+    def message_counts(self):
+        """Message type -> number of messages in the log."""
+        return dict(self._source.counts)
+
+    def tlog_messages(self, name):
+        """tlog: the kept fields of message type ``name`` (``_t`` = receive time, Unix s)."""
+        if self.format != "tlog":
+            raise LogError("tlog_messages() is for tlogs; use messages() for DataFlash")
+        return self._source.arrays.get(name, np.empty(0, dtype=[("_t", float)]))
+
+    def gyro_channels(self):
+        """Every gyro channel (list of Channel)."""
+        return [c for imu in self.imus for c in imu.gyro]
+
+    def __repr__(self):
+        return (f"LogData({os.path.basename(self.path)!r}, format={self.format!r}, "
+                f"imus={[i.name for i in self.imus]}, duration={self.duration:.1f} s)")
+
+
+def detect_format(path):
+    """'dataflash' or 'tlog' from the file's first bytes (the extension is not trusted).
+
+    Raises
+    ------
+    LogError
+        Empty file, a text DataFlash log, or neither format.
+    """
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    if not head:
+        raise LogError(f"{path}: empty file")
+    if looks_like_tlog(head[:4096]):
+        return "tlog"
+    if looks_like_dataflash(head):
+        return "dataflash"
+    if head.lstrip().startswith(b"FMT,"):
+        raise LogError(f"{path}: text DataFlash logs are not supported; convert to .bin")
+    if looks_like_tlog(head):
+        return "tlog"
+    raise LogError(f"{path}: neither a DataFlash log nor a MAVLink tlog")
+
+
+def read_log(path, *, progress=False):
+    """Read the gyro channels, references, parameters and armed state of a MAVLink log.
+
+    Parameters
+    ----------
+    path : str or path-like
+        DataFlash ``.bin``/``.log`` or telemetry ``.tlog``; recognised by content.
+    progress : bool
+        Show a progress bar (tlogs; DataFlash decoding is a single fast pass).
+
+    Returns
+    -------
+    LogData
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    LogError
+        Nothing usable: empty file, not a log, no valid message, or no gyro channel. Damage
+        short of that (bad bytes, bad checksums, truncation) is skipped and counted in
+        ``LogData.warnings``.
+
+    Notes
+    -----
+    Channel times are seconds since the log's first timestamp (``LogData.time_origin``),
+    on the log's own clock (DataFlash ``TimeUS``/``TimeMS``, or ``SampleUS`` for ``GYR``;
+    tlog receive times). Samples are never reordered, deduplicated or interpolated; timing
+    defects are reported in each channel's flags.
+    """
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise IsADirectoryError(path)
+    fmt = detect_format(path)
+    if fmt == "dataflash":
+        log = _read_dataflash(path)
+    else:
+        log = _read_tlog(path, progress=progress)
+    if not log.imus:
+        raise LogError(f"{path}: no gyro channel in this log")
+    return log
+
+
+# ----------------------------------------------------------------------------------- DataFlash
+
+def _time_column(f):
+    if f.columns and f.columns[0] == "TimeUS":
+        return "TimeUS", 1e-6
+    if f.columns and f.columns[0] == "TimeMS":
+        return "TimeMS", 1e-3
+    return None, None
+
+
+def _df_time_origin(df):
+    """Boot-clock seconds of the log's first timestamp: the earliest of the first 16 timed
+    messages in file order, ignoring values far (> 1 h) from their median (corrupt ones)."""
+    firsts = []
+    for name, f in df.formats.items():
+        col, scale = _time_column(f)
+        if col is None or df.counts.get(name, 0) == 0:
+            continue
+        offs = df.offsets(name)[:16]
+        t = df.raw(name)[col][:16].astype(np.float64) * scale
+        firsts.extend(zip(offs.tolist(), t.tolist()))
+    if not firsts:
+        return 0.0
+    firsts.sort()
+    t = np.array([v for _, v in firsts[:16]])
+    t = t[np.abs(t - np.median(t)) < 3600.0]
+    return float(t.min())
+
+
+def _instance_column(f):
+    if f.instance_field is not None:
+        return f.instance_field
+    # older FMTU-less logs: ArduPilot's instance columns are 'I' (IMU, GYR) or 'C' (XKF)
+    for cand in ("I", "C"):
+        if len(f.columns) > 1 and f.columns[1] == cand:
+            return cand
+    return None
+
+
+def _split_instances(df, name):
+    """[(label, rows)] for message ``name``: one entry per instance, or one for all."""
+    f = df.formats[name]
+    arr = df.messages(name)
+    inst = _instance_column(f)
+    if inst is None:
+        return [(name, np.arange(len(arr)))]
+    keys = arr[inst]
+    out = []
+    for k in np.unique(keys):
+        label = k.decode("ascii", "replace") if isinstance(k, bytes) else str(int(k))
+        out.append((f"{name}[{label}]", np.flatnonzero(keys == k)))
+    return out
+
+
+def _df_channel(df, name, label, rows, col, times, units, kind, axis, scale=1.0):
+    arr = df.messages(name)
+    values = np.asarray(arr[col][rows], np.float64) * scale
+    return Channel.build(f"{label}.{col}", times, values, units, kind, axis=axis,
+                         source=(name, col), rows=rows, scale=scale)
+
+
+def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=None):
+    out = []
+    f = df.formats.get(name)
+    if f is None or df.counts.get(name, 0) == 0 or not f.decodable:
+        return out
+    if not set(gyro_cols) <= set(f.columns):
+        return out
+    tcol, tscale = _time_column(f)
+    if time_col is not None and time_col in f.columns:
+        tcol, tscale = time_col, 1e-6
+    if tcol is None:
+        return out
+    arr = df.messages(name)
+    for label, rows in _split_instances(df, name):
+        times = arr[tcol][rows].astype(np.float64) * tscale - origin
+        gyro = [_df_channel(df, name, label, rows, c, times, "rad/s", "gyro", a)
+                for c, a in zip(gyro_cols, "xyz")]
+        accel = [_df_channel(df, name, label, rows, c, times, "m/s^2", "accel", a)
+                 for c, a in zip(accel_cols, "xyz") if c in f.columns]
+        temp = None
+        if temp_col and temp_col in f.columns:
+            temp = _df_channel(df, name, label, rows, temp_col, times, "degC", "temperature",
+                               None)
+        out.append(ImuChannels(label, gyro, accel if len(accel) == 3 else [], temp))
+    return out
+
+
+def _df_isb(df, origin, warnings):
+    """Batch-sampled bursts: ISBH headers (rate, multiplier, first sample time) + ISBD data."""
+    if df.counts.get("ISBH", 0) == 0 or df.counts.get("ISBD", 0) == 0:
+        return []
+    h, d = df.messages("ISBH"), df.messages("ISBD")
+    need_h = {"N", "type", "instance", "mul", "SampleUS", "smp_rate"}
+    if not need_h <= set(h.dtype.names) or not {"N", "seqno", "x", "y", "z"} <= set(d.dtype.names):
+        return []
+    # each data message belongs to the latest header before it with the same burst number
+    hi = np.searchsorted(df.offsets("ISBH"), df.offsets("ISBD")) - 1
+    ok = hi >= 0
+    ok[ok] = h["N"][hi[ok]] == d["N"][ok]
+    ok[ok] &= (h["mul"][hi[ok]] > 0) & (h["smp_rate"][hi[ok]] > 0)
+    if np.count_nonzero(~ok):
+        warnings.append(f"{np.count_nonzero(~ok)} ISBD message(s) without a matching ISBH header")
+    rows = np.flatnonzero(ok)
+    hdr = h[hi[rows]]
+    width = d["x"].shape[1]
+    k = np.arange(width)
+    t = (hdr["SampleUS"].astype(np.float64)[:, None] * 1e-6
+         + (d["seqno"][rows].astype(np.float64)[:, None] * width + k) / hdr["smp_rate"].astype(np.float64)[:, None])
+    t = t - origin
+    mul = hdr["mul"].astype(np.float64)[:, None]
+    out = []
+    for inst in np.unique(hdr["instance"]):
+        label = f"ISBD[{int(inst)}]"
+        chans = {}
+        for typ, kind, units, cols in ((1, "gyro", "rad/s", ("GyrX", "GyrY", "GyrZ")),
+                                       (0, "accel", "m/s^2", ("AccX", "AccY", "AccZ"))):
+            sel = (hdr["instance"] == inst) & (hdr["type"] == typ)
+            if not np.any(sel):
+                continue
+            times = t[sel].ravel()
+            r = np.repeat(rows[sel], width)
+            chans[kind] = [
+                Channel.build(f"{label}.{c}", times,
+                              (d[src][rows[sel]].astype(np.float64) / mul[sel]).ravel(),
+                              units, kind, axis=a, source=("ISBD", src), rows=r,
+                              quantisation=float(1.0 / np.median(mul[sel])))
+                for c, src, a in zip(cols, "xyz", "xyz")]
+        if "gyro" in chans:
+            out.append(ImuChannels(label, chans["gyro"], chans.get("accel", []), None))
+    return out
+
+
+def _df_references(df, origin):
+    refs = {}
+
+    def add(name, cols, units, kind, scale):
+        f = df.formats.get(name)
+        if f is None or df.counts.get(name, 0) == 0 or not f.decodable:
+            return
+        tcol, tscale = _time_column(f)
+        if tcol is None or not set(cols) <= set(f.columns):
+            return
+        arr = df.messages(name)
+        for label, rows in _split_instances(df, name):
+            times = arr[tcol][rows].astype(np.float64) * tscale - origin
+            for c, axis in zip(cols, ("roll", "pitch", "yaw") if kind == "attitude" else "xyz"):
+                ch = _df_channel(df, name, label, rows, c, times, units, kind, axis, scale)
+                refs[ch.name] = ch
+
+    for name in ("ATT", "AHR2"):
+        add(name, ("Roll", "Pitch", "Yaw"), "rad", "attitude", _DEG)
+    # EKF gyro bias estimates are logged in deg/s (FMTU of XKF1 GX: deg/s)
+    for name in ("XKF1", "NKF1", "EKF1"):
+        add(name, ("GX", "GY", "GZ"), "rad/s", "gyro_bias", _DEG)
+    return refs
+
+
+def _df_params(df):
+    if df.counts.get("PARM", 0) == 0:
+        return {}
+    p = df.messages("PARM")
+    if not {"Name", "Value"} <= set(p.dtype.names):
+        return {}
+    return dict(zip(text(p["Name"]), (float(v) for v in p["Value"])))
+
+
+def _segments_from_events(times, states, t_end, *, initial=None, t_start=0.0):
+    """Armed intervals from (time, armed?) events.
+
+    ``initial`` is the state at ``t_start``; None infers it as the opposite of the first
+    event's state (a log usually starts before its first arming or disarming)."""
+    times = np.asarray(times, np.float64)
+    states = np.asarray(states, bool)
+    if initial is None:
+        if len(times) == 0:
+            return None
+        initial = not states[np.argmin(times)]
+    order = np.argsort(times, kind="stable")
+    times, states = times[order], states[order]
+    segs = []
+    start = min(t_start, float(times[0])) if (initial and len(times)) else (t_start if initial else None)
+    for t, s in zip(times, states):
+        if s and start is None:
+            start = float(t)
+        elif not s and start is not None:
+            segs.append((start, float(t)))
+            start = None
+    if start is not None:
+        segs.append((start, max(float(t_end), start)))
+    return segs
+
+
+def _df_armed(df, origin, t_end):
+    if df.counts.get("ARM", 0):
+        a = df.messages("ARM")
+        if {"TimeUS", "ArmState"} <= set(a.dtype.names):
+            return _segments_from_events(a["TimeUS"] * 1e-6 - origin, a["ArmState"] != 0, t_end)
+    if df.counts.get("EV", 0):
+        e = df.messages("EV")
+        f = df.formats["EV"]
+        tcol, tscale = _time_column(f)
+        if tcol is not None and "Id" in e.dtype.names:
+            sel = np.isin(e["Id"], (_EV_ARMED, _EV_DISARMED))
+            if np.any(sel):
+                return _segments_from_events(e[tcol][sel] * tscale - origin,
+                                             e["Id"][sel] == _EV_ARMED, t_end)
+    return None
+
+
+def _read_dataflash(path):
+    df = decode_dataflash(path)
+    warnings = list(df.warnings)
+    origin = _df_time_origin(df)
+    imus = []
+    gyr = ("GyrX", "GyrY", "GyrZ")
+    acc = ("AccX", "AccY", "AccZ")
+    for name in ("IMU", "IMU2", "IMU3"):
+        imus += _df_imu(df, name, origin, gyr, acc, "T")
+    high = _df_imu(df, "GYR", origin, gyr, (), None, time_col="SampleUS")
+    accs = {i.name.replace("ACC", "GYR"): i for i in
+            _df_imu(df, "ACC", origin, acc, (), None, time_col="SampleUS")}
+    for imu in high:
+        a = accs.get(imu.name)
+        if a is not None:
+            imu.accel = [Channel.build(c.name, c.times, c.values, "m/s^2", "accel", axis=c.axis,
+                                       source=c.source, rows=c.rows) for c in a.gyro]
+    imus += high
+    imus += _df_isb(df, origin, warnings)
+    refs = _df_references(df, origin)
+    t_end = max([c.t1 for imu in imus for c in imu.gyro if len(c)] + [0.0])
+    return LogData(path, "dataflash", imus, refs, _df_params(df), _df_armed(df, origin, t_end),
+                   origin, warnings, skipped_bytes=df.skipped_bytes, source=df)
+
+
+# ---------------------------------------------------------------------------------------- tlog
+
+# message -> (gyro scale to rad/s, accel scale to m/s^2, temperature scale to degC)
+_TLOG_IMUS = {
+    "RAW_IMU": (1e-3, GRAVITY * 1e-3, 0.01),       # ArduPilot fills RAW_IMU in mrad/s, mG, cdegC
+    "SCALED_IMU": (1e-3, GRAVITY * 1e-3, 0.01),
+    "SCALED_IMU2": (1e-3, GRAVITY * 1e-3, 0.01),
+    "SCALED_IMU3": (1e-3, GRAVITY * 1e-3, 0.01),
+    "HIGHRES_IMU": (1.0, 1.0, 1.0),
+}
+
+
+def _tlog_channel(arr, rows, label, name, col, times, units, kind, axis, scale, quant=None):
+    return Channel.build(f"{label}.{col}", times, arr[col][rows] * scale, units, kind,
+                         axis=axis, source=(name, col), rows=rows, scale=scale,
+                         quantisation=quant)
+
+
+def _read_tlog(path, *, progress=False):
+    bar = None
+    cb = None
+    if progress:
+        try:
+            from tqdm import tqdm
+            bar = tqdm(total=100, unit="%", desc=os.path.basename(path))
+
+            def cb(frac):
+                bar.n = int(frac * 100)
+                bar.refresh()
+        except ImportError:  # pragma: no cover - tqdm is a dependency
+            bar = None
+    try:
+        tl = read_tlog(path, progress=cb)
+    finally:
+        if bar is not None:
+            bar.close()
+    warnings = []
+    if tl.bad_packets:
+        warnings.append(f"{tl.bad_packets} bad MAVLink packet(s) skipped "
+                        "(bad checksum or framing)")
+    firsts = [a["_t"][0] for a in tl.arrays.values() if len(a)]
+    origin = float(min(firsts)) if firsts else 0.0
+    imus = []
+    for name, (gs, acs, ts) in _TLOG_IMUS.items():
+        arr = tl.arrays.get(name)
+        if arr is None or len(arr) == 0:
+            continue
+        times_all = arr["_t"] - origin
+        ids = arr["id"] if "id" in arr.dtype.names else np.zeros(len(arr))
+        uids = np.unique(ids)
+        for i in uids:
+            rows = np.flatnonzero(ids == i)
+            label = name if len(uids) == 1 else f"{name}[{int(i)}]"
+            t = times_all[rows]
+            gq = 1e-3 if gs == 1e-3 else None
+            gyro = [_tlog_channel(arr, rows, label, name, c, t, "rad/s", "gyro", a, gs, gq)
+                    for c, a in zip(("xgyro", "ygyro", "zgyro"), "xyz")]
+            accel = [_tlog_channel(arr, rows, label, name, c, t, "m/s^2", "accel", a, acs,
+                                   acs if gs == 1e-3 else None)
+                     for c, a in zip(("xacc", "yacc", "zacc"), "xyz")]
+            temp = _tlog_channel(arr, rows, label, name, "temperature", t, "degC",
+                                 "temperature", None, ts)
+            imus.append(ImuChannels(label, gyro, accel, temp))
+    refs = {}
+    att = tl.arrays.get("ATTITUDE")
+    if att is not None and len(att):
+        rows = np.arange(len(att))
+        for c in ("roll", "pitch", "yaw"):
+            refs[f"ATTITUDE.{c}"] = _tlog_channel(att, rows, "ATTITUDE", "ATTITUDE", c,
+                                                  att["_t"] - origin, "rad", "attitude", c, 1.0)
+    ahrs = tl.arrays.get("AHRS")
+    if ahrs is not None and len(ahrs):
+        rows = np.arange(len(ahrs))
+        for c, a in zip(("omegaIx", "omegaIy", "omegaIz"), "xyz"):
+            refs[f"AHRS.{c}"] = _tlog_channel(ahrs, rows, "AHRS", "AHRS", c,
+                                              ahrs["_t"] - origin, "rad/s", "gyro_bias", a, 1.0)
+    armed = None
+    hb = tl.arrays.get("HEARTBEAT")
+    t_end = max([c.t1 for imu in imus for c in imu.gyro if len(c)] + [0.0])
+    if hb is not None and len(hb):
+        vehicle = (hb["autopilot"] != _MAV_AUTOPILOT_INVALID) & (hb["type"] != _MAV_TYPE_GCS)
+        if np.any(vehicle):
+            hbv = hb[vehicle]
+            state = (hbv["base_mode"].astype(np.int64) & _MAV_MODE_FLAG_SAFETY_ARMED) != 0
+            change = np.flatnonzero(state[1:] != state[:-1]) + 1
+            t_hb = hbv["_t"] - origin
+            # the first heartbeat gives the initial state; later changes are the events
+            armed = _segments_from_events(t_hb[change], state[change], t_end,
+                                          initial=bool(state[0]), t_start=float(t_hb[0]))
+    return LogData(path, "tlog", imus, refs, tl.params, armed, origin, warnings,
+                   bad_packets=tl.bad_packets, source=tl)
