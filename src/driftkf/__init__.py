@@ -7,6 +7,7 @@ The package is arranged by concern:
 - :mod:`driftkf.statespace` -- the (F, Q, H, x0, P0) form every model turns into;
 - :mod:`driftkf.augment` -- drift states added to a filterpy filter (:func:`augment`);
 - :mod:`driftkf.kalman` -- fast exact batch Kalman filter and RTS smoother;
+- :mod:`driftkf.logio` -- MAVLink logs (DataFlash, tlog): gyro channels, still segments;
 - :mod:`driftkf.cli` -- the ``driftkf`` command.
 """
 
@@ -15,6 +16,7 @@ __version__ = "0.1.0"
 from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedError,
                       OutputExistsError, StepError)
 from .models import ARIMADrift, DriftModel, WaveletARDrift, load_model, model_from_dict
+from .logio import Channel, LogData, detect_still_segments, read_log, rewrite_dataflash
 from .series import Series, block_average, load_series
 from .statespace import HoldSchedule, StateSpace, block_diag
 from .augment import AugmentIndex, augment
@@ -29,4 +31,5 @@ __all__ = [
     "Series", "block_average", "load_series",
     "StateSpace", "HoldSchedule", "block_diag",
     "augment", "AugmentIndex", "kalman",
+    "read_log", "LogData", "Channel", "detect_still_segments", "rewrite_dataflash",
 ]
