@@ -67,7 +67,7 @@ def body_increments(q):
     return v * scale[:, None]
 
 
-def drift_measurements(t_gyro, gyro, t_ref, q_ref):
+def drift_measurements(t_gyro, gyro, t_ref, q_ref, still_segments=()):
     """Per-axis measurements ``z_j = sum_{i<j} d_i - G(t_j)`` at the reference times.
 
     Parameters
@@ -80,6 +80,10 @@ def drift_measurements(t_gyro, gyro, t_ref, q_ref):
         Reference sample times (s), increasing.
     q_ref : ndarray, shape (m, 4)
         Reference attitudes as quaternions.
+    still_segments : sequence of (t0, t1)
+        Intervals where the vehicle is known not to rotate: there the
+        reference's own increments are replaced by zero (a still vehicle is
+        a better reference than the autopilot's estimate, which may drift).
 
     Returns
     -------
@@ -102,8 +106,11 @@ def drift_measurements(t_gyro, gyro, t_ref, q_ref):
     G = np.zeros((t_gyro.size, 3))
     np.cumsum(0.5 * (gyro[1:] + gyro[:-1]) * dtg[:, None], axis=0, out=G[1:])
     G_at_ref = np.stack([np.interp(t_ref, t_gyro, G[:, i]) for i in range(3)], axis=1)
+    inc = body_increments(q_ref)
+    for a, b in still_segments:
+        inc[(t_ref[:-1] >= a) & (t_ref[1:] <= b)] = 0.0
     cum_ref = np.zeros((t_ref.size, 3))
-    np.cumsum(body_increments(q_ref), axis=0, out=cum_ref[1:])
+    np.cumsum(inc, axis=0, out=cum_ref[1:])
     z = cum_ref - (G_at_ref - G_at_ref[0])
     return t_ref, z
 

@@ -55,6 +55,7 @@ class StepPlan:
     dt: float
     model_dt: float
     how: str
+    estimate: str = "filter"
 
     @property
     def n_states(self):
@@ -62,7 +63,7 @@ class StepPlan:
 
     def to_dict(self):
         return {"model_step_s": self.model_dt, "log_step_s": self.dt, "conversion": self.how,
-                "states": int(self.n_states)}
+                "states": int(self.n_states), "estimate": self.estimate}
 
 
 def _same_step(a, b, rtol=1e-9):
@@ -121,8 +122,14 @@ def still_model(plan, r_white):
             "P0": plan.P0, "readout": plan.H.copy()}
 
 
-def attitude_model(plan, r_att, q_angle):
+def attitude_model(plan, r_att, q_angle, r_still):
     """Matrices of the attitude-reference filter: host angle state + drift states.
+
+    Two measurement rows: the reference (``z = a + v``, variance ``r_att``)
+    wherever a reference sample falls, and, on still samples, the gyro itself
+    (``z = H x + v``, variance ``r_still``: the still-segment measurement),
+    so the still periods of a flight log anchor the drift as in the still
+    mode.
 
     Parameters
     ----------
@@ -132,6 +139,9 @@ def attitude_model(plan, r_att, q_angle):
     q_angle : float
         Variance (rad^2) per step of the host angle from the gyro's white
         noise, ``dt**2 * r_white``; the model's white part adds to it.
+    r_still : float
+        Variance (rad/s)^2 of the gyro measurement on still samples (the
+        model's white part adds to it).
     """
     n = plan.n_states
     dt = plan.dt
@@ -145,8 +155,10 @@ def attitude_model(plan, r_att, q_angle):
     Q = np.zeros((p, n + 1, n + 1))
     Q[:, 0, 0] = float(q_angle) + dt * dt * float(plan.R)
     Q[:, 1:, 1:] = Qd
-    Hm = np.zeros(n + 1)
-    Hm[0] = 1.0
+    Hm = np.zeros((2, n + 1))
+    Hm[0, 0] = 1.0
+    Hm[1, 1:] = plan.H
+    R = np.diag([float(r_att), float(r_still) + float(plan.R)])
     x0 = np.concatenate([[0.0], plan.x0])
     P0 = np.zeros((n + 1, n + 1))
     P0[0, 0] = HOST_P0
@@ -154,18 +166,22 @@ def attitude_model(plan, r_att, q_angle):
     readout = np.concatenate([[0.0], plan.H])
     if p == 1:
         F, Q = F[0], Q[0]
-    return {"F": F, "Q": Q, "Hm": Hm, "R": float(r_att), "x0": x0, "P0": P0,
-            "readout": readout}
+    return {"F": F, "Q": Q, "Hm": Hm, "R": R, "x0": x0, "P0": P0, "readout": readout}
 
 
-def run_readout(model, zs, *, progress=None):
-    """Filter scalar measurements ``zs`` (NaN = missing) and read the drift out.
+def run_readout(model, zs, *, smooth=True):
+    """Filter (and smooth) measurements ``zs`` (NaN = missing) and read the drift out.
 
     Returns
     -------
     mean, var : ndarray, shape (n_steps,)
-        Filtered (a-posteriori) drift ``readout @ x`` and its variance.
+        Drift ``readout @ x`` and its variance: smoothed (given every
+        measurement) when ``smooth`` and the smoother fits in memory, else
+        filtered (given the past).
+    smoothed : bool
     """
-    from ._kalman_backend import filter_readout
-    return filter_readout(model["F"], model["Q"], model["Hm"], model["R"], model["x0"],
-                          model["P0"], zs, model["readout"], progress=progress)
+    from ._kalman_backend import filter_readout, smoother_fits
+    smooth = bool(smooth) and smoother_fits(np.shape(zs)[0], model["x0"].shape[0])
+    mean, var = filter_readout(model["F"], model["Q"], model["Hm"], model["R"], model["x0"],
+                               model["P0"], zs, model["readout"], smooth=smooth)
+    return mean, var, smooth

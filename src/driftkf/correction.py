@@ -23,9 +23,12 @@ Two modes, chosen automatically (``reference="auto"``) and reported:
     yaw that is constant or zero is none, and that axis is then left
     uncorrected (drift 0, reported unobservable).
 
-``auto`` picks ``attitude`` when an attitude reference is logged and the
-vehicle moves for more than 20 % of the log, ``still`` when there is a still
-segment, and fails clearly when there is neither.
+``auto`` picks ``attitude`` when an attitude reference is logged, the gyro
+is logged fast enough to integrate (10 Hz or more: not telemetry snapshots)
+and the vehicle moves for more than half of the log; ``still`` when there is
+a still segment; and fails clearly when there is neither. In ``attitude``
+mode the still samples are measurements too (the reference's own
+increments are replaced by zero rotation there).
 
 Steps: a model fitted at one step and a log at another are reconciled by
 :meth:`driftkf.StateSpace.to_step` (exact conversion or an explicit hold),
@@ -66,7 +69,18 @@ REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE")
 
 #: ``auto`` picks the attitude mode when the vehicle moves for more than this
 #: fraction of the log (and an attitude reference is logged).
-MOVING_FRACTION_FOR_ATTITUDE = 0.2
+MOVING_FRACTION_FOR_ATTITUDE = 0.5
+
+#: The attitude mode integrates the gyro between reference samples; below this
+#: rate (Hz) the logged gyro is a sparse snapshot (telemetry at 1-4 Hz) whose
+#: integral says nothing about the motion in between, so ``auto`` does not
+#: use it (and an explicit reference gets a warning).
+ATTITUDE_MIN_GYRO_HZ = 10.0
+
+#: A drift estimate larger than this (rad/s, about 3 deg/s) is reported as
+#: implausible: the gyro and the reference disagree for another reason
+#: (sensor orientation, scale factor, a wrong reference).
+IMPLAUSIBLE_DRIFT = 0.05
 
 #: Variance floor (rad/s)^2 of the still-mode measurement noise, so a model
 #: with no white part still has a well-posed update.
@@ -176,12 +190,19 @@ def _moving_fraction(t0, t1, segments):
     return max(0.0, 1.0 - still / span)
 
 
-def _choose_mode(log, reference):
+def _gyro_rate(log):
+    rates = [c.rate_hz for imu in log.imus for c in imu.gyro if math.isfinite(c.rate_hz)]
+    return min(rates) if rates else math.nan
+
+
+def _choose_mode(log, reference, warnings):
     """(mode, reference name or None, reason) for ``reference`` in REFERENCES."""
     if reference not in REFERENCES:
         raise InputError(f"unknown reference {reference!r}; use one of {', '.join(REFERENCES)}")
     t0, t1 = log.time_span
     segments = log.still_segments
+    rate = _gyro_rate(log)
+    slow = not rate >= ATTITUDE_MIN_GYRO_HZ
     if reference == "none":
         if not segments:
             raise LogError(f"{log.path}: no still segment was detected and --reference none "
@@ -192,9 +213,20 @@ def _choose_mode(log, reference):
             have = ", ".join(sorted(log.attitude)) or "none"
             raise LogError(f"{log.path}: no {reference} attitude reference in this log "
                            f"(attitude references found: {have})")
+        if slow:
+            warnings.append(f"the gyro is logged at {rate:.2g} Hz only: integrating it between "
+                            f"attitude samples is unreliable below {ATTITUDE_MIN_GYRO_HZ:g} Hz")
         return "attitude", reference, f"reference {reference} asked"
     ref = next((r for r in ("ATT", "AHR2", "ATTITUDE") if r in log.attitude), None)
     moving = _moving_fraction(t0, t1, segments)
+    if ref is not None and slow:
+        if segments:
+            return "still", None, (f"still-segment mode: {ref} is logged but the gyro rate "
+                                   f"({rate:.2g} Hz) is too low to integrate between attitude "
+                                   f"samples (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz)")
+        raise LogError(f"{log.path}: no still segment, and the gyro ({rate:.2g} Hz) is too "
+                       f"slow for the attitude mode (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz); "
+                       f"pass --reference {ref} to force it")
     if ref is not None and moving > MOVING_FRACTION_FOR_ATTITUDE:
         return "attitude", ref, (f"the vehicle moves for {moving:.0%} of the log and {ref} "
                                  f"is logged: attitude-reference mode")
@@ -234,7 +266,7 @@ def _white_variance_on_still(values, mask):
     return float(np.var(d) / 2.0) if d.size >= 2 else 0.0
 
 
-def _filter_still(channel, model, segments, progress):
+def _filter_still(channel, model, segments, progress, smooth):
     grid = place_on_grid(channel.times)
     plan = plan_step(model.state_space(), grid.dt)
     mask = _still_mask(channel.times, segments)
@@ -246,19 +278,30 @@ def _filter_still(channel, model, segments, progress):
         # the still samples, so the filter does not copy every sample into
         # the drift.
         r += _white_variance_on_still(channel.values, mask)
-    mean, var = run_readout(still_model(plan, r), grid.scatter(z), progress=progress)
+    mean, var, smoothed = run_readout(still_model(plan, r), grid.scatter(z), smooth=smooth)
+    plan.estimate = "smoother" if smoothed else "filter"
+    if progress is not None:
+        progress(len(channel))
     return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), plan, grid
 
 
-def _filter_attitude_axis(times, z_ref_slots, z_ref, r_att, channel, model, progress):
+def _filter_attitude_axis(times, t_ref, z_ref, r_att, channel, model, segments, progress,
+                          smooth):
     grid = place_on_grid(times)
     plan = plan_step(model.state_space(), grid.dt)
-    zs = np.full(grid.n_grid, np.nan)
+    zs = np.full((grid.n_grid, 2), np.nan)
     # Each reference sample measures the host angle at the gyro step it falls in.
-    slot = np.clip(np.searchsorted(times, z_ref_slots), 0, times.size - 1)
-    zs[grid.slots[slot]] = z_ref
-    m = attitude_model(plan, r_att, grid.dt * grid.dt * _r_white(channel))
-    mean, var = run_readout(m, zs, progress=progress)
+    slot = np.clip(np.searchsorted(times, t_ref), 0, times.size - 1)
+    zs[grid.slots[slot], 0] = z_ref
+    mask = _still_mask(times, segments)
+    zs[grid.slots[mask], 1] = channel.values[mask]
+    r = _r_white(channel)
+    r_still = r + (0.0 if plan.R > 0 else _white_variance_on_still(channel.values, mask))
+    m = attitude_model(plan, r_att, grid.dt * grid.dt * r, r_still)
+    mean, var, smoothed = run_readout(m, zs, smooth=smooth)
+    plan.estimate = "smoother" if smoothed else "filter"
+    if progress is not None:
+        progress(len(channel))
     return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), plan, grid
 
 
@@ -268,12 +311,23 @@ def _yaw_is_heading(yaw):
 
 
 def _attitude_observability(log, ref):
+    """Per axis: 'attitude' (reference + still samples), 'still' (still samples only) or None."""
     att = log.attitude[ref]
-    obs = {"x": True, "y": True, "z": _yaw_is_heading(att["yaw"])}
-    why = {"x": f"roll/pitch from {ref}", "y": f"roll/pitch from {ref}",
-           "z": (f"heading from {ref}.yaw" if obs["z"] else
-                 f"{ref}.yaw is constant or zero: no heading reference, yaw drift not observable")}
-    return obs, why
+    heading = _yaw_is_heading(att["yaw"])
+    still = bool(log.still_segments)
+    how = {"x": "attitude", "y": "attitude", "z": "attitude" if heading else
+           ("still" if still else None)}
+    why = {"x": f"observable: roll/pitch from {ref}" + (" and still segments" if still else ""),
+           "y": f"observable: roll/pitch from {ref}" + (" and still segments" if still else "")}
+    if heading:
+        why["z"] = f"observable: heading from {ref}.yaw" + (" and still segments" if still else "")
+    elif still:
+        why["z"] = (f"{ref}.yaw is constant or zero (no heading reference): yaw drift estimated "
+                    f"on still segments only, predicted elsewhere")
+    else:
+        why["z"] = (f"NOT observable: {ref}.yaw is constant or zero (no heading reference) and "
+                    f"there is no still segment; z is not corrected")
+    return how, why
 
 
 # --------------------------------------------------------------------------- the job
@@ -288,7 +342,8 @@ def _resolve_models(log, models, fit, average, warnings):
     return fit_log(log, method=fit, average=average, warnings=warnings)
 
 
-def correct_log(path, *, models=None, fit="auto", average=1, reference="auto", progress=False):
+def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", causal=False,
+                progress=False):
     """Correct the gyro channels of one log.
 
     Parameters
@@ -305,6 +360,13 @@ def correct_log(path, *, models=None, fit="auto", average=1, reference="auto", p
     average : int
         Block averaging of the fit (model step ``average / fs``).
     reference : {"auto", "none", "ATT", "AHR2", "ATTITUDE"}
+    causal : bool
+        Give the filtered drift (each estimate uses only the samples up to
+        it: what an on-board estimator has). By default the RTS-smoothed
+        drift (each estimate uses the whole log: the best offline estimate),
+        except where the smoother's memory would exceed
+        ``driftkf._kalman_backend.SMOOTHER_MEMORY_LIMIT`` (then the filter,
+        reported per channel in ``step["estimate"]``).
     progress : bool
         Show a tqdm progress bar.
 
@@ -326,10 +388,11 @@ def correct_log(path, *, models=None, fit="auto", average=1, reference="auto", p
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no such file: {path}")
+    smooth = not causal
     digest = sha256_file(path)
     log = load_log_input(path)
     warnings = list(log.warnings)
-    mode, ref, reason = _choose_mode(log, reference)
+    mode, ref, reason = _choose_mode(log, reference, warnings)
     modelset = _resolve_models(log, models, fit, average, warnings)
     missing = [c.name for imu in log.imus for c in imu.gyro if modelset.for_channel(c.name) is None]
     if missing:
@@ -346,15 +409,15 @@ def correct_log(path, *, models=None, fit="auto", average=1, reference="auto", p
             for imu in log.imus:
                 for ch in imu.gyro:
                     drift, std, plan, grid = _filter_still(ch, modelset.for_channel(ch.name),
-                                                           log.still_segments, tick)
+                                                           log.still_segments, tick, smooth)
                     channels.append(_channel_result(imu, ch, drift, std, True, plan, grid))
                     warnings.extend(f"{ch.name}: {w}" for w in grid.warnings)
         else:
-            obs, why = _attitude_observability(log, ref)
+            how, why = _attitude_observability(log, ref)
             observability = {imu.name: why for imu in log.imus}
             att = log.attitude[ref]
             q_ref = euler_to_quat(att["roll"], att["pitch"],
-                                  att["yaw"] if obs["z"] else np.zeros_like(att["yaw"]))
+                                  att["yaw"] if how["z"] == "attitude" else np.zeros_like(att["yaw"]))
             for imu in log.imus:
                 times = imu.gyro[0].times
                 gyro = np.stack([c.values for c in imu.gyro], axis=1)
@@ -362,26 +425,38 @@ def correct_log(path, *, models=None, fit="auto", average=1, reference="auto", p
                 if not order_ok:
                     warnings.append(f"{imu.name}: timestamps not increasing; attitude-mode "
                                     f"integration uses them in logging order")
-                t_ref, z = drift_measurements(times, gyro, att["t"], q_ref)
+                t_ref, z = drift_measurements(times, gyro, att["t"], q_ref, log.still_segments)
                 if t_ref.size < 2:
                     raise LogError(f"{path}: {ref} does not overlap {imu.name}'s samples")
                 r_att = estimate_reference_noise(z)
                 for i, ch in enumerate(imu.gyro):
-                    if not obs[ch.axis]:
+                    if how[ch.axis] is None:
                         channels.append(_channel_result(imu, ch, np.zeros(len(ch)),
                                                         np.full(len(ch), np.nan), False,
                                                         None, None))
                         if tick:
                             tick(len(ch))
                         continue
+                    if how[ch.axis] == "still":
+                        drift, std, plan, grid = _filter_still(
+                            ch, modelset.for_channel(ch.name), log.still_segments, tick, smooth)
+                        channels.append(_channel_result(imu, ch, drift, std, True, plan, grid))
+                        continue
                     drift, std, plan, grid = _filter_attitude_axis(
                         times, t_ref, z[:, i], float(r_att[i]), ch,
-                        modelset.for_channel(ch.name), tick)
+                        modelset.for_channel(ch.name), log.still_segments, tick, smooth)
                     channels.append(_channel_result(imu, ch, drift, std, True, plan, grid))
                     warnings.extend(f"{ch.name}: {w}" for w in grid.warnings)
     finally:
         if bar is not None:
             bar.close()
+    for c in channels:
+        big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
+        if big.any():
+            warnings.append(f"{c.name}: drift estimate reaches {np.max(np.abs(c.drift)):.3g} rad/s "
+                            f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {big.mean():.0%} of the samples: "
+                            f"implausible for gyro drift; the gyro and the reference disagree "
+                            f"(sensor orientation, scale factor or the reference itself?)")
     result = CorrectionResult(path, digest, log.format, mode, reason, ref, channels, modelset,
                               list(log.still_segments), observability, warnings=warnings, log=log)
     result.metrics = compute_metrics(result)

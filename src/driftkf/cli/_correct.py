@@ -32,6 +32,9 @@ def add_arguments(parser):
     parser.add_argument("--reference", choices=REFERENCES, default="auto",
                         help="attitude reference: auto (default) picks the mode, none = still "
                              "segments only, or a message (ATT, AHR2, ATTITUDE)")
+    parser.add_argument("--causal", action="store_true",
+                        help="filtered drift (each sample uses only the past, as on board) "
+                             "instead of the default RTS-smoothed drift (uses the whole log)")
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR",
                         help="output folder (refused if it exists, unless --force)")
     parser.add_argument("--force", action="store_true", help="replace existing outputs")
@@ -74,7 +77,7 @@ def run(args):
         raise InputError("--average must be at least 1")
     models = load_models(args.model) if args.model else None
     kwargs = {"models": models, "fit": None if models is not None else args.fit,
-              "average": args.average, "reference": args.reference}
+              "average": args.average, "reference": args.reference, "causal": args.causal}
     if len(args.logs) == 1:
         result = correct_log(args.logs[0], progress=not args.quiet, **kwargs)
         written = write_correction(result, args.output, force=args.force,
