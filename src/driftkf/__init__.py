@@ -13,6 +13,7 @@ __version__ = "0.1.0"
 from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedError,
                       OutputExistsError, StepError)
 from .models import ARIMADrift, DriftModel, WaveletARDrift, load_model, model_from_dict
+from .evaluation import Evaluation, evaluate
 from .series import Series, block_average, load_series
 from .statespace import StateSpace, block_diag
 
@@ -21,7 +22,7 @@ __all__ = [
     "DriftKFError", "InputError", "LogError", "ModelError", "NotFittedError",
     "OutputExistsError", "StepError",
     "DriftModel", "load_model", "model_from_dict",
-    "ARIMADrift", "WaveletARDrift",
+    "ARIMADrift", "WaveletARDrift", "evaluate", "Evaluation",
     "Series", "block_average", "load_series",
     "StateSpace", "block_diag",
 ]

@@ -19,6 +19,8 @@ __all__ = ["main", "build_parser"]
 # Subcommand modules, in the order ``driftkf --help`` lists them.
 _COMMAND_MODULES = [
     "_describe",
+    "_fit",
+    "_evaluate",
 ]
 
 

@@ -1,0 +1,112 @@
+"""``driftkf fit``: fit a drift model to one gyro series and save it as JSON.
+
+``METHODS`` maps a ``--method`` name to a function ``(args) -> unfitted model``;
+other modules add their methods to it (and their options with
+``MODEL_ARGUMENTS``, a list of functions ``(parser) -> None``).
+"""
+
+from __future__ import annotations
+
+from .._errors import InputError
+from ..models import ARIMADrift, WaveletARDrift
+from ._common import add_series_arguments, print_json, series_from_args
+
+NAME = "fit"
+HELP = "fit a drift model (arima, wavelet-ar, ...) to one gyro series and save it as JSON"
+
+
+def parse_order(text):
+    """``auto`` or ``p,d,q``."""
+    if text is None or text == "auto":
+        return "auto"
+    try:
+        p, d, q = (int(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--order must be 'auto' or p,d,q (three integers), got {text!r}") from None
+    return (p, d, q)
+
+
+def _ar_order(text):
+    if text == "auto":
+        return "auto"
+    try:
+        return int(text)
+    except ValueError:
+        raise InputError(f"--ar-order must be an integer or 'auto', got {text!r}") from None
+
+
+def build_arima(args):
+    return ARIMADrift(order=parse_order(args.order), max_ar=args.max_ar, criterion=args.criterion,
+                      method=args.ar_method, average=getattr(args, "average", 1))
+
+
+def build_wavelet_ar(args, protocol=None):
+    return WaveletARDrift(wavelet=args.wavelet, level=args.level, ar_order=_ar_order(args.ar_order),
+                          protocol=protocol or args.protocol, window=args.window, mode=args.mode,
+                          max_ar=args.max_ar, criterion=args.criterion, method=args.ar_method,
+                          average=getattr(args, "average", 1))
+
+
+#: --method name -> function(args) building an unfitted model.
+METHODS = {
+    "arima": build_arima,
+    "wavelet-ar": build_wavelet_ar,
+}
+
+
+def _arima_and_wavelet_arguments(parser):
+    g = parser.add_argument_group("ARIMA (--method arima)")
+    g.add_argument("--order", default="auto", help="'auto' (d by ADF/KPSS, p by the criterion) "
+                   "or p,d,q (default: auto)")
+    g = parser.add_argument_group("AR fitting (arima and wavelet-ar)")
+    g.add_argument("--max-ar", type=int, default=20, metavar="P", help="largest AR order tried (default 20)")
+    g.add_argument("--criterion", choices=["aic", "bic"], default="aic")
+    g.add_argument("--ar-method", choices=["ols", "yule-walker", "burg"], default="ols",
+                   help="pure-AR estimator (default ols)")
+    g = parser.add_argument_group("wavelet-AR (--method wavelet-ar)")
+    g.add_argument("--wavelet", default="db3", help="PyWavelets wavelet (default db3)")
+    g.add_argument("--level", type=int, default=4, help="decomposition levels (default 4)")
+    g.add_argument("--ar-order", default="3", help="AR order per part or 'auto' (default 3)")
+    g.add_argument("--window", type=int, help="causal window in steps (default 32 * 2**level)")
+    g.add_argument("--mode", default="symmetric", help="PyWavelets extension mode (default symmetric)")
+
+
+#: Functions adding model options to a parser (fit and evaluate share them).
+MODEL_ARGUMENTS = [_arima_and_wavelet_arguments]
+
+
+def add_model_arguments(parser):
+    for add in MODEL_ARGUMENTS:
+        add(parser)
+
+
+def add_arguments(parser):
+    add_series_arguments(parser)
+    parser.add_argument("--method", required=True, metavar="NAME",
+                        help="model: " + ", ".join(sorted(METHODS)))
+    parser.add_argument("--protocol", choices=["causal", "whole-record"], default="causal",
+                        help="wavelet-ar forecast protocol (default causal)")
+    add_model_arguments(parser)
+    parser.add_argument("-o", "--output", required=True, help="model JSON file to write")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing output")
+    parser.add_argument("--json", action="store_true", help="print the model JSON instead of a summary")
+
+
+def build_model(args):
+    if args.method not in METHODS:
+        raise InputError(f"unknown --method {args.method!r}; known: {', '.join(sorted(METHODS))}")
+    return METHODS[args.method](args)
+
+
+def run(args):
+    model = build_model(args)
+    # the model averages the raw series itself, so it records its own step average / fs
+    series = series_from_args(args, average=1)
+    model.fit(series.values, fs=series.fs)
+    model.save(args.output, force=args.force)
+    if args.json:
+        print_json(model.to_dict())
+    else:
+        print(model.summary())
+        print(f"wrote {args.output}")
+    return 0
