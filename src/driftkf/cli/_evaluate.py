@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from .._errors import InputError
-from .._output import atomic_dir
+from .._output import _refuse_existing, atomic_dir
 from ..evaluation import EVAL_PROTOCOLS, evaluate
 from ._common import add_series_arguments, print_json, series_from_args
 from ._fit import METHODS, add_model_arguments
@@ -41,6 +41,8 @@ def run(args):
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise InputError(f"unknown --method {unknown[0]!r}; known: {', '.join(sorted(METHODS))}")
+    if args.plot:
+        _refuse_existing(args.plot, args.force)  # before the work, not after it
     series = series_from_args(args)
     # the series is already block-averaged: the models run at its step
     model_args = argparse.Namespace(**{**vars(args), "average": 1, "protocol": "causal"})
