@@ -17,6 +17,7 @@ from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedE
                       OutputExistsError, StepError)
 from .models import ARIMADrift, DriftModel, WaveletARDrift, load_model, model_from_dict
 from .logio import Channel, LogData, detect_still_segments, read_log, rewrite_dataflash
+from .evaluation import Evaluation, evaluate
 from .series import Series, block_average, load_series
 from .statespace import HoldSchedule, StateSpace, block_diag
 from .augment import AugmentIndex, augment
@@ -27,7 +28,7 @@ __all__ = [
     "DriftKFError", "InputError", "LogError", "ModelError", "NotFittedError",
     "OutputExistsError", "StepError",
     "DriftModel", "load_model", "model_from_dict",
-    "ARIMADrift", "WaveletARDrift",
+    "ARIMADrift", "WaveletARDrift", "evaluate", "Evaluation",
     "Series", "block_average", "load_series",
     "StateSpace", "HoldSchedule", "block_diag",
     "augment", "AugmentIndex", "kalman",
