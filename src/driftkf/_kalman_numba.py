@@ -1,7 +1,8 @@
 """numba kernels of :mod:`driftkf.kalman` (private).
 
-Conventions: ``F`` is given as its non-zeros per phase (``rows[k, t]``,
-``cols[k, t]``, ``vals[k, t]`` for ``t < nnz[k]``), every other matrix dense.
+Conventions: ``F`` is given per phase in CSR form (row ``i`` of phase ``k``
+has the non-zeros ``vals[k, t]`` in columns ``cols[k, t]`` for
+``rowptr[k, i] <= t < rowptr[k, i + 1]``), every other matrix dense.
 Kernels return a status: -1 on success, else the step index where a
 covariance that must be positive definite was not.
 """
@@ -27,35 +28,36 @@ def _sym(A):
 
 
 @njit(cache=True)
-def _F_x(rows, cols, vals, nnz, x, out):
-    out[:] = 0.0
-    for t in range(nnz):
-        out[rows[t]] += vals[t] * x[cols[t]]
+def _F_x(rowptr, cols, vals, x, out):
+    """out = F x with F in CSR form."""
+    n = x.shape[0]
+    for i in range(n):
+        s = 0.0
+        for t in range(rowptr[i], rowptr[i + 1]):
+            s += vals[t] * x[cols[t]]
+        out[i] = s
 
 
 @njit(cache=True)
-def _F_P_Ft(rows, cols, vals, nnz, P, Q, alpha_sq, tmp, out):
-    """out = alpha_sq * F P F' + Q, symmetric."""
+def _F_P_Ft(rowptr, cols, vals, P, Q, alpha_sq, tmp, out):
+    """out = alpha_sq * F P F' + Q, symmetric by construction (upper triangle mirrored)."""
     n = P.shape[0]
-    tmp[:, :] = 0.0
-    for t in range(nnz):
-        i = rows[t]
-        j = cols[t]
-        v = vals[t]
+    for i in range(n):                     # tmp = F P
         for b in range(n):
-            tmp[i, b] += v * P[j, b]
-    out[:, :] = 0.0
-    for t in range(nnz):
-        i = rows[t]
-        j = cols[t]
-        v = vals[t]
-        for a in range(n):
-            out[a, i] += tmp[a, j] * v
-    for a in range(n):
-        for b in range(a, n):
-            v = alpha_sq * 0.5 * (out[a, b] + out[b, a])
-            out[a, b] = v + Q[a, b]
-            out[b, a] = v + Q[b, a]
+            tmp[i, b] = 0.0
+        for t in range(rowptr[i], rowptr[i + 1]):
+            j = cols[t]
+            v = vals[t]
+            for b in range(n):
+                tmp[i, b] += v * P[j, b]
+    for i in range(n):                     # out[a, i] = (F P F')[a, i] for a <= i
+        for a in range(i + 1):
+            s = 0.0
+            for t in range(rowptr[i], rowptr[i + 1]):
+                s += tmp[a, cols[t]] * vals[t]
+            v = alpha_sq * s
+            out[a, i] = v + Q[a, i]
+            out[i, a] = v + Q[i, a]
 
 
 @njit(cache=True)
@@ -98,6 +100,37 @@ def _cholesky_inverse(S, Sinv, L):
 
 
 @njit(cache=True)
+def _update_cov_scalar(P, h, r, P_out, k, Sinv, a_):
+    """Scalar measurement: the Joseph form expanded, O(n^2), no matrix inverse.
+
+    With a = P h and s = h'a + r, (I - k h') P (I - k h')' + r k k'
+    = P - k a' - a k' + s k k' for any gain k; k = a / s here.
+    """
+    n = P.shape[0]
+    s = r
+    for i in range(n):
+        t = 0.0
+        for j in range(n):
+            t += P[i, j] * h[j]
+        a_[i] = t
+        s += h[i] * t
+    if not s > 0.0:
+        return np.nan
+    si = 1.0 / s
+    for i in range(n):
+        k[i] = a_[i] * si
+    for i in range(n):
+        ki = k[i]
+        ai = a_[i]
+        for j in range(i, n):
+            v = P[i, j] - ki * a_[j] - ai * k[j] + s * ki * k[j]
+            P_out[i, j] = v
+            P_out[j, i] = v
+    Sinv[0, 0] = si
+    return math.log(s)
+
+
+@njit(cache=True)
 def _update_cov(P, Ho, Ro, P_out, K, Sinv, A, W, WH, KR, S, L):
     """Joseph-form update with the observed rows ``Ho`` (mo, n) and their noise ``Ro``.
 
@@ -107,6 +140,8 @@ def _update_cov(P, Ho, Ro, P_out, K, Sinv, A, W, WH, KR, S, L):
     """
     n = P.shape[0]
     mo = Ho.shape[0]
+    if mo == 1:
+        return _update_cov_scalar(P, Ho[0], Ro[0, 0], P_out, K[:, 0], Sinv, A[:, 0])
     for a in range(n):
         for c in range(mo):
             s = 0.0
@@ -232,12 +267,61 @@ def _converged(P_new, P_old, tol):
 
 
 @njit(cache=True)
-def filter_kernel(rows, cols, vals, nnz, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
+def _steady_scalar_run(i0, rowptr, cols, vals, k, sinv, logdet, h, B, U, has_u, Z, x, xt,
+                       store_x, xs, xps, has_ro, Rr, ro_m):
+    """Steady-state steps from i0 until a missing z (returned index) or the end."""
+    n_steps = Z.shape[0]
+    n = x.shape[0]
+    n_u = B.shape[1]
+    nr = Rr.shape[0]
+    use_u = has_u and n_u > 0
+    const = -0.5 * (_LOG_2PI + logdet)
+    ll = 0.0
+    i = i0
+    while i < n_steps:
+        z = Z[i, 0]
+        if math.isnan(z):
+            break
+        for a in range(n):
+            v = 0.0
+            for t in range(rowptr[a], rowptr[a + 1]):
+                v += vals[t] * x[cols[t]]
+            xt[a] = v
+        if use_u:
+            for a in range(n):
+                s = 0.0
+                for c in range(n_u):
+                    s += B[a, c] * U[i, c]
+                xt[a] += s
+        if store_x:
+            for a in range(n):
+                xps[i, a] = xt[a]
+        y = z
+        for a in range(n):
+            y -= h[a] * xt[a]
+        for a in range(n):
+            x[a] = xt[a] + k[a] * y
+        ll += const - 0.5 * y * y * sinv
+        if store_x:
+            for a in range(n):
+                xs[i, a] = x[a]
+        if has_ro:
+            for r in range(nr):
+                s = 0.0
+                for a in range(n):
+                    s += Rr[r, a] * x[a]
+                ro_m[i, r] = s
+        i += 1
+    return i, ll
+
+
+@njit(cache=True)
+def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
                   update_first, steady_state, steady_tol, Rr, store_x, store_P,
                   xs, Ps, xps, Pps, ro_m, ro_v, x_last, P_last):
     n_steps, m = Z.shape
     n = x0.shape[0]
-    p = nnz.shape[0]
+    p = rowptr.shape[0]
     n_u = B.shape[1]
     nr = Rr.shape[0]
     has_ro = ro_m.shape[0] > 0
@@ -274,9 +358,27 @@ def filter_kernel(rows, cols, vals, nnz, Q, H, R, x0, P0, B, U, has_u, Z, alpha_
     n_steady = 0
     loglik = 0.0
 
-    for i in range(n_steps):
+    i = -1
+    while i + 1 < n_steps:
+        i += 1
+        if steady and p == 1 and m == 1 and not update_first and not math.isnan(Z[i, 0]):
+            # the common case (time-invariant, scalar z) in a tight loop until a missing z
+            i_end, ll = _steady_scalar_run(i, rowptr[0], cols[0], vals[0], cK[0, :, 0],
+                                           cSinv[0, 0, 0], cLogdet[0], H[0], B, U, has_u, Z,
+                                           x, xt, store_x, xs, xps, has_ro, Rr, ro_m)
+            loglik += ll
+            n_steady += i_end - i
+            if store_P:
+                for k in range(i, i_end):
+                    Ps[k, :, :] = cPpost[0]
+                    Pps[k, :, :] = cPprior[0]
+            if has_ro:
+                for k in range(i, i_end):
+                    for r in range(nr):
+                        ro_v[k, r] = cRoVar[0, r]
+            i = i_end - 1
+            continue
         ph = i % p
-        ph_prev = (i - 1) % p   # phase of the predict used before an update-first update
         # observed components of this step
         mo = 0
         for c in range(m):
@@ -308,7 +410,7 @@ def filter_kernel(rows, cols, vals, nnz, Q, H, R, x0, P0, B, U, has_u, Z, alpha_
                     _readout(Rr, x, P[:0], ro_m, ro_v, i, tmp)
                     for r in range(nr):
                         ro_v[i, r] = cRoVar[ph, r]
-                _F_x(rows[ph], cols[ph], vals[ph], nnz[ph], x, xt)
+                _F_x(rowptr[ph], cols[ph], vals[ph], x, xt)
                 if n_u > 0 and has_u:
                     for a in range(n):
                         s = 0.0
@@ -321,7 +423,7 @@ def filter_kernel(rows, cols, vals, nnz, Q, H, R, x0, P0, B, U, has_u, Z, alpha_
                 if store_P:
                     Pps[i, :, :] = cPprior[ph]
             else:
-                _F_x(rows[ph], cols[ph], vals[ph], nnz[ph], x, xt)
+                _F_x(rowptr[ph], cols[ph], vals[ph], x, xt)
                 if n_u > 0 and has_u:
                     for a in range(n):
                         s = 0.0
@@ -347,7 +449,7 @@ def filter_kernel(rows, cols, vals, nnz, Q, H, R, x0, P0, B, U, has_u, Z, alpha_
         # ---- full recursion
         if not update_first:
             # predict
-            _F_x(rows[ph], cols[ph], vals[ph], nnz[ph], x, xt)
+            _F_x(rowptr[ph], cols[ph], vals[ph], x, xt)
             if n_u > 0 and has_u:
                 for a in range(n):
                     s = 0.0
@@ -355,13 +457,14 @@ def filter_kernel(rows, cols, vals, nnz, Q, H, R, x0, P0, B, U, has_u, Z, alpha_
                         s += B[a, c] * U[i, c]
                     xt[a] += s
             x[:] = xt
-            _F_P_Ft(rows[ph], cols[ph], vals[ph], nnz[ph], P, Q[ph], alpha_sq, tmp, P_a)
-            P[:, :] = P_a
+            _F_P_Ft(rowptr[ph], cols[ph], vals[ph], P, Q[ph], alpha_sq, tmp, P_a)
+            P, P_a = P_a, P
             if store_x:
                 xps[i, :] = x
             if store_P:
                 Pps[i, :, :] = P
-            saved[:, :] = P
+            if steady_state and full:
+                saved[:, :] = P
 
         # update
         if mo > 0:
@@ -393,7 +496,7 @@ def filter_kernel(rows, cols, vals, nnz, Q, H, R, x0, P0, B, U, has_u, Z, alpha_
                     return i, loglik, n_steady
                 loglik += _update_mean(x, Kp, Ho[:mo].copy(), zo[:mo].copy(), Sip, ld,
                                        np.empty(mo))
-            P[:, :] = P_a
+            P, P_a = P_a, P
         if store_x:
             xs[i, :] = x
         if store_P:
@@ -403,7 +506,7 @@ def filter_kernel(rows, cols, vals, nnz, Q, H, R, x0, P0, B, U, has_u, Z, alpha_
 
         if update_first:
             # the covariance this update started from was the prior of phase ph_prev
-            _F_x(rows[ph], cols[ph], vals[ph], nnz[ph], x, xt)
+            _F_x(rowptr[ph], cols[ph], vals[ph], x, xt)
             if n_u > 0 and has_u:
                 for a in range(n):
                     s = 0.0
@@ -411,9 +514,10 @@ def filter_kernel(rows, cols, vals, nnz, Q, H, R, x0, P0, B, U, has_u, Z, alpha_
                         s += B[a, c] * U[i, c]
                     xt[a] += s
             x[:] = xt
-            saved[:, :] = P
-            _F_P_Ft(rows[ph], cols[ph], vals[ph], nnz[ph], P, Q[ph], alpha_sq, tmp, P_a)
-            P[:, :] = P_a
+            if steady_state and full:
+                saved[:, :] = P
+            _F_P_Ft(rowptr[ph], cols[ph], vals[ph], P, Q[ph], alpha_sq, tmp, P_a)
+            P, P_a = P_a, P
             if store_x:
                 xps[i, :] = x
             if store_P:
@@ -491,10 +595,10 @@ def _chol_solve_sym(Pp, Bm, X, L):
 
 
 @njit(cache=True)
-def smoother_kernel(rows, cols, vals, nnz, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss, Ks, Pps,
+def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss, Ks, Pps,
                     ro_m, ro_v):
     n_steps, n = Xs.shape
-    p = nnz.shape[0]
+    p = rowptr.shape[0]
     nr = Rr.shape[0]
     has_ro = ro_m.shape[0] > 0
     if n_steps == 0:
@@ -533,17 +637,16 @@ def smoother_kernel(rows, cols, vals, nnz, F, Q, Xs, Ps, Rr, keep_x, full, xs, P
                 if not reuse:
                     break
         if not reuse:
-            _F_P_Ft(rows[ph], cols[ph], vals[ph], nnz[ph], Pk, Q[ph], 1.0, tmp, Pp)
+            _F_P_Ft(rowptr[ph], cols[ph], vals[ph], Pk, Q[ph], 1.0, tmp, Pp)
             # K = P F' Pp^-1  <=>  Pp K' = F P
-            for a in range(n):
+            for i in range(n):
                 for b in range(n):
-                    FP[a, b] = 0.0
-            for t in range(nnz[ph]):
-                i = rows[ph, t]
-                j = cols[ph, t]
-                v = vals[ph, t]
-                for b in range(n):
-                    FP[i, b] += v * Pk[j, b]
+                    FP[i, b] = 0.0
+                for t in range(rowptr[ph, i], rowptr[ph, i + 1]):
+                    j = cols[ph, t]
+                    v = vals[ph, t]
+                    for b in range(n):
+                        FP[i, b] += v * Pk[j, b]
             if not _chol_solve_sym(Pp, FP, Kt, L):
                 return k
             for a in range(n):
@@ -551,7 +654,7 @@ def smoother_kernel(rows, cols, vals, nnz, F, Q, Xs, Ps, Rr, keep_x, full, xs, P
                     K[a, b] = Kt[b, a]
             have_gain = True
         # x_k = x_f + K (x_{k+1} - F x_f)
-        _F_x(rows[ph], cols[ph], vals[ph], nnz[ph], Xs[k], Fx)
+        _F_x(rowptr[ph], cols[ph], vals[ph], Xs[k], Fx)
         xk = Xs[k].copy()
         for a in range(n):
             s = 0.0

@@ -299,17 +299,18 @@ def _readout_rows(readout, n):
 
 
 def _sparse_F(F):
-    """Non-zeros of each F[phase] as padded (rows, cols, vals) arrays."""
-    p = F.shape[0]
-    nnz = np.array([np.count_nonzero(F[k]) for k in range(p)], dtype=np.int64)
-    w = max(int(nnz.max()), 1)
-    rows = np.zeros((p, w), dtype=np.int64)
+    """Each F[phase] in CSR form: (rowptr (p, n+1), cols (p, w), vals (p, w)), zero padded."""
+    p, n, _ = F.shape
+    nnz = [np.count_nonzero(F[k]) for k in range(p)]
+    w = max(max(nnz), 1)
+    rowptr = np.zeros((p, n + 1), dtype=np.int64)
     cols = np.zeros((p, w), dtype=np.int64)
     vals = np.zeros((p, w))
     for k in range(p):
-        r, c = np.nonzero(F[k])
-        rows[k, :r.size], cols[k, :r.size], vals[k, :r.size] = r, c, F[k][r, c]
-    return rows, cols, vals, nnz
+        r, c = np.nonzero(F[k])          # row-major order: grouped by row
+        cols[k, :r.size], vals[k, :r.size] = c, F[k][r, c]
+        rowptr[k, 1:] = np.cumsum(np.bincount(r, minlength=n))
+    return rowptr, cols, vals
 
 
 # ---------------------------------------------------------------- public functions
@@ -475,7 +476,7 @@ def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x
     n_steps, m = Z.shape
     n = model.n_states
     p = model.period
-    rows, cols, vals, nnz = _sparse_F(model.F)
+    rowptr, cols, vals = _sparse_F(model.F)
     B = model.B if model.B is not None else np.zeros((n, 0))
     B = np.ascontiguousarray(B)
     ns = n_steps if store_x else 0
@@ -490,7 +491,7 @@ def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x
     x_last = np.empty(n)
     P_last = np.empty((n, n))
     status, loglik, n_steady = kn.filter_kernel(
-        rows, cols, vals, nnz, model.Q, model.H, model.R, model.x0, model.P0, B, U, has_u, Z,
+        rowptr, cols, vals, model.Q, model.H, model.R, model.x0, model.P0, B, U, has_u, Z,
         model.alpha_sq, update_first, steady_state, steady_tol, Rr, store_x, store_P,
         xs, Ps, xps, Pps, ro_m, ro_v, x_last, P_last)
     if status >= 0:
@@ -513,7 +514,7 @@ def _run_smoother(Xs, Ps, F, Q, store, Rr, has_ro, ro_vector):
     n_steps, n = Xs.shape
     full = store == "full"
     keep_x = store in ("full", "states")
-    rows, cols, vals, nnz = _sparse_F(F)
+    rowptr, cols, vals = _sparse_F(F)
     xs = np.empty((n_steps if keep_x else 0, n))
     Pss = np.empty((n_steps if full else 0, n, n))
     Ks = np.empty_like(Pss)
@@ -521,7 +522,7 @@ def _run_smoother(Xs, Ps, F, Q, store, Rr, has_ro, ro_vector):
     nr = Rr.shape[0]
     ro_m = np.empty((n_steps if has_ro else 0, nr))
     ro_v = np.empty_like(ro_m)
-    status = kn.smoother_kernel(rows, cols, vals, nnz, F, Q, Xs, Ps, Rr, keep_x, full,
+    status = kn.smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full,
                                 xs, Pss, Ks, Pps, ro_m, ro_v)
     if status >= 0:
         raise ModelError(f"the predicted covariance F P F' + Q is not positive definite at step "
