@@ -119,6 +119,13 @@ class LogData:
             raise LogError("offsets() is for DataFlash logs")
         return self._source.offsets(name)
 
+    @property
+    def formats_info(self):
+        """DataFlash: message name -> DFFormat (columns, format chars, units, instance field)."""
+        if self.format != "dataflash":
+            raise LogError("formats_info is for DataFlash logs")
+        return self._source.formats
+
     def message_counts(self):
         """Message type -> number of messages in the log."""
         return dict(self._source.counts)
@@ -479,8 +486,7 @@ def _read_tlog(path, *, progress=False):
     if tl.bad_packets:
         warnings.append(f"{tl.bad_packets} bad MAVLink packet(s) skipped "
                         "(bad checksum or framing)")
-    firsts = [a["_t"][0] for a in tl.arrays.values() if len(a)]
-    origin = float(min(firsts)) if firsts else 0.0
+    origin = tl.first_time
     imus = []
     for name, (gs, acs, ts) in _TLOG_IMUS.items():
         arr = tl.arrays.get(name)

@@ -54,14 +54,17 @@ class TlogData:
         8-byte tlog header) and the fields in :data:`TLOG_FIELDS` (missing fields are 0).
     params : dict
         PARAM_VALUE name -> last value.
+    first_time : float
+        Receive time (Unix seconds) of the first valid packet.
     counts : dict
         Message type -> packets read (all types, BAD_DATA included).
     bad_packets : int
         Packets pymavlink rejected (bad checksum, bad prefix: its BAD_DATA).
     """
 
-    def __init__(self, path, arrays, params, counts, bad_packets):
+    def __init__(self, path, arrays, params, counts, bad_packets, first_time):
         self.path = path
+        self.first_time = first_time
         self.arrays = arrays
         self.params = params
         self.counts = counts
@@ -117,6 +120,7 @@ def read_tlog(path, *, progress=None):
     params, counts = {}, {}
     bad = 0
     n = 0
+    first_time = None
     try:
         while True:
             try:
@@ -133,6 +137,8 @@ def read_tlog(path, *, progress=None):
             if mtype == "BAD_DATA":
                 bad += 1
                 continue
+            if first_time is None:
+                first_time = float(m._timestamp)
             if mtype == "PARAM_VALUE":
                 params[str(m.param_id)] = float(m.param_value)
                 continue
@@ -151,4 +157,4 @@ def read_tlog(path, *, progress=None):
     if n - bad <= 0:
         raise LogError(f"{path}: no valid MAVLink packet (not a tlog?)")
     arrays = {name: np.array(r, dtype=_dtype_for(name)) for name, r in rows.items() if r}
-    return TlogData(path, arrays, params, counts, bad)
+    return TlogData(path, arrays, params, counts, bad, first_time)
