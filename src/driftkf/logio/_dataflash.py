@@ -295,6 +295,7 @@ class DataFlashLog:
         if f is None or not f.decodable:
             return np.empty(0, dtype=f.raw_dtype if f is not None and f.decodable else [])
         offs = self.offsets(name)
+        self._check_unchanged()
         size = f.length - 3
         if size == 0:
             return np.zeros(len(offs), dtype=f.raw_dtype)
@@ -330,6 +331,18 @@ class DataFlashLog:
 
     def message_counts(self):
         return dict(self.counts)
+
+    def _check_unchanged(self):
+        # The file is memory-mapped: reading pages of a file truncated since would crash the
+        # process (SIGBUS), so a shrunk file is refused before touching the mapping.
+        if self._data is None:
+            raise LogError(f"{self.path}: log closed")
+        try:
+            now = os.path.getsize(self.path)
+        except OSError:
+            now = self.size   # removed or renamed: the mapping still holds the old inode
+        if now < self.size:
+            raise LogError(f"{self.path}: the file shrank since it was read; read it again")
 
     def close(self):
         self._cache.clear()

@@ -1,0 +1,227 @@
+"""Channels, timing flags, resampling, still segments, arming intervals, rewriting: unit tests."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+import driftkf
+from driftkf import Channel, InputError, LogError, OutputExistsError
+from driftkf.logio import detect_still_segments, resample, timing_flags
+from driftkf.logio._channels import quantisation_step
+from driftkf.logio._reader import _segments_from_events
+
+
+def _chan(t, v, name="X.GyrX"):
+    return Channel.build(name, np.asarray(t, float), np.asarray(v, float), "rad/s", "gyro")
+
+
+@pytest.mark.parametrize("dt, expected_rate", [(0.04, 25.0), (0.5, 2.0), (1e-3, 1000.0)])
+def test_timing_flags_find_gaps_duplicates_and_backward_steps(dt, expected_rate):
+    k = np.concatenate([np.arange(30), [29], np.arange(36, 60), [58], np.arange(59, 100)])
+    t = k * dt
+    f = timing_flags(t)
+    assert_allclose(f["rate_hz"], expected_rate, rtol=1e-9)
+    assert f["duplicates"] == 1      # 29 twice
+    assert f["backwards"] == 1       # 59 -> 58
+    assert len(f["gaps"]) == 1       # 29 -> 36: 7 periods > 2.5
+    assert_allclose(f["gaps"][0], (29 * dt, 36 * dt))
+
+
+def test_timing_flags_of_short_series():
+    assert timing_flags([]) == {"rate_hz": pytest.approx(float("nan"), nan_ok=True), "gaps": [],
+                                "duplicates": 0, "backwards": 0}
+    assert math.isnan(timing_flags([1.0])["rate_hz"])
+
+
+@pytest.mark.parametrize("step", [1e-3, 0.05 * math.pi / 180, 1 / 938.0])
+def test_quantisation_step_is_found_when_evident(step):
+    rng = np.random.default_rng(1)
+    v = np.rint(rng.normal(0, 5, 500)) * step
+    assert_allclose(quantisation_step(v), step, rtol=1e-9)
+
+
+def test_quantisation_step_absent_for_continuous_values():
+    assert quantisation_step(np.random.default_rng(2).normal(0, 1e-3, 500)) is None
+
+
+def test_dead_channel_flags():
+    assert _chan(np.arange(10.0), np.zeros(10)).dead
+    assert _chan(np.arange(10.0), np.full(10, 0.25)).dead
+    assert not _chan(np.arange(10.0), np.arange(10.0)).dead
+
+
+def test_resample_is_explicit_linear_interpolation():
+    t = np.array([0.0, 0.1, 0.3, 0.3, 0.25, 0.6])   # duplicate and backward step dropped
+    v = 2.0 * t + 1.0
+    ch = _chan(t, v)
+    grid, vals = ch.resampled(10.0)
+    assert_allclose(grid, np.arange(7) / 10.0, atol=1e-12)
+    assert_allclose(vals, 2.0 * grid + 1.0, rtol=1e-12)
+    # the original channel is untouched: never resampled silently
+    assert_array_equal(ch.times, t)
+    with pytest.raises(InputError):
+        resample(ch, 0.0)
+    with pytest.raises(InputError):
+        resample(_chan([1.0], [1.0]), 10.0)
+
+
+def test_between_keeps_rows_aligned():
+    ch = Channel.build("IMU[0].GyrX", np.arange(10.0), np.arange(10.0) * 2, "rad/s", "gyro",
+                       source=("IMU", "GyrX"), rows=np.arange(10) * 2)
+    part = ch.between(2.0, 4.0)
+    assert_array_equal(part.values, [4.0, 6.0, 8.0])
+    assert_array_equal(part.rows, [4, 6, 8])
+
+
+@pytest.mark.parametrize("events, initial, expected", [
+    (([5.0, 9.0], [True, False]), None, [(5.0, 9.0)]),
+    (([5.0], [False]), None, [(0.0, 5.0)]),            # log starts armed: disarm first
+    (([5.0], [True]), None, [(5.0, 20.0)]),            # armed to the end
+    (([], []), False, []),                             # known never armed
+    (([], []), None, None),                            # not known
+    (([3.0, 7.0], [False, True]), True, [(1.0, 3.0), (7.0, 20.0)]),
+])
+def test_armed_segments_from_events(events, initial, expected):
+    got = _segments_from_events(*events, 20.0, initial=initial, t_start=1.0 if initial else 0.0)
+    assert got == expected
+
+
+def _imu(t, g, a):
+    from driftkf.logio import ImuChannels
+    gyro = [Channel.build(f"S.G{k}", t, g[k], "rad/s", "gyro", axis=k) for k in range(3)]
+    acc = [Channel.build(f"S.A{k}", t, a[k], "m/s^2", "accel", axis=k) for k in range(3)]
+    return ImuChannels("S", gyro, acc)
+
+
+def test_still_segments_of_a_synthetic_recording():
+    fs = 25.0
+    t = np.arange(int(120 * fs)) / fs
+    rng = np.random.default_rng(3)
+    g = rng.normal(0.002, 0.0005, (3, t.size))
+    a = rng.normal(0.0, 0.01, (3, t.size)) + np.array([[0.0], [0.0], [-9.81]])
+    moving = (t >= 40) & (t < 70)
+    g[:, moving] += rng.normal(0, 0.2, (3, moving.sum()))
+    a[:, moving] += rng.normal(0, 1.0, (3, moving.sum()))
+    segs = detect_still_segments(_imu(t, g, a))
+    assert len(segs) == 2
+    # edges within one window (4 s) of the truth
+    assert segs[0][0] == pytest.approx(0.0, abs=0.05) and segs[0][1] == pytest.approx(40, abs=4)
+    assert segs[1][0] == pytest.approx(70, abs=4) and segs[1][1] == pytest.approx(t[-1], abs=0.05)
+    # a steady turn (small spread, large mean) is not still
+    g2 = g.copy()
+    g2[2, :] += 0.5
+    assert detect_still_segments(_imu(t, g2, a)) == []
+    # armed time is removed; min_duration drops short leftovers
+    segs = detect_still_segments(_imu(t, g, a), armed=[(10.0, 38.0)])
+    assert segs[0] == pytest.approx((0.0, 10.0), abs=0.05) and len(segs) == 2
+    assert detect_still_segments(_imu(t, g, a), armed=[(3.0, 119.0)], min_duration=5.0) == []
+    # threshold parameters are honoured
+    assert detect_still_segments(_imu(t, g, a), gyro_std=1e-5) == []
+
+
+def test_still_segments_do_not_span_backward_time():
+    fs = 2.0
+    t = np.concatenate([np.arange(60) / fs, np.arange(60) / fs])  # a second session
+    rng = np.random.default_rng(4)
+    g = rng.normal(0, 0.001, (3, t.size))
+    a = rng.normal(0, 0.005, (3, t.size))
+    segs = detect_still_segments(_imu(t, g, a))
+    assert len(segs) == 2 and all(b - a_ <= 29.5 + 1e-9 for a_, b in segs)
+
+
+def test_still_segment_parameters_are_checked():
+    t = np.arange(100) / 10.0
+    imu = _imu(t, np.zeros((3, 100)), np.zeros((3, 100)))
+    with pytest.raises(InputError):
+        detect_still_segments(imu, gyro_std=-1.0)
+    with pytest.raises(InputError):
+        detect_still_segments(imu, min_window_samples=1)
+    with pytest.raises(InputError):
+        detect_still_segments(imu.gyro[:2])
+
+
+@pytest.mark.real_data
+@pytest.mark.parametrize("name, t_still", [
+    ("bruno_2021-12-08_15-42-00.bin", 25.0),     # README: 28 s still
+    ("bruno_00061-2021-11-21_18-03-38.bin", 25.0),
+    ("erle_pxf_copter_6-3-2014_1.BIN", 15.0),
+    ("bruno_2021-12-08-14-59-44.tlog", 250.0),   # disarmed bench
+])
+def test_still_segments_of_still_logs(real_data, name, t_still):
+    segs = driftkf.detect_still_segments(driftkf.read_log(real_data / "logs" / name))
+    assert sum(b - a for a, b in segs) >= t_still
+
+
+@pytest.mark.real_data
+def test_still_before_and_after_a_flight(real_data):
+    log = driftkf.read_log(real_data / "logs" / "codelever_2013-10-13_16-58-51.tlog")
+    (arm0, arm1), = log.armed
+    segs = driftkf.detect_still_segments(log)
+    assert any(b <= arm0 and b - a > 30 for a, b in segs)
+    assert any(a >= arm1 for a, b in segs)
+    assert not any(a < arm1 and b > arm0 for a, b in segs)   # nothing while armed
+
+
+@pytest.mark.real_data
+def test_rewrite_dataflash_replaces_only_the_given_columns(real_data, tmp_path):
+    src = real_data / "logs" / "bruno_2021-12-08_15-42-00.bin"
+    log = driftkf.read_log(src)
+    imu = log.messages("IMU")
+    xkf = log.messages("XKF1")
+    new_gx = imu["GyrX"].astype(np.float64) - 0.0123
+    new_bias = xkf["GX"] + 0.5                           # a 'c' column: centi-units int16
+    dst = tmp_path / "corrected.bin"
+    driftkf.rewrite_dataflash(src, dst, {("IMU", "GyrX"): new_gx, ("XKF1", "GX"): new_bias})
+    a = np.fromfile(src, np.uint8)
+    b = np.fromfile(dst, np.uint8)
+    assert a.shape == b.shape
+    changed = np.flatnonzero(a != b)
+    # IMU: TimeUS(8) I(1) GyrX(f4); XKF1: TimeUS(8) C(1) Roll,Pitch,Yaw(2 each) 7 floats, GX(i2)
+    allowed = np.concatenate([(log.offsets("IMU")[:, None] + 3 + 9 + np.arange(4)).ravel(),
+                              (log.offsets("XKF1")[:, None] + 3 + 9 + 6 + 28 + np.arange(2)).ravel()])
+    assert np.isin(changed, allowed).all() and changed.size > 0
+    # pymavlink reads the copy back with the new values, everything else identical
+    from pymavlink import DFReader
+    r = DFReader.DFReader_binary(str(dst), zero_time_base=True)
+    got_gx, got_gy, got_bias = [], [], []
+    while True:
+        m = r.recv_match(type=["IMU", "XKF1"])
+        if m is None:
+            break
+        if m.get_type() == "IMU":
+            got_gx.append(m.GyrX)
+            got_gy.append(m.GyrY)
+        else:
+            got_bias.append(m.GX)
+    assert_array_equal(got_gx, new_gx.astype(np.float32).astype(np.float64))
+    assert_array_equal(got_gy, imu["GyrY"].astype(np.float64))
+    assert_allclose(got_bias, new_bias, atol=0.005 + 1e-12)
+    # refused without force; never over its input; bad keys and lengths are LogError
+    with pytest.raises(OutputExistsError):
+        driftkf.rewrite_dataflash(src, dst, {("IMU", "GyrX"): new_gx})
+    driftkf.rewrite_dataflash(src, dst, {("IMU", "GyrX"): imu["GyrX"]}, force=True)
+    assert np.array_equal(np.fromfile(dst, np.uint8), a)
+    with pytest.raises(LogError):
+        driftkf.rewrite_dataflash(src, src, {}, force=True)
+    with pytest.raises(LogError):
+        driftkf.rewrite_dataflash(src, tmp_path / "x.bin", {("IMU", "Nope"): new_gx})
+    with pytest.raises(LogError):
+        driftkf.rewrite_dataflash(src, tmp_path / "x.bin", {("IMU", "GyrX"): new_gx[:-1]})
+    with pytest.raises(LogError):
+        driftkf.rewrite_dataflash(src, tmp_path / "x.bin", {("XKF1", "GX"): new_bias + 1e6})
+    assert not (tmp_path / "x.bin").exists()
+
+
+@pytest.mark.real_data
+def test_channel_rows_point_at_their_messages(real_data):
+    log = driftkf.read_log(real_data / "logs" / "bruno_00000-2021-12-02_13-34-15.bin")
+    imu = log.messages("IMU")
+    for inst in log.imus[:2]:
+        ch = inst.gyro[1]
+        assert ch.source == ("IMU", "GyrY")
+        assert_array_equal(imu["GyrY"][ch.rows].astype(float), ch.values)
+        assert np.all(imu["I"][ch.rows] == int(inst.name[4]))
+    assert log.gyro_offsets[0] == (log.params["INS_GYROFFS_X"], log.params["INS_GYROFFS_Y"],
+                                   log.params["INS_GYROFFS_Z"])
