@@ -4,6 +4,7 @@ Whatever the damage, read_log either returns a LogData or raises LogError (docum
 bounded time. For damage whose effect is known exactly, it keeps every valid message.
 """
 
+import os
 import time
 
 import numpy as np
@@ -21,12 +22,19 @@ DATAFLASH = ["pymavlink_test.BIN", "methodic_backend_log_80k.bin", "erle_pxf_cop
 TLOG = "codelever_2013-10-13_16-58-51.tlog"
 TLOG_PREFIX = 120_000   # a truncated tlog is itself a damaged input; it keeps the cases fast
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                                     HealthCheck.too_slow], derandomize=True)
+                                                     HealthCheck.too_slow], derandomize=os.environ.get("DRIFTKF_FUZZ_RANDOM") is None)
+
+
+class _Originals(dict):
+    """The original bytes by log name (a small repr: hypothesis prints its arguments)."""
+
+    def __repr__(self):
+        return f"<originals of {sorted(self)}>"
 
 
 @pytest.fixture(scope="module")
 def originals(real_data):
-    out = {n: (real_data / "logs" / n).read_bytes() for n in DATAFLASH}
+    out = _Originals({n: (real_data / "logs" / n).read_bytes() for n in DATAFLASH})
     out[TLOG] = (real_data / "logs" / TLOG).read_bytes()[:TLOG_PREFIX]
     return out
 
@@ -69,7 +77,7 @@ ops = st.sampled_from(["truncate", "flip", "splice", "insert", "duplicate"])
 frac = st.floats(0.0, 1.0)
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(max_examples=300, **SETTINGS)
 @given(name=st.sampled_from(DATAFLASH), op=ops, a=frac, b=frac,
        payload=st.binary(min_size=1, max_size=600))
 def test_damaged_dataflash_is_read_or_refused_quickly(originals, tmp_path, name, op, a, b, payload):
@@ -80,7 +88,7 @@ def test_damaged_dataflash_is_read_or_refused_quickly(originals, tmp_path, name,
         assert log.skipped_bytes >= 0
 
 
-@settings(max_examples=20, **SETTINGS)
+@settings(max_examples=30, **SETTINGS)
 @given(op=ops, a=frac, b=frac, payload=st.binary(min_size=1, max_size=300))
 def test_damaged_tlog_is_read_or_refused_quickly(originals, tmp_path, op, a, b, payload):
     path = tmp_path / "damaged.tlog"
@@ -88,7 +96,7 @@ def test_damaged_tlog_is_read_or_refused_quickly(originals, tmp_path, op, a, b, 
     _read_bounded(path, 10.0)
 
 
-@settings(max_examples=50, **SETTINGS)
+@settings(max_examples=80, **SETTINGS)
 @given(name=st.sampled_from(DATAFLASH), a=frac)
 def test_truncation_keeps_every_complete_message(originals, tmp_path, name, a):
     full = decode_dataflash_bytes(originals[name], tmp_path / "full.bin")
@@ -107,7 +115,7 @@ def test_truncation_keeps_every_complete_message(originals, tmp_path, name, a):
         np.testing.assert_array_equal(part.offsets(mname), expected, err_msg=mname)
 
 
-@settings(max_examples=50, **SETTINGS)
+@settings(max_examples=80, **SETTINGS)
 @given(name=st.sampled_from(DATAFLASH), a=frac,
        garbage=st.binary(min_size=1, max_size=400).filter(lambda g: 0xA3 not in g))
 def test_garbage_between_messages_loses_no_message(originals, tmp_path, name, a, garbage):

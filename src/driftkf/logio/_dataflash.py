@@ -256,7 +256,8 @@ class DataFlashLog:
     formats : dict
         Message name -> :class:`DFFormat`.
     counts : dict
-        Message name -> number of messages found.
+        Message name -> number of messages found (those of a type whose FMT is inconsistent
+        are found, and skipped over, but not decoded: ``messages`` gives them as 0 rows).
     skipped_bytes : int
         Bytes that were not part of any message (garbage, truncated tail).
     warnings : list of str
@@ -292,8 +293,10 @@ class DataFlashLog:
     def raw(self, name):
         """Messages ``name`` as stored (packed dtype, unscaled), or an empty array."""
         f = self.formats.get(name)
-        if f is None or not f.decodable:
-            return np.empty(0, dtype=f.raw_dtype if f is not None and f.decodable else [])
+        if f is None:
+            return np.empty(0, dtype=[])
+        if not f.decodable:
+            return np.empty(0, dtype=f.raw_dtype)
         offs = self.offsets(name)
         self._check_unchanged()
         size = f.length - 3
@@ -313,7 +316,7 @@ class DataFlashLog:
         if name in self._cache:
             return self._cache[name]
         f = self.formats.get(name)
-        if f is None or not f.decodable:
+        if f is None:
             return np.empty(0, dtype=[])
         raw = self.raw(name)
         out = np.empty(len(raw), dtype=f.value_dtype)

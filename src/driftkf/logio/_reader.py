@@ -227,7 +227,7 @@ def _df_time_origin(df):
     firsts = []
     for name, f in df.formats.items():
         col, scale = _time_column(f)
-        if col is None or df.counts.get(name, 0) == 0:
+        if col is None or df.counts.get(name, 0) == 0 or not f.decodable:
             continue
         offs = df.offsets(name)[:16]
         t = df.raw(name)[col][:16].astype(np.float64) * scale
