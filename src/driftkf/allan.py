@@ -370,19 +370,20 @@ def _robust_scale2(w, c, a):
         t = (w2[inside] / r) * (1.0 - u[inside]) ** 4
         return t.sum() / w.size - a
 
-    # g(r) -> -a both as r -> 0 (every point rejected) and r -> inf (psi -> 0): it has
-    # two roots, and the scale estimate is the larger one (on the decreasing branch),
-    # so walk down from the classical variance until g turns positive.
+    # g(r) -> -a both as r -> 0 (every point rejected) and r -> inf (psi -> 0): it rises
+    # to a peak and falls. The scale estimate is the root on the falling branch; when the
+    # peak is below 0 (very heavy tails for this c) the peak is the closest approach, as
+    # minimising g^2 (what the R package wv does) would give.
     hi = 1.0
     while g(hi) > 0:
         hi *= 2.0
-    lo = hi
-    while g(lo) <= 0:
-        lo /= 2.0
-        if lo < 1e-12:
-            raise InputError("robust wavelet variance did not converge (are the data mostly "
-                             "constant?)")
-    return v0 * scipy.optimize.brentq(g, lo, hi, xtol=1e-14, rtol=1e-12)
+    peak = scipy.optimize.minimize_scalar(lambda s: -g(math.exp(s)),
+                                          bounds=(math.log(hi) - 30.0, math.log(hi)),
+                                          method="bounded", options={"xatol": 1e-10})
+    r_peak = math.exp(peak.x)
+    if g(r_peak) <= 0:
+        return v0 * r_peak
+    return v0 * scipy.optimize.brentq(g, r_peak, hi, xtol=1e-14, rtol=1e-12)
 
 
 @dataclass(frozen=True)

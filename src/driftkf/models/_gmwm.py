@@ -1,0 +1,453 @@
+"""GMWM: fit a sum of noise terms by matching its Haar wavelet variance to the empirical one.
+
+The Generalized Method of Wavelet Moments (Guerrier et al. 2013) estimates
+the parameters theta of a composite process by
+
+.. math::
+
+    \\hat\\theta = \\arg\\min_\\theta \\; (\\hat\\nu - \\nu(\\theta))^T \\Omega
+                   (\\hat\\nu - \\nu(\\theta)),
+
+where :math:`\\hat\\nu` is the empirical Haar wavelet variance at scales
+:math:`\\tau_j = 2^j` samples, :math:`\\nu(\\theta)` the sum of the terms'
+closed-form Haar wavelet variances, and :math:`\\Omega` a weight matrix. As
+in the R packages ``gmwm`` / ``simts`` (their default "fast" estimator),
+Omega is diagonal with the inverse variance of each estimate, read from its
+chi-square confidence interval: ``var_j = ((hi_j - lo_j) / (2 z_{0.975}))^2``
+(proportional to ``gmwm``'s ``1 / (hi - lo)^2``, so the same minimiser).
+
+Closed forms (per sample, tau = 2^j; Guerrier et al. 2013, Zhang 2008):
+
+=====================  =====================================================
+white noise sigma^2    sigma^2 / tau
+random walk gamma^2    gamma^2 (tau^2 + 2) / (12 tau)
+quantisation q^2       6 q^2 / tau^2
+drift (ramp) omega     omega^2 tau^2 / 16     (omega = slope per sample)
+AR(1) phi, sigma^2     (V_m - C_m) / (2 m^2), m = tau / 2, with
+                       V_m = g0 [m (1+phi)/(1-phi) - 2 phi (1-phi^m)/(1-phi)^2],
+                       C_m = g0 phi (1-phi^m)^2 / (1-phi)^2,  g0 = sigma^2/(1-phi^2)
+=====================  =====================================================
+
+(V_m is the variance of a sum of m consecutive AR(1) values and C_m the
+covariance of two adjacent such sums; the Haar coefficient is their half
+difference of means.)
+
+Every term's wavelet variance is linear in its variance parameter, so for
+fixed Gauss-Markov coefficients phi the problem is a non-negative weighted
+least-squares problem. The estimator uses this (variable projection): the
+outer search is over the Gauss-Markov correlation times only, from a grid
+of starting points spread over the scales, refined by Nelder-Mead; the inner
+problem is solved exactly by NNLS. That makes it deterministic (no random
+starting values) and fast.
+
+References
+----------
+.. [1] S. Guerrier, J. Skaloud, Y. Stebler, M.-P. Victoria-Feser, "Wavelet-
+   variance-based estimation for composite stochastic processes", Journal of
+   the American Statistical Association 108(503), 2013.
+.. [2] S. Guerrier, R. Molinari, M.-P. Victoria-Feser, "Robust inference for
+   time series models: a wavelet-based framework", 2014 (robust GMWM).
+.. [3] J. Balamuta, S. Guerrier, R. Molinari et al., R packages ``gmwm`` and
+   ``simts`` (SMAC-Group).
+.. [4] D. W. K. Andrews, "Consistent moment selection procedures for
+   generalized method of moments estimation", Econometrica 67(3), 1999.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize
+import scipy.stats
+
+from .._errors import InputError, ModelError
+from .._units import to_rad_s
+from ..allan import WaveletVariance, wavelet_variance
+from ..series import check_series
+from ._noise import (GaussMarkov, NoiseSum, QuantizationNoise, RandomWalk, RateRamp, WhiteNoise,
+                     normalise_components)
+
+__all__ = ["GMWMResult", "fit_gmwm", "select_gmwm", "haar_wv_white", "haar_wv_random_walk",
+           "haar_wv_ar1", "haar_wv_drift", "haar_wv_quantization", "DEFAULT_CANDIDATES"]
+
+
+# ----------------------------------------------------------------------------------------------
+# closed-form Haar wavelet variances (tau in samples, parameters per sample)
+# ----------------------------------------------------------------------------------------------
+def haar_wv_white(sigma2, tau):
+    """Haar WV of white noise of variance ``sigma2``: sigma2 / tau."""
+    return sigma2 / np.asarray(tau, dtype=np.float64)
+
+
+def haar_wv_random_walk(gamma2, tau):
+    """Haar WV of a random walk with increment variance ``gamma2``."""
+    tau = np.asarray(tau, dtype=np.float64)
+    return gamma2 * (tau * tau + 2.0) / (12.0 * tau)
+
+
+def haar_wv_quantization(q2, tau):
+    """Haar WV of quantisation noise e[k] - e[k-1], var(e) = ``q2``: 6 q2 / tau^2."""
+    tau = np.asarray(tau, dtype=np.float64)
+    return 6.0 * q2 / (tau * tau)
+
+
+def haar_wv_drift(omega, tau):
+    """Haar WV of a deterministic drift omega * k (omega per sample): omega^2 tau^2 / 16."""
+    tau = np.asarray(tau, dtype=np.float64)
+    return omega * omega * tau * tau / 16.0
+
+
+def haar_wv_ar1(phi, sigma2, tau):
+    """Haar WV of a stationary AR(1) with coefficient ``phi`` and innovation variance ``sigma2``.
+
+    ``tau`` must be even (2^j, j >= 1). See the module docstring for the
+    formula; ``1 - phi^m`` is computed with expm1 to keep digits near phi = 1.
+    """
+    tau = np.asarray(tau, dtype=np.float64)
+    phi = float(phi)
+    if not -1.0 < phi < 1.0:
+        raise ModelError(f"AR(1) coefficient must be in (-1, 1), got {phi}")
+    m = tau / 2.0
+    g0 = sigma2 / ((1.0 - phi) * (1.0 + phi))
+    if phi == 0.0:
+        return sigma2 / tau
+    one_m_phim = -np.expm1(m * math.log(abs(phi))) if phi > 0 else 1.0 - phi ** m
+    d = 1.0 - phi
+    var_sum = g0 * (m * (1.0 + phi) / d - 2.0 * phi * one_m_phim / (d * d))
+    cov_adj = g0 * phi * one_m_phim * one_m_phim / (d * d)
+    return (var_sum - cov_adj) / (2.0 * m * m)
+
+
+# ----------------------------------------------------------------------------------------------
+# result
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class GMWMResult:
+    """A GMWM fit.
+
+    Attributes
+    ----------
+    components : list of str
+        Canonical component names, Gauss-Markov terms sorted by decreasing
+        correlation time.
+    terms : list of DriftModel
+        The fitted zero-mean terms at step ``dt``.
+    params : list of dict
+        Per-sample parameters of each term (``phi``, ``sigma2``, ``gamma2``,
+        ``omega``, ``q2``), in ``components`` order.
+    wv : WaveletVariance
+        The empirical (classical or robust) wavelet variance that was matched.
+    theo : ndarray
+        Wavelet variance of the fitted sum at ``wv.scales``.
+    theo_by_term : list of ndarray
+    objective : float
+        Weighted sum of squares at the optimum (weights 1/var_j).
+    n_params : int
+    dt : float
+        Step of the series (s).
+    dropped : list of str
+        Components whose variance went to zero (not supported by the data).
+    """
+
+    components: list
+    terms: list
+    params: list
+    wv: WaveletVariance
+    theo: np.ndarray
+    theo_by_term: list
+    objective: float
+    n_params: int
+    dt: float
+    dropped: list = field(default_factory=list)
+    se: list = field(default_factory=list)
+
+    def criterion(self):
+        """GMWM-AIC: ``objective + 2 * n_params`` (smaller is better; see select_gmwm)."""
+        return self.objective + 2.0 * self.n_params
+
+    @property
+    def model(self):
+        """The fit as a zero-mean :class:`NoiseSum` (``bias='none'``)."""
+        return NoiseSum.from_terms(self.terms, bias="none")
+
+    def relative_wv_error(self):
+        """|theo / empirical - 1| at each scale."""
+        return np.abs(self.theo / self.wv.variance - 1.0)
+
+    def summary_dict(self):
+        return {"components": list(self.components), "params": self.params,
+                "objective": self.objective, "n_params": self.n_params,
+                "criterion_gmwm_aic": self.criterion(), "n_scales": int(self.wv.levels.size),
+                "robust": self.wv.robust, "eff": self.wv.eff, "dropped": list(self.dropped),
+                "scales_s": self.wv.scales.tolist(), "wv_empirical": self.wv.variance.tolist(),
+                "wv_model": self.theo.tolist(), "se": self.se}
+
+
+# ----------------------------------------------------------------------------------------------
+# the estimator
+# ----------------------------------------------------------------------------------------------
+def _linear_column(kind, tau):
+    if kind == "white-noise":
+        return haar_wv_white(1.0, tau)
+    if kind == "random-walk":
+        return haar_wv_random_walk(1.0, tau)
+    if kind == "quantization-noise":
+        return haar_wv_quantization(1.0, tau)
+    if kind == "rate-ramp":
+        return haar_wv_drift(1.0, tau)  # coefficient is omega^2
+    raise AssertionError(kind)
+
+
+def _design(comps, phis, tau):
+    cols, k = [], 0
+    for c in comps:
+        if c == "gauss-markov":
+            cols.append(haar_wv_ar1(phis[k], 1.0, tau))
+            k += 1
+        else:
+            cols.append(_linear_column(c, tau))
+    return np.column_stack(cols)
+
+
+def _nnls(X, nu, sw):
+    """Weighted NNLS with column scaling; returns (beta, objective)."""
+    A = X * sw[:, None]
+    b = nu * sw
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    beta_s, rnorm = scipy.optimize.nnls(A / scale, b, maxiter=50 * A.shape[1])
+    return beta_s / scale, float(rnorm * rnorm)
+
+
+def _phi_from_logT(u):
+    return np.exp(-np.exp(-np.asarray(u, dtype=np.float64)))
+
+
+def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=None,
+             demean=True, n_starts=3):
+    """Fit a sum of noise terms to a series by GMWM.
+
+    Parameters
+    ----------
+    y : array_like, shape (n,)
+        Rate series at ``fs`` Hz.
+    fs : float
+    components : sequence of str or str
+        Noise terms (see :func:`driftkf.models.NoiseSum`): ``white-noise``,
+        ``random-walk``, ``gauss-markov`` (any number), ``rate-ramp``,
+        ``quantization-noise``; aliases and ``"wn+rw+2*gm"`` work.
+    units : str
+    robust : bool
+        Match the robust (biweight) wavelet variance: for data with outliers.
+    eff : float
+        Gaussian efficiency of the robust wavelet variance.
+    levels : int, optional
+        Number of Haar levels (default ``floor(log2(n)) - 1``).
+    demean : bool
+        Remove the mean first (the wavelet variance ignores it anyway; the
+        ramp's sign is read from the mean first difference).
+    n_starts : int
+        How many of the best grid starting points are refined.
+
+    Returns
+    -------
+    GMWMResult
+
+    Raises
+    ------
+    InputError
+        Bad series or components.
+    ModelError
+        More parameters than scales.
+    """
+    comps = normalise_components(components)
+    try:
+        fs = float(fs)
+    except (TypeError, ValueError):
+        raise InputError(f"fs must be a number in Hz, got {fs!r}") from None
+    y = to_rad_s(check_series(y, name="GMWM series", min_length=16), units)
+    if demean:
+        y = y - y.mean()
+    wv = wavelet_variance(y, fs, levels=levels, robust=robust, eff=eff)
+    n_gm = comps.count("gauss-markov")
+    n_params = len(comps) + n_gm
+    if n_params > wv.levels.size:
+        raise ModelError(f"{n_params} parameters but only {wv.levels.size} wavelet scales: "
+                         "use a longer series or fewer components")
+    tau = wv.scales_samples
+    nu = wv.variance
+    sd = wv.sd
+    sw = 1.0 / sd
+
+    def inner(u):
+        phis = _phi_from_logT(u)
+        X = _design(comps, phis, tau)
+        beta, obj = _nnls(X, nu, sw)
+        return beta, obj
+
+    def outer(u):
+        return inner(np.sort(u)[::-1])[1]
+
+    if n_gm:
+        # starting grid of correlation times (samples) over the scales: quarter octaves for
+        # one or two terms (the objective can be sharp in a short correlation time, where
+        # the wavelet variance is known to a fraction of a percent), coarser for more terms
+        step = {1: 0.25, 2: 0.25, 3: 0.5}.get(n_gm, 1.0)
+        logT = np.log(2.0) * np.arange(-4.0, wv.levels[-1] + 1.5, step)
+        lo, hi = math.log(0.02), math.log(20.0 * y.size)
+        starts = []
+        for combo in itertools.combinations(logT[::-1], n_gm):
+            u = np.array(combo)
+            starts.append((outer(u), u))
+        starts.sort(key=lambda t: t[0])
+        best_u, best_obj = None, np.inf
+        for obj0, u0 in starts[:max(1, int(n_starts))]:
+            res = scipy.optimize.minimize(
+                lambda u: outer(np.clip(u, lo, hi)), u0, method="Nelder-Mead",
+                options={"xatol": 1e-7, "fatol": 1e-10 * max(1.0, abs(obj0)), "maxiter": 4000})
+            u = np.sort(np.clip(res.x, lo, hi))[::-1]
+            obj = outer(u)
+            if obj < best_obj:
+                best_u, best_obj = u, obj
+        phis = _phi_from_logT(best_u)
+    else:
+        phis = np.zeros(0)
+    X = _design(comps, phis, tau)
+    beta, objective = _nnls(X, nu, sw)
+    return _build_result(comps, phis, beta, X, wv, y, fs, objective, n_params)
+
+
+def _build_result(comps, phis, beta, X, wv, y, fs, objective, n_params):
+    dt = 1.0 / fs
+    tiny = np.finfo(float).tiny
+    terms, params, theo_by_term, dropped = [], [], [], []
+    k = 0
+    # sort Gauss-Markov terms by decreasing correlation time, keeping the others in place
+    for i, c in enumerate(comps):
+        b = float(beta[i])
+        theo_by_term.append(X[:, i] * b)
+        if b <= 0:
+            dropped.append(c)
+            b = tiny
+        if c == "gauss-markov":
+            phi = float(phis[k])
+            k += 1
+            phi = min(max(phi, 1e-300), 1.0 - 1e-16)
+            terms.append(GaussMarkov.from_params(dt=dt, bias="none", phi=phi, sigma2=b))
+            params.append({"phi": phi, "sigma2": b})
+        elif c == "white-noise":
+            terms.append(WhiteNoise.from_params(dt=dt, bias="none", sigma2=b))
+            params.append({"sigma2": b})
+        elif c == "random-walk":
+            terms.append(RandomWalk.from_params(dt=dt, gamma2=b))
+            params.append({"gamma2": b})
+        elif c == "quantization-noise":
+            terms.append(QuantizationNoise.from_params(dt=dt, bias="none", q2=b))
+            params.append({"q2": b})
+        elif c == "rate-ramp":
+            sign = 1.0 if np.mean(np.diff(y)) >= 0 else -1.0
+            omega = sign * math.sqrt(b)
+            terms.append(RateRamp.from_params(dt=dt, slope=omega / dt, level=0.0))
+            params.append({"omega": omega, "omega2": b})
+    theo = X @ beta
+    se = _standard_errors(comps, phis, beta, wv)
+    return GMWMResult(comps, terms, params, wv, theo, theo_by_term, float(objective), n_params,
+                      dt, dropped, se)
+
+
+def _standard_errors(comps, phis, beta, wv):
+    """Asymptotic standard errors (D' W D)^-1 with W = diag(1/var_j), ignoring the
+    correlation between scales (the "diag" approximation). Per parameter, in
+    ``params`` order; None where the information matrix is singular."""
+    tau = wv.scales_samples
+
+    def model(theta):
+        out, i, k = np.zeros(tau.size), 0, 0
+        for c in comps:
+            if c == "gauss-markov":
+                out += haar_wv_ar1(theta[i], theta[i + 1], tau)
+                i += 2
+            else:
+                out += theta[i] * _linear_column(c, tau)
+                i += 1
+        return out
+
+    theta, k = [], 0
+    for i, c in enumerate(comps):
+        if c == "gauss-markov":
+            theta += [float(phis[k]), float(beta[i])]
+            k += 1
+        else:
+            theta.append(float(beta[i]))
+    theta = np.array(theta)
+    D = np.empty((tau.size, theta.size))
+    for p in range(theta.size):
+        h = 1e-6 * (abs(theta[p]) if theta[p] != 0 else 1e-12)
+        tp, tm = theta.copy(), theta.copy()
+        tp[p] += h
+        tm[p] -= h
+        try:
+            D[:, p] = (model(tp) - model(tm)) / (2 * h)
+        except ModelError:  # phi stepped out of (-1, 1)
+            D[:, p] = (model(theta) - model(tm)) / h
+    W = 1.0 / wv.sd ** 2
+    info = D.T @ (D * W[:, None])
+    try:
+        cov = np.linalg.inv(info)
+    except np.linalg.LinAlgError:
+        return [None] * theta.size
+    d = np.diag(cov)
+    return [float(math.sqrt(v)) if v > 0 and math.isfinite(v) else None for v in d]
+
+
+#: Candidate sums tried by :func:`select_gmwm` by default.
+DEFAULT_CANDIDATES = (
+    ("white-noise",),
+    ("white-noise", "random-walk"),
+    ("white-noise", "gauss-markov"),
+    ("white-noise", "random-walk", "gauss-markov"),
+    ("white-noise", "gauss-markov", "gauss-markov"),
+    ("white-noise", "random-walk", "gauss-markov", "gauss-markov"),
+    ("quantization-noise", "white-noise", "random-walk", "gauss-markov"),
+    ("white-noise", "random-walk", "rate-ramp"),
+)
+
+
+def select_gmwm(y, fs, candidates=DEFAULT_CANDIDATES, *, units="rad/s", robust=False, eff=0.6,
+                levels=None):
+    """Fit every candidate sum by GMWM and pick the one with the smallest GMWM-AIC.
+
+    Criterion: ``J + 2 p``, where J is the GMWM objective (a sum of squared
+    standardised wavelet-variance residuals, approximately chi-square with
+    n_scales - p degrees of freedom when the model is right and the scales
+    were independent) and p the number of parameters: the AIC-type moment
+    selection criterion of Andrews (1999) applied to the J statistic. It is
+    not Guerrier's WIC (which estimates the prediction error of the wavelet
+    variance by a trace term); it needs no bootstrap.
+
+    Returns
+    -------
+    best : GMWMResult
+    table : list of dict
+        One row per candidate: components, objective, n_params, criterion
+        (or the error that made it fail), sorted by criterion.
+    """
+    rows, fits = [], []
+    for cand in candidates:
+        try:
+            res = fit_gmwm(y, fs, cand, units=units, robust=robust, eff=eff, levels=levels)
+        except ModelError as exc:
+            rows.append({"components": list(normalise_components(cand)), "error": str(exc)})
+            continue
+        fits.append(res)
+        rows.append({"components": res.components, "objective": res.objective,
+                     "n_params": res.n_params, "criterion": res.criterion(),
+                     "dropped": res.dropped})
+    if not fits:
+        raise ModelError("no candidate noise sum could be fitted")
+    best = min(fits, key=lambda r: r.criterion())
+    rows.sort(key=lambda r: r.get("criterion", np.inf))
+    return best, rows
