@@ -601,18 +601,14 @@ class NoiseCoefficients:
                           for k, t in self.terms.items()}}
 
 
-def _one_run(sel, prefer=None):
-    """Keep one contiguous run of True in ``sel``: the one holding (or nearest to) index
-    ``prefer`` when given, else the longest (the first of equally long ones)."""
+def _one_run(sel, sig):
+    """Keep one contiguous run of True in ``sel``: the longest, and of equally long runs
+    the one reaching the lowest ``sig`` (for B, the flattest part near the minimum)."""
     idx = np.flatnonzero(sel)
     if idx.size == 0:
         return sel
     runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-    if prefer is not None:
-        best = min(runs, key=lambda r: 0 if r[0] <= prefer <= r[-1]
-                   else min(abs(r[0] - prefer), abs(r[-1] - prefer)))
-    else:
-        best = max(runs, key=len)
+    best = max(runs, key=lambda r: (len(r), -float(np.min(sig[r]))))
     out = np.zeros_like(sel)
     out[best] = True
     return out
@@ -629,7 +625,7 @@ def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0):
        cluster times (midpoint slopes, mapped to both ends);
     2. for each term, the tau region is the longest contiguous run of points
        next to a segment whose slope is within ``slope_tolerance`` of the
-       term's slope (for B, the run at or nearest the minimum of the curve);
+       term's slope (of equally long runs, the one reaching lower sigma);
        points with fewer than ``min_edf`` degrees of freedom are not used;
     3. on those points a line of the term's fixed slope is fitted by least
        squares in log-log (its intercept is the mean of
@@ -678,8 +674,7 @@ def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0):
         with np.errstate(invalid="ignore"):
             sel = ok & (np.nan_to_num(near(left), nan=False).astype(bool)
                         | np.nan_to_num(near(right), nan=False).astype(bool))
-        sel = _one_run(sel, np.flatnonzero(ok)[np.argmin(sig[ok])] if name == "B" and ok.any()
-                       else None)
+        sel = _one_run(sel, sig)
         if not sel.any():
             terms[name] = NoiseCoefficient(name, desc, None, units, slope, None, 0)
             continue

@@ -21,6 +21,8 @@ _COMMAND_MODULES = [
     "_describe",
     "_inspect",
     "_export_channels",
+    "_allan",
+    "_export",
 ]
 
 
