@@ -23,6 +23,8 @@ _COMMAND_MODULES = [
     "_export_channels",
     "_fit",
     "_evaluate",
+    "_allan",
+    "_export",
 ]
 
 
