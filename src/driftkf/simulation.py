@@ -689,7 +689,13 @@ def simulate(spec, *, seed=None):
         tp = spec["temperature"]
         temperature = temperature_profile(t, start=tp.get("start", 20.0), end=tp.get("end", 40.0),
                                           tau=tp.get("tau", 600.0))
-    drift, parts = simulate_drift(spec.get("drift", []), n, fs, rng, temperature=temperature)
+    # Times in a scenario (bias steps, outages) count from the end of the calibration segment.
+    comps = []
+    for c in spec.get("drift", []):
+        if c["kind"] == "steps":
+            c = {**c, "steps": [{**st, "time": float(st["time"]) + calib} for st in c["steps"]]}
+        comps.append(c)
+    drift, parts = simulate_drift(comps, n, fs, rng, temperature=temperature)
 
     white_sigma = _per_axis(sensor.get("noise_density", 0.0), "sensor.noise_density") * math.sqrt(fs)
     gyro = omega + drift + rng.standard_normal((n, 3)) * white_sigma[None, :]
