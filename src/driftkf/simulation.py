@@ -624,7 +624,7 @@ def simulate_drift(components, n, fs, rng=None, *, temperature=None):
         if comp["kind"] == "temperature" and temperature is None:
             raise InputError("a temperature drift needs a [temperature] profile")
         x = _drift_component(comp, int(n), fs, t, rng, temperature)
-        parts[comp.get("name", f"{i}:{comp['kind']}")] = x
+        parts[f"{comp.get('name', i)}:{comp['kind']}"] = x
         total += x
     return total, parts
 
