@@ -81,6 +81,7 @@ class ScenarioReport:
     outages: list = field(default_factory=list)
     live_axes: list = field(default_factory=list)
     seconds: float = 0.0
+    runs: int = 1
 
     def result(self, estimator):
         for r in self.results:
@@ -91,8 +92,8 @@ class ScenarioReport:
     def to_dict(self):
         return {"name": self.name, "description": self.description, "step_s": self.step,
                 "forecast_steps": self.forecast_steps, "live_axes": self.live_axes,
-                "outages": self.outages, "results": self.results, "notes": self.notes,
-                "seconds": self.seconds}
+                "outages": self.outages, "runs": self.runs, "results": self.results,
+                "notes": self.notes, "seconds": self.seconds}
 
     def table(self):
         cols = [("estimator", "estimator", "{}"), ("att_rmse_deg", "att RMSE deg", "{:.4f}"),
@@ -102,7 +103,7 @@ class ScenarioReport:
                 ("forecast_rmse_degh", f"{self.forecast_steps}-step fc deg/h", "{:.3f}"),
                 ("outage_end_err_deg", "err at outage ends deg", None)]
         lines = [f"scenario {self.name}: {self.description}",
-                 f"  filter step {self.step:g} s, live axes {self.live_axes}, outages "
+                 f"  {self.runs} run(s), filter step {self.step:g} s, live axes {self.live_axes}, outages "
                  + ", ".join(f"{o['what']} {o['start']:g}-{o['end']:g} s" for o in self.outages)]
         header = " | ".join(c[1] for c in cols)
         lines += ["  " + header]
@@ -251,11 +252,30 @@ def _fit_noise_model(y_cal, fs, N, kind):
 
 def _state_space_at_end_of_calibration(ss, z_cal, white_var):
     """The model's state after filtering the calibration block means (still: gyro = drift + white)."""
-    from .kalman import batch_filter
-    r = batch_filter(z_cal.reshape(-1, 1), F=ss.F, H=ss.H.reshape(1, -1), Q=ss.Q,
-                     R=np.array([[white_var + ss.R]]), x0=ss.x0, P0=ss.P0, store="states")
-    return StateSpace(F=ss.F, Q=ss.Q, H=ss.H, x0=r.x_last, P0=0.5 * (r.P_last + r.P_last.T),
+    x, P = _filter_last(z_cal, ss.F, ss.H.reshape(1, -1), ss.Q, np.array([[white_var + ss.R]]),
+                        ss.x0, ss.P0)
+    return StateSpace(F=ss.F, Q=ss.Q, H=ss.H, x0=x, P0=0.5 * (P + P.T),
                       dt=ss.dt, names=list(ss.names), R=ss.R, continuous=ss.continuous)
+
+
+def _filter_last(z, F, H, Q, R, x0, P0):
+    """Filtered mean and covariance after the last of the measurements ``z``.
+
+    The fast batch filter :func:`driftkf.kalman.batch_filter` where its
+    compiled kernels are present, else filterpy's own batch filter (the
+    reference it equals).
+    """
+    try:
+        from . import _kalman_numba  # noqa: F401  (the compiled kernels of driftkf.kalman)
+        from .kalman import batch_filter
+    except ImportError:
+        from filterpy.kalman import KalmanFilter
+        kf = KalmanFilter(dim_x=F.shape[0], dim_z=1)
+        kf.F, kf.H, kf.Q, kf.R, kf.x, kf.P = F, H, Q, R, x0.copy(), P0.copy()
+        means, covs, _, _ = kf.batch_filter(list(z))
+        return means[-1].reshape(-1), covs[-1]
+    r = batch_filter(z.reshape(-1, 1), F=F, H=H, Q=Q, R=R, x0=x0, P0=P0, store="states")
+    return r.x_last, r.P_last
 
 
 # ---- metrics ----------------------------------------------------------------------------------
@@ -267,7 +287,8 @@ def _rms(a, mask=None):
     return float(np.sqrt(np.mean(a ** 2))) if a.size else float("nan")
 
 
-def _metrics(res, est, t_end, R_true, drift_true, outage_mask, outages, live, h):
+def _raw_errors(res, est, t_end, R_true, drift_true, outage_mask, outages, live, h):
+    """Per-step errors of one run (pooled over runs by :func:`_metrics`)."""
     err = np.degrees(rotation_error(res.R, R_true))
     d_err = (res.drift - drift_true)[:, live] * _RAD2DEGH
     fc = est.drift_forecast(res.x[:-h], h) if res.x.shape[0] > h else np.zeros((0, 3))
@@ -277,16 +298,26 @@ def _metrics(res, est, t_end, R_true, drift_true, outage_mask, outages, live, h)
         k = int(np.searchsorted(t_end, o["end"], side="left")) - 1
         ends.append(float(err[k]) if 0 <= k < err.size else float("nan"))
     heading = np.degrees(np.abs(_heading_error(res.R, R_true)))
+    return {"err": err, "d_err": d_err, "fc_err": fc_err, "mask": outage_mask, "ends": ends,
+            "heading": heading}
+
+
+def _metrics(raws):
+    """Metrics pooled over the runs of one estimator (RMS over every step of every run)."""
+    cat = {k: np.concatenate([r[k] for r in raws]) for k in ("err", "d_err", "fc_err", "mask", "heading")}
+    err, d_err, mask = cat["err"], cat["d_err"], cat["mask"]
+    ends = np.array([r["ends"] for r in raws])          # (runs, outages)
     return {
         "att_rmse_deg": _rms(err), "att_max_deg": float(err.max()),
-        "att_rmse_in_outage_deg": _rms(err, outage_mask),
-        "att_rmse_outside_deg": _rms(err, ~outage_mask),
-        "heading_rmse_deg": _rms(heading),
+        "att_rmse_in_outage_deg": _rms(err, mask),
+        "att_rmse_outside_deg": _rms(err, ~mask),
+        "heading_rmse_deg": _rms(cat["heading"]),
         "drift_rmse_degh": _rms(d_err),
-        "drift_rmse_in_outage_degh": _rms(d_err, outage_mask),
-        "drift_rmse_outside_degh": _rms(d_err, ~outage_mask),
-        "forecast_rmse_degh": _rms(fc_err),
-        "outage_end_err_deg": ends,
+        "drift_rmse_in_outage_degh": _rms(d_err, mask),
+        "drift_rmse_outside_degh": _rms(d_err, ~mask),
+        "forecast_rmse_degh": _rms(cat["fc_err"]),
+        # RMS over runs of the error at the end of each outage.
+        "outage_end_err_deg": [float(v) for v in np.sqrt(np.mean(ends ** 2, axis=0))],
     }
 
 
@@ -331,10 +362,37 @@ def run_scenario(scenario, *, estimators=None):
     bad = [e for e in names if e not in ESTIMATORS]
     if bad:
         raise InputError(f"unknown estimator {bad[0]!r}; use {', '.join(ESTIMATORS)}")
+    runs = est_cfg.get("runs", 1)
+    raws = {name: [] for name in names}
+    rows = {name: {"estimator": name, "seconds": 0.0} for name in names}
+    notes = []
+    for r in range(runs):
+        sim, live = _run_once({**spec, "seed": spec["seed"] + r}, names, raws, rows,
+                              notes if r == 0 else [])
+    results = []
+    for name in names:
+        row = rows[name]
+        if raws[name] and "error" not in row:
+            row.update(_metrics(raws[name]))
+            row["ok"] = True
+        else:
+            row["ok"] = False
+        row["seconds"] = round(row["seconds"], 3)
+        results.append(row)
+    outs = [{"what": o["what"], "start": o["start"] - sim.calibration[1],
+             "end": o["end"] - sim.calibration[1]} for o in sim.outages]
+    return ScenarioReport(name=spec["name"], description=spec.get("description", ""),
+                          step=est_cfg["step"], forecast_steps=est_cfg["forecast_steps"],
+                          results=results, notes=notes, outages=outs, live_axes=live,
+                          seconds=round(time.perf_counter() - t_start, 3), runs=runs)
+
+
+def _run_once(spec, names, raws, rows, notes):
+    """One simulated run: every estimator's raw errors appended to ``raws[name]``."""
+    est_cfg = spec["estimation"]
     sim = simulate(spec)
     fs, N, T = sim.fs, est_cfg["average"], est_cfg["step"]
     h = est_cfg["forecast_steps"]
-    notes = []
 
     nc = int(round(sim.calibration[1] * fs))
     nc_blocks = nc // N
@@ -373,10 +431,11 @@ def run_scenario(scenario, *, estimators=None):
                              angle_sigma0=max(float(np.max(spec["reference"]["sigma"])), 1e-3))
 
     oracle_blocks = None
-    results = []
     for name in names:
         t0 = time.perf_counter()
-        row = {"estimator": name}
+        row = rows[name]
+        if "error" in row:
+            continue
         try:
             if name == "none":
                 est, desc = host, ["no drift states"] * len(live)
@@ -412,18 +471,13 @@ def run_scenario(scenario, *, estimators=None):
                                                    sim.accel_usable[nc:])
                     run_blocks = oracle_blocks
             res = est.run(run_blocks, R0, reference=reference, reference_valid=valid)
-            row.update(_metrics(res, est, t_end, R_true, drift_true, outage_mask, sim.outages, live, h))
-            row["models"] = desc
-            row["ok"] = True
+            raws[name].append(_raw_errors(res, est, t_end, R_true, drift_true, outage_mask,
+                                          sim.outages, live, h))
+            row.setdefault("models", desc)
         except DriftKFError as exc:
-            row.update(ok=False, error=str(exc).splitlines()[0])
-        row["seconds"] = round(time.perf_counter() - t0, 3)
-        results.append(row)
-    outs = [{"what": o["what"], "start": o["start"] - sim.calibration[1],
-             "end": o["end"] - sim.calibration[1]} for o in sim.outages]
-    return ScenarioReport(name=spec["name"], description=spec.get("description", ""), step=T,
-                          forecast_steps=h, results=results, notes=notes, outages=outs,
-                          live_axes=live, seconds=round(time.perf_counter() - t_start, 3))
+            row["error"] = str(exc).splitlines()[0]
+        row["seconds"] += time.perf_counter() - t0
+    return sim, live
 
 
 def _deterministic(sim, axis):

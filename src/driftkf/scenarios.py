@@ -220,7 +220,7 @@ def _parse_sensor(tab):
         raise tab.error("dead_axes", f"must be a list of axis indices 0, 1, 2; got {dead!r}")
     s["dead_axes"] = [int(x) for x in dead]
     s["accel_noise"] = tab.per_axis("accel_noise", 0.02, nonneg=True)
-    s["accel_threshold"] = tab.number("accel_threshold", 0.3, positive=True)
+    s["accel_threshold"] = tab.number("accel_threshold", 0.02, positive=True)
     tab.done()
     return s
 
@@ -258,6 +258,7 @@ def _parse_estimation(tab, sensor_fs):
         raise tab.error("step", f"= {e['step']} s must be a whole number of samples at {sensor_fs} Hz")
     e["average"] = int(round(per))
     e["forecast_steps"] = tab.number("forecast_steps", 10, integer=True, positive=True)
+    e["runs"] = tab.number("runs", 1, integer=True, positive=True)
     est = tab.raw("estimators", list(ESTIMATORS))
     if not isinstance(est, list) or any(x not in ESTIMATORS for x in est) or not est:
         raise tab.error("estimators", f"must be a list drawn from {', '.join(ESTIMATORS)}; got {est!r}")

@@ -468,8 +468,10 @@ def motion_flight(n, fs, *, start=0.0, takeoff=10.0, climb=8.0, turns=4, turn_du
     yaw_t = yaw0 + np.cumsum(yawrate_t) / fs
     R = Rotation.from_euler("ZYX", np.c_[yaw_t, pitch_t + wob, roll_t - wob])
     omega = rates_from_attitude(R, fs)
-    # Coordinated turn: specific force along body z, so f_n = lambda R e_z with vertical part -g.
-    ez_n = R.apply(np.tile([0.0, 0.0, 1.0], (int(n), 1)))
+    # Coordinated turn: specific force along body z of the commanded (wobble-free) attitude, so
+    # f_n = lambda R e_z with vertical part -g; level hover (and its small wobble) has none.
+    R_cmd = Rotation.from_euler("ZYX", np.c_[yaw_t, pitch_t, roll_t])
+    ez_n = R_cmd.apply(np.tile([0.0, 0.0, 1.0], (int(n), 1)))
     lam = -GRAVITY / ez_n[:, 2]
     accel_nav = lam[:, None] * ez_n - np.array([0.0, 0.0, -GRAVITY])
     # Take-off and landing: vertical acceleration pulses.
@@ -711,7 +713,7 @@ def simulate(spec, *, seed=None):
     f_b = _body_specific_force(R, accel_nav)
     accel_sigma = _per_axis(sensor.get("accel_noise", 0.02), "sensor.accel_noise")
     accel = f_b + rng.standard_normal((n, 3)) * accel_sigma[None, :]
-    threshold = float(sensor.get("accel_threshold", 0.3))
+    threshold = float(sensor.get("accel_threshold", 0.02))
     accel_usable = np.linalg.norm(accel_nav, axis=1) < threshold
 
     ref = spec.get("reference", {})
