@@ -16,11 +16,16 @@ __version__ = "0.1.0"
 from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedError,
                       OutputExistsError, StepError)
 from .models import ARIMADrift, DriftModel, WaveletARDrift, load_model, model_from_dict
-from .logio import Channel, LogData, detect_still_segments, read_log, rewrite_dataflash
+from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_dataflash,
+                    write_dataflash)
 from .series import Series, block_average, load_series
 from .statespace import HoldSchedule, StateSpace, block_diag
 from .augment import AugmentIndex, augment
 from . import kalman
+from . import simulation
+from .attitude import AttitudeEstimator
+from .scenarios import load_scenario
+from ._runner import ScenarioReport, run_scenario
 
 __all__ = [
     "__version__",
@@ -32,4 +37,6 @@ __all__ = [
     "StateSpace", "HoldSchedule", "block_diag",
     "augment", "AugmentIndex", "kalman",
     "read_log", "LogData", "Channel", "detect_still_segments", "rewrite_dataflash",
+    "simulation", "AttitudeEstimator", "load_scenario", "run_scenario", "ScenarioReport",
+    "write_dataflash",
 ]

@@ -238,42 +238,35 @@ def _fit_library_model(name, y_cal, fs, N, est):
     raise AssertionError(name)
 
 
+#: Scenario ``noise_model`` names -> NoiseSum components (white noise is the gyro's ARW).
+NOISE_MODELS = {"gm1": "wn+gm", "gm2": "wn+2*gm", "gm3": "wn+3*gm", "rw": "wn+rw",
+                "gm1+rw": "wn+gm+rw"}
+
+
 def _fit_noise_model(y_cal, fs, N, kind):
-    """A Gauss-Markov sum (GMWM) fitted on the block means, from driftkf's noise models."""
+    """A sum of noise terms fitted by GMWM on the block means (driftkf's noise models)."""
     from . import models
-    gmwm = getattr(models, "GMWM", None) or getattr(models, "fit_gmwm", None)
-    if gmwm is None:
-        raise InputError("the noise models (GaussMarkov / GMWM) are not available in this driftkf build")
-    m = gmwm(terms=kind, average=N) if isinstance(gmwm, type) else gmwm(y_cal, fs, terms=kind, average=N)
-    if isinstance(gmwm, type):
-        m.fit(y_cal, fs)
-    return m, f"GMWM {kind}"
+    cls = getattr(models, "NoiseSum", None)
+    if cls is None:
+        raise InputError("the noise models (NoiseSum / GMWM) are not available in this driftkf build")
+    m = cls(components=NOISE_MODELS[kind], average=N)
+    m.fit(y_cal, fs)
+    return m, f"GMWM {NOISE_MODELS[kind]}"
 
 
 def _state_space_at_end_of_calibration(ss, z_cal, white_var):
     """The model's state after filtering the calibration block means (still: gyro = drift + white)."""
-    x, P = _filter_last(z_cal, ss.F, ss.H.reshape(1, -1), ss.Q, np.array([[white_var + ss.R]]),
+    # A model with its own white part says how noisy the block means are; else the gyro's ARW.
+    r_meas = ss.R if ss.R > 0 else white_var
+    x, P = _filter_last(z_cal, ss.F, ss.H.reshape(1, -1), ss.Q, np.array([[r_meas]]),
                         ss.x0, ss.P0)
     return StateSpace(F=ss.F, Q=ss.Q, H=ss.H, x0=x, P0=0.5 * (P + P.T),
                       dt=ss.dt, names=list(ss.names), R=ss.R, continuous=ss.continuous)
 
 
 def _filter_last(z, F, H, Q, R, x0, P0):
-    """Filtered mean and covariance after the last of the measurements ``z``.
-
-    The fast batch filter :func:`driftkf.kalman.batch_filter` where its
-    compiled kernels are present, else filterpy's own batch filter (the
-    reference it equals).
-    """
-    try:
-        from . import _kalman_numba  # noqa: F401  (the compiled kernels of driftkf.kalman)
-        from .kalman import batch_filter
-    except ImportError:
-        from filterpy.kalman import KalmanFilter
-        kf = KalmanFilter(dim_x=F.shape[0], dim_z=1)
-        kf.F, kf.H, kf.Q, kf.R, kf.x, kf.P = F, H, Q, R, x0.copy(), P0.copy()
-        means, covs, _, _ = kf.batch_filter(list(z))
-        return means[-1].reshape(-1), covs[-1]
+    """Filtered mean and covariance after the last of the measurements ``z`` (fast batch filter)."""
+    from .kalman import batch_filter
     r = batch_filter(z.reshape(-1, 1), F=F, H=H, Q=Q, R=R, x0=x0, P0=P0, store="states")
     return r.x_last, r.P_last
 

@@ -21,6 +21,7 @@ _COMMAND_MODULES = [
     "_describe",
     "_inspect",
     "_export_channels",
+    "_scenario",
 ]
 
 

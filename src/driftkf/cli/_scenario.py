@@ -1,0 +1,42 @@
+"""``driftkf scenario run FILE...``: simulate scenarios and compare drift estimators."""
+
+from ._common import print_json
+
+NAME = "scenario"
+HELP = "run simulated scenarios (scenarios/*.toml) and compare drift estimators against the truth"
+
+
+def add_arguments(parser):
+    sub = parser.add_subparsers(dest="scenario_command", metavar="ACTION")
+    sub.required = True
+    run = sub.add_parser("run", help="simulate, fit on the calibration segment, filter, report",
+                         description="Simulate each scenario, fit every estimator's drift model on "
+                         "its calibration segment, run the attitude filter and report drift, "
+                         "attitude and forecast errors against the truth.")
+    run.add_argument("files", nargs="+", metavar="FILE", help="scenario .toml file(s)")
+    run.add_argument("--estimators", help="comma-separated subset (none,constant,rw,rw-default,"
+                     "arima,wavelet-ar,noise,oracle)")
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args):
+    from .._runner import run_scenario
+    est = None if not args.estimators else [e.strip() for e in args.estimators.split(",") if e.strip()]
+    reports = [run_scenario(f, estimators=est) for f in args.files]
+    if args.json:
+        print_json({"scenarios": [_clean(r.to_dict()) for r in reports]})
+    else:
+        print("\n\n".join(r.table() for r in reports))
+    return 0
+
+
+def _clean(obj):
+    """NaN (a metric with no sample, e.g. no outage) becomes null for strict JSON."""
+    import math
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
