@@ -280,12 +280,17 @@ def _rms(a, mask=None):
     return float(np.sqrt(np.mean(a ** 2))) if a.size else float("nan")
 
 
-def _raw_errors(res, est, t_end, R_true, drift_true, outage_mask, outages, live, h):
-    """Per-step errors of one run (pooled over runs by :func:`_metrics`)."""
+def _raw_errors(res, est, t_end, R_true, drift_true, outage_mask, outages, live, h, known=None):
+    """Per-step errors of one run (pooled over runs by :func:`_metrics`).
+
+    ``known`` (m, 3): drift parts given to the estimator exactly (the oracle's deterministic
+    parts), added to its drift estimate and forecast.
+    """
+    known = np.zeros_like(drift_true) if known is None else known
     err = np.degrees(rotation_error(res.R, R_true))
-    d_err = (res.drift - drift_true)[:, live] * _RAD2DEGH
+    d_err = (res.drift + known - drift_true)[:, live] * _RAD2DEGH
     fc = est.drift_forecast(res.x[:-h], h) if res.x.shape[0] > h else np.zeros((0, 3))
-    fc_err = (fc - drift_true[h:])[:, live] * _RAD2DEGH
+    fc_err = (fc + known[h:] - drift_true[h:])[:, live] * _RAD2DEGH
     ends = []
     for o in outages:
         k = int(np.searchsorted(t_end, o["end"], side="left")) - 1
@@ -464,8 +469,12 @@ def _run_once(spec, names, raws, rows, notes):
                                                    sim.accel_usable[nc:])
                     run_blocks = oracle_blocks
             res = est.run(run_blocks, R0, reference=reference, reference_valid=valid)
+            known = None
+            if name == "oracle":
+                det = np.stack([_deterministic(sim, a) for a in range(3)], axis=1)
+                known = _block_means(det, N, m, nc)
             raws[name].append(_raw_errors(res, est, t_end, R_true, drift_true, outage_mask,
-                                          sim.outages, live, h))
+                                          sim.outages, live, h, known))
             row.setdefault("models", desc)
         except DriftKFError as exc:
             row["error"] = str(exc).splitlines()[0]

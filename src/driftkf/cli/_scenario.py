@@ -17,6 +17,8 @@ def add_arguments(parser):
     run.add_argument("--estimators", help="comma-separated subset (none,constant,rw,rw-default,"
                      "arima,wavelet-ar,noise,oracle)")
     run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--markdown", action="store_true",
+                     help="print one Markdown table: every scenario x estimator")
 
 
 def run(args):
@@ -25,6 +27,8 @@ def run(args):
     reports = [run_scenario(f, estimators=est) for f in args.files]
     if args.json:
         print_json({"scenarios": [_clean(r.to_dict()) for r in reports]})
+    elif args.markdown:
+        print(markdown_table(reports))
     else:
         print("\n\n".join(r.table() for r in reports))
     return 0
@@ -40,3 +44,21 @@ def _clean(obj):
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
+
+
+def markdown_table(reports):
+    """Scenario x estimator table: attitude RMSE (all / in outages), drift RMSE, forecast RMSE."""
+    lines = ["| scenario | estimator | att RMSE deg | in outages | outside | drift RMSE deg/h "
+             "| k-step forecast RMSE deg/h (k) | error at outage ends deg |",
+             "|---|---|---|---|---|---|---|---|"]
+    for rep in reports:
+        for r in rep.results:
+            if not r.get("ok"):
+                lines.append(f"| {rep.name} | {r['estimator']} | not run: {r.get('error', '')} |||||||")
+                continue
+            ends = ", ".join(f"{e:.2f}" for e in r["outage_end_err_deg"])
+            lines.append(f"| {rep.name} | {r['estimator']} | {r['att_rmse_deg']:.3f} | "
+                         f"{r['att_rmse_in_outage_deg']:.3f} | {r['att_rmse_outside_deg']:.3f} | "
+                         f"{r['drift_rmse_degh']:.1f} | {r['forecast_rmse_degh']:.1f} "
+                         f"({rep.forecast_steps}) | {ends} |")
+    return "\n".join(lines)
