@@ -26,10 +26,16 @@ from .exports import (export_model, from_ardupilot, from_kalibr, from_px4, noise
 from .models import ARIMADrift, DriftModel, WaveletARDrift, load_model, model_from_dict
 from .logio import Channel, LogData, detect_still_segments, read_log, rewrite_dataflash
 from .evaluation import Evaluation, evaluate
+from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_dataflash,
+                    write_dataflash)
 from .series import Series, block_average, load_series
 from .statespace import HoldSchedule, StateSpace, block_diag
 from .augment import AugmentIndex, augment
 from . import kalman
+from . import simulation
+from .attitude import AttitudeEstimator
+from .scenarios import load_scenario
+from ._runner import ScenarioReport, run_scenario
 
 __all__ = [
     "__version__",
@@ -47,4 +53,6 @@ __all__ = [
     "AllanVariance", "WaveletVariance",
     "noise_densities", "export_model", "parse_export", "to_kalibr", "from_kalibr",
     "to_ardupilot", "from_ardupilot", "to_px4", "from_px4",
+    "simulation", "AttitudeEstimator", "load_scenario", "run_scenario", "ScenarioReport",
+    "write_dataflash",
 ]

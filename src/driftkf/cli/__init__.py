@@ -25,6 +25,7 @@ _COMMAND_MODULES = [
     "_evaluate",
     "_allan",
     "_export",
+    "_scenario",
 ]
 
 
