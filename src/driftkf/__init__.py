@@ -17,21 +17,20 @@ __version__ = "0.1.0"
 
 from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedError,
                       OutputExistsError, StepError)
-from .models import (GaussMarkov, GMWMResult, NoiseSum, QuantizationNoise, RandomWalk, RateRamp,
-                     WhiteNoise, fit_gmwm, select_gmwm)
+from .series import Series, block_average, load_series
+from .models import (ARIMADrift, DriftModel, GaussMarkov, GMWMResult, NoiseSum,
+                     QuantizationNoise, RandomWalk, RateRamp, WaveletARDrift, WhiteNoise,
+                     fit_gmwm, load_model, model_from_dict, select_gmwm)
+from .evaluation import Evaluation, evaluate
 from .allan import (AllanVariance, WaveletVariance, allan_variance, noise_coefficients,
                     plot_allan, wavelet_variance)
 from .exports import (export_model, from_ardupilot, from_kalibr, from_px4, noise_densities,
                       parse_export, to_ardupilot, to_kalibr, to_px4)
-from .models import ARIMADrift, DriftModel, WaveletARDrift, load_model, model_from_dict
-from .logio import Channel, LogData, detect_still_segments, read_log, rewrite_dataflash
-from .evaluation import Evaluation, evaluate
-from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_dataflash,
-                    write_dataflash)
-from .series import Series, block_average, load_series
 from .statespace import HoldSchedule, StateSpace, block_diag
 from .augment import AugmentIndex, augment
 from . import kalman
+from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_dataflash,
+                    write_dataflash)
 from . import simulation
 from .attitude import AttitudeEstimator
 from .scenarios import load_scenario
