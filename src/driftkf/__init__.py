@@ -4,6 +4,8 @@ The package is arranged by concern:
 
 - :mod:`driftkf.series` -- input series, units and block averaging;
 - :mod:`driftkf.models` -- drift models (the paper's ARIMA and wavelet-AR, noise models);
+- :mod:`driftkf.allan` -- Allan and Haar wavelet variance, IEEE 952 noise coefficients;
+- :mod:`driftkf.exports` -- noise parameters for Kalibr, ArduPilot EKF3, PX4 EKF2;
 - :mod:`driftkf.statespace` -- the (F, Q, H, x0, P0) form every model turns into;
 - :mod:`driftkf.augment` -- drift states added to a filterpy filter (:func:`augment`);
 - :mod:`driftkf.kalman` -- fast exact batch Kalman filter and RTS smoother;
@@ -15,21 +17,41 @@ __version__ = "0.1.0"
 
 from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedError,
                       OutputExistsError, StepError)
-from .models import ARIMADrift, DriftModel, WaveletARDrift, load_model, model_from_dict
-from .logio import Channel, LogData, detect_still_segments, read_log, rewrite_dataflash
 from .series import Series, block_average, load_series
+from .models import (ARIMADrift, DriftModel, GaussMarkov, GMWMResult, NoiseSum,
+                     QuantizationNoise, RandomWalk, RateRamp, WaveletARDrift, WhiteNoise,
+                     fit_gmwm, load_model, model_from_dict, select_gmwm)
+from .evaluation import Evaluation, evaluate
+from .allan import (AllanVariance, WaveletVariance, allan_variance, noise_coefficients,
+                    plot_allan, wavelet_variance)
+from .exports import (export_model, from_ardupilot, from_kalibr, from_px4, noise_densities,
+                      parse_export, to_ardupilot, to_kalibr, to_px4)
 from .statespace import HoldSchedule, StateSpace, block_diag
 from .augment import AugmentIndex, augment
 from . import kalman
+from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_dataflash,
+                    write_dataflash)
+from . import simulation
+from .attitude import AttitudeEstimator
+from .scenarios import load_scenario
+from ._runner import ScenarioReport, run_scenario
 
 __all__ = [
     "__version__",
     "DriftKFError", "InputError", "LogError", "ModelError", "NotFittedError",
     "OutputExistsError", "StepError",
     "DriftModel", "load_model", "model_from_dict",
-    "ARIMADrift", "WaveletARDrift",
+    "ARIMADrift", "WaveletARDrift", "evaluate", "Evaluation",
     "Series", "block_average", "load_series",
     "StateSpace", "HoldSchedule", "block_diag",
     "augment", "AugmentIndex", "kalman",
     "read_log", "LogData", "Channel", "detect_still_segments", "rewrite_dataflash",
+    "WhiteNoise", "RandomWalk", "GaussMarkov", "RateRamp", "QuantizationNoise", "NoiseSum",
+    "fit_gmwm", "select_gmwm", "GMWMResult",
+    "allan_variance", "wavelet_variance", "noise_coefficients", "plot_allan",
+    "AllanVariance", "WaveletVariance",
+    "noise_densities", "export_model", "parse_export", "to_kalibr", "from_kalibr",
+    "to_ardupilot", "from_ardupilot", "to_px4", "from_px4",
+    "simulation", "AttitudeEstimator", "load_scenario", "run_scenario", "ScenarioReport",
+    "write_dataflash",
 ]

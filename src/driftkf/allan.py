@@ -370,19 +370,20 @@ def _robust_scale2(w, c, a):
         t = (w2[inside] / r) * (1.0 - u[inside]) ** 4
         return t.sum() / w.size - a
 
-    # g(r) -> -a both as r -> 0 (every point rejected) and r -> inf (psi -> 0): it has
-    # two roots, and the scale estimate is the larger one (on the decreasing branch),
-    # so walk down from the classical variance until g turns positive.
+    # g(r) -> -a both as r -> 0 (every point rejected) and r -> inf (psi -> 0): it rises
+    # to a peak and falls. The scale estimate is the root on the falling branch; when the
+    # peak is below 0 (very heavy tails for this c) the peak is the closest approach, as
+    # minimising g^2 (what the R package wv does) would give.
     hi = 1.0
     while g(hi) > 0:
         hi *= 2.0
-    lo = hi
-    while g(lo) <= 0:
-        lo /= 2.0
-        if lo < 1e-12:
-            raise InputError("robust wavelet variance did not converge (are the data mostly "
-                             "constant?)")
-    return v0 * scipy.optimize.brentq(g, lo, hi, xtol=1e-14, rtol=1e-12)
+    peak = scipy.optimize.minimize_scalar(lambda s: -g(math.exp(s)),
+                                          bounds=(math.log(hi) - 30.0, math.log(hi)),
+                                          method="bounded", options={"xatol": 1e-10})
+    r_peak = math.exp(peak.x)
+    if g(r_peak) <= 0:
+        return v0 * r_peak
+    return v0 * scipy.optimize.brentq(g, r_peak, hi, xtol=1e-14, rtol=1e-12)
 
 
 @dataclass(frozen=True)
@@ -600,18 +601,14 @@ class NoiseCoefficients:
                           for k, t in self.terms.items()}}
 
 
-def _one_run(sel, prefer=None):
-    """Keep one contiguous run of True in ``sel``: the one holding (or nearest to) index
-    ``prefer`` when given, else the longest (the first of equally long ones)."""
+def _one_run(sel, sig):
+    """Keep one contiguous run of True in ``sel``: the longest, and of equally long runs
+    the one reaching the lowest ``sig`` (for B, the flattest part near the minimum)."""
     idx = np.flatnonzero(sel)
     if idx.size == 0:
         return sel
     runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-    if prefer is not None:
-        best = min(runs, key=lambda r: 0 if r[0] <= prefer <= r[-1]
-                   else min(abs(r[0] - prefer), abs(r[-1] - prefer)))
-    else:
-        best = max(runs, key=len)
+    best = max(runs, key=lambda r: (len(r), -float(np.min(sig[r]))))
     out = np.zeros_like(sel)
     out[best] = True
     return out
@@ -628,7 +625,7 @@ def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0):
        cluster times (midpoint slopes, mapped to both ends);
     2. for each term, the tau region is the longest contiguous run of points
        next to a segment whose slope is within ``slope_tolerance`` of the
-       term's slope (for B, the run at or nearest the minimum of the curve);
+       term's slope (of equally long runs, the one reaching lower sigma);
        points with fewer than ``min_edf`` degrees of freedom are not used;
     3. on those points a line of the term's fixed slope is fitted by least
        squares in log-log (its intercept is the mean of
@@ -677,8 +674,7 @@ def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0):
         with np.errstate(invalid="ignore"):
             sel = ok & (np.nan_to_num(near(left), nan=False).astype(bool)
                         | np.nan_to_num(near(right), nan=False).astype(bool))
-        sel = _one_run(sel, np.flatnonzero(ok)[np.argmin(sig[ok])] if name == "B" and ok.any()
-                       else None)
+        sel = _one_run(sel, sig)
         if not sel.any():
             terms[name] = NoiseCoefficient(name, desc, None, units, slope, None, 0)
             continue

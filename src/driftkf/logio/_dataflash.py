@@ -256,7 +256,8 @@ class DataFlashLog:
     formats : dict
         Message name -> :class:`DFFormat`.
     counts : dict
-        Message name -> number of messages found.
+        Message name -> number of messages found (those of a type whose FMT is inconsistent
+        are found, and skipped over, but not decoded: ``messages`` gives them as 0 rows).
     skipped_bytes : int
         Bytes that were not part of any message (garbage, truncated tail).
     warnings : list of str
@@ -292,9 +293,12 @@ class DataFlashLog:
     def raw(self, name):
         """Messages ``name`` as stored (packed dtype, unscaled), or an empty array."""
         f = self.formats.get(name)
-        if f is None or not f.decodable:
-            return np.empty(0, dtype=f.raw_dtype if f is not None and f.decodable else [])
+        if f is None:
+            return np.empty(0, dtype=[])
+        if not f.decodable:
+            return np.empty(0, dtype=f.raw_dtype)
         offs = self.offsets(name)
+        self._check_unchanged()
         size = f.length - 3
         if size == 0:
             return np.zeros(len(offs), dtype=f.raw_dtype)
@@ -312,7 +316,7 @@ class DataFlashLog:
         if name in self._cache:
             return self._cache[name]
         f = self.formats.get(name)
-        if f is None or not f.decodable:
+        if f is None:
             return np.empty(0, dtype=[])
         raw = self.raw(name)
         out = np.empty(len(raw), dtype=f.value_dtype)
@@ -330,6 +334,18 @@ class DataFlashLog:
 
     def message_counts(self):
         return dict(self.counts)
+
+    def _check_unchanged(self):
+        # The file is memory-mapped: reading pages of a file truncated since would crash the
+        # process (SIGBUS), so a shrunk file is refused before touching the mapping.
+        if self._data is None:
+            raise LogError(f"{self.path}: log closed")
+        try:
+            now = os.path.getsize(self.path)
+        except OSError:
+            now = self.size   # removed or renamed: the mapping still holds the old inode
+        if now < self.size:
+            raise LogError(f"{self.path}: the file shrank since it was read; read it again")
 
     def close(self):
         self._cache.clear()
