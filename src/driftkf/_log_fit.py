@@ -35,7 +35,7 @@ from ._errors import InputError, ModelError
 __all__ = ["fit_log", "FIT_METHODS", "MIN_SAMPLES", "parse_segment"]
 
 #: Smallest number of samples at the model step each method is fitted on.
-MIN_SAMPLES = {"gm": 64, "arima": 128, "wavelet-ar": 256}
+MIN_SAMPLES = {"gm": 64, "arima": 128, "wavelet-ar": 640}
 
 FIT_METHODS = ("auto", "gm", "arima", "wavelet-ar")
 
@@ -103,82 +103,72 @@ def _check_length(method, n, dt_model, channel_name, seg):
             f"least {need} samples = {need * dt_model:.1f} s of still data")
 
 
-def _causal_forecast_rmse(model, y, horizon):
-    """RMSE of 1..horizon-step forecasts from rolling origins in the last third of ``y``.
-
-    Each forecast reads only samples before its origin (``history``).
-    """
-    n = y.size
-    start = int(n * 2 / 3)
-    origins = range(start, n - horizon, max(1, (n - horizon - start) // 20))
-    errs = []
-    for o in origins:
-        f = np.asarray(model.forecast(horizon, history=y[:o]), dtype=np.float64)
-        errs.append(f - y[o:o + horizon])
-    if not errs:
-        return math.nan
-    e = np.concatenate(errs)
-    return float(np.sqrt(np.mean(e * e)))
-
-
-def _information_criterion(model):
+def _criterion(model):
+    """(name, value) of the information criterion a fitted model reports, else (None, None)."""
     for attr in ("aic_", "bic_"):
         v = getattr(model, attr, None)
         if v is not None:
             return attr.rstrip("_"), float(v)
     g = getattr(model, "gmwm_", None)
-    if isinstance(g, dict):
-        for k in ("aic", "criterion_value"):
-            if k in g and isinstance(g[k], (int, float)):
-                return k, float(g[k])
+    if isinstance(g, dict) and isinstance(g.get("criterion_gmwm_aic"), (int, float)):
+        return "gmwm_aic", float(g["criterion_gmwm_aic"])
     return None, None
 
 
 def _auto_select(values, fs, average, channel_name, seg):
-    """Fit the candidates on 2/3 of the segment, compare causal forecasts on the rest."""
+    """Pick a method by :func:`driftkf.evaluate` (causal rolling-origin forecasts).
+
+    Candidates are fitted on the first two thirds of the (block-averaged)
+    segment and forecast 1..AUTO_HORIZON steps from origins in the last third,
+    each reading only the past; the smallest RMSE wins. The models'
+    information criteria are reported beside it (they are not comparable
+    across model families, so they rank within a family only).
+    """
+    from .evaluation import evaluate
+
     n_model = values.size // average
     dt_model = average / fs
-    tried, skipped = [], []
+    y = values[: n_model * average].reshape(n_model, average).mean(axis=1)
+    candidates, skipped = {}, []
     for method in ("gm", "arima", "wavelet-ar"):
-        if n_model < MIN_SAMPLES[method] * 3 // 2:
-            skipped.append(f"{method} (needs {MIN_SAMPLES[method] * 3 // 2} samples for "
-                           f"fit + evaluation, have {n_model})")
-            continue
-        y = values[: n_model * average].reshape(n_model, average).mean(axis=1)
-        cut = int(n_model * 2 / 3)
+        need = MIN_SAMPLES[method] * 3 // 2
+        if n_model < need:
+            skipped.append(f"{method} (needs {need} samples for fit + evaluation, has {n_model})")
+        else:
+            candidates[method] = _make_model(method, average=1)
+    if not candidates:
+        _check_length("gm", n_model, dt_model, channel_name, seg)
+    rows, table, baselines = [], [], {}
+    # One evaluation per candidate, so a model that cannot be fitted on this
+    # segment is reported and skipped instead of stopping the choice.
+    for method, model in candidates.items():
         try:
-            m = _make_model(method, average=1).fit(y[:cut], 1.0 / dt_model)
-            rmse = _causal_forecast_rmse(m, y, AUTO_HORIZON)
+            ev = evaluate(y, {method: model}, horizon=AUTO_HORIZON, fs=1.0 / dt_model,
+                          fit_fraction=2.0 / 3.0, n_origins=50)
         except (ModelError, InputError) as exc:
             skipped.append(f"{method} ({exc})")
             continue
-        crit, value = _information_criterion(m)
-        tried.append({"method": method, "forecast_rmse": rmse, "criterion": crit,
-                      "criterion_value": value})
-    if not tried:
-        _check_length("gm", n_model, dt_model, channel_name, seg)
-        raise ModelError(f"{channel_name}: no method could be fitted: {'; '.join(skipped)}")
-    # Past mean as the naive yardstick (what a constant-bias calibration does).
-    y = values[: n_model * average].reshape(n_model, average).mean(axis=1)
-    best = min((t for t in tried if math.isfinite(t["forecast_rmse"])),
-               key=lambda t: t["forecast_rmse"], default=tried[0])
+        for r in ev.results:
+            if r["method"] != method:
+                baselines[r["method"]] = r["rmse"]
+            elif math.isfinite(r["rmse"]):
+                rows.append(r)
+                crit, value = _criterion(ev.models.get((r["method"], r["protocol"])))
+                table.append({"method": method, "forecast_rmse": r["rmse"],
+                              "relative_to_mean": r["relative_to_mean"], "criterion": crit,
+                              "criterion_value": value})
+    if not rows:
+        raise ModelError(f"{channel_name}: no candidate model could be fitted and evaluated: "
+                         + "; ".join(skipped))
+    best = min(rows, key=lambda r: r["rmse"])
     reason = (f"{best['method']}: smallest causal {AUTO_HORIZON}-step forecast RMSE "
-              f"({best['forecast_rmse']:.3g} rad/s) on the last third of the segment among "
-              + ", ".join(f"{t['method']} {t['forecast_rmse']:.3g}" for t in tried))
+              f"({best['rmse']:.3g} rad/s, {best['relative_to_mean']:.2f} x the past-mean "
+              f"forecast) among " + ", ".join(f"{t['method']} {t['forecast_rmse']:.3g}"
+                                             for t in table))
     if skipped:
         reason += "; not tried: " + "; ".join(skipped)
-    return best["method"], {"chosen": best["method"], "reason": reason, "candidates": tried,
-                            "skipped": skipped, "naive_mean_rmse": _naive_rmse(y)}
-
-
-def _naive_rmse(y, horizon=AUTO_HORIZON):
-    n = y.size
-    start = int(n * 2 / 3)
-    errs = [np.mean(y[:o]) - y[o:o + horizon] for o in range(start, n - horizon)]
-    if not errs:
-        return None
-    e = np.concatenate(errs)
-    return float(np.sqrt(np.mean(e * e)))
+    return best["method"], {"chosen": best["method"], "reason": reason, "candidates": table,
+                            "baselines": baselines, "skipped": skipped}
 
 
 def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, warnings=None):

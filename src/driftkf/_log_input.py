@@ -88,10 +88,21 @@ def _union(segments):
     return out
 
 
+#: Seconds cut from both ends of each detected still segment: the detector's
+#: sliding window can reach into the motion just before or after it, and one
+#: sample of take-off or touch-down taken as "drift" spoils the estimate.
+STILL_EDGE_GUARD = 1.0
+
+
 def _still_segments(log):
     from .logio import detect_still_segments
-    segs = detect_still_segments(log)
-    return _union(getattr(segs, "segments", segs))
+    segs = _union(detect_still_segments(log))
+    out = []
+    for a, b in segs:
+        a2, b2 = a + STILL_EDGE_GUARD, b - STILL_EDGE_GUARD
+        if b2 > a2:
+            out.append((a2, b2))
+    return out
 
 
 def load_log_input(path):

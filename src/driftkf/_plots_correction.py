@@ -17,7 +17,7 @@ __all__ = ["write_plots"]
 
 # Plot at most this many points per line: a 1-hour 400 Hz log would
 # otherwise make matplotlib draw 1.4 million points per axis.
-_MAX_POINTS = 20_000
+_MAX_POINTS = 4_000
 
 
 def _decimate(t, *ys):
@@ -63,7 +63,7 @@ def write_plots(result, outdir):
             ax.set_ylabel("rad/s")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"{os.path.basename(result.input)}: raw vs corrected gyro ({result.mode} mode)")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.9, wspace=0.3, hspace=0.55)
     fig.savefig(os.path.join(outdir, "raw_vs_corrected.png"), dpi=90)
     plt.close(fig)
     out["plot_raw_vs_corrected"] = "raw_vs_corrected.png"
@@ -81,7 +81,7 @@ def write_plots(result, outdir):
             ax.set_ylabel("rad/s")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("drift estimate with 2-sigma band (still segments shaded)")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.9, wspace=0.3, hspace=0.55)
     fig.savefig(os.path.join(outdir, "drift.png"), dpi=90)
     plt.close(fig)
     out["plot_drift"] = "drift.png"
@@ -104,7 +104,7 @@ def write_plots(result, outdir):
                 ax.set_ylabel("Allan dev (rad/s)")
         axes[0, 0].legend(fontsize=8)
         fig.suptitle("Allan deviation on the longest still segment")
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.9, wspace=0.3, hspace=0.55)
         fig.savefig(os.path.join(outdir, "allan.png"), dpi=90)
         plt.close(fig)
         out["plot_allan"] = "allan.png"

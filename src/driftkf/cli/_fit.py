@@ -82,6 +82,9 @@ def add_model_arguments(parser):
 
 def add_arguments(parser):
     add_series_arguments(parser)
+    # A MAVLink log INPUT fits one model per gyro channel (driftkf.fit_log).
+    from ._fit_log import add_log_arguments
+    add_log_arguments(parser)
     parser.add_argument("--method", required=True, metavar="NAME",
                         help="model: " + ", ".join(sorted(METHODS)))
     parser.add_argument("--protocol", choices=["causal", "whole-record"], default="causal",
@@ -99,6 +102,9 @@ def build_model(args):
 
 
 def run(args):
+    from ._fit_log import is_log_file, run_log_fit
+    if is_log_file(args.input):
+        return run_log_fit(args)
     model = build_model(args)
     # the model averages the raw series itself, so it records its own step average / fs
     series = series_from_args(args, average=1)
