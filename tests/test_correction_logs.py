@@ -242,3 +242,45 @@ def test_summary_reports_input_hash_mode_and_metrics(corrected):
         assert s["models"]["format"] == "driftkf-models"
         if s["mode"] == "still":
             assert s["metrics"]["still"]
+
+
+# the ArduSub log has 1967 packets with bad checksums between the good ones
+TLOGS = ["ardusub_2023-04-18_11-03-34.tlog"]
+
+
+@pytest.mark.parametrize("name", TLOGS)
+def test_corrected_tlog_reencoded_with_pymavlink(real_data, tmp_path, name):
+    """Same packet sequence; non-gyro messages identical; gyro fields differ by the drift."""
+    from driftkf.correction import correct_log, write_correction
+    src = real_data / "logs" / name
+    before = _sha(src)
+    result = correct_log(src, fit="gm")
+    out = tmp_path / "out"
+    write_correction(result, out, plots=False)
+    assert _sha(src) == before
+    dst = out / "corrected.tlog"
+    assert dst.exists(), result.warnings
+    a = [m for m in _messages(src) if m.get_type() != "BAD_DATA"]
+    b = [m for m in _messages(dst) if m.get_type() != "BAD_DATA"]
+    assert len(a) == len(b) > 0
+    chans = {c.source: c for c in result.channels}
+    index = {}
+    n_changed = 0
+    for ma, mb in zip(a, b):
+        t = ma.get_type()
+        assert t == mb.get_type()
+        da, db = ma.to_dict(), mb.to_dict()
+        if not any((t, f) in chans for f in da):
+            assert _same(da, db), t
+            continue
+        k = index.get(t, 0)
+        index[t] = k + 1
+        for f in da:
+            c = chans.get((t, f))
+            if c is None:
+                assert _same({f: da[f]}, {f: db[f]}), (t, f)
+            else:
+                # ArduPilot's int16 mrad/s: reported drift = raw - stored, exactly
+                assert da[f] * 1e-3 - db[f] * 1e-3 == c.drift[k], (t, f, k)
+                n_changed += da[f] != db[f]
+    assert n_changed > 0

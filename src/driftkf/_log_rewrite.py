@@ -6,8 +6,9 @@ DataFlash (``corrected.bin``)
     :func:`driftkf.logio.rewrite_dataflash`: every other byte is identical
     and pymavlink (so MAVExplorer and the other ArduPilot tools) reads it.
     The corrected values are stored in the column's own type (float32 for
-    ``IMU.GyrX``), so the copy is read back and each channel's drift is set
-    to ``raw - stored`` exactly: the drift reported is the one applied.
+    ``IMU.GyrX``); each channel's drift is then set to ``raw - stored``
+    exactly, with the stored value computed by the writer's own encoder (and
+    decoded as pymavlink decodes it): the drift reported is the one applied.
 tlog (``corrected.tlog``)
     See :mod:`driftkf._tlog_rewrite`: packets re-encoded with their CRC
     recomputed, where that is possible; otherwise a note says why not.
@@ -56,20 +57,31 @@ def _apply_stored(result, stored_of):
         c.drift = c.raw - stored
 
 
+def _stored_dataflash(fmt, column, values):
+    """The values as they read back from the log: encoded with the column's type, decoded
+    with its multiplier the way pymavlink (and driftkf's reader) decode them."""
+    from .logio._dataflash import FORMAT_CHARS, _encode_column
+    ch = fmt.format[fmt.columns.index(column)]
+    raw = _encode_column(values, ch, column).astype(np.float64)
+    mult = FORMAT_CHARS[ch][1]
+    if mult is None:
+        return raw
+    return raw / (1.0 / mult) if 0.0 < mult < 1.0 else raw * mult
+
+
 def write_corrected_log(result, outdir):
     """Write the corrected copy into ``outdir``; returns (file name or None, note or None)."""
     name = corrected_log_name(result)
     dst = os.path.join(outdir, name)
     if result.log_format == "dataflash":
-        from .logio import decode_dataflash, rewrite_dataflash
+        from .logio import rewrite_dataflash
         data = result.log.data
         repl = _replacements(result, lambda key: data.messages(key[0])[key[1]])
         rewrite_dataflash(result.input, dst, repl)
-        out = decode_dataflash(dst)
-        try:
-            _apply_stored(result, lambda key: out.messages(key[0])[key[1]])
-        finally:
-            out.close()
+        formats = data._source.formats
+        stored = {key: _stored_dataflash(formats[key[0]], key[1], values)
+                  for key, values in repl.items()}
+        _apply_stored(result, lambda key: stored[key])
         return name, None
     from ._tlog_rewrite import rewrite_tlog_gyro
     note = rewrite_tlog_gyro(result, dst)
