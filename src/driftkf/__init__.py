@@ -10,6 +10,7 @@ The package is arranged by concern:
 - :mod:`driftkf.augment` -- drift states added to a filterpy filter (:func:`augment`);
 - :mod:`driftkf.kalman` -- fast exact batch Kalman filter and RTS smoother;
 - :mod:`driftkf.logio` -- MAVLink logs (DataFlash, tlog): gyro channels, still segments;
+- :mod:`driftkf.correction` -- fitting models from logs and correcting their gyro channels;
 - :mod:`driftkf.cli` -- the ``driftkf`` command.
 """
 
@@ -31,6 +32,8 @@ from .augment import AugmentIndex, augment
 from . import kalman
 from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_dataflash,
                     write_dataflash)
+from .correction import (ChannelCorrection, CorrectionResult, ModelSet, correct_log,
+                         correct_logs, fit_log, load_models, write_correction)
 from . import simulation
 from .attitude import AttitudeEstimator
 from .scenarios import load_scenario
@@ -54,4 +57,6 @@ __all__ = [
     "to_ardupilot", "from_ardupilot", "to_px4", "from_px4",
     "simulation", "AttitudeEstimator", "load_scenario", "run_scenario", "ScenarioReport",
     "write_dataflash",
+    "correct_log", "correct_logs", "write_correction", "fit_log", "ModelSet", "load_models",
+    "CorrectionResult", "ChannelCorrection",
 ]
