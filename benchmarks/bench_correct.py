@@ -34,9 +34,10 @@ SRC = os.path.join(HERE, "..", "src")
 DEFAULT_LOG = os.path.join(HERE, "_work", "big_1h_400hz.bin")
 
 
-def run_driftkf(log, outdir):
+def run_driftkf(log, outdir, extra=()):
     env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    cmd = [sys.executable, "-m", "driftkf", "correct", log, "-o", outdir, "--force", "--quiet"]
+    cmd = [sys.executable, "-m", "driftkf", "correct", log, "-o", outdir, "--force", "--quiet",
+           *extra]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
@@ -108,6 +109,8 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         wall, cpu, rss, cmd = run_driftkf(args.log, os.path.join(tmp, "out"))
         outputs = sorted(os.listdir(os.path.join(tmp, "out")))
+        c_wall, c_cpu, c_rss, _ = run_driftkf(args.log, os.path.join(tmp, "causal"),
+                                              ["--causal", "--no-plots"])
     t_ref, n_ref = run_reference(args.log, args.slice_seconds)
     per_sample = t_ref / max(n_ref, 1)
     ref_full = per_sample * total
@@ -115,6 +118,9 @@ def main(argv=None):
     print(f"driftkf correct: wall {wall:.1f} s, CPU {cpu:.1f} s, peak memory {rss:.0f} MB")
     print(f"  outputs: {', '.join(outputs)}")
     print(f"  command: {' '.join(os.path.relpath(c) if os.path.exists(c) else c for c in cmd[1:])}")
+    print(f"driftkf correct --causal --no-plots: wall {c_wall:.1f} s, CPU {c_cpu:.1f} s, "
+          f"peak memory {c_rss:.0f} MB")
+    print(f"load average (1, 5, 15 min) at the end: {os.getloadavg()}")
     print(f"reference pymavlink + filterpy + csv: {t_ref:.1f} s for {n_ref} IMU samples "
           f"({args.slice_seconds:g} s slice) = {per_sample * 1e6:.1f} us/sample; "
           f"extrapolated to the whole log: {ref_full:.0f} s")

@@ -39,10 +39,8 @@ def still_residuals(t, raw, corrected, segments):
         ``{"samples", "raw_mean", "corrected_mean", "raw_abs_mean_reduced"}``
         (rad/s); None when no sample is inside a segment.
     """
-    t = np.asarray(t)
-    mask = np.zeros(t.shape, bool)
-    for t0, t1 in segments:
-        mask |= (t >= t0) & (t <= t1)
+    from .correction import _in_segments
+    mask = _in_segments(np.asarray(t), segments)
     if not mask.any():
         return None
     rm = float(np.mean(raw[mask]))

@@ -152,15 +152,15 @@ def _format_table(prefix, table, hi, lo):
 
 
 def format_rows(label, table):
-    """CSV rows ``label,v0,v1,...`` (bytes) for a 2-D float table."""
+    """CSV rows ``label,v0,v1,...`` for a 2-D float table (a bytes-like buffer)."""
     table = np.ascontiguousarray(table, dtype=np.float64)
     if table.ndim != 2 or table.size == 0:
-        return b""
+        return memoryview(b"")
     label = str(label).replace(",", "_")
     prefix = np.frombuffer((label + ",").encode(), dtype=np.uint8)
     data, ok = _format_table(prefix, table, _P10_HI, _P10_LO)
     if ok:
-        return data.tobytes()
+        return memoryview(data)
     buf = io.BytesIO()
     np.savetxt(buf, table, fmt=label.replace("%", "%%") + "," + ",".join(["%.17g"] * table.shape[1]))
     return buf.getvalue()
@@ -168,4 +168,4 @@ def format_rows(label, table):
 
 def format_value(x):
     """One value as :func:`format_rows` writes it (for tests)."""
-    return format_rows("", np.array([[x]]))[1:-1].decode()
+    return bytes(format_rows("", np.array([[x]])))[1:-1].decode()

@@ -242,10 +242,19 @@ def _choose_mode(log, reference, warnings):
 # ------------------------------------------------------------------------- filtering
 
 def _still_mask(times, segments):
-    mask = np.zeros(times.shape, bool)
-    for a, b in segments:
-        mask |= (times >= a) & (times <= b)
-    return mask
+    """Samples inside any of the (sorted, disjoint) segments."""
+    return _in_segments(times, segments)
+
+
+def _in_segments(times, segments):
+    if not segments:
+        return np.zeros(np.shape(times), bool)
+    edges = np.asarray(segments, dtype=np.float64).ravel()
+    # inside [a, b] <=> an odd number of edges <= t, or t equal to a segment's end
+    k = np.searchsorted(edges, times, side="right")
+    inside = (k % 2) == 1
+    inside |= np.isin(times, edges[1::2])
+    return inside
 
 
 def _r_white(channel):
