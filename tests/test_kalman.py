@@ -8,7 +8,7 @@ from filterpy.kalman import KalmanFilter
 from numpy.testing import assert_allclose
 
 from driftkf import InputError, ModelError, StateSpace, augment
-from driftkf.kalman import FilterResult, batch_filter, rts_smoother
+from driftkf.kalman import FilterResult, batch_filter, batch_smoother, rts_smoother
 
 RTOL = 1e-9
 
@@ -305,3 +305,39 @@ def test_smoother_needs_covariances():
     assert isinstance(res, FilterResult)
     with pytest.raises(InputError, match="store='full'"):
         rts_smoother(res)
+
+
+@pytest.mark.parametrize("segment", [1, 7, 64, None, 10_000])
+def test_batch_smoother_equals_rts_smoother_of_the_full_filter(segment):
+    kf = random_kf(5, 1, n_u=1, seed=3)
+    rng = np.random.default_rng(0)
+    Z, us = rng.normal(size=800), rng.normal(size=800)
+    Z[300:320] = np.nan
+    r = np.arange(5.0)
+    ref = rts_smoother(batch_filter(Z, kf, us=us), readout=r)
+    got = batch_smoother(Z, kf, us=us, readout=r, store="states", segment=segment)
+    close(got.x, ref.x)
+    close(got.readout_mean, ref.readout_mean)
+    close(got.readout_var, ref.readout_var)
+
+
+def test_batch_smoother_with_a_periodic_model():
+    host = KalmanFilter(dim_x=1, dim_z=1, dim_u=1)
+    host.B, host.Q, host.R = np.array([[0.01]]), np.array([[1e-6]]), np.array([[1e-4]])
+    drift = StateSpace([[0.95]], [[1e-4]], [1.0], [0.0], [[1e-3]], dt=0.04)
+    akf, idx = augment(host, drift, input_states=0, dt=0.01, step_method="hold")
+    Fs, Qs = idx.periodic
+    rng = np.random.default_rng(9)
+    Z, us = rng.normal(size=300) * 0.01, rng.normal(size=300)
+    ref = rts_smoother(batch_filter(Z, akf, F=Fs, Q=Qs, us=us), readout=idx.readout(0))
+    # filterpy's smoother with the per-step matrices agrees with ours
+    kf = copy.deepcopy(akf)
+    mu, cov, _, _ = kf.batch_filter(list(Z), Fs=[Fs[i % 4] for i in range(300)],
+                                    Qs=[Qs[i % 4] for i in range(300)], us=list(us.reshape(-1, 1, 1)))
+    xs_ref, _, _, _ = kf.rts_smoother(mu, cov, Fs=[Fs[i % 4] for i in range(300)],
+                                      Qs=[Qs[i % 4] for i in range(300)])
+    close(ref.x, xs_ref[:, :, 0])
+    got = batch_smoother(Z, akf, F=Fs, Q=Qs, us=us, readout=idx.readout(0), segment=7)
+    assert got.x is None
+    close(got.readout_mean, ref.readout_mean)
+    close(got.readout_var, ref.readout_var)

@@ -267,6 +267,64 @@ def _converged(P_new, P_old, tol):
 
 
 @njit(cache=True)
+def _predict_mean(rowptr, cols, vals, x, xt, B, U, i, has_u):
+    """x = F x + B u[i] (in place, through xt)."""
+    n = x.shape[0]
+    n_u = B.shape[1]
+    _F_x(rowptr, cols, vals, x, xt)
+    if has_u and n_u > 0:
+        for a in range(n):
+            s = 0.0
+            for c in range(n_u):
+                s += B[a, c] * U[i, c]
+            xt[a] += s
+    x[:] = xt
+
+
+@njit(cache=True)
+def _update_step(P, P_out, x, z, mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A, W, WH, KR, S, L,
+                 cLogdet, ph):
+    """Update (x, P) -> (x, P_out) with the observed components of z.
+
+    Returns (failed, loglik term). A fully observed step leaves its gain in
+    Kc / Sinv and log det S in cLogdet[ph]; no observation copies P.
+    """
+    m = z.shape[0]
+    n = P.shape[0]
+    if mo == 0:
+        P_out[:, :] = P
+        return False, 0.0
+    k = 0
+    for c in range(m):
+        if not math.isnan(z[c]):
+            zo[k] = z[c]
+            for j in range(n):
+                Ho[k, j] = H[c, j]
+            kk = 0
+            for d in range(m):
+                if not math.isnan(z[d]):
+                    Ro[k, kk] = R[c, d]
+                    kk += 1
+            k += 1
+    if mo == m:
+        logdet = _update_cov(P, Ho, Ro, P_out, Kc, Sinv, A, W, WH, KR, S, L)
+        if math.isnan(logdet):
+            return True, 0.0
+        cLogdet[ph] = logdet
+        return False, _update_mean(x, Kc, Ho, zo, Sinv, logdet, y)
+    # partial step: buffers of the observed size
+    Hp = Ho[:mo].copy()
+    Kp = np.empty((n, mo))
+    Sip = np.empty((mo, mo))
+    ld = _update_cov(P, Hp, Ro[:mo, :mo].copy(), P_out, Kp, Sip, np.empty((n, mo)), W,
+                     np.empty((n, mo)), np.empty((n, mo)), np.empty((mo, mo)),
+                     np.empty((mo, mo)))
+    if math.isnan(ld):
+        return True, 0.0
+    return False, _update_mean(x, Kp, Hp, zo[:mo].copy(), Sip, ld, np.empty(mo))
+
+
+@njit(cache=True)
 def _steady_scalar_run(i0, rowptr, cols, vals, k, sinv, logdet, h, B, U, has_u, Z, x, xt,
                        store_x, xs, xps, has_ro, Rr, ro_m):
     """Steady-state steps from i0 until a missing z (returned index) or the end."""
@@ -318,7 +376,7 @@ def _steady_scalar_run(i0, rowptr, cols, vals, k, sinv, logdet, h, B, U, has_u, 
 @njit(cache=True)
 def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
                   update_first, steady_state, steady_tol, Rr, store_x, store_P,
-                  xs, Ps, xps, Pps, ro_m, ro_v, x_last, P_last):
+                  xs, Ps, xps, Pps, ro_m, ro_v, x_last, P_last, i_offset):
     n_steps, m = Z.shape
     n = x0.shape[0]
     p = rowptr.shape[0]
@@ -329,7 +387,8 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
     x = x0.copy()
     xt = np.empty(n)
     P = P0.copy()
-    P_a = np.empty((n, n))   # scratch covariance
+    P_a = np.empty((n, n))   # scratch covariances
+    P_b = np.empty((n, n))
     tmp = np.empty((n, n))
     # per-step update scratch (full measurement size; partial steps use leading blocks)
     Ho = np.empty((m, n))
@@ -343,8 +402,6 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
     KR = np.empty((n, m))
     S = np.empty((m, m))
     L = np.empty((m, m))
-    logdet = 0.0
-    saved = np.empty((n, n))
     # steady-state cache, one entry per phase
     cK = np.empty((p, n, m))
     cSinv = np.empty((p, m, m))
@@ -378,7 +435,7 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
                         ro_v[k, r] = cRoVar[0, r]
             i = i_end - 1
             continue
-        ph = i % p
+        ph = (i + i_offset) % p
         # observed components of this step
         mo = 0
         for c in range(m):
@@ -390,7 +447,7 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
             # leave the steady state: carry the frozen covariance of the last step
             steady = False
             n_conv = 0
-            last = (i - 1) % p
+            last = (i - 1 + i_offset) % p
             if update_first:
                 P[:, :] = cPprior[last]
             else:
@@ -446,113 +503,80 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
                         ro_v[i, r] = cRoVar[ph, r]
             continue
 
-        # ---- full recursion
+        # ---- full recursion with three covariance buffers:
+        # P (carried in), P_a (between the two halves of the step), P_b (carried out)
         if not update_first:
-            # predict
-            _F_x(rowptr[ph], cols[ph], vals[ph], x, xt)
-            if n_u > 0 and has_u:
-                for a in range(n):
-                    s = 0.0
-                    for c in range(n_u):
-                        s += B[a, c] * U[i, c]
-                    xt[a] += s
-            x[:] = xt
+            _predict_mean(rowptr[ph], cols[ph], vals[ph], x, xt, B, U, i, has_u)
             _F_P_Ft(rowptr[ph], cols[ph], vals[ph], P, Q[ph], alpha_sq, tmp, P_a)
-            P, P_a = P_a, P
             if store_x:
                 xps[i, :] = x
             if store_P:
-                Pps[i, :, :] = P
-            if steady_state and full:
-                saved[:, :] = P
-
-        # update
-        if mo > 0:
-            k = 0
-            for c in range(m):
-                if not math.isnan(Z[i, c]):
-                    zo[k] = Z[i, c]
-                    for j in range(n):
-                        Ho[k, j] = H[c, j]
-                    kk = 0
-                    for d in range(m):
-                        if not math.isnan(Z[i, d]):
-                            Ro[k, kk] = R[c, d]
-                            kk += 1
-                    k += 1
-            if mo == m:
-                logdet = _update_cov(P, Ho, Ro, P_a, Kc, Sinv, A, tmp, WH, KR, S, L)
-                if math.isnan(logdet):
-                    return i, loglik, n_steady
-                loglik += _update_mean(x, Kc, Ho, zo, Sinv, logdet, y)
-            else:
-                # partial step: fresh buffers of the observed size
-                Kp = np.empty((n, mo))
-                Sip = np.empty((mo, mo))
-                ld = _update_cov(P, Ho[:mo].copy(), Ro[:mo, :mo].copy(), P_a, Kp, Sip,
-                                 np.empty((n, mo)), tmp, np.empty((n, mo)), np.empty((n, mo)),
-                                 np.empty((mo, mo)), np.empty((mo, mo)))
-                if math.isnan(ld):
-                    return i, loglik, n_steady
-                loglik += _update_mean(x, Kp, Ho[:mo].copy(), zo[:mo].copy(), Sip, ld,
-                                       np.empty(mo))
-            P, P_a = P_a, P
-        if store_x:
-            xs[i, :] = x
-        if store_P:
-            Ps[i, :, :] = P
-        if has_ro:
-            _readout(Rr, x, P, ro_m, ro_v, i, tmp)
-
-        if update_first:
-            # the covariance this update started from was the prior of phase ph_prev
-            _F_x(rowptr[ph], cols[ph], vals[ph], x, xt)
-            if n_u > 0 and has_u:
-                for a in range(n):
-                    s = 0.0
-                    for c in range(n_u):
-                        s += B[a, c] * U[i, c]
-                    xt[a] += s
-            x[:] = xt
-            if steady_state and full:
-                saved[:, :] = P
-            _F_P_Ft(rowptr[ph], cols[ph], vals[ph], P, Q[ph], alpha_sq, tmp, P_a)
-            P, P_a = P_a, P
+                Pps[i, :, :] = P_a
+            status, ll = _update_step(P_a, P_b, x, Z[i], mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A,
+                                      tmp, WH, KR, S, L, cLogdet, ph)
+            if status:
+                return i, loglik, n_steady
+            loglik += ll
+            if store_x:
+                xs[i, :] = x
+            if store_P:
+                Ps[i, :, :] = P_b
+            if has_ro:
+                _readout(Rr, x, P_b, ro_m, ro_v, i, tmp)
+        else:
+            status, ll = _update_step(P, P_a, x, Z[i], mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A,
+                                      tmp, WH, KR, S, L, cLogdet, ph)
+            if status:
+                return i, loglik, n_steady
+            loglik += ll
+            if store_x:
+                xs[i, :] = x
+            if store_P:
+                Ps[i, :, :] = P_a
+            if has_ro:
+                _readout(Rr, x, P_a, ro_m, ro_v, i, tmp)
+            _predict_mean(rowptr[ph], cols[ph], vals[ph], x, xt, B, U, i, has_u)
+            _F_P_Ft(rowptr[ph], cols[ph], vals[ph], P_a, Q[ph], alpha_sq, tmp, P_b)
             if store_x:
                 xps[i, :] = x
             if store_P:
-                Pps[i, :, :] = P
+                Pps[i, :, :] = P_b
 
-        # ---- steady-state bookkeeping
+        # ---- steady-state bookkeeping (P_b is carried to the next step)
         if steady_state:
             if full:
-                # P is the covariance carried to the next step; compare with one period ago
-                if update_first:
-                    same = _converged(P, cPprior[ph], steady_tol)
-                    cPprior[ph] = P
-                    cPpost[ph] = saved
+                if p == 1:
+                    # time-invariant: compare with the covariance this step started from
+                    same = _converged(P_b, P, steady_tol)
                 else:
-                    same = _converged(P, cPpost[ph], steady_tol)
-                    cPpost[ph] = P
-                    cPprior[ph] = saved
-                cK[ph] = Kc
-                cSinv[ph] = Sinv
-                cLogdet[ph] = logdet
-                if nr > 0:
-                    _readout_var(Rr, cPpost[ph], ro_tmp)
-                    cRoVar[ph, :nr] = ro_tmp[:nr]
+                    c_out = cPprior[ph] if update_first else cPpost[ph]
+                    same = _converged(P_b, c_out, steady_tol)
+                if p > 1 or same:
+                    if update_first:
+                        cPprior[ph] = P_b
+                        cPpost[ph] = P_a
+                    else:
+                        cPpost[ph] = P_b
+                        cPprior[ph] = P_a
+                    cK[ph] = Kc
+                    cSinv[ph] = Sinv
+                    if nr > 0:
+                        _readout_var(Rr, cPpost[ph], ro_tmp)
+                        cRoVar[ph, :nr] = ro_tmp[:nr]
                 n_conv = n_conv + 1 if same else 0
                 if n_conv >= p:
                     steady = True
             else:
                 n_conv = 0
-                # a partial or missing step invalidates the cache of its phase
-                cPpost[ph] = np.nan
-                cPprior[ph] = np.nan
+                if p > 1:
+                    # a partial or missing step invalidates the cache of its phase
+                    cPpost[ph] = np.nan
+                    cPprior[ph] = np.nan
+        P, P_b = P_b, P
 
     x_last[:] = x
     if steady:
-        last = (n_steps - 1) % p
+        last = (n_steps - 1 + i_offset) % p
         if update_first:
             P_last[:, :] = cPprior[last]
         else:
@@ -596,23 +620,32 @@ def _chol_solve_sym(Pp, Bm, X, L):
 
 @njit(cache=True)
 def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss, Ks, Pps,
-                    ro_m, ro_v):
+                    ro_m, ro_v, i_offset, has_next, x_next, P_next):
+    """RTS backward pass over Xs, Ps (filtered). With has_next, the step after the last one
+    is (x_next, P_next), already smoothed (a later segment); i_offset is the global index of
+    step 0 (for the phase of periodic models). x_next / P_next receive the smoothed mean and
+    covariance of step 0 on return."""
     n_steps, n = Xs.shape
     p = rowptr.shape[0]
-    nr = Rr.shape[0]
     has_ro = ro_m.shape[0] > 0
     if n_steps == 0:
         return -1
-    xn = Xs[n_steps - 1].copy()          # smoothed mean of step k+1
-    Pn = Ps[n_steps - 1].copy()          # smoothed covariance of step k+1
-    if keep_x:
-        xs[n_steps - 1] = xn
-    if full:
-        Pss[n_steps - 1] = Pn
-        Ks[n_steps - 1] = 0.0
-        Pps[n_steps - 1] = Ps[n_steps - 1]
-    if has_ro:
-        _readout(Rr, xn, Pn, ro_m, ro_v, n_steps - 1, Pn)
+    if has_next:
+        xn = x_next.copy()
+        Pn = P_next.copy()
+        k_start = n_steps - 1
+    else:
+        xn = Xs[n_steps - 1].copy()          # smoothed mean of step k+1
+        Pn = Ps[n_steps - 1].copy()          # smoothed covariance of step k+1
+        k_start = n_steps - 2
+        if keep_x:
+            xs[n_steps - 1] = xn
+        if full:
+            Pss[n_steps - 1] = Pn
+            Ks[n_steps - 1] = 0.0
+            Pps[n_steps - 1] = Ps[n_steps - 1]
+        if has_ro:
+            _readout(Rr, xn, Pn, ro_m, ro_v, n_steps - 1, Pn)
     Pp = np.empty((n, n))
     K = np.empty((n, n))
     FP = np.empty((n, n))
@@ -621,10 +654,9 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
     tmp = np.empty((n, n))
     D = np.empty((n, n))
     Fx = np.empty(n)
-    Zeros = np.zeros((n, n))
     have_gain = False
-    for k in range(n_steps - 2, -1, -1):
-        ph = (k + 1) % p
+    for k in range(k_start, -1, -1):
+        ph = (k + 1 + i_offset) % p
         Pk = Ps[k]
         # reuse the gain when the filtered covariance repeats (steady state), same F
         reuse = have_gain and p == 1
@@ -690,4 +722,6 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
             Pps[k] = Pp
         if has_ro:
             _readout(Rr, xn, Pn, ro_m, ro_v, k, tmp)
+    x_next[:] = xn
+    P_next[:, :] = Pn
     return -1

@@ -44,7 +44,8 @@ import numpy as np
 
 from ._errors import InputError, ModelError
 
-__all__ = ["batch_filter", "rts_smoother", "FilterResult", "SmoothResult", "LinearModel"]
+__all__ = ["batch_filter", "rts_smoother", "batch_smoother", "FilterResult", "SmoothResult",
+           "LinearModel"]
 
 _STORES = ("full", "states", "readout")
 
@@ -467,10 +468,107 @@ def rts_smoother(filtered, kf=None, *, F=None, Q=None, store="full", readout=Non
                          ro_vector)
 
 
+def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=None, B=None,
+                   us=None, alpha=None, store="readout", readout=None, segment=None,
+                   steady_state=True, steady_tol=1e-15):
+    """Filter and RTS-smooth a long batch in O(sqrt(n_steps)) memory.
+
+    :func:`rts_smoother` needs every filtered covariance (``n_steps n^2``
+    floats: 3.3 GB for an hour of 400 Hz data with 17 states). This runs
+    the filter forward keeping only a checkpoint ``(x, P)`` every
+    ``segment`` steps, then goes backwards segment by segment: re-filters the
+    segment from its checkpoint with the covariances kept, and smooths it
+    from the smoothed state of the segment after it. Twice the filter's
+    work; the same answer as ``rts_smoother(batch_filter(...))`` (to the
+    steady-state tolerance: within a segment the steady state is detected
+    afresh, which changes the covariances by a few ulps).
+
+    Parameters
+    ----------
+    zs, kf, F, H, Q, R, x0, P0, B, us, alpha, readout, steady_state, steady_tol
+        As for :func:`batch_filter` (predict then update; ``alpha`` is used
+        by the filter, and as in filterpy not by the smoother).
+    store : {"states", "readout"}
+        ``"states"``: smoothed means ``(n_steps, n)``; ``"readout"``: only
+        the smoothed readout mean and variance.
+    segment : int, optional
+        Steps per segment; default ``ceil(sqrt(n_steps))`` (at least 64).
+
+    Returns
+    -------
+    SmoothResult
+        ``P``, ``K`` and ``P_pred`` are None; ``readout_mean`` /
+        ``readout_var`` when ``readout`` is given.
+
+    Raises
+    ------
+    InputError, ModelError
+        As for :func:`batch_filter` and :func:`rts_smoother`.
+    """
+    from . import _kalman_numba as kn
+
+    if store not in ("states", "readout"):
+        raise InputError(f"batch_smoother keeps 'states' or 'readout', got {store!r} "
+                         f"(for covariances use rts_smoother(batch_filter(..., store='full')))")
+    model = _model_from(kf, F, H, Q, R, x0, P0, B, alpha)
+    m, n = model.H.shape
+    Z = _measurements(zs, m)
+    n_steps = Z.shape[0]
+    U, has_u = _inputs(us, model, n_steps)
+    Rr, has_ro, ro_vector = _readout_rows(readout, n)
+    if segment is None:
+        segment = max(64, math.ceil(math.sqrt(max(n_steps, 1))))
+    segment = int(segment)
+    if segment < 1:
+        raise InputError(f"segment must be >= 1, got {segment}")
+    if store == "readout" and not has_ro:
+        raise InputError("store='readout' needs a readout row")
+    starts = list(range(0, n_steps, segment))
+    # forward: checkpoints = the filtered (x, P) before each segment
+    checkpoints = []
+    x, P = model.x0, model.P0
+    for a in starts:
+        checkpoints.append((x, P))
+        b = min(a + segment, n_steps)
+        seg_model = LinearModel(model.F, model.Q, model.H, model.R, x, P, model.B, model.alpha_sq)
+        res = _run_filter(seg_model, Z[a:b], U[a:b] if has_u else U, has_u, Rr, False, False,
+                          False, False, False, steady_state, float(steady_tol), i_offset=a)
+        x, P = res.x_last, res.P_last
+    rowptr, cols, vals = _sparse_F(model.F)
+    keep_x = store == "states"
+    xs = np.empty((n_steps if keep_x else 0, n))
+    nr = Rr.shape[0]
+    ro_m = np.empty((n_steps if has_ro else 0, nr))
+    ro_v = np.empty_like(ro_m)
+    x_next, P_next = np.empty(n), np.empty((n, n))
+    for j in range(len(starts) - 1, -1, -1):
+        a = starts[j]
+        b = min(a + segment, n_steps)
+        xc, Pc = checkpoints[j]
+        seg_model = LinearModel(model.F, model.Q, model.H, model.R, xc, Pc, model.B,
+                                model.alpha_sq)
+        res = _run_filter(seg_model, Z[a:b], U[a:b] if has_u else U, has_u, Rr, False, False,
+                          False, True, True, steady_state, float(steady_tol), i_offset=a)
+        empty3 = np.empty((0, n, n))
+        status = kn.smoother_kernel(rowptr, cols, vals, model.F, model.Q, res.x, res.P, Rr,
+                                    keep_x, False, xs[a:b] if keep_x else xs, empty3, empty3,
+                                    empty3, ro_m[a:b] if has_ro else ro_m,
+                                    ro_v[a:b] if has_ro else ro_v, a, j < len(starts) - 1,
+                                    x_next, P_next)
+        if status >= 0:
+            raise ModelError(f"the predicted covariance F P F' + Q is not positive definite at "
+                             f"step {status + a}")
+    if has_ro and ro_vector:
+        ro_m, ro_v = ro_m[:, 0], ro_v[:, 0]
+    return SmoothResult(x=xs if keep_x else None, P=None, K=None, P_pred=None,
+                        readout_mean=ro_m if has_ro else None,
+                        readout_var=ro_v if has_ro else None)
+
+
 # ---------------------------------------------------------------- drivers
 
 def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x, store_P,
-                steady_state, steady_tol):
+                steady_state, steady_tol, i_offset=0):
     from . import _kalman_numba as kn
 
     n_steps, m = Z.shape
@@ -493,9 +591,10 @@ def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x
     status, loglik, n_steady = kn.filter_kernel(
         rowptr, cols, vals, model.Q, model.H, model.R, model.x0, model.P0, B, U, has_u, Z,
         model.alpha_sq, update_first, steady_state, steady_tol, Rr, store_x, store_P,
-        xs, Ps, xps, Pps, ro_m, ro_v, x_last, P_last)
+        xs, Ps, xps, Pps, ro_m, ro_v, x_last, P_last, int(i_offset))
     if status >= 0:
-        raise ModelError(f"the innovation covariance S is not positive definite at step {status}: "
+        raise ModelError(f"the innovation covariance S is not positive definite at step "
+                         f"{status + i_offset}: "
                          f"check R and P0")
     if has_ro and ro_vector:
         ro_m, ro_v = ro_m[:, 0], ro_v[:, 0]
@@ -523,7 +622,8 @@ def _run_smoother(Xs, Ps, F, Q, store, Rr, has_ro, ro_vector):
     ro_m = np.empty((n_steps if has_ro else 0, nr))
     ro_v = np.empty_like(ro_m)
     status = kn.smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full,
-                                xs, Pss, Ks, Pps, ro_m, ro_v)
+                                xs, Pss, Ks, Pps, ro_m, ro_v, 0, False, np.empty(n),
+                                np.empty((n, n)))
     if status >= 0:
         raise ModelError(f"the predicted covariance F P F' + Q is not positive definite at step "
                          f"{status}")
