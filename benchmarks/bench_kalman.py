@@ -9,8 +9,10 @@ to agree on that slice.
 
 The robustness run: the same filter with the AR(16) roots scaled so that the
 largest is 0.9999, 10^7 steps of the full covariance recursion (steady state
-off) with 1% of the measurements missing; P must stay finite, symmetric and
-positive definite, and the steady-state run must give the same answer.
+off), once with 1% of the measurements missing and once with none; P must
+stay finite, symmetric and positive definite (checked every 10^6 steps, the
+drift variance at every step), and the steady-state run must give the same
+answer.
 
 Run:  PYTHONPATH=src /work/venv/bin/python benchmarks/bench_kalman.py
       (--steps, --ref-steps, --long-steps to change the sizes; --skip-long)
@@ -130,27 +132,40 @@ def main():
     akf, idx = augment(host_filter(), ar_state_space(coefs, 1e-4, DT), input_states=0, dt=DT)
     r = idx.readout(0)
     n = args.long_steps
-    zs, us = data(n, seed=1)
-    zs[np.random.default_rng(2).random(n) < 0.01] = np.nan
-    t0 = time.perf_counter()
-    full = batch_filter(zs, akf, us=us, store="readout", readout=r, steady_state=False)
-    t_full = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    fast = batch_filter(zs, akf, us=us, store="readout", readout=r)
-    t_fast = time.perf_counter() - t0
-    P = full.P_last
-    ok = (np.all(np.isfinite(full.readout_var)) and np.all(full.readout_var > 0)
-          and np.all(np.isfinite(P)) and np.array_equal(P, P.T))
-    eig = np.linalg.eigvalsh(P)
-    dm = np.max(np.abs(fast.readout_mean - full.readout_mean)) / np.max(np.abs(full.readout_mean))
-    dv = np.max(np.abs(fast.readout_var - full.readout_var) / full.readout_var)
-    print(f"\nrobustness: max |AR root| = 0.9999, {n:,} steps, 1% missing, {akf.dim_x} states")
-    print(f"full recursion: {t_full:.1f} s; steady state on: {t_fast:.1f} s "
-          f"({fast.n_steady:,} steady steps)")
-    print(f"finite, readout variance > 0 at every step, P symmetric: {ok}; "
-          f"P eigenvalues at the end in [{eig.min():.3e}, {eig.max():.3e}]")
-    print(f"steady state vs full recursion: drift mean max rel diff {dm:.2e}, "
-          f"variance max rel diff {dv:.2e}")
+    chunk = min(n, 1_000_000)
+    zs0, us = data(n, seed=1)
+    for label, frac in (("1% of z missing", 0.01), ("no z missing", 0.0)):
+        zs = zs0.copy()
+        zs[np.random.default_rng(2).random(n) < frac] = np.nan
+        # the full recursion (steady state off), in chunks so P can be checked after each
+        t0 = time.perf_counter()
+        x, P = akf.x[:, 0], akf.P
+        means, variances, min_eig, symmetric = [], [], np.inf, True
+        for a in range(0, n, chunk):
+            res = batch_filter(zs[a:a + chunk], F=akf.F, H=akf.H, Q=akf.Q, R=akf.R, B=akf.B,
+                               x0=x, P0=P, us=us[a:a + chunk], store="readout", readout=r,
+                               steady_state=False)
+            x, P = res.x_last, res.P_last
+            means.append(res.readout_mean)
+            variances.append(res.readout_var)
+            min_eig = min(min_eig, np.linalg.eigvalsh(P).min())
+            symmetric &= bool(np.array_equal(P, P.T))
+        t_full = time.perf_counter() - t0
+        mean, var = np.concatenate(means), np.concatenate(variances)
+        t0 = time.perf_counter()
+        fast = batch_filter(zs, akf, us=us, store="readout", readout=r)
+        t_fast = time.perf_counter() - t0
+        finite = bool(np.all(np.isfinite(mean)) and np.all(np.isfinite(var)))
+        dm = np.max(np.abs(fast.readout_mean - mean)) / np.max(np.abs(mean))
+        dv = np.max(np.abs(fast.readout_var - var) / var)
+        print(f"\nrobustness: max |AR root| = 0.9999, {n:,} steps, {label}, {akf.dim_x} states")
+        print(f"full recursion: {t_full:.1f} s ({t_full / n * 1e6:.2f} us/step); steady state on: "
+              f"{t_fast:.1f} s ({fast.n_steady:,} steady steps)")
+        print(f"finite: {finite}; drift variance > 0 at every step: {bool(np.all(var > 0))}; "
+              f"P symmetric and min eigenvalue after every {chunk:,} steps: {symmetric}, "
+              f"{min_eig:.3e}")
+        print(f"steady state vs full recursion: drift mean max rel diff {dm:.2e}, "
+              f"variance max rel diff {dv:.2e}")
 
 
 if __name__ == "__main__":

@@ -60,6 +60,7 @@ def test_measurement_coupling_equals_hand_built():
     assert_allclose(new.P, [[7.0, 0.0], [0.0, 0.01 / 0.19]], rtol=1e-15)
     assert_allclose(new.x, [[0.5], [0.2]], rtol=0)
     assert new.x.shape == (2, 1) and new.dim_x == 2 and new.dim_z == 1
+    assert isinstance(idx, AugmentIndex)
     assert idx.host == slice(0, 1) and idx.drifts == [slice(1, 2)]
     assert idx.names == ["host.0", "drift0.b"]
     assert_allclose(idx.readout(0), [0.0, 1.0], rtol=0)

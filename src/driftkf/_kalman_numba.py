@@ -252,15 +252,11 @@ def _readout_var(Rr, P, out):
 
 @njit(cache=True)
 def _converged(P_new, P_old, tol):
+    """|P_new - P_old|_ab <= tol * sqrt(P_aa P_bb) for every element: scale-free per state."""
     n = P_new.shape[0]
-    scale = 0.0
-    for a in range(n):
-        v = abs(P_new[a, a])
-        if v > scale:
-            scale = v
-    lim = tol * scale
     for a in range(n):
         for b in range(a, n):
+            lim = tol * math.sqrt(abs(P_new[a, a] * P_new[b, b]))
             if not abs(P_new[a, b] - P_old[a, b]) <= lim:
                 return False
     return True

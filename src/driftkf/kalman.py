@@ -245,9 +245,15 @@ def _model_from(kf, F, H, Q, R, x0, P0, B, alpha):
 
 def _measurements(zs, m):
     """zs as an (n_steps, m) float array, NaN where missing (None entries included)."""
+    Z = None
     if isinstance(zs, np.ndarray) and zs.dtype != object:
         Z = zs.astype(np.float64, copy=False)
     else:
+        try:  # a list of numbers or equal-sized arrays without None: one conversion
+            Z = np.asarray(zs, dtype=np.float64)
+        except (TypeError, ValueError):
+            Z = None
+    if Z is None:
         rows = []
         for k, z in enumerate(zs):
             if z is None:
@@ -635,4 +641,3 @@ def _run_smoother(Xs, Ps, F, Q, store, Rr, has_ro, ro_vector):
                         readout_var=ro_v if has_ro else None)
 
 
-_LOG_2PI = math.log(2.0 * math.pi)
