@@ -11,7 +11,7 @@ numba. What makes them fast without changing the answer:
 - the update is the Joseph form evaluated as rank-m corrections, ``O(n^2 m)``,
   with no matrix inverse for scalar measurements;
 - steady state: once the covariance carried from one step to the next
-  repeats to ``steady_tol`` (relative, default 1e-15, i.e. a few ulps), the
+  repeats to ``steady_tol`` (relative per element, default 1e-15, a few ulps), the
   filter stops propagating it and reuses the gain, so a step costs one
   ``F x`` and one ``K y``. A missing measurement breaks the steady state
   (the covariance grows) and the full recursion resumes from the frozen
@@ -367,9 +367,12 @@ def batch_filter(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=Non
     steady_state : bool
         Freeze the covariance once it has converged (see the module notes).
     steady_tol : float
-        Convergence test: the carried covariance changed by at most
-        ``steady_tol * max|diag P|`` element-wise over one period of
-        fully observed steps. 0 means bitwise equality.
+        Convergence test: every element of the carried covariance changed
+        by at most ``steady_tol * sqrt(P_aa P_bb)`` (scale-free per state)
+        over one period of fully observed steps. 0 means bitwise equality.
+        Steps after the freeze differ from the full recursion by about the
+        rounding noise of the recursion itself (1e-13 relative or less in
+        the benchmark, against filterpy's own 1e-13 difference).
 
     Returns
     -------
