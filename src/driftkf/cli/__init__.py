@@ -19,6 +19,13 @@ __all__ = ["main", "build_parser"]
 # Subcommand modules, in the order ``driftkf --help`` lists them.
 _COMMAND_MODULES = [
     "_describe",
+    "_inspect",
+    "_export_channels",
+    "_fit",
+    "_evaluate",
+    "_allan",
+    "_export",
+    "_scenario",
 ]
 
 
