@@ -41,19 +41,21 @@ def timing_flags(times, *, gap_factor=GAP_FACTOR):
     gaps = []
     if pos.size:
         idx = np.flatnonzero(dt > gap_factor * period)
-        gaps = [(float(t[i]), float(t[i + 1])) for i in idx]
+        gaps = list(zip(t[idx].tolist(), t[idx + 1].tolist()))
     return {"rate_hz": rate, "gaps": gaps, "duplicates": int(np.count_nonzero(dt == 0)),
             "backwards": int(np.count_nonzero(dt < 0))}
 
 
-def quantisation_step(values, *, max_levels_fraction=0.5, rtol=1e-6):
+def quantisation_step(values, *, max_levels_fraction=0.5, rtol=1e-6, sample=4096):
     """The step values are quantised to, when evident; else None.
 
     Evident means: the distinct values are few (at most ``max_levels_fraction`` of the samples)
-    and all are integer multiples of the smallest difference between distinct values.
+    and all are integer multiples of the smallest difference between distinct values. Judged
+    on the first ``sample`` finite values (a sort of every sample of a long log costs more
+    than it tells).
     """
-    v = np.asarray(values, np.float64)
-    v = v[np.isfinite(v)]
+    v = np.asarray(values, np.float64)[:2 * sample]
+    v = v[np.isfinite(v)][:sample]
     if v.size < 10:
         return None
     u = np.unique(v)
@@ -126,11 +128,16 @@ class Channel:
 
     @classmethod
     def build(cls, name, times, values, units, kind, *, axis=None, source=("", ""), rows=None,
-              scale=1.0, quantisation=None):
-        """Channel with its timing flags and dead flag computed from the samples."""
+              scale=1.0, quantisation=None, flags=None):
+        """Channel with its timing flags and dead flag computed from the samples.
+
+        ``flags``: the result of ``timing_flags(times)`` when already known (axes of one
+        sensor share their times).
+        """
         times = np.asarray(times, np.float64)
         values = np.asarray(values, np.float64)
-        flags = timing_flags(times)
+        if flags is None:
+            flags = timing_flags(times)
         finite = values[np.isfinite(values)]
         dead = bool(finite.size == 0 or np.all(finite == finite[0]))
         if quantisation is None:
@@ -138,7 +145,7 @@ class Channel:
         return cls(name=name, times=times, values=values, units=units, kind=kind, axis=axis,
                    source=tuple(source), rows=None if rows is None else np.asarray(rows),
                    scale=float(scale), quantisation=quantisation, rate_hz=flags["rate_hz"],
-                   dead=dead, gaps=flags["gaps"], duplicates=flags["duplicates"],
+                   dead=dead, gaps=list(flags["gaps"]), duplicates=flags["duplicates"],
                    backwards=flags["backwards"])
 
     def __len__(self):

@@ -149,48 +149,63 @@ def _unique_columns(names, count):
 # ------------------------------------------------------------------------------------- walking
 
 @numba.njit(cache=True, nogil=True)
-def _walk(data, fmt_offsets, fmt_types, fmt_lengths):
-    """Offsets and types of the messages, walking the bytes as pymavlink does.
+def _valid_fmt(data, i, char_sizes):
+    """Length the FMT message at ``i`` declares when its content is valid, else 0.
 
-    ``fmt_offsets`` (sorted) are the positions of FMT messages whose content was validated;
-    an FMT header anywhere else is garbage. Returns (offsets, types, skipped_bytes).
+    Valid: Length >= 3, a non-empty printable-ASCII name, format chars all known. (Whether the
+    format's size matches Length is checked later: pymavlink steps by Length regardless.)
+    """
+    length = data[i + 4]
+    if length < 3:
+        return 0
+    if data[i + 5] == 0:
+        return 0
+    for j in range(i + 5, i + 9):
+        c = data[j]
+        if c == 0:
+            break
+        if c < 0x20 or c > 0x7E:
+            return 0
+    for j in range(i + 9, i + 25):
+        c = data[j]
+        if c == 0:
+            break
+        if char_sizes[c] == 0:
+            return 0
+    return length
+
+
+@numba.njit(cache=True, nogil=True)
+def _walk_chunk(data, char_sizes, lengths, i, resyncing, offsets, types):
+    """Walk from byte ``i`` until the end or until ``offsets`` is full.
+
+    Output arrays are filled, never grown, here: reassigning an array inside numba's hot loop
+    makes it several times slower. Returns (next i, messages stored, skipped bytes, invalid
+    FMT headers, resyncing).
     """
     n = data.shape[0]
-    lengths = np.zeros(256, np.int64)
-    lengths[0x80] = 89
-    cap = max(1024, n // 32)
-    offsets = np.empty(cap, np.int64)
-    types = np.empty(cap, np.uint8)
+    cap = offsets.shape[0]
     count = 0
     skipped = 0
-    resyncing = False
-    k = 0
-    nfmt = fmt_offsets.shape[0]
-    i = 0
-    while i + 3 <= n:
+    bad_fmt = 0
+    while i + 3 <= n and count < cap:
         if data[i] == 0xA3 and data[i + 1] == 0x95:
             t = data[i + 2]
-            ok = True
-            if t == 0x80:
-                while k < nfmt and fmt_offsets[k] < i:
-                    k += 1
-                ok = k < nfmt and fmt_offsets[k] == i
             length = lengths[t]
-            if ok and length > 0 and i + length <= n:
+            if length > 0 and i + length <= n:
+                good = True
+                fmt_len = 0
+                if t == 0x80:
+                    fmt_len = _valid_fmt(data, i, char_sizes)
+                    if fmt_len == 0:
+                        good = False
+                        bad_fmt += 1
                 end = i + length
-                if resyncing and end + 2 <= n and not (data[end] == 0xA3 and data[end + 1] == 0x95):
-                    ok = False
-                if ok:
+                if good and resyncing and end + 2 <= n:
+                    good = data[end] == 0xA3 and data[end + 1] == 0x95
+                if good:
                     if t == 0x80:
-                        lengths[fmt_types[k]] = fmt_lengths[k]
-                    if count == cap:
-                        cap *= 2
-                        new_off = np.empty(cap, np.int64)
-                        new_off[:count] = offsets[:count]
-                        offsets = new_off
-                        new_t = np.empty(cap, np.uint8)
-                        new_t[:count] = types[:count]
-                        types = new_t
+                        lengths[data[i + 3]] = fmt_len
                     offsets[count] = i
                     types[count] = t
                     count += 1
@@ -200,8 +215,70 @@ def _walk(data, fmt_offsets, fmt_types, fmt_lengths):
         skipped += 1
         resyncing = True
         i += 1
-    skipped += n - i
-    return offsets[:count].copy(), types[:count].copy(), skipped
+    if i + 3 > n and i < n:
+        skipped += n - i
+        i = n
+    return i, count, skipped, bad_fmt, resyncing
+
+
+def _walk(data, char_sizes):
+    """Offsets and types of the messages, walking the bytes as pymavlink does.
+
+    A message is ``A3 95 <type>`` and the body its FMT declared; FMT messages (type 0x80, 89
+    bytes) must have valid content (:func:`_valid_fmt`) and define their type's length from
+    there on. After skipped bytes a header counts only if the message it starts is followed
+    by another header or the end of the file. Returns (offsets, types, skipped_bytes, bad_fmt).
+    """
+    n = data.shape[0]
+    lengths = np.zeros(256, np.int64)
+    lengths[0x80] = FMT_LENGTH
+    chunks_o, chunks_t = [], []
+    i, skipped, bad_fmt, resyncing = 0, 0, 0, False
+    cap = max(4096, n // 24)   # real logs average 30-60 bytes a message: one chunk
+    while i + 3 <= n:
+        offsets = np.empty(cap, np.int64)
+        types = np.empty(cap, np.uint8)
+        i, count, sk, bf, resyncing = _walk_chunk(data, char_sizes, lengths, i, resyncing,
+                                                  offsets, types)
+        skipped += sk
+        bad_fmt += bf
+        chunks_o.append(offsets[:count])
+        chunks_t.append(types[:count])
+    if i < n:
+        skipped += n - i
+    if not chunks_o:
+        return np.empty(0, np.int64), np.empty(0, np.uint8), skipped, bad_fmt
+    if len(chunks_o) == 1:
+        return chunks_o[0], chunks_t[0], skipped, bad_fmt
+    return np.concatenate(chunks_o), np.concatenate(chunks_t), skipped, bad_fmt
+
+
+def _char_sizes():
+    sizes = np.zeros(256, np.int64)
+    for ch, (dt, _) in FORMAT_CHARS.items():
+        sizes[ord(ch)] = np.dtype(dt).itemsize
+    return sizes
+
+
+_CHAR_SIZES = _char_sizes()
+
+
+@numba.njit(cache=True, nogil=True)
+def _group_by_type(offsets, types):
+    """Offsets grouped by type, file order kept within a type (a counting sort), and the
+    bounds: type t's offsets are ``grouped[bounds[t]:bounds[t + 1]]``."""
+    bounds = np.zeros(257, np.int64)
+    for t in types:
+        bounds[t + 1] += 1
+    for t in range(256):
+        bounds[t + 1] += bounds[t]
+    fill = bounds[:256].copy()
+    grouped = np.empty(offsets.shape[0], np.int64)
+    for r in range(offsets.shape[0]):
+        t = types[r]
+        grouped[fill[t]] = offsets[r]
+        fill[t] += 1
+    return grouped, bounds
 
 
 @numba.njit(cache=True, nogil=True)
@@ -210,18 +287,9 @@ def _gather(data, offsets, start, size):
     out = np.empty((offsets.shape[0], size), np.uint8)
     for r in range(offsets.shape[0]):
         o = offsets[r] + start
-        for c in range(size):
+        for c in range(size):   # a byte loop: slicing per row costs more for short rows
             out[r, c] = data[o + c]
     return out
-
-
-def _find_fmt_candidates(data):
-    """Positions of ``A3 95 80`` with a body that fits in the file (vectorised)."""
-    n = data.shape[0]
-    if n < FMT_LENGTH:
-        return np.empty(0, np.int64)
-    hits = np.flatnonzero((data[:-2] == HEAD1) & (data[1:-1] == HEAD2) & (data[2:] == FMT_TYPE))
-    return hits[hits + FMT_LENGTH <= n].astype(np.int64)
 
 
 def _parse_fmt(body):
@@ -230,7 +298,8 @@ def _parse_fmt(body):
     name = _null_term(body[5:9])
     fmtstr = _null_term(body[9:25])
     cols = _null_term(body[25:89])
-    if length < 3 or not name or not name.isprintable() or not fmtstr.isascii():
+    if length < 3 or not name or not (name.isascii() and name.isprintable()) \
+            or not fmtstr.isascii():
         return None
     if any(ch not in FORMAT_CHARS for ch in fmtstr):
         return None
@@ -271,13 +340,12 @@ class DataFlashLog:
         self.warnings = list(warnings)
         self._by_type = formats_by_type
         self.formats = {f.name: f for f in formats_by_type.values()}
-        order = np.argsort(types, kind="stable")
-        bounds = np.concatenate([[0], np.cumsum(np.bincount(types, minlength=256))])
+        grouped, bounds = _group_by_type(offsets, types)
         self._offsets = {}
         for t, f in formats_by_type.items():
             lo, hi = bounds[t], bounds[t + 1]
             if hi > lo:
-                self._offsets[f.name] = offsets[order[lo:hi]]
+                self._offsets[f.name] = grouped[lo:hi]
         self.counts = {name: int(len(o)) for name, o in self._offsets.items()}
         self._cache = {}
 
@@ -290,20 +358,79 @@ class DataFlashLog:
         """File byte offsets (of the 0xA3 header byte) of every ``name`` message, in file order."""
         return self._offsets.get(name, np.empty(0, np.int64))
 
-    def raw(self, name):
-        """Messages ``name`` as stored (packed dtype, unscaled), or an empty array."""
+    def raw(self, name, limit=None):
+        """Messages ``name`` as stored (packed dtype, unscaled), or an empty array.
+
+        ``limit`` keeps only the first ``limit`` messages (cheap peeks at large types).
+        """
         f = self.formats.get(name)
         if f is None:
             return np.empty(0, dtype=[])
         if not f.decodable:
             return np.empty(0, dtype=f.raw_dtype)
         offs = self.offsets(name)
+        if limit is not None:
+            offs = offs[:limit]
         self._check_unchanged()
         size = f.length - 3
         if size == 0:
             return np.zeros(len(offs), dtype=f.raw_dtype)
         rows = _gather(self._data, offs, 3, size)
         return rows.view(f.raw_dtype).reshape(len(offs))
+
+    def select(self, name, rows=None):
+        """Messages ``name`` (optionally only ``rows``) as stored: packed, unscaled.
+
+        One pass over those messages' bytes; take columns with :meth:`scaled`.
+        """
+        f = self.formats.get(name)
+        if f is None:
+            raise LogError(f"{self.path}: no message {name}")
+        offs = self.offsets(name)
+        if rows is not None:
+            offs = offs[rows]
+        if not f.decodable or len(offs) == 0 or f.length == 3:
+            return np.zeros(len(offs) if f.decodable else 0, dtype=f.raw_dtype)
+        self._check_unchanged()
+        return _gather(self._data, offs, 3, f.length - 3).view(f.raw_dtype).reshape(len(offs))
+
+    def scaled(self, name, block, col):
+        """Column ``col`` of a :meth:`select` block with pymavlink's value (scaling applied)."""
+        f = self.formats[name]
+        mult = FORMAT_CHARS[f.format[f.columns.index(col)]][1]
+        raw = block[col]
+        if mult is None:
+            return raw
+        if 0.0 < mult < 1.0:
+            return raw.astype(np.float64) / (1.0 / mult)
+        return raw.astype(np.float64) * mult
+
+    def column(self, name, col, rows=None):
+        """One column of messages ``name`` (optionally only ``rows``), with pymavlink's values.
+
+        Reads just that column's bytes from the file: the cheap way to get a few columns of a
+        large message type. Equals ``messages(name)[col][rows]``.
+        """
+        f = self.formats.get(name)
+        if f is None or col not in f.columns:
+            raise LogError(f"{self.path}: no column {name}.{col}")
+        offs = self.offsets(name)
+        if rows is not None:
+            offs = offs[rows]
+        i = f.columns.index(col)
+        ch = f.format[i]
+        base, mult = FORMAT_CHARS[ch]
+        dt = np.dtype(base)
+        if not f.decodable or len(offs) == 0:
+            return np.empty(0, np.float64 if mult is not None else dt)
+        self._check_unchanged()
+        start = 3 + sum(np.dtype(FORMAT_CHARS[c][0]).itemsize for c in f.format[:i])
+        raw = _gather(self._data, offs, start, dt.itemsize).view(dt).reshape(len(offs))
+        if mult is None:
+            return raw
+        if 0.0 < mult < 1.0:
+            return raw.astype(np.float64) / (1.0 / mult)
+        return raw.astype(np.float64) * mult
 
     def messages(self, name):
         """Messages ``name`` as a structured array with pymavlink's values.
@@ -319,6 +446,10 @@ class DataFlashLog:
         if f is None:
             return np.empty(0, dtype=[])
         raw = self.raw(name)
+        if all(FORMAT_CHARS[ch][1] is None for ch in f.format):
+            # nothing to scale: the stored layout is the value layout (no copy)
+            self._cache[name] = raw
+            return raw
         out = np.empty(len(raw), dtype=f.value_dtype)
         for col, ch in zip(f.columns, f.format):
             mult = FORMAT_CHARS[ch][1]
@@ -446,36 +577,26 @@ def decode_dataflash(path):
     if data.shape[0] == 0:
         raise LogError(f"{path}: empty file")
     warnings = []
-    formats_by_type, fmt_offs, fmt_types, fmt_lens = {}, [], [], []
-    bad_fmt = 0
-    seen_def = {}
-    for off in _find_fmt_candidates(data):
-        f = _parse_fmt(data[off:off + FMT_LENGTH])
-        if f is None:
-            bad_fmt += 1
-            continue
-        fmt_offs.append(off)
-        fmt_types.append(f.type)
-        fmt_lens.append(f.length)
-        seen_def.setdefault(f.type, []).append(f)
-    if not fmt_offs:
+    formats_by_type = {}
+    offsets, types, skipped, bad_fmt = _walk(data, _CHAR_SIZES)
+    fmt_offs = offsets[types == FMT_TYPE]
+    if len(fmt_offs) == 0:
         raise LogError(f"{path}: not a DataFlash log (no valid FMT message)")
-    offsets, types, skipped = _walk(data, np.asarray(fmt_offs, np.int64),
-                                    np.asarray(fmt_types, np.uint8),
-                                    np.asarray(fmt_lens, np.int64))
-    # Only FMT messages the walk actually accepted define formats.
-    accepted_fmt = set(offsets[types == FMT_TYPE].tolist())
-    for off, t in zip(fmt_offs, fmt_types):
-        if off not in accepted_fmt:
-            continue
+    for off in fmt_offs.tolist():
         f = _parse_fmt(data[off:off + FMT_LENGTH])
-        old = formats_by_type.get(t)
+        if f is None:  # cannot happen: the walk validated it the same way
+            continue
+        old = formats_by_type.get(f.type)
         if old is not None and (old.name, old.length, old.format) != (f.name, f.length, f.format):
-            warnings.append(f"message type {t} redefined ({old.name} -> {f.name}); "
-                            "the first definition is used")
+            # the walk stepped with each definition's length in turn, but one dtype cannot
+            # decode both layouts: refuse to guess
+            if old.decodable:
+                warnings.append(f"message type {f.type} redefined ({old.name} {old.format!r} "
+                                f"-> {f.name} {f.format!r}); its messages are not decoded")
+            old.decodable = False
             continue
         if old is None:
-            formats_by_type[t] = f
+            formats_by_type[f.type] = f
             if not f.decodable:
                 warnings.append(f"{f.name}: FMT length {f.length} disagrees with format "
                                 f"{f.format!r}; its messages are not decoded")

@@ -13,7 +13,7 @@ import os
 import numpy as np
 
 from .._errors import LogError
-from ._channels import Channel, ImuChannels
+from ._channels import Channel, ImuChannels, timing_flags
 from ._dataflash import decode_dataflash, looks_like_dataflash, text
 from ._tlog import looks_like_tlog, read_tlog
 
@@ -230,7 +230,7 @@ def _df_time_origin(df):
         if col is None or df.counts.get(name, 0) == 0 or not f.decodable:
             continue
         offs = df.offsets(name)[:16]
-        t = df.raw(name)[col][:16].astype(np.float64) * scale
+        t = df.raw(name, limit=16)[col].astype(np.float64) * scale
         firsts.extend(zip(offs.tolist(), t.tolist()))
     if not firsts:
         return 0.0
@@ -253,11 +253,12 @@ def _instance_column(f):
 def _split_instances(df, name):
     """[(label, rows)] for message ``name``: one entry per instance, or one for all."""
     f = df.formats[name]
-    arr = df.messages(name)
     inst = _instance_column(f)
     if inst is None:
-        return [(name, np.arange(len(arr)))]
-    keys = arr[inst]
+        return [(name, slice(None))]
+    keys = df.column(name, inst)
+    if keys.dtype.kind in "iu" and keys.size and keys.min() == keys.max():
+        return [(f"{name}[{int(keys[0])}]", slice(None))]
     out = []
     for k in np.unique(keys):
         label = k.decode("ascii", "replace") if isinstance(k, bytes) else str(int(k))
@@ -265,11 +266,23 @@ def _split_instances(df, name):
     return out
 
 
-def _df_channel(df, name, label, rows, col, times, units, kind, axis, scale=1.0):
-    arr = df.messages(name)
-    values = np.asarray(arr[col][rows], np.float64) * scale
+def _rows_array(df, name, rows):
+    return np.arange(df.counts.get(name, 0)) if isinstance(rows, slice) else rows
+
+
+def _df_block(df, name, rows):
+    """The messages of one instance (rows: a slice for all, or indices), read in one pass."""
+    return df.select(name, None if isinstance(rows, slice) else rows)
+
+
+def _df_channel(df, name, label, rows, block, col, times, units, kind, axis, scale=1.0,
+                flags=None):
+    values = np.asarray(df.scaled(name, block, col), np.float64)
+    if scale != 1.0:
+        values = values * scale
     return Channel.build(f"{label}.{col}", times, values, units, kind, axis=axis,
-                         source=(name, col), rows=rows, scale=scale)
+                         source=(name, col), rows=_rows_array(df, name, rows), scale=scale,
+                         flags=flags)
 
 
 def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=None):
@@ -284,17 +297,18 @@ def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=Non
         tcol, tscale = time_col, 1e-6
     if tcol is None:
         return out
-    arr = df.messages(name)
     for label, rows in _split_instances(df, name):
-        times = arr[tcol][rows].astype(np.float64) * tscale - origin
-        gyro = [_df_channel(df, name, label, rows, c, times, "rad/s", "gyro", a)
-                for c, a in zip(gyro_cols, "xyz")]
-        accel = [_df_channel(df, name, label, rows, c, times, "m/s^2", "accel", a)
-                 for c, a in zip(accel_cols, "xyz") if c in f.columns]
+        block = _df_block(df, name, rows)
+        times = df.scaled(name, block, tcol).astype(np.float64) * tscale - origin
+        fl = timing_flags(times)
+        gyro = [_df_channel(df, name, label, rows, block, c, times, "rad/s", "gyro", a,
+                            flags=fl) for c, a in zip(gyro_cols, "xyz")]
+        accel = [_df_channel(df, name, label, rows, block, c, times, "m/s^2", "accel", a,
+                             flags=fl) for c, a in zip(accel_cols, "xyz") if c in f.columns]
         temp = None
         if temp_col and temp_col in f.columns:
-            temp = _df_channel(df, name, label, rows, temp_col, times, "degC", "temperature",
-                               None)
+            temp = _df_channel(df, name, label, rows, block, temp_col, times, "degC",
+                               "temperature", None, flags=fl)
         out.append(ImuChannels(label, gyro, accel if len(accel) == 3 else [], temp))
     return out
 
@@ -354,11 +368,13 @@ def _df_references(df, origin):
         tcol, tscale = _time_column(f)
         if tcol is None or not set(cols) <= set(f.columns):
             return
-        arr = df.messages(name)
         for label, rows in _split_instances(df, name):
-            times = arr[tcol][rows].astype(np.float64) * tscale - origin
+            block = _df_block(df, name, rows)
+            times = df.scaled(name, block, tcol).astype(np.float64) * tscale - origin
+            fl = timing_flags(times)
             for c, axis in zip(cols, ("roll", "pitch", "yaw") if kind == "attitude" else "xyz"):
-                ch = _df_channel(df, name, label, rows, c, times, units, kind, axis, scale)
+                ch = _df_channel(df, name, label, rows, block, c, times, units, kind, axis,
+                                 scale, fl)
                 refs[ch.name] = ch
 
     for name in ("ATT", "AHR2"):
@@ -370,12 +386,17 @@ def _df_references(df, origin):
 
 
 def _df_params(df):
+    """Name -> last logged value (as pymavlink's ``params``)."""
     if df.counts.get("PARM", 0) == 0:
         return {}
     p = df.messages("PARM")
     if not {"Name", "Value"} <= set(p.dtype.names):
         return {}
-    return dict(zip(text(p["Name"]), (float(v) for v in p["Value"])))
+    # a dict keeps the first position and the last value of each name, as pymavlink's does;
+    # each distinct name is then decoded once (long logs repeat the parameter block)
+    raw = dict(zip(p["Name"].tolist(), p["Value"].tolist()))
+    out = dict(zip(text(list(raw)), (float(v) for v in raw.values())))
+    return out
 
 
 def _segments_from_events(times, states, t_end, *, initial=None, t_start=0.0):

@@ -1,0 +1,171 @@
+"""Log reader benchmark: driftkf.read_log against a plain pymavlink recv_match loop.
+
+Builds a DataFlash log of >= 100 MB in benchmarks/_work/ (git-ignored) by replicating the
+messages of a shared log (its FMT/UNIT/MULT/FMTU once, every other message N times with TimeUS
+shifted so time keeps increasing), then times, in the same run:
+
+- driftkf: ``read_log(path)`` (decode + every channel, reference, parameter), in a fresh
+  subprocess so its peak RSS is its own;
+- pymavlink: ``mavutil.mavlink_connection(path, zero_time_base=True)`` then
+  ``recv_match(type=[the types read_log uses])`` collecting the same fields, the loop a user
+  would write to get the same data;
+- pymavlink: the plain ``recv_match()`` loop over every message, on a prefix (it is slow).
+
+The source log has GPS messages, so pymavlink's clock set-up finds one at once instead of
+scanning the whole file (its slow path on logs without GPS).
+
+Run:  PYTHONPATH=src python benchmarks/bench_logio.py [--size-mb 110] [--src LOG]
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+HERE = pathlib.Path(__file__).resolve().parent
+REPO = HERE.parent
+DEFAULT_SRC = REPO.parent / "shared" / "data" / "logs" / "bruno_2021-12-08_15-42-00.bin"
+USED_TYPES = ["IMU", "IMU2", "IMU3", "GYR", "ACC", "ISBH", "ISBD", "ATT", "AHR2", "XKF1",
+              "NKF1", "EKF1", "PARM", "ARM", "EV"]
+FIELDS = {"IMU": ("TimeUS", "I", "GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ", "T"),
+          "ATT": ("TimeUS", "Roll", "Pitch", "Yaw"), "AHR2": ("TimeUS", "Roll", "Pitch", "Yaw"),
+          "XKF1": ("TimeUS", "C", "GX", "GY", "GZ"), "PARM": ("Name", "Value"),
+          "EV": ("TimeUS", "Id"), "ARM": ("TimeUS", "ArmState")}
+
+
+def build_log(src, dst, size_mb):
+    sys.path.insert(0, str(REPO / "src"))
+    from driftkf.logio._dataflash import decode_dataflash
+
+    df = decode_dataflash(src)
+    data = np.fromfile(src, np.uint8)
+    head_types = {"FMT", "FMTU", "UNIT", "MULT"}
+    head, body, tpos = [], [], []
+    body_len = 0
+    for off, name in sorted((int(o), n) for n in df.names for o in df.offsets(n)):
+        f = df.formats[name]
+        chunk = data[off:off + f.length]
+        if name in head_types:
+            head.append(chunk)
+            continue
+        if f.columns and f.columns[0] == "TimeUS":
+            tpos.append(body_len + 3)
+        body.append(chunk)
+        body_len += f.length
+    head = np.concatenate(head)
+    body = np.concatenate(body)
+    tpos = np.array(tpos)
+    times = np.frombuffer(np.stack([body[tpos + k] for k in range(8)], axis=1).tobytes(), "<u8")
+    span = int(times.max() - times.min()) + 1_000_000
+    reps = int(np.ceil(size_mb * 1e6 / body.size))
+    tmp = dst.with_suffix(".tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(head.tobytes())
+        for r in range(reps):
+            shifted = (times + np.uint64(r * span)).astype("<u8").view(np.uint8).reshape(-1, 8)
+            b = body.copy()
+            for k in range(8):
+                b[tpos + k] = shifted[:, k]
+            fh.write(b.tobytes())
+    os.replace(tmp, dst)
+    return reps
+
+
+def run_driftkf(path):
+    """Child process: time read_log, print JSON with seconds and peak RSS."""
+    sys.path.insert(0, str(REPO / "src"))
+    import driftkf
+    from driftkf.logio._dataflash import _gather, _walk  # noqa: F401  (numba cache warm)
+
+    driftkf.read_log(DEFAULT_SRC if DEFAULT_SRC.exists() else path)  # JIT warm-up (cached)
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t = time.perf_counter()
+    log = driftkf.read_log(path)
+    dt = time.perf_counter() - t
+    n = sum(log.message_counts().values())
+    samples = sum(len(c) for c in log.channels.values())
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({"seconds": dt, "messages": n, "samples": samples,
+                      "rss_before_mb": rss0 / 1024, "peak_rss_mb": rss / 1024}))
+
+
+def time_pymavlink_types(path):
+    from pymavlink import mavutil
+
+    t = time.perf_counter()
+    conn = mavutil.mavlink_connection(str(path), zero_time_base=True)
+    cols = {name: {f: [] for f in FIELDS.get(name, ())} for name in USED_TYPES}
+    n = 0
+    while True:
+        m = conn.recv_match(type=USED_TYPES)
+        if m is None:
+            break
+        n += 1
+        for f, out in cols[m.get_type()].items():
+            out.append(getattr(m, f))
+    return time.perf_counter() - t, n
+
+
+def time_pymavlink_all(path, limit_bytes):
+    """The plain loop over every message, on the first ``limit_bytes`` of the file."""
+    from pymavlink import mavutil
+
+    prefix = path.with_name("prefix.bin")
+    with open(path, "rb") as src, open(prefix, "wb") as dst:
+        dst.write(src.read(limit_bytes))
+    t = time.perf_counter()
+    conn = mavutil.mavlink_connection(str(prefix), zero_time_base=True)
+    n = 0
+    while conn.recv_match() is not None:
+        n += 1
+    return time.perf_counter() - t, n, prefix.stat().st_size
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size-mb", type=float, default=110.0)
+    ap.add_argument("--src", type=pathlib.Path, default=DEFAULT_SRC)
+    ap.add_argument("--prefix-mb", type=float, default=20.0,
+                    help="prefix on which the all-message pymavlink loop is timed")
+    ap.add_argument("--child", type=pathlib.Path, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        run_driftkf(args.child)
+        return
+    work = HERE / "_work"
+    work.mkdir(exist_ok=True)
+    big = work / f"replicated_{int(args.size_mb)}MB.bin"
+    if not big.exists():
+        reps = build_log(args.src, big, args.size_mb)
+        print(f"built {big} ({reps} replicas of {args.src.name})")
+    size = big.stat().st_size
+    print(f"log: {big.name}, {size / 1e6:.1f} MB")
+
+    out = subprocess.run([sys.executable, __file__, "--child", str(big)], check=True,
+                         capture_output=True, text=True, env={**os.environ})
+    d = json.loads(out.stdout.strip().splitlines()[-1])
+    print(f"driftkf.read_log: {d['seconds']:.3f} s  ({size / 1e6 / d['seconds']:.0f} MB/s, "
+          f"{d['messages'] / d['seconds'] / 1e6:.1f} M msg/s, {d['messages']} messages, "
+          f"{d['samples']} channel samples); peak RSS {d['peak_rss_mb']:.0f} MB "
+          f"({d['rss_before_mb']:.0f} MB before reading)")
+
+    tp, n_used = time_pymavlink_types(big)
+    print(f"pymavlink recv_match(type=read_log's {len(USED_TYPES)} types), whole file: "
+          f"{tp:.2f} s ({n_used} messages, {n_used / tp / 1e3:.0f} k msg/s)")
+    ta, n_all, psize = time_pymavlink_all(big, int(args.prefix_mb * 1e6))
+    ta_full = ta * size / psize
+    print(f"pymavlink recv_match() every message, {psize / 1e6:.0f} MB prefix: {ta:.2f} s "
+          f"({n_all / ta / 1e3:.0f} k msg/s, {psize / 1e6 / ta:.1f} MB/s) -> "
+          f"{ta_full:.1f} s for the whole file at that rate")
+    print(f"ratio (same data: pymavlink type loop / driftkf): {tp / d['seconds']:.1f}x")
+    print(f"ratio (plain all-message loop / driftkf):         {ta_full / d['seconds']:.1f}x")
+
+
+if __name__ == "__main__":
+    main()
