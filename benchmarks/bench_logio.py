@@ -85,20 +85,28 @@ def run_driftkf(path):
 
     driftkf.read_log(DEFAULT_SRC if DEFAULT_SRC.exists() else path)  # JIT warm-up (cached)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    t = time.perf_counter()
+    runs = []
+    for _ in range(3):
+        t, c = time.perf_counter(), time.process_time()
+        log = driftkf.read_log(path)
+        runs.append((time.perf_counter() - t, time.process_time() - c))
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        if len(runs) == 1:
+            first_rss = rss
+        del log
     log = driftkf.read_log(path)
-    dt = time.perf_counter() - t
     n = sum(log.message_counts().values())
     samples = sum(len(c) for c in log.channels.values())
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"seconds": dt, "messages": n, "samples": samples,
-                      "rss_before_mb": rss0 / 1024, "peak_rss_mb": rss / 1024}))
+    print(json.dumps({"first_wall": runs[0][0], "first_cpu": runs[0][1],
+                      "best_wall": min(r[0] for r in runs), "best_cpu": min(r[1] for r in runs),
+                      "messages": n, "samples": samples, "rss_before_mb": rss0 / 1024,
+                      "peak_rss_mb": first_rss / 1024}))
 
 
 def time_pymavlink_types(path):
     from pymavlink import mavutil
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     conn = mavutil.mavlink_connection(str(path), zero_time_base=True)
     cols = {name: {f: [] for f in FIELDS.get(name, ())} for name in USED_TYPES}
     n = 0
@@ -109,7 +117,7 @@ def time_pymavlink_types(path):
         n += 1
         for f, out in cols[m.get_type()].items():
             out.append(getattr(m, f))
-    return time.perf_counter() - t, n
+    return time.perf_counter() - t, time.process_time() - c, n
 
 
 def time_pymavlink_all(path, limit_bytes):
@@ -119,12 +127,12 @@ def time_pymavlink_all(path, limit_bytes):
     prefix = path.with_name("prefix.bin")
     with open(path, "rb") as src, open(prefix, "wb") as dst:
         dst.write(src.read(limit_bytes))
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     conn = mavutil.mavlink_connection(str(prefix), zero_time_base=True)
     n = 0
     while conn.recv_match() is not None:
         n += 1
-    return time.perf_counter() - t, n, prefix.stat().st_size
+    return time.perf_counter() - t, time.process_time() - c, n, prefix.stat().st_size
 
 
 def main():
@@ -150,21 +158,28 @@ def main():
     out = subprocess.run([sys.executable, __file__, "--child", str(big)], check=True,
                          capture_output=True, text=True, env={**os.environ})
     d = json.loads(out.stdout.strip().splitlines()[-1])
-    print(f"driftkf.read_log: {d['seconds']:.3f} s  ({size / 1e6 / d['seconds']:.0f} MB/s, "
-          f"{d['messages'] / d['seconds'] / 1e6:.1f} M msg/s, {d['messages']} messages, "
-          f"{d['samples']} channel samples); peak RSS {d['peak_rss_mb']:.0f} MB "
-          f"({d['rss_before_mb']:.0f} MB before reading)")
+    print(f"driftkf.read_log: first run {d['first_wall']:.3f} s wall / {d['first_cpu']:.3f} s CPU, "
+          f"best of 3 {d['best_wall']:.3f} s wall / {d['best_cpu']:.3f} s CPU "
+          f"({size / 1e6 / d['best_wall']:.0f} MB/s; {d['messages']} messages, "
+          f"{d['samples']} channel samples)")
+    print(f"driftkf peak RSS {d['peak_rss_mb']:.0f} MB ({d['rss_before_mb']:.0f} MB after "
+          f"imports and warm-up, so {d['peak_rss_mb'] - d['rss_before_mb']:.0f} MB for reading; "
+          f"the memory-mapped file counts in it)")
 
-    tp, n_used = time_pymavlink_types(big)
+    tp, cp, n_used = time_pymavlink_types(big)
     print(f"pymavlink recv_match(type=read_log's {len(USED_TYPES)} types), whole file: "
-          f"{tp:.2f} s ({n_used} messages, {n_used / tp / 1e3:.0f} k msg/s)")
-    ta, n_all, psize = time_pymavlink_all(big, int(args.prefix_mb * 1e6))
-    ta_full = ta * size / psize
-    print(f"pymavlink recv_match() every message, {psize / 1e6:.0f} MB prefix: {ta:.2f} s "
-          f"({n_all / ta / 1e3:.0f} k msg/s, {psize / 1e6 / ta:.1f} MB/s) -> "
-          f"{ta_full:.1f} s for the whole file at that rate")
-    print(f"ratio (same data: pymavlink type loop / driftkf): {tp / d['seconds']:.1f}x")
-    print(f"ratio (plain all-message loop / driftkf):         {ta_full / d['seconds']:.1f}x")
+          f"{tp:.2f} s wall / {cp:.2f} s CPU ({n_used} messages, {n_used / tp / 1e3:.0f} k msg/s)")
+    ta, ca, n_all, psize = time_pymavlink_all(big, int(args.prefix_mb * 1e6))
+    scale = size / psize
+    print(f"pymavlink recv_match() every message, {psize / 1e6:.0f} MB prefix: {ta:.2f} s wall / "
+          f"{ca:.2f} s CPU ({n_all / ta / 1e3:.0f} k msg/s, {psize / 1e6 / ta:.1f} MB/s) -> "
+          f"{ta * scale:.1f} s wall for the whole file at that rate")
+    print(f"ratio, same data (pymavlink type loop / driftkf first run): "
+          f"{tp / d['first_wall']:.1f}x wall, {cp / d['first_cpu']:.1f}x CPU")
+    print(f"ratio, same data (pymavlink type loop / driftkf best of 3):  "
+          f"{tp / d['best_wall']:.1f}x wall, {cp / d['best_cpu']:.1f}x CPU")
+    print(f"ratio, plain all-message loop (extrapolated) / driftkf best:  "
+          f"{ta * scale / d['best_wall']:.1f}x wall, {ca * scale / d['best_cpu']:.1f}x CPU")
 
 
 if __name__ == "__main__":
