@@ -225,3 +225,51 @@ def test_channel_rows_point_at_their_messages(real_data):
         assert np.all(imu["I"][ch.rows] == int(inst.name[4]))
     assert log.gyro_offsets[0] == (log.params["INS_GYROFFS_X"], log.params["INS_GYROFFS_Y"],
                                    log.params["INS_GYROFFS_Z"])
+
+
+@pytest.mark.real_data
+def test_high_rate_gyr_and_acc_messages(real_data, tmp_path):
+    """GYR/ACC (high-rate, timed by SampleUS) appended to a real log that declares them."""
+    import struct
+
+    from pymavlink import mavutil
+
+    src = real_data / "logs" / "methodic_backend_log_80k.bin"
+    df = driftkf.logio.decode_dataflash(src)
+    gyr, acc = df.formats["GYR"], df.formats["ACC"]
+    assert gyr.format == acc.format == "QBQfff" and df.counts.get("GYR", 0) == 0
+    rng = np.random.default_rng(5)
+    extra = bytearray()
+    for k in range(300):
+        inst = k % 2
+        t_us = 140_300_000 + (k // 2) * 1000
+        g = rng.normal(0, 0.01, 3)
+        a = rng.normal(0, 0.1, 3) + [0, 0, -9.8]
+        extra += bytes([0xA3, 0x95, gyr.type]) + struct.pack("<QBQfff", t_us + 50, inst, t_us, *g)
+        extra += bytes([0xA3, 0x95, acc.type]) + struct.pack("<QBQfff", t_us + 60, inst, t_us + 7, *a)
+    path = tmp_path / "gyr.bin"
+    path.write_bytes(src.read_bytes() + bytes(extra))
+    log = driftkf.read_log(path)
+    names = [i.name for i in log.imus]
+    assert "GYR[0]" in names and "GYR[1]" in names
+    conn = mavutil.mavlink_connection(str(path), zero_time_base=True)
+    ref = {"GYR": {0: [], 1: []}, "ACC": {0: [], 1: []}}
+    while True:
+        m = conn.recv_match(type=["GYR", "ACC"])
+        if m is None:
+            break
+        cols = ("GyrX", "GyrY", "GyrZ") if m.get_type() == "GYR" else ("AccX", "AccY", "AccZ")
+        ref[m.get_type()][m.I].append([m.SampleUS * 1e-6] + [getattr(m, c) for c in cols])
+    for imu in log.imus:
+        if not imu.name.startswith("GYR"):
+            continue
+        inst = int(imu.name[4])
+        g = np.array(ref["GYR"][inst])
+        a = np.array(ref["ACC"][inst])
+        for k in range(3):
+            assert_array_equal(imu.gyro[k].values, g[:, k + 1])
+            assert_array_equal(imu.accel[k].values, a[:, k + 1])
+        assert_allclose(imu.gyro[0].times + log.time_origin, g[:, 0], atol=1e-9, rtol=0)
+        assert_allclose(imu.accel[0].times + log.time_origin, a[:, 0], atol=1e-9, rtol=0)
+        assert_allclose(imu.gyro[0].rate_hz, 1000.0, rtol=1e-6)
+        assert imu.gyro[0].source == ("GYR", "GyrX") and imu.accel[0].units == "m/s^2"

@@ -143,7 +143,7 @@ class Channel:
         if quantisation is None:
             quantisation = quantisation_step(values)
         return cls(name=name, times=times, values=values, units=units, kind=kind, axis=axis,
-                   source=tuple(source), rows=None if rows is None else np.asarray(rows),
+                   source=tuple(source), rows=rows,
                    scale=float(scale), quantisation=quantisation, rate_hz=flags["rate_hz"],
                    dead=dead, gaps=list(flags["gaps"]), duplicates=flags["duplicates"],
                    backwards=flags["backwards"])

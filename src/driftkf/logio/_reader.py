@@ -277,12 +277,12 @@ def _df_block(df, name, rows):
 
 def _df_channel(df, name, label, rows, block, col, times, units, kind, axis, scale=1.0,
                 flags=None):
+    """``rows``: the instance's row indices into messages(name), shared by its channels."""
     values = np.asarray(df.scaled(name, block, col), np.float64)
     if scale != 1.0:
         values = values * scale
     return Channel.build(f"{label}.{col}", times, values, units, kind, axis=axis,
-                         source=(name, col), rows=_rows_array(df, name, rows), scale=scale,
-                         flags=flags)
+                         source=(name, col), rows=rows, scale=scale, flags=flags)
 
 
 def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=None):
@@ -301,6 +301,7 @@ def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=Non
         block = _df_block(df, name, rows)
         times = df.scaled(name, block, tcol).astype(np.float64) * tscale - origin
         fl = timing_flags(times)
+        rows = _rows_array(df, name, rows)   # one index array, shared by the channels
         gyro = [_df_channel(df, name, label, rows, block, c, times, "rad/s", "gyro", a,
                             flags=fl) for c, a in zip(gyro_cols, "xyz")]
         accel = [_df_channel(df, name, label, rows, block, c, times, "m/s^2", "accel", a,
@@ -372,6 +373,7 @@ def _df_references(df, origin):
             block = _df_block(df, name, rows)
             times = df.scaled(name, block, tcol).astype(np.float64) * tscale - origin
             fl = timing_flags(times)
+            rows = _rows_array(df, name, rows)   # one index array, shared by the channels
             for c, axis in zip(cols, ("roll", "pitch", "yaw") if kind == "attitude" else "xyz"):
                 ch = _df_channel(df, name, label, rows, block, c, times, units, kind, axis,
                                  scale, fl)

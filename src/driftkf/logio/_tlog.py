@@ -121,12 +121,18 @@ def read_tlog(path, *, progress=None):
     bad = 0
     n = 0
     first_time = None
+    stuck_at = None
     try:
         while True:
             try:
                 m = conn.recv_msg()
             except Exception:
-                # pymavlink can raise on some corrupt packets; it has already consumed them
+                # pymavlink can raise on a corrupt packet after consuming it; if it raises
+                # again without having read further, stop rather than spin
+                pos = conn.f.tell()
+                if pos == stuck_at:
+                    break
+                stuck_at = pos
                 bad += 1
                 continue
             if m is None:
