@@ -105,12 +105,20 @@ def _file_order(msgs):
 
 
 def _tlog_reference(path):
+    import os
+
     from pymavlink import mavutil
 
+    # pymavlink picks its MAVLink 1 or 2 module from the first byte of the *first* stream it
+    # opened in the process (it then sets MAVLINK20 for good); fix it to MAVLink 2 so the
+    # reference does not depend on test order
+    os.environ["MAVLINK20"] = "1"
+    mavutil.set_dialect(mavutil.current_dialect)
     conn = mavutil.mavlink_connection(path)
     wanted = list(TLOG_IMUS) + ["ATTITUDE", "AHRS"]
     msgs = defaultdict(list)
     params = {}
+    counts = {}
     first = None
     bad = 0
     while True:
@@ -118,6 +126,7 @@ def _tlog_reference(path):
         m = conn.recv_msg()
         if m is None:
             break
+        counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
         if m.get_type() == "BAD_DATA":
             bad += 1
             continue
@@ -143,4 +152,4 @@ def _tlog_reference(path):
                 g = 9.80665e-3 if scale == 1e-3 else 1.0
                 channels[f"{label}.{c}"] = (t[sel], np.array([getattr(m, c) for m in ms])[sel] * g)
     return {"kind": "tlog", "msgs": msgs, "channels": channels, "first_time": first,
-            "params": params, "bad": bad}
+            "params": params, "bad": bad, "counts": counts}

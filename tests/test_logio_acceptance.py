@@ -133,6 +133,16 @@ def test_tlog_channels_equal_pymavlink(logs_dir, name):
             assert_array_equal(got, np.array([getattr(m, col) for m in ms], float))
 
 
+@pytest.mark.parametrize("name", TLOGS)
+def test_tlog_every_message_type_count_equals_pymavlink(logs_dir, name):
+    """The tlog scanner frames and checks every packet as pymavlink does (BAD_DATA aside:
+    garbage is counted in bytes, not in pymavlink's 'Bad prefix' chunks)."""
+    ref = reference(logs_dir / name)
+    log = driftkf.read_log(logs_dir / name)
+    expected = {k: v for k, v in ref["counts"].items() if k != "BAD_DATA"}
+    assert log.message_counts() == expected
+
+
 def test_bad_checksums_are_counted_like_pymavlink(logs_dir):
     path = logs_dir / "ardusub_2023-04-18_11-03-34.tlog"
     log = driftkf.read_log(path)

@@ -88,12 +88,12 @@ def test_damaged_dataflash_is_read_or_refused_quickly(originals, tmp_path, name,
         assert log.skipped_bytes >= 0
 
 
-@settings(max_examples=30, **SETTINGS)
+@settings(max_examples=150, **SETTINGS)
 @given(op=ops, a=frac, b=frac, payload=st.binary(min_size=1, max_size=300))
 def test_damaged_tlog_is_read_or_refused_quickly(originals, tmp_path, op, a, b, payload):
     path = tmp_path / "damaged.tlog"
     path.write_bytes(mutate(originals[TLOG], op, a, b, payload))
-    _read_bounded(path, 10.0)
+    _read_bounded(path, 5.0)
 
 
 @settings(max_examples=80, **SETTINGS)
@@ -184,3 +184,55 @@ def test_reading_time_is_proportional_to_size(real_data, tmp_path):
     log = driftkf.read_log(path)
     assert time.perf_counter() - t < 5.0
     assert log.skipped_bytes >= 899_000   # (a truncated last message may be completed)
+
+
+def _tlog_packets(data, tmp_path, tag):
+    from driftkf.logio._tlog import read_tlog
+
+    path = tmp_path / f"{tag}.tlog"
+    path.write_bytes(data)
+    return read_tlog(path)
+
+
+@settings(max_examples=60, **SETTINGS)
+@given(a=frac)
+def test_tlog_truncation_keeps_every_complete_packet(originals, tmp_path, a):
+    from driftkf.logio import _tlog
+
+    data = originals[TLOG]
+    arr = np.frombuffer(data, np.uint8)
+    mav = _tlog._dialect()
+    pos, ids, status, hlen, plen, _ = _tlog._scan(arr, *_tlog._crc_tables(mav))
+    ends = pos + 8 + hlen.astype(np.int64) + plen + 2
+    cut = int(a * len(data))
+    try:
+        part = _tlog_packets(data[:cut], tmp_path, "cut")
+    except LogError:
+        assert not np.any((ends <= cut) & (status == 0))
+        return
+    full = _tlog_packets(data, tmp_path, "full")
+    raw_id = mav.MAVLINK_MSG_ID_RAW_IMU
+    kept = int(np.count_nonzero((ends <= cut) & (ids == raw_id) & (status == 0)))
+    got = part.arrays.get("RAW_IMU")
+    assert (0 if got is None else len(got)) == kept
+    if kept:
+        np.testing.assert_array_equal(got, full.arrays["RAW_IMU"][:kept])
+
+
+@settings(max_examples=60, **SETTINGS)
+@given(a=frac, garbage=st.binary(min_size=1, max_size=300).filter(
+    lambda g: 0xFE not in g and 0xFD not in g))
+def test_tlog_garbage_between_packets_loses_no_packet(originals, tmp_path, a, garbage):
+    from driftkf.logio import _tlog
+
+    data = originals[TLOG]
+    arr = np.frombuffer(data, np.uint8)
+    pos, _, status, hlen, plen, _ = _tlog._scan(arr, *_tlog._crc_tables(_tlog._dialect()))
+    ends = pos + 8 + hlen.astype(np.int64) + plen + 2
+    at = int(ends[int(a * (len(ends) - 1))])
+    full = _tlog_packets(data, tmp_path, "full")
+    damaged = _tlog_packets(data[:at] + garbage + data[at:], tmp_path, "garbage")
+    assert damaged.counts == full.counts
+    for name, rows in full.arrays.items():
+        np.testing.assert_array_equal(damaged.arrays[name], rows, err_msg=name)
+    assert damaged.skipped_bytes == full.skipped_bytes + len(garbage)

@@ -60,9 +60,10 @@ class LogData:
     warnings : list of str
         What was skipped and why (counts of skipped bytes, bad packets...).
     skipped_bytes : int
-        DataFlash: bytes outside any message. tlog: 0 (see bad_packets).
+        Bytes outside any message or packet (garbage, truncated tail).
     bad_packets : int
-        tlog: packets with bad checksums or framing. DataFlash: 0.
+        tlog: framed packets rejected for a bad checksum or unknown flags (pymavlink's
+        BAD_DATA for those). DataFlash: 0.
     """
 
     def __init__(self, path, fmt, imus, references, params, armed, time_origin, warnings,
@@ -176,7 +177,8 @@ def read_log(path, *, progress=False):
     path : str or path-like
         DataFlash ``.bin``/``.log`` or telemetry ``.tlog``; recognised by content.
     progress : bool
-        Show a progress bar (tlogs; DataFlash decoding is a single fast pass).
+        Accepted for interface stability; both formats are read in one fast pass, so
+        nothing is shown.
 
     Returns
     -------
@@ -195,7 +197,8 @@ def read_log(path, *, progress=False):
     -----
     Channel times are seconds since the log's first timestamp (``LogData.time_origin``),
     on the log's own clock (DataFlash ``TimeUS``/``TimeMS``, or ``SampleUS`` for ``GYR``;
-    tlog receive times). Samples are never reordered, deduplicated or interpolated; timing
+    tlog receive times). Both formats are memory-mapped and framed by one numba pass;
+    values equal pymavlink's. Samples are never reordered, deduplicated or interpolated; timing
     defects are reported in each channel's flags.
     """
     path = os.fspath(path)
@@ -488,27 +491,13 @@ def _tlog_channel(arr, rows, label, name, col, times, units, kind, axis, scale, 
 
 
 def _read_tlog(path, *, progress=False):
-    bar = None
-    cb = None
-    if progress:
-        try:
-            from tqdm import tqdm
-            bar = tqdm(total=100, unit="%", desc=os.path.basename(path))
-
-            def cb(frac):
-                bar.n = int(frac * 100)
-                bar.refresh()
-        except ImportError:  # pragma: no cover - tqdm is a dependency
-            bar = None
-    try:
-        tl = read_tlog(path, progress=cb)
-    finally:
-        if bar is not None:
-            bar.close()
+    tl = read_tlog(path)
     warnings = []
     if tl.bad_packets:
-        warnings.append(f"{tl.bad_packets} bad MAVLink packet(s) skipped "
-                        "(bad checksum or framing)")
+        warnings.append(f"{tl.bad_packets} bad MAVLink packet(s) skipped (bad checksum or "
+                        "flags)")
+    if tl.skipped_bytes:
+        warnings.append(f"{tl.skipped_bytes} byte(s) skipped (garbage or truncation)")
     origin = tl.first_time
     imus = []
     for name, (gs, acs, ts) in _TLOG_IMUS.items():
@@ -558,4 +547,4 @@ def _read_tlog(path, *, progress=False):
             armed = _segments_from_events(t_hb[change], state[change], t_end,
                                           initial=bool(state[0]), t_start=float(t_hb[0]))
     return LogData(path, "tlog", imus, refs, tl.params, armed, origin, warnings,
-                   bad_packets=tl.bad_packets, source=tl)
+                   skipped_bytes=tl.skipped_bytes, bad_packets=tl.bad_packets, source=tl)
