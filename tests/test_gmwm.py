@@ -142,7 +142,7 @@ def test_simulated_white_random_walk_gauss_markov_is_recovered():
     assert_allclose(gm.tau_, tau_s, rtol=0.35)
     assert_allclose(gm.sigma2_, s2, rtol=0.35)
     assert res.dropped == []
-    assert np.max(res.relative_wv_error()) < 0.3
+    assert np.all((res.theo >= res.wv.ci_low) & (res.theo <= res.wv.ci_high))
 
 
 def test_model_selection_criterion():
