@@ -17,25 +17,31 @@ __version__ = "0.1.0"
 
 from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedError,
                       OutputExistsError, StepError)
-from .models import (GaussMarkov, GMWMResult, NoiseSum, QuantizationNoise, RandomWalk, RateRamp,
-                     WhiteNoise, fit_gmwm, select_gmwm)
+from .series import Series, block_average, load_series
+from .models import (ARIMADrift, DriftModel, GaussMarkov, GMWMResult, NoiseSum,
+                     QuantizationNoise, RandomWalk, RateRamp, WaveletARDrift, WhiteNoise,
+                     fit_gmwm, load_model, model_from_dict, select_gmwm)
+from .evaluation import Evaluation, evaluate
 from .allan import (AllanVariance, WaveletVariance, allan_variance, noise_coefficients,
                     plot_allan, wavelet_variance)
 from .exports import (export_model, from_ardupilot, from_kalibr, from_px4, noise_densities,
                       parse_export, to_ardupilot, to_kalibr, to_px4)
-from .models import ARIMADrift, DriftModel, WaveletARDrift, load_model, model_from_dict
-from .logio import Channel, LogData, detect_still_segments, read_log, rewrite_dataflash
-from .series import Series, block_average, load_series
 from .statespace import HoldSchedule, StateSpace, block_diag
 from .augment import AugmentIndex, augment
 from . import kalman
+from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_dataflash,
+                    write_dataflash)
+from . import simulation
+from .attitude import AttitudeEstimator
+from .scenarios import load_scenario
+from ._runner import ScenarioReport, run_scenario
 
 __all__ = [
     "__version__",
     "DriftKFError", "InputError", "LogError", "ModelError", "NotFittedError",
     "OutputExistsError", "StepError",
     "DriftModel", "load_model", "model_from_dict",
-    "ARIMADrift", "WaveletARDrift",
+    "ARIMADrift", "WaveletARDrift", "evaluate", "Evaluation",
     "Series", "block_average", "load_series",
     "StateSpace", "HoldSchedule", "block_diag",
     "augment", "AugmentIndex", "kalman",
@@ -46,4 +52,6 @@ __all__ = [
     "AllanVariance", "WaveletVariance",
     "noise_densities", "export_model", "parse_export", "to_kalibr", "from_kalibr",
     "to_ardupilot", "from_ardupilot", "to_px4", "from_px4",
+    "simulation", "AttitudeEstimator", "load_scenario", "run_scenario", "ScenarioReport",
+    "write_dataflash",
 ]

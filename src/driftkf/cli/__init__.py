@@ -21,8 +21,11 @@ _COMMAND_MODULES = [
     "_describe",
     "_inspect",
     "_export_channels",
+    "_fit",
+    "_evaluate",
     "_allan",
     "_export",
+    "_scenario",
 ]
 
 
