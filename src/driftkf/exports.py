@@ -31,8 +31,9 @@ Which model terms give N and K (:func:`noise_densities`): white noise adds to
 N^2; a random walk to K^2; a Gauss-Markov term (bias instability) has no
 exact place in a white + random-walk model, so it is split by its correlation
 time: tau <= ``gm_split_s`` counts as white noise with its low-frequency
-density, N^2 += 2 sigma_b^2 tau; longer ones count as a random walk with its
-driving density, K^2 += 2 sigma_b^2 / tau. Rate ramps, quantisation noise and
+density, N^2 += sigma^2 dt / (1 - phi)^2 (= 2 sigma_b^2 tau when tau >> dt);
+longer ones count as a random walk with its driving density,
+K^2 += sigma^2 / dt (= 2 sigma_b^2 / tau). Rate ramps, quantisation noise and
 the constant bias have no density and are left out, each with a note. ARIMA
 and wavelet-AR models are refused: their polynomials do not separate into a
 white density and a random-walk density.
@@ -113,8 +114,8 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
         ``rate-ramp``, ``quantization-noise`` or ``noise-sum`` model.
     gm_split_s : float
         Gauss-Markov terms with tau <= this (s) count as white noise
-        (N^2 += 2 sigma_b^2 tau), longer ones as random walk
-        (K^2 += 2 sigma_b^2 / tau).
+        (N^2 += sigma^2 dt / (1 - phi)^2), longer ones as random walk
+        (K^2 += sigma^2 / dt).
 
     Raises
     ------
@@ -140,15 +141,20 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
             K2 += t.gamma2_ / dt
             notes.append(f"random-walk: K^2 += gamma^2 / dt = {t.gamma2_ / dt:.6g}")
         elif t.kind == "gauss-markov":
-            tau, sb2 = t.tau_, t.sigma_b_ ** 2
+            tau, phi, s2 = t.tau_, t.phi_, t.sigma2_
             if tau <= gm_split_s:
-                N2 += 2.0 * sb2 * tau
+                # low-frequency density of the discrete AR(1): sigma^2 dt / (1 - phi)^2
+                # (-> 2 sigma_b^2 tau for tau >> dt, -> sigma^2 dt for tau << dt)
+                add = s2 * dt / (1.0 - phi) ** 2
+                N2 += add
                 notes.append(f"gauss-markov tau = {tau:.4g} s <= {gm_split_s:g} s: counted as "
-                             f"white noise, N^2 += 2 sigma_b^2 tau = {2 * sb2 * tau:.6g}")
+                             f"white noise, N^2 += sigma^2 dt / (1 - phi)^2 = {add:.6g}")
             else:
-                K2 += 2.0 * sb2 / tau
+                # its driving noise: sigma^2 / dt (-> 2 sigma_b^2 / tau)
+                add = s2 / dt
+                K2 += add
                 notes.append(f"gauss-markov tau = {tau:.4g} s > {gm_split_s:g} s: counted as "
-                             f"random walk, K^2 += 2 sigma_b^2 / tau = {2 * sb2 / tau:.6g}")
+                             f"random walk, K^2 += sigma^2 / dt = {add:.6g}")
         elif t.kind == "rate-ramp":
             notes.append(f"rate-ramp R = {t.slope_:.6g} rad/s^2: deterministic, no noise "
                          "density; left out")

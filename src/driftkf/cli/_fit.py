@@ -12,7 +12,7 @@ from ..models import ARIMADrift, WaveletARDrift
 from ._common import add_series_arguments, print_json, series_from_args
 
 NAME = "fit"
-HELP = "fit a drift model (arima, wavelet-ar, ...) to one gyro series and save it as JSON"
+HELP = "fit a drift model (arima, wavelet-ar, gm, gmwm, noise) to one gyro series and save it as JSON"
 
 
 def parse_order(text):
@@ -73,6 +73,12 @@ def _arima_and_wavelet_arguments(parser):
 
 #: Functions adding model options to a parser (fit and evaluate share them).
 MODEL_ARGUMENTS = [_arima_and_wavelet_arguments]
+
+# the classical gyro noise models: gm, gmwm, noise
+from ._noise_methods import NOISE_METHODS, add_noise_arguments  # noqa: E402
+
+METHODS.update(NOISE_METHODS)
+MODEL_ARGUMENTS.append(add_noise_arguments)
 
 
 def add_model_arguments(parser):

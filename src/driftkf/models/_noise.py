@@ -667,6 +667,8 @@ class NoiseSum(_NoiseModel):
         E.g. ``("white-noise", "random-walk", "gauss-markov", "gauss-markov")``
         or ``"wn+rw+2*gm"``. At most one each of white noise, random walk,
         rate ramp and quantisation noise; any number of Gauss-Markov terms.
+        ``"auto"``: choose among :data:`driftkf.models._gmwm.DEFAULT_CANDIDATES`
+        by the GMWM-BIC criterion (:func:`select_gmwm`).
     bias : {"fit", "none"}
         Constant bias state around the mean (ignored when a random walk or
         rate ramp gives the sum a level of its own).
@@ -680,8 +682,10 @@ class NoiseSum(_NoiseModel):
 
     Attributes
     ----------
+    components_ : list of str
+        The canonical components fitted (the selected ones for ``"auto"``).
     terms_ : list of DriftModel
-        The fitted terms (zero-mean, ``bias="none"``), in ``components`` order
+        The fitted terms (zero-mean, ``bias="none"``), in ``components_`` order
         with Gauss-Markov terms sorted by decreasing correlation time.
     gmwm_ : dict
         Objective value, number of parameters, criterion, wavelet variances.
@@ -700,9 +704,18 @@ class NoiseSum(_NoiseModel):
         self.levels = levels
         self.average = average
 
+    def _is_auto(self):
+        return isinstance(self.components, str) and self.components.strip().lower() == "auto"
+
     @property
     def has_level(self):
-        return any(t in ("random-walk", "rate-ramp") for t in normalise_components(self.components))
+        if hasattr(self, "components_"):
+            comps = self.components_
+        elif self._is_auto():
+            return False
+        else:
+            comps = normalise_components(self.components)
+        return any(t in ("random-walk", "rate-ramp") for t in comps)
 
     @classmethod
     def from_terms(cls, terms, *, mean=0.0, bias="fit"):
@@ -719,18 +732,30 @@ class NoiseSum(_NoiseModel):
         model.mean_ = float(mean) if model._fits_bias() else 0.0
         model.level_var_ = 0.0
         model.terms_ = list(terms)
+        model.components_ = [t.kind for t in terms]
         model.gmwm_ = {}
         model._end_state_ = model._core_state_space().x0
         return model
 
     def _fit(self, y):
-        from ._gmwm import fit_gmwm
-        comps = normalise_components(self.components)
+        from ._gmwm import fit_gmwm, select_gmwm
+        fs = 1.0 / self.dt_
+        res = rows = None
+        if self._is_auto():
+            # the wavelet variance ignores the mean, so select first, then set up the bias
+            res, rows = select_gmwm(y - y.mean(), fs, robust=self.robust, eff=self.eff,
+                                    levels=self.levels)
+            self.components_ = list(res.components)
+        else:
+            self.components_ = normalise_components(self.components)
         z = self._fit_common(y)
-        res = fit_gmwm(z, 1.0 / self.dt_, comps, robust=self.robust, eff=self.eff,
-                       levels=self.levels, demean=False)
+        if res is None:
+            res = fit_gmwm(z, fs, self.components_, robust=self.robust, eff=self.eff,
+                           levels=self.levels, demean=False)
         self.terms_ = res.terms
         self.gmwm_ = res.summary_dict()
+        if rows is not None:
+            self.gmwm_["selection"] = rows
         if any(t.kind in ("random-walk", "rate-ramp") for t in self.terms_):
             # the level is a state of these terms: start them at the first value
             self._seed_levels(z)
@@ -799,10 +824,12 @@ class NoiseSum(_NoiseModel):
     def _fitted_state(self):
         d = super()._fitted_state()
         d["terms"] = [t.to_dict() for t in self.terms_]
+        d["components"] = list(self.components_)
         d["gmwm"] = self.gmwm_
         return d
 
     def _set_fitted_state(self, d):
         self.terms_ = [model_from_dict(t) for t in d["terms"]]
+        self.components_ = [str(c) for c in d.get("components", [t.kind for t in self.terms_])]
         self.gmwm_ = dict(d.get("gmwm") or {})
         super()._set_fitted_state(d)
