@@ -241,3 +241,15 @@ def test_bad_fs_and_levels():
         wavelet_variance(y, 1.0, robust=True, eff=1.5)
     with pytest.raises(InputError, match="AllanVariance"):
         noise_coefficients(y)
+
+
+def test_allan_deviation_equals_allantools():
+    # allantools (if installed; pyproject's "bench" extra) is an independent implementation
+    # of the standard overlapping ADEV (Riley's Handbook): the same numbers to rounding.
+    allantools = pytest.importorskip("allantools")
+    y = np.random.default_rng(13).normal(size=20000).cumsum() * 1e-3 + np.random.default_rng(14).normal(size=20000)
+    av = allan_variance(y, 50.0)
+    taus, adev, _, n = allantools.oadev(y, rate=50.0, data_type="freq", taus=av.taus)
+    assert_allclose(taus, av.taus, rtol=1e-12)
+    assert_allclose(adev, av.adev, rtol=1e-10)
+    assert_allclose(n, av.n_terms)

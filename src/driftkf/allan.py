@@ -70,6 +70,38 @@ def _cumsum0(y):
     return c
 
 
+def _sum_sq_second_diff_py(x, m, count):
+    d = x[2 * m:2 * m + count] - 2.0 * x[m:m + count] + x[:count]
+    return float(np.dot(d, d))
+
+
+try:  # one fused pass per tau instead of three temporaries: ~3x faster on long series
+    import numba
+
+    @numba.njit(cache=True)
+    def _sum_sq_second_diff(x, m, count):  # pragma: no cover - compiled
+        # four partial sums: faster, and the rounding error grows more slowly
+        a0 = a1 = a2 = a3 = 0.0
+        k = 0
+        while k + 4 <= count:
+            d0 = x[k + 2 * m] - 2.0 * x[k + m] + x[k]
+            d1 = x[k + 1 + 2 * m] - 2.0 * x[k + 1 + m] + x[k + 1]
+            d2 = x[k + 2 + 2 * m] - 2.0 * x[k + 2 + m] + x[k + 2]
+            d3 = x[k + 3 + 2 * m] - 2.0 * x[k + 3 + m] + x[k + 3]
+            a0 += d0 * d0
+            a1 += d1 * d1
+            a2 += d2 * d2
+            a3 += d3 * d3
+            k += 4
+        while k < count:
+            d0 = x[k + 2 * m] - 2.0 * x[k + m] + x[k]
+            a0 += d0 * d0
+            k += 1
+        return (a0 + a1) + (a2 + a3)
+except ImportError:  # pragma: no cover
+    _sum_sq_second_diff = _sum_sq_second_diff_py
+
+
 def _cluster_sizes(taus, n, fs, *, min_pairs):
     """Integer cluster sizes m (samples) from ``taus``; at least ``min_pairs`` differences each."""
     m_max = (n + 1 - min_pairs) // 2
@@ -279,12 +311,10 @@ def allan_variance(y, fs, *, taus="octave", units="rad/s", convention="standard"
     n_terms = np.empty(m.size, dtype=np.int64)
     for i, mi in enumerate(m):
         mi = int(mi)
-        d = x[2 * mi:] - 2.0 * x[mi:-mi] + x[:-2 * mi]
-        M = d.size  # N - 2m + 1
-        if convention == "avar-r":
-            d = d[:-1]
-        avar[i] = np.dot(d, d) / (2.0 * mi * mi * M)
-        n_terms[i] = d.size
+        M = n - 2 * mi + 1  # number of overlapping pairs
+        count = M - 1 if convention == "avar-r" else M
+        avar[i] = _sum_sq_second_diff(x, mi, count) / (2.0 * mi * mi * M)
+        n_terms[i] = count
     taus_s = m / fs
     noises = _noise_from_slopes(taus_s, avar) if noise == "auto" else [noise] * m.size
     edf = np.array([_edf_overlapping_avar(nz, n + 1, mi) for nz, mi in zip(noises, m)])
@@ -548,10 +578,14 @@ def wavelet_variance(y, fs, *, levels=None, units="rad/s", robust=False, eff=0.6
     for i, j in enumerate(js):
         L = 2 ** int(j)
         h = L // 2
-        w = ((c_sum[L:] - c_sum[h:-h]) - (c_sum[h:-h] - c_sum[:-L])) / L
-        n_coef[i] = w.size
-        var_classical[i] = np.dot(w, w) / w.size
-        var[i] = _robust_scale2(w, c, a) if robust else var_classical[i]
+        # W = (c[t+L] - 2 c[t+h] + c[t]) / L: the Allan second difference at m = L/2
+        n_coef[i] = n - L + 1
+        var_classical[i] = _sum_sq_second_diff(c_sum, h, n - L + 1) / (L * L * n_coef[i])
+        if robust:
+            w = ((c_sum[L:] - c_sum[h:-h]) - (c_sum[h:-h] - c_sum[:-L])) / L
+            var[i] = _robust_scale2(w, c, a)
+        else:
+            var[i] = var_classical[i]
     edf = np.maximum(n_coef / 2.0 ** js, 1.0)
     lo_c, hi_c = _chi2_interval(var_classical, edf, alpha)
     if robust:
