@@ -409,7 +409,8 @@ def _run_once(spec, names, raws, rows, notes):
     noise_density = white / math.sqrt(fs)
     acc_cal = sim.accel[: max(nc, 2)]
     accel_sigma = float(np.mean(np.std(np.diff(acc_cal, axis=0), axis=0) / math.sqrt(2.0)))
-    tilt_sigma = math.hypot(accel_sigma / GRAVITY / math.sqrt(N), 1e-3)
+    # Tilt noise of a block mean of the accelerometer (the simulation has no vibration floor).
+    tilt_sigma = max(accel_sigma / GRAVITY / math.sqrt(N), 1e-6)
 
     # The motion segment, grouped in filter steps.
     gyro_m = sim.gyro[nc:]

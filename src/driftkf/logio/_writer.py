@@ -8,7 +8,7 @@ an ``FMT`` message that comes first (the ``FMT`` of ``FMT`` itself leads).
 so two IMUs share the message type as on real vehicles.
 
 Records are built as numpy structured arrays and interleaved by time with
-one scatter, so a one-hour, 400 Hz, two-IMU log (about 155 MB) is written in
+whole-record gathers, so a one-hour, 400 Hz, two-IMU log (about 155 MB) is written in
 seconds without a Python loop per message.
 
 References
@@ -103,7 +103,7 @@ def _time_us(t):
     return np.round(np.asarray(t, dtype=np.float64) * 1e6).astype(np.uint64)
 
 
-def write_dataflash(path, imus, *, attitude=None, params=None, force=False, chunk=200_000):
+def write_dataflash(path, imus, *, attitude=None, params=None, force=False):
     """Write a DataFlash ``.bin`` log with IMU (and ATT, PARM) messages.
 
     Parameters
@@ -195,36 +195,58 @@ def write_dataflash(path, imus, *, attitude=None, params=None, force=False, chun
         streams.append(rec)
 
     head_bytes = b"".join(r.tobytes() for r in head)
-    body = _interleave(streams, chunk)
     with atomic_path(path, force=force) as tmp:
         with open(tmp, "wb") as fh:
             fh.write(head_bytes)
-            fh.write(memoryview(body))
-    return len(head_bytes) + body.size
+            size = len(head_bytes) + _write_interleaved(fh, streams)
+    return size
 
 
-def _interleave(streams, chunk):
-    """Bytes of all records sorted by TimeUS (ties: stream order), one vectorised scatter."""
-    times = np.concatenate([s["TimeUS"] for s in streams])
-    which = np.concatenate([np.full(s.size, i, np.int64) for i, s in enumerate(streams)])
-    sizes = np.array([s.dtype.itemsize for s in streams], np.int64)
-    order = np.lexsort((which, times))
-    size_sorted = sizes[which[order]]
-    offset_sorted = np.concatenate([[0], np.cumsum(size_sorted)[:-1]])
-    # offset of each record of each stream
-    offsets = np.empty(order.size, np.int64)
-    offsets[order] = offset_sorted
-    out = np.empty(int(size_sorted.sum()), np.uint8)
-    start = 0
-    for s in streams:
-        raw = s.view(np.uint8).reshape(s.size, s.dtype.itemsize)
-        off = offsets[start:start + s.size]
-        cols = np.arange(s.dtype.itemsize)
-        for a in range(0, s.size, chunk):
-            out[off[a:a + chunk, None] + cols] = raw[a:a + chunk]
-        start += s.size
-    return out
+def _write_interleaved(fh, streams):
+    """Write all records sorted by TimeUS (ties: stream order); returns bytes written.
 
-
-def _fspath(path):
-    return os.fspath(path)
+    Streams of one message type (the IMU instances) are merged and reordered as
+    whole records (a row gather, not a byte scatter); the sparser types (ATT)
+    are then written in between, cutting the big block at their insertion
+    points, so the cost is one pass over the data plus one write per ATT message.
+    """
+    groups = {}
+    for i, s in enumerate(streams):
+        groups.setdefault(s.dtype, []).append((i, s))
+    merged = []
+    for members in groups.values():
+        rec = np.concatenate([s for _, s in members])
+        key = np.concatenate([np.full(s.size, i, np.int64) for i, s in members])
+        # Members are concatenated in stream order, so a stable sort on time breaks ties by stream.
+        order = np.argsort(rec["TimeUS"], kind="stable")
+        # Gather whole records as opaque bytes (faster than a field-by-field structured copy).
+        rec = rec.view(f"V{rec.dtype.itemsize}")[order].view(rec.dtype)
+        merged.append((rec, key[order]))
+    base_i = max(range(len(merged)), key=lambda j: merged[j][0].size)
+    base, base_key = merged.pop(base_i)
+    raw = base.view(np.uint8)
+    size = base.dtype.itemsize
+    if not merged:
+        fh.write(memoryview(raw))
+        return raw.size
+    times = np.concatenate([m["TimeUS"] for m, _ in merged])
+    keys = np.concatenate([k for _, k in merged])
+    rows = [r.tobytes() for m, _ in merged for r in m]
+    order = np.lexsort((keys, times))
+    base_t = base["TimeUS"]
+    top = int(base_key.max()) if base_key.size else -1
+    right = np.searchsorted(base_t, times[order], side="right")
+    left = np.searchsorted(base_t, times[order], side="left")
+    pos = np.where(keys[order] > top, right, left)
+    written, prev = 0, 0
+    for j, p in zip(order, pos):
+        if p > prev:
+            fh.write(memoryview(raw[prev * size:p * size]))
+            written += (p - prev) * size
+            prev = int(p)
+        fh.write(rows[j])
+        written += len(rows[j])
+    if prev < base.size:
+        fh.write(memoryview(raw[prev * size:]))
+        written += (base.size - prev) * size
+    return written
