@@ -47,17 +47,23 @@ def main(argv=None):
     args = p.parse_args(argv)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     t0 = time.perf_counter()
-    runs = [sim.simulate(spec(k)) for k in (0, 1)]
+    imus, drifts, att = [], [], None
+    for k in (0, 1):
+        r = sim.simulate(spec(k))
+        t = r.t + 2.0
+        # float32 is what the log stores; keeping only that bounds the memory.
+        imus.append({"t": t, "gyro": r.gyro.astype(np.float32), "accel": r.accel.astype(np.float32),
+                     "temperature": 40.0})
+        drifts.append(r.drift_true[::40].copy())
+        if att is None:
+            eul = np.degrees(r.attitude_true[::40].as_euler("ZYX"))
+            att = {"t": t[::40], "roll": eul[:, 2], "pitch": eul[:, 1], "yaw": eul[:, 0]}
+        del r
     t1 = time.perf_counter()
-    t = runs[0].t + 2.0
-    imus = [{"t": t, "gyro": r.gyro, "accel": r.accel, "temperature": 40.0} for r in runs]
-    eul = np.degrees(runs[0].attitude_true[::40].as_euler("ZYX"))
-    att = {"t": t[::40], "roll": eul[:, 2], "pitch": eul[:, 1], "yaw": eul[:, 0]}
     size = write_dataflash(args.out, imus, attitude=att, force=args.force)
     t2 = time.perf_counter()
     truth = os.path.splitext(args.out)[0] + "_truth.npz"
-    np.savez_compressed(truth, t=t[::40], drift0=runs[0].drift_true[::40],
-                        drift1=runs[1].drift_true[::40], units="rad/s")
+    np.savez_compressed(truth, t=att["t"], drift0=drifts[0], drift1=drifts[1], units="rad/s")
     print(f"{args.out}: {size / 1e6:.1f} MB, {t.size} samples x 2 IMUs; "
           f"simulation {t1 - t0:.1f} s, writer {t2 - t1:.1f} s ({size / 1e6 / (t2 - t1):.0f} MB/s)")
     return 0

@@ -196,7 +196,7 @@ def _rw_q_from_calibration(z, T):
     return float(max(q, floor))
 
 
-def _fit_models(name, z_cal, fs, N, T, est, components, axis, notes):
+def _fit_models(name, z_cal, T, components, axis):
     """Drift StateSpace (at step T) of estimator ``name`` for one axis, and a one-line description."""
     if name == "constant":
         mean = float(z_cal.mean())
@@ -447,8 +447,7 @@ def _run_once(spec, names, raws, rows, notes):
                         fitted, d = _fit_library_model(name, cal_gyro[:, a], fs, N, est_cfg)
                         ss = fitted.state_space()
                     else:
-                        ss, d = _fit_models(name, z_cal[:, a], fs, N, T, est_cfg,
-                                            spec["drift"], a, notes)
+                        ss, d = _fit_models(name, z_cal[:, a], T, spec["drift"], a)
                     desc.append(d)
                     if ss is None:
                         continue

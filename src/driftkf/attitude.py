@@ -289,8 +289,8 @@ class AttitudeEstimator:
                 x, P = kf_update(x, P, z[rows], R_full[np.ix_(rows, rows)], H_full[rows])
             # Reset: fold the attitude error into the nominal attitude.
             Rn = _exp(x[:3]) @ Rn
-            u, _, vt = np.linalg.svd(Rn) if k % 1000 == 999 else (None, None, None)
-            if u is not None:
+            if k % 1000 == 999:      # keep R orthonormal against rounding over long runs
+                u, _, vt = np.linalg.svd(Rn)
                 Rn = u @ vt
             x = x.copy()
             x[:3] = 0.0

@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 from ._errors import InputError
-from ._units import RATE_UNITS, normalise_rate_unit, to_rad_s
+from ._units import RATE_UNITS, normalise_rate_unit
 from .simulation import noise_density, rate_random_walk
 
 if sys.version_info >= (3, 11):
@@ -273,7 +273,6 @@ def _parse_estimation(tab, sensor_fs):
     e["wavelet_level"] = tab.number("wavelet_level", 3, integer=True, positive=True)
     e["wavelet_ar_order"] = tab.number("wavelet_ar_order", 2, integer=True, positive=True)
     e["noise_model"] = tab.string("noise_model", "gm2", choices=("gm1", "gm2", "gm3", "rw", "gm1+rw"))
-    e["rw_tuning"] = tab.string("rw_tuning", "calibration", choices=("calibration",))
     tab.done()
     return e
 
