@@ -332,6 +332,26 @@ def _quat_mul(p, q):
                      w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2], axis=-1)
 
 
+def _euler_zyx(yaw, pitch, roll):
+    """Rotations from ZYX Euler angles (rad), vectorised: ``qz(yaw) qy(pitch) qx(roll)``.
+
+    Equals ``Rotation.from_euler("ZYX", [yaw, pitch, roll])`` and is several times faster
+    on long arrays (scipy's general routine handles any axis sequence).
+    """
+    hy, hp, hr = 0.5 * np.asarray(yaw), 0.5 * np.asarray(pitch), 0.5 * np.asarray(roll)
+    cy, sy, cp, sp, cr, sr = np.cos(hy), np.sin(hy), np.cos(hp), np.sin(hp), np.cos(hr), np.sin(hr)
+    q = np.stack([cy * cp * sr - sy * sp * cr,
+                  cy * sp * cr + sy * cp * sr,
+                  sy * cp * cr - cy * sp * sr,
+                  cy * cp * cr + sy * sp * sr], axis=-1)
+    return Rotation.from_quat(q)
+
+
+def _compose(A, B):
+    """``A * B`` for equal-length Rotation stacks, via the quaternion product (fast)."""
+    return Rotation.from_quat(_quat_mul(A.as_quat(), B.as_quat()))
+
+
 def integrate_rates(omega, fs, R0=None):
     """Attitudes from body rates: ``R[k+1] = R[k] Exp(omega[k] / fs)``.
 
@@ -369,7 +389,7 @@ def integrate_rates(omega, fs, R0=None):
 
 def rates_from_attitude(R, fs):
     """Body rates that carry ``R[k]`` into ``R[k+1]`` in one step (last one repeated)."""
-    rel = (R[:-1].inv() * R[1:]).as_rotvec() * fs
+    rel = _compose(R[:-1].inv(), R[1:]).as_rotvec() * fs
     return np.vstack([rel, rel[-1:]]) if len(rel) else np.zeros((1, 3))
 
 
@@ -404,14 +424,26 @@ def motion_sinusoid(n, fs, amplitude, frequency, phase=(0.0, 0.0, 0.0), *, R0=No
 
 
 def _smooth_steps(t, knots, values):
-    """Piecewise-constant ``values`` between ``knots`` joined by cosine blends of 20% of each segment."""
-    out = np.full_like(t, values[0], dtype=np.float64)
+    """Piecewise-constant ``values`` between ``knots`` joined by cosine blends.
+
+    Each blend is centred on its knot and lasts 20 % of the shorter neighbouring segment.
+    Only the samples inside a blend are touched; the levels after it are one cumulative sum.
+    """
+    n = t.size
+    out = np.full(n, float(values[0]))
+    inc = np.zeros(n + 1)
     for i in range(1, len(values)):
-        t0 = knots[i]
-        w = max(1e-6, 0.2 * min(knots[i] - knots[i - 1], (knots[i + 1] if i + 1 < len(knots) else t[-1] + 1) - knots[i]))
-        s = np.clip((t - (t0 - w / 2)) / w, 0.0, 1.0)
-        out += (values[i] - values[i - 1]) * (0.5 - 0.5 * np.cos(np.pi * s))
-    return out
+        d = float(values[i] - values[i - 1])
+        if d == 0.0:
+            continue
+        nxt = knots[i + 1] if i + 1 < len(knots) else t[-1] + 1.0
+        w = max(1e-6, 0.2 * min(knots[i] - knots[i - 1], nxt - knots[i]))
+        lo = int(np.searchsorted(t, knots[i] - w / 2))
+        hi = int(np.searchsorted(t, knots[i] + w / 2))
+        seg = (t[lo:hi] - (knots[i] - w / 2)) / w
+        out[lo:hi] += d * (0.5 - 0.5 * np.cos(np.pi * seg))
+        inc[hi] += d
+    return out + np.cumsum(inc)[:n]
 
 
 def motion_flight(n, fs, *, start=0.0, takeoff=10.0, climb=8.0, turns=4, turn_duration=20.0,
@@ -466,11 +498,11 @@ def motion_flight(n, fs, *, start=0.0, takeoff=10.0, climb=8.0, turns=4, turn_du
     airborne = (t > start) & (t < k[-1])
     wob = 0.004 * np.sin(2 * np.pi * 0.7 * t) * airborne
     yaw_t = yaw0 + np.cumsum(yawrate_t) / fs
-    R = Rotation.from_euler("ZYX", np.c_[yaw_t, pitch_t + wob, roll_t - wob])
+    R = _euler_zyx(yaw_t, pitch_t + wob, roll_t - wob)
     omega = rates_from_attitude(R, fs)
     # Coordinated turn: specific force along body z of the commanded (wobble-free) attitude, so
     # f_n = lambda R e_z with vertical part -g; level hover (and its small wobble) has none.
-    R_cmd = Rotation.from_euler("ZYX", np.c_[yaw_t, pitch_t, roll_t])
+    R_cmd = _euler_zyx(yaw_t, pitch_t, roll_t)
     ez_n = R_cmd.apply(np.tile([0.0, 0.0, 1.0], (int(n), 1)))
     lam = -GRAVITY / ez_n[:, 2]
     accel_nav = lam[:, None] * ez_n - np.array([0.0, 0.0, -GRAVITY])
@@ -719,7 +751,7 @@ def simulate(spec, *, seed=None):
     ref = spec.get("reference", {})
     ref_sigma = _per_axis(ref.get("sigma", 0.01), "reference.sigma")
     nu = rng.standard_normal((n, 3)) * ref_sigma[None, :]
-    reference = Rotation.from_rotvec(nu) * R
+    reference = _compose(Rotation.from_rotvec(nu), R)
     valid = np.ones((n, 3), bool)
     if ref.get("kind", "heading") == "heading":
         valid[:, :2] = False
