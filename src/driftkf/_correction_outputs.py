@@ -1,4 +1,4 @@
-"""Writing a log correction to a folder, and correcting many logs in parallel.
+"""Writing a log correction to a folder (many logs at once: :mod:`driftkf.fleet`).
 
 OUTDIR holds (written into a temporary folder renamed at the end, so a
 reader never sees half of it; an existing OUTDIR is refused unless
@@ -22,15 +22,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
-import traceback
 
 import numpy as np
 
-from ._errors import DriftKFError
 from ._output import atomic_dir
 
-__all__ = ["write_correction", "correct_logs", "CSV_NAME", "SUMMARY_NAME"]
+__all__ = ["write_correction", "CSV_NAME", "SUMMARY_NAME"]
 
 CSV_NAME = "corrected.csv"
 PARQUET_NAME = "corrected.parquet"
@@ -157,99 +154,3 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
             json.dump(_clean(summary), fh, indent=2, allow_nan=False)
             fh.write("\n")
     return written
-
-
-# ------------------------------------------------------------------- many logs at once
-
-def _subfolder_names(paths):
-    """One sub-folder name per log: its base name without extension, made unique."""
-    names, seen = [], {}
-    for p in paths:
-        stem = os.path.splitext(os.path.basename(os.fspath(p)))[0] or "log"
-        k = seen.get(stem, 0)
-        seen[stem] = k + 1
-        names.append(stem if k == 0 else f"{stem}-{k + 1}")
-    return names
-
-
-def _run_one(path, outdir, kwargs, force, plots):
-    """Correct one log into ``outdir``; returns a small JSON-ready outcome (never raises)."""
-    from .correction import correct_log
-    try:
-        result = correct_log(path, **kwargs)
-        written = write_correction(result, outdir, force=force, plots=plots)
-        return {"input": os.fspath(path), "outdir": os.fspath(outdir), "ok": True,
-                "mode": result.mode, "mode_reason": result.mode_reason,
-                "channels": len(result.channels), "outputs": written,
-                "warnings": list(result.warnings)}
-    except (DriftKFError, OSError) as exc:
-        return {"input": os.fspath(path), "outdir": os.fspath(outdir), "ok": False,
-                "error": f"{type(exc).__name__}: {exc}"}
-    except Exception as exc:  # a bug in driftkf: report it, keep the other logs going
-        return {"input": os.fspath(path), "outdir": os.fspath(outdir), "ok": False,
-                "error": f"internal error {type(exc).__name__}: {exc}",
-                "traceback": traceback.format_exc()}
-
-
-def correct_logs(paths, outdir, *, workers=None, force=False, plots=True, progress=False,
-                 **kwargs):
-    """Correct several logs, one sub-folder of ``outdir`` each, in parallel processes.
-
-    A log that fails is reported in its outcome and does not stop the others.
-
-    Parameters
-    ----------
-    paths : sequence of str or path-like
-    outdir : str or path-like
-        Created if needed; each log goes to ``outdir/<log base name>``
-        (refused when it exists, unless ``force``).
-    workers : int, optional
-        Number of processes (default: ``min(len(paths), os.cpu_count())``);
-        1 runs in this process.
-    **kwargs
-        Passed to :func:`driftkf.correct_log` (models, fit, reference...).
-
-    Returns
-    -------
-    list of dict
-        One outcome per log, in input order: ``ok``, ``outdir``, ``mode`` or
-        ``error``.
-    """
-    paths = [os.fspath(p) for p in paths]
-    outdir = os.fspath(outdir)
-    os.makedirs(outdir, exist_ok=True)
-    subdirs = [os.path.join(outdir, n) for n in _subfolder_names(paths)]
-    if workers is None:
-        workers = max(1, min(len(paths), os.cpu_count() or 1))
-    workers = max(1, int(workers))
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=len(paths), desc="logs", unit="log", file=sys.stderr)
-    outcomes = [None] * len(paths)
-    try:
-        if workers == 1 or len(paths) == 1:
-            for i, (p, d) in enumerate(zip(paths, subdirs)):
-                outcomes[i] = _run_one(p, d, kwargs, force, plots)
-                if bar is not None:
-                    bar.update(1)
-        else:
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-            import multiprocessing
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futures = {pool.submit(_run_one, p, d, kwargs, force, plots): i
-                           for i, (p, d) in enumerate(zip(paths, subdirs))}
-                for fut in as_completed(futures):
-                    i = futures[fut]
-                    try:
-                        outcomes[i] = fut.result()
-                    except Exception as exc:  # the worker process died
-                        outcomes[i] = {"input": paths[i], "outdir": subdirs[i], "ok": False,
-                                       "error": f"worker failed: {type(exc).__name__}: {exc}"}
-                    if bar is not None:
-                        bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    return outcomes

@@ -5,7 +5,7 @@ of a DataFlash (``.bin``) or telemetry (``.tlog``) log and gives, per
 sample, the drift estimate, its standard deviation and the corrected gyro
 ``raw - drift``. :func:`write_correction` writes the outputs (CSV/Parquet
 table, a corrected copy of the log in its own format, ``summary.json``,
-plots); :func:`correct_logs` does many logs in parallel processes;
+plots); :func:`correct_logs` does many logs (see :mod:`driftkf.fleet`);
 :func:`fit_log` fits one drift model per gyro channel from the log's still
 segments.
 
@@ -543,4 +543,5 @@ def _imu_for_core(imus, core):
 
 
 # Outputs and batch running live in their own private modules.
-from ._correction_outputs import correct_logs, write_correction  # noqa: E402
+from ._correction_outputs import write_correction  # noqa: E402
+from .fleet import correct_logs  # noqa: E402  (many logs: driftkf.fleet)

@@ -1,8 +1,13 @@
 """``driftkf correct LOG... -o OUTDIR``: correct the gyro channels of MAVLink logs.
 
-Exit codes: 0 when every log was corrected; 1 when some logs failed and
-others were corrected (each failure is reported on stderr); 2 when no log
-could be corrected, or on bad arguments.
+One log: OUTDIR is its output folder. Several logs (or ``--scheduler``):
+one sub-folder of OUTDIR per log plus the fleet summary ``fleet.csv`` /
+``fleet.json`` (see :mod:`driftkf.fleet`); complete sub-folders are skipped
+unless ``--force``.
+
+Exit codes: 0 when every log was corrected (or skipped as complete); 1 when
+some logs failed and others were corrected (each failure is reported on
+stderr); 2 when no log could be corrected, or on bad arguments.
 """
 
 from __future__ import annotations
@@ -41,7 +46,13 @@ def add_arguments(parser):
     parser.add_argument("--quiet", action="store_true",
                         help="no progress bar and no report (errors are still printed)")
     parser.add_argument("--workers", type=int, metavar="N",
-                        help="parallel processes for several logs (default: number of CPUs)")
+                        help="parallel processes for several logs (default: number of CPUs; "
+                             "1: one after the other in this process)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="run one task per log on a Dask cluster (tcp://host:8786); the "
+                             "workers must see the same paths (needs driftkf[fleet])")
+    parser.add_argument("--retries", type=int, default=2, metavar="K",
+                        help="with --scheduler: resubmit a task that raised K times (default 2)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
@@ -68,34 +79,40 @@ def _report(result, outdir, written):
 
 
 def run(args):
-    from ..correction import correct_log, correct_logs, load_models, write_correction
+    from ..correction import correct_log, load_models, write_correction
+    from ..fleet import run_fleet
     from .._errors import InputError
 
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers must be at least 1")
     if args.average < 1:
         raise InputError("--average must be at least 1")
+    if args.retries < 0:
+        raise InputError("--retries must be at least 0")
     models = load_models(args.model) if args.model else None
     kwargs = {"models": models, "fit": None if models is not None else args.fit,
               "average": args.average, "reference": args.reference, "causal": args.causal}
-    if len(args.logs) == 1:
+    if len(args.logs) == 1 and args.scheduler is None:
         result = correct_log(args.logs[0], progress=not args.quiet, **kwargs)
         written = write_correction(result, args.output, force=args.force,
                                    plots=not args.no_plots)
         if not args.quiet:
             _report(result, args.output, written)
         return 0
-    outcomes = correct_logs(args.logs, args.output, workers=args.workers, force=args.force,
-                            plots=not args.no_plots, progress=not args.quiet, **kwargs)
-    ok = [o for o in outcomes if o["ok"]]
-    for o in outcomes:
-        if o["ok"]:
-            if not args.quiet:
-                print(f"{o['input']}: {o['mode']} mode -> {o['outdir']}/")
-        else:
-            print(f"driftkf correct: error: {o['input']}: {o['error']}", file=sys.stderr)
+    report = run_fleet(args.logs, args.output, workers=args.workers, scheduler=args.scheduler,
+                       retries=args.retries, force=args.force, plots=not args.no_plots,
+                       progress=not args.quiet, **kwargs)
+    for o in report.outcomes:
+        if o["status"] == "failed":
+            print(f"driftkf correct: error: {o['input']}: {o['reason']}", file=sys.stderr)
+        elif not args.quiet:
+            what = f"{o['mode']} mode" if o["status"] == "ok" else "skipped (complete)"
+            print(f"{o['input']}: {what} -> {o['outdir']}/")
+    counts = report.counts()
     if not args.quiet:
-        print(f"{len(ok)} of {len(outcomes)} logs corrected into {os.fspath(args.output)}/")
-    if len(ok) == len(outcomes):
+        print(f"{counts['ok']} corrected, {counts['skipped']} skipped, {counts['failed']} "
+              f"failed of {len(report.outcomes)} logs ({report.backend}, "
+              f"{report.seconds:.1f} s); summary in {os.path.join(args.output, 'fleet.csv')}")
+    if counts["failed"] == 0:
         return 0
-    return 1 if ok else 2
+    return 1 if counts["failed"] < len(report.outcomes) else 2
