@@ -434,7 +434,7 @@ def _run_dask(jobs, options, scheduler, retries, tick, timeout):
         futures = {client.submit(correct_one, p, d, options, key=task_key(p, d, options),
                                  pure=False, retries=retries): i
                    for i, (p, d) in enumerate(jobs)}
-        for fut in distributed.as_completed(list(futures)):
+        for fut in distributed.as_completed(list(futures), loop=client.loop):
             i = futures[fut]
             try:
                 out[i] = fut.result()
