@@ -99,13 +99,16 @@ def test_demo_outputs_and_summary(demo_outputs):
 def test_cli_correct_refuses_existing_outdir_and_force_replaces(run_cli, tmp_path):
     out = tmp_path / "out"
     before = _sha(DEMO)
-    code, stdout, err = run_cli("correct", DEMO, "-o", out, "--quiet", "--no-plots")
+    code, stdout, err = run_cli("correct", DEMO, "-o", out, "--no-plots")
     assert code == 0, err
     assert (out / "corrected.bin").exists()
+    assert "still mode" in stdout and "residual mean" in stdout   # the report
+    assert "correct demo.bin" in err                              # the progress bar
     code, _, err = run_cli("correct", DEMO, "-o", out, "--quiet", "--no-plots")
     assert code == 2 and "exists" in err and "--force" in err
-    code, _, err = run_cli("correct", DEMO, "-o", out, "--quiet", "--no-plots", "--force")
+    code, stdout, err = run_cli("correct", DEMO, "-o", out, "--quiet", "--no-plots", "--force")
     assert code == 0, err
+    assert stdout == "" and err == ""                             # --quiet silences both
     assert _sha(DEMO) == before
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp")]
 

@@ -2,7 +2,7 @@
 
 The gyro ``w = omega + b + n`` (body frame, rad/s) drives an attitude
 propagation; a logged attitude (ATT, AHR2, ATTITUDE: the autopilot's own
-estimate) or the accelerometer's tilt is the measurement. Per reference
+estimate) is the measurement. Per reference
 interval ``j`` (between reference samples at ``t_j`` and ``t_{j+1}``) the
 body rotation vector ``d_j = log(q_j^-1 q_{j+1})`` is what an ideal gyro
 would integrate to over the interval, in that interval's body frame. A
@@ -20,15 +20,15 @@ filter plus noise.
 
 Observability: roll/pitch references make the x and y body axes' drift
 observable; the z (yaw) axis needs a heading reference (the logged yaw).
-With the accelerometer's tilt only, or a yaw that is constant or zero (no
-heading source), the z axis is reported unobservable and not corrected.
+With a yaw that is constant or zero (no heading source), the z axis is
+estimated on still segments only, or not corrected when there is none.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["euler_to_quat", "body_increments", "drift_measurements", "tilt_from_accel",
+__all__ = ["euler_to_quat", "body_increments", "drift_measurements",
            "estimate_reference_noise"]
 
 
@@ -113,22 +113,6 @@ def drift_measurements(t_gyro, gyro, t_ref, q_ref, still_segments=()):
     np.cumsum(inc, axis=0, out=cum_ref[1:])
     z = cum_ref - (G_at_ref - G_at_ref[0])
     return t_ref, z
-
-
-def tilt_from_accel(acc, *, g=9.80665, tolerance=0.05):
-    """Roll and pitch (rad) from the accelerometer, and where they are usable.
-
-    ArduPilot's body frame is forward-right-down and the accelerometer reads
-    the specific force, ``(0, 0, -g)`` level at rest. Tilt is usable only
-    where the specific force's norm is within ``tolerance * g`` of ``g``
-    (no manoeuvring acceleration to confuse with gravity).
-    """
-    acc = np.asarray(acc, dtype=np.float64)
-    ax, ay, az = acc[:, 0], acc[:, 1], acc[:, 2]
-    roll = np.arctan2(-ay, -az)
-    pitch = np.arctan2(ax, np.hypot(ay, az))
-    usable = np.abs(np.linalg.norm(acc, axis=1) - g) < tolerance * g
-    return roll, pitch, usable
 
 
 def estimate_reference_noise(z, *, floor=1e-4):
