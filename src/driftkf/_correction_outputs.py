@@ -140,14 +140,19 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
             if note:
                 result.warnings.append(note)
             result.metrics = compute_metrics(result)
-        if csv:
-            write_csv(os.path.join(tmp, CSV_NAME), result)
-            written["csv"] = CSV_NAME
-            if write_parquet(os.path.join(tmp, PARQUET_NAME), result):
-                written["parquet"] = PARQUET_NAME
-        if plots:
-            from ._plots_correction import write_plots
-            written.update(write_plots(result, tmp))
+        # The CSV formatter runs without the GIL: write the table in a thread
+        # while the plots are drawn (two cores: the two overlap).
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            table = pool.submit(write_csv, os.path.join(tmp, CSV_NAME), result) if csv else None
+            if plots:
+                from ._plots_correction import write_plots
+                written.update(write_plots(result, tmp))
+            if table is not None:
+                table.result()
+                written["csv"] = CSV_NAME
+        if csv and write_parquet(os.path.join(tmp, PARQUET_NAME), result):
+            written["parquet"] = PARQUET_NAME
         summary = result.summary()
         summary["outputs"] = dict(written, summary=SUMMARY_NAME)
         with open(os.path.join(tmp, SUMMARY_NAME), "w", encoding="utf-8") as fh:
