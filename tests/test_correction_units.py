@@ -166,13 +166,20 @@ def test_body_increments_small_rotation_limit():
 
 # ------------------------------------------------------------------------------ metrics
 
-def test_overlapping_adev_matches_the_noise_module():
-    from driftkf.allan import allan_variance
+def test_allan_metric_equals_a_direct_overlapping_computation():
+    """The before/after Allan metric (driftkf.allan underneath) against the IEEE 952
+    formula written out here."""
     rng = np.random.default_rng(3)
+    fs = 100.0
     y = rng.normal(0, 1e-3, 4000) + np.cumsum(rng.normal(0, 1e-6, 4000))
-    taus, adev = overlapping_adev(y, 100.0)
-    ref = allan_variance(y, 100.0, taus=taus)
-    assert_allclose(adev, np.sqrt(ref.avar), rtol=1e-9)
+    taus, adev = overlapping_adev(y, fs)
+    theta = np.concatenate([[0.0], np.cumsum(y)]) / fs
+    for tau, a in zip(taus, adev):
+        m = int(round(tau * fs))
+        d = theta[2 * m:] - 2 * theta[m:-m] + theta[:-2 * m]
+        assert_allclose(a, np.sqrt(np.sum(d * d) / (2 * tau * tau * d.size)), rtol=1e-9)
+    again_taus, _ = overlapping_adev(y[::-1], fs, taus)
+    assert_allclose(again_taus, taus)
 
 
 def test_inter_imu_rms_sees_a_drift_difference_not_the_shared_motion():

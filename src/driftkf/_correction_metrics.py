@@ -2,8 +2,8 @@
 
 - Residual mean on still segments, before and after: on a still vehicle the
   gyro should read zero, so whatever mean is left is drift not removed.
-- Allan deviation on still segments, before and after (the overlapping
-  estimator of :func:`overlapping_adev`).
+- Allan deviation on still segments, before and after
+  (:func:`driftkf.allan_variance`, the maximal-overlap estimator).
 - Between IMUs: both see the same motion, so the difference of two IMUs'
   gyros low-passed below 0.1 Hz is (mostly) the difference of their drifts;
   its RMS before and after says how much drift the correction removed.
@@ -21,8 +21,7 @@ import math
 import numpy as np
 import scipy.signal
 
-__all__ = ["still_residuals", "overlapping_adev", "inter_imu_lowpass_rms", "bias_agreement",
-           "octave_taus"]
+__all__ = ["still_residuals", "overlapping_adev", "inter_imu_lowpass_rms", "bias_agreement"]
 
 
 def _finite_or_none(x):
@@ -49,40 +48,21 @@ def still_residuals(t, raw, corrected, segments):
             "reduced": bool(abs(cm) < abs(rm))}
 
 
-def octave_taus(n, fs):
-    """Octave-spaced averaging times (s) from 1/fs up to a tenth of the record."""
-    m = []
-    k = 1
-    while k <= max(1, n // 10):
-        m.append(k)
-        k *= 2
-    return np.asarray(m, dtype=np.float64) / fs
-
-
 def overlapping_adev(y, fs, taus=None):
     """Overlapping Allan deviation of the rate series ``y`` (rad/s) at ``fs`` Hz.
 
-    ``sigma^2(tau) = 1 / (2 tau^2 (N - 2m)) * sum_k (theta[k+2m] - 2 theta[k+m] + theta[k])^2``
-    with ``theta`` the cumulative angle and ``m = tau * fs`` (IEEE Std 952).
-
-    Uses the noise-model package's implementation when it is present.
+    :func:`driftkf.allan_variance` (IEEE Std 952 maximal-overlap estimator) on
+    octave-spaced cluster times, or on ``taus`` (seconds) when given, so the
+    before and after curves share their cluster times.
 
     Returns
     -------
     taus, adev : ndarray
     """
-    y = np.asarray(y, dtype=np.float64)
-    if taus is None:
-        taus = octave_taus(y.size, fs)
-    ms = np.unique(np.maximum(1, np.rint(np.asarray(taus) * fs).astype(np.int64)))
-    ms = ms[2 * ms < y.size]
-    theta = np.concatenate([[0.0], np.cumsum(y)]) / fs
-    out = np.empty(ms.size)
-    for i, m in enumerate(ms):
-        d = theta[2 * m:] - 2.0 * theta[m:-m] + theta[:-2 * m]
-        tau = m / fs
-        out[i] = math.sqrt(np.sum(d * d) / (2.0 * tau * tau * d.size))
-    return ms / fs, out
+    from .allan import allan_variance
+    av = allan_variance(np.asarray(y, dtype=np.float64), fs,
+                        taus="octave" if taus is None else np.asarray(taus))
+    return np.asarray(av.taus), np.sqrt(np.asarray(av.avar))
 
 
 def _lowpass(y, fs, cutoff, order=4):

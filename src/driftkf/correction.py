@@ -504,8 +504,14 @@ def compute_metrics(result):
             sel = (c.times >= longest[0]) & (c.times <= longest[1])
             if sel.sum() >= 8:
                 fs = 1.0 / float(np.median(np.diff(c.times[sel])))
-                taus, before = overlapping_adev(c.raw[sel], fs)
-                _, after = overlapping_adev(c.corrected[sel], fs, taus)
+                try:
+                    taus, before = overlapping_adev(c.raw[sel], fs)
+                    _, after = overlapping_adev(c.corrected[sel], fs, taus)
+                except InputError as exc:  # e.g. a constant (quantised) still segment
+                    note = f"{c.name}: no Allan deviation metric: {exc}"
+                    if note not in result.warnings:  # metrics are recomputed after writing
+                        result.warnings.append(note)
+                    continue
                 metrics["allan"][c.name] = {"segment": [float(longest[0]), float(longest[1])],
                                             "tau_s": taus.tolist(), "raw": before.tolist(),
                                             "corrected": after.tolist()}
