@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+import scipy.linalg
 
 from .._errors import ModelError
 from ._ar_result import ARResult
@@ -27,9 +27,44 @@ def _check(x, order):
 
 
 def lag_matrix(x, order):
-    """Regressors ``[x_{t-1}, ..., x_{t-order}]`` for t = order..n-1, as a strided view."""
-    windows = sliding_window_view(x, order + 1)  # row t-order holds x[t-order .. t]
-    return windows[:, order - 1::-1] if order else windows[:, :0]
+    """``[x_{t-1}, ..., x_{t-order}, x_t]`` for t = order..n-1, column-major.
+
+    Column-major (Fortran) order makes each column one contiguous copy and
+    lets BLAS form ``Z'Z`` directly, several times faster than a row-major or
+    strided lag matrix on 10^6 samples.
+    """
+    nobs = x.size - order
+    Z = np.empty((nobs, order + 1), order="F")
+    for i in range(1, order + 1):
+        Z[:, i - 1] = x[order - i: order - i + nobs]
+    Z[:, order] = x[order:]
+    return Z
+
+
+def _solve_least_squares(Z):
+    """Coefficients of the last column of ``Z`` on the others, and their ``(X'X)^-1``.
+
+    Normal equations through a Cholesky factor, then one step of iterative
+    refinement on the residual, which brings the accuracy to that of a QR
+    solve for the well-conditioned lag matrices of (differenced) drift
+    series; a rank-deficient or badly conditioned matrix falls back to
+    ``numpy.linalg.lstsq``.
+    """
+    X, target = Z[:, :-1], Z[:, -1]
+    G = X.T @ X
+    try:
+        c = scipy.linalg.cho_factor(G)
+        if np.linalg.cond(G) > 1e10:
+            raise np.linalg.LinAlgError
+        params = scipy.linalg.cho_solve(c, X.T @ target)
+        params += scipy.linalg.cho_solve(c, X.T @ (target - X @ params))
+        g_inv = scipy.linalg.cho_solve(c, np.eye(G.shape[0]))
+    except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
+        params, _, rank, _ = np.linalg.lstsq(X, target, rcond=None)
+        if rank < X.shape[1]:
+            raise ModelError(f"lag matrix of AR({X.shape[1]}) is rank deficient (rank {rank})") from None
+        g_inv = np.linalg.pinv(G)
+    return params, g_inv
 
 
 def ar_ols(x, order, *, demean=True):
@@ -68,14 +103,11 @@ def ar_ols(x, order, *, demean=True):
     if order == 0:
         sigma2 = float(target @ target / nobs)
         return ARResult(np.empty(0), sigma2, np.empty(0), nobs, mean, "ols")
-    X = lag_matrix(xc, order)
-    params, _, rank, _ = np.linalg.lstsq(X, target, rcond=None)
-    if rank < order:
-        raise ModelError(f"lag matrix of AR({order}) is rank deficient (rank {rank})")
-    resid = target - X @ params
+    Z = lag_matrix(xc, order)
+    params, g_inv = _solve_least_squares(Z)
+    resid = target - Z[:, :-1] @ params
     sigma2 = float(resid @ resid / nobs)
-    cov = sigma2 * np.linalg.inv(X.T @ X)
-    return ARResult(params, sigma2, np.sqrt(np.diag(cov)), nobs, mean, "ols")
+    return ARResult(params, sigma2, np.sqrt(np.diag(g_inv) * sigma2), nobs, mean, "ols")
 
 
 def ar_ols_sigma2_path(x, max_order, *, demean=True):
@@ -94,7 +126,7 @@ def ar_ols_sigma2_path(x, max_order, *, demean=True):
     """
     x, max_order = _check(x, max_order)
     xc = x - x.mean() if demean else x
-    Z = np.column_stack([lag_matrix(xc, max_order), xc[max_order:]])
+    Z = lag_matrix(xc, max_order)
     nobs = Z.shape[0]
     try:
         # The Gram matrix is cheap (one pass); its Cholesky factor is the R of a QR.

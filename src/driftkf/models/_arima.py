@@ -21,6 +21,7 @@ from ..series import check_series
 from ._ar import AR_METHODS, fit_ar, select_ar_order
 from ._arma_ss import arima_state, arima_state_space, arma_residuals
 from ._base import DriftModel, register_model
+from ._unitroot import adf_test, kpss_test
 
 __all__ = ["ARIMADrift", "LevelsAR", "levels_from_differences", "differences_from_levels",
            "select_differencing"]
@@ -153,7 +154,9 @@ def select_differencing(y, *, max_d=2, alpha=0.05, max_lag=20):
     (p >= ``alpha``); otherwise difference once more, up to ``max_d``. The
     ADF regression uses a fixed lag count (Schwert's rule capped at
     ``max_lag``) rather than an AIC search, which on 10^6 samples costs
-    dozens of regressions.
+    dozens of regressions. Both tests are the one-pass versions of
+    :mod:`driftkf.models._unitroot`, equal to statsmodels' ``adfuller``
+    (``autolag=None``) and ``kpss`` (``nlags="auto"``).
 
     Returns
     -------
@@ -163,8 +166,6 @@ def select_differencing(y, *, max_d=2, alpha=0.05, max_lag=20):
         "kpss_stat", "kpss_pvalue", "stationary"}`` (KPSS p-values are
         clipped to the 0.01..0.1 table of statsmodels).
     """
-    from statsmodels.tsa.stattools import adfuller, kpss
-
     x = np.asarray(y, dtype=np.float64)
     tests = []
     for d in range(max_d + 1):
@@ -173,14 +174,11 @@ def select_differencing(y, *, max_d=2, alpha=0.05, max_lag=20):
         if x.size < 20 or np.ptp(x) == 0.0:
             raise ModelError(f"too few or constant values ({x.size}) to test stationarity at d = {d}")
         lags = _adf_lags(x.size, max_lag)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # KPSS table-range InterpolationWarning
-            adf = adfuller(x, maxlag=lags, autolag=None, regression="c", result_object=True)
-            kp = kpss(x, regression="c", nlags="auto", result_object=True)
-        stationary = bool(adf.pvalue < alpha and kp.pvalue >= alpha)
-        tests.append({"d": d, "adf_stat": float(adf.statistic), "adf_pvalue": float(adf.pvalue),
-                      "adf_lags": int(lags), "kpss_stat": float(kp.statistic),
-                      "kpss_pvalue": float(kp.pvalue), "stationary": stationary})
+        adf_stat, adf_p = adf_test(x, lags)
+        kpss_stat, kpss_p, _ = kpss_test(x)
+        stationary = bool(adf_p < alpha and kpss_p >= alpha)
+        tests.append({"d": d, "adf_stat": adf_stat, "adf_pvalue": adf_p, "adf_lags": int(lags),
+                      "kpss_stat": kpss_stat, "kpss_pvalue": kpss_p, "stationary": stationary})
         if stationary:
             return d, tests
     return max_d, tests
