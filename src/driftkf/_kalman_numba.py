@@ -18,6 +18,26 @@ _LOG_2PI = math.log(2.0 * math.pi)
 
 
 @njit(cache=True)
+def _cp1(dst, src):
+    for a in range(dst.shape[0]):
+        dst[a] = src[a]
+
+
+@njit(cache=True)
+def _cp2(dst, src):
+    for a in range(dst.shape[0]):
+        for b in range(dst.shape[1]):
+            dst[a, b] = src[a, b]
+
+
+@njit(cache=True)
+def _fill2(dst, v):
+    for a in range(dst.shape[0]):
+        for b in range(dst.shape[1]):
+            dst[a, b] = v
+
+
+@njit(cache=True)
 def _sym(A):
     n = A.shape[0]
     for a in range(n):
@@ -64,7 +84,7 @@ def _F_P_Ft(rowptr, cols, vals, P, Q, alpha_sq, tmp, out):
 def _cholesky_inverse(S, Sinv, L):
     """Sinv = S^-1 through the Cholesky factor; returns log det S, or NaN when S is not PD."""
     m = S.shape[0]
-    L[:, :] = 0.0
+    _fill2(L, 0.0)
     for j in range(m):
         d = S[j, j]
         for k in range(j):
@@ -81,7 +101,8 @@ def _cholesky_inverse(S, Sinv, L):
     for j in range(m):
         logdet += 2.0 * math.log(L[j, j])
     # Sinv = L^-T L^-1: invert L (lower) in place into Linv, then multiply.
-    Linv = np.zeros((m, m))
+    Linv = np.empty((m, m))
+    _fill2(Linv, 0.0)
     for j in range(m):
         Linv[j, j] = 1.0 / L[j, j]
         for i in range(j + 1, m):
@@ -238,6 +259,16 @@ def _readout(Rr, x, P, ro_m, ro_v, i, tmp):
 
 
 @njit(cache=True)
+def _readout_mean(Rr, x, ro_m, i):
+    nr, n = Rr.shape
+    for r in range(nr):
+        s = 0.0
+        for j in range(n):
+            s += Rr[r, j] * x[j]
+        ro_m[i, r] = s
+
+
+@njit(cache=True)
 def _readout_var(Rr, P, out):
     nr, n = Rr.shape
     for r in range(nr):
@@ -274,7 +305,7 @@ def _predict_mean(rowptr, cols, vals, x, xt, B, U, i, has_u):
             for c in range(n_u):
                 s += B[a, c] * U[i, c]
             xt[a] += s
-    x[:] = xt
+    _cp1(x, xt)
 
 
 @njit(cache=True)
@@ -288,7 +319,7 @@ def _update_step(P, P_out, x, z, mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A, W, WH, KR
     m = z.shape[0]
     n = P.shape[0]
     if mo == 0:
-        P_out[:, :] = P
+        _cp2(P_out, P)
         return False, 0.0
     k = 0
     for c in range(m):
@@ -303,21 +334,27 @@ def _update_step(P, P_out, x, z, mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A, W, WH, KR
                     kk += 1
             k += 1
     if mo == m:
-        logdet = _update_cov(P, Ho, Ro, P_out, Kc, Sinv, A, W, WH, KR, S, L)
-        if math.isnan(logdet):
-            return True, 0.0
-        cLogdet[ph] = logdet
-        return False, _update_mean(x, Kc, Ho, zo, Sinv, logdet, y)
-    # partial step: buffers of the observed size
-    Hp = Ho[:mo].copy()
-    Kp = np.empty((n, mo))
-    Sip = np.empty((mo, mo))
-    ld = _update_cov(P, Hp, Ro[:mo, :mo].copy(), P_out, Kp, Sip, np.empty((n, mo)), W,
-                     np.empty((n, mo)), np.empty((n, mo)), np.empty((mo, mo)),
-                     np.empty((mo, mo)))
-    if math.isnan(ld):
+        Hs, Rs, zs, Ks, Sis, As, WHs, KRs, Ss, Ls, ys = Ho, Ro, zo, Kc, Sinv, A, WH, KR, S, L, y
+    else:
+        # partial step: buffers of the observed size
+        Hs = np.empty((mo, n))
+        Rs = np.empty((mo, mo))
+        zs = np.empty(mo)
+        for c in range(mo):
+            zs[c] = zo[c]
+            for j in range(n):
+                Hs[c, j] = Ho[c, j]
+            for d in range(mo):
+                Rs[c, d] = Ro[c, d]
+        Ks, As, WHs, KRs = np.empty((n, mo)), np.empty((n, mo)), np.empty((n, mo)), np.empty((n, mo))
+        Sis, Ss, Ls = np.empty((mo, mo)), np.empty((mo, mo)), np.empty((mo, mo))
+        ys = np.empty(mo)
+    logdet = _update_cov(P, Hs, Rs, P_out, Ks, Sis, As, W, WHs, KRs, Ss, Ls)
+    if math.isnan(logdet):
         return True, 0.0
-    return False, _update_mean(x, Kp, Hp, zo[:mo].copy(), Sip, ld, np.empty(mo))
+    if mo == m:
+        cLogdet[ph] = logdet
+    return False, _update_mean(x, Ks, Hs, zs, Sis, logdet, ys)
 
 
 @njit(cache=True)
@@ -380,9 +417,11 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
     nr = Rr.shape[0]
     has_ro = ro_m.shape[0] > 0
 
-    x = x0.copy()
+    x = np.empty(n)
+    _cp1(x, x0)
     xt = np.empty(n)
-    P = P0.copy()
+    P = np.empty((n, n))
+    _cp2(P, P0)
     P_a = np.empty((n, n))   # scratch covariances
     P_b = np.empty((n, n))
     tmp = np.empty((n, n))
@@ -402,8 +441,11 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
     cK = np.empty((p, n, m))
     cSinv = np.empty((p, m, m))
     cLogdet = np.empty(p)
-    cPprior = np.full((p, n, n), np.nan)
-    cPpost = np.full((p, n, n), np.nan)
+    cPprior = np.empty((p, n, n))
+    cPpost = np.empty((p, n, n))
+    for k in range(p):
+        _fill2(cPprior[k], np.nan)
+        _fill2(cPpost[k], np.nan)
     cRoVar = np.empty((p, max(nr, 1)))
     ro_tmp = np.empty(max(nr, 1))
     n_conv = 0
@@ -423,8 +465,8 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
             n_steady += i_end - i
             if store_P:
                 for k in range(i, i_end):
-                    Ps[k, :, :] = cPpost[0]
-                    Pps[k, :, :] = cPprior[0]
+                    _cp2(Ps[k], cPpost[0])
+                    _cp2(Pps[k], cPprior[0])
             if has_ro:
                 for k in range(i, i_end):
                     for r in range(nr):
@@ -445,98 +487,59 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
             n_conv = 0
             last = (i - 1 + i_offset) % p
             if update_first:
-                P[:, :] = cPprior[last]
+                _cp2(P, cPprior[last])
             else:
-                P[:, :] = cPpost[last]
+                _cp2(P, cPpost[last])
 
         if steady:
+            # general steady state (vector z, periodic model or update first): cached gains
             n_steady += 1
             for c in range(m):
                 zo[c] = Z[i, c]
-            if update_first:
-                loglik += _update_mean(x, cK[ph], H, zo, cSinv[ph], cLogdet[ph], y)
-                if store_x:
-                    xs[i, :] = x
-                if store_P:
-                    Ps[i, :, :] = cPpost[ph]
-                if has_ro:
-                    _readout(Rr, x, P[:0], ro_m, ro_v, i, tmp)
-                    for r in range(nr):
-                        ro_v[i, r] = cRoVar[ph, r]
-                _F_x(rowptr[ph], cols[ph], vals[ph], x, xt)
-                if n_u > 0 and has_u:
-                    for a in range(n):
-                        s = 0.0
-                        for c in range(n_u):
-                            s += B[a, c] * U[i, c]
-                        xt[a] += s
-                x[:] = xt
-                if store_x:
-                    xps[i, :] = x
-                if store_P:
-                    Pps[i, :, :] = cPprior[ph]
-            else:
-                _F_x(rowptr[ph], cols[ph], vals[ph], x, xt)
-                if n_u > 0 and has_u:
-                    for a in range(n):
-                        s = 0.0
-                        for c in range(n_u):
-                            s += B[a, c] * U[i, c]
-                        xt[a] += s
-                x[:] = xt
-                if store_x:
-                    xps[i, :] = x
-                if store_P:
-                    Pps[i, :, :] = cPprior[ph]
-                loglik += _update_mean(x, cK[ph], H, zo, cSinv[ph], cLogdet[ph], y)
-                if store_x:
-                    xs[i, :] = x
-                if store_P:
-                    Ps[i, :, :] = cPpost[ph]
-                if has_ro:
-                    _readout(Rr, x, P[:0], ro_m, ro_v, i, tmp)
-                    for r in range(nr):
-                        ro_v[i, r] = cRoVar[ph, r]
+            for half in range(2):
+                if (half == 0) == update_first:
+                    loglik += _update_mean(x, cK[ph], H, zo, cSinv[ph], cLogdet[ph], y)
+                    if store_x:
+                        _cp1(xs[i], x)
+                    if store_P:
+                        _cp2(Ps[i], cPpost[ph])
+                    if has_ro:
+                        _readout_mean(Rr, x, ro_m, i)
+                        for r in range(nr):
+                            ro_v[i, r] = cRoVar[ph, r]
+                else:
+                    _predict_mean(rowptr[ph], cols[ph], vals[ph], x, xt, B, U, i, has_u)
+                    if store_x:
+                        _cp1(xps[i], x)
+                    if store_P:
+                        _cp2(Pps[i], cPprior[ph])
             continue
 
-        # ---- full recursion with three covariance buffers:
-        # P (carried in), P_a (between the two halves of the step), P_b (carried out)
-        if not update_first:
-            _predict_mean(rowptr[ph], cols[ph], vals[ph], x, xt, B, U, i, has_u)
-            _F_P_Ft(rowptr[ph], cols[ph], vals[ph], P, Q[ph], alpha_sq, tmp, P_a)
-            if store_x:
-                xps[i, :] = x
-            if store_P:
-                Pps[i, :, :] = P_a
-            status, ll = _update_step(P_a, P_b, x, Z[i], mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A,
-                                      tmp, WH, KR, S, L, cLogdet, ph)
-            if status:
-                return i, loglik, n_steady
-            loglik += ll
-            if store_x:
-                xs[i, :] = x
-            if store_P:
-                Ps[i, :, :] = P_b
-            if has_ro:
-                _readout(Rr, x, P_b, ro_m, ro_v, i, tmp)
-        else:
-            status, ll = _update_step(P, P_a, x, Z[i], mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A,
-                                      tmp, WH, KR, S, L, cLogdet, ph)
-            if status:
-                return i, loglik, n_steady
-            loglik += ll
-            if store_x:
-                xs[i, :] = x
-            if store_P:
-                Ps[i, :, :] = P_a
-            if has_ro:
-                _readout(Rr, x, P_a, ro_m, ro_v, i, tmp)
-            _predict_mean(rowptr[ph], cols[ph], vals[ph], x, xt, B, U, i, has_u)
-            _F_P_Ft(rowptr[ph], cols[ph], vals[ph], P_a, Q[ph], alpha_sq, tmp, P_b)
-            if store_x:
-                xps[i, :] = x
-            if store_P:
-                Pps[i, :, :] = P_b
+        # ---- full recursion with three covariance buffers: P (carried in), P_a (between
+        # the two halves of the step), P_b (carried out); filterpy's order, predict first
+        # unless update_first.
+        for half in range(2):
+            src = P if half == 0 else P_a
+            dst = P_a if half == 0 else P_b
+            if (half == 0) == update_first:
+                status, ll = _update_step(src, dst, x, Z[i], mo, H, R, Ho, Ro, zo, y, Kc, Sinv,
+                                          A, tmp, WH, KR, S, L, cLogdet, ph)
+                if status:
+                    return i, loglik, n_steady
+                loglik += ll
+                if store_x:
+                    _cp1(xs[i], x)
+                if store_P:
+                    _cp2(Ps[i], dst)
+                if has_ro:
+                    _readout(Rr, x, dst, ro_m, ro_v, i, tmp)
+            else:
+                _predict_mean(rowptr[ph], cols[ph], vals[ph], x, xt, B, U, i, has_u)
+                _F_P_Ft(rowptr[ph], cols[ph], vals[ph], src, Q[ph], alpha_sq, tmp, dst)
+                if store_x:
+                    _cp1(xps[i], x)
+                if store_P:
+                    _cp2(Pps[i], dst)
 
         # ---- steady-state bookkeeping (P_b is carried to the next step)
         if steady_state:
@@ -549,13 +552,13 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
                     same = _converged(P_b, c_out, steady_tol)
                 if p > 1 or same:
                     if update_first:
-                        cPprior[ph] = P_b
-                        cPpost[ph] = P_a
+                        _cp2(cPprior[ph], P_b)
+                        _cp2(cPpost[ph], P_a)
                     else:
-                        cPpost[ph] = P_b
-                        cPprior[ph] = P_a
-                    cK[ph] = Kc
-                    cSinv[ph] = Sinv
+                        _cp2(cPpost[ph], P_b)
+                        _cp2(cPprior[ph], P_a)
+                    _cp2(cK[ph], Kc)
+                    _cp2(cSinv[ph], Sinv)
                     if nr > 0:
                         _readout_var(Rr, cPpost[ph], ro_tmp)
                         cRoVar[ph, :nr] = ro_tmp[:nr]
@@ -566,19 +569,19 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
                 n_conv = 0
                 if p > 1:
                     # a partial or missing step invalidates the cache of its phase
-                    cPpost[ph] = np.nan
-                    cPprior[ph] = np.nan
+                    _fill2(cPpost[ph], np.nan)
+                    _fill2(cPprior[ph], np.nan)
         P, P_b = P_b, P
 
-    x_last[:] = x
+    _cp1(x_last, x)
     if steady:
         last = (n_steps - 1 + i_offset) % p
         if update_first:
-            P_last[:, :] = cPprior[last]
+            _cp2(P_last, cPprior[last])
         else:
-            P_last[:, :] = cPpost[last]
+            _cp2(P_last, cPpost[last])
     else:
-        P_last[:, :] = P
+        _cp2(P_last, P)
     return -1, loglik, n_steady
 
 
@@ -586,7 +589,7 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
 def _chol_solve_sym(Pp, Bm, X, L):
     """X = Pp^-1 Bm for symmetric PD Pp (n, n), Bm (n, k); False if Pp is not PD."""
     n = Pp.shape[0]
-    L[:, :] = 0.0
+    _fill2(L, 0.0)
     for j in range(n):
         d = Pp[j, j]
         for k in range(j):
@@ -626,19 +629,21 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
     has_ro = ro_m.shape[0] > 0
     if n_steps == 0:
         return -1
+    xn = np.empty(n)                     # smoothed mean of step k+1
+    Pn = np.empty((n, n))                # smoothed covariance of step k+1
     if has_next:
-        xn = x_next.copy()
-        Pn = P_next.copy()
+        _cp1(xn, x_next)
+        _cp2(Pn, P_next)
         k_start = n_steps - 1
     else:
-        xn = Xs[n_steps - 1].copy()          # smoothed mean of step k+1
-        Pn = Ps[n_steps - 1].copy()          # smoothed covariance of step k+1
+        _cp1(xn, Xs[n_steps - 1])
+        _cp2(Pn, Ps[n_steps - 1])
         k_start = n_steps - 2
         if keep_x:
             xs[n_steps - 1] = xn
         if full:
             Pss[n_steps - 1] = Pn
-            Ks[n_steps - 1] = 0.0
+            _fill2(Ks[n_steps - 1], 0.0)
             Pps[n_steps - 1] = Ps[n_steps - 1]
         if has_ro:
             _readout(Rr, xn, Pn, ro_m, ro_v, n_steps - 1, Pn)
@@ -683,7 +688,8 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
             have_gain = True
         # x_k = x_f + K (x_{k+1} - F x_f)
         _F_x(rowptr[ph], cols[ph], vals[ph], Xs[k], Fx)
-        xk = Xs[k].copy()
+        xk = np.empty(n)
+        _cp1(xk, Xs[k])
         for a in range(n):
             s = 0.0
             for b in range(n):
@@ -709,15 +715,15 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
             for b in range(a, n):
                 Pn[a, b] = Pk[a, b] + FP[a, b]
                 Pn[b, a] = Pn[a, b]
-        xn[:] = xk
+        _cp1(xn, xk)
         if keep_x:
-            xs[k] = xk
+            _cp1(xs[k], xk)
         if full:
-            Pss[k] = Pn
-            Ks[k] = K
-            Pps[k] = Pp
+            _cp2(Pss[k], Pn)
+            _cp2(Ks[k], K)
+            _cp2(Pps[k], Pp)
         if has_ro:
             _readout(Rr, xn, Pn, ro_m, ro_v, k, tmp)
-    x_next[:] = xn
-    P_next[:, :] = Pn
+    _cp1(x_next, xn)
+    _cp2(P_next, Pn)
     return -1
