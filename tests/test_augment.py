@@ -233,3 +233,30 @@ def test_ukf_augmentation_equals_kf_augmentation(points):
     assert_allclose(np.array(Ps), P_ref, rtol=1e-8, atol=1e-12)
     with pytest.raises(StepError, match="built for dt"):
         aukf.predict(dt=2 * DT, u=0.0)
+
+
+def test_fitted_drift_models_plug_in_with_their_step():
+    import driftkf
+    from driftkf.statespace import discretize
+
+    rng = np.random.default_rng(0)
+    y = np.cumsum(rng.normal(size=20000)) * 1e-5 + rng.normal(size=20000) * 1e-3
+    gm = driftkf.GaussMarkov(average=100).fit(y, 100.0)      # a model of 1 s means
+    ss = gm.state_space()
+    assert ss.dt == pytest.approx(1.0) and ss.continuous is not None
+    new, idx = augment(angle_host(), gm, input_states=0, dt=DT)  # exact through (A, Qc)
+    F_ref, Q_ref = discretize(ss.continuous[0], ss.continuous[1], DT)
+    blk = idx.drifts[0]
+    assert_allclose(new.F[blk, blk], F_ref, rtol=1e-13, atol=1e-15)
+    assert_allclose(new.Q[blk, blk], Q_ref, rtol=1e-13, atol=1e-30)
+    assert_allclose(new.F[0, blk], -DT * ss.H, rtol=0)
+
+    ar = driftkf.ARIMADrift(order=(2, 0, 0), average=100).fit(y, 100.0)
+    assert ar.state_space().continuous is None
+    with pytest.raises(StepError, match="use method='hold'"):
+        augment(angle_host(), ar, input_states=0, dt=DT)
+    held, hidx = augment(angle_host(), ar, input_states=0, dt=DT, step_method="hold")
+    assert hidx.periodic[0].shape[0] == 100
+    blk = hidx.drifts[0]
+    assert_allclose(hidx.periodic[0][99][blk, blk], ar.state_space().F, rtol=0)
+    assert_allclose(hidx.periodic[0][0][blk, blk], np.eye(blk.stop - blk.start), rtol=0)
