@@ -8,10 +8,12 @@ array built from pymavlink's own wire layout (``unpacker.format``, ``ordered_fie
 MAVLink 2's truncated payloads zero-filled as pymavlink does.
 
 On a clean file this yields exactly pymavlink's messages and receive times. A packet whose
-checksum fails is skipped whole, as pymavlink does (its BAD_DATA), and counted. Bytes that do
-not frame as a packet are skipped one at a time; after such bytes a packet is trusted only if
-its timestamp is plausible (within 3 days of the last good one, pymavlink's own rule) and its
-checksum is good (or, for a message type unknown to the dialect, the next packet frames too).
+checksum fails is skipped whole, as pymavlink does (its BAD_DATA), and counted, when it looks
+like a damaged packet: its timestamp is plausible (within 3 days of the last good one,
+pymavlink's own rule) and a packet frames right after it; otherwise (garbage that happens to
+contain a start byte) the scan moves on one byte. Bytes that do not frame as a packet are
+skipped one at a time; after such bytes a packet is trusted only if its timestamp is plausible
+and its checksum good (or, for a message type unknown to the dialect, the next packet frames).
 
 References
 ----------
@@ -194,13 +196,21 @@ def _scan(data, crc_ids, crc_vals):
         status = 0
         if good:
             status = _check(data, pos, hlen, plen, msgid, flags, crc_ids, crc_vals)
-            if resyncing:
-                ts = np.int64(_timestamp(data, pos))
-                if last_ts >= 0:
-                    plausible = abs(ts - last_ts) <= 259200000000
-                else:
-                    plausible = 946684800000000 <= ts <= 4102444800000000
-                if not plausible or status == 1 or status == 3:
+            ts = np.int64(_timestamp(data, pos))
+            if last_ts >= 0:
+                plausible = abs(ts - last_ts) <= 259200000000        # 3 days, in us
+            else:
+                plausible = 946684800000000 <= ts <= 4102444800000000  # years 2000-2100
+            if status == 1 or status == 3:
+                # skipped whole (pymavlink's BAD_DATA) only when it looks like a damaged
+                # packet: a plausible time and a packet framing right after it; otherwise
+                # its first byte is garbage and the scan moves on by one byte
+                nxt = pos + total
+                follows = nxt >= n or _frame(data, nxt)[0] > 0
+                if resyncing or not (plausible and follows):
+                    good = False
+            elif resyncing:
+                if not plausible:
                     good = False
                 elif status == 2:
                     nxt = pos + total
