@@ -14,7 +14,9 @@ shifted so time keeps increasing), then times, in the same run:
 The source log has GPS messages, so pymavlink's clock set-up finds one at once instead of
 scanning the whole file (its slow path on logs without GPS).
 
-Run:  PYTHONPATH=src python benchmarks/bench_logio.py [--size-mb 110] [--src LOG]
+It also times read_log on a tlog replicated to ~24 MB against pymavlink's recv_match loop.
+
+Run:  PYTHONPATH=src python benchmarks/bench_logio.py [--size-mb 110] [--src LOG] [--tlog-mb 24]
 """
 
 import argparse
@@ -135,12 +137,52 @@ def time_pymavlink_all(path, limit_bytes):
     return time.perf_counter() - t, time.process_time() - c, n, prefix.stat().st_size
 
 
+TLOG_SRC = REPO.parent / "shared" / "data" / "logs" / "bruno_20211123-010337.tlog"
+TLOG_TYPES = ["RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "HIGHRES_IMU", "ATTITUDE",
+              "AHRS", "HEARTBEAT", "PARAM_VALUE"]
+
+
+def bench_tlog(size_mb):
+    """read_log on a replicated tlog against pymavlink's recv_match loop on the same file."""
+    work = HERE / "_work"
+    big = work / f"replicated_{int(size_mb)}MB.tlog"
+    if not big.exists():
+        data = TLOG_SRC.read_bytes()
+        reps = int(np.ceil(size_mb * 1e6 / len(data)))
+        with open(big.with_suffix(".tmp"), "wb") as fh:
+            for _ in range(reps):
+                fh.write(data)   # receive times restart at each copy: flagged, not a problem
+        os.replace(big.with_suffix(".tmp"), big)
+    sys.path.insert(0, str(REPO / "src"))
+    import driftkf
+    from pymavlink import mavutil
+
+    driftkf.read_log(TLOG_SRC)
+    t, c = time.perf_counter(), time.process_time()
+    log = driftkf.read_log(big)
+    ours = (time.perf_counter() - t, time.process_time() - c)
+    n_ours = sum(log.message_counts().values())
+    t, c = time.perf_counter(), time.process_time()
+    conn = mavutil.mavlink_connection(str(big))
+    n = 0
+    while conn.recv_match(type=TLOG_TYPES) is not None:
+        n += 1
+    theirs = (time.perf_counter() - t, time.process_time() - c)
+    size = big.stat().st_size / 1e6
+    print(f"tlog {big.name} ({size:.1f} MB, {n_ours} packets): driftkf.read_log "
+          f"{ours[0]:.3f} s wall / {ours[1]:.3f} s CPU; pymavlink recv_match(type=[{len(TLOG_TYPES)} "
+          f"types]) {theirs[0]:.2f} s wall / {theirs[1]:.2f} s CPU ({n} messages) -> "
+          f"{theirs[0] / ours[0]:.1f}x wall, {theirs[1] / ours[1]:.1f}x CPU")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size-mb", type=float, default=110.0)
     ap.add_argument("--src", type=pathlib.Path, default=DEFAULT_SRC)
     ap.add_argument("--prefix-mb", type=float, default=20.0,
                     help="prefix on which the all-message pymavlink loop is timed")
+    ap.add_argument("--tlog-mb", type=float, default=24.0,
+                    help="size of the replicated tlog (0: skip the tlog comparison)")
     ap.add_argument("--child", type=pathlib.Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -180,6 +222,8 @@ def main():
           f"{tp / d['best_wall']:.1f}x wall, {cp / d['best_cpu']:.1f}x CPU")
     print(f"ratio, plain all-message loop (extrapolated) / driftkf best:  "
           f"{ta * scale / d['best_wall']:.1f}x wall, {ca * scale / d['best_cpu']:.1f}x CPU")
+    if args.tlog_mb > 0:
+        bench_tlog(args.tlog_mb)
 
 
 if __name__ == "__main__":
