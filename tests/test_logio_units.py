@@ -273,3 +273,31 @@ def test_high_rate_gyr_and_acc_messages(real_data, tmp_path):
         assert_allclose(imu.accel[0].times + log.time_origin, a[:, 0], atol=1e-9, rtol=0)
         assert_allclose(imu.gyro[0].rate_hz, 1000.0, rtol=1e-6)
         assert imu.gyro[0].source == ("GYR", "GyrX") and imu.accel[0].units == "m/s^2"
+
+
+def test_to_series_is_an_explicit_resampling_of_a_rate_channel():
+    t = np.array([0.0, 0.04, 0.08, 0.12, 0.2])          # one missing sample at 0.16
+    v = np.array([1.0, 2.0, 3.0, 4.0, 6.0]) * 1e-3
+    s = _chan(t, v).to_series(25.0)
+    assert s.fs == 25.0 and s.values.shape == (6,)
+    assert_allclose(s.values, [1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3], rtol=1e-12)
+    assert s.meta["gaps"] == 0 and s.meta["channel"] == "X.GyrX"
+    acc = Channel.build("X.AccX", t, v, "m/s^2", "accel")
+    with pytest.raises(InputError):
+        acc.to_series(25.0)
+
+
+@pytest.mark.real_data
+def test_export_parquet_or_a_clear_error(real_data, run_cli, tmp_path):
+    path = real_data / "logs" / "pymavlink_test.BIN"
+    out = tmp_path / "ch.parquet"
+    code, _, err = run_cli("export-channels", path, "-o", out)
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        assert code == 2 and "pyarrow" in err and not out.exists()
+        return
+    assert code == 0
+    table = pq.read_table(out).to_pydict()
+    log = driftkf.read_log(path)
+    assert len(table["value"]) == sum(len(c) for c in log.channels.values())

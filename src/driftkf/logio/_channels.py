@@ -188,6 +188,26 @@ class Channel:
         """
         return resample(self, fs, t0=t0, t1=t1)
 
+    def to_series(self, fs, *, t0=None, t1=None, source=""):
+        """A :class:`driftkf.Series` for the models: this rate channel resampled at ``fs``.
+
+        The resampling is :func:`resample` (explicit: ``fs`` is required). Pick a still
+        segment first (``between``), and ``fs`` near ``rate_hz`` to avoid inventing samples.
+
+        Raises
+        ------
+        InputError
+            The channel is not an angular rate (gyro or gyro bias), or :func:`resample`'s.
+        """
+        from ..series import Series
+
+        if self.units != "rad/s":
+            raise InputError(f"{self.name} is in {self.units}, not an angular rate")
+        _, values = resample(self, fs, t0=t0, t1=t1)
+        meta = {"channel": self.name, "resampled_from_hz": self.rate_hz,
+                "gaps": len(self.gaps)}
+        return Series(values, float(fs), source or self.name, 1, meta)
+
     def __repr__(self):
         return (f"Channel({self.name!r}, n={len(self)}, rate={self.rate_hz:.4g} Hz, "
                 f"units={self.units!r}, dead={self.dead}, gaps={len(self.gaps)})")
