@@ -6,8 +6,7 @@ Gauss-Markov):
 1. driftkf.allan_variance (octave taus, with EDF and intervals) + noise_coefficients,
    against allantools.oadev (if installed: ``pip install allantools``) and a naive
    numpy/scipy implementation (moving means by FFT convolution, per tau);
-2. driftkf.wavelet_variance (classical Haar MODWT, 18 levels), against PyWavelets'
-   stationary wavelet transform (pywt.swt, Haar) of the first 2^19 samples;
+2. driftkf.wavelet_variance (classical Haar MODWT, 18 levels), timed alone;
 3. driftkf.fit_gmwm of white + random walk + Gauss-Markov (WV included);
 4. the whole "allan + GMWM fit" job, which must be under 2 s.
 
@@ -85,16 +84,9 @@ def main():
     print("\n2. Haar wavelet variance (classical, 18 levels)")
     t_wv, wv = best_of(lambda: wavelet_variance(y, FS))
     print(f"   driftkf.wavelet_variance:                    {t_wv * 1e3:8.1f} ms")
-    try:
-        import pywt
-        n2 = 2 ** 19
-        def swt():
-            return pywt.swt(y[:n2] - y[:n2].mean(), "haar", level=18, trim_approx=True, norm=True)
-        t_swt, coeffs = best_of(swt, repeat=1)
-        print(f"   pywt.swt (haar, first 2^19 samples, no WV):  {t_swt * 1e3:8.1f} ms   "
-              f"ratio {t_swt / t_wv:6.1f}x")
-    except ImportError:  # pragma: no cover
-        pass
+    # (no reference timed here: PyWavelets' stationary transform convolves with the
+    # upsampled level-j filters, O(n 2^j), and takes tens of seconds at 18 levels; the
+    # values themselves are checked against the published wv numbers in the tests)
 
     print("\n3. GMWM fit of white + random walk + Gauss-Markov (WV included)")
     t_fit, res = best_of(lambda: fit_gmwm(y, FS, "wn+rw+gm"))
