@@ -26,6 +26,7 @@ _COMMAND_MODULES = [
     "_allan",
     "_export",
     "_scenario",
+    "_correct",
 ]
 
 
