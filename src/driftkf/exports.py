@@ -60,6 +60,9 @@ PX4_EKF2_DT = 0.010
 #: Gauss-Markov terms with a correlation time up to this many seconds count as white noise.
 DEFAULT_GM_SPLIT_S = 10.0
 
+#: Variances at or below this are the floor GMWM gives a term it dropped.
+_DROPPED = 1e-300
+
 _NOISE_KINDS = ("white-noise", "random-walk", "gauss-markov", "rate-ramp", "quantization-noise",
                 "noise-sum")
 
@@ -134,6 +137,11 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
     notes = []
     for t in _terms_of(model):
         dt = t.dt_
+        var = {"white-noise": "sigma2_", "random-walk": "gamma2_", "gauss-markov": "sigma2_",
+               "quantization-noise": "q2_"}.get(t.kind)
+        if var is not None and getattr(t, var) <= _DROPPED:
+            notes.append(f"{t.kind}: variance 0 in the fit (dropped by GMWM); contributes nothing")
+            continue
         if t.kind == "white-noise":
             N2 += t.sigma2_ * dt
             notes.append(f"white-noise: N^2 += sigma^2 dt = {t.sigma2_ * dt:.6g}")
