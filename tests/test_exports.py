@@ -96,8 +96,9 @@ def test_export_text_reads_back(fmt):
 
 def test_fitted_model_export_matches_its_parameters():
     rng = np.random.default_rng(3)
-    y = rng.normal(0, 2e-3, 20000) + np.cumsum(rng.normal(0, 1e-6, 20000))
+    y = rng.normal(0, 2e-3, 20000) + np.cumsum(rng.normal(0, 2e-5, 20000))
     m = NoiseSum("wn+rw").fit(y, 200.0)
+    assert m.gmwm_["dropped"] == []
     d = noise_densities(m)
     assert_allclose(d.N, math.sqrt(m.terms_[0].sigma2_ / 200.0), rtol=1e-13)
     assert_allclose(d.K, math.sqrt(m.terms_[1].gamma2_ * 200.0), rtol=1e-13)
