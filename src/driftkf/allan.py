@@ -200,6 +200,8 @@ def _edf_overlapping_avar(noise, n_phase, m):
         return (3 * (N - 1) / (2 * m) - 2 * (N - 2) / N) * (4 * m * m) / (4 * m * m + 5)
     if noise == "flicker-fm":
         if m == 1:
+            # NIST SP 1065 Table 5 squares (N - 2); allantools' edf_simple does not, which
+            # would give about one degree of freedom for any N
             return 2 * (N - 2) ** 2 / (2.3 * N - 4.9)
         return 5 * N * N / (4 * m * (N + 3 * m))
     if noise == "rw-fm":
