@@ -195,3 +195,29 @@ def test_errors():
         w.forecast(0)
     with pytest.raises(InputError, match="history"):
         w.forecast(2, history=[np.inf])
+
+
+def test_augment_takes_noise_models_unchanged(series):
+    """A fitted sum plugs into a filterpy host through driftkf.augment, at its own step and at
+    a step that is not a multiple of it (exact, through the continuous form)."""
+    from filterpy.kalman import KalmanFilter
+
+    from driftkf import augment
+    model = NoiseSum("wn+gm+gm").fit(series["sum"], FS)
+    host = KalmanFilter(dim_x=1, dim_z=1)  # attitude angle, measured
+    host.F[:] = 1.0
+    host.H[:] = 1.0
+    host.R[:] = 1e-4
+    host.Q[:] = 1e-8
+    for dt in (DT, 2.5 * DT):
+        kf, idx = augment(host, model, input_states=0, dt=dt)
+        block = idx.drifts[0]
+        expected = model.state_space().to_step(dt)
+        assert_allclose(kf.F[block, block], expected.F, rtol=1e-12, atol=1e-15)
+        assert_allclose(kf.Q[block, block], expected.Q, rtol=1e-9, atol=1e-30)
+        # the gyro drives the angle: angle += dt * (gyro - drift)
+        assert_allclose(kf.F[0, block], -dt * expected.H, rtol=1e-12, atol=1e-15)
+        for z in (0.0, 1e-3, 2e-3):
+            kf.predict()
+            kf.update(np.array([[z]]))
+        assert np.all(np.isfinite(kf.x)) and np.all(np.linalg.eigvalsh(kf.P) > -1e-18)
