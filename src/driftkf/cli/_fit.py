@@ -85,8 +85,9 @@ def add_arguments(parser):
     # A MAVLink log INPUT fits one model per gyro channel (driftkf.fit_log).
     from ._fit_log import add_log_arguments
     add_log_arguments(parser)
-    parser.add_argument("--method", required=True, metavar="NAME",
-                        help="model: " + ", ".join(sorted(METHODS)))
+    parser.add_argument("--method", metavar="NAME",
+                        help="model: " + ", ".join(sorted(METHODS)) + " (required for a series "
+                             "INPUT; for logs see --pool)")
     parser.add_argument("--protocol", choices=["causal", "whole-record"], default="causal",
                         help="wavelet-ar forecast protocol (default causal)")
     add_model_arguments(parser)
@@ -102,9 +103,13 @@ def build_model(args):
 
 
 def run(args):
-    from ._fit_log import is_log_file, run_log_fit
+    from ._fit_log import is_log_file, run_log_fit, run_pool_fit
+    if args.pool or args.more_logs:
+        return run_pool_fit(args)
     if is_log_file(args.input):
         return run_log_fit(args)
+    if args.method is None:
+        raise InputError("--method is required for a series INPUT")
     model = build_model(args)
     # the model averages the raw series itself, so it records its own step average / fs
     series = series_from_args(args, average=1)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["is_log_file", "add_log_arguments", "run_log_fit"]
+__all__ = ["is_log_file", "add_log_arguments", "run_log_fit", "run_pool_fit"]
 
 LOG_EXTENSIONS = (".bin", ".log", ".tlog")
 
@@ -39,6 +39,15 @@ def add_log_arguments(parser):
     parser.add_argument("--segment", default="auto", metavar="auto|T0:T1",
                         help="log input: still interval in seconds (default auto: the longest "
                              "detected still segment)")
+    parser.add_argument("more_logs", nargs="*", metavar="LOG",
+                        help="more logs (with --pool)")
+    parser.add_argument("--pool", action="store_true",
+                        help="fleet model: pool the still segments of every LOG given and fit "
+                             "one white noise + Gauss-Markov model per channel group (GMWM on "
+                             "the pooled wavelet variance; see docs/fleet.md)")
+    parser.add_argument("--group", choices=("channel", "axis"), default="channel",
+                        help="with --pool: one model per channel name (IMU[0].GyrX, default) "
+                             "or per axis over every IMU instance")
 
 
 def run_log_fit(args):
@@ -68,4 +77,37 @@ def run_log_fit(args):
             line += f"  [{sel['reason']}]"
         print(line)
     print(f"wrote {output}")
+    return 0
+
+
+def run_pool_fit(args):
+    """``driftkf fit LOG... --pool``: one model per channel group from many logs."""
+    from ..pooling import fit_pooled
+    from .._errors import InputError
+
+    logs = [args.input, *args.more_logs]
+    if not args.pool:
+        raise InputError(f"{len(logs)} inputs given: several logs need --pool (a fleet model)")
+    if getattr(args, "method", None) not in (None, "gm", "auto"):
+        raise InputError(f"--pool fits white noise + Gauss-Markov models by GMWM (--method gm); "
+                         f"{args.method!r} cannot be pooled across logs")
+    if getattr(args, "segment", "auto") not in (None, "auto"):
+        raise InputError("--pool uses every detected still segment; --segment is for one log")
+    models = fit_pooled(logs, group=args.group, average=getattr(args, "average", 1) or 1,
+                        channels=getattr(args, "channel", None))
+    models.save(args.output, force=getattr(args, "force", False))
+    prov = models.provenance
+    print(f"pooled the still segments of {len(logs)} logs by {args.group}:")
+    for key, info in prov["pooled"].items():
+        model = models.models[info["channels"][0]]
+        params = "; ".join(f"{c} {', '.join(f'{k}={v:.3g}' for k, v in p.items())}"
+                           for c, p in zip(model.gmwm_["components"], model.gmwm_["params"]))
+        print(f"  {key:<16} {info['seconds']:8.1f} s from {info['logs']} logs, "
+              f"{info['segments']} segments at {info['fs']:.4g} Hz: {params}")
+    if prov["logs_without_still"]:
+        print(f"  no still segment in {len(prov['logs_without_still'])} logs: "
+              + ", ".join(os.path.basename(p) for p in prov["logs_without_still"]))
+    for e in prov["excluded"]:
+        print(f"  excluded {e['log']} {e['channel']}: {e['reason']}")
+    print(f"wrote {args.output}")
     return 0

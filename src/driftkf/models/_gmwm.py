@@ -70,7 +70,7 @@ from ..series import check_series
 from ._noise import (GaussMarkov, NoiseSum, QuantizationNoise, RandomWalk, RateRamp, WhiteNoise,
                      normalise_components)
 
-__all__ = ["GMWMResult", "fit_gmwm", "select_gmwm", "haar_wv_white", "haar_wv_random_walk",
+__all__ = ["GMWMResult", "fit_gmwm", "fit_gmwm_wv", "select_gmwm", "haar_wv_white", "haar_wv_random_walk",
            "haar_wv_ar1", "haar_wv_drift", "haar_wv_quantization", "DEFAULT_CANDIDATES"]
 
 
@@ -272,6 +272,35 @@ def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=
     if demean:
         y = y - y.mean()
     wv = wavelet_variance(y, fs, levels=levels, robust=robust, eff=eff)
+    ramp_sign = 1.0 if np.mean(np.diff(y)) >= 0 else -1.0
+    return fit_gmwm_wv(wv, comps, n_samples=y.size, ramp_sign=ramp_sign, n_starts=n_starts)
+
+
+def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3):
+    """Fit a sum of noise terms to an empirical wavelet variance by GMWM.
+
+    What :func:`fit_gmwm` does after computing the wavelet variance, for a
+    wavelet variance obtained otherwise (e.g. pooled over several
+    independent segments, :func:`driftkf.pooling.pooled_wavelet_variance`).
+
+    Parameters
+    ----------
+    wv : WaveletVariance
+    components : sequence of str or str
+    n_samples : int, optional
+        Samples behind ``wv`` (bounds the longest correlation time searched);
+        default ``wv.n``.
+    ramp_sign : float
+        Sign of a ``rate-ramp`` term (the wavelet variance does not see it).
+    n_starts : int
+
+    Returns
+    -------
+    GMWMResult
+    """
+    comps = normalise_components(components)
+    fs = float(wv.fs)
+    n_samples = int(wv.n if n_samples is None else n_samples)
     n_gm = comps.count("gauss-markov")
     n_params = len(comps) + n_gm
     if n_params > wv.levels.size:
@@ -297,7 +326,7 @@ def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=
         # the wavelet variance is known to a fraction of a percent), coarser for more terms
         step = {1: 0.25, 2: 0.25, 3: 0.5}.get(n_gm, 1.0)
         logT = np.log(2.0) * np.arange(-4.0, wv.levels[-1] + 1.5, step)
-        lo, hi = math.log(0.02), math.log(20.0 * y.size)
+        lo, hi = math.log(0.02), math.log(20.0 * n_samples)
         starts = []
         for combo in itertools.combinations(logT[::-1], n_gm):
             u = np.array(combo)
@@ -317,10 +346,10 @@ def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=
         phis = np.zeros(0)
     X = _design(comps, phis, tau)
     beta, objective = _nnls(X, nu, sw)
-    return _build_result(comps, phis, beta, X, wv, y, fs, objective, n_params)
+    return _build_result(comps, phis, beta, X, wv, ramp_sign, fs, objective, n_params)
 
 
-def _build_result(comps, phis, beta, X, wv, y, fs, objective, n_params):
+def _build_result(comps, phis, beta, X, wv, ramp_sign, fs, objective, n_params):
     dt = 1.0 / fs
     tiny = np.finfo(float).tiny
     terms, params, theo_by_term, dropped = [], [], [], []
@@ -348,8 +377,7 @@ def _build_result(comps, phis, beta, X, wv, y, fs, objective, n_params):
             terms.append(QuantizationNoise.from_params(dt=dt, bias="none", q2=b))
             params.append({"q2": b})
         elif c == "rate-ramp":
-            sign = 1.0 if np.mean(np.diff(y)) >= 0 else -1.0
-            omega = sign * math.sqrt(b)
+            omega = float(ramp_sign) * math.sqrt(b)
             terms.append(RateRamp.from_params(dt=dt, slope=omega / dt, level=0.0))
             params.append({"omega": omega, "omega2": b})
     theo = X @ beta

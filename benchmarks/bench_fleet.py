@@ -1,0 +1,125 @@
+"""Benchmark: a fleet of logs corrected serially, in 2 local processes, and on a 2-worker Dask cluster.
+
+The fleet: ``--copies`` symlinks (default 20) of each of the shared DataFlash
+logs that have a still segment (``../shared/data/logs``: 5 logs, so 100 log
+files by default), under ``benchmarks/_work/fleet_logs/`` (git-ignored). Each
+backend corrects all of them into its own fresh folder (``--plots`` to also
+draw the PNGs, off by default) through :func:`driftkf.fleet.run_fleet`:
+
+- serial: ``workers=1``, in this process (the reference of the ratios);
+- processes: ``workers=2`` (ProcessPoolExecutor, spawn);
+- dask: a ``LocalCluster(n_workers=2, threads_per_worker=1, processes=True)``
+  on the loopback; its start-up is timed separately and not in the ratio.
+
+The three runs must produce the same ``corrected.csv`` bytes for every log
+(checked). Printed: wall time, logs/s, speed-up against serial, and the
+peak resident memory of one worker.
+
+Run:  PYTHONPATH=src /work/venv/bin/python benchmarks/bench_fleet.py [--copies 20] [--plots]
+"""
+
+import argparse
+import os
+import pathlib
+import resource
+import shutil
+import sys
+import time
+
+HERE = pathlib.Path(__file__).resolve().parent
+WORK = HERE / "_work"
+DATA = pathlib.Path(os.environ.get("DRIFTKF_REAL_DATA", HERE.parent.parent / "shared" / "data"))
+LOGS = ("bruno_2021-12-08_15-42-00.bin", "bruno_00061-2021-11-21_18-03-38.bin",
+        "bruno_00000-2021-12-02_13-34-15.bin", "ardusub_small.BIN",
+        "erle_pxf_copter_6-3-2014_1.BIN")
+
+
+def make_fleet(copies):
+    folder = WORK / "fleet_logs"
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    paths = []
+    for k in range(copies):
+        for name in LOGS:
+            src = DATA / "logs" / name
+            dst = folder / f"v{k:03d}_{name}"
+            os.symlink(src, dst)
+            paths.append(dst)
+    return paths
+
+
+def peak_rss_mb():
+    import psutil
+    return psutil.Process().memory_info().rss / 2**20
+
+
+def timed(label, fn):
+    t = time.perf_counter()
+    report = fn()
+    dt = time.perf_counter() - t
+    c = report.counts()
+    print(f"{label:<28} {dt:8.2f} s  {len(report.outcomes) / dt:6.2f} logs/s  "
+          f"(ok {c['ok']}, failed {c['failed']})", flush=True)
+    return dt, report
+
+
+def same_csv(a, b):
+    for oa, ob in zip(a.outcomes, b.outcomes):
+        if oa["status"] == "ok":
+            pa = pathlib.Path(oa["outdir"], "corrected.csv")
+            pb = pathlib.Path(ob["outdir"], "corrected.csv")
+            if pa.read_bytes() != pb.read_bytes():
+                return False
+    return True
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--copies", type=int, default=20)
+    ap.add_argument("--plots", action="store_true")
+    args = ap.parse_args()
+    if not (DATA / "logs").is_dir():
+        sys.exit(f"real data not found at {DATA} (set DRIFTKF_REAL_DATA)")
+    from driftkf.fleet import run_fleet
+
+    paths = make_fleet(args.copies)
+    print(f"{len(paths)} log files ({args.copies} copies of {len(LOGS)} logs), "
+          f"plots {'on' if args.plots else 'off'}, {os.cpu_count()} CPUs")
+    outs = {k: WORK / f"fleet_out_{k}" for k in ("serial", "processes", "dask")}
+    for o in outs.values():
+        shutil.rmtree(o, ignore_errors=True)
+    # warm the numba cache and imports once, outside the timings
+    run_fleet(paths[:len(LOGS)], WORK / "fleet_out_warm", workers=1, plots=args.plots,
+              force=True)
+
+    t_serial, r_serial = timed("serial (workers=1)", lambda: run_fleet(
+        paths, outs["serial"], workers=1, plots=args.plots))
+    rss_serial = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    t_proc, r_proc = timed("processes (--workers 2)", lambda: run_fleet(
+        paths, outs["processes"], workers=2, plots=args.plots))
+    rss_proc = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+
+    from dask.distributed import Client, LocalCluster
+    t = time.perf_counter()
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None)
+    t_start = time.perf_counter() - t
+    try:
+        t_dask, r_dask = timed("dask LocalCluster (2 workers)", lambda: run_fleet(
+            paths, outs["dask"], scheduler=cluster.scheduler_address, plots=args.plots))
+        with Client(cluster.scheduler_address) as client:
+            rss_dask = max(client.run(peak_rss_mb).values())
+    finally:
+        cluster.close()
+    print(f"dask cluster start-up: {t_start:.2f} s (not in the ratios)")
+    print(f"speed-up vs serial: processes x{t_serial / t_proc:.2f}, dask x{t_serial / t_dask:.2f}"
+          f"; dask / processes time ratio {t_dask / t_proc:.2f}")
+    print(f"peak RSS: serial process {rss_serial:.0f} MB, largest local worker process "
+          f"{rss_proc:.0f} MB, largest dask worker (current) {rss_dask:.0f} MB")
+    ok = same_csv(r_serial, r_proc) and same_csv(r_serial, r_dask)
+    print(f"corrected.csv identical across backends: {ok}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
