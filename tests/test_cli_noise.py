@@ -57,7 +57,7 @@ def test_allan_bad_input(run_cli, tmp_path):
     assert code == 2
 
 
-@pytest.mark.parametrize("method, kind", [("gm", "gauss-markov"), ("gmwm", "noise-sum"),
+@pytest.mark.parametrize("method, kind", [("gm", "noise-sum"), ("gmwm", "noise-sum"),
                                           ("noise", "noise-sum")])
 def test_fit_noise_methods_then_export(run_cli, gyro_npz, tmp_path, method, kind):
     path, y = gyro_npz
@@ -65,22 +65,21 @@ def test_fit_noise_methods_then_export(run_cli, gyro_npz, tmp_path, method, kind
     args = ["fit", path, "--method", method, "-o", model_path]
     if method == "gmwm":
         args += ["--components", "wn+gm"]
-    if method == "gm":  # at 100 Hz white noise hides the AR(1); on 1 s means it shows
-        args += ["--average", "100"]
     code, out, err = run_cli(*args)
     assert code == 0, err
     model = load_model(model_path)
     assert model.kind == kind
+    if method in ("gm", "gmwm"):
+        assert model.components_ == ["white-noise", "gauss-markov"]
     if method == "noise":
         assert model.components_ == ["white-noise", "gauss-markov"]
         assert model.gmwm_["selection"][0]["components"] == ["white-noise", "gauss-markov"]
     code, out, err = run_cli("export", model_path, "--format", "px4")
     assert code == 0, err
     Nx, Kx = parse_export(out, "px4")
-    if method != "gm":
-        # white 2e-3 rad/s at 100 Hz plus the 5 s Gauss-Markov counted as white (2 sigma_b^2
-        # tau): the latter is read from ~260 correlation times, so 25 %
-        assert_allclose(Nx, math.hypot(2e-3 * 0.1, 5e-4 * math.sqrt(2 * 5.0)), rtol=0.25)
+    # white 2e-3 rad/s at 100 Hz plus the 5 s Gauss-Markov counted as white (2 sigma_b^2
+    # tau): the latter is read from ~260 correlation times, so 25 %
+    assert_allclose(Nx, math.hypot(2e-3 * 0.1, 5e-4 * math.sqrt(2 * 5.0)), rtol=0.25)
     out_file = tmp_path / f"{method}.parm"
     assert run_cli("export", model_path, "--format", "ardupilot", "-o", out_file)[0] == 0
     assert_allclose(parse_export(out_file.read_text(), "ardupilot"), (Nx, Kx), rtol=1e-8)
