@@ -284,3 +284,15 @@ def test_corrected_tlog_reencoded_with_pymavlink(real_data, tmp_path, name):
                 assert da[f] * 1e-3 - db[f] * 1e-3 == c.drift[k], (t, f, k)
                 n_changed += da[f] != db[f]
     assert n_changed > 0
+
+
+def test_nothing_to_estimate_from_is_a_clear_error(real_data, run_cli, tmp_path):
+    """A log without still segments: 'none' forbids the reference -> one-line error, exit 2,
+    no output; a slow telemetry gyro without still segments is refused for the attitude mode."""
+    code, _, err = run_cli("correct", real_data / "logs" / "pymavlink_test.BIN", "--reference",
+                           "none", "-o", tmp_path / "a", "--quiet")
+    assert code == 2 and "no still segment" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "a").exists()
+    code, _, err = run_cli("correct", real_data / "logs" / "ardusub_small.tlog", "-o",
+                           tmp_path / "b", "--quiet")
+    assert code == 2 and "too slow for the attitude mode" in err and "--reference" in err
