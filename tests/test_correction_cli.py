@@ -151,3 +151,18 @@ def test_cli_correct_explicit_missing_reference_is_an_error(run_cli, tmp_path):
     code, _, err = run_cli("correct", DEMO, "--reference", "ATTITUDE", "-o", tmp_path / "o",
                            "--quiet")
     assert code == 2 and "ATTITUDE" in err
+
+
+def test_sensors_in_parallel_processes_give_the_same_result(monkeypatch, demo_outputs):
+    """Forked per-sensor estimation (used on big logs) equals the in-turn run exactly."""
+    import driftkf.correction as corr
+    serial, _ = demo_outputs["auto"]
+    monkeypatch.setattr(corr, "PARALLEL_MIN_SAMPLES", 0)
+    monkeypatch.setattr(corr.os, "cpu_count", lambda: 2)
+    par = corr.correct_log(DEMO, models=serial.models)
+    monkeypatch.setattr(corr, "PARALLEL_MIN_SAMPLES", 10 ** 12)
+    ser = corr.correct_log(DEMO, models=serial.models)
+    assert [c.name for c in par.channels] == [c.name for c in ser.channels]
+    for a, b in zip(par.channels, ser.channels):
+        np.testing.assert_array_equal(a.drift, b.drift)
+        np.testing.assert_array_equal(a.drift_std, b.drift_std)

@@ -408,57 +408,28 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         raise InputError(f"the model file has no model for {', '.join(missing)} (and no '*' "
                          f"model for any channel)")
     total = sum(len(c) for imu in log.imus for c in imu.gyro)
+    job = {"log": log, "mode": mode, "ref": ref, "models": modelset, "smooth": smooth,
+           "path": path}
+    if mode == "still":
+        observability = {imu.name: {ax: "measured on still segments" for ax in "xyz"}
+                         for imu in log.imus}
+    else:
+        job["how"], why = _attitude_observability(log, ref)
+        observability = {imu.name: why for imu in log.imus}
     bar = _progress_bar(total, progress, os.path.basename(path))
-    tick = bar.update if bar is not None else None
-    channels = []
     try:
-        if mode == "still":
-            observability = {imu.name: {ax: "measured on still segments" for ax in "xyz"}
-                             for imu in log.imus}
-            for imu in log.imus:
-                for ch in imu.gyro:
-                    drift, std, plan, grid = _filter_still(ch, modelset.for_channel(ch.name),
-                                                           log.still_segments, tick, smooth)
-                    channels.append(_channel_result(imu, ch, drift, std, True, plan, grid))
-                    warnings.extend(f"{ch.name}: {w}" for w in grid.warnings)
-        else:
-            how, why = _attitude_observability(log, ref)
-            observability = {imu.name: why for imu in log.imus}
-            att = log.attitude[ref]
-            q_ref = euler_to_quat(att["roll"], att["pitch"],
-                                  att["yaw"] if how["z"] == "attitude" else np.zeros_like(att["yaw"]))
-            for imu in log.imus:
-                times = imu.gyro[0].times
-                gyro = np.stack([c.values for c in imu.gyro], axis=1)
-                order_ok = bool(np.all(np.diff(times) > 0))
-                if not order_ok:
-                    warnings.append(f"{imu.name}: timestamps not increasing; attitude-mode "
-                                    f"integration uses them in logging order")
-                t_ref, z = drift_measurements(times, gyro, att["t"], q_ref, log.still_segments)
-                if t_ref.size < 2:
-                    raise LogError(f"{path}: {ref} does not overlap {imu.name}'s samples")
-                r_att = estimate_reference_noise(z)
-                for i, ch in enumerate(imu.gyro):
-                    if how[ch.axis] is None:
-                        channels.append(_channel_result(imu, ch, np.zeros(len(ch)),
-                                                        np.full(len(ch), np.nan), False,
-                                                        None, None))
-                        if tick:
-                            tick(len(ch))
-                        continue
-                    if how[ch.axis] == "still":
-                        drift, std, plan, grid = _filter_still(
-                            ch, modelset.for_channel(ch.name), log.still_segments, tick, smooth)
-                        channels.append(_channel_result(imu, ch, drift, std, True, plan, grid))
-                        continue
-                    drift, std, plan, grid = _filter_attitude_axis(
-                        times, t_ref, z[:, i], float(r_att[i]), ch,
-                        modelset.for_channel(ch.name), log.still_segments, tick, smooth)
-                    channels.append(_channel_result(imu, ch, drift, std, True, plan, grid))
-                    warnings.extend(f"{ch.name}: {w}" for w in grid.warnings)
+        estimates = _estimate_all(job, bar)
     finally:
         if bar is not None:
             bar.close()
+    channels = []
+    for imu, (per_channel, imu_warnings) in zip(log.imus, estimates):
+        warnings.extend(imu_warnings)
+        for ch, (drift, std, observable, step, grid) in zip(imu.gyro, per_channel):
+            channels.append(ChannelCorrection(
+                name=ch.name, imu=imu.name, axis=ch.axis, times=ch.times, raw=ch.values,
+                drift=drift, drift_std=std, observable=observable, step=step, grid=grid,
+                source=tuple(ch.source), rows=ch.rows))
     for c in channels:
         big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
         if big.any():
@@ -472,12 +443,99 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     return result
 
 
-def _channel_result(imu, ch, drift, std, observable, plan, grid):
-    return ChannelCorrection(
-        name=ch.name, imu=imu.name, axis=ch.axis, times=ch.times, raw=ch.values,
-        drift=np.asarray(drift, dtype=np.float64), drift_std=np.asarray(std, dtype=np.float64),
-        observable=observable, step=plan.to_dict() if plan is not None else {},
-        grid=grid.report if grid is not None else {}, source=tuple(ch.source), rows=ch.rows)
+#: Sensors are estimated in parallel (forked processes, one per sensor, at most
+#: the number of CPUs) when a log has this many gyro samples or more.
+PARALLEL_MIN_SAMPLES = 1_000_000
+
+_FORK_JOB = None
+
+
+def _estimate_imu(job, k):
+    """Drift estimates of sensor ``k``: ([(drift, std, observable, step, grid)] per axis,
+    warnings)."""
+    log, imu = job["log"], job["log"].imus[k]
+    models, smooth, segs = job["models"], job["smooth"], log.still_segments
+    out, warnings = [], []
+
+    def done(drift, std, observable, plan, grid):
+        out.append((np.asarray(drift, dtype=np.float64), np.asarray(std, dtype=np.float64),
+                    observable, plan.to_dict() if plan is not None else {},
+                    grid.report if grid is not None else {}))
+        if grid is not None:
+            warnings.extend(f"{ch.name}: {w}" for w in grid.warnings)
+
+    if job["mode"] == "still":
+        for ch in imu.gyro:
+            drift, std, plan, grid = _filter_still(ch, models.for_channel(ch.name), segs, None,
+                                                   smooth)
+            done(drift, std, True, plan, grid)
+        return out, warnings
+    how, ref = job["how"], job["ref"]
+    att = log.attitude[ref]
+    q_ref = euler_to_quat(att["roll"], att["pitch"],
+                          att["yaw"] if how["z"] == "attitude" else np.zeros_like(att["yaw"]))
+    times = imu.gyro[0].times
+    gyro = np.stack([c.values for c in imu.gyro], axis=1)
+    if not bool(np.all(np.diff(times) > 0)):
+        warnings.append(f"{imu.name}: timestamps not increasing; attitude-mode integration "
+                        f"uses them in logging order")
+    t_ref, z = drift_measurements(times, gyro, att["t"], q_ref, segs)
+    if t_ref.size < 2:
+        raise LogError(f"{job['path']}: {ref} does not overlap {imu.name}'s samples")
+    r_att = estimate_reference_noise(z)
+    for i, ch in enumerate(imu.gyro):
+        if how[ch.axis] is None:
+            done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
+        elif how[ch.axis] == "still":
+            drift, std, plan, grid = _filter_still(ch, models.for_channel(ch.name), segs, None,
+                                                   smooth)
+            done(drift, std, True, plan, grid)
+        else:
+            drift, std, plan, grid = _filter_attitude_axis(
+                times, t_ref, z[:, i], float(r_att[i]), ch, models.for_channel(ch.name), segs,
+                None, smooth)
+            done(drift, std, True, plan, grid)
+    return out, warnings
+
+
+def _estimate_in_child(k):
+    return _estimate_imu(_FORK_JOB, k)
+
+
+def _estimate_all(job, bar):
+    """_estimate_imu for every sensor: in forked processes when that pays, else in turn."""
+    global _FORK_JOB
+    import multiprocessing
+    log = job["log"]
+    n_imus = len(log.imus)
+    total = sum(len(c) for imu in log.imus for c in imu.gyro)
+    workers = min(n_imus, os.cpu_count() or 1)
+    parallel = (workers > 1 and total >= PARALLEL_MIN_SAMPLES
+                and "fork" in multiprocessing.get_all_start_methods()
+                and multiprocessing.parent_process() is None)
+    results = [None] * n_imus
+    if parallel:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        _FORK_JOB = job
+        try:
+            with ProcessPoolExecutor(max_workers=workers,
+                                     mp_context=multiprocessing.get_context("fork")) as pool:
+                futures = {pool.submit(_estimate_in_child, k): k for k in range(n_imus)}
+                for fut in as_completed(futures):
+                    k = futures[fut]
+                    results[k] = fut.result()
+                    if bar is not None:
+                        bar.update(sum(len(c) for c in log.imus[k].gyro))
+            return results
+        except (OSError, RuntimeError):  # no processes here (sandbox, limits): in turn
+            pass
+        finally:
+            _FORK_JOB = None
+    for k in range(n_imus):
+        results[k] = _estimate_imu(job, k)
+        if bar is not None:
+            bar.update(sum(len(c) for c in log.imus[k].gyro))
+    return results
 
 
 def _progress_bar(total, enabled, desc):
