@@ -19,6 +19,7 @@ reader never sees half of it; an existing OUTDIR is refused unless
 
 from __future__ import annotations
 
+import collections
 import json
 import math
 import os
@@ -80,13 +81,22 @@ def _csv_columns(result):
 
 def write_csv(path, result):
     """Write ``corrected.csv`` (values with 17 significant digits: exact round trip)."""
+    from concurrent.futures import ThreadPoolExecutor
     from ._fastcsv import format_rows
     header, blocks = _csv_columns(result)
-    with open(path, "wb") as fh:
+    chunks = [(imu, table[start:start + 100_000]) for imu, table in blocks
+              for start in range(0, table.shape[0], 100_000)]
+    # The formatter releases the GIL: format chunks on two threads, write them in order,
+    # with at most four formatted chunks (about 100 MB) waiting at any time.
+    with open(path, "wb") as fh, ThreadPoolExecutor(max_workers=2) as pool:
         fh.write((",".join(header) + "\n").encode())
-        for imu, table in blocks:
-            for start in range(0, table.shape[0], 200_000):
-                fh.write(format_rows(imu, table[start:start + 200_000]))
+        pending = collections.deque()
+        for chunk in chunks:
+            pending.append(pool.submit(format_rows, *chunk))
+            if len(pending) >= 4:
+                fh.write(pending.popleft().result())
+        while pending:
+            fh.write(pending.popleft().result())
 
 
 def write_parquet(path, result):
