@@ -70,6 +70,38 @@ def _cumsum0(y):
     return c
 
 
+def _sum_sq_second_diff_py(x, m, count):
+    d = x[2 * m:2 * m + count] - 2.0 * x[m:m + count] + x[:count]
+    return float(np.dot(d, d))
+
+
+try:  # one fused pass per tau instead of three temporaries: ~3x faster on long series
+    import numba
+
+    @numba.njit(cache=True)
+    def _sum_sq_second_diff(x, m, count):  # pragma: no cover - compiled
+        # four partial sums: faster, and the rounding error grows more slowly
+        a0 = a1 = a2 = a3 = 0.0
+        k = 0
+        while k + 4 <= count:
+            d0 = x[k + 2 * m] - 2.0 * x[k + m] + x[k]
+            d1 = x[k + 1 + 2 * m] - 2.0 * x[k + 1 + m] + x[k + 1]
+            d2 = x[k + 2 + 2 * m] - 2.0 * x[k + 2 + m] + x[k + 2]
+            d3 = x[k + 3 + 2 * m] - 2.0 * x[k + 3 + m] + x[k + 3]
+            a0 += d0 * d0
+            a1 += d1 * d1
+            a2 += d2 * d2
+            a3 += d3 * d3
+            k += 4
+        while k < count:
+            d0 = x[k + 2 * m] - 2.0 * x[k + m] + x[k]
+            a0 += d0 * d0
+            k += 1
+        return (a0 + a1) + (a2 + a3)
+except ImportError:  # pragma: no cover
+    _sum_sq_second_diff = _sum_sq_second_diff_py
+
+
 def _cluster_sizes(taus, n, fs, *, min_pairs):
     """Integer cluster sizes m (samples) from ``taus``; at least ``min_pairs`` differences each."""
     m_max = (n + 1 - min_pairs) // 2
@@ -279,12 +311,10 @@ def allan_variance(y, fs, *, taus="octave", units="rad/s", convention="standard"
     n_terms = np.empty(m.size, dtype=np.int64)
     for i, mi in enumerate(m):
         mi = int(mi)
-        d = x[2 * mi:] - 2.0 * x[mi:-mi] + x[:-2 * mi]
-        M = d.size  # N - 2m + 1
-        if convention == "avar-r":
-            d = d[:-1]
-        avar[i] = np.dot(d, d) / (2.0 * mi * mi * M)
-        n_terms[i] = d.size
+        M = n - 2 * mi + 1  # number of overlapping pairs
+        count = M - 1 if convention == "avar-r" else M
+        avar[i] = _sum_sq_second_diff(x, mi, count) / (2.0 * mi * mi * M)
+        n_terms[i] = count
     taus_s = m / fs
     noises = _noise_from_slopes(taus_s, avar) if noise == "auto" else [noise] * m.size
     edf = np.array([_edf_overlapping_avar(nz, n + 1, mi) for nz, mi in zip(noises, m)])
@@ -352,6 +382,29 @@ def biweight_tuning_constant(eff):
     return _TUNING_CACHE[key]
 
 
+def _biweight_mean_py(w2, k, r, cc):
+    t = w2[:k] / r
+    u = 1.0 - t / cc
+    u *= u
+    return float(np.dot(t, u * u))
+
+
+try:  # one pass instead of five temporaries: the robust WV of 1e6 samples in ~0.5 s
+    import numba
+
+    @numba.njit(cache=True)
+    def _biweight_mean(w2, k, r, cc):  # pragma: no cover - compiled
+        acc = 0.0
+        for i in range(k):
+            t = w2[i] / r
+            u = 1.0 - t / cc
+            u *= u
+            acc += t * u * u
+        return acc
+except ImportError:  # pragma: no cover
+    _biweight_mean = _biweight_mean_py
+
+
 def _robust_scale2(w, c, a):
     """Biweight M-estimate of the variance of the (zero-mean) coefficients ``w``.
 
@@ -362,28 +415,30 @@ def _robust_scale2(w, c, a):
     v0 = float(np.dot(w, w) / w.size)
     if v0 == 0.0:
         return 0.0
-    w2 = (w * w) / v0  # scale-free; solve for the ratio r = s^2 / v0
+    w2 = np.sort((w * w) / v0)  # scale-free and sorted; solve for the ratio r = s^2 / v0
+    n = w.size
+    cc = c * c
 
     def g(r):
-        u = w2 / (r * c * c)
-        inside = u <= 1.0
-        t = (w2[inside] / r) * (1.0 - u[inside]) ** 4
-        return t.sum() / w.size - a
+        k = int(np.searchsorted(w2, r * cc, side="right"))
+        return _biweight_mean(w2, k, r, cc) / n - a
 
     # g(r) -> -a both as r -> 0 (every point rejected) and r -> inf (psi -> 0): it rises
-    # to a peak and falls. The scale estimate is the root on the falling branch; when the
-    # peak is below 0 (very heavy tails for this c) the peak is the closest approach, as
+    # to a peak and falls. The scale estimate is the root on the falling branch: walk down
+    # from the classical variance until g turns positive, then bracket. When g never
+    # turns positive (very heavy tails for this c) its peak is the closest approach, as
     # minimising g^2 (what the R package wv does) would give.
     hi = 1.0
     while g(hi) > 0:
         hi *= 2.0
-    peak = scipy.optimize.minimize_scalar(lambda s: -g(math.exp(s)),
-                                          bounds=(math.log(hi) - 30.0, math.log(hi)),
+    lo = hi / 2.0
+    for _ in range(60):
+        if g(lo) > 0:
+            return v0 * scipy.optimize.brentq(g, lo, hi, xtol=1e-14, rtol=1e-12)
+        hi, lo = lo, lo / 2.0
+    peak = scipy.optimize.minimize_scalar(lambda s_: -g(math.exp(s_)), bounds=(-60.0, 0.0),
                                           method="bounded", options={"xatol": 1e-10})
-    r_peak = math.exp(peak.x)
-    if g(r_peak) <= 0:
-        return v0 * r_peak
-    return v0 * scipy.optimize.brentq(g, r_peak, hi, xtol=1e-14, rtol=1e-12)
+    return v0 * math.exp(peak.x)
 
 
 @dataclass(frozen=True)
@@ -523,10 +578,14 @@ def wavelet_variance(y, fs, *, levels=None, units="rad/s", robust=False, eff=0.6
     for i, j in enumerate(js):
         L = 2 ** int(j)
         h = L // 2
-        w = ((c_sum[L:] - c_sum[h:-h]) - (c_sum[h:-h] - c_sum[:-L])) / L
-        n_coef[i] = w.size
-        var_classical[i] = np.dot(w, w) / w.size
-        var[i] = _robust_scale2(w, c, a) if robust else var_classical[i]
+        # W = (c[t+L] - 2 c[t+h] + c[t]) / L: the Allan second difference at m = L/2
+        n_coef[i] = n - L + 1
+        var_classical[i] = _sum_sq_second_diff(c_sum, h, n - L + 1) / (L * L * n_coef[i])
+        if robust:
+            w = ((c_sum[L:] - c_sum[h:-h]) - (c_sum[h:-h] - c_sum[:-L])) / L
+            var[i] = _robust_scale2(w, c, a)
+        else:
+            var[i] = var_classical[i]
     edf = np.maximum(n_coef / 2.0 ** js, 1.0)
     lo_c, hi_c = _chi2_interval(var_classical, edf, alpha)
     if robust:

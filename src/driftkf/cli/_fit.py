@@ -12,7 +12,7 @@ from ..models import ARIMADrift, WaveletARDrift
 from ._common import add_series_arguments, print_json, series_from_args
 
 NAME = "fit"
-HELP = "fit a drift model (arima, wavelet-ar, ...) to one gyro series and save it as JSON"
+HELP = "fit a drift model (arima, wavelet-ar, gm, gmwm, noise) to one gyro series and save it as JSON"
 
 
 def parse_order(text):
@@ -74,6 +74,12 @@ def _arima_and_wavelet_arguments(parser):
 #: Functions adding model options to a parser (fit and evaluate share them).
 MODEL_ARGUMENTS = [_arima_and_wavelet_arguments]
 
+# the classical gyro noise models: gm, gmwm, noise
+from ._noise_methods import NOISE_METHODS, add_noise_arguments  # noqa: E402
+
+METHODS.update(NOISE_METHODS)
+MODEL_ARGUMENTS.append(add_noise_arguments)
+
 
 def add_model_arguments(parser):
     for add in MODEL_ARGUMENTS:
@@ -82,6 +88,9 @@ def add_model_arguments(parser):
 
 def add_arguments(parser):
     add_series_arguments(parser)
+    # A MAVLink log INPUT fits one model per gyro channel (driftkf.fit_log).
+    from ._fit_log import add_log_arguments
+    add_log_arguments(parser)
     parser.add_argument("--method", required=True, metavar="NAME",
                         help="model: " + ", ".join(sorted(METHODS)))
     parser.add_argument("--protocol", choices=["causal", "whole-record"], default="causal",
@@ -99,6 +108,9 @@ def build_model(args):
 
 
 def run(args):
+    from ._fit_log import is_log_file, run_log_fit
+    if is_log_file(args.input):
+        return run_log_fit(args)
     model = build_model(args)
     # the model averages the raw series itself, so it records its own step average / fs
     series = series_from_args(args, average=1)
