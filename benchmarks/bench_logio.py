@@ -83,7 +83,6 @@ def run_driftkf(path):
     """Child process: time read_log, print JSON with seconds and peak RSS."""
     sys.path.insert(0, str(REPO / "src"))
     import driftkf
-    from driftkf.logio._dataflash import _gather, _walk  # noqa: F401  (numba cache warm)
 
     driftkf.read_log(DEFAULT_SRC if DEFAULT_SRC.exists() else path)  # JIT warm-up (cached)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
