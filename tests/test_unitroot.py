@@ -49,3 +49,17 @@ def test_kpss_equals_statsmodels(kind, n):
     assert lags == ref.lags
     assert_allclose(stat, ref.statistic, rtol=1e-9)
     assert_allclose(p, ref.pvalue, rtol=1e-9)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("lags,model_df", [(10, 0), (20, 3)])
+def test_ljung_box_equals_statsmodels(kind, lags, model_df):
+    from statsmodels.stats.diagnostic import acorr_ljungbox
+
+    from driftkf.models._unitroot import ljung_box
+
+    x = np.diff(series(kind, 3000, seed=lags))
+    ref = acorr_ljungbox(x, lags=[lags], model_df=model_df)
+    stat, p = ljung_box(x, lags, model_df)
+    assert_allclose(stat, ref["lb_stat"].iloc[0], rtol=1e-9)
+    assert_allclose(p, ref["lb_pvalue"].iloc[0], rtol=1e-7, atol=1e-300)

@@ -26,45 +26,62 @@ def _check(x, order):
     return x, order
 
 
-def lag_matrix(x, order):
-    """``[x_{t-1}, ..., x_{t-order}, x_t]`` for t = order..n-1, column-major.
+def lagged_gram(x, order):
+    """Gram matrix ``Z'Z`` of ``Z = [x_{t-1}, ..., x_{t-order}, x_t]``, t = order..n-1.
 
-    Column-major (Fortran) order makes each column one contiguous copy and
-    lets BLAS form ``Z'Z`` directly, several times faster than a row-major or
-    strided lag matrix on 10^6 samples.
+    Never forms ``Z`` (which is ``8 n (order + 1)`` bytes): the entry of lags
+    ``a`` and ``b`` is the full lag-``|a - b|`` product sum minus the few
+    products that fall outside the sample, so the whole matrix costs
+    ``order + 1`` dot products.
     """
-    nobs = x.size - order
-    Z = np.empty((nobs, order + 1), order="F")
-    for i in range(1, order + 1):
-        Z[:, i - 1] = x[order - i: order - i + nobs]
-    Z[:, order] = x[order:]
-    return Z
+    n = x.size
+    lags = np.r_[np.arange(1, order + 1), 0]
+    full = np.array([x[: n - k] @ x[k:] for k in range(order + 1)])
+    G = np.empty((order + 1, order + 1))
+    for i, a in enumerate(lags):
+        for j, b in enumerate(lags[: i + 1]):
+            k, hi = abs(a - b), max(a, b)
+            head = x[: order - hi] @ x[k: k + order - hi]           # s < order - hi
+            tail = x[n - hi: n - k] @ x[n - hi + k: n]               # s > n - 1 - hi
+            G[i, j] = G[j, i] = full[k] - head - tail
+    return G
 
 
-def _solve_least_squares(Z):
-    """Coefficients of the last column of ``Z`` on the others, and their ``(X'X)^-1``.
+def lagged_matvec(x, order, params):
+    """``X @ params`` for the lag regressors ``X = [x_{t-1}, ..., x_{t-order}]``."""
+    n = x.size
+    out = np.zeros(n - order)
+    for i in range(order):
+        out += params[i] * x[order - 1 - i: n - 1 - i]
+    return out
 
-    Normal equations through a Cholesky factor, then one step of iterative
-    refinement on the residual, which brings the accuracy to that of a QR
-    solve for the well-conditioned lag matrices of (differenced) drift
-    series; a rank-deficient or badly conditioned matrix falls back to
-    ``numpy.linalg.lstsq``.
+
+def lagged_rmatvec(x, order, r):
+    """``X' r`` for the lag regressors of :func:`lagged_matvec`."""
+    n = x.size
+    return np.array([x[order - 1 - i: n - 1 - i] @ r for i in range(order)])
+
+
+def _solve_gram(G, refine=None):
+    """Coefficients of the last Gram column on the others, and ``(X'X)^-1``.
+
+    Normal equations through a Cholesky factor. ``refine(params)`` returns
+    ``X' (y - X params)``; one step of iterative refinement on it brings the
+    accuracy to that of a QR solve for the well-conditioned lag matrices of
+    (differenced) drift series.
     """
-    X, target = Z[:, :-1], Z[:, -1]
-    G = X.T @ X
+    XtX, Xty = G[:-1, :-1], G[:-1, -1]
     try:
-        c = scipy.linalg.cho_factor(G)
-        if np.linalg.cond(G) > 1e10:
+        if np.linalg.cond(XtX) > 1e12:
             raise np.linalg.LinAlgError
-        params = scipy.linalg.cho_solve(c, X.T @ target)
-        params += scipy.linalg.cho_solve(c, X.T @ (target - X @ params))
-        g_inv = scipy.linalg.cho_solve(c, np.eye(G.shape[0]))
+        c = scipy.linalg.cho_factor(XtX)
     except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
-        params, _, rank, _ = np.linalg.lstsq(X, target, rcond=None)
-        if rank < X.shape[1]:
-            raise ModelError(f"lag matrix of AR({X.shape[1]}) is rank deficient (rank {rank})") from None
-        g_inv = np.linalg.pinv(G)
-    return params, g_inv
+        raise ModelError(f"lag matrix of AR({XtX.shape[0]}) is (nearly) rank deficient: "
+                         "the series is too regular for this order") from None
+    params = scipy.linalg.cho_solve(c, Xty)
+    if refine is not None:
+        params = params + scipy.linalg.cho_solve(c, refine(params))
+    return params, scipy.linalg.cho_solve(c, np.eye(XtX.shape[0]))
 
 
 def ar_ols(x, order, *, demean=True):
@@ -103,9 +120,9 @@ def ar_ols(x, order, *, demean=True):
     if order == 0:
         sigma2 = float(target @ target / nobs)
         return ARResult(np.empty(0), sigma2, np.empty(0), nobs, mean, "ols")
-    Z = lag_matrix(xc, order)
-    params, g_inv = _solve_least_squares(Z)
-    resid = target - Z[:, :-1] @ params
+    G = lagged_gram(xc, order)
+    params, g_inv = _solve_gram(G, lambda b: lagged_rmatvec(xc, order, target - lagged_matvec(xc, order, b)))
+    resid = target - lagged_matvec(xc, order, params)
     sigma2 = float(resid @ resid / nobs)
     return ARResult(params, sigma2, np.sqrt(np.diag(g_inv) * sigma2), nobs, mean, "ols")
 
@@ -126,15 +143,16 @@ def ar_ols_sigma2_path(x, max_order, *, demean=True):
     """
     x, max_order = _check(x, max_order)
     xc = x - x.mean() if demean else x
-    Z = lag_matrix(xc, max_order)
-    nobs = Z.shape[0]
+    nobs = xc.size - max_order
+    G = lagged_gram(xc, max_order)
     try:
-        # The Gram matrix is cheap (one pass); its Cholesky factor is the R of a QR.
-        R = np.linalg.cholesky(Z.T @ Z).T
+        # The Cholesky factor of the Gram matrix is the R of a QR of [X, y].
+        R = np.linalg.cholesky(G).T
         if not np.all(np.isfinite(R)):
             raise np.linalg.LinAlgError
     except np.linalg.LinAlgError:
-        R = np.linalg.qr(Z, mode="r")
+        raise ModelError(f"lag matrix of AR({max_order}) is rank deficient: the series is too "
+                         "regular for this order") from None
     last = R[:, -1] ** 2
     ssr = np.cumsum(last[::-1])[::-1][: max_order + 1]  # ssr[p] = sum_{i>=p} R[i,-1]^2
     return ssr / nobs, nobs

@@ -21,7 +21,7 @@ from ..series import check_series
 from ._ar import AR_METHODS, fit_ar, select_ar_order
 from ._arma_ss import arima_state, arima_state_space, arma_residuals
 from ._base import DriftModel, register_model
-from ._unitroot import adf_test, kpss_test
+from ._unitroot import adf_test, kpss_test, ljung_box
 
 __all__ = ["ARIMADrift", "LevelsAR", "levels_from_differences", "differences_from_levels",
            "select_differencing"]
@@ -338,16 +338,14 @@ class ARIMADrift(DriftModel):
 
     def _adequacy(self, resid):
         """The paper's adequacy checks: white, normal residuals; stationary, invertible fit."""
-        from statsmodels.stats.diagnostic import acorr_ljungbox
         from statsmodels.stats.stattools import jarque_bera
 
         p, _, q = self.order_
         lags = int(min(max(20, p + q + 5), max(resid.size // 2, 1)))
         out = {"alpha": self.alpha}
         if resid.size > lags + 1 and lags > p + q:
-            lb = acorr_ljungbox(resid, lags=[lags], model_df=p + q)
-            out["ljung_box"] = {"lags": lags, "stat": float(lb["lb_stat"].iloc[0]),
-                                "pvalue": float(lb["lb_pvalue"].iloc[0])}
+            stat, pvalue = ljung_box(resid, lags, model_df=p + q)
+            out["ljung_box"] = {"lags": lags, "stat": stat, "pvalue": pvalue}
             out["ljung_box"]["white"] = bool(out["ljung_box"]["pvalue"] >= self.alpha)
         jb, jb_p, skew, kurt = jarque_bera(resid)
         out["jarque_bera"] = {"stat": float(jb), "pvalue": float(jb_p), "skew": float(skew),

@@ -13,7 +13,9 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-__all__ = ["adf_test", "kpss_test"]
+from ._ar_ols import lagged_gram, lagged_rmatvec
+
+__all__ = ["adf_test", "kpss_test", "ljung_box"]
 
 _KPSS_CRIT = np.array([0.347, 0.463, 0.574, 0.739])   # KPSS (1992) table 1, level stationarity
 _KPSS_PVALS = np.array([0.10, 0.05, 0.025, 0.01])
@@ -37,15 +39,19 @@ def adf_test(x, lags):
     from statsmodels.tsa.adfvalues import mackinnonp
 
     x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean()                        # the constant absorbs a shift; keeps centring exact
     dx = np.diff(x)
     nobs = dx.size - lags
-    Z = np.empty((nobs, lags + 2), order="F")  # column-major: contiguous column copies
-    Z[:, 0] = x[lags: lags + nobs]                       # x_{t-1}
-    for i in range(1, lags + 1):
-        Z[:, i] = dx[lags - i: lags - i + nobs]          # dx_{t-i}
-    Z[:, -1] = dx[lags:]                                 # dx_t
-    Z -= Z.mean(axis=0)
-    G = Z.T @ Z
+    # Gram of [x_{t-1}, dx_{t-1..t-lags}, dx_t] without forming the matrix
+    G = np.empty((lags + 2, lags + 2))
+    G[1:, 1:] = lagged_gram(dx, lags)
+    level = x[lags: lags + nobs]
+    G[0, 0] = level @ level
+    G[0, 1:-1] = G[1:-1, 0] = lagged_rmatvec(dx, lags, level)
+    G[0, -1] = G[-1, 0] = level @ dx[lags:]
+    sums = np.r_[level.sum(), [dx[lags - i: lags - i + nobs].sum() for i in range(1, lags + 1)],
+                 dx[lags:].sum()]
+    G -= np.outer(sums, sums) / nobs        # centre: removes the constant (Frisch-Waugh)
     X = G[:-1, :-1]
     c = scipy.linalg.cho_factor(X)
     beta = scipy.linalg.cho_solve(c, G[:-1, -1])
@@ -92,3 +98,27 @@ def kpss_test(x):
     eta = np.sum(np.cumsum(r) ** 2) / n ** 2
     stat = float(eta / s_hat)
     return stat, float(np.interp(stat, _KPSS_CRIT, _KPSS_PVALS)), int(lags)
+
+
+def ljung_box(resid, lags, model_df=0):
+    """Ljung-Box portmanteau test of residual autocorrelation up to ``lags``.
+
+    ``Q = n (n + 2) sum_{k=1}^{lags} r_k^2 / (n - k)`` with the sample
+    autocorrelations ``r_k`` of the demeaned residuals, against chi-square
+    with ``lags - model_df`` degrees of freedom; equal to statsmodels'
+    ``acorr_ljungbox(resid, lags=[lags], model_df=model_df)``, whose
+    autocorrelations are computed by an O(n^2) correlation.
+
+    Returns
+    -------
+    stat, pvalue : float
+    """
+    import scipy.stats
+
+    r = np.asarray(resid, dtype=np.float64)
+    r = r - r.mean()
+    n = r.size
+    sums = _autocov_sums(r, lags)
+    acf = sums[1:] / sums[0]
+    stat = float(n * (n + 2) * np.sum(acf ** 2 / (n - np.arange(1, lags + 1))))
+    return stat, float(scipy.stats.chi2.sf(stat, lags - model_df))
