@@ -474,6 +474,8 @@ class ARIMADrift(DriftModel):
         p, d, q = self.order_
         how = ("auto: d by ADF/KPSS, p by " + self.criterion.upper()) if self.order == "auto" else "given"
         lines.append(f"  ARIMA({p}, {d}, {q})  [{how}; estimator {self.fit_method_}]")
+        if self.order == "auto" and p == int(self.max_ar):
+            lines.append(f"    (p = max_ar = {p}: the search limit; a larger max_ar may fit better)")
         for t in self.d_tests_:
             lines.append(f"    d={t['d']}: ADF {t['adf_stat']:.3f} (p={t['adf_pvalue']:.3g}, "
                          f"{t['adf_lags']} lags), KPSS {t['kpss_stat']:.3f} "
