@@ -341,3 +341,12 @@ def test_batch_smoother_with_a_periodic_model():
     assert got.x is None
     close(got.readout_mean, ref.readout_mean)
     close(got.readout_var, ref.readout_var)
+
+
+def test_empty_batch_returns_the_start():
+    kf = random_kf(3, 2, seed=1)
+    res = batch_filter(np.zeros((0, 2)), kf)
+    assert res.n_steps == 0 and res.x.shape == (0, 3) and res.loglik == 0.0
+    assert_allclose(res.x_last, kf.x[:, 0], rtol=0)
+    assert_allclose(res.P_last, kf.P, rtol=0)
+    assert rts_smoother(res).x.shape == (0, 3)

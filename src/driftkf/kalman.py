@@ -121,6 +121,7 @@ class FilterResult:
     model : LinearModel
         The matrices used (what :func:`rts_smoother` needs).
     update_first : bool
+    n_steps : int
     """
 
     x: np.ndarray | None
@@ -135,10 +136,7 @@ class FilterResult:
     n_steady: int
     model: LinearModel
     update_first: bool = False
-
-    @property
-    def n_steps(self):
-        return self._n_steps
+    n_steps: int = 0
 
     def __repr__(self):
         stored = [k for k in ("x", "P", "x_prior", "P_prior", "readout_mean")
@@ -264,6 +262,8 @@ def _measurements(zs, m):
                 raise InputError(f"measurement {k} has {a.size} values, the filter expects {m}")
             rows.append(np.array([np.nan if v is None else float(v) for v in a]))
         Z = np.array(rows, dtype=np.float64).reshape(len(rows), m)
+    if Z.size == 0:
+        Z = np.zeros((0, m))
     if Z.ndim == 1 and m == 1:
         Z = Z.reshape(-1, 1)
     elif Z.ndim == 3 and Z.shape[1:] == (m, 1):
@@ -611,8 +611,8 @@ def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x
                        x_prior=xps if store_x else None, P_prior=Pps if store_P else None,
                        loglik=float(loglik), readout_mean=ro_m if has_ro else None,
                        readout_var=ro_v if has_ro else None, x_last=x_last, P_last=P_last,
-                       n_steady=int(n_steady), model=model, update_first=update_first)
-    res._n_steps = n_steps
+                       n_steady=int(n_steady), model=model, update_first=update_first,
+                       n_steps=n_steps)
     return res
 
 
