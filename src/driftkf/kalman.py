@@ -17,6 +17,10 @@ numba. What makes them fast without changing the answer:
   (the covariance grows) and the full recursion resumes from the frozen
   covariance until it has converged again.
 
+:func:`batch_smoother` smooths batches too long to keep every covariance
+(checkpoints every ``sqrt(n_steps)`` steps, segments re-filtered on the way
+back): the same answer in ``O(sqrt(n_steps))`` memory.
+
 Shapes follow the package convention: vectors are ``(n,)``, so filtered
 means are ``(n_steps, n)`` even when the filterpy host keeps ``x`` as a
 column ``(n, 1)`` (filterpy's batch_filter then returns ``(n_steps, n, 1)``).
