@@ -236,15 +236,20 @@ def test_periodic_model_equals_filterpy_with_per_step_F():
     host.B = np.array([[0.01]])
     host.Q = np.array([[1e-6]])
     host.R = np.array([[1e-4]])
+    host.H = np.array([[1.0]])
     drift = StateSpace([[0.95]], [[1e-4]], [1.0], [0.0], [[1e-3]], dt=0.04)
     akf, idx = augment(host, drift, input_states=0, dt=0.01, step_method="hold")
     Fs, Qs = idx.periodic
     rng = np.random.default_rng(8)
-    Z, us = rng.normal(size=200) * 0.01, rng.normal(size=200)
+    N = 2000
+    Z, us = rng.normal(size=N) * 0.01, rng.normal(size=N)
+    Z[1200:1203] = np.nan  # leave the periodic steady state and come back
     res = batch_filter(Z, akf, F=Fs, Q=Qs, us=us)
+    assert res.n_steady > 500
     ref = copy.deepcopy(akf)
-    mu, cov, _, _ = ref.batch_filter(list(Z), Fs=[Fs[i % 4] for i in range(200)],
-                                     Qs=[Qs[i % 4] for i in range(200)],
+    mu, cov, _, _ = ref.batch_filter([None if np.isnan(z) else z for z in Z],
+                                     Fs=[Fs[i % 4] for i in range(N)],
+                                     Qs=[Qs[i % 4] for i in range(N)],
                                      us=list(us.reshape(-1, 1, 1)))
     close(res.x, mu[:, :, 0])
     close(res.P, cov)
@@ -324,6 +329,7 @@ def test_batch_smoother_equals_rts_smoother_of_the_full_filter(segment):
 def test_batch_smoother_with_a_periodic_model():
     host = KalmanFilter(dim_x=1, dim_z=1, dim_u=1)
     host.B, host.Q, host.R = np.array([[0.01]]), np.array([[1e-6]]), np.array([[1e-4]])
+    host.H = np.array([[1.0]])
     drift = StateSpace([[0.95]], [[1e-4]], [1.0], [0.0], [[1e-3]], dt=0.04)
     akf, idx = augment(host, drift, input_states=0, dt=0.01, step_method="hold")
     Fs, Qs = idx.periodic
