@@ -62,7 +62,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.optimize
 import scipy.special
-import scipy.stats
 
 from .._errors import InputError, ModelError
 from .._units import to_rad_s

@@ -83,7 +83,6 @@ def _steps(steps):
 # Kalman filter to the end of a history (scalar measurement, small state)
 # ----------------------------------------------------------------------------------------------
 def _kf_end_py(F, Q, H, R, x, P, y):
-    n = x.size
     for k in range(y.size):
         if k > 0:
             x = F @ x
