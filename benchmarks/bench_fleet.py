@@ -12,8 +12,10 @@ draw the PNGs, off by default) through :func:`driftkf.fleet.run_fleet`:
   on the loopback; its start-up is timed separately and not in the ratio.
 
 The three runs must produce the same ``corrected.csv`` bytes for every log
-(checked). Printed: wall time, logs/s, speed-up against serial, and the
-peak resident memory of one worker.
+(checked). Printed: wall time, logs/s, the sum of the tasks' own times (it
+grows with the workers when the cores are busy with other work), speed-up
+against serial, and the
+peak resident memory of the serial process and of the largest Dask worker.
 
 Run:  PYTHONPATH=src /work/venv/bin/python benchmarks/bench_fleet.py [--copies 20] [--plots]
 """
@@ -21,7 +23,6 @@ Run:  PYTHONPATH=src /work/venv/bin/python benchmarks/bench_fleet.py [--copies 2
 import argparse
 import os
 import pathlib
-import resource
 import shutil
 import sys
 import time
@@ -49,8 +50,9 @@ def make_fleet(copies):
 
 
 def peak_rss_mb():
-    import psutil
-    return psutil.Process().memory_info().rss / 2**20
+    """Peak resident memory (MB) of the calling process (Linux ru_maxrss is in kB)."""
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def timed(label, fn):
@@ -58,8 +60,11 @@ def timed(label, fn):
     report = fn()
     dt = time.perf_counter() - t
     c = report.counts()
-    print(f"{label:<28} {dt:8.2f} s  {len(report.outcomes) / dt:6.2f} logs/s  "
-          f"(ok {c['ok']}, failed {c['failed']})", flush=True)
+    busy = sum(o["seconds"] for o in report.outcomes)
+    # the sum of the tasks' own times: it grows with the number of workers when the
+    # cores are not free (other work on the machine), which is what limits the speed-up
+    print(f"{label:<30} {dt:7.2f} s  {len(report.outcomes) / dt:5.2f} logs/s  "
+          f"sum of task times {busy:6.1f} s  (ok {c['ok']}, failed {c['failed']})", flush=True)
     return dt, report
 
 
@@ -94,10 +99,9 @@ def main():
 
     t_serial, r_serial = timed("serial (workers=1)", lambda: run_fleet(
         paths, outs["serial"], workers=1, plots=args.plots))
-    rss_serial = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss_serial = peak_rss_mb()
     t_proc, r_proc = timed("processes (--workers 2)", lambda: run_fleet(
         paths, outs["processes"], workers=2, plots=args.plots))
-    rss_proc = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
 
     from dask.distributed import Client, LocalCluster
     t = time.perf_counter()
@@ -114,8 +118,8 @@ def main():
     print(f"dask cluster start-up: {t_start:.2f} s (not in the ratios)")
     print(f"speed-up vs serial: processes x{t_serial / t_proc:.2f}, dask x{t_serial / t_dask:.2f}"
           f"; dask / processes time ratio {t_dask / t_proc:.2f}")
-    print(f"peak RSS: serial process {rss_serial:.0f} MB, largest local worker process "
-          f"{rss_proc:.0f} MB, largest dask worker (current) {rss_dask:.0f} MB")
+    print(f"peak RSS: serial (this process) {rss_serial:.0f} MB, largest dask worker "
+          f"{rss_dask:.0f} MB")
     ok = same_csv(r_serial, r_proc) and same_csv(r_serial, r_dask)
     print(f"corrected.csv identical across backends: {ok}")
     return 0 if ok else 1

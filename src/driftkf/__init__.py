@@ -11,6 +11,8 @@ The package is arranged by concern:
 - :mod:`driftkf.kalman` -- fast exact batch Kalman filter and RTS smoother;
 - :mod:`driftkf.logio` -- MAVLink logs (DataFlash, tlog): gyro channels, still segments;
 - :mod:`driftkf.correction` -- fitting models from logs and correcting their gyro channels;
+- :mod:`driftkf.fleet` -- many logs: serial, local processes or a Dask cluster, fleet summary;
+- :mod:`driftkf.pooling` -- fleet models from the still segments of many logs;
 - :mod:`driftkf.cli` -- the ``driftkf`` command.
 """
 
@@ -34,6 +36,8 @@ from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_d
                     write_dataflash)
 from .correction import (ChannelCorrection, CorrectionResult, ModelSet, correct_log,
                          correct_logs, fit_log, load_models, write_correction)
+from .fleet import FleetReport, run_fleet
+from .pooling import fit_pooled, pooled_wavelet_variance
 from . import simulation
 from .attitude import AttitudeEstimator
 from .scenarios import load_scenario
@@ -59,4 +63,5 @@ __all__ = [
     "write_dataflash",
     "correct_log", "correct_logs", "write_correction", "fit_log", "ModelSet", "load_models",
     "CorrectionResult", "ChannelCorrection",
+    "run_fleet", "FleetReport", "fit_pooled", "pooled_wavelet_variance",
 ]
