@@ -148,3 +148,12 @@ def test_bad_input_raises_documented_errors():
     bad["fitted"]["tails"] = bad["fitted"]["tails"][:2]
     with pytest.raises(InputError, match="fitted state"):
         model_from_dict(bad)
+
+
+def test_explosive_part_gets_a_diffuse_start_not_an_error():
+    from driftkf.models import DIFFUSE_FACTOR, arima_state_space
+
+    ss = arima_state_space([1.05], [], 0, 0.0, 2.0, 1.0, nonstationary="diffuse", variance_scale=3.0)
+    assert ss.P0[0, 0] == DIFFUSE_FACTOR * 3.0
+    with pytest.raises(ModelError, match="not stationary"):
+        arima_state_space([1.05], [], 0, 0.0, 2.0, 1.0)

@@ -112,7 +112,7 @@ def arima_state(y_tail, ar, ma, d, mean, e_tail=None):
 
 
 def arima_state_space(ar, ma, d, mean, sigma2, dt, *, x0=None, variance_scale=1.0,
-                      include_mean=None):
+                      include_mean=None, nonstationary="raise"):
     """StateSpace of ARIMA(p, d, q) with mean ``mean`` of the d-th differences.
 
     Parameters
@@ -134,6 +134,10 @@ def arima_state_space(ar, ma, d, mean, sigma2, dt, *, x0=None, variance_scale=1.
         ``DIFFUSE_FACTOR * variance_scale``.
     include_mean : bool, optional
         Add the constant state; default: when ``mean != 0``.
+    nonstationary : {"raise", "diffuse"}
+        What to do when the ARMA part has a root on or inside the unit circle
+        (no stationary covariance exists): raise :class:`ModelError`, or give
+        that block the diffuse variance too.
 
     Returns
     -------
@@ -159,6 +163,8 @@ def arima_state_space(ar, ma, d, mean, sigma2, dt, *, x0=None, variance_scale=1.
     P0[:d, :d] = DIFFUSE_FACTOR * variance_scale * np.eye(d)
     if np.all(np.abs(np.linalg.eigvals(T)) < 1.0):
         P0[d:d + r, d:d + r] = scipy.linalg.solve_discrete_lyapunov(T, sigma2 * np.outer(R, R))
+    elif nonstationary == "diffuse":
+        P0[d:d + r, d:d + r] = DIFFUSE_FACTOR * variance_scale * np.eye(r)
     else:
         raise ModelError("the ARMA part is not stationary (an AR root on or inside the unit "
                          "circle): no stationary initial covariance; difference once more")

@@ -318,8 +318,12 @@ class WaveletARDrift(DriftModel):
         blocks = []
         for k in range(len(self.ar_)):
             x0 = arima_state(self.tails_[k], self.ar_[k], [], 0, self.means_[k])
+            # an OLS AR(p) on a smooth part can come out (barely) explosive: no stationary P0
+            # exists then, and that part starts diffuse (1e6 x its innovation variance)
             blocks.append(arima_state_space(self.ar_[k], [], 0, self.means_[k], self.sigma2_[k],
-                                            self.dt_, x0=x0, include_mean=True))
+                                            self.dt_, x0=x0, include_mean=True,
+                                            variance_scale=self.sigma2_[k],
+                                            nonstationary="diffuse"))
         return block_diag(*blocks, prefixes=[f"{name}." for name in self.part_names_])
 
     # ---- reports ----------------------------------------------------------------------------------
