@@ -1,6 +1,5 @@
 """Pure-AR estimators against statsmodels, and one-pass order selection."""
 
-import warnings
 
 import numpy as np
 import pytest

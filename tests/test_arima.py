@@ -5,6 +5,8 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from statsmodels.tsa.arima_process import arma_generate_sample
 from statsmodels.tsa.statespace.sarimax import SARIMAX
@@ -215,3 +217,23 @@ def test_bad_input_raises_documented_errors():
         m.forecast(3, history=[1.0, 2.0])
     with pytest.raises(InputError, match="kind"):
         model_from_dict({"format": "driftkf-model", "version": 1, "kind": "nope"})
+
+
+# ---- property: the two forms convert both ways for any stationary AR ----------------------------
+
+@settings(max_examples=60, deadline=None)
+@given(roots=st.lists(st.floats(1.2, 5.0), min_size=1, max_size=6),
+       signs=st.lists(st.booleans(), min_size=6, max_size=6),
+       mean=st.floats(-1e-3, 1e-3), d=st.integers(1, 2))
+def test_levels_differences_round_trip_property(roots, signs, mean, d):
+    # a stationary phi(B) from real roots outside the unit circle
+    poly = np.array([1.0])
+    for z, s in zip(roots, signs):
+        poly = np.convolve(poly, [1.0, -1.0 / (z if s else -z)])
+    ar = -poly[1:]
+    lev = levels_from_differences(ar, mean, d)
+    assert_allclose(lev.coefs.sum(), 1.0, atol=1e-12)
+    ar2, mean2, defects = differences_from_levels(lev.coefs, lev.intercept, d)
+    assert_allclose(ar2, ar, rtol=0, atol=1e-12)
+    assert_allclose(mean2, mean, rtol=1e-9, atol=1e-15)
+    assert_allclose(defects, 0.0, atol=1e-12)
