@@ -26,7 +26,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from driftkf import StateSpace, augment
-from driftkf.kalman import batch_filter
+from driftkf.kalman import batch_filter, batch_smoother
 
 # The paper's AR(16), eq. (4) (METHOD.md); the constant is dropped (zero-mean drift).
 PAPER_AR16 = np.array([0.2997, 0.14496, 0.13799, -0.10757, -0.042046, 0.020433, -0.023312,
@@ -125,6 +125,27 @@ def main():
           f"(floor 100x); without steady state {per_ref / t_nosteady:.0f}x")
     print(f"max relative difference of the drift estimate on the slice: {diff:.2e}")
     del res_states
+
+    # smoothing: driftkf's checkpointed smoother over all steps vs filterpy's
+    # batch_filter + rts_smoother on a slice (which stores every covariance)
+    t0 = time.perf_counter()
+    sm = batch_smoother(zs, akf, us=us, store="readout", readout=r)
+    t_sm = (time.perf_counter() - t0) / args.steps
+    n_s = min(args.ref_steps, 5000)
+    kf = copy.deepcopy(akf)
+    t0 = time.perf_counter()
+    mu, cov, _, _ = kf.batch_filter(list(zs[:n_s]), us=list(us[:n_s].reshape(-1, 1, 1)))
+    xs_ref, _, _, _ = kf.rts_smoother(mu, cov)
+    t_sm_ref = (time.perf_counter() - t0) / n_s
+    sm_slice = batch_smoother(zs[:n_s], akf, us=us[:n_s], store="readout", readout=r)
+    d_sm = (np.max(np.abs(sm_slice.readout_mean - xs_ref[:, :, 0] @ r))
+            / np.max(np.abs(xs_ref[:, :, 0] @ r)))
+    print(f"driftkf batch_smoother store='readout': {t_sm * 1e6:.3f} us/step over "
+          f"{args.steps:,} steps (checkpoints every {int(np.ceil(np.sqrt(args.steps)))} steps)")
+    print(f"filterpy batch_filter + rts_smoother  : {t_sm_ref * 1e6:.2f} us/step "
+          f"(timed on {n_s:,} steps); ratio {t_sm_ref / t_sm:.0f}x; "
+          f"max relative difference {d_sm:.2e}")
+    del sm
 
     if args.skip_long:
         return

@@ -655,7 +655,13 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
     tmp = np.empty((n, n))
     D = np.empty((n, n))
     Fx = np.empty(n)
+    xk = np.empty(n)
+    Pnw = np.empty((n, n))
+    ro_cache = np.empty(max(Rr.shape[0], 1))
     have_gain = False
+    # backward steady state: once the gain is reused and the smoothed covariance repeats
+    # (to 1e-15 per element, as in the filter), it is frozen until the gain changes
+    p_frozen = False
     for k in range(k_start, -1, -1):
         ph = (k + 1 + i_offset) % p
         Pk = Ps[k]
@@ -670,6 +676,7 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
                 if not reuse:
                     break
         if not reuse:
+            p_frozen = False
             _F_P_Ft(rowptr[ph], cols[ph], vals[ph], Pk, Q[ph], 1.0, tmp, Pp)
             # K = P F' Pp^-1  <=>  Pp K' = F P
             for i in range(n):
@@ -688,33 +695,35 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
             have_gain = True
         # x_k = x_f + K (x_{k+1} - F x_f)
         _F_x(rowptr[ph], cols[ph], vals[ph], Xs[k], Fx)
-        xk = np.empty(n)
         _cp1(xk, Xs[k])
         for a in range(n):
             s = 0.0
             for b in range(n):
                 s += K[a, b] * (xn[b] - Fx[b])
             xk[a] += s
-        # P_k = P_f + K (P_{k+1} - Pp) K'
-        for a in range(n):
-            for b in range(n):
-                D[a, b] = Pn[a, b] - Pp[a, b]
-        for a in range(n):
-            for b in range(n):
-                s = 0.0
-                for c in range(n):
-                    s += K[a, c] * D[c, b]
-                tmp[a, b] = s
-        for a in range(n):
-            for b in range(a, n):
-                s = 0.0
-                for c in range(n):
-                    s += tmp[a, c] * K[b, c]
-                FP[a, b] = s
-        for a in range(n):
-            for b in range(a, n):
-                Pn[a, b] = Pk[a, b] + FP[a, b]
-                Pn[b, a] = Pn[a, b]
+        if not p_frozen:
+            # P_k = P_f + K (P_{k+1} - Pp) K'
+            for a in range(n):
+                for b in range(n):
+                    D[a, b] = Pn[a, b] - Pp[a, b]
+            for a in range(n):
+                for b in range(n):
+                    s = 0.0
+                    for c in range(n):
+                        s += K[a, c] * D[c, b]
+                    tmp[a, b] = s
+            for a in range(n):
+                for b in range(a, n):
+                    s = 0.0
+                    for c in range(n):
+                        s += tmp[a, c] * K[b, c]
+                    Pnw[a, b] = Pk[a, b] + s
+                    Pnw[b, a] = Pnw[a, b]
+            if reuse and _converged(Pnw, Pn, 1e-15):
+                p_frozen = True
+                if has_ro:
+                    _readout_var(Rr, Pnw, ro_cache)
+            Pn, Pnw = Pnw, Pn
         _cp1(xn, xk)
         if keep_x:
             _cp1(xs[k], xk)
@@ -723,7 +732,12 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
             _cp2(Ks[k], K)
             _cp2(Pps[k], Pp)
         if has_ro:
-            _readout(Rr, xn, Pn, ro_m, ro_v, k, tmp)
+            if p_frozen:
+                _readout_mean(Rr, xn, ro_m, k)
+                for r in range(Rr.shape[0]):
+                    ro_v[k, r] = ro_cache[r]
+            else:
+                _readout(Rr, xn, Pn, ro_m, ro_v, k, tmp)
     _cp1(x_next, xn)
     _cp2(P_next, Pn)
     return -1

@@ -554,16 +554,28 @@ def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=N
     ro_m = np.empty((n_steps if has_ro else 0, nr))
     ro_v = np.empty_like(ro_m)
     x_next, P_next = np.empty(n), np.empty((n, n))
+    # one set of segment buffers, reused (fresh arrays per segment cost page faults)
+    seg = min(segment, max(n_steps, 1))
+    fx, fxp = np.empty((seg, n)), np.empty((seg, n))
+    fP, fPp = np.empty((seg, n, n)), np.empty((seg, n, n))
+    x_last, P_last = np.empty(n), np.empty((n, n))
+    B = np.ascontiguousarray(model.B) if model.B is not None else np.zeros((n, 0))
+    none2 = np.empty((0, max(nr, 1)))
+    empty3 = np.empty((0, n, n))
     for j in range(len(starts) - 1, -1, -1):
         a = starts[j]
         b = min(a + segment, n_steps)
+        L = b - a
         xc, Pc = checkpoints[j]
-        seg_model = LinearModel(model.F, model.Q, model.H, model.R, xc, Pc, model.B,
-                                model.alpha_sq)
-        res = _run_filter(seg_model, Z[a:b], U[a:b] if has_u else U, has_u, Rr, False, False,
-                          False, True, True, steady_state, float(steady_tol), i_offset=a)
-        empty3 = np.empty((0, n, n))
-        status = kn.smoother_kernel(rowptr, cols, vals, model.F, model.Q, res.x, res.P, Rr,
+        status, _, _ = kn.filter_kernel(
+            rowptr, cols, vals, model.Q, model.H, model.R, np.ascontiguousarray(xc),
+            np.ascontiguousarray(Pc), B, U[a:b] if has_u else U, has_u, Z[a:b], model.alpha_sq,
+            False, bool(steady_state), float(steady_tol), Rr, True, True, fx[:L], fP[:L],
+            fxp[:L], fPp[:L], none2, none2, x_last, P_last, a)
+        if status >= 0:
+            raise ModelError(f"the innovation covariance S is not positive definite at step "
+                             f"{status + a}")
+        status = kn.smoother_kernel(rowptr, cols, vals, model.F, model.Q, fx[:L], fP[:L], Rr,
                                     keep_x, False, xs[a:b] if keep_x else xs, empty3, empty3,
                                     empty3, ro_m[a:b] if has_ro else ro_m,
                                     ro_v[a:b] if has_ro else ro_v, a, j < len(starts) - 1,
