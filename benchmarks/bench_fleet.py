@@ -106,7 +106,7 @@ def main():
     from dask.distributed import Client, LocalCluster
     t = time.perf_counter()
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None)
+                           dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0")
     t_start = time.perf_counter() - t
     try:
         t_dask, r_dask = timed("dask LocalCluster (2 workers)", lambda: run_fleet(

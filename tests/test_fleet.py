@@ -252,9 +252,10 @@ def cluster():
     import cloudpickle
     # the stall hook below runs on the workers: send this module's functions by value
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    # loopback only, HTTP endpoints included (on free ports: CI may run other clusters)
     cl = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None,
-                                  worker_dashboard_address=None)
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                  worker_dashboard_address="127.0.0.1:0")
     try:
         yield cl
     finally:
@@ -346,3 +347,20 @@ def test_worker_killed_mid_task_is_retried_nothing_lost_or_duplicated(
     # exactly one folder per corrected log, nothing else
     expected = {n for o, n in zip(report.outcomes, report.names) if o["status"] == "ok"}
     assert {p.name for p in out.iterdir() if p.is_dir()} == expected
+
+
+def test_local_processes_equal_serial_and_get_one_blas_thread(serial_run, real_data,
+                                                              tmp_path, monkeypatch):
+    for k in fleet._BLAS_THREAD_VARS:
+        monkeypatch.delenv(k, raising=False)
+    out = tmp_path / "procs"
+    report = _run_bounded(fleet.run_fleet, _bin_logs(real_data), out, workers=2, plots=False)
+    assert report.backend == "processes" and report.details == {"workers": 2}
+    _assert_same_outputs(serial_run[1], report)
+    assert not any(k in os.environ for k in fleet._BLAS_THREAD_VARS)  # restored
+    with fleet._single_threaded_blas():
+        import subprocess
+        code = "import os; print(os.environ['OMP_NUM_THREADS'])"
+        got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True).stdout.strip()
+    assert got == "1"

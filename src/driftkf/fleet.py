@@ -36,6 +36,7 @@ with the one-line reason; it never stops the others.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -391,6 +392,32 @@ def _run_serial(jobs, options, tick):
     return out, {}
 
 
+#: Thread-pool variables of the BLAS/OpenMP libraries numpy and scipy load.
+_BLAS_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                     "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_blas():
+    """Processes spawned inside get one BLAS thread each (unless the user set the variables).
+
+    N worker processes each running a BLAS thread per core oversubscribe the
+    machine: on 2 busy cores a log took 1.5 times longer with the default
+    threads. Dask's nanny does the same for its workers. The parent's
+    environment is restored on exit.
+    """
+    saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
+    for k, v in saved.items():
+        if v is None:
+            os.environ[k] = "1"
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+
+
 def _run_processes(jobs, options, workers, tick):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -398,7 +425,8 @@ def _run_processes(jobs, options, workers, tick):
     out = [None] * len(jobs)
     # spawn: no fork of a process that may hold threads (numba, tqdm)
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with _single_threaded_blas(), ProcessPoolExecutor(max_workers=workers,
+                                                      mp_context=ctx) as pool:
         futures = {pool.submit(correct_one, p, d, options): i for i, (p, d) in enumerate(jobs)}
         for fut in as_completed(futures):
             i = futures[fut]
