@@ -242,10 +242,19 @@ def _choose_mode(log, reference, warnings):
 # ------------------------------------------------------------------------- filtering
 
 def _still_mask(times, segments):
-    mask = np.zeros(times.shape, bool)
-    for a, b in segments:
-        mask |= (times >= a) & (times <= b)
-    return mask
+    """Samples inside any of the (sorted, disjoint) segments."""
+    return _in_segments(times, segments)
+
+
+def _in_segments(times, segments):
+    if not segments:
+        return np.zeros(np.shape(times), bool)
+    edges = np.asarray(segments, dtype=np.float64).ravel()
+    # inside [a, b] <=> an odd number of edges <= t, or t equal to a segment's end
+    k = np.searchsorted(edges, times, side="right")
+    inside = (k % 2) == 1
+    inside |= np.isin(times, edges[1::2])
+    return inside
 
 
 def _r_white(channel):
@@ -495,8 +504,14 @@ def compute_metrics(result):
             sel = (c.times >= longest[0]) & (c.times <= longest[1])
             if sel.sum() >= 8:
                 fs = 1.0 / float(np.median(np.diff(c.times[sel])))
-                taus, before = overlapping_adev(c.raw[sel], fs)
-                _, after = overlapping_adev(c.corrected[sel], fs, taus)
+                try:
+                    taus, before = overlapping_adev(c.raw[sel], fs)
+                    _, after = overlapping_adev(c.corrected[sel], fs, taus)
+                except InputError as exc:  # e.g. a constant (quantised) still segment
+                    note = f"{c.name}: no Allan deviation metric: {exc}"
+                    if note not in result.warnings:  # metrics are recomputed after writing
+                        result.warnings.append(note)
+                    continue
                 metrics["allan"][c.name] = {"segment": [float(longest[0]), float(longest[1])],
                                             "tau_s": taus.tolist(), "raw": before.tolist(),
                                             "corrected": after.tolist()}

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+import scipy.linalg
 
 from .._errors import ModelError
 from ._ar_result import ARResult
@@ -26,10 +26,62 @@ def _check(x, order):
     return x, order
 
 
-def lag_matrix(x, order):
-    """Regressors ``[x_{t-1}, ..., x_{t-order}]`` for t = order..n-1, as a strided view."""
-    windows = sliding_window_view(x, order + 1)  # row t-order holds x[t-order .. t]
-    return windows[:, order - 1::-1] if order else windows[:, :0]
+def lagged_gram(x, order):
+    """Gram matrix ``Z'Z`` of ``Z = [x_{t-1}, ..., x_{t-order}, x_t]``, t = order..n-1.
+
+    Never forms ``Z`` (which is ``8 n (order + 1)`` bytes): the entry of lags
+    ``a`` and ``b`` is the full lag-``|a - b|`` product sum minus the few
+    products that fall outside the sample, so the whole matrix costs
+    ``order + 1`` dot products.
+    """
+    n = x.size
+    lags = np.r_[np.arange(1, order + 1), 0]
+    full = np.array([x[: n - k] @ x[k:] for k in range(order + 1)])
+    G = np.empty((order + 1, order + 1))
+    for i, a in enumerate(lags):
+        for j, b in enumerate(lags[: i + 1]):
+            k, hi = abs(a - b), max(a, b)
+            head = x[: order - hi] @ x[k: k + order - hi]           # s < order - hi
+            tail = x[n - hi: n - k] @ x[n - hi + k: n]               # s > n - 1 - hi
+            G[i, j] = G[j, i] = full[k] - head - tail
+    return G
+
+
+def lagged_matvec(x, order, params):
+    """``X @ params`` for the lag regressors ``X = [x_{t-1}, ..., x_{t-order}]``."""
+    n = x.size
+    out = np.zeros(n - order)
+    for i in range(order):
+        out += params[i] * x[order - 1 - i: n - 1 - i]
+    return out
+
+
+def lagged_rmatvec(x, order, r):
+    """``X' r`` for the lag regressors of :func:`lagged_matvec`."""
+    n = x.size
+    return np.array([x[order - 1 - i: n - 1 - i] @ r for i in range(order)])
+
+
+def _solve_gram(G, refine=None):
+    """Coefficients of the last Gram column on the others, and ``(X'X)^-1``.
+
+    Normal equations through a Cholesky factor. ``refine(params)`` returns
+    ``X' (y - X params)``; one step of iterative refinement on it brings the
+    accuracy to that of a QR solve for the well-conditioned lag matrices of
+    (differenced) drift series.
+    """
+    XtX, Xty = G[:-1, :-1], G[:-1, -1]
+    try:
+        if np.linalg.cond(XtX) > 1e12:
+            raise np.linalg.LinAlgError
+        c = scipy.linalg.cho_factor(XtX)
+    except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
+        raise ModelError(f"lag matrix of AR({XtX.shape[0]}) is (nearly) rank deficient: "
+                         "the series is too regular for this order") from None
+    params = scipy.linalg.cho_solve(c, Xty)
+    if refine is not None:
+        params = params + scipy.linalg.cho_solve(c, refine(params))
+    return params, scipy.linalg.cho_solve(c, np.eye(XtX.shape[0]))
 
 
 def ar_ols(x, order, *, demean=True):
@@ -68,14 +120,11 @@ def ar_ols(x, order, *, demean=True):
     if order == 0:
         sigma2 = float(target @ target / nobs)
         return ARResult(np.empty(0), sigma2, np.empty(0), nobs, mean, "ols")
-    X = lag_matrix(xc, order)
-    params, _, rank, _ = np.linalg.lstsq(X, target, rcond=None)
-    if rank < order:
-        raise ModelError(f"lag matrix of AR({order}) is rank deficient (rank {rank})")
-    resid = target - X @ params
+    G = lagged_gram(xc, order)
+    params, g_inv = _solve_gram(G, lambda b: lagged_rmatvec(xc, order, target - lagged_matvec(xc, order, b)))
+    resid = target - lagged_matvec(xc, order, params)
     sigma2 = float(resid @ resid / nobs)
-    cov = sigma2 * np.linalg.inv(X.T @ X)
-    return ARResult(params, sigma2, np.sqrt(np.diag(cov)), nobs, mean, "ols")
+    return ARResult(params, sigma2, np.sqrt(np.diag(g_inv) * sigma2), nobs, mean, "ols")
 
 
 def ar_ols_sigma2_path(x, max_order, *, demean=True):
@@ -94,15 +143,16 @@ def ar_ols_sigma2_path(x, max_order, *, demean=True):
     """
     x, max_order = _check(x, max_order)
     xc = x - x.mean() if demean else x
-    Z = np.column_stack([lag_matrix(xc, max_order), xc[max_order:]])
-    nobs = Z.shape[0]
+    nobs = xc.size - max_order
+    G = lagged_gram(xc, max_order)
     try:
-        # The Gram matrix is cheap (one pass); its Cholesky factor is the R of a QR.
-        R = np.linalg.cholesky(Z.T @ Z).T
+        # The Cholesky factor of the Gram matrix is the R of a QR of [X, y].
+        R = np.linalg.cholesky(G).T
         if not np.all(np.isfinite(R)):
             raise np.linalg.LinAlgError
     except np.linalg.LinAlgError:
-        R = np.linalg.qr(Z, mode="r")
+        raise ModelError(f"lag matrix of AR({max_order}) is rank deficient: the series is too "
+                         "regular for this order") from None
     last = R[:, -1] ** 2
     ssr = np.cumsum(last[::-1])[::-1][: max_order + 1]  # ssr[p] = sum_{i>=p} R[i,-1]^2
     return ssr / nobs, nobs

@@ -21,6 +21,7 @@ from ..series import check_series
 from ._ar import AR_METHODS, fit_ar, select_ar_order
 from ._arma_ss import arima_state, arima_state_space, arma_residuals
 from ._base import DriftModel, register_model
+from ._unitroot import adf_test, kpss_test, ljung_box
 
 __all__ = ["ARIMADrift", "LevelsAR", "levels_from_differences", "differences_from_levels",
            "select_differencing"]
@@ -153,7 +154,9 @@ def select_differencing(y, *, max_d=2, alpha=0.05, max_lag=20):
     (p >= ``alpha``); otherwise difference once more, up to ``max_d``. The
     ADF regression uses a fixed lag count (Schwert's rule capped at
     ``max_lag``) rather than an AIC search, which on 10^6 samples costs
-    dozens of regressions.
+    dozens of regressions. Both tests are the one-pass versions of
+    :mod:`driftkf.models._unitroot`, equal to statsmodels' ``adfuller``
+    (``autolag=None``) and ``kpss`` (``nlags="auto"``).
 
     Returns
     -------
@@ -163,8 +166,6 @@ def select_differencing(y, *, max_d=2, alpha=0.05, max_lag=20):
         "kpss_stat", "kpss_pvalue", "stationary"}`` (KPSS p-values are
         clipped to the 0.01..0.1 table of statsmodels).
     """
-    from statsmodels.tsa.stattools import adfuller, kpss
-
     x = np.asarray(y, dtype=np.float64)
     tests = []
     for d in range(max_d + 1):
@@ -173,14 +174,11 @@ def select_differencing(y, *, max_d=2, alpha=0.05, max_lag=20):
         if x.size < 20 or np.ptp(x) == 0.0:
             raise ModelError(f"too few or constant values ({x.size}) to test stationarity at d = {d}")
         lags = _adf_lags(x.size, max_lag)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # KPSS table-range InterpolationWarning
-            adf = adfuller(x, maxlag=lags, autolag=None, regression="c", result_object=True)
-            kp = kpss(x, regression="c", nlags="auto", result_object=True)
-        stationary = bool(adf.pvalue < alpha and kp.pvalue >= alpha)
-        tests.append({"d": d, "adf_stat": float(adf.statistic), "adf_pvalue": float(adf.pvalue),
-                      "adf_lags": int(lags), "kpss_stat": float(kp.statistic),
-                      "kpss_pvalue": float(kp.pvalue), "stationary": stationary})
+        adf_stat, adf_p = adf_test(x, lags)
+        kpss_stat, kpss_p, _ = kpss_test(x)
+        stationary = bool(adf_p < alpha and kpss_p >= alpha)
+        tests.append({"d": d, "adf_stat": adf_stat, "adf_pvalue": adf_p, "adf_lags": int(lags),
+                      "kpss_stat": kpss_stat, "kpss_pvalue": kpss_p, "stationary": stationary})
         if stationary:
             return d, tests
     return max_d, tests
@@ -340,16 +338,14 @@ class ARIMADrift(DriftModel):
 
     def _adequacy(self, resid):
         """The paper's adequacy checks: white, normal residuals; stationary, invertible fit."""
-        from statsmodels.stats.diagnostic import acorr_ljungbox
         from statsmodels.stats.stattools import jarque_bera
 
         p, _, q = self.order_
         lags = int(min(max(20, p + q + 5), max(resid.size // 2, 1)))
         out = {"alpha": self.alpha}
         if resid.size > lags + 1 and lags > p + q:
-            lb = acorr_ljungbox(resid, lags=[lags], model_df=p + q)
-            out["ljung_box"] = {"lags": lags, "stat": float(lb["lb_stat"].iloc[0]),
-                                "pvalue": float(lb["lb_pvalue"].iloc[0])}
+            stat, pvalue = ljung_box(resid, lags, model_df=p + q)
+            out["ljung_box"] = {"lags": lags, "stat": stat, "pvalue": pvalue}
             out["ljung_box"]["white"] = bool(out["ljung_box"]["pvalue"] >= self.alpha)
         jb, jb_p, skew, kurt = jarque_bera(resid)
         out["jarque_bera"] = {"stat": float(jb), "pvalue": float(jb_p), "skew": float(skew),
@@ -478,6 +474,8 @@ class ARIMADrift(DriftModel):
         p, d, q = self.order_
         how = ("auto: d by ADF/KPSS, p by " + self.criterion.upper()) if self.order == "auto" else "given"
         lines.append(f"  ARIMA({p}, {d}, {q})  [{how}; estimator {self.fit_method_}]")
+        if self.order == "auto" and p == int(self.max_ar):
+            lines.append(f"    (p = max_ar = {p}: the search limit; a larger max_ar may fit better)")
         for t in self.d_tests_:
             lines.append(f"    d={t['d']}: ADF {t['adf_stat']:.3f} (p={t['adf_pvalue']:.3g}, "
                          f"{t['adf_lags']} lags), KPSS {t['kpss_stat']:.3f} "
