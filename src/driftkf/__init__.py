@@ -4,7 +4,15 @@ The package is arranged by concern:
 
 - :mod:`driftkf.series` -- input series, units and block averaging;
 - :mod:`driftkf.models` -- drift models (the paper's ARIMA and wavelet-AR, noise models);
+- :mod:`driftkf.allan` -- Allan and Haar wavelet variance, IEEE 952 noise coefficients;
+- :mod:`driftkf.exports` -- noise parameters for Kalibr, ArduPilot EKF3, PX4 EKF2;
 - :mod:`driftkf.statespace` -- the (F, Q, H, x0, P0) form every model turns into;
+- :mod:`driftkf.augment` -- drift states added to a filterpy filter (:func:`augment`);
+- :mod:`driftkf.kalman` -- fast exact batch Kalman filter and RTS smoother;
+- :mod:`driftkf.logio` -- MAVLink logs (DataFlash, tlog): gyro channels, still segments;
+- :mod:`driftkf.correction` -- fitting models from logs and correcting their gyro channels;
+- :mod:`driftkf.fleet` -- many logs: serial, local processes or a Dask cluster, fleet summary;
+- :mod:`driftkf.pooling` -- fleet models from the still segments of many logs;
 - :mod:`driftkf.cli` -- the ``driftkf`` command.
 """
 
@@ -12,10 +20,28 @@ __version__ = "0.1.0"
 
 from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedError,
                       OutputExistsError, StepError)
-from .models import ARIMADrift, DriftModel, WaveletARDrift, load_model, model_from_dict
-from .evaluation import Evaluation, evaluate
 from .series import Series, block_average, load_series
-from .statespace import StateSpace, block_diag
+from .models import (ARIMADrift, DriftModel, GaussMarkov, GMWMResult, NoiseSum,
+                     QuantizationNoise, RandomWalk, RateRamp, WaveletARDrift, WhiteNoise,
+                     fit_gmwm, load_model, model_from_dict, select_gmwm)
+from .evaluation import Evaluation, evaluate
+from .allan import (AllanVariance, WaveletVariance, allan_variance, noise_coefficients,
+                    plot_allan, wavelet_variance)
+from .exports import (export_model, from_ardupilot, from_kalibr, from_px4, noise_densities,
+                      parse_export, to_ardupilot, to_kalibr, to_px4)
+from .statespace import HoldSchedule, StateSpace, block_diag
+from .augment import AugmentIndex, augment
+from . import kalman
+from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_dataflash,
+                    write_dataflash)
+from .correction import (ChannelCorrection, CorrectionResult, ModelSet, correct_log,
+                         correct_logs, fit_log, load_models, write_correction)
+from .fleet import FleetReport, run_fleet
+from .pooling import fit_pooled, pooled_wavelet_variance
+from . import simulation
+from .attitude import AttitudeEstimator
+from .scenarios import load_scenario
+from ._runner import ScenarioReport, run_scenario
 
 __all__ = [
     "__version__",
@@ -24,5 +50,18 @@ __all__ = [
     "DriftModel", "load_model", "model_from_dict",
     "ARIMADrift", "WaveletARDrift", "evaluate", "Evaluation",
     "Series", "block_average", "load_series",
-    "StateSpace", "block_diag",
+    "StateSpace", "HoldSchedule", "block_diag",
+    "augment", "AugmentIndex", "kalman",
+    "read_log", "LogData", "Channel", "detect_still_segments", "rewrite_dataflash",
+    "WhiteNoise", "RandomWalk", "GaussMarkov", "RateRamp", "QuantizationNoise", "NoiseSum",
+    "fit_gmwm", "select_gmwm", "GMWMResult",
+    "allan_variance", "wavelet_variance", "noise_coefficients", "plot_allan",
+    "AllanVariance", "WaveletVariance",
+    "noise_densities", "export_model", "parse_export", "to_kalibr", "from_kalibr",
+    "to_ardupilot", "from_ardupilot", "to_px4", "from_px4",
+    "simulation", "AttitudeEstimator", "load_scenario", "run_scenario", "ScenarioReport",
+    "write_dataflash",
+    "correct_log", "correct_logs", "write_correction", "fit_log", "ModelSet", "load_models",
+    "CorrectionResult", "ChannelCorrection",
+    "run_fleet", "FleetReport", "fit_pooled", "pooled_wavelet_variance",
 ]
