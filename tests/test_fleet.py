@@ -364,3 +364,24 @@ def test_local_processes_equal_serial_and_get_one_blas_thread(serial_run, real_d
         got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                              check=True).stdout.strip()
     assert got == "1"
+
+
+def test_cli_scheduler_runs_on_the_cluster_and_shared_stems_get_distinct_folders(
+        run_cli, cluster, real_data, tmp_path):
+    src = _ok_logs(real_data)[0]
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    os.symlink(src, tmp_path / "a" / "flight.bin")
+    os.symlink(src, tmp_path / "b" / "flight.bin")
+    out = tmp_path / "o"
+    code, stdout, err = run_cli("correct", tmp_path / "a" / "flight.bin",
+                                tmp_path / "b" / "flight.bin", "-o", out, "--no-plots",
+                                "--scheduler", cluster.scheduler_address)
+    assert code == 0, err
+    names = fleet.output_names([tmp_path / "a" / "flight.bin", tmp_path / "b" / "flight.bin"])
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == sorted(names)
+    a, b = (_files(out / n) for n in names)
+    assert a["corrected.csv"] == b["corrected.csv"]  # same content, two logs, two folders
+    table = json.loads((out / "fleet.json").read_text())
+    assert table["backend"]["name"] == "dask" and table["counts"]["ok"] == 2
+    assert "2 corrected, 0 skipped, 0 failed of 2 logs (dask" in stdout

@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 from ._errors import DriftKFError, InputError
 from ._output import atomic_write_text
 
-__all__ = ["run_fleet", "correct_one", "correct_logs", "output_names", "FleetReport",
+__all__ = ["run_fleet", "correct_one", "correct_logs", "output_names", "task_key", "FleetReport",
            "FLEET_CSV", "FLEET_JSON", "FLEET_COLUMNS", "BACKENDS", "DASK_INSTALL_HINT"]
 
 FLEET_CSV = "fleet.csv"
