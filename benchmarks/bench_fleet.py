@@ -1,4 +1,4 @@
-"""Benchmark: a fleet of logs corrected serially, in 2 local processes, and on a 2-worker Dask cluster.
+"""Benchmark: many logs corrected serially, in 2 local processes and on a 2-worker Dask cluster.
 
 The fleet: ``--copies`` symlinks (default 20) of each of the shared DataFlash
 logs that have a still segment (``../shared/data/logs``: 5 logs, so 100 log
