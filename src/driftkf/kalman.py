@@ -17,6 +17,10 @@ numba. What makes them fast without changing the answer:
   (the covariance grows) and the full recursion resumes from the frozen
   covariance until it has converged again.
 
+:func:`batch_smoother` smooths batches too long to keep every covariance
+(checkpoints every ``sqrt(n_steps)`` steps, segments re-filtered on the way
+back): the same answer in ``O(sqrt(n_steps))`` memory.
+
 Shapes follow the package convention: vectors are ``(n,)``, so filtered
 means are ``(n_steps, n)`` even when the filterpy host keeps ``x`` as a
 column ``(n, 1)`` (filterpy's batch_filter then returns ``(n_steps, n, 1)``).
@@ -121,6 +125,7 @@ class FilterResult:
     model : LinearModel
         The matrices used (what :func:`rts_smoother` needs).
     update_first : bool
+    n_steps : int
     """
 
     x: np.ndarray | None
@@ -135,10 +140,7 @@ class FilterResult:
     n_steady: int
     model: LinearModel
     update_first: bool = False
-
-    @property
-    def n_steps(self):
-        return self._n_steps
+    n_steps: int = 0
 
     def __repr__(self):
         stored = [k for k in ("x", "P", "x_prior", "P_prior", "readout_mean")
@@ -264,6 +266,8 @@ def _measurements(zs, m):
                 raise InputError(f"measurement {k} has {a.size} values, the filter expects {m}")
             rows.append(np.array([np.nan if v is None else float(v) for v in a]))
         Z = np.array(rows, dtype=np.float64).reshape(len(rows), m)
+    if Z.size == 0:
+        Z = np.zeros((0, m))
     if Z.ndim == 1 and m == 1:
         Z = Z.reshape(-1, 1)
     elif Z.ndim == 3 and Z.shape[1:] == (m, 1):
@@ -550,16 +554,28 @@ def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=N
     ro_m = np.empty((n_steps if has_ro else 0, nr))
     ro_v = np.empty_like(ro_m)
     x_next, P_next = np.empty(n), np.empty((n, n))
+    # one set of segment buffers, reused (fresh arrays per segment cost page faults)
+    seg = min(segment, max(n_steps, 1))
+    fx, fxp = np.empty((seg, n)), np.empty((seg, n))
+    fP, fPp = np.empty((seg, n, n)), np.empty((seg, n, n))
+    x_last, P_last = np.empty(n), np.empty((n, n))
+    B = np.ascontiguousarray(model.B) if model.B is not None else np.zeros((n, 0))
+    none2 = np.empty((0, max(nr, 1)))
+    empty3 = np.empty((0, n, n))
     for j in range(len(starts) - 1, -1, -1):
         a = starts[j]
         b = min(a + segment, n_steps)
+        L = b - a
         xc, Pc = checkpoints[j]
-        seg_model = LinearModel(model.F, model.Q, model.H, model.R, xc, Pc, model.B,
-                                model.alpha_sq)
-        res = _run_filter(seg_model, Z[a:b], U[a:b] if has_u else U, has_u, Rr, False, False,
-                          False, True, True, steady_state, float(steady_tol), i_offset=a)
-        empty3 = np.empty((0, n, n))
-        status = kn.smoother_kernel(rowptr, cols, vals, model.F, model.Q, res.x, res.P, Rr,
+        status, _, _ = kn.filter_kernel(
+            rowptr, cols, vals, model.Q, model.H, model.R, np.ascontiguousarray(xc),
+            np.ascontiguousarray(Pc), B, U[a:b] if has_u else U, has_u, Z[a:b], model.alpha_sq,
+            False, bool(steady_state), float(steady_tol), Rr, True, True, fx[:L], fP[:L],
+            fxp[:L], fPp[:L], none2, none2, x_last, P_last, a)
+        if status >= 0:
+            raise ModelError(f"the innovation covariance S is not positive definite at step "
+                             f"{status + a}")
+        status = kn.smoother_kernel(rowptr, cols, vals, model.F, model.Q, fx[:L], fP[:L], Rr,
                                     keep_x, False, xs[a:b] if keep_x else xs, empty3, empty3,
                                     empty3, ro_m[a:b] if has_ro else ro_m,
                                     ro_v[a:b] if has_ro else ro_v, a, j < len(starts) - 1,
@@ -611,8 +627,8 @@ def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x
                        x_prior=xps if store_x else None, P_prior=Pps if store_P else None,
                        loglik=float(loglik), readout_mean=ro_m if has_ro else None,
                        readout_var=ro_v if has_ro else None, x_last=x_last, P_last=P_last,
-                       n_steady=int(n_steady), model=model, update_first=update_first)
-    res._n_steps = n_steps
+                       n_steady=int(n_steady), model=model, update_first=update_first,
+                       n_steps=n_steps)
     return res
 
 
