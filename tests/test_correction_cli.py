@@ -99,13 +99,16 @@ def test_demo_outputs_and_summary(demo_outputs):
 def test_cli_correct_refuses_existing_outdir_and_force_replaces(run_cli, tmp_path):
     out = tmp_path / "out"
     before = _sha(DEMO)
-    code, stdout, err = run_cli("correct", DEMO, "-o", out, "--quiet", "--no-plots")
+    code, stdout, err = run_cli("correct", DEMO, "-o", out, "--no-plots")
     assert code == 0, err
     assert (out / "corrected.bin").exists()
+    assert "still mode" in stdout and "residual mean" in stdout   # the report
+    assert "correct demo.bin" in err                              # the progress bar
     code, _, err = run_cli("correct", DEMO, "-o", out, "--quiet", "--no-plots")
     assert code == 2 and "exists" in err and "--force" in err
-    code, _, err = run_cli("correct", DEMO, "-o", out, "--quiet", "--no-plots", "--force")
+    code, stdout, err = run_cli("correct", DEMO, "-o", out, "--quiet", "--no-plots", "--force")
     assert code == 0, err
+    assert stdout == "" and err == ""                             # --quiet silences both
     assert _sha(DEMO) == before
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp")]
 
@@ -148,3 +151,18 @@ def test_cli_correct_explicit_missing_reference_is_an_error(run_cli, tmp_path):
     code, _, err = run_cli("correct", DEMO, "--reference", "ATTITUDE", "-o", tmp_path / "o",
                            "--quiet")
     assert code == 2 and "ATTITUDE" in err
+
+
+def test_sensors_in_parallel_processes_give_the_same_result(monkeypatch, demo_outputs):
+    """Forked per-sensor estimation (used on big logs) equals the in-turn run exactly."""
+    import driftkf.correction as corr
+    serial, _ = demo_outputs["auto"]
+    monkeypatch.setattr(corr, "PARALLEL_MIN_SAMPLES", 0)
+    monkeypatch.setattr(corr.os, "cpu_count", lambda: 2)
+    par = corr.correct_log(DEMO, models=serial.models)
+    monkeypatch.setattr(corr, "PARALLEL_MIN_SAMPLES", 10 ** 12)
+    ser = corr.correct_log(DEMO, models=serial.models)
+    assert [c.name for c in par.channels] == [c.name for c in ser.channels]
+    for a, b in zip(par.channels, ser.channels):
+        np.testing.assert_array_equal(a.drift, b.drift)
+        np.testing.assert_array_equal(a.drift_std, b.drift_std)

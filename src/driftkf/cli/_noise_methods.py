@@ -3,8 +3,11 @@
 Registered into :data:`driftkf.cli._fit.METHODS` (and their options into
 ``MODEL_ARGUMENTS``) by ``cli/_fit.py``:
 
-- ``gm``: one Gauss-Markov (AR(1)) process around a constant bias, by
-  conditional least squares;
+- ``gm``: white noise + one Gauss-Markov process + constant bias, by GMWM
+  (the classical model of the autopilots' EKFs; the same model ``driftkf fit
+  LOG --method gm`` fits per channel). The bare AR(1) is
+  :class:`driftkf.GaussMarkov` in the API: fitted alone on raw 100 Hz gyro data
+  it is usually refused, because white noise hides the correlation;
 - ``gmwm``: a sum of the ``--components`` fitted by GMWM (``--robust`` for
   data with outliers);
 - ``noise``: the sum chosen among the default candidates by the GMWM-BIC
@@ -13,7 +16,7 @@ Registered into :data:`driftkf.cli._fit.METHODS` (and their options into
 
 from __future__ import annotations
 
-from ..models import GaussMarkov, NoiseSum
+from ..models import NoiseSum
 
 __all__ = ["NOISE_METHODS", "add_noise_arguments", "build_noise_method"]
 
@@ -23,7 +26,7 @@ def _common(args):
 
 
 def build_gm(args):
-    return GaussMarkov(**_common(args))
+    return build_gmwm(args, components="wn+gm")
 
 
 def build_gmwm(args, components=None):
