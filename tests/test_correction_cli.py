@@ -155,7 +155,7 @@ def test_cli_correct_explicit_missing_reference_is_an_error(run_cli, tmp_path):
 
 def test_sensors_in_parallel_processes_give_the_same_result(monkeypatch, demo_outputs):
     """Forked per-sensor estimation (used on big logs) equals the in-turn run exactly."""
-    import driftkf.correction as corr
+    import driftkf.correction._pipeline as corr
     serial, _ = demo_outputs["auto"]
     monkeypatch.setattr(corr, "PARALLEL_MIN_SAMPLES", 0)
     monkeypatch.setattr(corr.os, "cpu_count", lambda: 2)

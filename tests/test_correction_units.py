@@ -8,10 +8,10 @@ import pytest
 from numpy.testing import assert_allclose
 
 from driftkf import StateSpace, StepError
-from driftkf._attitude_ref import body_increments, drift_measurements, euler_to_quat
-from driftkf._correction_metrics import inter_imu_lowpass_rms, overlapping_adev
-from driftkf._drift_filter import attitude_model, plan_step, run_readout, still_model
-from driftkf._timegrid import place_on_grid
+from driftkf.correction._attitude_ref import body_increments, drift_measurements, euler_to_quat
+from driftkf.correction._metrics import inter_imu_lowpass_rms, overlapping_adev
+from driftkf.correction._drift_filter import attitude_model, plan_step, run_readout, still_model
+from driftkf.correction._timegrid import place_on_grid
 
 
 # ------------------------------------------------------------------------------ time grid

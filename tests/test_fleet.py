@@ -281,7 +281,7 @@ def test_local_cluster_results_equal_the_serial_run(cluster, serial_run, real_da
 
 def _install_stall(signal_dir):
     """On a worker: the first write of a corrected.csv stalls after writing it."""
-    import driftkf._correction_outputs as co
+    import driftkf.correction._outputs as co
     real = co.write_csv
 
     def stalled(path, result):
@@ -299,7 +299,7 @@ def _install_stall(signal_dir):
 
 
 def _uninstall_stall():
-    import driftkf._correction_outputs as co
+    import driftkf.correction._outputs as co
     co.write_csv = getattr(co, "_real_write_csv", co.write_csv)
 
 

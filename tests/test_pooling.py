@@ -93,7 +93,7 @@ def _logs(real_data):
 @pytest.mark.real_data
 def test_cli_fit_pool_on_real_logs_says_what_it_pooled_and_corrects(run_cli, real_data,
                                                                     tmp_path):
-    from driftkf._log_input import load_log_input
+    from driftkf.correction._log_input import load_log_input
     logs = _logs(real_data)
     out = tmp_path / "fleet.json"
     code, stdout, err = run_cli("fit", *logs, "--pool", "-o", out)

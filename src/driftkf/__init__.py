@@ -40,8 +40,7 @@ from .fleet import FleetReport, run_fleet
 from .pooling import fit_pooled, pooled_wavelet_variance
 from . import simulation
 from .attitude import AttitudeEstimator
-from .scenarios import load_scenario
-from ._runner import ScenarioReport, run_scenario
+from .scenarios import ScenarioReport, load_scenario, run_scenario
 
 __all__ = [
     "__version__",

@@ -192,7 +192,7 @@ def correct_one(path, outdir, options):
         log's ``summary.json`` content, for ``ok`` and ``skipped``). Never
         raises for a bad log.
     """
-    from ._modelset import sha256_file
+    from .models._modelset import sha256_file
     from .correction import correct_log, write_correction
 
     start = time.perf_counter()

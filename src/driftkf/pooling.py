@@ -136,8 +136,8 @@ def _group_key(channel, group):
 
 def _collect(paths, group, average, channels, report):
     """{group key: [PooledSegment]} over every still segment of every log."""
-    from ._log_input import load_log_input
-    from ._log_fit import _nominal_fs
+    from .correction._log_input import load_log_input
+    from .correction._log_fit import _nominal_fs
 
     groups = {}
     for path in paths:
@@ -226,7 +226,7 @@ def fit_pooled(paths, *, group="channel", average=1, channels=None, min_logs=1):
         No still segment long enough in any log, or too little data for a
         group.
     """
-    from ._modelset import ModelSet
+    from .models._modelset import ModelSet
 
     if group not in POOL_GROUPS:
         raise InputError(f"unknown group {group!r}; use one of {', '.join(POOL_GROUPS)}")

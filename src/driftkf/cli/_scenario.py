@@ -22,7 +22,7 @@ def add_arguments(parser):
 
 
 def run(args):
-    from .._runner import run_scenario
+    from ..scenarios import run_scenario
     est = None if not args.estimators else [e.strip() for e in args.estimators.split(",") if e.strip()]
     reports = [run_scenario(f, estimators=est) for f in args.files]
     if args.json:

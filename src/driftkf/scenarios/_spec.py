@@ -19,9 +19,9 @@ import sys
 
 import numpy as np
 
-from ._errors import InputError
-from ._units import RATE_UNITS, normalise_rate_unit
-from .simulation import noise_density, rate_random_walk
+from .._errors import InputError
+from .._units import RATE_UNITS, normalise_rate_unit
+from ..simulation import noise_density, rate_random_walk
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -20,7 +20,7 @@ import os
 
 import numpy as np
 
-from ._output import atomic_path
+from .._output import atomic_path
 
 __all__ = ["rewrite_tlog_gyro"]
 

@@ -13,7 +13,7 @@ Attitude-reference mode (input coupling)
     row of F: the off-diagonal block of ``driftkf.augment``'s input
     coupling), measured where a reference attitude sample falls:
     ``z = a + v``. ``z`` is the integrated reference body rotation minus the
-    integrated gyro (:mod:`driftkf._attitude_ref`), so the known input is
+    integrated gyro (:mod:`driftkf.correction._attitude_ref`), so the known input is
     folded into the measurement and the model stays time-invariant.
 
 Both run through :func:`run_readout`, which returns only the filtered drift
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._errors import ModelError, StepError
+from .._errors import ModelError, StepError
 
 __all__ = ["StepPlan", "plan_step", "still_model", "attitude_model", "run_readout"]
 

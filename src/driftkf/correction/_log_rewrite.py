@@ -10,7 +10,7 @@ DataFlash (``corrected.bin``)
     exactly, with the stored value computed by the writer's own encoder (and
     decoded as pymavlink decodes it): the drift reported is the one applied.
 tlog (``corrected.tlog``)
-    See :mod:`driftkf._tlog_rewrite`: packets re-encoded with their CRC
+    See :mod:`driftkf.correction._tlog_rewrite`: packets re-encoded with their CRC
     recomputed, where that is possible; otherwise a note says why not.
 """
 
@@ -60,7 +60,7 @@ def _apply_stored(result, stored_of):
 def _stored_dataflash(fmt, column, values):
     """The values as they read back from the log: encoded with the column's type, decoded
     with its multiplier the way pymavlink (and driftkf's reader) decode them."""
-    from .logio._dataflash import FORMAT_CHARS, _encode_column
+    from ..logio._dataflash import FORMAT_CHARS, _encode_column
     ch = fmt.format[fmt.columns.index(column)]
     raw = _encode_column(values, ch, column).astype(np.float64)
     mult = FORMAT_CHARS[ch][1]
@@ -74,7 +74,7 @@ def write_corrected_log(result, outdir):
     name = corrected_log_name(result)
     dst = os.path.join(outdir, name)
     if result.log_format == "dataflash":
-        from .logio import rewrite_dataflash
+        from ..logio import rewrite_dataflash
         data = result.log.data
         repl = _replacements(result, lambda key: data.messages(key[0])[key[1]])
         rewrite_dataflash(result.input, dst, repl)

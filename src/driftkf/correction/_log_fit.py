@@ -30,7 +30,7 @@ import os
 
 import numpy as np
 
-from ._errors import InputError, ModelError
+from .._errors import InputError, ModelError
 
 __all__ = ["fit_log", "FIT_METHODS", "MIN_SAMPLES", "parse_segment"]
 
@@ -44,7 +44,7 @@ AUTO_HORIZON = 10
 
 
 def _make_model(method, average):
-    from . import models
+    from .. import models
     if method == "gm":
         return models.NoiseSum(components="wn+gm", average=average)
     if method == "arima":
@@ -124,7 +124,7 @@ def _auto_select(values, fs, average, channel_name, seg):
     information criteria are reported beside it (they are not comparable
     across model families, so they rank within a family only).
     """
-    from .evaluation import evaluate
+    from ..evaluation import evaluate
 
     n_model = values.size // average
     dt_model = average / fs
@@ -177,7 +177,7 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
     Parameters
     ----------
     log : str, path-like or LogInput
-        The log (DataFlash or tlog), or what :func:`driftkf._log_input.load_log_input` gave.
+        The log (DataFlash or tlog), or what :func:`driftkf.correction._log_input.load_log_input` gave.
     method : {"auto", "gm", "arima", "wavelet-ar"}
     channels : sequence of str, optional
         Channel names (``IMU[0].GyrX``) or sensor names (``IMU[0]``) to fit;
@@ -204,7 +204,7 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
         Unknown method or channel, bad segment.
     """
     from ._log_input import LogInput, load_log_input
-    from ._modelset import ModelSet, sha256_file
+    from ..models._modelset import ModelSet, sha256_file
 
     if method not in FIT_METHODS:
         raise InputError(f"unknown fit method {method!r}; use one of {', '.join(FIT_METHODS)}")

@@ -33,7 +33,7 @@ increments are replaced by zero rotation there).
 Steps: a model fitted at one step and a log at another are reconciled by
 :meth:`driftkf.StateSpace.to_step` (exact conversion or an explicit hold),
 never by assuming the same rate. Irregular timestamps are placed on the
-log's nominal step as :mod:`driftkf._timegrid` documents (jitter absorbed,
+log's nominal step as :mod:`driftkf.correction._timegrid` documents (jitter absorbed,
 gaps become predict-only steps, duplicates keep their own step).
 
 References
@@ -51,17 +51,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._attitude_ref import (drift_measurements, estimate_reference_noise, euler_to_quat)
-from ._correction_metrics import (bias_agreement, inter_imu_lowpass_rms, overlapping_adev,
-                                  still_residuals)
+from ._metrics import (bias_agreement, inter_imu_lowpass_rms, overlapping_adev,
+                       still_residuals)
 from ._drift_filter import attitude_model, plan_step, run_readout, still_model
-from ._errors import InputError, LogError, ModelError
+from .._errors import InputError, LogError, ModelError
 from ._log_input import load_log_input
 from ._log_fit import FIT_METHODS, fit_log
-from ._modelset import ModelSet, load_models, sha256_file
+from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
 
-__all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "write_correction",
-           "correct_logs", "fit_log", "FIT_METHODS", "ModelSet", "load_models", "MODES",
+__all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metrics", "MODES",
            "REFERENCES"]
 
 MODES = ("still", "attitude")
@@ -116,7 +115,7 @@ class ChannelCorrection:
     step : dict
         Model step, log step and how they were reconciled.
     grid : dict
-        Timestamp handling report (:mod:`driftkf._timegrid`).
+        Timestamp handling report (:mod:`driftkf.correction._timegrid`).
     """
 
     name: str
@@ -374,7 +373,7 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         it: what an on-board estimator has). By default the RTS-smoothed
         drift (each estimate uses the whole log: the best offline estimate),
         except where the smoother's memory would exceed
-        ``driftkf._kalman_backend.SMOOTHER_MEMORY_LIMIT`` (then the filter,
+        ``driftkf.correction._kalman_backend.SMOOTHER_MEMORY_LIMIT`` (then the filter,
         reported per channel in ``step["estimate"]``).
     progress : bool
         Show a tqdm progress bar.
@@ -614,7 +613,3 @@ def _imu_for_core(imus, core):
         return imus[core]
     return None
 
-
-# Outputs and batch running live in their own private modules.
-from ._correction_outputs import write_correction  # noqa: E402
-from .fleet import correct_logs  # noqa: E402  (many logs: driftkf.fleet)

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._errors import LogError
+from .._errors import LogError
 
 __all__ = ["LogInput", "load_log_input"]
 
@@ -95,7 +95,7 @@ STILL_EDGE_GUARD = 1.0
 
 
 def _still_segments(log):
-    from .logio import detect_still_segments
+    from ..logio import detect_still_segments
     segs = _union(detect_still_segments(log))
     out = []
     for a, b in segs:
@@ -113,7 +113,7 @@ def load_log_input(path):
     LogError
         Nothing to correct: no gyro sensor with live samples.
     """
-    from .logio import read_log
+    from ..logio import read_log
 
     log = read_log(path)
     warnings = list(log.warnings)

@@ -38,7 +38,7 @@ def still_residuals(t, raw, corrected, segments):
         ``{"samples", "raw_mean", "corrected_mean", "raw_abs_mean_reduced"}``
         (rad/s); None when no sample is inside a segment.
     """
-    from .correction import _in_segments
+    from ._pipeline import _in_segments
     mask = _in_segments(np.asarray(t), segments)
     if not mask.any():
         return None
@@ -59,7 +59,7 @@ def overlapping_adev(y, fs, taus=None):
     -------
     taus, adev : ndarray
     """
-    from .allan import allan_variance
+    from ..allan import allan_variance
     av = allan_variance(np.asarray(y, dtype=np.float64), fs,
                         taus="octave" if taus is None else np.asarray(taus))
     return np.asarray(av.taus), np.sqrt(np.asarray(av.avar))

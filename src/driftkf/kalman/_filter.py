@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._errors import InputError, ModelError
+from .._errors import InputError, ModelError
 
 __all__ = ["batch_filter", "rts_smoother", "batch_smoother", "FilterResult", "SmoothResult",
            "LinearModel"]
@@ -518,7 +518,7 @@ def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=N
     InputError, ModelError
         As for :func:`batch_filter` and :func:`rts_smoother`.
     """
-    from . import _kalman_numba as kn
+    from . import _kernels as kn
 
     if store not in ("states", "readout"):
         raise InputError(f"batch_smoother keeps 'states' or 'readout', got {store!r} "
@@ -594,7 +594,7 @@ def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=N
 
 def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x, store_P,
                 steady_state, steady_tol, i_offset=0):
-    from . import _kalman_numba as kn
+    from . import _kernels as kn
 
     n_steps, m = Z.shape
     n = model.n_states
@@ -633,7 +633,7 @@ def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x
 
 
 def _run_smoother(Xs, Ps, F, Q, store, Rr, has_ro, ro_vector):
-    from . import _kalman_numba as kn
+    from . import _kernels as kn
 
     n_steps, n = Xs.shape
     full = store == "full"

@@ -20,10 +20,10 @@ import hashlib
 import json
 import os
 
-from ._errors import InputError
-from ._output import atomic_write_text
-from .models import model_from_dict
-from .models._base import MODEL_FORMAT, _jsonable
+from .._errors import InputError
+from .._output import atomic_write_text
+from ._base import model_from_dict
+from ._base import MODEL_FORMAT, _jsonable
 
 __all__ = ["MODELSET_FORMAT", "MODELSET_VERSION", "ModelSet", "load_models", "sha256_file"]
 

@@ -36,11 +36,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._errors import DriftKFError, InputError
-from .attitude import AttitudeEstimator, imu_blocks, rotation_error
-from .scenarios import ESTIMATORS, load_scenario
-from .simulation import GRAVITY, flicker_terms, simulate
-from .statespace import StateSpace, block_diag
+from .._errors import DriftKFError, InputError
+from ..attitude import AttitudeEstimator, imu_blocks, rotation_error
+from ._spec import ESTIMATORS, load_scenario
+from ..simulation import GRAVITY, flicker_terms, simulate
+from ..statespace import StateSpace, block_diag
 
 __all__ = ["run_scenario", "ScenarioReport", "oracle_state_space", "EKF_DEFAULT_GBIAS_P_NSE",
            "EKF_DT"]
@@ -168,7 +168,7 @@ def oracle_state_space(components, axis, T):
             if abs(c["step"] - T) > 1e-9 * T:
                 raise InputError(f"the oracle needs the ARIMA drift at the filter step: arima.step = "
                                  f"{c['step']} s, estimation.step = {T} s")
-            from .models import arima_state_space
+            from ..models import arima_state_space
             sig = float(c["sigma"][axis])
             # Intercept c of phi(B)(1-B)^d x = c + a: mean of the differences is c / phi(1).
             mean = float(c.get("intercept", 0.0)) / (1.0 - sum(c["ar"])) if c["ar"] else float(c.get("intercept", 0.0))
@@ -219,7 +219,7 @@ def _fit_models(name, z_cal, T, components, axis):
 
 def _fit_library_model(name, y_cal, fs, N, est):
     """A fitted driftkf DriftModel for ``name`` (arima, wavelet-ar, noise)."""
-    from . import models
+    from .. import models
     if name == "arima":
         m = models.ARIMADrift(order=est["arima_order"], max_ar=est["arima_max_ar"], average=N)
         m.fit(y_cal, fs)
@@ -245,7 +245,7 @@ NOISE_MODELS = {"gm1": "wn+gm", "gm2": "wn+2*gm", "gm3": "wn+3*gm", "rw": "wn+rw
 
 def _fit_noise_model(y_cal, fs, N, kind):
     """A sum of noise terms fitted by GMWM on the block means (driftkf's noise models)."""
-    from . import models
+    from .. import models
     cls = getattr(models, "NoiseSum", None)
     if cls is None:
         raise InputError("the noise models (NoiseSum / GMWM) are not available in this driftkf build")
@@ -266,7 +266,7 @@ def _state_space_at_end_of_calibration(ss, z_cal, white_var):
 
 def _filter_last(z, F, H, Q, R, x0, P0):
     """Filtered mean and covariance after the last of the measurements ``z`` (fast batch filter)."""
-    from .kalman import batch_filter
+    from ..kalman import batch_filter
     r = batch_filter(z.reshape(-1, 1), F=F, H=H, Q=Q, R=R, x0=x0, P0=P0, store="states")
     return r.x_last, r.P_last
 

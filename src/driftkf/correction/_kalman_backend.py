@@ -50,7 +50,7 @@ def filter_readout(F, Q, H, R, x0, P0, zs, readout, *, smooth=False):
     -------
     mean, var : ndarray, shape (steps,)
     """
-    from .kalman import batch_filter, rts_smoother
+    from ..kalman import batch_filter, rts_smoother
     H = np.atleast_2d(np.asarray(H, dtype=np.float64))
     m = H.shape[0]
     R = np.asarray(R, dtype=np.float64).reshape(m, m) if np.ndim(R) else np.array([[float(R)]])

@@ -10,11 +10,11 @@ reader never sees half of it; an existing OUTDIR is refused unless
     is exactly ``raw - corrected`` (both as stored in the corrected log).
     ``corrected.parquet`` too where pyarrow is installed.
 ``corrected.bin`` / ``corrected.tlog``
-    The log with its gyro fields replaced (see :mod:`driftkf._log_rewrite`).
+    The log with its gyro fields replaced (see :mod:`driftkf.correction._log_rewrite`).
 ``summary.json``
     Input and its SHA-256, models, mode, observability, metrics, warnings.
 ``raw_vs_corrected.png``, ``drift.png``, ``allan.png``
-    Plots (see :mod:`driftkf._plots_correction`).
+    Plots (see :mod:`driftkf.correction._plots`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import os
 
 import numpy as np
 
-from ._output import atomic_dir
+from .._output import atomic_dir
 
 __all__ = ["write_correction", "CSV_NAME", "SUMMARY_NAME"]
 
@@ -82,7 +82,7 @@ def _csv_columns(result):
 def write_csv(path, result):
     """Write ``corrected.csv`` (values with 17 significant digits: exact round trip)."""
     from concurrent.futures import ThreadPoolExecutor
-    from ._fastcsv import format_rows
+    from ._csv import format_rows
     header, blocks = _csv_columns(result)
     chunks = [(imu, table[start:start + 100_000]) for imu, table in blocks
               for start in range(0, table.shape[0], 100_000)]
@@ -139,7 +139,7 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
         ``outdir`` exists and ``force`` is false.
     """
     from ._log_rewrite import write_corrected_log
-    from .correction import compute_metrics
+    from ._pipeline import compute_metrics
 
     written = {}
     with atomic_dir(outdir, force=force) as tmp:
@@ -156,7 +156,7 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
         with ThreadPoolExecutor(max_workers=1) as pool:
             table = pool.submit(write_csv, os.path.join(tmp, CSV_NAME), result) if csv else None
             if plots:
-                from ._plots_correction import write_plots
+                from ._plots import write_plots
                 written.update(write_plots(result, tmp))
             if table is not None:
                 table.result()

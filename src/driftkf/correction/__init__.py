@@ -1,0 +1,24 @@
+"""Offline correction of recorded gyro channels: fit on still segments, filter, write outputs.
+
+- :mod:`._pipeline` -- :func:`correct_log`: choose the mode (still segments or attitude
+  reference), run the augmented Kalman filter over every gyro channel, compute the metrics;
+- :mod:`._log_input`, :mod:`._timegrid` -- what a log gives the correction, on a uniform step;
+- :mod:`._drift_filter`, :mod:`._attitude_ref`, :mod:`._kalman_backend` -- the two filter set-ups;
+- :mod:`._log_fit` -- :func:`fit_log`: one drift model per gyro channel from still segments;
+- :mod:`._metrics` -- residual bias, Allan deviation, inter-IMU and autopilot-bias agreement;
+- :mod:`._outputs`, :mod:`._csv`, :mod:`._log_rewrite`, :mod:`._tlog_rewrite`, :mod:`._plots` --
+  ``corrected.csv``, the corrected copy of the log, ``summary.json`` and the plots.
+
+Many logs at once: :func:`correct_logs` (:mod:`driftkf.fleet`).
+"""
+
+from ._pipeline import (MODES, REFERENCES, ChannelCorrection, CorrectionResult, compute_metrics,
+                        correct_log)
+from ._log_fit import FIT_METHODS, fit_log
+from ._outputs import write_correction
+from ..models._modelset import ModelSet, load_models
+from ..fleet import correct_logs
+
+__all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metrics",
+           "write_correction", "correct_logs", "fit_log", "FIT_METHODS", "ModelSet",
+           "load_models", "MODES", "REFERENCES"]
