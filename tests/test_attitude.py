@@ -1,6 +1,5 @@
 """The attitude estimator plug-in: the documented example runs, and the filter behaves."""
 
-import math
 import re
 
 import numpy as np

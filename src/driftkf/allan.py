@@ -30,7 +30,7 @@ import scipy.stats
 
 from ._errors import InputError
 from ._units import to_rad_s
-from .series import check_series
+from .series import check_fs, check_series
 
 __all__ = ["AllanVariance", "WaveletVariance", "NoiseCoefficient", "NoiseCoefficients",
            "allan_variance", "wavelet_variance", "noise_coefficients", "plot_allan",
@@ -49,12 +49,7 @@ _EDF_NOISES = ("auto", "white-pm", "white-fm", "flicker-fm", "rw-fm")
 # helpers
 # ------------------------------------------------------------------------------------------
 def _prepare(y, fs, units, name):
-    try:
-        fs = float(fs)
-    except (TypeError, ValueError):
-        raise InputError(f"fs must be a number in Hz, got {fs!r}") from None
-    if not (math.isfinite(fs) and fs > 0):
-        raise InputError(f"fs must be positive and finite, got {fs!r}")
+    fs = check_fs(fs)
     y = check_series(y, name=name, min_length=4)
     y = to_rad_s(y, units)
     # The mean changes neither variance; removing it keeps the cumulative sums small,

@@ -308,7 +308,6 @@ class AttitudeEstimator:
         Uses the drift blocks of the augmented ``F`` (the host rows are not
         involved): ``readout @ F_d^steps x``. Returns ``(m, 3)``.
         """
-        n = self.kf.dim_x
         out = np.zeros((states.shape[0], 3))
         if self.index is None:
             return out

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._errors import InputError, ModelError
-from .series import Series, check_series
+from .series import Series, check_fs, check_series
 
 __all__ = ["evaluate", "Evaluation", "BASELINES", "EVAL_PROTOCOLS"]
 
@@ -177,12 +177,7 @@ def evaluate(y, models, horizon=10, fs=None, *, fit_fraction=0.5, n_origins=200,
         y = y.values
     if fs is None:
         raise InputError("evaluate needs the sample rate fs of the series (Hz)")
-    try:
-        fs = float(fs)
-    except (TypeError, ValueError):
-        raise InputError(f"fs must be a number in Hz, got {fs!r}") from None
-    if not (math.isfinite(fs) and fs > 0):
-        raise InputError(f"fs must be positive and finite, got {fs!r}")
+    fs = check_fs(fs)
     y = check_series(y, name="evaluation series", min_length=4)
     if isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1:
         raise ModelError(f"horizon must be a positive integer number of steps, got {horizon!r}")

@@ -17,7 +17,7 @@ import numpy as np
 from ._errors import InputError
 from ._units import normalise_rate_unit, to_rad_s
 
-__all__ = ["Series", "load_series", "block_average", "check_series"]
+__all__ = ["Series", "load_series", "block_average", "check_series", "check_fs"]
 
 
 @dataclass(frozen=True)
@@ -101,13 +101,15 @@ def check_series(y, *, name="series", min_length=2):
     return y
 
 
-def _check_fs(fs, source):
+def check_fs(fs, *, source=None):
+    """Return the sample rate ``fs`` (Hz) as a positive finite float or raise InputError."""
+    what = "fs" if source is None else f"sample rate of {source}"
     try:
         fs = float(fs)
     except (TypeError, ValueError):
-        raise InputError(f"sample rate of {source} is not a number: {fs!r}") from None
-    if not math.isfinite(fs) or fs <= 0:
-        raise InputError(f"sample rate of {source} must be positive and finite, got {fs!r}")
+        raise InputError(f"{what} must be a number in Hz, got {fs!r}") from None
+    if not (math.isfinite(fs) and fs > 0):
+        raise InputError(f"{what} must be positive and finite, got {fs!r}")
     return fs
 
 
@@ -261,7 +263,7 @@ def load_series(path, *, column=None, key=None, fs=None, units=None, average=1):
     file_fs = meta.get("fs")
     if fs is not None and file_fs is not None and not math.isclose(float(fs), float(file_fs)):
         raise InputError(f"--fs {fs} disagrees with the file's fs = {file_fs}")
-    fs = _check_fs(fs if fs is not None else file_fs, source)
+    fs = check_fs(fs if fs is not None else file_fs, source=source)
     if units is None and "units" not in meta:
         raise InputError(f"{path} does not declare its units; give them with --units (e.g. rad/s, deg/s)")
     if units is not None and "units" in meta and normalise_rate_unit(units) != normalise_rate_unit(meta["units"]):

@@ -54,9 +54,9 @@ from ._attitude_ref import (drift_measurements, estimate_reference_noise, euler_
 from ._metrics import (bias_agreement, inter_imu_lowpass_rms, overlapping_adev,
                        still_residuals)
 from ._drift_filter import attitude_model, plan_step, run_readout, still_model
-from .._errors import InputError, LogError, ModelError
+from .._errors import InputError, LogError
 from ._log_input import load_log_input
-from ._log_fit import FIT_METHODS, fit_log
+from ._log_fit import fit_log
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
 

@@ -16,8 +16,6 @@ message type do not match the reader's count one to one.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from .._output import atomic_path

@@ -598,7 +598,6 @@ def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x
 
     n_steps, m = Z.shape
     n = model.n_states
-    p = model.period
     rowptr, cols, vals = _sparse_F(model.F)
     B = model.B if model.B is not None else np.zeros((n, 0))
     B = np.ascontiguousarray(B)

@@ -413,7 +413,6 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
     n_steps, m = Z.shape
     n = x0.shape[0]
     p = rowptr.shape[0]
-    n_u = B.shape[1]
     nr = Rr.shape[0]
     has_ro = ro_m.shape[0] > 0
 

@@ -481,7 +481,7 @@ class ARIMADrift(DriftModel):
                          f"{t['adf_lags']} lags), KPSS {t['kpss_stat']:.3f} "
                          f"(p={t['kpss_pvalue']:.3g}) -> {'stationary' if t['stationary'] else 'not stationary'}")
         lines.append(f"  mean of the differences mu = {self.mean_:.6g} rad/s"
-                     + (f" per step" if d else ""))
+                     + (" per step" if d else ""))
         lines.append(f"  innovation variance sigma2 = {self.sigma2_:.6g} (rad/s)^2 "
                      f"(sd {math.sqrt(self.sigma2_):.4g} rad/s)")
         lines.append(f"  AIC {self.aic_:.2f}  BIC {self.bic_:.2f}  nobs {self.nobs_}")

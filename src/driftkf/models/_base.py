@@ -18,7 +18,7 @@ import numpy as np
 
 from .._errors import InputError, ModelError, NotFittedError
 from .._units import to_rad_s
-from ..series import block_average, check_series
+from ..series import block_average, check_fs, check_series
 
 __all__ = ["DriftModel", "register_model", "load_model", "model_from_dict",
            "MODEL_FORMAT", "MODEL_FORMAT_VERSION"]
@@ -103,12 +103,7 @@ class DriftModel:
         -------
         self
         """
-        try:
-            fs = float(fs)
-        except (TypeError, ValueError):
-            raise InputError(f"fs must be a number in Hz, got {fs!r}") from None
-        if not (math.isfinite(fs) and fs > 0):
-            raise InputError(f"fs must be positive and finite, got {fs!r}")
+        fs = check_fs(fs)
         average = getattr(self, "average", 1)
         y = check_series(to_rad_s(check_series(y, name="fit series"), units), name="fit series")
         if average != 1:
@@ -226,10 +221,14 @@ def model_from_dict(d):
 
 def load_model(path):
     """Load a model saved with :meth:`DriftModel.save` (JSON, never pickle)."""
+    return model_from_dict(read_json(path))
+
+
+def read_json(path):
+    """The JSON document in ``path``; InputError when it is not JSON."""
     path = os.fspath(path)
     try:
         with open(path, encoding="utf-8") as fh:
-            d = json.load(fh)
+            return json.load(fh)
     except json.JSONDecodeError as exc:
         raise InputError(f"{path} is not valid JSON: {exc}") from None
-    return model_from_dict(d)

@@ -492,7 +492,7 @@ def _standard_errors(comps, phis, beta, wv):
     tau = wv.scales_samples
 
     def model(theta):
-        out, i, k = np.zeros(tau.size), 0, 0
+        out, i = np.zeros(tau.size), 0
         for c in comps:
             if c == "gauss-markov":
                 out += haar_wv_ar1(theta[i], theta[i + 1], tau)

@@ -18,11 +18,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 
 from .._errors import InputError
 from .._output import atomic_write_text
-from ._base import model_from_dict
+from ._base import model_from_dict, read_json
 from ._base import MODEL_FORMAT, _jsonable
 
 __all__ = ["MODELSET_FORMAT", "MODELSET_VERSION", "ModelSet", "load_models", "sha256_file"]
@@ -102,10 +101,4 @@ def load_models(path):
         Not JSON, not a driftkf model file, or a model that does not load.
     FileNotFoundError
     """
-    path = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8") as fh:
-            d = json.load(fh)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{path} is not valid JSON: {exc}") from None
-    return ModelSet.from_dict(d)
+    return ModelSet.from_dict(read_json(path))
