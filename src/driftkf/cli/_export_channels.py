@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from .._errors import InputError
+from .._errors import InputError, OutputExistsError
 from .._output import atomic_path, atomic_write_text
 from ..logio import read_log
 
@@ -31,34 +31,55 @@ def _channels(log, references):
     return chans
 
 
+def _labels(pa, labels, lengths):
+    """String column with ``labels[i]`` repeated ``lengths[i]`` times, built without a
+    Python object per row (an hour-long log has tens of millions of samples)."""
+    codes = np.repeat(np.arange(len(labels), dtype=np.int32), lengths)
+    dictionary = pa.array(list(labels), pa.string())
+    return pa.DictionaryArray.from_arrays(pa.array(codes), dictionary).cast(pa.string())
+
+
+def _write_parquet(out, chans, force):
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise InputError("writing .parquet needs pyarrow (pip install pyarrow); "
+                         "use a .csv output") from None
+    lengths = [len(c) for c in chans]
+    table = pa.table({
+        "channel": _labels(pa, [c.name for c in chans], lengths),
+        "time_s": pa.array(np.concatenate([c.times for c in chans] + [np.empty(0)]),
+                           pa.float64()),
+        "value": pa.array(np.concatenate([c.values for c in chans] + [np.empty(0)]),
+                          pa.float64()),
+        "units": _labels(pa, [c.units for c in chans], lengths),
+    })
+    with atomic_path(out, force=force) as tmp:
+        pq.write_table(table, tmp)
+
+
+def _write_csv(out, chans, force):
+    buf = io.StringIO()
+    buf.write("channel,time_s,value,units\n")
+    for c in chans:
+        # repr of a Python float round-trips exactly
+        buf.writelines(f"{c.name},{t!r},{v!r},{c.units}\n"
+                       for t, v in zip(c.times.tolist(), c.values.tolist()))
+    atomic_write_text(out, buf.getvalue(), force=force)
+
+
 def run(args):
+    out = os.fspath(args.output)
+    if os.path.lexists(out) and not args.force:
+        # before decoding the log, which can take a while
+        raise OutputExistsError(f"{out} exists; pass --force to overwrite it")
     log = read_log(args.log)
     chans = _channels(log, args.references)
-    out = args.output
     if out.lower().endswith(".parquet"):
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError:
-            raise InputError("writing .parquet needs pyarrow (pip install pyarrow); "
-                             "use a .csv output") from None
-        table = pa.table({
-            "channel": pa.array(np.concatenate([[c.name] * len(c) for c in chans]).tolist()
-                                if chans else [], pa.string()),
-            "time_s": np.concatenate([c.times for c in chans]) if chans else np.empty(0),
-            "value": np.concatenate([c.values for c in chans]) if chans else np.empty(0),
-            "units": pa.array([c.units for c in chans for _ in range(len(c))], pa.string()),
-        })
-        with atomic_path(out, force=args.force) as tmp:
-            pq.write_table(table, tmp)
+        _write_parquet(out, chans, args.force)
     else:
-        buf = io.StringIO()
-        buf.write("channel,time_s,value,units\n")
-        for c in chans:
-            # repr of a Python float round-trips exactly
-            buf.writelines(f"{c.name},{t!r},{v!r},{c.units}\n"
-                           for t, v in zip(c.times.tolist(), c.values.tolist()))
-        atomic_write_text(out, buf.getvalue(), force=args.force)
+        _write_csv(out, chans, args.force)
     n = sum(len(c) for c in chans)
-    print(f"wrote {n} samples of {len(chans)} channels to {os.fspath(out)}")
+    print(f"wrote {n} samples of {len(chans)} channels to {out}")
     return 0

@@ -100,17 +100,27 @@ def write_csv(path, result):
 
 
 def write_parquet(path, result):
-    """Write ``corrected.parquet`` when pyarrow is installed; return False otherwise."""
+    """Write ``corrected.parquet`` when pyarrow is installed; return False otherwise.
+
+    The same columns, rows and order as ``corrected.csv``: ``imu`` (string),
+    then float64 ``time_s`` and per axis ``<a>_raw, <a>_drift, <a>_drift_std,
+    <a>_corrected`` (NaN for an axis the sensor does not log).
+    """
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
         return False
     header, blocks = _csv_columns(result)
-    imus = np.concatenate([np.full(t.shape[0], imu, dtype=object) for imu, t in blocks])
-    table = np.concatenate([t for _, t in blocks]) if blocks else np.empty((0, len(header) - 1))
-    arrays = [pa.array(imus.tolist())] + [pa.array(table[:, i]) for i in range(table.shape[1])]
-    pq.write_table(pa.Table.from_arrays(arrays, names=header), path)
+    # one row per sample: the imu label as a dictionary (no Python string per row)
+    codes = np.repeat(np.arange(len(blocks), dtype=np.int32), [t.shape[0] for _, t in blocks])
+    imu = pa.DictionaryArray.from_arrays(pa.array(codes),
+                                         pa.array([name for name, _ in blocks], pa.string()))
+    columns = [imu.cast(pa.string())]
+    for i in range(len(header) - 1):
+        col = np.concatenate([t[:, i] for _, t in blocks] + [np.empty(0)])
+        columns.append(pa.array(col, pa.float64()))
+    pq.write_table(pa.Table.from_arrays(columns, names=header), path)
     return True
 
 
@@ -126,7 +136,8 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
     force : bool
         Replace an existing ``outdir``.
     plots, csv, log_copy : bool
-        Which outputs to write (all by default).
+        Which outputs to write (all by default). ``csv`` covers both tables:
+        ``corrected.csv`` and, where pyarrow is installed, ``corrected.parquet``.
 
     Returns
     -------
