@@ -8,7 +8,8 @@ reader never sees half of it; an existing OUTDIR is refused unless
     One row per sample of each gyro sensor: ``imu, time_s`` and per axis
     ``<a>_raw, <a>_drift, <a>_drift_std, <a>_corrected`` (rad/s). ``drift``
     is exactly ``raw - corrected`` (both as stored in the corrected log).
-    ``corrected.parquet`` too where pyarrow is installed.
+    ``corrected.parquet`` too where pyarrow is installed: the same columns
+    and rows (``imu`` string, the rest float64).
 ``corrected.bin`` / ``corrected.tlog``
     The log with its gyro fields replaced (see :mod:`driftkf.correction._log_rewrite`).
 ``summary.json``
