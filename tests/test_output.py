@@ -37,3 +37,15 @@ def test_dir_replaced_only_when_complete(tmp_path):
         open(os.path.join(tmp, "new"), "w").close()
     assert os.listdir(out) == ["new"]
     assert sorted(os.listdir(tmp_path)) == ["out"]
+
+
+def test_outputs_get_the_usual_modes_not_mkstemps_private_ones(tmp_path):
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "a.txt", "x")
+        with atomic_dir(tmp_path / "d") as tmp:
+            open(os.path.join(tmp, "f"), "w").close()
+    finally:
+        os.umask(old)
+    assert (os.stat(tmp_path / "a.txt").st_mode & 0o777) == 0o644
+    assert (os.stat(tmp_path / "d").st_mode & 0o777) == 0o755

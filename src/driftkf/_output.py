@@ -12,6 +12,12 @@ from ._errors import OutputExistsError
 __all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path", "atomic_dir"]
 
 
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _refuse_existing(path, force):
     if os.path.lexists(path) and not force:
         raise OutputExistsError(f"{path} exists; pass --force (force=True) to overwrite it")
@@ -29,6 +35,8 @@ def atomic_path(path, *, force=False):
     os.makedirs(directory, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-" + os.path.basename(path) + "-", dir=directory)
     os.close(fd)
+    # mkstemp makes the file private (0600); an output gets the mode open() would give it.
+    os.chmod(tmp, 0o666 & ~_umask())
     try:
         yield tmp
         os.replace(tmp, path)
@@ -60,6 +68,7 @@ def atomic_dir(path, *, force=False):
     parent = os.path.dirname(os.path.abspath(path))
     os.makedirs(parent, exist_ok=True)
     tmp = tempfile.mkdtemp(prefix=".tmp-" + os.path.basename(path) + "-", dir=parent)
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp's 0700, as os.mkdir would have made it
     try:
         yield tmp
         if os.path.lexists(path):
