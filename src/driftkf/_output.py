@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import shutil
 import tempfile
 
+import numpy as np
+
 from ._errors import OutputExistsError
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path", "atomic_dir"]
+__all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path", "atomic_dir", "json_ready"]
 
 
 def _umask():
@@ -82,3 +85,19 @@ def atomic_dir(path, *, force=False):
     finally:
         if os.path.exists(tmp):
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def json_ready(obj):
+    """Copy of ``obj`` that strict JSON takes: numpy values become Python ones, and a
+    non-finite float (a metric with no sample) becomes ``None`` (null)."""
+    if isinstance(obj, dict):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_ready(obj.tolist())
+    if isinstance(obj, np.generic):
+        return json_ready(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

@@ -51,7 +51,7 @@ import traceback
 from dataclasses import dataclass, field
 
 from ._errors import DriftKFError, InputError
-from ._output import atomic_write_text
+from ._output import atomic_write_text, json_ready
 
 __all__ = ["run_fleet", "correct_one", "correct_logs", "output_names", "task_key", "FleetReport",
            "FLEET_CSV", "FLEET_JSON", "FLEET_COLUMNS", "BACKENDS", "DASK_INSTALL_HINT"]
@@ -313,14 +313,6 @@ def _csv_text(rows):
     return buf.getvalue()
 
 
-def _json_ready(obj):
-    if isinstance(obj, dict):
-        return {k: _json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_json_ready(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 @dataclass
@@ -358,7 +350,7 @@ class FleetReport:
         return c
 
     def to_dict(self):
-        return _json_ready({
+        return json_ready({
             "format": "driftkf-fleet", "version": 1, "output": os.path.abspath(self.outdir),
             "backend": dict(self.details, name=self.backend), "seconds": self.seconds,
             "counts": self.counts(),

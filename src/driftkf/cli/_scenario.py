@@ -1,5 +1,6 @@
 """``driftkf scenario run FILE...``: simulate scenarios and compare drift estimators."""
 
+from .._output import json_ready
 from ._common import print_json
 
 NAME = "scenario"
@@ -26,7 +27,7 @@ def run(args):
     est = None if not args.estimators else [e.strip() for e in args.estimators.split(",") if e.strip()]
     reports = [run_scenario(f, estimators=est) for f in args.files]
     if args.json:
-        print_json({"scenarios": [_clean(r.to_dict()) for r in reports]})
+        print_json({"scenarios": [json_ready(r.to_dict()) for r in reports]})
     elif args.markdown:
         print(markdown_table(reports))
     else:
@@ -34,16 +35,6 @@ def run(args):
     return 0
 
 
-def _clean(obj):
-    """NaN (a metric with no sample, e.g. no outage) becomes null for strict JSON."""
-    import math
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def markdown_table(reports):

@@ -22,33 +22,17 @@ from __future__ import annotations
 
 import collections
 import json
-import math
 import os
 
 import numpy as np
 
-from .._output import atomic_dir
+from .._output import atomic_dir, json_ready
 
 __all__ = ["write_correction", "CSV_NAME", "SUMMARY_NAME"]
 
 CSV_NAME = "corrected.csv"
 PARQUET_NAME = "corrected.parquet"
 SUMMARY_NAME = "summary.json"
-
-
-def _clean(obj):
-    """JSON-ready copy: numpy -> Python, non-finite floats -> None."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _clean(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _imu_tables(result):
@@ -178,6 +162,6 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
         summary = result.summary()
         summary["outputs"] = dict(written, summary=SUMMARY_NAME)
         with open(os.path.join(tmp, SUMMARY_NAME), "w", encoding="utf-8") as fh:
-            json.dump(_clean(summary), fh, indent=2, allow_nan=False)
+            json.dump(json_ready(summary), fh, indent=2, allow_nan=False)
             fh.write("\n")
     return written
