@@ -9,6 +9,7 @@ DataFlash (``corrected.bin``)
     ``IMU.GyrX``); each channel's drift is then set to ``raw - stored``
     exactly, with the stored value computed by the writer's own encoder (and
     decoded as pymavlink decodes it): the drift reported is the one applied.
+    A text DataFlash log (``.log``) gets no copy, only a note saying so.
 tlog (``corrected.tlog``)
     See :mod:`driftkf.correction._tlog_rewrite`: packets re-encoded with their CRC
     recomputed, where that is possible; otherwise a note says why not.
@@ -76,6 +77,9 @@ def write_corrected_log(result, outdir):
     if result.log_format == "dataflash":
         from ..logio import rewrite_dataflash
         data = result.log.data
+        if getattr(data._source, "is_text", False):
+            return None, ("no corrected copy: the input is a text DataFlash log, and only "
+                          "binary DataFlash (.bin) copies are written")
         repl = _replacements(result, lambda key: data.messages(key[0])[key[1]])
         rewrite_dataflash(result.input, dst, repl)
         formats = data._source.formats

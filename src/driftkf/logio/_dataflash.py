@@ -32,7 +32,7 @@ from .._errors import LogError
 from .._output import atomic_path
 
 __all__ = ["DataFlashLog", "DFFormat", "decode_dataflash", "rewrite_dataflash",
-           "looks_like_dataflash", "FORMAT_CHARS"]
+           "looks_like_dataflash", "FORMAT_CHARS", "apply_units"]
 
 HEAD1 = 0xA3
 HEAD2 = 0x95
@@ -526,6 +526,12 @@ def _apply_units(formats_by_type, data, offsets, types, warnings):
             return None
         return _gather(data, offs, 3, f.length - 3).view(f.raw_dtype).reshape(len(offs))
 
+    apply_units(formats_by_type, decode)
+
+
+def apply_units(formats_by_type, decode):
+    """Units and instance fields from UNIT/MULT/FMTU; ``decode(name)`` gives those messages
+    (a structured array) or None. Shared by the binary and the text decoders."""
     unit_lookup, mult_lookup = {}, {}
     units = decode("UNIT")
     if units is not None and {"Id", "Label"} <= set(units.dtype.names):
@@ -581,6 +587,9 @@ def decode_dataflash(path):
     offsets, types, skipped, bad_fmt = _walk(data, _CHAR_SIZES)
     fmt_offs = offsets[types == FMT_TYPE]
     if len(fmt_offs) == 0:
+        if bytes(data[:1 << 16]).lstrip().startswith(b"FMT,"):
+            raise LogError(f"{path}: a text DataFlash log: read it with read_log; only binary "
+                           "DataFlash (.bin) logs are decoded here and rewritten")
         raise LogError(f"{path}: not a DataFlash log (no valid FMT message)")
     for off in fmt_offs.tolist():
         f = _parse_fmt(data[off:off + FMT_LENGTH])

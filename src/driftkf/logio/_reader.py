@@ -15,6 +15,7 @@ import numpy as np
 from .._errors import LogError
 from ._channels import Channel, ImuChannels, timing_flags
 from ._dataflash import decode_dataflash, looks_like_dataflash, text
+from ._dataflash_text import decode_dataflash_text, looks_like_dataflash_text
 from ._tlog import looks_like_tlog, read_tlog
 
 __all__ = ["LogData", "read_log", "detect_format"]
@@ -35,7 +36,7 @@ class LogData:
     ----------
     path : str
     format : str
-        'dataflash' or 'tlog'.
+        'dataflash' (binary or text DataFlash) or 'tlog'.
     imus : list of ImuChannels
         One entry per inertial sensor stream, each with its three gyro axes (rad/s), its
         accelerometer axes (m/s^2) and temperature (degC) where logged. DataFlash: ``IMU[i]``
@@ -147,12 +148,13 @@ class LogData:
 
 
 def detect_format(path):
-    """'dataflash' or 'tlog' from the file's first bytes (the extension is not trusted).
+    """'dataflash', 'dataflash-text' or 'tlog' from the file's first bytes (the extension is
+    not trusted). A text DataFlash log is one whose first non-empty line starts with ``FMT,``.
 
     Raises
     ------
     LogError
-        Empty file, a text DataFlash log, or neither format.
+        Empty file, or none of these formats.
     """
     with open(path, "rb") as fh:
         head = fh.read(1 << 16)
@@ -162,8 +164,8 @@ def detect_format(path):
         return "tlog"
     if looks_like_dataflash(head):
         return "dataflash"
-    if head.lstrip().startswith(b"FMT,"):
-        raise LogError(f"{path}: text DataFlash logs are not supported; convert to .bin")
+    if looks_like_dataflash_text(head):
+        return "dataflash-text"
     if looks_like_tlog(head):
         return "tlog"
     raise LogError(f"{path}: neither a DataFlash log nor a MAVLink tlog")
@@ -175,7 +177,9 @@ def read_log(path, *, progress=False):
     Parameters
     ----------
     path : str or path-like
-        DataFlash ``.bin``/``.log`` or telemetry ``.tlog``; recognised by content.
+        DataFlash ``.bin``, text DataFlash ``.log`` or telemetry ``.tlog``; recognised by
+        content. A text log gives ``format == 'dataflash'`` and the same channels as the
+        binary log it was dumped from.
     progress : bool
         Accepted for interface stability; both formats are read in one fast pass, so
         nothing is shown.
@@ -206,7 +210,9 @@ def read_log(path, *, progress=False):
         raise IsADirectoryError(path)
     fmt = detect_format(path)
     if fmt == "dataflash":
-        log = _read_dataflash(path)
+        log = _read_dataflash(path, decode_dataflash)
+    elif fmt == "dataflash-text":
+        log = _read_dataflash(path, decode_dataflash_text)
     else:
         log = _read_tlog(path, progress=progress)
     if not log.imus:
@@ -447,8 +453,9 @@ def _df_armed(df, origin, t_end):
     return None
 
 
-def _read_dataflash(path):
-    df = decode_dataflash(path)
+def _read_dataflash(path, decode):
+    """Binary or text DataFlash (``decode``): both give the same per-type arrays."""
+    df = decode(path)
     warnings = list(df.warnings)
     origin = _df_time_origin(df)
     imus = []

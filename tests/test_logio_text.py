@@ -1,0 +1,261 @@
+"""Text DataFlash logs (.log): read_log against pymavlink's DFReader_text and against the binary log.
+
+The text logs are made from the real binary logs in ../shared/data/logs by pymavlink itself:
+every message ``DFReader_binary`` returns is written as ``NAME, v1, v2, ...`` (the line format
+``DFReader_text`` parses), the FMT messages first as in the binary file. Two precisions:
+
+- ``repr``: Python's shortest round-trip repr of each value. Reading it back gives the same
+  double, so a float32 column (repr of a float32 widened to double) is the same float32 and a
+  scaled column (``c``: int / 100) the same double: no tolerance.
+- ``%.7g``: 7 significant digits, the precision of ArduPilot-style text dumps. A value read
+  back is within 5e-7 relative of the written one, plus float32 rounding when stored in a
+  float32 column (2**-24 relative): rtol 6e-7. Zero stays zero, so no atol is needed.
+"""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+import driftkf
+from driftkf import LogError
+from driftkf.logio._dataflash import text
+
+pytestmark = pytest.mark.real_data
+
+OLD = "erle_pxf_copter_6-3-2014_1.BIN"      # TimeMS, IMU + IMU2, no instance field
+NEW = "bruno_2021-12-08_15-42-00.bin"       # TimeUS, IMU with instance I
+RTOL = {"repr": 0.0, "%.7g": 6e-7}
+
+
+def _fmt_value(v, precision):
+    if isinstance(v, float) and precision != "repr":
+        return precision % v
+    return str(v)
+
+
+def _to_text(src, dst, precision="repr"):
+    """Dump a binary log as a text log with pymavlink's messages (FMT lines included)."""
+    from pymavlink import DFReader
+    r = DFReader.DFReader_binary(str(src), zero_time_base=True)
+    lines = []
+    while True:
+        m = r.recv_msg()
+        if m is None:
+            break
+        fields = [_fmt_value(getattr(m, c), precision) for c in m.fmt.columns]
+        lines.append(", ".join([m.get_type()] + fields))
+    dst.write_text("\n".join(lines) + "\n")
+    return dst
+
+
+@pytest.fixture(scope="module")
+def text_logs(real_data, tmp_path_factory):
+    """(name, precision) -> (binary path, text path)."""
+    base = tmp_path_factory.mktemp("textlogs")
+    out = {}
+    for name in (OLD, NEW):
+        for precision in RTOL:
+            tag = "repr" if precision == "repr" else "g7"
+            src = real_data / "logs" / name
+            out[name, precision] = (src, _to_text(src, base / f"{name}.{tag}.log", precision))
+    return out
+
+
+def _pymavlink_text_messages(path):
+    """Message name -> list of DFMessage, from pymavlink's text reader; and its params."""
+    from pymavlink import DFReader
+    r = DFReader.DFReader_text(str(path), zero_time_base=True)
+    msgs = {}
+    while True:
+        m = r.recv_msg()
+        if m is None:
+            break
+        msgs.setdefault(m.get_type(), []).append(m)
+    return msgs, dict(r.params)
+
+
+def _pm_column(msgs, col, char):
+    vals = [getattr(m, col) for m in msgs]
+    if char in "nNZ":
+        return vals
+    if char == "M":      # DFReader_text leaves the mode field a string
+        return np.array([int(v) for v in vals])
+    return np.array(vals, dtype=np.float64)
+
+
+# ------------------------------------------------------------------- (a) against DFReader_text
+
+@pytest.mark.parametrize("precision", list(RTOL))
+@pytest.mark.parametrize("name", [OLD, NEW])
+def test_every_message_equals_pymavlink_text_reader(text_logs, name, precision):
+    _, path = text_logs[name, precision]
+    log = driftkf.read_log(path)
+    pm, _ = _pymavlink_text_messages(path)
+    formats = log.formats_info
+    counts = log.message_counts()
+    for mname, msgs in pm.items():
+        f = formats[mname]
+        if not f.decodable:      # array ('a') fields: pymavlink keeps them as a string
+            continue
+        ours = log.messages(mname)
+        if f.format[-1] in "nNZ" and mname != "FMT":
+            # pymavlink strips a line's trailing ", " and then finds a field too few (the
+            # binary log's UNIT with an empty Label): those lines are kept here, as in .bin
+            # (FMT lines with empty columns pymavlink repairs, as this reader does)
+            ours = ours[ours[f.columns[-1]] != b""]
+        assert len(ours) == len(msgs), mname
+        for col, ch in zip(f.columns, f.format):
+            ref = _pm_column(msgs, col, ch)
+            if ch in "nNZ":
+                assert text(ours[col]) == ref, f"{mname}.{col}"
+            elif ch in "fg":
+                # float32 storage, as the binary decoder: within float32 rounding of the
+                # double pymavlink parses (exact for repr text)
+                assert_allclose(ours[col].astype(np.float64), ref, rtol=2.0 ** -24, atol=0,
+                                err_msg=f"{mname}.{col}")
+            else:
+                assert_array_equal(ours[col].astype(np.float64), ref.astype(np.float64),
+                                   err_msg=f"{mname}.{col}")
+    assert set(counts) <= set(pm) | {"UNIT"}
+
+
+@pytest.mark.parametrize("name", [OLD, NEW])
+def test_channels_equal_pymavlink_text_reader(text_logs, name):
+    _, path = text_logs[name, "repr"]
+    log = driftkf.read_log(path)
+    pm, params = _pymavlink_text_messages(path)
+    assert log.params == pytest.approx(params, rel=0, abs=0)
+    chans = list(log.channels.values()) + list(log.references.values())
+    assert any(c.kind == "gyro" for c in chans) and any(c.kind == "gyro_bias" for c in chans)
+    for c in chans:
+        mname, col = c.source
+        msgs = pm[mname]
+        label = c.name.rsplit(".", 1)[0]
+        if "[" in label:
+            inst_col = log.formats_info[mname].instance_field or "I"
+            inst = label[label.index("[") + 1:-1]
+            msgs = [m for m in msgs if str(getattr(m, inst_col)) == inst]
+        tcol = "SampleUS" if mname in ("GYR", "ACC") else log.formats_info[mname].columns[0]
+        tscale = 1e-3 if tcol == "TimeMS" else 1e-6
+        assert len(c) == len(msgs), c.name
+        assert_allclose(c.values, np.array([getattr(m, col) for m in msgs]) * c.scale,
+                        rtol=1e-15, atol=0, err_msg=c.name)
+        assert_allclose(c.times, np.array([getattr(m, tcol) for m in msgs]) * tscale
+                        - log.time_origin, rtol=0, atol=1e-9, err_msg=c.name)
+
+
+# ------------------------------------------------------------------ (b) against the binary log
+
+@pytest.mark.parametrize("precision", list(RTOL))
+@pytest.mark.parametrize("name", [OLD, NEW])
+def test_text_log_reads_as_the_binary_log(text_logs, name, precision):
+    src, path = text_logs[name, precision]
+    t, b = driftkf.read_log(path), driftkf.read_log(src)
+    rtol = RTOL[precision]
+    assert t.format == b.format == "dataflash"
+    assert [i.name for i in t.imus] == [i.name for i in b.imus]
+    assert sorted(t.channels) == sorted(b.channels)
+    assert sorted(t.references) == sorted(b.references)
+    for key in list(b.channels) + list(b.references):
+        x = t.channels.get(key) or t.references[key]
+        y = b.channels.get(key) or b.references[key]
+        assert (x.units, x.kind, x.axis, x.source) == (y.units, y.kind, y.axis, y.source)
+        assert_array_equal(x.rows, y.rows)
+        assert_array_equal(x.times, y.times)          # integer timestamps: exact
+        assert_allclose(x.values, y.values, rtol=rtol, atol=0, err_msg=key)
+        assert (x.dead, len(x.gaps), x.duplicates, x.backwards) == \
+            (y.dead, len(y.gaps), y.duplicates, y.backwards)
+    assert t.params.keys() == b.params.keys()
+    assert_allclose(list(t.params.values()), list(b.params.values()), rtol=rtol, atol=0)
+    assert t.armed == b.armed
+    assert t.time_origin == b.time_origin
+    assert t.gyro_offsets.keys() == b.gyro_offsets.keys()
+    # every message type the text form can hold, with the same count
+    undecoded = {n for n, f in t.formats_info.items() if not f.decodable}
+    bc = {n: k for n, k in b.message_counts().items() if n not in undecoded}
+    assert t.message_counts() == bc
+    for n, f in t.formats_info.items():
+        assert f.instance_field == b.formats_info[n].instance_field
+        assert f.units == b.formats_info[n].units
+
+
+def test_corrected_copy_of_a_text_log_is_refused_with_a_note(text_logs, tmp_path):
+    from driftkf.correction import ModelSet, correct_log, fit_log, write_correction
+    _, path = text_logs[NEW, "repr"]
+    ms = fit_log(path, method="gm", channels=["IMU[0].GyrX"])   # one fit: keeps it fast
+    result = correct_log(path, models=ModelSet({"*": ms.models["IMU[0].GyrX"]}, {}))
+    written = write_correction(result, tmp_path / "out", plots=False)
+    assert "log" not in written
+    assert any("only binary DataFlash" in w for w in result.warnings)
+    with pytest.raises(LogError, match="text DataFlash"):
+        driftkf.rewrite_dataflash(path, tmp_path / "x.bin", {})
+
+
+# ---------------------------------------------------------------------------------- bad input
+
+def _lines(text_logs):
+    _, path = text_logs[NEW, "repr"]
+    return path.read_text().splitlines()
+
+
+def _channels_equal(a, b):
+    assert sorted(a.channels) == sorted(b.channels)
+    for k, c in b.channels.items():
+        assert_array_equal(a.channels[k].values, c.values)
+        assert_array_equal(a.channels[k].times, c.times)
+
+
+def test_truncated_last_line_is_skipped_and_counted(text_logs, tmp_path):
+    lines = _lines(text_logs)
+    last = lines[-1]
+    cut = last[:last.index(", ", len(last) // 2)]        # ends mid-line: too few fields
+    path = tmp_path / "trunc.log"
+    path.write_text("\n".join(lines[:-1] + [cut]))
+    log = driftkf.read_log(path)
+    full = driftkf.read_log(text_logs[NEW, "repr"][1])
+    name = last.split(", ")[0]
+    assert log.message_counts()[name] == full.message_counts()[name] - 1
+    assert any("1 line(s) skipped (1 with too few fields" in w for w in log.warnings)
+
+
+def test_garbage_lines_are_skipped_and_counted(text_logs, tmp_path):
+    lines = _lines(text_logs)
+    imu = next(x for x in lines if x.startswith("IMU, "))
+    garbage = ["garbage ### line", "IMU, 1, 2",                         # too few fields
+               imu.replace(", ", ", x", 3),                             # non-numeric
+               "IMU, " + ", ".join(["99999999999999999999999"] * 20),   # out of range
+               "\ufffd\ufffd\x00\x01 binary junk", "NOPE, 1, 2, 3"]     # unknown type
+    mixed = []
+    step = len(lines) // (len(garbage) + 1)
+    for i, line in enumerate(lines):
+        mixed.append(line)
+        if i % step == step // 2 and i // step < len(garbage):
+            mixed.append(garbage[i // step])
+    path = tmp_path / "garbage.log"
+    path.write_text("\n".join(mixed) + "\n")
+    log = driftkf.read_log(path)
+    _channels_equal(log, driftkf.read_log(text_logs[NEW, "repr"][1]))
+    assert log._source.skipped_lines == len(garbage)
+    assert any(f"{len(garbage)} line(s) skipped (1 with too few fields, 2 with bad values"
+               in w for w in log.warnings)
+
+
+@pytest.mark.parametrize("content", ["", "\n\n  \n", "hello, this is not a log\n" * 50,
+                                     "FMT, 128, 89\nIMU, 1, 2\n",
+                                     "FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns\n"])
+def test_not_a_usable_text_log_is_one_line_exit_2(tmp_path, run_cli, content):
+    path = tmp_path / "bad.log"
+    path.write_text(content)
+    with pytest.raises(LogError):
+        driftkf.read_log(path)
+    code, out, err = run_cli("inspect", path)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_text_log_detected_by_content_not_extension(text_logs, tmp_path):
+    _, path = text_logs[OLD, "repr"]
+    renamed = tmp_path / "flight.bin"
+    renamed.write_bytes(b"\n\n" + path.read_bytes())   # blank lines first: still detected
+    assert driftkf.logio.detect_format(renamed) == "dataflash-text"
+    _channels_equal(driftkf.read_log(renamed), driftkf.read_log(path))
