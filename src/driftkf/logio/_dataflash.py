@@ -536,10 +536,13 @@ def apply_units(formats_by_type, decode):
     units = decode("UNIT")
     if units is not None and {"Id", "Label"} <= set(units.dtype.names):
         for row in units:
-            unit_lookup[chr(int(row["Id"]))] = _null_term(row["Label"])
+            if 0 <= int(row["Id"]) < 0x110000:   # a corrupt (negative) Id names no unit
+                unit_lookup[chr(int(row["Id"]))] = _null_term(row["Label"])
     mults = decode("MULT")
     if mults is not None and {"Id", "Mult"} <= set(mults.dtype.names):
         for row in mults:
+            if not 0 <= int(row["Id"]) < 0x110000:
+                continue
             mult_lookup[chr(int(row["Id"]))] = float("%.7g" % float(row["Mult"]))
     fmtu = decode("FMTU")
     if fmtu is None or "FmtType" not in fmtu.dtype.names:
