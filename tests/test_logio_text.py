@@ -253,6 +253,18 @@ def test_not_a_usable_text_log_is_one_line_exit_2(tmp_path, run_cli, content):
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
+def test_comma_only_delimiter_reads_the_same(text_logs, tmp_path):
+    # "NAME,v1,v2" (no space): pymavlink's other delimiter; FMT's Columns keep their commas
+    src, path = text_logs[NEW, "repr"]
+    tight = tmp_path / "tight.log"
+    tight.write_text(path.read_text().replace(", ", ","))
+    log, ref = driftkf.read_log(tight), driftkf.read_log(src)
+    _channels_equal(log, ref)
+    assert log.params == ref.params
+    assert log.formats_info["IMU"].columns == ref.formats_info["IMU"].columns
+    assert log.formats_info["IMU"].instance_field == "I"
+
+
 def test_text_log_detected_by_content_not_extension(text_logs, tmp_path):
     _, path = text_logs[OLD, "repr"]
     renamed = tmp_path / "flight.bin"

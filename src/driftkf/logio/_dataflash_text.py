@@ -64,17 +64,18 @@ def _parse_column(strings, dt):
     n = len(strings)
     bad = np.zeros(n, bool)
     if dt.kind == "S":
-        vals = np.array([s.encode("utf-8", "replace") for s in strings], dtype=dt)
+        vals = np.array([s.strip().encode("utf-8", "replace") for s in strings], dtype=dt)
         return vals, bad
-    arr = np.array(strings, dtype=str)
+    # Python's float/int, as pymavlink's text messages convert their fields (and faster
+    # than numpy's string casts); they accept surrounding blanks
     try:
         if dt.kind == "f":
-            return arr.astype(np.float64).astype(dt), bad
-        wide = arr.astype(np.int64 if dt.kind == "i" else np.uint64)
+            return np.array(list(map(float, strings)), np.float64).astype(dt), bad
+        wide = np.array(list(map(int, strings)), np.int64 if dt.kind == "i" else np.uint64)
         info = np.iinfo(dt)
         bad = (wide < info.min) | (wide > info.max)
         return wide.astype(dt), bad
-    except (ValueError, OverflowError):
+    except (ValueError, OverflowError, TypeError):
         pass
     # slow path, only for a column holding a bad field: find which
     out = np.zeros(n, dt)
@@ -281,22 +282,36 @@ def decode_dataflash_text(path):
             idx = np.array(sorted(fmt_lines), np.int64)
         idx = idx[idx > defined_at[name]]   # before its FMT line a type is unknown
         n = len(f.format)
-        rows, keep = [], []
+        kept, keep, flat = [], [], []
         for i in idx.tolist():
-            fields = lines[i].split(delimiter)
-            if name == "FMT" and delimiter == ",":
-                fields = fields[:5] + [",".join(fields[5:])]
-            if len(fields) < n + 1:
+            line = lines[i]
+            if name == "FMT" and delimiter == ",":   # the Columns field holds commas
+                fields = line.split(delimiter)
+                if len(fields) < n + 1:
+                    short += 1
+                    continue
+                flat += fields[:5] + [",".join(fields[5:])]
+                kept.append(line)
+                keep.append(i)
+                continue
+            k = line.count(delimiter)
+            if k < n:
                 short += 1
                 continue
-            rows.append([s.strip() for s in fields[1:n + 1]])
+            if k > n:   # fields beyond the format are ignored, as pymavlink ignores them
+                line = delimiter.join(line.split(delimiter, n + 1)[:n + 1])
+            kept.append(line)
             keep.append(i)
+        # every kept line has exactly n delimiters: one join and one split give all the
+        # fields, column j at j + 1, j + 1 + (n + 1), ...
+        if not flat and n:
+            flat = delimiter.join(kept).split(delimiter)
         dt = _text_dtype(f)
-        out = np.zeros(len(rows), dt)
-        bad = np.zeros(len(rows), bool)
-        if rows:
+        out = np.zeros(len(kept), dt)
+        bad = np.zeros(len(kept), bool)
+        if kept:
             for j, col in enumerate(f.columns):
-                vals, b = _parse_column([r[j] for r in rows], dt[col])
+                vals, b = _parse_column(flat[j + 1::n + 1], dt[col])
                 out[col] = vals
                 bad |= b
         nonnumeric += int(np.count_nonzero(bad))
