@@ -6,15 +6,17 @@
 - :func:`detect_still_segments` -- stationary intervals from gyro/accel variance and arming;
 - :func:`rewrite_dataflash` -- a copy of a DataFlash log with some columns replaced in place;
 - :func:`decode_dataflash` -- the fast DataFlash decoder behind it all;
+- :func:`decode_dataflash_text` -- the same per-type arrays from a text DataFlash log (.log);
 - :func:`write_dataflash` -- write IMU/ATT/PARM messages as a DataFlash ``.bin`` (simulated logs).
 """
 
 from ._channels import Channel, ImuChannels, resample, timing_flags
 from ._dataflash import DataFlashLog, decode_dataflash, rewrite_dataflash
+from ._dataflash_text import DataFlashTextLog, decode_dataflash_text
 from ._reader import LogData, detect_format, read_log
 from ._still import detect_still_segments
 from ._writer import write_dataflash
 
 __all__ = ["read_log", "LogData", "Channel", "ImuChannels", "resample", "timing_flags",
            "detect_still_segments", "rewrite_dataflash", "decode_dataflash", "DataFlashLog",
-           "detect_format", "write_dataflash"]
+           "detect_format", "write_dataflash", "decode_dataflash_text", "DataFlashTextLog"]

@@ -3,11 +3,12 @@
 A text log is what ArduPilot's tools write when a DataFlash log is dumped as text: one message
 a line, its type name first, then its fields joined by ``", "`` (or ``","``), the message types
 declared by ``FMT`` lines (``FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns``). The
-file is read once, its lines grouped by message name, and each type's columns converted by
-numpy at once into a structured array with the dtype the FMT format chars imply (as the binary
-decoder, :mod:`driftkf.logio._dataflash`). The values in a text log are already scaled (a
+file is read once, its lines grouped by message name, each type's fields split in one pass and
+each column converted at once (Python's ``float``/``int``, as pymavlink converts a text field)
+into a structured array with the dtype the FMT format chars imply (as the binary decoder,
+:mod:`driftkf.logio._dataflash`). The values in a text log are already scaled (a
 ``c`` field is written divided by 100): pymavlink's ``DFReader_text`` builds its messages with
-``apply_multiplier=False``, and so is nothing multiplied here. Everything downstream (channels,
+``apply_multiplier=False``, and nothing is multiplied here either. Everything downstream (channels,
 references, parameters) is the binary path's, through the same :class:`DataFlashTextLog`
 interface as :class:`~driftkf.logio._dataflash.DataFlashLog`.
 
