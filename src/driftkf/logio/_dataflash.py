@@ -32,7 +32,7 @@ from .._errors import LogError
 from .._output import atomic_path
 
 __all__ = ["DataFlashLog", "DFFormat", "decode_dataflash", "rewrite_dataflash",
-           "looks_like_dataflash", "FORMAT_CHARS"]
+           "looks_like_dataflash", "FORMAT_CHARS", "apply_units"]
 
 HEAD1 = 0xA3
 HEAD2 = 0x95
@@ -526,14 +526,23 @@ def _apply_units(formats_by_type, data, offsets, types, warnings):
             return None
         return _gather(data, offs, 3, f.length - 3).view(f.raw_dtype).reshape(len(offs))
 
+    apply_units(formats_by_type, decode)
+
+
+def apply_units(formats_by_type, decode):
+    """Units and instance fields from UNIT/MULT/FMTU; ``decode(name)`` gives those messages
+    (a structured array) or None. Shared by the binary and the text decoders."""
     unit_lookup, mult_lookup = {}, {}
     units = decode("UNIT")
     if units is not None and {"Id", "Label"} <= set(units.dtype.names):
         for row in units:
-            unit_lookup[chr(int(row["Id"]))] = _null_term(row["Label"])
+            if 0 <= int(row["Id"]) < 0x110000:   # a corrupt (negative) Id names no unit
+                unit_lookup[chr(int(row["Id"]))] = _null_term(row["Label"])
     mults = decode("MULT")
     if mults is not None and {"Id", "Mult"} <= set(mults.dtype.names):
         for row in mults:
+            if not 0 <= int(row["Id"]) < 0x110000:
+                continue
             mult_lookup[chr(int(row["Id"]))] = float("%.7g" % float(row["Mult"]))
     fmtu = decode("FMTU")
     if fmtu is None or "FmtType" not in fmtu.dtype.names:
@@ -581,6 +590,9 @@ def decode_dataflash(path):
     offsets, types, skipped, bad_fmt = _walk(data, _CHAR_SIZES)
     fmt_offs = offsets[types == FMT_TYPE]
     if len(fmt_offs) == 0:
+        if bytes(data[:1 << 16]).lstrip().startswith(b"FMT,"):
+            raise LogError(f"{path}: a text DataFlash log: read it with read_log; only binary "
+                           "DataFlash (.bin) logs are decoded here and rewritten")
         raise LogError(f"{path}: not a DataFlash log (no valid FMT message)")
     for off in fmt_offs.tolist():
         f = _parse_fmt(data[off:off + FMT_LENGTH])
