@@ -221,3 +221,25 @@ def test_augment_takes_noise_models_unchanged(series):
             kf.predict()
             kf.update(np.array([[z]]))
         assert np.all(np.isfinite(kf.x)) and np.all(np.linalg.eigvalsh(kf.P) > -1e-18)
+
+
+def test_filter_end_state_equals_a_filterpy_loop():
+    """The end-of-history state (x0 of a fitted model's state space) is filterpy's filter."""
+    from filterpy.kalman import KalmanFilter
+
+    from driftkf.models._noise import kalman_filter_end
+
+    rng = np.random.default_rng(7)
+    ss = NoiseSum(components=["white-noise", "gauss-markov", "random-walk"]).fit(
+        np.cumsum(rng.normal(0, 1e-5, 3000)) + rng.normal(0, 1e-3, 3000), fs=100).state_space()
+    y = rng.normal(0, 1e-3, 500)
+    kf = KalmanFilter(dim_x=ss.n_states, dim_z=1)
+    kf.F, kf.Q, kf.H, kf.R = ss.F, ss.Q, ss.H[None, :], np.array([[ss.R]])
+    kf.x, kf.P = ss.x0.copy(), ss.P0.copy()
+    for k, z in enumerate(y):
+        if k:
+            kf.predict()
+        kf.update(z)
+    x, P = kalman_filter_end(ss, y)
+    assert_allclose(x, kf.x, rtol=1e-9, atol=1e-15)
+    assert_allclose(P, kf.P, rtol=1e-9, atol=1e-30)

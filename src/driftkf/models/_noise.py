@@ -82,83 +82,6 @@ def _steps(steps):
 # ----------------------------------------------------------------------------------------------
 # Kalman filter to the end of a history (scalar measurement, small state)
 # ----------------------------------------------------------------------------------------------
-def _kf_end_py(F, Q, H, R, x, P, y):
-    for k in range(y.size):
-        if k > 0:
-            x = F @ x
-            P = F @ P @ F.T + Q
-        s = H @ P @ H + R
-        if s > 1e-300:
-            K = P @ H / s
-            x = x + K * (y[k] - H @ x)
-            P = P - np.outer(K, H @ P)
-            P = 0.5 * (P + P.T)
-    return x, P
-
-
-try:  # numba makes the filter over a 1e6-sample fit record take milliseconds
-    import numba
-
-    @numba.njit(cache=True)
-    def _kf_end_nb(F, Q, H, R, x, P, y):  # pragma: no cover - compiled
-        n = x.size
-        x = x.copy()
-        P = P.copy()
-        xp = np.empty(n)
-        Pp = np.empty((n, n))
-        tmp = np.empty((n, n))
-        K = np.empty(n)
-        PH = np.empty(n)
-        for k in range(y.size):
-            if k > 0:
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(n):
-                        acc += F[i, j] * x[j]
-                    xp[i] = acc
-                for i in range(n):
-                    x[i] = xp[i]
-                for i in range(n):
-                    for j in range(n):
-                        acc = 0.0
-                        for l in range(n):
-                            acc += F[i, l] * P[l, j]
-                        tmp[i, j] = acc
-                for i in range(n):
-                    for j in range(n):
-                        acc = 0.0
-                        for l in range(n):
-                            acc += tmp[i, l] * F[j, l]
-                        Pp[i, j] = acc + Q[i, j]
-                for i in range(n):
-                    for j in range(n):
-                        P[i, j] = Pp[i, j]
-            s = R
-            innov = y[k]
-            for i in range(n):
-                acc = 0.0
-                for j in range(n):
-                    acc += P[i, j] * H[j]
-                PH[i] = acc
-                s += H[i] * acc
-                innov -= H[i] * x[i]
-            if s > 1e-300:
-                for i in range(n):
-                    K[i] = PH[i] / s
-                    x[i] += K[i] * innov
-                for i in range(n):
-                    for j in range(n):
-                        P[i, j] -= K[i] * PH[j]
-                for i in range(n):
-                    for j in range(i + 1, n):
-                        v = 0.5 * (P[i, j] + P[j, i])
-                        P[i, j] = v
-                        P[j, i] = v
-        return x, P
-except ImportError:  # pragma: no cover
-    _kf_end_nb = None
-
-
 def kalman_filter_end(ss, y, x=None, P=None):
     """Filtered state and covariance after the last sample of ``y``.
 
@@ -176,11 +99,29 @@ def kalman_filter_end(ss, y, x=None, P=None):
     P = np.array(ss.P0 if P is None else P, dtype=np.float64)
     if ss.n_states == 0:
         return x, P
-    args = (np.ascontiguousarray(ss.F), np.ascontiguousarray(ss.Q), np.ascontiguousarray(ss.H),
-            float(ss.R), x, P, y)
-    if _kf_end_nb is not None and y.size > 200:
-        return _kf_end_nb(*args)
-    return _kf_end_py(*args)
+    if y.size == 0:
+        return x, P
+    # The first sample updates the prior itself (nothing is predicted before it); the rest is
+    # driftkf.kalman's predict-then-update recursion, which hands back the last filtered state.
+    x, P = _scalar_update(ss, x, P, y[0])
+    if y.size == 1:
+        return x, P
+    from ..kalman import batch_filter
+    res = batch_filter(y[1:], F=ss.F, H=ss.H[None, :], Q=ss.Q, R=[[ss.R]], x0=x, P0=P,
+                       store="readout", readout=ss.H)
+    return res.x_last, res.P_last
+
+
+def _scalar_update(ss, x, P, z):
+    """Kalman update of (x, P) with one scalar drift measurement ``z`` (skipped when S = 0)."""
+    PH = P @ ss.H
+    s = ss.H @ PH + ss.R
+    if s <= 1e-300:  # no uncertainty to update (e.g. a zero prior and no white noise)
+        return x, P
+    K = PH / s
+    I_KH = np.eye(x.size) - np.outer(K, ss.H)
+    P = I_KH @ P @ I_KH.T + ss.R * np.outer(K, K)  # Joseph form, as the batch filter
+    return x + K * (z - ss.H @ x), 0.5 * (P + P.T)
 
 
 # ----------------------------------------------------------------------------------------------
