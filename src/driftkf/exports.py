@@ -46,6 +46,7 @@ import math
 import re
 from dataclasses import dataclass, field
 
+from ._checks import nonnegative, positive
 from ._errors import InputError, ModelError
 
 __all__ = ["GyroNoiseDensities", "noise_densities", "to_kalibr", "from_kalibr", "to_ardupilot",
@@ -81,26 +82,6 @@ class GyroNoiseDensities:
     notes: list = field(default_factory=list)
 
 
-def _positive(name, v):
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {v!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(f"{name} must be positive and finite, got {v!r}")
-    return v
-
-
-def _nonneg(name, v):
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {v!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise InputError(f"{name} must be >= 0 and finite, got {v!r}")
-    return v
-
-
 def _terms_of(model):
     if model.kind == "noise-sum":
         return list(model.terms_)
@@ -132,7 +113,7 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
             "noise density and a random-walk density, which only the noise models "
             f"({', '.join(_NOISE_KINDS)}) define; fit one with `driftkf fit INPUT --method gmwm`")
     model._check_fitted()
-    gm_split_s = _positive("gm_split_s", gm_split_s)
+    gm_split_s = positive("gm_split_s", gm_split_s)
     N2 = K2 = 0.0
     notes = []
     for t in _terms_of(model):
@@ -179,10 +160,10 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
 # ----------------------------------------------------------------------------------------------
 def to_kalibr(N, K, *, update_rate=None):
     """Kalibr gyroscope entries (continuous densities) and, given the IMU rate, the discrete sigmas."""
-    N, K = _nonneg("N", N), _nonneg("K", K)
+    N, K = nonnegative("N", N), nonnegative("K", K)
     d = {"gyroscope_noise_density": N, "gyroscope_random_walk": K}
     if update_rate is not None:
-        rate = _positive("update_rate", update_rate)
+        rate = positive("update_rate", update_rate)
         d["update_rate"] = rate
         d["discrete"] = {"sigma_gd": N * math.sqrt(rate), "sigma_bgd": K / math.sqrt(rate)}
     return d
@@ -191,40 +172,40 @@ def to_kalibr(N, K, *, update_rate=None):
 def from_kalibr(d):
     """(N, K) from Kalibr's ``gyroscope_noise_density`` and ``gyroscope_random_walk``."""
     try:
-        return (_nonneg("gyroscope_noise_density", d["gyroscope_noise_density"]),
-                _nonneg("gyroscope_random_walk", d["gyroscope_random_walk"]))
+        return (nonnegative("gyroscope_noise_density", d["gyroscope_noise_density"]),
+                nonnegative("gyroscope_random_walk", d["gyroscope_random_walk"]))
     except KeyError as exc:
         raise InputError(f"Kalibr parameters lack {exc.args[0]}") from None
 
 
 def to_ardupilot(N, K, *, ekf_dt=ARDUPILOT_EKF3_DT):
     """EK3_GYRO_P_NSE = N / sqrt(dt) (rad/s) and EK3_GBIAS_P_NSE = K / sqrt(dt) (rad/s^2)."""
-    N, K, dt = _nonneg("N", N), _nonneg("K", K), _positive("ekf_dt", ekf_dt)
+    N, K, dt = nonnegative("N", N), nonnegative("K", K), positive("ekf_dt", ekf_dt)
     return {"EK3_GYRO_P_NSE": N / math.sqrt(dt), "EK3_GBIAS_P_NSE": K / math.sqrt(dt)}
 
 
 def from_ardupilot(d, *, ekf_dt=ARDUPILOT_EKF3_DT):
     """(N, K) from EK3_GYRO_P_NSE and EK3_GBIAS_P_NSE at EKF step ``ekf_dt``."""
-    dt = _positive("ekf_dt", ekf_dt)
+    dt = positive("ekf_dt", ekf_dt)
     try:
-        return (_nonneg("EK3_GYRO_P_NSE", d["EK3_GYRO_P_NSE"]) * math.sqrt(dt),
-                _nonneg("EK3_GBIAS_P_NSE", d["EK3_GBIAS_P_NSE"]) * math.sqrt(dt))
+        return (nonnegative("EK3_GYRO_P_NSE", d["EK3_GYRO_P_NSE"]) * math.sqrt(dt),
+                nonnegative("EK3_GBIAS_P_NSE", d["EK3_GBIAS_P_NSE"]) * math.sqrt(dt))
     except KeyError as exc:
         raise InputError(f"ArduPilot parameters lack {exc.args[0]}") from None
 
 
 def to_px4(N, K, *, ekf_dt=PX4_EKF2_DT):
     """EKF2_GYR_NOISE = N / sqrt(dt) (rad/s) and EKF2_GYR_B_NOISE = K / sqrt(dt) (rad/s^2)."""
-    N, K, dt = _nonneg("N", N), _nonneg("K", K), _positive("ekf_dt", ekf_dt)
+    N, K, dt = nonnegative("N", N), nonnegative("K", K), positive("ekf_dt", ekf_dt)
     return {"EKF2_GYR_NOISE": N / math.sqrt(dt), "EKF2_GYR_B_NOISE": K / math.sqrt(dt)}
 
 
 def from_px4(d, *, ekf_dt=PX4_EKF2_DT):
     """(N, K) from EKF2_GYR_NOISE and EKF2_GYR_B_NOISE at EKF step ``ekf_dt``."""
-    dt = _positive("ekf_dt", ekf_dt)
+    dt = positive("ekf_dt", ekf_dt)
     try:
-        return (_nonneg("EKF2_GYR_NOISE", d["EKF2_GYR_NOISE"]) * math.sqrt(dt),
-                _nonneg("EKF2_GYR_B_NOISE", d["EKF2_GYR_B_NOISE"]) * math.sqrt(dt))
+        return (nonnegative("EKF2_GYR_NOISE", d["EKF2_GYR_NOISE"]) * math.sqrt(dt),
+                nonnegative("EKF2_GYR_B_NOISE", d["EKF2_GYR_B_NOISE"]) * math.sqrt(dt))
     except KeyError as exc:
         raise InputError(f"PX4 parameters lack {exc.args[0]}") from None
 

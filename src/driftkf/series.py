@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._checks import positive
 from ._errors import InputError
 from ._units import normalise_rate_unit, to_rad_s
 
@@ -103,14 +104,7 @@ def check_series(y, *, name="series", min_length=2):
 
 def check_fs(fs, *, source=None):
     """Return the sample rate ``fs`` (Hz) as a positive finite float or raise InputError."""
-    what = "fs" if source is None else f"sample rate of {source}"
-    try:
-        fs = float(fs)
-    except (TypeError, ValueError):
-        raise InputError(f"{what} must be a number in Hz, got {fs!r}") from None
-    if not (math.isfinite(fs) and fs > 0):
-        raise InputError(f"{what} must be positive and finite, got {fs!r}")
-    return fs
+    return positive("fs" if source is None else f"sample rate of {source}", fs, unit="Hz")
 
 
 def _pick_column(arr, column, source):

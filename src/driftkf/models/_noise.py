@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 
+from .._checks import positive
 from .._errors import InputError, ModelError
 from ..statespace import StateSpace, block_diag
 from ._base import DriftModel, model_from_dict, register_model
@@ -51,16 +52,6 @@ _BIAS_CHOICES = ("fit", "none")
 def _check_bias(bias):
     if bias not in _BIAS_CHOICES:
         raise InputError(f"bias must be 'fit' or 'none', got {bias!r}")
-
-
-def _positive(name, value):
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise InputError(f"{name} must be positive and finite, got {value!r}")
-    return value
 
 
 def _history(model, history):
@@ -144,7 +135,7 @@ class _NoiseModel(DriftModel):
         """
         init = {k: v for k, v in params.items() if k in cls._param_names()}
         model = cls(**init)
-        model.dt_ = _positive("dt", dt)
+        model.dt_ = positive("dt", dt)
         model.fs_in_ = 1.0 / model.dt_
         model.n_fit_ = 0
         model.mean_ = float(mean) if model._fits_bias() else 0.0
@@ -296,7 +287,7 @@ class WhiteNoise(_NoiseModel):
         self._finish_fit(z)
 
     def _set_learned(self, sigma2):
-        self.sigma2_ = _positive("sigma2", sigma2)
+        self.sigma2_ = positive("sigma2", sigma2)
 
     def _learned(self):
         return {"sigma2": self.sigma2_}
@@ -342,7 +333,7 @@ class RandomWalk(_NoiseModel):
         self._finish_fit(z)
 
     def _set_learned(self, gamma2):
-        self.gamma2_ = _positive("gamma2", gamma2)
+        self.gamma2_ = positive("gamma2", gamma2)
 
     def _learned(self):
         return {"gamma2": self.gamma2_}
@@ -410,13 +401,13 @@ class GaussMarkov(_NoiseModel):
         if not 0.0 < phi < 1.0:
             raise InputError(f"Gauss-Markov phi must be in (0, 1), got {phi!r}")
         self.phi_ = phi
-        self.sigma2_ = _positive("sigma2", sigma2)
+        self.sigma2_ = positive("sigma2", sigma2)
 
     @classmethod
     def from_physical(cls, *, tau, sigma_b, dt, mean=0.0, bias="none"):
         """Gauss-Markov with correlation time ``tau`` s and stationary sd ``sigma_b`` rad/s."""
-        tau, sigma_b = _positive("tau", tau), _positive("sigma_b", sigma_b)
-        phi = math.exp(-_positive("dt", dt) / tau)
+        tau, sigma_b = positive("tau", tau), positive("sigma_b", sigma_b)
+        phi = math.exp(-positive("dt", dt) / tau)
         return cls.from_params(dt=dt, mean=mean, bias=bias, phi=phi,
                                sigma2=sigma_b ** 2 * (1 - phi * phi))
 
@@ -540,7 +531,7 @@ class QuantizationNoise(_NoiseModel):
         self._finish_fit(z)
 
     def _set_learned(self, q2):
-        self.q2_ = _positive("q2", q2)
+        self.q2_ = positive("q2", q2)
 
     def _learned(self):
         return {"q2": self.q2_}
