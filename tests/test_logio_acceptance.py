@@ -14,13 +14,14 @@ import driftkf
 from driftkf.logio._dataflash import decode_dataflash, text
 
 from _logio_reference import reference
+from conftest import real_data_dir
 
 pytestmark = pytest.mark.real_data
 
-LOG_NAMES = sorted(
-    os.listdir(os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "logs"))
-) if os.path.isdir(os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "logs")) \
-    else []
+_LOGS = real_data_dir() / "logs"
+# parametrised from the same folder the ``real_data`` fixture uses ($DRIFTKF_REAL_DATA or
+# ../shared/data); absent, the lists are empty and test_every_shared_log_is_covered skips
+LOG_NAMES = sorted(os.listdir(_LOGS)) if _LOGS.is_dir() else []
 DATAFLASH = [n for n in LOG_NAMES if not n.lower().endswith(".tlog")]
 TLOGS = [n for n in LOG_NAMES if n.lower().endswith(".tlog")]
 
@@ -50,8 +51,17 @@ def test_dataflash_every_message_equals_pymavlink(logs_dir, name):
     for mname, cols in ref["columns"].items():
         arr = df.messages(mname)
         fmt = df.formats[mname]
-        for col, ch in zip(fmt.columns, fmt.format):
-            expected = cols[col]
+        for i, (col, ch) in enumerate(zip(fmt.columns, fmt.format)):
+            if col in cols:
+                expected = cols[col]
+            else:
+                # a field the FMT gives no name (2014 firmware: FMT's own FMT names 4 columns
+                # for 5 fields): pymavlink decodes it but offers no attribute, so driftkf
+                # names it _f<index> and the value is compared with pymavlink's raw element
+                assert col == f"_f{i}", (mname, col)
+                expected = [m._elements[i] for m in ref["msgs"][mname]]
+                if ch in "nNZ":
+                    expected = text(expected)
             if ch in "nNZ":
                 assert text(arr[col]) == expected, (mname, col)
             elif ch == "a":
