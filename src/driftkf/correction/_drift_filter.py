@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import ModelError, StepError
+from ..statespace import step_ratio
 
 __all__ = ["StepPlan", "plan_step", "still_model", "attitude_model", "run_readout"]
 
@@ -66,6 +67,16 @@ class StepPlan:
                 "states": int(self.n_states), "estimate": self.estimate}
 
 
+#: Relative tolerance of the step match. Two steps that agree to this are the
+#: same step measured through different timestamp jitter (a model fitted on one
+#: 25 Hz log and a 25 Hz log whose median interval is 0.0399885 s instead of
+#: 0.04 s): the model is used at the log step as it is (or as the nearest
+#: integer multiple / fraction). 1 % of a step changes a first-order model's
+#: correlation time by 1 %, far less than a fit on minutes of still data
+#: resolves; a model with a continuous form is still converted exactly.
+STEP_RTOL = 1e-2
+
+
 def _same_step(a, b, rtol=1e-9):
     return math.isclose(a, b, rel_tol=rtol, abs_tol=0.0)
 
@@ -79,6 +90,9 @@ def plan_step(ss, dt_log):
       (Gauss-Markov, random walk, rate ramp);
     - a log ``k`` times faster than a model without a continuous form: the
       drift is held between model steps (``to_step(dt, method="hold")``);
+    - a ratio within :data:`STEP_RTOL` of an integer ``k`` (timestamp
+      jitter): the model is taken as ``k`` log steps per model step (``k = 1``:
+      as it is), and the plan says so;
     - anything else: :class:`StepError`, never a silent same-rate assumption.
     """
     dt_log = float(dt_log)
@@ -97,11 +111,38 @@ def plan_step(ss, dt_log):
         try:
             sched = to_step(dt_log, method="hold")
         except StepError:
-            raise StepError(f"model step {ss.dt:g} s and log step {dt_log:g} s cannot be "
-                            f"reconciled: {exc_exact}") from None
+            plan = _plan_within_tolerance(ss, dt_log)
+            if plan is None:
+                raise StepError(f"model step {ss.dt:g} s and log step {dt_log:g} s cannot be "
+                                f"reconciled (they differ by more than the {STEP_RTOL:.0%} "
+                                f"timestamp-jitter tolerance from an integer ratio): "
+                                f"{exc_exact}") from None
+            return plan
     Fs, Qs = sched.periodic()
     return StepPlan(Fs, Qs, sched.move.H, sched.move.R, sched.model.x0, sched.model.P0, dt_log,
                     ss.dt, f"hold: drift held over {sched.k} log steps per model step")
+
+
+def _plan_within_tolerance(ss, dt_log):
+    """The plan for a log step within STEP_RTOL of k model steps or 1/k of one, else None.
+
+    The model is converted to the nearby exact step (``k * ss.dt`` or
+    ``ss.dt / k``) and then run at ``dt_log``: the step error is the jitter.
+    """
+    jitter = f"within the {STEP_RTOL:.0%} step tolerance (timestamp jitter)"
+    k = step_ratio(dt_log, ss.dt, rtol=STEP_RTOL)
+    if k is not None:
+        conv = ss if k == 1 else ss.to_step(k * ss.dt)
+        how = (f"none: model step {ss.dt:.9g} s used at the log step {dt_log:.9g} s, {jitter}"
+               if k == 1 else f"exact: {k} model steps per log step, {jitter}")
+        return StepPlan(conv.F, conv.Q, conv.H, conv.R, conv.x0, conv.P0, dt_log, ss.dt, how)
+    k_fast = step_ratio(ss.dt, dt_log, rtol=STEP_RTOL)
+    if k_fast is None:
+        return None
+    sched = ss.to_step(ss.dt / k_fast, method="hold")
+    Fs, Qs = sched.periodic()
+    return StepPlan(Fs, Qs, sched.move.H, sched.move.R, sched.model.x0, sched.model.P0, dt_log,
+                    ss.dt, f"hold: drift held over {sched.k} log steps per model step, {jitter}")
 
 
 def _is_multiple(dt_big, dt_small):

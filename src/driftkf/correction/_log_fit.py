@@ -31,6 +31,7 @@ import os
 import numpy as np
 
 from .._errors import InputError, ModelError
+from ._timegrid import nominal_step
 
 __all__ = ["fit_log", "FIT_METHODS", "MIN_SAMPLES", "parse_segment"]
 
@@ -82,16 +83,23 @@ def _segment_for(log, segment):
 
 
 def _samples(channel, seg):
-    sel = (channel.times >= seg[0]) & (channel.times <= seg[1])
+    """The channel's finite samples inside the segment: a NaN/inf sample is missing, and
+    the model is fitted on the others as if consecutive (a few in thousands)."""
+    sel = (channel.times >= seg[0]) & (channel.times <= seg[1]) & np.isfinite(channel.values)
     return channel.values[sel], channel.times[sel]
 
 
-def _nominal_fs(times):
-    d = np.diff(times)
-    d = d[d > 0]
-    if d.size == 0:
-        raise ModelError("still segment has fewer than two distinct timestamps")
-    return 1.0 / float(np.median(d))
+def _nominal_fs(channel):
+    """1 / the channel's nominal step over the whole log: the step its correction grid
+    runs at (:func:`driftkf.correction._timegrid.nominal_step`), so a model fitted on a
+    log's own samples always runs on that log. The segment's own median interval can
+    differ by the timestamp jitter (1e-4 relative on 25 Hz DataFlash logs) or more
+    (telemetry logs whose stream rate changes: 15 % on the codelever tlogs); each still
+    sample is one filter step either way."""
+    try:
+        return 1.0 / nominal_step(channel.times)
+    except InputError:
+        raise ModelError(f"{channel.name}: fewer than two distinct timestamps") from None
 
 
 def _check_length(method, n, dt_model, channel_name, seg):
@@ -229,7 +237,7 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
         values, times = _samples(ch, seg)
         if values.size < 2:
             raise ModelError(f"{ch.name}: no samples in the segment {seg[0]:.1f}-{seg[1]:.1f} s")
-        fs = _nominal_fs(times)
+        fs = _nominal_fs(ch)
         dt_model = average / fs
         chosen = method
         if method == "auto":

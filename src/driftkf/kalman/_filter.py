@@ -166,6 +166,11 @@ class SmoothResult:
         covariance, as filterpy's ``Pp`` (``store="full"``).
     readout_mean, readout_var : ndarray, shape (n_steps,) or (n_steps, n_readout), or None
         ``r @ x`` and ``r @ P @ r`` of the smoothed states.
+    n_singular : int
+        Steps whose predicted covariance ``F P F' + Q`` was singular (a
+        Cholesky pivot below 1e-12 of its diagonal entry), where the gain used
+        a generalised inverse instead of the Cholesky factor (see
+        :func:`rts_smoother`).
     """
 
     x: np.ndarray | None
@@ -174,6 +179,7 @@ class SmoothResult:
     P_pred: np.ndarray | None
     readout_mean: np.ndarray | None
     readout_var: np.ndarray | None
+    n_singular: int = 0
 
 
 # ---------------------------------------------------------------- inputs
@@ -412,6 +418,21 @@ def rts_smoother(filtered, kf=None, *, F=None, Q=None, store="full", readout=Non
     The same recursion as filterpy's ``KalmanFilter.rts_smoother`` (which
     ignores ``alpha``), so the same results.
 
+    Singular predicted covariances are handled: the gain ``K = P F' Pp^-1``
+    is computed through the Cholesky factor of ``Pp = F P F' + Q``, and
+    where ``Pp`` is singular (a pivot below 1e-12 of its diagonal entry: an
+    ARIMA companion's fixed mean or integrated states, a rank-deficient
+    ``Q``) through a generalised inverse instead: ``S C^+ S``, with ``S`` the
+    inverse standard deviations of the states with a positive predicted
+    variance and ``C^+`` the eigen pseudo-inverse of their correlation matrix
+    (cut-off 1e-12 of its largest eigenvalue). The smoothed means and
+    covariances do not depend on which generalised inverse is used (the
+    smoother only acts on ``range(Pp)``), so this is the exact smoother, not
+    a regularised one; states with zero predicted variance get no gain.
+    ``n_singular`` of the result counts those steps. A ``Pp`` that is not
+    finite or is indefinite (an eigenvalue below -1e-8 of the largest after
+    scaling) is an error.
+
     Parameters
     ----------
     filtered : FilterResult or tuple (Xs, Ps)
@@ -437,7 +458,7 @@ def rts_smoother(filtered, kf=None, *, F=None, Q=None, store="full", readout=Non
     InputError
         A result without covariances, inconsistent shapes, no F/Q.
     ModelError
-        A predicted covariance that is not positive definite.
+        A predicted covariance that is not finite or is indefinite.
     """
     if store not in _STORES:
         raise InputError(f"store must be one of {_STORES}, got {store!r}")
@@ -554,6 +575,7 @@ def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=N
     ro_m = np.empty((n_steps if has_ro else 0, nr))
     ro_v = np.empty_like(ro_m)
     x_next, P_next = np.empty(n), np.empty((n, n))
+    n_singular = np.zeros(1, dtype=np.int64)
     # one set of segment buffers, reused (fresh arrays per segment cost page faults)
     seg = min(segment, max(n_steps, 1))
     fx, fxp = np.empty((seg, n)), np.empty((seg, n))
@@ -579,15 +601,15 @@ def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=N
                                     keep_x, False, xs[a:b] if keep_x else xs, empty3, empty3,
                                     empty3, ro_m[a:b] if has_ro else ro_m,
                                     ro_v[a:b] if has_ro else ro_v, a, j < len(starts) - 1,
-                                    x_next, P_next)
+                                    x_next, P_next, n_singular)
         if status >= 0:
-            raise ModelError(f"the predicted covariance F P F' + Q is not positive definite at "
-                             f"step {status + a}")
+            raise ModelError(f"the predicted covariance F P F' + Q is not finite or is "
+                             f"indefinite at step {status + a}")
     if has_ro and ro_vector:
         ro_m, ro_v = ro_m[:, 0], ro_v[:, 0]
     return SmoothResult(x=xs if keep_x else None, P=None, K=None, P_pred=None,
                         readout_mean=ro_m if has_ro else None,
-                        readout_var=ro_v if has_ro else None)
+                        readout_var=ro_v if has_ro else None, n_singular=int(n_singular[0]))
 
 
 # ---------------------------------------------------------------- drivers
@@ -645,17 +667,18 @@ def _run_smoother(Xs, Ps, F, Q, store, Rr, has_ro, ro_vector):
     nr = Rr.shape[0]
     ro_m = np.empty((n_steps if has_ro else 0, nr))
     ro_v = np.empty_like(ro_m)
+    n_singular = np.zeros(1, dtype=np.int64)
     status = kn.smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full,
                                 xs, Pss, Ks, Pps, ro_m, ro_v, 0, False, np.empty(n),
-                                np.empty((n, n)))
+                                np.empty((n, n)), n_singular)
     if status >= 0:
-        raise ModelError(f"the predicted covariance F P F' + Q is not positive definite at step "
-                         f"{status}")
+        raise ModelError(f"the predicted covariance F P F' + Q is not finite or is indefinite "
+                         f"at step {status}")
     if has_ro and ro_vector:
         ro_m, ro_v = ro_m[:, 0], ro_v[:, 0]
     return SmoothResult(x=xs if keep_x else None, P=Pss if full else None,
                         K=Ks if full else None, P_pred=Pps if full else None,
                         readout_mean=ro_m if has_ro else None,
-                        readout_var=ro_v if has_ro else None)
+                        readout_var=ro_v if has_ro else None, n_singular=int(n_singular[0]))
 
 

@@ -584,16 +584,32 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
     return -1, loglik, n_steady
 
 
+#: A Cholesky pivot below this fraction of its diagonal entry means the
+#: predicted covariance is singular to working precision (a state that is a
+#: linear combination of the others to 12 digits); the smoother then uses the
+#: scaled pseudo-inverse instead of the factor.
+PIVOT_RTOL = 1e-12
+
+#: Pseudo-inverse cut-off: eigenvalues of the correlation-scaled predicted
+#: covariance below this fraction of the largest are treated as zero.
+PINV_RCOND = 1e-12
+
+#: An eigenvalue below -PSD_RTOL times the largest makes the correlation-scaled
+#: predicted covariance indefinite (not a rounding artefact): an error.
+PSD_RTOL = 1e-8
+
+
 @njit(cache=True)
 def _chol_solve_sym(Pp, Bm, X, L):
-    """X = Pp^-1 Bm for symmetric PD Pp (n, n), Bm (n, k); False if Pp is not PD."""
+    """X = Pp^-1 Bm for symmetric PD Pp (n, n), Bm (n, k); False if Pp is not PD
+    (a pivot <= PIVOT_RTOL times its diagonal entry counts as not PD)."""
     n = Pp.shape[0]
     _fill2(L, 0.0)
     for j in range(n):
         d = Pp[j, j]
         for k in range(j):
             d -= L[j, k] * L[j, k]
-        if not d > 0.0:
+        if not d > PIVOT_RTOL * Pp[j, j]:
             return False
         L[j, j] = math.sqrt(d)
         for i in range(j + 1, n):
@@ -617,12 +633,69 @@ def _chol_solve_sym(Pp, Bm, X, L):
 
 
 @njit(cache=True)
+def _pinv_solve_sym(Pp, Bm, X):
+    """X = G Bm (returns False when Pp is indefinite beyond rounding, PSD_RTOL) with G a generalised inverse of the symmetric PSD Pp (singular allowed).
+
+    ``G = S C^+ S`` where ``S = diag(Pp)^-1/2`` over the states with a positive
+    predicted variance and ``C = S Pp S`` their correlation matrix; ``C^+`` is its
+    eigen pseudo-inverse with cut-off PINV_RCOND. Scaling first makes the cut-off
+    independent of the states' units (an angle in rad next to a drift in rad/s).
+    States with zero predicted variance (known exactly: a fixed mean, an
+    integrated state with no noise yet) get no gain. ``Pp G Pp = Pp``, and the
+    RTS gain ``P F' G`` is the same for every generalised inverse on the
+    directions the smoother uses (range(F P) lies in range(Pp)).
+    """
+    n = Pp.shape[0]
+    kcols = Bm.shape[1]
+    _fill2(X, 0.0)
+    idx = np.empty(n, dtype=np.int64)
+    na = 0
+    for j in range(n):
+        if Pp[j, j] > 0.0:
+            idx[na] = j
+            na += 1
+    if na == 0:
+        return True
+    sc = np.empty(na)
+    for a in range(na):
+        sc[a] = 1.0 / math.sqrt(Pp[idx[a], idx[a]])
+    C = np.empty((na, na))
+    for a in range(na):
+        for b in range(na):
+            C[a, b] = Pp[idx[a], idx[b]] * sc[a] * sc[b]
+    _sym(C)
+    w, V = np.linalg.eigh(C)
+    wmax = 0.0
+    wmin = 0.0
+    for e in range(na):
+        wmax = max(wmax, w[e])
+        wmin = min(wmin, w[e])
+    if not wmax > 0.0:
+        return True
+    if wmin < -PSD_RTOL * wmax:
+        return False          # indefinite, not merely singular: a broken covariance
+    for e in range(na):
+        if not w[e] > PINV_RCOND * wmax:
+            continue
+        for c in range(kcols):
+            t = 0.0
+            for a in range(na):
+                t += V[a, e] * sc[a] * Bm[idx[a], c]
+            t /= w[e]
+            for a in range(na):
+                X[idx[a], c] += sc[a] * V[a, e] * t
+    return True
+
+
+@njit(cache=True)
 def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss, Ks, Pps,
-                    ro_m, ro_v, i_offset, has_next, x_next, P_next):
+                    ro_m, ro_v, i_offset, has_next, x_next, P_next, n_singular):
     """RTS backward pass over Xs, Ps (filtered). With has_next, the step after the last one
     is (x_next, P_next), already smoothed (a later segment); i_offset is the global index of
     step 0 (for the phase of periodic models). x_next / P_next receive the smoothed mean and
-    covariance of step 0 on return."""
+    covariance of step 0 on return. A singular predicted covariance (ARIMA companions with a
+    known mean or integrated states, a rank-deficient Q) takes the pseudo-inverse gain
+    (:func:`_pinv_solve_sym`); n_singular[0] is increased by the number of such steps."""
     n_steps, n = Xs.shape
     p = rowptr.shape[0]
     has_ro = ro_m.shape[0] > 0
@@ -687,7 +760,13 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
                     for b in range(n):
                         FP[i, b] += v * Pk[j, b]
             if not _chol_solve_sym(Pp, FP, Kt, L):
-                return k
+                for a in range(n):
+                    for b in range(n):
+                        if not math.isfinite(Pp[a, b]):
+                            return k
+                if not _pinv_solve_sym(Pp, FP, Kt):
+                    return k
+                n_singular[0] += 1
             for a in range(n):
                 for b in range(n):
                     K[a, b] = Kt[b, a]
