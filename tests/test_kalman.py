@@ -356,3 +356,122 @@ def test_empty_batch_returns_the_start():
     assert_allclose(res.x_last, kf.x[:, 0], rtol=0)
     assert_allclose(res.P_last, kf.P, rtol=0)
     assert rts_smoother(res).x.shape == (0, 3)
+
+
+# ---------------------------------------------------------------- singular predicted covariances
+# ARIMA companions (driftkf.models._arma_ss) carry a known constant-mean state (variance 0,
+# no noise), integrator states and a rank-1 Q: F P F' + Q is singular and a Cholesky-based
+# smoother gain does not exist. Two independent references: the posterior of the whole state
+# trajectory computed as one joint Gaussian (no smoother recursion, no inverse of F P F' + Q),
+# and a test-local numpy RTS smoother with np.linalg.pinv.
+
+def joint_gaussian_posterior(F, Q, H, R, x0, P0, Z):
+    """Mean and covariance of x_1..x_T given the observed z (NaN = missing), dense."""
+    n, T = F.shape[0], Z.shape[0]
+    mu = np.empty((T, n))
+    Sig = np.zeros((T * n, T * n))
+    x, P = x0.copy(), P0.copy()
+    Fpow = [np.eye(n)]
+    for _ in range(T):
+        Fpow.append(F @ Fpow[-1])
+    diag = []
+    for k in range(T):
+        x, P = F @ x, F @ P @ F.T + Q
+        mu[k] = x
+        diag.append(P)
+    for k in range(T):
+        for i in range(k + 1):
+            block = Fpow[k - i] @ diag[i]        # Cov(x_k, x_i) = F^(k-i) Cov(x_i, x_i)
+            Sig[k * n:(k + 1) * n, i * n:(i + 1) * n] = block
+            Sig[i * n:(i + 1) * n, k * n:(k + 1) * n] = block.T
+    obs = [(k, c) for k in range(T) for c in range(Z.shape[1]) if not np.isnan(Z[k, c])]
+    Hbig = np.zeros((len(obs), T * n))
+    Rbig = np.zeros((len(obs), len(obs)))
+    zvec = np.empty(len(obs))
+    for r, (k, c) in enumerate(obs):
+        Hbig[r, k * n:(k + 1) * n] = H[c]
+        zvec[r] = Z[k, c]
+        for r2, (k2, c2) in enumerate(obs):
+            if k2 == k:
+                Rbig[r, r2] = R[c, c2]
+    S = Hbig @ Sig @ Hbig.T + Rbig
+    G = np.linalg.solve(S, Hbig @ Sig).T
+    mpost = mu.reshape(-1) + G @ (zvec - Hbig @ mu.reshape(-1))
+    Ppost = Sig - G @ Hbig @ Sig
+    blocks = np.array([Ppost[k * n:(k + 1) * n, k * n:(k + 1) * n] for k in range(T)])
+    return mpost.reshape(T, n), blocks
+
+
+def numpy_rts_pinv(F, Q, Xs, Ps):
+    xs, Pss = Xs.copy(), Ps.copy()
+    for k in range(len(Xs) - 2, -1, -1):
+        Pp = F @ Ps[k] @ F.T + Q
+        K = Ps[k] @ F.T @ np.linalg.pinv(Pp, rcond=1e-12, hermitian=True)
+        xs[k] = Xs[k] + K @ (xs[k + 1] - F @ Xs[k])
+        Pss[k] = Ps[k] + K @ (Pss[k + 1] - Pp) @ K.T
+    return xs, Pss
+
+
+def arima_like(kind, root=0.9):
+    """(F, Q, H, x0, P0) of an ARIMA companion with a known mean state."""
+    from driftkf.models._arma_ss import arima_state_space
+    if kind == "arma11+mean":
+        ss = arima_state_space([root], [0.4], 0, 2e-3, 1e-6, 0.04)
+    elif kind == "arima111+mean":
+        ss = arima_state_space([root], [0.4], 1, 1e-5, 1e-6, 0.04, variance_scale=1e-6)
+    else:   # an AR(3) with a root at 0.9999 (the acceptance's near-unit root) and a mean
+        roots = np.array([root, 0.5, -0.3])
+        ar = -np.real(np.poly(roots))[1:]
+        ss = arima_state_space(ar, [], 0, 1e-3, 1e-8, 0.04, nonstationary="diffuse")
+    return ss.F, ss.Q, ss.H.reshape(1, -1), ss.x0, ss.P0
+
+
+@pytest.mark.parametrize("kind, root", [("arma11+mean", 0.9), ("arima111+mean", 0.7),
+                                        ("ar3+mean", 0.9999)])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_smoother_with_singular_predicted_covariance_equals_joint_gaussian(kind, root, seed):
+    F, Q, H, x0, P0 = arima_like(kind, root)
+    rng = np.random.default_rng(seed)
+    T = 70
+    Z = (1e-3 * rng.normal(size=(T, 1))).cumsum(axis=0) * 0.1 + 2e-3
+    Z[rng.random(T) < 0.15] = np.nan          # scattered missing samples
+    Z[30:42] = np.nan                         # and a predict-only gap
+    R = np.array([[1e-7]])
+    assert np.linalg.matrix_rank(F @ P0 @ F.T + Q) < F.shape[0]   # the case in question
+    filt = batch_filter(Z, F=F, H=H, Q=Q, R=R, x0=x0, P0=P0)
+    sm = rts_smoother(filt)
+    assert sm.n_singular > 0
+    m_ref, P_ref = joint_gaussian_posterior(F, Q, H, R, x0, P0, Z)
+    scale_x = np.max(np.abs(m_ref))
+    assert_allclose(sm.x, m_ref, rtol=1e-7, atol=1e-7 * scale_x)
+    # covariances element by element relative to the states' own standard deviations
+    sd = np.sqrt(np.maximum(np.einsum("kii->ki", P_ref), 0.0))
+    tol = 1e-6 * sd[:, :, None] * sd[:, None, :] + 1e-300
+    assert np.all(np.abs(sm.P - P_ref) <= tol + 1e-6 * np.abs(P_ref))
+    # the test-local pinv RTS over the same filtered states
+    x_np, P_np = numpy_rts_pinv(F, Q, filt.x, filt.P)
+    assert_allclose(sm.x, x_np, rtol=1e-8, atol=1e-8 * scale_x)
+    assert_allclose(sm.P, P_np, rtol=1e-7, atol=1e-7 * np.max(np.abs(P_np)))
+    # the checkpointed smoother takes the same path
+    r = H[0]
+    bs = batch_smoother(Z, F=F, H=H, Q=Q, R=R, x0=x0, P0=P0, readout=r, store="states",
+                        segment=16)
+    assert_allclose(bs.x, sm.x, rtol=1e-8, atol=1e-8 * scale_x)
+    assert bs.n_singular > 0
+
+
+@pytest.mark.parametrize("n, m, n_u, missing, update_first, column",
+                         [c for c in CASES if not c[4]])
+def test_nonsingular_smoother_takes_the_cholesky_path(n, m, n_u, missing, update_first, column):
+    kf = random_kf(n, m, n_u, seed=n * 10 + m, column=column)
+    Z = np.random.default_rng(n).normal(size=(200, m))
+    us = np.random.default_rng(n + 1).normal(size=(200, n_u)) if n_u else None
+    assert rts_smoother(batch_filter(Z, kf, us=us)).n_singular == 0
+
+
+def test_indefinite_predicted_covariance_is_a_model_error():
+    F, Q = np.eye(2), np.zeros((2, 2))
+    Xs = np.zeros((3, 2))
+    Ps = np.array([[[1.0, 0.0], [0.0, -1.0]]] * 3)   # not a covariance
+    with pytest.raises(ModelError, match="indefinite at step 1"):
+        rts_smoother((Xs, Ps), F=F, Q=Q)

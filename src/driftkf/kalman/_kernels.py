@@ -649,8 +649,13 @@ def _pinv_solve_sym(Pp, Bm, X):
     kcols = Bm.shape[1]
     _fill2(X, 0.0)
     idx = np.empty(n, dtype=np.int64)
+    dmax = 0.0
+    for j in range(n):
+        dmax = max(dmax, Pp[j, j])
     na = 0
     for j in range(n):
+        if Pp[j, j] < -PSD_RTOL * dmax:
+            return False      # a negative variance: not a covariance
         if Pp[j, j] > 0.0:
             idx[na] = j
             na += 1
