@@ -39,7 +39,8 @@ def still_residuals(t, raw, corrected, segments):
         (rad/s); None when no sample is inside a segment.
     """
     from ._pipeline import _in_segments
-    mask = _in_segments(np.asarray(t), segments)
+    # non-finite samples are missing measurements: not part of any mean
+    mask = _in_segments(np.asarray(t), segments) & np.isfinite(raw) & np.isfinite(corrected)
     if not mask.any():
         return None
     rm = float(np.mean(raw[mask]))
@@ -89,8 +90,10 @@ def inter_imu_lowpass_rms(t_a, a_raw, a_corr, t_b, b_raw, b_corr, *, cutoff=0.1)
     t_a = np.asarray(t_a, dtype=np.float64)
     t_b = np.asarray(t_b, dtype=np.float64)
     lo, hi = max(t_a[0], t_b[0]), min(t_a[-1], t_b[-1])
-    sel = (t_a >= lo) & (t_a <= hi)
-    if sel.sum() < 16:
+    sel = (t_a >= lo) & (t_a <= hi) & np.isfinite(a_raw) & np.isfinite(a_corr)
+    fin_b = np.isfinite(b_raw) & np.isfinite(b_corr)    # non-finite samples are missing
+    t_b, b_raw, b_corr = t_b[fin_b], np.asarray(b_raw)[fin_b], np.asarray(b_corr)[fin_b]
+    if sel.sum() < 16 or t_b.size < 2:
         return None
     t = t_a[sel]
     fs = 1.0 / float(np.median(np.diff(t)))

@@ -59,6 +59,7 @@ from ._log_input import load_log_input
 from ._log_fit import fit_log
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
+from ._robust import bridge_nonfinite, count_nonfinite, finite_or_nan, nonfinite_warnings
 
 __all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metrics", "MODES",
            "REFERENCES"]
@@ -172,6 +173,7 @@ class CorrectionResult:
             "still_segments": [[float(a), float(b)] for a, b in self.still_segments],
             "observability": self.observability,
             "channels": {c.name: {"imu": c.imu, "axis": c.axis, "samples": int(c.raw.size),
+                                  "nonfinite_samples": count_nonfinite(c.raw),
                                   "observable": c.observable, "step": c.step,
                                   "timestamps": c.grid}
                          for c in self.channels},
@@ -271,21 +273,23 @@ def _white_variance_on_still(values, mask):
     """
     both = mask[1:] & mask[:-1]
     d = np.diff(values)[both]
+    d = d[np.isfinite(d)]          # a non-finite sample is missing, not noise
     return float(np.var(d) / 2.0) if d.size >= 2 else 0.0
 
 
 def _filter_still(channel, model, segments, progress, smooth):
     grid = place_on_grid(channel.times)
     plan = plan_step(model.state_space(), grid.dt)
-    mask = _still_mask(channel.times, segments)
-    z = np.where(mask, channel.values, np.nan)
+    mask = _still_mask(grid.times, segments)
+    values = finite_or_nan(channel.values)
+    z = np.where(mask, values, np.nan)
     r = _r_white(channel)
     if not plan.R > 0:
         # A model without a white part (ARIMA, wavelet-AR) describes the whole
         # signal as drift; the gyro's own white noise is then estimated from
         # the still samples, so the filter does not copy every sample into
         # the drift.
-        r += _white_variance_on_still(channel.values, mask)
+        r += _white_variance_on_still(values, mask)
     mean, var, smoothed = run_readout(still_model(plan, r), grid.scatter(z), smooth=smooth)
     plan.estimate = "smoother" if smoothed else "filter"
     if progress is not None:
@@ -299,12 +303,13 @@ def _filter_attitude_axis(times, t_ref, z_ref, r_att, channel, model, segments, 
     plan = plan_step(model.state_space(), grid.dt)
     zs = np.full((grid.n_grid, 2), np.nan)
     # Each reference sample measures the host angle at the gyro step it falls in.
-    slot = np.clip(np.searchsorted(times, t_ref), 0, times.size - 1)
+    slot = np.clip(np.searchsorted(grid.times, t_ref), 0, times.size - 1)
     zs[grid.slots[slot], 0] = z_ref
-    mask = _still_mask(times, segments)
-    zs[grid.slots[mask], 1] = channel.values[mask]
+    mask = _still_mask(grid.times, segments)
+    values = finite_or_nan(channel.values)
+    zs[grid.slots[mask], 1] = values[mask]
     r = _r_white(channel)
-    r_still = r + (0.0 if plan.R > 0 else _white_variance_on_still(channel.values, mask))
+    r_still = r + (0.0 if plan.R > 0 else _white_variance_on_still(values, mask))
     m = attitude_model(plan, r_att, grid.dt * grid.dt * r, r_still)
     mean, var, smoothed = run_readout(m, zs, smooth=smooth)
     plan.estimate = "smoother" if smoothed else "filter"
@@ -429,6 +434,7 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
                 name=ch.name, imu=imu.name, axis=ch.axis, times=ch.times, raw=ch.values,
                 drift=drift, drift_std=std, observable=observable, step=step, grid=grid,
                 source=tuple(ch.source), rows=ch.rows))
+    warnings.extend(nonfinite_warnings(channels))
     for c in channels:
         big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
         if big.any():
@@ -474,11 +480,12 @@ def _estimate_imu(job, k):
     q_ref = euler_to_quat(att["roll"], att["pitch"],
                           att["yaw"] if how["z"] == "attitude" else np.zeros_like(att["yaw"]))
     times = imu.gyro[0].times
-    gyro = np.stack([c.values for c in imu.gyro], axis=1)
-    if not bool(np.all(np.diff(times) > 0)):
-        warnings.append(f"{imu.name}: timestamps not increasing; attitude-mode integration "
+    t_fixed = place_on_grid(times).times          # corrupt stamps repaired (see _timegrid)
+    gyro = bridge_nonfinite(t_fixed, np.stack([c.values for c in imu.gyro], axis=1))
+    if not bool(np.all(np.diff(t_fixed) > 0)):
+        warnings.append(f"{imu.name}: duplicate timestamps; attitude-mode integration "
                         f"uses them in logging order")
-    t_ref, z = drift_measurements(times, gyro, att["t"], q_ref, segs)
+    t_ref, z = drift_measurements(t_fixed, gyro, att["t"], q_ref, segs)
     if t_ref.size < 2:
         raise LogError(f"{job['path']}: {ref} does not overlap {imu.name}'s samples")
     r_att = estimate_reference_noise(z)
@@ -558,7 +565,7 @@ def compute_metrics(result):
             if r is not None:
                 metrics["still"][c.name] = r
         if longest is not None:
-            sel = (c.times >= longest[0]) & (c.times <= longest[1])
+            sel = (c.times >= longest[0]) & (c.times <= longest[1]) & np.isfinite(c.raw)
             if sel.sum() >= 8:
                 fs = 1.0 / float(np.median(np.diff(c.times[sel])))
                 try:

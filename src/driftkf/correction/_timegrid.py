@@ -9,13 +9,23 @@ module does, explicitly and reported, never silently:
   timestamp differences (or what the caller gives).
 - Each sample goes to the grid slot ``round((t - t0) / dt)``: jitter below
   half a step is absorbed (its largest value is reported).
+- Corrupt timestamps are repaired first (:func:`repair_timestamps`): when
+  the times go backwards anywhere, the samples outside the longest
+  non-decreasing run of timestamps (in logging order) are the corrupt
+  ones (a zeroed stamp, a spike forward and back); each gets the time
+  interpolated linearly, by sample index, between its nearest kept
+  neighbours. Counted as ``repaired``; the output keeps the logged times.
 - Slots are forced strictly increasing in the order the samples were
-  logged: a duplicate or backwards timestamp takes the next free slot, so
-  every sample keeps its own filter step and none is dropped or averaged.
+  logged: a duplicate timestamp takes the next free slot, so every sample
+  keeps its own filter step and none is dropped or averaged.
 - A gap of ``m`` missing steps becomes ``m`` predict-only steps (no
   measurement), so the drift uncertainty grows over the gap as the model
-  says. A gap longer than ``max_gap_steps`` is shortened to it (with a
-  warning), which bounds the memory on logs with a clock jump.
+  says. The predict-only steps of all gaps together are bounded by
+  ``max(samples, MIN_MISSING_BUDGET)``: beyond that the longest gaps are
+  clock jumps (``jumps``) and are shortened to a common length so the
+  total fits (with a warning), so the grid never has more than about twice
+  the steps of the samples; a single gap is never longer than
+  ``max_gap_steps``.
 
 No value is interpolated or resampled here.
 """
@@ -27,8 +37,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._errors import InputError
+from ..logio._timestamps import repair_timestamps
 
-__all__ = ["TimeGrid", "place_on_grid", "nominal_step"]
+__all__ = ["TimeGrid", "place_on_grid", "nominal_step", "repair_timestamps"]
+
+#: Smallest budget of predict-only steps for the gaps of a channel, whatever its
+#: length, so a short log keeps a real pause (10,000 steps: 400 s at 25 Hz).
+MIN_MISSING_BUDGET = 10_000
 
 
 @dataclass
@@ -40,7 +55,10 @@ class TimeGrid:
     dt : float
         Grid step in seconds.
     t0 : float
-        Time of slot 0 (the first sample's time), seconds.
+        Time of slot 0 (the first sample's repaired time), seconds.
+    times : ndarray, shape (n,)
+        The sample times after :func:`repair_timestamps` (the logged ones when
+        nothing needed repair): what still-segment masks and integrals use.
     slots : ndarray of int64, shape (n,)
         Grid slot of each sample, strictly increasing.
     n_grid : int
@@ -55,6 +73,7 @@ class TimeGrid:
     n_grid: int
     report: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
+    times: np.ndarray | None = None
 
     def scatter(self, values, fill=np.nan):
         """Values per sample -> array per grid step (``fill`` where no sample)."""
@@ -78,7 +97,35 @@ def nominal_step(t):
     return float(np.median(d))
 
 
-def place_on_grid(t, dt=None, *, max_gap_steps=100_000):
+def _bound_gaps(gap_steps, budget):
+    """Shorten the longest gaps so the predict-only steps total at most ``budget``.
+
+    Returns the new gap lengths and the number of gaps shortened (clock jumps):
+    every gap longer than the cap ``c`` becomes ``c``, the largest ``c`` that
+    keeps ``sum(min(gap, c)) <= budget`` (water filling: short gaps are kept).
+    """
+    total = int(gap_steps.sum())
+    if total <= budget:
+        return gap_steps, 0
+    g = np.sort(gap_steps[gap_steps > 0])
+    # with cap c between g[j-1] and g[j]: sum = prefix(j) + c * (len - j)
+    prefix = np.concatenate([[0], np.cumsum(g)])
+    m = g.size
+    cap = 0
+    for j in range(m, -1, -1):
+        rest = m - j
+        if rest == 0:
+            continue
+        c = (budget - prefix[j]) // rest
+        lo = g[j - 1] if j > 0 else 0
+        if c >= lo:
+            cap = int(min(c, g[j]))
+            break
+    out = np.minimum(gap_steps, cap)
+    return out, int(np.count_nonzero(gap_steps > cap))
+
+
+def place_on_grid(t, dt=None, *, max_gap_steps=100_000, missing_budget=None):
     """Put samples logged at times ``t`` on a uniform grid of step ``dt``.
 
     Parameters
@@ -88,7 +135,10 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000):
     dt : float, optional
         Grid step in seconds; default :func:`nominal_step` of ``t``.
     max_gap_steps : int
-        Longest run of predict-only steps a gap becomes.
+        Longest run of predict-only steps one gap becomes.
+    missing_budget : int, optional
+        Most predict-only steps of all gaps together; default
+        ``max(n, MIN_MISSING_BUDGET)``.
 
     Returns
     -------
@@ -110,20 +160,24 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000):
     if not dt > 0:
         raise InputError(f"grid step must be positive, got {dt}")
     n = t.size
+    n_back = int(np.count_nonzero(np.diff(t) < 0))
+    t, n_repaired = repair_timestamps(t, dt)
     d = np.diff(t)
     n_dup = int(np.count_nonzero(d == 0))
-    n_back = int(np.count_nonzero(d < 0))
-    # Step count between consecutive samples: at least 1 (duplicates and
-    # backwards times take the next slot), at most max_gap_steps + 1.
-    steps = np.rint(d / dt).astype(np.int64)
-    n_clamped = int(np.count_nonzero(steps > max_gap_steps + 1))
-    steps = np.clip(steps, 1, max_gap_steps + 1)
+    # Step count between consecutive samples: at least 1 (duplicates take the
+    # next slot), at most max_gap_steps + 1.
+    natural_steps = np.maximum(np.rint(d / dt), 1.0)
+    n_clamped = int(np.count_nonzero(natural_steps > max_gap_steps + 1))
+    steps = np.minimum(natural_steps, max_gap_steps + 1).astype(np.int64)
+    budget = max(n, MIN_MISSING_BUDGET) if missing_budget is None else int(missing_budget)
+    gap_steps, n_bounded = _bound_gaps(steps - 1, budget)
+    steps = gap_steps + 1
+    n_jumps = int(np.count_nonzero(steps < natural_steps))   # gaps shortened, either way
     slots = np.zeros(n, dtype=np.int64)
     np.cumsum(steps, out=slots[1:])
-    gap_steps = steps - 1
     n_gaps = int(np.count_nonzero(gap_steps))
     # Jitter: distance of each sample from its slot's time, only where the
-    # slot is the natural one (not after duplicates/backwards/clamped gaps).
+    # slot is the natural one (not after duplicates/clamped gaps).
     ideal = np.empty(n)
     ideal[0] = 0.0
     ideal[1:] = (t[1:] - t[0]) / dt
@@ -138,13 +192,24 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000):
         "missing_steps": int(gap_steps.sum()),
         "duplicates": n_dup,
         "backwards": n_back,
+        "repaired": n_repaired,
+        "jumps": n_jumps,
         "clamped_gaps": n_clamped,
     }
     warnings = []
-    if n_dup or n_back:
-        warnings.append(f"{n_dup} duplicate and {n_back} backwards timestamps: those samples "
-                        f"were given the next filter step, in logging order")
+    if n_repaired:
+        warnings.append(f"{n_back} backwards timestamps: {n_repaired} corrupt timestamps (out of "
+                        f"order with the rest of the log) repaired by interpolation between "
+                        f"their neighbours")
+    if n_dup:
+        warnings.append(f"{n_dup} duplicate timestamps: those samples were given the next "
+                        f"filter step, in logging order")
     if n_clamped:
         warnings.append(f"{n_clamped} gaps longer than {max_gap_steps} steps were shortened to "
                         f"{max_gap_steps} predict-only steps (drift uncertainty understated there)")
-    return TimeGrid(dt, float(t[0]), slots, int(slots[-1] + 1), report, warnings)
+    if n_bounded:
+        warnings.append(f"{n_bounded} clock jumps (gaps adding up to more predict-only steps than "
+                        f"the {budget} the log's length allows) were shortened to "
+                        f"{int(gap_steps.max())} predict-only steps each (drift uncertainty "
+                        f"understated there)")
+    return TimeGrid(dt, float(t[0]), slots, int(slots[-1] + 1), report, warnings, t)

@@ -5,8 +5,12 @@ on every gyro axis, the standard deviation is at most ``gyro_std`` and the absol
 ``gyro_mean`` (a constant turn has a small spread but a large mean), and, where accelerometers
 are logged, every accelerometer axis's standard deviation is at most ``accel_std``. A sample is
 still when a quiet window covers it; runs of still samples last at least ``min_duration``
-seconds to count. Windows never span a gap, a duplicated or a backward timestamp. Where the log
-says when the vehicle was armed, armed time is removed (disarmed periods are the candidates).
+seconds to count. Windows never span a gap, a duplicated or a backward timestamp; corrupt
+timestamps (out of order with the rest of the stream: a zeroed stamp) are first repaired as
+:func:`driftkf.logio._timestamps.repair_timestamps` says, and a non-finite (NaN/inf) sample is
+missing: the window statistics bridge it from its neighbours, and it neither makes a window
+loud nor cuts a still run. Where the log says when the vehicle was armed, armed time is
+removed (disarmed periods are the candidates).
 
 The defaults come from the shared real logs: still IMUs show gyro spreads of 0.3-1.5 mrad/s
 (25-50 Hz DataFlash) and accelerometer spreads of 0.006-0.03 m/s^2, an armed copter idling on
@@ -20,6 +24,7 @@ import numpy as np
 
 from .._errors import InputError
 from ._channels import GAP_FACTOR, ImuChannels
+from ._timestamps import repair_timestamps
 
 __all__ = ["detect_still_segments", "STILL_DEFAULTS"]
 
@@ -39,6 +44,20 @@ def _pieces(t, max_gap=0.0):
     breaks = np.flatnonzero((dt <= 0) | (dt > max(GAP_FACTOR * period, max_gap))) + 1
     edges = np.concatenate([[0], breaks, [t.size]])
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+def _bridge(x):
+    """Rows of x with non-finite entries replaced by linear interpolation (by index) between
+    the row's finite ones (0 for a row with none): a missing sample, not a loud one."""
+    ok = np.isfinite(x)
+    if ok.all():
+        return x
+    x = np.array(x, dtype=np.float64)
+    idx = np.arange(x.shape[1])
+    for r in range(x.shape[0]):
+        good = ok[r]
+        x[r, ~good] = np.interp(idx[~good], idx[good], x[r, good]) if good.any() else 0.0
+    return x
 
 
 def _window_stats(x, n):
@@ -172,22 +191,20 @@ def detect_still_segments(source, *, accel=None, armed=None, use_armed=True,
         gyro = list(source)
     if len(gyro) != 3 or len({len(c) for c in gyro}) != 1:
         raise InputError("detect_still_segments: need three gyro axes of equal length")
-    t = gyro[0].times
-    if t.size < min_window_samples:
+    t_logged = gyro[0].times
+    if t_logged.size < min_window_samples:
         return []
+    t = repair_timestamps(t_logged)[0]
     g = np.vstack([c.values for c in gyro])
-    finite = np.all(np.isfinite(g), axis=0)
-    still = _quiet_samples(t, np.where(finite, g, 0.0), window, int(min_window_samples),
-                           gyro_std, gyro_mean) & finite
+    still = _quiet_samples(t, _bridge(g), window, int(min_window_samples), gyro_std, gyro_mean)
     if accel:
         ta = accel[0].times
-        a = np.vstack([c.values for c in accel])
-        if ta.shape == t.shape and np.array_equal(ta, t):
-            astill = _quiet_samples(t, np.where(np.isfinite(a), a, 1e9), window,
-                                    int(min_window_samples), accel_std)
+        a = _bridge(np.vstack([c.values for c in accel]))
+        if ta.shape == t.shape and np.array_equal(ta, t_logged):
+            astill = _quiet_samples(t, a, window, int(min_window_samples), accel_std)
         else:
-            aq = _quiet_samples(ta, np.where(np.isfinite(a), a, 1e9), window,
-                                int(min_window_samples), accel_std)
+            ta = repair_timestamps(ta)[0]
+            aq = _quiet_samples(ta, a, window, int(min_window_samples), accel_std)
             idx = np.clip(np.searchsorted(ta, t, side="right") - 1, 0, max(ta.size - 1, 0))
             astill = aq[idx] if ta.size else np.zeros(t.size, bool)
         still &= astill
