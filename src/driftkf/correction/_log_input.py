@@ -88,6 +88,12 @@ def _union(segments):
     return out
 
 
+#: A sensor whose gyro stream has fewer samples than this fraction of the log's
+#: longest one is not a sensor but a few records made by damage (garbage with a
+#: valid-looking header decodes as a 1-5 sample IMU2/IMU3): skipped and reported.
+#: Real sensors of one log have equal counts (the shared logs: within 0.3 %).
+PHANTOM_FRACTION = 0.01
+
 #: Seconds cut from both ends of each detected still segment: the detector's
 #: sliding window can reach into the motion just before or after it, and one
 #: sample of take-off or touch-down taken as "drift" spoils the estimate.
@@ -118,14 +124,21 @@ def load_log_input(path):
     log = read_log(path)
     warnings = list(log.warnings)
     imus, skipped = [], {}
+    longest = max((min(len(c) for c in imu.gyro) for imu in log.imus
+                   if not imu.name.startswith("ISBD")), default=0)
     for imu in log.imus:
+        n = min(len(c) for c in imu.gyro)
         if imu.name.startswith("ISBD"):
             skipped[imu.name] = ("batch-sampled bursts (ISBH/ISBD) are not corrected: they are "
                                  "short raw snapshots for vibration analysis")
+        elif n < 2:
+            skipped[imu.name] = f"too short to correct: {n} sample"
+        elif n < PHANTOM_FRACTION * longest:
+            skipped[imu.name] = (f"too short to correct: {n} samples against {longest} of the "
+                                 f"log's longest gyro stream (a few records that damage or "
+                                 f"garbage made look like a sensor)")
         elif imu.dead:
             skipped[imu.name] = "dead sensor (all gyro samples zero or constant)"
-        elif min(len(c) for c in imu.gyro) < 2:
-            skipped[imu.name] = "fewer than two samples"
         else:
             imus.append(imu)
     for name, why in skipped.items():

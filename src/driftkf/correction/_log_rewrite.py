@@ -56,7 +56,8 @@ def _apply_stored(result, stored_of):
             continue
         stored = np.asarray(stored_of(tuple(c.source))[c.rows], dtype=np.float64) * _scale(result, c)
         # A non-finite logged value stays non-finite in the copy; its drift stays the estimate.
-        c.drift = np.where(np.isfinite(c.raw), c.raw - stored, c.drift)
+        with np.errstate(invalid="ignore"):          # inf - inf where the raw value is inf
+            c.drift = np.where(np.isfinite(c.raw), c.raw - stored, c.drift)
 
 
 def _stored_dataflash(fmt, column, values):

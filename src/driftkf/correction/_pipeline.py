@@ -59,7 +59,8 @@ from ._log_input import load_log_input
 from ._log_fit import fit_log
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
-from ._robust import bridge_nonfinite, count_nonfinite, finite_or_nan, nonfinite_warnings
+from ._robust import (bridge_nonfinite, count_nonfinite, drop_short_for_fit, finite_or_nan,
+                      nonfinite_warnings)
 
 __all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metrics", "MODES",
            "REFERENCES"]
@@ -177,6 +178,7 @@ class CorrectionResult:
                                   "observable": c.observable, "step": c.step,
                                   "timestamps": c.grid}
                          for c in self.channels},
+            "skipped_sensors": dict(getattr(self.log, "skipped_imus", None) or {}),
             "models": self.models.to_dict(),
             "metrics": self.metrics,
             "warnings": list(self.warnings),
@@ -405,6 +407,8 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     digest = sha256_file(path)
     log = load_log_input(path)
     warnings = list(log.warnings)
+    if models is None:
+        drop_short_for_fit(log, fit, average, warnings)
     mode, ref, reason = _choose_mode(log, reference, warnings)
     modelset = _resolve_models(log, models, fit, average, warnings)
     missing = [c.name for imu in log.imus for c in imu.gyro if modelset.for_channel(c.name) is None]

@@ -54,3 +54,26 @@ def nonfinite_warnings(channels):
                        f"as missing measurements (left out of the fit and the filter; their "
                        f"corrected value is the logged one)")
     return out
+
+
+def drop_short_for_fit(log, method, average, warnings):
+    """Skip the sensors whose whole gyro stream is shorter than a ``method`` fit needs,
+    when another sensor of the log is long enough: reported in ``log.skipped_imus`` and
+    ``warnings``, and the others are corrected. (When every sensor is too short the fit
+    itself says how long the still segment must be.)"""
+    from ._log_fit import MIN_SAMPLES
+    need = MIN_SAMPLES.get("gm" if method == "auto" else method)
+    if need is None:
+        return                         # an unknown method: fit_log names the valid ones
+    need *= max(int(average), 1) if isinstance(average, int) else 1
+    length = {imu.name: min(len(c) for c in imu.gyro) for imu in log.imus}
+    keep = [imu for imu in log.imus if length[imu.name] >= need]
+    if not keep or len(keep) == len(log.imus):
+        return
+    for imu in log.imus:
+        if length[imu.name] < need:
+            why = (f"too short to correct with a {method} fit: {length[imu.name]} samples, "
+                   f"the fit needs {need}")
+            log.skipped_imus[imu.name] = why
+            warnings.append(f"{imu.name} not corrected: {why}")
+    log.imus[:] = keep

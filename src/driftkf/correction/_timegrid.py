@@ -15,9 +15,13 @@ module does, explicitly and reported, never silently:
   ones (a zeroed stamp, a spike forward and back); each gets the time
   interpolated linearly, by sample index, between its nearest kept
   neighbours. Counted as ``repaired``; the output keeps the logged times.
+  A long out-of-order run is a clock reset (the times start again and run
+  on regularly: a reboot, two logs in one file): kept, counted as
+  ``clock_resets``.
 - Slots are forced strictly increasing in the order the samples were
-  logged: a duplicate timestamp takes the next free slot, so every sample
-  keeps its own filter step and none is dropped or averaged.
+  logged: a duplicate timestamp, or the first sample after a clock reset,
+  takes the next free slot, so every sample keeps its own filter step and
+  none is dropped or averaged.
 - A gap of ``m`` missing steps becomes ``m`` predict-only steps (no
   measurement), so the drift uncertainty grows over the gap as the model
   says. The predict-only steps of all gaps together are bounded by
@@ -164,8 +168,8 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000, missing_budget=None):
     t, n_repaired = repair_timestamps(t, dt)
     d = np.diff(t)
     n_dup = int(np.count_nonzero(d == 0))
-    # Step count between consecutive samples: at least 1 (duplicates take the
-    # next slot), at most max_gap_steps + 1.
+    # Step count between consecutive samples: at least 1 (duplicates and clock
+    # resets take the next slot), at most max_gap_steps + 1.
     natural_steps = np.maximum(np.rint(d / dt), 1.0)
     n_clamped = int(np.count_nonzero(natural_steps > max_gap_steps + 1))
     steps = np.minimum(natural_steps, max_gap_steps + 1).astype(np.int64)
@@ -193,6 +197,7 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000, missing_budget=None):
         "duplicates": n_dup,
         "backwards": n_back,
         "repaired": n_repaired,
+        "clock_resets": int(np.count_nonzero(d < 0)),
         "jumps": n_jumps,
         "clamped_gaps": n_clamped,
     }
@@ -204,6 +209,10 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000, missing_budget=None):
     if n_dup:
         warnings.append(f"{n_dup} duplicate timestamps: those samples were given the next "
                         f"filter step, in logging order")
+    if report["clock_resets"]:
+        warnings.append(f"{report['clock_resets']} clock resets (the times start again and run "
+                        f"on regularly): the samples after each were given the next filter "
+                        f"steps, in logging order")
     if n_clamped:
         warnings.append(f"{n_clamped} gaps longer than {max_gap_steps} steps were shortened to "
                         f"{max_gap_steps} predict-only steps (drift uncertainty understated there)")

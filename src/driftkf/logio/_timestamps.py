@@ -40,20 +40,30 @@ def _longest_nondecreasing(t):
     return keep
 
 
+#: Longest run of consecutive out-of-order samples that is repaired as corrupt
+#: stamps. A longer run is a clock reset (a reboot, two logs in one file: the
+#: times start again from near zero and then run regularly): kept as it was,
+#: and repaired within itself.
+MAX_REPAIR_RUN = 32
+
+
 def repair_timestamps(t, dt=None):
     """Times with the corrupt stamps replaced; and how many were.
 
     Nothing is done when the times never go backwards. Otherwise the samples
-    outside one longest non-decreasing subsequence of the times are corrupt
-    (a stamp zeroed or set far ahead breaks the order at least once, a good
-    run of thousands of samples does not); each gets the time interpolated by
-    sample index between its nearest kept neighbours (extrapolated by ``dt``
-    per sample before the first / after the last kept one).
+    outside one longest non-decreasing subsequence of the times are out of
+    order. A run of at most :data:`MAX_REPAIR_RUN` consecutive such samples is
+    corrupt (a stamp zeroed or set far ahead breaks the order, a good run of
+    thousands of samples does not): each gets the time interpolated by sample
+    index between its nearest neighbours that are kept (extrapolated by
+    ``dt`` per sample before the first / after the last one). A longer run is
+    a clock reset: kept as logged (the time grid then continues in logging
+    order), after the same repair within it.
 
     Parameters
     ----------
     t : ndarray, shape (n,)
-        Finite times in logging order (s).
+        Times in logging order (s); returned unchanged when any is not finite.
     dt : float, optional
         Nominal step (s) used to extrapolate at the ends; default the median
         positive interval.
@@ -72,13 +82,23 @@ def repair_timestamps(t, dt=None):
         d = d[d > 0]
         dt = float(np.median(d)) if d.size else 1.0
     keep = _longest_nondecreasing(t)
-    idx = np.arange(t.size, dtype=np.float64)
-    good = np.flatnonzero(keep)
     fixed = t.copy()
     bad = ~keep
-    fixed[bad] = np.interp(idx[bad], idx[good], t[good])
+    n_repaired = 0
+    # runs of consecutive out-of-order samples: [starts, ends)
+    edge = np.diff(np.concatenate([[0], bad.astype(np.int8), [0]]))
+    for a, b in zip(np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)):
+        if b - a > MAX_REPAIR_RUN:           # a clock reset: its own times, repaired inside
+            fixed[a:b], n = repair_timestamps(t[a:b], dt)
+            n_repaired += n
+            bad[a:b] = False
+    if not bad.any():
+        return fixed, n_repaired
+    idx = np.arange(t.size, dtype=np.float64)
+    good = np.flatnonzero(~bad)
+    fixed[bad] = np.interp(idx[bad], idx[good], fixed[good])
     before = bad & (idx < good[0])
     after = bad & (idx > good[-1])
-    fixed[before] = t[good[0]] - (good[0] - idx[before]) * dt
-    fixed[after] = t[good[-1]] + (idx[after] - good[-1]) * dt
-    return fixed, int(bad.sum())
+    fixed[before] = fixed[good[0]] - (good[0] - idx[before]) * dt
+    fixed[after] = fixed[good[-1]] + (idx[after] - good[-1]) * dt
+    return fixed, n_repaired + int(bad.sum())
