@@ -309,6 +309,23 @@ def test_zeroed_timestamps_cost_what_the_clean_log_costs(clean, tmp_path, refere
     assert any("corrupt timestamps" in w for w in summary["warnings"])
 
 
+@pytest.mark.real_data
+def test_zeroed_timestamps_on_a_real_log(real_data, tmp_path):
+    """bruno_2021-12-08_15-42-00.bin (two IMU instances, TimeUS) with 100 IMU stamps zeroed:
+    every one repaired, the grid the clean log's size, the same still segments and drift."""
+    src = real_data / "logs" / "bruno_2021-12-08_15-42-00.bin"
+    ref = correct_log(src)
+    r = correct_log(damage_timestamps(src, tmp_path / "zero.bin", "zero", count=100))
+    assert [(round(a, 1), round(b, 1)) for a, b in r.still_segments] == \
+        [(round(a, 1), round(b, 1)) for a, b in ref.still_segments]
+    per_imu = {c.imu: c.grid["repaired"] for c in r.channels}
+    assert sum(per_imu.values()) == 100
+    for c, c0 in zip(r.channels, ref.channels):
+        assert c.grid["grid_steps"] <= 1.01 * c0.grid["grid_steps"]
+        diff = np.sqrt(np.mean((c.drift - c0.drift) ** 2))
+        assert diff < 0.1 * np.sqrt(np.mean(c0.drift ** 2)), c.name
+
+
 def test_a_clock_jump_is_bounded_and_counted(clean, tmp_path):
     path, _, ref = clean
     damaged = damage_timestamps(path, tmp_path / "jump.bin", "jump")
