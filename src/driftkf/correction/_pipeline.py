@@ -59,6 +59,7 @@ from ._log_input import load_log_input
 from ._log_fit import fit_log
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
+from ..logio._timestamps import repair_timestamps
 from ._robust import (bridge_nonfinite, count_nonfinite, drop_short_for_fit, finite_or_nan,
                       nonfinite_warnings)
 
@@ -565,13 +566,14 @@ def compute_metrics(result):
     longest = max(segs, key=lambda s: s[1] - s[0]) if segs else None
     for c in result.channels:
         if segs:
-            r = still_residuals(c.times, c.raw, c.corrected, segs)
+            r = still_residuals(_metric_times(c), c.raw, c.corrected, segs)
             if r is not None:
                 metrics["still"][c.name] = r
         if longest is not None:
-            sel = (c.times >= longest[0]) & (c.times <= longest[1]) & np.isfinite(c.raw)
+            t = _metric_times(c)
+            sel = (t >= longest[0]) & (t <= longest[1]) & np.isfinite(c.raw)
             if sel.sum() >= 8:
-                fs = 1.0 / float(np.median(np.diff(c.times[sel])))
+                fs = 1.0 / float(np.median(np.diff(t[sel])))
                 try:
                     taus, before = overlapping_adev(c.raw[sel], fs)
                     _, after = overlapping_adev(c.corrected[sel], fs, taus)
@@ -593,8 +595,8 @@ def compute_metrics(result):
                 a, b = by_imu[imus[i]].get(ax), by_imu[imus[j]].get(ax)
                 if a is None or b is None:
                     continue
-                r = inter_imu_lowpass_rms(a.times, a.raw, a.corrected, b.times, b.raw,
-                                          b.corrected)
+                r = inter_imu_lowpass_rms(_metric_times(a), a.raw, a.corrected,
+                                          _metric_times(b), b.raw, b.corrected)
                 if r is not None:
                     metrics["between_imus"][f"{imus[i]}-{imus[j]}.{ax}"] = r
     log = result.log
@@ -606,11 +608,17 @@ def compute_metrics(result):
             c = by_imu[imu].get(ax)
             if c is None:
                 continue
-            r = bias_agreement(c.times, c.drift, bias["t"], bias["values"][:, k])
+            r = bias_agreement(_metric_times(c), c.drift, bias["t"], bias["values"][:, k])
             if r is not None:
                 r["source"] = bias["source"]
                 metrics["autopilot_bias"][c.name] = r
     return metrics
+
+
+def _metric_times(c):
+    """The channel's times with corrupt stamps repaired (as the filter saw them): masks and
+    interpolation in the metrics need times in order."""
+    return repair_timestamps(c.times)[0]
 
 
 def _imu_for_core(imus, core):

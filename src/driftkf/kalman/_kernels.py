@@ -634,7 +634,8 @@ def _chol_solve_sym(Pp, Bm, X, L):
 
 @njit(cache=True)
 def _pinv_solve_sym(Pp, Bm, X):
-    """X = G Bm (returns False when Pp is indefinite beyond rounding, PSD_RTOL) with G a generalised inverse of the symmetric PSD Pp (singular allowed).
+    """X = G Bm with G a generalised inverse of the symmetric PSD Pp (singular allowed);
+    False when Pp is indefinite beyond rounding (PSD_RTOL).
 
     ``G = S C^+ S`` where ``S = diag(Pp)^-1/2`` over the states with a positive
     predicted variance and ``C = S Pp S`` their correlation matrix; ``C^+`` is its
