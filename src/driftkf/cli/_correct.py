@@ -16,14 +16,14 @@ import os
 import sys
 
 NAME = "correct"
-HELP = ("correct the gyro channels of DataFlash/tlog logs: drift estimate, its std and "
+HELP = ("correct the gyro channels of DataFlash/tlog/ULog logs: drift estimate, its std and "
         "corrected gyro per sample, a corrected copy of the log, summary.json and plots")
 
 
 def add_arguments(parser):
     from ..correction import FIT_METHODS, REFERENCES
     parser.add_argument("logs", nargs="+", metavar="LOG",
-                        help="DataFlash .bin/.log or telemetry .tlog (several: run in parallel, "
+                        help="DataFlash .bin/.log, telemetry .tlog or PX4 .ulg (several: run in parallel, "
                              "one sub-folder of OUTDIR each)")
     src = parser.add_mutually_exclusive_group()
     src.add_argument("--model", metavar="FILE",

@@ -16,7 +16,7 @@ HELP = "write the channels of a log as a table: channel,time_s,value,units (CSV;
 
 
 def add_arguments(parser):
-    parser.add_argument("log", metavar="LOG", help="DataFlash .bin/.log or telemetry .tlog")
+    parser.add_argument("log", metavar="LOG", help="DataFlash .bin/.log, telemetry .tlog or PX4 .ulg")
     parser.add_argument("-o", "--output", required=True,
                         help="output .csv, or .parquet (needs pyarrow)")
     parser.add_argument("--references", action="store_true",

@@ -8,11 +8,11 @@ from ..logio import detect_still_segments, read_log
 from ._common import print_json
 
 NAME = "inspect"
-HELP = "list the gyro/accel channels, references and still segments of a DataFlash or tlog log"
+HELP = "list the gyro/accel channels, references and still segments of a DataFlash, tlog or ULog log"
 
 
 def add_arguments(parser):
-    parser.add_argument("log", metavar="LOG", help="DataFlash .bin/.log or telemetry .tlog")
+    parser.add_argument("log", metavar="LOG", help="DataFlash .bin/.log, telemetry .tlog or PX4 .ulg")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -49,7 +49,8 @@ def run(args):
         })
         return 0
     print(f"{log.path}: {log.format}, {log.duration:.1f} s, {len(log.imus)} IMU stream(s)")
-    head = f"{'channel':<22} {'count':>8} {'rate Hz':>9} {'t0 s':>9} {'dur s':>8} {'units':<6} flags"
+    w = max([22] + [len(c.name) for c in list(log.channels.values()) + list(log.references.values())])
+    head = f"{'channel':<{w}} {'count':>8} {'rate Hz':>9} {'t0 s':>9} {'dur s':>8} {'units':<6} flags"
     for title, chans in (("channels", log.channels.values()),
                          ("references", log.references.values())):
         print(f"\n{title}:")
@@ -58,7 +59,7 @@ def run(args):
             flags = [f for f, on in (("dead", c.dead), (f"gaps={len(c.gaps)}", c.gaps),
                                      (f"dup={c.duplicates}", c.duplicates),
                                      (f"back={c.backwards}", c.backwards)) if on]
-            print(f"{c.name:<22} {len(c):>8} {c.rate_hz:>9.3f} {c.t0:>9.2f} {c.duration:>8.2f} "
+            print(f"{c.name:<{w}} {len(c):>8} {c.rate_hz:>9.3f} {c.t0:>9.2f} {c.duration:>8.2f} "
                   f"{c.units:<6} {' '.join(flags) or '-'}")
     print("\nstill segments (s): " + (", ".join(f"{a:.1f}-{b:.1f}" for a, b in still) or "none"))
     if log.armed is not None:

@@ -28,19 +28,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._geometry import euler_to_quat
+
 __all__ = ["euler_to_quat", "body_increments", "drift_measurements",
            "estimate_reference_noise"]
-
-
-def euler_to_quat(roll, pitch, yaw):
-    """ZYX Euler angles (rad, aerospace convention) -> unit quaternions (w, x, y, z), shape (n, 4)."""
-    cr, sr = np.cos(np.asarray(roll) / 2), np.sin(np.asarray(roll) / 2)
-    cp, sp = np.cos(np.asarray(pitch) / 2), np.sin(np.asarray(pitch) / 2)
-    cy, sy = np.cos(np.asarray(yaw) / 2), np.sin(np.asarray(yaw) / 2)
-    return np.stack([cr * cp * cy + sr * sp * sy,
-                     sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy], axis=-1)
 
 
 def _quat_conj_mul(a, b):

@@ -3,10 +3,13 @@
 - the gyro sensors to correct (dead ones and batch-sampled ``ISBD`` bursts
   are left alone, with a warning saying so);
 - the still segments (:func:`driftkf.logio.detect_still_segments`);
-- the attitude references by message (``ATT``, ``AHR2``, ``ATTITUDE``), in rad;
+- the attitude references by message (``ATT``, ``AHR2``, ``ATTITUDE``, ULog
+  ``vehicle_attitude``), in rad;
 - the autopilot's own gyro-bias estimates by EKF core (``XKF1``/``NKF1``/
   ``EKF1`` GX/GY/GZ, rad/s; tlog ``AHRS.omegaI``, whose sign is opposite:
-  DCM adds ``omegaI`` to the gyro, so the bias it estimates is ``-omegaI``).
+  DCM adds ``omegaI`` to the gyro, so the bias it estimates is ``-omegaI``; ULog
+  ``estimator_sensor_bias.gyro_bias``, else ``estimator_states``/``estimator_status``
+  ``states[10:13]``).
 """
 
 from __future__ import annotations
@@ -21,7 +24,12 @@ from .._errors import LogError
 __all__ = ["LogInput", "load_log_input"]
 
 _ATT_COLUMNS = {"ATT": ("Roll", "Pitch", "Yaw"), "AHR2": ("Roll", "Pitch", "Yaw"),
-                "ATTITUDE": ("roll", "pitch", "yaw")}
+                "ATTITUDE": ("roll", "pitch", "yaw"),
+                "vehicle_attitude": ("roll", "pitch", "yaw")}
+#: PX4 ULog topics carrying the estimator's gyro bias (rad/s), newest first, and their fields
+_ULOG_BIAS = (("estimator_sensor_bias", ("gyro_bias[0]", "gyro_bias[1]", "gyro_bias[2]")),
+              ("estimator_states", ("states[10]", "states[11]", "states[12]")),
+              ("estimator_status", ("states[10]", "states[11]", "states[12]")))
 
 
 @dataclass
@@ -70,6 +78,11 @@ def _bias_refs(refs):
             continue
         out[core] = {"t": chans[0].times, "values": np.stack([c.values for c in chans], axis=1),
                      "source": prefix}
+    for topic, fields in _ULOG_BIAS:
+        chans = [refs.get(f"{topic}.{f}") for f in fields]
+        if 0 not in out and all(c is not None for c in chans):
+            out[0] = {"t": chans[0].times,
+                      "values": np.stack([c.values for c in chans], axis=1), "source": topic}
     if 0 not in out and all(f"AHRS.omegaI{a}" in refs for a in "xyz"):
         chans = [refs[f"AHRS.omegaI{a}"] for a in "xyz"]
         out[0] = {"t": chans[0].times, "values": -np.stack([c.values for c in chans], axis=1),

@@ -10,6 +10,11 @@ DataFlash (``corrected.bin``)
     exactly, with the stored value computed by the writer's own encoder (and
     decoded as pymavlink decodes it): the drift reported is the one applied.
     A text DataFlash log (``.log``) gets no copy, only a note saying so.
+ULog (``corrected.ulg``)
+    The gyro fields of the corrected topics (``sensor_combined.gyro_rad[k]`` or
+    ``sensor_gyro[i].x|y|z``) are replaced and the log re-written by pyulog
+    (:func:`driftkf.logio.rewrite_ulog`): pyulog reads every other message, parameter and
+    logged string back unchanged. Values are stored as float32, as logged.
 tlog (``corrected.tlog``)
     See :mod:`driftkf.correction._tlog_rewrite`: packets re-encoded with their CRC
     recomputed, where that is possible; otherwise a note says why not.
@@ -24,9 +29,11 @@ import numpy as np
 __all__ = ["write_corrected_log", "corrected_log_name"]
 
 
+_EXTENSIONS = {"tlog": ".tlog", "ulog": ".ulg", "dataflash": ".bin"}
+
+
 def corrected_log_name(result):
-    ext = ".tlog" if result.log_format == "tlog" else ".bin"
-    return "corrected" + ext
+    return "corrected" + _EXTENSIONS.get(result.log_format, ".bin")
 
 
 def _replacements(result, base_values):
@@ -85,6 +92,13 @@ def write_corrected_log(result, outdir):
         formats = data._source.formats
         stored = {key: _stored_dataflash(formats[key[0]], key[1], values)
                   for key, values in repl.items()}
+        _apply_stored(result, lambda key: stored[key])
+        return name, None
+    if result.log_format == "ulog":
+        from ..logio import rewrite_ulog
+        data = result.log.data
+        repl = _replacements(result, lambda key: data.ulog_messages(key[0], key[1])[key[2]])
+        stored = rewrite_ulog(result.input, dst, repl)
         _apply_stored(result, lambda key: stored[key])
         return name, None
     from ._tlog_rewrite import rewrite_tlog_gyro

@@ -64,7 +64,7 @@ __all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metr
            "REFERENCES"]
 
 MODES = ("still", "attitude")
-REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE")
+REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude")
 
 #: ``auto`` picks the attitude mode when the vehicle moves for more than this
 #: fraction of the log (and an attitude reference is logged).
@@ -216,7 +216,7 @@ def _choose_mode(log, reference, warnings):
             warnings.append(f"the gyro is logged at {rate:.2g} Hz only: integrating it between "
                             f"attitude samples is unreliable below {ATTITUDE_MIN_GYRO_HZ:g} Hz")
         return "attitude", reference, f"reference {reference} asked"
-    ref = next((r for r in ("ATT", "AHR2", "ATTITUDE") if r in log.attitude), None)
+    ref = next((r for r in REFERENCES[2:] if r in log.attitude), None)
     moving = _moving_fraction(t0, t1, segments)
     if ref is not None and slow:
         if segments:

@@ -1,8 +1,10 @@
-"""``read_log``: a MAVLink log (DataFlash .bin or telemetry .tlog) -> gyro channels and references.
+"""``read_log``: a flight log (DataFlash .bin/.log, telemetry .tlog, PX4 ULog .ulg) -> gyro
+channels and references.
 
 The format is recognised by content, not by extension. DataFlash logs are decoded by
 :mod:`driftkf.logio._dataflash` (values identical to pymavlink's); tlogs are read with
-pymavlink's parser (:mod:`driftkf.logio._tlog`).
+pymavlink's parser (:mod:`driftkf.logio._tlog`); ULog files with pyulog
+(:mod:`driftkf.logio._ulog`).
 """
 
 from __future__ import annotations
@@ -13,10 +15,12 @@ import os
 import numpy as np
 
 from .._errors import LogError
+from .._geometry import quat_to_euler
 from ._channels import Channel, ImuChannels, timing_flags
 from ._dataflash import decode_dataflash, looks_like_dataflash, text
 from ._dataflash_text import decode_dataflash_text, looks_like_dataflash_text
 from ._tlog import looks_like_tlog, read_tlog
+from ._ulog import decode_ulog, looks_like_ulog
 
 __all__ = ["LogData", "read_log", "detect_format"]
 
@@ -36,19 +40,22 @@ class LogData:
     ----------
     path : str
     format : str
-        'dataflash' (binary or text DataFlash) or 'tlog'.
+        'dataflash' (binary or text DataFlash), 'tlog' or 'ulog' (PX4).
     imus : list of ImuChannels
         One entry per inertial sensor stream, each with its three gyro axes (rad/s), its
         accelerometer axes (m/s^2) and temperature (degC) where logged. DataFlash: ``IMU[i]``
         (new firmware), ``IMU``/``IMU2``/``IMU3`` (old firmware), ``GYR[i]`` (high-rate),
         ``ISBD[i]`` (batch-sampled bursts); tlog: ``RAW_IMU``, ``SCALED_IMU``, ``SCALED_IMU2``,
-        ``SCALED_IMU3``, ``HIGHRES_IMU``.
+        ``SCALED_IMU3``, ``HIGHRES_IMU``; ULog: ``sensor_gyro[i]`` (each instance, where it is
+        logged densely) or ``sensor_combined`` (see :func:`_ulog_imus`).
     channels : dict
         Channel name -> :class:`Channel`, every channel of every IMU.
     references : dict
         Channel name -> Channel: attitude (``ATT.Roll``, ``AHR2.Roll``, ``ATTITUDE.roll``; rad)
         and the autopilot's own gyro bias estimates (``XKF1[0].GX``, ``NKF1.GX``, ``EKF1.GX``,
-        ``AHRS.omegaIx``; rad/s).
+        ``AHRS.omegaIx``; rad/s). ULog: ``vehicle_attitude.roll|pitch|yaw`` (rad, from the
+        quaternion ``q``) and ``estimator_sensor_bias.gyro_bias[k]`` (or
+        ``estimator_states.states[10+k]``, ``estimator_status.states[10+k]``; rad/s).
     params : dict
         Parameter name -> last logged value (PARM / PARAM_VALUE).
     armed : list of (float, float) or None
@@ -132,6 +139,12 @@ class LogData:
         """Message type -> number of messages in the log."""
         return dict(self._source.counts)
 
+    def ulog_messages(self, topic, multi_id=0):
+        """ULog: every message of ``topic`` instance ``multi_id`` as a structured array."""
+        if self.format != "ulog":
+            raise LogError("ulog_messages() is for ULog files")
+        return self._source.messages(topic, multi_id)
+
     def tlog_messages(self, name):
         """tlog: the kept fields of message type ``name`` (``_t`` = receive time, Unix s)."""
         if self.format != "tlog":
@@ -148,8 +161,9 @@ class LogData:
 
 
 def detect_format(path):
-    """'dataflash', 'dataflash-text' or 'tlog' from the file's first bytes (the extension is
-    not trusted). A text DataFlash log is one whose first non-empty line starts with ``FMT,``.
+    """'dataflash', 'dataflash-text', 'tlog' or 'ulog' from the file's first bytes (the
+    extension is not trusted). A text DataFlash log is one whose first non-empty line starts
+    with ``FMT,``; a ULog file starts with the ULog magic bytes.
 
     Raises
     ------
@@ -160,6 +174,8 @@ def detect_format(path):
         head = fh.read(1 << 16)
     if not head:
         raise LogError(f"{path}: empty file")
+    if looks_like_ulog(head):
+        return "ulog"
     if looks_like_tlog(head[:4096]):
         return "tlog"
     if looks_like_dataflash(head):
@@ -168,7 +184,7 @@ def detect_format(path):
         return "dataflash-text"
     if looks_like_tlog(head):
         return "tlog"
-    raise LogError(f"{path}: neither a DataFlash log nor a MAVLink tlog")
+    raise LogError(f"{path}: neither a DataFlash log, a MAVLink tlog nor a PX4 ULog file")
 
 
 def read_log(path, *, progress=False):
@@ -177,8 +193,8 @@ def read_log(path, *, progress=False):
     Parameters
     ----------
     path : str or path-like
-        DataFlash ``.bin``, text DataFlash ``.log`` or telemetry ``.tlog``; recognised by
-        content. A text log gives ``format == 'dataflash'`` and the same channels as the
+        DataFlash ``.bin``, text DataFlash ``.log``, telemetry ``.tlog`` or PX4 ``.ulg``;
+        recognised by content. A text log gives ``format == 'dataflash'`` and the same channels as the
         binary log it was dumped from.
     progress : bool
         Accepted for interface stability; both formats are read in one fast pass, so
@@ -213,6 +229,8 @@ def read_log(path, *, progress=False):
         log = _read_dataflash(path, decode_dataflash)
     elif fmt == "dataflash-text":
         log = _read_dataflash(path, decode_dataflash_text)
+    elif fmt == "ulog":
+        log = _read_ulog(path)
     else:
         log = _read_tlog(path, progress=progress)
     if not log.imus:
@@ -555,3 +573,159 @@ def _read_tlog(path, *, progress=False):
                                           initial=bool(state[0]), t_start=float(t_hb[0]))
     return LogData(path, "tlog", imus, refs, tl.params, armed, origin, warnings,
                    skipped_bytes=tl.skipped_bytes, bad_packets=tl.bad_packets, source=tl)
+
+
+# ---------------------------------------------------------------------------------------- ULog
+
+#: A ``sensor_gyro`` instance is a gyro stream of its own when it has at least this fraction of
+#: ``sensor_combined``'s samples; PX4 often logs ``sensor_gyro`` sparsely (1 Hz against 250 Hz)
+#: and then ``sensor_combined`` (the primary gyro) is the one to correct.
+ULOG_DENSE_FRACTION = 0.5
+#: ``vehicle_status.arming_state`` of an armed vehicle (PX4's ARMING_STATE_ARMED)
+_PX4_ARMING_STATE_ARMED = 2
+#: A logged temperature outside this range (degC), or 0.0 throughout, is not a temperature.
+_TEMPERATURE_RANGE = (-40.0, 100.0)
+
+
+def _ulog_time_origin(ul):
+    """Boot-clock seconds of the earliest timestamp of the topics read (0 is an unset one)."""
+    firsts = [float(t[t > 0][0]) for t in (a["timestamp"] for a in ul.arrays.values())
+              if np.any(t > 0)]
+    return min(firsts) * 1e-6 if firsts else 0.0
+
+
+def _ulog_times(arr, origin, sample_field="timestamp_sample"):
+    col = sample_field if sample_field in arr.dtype.names else "timestamp"
+    return arr[col].astype(np.float64) * 1e-6 - origin
+
+
+def _ulog_channel(arr, label, topic, multi_id, fname, times, units, kind, axis, flags=None):
+    return Channel.build(f"{label}.{fname}", times, arr[fname].astype(np.float64), units, kind,
+                         axis=axis, source=(topic, multi_id, fname), rows=np.arange(len(arr)),
+                         flags=flags)
+
+
+def _alive_temperature(ch):
+    v = ch.values[np.isfinite(ch.values)]
+    lo, hi = _TEMPERATURE_RANGE
+    if v.size == 0 or np.all(v == 0.0) or v.min() < lo or v.max() > hi:
+        return None
+    return ch
+
+
+def _ulog_sensor_gyro(ul, origin, multi_id):
+    arr = ul.messages("sensor_gyro", multi_id)
+    label = f"sensor_gyro[{multi_id}]"
+    t = _ulog_times(arr, origin)
+    fl = timing_flags(t)
+    gyro = [_ulog_channel(arr, label, "sensor_gyro", multi_id, c, t, "rad/s", "gyro", c, fl)
+            for c in "xyz"]
+    temp = None
+    if "temperature" in arr.dtype.names:
+        temp = _alive_temperature(_ulog_channel(arr, label, "sensor_gyro", multi_id,
+                                                "temperature", t, "degC", "temperature", None,
+                                                fl))
+    accel = []
+    acc = ul.messages("sensor_accel", multi_id)
+    if len(acc) == len(arr) and {"x", "y", "z"} <= set(acc.dtype.names):
+        ta = _ulog_times(acc, origin)
+        accel = [_ulog_channel(acc, f"sensor_accel[{multi_id}]", "sensor_accel", multi_id, c, ta,
+                               "m/s^2", "accel", c) for c in "xyz"]
+    return ImuChannels(label, gyro, accel, temp)
+
+
+def _ulog_sensor_combined(ul, origin):
+    arr = ul.messages("sensor_combined")
+    t = _ulog_times(arr, origin)
+    fl = timing_flags(t)
+    gyro = [_ulog_channel(arr, "sensor_combined", "sensor_combined", 0, f"gyro_rad[{k}]", t,
+                          "rad/s", "gyro", a, fl) for k, a in enumerate("xyz")]
+    accel = []
+    names = set(arr.dtype.names)
+    if {f"accelerometer_m_s2[{k}]" for k in range(3)} <= names:
+        ta = t
+        if "accelerometer_timestamp_relative" in names:
+            ta = t + arr["accelerometer_timestamp_relative"].astype(np.float64) * 1e-6
+        accel = [_ulog_channel(arr, "sensor_combined", "sensor_combined", 0,
+                               f"accelerometer_m_s2[{k}]", ta, "m/s^2", "accel", a)
+                 for k, a in enumerate("xyz")]
+    temp = None
+    gyros = ul.instances("sensor_gyro")
+    if len(gyros) == 1 and "temperature" in ul.messages("sensor_gyro", gyros[0]).dtype.names:
+        # one physical gyro: sensor_combined's samples are its samples; its (sparser)
+        # temperature is that sensor's
+        g = ul.messages("sensor_gyro", gyros[0])
+        temp = _alive_temperature(_ulog_channel(g, f"sensor_gyro[{gyros[0]}]", "sensor_gyro",
+                                                gyros[0], "temperature", _ulog_times(g, origin),
+                                                "degC", "temperature", None))
+    return ImuChannels("sensor_combined", gyro, accel, temp)
+
+
+def _ulog_imus(ul, origin):
+    """The gyro streams of a ULog, chosen by rate: every ``sensor_gyro`` instance logged
+    densely (at least :data:`ULOG_DENSE_FRACTION` of ``sensor_combined``'s samples), else
+    ``sensor_combined.gyro_rad`` (the primary gyro, as the estimator sees it)."""
+    n_combined = len(ul.messages("sensor_combined"))
+    dense = [i for i in ul.instances("sensor_gyro")
+             if len(ul.messages("sensor_gyro", i)) >= max(2, ULOG_DENSE_FRACTION * n_combined)
+             and {"x", "y", "z"} <= set(ul.messages("sensor_gyro", i).dtype.names)]
+    if dense:
+        return [_ulog_sensor_gyro(ul, origin, i) for i in dense]
+    if n_combined and "gyro_rad[0]" in ul.messages("sensor_combined").dtype.names:
+        return [_ulog_sensor_combined(ul, origin)]
+    return []
+
+
+def _ulog_references(ul, origin):
+    refs = {}
+    att = ul.messages("vehicle_attitude")
+    if len(att) and {f"q[{k}]" for k in range(4)} <= set(att.dtype.names):
+        t = _ulog_times(att, origin)
+        q = np.stack([att[f"q[{k}]"].astype(np.float64) for k in range(4)], axis=1)
+        fl = timing_flags(t)
+        for name, values in zip(("roll", "pitch", "yaw"), quat_to_euler(q)):
+            refs[f"vehicle_attitude.{name}"] = Channel.build(
+                f"vehicle_attitude.{name}", t, values, "rad", "attitude", axis=name,
+                source=("vehicle_attitude", 0, "q"), rows=np.arange(len(att)), flags=fl)
+    # the estimator's gyro bias (rad/s): the newest topic that carries it
+    for topic, fields in (("estimator_sensor_bias", [f"gyro_bias[{k}]" for k in range(3)]),
+                          ("estimator_states", [f"states[{10 + k}]" for k in range(3)]),
+                          ("estimator_status", [f"states[{10 + k}]" for k in range(3)])):
+        arr = ul.messages(topic)
+        if not len(arr) or not set(fields) <= set(arr.dtype.names):
+            continue
+        if "n_states" in arr.dtype.names and np.all(arr["n_states"] < 13):
+            continue  # an estimator without gyro-bias states (states[10:13] unused)
+        t = _ulog_times(arr, origin)
+        fl = timing_flags(t)
+        for fname, axis in zip(fields, "xyz"):
+            ch = _ulog_channel(arr, topic, topic, 0, fname, t, "rad/s", "gyro_bias", axis, fl)
+            refs[ch.name] = ch
+        break
+    return refs
+
+
+def _ulog_armed(ul, origin, t_end):
+    st = ul.messages("vehicle_status")
+    # old firmware leaves arming_state at 0 (INIT) throughout: that says nothing
+    if len(st) and "arming_state" in st.dtype.names and np.any(st["arming_state"] != 0):
+        armed = st["arming_state"] == _PX4_ARMING_STATE_ARMED
+    else:
+        st = ul.messages("actuator_armed")
+        if not len(st) or "armed" not in st.dtype.names:
+            return None
+        armed = st["armed"] != 0
+    t = _ulog_times(st, origin, "timestamp")
+    change = np.flatnonzero(armed[1:] != armed[:-1]) + 1
+    return _segments_from_events(t[change], armed[change], t_end, initial=bool(armed[0]),
+                                 t_start=float(t[0]))
+
+
+def _read_ulog(path):
+    ul = decode_ulog(path)
+    origin = _ulog_time_origin(ul)
+    imus = _ulog_imus(ul, origin)
+    t_end = max([c.t1 for imu in imus for c in imu.gyro if len(c)] + [0.0])
+    params = {k: float(v) for k, v in ul.params.items()}
+    return LogData(path, "ulog", imus, _ulog_references(ul, origin), params,
+                   _ulog_armed(ul, origin, t_end), origin, list(ul.warnings), source=ul)
