@@ -349,6 +349,28 @@ def test_time_grid_bound_holds_for_any_gaps():
         assert np.all(np.diff(g.slots) >= 1)
 
 
+def test_time_grid_under_random_timestamp_damage():
+    """Zeroed stamps, spikes far ahead, stamps from another clock, clock resets and jumps mixed
+    at random: the grid stays strictly increasing, bounded by samples + budget, and every
+    repaired time is finite."""
+    rng = np.random.default_rng(8)
+    for _ in range(40):
+        n = int(rng.integers(50, 20_000))
+        t = np.arange(n) * 0.04 + rng.normal(0, 1e-4, n) + 3.0
+        k = int(rng.integers(1, max(2, n // 20)))
+        idx = rng.choice(n, k, replace=False)
+        kind = rng.integers(0, 4, k)
+        t[idx[kind == 0]] = 0.0
+        t[idx[kind == 1]] += rng.uniform(1e3, 1e9, np.count_nonzero(kind == 1))
+        t[idx[kind == 2]] = rng.uniform(-1e6, 1e6, np.count_nonzero(kind == 2))
+        for i in idx[kind == 3][:3]:
+            t[i:] += rng.choice([-1.0, 1.0]) * rng.uniform(10, 1e6)   # reset or jump
+        g = place_on_grid(t)
+        assert np.all(np.diff(g.slots) >= 1) and np.isfinite(g.times).all()
+        assert g.n_grid <= n + max(n, MIN_MISSING_BUDGET)
+        assert g.report["repaired"] <= n
+
+
 # ------------------------------------------------------------------ non-finite samples
 
 @pytest.mark.parametrize("reference", ["auto", "ATT"])
