@@ -26,7 +26,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from driftkf import StateSpace, augment
-from driftkf.kalman import batch_filter, batch_smoother
+from driftkf.kalman import batch_filter, batch_smoother, rts_smoother
 
 # The paper's AR(16), eq. (4) (METHOD.md); the constant is dropped (zero-mean drift).
 PAPER_AR16 = np.array([0.2997, 0.14496, 0.13799, -0.10757, -0.042046, 0.020433, -0.023312,
@@ -146,6 +146,7 @@ def main():
           f"(timed on {n_s:,} steps); ratio {t_sm_ref / t_sm:.0f}x; "
           f"max relative difference {d_sm:.2e}")
     del sm
+    singular_smoother(min(args.ref_steps, 5000))
 
     if args.skip_long:
         return
@@ -187,6 +188,50 @@ def main():
               f"{min_eig:.3e}")
         print(f"steady state vs full recursion: drift mean max rel diff {dm:.2e}, "
               f"variance max rel diff {dv:.2e}")
+
+
+def singular_smoother(n_steps):
+    """The RTS smoother where F P F' + Q is singular (an ARMA(12,1) companion with a 0.9999
+    root and a known-mean state: the case of `correct --fit arima`), against a numpy RTS
+    loop on the same filtered states whose gain inverts the correlation-scaled Pp through
+    np.linalg.eigh, keeping the eigenvalues above 1e-12 of the largest. (np.linalg.pinv is not
+    a usable reference here: with hermitian=True it keeps the rounding's negative eigenvalues
+    of a PSD matrix.) On this model, after 300 steps, driftkf is 6e-7 and this reference 1e-4
+    off the joint-Gaussian posterior of the trajectory (relative, states), which is what
+    tests/test_kalman.py checks driftkf against."""
+    from driftkf.models._arma_ss import arima_state_space
+    rng = np.random.default_rng(0)
+    roots = np.r_[0.9999, rng.uniform(-0.6, 0.6, 11)]
+    ss = arima_state_space(-np.real(np.poly(roots))[1:], [0.3], 0, 1e-3, 1e-8, DT,
+                           nonstationary="diffuse")
+    z = np.cumsum(rng.normal(size=n_steps)) * 1e-5
+    z[(np.arange(n_steps) // 500) % 3 != 0] = np.nan       # still a third of the time
+    filt = batch_filter(z, F=ss.F, H=ss.H.reshape(1, -1), Q=ss.Q, R=[[1e-7]], x0=ss.x0,
+                        P0=ss.P0)
+    rts_smoother(filt)                                       # load the numba cache
+    t0 = time.perf_counter()
+    sm = rts_smoother(filt)
+    t_ours = (time.perf_counter() - t0) / n_steps
+    t0 = time.perf_counter()
+    xs = filt.x.copy()
+    for k in range(n_steps - 2, -1, -1):
+        Pp = ss.F @ filt.P[k] @ ss.F.T + ss.Q
+        d = np.sqrt(np.maximum(np.diag(Pp), 0.0))
+        s = np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0)
+        w, V = np.linalg.eigh(s[:, None] * Pp * s[None, :])
+        inv = np.where(w > 1e-12 * w.max(), 1.0 / np.where(w > 0, w, 1.0), 0.0)
+        K = ((s[:, None] * (V * inv) @ V.T * s[None, :]) @ ss.F @ filt.P[k]).T
+        xs[k] = filt.x[k] + K @ (xs[k + 1] - ss.F @ filt.x[k])
+    t_ref = (time.perf_counter() - t0) / n_steps
+    h = ss.H
+    d = np.max(np.abs(sm.x @ h - xs @ h)) / np.max(np.abs(xs @ h))
+    d_states = np.max(np.abs(sm.x - xs)) / np.max(np.abs(xs))
+    d_sigma = np.max(np.abs(sm.x @ h - xs @ h) / np.sqrt(np.einsum("i,kij,j->k", h, sm.P, h)))
+    print(f"rts_smoother, singular F P F' + Q ({ss.F.shape[0]} states, {sm.n_singular:,} of "
+          f"{n_steps:,} steps singular): {t_ours * 1e6:.2f} us/step; numpy RTS "
+          f"{t_ref * 1e6:.1f} us/step; ratio {t_ref / t_ours:.0f}x; max relative difference "
+          f"of the drift {d:.2e} ({d_sigma:.1e} of its smoothed standard deviation), of the "
+          f"states {d_states:.2e} (directions of Pp near the cut-off amplify rounding, in both)")
 
 
 if __name__ == "__main__":
