@@ -11,8 +11,12 @@ Drift processes (each returns an ``(n,)`` array in rad/s):
 - :func:`gauss_markov`, :func:`gm_sum` -- first-order Gauss-Markov (AR(1)) terms;
 - :func:`random_walk` -- rate random walk;
 - :func:`flicker` -- bias instability as Gauss-Markov terms spread over decades;
+- :func:`power_law` -- true power-law (1/f) noise from a spectral generator (not a
+  Gauss-Markov sum: no finite-state model is exact for it);
 - :func:`arima` -- ARIMA(p, d, q) at its own step, held between steps;
-- :func:`rate_ramp`, :func:`temperature_bias`, :func:`bias_steps` -- deterministic parts.
+- :func:`replay_drift` -- a stretch of a real recorded slow drift;
+- :func:`rate_ramp`, :func:`temperature_bias`, :func:`thermal_bias`, :func:`bias_steps` --
+  deterministic parts.
 
 Datasheet conversions: :func:`noise_density`, :func:`bias_instability`,
 :func:`rate_random_walk` take a value and its unit and return SI.
@@ -47,11 +51,12 @@ __all__ = [
     "GRAVITY",
     "noise_density", "bias_instability", "rate_random_walk",
     "gauss_markov", "gm_sum", "random_walk", "flicker", "flicker_terms", "arima",
-    "rate_ramp", "temperature_bias", "temperature_profile", "bias_steps",
+    "power_law", "power_law_psd", "replay_drift",
+    "rate_ramp", "temperature_bias", "temperature_profile", "thermal_bias", "bias_steps",
     "gm_allan_variance", "allan_variance",
     "integrate_rates", "rates_from_attitude",
     "motion_still", "motion_constant_rate", "motion_sinusoid", "motion_flight",
-    "Simulation", "simulate", "simulate_drift",
+    "Simulation", "Scene", "simulate", "simulate_scene", "simulate_drift",
 ]
 
 #: Standard gravity, m/s^2.
@@ -231,6 +236,49 @@ def flicker(n, fs, B, tau_min, tau_max, rng=None, *, terms_per_decade=2):
     return gm_sum(n, fs, sigmas, taus, rng)
 
 
+def power_law(n, fs, B, rng=None, *, alpha=1.0):
+    """Power-law noise of two-sided spectral density ``B^2 / (2 pi) f^-alpha`` (rad/s).
+
+    A spectral generator: white Gaussian noise shaped in the frequency domain
+    on a record twice as long as asked (so that the first ``n`` samples do not
+    wrap around), zero mean. With ``alpha = 1`` it is true flicker (1/f) noise,
+    ``S(f) = B^2 / (2 pi f)`` of IEEE 952, whose Allan deviation is flat at
+    ``sqrt(2 ln 2 / pi) B = 0.664 B`` for every tau between ``1/fs`` and the
+    record length -- not a sum of Gauss-Markov terms, so no finite-state
+    model is exact for it. (The one-sided density is twice the two-sided one
+    of IEEE 952: ``B^2 / (pi f)``; see :func:`power_law_psd`.)
+
+    Parameters
+    ----------
+    n : int
+    fs : float
+        Hz.
+    B : float
+        Bias instability (the flicker floor for ``alpha = 1``), rad/s.
+    rng : numpy Generator or seed
+    alpha : float
+        Spectral exponent, 0 < alpha < 2.
+    """
+    n, fs = _check_n_fs(n, fs)
+    if not 0 < alpha < 2 or not B >= 0:
+        raise InputError(f"power-law noise needs 0 < alpha < 2 and B >= 0, got alpha={alpha}, B={B}")
+    rng = _rng(rng)
+    M = 2 * n
+    f = np.fft.rfftfreq(M, 1.0 / fs)
+    S = np.zeros_like(f)
+    S[1:] = power_law_psd(f[1:], B, alpha)
+    # E|c_k|^2 = S(f_k) fs M / 2 makes the one-sided periodogram 2 |c_k|^2 / (fs M) equal S.
+    c = np.sqrt(S * fs * M / 4.0) * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size))
+    if M % 2 == 0:               # the Nyquist term of a real series is real
+        c[-1] = c[-1].real * math.sqrt(2.0)
+    return np.fft.irfft(c, M)[:n]
+
+
+def power_law_psd(f, B, alpha=1.0):
+    """One-sided spectral density ``B^2 / pi f^-alpha`` of :func:`power_law`, (rad/s)^2/Hz."""
+    return float(B) ** 2 / math.pi * np.asarray(f, dtype=np.float64) ** (-float(alpha))
+
+
 def arima(n_steps, ar=(), d=0, ma=(), sigma=1.0, rng=None, *, intercept=0.0, burn=500):
     """ARIMA(p, d, q) series: ``phi(B) (1 - B)^d x_t = c + theta(B) a_t``, ``a_t ~ N(0, sigma^2)``.
 
@@ -281,6 +329,20 @@ def temperature_bias(temperature, sensitivity, reference=None):
     temperature = np.asarray(temperature, dtype=np.float64)
     ref = temperature[0] if reference is None else float(reference)
     return float(sensitivity) * (temperature - ref)
+
+
+def thermal_bias(temperature, coefficients, reference=None):
+    """Bias ``sum_i c_i (T - reference)^i``, i = 1..len(coefficients) (c_i in rad/s/degC^i).
+
+    A thermal curve (polynomial in the temperature change), the usual form of
+    a gyro's temperature calibration; ``reference`` defaults to T at the start.
+    """
+    temperature = np.asarray(temperature, dtype=np.float64)
+    dT = temperature - (temperature[0] if reference is None else float(reference))
+    out = np.zeros_like(dT)
+    for i, c in enumerate(coefficients, start=1):
+        out += float(c) * dT ** i
+    return out
 
 
 def bias_steps(t, times, sizes):
@@ -539,7 +601,10 @@ class Simulation:
         False where the vehicle accelerates (manoeuvres): tilt from the accelerometer is wrong.
     reference : Rotation (n,)
         Attitude reference with its own noise (sampled at every IMU sample;
-        ``reference_valid`` says when it is present).
+        ``reference_valid`` says when it is present): ``Exp(reference_noise) R_true``,
+        computed on first use; :meth:`reference_at` gives a few samples cheaply.
+    reference_noise : ndarray (n, 3)
+        Its noise, a rotation vector in the navigation frame, rad.
     reference_valid : ndarray (n, 3) bool
         Per navigation axis (roll-like x, pitch-like y, heading z) availability.
     outages : list of dict
@@ -561,7 +626,7 @@ class Simulation:
     drift_true: np.ndarray
     attitude_true: Rotation
     accel_usable: np.ndarray
-    reference: Rotation
+    reference_noise: np.ndarray
     reference_valid: np.ndarray
     outages: list
     calibration: tuple
@@ -570,10 +635,23 @@ class Simulation:
     temperature: np.ndarray | None = None
     segments: list = field(default_factory=list)
     spec: dict = field(default_factory=dict)
+    _reference: Rotation | None = field(default=None, repr=False)
 
     @property
     def n(self):
         return self.t.size
+
+    @property
+    def reference(self):
+        """Attitude reference ``Exp(nu) R_true`` at every sample (computed on first use)."""
+        if self._reference is None:
+            self._reference = _compose(Rotation.from_rotvec(self.reference_noise), self.attitude_true)
+        return self._reference
+
+    def reference_at(self, index):
+        """The reference at sample indices ``index`` only (what a filter step reads)."""
+        index = np.asarray(index)
+        return _compose(Rotation.from_rotvec(self.reference_noise[index]), self.attitude_true[index])
 
     def outage_mask(self, t=None, what=None):
         """Boolean mask of ``t`` (default: sample times) inside any outage (of kind ``what``)."""
@@ -636,9 +714,40 @@ def _drift_component(comp, n, fs, t, rng, temperature):
             out += (t >= st["time"])[:, None] * size[None, :]
     elif kind == "constant":
         out[:] = _per_axis(comp["value"], "constant.value")[None, :]
+    elif kind == "power_law":
+        B = _per_axis(comp["B"], "power_law.B")
+        for i in range(3):
+            if B[i] > 0:
+                out[:, i] = power_law(n, fs, B[i], rng, alpha=float(comp.get("alpha", 1.0)))
+    elif kind == "thermal":
+        coefs = [_per_axis(c, "thermal.coefficients") for c in comp["coefficients"]]
+        for i in range(3):
+            out[:, i] = thermal_bias(temperature, [c[i] for c in coefs], comp.get("reference"))
+    elif kind == "replay":
+        out[:] = replay_drift(comp["series"], comp["series_step"], n, fs, rng)
     else:
         raise InputError(f"unknown drift kind {kind!r}")
     return out
+
+
+def replay_drift(series, step, n, fs, rng=None):
+    """A stretch of a real slow drift ``series`` (m, 3) at ``step`` s, at ``fs`` for ``n`` samples.
+
+    The stretch starts at a random block (drawn from ``rng``, so every seed
+    replays another part of the record) and is interpolated linearly between
+    the block centres.
+    """
+    rng = _rng(rng)
+    series = np.asarray(series, dtype=np.float64)
+    need = int(math.ceil(n / fs / step)) + 2
+    if series.shape[0] < need:
+        raise InputError(f"the replayed drift has {series.shape[0]} blocks of {step} s; "
+                         f"the scenario needs {need}")
+    start = int(rng.integers(0, series.shape[0] - need + 1))
+    seg = series[start:start + need]
+    centres = (np.arange(need) - 0.5) * step
+    t = np.arange(int(n)) / fs
+    return np.stack([np.interp(t, centres, seg[:, i]) for i in range(3)], axis=1)
 
 
 def simulate_drift(components, n, fs, rng=None, *, temperature=None):
@@ -655,7 +764,7 @@ def simulate_drift(components, n, fs, rng=None, *, temperature=None):
     parts = {}
     total = np.zeros((int(n), 3))
     for i, comp in enumerate(components):
-        if comp["kind"] == "temperature" and temperature is None:
+        if comp["kind"] in ("temperature", "thermal") and temperature is None:
             raise InputError("a temperature drift needs a [temperature] profile")
         x = _drift_component(comp, int(n), fs, t, rng, temperature)
         parts[f"{comp.get('name', i)}:{comp['kind']}"] = x
@@ -663,7 +772,7 @@ def simulate_drift(components, n, fs, rng=None, *, temperature=None):
     return total, parts
 
 
-def _motion(spec, n, fs, rng):
+def _motion(spec, n, fs):
     kind = spec.get("kind", "still")
     R0 = Rotation.from_euler("ZYX", [spec.get("yaw", 0.0), spec.get("pitch", 0.0), spec.get("roll", 0.0)])
     if kind == "still":
@@ -685,19 +794,36 @@ def _motion(spec, n, fs, rng):
     raise InputError(f"unknown motion kind {kind!r}")
 
 
-def simulate(spec, *, seed=None):
-    """Simulate a scenario dict (SI units; see :func:`driftkf.scenarios.load_scenario`).
+@dataclass
+class Scene:
+    """The deterministic part of a scenario (the same for every seed), computed once.
 
-    The timeline is the calibration segment (still, at the motion's initial
-    attitude) followed by the motion, in one continuous recording: drift
-    runs through both, as on a vehicle that sits on the ground before it flies.
-
-    Returns
-    -------
-    Simulation
+    Motion, true attitude, specific force, temperature profile, the aiding
+    availability and the outages; :func:`simulate` adds the random parts of one
+    run to it. Build it with :func:`simulate_scene`.
     """
-    seed = spec.get("seed", 0) if seed is None else seed
-    rng = np.random.default_rng(seed)
+
+    fs: float
+    t: np.ndarray
+    calibration: float
+    omega: np.ndarray
+    attitude: Rotation
+    accel_nav: np.ndarray
+    specific_force: np.ndarray
+    accel_usable: np.ndarray
+    reference_valid: np.ndarray
+    outages: list
+    segments: list
+    temperature: np.ndarray | None
+    components: list
+
+
+def simulate_scene(spec):
+    """The seed-independent part of :func:`simulate` for scenario dict ``spec``.
+
+    Pass it to ``simulate(spec, seed=s, scene=scene)`` to simulate many runs of
+    one scenario without recomputing the motion (the costly part at high rates).
+    """
     sensor = spec["sensor"]
     fs = float(sensor["fs"])
     calib = float(spec.get("calibration", {}).get("duration", 0.0))
@@ -708,11 +834,11 @@ def simulate(spec, *, seed=None):
     mspec = dict(spec.get("motion", {"kind": "still"}))
     if mspec.get("kind") == "flight":
         mspec["start"] = calib + float(mspec.get("start", 0.0))
-        omega, R, accel_nav, segments = _motion(mspec, n, fs, rng)
+        omega, R, accel_nav, segments = _motion(mspec, n, fs)
     else:
         nc = int(round(calib * fs))
-        om_c, R_c, a_c, _ = _motion({**mspec, "kind": "still"}, max(nc, 1), fs, rng)
-        om_m, R_m, a_m, seg_m = _motion(mspec, n - nc, fs, rng)
+        om_c, R_c, a_c, _ = _motion({**mspec, "kind": "still"}, max(nc, 1), fs)
+        om_m, R_m, a_m, seg_m = _motion(mspec, n - nc, fs)
         omega = np.vstack([om_c[:nc], om_m])
         R = Rotation.concatenate([R_c[:nc], R_m]) if nc else R_m
         accel_nav = np.vstack([a_c[:nc], a_m])
@@ -729,29 +855,11 @@ def simulate(spec, *, seed=None):
         if c["kind"] == "steps":
             c = {**c, "steps": [{**st, "time": float(st["time"]) + calib} for st in c["steps"]]}
         comps.append(c)
-    drift, parts = simulate_drift(comps, n, fs, rng, temperature=temperature)
-
-    white_sigma = _per_axis(sensor.get("noise_density", 0.0), "sensor.noise_density") * math.sqrt(fs)
-    gyro = omega + drift + rng.standard_normal((n, 3)) * white_sigma[None, :]
-    q = _per_axis(sensor.get("quantisation", 0.0), "sensor.quantisation")
-    for i in range(3):
-        if q[i] > 0:
-            gyro[:, i] = np.round(gyro[:, i] / q[i]) * q[i]
-    sat = _per_axis(sensor.get("saturation", np.inf), "sensor.saturation")
-    gyro = np.clip(gyro, -sat[None, :], sat[None, :])
-    for axis in sensor.get("dead_axes", []):
-        gyro[:, int(axis)] = 0.0
 
     f_b = _body_specific_force(R, accel_nav)
-    accel_sigma = _per_axis(sensor.get("accel_noise", 0.02), "sensor.accel_noise")
-    accel = f_b + rng.standard_normal((n, 3)) * accel_sigma[None, :]
     threshold = float(sensor.get("accel_threshold", 0.02))
     accel_usable = np.linalg.norm(accel_nav, axis=1) < threshold
-
     ref = spec.get("reference", {})
-    ref_sigma = _per_axis(ref.get("sigma", 0.01), "reference.sigma")
-    nu = rng.standard_normal((n, 3)) * ref_sigma[None, :]
-    reference = _compose(Rotation.from_rotvec(nu), R)
     valid = np.ones((n, 3), bool)
     if ref.get("kind", "heading") == "heading":
         valid[:, :2] = False
@@ -770,8 +878,58 @@ def simulate(spec, *, seed=None):
             valid[inside, 2] = False
         if what in ("accel", "all"):
             accel_usable[inside] = False
-    return Simulation(fs=fs, t=t, gyro=gyro, accel=accel, rate_true=omega, drift_true=drift,
-                      attitude_true=R, accel_usable=accel_usable, reference=reference,
-                      reference_valid=valid, outages=outages, calibration=(0.0, calib),
-                      white_sigma=white_sigma, drift_parts=parts, temperature=temperature,
-                      segments=segments, spec=spec)
+    return Scene(fs=fs, t=t, calibration=calib, omega=omega, attitude=R, accel_nav=accel_nav,
+                 specific_force=f_b, accel_usable=accel_usable, reference_valid=valid,
+                 outages=outages, segments=segments, temperature=temperature, components=comps)
+
+
+def simulate(spec, *, seed=None, scene=None):
+    """Simulate a scenario dict (SI units; see :func:`driftkf.scenarios.load_scenario`).
+
+    The timeline is the calibration segment (still, at the motion's initial
+    attitude) followed by the motion, in one continuous recording: drift
+    runs through both, as on a vehicle that sits on the ground before it flies.
+
+    Parameters
+    ----------
+    spec : dict
+    seed : int, optional
+        Default ``spec["seed"]``.
+    scene : Scene, optional
+        :func:`simulate_scene` of the same ``spec`` (computed here when absent).
+
+    Returns
+    -------
+    Simulation
+    """
+    seed = spec.get("seed", 0) if seed is None else seed
+    rng = np.random.default_rng(seed)
+    sc = simulate_scene(spec) if scene is None else scene
+    sensor = spec["sensor"]
+    fs, t = sc.fs, sc.t
+    n = t.size
+    drift, parts = simulate_drift(sc.components, n, fs, rng, temperature=sc.temperature)
+
+    white_sigma = _per_axis(sensor.get("noise_density", 0.0), "sensor.noise_density") * math.sqrt(fs)
+    gyro = sc.omega + drift + rng.standard_normal((n, 3)) * white_sigma[None, :]
+    q = _per_axis(sensor.get("quantisation", 0.0), "sensor.quantisation")
+    for i in range(3):
+        if q[i] > 0:
+            gyro[:, i] = np.round(gyro[:, i] / q[i]) * q[i]
+    sat = _per_axis(sensor.get("saturation", np.inf), "sensor.saturation")
+    gyro = np.clip(gyro, -sat[None, :], sat[None, :])
+    for axis in sensor.get("dead_axes", []):
+        gyro[:, int(axis)] = 0.0
+
+    accel_sigma = _per_axis(sensor.get("accel_noise", 0.02), "sensor.accel_noise")
+    accel = sc.specific_force + rng.standard_normal((n, 3)) * accel_sigma[None, :]
+
+    ref = spec.get("reference", {})
+    ref_sigma = _per_axis(ref.get("sigma", 0.01), "reference.sigma")
+    nu = rng.standard_normal((n, 3)) * ref_sigma[None, :]
+    return Simulation(fs=fs, t=t, gyro=gyro, accel=accel, rate_true=sc.omega, drift_true=drift,
+                      attitude_true=sc.attitude, accel_usable=sc.accel_usable.copy(),
+                      reference_noise=nu, reference_valid=sc.reference_valid.copy(),
+                      outages=[dict(o) for o in sc.outages], calibration=(0.0, sc.calibration),
+                      white_sigma=white_sigma, drift_parts=parts, temperature=sc.temperature,
+                      segments=list(sc.segments), spec=spec)

@@ -31,10 +31,18 @@ else:  # pragma: no cover - Python 3.10
 __all__ = ["load_scenario", "parse_scenario", "ESTIMATORS", "DRIFT_KINDS"]
 
 #: Estimators a scenario can compare, in report order.
-ESTIMATORS = ("none", "constant", "rw", "rw-default", "arima", "wavelet-ar", "noise", "oracle")
+ESTIMATORS = ("none", "constant", "rw", "rw-default", "arima", "wavelet-ar", "noise", "oracle",
+              "oracle-exact")
 
-DRIFT_KINDS = ("gauss_markov", "random_walk", "flicker", "arima", "ramp", "temperature", "steps",
-               "constant")
+DRIFT_KINDS = ("gauss_markov", "random_walk", "flicker", "power_law", "arima", "ramp", "temperature",
+               "thermal", "steps", "constant", "replay")
+
+#: Environment variable naming the real-data folder (default ``../shared/data`` beside the repository).
+REAL_DATA_ENV = "DRIFTKF_REAL_DATA"
+
+
+class RealDataMissing(InputError):
+    """A scenario replays a real recording that is not on this machine."""
 
 _DEG = math.pi / 180.0
 
@@ -42,10 +50,11 @@ _DEG = math.pi / 180.0
 class _Table:
     """A TOML table with its dotted path, for error messages that name the field."""
 
-    def __init__(self, data, path, source):
+    def __init__(self, data, path, source, source_path=None):
         if not isinstance(data, dict):
             raise InputError(f"{source}: {path or 'the file'} must be a table, got {type(data).__name__}")
         self.data, self.path, self.source = data, path, source
+        self.source_path = source_path       # the file itself, for paths relative to it
         self.used = set()
 
     def name(self, key):
@@ -107,13 +116,14 @@ class _Table:
 
     def table(self, key, required=False):
         v = self.raw(key, None, required)
-        return _Table({} if v is None else v, self.name(key), self.source)
+        return _Table({} if v is None else v, self.name(key), self.source, self.source_path)
 
     def tables(self, key):
         v = self.raw(key, [])
         if not isinstance(v, list):
             raise self.error(key, "must be an array of tables ([[...]])")
-        return [_Table(x, f"{self.name(key)}[{i}]", self.source) for i, x in enumerate(v)]
+        return [_Table(x, f"{self.name(key)}[{i}]", self.source, self.source_path)
+                for i, x in enumerate(v)]
 
     def done(self):
         extra = sorted(set(self.data) - self.used)
@@ -183,6 +193,24 @@ def _parse_drift(tab):
         ar = np.r_[1.0, -np.asarray(comp["ar"])]
         if len(comp["ar"]) and np.any(np.abs(np.roots(ar[::-1])) <= 1.0):
             raise tab.error("ar", "is not stationary (roots on or inside the unit circle); put unit roots in d")
+    elif kind == "power_law":
+        comp["B"] = tab.per_axis("B", required=True, nonneg=True) * _rate_factor(tab)
+        comp["alpha"] = tab.number("alpha", 1.0, positive=True)
+        if not comp["alpha"] < 2:
+            raise tab.error("alpha", f"must be below 2, got {comp['alpha']}")
+    elif kind == "thermal":
+        v = tab.raw("coefficients", required=True)
+        if not isinstance(v, list) or not v:
+            raise tab.error("coefficients", f"must be a list [c1, c2, ...] (c_i per degC^i), got {v!r}")
+        f = _rate_factor(tab)
+        coefs = []
+        for i, c in enumerate(v):
+            sub = _Table({"c": c}, f"{tab.name('coefficients')}[{i}]", tab.source)
+            coefs.append(sub.per_axis("c", required=True) * f)
+        comp["coefficients"] = coefs
+        comp["reference"] = tab.number("reference", None)
+    elif kind == "replay":
+        _parse_replay(tab, comp)
     elif kind == "ramp":
         comp["R"] = tab.per_axis("R", required=True) * _per_time_factor(tab, "unit", "rad/s/s")
     elif kind == "temperature":
@@ -201,6 +229,54 @@ def _parse_drift(tab):
         comp["value"] = tab.per_axis("value", required=True) * _rate_factor(tab)
     tab.done()
     return comp
+
+
+def real_data_dir(source=None):
+    """``$DRIFTKF_REAL_DATA``, else ``shared/data`` beside the repository of scenario file ``source``."""
+    env = os.environ.get(REAL_DATA_ENV)
+    if env:
+        return env
+    here = os.path.dirname(os.path.abspath(source)) if source and os.path.isfile(source) else os.getcwd()
+    return os.path.normpath(os.path.join(here, os.pardir, os.pardir, "shared", "data"))
+
+
+def _parse_replay(tab, comp):
+    """A real static record's block means as the slow drift truth (needs the real-data folder)."""
+    rel = tab.string("file", required=True)
+    comp["file"] = rel
+    comp["block"] = tab.number("block", 10.0, positive=True)
+    axes = tab.raw("axes", [0, 1, 2])
+    if (not isinstance(axes, list) or len(axes) != 3
+            or any(isinstance(a, bool) or not isinstance(a, int) or a < 0 for a in axes)):
+        raise tab.error("axes", f"must list 3 column indices of the record, got {axes!r}")
+    comp["axes"] = [int(a) for a in axes]
+    comp["scale"] = tab.number("scale", 1.0, positive=True)
+    path = os.path.join(real_data_dir(tab.source_path), rel)
+    comp["path"] = path
+    if not os.path.isfile(path):
+        raise RealDataMissing(f"{tab.source}: {tab.name('file')}: real record {path} not found "
+                              f"(set {REAL_DATA_ENV} to the real-data folder)")
+    comp["series"], comp["series_step"] = _record_block_means(path, tuple(comp["axes"]), comp["block"])
+    comp["series"] = comp["series"] * comp["scale"]
+
+
+def _record_block_means(path, axes, block):
+    """Block means (m, 3) in rad/s of a static ``.npz`` record's ``gyro`` about its mean, and the step."""
+    try:
+        with np.load(path) as d:
+            gyro = np.asarray(d["gyro"], dtype=np.float64)
+            fs = float(d["fs"])
+            unit = str(d["gyro_units"]) if "gyro_units" in d else "rad/s"
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(f"{path}: not a static record with gyro and fs ({exc})") from None
+    gyro = gyro.reshape(gyro.shape[0], -1)
+    if max(axes) >= gyro.shape[1]:
+        raise InputError(f"{path}: has {gyro.shape[1]} gyro column(s); axes {list(axes)} asked")
+    per = int(round(block * fs))
+    m = gyro.shape[0] // per
+    x = gyro[: m * per, list(axes)] * RATE_UNITS[normalise_rate_unit(unit)]
+    means = x.reshape(m, per, 3).mean(axis=1)
+    return means - means.mean(axis=0), per / fs
 
 
 def _parse_sensor(tab):
@@ -277,7 +353,7 @@ def _parse_estimation(tab, sensor_fs):
     return e
 
 
-def parse_scenario(data, *, source="<scenario>"):
+def parse_scenario(data, *, source="<scenario>", path=None):
     """Check a scenario dict (as read from TOML) and convert it to SI units.
 
     Returns
@@ -291,7 +367,7 @@ def parse_scenario(data, *, source="<scenario>"):
     InputError
         Naming the field that is missing, of the wrong type, out of range or unknown.
     """
-    top = _Table(data, "", source)
+    top = _Table(data, "", source, path)
     spec = {"name": top.string("name", os.path.splitext(os.path.basename(source))[0]),
             "description": top.string("description", ""),
             "seed": top.number("seed", 0, integer=True, nonneg=True),
@@ -308,7 +384,7 @@ def parse_scenario(data, *, source="<scenario>"):
     spec["drift"] = [_parse_drift(t) for t in top.tables("drift")]
     if not spec["drift"]:
         raise top.error("drift", "must list at least one [[drift]] component")
-    if any(c["kind"] == "temperature" for c in spec["drift"]) and "temperature" not in spec:
+    if any(c["kind"] in ("temperature", "thermal") for c in spec["drift"]) and "temperature" not in spec:
         raise top.error("temperature", "is required by the temperature drift component")
     spec["motion"] = _parse_motion(top.table("motion"))
     ref = top.table("reference")
@@ -331,7 +407,7 @@ def parse_scenario(data, *, source="<scenario>"):
         raise top.error("outage", "must list at least one outage for a flight scenario")
     spec["estimation"] = _parse_estimation(top.table("estimation"), spec["sensor"]["fs"])
     if spec["calibration"]["duration"] < 20 * spec["estimation"]["step"] and any(
-            e not in ("none", "oracle") for e in spec["estimation"]["estimators"]):
+            e not in ("none", "oracle", "oracle-exact") for e in spec["estimation"]["estimators"]):
         raise top.error("calibration", "duration must cover at least 20 estimation steps to fit on")
     for c in spec["drift"]:
         if c["kind"] == "arima":
@@ -360,6 +436,6 @@ def load_scenario(path):
             data = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{os.path.basename(path)}: not valid TOML: {exc}") from None
-    spec = parse_scenario(data, source=os.path.basename(path))
+    spec = parse_scenario(data, source=os.path.basename(path), path=path)
     spec["path"] = path
     return spec
