@@ -1,4 +1,8 @@
-"""Simulation: statistics of generated processes against theory, unit conversions by hand."""
+"""Simulation: statistics of generated processes against theory, unit conversions by hand.
+
+Allan variances come from :func:`driftkf.allan.allan_variance` (checked itself against the
+published ADIS16405 values), not from a copy inside the simulator.
+"""
 
 import math
 
@@ -9,6 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from driftkf import InputError
 from driftkf import simulation as S
+from driftkf.allan import allan_variance
 
 
 @pytest.mark.parametrize("value, unit, expected", [
@@ -50,7 +55,8 @@ def test_gauss_markov_allan_variance_matches_closed_form():
     fs, sigma, tau_c = 10.0, 1.0, 20.0
     x = S.gauss_markov(500_000, fs, sigma, tau_c, rng=2)
     m = np.array([10, 100, 400])
-    assert_allclose(S.allan_variance(x, fs, m), S.gm_allan_variance(m / fs, sigma, tau_c), rtol=0.12)
+    av = allan_variance(x, fs, taus=m / fs).avar
+    assert_allclose(av, S.gm_allan_variance(m / fs, sigma, tau_c), rtol=0.12)
 
 
 def test_random_walk_allan_slope_and_level():
@@ -58,7 +64,7 @@ def test_random_walk_allan_slope_and_level():
     fs, K = 10.0, 1e-3
     x = S.random_walk(400_000, fs, K, rng=3)
     m = np.array([100, 1000])
-    av = S.allan_variance(x, fs, m)
+    av = allan_variance(x, fs, taus=m / fs).avar
     slope = np.diff(np.log(av)) / np.diff(np.log(m))
     assert_allclose(slope, 1.0, atol=0.15)
     assert_allclose(av[0], K ** 2 * (m[0] / fs) / 3, rtol=0.15)
@@ -70,7 +76,7 @@ def test_white_noise_density_gives_arw_allan():
             "drift": [{"kind": "constant", "value": 0.0}], "motion": {"kind": "still"}}
     sim = S.simulate(spec)
     N = S.noise_density(0.3, "deg/sqrt(h)")
-    av = S.allan_variance(sim.gyro[:, 0], sim.fs, np.array([5, 50]))
+    av = allan_variance(sim.gyro[:, 0], sim.fs, taus=np.array([5, 50]) / sim.fs).avar
     assert_allclose(av, N ** 2 / (np.array([5, 50]) / sim.fs), rtol=0.1)
 
 
@@ -134,3 +140,59 @@ def test_simulate_is_seeded_and_sensor_effects():
     inside = a.outage_mask()
     assert inside[int(20 * 100)] and not inside[int(26 * 100)]
     assert not a.reference_valid[int(20 * 100), 2] and a.reference_valid[int(26 * 100), 2]
+
+
+def test_power_law_is_true_flicker():
+    """1/f noise from the spectral generator: Allan deviation flat at 0.664 B over three decades
+    (a Gauss-Markov sum is flat only between its correlation times), and the Welch spectrum."""
+    import scipy.signal
+    B, fs = 1e-4, 10.0
+    floor = math.sqrt(2 * math.log(2) / math.pi) * B
+    taus = np.array([1.0, 10.0, 100.0, 1000.0])
+    adev = np.mean([np.sqrt(allan_variance(S.power_law(200_000, fs, B, rng=s), fs, taus=taus).avar)
+                    for s in range(6)], axis=0)
+    assert_allclose(adev / floor, 1.0, atol=0.08)
+    x = S.power_law(2 ** 18, fs, B, rng=7)
+    f, P = scipy.signal.welch(x, fs, nperseg=4096)
+    band = (f > 0.01) & (f < 1.0)
+    ratio = P[band] / S.power_law_psd(f[band], B)
+    assert_allclose(np.exp(np.mean(np.log(ratio))), 1.0, atol=0.1)     # geometric mean: log-chi2 bias
+    # slope -1 in log-log
+    slope = np.polyfit(np.log(f[band]), np.log(P[band]), 1)[0]
+    assert_allclose(slope, -1.0, atol=0.1)
+    with pytest.raises(InputError):
+        S.power_law(10, fs, B, alpha=2.0)
+
+
+def test_thermal_bias_is_the_polynomial_of_the_temperature_change():
+    T = np.array([20.0, 25.0, 30.0])
+    assert_allclose(S.thermal_bias(T, [1.0, 0.1, -0.01]), [0.0, 5 + 2.5 - 1.25, 10 + 10 - 10.0])
+    assert_allclose(S.thermal_bias(T, [2.0], reference=10.0), [20.0, 30.0, 40.0])
+
+
+def test_replay_drift_plays_a_stretch_of_the_series():
+    series = np.cumsum(np.ones((100, 3)), axis=0) * np.array([1.0, 2.0, 3.0])
+    x = S.replay_drift(series, 10.0, 2000, 10.0, rng=1)        # 200 s at 10 Hz from 10-s blocks
+    assert x.shape == (2000, 3)
+    # Linear between block centres: constant slope of 1/10 per second on x, 2/10 on y.
+    assert_allclose(np.diff(x[100:-100], axis=0) * 10.0, np.tile([0.1, 0.2, 0.3], (1799, 1)), rtol=1e-9)
+    assert not np.array_equal(x, S.replay_drift(series, 10.0, 2000, 10.0, rng=2))
+    with pytest.raises(InputError, match="needs"):
+        S.replay_drift(series[:5], 10.0, 2000, 10.0)
+
+
+def test_simulate_with_a_shared_scene_is_the_same_simulation():
+    spec = {"seed": 3, "duration": 60.0, "calibration": {"duration": 20.0},
+            "sensor": {"fs": 50.0, "noise_density": 1e-3},
+            "drift": [{"kind": "gauss_markov", "sigma": 1e-3, "tau": 10.0},
+                      {"kind": "steps", "steps": [{"time": 5.0, "size": 0.01}]}],
+            "motion": {"kind": "flight", "start": 2.0, "turns": 1, "hover": 2.0},
+            "reference": {"kind": "heading", "sigma": 0.01},
+            "outage": [{"start": 10.0, "end": 20.0, "what": "all"}]}
+    scene = S.simulate_scene(spec)
+    for seed in (3, 4):
+        a, b = S.simulate(spec, seed=seed), S.simulate(spec, seed=seed, scene=scene)
+        for key in ("gyro", "accel", "drift_true", "reference_valid", "accel_usable", "reference_noise"):
+            assert np.array_equal(getattr(a, key), getattr(b, key)), key
+        idx = np.array([0, 500, 3999])
+        assert np.allclose(b.reference_at(idx).as_quat(), b.reference[idx].as_quat())
