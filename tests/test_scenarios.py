@@ -112,7 +112,24 @@ def test_exact_oracle_is_not_beaten(reports, name):
 
 # (2) Coloured drift with outages: the best fitted model (ARIMA, wavelet-AR or the GMWM noise
 # model, the best chosen on these runs) beats the random-walk bias state inside the outages.
-COLOURED = ["bench_still", "flight_coloured", "highrate_1khz"]
+# Measured on seeds 0-19 (docs/scenarios.md, "Findings"); where it does not hold it stays here as
+# a strict expected failure with the interval and the reason, so that a change that makes it
+# hold (or the numbers move) is seen.
+COLOURED = [
+    pytest.param("bench_still", marks=pytest.mark.xfail(strict=True, reason=(
+        "best fitted model (GMWM wn+gm+rw) / rw inside outages 0.980 [0.854, 1.165]: not "
+        "significant at 20 runs; two long outages per run (20 and 10 min) make the in-outage "
+        "error vary a lot between runs, so even the exact oracle wins only 0.792 [0.648, 0.977]; "
+        "ARIMA (2.49 [1.18, 3.69]) and wavelet-AR (1.65 [1.29, 2.14]) fitted on the 1-h "
+        "calibration are mean-reverting and lose to rw on the random-walk part of the drift"))),
+    "flight_coloured",
+    pytest.param("highrate_1khz", marks=pytest.mark.xfail(strict=True, reason=(
+        "best fitted model (GMWM wn+gm) / rw inside outages 0.923 [0.849, 1.018]: the exact "
+        "oracle itself wins only 0.861 [0.787, 0.946] in the 35-40 s outages of this 240-s "
+        "flight, and the Gauss-Markov fit from a 600-s calibration (20 correlation times) "
+        "keeps 1.067 [1.014, 1.130] x the oracle's error; ARIMA and wavelet-AR on 0.2-s block "
+        "means dominated by white noise are no better than rw (1.10, 1.09)"))),
+]
 
 
 @pytest.mark.parametrize("name", COLOURED)
