@@ -28,7 +28,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["load_scenario", "parse_scenario", "ESTIMATORS", "DRIFT_KINDS"]
+__all__ = ["load_scenario", "parse_scenario", "ESTIMATORS", "DRIFT_KINDS", "RealDataMissing",
+           "REAL_DATA_ENV", "real_data_dir"]
 
 #: Estimators a scenario can compare, in report order.
 ESTIMATORS = ("none", "constant", "rw", "rw-default", "arima", "wavelet-ar", "noise", "oracle",
@@ -43,6 +44,7 @@ REAL_DATA_ENV = "DRIFTKF_REAL_DATA"
 
 class RealDataMissing(InputError):
     """A scenario replays a real recording that is not on this machine."""
+
 
 _DEG = math.pi / 180.0
 
@@ -356,6 +358,15 @@ def _parse_estimation(tab, sensor_fs):
 def parse_scenario(data, *, source="<scenario>", path=None):
     """Check a scenario dict (as read from TOML) and convert it to SI units.
 
+    Parameters
+    ----------
+    data : dict
+    source : str
+        Name used in error messages (the file name).
+    path : str, optional
+        The file itself: a ``replay`` drift's record is looked up from it
+        (``$DRIFTKF_REAL_DATA``, else ``shared/data`` beside its repository).
+
     Returns
     -------
     dict
@@ -366,6 +377,8 @@ def parse_scenario(data, *, source="<scenario>", path=None):
     ------
     InputError
         Naming the field that is missing, of the wrong type, out of range or unknown.
+    RealDataMissing
+        A ``replay`` drift whose real record is not on this machine.
     """
     top = _Table(data, "", source, path)
     spec = {"name": top.string("name", os.path.splitext(os.path.basename(source))[0]),
