@@ -138,17 +138,17 @@ def _sample_terms(components, axis, fs, duration, T):
 def _block_terms(phi, q, v0, N):
     """Exact block-level (A, Q, h, x0, P0) of diagonal sample-level terms: state [s_1..s_J, m]."""
     J = phi.size
-    l = np.arange(1, N + 1)
+    ell = np.arange(1, N + 1)
+    unit = phi == 1.0                    # random-walk terms (exactly 1: the sums are then counts)
+    d = np.where(unit, 1.0, 1.0 - phi)
     # g_s[j, l] = phi_j^(N-l); g_m[j, l] = (1/N) sum_{i=l..N} phi_j^(i-l)
-    pw = phi[:, None] ** (N - l)[None, :]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        gm = np.where(np.isclose(phi, 1.0)[:, None], (N - l + 1)[None, :] / N,
-                      (1.0 - phi[:, None] ** (N - l + 1)[None, :]) / (N * (1.0 - phi[:, None])))
+    pw = phi[:, None] ** (N - ell)[None, :]
+    gm = np.where(unit[:, None], (N - ell + 1)[None, :] / N,
+                  (1.0 - phi[:, None] ** (N - ell + 1)[None, :]) / (N * d[:, None]))
     A = np.zeros((J + 1, J + 1))
     A[np.arange(J), np.arange(J)] = phi ** N
     # (1/N) sum_{i=1..N} phi^i
-    A[J, :J] = np.where(np.isclose(phi, 1.0), 1.0,
-                        phi * (1.0 - phi ** N) / (N * (1.0 - np.where(np.isclose(phi, 1.0), 0.5, phi))))
+    A[J, :J] = np.where(unit, 1.0, phi * (1.0 - phi ** N) / (N * d))
     Q = np.zeros((J + 1, J + 1))
     Q[np.arange(J), np.arange(J)] = q * np.sum(pw * pw, axis=1)
     Q[:J, J] = Q[J, :J] = q * np.sum(pw * gm, axis=1)

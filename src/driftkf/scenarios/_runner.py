@@ -489,6 +489,8 @@ def _run_once(ctx, seed, names, sums, rows, notes):
                 sums[name].append(run["sums"])
                 if run["notes"]:
                     row.setdefault("notes", run["notes"])
+                    notes.extend(f"oracle-exact: {n}" for n in run["notes"]
+                                 if f"oracle-exact: {n}" not in notes)
                 row["seconds"] += time.perf_counter() - t0
                 continue
             run_blocks = blocks
