@@ -1,4 +1,5 @@
-"""Paper-like figures of a drift evaluation (matplotlib, Agg backend, PNG files).
+"""Paper-like figures of a drift evaluation (PNG files, drawn with :mod:`driftkf._figures`:
+no pyplot, no backend switch).
 
 Figures: the raw series, its differences, forecasts against the measured drift
 from one origin, the forecast error by step, and the wavelet parts.
@@ -10,6 +11,8 @@ import os
 
 import numpy as np
 
+from ._figures import new_figure, save_png
+
 __all__ = ["plot_evaluation", "FIGURES"]
 
 #: File names written by :func:`plot_evaluation`.
@@ -17,22 +20,17 @@ FIGURES = ("raw_series.png", "differenced_series.png", "forecast_vs_measured.png
            "forecast_error.png", "wavelet_parts.png")
 
 
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")  # files only; never opens a window
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _save(fig, directory, name):
-    fig.tight_layout()
-    fig.savefig(os.path.join(directory, name), dpi=110)
-    _pyplot().close(fig)
+    save_png(fig, os.path.join(directory, name), dpi=110)
+
+
+def _one_axes(height):
+    fig, axes = new_figure(1, 1, width=9, row_height=height)
+    return fig, axes[0, 0]
 
 
 def _series_figure(t, values, title, ylabel):
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(9, 3.2))
+    fig, ax = _one_axes(3.2)
     ax.plot(t, values, lw=0.6)
     ax.set(title=title, xlabel="time [s]", ylabel=ylabel)
     ax.grid(alpha=0.3)
@@ -58,7 +56,6 @@ def plot_evaluation(evaluation, y, directory, *, title="", wavelet_model=None):
     list of str
         Paths written.
     """
-    plt = _pyplot()
     dt = evaluation.dt
     t = np.arange(y.size) * dt
     prefix = f"{title}: " if title else ""
@@ -76,7 +73,7 @@ def plot_evaluation(evaluation, y, directory, *, title="", wavelet_model=None):
     o = int(evaluation.origins[-1])
     h = evaluation.horizon
     back = min(o + 1, 5 * h)
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = _one_axes(4)
     idx = np.arange(o + 1 - back, o + 1 + h)
     ax.plot(idx * dt, y[idx], "k.-", lw=0.8, label="measured")
     steps = (o + 1 + np.arange(h)) * dt
@@ -89,7 +86,7 @@ def plot_evaluation(evaluation, y, directory, *, title="", wavelet_model=None):
     ax.legend(fontsize=7, loc="best")
     _save(fig, directory, FIGURES[2])
 
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = _one_axes(4)
     k = np.arange(1, h + 1)
     for r in evaluation.results:
         ax.plot(k * dt, r["rmse_by_step"], marker="o", ms=3,
@@ -105,16 +102,18 @@ def plot_evaluation(evaluation, y, directory, *, title="", wavelet_model=None):
         fit = y[: evaluation.n_fit]
         parts = wavelet_model.decompose(fit)
         names = wavelet_model.part_names_
-        fig, axes = plt.subplots(len(parts) + 1, 1, figsize=(9, 1.6 * (len(parts) + 1)), sharex=True)
+        fig, axes = new_figure(len(parts) + 1, 1, width=9, row_height=1.6, sharex=True)
+        axes = axes[:, 0]
         tf = t[: fit.size]
         axes[0].plot(tf, fit, lw=0.6, color="k")
-        axes[0].set_ylabel("x")
+        axes[0].set_ylabel("x [rad/s]")
         for ax, name, part in zip(axes[1:], names, parts):
             ax.plot(tf, part, lw=0.6)
-            ax.set_ylabel(name)
+            ax.set_ylabel(f"{name} [rad/s]")
         axes[0].set_title(f"{prefix}{wavelet_model.wavelet} decomposition, {wavelet_model.level} "
                           "levels, of the fit part (x = d1 + ... + a)")
-        axes[-1].set_xlabel("time [s]")
+        for ax in axes:  # every panel says its time unit (shared axis: one tick labels row)
+            ax.set_xlabel("time [s]")
         _save(fig, directory, FIGURES[4])
         written.append(os.path.join(directory, FIGURES[4]))
     return written

@@ -1,10 +1,18 @@
-"""PNG plots of a log correction (matplotlib, Agg backend; no display needed).
+"""PNG plots of a log correction (drawn with :mod:`driftkf._figures`: no pyplot, no backend
+switch, no display needed).
 
-- ``raw_vs_corrected.png``: per sensor and axis, the raw and corrected gyro,
-  still segments shaded;
-- ``drift.png``: the drift estimate with its 2-sigma band;
+- ``raw_vs_corrected.png``: one row per gyro channel: the raw and corrected
+  gyro at full scale, the correction itself (the drift estimate with its
+  +-2 sigma band, rad/s and deg/h) and a zoom where the correction is
+  visible (:func:`zoom_window`: the 20 s where the drift is largest against
+  the signal's spread), with 1 s moving means over the samples;
+- ``drift.png``: the drift estimate with its +-2 sigma band, one panel per
+  sensor and axis;
 - ``allan.png``: Allan deviation on the longest still segment, before and
-  after correction.
+  after correction (a panel without one says why).
+
+Still segments are shaded, and named in a legend, only where there are any.
+Each ``draw_*`` function draws one panel on a given ``ax``.
 """
 
 from __future__ import annotations
@@ -13,16 +21,23 @@ import os
 
 import numpy as np
 
-__all__ = ["write_plots"]
+from .._figures import STILL_COLOR, decimate, legend_drawn, new_figure, note_empty, save_png
+from .._units import RATE_UNITS
 
-# Plot at most this many points per line: a 1-hour 400 Hz log would
-# otherwise make matplotlib draw 1.4 million points per axis.
-_MAX_POINTS = 4_000
+__all__ = ["write_plots", "draw_signal", "draw_drift", "draw_zoom", "draw_allan", "zoom_window",
+           "PLOT_FILES"]
 
+#: Output kind -> file name of the plots :func:`write_plots` writes.
+PLOT_FILES = {"plot_raw_vs_corrected": "raw_vs_corrected.png", "plot_drift": "drift.png",
+              "plot_allan": "allan.png"}
 
-def _decimate(t, *ys):
-    step = max(1, t.size // _MAX_POINTS)
-    return (t[::step],) + tuple(y[::step] for y in ys)
+TIME_LABEL = "time [s]"
+RATE_LABEL = "gyro [rad/s]"
+DRIFT_LABEL = "drift [rad/s]"
+
+#: Length (s) of the zoom window, at most; and of the moving mean drawn in it.
+ZOOM_SECONDS = 20.0
+MEAN_SECONDS = 1.0
 
 
 def _by_imu(result):
@@ -32,80 +47,215 @@ def _by_imu(result):
     return out
 
 
-def _grid(n_rows):
-    import matplotlib
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(n_rows, 3, figsize=(13, 2.6 * n_rows + 0.6), squeeze=False,
-                             sharex="row")
-    return plt, fig, axes
-
-
-def _shade(ax, segments):
+def _shade(ax, segments, t0, t1):
+    """Shade the still segments that overlap [t0, t1]; labelled once, and only if any."""
+    label = "still segment"
     for a, b in segments:
-        ax.axvspan(a, b, color="0.9", zorder=0)
+        if b >= t0 and a <= t1:
+            ax.axvspan(max(a, t0), min(b, t1), color=STILL_COLOR, zorder=0, lw=0, label=label)
+            label = None
+
+
+def _deg_h_axis(ax):
+    """Right-hand axis in deg/h, the unit gyro datasheets quote drift in."""
+    per = RATE_UNITS["deg/h"]
+    sec = ax.secondary_yaxis("right", functions=(lambda v: v / per, lambda v: v * per))
+    sec.set_ylabel("[deg/h]", fontsize=8)
+    sec.tick_params(labelsize=7)
+
+
+def _style(ax, title, xlabel, ylabel):
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel(xlabel, fontsize=8)
+    ax.set_ylabel(ylabel, fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(alpha=0.3)
+
+
+def draw_signal(ax, channel, segments):
+    """Raw and corrected gyro at full scale; the largest difference written in the panel."""
+    t, raw, cor = decimate(channel.times, channel.raw, channel.corrected)
+    _shade(ax, segments, channel.times[0], channel.times[-1])
+    ax.plot(t, raw, lw=0.8, color="C0", label="raw")
+    ax.plot(t, cor, lw=0.5, ls="--", color="C1", label="corrected")
+    diff = np.abs(channel.raw - channel.corrected)
+    diff = diff[np.isfinite(diff)]
+    if diff.size:
+        ax.text(0.01, 0.97, f"max |raw - corrected| = {diff.max():.2g} rad/s",
+                transform=ax.transAxes, va="top", fontsize=7,
+                bbox=dict(facecolor="white", alpha=0.7, lw=0))
+    _style(ax, f"{channel.name}" + ("" if channel.observable else " (not observable)"),
+           TIME_LABEL, RATE_LABEL)
+
+
+def draw_drift(ax, channel, segments, *, deg_h=True):
+    """The correction: the drift estimate with its +-2 sigma band."""
+    _style(ax, f"{channel.name}: drift estimate", TIME_LABEL, DRIFT_LABEL)
+    if not channel.observable:
+        note_empty(ax, "not observable in this mode:\nnot corrected (drift 0)")
+        return
+    t, d, s = decimate(channel.times, channel.drift, channel.drift_std)
+    _shade(ax, segments, channel.times[0], channel.times[-1])
+    ax.fill_between(t, d - 2 * s, d + 2 * s, alpha=0.3, lw=0, color="C2",
+                    label="+-2 sigma")
+    ax.plot(t, d, lw=0.9, color="C2", label="drift estimate")
+    if deg_h:
+        _deg_h_axis(ax)
+
+
+def zoom_window(channel, seconds=ZOOM_SECONDS):
+    """(t0, t1) of the zoom: the ``seconds``-long window (windows overlap by half) where the
+    correction is largest against the signal's own spread, ``|mean drift| / std(raw)``: a
+    still or quiet stretch, where the offset between raw and corrected shows."""
+    t = np.asarray(channel.times, dtype=np.float64)
+    n = t.size
+    if n < 4:
+        return float(t[0]), float(t[-1])
+    dt = float(np.median(np.diff(t)))
+    k = int(min(n, max(4, round(seconds / dt)))) if dt > 0 else n
+    ok = np.isfinite(channel.raw) & np.isfinite(channel.drift)
+    raw = np.where(ok, channel.raw, 0.0)
+    drift = np.where(ok, channel.drift, 0.0)
+    c = [np.concatenate([[0.0], np.cumsum(v)]) for v in (ok.astype(float), raw, raw * raw,
+                                                          drift)]
+    starts = np.arange(0, n - k + 1, max(1, k // 2))
+    cnt, s1, s2, sd = (x[starts + k] - x[starts] for x in c)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        std = np.sqrt(np.maximum(s2 / cnt - (s1 / cnt) ** 2, 0.0))
+        score = np.abs(sd / cnt) / (std + 1e-12)
+    # a window across a logging gap is no zoom
+    span = t[np.minimum(starts + k - 1, n - 1)] - t[starts]
+    score = np.where((cnt >= max(2, k // 2)) & (span <= 1.5 * seconds), score, -np.inf)
+    if not np.isfinite(score).any():
+        score = -span
+    i = int(starts[int(np.argmax(score))])
+    return float(t[i]), float(t[min(n - 1, i + k - 1)])
+
+
+def _moving_mean(t, y, seconds):
+    """Mean of ``y`` over ``seconds`` around each sample (finite samples only)."""
+    if t.size < 2:
+        return y
+    dt = float(np.median(np.diff(t)))
+    k = max(1, int(round(seconds / dt))) if dt > 0 else 1
+    ok = np.isfinite(y)
+    kernel = np.ones(k)
+    num = np.convolve(np.where(ok, y, 0.0), kernel, mode="same")
+    den = np.convolve(ok.astype(float), kernel, mode="same")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return num / den
+
+
+def draw_zoom(ax, channel, segments):
+    """Raw and corrected samples over :func:`zoom_window`, with their moving means."""
+    t0, t1 = zoom_window(channel)
+    sel = (channel.times >= t0) & (channel.times <= t1)
+    _style(ax, f"zoom {t0:.0f}-{t1:.0f} s", TIME_LABEL, RATE_LABEL)
+    if sel.sum() < 2:
+        note_empty(ax, "fewer than 2 samples in the zoom window")
+        return
+    t, raw, cor = decimate(channel.times[sel], channel.raw[sel], channel.corrected[sel])
+    _shade(ax, segments, t0, t1)
+    ax.plot(t, raw, lw=0.4, color="C0", alpha=0.35, label="raw")
+    ax.plot(t, cor, lw=0.4, color="C1", alpha=0.35, label="corrected")
+    ts = channel.times[sel]
+    ax.plot(ts, _moving_mean(ts, channel.raw[sel], MEAN_SECONDS), lw=1.4, color="C0",
+            label=f"raw, {MEAN_SECONDS:g} s mean")
+    ax.plot(ts, _moving_mean(ts, channel.corrected[sel], MEAN_SECONDS), lw=1.4, color="C1",
+            label=f"corrected, {MEAN_SECONDS:g} s mean")
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlim(t0, t1)
+
+
+def draw_allan(ax, channel_name, allan, why_missing):
+    """Allan deviation before and after, or a note saying why there is none."""
+    _style(ax, channel_name, "cluster time tau [s]", "Allan deviation [rad/s]")
+    if allan is None:
+        note_empty(ax, why_missing)
+        return
+    tau = np.asarray(allan["tau_s"])
+    ax.loglog(tau, allan["raw"], "o-", ms=3, label="raw")
+    ax.loglog(tau, allan["corrected"], "s-", ms=3, label="corrected")
+    ax.grid(True, which="major", alpha=0.3)
+
+
+def _allan_missing(result, name):
+    if not result.still_segments:
+        return "no still segment:\nno Allan deviation"
+    for w in result.warnings:
+        if w.startswith(f"{name}: no Allan deviation"):
+            return "no Allan deviation:\n" + w.split(": ", 2)[-1]
+    return "too few samples on the longest\nstill segment for an Allan deviation"
+
+
+def _grid_figure(result, title):
+    imus = _by_imu(result)
+    fig, axes = new_figure(len(imus), 3, width=13, row_height=3.0, title=title)
+    cells = []
+    for r, chans in enumerate(imus.values()):
+        used = set()
+        for c in chans:
+            col = "xyz".index(c.axis)
+            used.add(col)
+            cells.append((axes[r, col], c))
+        for col in set(range(3)) - used:          # a sensor without this axis
+            ax = axes[r, col]
+            _style(ax, f"{chans[0].imu}.{'xyz'[col]}", TIME_LABEL, RATE_LABEL)
+            note_empty(ax, "axis not logged")
+    return fig, axes, cells
+
+
+def raw_vs_corrected_figure(result):
+    """The figure of ``raw_vs_corrected.png``."""
+    chans = result.channels
+    fig, axes = new_figure(len(chans), 3, width=14, row_height=2.4,
+                           title=f"{os.path.basename(result.input)}: raw and corrected gyro "
+                                 f"({result.mode} mode)")
+    for r, c in enumerate(chans):
+        draw_signal(axes[r, 0], c, result.still_segments)
+        draw_drift(axes[r, 1], c, result.still_segments)
+        draw_zoom(axes[r, 2], c, result.still_segments)
+    for ax in axes[0]:
+        legend_drawn(ax, loc="lower right")
+    return fig
+
+
+def drift_figure(result):
+    """The figure of ``drift.png``."""
+    fig, axes, cells = _grid_figure(result, f"{os.path.basename(result.input)}: drift estimate "
+                                            "with its +-2 sigma band")
+    for ax, c in cells:
+        draw_drift(ax, c, result.still_segments)
+    for ax in axes[0]:
+        legend_drawn(ax, loc="lower right")
+    return fig
+
+
+def allan_figure(result):
+    """The figure of ``allan.png``."""
+    allan = result.metrics.get("allan", {})
+    fig, axes, cells = _grid_figure(result, f"{os.path.basename(result.input)}: Allan deviation "
+                                            "on the longest still segment")
+    for ax, c in cells:
+        draw_allan(ax, c.name, allan.get(c.name), _allan_missing(result, c.name))
+    for ax in axes.ravel():
+        if ax.get_legend_handles_labels()[0]:
+            legend_drawn(ax, loc="lower left")
+            break
+    return fig
 
 
 def write_plots(result, outdir):
-    """Write the three plots into ``outdir``; returns {kind: file name}."""
-    imus = _by_imu(result)
+    """Write the three plots into ``outdir``; returns {kind: file name}.
+
+    ``allan.png`` is written when at least one channel has an Allan
+    deviation metric (every panel without one says why).
+    """
+    figures = {"plot_raw_vs_corrected": raw_vs_corrected_figure, "plot_drift": drift_figure}
+    if result.metrics.get("allan"):
+        figures["plot_allan"] = allan_figure
     out = {}
-    plt, fig, axes = _grid(len(imus))
-    for r, (imu, chans) in enumerate(imus.items()):
-        for c in chans:
-            ax = axes[r, "xyz".index(c.axis)]
-            t, raw, cor = _decimate(c.times, c.raw, c.corrected)
-            _shade(ax, result.still_segments)
-            ax.plot(t, raw, lw=0.6, label="raw")
-            ax.plot(t, cor, lw=0.6, label="corrected")
-            ax.set_title(c.name + ("" if c.observable else " (not observable)"), fontsize=9)
-            ax.set_xlabel("time (s)")
-            ax.set_ylabel("rad/s")
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"{os.path.basename(result.input)}: raw vs corrected gyro ({result.mode} mode)")
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.9, wspace=0.3, hspace=0.55)
-    fig.savefig(os.path.join(outdir, "raw_vs_corrected.png"), dpi=90)
-    plt.close(fig)
-    out["plot_raw_vs_corrected"] = "raw_vs_corrected.png"
-
-    plt, fig, axes = _grid(len(imus))
-    for r, (imu, chans) in enumerate(imus.items()):
-        for c in chans:
-            ax = axes[r, "xyz".index(c.axis)]
-            t, d, s = _decimate(c.times, c.drift, c.drift_std)
-            _shade(ax, result.still_segments)
-            ax.fill_between(t, d - 2 * s, d + 2 * s, alpha=0.3, lw=0, label="2 sigma")
-            ax.plot(t, d, lw=0.8, label="drift estimate")
-            ax.set_title(c.name, fontsize=9)
-            ax.set_xlabel("time (s)")
-            ax.set_ylabel("rad/s")
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle("drift estimate with 2-sigma band (still segments shaded)")
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.9, wspace=0.3, hspace=0.55)
-    fig.savefig(os.path.join(outdir, "drift.png"), dpi=90)
-    plt.close(fig)
-    out["plot_drift"] = "drift.png"
-
-    allan = result.metrics.get("allan", {})
-    if allan:
-        plt, fig, axes = _grid(len(imus))
-        for r, (imu, chans) in enumerate(imus.items()):
-            for c in chans:
-                a = allan.get(c.name)
-                ax = axes[r, "xyz".index(c.axis)]
-                if a is None:
-                    ax.set_visible(False)
-                    continue
-                tau = np.asarray(a["tau_s"])
-                ax.loglog(tau, a["raw"], "o-", ms=3, label="raw")
-                ax.loglog(tau, a["corrected"], "s-", ms=3, label="corrected")
-                ax.set_title(c.name, fontsize=9)
-                ax.set_xlabel("tau (s)")
-                ax.set_ylabel("Allan dev (rad/s)")
-        axes[0, 0].legend(fontsize=8)
-        fig.suptitle("Allan deviation on the longest still segment")
-        fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.9, wspace=0.3, hspace=0.55)
-        fig.savefig(os.path.join(outdir, "allan.png"), dpi=90)
-        plt.close(fig)
-        out["plot_allan"] = "allan.png"
+    for kind, make in figures.items():
+        save_png(make(result), os.path.join(outdir, PLOT_FILES[kind]))
+        out[kind] = PLOT_FILES[kind]
     return out
