@@ -10,9 +10,9 @@ from ..series import load_series
 __all__ = ["add_series_arguments", "series_from_args", "print_json"]
 
 
-def add_series_arguments(parser, *, average=True):
+def add_series_arguments(parser, *, average=True, input_help="series file: .npy, .npz or .csv"):
     """INPUT and the options that say how to read one series from it."""
-    parser.add_argument("input", metavar="INPUT", help="series file: .npy, .npz or .csv")
+    parser.add_argument("input", metavar="INPUT", help=input_help)
     parser.add_argument("--column", help="column: index for .npy/.npz, name or index for .csv")
     parser.add_argument("--key", help="array name inside a .npz file")
     parser.add_argument("--fs", type=float, help="sample rate in Hz (when the file has none)")

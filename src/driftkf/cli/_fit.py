@@ -87,7 +87,8 @@ def add_model_arguments(parser):
 
 
 def add_arguments(parser):
-    add_series_arguments(parser)
+    add_series_arguments(parser, input_help="series file (.npy, .npz, .csv: one model) or a log "
+                         "(DataFlash .bin/.log, .tlog, .ulg: one model per gyro channel)")
     # A MAVLink log INPUT fits one model per gyro channel (driftkf.fit_log).
     from ._fit_log import add_log_arguments
     add_log_arguments(parser)

@@ -34,8 +34,10 @@ def is_log_file(path):
 def add_log_arguments(parser):
     """Options that only apply to a log INPUT."""
     parser.add_argument("--channel", action="append", metavar="NAME",
-                        help="log input: gyro channel (IMU[0].GyrX) or sensor (IMU[0]) to fit; "
-                             "repeatable; default all")
+                        help="log input: gyro channel or sensor to fit, named as 'driftkf "
+                             "inspect LOG' lists them (IMU[0].GyrX / IMU[0] on logs with an "
+                             "instance field, IMU.GyrX / IMU2 on old ones); repeatable; "
+                             "default all")
     parser.add_argument("--segment", default="auto", metavar="auto|T0:T1",
                         help="log input: still interval in seconds (default auto: the longest "
                              "detected still segment)")

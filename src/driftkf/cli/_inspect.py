@@ -43,7 +43,9 @@ def run(args):
             "channels": [_channel_row(c) for c in log.channels.values()],
             "references": [_channel_row(c) for c in log.references.values()],
             "still_segments": [[a, b] for a, b in still],
-            "armed": None if log.armed is None else [[a, b] for a, b in log.armed],
+            # always a list (empty: never armed, or not logged); armed_logged tells which
+            "armed": [[a, b] for a, b in (log.armed or [])],
+            "armed_logged": log.armed is not None,
             "gyro_offsets": {str(k): list(v) for k, v in log.gyro_offsets.items()},
             "warnings": log.warnings,
         })
