@@ -19,7 +19,7 @@ The package is arranged by concern:
 __version__ = "0.1.0"
 
 from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedError,
-                      OutputExistsError, StepError)
+                      OutputExistsError, StepError, UnsafeOutputError)
 from .series import Series, block_average, load_series
 from .models import (ARIMADrift, DriftModel, GaussMarkov, GMWMResult, NoiseSum,
                      QuantizationNoise, RandomWalk, RateRamp, WaveletARDrift, WhiteNoise,
@@ -45,7 +45,7 @@ from .scenarios import ScenarioReport, load_scenario, run_scenario
 __all__ = [
     "__version__",
     "DriftKFError", "InputError", "LogError", "ModelError", "NotFittedError",
-    "OutputExistsError", "StepError",
+    "OutputExistsError", "StepError", "UnsafeOutputError",
     "DriftModel", "load_model", "model_from_dict",
     "ARIMADrift", "WaveletARDrift", "evaluate", "Evaluation",
     "Series", "block_average", "load_series",

@@ -13,6 +13,7 @@ __all__ = [
     "StepError",
     "LogError",
     "OutputExistsError",
+    "UnsafeOutputError",
 ]
 
 
@@ -42,3 +43,9 @@ class LogError(InputError):
 
 class OutputExistsError(DriftKFError, FileExistsError):
     """An output exists and ``force`` was not given."""
+
+
+class UnsafeOutputError(OutputExistsError):
+    """An output that would destroy data, refused even with ``force``: it is an input,
+    a folder holding an input, or a folder driftkf did not write (see
+    :func:`driftkf._output.check_output`)."""

@@ -1,18 +1,59 @@
-"""Writing outputs atomically, and never over an existing one without ``force``."""
+"""Writing outputs atomically, and never in a way that destroys data.
+
+The rules every command and API writer follows (docs/user_guide.md, "Outputs"):
+
+- an output is written under a temporary name beside it (``.tmp-<name>-XXXXXXXX``)
+  and renamed when complete, so a reader never sees half of it;
+- an existing output is refused unless ``force``;
+- an output equal to an input, or an output folder containing an input, is
+  refused even with ``force`` (paths compared after resolving symbolic links,
+  ``..`` and relative paths; the same file under two names counts too);
+- ``force`` replaces a *folder* only when driftkf wrote it: the folder carries
+  driftkf's manifest :data:`MANIFEST_NAME` listing every file it holds with
+  its size, and holds nothing else. A folder without the manifest, with a
+  file or sub-folder the manifest does not list, or with a file whose size
+  changed, is refused naming the reason. ``force`` never replaces a file by
+  a folder or a folder by a file;
+- an output whose parent path is a file is refused;
+- :func:`check_output` makes every one of these checks without touching
+  anything, so a command runs it before any computation;
+- temporaries left by a killed run (``.tmp-<name>-*`` / ``.old-<name>-*``
+  beside the output) are removed by the next write of the same output; a
+  temporary that a running writer still holds (an advisory lock) is left alone.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
+import re
 import shutil
+import stat
 import tempfile
 
 import numpy as np
 
-from ._errors import OutputExistsError
+from . import __version__
+from ._errors import InputError, OutputExistsError, UnsafeOutputError
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path", "atomic_dir", "json_ready"]
+try:  # advisory locks tell a live temporary from a dead run's (POSIX)
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: an open file cannot be removed anyway
+    fcntl = None
+
+__all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path", "atomic_dir", "json_ready",
+           "check_output", "refuse_input_overlap", "remove_stale_temporaries",
+           "MANIFEST_NAME", "MANIFEST_FORMAT"]
+
+#: driftkf's marker in every output folder it writes: the files it wrote and their sizes.
+MANIFEST_NAME = ".driftkf-manifest.json"
+MANIFEST_FORMAT = "driftkf-output"
+MANIFEST_VERSION = 1
+
+# tempfile's random suffix: 8 characters of [a-z0-9_]
+_TEMP_RE = r"[a-z0-9_]{8}"
 
 
 def _umask():
@@ -21,60 +62,291 @@ def _umask():
     return mask
 
 
-def _refuse_existing(path, force):
-    if os.path.lexists(path) and not force:
-        raise OutputExistsError(f"{path} exists; pass --force (force=True) to overwrite it")
+# ------------------------------------------------------------------------------- the checks
+
+def _same(a, b):
+    """True when the paths ``a`` and ``b`` name the same file (links, ``..``, hard links)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
-@contextlib.contextmanager
-def atomic_path(path, *, force=False):
-    """Yield a temporary file name beside ``path``; rename it to ``path`` on success.
+def _inside(path, folder):
+    """True when ``path`` resolves to something inside ``folder`` (resolved too)."""
+    p, f = os.path.realpath(path), os.path.realpath(folder)
+    return p != f and p.startswith(f.rstrip(os.sep) + os.sep)
 
-    On an exception the temporary file is removed and ``path`` is untouched.
+
+def _check_parent(path):
+    """The nearest existing ancestor of ``path`` must be a folder."""
+    parent = os.path.dirname(os.path.abspath(path))
+    while parent and not os.path.lexists(parent):
+        up = os.path.dirname(parent)
+        if up == parent:
+            break
+        parent = up
+    if parent and not os.path.isdir(parent):
+        raise InputError(f"cannot write {path}: {parent} is a file, not a folder")
+
+
+def refuse_input_overlap(path, inputs=()):
+    """Refuse an output ``path`` that is one of ``inputs`` or a folder holding one.
+
+    Also refuses an output whose parent path is a file. Touches nothing.
+
+    Raises
+    ------
+    UnsafeOutputError
+        ``path`` names an input (symbolic links, relative paths and hard
+        links resolved), or an input lies inside ``path``.
+    InputError
+        ``path`` is empty, or an ancestor of it is a file.
     """
     path = os.fspath(path)
-    _refuse_existing(path, force)
+    if not path:
+        raise InputError("the output path is empty")
+    for inp in inputs:
+        if inp is None:
+            continue
+        inp = os.fspath(inp)
+        if _same(path, inp):
+            raise UnsafeOutputError(f"output {path} is the input {inp}; refusing to overwrite "
+                                    "an input (even with --force)")
+        if _inside(inp, path):
+            raise UnsafeOutputError(f"output {path} contains the input {inp}; refusing to "
+                                    "replace a folder holding an input (even with --force)")
+    _check_parent(path)
+
+
+def _manifest_problem(folder):
+    """Why ``folder`` is not a folder driftkf wrote and left unchanged; None when it is."""
+    mpath = os.path.join(folder, MANIFEST_NAME)
+    try:
+        with open(mpath, encoding="utf-8") as fh:
+            manifest = json.load(fh)
+    except FileNotFoundError:
+        return (f"has no driftkf manifest ({MANIFEST_NAME}), so driftkf did not write it "
+                "(or an older driftkf did)")
+    except (OSError, ValueError, RecursionError):
+        return f"has a damaged driftkf manifest ({MANIFEST_NAME})"
+    files = manifest.get("files") if isinstance(manifest, dict) else None
+    folders = manifest.get("folders", []) if isinstance(manifest, dict) else None
+    if (manifest.get("format") != MANIFEST_FORMAT if isinstance(manifest, dict) else True) \
+            or not isinstance(files, dict) or not isinstance(folders, list):
+        return f"has a damaged driftkf manifest ({MANIFEST_NAME})"
+    folders = set(folders)
+    for root, dirs, names in os.walk(folder):
+        for name in dirs + names:
+            full = os.path.join(root, name)
+            rel = os.path.relpath(full, folder).replace(os.sep, "/")
+            if rel == MANIFEST_NAME:
+                continue
+            st = os.lstat(full)
+            if stat.S_ISLNK(st.st_mode):
+                return f"holds the link {rel}, which driftkf did not write"
+            if stat.S_ISDIR(st.st_mode):
+                if rel not in folders:
+                    return f"holds the folder {rel}, which driftkf did not write"
+            elif rel not in files:
+                return f"holds {rel}, which driftkf did not write"
+            elif files[rel] != st.st_size:
+                return (f"holds {rel}, changed since driftkf wrote it ({st.st_size} bytes, "
+                        f"{files[rel]} in the manifest)")
+    return None
+
+
+def check_output(path, *, inputs=(), force=False, folder=False):
+    """Check that writing the output ``path`` can destroy nothing; return ``path``.
+
+    Makes every check of the module docstring without writing anything: run
+    it before the work that produces the output.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The output file, or folder with ``folder=True``.
+    inputs : sequence of str or path-like
+        The files the output is computed from (never overwritten).
+    force : bool
+        Replace an existing output (a folder only if driftkf wrote it).
+    folder : bool
+        The output is a folder.
+
+    Returns
+    -------
+    str
+        ``path`` as a string (a folder without its trailing separator).
+
+    Raises
+    ------
+    OutputExistsError
+        ``path`` exists and ``force`` is false.
+    UnsafeOutputError
+        (an OutputExistsError) ``path`` is or contains an input, or ``force``
+        would replace a folder driftkf did not write, or change a file into a
+        folder or a folder into a file.
+    InputError
+        ``path`` is empty or its parent is a file.
+    """
+    path = os.fspath(path)
+    if folder:
+        path = path.rstrip("/" + os.sep) or os.sep
+    refuse_input_overlap(path, inputs)
+    if not os.path.lexists(path):
+        return path
+    if not force:
+        raise OutputExistsError(f"{path} exists; pass --force (force=True) to replace it")
+    is_dir = os.path.isdir(path) and not os.path.islink(path)
+    if folder:
+        if not is_dir:
+            raise UnsafeOutputError(f"{path} is not a folder; --force replaces only an output "
+                                    "folder driftkf wrote")
+        problem = _manifest_problem(path)
+        if problem:
+            raise UnsafeOutputError(f"--force refused: {path} {problem}; remove it yourself if "
+                                    "nothing in it is needed")
+    elif is_dir:
+        raise UnsafeOutputError(f"{path} is a folder; --force does not replace a folder by a file")
+    return path
+
+
+# ------------------------------------------------------------------------ leftovers, locks
+
+def _lock(fd):
+    """Hold an advisory lock on ``fd`` while the temporary is being written."""
+    if fcntl is not None:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def _abandoned(path):
+    """True when no live writer holds the temporary ``path`` (its writer died)."""
+    if fcntl is None:  # pragma: no cover
+        return True
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False  # a running writer holds it
+    finally:
+        os.close(fd)
+    return True
+
+
+def remove_stale_temporaries(path):
+    """Remove what a killed writer of ``path`` left beside it; return the names removed.
+
+    Only ``.tmp-<name>-XXXXXXXX`` and ``.old-<name>-XXXXXXXX`` (the names
+    this module makes for ``path``) in the folder of ``path`` are touched,
+    and only when no running writer holds them.
+    """
+    parent, name = os.path.split(os.path.abspath(os.fspath(path)))
+    pattern = re.compile(r"^\.(tmp|old)-" + re.escape(name) + "-" + _TEMP_RE + "$")
+    try:
+        entries = os.listdir(parent)
+    except OSError:
+        return []
+    removed = []
+    for entry in sorted(entries):
+        full = os.path.join(parent, entry)
+        if not pattern.match(entry) or not _abandoned(full):
+            continue
+        if os.path.isdir(full) and not os.path.islink(full):
+            shutil.rmtree(full, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                os.unlink(full)
+        removed.append(entry)
+    return removed
+
+
+# -------------------------------------------------------------------------------- writers
+
+@contextlib.contextmanager
+def atomic_path(path, *, force=False, inputs=()):
+    """Yield a temporary file name beside ``path``; rename it to ``path`` on success.
+
+    The checks of :func:`check_output` come first. On an exception the
+    temporary file is removed and ``path`` is untouched.
+    """
+    path = check_output(path, inputs=inputs, force=force)
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
+    remove_stale_temporaries(path)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-" + os.path.basename(path) + "-", dir=directory)
-    os.close(fd)
-    # mkstemp makes the file private (0600); an output gets the mode open() would give it.
-    os.chmod(tmp, 0o666 & ~_umask())
     try:
+        _lock(fd)
+        # mkstemp makes the file private (0600); an output gets the mode open() would give it.
+        os.chmod(tmp, 0o666 & ~_umask())
         yield tmp
+        check_output(path, inputs=inputs, force=force)  # nothing appeared meanwhile
         os.replace(tmp, path)
     finally:
+        os.close(fd)
         if os.path.exists(tmp):
             os.unlink(tmp)
 
 
-def atomic_write_bytes(path, data, *, force=False):
-    with atomic_path(path, force=force) as tmp:
+def atomic_write_bytes(path, data, *, force=False, inputs=()):
+    with atomic_path(path, force=force, inputs=inputs) as tmp:
         with open(tmp, "wb") as fh:
             fh.write(data)
 
 
-def atomic_write_text(path, text, *, force=False):
-    atomic_write_bytes(path, text.encode("utf-8"), force=force)
+def atomic_write_text(path, text, *, force=False, inputs=()):
+    atomic_write_bytes(path, text.encode("utf-8"), force=force, inputs=inputs)
+
+
+def _write_manifest(folder):
+    """Write driftkf's manifest into ``folder``: every file (with its size) and sub-folder."""
+    files, folders = {}, []
+    for root, dirs, names in os.walk(folder):
+        for d in dirs:
+            folders.append(os.path.relpath(os.path.join(root, d), folder).replace(os.sep, "/"))
+        for n in names:
+            full = os.path.join(root, n)
+            rel = os.path.relpath(full, folder).replace(os.sep, "/")
+            if rel != MANIFEST_NAME and not os.path.islink(full):
+                files[rel] = os.lstat(full).st_size
+    # no time stamp: the same outputs give the same manifest bytes
+    manifest = {"format": MANIFEST_FORMAT, "version": MANIFEST_VERSION,
+                "written_by": f"driftkf {__version__}",
+                "note": "driftkf --force replaces this folder only while it holds exactly "
+                        "these files",
+                "files": dict(sorted(files.items())), "folders": sorted(folders)}
+    with open(os.path.join(folder, MANIFEST_NAME), "w", encoding="utf-8") as fh:
+        json.dump(manifest, fh, indent=1)
+        fh.write("\n")
 
 
 @contextlib.contextmanager
-def atomic_dir(path, *, force=False):
+def atomic_dir(path, *, force=False, inputs=()):
     """Yield a temporary directory beside ``path``; it becomes ``path`` on success.
 
-    An existing ``path`` is refused unless ``force``; with ``force`` it is
-    replaced only once the new one is complete, so a reader never sees a
-    half-written directory under the final name.
+    The checks of :func:`check_output` (``folder=True``) come first, and
+    again just before an existing ``path`` is replaced. The finished folder
+    gets driftkf's manifest :data:`MANIFEST_NAME`. With ``force`` an
+    existing driftkf folder is replaced only once the new one is complete, so
+    a reader never sees a half-written directory under the final name.
     """
-    path = os.fspath(path).rstrip("/") or "/"
-    _refuse_existing(path, force)
+    path = check_output(path, inputs=inputs, force=force, folder=True)
     parent = os.path.dirname(os.path.abspath(path))
     os.makedirs(parent, exist_ok=True)
+    remove_stale_temporaries(path)
     tmp = tempfile.mkdtemp(prefix=".tmp-" + os.path.basename(path) + "-", dir=parent)
-    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp's 0700, as os.mkdir would have made it
+    fd = os.open(tmp, os.O_RDONLY)
     try:
+        _lock(fd)
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp's 0700, as os.mkdir would have made it
         yield tmp
+        _write_manifest(tmp)
         if os.path.lexists(path):
+            check_output(path, inputs=inputs, force=force, folder=True)
             old = tempfile.mkdtemp(prefix=".old-" + os.path.basename(path) + "-", dir=parent)
             os.rmdir(old)
             os.replace(path, old)
@@ -83,6 +355,7 @@ def atomic_dir(path, *, force=False):
         else:
             os.replace(tmp, path)
     finally:
+        os.close(fd)
         if os.path.exists(tmp):
             shutil.rmtree(tmp, ignore_errors=True)
 

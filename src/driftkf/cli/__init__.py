@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from .._errors import DriftKFError
@@ -66,3 +67,21 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("driftkf: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        return _broken_pipe()
+
+
+def _broken_pipe():
+    """The reader of stdout went away (``driftkf inspect --json LOG | head``): stop quietly.
+
+    stdout is pointed at the null device so that the interpreter's last flush
+    finds no pipe to fail on (the recipe of Python's ``signal`` documentation);
+    the exit code is the shell's for a command ended by SIGPIPE.
+    """
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # stdout is not a real file (tests)
+        pass
+    return 141

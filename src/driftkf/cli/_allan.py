@@ -2,6 +2,7 @@
 
 import math
 
+from .._output import check_output
 from ..allan import allan_variance, noise_coefficients, plot_allan, wavelet_variance
 from ._common import add_series_arguments, print_json, series_from_args
 
@@ -31,6 +32,8 @@ def _fmt(v):
 
 
 def run(args):
+    if args.plot:
+        check_output(args.plot, inputs=[args.input], force=args.force)  # before the work
     s = series_from_args(args)
     av = allan_variance(s.values, s.fs, taus=args.taus, convention=args.convention)
     coef = noise_coefficients(av)

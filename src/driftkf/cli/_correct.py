@@ -82,6 +82,7 @@ def run(args):
     from ..correction import correct_log, load_models, write_correction
     from ..fleet import run_fleet
     from .._errors import InputError
+    from .._output import check_output, refuse_input_overlap
 
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers must be at least 1")
@@ -89,10 +90,18 @@ def run(args):
         raise InputError("--average must be at least 1")
     if args.retries < 0:
         raise InputError("--retries must be at least 0")
+    single = len(args.logs) == 1 and args.scheduler is None
+    inputs = [*args.logs, args.model]
+    # Before any computation: one log's OUTDIR is replaced as a whole (check it all);
+    # several logs get sub-folders of OUTDIR, which must hold no input either.
+    if single:
+        check_output(args.output, inputs=inputs, force=args.force, folder=True)
+    else:
+        refuse_input_overlap(args.output, inputs)
     models = load_models(args.model) if args.model else None
     kwargs = {"models": models, "fit": None if models is not None else args.fit,
               "average": args.average, "reference": args.reference, "causal": args.causal}
-    if len(args.logs) == 1 and args.scheduler is None:
+    if single:
         result = correct_log(args.logs[0], progress=not args.quiet, **kwargs)
         written = write_correction(result, args.output, force=args.force,
                                    plots=not args.no_plots)

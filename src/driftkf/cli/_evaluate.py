@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from .._errors import InputError
-from .._output import _refuse_existing, atomic_dir
+from .._output import atomic_dir, check_output
 from ..evaluation import EVAL_PROTOCOLS, evaluate
 from ._common import add_series_arguments, print_json, series_from_args
 from ._fit import METHODS, add_model_arguments
@@ -42,7 +42,7 @@ def run(args):
     if unknown:
         raise InputError(f"unknown --method {unknown[0]!r}; known: {', '.join(sorted(METHODS))}")
     if args.plot:
-        _refuse_existing(args.plot, args.force)  # before the work, not after it
+        check_output(args.plot, inputs=[args.input], force=args.force, folder=True)  # before the work
     series = series_from_args(args)
     # the series is already block-averaged: the models run at its step
     model_args = argparse.Namespace(**{**vars(args), "average": 1, "protocol": "causal"})
@@ -55,7 +55,7 @@ def run(args):
 
         wavelet = next((m for (name, proto), m in ev.models.items()
                         if m.kind == "wavelet-ar"), None)
-        with atomic_dir(args.plot, force=args.force) as tmp:
+        with atomic_dir(args.plot, force=args.force, inputs=[args.input]) as tmp:
             plot_evaluation(ev, series.values, tmp, title=series.source, wavelet_model=wavelet)
     if args.json:
         out = ev.to_dict()

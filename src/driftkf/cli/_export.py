@@ -1,6 +1,6 @@
 """``driftkf export``: a fitted noise model as Kalibr, ArduPilot EKF3 or PX4 EKF2 parameters."""
 
-from .._output import atomic_write_text
+from .._output import atomic_write_text, check_output
 from ..exports import DEFAULT_GM_SPLIT_S, EXPORT_FORMATS, export_model
 from ..models import load_model
 
@@ -26,11 +26,13 @@ def add_arguments(parser):
 
 
 def run(args):
+    if args.output:
+        check_output(args.output, inputs=[args.model], force=args.force)
     model = load_model(args.model)
     text = export_model(model, args.format, ekf_dt=args.ekf_dt, update_rate=args.update_rate,
                         gm_split_s=args.gm_split)
     if args.output:
-        atomic_write_text(args.output, text, force=args.force)
+        atomic_write_text(args.output, text, force=args.force, inputs=[args.model])
         print(f"wrote {args.output} ({args.format})")
     else:
         print(text, end="")

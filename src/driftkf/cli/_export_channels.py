@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import io
-import os
 
 import numpy as np
 
-from .._errors import InputError, OutputExistsError
-from .._output import atomic_path, atomic_write_text
+from .._errors import InputError
+from .._output import atomic_path, atomic_write_text, check_output
 from ..logio import read_log
 
 NAME = "export-channels"
@@ -39,7 +38,7 @@ def _labels(pa, labels, lengths):
     return pa.DictionaryArray.from_arrays(pa.array(codes), dictionary).cast(pa.string())
 
 
-def _write_parquet(out, chans, force):
+def _write_parquet(out, chans, force, inputs):
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -55,31 +54,29 @@ def _write_parquet(out, chans, force):
                           pa.float64()),
         "units": _labels(pa, [c.units for c in chans], lengths),
     })
-    with atomic_path(out, force=force) as tmp:
+    with atomic_path(out, force=force, inputs=inputs) as tmp:
         pq.write_table(table, tmp)
 
 
-def _write_csv(out, chans, force):
+def _write_csv(out, chans, force, inputs):
     buf = io.StringIO()
     buf.write("channel,time_s,value,units\n")
     for c in chans:
         # repr of a Python float round-trips exactly
         buf.writelines(f"{c.name},{t!r},{v!r},{c.units}\n"
                        for t, v in zip(c.times.tolist(), c.values.tolist()))
-    atomic_write_text(out, buf.getvalue(), force=force)
+    atomic_write_text(out, buf.getvalue(), force=force, inputs=inputs)
 
 
 def run(args):
-    out = os.fspath(args.output)
-    if os.path.lexists(out) and not args.force:
-        # before decoding the log, which can take a while
-        raise OutputExistsError(f"{out} exists; pass --force to overwrite it")
+    # before decoding the log, which can take a while
+    out = check_output(args.output, inputs=[args.log], force=args.force)
     log = read_log(args.log)
     chans = _channels(log, args.references)
     if out.lower().endswith(".parquet"):
-        _write_parquet(out, chans, args.force)
+        _write_parquet(out, chans, args.force, [args.log])
     else:
-        _write_csv(out, chans, args.force)
+        _write_csv(out, chans, args.force, [args.log])
     n = sum(len(c) for c in chans)
     print(f"wrote {n} samples of {len(chans)} channels to {out}")
     return 0

@@ -8,6 +8,7 @@ other modules add their methods to it (and their options with
 from __future__ import annotations
 
 from .._errors import InputError
+from .._output import check_output
 from ..models import ARIMADrift, WaveletARDrift
 from ._common import add_series_arguments, print_json, series_from_args
 
@@ -110,6 +111,8 @@ def build_model(args):
 
 def run(args):
     from ._fit_log import is_log_file, run_log_fit, run_pool_fit
+    # before any fitting: the model file must not replace an input
+    check_output(args.output, inputs=[args.input, *(args.more_logs or [])], force=args.force)
     if args.pool or args.more_logs:
         return run_pool_fit(args)
     if is_log_file(args.input):

@@ -133,12 +133,15 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
     ------
     OutputExistsError
         ``outdir`` exists and ``force`` is false.
+    UnsafeOutputError
+        ``outdir`` is or contains the input log, or ``force`` would replace
+        a folder driftkf did not write (see :func:`driftkf._output.check_output`).
     """
     from ._log_rewrite import write_corrected_log
     from ._pipeline import compute_metrics
 
     written = {}
-    with atomic_dir(outdir, force=force) as tmp:
+    with atomic_dir(outdir, force=force, inputs=[result.input]) as tmp:
         if log_copy:
             name, note = write_corrected_log(result, tmp)
             if name:
