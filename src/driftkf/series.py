@@ -18,7 +18,12 @@ from ._checks import positive
 from ._errors import InputError
 from ._units import normalise_rate_unit, to_rad_s
 
-__all__ = ["Series", "load_series", "block_average", "check_series", "check_fs"]
+__all__ = ["Series", "load_series", "block_average", "check_series", "check_fs", "MAX_ABS_VALUE"]
+
+#: Largest magnitude a series value may have (in the file's units or rad/s). No gyro
+#: measures 1e12 of any rate unit; such values are a unit or file error, and their
+#: squares and sums (variances, Allan variances) would overflow float64 near 1e154.
+MAX_ABS_VALUE = 1e12
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,11 @@ def check_series(y, *, name="series", min_length=2):
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
         raise InputError(f"{name} has {int(bad.sum())} NaN/inf values (first at index {first})")
+    big = np.abs(y) > MAX_ABS_VALUE
+    if big.any():
+        first = int(np.flatnonzero(big)[0])
+        raise InputError(f"{name} has {int(big.sum())} values beyond +-{MAX_ABS_VALUE:g} (first "
+                         f"{float(y[first]):g} at index {first}): not an angular rate; check the units")
     if np.ptp(y) == 0.0:
         raise InputError(f"{name} is constant ({y[0]!r}): nothing to model (dead channel?)")
     return y
@@ -130,8 +140,8 @@ def _pick_column(arr, column, source):
 def _load_npy(path, column):
     try:
         arr = np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
-        raise InputError(f"{path} is not a readable .npy file: {exc}") from None
+    except (ValueError, OSError, EOFError) as exc:  # EOFError: an empty or cut file
+        raise InputError(f"{path} is not a readable .npy file: {exc or 'empty'}") from None
     return _pick_column(arr, column, path), {}
 
 
@@ -143,8 +153,8 @@ def _npz_scalar(npz, key):
 def _load_npz(path, column, key):
     try:
         npz = np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
-        raise InputError(f"{path} is not a readable .npz file: {exc}") from None
+    except (ValueError, OSError, EOFError) as exc:  # EOFError: an empty or cut file
+        raise InputError(f"{path} is not a readable .npz file: {exc or 'empty'}") from None
     with npz:
         arrays = [k for k in npz.files if npz[k].ndim >= 1]
         if key is None:
@@ -168,8 +178,13 @@ def _load_npz(path, column, key):
 
 
 def _load_csv(path, column):
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except csv.Error as exc:
+        raise InputError(f"{path} is not a readable CSV file: {exc}") from None
     rows = [r for r in rows if r and not r[0].lstrip().startswith("#")]
     if not rows:
         raise InputError(f"{path} is empty")

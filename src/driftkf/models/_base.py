@@ -16,6 +16,7 @@ import os
 
 import numpy as np
 
+from .._checks import positive
 from .._errors import InputError, ModelError, NotFittedError
 from .._units import to_rad_s
 from ..series import block_average, check_fs, check_series
@@ -164,6 +165,13 @@ class DriftModel:
     def _set_fitted_state(self, state):
         """Inverse of :meth:`_fitted_state`."""
 
+    def _check_loaded(self):
+        """Raise ValueError (or ModelError) when a loaded fitted state is inconsistent.
+
+        Called by :func:`model_from_dict` after :meth:`_set_fitted_state`;
+        subclasses check what their state must satisfy (lengths, counts).
+        """
+
     def to_dict(self):
         """Versioned JSON-ready description: hyper-parameters and learned values."""
         d = {"format": MODEL_FORMAT, "version": MODEL_FORMAT_VERSION, "kind": self.kind,
@@ -187,10 +195,17 @@ class DriftModel:
 def model_from_dict(d):
     """Rebuild a model (fitted or not) from :meth:`DriftModel.to_dict` output.
 
+    This is the one place a model file is validated against its schema:
+    ``dt`` and ``fs_in`` positive and finite, ``n_fit`` a count, the
+    kind's own fitted state complete and consistent (e.g. a noise model's
+    ``end_state`` has one value per state, a noise sum has terms matching its
+    components).
+
     Raises
     ------
     InputError
-        Not a driftkf model, unknown kind or a newer format version.
+        Not a driftkf model, unknown kind, a newer format version, or bad
+        parameters or fitted state (naming what is wrong).
     """
     if not isinstance(d, dict) or d.get("format") != MODEL_FORMAT:
         raise InputError("not a driftkf model description (missing format: driftkf-model)")
@@ -210,11 +225,18 @@ def model_from_dict(d):
     fitted = d.get("fitted")
     if fitted is not None:
         try:
-            model.dt_ = float(fitted["dt"])
-            model.fs_in_ = float(fitted["fs_in"])
+            if not isinstance(fitted, dict):
+                raise TypeError(f"fitted must be an object, got {type(fitted).__name__}")
+            model.dt_ = positive("dt", fitted["dt"], unit="s")
+            model.fs_in_ = positive("fs_in", fitted["fs_in"], unit="Hz")
             model.n_fit_ = int(fitted["n_fit"])
+            if model.n_fit_ < 0:
+                raise ValueError(f"n_fit must be >= 0, got {model.n_fit_}")
             model._set_fitted_state(fitted)
-        except (KeyError, TypeError, ValueError) as exc:
+            model._check_loaded()
+        except (InputError, ModelError) as exc:
+            raise InputError(f"bad fitted state for {kind}: {exc}") from None
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
             raise InputError(f"bad fitted state for {kind}: {exc!r}") from None
     return model
 
@@ -232,3 +254,7 @@ def read_json(path):
             return json.load(fh)
     except json.JSONDecodeError as exc:
         raise InputError(f"{path} is not valid JSON: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path} is not UTF-8 JSON ({exc.reason} at byte {exc.start})") from None
+    except RecursionError:
+        raise InputError(f"{path} is nested too deeply to be a driftkf file") from None

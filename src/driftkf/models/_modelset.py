@@ -88,8 +88,11 @@ class ModelSet:
         models = d.get("models")
         if not isinstance(models, dict) or not models:
             raise InputError("driftkf-models file has no models")
-        return cls({str(k): model_from_dict(v) for k, v in models.items()},
-                   d.get("provenance") or {})
+        provenance = d.get("provenance") or {}
+        if not isinstance(provenance, dict):
+            raise InputError(f"driftkf-models provenance must be an object, got "
+                             f"{type(provenance).__name__}")
+        return cls({str(k): model_from_dict(v) for k, v in models.items()}, provenance)
 
 
 def load_models(path):

@@ -223,6 +223,15 @@ class _NoiseModel(DriftModel):
         self._set_learned(**learned)
         self._end_state_ = np.asarray(d["end_state"], dtype=np.float64)
 
+    def _check_loaded(self):
+        n = self._core_state_space().n_states
+        if self._end_state_.shape != (n,):
+            raise ModelError(f"end_state has shape {self._end_state_.shape}; the model has {n} "
+                             "states")
+        if not (np.isfinite(self._end_state_).all() and math.isfinite(self.mean_)
+                and math.isfinite(self.level_var_)):
+            raise ModelError("mean, level_var and end_state must be finite")
+
     def parameters(self):
         """Per-sample and physical parameters as a JSON-ready dict (see module docstring)."""
         self._check_fitted()
@@ -760,7 +769,25 @@ class NoiseSum(_NoiseModel):
         return d
 
     def _set_fitted_state(self, d):
-        self.terms_ = [model_from_dict(t) for t in d["terms"]]
+        terms = d["terms"]
+        # the terms are the basic models, never sums (a file cannot nest sums without end)
+        bad = [t.get("kind") if isinstance(t, dict) else t for t in terms
+               if not isinstance(t, dict) or t.get("kind") not in NOISE_COMPONENTS]
+        if bad:
+            raise ModelError(f"noise-sum terms must be of the kinds {', '.join(NOISE_COMPONENTS)}; "
+                             f"got {bad[0]!r}")
+        self.terms_ = [model_from_dict(t) for t in terms]
         self.components_ = [str(c) for c in d.get("components", [t.kind for t in self.terms_])]
         self.gmwm_ = dict(d.get("gmwm") or {})
         super()._set_fitted_state(d)
+
+    def _check_loaded(self):
+        if not self.terms_:
+            raise ModelError("a noise sum needs at least one term; this one has none")
+        kinds = [t.kind for t in self.terms_]
+        if self.components_ != kinds:
+            raise ModelError(f"components {self.components_} do not match the terms {kinds}")
+        steps = sorted({t.dt_ for t in self.terms_})
+        if any(not math.isclose(s, self.dt_, rel_tol=1e-9) for s in steps):
+            raise ModelError(f"terms have steps {steps} s; the sum has {self.dt_} s")
+        super()._check_loaded()

@@ -55,9 +55,9 @@ def _check_wavelet(wavelet, mode, level, n):
         raise ModelError(f"unknown extension mode {mode!r}; use one of {', '.join(pywt.Modes.modes)}")
     if isinstance(level, bool) or int(level) != level or level < 1:
         raise ModelError(f"level must be a positive integer, got {level!r}")
-    max_level = pywt.dwt_max_level(n, w.dec_len)
-    if level > max_level:
-        need = (w.dec_len - 1) * 2 ** int(level)
+    # Python integers: a huge level is refused here, not overflowed in PyWavelets' C code
+    need = (w.dec_len - 1) * 2 ** int(level)
+    if int(n) < need:
         raise ModelError(f"{n} steps are too few for a level-{level} {wavelet} decomposition "
                          f"(needs at least {need})")
     return w

@@ -360,6 +360,11 @@ def load_scenario(path):
             data = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{os.path.basename(path)}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{os.path.basename(path)}: not UTF-8 TOML ({exc.reason} at byte "
+                         f"{exc.start})") from None
+    except RecursionError:
+        raise InputError(f"{os.path.basename(path)}: nested too deeply to be a scenario") from None
     spec = parse_scenario(data, source=os.path.basename(path))
     spec["path"] = path
     return spec
