@@ -96,7 +96,9 @@ def _origins(n, n_fit, horizon, n_origins):
                          f"{n_fit} fit steps with horizon {horizon}")
     if isinstance(n_origins, bool) or int(n_origins) != n_origins or n_origins < 1:
         raise ModelError(f"n_origins must be a positive integer, got {n_origins!r}")
-    return np.unique(np.linspace(first, last, int(n_origins)).round().astype(np.int64))
+    # more origins than steps in [first, last] repeat steps: bound the work by the series
+    count = min(int(n_origins), last - first + 1)
+    return np.unique(np.linspace(first, last, count).round().astype(np.int64))
 
 
 def _truth(y, origins, horizon):
