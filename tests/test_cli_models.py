@@ -7,6 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from driftkf import ARIMADrift, WaveletARDrift, load_model, load_series
+from driftkf._output import MANIFEST_NAME
 
 from conftest import REPO
 
@@ -43,7 +44,8 @@ def test_evaluate_plot_writes_figures_and_refuses_existing(run_cli, tmp_path):
     out_dir = tmp_path / "figs"
     code, out, err = run_cli("evaluate", DEMO, "--origins", "20", "--average", "10", "--plot", out_dir)
     assert code == 0, err
-    names = sorted(p.name for p in out_dir.iterdir())
+    names = sorted(p.name for p in out_dir.iterdir() if p.name != MANIFEST_NAME)
+    assert (out_dir / MANIFEST_NAME).is_file()   # driftkf's marker: --force may replace it
     assert names == sorted(["raw_series.png", "differenced_series.png", "forecast_vs_measured.png",
                             "forecast_error.png", "wavelet_parts.png"])
     assert all((out_dir / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)

@@ -5,7 +5,7 @@ import os
 import pytest
 
 from driftkf import OutputExistsError
-from driftkf._output import atomic_dir, atomic_write_text
+from driftkf._output import MANIFEST_NAME, atomic_dir, atomic_write_text
 
 
 def test_refuses_existing_file_without_force(tmp_path):
@@ -35,8 +35,22 @@ def test_dir_replaced_only_when_complete(tmp_path):
             pass
     with atomic_dir(out, force=True) as tmp:
         open(os.path.join(tmp, "new"), "w").close()
-    assert os.listdir(out) == ["new"]
+    assert sorted(os.listdir(out)) == sorted([MANIFEST_NAME, "new"])
     assert sorted(os.listdir(tmp_path)) == ["out"]
+
+
+def test_manifest_lists_what_was_written(tmp_path):
+    import json
+    out = tmp_path / "out"
+    with atomic_dir(out) as tmp:
+        os.mkdir(os.path.join(tmp, "sub"))
+        with open(os.path.join(tmp, "sub", "a.txt"), "w") as fh:
+            fh.write("abc")
+        with open(os.path.join(tmp, "b.bin"), "wb") as fh:
+            fh.write(b"\0" * 10)
+    m = json.loads((out / MANIFEST_NAME).read_text())
+    assert m["format"] == "driftkf-output"
+    assert m["files"] == {"b.bin": 10, "sub/a.txt": 3} and m["folders"] == ["sub"]
 
 
 def test_outputs_get_the_usual_modes_not_mkstemps_private_ones(tmp_path):
