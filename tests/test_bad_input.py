@@ -41,9 +41,8 @@ def _scenario(line_from, line_to):
     return text.replace(line_from, line_to, 1)
 
 
-def _files(root, fitted_sum):
-    """name -> bytes of every bad input file (written into ``root``)."""
-    rng = np.random.default_rng(1)
+def _files(fitted_sum):
+    """name -> bytes of every bad input file (None: written by the fixture)."""
     good = {"format": "driftkf-models", "version": 1, "models": {"IMU[0].GyrX": fitted_sum}}
     return {
         "latin1.csv": b"gyro\xe9\n1.0\n2.0\n3.0\n",
@@ -75,7 +74,7 @@ def _files(root, fitted_sum):
 
 @pytest.fixture
 def bad(tmp_path, fitted_sum):
-    for name, data in _files(tmp_path, fitted_sum).items():
+    for name, data in _files(fitted_sum).items():
         if data is not None:
             (tmp_path / name).write_bytes(data)
     rng = np.random.default_rng(2)
@@ -145,6 +144,7 @@ CASES = [
      "at least one term"),
     ("correct-parent-is-a-file", ["correct", LOG, "-o", "{d}/afile/out"], "is a file"),
     ("correct-many-parent-is-a-file", ["correct", LOG, LOG, "-o", "{d}/afile/out"], "is a file"),
+    ("correct-many-output-is-a-file", ["correct", LOG, LOG, "-o", "{d}/afile"], "is a file"),
 ]
 
 

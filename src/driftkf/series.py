@@ -105,8 +105,9 @@ def check_series(y, *, name="series", min_length=2):
     big = np.abs(y) > MAX_ABS_VALUE
     if big.any():
         first = int(np.flatnonzero(big)[0])
-        raise InputError(f"{name} has {int(big.sum())} values beyond +-{MAX_ABS_VALUE:g} (first "
-                         f"{float(y[first]):g} at index {first}): not an angular rate; check the units")
+        raise InputError(f"{name} has {int(big.sum())} values beyond +-{MAX_ABS_VALUE:g} "
+                         f"(first {float(y[first]):g} at index {first}): not an angular rate; "
+                         "check the units")
     if np.ptp(y) == 0.0:
         raise InputError(f"{name} is constant ({y[0]!r}): nothing to model (dead channel?)")
     return y

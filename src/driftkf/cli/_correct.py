@@ -98,6 +98,8 @@ def run(args):
         check_output(args.output, inputs=inputs, force=args.force, folder=True)
     else:
         refuse_input_overlap(args.output, inputs)
+        if os.path.lexists(args.output) and not os.path.isdir(args.output):
+            raise InputError(f"{args.output} is a file; several logs need an output folder")
     models = load_models(args.model) if args.model else None
     kwargs = {"models": models, "fit": None if models is not None else args.fit,
               "average": args.average, "reference": args.reference, "causal": args.causal}

@@ -42,7 +42,8 @@ def run(args):
     if unknown:
         raise InputError(f"unknown --method {unknown[0]!r}; known: {', '.join(sorted(METHODS))}")
     if args.plot:
-        check_output(args.plot, inputs=[args.input], force=args.force, folder=True)  # before the work
+        # before the work, not after it
+        check_output(args.plot, inputs=[args.input], force=args.force, folder=True)
     series = series_from_args(args)
     # the series is already block-averaged: the models run at its step
     model_args = argparse.Namespace(**{**vars(args), "average": 1, "protocol": "causal"})
