@@ -3,7 +3,10 @@
 Each subcommand lives in its own module ``_<name>.py`` with ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``. Errors that bad input
 causes (:class:`driftkf.DriftKFError`, missing files) print one line on
-stderr and exit with code 2; a traceback means a bug in driftkf.
+stderr and exit with code 2; a traceback means a bug in driftkf. Every
+command checks its outputs (:func:`driftkf._output.check_output`) before
+any computation. A reader that closes stdout early (``| head``) ends the
+command quietly with exit code 141 (128 + SIGPIPE).
 """
 
 from __future__ import annotations
