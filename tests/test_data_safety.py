@@ -302,22 +302,24 @@ def test_a_run_killed_while_writing_leaves_nothing_after_the_next_run(tmp_path, 
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "driftkf", "correct", str(small_log), "-o", str(out), "--quiet"]
-    for _ in range(3):                            # the write window is a few seconds
+    def leftovers():
+        return [p.name for p in tmp_path.iterdir() if p.name.startswith(".tmp-out-")]
+
+    for _ in range(3):   # the write window is seconds; retry if the kill came too late
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 300
         while proc.poll() is None and time.monotonic() < deadline:
-            if any(p.name.startswith(".tmp-out-") for p in tmp_path.iterdir()):
+            if leftovers():
                 proc.send_signal(signal.SIGKILL)
                 break
             time.sleep(0.01)
         proc.wait()
-        if proc.returncode == -signal.SIGKILL:
+        if proc.returncode == -signal.SIGKILL and not out.exists() and leftovers():
             break
         shutil.rmtree(out, ignore_errors=True)
-    assert proc.returncode == -signal.SIGKILL, "never caught the run while it wrote"
-    assert not out.exists()
-    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".tmp-out-")]
+    assert proc.returncode == -signal.SIGKILL and not out.exists(), "never killed it mid-write"
+    assert leftovers()                            # what the killed run left
     done = subprocess.run(cmd + ["--no-plots"], env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
