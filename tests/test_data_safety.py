@@ -271,6 +271,11 @@ def test_check_output_rules(tmp_path):
         check_output(d, force=True, folder=True)
     with pytest.raises(UnsafeOutputError, match="folder"):            # a folder by a file
         atomic_write_text(d, "x", force=True)
+    os.rmdir(d / "extra")
+    for damaged in ('{"format": "driftkf-output", "files": {}, "folders": [{}]}', "[", "{}"):
+        (d / MANIFEST_NAME).write_text(damaged)
+        with pytest.raises(UnsafeOutputError, match="damaged driftkf manifest"):
+            check_output(d, force=True, folder=True)
     assert _sha(f) == hashlib.sha256(b"log").hexdigest()
 
 

@@ -121,30 +121,45 @@ def refuse_input_overlap(path, inputs=()):
     _check_parent(path)
 
 
-def _manifest_problem(folder):
-    """Why ``folder`` is not a folder driftkf wrote and left unchanged; None when it is."""
-    mpath = os.path.join(folder, MANIFEST_NAME)
+def _read_manifest(folder):
+    """(files: {relative path: size}, folders: set) of the manifest in ``folder``.
+
+    Returns the reason as a string when there is no manifest or it is damaged.
+    """
     try:
-        with open(mpath, encoding="utf-8") as fh:
+        with open(os.path.join(folder, MANIFEST_NAME), encoding="utf-8") as fh:
             manifest = json.load(fh)
     except FileNotFoundError:
         return (f"has no driftkf manifest ({MANIFEST_NAME}), so driftkf did not write it "
                 "(or an older driftkf did)")
     except (OSError, ValueError, RecursionError):
-        return f"has a damaged driftkf manifest ({MANIFEST_NAME})"
-    files = manifest.get("files") if isinstance(manifest, dict) else None
-    folders = manifest.get("folders", []) if isinstance(manifest, dict) else None
-    if (manifest.get("format") != MANIFEST_FORMAT if isinstance(manifest, dict) else True) \
-            or not isinstance(files, dict) or not isinstance(folders, list):
-        return f"has a damaged driftkf manifest ({MANIFEST_NAME})"
-    folders = set(folders)
+        manifest = None
+    damaged = f"has a damaged driftkf manifest ({MANIFEST_NAME})"
+    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
+        return damaged
+    files, folders = manifest.get("files"), manifest.get("folders", [])
+    if not isinstance(files, dict) or not isinstance(folders, list) \
+            or not all(isinstance(f, str) for f in folders):
+        return damaged
+    return files, set(folders)
+
+
+def _manifest_problem(folder):
+    """Why ``folder`` is not a folder driftkf wrote and left unchanged; None when it is."""
+    manifest = _read_manifest(folder)
+    if isinstance(manifest, str):
+        return manifest
+    files, folders = manifest
     for root, dirs, names in os.walk(folder):
         for name in dirs + names:
             full = os.path.join(root, name)
             rel = os.path.relpath(full, folder).replace(os.sep, "/")
             if rel == MANIFEST_NAME:
                 continue
-            st = os.lstat(full)
+            try:
+                st = os.lstat(full)
+            except OSError:  # gone meanwhile: nothing of it to lose
+                continue
             if stat.S_ISLNK(st.st_mode):
                 return f"holds the link {rel}, which driftkf did not write"
             if stat.S_ISDIR(st.st_mode):
