@@ -320,6 +320,6 @@ def parse_export(text, fmt, *, ekf_dt=None):
         try:
             d = json.loads(text)
             return float(d["N_rad_s_per_sqrt_hz"]), float(d["K_rad_s2_per_sqrt_hz"])
-        except (ValueError, KeyError, TypeError) as exc:
+        except (ValueError, KeyError, TypeError, RecursionError) as exc:
             raise InputError(f"not a driftkf JSON export: {exc!r}") from None
     raise InputError(f"unknown export format {fmt!r}; use one of {', '.join(EXPORT_FORMATS)}")
