@@ -4,6 +4,7 @@
 import copy
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -41,6 +42,14 @@ def _scenario(line_from, line_to):
     return text.replace(line_from, line_to, 1)
 
 
+def _scenario_runs(runs):
+    """bench_still.toml with ``[estimation] runs = runs`` (set or replaced)."""
+    text = (REPO / "scenarios" / "bench_still.toml").read_text()
+    if re.search(r"^runs\s*=", text, flags=re.M):
+        return re.sub(r"^runs\s*=.*$", f"runs = {runs}", text, count=1, flags=re.M)
+    return _scenario("[estimation]", f"[estimation]\nruns = {runs}")
+
+
 def _files(fitted_sum):
     """name -> bytes of every bad input file (None: written by the fixture)."""
     good = {"format": "driftkf-models", "version": 1, "models": {"IMU[0].GyrX": fitted_sum}}
@@ -64,7 +73,7 @@ def _files(fitted_sum):
         "nested_sum.json": _model(fitted_sum, lambda d: _set(d, "terms", [copy.deepcopy(d)])).encode(),
         "duration.toml": _scenario("duration = 7200.0", "duration = 1e9").encode(),
         "fs.toml": _scenario("fs = 10.0", "fs = 1e7").encode(),
-        "runs.toml": _scenario("forecast_steps = 30", "forecast_steps = 30\nruns = 100000000").encode(),
+        "runs.toml": _scenario_runs(100000000).encode(),
         "garbage.bin": b"this is not a log\n" * 50,
         "afile": b"a file, not a folder",
         "huge.npy": None,     # written with np.save below
