@@ -139,6 +139,8 @@ CASES = [
     ("scenario-duration-1e9", ["scenario", "run", "{d}/duration.toml"], "limit is"),
     ("scenario-fs-1e7", ["scenario", "run", "{d}/fs.toml"], "limit is"),
     ("scenario-runs-1e8", ["scenario", "run", "{d}/runs.toml"], "limit is 1000"),
+    ("scenario-runs-option-1e8", ["scenario", "run", str(REPO / "scenarios" / "bench_still.toml"),
+                                  "--runs", "100000000"], "limit is 1000"),
     ("inspect-garbage", ["inspect", "{d}/garbage.bin"], "garbage.bin"),
     ("export-channels-parent-is-a-file", ["export-channels", LOG, "-o", "{d}/afile/x.csv"],
      "is a file"),

@@ -48,7 +48,7 @@ from ..simulation import GRAVITY, flicker_terms, simulate, simulate_scene
 from ..statespace import StateSpace, block_diag
 from ._exact import exact_block_model, power_law_gm_terms
 from ._filters import attitude_filter, imu_blocks_fast, linear_filter
-from ._spec import ESTIMATORS, load_scenario
+from ._spec import ESTIMATORS, check_size, load_scenario
 from ._stats import pooled, paired_ratio, run_sums
 
 __all__ = ["run_scenario", "ScenarioReport", "oracle_state_space", "EKF_DEFAULT_GBIAS_P_NSE",
@@ -405,6 +405,7 @@ def run_scenario(scenario, *, estimators=None, runs=None, seed=None):
     seed0 = int(spec.get("seed", 0) if seed is None else seed)
     if runs < 1 or seed0 < 0:
         raise InputError(f"runs must be >= 1 and seed >= 0, got runs={runs}, seed={seed0}")
+    check_size(spec, spec.get("name", "scenario"), runs=runs)  # --runs too is bounded
     ctx = _Context(spec)
     sums = {name: [] for name in names}
     rows = {name: {"estimator": name, "seconds": 0.0} for name in names}

@@ -29,7 +29,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 __all__ = ["load_scenario", "parse_scenario", "ESTIMATORS", "DRIFT_KINDS", "RealDataMissing",
-           "REAL_DATA_ENV", "real_data_dir", "MAX_SAMPLES_PER_RUN", "MAX_TOTAL_SAMPLES", "MAX_RUNS"]
+           "REAL_DATA_ENV", "real_data_dir", "check_size", "MAX_SAMPLES_PER_RUN", "MAX_TOTAL_SAMPLES", "MAX_RUNS"]
 
 #: Bounds on the work one scenario file can ask for (a run holds a few dozen float64
 #: arrays of its samples: 1e7 samples is of the order of a few GB).
@@ -361,17 +361,17 @@ def _parse_estimation(tab, sensor_fs):
     return e
 
 
-def _check_size(spec, source):
+def check_size(spec, source="<scenario>", *, runs=None):
     """Refuse a scenario whose samples or runs exceed the bounds (one argument must not
-    ask for hundreds of GB or a run that never ends)."""
+    ask for hundreds of GB or a run that never ends); ``runs`` overrides the file's."""
     fs = spec["sensor"]["fs"]
     samples = (spec["calibration"]["duration"] + spec["duration"]) * fs
-    runs = spec["estimation"]["runs"]
+    runs = spec["estimation"]["runs"] if runs is None else runs
     if samples > MAX_SAMPLES_PER_RUN:
         raise InputError(f"{source}: (calibration.duration + duration) * sensor.fs = "
                          f"{samples:.3g} samples per run; the limit is {MAX_SAMPLES_PER_RUN:,}")
     if runs > MAX_RUNS:
-        raise InputError(f"{source}: estimation.runs = {runs}; the limit is {MAX_RUNS}")
+        raise InputError(f"{source}: runs = {runs}; the limit is {MAX_RUNS}")
     if samples * runs > MAX_TOTAL_SAMPLES:
         raise InputError(f"{source}: {runs} runs of {samples:.3g} samples = "
                          f"{samples * runs:.3g} samples; the limit is {MAX_TOTAL_SAMPLES:,} "
@@ -442,7 +442,7 @@ def parse_scenario(data, *, source="<scenario>", path=None):
     if spec["motion"]["kind"] == "flight" and not outages:
         raise top.error("outage", "must list at least one outage for a flight scenario")
     spec["estimation"] = _parse_estimation(top.table("estimation"), spec["sensor"]["fs"])
-    _check_size(spec, source)
+    check_size(spec, source)
     if spec["calibration"]["duration"] < 20 * spec["estimation"]["step"] and any(
             e not in ("none", "oracle", "oracle-exact") for e in spec["estimation"]["estimators"]):
         raise top.error("calibration", "duration must cover at least 20 estimation steps to fit on")
