@@ -19,14 +19,29 @@ def one_line_error(code, err):
 
 
 def test_evaluate_json_results(run_cli):
-    code, out, err = run_cli("evaluate", DEMO, "--json", "--horizon", "5", "--origins", "40")
+    code, out, err = run_cli("evaluate", DEMO, "--json", "--horizon", "5", "--origins", "40",
+                             "--protocol", "both")
     assert code == 0, err
     d = json.loads(out)
     rows = {(r["method"], r["protocol"]) for r in d["results"]}
     assert {("arima", "causal"), ("arima", "whole-record"), ("wavelet-ar", "causal"),
-            ("wavelet-ar", "whole-record"), ("persistence", "causal"), ("mean", "causal")} == rows
+            ("wavelet-ar", "whole-record"), ("persistence", "causal"), ("mean", "causal"),
+            ("trailing-mean", "causal"), ("offset", "causal"), ("ar1", "causal")} == rows
     for r in d["results"]:
         assert r["horizon"] == 5 and r["origins"] == 40 and r["rmse"] > 0
+        assert r["ci_low"] <= r["rmse"] <= r["ci_high"]
+        assert r["ratio_ci_low"] <= r["ratio_to_best_baseline"] <= r["ratio_ci_high"]
+        assert (r["label"] == "whole-record (sees the test data)") == (r["protocol"] == "whole-record")
+    assert d["best_baseline"] in {"persistence", "mean", "trailing-mean", "offset", "ar1"}
+
+
+def test_evaluate_default_protocol_is_causal(run_cli):
+    code, out, err = run_cli("evaluate", DEMO, "--json", "--horizon", "3", "--origins", "20",
+                             "--bootstrap", "200")
+    assert code == 0, err
+    d = json.loads(out)
+    assert {r["protocol"] for r in d["results"]} == {"causal"}
+    assert d["bootstrap"]["n_boot"] == 200
 
 
 def test_evaluate_text_table_matches_api(run_cli):

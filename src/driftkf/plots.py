@@ -10,6 +10,8 @@ import os
 
 import numpy as np
 
+from .evaluation import protocol_label
+
 __all__ = ["plot_evaluation", "FIGURES"]
 
 #: File names written by :func:`plot_evaluation`.
@@ -81,7 +83,7 @@ def plot_evaluation(evaluation, y, directory, *, title="", wavelet_model=None):
     ax.plot(idx * dt, y[idx], "k.-", lw=0.8, label="measured")
     steps = (o + 1 + np.arange(h)) * dt
     for (name, protocol), f in evaluation.forecasts.items():
-        ax.plot(steps, f[-1], marker="o", ms=3, lw=1, label=f"{name} ({protocol})")
+        ax.plot(steps, f[-1], marker="o", ms=3, lw=1, label=f"{name} ({protocol_label(protocol)})")
     ax.axvline(o * dt, color="grey", ls=":", lw=0.8)
     ax.set(title=f"{prefix}{h}-step forecasts from t = {o * dt:g} s", xlabel="time [s]",
            ylabel="rate [rad/s]")
@@ -93,7 +95,7 @@ def plot_evaluation(evaluation, y, directory, *, title="", wavelet_model=None):
     k = np.arange(1, h + 1)
     for r in evaluation.results:
         ax.plot(k * dt, r["rmse_by_step"], marker="o", ms=3,
-                label=f"{r['method']} ({r['protocol']}): {r['rmse']:.3g}")
+                label=f"{r['method']} ({protocol_label(r['protocol'])}): {r['rmse']:.3g}")
     ax.set(title=f"{prefix}forecast error RMSE by lead time over {evaluation.origins.size} origins",
            xlabel="lead time [s]", ylabel="RMSE [rad/s]")
     ax.grid(alpha=0.3)
