@@ -157,3 +157,61 @@ def test_explosive_part_gets_a_diffuse_start_not_an_error():
     assert ss.P0[0, 0] == DIFFUSE_FACTOR * 3.0
     with pytest.raises(ModelError, match="not stationary"):
         arima_state_space([1.05], [], 0, 0.0, 2.0, 1.0)
+
+
+# ---- the causal fit: AR per part on the end-of-window values the causal forecast reads ----------
+def end_of_window_loop(y, window, wavelet="db3", level=4, mode="symmetric"):
+    """Plain loop: decompose every window y[t-W+1 : t+1] with pywt and keep each part's last value."""
+    out = []
+    for t in range(window - 1, y.size):
+        w = y[t - window + 1: t + 1]
+        coeffs = pywt.wavedec(w, wavelet, mode=mode, level=level)
+        row = []
+        for k in range(level + 1):
+            idx = level - k if k < level else 0
+            alone = [c if i == idx else np.zeros_like(c) for i, c in enumerate(coeffs)]
+            row.append(pywt.waverec(alone, wavelet, mode=mode)[:window][-1])
+        out.append(row)
+    return np.array(out).T
+
+
+def test_end_of_window_parts_equal_a_loop_over_windows_and_add_up():
+    y = drift(700, seed=11)
+    m = WaveletARDrift(window=128, level=3)
+    e = m.end_of_window_parts(y)
+    ref = end_of_window_loop(y, 128, level=3)
+    assert e.shape == ref.shape == (4, 700 - 127)
+    assert_allclose(e, ref, rtol=1e-9, atol=1e-15)
+    assert_allclose(e.sum(axis=0), y[127:], rtol=1e-10)
+
+
+@pytest.mark.parametrize("ar_order", [3, "auto"])
+def test_causal_ar_is_fitted_on_end_of_window_parts(ar_order):
+    y = drift(1500, seed=12)
+    m = WaveletARDrift(window=128, level=3, ar_order=ar_order, max_ar=5).fit(y, fs=1.0)
+    ref = end_of_window_loop(y, 128, level=3)
+    for k, part in enumerate(ref):
+        fit = ar_ols(part, m.orders_[k])
+        assert_allclose(m.ar_[k], fit.params, rtol=1e-7)
+        assert_allclose(m.means_[k], fit.mean, rtol=1e-9)
+    # the forecast from an origin runs each AR from the end-of-window values up to it
+    full = drift(2500, seed=12)
+    full[:1500] = y
+    o = 2000
+    ref_o = end_of_window_loop(full[: o + 1], 128, level=3)
+    total = np.zeros(6)
+    for k in range(4):
+        p = m.orders_[k]
+        hist = list(ref_o[k, ref_o.shape[1] - max(p, 1):] - m.means_[k])
+        for _ in range(6):
+            hist.append(np.dot(m.ar_[k], hist[::-1][:p]) if p else 0.0)
+        total += np.array(hist[-6:]) + m.means_[k]
+    assert_allclose(m.forecast(6, history=full, origin=o), total, rtol=1e-9)
+
+
+def test_causal_model_file_from_the_interior_fit_is_refused():
+    y = drift(3000, seed=13)
+    d = WaveletARDrift().fit(y, fs=1.0).to_dict()
+    del d["fitted"]["causal_fit"]
+    with pytest.raises(InputError, match="refit"):
+        model_from_dict(d)

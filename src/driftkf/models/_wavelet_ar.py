@@ -10,6 +10,16 @@ Two protocols, labelled in every output:
 ``"causal"`` (default)
     At a forecast origin only a trailing window of ``window`` steps up to
     the origin is decomposed. Nothing after the origin is read; usable on-line.
+    Each part's AR is fitted on what this forecast sees: the *end-of-window*
+    series of the part, ``e_k(t)`` = the last value of part k of the
+    decomposition of ``y[t - window + 1 : t + 1]``, for every t of the fit
+    data. The forecast from origin o runs that AR from ``e_k(o - p + 1 .. o)``.
+    (Before, the AR was fitted on the interior of one decomposition of the
+    whole fit series and applied to end-of-window values, whose boundary
+    distortion it had never seen.) The end-of-window value is a linear
+    function of the window, so ``e_k`` is one FIR filter of ``y`` per part,
+    computed exactly by :meth:`WaveletARDrift.end_filters`; the parts'
+    end-of-window series add up to ``y``.
 ``"whole-record"``
     The paper's: the whole record is decomposed once and forecasts start
     from inside it. The single-branch reconstruction filters are not causal,
@@ -33,6 +43,8 @@ from ._base import DriftModel, register_model
 __all__ = ["WaveletARDrift", "wavelet_parts", "part_names", "PROTOCOLS"]
 
 PROTOCOLS = ("causal", "whole-record")
+#: What a causal model's ARs were fitted on (recorded in its JSON; older files had none).
+_CAUSAL_FIT = "end-of-window"
 
 PROTOCOL_TEXT = {
     "causal": "causal: decomposes only a trailing window up to the forecast origin",
@@ -140,9 +152,11 @@ class WaveletARDrift(DriftModel):
 
     Notes
     -----
-    The AR coefficients are fitted on the decomposition of the whole fit
-    series under both protocols (as the paper does); the protocols differ in
-    how the parts are obtained at a forecast origin.
+    Under ``"whole-record"`` the AR coefficients are fitted on the
+    decomposition of the whole fit series (as the paper does). Under
+    ``"causal"`` they are fitted on the end-of-window series of each part (see
+    the module docstring): the values the causal forecast reads, so fit and
+    use agree.
     """
 
     kind = "wavelet-ar"
@@ -186,12 +200,39 @@ class WaveletARDrift(DriftModel):
         return wavelet_parts(y, self.wavelet, int(self.level), self.mode)
 
     # ---- fitting -------------------------------------------------------------------------------
+    def end_filters(self):
+        """FIR filters ``(level + 1, window)``: part k's last value of a window is ``h[k] @ window``.
+
+        The decomposition is linear, so the last sample of each part of a
+        window is a fixed linear combination of the window's samples; its
+        weights are the parts' last values for the unit vectors.
+        """
+        W = self.window_
+        key = (self.wavelet, int(self.level), self.mode, W)
+        cached = getattr(self, "_end_filters", None)
+        if cached is None or cached[0] != key:
+            # row i of the identity is the unit vector e_i; its parts' last values are h[:, i]
+            cached = (key, self.decompose(np.eye(W))[:, :, -1].copy())
+            self._end_filters = cached
+        return cached[1]
+
+    def end_of_window_parts(self, y):
+        """Series ``e_k(t)``, shape (level + 1, n - window + 1): part k's value at the end of the
+        window ``y[t - window + 1 : t + 1]``, for t = window - 1 .. n - 1 (causal in t)."""
+        h = self.end_filters()
+        y = np.asarray(y, dtype=np.float64)
+        # np.convolve is exact and reads, for output t, only y[t - window + 1 .. t]
+        return np.array([np.convolve(y, hk[::-1], mode="valid") for hk in h])
+
     def _fit(self, y):
         self._check_params()
-        if self.protocol == "causal" and y.size < self.window_:
-            raise ModelError(f"the causal protocol needs at least window = {self.window_} steps "
-                             f"to fit; got {y.size} (give a smaller window)")
-        parts = self.decompose(y)
+        if self.protocol == "causal" and y.size < self.window_ + self.min_samples:
+            raise ModelError(f"the causal protocol needs at least window + {self.min_samples} = "
+                             f"{self.window_ + self.min_samples} steps to fit (the AR of each part "
+                             f"is fitted on end-of-window values); got {y.size} (give a smaller "
+                             "window)")
+        # the causal forecast reads end-of-window values: fit the AR on exactly those
+        parts = self.end_of_window_parts(y) if self.protocol == "causal" else self.decompose(y)
         self.part_names_ = part_names(int(self.level))
         ars, means, sigma2, bse, orders = [], [], [], [], []
         for part in parts:
@@ -200,6 +241,9 @@ class WaveletARDrift(DriftModel):
                 p, _ = select_ar_order(part, max_p, criterion=self.criterion, method=self.method)
             else:
                 p = int(self.ar_order)
+            if part.size < 3 * (p + 1):
+                raise ModelError(f"{part.size} values per part are too few for an AR({p}); "
+                                 "give a longer series or a smaller window")
             res = fit_ar(part, p, method=self.method)
             ars.append(res.params)
             means.append(res.mean)
@@ -209,8 +253,7 @@ class WaveletARDrift(DriftModel):
         self.ar_, self.bse_ = ars, bse
         self.means_, self.sigma2_ = np.array(means), np.array(sigma2)
         self.orders_ = orders
-        tail_parts = self.decompose(y[-self.window_:]) if self.protocol == "causal" else parts
-        self.tails_ = [tail_parts[k][-self._r(k):].copy() for k in range(len(parts))]
+        self.tails_ = [parts[k][-self._r(k):].copy() for k in range(len(parts))]
 
     def _r(self, k):
         return max(self.ar_[k].size, 1)
@@ -285,14 +328,18 @@ class WaveletARDrift(DriftModel):
         r_max = max(self._r(k) for k in range(len(self.ar_)))
         if self.protocol == "causal":
             W = self.window_
-            if origins.min() < W - 1:
-                raise ModelError(f"the causal protocol needs window = {W} steps of history up to "
-                                 f"each forecast origin; origin {origins.min()} has {origins.min() + 1}")
+            need = W + r_max - 2
+            if origins.min() < need:
+                raise ModelError(f"the causal protocol needs window + AR order - 1 = {need + 1} "
+                                 f"steps of history up to each forecast origin; origin "
+                                 f"{origins.min()} has {origins.min() + 1}")
             if not np.all(np.isfinite(y[: origins.max() + 1])):
                 raise InputError("forecast history has NaN/inf values")
-            windows = sliding_window_view(y[: origins.max() + 1], W)[origins - W + 1]
-            decomposed = self.decompose(windows)            # (L+1, m, W)
-            tails = [decomposed[k][:, -self._r(k):] for k in range(len(self.ar_))]
+            # the end-of-window values at o - r_max + 1 .. o: windows ending there, nothing later
+            ends = origins[:, None] + np.arange(1 - r_max, 1)                   # (m, r_max)
+            windows = sliding_window_view(y[: origins.max() + 1], W)[ends - W + 1]  # (m, r_max, W)
+            e = windows @ self.end_filters().T                                  # (m, r_max, L+1)
+            tails = [e[:, r_max - self._r(k):, k] for k in range(len(self.ar_))]
         else:
             if origins.min() + 1 < r_max:
                 raise ModelError(f"forecast origin {origins.min()} leaves too little history")
@@ -341,13 +388,18 @@ class WaveletARDrift(DriftModel):
         return "\n".join(lines)
 
     def _fitted_state(self):
-        return {"protocol": self.protocol, "window": self.window_, "part_names": self.part_names_,
+        return {"protocol": self.protocol, "window": self.window_, "causal_fit": _CAUSAL_FIT,
+                "part_names": self.part_names_,
                 "orders": self.orders_, "ar": self.ar_, "bse": self.bse_, "means": self.means_,
                 "sigma2": self.sigma2_, "tails": self.tails_}
 
     def _set_fitted_state(self, s):
         if s["protocol"] != self.protocol:
             raise ValueError("fitted protocol differs from the parameter")
+        if self.protocol == "causal" and s.get("causal_fit") != _CAUSAL_FIT:
+            # older files hold ARs fitted on interior parts: their forecasts are not this model's
+            raise ValueError("causal wavelet-AR fitted by an older driftkf (AR on interior parts, "
+                             "not end-of-window parts); refit it")
         self.part_names_ = list(s["part_names"])
         self.orders_ = [int(p) for p in s["orders"]]
         self.ar_ = [np.asarray(a, dtype=float).reshape(-1) for a in s["ar"]]
