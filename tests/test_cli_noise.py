@@ -74,17 +74,29 @@ def test_fit_noise_methods_then_export(run_cli, gyro_npz, tmp_path, method, kind
     if method == "noise":
         assert model.components_ == ["white-noise", "gauss-markov"]
         assert model.gmwm_["selection"][0]["components"] == ["white-noise", "gauss-markov"]
+    # the 5 s Gauss-Markov counts as white noise below the default 10 s split: K = 0 is refused
     code, out, err = run_cli("export", model_path, "--format", "px4")
+    assert code == 2 and "K = 0" in err and "--allow-zero" in err
+    assert len(err.strip().splitlines()) == 1
+    code, out, err = run_cli("export", model_path, "--format", "px4", "--allow-zero")
     assert code == 0, err
+    assert "K = 0 exported on request" in out
     Nx, Kx = parse_export(out, "px4")
+    assert Kx == 0.0
     # white 2e-3 rad/s at 100 Hz plus the 5 s Gauss-Markov counted as white (2 sigma_b^2
     # tau): the latter is read from ~260 correlation times, so 25 %
     assert_allclose(Nx, math.hypot(2e-3 * 0.1, 5e-4 * math.sqrt(2 * 5.0)), rtol=0.25)
     out_file = tmp_path / f"{method}.parm"
-    assert run_cli("export", model_path, "--format", "ardupilot", "-o", out_file)[0] == 0
+    assert run_cli("export", model_path, "--format", "ardupilot", "-o", out_file,
+                   "--allow-zero")[0] == 0
     assert_allclose(parse_export(out_file.read_text(), "ardupilot"), (Nx, Kx), rtol=1e-8)
-    code, out, err = run_cli("export", model_path, "--format", "ardupilot", "-o", out_file)
+    code, out, err = run_cli("export", model_path, "--format", "ardupilot", "-o", out_file,
+                             "--allow-zero")
     assert code == 2 and "exists" in err
+    # as a random walk (split below its 5 s), the same model exports a non-zero bias noise
+    code, out, err = run_cli("export", model_path, "--format", "px4", "--gm-split", "1")
+    assert code == 0, err
+    assert parse_export(out, "px4")[1] > 0
 
 
 def test_export_refuses_non_noise_models(run_cli, tmp_path):

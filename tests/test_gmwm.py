@@ -94,7 +94,7 @@ def test_classical_two_ar1_fit_agrees_with_published(mtig):
     95 % interval everywhere while the published one leaves it at tau = 40.96 s.
     """
     y, fs = mtig
-    res = fit_gmwm(y, 1.0, "2*gm")
+    res = fit_gmwm(y, 1.0, "2*gm", guards=False)  # the estimator itself, as the R package's
     wv = res.wv
     pub = _published_wv(wv.scales_samples)
     ours_obj = _gmwm_objective(wv, res.theo)
@@ -111,8 +111,8 @@ def test_classical_two_ar1_fit_agrees_with_published(mtig):
 @pytest.mark.real_data
 def test_robust_fit_on_contaminated_mtig_runs_and_differs(mtig):
     y, fs = mtig
-    classical = fit_gmwm(y, fs, "2*gm")
-    robust = fit_gmwm(y, fs, "2*gm", robust=True)
+    classical = fit_gmwm(y, fs, "2*gm", guards=False)
+    robust = fit_gmwm(y, fs, "2*gm", robust=True, guards=False)
     assert robust.wv.robust and not classical.wv.robust
     # outliers inflate the classical short-scale WV; the robust one is smaller there
     assert robust.wv.variance[0] < 0.9 * classical.wv.variance[0]

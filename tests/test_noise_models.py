@@ -160,10 +160,14 @@ def test_continuous_forms_give_exact_step_conversion():
 def test_bias_state_and_sum_structure(series):
     m = NoiseSum("wn+gm+gm").fit(series["sum"], FS)
     ss = m.state_space()
-    assert ss.names[0] == "bias" and ss.n_states == 3
+    gm_taus = [t.tau_ for t in m.terms_ if t.kind == "gauss-markov"]
+    # one Gauss-Markov term is in the data; a second one the data does not support either
+    # stays (slow, dropped or not) or, faster than 1 s, is folded into the white noise
+    assert 1 <= len(gm_taus) <= 2 and min(gm_taus) >= 1.0
+    assert m.components_ == [t.kind for t in m.terms_]
+    assert ss.names[0] == "bias" and ss.n_states == 1 + len(gm_taus)
     assert_allclose(ss.x0[0], np.mean(series["sum"]), rtol=1e-12)
     assert ss.R == pytest.approx(m.terms_[0].sigma2_, rel=1e-15)
-    gm_taus = [t.tau_ for t in m.terms_ if t.kind == "gauss-markov"]
     assert gm_taus == sorted(gm_taus, reverse=True)
     with_level = NoiseSum("wn+rw+gm").fit(series["sum"], FS).state_space()
     assert "bias" not in with_level.names  # the random walk carries the level

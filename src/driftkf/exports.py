@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 
 from ._checks import nonnegative, positive
 from ._errors import InputError, ModelError
+from .models._guards import DROPPED_VARIANCE, is_drift_free
 
 __all__ = ["GyroNoiseDensities", "noise_densities", "to_kalibr", "from_kalibr", "to_ardupilot",
            "from_ardupilot", "to_px4", "from_px4", "export_model", "parse_export",
@@ -61,8 +62,6 @@ PX4_EKF2_DT = 0.010
 #: Gauss-Markov terms with a correlation time up to this many seconds count as white noise.
 DEFAULT_GM_SPLIT_S = 10.0
 
-#: Variances at or below this are the floor GMWM gives a term it dropped.
-_DROPPED = 1e-300
 
 _NOISE_KINDS = ("white-noise", "random-walk", "gauss-markov", "rate-ramp", "quantization-noise",
                 "noise-sum")
@@ -120,7 +119,7 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
         dt = t.dt_
         var = {"white-noise": "sigma2_", "random-walk": "gamma2_", "gauss-markov": "sigma2_",
                "quantization-noise": "q2_"}.get(t.kind)
-        if var is not None and getattr(t, var) <= _DROPPED:
+        if var is not None and getattr(t, var) <= DROPPED_VARIANCE:
             notes.append(f"{t.kind}: variance 0 in the fit (dropped by GMWM); contributes nothing")
             continue
         if t.kind == "white-noise":
@@ -220,7 +219,8 @@ def _header(dens, comment):
     return lines
 
 
-def export_model(model, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAULT_GM_SPLIT_S):
+def export_model(model, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAULT_GM_SPLIT_S,
+                 allow_zero=False):
     """Text of a noise model in one of :data:`EXPORT_FORMATS`.
 
     Parameters
@@ -233,6 +233,10 @@ def export_model(model, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAUL
     update_rate : float, optional
         IMU rate for Kalibr's ``update_rate`` (default: the fit data's rate).
     gm_split_s : float
+    allow_zero : bool
+        Export a zero bias noise (K = 0). Refused by default: an autopilot
+        given ``EK3_GBIAS_P_NSE 0`` (or ``EKF2_GYR_B_NOISE 0``) freezes its gyro
+        bias estimate, which is never what a drift fit should say.
 
     Returns
     -------
@@ -245,6 +249,16 @@ def export_model(model, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAUL
     if fmt not in EXPORT_FORMATS:
         raise InputError(f"unknown export format {fmt!r}; use one of {', '.join(EXPORT_FORMATS)}")
     dens = noise_densities(model, gm_split_s=gm_split_s)
+    if dens.K <= 0.0:
+        why = ("the model has no drift term (no component with a time constant of 1 s or more)"
+               if is_drift_free(model) else
+               f"no term counts as bias random walk (Gauss-Markov terms with tau <= "
+               f"{gm_split_s:g} s count as white noise; see --gm-split)")
+        if not allow_zero:
+            raise ModelError(f"refusing to export a zero bias noise (K = 0): {why}; an autopilot "
+                             "given it freezes its gyro bias estimate. Refit with a drift term, or "
+                             "pass --allow-zero (allow_zero=True) to write it anyway")
+        dens.notes.append(f"K = 0 exported on request (allow_zero): {why}")
     rate = update_rate if update_rate is not None else dens.fs
     if fmt == "kalibr":
         k = to_kalibr(dens.N, dens.K, update_rate=rate)

@@ -23,12 +23,15 @@ def add_arguments(parser):
     parser.add_argument("--gm-split", type=float, default=DEFAULT_GM_SPLIT_S, metavar="S",
                         help="Gauss-Markov terms with tau <= S count as white noise, longer "
                         f"ones as random walk (default {DEFAULT_GM_SPLIT_S:g} s)")
+    parser.add_argument("--allow-zero", action="store_true",
+                        help="write a zero bias noise (K = 0) instead of refusing it (an autopilot "
+                        "given it freezes its gyro bias estimate)")
 
 
 def run(args):
     model = load_model(args.model)
     text = export_model(model, args.format, ekf_dt=args.ekf_dt, update_rate=args.update_rate,
-                        gm_split_s=args.gm_split)
+                        gm_split_s=args.gm_split, allow_zero=args.allow_zero)
     if args.output:
         atomic_write_text(args.output, text, force=args.force)
         print(f"wrote {args.output} ({args.format})")

@@ -10,6 +10,8 @@ from ._base import DriftModel, load_model, model_from_dict, register_model
 from ._burg import ar_burg
 from ._wavelet_ar import PROTOCOLS, WaveletARDrift, part_names, wavelet_parts
 from ._yule_walker import ar_yule_walker
+from ._guards import (DRIFT_MIN_TAU_S, is_drift_free, is_drift_term, white_noise_floor,
+                      wv_adequacy)
 from ._gmwm import GMWMResult, fit_gmwm, fit_gmwm_wv, select_gmwm
 from ._noise import (GaussMarkov, NoiseSum, QuantizationNoise, RandomWalk, RateRamp,
                      WhiteNoise)
@@ -20,4 +22,5 @@ __all__ = ["DriftModel", "load_model", "model_from_dict", "register_model",
            "ARResult", "ar_ols", "ar_yule_walker", "ar_burg", "fit_ar", "select_ar_order",
            "AR_METHODS", "arima_state_space", "arma_harvey", "DIFFUSE_FACTOR",
            "WhiteNoise", "RandomWalk", "GaussMarkov", "RateRamp", "QuantizationNoise",
-           "NoiseSum", "fit_gmwm", "fit_gmwm_wv", "select_gmwm", "GMWMResult"]
+           "NoiseSum", "fit_gmwm", "fit_gmwm_wv", "select_gmwm", "GMWMResult",
+           "DRIFT_MIN_TAU_S", "is_drift_free", "is_drift_term", "white_noise_floor", "wv_adequacy"]

@@ -67,6 +67,8 @@ from .._errors import InputError, ModelError
 from .._units import to_rad_s
 from ..allan import WaveletVariance, wavelet_variance
 from ..series import check_series
+from ._guards import (DRIFT_MIN_TAU_S, drift_free_warning, fold_fast_terms, is_drift_free,
+                      white_noise_floor, wv_adequacy)
 from ._noise import (GaussMarkov, NoiseSum, QuantizationNoise, RandomWalk, RateRamp, WhiteNoise,
                      normalise_components)
 
@@ -240,6 +242,14 @@ class GMWMResult:
         Step of the series (s).
     dropped : list of str
         Components whose variance went to zero (not supported by the data).
+    warnings : list of str
+        What the guards (:mod:`driftkf.models._guards`) changed or flagged:
+        Gauss-Markov terms faster than 1 s folded into white noise, a white
+        noise pinned at its floor, an inadequate fit, a drift-free model.
+    adequacy : dict
+        :func:`driftkf.models._guards.wv_adequacy` of the final fit.
+    white_floor : float
+        The white-noise floor (per sample, (rad/s)^2) the fit was held to.
     """
 
     components: list
@@ -253,6 +263,14 @@ class GMWMResult:
     dt: float
     dropped: list = field(default_factory=list)
     se: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+    adequacy: dict = field(default_factory=dict)
+    white_floor: float = 0.0
+
+    @property
+    def drift_free(self):
+        """No component is drift by the one rule (see :func:`driftkf.models._guards.is_drift_free`)."""
+        return is_drift_free(self.model)
 
     def criterion(self):
         """GMWM-BIC: ``objective + n_params * ln(n)``, n the series length (smaller is better;
@@ -274,7 +292,9 @@ class GMWMResult:
                 "criterion_gmwm_bic": self.criterion(), "n_scales": int(self.wv.levels.size),
                 "robust": self.wv.robust, "eff": self.wv.eff, "dropped": list(self.dropped),
                 "scales_s": self.wv.scales.tolist(), "wv_empirical": self.wv.variance.tolist(),
-                "wv_model": self.theo.tolist(), "se": self.se}
+                "wv_model": self.theo.tolist(), "se": self.se, "warnings": list(self.warnings),
+                "adequacy": self.adequacy, "white_floor": self.white_floor,
+                "drift_free": self.drift_free}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -324,7 +344,7 @@ def _phi_from_logT(u):
 
 
 def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=None,
-             demean=True, n_starts=3):
+             demean=True, n_starts=3, quant_step=None, guards=True):
     """Fit a sum of noise terms to a series by GMWM.
 
     Parameters
@@ -348,10 +368,16 @@ def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=
         ramp's sign is read from the mean first difference).
     n_starts : int
         How many of the best grid starting points are refined.
+    quant_step : float, optional
+        Rate quantisation step of the data (rad/s), for the white-noise floor.
+    guards : bool
+        Apply the guards (default). ``False`` gives the raw GMWM estimate, for
+        comparison with other implementations only (``NoiseSum`` always guards).
 
     Returns
     -------
     GMWMResult
+        After the guards (see :func:`fit_gmwm_wv`).
 
     Raises
     ------
@@ -370,10 +396,12 @@ def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=
         y = y - y.mean()
     wv = wavelet_variance(y, fs, levels=levels, robust=robust, eff=eff)
     ramp_sign = 1.0 if np.mean(np.diff(y)) >= 0 else -1.0
-    return fit_gmwm_wv(wv, comps, n_samples=y.size, ramp_sign=ramp_sign, n_starts=n_starts)
+    return fit_gmwm_wv(wv, comps, n_samples=y.size, ramp_sign=ramp_sign, n_starts=n_starts,
+                       series_variance=float(np.var(y)), quant_step=quant_step, guards=guards)
 
 
-def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3):
+def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
+                series_variance=None, quant_step=None, guards=True):
     """Fit a sum of noise terms to an empirical wavelet variance by GMWM.
 
     What :func:`fit_gmwm` does after computing the wavelet variance, for a
@@ -390,10 +418,25 @@ def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3):
     ramp_sign : float
         Sign of a ``rate-ramp`` term (the wavelet variance does not see it).
     n_starts : int
+    series_variance : float, optional
+        Variance of the series, (rad/s)^2, for the white-noise floor; default
+        the sum of the wavelet variances over the scales (the part of the
+        variance the scales see).
+    quant_step : float, optional
+        Rate quantisation step (rad/s); the floor is at least ``q^2 / 12``.
+    guards : bool
+        See :func:`fit_gmwm`.
 
     Returns
     -------
     GMWMResult
+        After the guards of :mod:`driftkf.models._guards`, each said in
+        ``warnings``: Gauss-Markov terms with tau < 1 s are folded into the
+        white noise (their long-run variance ``sigma2 / (1 - phi)^2``); a
+        white-noise variance below the floor is pinned at it (the other
+        variances re-solved at the same correlation times); the fit is
+        flagged when it leaves the 95% interval of the wavelet variance at
+        more than a quarter of the scales, and when it has no drift term.
     """
     comps = normalise_components(components)
     fs = float(wv.fs)
@@ -445,7 +488,75 @@ def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3):
         phis = np.zeros(0)
     X = _design(comps, phis, tau)
     beta, objective = _nnls(X, nu, sw)
-    return _build_result(comps, phis, beta, X, wv, ramp_sign, fs, objective, n_params)
+    res = _build_result(comps, phis, beta, X, wv, ramp_sign, fs, objective, n_params)
+    if not guards:
+        res.adequacy = wv_adequacy(res.wv, res.theo)
+        res.warnings = ["raw GMWM estimate: the guards were not applied (guards=False)"]
+        return res
+    var = float(np.sum(nu)) if series_variance is None else float(series_variance)
+    return _guard(res, white_noise_floor(var, quant_step), ramp_sign)
+
+
+def _rebuild(terms, res, ramp_sign, pin_white=None):
+    """GMWMResult of ``terms`` at their correlation times, variances re-solved when the white
+    noise is pinned at ``pin_white``; otherwise the terms' own variances."""
+    comps = [t.kind for t in terms]
+    phis = np.array([t.phi_ for t in terms if t.kind == "gauss-markov"])
+    tau, nu, sw = res.wv.scales_samples, res.wv.variance, 1.0 / res.wv.sd
+    X = _design(comps, phis, tau)
+    beta = np.array([_variance_of(t) for t in terms])
+    if pin_white is not None:
+        # white noise fixed at the floor; the other variances by NNLS on what it leaves
+        i = comps.index("white-noise")
+        others = [j for j in range(len(comps)) if j != i]
+        beta[i] = pin_white
+        if others:
+            beta[others], _ = _nnls(X[:, others], nu - pin_white * X[:, i], sw)
+    objective = float(np.sum(((nu - X @ beta) * sw) ** 2))
+    n_params = len(comps) + comps.count("gauss-markov")
+    return _build_result(comps, phis, beta, X, res.wv, ramp_sign, 1.0 / res.dt, objective,
+                         n_params)
+
+
+def _variance_of(t):
+    if t.kind == "rate-ramp":
+        return (t.slope_ * t.dt_) ** 2  # omega^2, omega per sample
+    v = {"white-noise": "sigma2_", "random-walk": "gamma2_", "gauss-markov": "sigma2_",
+         "quantization-noise": "q2_"}[t.kind]
+    value = getattr(t, v)
+    return 0.0 if value <= np.finfo(float).tiny else value
+
+
+def _guard(res, floor, ramp_sign):
+    """Apply the guards of :mod:`driftkf.models._guards` to a fit; say each in ``warnings``."""
+    warnings = []
+    terms, folded = fold_fast_terms(res.terms)
+    if folded:
+        res = _rebuild(terms, res, ramp_sign)
+        warnings.append(
+            f"{len(folded)} Gauss-Markov term(s) with tau = "
+            + ", ".join(f"{t:.3g}" for t in folded)
+            + f" s < {DRIFT_MIN_TAU_S:g} s are not drift (the sensor's filter or white noise "
+            "seen at the sample rate): folded into the white noise as sigma2 / (1 - phi)^2")
+    white = next((t for t in res.terms if t.kind == "white-noise"), None)
+    if white is not None and white.sigma2_ < floor:
+        before = white.sigma2_
+        res = _rebuild(res.terms, res, ramp_sign, pin_white=floor)
+        warnings.append(
+            f"white-noise variance {before:.3g} (rad/s)^2 per sample collapsed below the physical "
+            f"floor {floor:.3g} (1e-3 of the series variance, or the quantisation step^2 / 12): "
+            "pinned at the floor, the other variances re-solved")
+    res.adequacy = wv_adequacy(res.wv, res.theo)
+    if not res.adequacy["adequate"]:
+        a = res.adequacy
+        warnings.append(
+            f"inadequate fit: the model's wavelet variance is outside the 95% interval at "
+            f"{a['outside']} of {a['n_scales']} scales (more than a quarter)")
+    if res.drift_free:
+        warnings.append(drift_free_warning(res.model))
+    res.warnings = warnings
+    res.white_floor = float(floor)
+    return res
 
 
 def _build_result(comps, phis, beta, X, wv, ramp_sign, fs, objective, n_params):
@@ -574,11 +685,16 @@ def select_gmwm(y, fs, candidates=DEFAULT_CANDIDATES, *, units="rad/s", robust=F
             rows.append({"components": list(normalise_components(cand)), "error": str(exc)})
             continue
         fits.append(res)
-        rows.append({"components": res.components, "objective": res.objective,
-                     "n_params": res.n_params, "criterion": res.criterion(),
-                     "dropped": res.dropped})
+        rows.append({"components": res.components, "asked": list(normalise_components(cand)),
+                     "objective": res.objective, "n_params": res.n_params,
+                     "criterion": res.criterion(), "dropped": res.dropped,
+                     "drift_free": res.drift_free, "adequate": res.adequacy["adequate"],
+                     "warnings": res.warnings})
     if not fits:
         raise ModelError("no candidate noise sum could be fitted")
     best = min(fits, key=lambda r: r.criterion())
     rows.sort(key=lambda r: r.get("criterion", np.inf))
+    if best.drift_free:
+        best.warnings.append("selection chose a drift-free model: no candidate with a drift term "
+                             "was better by the GMWM-BIC criterion")
     return best, rows

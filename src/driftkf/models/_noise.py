@@ -619,7 +619,11 @@ class NoiseSum(_NoiseModel):
         The fitted terms (zero-mean, ``bias="none"``), in ``components_`` order
         with Gauss-Markov terms sorted by decreasing correlation time.
     gmwm_ : dict
-        Objective value, number of parameters, criterion, wavelet variances.
+        Objective value, number of parameters, criterion, wavelet variances,
+        and what the guards did (``warnings``, ``adequacy``, ``drift_free``,
+        ``white_floor``; see :func:`driftkf.models.fit_gmwm_wv`).
+    warnings_ : list of str
+        The guards' warnings, also printed by :meth:`summary`.
     """
 
     kind = "noise-sum"
@@ -683,6 +687,8 @@ class NoiseSum(_NoiseModel):
         if res is None:
             res = fit_gmwm(z, fs, self.components_, robust=self.robust, eff=self.eff,
                            levels=self.levels, demean=False)
+        # the guards may fold terms into the white noise: the fitted components are the result's
+        self.components_ = list(res.components)
         self.terms_ = res.terms
         self.gmwm_ = res.summary_dict()
         if rows is not None:
@@ -697,6 +703,11 @@ class NoiseSum(_NoiseModel):
             t.level_var_ = float(np.var(z))
             if t.kind == "rate-ramp":
                 t.level_ = float(z[0])
+
+    @property
+    def warnings_(self):
+        """What the fit's guards changed or flagged (:mod:`driftkf.models._guards`); [] if none."""
+        return list(self.gmwm_.get("warnings", [])) if hasattr(self, "gmwm_") else []
 
     def _set_learned(self, **kw):
         pass
@@ -724,6 +735,7 @@ class NoiseSum(_NoiseModel):
             lines.append(f"  GMWM objective {self.gmwm_.get('objective', float('nan')):.6g} on "
                          f"{self.gmwm_.get('n_scales')} scales"
                          + (" (robust WV)" if self.gmwm_.get("robust") else ""))
+        lines += [f"  WARNING: {w}" for w in self.warnings_]
         return "\n".join(lines)
 
     def _core_state_space(self):
