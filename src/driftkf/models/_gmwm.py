@@ -433,8 +433,8 @@ def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
         After the guards of :mod:`driftkf.models._guards`, each said in
         ``warnings``: Gauss-Markov terms with tau < 1 s are folded into the
         white noise (their long-run variance ``sigma2 / (1 - phi)^2``); a
-        white-noise variance below the floor is pinned at it (the other
-        variances re-solved at the same correlation times); the fit is
+        white-noise variance below the floor is pinned at it (the other terms
+        unchanged); the fit is
         flagged when it leaves the 95% interval of the wavelet variance at
         more than a quarter of the scales, and when it has no drift term.
     """
@@ -498,20 +498,17 @@ def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
 
 
 def _rebuild(terms, res, ramp_sign, pin_white=None):
-    """GMWMResult of ``terms`` at their correlation times, variances re-solved when the white
-    noise is pinned at ``pin_white``; otherwise the terms' own variances."""
+    """GMWMResult of ``terms`` with their own parameters, the white-noise variance set to
+    ``pin_white`` when given."""
     comps = [t.kind for t in terms]
     phis = np.array([t.phi_ for t in terms if t.kind == "gauss-markov"])
     tau, nu, sw = res.wv.scales_samples, res.wv.variance, 1.0 / res.wv.sd
     X = _design(comps, phis, tau)
     beta = np.array([_variance_of(t) for t in terms])
     if pin_white is not None:
-        # white noise fixed at the floor; the other variances by NNLS on what it leaves
-        i = comps.index("white-noise")
-        others = [j for j in range(len(comps)) if j != i]
-        beta[i] = pin_white
-        if others:
-            beta[others], _ = _nnls(X[:, others], nu - pin_white * X[:, i], sw)
+        # only the white noise is raised to the floor: re-solving the others would let the
+        # short scales (the best-known ones) pull the drift terms down to compensate
+        beta[comps.index("white-noise")] = pin_white
     objective = float(np.sum(((nu - X @ beta) * sw) ** 2))
     n_params = len(comps) + comps.count("gauss-markov")
     return _build_result(comps, phis, beta, X, res.wv, ramp_sign, 1.0 / res.dt, objective,
@@ -545,7 +542,7 @@ def _guard(res, floor, ramp_sign):
         warnings.append(
             f"white-noise variance {before:.3g} (rad/s)^2 per sample collapsed below the physical "
             f"floor {floor:.3g} (1e-3 of the series variance, or the quantisation step^2 / 12): "
-            "pinned at the floor, the other variances re-solved")
+            "pinned at the floor, the other terms unchanged")
     res.adequacy = wv_adequacy(res.wv, res.theo)
     if not res.adequacy["adequate"]:
         a = res.adequacy
