@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.stats
 from numpy.testing import assert_allclose
 
 from driftkf import InputError, allan_variance, noise_coefficients, plot_allan, wavelet_variance
@@ -253,3 +254,99 @@ def test_allan_deviation_equals_allantools():
     assert_allclose(taus, av.taus, rtol=1e-12)
     assert_allclose(adev, av.adev, rtol=1e-10)
     assert_allclose(n, av.n_terms)
+
+
+# ---- coefficient intervals, resolved regions, upper bounds ---------------------------------
+def _white_plus_rw(seed, n=2 ** 18, fs=100.0, N=2e-3, K=4e-5):
+    rng = np.random.default_rng(seed)
+    return rng.normal(0, N * math.sqrt(fs), n) + np.cumsum(rng.normal(0, K / math.sqrt(fs), n))
+
+
+def test_coefficient_intervals_equal_allantools_chi_square_with_its_edf():
+    """Independent reference: allantools' EDF (NIST SP 1065 Table 5, ``edf_simple``) at the
+    region's best point and its ``confidence_interval`` at 95%."""
+    import allantools
+
+    fs, n = 100.0, 2 ** 18
+    y = _white_plus_rw(1, n=n, fs=fs)
+    av = allan_variance(y, fs)
+    coef = noise_coefficients(av)
+    alpha_of = {"N": 0, "K": -2, "B": -1}  # f-exponent of each term's frequency noise
+    checked = 0
+    for name, alpha in alpha_of.items():
+        t = coef[name]
+        if not t.resolved:
+            continue
+        t0, t1 = t.tau_range
+        region = (av.taus >= t0) & (av.taus <= t1)
+        if name == "B":
+            region = np.isclose(av.taus, av.taus[region][np.argmin(av.adev[region])])
+        edfs = [allantools.edf_simple(n + 1, int(m), alpha) for m in av.m[region]]
+        assert_allclose(t.edf, max(edfs), rtol=1e-12)
+        lo, hi = allantools.confidence_interval(t.value, max(edfs), ci=0.95)
+        assert_allclose([t.ci_low, t.ci_high], [lo, hi], rtol=1e-10)
+        checked += 1
+    assert coef["N"].resolved and checked >= 2
+
+
+def test_N_interval_covers_the_truth_and_K_is_resolved_or_bounded_over_seeds():
+    N, K = 2e-3, 4e-5
+    cover_n = cover_k = 0
+    for seed in range(20):
+        coef = noise_coefficients(allan_variance(_white_plus_rw(seed), 100.0))
+        cover_n += coef["N"].ci_low <= N <= coef["N"].ci_high
+        k = coef["K"]
+        if k.resolved:
+            cover_k += k.ci_low <= K <= k.ci_high
+            lo, hi = k.slope_ci
+            assert lo > 0.0 and hi < 1.0  # the +1/2 region was told apart from 0 and +1
+        else:
+            cover_k += k.upper_bound >= K
+            assert k.value is None and k.ci_low is None
+    # 95% intervals: at least 17 of 20 (binomial, P(< 17) = 1.6% at 95% coverage)
+    assert cover_n >= 17 and cover_k >= 17
+
+
+def test_pure_white_noise_gives_bounds_not_K_R_or_B():
+    y = np.random.default_rng(21).normal(0, 1e-3, 2 ** 17)
+    av = allan_variance(y, 100.0)
+    coef = noise_coefficients(av)
+    assert coef["N"].resolved
+    for name in ("K", "R", "B"):
+        t = coef[name]
+        assert t.value is None and t.upper_bound is not None and t.note
+    assert "still falling" in coef["B"].note
+    # the bound is the test-local one: min over usable tau of the upper 95% bound / f(tau)
+    edf = np.min([[_edf_overlapping_avar(nz, av.n + 1, int(m)) for m in av.m]
+                  for nz in ("white-pm", "white-fm", "flicker-fm", "rw-fm")], axis=0)
+    ok = edf >= 5.0
+    hi = np.sqrt(av.avar * edf / scipy.stats.chi2.ppf(0.025, edf))
+    expect = np.min(hi[ok] / np.sqrt(av.taus[ok] / 3.0))
+    assert_allclose(coef["K"].upper_bound, expect, rtol=1e-12)
+
+
+def test_K_from_one_or_two_noisy_points_is_an_upper_bound():
+    """What issue 13 saw: K read from 1-2 points of EDF 7-35 without a resolved +1/2 region.
+    A curve of 8192 samples at 1 Hz whose last two segments rise with ADEV slope +1/2: there the
+    random-walk EDF is 5-13, and the slope interval cannot tell +1/2 from 0 and +1."""
+    n, taus = 8192, 2.0 ** np.arange(0, 11)
+    avar = 1e-6 / taus
+    avar[-1] = avar[-2] * 2.0  # the last segment: AVAR slope +1 = ADEV slope +1/2
+    m = taus.astype(int)
+    edf = np.array([_edf_overlapping_avar("rw-fm", n + 1, k) for k in m])
+    assert 5 < edf[-1] < 7 and edf[-2] < 35
+    av = AllanVariance(taus, m, avar, n - 2 * m + 1, edf, avar, avar, ["white-fm"] * m.size, 1.0,
+                       n, "standard", 0.3173)
+    k = noise_coefficients(av)["K"]
+    assert k.n_points >= 2 and k.slope_ci is not None
+    assert k.value is None and k.upper_bound is not None and "not resolved" in k.note
+    assert not (k.slope_ci[0] > 0 and k.slope_ci[1] < 1)
+    # the same shape known 100 times better is resolved, and K read off it
+    n2 = 100 * n
+    m2 = m * 1
+    av2 = AllanVariance(taus, m2, avar, n2 - 2 * m2 + 1, edf, avar, avar, ["white-fm"] * m.size,
+                        1.0, n2, "standard", 0.3173)
+    k2 = noise_coefficients(av2)["K"]
+    assert k2.resolved
+    # on the two points of slope +1/2 the fixed-slope line passes through both
+    assert_allclose(k2.value, math.sqrt(avar[-1] * 3 / taus[-1]), rtol=1e-9)

@@ -616,13 +616,35 @@ _TERMS = {
 }
 
 
+#: Power-law noise of each term, for its EDF (Riley Table 5 has no ramp: the random-walk FM
+#: formula, the fewest degrees of freedom of the table at long tau, stands in for it).
+_TERM_NOISE = {"Q": "white-pm", "N": "white-fm", "B": "flicker-fm", "K": "rw-fm", "R": "rw-fm"}
+
+
+def _term_edf(noise, av, mask):
+    """EDF of the overlapping AVAR at the cluster sizes ``av.m[mask]`` for one noise type."""
+    return np.array([_edf_overlapping_avar(noise, av.n + 1, int(m)) for m in av.m[mask]])
+
+
+def _conservative_edf(av):
+    """At each tau the smallest EDF over the noise types: for points whose noise is not known
+    (the automatic per-tau choice reads a noisy local slope, and a spurious -2 at the last
+    points would give them white-PM's EDF of about n / 3)."""
+    all_ = np.ones(av.m.size, dtype=bool)
+    return np.min([_term_edf(nz, av, all_) for nz in _EDF_NOISES[1:]], axis=0)
+
+
 @dataclass(frozen=True)
 class NoiseCoefficient:
     """One IEEE 952 noise term read off the Allan deviation.
 
-    ``value`` is None when no part of the curve has the term's slope.
+    ``value`` is None when the term is not resolved (no region of the curve
+    has its slope, within the slope's 95% interval; for B, no flat part past
+    the minimum): ``upper_bound`` then bounds it from above. ``ci_low`` /
+    ``ci_high`` are the 95% chi-square interval of a resolved value.
     ``tau_range`` is the (first, last) cluster time in seconds of the points
-    used; ``slope`` the Allan-deviation log-log slope that identifies it.
+    used; ``slope`` the Allan-deviation log-log slope that identifies the
+    term, ``slope_fit`` / ``slope_ci`` the slope measured on the region.
     """
 
     name: str
@@ -632,6 +654,18 @@ class NoiseCoefficient:
     slope: float
     tau_range: tuple | None
     n_points: int
+    ci_low: float | None = None
+    ci_high: float | None = None
+    edf: float | None = None
+    upper_bound: float | None = None
+    slope_fit: float | None = None
+    slope_ci: tuple | None = None
+    note: str = ""
+
+    @property
+    def resolved(self):
+        """Whether the term was resolved (``value`` set), not only bounded."""
+        return self.value is not None
 
     def line(self, taus):
         """The term's Allan deviation sigma(tau) in rad/s, for plotting."""
@@ -645,21 +679,26 @@ class NoiseCoefficients:
 
     terms: dict = field(default_factory=dict)
     method: str = ""
+    level: float = 0.95
 
     def __getitem__(self, name):
         return self.terms[name]
 
     def to_dict(self):
-        return {"method": self.method,
-                "terms": {k: {"value": t.value, "units": t.units, "description": t.description,
-                              "slope": t.slope, "tau_range_s": list(t.tau_range)
-                              if t.tau_range else None, "n_points": t.n_points}
+        return {"method": self.method, "level": self.level,
+                "terms": {k: {"value": t.value, "ci_low": t.ci_low, "ci_high": t.ci_high,
+                              "edf": t.edf, "resolved": t.resolved, "upper_bound": t.upper_bound,
+                              "units": t.units, "description": t.description, "slope": t.slope,
+                              "slope_fit": t.slope_fit,
+                              "slope_ci": list(t.slope_ci) if t.slope_ci else None,
+                              "tau_range_s": list(t.tau_range) if t.tau_range else None,
+                              "n_points": t.n_points, "note": t.note}
                           for k, t in self.terms.items()}}
 
 
 def _one_run(sel, sig):
     """Keep one contiguous run of True in ``sel``: the longest, and of equally long runs
-    the one reaching the lowest ``sig`` (for B, the flattest part near the minimum)."""
+    the one reaching the lowest ``sig``."""
     idx = np.flatnonzero(sel)
     if idx.size == 0:
         return sel
@@ -670,35 +709,111 @@ def _one_run(sel, sig):
     return out
 
 
-def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0):
-    """IEEE Std 952 noise coefficients from an Allan variance, by slopes.
+def _slope_with_interval(taus, sig, edf, z):
+    """Weighted least-squares slope of log sigma on log tau and its ``z`` interval.
+
+    Var(log sigma_i) = 1 / (2 edf_i) (delta method on the chi-square AVAR);
+    the points are treated as independent.
+    """
+    x, yv, w = np.log(taus), np.log(sig), 2.0 * np.asarray(edf, dtype=np.float64)
+    xm = np.sum(w * x) / np.sum(w)
+    sxx = np.sum(w * (x - xm) ** 2)
+    b = float(np.sum(w * (x - xm) * yv) / sxx)
+    se = 1.0 / math.sqrt(sxx)
+    return b, (b - z * se, b + z * se)
+
+
+def _slope_resolved(slope, lo, hi, tolerance):
+    """The measured slope's interval [lo, hi] identifies the term: it excludes the neighbouring
+    terms' slopes (slope +- 1/2) and contains the term's slope, or, when it is narrower than
+    the region tolerance (very many degrees of freedom: the neighbouring terms always add a
+    little), lies within slope +- tolerance."""
+    if not (lo > slope - 0.5 and hi < slope + 0.5):
+        return False
+    return lo <= slope <= hi or (slope - tolerance <= lo and hi <= slope + tolerance)
+
+
+def _coefficient_interval(value, edf, level):
+    """Chi-square interval of a coefficient C whose square has ``edf`` degrees of freedom."""
+    a = 1.0 - level
+    lo = value * math.sqrt(edf / scipy.stats.chi2.ppf(1 - a / 2, edf))
+    hi = value * math.sqrt(edf / scipy.stats.chi2.ppf(a / 2, edf))
+    return lo, hi
+
+
+def _upper_bound(taus, sig_hi, f, ok):
+    """Largest coefficient compatible with the curve: the term's sigma(tau) cannot exceed the
+    upper 95% bound of the total anywhere (the Allan variances of independent terms add)."""
+    if not ok.any():
+        return None
+    return float(min(sig_hi[i] / f(taus[i]) for i in np.flatnonzero(ok)))
+
+
+def _flat_region(sig_lo, sig_hi, i0, ok):
+    """Largest contiguous run of usable points around ``i0`` that one horizontal line crosses
+    inside every interval (max lower bound <= min upper bound)."""
+    a = b = i0
+    while True:
+        grown = False
+        for c in (a - 1, b + 1):
+            if 0 <= c < ok.size and ok[c]:
+                lo, hi = min(a, c), max(b, c)
+                if np.max(sig_lo[lo:hi + 1]) <= np.min(sig_hi[lo:hi + 1]):
+                    a, b, grown = lo, hi, True
+        if not grown:
+            return a, b
+
+
+def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0, level=0.95):
+    """IEEE Std 952 noise coefficients from an Allan variance, with 95% intervals.
 
     The Allan deviation of a sum of independent terms is dominated, in some
     tau region, by one term whose log-log slope is its signature
     (Q: -1, N: -1/2, B: 0, K: +1/2, R: +1). The method:
 
     1. local slopes of log sigma(tau) against log tau between neighbouring
-       cluster times (midpoint slopes, mapped to both ends);
-    2. for each term, the tau region is the longest contiguous run of points
-       next to a segment whose slope is within ``slope_tolerance`` of the
-       term's slope (of equally long runs, the one reaching lower sigma);
-       points with fewer than ``min_edf`` degrees of freedom are not used;
-    3. on those points a line of the term's fixed slope is fitted by least
-       squares in log-log (its intercept is the mean of
-       ``log sigma - slope log tau``), and the coefficient follows from the
-       IEEE 952 relation: sigma = sqrt(3) Q / tau, N / sqrt(tau),
-       K sqrt(tau / 3), R tau / sqrt(2);
-    4. B, where the curve flattens (slope 0), is the minimum of sigma on its
-       region divided by sqrt(2 ln 2 / pi) = 0.664 (IEEE 952, C.4).
-
-    The fixed-slope fit is the standard reading "N at tau = 1 s, K at
-    tau = 3 s" made on every point of the region at once.
+       cluster times; for each slope term (Q, N, K, R) the candidate region
+       is the longest contiguous run of points next to a segment whose slope
+       is within ``slope_tolerance`` of the term's (points with fewer than
+       ``min_edf`` degrees of freedom are not used);
+    2. the region is *resolved* when it has at least two points and the
+       ``level`` interval of its measured slope (weighted least squares,
+       Var(log sigma_i) = 1 / (2 edf_i)) contains the term's slope (or, when
+       narrower than the tolerance, lies within slope +- ``slope_tolerance``)
+       and excludes its neighbours' (slope +- 1/2): otherwise one or two
+       noisy points of a curve in transition would be read as a term;
+    3. a resolved term's coefficient is the fixed-slope least-squares line
+       in log-log (intercept = the mean of ``log sigma - slope log tau``,
+       weighted by the points' EDF for Q and N, whose best-known points are
+       the farthest from the other terms; equal weights for K and R, whose
+       best-known points are the closest to N and B) through
+       the IEEE 952 relation sigma = sqrt(3) Q / tau, N / sqrt(tau),
+       K sqrt(tau / 3), R tau / sqrt(2); its interval is the chi-square
+       interval with the EDF of the region's best point (the largest EDF; not
+       the sum, because estimates at neighbouring cluster times overlap and
+       are correlated, so the sum would overstate what is known), computed
+       for the term's own power-law noise (Q white PM, N white FM, B flicker
+       FM, K and R random-walk FM; Riley Table 5);
+    4. B where the curve is flat within its intervals: from the minimum of
+       sigma, the largest run of points that one horizontal line crosses
+       inside every ``level`` interval; resolved when that run has at least
+       two points and the minimum is not the last usable point (a curve
+       still falling there has not flattened). B = min sigma / 0.664
+       (IEEE 952, C.4), interval from the minimum's chi-square interval;
+    5. a term that is not resolved gets no value but an **upper bound**: the
+       largest coefficient whose own sigma(tau) stays below the upper
+       ``level`` bound of the curve at every usable tau (the Allan variances
+       of independent terms add, so no term can exceed the total). Where the
+       noise type is not known (the bound, B's flatness), every point's
+       interval uses the smallest EDF over the noise types.
 
     Parameters
     ----------
     av : AllanVariance
     slope_tolerance : float
     min_edf : float
+    level : float
+        Confidence level of every interval (independent of ``av.alpha``).
 
     Returns
     -------
@@ -711,41 +826,94 @@ def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0):
     .. [1] IEEE Std 952-1997, Annex C, Table C.1 and Figure C.2.
     .. [2] N. El-Sheimy, H. Hou, X. Niu, "Analysis and modeling of inertial
        sensors using Allan variance", IEEE Trans. Instrum. Meas. 57(1), 2008.
+    .. [3] W. J. Riley, NIST SP 1065 (2008), sections 5.3 (EDF) and 12 (intervals).
     """
     if not isinstance(av, AllanVariance):
         raise InputError("noise_coefficients needs an AllanVariance (from allan_variance)")
+    if not 0 < level < 1:
+        raise InputError(f"level must be in (0, 1), got {level!r}")
     taus, sig = av.taus, av.adev
-    ok = (av.edf >= min_edf) & (sig > 0)
-    terms = {}
-    local = np.full(taus.size, np.nan)
+    edf_any = _conservative_edf(av)
+    ok = (edf_any >= min_edf) & (sig > 0)
+    lo_var, hi_var = _chi2_interval(av.avar, edf_any, 1.0 - level)
+    sig_lo, sig_hi = np.sqrt(lo_var), np.sqrt(hi_var)
+    z = float(scipy.stats.norm.ppf(0.5 + level / 2))
+    nan = np.full(taus.size, np.nan)
     if taus.size >= 2:
-        mid = np.diff(np.log(sig)) / np.diff(np.log(taus))
+        mid = np.diff(np.log(np.maximum(sig, np.finfo(float).tiny))) / np.diff(np.log(taus))
         # a point belongs to a slope region when the segment on either side has that slope
-        left = np.concatenate([[np.nan], mid])
-        right = np.concatenate([mid, [np.nan]])
+        left, right = np.concatenate([[np.nan], mid]), np.concatenate([mid, [np.nan]])
     else:
-        left = right = local
+        left = right = nan
+    terms = {}
     for name, (slope, f, units, desc) in _TERMS.items():
-        near = lambda s: np.abs(s - slope) <= slope_tolerance  # noqa: E731
-        with np.errstate(invalid="ignore"):
-            sel = ok & (np.nan_to_num(near(left), nan=False).astype(bool)
-                        | np.nan_to_num(near(right), nan=False).astype(bool))
-        sel = _one_run(sel, sig)
-        if not sel.any():
-            terms[name] = NoiseCoefficient(name, desc, None, units, slope, None, 0)
-            continue
-        t_sel, s_sel = taus[sel], sig[sel]
+        bound = _upper_bound(taus, sig_hi, f, ok)
         if name == "B":
-            value = float(s_sel.min() / f(1.0))
-        else:
-            log_c = np.mean(np.log(s_sel) - np.log([f(t) for t in t_sel]))
-            value = float(math.exp(log_c))
-        terms[name] = NoiseCoefficient(name, desc, value, units, slope,
-                                       (float(t_sel[0]), float(t_sel[-1])), int(sel.sum()))
-    method = (f"IEEE 952 slope method: points whose neighbouring log-log slope is within "
-              f"{slope_tolerance} of the term's slope (edf >= {min_edf}); fixed-slope "
-              "least-squares line in log-log; B = min sigma / 0.664 on the flat region")
-    return NoiseCoefficients(terms, method)
+            terms[name] = _bias_instability(av, sig, sig_lo, sig_hi, edf_any, ok, f, units, desc,
+                                            bound, level)
+            continue
+        with np.errstate(invalid="ignore"):
+            near = (np.abs(left - slope) <= slope_tolerance) | (np.abs(right - slope) <= slope_tolerance)
+        sel = _one_run(ok & near, sig)
+        if sel.sum() < 2:
+            note = ("no region with this slope" if not sel.any() else
+                    "one point only: no slope can be measured")
+            terms[name] = NoiseCoefficient(name, desc, None, units, slope, None, int(sel.sum()),
+                                           upper_bound=bound, note=note)
+            continue
+        # inside its region the term dominates: its own noise type gives the EDF
+        t_sel, s_sel, e_sel = taus[sel], sig[sel], _term_edf(_TERM_NOISE[name], av, sel)
+        b, (b_lo, b_hi) = _slope_with_interval(t_sel, s_sel, e_sel, z)
+        rng = (float(t_sel[0]), float(t_sel[-1]))
+        if not _slope_resolved(slope, b_lo, b_hi, slope_tolerance):
+            terms[name] = NoiseCoefficient(
+                name, desc, None, units, slope, rng, int(sel.sum()), upper_bound=bound,
+                slope_fit=b, slope_ci=(b_lo, b_hi),
+                note=f"slope not resolved: {b:.2f} [{b_lo:.2f}, {b_hi:.2f}] must contain "
+                     f"{slope:+g} and exclude {slope - 0.5:+g} and {slope + 0.5:+g}")
+            continue
+        # fixed-slope line. Q and N: each point weighted by its EDF (the inverse variance of
+        # log sigma), so the short-tau end, best known and farthest from the longer-tau terms,
+        # carries the value. K and R: equal weights, because their EDF grows toward the short
+        # end of their region, where N and B add to the curve and would bias the value up.
+        weights = e_sel if slope < 0 else None
+        value = float(math.exp(np.average(np.log(s_sel) - np.log([f(t) for t in t_sel]),
+                                          weights=weights)))
+        edf = float(e_sel.max())
+        c_lo, c_hi = _coefficient_interval(value, edf, level)
+        terms[name] = NoiseCoefficient(name, desc, value, units, slope, rng, int(sel.sum()),
+                                       ci_low=c_lo, ci_high=c_hi, edf=edf,
+                                       slope_fit=b, slope_ci=(b_lo, b_hi))
+    method = (f"IEEE 952 slope method: regions of neighbouring log-log slope within "
+              f"{slope_tolerance} of the term's (edf >= {min_edf}), resolved when the slope's "
+              f"{100 * level:g}% interval contains the term's slope and excludes its neighbours'; "
+              "fixed-slope least-squares line in log-log; B = min sigma / 0.664 where the curve is "
+              f"flat within its {100 * level:g}% intervals; chi-square intervals with the EDF of "
+              "the region's best point; unresolved terms: upper bounds from the curve's upper bound")
+    return NoiseCoefficients(terms, method, float(level))
+
+
+def _bias_instability(av, sig, sig_lo, sig_hi, edf_any, ok, f, units, desc, bound, level):
+    """B where the curve is flat within its intervals (see :func:`noise_coefficients`)."""
+    taus = av.taus
+    if not ok.any():
+        return NoiseCoefficient("B", desc, None, units, 0.0, None, 0, upper_bound=bound,
+                                note="no usable point")
+    usable = np.flatnonzero(ok)
+    i0 = int(usable[np.argmin(sig[usable])])
+    a, b = _flat_region(sig_lo, sig_hi, i0, ok)
+    rng = (float(taus[a]), float(taus[b]))
+    if b == a or i0 == usable[-1]:
+        why = ("the curve is still falling at its last usable point (no minimum)"
+               if i0 == usable[-1] else "the minimum is a single point: not flat within intervals")
+        return NoiseCoefficient("B", desc, None, units, 0.0, rng, int(b - a + 1),
+                                upper_bound=bound, note=why)
+    # flicker FM dominates a flat region: its EDF at the minimum gives the interval
+    edf = float(_term_edf(_TERM_NOISE["B"], av, np.arange(taus.size) == i0)[0])
+    value = float(sig[i0] / f(1.0))
+    c_lo, c_hi = _coefficient_interval(value, edf, level)
+    return NoiseCoefficient("B", desc, value, units, 0.0, rng, int(b - a + 1),
+                            ci_low=c_lo, ci_high=c_hi, edf=edf)
 
 
 def plot_allan(av, path, *, coefficients=None, force=False, title=None):

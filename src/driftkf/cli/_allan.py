@@ -56,11 +56,16 @@ def run(args):
     for i in range(av.taus.size):
         print(f"{av.taus[i]:>10.4g} {av.adev[i]:>12.5g} {math.sqrt(av.ci_low[i]):>12.5g} "
               f"{math.sqrt(av.ci_high[i]):>12.5g} {av.edf[i]:>10.4g}  {av.noise[i]}")
-    print("\nIEEE 952 noise coefficients (slope method):")
+    print(f"\nIEEE 952 noise coefficients (slope method; {100 * coef.level:g}% chi-square "
+          "intervals; unresolved terms as upper bounds):")
     for name, t in coef.terms.items():
         region = (f"tau {t.tau_range[0]:g}..{t.tau_range[1]:g} s ({t.n_points} points)"
-                  if t.tau_range else "no region with this slope")
-        print(f"  {name} {t.description:<20} {_fmt(t.value):>10} {t.units:<36} {region}")
+                  if t.tau_range else "")
+        if t.resolved:
+            est = f"{_fmt(t.value):>10} [{_fmt(t.ci_low)}, {_fmt(t.ci_high)}]"
+        else:
+            est = f"{'< ' + _fmt(t.upper_bound):>10} (upper bound: {t.note})"
+        print(f"  {name} {t.description:<20} {est} {t.units}  {region}".rstrip())
     if wv is not None:
         print(f"\nHaar wavelet variance ({'robust' if wv.robust else 'classical'}), (rad/s)^2:")
         print(f"{'scale_s':>10} {'wv':>12} {'ci_low':>12} {'ci_high':>12}")
