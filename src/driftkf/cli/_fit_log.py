@@ -76,6 +76,8 @@ def run_log_fit(args):
         if sel:
             line += f"  [{sel['reason']}]"
         print(line)
+        for w in getattr(m, "warnings_", []):
+            print(f"    WARNING: {w}")
     print(f"wrote {output}")
     return 0
 

@@ -237,6 +237,9 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
         _check_length(chosen, values.size // average, dt_model, ch.name, seg)
         fitted[ch.name] = _make_model(chosen, average).fit(values, fs)
         steps[ch.name] = dt_model
+        if warnings is not None:
+            # what the noise-model guards folded, pinned or flagged goes into summary.json
+            warnings.extend(f"{ch.name}: {w}" for w in getattr(fitted[ch.name], "warnings_", []))
     provenance = {"log": os.path.abspath(log.path), "sha256": sha256_file(log.path),
                   "segments": [[float(seg[0]), float(seg[1])]], "segment_choice": seg_how,
                   "step": steps, "average": average, "method": method}

@@ -80,8 +80,11 @@ def is_drift_free(model):
 
 def drift_free_warning(model):
     """The sentence said wherever a drift-free model is fitted, selected or exported."""
-    kinds = ", ".join(f"{t.kind} (tau {term_time_constant(t):.3g} s)" if t.kind == "gauss-markov"
-                      else t.kind for t in _terms(model))
+    def describe(t):
+        text = f"{t.kind} (tau {t.tau_:.3g} s)" if t.kind == "gauss-markov" else t.kind
+        return text + " (variance 0: dropped)" if _is_dropped(t) else text
+
+    kinds = ", ".join(describe(t) for t in _terms(model))
     return (f"no drift term: no component has a time constant of {DRIFT_MIN_TAU_S:g} s or more "
             f"with a non-zero variance ({kinds}); the model is white noise around a constant bias "
             "and a filter using it will not track drift")
