@@ -203,7 +203,7 @@ def _baselines(y, n_fit, origins, horizon):
     fit = y[:n_fit]
     cum = np.concatenate([[0.0], np.cumsum(y)])
     steps = np.arange(1, horizon + 1)
-    w = _choose_window(fit, horizon)
+    w = min(_choose_window(fit, horizon), n_fit)  # never reaches before the first sample
     mu = float(fit.mean())
     z = fit - mu
     den = float(np.dot(z[:-1], z[:-1]))
