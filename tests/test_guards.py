@@ -165,7 +165,9 @@ def test_real_log_still_segments_no_longer_give_zero_white_noise(real_data):
         fs = _nominal_fs(times)
         raw = fit_gmwm(values, fs, "wn+gm", guards=False)
         assert "white-noise" in raw.dropped, (name, raw.params)  # the case, before
-        m = fit_log(log, method="gm", channels=[channel]).models[channel]
+        said = []
+        m = fit_log(log, method="gm", channels=[channel], warnings=said).models[channel]
+        assert said == [f"{channel}: {w}" for w in m.warnings_]  # what summary.json lists
         white = [t for t in m.terms_ if t.kind == "white-noise"]
         assert len(white) == 1 and white[0].sigma2_ >= white_noise_floor(np.var(values))
         assert m.warnings_, name
