@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 
-__all__ = ["block_bootstrap_indices", "default_block_length", "percentile_interval"]
+__all__ = ["block_bootstrap_indices", "block_starts", "indices_from_starts", "default_block_length",
+           "percentile_interval"]
 
 
 def default_block_length(n, correlation_span=1):
@@ -25,18 +26,25 @@ def default_block_length(n, correlation_span=1):
     return int(min(n, max(int(correlation_span), int(round(n ** (1.0 / 3.0))), 1)))
 
 
-def block_bootstrap_indices(n, block_length, n_boot, rng):
-    """Indices ``(n_boot, n)`` of moving-block bootstrap resamples of ``range(n)``.
-
-    Each resample concatenates ``ceil(n / block_length)`` blocks of consecutive
-    indices with uniformly drawn starts in ``0 .. n - block_length`` and is cut
-    to ``n`` (Kuensch 1989).
-    """
+def block_starts(n, block_length, n_boot, rng):
+    """Block starts ``(n_boot, ceil(n / block_length))`` of moving-block bootstrap resamples,
+    uniform in ``0 .. n - block_length`` (Kuensch 1989)."""
     b = int(block_length)
-    n_blocks = int(math.ceil(n / b))
-    starts = rng.integers(0, n - b + 1, size=(int(n_boot), n_blocks))
-    idx = (starts[:, :, None] + np.arange(b)[None, None, :]).reshape(int(n_boot), -1)
+    return rng.integers(0, n - b + 1, size=(int(n_boot), int(math.ceil(n / b))))
+
+
+def indices_from_starts(starts, block_length, n):
+    """Resample indices ``(len(starts), n)``: the blocks of ``starts`` concatenated, cut to ``n``."""
+    b = int(block_length)
+    idx = (starts[:, :, None] + np.arange(b)[None, None, :]).reshape(starts.shape[0], -1)
     return idx[:, :n]
+
+
+def block_bootstrap_indices(n, block_length, n_boot, rng):
+    """Indices ``(n_boot, n)`` of moving-block bootstrap resamples of ``range(n)``: each
+    concatenates ``ceil(n / block_length)`` blocks of consecutive indices with uniformly drawn
+    starts and is cut to ``n`` (Kuensch 1989)."""
+    return indices_from_starts(block_starts(n, block_length, n_boot, rng), block_length, n)
 
 
 def percentile_interval(samples, level=0.95):

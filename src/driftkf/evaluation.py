@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._bootstrap import block_bootstrap_indices, default_block_length, percentile_interval
+from ._bootstrap import block_starts, default_block_length, indices_from_starts, percentile_interval
 from ._errors import InputError, ModelError
 from .series import Series, check_fs, check_series
 
@@ -233,8 +233,11 @@ def _score(forecasts, truth, origins, horizon, n_boot, seed, baselines):
     spacing = float(np.median(np.diff(origins))) if m > 1 else 1.0
     # forecasts from origins closer than the horizon share truth samples: keep them in one block
     block = default_block_length(m, math.ceil(horizon / max(spacing, 1.0)))
-    idx = block_bootstrap_indices(m, block, n_boot, np.random.default_rng(seed))
-    boot = np.sqrt(mse[:, idx].mean(axis=2))                                      # (k, n_boot)
+    starts = block_starts(m, block, n_boot, np.random.default_rng(seed))
+    # (k, n_boot) in chunks of resamples, so memory stays ~ 2e6 values for any origin count
+    chunk = max(1, int(2e6 // (mse.shape[0] * m)))
+    boot = np.concatenate([np.sqrt(mse[:, indices_from_starts(starts[i:i + chunk], block, m)]
+                                   .mean(axis=2)) for i in range(0, n_boot, chunk)], axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = rmse / rmse[best]
         boot_ratio = boot / boot[best]
