@@ -187,3 +187,34 @@ def test_export_refuses_zero_bias_noise_unless_allowed():
     with pytest.raises(ModelError, match="gm-split"):
         export_model(NoiseSum.from_terms([wn, mid], bias="none"), "kalibr")
     assert noise_densities(NoiseSum.from_terms([wn, mid], bias="none"), gm_split_s=1.0).K > 0
+
+
+@pytest.mark.real_data
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_real_adis_fit_above_half_a_second_is_adequate_with_a_drift_term(real_data, axis):
+    """The estimator fix for the ADIS16405: its 5 ms filter and 0.05 deg/s quantisation live on
+    the scales below 0.5 s; fitted on the scales above, the default sum is adequate there."""
+    d = np.load(real_data / "static" / "adis16405_run1.npz")
+    y = np.deg2rad(d["gyro"][:, axis])
+    m = NoiseSum("wn+rw+gm", min_scale_s=0.5).fit(y, float(d["fs"]))
+    g = m.gmwm_
+    assert min(g["scales_s"]) >= 0.5 and len(g["scales_s"]) == g["adequacy"]["n_scales"]
+    lo_hi = fit_gmwm(y, float(d["fs"]), "wn+rw+gm", min_scale_s=0.5)
+    assert lo_hi.adequacy["outside"] == outside_count(lo_hi)
+    assert g["adequacy"]["adequate"] and not is_drift_free(m)
+    assert all(t.tau_ >= 1.0 for t in m.terms_ if t.kind == "gauss-markov")
+
+
+def test_min_scale_keeps_only_the_scales_asked_for():
+    y = adis_like(0, n=2 ** 15)
+    full = fit_gmwm(y, FS, "wn+rw", guards=False)
+    part = fit_gmwm(y, FS, "wn+rw", guards=False, min_scale_s=0.3)
+    keep = full.wv.scales >= 0.3
+    assert_allclose(part.wv.scales, full.wv.scales[keep], rtol=0)
+    assert_allclose(part.wv.variance, full.wv.variance[keep], rtol=0)
+    assert_allclose(part.wv.ci_high, full.wv.ci_high[keep], rtol=0)
+    with pytest.raises(ModelError, match="no wavelet scale"):
+        fit_gmwm(y, FS, "wn+rw", min_scale_s=1e6)
+    from driftkf import InputError
+    with pytest.raises(InputError, match="min_scale_s"):
+        fit_gmwm(y, FS, "wn+rw", min_scale_s=-1)

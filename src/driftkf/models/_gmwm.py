@@ -55,6 +55,7 @@ References
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -344,7 +345,7 @@ def _phi_from_logT(u):
 
 
 def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=None,
-             demean=True, n_starts=3, quant_step=None, guards=True):
+             demean=True, n_starts=3, quant_step=None, guards=True, min_scale_s=None):
     """Fit a sum of noise terms to a series by GMWM.
 
     Parameters
@@ -373,6 +374,11 @@ def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=
     guards : bool
         Apply the guards (default). ``False`` gives the raw GMWM estimate, for
         comparison with other implementations only (``NoiseSum`` always guards).
+    min_scale_s : float, optional
+        Fit only the scales of at least this many seconds (default: all). The
+        shortest scales of a 100 Hz MEMS gyro carry its internal filter and
+        quantisation, which no white + drift sum describes and which, being
+        the best-known scales, dominate the fit.
 
     Returns
     -------
@@ -397,11 +403,12 @@ def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=
     wv = wavelet_variance(y, fs, levels=levels, robust=robust, eff=eff)
     ramp_sign = 1.0 if np.mean(np.diff(y)) >= 0 else -1.0
     return fit_gmwm_wv(wv, comps, n_samples=y.size, ramp_sign=ramp_sign, n_starts=n_starts,
-                       series_variance=float(np.var(y)), quant_step=quant_step, guards=guards)
+                       series_variance=float(np.var(y)), quant_step=quant_step, guards=guards,
+                       min_scale_s=min_scale_s)
 
 
 def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
-                series_variance=None, quant_step=None, guards=True):
+                series_variance=None, quant_step=None, guards=True, min_scale_s=None):
     """Fit a sum of noise terms to an empirical wavelet variance by GMWM.
 
     What :func:`fit_gmwm` does after computing the wavelet variance, for a
@@ -426,6 +433,8 @@ def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
         Rate quantisation step (rad/s); the floor is at least ``q^2 / 12``.
     guards : bool
         See :func:`fit_gmwm`.
+    min_scale_s : float, optional
+        See :func:`fit_gmwm`; the result's ``wv`` holds the fitted scales only.
 
     Returns
     -------
@@ -439,6 +448,9 @@ def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
         more than a quarter of the scales, and when it has no drift term.
     """
     comps = normalise_components(components)
+    if series_variance is None:
+        series_variance = float(np.sum(wv.variance))  # before the short scales are dropped
+    wv = _from_scale(wv, min_scale_s)
     fs = float(wv.fs)
     n_samples = int(wv.n if n_samples is None else n_samples)
     n_gm = comps.count("gauss-markov")
@@ -493,8 +505,26 @@ def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
         res.adequacy = wv_adequacy(res.wv, res.theo)
         res.warnings = ["raw GMWM estimate: the guards were not applied (guards=False)"]
         return res
-    var = float(np.sum(nu)) if series_variance is None else float(series_variance)
-    return _guard(res, white_noise_floor(var, quant_step), ramp_sign)
+    return _guard(res, white_noise_floor(float(series_variance), quant_step), ramp_sign)
+
+
+def _from_scale(wv, min_scale_s):
+    """The wavelet variance at the scales of at least ``min_scale_s`` seconds (all for None)."""
+    if min_scale_s is None:
+        return wv
+    try:
+        min_scale_s = float(min_scale_s)
+    except (TypeError, ValueError):
+        raise InputError(f"min_scale_s must be a number of seconds, got {min_scale_s!r}") from None
+    if not math.isfinite(min_scale_s) or min_scale_s < 0:
+        raise InputError(f"min_scale_s must be a non-negative number of seconds, got {min_scale_s!r}")
+    keep = wv.scales >= min_scale_s
+    if not keep.any():
+        raise ModelError(f"no wavelet scale of {min_scale_s:g} s or more: the longest is "
+                         f"{wv.scales[-1]:g} s")
+    per_scale = {f.name: getattr(wv, f.name)[keep] for f in dataclasses.fields(wv)
+                 if isinstance(getattr(wv, f.name), np.ndarray)}
+    return dataclasses.replace(wv, **per_scale)
 
 
 def _rebuild(terms, res, ramp_sign, pin_white=None):
@@ -548,7 +578,9 @@ def _guard(res, floor, ramp_sign):
         a = res.adequacy
         warnings.append(
             f"inadequate fit: the model's wavelet variance is outside the 95% interval at "
-            f"{a['outside']} of {a['n_scales']} scales (more than a quarter)")
+            f"{a['outside']} of {a['n_scales']} scales (more than a quarter)"
+            + ("; if the short scales carry the sensor's filter, fit only the scales that matter "
+               "for drift (min_scale_s, --wv-min-scale 0.5)" if res.wv.scales[0] < 0.5 else ""))
     if res.drift_free:
         warnings.append(drift_free_warning(res.model))
     res.warnings = warnings
@@ -652,7 +684,7 @@ DEFAULT_CANDIDATES = (
 
 
 def select_gmwm(y, fs, candidates=DEFAULT_CANDIDATES, *, units="rad/s", robust=False, eff=0.6,
-                levels=None):
+                levels=None, min_scale_s=None):
     """Fit every candidate sum by GMWM and pick the one with the smallest GMWM-BIC.
 
     Criterion: ``J + p ln(n)``, where J is the GMWM objective (a sum of squared
@@ -677,7 +709,8 @@ def select_gmwm(y, fs, candidates=DEFAULT_CANDIDATES, *, units="rad/s", robust=F
     rows, fits = [], []
     for cand in candidates:
         try:
-            res = fit_gmwm(y, fs, cand, units=units, robust=robust, eff=eff, levels=levels)
+            res = fit_gmwm(y, fs, cand, units=units, robust=robust, eff=eff, levels=levels,
+                           min_scale_s=min_scale_s)
         except ModelError as exc:
             rows.append({"components": list(normalise_components(cand)), "error": str(exc)})
             continue

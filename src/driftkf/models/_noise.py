@@ -610,6 +610,9 @@ class NoiseSum(_NoiseModel):
     levels : int, optional
         Haar levels used by GMWM (default: all but the last).
     average : int
+    min_scale_s : float, optional
+        Fit only the wavelet scales of at least this many seconds (default all;
+        see :func:`driftkf.models.fit_gmwm`).
 
     Attributes
     ----------
@@ -631,13 +634,14 @@ class NoiseSum(_NoiseModel):
     _learned_keys = ()
 
     def __init__(self, components=("white-noise", "random-walk", "gauss-markov"), bias="fit",
-                 robust=False, eff=0.6, levels=None, average=1):
+                 robust=False, eff=0.6, levels=None, average=1, min_scale_s=None):
         self.components = components
         self.bias = bias
         self.robust = robust
         self.eff = eff
         self.levels = levels
         self.average = average
+        self.min_scale_s = min_scale_s
 
     def _is_auto(self):
         return isinstance(self.components, str) and self.components.strip().lower() == "auto"
@@ -679,14 +683,14 @@ class NoiseSum(_NoiseModel):
         if self._is_auto():
             # the wavelet variance ignores the mean, so select first, then set up the bias
             res, rows = select_gmwm(y - y.mean(), fs, robust=self.robust, eff=self.eff,
-                                    levels=self.levels)
+                                    levels=self.levels, min_scale_s=self.min_scale_s)
             self.components_ = list(res.components)
         else:
             self.components_ = normalise_components(self.components)
         z = self._fit_common(y)
         if res is None:
             res = fit_gmwm(z, fs, self.components_, robust=self.robust, eff=self.eff,
-                           levels=self.levels, demean=False)
+                           levels=self.levels, demean=False, min_scale_s=self.min_scale_s)
         # the guards may fold terms into the white noise: the fitted components are the result's
         self.components_ = list(res.components)
         self.terms_ = res.terms
