@@ -8,7 +8,7 @@ import pytest
 import scipy.signal
 from numpy.testing import assert_allclose
 
-from driftkf import allan_variance, load_model, parse_export
+from driftkf import allan_variance, load_model, noise_coefficients, parse_export
 
 
 @pytest.fixture
@@ -35,6 +35,12 @@ def test_allan_json_equals_library(run_cli, gyro_npz, tmp_path):
     assert set(d["coefficients"]["terms"]) == {"Q", "N", "B", "K", "R"}
     N = d["coefficients"]["terms"]["N"]["value"]
     assert_allclose(N, 2e-3 * math.sqrt(0.01), rtol=0.1)
+    lib = noise_coefficients(av)
+    for name, t in d["coefficients"]["terms"].items():
+        ref = lib[name]
+        assert t["resolved"] == ref.resolved and t["ci_low"] == ref.ci_low
+        assert t["upper_bound"] == ref.upper_bound
+        assert (t["value"] is None) == (t["upper_bound"] is not None)
     assert len(d["wavelet_variance"]["variance"]) == 16
     assert plot.read_bytes()[:4] == b"\x89PNG"
     # the plot is not overwritten without --force
@@ -46,6 +52,7 @@ def test_allan_text_output(run_cli, gyro_npz):
     code, out, err = run_cli("allan", gyro_npz[0])
     assert code == 0
     assert "angle random walk" in out and "tau_s" in out
+    assert "95% chi-square intervals" in out and "upper bound" in out
 
 
 def test_allan_bad_input(run_cli, tmp_path):
