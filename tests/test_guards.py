@@ -151,7 +151,7 @@ def test_real_log_still_segments_no_longer_give_zero_white_noise(real_data):
     """Still segments of real logs where GMWM's ``gm`` fit gave sigma2 = 2.2e-308 (white-noise
     term dropped, a near-white Gauss-Markov term at tau < 1 s in its place)."""
     from driftkf.correction import fit_log
-    from driftkf.correction._log_fit import _nominal_fs, _samples, _segment_for, parse_segment
+    from driftkf.correction._log_fit import _samples, _segment_for, parse_segment
     from driftkf.correction._log_input import load_log_input
 
     cases = [("erle_pxf_copter_6-3-2014_1.BIN", "IMU2.GyrY"),
@@ -162,7 +162,7 @@ def test_real_log_still_segments_no_longer_give_zero_white_noise(real_data):
         seg, _ = _segment_for(log, parse_segment("auto"))
         ch = next(c for imu in log.imus for c in imu.gyro if c.name == channel)
         values, times = _samples(ch, seg)
-        fs = _nominal_fs(times)
+        fs = 1.0 / float(np.median(np.diff(times)))  # the time axis only scales the scales
         raw = fit_gmwm(values, fs, "wn+gm", guards=False)
         assert "white-noise" in raw.dropped, (name, raw.params)  # the case, before
         said = []
