@@ -619,6 +619,9 @@ class NoiseSum(_NoiseModel):
     levels : int, optional
         Haar levels used by GMWM (default: all but the last).
     average : int
+    min_scale_s : float, optional
+        Fit only the wavelet scales of at least this many seconds (default all;
+        see :func:`driftkf.models.fit_gmwm`).
 
     Attributes
     ----------
@@ -628,7 +631,11 @@ class NoiseSum(_NoiseModel):
         The fitted terms (zero-mean, ``bias="none"``), in ``components_`` order
         with Gauss-Markov terms sorted by decreasing correlation time.
     gmwm_ : dict
-        Objective value, number of parameters, criterion, wavelet variances.
+        Objective value, number of parameters, criterion, wavelet variances,
+        and what the guards did (``warnings``, ``adequacy``, ``drift_free``,
+        ``white_floor``; see :func:`driftkf.models.fit_gmwm_wv`).
+    warnings_ : list of str
+        The guards' warnings, also printed by :meth:`summary`.
     """
 
     kind = "noise-sum"
@@ -636,13 +643,14 @@ class NoiseSum(_NoiseModel):
     _learned_keys = ()
 
     def __init__(self, components=("white-noise", "random-walk", "gauss-markov"), bias="fit",
-                 robust=False, eff=0.6, levels=None, average=1):
+                 robust=False, eff=0.6, levels=None, average=1, min_scale_s=None):
         self.components = components
         self.bias = bias
         self.robust = robust
         self.eff = eff
         self.levels = levels
         self.average = average
+        self.min_scale_s = min_scale_s
 
     def _is_auto(self):
         return isinstance(self.components, str) and self.components.strip().lower() == "auto"
@@ -684,14 +692,16 @@ class NoiseSum(_NoiseModel):
         if self._is_auto():
             # the wavelet variance ignores the mean, so select first, then set up the bias
             res, rows = select_gmwm(y - y.mean(), fs, robust=self.robust, eff=self.eff,
-                                    levels=self.levels)
+                                    levels=self.levels, min_scale_s=self.min_scale_s)
             self.components_ = list(res.components)
         else:
             self.components_ = normalise_components(self.components)
         z = self._fit_common(y)
         if res is None:
             res = fit_gmwm(z, fs, self.components_, robust=self.robust, eff=self.eff,
-                           levels=self.levels, demean=False)
+                           levels=self.levels, demean=False, min_scale_s=self.min_scale_s)
+        # the guards may fold terms into the white noise: the fitted components are the result's
+        self.components_ = list(res.components)
         self.terms_ = res.terms
         self.gmwm_ = res.summary_dict()
         if rows is not None:
@@ -706,6 +716,11 @@ class NoiseSum(_NoiseModel):
             t.level_var_ = float(np.var(z))
             if t.kind == "rate-ramp":
                 t.level_ = float(z[0])
+
+    @property
+    def warnings_(self):
+        """What the fit's guards changed or flagged (:mod:`driftkf.models._guards`); [] if none."""
+        return list(self.gmwm_.get("warnings", [])) if hasattr(self, "gmwm_") else []
 
     def _set_learned(self, **kw):
         pass
@@ -733,6 +748,7 @@ class NoiseSum(_NoiseModel):
             lines.append(f"  GMWM objective {self.gmwm_.get('objective', float('nan')):.6g} on "
                          f"{self.gmwm_.get('n_scales')} scales"
                          + (" (robust WV)" if self.gmwm_.get("robust") else ""))
+        lines += [f"  WARNING: {w}" for w in self.warnings_]
         return "\n".join(lines)
 
     def _core_state_space(self):
