@@ -149,11 +149,13 @@ def _collect(paths, group, average, channels, report):
             for ch in imu.gyro:
                 if channels and ch.name not in channels and imu.name not in channels:
                     continue
+                # the log's nominal rate, as a single-log fit uses (a model runs on its log)
+                fs_log = _nominal_fs(ch)
                 for a, b in log.still_segments:
-                    sel = (ch.times >= a) & (ch.times <= b)
+                    sel = (ch.times >= a) & (ch.times <= b) & np.isfinite(ch.values)
                     if sel.sum() < 2:
                         continue
-                    fs = _nominal_fs(ch.times[sel]) / average
+                    fs = fs_log / average
                     values = _block_average(ch.values[sel], average)
                     if values.size < MIN_SEGMENT_SAMPLES:
                         report["short_segments"] += 1
