@@ -1,6 +1,7 @@
 """Figures for the reader: labelled axes with units, honest legends, notes in empty panels,
 no backend switch (the Figure objects are inspected, not only the PNG files)."""
 
+import dataclasses
 import re
 
 import matplotlib
@@ -132,3 +133,27 @@ def test_evaluation_figures_have_units(tmp_path, monkeypatch):
     for fig in figures:
         for ax in fig.axes:
             assert UNIT.search(ax.get_xlabel()) and UNIT.search(ax.get_ylabel())
+
+
+@pytest.mark.parametrize("dead", [False, True])
+def test_plot_allan_labels_and_dead_axis_note(tmp_path, monkeypatch, dead):
+    from driftkf import allan as allan_mod
+
+    figures = []
+    real_save = allan_mod.save_png
+    monkeypatch.setattr(allan_mod, "save_png",
+                        lambda fig, path, dpi=90: (figures.append(fig), real_save(fig, path)))
+    monkeypatch.setattr(matplotlib, "use", lambda *a, **k: pytest.fail("backend switched"))
+    av = allan_mod.allan_variance(np.random.default_rng(0).standard_normal(4000) * 1e-3, 100.0)
+    if dead:   # allan_variance refuses a constant record; a result with nothing to draw
+        av = dataclasses.replace(av, avar=np.zeros_like(av.avar))
+    allan_mod.plot_allan(av, tmp_path / "a.png",
+                         coefficients=None if dead else allan_mod.noise_coefficients(av))
+    (ax,) = figures[0].axes
+    assert UNIT.search(ax.get_xlabel()) and UNIT.search(ax.get_ylabel())
+    if dead:
+        assert not ax.lines and any("constant" in s for s in _texts(ax))
+    else:
+        names = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert set(names) == _drawn_labels(ax)
+    assert (tmp_path / "a.png").read_bytes()[:4] == b"\x89PNG"

@@ -23,8 +23,8 @@ import math
 import os
 import tempfile
 
-from ._errors import InputError, OutputExistsError
-from ._output import atomic_write_text
+from ._errors import InputError
+from ._output import atomic_write_text, check_output
 from ._units import RATE_UNITS
 
 __all__ = ["build_report", "write_report", "is_correction_folder"]
@@ -302,13 +302,6 @@ def build_report(folder):
             f"</title><style>{_CSS}</style></head><body>{body}</body></html>\n")
 
 
-def _same_file(a, b):
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.realpath(a) == os.path.realpath(b)
-
-
 def write_report(source, output, *, force=False, keep=None, **correct_kwargs):
     """Write the report of ``source`` (a log, or a correction output folder) to ``output``.
 
@@ -331,28 +324,24 @@ def write_report(source, output, *, force=False, keep=None, **correct_kwargs):
         The correction's summary the page was built from.
     """
     source, output = os.fspath(source), os.fspath(output)
-    for out in (output, keep):
-        if out is not None and os.path.lexists(out):
-            if os.path.exists(source) and _same_file(source, out):
-                raise InputError(f"output {out} is the input {source}; refusing to overwrite "
-                                 "an input (even with --force)")
-            if not force:   # checked before the correction runs, not after
-                raise OutputExistsError(f"{out} exists; pass --force (force=True) to "
-                                        "overwrite it")
+    # every output check before the correction runs (not after minutes of work)
+    check_output(output, inputs=[source], force=force)
+    if keep is not None:
+        check_output(keep, inputs=[source, output], force=force, folder=True)
     if is_correction_folder(source):
         if keep is not None:
             raise InputError("keep applies to a log input; this input is already a correction "
                              "folder")
-        atomic_write_text(output, build_report(source), force=force)
+        atomic_write_text(output, build_report(source), force=force, inputs=[source])
         return _read_summary(source)
     from .correction import correct_log, write_correction
     result = correct_log(source, **correct_kwargs)
     if keep is not None:
         write_correction(result, keep, force=force, csv=False)
-        atomic_write_text(output, build_report(keep), force=force)
+        atomic_write_text(output, build_report(keep), force=force, inputs=[source])
         return _read_summary(keep)
     with tempfile.TemporaryDirectory(prefix=".driftkf-report-") as tmp:
         folder = os.path.join(tmp, "correction")
         write_correction(result, folder, csv=False)
-        atomic_write_text(output, build_report(folder), force=force)
+        atomic_write_text(output, build_report(folder), force=force, inputs=[source])
         return _read_summary(folder)
