@@ -260,3 +260,39 @@ def test_fitted_drift_models_plug_in_with_their_step():
     blk = hidx.drifts[0]
     assert_allclose(hidx.periodic[0][99][blk, blk], ar.state_space().F, rtol=0)
     assert_allclose(hidx.periodic[0][0][blk, blk], np.eye(blk.stop - blk.start), rtol=0)
+
+
+def test_predict_with_a_flat_input_keeps_the_state_a_column():
+    """filterpy's shape trap: x (n, 1) + B @ u with u of shape (1,) broadcasts x to (n, n).
+    The augmented filters shape u like x; the result equals filterpy's with a column u."""
+    from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
+
+    from driftkf.augment import augment
+    from driftkf.statespace import StateSpace
+
+    gm = StateSpace([[0.99]], [[1e-6]], [1.0], [0.0], [[1e-4]], dt=0.01, names=["b"])
+    for cls in (KalmanFilter, ExtendedKalmanFilter):
+        host = cls(dim_x=1, dim_z=1, dim_u=1)
+        host.x = np.array([[0.1]])
+        host.F, host.B = np.eye(1), 0.01 * np.eye(1)
+        if cls is KalmanFilter:
+            host.H = np.eye(1)
+        host.Q, host.R, host.P = 1e-8 * np.eye(1), 1e-4 * np.eye(1), 0.1 * np.eye(1)
+        a, _ = augment(host, [gm], input_states=[0], dt=0.01)
+        b, _ = augment(host, [gm], input_states=[0], dt=0.01)
+        g = 0.37
+        if cls is KalmanFilter:
+            a.predict(u=np.array([g]))
+            b.predict(u=np.array([[g]]))
+        else:
+            a.predict_x(u=np.array([g]))
+            b.predict_x(u=np.array([[g]]))
+        assert a.x.shape == (2, 1)
+        assert_allclose(a.x, b.x, rtol=0, atol=0)
+        # the unguarded filterpy behaviour this protects against
+        raw = cls.predict if cls is KalmanFilter else cls.predict_x
+        c, _ = augment(host, [gm], input_states=[0], dt=0.01)
+        raw(c, u=np.array([g]))
+        assert c.x.shape == (2, 2)
+        with pytest.raises(InputError):
+            (a.predict if cls is KalmanFilter else a.predict_x)(u=np.array([g, g]))

@@ -382,10 +382,50 @@ _KF_SIZED = {"dim_x", "dim_z", "dim_u", "x", "P", "Q", "B", "F", "H", "R", "M", 
              "_likelihood", "_mahalanobis"}
 
 
+def _input_like_x(u, x, B):
+    """``u`` shaped as filterpy's ``x = F x + B u`` needs it to keep ``x``'s shape.
+
+    filterpy broadcasts silently: with a column ``x`` (n, 1), a 1-D ``u``
+    gives ``B @ u`` of shape (n,) and ``x`` becomes (n, n). A ``u`` of
+    ``dim_u`` values is made a column for a column ``x`` and flat for a flat
+    one; any other size is refused.
+    """
+    if u is None or B is None or (np.isscalar(u) and u == 0):
+        return u
+    u = np.asarray(u, dtype=np.float64)
+    B = np.asarray(B, dtype=np.float64)
+    dim_u = B.shape[1] if B.ndim == 2 else 1
+    if u.size != dim_u:
+        raise InputError(f"predict: u has {u.size} values, B takes {dim_u} inputs")
+    return u.reshape(-1, 1) if np.ndim(x) == 2 else u.reshape(-1)
+
+
+def _guarded_predict(predict, default=None):
+    """Wrap a filterpy predict(u=...) so that ``u`` cannot change the shape of ``x``."""
+    def guarded(self, u=default, *args, **kwargs):
+        shape = np.shape(self.x)
+        B = kwargs.get("B", args[0] if args else None)
+        out = predict(self, _input_like_x(u, self.x, self.B if B is None else B), *args,
+                      **kwargs)
+        if np.shape(self.x) != shape:   # any other way filterpy could broadcast x
+            raise InputError(f"predict changed the state's shape from {shape} to "
+                             f"{np.shape(self.x)}: check the shapes of u, B and F")
+        return out
+    guarded.__doc__ = predict.__doc__
+    return guarded
+
+
 def _augment_kf(kf, parts):
     from filterpy.kalman import KalmanFilter
+
+    class AugmentedKF(KalmanFilter):
+        """KalmanFilter with drift states; ``predict(u=...)`` takes ``u`` as (dim_u,) or
+        (dim_u, 1) and never lets filterpy broadcast ``x`` to a matrix."""
+
+        predict = _guarded_predict(KalmanFilter.predict)
+
     n, dim_x, dim_z = parts["n"], kf.dim_x, kf.dim_z
-    new = KalmanFilter(dim_x=n, dim_z=dim_z, dim_u=kf.dim_u)
+    new = AugmentedKF(dim_x=n, dim_z=dim_z, dim_u=kf.dim_u)
     _copy_extra(kf, new, _KF_SIZED)
     _fill_linear(new, kf, parts, dim_x, dim_z)
     if kf.B is not None:
@@ -435,9 +475,12 @@ def _augment_ekf(kf, parts, dim_x):
             HJ, H = self._wrap(HJacobian, Hx)
             return super().update(z, HJ, H, R=R, args=args, hx_args=hx_args, residual=residual)
 
+        predict_x = _guarded_predict(ExtendedKalmanFilter.predict_x, 0)
+
         def predict_update(self, z, HJacobian, Hx, args=(), hx_args=(), u=0):
             HJ, H = self._wrap(HJacobian, Hx)
-            return super().predict_update(z, HJ, H, args=args, hx_args=hx_args, u=u)
+            return super().predict_update(z, HJ, H, args=args, hx_args=hx_args,
+                                          u=_input_like_x(u, self.x, self.B))
 
         def __setattr__(self, name, value):
             # A host-sized Jacobian assigned to F replaces the host block only.
