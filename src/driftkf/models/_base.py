@@ -19,7 +19,7 @@ import numpy as np
 from .._checks import positive
 from .._errors import InputError, ModelError, NotFittedError
 from .._units import to_rad_s
-from ..series import block_average, check_fs, check_series
+from ..series import Series, block_average, check_fs, check_series
 
 __all__ = ["DriftModel", "register_model", "load_model", "model_from_dict",
            "MODEL_FORMAT", "MODEL_FORMAT_VERSION"]
@@ -79,24 +79,45 @@ class DriftModel:
         return [p.name for p in sig.parameters.values()
                 if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
 
-    def get_params(self):
-        """Hyper-parameters as a dict (the ``__init__`` arguments)."""
+    def get_params(self, deep=True):
+        """Hyper-parameters as a dict (the ``__init__`` arguments), as scikit-learn's.
+
+        ``deep`` is accepted for scikit-learn compatibility (driftkf models hold
+        no nested estimators).
+        """
         return {name: getattr(self, name) for name in self._param_names()}
+
+    def set_params(self, **params):
+        """Set hyper-parameters by name (scikit-learn semantics); returns ``self``.
+
+        An unknown name is an :class:`InputError` naming the valid ones. As in
+        scikit-learn, a fitted model keeps its fitted state: refit it for the new
+        parameters to take effect.
+        """
+        valid = self._param_names()
+        for name, value in params.items():
+            if name not in valid:
+                raise InputError(f"invalid parameter {name!r} for {type(self).__name__}; "
+                                 f"valid: {', '.join(valid)}")
+            setattr(self, name, value)
+        return self
 
     def __repr__(self):
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
 
     # ---- fitting ------------------------------------------------------------------------
-    def fit(self, y, fs, *, units="rad/s"):
+    def fit(self, y, fs=None, *, units="rad/s"):
         """Fit the model to a stationary-recording series.
 
         Parameters
         ----------
-        y : array_like, shape (n,)
-            Gyro output of one axis, at ``fs`` Hz.
-        fs : float
-            Sample rate of ``y`` in Hz.
+        y : array_like, shape (n,), or Series
+            Gyro output of one axis, at ``fs`` Hz. A :class:`driftkf.Series`
+            brings its own rate (rad/s values).
+        fs : float, optional
+            Sample rate of ``y`` in Hz (positional or ``fs=``); required for
+            an array, taken from a Series when omitted.
         units : str
             Units of ``y``; converted to rad/s.
 
@@ -104,6 +125,12 @@ class DriftModel:
         -------
         self
         """
+        if isinstance(y, Series):
+            if fs is not None and not math.isclose(float(fs), y.fs, rel_tol=1e-12):
+                raise InputError(f"fs={fs} disagrees with the Series' own rate {y.fs} Hz")
+            y, fs = y.values, y.fs
+        if fs is None:
+            raise InputError("fit needs the sample rate: fit(y, fs=HZ) (or a driftkf.Series)")
         fs = check_fs(fs)
         average = getattr(self, "average", 1)
         y = check_series(to_rad_s(check_series(y, name="fit series"), units), name="fit series")
