@@ -32,7 +32,8 @@ import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parent
-DEFAULT_SRC = REPO.parent / "shared" / "data" / "logs" / "bruno_2021-12-08_15-42-00.bin"
+LOGS = pathlib.Path(os.environ.get("DRIFTKF_REAL_DATA", REPO.parent / "shared" / "data")) / "logs"
+DEFAULT_SRC = LOGS / "bruno_2021-12-08_15-42-00.bin"
 USED_TYPES = ["IMU", "IMU2", "IMU3", "GYR", "ACC", "ISBH", "ISBD", "ATT", "AHR2", "XKF1",
               "NKF1", "EKF1", "PARM", "ARM", "EV"]
 FIELDS = {"IMU": ("TimeUS", "I", "GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ", "T"),
@@ -136,7 +137,7 @@ def time_pymavlink_all(path, limit_bytes):
     return time.perf_counter() - t, time.process_time() - c, n, prefix.stat().st_size
 
 
-TLOG_SRC = REPO.parent / "shared" / "data" / "logs" / "bruno_20211123-010337.tlog"
+TLOG_SRC = LOGS / "bruno_20211123-010337.tlog"
 TLOG_TYPES = ["RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "HIGHRES_IMU", "ATTITUDE",
               "AHRS", "HEARTBEAT", "PARAM_VALUE"]
 

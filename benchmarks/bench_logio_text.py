@@ -14,11 +14,13 @@ Run:  PYTHONPATH=src python benchmarks/bench_logio_text.py [--copies 40] [--src 
 """
 
 import argparse
+import os
 import pathlib
 import time
 
 HERE = pathlib.Path(__file__).resolve().parent
-DEFAULT_SRC = HERE.parent.parent / "shared" / "data" / "logs" / "bruno_2021-12-08_15-42-00.bin"
+DEFAULT_SRC = (pathlib.Path(os.environ.get("DRIFTKF_REAL_DATA", HERE.parent.parent / "shared" / "data"))
+               / "logs" / "bruno_2021-12-08_15-42-00.bin")
 ONCE = {"FMT", "UNIT", "MULT", "FMTU", "PARM"}
 
 

@@ -31,8 +31,9 @@ import numpy as np
 from .._errors import LogError
 from .._output import atomic_path
 
-__all__ = ["DataFlashLog", "DFFormat", "decode_dataflash", "rewrite_dataflash",
-           "looks_like_dataflash", "FORMAT_CHARS", "apply_units"]
+__all__ = ["DataFlashLog", "DFFormat", "decode_dataflash", "decode_dataflash_data",
+           "rewrite_dataflash", "looks_like_dataflash", "FORMAT_CHARS", "apply_units",
+           "merged_format", "merge_values"]
 
 HEAD1 = 0xA3
 HEAD2 = 0x95
@@ -86,6 +87,13 @@ class DFFormat:
         The column FMTU marks as instance ('#'), if any.
     decodable : bool
         False when the format's size disagrees with ``length`` (nothing can be decoded).
+    layouts : list of DFFormat
+        Empty for a message logged under one layout. For a name the log defines with several
+        layouts (a type redefined by a later FMT, two logs concatenated): the layouts, in the
+        order they first occur; this format then describes the merged *values* (the union of
+        their columns, see :func:`merged_format`), not a stored layout.
+    sources : list of dict
+        With ``layouts``: for each column, layout index -> that layout's column name.
     """
 
     type: int
@@ -96,6 +104,8 @@ class DFFormat:
     units: dict = field(default_factory=dict)
     instance_field: str | None = None
     decodable: bool = True
+    layouts: list = field(default_factory=list, repr=False)
+    sources: list = field(default_factory=list, repr=False)
 
     @property
     def raw_dtype(self):
@@ -152,11 +162,15 @@ def _unique_columns(names, count):
 def _valid_fmt(data, i, char_sizes):
     """Length the FMT message at ``i`` declares when its content is valid, else 0.
 
-    Valid: Length >= 3, a non-empty printable-ASCII name, format chars all known. (Whether the
-    format's size matches Length is checked later: pymavlink steps by Length regardless.)
+    Valid: Length >= 3 (89 when it defines FMT itself), a non-empty printable-ASCII name,
+    format chars all known. (Whether the format's size matches Length is checked later:
+    pymavlink steps by Length regardless.)
     """
     length = data[i + 4]
     if length < 3:
+        return 0
+    if data[i + 3] == 0x80 and length != 89:
+        # a corrupt FMT-of-FMT would change how every later FMT is stepped over
         return 0
     if data[i + 5] == 0:
         return 0
@@ -299,7 +313,7 @@ def _parse_fmt(body):
     fmtstr = _null_term(body[9:25])
     cols = _null_term(body[25:89])
     if length < 3 or not name or not (name.isascii() and name.isprintable()) \
-            or not fmtstr.isascii():
+            or not fmtstr.isascii() or (mtype == FMT_TYPE and length != FMT_LENGTH):
         return None
     if any(ch not in FORMAT_CHARS for ch in fmtstr):
         return None
@@ -310,12 +324,193 @@ def _parse_fmt(body):
     return f
 
 
+# ------------------------------------------------------------------------- several layouts
+
+_KIND_ARRAY, _KIND_STRING, _KIND_NUMBER = "a", "S", "n"
+_STRING_CHAR = {4: "n", 16: "N", 64: "Z"}
+_NUMBER_CHAR = {np.dtype(FORMAT_CHARS[ch][0]): ch for ch in "bBhHiIqQgfd"}
+
+
+def _kind(ch):
+    return _KIND_ARRAY if ch == "a" else _KIND_STRING if ch in "nNZ" else _KIND_NUMBER
+
+
+def _value_of_char(ch):
+    base, mult = FORMAT_CHARS[ch]
+    return np.dtype(np.float64 if mult is not None else base)
+
+
+def same_layout(a, b):
+    """True when two definitions decode the same bytes into the same columns."""
+    return (a.name, a.length, a.format, a.columns) == (b.name, b.length, b.format, b.columns)
+
+
+def merged_format(layouts):
+    """One value-level DFFormat for a message name logged under several layouts.
+
+    The columns are the union of the layouts' columns, in the order they first appear; a
+    column name that two layouts use for values of different kinds (number, string, int16
+    array) becomes two columns (the later one suffixed ``_2``...). A column's values take
+    the smallest numpy type holding every layout's values (scaled chars are float64, as
+    decoded); a numeric column that some layout lacks is floating point with NaN in that
+    layout's rows, a string column b"", an array column zeros. ``format`` holds the chars
+    of those value types (no multiplier: the values are already scaled).
+    """
+    index, names, members, chars = {}, [], [], []
+    for k, f in enumerate(layouts):
+        for col, ch in zip(f.columns, f.format):
+            key = (col, _kind(ch))
+            j = index.get(key)
+            if j is None:
+                name, n = col, 2
+                while name in names:
+                    name, n = f"{col}_{n}", n + 1
+                j = index[key] = len(names)
+                names.append(name)
+                members.append({})
+                chars.append([])
+            members[j][k] = col
+            chars[j].append(ch)
+    fmt = []
+    for j, cs in enumerate(chars):
+        everywhere = len(members[j]) == len(layouts)
+        kind = _kind(cs[0])
+        if kind == _KIND_ARRAY:
+            fmt.append("a")
+        elif kind == _KIND_STRING:
+            fmt.append(_STRING_CHAR[max(np.dtype(FORMAT_CHARS[c][0]).itemsize for c in cs)])
+        else:
+            dt = np.result_type(*[_value_of_char(c) for c in cs])
+            if dt.kind != "f" and not everywhere:
+                dt = np.dtype(np.float64)   # room for NaN in the rows that lack it
+            fmt.append(_NUMBER_CHAR.get(dt, "d"))
+    first = layouts[0]
+    out = DFFormat(type=first.type, name=first.name, length=first.length, format="".join(fmt),
+                   columns=names, layouts=list(layouts), sources=members)
+    refresh_merged_units(out)
+    return out
+
+
+def refresh_merged_units(merged):
+    """Units and instance field of a merged format from its layouts (first one that says)."""
+    merged.units = {}
+    merged.instance_field = None
+    for j, col in enumerate(merged.columns):
+        for k, src in merged.sources[j].items():
+            unit = merged.layouts[k].units.get(src, "")
+            if unit:
+                merged.units[col] = unit
+                break
+        else:
+            merged.units[col] = ""
+    for k, f in enumerate(merged.layouts):
+        if f.instance_field is not None:
+            for j, members in enumerate(merged.sources):
+                if members.get(k) == f.instance_field:
+                    merged.instance_field = merged.columns[j]
+                    return
+
+
+def merge_values(merged, values, offsets):
+    """Rows of every layout (value arrays and their offsets) merged in file order.
+
+    Returns (values with ``merged.value_dtype``, offsets sorted)."""
+    all_offs = np.sort(np.concatenate(offsets)) if offsets else np.empty(0, np.int64)
+    out = np.zeros(len(all_offs), merged.value_dtype)
+    for col in merged.columns:
+        if out.dtype[col].kind == "f":
+            out[col] = np.nan
+    for k, (vals, offs) in enumerate(zip(values, offsets)):
+        rows = np.searchsorted(all_offs, offs)
+        for j, col in enumerate(merged.columns):
+            src = merged.sources[j].get(k)
+            if src is not None and len(rows):
+                out[col][rows] = vals[src]
+    return out, all_offs
+
+
+def _layout_key(f):
+    return (f.length, f.format, tuple(f.columns))
+
+
+def group_layouts(parts, warnings):
+    """Message name -> (format, offsets, layouts): ``parts`` are (DFFormat, offsets) for every
+    definition in force somewhere in the file. Parts of one name with the same layout are one
+    layout (two type ids, or a repeated FMT); a name with several layouts gets a merged format
+    (its undecodable layouts dropped, with a warning)."""
+    by_name = {}
+    for f, offs in parts:
+        layouts = by_name.setdefault(f.name, {})
+        key = _layout_key(f)
+        if key in layouts:
+            layouts[key][1].append(offs)
+        else:
+            layouts[key] = (f, [offs])
+    out = {}
+    for name, layouts in by_name.items():
+        items = []
+        for f, offs in layouts.values():
+            o = offs[0] if len(offs) == 1 else np.sort(np.concatenate(offs))
+            items.append((f, o))
+        items = [it for it in items if len(it[1])] or items[:1]
+        items.sort(key=lambda it: int(it[1][0]) if len(it[1]) else -1)
+        if len(items) == 1:
+            out[name] = (items[0][0], items[0][1], [])
+            continue
+        good = [it for it in items if it[0].decodable]
+        dropped = sum(len(o) for f, o in items if not f.decodable)
+        if dropped:
+            warnings.append(f"{name}: {dropped} message(s) under a definition that cannot be "
+                            "decoded (length disagrees with the format, or text array fields) "
+                            "are not decoded")
+        if len(good) <= 1:
+            f, o = good[0] if good else items[0]
+            out[name] = (f, o, [])
+            continue
+        merged = merged_format([f for f, _ in good])
+        counts = ", ".join(f"{len(o)} as {f.format!r}" for f, o in good)
+        warnings.append(f"{name} is defined with {len(good)} layouts (a type redefined by a "
+                        f"later FMT, or logs concatenated): its messages are kept under each "
+                        f"definition, in file order ({counts}); columns a layout lacks are "
+                        "NaN (numbers), b'' (strings) or 0 (arrays)")
+        out[name] = (merged, np.sort(np.concatenate([o for _, o in good])),
+                     [(f, o) for f, o in good])
+    return out
+
+
 # ------------------------------------------------------------------------------------ the log
+
+def _decode_values(data, f, offs):
+    """Messages of one layout at ``offs`` as values (pymavlink's scalings applied)."""
+    size = f.length - 3
+    if size == 0:
+        raw = np.zeros(len(offs), dtype=f.raw_dtype)
+    else:
+        raw = _gather(data, offs, 3, size).view(f.raw_dtype).reshape(len(offs))
+    if all(FORMAT_CHARS[ch][1] is None for ch in f.format):
+        return raw   # nothing to scale: the stored layout is the value layout (no copy)
+    out = np.empty(len(raw), dtype=f.value_dtype)
+    for col, ch in zip(f.columns, f.format):
+        mult = FORMAT_CHARS[ch][1]
+        if mult is None:
+            out[col] = raw[col]
+        elif 0.0 < mult < 1.0:
+            # pymavlink divides by 1/mult (more accurate than multiplying); do the same
+            out[col] = raw[col].astype(np.float64) / (1.0 / mult)
+        else:
+            out[col] = raw[col].astype(np.float64) * mult
+    return out
+
 
 class DataFlashLog:
     """A DataFlash log decoded once: per-type structured arrays, and file offsets.
 
     Use :func:`decode_dataflash` to build one. Arrays are decoded on first request and kept.
+
+    A message name the log defines with several layouts (see :attr:`DFFormat.layouts`) has
+    one merged format: :meth:`messages` holds the rows of every layout in file order, with
+    the union of their columns, and :meth:`raw` / :meth:`select` give those values too (there
+    is no single stored layout), so :meth:`scaled` returns them unchanged.
 
     Attributes
     ----------
@@ -328,24 +523,20 @@ class DataFlashLog:
         Message name -> number of messages found (those of a type whose FMT is inconsistent
         are found, and skipped over, but not decoded: ``messages`` gives them as 0 rows).
     skipped_bytes : int
-        Bytes that were not part of any message (garbage, truncated tail).
+        Bytes that were not part of any message (garbage, unknown types, truncation).
     warnings : list of str
     """
 
-    def __init__(self, path, data, offsets, types, skipped, formats_by_type, warnings):
+    def __init__(self, path, data, skipped, names, warnings):
+        """``names``: message name -> (DFFormat, offsets, layouts) as :func:`group_layouts`."""
         self.path = os.fspath(path)
         self._data = data
         self.size = int(data.shape[0])
         self.skipped_bytes = int(skipped)
         self.warnings = list(warnings)
-        self._by_type = formats_by_type
-        self.formats = {f.name: f for f in formats_by_type.values()}
-        grouped, bounds = _group_by_type(offsets, types)
-        self._offsets = {}
-        for t, f in formats_by_type.items():
-            lo, hi = bounds[t], bounds[t + 1]
-            if hi > lo:
-                self._offsets[f.name] = grouped[lo:hi]
+        self.formats = {name: f for name, (f, _, _) in names.items()}
+        self._offsets = {name: o for name, (_, o, _) in names.items() if len(o)}
+        self._layouts = {name: parts for name, (_, _, parts) in names.items() if parts}
         self.counts = {name: int(len(o)) for name, o in self._offsets.items()}
         self._cache = {}
 
@@ -358,14 +549,27 @@ class DataFlashLog:
         """File byte offsets (of the 0xA3 header byte) of every ``name`` message, in file order."""
         return self._offsets.get(name, np.empty(0, np.int64))
 
+    def layouts(self, name):
+        """[(DFFormat, offsets)] of each layout ``name`` is stored under, in file order of
+        their first message (one entry for a name with a single layout)."""
+        parts = self._layouts.get(name)
+        if parts is not None:
+            return list(parts)
+        f = self.formats.get(name)
+        return [] if f is None else [(f, self.offsets(name))]
+
     def raw(self, name, limit=None):
         """Messages ``name`` as stored (packed dtype, unscaled), or an empty array.
 
-        ``limit`` keeps only the first ``limit`` messages (cheap peeks at large types).
+        ``limit`` keeps only the first ``limit`` messages (cheap peeks at large types). A
+        name with several layouts gives its merged values.
         """
         f = self.formats.get(name)
         if f is None:
             return np.empty(0, dtype=[])
+        if name in self._layouts:
+            m = self.messages(name)
+            return m if limit is None else m[:limit]
         if not f.decodable:
             return np.empty(0, dtype=f.raw_dtype)
         offs = self.offsets(name)
@@ -381,11 +585,15 @@ class DataFlashLog:
     def select(self, name, rows=None):
         """Messages ``name`` (optionally only ``rows``) as stored: packed, unscaled.
 
-        One pass over those messages' bytes; take columns with :meth:`scaled`.
+        One pass over those messages' bytes; take columns with :meth:`scaled`. (A name with
+        several layouts: its merged values.)
         """
         f = self.formats.get(name)
         if f is None:
             raise LogError(f"{self.path}: no message {name}")
+        if name in self._layouts:
+            m = self.messages(name)
+            return m if rows is None else m[rows]
         offs = self.offsets(name)
         if rows is not None:
             offs = offs[rows]
@@ -397,6 +605,8 @@ class DataFlashLog:
     def scaled(self, name, block, col):
         """Column ``col`` of a :meth:`select` block with pymavlink's value (scaling applied)."""
         f = self.formats[name]
+        if f.layouts:
+            return block[col]   # merged values are already scaled
         mult = FORMAT_CHARS[f.format[f.columns.index(col)]][1]
         raw = block[col]
         if mult is None:
@@ -414,6 +624,9 @@ class DataFlashLog:
         f = self.formats.get(name)
         if f is None or col not in f.columns:
             raise LogError(f"{self.path}: no column {name}.{col}")
+        if f.layouts:
+            v = self.messages(name)[col]
+            return v if rows is None else v[rows]
         offs = self.offsets(name)
         if rows is not None:
             offs = offs[rows]
@@ -438,28 +651,24 @@ class DataFlashLog:
         Scaled columns (format chars ``cCeEL``) are float64 divided exactly as pymavlink
         divides them; other numbers keep their stored type (float32 stays float32, so
         ``float(value)`` equals pymavlink's); strings are raw bytes (see :func:`text`).
-        Unknown names give an empty array.
+        A name with several layouts: the rows of each, in file order, with the merged
+        columns (:func:`merged_format`). Unknown names give an empty array.
         """
         if name in self._cache:
             return self._cache[name]
         f = self.formats.get(name)
         if f is None:
             return np.empty(0, dtype=[])
-        raw = self.raw(name)
-        if all(FORMAT_CHARS[ch][1] is None for ch in f.format):
-            # nothing to scale: the stored layout is the value layout (no copy)
-            self._cache[name] = raw
-            return raw
-        out = np.empty(len(raw), dtype=f.value_dtype)
-        for col, ch in zip(f.columns, f.format):
-            mult = FORMAT_CHARS[ch][1]
-            if mult is None:
-                out[col] = raw[col]
-            elif 0.0 < mult < 1.0:
-                # pymavlink divides by 1/mult (more accurate than multiplying); do the same
-                out[col] = raw[col].astype(np.float64) / (1.0 / mult)
-            else:
-                out[col] = raw[col].astype(np.float64) * mult
+        parts = self._layouts.get(name)
+        if parts is not None:
+            self._check_unchanged()
+            out, _ = merge_values(f, [_decode_values(self._data, p, o) for p, o in parts],
+                                  [o for _, o in parts])
+        elif not f.decodable:
+            out = np.empty(0, dtype=f.value_dtype)
+        else:
+            self._check_unchanged()
+            out = _decode_values(self._data, f, self.offsets(name))
         self._cache[name] = out
         return out
 
@@ -474,7 +683,7 @@ class DataFlashLog:
         try:
             now = os.path.getsize(self.path)
         except OSError:
-            now = self.size   # removed or renamed: the mapping still holds the old inode
+            now = self.size   # removed or renamed (or bytes in memory): nothing can shrink
         if now < self.size:
             raise LogError(f"{self.path}: the file shrank since it was read; read it again")
 
@@ -513,47 +722,51 @@ def _map_file(path):
     return np.frombuffer(mm, dtype=np.uint8)
 
 
-def _apply_units(formats_by_type, data, offsets, types, warnings):
-    """Fill DFFormat.units / instance_field from UNIT, MULT and FMTU messages (as pymavlink)."""
-    by_name = {f.name: f for f in formats_by_type.values()}
-
-    def decode(name):
-        f = by_name.get(name)
-        if f is None or not f.decodable:
-            return None
-        offs = offsets[types == f.type]
-        if len(offs) == 0:
-            return None
-        return _gather(data, offs, 3, f.length - 3).view(f.raw_dtype).reshape(len(offs))
-
-    apply_units(formats_by_type, decode)
+def _finite_ints(values):
+    """Integer values of a column, None where a merged layout left NaN (or out of range)."""
+    v = np.asarray(values)
+    if v.dtype.kind in "iu":
+        return v.astype(np.int64).tolist()
+    return [int(x) if np.isfinite(x) and abs(x) < 2**62 else None
+            for x in v.astype(np.float64).tolist()]
 
 
-def apply_units(formats_by_type, decode):
-    """Units and instance fields from UNIT/MULT/FMTU; ``decode(name)`` gives those messages
-    (a structured array) or None. Shared by the binary and the text decoders."""
+def apply_units(definitions, decode):
+    """Units and instance fields from UNIT/MULT/FMTU, as pymavlink sets them. Shared by the
+    binary and the text decoders.
+
+    ``definitions``: type -> [(start offset, DFFormat)], each definition in force from its
+    start (the first one's start is -1); an FMTU message applies to the definition of its
+    ``FmtType`` in force where it is. ``decode(name)`` gives (structured array, offsets) of
+    those messages, or None.
+    """
     unit_lookup, mult_lookup = {}, {}
-    units = decode("UNIT")
-    if units is not None and {"Id", "Label"} <= set(units.dtype.names):
-        for row in units:
-            if 0 <= int(row["Id"]) < 0x110000:   # a corrupt (negative) Id names no unit
-                unit_lookup[chr(int(row["Id"]))] = _null_term(row["Label"])
-    mults = decode("MULT")
-    if mults is not None and {"Id", "Mult"} <= set(mults.dtype.names):
-        for row in mults:
-            if not 0 <= int(row["Id"]) < 0x110000:
-                continue
-            mult_lookup[chr(int(row["Id"]))] = float("%.7g" % float(row["Mult"]))
-    fmtu = decode("FMTU")
-    if fmtu is None or "FmtType" not in fmtu.dtype.names:
+    got = decode("UNIT")
+    if got is not None and {"Id", "Label"} <= set(got[0].dtype.names):
+        for uid, label in zip(_finite_ints(got[0]["Id"]), got[0]["Label"].tolist()):
+            if uid is not None and 0 <= uid < 0x110000:   # a corrupt (negative) Id names none
+                unit_lookup[chr(uid)] = _null_term(label)
+    got = decode("MULT")
+    if got is not None and {"Id", "Mult"} <= set(got[0].dtype.names):
+        for mid, mult in zip(_finite_ints(got[0]["Id"]), got[0]["Mult"].tolist()):
+            if mid is not None and 0 <= mid < 0x110000 and np.isfinite(mult):
+                mult_lookup[chr(mid)] = float("%.7g" % float(mult))
+    got = decode("FMTU")
+    if got is None or "FmtType" not in got[0].dtype.names:
         return
+    fmtu, where = got
+    starts = {t: np.array([o for o, _ in defs], np.int64) for t, defs in definitions.items()}
     prefix = {1.0e-1: "d", 1.0e-2: "c", 1.0e-3: "m", 1.0e-6: "\u00b5", 1.0e-9: "n"}
-    for row in fmtu:
-        f = formats_by_type.get(int(row["FmtType"]))
-        if f is None:
+    uid_col = fmtu["UnitIds"].tolist() if "UnitIds" in fmtu.dtype.names else None
+    mid_col = fmtu["MultIds"].tolist() if "MultIds" in fmtu.dtype.names else None
+    for r, ftype in enumerate(_finite_ints(fmtu["FmtType"])):
+        defs = definitions.get(ftype)
+        if not defs:
             continue
-        uids = _null_term(row["UnitIds"]) if "UnitIds" in fmtu.dtype.names else ""
-        mids = _null_term(row["MultIds"]) if "MultIds" in fmtu.dtype.names else ""
+        k = max(int(np.searchsorted(starts[ftype], where[r], side="right")) - 1, 0)
+        f = defs[k][1]
+        uids = _null_term(uid_col[r]) if uid_col is not None else ""
+        mids = _null_term(mid_col[r]) if mid_col is not None else ""
         inst = uids.find("#")
         if 0 <= inst < len(f.columns):
             f.instance_field = f.columns[inst]
@@ -564,6 +777,47 @@ def apply_units(formats_by_type, decode):
                 if m is not None and m not in (0.0, 1.0):
                     unit = prefix.get(m, "%.4g " % m) + unit
             f.units[col] = unit
+
+
+def _definitions(data, fmt_offs, warnings):
+    """type -> [(start offset, DFFormat)]: every distinct definition of each type in file
+    order, the first in force from the start (-1), each later one from its FMT message."""
+    defs = {}
+    for off in fmt_offs.tolist():
+        f = _parse_fmt(data[off:off + FMT_LENGTH])
+        if f is None:  # cannot happen: the walk validated it the same way
+            continue
+        lst = defs.setdefault(f.type, [])
+        if not lst:
+            lst.append((-1, f))
+            if not f.decodable:
+                warnings.append(f"{f.name}: FMT length {f.length} disagrees with format "
+                                f"{f.format!r}; its messages are not decoded")
+        elif not same_layout(lst[-1][1], f):
+            old = lst[-1][1]
+            warnings.append(f"message type {f.type} redefined at byte {off} ({old.name} "
+                            f"{old.format!r} -> {f.name} {f.format!r})")
+            lst.append((off, f))
+    if FMT_TYPE not in defs:
+        defs[FMT_TYPE] = [(-1, DFFormat(FMT_TYPE, "FMT", FMT_LENGTH, "BBnNZ",
+                                        ["Type", "Length", "Name", "Format", "Columns"]))]
+    return defs
+
+
+def _parts(definitions, offsets, types):
+    """[(DFFormat, offsets)]: the messages of each definition (those it is in force for)."""
+    grouped, bounds = _group_by_type(offsets, types)
+    parts = []
+    for t, defs in definitions.items():
+        offs = grouped[bounds[t]:bounds[t + 1]]
+        if len(defs) == 1:
+            parts.append((defs[0][1], offs))
+            continue
+        starts = np.array([o for o, _ in defs], np.int64)
+        cut = np.searchsorted(offs, starts[1:])
+        for (_, f), piece in zip(defs, np.split(offs, cut)):
+            parts.append((f, piece))
+    return parts
 
 
 def decode_dataflash(path):
@@ -582,45 +836,49 @@ def decode_dataflash(path):
     LogError
         The file holds no valid FMT message, or no message at all.
     """
-    data = _map_file(path)
+    return decode_dataflash_data(_map_file(path), path)
+
+
+def decode_dataflash_data(data, path="<bytes>"):
+    """:func:`decode_dataflash` of bytes already in memory (a uint8 array); ``path`` names
+    them in messages."""
+    data = np.frombuffer(data, np.uint8) if not isinstance(data, np.ndarray) else data
     if data.shape[0] == 0:
         raise LogError(f"{path}: empty file")
     warnings = []
-    formats_by_type = {}
     offsets, types, skipped, bad_fmt = _walk(data, _CHAR_SIZES)
     fmt_offs = offsets[types == FMT_TYPE]
     if len(fmt_offs) == 0:
-        if bytes(data[:1 << 16]).lstrip().startswith(b"FMT,"):
+        if bytes(data[:1 << 16]).lstrip().lstrip(b"\xef\xbb\xbf").startswith(b"FMT,"):
             raise LogError(f"{path}: a text DataFlash log: read it with read_log; only binary "
                            "DataFlash (.bin) logs are decoded here and rewritten")
         raise LogError(f"{path}: not a DataFlash log (no valid FMT message)")
-    for off in fmt_offs.tolist():
-        f = _parse_fmt(data[off:off + FMT_LENGTH])
-        if f is None:  # cannot happen: the walk validated it the same way
-            continue
-        old = formats_by_type.get(f.type)
-        if old is not None and (old.name, old.length, old.format) != (f.name, f.length, f.format):
-            # the walk stepped with each definition's length in turn, but one dtype cannot
-            # decode both layouts: refuse to guess
-            if old.decodable:
-                warnings.append(f"message type {f.type} redefined ({old.name} {old.format!r} "
-                                f"-> {f.name} {f.format!r}); its messages are not decoded")
-            old.decodable = False
-            continue
-        if old is None:
-            formats_by_type[f.type] = f
-            if not f.decodable:
-                warnings.append(f"{f.name}: FMT length {f.length} disagrees with format "
-                                f"{f.format!r}; its messages are not decoded")
-    if FMT_TYPE not in formats_by_type:
-        formats_by_type[FMT_TYPE] = DFFormat(FMT_TYPE, "FMT", FMT_LENGTH, "BBnNZ",
-                                             ["Type", "Length", "Name", "Format", "Columns"])
+    definitions = _definitions(data, fmt_offs, warnings)
     if bad_fmt:
         warnings.append(f"{bad_fmt} invalid FMT message(s) ignored")
     if skipped:
         warnings.append(f"{skipped} byte(s) skipped (garbage, unknown types or truncation)")
-    _apply_units(formats_by_type, data, offsets, types, warnings)
-    return DataFlashLog(path, data, offsets, types, skipped, formats_by_type, warnings)
+    parts = _parts(definitions, offsets, types)
+    # units first, on the definitions: a merged format takes them from its layouts
+    unit_parts = {}
+    for f, o in parts:
+        if f.name in ("UNIT", "MULT", "FMTU") and f.decodable and len(o):
+            unit_parts.setdefault(f.name, []).append((f, o))
+
+    def decode(name):
+        got = unit_parts.get(name)
+        if not got:
+            return None
+        if len(got) == 1:
+            f, o = got[0]
+            return _decode_values(data, f, o), o
+        merged = merged_format([f for f, _ in got])
+        return merge_values(merged, [_decode_values(data, f, o) for f, o in got],
+                            [o for _, o in got])
+
+    apply_units(definitions, decode)
+    names = group_layouts(parts, warnings)
+    return DataFlashLog(path, data, skipped, names, warnings)
 
 
 # ---------------------------------------------------------------------------------- rewriting
@@ -643,6 +901,16 @@ def _encode_column(values, ch, name):
     return np.ascontiguousarray(v.astype(dt))
 
 
+def _column_layouts(log, name, col):
+    """[(layout DFFormat, its offsets, its name for ``col``)] for each layout holding ``col``."""
+    f = log.formats[name]
+    if not f.layouts:
+        return [(f, log.offsets(name), col)]
+    j = f.columns.index(col)
+    return [(p, o, f.sources[j][k]) for k, (p, o) in enumerate(log.layouts(name))
+            if k in f.sources[j]]
+
+
 def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
     """Write a copy of a DataFlash log with some columns replaced in place.
 
@@ -659,7 +927,8 @@ def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
         ``(message name, column) -> values``: one new value per message of that name, aligned
         with ``decode_dataflash(src_path).messages(name)`` (so with the rows of
         ``read_log(src_path).messages(name)``), in the column's logged units (e.g. rad/s for
-        ``IMU.GyrX``). Values are stored with the column's type: floats as float32/float64,
+        ``IMU.GyrX``). For a name logged under several layouts, the rows of a layout that
+        lacks the column are left as they are. Values are stored with the column's type: floats as float32/float64,
         scaled integer columns (``c``, ``L``...) divided by their multiplier and rounded.
     force : bool
         Overwrite an existing ``dst_path``.
@@ -694,12 +963,16 @@ def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
         values = np.asarray(values)
         if values.shape != (len(offs),):
             raise LogError(f"{name}.{col}: {values.shape} values for {len(offs)} messages")
-        i = f.columns.index(col)
-        ch = f.format[i]
-        if ch in "nNZa":
-            raise LogError(f"{name}.{col}: string/array columns cannot be replaced")
-        start = 3 + sum(np.dtype(FORMAT_CHARS[c][0]).itemsize for c in f.format[:i])
-        patches.append((offs + start, _encode_column(values, ch, f"{name}.{col}")))
+        for part, part_offs, part_col in _column_layouts(log, name, col):
+            # rows of a layout without this column keep their bytes: nothing to write
+            i = part.columns.index(part_col)
+            ch = part.format[i]
+            if ch in "nNZa":
+                raise LogError(f"{name}.{col}: string/array columns cannot be replaced")
+            start = 3 + sum(np.dtype(FORMAT_CHARS[c][0]).itemsize for c in part.format[:i])
+            rows = np.searchsorted(offs, part_offs)
+            patches.append((part_offs + start,
+                            _encode_column(values[rows], ch, f"{name}.{col}")))
     out = np.array(log._data, copy=True)
     for positions, encoded in patches:
         width = encoded.dtype.itemsize

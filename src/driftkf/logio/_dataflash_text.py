@@ -33,17 +33,24 @@ import os
 import numpy as np
 
 from .._errors import LogError
-from ._dataflash import FORMAT_CHARS, DFFormat, _unique_columns, apply_units
+from ._dataflash import (FORMAT_CHARS, DFFormat, _layout_key, _unique_columns, apply_units,
+                         group_layouts, merge_values, refresh_merged_units, same_layout)
 
-__all__ = ["DataFlashTextLog", "decode_dataflash_text", "looks_like_dataflash_text"]
+__all__ = ["DataFlashTextLog", "decode_dataflash_text", "decode_dataflash_text_data",
+           "looks_like_dataflash_text"]
 
 _FMT_COLUMNS = "Type,Length,Name,Format,Columns"
+_BOM = b"\xef\xbb\xbf"   # UTF-8 byte order mark: some editors and Windows tools write one
 _STRING_CHARS = "nNZ"
 
 
 def looks_like_dataflash_text(head):
-    """True when the first non-empty line of ``head`` (bytes) starts with ``FMT,``."""
-    for line in bytes(head).splitlines():
+    """True when the first non-empty line of ``head`` (bytes, after a UTF-8 byte order mark)
+    starts with ``FMT,``."""
+    head = bytes(head)
+    if head.startswith(_BOM):
+        head = head[len(_BOM):]
+    for line in head.splitlines():
         line = line.strip()
         if line:
             return line.startswith(b"FMT,")
@@ -202,13 +209,84 @@ class DataFlashTextLog:
         self._arrays = {}
 
 
-def _split_lines(raw):
-    """(lines as str, byte offset of each line)."""
+def _split_lines(raw, base=0):
+    """(lines as str, byte offset of each line); ``base``: offset of ``raw`` in the file."""
     parts = raw.split(b"\n")
     lengths = np.fromiter((len(p) + 1 for p in parts), np.int64, len(parts))
-    starts = np.concatenate(([0], np.cumsum(lengths)[:-1]))
+    starts = np.concatenate(([0], np.cumsum(lengths)[:-1])) + base
     # only the line break is cut: a trailing ", " is an empty last (string) field
     return [p.decode("utf-8", "replace").lstrip().rstrip("\r\n") for p in parts], starts
+
+
+class _Counts:
+    """Lines rejected while parsing, by reason."""
+
+    def __init__(self):
+        self.short = 0
+        self.nonnumeric = 0
+
+
+def _parse_lines(name, f, idx, lines, delimiter, counts):
+    """(values, kept line numbers) of the lines ``idx`` of message ``name`` under ``f``."""
+    n = len(f.format)
+    kept, keep, flat = [], [], []
+    for i in idx:
+        line = lines[i]
+        if name == "FMT" and delimiter == ",":   # the Columns field holds commas
+            fields = line.split(delimiter)
+            if len(fields) < n + 1:
+                counts.short += 1
+                continue
+            flat += fields[:5] + [",".join(fields[5:])]
+            kept.append(line)
+            keep.append(i)
+            continue
+        k = line.count(delimiter)
+        if k < n:
+            counts.short += 1
+            continue
+        if k > n:   # fields beyond the format are ignored, as pymavlink ignores them
+            line = delimiter.join(line.split(delimiter, n + 1)[:n + 1])
+        kept.append(line)
+        keep.append(i)
+    # every kept line has exactly n delimiters: one join and one split give all the
+    # fields, column j at j + 1, j + 1 + (n + 1), ...
+    if not flat and n:
+        flat = delimiter.join(kept).split(delimiter)
+    dt = _text_dtype(f)
+    out = np.zeros(len(kept), dt)
+    bad = np.zeros(len(kept), bool)
+    if kept:
+        for j, col in enumerate(f.columns):
+            vals, b = _parse_column(flat[j + 1::n + 1], dt[col])
+            out[col] = vals
+            bad |= b
+    counts.nonnumeric += int(np.count_nonzero(bad))
+    return out[~bad], np.asarray(keep, np.int64)[~bad]
+
+
+def _definitions(groups, lines, delimiter, warnings):
+    """(name -> [(line number, DFFormat)] distinct definitions in file order, the FMT lines
+    that parsed, invalid FMT lines)."""
+    defs, fmt_lines, bad_fmt = {}, [], 0
+    for i in groups.get("FMT", []):
+        f = _parse_fmt_fields(lines[i].split(delimiter)[1:], delimiter)
+        if f is None:
+            bad_fmt += 1
+            continue
+        fmt_lines.append(i)
+        lst = defs.setdefault(f.name, [])
+        if not lst:
+            lst.append((i, f))
+            if not f.decodable:
+                warnings.append(f"{f.name}: array fields ('a') are not read from text logs; "
+                                "its messages are not decoded")
+        elif f.name != "FMT" and not same_layout(lst[-1][1], f):
+            # (FMT lines are read by FMT's own rule, whatever a later FMT line says of FMT)
+            warnings.append(f"message {f.name} redefined at line {i + 1} "
+                            f"({lst[-1][1].format!r} -> {f.format!r})")
+            lst.append((i, f))
+    return defs, fmt_lines, bad_fmt
 
 
 def decode_dataflash_text(path):
@@ -230,11 +308,20 @@ def decode_dataflash_text(path):
     path = os.fspath(path)
     with open(path, "rb") as fh:
         raw = fh.read()
+    return decode_dataflash_text_data(raw, path)
+
+
+def decode_dataflash_text_data(raw, path="<bytes>"):
+    """:func:`decode_dataflash_text` of bytes already in memory; ``path`` names them."""
+    raw = bytes(raw)
+    size = len(raw)
+    base = len(_BOM) if raw.startswith(_BOM) else 0   # as pymavlink, which starts at "FMT,"
+    raw = raw[base:]
     if not raw.strip():
         raise LogError(f"{path}: empty file")
     if not looks_like_dataflash_text(raw[:1 << 16]):
         raise LogError(f"{path}: not a text DataFlash log (no FMT line first)")
-    lines, starts = _split_lines(raw)
+    lines, starts = _split_lines(raw, base)
     first = next(line for line in lines if line.strip())
     delimiter = ", " if first.startswith("FMT, ") else ","
 
@@ -245,81 +332,44 @@ def decode_dataflash_text(path):
             groups.setdefault(line.partition(",")[0], []).append(i)
 
     warnings = []
-    formats, defined_at, bad_fmt = {}, {}, 0
-    fmt_lines = set()
-    for i in groups.get("FMT", []):
-        fields = lines[i].split(delimiter)[1:]
-        f = _parse_fmt_fields(fields, delimiter)
-        if f is None:
-            bad_fmt += 1
-            continue
-        fmt_lines.add(i)
-        old = formats.get(f.name)
-        if old is None:
-            formats[f.name] = f
-            defined_at[f.name] = i
-            if not f.decodable:
-                warnings.append(f"{f.name}: array fields ('a') are not read from text logs; "
-                                "its messages are not decoded")
-        elif (old.format, old.columns) != (f.format, f.columns) and old.decodable:
-            warnings.append(f"message {f.name} redefined ({old.format!r} -> {f.format!r}); "
-                            "its messages are not decoded")
-            old.decodable = False
+    defs, fmt_lines, bad_fmt = _definitions(groups, lines, delimiter, warnings)
     if not fmt_lines:
         raise LogError(f"{path}: no valid FMT line in this text DataFlash log")
-    if "FMT" not in formats:   # a log without FMT's own definition: pymavlink's built-in one
-        formats["FMT"] = DFFormat(0x80, "FMT", 89, "BBnNZ", _FMT_COLUMNS.split(","))
-    defined_at["FMT"] = -1     # FMT lines define themselves
+    if "FMT" not in defs:   # a log without FMT's own definition: pymavlink's built-in one
+        defs["FMT"] = [(-1, DFFormat(0x80, "FMT", 89, "BBnNZ", _FMT_COLUMNS.split(",")))]
+    defs["FMT"] = [(-1, defs["FMT"][0][1])]   # FMT lines define themselves
 
-    arrays, offsets = {}, {}
-    used = 0
-    short = nonnumeric = 0
+    counts = _Counts()
+    parts, values = [], {}
     for name, idx in groups.items():
-        f = formats.get(name)
-        if f is None or not f.decodable:
+        if name not in defs:
             continue
-        idx = np.asarray(idx, np.int64)
-        if name == "FMT":
-            idx = np.array(sorted(fmt_lines), np.int64)
-        idx = idx[idx > defined_at[name]]   # before its FMT line a type is unknown
-        n = len(f.format)
-        kept, keep, flat = [], [], []
-        for i in idx.tolist():
-            line = lines[i]
-            if name == "FMT" and delimiter == ",":   # the Columns field holds commas
-                fields = line.split(delimiter)
-                if len(fields) < n + 1:
-                    short += 1
-                    continue
-                flat += fields[:5] + [",".join(fields[5:])]
-                kept.append(line)
-                keep.append(i)
+        idx = np.asarray(fmt_lines if name == "FMT" else idx, np.int64)
+        line_starts = np.array([i for i, _ in defs[name]], np.int64)
+        # each line is read under the last definition before it (before the first, its type
+        # is unknown); a definition's own FMT line is not one of its messages
+        which = np.searchsorted(line_starts, idx, side="right") - 1
+        for k, (_, f) in enumerate(defs[name]):
+            piece = idx[which == k]
+            if not f.decodable:
+                parts.append((f, starts[piece]))
                 continue
-            k = line.count(delimiter)
-            if k < n:
-                short += 1
-                continue
-            if k > n:   # fields beyond the format are ignored, as pymavlink ignores them
-                line = delimiter.join(line.split(delimiter, n + 1)[:n + 1])
-            kept.append(line)
-            keep.append(i)
-        # every kept line has exactly n delimiters: one join and one split give all the
-        # fields, column j at j + 1, j + 1 + (n + 1), ...
-        if not flat and n:
-            flat = delimiter.join(kept).split(delimiter)
-        dt = _text_dtype(f)
-        out = np.zeros(len(kept), dt)
-        bad = np.zeros(len(kept), bool)
-        if kept:
-            for j, col in enumerate(f.columns):
-                vals, b = _parse_column(flat[j + 1::n + 1], dt[col])
-                out[col] = vals
-                bad |= b
-        nonnumeric += int(np.count_nonzero(bad))
-        keep = np.asarray(keep, np.int64)[~bad]
-        arrays[name] = out[~bad]
-        offsets[name] = starts[keep] if len(keep) else np.empty(0, np.int64)
-        used += len(keep)
+            vals, keep = _parse_lines(name, f, piece.tolist(), lines, delimiter, counts)
+            parts.append((f, starts[keep]))
+            values.setdefault((name, _layout_key(f)), []).append(vals)
+    names = group_layouts(parts, warnings)
+    formats, arrays, offsets = {}, {}, {}
+    for name, (f, offs, layouts) in names.items():
+        formats[name] = f
+        if not f.decodable:
+            continue
+        if layouts:
+            vals = [np.concatenate(values[name, _layout_key(p)]) for p, _ in layouts]
+            arrays[name], offsets[name] = merge_values(f, vals, [o for _, o in layouts])
+        else:
+            arrays[name] = np.concatenate(values[name, _layout_key(f)])
+            offsets[name] = offs
+    used = sum(len(a) for a in arrays.values())
 
     nonempty = [i for i, line in enumerate(lines) if line.strip()]
     skipped_lines = len(nonempty) - used
@@ -329,14 +379,27 @@ def decode_dataflash_text(path):
         for name in arrays:
             used_set.update(np.searchsorted(starts, offsets[name]).tolist())
         skipped_bytes = sum(len(lines[i]) for i in nonempty if i not in used_set)
-        warnings.append(f"{skipped_lines} line(s) skipped ({short} with too few fields, "
-                        f"{nonnumeric} with bad values, {bad_fmt} invalid FMT, the others "
-                        "garbage or of unknown or undecoded types)")
+        warnings.append(f"{skipped_lines} line(s) skipped ({counts.short} with too few fields, "
+                        f"{counts.nonnumeric} with bad values, {bad_fmt} invalid FMT, the "
+                        "others garbage or of unknown or undecoded types)")
     if used == 0 or all(k == "FMT" for k in arrays if len(arrays[k])):
         raise LogError(f"{path}: no message decoded from this text DataFlash log")
 
-    by_type = {f.type: f for f in formats.values()}
-    apply_units(by_type, lambda name: arrays.get(name) if name in arrays and len(arrays[name])
-                else None)
-    return DataFlashTextLog(path, len(raw), formats, arrays, offsets, skipped_lines,
+    by_type = {}
+    for name, lst in defs.items():
+        for i, f in lst:
+            by_type.setdefault(f.type, []).append((-1 if i < 0 else int(starts[i]), f))
+    for lst in by_type.values():
+        lst.sort(key=lambda it: it[0])
+        lst[0] = (-1, lst[0][1])
+
+    def decode(name):
+        a = arrays.get(name)
+        return (a, offsets[name]) if a is not None and len(a) else None
+
+    apply_units(by_type, decode)
+    for f in formats.values():
+        if f.layouts:
+            refresh_merged_units(f)
+    return DataFlashTextLog(path, size, formats, arrays, offsets, skipped_lines,
                             skipped_bytes, warnings)

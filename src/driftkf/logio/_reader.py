@@ -14,11 +14,12 @@ import numpy as np
 
 from .._errors import LogError
 from ._channels import Channel, ImuChannels, timing_flags
-from ._dataflash import decode_dataflash, looks_like_dataflash, text
-from ._dataflash_text import decode_dataflash_text, looks_like_dataflash_text
-from ._tlog import looks_like_tlog, read_tlog
+from ._dataflash import decode_dataflash, decode_dataflash_data, looks_like_dataflash, text
+from ._dataflash_text import (decode_dataflash_text, decode_dataflash_text_data,
+                              looks_like_dataflash_text)
+from ._tlog import looks_like_tlog, read_tlog, read_tlog_data
 
-__all__ = ["LogData", "read_log", "detect_format"]
+__all__ = ["LogData", "read_log", "read_log_bytes", "detect_format"]
 
 GRAVITY = 9.80665
 _DEG = math.pi / 180.0
@@ -149,7 +150,8 @@ class LogData:
 
 def detect_format(path):
     """'dataflash', 'dataflash-text' or 'tlog' from the file's first bytes (the extension is
-    not trusted). A text DataFlash log is one whose first non-empty line starts with ``FMT,``.
+    not trusted). A text DataFlash log is one whose first non-empty line starts with ``FMT,``
+    (after a UTF-8 byte order mark, if any).
 
     Raises
     ------
@@ -158,6 +160,11 @@ def detect_format(path):
     """
     with open(path, "rb") as fh:
         head = fh.read(1 << 16)
+    return _format_of(head, path)
+
+
+def _format_of(head, path):
+    """:func:`detect_format` of a file's first 64 kB."""
     if not head:
         raise LogError(f"{path}: empty file")
     if looks_like_tlog(head[:4096]):
@@ -209,12 +216,29 @@ def read_log(path, *, progress=False):
     if os.path.isdir(path):
         raise IsADirectoryError(path)
     fmt = detect_format(path)
-    if fmt == "dataflash":
-        log = _read_dataflash(path, decode_dataflash)
-    elif fmt == "dataflash-text":
-        log = _read_dataflash(path, decode_dataflash_text)
+    decode = {"dataflash": decode_dataflash, "dataflash-text": decode_dataflash_text,
+              "tlog": read_tlog}[fmt]
+    return _read(path, fmt, decode)
+
+
+def read_log_bytes(data, name="<bytes>"):
+    """:func:`read_log` of a log's bytes already in memory (``name`` labels them in
+    messages): the same LogData, without a file. Damaged-log tests read thousands of
+    mutations this way."""
+    data = bytes(data)
+    fmt = _format_of(data[:1 << 16], name)
+    arr = np.frombuffer(data, np.uint8)
+    decode = {"dataflash": lambda p: decode_dataflash_data(arr, p),
+              "dataflash-text": lambda p: decode_dataflash_text_data(data, p),
+              "tlog": lambda p: read_tlog_data(arr, p)}[fmt]
+    return _read(name, fmt, decode)
+
+
+def _read(path, fmt, decode):
+    if fmt == "tlog":
+        log = _read_tlog(path, decode)
     else:
-        log = _read_tlog(path, progress=progress)
+        log = _read_dataflash(path, decode)
     if not log.imus:
         raise LogError(f"{path}: no gyro channel in this log")
     return log
@@ -228,6 +252,23 @@ def _time_column(f):
     if f.columns and f.columns[0] == "TimeMS":
         return "TimeMS", 1e-3
     return None, None
+
+
+_OTHER_CLOCK = {"TimeUS": ("TimeMS", 1e-3), "TimeMS": ("TimeUS", 1e-6)}
+
+
+def _df_times(df, name, block, tcol, tscale, origin):
+    """Seconds on the log clock minus ``origin``. A name logged under several layouts may
+    carry its time as TimeMS in one and TimeUS in another (old and new firmware logs
+    concatenated): rows without ``tcol`` take the other one."""
+    t = np.asarray(df.scaled(name, block, tcol), np.float64) * tscale
+    f = df.formats[name]
+    other = _OTHER_CLOCK.get(tcol)
+    if f.layouts and other is not None and other[0] in f.columns:
+        miss = np.isnan(t)
+        if np.any(miss):
+            t[miss] = np.asarray(df.scaled(name, block, other[0]), np.float64)[miss] * other[1]
+    return t - origin
 
 
 def _df_time_origin(df):
@@ -245,8 +286,9 @@ def _df_time_origin(df):
         return 0.0
     firsts.sort()
     t = np.array([v for _, v in firsts[:16]])
-    t = t[np.abs(t - np.median(t)) < 3600.0]
-    return float(t.min())
+    t = t[np.isfinite(t)]   # a layout without this time column (a redefined type) is NaN
+    t = t[np.abs(t - np.median(t)) < 3600.0] if len(t) else t
+    return float(t.min()) if len(t) else 0.0
 
 
 def _instance_column(f):
@@ -269,7 +311,15 @@ def _split_instances(df, name):
     if keys.dtype.kind in "iu" and keys.size and keys.min() == keys.max():
         return [(f"{name}[{int(keys[0])}]", slice(None))]
     out = []
+    if keys.dtype.kind == "f":
+        # a type redefined without its instance column: those rows are one stream, unnumbered
+        missing = ~np.isfinite(keys)
+        if np.any(missing):
+            out.append((name, np.flatnonzero(missing)))
+            keys = np.where(missing, np.inf, keys)
     for k in np.unique(keys):
+        if isinstance(k, float) and not np.isfinite(k):
+            continue
         label = k.decode("ascii", "replace") if isinstance(k, bytes) else str(int(k))
         out.append((f"{name}[{label}]", np.flatnonzero(keys == k)))
     return out
@@ -308,7 +358,7 @@ def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=Non
         return out
     for label, rows in _split_instances(df, name):
         block = _df_block(df, name, rows)
-        times = df.scaled(name, block, tcol).astype(np.float64) * tscale - origin
+        times = _df_times(df, name, block, tcol, tscale, origin)
         fl = timing_flags(times)
         rows = _rows_array(df, name, rows)   # one index array, shared by the channels
         gyro = [_df_channel(df, name, label, rows, block, c, times, "rad/s", "gyro", a,
@@ -380,7 +430,7 @@ def _df_references(df, origin):
             return
         for label, rows in _split_instances(df, name):
             block = _df_block(df, name, rows)
-            times = df.scaled(name, block, tcol).astype(np.float64) * tscale - origin
+            times = _df_times(df, name, block, tcol, tscale, origin)
             fl = timing_flags(times)
             rows = _rows_array(df, name, rows)   # one index array, shared by the channels
             for c, axis in zip(cols, ("roll", "pitch", "yaw") if kind == "attitude" else "xyz"):
@@ -497,8 +547,8 @@ def _tlog_channel(arr, rows, label, name, col, times, units, kind, axis, scale, 
                          quantisation=quant)
 
 
-def _read_tlog(path, *, progress=False):
-    tl = read_tlog(path)
+def _read_tlog(path, decode):
+    tl = decode(path)
     warnings = []
     if tl.bad_packets:
         warnings.append(f"{tl.bad_packets} bad MAVLink packet(s) skipped (bad checksum or "

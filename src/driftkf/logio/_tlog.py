@@ -34,7 +34,7 @@ import numpy as np
 from .._errors import LogError
 from ._dataflash import _map_file
 
-__all__ = ["TlogData", "read_tlog", "looks_like_tlog", "TLOG_FIELDS"]
+__all__ = ["TlogData", "read_tlog", "read_tlog_data", "looks_like_tlog", "TLOG_FIELDS"]
 
 #: message type -> fields kept (in this order) from each packet
 TLOG_FIELDS = {
@@ -332,7 +332,12 @@ def read_tlog(path, *, progress=None):
         Not a single valid MAVLink packet in the file.
     """
     path = os.fspath(path)
-    data = _map_file(path)
+    return read_tlog_data(_map_file(path), path, progress=progress)
+
+
+def read_tlog_data(data, path="<bytes>", *, progress=None):
+    """:func:`read_tlog` of bytes already in memory (a uint8 array); ``path`` names them."""
+    data = np.frombuffer(data, np.uint8) if not isinstance(data, np.ndarray) else data
     if data.shape[0] == 0:
         raise LogError(f"{path}: empty file")
     mav = _dialect()
