@@ -271,3 +271,60 @@ def test_text_log_detected_by_content_not_extension(text_logs, tmp_path):
     renamed.write_bytes(b"\n\n" + path.read_bytes())   # blank lines first: still detected
     assert driftkf.logio.detect_format(renamed) == "dataflash-text"
     _channels_equal(driftkf.read_log(renamed), driftkf.read_log(path))
+
+
+# ------------------------------------------------------------------ redefinition, byte order mark
+
+def test_second_fmt_line_keeps_the_messages_of_both_definitions(text_logs, tmp_path):
+    # an IMU FMT line with one more column in the middle of the log, the IMU lines after it
+    # carrying that column: both parts are kept, in file order, as pymavlink's text reader
+    # (which reads each line with the FMT line last seen) returns them
+    lines = _lines(text_logs)
+    k = next(i for i, x in enumerate(lines) if x.startswith("FMT, ") and x.split(", ")[3] == "IMU")
+    fields = lines[k].split(", ")
+    imu_lines = [i for i, x in enumerate(lines) if x.startswith("IMU, ")]
+    at = imu_lines[len(imu_lines) // 2]
+    redef = ", ".join(fields[:2] + [str(int(fields[2]) + 4), "IMU", fields[4] + "f",
+                                    ", ".join(fields[5:]) + ",X"])
+    mixed = lines[:at] + [redef] + [x + ", 0.125" if x.startswith("IMU, ") else x
+                                    for x in lines[at:]]
+    path = tmp_path / "redef.log"
+    path.write_text("\n".join(mixed) + "\n")
+    log = driftkf.read_log(path)
+    assert any("redefined" in w for w in log.warnings)
+    imu = log.messages("IMU")
+    pm, _ = _pymavlink_text_messages(path)
+    assert len(imu) == len(pm["IMU"]) == len(imu_lines)
+    before = imu_lines.index(at)
+    for col in ("TimeUS", "I", "GyrX", "AccZ", "T"):
+        assert_array_equal(imu[col].astype(np.float64),
+                           np.array([float(getattr(m, col)) for m in pm["IMU"]]), err_msg=col)
+    assert np.isnan(imu["X"][:before]).all() and np.all(imu["X"][before:] == 0.125)
+    # the channels come out in file order from both parts, as from the undamaged log
+    _channels_equal(log, driftkf.read_log(text_logs[NEW, "repr"][1]))
+
+
+def test_repeated_identical_fmt_line_is_no_redefinition(text_logs, tmp_path):
+    lines = _lines(text_logs)
+    fmt = next(x for x in lines if x.startswith("FMT, ") and x.split(", ")[3] == "IMU")
+    path = tmp_path / "again.log"
+    path.write_text("\n".join(lines[:len(lines) // 2] + [fmt] + lines[len(lines) // 2:]) + "\n")
+    log = driftkf.read_log(path)
+    assert not any("redefined" in w or "layouts" in w for w in log.warnings)
+    _channels_equal(log, driftkf.read_log(text_logs[NEW, "repr"][1]))
+
+
+def test_text_log_with_a_utf8_byte_order_mark(text_logs, tmp_path, run_cli):
+    _, path = text_logs[NEW, "repr"]
+    bom = tmp_path / "bom.log"
+    bom.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    assert driftkf.logio.detect_format(bom) == "dataflash-text"
+    log, ref = driftkf.read_log(bom), driftkf.read_log(path)
+    _channels_equal(log, ref)
+    assert log.params == ref.params and log.message_counts() == ref.message_counts()
+    assert_array_equal(log.offsets("IMU"), ref.offsets("IMU") + 3)   # offsets in the file
+    # pymavlink's text reader starts at the first "FMT, " and reads the same messages
+    pm, _ = _pymavlink_text_messages(bom)
+    assert len(pm["IMU"]) == log.message_counts()["IMU"]
+    code, out, err = run_cli("inspect", bom)
+    assert code == 0 and "IMU[0].GyrX" in out

@@ -1,4 +1,5 @@
-"""Channels, timing flags, resampling, still segments, arming intervals, rewriting: unit tests."""
+"""Channels, timing flags, resampling, still segments, arming intervals, rewriting, FMT
+redefinition: unit tests."""
 
 import math
 
@@ -10,6 +11,7 @@ import driftkf
 from driftkf import Channel, InputError, LogError, OutputExistsError
 from driftkf.logio import detect_still_segments, resample, timing_flags
 from driftkf.logio._channels import quantisation_step
+from driftkf.logio._dataflash import FORMAT_CHARS, decode_dataflash
 from driftkf.logio._reader import _segments_from_events
 
 
@@ -301,3 +303,144 @@ def test_export_parquet_or_a_clear_error(real_data, run_cli, tmp_path):
     table = pq.read_table(out).to_pydict()
     log = driftkf.read_log(path)
     assert len(table["value"]) == sum(len(c) for c in log.channels.values())
+
+
+# -------------------------------------------------------------------------- FMT redefinition
+# A type redefined by a later FMT message keeps its messages under each definition, in file
+# order. The reference for each part is pymavlink reading the undamaged log that part comes
+# from (pymavlink itself drops or mis-decodes the messages before a redefinition: docs/logs.md).
+
+OLD_BIN, NEW_BIN = "erle_pxf_copter_6-3-2014_1.BIN", "bruno_2021-12-08_15-42-00.bin"
+
+
+def _pm_columns(path, mname, cols):
+    """{col: float array} of every ``mname`` message pymavlink returns for ``path``."""
+    from pymavlink import DFReader
+    r = DFReader.DFReader_binary(str(path), zero_time_base=True)
+    out = {c: [] for c in cols}
+    while True:
+        m = r.recv_match(type=[mname])
+        if m is None:
+            break
+        for c in cols:
+            out[c].append(getattr(m, c))
+    return {c: np.array(v, np.float64) for c, v in out.items()}
+
+
+@pytest.mark.real_data
+def test_concatenated_logs_of_two_firmwares_keep_both_parts(real_data, tmp_path):
+    old, new = real_data / "logs" / OLD_BIN, real_data / "logs" / NEW_BIN
+    path = tmp_path / "both.bin"
+    path.write_bytes(old.read_bytes() + new.read_bytes())
+    log = driftkf.read_log(path)
+    assert any("several layouts" in w for w in log.warnings)
+    f = log.formats_info["IMU"]
+    assert len(f.layouts) == 2                      # IffffffII (TimeMS) and QBffffffIIfBBHH
+    imu = log.messages("IMU")
+    gyr = ("GyrX", "GyrY", "GyrZ")
+    ref_old = _pm_columns(old, "IMU", ("TimeMS",) + gyr)
+    ref_new = _pm_columns(new, "IMU", ("TimeUS", "I", "T") + gyr)
+    n_old = len(ref_old["GyrX"])
+    assert len(imu) == n_old + len(ref_new["GyrX"])
+    # file order: the old log's rows first, then the new log's
+    assert np.all(np.diff(log.offsets("IMU")) > 0)
+    for c in gyr:
+        assert_array_equal(imu[c][:n_old].astype(np.float64), ref_old[c])
+        assert_array_equal(imu[c][n_old:].astype(np.float64), ref_new[c])
+    assert_array_equal(imu["TimeMS"][:n_old], ref_old["TimeMS"])
+    assert np.isnan(imu["TimeMS"][n_old:]).all() and np.isnan(imu["TimeUS"][:n_old]).all()
+    assert_array_equal(imu["I"][n_old:], ref_new["I"])
+    assert np.isnan(imu["T"][:n_old]).all()         # the old layout has no temperature
+    # channels: the old log's stream (no instance field, TimeMS clock) and the new log's
+    # instances (TimeUS clock), each equal to the channel read from its own log
+    alone_old, alone_new = driftkf.read_log(old), driftkf.read_log(new)
+    assert sorted(i.name for i in log.imus) == ["IMU", "IMU2", "IMU[0]", "IMU[1]"]
+    for alone in (alone_old, alone_new):
+        for name, c in alone.channels.items():
+            got = log.channels[name]
+            assert_array_equal(got.values, c.values, err_msg=name)
+            assert_allclose(got.times + log.time_origin, c.times + alone.time_origin,
+                            rtol=0, atol=1e-9, err_msg=name)
+
+
+@pytest.mark.real_data
+def test_concatenated_logs_of_one_firmware_equal_pymavlink(real_data, tmp_path):
+    # the same FMT twice is no redefinition: every IMU message, as pymavlink returns them
+    src = real_data / "logs" / NEW_BIN
+    path = tmp_path / "twice.bin"
+    path.write_bytes(src.read_bytes() * 2)
+    df = decode_dataflash(path)
+    assert not any("layouts" in w or "redefined" in w for w in df.warnings)
+    ref = _pm_columns(path, "IMU", ("TimeUS", "GyrX", "AccZ"))
+    for c, v in ref.items():
+        assert_array_equal(df.messages("IMU")[c].astype(np.float64), v, err_msg=c)
+
+
+def _imu_fmt(data, df):
+    """(offset, 89 bytes) of the IMU FMT message of a log."""
+    for o in df.offsets("FMT"):
+        if bytes(data[o + 5:o + 9]).rstrip(b"\0") == b"IMU":
+            return int(o), bytearray(data[o:o + 89])
+    raise AssertionError("no IMU FMT")
+
+
+@pytest.mark.real_data
+@pytest.mark.parametrize("extra", ["f", "B", None])
+def test_inserted_imu_fmt_keeps_the_messages_before_it(real_data, tmp_path, extra):
+    src = real_data / "logs" / NEW_BIN
+    data = src.read_bytes()
+    clean = decode_dataflash(src)
+    _, fmt = _imu_fmt(data, clean)
+    fs = bytes(fmt[9:25]).rstrip(b"\0")
+    cols = bytes(fmt[25:89]).rstrip(b"\0")
+    if extra is None:       # a length its format does not fill: nothing decodable after it
+        fmt[4] += 4
+    else:                   # one more column
+        fmt[4] += np.dtype(FORMAT_CHARS[extra][0]).itemsize
+        fmt[9:25] = (fs + extra.encode()).ljust(16, b"\0")
+        fmt[25:89] = (cols + b",X").ljust(64, b"\0")
+        assert len(fmt) == 89
+    offs = clean.offsets("IMU")
+    at = int(offs[len(offs) // 2])
+    path = tmp_path / "refmt.bin"
+    path.write_bytes(data[:at] + bytes(fmt) + data[at:])
+    df = decode_dataflash(path)
+    assert any("redefined" in w for w in df.warnings)
+    imu, ref = df.messages("IMU"), clean.messages("IMU")
+    before = np.count_nonzero(offs < at)
+    # every message before the damage, exactly as in the undamaged log (checked against
+    # pymavlink by test_logio_acceptance)
+    assert_array_equal(df.offsets("IMU")[:before], offs[:before])
+    for c in ref.dtype.names:
+        assert_array_equal(imu[c][:before], ref[c][:before], err_msg=c)
+    if extra is None:
+        assert len(imu) == before
+        assert any("cannot be decoded" in w for w in df.warnings)
+    else:
+        assert len(imu) > before and np.isnan(imu["X"][:before]).all()
+        # under the new layout the first columns are still the logged ones
+        assert_array_equal(imu["TimeUS"][before], ref["TimeUS"][before])
+    log = driftkf.read_log(path)
+    alone = driftkf.read_log(src)
+    for name, c in alone.channels.items():
+        k = np.count_nonzero(alone.messages("IMU")["I"][:before] == int(name[4]))
+        assert_array_equal(log.channels[name].values[:k], c.values[:k], err_msg=name)
+
+
+@pytest.mark.real_data
+def test_rewrite_of_a_log_with_two_layouts(real_data, tmp_path):
+    old, new = real_data / "logs" / OLD_BIN, real_data / "logs" / NEW_BIN
+    src = tmp_path / "both.bin"
+    src.write_bytes(old.read_bytes() + new.read_bytes())
+    log = decode_dataflash(src)
+    gx = log.messages("IMU")["GyrX"].astype(np.float64) + 0.25
+    dst = tmp_path / "out.bin"
+    driftkf.rewrite_dataflash(src, dst, {("IMU", "GyrX"): gx})
+    back = decode_dataflash(dst)
+    assert_array_equal(back.messages("IMU")["GyrX"], gx.astype(np.float32))
+    a, b = np.fromfile(src, np.uint8), np.fromfile(dst, np.uint8)
+    changed = np.flatnonzero(a != b)
+    # GyrX sits after TimeMS (4 bytes) in the old layout, after TimeUS and I (9) in the new
+    allowed = np.concatenate([(o[:, None] + 3 + start + np.arange(4)).ravel()
+                              for (p, o), start in zip(log.layouts("IMU"), (4, 9))])
+    assert changed.size and np.isin(changed, allowed).all()

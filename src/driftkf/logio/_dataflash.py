@@ -446,7 +446,7 @@ def group_layouts(parts, warnings):
             layouts[key][1].append(offs)
         else:
             layouts[key] = (f, [offs])
-    out = {}
+    out, merged_names = {}, []
     for name, layouts in by_name.items():
         items = []
         for f, offs in layouts.values():
@@ -467,14 +467,16 @@ def group_layouts(parts, warnings):
             f, o = good[0] if good else items[0]
             out[name] = (f, o, [])
             continue
-        merged = merged_format([f for f, _ in good])
-        counts = ", ".join(f"{len(o)} as {f.format!r}" for f, o in good)
-        warnings.append(f"{name} is defined with {len(good)} layouts (a type redefined by a "
-                        f"later FMT, or logs concatenated): its messages are kept under each "
-                        f"definition, in file order ({counts}); columns a layout lacks are "
-                        "NaN (numbers), b'' (strings) or 0 (arrays)")
-        out[name] = (merged, np.sort(np.concatenate([o for _, o in good])),
-                     [(f, o) for f, o in good])
+        merged_names.append(name + " (" + ", ".join(f"{len(o)} as {f.format!r}"
+                                                      for f, o in good) + ")")
+        out[name] = (merged_format([f for f, _ in good]),
+                     np.sort(np.concatenate([o for _, o in good])), [(f, o) for f, o in good])
+    if merged_names:
+        more = f" and {len(merged_names) - 3} more" if len(merged_names) > 3 else ""
+        warnings.append(f"{len(merged_names)} message name(s) logged under several layouts (a "
+                        "type redefined by a later FMT, or logs concatenated), their messages "
+                        "kept under each definition in file order, columns merged (NaN where a "
+                        f"layout lacks one): {'; '.join(merged_names[:3])}{more}")
     return out
 
 
@@ -782,7 +784,7 @@ def apply_units(definitions, decode):
 def _definitions(data, fmt_offs, warnings):
     """type -> [(start offset, DFFormat)]: every distinct definition of each type in file
     order, the first in force from the start (-1), each later one from its FMT message."""
-    defs = {}
+    defs, redefined = {}, []
     for off in fmt_offs.tolist():
         f = _parse_fmt(data[off:off + FMT_LENGTH])
         if f is None:  # cannot happen: the walk validated it the same way
@@ -795,9 +797,13 @@ def _definitions(data, fmt_offs, warnings):
                                 f"{f.format!r}; its messages are not decoded")
         elif not same_layout(lst[-1][1], f):
             old = lst[-1][1]
-            warnings.append(f"message type {f.type} redefined at byte {off} ({old.name} "
-                            f"{old.format!r} -> {f.name} {f.format!r})")
+            redefined.append(f"type {f.type} at byte {off}: {old.name} {old.format!r} -> "
+                             f"{f.name} {f.format!r}")
             lst.append((off, f))
+    if redefined:
+        more = f" and {len(redefined) - 3} more" if len(redefined) > 3 else ""
+        warnings.append(f"{len(redefined)} message type(s) redefined by a later FMT message "
+                        f"({'; '.join(redefined[:3])}{more})")
     if FMT_TYPE not in defs:
         defs[FMT_TYPE] = [(-1, DFFormat(FMT_TYPE, "FMT", FMT_LENGTH, "BBnNZ",
                                         ["Type", "Length", "Name", "Format", "Columns"]))]

@@ -268,7 +268,7 @@ def _parse_lines(name, f, idx, lines, delimiter, counts):
 def _definitions(groups, lines, delimiter, warnings):
     """(name -> [(line number, DFFormat)] distinct definitions in file order, the FMT lines
     that parsed, invalid FMT lines)."""
-    defs, fmt_lines, bad_fmt = {}, [], 0
+    defs, fmt_lines, bad_fmt, redefined = {}, [], 0, []
     for i in groups.get("FMT", []):
         f = _parse_fmt_fields(lines[i].split(delimiter)[1:], delimiter)
         if f is None:
@@ -283,9 +283,13 @@ def _definitions(groups, lines, delimiter, warnings):
                                 "its messages are not decoded")
         elif f.name != "FMT" and not same_layout(lst[-1][1], f):
             # (FMT lines are read by FMT's own rule, whatever a later FMT line says of FMT)
-            warnings.append(f"message {f.name} redefined at line {i + 1} "
-                            f"({lst[-1][1].format!r} -> {f.format!r})")
+            redefined.append(f"{f.name} at line {i + 1}: {lst[-1][1].format!r} -> "
+                             f"{f.format!r}")
             lst.append((i, f))
+    if redefined:
+        more = f" and {len(redefined) - 3} more" if len(redefined) > 3 else ""
+        warnings.append(f"{len(redefined)} message type(s) redefined by a later FMT line "
+                        f"({'; '.join(redefined[:3])}{more})")
     return defs, fmt_lines, bad_fmt
 
 
