@@ -153,3 +153,36 @@ def _tlog_reference(path):
                 channels[f"{label}.{c}"] = (t[sel], np.array([getattr(m, c) for m in ms])[sel] * g)
     return {"kind": "tlog", "msgs": msgs, "channels": channels, "first_time": first,
             "params": params, "bad": bad, "counts": counts}
+
+
+def dump_text(src, dst, precision="repr"):
+    """Dump a binary DataFlash log as a text log (``NAME, v1, v2, ...`` lines, the format
+    pymavlink's ``DFReader_text`` parses) with every message pymavlink's ``DFReader_binary``
+    returns, FMT messages included. ``precision``: ``"repr"`` (round-trip) or a %-format
+    for floats such as ``"%.7g"``. ``src`` is a path or the log's bytes."""
+    import os
+    import tempfile
+
+    from pymavlink import DFReader
+
+    tmp = None
+    if isinstance(src, (bytes, bytearray)):
+        fd, tmp = tempfile.mkstemp(suffix=".bin")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(src)
+        src = tmp
+    try:
+        r = DFReader.DFReader_binary(str(src), zero_time_base=True)
+        lines = []
+        while True:
+            m = r.recv_msg()
+            if m is None:
+                break
+            fields = [precision % v if isinstance(v, float) and precision != "repr" else str(v)
+                      for v in (getattr(m, c) for c in m.fmt.columns)]
+            lines.append(", ".join([m.get_type()] + fields))
+    finally:
+        if tmp is not None:
+            os.unlink(tmp)
+    dst.write_text("\n".join(lines) + "\n")
+    return dst

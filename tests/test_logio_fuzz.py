@@ -1,160 +1,736 @@
-"""Damaged logs: the real logs mutated (truncate, flip, splice, insert, duplicate).
+"""Damaged logs: 10,000 mutations of the shared logs, read from bytes in memory.
 
-Whatever the damage, read_log either returns a LogData or raises LogError (documented), in
-bounded time. For damage whose effect is known exactly, it keeps every valid message.
+The corpus is a prefix of every shared log (DataFlash .bin, MAVLink .tlog) and text DataFlash
+logs dumped by pymavlink from the shared .bin logs (there is no real text log). Each mutation
+is read with ``read_log_bytes`` (the code of ``read_log``, without a file): whatever the damage
+it returns a LogData or raises a one-line LogError, never another exception. What is kept is
+checked too, against the reader on the undamaged log (whose agreement with pymavlink is
+test_logio_acceptance's and test_logio_text's):
+
+- before the damage: every message that ends before the first damaged byte (plus the reader's
+  look-ahead: the next header for DataFlash, the next packet for a tlog) is decoded at the same
+  offset with the same values, so the number of valid messages kept before it is the
+  undamaged log's;
+- DataFlash ``skipped_bytes`` is exactly the bytes outside every message found;
+- damage whose effect is known exactly: garbage between messages (skipped bytes grow by its
+  length, no message lost), a UTF-8 byte order mark, zeroed timestamps and NaN samples (every
+  message kept, the damaged values where they were put), fake headers (garbage holding valid
+  message headers: nothing real lost beyond the resync bound), FMT redefinitions (the messages
+  of the first definition kept with their values; an identical FMT changes nothing).
+
+No wall-clock assertion: speed, including on pathological input, is measured by
+benchmarks/bench_logio.py. ``DRIFTKF_FUZZ_SEED`` draws another set of mutations.
 """
 
 import os
-import time
+import struct
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from numpy.testing import assert_allclose, assert_array_equal
 
 import driftkf
 from driftkf import LogError
-from driftkf.logio._dataflash import decode_dataflash
+from driftkf.logio import _tlog
+from driftkf.logio._dataflash import decode_dataflash, decode_dataflash_data
+from driftkf.logio._dataflash_text import decode_dataflash_text_data
+from driftkf.logio._reader import read_log_bytes
+
+from _logio_reference import dump_text
 
 pytestmark = pytest.mark.real_data
 
-DATAFLASH = ["pymavlink_test.BIN", "methodic_backend_log_80k.bin", "erle_pxf_copter_6-3-2014_1.BIN"]
-TLOG = "codelever_2013-10-13_16-58-51.tlog"
-TLOG_PREFIX = 120_000   # a truncated tlog is itself a damaged input; it keeps the cases fast
-SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                                     HealthCheck.too_slow], derandomize=os.environ.get("DRIFTKF_FUZZ_RANDOM") is None)
+SEED = int(os.environ.get("DRIFTKF_FUZZ_SEED", "17"))
+N_BIN, N_TEXT, N_TLOG = 6500, 1000, 2500          # 10,000 mutations in all
+BLOCKS = 5                                          # each format's cases in 5 tests
+BIN_PREFIX, TLOG_PREFIX = 64_000, 64_000
+TEXT_SOURCES = ["erle_pxf_copter_6-3-2014_1.BIN", "bruno_2021-12-08_15-42-00.bin",
+                "pymavlink_test.BIN", "methodic_backend_log_80k.bin"]
+TEXT_PREFIX = 12_000
+DF_LOOKAHEAD = 2            # a DataFlash message may be checked against the next header
+TLOG_LOOKAHEAD = 8 + 10 + 255 + 2 + 13   # a tlog packet against the next packet's frame
+RESYNC_BOUND = 1024         # real messages after fake headers are all found past this
+BOM = b"\xef\xbb\xbf"
+HEAD = b"\xa3\x95"
+
+_NAME_IDS = {}
 
 
-class _Originals(dict):
-    """The original bytes by log name (a small repr: hypothesis prints its arguments)."""
+def _nid(name):
+    return _NAME_IDS.setdefault(name, len(_NAME_IDS))
+
+
+# ----------------------------------------------------------------------------------- corpus
+
+class Base:
+    """One undamaged log and what the reader makes of it."""
 
     def __repr__(self):
-        return f"<originals of {sorted(self)}>"
+        return f"<{self.kind} {self.name}>"
 
 
-@pytest.fixture(scope="module")
-def originals(real_data):
-    out = _Originals({n: (real_data / "logs" / n).read_bytes() for n in DATAFLASH})
-    out[TLOG] = (real_data / "logs" / TLOG).read_bytes()[:TLOG_PREFIX]
+def _df_table(df, text=None):
+    """(keys, ends, lengths) of every message a DataFlash or text log exposes, by offset.
+    A key is offset * 4096 + name id; ``text``: the log's bytes (line ends from newlines)."""
+    keys, ends = [], []
+    nl = None if text is None else np.flatnonzero(np.frombuffer(text, np.uint8) == 10)
+    for name in df.names:
+        if text is None:
+            parts = df.layouts(name)
+        else:
+            parts = [(None, df.offsets(name))]
+        for f, o in parts:
+            keys.append(o * 4096 + _nid(name))
+            if text is None:
+                ends.append(o + f.length)
+            else:
+                k = np.searchsorted(nl, o)
+                # a last line without its line break is not a complete line (len + 1)
+                ends.append(np.where(k < len(nl), nl[np.minimum(k, len(nl) - 1)] + 1,
+                                     len(text) + 1) if len(nl) else np.full(len(o), len(text) + 1))
+    if not keys:
+        return np.empty(0, np.int64), np.empty(0, np.int64)
+    keys, ends = np.concatenate(keys), np.concatenate(ends)
+    order = np.argsort(keys, kind="stable")
+    return keys[order], ends[order]
+
+
+def _first_gyro_name(df):
+    for name in ("IMU", "IMU2", "IMU3"):
+        f = df.formats.get(name)
+        if f is not None and df.counts.get(name, 0) >= 8 and {"GyrX"} <= set(f.columns) \
+                and f.columns[0] in ("TimeUS", "TimeMS"):
+            return name
+    return None
+
+
+def _bin_base(name, data):
+    b = Base()
+    b.kind, b.name, b.data = "bin", name, data
+    b.df = decode_dataflash_data(data, name)
+    b.keys, b.ends = _df_table(b.df)
+    b.offs = b.keys // 4096
+    # message starts followed directly by another message: where garbage can go between two
+    # messages without touching either (base garbage, e.g. a torn block, is not one)
+    nxt = np.append(b.offs[1:], -1)
+    b.boundaries = b.offs[1:][(b.ends == nxt)[:-1]]
+    b.boundaries = b.boundaries[b.boundaries > b.offs[0]]
+    b.imu = _first_gyro_name(b.df)
+    b.log = read_log_bytes(data, name)
+    b.types = sorted({int(data[o + 2]) for o in b.offs if data[o + 2] != 0x80})
+    fmts = {}
+    for o in b.df.offsets("FMT"):
+        body = bytes(data[o:o + 89])
+        fmts[body[5:9].rstrip(b"\0").decode("ascii", "replace")] = (int(o), body)
+    b.fmt_bodies = fmts
+    return b
+
+
+def _text_base(name, text):
+    b = Base()
+    b.kind, b.name, b.data = "text", name, text
+    b.df = decode_dataflash_text_data(text, name)
+    b.keys, b.ends = _df_table(b.df, text=text)
+    b.log = read_log_bytes(text, name)
+    b.lines = text.decode().split("\n")
+    # lines of decoded, non-FMT messages: models for junk lines
+    b.messages = [x for x in b.lines if x and not x.startswith("FMT, ")
+                  and x.split(", ")[0] in b.df.counts]
+    b.line_starts = np.concatenate(([0], np.cumsum([len(x) + 1 for x in b.lines])[:-1]))
+    return b
+
+
+def _tlog_base(name, data):
+    b = Base()
+    b.kind, b.name, b.data = "tlog", name, data
+    arr = np.frombuffer(data, np.uint8)
+    mav = _tlog._dialect()
+    b.mav = mav
+    pos, ids, status, hlen, plen, _ = _tlog._scan(arr, *_tlog._crc_tables(mav))
+    b.pos, b.ids, b.status = pos, ids, status
+    b.ends = pos + 8 + hlen.astype(np.int64) + plen + 2 + np.where(
+        (arr[pos + 8] == 0xFD) & (arr[np.minimum(pos + 10, len(arr) - 1)] & 1 == 1), 13, 0)
+    b.tl = _tlog.read_tlog_data(arr, name)
+    b.log = read_log_bytes(data, name)
+    b.id_of = {n: getattr(mav, f"MAVLINK_MSG_ID_{n}") for n in b.tl.arrays}
+    b.good_starts = pos[status == 0]
+    b.plen = plen
+    # starts of good packets right after a good packet: garbage can go between them without
+    # changing how either is judged (a bad-checksum packet is judged by what follows it)
+    ok = (status[1:] == 0) & (status[:-1] == 0) & (b.ends[:-1] == pos[1:])
+    b.safe = pos[1:][ok]
+    return b
+
+
+def _gyro_prefix(data, df, minimum, count=40):
+    """A prefix of ``minimum`` bytes, longer if needed to hold ``count`` messages of a gyro
+    type."""
+    name = _first_gyro_name(df)
+    if name is None:
+        return data[:minimum]
+    o = df.offsets(name)
+    end = int(o[min(count - 1, len(o) - 1)]) + df.formats[name].length
+    return data[:max(minimum, end + 1)]
+
+
+@pytest.fixture(scope="session")
+def corpus(real_data, tmp_path_factory):
+    logs = real_data / "logs"
+    out = {"bin": [], "text": [], "tlog": []}
+    tmp = tmp_path_factory.mktemp("fuzz")
+    for name in sorted(os.listdir(logs)):
+        data = (logs / name).read_bytes()
+        if name.lower().endswith(".tlog"):
+            out["tlog"].append(_tlog_base(name, data[:TLOG_PREFIX]))
+            continue
+        full = decode_dataflash(logs / name)
+        out["bin"].append(_bin_base(name, _gyro_prefix(data, full, BIN_PREFIX)))
+        if name in TEXT_SOURCES:
+            prefix = _gyro_prefix(data, full, TEXT_PREFIX, count=20)
+            path = dump_text(prefix, tmp / f"{name}.log")
+            out["text"].append(_text_base(name + ".log", path.read_bytes()))
+    assert len(out["bin"]) >= 8 and len(out["tlog"]) >= 6 and len(out["text"]) == 4
     return out
 
 
-def mutate(data, op, a, b, payload):
+# ------------------------------------------------------------------------- generic damage
+
+def _generic(rng, data, allow_a3=True):
+    """Truncate, flip, splice, insert or duplicate bytes: (name, damaged bytes)."""
     n = len(data)
-    i, j = sorted((int(a * n), int(b * n)))
+    op = ("truncate", "flip", "splice", "insert", "duplicate")[rng.integers(5)]
+    i, j = np.sort(rng.integers(0, n, 2))
     if op == "truncate":
-        return data[:i]
+        return op, data[:i]
     if op == "flip":
         arr = bytearray(data)
-        for k, byte in enumerate(payload[:32]):
-            arr[(i + k * 997) % n] ^= byte | 1
-        return bytes(arr)
+        for k in rng.integers(i, n, rng.integers(1, 33)):
+            arr[k] ^= int(rng.integers(1, 256))
+        return op, bytes(arr)
     if op == "splice":
-        return data[:i] + data[j:]
+        return op, data[:i] + data[j:]
     if op == "insert":
-        return data[:i] + payload + data[i:]
-    if op == "duplicate":
-        return data[:j] + data[i:j] + data[j:]
-    raise AssertionError(op)
+        return op, data[:i] + rng.bytes(int(rng.integers(1, 600))) + data[i:]
+    return op, data[:j] + data[i:j] + data[j:]
 
 
-def _read_bounded(path, budget_s):
-    t = time.perf_counter()
+def _first_diff(a, b):
+    n = min(len(a), len(b))
+    x = np.frombuffer(a, np.uint8, n) != np.frombuffer(b, np.uint8, n)
+    return int(np.argmax(x)) if x.any() else n
+
+
+def _garbage(rng, size, avoid):
+    g = rng.integers(0, 256, size).astype(np.uint8)
+    for byte in avoid:
+        g[g == byte] = byte ^ 0x01
+    return g.tobytes()
+
+
+def _read(data, name):
+    """read_log_bytes: a LogData (checked for consistency) or None for a one-line LogError."""
     try:
-        log = driftkf.read_log(path)
-    except LogError:
-        log = None
-    elapsed = time.perf_counter() - t
-    assert elapsed < budget_s, f"took {elapsed:.2f} s"
-    if log is not None:
-        assert log.imus, "a LogData always has a gyro channel"
-        for c in log.channels.values():
-            assert c.times.shape == c.values.shape
+        log = read_log_bytes(data, name)
+    except LogError as exc:
+        assert "\n" not in str(exc)
+        return None
+    assert log.imus, "a LogData always has a gyro channel"
+    for c in list(log.channels.values()) + list(log.references.values()):
+        assert c.times.shape == c.values.shape, c.name
+        if c.rows is not None:
+            assert c.rows.shape == c.values.shape, c.name
     return log
 
 
-ops = st.sampled_from(["truncate", "flip", "splice", "insert", "duplicate"])
-frac = st.floats(0.0, 1.0)
+# -------------------------------------------------------------------------------- DataFlash
+
+def _bin_case(rng, b):
+    """(op, damaged bytes, extra check or None)."""
+    ops = ("generic", "garbage", "bom", "fake_headers", "fmt_redefine", "zero_time", "nan")
+    op = ops[rng.integers(len(ops))]
+    data = b.data
+    if op == "generic":
+        name, out = _generic(rng, data)
+        return name, out, None
+    if op == "bom":
+        return op, BOM + data, lambda log, df: _check_shifted(b, df, 0, 3, 3)
+    if op == "garbage":
+        at = int(rng.choice(b.boundaries))
+        g = _garbage(rng, int(rng.integers(1, 400)), [0xA3])
+        return op, data[:at] + g + data[at:], lambda log, df: _check_shifted(b, df, at, len(g),
+                                                                             len(g))
+    if op == "fake_headers":
+        at = int(rng.choice(b.boundaries))
+        g = bytearray(_garbage(rng, int(rng.integers(16, 600)), [0xA3]))
+        for k in rng.integers(0, len(g) - 3, rng.integers(1, 8)):
+            g[k:k + 3] = HEAD + bytes([int(rng.choice(b.types))])
+        g = bytes(g)
+        return op, data[:at] + g + data[at:], lambda log, df: _check_fake(b, df, at, len(g))
+    if op == "fmt_redefine":
+        return _fmt_redefine(rng, b)
+    if b.imu is None:
+        name, out = _generic(rng, data)
+        return name, out, None
+    f = b.df.formats[b.imu]
+    offs = b.df.offsets(b.imu)
+    rows = np.sort(rng.choice(len(offs), int(rng.integers(1, min(50, len(offs)) + 1)),
+                              replace=False))
+    arr = np.frombuffer(data, np.uint8).copy()
+    if op == "zero_time":
+        width = 8 if f.format[0] == "Q" else 4
+        for k in range(width):
+            arr[offs[rows] + 3 + k] = 0
+        return op, arr.tobytes(), lambda log, df: _check_zero_time(b, log, df, rows)
+    i = f.columns.index("GyrX")
+    start = 3 + sum(np.dtype(driftkf.logio._dataflash.FORMAT_CHARS[c][0]).itemsize
+                    for c in f.format[:i])
+    for k, byte in enumerate(struct.pack("<f", float("nan"))):
+        arr[offs[rows] + start + k] = byte
+    return op, arr.tobytes(), lambda log, df: _check_nan(b, log, df, rows)
 
 
-@settings(max_examples=300, **SETTINGS)
-@given(name=st.sampled_from(DATAFLASH), op=ops, a=frac, b=frac,
-       payload=st.binary(min_size=1, max_size=600))
-def test_damaged_dataflash_is_read_or_refused_quickly(originals, tmp_path, name, op, a, b, payload):
-    path = tmp_path / "damaged.bin"
-    path.write_bytes(mutate(originals[name], op, a, b, payload))
-    log = _read_bounded(path, 5.0)
-    if log is not None and len(path.read_bytes()) != len(originals[name]):
-        assert log.skipped_bytes >= 0
+def _fmt_redefine(rng, b):
+    """Insert an FMT message for a type the log uses: one column more or fewer, another
+    length only, a new name, or an identical copy."""
+    names = [n for n in b.fmt_bodies if n in b.df.counts and n not in ("FMT",)
+             and b.df.formats[n].decodable and b.df.counts[n] >= 2]
+    name = names[rng.integers(len(names))]
+    fmt_off, body = b.fmt_bodies[name]
+    after = b.boundaries[b.boundaries > fmt_off]
+    at = int(rng.choice(after)) if len(after) else int(b.boundaries[-1])
+    f = bytearray(body)
+    fs = bytes(f[9:25]).rstrip(b"\0")
+    cols = bytes(f[25:89]).rstrip(b"\0")
+    how = ("more", "fewer", "length", "rename", "same")[rng.integers(5)]
+    if how == "more" and len(fs) < 16 and len(cols) < 62:
+        f[4] += 4
+        f[9:25] = (fs + b"f").ljust(16, b"\0")
+        f[25:89] = (cols + b",Z9").ljust(64, b"\0")
+    elif how == "fewer" and len(fs) > 1:
+        size = np.dtype(driftkf.logio._dataflash.FORMAT_CHARS[chr(fs[-1])][0]).itemsize
+        f[4] -= size
+        f[9:25] = fs[:-1].ljust(16, b"\0")
+        f[25:89] = cols.rsplit(b",", 1)[0].ljust(64, b"\0")
+    elif how == "length":       # stays a valid FMT (3..255), its format no longer fits
+        step = int(rng.integers(1, 40))
+        f[4] = f[4] + step if f[4] + step <= 255 else max(3, f[4] - step)
+    elif how == "rename":
+        f[5:9] = b"ZZQ" + bytes([0x30 + int(rng.integers(10))])
+    else:
+        how = "same"
+    assert len(f) == 89
+    damaged = b.data[:at] + bytes(f) + b.data[at:]
+    return f"fmt_redefine_{how}", damaged, lambda log, df: _check_redefined(b, df, name, at,
+                                                                            how)
 
 
-@settings(max_examples=150, **SETTINGS)
-@given(op=ops, a=frac, b=frac, payload=st.binary(min_size=1, max_size=300))
-def test_damaged_tlog_is_read_or_refused_quickly(originals, tmp_path, op, a, b, payload):
-    path = tmp_path / "damaged.tlog"
-    path.write_bytes(mutate(originals[TLOG], op, a, b, payload))
-    _read_bounded(path, 5.0)
-
-
-@settings(max_examples=80, **SETTINGS)
-@given(name=st.sampled_from(DATAFLASH), a=frac)
-def test_truncation_keeps_every_complete_message(originals, tmp_path, name, a):
-    full = decode_dataflash_bytes(originals[name], tmp_path / "full.bin")
-    cut = int(a * len(originals[name]))
-    path = tmp_path / "cut.bin"
-    path.write_bytes(originals[name][:cut])
+def _df_of(log, data, name):
+    if log is not None:
+        return log._source
     try:
-        part = decode_dataflash(path)
+        return decode_dataflash_data(np.frombuffer(data, np.uint8), name)
     except LogError:
-        # nothing usable left: no complete FMT message before the cut
-        assert cut < 89 + full.offsets("FMT")[0] if full.counts.get("FMT") else True
+        return None
+
+
+def _check_bin(b, data, check, tag):
+    log = _read(data, b.name)
+    df = _df_of(log, data, b.name)
+    at = _first_diff(b.data, data)
+    expected = b.keys[b.ends + DF_LOOKAHEAD <= at]
+    if df is None:
+        fmt_id = _NAME_IDS.get("FMT")
+        assert not np.any(expected % 4096 == fmt_id), f"{tag}: valid FMT before the damage"
+    else:
+        keys, ends = _df_table(df)
+        got = keys[ends + DF_LOOKAHEAD <= at]
+        # the valid messages before the damage: all kept, at their offsets, nothing added
+        assert_array_equal(got, expected, err_msg=f"{tag}: messages before byte {at}")
+        # skipped bytes are exactly those outside every message found (decoded or not)
+        covered = int(np.sum(ends - keys // 4096)) + sum(
+            len(o) * f.length for parts in df.undecoded.values() for f, o in parts)
+        assert df.skipped_bytes == len(data) - covered, tag
+    if check is not None:
+        assert df is not None, f"{tag}: nothing decoded"
+        check(log, df)
+    return log
+
+
+def _shifted(b, at, shift):
+    offs = b.keys // 4096
+    return np.where(offs >= at, b.keys + shift * 4096, b.keys)
+
+
+def _check_shifted(b, df, at, shift, garbage):
+    """Garbage of ``garbage`` bytes at ``at``: every message kept, shifted."""
+    keys, _ = _df_table(df)
+    assert_array_equal(keys, _shifted(b, at, shift))
+    assert df.skipped_bytes == b.df.skipped_bytes + garbage
+    assert any("skipped" in w for w in df.warnings)
+
+
+def _check_fake(b, df, at, size):
+    """Fake headers in garbage at ``at``: the real messages past the resync bound are all
+    found (shifted); within it at most what the phantoms' bytes cover is lost."""
+    keys, ends = _df_table(df)
+    want = _shifted(b, at, size)
+    far = want[(b.keys // 4096) >= at + RESYNC_BOUND]
+    assert np.isin(far, keys).all(), "real messages lost past the resync bound"
+    lost = want[~np.isin(want, keys)]
+    phantoms = keys[~np.isin(keys, want)]
+    assert np.all((lost // 4096 >= at) & (lost // 4096 < at + size + RESYNC_BOUND))
+    assert np.all((phantoms // 4096 >= at) & (phantoms // 4096 < at + size + RESYNC_BOUND))
+
+
+def _check_redefined(b, df, name, at, how):
+    if how == "same":
+        keys, _ = _df_table(df)
+        want = np.sort(np.append(_shifted(b, at, 89), at * 4096 + _nid("FMT")))
+        assert_array_equal(keys, want)
+        assert not any("redefined" in w for w in df.warnings)
         return
-    for mname, f in full.formats.items():
-        offs = full.offsets(mname)
-        expected = offs[offs + f.length <= cut]
-        np.testing.assert_array_equal(part.offsets(mname), expected, err_msg=mname)
+    assert any("redefined" in w for w in df.warnings)
+    ref = b.df.messages(name)
+    before = int(np.count_nonzero(b.df.offsets(name) < at))
+    got = df.messages(name)
+    assert len(got) >= before
+    for col in ref.dtype.names if before else ():
+        x, y = got[col][:before], ref[col][:before]
+        if y.dtype.kind in "iuf":
+            x, y = x.astype(np.float64), y.astype(np.float64)
+        assert_array_equal(x, y, err_msg=f"{name}.{col} before the redefinition")
 
 
-@settings(max_examples=80, **SETTINGS)
-@given(name=st.sampled_from(DATAFLASH), a=frac,
-       garbage=st.binary(min_size=1, max_size=400).filter(lambda g: 0xA3 not in g))
-def test_garbage_between_messages_loses_no_message(originals, tmp_path, name, a, garbage):
-    data = originals[name]
-    full = decode_dataflash_bytes(data, tmp_path / "full.bin")
-    starts = np.sort(np.concatenate([full.offsets(n) for n in full.names]))
-    at = int(starts[int(a * (len(starts) - 1))])
-    path = tmp_path / "garbage.bin"
-    path.write_bytes(data[:at] + garbage + data[at:])
-    damaged = decode_dataflash(path)
-    for mname in full.names:
-        offs = full.offsets(mname)
-        shifted = np.where(offs >= at, offs + len(garbage), offs)
-        np.testing.assert_array_equal(damaged.offsets(mname), shifted, err_msg=mname)
-    np.testing.assert_array_equal(damaged.messages("IMU"), full.messages("IMU"))
-    assert damaged.skipped_bytes == full.skipped_bytes + len(garbage)
-    assert any("skipped" in w for w in damaged.warnings)
+def _imu_channels(log, b):
+    """The gyro x channels of b.imu (one per instance)."""
+    chans = [c for c in log.channels.values() if c.source == (b.imu, "GyrX")]
+    assert chans
+    return chans
 
 
-_full_cache = {}
+def _check_zero_time(b, log, df, rows):
+    assert_array_equal(_df_table(df)[0], b.keys)
+    assert log is not None
+    f = b.df.formats[b.imu]
+    for c in _imu_channels(log, b):
+        ref = b.log.channels[c.name]
+        zeroed = np.isin(c.rows, rows)
+        assert_array_equal(c.rows, ref.rows)
+        assert_allclose(c.times[zeroed] + log.time_origin, 0.0, atol=1e-9)
+        assert_allclose(c.times[~zeroed] + log.time_origin,
+                        ref.times[~zeroed] + b.log.time_origin, rtol=0, atol=1e-6)
+        assert_array_equal(c.values, ref.values)
+    assert np.all(df.messages(b.imu)[f.columns[0]][rows] == 0)
 
 
-def decode_dataflash_bytes(data, path):
-    # one file per content: rewriting a file that a decoded log still maps would be unsafe
-    key = hash(data)
-    if key not in _full_cache:
-        path = path.with_name(f"full-{key & 0xFFFFFFFF:08x}.bin")
-        path.write_bytes(data)
-        _full_cache[key] = decode_dataflash(path)
-    return _full_cache[key]
+def _check_nan(b, log, df, rows):
+    assert_array_equal(_df_table(df)[0], b.keys)
+    gx = df.messages(b.imu)["GyrX"]
+    assert_array_equal(np.flatnonzero(np.isnan(gx)), rows)
+    assert log is not None
+    for c in _imu_channels(log, b):
+        assert_array_equal(np.isnan(c.values), np.isin(c.rows, rows), err_msg=c.name)
 
+
+def _run(kind, block, corpus, case, check):
+    bases = corpus[kind]
+    n = {"bin": N_BIN, "text": N_TEXT, "tlog": N_TLOG}[kind] // BLOCKS
+    seen = {}
+    for k in range(n):
+        rng = np.random.default_rng([SEED, block, k, ("bin", "text", "tlog").index(kind)])
+        b = bases[int(rng.integers(len(bases)))]
+        op, data, extra = case(rng, b)
+        tag = f"{kind} {b.name} {op} (seed {SEED}, block {block}, case {k})"
+        check(b, data, extra, tag)
+        seen[op] = seen.get(op, 0) + 1
+    return seen
+
+
+@pytest.mark.parametrize("block", range(BLOCKS))
+def test_damaged_dataflash(corpus, block):
+    seen = _run("bin", block, corpus, _bin_case, _check_bin)
+    assert {"bom", "garbage", "fake_headers", "zero_time", "nan"} <= set(seen)
+    assert any(op.startswith("fmt_redefine") for op in seen)
+
+
+# ------------------------------------------------------------------------------------- text
+
+def _text_case(rng, b):
+    ops = ("generic", "garbage_lines", "bom", "fmt_redefine", "zero_time", "nan")
+    op = ops[rng.integers(len(ops))]
+    text = b.data
+    if op == "generic":
+        name, out = _generic(rng, text)
+        return name, out, None
+    if op == "bom":
+        return op, BOM + text, lambda log, df: _check_text_shifted(b, df, 0, 3, 0)
+    lines = b.lines
+    if op == "garbage_lines":
+        k = int(rng.integers(1, len(lines) - 1))
+        real = b.messages[int(rng.integers(len(b.messages)))]
+        fields = real.split(", ")
+        numeric = [j for j, ch in enumerate(b.df.formats[fields[0]].format) if ch not in "nNZ"]
+        junk = []
+        for _ in range(int(rng.integers(1, 6))):
+            kind = rng.integers(4)
+            if kind == 0 and len(fields) > 2:   # a known name, too few fields
+                junk.append(", ".join(fields[:len(fields) // 2]))
+            elif kind == 1 and numeric:         # every field, one not a number
+                bad = list(fields)
+                bad[1 + numeric[int(rng.integers(len(numeric)))]] = "x#"
+                junk.append(", ".join(bad))
+            elif kind == 2:                     # an unknown name
+                junk.append("QQQQ, " + ", ".join(fields[1:]))
+            else:                               # binary junk without a line break
+                junk.append("\ufffd" + rng.bytes(20).replace(b"\n", b" ").decode("latin-1"))
+        junk = [j for j in junk if j.strip() and j != real]
+        at = int(b.line_starts[k])
+        insert = ("\n".join(junk) + "\n").encode()
+        return op, text[:at] + insert + text[at:], \
+            lambda log, df: _check_text_shifted(b, df, at, len(insert), len(junk))
+    if op == "fmt_redefine":
+        fmts = [i for i, x in enumerate(lines) if x.startswith("FMT, ")
+                and x.split(", ")[3] in b.df.counts and x.split(", ")[3] != "FMT"]
+        i = fmts[int(rng.integers(len(fmts)))]
+        fields = lines[i].split(", ")
+        how = ("same", "more", "rename")[rng.integers(3)]
+        if how == "more":
+            fields = fields[:2] + [str(int(fields[2]) + 4), fields[3], fields[4] + "f",
+                                   ", ".join(fields[5:]) + ",Z9"]
+        elif how == "rename":
+            fields = fields[:3] + ["ZZQ9"] + fields[4:]
+        k = int(rng.integers(i + 1, len(lines) - 1))
+        at = int(b.line_starts[k])
+        insert = (", ".join(fields) + "\n").encode()
+        return f"fmt_redefine_{how}", text[:at] + insert + text[at:], \
+            lambda log, df: _check_text_redefined(b, df, at, insert, how, lines[i].split(", ")[3])
+    imu = _first_gyro_name(b.df)
+    idx = [i for i, x in enumerate(lines) if x.startswith(imu + ", ")]
+    rows = np.sort(rng.choice(len(idx), int(rng.integers(1, min(30, len(idx)) + 1)),
+                              replace=False))
+    col = 1 if op == "zero_time" else 1 + b.df.formats[imu].columns.index("GyrX")
+    new = list(lines)
+    for r in rows:
+        fields = new[idx[r]].split(", ")
+        fields[col] = "0" if op == "zero_time" else "nan"
+        new[idx[r]] = ", ".join(fields)
+    return op, "\n".join(new).encode(), lambda log, df: _check_text_values(b, df, imu, rows, op)
+
+
+def _check_text(b, data, check, tag):
+    log = _read(data, b.name)
+    df = log._source if log is not None else None
+    if df is None:
+        try:
+            df = decode_dataflash_text_data(data, b.name)
+        except LogError:
+            df = None
+    at = _first_diff(b.data, data)
+    expected = b.keys[b.ends <= at]
+    if df is None:
+        fmt_id = _NAME_IDS.get("FMT")
+        assert np.all(expected % 4096 == fmt_id), f"{tag}: messages before the damage lost"
+    else:
+        keys, ends = _df_table(df, text=data)
+        assert_array_equal(keys[ends <= at], expected, err_msg=f"{tag}: lines before byte {at}")
+        assert df.skipped_lines >= 0 and df.skipped_bytes <= len(data)
+    if check is not None:
+        assert df is not None, f"{tag}: nothing decoded"
+        check(log, df)
+
+
+def _check_text_shifted(b, df, at, shift, junk):
+    keys = np.sort(np.concatenate([df.offsets(n) * 4096 + _nid(n) for n in df.names]))
+    assert_array_equal(keys, np.sort(_shifted(b, at, shift)))
+    assert df.skipped_lines == b.df.skipped_lines + junk
+
+
+def _check_text_redefined(b, df, at, insert, how, name):
+    keys = np.sort(np.concatenate([df.offsets(n) * 4096 + _nid(n) for n in df.names]))
+    want = _shifted(b, at, len(insert))
+    if how in ("same", "rename"):
+        # an identical FMT line, or one for another name: every line read as before
+        assert_array_equal(keys, np.sort(np.append(want, at * 4096 + _nid("FMT"))))
+        assert not any("redefined" in w for w in df.warnings)
+    else:
+        # the lines of ``name`` after it lack the new field: skipped; every other kept
+        kept = want[(want // 4096 < at) | (want % 4096 != _nid(name))]
+        assert_array_equal(keys, np.sort(np.append(kept, at * 4096 + _nid("FMT"))))
+        assert any("redefined" in w for w in df.warnings)
+
+
+def _check_text_values(b, df, imu, rows, op):
+    assert df.message_counts() == b.df.message_counts()
+    got, ref = df.messages(imu), b.df.messages(imu)
+    if op == "zero_time":
+        col = b.df.formats[imu].columns[0]
+        assert_array_equal(np.flatnonzero(got[col] != ref[col]),
+                           rows[ref[col][rows] != 0])
+        assert np.all(got[col][rows] == 0)
+    else:
+        assert_array_equal(np.flatnonzero(np.isnan(got["GyrX"])), rows)
+
+
+@pytest.mark.parametrize("block", range(BLOCKS))
+def test_damaged_text_log(corpus, block):
+    seen = _run("text", block, corpus, _text_case, _check_text)
+    assert {"bom", "garbage_lines", "zero_time", "nan"} <= set(seen)
+
+
+# ------------------------------------------------------------------------------------- tlog
+
+def _x25(data, extra):
+    """X.25 checksum (pymavlink's implementation: an independent reference)."""
+    from pymavlink.generator.mavcrc import x25crc
+    crc = x25crc(data)
+    crc.accumulate(bytes([extra]))
+    return crc.crc
+
+
+def _tlog_case(rng, b):
+    ops = ("generic", "garbage", "bom", "fake_headers", "zero_time", "nan")
+    op = ops[rng.integers(len(ops))]
+    data = b.data
+    if op == "generic":
+        name, out = _generic(rng, data)
+        return name, out, None
+    if op == "bom":
+        return op, BOM + data, lambda log, tl: _check_tlog_same(b, tl, 3)
+    if op in ("garbage", "fake_headers"):
+        at = int(rng.choice(b.safe))
+        g = bytearray(_garbage(rng, int(rng.integers(40, 400)), [0xFE, 0xFD]))
+        if op == "fake_headers":
+            # a plausible receive time, a start byte and a header of a known message, with
+            # a checksum that fails (a phantom would need a 2**-16 coincidence)
+            # (not at the very start: a damaged packet right at a packet boundary, whose end
+            # lands on the next packet, is a bad packet, not garbage)
+            stamp = bytes(data[int(rng.choice(b.good_starts)):][:8])
+            for k in rng.integers(1, len(g) - 20, rng.integers(1, 6)):
+                g[k:k + 8] = stamp
+                g[k + 8] = 0xFE
+                g[k + 9] = int(rng.integers(0, 40))
+                g[k + 13] = 27  # RAW_IMU's id
+        damaged = data[:at] + bytes(g) + data[at:]
+        if op == "fake_headers" and _has_valid_packet(b, damaged, at, len(g)):
+            op = "fake_headers_dropped"
+            damaged = data[:at] + _garbage(rng, len(g), [0xFE, 0xFD]) + data[at:]
+        return op, damaged, lambda log, tl: _check_tlog_same(b, tl, len(g))
+    name = "RAW_IMU" if op == "zero_time" else "ATTITUDE"
+    if name not in b.tl.arrays:
+        name = "RAW_IMU"
+        op = "zero_time"
+    mid = b.id_of[name]
+    sel = (b.status == 0) & (b.ids == mid)
+    starts = b.pos[sel]
+    cand = np.arange(len(starts))
+    if op == "nan":         # roll must be in the payload (MAVLink 2 drops trailing zeros)
+        cand = cand[b.plen[sel] >= 8]
+    rows = np.sort(rng.choice(cand, int(rng.integers(1, min(20, len(cand)) + 1)),
+                              replace=False))
+    arr = bytearray(data)
+    for r in rows:
+        p = int(starts[r])
+        if op == "zero_time":
+            arr[p:p + 8] = bytes(8)
+            continue
+        # ATTITUDE roll (the first float after time_boot_ms) set to NaN, checksum redone
+        v1 = arr[p + 8] == 0xFE
+        hlen = 6 if v1 else 10
+        plen = arr[p + 9]
+        pay = p + 8 + hlen
+        arr[pay + 4:pay + 8] = struct.pack("<f", float("nan"))
+        crc = _x25(bytes(arr[p + 9:pay + plen]), b.mav.mavlink_map[mid].crc_extra)
+        arr[pay + plen:pay + plen + 2] = struct.pack("<H", crc)
+    return op, bytes(arr), lambda log, tl: _check_tlog_values(b, log, tl, name, rows, op)
+
+
+def _has_valid_packet(b, data, at, size):
+    """True when a start byte inside the garbage frames a packet with a good checksum."""
+    for k in range(at, at + size):
+        if data[k] not in (0xFE, 0xFD) or k < 8:
+            continue
+        p = k - 8
+        plen = data[k + 1]
+        hlen = 6 if data[k] == 0xFE else 10
+        end = p + 8 + hlen + plen
+        if end + 2 > len(data):
+            continue
+        mid = data[k + 5] if hlen == 6 else int.from_bytes(data[k + 7:k + 10], "little")
+        cls = b.mav.mavlink_map.get(mid)
+        if cls is None:
+            return True     # an unknown id is judged by what follows: keep it out
+        if _x25(data[k + 1:end], cls.crc_extra) == struct.unpack("<H", data[end:end + 2])[0]:
+            return True
+    return False
+
+
+def _check_tlog(b, data, check, tag):
+    log = _read(data, b.name)
+    tl = log._source if log is not None else None
+    if tl is None:
+        try:
+            tl = _tlog.read_tlog_data(np.frombuffer(data, np.uint8), b.name)
+        except LogError:
+            tl = None
+    at = _first_diff(b.data, data)
+    kept = b.ends + TLOG_LOOKAHEAD <= at
+    if tl is None:
+        assert not np.any(kept & (b.status == 0)), f"{tag}: packets before the damage lost"
+    else:
+        for name, ref in b.tl.arrays.items():
+            k = int(np.count_nonzero(kept & (b.status == 0) & (b.ids == b.id_of[name])))
+            got = tl.arrays.get(name)
+            assert (0 if got is None else len(got)) >= k, f"{tag}: {name}"
+            if k:
+                assert_array_equal(got[:k], ref[:k], err_msg=f"{tag}: {name} before {at}")
+    if check is not None:
+        assert tl is not None, f"{tag}: nothing decoded"
+        check(log, tl)
+
+
+def _check_tlog_same(b, tl, garbage):
+    assert tl.counts == b.tl.counts
+    for name, ref in b.tl.arrays.items():
+        assert_array_equal(tl.arrays[name], ref, err_msg=name)
+    assert tl.skipped_bytes == b.tl.skipped_bytes + garbage
+    assert tl.bad_packets == b.tl.bad_packets
+
+
+def _check_tlog_values(b, log, tl, name, rows, op):
+    assert tl.counts == b.tl.counts
+    got, ref = tl.arrays[name], b.tl.arrays[name]
+    if op == "zero_time":
+        assert np.all(got["_t"][rows] == 0)
+        keep = np.setdiff1d(np.arange(len(ref)), rows)
+        assert_array_equal(got[keep], ref[keep])
+        assert log is not None
+        assert log.time_origin >= 946684800.0          # a zeroed time is never the origin
+    else:
+        assert_array_equal(np.flatnonzero(np.isnan(got["roll"])), rows)
+        assert log is not None
+        assert_array_equal(np.flatnonzero(np.isnan(log.references["ATTITUDE.roll"].values)),
+                           rows)
+
+
+@pytest.mark.parametrize("block", range(BLOCKS))
+def test_damaged_tlog(corpus, block):
+    seen = _run("tlog", block, corpus, _tlog_case, _check_tlog)
+    assert {"bom", "garbage", "zero_time"} <= set(seen)
+
+
+# ------------------------------------------------------------------------------- refusals
 
 @pytest.mark.parametrize("content", [b"", b"hello, this is not a log\n" * 100,
-                                     bytes(range(256)) * 50, b"FMT, 128, 89, FMT, BBnNZ\n"])
+                                     bytes(range(256)) * 50, b"FMT, 128, 89, FMT, BBnNZ\n",
+                                     BOM, BOM + b"FMT, 128, 89\n"])
 def test_not_a_log_is_a_log_error(tmp_path, content):
     path = tmp_path / "x.bin"
     path.write_bytes(content)
     with pytest.raises(LogError):
         driftkf.read_log(path)
+    if content:
+        with pytest.raises(LogError):
+            read_log_bytes(content)
 
 
 def test_log_without_gyro_is_a_log_error(real_data, tmp_path):
@@ -174,65 +750,16 @@ def test_log_without_gyro_is_a_log_error(real_data, tmp_path):
         driftkf.read_log(path)
 
 
-def test_reading_time_is_proportional_to_size(real_data, tmp_path):
-    # pathological content: every byte a header start of a known type (maximal resync work)
-    src = real_data / "logs" / "pymavlink_test.BIN"
-    data = src.read_bytes()
-    path = tmp_path / "headers.bin"
-    path.write_bytes(data + bytes([0xA3, 0x95, 0x80]) * 300_000)
-    t = time.perf_counter()
-    log = driftkf.read_log(path)
-    assert time.perf_counter() - t < 5.0
-    assert log.skipped_bytes >= 899_000   # (a truncated last message may be completed)
-
-
-def _tlog_packets(data, tmp_path, tag):
-    from driftkf.logio._tlog import read_tlog
-
-    path = tmp_path / f"{tag}.tlog"
-    path.write_bytes(data)
-    return read_tlog(path)
-
-
-@settings(max_examples=60, **SETTINGS)
-@given(a=frac)
-def test_tlog_truncation_keeps_every_complete_packet(originals, tmp_path, a):
-    from driftkf.logio import _tlog
-
-    data = originals[TLOG]
-    arr = np.frombuffer(data, np.uint8)
-    mav = _tlog._dialect()
-    pos, ids, status, hlen, plen, _ = _tlog._scan(arr, *_tlog._crc_tables(mav))
-    ends = pos + 8 + hlen.astype(np.int64) + plen + 2
-    cut = int(a * len(data))
-    try:
-        part = _tlog_packets(data[:cut], tmp_path, "cut")
-    except LogError:
-        assert not np.any((ends <= cut) & (status == 0))
-        return
-    full = _tlog_packets(data, tmp_path, "full")
-    raw_id = mav.MAVLINK_MSG_ID_RAW_IMU
-    kept = int(np.count_nonzero((ends <= cut) & (ids == raw_id) & (status == 0)))
-    got = part.arrays.get("RAW_IMU")
-    assert (0 if got is None else len(got)) == kept
-    if kept:
-        np.testing.assert_array_equal(got, full.arrays["RAW_IMU"][:kept])
-
-
-@settings(max_examples=60, **SETTINGS)
-@given(a=frac, garbage=st.binary(min_size=1, max_size=300).filter(
-    lambda g: 0xFE not in g and 0xFD not in g))
-def test_tlog_garbage_between_packets_loses_no_packet(originals, tmp_path, a, garbage):
-    from driftkf.logio import _tlog
-
-    data = originals[TLOG]
-    arr = np.frombuffer(data, np.uint8)
-    pos, _, status, hlen, plen, _ = _tlog._scan(arr, *_tlog._crc_tables(_tlog._dialect()))
-    ends = pos + 8 + hlen.astype(np.int64) + plen + 2
-    at = int(ends[int(a * (len(ends) - 1))])
-    full = _tlog_packets(data, tmp_path, "full")
-    damaged = _tlog_packets(data[:at] + garbage + data[at:], tmp_path, "garbage")
-    assert damaged.counts == full.counts
-    for name, rows in full.arrays.items():
-        np.testing.assert_array_equal(damaged.arrays[name], rows, err_msg=name)
-    assert damaged.skipped_bytes == full.skipped_bytes + len(garbage)
+def test_headers_everywhere_are_skipped_bytes(real_data):
+    # pathological content: every byte a header start of a known type (maximal resync work;
+    # its speed is benchmarks/bench_logio.py's): none of it becomes a message
+    data = (real_data / "logs" / "pymavlink_test.BIN").read_bytes()
+    clean = decode_dataflash_data(np.frombuffer(data, np.uint8))
+    log = read_log_bytes(data + bytes([0xA3, 0x95, 0x80]) * 300_000)
+    counts = log.message_counts()
+    # at most one more message: the log's own torn last message, completed by header bytes
+    assert all(counts[n] - clean.counts.get(n, 0) in (0, 1) for n in counts)
+    assert sum(counts.values()) - sum(clean.counts.values()) <= 1
+    longest = max(f.length for f in clean.formats.values())
+    assert clean.skipped_bytes + 900_000 - longest <= log.skipped_bytes <= \
+        clean.skipped_bytes + 900_000

@@ -20,6 +20,8 @@ import driftkf
 from driftkf import LogError
 from driftkf.logio._dataflash import text
 
+from _logio_reference import dump_text
+
 pytestmark = pytest.mark.real_data
 
 OLD = "erle_pxf_copter_6-3-2014_1.BIN"      # TimeMS, IMU + IMU2, no instance field
@@ -27,25 +29,9 @@ NEW = "bruno_2021-12-08_15-42-00.bin"       # TimeUS, IMU with instance I
 RTOL = {"repr": 0.0, "%.7g": 6e-7}
 
 
-def _fmt_value(v, precision):
-    if isinstance(v, float) and precision != "repr":
-        return precision % v
-    return str(v)
-
-
 def _to_text(src, dst, precision="repr"):
     """Dump a binary log as a text log with pymavlink's messages (FMT lines included)."""
-    from pymavlink import DFReader
-    r = DFReader.DFReader_binary(str(src), zero_time_base=True)
-    lines = []
-    while True:
-        m = r.recv_msg()
-        if m is None:
-            break
-        fields = [_fmt_value(getattr(m, c), precision) for c in m.fmt.columns]
-        lines.append(", ".join([m.get_type()] + fields))
-    dst.write_text("\n".join(lines) + "\n")
-    return dst
+    return dump_text(src, dst, precision)
 
 
 @pytest.fixture(scope="module")

@@ -21,6 +21,8 @@ References
 
 from __future__ import annotations
 
+import bisect
+import functools
 import mmap
 import os
 from dataclasses import dataclass, field
@@ -64,6 +66,9 @@ FORMAT_CHARS = {
     "q": ("<i8", None),
     "Q": ("<u8", None),
 }
+
+
+_CHAR_SIZE = {ch: np.dtype(dt).itemsize for ch, (dt, _) in FORMAT_CHARS.items()}
 
 
 @dataclass
@@ -110,28 +115,38 @@ class DFFormat:
     @property
     def raw_dtype(self):
         """Packed dtype of the message body as stored in the file."""
-        names, formats, offsets = [], [], []
-        pos = 0
-        for col, ch in zip(self.columns, self.format):
-            dt = np.dtype(FORMAT_CHARS[ch][0])
-            names.append(col)
-            formats.append(dt)
-            offsets.append(pos)
-            pos += dt.itemsize
-        return np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                         "itemsize": max(pos, 0)})
+        return _raw_dtype(self.format, tuple(self.columns))
 
     @property
     def value_dtype(self):
         """Dtype of decoded values: scaled columns become float64, others keep their type."""
-        out = []
-        for col, ch in zip(self.columns, self.format):
-            base, mult = FORMAT_CHARS[ch]
-            out.append((col, np.float64 if mult is not None else base))
-        return np.dtype(out)
+        return _value_dtype(self.format, tuple(self.columns))
 
     def body_size(self):
-        return sum(np.dtype(FORMAT_CHARS[ch][0]).itemsize for ch in self.format)
+        return sum(_CHAR_SIZE[ch] for ch in self.format)
+
+
+@functools.lru_cache(maxsize=4096)
+def _raw_dtype(fmt, columns):
+    names, formats, offsets = [], [], []
+    pos = 0
+    for col, ch in zip(columns, fmt):
+        dt = np.dtype(FORMAT_CHARS[ch][0])
+        names.append(col)
+        formats.append(dt)
+        offsets.append(pos)
+        pos += dt.itemsize
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                     "itemsize": max(pos, 0)})
+
+
+@functools.lru_cache(maxsize=4096)
+def _value_dtype(fmt, columns):
+    out = []
+    for col, ch in zip(columns, fmt):
+        base, mult = FORMAT_CHARS[ch]
+        out.append((col, np.float64 if mult is not None else base))
+    return np.dtype(out)
 
 
 def _null_term(raw):
@@ -308,7 +323,21 @@ def _gather(data, offsets, start, size):
 
 def _parse_fmt(body):
     """DFFormat from an 89-byte FMT message, or None when it is not a valid one."""
-    mtype, length = int(body[3]), int(body[4])
+    fields = _fmt_fields(bytes(body))
+    if fields is None:
+        return None
+    mtype, name, length, fmtstr, columns, decodable = fields
+    return DFFormat(type=mtype, name=name, length=length, format=fmtstr, columns=list(columns),
+                    decodable=decodable)
+
+
+@functools.lru_cache(maxsize=4096)
+def _fmt_fields(body):
+    """(type, name, length, format, columns, decodable) of an FMT message's bytes, or None.
+
+    Cached: logs of one firmware (a fleet, or one log read again) repeat the same ~150 FMT
+    messages, and parsing them is most of the fixed cost of reading a small log."""
+    mtype, length = body[3], body[4]
     name = _null_term(body[5:9])
     fmtstr = _null_term(body[9:25])
     cols = _null_term(body[25:89])
@@ -318,10 +347,8 @@ def _parse_fmt(body):
     if any(ch not in FORMAT_CHARS for ch in fmtstr):
         return None
     names = [] if cols == "" else cols.split(",")
-    f = DFFormat(type=mtype, name=name, length=length, format=fmtstr,
-                 columns=_unique_columns(names, len(fmtstr)))
-    f.decodable = f.body_size() == length - 3
-    return f
+    columns = tuple(_unique_columns(names, len(fmtstr)))
+    return (mtype, name, length, fmtstr, columns, sum(_CHAR_SIZE[c] for c in fmtstr) == length - 3)
 
 
 # ------------------------------------------------------------------------- several layouts
@@ -433,11 +460,12 @@ def _layout_key(f):
     return (f.length, f.format, tuple(f.columns))
 
 
-def group_layouts(parts, warnings):
+def group_layouts(parts, warnings, undecoded=None):
     """Message name -> (format, offsets, layouts): ``parts`` are (DFFormat, offsets) for every
     definition in force somewhere in the file. Parts of one name with the same layout are one
-    layout (two type ids, or a repeated FMT); a name with several layouts gets a merged format
-    (its undecodable layouts dropped, with a warning)."""
+    layout (two type ids, or a repeated FMT); a name with several layouts gets a merged format.
+    Of a name with several layouts, those that cannot be decoded are left out, with a warning,
+    and listed in ``undecoded`` (name -> [(DFFormat, offsets)]) when it is given."""
     by_name = {}
     for f, offs in parts:
         layouts = by_name.setdefault(f.name, {})
@@ -458,11 +486,15 @@ def group_layouts(parts, warnings):
             out[name] = (items[0][0], items[0][1], [])
             continue
         good = [it for it in items if it[0].decodable]
-        dropped = sum(len(o) for f, o in items if not f.decodable)
-        if dropped:
-            warnings.append(f"{name}: {dropped} message(s) under a definition that cannot be "
-                            "decoded (length disagrees with the format, or text array fields) "
-                            "are not decoded")
+        # the layouts left out: the undecodable ones (all but the first when none decodes,
+        # which then stands for the name as a single undecodable type does)
+        left = [it for it in items if not it[0].decodable] if good else items[1:]
+        if left:
+            if undecoded is not None:
+                undecoded[name] = left
+            warnings.append(f"{name}: {sum(len(o) for _, o in left)} message(s) under a "
+                            "definition that cannot be decoded (length disagrees with the "
+                            "format, or text array fields) are not decoded")
         if len(good) <= 1:
             f, o = good[0] if good else items[0]
             out[name] = (f, o, [])
@@ -526,12 +558,19 @@ class DataFlashLog:
         are found, and skipped over, but not decoded: ``messages`` gives them as 0 rows).
     skipped_bytes : int
         Bytes that were not part of any message (garbage, unknown types, truncation).
+    undecoded : dict
+        Name -> [(DFFormat, offsets)]: messages of a name logged under several layouts that
+        were found (stepped over) under a definition that cannot be decoded, and left out of
+        ``offsets`` / ``messages``.
     warnings : list of str
     """
 
-    def __init__(self, path, data, skipped, names, warnings):
-        """``names``: message name -> (DFFormat, offsets, layouts) as :func:`group_layouts`."""
+    def __init__(self, path, data, skipped, names, warnings, undecoded=None, mapped=True):
+        """``names``: message name -> (DFFormat, offsets, layouts) and ``undecoded`` as
+        :func:`group_layouts` gives them; ``mapped``: ``data`` maps the file ``path``."""
         self.path = os.fspath(path)
+        self._mapped = mapped
+        self.undecoded = dict(undecoded or {})
         self._data = data
         self.size = int(data.shape[0])
         self.skipped_bytes = int(skipped)
@@ -682,10 +721,12 @@ class DataFlashLog:
         # process (SIGBUS), so a shrunk file is refused before touching the mapping.
         if self._data is None:
             raise LogError(f"{self.path}: log closed")
+        if not self._mapped:
+            return   # bytes in memory: nothing can shrink under them
         try:
             now = os.path.getsize(self.path)
         except OSError:
-            now = self.size   # removed or renamed (or bytes in memory): nothing can shrink
+            now = self.size   # removed or renamed: the mapping still holds the old inode
         if now < self.size:
             raise LogError(f"{self.path}: the file shrank since it was read; read it again")
 
@@ -757,28 +798,32 @@ def apply_units(definitions, decode):
     if got is None or "FmtType" not in got[0].dtype.names:
         return
     fmtu, where = got
-    starts = {t: np.array([o for o, _ in defs], np.int64) for t, defs in definitions.items()}
     prefix = {1.0e-1: "d", 1.0e-2: "c", 1.0e-3: "m", 1.0e-6: "\u00b5", 1.0e-9: "n"}
     uid_col = fmtu["UnitIds"].tolist() if "UnitIds" in fmtu.dtype.names else None
     mid_col = fmtu["MultIds"].tolist() if "MultIds" in fmtu.dtype.names else None
+    where = np.asarray(where).tolist()
     for r, ftype in enumerate(_finite_ints(fmtu["FmtType"])):
         defs = definitions.get(ftype)
         if not defs:
             continue
-        k = max(int(np.searchsorted(starts[ftype], where[r], side="right")) - 1, 0)
-        f = defs[k][1]
+        if len(defs) == 1:
+            f = defs[0][1]
+        else:   # the definition in force where this FMTU is
+            k = bisect.bisect_right([o for o, _ in defs], where[r]) - 1
+            f = defs[max(k, 0)][1]
         uids = _null_term(uid_col[r]) if uid_col is not None else ""
         mids = _null_term(mid_col[r]) if mid_col is not None else ""
         inst = uids.find("#")
         if 0 <= inst < len(f.columns):
             f.instance_field = f.columns[inst]
-        for i, col in enumerate(f.columns):
+        units = f.units
+        for i, (col, ch) in enumerate(zip(f.columns, f.format)):
             unit = unit_lookup.get(uids[i], "") if i < len(uids) else ""
-            if unit and FORMAT_CHARS[f.format[i]][1] is None and i < len(mids):
+            if unit and i < len(mids) and FORMAT_CHARS[ch][1] is None:
                 m = mult_lookup.get(mids[i])
                 if m is not None and m not in (0.0, 1.0):
                     unit = prefix.get(m, "%.4g " % m) + unit
-            f.units[col] = unit
+            units[col] = unit
 
 
 def _definitions(data, fmt_offs, warnings):
@@ -842,13 +887,17 @@ def decode_dataflash(path):
     LogError
         The file holds no valid FMT message, or no message at all.
     """
-    return decode_dataflash_data(_map_file(path), path)
+    return _decode(_map_file(path), path, mapped=True)
 
 
 def decode_dataflash_data(data, path="<bytes>"):
-    """:func:`decode_dataflash` of bytes already in memory (a uint8 array); ``path`` names
-    them in messages."""
+    """:func:`decode_dataflash` of bytes already in memory (bytes or a uint8 array); ``path``
+    names them in messages."""
     data = np.frombuffer(data, np.uint8) if not isinstance(data, np.ndarray) else data
+    return _decode(data, path, mapped=False)
+
+
+def _decode(data, path, mapped):
     if data.shape[0] == 0:
         raise LogError(f"{path}: empty file")
     warnings = []
@@ -883,8 +932,9 @@ def decode_dataflash_data(data, path="<bytes>"):
                             [o for _, o in got])
 
     apply_units(definitions, decode)
-    names = group_layouts(parts, warnings)
-    return DataFlashLog(path, data, skipped, names, warnings)
+    undecoded = {}
+    names = group_layouts(parts, warnings, undecoded)
+    return DataFlashLog(path, data, skipped, names, warnings, undecoded, mapped)
 
 
 # ---------------------------------------------------------------------------------- rewriting

@@ -28,6 +28,7 @@ References
 
 from __future__ import annotations
 
+import functools
 import os
 
 import numpy as np
@@ -55,16 +56,6 @@ def looks_like_dataflash_text(head):
         if line:
             return line.startswith(b"FMT,")
     return False
-
-
-def _text_dtype(fmt):
-    """Value dtype of a text message: scaled chars are float64 (as the binary decoder's
-    values), the others keep the stored type the FMT char implies."""
-    out = []
-    for col, ch in zip(fmt.columns, fmt.format):
-        base, mult = FORMAT_CHARS[ch]
-        out.append((col, np.float64 if mult is not None else base))
-    return np.dtype(out)
 
 
 def _parse_column(strings, dt):
@@ -104,6 +95,19 @@ def _parse_column(strings, dt):
 
 def _parse_fmt_fields(fields, delimiter):
     """DFFormat from the fields of an FMT line (name removed), or None when invalid."""
+    got = _fmt_line(tuple(fields), delimiter)
+    if got is None:
+        return None
+    mtype, name, length, fmtstr, columns = got
+    return DFFormat(type=mtype, name=name, length=length, format=fmtstr, columns=list(columns),
+                    decodable="a" not in fmtstr)
+
+
+@functools.lru_cache(maxsize=4096)
+def _fmt_line(fields, delimiter):
+    """(type, name, length, format, columns) of an FMT line's fields, or None (cached: logs
+    of one firmware repeat the same FMT lines)."""
+    fields = list(fields)
     if len(fields) == 4 and fields[-1] == ",":
         fields = fields[:3] + ["", ""]   # an empty format and columns (pymavlink's rule)
     if len(fields) < 5:
@@ -123,10 +127,7 @@ def _parse_fmt_fields(fields, delimiter):
     if not fmtstr.isascii() or any(ch not in FORMAT_CHARS for ch in fmtstr):
         return None
     names = [] if cols == "" else cols.split(",")
-    f = DFFormat(type=mtype, name=name, length=length, format=fmtstr,
-                 columns=_unique_columns(names, len(fmtstr)))
-    f.decodable = "a" not in fmtstr
-    return f
+    return mtype, name, length, fmtstr, tuple(_unique_columns(names, len(fmtstr)))
 
 
 class DataFlashTextLog:
@@ -180,7 +181,7 @@ class DataFlashTextLog:
         if a is not None:
             return a
         f = self.formats.get(name)
-        return np.empty(0, dtype=[] if f is None else _text_dtype(f))
+        return np.empty(0, dtype=[] if f is None else f.value_dtype)
 
     def raw(self, name, limit=None):
         a = self.messages(name)
@@ -253,7 +254,7 @@ def _parse_lines(name, f, idx, lines, delimiter, counts):
     # fields, column j at j + 1, j + 1 + (n + 1), ...
     if not flat and n:
         flat = delimiter.join(kept).split(delimiter)
-    dt = _text_dtype(f)
+    dt = f.value_dtype
     out = np.zeros(len(kept), dt)
     bad = np.zeros(len(kept), bool)
     if kept:
@@ -386,6 +387,11 @@ def decode_dataflash_text_data(raw, path="<bytes>"):
         warnings.append(f"{skipped_lines} line(s) skipped ({counts.short} with too few fields, "
                         f"{counts.nonnumeric} with bad values, {bad_fmt} invalid FMT, the "
                         "others garbage or of unknown or undecoded types)")
+    last = next((i for i in range(len(lines) - 1, -1, -1) if lines[i].strip()), -1)
+    got = offsets.get(lines[last].partition(",")[0]) if last >= 0 else None
+    if not raw.endswith(b"\n") and got is not None and len(got) and got[-1] == starts[last]:
+        warnings.append("the last line has no line break (a truncated file?): its last field "
+                        "may be cut short")
     if used == 0 or all(k == "FMT" for k in arrays if len(arrays[k])):
         raise LogError(f"{path}: no message decoded from this text DataFlash log")
 

@@ -24,6 +24,7 @@ References
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import struct
@@ -225,7 +226,11 @@ def _scan(data, crc_ids, crc_vals):
             pl_out[count] = plen
             count += 1
             if status == 0:
-                last_ts = np.int64(_timestamp(data, pos))
+                # a good packet with a corrupt (e.g. zeroed) receive time must not become
+                # the reference: every later packet would then look implausible
+                ts = np.int64(_timestamp(data, pos))
+                if 946684800000000 <= ts <= 4102444800000000:
+                    last_ts = ts
             resyncing = False
             pos += total
             continue
@@ -263,6 +268,7 @@ _STRUCT_TO_NUMPY = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I
                     "q": "<i8", "Q": "<u8", "f": "<f4", "d": "<f8", "c": "S1"}
 
 
+@functools.lru_cache(maxsize=None)
 def _wire_dtype(cls):
     """Packed numpy dtype of a pymavlink message class's payload, fields in wire order."""
     items = re.findall(r"(\d*)([a-zA-Z])", cls.unpacker.format.lstrip("<"))
@@ -296,6 +302,7 @@ def _dialect():
     return importlib.import_module(f"pymavlink.dialects.v20.{mavutil.current_dialect}")
 
 
+@functools.lru_cache(maxsize=None)
 def _crc_tables(mav):
     ids = np.array(sorted(mav.mavlink_map), dtype=np.int64)
     vals = np.array([mav.mavlink_map[i].crc_extra for i in ids], dtype=np.int64)
@@ -355,9 +362,12 @@ def read_tlog_data(data, path="<bytes>", *, progress=None):
     unknown = status == _UNKNOWN
     for mid, c in zip(*np.unique(ids[unknown], return_counts=True)):
         counts[f"UNKNOWN_{int(mid)}"] = int(c)   # pymavlink's name for them
-    # the first packet pymavlink would return that is not BAD_DATA (unknown types included)
-    first_pos = pos[(status == _OK) | (status == _UNKNOWN)][:1]
-    first = float(_timestamps(data, first_pos)[0]) * 1.0e-6
+    # the first packet pymavlink would return that is not BAD_DATA (unknown types included),
+    # with a receive time in the years 2000-2100 when one has it (a zeroed time is no origin)
+    kept = pos[(status == _OK) | (status == _UNKNOWN)]
+    stamps = _timestamps(data, kept[:4096])
+    sane = np.flatnonzero((stamps >= _TS_MIN) & (stamps <= _TS_MAX))
+    first = float(stamps[sane[0] if len(sane) else 0]) * 1.0e-6
     arrays = {}
     wanted = dict(TLOG_FIELDS)
     wanted["PARAM_VALUE"] = ()
