@@ -444,3 +444,29 @@ def test_rewrite_of_a_log_with_two_layouts(real_data, tmp_path):
     allowed = np.concatenate([(o[:, None] + 3 + start + np.arange(4)).ravel()
                               for (p, o), start in zip(log.layouts("IMU"), (4, 9))])
     assert changed.size and np.isin(changed, allowed).all()
+
+
+@pytest.mark.real_data
+def test_fake_header_at_a_message_boundary_gives_no_phantom_stream(real_data, tmp_path):
+    # garbage starting with a valid IMU2/IMU header right where a message ends: the walk is
+    # not resynchronising there, so only the message's implausible time (random bytes, far
+    # from the last TimeUS/TimeMS) tells it from a real one; the real message before the
+    # garbage (not followed by a header either) is kept, as pymavlink keeps it
+    src = real_data / "logs" / "erle_pxf_copter_6-3-2014_1.BIN"
+    data = src.read_bytes()
+    clean = decode_dataflash(src)
+    t = clean.formats["IMU2"].type
+    offs = np.sort(np.concatenate([clean.offsets(n) for n in clean.names]))
+    rng = np.random.default_rng(3)
+    for at in rng.choice(offs[len(offs) // 4:], 20, replace=False):
+        body = rng.integers(1, 256, 400).astype(np.uint8)
+        body[body == 0xA3] = 0xA2
+        path = tmp_path / "fake.bin"
+        path.write_bytes(data[:at] + bytes([0xA3, 0x95, t]) + body.tobytes() + data[at:])
+        df = decode_dataflash(path)
+        assert df.counts == clean.counts
+        shifted = {n: np.where(o >= at, o + 403, o) for n, o in
+                   ((n, clean.offsets(n)) for n in clean.names)}
+        for n, o in shifted.items():
+            assert_array_equal(df.offsets(n), o, err_msg=n)
+        assert df.skipped_bytes == clean.skipped_bytes + 403

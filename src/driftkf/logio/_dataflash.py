@@ -8,10 +8,14 @@ a structured array whose dtype is built from the FMT format string, with the sam
 pymavlink applies (``c``/``C``/``e``/``E`` divided by 100, ``L`` by 1e7; FMTU multipliers only
 change units, never values, as in pymavlink).
 
-Two robustness rules go beyond pymavlink, for damaged logs: an FMT message is only accepted when
-its format string is valid, and after skipped bytes a header is only trusted when the message it
-starts is followed by another header (or the end of the file), so garbage that happens to contain
-``0xA3 0x95`` does not produce phantom messages.
+Robustness rules beyond pymavlink, for damaged logs: an FMT message is only accepted when its
+format string is valid (and FMT's own definition keeps 89 bytes); after skipped bytes a header is
+only trusted when the message it starts is followed by another header (or the end of the file),
+so garbage that happens to contain ``0xA3 0x95`` does not produce phantom messages; and a
+timestamped message that is not followed by a header (a real one before garbage, or a fake header
+right at a message boundary) must lie within ``PLAUSIBLE_STEP_S`` of the last time on its clock.
+A type redefined by a later FMT (two logs concatenated, a damaged or inserted FMT) keeps its
+messages under each definition (:func:`merged_format`).
 
 References
 ----------
@@ -204,8 +208,57 @@ def _valid_fmt(data, i, char_sizes):
     return length
 
 
+_CLOCK_US, _CLOCK_MS = 1, 2
+#: how far (seconds) a message not followed by a header may be from the last one on its clock
+PLAUSIBLE_STEP_S = 10.0
+
+
 @numba.njit(cache=True, nogil=True)
-def _walk_chunk(data, char_sizes, lengths, i, resyncing, offsets, types):
+def _fmt_clock(data, i):
+    """Clock of the type the FMT message at ``i`` defines: _CLOCK_US when its first column
+    is ``TimeUS`` stored as Q, _CLOCK_MS for ``TimeMS`` as I, else 0."""
+    c = data[i + 9]
+    if c == 0x51:       # 'Q'
+        name = (0x54, 0x69, 0x6D, 0x65, 0x55, 0x53)   # TimeUS
+        kind = 1
+    elif c == 0x49:     # 'I'
+        name = (0x54, 0x69, 0x6D, 0x65, 0x4D, 0x53)   # TimeMS
+        kind = 2
+    else:
+        return 0
+    for k in range(6):
+        if data[i + 25 + k] != name[k]:
+            return 0
+    nxt = data[i + 31]
+    return kind if nxt == 0x2C or nxt == 0 else 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _stamp(data, pos, kind):
+    """The TimeUS (u8) or TimeMS (u4) of the message at ``pos``, little-endian."""
+    width = 8 if kind == 1 else 4
+    v = np.uint64(0)
+    for k in range(width - 1, -1, -1):
+        v = (v << np.uint64(8)) | np.uint64(data[pos + 3 + k])
+    return v
+
+
+@numba.njit(cache=True, nogil=True)
+def _plausible_time(data, i, kind, clocks, offsets, types, count):
+    """True when the message at ``i`` is within PLAUSIBLE_STEP_S of the last message on the
+    same clock among the 64 before it (or when there is none to judge by)."""
+    now = _stamp(data, i, kind)
+    limit = np.uint64(PLAUSIBLE_STEP_S * (1e6 if kind == 1 else 1e3))
+    for k in range(count - 1, max(count - 64, 0) - 1, -1):
+        if clocks[types[k]] == kind:
+            before = _stamp(data, offsets[k], kind)
+            d = now - before if now >= before else before - now
+            return d <= limit
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _walk_chunk(data, char_sizes, lengths, clocks, i, resyncing, offsets, types):
     """Walk from byte ``i`` until the end or until ``offsets`` is full.
 
     Output arrays are filled, never grown, here: reassigning an array inside numba's hot loop
@@ -230,11 +283,20 @@ def _walk_chunk(data, char_sizes, lengths, i, resyncing, offsets, types):
                         good = False
                         bad_fmt += 1
                 end = i + length
-                if good and resyncing and end + 2 <= n:
-                    good = data[end] == 0xA3 and data[end + 1] == 0x95
+                if good and end + 2 <= n and not (data[end] == 0xA3
+                                                  and data[end + 1] == 0x95):
+                    # not followed by a header: after skipped bytes, refused; else a real
+                    # message before garbage, or a fake header at a message boundary: a
+                    # timestamped one must be near the last time on its clock
+                    if resyncing:
+                        good = False
+                    elif clocks[t] != 0:
+                        good = _plausible_time(data, i, clocks[t], clocks, offsets, types,
+                                               count)
                 if good:
                     if t == 0x80:
                         lengths[data[i + 3]] = fmt_len
+                        clocks[data[i + 3]] = _fmt_clock(data, i)
                     offsets[count] = i
                     types[count] = t
                     count += 1
@@ -256,19 +318,22 @@ def _walk(data, char_sizes):
     A message is ``A3 95 <type>`` and the body its FMT declared; FMT messages (type 0x80, 89
     bytes) must have valid content (:func:`_valid_fmt`) and define their type's length from
     there on. After skipped bytes a header counts only if the message it starts is followed
-    by another header or the end of the file. Returns (offsets, types, skipped_bytes, bad_fmt).
+    by another header or the end of the file; elsewhere a timestamped message not followed by
+    a header counts only if its time is within PLAUSIBLE_STEP_S of the last one on its clock.
+    Returns (offsets, types, skipped_bytes, bad_fmt).
     """
     n = data.shape[0]
     lengths = np.zeros(256, np.int64)
     lengths[0x80] = FMT_LENGTH
+    clocks = np.zeros(256, np.int64)
     chunks_o, chunks_t = [], []
     i, skipped, bad_fmt, resyncing = 0, 0, 0, False
     cap = max(4096, n // 24)   # real logs average 30-60 bytes a message: one chunk
     while i + 3 <= n:
         offsets = np.empty(cap, np.int64)
         types = np.empty(cap, np.uint8)
-        i, count, sk, bf, resyncing = _walk_chunk(data, char_sizes, lengths, i, resyncing,
-                                                  offsets, types)
+        i, count, sk, bf, resyncing = _walk_chunk(data, char_sizes, lengths, clocks, i,
+                                                  resyncing, offsets, types)
         skipped += sk
         bad_fmt += bf
         chunks_o.append(offsets[:count])
