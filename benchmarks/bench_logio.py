@@ -14,7 +14,10 @@ shifted so time keeps increasing), then times, in the same run:
 The source log has GPS messages, so pymavlink's clock set-up finds one at once instead of
 scanning the whole file (its slow path on logs without GPS).
 
-It also times read_log on a tlog replicated to ~24 MB against pymavlink's recv_match loop.
+It also times read_log on a tlog replicated to ~24 MB against pymavlink's recv_match loop, and
+on pathological DataFlash input (a log followed by 0.9 MB of ``A3 95 80`` header starts: the
+most resync work per byte) against the clean log, per MB: damaged input must not be slower
+than clean input by more than a small factor (tests/test_logio_fuzz.py asserts no time).
 
 Run:  PYTHONPATH=src python benchmarks/bench_logio.py [--size-mb 110] [--src LOG] [--tlog-mb 24]
 """
@@ -175,6 +178,31 @@ def bench_tlog(size_mb):
           f"{theirs[0] / ours[0]:.1f}x wall, {theirs[1] / ours[1]:.1f}x CPU")
 
 
+def bench_pathological(src):
+    """read_log MB/s on a log followed by 300,000 header starts vs on the log itself."""
+    sys.path.insert(0, str(REPO / "src"))
+    import driftkf
+
+    work = HERE / "_work"
+    bad = work / "headers_everywhere.bin"
+    data = src.read_bytes()
+    bad.write_bytes(data + bytes([0xA3, 0x95, 0x80]) * 300_000)
+    rates = {}
+    for label, path in (("clean", src), ("headers everywhere", bad)):
+        driftkf.read_log(path)
+        best = min(_timed(driftkf.read_log, path) for _ in range(5))
+        rates[label] = path.stat().st_size / 1e6 / best
+        print(f"read_log {label} ({path.stat().st_size / 1e6:.1f} MB): best of 5 {best:.3f} s "
+              f"({rates[label]:.0f} MB/s)")
+    print(f"pathological / clean throughput: {rates['headers everywhere'] / rates['clean']:.2f}")
+
+
+def _timed(fn, *args):
+    t = time.perf_counter()
+    fn(*args)
+    return time.perf_counter() - t
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size-mb", type=float, default=110.0)
@@ -224,6 +252,7 @@ def main():
           f"{ta * scale / d['best_wall']:.1f}x wall, {ca * scale / d['best_cpu']:.1f}x CPU")
     if args.tlog_mb > 0:
         bench_tlog(args.tlog_mb)
+    bench_pathological(args.src)
 
 
 if __name__ == "__main__":
