@@ -2,6 +2,7 @@
 
 - :func:`read_log` -- a log -> :class:`LogData` (IMUs with gyro/accel/temperature channels,
   attitude and gyro-bias references, parameters, armed intervals, warnings);
+  :func:`read_log_bytes` the same from a log's bytes in memory;
 - :class:`Channel` -- one logged quantity with its times, values, units and timing flags;
 - :func:`detect_still_segments` -- stationary intervals from gyro/accel variance and arming;
 - :func:`rewrite_dataflash` -- a copy of a DataFlash log with some columns replaced in place;
@@ -13,10 +14,10 @@
 from ._channels import Channel, ImuChannels, resample, timing_flags
 from ._dataflash import DataFlashLog, decode_dataflash, rewrite_dataflash
 from ._dataflash_text import DataFlashTextLog, decode_dataflash_text
-from ._reader import LogData, detect_format, read_log
+from ._reader import LogData, detect_format, read_log, read_log_bytes
 from ._still import detect_still_segments
 from ._writer import write_dataflash
 
-__all__ = ["read_log", "LogData", "Channel", "ImuChannels", "resample", "timing_flags",
+__all__ = ["read_log", "read_log_bytes", "LogData", "Channel", "ImuChannels", "resample", "timing_flags",
            "detect_still_segments", "rewrite_dataflash", "decode_dataflash", "DataFlashLog",
            "detect_format", "write_dataflash", "decode_dataflash_text", "DataFlashTextLog"]
