@@ -59,12 +59,15 @@ from ._log_input import load_log_input
 from ._log_fit import fit_log
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
+from ..logio._timestamps import repair_timestamps
+from ._robust import (bridge_nonfinite, count_nonfinite, drop_short_for_fit, finite_or_nan,
+                      nonfinite_warnings)
 
 __all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metrics", "MODES",
            "REFERENCES"]
 
 MODES = ("still", "attitude")
-REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE")
+REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude")
 
 #: ``auto`` picks the attitude mode when the vehicle moves for more than this
 #: fraction of the log (and an attitude reference is logged).
@@ -172,9 +175,11 @@ class CorrectionResult:
             "still_segments": [[float(a), float(b)] for a, b in self.still_segments],
             "observability": self.observability,
             "channels": {c.name: {"imu": c.imu, "axis": c.axis, "samples": int(c.raw.size),
+                                  "nonfinite_samples": count_nonfinite(c.raw),
                                   "observable": c.observable, "step": c.step,
                                   "timestamps": c.grid}
                          for c in self.channels},
+            "skipped_sensors": dict(getattr(self.log, "skipped_imus", None) or {}),
             "models": self.models.to_dict(),
             "metrics": self.metrics,
             "warnings": list(self.warnings),
@@ -216,7 +221,7 @@ def _choose_mode(log, reference, warnings):
             warnings.append(f"the gyro is logged at {rate:.2g} Hz only: integrating it between "
                             f"attitude samples is unreliable below {ATTITUDE_MIN_GYRO_HZ:g} Hz")
         return "attitude", reference, f"reference {reference} asked"
-    ref = next((r for r in ("ATT", "AHR2", "ATTITUDE") if r in log.attitude), None)
+    ref = next((r for r in REFERENCES[2:] if r in log.attitude), None)
     moving = _moving_fraction(t0, t1, segments)
     if ref is not None and slow:
         if segments:
@@ -271,21 +276,23 @@ def _white_variance_on_still(values, mask):
     """
     both = mask[1:] & mask[:-1]
     d = np.diff(values)[both]
+    d = d[np.isfinite(d)]          # a non-finite sample is missing, not noise
     return float(np.var(d) / 2.0) if d.size >= 2 else 0.0
 
 
 def _filter_still(channel, model, segments, progress, smooth):
     grid = place_on_grid(channel.times)
     plan = plan_step(model.state_space(), grid.dt)
-    mask = _still_mask(channel.times, segments)
-    z = np.where(mask, channel.values, np.nan)
+    mask = _still_mask(grid.times, segments)
+    values = finite_or_nan(channel.values)
+    z = np.where(mask, values, np.nan)
     r = _r_white(channel)
     if not plan.R > 0:
         # A model without a white part (ARIMA, wavelet-AR) describes the whole
         # signal as drift; the gyro's own white noise is then estimated from
         # the still samples, so the filter does not copy every sample into
         # the drift.
-        r += _white_variance_on_still(channel.values, mask)
+        r += _white_variance_on_still(values, mask)
     mean, var, smoothed = run_readout(still_model(plan, r), grid.scatter(z), smooth=smooth)
     plan.estimate = "smoother" if smoothed else "filter"
     if progress is not None:
@@ -299,12 +306,13 @@ def _filter_attitude_axis(times, t_ref, z_ref, r_att, channel, model, segments, 
     plan = plan_step(model.state_space(), grid.dt)
     zs = np.full((grid.n_grid, 2), np.nan)
     # Each reference sample measures the host angle at the gyro step it falls in.
-    slot = np.clip(np.searchsorted(times, t_ref), 0, times.size - 1)
+    slot = np.clip(np.searchsorted(grid.times, t_ref), 0, times.size - 1)
     zs[grid.slots[slot], 0] = z_ref
-    mask = _still_mask(times, segments)
-    zs[grid.slots[mask], 1] = channel.values[mask]
+    mask = _still_mask(grid.times, segments)
+    values = finite_or_nan(channel.values)
+    zs[grid.slots[mask], 1] = values[mask]
     r = _r_white(channel)
-    r_still = r + (0.0 if plan.R > 0 else _white_variance_on_still(channel.values, mask))
+    r_still = r + (0.0 if plan.R > 0 else _white_variance_on_still(values, mask))
     m = attitude_model(plan, r_att, grid.dt * grid.dt * r, r_still)
     mean, var, smoothed = run_readout(m, zs, smooth=smooth)
     plan.estimate = "smoother" if smoothed else "filter"
@@ -400,6 +408,8 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     digest = sha256_file(path)
     log = load_log_input(path)
     warnings = list(log.warnings)
+    if models is None:
+        drop_short_for_fit(log, fit, average, warnings)
     mode, ref, reason = _choose_mode(log, reference, warnings)
     modelset = _resolve_models(log, models, fit, average, warnings)
     missing = [c.name for imu in log.imus for c in imu.gyro if modelset.for_channel(c.name) is None]
@@ -429,6 +439,7 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
                 name=ch.name, imu=imu.name, axis=ch.axis, times=ch.times, raw=ch.values,
                 drift=drift, drift_std=std, observable=observable, step=step, grid=grid,
                 source=tuple(ch.source), rows=ch.rows))
+    warnings.extend(nonfinite_warnings(channels))
     for c in channels:
         big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
         if big.any():
@@ -474,11 +485,12 @@ def _estimate_imu(job, k):
     q_ref = euler_to_quat(att["roll"], att["pitch"],
                           att["yaw"] if how["z"] == "attitude" else np.zeros_like(att["yaw"]))
     times = imu.gyro[0].times
-    gyro = np.stack([c.values for c in imu.gyro], axis=1)
-    if not bool(np.all(np.diff(times) > 0)):
-        warnings.append(f"{imu.name}: timestamps not increasing; attitude-mode integration "
+    t_fixed = place_on_grid(times).times          # corrupt stamps repaired (see _timegrid)
+    gyro = bridge_nonfinite(t_fixed, np.stack([c.values for c in imu.gyro], axis=1))
+    if not bool(np.all(np.diff(t_fixed) > 0)):
+        warnings.append(f"{imu.name}: duplicate timestamps; attitude-mode integration "
                         f"uses them in logging order")
-    t_ref, z = drift_measurements(times, gyro, att["t"], q_ref, segs)
+    t_ref, z = drift_measurements(t_fixed, gyro, att["t"], q_ref, segs)
     if t_ref.size < 2:
         raise LogError(f"{job['path']}: {ref} does not overlap {imu.name}'s samples")
     r_att = estimate_reference_noise(z)
@@ -554,13 +566,14 @@ def compute_metrics(result):
     longest = max(segs, key=lambda s: s[1] - s[0]) if segs else None
     for c in result.channels:
         if segs:
-            r = still_residuals(c.times, c.raw, c.corrected, segs)
+            r = still_residuals(_metric_times(c), c.raw, c.corrected, segs)
             if r is not None:
                 metrics["still"][c.name] = r
         if longest is not None:
-            sel = (c.times >= longest[0]) & (c.times <= longest[1])
+            t = _metric_times(c)
+            sel = (t >= longest[0]) & (t <= longest[1]) & np.isfinite(c.raw)
             if sel.sum() >= 8:
-                fs = 1.0 / float(np.median(np.diff(c.times[sel])))
+                fs = 1.0 / float(np.median(np.diff(t[sel])))
                 try:
                     taus, before = overlapping_adev(c.raw[sel], fs)
                     _, after = overlapping_adev(c.corrected[sel], fs, taus)
@@ -582,8 +595,8 @@ def compute_metrics(result):
                 a, b = by_imu[imus[i]].get(ax), by_imu[imus[j]].get(ax)
                 if a is None or b is None:
                     continue
-                r = inter_imu_lowpass_rms(a.times, a.raw, a.corrected, b.times, b.raw,
-                                          b.corrected)
+                r = inter_imu_lowpass_rms(_metric_times(a), a.raw, a.corrected,
+                                          _metric_times(b), b.raw, b.corrected)
                 if r is not None:
                     metrics["between_imus"][f"{imus[i]}-{imus[j]}.{ax}"] = r
     log = result.log
@@ -595,11 +608,17 @@ def compute_metrics(result):
             c = by_imu[imu].get(ax)
             if c is None:
                 continue
-            r = bias_agreement(c.times, c.drift, bias["t"], bias["values"][:, k])
+            r = bias_agreement(_metric_times(c), c.drift, bias["t"], bias["values"][:, k])
             if r is not None:
                 r["source"] = bias["source"]
                 metrics["autopilot_bias"][c.name] = r
     return metrics
+
+
+def _metric_times(c):
+    """The channel's times with corrupt stamps repaired (as the filter saw them): masks and
+    interpolation in the metrics need times in order."""
+    return repair_timestamps(c.times)[0]
 
 
 def _imu_for_core(imus, core):
