@@ -242,6 +242,7 @@ def test_high_rate_gyr_and_acc_messages(real_data, tmp_path):
     assert gyr.format == acc.format == "QBQfff" and df.counts.get("GYR", 0) == 0
     rng = np.random.default_rng(5)
     extra = bytearray()
+    truth = {"GYR": {0: [], 1: []}, "ACC": {0: [], 1: []}}
     for k in range(300):
         inst = k % 2
         t_us = 140_300_000 + (k // 2) * 1000
@@ -249,6 +250,8 @@ def test_high_rate_gyr_and_acc_messages(real_data, tmp_path):
         a = rng.normal(0, 0.1, 3) + [0, 0, -9.8]
         extra += bytes([0xA3, 0x95, gyr.type]) + struct.pack("<QBQfff", t_us + 50, inst, t_us, *g)
         extra += bytes([0xA3, 0x95, acc.type]) + struct.pack("<QBQfff", t_us + 60, inst, t_us + 7, *a)
+        truth["GYR"][inst].append([t_us * 1e-6] + list(np.float32(g)))
+        truth["ACC"][inst].append([(t_us + 7) * 1e-6] + list(np.float32(a)))
     path = tmp_path / "gyr.bin"
     path.write_bytes(src.read_bytes() + bytes(extra))
     log = driftkf.read_log(path)
@@ -266,13 +269,22 @@ def test_high_rate_gyr_and_acc_messages(real_data, tmp_path):
         if not imu.name.startswith("GYR"):
             continue
         inst = int(imu.name[4])
-        g = np.array(ref["GYR"][inst])
-        a = np.array(ref["ACC"][inst])
+        # every appended message, as written
+        g, a = np.array(truth["GYR"][inst]), np.array(truth["ACC"][inst])
         for k in range(3):
             assert_array_equal(imu.gyro[k].values, g[:, k + 1])
             assert_array_equal(imu.accel[k].values, a[:, k + 1])
         assert_allclose(imu.gyro[0].times + log.time_origin, g[:, 0], atol=1e-9, rtol=0)
         assert_allclose(imu.accel[0].times + log.time_origin, a[:, 0], atol=1e-9, rtol=0)
+        # pymavlink: the same, but the first GYR and ACC: the source log ends in a torn
+        # header (A3 95), which pymavlink completes with the first appended bytes into a
+        # message of type 0xA3 that swallows them; driftkf refuses that message (not
+        # followed by a header, its TimeUS far from the log's clock) and keeps both
+        pg, pa = np.array(ref["GYR"][inst]), np.array(ref["ACC"][inst])
+        lost = 1 if inst == 0 else 0
+        assert len(g) - len(pg) == lost and len(a) - len(pa) == lost
+        assert_array_equal(g[lost:], pg)
+        assert_array_equal(a[lost:], pa)
         assert_allclose(imu.gyro[0].rate_hz, 1000.0, rtol=1e-6)
         assert imu.gyro[0].source == ("GYR", "GyrX") and imu.accel[0].units == "m/s^2"
 

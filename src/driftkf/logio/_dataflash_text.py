@@ -14,7 +14,10 @@ interface as :class:`~driftkf.logio._dataflash.DataFlashLog`.
 
 As pymavlink: a line is split by the delimiter of the first ``FMT`` line; a message before
 the FMT line of its type, or of an unknown type, is skipped; fields beyond the format are
-ignored. Beyond pymavlink (which converts lazily and fails on access): a line with too few
+ignored; a line is read with the last FMT line of its name before it, so a second FMT line
+with another layout keeps the lines of both definitions (one array, merged columns, as the
+binary decoder's :func:`~driftkf.logio._dataflash.merged_format`); a UTF-8 byte order mark
+before the first line is skipped. Beyond pymavlink (which converts lazily and fails on access): a line with too few
 fields, a field that does not parse as its type (or is out of its integer range) is skipped
 and counted in the warnings; an FMT line with an invalid name or format chars is ignored.
 Array fields (``a``, batch samples) have no text form pymavlink reads; their messages are not
@@ -143,8 +146,8 @@ class DataFlashTextLog:
     path : str
     size : int
     formats : dict
-        Message name -> DFFormat (``decodable`` False for types with array fields or
-        redefined with another layout).
+        Message name -> DFFormat (``decodable`` False for types with array fields; a merged
+        format, with ``layouts``, for a name with several layouts).
     counts : dict
         Message name -> number of messages decoded.
     skipped_lines : int
