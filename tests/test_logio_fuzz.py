@@ -533,7 +533,10 @@ def _check_text(b, data, check, tag):
     else:
         keys, ends = _df_table(df, text=data)
         assert_array_equal(keys[ends <= at], expected, err_msg=f"{tag}: lines before byte {at}")
-        assert df.skipped_lines >= 0 and df.skipped_bytes <= len(data)
+        # every non-blank line is a message or a skipped line
+        body = data[len(BOM):] if data.startswith(BOM) else data
+        nonblank = sum(1 for p in body.split(b"\n") if p.decode("utf-8", "replace").strip())
+        assert df.skipped_lines == nonblank - sum(df.counts.values()), tag
     if check is not None:
         assert df is not None, f"{tag}: nothing decoded"
         check(log, df)
