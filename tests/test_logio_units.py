@@ -367,6 +367,8 @@ def test_concatenated_logs_of_two_firmwares_keep_both_parts(real_data, tmp_path)
     # instances (TimeUS clock), each equal to the channel read from its own log
     alone_old, alone_new = driftkf.read_log(old), driftkf.read_log(new)
     assert sorted(i.name for i in log.imus) == ["IMU", "IMU2", "IMU[0]", "IMU[1]"]
+    # no all-NaN channel for a column one layout lacks (the old IMU has no temperature T)
+    assert set(log.channels) == set(alone_old.channels) | set(alone_new.channels)
     for alone in (alone_old, alone_new):
         for name, c in alone.channels.items():
             got = log.channels[name]

@@ -400,8 +400,19 @@ def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=Non
         if temp_col and temp_col in f.columns:
             temp = _df_channel(df, name, label, rows, block, temp_col, times, "degC",
                                "temperature", None, flags=fl)
+        if f.layouts:
+            # a name logged under several layouts: a stream whose rows' layout lacks a
+            # column has it all NaN; that is no channel (an old IMU without T)
+            if any(_absent(c) for c in gyro):
+                continue
+            accel = [] if any(_absent(c) for c in accel) else accel
+            temp = None if temp is not None and _absent(temp) else temp
         out.append(ImuChannels(label, gyro, accel if len(accel) == 3 else [], temp))
     return out
+
+
+def _absent(channel):
+    return len(channel) > 0 and bool(np.isnan(channel.values).all())
 
 
 def _df_isb(df, origin, warnings):
