@@ -14,6 +14,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.signal
 from numpy.lib.stride_tricks import sliding_window_view
 
 from .._errors import InputError, ModelError
@@ -385,7 +386,7 @@ class ARIMADrift(DriftModel):
             raise ModelError(f"steps must be a positive integer, got {steps!r}")
         return int(steps)
 
-    def forecast(self, steps, history=None):
+    def forecast(self, steps, history=None, *, return_std=False):
         """Forecast 1..``steps`` model steps ahead (rad/s).
 
         Parameters
@@ -394,6 +395,17 @@ class ARIMADrift(DriftModel):
         history : array_like, optional
             Series at the model step, newest last; the forecast starts after
             its last value and uses nothing else. Default: the end of the fit data.
+        return_std : bool
+            Also return the standard deviation of the forecast error at each
+            lead, ``sqrt(sigma2 * sum_{j<k} psi_j^2)`` from the psi-weights of
+            ``theta(B) / (phi(B) (1 - B)^d)`` (the fitted parameters taken as
+            known: statsmodels' ``get_forecast(k).se_mean``).
+
+        Returns
+        -------
+        forecast : ndarray, shape (steps,)
+        std : ndarray, shape (steps,)
+            Only with ``return_std``.
 
         Raises
         ------
@@ -402,9 +414,31 @@ class ARIMADrift(DriftModel):
         self._check_fitted()
         steps = self._check_steps(steps)
         if history is None:
-            return self._forecast_tails(self.y_tail_[None, :], self.e_tail_[None, :], steps)[0]
-        h = check_series(history, name="forecast history", min_length=1)
-        return self.forecast_origins(h, [h.size - 1], steps)[0]
+            mean = self._forecast_tails(self.y_tail_[None, :], self.e_tail_[None, :], steps)[0]
+        else:
+            h = check_series(history, name="forecast history", min_length=1)
+            mean = self.forecast_origins(h, [h.size - 1], steps)[0]
+        if not return_std:
+            return mean
+        return mean, self.forecast_std(steps)
+
+    def psi_weights(self, steps):
+        """psi_0..psi_{steps-1} of ``y_t = sum_j psi_j e_{t-j}``: the expansion of
+        ``theta(B) / (phi(B) (1 - B)^d)`` (psi_0 = 1)."""
+        self._check_fitted()
+        steps = self._check_steps(steps)
+        den = np.r_[1.0, -self.ar_]
+        for _ in range(self.order_[1]):
+            den = np.convolve(den, [1.0, -1.0])
+        impulse = np.zeros(steps)
+        impulse[0] = 1.0
+        return scipy.signal.lfilter(np.r_[1.0, self.ma_], den, impulse)
+
+    def forecast_std(self, steps):
+        """Standard deviation (rad/s) of the 1..``steps``-step forecast errors (see
+        :meth:`forecast`)."""
+        psi = self.psi_weights(steps)
+        return np.sqrt(self.sigma2_ * np.cumsum(psi * psi))
 
     def forecast_origins(self, y, origins, steps):
         """Forecasts from many origins of one series, each using ``y[:origin + 1]`` only.
