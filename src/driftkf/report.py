@@ -118,7 +118,9 @@ def _headline(summary):
                              "this summary.") + "</p>")
     elif not sentence:
         parts.append("<p class=\"lead\">No still segment in this log: the drift cannot be read "
-                     "off a still gyro; see the figures and the validation below.</p>")
+                     "off a still gyro; see the drift figures"
+                     + (" and the out-of-sample validation below" if _validation(summary)
+                        else " (this summary has no out-of-sample validation)") + ".</p>")
     return "".join(parts)
 
 
