@@ -22,8 +22,8 @@ from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedE
                       OutputExistsError, StepError)
 from .series import Series, block_average, load_series
 from .models import (ARIMADrift, DriftModel, GaussMarkov, GMWMResult, NoiseSum,
-                     QuantizationNoise, RandomWalk, RateRamp, WaveletARDrift, WhiteNoise,
-                     fit_gmwm, load_model, model_from_dict, select_gmwm)
+                     QuantizationNoise, RandomWalk, RateRamp, ThermalDrift, WaveletARDrift,
+                     WhiteNoise, fit_gmwm, load_model, model_from_dict, select_gmwm)
 from .evaluation import Evaluation, evaluate
 from .allan import (AllanVariance, WaveletVariance, allan_variance, noise_coefficients,
                     plot_allan, wavelet_variance)
@@ -53,6 +53,7 @@ __all__ = [
     "augment", "AugmentIndex", "kalman",
     "read_log", "LogData", "Channel", "detect_still_segments", "rewrite_dataflash",
     "WhiteNoise", "RandomWalk", "GaussMarkov", "RateRamp", "QuantizationNoise", "NoiseSum",
+    "ThermalDrift",
     "fit_gmwm", "select_gmwm", "GMWMResult",
     "allan_variance", "wavelet_variance", "noise_coefficients", "plot_allan",
     "AllanVariance", "WaveletVariance",

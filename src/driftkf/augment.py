@@ -24,6 +24,15 @@ input coupling
 P and Q are block diagonal apart from the white-noise terms above; the
 host's own F, H, Q, R, P, x, B and other settings (``alpha``, ``inv``,
 user-added attributes) are kept.
+
+known inputs
+    A drift model with an input matrix ``B`` (e.g. the thermal curve of
+    :func:`driftkf.models.thermal_state_space`, whose input is the polynomial
+    basis of the measured temperature) adds columns to the filter's ``B``:
+    ``B_new = [[B_host, 0], [0, B_drift]]`` and ``u = [u_host; u_drift]``, so
+    ``kf.predict(u=...)`` (KalmanFilter, ExtendedKalmanFilter) and
+    :func:`driftkf.kalman.batch_filter`'s ``us`` drive it.
+    :attr:`AugmentIndex.inputs` says where each drift's input sits in ``u``.
 """
 
 from __future__ import annotations
@@ -67,6 +76,11 @@ class AugmentIndex:
         the augmented ``F`` and ``Q`` of every filter step in one period,
         shape ``(period, n, n)``; step ``i`` uses index ``i % period``. The
         filter's own ``F``/``Q`` are then those of step 0. ``None`` otherwise.
+    inputs : list of slice or None
+        Where each drift model's known input sits in the filter's ``u`` (None
+        for a drift without ``B``); the host's own inputs come first.
+    dim_u : int
+        Length of ``u`` of the augmented filter.
     """
 
     host: slice
@@ -78,6 +92,8 @@ class AugmentIndex:
     measurement_rows: list
     input_states: list
     periodic: tuple | None = None
+    inputs: list = field(default_factory=list)
+    dim_u: int = 0
     _H_drift: list = field(default_factory=list, repr=False)
 
     def readout(self, i=0):
@@ -176,6 +192,10 @@ def augment(kf, drift, *, measurement_rows=None, input_states=None, dt=None,
     if kind == "ukf" and any(isinstance(m, HoldSchedule) for m in stepped):
         raise StepError("held drift models (step_method='hold') are supported for KalmanFilter and "
                         "ExtendedKalmanFilter only; give the UKF a drift model at its own step")
+    has_input = [not isinstance(m, HoldSchedule) and m.B is not None for m in stepped]
+    if kind == "ukf" and any(has_input):
+        raise InputError("drift models with a known input (B) are supported for KalmanFilter and "
+                         "ExtendedKalmanFilter only")
 
     sizes = [m.n_states for m in stepped]
     starts = np.concatenate([[dim_x], dim_x + np.cumsum(sizes)]).astype(int)
@@ -231,7 +251,10 @@ def augment(kf, drift, *, measurement_rows=None, input_states=None, dt=None,
                          periodic=periodic,
                          _H_drift=[m.model.H if isinstance(m, HoldSchedule) else m.H
                                    for m in stepped])
-    parts = dict(F=F_new, Q=Q_new, C_meas=C_meas, R_add=R_add, x_d=x_d, P_d=P_d, n=n)
+    u_host = _host_inputs(kf, kind, dim_x)
+    B_d, index.inputs = _drift_inputs(stepped, has_input, n - dim_x, u_host)
+    index.dim_u = u_host + B_d.shape[1]
+    parts = dict(F=F_new, Q=Q_new, C_meas=C_meas, R_add=R_add, x_d=x_d, P_d=P_d, n=n, B_d=B_d)
     if kind == "kf":
         new = _augment_kf(kf, parts)
     elif kind == "ekf":
@@ -382,18 +405,55 @@ _KF_SIZED = {"dim_x", "dim_z", "dim_u", "x", "P", "Q", "B", "F", "H", "R", "M", 
              "_likelihood", "_mahalanobis"}
 
 
+def _host_inputs(kf, kind, dim_x):
+    """Columns of the host's B (0 when it has none: KF ``None``, EKF scalar 0)."""
+    if kind == "ukf" or kf.B is None:
+        return 0
+    B = np.asarray(kf.B, dtype=np.float64)
+    if B.ndim == 0:
+        return 1 if float(B) != 0.0 else 0
+    return B.reshape(dim_x, -1).shape[1]
+
+
+def _drift_inputs(stepped, has_input, n_drift, u_host):
+    """Block-diagonal B of the drift states (n_drift, m) and each drift's slice of ``u``."""
+    m = sum(s.B.shape[1] for s, h in zip(stepped, has_input) if h)
+    B = np.zeros((n_drift, m))
+    slices, r, c = [], 0, 0
+    for s, h in zip(stepped, has_input):
+        if h:
+            B[r:r + s.n_states, c:c + s.B.shape[1]] = s.B
+            slices.append(slice(u_host + c, u_host + c + s.B.shape[1]))
+            c += s.B.shape[1]
+        else:
+            slices.append(None)
+        r += s.n_states
+    return B, slices
+
+
+def _full_B(kf, parts, dim_x):
+    """``[[B_host, 0], [0, B_drift]]``, or None / the host's own when nothing is added."""
+    n, B_d = parts["n"], parts["B_d"]
+    u_host = _host_inputs(kf, "kf", dim_x)
+    if u_host == 0 and B_d.shape[1] == 0:
+        return None
+    B = np.zeros((n, u_host + B_d.shape[1]))
+    if u_host:
+        Bh = np.asarray(kf.B, dtype=np.float64)
+        B[:dim_x, :u_host] = np.full((dim_x, 1), float(Bh)) if Bh.ndim == 0 else \
+            Bh.reshape(dim_x, -1)
+    B[dim_x:, u_host:] = B_d
+    return B
+
+
 def _augment_kf(kf, parts):
     from filterpy.kalman import KalmanFilter
     n, dim_x, dim_z = parts["n"], kf.dim_x, kf.dim_z
-    new = KalmanFilter(dim_x=n, dim_z=dim_z, dim_u=kf.dim_u)
+    B = _full_B(kf, parts, dim_x)
+    new = KalmanFilter(dim_x=n, dim_z=dim_z, dim_u=kf.dim_u if B is None else B.shape[1])
     _copy_extra(kf, new, _KF_SIZED)
     _fill_linear(new, kf, parts, dim_x, dim_z)
-    if kf.B is not None:
-        B = np.asarray(kf.B, dtype=np.float64)
-        B2 = B.reshape(dim_x, -1)
-        new.B = np.vstack([B2, np.zeros((n - dim_x, B2.shape[1]))])
-    else:
-        new.B = None
+    new.B = B
     M = np.asarray(kf.M, dtype=np.float64).reshape(dim_x, dim_z)
     new.M = np.vstack([M, np.zeros((n - dim_x, dim_z))])
     return new
@@ -450,16 +510,12 @@ def _augment_ekf(kf, parts, dim_x):
             object.__setattr__(self, name, value)
 
     n, dim_z = parts["n"], kf.dim_z
-    new = AugmentedEKF(dim_x=n, dim_z=dim_z, dim_u=kf.dim_u)
+    B = _full_B(kf, parts, dim_x)
+    new = AugmentedEKF(dim_x=n, dim_z=dim_z, dim_u=kf.dim_u if B is None else B.shape[1])
     _copy_extra(kf, new, _KF_SIZED)
     _fill_linear(new, kf, parts, dim_x, dim_z)
-    B = np.asarray(kf.B, dtype=np.float64)
-    if B.ndim == 0:
-        new.B = np.vstack([np.full((dim_x, 1), float(B)), np.zeros((n - dim_x, 1))]) \
-            if float(B) != 0.0 else 0
-    else:
-        B2 = B.reshape(dim_x, -1)
-        new.B = np.vstack([B2, np.zeros((n - dim_x, B2.shape[1]))])
+    # filterpy's EKF takes a scalar 0 for "no input"
+    new.B = 0 if B is None else B
     return new
 
 

@@ -2,14 +2,18 @@
 
 A drift model at step ``dt`` becomes::
 
-    x[k+1] = F x[k] + w[k],      w[k] ~ N(0, Q)
+    x[k+1] = F x[k] (+ B u[k]) + w[k],      w[k] ~ N(0, Q)
     b[k]   = H x[k] (+ v[k]),    v[k] ~ N(0, R)
 
 where ``b`` is the drift in rad/s that adds to the gyro output and ``R`` is
 the variance of any white part of the drift model itself (e.g. a
 :class:`WhiteNoise` term; it is 0 for a pure ARIMA model). Vectors have
 shape ``(n,)`` and ``H`` has shape ``(n,)`` too: it is one row that reads the
-drift out of the state.
+drift out of the state. An optional input matrix ``B`` (n, m) takes a known
+exogenous input ``u[k]`` (m,) such as the polynomial basis of the measured
+temperature (:func:`driftkf.models.thermal_state_space`); filterpy's
+``KalmanFilter.predict(u)`` and :func:`driftkf.kalman.batch_filter`'s ``us``
+apply it.
 
 Step conversion (:meth:`StateSpace.to_step`)
 --------------------------------------------
@@ -74,6 +78,10 @@ class StateSpace:
         where the model has one (Gauss-Markov, random walk, rate ramp). It
         allows exact conversion to any step; without it only integer
         multiples of ``dt`` are exact.
+    B : ndarray, shape (n, m) or None
+        Input matrix of a known input ``u`` (m,): ``x[k+1] = F x[k] + B u[k] + w``.
+        Converting to ``k`` steps assumes ``u`` held over them
+        (``B_k = sum_{i<k} F^i B``); a model with ``B`` has no hold schedule.
     """
 
     F: np.ndarray
@@ -85,6 +93,7 @@ class StateSpace:
     names: list = field(default_factory=list)
     R: float = 0.0
     continuous: tuple | None = None
+    B: np.ndarray | None = None
 
     def __post_init__(self):
         self.F = np.atleast_2d(np.asarray(self.F, dtype=np.float64))
@@ -110,6 +119,18 @@ class StateSpace:
             A, Qc = self.continuous
             self.continuous = (np.asarray(A, dtype=np.float64).reshape(n, n),
                                np.asarray(Qc, dtype=np.float64).reshape(n, n))
+        if self.B is not None:
+            B = np.asarray(self.B, dtype=np.float64)
+            if B.ndim == 1:
+                B = B.reshape(n, -1) if n and B.size % n == 0 else B
+            if B.ndim != 2 or B.shape[0] != n:
+                raise ModelError(f"B must have shape ({n}, m), got {B.shape}")
+            self.B = B
+
+    @property
+    def n_inputs(self):
+        """Length of the known input ``u`` (0 without ``B``)."""
+        return 0 if self.B is None else self.B.shape[1]
 
     @property
     def n_states(self):
@@ -172,8 +193,11 @@ class StateSpace:
         k = step_ratio(dt, self.dt)
         if k is not None:
             F, Q = _power_and_accumulate(self.F, self.Q, k)
-            return self._with(F=F, Q=Q, dt=dt)
+            return self._with(F=F, Q=Q, dt=dt, B=_accumulate_input(self.F, self.B, k))
         k_fast = step_ratio(self.dt, dt)
+        if self.B is not None:
+            raise StepError(f"a model with a known input (B) converts only to integer multiples "
+                            f"of its step {self.dt} s, not to {dt} s")
         if method == "hold":
             if k_fast is None:
                 raise StepError(
@@ -189,10 +213,10 @@ class StateSpace:
             f"cannot convert a model of step {self.dt} s to {dt} s exactly: {dt / self.dt:.6g} is "
             f"not an integer and the model has no continuous-time form{hint}")
 
-    def _with(self, F, Q, dt):
+    def _with(self, F, Q, dt, B=None):
         return StateSpace(F=F, Q=Q, H=self.H.copy(), x0=self.x0.copy(), P0=self.P0.copy(),
                           dt=dt, names=list(self.names), R=self.R * self.dt / dt,
-                          continuous=self.continuous)
+                          continuous=self.continuous, B=B)
 
     def to_dict(self):
         """JSON-ready dict (lists of floats)."""
@@ -201,13 +225,15 @@ class StateSpace:
              "names": list(self.names), "R": self.R}
         if self.continuous is not None:
             d["continuous"] = {"A": self.continuous[0].tolist(), "Qc": self.continuous[1].tolist()}
+        if self.B is not None:
+            d["B"] = self.B.tolist()
         return d
 
     @classmethod
     def from_dict(cls, d):
         cont = d.get("continuous")
         return cls(d["F"], d["Q"], d["H"], d["x0"], d["P0"], d["dt"], list(d["names"]),
-                   d.get("R", 0.0), None if cont is None else (cont["A"], cont["Qc"]))
+                   d.get("R", 0.0), None if cont is None else (cont["A"], cont["Qc"]), d.get("B"))
 
 
 def block_diag(*models, prefixes=None):
@@ -215,6 +241,8 @@ def block_diag(*models, prefixes=None):
 
     The drift of the result is the sum of the drifts of the parts, and the
     white parts add (``R`` is the sum). All parts must have the same ``dt``.
+    Known inputs stack: ``B`` is block diagonal over the parts that have one,
+    so ``u`` is the concatenation of their inputs in order (no ``B`` if none has one).
 
     Parameters
     ----------
@@ -244,7 +272,32 @@ def block_diag(*models, prefixes=None):
         names=names,
         R=sum(m.R for m in models),
         continuous=cont,
+        B=_stack_inputs(models),
     )
+
+
+def _stack_inputs(models):
+    if all(m.B is None for m in models):
+        return None
+    B = np.zeros((sum(m.n_states for m in models), sum(m.n_inputs for m in models)))
+    r = c = 0
+    for m in models:
+        if m.B is not None:
+            B[r:r + m.n_states, c:c + m.n_inputs] = m.B
+            c += m.n_inputs
+        r += m.n_states
+    return B
+
+
+def _accumulate_input(F, B, k):
+    """``sum_{i<k} F^i B``: the input matrix of ``k`` steps with ``u`` held over them."""
+    if B is None:
+        return None
+    out, FiB = np.zeros_like(B), B.copy()
+    for _ in range(int(k)):
+        out += FiB
+        FiB = F @ FiB
+    return out
 
 
 def step_ratio(dt_big, dt_small, rtol=1e-9):
@@ -375,6 +428,9 @@ class HoldSchedule:
         self.k = int(k)
         if self.k < 1:
             raise StepError(f"hold factor must be a positive integer, got {k}")
+        if model.B is not None:
+            raise StepError("a model with a known input (B) cannot be held between its steps; "
+                            "run the filter at the model step or an integer multiple of it")
         self.phase = int(phase) % self.k
         self.dt = model.dt / self.k
         n = model.n_states

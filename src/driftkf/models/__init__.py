@@ -13,6 +13,8 @@ from ._yule_walker import ar_yule_walker
 from ._gmwm import GMWMResult, fit_gmwm, fit_gmwm_wv, select_gmwm
 from ._noise import (GaussMarkov, NoiseSum, QuantizationNoise, RandomWalk, RateRamp,
                      WhiteNoise)
+from ._thermal import (ThermalDrift, check_temperature, load_thermal, save_thermal,
+                       thermal_inputs, thermal_state_space)
 
 __all__ = ["DriftModel", "load_model", "model_from_dict", "register_model",
            "ARIMADrift", "WaveletARDrift", "wavelet_parts", "part_names", "PROTOCOLS", "LevelsAR", "levels_from_differences", "differences_from_levels",
@@ -20,4 +22,6 @@ __all__ = ["DriftModel", "load_model", "model_from_dict", "register_model",
            "ARResult", "ar_ols", "ar_yule_walker", "ar_burg", "fit_ar", "select_ar_order",
            "AR_METHODS", "arima_state_space", "arma_harvey", "DIFFUSE_FACTOR",
            "WhiteNoise", "RandomWalk", "GaussMarkov", "RateRamp", "QuantizationNoise",
-           "NoiseSum", "fit_gmwm", "fit_gmwm_wv", "select_gmwm", "GMWMResult"]
+           "NoiseSum", "fit_gmwm", "fit_gmwm_wv", "select_gmwm", "GMWMResult",
+           "ThermalDrift", "check_temperature", "thermal_state_space", "thermal_inputs",
+           "save_thermal", "load_thermal"]
