@@ -3,6 +3,7 @@
 from .._output import atomic_write_text
 from ..exports import DEFAULT_GM_SPLIT_S, EXPORT_FORMATS, export_model
 from ..models import load_model
+from ._export_thermal import TCAL_FORMATS, run_thermal_export
 
 NAME = "export"
 HELP = ("write a fitted noise model's gyro noise density and bias random walk in the "
@@ -11,7 +12,7 @@ HELP = ("write a fitted noise model's gyro noise density and bias random walk in
 
 def add_arguments(parser):
     parser.add_argument("model", metavar="MODEL.json", help="model saved by driftkf fit")
-    parser.add_argument("--format", required=True, choices=EXPORT_FORMATS,
+    parser.add_argument("--format", required=True, choices=EXPORT_FORMATS + TCAL_FORMATS,
                         help="kalibr (imu.yaml entries), ardupilot (.parm), px4 (param set), json")
     parser.add_argument("-o", "--output", metavar="FILE", help="write here instead of stdout")
     parser.add_argument("--force", action="store_true", help="overwrite the output file")
@@ -26,6 +27,8 @@ def add_arguments(parser):
 
 
 def run(args):
+    if args.format in TCAL_FORMATS:
+        return run_thermal_export(args)
     model = load_model(args.model)
     text = export_model(model, args.format, ekf_dt=args.ekf_dt, update_rate=args.update_rate,
                         gm_split_s=args.gm_split)

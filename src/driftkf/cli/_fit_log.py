@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import os
 
+from ._fit_thermal import add_thermal_arguments, run_thermal_fit
+
 __all__ = ["is_log_file", "add_log_arguments", "run_log_fit", "run_pool_fit"]
 
 LOG_EXTENSIONS = (".bin", ".log", ".tlog")
@@ -45,6 +47,7 @@ def add_log_arguments(parser):
                         help="fleet model: pool the still segments of every LOG given and fit "
                              "one white noise + Gauss-Markov model per channel group (GMWM on "
                              "the pooled wavelet variance; see docs/fleet.md)")
+    add_thermal_arguments(parser)
     parser.add_argument("--group", choices=("channel", "axis"), default="channel",
                         help="with --pool: one model per channel name (IMU[0].GyrX, default) "
                              "or per axis over every IMU instance")
@@ -56,6 +59,8 @@ def run_log_fit(args):
     from .._errors import InputError
 
     method = getattr(args, "method", None) or "auto"
+    if method == "thermal":
+        return run_thermal_fit(args)
     if method not in FIT_METHODS:
         raise InputError(f"method {method!r} is not available for log input; use one of "
                          f"{', '.join(FIT_METHODS)}")
