@@ -124,6 +124,19 @@ def _lstsq(dT, y, order, w=None):
     return coef
 
 
+def _significant(gain, z=2.0):
+    """Paired evidence over the folds: the mean gain exceeds ``z`` standard errors.
+
+    The folds interleave blocks over the whole record, so their errors are
+    nearly independent draws; a gain within their scatter is not evidence.
+    """
+    gain = np.asarray(gain, dtype=np.float64)
+    if gain.size < 2:
+        return bool(gain.sum() > 0)
+    se = gain.std(ddof=1) / np.sqrt(gain.size)
+    return bool(gain.mean() > z * se)
+
+
 def _tempcal_moving_average(v, w):
     """tempcal_IMU.py's filter: the 'valid' part of a ``w``-sample running mean, by cumsum."""
     c = np.cumsum(v)
@@ -159,7 +172,14 @@ class ThermalDrift:
         predicts this last part better than the constant offset.
     tolerance : float
         A lower order is kept when its held-out mean square error is at most
-        ``1 + tolerance`` times the best one's (both criteria).
+        ``1 + tolerance`` times the best one's.
+    min_gain : float
+        A thermal term (order > 0) is kept only if it lowers the held-out mean
+        square error of the offset by at least this fraction both in the
+        cross-validation and in the forward check (which extrapolates,
+        unclamped: a slope that only fitted the stochastic drift does not carry
+        to later data), and its cross-validated gain exceeds two standard
+        errors of the per-fold gains.
     smooth_s : int
         ``"tempcal"`` moving-average width in s (tempcal_IMU.py uses 2).
 
@@ -193,7 +213,7 @@ class ThermalDrift:
     """
 
     def __init__(self, method="select", max_order=3, t_ref=TEMPCAL_REF_DEGC, folds=5, bin_s=1.0,
-                 block_s=30.0, holdout=0.3, tolerance=0.02, smooth_s=2):
+                 block_s=30.0, holdout=0.3, tolerance=0.02, min_gain=0.1, smooth_s=2):
         self.method = method
         self.max_order = max_order
         self.t_ref = t_ref
@@ -202,6 +222,7 @@ class ThermalDrift:
         self.block_s = block_s
         self.holdout = holdout
         self.tolerance = tolerance
+        self.min_gain = min_gain
         self.smooth_s = smooth_s
 
     # ------------------------------------------------------------------ fit
@@ -296,11 +317,11 @@ class ThermalDrift:
         # Interleaved blocks: block b (of still time) belongs to fold b % K.
         block = np.minimum((np.arange(tb.size) * n_blocks) // tb.size, n_blocks - 1)
         splits = [(block % K != k, block % K == k) for k in range(K)]
-        mse = self._heldout(Tb, gb, wb, splits, p_max)
+        mse, mse_folds = self._heldout(Tb, gb, wb, splits, p_max, per_split=True)
         # Forward: fit on the first part in time, predict the rest (how a curve is used).
         cut = int(round((1.0 - float(self.holdout)) * tb.size))
         fwd = np.arange(tb.size) < cut
-        mse_fwd = self._heldout(Tb, gb, wb, [(fwd, ~fwd)], p_max)
+        mse_fwd = self._heldout(Tb, gb, wb, [(fwd, ~fwd)], p_max, clamp=False)
         tol = 1.0 + float(self.tolerance)
         order = np.zeros(g.shape[1], dtype=int)
         coef = np.zeros((g.shape[1], 4))
@@ -309,7 +330,9 @@ class ThermalDrift:
             p = int(ok[0])
             # A thermal term is kept only if it also predicts the later data better than
             # the offset: on small swings a slope fits the stochastic drift, not the curve.
-            if p > 0 and not (mse_fwd[j, p] * tol < mse_fwd[j, 0] and mse[j, p] * tol < mse[j, 0]):
+            gain = 1.0 - float(self.min_gain)
+            if p > 0 and not (mse_fwd[j, p] < gain * mse_fwd[j, 0] and mse[j, p] < gain * mse[j, 0]
+                              and _significant(mse_folds[:, j, 0] - mse_folds[:, j, p])):
                 p = 0
             order[j] = p
             coef[j, :p + 1] = _lstsq(Tb - self.t_ref_, gb[:, j], p, wb)
@@ -317,26 +340,32 @@ class ThermalDrift:
         self.rms_constant_ = np.sqrt(mse[:, 0])
         self.rms_curve_ = np.sqrt(mse[np.arange(g.shape[1]), order])
 
-    def _heldout(self, Tb, gb, wb, splits, p_max):
+    def _heldout(self, Tb, gb, wb, splits, p_max, clamp=True, per_split=False):
         """Weighted held-out mean square error (n_axes, p_max + 1) over the (train, test) splits.
 
-        The held-out temperatures are clamped to the training range, as the
-        deployed curve is clamped to its fitted range.
+        The held-out temperatures are clamped to the training range (as the
+        deployed curve is clamped to its fitted range) unless ``clamp`` is
+        False. ``per_split``: also the (n_splits, n_axes, p_max + 1) errors of
+        each split, each normalised by its own weight.
         """
-        mse = np.zeros((gb.shape[1], p_max + 1))
-        wsum = 0.0
-        for tr, te in splits:
+        sse = np.zeros((len(splits), gb.shape[1], p_max + 1))
+        w = np.zeros(len(splits))
+        for i, (tr, te) in enumerate(splits):
             if tr.sum() < p_max + 2 or not te.any():
                 continue
             dtr = Tb[tr] - self.t_ref_
-            dte = np.clip(Tb[te], Tb[tr].min(), Tb[tr].max()) - self.t_ref_
+            dte = (np.clip(Tb[te], Tb[tr].min(), Tb[tr].max()) if clamp else Tb[te]) - self.t_ref_
             for p in range(p_max + 1):
                 V = _vander(dte, p)
                 for j in range(gb.shape[1]):
                     r = gb[te, j] - V @ _lstsq(dtr, gb[tr, j], p, wb[tr])
-                    mse[j, p] += np.sum(wb[te] * r * r)
-            wsum += np.sum(wb[te])
-        return mse / wsum
+                    sse[i, j, p] = np.sum(wb[te] * r * r)
+            w[i] = np.sum(wb[te])
+        mse = sse.sum(axis=0) / w.sum()
+        if per_split:
+            used = w > 0
+            return mse, sse[used] / w[used][:, None, None]
+        return mse
 
     # ------------------------------------------------------------------ use
     def _check_fitted(self):
@@ -404,7 +433,8 @@ class ThermalDrift:
         """Hyper-parameters and fitted values as a JSON-ready dict."""
         self._check_fitted()
         params = {k: getattr(self, k) for k in ("method", "max_order", "t_ref", "folds", "bin_s",
-                                                 "block_s", "holdout", "tolerance", "smooth_s")}
+                                                 "block_s", "holdout", "tolerance", "min_gain",
+                                                 "smooth_s")}
         fitted = {"coef_": self.coef_, "order_": self.order_, "t_ref_": self.t_ref_,
                   "t_min_": self.t_min_, "t_max_": self.t_max_, "n_samples_": self.n_samples_,
                   "cv_mse_": self.cv_mse_, "forward_mse_": self.forward_mse_}
