@@ -286,3 +286,19 @@ def test_real_dual_imu_log(real_data):
         else:
             assert all(fwd[q] * 1.02 >= fwd[0] or h["by_order"][j][q] * 1.02 >= h["constant"][j]
                        for q in range(1, 4))
+
+
+def test_real_log_declines_on_each_small_swing_flight(real_data):
+    """Each of beastayyg's two flights alone warms IMU 0 by 1.0 and 1.8 degC: too small a
+    swing against the drift; the held-out evidence declines the term on every axis."""
+    path = real_data / "logs" / "beastayyg_sample.bin"
+    if not path.exists():
+        pytest.skip(f"{path} not present")
+    t, g0, T = imu_arrays(str(path), 0)
+    _, g1, _ = imu_arrays(str(path), 1)
+    gap = int(np.argmax(np.diff(t)))
+    assert np.diff(t)[gap] > 100.0                     # two flights
+    for sl in (slice(0, gap + 1), slice(gap + 1, None)):
+        assert np.ptp(T[sl]) < 2.0
+        m = ThermalDrift().fit(t[sl], g0[sl] - g1[sl], T[sl])
+        assert m.is_constant, m.summary()
