@@ -1,12 +1,19 @@
 """Write the issue-5 benchmark log: one hour, 400 Hz, two IMUs (about 155 MB) to benchmarks/_work/.
 
     python benchmarks/make_big_log.py [--force] [--out benchmarks/_work/big_1h_400hz.bin]
+                                      [--temperature constant|warmup]
 
 Seeded (same file every time), simulated with driftkf.simulation: 10 min
 still, then turns and hovers, then still; each IMU with its own drift. The
 true drift is written beside it at 10 Hz (``*_truth.npz``). The directory
 is git-ignored: never commit the log. Prints the time taken by simulation and
 by the writer.
+
+``--temperature warmup`` (for benchmarks/bench_thermal.py; write it to another
+``--out``) logs a warm-up temperature (driftkf.simulation.temperature_profile,
+10 -> 45 degC, tau 900 s) and adds the known thermal curve of
+driftkf.simulation_thermal to each gyro; the default (a constant 40 degC, no
+thermal drift) is the log the other benchmarks use, unchanged.
 """
 
 import argparse
@@ -21,6 +28,7 @@ sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
 from driftkf import simulation as sim  # noqa: E402
 from driftkf.logio import write_dataflash  # noqa: E402
+from driftkf.simulation_thermal import true_curve  # noqa: E402
 
 FS = 400.0
 SEED = 5
@@ -44,6 +52,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default=os.path.join(HERE, "_work", "big_1h_400hz.bin"))
     p.add_argument("--force", action="store_true")
+    p.add_argument("--temperature", choices=("constant", "warmup"), default="constant")
     args = p.parse_args(argv)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     t0 = time.perf_counter()
@@ -52,8 +61,12 @@ def main(argv=None):
         r = sim.simulate(spec(k))
         t = r.t + 2.0
         # float32 is what the log stores; keeping only that bounds the memory.
-        imus.append({"t": t, "gyro": r.gyro.astype(np.float32), "accel": r.accel.astype(np.float32),
-                     "temperature": 40.0})
+        gyro, temperature = r.gyro, 40.0
+        if args.temperature == "warmup":
+            temperature = sim.temperature_profile(r.t, start=10.0 + k, end=45.0 - k, tau=900.0)
+            gyro = gyro + true_curve(k, temperature)
+        imus.append({"t": t, "gyro": gyro.astype(np.float32), "accel": r.accel.astype(np.float32),
+                     "temperature": temperature})
         drifts.append(r.drift_true[::40].copy())
         if att is None:
             eul = np.degrees(r.attitude_true[::40].as_euler("ZYX"))

@@ -137,6 +137,24 @@ def _significant(gain, z=2.0):
     return bool(gain.mean() > z * se)
 
 
+def _polyfit3(x, Y):
+    """``numpy.polyfit(x, Y[:, j], 3)`` of every column at once, ascending (n_cols, 4).
+
+    The same column-scaled least squares numpy.polyfit solves (it uses an SVD
+    of the n x 4 matrix); here the 4 x 4 normal equations of the scaled
+    Vandermonde matrix with one step of iterative refinement, which agrees
+    with polyfit to rounding (1e-12 relative on the tests) at a few passes
+    over the data, for every axis at once.
+    """
+    V = np.vander(x, 4)
+    scale = np.sqrt((V * V).sum(axis=0))
+    V /= scale
+    G = V.T @ V
+    c = np.linalg.solve(G, V.T @ Y)
+    c += np.linalg.solve(G, V.T @ (Y - V @ c))      # refinement: the residual's correction
+    return (c.T / scale)[:, ::-1]
+
+
 def _tempcal_moving_average(v, w):
     """tempcal_IMU.py's filter: the 'valid' part of a ``w``-sample running mean, by cumsum."""
     c = np.cumsum(v)
@@ -290,10 +308,7 @@ class ThermalDrift:
             T = _tempcal_moving_average(T, w)
             g = np.column_stack([_tempcal_moving_average(g[:, j], w) for j in range(g.shape[1])])
         self.t_min_, self.t_max_ = float(np.amin(T)), float(np.amax(T))
-        coef = np.zeros((g.shape[1], 4))
-        for j in range(g.shape[1]):
-            coef[j] = np.polyfit(T - self.t_ref_, g[:, j], 3)[::-1]
-        self.coef_ = coef
+        self.coef_ = _polyfit3(T - self.t_ref_, g)
         self.order_ = np.full(g.shape[1], 3)
         self.cv_mse_ = self.forward_mse_ = None
         self.rms_constant_ = self.rms_curve_ = None
