@@ -302,3 +302,16 @@ def test_real_log_declines_on_each_small_swing_flight(real_data):
         assert np.ptp(T[sl]) < 2.0
         m = ThermalDrift().fit(t[sl], g0[sl] - g1[sl], T[sl])
         assert m.is_constant, m.summary()
+
+
+@pytest.mark.parametrize("span", [0.05, 2.0, 50.0])
+def test_tempcal_fit_equals_numpy_polyfit_on_narrow_and_wide_ranges(span):
+    """The fast fit must give numpy.polyfit's coefficients even on a nearly constant temperature."""
+    rng = np.random.default_rng(4)
+    t = np.arange(0, 300, 0.01)
+    T = 30 + span * (1 - np.exp(-t / 100)) + 0.01 * rng.standard_normal(t.size)
+    g = 1e-4 * (T - 35)[:, None] + 1e-3 * rng.standard_normal((t.size, 3))
+    m = ThermalDrift(method="tempcal", smooth_s=0).fit(t, g, T)   # no smoothing: raw polyfit
+    ref = np.array([np.polyfit(T - 35, g[:, j], 3)[::-1] for j in range(3)])
+    scale = np.abs(ref).max(axis=0)
+    assert_allclose(m.coef_ / scale, ref / scale, rtol=0, atol=1e-9)

@@ -144,14 +144,19 @@ def _polyfit3(x, Y):
     of the n x 4 matrix); here the 4 x 4 normal equations of the scaled
     Vandermonde matrix with one step of iterative refinement, which agrees
     with polyfit to rounding (1e-12 relative on the tests) at a few passes
-    over the data, for every axis at once.
+    over the data, for every axis at once; polyfit's own SVD least squares
+    when the range is so narrow that the normal equations are ill-conditioned.
     """
     V = np.vander(x, 4)
     scale = np.sqrt((V * V).sum(axis=0))
     V /= scale
     G = V.T @ V
-    c = np.linalg.solve(G, V.T @ Y)
-    c += np.linalg.solve(G, V.T @ (Y - V @ c))      # refinement: the residual's correction
+    if np.linalg.cond(G) > 1e8:
+        # a narrow temperature range: the normal equations would lose digits; use polyfit's SVD
+        c, *_ = np.linalg.lstsq(V, Y, rcond=len(x) * np.finfo(np.float64).eps)
+    else:
+        c = np.linalg.solve(G, V.T @ Y)
+        c += np.linalg.solve(G, V.T @ (Y - V @ c))      # refinement: the residual's correction
     return (c.T / scale)[:, ::-1]
 
 
