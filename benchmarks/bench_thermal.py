@@ -33,6 +33,13 @@ from driftkf.logio import read_log  # noqa: E402
 DEFAULT = os.path.join(HERE, "_work", "big_1h_400hz_warmup.bin")
 
 
+def _running_mean(v, w):
+    """tempcal_IMU.py's moving_average: the 'valid' part of a w-sample running mean."""
+    s = np.cumsum(v)
+    s[w:] = s[w:] - s[:-w]
+    return s[w - 1:] / w
+
+
 def tempcal_loop(path, max_messages):
     """tempcal_IMU.py's data collection (IMU messages only), stopped after ``max_messages``."""
     from pymavlink import mavutil
@@ -66,12 +73,7 @@ def tempcal_loop(path, max_messages):
     out = {}
     for imu, d in gyr.items():
         w = int(len(d["time"]) / (d["time"][-1] - d["time"][0])) * 2
-
-        def smooth(v):
-            s = np.cumsum(v)
-            s[w:] = s[w:] - s[:-w]
-            return s[w - 1:] / w
-        s = {k: smooth(v) for k, v in d.items()}
+        s = {k: _running_mean(v, w) for k, v in d.items()}
         out[imu] = np.array([np.polyfit(s["T"] - 35.0, s[a], 3) for a in "XYZ"])
     return out, count, open_s, loop_s
 

@@ -27,7 +27,7 @@ def _gm(phi=0.995, q=1e-8, R=1e-6):
 
 def test_thermal_plus_gm_state_space_in_filterpy_and_batch():
     rng = np.random.default_rng(0)
-    th, t, T = _thermal(rng)
+    th, _, T = _thermal(rng)
     ss = block_diag(thermal_state_space(th, 0, DT), _gm(), prefixes=["th.", "gm."])
     assert ss.B.shape == (2, 4) and ss.n_inputs == 4
     # u_k: the basis of the temperature at the end of step k (known when predicting)
@@ -63,7 +63,7 @@ def _angle_host():
 
 def test_augment_carries_the_input_into_filterpy_and_batch():
     rng = np.random.default_rng(1)
-    th, t, T = _thermal(rng)
+    th, _, T = _thermal(rng)
     drift = block_diag(thermal_state_space(th, 2, DT), _gm())
     host = _angle_host()
     new, idx = augment(host, drift, input_states=0, dt=DT)
@@ -93,7 +93,7 @@ def test_augment_carries_the_input_into_filterpy_and_batch():
 
 def test_augment_ekf_takes_the_input():
     rng = np.random.default_rng(2)
-    th, t, T = _thermal(rng)
+    th, _, _ = _thermal(rng)
     ekf = ExtendedKalmanFilter(dim_x=1, dim_z=1)
     ekf.x = np.array([[0.0]])
     ekf.F = np.array([[1.0]])

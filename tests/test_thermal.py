@@ -2,6 +2,7 @@
 truth of simulated warm-up / warming-flight logs, exports round-trip, missing temperatures."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -14,7 +15,8 @@ from driftkf._tcal_exports import (ardupilot_tcal_offset, parse_ardupilot_tcal, 
                                    px4_tc_offset, to_ardupilot_tcal, to_px4_tc)
 from driftkf.models import check_temperature, load_thermal, save_thermal
 from driftkf.simulation_thermal import true_curve, write_thermal_log
-from driftkf.thermal_log import fit_thermal_difference, fit_thermal_log, imu_arrays
+from driftkf.thermal_log import (fit_thermal_difference, fit_thermal_log, imu_arrays,
+                                thermal_drift_window)
 
 pymavlink = pytest.importorskip("pymavlink.mavutil")
 
@@ -30,6 +32,13 @@ def warmup_logs(tmp_path_factory):
 
 
 # ------------------------------------------------------------- tempcal_IMU.py reference
+
+def _running_mean(v, w):
+    """tempcal_IMU.py's moving_average: the 'valid' part of a w-sample running mean."""
+    s = np.cumsum(v)
+    s[w:] = s[w:] - s[:-w]
+    return s[w - 1:] / w
+
 
 def _tempcal_reference(path):
     """tempcal_IMU.py's gyro fit, re-implemented from its description: a pymavlink loop over
@@ -51,12 +60,7 @@ def _tempcal_reference(path):
     for imu, d in data.items():
         arr = {k: np.array(v, dtype=float) for k, v in d.items()}
         w = int(len(arr["time"]) / (arr["time"][-1] - arr["time"][0])) * 2
-
-        def smooth(v):
-            s = np.cumsum(v)
-            s[w:] = s[w:] - s[:-w]
-            return s[w - 1:] / w
-        arr = {k: smooth(v) for k, v in arr.items()}
+        arr = {k: _running_mean(v, w) for k, v in arr.items()}
         coef = np.array([np.polyfit(arr["T"] - 35.0, arr[ax], 3) for ax in "XYZ"])
         out[imu] = {"coef": coef, "tmin": np.amin(arr["T"]), "tmax": np.amax(arr["T"])}
     return out
@@ -88,7 +92,7 @@ def _rel_curve_error(m, imu):
 def test_warmup_curve_within_5_percent_and_beats_offset_5x(warmup_logs, seed):
     path, _ = warmup_logs[seed]
     models, _ = fit_thermal_log(path, segments="all")
-    other_path, other = warmup_logs[1 - seed]      # held out: another seed's log
+    _, other = warmup_logs[1 - seed]      # held out: another seed's log
     for k, m in models.items():
         assert np.all(_rel_curve_error(m, k) < 0.05), (k, _rel_curve_error(m, k))
         # the constant offset a user would take from the same data (INS_GYROFFS-like)
@@ -162,7 +166,7 @@ def test_ardupilot_tcal_round_trip(warmup_logs):
         assert_allclose(ardupilot_tcal_offset(p, out, cal_temp, gyroffs), m.predict(edge),
                         rtol=0, atol=1e-9)
         # Subtracting ArduPilot's offset from the held-in gyro removes the curve:
-        t, g, T = imu_arrays(path, k)
+        _, g, T = imu_arrays(path, k)
         corrected = g - ardupilot_tcal_offset(p, T, cal_temp, gyroffs)
         inside = (T > p["tmin"]) & (T < p["tmax"])
         assert np.all(np.abs(np.polyfit(T[inside] - 35, corrected[inside], 1)[0]) < 2e-6)
@@ -218,7 +222,6 @@ def test_cli_fit_and_export(tmp_path, warmup_logs):
 
 def test_cli_refuses_dead_temperature(tmp_path):
     """demo.bin logs a constant IMU.T (35 and 37 degC): one-line error, exit 2."""
-    import os
     demo = os.path.join(os.path.dirname(__file__), "..", "logs", "demo.bin")
     r = subprocess.run([sys.executable, "-m", "driftkf", "fit", demo, "--method", "thermal",
                         "-o", str(tmp_path / "x.json")], capture_output=True, text=True)
@@ -315,3 +318,21 @@ def test_tempcal_fit_equals_numpy_polyfit_on_narrow_and_wide_ranges(span):
     ref = np.array([np.polyfit(T - 35, g[:, j], 3)[::-1] for j in range(3)])
     scale = np.abs(ref).max(axis=0)
     assert_allclose(m.coef_ / scale, ref / scale, rtol=0, atol=1e-9)
+
+
+def test_thermal_drift_window_fits_before_an_origin_and_flags_the_rest(tmp_path):
+    """The building block of a validation: fit on the still data before an origin, then the
+    thermal drift at every sample, flagged where the later temperature leaves the range."""
+    p = tmp_path / "flight.bin"
+    truth = write_thermal_log(p, "flight", seed=3)
+    t, drift, outside, m = thermal_drift_window(str(p), 0, (0.0, 400.0))
+    assert drift.shape == (t.size, 3) and outside.shape == (t.size,)
+    assert m.t_max_ < truth["temperature"][0].max()            # warmer later than the window
+    _, _, T = imu_arrays(str(p), 0)
+    assert_allclose(outside, (T < m.t_min_) | (T > m.t_max_))
+    assert outside[T > m.t_max_ + 1.0].all()
+    hot = T > m.t_max_
+    assert_allclose(drift[hot], np.broadcast_to(m.predict([m.t_max_]), (hot.sum(), 3)))
+    inside = (T >= m.t_min_) & (T <= m.t_max_)
+    err = np.abs(drift[inside] - true_curve(0, T[inside])).max(axis=0)
+    assert np.all(err < 0.1 * np.ptp(true_curve(0, T[inside]), axis=0)), err
