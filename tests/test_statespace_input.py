@@ -132,3 +132,35 @@ def test_block_diag_stacks_inputs():
     s = block_diag(a, b, c)
     assert_allclose(s.B, [[1.0, 2.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 3.0]], rtol=0, atol=0)
     assert block_diag(b, b).B is None
+
+
+def test_coefficient_states_learn_the_curve_as_bayesian_regression():
+    """Random-constant coefficients updated with the time-varying row of the temperature: the
+    filterpy posterior equals the closed-form Bayesian linear regression (an independent
+    reference), and the filter learns the curve causally as the log warms up."""
+    from driftkf.models import thermal_coefficient_states, thermal_rows
+    rng = np.random.default_rng(5)
+    n = 4000
+    T = 40 - 25 * np.exp(-np.arange(n) * DT / 40)
+    a_true = np.array([2e-3, 3e-4, 6e-6, 1e-7])
+    rows = thermal_rows(T)
+    r = 1e-6
+    z = rows @ a_true + np.sqrt(r) * rng.standard_normal(n)
+    ss = thermal_coefficient_states(DT, prior_std=[1e-2, 1e-3, 1e-4, 1e-5])
+    kf = KalmanFilter(dim_x=4, dim_z=1)
+    kf.F, kf.Q, kf.x, kf.P, kf.R = ss.F, ss.Q, ss.x0.reshape(4, 1), ss.P0.copy(), np.array([[r]])
+    for k in range(n):
+        kf.predict()
+        kf.update(z[k], H=rows[k:k + 1])
+    P0i = np.linalg.inv(ss.P0)
+    post_P = np.linalg.inv(P0i + rows.T @ rows / r)
+    post_x = post_P @ (P0i @ ss.x0 + rows.T @ z / r)
+    assert_allclose(kf.x[:, 0], post_x, rtol=1e-6, atol=1e-12)
+    assert_allclose(kf.P, post_P, rtol=1e-6, atol=1e-20)
+    TT = np.linspace(T.min(), T.max(), 50)
+    learned = thermal_rows(TT) @ kf.x[:, 0]
+    rel = np.abs(learned - thermal_rows(TT) @ a_true).max() / np.ptp(thermal_rows(TT) @ a_true)
+    print("learned curve error / swing", rel)
+    assert rel < 0.05
+    walking = thermal_coefficient_states(DT, prior_std=1e-3, walk_std=1e-6)
+    assert np.all(np.diag(walking.Q) > 0) and walking.to_step(10 * DT).Q[0, 0] > walking.Q[0, 0]

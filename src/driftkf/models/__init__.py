@@ -14,7 +14,8 @@ from ._gmwm import GMWMResult, fit_gmwm, fit_gmwm_wv, select_gmwm
 from ._noise import (GaussMarkov, NoiseSum, QuantizationNoise, RandomWalk, RateRamp,
                      WhiteNoise)
 from ._thermal import (ThermalDrift, check_temperature, load_thermal, save_thermal,
-                       thermal_inputs, thermal_state_space)
+                       thermal_coefficient_states, thermal_inputs, thermal_rows,
+                       thermal_state_space)
 
 __all__ = ["DriftModel", "load_model", "model_from_dict", "register_model",
            "ARIMADrift", "WaveletARDrift", "wavelet_parts", "part_names", "PROTOCOLS", "LevelsAR", "levels_from_differences", "differences_from_levels",
@@ -24,4 +25,4 @@ __all__ = ["DriftModel", "load_model", "model_from_dict", "register_model",
            "WhiteNoise", "RandomWalk", "GaussMarkov", "RateRamp", "QuantizationNoise",
            "NoiseSum", "fit_gmwm", "fit_gmwm_wv", "select_gmwm", "GMWMResult",
            "ThermalDrift", "check_temperature", "thermal_state_space", "thermal_inputs",
-           "save_thermal", "load_thermal"]
+           "save_thermal", "load_thermal", "thermal_coefficient_states", "thermal_rows"]

@@ -54,7 +54,8 @@ from .._output import atomic_write_text, json_ready
 from ..statespace import StateSpace
 
 __all__ = ["ThermalDrift", "check_temperature", "thermal_state_space", "thermal_inputs",
-           "save_thermal", "load_thermal", "is_thermal_file", "THERMAL_FORMAT", "TEMPCAL_REF_DEGC", "TEMPERATURE_RANGE_DEGC"]
+           "save_thermal", "load_thermal", "is_thermal_file", "thermal_coefficient_states",
+           "thermal_rows", "THERMAL_FORMAT", "TEMPCAL_REF_DEGC", "TEMPERATURE_RANGE_DEGC"]
 
 #: JSON tag of a saved set of thermal curves.
 THERMAL_FORMAT = "driftkf-thermal"
@@ -552,3 +553,54 @@ def thermal_inputs(model, temperature):
     """Inputs ``u`` of :func:`thermal_state_space`, shape (n, 4): ``[1, d, d^2, d^3]``, ``d = T_c - t_ref``."""
     Tc, _ = model.clamp(np.asarray(temperature, dtype=np.float64).reshape(-1))
     return _vander(Tc - model.t_ref_, 3)
+
+
+def thermal_coefficient_states(dt, *, order=3, prior_std, walk_std=0.0, x0=None):
+    """The curve's coefficients as filter states, so a filter learns ``c(T)`` causally.
+
+    The states ``[a_0..a_order]`` are random constants (``walk_std = 0``) or slowly
+    walking ones (random walk of ``walk_std`` rad/s/degC^k per sqrt(s)); the
+    drift at temperature ``T`` is ``rows(T) @ x`` with the time-varying read-out
+    row of :func:`thermal_rows`. A filter therefore updates with a different
+    ``H`` at each step (filterpy: ``kf.update(z, H=rows[k:k+1])``); the
+    returned ``H`` is the row at ``T = t_ref`` (the read-out of ``a_0``).
+
+    Parameters
+    ----------
+    dt : float
+        Step in seconds.
+    order : int
+        0..3.
+    prior_std : float or sequence
+        Prior standard deviation of each coefficient (rad/s/degC^k).
+    walk_std : float or sequence
+        Random-walk density of each coefficient (per sqrt(s)); 0 for constants.
+    x0 : sequence, optional
+        Prior mean (default 0; e.g. the coefficients of a bench calibration).
+
+    Returns
+    -------
+    StateSpace
+    """
+    order = int(order)
+    if not 0 <= order <= 3:
+        raise ModelError(f"order must be 0..3, got {order}")
+    n = order + 1
+    sd = np.broadcast_to(np.asarray(prior_std, dtype=np.float64), (n,))
+    walk = np.broadcast_to(np.asarray(walk_std, dtype=np.float64), (n,))
+    if np.any(sd <= 0) or np.any(walk < 0):
+        raise ModelError("prior_std must be positive and walk_std >= 0")
+    H = np.zeros(n)
+    H[0] = 1.0
+    mean = np.zeros(n) if x0 is None else np.asarray(x0, dtype=np.float64).reshape(n)
+    return StateSpace(F=np.eye(n), Q=np.diag(walk ** 2 * float(dt)), H=H, x0=mean,
+                      P0=np.diag(sd ** 2), dt=dt, names=[f"a{k}" for k in range(n)],
+                      continuous=(np.zeros((n, n)), np.diag(walk ** 2)))
+
+
+def thermal_rows(temperature, *, order=3, t_ref=TEMPCAL_REF_DEGC, t_range=None):
+    """Read-out rows ``[1, d, .., d^order]`` (n, order + 1), ``d = T - t_ref`` (clipped to ``t_range``)."""
+    T = np.asarray(temperature, dtype=np.float64).reshape(-1)
+    if t_range is not None:
+        T = np.clip(T, float(t_range[0]), float(t_range[1]))
+    return _vander(T - float(t_ref), int(order))
