@@ -1,6 +1,7 @@
 """``driftkf fit LOG --method thermal``: one thermal gyro curve per IMU (see docs/temperature.md)."""
 
 from .._errors import InputError
+from .._output import check_output
 from ..correction._log_fit import parse_segment
 from ..models._thermal import save_thermal
 from ..thermal_log import fit_thermal_log
@@ -30,8 +31,10 @@ def run_thermal_fit(args):
     output = getattr(args, "output", None)
     if not output:
         raise InputError("give the output model file with -o FILE")
+    check_output(output, inputs=[args.input], force=getattr(args, "force", False))
     models, prov = fit_thermal_log(args.input, method=args.thermal_fit, segments=_segments(args))
-    save_thermal(output, models, force=getattr(args, "force", False), source=prov)
+    save_thermal(output, models, force=getattr(args, "force", False), source=prov,
+                 inputs=[args.input])
     print(f"{args.input}: thermal curves ({args.thermal_fit}) on {prov['choice']}")
     for k, m in models.items():
         s = m.summary()

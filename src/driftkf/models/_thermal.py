@@ -488,13 +488,16 @@ class ThermalDrift:
                 f"range={self.t_min_:.1f}..{self.t_max_:.1f} degC)")
 
 
-def save_thermal(path, models, *, force=False, source=None):
-    """Write thermal curves, one per IMU instance (``{0: ThermalDrift, 1: ...}``), as JSON."""
+def save_thermal(path, models, *, force=False, source=None, inputs=()):
+    """Write thermal curves, one per IMU instance (``{0: ThermalDrift, 1: ...}``), as JSON.
+
+    ``inputs``: files the output must not overwrite (the log it was fitted on).
+    """
     if not models:
         raise InputError("no thermal model to save")
     d = {"format": THERMAL_FORMAT, "version": 1, "source": source,
          "imus": {str(int(k)): m.to_dict() for k, m in models.items()}}
-    atomic_write_text(path, json.dumps(d, indent=2) + "\n", force=force)
+    atomic_write_text(path, json.dumps(d, indent=2) + "\n", force=force, inputs=inputs)
 
 
 def load_thermal(path_or_dict):
