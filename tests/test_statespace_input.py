@@ -164,3 +164,15 @@ def test_coefficient_states_learn_the_curve_as_bayesian_regression():
     assert rel < 0.05
     walking = thermal_coefficient_states(DT, prior_std=1e-3, walk_std=1e-6)
     assert np.all(np.diag(walking.Q) > 0) and walking.to_step(10 * DT).Q[0, 0] > walking.Q[0, 0]
+
+
+def test_ukf_refuses_a_drift_with_an_input():
+    from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+    from driftkf import InputError
+    rng = np.random.default_rng(6)
+    th, _, _ = _thermal(rng)
+    ukf = UnscentedKalmanFilter(dim_x=1, dim_z=1, dt=DT, hx=lambda x: x[:1], fx=lambda x, dt: x,
+                                points=MerweScaledSigmaPoints(1, 0.1, 2.0, 0.0))
+    with pytest.raises(InputError, match="known input"):
+        augment(ukf, thermal_state_space(th, 0, DT), measurement_rows=0)
