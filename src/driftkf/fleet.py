@@ -8,8 +8,10 @@ function, :func:`correct_one`, runs on every backend:
 ``serial``
     In this process, one log after the other (``workers=1``).
 ``processes``
-    A :class:`concurrent.futures.ProcessPoolExecutor` of ``workers``
-    processes on this machine (the default for several logs).
+    ``workers`` spawned processes on this machine (the default for several
+    logs; :mod:`driftkf._procpool`), one log at a time each. A worker that
+    dies costs only the log it was running, resubmitted once; workers die
+    with the parent (never orphans).
 ``dask``
     A Dask distributed cluster (``scheduler="tcp://host:8786"``): one
     :meth:`distributed.Client.submit` per log, with a deterministic task key
@@ -32,6 +34,11 @@ duplicated.
 
 A log that fails (unreadable, no still segment, ...) gets a ``failed`` row
 with the one-line reason; it never stops the others.
+
+Interrupted (Ctrl-C), a run stops the work at once (local workers are
+terminated, pending Dask tasks cancelled), writes ``fleet.csv`` and
+``fleet.json`` for the logs that finished and raises
+:class:`FleetInterrupted` (the command line exits 130).
 """
 
 from __future__ import annotations
@@ -52,9 +59,11 @@ from dataclasses import dataclass, field
 
 from ._errors import DriftKFError, InputError
 from ._output import atomic_write_text, json_ready
+from ._procpool import Interrupted, run_tasks
 
 __all__ = ["run_fleet", "correct_one", "correct_logs", "output_names", "task_key", "FleetReport",
-           "FLEET_CSV", "FLEET_JSON", "FLEET_COLUMNS", "BACKENDS", "DASK_INSTALL_HINT"]
+           "FleetInterrupted", "check_scheduler_address", "FLEET_CSV", "FLEET_JSON",
+           "FLEET_COLUMNS", "BACKENDS", "DASK_INSTALL_HINT"]
 
 FLEET_CSV = "fleet.csv"
 FLEET_JSON = "fleet.json"
@@ -129,6 +138,11 @@ def task_key(path, outdir, options):
 
 # ------------------------------------------------------------------- one log, one task
 
+def _temporary_pattern(name):
+    """The names :func:`driftkf._output.atomic_dir` gives the temporaries of ``name``."""
+    return re.compile(r"^\.(tmp|old)-" + re.escape(name) + "-" + _TEMP_SUFFIX + "$")
+
+
 def remove_stale_temporaries(outdir):
     """Remove the temporary folders an interrupted task for ``outdir`` left behind.
 
@@ -137,7 +151,7 @@ def remove_stale_temporaries(outdir):
     makes) beside ``outdir`` are touched.
     """
     parent, name = os.path.split(os.path.abspath(outdir))
-    pattern = re.compile(r"^\.(tmp|old)-" + re.escape(name) + "-" + _TEMP_SUFFIX + "$")
+    pattern = _temporary_pattern(name)
     removed = []
     try:
         entries = os.listdir(parent)
@@ -330,6 +344,13 @@ class FleetReport:
         Output sub-folder name of each log.
     seconds : float
         Wall time of the whole run.
+    details : dict
+        The backend's settings (``workers``, ``scheduler``...); local
+        processes add ``resubmitted``, the logs resubmitted after their
+        worker died.
+    interrupted : bool
+        The run was interrupted: ``outcomes`` hold only the logs that
+        finished, and ``unfinished`` the others (as given).
     """
 
     outdir: str
@@ -338,6 +359,8 @@ class FleetReport:
     names: list
     seconds: float = 0.0
     details: dict = field(default_factory=dict)
+    interrupted: bool = False
+    unfinished: list = field(default_factory=list)
 
     @property
     def rows(self):
@@ -353,10 +376,12 @@ class FleetReport:
         return json_ready({
             "format": "driftkf-fleet", "version": 1, "output": os.path.abspath(self.outdir),
             "backend": dict(self.details, name=self.backend), "seconds": self.seconds,
-            "counts": self.counts(),
+            "counts": self.counts(), "interrupted": self.interrupted,
+            "unfinished": list(self.unfinished),
             "logs": [{"log": o["input"], "output": n, "status": o["status"],
                       "reason": o.get("reason", ""), "mode": o.get("mode"),
-                      "seconds": o["seconds"]} for o, n in zip(self.outcomes, self.names)],
+                      "seconds": o["seconds"], "attempts": o.get("attempts")}
+                     for o, n in zip(self.outcomes, self.names)],
             "columns": list(FLEET_COLUMNS), "rows": self.rows,
         })
 
@@ -371,15 +396,42 @@ class FleetReport:
 
 # ---------------------------------------------------------------------------- backends
 
-def _lost(path, outdir, exc):
+def _lost(path, outdir, why):
     return _finish({"input": path, "outdir": outdir}, "failed", time.perf_counter(),
-                   reason=f"worker lost: {_one_line(exc)}")
+                   reason=f"worker lost: {why}")
+
+
+class _Stopped(KeyboardInterrupt):
+    """A backend was interrupted: ``outcomes`` (None where unfinished), ``running`` (indices
+    of the logs whose half-written temporaries may be removed), ``details``."""
+
+    def __init__(self, outcomes, running, details):
+        super().__init__("interrupted")
+        self.outcomes, self.running, self.details = outcomes, running, details
+
+
+class FleetInterrupted(KeyboardInterrupt):
+    """:func:`run_fleet` was interrupted (Ctrl-C); ``report`` holds the logs that finished
+    (also written to ``fleet.csv`` / ``fleet.json``)."""
+
+    def __init__(self, report):
+        self.report = report
+        done, todo = len(report.outcomes), len(report.unfinished)
+        super().__init__(f"interrupted: {done} of {done + todo} logs finished, listed in "
+                         f"{os.path.join(report.outdir, FLEET_CSV)}; run again for the "
+                         f"{todo} others (complete outputs are skipped)")
+
+    def __str__(self):
+        return self.args[0]
 
 
 def _run_serial(jobs, options, tick):
-    out = []
-    for path, outdir in jobs:
-        out.append(correct_one(path, outdir, options))
+    out = [None] * len(jobs)
+    for i, (path, outdir) in enumerate(jobs):
+        try:
+            out[i] = dict(correct_one(path, outdir, options), attempts=1)
+        except KeyboardInterrupt:
+            raise _Stopped(out, [i], {}) from None
         tick()
     return out, {}
 
@@ -410,24 +462,35 @@ def _single_threaded_blas():
                 os.environ.pop(k, None)
 
 
-def _run_processes(jobs, options, workers, tick):
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+def _run_processes(jobs, options, workers, tick, task=None):
+    """Local worker processes (:mod:`driftkf._procpool`): a worker that dies costs the log
+    it was running, which is resubmitted once; the logs not started go on."""
+    task = task or correct_one
+    details = {"workers": workers}
 
-    out = [None] * len(jobs)
-    # spawn: no fork of a process that may hold threads (numba, tqdm)
-    ctx = multiprocessing.get_context("spawn")
-    with _single_threaded_blas(), ProcessPoolExecutor(max_workers=workers,
-                                                      mp_context=ctx) as pool:
-        futures = {pool.submit(correct_one, p, d, options): i for i, (p, d) in enumerate(jobs)}
-        for fut in as_completed(futures):
-            i = futures[fut]
-            try:
-                out[i] = fut.result()
-            except Exception as exc:  # the worker process died (BrokenProcessPool)
-                out[i] = _lost(*jobs[i], exc)
-            tick()
-    return out, {"workers": workers}
+    def outcome(i, o):
+        path, outdir = jobs[i]
+        if o.done and o.error:  # correct_one does not raise: a bug, reported per log
+            last = o.error.strip().splitlines()[-1] if o.error.strip() else "error"
+            return _finish({"input": path, "outdir": outdir}, "failed", time.perf_counter(),
+                           reason="internal error " + last, traceback=o.error,
+                           attempts=o.attempts)
+        if o.done:
+            return dict(o.value, attempts=o.attempts)
+        if o.lost:
+            return dict(_lost(path, outdir, o.lost), attempts=o.attempts)
+        return None
+
+    with _single_threaded_blas():
+        try:
+            results = run_tasks(task, [(p, d, options) for p, d in jobs], workers,
+                                resubmit=1, on_finish=lambda i, o: tick())
+        except Interrupted as stop:
+            out = [outcome(i, o) for i, o in enumerate(stop.outcomes)]
+            details["resubmitted"] = sum(o.attempts > 1 for o in stop.outcomes)
+            raise _Stopped(out, stop.running, details) from None
+    details["resubmitted"] = sum(o.attempts > 1 for o in results)
+    return [outcome(i, o) for i, o in enumerate(results)], details
 
 
 def import_distributed():
@@ -439,16 +502,63 @@ def import_distributed():
     return distributed
 
 
-def _run_dask(jobs, options, scheduler, retries, tick, timeout):
-    distributed = import_distributed()
+#: Dask protocols whose address is ``host:port``.
+_HOST_PORT_SCHEMES = ("tcp", "tls", "ws", "wss")
+
+
+def check_scheduler_address(address):
+    """Refuse a Dask scheduler address that cannot work, before waiting on it.
+
+    Raises
+    ------
+    InputError
+        Not ``protocol://host:port`` (``tcp://`` is assumed when no protocol is
+        given, as Dask does), an unknown protocol, or a host that does not resolve.
+    """
+    import socket
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+    from distributed.comm.registry import get_backend
+
+    text = f"--scheduler {address!r} is not a Dask scheduler address (tcp://host:8786)"
+    if not isinstance(address, str) or not address.strip():
+        raise InputError(text)
     try:
-        client = distributed.Client(scheduler, timeout=timeout, set_as_default=False)
-    except (OSError, TimeoutError) as exc:
+        scheme, location = parse_address(address)
+        get_backend(scheme)
+        if scheme not in _HOST_PORT_SCHEMES:
+            return
+        host, port = parse_host_port(location)
+    except (ValueError, TypeError) as exc:
+        raise InputError(f"{text}: {_one_line(exc)}") from None
+    if not 0 < int(port) < 65536 or any(c.isspace() for c in host):
+        raise InputError(text)
+    try:
+        socket.getaddrinfo(host or None, int(port), type=socket.SOCK_STREAM)
+    except OSError as exc:
+        raise InputError(f"--scheduler {address!r}: cannot resolve host {host!r}: "
+                         f"{exc.strerror or exc}") from None
+
+
+def _connect(scheduler, timeout):
+    """A Dask client on ``scheduler``, or InputError (bad or unreachable address)."""
+    distributed = import_distributed()
+    check_scheduler_address(scheduler)
+    try:
+        return distributed.Client(scheduler, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
         raise InputError(f"cannot connect to the Dask scheduler at {scheduler}: "
                          f"{_one_line(exc)}") from None
+
+
+def _run_dask(jobs, options, client, scheduler, retries, tick):
+    distributed = import_distributed()
     out = [None] * len(jobs)
+    futures = {}
     try:
         threads = client.nthreads()
+        details = {"scheduler": scheduler, "retries": retries, "workers": len(threads),
+                   "threads_per_worker": sorted(set(threads.values()))}
         # pure=False: a correction writes files, it is not a value Dask may cache
         # or deduplicate by content; the explicit key makes re-submissions the same task.
         futures = {client.submit(correct_one, p, d, options, key=task_key(p, d, options),
@@ -459,13 +569,54 @@ def _run_dask(jobs, options, scheduler, retries, tick, timeout):
             try:
                 out[i] = fut.result()
             except Exception as exc:  # KilledWorker after too many lost workers, cancelled
-                out[i] = _lost(*jobs[i], exc)
+                out[i] = _lost(*jobs[i], _one_line(exc))
             tick()
+    except KeyboardInterrupt:
+        # Pending tasks are cancelled; a task already running on a worker finishes there
+        # (Dask cannot stop it), so its temporary folder is left to it.
+        with contextlib.suppress(Exception):
+            client.cancel(list(futures), force=True)
+        raise _Stopped(out, [], details) from None
     finally:
         client.close()
-    details = {"scheduler": scheduler, "retries": retries, "workers": len(threads),
-               "threads_per_worker": sorted(set(threads.values()))}
     return out, details
+
+
+def _check_output_folder(outdir):
+    """OUT/ is a folder or can be made one: refuse before anything is created."""
+    path = os.path.abspath(outdir)
+    if os.path.lexists(path) and not os.path.isdir(path):
+        raise InputError(f"{outdir} exists and is not a folder")
+    parent = path
+    while not os.path.lexists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise InputError(f"cannot create the output folder {outdir}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"cannot create or write the output folder {outdir}: "
+                         f"{parent} is not writable")
+
+
+def _refuse_inputs_among_outputs(paths, jobs, outdir):
+    """No log may lie where this run writes, replaces (--force) or cleans up."""
+    inputs = {os.path.realpath(p): p for p in paths}
+    top = os.path.realpath(outdir)
+    for name in (FLEET_CSV, FLEET_JSON):
+        if os.path.join(top, name) in inputs:
+            raise InputError(f"{inputs[os.path.join(top, name)]} is an input and the fleet "
+                             f"summary would overwrite it; choose another output folder")
+    for real, given in inputs.items():
+        for _, out in jobs:
+            mine = os.path.realpath(out)
+            if real == mine or real.startswith(mine + os.sep):
+                raise InputError(f"{given} is inside the output folder {out}, which this run "
+                                 f"writes (and replaces with --force); choose another "
+                                 f"output folder")
+            parent, name = os.path.split(mine)
+            if os.path.dirname(real) == parent and \
+                    _temporary_pattern(name).match(os.path.basename(real)):
+                raise InputError(f"{given} has the name of a temporary of this run, which "
+                                 f"would remove it; rename it or choose another output folder")
 
 
 def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots=True,
@@ -512,8 +663,14 @@ def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots
     Raises
     ------
     InputError
-        Bad arguments, Dask missing, or the scheduler unreachable. A bad log
-        never raises: it gets a ``failed`` row.
+        Bad arguments (a log given twice, an output folder that cannot be
+        one, a log where the run writes), Dask missing, or the scheduler
+        address bad or unreachable: all checked before ``outdir`` is
+        created. A bad log never raises: it gets a ``failed`` row.
+    FleetInterrupted
+        On Ctrl-C (a ``KeyboardInterrupt``), once the work is stopped and
+        the summary of the logs that finished is written; its ``report``
+        is that summary.
     """
     paths = [os.fspath(p) for p in paths]
     if not paths:
@@ -524,42 +681,61 @@ def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots
         raise InputError("--workers must be at least 1")
     if scheduler is not None:
         import_distributed()  # fail before touching anything
+        check_scheduler_address(scheduler)
+    # Everything that can be refused is refused before OUT/ is created.
     outdir = os.fspath(outdir)
-    os.makedirs(outdir, exist_ok=True)
     names = output_names(paths)
+    _check_output_folder(outdir)
     jobs = [(os.path.abspath(p), os.path.abspath(os.path.join(outdir, n)))
             for p, n in zip(paths, names)]
+    _refuse_inputs_among_outputs(paths, jobs, outdir)
     options = dict(correct_kwargs, force=bool(force), plots=bool(plots))
+    client = _connect(scheduler, connect_timeout) if scheduler is not None else None
+    try:
+        os.makedirs(outdir, exist_ok=True)
+    except OSError as exc:
+        if client is not None:
+            client.close()
+        raise InputError(f"cannot create the output folder {outdir}: {_one_line(exc)}") from None
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(jobs), desc="logs", unit="log", file=sys.stderr)
     tick = bar.update if bar is not None else (lambda n=1: None)
     start = time.perf_counter()
+    stopped = None
     try:
-        if scheduler is not None:
+        if client is not None:
             backend = "dask"
-            outcomes, details = _run_dask(jobs, options, scheduler, int(retries), tick,
-                                          connect_timeout)
+            outcomes, details = _run_dask(jobs, options, client, scheduler, int(retries), tick)
         else:
             if workers is None:
                 workers = min(len(jobs), os.cpu_count() or 1)
             workers = min(int(workers), len(jobs))
-            if workers <= 1:
-                backend = "serial"
+            backend = "serial" if workers <= 1 else "processes"
+            if backend == "serial":
                 outcomes, details = _run_serial(jobs, options, tick)
             else:
-                backend = "processes"
                 outcomes, details = _run_processes(jobs, options, workers, tick)
+    except _Stopped as stop:
+        stopped, outcomes, details = stop, stop.outcomes, stop.details
+        if backend != "dask":  # the workers are gone: their half-written folders go too
+            for i in stop.running:
+                remove_stale_temporaries(jobs[i][1])
     finally:
         if bar is not None:
             bar.close()
     for o, p in zip(outcomes, paths):
-        o["input"] = p  # as given, not the absolute path the task saw
-    report = FleetReport(outdir, backend, outcomes, names, time.perf_counter() - start,
-                         details)
+        if o is not None:
+            o["input"] = p  # as given, not the absolute path the task saw
+    done = [k for k, o in enumerate(outcomes) if o is not None]
+    report = FleetReport(outdir, backend, [outcomes[k] for k in done], [names[k] for k in done],
+                         time.perf_counter() - start, details, interrupted=stopped is not None,
+                         unfinished=[p for p, o in zip(paths, outcomes) if o is None])
     if write_summary:
         report.write()
+    if stopped is not None:
+        raise FleetInterrupted(report) from None
     return report
 
 

@@ -80,7 +80,7 @@ def _report(result, outdir, written):
 
 def run(args):
     from ..correction import correct_log, load_models, write_correction
-    from ..fleet import run_fleet
+    from ..fleet import FleetInterrupted, run_fleet
     from .._errors import InputError
 
     if args.workers is not None and args.workers < 1:
@@ -99,9 +99,13 @@ def run(args):
         if not args.quiet:
             _report(result, args.output, written)
         return 0
-    report = run_fleet(args.logs, args.output, workers=args.workers, scheduler=args.scheduler,
-                       retries=args.retries, force=args.force, plots=not args.no_plots,
-                       progress=not args.quiet, **kwargs)
+    try:
+        report = run_fleet(args.logs, args.output, workers=args.workers,
+                           scheduler=args.scheduler, retries=args.retries, force=args.force,
+                           plots=not args.no_plots, progress=not args.quiet, **kwargs)
+    except FleetInterrupted as stop:  # Ctrl-C: the summary of what finished is written
+        print(f"driftkf correct: {stop}", file=sys.stderr)
+        return 130
     for o in report.outcomes:
         if o["status"] == "failed":
             print(f"driftkf correct: error: {o['input']}: {o['reason']}", file=sys.stderr)

@@ -1,0 +1,366 @@
+"""Local worker processes for the fleet: a lost worker costs one task, and nothing outlives us.
+
+:class:`concurrent.futures.ProcessPoolExecutor` breaks as a whole when one
+worker dies: every pending task, started or not, fails with
+``BrokenProcessPool``. :func:`run_tasks` instead gives each worker one task
+at a time over its own pipe, so when a worker dies the parent knows the
+one task it held; that task alone is resubmitted (``resubmit`` times) to a
+fresh worker, and the others go on.
+
+Workers never outlive the parent, by two means:
+
+- on Linux, ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` (through :mod:`ctypes`):
+  the kernel kills the worker the moment the parent dies, whatever the
+  worker is doing. The signal is tied to the parent *thread* that started
+  the worker; :func:`run_tasks` starts and stops all its workers in the
+  calling thread, so that thread outlives them.
+- everywhere, a *lifeline*: a pipe whose only writing end the parent holds.
+  A daemon thread in the worker blocks reading it; when the parent dies,
+  the operating system closes that end, the read ends, and the thread ends
+  the worker (``os._exit``). That thread needs the interpreter lock, so a
+  worker inside a long C call that holds it exits when the call returns.
+
+An interrupt (``KeyboardInterrupt`` in the parent) terminates the workers
+(SIGTERM, then SIGKILL after ``grace`` seconds) and raises
+:class:`Interrupted` with what finished. Workers ignore SIGINT themselves (a
+Ctrl-C in a terminal reaches the whole process group): the parent decides.
+"""
+
+from __future__ import annotations
+
+import collections
+import ctypes
+import ctypes.util
+import os
+import signal
+import sys
+import threading
+import traceback
+from dataclasses import dataclass
+
+__all__ = ["run_tasks", "TaskOutcome", "Interrupted"]
+
+#: Exit code of a worker whose parent is gone (nobody reads it; it tells a ``ps`` reader).
+_PARENT_GONE_EXIT = 3
+#: Workers that die before they are ready, in a row, before the pool gives up.
+_MAX_START_FAILURES = 3
+_PR_SET_PDEATHSIG = 1
+
+
+@dataclass
+class TaskOutcome:
+    """What became of one task.
+
+    Attributes
+    ----------
+    done : bool
+        The task returned (``value``) or raised (``error``) in a worker.
+    value : object
+        Its return value.
+    error : str
+        The formatted traceback when the task raised.
+    attempts : int
+        Workers the task was run on (more than 1: a worker died under it).
+    lost : str
+        Why the task has no result: the worker died under it ``resubmit + 1``
+        times, or workers could not start (one line).
+    deaths : list of str
+        How each worker that died under it ended (``killed by SIGKILL``).
+    """
+
+    done: bool = False
+    value: object = None
+    error: str = ""
+    attempts: int = 0
+    lost: str = ""
+    deaths: list = None
+
+    def __post_init__(self):
+        if self.deaths is None:
+            self.deaths = []
+
+    @property
+    def finished(self):
+        return self.done or bool(self.lost)
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was interrupted; the workers are stopped.
+
+    Attributes
+    ----------
+    outcomes : list of TaskOutcome
+        One per task (unfinished ones have ``finished`` false).
+    running : list of int
+        Tasks that were running when the workers were stopped.
+    """
+
+    def __init__(self, outcomes, running):
+        super().__init__("interrupted")
+        self.outcomes = outcomes
+        self.running = running
+
+
+# ------------------------------------------------------------------- worker side
+
+def _die_with_parent(lifeline, parent_pid):
+    """Arrange for this worker to end when its parent does (see the module docstring)."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # no libc.prctl: the lifeline still works
+            pass
+    if hasattr(os, "getppid") and os.name == "posix" and os.getppid() != parent_pid:
+        os._exit(_PARENT_GONE_EXIT)  # the parent died before prctl took effect
+
+    def watch():
+        try:
+            lifeline.recv()  # the parent never writes: this returns when it is gone
+        except BaseException:  # EOFError, OSError: the writing end closed
+            pass
+        os._exit(_PARENT_GONE_EXIT)
+
+    threading.Thread(target=watch, name="driftkf-parent-watch", daemon=True).start()
+
+
+def _worker_main(task, conn, lifeline, parent_pid):
+    """Run tasks received on ``conn`` one at a time until told to stop (None) or orphaned."""
+    _die_with_parent(lifeline, parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):  # the parent blocked SIGINT around our start
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    conn.send(("ready", os.getpid()))
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        index, args = msg
+        try:
+            reply = ("done", index, task(*args))
+        except Exception:
+            reply = ("error", index, traceback.format_exc())
+        try:
+            conn.send(reply)  # pickled whole before a byte is written
+        except OSError:  # the parent is gone
+            return
+        except Exception as exc:  # an unpicklable result
+            conn.send(("error", index, f"result not sent back: {type(exc).__name__}: {exc}"))
+
+
+# ------------------------------------------------------------------- parent side
+
+class _Worker:
+    __slots__ = ("proc", "conn", "lifeline", "task", "ready")
+
+    def __init__(self, proc, conn, lifeline):
+        self.proc, self.conn, self.lifeline = proc, conn, lifeline
+        self.task = None
+        self.ready = False
+
+
+def _start_worker(ctx, task, pool):
+    """Start one worker and add it to ``pool``."""
+    conn, child_conn = ctx.Pipe(duplex=True)
+    life_r, life_w = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_worker_main, args=(task, child_conn, life_r, os.getpid()),
+                       name="driftkf-worker", daemon=True)
+    # SIGINT blocked while the child starts: it inherits the mask, so a Ctrl-C during its
+    # interpreter start-up (a second or more) does not print a KeyboardInterrupt traceback
+    # from it. The parent gets a signal that came meanwhile when the mask is restored,
+    # once the worker is in the pool (so the interrupt handling stops it too).
+    masked = hasattr(signal, "pthread_sigmask") and \
+        threading.current_thread() is threading.main_thread()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if masked else None
+    try:
+        proc.start()
+        pool.append(_Worker(proc, conn, life_w))
+        child_conn.close()
+        life_r.close()
+    finally:
+        if masked:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def describe_exit(code):
+    """``killed by SIGKILL`` / ``exit code 1`` for a process exit code."""
+    if code is None:
+        return "still running"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+def _stop(pool, *, graceful, grace):
+    """End every worker: ask (graceful) or terminate, wait ``grace`` s, then kill."""
+    for w in pool:
+        if graceful:
+            try:
+                w.conn.send(None)
+            except OSError:
+                pass
+        else:
+            w.proc.terminate()
+    for w in pool:
+        w.proc.join(grace)
+        if w.proc.is_alive():
+            w.proc.kill()
+            w.proc.join(grace)
+        for c in (w.conn, w.lifeline):
+            c.close()
+    pool.clear()
+
+
+def run_tasks(task, jobs, workers, *, resubmit=1, on_finish=None, grace=2.0):
+    """Run ``task(*args)`` for every ``args`` in ``jobs`` on ``workers`` spawned processes.
+
+    Parameters
+    ----------
+    task : callable
+        Importable by name in a fresh interpreter (a module-level function).
+    jobs : sequence of tuple
+        Arguments of each task (picklable).
+    workers : int
+        Processes (at most one per task).
+    resubmit : int
+        Times a task whose worker died under it is given to another worker;
+        after that it is ``lost``.
+    on_finish : callable, optional
+        ``on_finish(index, outcome)`` in the parent as each task finishes.
+    grace : float
+        Seconds a worker gets to end before it is killed.
+
+    Returns
+    -------
+    list of TaskOutcome
+        In the order of ``jobs``.
+
+    Raises
+    ------
+    Interrupted
+        On ``KeyboardInterrupt``, once the workers are stopped.
+    """
+    import multiprocessing
+    from multiprocessing.connection import wait
+
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process holding threads
+    outcomes = [TaskOutcome() for _ in jobs]
+    pending = collections.deque(range(len(jobs)))
+    pool = []
+    start_failures = 0
+    on_finish = on_finish or (lambda i, o: None)
+
+    def finish(i):
+        on_finish(i, outcomes[i])
+
+    def give(w):
+        i = pending.popleft()
+        try:
+            w.conn.send((i, jobs[i]))
+        except OSError:  # the worker is dead already: the task did not start
+            pending.appendleft(i)
+            w.proc.kill()
+            return
+        w.task = i
+        outcomes[i].attempts += 1
+
+    def receive(w):
+        """Read every message the worker sent; False when its pipe is closed."""
+        try:
+            while w.conn.poll():
+                msg = w.conn.recv()
+                if msg[0] == "ready":
+                    w.ready = True
+                    continue
+                _, i, payload = msg
+                o = outcomes[i]
+                o.done = True
+                if msg[0] == "done":
+                    o.value = payload
+                else:
+                    o.error = payload
+                w.task = None
+                finish(i)
+        except (EOFError, OSError):
+            return False
+        return True
+
+    def buried(w):
+        """The worker died: its task, if any, goes back once or is lost."""
+        nonlocal start_failures
+        w.proc.join(grace)
+        how = describe_exit(w.proc.exitcode)
+        for c in (w.conn, w.lifeline):
+            c.close()
+        pool.remove(w)
+        if w.ready:
+            start_failures = 0
+        else:
+            start_failures += 1
+        i, w.task = w.task, None
+        if i is None:
+            return
+        o = outcomes[i]
+        if not w.ready:  # it never read the task: the task did not run
+            o.attempts -= 1
+            pending.appendleft(i)
+            return
+        o.deaths.append(how)
+        if o.attempts <= resubmit:
+            pending.appendleft(i)
+        else:
+            o.lost = (f"the worker process died under it {o.attempts} times "
+                      f"({', '.join(o.deaths)}); it was resubmitted {resubmit} time"
+                      f"{'s' if resubmit != 1 else ''}, not again")
+            finish(i)
+
+    def busy():
+        return any(w.task is not None for w in pool)
+
+    def reap():
+        for w in list(pool):
+            if not w.proc.is_alive():
+                receive(w)  # a result sent just before it died still counts
+                buried(w)
+
+    try:
+        while pending or busy():
+            reap()
+            if start_failures >= _MAX_START_FAILURES:
+                for i in pending:
+                    outcomes[i].lost = (f"worker processes end as they start "
+                                        f"({start_failures} in a row)")
+                    finish(i)
+                pending.clear()  # and wait for the tasks still running, if any
+            while len(pool) < min(workers, sum(w.task is not None for w in pool)
+                                  + len(pending)):
+                _start_worker(ctx, task, pool)
+            for w in pool:
+                if w.task is None and pending and w.proc.is_alive():
+                    give(w)
+            if not busy():
+                continue
+            ready = set(wait([w.conn for w in pool] + [w.proc.sentinel for w in pool]))
+            for w in pool:
+                if w.conn in ready and not receive(w) and w.proc.is_alive():
+                    w.proc.kill()  # its pipe broke: it cannot report any more
+                    w.proc.join(grace)
+            reap()
+    except KeyboardInterrupt:
+        for w in pool:
+            try:
+                receive(w)  # results already sent are kept
+            except Exception:  # a message cut by the interrupt: that task is unfinished
+                pass
+        running = [w.task for w in pool if w.task is not None]
+        _stop(pool, graceful=False, grace=grace)
+        raise Interrupted(outcomes, running) from None
+    finally:
+        _stop(pool, graceful=True, grace=grace)
+    return outcomes
