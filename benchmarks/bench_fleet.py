@@ -7,7 +7,7 @@ backend corrects all of them into its own fresh folder (``--plots`` to also
 draw the PNGs, off by default) through :func:`driftkf.fleet.run_fleet`:
 
 - serial: ``workers=1``, in this process (the reference of the ratios);
-- processes: ``workers=2`` (ProcessPoolExecutor, spawn);
+- processes: ``workers=2`` (driftkf._procpool: spawned workers, one log each at a time);
 - dask: a ``LocalCluster(n_workers=2, threads_per_worker=1, processes=True)``
   on the loopback; its start-up is timed separately and not in the ratio.
 

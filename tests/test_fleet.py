@@ -355,7 +355,7 @@ def test_local_processes_equal_serial_and_get_one_blas_thread(serial_run, real_d
         monkeypatch.delenv(k, raising=False)
     out = tmp_path / "procs"
     report = _run_bounded(fleet.run_fleet, _bin_logs(real_data), out, workers=2, plots=False)
-    assert report.backend == "processes" and report.details == {"workers": 2}
+    assert report.backend == "processes" and report.details == {"workers": 2, "resubmitted": 0}
     _assert_same_outputs(serial_run[1], report)
     assert not any(k in os.environ for k in fleet._BLAS_THREAD_VARS)  # restored
     with fleet._single_threaded_blas():

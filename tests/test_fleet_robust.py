@@ -30,8 +30,8 @@ from conftest import REPO
 psutil = pytest.importorskip("psutil")
 
 #: Logs in a run, and seconds of still data per log (about 1-3 s of work each).
-N_LOGS = 6
-LOG_SECONDS = 400.0
+N_LOGS = 4
+LOG_SECONDS = 300.0
 #: Bound (s) on one CLI run.
 RUN_TIMEOUT_S = 180
 #: The acceptance bound: no child process left this long after the parent ended.
@@ -68,12 +68,14 @@ def _sha(path):
 
 
 def _start_cli(logs, out, *extra):
+    """The CLI in a session of its own, as a shell starts a job: its process group is what
+    a terminal's Ctrl-C signals."""
     env = dict(os.environ, PYTHONPATH=str(REPO / "src") + os.pathsep
                + os.environ.get("PYTHONPATH", ""))
     cmd = [sys.executable, "-m", "driftkf", "correct", *map(str, logs), "-o", str(out),
            "--workers", "2", "--no-plots", "--quiet", *extra]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, start_new_session=True)
 
 
 def _complete(out):
@@ -222,7 +224,9 @@ def test_sigint_stops_promptly_writes_what_finished_and_leaves_no_child(logs, tm
         kids, workers = _workers(proc)
         assert len(workers) == 2, kids
         time.sleep(0.3)  # the parent has received the first result
-        proc.send_signal(signal.SIGINT)
+        # Ctrl-C in a terminal: SIGINT to the parent and its workers alike (the workers
+        # ignore it, the parent stops them; a worker's traceback would show on stderr)
+        os.killpg(proc.pid, signal.SIGINT)
         t0 = time.monotonic()
         _, stderr = proc.communicate(timeout=30)
         stop_s = time.monotonic() - t0

@@ -23,7 +23,8 @@ Workers never outlive the parent, by two means:
 An interrupt (``KeyboardInterrupt`` in the parent) terminates the workers
 (SIGTERM, then SIGKILL after ``grace`` seconds) and raises
 :class:`Interrupted` with what finished. Workers ignore SIGINT themselves (a
-Ctrl-C in a terminal reaches the whole process group): the parent decides.
+Ctrl-C in a terminal reaches the whole process group), from their start:
+the parent decides.
 """
 
 from __future__ import annotations
@@ -31,12 +32,14 @@ from __future__ import annotations
 import collections
 import ctypes
 import ctypes.util
+import multiprocessing
 import os
 import signal
 import sys
 import threading
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from multiprocessing.connection import wait
 
 __all__ = ["run_tasks", "TaskOutcome", "Interrupted"]
 
@@ -73,11 +76,7 @@ class TaskOutcome:
     error: str = ""
     attempts: int = 0
     lost: str = ""
-    deaths: list = None
-
-    def __post_init__(self):
-        if self.deaths is None:
-            self.deaths = []
+    deaths: list = field(default_factory=list)
 
     @property
     def finished(self):
@@ -127,9 +126,7 @@ def _die_with_parent(lifeline, parent_pid):
 def _worker_main(task, conn, lifeline, parent_pid):
     """Run tasks received on ``conn`` one at a time until told to stop (None) or orphaned."""
     _die_with_parent(lifeline, parent_pid)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "pthread_sigmask"):  # the parent blocked SIGINT around our start
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as started; the parent decides
     conn.send(("ready", os.getpid()))
     while True:
         try:
@@ -168,21 +165,21 @@ def _start_worker(ctx, task, pool):
     life_r, life_w = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_worker_main, args=(task, child_conn, life_r, os.getpid()),
                        name="driftkf-worker", daemon=True)
-    # SIGINT blocked while the child starts: it inherits the mask, so a Ctrl-C during its
-    # interpreter start-up (a second or more) does not print a KeyboardInterrupt traceback
-    # from it. The parent gets a signal that came meanwhile when the mask is restored,
-    # once the worker is in the pool (so the interrupt handling stops it too).
-    masked = hasattr(signal, "pthread_sigmask") and \
-        threading.current_thread() is threading.main_thread()
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if masked else None
+    # SIGINT ignored while the child is started: an ignored signal stays ignored across
+    # exec, and Python keeps it so, so a Ctrl-C during the worker's interpreter start-up
+    # (a second or more, before _worker_main runs) does not print a KeyboardInterrupt
+    # traceback from it. The parent ignores a Ctrl-C only during the fork and exec
+    # themselves (milliseconds). Only the main thread may set handlers.
+    swap = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if swap else None
     try:
         proc.start()
-        pool.append(_Worker(proc, conn, life_w))
-        child_conn.close()
-        life_r.close()
+        pool.append(_Worker(proc, conn, life_w))  # in the pool before a Ctrl-C can come
     finally:
-        if masked:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if swap:
+            signal.signal(signal.SIGINT, signal.SIG_DFL if old is None else old)
+    child_conn.close()
+    life_r.close()
 
 
 def describe_exit(code):
@@ -246,9 +243,6 @@ def run_tasks(task, jobs, workers, *, resubmit=1, on_finish=None, grace=2.0):
     Interrupted
         On ``KeyboardInterrupt``, once the workers are stopped.
     """
-    import multiprocessing
-    from multiprocessing.connection import wait
-
     ctx = multiprocessing.get_context("spawn")  # no fork of a process holding threads
     outcomes = [TaskOutcome() for _ in jobs]
     pending = collections.deque(range(len(jobs)))

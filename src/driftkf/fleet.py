@@ -52,6 +52,7 @@ import math
 import os
 import re
 import shutil
+import socket
 import sys
 import time
 import traceback
@@ -515,7 +516,6 @@ def check_scheduler_address(address):
         Not ``protocol://host:port`` (``tcp://`` is assumed when no protocol is
         given, as Dask does), an unknown protocol, or a host that does not resolve.
     """
-    import socket
     from distributed.comm import parse_address
     from distributed.comm.addressing import parse_host_port
     from distributed.comm.registry import get_backend
