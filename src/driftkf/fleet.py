@@ -415,12 +415,12 @@ class FleetInterrupted(KeyboardInterrupt):
     """:func:`run_fleet` was interrupted (Ctrl-C); ``report`` holds the logs that finished
     (also written to ``fleet.csv`` / ``fleet.json``)."""
 
-    def __init__(self, report):
+    def __init__(self, report, written=True):
         self.report = report
         done, todo = len(report.outcomes), len(report.unfinished)
-        super().__init__(f"interrupted: {done} of {done + todo} logs finished, listed in "
-                         f"{os.path.join(report.outdir, FLEET_CSV)}; run again for the "
-                         f"{todo} others (complete outputs are skipped)")
+        where = f", listed in {os.path.join(report.outdir, FLEET_CSV)}" if written else ""
+        super().__init__(f"interrupted: {done} of {done + todo} logs finished{where}; run "
+                         f"again for the {todo} others (complete outputs are skipped)")
 
     def __str__(self):
         return self.args[0]
@@ -465,7 +465,8 @@ def _single_threaded_blas():
 
 def _run_processes(jobs, options, workers, tick, task=None):
     """Local worker processes (:mod:`driftkf._procpool`): a worker that dies costs the log
-    it was running, which is resubmitted once; the logs not started go on."""
+    it was running, which is resubmitted once; the logs not started go on. ``task`` stands
+    in for :func:`correct_one` (same arguments and outcome; the tests use it)."""
     task = task or correct_one
     details = {"workers": workers}
 
@@ -541,9 +542,8 @@ def check_scheduler_address(address):
 
 
 def _connect(scheduler, timeout):
-    """A Dask client on ``scheduler``, or InputError (bad or unreachable address)."""
+    """A Dask client on ``scheduler`` (checked already), or InputError (unreachable)."""
     distributed = import_distributed()
-    check_scheduler_address(scheduler)
     try:
         return distributed.Client(scheduler, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
@@ -735,7 +735,7 @@ def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots
     if write_summary:
         report.write()
     if stopped is not None:
-        raise FleetInterrupted(report) from None
+        raise FleetInterrupted(report, written=write_summary) from None
     return report
 
 
