@@ -321,3 +321,40 @@ def test_a_log_inside_an_output_folder_of_the_run_is_refused(run_cli, logs, tmp_
     code, _, err = run_cli("correct", inside, logs[1], "-o", out, "--force", "--quiet")
     assert code == 2 and "inside the output folder" in err and err.count("\n") == 1, err
     assert _sha(inside) == digest and _tree(out) == ["flight0", "flight0/flight0.bin"]
+
+
+_FORKED_POOL = """
+import os, sys, time
+from concurrent.futures import ProcessPoolExecutor
+import multiprocessing
+from driftkf._procpool import exit_with_parent
+with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("fork"),
+                         initializer=exit_with_parent, initargs=(os.getpid(),)) as pool:
+    futures = [pool.submit(time.sleep, 300) for _ in range(2)]
+    print("started", flush=True)
+    time.sleep(300)
+"""
+
+
+def test_forked_pool_workers_of_a_killed_parent_exit(tmp_path):
+    """The per-sensor pool of a big log (correction/_pipeline.py) forks its workers; with
+    exit_with_parent they end with a SIGKILLed parent instead of running on."""
+    if "fork" not in __import__("multiprocessing").get_all_start_methods():
+        pytest.skip("no fork start method")
+    env = dict(os.environ, PYTHONPATH=str(REPO / "src") + os.pathsep
+               + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-c", _FORKED_POOL], env=env,
+                            stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert proc.stdout.readline().strip() == "started"
+        deadline = time.monotonic() + 30
+        while len(psutil.Process(proc.pid).children()) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        kids = psutil.Process(proc.pid).children(recursive=True)
+        assert len(kids) >= 2
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    _assert_gone_within(kids, ORPHAN_S)

@@ -37,11 +37,12 @@ import os
 import signal
 import sys
 import threading
+import time
 import traceback
 from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 
-__all__ = ["run_tasks", "TaskOutcome", "Interrupted"]
+__all__ = ["run_tasks", "TaskOutcome", "Interrupted", "exit_with_parent"]
 
 #: Exit code of a worker whose parent is gone (nobody reads it; it tells a ``ps`` reader).
 _PARENT_GONE_EXIT = 3
@@ -102,15 +103,24 @@ class Interrupted(KeyboardInterrupt):
 
 # ------------------------------------------------------------------- worker side
 
-def _die_with_parent(lifeline, parent_pid):
-    """Arrange for this worker to end when its parent does (see the module docstring)."""
+def _kill_me_with_parent():
+    """Linux: ask the kernel for SIGKILL when the parent (thread) dies; elsewhere nothing."""
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
             libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
-        except (OSError, AttributeError):  # no libc.prctl: the lifeline still works
+        except (OSError, AttributeError):  # no libc.prctl: the watch thread still works
             pass
-    if hasattr(os, "getppid") and os.name == "posix" and os.getppid() != parent_pid:
+
+
+def _parent_gone(parent_pid):
+    return os.name == "posix" and os.getppid() != parent_pid
+
+
+def _die_with_parent(lifeline, parent_pid):
+    """Arrange for this worker to end when its parent does (see the module docstring)."""
+    _kill_me_with_parent()
+    if _parent_gone(parent_pid):
         os._exit(_PARENT_GONE_EXIT)  # the parent died before prctl took effect
 
     def watch():
@@ -118,6 +128,26 @@ def _die_with_parent(lifeline, parent_pid):
             lifeline.recv()  # the parent never writes: this returns when it is gone
         except BaseException:  # EOFError, OSError: the writing end closed
             pass
+        os._exit(_PARENT_GONE_EXIT)
+
+    threading.Thread(target=watch, name="driftkf-parent-watch", daemon=True).start()
+
+
+def exit_with_parent(parent_pid, poll=0.5):
+    """Initializer of a forked pool's workers (POSIX): end when ``parent_pid`` is gone.
+
+    For :class:`concurrent.futures.ProcessPoolExecutor` workers, which
+    otherwise outlive a killed parent (blocked on a queue whose other end they
+    hold too). ``prctl(PR_SET_PDEATHSIG)`` on Linux, and a thread that checks
+    every ``poll`` seconds whether the process was re-parented.
+    """
+    _kill_me_with_parent()
+    if _parent_gone(parent_pid):
+        os._exit(_PARENT_GONE_EXIT)
+
+    def watch():
+        while not _parent_gone(parent_pid):
+            time.sleep(poll)
         os._exit(_PARENT_GONE_EXIT)
 
     threading.Thread(target=watch, name="driftkf-parent-watch", daemon=True).start()

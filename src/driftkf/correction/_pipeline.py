@@ -55,6 +55,7 @@ from ._metrics import (bias_agreement, inter_imu_lowpass_rms, overlapping_adev,
                        still_residuals)
 from ._drift_filter import attitude_model, plan_step, run_readout, still_model
 from .._errors import InputError, LogError
+from .._procpool import exit_with_parent
 from ._log_input import load_log_input
 from ._log_fit import fit_log
 from ..models._modelset import ModelSet, load_models, sha256_file
@@ -517,8 +518,11 @@ def _estimate_all(job, bar):
         from concurrent.futures import ProcessPoolExecutor, as_completed
         _FORK_JOB = job
         try:
+            # exit_with_parent: a killed parent must not leave these children running
             with ProcessPoolExecutor(max_workers=workers,
-                                     mp_context=multiprocessing.get_context("fork")) as pool:
+                                     mp_context=multiprocessing.get_context("fork"),
+                                     initializer=exit_with_parent,
+                                     initargs=(os.getpid(),)) as pool:
                 futures = {pool.submit(_estimate_in_child, k): k for k in range(n_imus)}
                 for fut in as_completed(futures):
                     k = futures[fut]
