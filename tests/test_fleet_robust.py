@@ -5,7 +5,8 @@ subprocess, or the local worker pool) and kills real processes with real signals
 logs are simulated still DataFlash logs written by :func:`driftkf.logio.write_dataflash`
 (no shared data needed). A kill lands mid-run by construction: the test waits for the
 first finished output, when both workers are busy with the next logs, and kills the
-worker that is using the CPU. Every wait is bounded.
+worker that is using the CPU. Every wait is bounded. The last test kills the parent of a
+forked ``ProcessPoolExecutor`` like the per-sensor one of the correction of big logs.
 """
 
 import csv
