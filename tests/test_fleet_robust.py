@@ -191,7 +191,17 @@ def _doomed_task(path, outdir, options):
     with open(os.path.join(outdir, "done"), "w") as fh:
         fh.write(str(os.getpid()))
     return {"input": path, "outdir": outdir, "status": "ok", "ok": True, "reason": "",
-            "seconds": 0.2}
+            "seconds": 0.2, "pdeathsig": _pdeathsig()}
+
+
+def _pdeathsig():
+    """The signal the kernel sends this process when its parent dies (Linux), else None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+    sig = ctypes.c_int(-1)
+    ctypes.CDLL(None).prctl(2, ctypes.byref(sig), 0, 0, 0)  # PR_GET_PDEATHSIG
+    return sig.value
 
 
 def test_a_log_that_kills_its_worker_twice_is_lost_alone_and_the_queue_goes_on(tmp_path):
@@ -212,7 +222,31 @@ def test_a_log_that_kills_its_worker_twice_is_lost_alone_and_the_queue_goes_on(t
         # every other log ran once, including those queued behind the doomed one
         assert (o["status"], o["attempts"]) == ("ok", 1), o
         assert (tmp_path / "out" / n / "done").exists()
+        if sys.platform.startswith("linux"):  # the kernel's half of "die with the parent"
+            assert o["pdeathsig"] == signal.SIGKILL
     assert not (tmp_path / "out" / "doomed").exists()
+
+
+def test_a_worker_ends_when_its_lifeline_closes_even_mid_task():
+    """The portable half of "die with the parent", alone: the parent lives on (so the
+    kernel's death signal never fires) and only closes its end of the lifeline."""
+    import multiprocessing
+    from driftkf import _procpool
+    pool = []
+    _procpool._start_worker(multiprocessing.get_context("spawn"), time.sleep, pool)
+    w = pool[0]
+    try:
+        assert w.conn.poll(120) and w.conn.recv()[0] == "ready"
+        w.conn.send((0, (120,)))  # a task of 2 minutes
+        time.sleep(0.5)
+        assert w.proc.is_alive()
+        w.lifeline.close()
+        w.proc.join(ORPHAN_S)
+        assert w.proc.exitcode == _procpool._PARENT_GONE_EXIT
+    finally:
+        if w.proc.is_alive():
+            w.proc.kill()
+        w.conn.close()
 
 
 # ---------------------------------------------------------------- the parent stopped

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import collections
 import ctypes
-import ctypes.util
 import multiprocessing
 import os
 import signal
@@ -107,7 +106,7 @@ def _kill_me_with_parent():
     """Linux: ask the kernel for SIGKILL when the parent (thread) dies; elsewhere nothing."""
     if sys.platform.startswith("linux"):
         try:
-            libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+            libc = ctypes.CDLL(None, use_errno=True)  # this process's symbols: libc's too
             libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
         except (OSError, AttributeError):  # no libc.prctl: the watch thread still works
             pass
