@@ -10,9 +10,11 @@ forked ``ProcessPoolExecutor`` like the per-sensor one of the correction of big 
 """
 
 import csv
+import ctypes
 import glob
 import hashlib
 import json
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -22,7 +24,7 @@ import time
 import numpy as np
 import pytest
 
-from driftkf import fleet
+from driftkf import _procpool, fleet
 from driftkf._errors import InputError
 from driftkf.logio import write_dataflash
 
@@ -198,7 +200,6 @@ def _pdeathsig():
     """The signal the kernel sends this process when its parent dies (Linux), else None."""
     if not sys.platform.startswith("linux"):
         return None
-    import ctypes
     sig = ctypes.c_int(-1)
     ctypes.CDLL(None).prctl(2, ctypes.byref(sig), 0, 0, 0)  # PR_GET_PDEATHSIG
     return sig.value
@@ -230,8 +231,6 @@ def test_a_log_that_kills_its_worker_twice_is_lost_alone_and_the_queue_goes_on(t
 def test_a_worker_ends_when_its_lifeline_closes_even_mid_task():
     """The portable half of "die with the parent", alone: the parent lives on (so the
     kernel's death signal never fires) and only closes its end of the lifeline."""
-    import multiprocessing
-    from driftkf import _procpool
     pool = []
     _procpool._start_worker(multiprocessing.get_context("spawn"), time.sleep, pool)
     w = pool[0]
@@ -328,7 +327,7 @@ def test_bad_output_folders_and_addresses_are_one_line_errors_before_anything_is
     ]
     for args, what in cases:
         t0 = time.monotonic()
-        code, stdout, err = run_cli("correct", *two, *args, "--no-plots", "--quiet")
+        code, _, err = run_cli("correct", *two, *args, "--no-plots", "--quiet")
         assert code == 2, (args, err)
         assert err.count("\n") == 1 and what in err and "Traceback" not in err, (args, err)
         assert time.monotonic() - t0 < 10, args  # no wait on a scheduler that cannot be
@@ -374,7 +373,7 @@ with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("fork"),
 def test_forked_pool_workers_of_a_killed_parent_exit(tmp_path):
     """The per-sensor pool of a big log (correction/_pipeline.py) forks its workers; with
     exit_with_parent they end with a SIGKILLed parent instead of running on."""
-    if "fork" not in __import__("multiprocessing").get_all_start_methods():
+    if "fork" not in multiprocessing.get_all_start_methods():
         pytest.skip("no fork start method")
     env = dict(os.environ, PYTHONPATH=str(REPO / "src") + os.pathsep
                + os.environ.get("PYTHONPATH", ""))

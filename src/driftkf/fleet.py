@@ -598,25 +598,35 @@ def _check_output_folder(outdir):
 
 
 def _refuse_inputs_among_outputs(paths, jobs, outdir):
-    """No log may lie where this run writes, replaces (--force) or cleans up."""
-    inputs = {os.path.realpath(p): p for p in paths}
+    """No log may lie where this run writes, replaces (--force) or cleans up.
+
+    Linear in the number of logs (a fleet may hold thousands): each log's
+    resolved path and its ancestors are looked up in the set of output folders.
+    """
     top = os.path.realpath(outdir)
-    for name in (FLEET_CSV, FLEET_JSON):
-        if os.path.join(top, name) in inputs:
-            raise InputError(f"{inputs[os.path.join(top, name)]} is an input and the fleet "
-                             f"summary would overwrite it; choose another output folder")
-    for real, given in inputs.items():
-        for _, out in jobs:
-            mine = os.path.realpath(out)
-            if real == mine or real.startswith(mine + os.sep):
-                raise InputError(f"{given} is inside the output folder {out}, which this run "
-                                 f"writes (and replaces with --force); choose another "
-                                 f"output folder")
-            parent, name = os.path.split(mine)
-            if os.path.dirname(real) == parent and \
-                    _temporary_pattern(name).match(os.path.basename(real)):
-                raise InputError(f"{given} has the name of a temporary of this run, which "
-                                 f"would remove it; rename it or choose another output folder")
+    summaries = {os.path.join(top, n) for n in (FLEET_CSV, FLEET_JSON)}
+    folders = {os.path.realpath(out): out for _, out in jobs}
+    names = {os.path.basename(real) for real in folders}
+    for given in paths:
+        real = os.path.realpath(given)
+        if real in summaries:
+            raise InputError(f"{given} is an input and the fleet summary would overwrite "
+                             f"it; choose another output folder")
+        up = real
+        while True:
+            if up in folders:
+                raise InputError(f"{given} is inside the output folder {folders[up]}, which "
+                                 f"this run writes (and replaces with --force); choose "
+                                 f"another output folder")
+            parent = os.path.dirname(up)
+            if parent == up:
+                break
+            up = parent
+        base = os.path.basename(real)
+        if os.path.dirname(real) == top and base.startswith((".tmp-", ".old-")) and any(
+                _temporary_pattern(n).match(base) for n in names if n in base):
+            raise InputError(f"{given} has the name of a temporary of this run, which would "
+                             f"remove it; rename it or choose another output folder")
 
 
 def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots=True,
