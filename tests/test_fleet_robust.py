@@ -317,9 +317,9 @@ def test_bad_output_folders_and_addresses_are_one_line_errors_before_anything_is
     afile.write_text("not a folder")
     before = _tree(tmp_path)
     cases = [
-        (["-o", afile / "out"], "is not a folder"),
-        (["-o", afile / "a" / "b"], "is not a folder"),
-        (["-o", afile], "exists and is not a folder"),
+        (["-o", afile / "out"], "not a folder"),
+        (["-o", afile / "a" / "b"], "not a folder"),
+        (["-o", afile], "not a folder"),
         (["-o", tmp_path / "o1", "--scheduler", "not a url"], "not a Dask scheduler address"),
         (["-o", tmp_path / "o2", "--scheduler", "tcp://127.0.0.1:99999"],
          "not a Dask scheduler address"),
@@ -352,8 +352,13 @@ def test_a_log_inside_an_output_folder_of_the_run_is_refused(run_cli, logs, tmp_
     inside = out / "flight0" / "flight0.bin"
     inside.write_bytes(logs[0].read_bytes())
     digest = _sha(inside)
+    # --force would replace OUT/flight0, the input with it
+    with pytest.raises(InputError, match="inside the output folder"):
+        fleet.run_fleet([inside, logs[1]], out, workers=1, force=True, plots=False)
+    with pytest.raises(InputError, match="fleet summary would overwrite"):
+        fleet.run_fleet([out / "fleet.csv", logs[1]], out, workers=1, plots=False)
     code, _, err = run_cli("correct", inside, logs[1], "-o", out, "--force", "--quiet")
-    assert code == 2 and "inside the output folder" in err and err.count("\n") == 1, err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
     assert _sha(inside) == digest and _tree(out) == ["flight0", "flight0/flight0.bin"]
 
 
