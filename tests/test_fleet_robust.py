@@ -317,9 +317,9 @@ def test_bad_output_folders_and_addresses_are_one_line_errors_before_anything_is
     afile.write_text("not a folder")
     before = _tree(tmp_path)
     cases = [
-        (["-o", afile / "out"], "not a folder"),
-        (["-o", afile / "a" / "b"], "not a folder"),
-        (["-o", afile], "not a folder"),
+        (["-o", afile / "out"], "is a file, not a folder"),
+        (["-o", afile / "a" / "b"], "is a file, not a folder"),
+        (["-o", afile], "is a file"),
         (["-o", tmp_path / "o1", "--scheduler", "not a url"], "not a Dask scheduler address"),
         (["-o", tmp_path / "o2", "--scheduler", "tcp://127.0.0.1:99999"],
          "not a Dask scheduler address"),

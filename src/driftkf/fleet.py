@@ -586,12 +586,14 @@ def _check_output_folder(outdir):
     """OUT/ is a folder or can be made one: refuse before anything is created."""
     path = os.path.abspath(outdir)
     if os.path.lexists(path) and not os.path.isdir(path):
-        raise InputError(f"{outdir} exists and is not a folder")
+        raise InputError(f"{outdir} is a file, not a folder; several logs need an output "
+                         f"folder")
     parent = path
     while not os.path.lexists(parent):
         parent = os.path.dirname(parent)
     if not os.path.isdir(parent):
-        raise InputError(f"cannot create the output folder {outdir}: {parent} is not a folder")
+        raise InputError(f"cannot create the output folder {outdir}: {parent} is a file, "
+                         f"not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise InputError(f"cannot create or write the output folder {outdir}: "
                          f"{parent} is not writable")
