@@ -39,6 +39,8 @@ LOG_SECONDS = 300.0
 RUN_TIMEOUT_S = 180
 #: The acceptance bound: no child process left this long after the parent ended.
 ORPHAN_S = 5.0
+#: fleet.correct_one's reason for a log whose output is complete already.
+SKIPPED_REASON = "complete output exists (use --force to redo it)"
 
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 
@@ -138,10 +140,6 @@ def _busiest(workers, window=0.5):
 
 # ---------------------------------------------------------------- a worker killed
 
-def fleet_skip_reason():
-    return "complete output exists (use --force to redo it)"
-
-
 def test_worker_killed_mid_log_costs_no_log_and_its_log_is_redone(logs, tmp_path):
     hashes = {p: _sha(p) for p in logs}
     out = tmp_path / "out"
@@ -166,7 +164,7 @@ def test_worker_killed_mid_log_costs_no_log_and_its_log_is_redone(logs, tmp_path
     assert len(redone) == 1, by_log
     assert table["backend"]["resubmitted"] == 1
     for name, e in by_log.items():
-        assert e["attempts"] in (1, 2) and e["reason"] in ("", fleet_skip_reason()), e
+        assert e["attempts"] in (1, 2) and e["reason"] in ("", SKIPPED_REASON), e
         # the log whose output was renamed into place just before the kill finds it
         # complete on its second run
         assert e["status"] == "ok" or (name in redone and e["status"] == "skipped"), e
