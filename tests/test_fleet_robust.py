@@ -36,7 +36,7 @@ psutil = pytest.importorskip("psutil")
 N_LOGS = 4
 LOG_SECONDS = 300.0
 #: Bound (s) on one CLI run.
-RUN_TIMEOUT_S = 180
+RUN_TIMEOUT_S = 300
 #: The acceptance bound: no child process left this long after the parent ended.
 ORPHAN_S = 5.0
 #: fleet.correct_one's reason for a log whose output is complete already.
@@ -65,6 +65,10 @@ def logs(tmp_path_factory):
     paths = [d / f"flight{i}.bin" for i in range(N_LOGS)]
     for i, p in enumerate(paths):
         _write_still_log(p, LOG_SECONDS, seed=i)
+    # numba's on-disk cache filled here, once: the workers then load the kernels instead of
+    # each compiling them (minutes on a fresh checkout and a busy machine)
+    warm = fleet.correct_one(str(paths[0]), str(d / "warm"), {"plots": False})
+    assert warm["status"] == "ok", warm
     return paths
 
 
