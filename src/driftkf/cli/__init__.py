@@ -3,13 +3,17 @@
 Each subcommand lives in its own module ``_<name>.py`` with ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``. Errors that bad input
 causes (:class:`driftkf.DriftKFError`, missing files) print one line on
-stderr and exit with code 2; a traceback means a bug in driftkf.
+stderr and exit with code 2; a traceback means a bug in driftkf. Every
+command checks its outputs (:func:`driftkf._output.check_output`) before
+any computation. A reader that closes stdout early (``| head``) ends the
+command quietly with exit code 141 (128 + SIGPIPE).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from .._errors import DriftKFError
@@ -66,3 +70,21 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("driftkf: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        return _broken_pipe()
+
+
+def _broken_pipe():
+    """The reader of stdout went away (``driftkf inspect --json LOG | head``): stop quietly.
+
+    stdout is pointed at the null device so that the interpreter's last flush
+    finds no pipe to fail on (the recipe of Python's ``signal`` documentation);
+    the exit code is the shell's for a command ended by SIGPIPE.
+    """
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # stdout is not a real file (tests)
+        pass
+    return 141

@@ -223,6 +223,15 @@ class _NoiseModel(DriftModel):
         self._set_learned(**learned)
         self._end_state_ = np.asarray(d["end_state"], dtype=np.float64)
 
+    def _check_loaded(self):
+        n = self._core_state_space().n_states
+        if self._end_state_.shape != (n,):
+            raise ModelError(f"end_state has shape {self._end_state_.shape}; the model has {n} "
+                             "states")
+        if not (np.isfinite(self._end_state_).all() and math.isfinite(self.mean_)
+                and math.isfinite(self.level_var_)):
+            raise ModelError("mean, level_var and end_state must be finite")
+
     def parameters(self):
         """Per-sample and physical parameters as a JSON-ready dict (see module docstring)."""
         self._check_fitted()
@@ -610,6 +619,9 @@ class NoiseSum(_NoiseModel):
     levels : int, optional
         Haar levels used by GMWM (default: all but the last).
     average : int
+    min_scale_s : float, optional
+        Fit only the wavelet scales of at least this many seconds (default all;
+        see :func:`driftkf.models.fit_gmwm`).
 
     Attributes
     ----------
@@ -619,7 +631,11 @@ class NoiseSum(_NoiseModel):
         The fitted terms (zero-mean, ``bias="none"``), in ``components_`` order
         with Gauss-Markov terms sorted by decreasing correlation time.
     gmwm_ : dict
-        Objective value, number of parameters, criterion, wavelet variances.
+        Objective value, number of parameters, criterion, wavelet variances,
+        and what the guards did (``warnings``, ``adequacy``, ``drift_free``,
+        ``white_floor``; see :func:`driftkf.models.fit_gmwm_wv`).
+    warnings_ : list of str
+        The guards' warnings, also printed by :meth:`summary`.
     """
 
     kind = "noise-sum"
@@ -627,13 +643,14 @@ class NoiseSum(_NoiseModel):
     _learned_keys = ()
 
     def __init__(self, components=("white-noise", "random-walk", "gauss-markov"), bias="fit",
-                 robust=False, eff=0.6, levels=None, average=1):
+                 robust=False, eff=0.6, levels=None, average=1, min_scale_s=None):
         self.components = components
         self.bias = bias
         self.robust = robust
         self.eff = eff
         self.levels = levels
         self.average = average
+        self.min_scale_s = min_scale_s
 
     def _is_auto(self):
         return isinstance(self.components, str) and self.components.strip().lower() == "auto"
@@ -675,14 +692,16 @@ class NoiseSum(_NoiseModel):
         if self._is_auto():
             # the wavelet variance ignores the mean, so select first, then set up the bias
             res, rows = select_gmwm(y - y.mean(), fs, robust=self.robust, eff=self.eff,
-                                    levels=self.levels)
+                                    levels=self.levels, min_scale_s=self.min_scale_s)
             self.components_ = list(res.components)
         else:
             self.components_ = normalise_components(self.components)
         z = self._fit_common(y)
         if res is None:
             res = fit_gmwm(z, fs, self.components_, robust=self.robust, eff=self.eff,
-                           levels=self.levels, demean=False)
+                           levels=self.levels, demean=False, min_scale_s=self.min_scale_s)
+        # the guards may fold terms into the white noise: the fitted components are the result's
+        self.components_ = list(res.components)
         self.terms_ = res.terms
         self.gmwm_ = res.summary_dict()
         if rows is not None:
@@ -697,6 +716,11 @@ class NoiseSum(_NoiseModel):
             t.level_var_ = float(np.var(z))
             if t.kind == "rate-ramp":
                 t.level_ = float(z[0])
+
+    @property
+    def warnings_(self):
+        """What the fit's guards changed or flagged (:mod:`driftkf.models._guards`); [] if none."""
+        return list(self.gmwm_.get("warnings", [])) if hasattr(self, "gmwm_") else []
 
     def _set_learned(self, **kw):
         pass
@@ -724,6 +748,7 @@ class NoiseSum(_NoiseModel):
             lines.append(f"  GMWM objective {self.gmwm_.get('objective', float('nan')):.6g} on "
                          f"{self.gmwm_.get('n_scales')} scales"
                          + (" (robust WV)" if self.gmwm_.get("robust") else ""))
+        lines += [f"  WARNING: {w}" for w in self.warnings_]
         return "\n".join(lines)
 
     def _core_state_space(self):
@@ -760,7 +785,25 @@ class NoiseSum(_NoiseModel):
         return d
 
     def _set_fitted_state(self, d):
-        self.terms_ = [model_from_dict(t) for t in d["terms"]]
+        terms = d["terms"]
+        # the terms are the basic models, never sums (a file cannot nest sums without end)
+        bad = [t.get("kind") if isinstance(t, dict) else t for t in terms
+               if not isinstance(t, dict) or t.get("kind") not in NOISE_COMPONENTS]
+        if bad:
+            raise ModelError(f"noise-sum terms must be of the kinds {', '.join(NOISE_COMPONENTS)}; "
+                             f"got {bad[0]!r}")
+        self.terms_ = [model_from_dict(t) for t in terms]
         self.components_ = [str(c) for c in d.get("components", [t.kind for t in self.terms_])]
         self.gmwm_ = dict(d.get("gmwm") or {})
         super()._set_fitted_state(d)
+
+    def _check_loaded(self):
+        if not self.terms_:
+            raise ModelError("a noise sum needs at least one term; this one has none")
+        kinds = [t.kind for t in self.terms_]
+        if self.components_ != kinds:
+            raise ModelError(f"components {self.components_} do not match the terms {kinds}")
+        steps = sorted({t.dt_ for t in self.terms_})
+        if any(not math.isclose(s, self.dt_, rel_tol=1e-9) for s in steps):
+            raise ModelError(f"terms have steps {steps} s; the sum has {self.dt_} s")
+        super()._check_loaded()
