@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from driftkf import _procpool, fleet
-from driftkf._errors import InputError
+from driftkf._errors import InputError, UnsafeOutputError
 from driftkf.logio import write_dataflash
 
 from conftest import REPO
@@ -354,11 +354,11 @@ def test_a_log_inside_an_output_folder_of_the_run_is_refused(run_cli, logs, tmp_
     inside = out / "flight0" / "flight0.bin"
     inside.write_bytes(logs[0].read_bytes())
     digest = _sha(inside)
-    # --force would replace OUT/flight0, the input with it
-    with pytest.raises(InputError, match="inside the output folder"):
-        fleet.run_fleet([inside, logs[1]], out, workers=1, force=True, plots=False)
-    with pytest.raises(InputError, match="fleet summary would overwrite"):
-        fleet.run_fleet([out / "fleet.csv", logs[1]], out, workers=1, plots=False)
+    # --force would replace OUT/flight0, the input with it; the summary would overwrite a
+    # log named fleet.csv: the API refuses a log inside OUT/ as the command line does
+    for given in ([inside, logs[1]], [out / "fleet.csv", logs[1]]):
+        with pytest.raises(UnsafeOutputError, match="contains the input"):
+            fleet.run_fleet(given, out, workers=1, force=True, plots=False)
     code, _, err = run_cli("correct", inside, logs[1], "-o", out, "--force", "--quiet")
     assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
     assert _sha(inside) == digest and _tree(out) == ["flight0", "flight0/flight0.bin"]

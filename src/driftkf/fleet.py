@@ -50,8 +50,6 @@ import io
 import json
 import math
 import os
-import re
-import shutil
 import socket
 import sys
 import time
@@ -59,7 +57,8 @@ import traceback
 from dataclasses import dataclass, field
 
 from ._errors import DriftKFError, InputError
-from ._output import atomic_write_text, json_ready
+from ._output import (atomic_write_text, json_ready, refuse_input_overlap,
+                      remove_stale_temporaries)
 from ._procpool import Interrupted, run_tasks
 
 __all__ = ["run_fleet", "correct_one", "correct_logs", "output_names", "task_key", "FleetReport",
@@ -80,10 +79,6 @@ DASK_INSTALL_HINT = ("--scheduler needs Dask distributed, which is not installed
 FLEET_COLUMNS = ("log", "output", "status", "reason", "channel", "mode", "still_s",
                  "model", "model_params", "raw_bias", "residual_bias", "inter_imu_pair",
                  "inter_imu_before", "inter_imu_after", "seconds")
-
-# tempfile.mkdtemp names end in 8 characters from this alphabet.
-_TEMP_SUFFIX = r"[a-z0-9_]{8}"
-
 
 # ------------------------------------------------------------------------------ names
 
@@ -138,32 +133,6 @@ def task_key(path, outdir, options):
 
 
 # ------------------------------------------------------------------- one log, one task
-
-def _temporary_pattern(name):
-    """The names :func:`driftkf._output.atomic_dir` gives the temporaries of ``name``."""
-    return re.compile(r"^\.(tmp|old)-" + re.escape(name) + "-" + _TEMP_SUFFIX + "$")
-
-
-def remove_stale_temporaries(outdir):
-    """Remove the temporary folders an interrupted task for ``outdir`` left behind.
-
-    Returns the names removed. Only ``.tmp-<name>-XXXXXXXX`` and
-    ``.old-<name>-XXXXXXXX`` (the names :func:`driftkf._output.atomic_dir`
-    makes) beside ``outdir`` are touched.
-    """
-    parent, name = os.path.split(os.path.abspath(outdir))
-    pattern = _temporary_pattern(name)
-    removed = []
-    try:
-        entries = os.listdir(parent)
-    except FileNotFoundError:
-        return removed
-    for entry in entries:
-        if pattern.match(entry):
-            shutil.rmtree(os.path.join(parent, entry), ignore_errors=True)
-            removed.append(entry)
-    return removed
-
 
 def _read_complete_summary(outdir, path, digest):
     """The summary of a complete output of ``path`` in ``outdir``, else None.
@@ -599,38 +568,6 @@ def _check_output_folder(outdir):
                          f"{parent} is not writable")
 
 
-def _refuse_inputs_among_outputs(paths, jobs, outdir):
-    """No log may lie where this run writes, replaces (--force) or cleans up.
-
-    Linear in the number of logs (a fleet may hold thousands): each log's
-    resolved path and its ancestors are looked up in the set of output folders.
-    """
-    top = os.path.realpath(outdir)
-    summaries = {os.path.join(top, n) for n in (FLEET_CSV, FLEET_JSON)}
-    folders = {os.path.realpath(out): out for _, out in jobs}
-    names = {os.path.basename(real) for real in folders}
-    for given in paths:
-        real = os.path.realpath(given)
-        if real in summaries:
-            raise InputError(f"{given} is an input and the fleet summary would overwrite "
-                             f"it; choose another output folder")
-        up = real
-        while True:
-            if up in folders:
-                raise InputError(f"{given} is inside the output folder {folders[up]}, which "
-                                 f"this run writes (and replaces with --force); choose "
-                                 f"another output folder")
-            parent = os.path.dirname(up)
-            if parent == up:
-                break
-            up = parent
-        base = os.path.basename(real)
-        if os.path.dirname(real) == top and base.startswith((".tmp-", ".old-")) and any(
-                _temporary_pattern(n).match(base) for n in names if n in base):
-            raise InputError(f"{given} has the name of a temporary of this run, which would "
-                             f"remove it; rename it or choose another output folder")
-
-
 def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots=True,
               progress=False, retries=2, connect_timeout=30, write_summary=True,
               **correct_kwargs):
@@ -676,9 +613,12 @@ def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots
     ------
     InputError
         Bad arguments (a log given twice, an output folder that cannot be
-        one, a log where the run writes), Dask missing, or the scheduler
-        address bad or unreachable: all checked before ``outdir`` is
-        created. A bad log never raises: it gets a ``failed`` row.
+        one), Dask missing, or the scheduler address bad or unreachable: all
+        checked before ``outdir`` is created. A bad log never raises: it
+        gets a ``failed`` row.
+    UnsafeOutputError
+        A log lies inside ``outdir`` (where the run writes, and replaces
+        folders with ``force``), checked before ``outdir`` is created.
     FleetInterrupted
         On Ctrl-C (a ``KeyboardInterrupt``), once the work is stopped and
         the summary of the logs that finished is written; its ``report``
@@ -700,7 +640,8 @@ def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots
     _check_output_folder(outdir)
     jobs = [(os.path.abspath(p), os.path.abspath(os.path.join(outdir, n)))
             for p, n in zip(paths, names)]
-    _refuse_inputs_among_outputs(paths, jobs, outdir)
+    # a log inside OUT/ could be replaced (--force) or overwritten: refused, as the CLI does
+    refuse_input_overlap(outdir, paths)
     options = dict(correct_kwargs, force=bool(force), plots=bool(plots))
     client = _connect(scheduler, connect_timeout) if scheduler is not None else None
     try:
