@@ -11,18 +11,20 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
 
 import numpy as np
 
 from .._errors import LogError
 from .._geometry import quat_to_euler
 from ._channels import Channel, ImuChannels, timing_flags
-from ._dataflash import decode_dataflash, looks_like_dataflash, text
-from ._dataflash_text import decode_dataflash_text, looks_like_dataflash_text
-from ._tlog import looks_like_tlog, read_tlog
+from ._dataflash import decode_dataflash, decode_dataflash_data, looks_like_dataflash, text
+from ._dataflash_text import (decode_dataflash_text, decode_dataflash_text_data,
+                              looks_like_dataflash_text)
+from ._tlog import looks_like_tlog, read_tlog, read_tlog_data
 from ._ulog import decode_ulog, looks_like_ulog
 
-__all__ = ["LogData", "read_log", "detect_format"]
+__all__ = ["LogData", "read_log", "read_log_bytes", "detect_format"]
 
 GRAVITY = 9.80665
 _DEG = math.pi / 180.0
@@ -163,7 +165,8 @@ class LogData:
 def detect_format(path):
     """'dataflash', 'dataflash-text', 'tlog' or 'ulog' from the file's first bytes (the
     extension is not trusted). A text DataFlash log is one whose first non-empty line starts
-    with ``FMT,``; a ULog file starts with the ULog magic bytes.
+    with ``FMT,`` (after a UTF-8 byte order mark, if any); a ULog file starts with the ULog
+    magic bytes.
 
     Raises
     ------
@@ -172,6 +175,11 @@ def detect_format(path):
     """
     with open(path, "rb") as fh:
         head = fh.read(1 << 16)
+    return _format_of(head, path)
+
+
+def _format_of(head, path):
+    """:func:`detect_format` of a file's first 64 kB."""
     if not head:
         raise LogError(f"{path}: empty file")
     if looks_like_ulog(head):
@@ -225,14 +233,43 @@ def read_log(path, *, progress=False):
     if os.path.isdir(path):
         raise IsADirectoryError(path)
     fmt = detect_format(path)
-    if fmt == "dataflash":
-        log = _read_dataflash(path, decode_dataflash)
-    elif fmt == "dataflash-text":
-        log = _read_dataflash(path, decode_dataflash_text)
-    elif fmt == "ulog":
+    if fmt == "ulog":
+        return _read(path, fmt, None)
+    decode = {"dataflash": decode_dataflash, "dataflash-text": decode_dataflash_text,
+              "tlog": read_tlog}[fmt]
+    return _read(path, fmt, decode)
+
+
+def read_log_bytes(data, name="<bytes>"):
+    """:func:`read_log` of a log's bytes already in memory (``name`` labels them in
+    messages): the same LogData, without a file. Damaged-log tests read thousands of
+    mutations this way. (A ULog is read through pyulog from a temporary file.)"""
+    data = bytes(data)
+    fmt = _format_of(data[:1 << 16], name)
+    if fmt == "ulog":
+        fd, tmp = tempfile.mkstemp(suffix=".ulg")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            log = _read(tmp, fmt, None)
+        finally:
+            os.unlink(tmp)
+        log.path = name
+        return log
+    arr = np.frombuffer(data, np.uint8)
+    decode = {"dataflash": lambda p: decode_dataflash_data(arr, p),
+              "dataflash-text": lambda p: decode_dataflash_text_data(data, p),
+              "tlog": lambda p: read_tlog_data(arr, p)}[fmt]
+    return _read(name, fmt, decode)
+
+
+def _read(path, fmt, decode):
+    if fmt == "ulog":
         log = _read_ulog(path)
+    elif fmt == "tlog":
+        log = _read_tlog(path, decode)
     else:
-        log = _read_tlog(path, progress=progress)
+        log = _read_dataflash(path, decode)
     if not log.imus:
         raise LogError(f"{path}: no gyro channel in this log")
     return log
@@ -246,6 +283,23 @@ def _time_column(f):
     if f.columns and f.columns[0] == "TimeMS":
         return "TimeMS", 1e-3
     return None, None
+
+
+_OTHER_CLOCK = {"TimeUS": ("TimeMS", 1e-3), "TimeMS": ("TimeUS", 1e-6)}
+
+
+def _df_times(df, name, block, tcol, tscale, origin):
+    """Seconds on the log clock minus ``origin``. A name logged under several layouts may
+    carry its time as TimeMS in one and TimeUS in another (old and new firmware logs
+    concatenated): rows without ``tcol`` take the other one."""
+    t = np.asarray(df.scaled(name, block, tcol), np.float64) * tscale
+    f = df.formats[name]
+    other = _OTHER_CLOCK.get(tcol)
+    if f.layouts and other is not None and other[0] in f.columns:
+        miss = np.isnan(t)
+        if np.any(miss):
+            t[miss] = np.asarray(df.scaled(name, block, other[0]), np.float64)[miss] * other[1]
+    return t - origin
 
 
 def _df_time_origin(df):
@@ -263,8 +317,9 @@ def _df_time_origin(df):
         return 0.0
     firsts.sort()
     t = np.array([v for _, v in firsts[:16]])
-    t = t[np.abs(t - np.median(t)) < 3600.0]
-    return float(t.min())
+    t = t[np.isfinite(t)]   # a layout without this time column (a redefined type) is NaN
+    t = t[np.abs(t - np.median(t)) < 3600.0] if len(t) else t
+    return float(t.min()) if len(t) else 0.0
 
 
 def _instance_column(f):
@@ -287,7 +342,15 @@ def _split_instances(df, name):
     if keys.dtype.kind in "iu" and keys.size and keys.min() == keys.max():
         return [(f"{name}[{int(keys[0])}]", slice(None))]
     out = []
+    if keys.dtype.kind == "f":
+        # a type redefined without its instance column: those rows are one stream, unnumbered
+        missing = ~np.isfinite(keys)
+        if np.any(missing):
+            out.append((name, np.flatnonzero(missing)))
+            keys = np.where(missing, np.inf, keys)
     for k in np.unique(keys):
+        if isinstance(k, float) and not np.isfinite(k):
+            continue
         label = k.decode("ascii", "replace") if isinstance(k, bytes) else str(int(k))
         out.append((f"{name}[{label}]", np.flatnonzero(keys == k)))
     return out
@@ -326,7 +389,7 @@ def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=Non
         return out
     for label, rows in _split_instances(df, name):
         block = _df_block(df, name, rows)
-        times = df.scaled(name, block, tcol).astype(np.float64) * tscale - origin
+        times = _df_times(df, name, block, tcol, tscale, origin)
         fl = timing_flags(times)
         rows = _rows_array(df, name, rows)   # one index array, shared by the channels
         gyro = [_df_channel(df, name, label, rows, block, c, times, "rad/s", "gyro", a,
@@ -337,8 +400,19 @@ def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=Non
         if temp_col and temp_col in f.columns:
             temp = _df_channel(df, name, label, rows, block, temp_col, times, "degC",
                                "temperature", None, flags=fl)
+        if f.layouts:
+            # a name logged under several layouts: a stream whose rows' layout lacks a
+            # column has it all NaN; that is no channel (an old IMU without T)
+            if any(_absent(c) for c in gyro):
+                continue
+            accel = [] if any(_absent(c) for c in accel) else accel
+            temp = None if temp is not None and _absent(temp) else temp
         out.append(ImuChannels(label, gyro, accel if len(accel) == 3 else [], temp))
     return out
+
+
+def _absent(channel):
+    return len(channel) > 0 and bool(np.isnan(channel.values).all())
 
 
 def _df_isb(df, origin, warnings):
@@ -398,7 +472,7 @@ def _df_references(df, origin):
             return
         for label, rows in _split_instances(df, name):
             block = _df_block(df, name, rows)
-            times = df.scaled(name, block, tcol).astype(np.float64) * tscale - origin
+            times = _df_times(df, name, block, tcol, tscale, origin)
             fl = timing_flags(times)
             rows = _rows_array(df, name, rows)   # one index array, shared by the channels
             for c, axis in zip(cols, ("roll", "pitch", "yaw") if kind == "attitude" else "xyz"):
@@ -515,8 +589,8 @@ def _tlog_channel(arr, rows, label, name, col, times, units, kind, axis, scale, 
                          quantisation=quant)
 
 
-def _read_tlog(path, *, progress=False):
-    tl = read_tlog(path)
+def _read_tlog(path, decode):
+    tl = decode(path)
     warnings = []
     if tl.bad_packets:
         warnings.append(f"{tl.bad_packets} bad MAVLink packet(s) skipped (bad checksum or "
