@@ -15,6 +15,9 @@ from ._guards import (DRIFT_MIN_TAU_S, is_drift_free, is_drift_term, white_noise
 from ._gmwm import GMWMResult, fit_gmwm, fit_gmwm_wv, select_gmwm
 from ._noise import (GaussMarkov, NoiseSum, QuantizationNoise, RandomWalk, RateRamp,
                      WhiteNoise)
+from ._thermal import (ThermalDrift, check_temperature, load_thermal, save_thermal,
+                       thermal_coefficient_states, thermal_inputs, thermal_rows,
+                       thermal_state_space)
 
 __all__ = ["DriftModel", "load_model", "model_from_dict", "register_model",
            "ARIMADrift", "WaveletARDrift", "wavelet_parts", "part_names", "PROTOCOLS", "LevelsAR", "levels_from_differences", "differences_from_levels",
@@ -23,4 +26,6 @@ __all__ = ["DriftModel", "load_model", "model_from_dict", "register_model",
            "AR_METHODS", "arima_state_space", "arma_harvey", "DIFFUSE_FACTOR",
            "WhiteNoise", "RandomWalk", "GaussMarkov", "RateRamp", "QuantizationNoise",
            "NoiseSum", "fit_gmwm", "fit_gmwm_wv", "select_gmwm", "GMWMResult",
-           "DRIFT_MIN_TAU_S", "is_drift_free", "is_drift_term", "white_noise_floor", "wv_adequacy"]
+           "DRIFT_MIN_TAU_S", "is_drift_free", "is_drift_term", "white_noise_floor", "wv_adequacy",
+           "ThermalDrift", "check_temperature", "thermal_state_space", "thermal_inputs",
+           "save_thermal", "load_thermal", "thermal_coefficient_states", "thermal_rows"]
