@@ -146,3 +146,46 @@ def test_report_refuses_existing_outputs_and_the_input(made, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.count("error:") == 2
     assert not (tmp_path / "x.html").exists() and not (tmp_path / "y.html").exists()
+
+
+def test_report_reads_the_validation_layout(tmp_path):
+    """A summary that separates in-sample metrics (``in_sample``) from the out-of-sample
+    validation (``metrics.validation``, ``drift_sentence``): the page shows both, and every
+    number still equals the summary's."""
+    from driftkf.report import build_report
+
+    folder = tmp_path / "corr"
+    folder.mkdir()
+    png = b"\x89PNG\r\n\x1a\n" + b"\x00" * 16
+    (folder / "drift.png").write_bytes(png)
+    comparison = {"imu": None, "horizon_s": 30.0, "metric": "attitude_deg", "method": "gm",
+                  "baseline": "offset", "best_baseline": True, "difference": -0.41,
+                  "ci_low": -0.62, "ci_high": -0.2, "n": 14, "verdict": "better"}
+    summary = {
+        "input": "/x/flight.bin", "sha256": "0" * 64, "log_format": "dataflash",
+        "mode": "still", "mode_reason": "test", "still_segments": [[1.0, 50.0]],
+        "models": {"models": {"IMU[0].GyrX": {"kind": "noise-sum", "fitted": {"dt": 0.02}}}},
+        "metrics": {"validation": {"method": "gm", "fitted_on": "data before the first origin",
+                                   "comparisons": [comparison]},
+                    "validation_reason": None},
+        "drift_sentence": "IMU[0]: the gyro drifts by about 0.0123 deg/s (44.3 deg/h); "
+                          "the correction helps.",
+        "in_sample": {"still": {"IMU[0].GyrX": {"samples": 2400, "raw_mean": 2.1e-4,
+                                                "corrected_mean": -3e-9}}},
+        "warnings": [], "outputs": {"plot_drift": "drift.png", "summary": "summary.json"},
+    }
+    (folder / "summary.json").write_text(json.dumps(summary))
+    out = tmp_path / "r.html"
+    out.write_text(build_report(folder))
+    page = _parse(out)
+    assert [img["data-file"] for img in page.images] == ["drift.png"]
+    assert page.quotes == [(["drift_sentence"], summary["drift_sentence"])]
+    shown = {tuple(p) for p, _, _ in page.numbers}
+    assert ("in_sample", "still", "IMU[0].GyrX", "raw_mean") in shown
+    for key in ("horizon_s", "difference", "ci_low", "ci_high", "n"):
+        assert ("metrics", "validation", "comparisons", 0, key) in shown
+    for path, unit, text in page.numbers:
+        value = _at(summary, path)
+        value = value / PER_UNIT[unit] if unit in PER_UNIT else value
+        assert float(text) == pytest.approx(value, rel=5e-3, abs=0)
+    assert "better" in out.read_text()
