@@ -286,7 +286,7 @@ def outcome_rows(outcome, name):
     summary = outcome.get("summary")
     if not summary:
         return [dict(base, channel="")]
-    metrics = summary.get("metrics", {})
+    metrics = summary.get("in_sample") or summary.get("metrics", {})
     models = summary.get("models", {}).get("models", {})
     rows = []
     for ch, info in summary.get("channels", {}).items():

@@ -98,7 +98,7 @@ def check_series(y, *, name="series", min_length=2):
         first = int(np.flatnonzero(bad)[0])
         raise InputError(f"{name} has {int(bad.sum())} NaN/inf values (first at index {first})")
     if np.ptp(y) == 0.0:
-        raise InputError(f"{name} is constant ({y[0]!r}): nothing to model (dead channel?)")
+        raise InputError(f"{name} is constant ({float(y[0])!r}): nothing to model (dead channel?)")
     return y
 
 

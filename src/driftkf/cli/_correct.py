@@ -21,7 +21,7 @@ HELP = ("correct the gyro channels of DataFlash/tlog logs: drift estimate, its s
 
 
 def add_arguments(parser):
-    from ..correction import FIT_METHODS, REFERENCES
+    from ..correction import FIT_METHODS, REFERENCES, SOURCES
     parser.add_argument("logs", nargs="+", metavar="LOG",
                         help="DataFlash .bin/.log or telemetry .tlog (several: run in parallel, "
                              "one sub-folder of OUTDIR each)")
@@ -30,8 +30,16 @@ def add_arguments(parser):
                      help="drift models (driftkf fit LOG -o FILE; or one driftkf-model for "
                           "every channel)")
     src.add_argument("--fit", choices=FIT_METHODS, default="gm",
-                     help="fit the models on the log's own still segments with this method "
-                          "(default gm: white noise + Gauss-Markov)")
+                     help="fit the models on the log itself with this model (default gm: white "
+                          "noise + Gauss-Markov; noise: GMWM-selected sum; offset: constant "
+                          "bias + white noise)")
+    parser.add_argument("--source", choices=SOURCES, default="auto",
+                        help="where --fit takes the parameters from: auto (default: still "
+                             "segments when long enough for the model, else in flight), still, "
+                             "segment (--segment), inflight (likelihood of the attitude-mode "
+                             "filter against ATT/AHR2/ATTITUDE)")
+    parser.add_argument("--segment", metavar="T0:T1",
+                        help="fit on this still interval (seconds since the log's start)")
     parser.add_argument("--average", type=int, default=1, metavar="N",
                         help="with --fit: block-average N samples (model step N log steps)")
     parser.add_argument("--reference", choices=REFERENCES, default="auto",
@@ -62,16 +70,19 @@ def _fmt(x):
 
 def _report(result, outdir, written):
     print(f"{result.input}: {result.mode} mode ({result.mode_reason})")
+    src = result.source or {}
+    if src.get("source"):
+        print(f"  models: {src['source']} ({src.get('reason', '')})")
     for imu, axes in result.observability.items():
         print(f"  {imu}: " + "; ".join(f"{ax}: {why}" for ax, why in axes.items()))
     still = result.metrics.get("still", {})
     if still:
-        print("  residual mean on still segments (rad/s), raw -> corrected:")
+        print("  in sample: residual mean on still segments (rad/s), raw -> corrected:")
         for name, m in still.items():
             print(f"    {name:<16} {_fmt(m['raw_mean'])} -> {_fmt(m['corrected_mean'])}")
     between = result.metrics.get("between_imus", {})
     for name, m in between.items():
-        print(f"  between IMUs {name} (< {m['cutoff_hz']} Hz) RMS: "
+        print(f"  in sample: between IMUs {name} (< {m['cutoff_hz']} Hz) RMS: "
               f"{m['raw_rms']:.3e} -> {m['corrected_rms']:.3e} rad/s")
     for w in result.warnings:
         print(f"  warning: {w}")
@@ -90,8 +101,12 @@ def run(args):
     if args.retries < 0:
         raise InputError("--retries must be at least 0")
     models = load_models(args.model) if args.model else None
+    if models is not None and (args.segment is not None or args.source != "auto"):
+        raise InputError("--source/--segment choose where --fit takes its parameters from; "
+                         "they do not go with --model")
     kwargs = {"models": models, "fit": None if models is not None else args.fit,
-              "average": args.average, "reference": args.reference, "causal": args.causal}
+              "average": args.average, "reference": args.reference, "causal": args.causal,
+              "source": args.source, "segment": args.segment}
     if len(args.logs) == 1 and args.scheduler is None:
         result = correct_log(args.logs[0], progress=not args.quiet, **kwargs)
         written = write_correction(result, args.output, force=args.force,

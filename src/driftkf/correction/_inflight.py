@@ -73,17 +73,26 @@ only the constant bias + white noise (``offset`` model) is fitted in flight.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
+from scipy.optimize import minimize
 
 from .._errors import InputError, LogError, ModelError
+from ..models import GaussMarkov, NoiseSum, RandomWalk, WhiteNoise
+from ..models._gmwm import haar_wv_ar1, haar_wv_random_walk, haar_wv_white
+from ..models._modelset import ModelSet, sha256_file
 from ._attitude_ref import body_increments, euler_to_quat
 from ._drift_filter import HOST_P0
+from ._log_fit import fit_log, parse_segment
+from ._log_input import _attitude_refs
+from ._metrics import overlapping_adev
 from ._timegrid import place_on_grid
 
-__all__ = ["InflightFit", "fit_inflight", "inflight_loglik", "inter_imu_check",
+__all__ = ["InflightFit", "fit_inflight", "resolve_source", "SOURCES", "WHAT_WOULD_WORK", "inflight_loglik", "inter_imu_check",
            "rate_at_least", "usable_reference", "MIN_GYRO_HZ", "MIN_SECONDS",
            "MIN_OFFSET_SECONDS", "MIN_REFERENCE_SAMPLES", "BIAS_P0", "INFLIGHT_MODELS",
            "TAU_MIN_S"]
@@ -104,6 +113,8 @@ BIAS_P0 = 0.02 ** 2
 TAU_MIN_S = 1.0
 #: Fraction of the high-passed gyro's variance below which the white part may not go.
 WHITE_FLOOR_FRACTION = 1e-3
+
+MIN_SAMPLES_OFFSET_TEXT = "16 samples or more"
 
 #: Models the in-flight likelihood fits; ``offset`` is the fallback on short logs.
 INFLIGHT_MODELS = ("gm", "noise", "offset")
@@ -145,6 +156,7 @@ class InflightFit:
         Axis -> maximised log-likelihood.
     flags : dict
         Axis -> list of str: ``white-floor`` (white variance pinned at the floor),
+        ``white-unidentified`` (the likelihood is flat in it: not an estimate),
         ``drift-free`` (no drift term left), ``tau-max`` (tau on its upper bound).
     white_floor : dict
         Axis -> the white-noise floor (rad/s)^2 per sample and how it was set.
@@ -448,7 +460,6 @@ def usable_reference(attitude, reference="auto"):
 
 def _attitude_of(log):
     """``{name: {t, roll, pitch, yaw}}`` from a LogInput or a LogData."""
-    from ._log_input import _attitude_refs
     att = getattr(log, "attitude", None)
     if isinstance(att, dict):
         return att
@@ -567,7 +578,6 @@ def _starts(kind, data, bounds):
 
 
 def _optimise(kind, data):
-    from scipy.optimize import minimize
     names = _PARAMS[kind]
     bounds = _bounds(kind, data)
     lb = np.log([b[0] for b in bounds])
@@ -654,7 +664,6 @@ def _report(kind, names, u, cov, x_last, dt):
 
 def _build_model(kind, p, dt, x_last):
     """The fitted drift model (a NoiseSum at the gyro step), its state at the end of the data."""
-    from ..models import GaussMarkov, NoiseSum, RandomWalk, WhiteNoise
     terms = [WhiteNoise.from_params(dt=dt, bias="none", sigma2=p["N2"] / dt)]
     if kind == "noise":
         rw = RandomWalk.from_params(dt=dt, gamma2=p["K2"] * dt)
@@ -683,6 +692,8 @@ def _fit_axis(kind, data):
     pos = {nm: i for i, nm in enumerate(names)}
     if at_lo[pos["N2"]]:
         flags.append("white-floor")
+    elif not (np.isfinite(cov[pos["N2"], pos["N2"]]) and cov[pos["N2"], pos["N2"]] < 1.0):
+        flags.append("white-unidentified")
     drift_terms = [nm for nm in ("s2", "K2") if nm in pos]
     if drift_terms and all(at_lo[pos[nm]] for nm in drift_terms):
         flags.append("drift-free")
@@ -696,6 +707,9 @@ def _fit_axis(kind, data):
 _FLAG_TEXT = {
     "white-floor": "white-noise variance pinned at its physical floor ({floor}): the likelihood "
                    "wanted less, which would let the filter copy every sample into the drift",
+    "white-unidentified": "the likelihood is flat in the white-noise variance (the reference "
+                          "cannot see it): its value is a starting guess above the floor, not "
+                          "an estimate",
     "drift-free": "drift-free fit: no drift term (time constant of 1 s or more) beyond the "
                   "constant bias; the correction removes a constant offset only",
     "tau-max": "Gauss-Markov tau on its upper bound ({tau:.0f} s, 20 x the data): over this "
@@ -707,8 +721,6 @@ _FLAG_TEXT = {
 
 def _map_axes(kind, datas):
     """_fit_axis over the axes, in threads (the likelihood kernel releases the GIL)."""
-    import os
-    from concurrent.futures import ThreadPoolExecutor
     workers = min(len(datas), os.cpu_count() or 1)
     if workers <= 1:
         return [_fit_axis(kind, d) for d in datas]
@@ -817,7 +829,6 @@ def fit_inflight(log, imu, *, model="gm", t_start=None, t_end=None, reference="a
 
 def _model_avar(model, taus):
     """Allan variance (rad/s)^2 of a fitted NoiseSum at ``taus`` (s): twice its Haar WV."""
-    from ..models._gmwm import haar_wv_ar1, haar_wv_random_walk, haar_wv_white
     # AVAR at m samples is twice the Haar WV at scale 2m
     scale = 2.0 * np.maximum(np.round(np.asarray(taus, dtype=np.float64) / model.dt_), 1.0)
     total = np.zeros_like(scale)
@@ -849,7 +860,6 @@ def inter_imu_check(log, fits, *, taus=(1.0, 3.0, 10.0, 30.0, 100.0)):
         ``"IMU_A-IMU_B.x": {"tau_s": [...], "observed_avar": [...], "predicted_avar": [...],
         "ratio": [...]}`` per axis where both IMUs have a model; empty with one IMU.
     """
-    from ._metrics import overlapping_adev as adev
     names = [n for n in fits if fits[n].models]
     out = {}
     if len(names) < 2:
@@ -872,10 +882,11 @@ def inter_imu_check(log, fits, *, taus=(1.0, 3.0, 10.0, 30.0, 100.0)):
         fs = 1.0 / float(np.median(np.diff(t)))
         span = float(t[-1] - t[0])
         tt = np.array([x for x in taus if 4.0 / fs <= x <= span / 10.0], dtype=np.float64)
+        tt = np.unique(np.round(tt * fs)) / fs      # whole numbers of sample periods
         if tt.size == 0:
             continue
         try:
-            tt_used, ad = adev(diff, fs, tt)
+            tt_used, ad = overlapping_adev(diff, fs, tt)
         except InputError:
             continue
         obs = np.asarray(ad, dtype=np.float64) ** 2
@@ -884,3 +895,205 @@ def inter_imu_check(log, fits, *, taus=(1.0, 3.0, 10.0, 30.0, 100.0)):
             "tau_s": [float(x) for x in tt_used], "observed_avar": obs.tolist(),
             "predicted_avar": pred.tolist(), "ratio": (obs / pred).tolist()}
     return out
+
+
+# ------------------------------------------------------------- where the models come from
+
+#: ``--source``: where the drift model's parameters come from.
+SOURCES = ("auto", "still", "segment", "inflight")
+
+#: What the error says would work when nothing in the log does.
+WHAT_WOULD_WORK = (
+    "what would work: --model FILE (models fitted on another log of this vehicle, or a pooled "
+    "fleet model: driftkf fit / driftkf pool), --segment T0:T1 on an interval where the vehicle "
+    f"was still ({MIN_SAMPLES_OFFSET_TEXT}), or a log with an attitude reference (ATT, AHR2, "
+    f"ATTITUDE) and a gyro logged at {MIN_GYRO_HZ:g} Hz or more over {MIN_OFFSET_SECONDS:g} s "
+    f"or more (in-flight identification; {MIN_SECONDS:g} s for gm)")
+
+#: In-flight model for each ``--fit`` (``auto`` fits gm and noise and keeps the better AIC).
+_INFLIGHT_FOR_FIT = {"gm": "gm", "noise": "noise", "offset": "offset", "arima": "arima",
+                     "wavelet-ar": "wavelet-ar"}
+
+
+@dataclass
+class SourceChoice:
+    """The models of a correction and where they came from (``summary.json`` ``source``)."""
+
+    models: ModelSet
+    info: dict
+    r_ref: dict = field(default_factory=dict)         # imu -> {axis: reference variance rad^2}
+    unobservable: set = field(default_factory=set)    # channels with no model and no way to one
+
+
+def _fit_still(log, fit, average, segment, warnings):
+    """fit_log on a still segment; a segment too short for ``fit`` gets the offset model."""
+    try:
+        return fit_log(log, method=fit, segment=segment, average=average, warnings=warnings), None
+    except ModelError as exc:
+        if fit == "offset" or not (log.still_segments or segment is not None):
+            raise
+        first = exc
+    try:
+        ms = fit_log(log, method="offset", segment=segment, average=average, warnings=warnings)
+    except ModelError:
+        raise first from None
+    return ms, (f"{first}; fitted the offset model (constant bias + white noise) on it "
+                f"instead")
+
+
+def _aic(fit):
+    k = len(_PARAMS[fit.model])
+    return sum(-2.0 * ll + 2.0 * k for ll in fit.loglik.values())
+
+
+def _fit_inflight_all(log, fit, reference, warnings):
+    """In-flight fits of every IMU: {imu: InflightFit}; ``auto`` keeps gm or noise by AIC."""
+    fits = {}
+    for imu in log.imus:
+        if fit == "auto":
+            cands = [fit_inflight(log, imu.name, model=m, reference=reference)
+                     for m in ("gm", "noise")]
+            best = min(cands, key=_aic)
+            best.warnings.append(
+                f"{imu.name}: --fit auto in flight: {best.model} by AIC ("
+                + ", ".join(f"{c.model} {_aic(c):.6g}" for c in cands) + ")")
+            fits[imu.name] = best
+        else:
+            fits[imu.name] = fit_inflight(log, imu.name, model=_INFLIGHT_FOR_FIT[fit],
+                                          reference=reference)
+        warnings.extend(fits[imu.name].warnings)
+    return fits
+
+
+def _inflight_choice(log, fits, fit, average, warnings):
+    models, r_ref, steps, unobservable = {}, {}, {}, set()
+    for imu in log.imus:
+        f = fits[imu.name]
+        r_ref[imu.name] = {ax: p["ref_sigma_rad"] ** 2 for ax, p in f.params.items()}
+        for ch in imu.gyro:
+            if ch.axis in f.models:
+                models[ch.name] = f.models[ch.axis]
+                steps[ch.name] = f.dt
+    missing = [ch.name for imu in log.imus for ch in imu.gyro if ch.name not in models]
+    if missing and log.still_segments:
+        # no heading reference: the z axis is fitted on the still segments where there are some
+        try:
+            ms, note = _fit_still(log, "gm" if fit in ("auto", "arima", "wavelet-ar") else fit,
+                                  average, "auto", warnings)
+            for name in missing:
+                models[name] = ms.models[name]
+                steps[name] = ms.provenance["step"][name]
+            warnings.append(f"{', '.join(missing)}: no heading reference: fitted on the still "
+                            f"segments instead" + (f" ({note})" if note else ""))
+            missing = []
+        except ModelError as exc:
+            warnings.append(f"{', '.join(missing)}: no heading reference and no usable still "
+                            f"segment ({exc}): not corrected")
+    unobservable.update(missing)
+    check = inter_imu_check(log, fits)
+    for key, c in check.items():
+        r = np.asarray(c["ratio"])
+        if r.size and not (1.0 / 3.0 <= float(np.median(r)) <= 3.0):
+            warnings.append(f"{key}: the difference of the two IMUs has {float(np.median(r)):.2g}"
+                            f" x the Allan variance the two in-flight models predict (median over "
+                            f"{r.size} averaging times): the fitted drift is "
+                            f"{'too small' if np.median(r) > 1 else 'too large'}, or the IMUs' "
+                            f"drifts are correlated")
+    first = next(iter(fits.values()))
+    provenance = {"log": os.path.abspath(log.path), "sha256": sha256_file(log.path),
+                  "source": "inflight", "method": first.method, "reference": first.reference,
+                  "window": [float(first.window[0]), float(first.window[1])], "step": steps,
+                  "flags": {f"{imu}.{ax}": fl for imu, f in fits.items()
+                            for ax, fl in f.flags.items() if fl}}
+    info = {"inflight": {imu: f.to_dict() for imu, f in fits.items()},
+            "inter_imu_check": check}
+    return SourceChoice(ModelSet(models, provenance), info, r_ref, unobservable)
+
+
+def _nothing_works(log, tried):
+    return LogError(f"{log.path}: the drift cannot be estimated: "
+                    + "; ".join(f"{what}: {why}" for what, why in tried)
+                    + f". {WHAT_WOULD_WORK}")
+
+
+def resolve_source(log, *, fit="gm", average=1, source="auto", segment=None,
+                   reference="auto", warnings=None):
+    """Fit the drift models of a correction from the source asked for (see ``--source``).
+
+    Parameters
+    ----------
+    log : LogInput
+    fit : {"auto", "gm", "noise", "offset", "arima", "wavelet-ar"}
+    average : int
+        Block averaging of the still-segment fits.
+    source : {"auto", "still", "segment", "inflight"}
+        ``still``: the longest still segment; ``segment``: the interval ``segment``;
+        ``inflight``: :func:`fit_inflight` on every IMU; ``auto``: ``segment`` when one is
+        given, else still segments when long enough for ``fit``, else in flight, else the
+        offset model on a still segment too short for ``fit``.
+    segment : (t0, t1) or "T0:T1", optional
+    reference : str
+        Attitude reference for the in-flight fit.
+    warnings : list, optional
+        Appended with what was noticed.
+
+    Returns
+    -------
+    SourceChoice
+
+    Raises
+    ------
+    LogError
+        Nothing in the log gives a model; the message lists what was tried and what would work.
+    InputError
+        Unknown source, ``segment`` without a segment, a segment with another source.
+    """
+    warnings = [] if warnings is None else warnings
+    if source not in SOURCES:
+        raise InputError(f"unknown source {source!r}; use one of {', '.join(SOURCES)}")
+    seg = parse_segment(segment)
+    if seg is not None and source not in ("auto", "segment"):
+        raise InputError(f"--segment goes with --source segment (or auto), not {source}")
+    if source == "segment" and seg is None:
+        raise InputError("--source segment needs --segment T0:T1 (seconds)")
+    if seg is not None:
+        ms, note = _fit_still(log, fit, average, seg, warnings)
+        if note:
+            warnings.append(note)
+        return SourceChoice(ms, {"source": "segment", "reason": f"segment {seg[0]:g}-{seg[1]:g}"
+                                 f" s given" + (f"; {note}" if note else "")})
+    tried = []
+    if source in ("still", "auto"):
+        try:
+            ms = fit_log(log, method=fit, average=average, warnings=warnings)
+            return SourceChoice(ms, {"source": "still", "reason": "the longest still segment "
+                                     f"is long enough for {fit}"})
+        except ModelError as exc:
+            if source == "still":
+                ms, note = _fit_still(log, fit, average, "auto", warnings)
+                warnings.append(note)
+                return SourceChoice(ms, {"source": "still", "reason": note})
+            tried.append(("still segments", str(exc)))
+    try:
+        fits = _fit_inflight_all(log, fit, reference, warnings)
+        choice = _inflight_choice(log, fits, fit, average, warnings)
+        choice.info.update({"source": "inflight", "reason": (
+            "asked (--source inflight)" if source == "inflight" else
+            "no still segment long enough for " + fit + ": identified in flight")})
+        if tried:
+            choice.info["tried"] = [{"source": w, "why": y} for w, y in tried]
+        return choice
+    except (LogError, ModelError) as exc:
+        tried.append(("in flight", str(exc)))
+    if source == "auto" and log.still_segments:
+        try:
+            ms, note = _fit_still(log, "offset", average, "auto", warnings)
+            warnings.append("fitted the offset model (constant bias + white noise) on the "
+                            "longest still segment: it was too short for " + fit
+                            + " and in-flight identification was not possible")
+            return SourceChoice(ms, {"source": "still", "reason": "offset model: the only "
+                                     "fit possible", "tried": [{"source": w, "why": y}
+                                                               for w, y in tried]})
+        except ModelError as exc:
+            tried.append(("offset on the still segment", str(exc)))
+    raise _nothing_works(log, tried)

@@ -15,6 +15,12 @@ Methods
     :class:`driftkf.ARIMADrift` (order selected by AIC).
 ``wavelet-ar``
     :class:`driftkf.WaveletARDrift` (causal protocol).
+``noise``
+    The sum of classical noise terms chosen among GMWM's default candidates by
+    the GMWM-BIC criterion (:class:`driftkf.models.NoiseSum` ``components="auto"``).
+``offset``
+    White noise around a constant bias (:class:`driftkf.models.WhiteNoise`): one
+    offset per axis, what remains possible on a still segment too short for ``gm``.
 ``auto``
     Fits every method the segment is long enough for and keeps the one
     with the smallest causal forecast error on the last third of the segment
@@ -35,9 +41,9 @@ from .._errors import InputError, ModelError
 __all__ = ["fit_log", "FIT_METHODS", "MIN_SAMPLES", "parse_segment"]
 
 #: Smallest number of samples at the model step each method is fitted on.
-MIN_SAMPLES = {"gm": 64, "arima": 128, "wavelet-ar": 640}
+MIN_SAMPLES = {"gm": 64, "noise": 128, "offset": 16, "arima": 128, "wavelet-ar": 640}
 
-FIT_METHODS = ("auto", "gm", "arima", "wavelet-ar")
+FIT_METHODS = ("auto", "gm", "noise", "offset", "arima", "wavelet-ar")
 
 #: Horizon (model steps) of the causal forecast evaluation of ``auto``.
 AUTO_HORIZON = 10
@@ -47,6 +53,10 @@ def _make_model(method, average):
     from .. import models
     if method == "gm":
         return models.NoiseSum(components="wn+gm", average=average)
+    if method == "noise":
+        return models.NoiseSum(components="auto", average=average)
+    if method == "offset":
+        return models.WhiteNoise(bias="fit", average=average)
     if method == "arima":
         return models.ARIMADrift(average=average)
     if method == "wavelet-ar":
@@ -178,7 +188,7 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
     ----------
     log : str, path-like or LogInput
         The log (DataFlash or tlog), or what :func:`driftkf.correction._log_input.load_log_input` gave.
-    method : {"auto", "gm", "arima", "wavelet-ar"}
+    method : {"auto", "gm", "noise", "offset", "arima", "wavelet-ar"}
     channels : sequence of str, optional
         Channel names (``IMU[0].GyrX``) or sensor names (``IMU[0]``) to fit;
         default every gyro channel that will be corrected.

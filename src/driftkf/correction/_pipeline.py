@@ -56,7 +56,8 @@ from ._metrics import (bias_agreement, inter_imu_lowpass_rms, overlapping_adev,
 from ._drift_filter import attitude_model, plan_step, run_readout, still_model
 from .._errors import InputError, LogError
 from ._log_input import load_log_input
-from ._log_fit import fit_log
+from ._inflight import WHAT_WOULD_WORK, SourceChoice, rate_at_least, resolve_source, \
+    usable_reference
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
 
@@ -153,6 +154,7 @@ class CorrectionResult:
     metrics: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     log: object = None
+    source: dict = field(default_factory=dict)
 
     def channel(self, name):
         for c in self.channels:
@@ -176,7 +178,9 @@ class CorrectionResult:
                                   "timestamps": c.grid}
                          for c in self.channels},
             "models": self.models.to_dict(),
-            "metrics": self.metrics,
+            "source": self.source,
+            # measured on the data the models were fitted on (fit segments, whole log)
+            "in_sample": self.metrics,
             "warnings": list(self.warnings),
         }
 
@@ -194,38 +198,50 @@ def _gyro_rate(log):
     return min(rates) if rates else math.nan
 
 
-def _choose_mode(log, reference, warnings):
-    """(mode, reference name or None, reason) for ``reference`` in REFERENCES."""
+def _choose_mode(log, reference, warnings, *, prior=False):
+    """(mode, reference name or None, reason) for ``reference`` in REFERENCES.
+
+    ``prior``: models are given, so a log with neither a still segment nor a
+    usable reference is still corrected by the models' prediction alone.
+    """
     if reference not in REFERENCES:
         raise InputError(f"unknown reference {reference!r}; use one of {', '.join(REFERENCES)}")
     t0, t1 = log.time_span
     segments = log.still_segments
     rate = _gyro_rate(log)
-    slow = not rate >= ATTITUDE_MIN_GYRO_HZ
+    slow = not rate_at_least(rate, ATTITUDE_MIN_GYRO_HZ)
+    prior_reason = ("prior model only: no still segment and no usable attitude reference; "
+                    "the drift is the models' prediction, its std grows with time")
     if reference == "none":
         if not segments:
+            if prior:
+                return "still", None, prior_reason
             raise LogError(f"{log.path}: no still segment was detected and --reference none "
-                           f"forbids an attitude reference: the drift cannot be estimated")
+                           f"forbids an attitude reference: the drift cannot be estimated; "
+                           f"{WHAT_WOULD_WORK}")
         return "still", None, "reference 'none' asked: still segments only"
     if reference != "auto":
-        if reference not in log.attitude:
-            have = ", ".join(sorted(log.attitude)) or "none"
-            raise LogError(f"{log.path}: no {reference} attitude reference in this log "
-                           f"(attitude references found: {have})")
+        name, why = usable_reference(log.attitude, reference)
+        if name is None:
+            raise LogError(f"{log.path}: {why}")
         if slow:
-            warnings.append(f"the gyro is logged at {rate:.2g} Hz only: integrating it between "
+            warnings.append(f"the gyro is logged at {rate:.3g} Hz only: integrating it between "
                             f"attitude samples is unreliable below {ATTITUDE_MIN_GYRO_HZ:g} Hz")
         return "attitude", reference, f"reference {reference} asked"
-    ref = next((r for r in ("ATT", "AHR2", "ATTITUDE") if r in log.attitude), None)
+    ref, why_none = usable_reference(log.attitude)
+    if ref is None and log.attitude:
+        warnings.append(f"attitude reference not used: {why_none}")
     moving = _moving_fraction(t0, t1, segments)
     if ref is not None and slow:
         if segments:
             return "still", None, (f"still-segment mode: {ref} is logged but the gyro rate "
-                                   f"({rate:.2g} Hz) is too low to integrate between attitude "
+                                   f"({rate:.3g} Hz) is too low to integrate between attitude "
                                    f"samples (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz)")
-        raise LogError(f"{log.path}: no still segment, and the gyro ({rate:.2g} Hz) is too "
+        if prior:
+            return "still", None, prior_reason
+        raise LogError(f"{log.path}: no still segment, and the gyro ({rate:.3g} Hz) is too "
                        f"slow for the attitude mode (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz); "
-                       f"pass --reference {ref} to force it")
+                       f"{WHAT_WOULD_WORK}")
     if ref is not None and moving > MOVING_FRACTION_FOR_ATTITUDE:
         return "attitude", ref, (f"the vehicle moves for {moving:.0%} of the log and {ref} "
                                  f"is logged: attitude-reference mode")
@@ -234,8 +250,10 @@ def _choose_mode(log, reference, warnings):
                                f"still-segment mode")
     if ref is not None:
         return "attitude", ref, f"no still segment; {ref} is logged: attitude-reference mode"
-    raise LogError(f"{log.path}: no still segment and no attitude reference (ATT, AHR2, "
-                   f"ATTITUDE): the drift cannot be estimated")
+    if prior:
+        return "still", None, prior_reason
+    raise LogError(f"{log.path}: no still segment and no usable attitude reference (ATT, AHR2, "
+                   f"ATTITUDE: {why_none}): the drift cannot be estimated; {WHAT_WOULD_WORK}")
 
 
 # ------------------------------------------------------------------------- filtering
@@ -340,18 +358,20 @@ def _attitude_observability(log, ref):
 
 # --------------------------------------------------------------------------- the job
 
-def _resolve_models(log, models, fit, average, warnings):
+def _resolve_models(log, models, fit, average, source, segment, ref, warnings):
+    """SourceChoice: the given models, or fitted from ``source`` (:func:`resolve_source`)."""
     if models is not None:
         if not isinstance(models, ModelSet):
             models = load_models(models)
-        return models
+        return SourceChoice(models, {"source": "model", "reason": "models given"})
     if fit is None:
         raise InputError("give a model file (models=...) or fit='auto'/a fit method")
-    return fit_log(log, method=fit, average=average, warnings=warnings)
+    return resolve_source(log, fit=fit, average=average, source=source, segment=segment,
+                          reference=ref or "auto", warnings=warnings)
 
 
 def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", causal=False,
-                progress=False):
+                progress=False, source="auto", segment=None):
     """Correct the gyro channels of one log.
 
     Parameters
@@ -363,7 +383,7 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         Drift models by channel (a ``driftkf-models`` file, or one
         ``driftkf-model`` for all channels). By default they are fitted on
         the log's own still segments with method ``fit``.
-    fit : {"auto", "gm", "arima", "wavelet-ar"}
+    fit : {"auto", "gm", "noise", "offset", "arima", "wavelet-ar"}
         Fit method when ``models`` is not given.
     average : int
         Block averaging of the fit (model step ``average / fs``).
@@ -377,6 +397,13 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         reported per channel in ``step["estimate"]``).
     progress : bool
         Show a tqdm progress bar.
+    source : {"auto", "still", "segment", "inflight"}
+        Where the models' parameters come from when ``models`` is not given
+        (:func:`driftkf.correction._inflight.resolve_source`): ``auto`` uses
+        the still segments when long enough for ``fit``, else identifies the
+        model in flight from the attitude reference.
+    segment : (t0, t1) or "T0:T1", optional
+        Still interval (s) to fit on (``source="segment"``).
 
     Returns
     -------
@@ -400,15 +427,17 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     digest = sha256_file(path)
     log = load_log_input(path)
     warnings = list(log.warnings)
-    mode, ref, reason = _choose_mode(log, reference, warnings)
-    modelset = _resolve_models(log, models, fit, average, warnings)
-    missing = [c.name for imu in log.imus for c in imu.gyro if modelset.for_channel(c.name) is None]
+    mode, ref, reason = _choose_mode(log, reference, warnings, prior=models is not None)
+    choice = _resolve_models(log, models, fit, average, source, segment, ref, warnings)
+    modelset = choice.models
+    missing = [c.name for imu in log.imus for c in imu.gyro
+               if modelset.for_channel(c.name) is None and c.name not in choice.unobservable]
     if missing:
         raise InputError(f"the model file has no model for {', '.join(missing)} (and no '*' "
                          f"model for any channel)")
     total = sum(len(c) for imu in log.imus for c in imu.gyro)
     job = {"log": log, "mode": mode, "ref": ref, "models": modelset, "smooth": smooth,
-           "path": path}
+           "path": path, "r_ref": choice.r_ref}
     if mode == "still":
         observability = {imu.name: {ax: "measured on still segments" for ax in "xyz"}
                          for imu in log.imus}
@@ -433,13 +462,21 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
         if big.any():
             warnings.append(f"{c.name}: drift estimate reaches {np.max(np.abs(c.drift)):.3g} rad/s "
-                            f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {big.mean():.0%} of the samples: "
+                            f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {_share(big)} of the samples: "
                             f"implausible for gyro drift; the gyro and the reference disagree "
                             f"(sensor orientation, scale factor or the reference itself?)")
     result = CorrectionResult(path, digest, log.format, mode, reason, ref, channels, modelset,
-                              list(log.still_segments), observability, warnings=warnings, log=log)
+                              list(log.still_segments), observability, warnings=warnings, log=log,
+                              source=choice.info)
     result.metrics = compute_metrics(result)
     return result
+
+
+def _share(mask):
+    """``k of n (p%)``: a share that never reads "0%" when some samples are in it."""
+    k, n = int(np.count_nonzero(mask)), int(np.size(mask))
+    pct = 100.0 * k / max(n, 1)
+    return f"{k} of {n} ({pct:.2g}%)" if pct < 1 else f"{k} of {n} ({pct:.0f}%)"
 
 
 #: Sensors are estimated in parallel (forked processes, one per sensor, at most
@@ -465,6 +502,9 @@ def _estimate_imu(job, k):
 
     if job["mode"] == "still":
         for ch in imu.gyro:
+            if models.for_channel(ch.name) is None:  # no model could be fitted: not corrected
+                done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
+                continue
             drift, std, plan, grid = _filter_still(ch, models.for_channel(ch.name), segs, None,
                                                    smooth)
             done(drift, std, True, plan, grid)
@@ -482,8 +522,11 @@ def _estimate_imu(job, k):
     if t_ref.size < 2:
         raise LogError(f"{job['path']}: {ref} does not overlap {imu.name}'s samples")
     r_att = estimate_reference_noise(z)
+    # an in-flight fit estimated the reference noise with the drift model: use it
+    fitted = job.get("r_ref", {}).get(imu.name, {})
+    r_att = np.array([fitted.get(ch.axis, r_att[i]) for i, ch in enumerate(imu.gyro)])
     for i, ch in enumerate(imu.gyro):
-        if how[ch.axis] is None:
+        if how[ch.axis] is None or models.for_channel(ch.name) is None:
             done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
         elif how[ch.axis] == "still":
             drift, std, plan, grid = _filter_still(ch, models.for_channel(ch.name), segs, None,
@@ -594,6 +637,12 @@ def compute_metrics(result):
         for k, ax in enumerate("xyz"):
             c = by_imu[imu].get(ax)
             if c is None:
+                continue
+            if np.ptp(bias["values"][:, k]) == 0:  # a dead estimate (all zeros) is not scored
+                note = (f"{bias['source']}.G{ax.upper()}: constant (dead) autopilot bias "
+                        f"estimate: not scored")
+                if note not in result.warnings:
+                    result.warnings.append(note)
                 continue
             r = bias_agreement(c.times, c.drift, bias["t"], bias["values"][:, k])
             if r is not None:
