@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from ..correction._log_input import union_segments
 from ..logio import detect_still_segments, read_log
 from ._common import print_json
 
@@ -21,10 +22,17 @@ def _num(x):
 
 
 def _still(log):
+    """Still intervals of the log: the union over its IMUs (each IMU's detector finds its own,
+    so they overlap), sorted and disjoint."""
     try:
-        return detect_still_segments(log)
+        return union_segments(detect_still_segments(log))
     except Exception:  # every gyro dead: no still segment, the table says why
         return []
+
+
+def _s(x):
+    """Seconds to one decimal, never "-0.0"."""
+    return f"{round(x, 1) + 0.0:.1f}"
 
 
 def _channel_row(c):
@@ -60,9 +68,9 @@ def run(args):
                                      (f"back={c.backwards}", c.backwards)) if on]
             print(f"{c.name:<22} {len(c):>8} {c.rate_hz:>9.3f} {c.t0:>9.2f} {c.duration:>8.2f} "
                   f"{c.units:<6} {' '.join(flags) or '-'}")
-    print("\nstill segments (s): " + (", ".join(f"{a:.1f}-{b:.1f}" for a, b in still) or "none"))
+    print("\nstill segments (s): " + (", ".join(f"{_s(a)}-{_s(b)}" for a, b in still) or "none"))
     if log.armed is not None:
-        print("armed (s): " + (", ".join(f"{a:.1f}-{b:.1f}" for a, b in log.armed) or "never"))
+        print("armed (s): " + (", ".join(f"{_s(a)}-{_s(b)}" for a, b in log.armed) or "never"))
     for k, v in log.gyro_offsets.items():
         print(f"gyro {k} calibration offsets (rad/s): {v[0]:.6g} {v[1]:.6g} {v[2]:.6g}")
     for w in log.warnings:

@@ -313,19 +313,23 @@ def _ref_rate_filter(F1, Q1, x0, P0, ks, idx, z, r):
             ll += c_S - 0.5 * y * y / S
             continue
         steady = False
-        # P = F P F' + Q
+        # P = F P F' + Q (F is mostly zeros: host row, diagonal drift block)
         for a in range(n):
             for b in range(n):
                 s = 0.0
                 for c in range(n):
-                    s += F[a, c] * P[c, b]
+                    f = F[a, c]
+                    if f != 0.0:
+                        s += f * P[c, b]
                 FP[a, b] = s
         Qu = Qk[u]
         for a in range(n):
             for b in range(a, n):
                 s = Qu[a, b]
                 for c in range(n):
-                    s += FP[a, c] * F[b, c]
+                    f = F[b, c]
+                    if f != 0.0:
+                        s += FP[a, c] * f
                 P[a, b] = s
                 P[b, a] = s
         if math.isnan(zj):
@@ -350,10 +354,13 @@ def _ref_rate_filter(F1, Q1, x0, P0, ks, idx, z, r):
         if u == prev_u:
             same = True
             for a in range(n):
-                for b in range(n):
-                    tol = _STEADY_TOL * math.sqrt(abs(P[a, a] * P[b, b]))
-                    if abs(P[a, b] - P_prev[a, b]) > tol:
+                for b in range(a, n):
+                    d = P[a, b] - P_prev[a, b]
+                    if d * d > _STEADY_TOL * _STEADY_TOL * abs(P[a, a] * P[b, b]):
                         same = False
+                        break
+                if not same:
+                    break
             if same:
                 steady = True
                 steady_u = u
@@ -592,7 +599,7 @@ def _optimise(kind, data):
     starts = _starts(kind, data, bounds)
     vals = [nll(s) for s in starts]
     u0 = starts[int(np.argmin(vals))]
-    opts = {"maxiter": 300, "ftol": 1e-11, "gtol": 1e-7, "eps": 1e-6}
+    opts = {"maxiter": 300, "ftol": 1e-10, "gtol": 1e-6, "eps": 1e-6}
     res = minimize(nll, u0, method="L-BFGS-B", bounds=list(zip(lb, ub)), options=opts)
     u = np.clip(res.x, lb, ub)
     at_lo = u - lb < 1e-3

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._errors import LogError
 
-__all__ = ["LogInput", "load_log_input"]
+__all__ = ["LogInput", "load_log_input", "union_segments"]
 
 _ATT_COLUMNS = {"ATT": ("Roll", "Pitch", "Yaw"), "AHR2": ("Roll", "Pitch", "Yaw"),
                 "ATTITUDE": ("roll", "pitch", "yaw")}
@@ -77,7 +77,7 @@ def _bias_refs(refs):
     return out
 
 
-def _union(segments):
+def union_segments(segments):
     """Sorted, non-overlapping union of intervals."""
     out = []
     for a, b in sorted((float(a), float(b)) for a, b in segments):
@@ -96,7 +96,7 @@ STILL_EDGE_GUARD = 1.0
 
 def _still_segments(log):
     from ..logio import detect_still_segments
-    segs = _union(detect_still_segments(log))
+    segs = union_segments(detect_still_segments(log))
     out = []
     for a, b in segs:
         a2, b2 = a + STILL_EDGE_GUARD, b - STILL_EDGE_GUARD
