@@ -295,4 +295,5 @@ def test_nothing_to_estimate_from_is_a_clear_error(real_data, run_cli, tmp_path)
     assert not (tmp_path / "a").exists()
     code, _, err = run_cli("correct", real_data / "logs" / "ardusub_small.tlog", "-o",
                            tmp_path / "b", "--quiet")
-    assert code == 2 and "too slow for the attitude mode" in err and "--reference" in err
+    # integrating a 2 Hz telemetry gyro is meaningless: the error says what would work instead
+    assert code == 2 and "too slow for the attitude mode" in err and "--model FILE" in err

@@ -1018,7 +1018,8 @@ def _inflight_choice(log, fits, fit, average, warnings):
 
 
 def _nothing_works(log, tried):
-    return LogError(f"{log.path}: the drift cannot be estimated: "
+    # a ModelError, as fit_log's "no still segment": no model could be fitted from this log
+    return ModelError(f"{log.path}: the drift cannot be estimated: "
                     + "; ".join(f"{what}: {why}" for what, why in tried)
                     + f". {WHAT_WOULD_WORK}")
 
@@ -1050,7 +1051,7 @@ def resolve_source(log, *, fit="gm", average=1, source="auto", segment=None,
 
     Raises
     ------
-    LogError
+    ModelError
         Nothing in the log gives a model; the message lists what was tried and what would work.
     InputError
         Unknown source, ``segment`` without a segment, a segment with another source.

@@ -414,7 +414,8 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     LogError
         No gyro channel, or nothing to estimate the drift from.
     ModelError
-        No still segment long enough to fit the models.
+        No model can be fitted from the log (no still segment long enough and no
+        in-flight identification possible; the message lists what would work).
     StepError
         A model's step cannot be reconciled with the log's.
     InputError
