@@ -141,7 +141,7 @@ class InflightFit:
     ----------
     imu : str
     reference : str
-        The attitude reference used (``ATT``, ``AHR2``, ``ATTITUDE``).
+        The attitude reference used (``ATT``, ``AHR2``, ``ATTITUDE``, ``vehicle_attitude``).
     models : dict
         Axis (``x``, ``y``, ``z``) -> fitted drift model (:class:`driftkf.NoiseSum` at the
         gyro's step ``dt_``), usable by the correction filters. An axis without a heading
@@ -443,13 +443,18 @@ def inflight_loglik(kind, params, data):
 
 # ------------------------------------------------------------------------- the data
 
-def usable_reference(attitude, reference="auto"):
+#: References ``auto`` tries, in this order.
+AUTO_REFERENCES = ("ATT", "AHR2", "ATTITUDE", "vehicle_attitude")
+
+
+def usable_reference(attitude, reference="auto", *, names=AUTO_REFERENCES):
     """The attitude reference to use: (name, data) or (None, reason).
 
-    ``attitude`` maps ``ATT``/``AHR2``/``ATTITUDE`` to ``{"t", "roll", "pitch", "yaw"}`` (rad).
+    ``attitude`` maps ``ATT``/``AHR2``/``ATTITUDE``/``vehicle_attitude`` to
+    ``{"t", "roll", "pitch", "yaw"}`` (rad); ``auto`` tries ``names`` in order.
     A reference whose roll and pitch never change (a dead channel: all zeros) is not one.
     """
-    names = ("ATT", "AHR2", "ATTITUDE") if reference == "auto" else (reference,)
+    names = tuple(names) if reference == "auto" else (reference,)
     dead = []
     for name in names:
         att = attitude.get(name)
@@ -461,7 +466,7 @@ def usable_reference(attitude, reference="auto"):
     if dead:
         return None, f"{', '.join(dead)} logged but dead (roll and pitch never change)"
     have = ", ".join(sorted(attitude)) or "none"
-    want = "ATT, AHR2 or ATTITUDE" if reference == "auto" else reference
+    want = " / ".join(names)
     return None, f"no {want} attitude reference (found: {have})"
 
 
@@ -753,7 +758,7 @@ def fit_inflight(log, imu, *, model="gm", t_start=None, t_end=None, reference="a
         likelihood can fit: ``gm`` is fitted instead, with a warning.
     t_start, t_end : float, optional
         Use the data in ``[t_start, t_end)`` only (seconds, the log's time axis).
-    reference : {"auto", "ATT", "AHR2", "ATTITUDE"}
+    reference : {"auto", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude"}
     progress : bool
         Print one line per axis (the fit takes about a second per axis).
     axes : sequence of str, optional
@@ -914,7 +919,7 @@ WHAT_WOULD_WORK = (
     "what would work: --model FILE (models fitted on another log of this vehicle, or a pooled "
     "fleet model: driftkf fit / driftkf pool), --segment T0:T1 on an interval where the vehicle "
     f"was still ({MIN_SAMPLES_OFFSET_TEXT}), or a log with an attitude reference (ATT, AHR2, "
-    f"ATTITUDE) and a gyro logged at {MIN_GYRO_HZ:g} Hz or more over {MIN_OFFSET_SECONDS:g} s "
+    f"ATTITUDE, ULog vehicle_attitude) and a gyro logged at {MIN_GYRO_HZ:g} Hz or more over {MIN_OFFSET_SECONDS:g} s "
     f"or more (in-flight identification; {MIN_SECONDS:g} s for gm)")
 
 #: In-flight model for each ``--fit`` (``auto`` fits gm and noise and keeps the better AIC).

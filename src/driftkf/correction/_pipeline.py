@@ -65,7 +65,7 @@ __all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metr
            "REFERENCES"]
 
 MODES = ("still", "attitude")
-REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE")
+REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude")
 
 #: ``auto`` picks the attitude mode when the vehicle moves for more than this
 #: fraction of the log (and an attitude reference is logged).
@@ -228,7 +228,7 @@ def _choose_mode(log, reference, warnings, *, prior=False):
             warnings.append(f"the gyro is logged at {rate:.3g} Hz only: integrating it between "
                             f"attitude samples is unreliable below {ATTITUDE_MIN_GYRO_HZ:g} Hz")
         return "attitude", reference, f"reference {reference} asked"
-    ref, why_none = usable_reference(log.attitude)
+    ref, why_none = usable_reference(log.attitude, names=REFERENCES[2:])
     if ref is None and log.attitude:
         warnings.append(f"attitude reference not used: {why_none}")
     moving = _moving_fraction(t0, t1, segments)
