@@ -92,10 +92,10 @@ from ._log_input import _attitude_refs
 from ._metrics import overlapping_adev
 from ._timegrid import place_on_grid
 
-__all__ = ["InflightFit", "fit_inflight", "resolve_source", "SOURCES", "WHAT_WOULD_WORK", "inflight_loglik", "inter_imu_check",
-           "rate_at_least", "usable_reference", "MIN_GYRO_HZ", "MIN_SECONDS",
-           "MIN_OFFSET_SECONDS", "MIN_REFERENCE_SAMPLES", "BIAS_P0", "INFLIGHT_MODELS",
-           "TAU_MIN_S"]
+__all__ = ["InflightFit", "fit_inflight", "inflight_loglik", "inter_imu_check", "resolve_source",
+           "SourceChoice", "SOURCES", "WHAT_WOULD_WORK", "rate_at_least", "usable_reference",
+           "AUTO_REFERENCES", "MIN_GYRO_HZ", "MIN_SECONDS", "MIN_OFFSET_SECONDS",
+           "MIN_REFERENCE_SAMPLES", "BIAS_P0", "INFLIGHT_MODELS", "TAU_MIN_S"]
 
 #: Slowest gyro (Hz) whose integral between reference samples means something.
 MIN_GYRO_HZ = 10.0
@@ -916,11 +916,12 @@ SOURCES = ("auto", "still", "segment", "inflight")
 
 #: What the error says would work when nothing in the log does.
 WHAT_WOULD_WORK = (
-    "what would work: --model FILE (models fitted on another log of this vehicle, or a pooled "
-    "fleet model: driftkf fit / driftkf pool), --segment T0:T1 on an interval where the vehicle "
-    f"was still ({MIN_SAMPLES_OFFSET_TEXT}), or a log with an attitude reference (ATT, AHR2, "
-    f"ATTITUDE, ULog vehicle_attitude) and a gyro logged at {MIN_GYRO_HZ:g} Hz or more over {MIN_OFFSET_SECONDS:g} s "
-    f"or more (in-flight identification; {MIN_SECONDS:g} s for gm)")
+    "what would work: --model FILE (models fitted on another log of this vehicle: driftkf fit "
+    "LOG, or a pooled fleet model: driftkf fit --pool), --segment T0:T1 on an interval where "
+    f"the vehicle was still ({MIN_SAMPLES_OFFSET_TEXT}), or a log with an attitude reference "
+    f"(ATT, AHR2, ATTITUDE, ULog vehicle_attitude) and a gyro logged at {MIN_GYRO_HZ:g} Hz or "
+    f"more over {MIN_OFFSET_SECONDS:g} s or more (in-flight identification; {MIN_SECONDS:g} s "
+    f"for gm)")
 
 #: In-flight model for each ``--fit`` (``auto`` fits gm and noise and keeps the better AIC).
 _INFLIGHT_FOR_FIT = {"gm": "gm", "noise": "noise", "offset": "offset", "arima": "arima",
