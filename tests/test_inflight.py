@@ -460,3 +460,19 @@ def test_rate_just_below_ten_hz_is_attitude_mode():
                           still_segments=[], time_span=(0.0, 100.0))
     mode, ref, _ = _choose_mode(log, "auto", [])
     assert (mode, ref) == ("attitude", "ATT")
+
+
+@pytest.mark.parametrize("name", ["ardusub_small.BIN", "bruno_00061-2021-11-21_18-03-38.bin"])
+def test_inflight_bias_matches_the_still_mean_on_real_logs(real_data, name):
+    """Logs that are mostly still: where the reference says no rotation, the in-flight bias
+    (reference only) must equal the gyro's own mean on the still segment, computed here with
+    numpy. A check of signs, units and time alignment on real data (not of forecast skill)."""
+    from driftkf.correction._log_input import load_log_input
+    log = load_log_input(str(real_data / "logs" / name))
+    seg = max(log.still_segments, key=lambda s: s[1] - s[0])
+    imu = log.imus[0]
+    fit = I.fit_inflight(log, imu.name, axes=("x", "y"))
+    for ch in imu.gyro[:2]:
+        sel = (ch.times >= seg[0]) & (ch.times <= seg[1])
+        assert fit.params[ch.axis]["bias_rad_s"] == pytest.approx(np.mean(ch.values[sel]),
+                                                                   abs=3e-4), ch.name
