@@ -30,7 +30,7 @@ def _gm(n, dt, tau, sigma, rng):
 
 
 def write_sim_log(path, *, seed, tau, sigma, duration, white=ARW, drift=True, yaw=True,
-                  ref_rate=10.0, gyro_rate=FS, n_imus=1, ref_sigma=REF_SIGMA):
+                  ref_rate=10.0, gyro_rate=FS, n_imus=1, ref_sigma=REF_SIGMA, ref_phi=0.0):
     """A DataFlash log (gyro_rate Hz IMU, ref_rate Hz ATT); returns the true drift per IMU."""
     from driftkf.logio import write_dataflash
     rng = np.random.default_rng(seed)
@@ -47,7 +47,9 @@ def write_sim_log(path, *, seed, tau, sigma, duration, white=ARW, drift=True, ya
         drifts.append(d)
     step = int(round(gyro_rate / ref_rate))
     tr = t[::step]
-    roll = A * np.sin(w * (tr - 1.0)) + rng.standard_normal(tr.size) * ref_sigma
+    # reference error: white, or AR(1) per reference sample (ref_phi: a lagging estimator)
+    err = scipy.signal.lfilter([1.0], [1.0, -ref_phi], rng.standard_normal(tr.size)) * ref_sigma
+    roll = A * np.sin(w * (tr - 1.0)) + err
     pitch = rng.standard_normal(tr.size) * ref_sigma
     yaw_ = (20.0 + np.degrees(rng.standard_normal(tr.size) * ref_sigma)) if yaw else \
         np.zeros(tr.size)
@@ -476,3 +478,18 @@ def test_inflight_bias_matches_the_still_mean_on_real_logs(real_data, name):
         sel = (ch.times >= seg[0]) & (ch.times <= seg[1])
         assert fit.params[ch.axis]["bias_rad_s"] == pytest.approx(np.mean(ch.values[sel]),
                                                                    abs=3e-4), ch.name
+
+
+def test_a_component_faster_than_a_second_is_not_drift(tmp_path):
+    """No gyro drift, a lagging reference (AR(1) error, phi 0.9 per 10 Hz sample: tau about
+    1 s): the likelihood wants a Gauss-Markov tau on its 1 s bound; that axis gets the offset
+    model instead, flagged, and the bias stays near the true zero."""
+    path = tmp_path / "lag.bin"
+    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=300.0, drift=False,
+                  ref_phi=0.9)
+    fit = I.fit_inflight(_read(path), "IMU[0]", axes=("x",))
+    assert fit.flags["x"][:2] == ["tau-min", "offset-fallback"]
+    assert fit.axis_model["x"] == "offset"
+    assert [t.kind for t in fit.models["x"].terms_] == ["white-noise"]
+    assert abs(fit.params["x"]["bias_rad_s"]) < 2e-4
+    assert any("offset model" in w for w in fit.warnings)

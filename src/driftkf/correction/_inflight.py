@@ -157,13 +157,18 @@ class InflightFit:
     flags : dict
         Axis -> list of str: ``white-floor`` (white variance pinned at the floor),
         ``white-unidentified`` (the likelihood is flat in it: not an estimate),
+        ``tau-min`` + ``offset-fallback`` (a component faster than 1 s: not drift, the axis
+        gets the offset model),
         ``drift-free`` (no drift term left), ``tau-max`` (tau on its upper bound).
     white_floor : dict
         Axis -> the white-noise floor (rad/s)^2 per sample and how it was set.
     method : str
         ``inflight-mle`` + the model fitted, e.g. ``inflight-mle gm``.
     model : str
-        The model actually fitted (``gm``, ``noise`` or ``offset``).
+        The model fitted (``gm``, ``noise`` or ``offset``).
+    axis_model : dict
+        Axis -> the model that axis ended with: ``offset`` where the Gauss-Markov tau sat on
+        its 1 s bound (flags ``tau-min``, ``offset-fallback``: not drift).
     requested : str
         The model asked for.
     warnings : list of str
@@ -196,11 +201,13 @@ class InflightFit:
     duration_s: float = 0.0
     dt: float = math.nan
     window: tuple = (math.nan, math.nan)
+    axis_model: dict = field(default_factory=dict)
 
     def to_dict(self):
         """JSON-ready summary (no model objects: those go to the model file)."""
         return {"imu": self.imu, "reference": self.reference, "method": self.method,
                 "model": self.model, "requested": self.requested,
+                "axis_model": self.axis_model,
                 "window_s": [float(self.window[0]), float(self.window[1])],
                 "n_samples": int(self.n_samples), "n_reference": int(self.n_reference),
                 "duration_s": float(self.duration_s), "step_s": float(self.dt),
@@ -727,17 +734,34 @@ _FLAG_TEXT = {
     "tau-max": "Gauss-Markov tau on its upper bound ({tau:.0f} s, 20 x the data): over this "
                "log the drift is indistinguishable from a constant or a random walk",
     "tau-min": "Gauss-Markov tau on its lower bound (1 s): the likelihood wanted a faster "
-               "component, which is not drift",
+               "component, which is not drift (the reference's own error or a timing offset)",
+    "offset-fallback": "fitted with the offset model (constant bias + white noise) instead: "
+                       "beyond the constant bias, what the reference sees changes faster "
+                       "than drift",
 }
 
 
+def _fit_axis_guarded(kind, data):
+    """_fit_axis, and the offset model instead where the Gauss-Markov tau sits on its 1 s bound.
+
+    A likelihood that wants a component faster than 1 s has found the reference's own error
+    or a timing offset, not drift (the project's rule): modelling it as drift would copy the
+    reference's error into the corrected gyro. Returns (..., kind actually fitted).
+    """
+    out = _fit_axis(kind, data)
+    if kind == "offset" or "tau-min" not in out[4]:
+        return out + (kind,)
+    m, params, stderr, ll, flags = _fit_axis("offset", data)
+    return m, params, stderr, ll, ["tau-min", "offset-fallback"] + flags, "offset"
+
+
 def _map_axes(kind, datas):
-    """_fit_axis over the axes, in threads (the likelihood kernel releases the GIL)."""
+    """_fit_axis_guarded over the axes, in threads (the likelihood kernel releases the GIL)."""
     workers = min(len(datas), os.cpu_count() or 1)
     if workers <= 1:
-        return [_fit_axis(kind, d) for d in datas]
+        return [_fit_axis_guarded(kind, d) for d in datas]
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(lambda d: _fit_axis(kind, d), datas))
+        return list(pool.map(lambda d: _fit_axis_guarded(kind, d), datas))
 
 
 def fit_inflight(log, imu, *, model="gm", t_start=None, t_end=None, reference="auto",
@@ -822,10 +846,11 @@ def fit_inflight(log, imu, *, model="gm", t_start=None, t_end=None, reference="a
                             f"reference): the z drift cannot be identified in flight")
             continue
         todo.append(ch)
-    for ch, (m, params, stderr, ll, flags) in zip(todo, _map_axes(kind, [data[c.axis]
-                                                                        for c in todo])):
+    for ch, (m, params, stderr, ll, flags, used) in zip(todo, _map_axes(kind, [data[c.axis]
+                                                                              for c in todo])):
         ax, d = ch.axis, data[ch.axis]
         fit.models[ax], fit.params[ax], fit.stderr[ax] = m, params, stderr
+        fit.axis_model[ax] = used
         fit.loglik[ax], fit.flags[ax] = ll, flags
         fit.white_floor[ax] = {"sigma2": float(d.floor), "set_by": d.floor_how}
         for f in flags:
