@@ -90,6 +90,7 @@ from ._drift_filter import HOST_P0
 from ._log_fit import fit_log, parse_segment
 from ._log_input import _attitude_refs
 from ._metrics import overlapping_adev
+from ._robust import bridge_nonfinite
 from ._timegrid import place_on_grid
 
 __all__ = ["InflightFit", "fit_inflight", "inflight_loglik", "inter_imu_check", "resolve_source",
@@ -518,19 +519,16 @@ def _prepare(imu, att, ref_name, t_start, t_end, heading):
     sel = (times >= lo) & (times < hi)
     if np.count_nonzero(sel) < 2:
         raise ModelError(f"{imu.name}: fewer than two gyro samples in {lo:g}-{hi:g} s")
-    times = times[sel]
-    gyro = np.stack([np.asarray(c.values, dtype=np.float64)[sel] for c in imu.gyro], axis=1)
-    if not bool(np.all(np.diff(times) > 0)):
-        order = np.argsort(times, kind="stable")
-        times, gyro = times[order], gyro[order]
-        keep = np.concatenate([[True], np.diff(times) > 0])
-        times, gyro = times[keep], gyro[keep]
+    grid = place_on_grid(times[sel])
+    times = grid.times            # corrupt stamps repaired, as the correction's filters see them
+    # a non-finite sample is missing: bridged in time, as the attitude mode does
+    gyro = bridge_nonfinite(times, np.stack([np.asarray(c.values, dtype=np.float64)[sel]
+                                             for c in imu.gyro], axis=1))
     t_ref = np.asarray(att["t"], dtype=np.float64)
     inside = (t_ref >= times[0]) & (t_ref <= times[-1])
     t_ref = t_ref[inside]
     yaw = att["yaw"][inside] if heading else np.zeros(int(np.count_nonzero(inside)))
     q_ref = euler_to_quat(att["roll"][inside], att["pitch"][inside], yaw)
-    grid = place_on_grid(times)
     if t_ref.size < 2:
         raise ModelError(f"{imu.name}: {ref_name} does not overlap the gyro samples")
     # the same measurement as the attitude mode (drift_measurements), at the reference samples
