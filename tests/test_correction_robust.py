@@ -169,14 +169,22 @@ def test_fit_methods_run_on_every_real_log_long_enough(real_data, method):
                     assert c.step["estimate"] == ("filter" if causal else "smoother")
                 succeeded.append((p.name, causal))
             else:
-                with pytest.raises(DriftKFError) as exc:
-                    correct_log(p, fit=method, causal=causal)
-                msg = str(exc.value)
-                assert "\n" not in msg
-                if have is not None:
-                    assert f"has {have} samples" in msg and f"needs at least {need}" in msg, msg
+                # still segments only (--source still): below the method's minimum the offset
+                # model is fitted instead, saying both numbers; with no segment long enough
+                # even for that (or none), a one-line error naming them
+                try:
+                    r = correct_log(p, fit=method, causal=causal, source="still")
+                except DriftKFError as exc:
+                    msg = str(exc)
+                    assert "\n" not in msg
+                    if have is not None:
+                        assert f"has {have} samples" in msg and "needs at least" in msg, msg
+                    else:
+                        assert "no still segment" in msg, msg
                 else:
-                    assert "no still segment" in msg, msg
+                    note = next(w for w in r.warnings if "offset model" in w)
+                    assert f"has {have} samples" in note and f"needs at least {need}" in note
+                    assert r.source["source"] == "still"
     # the logs this is about: 10 Hz+ bins and tlogs with enough still data
     assert len(succeeded) >= (16 if method == "arima" else 6), succeeded
 
@@ -196,17 +204,30 @@ def test_correct_cli_fit_arima_on_a_real_log(real_data, run_cli, tmp_path):
 
 
 @pytest.mark.real_data
-def test_wavelet_ar_on_a_short_segment_is_one_line_naming_the_samples(real_data, run_cli,
-                                                                        tmp_path):
+def test_wavelet_ar_on_a_short_segment_says_what_was_used_instead(real_data, run_cli,
+                                                                  tmp_path):
+    """A still segment too short for wavelet-ar: correct uses what remains possible and
+    says so, naming the samples: in flight by default (wavelet-ar cannot be fitted there:
+    gm), the offset model on the segment with --source still."""
+    import json
     log = real_data / "logs" / "ardusub_small.BIN"
     have = _longest_still_samples(log)
     assert have < MIN_SAMPLES["wavelet-ar"]
     code, out, err = run_cli("correct", log, "--fit", "wavelet-ar", "-o", tmp_path / "o",
-                             "--quiet")
-    assert code == 2
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err
-    assert f"has {have} samples" in lines[0] and "needs at least 640" in lines[0]
+                             "--quiet", "--no-plots")
+    assert code == 0, err
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["source"]["source"] == "inflight"
+    why = s["source"]["tried"][0]["why"]
+    assert f"has {have} samples" in why and "needs at least 640" in why
+    assert any("wavelet-ar cannot be fitted in flight" in w for w in s["warnings"])
+    code, out, err = run_cli("correct", log, "--fit", "wavelet-ar", "--source", "still", "-o",
+                             tmp_path / "s", "--quiet", "--no-plots")
+    assert code == 0, err
+    s = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert s["source"]["source"] == "still"
+    assert f"has {have} samples" in s["source"]["reason"] and "offset model" in \
+        s["source"]["reason"]
 
 
 # ---------------------------------------------------------- a 0.9999-root AR drift
@@ -394,8 +415,8 @@ def test_nonfinite_gyro_samples_are_missing_measurements(clean, tmp_path, refere
         diff = np.sqrt(np.mean((c.drift - c0.drift) ** 2))
         assert diff < 0.1 * np.sqrt(np.mean(c0.drift ** 2)), c.name
     for name in ("still", "allan"):
-        assert set(summary["metrics"][name]) == {c.name for c in r.channels}, name
-    assert np.isfinite(summary["metrics"]["still"]["IMU[0].GyrX"]["corrected_mean"])
+        assert set(summary["in_sample"][name]) == {c.name for c in r.channels}, name
+    assert np.isfinite(summary["in_sample"]["still"]["IMU[0].GyrX"]["corrected_mean"])
     # the corrected copy keeps the damaged samples as they were logged
     back = read_log(tmp_path / "out" / "corrected.bin")
     gx = back.imus[0].gyro[0].values
