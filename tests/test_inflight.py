@@ -493,3 +493,17 @@ def test_a_component_faster_than_a_second_is_not_drift(tmp_path):
     assert [t.kind for t in fit.models["x"].terms_] == ["white-noise"]
     assert abs(fit.params["x"]["bias_rad_s"]) < 2e-4
     assert any("offset model" in w for w in fit.warnings)
+
+
+def test_segment_given_is_a_still_segment_for_the_filter_too(tmp_path, run_cli):
+    """A 2 Hz gyro (telemetry-like: no in-flight identification) with no detected still
+    segment: --segment makes the interval a still segment, fitted on and measured on."""
+    path = tmp_path / "slow.bin"
+    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=400.0, gyro_rate=2.0,
+                  ref_rate=2.0)
+    code, _, err = run_cli("correct", str(path), "-o", str(tmp_path / "o"), "--segment",
+                           "10:300", "--no-plots", "--quiet")
+    assert code == 0, err
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["source"]["source"] == "segment" and s["mode"] == "still"
+    assert [10.0, 300.0] in s["still_segments"]

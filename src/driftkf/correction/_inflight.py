@@ -88,13 +88,13 @@ from ..models._modelset import ModelSet, sha256_file
 from ._attitude_ref import body_increments, euler_to_quat
 from ._drift_filter import HOST_P0
 from ._log_fit import fit_log, parse_segment
-from ._log_input import _attitude_refs
+from ._log_input import _attitude_refs, union_segments
 from ._metrics import overlapping_adev
 from ._robust import bridge_nonfinite
 from ._timegrid import place_on_grid
 
 __all__ = ["InflightFit", "fit_inflight", "inflight_loglik", "inter_imu_check", "resolve_source",
-           "SourceChoice", "SOURCES", "WHAT_WOULD_WORK", "rate_at_least", "usable_reference",
+           "SourceChoice", "declare_still", "SOURCES", "WHAT_WOULD_WORK", "rate_at_least", "usable_reference",
            "AUTO_REFERENCES", "MIN_GYRO_HZ", "MIN_SECONDS", "MIN_OFFSET_SECONDS",
            "MIN_REFERENCE_SAMPLES", "BIAS_P0", "INFLIGHT_MODELS", "TAU_MIN_S"]
 
@@ -1044,6 +1044,18 @@ def _inflight_choice(log, fits, fit, average, warnings):
     info = {"inflight": {imu: f.to_dict() for imu, f in fits.items()},
             "inter_imu_check": check}
     return SourceChoice(ModelSet(models, provenance), info, r_ref, unobservable)
+
+
+def declare_still(log, segment):
+    """Add a still interval the user gave (``--segment``) to the log's still segments.
+
+    The user says the vehicle was still there, so it is a still segment for the filter too
+    (its gyro samples measure the drift), not only the data a model is fitted on.
+    """
+    seg = parse_segment(segment)
+    if seg is not None:
+        log.still_segments = union_segments(list(log.still_segments) + [seg])
+    return seg
 
 
 def _nothing_works(log, tried):

@@ -56,8 +56,8 @@ from ._metrics import (bias_agreement, inter_imu_lowpass_rms, overlapping_adev,
 from ._drift_filter import attitude_model, plan_step, run_readout, still_model
 from .._errors import InputError, LogError
 from ._log_input import load_log_input
-from ._inflight import WHAT_WOULD_WORK, SourceChoice, rate_at_least, resolve_source, \
-    usable_reference
+from ._inflight import WHAT_WOULD_WORK, SourceChoice, declare_still, rate_at_least, \
+    resolve_source, usable_reference
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
 from ..logio._timestamps import repair_timestamps
@@ -438,6 +438,7 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     warnings = list(log.warnings)
     if models is None:
         drop_short_for_fit(log, fit, average, warnings)
+        declare_still(log, segment)
     mode, ref, reason = _choose_mode(log, reference, warnings, prior=models is not None)
     choice = _resolve_models(log, models, fit, average, source, segment, ref, warnings)
     modelset = choice.models
