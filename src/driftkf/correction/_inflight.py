@@ -84,6 +84,7 @@ from scipy.optimize import minimize
 from .._errors import InputError, LogError, ModelError
 from ..models import GaussMarkov, NoiseSum, RandomWalk, WhiteNoise
 from ..models._gmwm import haar_wv_ar1, haar_wv_random_walk, haar_wv_white
+from ..models._guards import DRIFT_MIN_TAU_S, WHITE_FLOOR_FRACTION, white_noise_floor
 from ..models._modelset import ModelSet, sha256_file
 from ._attitude_ref import body_increments, euler_to_quat
 from ._drift_filter import HOST_P0
@@ -110,10 +111,8 @@ MIN_OFFSET_SECONDS = 10.0
 MIN_REFERENCE_SAMPLES = 300
 #: Prior variance (rad/s)^2 of the constant bias (or random-walk level): broad, about 1 deg/s.
 BIAS_P0 = 0.02 ** 2
-#: No Gauss-Markov term faster than this (s): the one rule for "not drift".
-TAU_MIN_S = 1.0
-#: Fraction of the high-passed gyro's variance below which the white part may not go.
-WHITE_FLOOR_FRACTION = 1e-3
+#: No Gauss-Markov term faster than this (s): the one rule for "not drift" (models._guards).
+TAU_MIN_S = DRIFT_MIN_TAU_S
 
 MIN_SAMPLES_OFFSET_TEXT = "16 samples or more"
 
@@ -500,13 +499,19 @@ def _heading(yaw):
 
 
 def _white_floor(values, quantisation):
+    """(floor, how it was set, variance of the high-passed gyro, quantisation variance).
+
+    :func:`driftkf.models._guards.white_noise_floor` of the high-passed gyro's variance: in
+    flight the gyro's own variance is the motion's, its first differences over sqrt(2) are
+    the white part plus the vibration.
+    """
     d = np.diff(np.asarray(values, dtype=np.float64))
     var_hp = float(np.var(d) / 2.0) if d.size >= 2 else 0.0
     q2 = (quantisation * quantisation / 12.0) if quantisation else 0.0
-    frac = WHITE_FLOOR_FRACTION * var_hp
-    if q2 >= frac:
-        return q2, f"quantisation step^2/12 ({quantisation:.3g} rad/s)", var_hp, q2
-    return frac, f"{WHITE_FLOOR_FRACTION:g} x variance of the high-passed gyro", var_hp, q2
+    floor = white_noise_floor(var_hp, quantisation)
+    if q2 >= WHITE_FLOOR_FRACTION * var_hp:
+        return floor, f"quantisation step^2/12 ({quantisation:.3g} rad/s)", var_hp, q2
+    return floor, f"{WHITE_FLOOR_FRACTION:g} x variance of the high-passed gyro", var_hp, q2
 
 
 def _prepare(imu, att, ref_name, t_start, t_end, heading):
