@@ -340,6 +340,28 @@ def _nnls(X, nu, sw):
     return beta_s / scale, float(rnorm * rnorm)
 
 
+def _grid_objectives(comps, starts, tau, nu, sw, cache):
+    """The NNLS objective of :func:`_nnls` at every row of ``starts`` (log correlation times).
+
+    All rows are solved at once as unconstrained weighted least squares (batched SVD): where
+    that optimum has no negative coefficient it is the NNLS optimum too, with the same
+    objective. Only the other rows go through scipy's NNLS, one by one. The starting grid of
+    a two-term fit has thousands of rows, which made this the cost of the whole fit.
+    """
+    X = np.stack([_design(comps, _phi_from_logT(u), tau, cache) for u in starts])
+    A = X * sw[None, :, None]
+    b = nu * sw
+    scale = np.linalg.norm(A, axis=1, keepdims=True)
+    scale[scale == 0] = 1.0
+    As = A / scale
+    beta = np.einsum("mps,s->mp", np.linalg.pinv(As), b)
+    resid = b[None, :] - np.einsum("msp,mp->ms", As, beta)
+    obj = np.einsum("ms,ms->m", resid, resid)
+    for i in np.flatnonzero(~np.all(beta >= 0.0, axis=1) | ~np.isfinite(obj)):
+        obj[i] = _nnls(X[i], nu, sw)[1]
+    return obj
+
+
 def _phi_from_logT(u):
     return np.exp(-np.exp(-np.asarray(u, dtype=np.float64)))
 
@@ -481,11 +503,9 @@ def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
         step = {1: 0.25, 2: 0.25, 3: 0.5}.get(n_gm, 1.0)
         logT = np.log(2.0) * np.arange(-4.0, wv.levels[-1] + 1.5, step)
         lo, hi = math.log(0.02), math.log(20.0 * n_samples)
-        starts = []
-        for combo in itertools.combinations(logT[::-1], n_gm):
-            u = np.array(combo)
-            starts.append((outer(u), u))
-        starts.sort(key=lambda t: t[0])
+        grid = np.array(list(itertools.combinations(logT[::-1], n_gm)))
+        objectives = _grid_objectives(comps, grid, tau, nu, sw, cache)
+        starts = [(objectives[i], grid[i]) for i in np.argsort(objectives, kind="stable")]
         best_u, best_obj = None, np.inf
         for obj0, u0 in starts[:max(1, int(n_starts))]:
             res = scipy.optimize.minimize(
