@@ -29,7 +29,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["euler_to_quat", "body_increments", "drift_measurements",
-           "estimate_reference_noise"]
+           "estimate_reference_noise", "rotation_angle", "tilt_angle", "heading_difference",
+           "yaw_of", "body_down"]
 
 
 def euler_to_quat(roll, pitch, yaw):
@@ -51,6 +52,43 @@ def _quat_conj_mul(a, b):
                      aw * bx + ax * bw + ay * bz - az * by,
                      aw * by - ax * bz + ay * bw + az * bx,
                      aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def rotation_angle(a, b):
+    """Angle (rad) of the rotation between attitudes ``a`` and ``b`` (quaternions (w, x, y, z))."""
+    d = _quat_conj_mul(np.atleast_2d(a), np.atleast_2d(b))
+    return 2.0 * np.arctan2(np.linalg.norm(d[:, 1:], axis=1), np.abs(d[:, 0]))
+
+
+def yaw_of(q):
+    """ZYX yaw (rad) of attitudes ``q`` (w, x, y, z): the heading of :func:`euler_to_quat`."""
+    q = np.atleast_2d(q)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def body_down(q):
+    """The body z axis in the navigation frame (NED) for attitudes ``q`` (w, x, y, z), (n, 3)."""
+    q = np.atleast_2d(q)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)],
+                    axis=-1)
+
+
+def tilt_angle(a, b):
+    """Angle (rad) between the body z axes of attitudes ``a`` and ``b``: the tilt difference,
+    whatever the heading."""
+    da, db = body_down(a), body_down(b)
+    c = np.sum(da * db, axis=1) / (np.linalg.norm(da, axis=1) * np.linalg.norm(db, axis=1))
+    s = np.linalg.norm(np.cross(da, db), axis=1) / (np.linalg.norm(da, axis=1)
+                                                    * np.linalg.norm(db, axis=1))
+    return np.arctan2(s, c)
+
+
+def heading_difference(a, b):
+    """|yaw(a) - yaw(b)| (rad), wrapped to [0, pi]."""
+    d = yaw_of(a) - yaw_of(b)
+    return np.abs((d + np.pi) % (2.0 * np.pi) - np.pi)
 
 
 def body_increments(q):

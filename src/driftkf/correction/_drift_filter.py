@@ -30,11 +30,22 @@ import numpy as np
 
 from .._errors import ModelError, StepError
 
-__all__ = ["StepPlan", "plan_step", "still_model", "attitude_model", "run_readout"]
+__all__ = ["StepPlan", "plan_step", "still_model", "attitude_model", "run_readout",
+           "attitude_axis_filter"]
 
 #: The host angle's initial variance (rad^2) in attitude mode: diffuse, so the
 #: first reference sample sets it.
 HOST_P0 = 1.0
+
+#: The attitude mode integrates the gyro between reference samples; below this
+#: rate (Hz) the logged gyro is a sparse snapshot (telemetry at 1-4 Hz) whose
+#: integral says nothing about the motion in between, so ``auto`` does not
+#: use it (and an explicit reference gets a warning).
+ATTITUDE_MIN_GYRO_HZ = 10.0
+
+#: Variance floor (rad/s)^2 of the still-mode measurement noise, so a model
+#: with no white part still has a well-posed update.
+_R_FLOOR = 1e-14
 
 
 @dataclass
@@ -185,3 +196,58 @@ def run_readout(model, zs, *, smooth=True):
     mean, var = filter_readout(model["F"], model["Q"], model["Hm"], model["R"], model["x0"],
                                model["P0"], zs, model["readout"], smooth=smooth)
     return mean, var, smooth
+
+
+# ------------------------------------------------------------- shared by correction and validation
+
+def _still_mask(times, segments):
+    """Samples inside any of the (sorted, disjoint) segments."""
+    return _in_segments(times, segments)
+
+
+def _in_segments(times, segments):
+    if not segments:
+        return np.zeros(np.shape(times), bool)
+    edges = np.asarray(segments, dtype=np.float64).ravel()
+    # inside [a, b] <=> an odd number of edges <= t, or t equal to a segment's end
+    k = np.searchsorted(edges, times, side="right")
+    inside = (k % 2) == 1
+    inside |= np.isin(times, edges[1::2])
+    return inside
+
+
+def _r_white(channel):
+    """Measurement noise of the logged value itself: its quantisation (uniform, q^2/12)."""
+    q = channel.quantisation
+    return (q * q / 12.0 if q else 0.0) + _R_FLOOR
+
+
+def _white_variance_on_still(values, mask):
+    """White-noise variance of the still samples: var(first differences) / 2.
+
+    First differences of white noise have twice its variance, while a slow
+    drift barely changes from one sample to the next; only pairs of
+    consecutive still samples are used.
+    """
+    both = mask[1:] & mask[:-1]
+    d = np.diff(values)[both]
+    return float(np.var(d) / 2.0) if d.size >= 2 else 0.0
+
+
+def attitude_axis_filter(grid, times, t_ref, z_ref, r_att, channel, model, segments):
+    """The attitude-mode filter of one gyro axis: (plan, matrices, measurements per grid step).
+
+    Each reference measurement ``z_ref`` (at ``t_ref``) measures the host angle at the
+    gyro step it falls in (the first gyro sample at or after it); on still samples the
+    gyro itself measures the drift.
+    """
+    plan = plan_step(model.state_space(), grid.dt)
+    zs = np.full((grid.n_grid, 2), np.nan)
+    slot = np.clip(np.searchsorted(times, t_ref), 0, times.size - 1)
+    zs[grid.slots[slot], 0] = z_ref
+    mask = _still_mask(times, segments)
+    zs[grid.slots[mask], 1] = channel.values[mask]
+    r = _r_white(channel)
+    r_still = r + (0.0 if plan.R > 0 else _white_variance_on_still(channel.values, mask))
+    m = attitude_model(plan, r_att, grid.dt * grid.dt * r, r_still)
+    return plan, m, zs

@@ -53,7 +53,9 @@ import numpy as np
 from ._attitude_ref import (drift_measurements, estimate_reference_noise, euler_to_quat)
 from ._metrics import (bias_agreement, inter_imu_lowpass_rms, overlapping_adev,
                        still_residuals)
-from ._drift_filter import attitude_model, plan_step, run_readout, still_model
+from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _in_segments, _r_white, _still_mask,
+                            _white_variance_on_still, attitude_axis_filter, plan_step,
+                            run_readout, still_model)
 from .._errors import InputError, LogError
 from ._log_input import load_log_input
 from ._log_fit import fit_log
@@ -70,21 +72,10 @@ REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE")
 #: fraction of the log (and an attitude reference is logged).
 MOVING_FRACTION_FOR_ATTITUDE = 0.5
 
-#: The attitude mode integrates the gyro between reference samples; below this
-#: rate (Hz) the logged gyro is a sparse snapshot (telemetry at 1-4 Hz) whose
-#: integral says nothing about the motion in between, so ``auto`` does not
-#: use it (and an explicit reference gets a warning).
-ATTITUDE_MIN_GYRO_HZ = 10.0
-
 #: A drift estimate larger than this (rad/s, about 3 deg/s) is reported as
 #: implausible: the gyro and the reference disagree for another reason
 #: (sensor orientation, scale factor, a wrong reference).
 IMPLAUSIBLE_DRIFT = 0.05
-
-#: Variance floor (rad/s)^2 of the still-mode measurement noise, so a model
-#: with no white part still has a well-posed update.
-_R_FLOOR = 1e-14
-
 
 @dataclass
 class ChannelCorrection:
@@ -240,40 +231,6 @@ def _choose_mode(log, reference, warnings):
 
 # ------------------------------------------------------------------------- filtering
 
-def _still_mask(times, segments):
-    """Samples inside any of the (sorted, disjoint) segments."""
-    return _in_segments(times, segments)
-
-
-def _in_segments(times, segments):
-    if not segments:
-        return np.zeros(np.shape(times), bool)
-    edges = np.asarray(segments, dtype=np.float64).ravel()
-    # inside [a, b] <=> an odd number of edges <= t, or t equal to a segment's end
-    k = np.searchsorted(edges, times, side="right")
-    inside = (k % 2) == 1
-    inside |= np.isin(times, edges[1::2])
-    return inside
-
-
-def _r_white(channel):
-    """Measurement noise of the logged value itself: its quantisation (uniform, q^2/12)."""
-    q = channel.quantisation
-    return (q * q / 12.0 if q else 0.0) + _R_FLOOR
-
-
-def _white_variance_on_still(values, mask):
-    """White-noise variance of the still samples: var(first differences) / 2.
-
-    First differences of white noise have twice its variance, while a slow
-    drift barely changes from one sample to the next; only pairs of
-    consecutive still samples are used.
-    """
-    both = mask[1:] & mask[:-1]
-    d = np.diff(values)[both]
-    return float(np.var(d) / 2.0) if d.size >= 2 else 0.0
-
-
 def _filter_still(channel, model, segments, progress, smooth):
     grid = place_on_grid(channel.times)
     plan = plan_step(model.state_space(), grid.dt)
@@ -296,16 +253,8 @@ def _filter_still(channel, model, segments, progress, smooth):
 def _filter_attitude_axis(times, t_ref, z_ref, r_att, channel, model, segments, progress,
                           smooth):
     grid = place_on_grid(times)
-    plan = plan_step(model.state_space(), grid.dt)
-    zs = np.full((grid.n_grid, 2), np.nan)
-    # Each reference sample measures the host angle at the gyro step it falls in.
-    slot = np.clip(np.searchsorted(times, t_ref), 0, times.size - 1)
-    zs[grid.slots[slot], 0] = z_ref
-    mask = _still_mask(times, segments)
-    zs[grid.slots[mask], 1] = channel.values[mask]
-    r = _r_white(channel)
-    r_still = r + (0.0 if plan.R > 0 else _white_variance_on_still(channel.values, mask))
-    m = attitude_model(plan, r_att, grid.dt * grid.dt * r, r_still)
+    plan, m, zs = attitude_axis_filter(grid, times, t_ref, z_ref, r_att, channel, model,
+                                       segments)
     mean, var, smoothed = run_readout(m, zs, smooth=smooth)
     plan.estimate = "smoother" if smoothed else "filter"
     if progress is not None:
