@@ -27,6 +27,7 @@ _COMMAND_MODULES = [
     "_export",
     "_scenario",
     "_correct",
+    "_validate",
 ]
 
 

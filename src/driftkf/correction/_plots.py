@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-__all__ = ["write_plots"]
+__all__ = ["write_plots", "write_validation_plot"]
 
 # Plot at most this many points per line: a 1-hour 400 Hz log would
 # otherwise make matplotlib draw 1.4 million points per axis.
@@ -109,3 +109,44 @@ def write_plots(result, outdir):
         plt.close(fig)
         out["plot_allan"] = "allan.png"
     return out
+
+
+def write_validation_plot(result, path, *, force=False):
+    """Error vs horizon per method (``driftkf validate --plot``): one panel per metric and IMU,
+    the RMS over origins with its 95% interval. Written atomically; returns ``path``."""
+    from .._output import atomic_path
+    rows = [r for r in result.rows if r["value"] is not None]
+    panels = list(dict.fromkeys((r["metric"], r.get("imu")) for r in rows))
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    n = max(1, len(panels))
+    cols = min(3, n)
+    nrows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(nrows, cols, figsize=(4.4 * cols, 3.0 * nrows + 0.6),
+                             squeeze=False)
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    for ax, (metric, imu) in zip(axes.ravel(), panels):
+        sel = [r for r in rows if r["metric"] == metric and r.get("imu") == imu]
+        for method in dict.fromkeys(r["method"] for r in sel):
+            pts = sorted((r["horizon_s"], r["value"], r["ci_low"], r["ci_high"])
+                         for r in sel if r["method"] == method)
+            h = np.array([p[0] for p in pts])
+            v = np.array([p[1] for p in pts])
+            lo = np.array([p[2] if p[2] is not None else p[1] for p in pts])
+            hi = np.array([p[3] if p[3] is not None else p[1] for p in pts])
+            ax.errorbar(h, v, yerr=[v - lo, hi - v], marker="o", ms=3, lw=1, capsize=2,
+                        label=method)
+        ax.set_title(metric + (f" {imu}" if imu else ""), fontsize=9)
+        ax.set_xlabel("horizon (s)")
+        ax.set_ylabel("rad/s" if metric in ("inter_imu_rms", "still_mean") else "deg")
+    if panels:
+        axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"{os.path.basename(result.path)}: error vs horizon, RMS over "
+                 f"{len(result.origins_s)} origins (95% intervals)")
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.88, wspace=0.35, hspace=0.6)
+    with atomic_path(path, force=force) as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)
+    return path

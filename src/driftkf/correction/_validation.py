@@ -331,9 +331,11 @@ class ValidationResult:
             if all(c.strip() == "-" for c in cells):
                 continue
             lines.append(f"{metric:<14}{h:>6g} {imu or '':<14}" + "".join(cells))
-        reasons = list(dict.fromkeys(f"{r['method']}: {r['reason']}" for r in self.rows
-                                     if r.get("reason")))
-        lines += [f"  not scored: {why}" for why in reasons]
+        reasons = {}
+        for r in self.rows:
+            if r.get("reason"):
+                reasons.setdefault(r["reason"], {})[r["method"]] = None
+        lines += [f"  not scored ({', '.join(ms)}): {why}" for why, ms in reasons.items()]
         lines += [f"  auto on {imu}: {c['chosen']} ({c['reason']})"
                   for imu, c in self.chosen.items()]
         lines += [f"  note: {n}" for n in self.notes]
@@ -432,6 +434,15 @@ class _Imu:
     q0_index: np.ndarray = None
 
 
+def _after_data(times, t_start, seconds):
+    """The time by which ``seconds`` of gyro data (gaps above MAX_GAP_S not counted) have
+    been logged after ``t_start``."""
+    d = np.diff(times)
+    d = np.where((d > 0) & (d <= MAX_GAP_S) & (times[1:] > t_start), d, 0.0)
+    k = int(np.searchsorted(np.cumsum(d), seconds))
+    return float(times[min(k + 1, times.size - 1)]) if k < d.size else math.inf
+
+
 def _still_pieces(segments, a, b):
     return [(max(s, a), min(e, b)) for s, e in segments if min(e, b) > max(s, a)]
 
@@ -485,7 +496,8 @@ class _Protocol:
         if fit_window is not None:
             t_first = float(fit_window)
         else:
-            t_first = t_start + max(MIN_FIT_S, FIT_FRACTION * (t_end - t_start))
+            t_first = max(t_start + FIT_FRACTION * (t_end - t_start),
+                          _after_data(self.imus[0].times, t_start, MIN_FIT_S))
         self.origins, self.feasible = choose_origins(
             self.t_ref, [i.times for i in self.imus], self.horizons, n_origins, t_start,
             t_first, t_end)
@@ -904,8 +916,8 @@ def _run(proto, result, methods):
             srcs = [result.chosen[i.name]["chosen"] if method == "auto" else method
                     for i in pair]
             fa, fb = (fc.get((pair[0].name, srcs[0])), fc.get((pair[1].name, srcs[1])))
-            reason = "; ".join(skip[(i.name, s)] for i, s in zip(pair, srcs)
-                               if (i.name, s) in skip) or "no auto choice"
+            reason = "; ".join(dict.fromkeys(skip[(i.name, s)] for i, s in zip(pair, srcs)
+                                             if (i.name, s) in skip)) or "no auto choice"
             pe = None
             if fa is not None and fb is not None:
                 pe = _pair_errors(proto, pair[0], pair[1], _subset(fa[0], outer),
@@ -942,8 +954,8 @@ def _auto_choice(proto, imu, candidates, fc, inner, all_origins, skip):
     """The candidate with the smallest inner-validation dead-reckoning RMS."""
     metric = "attitude_deg" if proto.heading else "tilt_deg"
     if inner.size < 3:
-        fallback = next((m for m in ("gm", "rw", "offset", "raw")
-                         if (imu.name, m) in fc), None)
+        # nothing to choose on: the autopilot's own estimate, else one offset, else nothing
+        fallback = next((m for m in ("ekf", "offset", "raw") if (imu.name, m) in fc), None)
         return {"chosen": fallback, "reason": f"too few inner origins before the first origin "
                 f"({inner.size}) to choose: {fallback} by default", "candidates": {}}
     figures = {}
