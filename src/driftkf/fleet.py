@@ -287,6 +287,7 @@ def outcome_rows(outcome, name):
     if not summary:
         return [dict(base, channel="")]
     metrics = summary.get("metrics", {})
+    metrics = metrics.get("in_sample", metrics)   # in-sample figures, under their own key
     models = summary.get("models", {}).get("models", {})
     rows = []
     for ch, info in summary.get("channels", {}).items():

@@ -54,6 +54,9 @@ def add_arguments(parser):
     parser.add_argument("--retries", type=int, default=2, metavar="K",
                         help="with --scheduler: resubmit a task that raised K times (default 2)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--no-validate", action="store_true",
+                        help="skip the out-of-sample validation (horizons 10 and 30 s against "
+                             "raw, offset, ekf) that gives summary.json its headline metrics")
 
 
 def _fmt(x):
@@ -64,14 +67,24 @@ def _report(result, outdir, written):
     print(f"{result.input}: {result.mode} mode ({result.mode_reason})")
     for imu, axes in result.observability.items():
         print(f"  {imu}: " + "; ".join(f"{ax}: {why}" for ax, why in axes.items()))
+    if result.sentence:
+        print(f"  {result.sentence}")
+    if result.validation is None:
+        print(f"  out-of-sample validation: none ({result.validation_reason})")
+    else:
+        for c in result.validation["comparisons"]:
+            if c["best_baseline"]:
+                imu = f"{c['imu']} " if c["imu"] else ""
+                print(f"  validation {imu}{c['horizon_s']:g} s ({c['metric']}): "
+                      f"{c['method']} vs best baseline {c['baseline']}: {c['verdict']}")
     still = result.metrics.get("still", {})
     if still:
-        print("  residual mean on still segments (rad/s), raw -> corrected:")
+        print("  in sample: residual mean on still segments (rad/s), raw -> corrected:")
         for name, m in still.items():
             print(f"    {name:<16} {_fmt(m['raw_mean'])} -> {_fmt(m['corrected_mean'])}")
     between = result.metrics.get("between_imus", {})
     for name, m in between.items():
-        print(f"  between IMUs {name} (< {m['cutoff_hz']} Hz) RMS: "
+        print(f"  in sample: between IMUs {name} (< {m['cutoff_hz']} Hz) RMS: "
               f"{m['raw_rms']:.3e} -> {m['corrected_rms']:.3e} rad/s")
     for w in result.warnings:
         print(f"  warning: {w}")
@@ -91,7 +104,8 @@ def run(args):
         raise InputError("--retries must be at least 0")
     models = load_models(args.model) if args.model else None
     kwargs = {"models": models, "fit": None if models is not None else args.fit,
-              "average": args.average, "reference": args.reference, "causal": args.causal}
+              "average": args.average, "reference": args.reference, "causal": args.causal,
+              "validate": not args.no_validate}
     if len(args.logs) == 1 and args.scheduler is None:
         result = correct_log(args.logs[0], progress=not args.quiet, **kwargs)
         written = write_correction(result, args.output, force=args.force,

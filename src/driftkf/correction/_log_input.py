@@ -18,7 +18,7 @@ import numpy as np
 
 from .._errors import LogError
 
-__all__ = ["LogInput", "load_log_input"]
+__all__ = ["LogInput", "load_log_input", "imu_for_core"]
 
 _ATT_COLUMNS = {"ATT": ("Roll", "Pitch", "Yaw"), "AHR2": ("Roll", "Pitch", "Yaw"),
                 "ATTITUDE": ("roll", "pitch", "yaw")}
@@ -136,3 +136,16 @@ def load_log_input(path):
                     still_segments=_still_segments(log), attitude=_attitude_refs(log.references),
                     bias=_bias_refs(log.references), warnings=warnings, skipped_imus=skipped,
                     data=log)
+
+
+def imu_for_core(imus, core):
+    """The IMU an EKF core's bias refers to (core k uses IMU k by ArduPilot's default)."""
+    for name in imus:
+        if name.endswith(f"[{core}]"):
+            return name
+    if core == 0 and imus:
+        return imus[0]
+    if 0 < core < len(imus) and not any("[" in n for n in imus):
+        return imus[core]
+    return None
+

@@ -57,8 +57,10 @@ from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _in_segments, _r_white, _still
                             _white_variance_on_still, attitude_axis_filter, plan_step,
                             run_readout, still_model)
 from .._errors import InputError, LogError
-from ._log_input import load_log_input
-from ._log_fit import fit_log
+from ._log_input import imu_for_core as _imu_for_core, load_log_input
+from ._log_fit import FIT_METHODS, fit_log
+from ._validation import (BASELINES, compare_with_baselines, drift_sentence,
+                          ekf_bias_series, headline_validation, validation_summary)
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
 
@@ -144,6 +146,9 @@ class CorrectionResult:
     metrics: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     log: object = None
+    validation: dict | None = None
+    validation_reason: str | None = None
+    sentence: str = ""
 
     def channel(self, name):
         for c in self.channels:
@@ -167,7 +172,12 @@ class CorrectionResult:
                                   "timestamps": c.grid}
                          for c in self.channels},
             "models": self.models.to_dict(),
-            "metrics": self.metrics,
+            # The headline is the out-of-sample validation; what was measured on the data
+            # the drift was estimated from is labelled in_sample.
+            "metrics": {"validation": self.validation,
+                        "validation_reason": self.validation_reason,
+                        "in_sample": self.metrics},
+            "drift_sentence": self.sentence,
             "warnings": list(self.warnings),
         }
 
@@ -300,7 +310,7 @@ def _resolve_models(log, models, fit, average, warnings):
 
 
 def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", causal=False,
-                progress=False):
+                progress=False, validate=True):
     """Correct the gyro channels of one log.
 
     Parameters
@@ -326,6 +336,12 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         reported per channel in ``step["estimate"]``).
     progress : bool
         Show a tqdm progress bar.
+    validate : bool
+        Run the out-of-sample validation (:mod:`driftkf.correction._validation`, horizons
+        10 and 30 s) of the method against raw, offset and ekf: ``result.validation``, the
+        headline ``metrics`` of ``summary.json``. With ``fit="auto"`` the method is chosen by
+        that validation's inner test on the data before its first origin (per sensor; a
+        baseline may win, and is then what the correction applies).
 
     Returns
     -------
@@ -350,7 +366,17 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     log = load_log_input(path)
     warnings = list(log.warnings)
     mode, ref, reason = _choose_mode(log, reference, warnings)
-    modelset = _resolve_models(log, models, fit, average, warnings)
+    vres = vreason = None
+    baseline_for, modelset = {}, None
+    if validate and models is None and fit == "auto":
+        vres, vreason = headline_validation(log, "auto")
+        if vreason is None:
+            modelset, baseline_for = _models_for_choice(log, vres.chosen, average, warnings)
+        else:
+            warnings.append(f"--fit auto could not choose by validation ({vreason}); chose by "
+                            f"the forecast test on the still segment instead")
+    if modelset is None:
+        modelset = _resolve_models(log, models, fit, average, warnings)
     missing = [c.name for imu in log.imus for c in imu.gyro if modelset.for_channel(c.name) is None]
     if missing:
         raise InputError(f"the model file has no model for {', '.join(missing)} (and no '*' "
@@ -378,6 +404,8 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
                 name=ch.name, imu=imu.name, axis=ch.axis, times=ch.times, raw=ch.values,
                 drift=drift, drift_std=std, observable=observable, step=step, grid=grid,
                 source=tuple(ch.source), rows=ch.rows))
+    for imu_name, method in baseline_for.items():
+        _apply_baseline(channels, log, imu_name, method, vres)
     for c in channels:
         big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
         if big.any():
@@ -388,7 +416,63 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     result = CorrectionResult(path, digest, log.format, mode, reason, ref, channels, modelset,
                               list(log.still_segments), observability, warnings=warnings, log=log)
     result.metrics = compute_metrics(result)
+    if validate:
+        method = "auto" if (models is None and fit == "auto") else (
+            "model" if models is not None else fit)
+        if vres is None:
+            vres, vreason = headline_validation(log, method, models=modelset)
+        comparisons = [] if vreason else compare_with_baselines(vres, method)
+        result.validation = None if vreason else validation_summary(vres, method, comparisons)
+        result.validation_reason = vreason
+        result.sentence = drift_sentence(channels, comparisons, method,
+                                         None if vreason else vres)
+    else:
+        result.validation_reason = "not run (--no-validate)"
+        result.sentence = drift_sentence(channels, [], None, None)
     return result
+
+
+def _models_for_choice(log, chosen, average, warnings):
+    """Models for the per-sensor choices of ``auto`` (and which sensors take a baseline).
+
+    A sensor whose choice is a baseline (raw, offset, ekf) still gets a ``gm`` model, so
+    the filter runs, and its drift is then replaced by the baseline's.
+    """
+    fitted, selection, baseline_for = {}, {}, {}
+    for imu in log.imus:
+        choice = chosen.get(imu.name, {})
+        method = choice.get("chosen")
+        selection[imu.name] = choice
+        if method in BASELINES:
+            baseline_for[imu.name] = method
+            method = "gm"
+        elif method not in FIT_METHODS:
+            if method is not None:
+                warnings.append(f"{imu.name}: validation chose {method}, which the log fit does "
+                                f"not offer; gm is used")
+            method = "gm"
+        fitted.update(fit_log(log, method=method, channels=[imu.name], average=average,
+                              warnings=warnings).models)
+    provenance = {"log": os.path.abspath(log.path), "method": "auto",
+                  "selection": {"by": "validation before the first origin", **selection}}
+    return ModelSet(fitted, provenance), baseline_for
+
+
+def _apply_baseline(channels, log, imu_name, method, vres):
+    """Replace the drift of sensor ``imu_name`` by the baseline ``auto`` chose for it."""
+    for c in channels:
+        if c.imu != imu_name:
+            continue
+        k = "xyz".index(c.axis)
+        if method == "raw":
+            drift = np.zeros_like(c.raw)
+        elif method == "offset":
+            drift = np.full_like(c.raw, vres.offsets[imu_name][k])
+        else:
+            drift = ekf_bias_series(log, imu_name, c.times)[:, k]
+        c.drift = drift
+        c.drift_std = np.full_like(c.raw, np.nan)
+        c.step = dict(c.step, estimate=f"baseline {method} (chosen by validation)")
 
 
 #: Sensors are estimated in parallel (forked processes, one per sensor, at most
@@ -549,16 +633,3 @@ def compute_metrics(result):
                 r["source"] = bias["source"]
                 metrics["autopilot_bias"][c.name] = r
     return metrics
-
-
-def _imu_for_core(imus, core):
-    """The IMU an EKF core's bias refers to (core k uses IMU k by ArduPilot's default)."""
-    for name in imus:
-        if name.endswith(f"[{core}]"):
-            return name
-    if core == 0 and imus:
-        return imus[0]
-    if 0 < core < len(imus) and not any("[" in n for n in imus):
-        return imus[core]
-    return None
-

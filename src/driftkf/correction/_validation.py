@@ -50,6 +50,7 @@ from ._attitude_ref import (drift_measurements, estimate_reference_noise, euler_
                             heading_difference, rotation_angle, tilt_angle)
 from ._drift_filter import ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_filter
 from ._log_fit import MIN_SAMPLES
+from ._log_input import imu_for_core
 from ._timegrid import place_on_grid
 
 __all__ = ["validate_log", "ValidationResult", "VALIDATION_METHODS", "VALIDATION_METRICS",
@@ -293,6 +294,7 @@ class ValidationResult:
     fits: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     multi_imu: bool = False
+    offsets: dict = field(default_factory=dict)
 
     def to_dict(self):
         """The ``driftkf validate --json`` entry of this log."""
@@ -443,6 +445,27 @@ def _after_data(times, t_start, seconds):
     return float(times[min(k + 1, times.size - 1)]) if k < d.size else math.inf
 
 
+def _ekf_core(log, imu_name):
+    """The live EKF gyro-bias estimate of sensor ``imu_name`` (``log.bias`` entry), or _Skip."""
+    names = [i.name for i in log.imus]
+    core = next((c for c in log.bias if imu_for_core(names, c) == imu_name), None)
+    if core is None:
+        raise _Skip("no EKF gyro-bias message (XKF1/NKF1/EKF1 GX/GY/GZ) for this IMU")
+    bias = log.bias[core]
+    vals = np.asarray(bias["values"], dtype=np.float64)
+    if not np.any(vals != 0) or np.all(np.ptp(vals, axis=0) == 0):
+        raise _Skip(f"{bias['source']} gyro bias is constant or all zero (dead channel)")
+    return bias
+
+
+def ekf_bias_series(log, imu_name, times):
+    """The EKF's gyro bias held from each of its samples to the next, at ``times`` (n, 3)
+    (the first sample before it is logged): what an on-board correction by it applies."""
+    bias = _ekf_core(log, imu_name)
+    k = np.searchsorted(np.asarray(bias["t"], dtype=np.float64), times, side="right") - 1
+    return np.asarray(bias["values"], dtype=np.float64)[np.maximum(k, 0)]
+
+
 def _still_pieces(segments, a, b):
     return [(max(s, a), min(e, b)) for s, e in segments if min(e, b) > max(s, a)]
 
@@ -509,6 +532,7 @@ class _Protocol:
                                   self.t_fit_end)
         self.inner = inner
         self._measurements = {}
+        self.offsets = {}
 
     # -- windows ---------------------------------------------------------------------
     def windows(self, imu, origins, horizons):
@@ -600,7 +624,9 @@ class _Protocol:
         for a, b in pieces:
             sel |= (imu.times >= a) & (imu.times <= b)
         if sel.sum() * imu.grid.dt >= OFFSET_MIN_STILL_S:
-            return imu.gyro[sel].mean(axis=0), "mean of the still samples before the first origin"
+            c = imu.gyro[sel].mean(axis=0)
+            self.offsets[imu.name] = c
+            return c, "mean of the still samples before the first origin"
         t_ref, z, _ = self.measurements(imu)
         fit = (t_ref >= self.t_start) & (t_ref <= self.t_fit_end)
         if fit.sum() < 3:
@@ -610,19 +636,13 @@ class _Protocol:
         c = -np.asarray(slope, dtype=np.float64)
         if not self.heading:
             c[2] = imu.gyro[sel, 2].mean() if sel.any() else 0.0
+        self.offsets[imu.name] = c
         return c, "mean drift against the reference before the first origin"
 
     def ekf(self, imu, origins):
         """The autopilot's bias at each origin (last sample at or before it), or _Skip."""
-        from ._pipeline import _imu_for_core
-        names = [i.name for i in self.imus]
-        core = next((c for c in self.log.bias if _imu_for_core(names, c) == imu.name), None)
-        if core is None:
-            raise _Skip("no EKF gyro-bias message (XKF1/NKF1/EKF1 GX/GY/GZ) for this IMU")
-        bias = self.log.bias[core]
+        bias = _ekf_core(self.log, imu.name)
         vals = np.asarray(bias["values"], dtype=np.float64)
-        if not np.any(vals != 0) or np.all(np.ptp(vals, axis=0) == 0):
-            raise _Skip(f"{bias['source']} gyro bias is constant or all zero (dead channel)")
         t = np.asarray(bias["t"], dtype=np.float64)
         k = np.searchsorted(t, origins, side="right") - 1
         out = np.where((k >= 0)[:, None], vals[np.maximum(k, 0)], np.nan)
@@ -807,6 +827,7 @@ def validate_log(log, *, horizons=DEFAULT_HORIZONS, n_origins=DEFAULT_ORIGINS, m
         return result
     result.origins_s = proto.origins
     _run(proto, result, methods)
+    result.offsets = proto.offsets
     return result
 
 
@@ -978,3 +999,123 @@ def _auto_choice(proto, imu, candidates, fc, inner, all_origins, skip):
                        f"before the first origin: " + ", ".join(
                            f"{m} {v:.3g}" for m, v in sorted(figures.items(),
                                                              key=lambda kv: kv[1])))}
+
+
+# ------------------------------------------------------------ the headline of correct
+
+#: Horizons (s) of the validation ``driftkf correct`` runs (summary.json ``metrics``).
+CORRECT_HORIZONS = (10.0, 30.0)
+#: Fewer common origins than this: a paired interval is reported but no claim is made.
+MIN_CLAIM_ORIGINS = 10
+
+
+def _verdict(p):
+    if p["difference"] is None:
+        return "not comparable"
+    if p["n"] < MIN_CLAIM_ORIGINS:
+        return f"no claim: {p['n']} origins (< {MIN_CLAIM_ORIGINS})"
+    if p["ci_high"] < 0:
+        return "better"
+    if p["ci_low"] > 0:
+        return "worse"
+    return "no significant difference"
+
+
+def compare_with_baselines(vres, method, *, baselines=BASELINES):
+    """Paired comparisons of ``method`` with each baseline and with the best one.
+
+    Per IMU and horizon, on the dead-reckoning metric (``attitude_deg``, or ``tilt_deg``
+    without a heading reference): RMS(method) - RMS(baseline) with its paired 95% interval;
+    ``verdict`` is ``better``/``worse`` only when the interval excludes zero over at least
+    :data:`MIN_CLAIM_ORIGINS` origins.
+    """
+    out = []
+    imus = list(dict.fromkeys(r.get("imu") for r in vres.rows
+                              if r["metric"] != "inter_imu_rms"))
+    for imu in imus:
+        for h in vres.horizons_s:
+            metric = next((m for m in ("attitude_deg", "tilt_deg")
+                           if _value(vres, method, h, m, imu) is not None), None)
+            if metric is None:
+                continue
+            scored = {b: _value(vres, b, h, metric, imu) for b in baselines}
+            scored = {b: v for b, v in scored.items() if v is not None}
+            best = min(scored, key=scored.get) if scored else None
+            for b in scored:
+                p = vres.paired(method, b, h, metric, imu)
+                out.append({"imu": imu, "horizon_s": h, "metric": metric, "method": method,
+                            "baseline": b, "best_baseline": b == best, **p,
+                            "verdict": _verdict(p)})
+    return out
+
+
+def _value(vres, method, h, metric, imu):
+    try:
+        return vres.row(method, h, metric, imu)["value"]
+    except KeyError:
+        return None
+
+
+def drift_sentence(channels, comparisons, method, vres):
+    """One plain sentence per IMU: how much the gyro drifts, and whether the correction helps."""
+    by_imu = {}
+    for c in channels:
+        if c.observable:
+            by_imu.setdefault(c.imu, []).append(np.asarray(c.drift, dtype=np.float64))
+    parts = []
+    for imu, drifts in by_imu.items():
+        n = min(d.size for d in drifts)
+        mag = float(np.sqrt(np.mean(np.sum([d[:n] ** 2 for d in drifts], axis=0))))
+        deg_s = math.degrees(mag)
+        text = (f"{imu}: the gyro drifts by about {deg_s:.3g} deg/s ({deg_s * 3600:.3g} deg/h, "
+                f"RMS of the drift estimate)")
+        key = imu if vres is not None and vres.multi_imu else None
+        rows = [c for c in comparisons if c["imu"] == key and c["best_baseline"]]
+        if rows:
+            c = max(rows, key=lambda r: r["horizon_s"])
+            own = _value(vres, method, c["horizon_s"], c["metric"], key)
+            base = _value(vres, c["baseline"], c["horizon_s"], c["metric"], key)
+            raw = _value(vres, "raw", c["horizon_s"], c["metric"], key)
+            helps = {"better": "the correction helps", "worse": "the correction does NOT help",
+                     "no significant difference": "the correction makes no significant "
+                     "difference"}.get(c["verdict"], f"no claim ({c['verdict']})")
+            text += (f"; after {c['horizon_s']:g} s without aiding, {method} dead-reckons to "
+                     f"{own:.3g} deg ({c['metric'][:-4]}) against {raw:.3g} deg raw and "
+                     f"{base:.3g} deg for the best baseline ({c['baseline']}): {helps}")
+            if c["difference"] is not None:
+                text += (f" (paired 95% interval of the difference {c['ci_low']:+.3g} to "
+                         f"{c['ci_high']:+.3g} deg over {c['n']} origins)")
+        else:
+            text += "; not validated out of sample"
+        parts.append(text + ".")
+    return " ".join(parts)
+
+
+def headline_validation(log, method, *, models=None, horizons=CORRECT_HORIZONS,
+                        n_origins=DEFAULT_ORIGINS):
+    """The validation ``driftkf correct`` reports: ``method`` against raw, offset and ekf.
+
+    Returns
+    -------
+    vres : ValidationResult or None
+    reason : str or None
+        Why there is no validation (every row null), else None.
+    """
+    methods = [method] + [b for b in BASELINES if b != method]
+    vres = validate_log(log, horizons=horizons, n_origins=n_origins, methods=methods,
+                        models=models if method == "model" else None)
+    if all(r["value"] is None for r in vres.rows):
+        reasons = list(dict.fromkeys(r["reason"] for r in vres.rows if r.get("reason")))
+        return vres, "; ".join(reasons[:2]) or "no origin could be scored"
+    return vres, None
+
+
+def validation_summary(vres, method, comparisons):
+    """JSON-ready ``summary.json`` ``metrics.validation``."""
+    return {"method": method, "horizons_s": list(vres.horizons_s),
+            "origins_s": [float(o) for o in vres.origins_s],
+            "fitted_on": "data before the first origin only (models refitted there; "
+                         "the correction itself uses the models in 'models')",
+            "fits": vres.fits, "auto": vres.chosen or None,
+            "results": [dict(r) for r in vres.rows], "comparisons": comparisons,
+            "notes": list(vres.notes)}
