@@ -49,6 +49,7 @@ from .._errors import DriftKFError, InputError, ModelError
 from ._attitude_ref import (drift_measurements, estimate_reference_noise, euler_to_quat,
                             heading_difference, rotation_angle, tilt_angle)
 from ._drift_filter import ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_filter
+from ._inflight import fit_inflight
 from ._log_fit import MIN_SAMPLES
 from ._log_input import imu_for_core
 from ._timegrid import place_on_grid
@@ -476,7 +477,8 @@ def _make_model(method, average=1):
     if method == "rw":
         return models.NoiseSum(components="wn+rw", average=average)
     if method == "noise":
-        return models.NoiseSum(components="auto", average=average)
+        # the same sum as in-flight identification fits: white + random walk + Gauss-Markov
+        return models.NoiseSum(components="wn+rw+gm", average=average)
     return fit_model(method, average)
 
 
@@ -520,7 +522,9 @@ class _Protocol:
             t_first = float(fit_window)
         else:
             t_first = max(t_start + FIT_FRACTION * (t_end - t_start),
-                          _after_data(self.imus[0].times, t_start, MIN_FIT_S))
+                          # + 1 s: in-flight identification counts the span of the
+                          # reference samples, one reference interval less than the data
+                          _after_data(self.imus[0].times, t_start, MIN_FIT_S + 1.0))
         self.origins, self.feasible = choose_origins(
             self.t_ref, [i.times for i in self.imus], self.horizons, n_origins, t_start,
             t_first, t_end)
@@ -590,25 +594,26 @@ class _Protocol:
             raise _Skip(f"{method} is fitted on a still segment only (the in-flight likelihood "
                         f"cannot fit it) and the data before the first origin has none long "
                         f"enough ({need} samples)")
-        try:
-            from ._inflight import fit_inflight
-        except ImportError:
-            fit_inflight = None
-        if fit_inflight is not None:
-            try:
-                fit = fit_inflight(self.log, imu.name, model=method, t_start=self.t_start,
-                                   t_end=self.t_fit_end, reference=self.ref)
-                return dict(fit.models), (f"in-flight identification ({fit.method}) on "
-                                          f"{self.t_start:.1f}-{self.t_fit_end:.1f} s")
-            except DriftKFError as exc:
-                if method != "rw":
-                    raise _Skip(f"in-flight identification of {method} failed: {exc}") from None
         if method == "rw":
+            # the in-flight likelihood has no random-walk-only model: EKF3's own noises
             m = _ekf3_default_rw(imu.grid.dt)
             return ({ax: m for ax in "xyz"},
                     "EKF3 default noises (no still segment before the first origin)")
-        raise _Skip(f"no still segment before the first origin long enough for {method} "
-                    f"({need} samples) and in-flight identification is not available")
+        try:
+            fit = fit_inflight(self.log, imu.name, model=method, t_start=self.t_start,
+                               t_end=self.t_fit_end, reference=self.ref)
+        except DriftKFError as exc:
+            raise _Skip(f"in-flight identification of {method} on the data before the first "
+                        f"origin failed: {exc}") from None
+        if fit.model != method:
+            raise _Skip(f"in-flight identification on the data before the first origin fitted "
+                        f"{fit.model} instead of {method}: " + "; ".join(fit.warnings[:1]))
+        how = (f"in-flight identification ({fit.method}) on {self.t_start:.1f}-"
+               f"{self.t_fit_end:.1f} s")
+        flags = sorted({f for fl in fit.flags.values() for f in fl})
+        if flags:
+            how += " [" + ", ".join(flags) + "]"
+        return dict(fit.models), how
 
     # -- forecasters ---------------------------------------------------------------------
     def constant(self, values):
@@ -660,7 +665,7 @@ class _Protocol:
         Gs, Xs = [], []
         from ..kalman import batch_filter
         for i, ch in enumerate(imu.channels):
-            if not self.axis_observable(ch.axis):
+            if not self.axis_observable(ch.axis) or ch.axis not in models:
                 # no heading reference and no still segment: z is not corrected (as correct)
                 Gs.append(np.zeros((K, 1)))
                 Xs.append(np.zeros((origins.size, 1)))

@@ -1,0 +1,248 @@
+"""``driftkf validate``: the aiding-outage protocol checked against an independent computation.
+
+The independent computation reads the log with pymavlink, integrates the gyro with its own
+quaternion code (scipy's Rotation: one exponential-map step ``Exp(w_i (t_i - t_{i-1}))`` per
+IMU sample ``o < t_i <= o + h``, right-multiplied), starts from the reference sample nearest
+``o`` and compares with the one nearest ``o + h`` -- the rule docs/validation.md states.
+"""
+
+import json
+import math
+import pathlib
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from driftkf.correction._validation import (paired_difference, block_bootstrap_rms,
+                                            validate_log)
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+JOEY = "joeydouglas_2014-10-18_20-44-05.bin"
+BEAST = "beastayyg_log_0036_mechanical_failure.bin"
+
+
+# ------------------------------------------------------------------ independent reference
+
+def _pymavlink_read(path, types):
+    """{type: {field: ndarray}} with ``t`` in boot seconds, read by pymavlink only."""
+    from pymavlink import mavutil
+    conn = mavutil.mavlink_connection(str(path))
+    out = {t: {} for t in types}
+    first = []
+    while True:
+        m = conn.recv_match()
+        if m is None:
+            break
+        d = m.to_dict()
+        if len(first) < 16 and ("TimeUS" in d or "TimeMS" in d):
+            first.append(d["TimeUS"] * 1e-6 if "TimeUS" in d else d["TimeMS"] * 1e-3)
+        name = m.get_type()
+        if name not in types:
+            continue
+        d["t"] = d["TimeUS"] * 1e-6 if "TimeUS" in d else d["TimeMS"] * 1e-3
+        for k, v in d.items():
+            if isinstance(v, (int, float)):
+                out[name].setdefault(k, []).append(float(v))
+    data = {t: {k: np.asarray(v) for k, v in f.items()} for t, f in out.items()}
+    return data, min(first)
+
+
+def _rotations(att):
+    from scipy.spatial.transform import Rotation
+    return Rotation.from_euler("ZYX", np.radians(np.stack([att["Yaw"], att["Pitch"],
+                                                           att["Roll"]], axis=1)))
+
+
+def _independent_errors(t_imu, gyro, t_att, R_att, origins, horizon, bias):
+    """Per-origin (rotation, tilt, heading) errors in degrees; ``bias(o)`` -> (3,) rad/s."""
+    from scipy.spatial.transform import Rotation
+    out = []
+    for o in origins:
+        i0 = int(np.argmin(np.abs(t_att - o)))
+        i1 = int(np.argmin(np.abs(t_att - (o + horizon))))
+        R = R_att[i0]
+        b = bias(o)
+        for i in np.nonzero((t_imu > o) & (t_imu <= o + horizon))[0]:
+            R = R * Rotation.from_rotvec((gyro[i] - b) * (t_imu[i] - t_imu[i - 1]))
+        ref = R_att[i1]
+        rot = np.degrees((R.inv() * ref).magnitude())
+        za, zb = R.apply([0.0, 0.0, 1.0]), ref.apply([0.0, 0.0, 1.0])
+        tilt = np.degrees(math.atan2(np.linalg.norm(np.cross(za, zb)), float(np.dot(za, zb))))
+        dyaw = R.as_euler("ZYX")[0] - ref.as_euler("ZYX")[0]
+        head = np.degrees(abs((dyaw + math.pi) % (2 * math.pi) - math.pi))
+        out.append((rot, tilt, head))
+    return np.array(out)
+
+
+def _check_against_reference(res, data, t0, imu_type, method, horizons, bias, imu_name):
+    imu = data[imu_type]
+    t_imu = imu["t"] - t0
+    gyro = np.stack([imu["GyrX"], imu["GyrY"], imu["GyrZ"]], axis=1)
+    att = data["ATT"]
+    t_att = att["t"] - t0
+    R_att = _rotations(att)
+    origins = np.asarray(res.origins_s)
+    assert origins.size >= 5
+    for h in horizons:
+        ref = _independent_errors(t_imu, gyro, t_att, R_att, origins, h, bias)
+        for k, metric in enumerate(("attitude_deg", "tilt_deg", "heading_deg")):
+            ours = res.errors[(method, float(h), metric, imu_name)]
+            ok = np.isfinite(ours)
+            assert ok.sum() >= 5
+            assert_allclose(ours[ok], ref[ok, k], rtol=1e-6, atol=1e-6)
+            row = res.row(method, h, metric, imu_name)
+            assert_allclose(row["value"], np.sqrt(np.mean(ref[ok, k] ** 2)), rtol=1e-6)
+            assert row["n"] == ok.sum()
+
+
+def test_raw_baseline_matches_pymavlink_on_joeydouglas(real_data):
+    path = real_data / "logs" / JOEY
+    res = validate_log(path, horizons=[10, 30], n_origins=8, methods=["raw"])
+    data, t0 = _pymavlink_read(path, ["IMU", "IMU2", "ATT"])
+    from driftkf.logio import read_log
+    assert_allclose(t0, read_log(path).time_origin, atol=1e-9)   # same time axis
+    for imu_type in ("IMU", "IMU2"):
+        _check_against_reference(res, data, t0, imu_type, "raw", [10, 30],
+                                 lambda o: np.zeros(3), imu_type)
+
+
+def test_ekf_baseline_matches_pymavlink_on_beastayyg(real_data):
+    path = real_data / "logs" / BEAST
+    res = validate_log(path, horizons=[10, 30], n_origins=8, methods=["ekf", "raw"])
+    data, t0 = _pymavlink_read(path, ["IMU", "ATT", "NKF1"])
+    nkf = data["NKF1"]
+    t_nkf = nkf["t"] - t0
+    # EKF2's NKF1 GX/GY/GZ are deg/s; the last estimate at or before the origin, frozen
+    gb = np.radians(np.stack([nkf["GX"], nkf["GY"], nkf["GZ"]], axis=1))
+
+    def bias(o):
+        return gb[np.nonzero(t_nkf <= o)[0][-1]]
+
+    _check_against_reference(res, data, t0, "IMU", "ekf", [10, 30], bias, "IMU")
+    # the EKF's estimate is alive on this log: it must differ from raw
+    assert res.row("ekf", 30, "tilt_deg", "IMU")["value"] != res.row("raw", 30, "tilt_deg",
+                                                                       "IMU")["value"]
+    # IMU2 has no EKF core in this log: not scored, with the reason
+    r = res.row("ekf", 10, "attitude_deg", "IMU2")
+    assert r["value"] is None and "EKF" in r["reason"]
+
+
+def _simulated_log(path, *, seed, duration, fs, drift, still=False, ekf_bias=None):
+    """A DataFlash log: one IMU at ``fs`` Hz, ATT at 10 Hz from the simulated reference."""
+    from driftkf import simulation as sim
+    from driftkf.logio import write_dataflash
+    spec = {"seed": seed, "duration": duration,
+            "sensor": {"fs": fs, "noise_density": sim.noise_density(0.01, "deg/s/sqrt(Hz)"),
+                       "accel_noise": 0.05},
+            "calibration": {"duration": 120.0 if still else 0.0},
+            "motion": {"kind": "flight", "start": 0.0, "turns": int(duration // 60),
+                       "hover": 10.0},
+            "drift": drift, "reference": {"kind": "heading", "sigma": 0.002}, "outage": []}
+    r = sim.simulate(spec)
+    t = r.t + 1.0
+    step = int(round(fs / 10))
+    eul = np.degrees(r.reference[::step].as_euler("ZYX"))
+    att = {"t": t[::step], "roll": eul[:, 2], "pitch": eul[:, 1], "yaw": eul[:, 0]}
+    write_dataflash(path, [{"t": t, "gyro": r.gyro, "accel": r.accel}], attitude=att)
+    return r
+
+
+def test_raw_baseline_matches_pymavlink_on_a_simulated_log(tmp_path):
+    from driftkf import simulation as sim
+    path = tmp_path / "sim.bin"
+    _simulated_log(path, seed=3, duration=240.0, fs=100.0,
+                   drift=[{"kind": "gauss_markov", "sigma": sim.bias_instability(200.0, "deg/h"),
+                           "tau": 100.0}])
+    res = validate_log(path, horizons=[10, 30], n_origins=6, methods=["raw", "offset"])
+    data, t0 = _pymavlink_read(path, ["IMU", "ATT"])
+    _check_against_reference(res, data, t0, "IMU", "raw", [10, 30], lambda o: np.zeros(3), None)
+
+
+# ----------------------------------------------------------------------- protocol rules
+
+def test_origins_follow_the_documented_rules(real_data):
+    res = validate_log(real_data / "logs" / JOEY, horizons=[10, 60], n_origins=12,
+                       methods=["raw"])
+    o = np.asarray(res.origins_s)
+    assert o.size == 12 and np.all(np.diff(o) > 0)
+    assert o[0] >= 60.0                         # at least 60 s of data before the first
+    assert o[-1] + 60.0 <= 301.0                # the reference through o + h
+    d = res.to_dict()
+    assert set(d) == {"path", "origins_s", "results"}
+    for r in d["results"]:
+        assert set(r) >= {"method", "horizon_s", "metric", "value", "ci_low", "ci_high", "n",
+                          "imu"}
+        if r["value"] is not None and r["n"] >= 2:
+            assert r["ci_low"] <= r["value"] <= r["ci_high"]
+
+
+def test_parameters_come_from_data_before_the_first_origin_only(tmp_path):
+    """Changing the gyro after the first origin cannot change the fitted offset."""
+    from driftkf import simulation as sim
+    path = tmp_path / "a.bin"
+    _simulated_log(path, seed=1, duration=240.0, fs=50.0,
+                   drift=[{"kind": "constant", "value": 0.002}])
+    from driftkf.correction._log_input import load_log_input
+    log = load_log_input(path)
+    res_a = validate_log(log, horizons=[10], n_origins=5, methods=["offset"])
+    first = res_a.origins_s[0]
+    for imu in log.imus:
+        for ch in imu.gyro:
+            ch.values = np.where(ch.times > first + 1.0, ch.values + 0.01, ch.values)
+    res_b = validate_log(log, horizons=[10], n_origins=5, methods=["offset"])
+    assert_allclose(res_a.offsets["IMU[0]"], res_b.offsets["IMU[0]"], rtol=0, atol=0)
+    assert_allclose(res_a.offsets["IMU[0]"], 0.002, atol=3e-4)     # the constant drift
+    assert sim is not None
+
+
+def test_below_the_minimums_every_method_is_null_with_a_reason(real_data, tmp_path):
+    # telemetry gyro at 2.4 Hz: integrating it is meaningless
+    res = validate_log(real_data / "logs" / "bruno_20211202-132613.tlog", horizons=[10, 30],
+                       n_origins=5)
+    assert res.rows and all(r["value"] is None for r in res.rows)
+    assert all("Hz" in r["reason"] for r in res.rows)
+    methods = {r["method"] for r in res.rows}
+    assert methods == {"raw", "offset", "ekf", "rw", "gm", "noise", "arima", "wavelet-ar",
+                       "auto"}
+    # too short: 50 s of flight
+    path = tmp_path / "short.bin"
+    _simulated_log(path, seed=0, duration=50.0, fs=50.0, drift=[])
+    res = validate_log(path, horizons=[10], n_origins=5, methods=["raw", "gm"])
+    assert all(r["value"] is None and "too short" in r["reason"] for r in res.rows)
+
+
+def test_cli_json_and_exit_codes(real_data, run_cli, tmp_path):
+    code, out, err = run_cli("validate", real_data / "logs" / JOEY, "--horizons", "10,30",
+                             "--origins", "6", "--methods", "raw,offset", "--json",
+                             "--plot", tmp_path / "plots")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert list(doc) == ["logs"] and len(doc["logs"]) == 1
+    rows = doc["logs"][0]["results"]
+    assert {r["method"] for r in rows} == {"raw", "offset"}
+    assert {r["metric"] for r in rows} == {"attitude_deg", "tilt_deg", "heading_deg",
+                                           "inter_imu_rms", "still_mean"}
+    assert (tmp_path / "plots" / "joeydouglas_2014-10-18_20-44-05_validation.png").stat().st_size
+    code, out, err = run_cli("validate", real_data / "logs" / JOEY, "--methods", "bogus")
+    assert code == 2 and "unknown validation method" in err and "\n" == err[-1]
+    code, out, err = run_cli("validate", real_data / "logs" / JOEY, "--horizons", "-5")
+    assert code == 2 and err.count("\n") == 1
+
+
+# -------------------------------------------------------------------------- statistics
+
+def test_block_bootstrap_and_paired_interval():
+    rng = np.random.default_rng(0)
+    t = np.arange(40.0) * 10.0
+    a = 1.0 + 0.1 * rng.standard_normal(40)
+    b = a + 0.5                                   # b worse than a at every origin
+    value, lo, hi, n = block_bootstrap_rms(a, t, 30.0)
+    assert n == 40 and lo < value < hi
+    assert_allclose(value, np.sqrt(np.mean(a ** 2)), rtol=1e-12)
+    p = paired_difference(a, b, t, 30.0)
+    assert p["ci_high"] < 0 and p["n"] == 40      # a better than b, beyond the interval
+    p = paired_difference(a, a + 0.01 * rng.standard_normal(40), t, 30.0)
+    assert p["ci_low"] < 0 < p["ci_high"]          # no difference
+    a[3] = np.nan
+    assert block_bootstrap_rms(a, t, 30.0)[3] == 39
