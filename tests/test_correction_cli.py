@@ -89,10 +89,10 @@ def test_demo_outputs_and_summary(demo_outputs):
             "drift.png", "allan.png"} <= names
     s = json.loads((out / "summary.json").read_text())
     assert s["sha256"] == _sha(DEMO)
-    assert s["metrics"]["between_imus"]
-    for m in s["metrics"]["between_imus"].values():
+    assert s["metrics"]["in_sample"]["between_imus"]
+    for m in s["metrics"]["in_sample"]["between_imus"].values():
         assert m["corrected_rms"] < m["raw_rms"]
-    for name, a in s["metrics"]["allan"].items():
+    for name, a in s["metrics"]["in_sample"]["allan"].items():
         assert len(a["tau_s"]) == len(a["raw"]) == len(a["corrected"]) > 3
 
 

@@ -241,7 +241,7 @@ def test_summary_reports_input_hash_mode_and_metrics(corrected):
         assert set(s["channels"]) == {c.name for c in result.channels}
         assert s["models"]["format"] == "driftkf-models"
         if s["mode"] == "still":
-            assert s["metrics"]["still"]
+            assert s["metrics"]["in_sample"]["still"]
 
 
 # the ArduSub log has 1967 packets with bad checksums between the good ones

@@ -140,14 +140,14 @@ def test_serial_fleet_summary_matches_each_logs_summary(serial_run, real_data):
             assert r["still_s"] == pytest.approx(still_total, rel=1e-12)
             assert r["model"] == s["models"]["models"][ch]["kind"]
             assert r["model_params"]
-            st = s["metrics"]["still"].get(ch)
+            st = s["metrics"]["in_sample"]["still"].get(ch)
             if st:
                 assert r["residual_bias"] == st["corrected_mean"]
                 assert float(rc["residual_bias"]) == st["corrected_mean"]  # repr round trip
                 assert r["raw_bias"] == st["raw_mean"]
             if r["inter_imu_pair"]:
                 key = f"{r['inter_imu_pair']}.{s['channels'][ch]['axis']}"
-                m = s["metrics"]["between_imus"][key]
+                m = s["metrics"]["in_sample"]["between_imus"][key]
                 assert (r["inter_imu_before"], r["inter_imu_after"]) == \
                     (m["raw_rms"], m["corrected_rms"])
             assert r["seconds"] > 0

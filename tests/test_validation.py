@@ -246,3 +246,70 @@ def test_block_bootstrap_and_paired_interval():
     assert p["ci_low"] < 0 < p["ci_high"]          # no difference
     a[3] = np.nan
     assert block_bootstrap_rms(a, t, 30.0)[3] == 39
+
+
+# ----------------------------------------------- the true model ranks first (simulation)
+
+RANK_METHODS = ["raw", "offset", "rw", "gm", "noise"]
+
+
+def _rank_case(tmp_path, seed, tau):
+    """400 Hz gyro, 10 Hz reference, 30 min, no still segment, Gauss-Markov drift."""
+    from driftkf import simulation as sim
+    path = tmp_path / f"gm_{seed}_{tau:g}.bin"
+    _simulated_log(path, seed=seed, duration=1800.0, fs=400.0,
+                   drift=[{"kind": "gauss_markov", "sigma": sim.bias_instability(300.0, "deg/h"),
+                           "tau": tau}])
+    res = validate_log(path, horizons=[30], n_origins=30, methods=RANK_METHODS)
+    path.unlink()
+    value = {m: res.row(m, 30, "attitude_deg")["value"] for m in RANK_METHODS}
+    paired = {m: res.paired(m, "gm", 30, "attitude_deg", None) for m in RANK_METHODS
+              if m != "gm"}
+    return value, paired
+
+
+@pytest.mark.parametrize("tau", [100.0, 300.0])
+def test_true_model_ranks_first_at_30_s(tmp_path, tau):
+    """gm (the truth's form, fitted in flight before the first origin) beats raw and offset
+    beyond the paired interval, nothing beats it beyond it, and it has the smallest error of
+    the models that are not a superset of it (noise = gm + random walk may tie)."""
+    first = 0
+    for seed in range(10):
+        value, paired = _rank_case(tmp_path, seed, tau)
+        print(f"tau {tau:g} seed {seed}: " + ", ".join(f"{m} {v:.3f}" for m, v in value.items())
+              + " | m - gm: " + ", ".join(f"{m} [{p['ci_low']:+.3f}, {p['ci_high']:+.3f}]"
+                                          for m, p in paired.items()))
+        for base in ("raw", "offset"):
+            assert paired[base]["ci_low"] > 0, (seed, base, paired[base])
+        for m, p in paired.items():
+            assert p["ci_high"] >= 0, (seed, m, p)   # never beaten beyond the interval
+        first += value["gm"] <= min(value[m] for m in ("raw", "offset", "rw"))
+    assert first >= 8
+
+
+def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
+    """The event filter (predicts merged between measurements) gives the state of
+    driftkf.kalman.batch_filter run over every grid step up to each origin."""
+    from driftkf.correction._log_input import load_log_input
+    from driftkf.correction._validation import _Protocol, _causal_states
+    from driftkf.correction._drift_filter import attitude_axis_filter, reference_slots
+    from driftkf.kalman import batch_filter
+    demo = REPO / "logs" / "demo.bin"
+    if not demo.exists():
+        pytest.skip("logs/demo.bin not generated")
+    log = load_log_input(demo)
+    proto = _Protocol(log, "ATT", [10.0, 30.0], 6, None, None)
+    imu = proto.imus[0]
+    t_ref, z, r_att = proto.measurements(imu)
+    models, _ = proto.fit_models(imu, "gm")
+    slots = imu.grid.slots[np.searchsorted(imu.times, proto.origins, side="right") - 1]
+    for i, ch in enumerate(imu.channels):
+        plan, m, zs = attitude_axis_filter(imu.grid, imu.times, t_ref, z[:, i], float(r_att[i]),
+                                           ch, models[ch.axis], proto.segments)
+        x = _causal_states(m, reference_slots(imu.grid, imu.times, t_ref), z[:, i],
+                           imu.grid.slots[imu.still], ch.values[imu.still], slots)
+        ref = np.array([batch_filter(zs[:s + 1], F=m["F"], H=np.atleast_2d(m["Hm"]), Q=m["Q"],
+                                     R=m["R"], x0=m["x0"], P0=m["P0"], store="readout",
+                                     readout=m["readout"], steady_state=False).x_last
+                        for s in slots])
+        assert_allclose(x, ref, rtol=1e-9, atol=1e-12)

@@ -31,7 +31,7 @@ import numpy as np
 from .._errors import ModelError, StepError
 
 __all__ = ["StepPlan", "plan_step", "still_model", "attitude_model", "run_readout",
-           "attitude_axis_filter"]
+           "attitude_axis_filter", "attitude_axis_model", "reference_slots"]
 
 #: The host angle's initial variance (rad^2) in attitude mode: diffuse, so the
 #: first reference sample sets it.
@@ -234,20 +234,29 @@ def _white_variance_on_still(values, mask):
     return float(np.var(d) / 2.0) if d.size >= 2 else 0.0
 
 
+def reference_slots(grid, times, t_ref):
+    """Grid step of each reference sample: that of the first gyro sample at or after it."""
+    return grid.slots[np.clip(np.searchsorted(times, t_ref), 0, times.size - 1)]
+
+
+def attitude_axis_model(grid, channel, model, mask, r_att):
+    """(plan, matrices) of the attitude-mode filter of one gyro axis (still samples ``mask``)."""
+    plan = plan_step(model.state_space(), grid.dt)
+    r = _r_white(channel)
+    r_still = r + (0.0 if plan.R > 0 else _white_variance_on_still(channel.values, mask))
+    return plan, attitude_model(plan, r_att, grid.dt * grid.dt * r, r_still)
+
+
 def attitude_axis_filter(grid, times, t_ref, z_ref, r_att, channel, model, segments):
     """The attitude-mode filter of one gyro axis: (plan, matrices, measurements per grid step).
 
     Each reference measurement ``z_ref`` (at ``t_ref``) measures the host angle at the
-    gyro step it falls in (the first gyro sample at or after it); on still samples the
-    gyro itself measures the drift.
+    gyro step it falls in (:func:`reference_slots`); on still samples the gyro itself
+    measures the drift.
     """
-    plan = plan_step(model.state_space(), grid.dt)
-    zs = np.full((grid.n_grid, 2), np.nan)
-    slot = np.clip(np.searchsorted(times, t_ref), 0, times.size - 1)
-    zs[grid.slots[slot], 0] = z_ref
     mask = _still_mask(times, segments)
+    plan, m = attitude_axis_model(grid, channel, model, mask, r_att)
+    zs = np.full((grid.n_grid, 2), np.nan)
+    zs[reference_slots(grid, times, t_ref), 0] = z_ref
     zs[grid.slots[mask], 1] = channel.values[mask]
-    r = _r_white(channel)
-    r_still = r + (0.0 if plan.R > 0 else _white_variance_on_still(channel.values, mask))
-    m = attitude_model(plan, r_att, grid.dt * grid.dt * r, r_still)
     return plan, m, zs

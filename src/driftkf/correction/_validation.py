@@ -48,8 +48,9 @@ from numba import njit
 from .._errors import DriftKFError, InputError, ModelError
 from ._attitude_ref import (drift_measurements, estimate_reference_noise, euler_to_quat,
                             heading_difference, rotation_angle, tilt_angle)
-from ._drift_filter import ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_filter
-from ._inflight import fit_inflight
+from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_model,
+                            reference_slots)
+from ._inflight import _power, fit_inflight
 from ._log_fit import MIN_SAMPLES
 from ._log_input import imu_for_core
 from ._timegrid import place_on_grid
@@ -656,49 +657,30 @@ class _Protocol:
     def filtered(self, imu, method, models, origins):
         """(G, X) from ONE causal attitude-mode pass: drift-block state at every origin."""
         t_ref, z, r_att = self.measurements(imu)
-        order = np.argsort(origins)
         last = np.searchsorted(imu.times, origins, side="right") - 1
         slots = imu.grid.slots[np.maximum(last, 0)]
-        K = int(max(2, max(imu.grid.slots[np.minimum(
-            np.searchsorted(imu.times, origins + max(self.horizons + [self.h_auto]),
-                            side="right") - 1, imu.times.size - 1)] - slots)))
+        reach = np.searchsorted(imu.times, origins + max(self.horizons + [self.h_auto]),
+                                side="right") - 1
+        K = int(max(2, np.max(imu.grid.slots[np.minimum(reach, imu.times.size - 1)] - slots)))
+        ref_slots = reference_slots(imu.grid, imu.times, t_ref)
+        still_slots = imu.grid.slots[imu.still]
         Gs, Xs = [], []
-        from ..kalman import batch_filter
         for i, ch in enumerate(imu.channels):
             if not self.axis_observable(ch.axis) or ch.axis not in models:
                 # no heading reference and no still segment: z is not corrected (as correct)
                 Gs.append(np.zeros((K, 1)))
                 Xs.append(np.zeros((origins.size, 1)))
                 continue
-            model = models[ch.axis]
-            plan, m, zs = attitude_axis_filter(imu.grid, imu.times, t_ref, z[:, i],
-                                               float(r_att[i]), ch, model, self.segments)
+            plan, m = attitude_axis_model(imu.grid, ch, models[ch.axis], imu.still,
+                                          float(r_att[i]))
             if plan.F.ndim == 3:
                 raise _Skip(f"{method}: the model step ({plan.model_dt:g} s) is held at the log "
                             f"step; validate needs a model at the log step or a continuous form")
-            if ch.axis == "z" and not self.heading:
-                zs[:, 0] = np.nan   # no heading: only the still rows measure the z drift
-            n = m["x0"].size
-            X = np.zeros((origins.size, n - 1))
-            x, P = m["x0"], m["P0"]
-            pos = 0
-            H = np.atleast_2d(m["Hm"])
-            for j in order:
-                s = int(slots[j]) + 1
-                if s > pos:
-                    res = batch_filter(zs[pos:s], F=m["F"], H=H, Q=m["Q"], R=m["R"], x0=x,
-                                       P0=P, store="readout", readout=m["readout"])
-                    x, P, pos = res.x_last, res.P_last, s
-                X[j] = x[1:]
-            # impulse readout H F^k, k = 1..K, of the drift block
-            F = plan.F
-            g = np.empty((K, n - 1))
-            r = plan.H.copy()
-            for k in range(K):
-                r = r @ F
-                g[k] = r
-            Gs.append(g)
-            Xs.append(X)
+            # no heading: the yaw rows measure nothing, only the still rows the z drift
+            z_ref = z[:, i] if (ch.axis != "z" or self.heading) else None
+            x = _causal_states(m, ref_slots, z_ref, still_slots, ch.values[imu.still], slots)
+            Gs.append(_impulse(np.ascontiguousarray(plan.F), np.ascontiguousarray(plan.H), K))
+            Xs.append(x[:, 1:])
         width = max(g.shape[1] for g in Gs)
         G = np.zeros((3, K, width))
         X = np.zeros((3, origins.size, width))
@@ -706,6 +688,125 @@ class _Protocol:
             G[a, :, :Gs[a].shape[1]] = Gs[a]
             X[a, :, :Xs[a].shape[1]] = Xs[a]
         return G, X
+
+
+@njit(cache=True)
+def _impulse(F, H, K):
+    """Rows ``H F^k``, k = 1..K: the k-step forecast of the drift is ``row_k @ x``."""
+    n = H.size
+    g = np.empty((K, n))
+    r = H.copy()
+    for k in range(K):
+        for j in range(n):
+            s = 0.0
+            for i in range(n):
+                s += r[i] * F[i, j]
+            g[k, j] = s
+        r = g[k].copy()
+    return g
+
+
+@njit(cache=True)
+def _event_filter(Fk, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
+    """Kalman filter over the grid steps that matter (measurements, origins) only.
+
+    Between two of them ``k`` steps apart the filter only predicts, so one predict with
+    ``F^k`` and ``Q_k = sum_{i<k} F^i Q F^i'`` is exact. Rows of ``Z`` are updated one after
+    the other (``R`` is diagonal, so this equals the joint update). The filtered state after
+    event ``e`` is recorded in row ``rec[e]`` (when >= 0). Returns (states, status): status
+    -1, or the event where an innovation variance was not positive.
+    """
+    n = x0.size
+    x = x0.copy()
+    P = P0.copy()
+    xn = np.empty(n)
+    FP = np.empty((n, n))
+    Ph = np.empty(n)
+    out = np.zeros((n_rec, n))
+    for e in range(kidx.size):
+        F = Fk[kidx[e]]
+        Q = Qk[kidx[e]]
+        for a in range(n):
+            s = 0.0
+            for b in range(n):
+                s += F[a, b] * x[b]
+            xn[a] = s
+        for a in range(n):
+            x[a] = xn[a]
+        for a in range(n):
+            for b in range(n):
+                s = 0.0
+                for c in range(n):
+                    s += F[a, c] * P[c, b]
+                FP[a, b] = s
+        for a in range(n):
+            for b in range(a, n):
+                s = Q[a, b]
+                for c in range(n):
+                    s += FP[a, c] * F[b, c]
+                P[a, b] = s
+                P[b, a] = s
+        for m in range(Z.shape[1]):
+            zm = Z[e, m]
+            if math.isnan(zm):
+                continue
+            S = r[m]
+            y = zm
+            for a in range(n):
+                s = 0.0
+                for b in range(n):
+                    s += P[a, b] * Hm[m, b]
+                Ph[a] = s
+                S += Hm[m, a] * s
+                y -= Hm[m, a] * x[a]
+            if not S > 0.0:
+                return out, e
+            for a in range(n):
+                x[a] += Ph[a] / S * y
+            for a in range(n):
+                for b in range(a, n):
+                    v = P[a, b] - Ph[a] * Ph[b] / S
+                    P[a, b] = v
+                    P[b, a] = v
+        if rec[e] >= 0:
+            for a in range(n):
+                out[rec[e], a] = x[a]
+    return out, -1
+
+
+def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots):
+    """Filtered states of the attitude-mode model ``m`` at ``origin_slots`` (one causal pass,
+    the same filter as :func:`driftkf.kalman.batch_filter` on every grid step)."""
+    parts = [still_slots, origin_slots] + ([ref_slots] if z_ref is not None else [])
+    events = np.unique(np.concatenate(parts))
+    Z = np.full((events.size, 2), np.nan)
+    if z_ref is not None:
+        Z[np.searchsorted(events, ref_slots), 0] = z_ref
+    Z[np.searchsorted(events, still_slots), 1] = still_values
+    ks = np.diff(np.concatenate([[-1], events]))
+    uk, kidx = np.unique(ks, return_inverse=True)
+    F1, Q1 = np.ascontiguousarray(m["F"]), np.ascontiguousarray(m["Q"])
+    n = F1.shape[0]
+    Fk = np.empty((uk.size, n, n))
+    Qk = np.empty((uk.size, n, n))
+    for j, k in enumerate(uk):
+        Fk[j], Qk[j] = _power(F1, Q1, int(k))
+    order = np.argsort(origin_slots, kind="stable")
+    uniq, first = np.unique(origin_slots[order], return_index=True)
+    rec = np.full(events.size, -1, dtype=np.int64)
+    rec[np.searchsorted(events, uniq)] = np.arange(uniq.size)
+    Hm = np.ascontiguousarray(np.atleast_2d(m["Hm"]), dtype=np.float64)
+    r = np.ascontiguousarray(np.diag(np.atleast_2d(m["R"])), dtype=np.float64)
+    states, status = _event_filter(Fk, Qk, kidx.astype(np.int64), Z, Hm, r,
+                                   np.asarray(m["x0"], dtype=np.float64),
+                                   np.ascontiguousarray(m["P0"], dtype=np.float64), rec,
+                                   uniq.size)
+    if status >= 0:
+        raise ModelError(f"the innovation variance is not positive at grid step "
+                         f"{events[status]}")
+    # back to the caller's order of origins
+    pos = np.searchsorted(uniq, origin_slots)
+    return states[pos]
 
 
 def _to_deg(x):
