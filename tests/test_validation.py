@@ -343,8 +343,8 @@ def test_correct_headline_metrics_are_a_validation(demo_corrected):
         seg = fits["gm"].split("still segment ")[1].split(" s")[0]
         assert float(seg.split("-")[1]) <= first
     # in-sample figures are labelled so
-    assert set(s["metrics"]) == {"validation", "validation_reason", "in_sample"}
-    assert {"still", "allan", "between_imus", "autopilot_bias"} <= set(s["metrics"]["in_sample"])
+    assert set(s["metrics"]) == {"validation", "validation_reason"}
+    assert {"still", "allan", "between_imus", "autopilot_bias"} <= set(s["in_sample"])
     # one paired comparison per IMU, horizon and scored baseline (ekf: none in this log)
     comps = v["comparisons"]
     assert {(c["imu"], c["horizon_s"], c["baseline"]) for c in comps} == {

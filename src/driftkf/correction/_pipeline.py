@@ -59,6 +59,8 @@ from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _in_segments, _r_white, _still
 from .._errors import InputError, LogError
 from ._log_input import imu_for_core as _imu_for_core, load_log_input
 from ._log_fit import FIT_METHODS, fit_log
+from ._inflight import WHAT_WOULD_WORK, SourceChoice, rate_at_least, resolve_source, \
+    usable_reference
 from ._validation import (BASELINES, compare_with_baselines, drift_sentence,
                           ekf_bias_series, headline_validation, validation_summary)
 from ..models._modelset import ModelSet, load_models, sha256_file
@@ -146,6 +148,7 @@ class CorrectionResult:
     metrics: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     log: object = None
+    source: dict = field(default_factory=dict)
     validation: dict | None = None
     validation_reason: str | None = None
     sentence: str = ""
@@ -172,12 +175,13 @@ class CorrectionResult:
                                   "timestamps": c.grid}
                          for c in self.channels},
             "models": self.models.to_dict(),
+            "source": self.source,
             # The headline is the out-of-sample validation; what was measured on the data
-            # the drift was estimated from is labelled in_sample.
+            # the models were fitted on (fit segments, whole log) is labelled in_sample.
             "metrics": {"validation": self.validation,
-                        "validation_reason": self.validation_reason,
-                        "in_sample": self.metrics},
+                        "validation_reason": self.validation_reason},
             "drift_sentence": self.sentence,
+            "in_sample": self.metrics,
             "warnings": list(self.warnings),
         }
 
@@ -195,38 +199,50 @@ def _gyro_rate(log):
     return min(rates) if rates else math.nan
 
 
-def _choose_mode(log, reference, warnings):
-    """(mode, reference name or None, reason) for ``reference`` in REFERENCES."""
+def _choose_mode(log, reference, warnings, *, prior=False):
+    """(mode, reference name or None, reason) for ``reference`` in REFERENCES.
+
+    ``prior``: models are given, so a log with neither a still segment nor a
+    usable reference is still corrected by the models' prediction alone.
+    """
     if reference not in REFERENCES:
         raise InputError(f"unknown reference {reference!r}; use one of {', '.join(REFERENCES)}")
     t0, t1 = log.time_span
     segments = log.still_segments
     rate = _gyro_rate(log)
-    slow = not rate >= ATTITUDE_MIN_GYRO_HZ
+    slow = not rate_at_least(rate, ATTITUDE_MIN_GYRO_HZ)
+    prior_reason = ("prior model only: no still segment and no usable attitude reference; "
+                    "the drift is the models' prediction, its std grows with time")
     if reference == "none":
         if not segments:
+            if prior:
+                return "still", None, prior_reason
             raise LogError(f"{log.path}: no still segment was detected and --reference none "
-                           f"forbids an attitude reference: the drift cannot be estimated")
+                           f"forbids an attitude reference: the drift cannot be estimated; "
+                           f"{WHAT_WOULD_WORK}")
         return "still", None, "reference 'none' asked: still segments only"
     if reference != "auto":
-        if reference not in log.attitude:
-            have = ", ".join(sorted(log.attitude)) or "none"
-            raise LogError(f"{log.path}: no {reference} attitude reference in this log "
-                           f"(attitude references found: {have})")
+        name, why = usable_reference(log.attitude, reference)
+        if name is None:
+            raise LogError(f"{log.path}: {why}")
         if slow:
-            warnings.append(f"the gyro is logged at {rate:.2g} Hz only: integrating it between "
+            warnings.append(f"the gyro is logged at {rate:.3g} Hz only: integrating it between "
                             f"attitude samples is unreliable below {ATTITUDE_MIN_GYRO_HZ:g} Hz")
         return "attitude", reference, f"reference {reference} asked"
-    ref = next((r for r in ("ATT", "AHR2", "ATTITUDE") if r in log.attitude), None)
+    ref, why_none = usable_reference(log.attitude)
+    if ref is None and log.attitude:
+        warnings.append(f"attitude reference not used: {why_none}")
     moving = _moving_fraction(t0, t1, segments)
     if ref is not None and slow:
         if segments:
             return "still", None, (f"still-segment mode: {ref} is logged but the gyro rate "
-                                   f"({rate:.2g} Hz) is too low to integrate between attitude "
+                                   f"({rate:.3g} Hz) is too low to integrate between attitude "
                                    f"samples (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz)")
-        raise LogError(f"{log.path}: no still segment, and the gyro ({rate:.2g} Hz) is too "
+        if prior:
+            return "still", None, prior_reason
+        raise LogError(f"{log.path}: no still segment, and the gyro ({rate:.3g} Hz) is too "
                        f"slow for the attitude mode (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz); "
-                       f"pass --reference {ref} to force it")
+                       f"{WHAT_WOULD_WORK}")
     if ref is not None and moving > MOVING_FRACTION_FOR_ATTITUDE:
         return "attitude", ref, (f"the vehicle moves for {moving:.0%} of the log and {ref} "
                                  f"is logged: attitude-reference mode")
@@ -235,8 +251,10 @@ def _choose_mode(log, reference, warnings):
                                f"still-segment mode")
     if ref is not None:
         return "attitude", ref, f"no still segment; {ref} is logged: attitude-reference mode"
-    raise LogError(f"{log.path}: no still segment and no attitude reference (ATT, AHR2, "
-                   f"ATTITUDE): the drift cannot be estimated")
+    if prior:
+        return "still", None, prior_reason
+    raise LogError(f"{log.path}: no still segment and no usable attitude reference (ATT, AHR2, "
+                   f"ATTITUDE: {why_none}): the drift cannot be estimated; {WHAT_WOULD_WORK}")
 
 
 # ------------------------------------------------------------------------- filtering
@@ -299,18 +317,20 @@ def _attitude_observability(log, ref):
 
 # --------------------------------------------------------------------------- the job
 
-def _resolve_models(log, models, fit, average, warnings):
+def _resolve_models(log, models, fit, average, source, segment, ref, warnings):
+    """SourceChoice: the given models, or fitted from ``source`` (:func:`resolve_source`)."""
     if models is not None:
         if not isinstance(models, ModelSet):
             models = load_models(models)
-        return models
+        return SourceChoice(models, {"source": "model", "reason": "models given"})
     if fit is None:
         raise InputError("give a model file (models=...) or fit='auto'/a fit method")
-    return fit_log(log, method=fit, average=average, warnings=warnings)
+    return resolve_source(log, fit=fit, average=average, source=source, segment=segment,
+                          reference=ref or "auto", warnings=warnings)
 
 
 def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", causal=False,
-                progress=False, validate=True):
+                progress=False, source="auto", segment=None, validate=True):
     """Correct the gyro channels of one log.
 
     Parameters
@@ -322,7 +342,7 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         Drift models by channel (a ``driftkf-models`` file, or one
         ``driftkf-model`` for all channels). By default they are fitted on
         the log's own still segments with method ``fit``.
-    fit : {"auto", "gm", "arima", "wavelet-ar"}
+    fit : {"auto", "gm", "noise", "offset", "arima", "wavelet-ar"}
         Fit method when ``models`` is not given.
     average : int
         Block averaging of the fit (model step ``average / fs``).
@@ -336,6 +356,13 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         reported per channel in ``step["estimate"]``).
     progress : bool
         Show a tqdm progress bar.
+    source : {"auto", "still", "segment", "inflight"}
+        Where the models' parameters come from when ``models`` is not given
+        (:func:`driftkf.correction._inflight.resolve_source`): ``auto`` uses
+        the still segments when long enough for ``fit``, else identifies the
+        model in flight from the attitude reference.
+    segment : (t0, t1) or "T0:T1", optional
+        Still interval (s) to fit on (``source="segment"``).
     validate : bool
         Run the out-of-sample validation (:mod:`driftkf.correction._validation`, horizons
         10 and 30 s) of the method against raw, offset and ekf: ``result.validation``, the
@@ -365,25 +392,28 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     digest = sha256_file(path)
     log = load_log_input(path)
     warnings = list(log.warnings)
-    mode, ref, reason = _choose_mode(log, reference, warnings)
+    mode, ref, reason = _choose_mode(log, reference, warnings, prior=models is not None)
     vres = vreason = None
-    baseline_for, modelset = {}, None
+    baseline_for, choice = {}, None
     if validate and models is None and fit == "auto":
         vres, vreason = headline_validation(log, "auto")
         if vreason is None:
-            modelset, baseline_for = _models_for_choice(log, vres.chosen, average, warnings)
+            choice, baseline_for = _models_for_choice(log, vres.chosen, average, source,
+                                                      segment, ref, warnings)
         else:
             warnings.append(f"--fit auto could not choose by validation ({vreason}); chose by "
                             f"the forecast test on the still segment instead")
-    if modelset is None:
-        modelset = _resolve_models(log, models, fit, average, warnings)
-    missing = [c.name for imu in log.imus for c in imu.gyro if modelset.for_channel(c.name) is None]
+    if choice is None:
+        choice = _resolve_models(log, models, fit, average, source, segment, ref, warnings)
+    modelset = choice.models
+    missing = [c.name for imu in log.imus for c in imu.gyro
+               if modelset.for_channel(c.name) is None and c.name not in choice.unobservable]
     if missing:
         raise InputError(f"the model file has no model for {', '.join(missing)} (and no '*' "
                          f"model for any channel)")
     total = sum(len(c) for imu in log.imus for c in imu.gyro)
     job = {"log": log, "mode": mode, "ref": ref, "models": modelset, "smooth": smooth,
-           "path": path}
+           "path": path, "r_ref": choice.r_ref}
     if mode == "still":
         observability = {imu.name: {ax: "measured on still segments" for ax in "xyz"}
                          for imu in log.imus}
@@ -410,11 +440,12 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
         if big.any():
             warnings.append(f"{c.name}: drift estimate reaches {np.max(np.abs(c.drift)):.3g} rad/s "
-                            f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {big.mean():.0%} of the samples: "
+                            f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {_share(big)} of the samples: "
                             f"implausible for gyro drift; the gyro and the reference disagree "
                             f"(sensor orientation, scale factor or the reference itself?)")
     result = CorrectionResult(path, digest, log.format, mode, reason, ref, channels, modelset,
-                              list(log.still_segments), observability, warnings=warnings, log=log)
+                              list(log.still_segments), observability, warnings=warnings, log=log,
+                              source=choice.info)
     result.metrics = compute_metrics(result)
     if validate:
         method = "auto" if (models is None and fit == "auto") else (
@@ -432,13 +463,14 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     return result
 
 
-def _models_for_choice(log, chosen, average, warnings):
+def _models_for_choice(log, chosen, average, source, segment, ref, warnings):
     """Models for the per-sensor choices of ``auto`` (and which sensors take a baseline).
 
-    A sensor whose choice is a baseline (raw, offset, ekf) still gets a ``gm`` model, so
-    the filter runs, and its drift is then replaced by the baseline's.
+    Each chosen model is fitted as ``--fit`` would fit it (:func:`_resolve_models`, from the
+    same source); a sensor whose choice is a baseline (raw, offset, ekf) still gets a ``gm``
+    model, so the filter runs, and its drift is then replaced by the baseline's.
     """
-    fitted, selection, baseline_for = {}, {}, {}
+    per_method, selection, baseline_for = {}, {}, {}
     for imu in log.imus:
         choice = chosen.get(imu.name, {})
         method = choice.get("chosen")
@@ -446,16 +478,27 @@ def _models_for_choice(log, chosen, average, warnings):
         if method in BASELINES:
             baseline_for[imu.name] = method
             method = "gm"
-        elif method not in FIT_METHODS:
+        elif method not in FIT_METHODS or method == "auto":
             if method is not None:
                 warnings.append(f"{imu.name}: validation chose {method}, which the log fit does "
                                 f"not offer; gm is used")
             method = "gm"
-        fitted.update(fit_log(log, method=method, channels=[imu.name], average=average,
-                              warnings=warnings).models)
+        per_method.setdefault(method, []).append(imu.name)
+    fitted, info, unobservable, r_ref = {}, {}, set(), {}
+    for method, imus in per_method.items():
+        c = _resolve_models(log, None, method, average, source, segment, ref, warnings)
+        names = {ch.name for imu in log.imus if imu.name in imus for ch in imu.gyro}
+        fitted.update({k: m for k, m in c.models.models.items() if k in names})
+        r_ref.update({k: v for k, v in c.r_ref.items() if k in imus})
+        unobservable |= set(c.unobservable) & names
+        info[method] = dict(c.info, imus=imus)
     provenance = {"log": os.path.abspath(log.path), "method": "auto",
                   "selection": {"by": "validation before the first origin", **selection}}
-    return ModelSet(fitted, provenance), baseline_for
+    source_info = {"source": "auto by validation", "reason": "per sensor: " + "; ".join(
+        f"{', '.join(v['imus'])}: {m} ({v.get('source', '')})" for m, v in info.items()),
+        "fits": info}
+    return SourceChoice(ModelSet(fitted, provenance), source_info, r_ref,
+                        unobservable), baseline_for
 
 
 def _apply_baseline(channels, log, imu_name, method, vres):
@@ -473,6 +516,13 @@ def _apply_baseline(channels, log, imu_name, method, vres):
         c.drift = drift
         c.drift_std = np.full_like(c.raw, np.nan)
         c.step = dict(c.step, estimate=f"baseline {method} (chosen by validation)")
+
+
+def _share(mask):
+    """``k of n (p%)``: a share that never reads "0%" when some samples are in it."""
+    k, n = int(np.count_nonzero(mask)), int(np.size(mask))
+    pct = 100.0 * k / max(n, 1)
+    return f"{k} of {n} ({pct:.2g}%)" if pct < 1 else f"{k} of {n} ({pct:.0f}%)"
 
 
 #: Sensors are estimated in parallel (forked processes, one per sensor, at most
@@ -498,6 +548,9 @@ def _estimate_imu(job, k):
 
     if job["mode"] == "still":
         for ch in imu.gyro:
+            if models.for_channel(ch.name) is None:  # no model could be fitted: not corrected
+                done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
+                continue
             drift, std, plan, grid = _filter_still(ch, models.for_channel(ch.name), segs, None,
                                                    smooth)
             done(drift, std, True, plan, grid)
@@ -515,8 +568,11 @@ def _estimate_imu(job, k):
     if t_ref.size < 2:
         raise LogError(f"{job['path']}: {ref} does not overlap {imu.name}'s samples")
     r_att = estimate_reference_noise(z)
+    # an in-flight fit estimated the reference noise with the drift model: use it
+    fitted = job.get("r_ref", {}).get(imu.name, {})
+    r_att = np.array([fitted.get(ch.axis, r_att[i]) for i, ch in enumerate(imu.gyro)])
     for i, ch in enumerate(imu.gyro):
-        if how[ch.axis] is None:
+        if how[ch.axis] is None or models.for_channel(ch.name) is None:
             done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
         elif how[ch.axis] == "still":
             drift, std, plan, grid = _filter_still(ch, models.for_channel(ch.name), segs, None,
@@ -627,6 +683,12 @@ def compute_metrics(result):
         for k, ax in enumerate("xyz"):
             c = by_imu[imu].get(ax)
             if c is None:
+                continue
+            if np.ptp(bias["values"][:, k]) == 0:  # a dead estimate (all zeros) is not scored
+                note = (f"{bias['source']}.G{ax.upper()}: constant (dead) autopilot bias "
+                        f"estimate: not scored")
+                if note not in result.warnings:
+                    result.warnings.append(note)
                 continue
             r = bias_agreement(c.times, c.drift, bias["t"], bias["values"][:, k])
             if r is not None:
