@@ -101,27 +101,26 @@ EKF3_BIAS_SIGMA0 = math.radians(2.5)
 
 # ------------------------------------------------------------------------------ kernels
 
-@njit(cache=True)
-def _forecast(G, X, a, o, k):
-    K = G.shape[1]
-    if k >= K:
-        k = K - 1
-    if k < 0:
-        k = 0
-    s = 0.0
-    for j in range(G.shape[2]):
-        s += X[a, o, j] * G[a, k, j]
-    return s
+def _forecast_arrays(G, X):
+    """Forecasts ``FC[o, k - 1, a] = G[a, k - 1] . X[a, o]`` (n_o, K, 3) for every origin
+    and step ahead (K = 1 for a constant forecast)."""
+    n_o, K = X.shape[1], G.shape[1]
+    FC = np.empty((n_o, K, 3))
+    for a in range(3):
+        FC[:, :, a] = X[a] @ G[a].T
+    return FC
 
 
 @njit(cache=True)
-def _walk(t, gyro, slots, still, starts, start_slot, ends, q0, G, X):
+def _walk(t, gyro, slots, still, starts, start_slot, ends, q0, FC):
     """Dead reckoning from each origin: attitude at each horizon's last sample, still sums.
 
     Sample ``i`` of a window rotates the attitude by ``Exp((gyro_i - b_i) (t_i - t_{i-1}))``
-    (body frame, right-multiplied; quaternions (w, x, y, z)), ``b_i`` the forecast.
+    (body frame, right-multiplied; quaternions (w, x, y, z)), ``b_i`` the forecast
+    ``FC[o, k - 1]`` for the sample ``k`` grid steps after the origin's.
     """
     n_o, n_h = ends.shape
+    K = FC.shape[1]
     q_end = np.zeros((n_o, n_h, 4))
     still_n = np.zeros((n_o, n_h))
     still_sum = np.zeros((n_o, n_h, 3))
@@ -135,10 +134,10 @@ def _walk(t, gyro, slots, still, starts, start_slot, ends, q0, G, X):
         for h in range(n_h):
             stop = ends[o, h]
             while i <= stop:
-                k = slots[i] - start_slot[o] - 1
-                r0 = gyro[i, 0] - _forecast(G, X, 0, o, k)
-                r1 = gyro[i, 1] - _forecast(G, X, 1, o, k)
-                r2 = gyro[i, 2] - _forecast(G, X, 2, o, k)
+                k = min(max(slots[i] - start_slot[o] - 1, 0), K - 1)
+                r0 = gyro[i, 0] - FC[o, k, 0]
+                r1 = gyro[i, 1] - FC[o, k, 1]
+                r2 = gyro[i, 2] - FC[o, k, 2]
                 if still[i]:
                     cnt += 1.0
                     sx += r0
@@ -172,9 +171,10 @@ def _walk(t, gyro, slots, still, starts, start_slot, ends, q0, G, X):
 
 
 @njit(cache=True)
-def _pair(d_lp, slots_a, start_a, Ga, Xa, b_index, slots_b, start_b, Gb, Xb, starts, ends):
+def _pair(d_lp, slots_a, start_a, FCa, b_index, slots_b, start_b, FCb, starts, ends):
     """Sum over ``(o, o + h]`` of |low-passed raw difference - forecast difference|^2, count."""
     n_o, n_h = ends.shape
+    Ka, Kb = FCa.shape[1], FCb.shape[1]
     ss = np.zeros((n_o, n_h))
     cnt = np.zeros((n_o, n_h))
     for o in range(n_o):
@@ -183,10 +183,10 @@ def _pair(d_lp, slots_a, start_a, Ga, Xa, b_index, slots_b, start_b, Gb, Xb, sta
         i = starts[o]
         for h in range(n_h):
             while i <= ends[o, h]:
-                ka = slots_a[i] - start_a[o] - 1
-                kb = slots_b[b_index[i]] - start_b[o] - 1
+                ka = min(max(slots_a[i] - start_a[o] - 1, 0), Ka - 1)
+                kb = min(max(slots_b[b_index[i]] - start_b[o] - 1, 0), Kb - 1)
                 for a in range(3):
-                    e = d_lp[i, a] - (_forecast(Ga, Xa, a, o, ka) - _forecast(Gb, Xb, a, o, kb))
+                    e = d_lp[i, a] - (FCa[o, ka, a] - FCb[o, kb, a])
                     acc += e * e
                 c += 1.0
                 i += 1
@@ -777,14 +777,22 @@ def _event_filter(Fk, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
 def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots):
     """Filtered states of the attitude-mode model ``m`` at ``origin_slots`` (one causal pass,
     the same filter as :func:`driftkf.kalman.batch_filter` on every grid step)."""
-    parts = [still_slots, origin_slots] + ([ref_slots] if z_ref is not None else [])
-    events = np.unique(np.concatenate(parts))
+    mark = np.zeros(int(max(still_slots.max(initial=0), origin_slots.max(initial=0),
+                            ref_slots.max(initial=0))) + 1, bool)
+    mark[still_slots] = True
+    mark[origin_slots] = True
+    if z_ref is not None:
+        mark[ref_slots] = True
+    events = np.flatnonzero(mark)
     Z = np.full((events.size, 2), np.nan)
     if z_ref is not None:
         Z[np.searchsorted(events, ref_slots), 0] = z_ref
     Z[np.searchsorted(events, still_slots), 1] = still_values
     ks = np.diff(np.concatenate([[-1], events]))
-    uk, kidx = np.unique(ks, return_inverse=True)
+    uk = np.flatnonzero(np.bincount(ks))
+    lookup = np.zeros(uk[-1] + 1, dtype=np.int64)
+    lookup[uk] = np.arange(uk.size)
+    kidx = lookup[ks]
     F1, Q1 = np.ascontiguousarray(m["F"]), np.ascontiguousarray(m["Q"])
     n = F1.shape[0]
     Fk = np.empty((uk.size, n, n))
@@ -818,7 +826,7 @@ def _score(proto, imu, G, X, origins, horizons):
     still mean."""
     starts, start_slot, ends, q0, q1 = proto.windows(imu, origins, horizons)
     q_end, still_n, still_sum = _walk(imu.times, imu.gyro, imu.grid.slots, imu.still,
-                                      starts, start_slot, ends, q0, G, X)
+                                      starts, start_slot, ends, q0, _forecast_arrays(G, X))
     n_o, n_h = ends.shape
     qe = q_end.reshape(-1, 4)
     qr = q1.reshape(-1, 4)
@@ -852,8 +860,8 @@ def _pair_errors(proto, a, b, fa, fb, origins, horizons):
     b_index = np.clip(_nearest(b.times, t), 0, b.times.size - 1)
     sa, ssa, ends, _, _ = proto.windows(a, origins, horizons)
     _, ssb, _, _, _ = proto.windows(b, origins, horizons)
-    ss, cnt = _pair(d_lp, a.grid.slots, ssa, fa[0], fa[1], b_index, b.grid.slots, ssb,
-                    fb[0], fb[1], sa, ends)
+    ss, cnt = _pair(d_lp, a.grid.slots, ssa, _forecast_arrays(*fa), b_index, b.grid.slots,
+                    ssb, _forecast_arrays(*fb), sa, ends)
     with np.errstate(invalid="ignore", divide="ignore"):
         out = np.sqrt(ss / (3.0 * cnt))
     return np.where(cnt > 0, out, np.nan)
