@@ -28,67 +28,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._geometry import euler_to_quat, quat_conj_mul as _quat_conj_mul
+
 __all__ = ["euler_to_quat", "body_increments", "drift_measurements",
-           "estimate_reference_noise", "rotation_angle", "tilt_angle", "heading_difference",
-           "yaw_of", "body_down"]
-
-
-def euler_to_quat(roll, pitch, yaw):
-    """ZYX Euler angles (rad, aerospace convention) -> unit quaternions (w, x, y, z), shape (n, 4)."""
-    cr, sr = np.cos(np.asarray(roll) / 2), np.sin(np.asarray(roll) / 2)
-    cp, sp = np.cos(np.asarray(pitch) / 2), np.sin(np.asarray(pitch) / 2)
-    cy, sy = np.cos(np.asarray(yaw) / 2), np.sin(np.asarray(yaw) / 2)
-    return np.stack([cr * cp * cy + sr * sp * sy,
-                     sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy], axis=-1)
-
-
-def _quat_conj_mul(a, b):
-    """conj(a) * b for arrays of quaternions (w, x, y, z)."""
-    aw, ax, ay, az = a[:, 0], -a[:, 1], -a[:, 2], -a[:, 3]
-    bw, bx, by, bz = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
-
-
-def rotation_angle(a, b):
-    """Angle (rad) of the rotation between attitudes ``a`` and ``b`` (quaternions (w, x, y, z))."""
-    d = _quat_conj_mul(np.atleast_2d(a), np.atleast_2d(b))
-    return 2.0 * np.arctan2(np.linalg.norm(d[:, 1:], axis=1), np.abs(d[:, 0]))
-
-
-def yaw_of(q):
-    """ZYX yaw (rad) of attitudes ``q`` (w, x, y, z): the heading of :func:`euler_to_quat`."""
-    q = np.atleast_2d(q)
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def body_down(q):
-    """The body z axis in the navigation frame (NED) for attitudes ``q`` (w, x, y, z), (n, 3)."""
-    q = np.atleast_2d(q)
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)],
-                    axis=-1)
-
-
-def tilt_angle(a, b):
-    """Angle (rad) between the body z axes of attitudes ``a`` and ``b``: the tilt difference,
-    whatever the heading."""
-    da, db = body_down(a), body_down(b)
-    c = np.sum(da * db, axis=1) / (np.linalg.norm(da, axis=1) * np.linalg.norm(db, axis=1))
-    s = np.linalg.norm(np.cross(da, db), axis=1) / (np.linalg.norm(da, axis=1)
-                                                    * np.linalg.norm(db, axis=1))
-    return np.arctan2(s, c)
-
-
-def heading_difference(a, b):
-    """|yaw(a) - yaw(b)| (rad), wrapped to [0, pi]."""
-    d = yaw_of(a) - yaw_of(b)
-    return np.abs((d + np.pi) % (2.0 * np.pi) - np.pi)
+           "estimate_reference_noise"]
 
 
 def body_increments(q):

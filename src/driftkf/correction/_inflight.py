@@ -442,7 +442,8 @@ def usable_reference(attitude, reference="auto"):
     ``attitude`` maps ``ATT``/``AHR2``/``ATTITUDE`` to ``{"t", "roll", "pitch", "yaw"}`` (rad).
     A reference whose roll and pitch never change (a dead channel: all zeros) is not one.
     """
-    names = ("ATT", "AHR2", "ATTITUDE") if reference == "auto" else (reference,)
+    names = ("ATT", "AHR2", "ATTITUDE", "vehicle_attitude") if reference == "auto" \
+        else (reference,)
     dead = []
     for name in names:
         att = attitude.get(name)
@@ -454,7 +455,7 @@ def usable_reference(attitude, reference="auto"):
     if dead:
         return None, f"{', '.join(dead)} logged but dead (roll and pitch never change)"
     have = ", ".join(sorted(attitude)) or "none"
-    want = "ATT, AHR2 or ATTITUDE" if reference == "auto" else reference
+    want = "ATT, AHR2, ATTITUDE or vehicle_attitude" if reference == "auto" else reference
     return None, f"no {want} attitude reference (found: {have})"
 
 

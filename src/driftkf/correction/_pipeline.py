@@ -70,7 +70,7 @@ __all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metr
            "REFERENCES"]
 
 MODES = ("still", "attitude")
-REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE")
+REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude")
 
 #: ``auto`` picks the attitude mode when the vehicle moves for more than this
 #: fraction of the log (and an attitude reference is logged).

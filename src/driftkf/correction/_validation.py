@@ -46,11 +46,11 @@ import scipy.signal
 from numba import njit
 
 from .._errors import DriftKFError, InputError, ModelError
-from ._attitude_ref import (drift_measurements, estimate_reference_noise, euler_to_quat,
-                            heading_difference, rotation_angle, tilt_angle)
+from .._geometry import euler_to_quat, heading_difference, rotation_angle, tilt_angle
+from ._attitude_ref import drift_measurements, estimate_reference_noise
 from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_model,
                             reference_slots)
-from ._inflight import _power, fit_inflight
+from ._inflight import _power, fit_inflight, usable_reference
 from ._log_fit import MIN_SAMPLES
 from ._log_input import imu_for_core
 from ._timegrid import place_on_grid
@@ -353,15 +353,11 @@ class _Skip(DriftKFError):
 
 
 def _reference_name(log, reference):
-    if reference not in (None, "auto"):
-        if reference not in log.attitude:
-            raise _Skip(f"no {reference} attitude reference in the log")
-        return reference
-    ref = next((r for r in ("ATT", "AHR2", "ATTITUDE") if r in log.attitude), None)
-    if ref is None:
-        raise _Skip("no attitude reference (ATT, AHR2, ATTITUDE): the dead-reckoning test "
-                    "needs one")
-    return ref
+    name, why = usable_reference(log.attitude, "auto" if reference in (None, "auto")
+                                 else reference)
+    if name is None:
+        raise _Skip(f"{why}: the dead-reckoning test needs an attitude reference")
+    return name
 
 
 def _yaw_is_heading(yaw):
