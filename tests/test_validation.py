@@ -287,3 +287,141 @@ def test_true_model_ranks_first_at_30_s(tmp_path, tau):
         assert abs(value["noise"] - value["gm"]) <= 0.02 * value["gm"], (seed, value)
         first += value["gm"] <= min(value[m] for m in ("raw", "offset", "rw"))
     assert first >= 8
+
+
+def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
+    """The event filter (predicts merged between measurements) gives the state of
+    driftkf.kalman.batch_filter run over every grid step up to each origin."""
+    from driftkf.correction._log_input import load_log_input
+    from driftkf.correction._validation import _Protocol, _causal_states
+    from driftkf.correction._drift_filter import attitude_axis_filter, reference_slots
+    from driftkf.kalman import batch_filter
+    demo = REPO / "logs" / "demo.bin"
+    if not demo.exists():
+        pytest.skip("logs/demo.bin not generated")
+    log = load_log_input(demo)
+    proto = _Protocol(log, "ATT", [10.0, 30.0], 6, None, None)
+    imu = proto.imus[0]
+    t_ref, z, r_att = proto.measurements(imu)
+    models, _ = proto.fit_models(imu, "gm")
+    slots = imu.grid.slots[np.searchsorted(imu.times, proto.origins, side="right") - 1]
+    for i, ch in enumerate(imu.channels):
+        plan, m, zs = attitude_axis_filter(imu.grid, imu.times, t_ref, z[:, i], float(r_att[i]),
+                                           ch, models[ch.axis], proto.segments)
+        x = _causal_states(m, reference_slots(imu.grid, imu.times, t_ref), z[:, i],
+                           imu.grid.slots[imu.still], ch.values[imu.still], slots)
+        ref = np.array([batch_filter(zs[:s + 1], F=m["F"], H=np.atleast_2d(m["Hm"]), Q=m["Q"],
+                                     R=m["R"], x0=m["x0"], P0=m["P0"], store="readout",
+                                     readout=m["readout"], steady_state=False).x_last
+                        for s in slots])
+        assert_allclose(x, ref, rtol=1e-9, atol=1e-12)
+
+
+# --------------------------------------------------- summary.json: out of sample only
+
+@pytest.fixture(scope="module")
+def demo_corrected(tmp_path_factory):
+    demo = REPO / "logs" / "demo.bin"
+    if not demo.exists():
+        pytest.skip("logs/demo.bin not generated")
+    from driftkf.cli import main
+    out = {}
+    for name, extra in (("gm", []), ("auto", ["--fit", "auto"]), ("off", ["--no-validate"])):
+        d = tmp_path_factory.mktemp(name) / "out"
+        assert main(["correct", str(demo), "-o", str(d), "--no-plots", "--quiet", *extra]) == 0
+        out[name] = json.loads((d / "summary.json").read_text())
+    return out
+
+
+def test_correct_headline_metrics_are_a_validation(demo_corrected):
+    s = demo_corrected["gm"]
+    v = s["metrics"]["validation"]
+    assert v["method"] == "gm" and v["horizons_s"] == [10.0, 30.0]
+    assert {r["method"] for r in v["results"]} == {"gm", "raw", "offset", "ekf"}
+    first = v["origins_s"][0]
+    assert first >= 60.0
+    # gm was refitted on data before the first origin (the demo's first still segment)
+    for imu, fits in v["fits"].items():
+        seg = fits["gm"].split("still segment ")[1].split(" s")[0]
+        assert float(seg.split("-")[1]) <= first
+    # in-sample figures are labelled so
+    assert set(s["metrics"]) == {"validation", "validation_reason"}
+    assert {"still", "allan", "between_imus", "autopilot_bias"} <= set(s["in_sample"])
+    # one paired comparison per IMU, horizon and scored baseline (ekf: none in this log)
+    comps = v["comparisons"]
+    assert {(c["imu"], c["horizon_s"], c["baseline"]) for c in comps} == {
+        (imu, h, b) for imu in ("IMU[0]", "IMU[1]") for h in (10.0, 30.0)
+        for b in ("raw", "offset")}
+    for c in comps:
+        assert c["n"] >= 10 and c["verdict"] in ("better", "worse", "no significant difference")
+        assert c["ci_low"] <= c["difference"] <= c["ci_high"]
+    assert "deg/s" in s["drift_sentence"] and "deg/h" in s["drift_sentence"]
+
+
+def test_correct_no_validate_says_so(demo_corrected):
+    s = demo_corrected["off"]
+    assert s["metrics"]["validation"] is None
+    assert "--no-validate" in s["metrics"]["validation_reason"]
+
+
+def test_fit_auto_is_never_worse_than_the_best_baseline(demo_corrected):
+    s = demo_corrected["auto"]
+    v = s["metrics"]["validation"]
+    assert v["method"] == "auto"
+    sel = s["models"]["provenance"]["selection"]
+    assert sel["by"] == "validation before the first origin"
+    for imu in ("IMU[0]", "IMU[1]"):
+        assert sel[imu]["chosen"] in sel[imu]["candidates"]
+        assert v["auto"][imu]["chosen"] == sel[imu]["chosen"]
+    best = [c for c in v["comparisons"] if c["best_baseline"]]
+    assert len(best) == 4
+    for c in best:
+        assert c["n"] >= 10
+        assert c["verdict"] != "worse", c
+
+
+def test_correct_reports_no_validation_with_the_reason(real_data, tmp_path, run_cli):
+    """A telemetry log (2.4 Hz gyro) is corrected on its still segment; validation is null."""
+    code, out, err = run_cli("correct", real_data / "logs" / "bruno_20211202-132613.tlog",
+                             "-o", tmp_path / "o", "--no-plots")
+    assert code == 0, err
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["metrics"]["validation"] is None
+    assert "Hz" in s["metrics"]["validation_reason"]
+    assert "out-of-sample validation: none" in out
+    assert "not validated out of sample" in s["drift_sentence"]
+
+
+# ------------------------------------------------------------------- every real log
+
+def test_every_real_log_reports_every_method_or_a_reason(real_data):
+    from driftkf.correction._validation import VALIDATION_METHODS, VALIDATION_METRICS
+    logs = sorted(p for p in (real_data / "logs").iterdir()
+                  if p.suffix.lower() in (".bin", ".tlog"))
+    assert len(logs) >= 10
+    scored_logs = 0
+    for path in logs:
+        res = validate_log(path, horizons=[10, 30], n_origins=6)
+        keys = {(r["method"], r["horizon_s"], r["metric"]) for r in res.rows}
+        metrics = [m for m in VALIDATION_METRICS if res.multi_imu or m != "inter_imu_rms"]
+        assert keys == {(m, h, k) for m in VALIDATION_METHODS for h in (10.0, 30.0)
+                        for k in metrics}, path.name
+        for r in res.rows:
+            assert (r["value"] is None) == bool(r.get("reason")), (path.name, r)
+        if any(r["method"] == "raw" and r["value"] is not None for r in res.rows):
+            scored_logs += 1
+    # the three flight logs and nothing shorter than the documented minimum
+    assert scored_logs == 3
+
+
+def test_correct_without_still_segment_validates(real_data, tmp_path, run_cli):
+    code, out, err = run_cli("correct", real_data / "logs" / JOEY, "-o", tmp_path / "o",
+                             "--no-plots")
+    assert code == 0, err
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["still_segments"] == []
+    v = s["metrics"]["validation"]
+    assert v is not None and {r["method"] for r in v["results"]} == {"gm", "raw", "offset",
+                                                                      "ekf"}
+    assert any(c["best_baseline"] for c in v["comparisons"])
+    assert "deg/h" in s["drift_sentence"] and s["drift_sentence"] in out.replace("\n  ", " ")
