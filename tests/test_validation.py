@@ -425,3 +425,36 @@ def test_correct_without_still_segment_validates(real_data, tmp_path, run_cli):
                                                                       "ekf"}
     assert any(c["best_baseline"] for c in v["comparisons"])
     assert "deg/h" in s["drift_sentence"] and s["drift_sentence"] in out.replace("\n  ", " ")
+
+
+def test_docs_worked_example_runs_verbatim(run_cli):
+    """docs/validation.md: the command of the worked example, and the lines it shows."""
+    doc = (REPO / "docs" / "validation.md").read_text()
+    example = doc.split("## Worked example")[1]
+    cmd = example.split("```sh\n")[1].split("\n```")[0].strip()
+    shown = example.split("```text\n")[1].split("\n```")[0].splitlines()
+    assert cmd.startswith("driftkf validate logs/demo.bin")
+    if not (REPO / "logs" / "demo.bin").exists():
+        pytest.skip("logs/demo.bin not generated")
+    import os
+    cwd = os.getcwd()
+    os.chdir(REPO)
+    try:
+        code, out, err = run_cli(*cmd.split()[1:])
+    finally:
+        os.chdir(cwd)
+    assert code == 0, err
+    lines = out.splitlines()
+    for line in shown:
+        if line == "...":
+            continue
+        words = line.split()
+        match = [o for o in lines if o.split()[:len(words) - 5] == words[:len(words) - 5]]
+        assert match, line
+        got = match[0].split()
+        assert len(got) == len(words), (line, match[0])
+        for a, b in zip(words, got):
+            try:
+                assert_allclose(float(b), float(a), rtol=2e-3)
+            except ValueError:
+                assert a == b, (line, match[0])
