@@ -51,6 +51,7 @@ from ._attitude_ref import drift_measurements, estimate_reference_noise
 from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_model,
                             reference_slots)
 from ._inflight import _power, fit_inflight, usable_reference
+from ..kalman._filter import _sparse_F
 from ._log_fit import MIN_SAMPLES
 from ._log_input import imu_for_core
 from ._timegrid import place_on_grid
@@ -703,12 +704,14 @@ def _impulse(F, H, K):
 
 
 @njit(cache=True)
-def _event_filter(Fk, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
+def _event_filter(rowptr, cols, vals, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
     """Kalman filter over the grid steps that matter (measurements, origins) only.
 
     Between two of them ``k`` steps apart the filter only predicts, so one predict with
-    ``F^k`` and ``Q_k = sum_{i<k} F^i Q F^i'`` is exact. Rows of ``Z`` are updated one after
-    the other (``R`` is diagonal, so this equals the joint update). The filtered state after
+    ``F^k`` and ``Q_k = sum_{i<k} F^i Q F^i'`` is exact; each ``F^k`` is applied as its list
+    of non-zero entries (``rowptr``, ``cols``, ``vals`` per distinct ``k``, as
+    :mod:`driftkf.kalman` does: ``F P F'`` costs ``2 nnz n``, and companion-form drift models
+    are mostly zeros). Rows of ``Z`` are updated one after the other (``R`` is diagonal, so this equals the joint update). The filtered state after
     event ``e`` is recorded in row ``rec[e]`` (when >= 0). Returns (states, status): status
     -1, or the event where an innovation variance was not positive.
     """
@@ -720,26 +723,29 @@ def _event_filter(Fk, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
     Ph = np.empty(n)
     out = np.zeros((n_rec, n))
     for e in range(kidx.size):
-        F = Fk[kidx[e]]
-        Q = Qk[kidx[e]]
+        u = kidx[e]
+        Q = Qk[u]
         for a in range(n):
             s = 0.0
-            for b in range(n):
-                s += F[a, b] * x[b]
+            for j in range(rowptr[u, a], rowptr[u, a + 1]):
+                s += vals[u, j] * x[cols[u, j]]
             xn[a] = s
         for a in range(n):
             x[a] = xn[a]
+        # FP = F P (rows of F sparse), then P = FP F' + Q
         for a in range(n):
             for b in range(n):
-                s = 0.0
-                for c in range(n):
-                    s += F[a, c] * P[c, b]
-                FP[a, b] = s
+                FP[a, b] = 0.0
+            for j in range(rowptr[u, a], rowptr[u, a + 1]):
+                f = vals[u, j]
+                c = cols[u, j]
+                for b in range(n):
+                    FP[a, b] += f * P[c, b]
         for a in range(n):
             for b in range(a, n):
                 s = Q[a, b]
-                for c in range(n):
-                    s += FP[a, c] * F[b, c]
+                for j in range(rowptr[u, b], rowptr[u, b + 1]):
+                    s += FP[a, cols[u, j]] * vals[u, j]
                 P[a, b] = s
                 P[b, a] = s
         for m in range(Z.shape[1]):
@@ -801,7 +807,8 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
     rec[np.searchsorted(events, uniq)] = np.arange(uniq.size)
     Hm = np.ascontiguousarray(np.atleast_2d(m["Hm"]), dtype=np.float64)
     r = np.ascontiguousarray(np.diag(np.atleast_2d(m["R"])), dtype=np.float64)
-    states, status = _event_filter(Fk, Qk, kidx.astype(np.int64), Z, Hm, r,
+    rowptr, cols, vals = _sparse_F(Fk)
+    states, status = _event_filter(rowptr, cols, vals, Qk, kidx.astype(np.int64), Z, Hm, r,
                                    np.asarray(m["x0"], dtype=np.float64),
                                    np.ascontiguousarray(m["P0"], dtype=np.float64), rec,
                                    uniq.size)
