@@ -92,10 +92,10 @@ from ._log_input import _attitude_refs
 from ._metrics import overlapping_adev
 from ._timegrid import place_on_grid
 
-__all__ = ["InflightFit", "fit_inflight", "resolve_source", "SOURCES", "WHAT_WOULD_WORK", "inflight_loglik", "inter_imu_check",
-           "rate_at_least", "usable_reference", "MIN_GYRO_HZ", "MIN_SECONDS",
-           "MIN_OFFSET_SECONDS", "MIN_REFERENCE_SAMPLES", "BIAS_P0", "INFLIGHT_MODELS",
-           "TAU_MIN_S"]
+__all__ = ["InflightFit", "fit_inflight", "inflight_loglik", "inter_imu_check", "resolve_source",
+           "SourceChoice", "SOURCES", "WHAT_WOULD_WORK", "rate_at_least", "usable_reference",
+           "AUTO_REFERENCES", "MIN_GYRO_HZ", "MIN_SECONDS", "MIN_OFFSET_SECONDS",
+           "MIN_REFERENCE_SAMPLES", "BIAS_P0", "INFLIGHT_MODELS", "TAU_MIN_S"]
 
 #: Slowest gyro (Hz) whose integral between reference samples means something.
 MIN_GYRO_HZ = 10.0
@@ -141,7 +141,7 @@ class InflightFit:
     ----------
     imu : str
     reference : str
-        The attitude reference used (``ATT``, ``AHR2``, ``ATTITUDE``).
+        The attitude reference used (``ATT``, ``AHR2``, ``ATTITUDE``, ``vehicle_attitude``).
     models : dict
         Axis (``x``, ``y``, ``z``) -> fitted drift model (:class:`driftkf.NoiseSum` at the
         gyro's step ``dt_``), usable by the correction filters. An axis without a heading
@@ -313,19 +313,23 @@ def _ref_rate_filter(F1, Q1, x0, P0, ks, idx, z, r):
             ll += c_S - 0.5 * y * y / S
             continue
         steady = False
-        # P = F P F' + Q
+        # P = F P F' + Q (F is mostly zeros: host row, diagonal drift block)
         for a in range(n):
             for b in range(n):
                 s = 0.0
                 for c in range(n):
-                    s += F[a, c] * P[c, b]
+                    f = F[a, c]
+                    if f != 0.0:
+                        s += f * P[c, b]
                 FP[a, b] = s
         Qu = Qk[u]
         for a in range(n):
             for b in range(a, n):
                 s = Qu[a, b]
                 for c in range(n):
-                    s += FP[a, c] * F[b, c]
+                    f = F[b, c]
+                    if f != 0.0:
+                        s += FP[a, c] * f
                 P[a, b] = s
                 P[b, a] = s
         if math.isnan(zj):
@@ -350,10 +354,13 @@ def _ref_rate_filter(F1, Q1, x0, P0, ks, idx, z, r):
         if u == prev_u:
             same = True
             for a in range(n):
-                for b in range(n):
-                    tol = _STEADY_TOL * math.sqrt(abs(P[a, a] * P[b, b]))
-                    if abs(P[a, b] - P_prev[a, b]) > tol:
+                for b in range(a, n):
+                    d = P[a, b] - P_prev[a, b]
+                    if d * d > _STEADY_TOL * _STEADY_TOL * abs(P[a, a] * P[b, b]):
                         same = False
+                        break
+                if not same:
+                    break
             if same:
                 steady = True
                 steady_u = u
@@ -436,14 +443,18 @@ def inflight_loglik(kind, params, data):
 
 # ------------------------------------------------------------------------- the data
 
-def usable_reference(attitude, reference="auto"):
+#: References ``auto`` tries, in this order.
+AUTO_REFERENCES = ("ATT", "AHR2", "ATTITUDE", "vehicle_attitude")
+
+
+def usable_reference(attitude, reference="auto", *, names=AUTO_REFERENCES):
     """The attitude reference to use: (name, data) or (None, reason).
 
-    ``attitude`` maps ``ATT``/``AHR2``/``ATTITUDE`` to ``{"t", "roll", "pitch", "yaw"}`` (rad).
+    ``attitude`` maps ``ATT``/``AHR2``/``ATTITUDE``/``vehicle_attitude`` to
+    ``{"t", "roll", "pitch", "yaw"}`` (rad); ``auto`` tries ``names`` in order.
     A reference whose roll and pitch never change (a dead channel: all zeros) is not one.
     """
-    names = ("ATT", "AHR2", "ATTITUDE", "vehicle_attitude") if reference == "auto" \
-        else (reference,)
+    names = tuple(names) if reference == "auto" else (reference,)
     dead = []
     for name in names:
         att = attitude.get(name)
@@ -455,7 +466,7 @@ def usable_reference(attitude, reference="auto"):
     if dead:
         return None, f"{', '.join(dead)} logged but dead (roll and pitch never change)"
     have = ", ".join(sorted(attitude)) or "none"
-    want = "ATT, AHR2, ATTITUDE or vehicle_attitude" if reference == "auto" else reference
+    want = " / ".join(names)
     return None, f"no {want} attitude reference (found: {have})"
 
 
@@ -593,7 +604,7 @@ def _optimise(kind, data):
     starts = _starts(kind, data, bounds)
     vals = [nll(s) for s in starts]
     u0 = starts[int(np.argmin(vals))]
-    opts = {"maxiter": 300, "ftol": 1e-11, "gtol": 1e-7, "eps": 1e-6}
+    opts = {"maxiter": 300, "ftol": 1e-10, "gtol": 1e-6, "eps": 1e-6}
     res = minimize(nll, u0, method="L-BFGS-B", bounds=list(zip(lb, ub)), options=opts)
     u = np.clip(res.x, lb, ub)
     at_lo = u - lb < 1e-3
@@ -747,7 +758,7 @@ def fit_inflight(log, imu, *, model="gm", t_start=None, t_end=None, reference="a
         likelihood can fit: ``gm`` is fitted instead, with a warning.
     t_start, t_end : float, optional
         Use the data in ``[t_start, t_end)`` only (seconds, the log's time axis).
-    reference : {"auto", "ATT", "AHR2", "ATTITUDE"}
+    reference : {"auto", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude"}
     progress : bool
         Print one line per axis (the fit takes about a second per axis).
     axes : sequence of str, optional
@@ -905,11 +916,12 @@ SOURCES = ("auto", "still", "segment", "inflight")
 
 #: What the error says would work when nothing in the log does.
 WHAT_WOULD_WORK = (
-    "what would work: --model FILE (models fitted on another log of this vehicle, or a pooled "
-    "fleet model: driftkf fit / driftkf pool), --segment T0:T1 on an interval where the vehicle "
-    f"was still ({MIN_SAMPLES_OFFSET_TEXT}), or a log with an attitude reference (ATT, AHR2, "
-    f"ATTITUDE) and a gyro logged at {MIN_GYRO_HZ:g} Hz or more over {MIN_OFFSET_SECONDS:g} s "
-    f"or more (in-flight identification; {MIN_SECONDS:g} s for gm)")
+    "what would work: --model FILE (models fitted on another log of this vehicle: driftkf fit "
+    "LOG, or a pooled fleet model: driftkf fit --pool), --segment T0:T1 on an interval where "
+    f"the vehicle was still ({MIN_SAMPLES_OFFSET_TEXT}), or a log with an attitude reference "
+    f"(ATT, AHR2, ATTITUDE, ULog vehicle_attitude) and a gyro logged at {MIN_GYRO_HZ:g} Hz or "
+    f"more over {MIN_OFFSET_SECONDS:g} s or more (in-flight identification; {MIN_SECONDS:g} s "
+    f"for gm)")
 
 #: In-flight model for each ``--fit`` (``auto`` fits gm and noise and keeps the better AIC).
 _INFLIGHT_FOR_FIT = {"gm": "gm", "noise": "noise", "offset": "offset", "arima": "arima",
@@ -1012,7 +1024,8 @@ def _inflight_choice(log, fits, fit, average, warnings):
 
 
 def _nothing_works(log, tried):
-    return LogError(f"{log.path}: the drift cannot be estimated: "
+    # a ModelError, as fit_log's "no still segment": no model could be fitted from this log
+    return ModelError(f"{log.path}: the drift cannot be estimated: "
                     + "; ".join(f"{what}: {why}" for what, why in tried)
                     + f". {WHAT_WOULD_WORK}")
 
@@ -1044,7 +1057,7 @@ def resolve_source(log, *, fit="gm", average=1, source="auto", segment=None,
 
     Raises
     ------
-    LogError
+    ModelError
         Nothing in the log gives a model; the message lists what was tried and what would work.
     InputError
         Unknown source, ``segment`` without a segment, a segment with another source.

@@ -229,7 +229,7 @@ def _choose_mode(log, reference, warnings, *, prior=False):
             warnings.append(f"the gyro is logged at {rate:.3g} Hz only: integrating it between "
                             f"attitude samples is unreliable below {ATTITUDE_MIN_GYRO_HZ:g} Hz")
         return "attitude", reference, f"reference {reference} asked"
-    ref, why_none = usable_reference(log.attitude)
+    ref, why_none = usable_reference(log.attitude, names=REFERENCES[2:])
     if ref is None and log.attitude:
         warnings.append(f"attitude reference not used: {why_none}")
     moving = _moving_fraction(t0, t1, segments)
@@ -379,7 +379,8 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     LogError
         No gyro channel, or nothing to estimate the drift from.
     ModelError
-        No still segment long enough to fit the models.
+        No model can be fitted from the log (no still segment long enough and no
+        in-flight identification possible; the message lists what would work).
     StepError
         A model's step cannot be reconciled with the log's.
     InputError
