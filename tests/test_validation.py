@@ -179,7 +179,6 @@ def test_origins_follow_the_documented_rules(real_data):
 
 def test_parameters_come_from_data_before_the_first_origin_only(tmp_path):
     """Changing the gyro after the first origin cannot change the fitted offset."""
-    from driftkf import simulation as sim
     path = tmp_path / "a.bin"
     _simulated_log(path, seed=1, duration=240.0, fs=50.0,
                    drift=[{"kind": "constant", "value": 0.002}])
@@ -193,7 +192,6 @@ def test_parameters_come_from_data_before_the_first_origin_only(tmp_path):
     res_b = validate_log(log, horizons=[10], n_origins=5, methods=["offset"])
     assert_allclose(res_a.offsets["IMU[0]"], res_b.offsets["IMU[0]"], rtol=0, atol=0)
     assert_allclose(res_a.offsets["IMU[0]"], 0.002, atol=3e-4)     # the constant drift
-    assert sim is not None
 
 
 def test_below_the_minimums_every_method_is_null_with_a_reason(real_data, tmp_path):
