@@ -31,7 +31,7 @@ def _floats(text):
 def add_arguments(parser):
     from ..correction._validation import DEFAULT_HORIZONS, DEFAULT_ORIGINS, VALIDATION_METHODS
     parser.add_argument("logs", nargs="+", metavar="LOG",
-                        help="DataFlash .bin/.log or telemetry .tlog")
+                        help="DataFlash .bin/.log, telemetry .tlog or PX4 .ulg")
     parser.add_argument("--horizons", default=",".join(f"{h:g}" for h in DEFAULT_HORIZONS),
                         metavar="H1,H2,...",
                         help="forecast horizons in seconds (default %(default)s)")
@@ -44,9 +44,10 @@ def add_arguments(parser):
     parser.add_argument("--model", metavar="FILE",
                         help="drift models to validate as method 'model' (driftkf fit ... -o "
                              "FILE)")
-    parser.add_argument("--reference", choices=("auto", "ATT", "AHR2", "ATTITUDE"),
+    parser.add_argument("--reference", choices=("auto", "ATT", "AHR2", "ATTITUDE",
+                                                "vehicle_attitude"),
                         default="auto", help="attitude reference (default: ATT, else AHR2, "
-                                             "else ATTITUDE)")
+                                             "else ATTITUDE, else vehicle_attitude)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of the table")
     parser.add_argument("--plot", metavar="DIR",
                         help="write DIR/<log>_validation.png: error vs horizon per method")
