@@ -34,8 +34,9 @@ from .augment import AugmentIndex, augment
 from . import kalman
 from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_dataflash,
                     write_dataflash)
-from .correction import (ChannelCorrection, CorrectionResult, ModelSet, correct_log,
-                         correct_logs, fit_log, load_models, write_correction)
+from .correction import (ChannelCorrection, CorrectionResult, ModelSet, ValidationResult,
+                         correct_log, correct_logs, fit_log, load_models, validate_log,
+                         write_correction)
 from .fleet import FleetReport, run_fleet
 from .pooling import fit_pooled, pooled_wavelet_variance
 from . import simulation
@@ -61,6 +62,7 @@ __all__ = [
     "simulation", "AttitudeEstimator", "load_scenario", "run_scenario", "ScenarioReport",
     "write_dataflash",
     "correct_log", "correct_logs", "write_correction", "fit_log", "ModelSet", "load_models",
+    "validate_log", "ValidationResult",
     "CorrectionResult", "ChannelCorrection",
     "run_fleet", "FleetReport", "fit_pooled", "pooled_wavelet_variance",
 ]

@@ -7,6 +7,7 @@
 - :mod:`._log_fit` -- :func:`fit_log`: one drift model per gyro channel from still segments;
 - :mod:`._inflight` -- :func:`fit_inflight`: the drift model identified in flight (likelihood of
   the attitude-mode filter), and where the models of a correction come from (``--source``);
+- :mod:`._validation` -- :func:`validate_log`: the out-of-sample aiding-outage test;
 - :mod:`._metrics` -- residual bias, Allan deviation, inter-IMU and autopilot-bias agreement;
 - :mod:`._outputs`, :mod:`._csv`, :mod:`._log_rewrite`, :mod:`._tlog_rewrite`, :mod:`._plots` --
   ``corrected.csv``, the corrected copy of the log, ``summary.json`` and the plots.
@@ -19,9 +20,11 @@ from ._pipeline import (MODES, REFERENCES, ChannelCorrection, CorrectionResult, 
 from ._log_fit import FIT_METHODS, fit_log
 from ._inflight import SOURCES, InflightFit, fit_inflight
 from ._outputs import write_correction
+from ._validation import VALIDATION_METHODS, ValidationResult, validate_log
 from ..models._modelset import ModelSet, load_models
 from ..fleet import correct_logs
 
 __all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metrics",
            "write_correction", "correct_logs", "fit_log", "FIT_METHODS", "ModelSet",
-           "load_models", "MODES", "REFERENCES", "SOURCES", "fit_inflight", "InflightFit"]
+           "load_models", "MODES", "REFERENCES", "SOURCES", "fit_inflight", "InflightFit",
+           "validate_log", "ValidationResult", "VALIDATION_METHODS"]
