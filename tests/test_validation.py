@@ -456,3 +456,17 @@ def test_docs_worked_example_runs_verbatim(run_cli):
                 assert_allclose(float(b), float(a), rtol=2e-3)
             except ValueError:
                 assert a == b, (line, match[0])
+
+
+@pytest.mark.parametrize("name", [JOEY, BEAST])
+def test_auto_is_not_worse_than_the_best_baseline_on_flight_logs(real_data, name):
+    """Real flight logs without a still segment: auto, chosen on the data before the first
+    origin, is never worse than the best of raw, offset, ekf beyond the paired interval."""
+    from driftkf.correction._validation import compare_with_baselines
+    res = validate_log(real_data / "logs" / name, horizons=[10, 30], n_origins=30,
+                       methods=["auto", "raw", "offset", "ekf"])
+    best = [c for c in compare_with_baselines(res, "auto") if c["best_baseline"]]
+    assert len(best) == 4                                  # 2 IMUs x 2 horizons
+    for c in best:
+        assert c["n"] >= 10
+        assert c["verdict"] != "worse", (c, res.chosen)

@@ -621,26 +621,32 @@ class _Protocol:
         X = np.ascontiguousarray(values.T[:, :, None])
         return G, X
 
-    def offset(self, imu):
-        pieces = _still_pieces(self.segments, self.t_start, self.t_fit_end)
+    def offset(self, imu, t_end=None):
+        """One constant per axis from the data in [log start, ``t_end``] (default: the fit
+        data, before the first origin), and how it was found."""
+        fit_data = t_end is None
+        t_end = self.t_fit_end if fit_data else float(t_end)
+        pieces = _still_pieces(self.segments, self.t_start, t_end)
         sel = np.zeros(imu.times.size, bool)
         for a, b in pieces:
             sel |= (imu.times >= a) & (imu.times <= b)
+        before = "before the first origin" if fit_data else "before the origin"
         if sel.sum() * imu.grid.dt >= OFFSET_MIN_STILL_S:
-            c = imu.gyro[sel].mean(axis=0)
+            c, how = imu.gyro[sel].mean(axis=0), f"mean of the still samples {before}"
+        else:
+            t_ref, z, _ = self.measurements(imu)
+            fit = (t_ref >= self.t_start) & (t_ref <= t_end)
+            if fit.sum() < 3:
+                raise _Skip(f"too few reference samples {before} for an offset")
+            # z = -(integral of the drift): a constant drift is minus its slope.
+            slope = np.polyfit(t_ref[fit] - t_ref[fit][0], z[fit], 1)[0]
+            c = -np.asarray(slope, dtype=np.float64)
+            if not self.heading:
+                c[2] = imu.gyro[sel, 2].mean() if sel.any() else 0.0
+            how = f"mean drift against the reference {before}"
+        if fit_data:
             self.offsets[imu.name] = c
-            return c, "mean of the still samples before the first origin"
-        t_ref, z, _ = self.measurements(imu)
-        fit = (t_ref >= self.t_start) & (t_ref <= self.t_fit_end)
-        if fit.sum() < 3:
-            raise _Skip("too few reference samples before the first origin for an offset")
-        # z = -(integral of the drift): a constant drift is minus its slope.
-        slope = np.polyfit(t_ref[fit] - t_ref[fit][0], z[fit], 1)[0]
-        c = -np.asarray(slope, dtype=np.float64)
-        if not self.heading:
-            c[2] = imu.gyro[sel, 2].mean() if sel.any() else 0.0
-        self.offsets[imu.name] = c
-        return c, "mean drift against the reference before the first origin"
+        return c, how
 
     def ekf(self, imu, origins):
         """The autopilot's bias at each origin (last sample at or before it), or _Skip."""
@@ -988,13 +994,25 @@ def _why_empty(metric):
             }.get(metric, "no origin could be scored")
 
 
-def _forecaster(proto, imu, method, origins):
-    """(G, X) of ``method`` for ``imu`` at ``origins``, and where its parameters came from."""
+def _forecaster(proto, imu, method, origins, n_outer):
+    """(G, X) of ``method`` for ``imu`` at ``origins``, and where its parameters came from.
+
+    ``origins[n_outer:]`` are the inner origins of ``auto``'s choice, inside the fit data:
+    there the offset is the one from the data before each of them, so that the constant is
+    not fitted on the windows it is scored on (the models' parameters are, which is said).
+    """
     if method == "raw":
         return proto.constant(np.zeros((origins.size, 3))), "the logged gyro"
     if method == "offset":
         c, how = proto.offset(imu)
-        return proto.constant(np.tile(c, (origins.size, 1))), how
+        values = np.tile(c, (origins.size, 1))
+        for j in range(n_outer, origins.size):
+            try:
+                values[j] = proto.offset(imu, origins[j])[0]
+            except _Skip:
+                values[j] = np.nan
+        alive = np.isfinite(values[:, 0])
+        return proto.constant(np.nan_to_num(values)), how, alive
     if method == "ekf":
         vals, how = proto.ekf(imu, origins)
         return proto.constant(np.nan_to_num(vals)), how, np.isfinite(vals[:, 0])
@@ -1023,7 +1041,7 @@ def _run(proto, result, methods):
         result.fits[imu.name] = {}
         for method in candidates:
             try:
-                out = _forecaster(proto, imu, method, all_origins)
+                out = _forecaster(proto, imu, method, all_origins, n_out)
             except _Skip as exc:
                 skip[(imu.name, method)] = str(exc)
                 continue
@@ -1089,14 +1107,20 @@ def _method_order(m):
 
 
 def _auto_choice(proto, imu, candidates, fc, inner, all_origins, skip):
-    """The candidate with the smallest inner-validation dead-reckoning RMS."""
+    """The choice of ``auto``: the inner validation's best drift model, unless its best
+    baseline is better beyond the paired 95% interval (then that baseline).
+
+    The baselines are special cases of a drift filter (no drift, a constant, the EKF's own
+    estimate held); the richer causal model is kept unless the data before the first origin
+    say it loses. On a handful of inner origins a plain "smallest RMS" rule follows noise.
+    """
     metric = "attitude_deg" if proto.heading else "tilt_deg"
     if inner.size < 3:
         # nothing to choose on: the autopilot's own estimate, else one offset, else nothing
         fallback = next((m for m in ("ekf", "offset", "raw") if (imu.name, m) in fc), None)
         return {"chosen": fallback, "reason": f"too few inner origins before the first origin "
                 f"({inner.size}) to choose: {fallback} by default", "candidates": {}}
-    figures = {}
+    figures, errors = {}, {}
     for method in candidates:
         if (imu.name, method) not in fc:
             continue
@@ -1106,16 +1130,36 @@ def _auto_choice(proto, imu, candidates, fc, inner, all_origins, skip):
         e[~alive[inner]] = np.nan
         if np.isfinite(e).sum() >= 3:
             figures[method] = float(np.sqrt(np.nanmean(e * e)))
+            errors[method] = e
     if not figures:
         return {"chosen": None, "reason": "no candidate could be scored before the first origin",
                 "candidates": {}}
-    best = min(figures, key=figures.get)
-    return {"chosen": best, "candidates": figures, "metric": metric,
-            "horizon_s": proto.h_auto, "n_origins": int(inner.size),
-            "reason": (f"smallest {metric} at {proto.h_auto:.3g} s over {inner.size} origins "
-                       f"before the first origin: " + ", ".join(
-                           f"{m} {v:.3g}" for m, v in sorted(figures.items(),
-                                                             key=lambda kv: kv[1])))}
+    models = [m for m in figures if m not in BASELINES]
+    bases = [m for m in figures if m in BASELINES]
+    ranked = ", ".join(f"{m} {v:.3g}" for m, v in sorted(figures.items(), key=lambda kv: kv[1]))
+    head = f"{metric} at {proto.h_auto:.3g} s over {inner.size} origins before the first origin"
+    best_model = min(models, key=figures.get) if models else None
+    best_base = min(bases, key=figures.get) if bases else None
+    paired = None
+    if best_model is None:
+        chosen, why = best_base, f"no drift model could be scored; best baseline by {head}"
+    elif best_base is None:
+        chosen, why = best_model, f"smallest {head}"
+    else:
+        paired = paired_difference(errors[best_base], errors[best_model], all_origins[inner],
+                                   proto.h_auto)
+        if paired["ci_high"] is not None and paired["ci_high"] < 0:
+            chosen = best_base
+            why = (f"the best baseline {best_base} beats the best model {best_model} beyond the "
+                   f"paired 95% interval ({paired['ci_low']:+.3g} to {paired['ci_high']:+.3g} "
+                   f"deg) in {head}")
+        else:
+            chosen = best_model
+            why = (f"the best model {best_model} is not beaten beyond the paired 95% interval "
+                   f"by the best baseline {best_base} in {head}")
+    return {"chosen": chosen, "candidates": figures, "metric": metric,
+            "horizon_s": proto.h_auto, "n_origins": int(inner.size), "paired": paired,
+            "reason": f"{why}: {ranked}"}
 
 
 # ------------------------------------------------------------ the headline of correct
