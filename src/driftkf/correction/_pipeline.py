@@ -58,7 +58,7 @@ from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _in_segments, _r_white, _still
                             run_readout, still_model)
 from .._errors import InputError, LogError
 from ._log_input import imu_for_core as _imu_for_core, load_log_input
-from ._log_fit import FIT_METHODS, fit_log
+from ._log_fit import FIT_METHODS
 from ._inflight import WHAT_WOULD_WORK, SourceChoice, rate_at_least, resolve_source, \
     usable_reference
 from ._validation import (BASELINES, compare_with_baselines, drift_sentence,

@@ -717,9 +717,10 @@ def _event_filter(rowptr, cols, vals, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
     ``F^k`` and ``Q_k = sum_{i<k} F^i Q F^i'`` is exact; each ``F^k`` is applied as its list
     of non-zero entries (``rowptr``, ``cols``, ``vals`` per distinct ``k``, as
     :mod:`driftkf.kalman` does: ``F P F'`` costs ``2 nnz n``, and companion-form drift models
-    are mostly zeros). Rows of ``Z`` are updated one after the other (``R`` is diagonal, so this equals the joint update). The filtered state after
-    event ``e`` is recorded in row ``rec[e]`` (when >= 0). Returns (states, status): status
-    -1, or the event where an innovation variance was not positive.
+    are mostly zeros). Rows of ``Z`` are updated one after the other (``R`` is diagonal, so
+    this equals the joint update). The filtered state after event ``e`` is recorded in row
+    ``rec[e]`` (when >= 0). Returns (states, status): status -1, or the event where an
+    innovation variance was not positive.
     """
     n = x0.size
     x = x0.copy()
