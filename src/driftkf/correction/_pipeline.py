@@ -65,6 +65,9 @@ from ._validation import (BASELINES, compare_with_baselines, drift_sentence,
                           ekf_bias_series, headline_validation, validation_summary)
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
+from ..logio._timestamps import repair_timestamps
+from ._robust import (bridge_nonfinite, count_nonfinite, drop_short_for_fit, finite_or_nan,
+                      nonfinite_warnings)
 
 __all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metrics", "MODES",
            "REFERENCES"]
@@ -171,9 +174,11 @@ class CorrectionResult:
             "still_segments": [[float(a), float(b)] for a, b in self.still_segments],
             "observability": self.observability,
             "channels": {c.name: {"imu": c.imu, "axis": c.axis, "samples": int(c.raw.size),
+                                  "nonfinite_samples": count_nonfinite(c.raw),
                                   "observable": c.observable, "step": c.step,
                                   "timestamps": c.grid}
                          for c in self.channels},
+            "skipped_sensors": dict(getattr(self.log, "skipped_imus", None) or {}),
             "models": self.models.to_dict(),
             "source": self.source,
             # The headline is the out-of-sample validation; what was measured on the data
@@ -262,15 +267,16 @@ def _choose_mode(log, reference, warnings, *, prior=False):
 def _filter_still(channel, model, segments, progress, smooth):
     grid = place_on_grid(channel.times)
     plan = plan_step(model.state_space(), grid.dt)
-    mask = _still_mask(channel.times, segments)
-    z = np.where(mask, channel.values, np.nan)
+    mask = _still_mask(grid.times, segments)
+    values = finite_or_nan(channel.values)
+    z = np.where(mask, values, np.nan)
     r = _r_white(channel)
     if not plan.R > 0:
         # A model without a white part (ARIMA, wavelet-AR) describes the whole
         # signal as drift; the gyro's own white noise is then estimated from
         # the still samples, so the filter does not copy every sample into
         # the drift.
-        r += _white_variance_on_still(channel.values, mask)
+        r += _white_variance_on_still(values, mask)
     mean, var, smoothed = run_readout(still_model(plan, r), grid.scatter(z), smooth=smooth)
     plan.estimate = "smoother" if smoothed else "filter"
     if progress is not None:
@@ -393,6 +399,8 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     digest = sha256_file(path)
     log = load_log_input(path)
     warnings = list(log.warnings)
+    if models is None:
+        drop_short_for_fit(log, fit, average, warnings)
     mode, ref, reason = _choose_mode(log, reference, warnings, prior=models is not None)
     vres = vreason = None
     baseline_for, choice = {}, None
@@ -437,6 +445,7 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
                 source=tuple(ch.source), rows=ch.rows))
     for imu_name, method in baseline_for.items():
         _apply_baseline(channels, log, imu_name, method, vres)
+    warnings.extend(nonfinite_warnings(channels))
     for c in channels:
         big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
         if big.any():
@@ -561,11 +570,12 @@ def _estimate_imu(job, k):
     q_ref = euler_to_quat(att["roll"], att["pitch"],
                           att["yaw"] if how["z"] == "attitude" else np.zeros_like(att["yaw"]))
     times = imu.gyro[0].times
-    gyro = np.stack([c.values for c in imu.gyro], axis=1)
-    if not bool(np.all(np.diff(times) > 0)):
-        warnings.append(f"{imu.name}: timestamps not increasing; attitude-mode integration "
+    t_fixed = place_on_grid(times).times          # corrupt stamps repaired (see _timegrid)
+    gyro = bridge_nonfinite(t_fixed, np.stack([c.values for c in imu.gyro], axis=1))
+    if not bool(np.all(np.diff(t_fixed) > 0)):
+        warnings.append(f"{imu.name}: duplicate timestamps; attitude-mode integration "
                         f"uses them in logging order")
-    t_ref, z = drift_measurements(times, gyro, att["t"], q_ref, segs)
+    t_ref, z = drift_measurements(t_fixed, gyro, att["t"], q_ref, segs)
     if t_ref.size < 2:
         raise LogError(f"{job['path']}: {ref} does not overlap {imu.name}'s samples")
     r_att = estimate_reference_noise(z)
@@ -644,13 +654,14 @@ def compute_metrics(result):
     longest = max(segs, key=lambda s: s[1] - s[0]) if segs else None
     for c in result.channels:
         if segs:
-            r = still_residuals(c.times, c.raw, c.corrected, segs)
+            r = still_residuals(_metric_times(c), c.raw, c.corrected, segs)
             if r is not None:
                 metrics["still"][c.name] = r
         if longest is not None:
-            sel = (c.times >= longest[0]) & (c.times <= longest[1])
+            t = _metric_times(c)
+            sel = (t >= longest[0]) & (t <= longest[1]) & np.isfinite(c.raw)
             if sel.sum() >= 8:
-                fs = 1.0 / float(np.median(np.diff(c.times[sel])))
+                fs = 1.0 / float(np.median(np.diff(t[sel])))
                 try:
                     taus, before = overlapping_adev(c.raw[sel], fs)
                     _, after = overlapping_adev(c.corrected[sel], fs, taus)
@@ -672,8 +683,8 @@ def compute_metrics(result):
                 a, b = by_imu[imus[i]].get(ax), by_imu[imus[j]].get(ax)
                 if a is None or b is None:
                     continue
-                r = inter_imu_lowpass_rms(a.times, a.raw, a.corrected, b.times, b.raw,
-                                          b.corrected)
+                r = inter_imu_lowpass_rms(_metric_times(a), a.raw, a.corrected,
+                                          _metric_times(b), b.raw, b.corrected)
                 if r is not None:
                     metrics["between_imus"][f"{imus[i]}-{imus[j]}.{ax}"] = r
     log = result.log
@@ -691,8 +702,15 @@ def compute_metrics(result):
                 if note not in result.warnings:
                     result.warnings.append(note)
                 continue
-            r = bias_agreement(c.times, c.drift, bias["t"], bias["values"][:, k])
+            r = bias_agreement(_metric_times(c), c.drift, bias["t"], bias["values"][:, k])
             if r is not None:
                 r["source"] = bias["source"]
                 metrics["autopilot_bias"][c.name] = r
     return metrics
+
+
+
+def _metric_times(c):
+    """The channel's times with corrupt stamps repaired (as the filter saw them): masks and
+    interpolation in the metrics need times in order."""
+    return repair_timestamps(c.times)[0]

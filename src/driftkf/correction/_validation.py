@@ -54,6 +54,7 @@ from ._inflight import _power, fit_inflight, usable_reference
 from ..kalman._filter import _sparse_F
 from ._log_fit import MIN_SAMPLES
 from ._log_input import imu_for_core
+from ._robust import bridge_nonfinite
 from ._timegrid import place_on_grid
 
 __all__ = ["validate_log", "ValidationResult", "VALIDATION_METHODS", "VALIDATION_METRICS",
@@ -509,9 +510,12 @@ class _Protocol:
         self.segments = list(log.still_segments)
         self.imus = []
         for imu in log.imus:
-            times = np.asarray(imu.gyro[0].times, dtype=np.float64)
-            gyro = np.stack([c.values for c in imu.gyro], axis=1).astype(np.float64)
-            self.imus.append(_Imu(imu.name, list(imu.gyro), times, gyro, place_on_grid(times),
+            grid = place_on_grid(np.asarray(imu.gyro[0].times, dtype=np.float64))
+            times = grid.times              # corrupt stamps repaired, as the filters see them
+            # non-finite samples bridged as the attitude mode of correct does
+            gyro = bridge_nonfinite(times, np.stack([c.values for c in imu.gyro],
+                                                    axis=1).astype(np.float64))
+            self.imus.append(_Imu(imu.name, list(imu.gyro), times, gyro, grid,
                                   _still_mask(times, self.segments)))
         t_start = max(max(i.times[0] for i in self.imus), self.t_ref[0])
         t_end = min(min(i.times[-1] for i in self.imus), self.t_ref[-1])
