@@ -129,15 +129,10 @@ def run(args):
         raise InputError("--source/--segment choose where --fit takes its parameters from; "
                          "they do not go with --model")
     kwargs = {"models": models, "fit": None if models is not None else args.fit,
-<<<<<<< HEAD
               "average": args.average, "reference": args.reference, "causal": args.causal,
               "source": args.source, "segment": args.segment,
               "validate": not args.no_validate}
-    if len(args.logs) == 1 and args.scheduler is None:
-=======
-              "average": args.average, "reference": args.reference, "causal": args.causal}
     if single:
->>>>>>> main
         result = correct_log(args.logs[0], progress=not args.quiet, **kwargs)
         written = write_correction(result, args.output, force=args.force,
                                    plots=not args.no_plots)
