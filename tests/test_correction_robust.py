@@ -394,8 +394,8 @@ def test_nonfinite_gyro_samples_are_missing_measurements(clean, tmp_path, refere
         diff = np.sqrt(np.mean((c.drift - c0.drift) ** 2))
         assert diff < 0.1 * np.sqrt(np.mean(c0.drift ** 2)), c.name
     for name in ("still", "allan"):
-        assert set(summary["metrics"][name]) == {c.name for c in r.channels}, name
-    assert np.isfinite(summary["metrics"]["still"]["IMU[0].GyrX"]["corrected_mean"])
+        assert set(summary["in_sample"][name]) == {c.name for c in r.channels}, name
+    assert np.isfinite(summary["in_sample"]["still"]["IMU[0].GyrX"]["corrected_mean"])
     # the corrected copy keeps the damaged samples as they were logged
     back = read_log(tmp_path / "out" / "corrected.bin")
     gx = back.imus[0].gyro[0].values
