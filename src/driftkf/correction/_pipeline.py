@@ -57,6 +57,7 @@ from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _in_segments, _r_white, _still
                             _white_variance_on_still, attitude_axis_filter, plan_step,
                             run_readout, still_model)
 from .._errors import InputError, LogError
+from .._procpool import exit_with_parent
 from ._log_input import imu_for_core as _imu_for_core, load_log_input
 from ._log_fit import FIT_METHODS
 from ._inflight import WHAT_WOULD_WORK, SourceChoice, rate_at_least, resolve_source, \
@@ -617,8 +618,11 @@ def _estimate_all(job, bar):
         from concurrent.futures import ProcessPoolExecutor, as_completed
         _FORK_JOB = job
         try:
+            # exit_with_parent: a killed parent must not leave these children running
             with ProcessPoolExecutor(max_workers=workers,
-                                     mp_context=multiprocessing.get_context("fork")) as pool:
+                                     mp_context=multiprocessing.get_context("fork"),
+                                     initializer=exit_with_parent,
+                                     initargs=(os.getpid(),)) as pool:
                 futures = {pool.submit(_estimate_in_child, k): k for k in range(n_imus)}
                 for fut in as_completed(futures):
                     k = futures[fut]
