@@ -31,6 +31,7 @@ _COMMAND_MODULES = [
     "_export",
     "_scenario",
     "_correct",
+    "_validate",
 ]
 
 
