@@ -28,20 +28,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._geometry import euler_to_quat
+from .._geometry import euler_to_quat, quat_conj_mul as _quat_conj_mul
 
 __all__ = ["euler_to_quat", "body_increments", "drift_measurements",
            "estimate_reference_noise"]
-
-
-def _quat_conj_mul(a, b):
-    """conj(a) * b for arrays of quaternions (w, x, y, z)."""
-    aw, ax, ay, az = a[:, 0], -a[:, 1], -a[:, 2], -a[:, 3]
-    bw, bx, by, bz = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
 
 
 def body_increments(q):

@@ -53,11 +53,17 @@ import numpy as np
 from ._attitude_ref import (drift_measurements, estimate_reference_noise, euler_to_quat)
 from ._metrics import (bias_agreement, inter_imu_lowpass_rms, overlapping_adev,
                        still_residuals)
-from ._drift_filter import attitude_model, plan_step, run_readout, still_model
+from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _in_segments, _r_white, _still_mask,
+                            _white_variance_on_still, attitude_axis_filter, plan_step,
+                            run_readout, still_model)
 from .._errors import InputError, LogError
 from .._procpool import exit_with_parent
-from ._log_input import load_log_input
-from ._log_fit import fit_log
+from ._log_input import imu_for_core as _imu_for_core, load_log_input
+from ._log_fit import FIT_METHODS
+from ._inflight import WHAT_WOULD_WORK, SourceChoice, declare_still, rate_at_least, \
+    resolve_source, usable_reference
+from ._validation import (BASELINES, compare_with_baselines, drift_sentence,
+                          ekf_bias_series, headline_validation, validation_summary)
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._timegrid import place_on_grid
 from ..logio._timestamps import repair_timestamps
@@ -74,21 +80,10 @@ REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude")
 #: fraction of the log (and an attitude reference is logged).
 MOVING_FRACTION_FOR_ATTITUDE = 0.5
 
-#: The attitude mode integrates the gyro between reference samples; below this
-#: rate (Hz) the logged gyro is a sparse snapshot (telemetry at 1-4 Hz) whose
-#: integral says nothing about the motion in between, so ``auto`` does not
-#: use it (and an explicit reference gets a warning).
-ATTITUDE_MIN_GYRO_HZ = 10.0
-
 #: A drift estimate larger than this (rad/s, about 3 deg/s) is reported as
 #: implausible: the gyro and the reference disagree for another reason
 #: (sensor orientation, scale factor, a wrong reference).
 IMPLAUSIBLE_DRIFT = 0.05
-
-#: Variance floor (rad/s)^2 of the still-mode measurement noise, so a model
-#: with no white part still has a well-posed update.
-_R_FLOOR = 1e-14
-
 
 @dataclass
 class ChannelCorrection:
@@ -157,6 +152,10 @@ class CorrectionResult:
     metrics: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     log: object = None
+    source: dict = field(default_factory=dict)
+    validation: dict | None = None
+    validation_reason: str | None = None
+    sentence: str = ""
 
     def channel(self, name):
         for c in self.channels:
@@ -182,7 +181,13 @@ class CorrectionResult:
                          for c in self.channels},
             "skipped_sensors": dict(getattr(self.log, "skipped_imus", None) or {}),
             "models": self.models.to_dict(),
-            "metrics": self.metrics,
+            "source": self.source,
+            # The headline is the out-of-sample validation; what was measured on the data
+            # the models were fitted on (fit segments, whole log) is labelled in_sample.
+            "metrics": {"validation": self.validation,
+                        "validation_reason": self.validation_reason},
+            "drift_sentence": self.sentence,
+            "in_sample": self.metrics,
             "warnings": list(self.warnings),
         }
 
@@ -200,38 +205,50 @@ def _gyro_rate(log):
     return min(rates) if rates else math.nan
 
 
-def _choose_mode(log, reference, warnings):
-    """(mode, reference name or None, reason) for ``reference`` in REFERENCES."""
+def _choose_mode(log, reference, warnings, *, prior=False):
+    """(mode, reference name or None, reason) for ``reference`` in REFERENCES.
+
+    ``prior``: models are given, so a log with neither a still segment nor a
+    usable reference is still corrected by the models' prediction alone.
+    """
     if reference not in REFERENCES:
         raise InputError(f"unknown reference {reference!r}; use one of {', '.join(REFERENCES)}")
     t0, t1 = log.time_span
     segments = log.still_segments
     rate = _gyro_rate(log)
-    slow = not rate >= ATTITUDE_MIN_GYRO_HZ
+    slow = not rate_at_least(rate, ATTITUDE_MIN_GYRO_HZ)
+    prior_reason = ("prior model only: no still segment and no usable attitude reference; "
+                    "the drift is the models' prediction, its std grows with time")
     if reference == "none":
         if not segments:
+            if prior:
+                return "still", None, prior_reason
             raise LogError(f"{log.path}: no still segment was detected and --reference none "
-                           f"forbids an attitude reference: the drift cannot be estimated")
+                           f"forbids an attitude reference: the drift cannot be estimated; "
+                           f"{WHAT_WOULD_WORK}")
         return "still", None, "reference 'none' asked: still segments only"
     if reference != "auto":
-        if reference not in log.attitude:
-            have = ", ".join(sorted(log.attitude)) or "none"
-            raise LogError(f"{log.path}: no {reference} attitude reference in this log "
-                           f"(attitude references found: {have})")
+        name, why = usable_reference(log.attitude, reference)
+        if name is None:
+            raise LogError(f"{log.path}: {why}")
         if slow:
-            warnings.append(f"the gyro is logged at {rate:.2g} Hz only: integrating it between "
+            warnings.append(f"the gyro is logged at {rate:.3g} Hz only: integrating it between "
                             f"attitude samples is unreliable below {ATTITUDE_MIN_GYRO_HZ:g} Hz")
         return "attitude", reference, f"reference {reference} asked"
-    ref = next((r for r in REFERENCES[2:] if r in log.attitude), None)
+    ref, why_none = usable_reference(log.attitude, names=REFERENCES[2:])
+    if ref is None and log.attitude:
+        warnings.append(f"attitude reference not used: {why_none}")
     moving = _moving_fraction(t0, t1, segments)
     if ref is not None and slow:
         if segments:
             return "still", None, (f"still-segment mode: {ref} is logged but the gyro rate "
-                                   f"({rate:.2g} Hz) is too low to integrate between attitude "
+                                   f"({rate:.3g} Hz) is too low to integrate between attitude "
                                    f"samples (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz)")
-        raise LogError(f"{log.path}: no still segment, and the gyro ({rate:.2g} Hz) is too "
+        if prior:
+            return "still", None, prior_reason
+        raise LogError(f"{log.path}: no still segment, and the gyro ({rate:.3g} Hz) is too "
                        f"slow for the attitude mode (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz); "
-                       f"pass --reference {ref} to force it")
+                       f"{WHAT_WOULD_WORK}")
     if ref is not None and moving > MOVING_FRACTION_FOR_ATTITUDE:
         return "attitude", ref, (f"the vehicle moves for {moving:.0%} of the log and {ref} "
                                  f"is logged: attitude-reference mode")
@@ -240,46 +257,13 @@ def _choose_mode(log, reference, warnings):
                                f"still-segment mode")
     if ref is not None:
         return "attitude", ref, f"no still segment; {ref} is logged: attitude-reference mode"
-    raise LogError(f"{log.path}: no still segment and no attitude reference (ATT, AHR2, "
-                   f"ATTITUDE): the drift cannot be estimated")
+    if prior:
+        return "still", None, prior_reason
+    raise LogError(f"{log.path}: no still segment and no usable attitude reference (ATT, AHR2, "
+                   f"ATTITUDE: {why_none}): the drift cannot be estimated; {WHAT_WOULD_WORK}")
 
 
 # ------------------------------------------------------------------------- filtering
-
-def _still_mask(times, segments):
-    """Samples inside any of the (sorted, disjoint) segments."""
-    return _in_segments(times, segments)
-
-
-def _in_segments(times, segments):
-    if not segments:
-        return np.zeros(np.shape(times), bool)
-    edges = np.asarray(segments, dtype=np.float64).ravel()
-    # inside [a, b] <=> an odd number of edges <= t, or t equal to a segment's end
-    k = np.searchsorted(edges, times, side="right")
-    inside = (k % 2) == 1
-    inside |= np.isin(times, edges[1::2])
-    return inside
-
-
-def _r_white(channel):
-    """Measurement noise of the logged value itself: its quantisation (uniform, q^2/12)."""
-    q = channel.quantisation
-    return (q * q / 12.0 if q else 0.0) + _R_FLOOR
-
-
-def _white_variance_on_still(values, mask):
-    """White-noise variance of the still samples: var(first differences) / 2.
-
-    First differences of white noise have twice its variance, while a slow
-    drift barely changes from one sample to the next; only pairs of
-    consecutive still samples are used.
-    """
-    both = mask[1:] & mask[:-1]
-    d = np.diff(values)[both]
-    d = d[np.isfinite(d)]          # a non-finite sample is missing, not noise
-    return float(np.var(d) / 2.0) if d.size >= 2 else 0.0
-
 
 def _filter_still(channel, model, segments, progress, smooth):
     grid = place_on_grid(channel.times)
@@ -304,17 +288,8 @@ def _filter_still(channel, model, segments, progress, smooth):
 def _filter_attitude_axis(times, t_ref, z_ref, r_att, channel, model, segments, progress,
                           smooth):
     grid = place_on_grid(times)
-    plan = plan_step(model.state_space(), grid.dt)
-    zs = np.full((grid.n_grid, 2), np.nan)
-    # Each reference sample measures the host angle at the gyro step it falls in.
-    slot = np.clip(np.searchsorted(grid.times, t_ref), 0, times.size - 1)
-    zs[grid.slots[slot], 0] = z_ref
-    mask = _still_mask(grid.times, segments)
-    values = finite_or_nan(channel.values)
-    zs[grid.slots[mask], 1] = values[mask]
-    r = _r_white(channel)
-    r_still = r + (0.0 if plan.R > 0 else _white_variance_on_still(values, mask))
-    m = attitude_model(plan, r_att, grid.dt * grid.dt * r, r_still)
+    plan, m, zs = attitude_axis_filter(grid, times, t_ref, z_ref, r_att, channel, model,
+                                       segments)
     mean, var, smoothed = run_readout(m, zs, smooth=smooth)
     plan.estimate = "smoother" if smoothed else "filter"
     if progress is not None:
@@ -349,18 +324,20 @@ def _attitude_observability(log, ref):
 
 # --------------------------------------------------------------------------- the job
 
-def _resolve_models(log, models, fit, average, warnings):
+def _resolve_models(log, models, fit, average, source, segment, ref, warnings):
+    """SourceChoice: the given models, or fitted from ``source`` (:func:`resolve_source`)."""
     if models is not None:
         if not isinstance(models, ModelSet):
             models = load_models(models)
-        return models
+        return SourceChoice(models, {"source": "model", "reason": "models given"})
     if fit is None:
         raise InputError("give a model file (models=...) or fit='auto'/a fit method")
-    return fit_log(log, method=fit, average=average, warnings=warnings)
+    return resolve_source(log, fit=fit, average=average, source=source, segment=segment,
+                          reference=ref or "auto", warnings=warnings)
 
 
 def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", causal=False,
-                progress=False):
+                progress=False, source="auto", segment=None, validate=True):
     """Correct the gyro channels of one log.
 
     Parameters
@@ -372,7 +349,7 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         Drift models by channel (a ``driftkf-models`` file, or one
         ``driftkf-model`` for all channels). By default they are fitted on
         the log's own still segments with method ``fit``.
-    fit : {"auto", "gm", "arima", "wavelet-ar"}
+    fit : {"auto", "gm", "noise", "offset", "arima", "wavelet-ar"}
         Fit method when ``models`` is not given.
     average : int
         Block averaging of the fit (model step ``average / fs``).
@@ -386,6 +363,19 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
         reported per channel in ``step["estimate"]``).
     progress : bool
         Show a tqdm progress bar.
+    source : {"auto", "still", "segment", "inflight"}
+        Where the models' parameters come from when ``models`` is not given
+        (:func:`driftkf.correction._inflight.resolve_source`): ``auto`` uses
+        the still segments when long enough for ``fit``, else identifies the
+        model in flight from the attitude reference.
+    segment : (t0, t1) or "T0:T1", optional
+        Still interval (s) to fit on (``source="segment"``).
+    validate : bool
+        Run the out-of-sample validation (:mod:`driftkf.correction._validation`, horizons
+        10 and 30 s) of the method against raw, offset and ekf: ``result.validation``, the
+        headline ``metrics`` of ``summary.json``. With ``fit="auto"`` the method is chosen by
+        that validation's inner test on the data before its first origin (per sensor; a
+        baseline may win, and is then what the correction applies).
 
     Returns
     -------
@@ -396,7 +386,8 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     LogError
         No gyro channel, or nothing to estimate the drift from.
     ModelError
-        No still segment long enough to fit the models.
+        No model can be fitted from the log (no still segment long enough and no
+        in-flight identification possible; the message lists what would work).
     StepError
         A model's step cannot be reconciled with the log's.
     InputError
@@ -411,15 +402,29 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     warnings = list(log.warnings)
     if models is None:
         drop_short_for_fit(log, fit, average, warnings)
-    mode, ref, reason = _choose_mode(log, reference, warnings)
-    modelset = _resolve_models(log, models, fit, average, warnings)
-    missing = [c.name for imu in log.imus for c in imu.gyro if modelset.for_channel(c.name) is None]
+        declare_still(log, segment)
+    mode, ref, reason = _choose_mode(log, reference, warnings, prior=models is not None)
+    vres = vreason = None
+    baseline_for, choice = {}, None
+    if validate and models is None and fit == "auto":
+        vres, vreason = headline_validation(log, "auto")
+        if vreason is None:
+            choice, baseline_for = _models_for_choice(log, vres.chosen, average, source,
+                                                      segment, ref, warnings)
+        else:
+            warnings.append(f"--fit auto could not choose by validation ({vreason}); chose by "
+                            f"the forecast test on the still segment instead")
+    if choice is None:
+        choice = _resolve_models(log, models, fit, average, source, segment, ref, warnings)
+    modelset = choice.models
+    missing = [c.name for imu in log.imus for c in imu.gyro
+               if modelset.for_channel(c.name) is None and c.name not in choice.unobservable]
     if missing:
         raise InputError(f"the model file has no model for {', '.join(missing)} (and no '*' "
                          f"model for any channel)")
     total = sum(len(c) for imu in log.imus for c in imu.gyro)
     job = {"log": log, "mode": mode, "ref": ref, "models": modelset, "smooth": smooth,
-           "path": path}
+           "path": path, "r_ref": choice.r_ref}
     if mode == "still":
         observability = {imu.name: {ax: "measured on still segments" for ax in "xyz"}
                          for imu in log.imus}
@@ -440,18 +445,96 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
                 name=ch.name, imu=imu.name, axis=ch.axis, times=ch.times, raw=ch.values,
                 drift=drift, drift_std=std, observable=observable, step=step, grid=grid,
                 source=tuple(ch.source), rows=ch.rows))
+    for imu_name, method in baseline_for.items():
+        _apply_baseline(channels, log, imu_name, method, vres)
     warnings.extend(nonfinite_warnings(channels))
     for c in channels:
         big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
         if big.any():
             warnings.append(f"{c.name}: drift estimate reaches {np.max(np.abs(c.drift)):.3g} rad/s "
-                            f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {big.mean():.0%} of the samples: "
+                            f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {_share(big)} of the samples: "
                             f"implausible for gyro drift; the gyro and the reference disagree "
                             f"(sensor orientation, scale factor or the reference itself?)")
     result = CorrectionResult(path, digest, log.format, mode, reason, ref, channels, modelset,
-                              list(log.still_segments), observability, warnings=warnings, log=log)
+                              list(log.still_segments), observability, warnings=warnings, log=log,
+                              source=choice.info)
     result.metrics = compute_metrics(result)
+    if validate:
+        method = "auto" if (models is None and fit == "auto") else (
+            "model" if models is not None else fit)
+        if vres is None:
+            vres, vreason = headline_validation(log, method, models=modelset)
+        comparisons = [] if vreason else compare_with_baselines(vres, method)
+        result.validation = None if vreason else validation_summary(vres, method, comparisons)
+        result.validation_reason = vreason
+        result.sentence = drift_sentence(channels, comparisons, method,
+                                         None if vreason else vres)
+    else:
+        result.validation_reason = "not run (--no-validate)"
+        result.sentence = drift_sentence(channels, [], None, None)
     return result
+
+
+def _models_for_choice(log, chosen, average, source, segment, ref, warnings):
+    """Models for the per-sensor choices of ``auto`` (and which sensors take a baseline).
+
+    Each chosen model is fitted as ``--fit`` would fit it (:func:`_resolve_models`, from the
+    same source); a sensor whose choice is a baseline (raw, offset, ekf) still gets a ``gm``
+    model, so the filter runs, and its drift is then replaced by the baseline's.
+    """
+    per_method, selection, baseline_for = {}, {}, {}
+    for imu in log.imus:
+        choice = chosen.get(imu.name, {})
+        method = choice.get("chosen")
+        selection[imu.name] = choice
+        if method in BASELINES:
+            baseline_for[imu.name] = method
+            method = "gm"
+        elif method not in FIT_METHODS or method == "auto":
+            if method is not None:
+                warnings.append(f"{imu.name}: validation chose {method}, which the log fit does "
+                                f"not offer; gm is used")
+            method = "gm"
+        per_method.setdefault(method, []).append(imu.name)
+    fitted, info, unobservable, r_ref = {}, {}, set(), {}
+    for method, imus in per_method.items():
+        c = _resolve_models(log, None, method, average, source, segment, ref, warnings)
+        names = {ch.name for imu in log.imus if imu.name in imus for ch in imu.gyro}
+        fitted.update({k: m for k, m in c.models.models.items() if k in names})
+        r_ref.update({k: v for k, v in c.r_ref.items() if k in imus})
+        unobservable |= set(c.unobservable) & names
+        info[method] = dict(c.info, imus=imus)
+    provenance = {"log": os.path.abspath(log.path), "method": "auto",
+                  "selection": {"by": "validation before the first origin", **selection}}
+    source_info = {"source": "auto by validation", "reason": "per sensor: " + "; ".join(
+        f"{', '.join(v['imus'])}: {m} ({v.get('source', '')})" for m, v in info.items()),
+        "fits": info}
+    return SourceChoice(ModelSet(fitted, provenance), source_info, r_ref,
+                        unobservable), baseline_for
+
+
+def _apply_baseline(channels, log, imu_name, method, vres):
+    """Replace the drift of sensor ``imu_name`` by the baseline ``auto`` chose for it."""
+    for c in channels:
+        if c.imu != imu_name:
+            continue
+        k = "xyz".index(c.axis)
+        if method == "raw":
+            drift = np.zeros_like(c.raw)
+        elif method == "offset":
+            drift = np.full_like(c.raw, vres.offsets[imu_name][k])
+        else:
+            drift = ekf_bias_series(log, imu_name, c.times)[:, k]
+        c.drift = drift
+        c.drift_std = np.full_like(c.raw, np.nan)
+        c.step = dict(c.step, estimate=f"baseline {method} (chosen by validation)")
+
+
+def _share(mask):
+    """``k of n (p%)``: a share that never reads "0%" when some samples are in it."""
+    k, n = int(np.count_nonzero(mask)), int(np.size(mask))
+    pct = 100.0 * k / max(n, 1)
+    return f"{k} of {n} ({pct:.2g}%)" if pct < 1 else f"{k} of {n} ({pct:.0f}%)"
 
 
 #: Sensors are estimated in parallel (forked processes, one per sensor, at most
@@ -477,6 +560,9 @@ def _estimate_imu(job, k):
 
     if job["mode"] == "still":
         for ch in imu.gyro:
+            if models.for_channel(ch.name) is None:  # no model could be fitted: not corrected
+                done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
+                continue
             drift, std, plan, grid = _filter_still(ch, models.for_channel(ch.name), segs, None,
                                                    smooth)
             done(drift, std, True, plan, grid)
@@ -495,8 +581,11 @@ def _estimate_imu(job, k):
     if t_ref.size < 2:
         raise LogError(f"{job['path']}: {ref} does not overlap {imu.name}'s samples")
     r_att = estimate_reference_noise(z)
+    # an in-flight fit estimated the reference noise with the drift model: use it
+    fitted = job.get("r_ref", {}).get(imu.name, {})
+    r_att = np.array([fitted.get(ch.axis, r_att[i]) for i, ch in enumerate(imu.gyro)])
     for i, ch in enumerate(imu.gyro):
-        if how[ch.axis] is None:
+        if how[ch.axis] is None or models.for_channel(ch.name) is None:
             done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
         elif how[ch.axis] == "still":
             drift, std, plan, grid = _filter_still(ch, models.for_channel(ch.name), segs, None,
@@ -612,6 +701,12 @@ def compute_metrics(result):
             c = by_imu[imu].get(ax)
             if c is None:
                 continue
+            if np.ptp(bias["values"][:, k]) == 0:  # a dead estimate (all zeros) is not scored
+                note = (f"{bias['source']}.G{ax.upper()}: constant (dead) autopilot bias "
+                        f"estimate: not scored")
+                if note not in result.warnings:
+                    result.warnings.append(note)
+                continue
             r = bias_agreement(_metric_times(c), c.drift, bias["t"], bias["values"][:, k])
             if r is not None:
                 r["source"] = bias["source"]
@@ -619,20 +714,8 @@ def compute_metrics(result):
     return metrics
 
 
+
 def _metric_times(c):
     """The channel's times with corrupt stamps repaired (as the filter saw them): masks and
     interpolation in the metrics need times in order."""
     return repair_timestamps(c.times)[0]
-
-
-def _imu_for_core(imus, core):
-    """The IMU an EKF core's bias refers to (core k uses IMU k by ArduPilot's default)."""
-    for name in imus:
-        if name.endswith(f"[{core}]"):
-            return name
-    if core == 0 and imus:
-        return imus[0]
-    if 0 < core < len(imus) and not any("[" in n for n in imus):
-        return imus[core]
-    return None
-

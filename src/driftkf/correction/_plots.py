@@ -24,7 +24,7 @@ import numpy as np
 from .._figures import STILL_COLOR, decimate, legend_drawn, new_figure, note_empty, save_png
 from .._units import RATE_UNITS
 
-__all__ = ["write_plots", "draw_signal", "draw_drift", "draw_zoom", "draw_allan", "zoom_window",
+__all__ = ["write_plots", "write_validation_plot", "draw_signal", "draw_drift", "draw_zoom", "draw_allan", "zoom_window",
            "PLOT_FILES"]
 
 #: Output kind -> file name of the plots :func:`write_plots` writes.
@@ -259,3 +259,47 @@ def write_plots(result, outdir):
         save_png(make(result), os.path.join(outdir, PLOT_FILES[kind]))
         out[kind] = PLOT_FILES[kind]
     return out
+
+
+def draw_validation(ax, rows, metric, imu):
+    """Error vs horizon per method for one metric and IMU: RMS over origins, 95% interval."""
+    sel = [r for r in rows if r["metric"] == metric and r.get("imu") == imu]
+    for method in dict.fromkeys(r["method"] for r in sel):
+        pts = sorted((r["horizon_s"], r["value"], r["ci_low"], r["ci_high"])
+                     for r in sel if r["method"] == method)
+        h = np.array([p[0] for p in pts])
+        v = np.array([p[1] for p in pts])
+        lo = np.array([p[2] if p[2] is not None else p[1] for p in pts])
+        hi = np.array([p[3] if p[3] is not None else p[1] for p in pts])
+        ax.errorbar(h, v, yerr=[v - lo, hi - v], marker="o", ms=3, lw=1, capsize=2,
+                    label=method)
+    unit = "rad/s" if metric in ("inter_imu_rms", "still_mean") else "deg"
+    _style(ax, metric + (f" {imu}" if imu else ""), "horizon [s]", f"error [{unit}]")
+
+
+def write_validation_plot(result, path, *, force=False):
+    """Error vs horizon per method (``driftkf validate --plot``): one panel per metric and IMU,
+    the RMS over origins with its 95% interval. Written atomically; returns ``path``."""
+    from .._output import atomic_path
+    rows = [r for r in result.rows if r["value"] is not None]
+    panels = list(dict.fromkeys((r["metric"], r.get("imu")) for r in rows))
+    n = max(1, len(panels))
+    cols = min(3, n)
+    nrows = (n + cols - 1) // cols
+    fig, axes = new_figure(nrows, cols, width=4.4 * cols, row_height=3.0,
+                           title=f"{os.path.basename(result.path)}: error vs horizon, RMS over "
+                                 f"{len(result.origins_s)} origins (95% intervals)")
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    for ax, (metric, imu) in zip(axes.ravel(), panels):
+        draw_validation(ax, rows, metric, imu)
+    if panels:
+        legend_drawn(axes[0, 0])
+    else:
+        ax = axes[0, 0]
+        ax.set_visible(True)
+        _style(ax, "validation", "horizon [s]", "error [deg]")
+        note_empty(ax, "no origin could be scored: nothing to plot")
+    with atomic_path(path, force=force) as tmp:
+        save_png(fig, tmp)
+    return path
