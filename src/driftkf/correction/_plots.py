@@ -24,8 +24,8 @@ import numpy as np
 from .._figures import STILL_COLOR, decimate, legend_drawn, new_figure, note_empty, save_png
 from .._units import RATE_UNITS
 
-__all__ = ["write_plots", "write_validation_plot", "draw_signal", "draw_drift", "draw_zoom", "draw_allan", "zoom_window",
-           "PLOT_FILES"]
+__all__ = ["write_plots", "write_validation_plot", "draw_signal", "draw_drift", "draw_zoom",
+           "draw_allan", "draw_validation", "zoom_window", "PLOT_FILES"]
 
 #: Output kind -> file name of the plots :func:`write_plots` writes.
 PLOT_FILES = {"plot_raw_vs_corrected": "raw_vs_corrected.png", "plot_drift": "drift.png",
