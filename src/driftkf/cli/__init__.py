@@ -61,6 +61,7 @@ def main(argv=None):
     """Entry point of the ``driftkf`` console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _notice_cold_cache(args)
     try:
         return int(args._run(args) or 0)
     except (DriftKFError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
@@ -72,6 +73,30 @@ def main(argv=None):
         return 130
     except BrokenPipeError:
         return _broken_pipe()
+
+
+# Commands whose main path runs the numba Kalman kernels.
+_KERNEL_COMMANDS = {"correct", "evaluate", "scenario"}
+
+
+def _notice_cold_cache(args):
+    """One line on stderr when numba's on-disk cache has no Kalman filter kernel yet.
+
+    On the first run after an install numba compiles the kernels (tens of
+    seconds on two cores); later runs load them from the cache. The check is
+    one ``stat`` of the filter kernel's cache index, where numba keeps it
+    (``__pycache__`` or ``$NUMBA_CACHE_DIR``).
+    """
+    if args.command not in _KERNEL_COMMANDS or getattr(args, "quiet", False):
+        return
+    from ..kalman import _kernels
+    try:
+        index = _kernels.filter_kernel._cache._cache_file._index_path
+    except AttributeError:  # a numba without this cache layout: say nothing
+        return
+    if not os.path.exists(index):
+        print("driftkf: compiling numerical kernels (first run only, ~10-20 s)...",
+              file=sys.stderr, flush=True)
 
 
 def _broken_pipe():

@@ -8,8 +8,10 @@ reader never sees half of it; an existing OUTDIR is refused unless
     One row per sample of each gyro sensor: ``imu, time_s`` and per axis
     ``<a>_raw, <a>_drift, <a>_drift_std, <a>_corrected`` (rad/s). ``drift``
     is exactly ``raw - corrected`` (both as stored in the corrected log).
-    ``corrected.parquet`` too where pyarrow is installed: the same columns
-    and rows (``imu`` string, the rest float64).
+    Values are the shortest decimals that read back to the same float64.
+``corrected.parquet``
+    The same columns and rows (``imu`` string, the rest float64), written
+    from the same record batches as the CSV.
 ``corrected.bin`` / ``corrected.tlog``
     The log with its gyro fields replaced (see :mod:`driftkf.correction._log_rewrite`).
 ``summary.json``
@@ -20,11 +22,13 @@ reader never sees half of it; an existing OUTDIR is refused unless
 
 from __future__ import annotations
 
-import collections
 import json
 import os
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pa_csv
+import pyarrow.parquet as pq
 
 from .._output import atomic_dir, json_ready
 
@@ -47,66 +51,69 @@ def _imu_tables(result):
     return out
 
 
-def _csv_columns(result):
+_CHUNK_ROWS = 262_144  # rows per batch: about 27 MB of float64, one Parquet row group
+
+
+def _header():
     header = ["imu", "time_s"]
     for ax in "xyz":
         header += [f"{ax}_raw", f"{ax}_drift", f"{ax}_drift_std", f"{ax}_corrected"]
-    blocks = []
-    for imu, times, axes in _imu_tables(result):
-        cols = [times]
-        for ax in "xyz":
-            c = axes.get(ax)
-            if c is None:
-                cols += [np.full(times.shape, np.nan)] * 4
-            else:
-                cols += [c.raw, c.drift, c.drift_std, c.corrected]
-        blocks.append((imu, np.stack(cols, axis=1)))
-    return header, blocks
+    return header
 
 
-def write_csv(path, result):
-    """Write ``corrected.csv`` (values with 17 significant digits: exact round trip)."""
-    from concurrent.futures import ThreadPoolExecutor
-    from ._csv import format_rows
-    header, blocks = _csv_columns(result)
-    chunks = [(imu, table[start:start + 100_000]) for imu, table in blocks
-              for start in range(0, table.shape[0], 100_000)]
-    # The formatter releases the GIL: format chunks on two threads, write them in order,
-    # with at most four formatted chunks (about 100 MB) waiting at any time.
-    with open(path, "wb") as fh, ThreadPoolExecutor(max_workers=2) as pool:
-        fh.write((",".join(header) + "\n").encode())
-        pending = collections.deque()
-        for chunk in chunks:
-            pending.append(pool.submit(format_rows, *chunk))
-            if len(pending) >= 4:
-                fh.write(pending.popleft().result())
-        while pending:
-            fh.write(pending.popleft().result())
+def _schema(header):
+    return pa.schema([pa.field("imu", pa.string())]
+                     + [pa.field(name, pa.float64()) for name in header[1:]])
 
 
-def write_parquet(path, result):
-    """Write ``corrected.parquet`` when pyarrow is installed; return False otherwise.
+def _batches(result, schema):
+    """Record batches of the table, one sensor and ``_CHUNK_ROWS`` rows at a time.
 
-    The same columns, rows and order as ``corrected.csv``: ``imu`` (string),
-    then float64 ``time_s`` and per axis ``<a>_raw, <a>_drift, <a>_drift_std,
-    <a>_corrected`` (NaN for an axis the sensor does not log).
+    The columns are zero-copy views of the channels' arrays (only a missing
+    axis is a NaN block), so no (rows x columns) float64 copy of the whole
+    table is ever made.
     """
+    for imu, times, axes in _imu_tables(result):
+        label = pa.array([str(imu).replace(",", "_")], pa.string())
+        for start in range(0, times.shape[0], _CHUNK_ROWS):
+            stop = min(start + _CHUNK_ROWS, times.shape[0])
+            n = stop - start
+            codes = pa.array(np.zeros(n, dtype=np.int32))
+            cols = [pa.DictionaryArray.from_arrays(codes, label).cast(pa.string()),
+                    pa.array(times[start:stop], pa.float64())]
+            for ax in "xyz":
+                c = axes.get(ax)
+                parts = ([np.full(n, np.nan)] * 4 if c is None else
+                         [c.raw[start:stop], c.drift[start:stop], c.drift_std[start:stop],
+                          c.corrected[start:stop]])
+                cols += [pa.array(np.ascontiguousarray(v, dtype=np.float64), pa.float64())
+                         for v in parts]
+            yield pa.RecordBatch.from_arrays(cols, schema=schema)
+
+
+def write_csv(path, result, parquet_path=None):
+    """Write ``corrected.csv`` and, if ``parquet_path``, ``corrected.parquet`` in one pass.
+
+    Both tables are written from the same record batches (Arrow's compiled
+    writers, no Python loop per value). CSV values are the shortest decimal
+    strings that read back to the same float64 (``0.1``, ``1.5e-05``,
+    ``-0``, ``nan``, ``inf``): every value round-trips exactly.
+    """
+    header = _header()
+    schema = _schema(header)
+    options = pa_csv.WriteOptions(include_header=False, quoting_style="none")
+    pq_writer = pq.ParquetWriter(parquet_path, schema) if parquet_path is not None else None
     try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
-        return False
-    header, blocks = _csv_columns(result)
-    # one row per sample: the imu label as a dictionary (no Python string per row)
-    codes = np.repeat(np.arange(len(blocks), dtype=np.int32), [t.shape[0] for _, t in blocks])
-    imu = pa.DictionaryArray.from_arrays(pa.array(codes),
-                                         pa.array([name for name, _ in blocks], pa.string()))
-    columns = [imu.cast(pa.string())]
-    for i in range(len(header) - 1):
-        col = np.concatenate([t[:, i] for _, t in blocks] + [np.empty(0)])
-        columns.append(pa.array(col, pa.float64()))
-    pq.write_table(pa.Table.from_arrays(columns, names=header), path)
-    return True
+        with pa.OSFile(os.fspath(path), "wb") as sink:
+            sink.write((",".join(header) + "\n").encode())
+            with pa_csv.CSVWriter(sink, schema, write_options=options) as csv_writer:
+                for batch in _batches(result, schema):
+                    csv_writer.write_batch(batch)
+                    if pq_writer is not None:
+                        pq_writer.write_batch(batch)
+    finally:
+        if pq_writer is not None:
+            pq_writer.close()
 
 
 def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_copy=True):
@@ -122,7 +129,7 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
         Replace an existing ``outdir``.
     plots, csv, log_copy : bool
         Which outputs to write (all by default). ``csv`` covers both tables:
-        ``corrected.csv`` and, where pyarrow is installed, ``corrected.parquet``.
+        ``corrected.csv`` and ``corrected.parquet``.
 
     Returns
     -------
@@ -149,19 +156,19 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
             if note:
                 result.warnings.append(note)
             result.metrics = compute_metrics(result)
-        # The CSV formatter runs without the GIL: write the table in a thread
+        # Arrow's writers run without the GIL: write the tables in a thread
         # while the plots are drawn (two cores: the two overlap).
         from concurrent.futures import ThreadPoolExecutor
         with ThreadPoolExecutor(max_workers=1) as pool:
-            table = pool.submit(write_csv, os.path.join(tmp, CSV_NAME), result) if csv else None
+            table = (pool.submit(write_csv, os.path.join(tmp, CSV_NAME), result,
+                                 os.path.join(tmp, PARQUET_NAME)) if csv else None)
             if plots:
                 from ._plots import write_plots
                 written.update(write_plots(result, tmp))
             if table is not None:
                 table.result()
                 written["csv"] = CSV_NAME
-        if csv and write_parquet(os.path.join(tmp, PARQUET_NAME), result):
-            written["parquet"] = PARQUET_NAME
+                written["parquet"] = PARQUET_NAME
         summary = result.summary()
         summary["outputs"] = dict(written, summary=SUMMARY_NAME)
         with open(os.path.join(tmp, SUMMARY_NAME), "w", encoding="utf-8") as fh:

@@ -560,7 +560,10 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
                     _cp2(cSinv[ph], Sinv)
                     if nr > 0:
                         _readout_var(Rr, cPpost[ph], ro_tmp)
-                        cRoVar[ph, :nr] = ro_tmp[:nr]
+                        # an element loop, not a slice assignment: the slice's shape check
+                        # compiles numba's string-formatting error path (seconds on a cold cache)
+                        for a in range(nr):
+                            cRoVar[ph, a] = ro_tmp[a]
                 n_conv = n_conv + 1 if same else 0
                 if n_conv >= p:
                     steady = True
