@@ -720,12 +720,14 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
         _cp1(xn, Xs[n_steps - 1])
         _cp2(Pn, Ps[n_steps - 1])
         k_start = n_steps - 2
+        # copies by the element-loop helpers, not slice assignments: a slice assignment
+        # compiles numba's shape-check error path with its string formatting (seconds cold)
         if keep_x:
-            xs[n_steps - 1] = xn
+            _cp1(xs[n_steps - 1], xn)
         if full:
-            Pss[n_steps - 1] = Pn
+            _cp2(Pss[n_steps - 1], Pn)
             _fill2(Ks[n_steps - 1], 0.0)
-            Pps[n_steps - 1] = Ps[n_steps - 1]
+            _cp2(Pps[n_steps - 1], Ps[n_steps - 1])
         if has_ro:
             _readout(Rr, xn, Pn, ro_m, ro_v, n_steps - 1, Pn)
     Pp = np.empty((n, n))
