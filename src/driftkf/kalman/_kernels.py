@@ -473,8 +473,9 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
             i = i_end - 1
             continue
         ph = (i + i_offset) % p
-        # observed components of this step
-        mo = 0
+        # observed components of this step (np.int64(0), not the literal 0: numba's type
+        # inference would otherwise also compile _update_step for Literal[int](0), seconds cold)
+        mo = np.int64(0)
         for c in range(m):
             if not math.isnan(Z[i, c]):
                 mo += 1
