@@ -284,8 +284,8 @@ def _install_stall(signal_dir):
     import driftkf.correction._outputs as co
     real = co.write_csv
 
-    def stalled(path, result):
-        real(path, result)
+    def stalled(path, result, *tables):
+        real(path, result, *tables)
         try:
             fd = os.open(os.path.join(signal_dir, "claim"), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:

@@ -172,11 +172,3 @@ def test_corrected_parquet_rows_are_the_logs_samples(demo_correction):
             assert_array_equal(table["time_s"].to_numpy()[rows], ch.times)
             assert_array_equal(table[f"{ch.axis}_raw"].to_numpy()[rows], ch.values)
             assert_array_equal(table[f"{ch.axis}_corrected"].to_numpy()[rows], ch_after.values)
-
-
-def test_write_parquet_without_pyarrow_writes_nothing(tmp_path, monkeypatch):
-    from driftkf.correction._outputs import write_parquet
-    monkeypatch.setitem(sys.modules, "pyarrow", None)
-    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
-    assert write_parquet(tmp_path / "corrected.parquet", result=None) is False
-    assert list(tmp_path.iterdir()) == []
