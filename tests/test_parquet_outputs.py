@@ -2,8 +2,8 @@
 ``corrected.parquet`` beside ``corrected.csv`` in ``driftkf correct`` outputs.
 
 Each Parquet table is checked against the CSV the same command writes (the
-CSV's numbers round-trip exactly: ``repr`` in export-channels, 17 significant
-digits in corrected.csv, so float64 values compare with assert_array_equal)
+CSV's numbers round-trip exactly: ``repr`` in export-channels, formerly 17 significant
+digits in corrected.csv, now the shortest round-trip decimals, so float64 values compare with assert_array_equal)
 and against the log itself, decoded by :func:`driftkf.read_log`.
 """
 
