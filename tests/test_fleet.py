@@ -140,14 +140,14 @@ def test_serial_fleet_summary_matches_each_logs_summary(serial_run, real_data):
             assert r["still_s"] == pytest.approx(still_total, rel=1e-12)
             assert r["model"] == s["models"]["models"][ch]["kind"]
             assert r["model_params"]
-            st = s["metrics"]["still"].get(ch)
+            st = s["in_sample"]["still"].get(ch)
             if st:
                 assert r["residual_bias"] == st["corrected_mean"]
                 assert float(rc["residual_bias"]) == st["corrected_mean"]  # repr round trip
                 assert r["raw_bias"] == st["raw_mean"]
             if r["inter_imu_pair"]:
                 key = f"{r['inter_imu_pair']}.{s['channels'][ch]['axis']}"
-                m = s["metrics"]["between_imus"][key]
+                m = s["in_sample"]["between_imus"][key]
                 assert (r["inter_imu_before"], r["inter_imu_after"]) == \
                     (m["raw_rms"], m["corrected_rms"])
             assert r["seconds"] > 0
@@ -355,7 +355,7 @@ def test_local_processes_equal_serial_and_get_one_blas_thread(serial_run, real_d
         monkeypatch.delenv(k, raising=False)
     out = tmp_path / "procs"
     report = _run_bounded(fleet.run_fleet, _bin_logs(real_data), out, workers=2, plots=False)
-    assert report.backend == "processes" and report.details == {"workers": 2}
+    assert report.backend == "processes" and report.details == {"workers": 2, "resubmitted": 0}
     _assert_same_outputs(serial_run[1], report)
     assert not any(k in os.environ for k in fleet._BLAS_THREAD_VARS)  # restored
     with fleet._single_threaded_blas():

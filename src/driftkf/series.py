@@ -109,7 +109,7 @@ def check_series(y, *, name="series", min_length=2):
                          f"(first {float(y[first]):g} at index {first}): not an angular rate; "
                          "check the units")
     if np.ptp(y) == 0.0:
-        raise InputError(f"{name} is constant ({y[0]!r}): nothing to model (dead channel?)")
+        raise InputError(f"{name} is constant ({float(y[0])!r}): nothing to model (dead channel?)")
     return y
 
 
