@@ -1,5 +1,11 @@
 """Formatting float tables as CSV rows, fast and exactly (17 significant digits).
 
+No longer on the ``correct`` path: ``corrected.csv`` is written by Arrow
+(:func:`driftkf.correction._outputs.write_csv`, shortest round-trip floats).
+This is the previous writer, kept as the reference that tests/test_csv_writer.py
+checks the new file against (values equal bit for bit); it is compiled only
+when called.
+
 ``numpy.savetxt`` formats about 2 million numbers per second; an hour of two
 400 Hz IMUs is 37 million numbers in ``corrected.csv``. This compiled
 formatter writes each value as ``d.dddddddddddddddde-05``: the correctly
