@@ -31,6 +31,7 @@ _COMMAND_MODULES = [
     "_export",
     "_scenario",
     "_correct",
+    "_validate",
 ]
 
 
@@ -76,7 +77,7 @@ def main(argv=None):
 
 
 # Commands whose main path runs the numba Kalman kernels.
-_KERNEL_COMMANDS = {"correct", "evaluate", "scenario"}
+_KERNEL_COMMANDS = {"correct", "validate", "evaluate", "scenario"}
 
 
 def _notice_cold_cache(args):

@@ -62,6 +62,9 @@ def add_arguments(parser):
     parser.add_argument("--retries", type=int, default=2, metavar="K",
                         help="with --scheduler: resubmit a task that raised K times (default 2)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--no-validate", action="store_true",
+                        help="skip the out-of-sample validation (horizons 10 and 30 s against "
+                             "raw, offset, ekf) that gives summary.json its headline metrics")
 
 
 def _fmt(x):
@@ -75,6 +78,16 @@ def _report(result, outdir, written):
         print(f"  models: {src['source']} ({src.get('reason', '')})")
     for imu, axes in result.observability.items():
         print(f"  {imu}: " + "; ".join(f"{ax}: {why}" for ax, why in axes.items()))
+    if result.sentence:
+        print(f"  {result.sentence}")
+    if result.validation is None:
+        print(f"  out-of-sample validation: none ({result.validation_reason})")
+    else:
+        for c in result.validation["comparisons"]:
+            if c["best_baseline"]:
+                imu = f"{c['imu']} " if c["imu"] else ""
+                print(f"  validation {imu}{c['horizon_s']:g} s ({c['metric']}): "
+                      f"{c['method']} vs best baseline {c['baseline']}: {c['verdict']}")
     still = result.metrics.get("still", {})
     if still:
         print("  in sample: residual mean on still segments (rad/s), raw -> corrected:")
@@ -117,7 +130,8 @@ def run(args):
                          "they do not go with --model")
     kwargs = {"models": models, "fit": None if models is not None else args.fit,
               "average": args.average, "reference": args.reference, "causal": args.causal,
-              "source": args.source, "segment": args.segment}
+              "source": args.source, "segment": args.segment,
+              "validate": not args.no_validate}
     if single:
         result = correct_log(args.logs[0], progress=not args.quiet, **kwargs)
         written = write_correction(result, args.output, force=args.force,
