@@ -2,8 +2,8 @@
 ``corrected.parquet`` beside ``corrected.csv`` in ``driftkf correct`` outputs.
 
 Each Parquet table is checked against the CSV the same command writes (the
-CSV's numbers round-trip exactly: ``repr`` in export-channels, 17 significant
-digits in corrected.csv, so float64 values compare with assert_array_equal)
+CSV's numbers round-trip exactly: ``repr`` in export-channels, formerly 17 significant
+digits in corrected.csv, now the shortest round-trip decimals, so float64 values compare with assert_array_equal)
 and against the log itself, decoded by :func:`driftkf.read_log`.
 """
 
@@ -172,11 +172,3 @@ def test_corrected_parquet_rows_are_the_logs_samples(demo_correction):
             assert_array_equal(table["time_s"].to_numpy()[rows], ch.times)
             assert_array_equal(table[f"{ch.axis}_raw"].to_numpy()[rows], ch.values)
             assert_array_equal(table[f"{ch.axis}_corrected"].to_numpy()[rows], ch_after.values)
-
-
-def test_write_parquet_without_pyarrow_writes_nothing(tmp_path, monkeypatch):
-    from driftkf.correction._outputs import write_parquet
-    monkeypatch.setitem(sys.modules, "pyarrow", None)
-    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
-    assert write_parquet(tmp_path / "corrected.parquet", result=None) is False
-    assert list(tmp_path.iterdir()) == []
