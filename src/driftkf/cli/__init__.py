@@ -78,7 +78,7 @@ def main(argv=None):
 
 
 # Commands whose main path runs the numba Kalman kernels.
-_KERNEL_COMMANDS = {"correct", "validate", "evaluate", "scenario"}
+_KERNEL_COMMANDS = {"correct", "validate", "evaluate", "scenario", "report"}
 
 
 def _notice_cold_cache(args):
