@@ -314,3 +314,63 @@ def test_text_log_with_a_utf8_byte_order_mark(text_logs, tmp_path, run_cli):
     assert len(pm["IMU"]) == log.message_counts()["IMU"]
     code, out, err = run_cli("inspect", bom)
     assert code == 0 and "IMU[0].GyrX" in out
+
+
+# ------------------------------------------- the vectorised reader against the per-line reader
+
+def _same_decode(data):
+    """The fast (per-type, pyarrow) decode of ``data`` equals the per-line one in every
+    array, dtype, offset, count and warning."""
+    from driftkf.logio._dataflash_text import decode_dataflash_text_data
+    fast = decode_dataflash_text_data(data, "x.log")
+    slow = decode_dataflash_text_data(data, "x.log", fast=False)
+    assert fast.names == slow.names
+    assert fast.warnings == slow.warnings
+    assert (fast.skipped_lines, fast.skipped_bytes) == (slow.skipped_lines, slow.skipped_bytes)
+    for name in slow.names:
+        a, b = fast.messages(name), slow.messages(name)
+        assert a.dtype == b.dtype, name
+        for col in b.dtype.names:
+            assert_array_equal(a[col], b[col], err_msg=f"{name}.{col}")
+        assert_array_equal(fast.offsets(name), slow.offsets(name))
+    return fast
+
+
+@pytest.mark.parametrize("precision", list(RTOL))
+@pytest.mark.parametrize("name", [OLD, NEW])
+def test_vectorised_reader_equals_per_line_reader(text_logs, name, precision):
+    log = _same_decode(text_logs[name, precision][1].read_bytes())
+    assert sum(log.counts.values()) > 1000
+
+
+# fields Python's float/int and pyarrow's casts may read differently, each put into one
+# IMU line: the fast path must either read them as the per-line reader does or hand the
+# lines to it
+ODD_FIELDS = ["0x10", "05", "+5", "1e2", "1.0", "-0", " 5", "5 ", "", "1_0", "nan", "-inf",
+              "infinity", ".5", "5.", "1e400", "\t5", "99999999999999999999", "-1", "１"]
+
+
+@pytest.mark.parametrize("field", ODD_FIELDS)
+@pytest.mark.parametrize("column", [0, 1, 3])    # TimeUS (Q), I (B), GyrX (f)
+def test_odd_field_reads_as_the_per_line_reader(text_logs, field, column):
+    lines = _lines(text_logs)
+    rows = [i for i, x in enumerate(lines) if x.startswith("IMU, ")]
+    i = rows[len(rows) // 2]
+    fields = lines[i].split(", ")
+    fields[column + 1] = field
+    lines[i] = ", ".join(fields)
+    _same_decode(("\n".join(lines) + "\n").encode("utf-8"))
+
+
+@pytest.mark.parametrize("how", ["crlf", "comma_only", "lead_blank", "no_final_newline"])
+def test_line_layouts_read_as_the_per_line_reader(text_logs, how):
+    lines = _lines(text_logs)
+    if how == "crlf":
+        data = "\r\n".join(lines) + "\r\n"
+    elif how == "comma_only":
+        data = "\n".join(x.replace(", ", ",") for x in lines) + "\n"
+    elif how == "lead_blank":
+        data = "\n".join((" " + x if k % 97 == 5 else x) for k, x in enumerate(lines)) + "\n"
+    else:
+        data = "\n".join(lines)
+    _same_decode(data.encode("utf-8"))

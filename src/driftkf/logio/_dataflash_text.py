@@ -35,6 +35,8 @@ import functools
 import os
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from .._errors import LogError
 from ._dataflash import (FORMAT_CHARS, DFFormat, _layout_key, _unique_columns, apply_units,
@@ -213,13 +215,149 @@ class DataFlashTextLog:
         self._arrays = {}
 
 
-def _split_lines(raw, base=0):
-    """(lines as str, byte offset of each line); ``base``: offset of ``raw`` in the file."""
-    parts = raw.split(b"\n")
-    lengths = np.fromiter((len(p) + 1 for p in parts), np.int64, len(parts))
-    starts = np.concatenate(([0], np.cumsum(lengths)[:-1])) + base
-    # only the line break is cut: a trailing ", " is an empty last (string) field
-    return [p.decode("utf-8", "replace").lstrip().rstrip("\r\n") for p in parts], starts
+class _Lines:
+    """The lines of a text log as str, decoded on access (most lines never are: the fast path
+    reads their bytes); ``starts``/``ends``: byte range of each line in ``raw``, its newline
+    excluded."""
+
+    def __init__(self, raw, starts, ends):
+        self._raw, self._starts, self._ends = raw, starts, ends
+
+    def __len__(self):
+        return len(self._starts)
+
+    def __getitem__(self, i):
+        # only the line break is cut: a trailing ", " is an empty last (string) field
+        part = self._raw[self._starts[i]:self._ends[i]]
+        return part.decode("utf-8", "replace").lstrip().rstrip("\r\n")
+
+
+_KEY_BYTES = 7   # message names are at most 4 characters; longer ones take the slow path
+_POW10 = np.array([10 ** k for k in range(1, 20)], np.uint64)
+_VALUE_START = np.zeros(256, bool)   # first characters of a number Python's float reads
+_VALUE_START[np.frombuffer(b"0123456789+-.nNiI", np.uint8)] = True
+
+
+class _Index:
+    """Byte positions of the lines and commas of a text log, found with numpy.
+
+    Attributes
+    ----------
+    arr : ndarray of uint8
+        The bytes.
+    starts, ends : ndarray of int64
+        Byte range of each line (its newline excluded).
+    commas : ndarray of int64
+        Positions of every comma.
+    first : ndarray of int64
+        Per line, the index in ``commas`` of its first comma.
+    ncommas : ndarray of int64
+        Per line, its number of commas.
+    """
+
+    def __init__(self, raw):
+        self.arr = body = np.frombuffer(raw, np.uint8)
+        nl = np.flatnonzero(body == 10)
+        self.starts = np.concatenate(([0], nl + 1)).astype(np.int64)
+        self.ends = np.concatenate((nl, [len(raw)])).astype(np.int64)
+        self.commas = np.flatnonzero(body == 44).astype(np.int64)
+        self.first = np.searchsorted(self.commas, self.starts)
+        self.ncommas = np.searchsorted(self.commas, self.ends) - self.first
+
+
+def _group_lines(ix, lines):
+    """(message name -> line numbers, sorted; line numbers of the non-empty lines).
+
+    A name is the text before a line's first comma (after leading blanks). Lines that start
+    with a printable ASCII character and have a short name are keyed by their name's bytes at
+    once; the others (blank-led, no comma, long or non-ASCII names) one by one in Python."""
+    arr, starts, ends = ix.arr, ix.starts, ix.ends
+    n = len(starts)
+    has = ix.first < len(ix.commas)
+    fc = np.where(has, ix.commas[np.minimum(ix.first, max(len(ix.commas) - 1, 0))]
+                  if len(ix.commas) else 0, ends)
+    has &= fc < ends
+    name_len = np.where(has, fc - starts, ends - starts)
+    lead = arr[np.minimum(starts, len(arr) - 1)]
+    plain = has & (lead > 32) & (lead < 127) & (name_len <= _KEY_BYTES) & (ends > starts)
+    rows = np.flatnonzero(plain)
+    groups = {}
+    if len(rows):
+        take = starts[rows, None] + np.arange(_KEY_BYTES)
+        key = np.zeros((len(rows), 8), np.uint8)
+        key[:, :_KEY_BYTES] = np.where(np.arange(_KEY_BYTES) < name_len[rows, None], arr[take], 0)
+        key[:, _KEY_BYTES] = name_len[rows]   # the length keeps b"AB" and b"AB\0" apart
+        uniq, inverse = np.unique(key.view(np.uint64).ravel(), return_inverse=True)
+        order = np.argsort(inverse, kind="stable")
+        bounds = np.cumsum(np.bincount(inverse, minlength=len(uniq)))[:-1]
+        for u, part in zip(uniq, np.split(rows[order], bounds)):
+            raw_key = np.array([u], np.uint64).view(np.uint8)
+            name = bytes(raw_key[:raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
+            groups.setdefault(name, []).append(part)
+    odd = [i for i in np.flatnonzero(~plain).tolist() if lines[i].strip()]
+    for i in odd:
+        groups.setdefault(lines[i].partition(",")[0], []).append(np.array([i], np.int64))
+    groups = {k: np.sort(np.concatenate(v)) if len(v) > 1 else v[0] for k, v in groups.items()}
+    nonempty = np.sort(np.concatenate((rows, np.asarray(odd, np.int64))))
+    return groups, nonempty
+
+
+def _fast_parse(f, piece, ix, data, delimiter):
+    """(values, ``piece``) of the lines ``piece`` under ``f`` parsed at once, or None when any
+    of them is not plainly well formed (the per-line path then reads them, and counts).
+
+    Plainly well formed: numeric fields only, exactly one comma before each field, each comma
+    followed by the delimiter's blank and the first character of a number, every field read
+    by pyarrow's string casts (fast_float for floats), integer fields in their range and
+    exactly the digits of their value, so the values are those Python's ``float``/``int``
+    give. The fields are cut out of the file's
+    bytes without copying: one pyarrow string array whose even values are the fields."""
+    n = len(f.format)
+    if n == 0 or not len(piece) or any(ch in _STRING_CHARS for ch in f.format):
+        return None
+    if not np.all(ix.ncommas[piece] == n):
+        return None
+    arr, ends = ix.arr, ix.ends[piece]
+    pos = ix.commas[ix.first[piece, None] + np.arange(n)]   # (lines, fields)
+    off = len(delimiter)
+    last = len(arr) - 1   # (a comma ending the file is followed by nothing)
+    if off == 2 and not np.all(arr[np.minimum(pos + 1, last)] == 32):
+        return None
+    if not np.all(_VALUE_START[arr[np.minimum(pos + off, last)]]):
+        return None
+    m = len(piece)
+    stripped = ends - (arr[ends - 1] == 13)   # a CR before the newline is cut
+    bounds = np.empty((m, n, 2), np.int64)
+    bounds[:, :, 0] = pos + off
+    bounds[:, :-1, 1] = pos[:, 1:]
+    bounds[:, -1, 1] = stripped
+    # value 2k is field k, value 2k + 1 the delimiter (or other lines) between two fields
+    strings = pa.LargeStringArray.from_buffers(2 * m * n - 1, pa.py_buffer(bounds.ravel()),
+                                               data)
+    cols = pc.take(strings, (2 * (np.arange(m) * n + np.arange(n)[:, None])).ravel())
+    dt = f.value_dtype
+    out = np.empty(m, dt)
+    try:
+        for j, col in enumerate(f.columns):
+            cdt = dt[col]
+            text = cols.slice(j * m, m)
+            if cdt.kind == "f":
+                out[col] = pc.cast(text, pa.float64()).to_numpy().astype(cdt)
+                continue
+            v = pc.cast(text, pa.int64() if cdt.kind == "i" else pa.uint64()).to_numpy()
+            info = np.iinfo(cdt)
+            if v.min() < info.min or v.max() > info.max:
+                return None
+            # written as Python writes an int: pyarrow also reads 0x10, 05 (int() does not
+            # read the first); the width of the field is that of the digits of the value
+            width = bounds[:, j, 1] - bounds[:, j, 0]
+            mag = np.abs(v).astype(np.uint64)   # (abs of the int64 minimum wraps to 2**63)
+            if np.any(width != np.searchsorted(_POW10, mag, side="right") + 1 + (v < 0)):
+                return None
+            out[col] = v.astype(cdt)
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        return None
+    return out, piece
 
 
 class _Counts:
@@ -319,25 +457,24 @@ def decode_dataflash_text(path):
     return decode_dataflash_text_data(raw, path)
 
 
-def decode_dataflash_text_data(raw, path="<bytes>"):
-    """:func:`decode_dataflash_text` of bytes already in memory; ``path`` names them."""
+def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
+    """:func:`decode_dataflash_text` of bytes already in memory; ``path`` names them.
+
+    ``fast``: read each message type's well-formed lines at once with numpy (the default);
+    False reads every line one by one (the reference the fast path is tested against)."""
     raw = bytes(raw)
     size = len(raw)
     base = len(_BOM) if raw.startswith(_BOM) else 0   # as pymavlink, which starts at "FMT,"
     raw = raw[base:]
-    if not raw.strip():
+    if not raw[:1 << 16].strip() and not raw.strip():   # (the whole file only when needed)
         raise LogError(f"{path}: empty file")
     if not looks_like_dataflash_text(raw[:1 << 16]):
         raise LogError(f"{path}: not a text DataFlash log (no FMT line first)")
-    lines, starts = _split_lines(raw, base)
-    first = next(line for line in lines if line.strip())
-    delimiter = ", " if first.startswith("FMT, ") else ","
-
-    # group line numbers by message name (the text before the first comma)
-    groups = {}
-    for i, line in enumerate(lines):
-        if line.strip():
-            groups.setdefault(line.partition(",")[0], []).append(i)
+    ix = _Index(raw)
+    lines = _Lines(raw, ix.starts, ix.ends)
+    starts = ix.starts + base
+    groups, nonempty = _group_lines(ix, lines)
+    delimiter = ", " if lines[int(nonempty[0])].startswith("FMT, ") else ","
 
     warnings = []
     defs, fmt_lines, bad_fmt = _definitions(groups, lines, delimiter, warnings)
@@ -348,6 +485,7 @@ def decode_dataflash_text_data(raw, path="<bytes>"):
     defs["FMT"] = [(-1, defs["FMT"][0][1])]   # FMT lines define themselves
 
     counts = _Counts()
+    data = pa.py_buffer(raw)
     parts, values = [], {}
     for name, idx in groups.items():
         if name not in defs:
@@ -362,7 +500,10 @@ def decode_dataflash_text_data(raw, path="<bytes>"):
             if not f.decodable:
                 parts.append((f, starts[piece]))
                 continue
-            vals, keep = _parse_lines(name, f, piece.tolist(), lines, delimiter, counts)
+            got = _fast_parse(f, piece, ix, data, delimiter) if fast and name != "FMT" else None
+            if got is None:
+                got = _parse_lines(name, f, piece.tolist(), lines, delimiter, counts)
+            vals, keep = got
             parts.append((f, starts[keep]))
             values.setdefault((name, _layout_key(f)), []).append(vals)
     names = group_layouts(parts, warnings)
@@ -379,18 +520,16 @@ def decode_dataflash_text_data(raw, path="<bytes>"):
             offsets[name] = offs
     used = sum(len(a) for a in arrays.values())
 
-    nonempty = [i for i, line in enumerate(lines) if line.strip()]
     skipped_lines = len(nonempty) - used
     skipped_bytes = 0
     if skipped_lines:
-        used_set = set()
-        for name in arrays:
-            used_set.update(np.searchsorted(starts, offsets[name]).tolist())
-        skipped_bytes = sum(len(lines[i]) for i in nonempty if i not in used_set)
+        used_rows = [np.searchsorted(starts, offsets[name]) for name in arrays]
+        rest = np.setdiff1d(nonempty, np.concatenate(used_rows) if used_rows else [])
+        skipped_bytes = sum(len(lines[i]) for i in rest.tolist())
         warnings.append(f"{skipped_lines} line(s) skipped ({counts.short} with too few fields, "
                         f"{counts.nonnumeric} with bad values, {bad_fmt} invalid FMT, the "
                         "others garbage or of unknown or undecoded types)")
-    last = next((i for i in range(len(lines) - 1, -1, -1) if lines[i].strip()), -1)
+    last = int(nonempty[-1]) if len(nonempty) else -1
     got = offsets.get(lines[last].partition(",")[0]) if last >= 0 else None
     if not raw.endswith(b"\n") and got is not None and len(got) and got[-1] == starts[last]:
         warnings.append("the last line has no line break (a truncated file?): its last field "
