@@ -37,6 +37,7 @@ import os
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+import pyarrow.csv as pcsv
 
 from .._errors import LogError
 from ._dataflash import (FORMAT_CHARS, DFFormat, _layout_key, _unique_columns, apply_units,
@@ -233,9 +234,6 @@ class _Lines:
 
 
 _KEY_BYTES = 7   # message names are at most 4 characters; longer ones take the slow path
-_POW10 = np.array([10 ** k for k in range(1, 20)], np.uint64)
-_VALUE_START = np.zeros(256, bool)   # first characters of a number Python's float reads
-_VALUE_START[np.frombuffer(b"0123456789+-.nNiI", np.uint8)] = True
 
 
 class _Index:
@@ -263,6 +261,22 @@ class _Index:
         self.commas = np.flatnonzero(body == 44).astype(np.int64)
         self.first = np.searchsorted(self.commas, self.starts)
         self.ncommas = np.searchsorted(self.commas, self.ends) - self.first
+        self.bare_comma = self._lines_with(np.flatnonzero(body[np.minimum(
+            self.commas + 1, len(body) - 1)] != 32), self.commas)
+        # an x among a line's fields (not in its name: XKF1); rare, so only these are looked up
+        self.odd_field = self._lines_with(np.flatnonzero((body == 120) | (body == 88)))
+
+    def _lines_with(self, at, where=None):
+        """Per line, True if one of the byte positions ``at`` (indices into ``where`` when
+        given) is past the line's first comma."""
+        at = at if where is None else where[at]
+        row = np.searchsorted(self.starts, at, side="right") - 1
+        has = self.first[row] < len(self.commas)
+        name_end = self.commas[np.minimum(self.first[row], max(len(self.commas) - 1, 0))] \
+            if len(self.commas) else at
+        out = np.zeros(len(self.starts), bool)
+        out[row[has & (at > name_end)]] = True
+        return out
 
 
 def _group_lines(ix, lines):
@@ -306,57 +320,60 @@ def _fast_parse(f, piece, ix, data, delimiter):
     """(values, ``piece``) of the lines ``piece`` under ``f`` parsed at once, or None when any
     of them is not plainly well formed (the per-line path then reads them, and counts).
 
-    Plainly well formed: numeric fields only, exactly one comma before each field, each comma
-    followed by the delimiter's blank and the first character of a number, every field read
-    by pyarrow's string casts (fast_float for floats), integer fields in their range and
-    exactly the digits of their value, so the values are those Python's ``float``/``int``
-    give. The fields are cut out of the file's
-    bytes without copying: one pyarrow string array whose even values are the fields."""
+    The fields of the lines (after each name) are gathered into one CSV text with pyarrow
+    (a ``take`` on a zero-copy string array whose even values are those fields) and read by
+    pyarrow's multi-threaded CSV reader with the column types of ``f``. Plainly well formed:
+    numeric fields only, exactly one comma before each field, each comma followed by a blank
+    (for the ``", "`` delimiter), no ``x``/``X`` among the fields (pyarrow reads ``0x10`` as
+    an integer, Python's ``int`` does not), every field read by pyarrow (no nulls: an empty
+    field or ``NaN`` is a value or an error, never null), integers in their range. What
+    pyarrow reads then is what Python's ``float``/``int`` read (both accept surrounding
+    blanks, ``nan``, ``inf``, ``+5``, ``05``; pyarrow's float grammar is a subset of
+    Python's)."""
     n = len(f.format)
     if n == 0 or not len(piece) or any(ch in _STRING_CHARS for ch in f.format):
         return None
-    if not np.all(ix.ncommas[piece] == n):
+    if not np.all(ix.ncommas[piece] == n) or np.any(ix.odd_field[piece]):
         return None
-    arr, ends = ix.arr, ix.ends[piece]
-    pos = ix.commas[ix.first[piece, None] + np.arange(n)]   # (lines, fields)
-    off = len(delimiter)
-    last = len(arr) - 1   # (a comma ending the file is followed by nothing)
-    if off == 2 and not np.all(arr[np.minimum(pos + 1, last)] == 32):
-        return None
-    if not np.all(_VALUE_START[arr[np.minimum(pos + off, last)]]):
+    if delimiter == ", " and np.any(ix.bare_comma[piece]):
         return None
     m = len(piece)
-    stripped = ends - (arr[ends - 1] == 13)   # a CR before the newline is cut
-    bounds = np.empty((m, n, 2), np.int64)
-    bounds[:, :, 0] = pos + off
-    bounds[:, :-1, 1] = pos[:, 1:]
-    bounds[:, -1, 1] = stripped
-    # value 2k is field k, value 2k + 1 the delimiter (or other lines) between two fields
-    strings = pa.LargeStringArray.from_buffers(2 * m * n - 1, pa.py_buffer(bounds.ravel()),
-                                               data)
-    cols = pc.take(strings, (2 * (np.arange(m) * n + np.arange(n)[:, None])).ravel())
+    bounds = np.empty((m, 2), np.int64)
+    bounds[:, 0] = ix.commas[ix.first[piece]] + 1          # just after the name
+    bounds[:, 1] = np.minimum(ix.ends[piece] + 1, len(ix.arr))   # with its newline
+    # value 2k is line k's fields, value 2k + 1 the next name (or other lines)
+    lines = pa.LargeStringArray.from_buffers(2 * m - 1, pa.py_buffer(bounds.ravel()), data)
+    text = pc.take(lines, np.arange(0, 2 * m - 1, 2))
+    size = int(np.frombuffer(text.buffers()[1], np.int64, m + 1, text.offset * 8)[-1])
     dt = f.value_dtype
-    out = np.empty(m, dt)
+    names = [f"c{j}" for j in range(n)]
+    types = {c: pa.float64() if dt[col].kind == "f" else
+             pa.int64() if dt[col].kind == "i" else pa.uint64()
+             for c, col in zip(names, f.columns)}
     try:
-        for j, col in enumerate(f.columns):
-            cdt = dt[col]
-            text = cols.slice(j * m, m)
-            if cdt.kind == "f":
-                out[col] = pc.cast(text, pa.float64()).to_numpy().astype(cdt)
-                continue
-            v = pc.cast(text, pa.int64() if cdt.kind == "i" else pa.uint64()).to_numpy()
+        table = pcsv.read_csv(
+            pa.BufferReader(text.buffers()[2].slice(0, size)),
+            read_options=pcsv.ReadOptions(column_names=names),
+            parse_options=pcsv.ParseOptions(quote_char=False, newlines_in_values=False),
+            convert_options=pcsv.ConvertOptions(column_types=types, null_values=[],
+                                                strings_can_be_null=False,
+                                                quoted_strings_can_be_null=False))
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        return None
+    if table.num_rows != m or table.num_columns != n:
+        return None
+    out = np.empty(m, dt)
+    for c, col in zip(names, f.columns):
+        chunked = table.column(c)
+        if chunked.null_count:
+            return None
+        v = chunked.to_numpy()
+        cdt = dt[col]
+        if cdt.kind != "f":
             info = np.iinfo(cdt)
             if v.min() < info.min or v.max() > info.max:
                 return None
-            # written as Python writes an int: pyarrow also reads 0x10, 05 (int() does not
-            # read the first); the width of the field is that of the digits of the value
-            width = bounds[:, j, 1] - bounds[:, j, 0]
-            mag = np.abs(v).astype(np.uint64)   # (abs of the int64 minimum wraps to 2**63)
-            if np.any(width != np.searchsorted(_POW10, mag, side="right") + 1 + (v < 0)):
-                return None
-            out[col] = v.astype(cdt)
-    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
-        return None
+        out[col] = v.astype(cdt)
     return out, piece
 
 
