@@ -3,10 +3,13 @@
 A text log is what ArduPilot's tools write when a DataFlash log is dumped as text: one message
 a line, its type name first, then its fields joined by ``", "`` (or ``","``), the message types
 declared by ``FMT`` lines (``FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns``). The
-file is read once, its lines grouped by message name, each type's fields split in one pass and
-each column converted at once (Python's ``float``/``int``, as pymavlink converts a text field)
-into a structured array with the dtype the FMT format chars imply (as the binary decoder,
-:mod:`driftkf.logio._dataflash`). The values in a text log are already scaled (a
+file is read once as bytes; numpy finds its line starts and commas and groups the lines by
+message name; each type's lines are parsed at once into a structured array with the dtype the
+FMT format chars imply (as the binary decoder, :mod:`driftkf.logio._dataflash`): by pyarrow's
+CSV reader on the type's fields (:func:`_fast_parse`) when every line of the type is plainly
+well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
+``float``/``int`` per field, as pymavlink converts a text field), which is the reference the
+fast path is tested against and the one that skips and counts bad lines. The values in a text log are already scaled (a
 ``c`` field is written divided by 100): pymavlink's ``DFReader_text`` builds its messages with
 ``apply_multiplier=False``, and nothing is multiplied here either. Everything downstream (channels,
 references, parameters) is the binary path's, through the same :class:`DataFlashTextLog`
@@ -236,6 +239,14 @@ class _Lines:
 _KEY_BYTES = 7   # message names are at most 4 characters; longer ones take the slow path
 
 
+def _find_all(raw, pat):
+    """Every position of ``pat`` in ``raw``."""
+    i = raw.find(pat)
+    while i >= 0:
+        yield i
+        i = raw.find(pat, i + 1)
+
+
 class _Index:
     """Byte positions of the lines and commas of a text log, found with numpy.
 
@@ -261,15 +272,19 @@ class _Index:
         self.commas = np.flatnonzero(body == 44).astype(np.int64)
         self.first = np.searchsorted(self.commas, self.starts)
         self.ncommas = np.searchsorted(self.commas, self.ends) - self.first
-        self.bare_comma = self._lines_with(np.flatnonzero(body[np.minimum(
-            self.commas + 1, len(body) - 1)] != 32), self.commas)
-        # an x among a line's fields (not in its name: XKF1); rare, so only these are looked up
-        self.odd_field = self._lines_with(np.flatnonzero((body == 120) | (body == 88)))
+        # commas not followed by a blank (only looked for when the counts say there are some)
+        bare = np.empty(0, np.int64)
+        if len(self.commas) != raw.count(b", "):
+            bare = self.commas[body[np.minimum(self.commas + 1, len(body) - 1)] != 32]
+        self.bare_comma = self._lines_with(bare)
+        # a hexadecimal integer (pyarrow reads 0x10, Python's int does not): rare, found with
+        # bytes.find
+        self.odd_field = self._lines_with(np.array(
+            [i for pat in (b"0x", b"0X") for i in _find_all(raw, pat)], np.int64))
 
-    def _lines_with(self, at, where=None):
-        """Per line, True if one of the byte positions ``at`` (indices into ``where`` when
-        given) is past the line's first comma."""
-        at = at if where is None else where[at]
+    def _lines_with(self, at):
+        """Per line, True if one of the byte positions ``at`` is past the line's first
+        comma."""
         row = np.searchsorted(self.starts, at, side="right") - 1
         has = self.first[row] < len(self.commas)
         name_end = self.commas[np.minimum(self.first[row], max(len(self.commas) - 1, 0))] \
@@ -299,12 +314,15 @@ def _group_lines(ix, lines):
     if len(rows):
         take = starts[rows, None] + np.arange(_KEY_BYTES)
         key = np.zeros((len(rows), 8), np.uint8)
-        key[:, :_KEY_BYTES] = np.where(np.arange(_KEY_BYTES) < name_len[rows, None], arr[take], 0)
+        key[:, :_KEY_BYTES] = np.where(np.arange(_KEY_BYTES) < name_len[rows, None],
+                                       arr[np.minimum(take, len(arr) - 1)], 0)
         key[:, _KEY_BYTES] = name_len[rows]   # the length keeps b"AB" and b"AB\0" apart
-        uniq, inverse = np.unique(key.view(np.uint64).ravel(), return_inverse=True)
-        order = np.argsort(inverse, kind="stable")
-        bounds = np.cumsum(np.bincount(inverse, minlength=len(uniq)))[:-1]
-        for u, part in zip(uniq, np.split(rows[order], bounds)):
+        key = key.view(np.uint64).ravel()
+        order = np.argsort(key, kind="stable")   # one sort: by name, in file order within
+        key = key[order]
+        cut = np.flatnonzero(key[1:] != key[:-1]) + 1
+        uniq = key[np.concatenate(([0], cut))]
+        for u, part in zip(uniq, np.split(rows[order], cut)):
             raw_key = np.array([u], np.uint64).view(np.uint8)
             name = bytes(raw_key[:raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
             groups.setdefault(name, []).append(part)
