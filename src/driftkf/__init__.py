@@ -22,8 +22,8 @@ from ._errors import (DriftKFError, InputError, LogError, ModelError, NotFittedE
                       OutputExistsError, StepError, UnsafeOutputError)
 from .series import Series, block_average, load_series
 from .models import (ARIMADrift, DriftModel, GaussMarkov, GMWMResult, NoiseSum,
-                     QuantizationNoise, RandomWalk, RateRamp, WaveletARDrift, WhiteNoise,
-                     fit_gmwm, load_model, model_from_dict, select_gmwm)
+                     QuantizationNoise, RandomWalk, RateRamp, ThermalDrift, WaveletARDrift,
+                     WhiteNoise, fit_gmwm, load_model, model_from_dict, select_gmwm)
 from .evaluation import Evaluation, evaluate
 from .allan import (AllanVariance, WaveletVariance, allan_variance, noise_coefficients,
                     plot_allan, wavelet_variance)
@@ -34,8 +34,9 @@ from .augment import AugmentIndex, augment
 from . import kalman
 from .logio import (Channel, LogData, detect_still_segments, read_log, rewrite_dataflash,
                     write_dataflash)
-from .correction import (ChannelCorrection, CorrectionResult, ModelSet, correct_log,
-                         correct_logs, fit_log, load_models, write_correction)
+from .correction import (ChannelCorrection, CorrectionResult, ModelSet, ValidationResult,
+                         correct_log, correct_logs, fit_log, load_models, validate_log,
+                         write_correction)
 from .fleet import FleetReport, run_fleet
 from .pooling import fit_pooled, pooled_wavelet_variance
 from . import simulation
@@ -53,6 +54,7 @@ __all__ = [
     "augment", "AugmentIndex", "kalman",
     "read_log", "LogData", "Channel", "detect_still_segments", "rewrite_dataflash",
     "WhiteNoise", "RandomWalk", "GaussMarkov", "RateRamp", "QuantizationNoise", "NoiseSum",
+    "ThermalDrift",
     "fit_gmwm", "select_gmwm", "GMWMResult",
     "allan_variance", "wavelet_variance", "noise_coefficients", "plot_allan",
     "AllanVariance", "WaveletVariance",
@@ -61,6 +63,7 @@ __all__ = [
     "simulation", "AttitudeEstimator", "load_scenario", "run_scenario", "ScenarioReport",
     "write_dataflash",
     "correct_log", "correct_logs", "write_correction", "fit_log", "ModelSet", "load_models",
+    "validate_log", "ValidationResult",
     "CorrectionResult", "ChannelCorrection",
     "run_fleet", "FleetReport", "fit_pooled", "pooled_wavelet_variance",
 ]

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["euler_to_quat", "quat_to_euler"]
+__all__ = ["euler_to_quat", "quat_to_euler", "quat_conj_mul", "rotation_angle", "body_down",
+           "tilt_angle", "heading_difference"]
 
 
 def euler_to_quat(roll, pitch, yaw) -> np.ndarray:
@@ -36,3 +37,43 @@ def quat_to_euler(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
     yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, pitch, yaw
+
+
+def quat_conj_mul(a, b):
+    """conj(a) * b for arrays of quaternions (w, x, y, z)."""
+    aw, ax, ay, az = a[:, 0], -a[:, 1], -a[:, 2], -a[:, 3]
+    bw, bx, by, bz = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def rotation_angle(a, b):
+    """Angle (rad) of the rotation between attitudes ``a`` and ``b`` (quaternions (w, x, y, z))."""
+    d = quat_conj_mul(np.atleast_2d(a), np.atleast_2d(b))
+    return 2.0 * np.arctan2(np.linalg.norm(d[:, 1:], axis=1), np.abs(d[:, 0]))
+
+
+def body_down(q):
+    """The body z axis in the navigation frame (NED) for attitudes ``q`` (w, x, y, z), (n, 3)."""
+    q = np.atleast_2d(q)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)],
+                    axis=-1)
+
+
+def tilt_angle(a, b):
+    """Angle (rad) between the body z axes of attitudes ``a`` and ``b``: the tilt difference,
+    whatever the heading."""
+    da, db = body_down(a), body_down(b)
+    c = np.sum(da * db, axis=1) / (np.linalg.norm(da, axis=1) * np.linalg.norm(db, axis=1))
+    s = np.linalg.norm(np.cross(da, db), axis=1) / (np.linalg.norm(da, axis=1)
+                                                    * np.linalg.norm(db, axis=1))
+    return np.arctan2(s, c)
+
+
+def heading_difference(a, b):
+    """|yaw(a) - yaw(b)| (rad), wrapped to [0, pi]."""
+    d = quat_to_euler(np.atleast_2d(a))[2] - quat_to_euler(np.atleast_2d(b))[2]
+    return np.abs((d + np.pi) % (2.0 * np.pi) - np.pi)

@@ -473,8 +473,9 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
             i = i_end - 1
             continue
         ph = (i + i_offset) % p
-        # observed components of this step
-        mo = 0
+        # observed components of this step (np.int64(0), not the literal 0: numba's type
+        # inference would otherwise also compile _update_step for Literal[int](0), seconds cold)
+        mo = np.int64(0)
         for c in range(m):
             if not math.isnan(Z[i, c]):
                 mo += 1
@@ -560,7 +561,10 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
                     _cp2(cSinv[ph], Sinv)
                     if nr > 0:
                         _readout_var(Rr, cPpost[ph], ro_tmp)
-                        cRoVar[ph, :nr] = ro_tmp[:nr]
+                        # an element loop, not a slice assignment: the slice's shape check
+                        # compiles numba's string-formatting error path (seconds on a cold cache)
+                        for a in range(nr):
+                            cRoVar[ph, a] = ro_tmp[a]
                 n_conv = n_conv + 1 if same else 0
                 if n_conv >= p:
                     steady = True
@@ -717,12 +721,14 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
         _cp1(xn, Xs[n_steps - 1])
         _cp2(Pn, Ps[n_steps - 1])
         k_start = n_steps - 2
+        # copies by the element-loop helpers, not slice assignments: a slice assignment
+        # compiles numba's shape-check error path with its string formatting (seconds cold)
         if keep_x:
-            xs[n_steps - 1] = xn
+            _cp1(xs[n_steps - 1], xn)
         if full:
-            Pss[n_steps - 1] = Pn
+            _cp2(Pss[n_steps - 1], Pn)
             _fill2(Ks[n_steps - 1], 0.0)
-            Pps[n_steps - 1] = Ps[n_steps - 1]
+            _cp2(Pps[n_steps - 1], Ps[n_steps - 1])
         if has_ro:
             _readout(Rr, xn, Pn, ro_m, ro_v, n_steps - 1, Pn)
     Pp = np.empty((n, n))
