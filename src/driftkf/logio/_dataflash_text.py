@@ -3,10 +3,13 @@
 A text log is what ArduPilot's tools write when a DataFlash log is dumped as text: one message
 a line, its type name first, then its fields joined by ``", "`` (or ``","``), the message types
 declared by ``FMT`` lines (``FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns``). The
-file is read once, its lines grouped by message name, each type's fields split in one pass and
-each column converted at once (Python's ``float``/``int``, as pymavlink converts a text field)
-into a structured array with the dtype the FMT format chars imply (as the binary decoder,
-:mod:`driftkf.logio._dataflash`). The values in a text log are already scaled (a
+file is read once as bytes; numpy finds its line starts and commas and groups the lines by
+message name; each type's lines are parsed at once into a structured array with the dtype the
+FMT format chars imply (as the binary decoder, :mod:`driftkf.logio._dataflash`): by pyarrow's
+CSV reader on the type's fields (:func:`_fast_parse`) when every line of the type is plainly
+well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
+``float``/``int`` per field, as pymavlink converts a text field), which is the reference the
+fast path is tested against and the one that skips and counts bad lines. The values in a text log are already scaled (a
 ``c`` field is written divided by 100): pymavlink's ``DFReader_text`` builds its messages with
 ``apply_multiplier=False``, and nothing is multiplied here either. Everything downstream (channels,
 references, parameters) is the binary path's, through the same :class:`DataFlashTextLog`
@@ -35,6 +38,9 @@ import functools
 import os
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.csv as pcsv
 
 from .._errors import LogError
 from ._dataflash import (FORMAT_CHARS, DFFormat, _layout_key, _unique_columns, apply_units,
@@ -213,13 +219,180 @@ class DataFlashTextLog:
         self._arrays = {}
 
 
-def _split_lines(raw, base=0):
-    """(lines as str, byte offset of each line); ``base``: offset of ``raw`` in the file."""
-    parts = raw.split(b"\n")
-    lengths = np.fromiter((len(p) + 1 for p in parts), np.int64, len(parts))
-    starts = np.concatenate(([0], np.cumsum(lengths)[:-1])) + base
-    # only the line break is cut: a trailing ", " is an empty last (string) field
-    return [p.decode("utf-8", "replace").lstrip().rstrip("\r\n") for p in parts], starts
+class _Lines:
+    """The lines of a text log as str, decoded on access (most lines never are: the fast path
+    reads their bytes); ``starts``/``ends``: byte range of each line in ``raw``, its newline
+    excluded."""
+
+    def __init__(self, raw, starts, ends):
+        self._raw, self._starts, self._ends = raw, starts, ends
+
+    def __len__(self):
+        return len(self._starts)
+
+    def __getitem__(self, i):
+        # only the line break is cut: a trailing ", " is an empty last (string) field
+        part = self._raw[self._starts[i]:self._ends[i]]
+        return part.decode("utf-8", "replace").lstrip().rstrip("\r\n")
+
+
+_KEY_BYTES = 7   # message names are at most 4 characters; longer ones take the slow path
+
+
+def _find_all(raw, pat):
+    """Every position of ``pat`` in ``raw``."""
+    i = raw.find(pat)
+    while i >= 0:
+        yield i
+        i = raw.find(pat, i + 1)
+
+
+class _Index:
+    """Byte positions of the lines and commas of a text log, found with numpy.
+
+    Attributes
+    ----------
+    arr : ndarray of uint8
+        The bytes.
+    starts, ends : ndarray of int64
+        Byte range of each line (its newline excluded).
+    commas : ndarray of int64
+        Positions of every comma.
+    first : ndarray of int64
+        Per line, the index in ``commas`` of its first comma.
+    ncommas : ndarray of int64
+        Per line, its number of commas.
+    """
+
+    def __init__(self, raw):
+        self.arr = body = np.frombuffer(raw, np.uint8)
+        nl = np.flatnonzero(body == 10)
+        self.starts = np.concatenate(([0], nl + 1)).astype(np.int64)
+        self.ends = np.concatenate((nl, [len(raw)])).astype(np.int64)
+        self.commas = np.flatnonzero(body == 44).astype(np.int64)
+        self.first = np.searchsorted(self.commas, self.starts)
+        self.ncommas = np.searchsorted(self.commas, self.ends) - self.first
+        # commas not followed by a blank (only looked for when the counts say there are some)
+        bare = np.empty(0, np.int64)
+        if len(self.commas) != raw.count(b", "):
+            bare = self.commas[body[np.minimum(self.commas + 1, len(body) - 1)] != 32]
+        self.bare_comma = self._lines_with(bare)
+        # a hexadecimal integer (pyarrow reads 0x10, Python's int does not): rare, found with
+        # bytes.find
+        self.odd_field = self._lines_with(np.array(
+            [i for pat in (b"0x", b"0X") for i in _find_all(raw, pat)], np.int64))
+
+    def _lines_with(self, at):
+        """Per line, True if one of the byte positions ``at`` is past the line's first
+        comma."""
+        row = np.searchsorted(self.starts, at, side="right") - 1
+        has = self.first[row] < len(self.commas)
+        name_end = self.commas[np.minimum(self.first[row], max(len(self.commas) - 1, 0))] \
+            if len(self.commas) else at
+        out = np.zeros(len(self.starts), bool)
+        out[row[has & (at > name_end)]] = True
+        return out
+
+
+def _group_lines(ix, lines):
+    """(message name -> line numbers, sorted; line numbers of the non-empty lines).
+
+    A name is the text before a line's first comma (after leading blanks). Lines that start
+    with a printable ASCII character and have a short name are keyed by their name's bytes at
+    once; the others (blank-led, no comma, long or non-ASCII names) one by one in Python."""
+    arr, starts, ends = ix.arr, ix.starts, ix.ends
+    n = len(starts)
+    has = ix.first < len(ix.commas)
+    fc = np.where(has, ix.commas[np.minimum(ix.first, max(len(ix.commas) - 1, 0))]
+                  if len(ix.commas) else 0, ends)
+    has &= fc < ends
+    name_len = np.where(has, fc - starts, ends - starts)
+    lead = arr[np.minimum(starts, len(arr) - 1)]
+    plain = has & (lead > 32) & (lead < 127) & (name_len <= _KEY_BYTES) & (ends > starts)
+    rows = np.flatnonzero(plain)
+    groups = {}
+    if len(rows):
+        take = starts[rows, None] + np.arange(_KEY_BYTES)
+        key = np.zeros((len(rows), 8), np.uint8)
+        key[:, :_KEY_BYTES] = np.where(np.arange(_KEY_BYTES) < name_len[rows, None],
+                                       arr[np.minimum(take, len(arr) - 1)], 0)
+        key[:, _KEY_BYTES] = name_len[rows]   # the length keeps b"AB" and b"AB\0" apart
+        key = key.view(np.uint64).ravel()
+        order = np.argsort(key, kind="stable")   # one sort: by name, in file order within
+        key = key[order]
+        cut = np.flatnonzero(key[1:] != key[:-1]) + 1
+        uniq = key[np.concatenate(([0], cut))]
+        for u, part in zip(uniq, np.split(rows[order], cut)):
+            raw_key = np.array([u], np.uint64).view(np.uint8)
+            name = bytes(raw_key[:raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
+            groups.setdefault(name, []).append(part)
+    odd = [i for i in np.flatnonzero(~plain).tolist() if lines[i].strip()]
+    for i in odd:
+        groups.setdefault(lines[i].partition(",")[0], []).append(np.array([i], np.int64))
+    groups = {k: np.sort(np.concatenate(v)) if len(v) > 1 else v[0] for k, v in groups.items()}
+    nonempty = np.sort(np.concatenate((rows, np.asarray(odd, np.int64))))
+    return groups, nonempty
+
+
+def _fast_parse(f, piece, ix, data, delimiter):
+    """(values, ``piece``) of the lines ``piece`` under ``f`` parsed at once, or None when any
+    of them is not plainly well formed (the per-line path then reads them, and counts).
+
+    The fields of the lines (after each name) are gathered into one CSV text with pyarrow
+    (a ``take`` on a zero-copy string array whose even values are those fields) and read by
+    pyarrow's multi-threaded CSV reader with the column types of ``f``. Plainly well formed:
+    numeric fields only, exactly one comma before each field, each comma followed by a blank
+    (for the ``", "`` delimiter), no ``x``/``X`` among the fields (pyarrow reads ``0x10`` as
+    an integer, Python's ``int`` does not), every field read by pyarrow (no nulls: an empty
+    field or ``NaN`` is a value or an error, never null), integers in their range. What
+    pyarrow reads then is what Python's ``float``/``int`` read (both accept surrounding
+    blanks, ``nan``, ``inf``, ``+5``, ``05``; pyarrow's float grammar is a subset of
+    Python's)."""
+    n = len(f.format)
+    if n == 0 or not len(piece) or any(ch in _STRING_CHARS for ch in f.format):
+        return None
+    if not np.all(ix.ncommas[piece] == n) or np.any(ix.odd_field[piece]):
+        return None
+    if delimiter == ", " and np.any(ix.bare_comma[piece]):
+        return None
+    m = len(piece)
+    bounds = np.empty((m, 2), np.int64)
+    bounds[:, 0] = ix.commas[ix.first[piece]] + 1          # just after the name
+    bounds[:, 1] = np.minimum(ix.ends[piece] + 1, len(ix.arr))   # with its newline
+    # value 2k is line k's fields, value 2k + 1 the next name (or other lines)
+    lines = pa.LargeStringArray.from_buffers(2 * m - 1, pa.py_buffer(bounds.ravel()), data)
+    text = pc.take(lines, np.arange(0, 2 * m - 1, 2))
+    size = int(np.frombuffer(text.buffers()[1], np.int64, m + 1, text.offset * 8)[-1])
+    dt = f.value_dtype
+    names = [f"c{j}" for j in range(n)]
+    types = {c: pa.float64() if dt[col].kind == "f" else
+             pa.int64() if dt[col].kind == "i" else pa.uint64()
+             for c, col in zip(names, f.columns)}
+    try:
+        table = pcsv.read_csv(
+            pa.BufferReader(text.buffers()[2].slice(0, size)),
+            read_options=pcsv.ReadOptions(column_names=names),
+            parse_options=pcsv.ParseOptions(quote_char=False, newlines_in_values=False),
+            convert_options=pcsv.ConvertOptions(column_types=types, null_values=[],
+                                                strings_can_be_null=False,
+                                                quoted_strings_can_be_null=False))
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        return None
+    if table.num_rows != m or table.num_columns != n:
+        return None
+    out = np.empty(m, dt)
+    for c, col in zip(names, f.columns):
+        chunked = table.column(c)
+        if chunked.null_count:
+            return None
+        v = chunked.to_numpy()
+        cdt = dt[col]
+        if cdt.kind != "f":
+            info = np.iinfo(cdt)
+            if v.min() < info.min or v.max() > info.max:
+                return None
+        out[col] = v.astype(cdt)
+    return out, piece
 
 
 class _Counts:
@@ -319,25 +492,24 @@ def decode_dataflash_text(path):
     return decode_dataflash_text_data(raw, path)
 
 
-def decode_dataflash_text_data(raw, path="<bytes>"):
-    """:func:`decode_dataflash_text` of bytes already in memory; ``path`` names them."""
+def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
+    """:func:`decode_dataflash_text` of bytes already in memory; ``path`` names them.
+
+    ``fast``: read each message type's well-formed lines at once with numpy (the default);
+    False reads every line one by one (the reference the fast path is tested against)."""
     raw = bytes(raw)
     size = len(raw)
     base = len(_BOM) if raw.startswith(_BOM) else 0   # as pymavlink, which starts at "FMT,"
     raw = raw[base:]
-    if not raw.strip():
+    if not raw[:1 << 16].strip() and not raw.strip():   # (the whole file only when needed)
         raise LogError(f"{path}: empty file")
     if not looks_like_dataflash_text(raw[:1 << 16]):
         raise LogError(f"{path}: not a text DataFlash log (no FMT line first)")
-    lines, starts = _split_lines(raw, base)
-    first = next(line for line in lines if line.strip())
-    delimiter = ", " if first.startswith("FMT, ") else ","
-
-    # group line numbers by message name (the text before the first comma)
-    groups = {}
-    for i, line in enumerate(lines):
-        if line.strip():
-            groups.setdefault(line.partition(",")[0], []).append(i)
+    ix = _Index(raw)
+    lines = _Lines(raw, ix.starts, ix.ends)
+    starts = ix.starts + base
+    groups, nonempty = _group_lines(ix, lines)
+    delimiter = ", " if lines[int(nonempty[0])].startswith("FMT, ") else ","
 
     warnings = []
     defs, fmt_lines, bad_fmt = _definitions(groups, lines, delimiter, warnings)
@@ -348,6 +520,7 @@ def decode_dataflash_text_data(raw, path="<bytes>"):
     defs["FMT"] = [(-1, defs["FMT"][0][1])]   # FMT lines define themselves
 
     counts = _Counts()
+    data = pa.py_buffer(raw)
     parts, values = [], {}
     for name, idx in groups.items():
         if name not in defs:
@@ -362,7 +535,10 @@ def decode_dataflash_text_data(raw, path="<bytes>"):
             if not f.decodable:
                 parts.append((f, starts[piece]))
                 continue
-            vals, keep = _parse_lines(name, f, piece.tolist(), lines, delimiter, counts)
+            got = _fast_parse(f, piece, ix, data, delimiter) if fast and name != "FMT" else None
+            if got is None:
+                got = _parse_lines(name, f, piece.tolist(), lines, delimiter, counts)
+            vals, keep = got
             parts.append((f, starts[keep]))
             values.setdefault((name, _layout_key(f)), []).append(vals)
     names = group_layouts(parts, warnings)
@@ -379,18 +555,16 @@ def decode_dataflash_text_data(raw, path="<bytes>"):
             offsets[name] = offs
     used = sum(len(a) for a in arrays.values())
 
-    nonempty = [i for i, line in enumerate(lines) if line.strip()]
     skipped_lines = len(nonempty) - used
     skipped_bytes = 0
     if skipped_lines:
-        used_set = set()
-        for name in arrays:
-            used_set.update(np.searchsorted(starts, offsets[name]).tolist())
-        skipped_bytes = sum(len(lines[i]) for i in nonempty if i not in used_set)
+        used_rows = [np.searchsorted(starts, offsets[name]) for name in arrays]
+        rest = np.setdiff1d(nonempty, np.concatenate(used_rows) if used_rows else [])
+        skipped_bytes = sum(len(lines[i]) for i in rest.tolist())
         warnings.append(f"{skipped_lines} line(s) skipped ({counts.short} with too few fields, "
                         f"{counts.nonnumeric} with bad values, {bad_fmt} invalid FMT, the "
                         "others garbage or of unknown or undecoded types)")
-    last = next((i for i in range(len(lines) - 1, -1, -1) if lines[i].strip()), -1)
+    last = int(nonempty[-1]) if len(nonempty) else -1
     got = offsets.get(lines[last].partition(",")[0]) if last >= 0 else None
     if not raw.endswith(b"\n") and got is not None and len(got) and got[-1] == starts[last]:
         warnings.append("the last line has no line break (a truncated file?): its last field "
