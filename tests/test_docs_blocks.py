@@ -35,14 +35,37 @@ RUNNABLE = SHELLS | {"python"}
 
 
 def blocks(page):
-    """(language, code, marker or None) of every fenced block of ``page``."""
+    """(language, code, marker or None) of every fenced block of ``page``.
+
+    README.md's first two ``sh`` blocks are the set-up commands that ``.ci/run`` reads line
+    by line and runs on a fresh clone (the install, then the test suite itself): they carry
+    no marker (a comment line would become CI's command) and count as ``not run`` here.
+    """
     out = []
+    setup_left = 2 if page.name == "README.md" else 0
     for m in FENCE.finditer(page.read_text(encoding="utf-8")):
         lang, code = m.group(1).lower(), m.group(2)
         first = code.lstrip("\n").split("\n", 1)[0]
         mark = MARKER.match(first)
-        out.append((lang, code, mark.group(1) if mark else None))
+        mark = mark.group(1) if mark else None
+        if lang == "sh" and setup_left:
+            setup_left -= 1
+            mark = "not run"
+        out.append((lang, code, mark))
     return out
+
+
+def test_readme_setup_commands_are_what_ci_runs():
+    """.ci/run takes the first line of each of README's first two sh blocks: each block must
+    be exactly one command, the install + main job, then the test suite."""
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    setup = [m.group(2) for m in FENCE.finditer(text) if m.group(1) == "sh"][:2]
+    assert len(setup) == 2
+    lines = [code.strip("\n").split("\n") for code in setup]
+    assert [len(x) for x in lines] == [1, 1], lines
+    install, tests = lines[0][0], lines[1][0]
+    assert "pip install -e ." in install and "driftkf correct logs/demo.bin" in install
+    assert "pytest" in tests and not tests.lstrip().startswith("#")
 
 
 def _console_commands(code):
