@@ -156,6 +156,15 @@ CASES = [
     ("correct-parent-is-a-file", ["correct", LOG, "-o", "{d}/afile/out"], "is a file"),
     ("correct-many-parent-is-a-file", ["correct", LOG, LOG, "-o", "{d}/afile/out"], "is a file"),
     ("correct-many-output-is-a-file", ["correct", LOG, LOG, "-o", "{d}/afile"], "is a file"),
+    ("validate-garbage", ["validate", "{d}/garbage.bin"], "garbage.bin"),
+    ("validate-bad-horizons", ["validate", LOG, "--horizons", "10,x"], "horizons"),
+    ("validate-deep-model", ["validate", LOG, "--model", "{d}/deep.json"], "nested"),
+    ("validate-plot-parent-is-a-file", ["validate", LOG, "--plot", "{d}/afile/figs"],
+     "is a file"),
+    ("report-garbage", ["report", "{d}/garbage.bin", "-o", "{d}/r.html"], "garbage.bin"),
+    ("report-parent-is-a-file", ["report", LOG, "-o", "{d}/afile/r.html"], "is a file"),
+    ("report-latin1-model", ["report", LOG, "--model", "{d}/latin1.json", "-o", "{d}/r.html"],
+     "UTF-8"),
 ]
 
 

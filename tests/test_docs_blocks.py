@@ -17,6 +17,7 @@ page order. The root is a scratch folder whose entries link to the repository's,
 interpreter with this checkout's ``src`` first on the path.
 """
 
+import functools
 import os
 import pathlib
 import re
@@ -81,6 +82,18 @@ def _console_commands(code):
     return "\n".join(cmds) + "\n"
 
 
+@functools.lru_cache(maxsize=1)
+def _tracked_top_level():
+    """Top-level names git tracks in the checkout (every entry but the usual outputs when
+    the checkout is not a git repository)."""
+    try:
+        names = subprocess.run(["git", "-C", str(REPO), "ls-files"], capture_output=True,
+                               text=True, check=True).stdout.split()
+    except (OSError, subprocess.CalledProcessError):
+        return {e.name for e in REPO.iterdir()} - {".git", ".venv", "out", "build", "dist"}
+    return {n.split("/", 1)[0] for n in names}
+
+
 @pytest.fixture
 def root(tmp_path):
     """A scratch repository root: links to the checkout's entries, ``../shared/data``, and
@@ -88,7 +101,9 @@ def root(tmp_path):
     repo = tmp_path / "root" / "repo"
     repo.mkdir(parents=True)
     for entry in REPO.iterdir():
-        if entry.name not in (".git",):
+        # only what a fresh clone has: outputs of earlier runs (out/ from the README's first
+        # command, .venv) would make a block's "-o out/" meet an existing folder
+        if entry.name in _tracked_top_level():
             (repo / entry.name).symlink_to(entry)
     data = real_data_dir()
     if data.is_dir():

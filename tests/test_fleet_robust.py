@@ -32,9 +32,10 @@ from conftest import REPO
 
 psutil = pytest.importorskip("psutil")
 
-#: Logs in a run, and seconds of still data per log (about 1-3 s of work each).
-N_LOGS = 4
-LOG_SECONDS = 300.0
+#: Logs in a run, and seconds of still data per log (a few seconds of work each: long enough
+#: that, on a quiet machine too, both workers are still busy when the first output appears)
+N_LOGS = 6
+LOG_SECONDS = 1200.0
 #: Bound (s) on one CLI run.
 RUN_TIMEOUT_S = 300
 #: The acceptance bound: no child process left this long after the parent ended.

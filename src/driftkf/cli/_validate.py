@@ -59,6 +59,7 @@ def run(args):
     from .._output import json_ready
     from ..correction._validation import validate_log
     from ..correction import load_models
+    from .._output import refuse_input_overlap
     from ._common import print_json
 
     horizons = _floats(args.horizons)
@@ -67,6 +68,10 @@ def run(args):
     methods = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else None
     models = load_models(args.model) if args.model else None
     if args.plot:
+        # checked before any work: never a folder holding an input, never under a file
+        refuse_input_overlap(args.plot, list(args.logs) + ([args.model] if args.model else []))
+        if os.path.lexists(args.plot) and not os.path.isdir(args.plot):
+            raise InputError(f"--plot {args.plot} is a file; it names a folder for the figures")
         os.makedirs(args.plot, exist_ok=True)
     entries, failed = [], 0
     for path in args.logs:
