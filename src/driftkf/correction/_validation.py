@@ -52,6 +52,7 @@ from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_mod
                             reference_slots)
 from ._inflight import _power, fit_inflight, usable_reference
 from ..kalman._filter import _sparse_F
+from ..kalman._kernels import _F_P_Ft, _F_x
 from ._log_fit import MIN_SAMPLES
 from ._log_input import imu_for_core
 from ._robust import bridge_nonfinite
@@ -731,34 +732,17 @@ def _event_filter(rowptr, cols, vals, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
     P = P0.copy()
     xn = np.empty(n)
     FP = np.empty((n, n))
+    Pn = np.empty((n, n))
     Ph = np.empty(n)
     out = np.zeros((n_rec, n))
     for e in range(kidx.size):
         u = kidx[e]
-        Q = Qk[u]
-        for a in range(n):
-            s = 0.0
-            for j in range(rowptr[u, a], rowptr[u, a + 1]):
-                s += vals[u, j] * x[cols[u, j]]
-            xn[a] = s
-        for a in range(n):
-            x[a] = xn[a]
-        # FP = F P (rows of F sparse), then P = FP F' + Q
-        for a in range(n):
-            for b in range(n):
-                FP[a, b] = 0.0
-            for j in range(rowptr[u, a], rowptr[u, a + 1]):
-                f = vals[u, j]
-                c = cols[u, j]
-                for b in range(n):
-                    FP[a, b] += f * P[c, b]
-        for a in range(n):
-            for b in range(a, n):
-                s = Q[a, b]
-                for j in range(rowptr[u, b], rowptr[u, b + 1]):
-                    s += FP[a, cols[u, j]] * vals[u, j]
-                P[a, b] = s
-                P[b, a] = s
+        # one exact predict over the k grid steps since the last event (the batch filter's
+        # sparse kernels: x = F^k x, P = F^k P F^k' + Q_k)
+        _F_x(rowptr[u], cols[u], vals[u], x, xn)
+        x, xn = xn, x
+        _F_P_Ft(rowptr[u], cols[u], vals[u], P, Qk[u], 1.0, FP, Pn)
+        P, Pn = Pn, P
         for m in range(Z.shape[1]):
             zm = Z[e, m]
             if math.isnan(zm):
