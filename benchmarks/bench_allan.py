@@ -30,7 +30,7 @@ N, FS = 1_000_000, 100.0
 def series(seed=952):
     rng = np.random.default_rng(seed)
     phi = math.exp(-1.0 / (FS * 30.0))
-    gm = scipy.signal.lfilter([1.0], [1.0, -phi], rng.normal(0, 2e-4 * math.sqrt(1 - phi ** 2), N))
+    gm = scipy.signal.lfilter([1.0], [1.0, -phi], rng.normal(0, 2e-4 * math.sqrt(1 - phi**2), N))
     return 0.003 + rng.normal(0, 3e-3, N) + np.cumsum(rng.normal(0, 2e-7, N)) + gm
 
 
@@ -66,20 +66,26 @@ def main():
     print(f"\n1. Allan (octave, {av.m.size} taus, EDF + CI + IEEE 952 coefficients)")
     print(f"   driftkf.allan_variance + noise_coefficients: {t_ours * 1e3:8.1f} ms")
     t_naive, ref = best_of(lambda: naive_oavar(y, av.m), repeat=1)
-    print(f"   naive (FFT moving means per tau):            {t_naive * 1e3:8.1f} ms   "
-          f"ratio {t_naive / t_ours:6.1f}x   max rel diff {np.max(np.abs(av.avar / ref - 1)):.1e}")
+    print(
+        f"   naive (FFT moving means per tau):            {t_naive * 1e3:8.1f} ms   "
+        f"ratio {t_naive / t_ours:6.1f}x   max rel diff {np.max(np.abs(av.avar / ref - 1)):.1e}"
+    )
     try:
         import allantools
     except ImportError:
         print("   allantools: not installed (pip install allantools) -- skipped")
     else:
+
         def at():
             return allantools.oadev(y, rate=FS, data_type="freq", taus=av.taus)
+
         t_at, (taus_at, adev_at, _, _) = best_of(at, repeat=1)
         common = np.isin(av.taus, taus_at)
-        diff = np.max(np.abs(av.adev[common] ** 2 / adev_at ** 2 - 1))
-        print(f"   allantools.oadev {allantools.__version__}:                 {t_at * 1e3:8.1f} ms   "
-              f"ratio {t_at / t_ours:6.1f}x   max rel diff {diff:.1e}")
+        diff = np.max(np.abs(av.adev[common] ** 2 / adev_at**2 - 1))
+        print(
+            f"   allantools.oadev {allantools.__version__}:                 {t_at * 1e3:8.1f} ms   "
+            f"ratio {t_at / t_ours:6.1f}x   max rel diff {diff:.1e}"
+        )
 
     print("\n2. Haar wavelet variance (classical, 18 levels)")
     t_wv, wv = best_of(lambda: wavelet_variance(y, FS))
@@ -91,13 +97,17 @@ def main():
     print("\n3. GMWM fit of white + random walk + Gauss-Markov (WV included)")
     t_fit, res = best_of(lambda: fit_gmwm(y, FS, "wn+rw+gm"))
     gm = res.terms[2]
-    print(f"   driftkf.fit_gmwm:                            {t_fit * 1e3:8.1f} ms   "
-          f"(GM tau = {gm.tau_:.1f} s, true 30 s; white sigma = "
-          f"{math.sqrt(res.terms[0].sigma2_):.3g}, true 3e-3)")
+    print(
+        f"   driftkf.fit_gmwm:                            {t_fit * 1e3:8.1f} ms   "
+        f"(GM tau = {gm.tau_:.1f} s, true 30 s; white sigma = "
+        f"{math.sqrt(res.terms[0].sigma2_):.3g}, true 3e-3)"
+    )
 
     total = t_ours + t_fit
-    print(f"\n4. Allan analysis + GMWM fit of {N} samples: {total:.3f} s "
-          f"({'under' if total < 2.0 else 'OVER'} the 2 s target)")
+    print(
+        f"\n4. Allan analysis + GMWM fit of {N} samples: {total:.3f} s "
+        f"({'under' if total < 2.0 else 'OVER'} the 2 s target)"
+    )
     print(f"   IEEE 952: N = {coef['N'].value:.4g} rad/sqrt(s) (true {3e-3 / math.sqrt(FS):.4g})")
 
 

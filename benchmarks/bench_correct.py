@@ -36,8 +36,18 @@ DEFAULT_LOG = os.path.join(HERE, "_work", "big_1h_400hz.bin")
 
 def run_driftkf(log, outdir, extra=()):
     env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    cmd = [sys.executable, "-m", "driftkf", "correct", log, "-o", outdir, "--force", "--quiet",
-           *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "driftkf",
+        "correct",
+        log,
+        "-o",
+        outdir,
+        "--force",
+        "--quiet",
+        *extra,
+    ]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
@@ -60,7 +70,7 @@ def run_reference(log, slice_seconds):
     def make_kf():
         kf = KalmanFilter(dim_x=2, dim_z=1)
         kf.F = np.diag([1.0, phi])
-        kf.Q = np.diag([0.0, (1e-4) ** 2 * (1 - phi ** 2)])
+        kf.Q = np.diag([0.0, (1e-4) ** 2 * (1 - phi**2)])
         kf.H = np.array([[1.0, 1.0]])
         kf.R = np.array([[(1e-3) ** 2]])
         kf.P = np.diag([1e-6, 1e-8])
@@ -100,17 +110,20 @@ def main(argv=None):
     args = p.parse_args(argv)
     if not os.path.exists(args.log):
         print(f"{args.log} missing: writing it with make_big_log.py", flush=True)
-        subprocess.run([sys.executable, os.path.join(HERE, "make_big_log.py"), "--out", args.log],
-                       check=True)
+        subprocess.run(
+            [sys.executable, os.path.join(HERE, "make_big_log.py"), "--out", args.log], check=True
+        )
     size = os.path.getsize(args.log) / 1e6
     sys.path.insert(0, SRC)
     from driftkf.logio import read_log
+
     total = sum(len(imu.gyro[0]) for imu in read_log(args.log).imus if imu.name.startswith("IMU"))
     with tempfile.TemporaryDirectory() as tmp:
         wall, cpu, rss, cmd = run_driftkf(args.log, os.path.join(tmp, "out"))
         outputs = sorted(os.listdir(os.path.join(tmp, "out")))
-        c_wall, c_cpu, c_rss, _ = run_driftkf(args.log, os.path.join(tmp, "causal"),
-                                              ["--causal", "--no-plots"])
+        c_wall, c_cpu, c_rss, _ = run_driftkf(
+            args.log, os.path.join(tmp, "causal"), ["--causal", "--no-plots"]
+        )
     t_ref, n_ref = run_reference(args.log, args.slice_seconds)
     per_sample = t_ref / max(n_ref, 1)
     ref_full = per_sample * total
@@ -118,15 +131,21 @@ def main(argv=None):
     print(f"driftkf correct: wall {wall:.1f} s, CPU {cpu:.1f} s, peak memory {rss:.0f} MB")
     print(f"  outputs: {', '.join(outputs)}")
     print(f"  command: {' '.join(os.path.relpath(c) if os.path.exists(c) else c for c in cmd[1:])}")
-    print(f"driftkf correct --causal --no-plots: wall {c_wall:.1f} s, CPU {c_cpu:.1f} s, "
-          f"peak memory {c_rss:.0f} MB")
+    print(
+        f"driftkf correct --causal --no-plots: wall {c_wall:.1f} s, CPU {c_cpu:.1f} s, "
+        f"peak memory {c_rss:.0f} MB"
+    )
     print(f"load average (1, 5, 15 min) at the end: {os.getloadavg()}")
-    print(f"reference pymavlink + filterpy + csv: {t_ref:.1f} s for {n_ref} IMU samples "
-          f"({args.slice_seconds:g} s slice) = {per_sample * 1e6:.1f} us/sample; "
-          f"extrapolated to the whole log: {ref_full:.0f} s")
+    print(
+        f"reference pymavlink + filterpy + csv: {t_ref:.1f} s for {n_ref} IMU samples "
+        f"({args.slice_seconds:g} s slice) = {per_sample * 1e6:.1f} us/sample; "
+        f"extrapolated to the whole log: {ref_full:.0f} s"
+    )
     print(f"ratio (reference / driftkf, wall): {ref_full / wall:.1f}x")
-    print(f"targets: < 20 s -> {'met' if wall < 20 else 'NOT met'}; < 2048 MB -> "
-          f"{'met' if rss < 2048 else 'NOT met'}")
+    print(
+        f"targets: < 20 s -> {'met' if wall < 20 else 'NOT met'}; < 2048 MB -> "
+        f"{'met' if rss < 2048 else 'NOT met'}"
+    )
 
 
 if __name__ == "__main__":

@@ -30,9 +30,13 @@ import time
 HERE = pathlib.Path(__file__).resolve().parent
 WORK = HERE / "_work"
 DATA = pathlib.Path(os.environ.get("DRIFTKF_REAL_DATA", HERE.parent.parent / "shared" / "data"))
-LOGS = ("bruno_2021-12-08_15-42-00.bin", "bruno_00061-2021-11-21_18-03-38.bin",
-        "bruno_00000-2021-12-02_13-34-15.bin", "ardusub_small.BIN",
-        "erle_pxf_copter_6-3-2014_1.BIN")
+LOGS = (
+    "bruno_2021-12-08_15-42-00.bin",
+    "bruno_00061-2021-11-21_18-03-38.bin",
+    "bruno_00000-2021-12-02_13-34-15.bin",
+    "ardusub_small.BIN",
+    "erle_pxf_copter_6-3-2014_1.BIN",
+)
 
 
 def make_fleet(copies):
@@ -52,6 +56,7 @@ def make_fleet(copies):
 def peak_rss_mb():
     """Peak resident memory (MB) of the calling process (Linux ru_maxrss is in kB)."""
     import resource
+
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
@@ -63,8 +68,11 @@ def timed(label, fn):
     busy = sum(o["seconds"] for o in report.outcomes)
     # the sum of the tasks' own times: it grows with the number of workers when the
     # cores are not free (other work on the machine), which is what limits the speed-up
-    print(f"{label:<30} {dt:7.2f} s  {len(report.outcomes) / dt:5.2f} logs/s  "
-          f"sum of task times {busy:6.1f} s  (ok {c['ok']}, failed {c['failed']})", flush=True)
+    print(
+        f"{label:<30} {dt:7.2f} s  {len(report.outcomes) / dt:5.2f} logs/s  "
+        f"sum of task times {busy:6.1f} s  (ok {c['ok']}, failed {c['failed']})",
+        flush=True,
+    )
     return dt, report
 
 
@@ -88,38 +96,57 @@ def main():
     from driftkf.fleet import run_fleet
 
     paths = make_fleet(args.copies)
-    print(f"{len(paths)} log files ({args.copies} copies of {len(LOGS)} logs), "
-          f"plots {'on' if args.plots else 'off'}, {os.cpu_count()} CPUs")
+    print(
+        f"{len(paths)} log files ({args.copies} copies of {len(LOGS)} logs), "
+        f"plots {'on' if args.plots else 'off'}, {os.cpu_count()} CPUs"
+    )
     outs = {k: WORK / f"fleet_out_{k}" for k in ("serial", "processes", "dask")}
     for o in outs.values():
         shutil.rmtree(o, ignore_errors=True)
     # warm the numba cache and imports once, outside the timings
-    run_fleet(paths[:len(LOGS)], WORK / "fleet_out_warm", workers=1, plots=args.plots,
-              force=True)
+    run_fleet(paths[: len(LOGS)], WORK / "fleet_out_warm", workers=1, plots=args.plots, force=True)
 
-    t_serial, r_serial = timed("serial (workers=1)", lambda: run_fleet(
-        paths, outs["serial"], workers=1, plots=args.plots))
+    t_serial, r_serial = timed(
+        "serial (workers=1)", lambda: run_fleet(paths, outs["serial"], workers=1, plots=args.plots)
+    )
     rss_serial = peak_rss_mb()
-    t_proc, r_proc = timed("processes (--workers 2)", lambda: run_fleet(
-        paths, outs["processes"], workers=2, plots=args.plots))
+    t_proc, r_proc = timed(
+        "processes (--workers 2)",
+        lambda: run_fleet(paths, outs["processes"], workers=2, plots=args.plots),
+    )
 
     from dask.distributed import Client, LocalCluster
+
     t = time.perf_counter()
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0")
+    cluster = LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        worker_dashboard_address="127.0.0.1:0",
+    )
     t_start = time.perf_counter() - t
     try:
-        t_dask, r_dask = timed("dask LocalCluster (2 workers)", lambda: run_fleet(
-            paths, outs["dask"], scheduler=cluster.scheduler_address, plots=args.plots))
+        t_dask, r_dask = timed(
+            "dask LocalCluster (2 workers)",
+            lambda: run_fleet(
+                paths, outs["dask"], scheduler=cluster.scheduler_address, plots=args.plots
+            ),
+        )
         with Client(cluster.scheduler_address) as client:
             rss_dask = max(client.run(peak_rss_mb).values())
     finally:
         cluster.close()
     print(f"dask cluster start-up: {t_start:.2f} s (not in the ratios)")
-    print(f"speed-up vs serial: processes x{t_serial / t_proc:.2f}, dask x{t_serial / t_dask:.2f}"
-          f"; dask / processes time ratio {t_dask / t_proc:.2f}")
-    print(f"peak RSS: serial (this process) {rss_serial:.0f} MB, largest dask worker "
-          f"{rss_dask:.0f} MB")
+    print(
+        f"speed-up vs serial: processes x{t_serial / t_proc:.2f}, dask x{t_serial / t_dask:.2f}"
+        f"; dask / processes time ratio {t_dask / t_proc:.2f}"
+    )
+    print(
+        f"peak RSS: serial (this process) {rss_serial:.0f} MB, largest dask worker "
+        f"{rss_dask:.0f} MB"
+    )
     ok = same_csv(r_serial, r_proc) and same_csv(r_serial, r_dask)
     print(f"corrected.csv identical across backends: {ok}")
     return 0 if ok else 1

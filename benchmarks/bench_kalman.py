@@ -29,9 +29,26 @@ from driftkf import StateSpace, augment
 from driftkf.kalman import batch_filter, batch_smoother, rts_smoother
 
 # The paper's AR(16), eq. (4) (METHOD.md); the constant is dropped (zero-mean drift).
-PAPER_AR16 = np.array([0.2997, 0.14496, 0.13799, -0.10757, -0.042046, 0.020433, -0.023312,
-                       0.016167, 0.10329, 0.077241, 0.062641, 0.027448, -0.081581, 0.15623,
-                       0.069783, 0.13863])
+PAPER_AR16 = np.array(
+    [
+        0.2997,
+        0.14496,
+        0.13799,
+        -0.10757,
+        -0.042046,
+        0.020433,
+        -0.023312,
+        0.016167,
+        0.10329,
+        0.077241,
+        0.062641,
+        0.027448,
+        -0.081581,
+        0.15623,
+        0.069783,
+        0.13863,
+    ]
+)
 DT = 0.01
 
 
@@ -58,10 +75,10 @@ def host_filter():
     kf = KalmanFilter(dim_x=1, dim_z=1, dim_u=1)
     kf.x = np.zeros((1, 1))
     kf.F = np.eye(1)
-    kf.B = np.array([[DT]])          # angle += dt * gyro
+    kf.B = np.array([[DT]])  # angle += dt * gyro
     kf.Q = np.array([[1e-8]])
     kf.H = np.eye(1)
-    kf.R = np.array([[1e-4]])        # direct angle measurement, 0.01 rad
+    kf.R = np.array([[1e-4]])  # direct angle measurement, 0.01 rad
     kf.P = np.eye(1) * 1e-2
     return kf
 
@@ -108,21 +125,35 @@ def main():
     batch_filter(zs[:n_ns], akf, us=us[:n_ns], store="readout", readout=r, steady_state=False)
     t_nosteady = (time.perf_counter() - t0) / n_ns
 
-    t_ref, ref_drift = filterpy_loop(akf, zs[:args.ref_steps], us[:args.ref_steps], r)
+    t_ref, ref_drift = filterpy_loop(akf, zs[: args.ref_steps], us[: args.ref_steps], r)
     per_ref = t_ref / args.ref_steps
     per_ours = t_ours / args.steps
-    diff = np.max(np.abs(res.readout_mean[:args.ref_steps] - ref_drift)) / np.max(np.abs(ref_drift))
-    print(f"filter: host 1 state + AR(16) drift = {akf.dim_x} states, scalar z, {args.steps:,} steps")
-    print(f"driftkf batch_filter store='readout': {t_ours:.3f} s = {per_ours * 1e6:.3f} us/step "
-          f"(steady state from step {args.steps - res.n_steady:,})")
-    print(f"driftkf batch_filter store='states' : {t_states:.3f} s = "
-          f"{t_states / args.steps * 1e6:.3f} us/step")
-    print(f"driftkf without steady state        : {t_nosteady * 1e6:.3f} us/step "
-          f"(timed on {n_ns:,} steps)")
-    print(f"filterpy predict/update loop        : {per_ref * 1e6:.2f} us/step "
-          f"(timed on the first {args.ref_steps:,} steps)")
-    print(f"ratio filterpy/driftkf              : {per_ref / per_ours:.0f}x "
-          f"(floor 100x); without steady state {per_ref / t_nosteady:.0f}x")
+    diff = np.max(np.abs(res.readout_mean[: args.ref_steps] - ref_drift)) / np.max(
+        np.abs(ref_drift)
+    )
+    print(
+        f"filter: host 1 state + AR(16) drift = {akf.dim_x} states, scalar z, {args.steps:,} steps"
+    )
+    print(
+        f"driftkf batch_filter store='readout': {t_ours:.3f} s = {per_ours * 1e6:.3f} us/step "
+        f"(steady state from step {args.steps - res.n_steady:,})"
+    )
+    print(
+        f"driftkf batch_filter store='states' : {t_states:.3f} s = "
+        f"{t_states / args.steps * 1e6:.3f} us/step"
+    )
+    print(
+        f"driftkf without steady state        : {t_nosteady * 1e6:.3f} us/step "
+        f"(timed on {n_ns:,} steps)"
+    )
+    print(
+        f"filterpy predict/update loop        : {per_ref * 1e6:.2f} us/step "
+        f"(timed on the first {args.ref_steps:,} steps)"
+    )
+    print(
+        f"ratio filterpy/driftkf              : {per_ref / per_ours:.0f}x "
+        f"(floor 100x); without steady state {per_ref / t_nosteady:.0f}x"
+    )
     print(f"max relative difference of the drift estimate on the slice: {diff:.2e}")
     del res_states
 
@@ -138,13 +169,18 @@ def main():
     xs_ref, _, _, _ = kf.rts_smoother(mu, cov)
     t_sm_ref = (time.perf_counter() - t0) / n_s
     sm_slice = batch_smoother(zs[:n_s], akf, us=us[:n_s], store="readout", readout=r)
-    d_sm = (np.max(np.abs(sm_slice.readout_mean - xs_ref[:, :, 0] @ r))
-            / np.max(np.abs(xs_ref[:, :, 0] @ r)))
-    print(f"driftkf batch_smoother store='readout': {t_sm * 1e6:.3f} us/step over "
-          f"{args.steps:,} steps (checkpoints every {int(np.ceil(np.sqrt(args.steps)))} steps)")
-    print(f"filterpy batch_filter + rts_smoother  : {t_sm_ref * 1e6:.2f} us/step "
-          f"(timed on {n_s:,} steps); ratio {t_sm_ref / t_sm:.0f}x; "
-          f"max relative difference {d_sm:.2e}")
+    d_sm = np.max(np.abs(sm_slice.readout_mean - xs_ref[:, :, 0] @ r)) / np.max(
+        np.abs(xs_ref[:, :, 0] @ r)
+    )
+    print(
+        f"driftkf batch_smoother store='readout': {t_sm * 1e6:.3f} us/step over "
+        f"{args.steps:,} steps (checkpoints every {int(np.ceil(np.sqrt(args.steps)))} steps)"
+    )
+    print(
+        f"filterpy batch_filter + rts_smoother  : {t_sm_ref * 1e6:.2f} us/step "
+        f"(timed on {n_s:,} steps); ratio {t_sm_ref / t_sm:.0f}x; "
+        f"max relative difference {d_sm:.2e}"
+    )
     del sm
     singular_smoother(min(args.ref_steps, 5000))
 
@@ -164,9 +200,20 @@ def main():
         x, P = akf.x[:, 0], akf.P
         means, variances, min_eig, symmetric = [], [], np.inf, True
         for a in range(0, n, chunk):
-            res = batch_filter(zs[a:a + chunk], F=akf.F, H=akf.H, Q=akf.Q, R=akf.R, B=akf.B,
-                               x0=x, P0=P, us=us[a:a + chunk], store="readout", readout=r,
-                               steady_state=False)
+            res = batch_filter(
+                zs[a : a + chunk],
+                F=akf.F,
+                H=akf.H,
+                Q=akf.Q,
+                R=akf.R,
+                B=akf.B,
+                x0=x,
+                P0=P,
+                us=us[a : a + chunk],
+                store="readout",
+                readout=r,
+                steady_state=False,
+            )
             x, P = res.x_last, res.P_last
             means.append(res.readout_mean)
             variances.append(res.readout_var)
@@ -181,13 +228,19 @@ def main():
         dm = np.max(np.abs(fast.readout_mean - mean)) / np.max(np.abs(mean))
         dv = np.max(np.abs(fast.readout_var - var) / var)
         print(f"\nrobustness: max |AR root| = 0.9999, {n:,} steps, {label}, {akf.dim_x} states")
-        print(f"full recursion: {t_full:.1f} s ({t_full / n * 1e6:.2f} us/step); steady state on: "
-              f"{t_fast:.1f} s ({fast.n_steady:,} steady steps)")
-        print(f"finite: {finite}; drift variance > 0 at every step: {bool(np.all(var > 0))}; "
-              f"P symmetric and min eigenvalue after every {chunk:,} steps: {symmetric}, "
-              f"{min_eig:.3e}")
-        print(f"steady state vs full recursion: drift mean max rel diff {dm:.2e}, "
-              f"variance max rel diff {dv:.2e}")
+        print(
+            f"full recursion: {t_full:.1f} s ({t_full / n * 1e6:.2f} us/step); steady state on: "
+            f"{t_fast:.1f} s ({fast.n_steady:,} steady steps)"
+        )
+        print(
+            f"finite: {finite}; drift variance > 0 at every step: {bool(np.all(var > 0))}; "
+            f"P symmetric and min eigenvalue after every {chunk:,} steps: {symmetric}, "
+            f"{min_eig:.3e}"
+        )
+        print(
+            f"steady state vs full recursion: drift mean max rel diff {dm:.2e}, "
+            f"variance max rel diff {dv:.2e}"
+        )
 
 
 def singular_smoother(n_steps):
@@ -200,15 +253,16 @@ def singular_smoother(n_steps):
     off the joint-Gaussian posterior of the trajectory (relative, states), which is what
     tests/test_kalman.py checks driftkf against."""
     from driftkf.models._arma_ss import arima_state_space
+
     rng = np.random.default_rng(0)
     roots = np.r_[0.9999, rng.uniform(-0.6, 0.6, 11)]
-    ss = arima_state_space(-np.real(np.poly(roots))[1:], [0.3], 0, 1e-3, 1e-8, DT,
-                           nonstationary="diffuse")
+    ss = arima_state_space(
+        -np.real(np.poly(roots))[1:], [0.3], 0, 1e-3, 1e-8, DT, nonstationary="diffuse"
+    )
     z = np.cumsum(rng.normal(size=n_steps)) * 1e-5
-    z[(np.arange(n_steps) // 500) % 3 != 0] = np.nan       # still a third of the time
-    filt = batch_filter(z, F=ss.F, H=ss.H.reshape(1, -1), Q=ss.Q, R=[[1e-7]], x0=ss.x0,
-                        P0=ss.P0)
-    rts_smoother(filt)                                       # load the numba cache
+    z[(np.arange(n_steps) // 500) % 3 != 0] = np.nan  # still a third of the time
+    filt = batch_filter(z, F=ss.F, H=ss.H.reshape(1, -1), Q=ss.Q, R=[[1e-7]], x0=ss.x0, P0=ss.P0)
+    rts_smoother(filt)  # load the numba cache
     t0 = time.perf_counter()
     sm = rts_smoother(filt)
     t_ours = (time.perf_counter() - t0) / n_steps
@@ -227,11 +281,13 @@ def singular_smoother(n_steps):
     d = np.max(np.abs(sm.x @ h - xs @ h)) / np.max(np.abs(xs @ h))
     d_states = np.max(np.abs(sm.x - xs)) / np.max(np.abs(xs))
     d_sigma = np.max(np.abs(sm.x @ h - xs @ h) / np.sqrt(np.einsum("i,kij,j->k", h, sm.P, h)))
-    print(f"rts_smoother, singular F P F' + Q ({ss.F.shape[0]} states, {sm.n_singular:,} of "
-          f"{n_steps:,} steps singular): {t_ours * 1e6:.2f} us/step; numpy RTS "
-          f"{t_ref * 1e6:.1f} us/step; ratio {t_ref / t_ours:.0f}x; max relative difference "
-          f"of the drift {d:.2e} ({d_sigma:.1e} of its smoothed standard deviation), of the "
-          f"states {d_states:.2e} (directions of Pp near the cut-off amplify rounding, in both)")
+    print(
+        f"rts_smoother, singular F P F' + Q ({ss.F.shape[0]} states, {sm.n_singular:,} of "
+        f"{n_steps:,} steps singular): {t_ours * 1e6:.2f} us/step; numpy RTS "
+        f"{t_ref * 1e6:.1f} us/step; ratio {t_ref / t_ours:.0f}x; max relative difference "
+        f"of the drift {d:.2e} ({d_sigma:.1e} of its smoothed standard deviation), of the "
+        f"states {d_states:.2e} (directions of Pp near the cut-off amplify rounding, in both)"
+    )
 
 
 if __name__ == "__main__":

@@ -37,12 +37,32 @@ HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parent
 LOGS = pathlib.Path(os.environ.get("DRIFTKF_REAL_DATA", REPO.parent / "shared" / "data")) / "logs"
 DEFAULT_SRC = LOGS / "bruno_2021-12-08_15-42-00.bin"
-USED_TYPES = ["IMU", "IMU2", "IMU3", "GYR", "ACC", "ISBH", "ISBD", "ATT", "AHR2", "XKF1",
-              "NKF1", "EKF1", "PARM", "ARM", "EV"]
-FIELDS = {"IMU": ("TimeUS", "I", "GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ", "T"),
-          "ATT": ("TimeUS", "Roll", "Pitch", "Yaw"), "AHR2": ("TimeUS", "Roll", "Pitch", "Yaw"),
-          "XKF1": ("TimeUS", "C", "GX", "GY", "GZ"), "PARM": ("Name", "Value"),
-          "EV": ("TimeUS", "Id"), "ARM": ("TimeUS", "ArmState")}
+USED_TYPES = [
+    "IMU",
+    "IMU2",
+    "IMU3",
+    "GYR",
+    "ACC",
+    "ISBH",
+    "ISBD",
+    "ATT",
+    "AHR2",
+    "XKF1",
+    "NKF1",
+    "EKF1",
+    "PARM",
+    "ARM",
+    "EV",
+]
+FIELDS = {
+    "IMU": ("TimeUS", "I", "GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ", "T"),
+    "ATT": ("TimeUS", "Roll", "Pitch", "Yaw"),
+    "AHR2": ("TimeUS", "Roll", "Pitch", "Yaw"),
+    "XKF1": ("TimeUS", "C", "GX", "GY", "GZ"),
+    "PARM": ("Name", "Value"),
+    "EV": ("TimeUS", "Id"),
+    "ARM": ("TimeUS", "ArmState"),
+}
 
 
 def build_log(src, dst, size_mb):
@@ -56,7 +76,7 @@ def build_log(src, dst, size_mb):
     body_len = 0
     for off, name in sorted((int(o), n) for n in df.names for o in df.offsets(n)):
         f = df.formats[name]
-        chunk = data[off:off + f.length]
+        chunk = data[off : off + f.length]
         if name in head_types:
             head.append(chunk)
             continue
@@ -102,10 +122,20 @@ def run_driftkf(path):
     log = driftkf.read_log(path)
     n = sum(log.message_counts().values())
     samples = sum(len(c) for c in log.channels.values())
-    print(json.dumps({"first_wall": runs[0][0], "first_cpu": runs[0][1],
-                      "best_wall": min(r[0] for r in runs), "best_cpu": min(r[1] for r in runs),
-                      "messages": n, "samples": samples, "rss_before_mb": rss0 / 1024,
-                      "peak_rss_mb": first_rss / 1024}))
+    print(
+        json.dumps(
+            {
+                "first_wall": runs[0][0],
+                "first_cpu": runs[0][1],
+                "best_wall": min(r[0] for r in runs),
+                "best_cpu": min(r[1] for r in runs),
+                "messages": n,
+                "samples": samples,
+                "rss_before_mb": rss0 / 1024,
+                "peak_rss_mb": first_rss / 1024,
+            }
+        )
+    )
 
 
 def time_pymavlink_types(path):
@@ -141,8 +171,17 @@ def time_pymavlink_all(path, limit_bytes):
 
 
 TLOG_SRC = LOGS / "bruno_20211123-010337.tlog"
-TLOG_TYPES = ["RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "HIGHRES_IMU", "ATTITUDE",
-              "AHRS", "HEARTBEAT", "PARAM_VALUE"]
+TLOG_TYPES = [
+    "RAW_IMU",
+    "SCALED_IMU",
+    "SCALED_IMU2",
+    "SCALED_IMU3",
+    "HIGHRES_IMU",
+    "ATTITUDE",
+    "AHRS",
+    "HEARTBEAT",
+    "PARAM_VALUE",
+]
 
 
 def bench_tlog(size_mb):
@@ -154,11 +193,12 @@ def bench_tlog(size_mb):
         reps = int(np.ceil(size_mb * 1e6 / len(data)))
         with open(big.with_suffix(".tmp"), "wb") as fh:
             for _ in range(reps):
-                fh.write(data)   # receive times restart at each copy: flagged, not a problem
+                fh.write(data)  # receive times restart at each copy: flagged, not a problem
         os.replace(big.with_suffix(".tmp"), big)
     sys.path.insert(0, str(REPO / "src"))
-    import driftkf
     from pymavlink import mavutil
+
+    import driftkf
 
     driftkf.read_log(TLOG_SRC)
     t, c = time.perf_counter(), time.process_time()
@@ -172,10 +212,12 @@ def bench_tlog(size_mb):
         n += 1
     theirs = (time.perf_counter() - t, time.process_time() - c)
     size = big.stat().st_size / 1e6
-    print(f"tlog {big.name} ({size:.1f} MB, {n_ours} packets): driftkf.read_log "
-          f"{ours[0]:.3f} s wall / {ours[1]:.3f} s CPU; pymavlink recv_match(type=[{len(TLOG_TYPES)} "
-          f"types]) {theirs[0]:.2f} s wall / {theirs[1]:.2f} s CPU ({n} messages) -> "
-          f"{theirs[0] / ours[0]:.1f}x wall, {theirs[1] / ours[1]:.1f}x CPU")
+    print(
+        f"tlog {big.name} ({size:.1f} MB, {n_ours} packets): driftkf.read_log "
+        f"{ours[0]:.3f} s wall / {ours[1]:.3f} s CPU; pymavlink recv_match(type=[{len(TLOG_TYPES)} "
+        f"types]) {theirs[0]:.2f} s wall / {theirs[1]:.2f} s CPU ({n} messages) -> "
+        f"{theirs[0] / ours[0]:.1f}x wall, {theirs[1] / ours[1]:.1f}x CPU"
+    )
 
 
 def bench_pathological(src):
@@ -192,8 +234,10 @@ def bench_pathological(src):
         driftkf.read_log(path)
         best = min(_timed(driftkf.read_log, path) for _ in range(5))
         rates[label] = path.stat().st_size / 1e6 / best
-        print(f"read_log {label} ({path.stat().st_size / 1e6:.1f} MB): best of 5 {best:.3f} s "
-              f"({rates[label]:.0f} MB/s)")
+        print(
+            f"read_log {label} ({path.stat().st_size / 1e6:.1f} MB): best of 5 {best:.3f} s "
+            f"({rates[label]:.0f} MB/s)"
+        )
     print(f"pathological / clean throughput: {rates['headers everywhere'] / rates['clean']:.2f}")
 
 
@@ -207,10 +251,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size-mb", type=float, default=110.0)
     ap.add_argument("--src", type=pathlib.Path, default=DEFAULT_SRC)
-    ap.add_argument("--prefix-mb", type=float, default=20.0,
-                    help="prefix on which the all-message pymavlink loop is timed")
-    ap.add_argument("--tlog-mb", type=float, default=24.0,
-                    help="size of the replicated tlog (0: skip the tlog comparison)")
+    ap.add_argument(
+        "--prefix-mb",
+        type=float,
+        default=20.0,
+        help="prefix on which the all-message pymavlink loop is timed",
+    )
+    ap.add_argument(
+        "--tlog-mb",
+        type=float,
+        default=24.0,
+        help="size of the replicated tlog (0: skip the tlog comparison)",
+    )
     ap.add_argument("--child", type=pathlib.Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -225,31 +277,50 @@ def main():
     size = big.stat().st_size
     print(f"log: {big.name}, {size / 1e6:.1f} MB")
 
-    out = subprocess.run([sys.executable, __file__, "--child", str(big)], check=True,
-                         capture_output=True, text=True, env={**os.environ})
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", str(big)],
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**os.environ},
+    )
     d = json.loads(out.stdout.strip().splitlines()[-1])
-    print(f"driftkf.read_log: first run {d['first_wall']:.3f} s wall / {d['first_cpu']:.3f} s CPU, "
-          f"best of 3 {d['best_wall']:.3f} s wall / {d['best_cpu']:.3f} s CPU "
-          f"({size / 1e6 / d['best_wall']:.0f} MB/s; {d['messages']} messages, "
-          f"{d['samples']} channel samples)")
-    print(f"driftkf peak RSS {d['peak_rss_mb']:.0f} MB ({d['rss_before_mb']:.0f} MB after "
-          f"imports and warm-up, so {d['peak_rss_mb'] - d['rss_before_mb']:.0f} MB for reading; "
-          f"the memory-mapped file counts in it)")
+    print(
+        f"driftkf.read_log: first run {d['first_wall']:.3f} s wall / {d['first_cpu']:.3f} s CPU, "
+        f"best of 3 {d['best_wall']:.3f} s wall / {d['best_cpu']:.3f} s CPU "
+        f"({size / 1e6 / d['best_wall']:.0f} MB/s; {d['messages']} messages, "
+        f"{d['samples']} channel samples)"
+    )
+    print(
+        f"driftkf peak RSS {d['peak_rss_mb']:.0f} MB ({d['rss_before_mb']:.0f} MB after "
+        f"imports and warm-up, so {d['peak_rss_mb'] - d['rss_before_mb']:.0f} MB for reading; "
+        f"the memory-mapped file counts in it)"
+    )
 
     tp, cp, n_used = time_pymavlink_types(big)
-    print(f"pymavlink recv_match(type=read_log's {len(USED_TYPES)} types), whole file: "
-          f"{tp:.2f} s wall / {cp:.2f} s CPU ({n_used} messages, {n_used / tp / 1e3:.0f} k msg/s)")
+    print(
+        f"pymavlink recv_match(type=read_log's {len(USED_TYPES)} types), whole file: "
+        f"{tp:.2f} s wall / {cp:.2f} s CPU ({n_used} messages, {n_used / tp / 1e3:.0f} k msg/s)"
+    )
     ta, ca, n_all, psize = time_pymavlink_all(big, int(args.prefix_mb * 1e6))
     scale = size / psize
-    print(f"pymavlink recv_match() every message, {psize / 1e6:.0f} MB prefix: {ta:.2f} s wall / "
-          f"{ca:.2f} s CPU ({n_all / ta / 1e3:.0f} k msg/s, {psize / 1e6 / ta:.1f} MB/s) -> "
-          f"{ta * scale:.1f} s wall for the whole file at that rate")
-    print(f"ratio, same data (pymavlink type loop / driftkf first run): "
-          f"{tp / d['first_wall']:.1f}x wall, {cp / d['first_cpu']:.1f}x CPU")
-    print(f"ratio, same data (pymavlink type loop / driftkf best of 3):  "
-          f"{tp / d['best_wall']:.1f}x wall, {cp / d['best_cpu']:.1f}x CPU")
-    print(f"ratio, plain all-message loop (extrapolated) / driftkf best:  "
-          f"{ta * scale / d['best_wall']:.1f}x wall, {ca * scale / d['best_cpu']:.1f}x CPU")
+    print(
+        f"pymavlink recv_match() every message, {psize / 1e6:.0f} MB prefix: {ta:.2f} s wall / "
+        f"{ca:.2f} s CPU ({n_all / ta / 1e3:.0f} k msg/s, {psize / 1e6 / ta:.1f} MB/s) -> "
+        f"{ta * scale:.1f} s wall for the whole file at that rate"
+    )
+    print(
+        f"ratio, same data (pymavlink type loop / driftkf first run): "
+        f"{tp / d['first_wall']:.1f}x wall, {cp / d['first_cpu']:.1f}x CPU"
+    )
+    print(
+        f"ratio, same data (pymavlink type loop / driftkf best of 3):  "
+        f"{tp / d['best_wall']:.1f}x wall, {cp / d['best_cpu']:.1f}x CPU"
+    )
+    print(
+        f"ratio, plain all-message loop (extrapolated) / driftkf best:  "
+        f"{ta * scale / d['best_wall']:.1f}x wall, {ca * scale / d['best_cpu']:.1f}x CPU"
+    )
     if args.tlog_mb > 0:
         bench_tlog(args.tlog_mb)
     bench_pathological(args.src)

@@ -19,13 +19,17 @@ import pathlib
 import time
 
 HERE = pathlib.Path(__file__).resolve().parent
-DEFAULT_SRC = (pathlib.Path(os.environ.get("DRIFTKF_REAL_DATA", HERE.parent.parent / "shared" / "data"))
-               / "logs" / "bruno_2021-12-08_15-42-00.bin")
+DEFAULT_SRC = (
+    pathlib.Path(os.environ.get("DRIFTKF_REAL_DATA", HERE.parent.parent / "shared" / "data"))
+    / "logs"
+    / "bruno_2021-12-08_15-42-00.bin"
+)
 ONCE = {"FMT", "UNIT", "MULT", "FMTU", "PARM"}
 
 
 def build(src, dst, copies):
     from pymavlink import DFReader
+
     r = DFReader.DFReader_binary(str(src), zero_time_base=True)
     head, body = [], []
     while True:
@@ -60,7 +64,8 @@ def main():
     size = path.stat().st_size / 1e6
 
     import driftkf
-    driftkf.read_log(path)   # warm-up (imports, numba cache)
+
+    driftkf.read_log(path)  # warm-up (imports, numba cache)
     best = float("inf")
     for _ in range(3):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -69,6 +74,7 @@ def main():
     n_ours = sum(log.message_counts().values())
 
     from pymavlink import DFReader
+
     t0 = time.perf_counter()
     r = DFReader.DFReader_text(str(path), zero_time_base=True)
     n_pm, gyro = 0, 0.0

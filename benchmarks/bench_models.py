@@ -76,13 +76,19 @@ def main():
         t_mle, _ = best_of(lambda: ARIMA(y[:n_sl], order=(p, d, q)).fit(), 1)
     t_mle_full = t_mle * y.size / n_sl
     print(f"statsmodels AutoReg OLS AR({p}) on the {z.size} differences: {t_autoreg:.2f} s")
-    print(f"statsmodels ARIMA{(p, d, q)} MLE on {n_sl} samples: {t_mle:.2f} s "
-          f"-> {t_mle_full:.0f} s scaled linearly to {y.size}")
+    print(
+        f"statsmodels ARIMA{(p, d, q)} MLE on {n_sl} samples: {t_mle:.2f} s "
+        f"-> {t_mle_full:.0f} s scaled linearly to {y.size}"
+    )
     print(f"ratio statsmodels ARIMA MLE (scaled) / driftkf auto ARIMA: {t_mle_full / t_arima:.0f}x")
-    print(f"ratio statsmodels AutoReg (order given) / driftkf auto ARIMA (order searched, "
-          f"d tested): {t_autoreg / t_arima:.2f}x")
-    print(f"target: each driftkf fit under 5 s on {y.size} samples: "
-          f"{'met' if max(t_arima, t_wav) < 5 else 'NOT met'} (best of {args.repeat})")
+    print(
+        f"ratio statsmodels AutoReg (order given) / driftkf auto ARIMA (order searched, "
+        f"d tested): {t_autoreg / t_arima:.2f}x"
+    )
+    print(
+        f"target: each driftkf fit under 5 s on {y.size} samples: "
+        f"{'met' if max(t_arima, t_wav) < 5 else 'NOT met'} (best of {args.repeat})"
+    )
 
 
 if __name__ == "__main__":

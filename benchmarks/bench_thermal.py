@@ -26,9 +26,9 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
+from driftkf.logio import read_log  # noqa: E402
 from driftkf.models import ThermalDrift  # noqa: E402
 from driftkf.thermal_log import fit_thermal_log, imu_arrays  # noqa: E402
-from driftkf.logio import read_log  # noqa: E402
 
 DEFAULT = os.path.join(HERE, "_work", "big_1h_400hz_warmup.bin")
 
@@ -37,14 +37,15 @@ def _running_mean(v, w):
     """tempcal_IMU.py's moving_average: the 'valid' part of a w-sample running mean."""
     s = np.cumsum(v)
     s[w:] = s[w:] - s[:-w]
-    return s[w - 1:] / w
+    return s[w - 1 :] / w
 
 
 def tempcal_loop(path, max_messages):
     """tempcal_IMU.py's data collection (IMU messages only), stopped after ``max_messages``."""
     from pymavlink import mavutil
+
     o0 = time.perf_counter()
-    mlog = mavutil.mavlink_connection(path)   # pymavlink indexes the whole file here
+    mlog = mavutil.mavlink_connection(path)  # pymavlink indexes the whole file here
     open_s = time.perf_counter() - o0
     l0 = time.perf_counter()
     axes = ("T", "X", "Y", "Z", "time")
@@ -61,7 +62,10 @@ def tempcal_loop(path, max_messages):
             if imu not in store:
                 store[imu] = {a: np.zeros(0, dtype=float) for a in axes}
         tt = msg.TimeUS * 1.0e-6
-        for store, v in ((acc, (msg.AccX, msg.AccY, msg.AccZ)), (gyr, (msg.GyrX, msg.GyrY, msg.GyrZ))):
+        for store, v in (
+            (acc, (msg.AccX, msg.AccY, msg.AccZ)),
+            (gyr, (msg.GyrX, msg.GyrY, msg.GyrZ)),
+        ):
             d = store[imu]
             d["T"] = np.append(d["T"], msg.T)
             d["X"] = np.append(d["X"], v[0])
@@ -84,8 +88,10 @@ def main(argv=None):
     p.add_argument("--slice", type=int, default=10000, help="IMU messages the reference loop reads")
     args = p.parse_args(argv)
     if not os.path.exists(args.log):
-        print(f"{args.log} not found: run python benchmarks/make_big_log.py --temperature warmup "
-              f"--out {args.log}")
+        print(
+            f"{args.log} not found: run python benchmarks/make_big_log.py --temperature warmup "
+            f"--out {args.log}"
+        )
         return 1
     t0 = time.perf_counter()
     log = read_log(args.log)
@@ -97,17 +103,21 @@ def main(argv=None):
     n_msgs = sum(imu_arrays(log, k)[0].size for k in models)
     driftkf_s = t2 - t0
     print(f"{os.path.basename(args.log)}: {n_msgs} IMU messages, {len(models)} IMUs")
-    print(f"driftkf tempcal fit: read {t1 - t0:.2f} s + fit {t2 - t1:.2f} s = {driftkf_s:.2f} s; "
-          f"held-out selection on {len(prov['segments'])} still segments {t3 - t2:.2f} s "
-          f"(orders {[m.order_.tolist() for m in sel.values()]})")
+    print(
+        f"driftkf tempcal fit: read {t1 - t0:.2f} s + fit {t2 - t1:.2f} s = {driftkf_s:.2f} s; "
+        f"held-out selection on {len(prov['segments'])} still segments {t3 - t2:.2f} s "
+        f"(orders {[m.order_.tolist() for m in sel.values()]})"
+    )
 
     ref, count, open_s, loop_s = tempcal_loop(args.log, args.slice)
     per_msg = loop_s / count
     extrapolated = open_s + per_msg * n_msgs
-    print(f"tempcal_IMU.py-style loop: open (pymavlink indexes the file) {open_s:.2f} s, then "
-          f"{count} messages in {loop_s:.2f} s ({per_msg * 1e6:.1f} us/message); linear "
-          f"extrapolation to {n_msgs} messages: {open_s:.1f} + {per_msg * n_msgs:.0f} = "
-          f"{extrapolated:.0f} s (a lower bound: np.append makes the loop quadratic)")
+    print(
+        f"tempcal_IMU.py-style loop: open (pymavlink indexes the file) {open_s:.2f} s, then "
+        f"{count} messages in {loop_s:.2f} s ({per_msg * 1e6:.1f} us/message); linear "
+        f"extrapolation to {n_msgs} messages: {open_s:.1f} + {per_msg * n_msgs:.0f} = "
+        f"{extrapolated:.0f} s (a lower bound: np.append makes the loop quadratic)"
+    )
     print(f"ratio (extrapolated reference / driftkf): {extrapolated / driftkf_s:.0f}x")
 
     # the same fit on the same slice: coefficients agree
@@ -123,8 +133,10 @@ def main(argv=None):
         t, g, T = (a[:n_k] for a in per_imu[k])
         m = ThermalDrift(method="tempcal").fit(t, g, T)
         diffs.append(np.abs(m.coef_ - ref[k][:, ::-1]).max())
-    print(f"coefficients on the slice, driftkf vs loop: max |difference| {max(diffs):.2e} "
-          f"rad/s/degC^k")
+    print(
+        f"coefficients on the slice, driftkf vs loop: max |difference| {max(diffs):.2e} "
+        f"rad/s/degC^k"
+    )
     return 0
 
 

@@ -27,6 +27,7 @@ DEFAULT_SRC = HERE.parent.parent / "shared" / "data" / "ulog" / "px4_sample.ulg"
 
 def build(src, dst, copies):
     from pyulog import ULog
+
     u = ULog(str(src))
     span = u.last_timestamp - u.start_timestamp + 1
     for d in u.data_list:

@@ -33,8 +33,18 @@ sys.path.insert(0, SRC)
 
 def run_driftkf(log, origins, horizons):
     env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    cmd = [sys.executable, "-m", "driftkf", "validate", log, "--horizons", horizons,
-           "--origins", str(origins), "--json"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "driftkf",
+        "validate",
+        log,
+        "--horizons",
+        horizons,
+        "--origins",
+        str(origins),
+        "--json",
+    ]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
@@ -52,22 +62,42 @@ def run_reference(log, origins_s, n_timed=3):
     from driftkf.correction._log_input import load_log_input
     from driftkf.correction._validation import _Protocol
     from driftkf.kalman import batch_filter
+
     li = load_log_input(log)
     proto = _Protocol(li, "ATT", [10.0], 10, None, None)
     imu = proto.imus[0]
     t_ref, z, r_att = proto.measurements(imu)
     models, _ = proto.fit_models(imu, "gm")
     ch = imu.channels[0]
-    plan, m, zs = attitude_axis_filter(imu.grid, imu.times, t_ref, z[:, 0], float(r_att[0]),
-                                       ch, models["x"], proto.segments)
+    plan, m, zs = attitude_axis_filter(
+        imu.grid, imu.times, t_ref, z[:, 0], float(r_att[0]), ch, models["x"], proto.segments
+    )
     picks = np.asarray(origins_s)[np.linspace(0, len(origins_s) - 1, n_timed).astype(int)]
-    batch_filter(zs[:1000], F=m["F"], H=np.atleast_2d(m["Hm"]), Q=m["Q"], R=m["R"],
-                 x0=m["x0"], P0=m["P0"], store="readout", readout=m["readout"])  # compile
+    batch_filter(
+        zs[:1000],
+        F=m["F"],
+        H=np.atleast_2d(m["Hm"]),
+        Q=m["Q"],
+        R=m["R"],
+        x0=m["x0"],
+        P0=m["P0"],
+        store="readout",
+        readout=m["readout"],
+    )  # compile
     t0 = time.perf_counter()
     for o in picks:
         s = int(imu.grid.slots[np.searchsorted(imu.times, o, side="right") - 1])
-        batch_filter(zs[:s + 1], F=m["F"], H=np.atleast_2d(m["Hm"]), Q=m["Q"], R=m["R"],
-                     x0=m["x0"], P0=m["P0"], store="readout", readout=m["readout"])
+        batch_filter(
+            zs[: s + 1],
+            F=m["F"],
+            H=np.atleast_2d(m["Hm"]),
+            Q=m["Q"],
+            R=m["R"],
+            x0=m["x0"],
+            P0=m["P0"],
+            store="readout",
+            readout=m["readout"],
+        )
     return (time.perf_counter() - t0) / n_timed
 
 
@@ -78,8 +108,9 @@ def main(argv=None):
     p.add_argument("--horizons", default="10,30,60")
     args = p.parse_args(argv)
     if not os.path.exists(args.log):
-        subprocess.run([sys.executable, os.path.join(HERE, "make_big_log.py"), "--out",
-                        args.log], check=True)
+        subprocess.run(
+            [sys.executable, os.path.join(HERE, "make_big_log.py"), "--out", args.log], check=True
+        )
     wall, cpu, rss, doc, cmd = run_driftkf(args.log, args.origins, args.horizons)
     entry = doc["logs"][0]
     methods = sorted({r["method"] for r in entry["results"] if r["value"] is not None})
@@ -91,9 +122,11 @@ def main(argv=None):
     per_origin = run_reference(args.log, entry["origins_s"])
     passes = len(entry["origins_s"]) * 3 * n_imus * len(filter_methods)
     ref = per_origin * passes
-    print(f"reference: batch_filter re-run from the start for each origin: {per_origin:.2f} s "
-          f"per origin and axis (gm), x {passes} (origins x axes x filter methods) = "
-          f"{ref:.0f} s for the filters alone; driftkf's whole run is {ref / wall:.0f}x faster")
+    print(
+        f"reference: batch_filter re-run from the start for each origin: {per_origin:.2f} s "
+        f"per origin and axis (gm), x {passes} (origins x axes x filter methods) = "
+        f"{ref:.0f} s for the filters alone; driftkf's whole run is {ref / wall:.0f}x faster"
+    )
     return 0
 
 

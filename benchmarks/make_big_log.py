@@ -36,15 +36,25 @@ SEED = 5
 
 def spec(imu):
     return {
-        "seed": SEED + imu, "duration": 3000.0,
-        "sensor": {"fs": FS, "noise_density": sim.noise_density(0.01, "deg/s/sqrt(Hz)"),
-                   "accel_noise": 0.05},
+        "seed": SEED + imu,
+        "duration": 3000.0,
+        "sensor": {
+            "fs": FS,
+            "noise_density": sim.noise_density(0.01, "deg/s/sqrt(Hz)"),
+            "accel_noise": 0.05,
+        },
         "calibration": {"duration": 600.0},
         "motion": {"kind": "flight", "start": 0.0, "turns": 70, "hover": 20.0},
-        "drift": [{"kind": "gauss_markov", "sigma": sim.bias_instability(40.0 + 10 * imu, "deg/h"),
-                   "tau": 100.0},
-                  {"kind": "random_walk", "K": sim.rate_random_walk(50.0, "deg/h/sqrt(h)")}],
-        "reference": {"kind": "heading", "sigma": 0.01}, "outage": [],
+        "drift": [
+            {
+                "kind": "gauss_markov",
+                "sigma": sim.bias_instability(40.0 + 10 * imu, "deg/h"),
+                "tau": 100.0,
+            },
+            {"kind": "random_walk", "K": sim.rate_random_walk(50.0, "deg/h/sqrt(h)")},
+        ],
+        "reference": {"kind": "heading", "sigma": 0.01},
+        "outage": [],
     }
 
 
@@ -65,8 +75,14 @@ def main(argv=None):
         if args.temperature == "warmup":
             temperature = sim.temperature_profile(r.t, start=10.0 + k, end=45.0 - k, tau=900.0)
             gyro = gyro + true_curve(k, temperature)
-        imus.append({"t": t, "gyro": gyro.astype(np.float32), "accel": r.accel.astype(np.float32),
-                     "temperature": temperature})
+        imus.append(
+            {
+                "t": t,
+                "gyro": gyro.astype(np.float32),
+                "accel": r.accel.astype(np.float32),
+                "temperature": temperature,
+            }
+        )
         drifts.append(r.drift_true[::40].copy())
         if att is None:
             eul = np.degrees(r.attitude_true[::40].as_euler("ZYX"))
@@ -77,8 +93,10 @@ def main(argv=None):
     t2 = time.perf_counter()
     truth = os.path.splitext(args.out)[0] + "_truth.npz"
     np.savez_compressed(truth, t=att["t"], drift0=drifts[0], drift1=drifts[1], units="rad/s")
-    print(f"{args.out}: {size / 1e6:.1f} MB, {t.size} samples x 2 IMUs; "
-          f"simulation {t1 - t0:.1f} s, writer {t2 - t1:.1f} s ({size / 1e6 / (t2 - t1):.0f} MB/s)")
+    print(
+        f"{args.out}: {size / 1e6:.1f} MB, {t.size} samples x 2 IMUs; "
+        f"simulation {t1 - t0:.1f} s, writer {t2 - t1:.1f} s ({size / 1e6 / (t2 - t1):.0f} MB/s)"
+    )
     return 0
 
 

@@ -13,11 +13,16 @@ from collections import defaultdict
 import numpy as np
 
 DEG = math.pi / 180.0
-TLOG_IMUS = {"RAW_IMU": 1e-3, "SCALED_IMU": 1e-3, "SCALED_IMU2": 1e-3, "SCALED_IMU3": 1e-3,
-             "HIGHRES_IMU": 1.0}
+TLOG_IMUS = {
+    "RAW_IMU": 1e-3,
+    "SCALED_IMU": 1e-3,
+    "SCALED_IMU2": 1e-3,
+    "SCALED_IMU3": 1e-3,
+    "HIGHRES_IMU": 1.0,
+}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def reference(path):
     path = str(path)
     if path.lower().endswith(".tlog"):
@@ -39,8 +44,10 @@ def _dataflash_reference(path):
         k += 1
         msgs[m.get_type()].append(m)
     formats = {f.name: f for f in conn.formats.values()}
-    columns = {name: {c: [getattr(m, c) for m in ms] for c in formats[name].columns}
-               for name, ms in msgs.items()}
+    columns = {
+        name: {c: [getattr(m, c) for m in ms] for c in formats[name].columns}
+        for name, ms in msgs.items()
+    }
     channels = {}  # name -> (raw times in s on the log clock, values)
 
     def time_of(name, col=None):
@@ -70,8 +77,14 @@ def _dataflash_reference(path):
             add_imu(name, ("T",))
     add_imu("GYR", ("GyrX", "GyrY", "GyrZ"), "SampleUS")
     _isb_reference(msgs, channels)
-    return {"kind": "dataflash", "msgs": msgs, "columns": columns, "formats": formats,
-            "channels": channels, "params": dict(conn.params)}
+    return {
+        "kind": "dataflash",
+        "msgs": msgs,
+        "columns": columns,
+        "formats": formats,
+        "channels": channels,
+        "params": dict(conn.params),
+    }
 
 
 def _isb_reference(msgs, channels):
@@ -92,8 +105,9 @@ def _isb_reference(msgs, channels):
         for axis, col in zip("xyz", kind):
             data = getattr(m, axis)
             t, v = out[f"ISBD[{h.instance}].{col}"]
-            t.extend(h.SampleUS * 1e-6 + (m.seqno * len(data) + k) / h.smp_rate
-                     for k in range(len(data)))
+            t.extend(
+                h.SampleUS * 1e-6 + (m.seqno * len(data) + k) / h.smp_rate for k in range(len(data))
+            )
             v.extend(x / h.mul for x in data)
     for name, (t, v) in out.items():
         channels[name] = (np.array(t), np.array(v))
@@ -147,12 +161,22 @@ def _tlog_reference(path):
             sel = np.array([x == i for x in ids])
             label = name if len(set(ids)) == 1 else f"{name}[{i}]"
             for c in ("xgyro", "ygyro", "zgyro"):
-                channels[f"{label}.{c}"] = (t[sel], np.array([getattr(m, c) for m in ms])[sel] * scale)
+                channels[f"{label}.{c}"] = (
+                    t[sel],
+                    np.array([getattr(m, c) for m in ms])[sel] * scale,
+                )
             for c in ("xacc", "yacc", "zacc"):
                 g = 9.80665e-3 if scale == 1e-3 else 1.0
                 channels[f"{label}.{c}"] = (t[sel], np.array([getattr(m, c) for m in ms])[sel] * g)
-    return {"kind": "tlog", "msgs": msgs, "channels": channels, "first_time": first,
-            "params": params, "bad": bad, "counts": counts}
+    return {
+        "kind": "tlog",
+        "msgs": msgs,
+        "channels": channels,
+        "first_time": first,
+        "params": params,
+        "bad": bad,
+        "counts": counts,
+    }
 
 
 def dump_text(src, dst, precision="repr"):
@@ -178,8 +202,10 @@ def dump_text(src, dst, precision="repr"):
             m = r.recv_msg()
             if m is None:
                 break
-            fields = [precision % v if isinstance(v, float) and precision != "repr" else str(v)
-                      for v in (getattr(m, c) for c in m.fmt.columns)]
+            fields = [
+                precision % v if isinstance(v, float) and precision != "repr" else str(v)
+                for v in (getattr(m, c) for c in m.fmt.columns)
+            ]
             lines.append(", ".join([m.get_type()] + fields))
     finally:
         if tmp is not None:

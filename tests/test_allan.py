@@ -12,8 +12,12 @@ import scipy.stats
 from numpy.testing import assert_allclose
 
 from driftkf import InputError, allan_variance, noise_coefficients, plot_allan, wavelet_variance
-from driftkf.allan import (AllanVariance, _edf_overlapping_avar, biweight_tuning_constant,
-                           haar_modwt_coefficients)
+from driftkf.allan import (
+    AllanVariance,
+    _edf_overlapping_avar,
+    biweight_tuning_constant,
+    haar_modwt_coefficients,
+)
 
 DEG2 = (math.pi / 180.0) ** 2
 
@@ -34,8 +38,9 @@ def _reference(real_data, name):
 def test_allan_variance_equals_published_avar(real_data, adis, axis):
     gyro, fs = adis
     ref = _reference(real_data, "adis16405_run1_allan_variance.csv")
-    av = allan_variance(gyro[:, "xyz".index(axis)], fs, taus=ref["tau_s"], units="deg/s",
-                        convention="avar-r")
+    av = allan_variance(
+        gyro[:, "xyz".index(axis)], fs, taus=ref["tau_s"], units="deg/s", convention="avar-r"
+    )
     assert_allclose(av.taus, ref["tau_s"], rtol=1e-12)
     assert_allclose(av.avar, ref[f"avar_{axis}"] * DEG2, rtol=1e-9, atol=0)
 
@@ -49,7 +54,7 @@ def test_standard_convention_differs_from_avar_r_by_one_pair(real_data, adis, ax
     ref = _reference(real_data, "adis16405_run1_allan_variance.csv")
     av = allan_variance(gyro[:, "xyz".index(axis)], fs, taus=ref["tau_s"], units="deg/s")
     M = av.n_terms
-    assert np.all(M == gyro.shape[0] - 2 * av.m + 1)
+    assert np.all(gyro.shape[0] - 2 * av.m + 1 == M)
     assert_allclose(av.avar, ref[f"avar_{axis}"] * DEG2, rtol=20.0 / M.min())
     assert not np.allclose(av.avar, ref[f"avar_{axis}"] * DEG2, rtol=1e-9, atol=0)
 
@@ -69,14 +74,16 @@ def test_wavelet_variance_equals_published_wv(real_data, adis, axis):
 # ---- estimator definitions against independent computations --------------------------------
 def _naive_oavar(y, m):
     """Mean over all overlapping pairs of adjacent m-sample means (direct loop)."""
-    means = np.array([y[k:k + m].mean() for k in range(y.size - m + 1)])
+    means = np.array([y[k : k + m].mean() for k in range(y.size - m + 1)])
     d = means[m:] - means[:-m]
     return 0.5 * np.mean(d * d)
 
 
 @pytest.mark.parametrize("m", [1, 2, 3, 7, 16, 50])
 def test_allan_variance_equals_direct_definition(m):
-    y = np.random.default_rng(3).normal(size=300).cumsum() * 0.01 + np.random.default_rng(4).normal(size=300)
+    y = np.random.default_rng(3).normal(size=300).cumsum() * 0.01 + np.random.default_rng(4).normal(
+        size=300
+    )
     av = allan_variance(y, 10.0, taus=[m / 10.0])
     assert_allclose(av.avar[0], _naive_oavar(y, m), rtol=1e-11)
 
@@ -84,7 +91,7 @@ def test_allan_variance_equals_direct_definition(m):
 def test_wavelet_coefficients_equal_explicit_haar_filter():
     y = np.random.default_rng(5).normal(size=257)
     for j in (1, 2, 3, 5):
-        L = 2 ** j
+        L = 2**j
         h = np.r_[np.full(L // 2, 1.0 / L), np.full(L // 2, -1.0 / L)]
         expected = np.convolve(y, h, mode="valid")
         assert_allclose(haar_modwt_coefficients(y, j), expected, rtol=1e-10, atol=1e-14)
@@ -99,9 +106,9 @@ def test_wavelet_variance_is_half_allan_variance_at_half_the_width():
 
 def test_white_noise_allan_variance_is_sigma2_over_m_within_its_interval():
     sigma, fs = 0.01, 200.0
-    y = np.random.default_rng(7).normal(0, sigma, 2 ** 18)
+    y = np.random.default_rng(7).normal(0, sigma, 2**18)
     av = allan_variance(y, fs, noise="white-fm", alpha=1e-4)
-    theory = sigma ** 2 / av.m
+    theory = sigma**2 / av.m
     assert np.all((av.ci_low < theory) & (theory < av.ci_high))
     # and the chi-square interval is not vacuous: at m = 1 it is tight
     assert av.ci_high[0] / av.ci_low[0] < 1.05
@@ -110,11 +117,17 @@ def test_white_noise_allan_variance_is_sigma2_over_m_within_its_interval():
 def test_edf_formulas_by_hand():
     # Riley Table 5, white FM, N = 1001 phase points, m = 10:
     # (3 * 1000 / 20 - 2 * 999 / 1001) * 400 / 405 = 146.1521...
-    assert_allclose(_edf_overlapping_avar("white-fm", 1001, 10),
-                    (150.0 - 1998.0 / 1001.0) * 400.0 / 405.0, rtol=1e-14)
+    assert_allclose(
+        _edf_overlapping_avar("white-fm", 1001, 10),
+        (150.0 - 1998.0 / 1001.0) * 400.0 / 405.0,
+        rtol=1e-14,
+    )
     # random-walk FM: (N - 2)/(m (N - 3)^2) ((N - 1)^2 - 3 m (N - 1) + 4 m^2), N = 101, m = 5
-    assert_allclose(_edf_overlapping_avar("rw-fm", 101, 5),
-                    99.0 / (5 * 98.0 ** 2) * (100.0 ** 2 - 1500.0 + 100.0), rtol=1e-14)
+    assert_allclose(
+        _edf_overlapping_avar("rw-fm", 101, 5),
+        99.0 / (5 * 98.0**2) * (100.0**2 - 1500.0 + 100.0),
+        rtol=1e-14,
+    )
 
 
 def test_octave_and_all_taus():
@@ -129,7 +142,7 @@ def test_octave_and_all_taus():
 # ---- robust wavelet variance ---------------------------------------------------------------
 def test_robust_wv_resists_outliers_and_agrees_on_clean_data():
     rng = np.random.default_rng(9)
-    y = rng.normal(0, 1.0, 2 ** 15)
+    y = rng.normal(0, 1.0, 2**15)
     clean = wavelet_variance(y, 1.0, levels=6)
     robust_clean = wavelet_variance(y, 1.0, levels=6, robust=True)
     # consistent for Gaussian data: within a few standard errors (eff 0.6 widens them)
@@ -146,8 +159,9 @@ def test_robust_wv_resists_outliers_and_agrees_on_clean_data():
     # ... and far closer to the clean value than the classical estimate while under a
     # fifth of the coefficients are touched (levels 1-4; at 5-6 a third and more are)
     r, c = robust.variance[:4], classical.variance[:4]
-    assert np.all(np.abs(np.log(r / clean.variance[:4]))
-                  < 0.25 * np.abs(np.log(c / clean.variance[:4])))
+    assert np.all(
+        np.abs(np.log(r / clean.variance[:4])) < 0.25 * np.abs(np.log(c / clean.variance[:4]))
+    )
 
 
 def test_robust_wv_efficiency_is_the_requested_one():
@@ -166,16 +180,28 @@ def test_robust_wv_efficiency_is_the_requested_one():
 
 # ---- noise coefficients ------------------------------------------------------------------
 def _exact_curve(taus, avar):
-    n = 10 ** 9
+    n = 10**9
     big = np.full(taus.size, 1e9)
-    return AllanVariance(taus, np.rint(taus * 100).astype(int), avar, big.astype(int), big,
-                         avar, avar, ["white-fm"] * taus.size, 100.0, n, "standard", 0.3173)
+    return AllanVariance(
+        taus,
+        np.rint(taus * 100).astype(int),
+        avar,
+        big.astype(int),
+        big,
+        avar,
+        avar,
+        ["white-fm"] * taus.size,
+        100.0,
+        n,
+        "standard",
+        0.3173,
+    )
 
 
 def test_slope_method_reads_N_and_K_off_an_exact_curve():
     N, K = 1e-3, 1e-6
     taus = 2.0 ** np.arange(-6, 16)
-    coef = noise_coefficients(_exact_curve(taus, N ** 2 / taus + K ** 2 * taus / 3))
+    coef = noise_coefficients(_exact_curve(taus, N**2 / taus + K**2 * taus / 3))
     # the other term adds a little inside each region; 3 % covers it
     assert_allclose(coef["N"].value, N, rtol=0.03)
     assert_allclose(coef["K"].value, K, rtol=0.03)
@@ -186,7 +212,7 @@ def test_slope_method_reads_N_and_K_off_an_exact_curve():
 def test_slope_method_Q_B_R_on_exact_curves():
     taus = 2.0 ** np.arange(-6, 12)
     Q, R = 1e-5, 1e-7
-    coef = noise_coefficients(_exact_curve(taus, 3 * Q ** 2 / taus ** 2 + R ** 2 * taus ** 2 / 2))
+    coef = noise_coefficients(_exact_curve(taus, 3 * Q**2 / taus**2 + R**2 * taus**2 / 2))
     assert_allclose(coef["Q"].value, Q, rtol=0.03)
     assert_allclose(coef["R"].value, R, rtol=0.03)
     B = 2e-4
@@ -196,7 +222,7 @@ def test_slope_method_Q_B_R_on_exact_curves():
 
 def test_noise_coefficients_on_simulated_white_plus_random_walk():
     rng = np.random.default_rng(11)
-    fs, n = 100.0, 2 ** 20
+    fs, n = 100.0, 2**20
     N, K = 2e-3, 4e-5  # rad/sqrt(s), rad/s/sqrt(s)
     y = rng.normal(0, N * math.sqrt(fs), n) + np.cumsum(rng.normal(0, K / math.sqrt(fs), n))
     coef = noise_coefficients(allan_variance(y, fs))
@@ -216,17 +242,20 @@ def test_plot_writes_png_and_refuses_existing(tmp_path):
 
 
 # ---- bad input ------------------------------------------------------------------------------
-@pytest.mark.parametrize("y, kw, match", [
-    ([1.0, np.nan, 2.0, 3.0, 4.0], {}, "NaN"),
-    (np.ones(100), {}, "constant"),
-    ([1.0, 2.0], {}, "at least"),
-    (np.arange(100.0), {"taus": "decade"}, "taus"),
-    (np.arange(100.0), {"taus": [0.015]}, "whole number"),
-    (np.arange(100.0), {"taus": [60.0]}, "too long"),
-    (np.arange(100.0), {"convention": "nist"}, "convention"),
-    (np.arange(100.0), {"noise": "pink"}, "noise"),
-    (np.arange(100.0), {"units": "furlong/s"}, "unit"),
-])
+@pytest.mark.parametrize(
+    "y, kw, match",
+    [
+        ([1.0, np.nan, 2.0, 3.0, 4.0], {}, "NaN"),
+        (np.ones(100), {}, "constant"),
+        ([1.0, 2.0], {}, "at least"),
+        (np.arange(100.0), {"taus": "decade"}, "taus"),
+        (np.arange(100.0), {"taus": [0.015]}, "whole number"),
+        (np.arange(100.0), {"taus": [60.0]}, "too long"),
+        (np.arange(100.0), {"convention": "nist"}, "convention"),
+        (np.arange(100.0), {"noise": "pink"}, "noise"),
+        (np.arange(100.0), {"units": "furlong/s"}, "unit"),
+    ],
+)
 def test_allan_bad_input(y, kw, match):
     with pytest.raises(InputError, match=match):
         allan_variance(y, 1.0, **kw)
@@ -248,7 +277,9 @@ def test_allan_deviation_equals_allantools():
     # allantools (if installed; pyproject's "bench" extra) is an independent implementation
     # of the standard overlapping ADEV (Riley's Handbook): the same numbers to rounding.
     allantools = pytest.importorskip("allantools")
-    y = np.random.default_rng(13).normal(size=20000).cumsum() * 1e-3 + np.random.default_rng(14).normal(size=20000)
+    y = np.random.default_rng(13).normal(size=20000).cumsum() * 1e-3 + np.random.default_rng(
+        14
+    ).normal(size=20000)
     av = allan_variance(y, 50.0)
     taus, adev, _, n = allantools.oadev(y, rate=50.0, data_type="freq", taus=av.taus)
     assert_allclose(taus, av.taus, rtol=1e-12)
@@ -257,7 +288,7 @@ def test_allan_deviation_equals_allantools():
 
 
 # ---- coefficient intervals, resolved regions, upper bounds ---------------------------------
-def _white_plus_rw(seed, n=2 ** 18, fs=100.0, N=2e-3, K=4e-5):
+def _white_plus_rw(seed, n=2**18, fs=100.0, N=2e-3, K=4e-5):
     rng = np.random.default_rng(seed)
     return rng.normal(0, N * math.sqrt(fs), n) + np.cumsum(rng.normal(0, K / math.sqrt(fs), n))
 
@@ -267,7 +298,7 @@ def test_coefficient_intervals_equal_allantools_chi_square_with_its_edf():
     region's best point and its ``confidence_interval`` at 95%."""
     import allantools
 
-    fs, n = 100.0, 2 ** 18
+    fs, n = 100.0, 2**18
     y = _white_plus_rw(1, n=n, fs=fs)
     av = allan_variance(y, fs)
     coef = noise_coefficients(av)
@@ -308,7 +339,7 @@ def test_N_interval_covers_the_truth_and_K_is_resolved_or_bounded_over_seeds():
 
 
 def test_pure_white_noise_gives_bounds_not_K_R_or_B():
-    y = np.random.default_rng(21).normal(0, 1e-3, 2 ** 17)
+    y = np.random.default_rng(21).normal(0, 1e-3, 2**17)
     av = allan_variance(y, 100.0)
     coef = noise_coefficients(av)
     assert coef["N"].resolved
@@ -317,8 +348,13 @@ def test_pure_white_noise_gives_bounds_not_K_R_or_B():
         assert t.value is None and t.upper_bound is not None and t.note
     assert "still falling" in coef["B"].note
     # the bound is the test-local one: min over usable tau of the upper 95% bound / f(tau)
-    edf = np.min([[_edf_overlapping_avar(nz, av.n + 1, int(m)) for m in av.m]
-                  for nz in ("white-pm", "white-fm", "flicker-fm", "rw-fm")], axis=0)
+    edf = np.min(
+        [
+            [_edf_overlapping_avar(nz, av.n + 1, int(m)) for m in av.m]
+            for nz in ("white-pm", "white-fm", "flicker-fm", "rw-fm")
+        ],
+        axis=0,
+    )
     ok = edf >= 5.0
     hi = np.sqrt(av.avar * edf / scipy.stats.chi2.ppf(0.025, edf))
     expect = np.min(hi[ok] / np.sqrt(av.taus[ok] / 3.0))
@@ -335,8 +371,20 @@ def test_K_from_one_or_two_noisy_points_is_an_upper_bound():
     m = taus.astype(int)
     edf = np.array([_edf_overlapping_avar("rw-fm", n + 1, k) for k in m])
     assert 5 < edf[-1] < 7 and edf[-2] < 35
-    av = AllanVariance(taus, m, avar, n - 2 * m + 1, edf, avar, avar, ["white-fm"] * m.size, 1.0,
-                       n, "standard", 0.3173)
+    av = AllanVariance(
+        taus,
+        m,
+        avar,
+        n - 2 * m + 1,
+        edf,
+        avar,
+        avar,
+        ["white-fm"] * m.size,
+        1.0,
+        n,
+        "standard",
+        0.3173,
+    )
     k = noise_coefficients(av)["K"]
     assert k.n_points >= 2 and k.slope_ci is not None
     assert k.value is None and k.upper_bound is not None and "not resolved" in k.note
@@ -344,8 +392,20 @@ def test_K_from_one_or_two_noisy_points_is_an_upper_bound():
     # the same shape known 100 times better is resolved, and K read off it
     n2 = 100 * n
     m2 = m * 1
-    av2 = AllanVariance(taus, m2, avar, n2 - 2 * m2 + 1, edf, avar, avar, ["white-fm"] * m.size,
-                        1.0, n2, "standard", 0.3173)
+    av2 = AllanVariance(
+        taus,
+        m2,
+        avar,
+        n2 - 2 * m2 + 1,
+        edf,
+        avar,
+        avar,
+        ["white-fm"] * m.size,
+        1.0,
+        n2,
+        "standard",
+        0.3173,
+    )
     k2 = noise_coefficients(av2)["K"]
     assert k2.resolved
     # on the two points of slope +1/2 the fixed-slope line passes through both

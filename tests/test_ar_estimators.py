@@ -1,6 +1,5 @@
 """Pure-AR estimators against statsmodels, and one-pass order selection."""
 
-
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -20,8 +19,7 @@ AR_CASES = {
 
 def sample(ar, n=3000, seed=0, offset=2.5):
     rng = np.random.default_rng(seed)
-    x = arma_generate_sample(np.r_[1.0, -np.asarray(ar)], [1.0], n,
-                             distrvs=rng.standard_normal)
+    x = arma_generate_sample(np.r_[1.0, -np.asarray(ar)], [1.0], n, distrvs=rng.standard_normal)
     return x + offset
 
 
@@ -45,7 +43,7 @@ def test_yule_walker_equals_statsmodels(name):
     res = ar_yule_walker(x, len(ar))
     rho, sigma = yule_walker(x, order=len(ar), method="mle", result_object=False)
     assert_allclose(res.params, rho, rtol=1e-10, atol=1e-12)
-    assert_allclose(res.sigma2, sigma ** 2, rtol=1e-10)
+    assert_allclose(res.sigma2, sigma**2, rtol=1e-10)
 
 
 @pytest.mark.parametrize("name", sorted(AR_CASES))
@@ -76,7 +74,7 @@ def test_ols_order_selection_equals_refits_on_common_sample():
     refs = []
     for p in range(max_order + 1):
         # statsmodels' ar_select_order convention: all orders on x[max_order:]
-        fit = AutoReg(xc[max_order - p:], lags=p, trend="n").fit()
+        fit = AutoReg(xc[max_order - p :], lags=p, trend="n").fit()
         refs.append(fit.aic)
     assert_allclose(table, refs, rtol=1e-9)
     assert order == int(np.argmin(refs))

@@ -16,17 +16,38 @@ from driftkf.models import differences_from_levels, levels_from_differences
 
 # The paper's eq. (4): AR(16) on the levels with its intercept (METHOD.md).
 PAPER_INTERCEPT = 0.0029
-PAPER_LEVELS = np.array([0.2997, 0.14496, 0.13799, -0.10757, -0.042046, 0.020433, -0.023312,
-                         0.016167, 0.10329, 0.077241, 0.062641, 0.027448, -0.081581, 0.15623,
-                         0.069783, 0.13863])
+PAPER_LEVELS = np.array(
+    [
+        0.2997,
+        0.14496,
+        0.13799,
+        -0.10757,
+        -0.042046,
+        0.020433,
+        -0.023312,
+        0.016167,
+        0.10329,
+        0.077241,
+        0.062641,
+        0.027448,
+        -0.081581,
+        0.15623,
+        0.069783,
+        0.13863,
+    ]
+)
 
 SCALE = 1e-4  # rad/s: the size of a MEMS gyro drift at 1 s
 
 
 def simulate(ar, ma, d, n, seed, mean=0.0):
     rng = np.random.default_rng(seed)
-    w = arma_generate_sample(np.r_[1.0, -np.asarray(ar, float)], np.r_[1.0, np.asarray(ma, float)],
-                             n + d, distrvs=rng.standard_normal)
+    w = arma_generate_sample(
+        np.r_[1.0, -np.asarray(ar, float)],
+        np.r_[1.0, np.asarray(ma, float)],
+        n + d,
+        distrvs=rng.standard_normal,
+    )
     y = w + mean
     for _ in range(d):
         y = np.cumsum(y)
@@ -34,6 +55,7 @@ def simulate(ar, ma, d, n, seed, mean=0.0):
 
 
 # ---- the paper's eq. (4) ---------------------------------------------------------------------
+
 
 def test_paper_levels_round_trip_to_1e12():
     ar, mean, defects = differences_from_levels(PAPER_LEVELS, PAPER_INTERCEPT, d=1)
@@ -74,7 +96,7 @@ def test_levels_of_fitted_model_reproduce_its_forecast(d):
     assert lev.coefs.size == 2 + d
     assert_allclose(lev.coefs.sum(), 1.0, atol=1e-12)  # d unit roots: A(1) = 0
     # iterate the levels recursion of eq. (4) on the tail of the fit data
-    hist = list(m.y_tail_[-(2 + d):])
+    hist = list(m.y_tail_[-(2 + d) :])
     out = []
     for _ in range(8):
         nxt = lev.intercept + np.dot(lev.coefs, hist[::-1][: lev.coefs.size])
@@ -85,20 +107,24 @@ def test_levels_of_fitted_model_reproduce_its_forecast(d):
 
 # ---- parameters recovered (acceptance) ---------------------------------------------------------
 
-@pytest.mark.parametrize("ar,ma,d,seed", [
-    ([0.6], [], 0, 11),
-    ([0.5, -0.3, 0.2], [], 1, 12),
-    ([0.4, 0.3], [], 1, 13),
-    ([0.7], [0.4], 1, 14),
-    ([0.5, 0.2], [-0.3], 1, 15),
-])
+
+@pytest.mark.parametrize(
+    "ar,ma,d,seed",
+    [
+        ([0.6], [], 0, 11),
+        ([0.5, -0.3, 0.2], [], 1, 12),
+        ([0.4, 0.3], [], 1, 13),
+        ([0.7], [0.4], 1, 14),
+        ([0.5, 0.2], [-0.3], 1, 15),
+    ],
+)
 def test_simulated_parameters_recovered_within_3_se(ar, ma, d, seed):
     y = simulate(ar, ma, d, 6000, seed)
     m = ARIMADrift(order=(len(ar), d, len(ma))).fit(y, fs=1.0)
     est = np.r_[m.ar_, m.ma_]
     true = np.r_[ar, ma]
     assert np.all(np.abs(est - true) < 3 * m.bse_), (est, true, m.bse_)
-    assert_allclose(m.sigma2_, SCALE ** 2, rtol=0.06)
+    assert_allclose(m.sigma2_, SCALE**2, rtol=0.06)
     assert m.adequacy_["stationary"] and m.adequacy_["invertible"]
 
 
@@ -124,6 +150,7 @@ def test_estimators_agree_on_long_series(method):
 
 # ---- forecasts ----------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("order", [(3, 0, 0), (2, 1, 0), (2, 1, 1), (1, 2, 0)])
 def test_forecast_equals_statsmodels_with_same_parameters(order):
     p, d, q = order
@@ -134,7 +161,8 @@ def test_forecast_equals_statsmodels_with_same_parameters(order):
         warnings.simplefilter("ignore")
         # statsmodels' filter loses accuracy at the 1e-4 scale of a drift: run it at unit scale
         ref = SARIMAX(w / SCALE, order=(p, 0, q), trend="n").smooth(
-            np.r_[m.ar_, m.ma_, m.sigma2_ / SCALE ** 2])
+            np.r_[m.ar_, m.ma_, m.sigma2_ / SCALE**2]
+        )
     z = ref.forecast(12) * SCALE + m.mean_
     for j in range(d - 1, -1, -1):  # undo the differencing
         z = np.diff(y, n=j)[-1] + np.cumsum(z)
@@ -159,7 +187,7 @@ def test_forecast_from_history_reads_nothing_after_it():
     origin = 2500
     f = m.forecast(10, history=y[: origin + 1])
     changed = y.copy()
-    changed[origin + 1:] += 1.0
+    changed[origin + 1 :] += 1.0
     assert_allclose(m.forecast_origins(changed, [origin], 10)[0], f, rtol=0, atol=0)
     assert_allclose(m.forecast_origins(y, [origin, 2700], 10)[0], f, rtol=1e-12)
 
@@ -187,6 +215,7 @@ def test_summary_states_units_and_adequacy():
 
 
 # ---- bad input ------------------------------------------------------------------------------------
+
 
 def test_bad_input_raises_documented_errors():
     rng = np.random.default_rng(0)
@@ -221,10 +250,14 @@ def test_bad_input_raises_documented_errors():
 
 # ---- property: the two forms convert both ways for any stationary AR ----------------------------
 
+
 @settings(max_examples=60, deadline=None)
-@given(roots=st.lists(st.floats(1.2, 5.0), min_size=1, max_size=6),
-       signs=st.lists(st.booleans(), min_size=6, max_size=6),
-       mean=st.floats(-1e-3, 1e-3), d=st.integers(1, 2))
+@given(
+    roots=st.lists(st.floats(1.2, 5.0), min_size=1, max_size=6),
+    signs=st.lists(st.booleans(), min_size=6, max_size=6),
+    mean=st.floats(-1e-3, 1e-3),
+    d=st.integers(1, 2),
+)
 def test_levels_differences_round_trip_property(roots, signs, mean, d):
     # a stationary phi(B) from real roots outside the unit circle
     poly = np.array([1.0])

@@ -15,7 +15,6 @@ from statsmodels.tsa.arima_process import arma_generate_sample
 from statsmodels.tsa.statespace.sarimax import SARIMAX
 
 from driftkf.models import DIFFUSE_FACTOR, arima_state_space, differences_from_levels
-
 from test_arima import PAPER_INTERCEPT, PAPER_LEVELS
 
 PAPER_AR15 = differences_from_levels(PAPER_LEVELS, PAPER_INTERCEPT)[0]
@@ -32,8 +31,13 @@ BURN = 30  # steps for the diffuse start to wash out
 
 def simulate(ar, ma, d, n, seed):
     rng = np.random.default_rng(seed)
-    y = arma_generate_sample(np.r_[1.0, -np.asarray(ar)], np.r_[1.0, np.asarray(ma)], n,
-                             distrvs=rng.standard_normal, burnin=500)
+    y = arma_generate_sample(
+        np.r_[1.0, -np.asarray(ar)],
+        np.r_[1.0, np.asarray(ma)],
+        n,
+        distrvs=rng.standard_normal,
+        burnin=500,
+    )
     for _ in range(d):
         y = np.cumsum(y)
     return y
@@ -46,7 +50,7 @@ def run_filterpy(ss, y):
     kf.x, kf.P = ss.x0.copy(), ss.P0.copy()
     states, llf = [], []
     for z in y:
-        kf.update(z)           # SARIMAX's initial state is the prior of the first observation
+        kf.update(z)  # SARIMAX's initial state is the prior of the first observation
         states.append(kf.x.copy())
         llf.append(kf.log_likelihood)
         kf.predict()

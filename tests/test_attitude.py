@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from conftest import REPO
 from driftkf import InputError, StateSpace
 from driftkf import simulation as S
 from driftkf.attitude import AttitudeEstimator, imu_blocks, rotation_error
-
-from conftest import REPO
 
 
 def test_docs_example_runs_and_drift_states_help(capsys):
@@ -27,10 +26,14 @@ def test_docs_example_runs_and_drift_states_help(capsys):
 
 
 def _still_sim(drift_sigma=0.0):
-    spec = {"seed": 3, "duration": 200.0, "sensor": {"fs": 20.0, "noise_density": 1e-4},
-            "drift": [{"kind": "constant", "value": drift_sigma}],
-            "motion": {"kind": "still", "roll": 0.1, "pitch": -0.05, "yaw": 0.5},
-            "reference": {"kind": "attitude", "sigma": 0.002}}
+    spec = {
+        "seed": 3,
+        "duration": 200.0,
+        "sensor": {"fs": 20.0, "noise_density": 1e-4},
+        "drift": [{"kind": "constant", "value": drift_sigma}],
+        "motion": {"kind": "still", "roll": 0.1, "pitch": -0.05, "yaw": 0.5},
+        "reference": {"kind": "attitude", "sigma": 0.002},
+    }
     return S.simulate(spec)
 
 
@@ -55,8 +58,12 @@ def test_constant_bias_is_estimated_with_a_reference():
     host = AttitudeEstimator(T, gyro_noise_density=1e-4, tilt_sigma=1e-3, reference_sigma=0.002)
     rw = StateSpace(F=[[1.0]], Q=[[1e-12]], H=[1.0], x0=[0.0], P0=[[1e-4]], dt=T)
     est = host.with_drift([rw, rw, rw])
-    res = est.run(blocks, sim.reference[0].as_matrix(), reference=sim.reference[idx].as_matrix(),
-                  reference_valid=sim.reference_valid[idx])
+    res = est.run(
+        blocks,
+        sim.reference[0].as_matrix(),
+        reference=sim.reference[idx].as_matrix(),
+        reference_valid=sim.reference_valid[idx],
+    )
     assert_allclose(res.drift[-1], bias, atol=1e-4)
     # Consistency: the reported drift std covers the error.
     assert np.all(np.abs(res.drift[-1] - bias) < 4 * res.drift_std[-1])

@@ -4,8 +4,13 @@ import copy
 
 import numpy as np
 import pytest
-from filterpy.kalman import (ExtendedKalmanFilter, JulierSigmaPoints, KalmanFilter,
-                             MerweScaledSigmaPoints, UnscentedKalmanFilter)
+from filterpy.kalman import (
+    ExtendedKalmanFilter,
+    JulierSigmaPoints,
+    KalmanFilter,
+    MerweScaledSigmaPoints,
+    UnscentedKalmanFilter,
+)
 from numpy.testing import assert_allclose
 
 from driftkf import AugmentIndex, InputError, StateSpace, StepError, augment
@@ -21,8 +26,9 @@ def gm_drift(phi=0.9, q=0.01, R=0.05, dt=DT, continuous=False):
 
 def ar2_drift(dt=DT, R=0.02):
     F = np.array([[1.2, -0.3], [1.0, 0.0]])
-    return StateSpace(F, np.diag([1e-4, 0.0]), [1.0, 0.0], [0.1, 0.05], np.diag([2.0, 3.0]), dt,
-                      ["a1", "a2"], R)
+    return StateSpace(
+        F, np.diag([1e-4, 0.0]), [1.0, 0.0], [0.1, 0.05], np.diag([2.0, 3.0]), dt, ["a1", "a2"], R
+    )
 
 
 def rate_host():
@@ -128,8 +134,9 @@ def test_faster_filter_needs_continuous_form_or_hold():
         augment(rate_host(), gm_drift(dt=4 * DT), measurement_rows=0, dt=DT)
     new, _ = augment(rate_host(), gm_drift(dt=4 * DT, continuous=True), measurement_rows=0, dt=DT)
     assert_allclose(new.F[1, 1], 0.9**0.25, rtol=1e-12)
-    new, idx = augment(rate_host(), gm_drift(dt=4 * DT), measurement_rows=0, dt=DT,
-                       step_method="hold")
+    new, idx = augment(
+        rate_host(), gm_drift(dt=4 * DT), measurement_rows=0, dt=DT, step_method="hold"
+    )
     Fs, Qs = idx.periodic
     assert Fs.shape == (4, 2, 2)
     assert_allclose(Fs[:, 1, 1], [1.0, 1.0, 1.0, 0.9], rtol=0)
@@ -137,13 +144,16 @@ def test_faster_filter_needs_continuous_form_or_hold():
     assert_allclose(new.F, Fs[0], rtol=0)
 
 
-@pytest.mark.parametrize("kwargs, err, match", [
-    (dict(dt=DT), InputError, "coupled to nothing"),
-    (dict(measurement_rows=1, dt=DT), InputError, "out of range"),
-    (dict(measurement_rows=[0, 0], dt=DT), InputError, "one entry per drift"),
-    (dict(measurement_rows=0), StepError, "pass dt="),
-    (dict(measurement_rows=0, dt=0.015), StepError, "cannot convert"),
-])
+@pytest.mark.parametrize(
+    "kwargs, err, match",
+    [
+        (dict(dt=DT), InputError, "coupled to nothing"),
+        (dict(measurement_rows=1, dt=DT), InputError, "out of range"),
+        (dict(measurement_rows=[0, 0], dt=DT), InputError, "one entry per drift"),
+        (dict(measurement_rows=0), StepError, "pass dt="),
+        (dict(measurement_rows=0, dt=0.015), StepError, "cannot convert"),
+    ],
+)
 def test_augment_errors(kwargs, err, match):
     with pytest.raises(err, match=match):
         augment(rate_host(), gm_drift(), **kwargs)
@@ -157,6 +167,7 @@ def test_augment_rejects_non_filters_and_non_models():
 
 
 # ------------------------------------------------------------- EKF and UKF versus KF
+
 
 def linear_problem(n_steps=60, seed=4):
     rng = np.random.default_rng(seed)
@@ -216,8 +227,11 @@ def test_ukf_augmentation_equals_kf_augmentation(points):
     def hx(x):
         return np.array([x[0]])
 
-    pts = MerweScaledSigmaPoints(1, alpha=0.5, beta=2.0, kappa=2.0) if points == "merwe" \
+    pts = (
+        MerweScaledSigmaPoints(1, alpha=0.5, beta=2.0, kappa=2.0)
+        if points == "merwe"
         else JulierSigmaPoints(1, kappa=2.0)
+    )
     ukf = UnscentedKalmanFilter(dim_x=1, dim_z=1, dt=DT, hx=hx, fx=fx, points=pts)
     ukf.x = host.x.reshape(-1).copy()
     ukf.P, ukf.Q, ukf.R = host.P.copy(), host.Q.copy(), host.R.copy()
@@ -241,7 +255,7 @@ def test_fitted_drift_models_plug_in_with_their_step():
 
     rng = np.random.default_rng(0)
     y = np.cumsum(rng.normal(size=20000)) * 1e-5 + rng.normal(size=20000) * 1e-3
-    gm = driftkf.GaussMarkov(average=100).fit(y, 100.0)      # a model of 1 s means
+    gm = driftkf.GaussMarkov(average=100).fit(y, 100.0)  # a model of 1 s means
     ss = gm.state_space()
     assert ss.dt == pytest.approx(1.0) and ss.continuous is not None
     new, idx = augment(angle_host(), gm, input_states=0, dt=DT)  # exact through (A, Qc)

@@ -19,10 +19,12 @@ def test_describe_demo_series(run_cli):
 def test_bad_input_is_one_line_and_exit_2(run_cli, tmp_path):
     p = tmp_path / "nan.npy"
     np.save(p, np.array([1.0, np.nan, 3.0]))
-    for args in (["describe", p, "--fs", "1", "--units", "rad/s"],
-                 ["describe", tmp_path / "missing.npy", "--fs", "1"],
-                 ["describe", p, "--fs", "abc"],
-                 ["nosuchcommand"]):
+    for args in (
+        ["describe", p, "--fs", "1", "--units", "rad/s"],
+        ["describe", tmp_path / "missing.npy", "--fs", "1"],
+        ["describe", p, "--fs", "abc"],
+        ["nosuchcommand"],
+    ):
         code, out, err = run_cli(*args)
         assert code == 2, (args, out, err)
         assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
@@ -36,10 +38,14 @@ def _inspect_json(run_cli, path):
 
 def test_inspect_json_armed_is_always_a_list(run_cli, real_data):
     import driftkf
-    demo = _inspect_json(run_cli, REPO / "logs" / "demo.bin")   # the demo log records no arming
+
+    demo = _inspect_json(run_cli, REPO / "logs" / "demo.bin")  # the demo log records no arming
     assert demo["armed"] == [] and demo["armed_logged"] is False
-    for name in ("beastayyg_sample.bin", "bruno_00061-2021-11-21_18-03-38.bin",
-                 "bruno_2021-12-08-14-59-44.tlog"):
+    for name in (
+        "beastayyg_sample.bin",
+        "bruno_00061-2021-11-21_18-03-38.bin",
+        "bruno_2021-12-08-14-59-44.tlog",
+    ):
         path = real_data / "logs" / name
         got = _inspect_json(run_cli, path)
         armed = driftkf.read_log(path).armed

@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from conftest import REPO
 from driftkf import ARIMADrift, WaveletARDrift, load_model, load_series
 from driftkf._output import MANIFEST_NAME
-
-from conftest import REPO
 
 DEMO = REPO / "logs" / "demo_drift.npz"
 
@@ -20,25 +19,37 @@ def one_line_error(code, err):
 
 
 def test_evaluate_json_results(run_cli):
-    code, out, err = run_cli("evaluate", DEMO, "--json", "--horizon", "5", "--origins", "40",
-                             "--protocol", "both")
+    code, out, err = run_cli(
+        "evaluate", DEMO, "--json", "--horizon", "5", "--origins", "40", "--protocol", "both"
+    )
     assert code == 0, err
     d = json.loads(out)
     rows = {(r["method"], r["protocol"]) for r in d["results"]}
-    assert {("arima", "causal"), ("arima", "whole-record"), ("wavelet-ar", "causal"),
-            ("wavelet-ar", "whole-record"), ("persistence", "causal"), ("mean", "causal"),
-            ("trailing-mean", "causal"), ("offset", "causal"), ("ar1", "causal")} == rows
+    assert {
+        ("arima", "causal"),
+        ("arima", "whole-record"),
+        ("wavelet-ar", "causal"),
+        ("wavelet-ar", "whole-record"),
+        ("persistence", "causal"),
+        ("mean", "causal"),
+        ("trailing-mean", "causal"),
+        ("offset", "causal"),
+        ("ar1", "causal"),
+    } == rows
     for r in d["results"]:
         assert r["horizon"] == 5 and r["origins"] == 40 and r["rmse"] > 0
         assert r["ci_low"] <= r["rmse"] <= r["ci_high"]
         assert r["ratio_ci_low"] <= r["ratio_to_best_baseline"] <= r["ratio_ci_high"]
-        assert (r["label"] == "whole-record (sees the test data)") == (r["protocol"] == "whole-record")
+        assert (r["label"] == "whole-record (sees the test data)") == (
+            r["protocol"] == "whole-record"
+        )
     assert d["best_baseline"] in {"persistence", "mean", "trailing-mean", "offset", "ar1"}
 
 
 def test_evaluate_default_protocol_is_causal(run_cli):
-    code, out, err = run_cli("evaluate", DEMO, "--json", "--horizon", "3", "--origins", "20",
-                             "--bootstrap", "200")
+    code, out, err = run_cli(
+        "evaluate", DEMO, "--json", "--horizon", "3", "--origins", "20", "--bootstrap", "200"
+    )
     assert code == 0, err
     d = json.loads(out)
     assert {r["protocol"] for r in d["results"]} == {"causal"}
@@ -46,35 +57,72 @@ def test_evaluate_default_protocol_is_causal(run_cli):
 
 
 def test_evaluate_text_table_matches_api(run_cli):
-    code, out, err = run_cli("evaluate", DEMO, "--method", "arima", "--protocol", "causal",
-                             "--origins", "30", "--average", "2")
+    code, out, err = run_cli(
+        "evaluate",
+        DEMO,
+        "--method",
+        "arima",
+        "--protocol",
+        "causal",
+        "--origins",
+        "30",
+        "--average",
+        "2",
+    )
     assert code == 0, err
     from driftkf import evaluate
-    ev = evaluate(load_series(DEMO, average=2), {"arima": ARIMADrift()}, n_origins=30,
-                  protocols=["causal"])
+
+    ev = evaluate(
+        load_series(DEMO, average=2), {"arima": ARIMADrift()}, n_origins=30, protocols=["causal"]
+    )
     assert ev.table() in out
 
 
 def test_evaluate_plot_writes_figures_and_refuses_existing(run_cli, tmp_path):
     out_dir = tmp_path / "figs"
-    code, out, err = run_cli("evaluate", DEMO, "--origins", "20", "--average", "10", "--plot", out_dir)
+    code, out, err = run_cli(
+        "evaluate", DEMO, "--origins", "20", "--average", "10", "--plot", out_dir
+    )
     assert code == 0, err
     names = sorted(p.name for p in out_dir.iterdir() if p.name != MANIFEST_NAME)
-    assert (out_dir / MANIFEST_NAME).is_file()   # driftkf's marker: --force may replace it
-    assert names == sorted(["raw_series.png", "differenced_series.png", "forecast_vs_measured.png",
-                            "forecast_error.png", "wavelet_parts.png"])
+    assert (out_dir / MANIFEST_NAME).is_file()  # driftkf's marker: --force may replace it
+    assert names == sorted(
+        [
+            "raw_series.png",
+            "differenced_series.png",
+            "forecast_vs_measured.png",
+            "forecast_error.png",
+            "wavelet_parts.png",
+        ]
+    )
     assert all((out_dir / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
     code, out, err = run_cli("evaluate", DEMO, "--origins", "20", "--plot", out_dir)
     one_line_error(code, err)
-    code, out, err = run_cli("evaluate", DEMO, "--origins", "20", "--average", "10",
-                             "--method", "arima", "--plot", out_dir, "--force")
+    code, out, err = run_cli(
+        "evaluate",
+        DEMO,
+        "--origins",
+        "20",
+        "--average",
+        "10",
+        "--method",
+        "arima",
+        "--plot",
+        out_dir,
+        "--force",
+    )
     assert code == 0, err
     assert "wavelet_parts.png" not in {p.name for p in out_dir.iterdir()}
 
 
-@pytest.mark.parametrize("method,extra", [("arima", ["--order", "3,1,0"]),
-                                          ("arima", ["--order", "auto", "--criterion", "bic"]),
-                                          ("wavelet-ar", ["--ar-order", "2", "--protocol", "whole-record"])])
+@pytest.mark.parametrize(
+    "method,extra",
+    [
+        ("arima", ["--order", "3,1,0"]),
+        ("arima", ["--order", "auto", "--criterion", "bic"]),
+        ("wavelet-ar", ["--ar-order", "2", "--protocol", "whole-record"]),
+    ],
+)
 def test_fit_writes_model_equal_to_api(run_cli, tmp_path, method, extra):
     path = tmp_path / "m.json"
     code, out, err = run_cli("fit", DEMO, "--method", method, *extra, "--average", "20", "-o", path)
@@ -120,13 +168,24 @@ def bad_files(tmp_path):
 
 
 @pytest.mark.parametrize("command", ["evaluate", "fit"])
-@pytest.mark.parametrize("case,args", [
-    ("empty", []), ("short", ["--method", "arima", "--order", "6,1,0"]), ("nan", []), ("inf", []),
-    ("constant", []), ("two_cols", []), ("two_cols", ["--column", "7"]),
-    ("npz", ["--key", "nokey"]), ("unknown", []), ("text_csv", []),
-    ("missing", []), ("npz", ["--method", "nosuch"]),
-    ("npz", ["--method", "arima", "--order", "1,x,0"]),
-])
+@pytest.mark.parametrize(
+    "case,args",
+    [
+        ("empty", []),
+        ("short", ["--method", "arima", "--order", "6,1,0"]),
+        ("nan", []),
+        ("inf", []),
+        ("constant", []),
+        ("two_cols", []),
+        ("two_cols", ["--column", "7"]),
+        ("npz", ["--key", "nokey"]),
+        ("unknown", []),
+        ("text_csv", []),
+        ("missing", []),
+        ("npz", ["--method", "nosuch"]),
+        ("npz", ["--method", "arima", "--order", "1,x,0"]),
+    ],
+)
 def test_bad_input_is_one_line_exit_2(run_cli, bad_files, tmp_path, command, case, args):
     path = bad_files.get(case, tmp_path / "missing.npy")
     series_opts = ["--fs", "1"] if case != "npz" else []

@@ -14,7 +14,7 @@ from driftkf import allan_variance, load_model, noise_coefficients, parse_export
 @pytest.fixture
 def gyro_npz(tmp_path):
     rng = np.random.default_rng(5)
-    n = 2 ** 17
+    n = 2**17
     phi = math.exp(-1 / 500.0)
     gm = scipy.signal.lfilter([1.0], [1.0, -phi], rng.normal(0, 5e-4 * math.sqrt(1 - phi * phi), n))
     y = 0.01 + rng.normal(0, 2e-3, n) + gm
@@ -64,8 +64,9 @@ def test_allan_bad_input(run_cli, tmp_path):
     assert code == 2
 
 
-@pytest.mark.parametrize("method, kind", [("gm", "noise-sum"), ("gmwm", "noise-sum"),
-                                          ("noise", "noise-sum")])
+@pytest.mark.parametrize(
+    "method, kind", [("gm", "noise-sum"), ("gmwm", "noise-sum"), ("noise", "noise-sum")]
+)
 def test_fit_noise_methods_then_export(run_cli, gyro_npz, tmp_path, method, kind):
     path, y = gyro_npz
     model_path = tmp_path / f"{method}.json"
@@ -94,11 +95,14 @@ def test_fit_noise_methods_then_export(run_cli, gyro_npz, tmp_path, method, kind
     # tau): the latter is read from ~260 correlation times, so 25 %
     assert_allclose(Nx, math.hypot(2e-3 * 0.1, 5e-4 * math.sqrt(2 * 5.0)), rtol=0.25)
     out_file = tmp_path / f"{method}.parm"
-    assert run_cli("export", model_path, "--format", "ardupilot", "-o", out_file,
-                   "--allow-zero")[0] == 0
+    assert (
+        run_cli("export", model_path, "--format", "ardupilot", "-o", out_file, "--allow-zero")[0]
+        == 0
+    )
     assert_allclose(parse_export(out_file.read_text(), "ardupilot"), (Nx, Kx), rtol=1e-8)
-    code, out, err = run_cli("export", model_path, "--format", "ardupilot", "-o", out_file,
-                             "--allow-zero")
+    code, out, err = run_cli(
+        "export", model_path, "--format", "ardupilot", "-o", out_file, "--allow-zero"
+    )
     assert code == 2 and "exists" in err
     # as a random walk (split below its 5 s), the same model exports a non-zero bias noise
     code, out, err = run_cli("export", model_path, "--format", "px4", "--gm-split", "1")
@@ -111,8 +115,23 @@ def test_export_refuses_non_noise_models(run_cli, tmp_path):
     p = tmp_path / "s.npy"
     np.save(p, y)
     m = tmp_path / "arima.json"
-    assert run_cli("fit", p, "--fs", "1", "--units", "rad/s", "--method", "arima",
-                   "--order", "1,1,0", "-o", m)[0] == 0
+    assert (
+        run_cli(
+            "fit",
+            p,
+            "--fs",
+            "1",
+            "--units",
+            "rad/s",
+            "--method",
+            "arima",
+            "--order",
+            "1,1,0",
+            "-o",
+            m,
+        )[0]
+        == 0
+    )
     code, out, err = run_cli("export", m, "--format", "kalibr")
     assert code == 2 and "cannot export" in err
     code, out, err = run_cli("export", m, "--format", "yaml")

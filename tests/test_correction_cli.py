@@ -23,6 +23,7 @@ def _sha(p):
 def demo_outputs(tmp_path_factory):
     """The demo log corrected in the auto mode (still) and with the ATT reference."""
     from driftkf.correction import correct_log, write_correction
+
     base = tmp_path_factory.mktemp("demo")
     out = {}
     for ref in ("auto", "ATT"):
@@ -85,8 +86,14 @@ def test_demo_attitude_mode_beats_still_mode_in_flight(demo_outputs):
 def test_demo_outputs_and_summary(demo_outputs):
     result, out = demo_outputs["auto"]
     names = {p.name for p in out.iterdir()}
-    assert {"corrected.csv", "corrected.bin", "summary.json", "raw_vs_corrected.png",
-            "drift.png", "allan.png"} <= names
+    assert {
+        "corrected.csv",
+        "corrected.bin",
+        "summary.json",
+        "raw_vs_corrected.png",
+        "drift.png",
+        "allan.png",
+    } <= names
     s = json.loads((out / "summary.json").read_text())
     assert s["sha256"] == _sha(DEMO)
     assert s["in_sample"]["between_imus"]
@@ -102,13 +109,13 @@ def test_cli_correct_refuses_existing_outdir_and_force_replaces(run_cli, tmp_pat
     code, stdout, err = run_cli("correct", DEMO, "-o", out, "--no-plots")
     assert code == 0, err
     assert (out / "corrected.bin").exists()
-    assert "still mode" in stdout and "residual mean" in stdout   # the report
-    assert "correct demo.bin" in err                              # the progress bar
+    assert "still mode" in stdout and "residual mean" in stdout  # the report
+    assert "correct demo.bin" in err  # the progress bar
     code, _, err = run_cli("correct", DEMO, "-o", out, "--quiet", "--no-plots")
     assert code == 2 and "exists" in err and "--force" in err
     code, stdout, err = run_cli("correct", DEMO, "-o", out, "--quiet", "--no-plots", "--force")
     assert code == 0, err
-    assert stdout == "" and err == ""                             # --quiet silences both
+    assert stdout == "" and err == ""  # --quiet silences both
     assert _sha(DEMO) == before
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp")]
 
@@ -117,8 +124,9 @@ def test_cli_many_logs_one_bad_reports_it_and_keeps_the_others(run_cli, tmp_path
     bad = tmp_path / "broken.bin"
     bad.write_bytes(b"this is not a log at all\n" * 100)
     out = tmp_path / "many"
-    code, stdout, err = run_cli("correct", DEMO, bad, "-o", out, "--workers", "2",
-                                "--no-plots", "--quiet")
+    code, stdout, err = run_cli(
+        "correct", DEMO, bad, "-o", out, "--workers", "2", "--no-plots", "--quiet"
+    )
     assert code == 1
     assert "broken.bin" in err
     assert (out / "demo" / "corrected.csv").exists()
@@ -127,8 +135,7 @@ def test_cli_many_logs_one_bad_reports_it_and_keeps_the_others(run_cli, tmp_path
 
 def test_cli_fit_log_then_correct_with_the_model_file(run_cli, tmp_path):
     model = tmp_path / "m.json"
-    code, stdout, err = run_cli("fit", DEMO, "--method", "gm", "--channel", "IMU[0]",
-                                "-o", model)
+    code, stdout, err = run_cli("fit", DEMO, "--method", "gm", "--channel", "IMU[0]", "-o", model)
     assert code == 0, err
     d = json.loads(model.read_text())
     assert d["format"] == "driftkf-models"
@@ -141,26 +148,29 @@ def test_cli_fit_log_then_correct_with_the_model_file(run_cli, tmp_path):
 
 
 def test_cli_fit_log_segment_too_short_says_how_much_is_needed(run_cli, tmp_path):
-    code, _, err = run_cli("fit", DEMO, "--method", "arima", "--segment", "10:11",
-                           "-o", tmp_path / "m.json")
+    code, _, err = run_cli(
+        "fit", DEMO, "--method", "arima", "--segment", "10:11", "-o", tmp_path / "m.json"
+    )
     assert code == 2
     assert "needs at least" in err and " s of still data" in err
 
 
 def test_cli_correct_explicit_missing_reference_is_an_error(run_cli, tmp_path):
-    code, _, err = run_cli("correct", DEMO, "--reference", "ATTITUDE", "-o", tmp_path / "o",
-                           "--quiet")
+    code, _, err = run_cli(
+        "correct", DEMO, "--reference", "ATTITUDE", "-o", tmp_path / "o", "--quiet"
+    )
     assert code == 2 and "ATTITUDE" in err
 
 
 def test_sensors_in_parallel_processes_give_the_same_result(monkeypatch, demo_outputs):
     """Forked per-sensor estimation (used on big logs) equals the in-turn run exactly."""
     import driftkf.correction._pipeline as corr
+
     serial, _ = demo_outputs["auto"]
     monkeypatch.setattr(corr, "PARALLEL_MIN_SAMPLES", 0)
     monkeypatch.setattr(corr.os, "cpu_count", lambda: 2)
     par = corr.correct_log(DEMO, models=serial.models)
-    monkeypatch.setattr(corr, "PARALLEL_MIN_SAMPLES", 10 ** 12)
+    monkeypatch.setattr(corr, "PARALLEL_MIN_SAMPLES", 10**12)
     ser = corr.correct_log(DEMO, models=serial.models)
     assert [c.name for c in par.channels] == [c.name for c in ser.channels]
     for a, b in zip(par.channels, ser.channels):

@@ -33,6 +33,7 @@ def _sha(path):
 
 def _dataflash_logs(real_data):
     from driftkf.logio import detect_format, read_log
+
     out = []
     for p in sorted((real_data / "logs").iterdir()):
         try:
@@ -49,6 +50,7 @@ def _dataflash_logs(real_data):
 def donor_model(real_data):
     """A single Gauss-Markov + white-noise model, fitted on the donor log's IMU[0].GyrX."""
     from driftkf.correction import ModelSet, fit_log
+
     ms = fit_log(real_data / "logs" / DONOR, method="gm", channels=["IMU[0].GyrX"])
     return ModelSet({"*": ms.models["IMU[0].GyrX"]}, {"donor": DONOR})
 
@@ -58,6 +60,7 @@ def corrected(real_data, tmp_path_factory, donor_model):
     """name -> (input path, CorrectionResult, outdir, input sha256 before the run)."""
     from driftkf._errors import ModelError
     from driftkf.correction import correct_log, write_correction
+
     base = tmp_path_factory.mktemp("corrected")
     out = {}
     for p in _dataflash_logs(real_data):
@@ -93,6 +96,7 @@ def _read_csv_drift(outdir):
 
 def _messages(path):
     from pymavlink import mavutil
+
     conn = mavutil.mavlink_connection(str(path), zero_time_base=True)
     out = []
     while True:
@@ -122,11 +126,19 @@ def _imu_label(m):
     return m.get_type()
 
 
-@pytest.mark.parametrize("name", [
-    "bruno_2021-12-08_15-42-00.bin", "bruno_00000-2021-12-02_13-34-15.bin",
-    "bruno_00061-2021-11-21_18-03-38.bin", "ardusub_small.BIN",
-    "erle_pxf_copter_6-3-2014_1.BIN", "erle_pxf_rover_2-8-2014_mpu9250-ms5611_10.BIN",
-    "methodic_backend_log_80k.bin", "pymavlink_test.BIN"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "bruno_2021-12-08_15-42-00.bin",
+        "bruno_00000-2021-12-02_13-34-15.bin",
+        "bruno_00061-2021-11-21_18-03-38.bin",
+        "ardusub_small.BIN",
+        "erle_pxf_copter_6-3-2014_1.BIN",
+        "erle_pxf_rover_2-8-2014_mpu9250-ms5611_10.BIN",
+        "methodic_backend_log_80k.bin",
+        "pymavlink_test.BIN",
+    ],
+)
 def test_corrected_log_matches_input_except_gyro_by_exactly_the_drift(corrected, name):
     if name not in corrected:
         pytest.skip(f"{name} not in the data folder")
@@ -183,6 +195,7 @@ def corrected_still(corrected, tmp_path_factory):
     gives no such guarantee; docs/correction.md shows its numbers).
     """
     from driftkf.correction import correct_log, write_correction
+
     base = tmp_path_factory.mktemp("still")
     out = {}
     for name, (src, result, outdir, before) in corrected.items():
@@ -203,6 +216,7 @@ def test_still_segment_residual_mean_is_reduced_per_axis(corrected_still):
     correction used), not from the summary.
     """
     from driftkf.logio import detect_still_segments, read_log
+
     checked = 0
     assert len(corrected_still) >= 5
     for name, (src, result, outdir) in corrected_still.items():
@@ -233,6 +247,7 @@ def test_still_segment_residual_mean_is_reduced_per_axis(corrected_still):
 
 def test_summary_reports_input_hash_mode_and_metrics(corrected):
     import json
+
     for name, (src, result, outdir, before) in corrected.items():
         s = json.loads((outdir / "summary.json").read_text())
         assert s["sha256"] == before
@@ -252,6 +267,7 @@ TLOGS = ["ardusub_2023-04-18_11-03-34.tlog"]
 def test_corrected_tlog_reencoded_with_pymavlink(real_data, tmp_path, name):
     """Same packet sequence; non-gyro messages identical; gyro fields differ by the drift."""
     from driftkf.correction import correct_log, write_correction
+
     src = real_data / "logs" / name
     before = _sha(src)
     result = correct_log(src, fit="gm")
@@ -289,11 +305,19 @@ def test_corrected_tlog_reencoded_with_pymavlink(real_data, tmp_path, name):
 def test_nothing_to_estimate_from_is_a_clear_error(real_data, run_cli, tmp_path):
     """A log without still segments: 'none' forbids the reference -> one-line error, exit 2,
     no output; a slow telemetry gyro without still segments is refused for the attitude mode."""
-    code, _, err = run_cli("correct", real_data / "logs" / "pymavlink_test.BIN", "--reference",
-                           "none", "-o", tmp_path / "a", "--quiet")
+    code, _, err = run_cli(
+        "correct",
+        real_data / "logs" / "pymavlink_test.BIN",
+        "--reference",
+        "none",
+        "-o",
+        tmp_path / "a",
+        "--quiet",
+    )
     assert code == 2 and "no still segment" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "a").exists()
-    code, _, err = run_cli("correct", real_data / "logs" / "ardusub_small.tlog", "-o",
-                           tmp_path / "b", "--quiet")
+    code, _, err = run_cli(
+        "correct", real_data / "logs" / "ardusub_small.tlog", "-o", tmp_path / "b", "--quiet"
+    )
     # integrating a 2 Hz telemetry gyro is meaningless: the error says what would work instead
     assert code == 2 and "too slow for the attitude mode" in err and "--model FILE" in err

@@ -35,6 +35,7 @@ GM_DRIFT = [{"kind": "gauss_markov", "sigma": 3e-4, "tau": 60.0}]
 
 # ----------------------------------------------------------------------------- helpers
 
+
 def message_offsets(data, name):
     """Byte offsets of every ``name`` message of a DataFlash log, walking by FMT lengths."""
     lengths, names, out, i = {128: 89}, {128: "FMT"}, [], 0
@@ -43,7 +44,7 @@ def message_offsets(data, name):
         typ = data[i + 2]
         if typ == 128:
             lengths[data[i + 3]] = data[i + 4]
-            names[data[i + 3]] = data[i + 5:i + 9].rstrip(b"\0").decode()
+            names[data[i + 3]] = data[i + 5 : i + 9].rstrip(b"\0").decode()
         if names[typ] == name:
             out.append(i)
         i += lengths[typ]
@@ -56,13 +57,20 @@ def sim_log(path, *, seed=0, drift=GM_DRIFT, still=200.0, flight=120.0, n_imus=1
     (simulations, indices of the non-finite samples)."""
     runs = []
     for k in range(n_imus):
-        spec = {"seed": seed + k, "duration": flight,
-                "sensor": {"fs": FS, "noise_density": sim.noise_density(0.3, "deg/sqrt(h)"),
-                           "accel_noise": 0.03},
-                "calibration": {"duration": still},
-                "motion": {"kind": "flight", "start": 0.0, "turns": 2, "hover": 10.0, "yaw": 0.3},
-                "drift": drift, "reference": {"kind": "heading", "sigma": np.radians(0.5)},
-                "outage": []}
+        spec = {
+            "seed": seed + k,
+            "duration": flight,
+            "sensor": {
+                "fs": FS,
+                "noise_density": sim.noise_density(0.3, "deg/sqrt(h)"),
+                "accel_noise": 0.03,
+            },
+            "calibration": {"duration": still},
+            "motion": {"kind": "flight", "start": 0.0, "turns": 2, "hover": 10.0, "yaw": 0.3},
+            "drift": drift,
+            "reference": {"kind": "heading", "sigma": np.radians(0.5)},
+            "outage": [],
+        }
         runs.append(sim.simulate(spec))
     t = runs[0].t + 5.0
     bad = np.sort(np.random.default_rng(seed + 7).choice(t.size, nan, replace=False))
@@ -71,7 +79,7 @@ def sim_log(path, *, seed=0, drift=GM_DRIFT, still=200.0, flight=120.0, n_imus=1
         g = r.gyro.copy()
         if k == 0 and nan:
             g[bad[: nan // 2], 0] = np.nan
-            g[bad[nan // 2:], 1] = np.inf
+            g[bad[nan // 2 :], 1] = np.inf
         imus.append({"t": t, "gyro": g, "accel": r.accel})
     step = int(FS / 5)
     eul = np.degrees(runs[0].attitude_true[::step].as_euler("ZYX"))
@@ -87,11 +95,11 @@ def damage_timestamps(src, dst, how, count=300, seed=11):
     offs = message_offsets(bytes(data), "IMU")
     if how == "zero":
         for i in np.random.default_rng(seed).choice(len(offs), count, replace=False):
-            data[offs[i] + 3:offs[i] + 11] = bytes(8)         # TimeUS: uint64 after the header
+            data[offs[i] + 3 : offs[i] + 11] = bytes(8)  # TimeUS: uint64 after the header
     else:
-        for o in offs[len(offs) // 2:]:
-            us = int.from_bytes(data[o + 3:o + 11], "little") + 10 ** 12
-            data[o + 3:o + 11] = us.to_bytes(8, "little")
+        for o in offs[len(offs) // 2 :]:
+            us = int.from_bytes(data[o + 3 : o + 11], "little") + 10**12
+            data[o + 3 : o + 11] = us.to_bytes(8, "little")
     dst.write_bytes(bytes(data))
     return dst
 
@@ -109,8 +117,9 @@ def still_rms_ratio(result, runs):
         still = np.zeros(c.times.shape, bool)
         for a, b in result.still_segments:
             still |= (c.times >= a) & (c.times <= b)
-        out[c.name] = (np.sqrt(np.mean((c.drift - truth)[still] ** 2))
-                       / np.sqrt(np.mean(truth[still] ** 2)))
+        out[c.name] = np.sqrt(np.mean((c.drift - truth)[still] ** 2)) / np.sqrt(
+            np.mean(truth[still] ** 2)
+        )
     return out
 
 
@@ -124,10 +133,12 @@ def clean(tmp_path_factory):
 
 # ------------------------------------------------- ARIMA / wavelet-AR on the real logs
 
+
 def _longest_still_samples(path):
     """Samples of the first gyro channel in the longest still segment (None: no segment),
     counted independently of the fit code."""
     from driftkf.correction._log_input import load_log_input
+
     log = load_log_input(path)
     if not log.still_segments:
         return None
@@ -191,59 +202,84 @@ def test_fit_methods_run_on_every_real_log_long_enough(real_data, method):
 
 @pytest.mark.real_data
 def test_correct_cli_fit_arima_on_a_real_log(real_data, run_cli, tmp_path):
-    log = real_data / "logs" / "bruno_2021-12-08_15-42-00.bin"   # the step-jitter log
-    code, _, err = run_cli("correct", log, "--fit", "arima", "-o", tmp_path / "o", "--quiet",
-                           "--no-plots")
+    log = real_data / "logs" / "bruno_2021-12-08_15-42-00.bin"  # the step-jitter log
+    code, _, err = run_cli(
+        "correct", log, "--fit", "arima", "-o", tmp_path / "o", "--quiet", "--no-plots"
+    )
     assert code == 0, err
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     steps = {c["step"]["estimate"] for c in summary["channels"].values()}
     assert steps == {"smoother"}
-    code, _, err = run_cli("correct", log, "--fit", "wavelet-ar", "-o", tmp_path / "w",
-                           "--quiet", "--no-plots", "--causal")
+    code, _, err = run_cli(
+        "correct",
+        log,
+        "--fit",
+        "wavelet-ar",
+        "-o",
+        tmp_path / "w",
+        "--quiet",
+        "--no-plots",
+        "--causal",
+    )
     assert code == 0, err
 
 
 @pytest.mark.real_data
-def test_wavelet_ar_on_a_short_segment_says_what_was_used_instead(real_data, run_cli,
-                                                                  tmp_path):
+def test_wavelet_ar_on_a_short_segment_says_what_was_used_instead(real_data, run_cli, tmp_path):
     """A still segment too short for wavelet-ar: correct uses what remains possible and
     says so, naming the samples: in flight by default (wavelet-ar cannot be fitted there:
     gm), the offset model on the segment with --source still."""
     import json
+
     log = real_data / "logs" / "ardusub_small.BIN"
     have = _longest_still_samples(log)
     assert have < MIN_SAMPLES["wavelet-ar"]
-    code, out, err = run_cli("correct", log, "--fit", "wavelet-ar", "-o", tmp_path / "o",
-                             "--quiet", "--no-plots")
+    code, out, err = run_cli(
+        "correct", log, "--fit", "wavelet-ar", "-o", tmp_path / "o", "--quiet", "--no-plots"
+    )
     assert code == 0, err
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["source"]["source"] == "inflight"
     why = s["source"]["tried"][0]["why"]
     assert f"has {have} samples" in why and "needs at least 640" in why
     assert any("wavelet-ar cannot be fitted in flight" in w for w in s["warnings"])
-    code, out, err = run_cli("correct", log, "--fit", "wavelet-ar", "--source", "still", "-o",
-                             tmp_path / "s", "--quiet", "--no-plots")
+    code, out, err = run_cli(
+        "correct",
+        log,
+        "--fit",
+        "wavelet-ar",
+        "--source",
+        "still",
+        "-o",
+        tmp_path / "s",
+        "--quiet",
+        "--no-plots",
+    )
     assert code == 0, err
     s = json.loads((tmp_path / "s" / "summary.json").read_text())
     assert s["source"]["source"] == "still"
-    assert f"has {have} samples" in s["source"]["reason"] and "offset model" in \
-        s["source"]["reason"]
+    assert (
+        f"has {have} samples" in s["source"]["reason"] and "offset model" in s["source"]["reason"]
+    )
 
 
 # ---------------------------------------------------------- a 0.9999-root AR drift
 
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_near_unit_root_arima_log_is_corrected_smoothed_and_causal(tmp_path, seed):
-    drift = [{"kind": "arima", "ar": [0.9999], "d": 0, "sigma": [2e-5, 3e-5, 1.5e-5],
-              "step": 1.0 / FS}]
+    drift = [
+        {"kind": "arima", "ar": [0.9999], "d": 0, "sigma": [2e-5, 3e-5, 1.5e-5], "step": 1.0 / FS}
+    ]
     path = tmp_path / "ar.bin"
     runs, _ = sim_log(path, seed=seed, drift=drift)
     for method in ("arima", "wavelet-ar"):
         ratios = {}
         for causal in (False, True):
             r = correct_log(path, fit=method, causal=causal, reference="none")
-            assert all(np.isfinite(c.drift).all() and np.isfinite(c.drift_std).all()
-                       for c in r.channels)
+            assert all(
+                np.isfinite(c.drift).all() and np.isfinite(c.drift_std).all() for c in r.channels
+            )
             ratios[causal] = still_rms_ratio(r, runs)
             # on still segments the estimate follows the true drift (error < 60 % of its size)
             assert max(ratios[causal].values()) < 0.6, (method, causal, ratios[causal])
@@ -258,13 +294,14 @@ def test_model_from_one_log_runs_on_a_jittered_log(tmp_path):
     from driftkf._errors import StepError
     from driftkf.correction._drift_filter import STEP_RTOL, plan_step
     from driftkf.models import ARIMADrift
+
     rng = np.random.default_rng(0)
     y = np.cumsum(rng.normal(size=3000)) * 1e-5 + rng.normal(size=3000) * 1e-4
     ss = ARIMADrift().fit(y, FS).state_space()
     plan = plan_step(ss, ss.dt * 1.0003)
     assert "tolerance" in plan.how and plan.dt == ss.dt * 1.0003
     assert_allclose(plan.F, ss.F, rtol=0)
-    held = plan_step(ss, ss.dt / 2 * 1.002)            # 2 log steps per model step, jittered
+    held = plan_step(ss, ss.dt / 2 * 1.002)  # 2 log steps per model step, jittered
     assert held.F.shape[0] == 2 and "hold" in held.how
     assert STEP_RTOL < 0.05
     with pytest.raises(StepError, match="cannot be reconciled"):
@@ -273,6 +310,7 @@ def test_model_from_one_log_runs_on_a_jittered_log(tmp_path):
 
 # ----------------------------------------------------------------- corrupt timestamps
 
+
 def test_repair_timestamps_unit():
     t = np.arange(100) * 0.04
     bad = t.copy()
@@ -280,8 +318,8 @@ def test_repair_timestamps_unit():
     fixed, n = repair_timestamps(bad, 0.04)
     assert n == 5
     assert_allclose(fixed, t, atol=1e-12)
-    assert repair_timestamps(t, 0.04)[1] == 0                  # clean: untouched
-    dup = np.repeat(t, 2)                                       # duplicates are not corrupt
+    assert repair_timestamps(t, 0.04)[1] == 0  # clean: untouched
+    dup = np.repeat(t, 2)  # duplicates are not corrupt
     assert repair_timestamps(dup, 0.04)[1] == 0
     # a clock reset (a reboot: the times start again and run on) is kept; a zeroed stamp
     # inside the second run is still repaired
@@ -296,6 +334,7 @@ def test_repair_timestamps_unit():
 
 def test_gap_budget_water_filling_against_brute_force():
     from driftkf.correction._timegrid import _bound_gaps
+
     rng = np.random.default_rng(5)
     for _ in range(200):
         gaps = rng.integers(0, 50, size=rng.integers(1, 12)) * (rng.random(1) < 0.9)
@@ -326,7 +365,7 @@ def test_zeroed_timestamps_cost_what_the_clean_log_costs(clean, tmp_path, refere
         assert ts["grid_steps"] <= 1.01 * c0.grid["grid_steps"]
         # and the answer: the same drift as the clean log's, to a small part of its size
         diff = np.sqrt(np.mean((c.drift - c0.drift) ** 2))
-        assert diff < 0.1 * np.sqrt(np.mean(c0.drift ** 2)), c.name
+        assert diff < 0.1 * np.sqrt(np.mean(c0.drift**2)), c.name
     assert any("corrupt timestamps" in w for w in summary["warnings"])
 
 
@@ -337,14 +376,15 @@ def test_zeroed_timestamps_on_a_real_log(real_data, tmp_path):
     src = real_data / "logs" / "bruno_2021-12-08_15-42-00.bin"
     ref = correct_log(src)
     r = correct_log(damage_timestamps(src, tmp_path / "zero.bin", "zero", count=100))
-    assert [(round(a, 1), round(b, 1)) for a, b in r.still_segments] == \
-        [(round(a, 1), round(b, 1)) for a, b in ref.still_segments]
+    assert [(round(a, 1), round(b, 1)) for a, b in r.still_segments] == [
+        (round(a, 1), round(b, 1)) for a, b in ref.still_segments
+    ]
     per_imu = {c.imu: c.grid["repaired"] for c in r.channels}
     assert sum(per_imu.values()) == 100
     for c, c0 in zip(r.channels, ref.channels):
         assert c.grid["grid_steps"] <= 1.01 * c0.grid["grid_steps"]
         diff = np.sqrt(np.mean((c.drift - c0.drift) ** 2))
-        assert diff < 0.1 * np.sqrt(np.mean(c0.drift ** 2)), c.name
+        assert diff < 0.1 * np.sqrt(np.mean(c0.drift**2)), c.name
 
 
 def test_a_clock_jump_is_bounded_and_counted(clean, tmp_path):
@@ -385,7 +425,7 @@ def test_time_grid_under_random_timestamp_damage():
         t[idx[kind == 1]] += rng.uniform(1e3, 1e9, np.count_nonzero(kind == 1))
         t[idx[kind == 2]] = rng.uniform(-1e6, 1e6, np.count_nonzero(kind == 2))
         for i in idx[kind == 3][:3]:
-            t[i:] += rng.choice([-1.0, 1.0]) * rng.uniform(10, 1e6)   # reset or jump
+            t[i:] += rng.choice([-1.0, 1.0]) * rng.uniform(10, 1e6)  # reset or jump
         g = place_on_grid(t)
         assert np.all(np.diff(g.slots) >= 1) and np.isfinite(g.times).all()
         assert g.n_grid <= n + max(n, MIN_MISSING_BUDGET)
@@ -393,6 +433,7 @@ def test_time_grid_under_random_timestamp_damage():
 
 
 # ------------------------------------------------------------------ non-finite samples
+
 
 @pytest.mark.parametrize("reference", ["auto", "ATT"])
 def test_nonfinite_gyro_samples_are_missing_measurements(clean, tmp_path, reference):
@@ -413,7 +454,7 @@ def test_nonfinite_gyro_samples_are_missing_measurements(clean, tmp_path, refere
         assert np.array_equal(np.isinf(c.corrected), np.isinf(c.raw))
         assert np.isfinite(c.corrected[~nonfinite]).all()
         diff = np.sqrt(np.mean((c.drift - c0.drift) ** 2))
-        assert diff < 0.1 * np.sqrt(np.mean(c0.drift ** 2)), c.name
+        assert diff < 0.1 * np.sqrt(np.mean(c0.drift**2)), c.name
     for name in ("still", "allan"):
         assert set(summary["in_sample"][name]) == {c.name for c in r.channels}, name
     assert np.isfinite(summary["in_sample"]["still"]["IMU[0].GyrX"]["corrected_mean"])
@@ -425,6 +466,7 @@ def test_nonfinite_gyro_samples_are_missing_measurements(clean, tmp_path, refere
 
 # -------------------------------------------------------------- phantom sensor streams
 
+
 def _with_fake_headers(src, dst, n_fake, seed=3):
     """Garbage containing fake IMU records of instances 1 and 2 spliced into the log."""
     data = src.read_bytes()
@@ -434,9 +476,9 @@ def _with_fake_headers(src, dst, n_fake, seed=3):
     junk = rng.bytes(40)
     for inst, k in n_fake:
         for j in range(k):
-            rec = bytearray(data[offs[3000 + j]:offs[3000 + j] + size])
-            rec[11] = inst                      # the instance byte I follows TimeUS
-            rec[12:36] = rng.bytes(24)          # garbage gyro and accelerometer floats
+            rec = bytearray(data[offs[3000 + j] : offs[3000 + j] + size])
+            rec[11] = inst  # the instance byte I follows TimeUS
+            rec[12:36] = rng.bytes(24)  # garbage gyro and accelerometer floats
             junk += bytes(rec) + rng.bytes(int(rng.integers(1, 20)))
     cut = offs[3000]
     dst.write_bytes(data[:cut] + junk + data[cut:])
@@ -449,7 +491,7 @@ def test_phantom_streams_are_reported_and_skipped(clean, tmp_path, fakes, fit):
     path, _, _ = clean
     damaged = _with_fake_headers(path, tmp_path / "fake.bin", fakes)
     phantoms = {imu.name for imu in read_log(damaged).imus} - {"IMU[0]"}
-    assert phantoms                              # the garbage did make phantom sensors
+    assert phantoms  # the garbage did make phantom sensors
     r = correct_log(damaged, fit=fit)
     assert {c.imu for c in r.channels} == {"IMU[0]"}
     summary = summary_of(r, tmp_path / "out")
@@ -461,7 +503,7 @@ def test_phantom_streams_are_reported_and_skipped(clean, tmp_path, fakes, fit):
         # the real sensor's drift is the clean log's (compared at the clean log's times)
         order = np.argsort(c.times, kind="stable")
         at = np.interp(c0.times, c.times[order], c.drift[order])
-        assert np.sqrt(np.mean((at - c0.drift) ** 2)) < 0.1 * np.sqrt(np.mean(c0.drift ** 2))
+        assert np.sqrt(np.mean((at - c0.drift) ** 2)) < 0.1 * np.sqrt(np.mean(c0.drift**2))
 
 
 def test_a_sensor_too_short_for_the_fit_is_skipped_when_another_fits(tmp_path):

@@ -9,17 +9,17 @@ from numpy.testing import assert_allclose
 
 from driftkf import StateSpace, StepError
 from driftkf.correction._attitude_ref import body_increments, drift_measurements, euler_to_quat
-from driftkf.correction._metrics import inter_imu_lowpass_rms, overlapping_adev
 from driftkf.correction._drift_filter import attitude_model, plan_step, run_readout, still_model
+from driftkf.correction._metrics import inter_imu_lowpass_rms, overlapping_adev
 from driftkf.correction._timegrid import place_on_grid
 
-
 # ------------------------------------------------------------------------------ time grid
+
 
 def test_grid_absorbs_jitter_and_turns_gaps_into_predict_steps():
     dt = 0.04
     t = np.arange(10) * dt + np.array([0, 0.003, -0.004, 0, 0.001, 0, 0, 0, 0, 0])
-    t = np.concatenate([t[:5], t[5:] + 3 * dt])          # 3 missing samples after index 4
+    t = np.concatenate([t[:5], t[5:] + 3 * dt])  # 3 missing samples after index 4
     g = place_on_grid(t, dt)
     assert_allclose(g.slots, [0, 1, 2, 3, 4, 8, 9, 10, 11, 12])
     assert g.n_grid == 13
@@ -47,15 +47,23 @@ def test_grid_clamps_clock_jumps():
 
 # ------------------------------------------------------------------ filters vs filterpy
 
+
 def _gm_plus_bias(dt=0.02, tau=30.0, sigma=2e-4, bias_sd=1e-3, wn=1e-6):
     phi = np.exp(-dt / tau)
-    return StateSpace(F=np.diag([1.0, phi]), Q=np.diag([0.0, sigma ** 2 * (1 - phi ** 2)]),
-                      H=[1.0, 1.0], x0=[1e-4, 0.0], P0=np.diag([bias_sd ** 2, sigma ** 2]),
-                      dt=dt, R=wn)
+    return StateSpace(
+        F=np.diag([1.0, phi]),
+        Q=np.diag([0.0, sigma**2 * (1 - phi**2)]),
+        H=[1.0, 1.0],
+        x0=[1e-4, 0.0],
+        P0=np.diag([bias_sd**2, sigma**2]),
+        dt=dt,
+        R=wn,
+    )
 
 
 def _filterpy_run(model, zs, smooth):
     from filterpy.kalman import KalmanFilter
+
     n = model["x0"].size
     H = np.atleast_2d(model["Hm"])
     kf = KalmanFilter(dim_x=n, dim_z=H.shape[0])
@@ -120,27 +128,30 @@ def test_attitude_model_is_the_input_coupling_block():
 
 # ----------------------------------------------------------------------- step handling
 
+
 def test_step_plan_same_continuous_multiple_hold_and_refusal():
     gm = _gm_plus_bias(dt=0.04)
     gm.continuous = (np.diag([0.0, -1 / 30.0]), np.diag([0.0, 2 * (2e-4) ** 2 / 30.0]))
     assert plan_step(gm, 0.04).how.startswith("none")
-    fast = plan_step(gm, 0.02)                       # continuous form: exact at any step
+    fast = plan_step(gm, 0.02)  # continuous form: exact at any step
     assert "continuous" in fast.how
     assert_allclose(fast.F[1, 1], np.exp(-0.02 / 30.0), rtol=1e-12)
-    slow = plan_step(gm, 0.12)                       # integer multiple
+    slow = plan_step(gm, 0.12)  # integer multiple
     assert "integer multiple" in slow.how
     assert_allclose(slow.F, np.linalg.matrix_power(gm.F, 3), rtol=1e-12)
     ar = StateSpace(F=[[0.5]], Q=[[1.0]], H=[1.0], x0=[0.0], P0=[[1.0]], dt=0.04)
-    held = plan_step(ar, 0.01)                       # 4 log steps per model step: hold
+    held = plan_step(ar, 0.01)  # 4 log steps per model step: hold
     assert held.how.startswith("hold") and held.F.shape == (4, 1, 1)
     with pytest.raises(StepError):
-        plan_step(ar, 0.03)                          # neither: refused, never assumed equal
+        plan_step(ar, 0.03)  # neither: refused, never assumed equal
 
 
 # ------------------------------------------------------------------ attitude measurements
 
+
 def test_drift_measurements_recover_a_constant_body_drift_under_rotation():
     from scipy.spatial.transform import Rotation
+
     dt, n = 0.005, 12000
     t = np.arange(n) * dt
     w = np.stack([0.5 * np.sin(0.7 * t), 0.3 * np.cos(0.4 * t), 0.8 * np.sin(0.2 * t) + 0.2], 1)
@@ -166,6 +177,7 @@ def test_body_increments_small_rotation_limit():
 
 # ------------------------------------------------------------------------------ metrics
 
+
 def test_allan_metric_equals_a_direct_overlapping_computation():
     """The before/after Allan metric (driftkf.allan underneath) against the IEEE 952
     formula written out here."""
@@ -176,7 +188,7 @@ def test_allan_metric_equals_a_direct_overlapping_computation():
     theta = np.concatenate([[0.0], np.cumsum(y)]) / fs
     for tau, a in zip(taus, adev):
         m = int(round(tau * fs))
-        d = theta[2 * m:] - 2 * theta[m:-m] + theta[:-2 * m]
+        d = theta[2 * m :] - 2 * theta[m:-m] + theta[: -2 * m]
         assert_allclose(a, np.sqrt(np.sum(d * d) / (2 * tau * tau * d.size)), rtol=1e-9)
     again_taus, _ = overlapping_adev(y[::-1], fs, taus)
     assert_allclose(again_taus, taus)
@@ -196,9 +208,11 @@ def test_inter_imu_rms_sees_a_drift_difference_not_the_shared_motion():
 
 # -------------------------------------------------------------------------- model files
 
+
 def test_modelset_round_trip_and_single_model_file(tmp_path):
     from driftkf.correction import ModelSet, load_models
     from driftkf.models import NoiseSum
+
     rng = np.random.default_rng(4)
     m = NoiseSum(components="wn+gm").fit(rng.normal(1e-3, 1e-3, 2000), 50.0)
     ms = ModelSet({"IMU[0].GyrX": m}, {"log": "x.bin", "sha256": "00", "segments": [[0, 1]]})
@@ -212,5 +226,6 @@ def test_modelset_round_trip_and_single_model_file(tmp_path):
     assert single.for_channel("anything").to_dict() == m.to_dict()
     (tmp_path / "bad.json").write_text('{"format": "other"}')
     from driftkf import InputError
+
     with pytest.raises(InputError):
         load_models(tmp_path / "bad.json")

@@ -19,11 +19,28 @@ from driftkf.correction._outputs import _header, write_csv
 
 def _random_doubles(rng, n):
     """Random bit patterns (all exponents: subnormals, huge, NaN, inf) plus the edge cases."""
-    x = rng.integers(0, 2 ** 64, n, dtype=np.uint64).view(np.float64)
-    edge = np.array([0.0, -0.0, np.nan, np.inf, -np.inf, 5e-324, -5e-324,
-                     2.2250738585072014e-308, 2.225073858507201e-308, 1.7976931348623157e308,
-                     0.1, 1e-5, 1e16, 1e22, 123456.789, -1.5])
-    x[:edge.size] = edge
+    x = rng.integers(0, 2**64, n, dtype=np.uint64).view(np.float64)
+    edge = np.array(
+        [
+            0.0,
+            -0.0,
+            np.nan,
+            np.inf,
+            -np.inf,
+            5e-324,
+            -5e-324,
+            2.2250738585072014e-308,
+            2.225073858507201e-308,
+            1.7976931348623157e308,
+            0.1,
+            1e-5,
+            1e16,
+            1e22,
+            123456.789,
+            -1.5,
+        ]
+    )
+    x[: edge.size] = edge
     return x
 
 
@@ -37,8 +54,17 @@ def _result(rng, n_rows, values, axes_of=("xyz", "xy")):
         times = np.cumsum(np.full(n_rows, 0.0025)) + 5.0
         for ax in axes:
             cols = [values(rng, n_rows) for _ in range(4)]
-            chans.append(SimpleNamespace(imu=f"IMU[{k}]", axis=ax, times=times, raw=cols[0],
-                                         drift=cols[1], drift_std=cols[2], corrected=cols[3]))
+            chans.append(
+                SimpleNamespace(
+                    imu=f"IMU[{k}]",
+                    axis=ax,
+                    times=times,
+                    raw=cols[0],
+                    drift=cols[1],
+                    drift_std=cols[2],
+                    corrected=cols[3],
+                )
+            )
     return SimpleNamespace(channels=chans)
 
 
@@ -52,8 +78,11 @@ def _expected_rows(result):
         cols = [d["t"]]
         for ax in "xyz":
             c = d.get(ax)
-            cols += ([np.full(d["t"].shape, np.nan)] * 4 if c is None
-                     else [c.raw, c.drift, c.drift_std, c.corrected])
+            cols += (
+                [np.full(d["t"].shape, np.nan)] * 4
+                if c is None
+                else [c.raw, c.drift, c.drift_std, c.corrected]
+            )
         blocks.append((imu, np.stack(cols, axis=1)))
     return blocks
 
@@ -61,15 +90,19 @@ def _expected_rows(result):
 def _parse(path):
     with open(path, newline="") as fh:
         rows = list(csv.reader(fh))
-    return rows[0], [r[0] for r in rows[1:]], np.array([[float(v) for v in r[1:]]
-                                                       for r in rows[1:]])
+    return (
+        rows[0],
+        [r[0] for r in rows[1:]],
+        np.array([[float(v) for v in r[1:]] for r in rows[1:]]),
+    )
 
 
 def _same_bits(a, b):
     """Bit equality, any NaN equal to any NaN (the CSV has one NaN spelling)."""
     nan = np.isnan(a)
     return np.array_equal(nan, np.isnan(b)) and np.array_equal(
-        a[~nan].view(np.uint64), b[~nan].view(np.uint64))
+        a[~nan].view(np.uint64), b[~nan].view(np.uint64)
+    )
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -84,7 +117,9 @@ def test_csv_values_round_trip_bit_exactly_on_random_doubles(tmp_path, seed):
     expected = np.concatenate([t for _, t in blocks])
     assert _same_bits(values, expected)
     # -0.0 keeps its sign (the previous writer wrote it as "0")
-    assert np.signbit(values[expected == 0]).tolist() == np.signbit(expected[expected == 0]).tolist()
+    assert (
+        np.signbit(values[expected == 0]).tolist() == np.signbit(expected[expected == 0]).tolist()
+    )
     table = pq.read_table(tmp_path / "c.parquet")
     assert table.column_names == header
     assert table["imu"].to_pylist() == imus

@@ -17,11 +17,15 @@ import time
 import numpy as np
 import pytest
 
-from driftkf import OutputExistsError, UnsafeOutputError, WhiteNoise
-from driftkf._output import (MANIFEST_NAME, atomic_dir, atomic_write_text, check_output,
-                             remove_stale_temporaries)
-
 from conftest import REPO
+from driftkf import OutputExistsError, UnsafeOutputError, WhiteNoise
+from driftkf._output import (
+    MANIFEST_NAME,
+    atomic_dir,
+    atomic_write_text,
+    check_output,
+    remove_stale_temporaries,
+)
 
 
 def _sha(path):
@@ -51,12 +55,21 @@ def refused(code, err, *words):
 def small_log(tmp_path_factory):
     """A 60 s still one-IMU DataFlash log at 50 Hz (the whole log is a still segment)."""
     from driftkf.logio import write_dataflash
+
     rng = np.random.default_rng(17)
     n = 3000
     t = 1.0 + np.arange(n) / 50.0
     path = tmp_path_factory.mktemp("log") / "small.bin"
-    write_dataflash(path, [{"t": t, "gyro": 0.002 + 0.001 * rng.standard_normal((n, 3)),
-                            "accel": [0.0, 0.0, -9.81] + 0.02 * rng.standard_normal((n, 3))}])
+    write_dataflash(
+        path,
+        [
+            {
+                "t": t,
+                "gyro": 0.002 + 0.001 * rng.standard_normal((n, 3)),
+                "accel": [0.0, 0.0, -9.81] + 0.02 * rng.standard_normal((n, 3)),
+            }
+        ],
+    )
     return path
 
 
@@ -76,6 +89,7 @@ def model_file(tmp_path):
 
 # ------------------------------------------------------------------ the cases of the issue
 
+
 def test_correct_into_the_folder_holding_its_input(run_cli, tmp_path, small_log):
     d = tmp_path / "d"
     d.mkdir()
@@ -93,14 +107,21 @@ def test_correct_onto_its_input(run_cli, tmp_path, small_log, spelling, monkeypa
     monkeypatch.chdir(tmp_path)
     (tmp_path / "sub").mkdir()
     shutil.copy(small_log, tmp_path / "f.bin")
-    inp, out = "f.bin", {"same": "f.bin", "dotdot": "sub/../f.bin",
-                         "absolute": str(tmp_path / "f.bin"), "symlink": "link.bin"}[spelling]
+    inp, out = (
+        "f.bin",
+        {
+            "same": "f.bin",
+            "dotdot": "sub/../f.bin",
+            "absolute": str(tmp_path / "f.bin"),
+            "symlink": "link.bin",
+        }[spelling],
+    )
     if spelling == "symlink":
         os.symlink("f.bin", tmp_path / "link.bin")
     before = _tree(tmp_path)
     code, _, err = run_cli("correct", inp, "-o", out, "--force", "--quiet")
     refused(code, err, "is the input")
-    assert _tree(tmp_path) == before          # no folder in its place, no .old-f.bin-*
+    assert _tree(tmp_path) == before  # no folder in its place, no .old-f.bin-*
 
 
 def test_fit_onto_its_input(run_cli, tmp_path, small_log, series):
@@ -116,8 +137,9 @@ def test_fit_onto_its_input(run_cli, tmp_path, small_log, series):
 def test_export_channels_onto_its_input(run_cli, tmp_path, small_log):
     shutil.copy(small_log, tmp_path / "e.bin")
     before = _tree(tmp_path)
-    code, _, err = run_cli("export-channels", tmp_path / "e.bin", "-o", tmp_path / "e.bin",
-                           "--force")
+    code, _, err = run_cli(
+        "export-channels", tmp_path / "e.bin", "-o", tmp_path / "e.bin", "--force"
+    )
     refused(code, err, "is the input")
     assert _tree(tmp_path) == before
 
@@ -131,8 +153,9 @@ def test_allan_plot_onto_its_input(run_cli, tmp_path, series):
 
 def test_export_onto_its_model(run_cli, tmp_path, model_file):
     before = _tree(tmp_path)
-    code, _, err = run_cli("export", model_file, "--format", "ardupilot", "-o", model_file,
-                           "--force")
+    code, _, err = run_cli(
+        "export", model_file, "--format", "ardupilot", "-o", model_file, "--force"
+    )
     refused(code, err, "is the input")
     assert _tree(tmp_path) == before
 
@@ -144,8 +167,9 @@ def test_evaluate_plot_folder_holding_its_input(run_cli, tmp_path, series):
     shutil.move(series, inp)
     (d / "other.txt").write_text("mine")
     before = _tree(tmp_path)
-    code, _, err = run_cli("evaluate", inp, "--method", "arima", "--origins", "5", "--plot", d,
-                           "--force")
+    code, _, err = run_cli(
+        "evaluate", inp, "--method", "arima", "--origins", "5", "--plot", d, "--force"
+    )
     refused(code, err, "contains the input")
     assert _tree(tmp_path) == before
 
@@ -156,21 +180,24 @@ def test_correct_several_logs_into_their_folder(run_cli, tmp_path, small_log):
     for name in ("a.bin", "b.bin"):
         shutil.copy(small_log, d / name)
     before = _tree(tmp_path)
-    code, _, err = run_cli("correct", d / "a.bin", d / "b.bin", "-o", d, "--workers", "1",
-                           "--quiet")
+    code, _, err = run_cli(
+        "correct", d / "a.bin", d / "b.bin", "-o", d, "--workers", "1", "--quiet"
+    )
     refused(code, err, "contains the input")
     assert _tree(tmp_path) == before
 
 
 def test_correct_output_is_its_model_file(run_cli, tmp_path, small_log, model_file):
     before = _tree(tmp_path)
-    code, _, err = run_cli("correct", small_log, "--model", model_file, "-o", model_file,
-                           "--force", "--quiet")
+    code, _, err = run_cli(
+        "correct", small_log, "--model", model_file, "-o", model_file, "--force", "--quiet"
+    )
     refused(code, err, "is the input")
     assert _tree(tmp_path) == before
 
 
 # ------------------------------------------------------------- --force and driftkf's marker
+
 
 def test_force_replaces_only_a_folder_driftkf_wrote(run_cli, tmp_path, small_log):
     out = tmp_path / "out"
@@ -194,7 +221,7 @@ def test_force_replaces_only_a_folder_driftkf_wrote(run_cli, tmp_path, small_log
     # unchanged: replaced (and a log input next to the outputs is irrelevant here)
     out2 = tmp_path / "out2"
     assert run_cli("correct", small_log, "-o", out2, "--no-plots", "--quiet")[0] == 0
-    (out2 / "corrected.csv").unlink()           # removing a driftkf file loses nothing
+    (out2 / "corrected.csv").unlink()  # removing a driftkf file loses nothing
     code, _, err = run_cli("correct", small_log, "-o", out2, "--no-plots", "--quiet", "--force")
     assert code == 0, err
     assert (out2 / "corrected.csv").is_file()
@@ -209,7 +236,7 @@ def test_force_refuses_what_driftkf_did_not_write(run_cli, tmp_path, small_log, 
     else:
         out.mkdir()
         (out / "thesis.tex").write_text("precious")
-        if what == "no manifest":          # named like driftkf's outputs, but no marker
+        if what == "no manifest":  # named like driftkf's outputs, but no marker
             (out / "thesis.tex").rename(out / "summary.json")
     before = _tree(tmp_path)
     code, _, err = run_cli("correct", small_log, "-o", out, "--quiet", "--force")
@@ -236,6 +263,7 @@ def test_outputs_are_checked_before_any_computation(run_cli, tmp_path, small_log
 
 def test_api_write_correction_refuses_the_folder_of_its_input(tmp_path, small_log):
     from driftkf import correct_log, write_correction
+
     d = tmp_path / "d"
     d.mkdir()
     log = d / "flight.bin"
@@ -252,24 +280,25 @@ def test_check_output_rules(tmp_path):
     f.write_bytes(b"log")
     os.link(f, tmp_path / "hard.bin")
     with pytest.raises(UnsafeOutputError, match="is the input"):
-        check_output(tmp_path / "hard.bin", inputs=[f], force=True)   # same file, other name
+        check_output(tmp_path / "hard.bin", inputs=[f], force=True)  # same file, other name
     with pytest.raises(UnsafeOutputError, match="contains the input"):
         check_output(tmp_path, inputs=[f], force=True, folder=True)
     with pytest.raises(OutputExistsError):
         check_output(f, force=False)
     assert check_output(tmp_path / "new" / "x.json", inputs=[f]) == str(tmp_path / "new" / "x.json")
     from driftkf import InputError
+
     with pytest.raises(InputError, match="is a file"):
         check_output(f / "x.json")
     d = tmp_path / "d"
     with atomic_dir(d) as tmp:
         os.mkdir(os.path.join(tmp, "sub"))
         open(os.path.join(tmp, "sub", "a"), "w").close()
-    assert check_output(d, force=True, folder=True) == str(d)          # driftkf's own
+    assert check_output(d, force=True, folder=True) == str(d)  # driftkf's own
     os.mkdir(d / "extra")
     with pytest.raises(UnsafeOutputError, match="folder extra"):
         check_output(d, force=True, folder=True)
-    with pytest.raises(UnsafeOutputError, match="folder"):            # a folder by a file
+    with pytest.raises(UnsafeOutputError, match="folder"):  # a folder by a file
         atomic_write_text(d, "x", force=True)
     os.rmdir(d / "extra")
     for damaged in ('{"format": "driftkf-output", "files": {}, "folders": [{}]}', "[", "{}"):
@@ -281,25 +310,34 @@ def test_check_output_rules(tmp_path):
 
 # ------------------------------------------------------------- leftovers of a killed writer
 
+
 def test_stale_temporaries_are_removed_but_not_live_ones_or_others(run_cli, tmp_path, small_log):
     import fcntl
-    names = [".tmp-out-abcd1234", ".old-out-zz99_x00", ".tmp-out-live0000", ".tmp-other-abcd1234",
-             "tmp-out-abcd1234", ".tmp-out-short"]
+
+    names = [
+        ".tmp-out-abcd1234",
+        ".old-out-zz99_x00",
+        ".tmp-out-live0000",
+        ".tmp-other-abcd1234",
+        "tmp-out-abcd1234",
+        ".tmp-out-short",
+    ]
     os.mkdir(tmp_path / names[0])
     (tmp_path / names[0] / "corrected.csv").write_bytes(b"x" * 1000)
     for n in names[1:]:
         (tmp_path / n).write_bytes(b"x")
     live = os.open(tmp_path / ".tmp-out-live0000", os.O_RDONLY)
-    fcntl.flock(live, fcntl.LOCK_EX)             # a writer that is still running
+    fcntl.flock(live, fcntl.LOCK_EX)  # a writer that is still running
     try:
-        code, _, err = run_cli("correct", small_log, "-o", tmp_path / "out", "--no-plots",
-                               "--quiet")
+        code, _, err = run_cli(
+            "correct", small_log, "-o", tmp_path / "out", "--no-plots", "--quiet"
+        )
         assert code == 0, err
         left = sorted(p.name for p in tmp_path.iterdir())
     finally:
         os.close(live)
     assert left == sorted(["out", *names[2:]])
-    assert remove_stale_temporaries(tmp_path / "out") == [".tmp-out-live0000"]   # now free
+    assert remove_stale_temporaries(tmp_path / "out") == [".tmp-out-live0000"]  # now free
 
 
 def test_a_run_killed_while_writing_leaves_nothing_after_the_next_run(tmp_path, small_log):
@@ -307,12 +345,12 @@ def test_a_run_killed_while_writing_leaves_nothing_after_the_next_run(tmp_path, 
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "driftkf", "correct", str(small_log), "-o", str(out), "--quiet"]
+
     def leftovers():
         return [p.name for p in tmp_path.iterdir() if p.name.startswith(".tmp-out-")]
 
-    for _ in range(3):   # the write window is seconds; retry if the kill came too late
-        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
+    for _ in range(3):  # the write window is seconds; retry if the kill came too late
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         deadline = time.monotonic() + 300
         while proc.poll() is None and time.monotonic() < deadline:
             if leftovers():
@@ -324,7 +362,7 @@ def test_a_run_killed_while_writing_leaves_nothing_after_the_next_run(tmp_path, 
             break
         shutil.rmtree(out, ignore_errors=True)
     assert proc.returncode == -signal.SIGKILL and not out.exists(), "never killed it mid-write"
-    assert leftovers()                            # what the killed run left
+    assert leftovers()  # what the killed run left
     done = subprocess.run(cmd + ["--no-plots"], env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]

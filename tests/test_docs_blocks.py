@@ -19,7 +19,6 @@ interpreter with this checkout's ``src`` first on the path.
 
 import functools
 import os
-import pathlib
 import re
 import subprocess
 import sys
@@ -87,8 +86,9 @@ def _tracked_top_level():
     """Top-level names git tracks in the checkout (every entry but the usual outputs when
     the checkout is not a git repository)."""
     try:
-        names = subprocess.run(["git", "-C", str(REPO), "ls-files"], capture_output=True,
-                               text=True, check=True).stdout.split()
+        names = subprocess.run(
+            ["git", "-C", str(REPO), "ls-files"], capture_output=True, text=True, check=True
+        ).stdout.split()
     except (OSError, subprocess.CalledProcessError):
         return {e.name for e in REPO.iterdir()} - {".git", ".venv", "out", "build", "dist"}
     return {n.split("/", 1)[0] for n in names}
@@ -115,9 +115,12 @@ def root(tmp_path):
         shim = bin_dir / name
         shim.write_text(f'#!/bin/sh\nexec "{sys.executable}" {args} "$@"\n')
         shim.chmod(0o755)
-    env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}",
-               PYTHONPATH=os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")]),
-               MPLBACKEND="Agg")
+    env = dict(
+        os.environ,
+        PATH=f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}",
+        PYTHONPATH=os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")]),
+        MPLBACKEND="Agg",
+    )
     return repo, env
 
 
@@ -135,9 +138,11 @@ def _skip_reason(mark):
 def test_code_blocks_run_verbatim(page, root, monkeypatch):
     repo, env = root
     found = blocks(page)
-    unknown = [lang for lang, _, _ in found if lang and lang not in RUNNABLE | {"text", "toml",
-                                                                             "json", "yaml",
-                                                                             "ini", "csv"}]
+    unknown = [
+        lang
+        for lang, _, _ in found
+        if lang and lang not in RUNNABLE | {"text", "toml", "json", "yaml", "ini", "csv"}
+    ]
     assert not unknown, f"{page.name}: a block language this test does not know: {unknown}"
     ran, skipped = 0, []
     namespace = {"__name__": f"docs_{page.stem}"}
@@ -153,10 +158,18 @@ def test_code_blocks_run_verbatim(page, root, monkeypatch):
             exec(compile(code, f"{page.name} block {i + 1}", "exec"), namespace)
         else:
             script = _console_commands(code) if lang == "console" else code
-            proc = subprocess.run(["bash", "-e", "-o", "pipefail", "-c", script], cwd=repo,
-                                  env=env, capture_output=True, text=True, timeout=1800)
-            assert proc.returncode == 0, (f"{page.name} block {i + 1} failed "
-                                          f"({proc.returncode}):\n{script}\n{proc.stderr[-2000:]}")
+            proc = subprocess.run(
+                ["bash", "-e", "-o", "pipefail", "-c", script],
+                cwd=repo,
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=1800,
+            )
+            assert proc.returncode == 0, (
+                f"{page.name} block {i + 1} failed "
+                f"({proc.returncode}):\n{script}\n{proc.stderr[-2000:]}"
+            )
         ran += 1
     if ran == 0 and skipped:
         pytest.skip("; ".join(skipped))

@@ -5,8 +5,15 @@ import pytest
 from numpy.testing import assert_allclose
 from statsmodels.tsa.arima_process import arma_generate_sample
 
-from driftkf import (ARIMADrift, InputError, ModelError, Series, WaveletARDrift, evaluate,
-                     load_series)
+from driftkf import (
+    ARIMADrift,
+    InputError,
+    ModelError,
+    Series,
+    WaveletARDrift,
+    evaluate,
+    load_series,
+)
 
 
 def drift(n=6000, seed=0):
@@ -21,17 +28,32 @@ def rmse(f, truth):
 @pytest.fixture(scope="module")
 def ev_and_y():
     y = drift()
-    ev = evaluate(y, [ARIMADrift(order=(2, 1, 0)), WaveletARDrift()], horizon=7, fs=1.0,
-                  fit_fraction=0.6, n_origins=50, protocols=["causal", "whole-record"])
+    ev = evaluate(
+        y,
+        [ARIMADrift(order=(2, 1, 0)), WaveletARDrift()],
+        horizon=7,
+        fs=1.0,
+        fit_fraction=0.6,
+        n_origins=50,
+        protocols=["causal", "whole-record"],
+    )
     return ev, y
 
 
 def test_rows_for_every_model_protocol_and_every_baseline(ev_and_y):
     ev, _ = ev_and_y
     rows = {(r["method"], r["protocol"]) for r in ev.results}
-    assert rows == {("arima", "causal"), ("arima", "whole-record"), ("wavelet-ar", "causal"),
-                    ("wavelet-ar", "whole-record"), ("persistence", "causal"), ("mean", "causal"),
-                    ("trailing-mean", "causal"), ("offset", "causal"), ("ar1", "causal")}
+    assert rows == {
+        ("arima", "causal"),
+        ("arima", "whole-record"),
+        ("wavelet-ar", "causal"),
+        ("wavelet-ar", "whole-record"),
+        ("persistence", "causal"),
+        ("mean", "causal"),
+        ("trailing-mean", "causal"),
+        ("offset", "causal"),
+        ("ar1", "causal"),
+    }
     for r in ev.results:
         assert set(r) >= {"method", "protocol", "horizon", "rmse", "origins"}
         assert r["horizon"] == 7 and r["origins"] == ev.origins.size == 50
@@ -41,8 +63,9 @@ def test_rows_for_every_model_protocol_and_every_baseline(ev_and_y):
     # the leaky protocol says so wherever it is read
     for r in ev.results:
         assert r["sees_test_data"] == (r["protocol"] == "whole-record")
-        assert r["label"] == ("whole-record (sees the test data)" if r["sees_test_data"]
-                              else "causal")
+        assert r["label"] == (
+            "whole-record (sees the test data)" if r["sees_test_data"] else "causal"
+        )
     leaky = [line for line in table.splitlines() if "whole-record" in line and "e-0" in line]
     assert len(leaky) == 2 and all("whole-record (sees the test data)" in ln for ln in leaky)
 
@@ -56,19 +79,20 @@ def test_origins_are_after_the_fit_part(ev_and_y):
 
 def test_baselines_equal_a_plain_loop(ev_and_y):
     ev, y = ev_and_y
-    truth = [y[o + 1:o + 8] for o in ev.origins]
+    truth = [y[o + 1 : o + 8] for o in ev.origins]
     pers = [np.full(7, y[o]) for o in ev.origins]
     mean = [np.full(7, y[: o + 1].mean()) for o in ev.origins]
     got = {r["method"]: r["rmse"] for r in ev.results if r["protocol"] == "causal"}
     assert_allclose(got["persistence"], rmse(pers, truth), rtol=1e-12)
     assert_allclose(got["mean"], rmse(mean, truth), rtol=1e-10)
-    fit = y[:ev.n_fit]
+    fit = y[: ev.n_fit]
     w = ev.baselines["trailing-mean"]["window"]
-    trailing = [np.full(7, y[o - w + 1: o + 1].mean()) for o in ev.origins]
+    trailing = [np.full(7, y[o - w + 1 : o + 1].mean()) for o in ev.origins]
     assert_allclose(got["trailing-mean"], rmse(trailing, truth), rtol=1e-9)
     assert_allclose(got["offset"], rmse([np.full(7, fit.mean())] * len(truth), truth), rtol=1e-10)
     # AR(1) around the fit mean, by statsmodels' OLS AutoReg on the demeaned fit part
     from statsmodels.tsa.ar_model import AutoReg
+
     phi = AutoReg(fit - fit.mean(), lags=1, trend="n").fit().params[0]
     ar1 = [fit.mean() + phi ** np.arange(1, 8) * (y[o] - fit.mean()) for o in ev.origins]
     assert_allclose(got["ar1"], rmse(ar1, truth), rtol=1e-8)
@@ -78,15 +102,17 @@ def test_trailing_window_is_chosen_on_the_fit_part_only():
     y = drift(4000, seed=3)
     ev = evaluate(y, ARIMADrift(order=(1, 1, 0)), horizon=5, fs=1.0, n_origins=30)
     # a window chosen by a plain loop over the fit part's origins
-    fit = y[:ev.n_fit]
+    fit = y[: ev.n_fit]
     windows = np.unique(np.geomspace(2, (fit.size - 5) // 4, 20).round().astype(int))
     origins = np.arange(windows[-1] - 1, fit.size - 5)
-    score = [np.mean([(fit[o - w + 1:o + 1].mean() - fit[o + 1:o + 6]) ** 2 for o in origins])
-             for w in windows]
+    score = [
+        np.mean([(fit[o - w + 1 : o + 1].mean() - fit[o + 1 : o + 6]) ** 2 for o in origins])
+        for w in windows
+    ]
     assert ev.baselines["trailing-mean"]["window"] == windows[int(np.argmin(score))]
     # anything after the fit part cannot change it
     y2 = y.copy()
-    y2[ev.n_fit:] = np.random.default_rng(1).normal(0, 1e-3, y.size - ev.n_fit)
+    y2[ev.n_fit :] = np.random.default_rng(1).normal(0, 1e-3, y.size - ev.n_fit)
     ev2 = evaluate(y2, ARIMADrift(order=(1, 1, 0)), horizon=5, fs=1.0, n_origins=30)
     assert ev2.baselines["trailing-mean"] == ev.baselines["trailing-mean"]
 
@@ -95,7 +121,7 @@ def test_bootstrap_intervals_equal_a_plain_resampling_loop(ev_and_y):
     ev, y = ev_and_y
     m, b = ev.origins.size, ev.bootstrap["block_length"]
     rng = np.random.default_rng(ev.bootstrap["seed"])
-    truth = np.array([y[o + 1:o + 8] for o in ev.origins])
+    truth = np.array([y[o + 1 : o + 8] for o in ev.origins])
     mse = {k: np.mean((f - truth) ** 2, axis=1) for k, f in ev.forecasts.items()}
     best = (ev.best_baseline, "causal")
     boot = {k: [] for k in mse}
@@ -109,11 +135,17 @@ def test_bootstrap_intervals_equal_a_plain_resampling_loop(ev_and_y):
         k = (r["method"], r["protocol"])
         bk, bb = np.array(boot[k]), np.array(boot[best])
         assert_allclose([r["ci_low"], r["ci_high"]], np.quantile(bk, [0.025, 0.975]), rtol=1e-12)
-        assert_allclose([r["ratio_ci_low"], r["ratio_ci_high"]],
-                        np.quantile(bk / bb, [0.025, 0.975]), rtol=1e-12)
+        assert_allclose(
+            [r["ratio_ci_low"], r["ratio_ci_high"]],
+            np.quantile(bk / bb, [0.025, 0.975]),
+            rtol=1e-12,
+        )
         assert r["ci_low"] <= r["rmse"] <= r["ci_high"]
-        assert_allclose(r["ratio_to_best_baseline"], r["rmse"] / next(
-            q["rmse"] for q in ev.results if (q["method"], q["protocol"]) == best), rtol=1e-12)
+        assert_allclose(
+            r["ratio_to_best_baseline"],
+            r["rmse"] / next(q["rmse"] for q in ev.results if (q["method"], q["protocol"]) == best),
+            rtol=1e-12,
+        )
     # the best baseline is the smallest-RMSE baseline
     base = [r for r in ev.results if r["baseline"]]
     assert min(base, key=lambda r: r["rmse"])["method"] == ev.best_baseline
@@ -132,7 +164,7 @@ def test_bootstrap_interval_covers_the_true_rmse_of_white_noise(seed):
 
 def test_model_rows_equal_a_plain_loop_over_origins(ev_and_y):
     ev, y = ev_and_y
-    truth = [y[o + 1:o + 8] for o in ev.origins]
+    truth = [y[o + 1 : o + 8] for o in ev.origins]
     got = {(r["method"], r["protocol"]): r["rmse"] for r in ev.results}
     arima = ARIMADrift(order=(2, 1, 0)).fit(y[:3600], fs=1.0)
     f = [arima.forecast(7, history=y[: o + 1]) for o in ev.origins]
@@ -161,8 +193,12 @@ def test_rmse_by_step_matches_ar1_theory():
 
 def test_default_protocol_is_each_models_own():
     y = drift(3000)
-    ev = evaluate(Series(y, 2.0), [WaveletARDrift(protocol="whole-record"), ARIMADrift()],
-                  horizon=3, n_origins=10)
+    ev = evaluate(
+        Series(y, 2.0),
+        [WaveletARDrift(protocol="whole-record"), ARIMADrift()],
+        horizon=3,
+        n_origins=10,
+    )
     rows = {(r["method"], r["protocol"]) for r in ev.results}
     assert ("wavelet-ar", "whole-record") in rows and ("arima", "causal") in rows
     assert ev.dt == 0.5
@@ -193,13 +229,23 @@ def test_bad_arguments():
 @pytest.mark.real_data
 @pytest.mark.parametrize("axis", [0, 1, 2])
 def test_adis16405_table_holds_both_models_both_protocols_and_baselines(real_data, axis):
-    s = load_series(real_data / "static" / "adis16405_run1.npz", key="gyro", column=axis,
-                    average=100)
+    s = load_series(
+        real_data / "static" / "adis16405_run1.npz", key="gyro", column=axis, average=100
+    )
     assert s.fs == 1.0
-    ev = evaluate(s, [ARIMADrift(), WaveletARDrift()], horizon=10,
-                  protocols=["causal", "whole-record"])
+    ev = evaluate(
+        s, [ARIMADrift(), WaveletARDrift()], horizon=10, protocols=["causal", "whole-record"]
+    )
     rows = {(r["method"], r["protocol"]) for r in ev.results}
-    assert rows == {("arima", "causal"), ("arima", "whole-record"), ("wavelet-ar", "causal"),
-                    ("wavelet-ar", "whole-record"), ("persistence", "causal"), ("mean", "causal"),
-                    ("trailing-mean", "causal"), ("offset", "causal"), ("ar1", "causal")}
+    assert rows == {
+        ("arima", "causal"),
+        ("arima", "whole-record"),
+        ("wavelet-ar", "causal"),
+        ("wavelet-ar", "whole-record"),
+        ("persistence", "causal"),
+        ("mean", "causal"),
+        ("trailing-mean", "causal"),
+        ("offset", "causal"),
+        ("ar1", "causal"),
+    }
     assert all(np.isfinite(r["rmse"]) and r["rmse"] > 0 for r in ev.results)

@@ -7,9 +7,24 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from driftkf import (GaussMarkov, InputError, ModelError, NoiseSum, RandomWalk, RateRamp,
-                     WhiteNoise, export_model, from_ardupilot, from_kalibr, from_px4,
-                     noise_densities, parse_export, to_ardupilot, to_kalibr, to_px4)
+from driftkf import (
+    GaussMarkov,
+    InputError,
+    ModelError,
+    NoiseSum,
+    RandomWalk,
+    RateRamp,
+    WhiteNoise,
+    export_model,
+    from_ardupilot,
+    from_kalibr,
+    from_px4,
+    noise_densities,
+    parse_export,
+    to_ardupilot,
+    to_kalibr,
+    to_px4,
+)
 
 # Hand values: N = 1e-3 rad/s/sqrt(Hz), K = 2e-5 rad/s^2/sqrt(Hz).
 #   ArduPilot, dt = 0.012 s: 1e-3 / sqrt(0.012) = 0.0091287092917528; 2e-5 / sqrt(0.012) = 1.8257418583505537e-4
@@ -23,20 +38,30 @@ def test_ardupilot_both_ways():
     p = to_ardupilot(N, K)
     assert_allclose(p["EK3_GYRO_P_NSE"], 0.0091287092917528, rtol=1e-13)
     assert_allclose(p["EK3_GBIAS_P_NSE"], 1.8257418583505537e-4, rtol=1e-13)
-    assert_allclose(from_ardupilot({"EK3_GYRO_P_NSE": 0.0091287092917528,
-                                    "EK3_GBIAS_P_NSE": 1.8257418583505537e-4}), (N, K), rtol=1e-13)
+    assert_allclose(
+        from_ardupilot(
+            {"EK3_GYRO_P_NSE": 0.0091287092917528, "EK3_GBIAS_P_NSE": 1.8257418583505537e-4}
+        ),
+        (N, K),
+        rtol=1e-13,
+    )
     # an ArduPilot default read back as densities: 0.015 rad/s at 12 ms
-    assert_allclose(from_ardupilot({"EK3_GYRO_P_NSE": 0.015, "EK3_GBIAS_P_NSE": 0.001})[0],
-                    0.015 * math.sqrt(0.012), rtol=1e-14)
+    assert_allclose(
+        from_ardupilot({"EK3_GYRO_P_NSE": 0.015, "EK3_GBIAS_P_NSE": 0.001})[0],
+        0.015 * math.sqrt(0.012),
+        rtol=1e-14,
+    )
 
 
 def test_px4_both_ways():
     p = to_px4(N, K)
     assert_allclose([p["EKF2_GYR_NOISE"], p["EKF2_GYR_B_NOISE"]], [0.01, 2e-4], rtol=1e-13)
-    assert_allclose(from_px4({"EKF2_GYR_NOISE": 0.01, "EKF2_GYR_B_NOISE": 2e-4}), (N, K),
-                    rtol=1e-13)
-    assert_allclose(to_px4(N, K, ekf_dt=0.004)["EKF2_GYR_NOISE"], 1e-3 / math.sqrt(0.004),
-                    rtol=1e-13)
+    assert_allclose(
+        from_px4({"EKF2_GYR_NOISE": 0.01, "EKF2_GYR_B_NOISE": 2e-4}), (N, K), rtol=1e-13
+    )
+    assert_allclose(
+        to_px4(N, K, ekf_dt=0.004)["EKF2_GYR_NOISE"], 1e-3 / math.sqrt(0.004), rtol=1e-13
+    )
 
 
 def test_kalibr_both_ways():
@@ -58,12 +83,12 @@ def test_noise_densities_of_each_term():
     slow = GaussMarkov.from_physical(tau=100.0, sigma_b=1e-4, dt=dt)
     d = noise_densities(NoiseSum.from_terms([wn, rw, slow], bias="none"))
     s2 = slow.sigma2_
-    assert_allclose(d.K ** 2, K ** 2 + s2 / dt, rtol=1e-12)
+    assert_allclose(d.K**2, K**2 + s2 / dt, rtol=1e-12)
     assert_allclose(s2 / dt, 2 * 1e-8 / 100.0, rtol=1e-4)  # = 2 sigma_b^2 / tau for tau >> dt
     # a fast one (tau 1 s) adds its low-frequency density 2 sigma_b^2 tau to N^2
     fast = GaussMarkov.from_physical(tau=1.0, sigma_b=1e-4, dt=dt)
     d = noise_densities(NoiseSum.from_terms([wn, fast], bias="none"))
-    assert_allclose(d.N ** 2, N ** 2 + 2 * 1e-8 * 1.0, rtol=1e-4)
+    assert_allclose(d.N**2, N**2 + 2 * 1e-8 * 1.0, rtol=1e-4)
     assert d.K == 0.0
     assert any("counted as white noise" in n for n in d.notes)
     # the split is a parameter
@@ -81,8 +106,12 @@ def test_ramp_and_bias_are_left_out_with_notes():
 @pytest.mark.parametrize("fmt", ["kalibr", "ardupilot", "px4", "json"])
 def test_export_text_reads_back(fmt):
     dt = 0.01
-    model = NoiseSum.from_terms([WhiteNoise.from_params(dt=dt, sigma2=(N / math.sqrt(dt)) ** 2),
-                                 RandomWalk.from_params(dt=dt, gamma2=(K * math.sqrt(dt)) ** 2)])
+    model = NoiseSum.from_terms(
+        [
+            WhiteNoise.from_params(dt=dt, sigma2=(N / math.sqrt(dt)) ** 2),
+            RandomWalk.from_params(dt=dt, gamma2=(K * math.sqrt(dt)) ** 2),
+        ]
+    )
     text = export_model(model, fmt)
     assert_allclose(parse_export(text, fmt), (N, K), rtol=1e-8)  # 9 significant digits
     if fmt == "ardupilot":
@@ -106,6 +135,7 @@ def test_fitted_model_export_matches_its_parameters():
 
 def test_arima_and_wavelet_models_are_refused():
     from driftkf import ARIMADrift
+
     y = np.cumsum(np.random.default_rng(1).normal(size=300))
     m = ARIMADrift(order=(1, 1, 0)).fit(y, 1.0)
     with pytest.raises(ModelError, match="cannot export a 'arima' model"):

@@ -38,16 +38,18 @@ def _hang_guard():
 
 
 def _bin_logs(real_data):
-    logs = sorted(p for p in (real_data / "logs").iterdir()
-                  if p.suffix.lower() == ".bin")
+    logs = sorted(p for p in (real_data / "logs").iterdir() if p.suffix.lower() == ".bin")
     assert len(logs) >= 5, logs
     return logs
 
 
 def _ok_logs(real_data):
     """Logs with a still segment (corrected); the others fail for want of one."""
-    names = ("bruno_2021-12-08_15-42-00.bin", "bruno_00061-2021-11-21_18-03-38.bin",
-             "ardusub_small.BIN")
+    names = (
+        "bruno_2021-12-08_15-42-00.bin",
+        "bruno_00061-2021-11-21_18-03-38.bin",
+        "ardusub_small.BIN",
+    )
     return [real_data / "logs" / n for n in names]
 
 
@@ -62,8 +64,9 @@ def _without_seconds(rows):
 def _assert_same_outputs(report_a, report_b):
     assert report_a.names == report_b.names
     assert [o["status"] for o in report_a.outcomes] == [o["status"] for o in report_b.outcomes]
-    assert [o.get("reason") for o in report_a.outcomes] == \
-        [o.get("reason") for o in report_b.outcomes]
+    assert [o.get("reason") for o in report_a.outcomes] == [
+        o.get("reason") for o in report_b.outcomes
+    ]
     for oa, ob in zip(report_a.outcomes, report_b.outcomes):
         if oa["status"] != "ok":
             continue
@@ -81,6 +84,7 @@ def _assert_same_outputs(report_a, report_b):
 
 def _p(path):
     import pathlib
+
     return pathlib.Path(path)
 
 
@@ -90,9 +94,15 @@ def _leftovers(outdir):
 
 # ------------------------------------------------------------------------ names
 
+
 def test_output_names_unique_when_stems_collide_and_independent_of_order(tmp_path):
-    paths = [tmp_path / "a" / "flight.bin", tmp_path / "b" / "flight.bin",
-             tmp_path / "c" / "sub.BIN", tmp_path / "c" / "sub.tlog", tmp_path / "solo.bin"]
+    paths = [
+        tmp_path / "a" / "flight.bin",
+        tmp_path / "b" / "flight.bin",
+        tmp_path / "c" / "sub.BIN",
+        tmp_path / "c" / "sub.tlog",
+        tmp_path / "solo.bin",
+    ]
     names = fleet.output_names(paths)
     assert len(set(names)) == len(names)
     assert names[4] == "solo"
@@ -105,6 +115,7 @@ def test_output_names_unique_when_stems_collide_and_independent_of_order(tmp_pat
 
 
 # -------------------------------------------------------------- serial reference run
+
 
 @pytest.fixture(scope="module")
 def serial_run(real_data, tmp_path_factory):
@@ -148,12 +159,15 @@ def test_serial_fleet_summary_matches_each_logs_summary(serial_run, real_data):
             if r["inter_imu_pair"]:
                 key = f"{r['inter_imu_pair']}.{s['channels'][ch]['axis']}"
                 m = s["in_sample"]["between_imus"][key]
-                assert (r["inter_imu_before"], r["inter_imu_after"]) == \
-                    (m["raw_rms"], m["corrected_rms"])
+                assert (r["inter_imu_before"], r["inter_imu_after"]) == (
+                    m["raw_rms"],
+                    m["corrected_rms"],
+                )
             assert r["seconds"] > 0
 
 
 # --------------------------------------------------------------------- idempotence
+
 
 def test_rerun_skips_complete_force_redoes_and_temp_dirs_are_not_complete(real_data, tmp_path):
     logs = _ok_logs(real_data)[:2]
@@ -168,8 +182,9 @@ def test_rerun_skips_complete_force_redoes_and_temp_dirs_are_not_complete(real_d
     assert [o["status"] for o in again.outcomes] == ["skipped", "skipped"]
     assert csv_path.stat().st_ino == inode  # untouched
     # the skipped rows still carry the metrics of the complete output
-    assert _without_seconds([dict(r, status="ok", reason="") for r in again.rows]) == \
-        _without_seconds(first.rows)
+    assert _without_seconds(
+        [dict(r, status="ok", reason="") for r in again.rows]
+    ) == _without_seconds(first.rows)
     forced = fleet.run_fleet(logs, out, workers=1, plots=False, force=True)
     assert [o["status"] for o in forced.outcomes] == ["ok", "ok"]
     assert csv_path.stat().st_ino != inode
@@ -198,8 +213,9 @@ def test_rerun_skips_complete_force_redoes_and_temp_dirs_are_not_complete(real_d
 def test_cli_many_logs_rerun_reports_skipped(run_cli, real_data, tmp_path):
     logs = _ok_logs(real_data)[:2]
     out = tmp_path / "o"
-    code, stdout, err = run_cli("correct", *logs, "-o", out, "--workers", "1", "--no-plots",
-                                "--quiet")
+    code, stdout, err = run_cli(
+        "correct", *logs, "-o", out, "--workers", "1", "--no-plots", "--quiet"
+    )
     assert code == 0, err
     code, stdout, err = run_cli("correct", *logs, "-o", out, "--workers", "1", "--no-plots")
     assert code == 0, err
@@ -209,6 +225,7 @@ def test_cli_many_logs_rerun_reports_skipped(run_cli, real_data, tmp_path):
 
 
 # ------------------------------------------------------------------- without Dask
+
 
 def test_scheduler_without_dask_says_how_to_install(run_cli, monkeypatch, real_data, tmp_path):
     real_import = builtins.__import__
@@ -223,8 +240,7 @@ def test_scheduler_without_dask_says_how_to_install(run_cli, monkeypatch, real_d
     monkeypatch.setattr(builtins, "__import__", no_dask)
     logs = _ok_logs(real_data)[:2]
     out = tmp_path / "o"
-    code, stdout, err = run_cli("correct", *logs, "-o", out, "--scheduler",
-                                "tcp://127.0.0.1:8786")
+    code, stdout, err = run_cli("correct", *logs, "-o", out, "--scheduler", "tcp://127.0.0.1:8786")
     assert code == 2
     assert err.count("\n") == 1 and "pip install 'driftkf[fleet]'" in err
     assert not out.exists()
@@ -232,30 +248,49 @@ def test_scheduler_without_dask_says_how_to_install(run_cli, monkeypatch, real_d
 
 def test_scheduler_and_workers_together_is_an_error(run_cli, real_data, tmp_path):
     logs = _ok_logs(real_data)[:2]
-    code, _, err = run_cli("correct", *logs, "-o", tmp_path / "o", "--workers", "2",
-                           "--scheduler", "tcp://127.0.0.1:8786")
+    code, _, err = run_cli(
+        "correct",
+        *logs,
+        "-o",
+        tmp_path / "o",
+        "--workers",
+        "2",
+        "--scheduler",
+        "tcp://127.0.0.1:8786",
+    )
     assert code == 2 and "not both" in err
 
 
 def test_unreachable_scheduler_is_one_clear_error(real_data, tmp_path):
     pytest.importorskip("dask.distributed")
     with pytest.raises(InputError, match="cannot connect to the Dask scheduler"):
-        fleet.run_fleet(_ok_logs(real_data)[:1], tmp_path / "o",
-                        scheduler="tcp://127.0.0.1:9", connect_timeout=2)
+        fleet.run_fleet(
+            _ok_logs(real_data)[:1],
+            tmp_path / "o",
+            scheduler="tcp://127.0.0.1:9",
+            connect_timeout=2,
+        )
 
 
 # ---------------------------------------------------------------- real LocalCluster
+
 
 @pytest.fixture(scope="module")
 def cluster():
     distributed = pytest.importorskip("dask.distributed")
     import cloudpickle
+
     # the stall hook below runs on the workers: send this module's functions by value
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
     # loopback only, HTTP endpoints included (on free ports: CI may run other clusters)
-    cl = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                                  worker_dashboard_address="127.0.0.1:0")
+    cl = distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        worker_dashboard_address="127.0.0.1:0",
+    )
     try:
         yield cl
     finally:
@@ -268,11 +303,11 @@ def _run_bounded(fn, *args, **kwargs):
         return ex.submit(fn, *args, **kwargs).result(timeout=RUN_TIMEOUT_S)
 
 
-def test_local_cluster_results_equal_the_serial_run(cluster, serial_run, real_data,
-                                                    tmp_path):
+def test_local_cluster_results_equal_the_serial_run(cluster, serial_run, real_data, tmp_path):
     out = tmp_path / "dask"
-    report = _run_bounded(fleet.run_fleet, _bin_logs(real_data), out,
-                          scheduler=cluster.scheduler_address, plots=False)
+    report = _run_bounded(
+        fleet.run_fleet, _bin_logs(real_data), out, scheduler=cluster.scheduler_address, plots=False
+    )
     assert report.backend == "dask"
     assert report.details["workers"] == 2
     _assert_same_outputs(serial_run[1], report)
@@ -282,6 +317,7 @@ def test_local_cluster_results_equal_the_serial_run(cluster, serial_run, real_da
 def _install_stall(signal_dir):
     """On a worker: the first write of a corrected.csv stalls after writing it."""
     import driftkf.correction._outputs as co
+
     real = co.write_csv
 
     def stalled(path, result, *tables):
@@ -300,6 +336,7 @@ def _install_stall(signal_dir):
 
 def _uninstall_stall():
     import driftkf.correction._outputs as co
+
     co.write_csv = getattr(co, "_real_write_csv", co.write_csv)
 
 
@@ -314,8 +351,10 @@ def _wait_for_claim(claim, deadline):
 
 
 def test_worker_killed_mid_task_is_retried_nothing_lost_or_duplicated(
-        cluster, serial_run, real_data, tmp_path):
+    cluster, serial_run, real_data, tmp_path
+):
     from dask.distributed import Client
+
     signals = tmp_path / "signals"
     signals.mkdir()
     out = tmp_path / "dask-kill"
@@ -324,10 +363,16 @@ def test_worker_killed_mid_task_is_retried_nothing_lost_or_duplicated(
         client.run(_install_stall, str(signals))
         try:
             with ThreadPoolExecutor(1) as ex:
-                fut = ex.submit(fleet.run_fleet, _bin_logs(real_data), out,
-                                scheduler=cluster.scheduler_address, plots=False)
-                pid, partial_csv = _wait_for_claim(signals / "claim",
-                                                   time.monotonic() + RUN_TIMEOUT_S)
+                fut = ex.submit(
+                    fleet.run_fleet,
+                    _bin_logs(real_data),
+                    out,
+                    scheduler=cluster.scheduler_address,
+                    plots=False,
+                )
+                pid, partial_csv = _wait_for_claim(
+                    signals / "claim", time.monotonic() + RUN_TIMEOUT_S
+                )
                 assert pid in before
                 # the task is in the middle of its output: a temporary folder with a
                 # corrected.csv and no completion marker yet
@@ -340,8 +385,9 @@ def test_worker_killed_mid_task_is_retried_nothing_lost_or_duplicated(
             client.run(_uninstall_stall)
         after = set(client.run(os.getpid).values())
     assert pid not in after  # the worker really died (and its nanny started a new one)
-    assert all(o["status"] != "failed" or "no still segment" in o["reason"]
-               for o in report.outcomes)
+    assert all(
+        o["status"] != "failed" or "no still segment" in o["reason"] for o in report.outcomes
+    )
     _assert_same_outputs(serial_run[1], report)
     assert not tmpdir.exists() and _leftovers(out) == []
     # exactly one folder per corrected log, nothing else
@@ -349,8 +395,9 @@ def test_worker_killed_mid_task_is_retried_nothing_lost_or_duplicated(
     assert {p.name for p in out.iterdir() if p.is_dir()} == expected
 
 
-def test_local_processes_equal_serial_and_get_one_blas_thread(serial_run, real_data,
-                                                              tmp_path, monkeypatch):
+def test_local_processes_equal_serial_and_get_one_blas_thread(
+    serial_run, real_data, tmp_path, monkeypatch
+):
     for k in fleet._BLAS_THREAD_VARS:
         monkeypatch.delenv(k, raising=False)
     out = tmp_path / "procs"
@@ -360,23 +407,33 @@ def test_local_processes_equal_serial_and_get_one_blas_thread(serial_run, real_d
     assert not any(k in os.environ for k in fleet._BLAS_THREAD_VARS)  # restored
     with fleet._single_threaded_blas():
         import subprocess
+
         code = "import os; print(os.environ['OMP_NUM_THREADS'])"
-        got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             check=True).stdout.strip()
+        got = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        ).stdout.strip()
     assert got == "1"
 
 
 def test_cli_scheduler_runs_on_the_cluster_and_shared_stems_get_distinct_folders(
-        run_cli, cluster, real_data, tmp_path):
+    run_cli, cluster, real_data, tmp_path
+):
     src = _ok_logs(real_data)[0]
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     os.symlink(src, tmp_path / "a" / "flight.bin")
     os.symlink(src, tmp_path / "b" / "flight.bin")
     out = tmp_path / "o"
-    code, stdout, err = run_cli("correct", tmp_path / "a" / "flight.bin",
-                                tmp_path / "b" / "flight.bin", "-o", out, "--no-plots",
-                                "--scheduler", cluster.scheduler_address)
+    code, stdout, err = run_cli(
+        "correct",
+        tmp_path / "a" / "flight.bin",
+        tmp_path / "b" / "flight.bin",
+        "-o",
+        out,
+        "--no-plots",
+        "--scheduler",
+        cluster.scheduler_address,
+    )
     assert code == 0, err
     names = fleet.output_names([tmp_path / "a" / "flight.bin", tmp_path / "b" / "flight.bin"])
     assert sorted(p.name for p in out.iterdir() if p.is_dir()) == sorted(names)

@@ -24,11 +24,10 @@ import time
 import numpy as np
 import pytest
 
+from conftest import REPO
 from driftkf import _procpool, fleet
 from driftkf._errors import InputError, UnsafeOutputError
 from driftkf.logio import write_dataflash
-
-from conftest import REPO
 
 psutil = pytest.importorskip("psutil")
 
@@ -54,9 +53,14 @@ def _write_still_log(path, seconds, seed, fs=50.0):
     imus = []
     for k in range(2):
         bias = np.cumsum(rng.standard_normal((n, 3)), axis=0) * 2e-6 + 1e-3 * (k + 1)
-        imus.append({"t": t, "gyro": bias + rng.standard_normal((n, 3)) * 2e-3,
-                     "accel": rng.standard_normal((n, 3)) * 0.03 + [0.0, 0.0, -9.81],
-                     "temperature": 30.0 + k})
+        imus.append(
+            {
+                "t": t,
+                "gyro": bias + rng.standard_normal((n, 3)) * 2e-3,
+                "accel": rng.standard_normal((n, 3)) * 0.03 + [0.0, 0.0, -9.81],
+                "temperature": 30.0 + k,
+            }
+        )
     write_dataflash(path, imus)
 
 
@@ -80,18 +84,38 @@ def _sha(path):
 def _start_cli(logs, out, *extra):
     """The CLI in a session of its own, as a shell starts a job: its process group is what
     a terminal's Ctrl-C signals."""
-    env = dict(os.environ, PYTHONPATH=str(REPO / "src") + os.pathsep
-               + os.environ.get("PYTHONPATH", ""))
-    cmd = [sys.executable, "-m", "driftkf", "correct", *map(str, logs), "-o", str(out),
-           "--workers", "2", "--no-plots", "--quiet", *extra]
-    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    env = dict(
+        os.environ, PYTHONPATH=str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")
+    )
+    cmd = [
+        sys.executable,
+        "-m",
+        "driftkf",
+        "correct",
+        *map(str, logs),
+        "-o",
+        str(out),
+        "--workers",
+        "2",
+        "--no-plots",
+        "--quiet",
+        *extra,
+    ]
+    return subprocess.Popen(
+        cmd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def _complete(out):
     """Output folders holding their completion marker."""
-    return sorted(os.path.basename(os.path.dirname(p))
-                  for p in glob.glob(str(out / "*" / "summary.json")))
+    return sorted(
+        os.path.basename(os.path.dirname(p)) for p in glob.glob(str(out / "*" / "summary.json"))
+    )
 
 
 def _wait_first_output(proc, out):
@@ -145,6 +169,7 @@ def _busiest(workers, window=0.5):
 
 # ---------------------------------------------------------------- a worker killed
 
+
 def test_worker_killed_mid_log_costs_no_log_and_its_log_is_redone(logs, tmp_path):
     hashes = {p: _sha(p) for p in logs}
     out = tmp_path / "out"
@@ -195,8 +220,15 @@ def _doomed_task(path, outdir, options):
     os.makedirs(outdir)
     with open(os.path.join(outdir, "done"), "w") as fh:
         fh.write(str(os.getpid()))
-    return {"input": path, "outdir": outdir, "status": "ok", "ok": True, "reason": "",
-            "seconds": 0.2, "pdeathsig": _pdeathsig()}
+    return {
+        "input": path,
+        "outdir": outdir,
+        "status": "ok",
+        "ok": True,
+        "reason": "",
+        "seconds": 0.2,
+        "pdeathsig": _pdeathsig(),
+    }
 
 
 def _pdeathsig():
@@ -212,8 +244,9 @@ def test_a_log_that_kills_its_worker_twice_is_lost_alone_and_the_queue_goes_on(t
     names = ["a", "doomed", "b", "c", "d", "e"]
     jobs = [(str(tmp_path / f"{n}.bin"), str(tmp_path / "out" / n)) for n in names]
     ticks = []
-    outcomes, details = fleet._run_processes(jobs, {}, 2, lambda: ticks.append(1),
-                                             task=_doomed_task)
+    outcomes, details = fleet._run_processes(
+        jobs, {}, 2, lambda: ticks.append(1), task=_doomed_task
+    )
     assert len(ticks) == len(names)
     assert details == {"workers": 2, "resubmitted": 1}
     lost = outcomes[1]
@@ -252,6 +285,7 @@ def test_a_worker_ends_when_its_lifeline_closes_even_mid_task():
 
 
 # ---------------------------------------------------------------- the parent stopped
+
 
 def test_sigint_stops_promptly_writes_what_finished_and_leaves_no_child(logs, tmp_path):
     out = tmp_path / "out"
@@ -308,12 +342,14 @@ def test_sigkill_of_the_parent_leaves_no_child(logs, tmp_path):
 
 # ---------------------------------------------------------------- bad input, nothing made
 
+
 def _tree(path):
     return sorted(str(p.relative_to(path)) for p in path.rglob("*"))
 
 
 def test_bad_output_folders_and_addresses_are_one_line_errors_before_anything_is_made(
-        run_cli, logs, tmp_path):
+    run_cli, logs, tmp_path
+):
     two = logs[:2]
     hashes = {p: _sha(p) for p in two}
     afile = tmp_path / "afile.txt"
@@ -324,8 +360,10 @@ def test_bad_output_folders_and_addresses_are_one_line_errors_before_anything_is
         (["-o", afile / "a" / "b"], "is a file, not a folder"),
         (["-o", afile], "is a file"),
         (["-o", tmp_path / "o1", "--scheduler", "not a url"], "not a Dask scheduler address"),
-        (["-o", tmp_path / "o2", "--scheduler", "tcp://127.0.0.1:99999"],
-         "not a Dask scheduler address"),
+        (
+            ["-o", tmp_path / "o2", "--scheduler", "tcp://127.0.0.1:99999"],
+            "not a Dask scheduler address",
+        ),
         (["-o", tmp_path / "o3", "--scheduler", "nope://x:1"], "not a Dask scheduler address"),
     ]
     for args, what in cases:
@@ -344,8 +382,7 @@ def test_bad_output_folders_and_addresses_are_one_line_errors_before_anything_is
 def test_unreachable_scheduler_leaves_no_output_folder(logs, tmp_path):
     pytest.importorskip("dask.distributed")
     with pytest.raises(InputError, match="cannot connect to the Dask scheduler"):
-        fleet.run_fleet(logs[:2], tmp_path / "o", scheduler="tcp://127.0.0.1:9",
-                        connect_timeout=2)
+        fleet.run_fleet(logs[:2], tmp_path / "o", scheduler="tcp://127.0.0.1:9", connect_timeout=2)
     assert not (tmp_path / "o").exists()
 
 
@@ -383,10 +420,16 @@ def test_forked_pool_workers_of_a_killed_parent_exit(tmp_path):
     exit_with_parent they end with a SIGKILLed parent instead of running on."""
     if "fork" not in multiprocessing.get_all_start_methods():
         pytest.skip("no fork start method")
-    env = dict(os.environ, PYTHONPATH=str(REPO / "src") + os.pathsep
-               + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.Popen([sys.executable, "-c", _FORKED_POOL], env=env,
-                            stdout=subprocess.PIPE, text=True, start_new_session=True)
+    env = dict(
+        os.environ, PYTHONPATH=str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _FORKED_POOL],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         assert proc.stdout.readline().strip() == "started"
         deadline = time.monotonic() + 30

@@ -8,12 +8,17 @@ import scipy.signal
 from numpy.testing import assert_allclose
 
 from driftkf import ModelError, fit_gmwm, select_gmwm, wavelet_variance
-from driftkf.models._gmwm import (haar_wv_ar1, haar_wv_drift, haar_wv_quantization,
-                                  haar_wv_random_walk, haar_wv_white)
+from driftkf.models._gmwm import (
+    haar_wv_ar1,
+    haar_wv_drift,
+    haar_wv_quantization,
+    haar_wv_random_walk,
+    haar_wv_white,
+)
 
 
 def _haar_filter(j):
-    L = 2 ** j
+    L = 2**j
     return np.r_[np.full(L // 2, 1.0 / L), np.full(L // 2, -1.0 / L)]
 
 
@@ -25,14 +30,14 @@ def test_ar1_wavelet_variance_equals_filter_quadratic_form(phi):
         h = _haar_filter(j)
         lags = np.arange(h.size)
         acov = sigma2 / (1 - phi * phi) * phi ** np.abs(lags[:, None] - lags[None, :])
-        assert_allclose(haar_wv_ar1(phi, sigma2, 2 ** j), h @ acov @ h, rtol=1e-9)
+        assert_allclose(haar_wv_ar1(phi, sigma2, 2**j), h @ acov @ h, rtol=1e-9)
 
 
 def test_linear_terms_equal_exact_filter_sums():
     gamma2, q2, omega = 0.7, 1.3, 0.01
     for j in (1, 3, 6):
         h = _haar_filter(j)
-        tau = 2 ** j
+        tau = 2**j
         assert_allclose(haar_wv_white(2.0, tau), 2.0 * h @ h, rtol=1e-13)
         # random walk y_t = sum e_s: W = sum_s e_s c_s with c the reversed cumulative filter
         c = np.cumsum(h)
@@ -41,15 +46,17 @@ def test_linear_terms_equal_exact_filter_sums():
         d = np.diff(np.r_[0.0, h, 0.0])
         assert_allclose(haar_wv_quantization(q2, tau), q2 * d @ d, rtol=1e-12)
         # drift y_t = omega t: W = -omega sum i h_i, a constant
-        assert_allclose(haar_wv_drift(omega, tau), (omega * np.arange(h.size) @ h) ** 2,
-                        rtol=1e-12)
+        assert_allclose(haar_wv_drift(omega, tau), (omega * np.arange(h.size) @ h) ** 2, rtol=1e-12)
 
 
 # ---- the published MTi-G classical 2 x AR1 fit ------------------------------------------------
-PUBLISHED_CLASSICAL = {"phi": (9.939795e-01, 1.607737e-02), "sigma2": (1.176002e-09, 3.154224e-05),
-                       "ci_low": (9.927429e-01, 8.283696e-10, 1.388108e-02, 3.146745e-05),
-                       "ci_high": (9.952161e-01, 1.523635e-09, 1.827366e-02, 3.161703e-05),
-                       "objective": 4.2688}
+PUBLISHED_CLASSICAL = {
+    "phi": (9.939795e-01, 1.607737e-02),
+    "sigma2": (1.176002e-09, 3.154224e-05),
+    "ci_low": (9.927429e-01, 8.283696e-10, 1.388108e-02, 3.146745e-05),
+    "ci_high": (9.952161e-01, 1.523635e-09, 1.827366e-02, 3.161703e-05),
+    "objective": 4.2688,
+}
 
 
 @pytest.fixture(scope="module")
@@ -75,8 +82,11 @@ def test_published_fit_objective_is_reproduced(mtig):
     y, fs = mtig
     wv = wavelet_variance(y, 1.0)  # gmwm works per sample (freq = 1)
     assert wv.levels.size == 17
-    assert_allclose(_gmwm_objective(wv, _published_wv(wv.scales_samples)),
-                    PUBLISHED_CLASSICAL["objective"], rtol=2e-4)
+    assert_allclose(
+        _gmwm_objective(wv, _published_wv(wv.scales_samples)),
+        PUBLISHED_CLASSICAL["objective"],
+        rtol=2e-4,
+    )
 
 
 @pytest.mark.real_data
@@ -129,16 +139,20 @@ def test_simulated_white_random_walk_gauss_markov_is_recovered():
     with a handful of independent blocks each, carry it.
     """
     rng = np.random.default_rng(2013)
-    fs, n = 100.0, 2 ** 18
+    fs, n = 100.0, 2**18
     s_wn, gamma, tau_s, sb = 2e-3, 2e-6, 5.0, 3e-4
     phi = math.exp(-1.0 / (fs * tau_s))
-    s2 = sb ** 2 * (1 - phi ** 2)
-    y = (rng.normal(0, s_wn, n) + np.cumsum(rng.normal(0, gamma, n))
-         + scipy.signal.lfilter([1.0], [1.0, -phi], rng.normal(0, math.sqrt(s2), n)) + 0.02)
+    s2 = sb**2 * (1 - phi**2)
+    y = (
+        rng.normal(0, s_wn, n)
+        + np.cumsum(rng.normal(0, gamma, n))
+        + scipy.signal.lfilter([1.0], [1.0, -phi], rng.normal(0, math.sqrt(s2), n))
+        + 0.02
+    )
     res = fit_gmwm(y, fs, ("white-noise", "random-walk", "gauss-markov"))
     wn, rw, gm = res.terms
-    assert_allclose(wn.sigma2_, s_wn ** 2, rtol=0.02)
-    assert abs(math.log(rw.gamma2_ / gamma ** 2)) < math.log(2.2)
+    assert_allclose(wn.sigma2_, s_wn**2, rtol=0.02)
+    assert abs(math.log(rw.gamma2_ / gamma**2)) < math.log(2.2)
     assert_allclose(gm.tau_, tau_s, rtol=0.35)
     assert_allclose(gm.sigma2_, s2, rtol=0.35)
     assert res.dropped == []
@@ -147,13 +161,13 @@ def test_simulated_white_random_walk_gauss_markov_is_recovered():
 
 def test_model_selection_criterion():
     rng = np.random.default_rng(7)
-    n = 2 ** 16
+    n = 2**16
     white = rng.normal(0, 1e-3, n)
     best, rows = select_gmwm(white, 100.0)
     assert best.components == ["white-noise"]
     assert rows[0]["components"] == ["white-noise"]
     phi = math.exp(-1 / 200.0)
-    gm = scipy.signal.lfilter([1.0], [1.0, -phi], rng.normal(0, 2e-4 * math.sqrt(1 - phi ** 2), n))
+    gm = scipy.signal.lfilter([1.0], [1.0, -phi], rng.normal(0, 2e-4 * math.sqrt(1 - phi**2), n))
     best, rows = select_gmwm(white + gm, 100.0)
     assert "gauss-markov" in best.components and "random-walk" not in best.components
     crit = [r["criterion"] for r in rows if "criterion" in r]
@@ -162,10 +176,11 @@ def test_model_selection_criterion():
 
 def test_robust_gmwm_beats_classical_with_outliers():
     rng = np.random.default_rng(8)
-    n, fs = 2 ** 16, 100.0
+    n, fs = 2**16, 100.0
     phi = math.exp(-1 / 300.0)
     y = rng.normal(0, 1e-3, n) + scipy.signal.lfilter(
-        [1.0], [1.0, -phi], rng.normal(0, 3e-4 * math.sqrt(1 - phi ** 2), n))
+        [1.0], [1.0, -phi], rng.normal(0, 3e-4 * math.sqrt(1 - phi**2), n)
+    )
     idx = rng.choice(n, n // 200, replace=False)
     y[idx] += rng.choice([-0.05, 0.05], idx.size)
     c = fit_gmwm(y, fs, "wn+gm")

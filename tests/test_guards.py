@@ -15,8 +15,17 @@ from numpy.testing import assert_allclose
 
 from driftkf import ModelError, NoiseSum
 from driftkf.exports import export_model, noise_densities
-from driftkf.models import (DRIFT_MIN_TAU_S, GaussMarkov, RandomWalk, WhiteNoise, fit_gmwm,
-                            is_drift_free, is_drift_term, select_gmwm, white_noise_floor)
+from driftkf.models import (
+    DRIFT_MIN_TAU_S,
+    GaussMarkov,
+    RandomWalk,
+    WhiteNoise,
+    fit_gmwm,
+    is_drift_free,
+    is_drift_term,
+    select_gmwm,
+    white_noise_floor,
+)
 from driftkf.models._gmwm import haar_wv_ar1, haar_wv_white
 
 FS = 100.0
@@ -25,10 +34,12 @@ DT = 1.0 / FS
 
 def gm(n, tau, sigma_b, rng):
     phi = math.exp(-DT / tau)
-    return scipy.signal.lfilter([1.0], [1.0, -phi], rng.normal(0, sigma_b * math.sqrt(1 - phi * phi), n))
+    return scipy.signal.lfilter(
+        [1.0], [1.0, -phi], rng.normal(0, sigma_b * math.sqrt(1 - phi * phi), n)
+    )
 
 
-def adis_like(seed, n=2 ** 18):
+def adis_like(seed, n=2**18):
     """100 Hz: a 5 ms Gauss-Markov (the sensor's internal filter) + a rate random walk."""
     rng = np.random.default_rng(seed)
     return 0.01 + gm(n, 0.005, 6e-3, rng) + np.cumsum(rng.normal(0, 1e-5 * math.sqrt(DT), n))
@@ -69,8 +80,11 @@ def test_adis_like_5ms_component_is_folded_into_white_noise(seed):
     # ... which is the same wavelet variance at the scales that matter for drift (>= 1 s)
     long = res.wv.scales >= 1.0
     tau = res.wv.scales_samples[long]
-    assert_allclose(haar_wv_white(g.sigma2_ / (1 - g.phi_) ** 2, tau),
-                    haar_wv_ar1(g.phi_, g.sigma2_, tau), rtol=0.02)
+    assert_allclose(
+        haar_wv_white(g.sigma2_ / (1 - g.phi_) ** 2, tau),
+        haar_wv_ar1(g.phi_, g.sigma2_, tau),
+        rtol=0.02,
+    )
     # the random walk (the drift) is untouched, and the adequacy is the test-local count
     assert_allclose(res.params[1]["gamma2"], raw.params[1]["gamma2"], rtol=1e-12)
     assert res.adequacy["outside"] == outside_count(res)
@@ -100,7 +114,7 @@ def test_real_adis_record_5ms_component_is_folded_and_the_fit_flagged(real_data)
 
 @pytest.mark.parametrize("seed", range(3))
 def test_selection_that_finds_no_drift_says_so_and_export_refuses_it(seed):
-    y = 0.02 + np.random.default_rng(200 + seed).normal(0, 1e-3, 2 ** 16)
+    y = 0.02 + np.random.default_rng(200 + seed).normal(0, 1e-3, 2**16)
     best, rows = select_gmwm(y, FS)
     assert best.drift_free == is_drift_free(best.model)
     if best.drift_free:  # (white noise: the expected choice)
@@ -123,7 +137,7 @@ def test_white_noise_selection_is_drift_free_on_most_seeds():
     at least 8 times."""
     free = 0
     for seed in range(300, 310):
-        y = np.random.default_rng(seed).normal(0, 1e-3, 2 ** 15)
+        y = np.random.default_rng(seed).normal(0, 1e-3, 2**15)
         best, _ = select_gmwm(y, FS)
         free += best.drift_free and any("drift-free" in w for w in best.warnings)
     assert free >= 8
@@ -133,7 +147,7 @@ def test_white_noise_selection_is_drift_free_on_most_seeds():
 def test_collapsed_white_noise_is_pinned_at_the_floor(seed):
     # a slow Gauss-Markov drift with only quantisation as white noise: GMWM drops the white term
     rng = np.random.default_rng(seed)
-    y = np.round(gm(2 ** 16, 10.0, 1e-3, rng) / 1e-5) * 1e-5
+    y = np.round(gm(2**16, 10.0, 1e-3, rng) / 1e-5) * 1e-5
     raw = fit_gmwm(y, FS, "wn+gm", guards=False)
     floor = white_noise_floor(np.var(y - y.mean()))
     assert raw.params[0]["sigma2"] < 0.1 * floor  # what it did before: sigma2 ~ 0
@@ -141,8 +155,11 @@ def test_collapsed_white_noise_is_pinned_at_the_floor(seed):
     assert_allclose(res.params[0]["sigma2"], floor, rtol=1e-12)
     assert any("pinned at the floor" in w for w in res.warnings)
     # the drift term is what the raw fit found
-    assert_allclose([res.params[1]["phi"], res.params[1]["sigma2"]],
-                    [raw.params[1]["phi"], raw.params[1]["sigma2"]], rtol=1e-12)
+    assert_allclose(
+        [res.params[1]["phi"], res.params[1]["sigma2"]],
+        [raw.params[1]["phi"], raw.params[1]["sigma2"]],
+        rtol=1e-12,
+    )
     assert not res.drift_free
 
 
@@ -154,8 +171,10 @@ def test_real_log_still_segments_no_longer_give_zero_white_noise(real_data):
     from driftkf.correction._log_fit import _samples, _segment_for, parse_segment
     from driftkf.correction._log_input import load_log_input
 
-    cases = [("erle_pxf_copter_6-3-2014_1.BIN", "IMU2.GyrY"),
-             ("bruno_2021-12-08-14-59-44.tlog", "RAW_IMU.zgyro")]
+    cases = [
+        ("erle_pxf_copter_6-3-2014_1.BIN", "IMU2.GyrY"),
+        ("bruno_2021-12-08-14-59-44.tlog", "RAW_IMU.zgyro"),
+    ]
     for name, channel in cases:
         path = real_data / "logs" / name
         log = load_log_input(str(path))
@@ -206,7 +225,7 @@ def test_real_adis_fit_above_half_a_second_is_adequate_with_a_drift_term(real_da
 
 
 def test_min_scale_keeps_only_the_scales_asked_for():
-    y = adis_like(0, n=2 ** 15)
+    y = adis_like(0, n=2**15)
     full = fit_gmwm(y, FS, "wn+rw", guards=False)
     part = fit_gmwm(y, FS, "wn+rw", guards=False, min_scale_s=0.3)
     keep = full.wv.scales >= 0.3
@@ -216,5 +235,6 @@ def test_min_scale_keeps_only_the_scales_asked_for():
     with pytest.raises(ModelError, match="no wavelet scale"):
         fit_gmwm(y, FS, "wn+rw", min_scale_s=1e6)
     from driftkf import InputError
+
     with pytest.raises(InputError, match="min_scale_s"):
         fit_gmwm(y, FS, "wn+rw", min_scale_s=-1)

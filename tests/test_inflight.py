@@ -18,8 +18,8 @@ import scipy.signal
 from driftkf.correction import _inflight as I
 
 FS = 400.0
-ARW = 1.75e-4                      # rad/s/sqrt(Hz) (0.01 deg/s/sqrt(Hz))
-REF_SIGMA = 0.002                  # rad, white, per reference sample
+ARW = 1.75e-4  # rad/s/sqrt(Hz) (0.01 deg/s/sqrt(Hz))
+REF_SIGMA = 0.002  # rad, white, per reference sample
 
 
 def _gm(n, dt, tau, sigma, rng):
@@ -29,10 +29,25 @@ def _gm(n, dt, tau, sigma, rng):
     return scipy.signal.lfilter([1.0], [1.0, -phi], e)
 
 
-def write_sim_log(path, *, seed, tau, sigma, duration, white=ARW, drift=True, yaw=True,
-                  ref_rate=10.0, gyro_rate=FS, n_imus=1, ref_sigma=REF_SIGMA, ref_phi=0.0):
+def write_sim_log(
+    path,
+    *,
+    seed,
+    tau,
+    sigma,
+    duration,
+    white=ARW,
+    drift=True,
+    yaw=True,
+    ref_rate=10.0,
+    gyro_rate=FS,
+    n_imus=1,
+    ref_sigma=REF_SIGMA,
+    ref_phi=0.0,
+):
     """A DataFlash log (gyro_rate Hz IMU, ref_rate Hz ATT); returns the true drift per IMU."""
     from driftkf.logio import write_dataflash
+
     rng = np.random.default_rng(seed)
     dt = 1.0 / gyro_rate
     n = int(round(duration * gyro_rate))
@@ -51,19 +66,25 @@ def write_sim_log(path, *, seed, tau, sigma, duration, white=ARW, drift=True, ya
     err = scipy.signal.lfilter([1.0], [1.0, -ref_phi], rng.standard_normal(tr.size)) * ref_sigma
     roll = A * np.sin(w * (tr - 1.0)) + err
     pitch = rng.standard_normal(tr.size) * ref_sigma
-    yaw_ = (20.0 + np.degrees(rng.standard_normal(tr.size) * ref_sigma)) if yaw else \
-        np.zeros(tr.size)
-    write_dataflash(path, imus, attitude={"t": tr, "roll": np.degrees(roll),
-                                          "pitch": np.degrees(pitch), "yaw": yaw_})
+    yaw_ = (
+        (20.0 + np.degrees(rng.standard_normal(tr.size) * ref_sigma)) if yaw else np.zeros(tr.size)
+    )
+    write_dataflash(
+        path,
+        imus,
+        attitude={"t": tr, "roll": np.degrees(roll), "pitch": np.degrees(pitch), "yaw": yaw_},
+    )
     return drifts
 
 
 def _read(path):
     from driftkf import read_log
+
     return read_log(str(path))
 
 
 # ------------------------------------------------------------------ the likelihood is exact
+
 
 def test_power_is_the_k_step_transition():
     rng = np.random.default_rng(1)
@@ -88,6 +109,7 @@ def _400hz_loglik(log, imu, axis, params, kind, t_end, use_filterpy=False):
     from driftkf.correction._drift_filter import attitude_model, plan_step
     from driftkf.correction._timegrid import place_on_grid
     from driftkf.kalman import batch_filter
+
     sensor = next(s for s in log.imus if s.name == imu)
     att = I._attitude_of(log)["ATT"]
     data = I._prepare(sensor, att, "ATT", None, t_end, True)[0][axis]
@@ -104,10 +126,11 @@ def _400hz_loglik(log, imu, axis, params, kind, t_end, use_filterpy=False):
     i = "xyz".index(axis)
     zs = np.full(grid.n_grid, np.nan)
     zs[grid.slots[np.clip(np.searchsorted(times, t_ref), 0, times.size - 1)]] = z[:, i]
-    m = attitude_model(plan, params["r_ref"], grid.dt ** 2 * data.r_q, 1.0)
+    m = attitude_model(plan, params["r_ref"], grid.dt**2 * data.r_q, 1.0)
     H, R = m["Hm"][:1], m["R"][:1, :1]
     if use_filterpy:
         from filterpy.kalman import KalmanFilter
+
         kf = KalmanFilter(dim_x=m["x0"].size, dim_z=1)
         kf.F, kf.Q, kf.H, kf.R = m["F"], m["Q"], H, R
         kf.x, kf.P = m["x0"].reshape(-1, 1).copy(), m["P0"].copy()
@@ -118,8 +141,17 @@ def _400hz_loglik(log, imu, axis, params, kind, t_end, use_filterpy=False):
                 kf.update(np.array([[zk]]))
                 ll += kf.log_likelihood
         return I.inflight_loglik(kind, params, data)[0], ll
-    res = batch_filter(zs, F=m["F"], Q=m["Q"], H=H, R=R, x0=m["x0"], P0=m["P0"],
-                       store="readout", readout=m["readout"])
+    res = batch_filter(
+        zs,
+        F=m["F"],
+        Q=m["Q"],
+        H=H,
+        R=R,
+        x0=m["x0"],
+        P0=m["P0"],
+        store="readout",
+        readout=m["readout"],
+    )
     return I.inflight_loglik(kind, params, data)[0], res.loglik
 
 
@@ -148,17 +180,23 @@ def test_reference_rate_loglik_equals_filterpy(short_log):
 def test_irregular_reference_steps(tmp_path):
     """A jittered reference (25 Hz gyro, ATT every 2 or 3 samples): one F^k per distinct k."""
     from driftkf.logio import write_dataflash
+
     rng = np.random.default_rng(0)
     n = 25 * 120
     t = np.arange(n) / 25.0 + 1.0
     gyro = rng.standard_normal((n, 3)) * 1e-3
     idx = np.cumsum(rng.integers(2, 4, size=n // 2))
     idx = idx[idx < n]
-    write_dataflash(tmp_path / "j.bin", [{"t": t, "gyro": gyro,
-                                          "accel": np.tile([0, 0, -9.8], (n, 1))}],
-                    attitude={"t": t[idx], "roll": rng.standard_normal(idx.size) * 0.1,
-                              "pitch": rng.standard_normal(idx.size) * 0.1,
-                              "yaw": 10 + rng.standard_normal(idx.size) * 0.1})
+    write_dataflash(
+        tmp_path / "j.bin",
+        [{"t": t, "gyro": gyro, "accel": np.tile([0, 0, -9.8], (n, 1))}],
+        attitude={
+            "t": t[idx],
+            "roll": rng.standard_normal(idx.size) * 0.1,
+            "pitch": rng.standard_normal(idx.size) * 0.1,
+            "yaw": 10 + rng.standard_normal(idx.size) * 0.1,
+        },
+    )
     log = _read(tmp_path / "j.bin")
     data = I._prepare(log.imus[0], I._attitude_of(log)["ATT"], "ATT", None, 110.0, True)[0]
     assert set(data["x"].ks.tolist()) >= {2, 3}
@@ -169,6 +207,7 @@ def test_irregular_reference_steps(tmp_path):
 
 # ------------------------------------------------------------------ recovery over seeds
 
+
 def _recovery(tmp_path_factory, tau):
     base = tmp_path_factory.mktemp(f"seeds{int(tau)}")
     sigma = 1e-3
@@ -178,10 +217,14 @@ def _recovery(tmp_path_factory, tau):
         write_sim_log(path, seed=seed, tau=tau, sigma=sigma, duration=1800.0)
         fit = I.fit_inflight(_read(path), "IMU[0]", axes=("x",))
         p, se = fit.params["x"], fit.stderr["x"]
-        out.append((p["gm_tau_s"] / tau, p["gm_sigma_rad_s"] / sigma,
-                    se["gm_tau_s"] / p["gm_tau_s"] if se["gm_tau_s"] else math.inf,
-                    se["gm_sigma_rad_s"] / p["gm_sigma_rad_s"] if se["gm_sigma_rad_s"]
-                    else math.inf))
+        out.append(
+            (
+                p["gm_tau_s"] / tau,
+                p["gm_sigma_rad_s"] / sigma,
+                se["gm_tau_s"] / p["gm_tau_s"] if se["gm_tau_s"] else math.inf,
+                se["gm_sigma_rad_s"] / p["gm_sigma_rad_s"] if se["gm_sigma_rad_s"] else math.inf,
+            )
+        )
         path.unlink()
     return np.array(out)
 
@@ -207,8 +250,10 @@ def test_inflight_recovery_over_seeds(recovery, tau):
     tau_ratio, sig_ratio, tau_rse, sig_rse = r.T
     inside_tau = np.abs(np.log(tau_ratio)) < 1.96 * tau_rse
     inside_sig = np.abs(np.log(sig_ratio)) < 1.96 * sig_rse
-    print(f"tau {tau:g}: tau ratios {np.round(tau_ratio, 2)}, sigma ratios "
-          f"{np.round(sig_ratio, 2)}, rel se tau {np.round(tau_rse, 2)}")
+    print(
+        f"tau {tau:g}: tau ratios {np.round(tau_ratio, 2)}, sigma ratios "
+        f"{np.round(sig_ratio, 2)}, rel se tau {np.round(tau_rse, 2)}"
+    )
     assert np.count_nonzero(inside_tau) >= 8
     assert np.count_nonzero(inside_sig) >= 8
     far = (tau_ratio < 1 / 3) | (tau_ratio > 3)
@@ -219,18 +264,20 @@ def test_inflight_recovery_over_seeds(recovery, tau):
 
 # ------------------------------------------------------------------ no degenerate fits
 
+
 def test_white_floor_pins_and_is_reported(short_log):
     """A floor above the gyro's true white noise: the likelihood wants less, the fit is pinned
     at the floor and flagged (the bound is the floor exactly)."""
     import dataclasses
+
     log = _read(short_log)
     data = I._prepare(log.imus[0], I._attitude_of(log)["ATT"], "ATT", None, None, True)[0]["x"]
-    true_sigma2 = ARW ** 2 * FS
+    true_sigma2 = ARW**2 * FS
     high = dataclasses.replace(data, floor=100.0 * true_sigma2)
     model, params, stderr, ll, flags = I._fit_axis("gm", high)
     assert "white-floor" in flags
     assert params["white_sigma2"] == pytest.approx(high.floor, rel=1e-6)
-    assert stderr["white_sigma2"] is None          # on a bound: no standard error
+    assert stderr["white_sigma2"] is None  # on a bound: no standard error
     white = next(t for t in model.terms_ if t.kind == "white-noise")
     assert white.sigma2_ == pytest.approx(high.floor, rel=1e-6)
 
@@ -268,6 +315,7 @@ def test_tau_never_below_one_second(short_log):
 
 # ------------------------------------------------------------------ fallbacks and minimums
 
+
 def test_arima_falls_back_to_gm_in_flight(short_log):
     fit = I.fit_inflight(_read(short_log), "IMU[0]", model="arima", axes=("x",))
     assert fit.model == "gm" and fit.requested == "arima"
@@ -290,15 +338,20 @@ def test_gyro_rate_minimum_with_a_tolerance(tmp_path):
     assert I.rate_at_least(9.99, 10.0)
     assert not I.rate_at_least(5.0, 10.0)
     path = tmp_path / "5hz.bin"
-    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=200.0, gyro_rate=5.0,
-                  ref_rate=5.0)
+    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=200.0, gyro_rate=5.0, ref_rate=5.0)
     with pytest.raises(I.LogError, match="needs 10 Hz or more"):
         I.fit_inflight(_read(path), "IMU[0]")
 
 
 def test_dead_reference_is_not_used():
-    att = {"ATT": {"t": np.arange(10.0), "roll": np.zeros(10), "pitch": np.zeros(10),
-                   "yaw": np.zeros(10)}}
+    att = {
+        "ATT": {
+            "t": np.arange(10.0),
+            "roll": np.zeros(10),
+            "pitch": np.zeros(10),
+            "yaw": np.zeros(10),
+        }
+    }
     name, why = I.usable_reference(att)
     assert name is None and "dead" in why
 
@@ -319,6 +372,7 @@ def test_window_limits_the_data(short_log):
 
 # ------------------------------------------------------------------ the dual-IMU check
 
+
 def test_inter_imu_check_agrees_on_a_simulated_pair(tmp_path):
     """Two IMUs with independent drifts: the Allan variance of their difference is what the
     two fitted models predict (ratio within a factor 2 at every averaging time)."""
@@ -327,16 +381,16 @@ def test_inter_imu_check_agrees_on_a_simulated_pair(tmp_path):
     log = _read(path)
     fits = {imu.name: I.fit_inflight(log, imu.name, axes=("y",)) for imu in log.imus}
     check = I.inter_imu_check(log, fits)
-    (key, c), = check.items()
+    ((key, c),) = check.items()
     assert key.endswith(".y")
     assert np.all((np.array(c["ratio"]) > 0.5) & (np.array(c["ratio"]) < 2.0)), c
 
 
 # ------------------------------------------------------------------ correct, end to end
 
+
 def test_correct_without_still_segment_identifies_in_flight(short_log, tmp_path, run_cli):
-    code, out, err = run_cli("correct", str(short_log), "-o", str(tmp_path / "o"),
-                              "--no-plots")
+    code, out, err = run_cli("correct", str(short_log), "-o", str(tmp_path / "o"), "--no-plots")
     assert code == 0, err
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["source"]["source"] == "inflight"
@@ -348,32 +402,37 @@ def test_correct_without_still_segment_identifies_in_flight(short_log, tmp_path,
 
 
 def test_correct_source_errors(short_log, tmp_path, run_cli):
-    code, _, err = run_cli("correct", str(short_log), "-o", str(tmp_path / "a"),
-                            "--source", "segment")
+    code, _, err = run_cli(
+        "correct", str(short_log), "-o", str(tmp_path / "a"), "--source", "segment"
+    )
     assert code == 2 and "--segment T0:T1" in err
-    code, _, err = run_cli("correct", str(short_log), "-o", str(tmp_path / "b"),
-                            "--source", "still")
+    code, _, err = run_cli(
+        "correct", str(short_log), "-o", str(tmp_path / "b"), "--source", "still"
+    )
     assert code == 2 and "no still segment" in err
 
 
 def test_correct_slow_gyro_without_still_lists_what_would_work(tmp_path, run_cli):
     path = tmp_path / "slow.bin"
-    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=200.0, gyro_rate=2.0,
-                  ref_rate=2.0)
+    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=200.0, gyro_rate=2.0, ref_rate=2.0)
     code, _, err = run_cli("correct", str(path), "-o", str(tmp_path / "o"))
     assert code == 2
     assert "what would work: --model FILE" in err and "--segment T0:T1" in err
     assert err.count("\n") == 1
 
 
-REAL_FLIGHTS = ["joeydouglas_2014-10-18_20-44-05.bin",
-                "beastayyg_log_0036_mechanical_failure.bin", "beastayyg_sample.bin"]
+REAL_FLIGHTS = [
+    "joeydouglas_2014-10-18_20-44-05.bin",
+    "beastayyg_log_0036_mechanical_failure.bin",
+    "beastayyg_sample.bin",
+]
 
 
 def _qualifying_real_logs(folder):
     """Every DataFlash log with a live attitude reference, a gyro of 10 Hz or more and the
     documented minimum length of in-flight identification (10 s): (qualifying, too short)."""
     from driftkf.correction._log_input import load_log_input
+
     out, short = [], []
     for p in sorted(folder.iterdir()):
         if p.suffix.lower() not in (".bin", ".log"):
@@ -395,13 +454,28 @@ def test_real_flight_logs_are_corrected_without_still_segment(real_data, tmp_pat
     print("qualifying:", qualifying, "below the minimum length:", short)
     assert set(REAL_FLIGHTS) <= set(qualifying)
     for name in short:  # below the minimum: a one-line error saying what would work
-        code, _, err = run_cli("correct", str(logs / name), "-o", str(tmp_path / name),
-                               "--quiet", "--source", "inflight")
+        code, _, err = run_cli(
+            "correct",
+            str(logs / name),
+            "-o",
+            str(tmp_path / name),
+            "--quiet",
+            "--source",
+            "inflight",
+        )
         assert code == 2 and "needs 60 s" in err and err.count("\n") == 1, (name, err)
     for name in qualifying:
         out = tmp_path / name
-        code, _, err = run_cli("correct", str(logs / name), "-o", str(out), "--no-plots",
-                                "--quiet", "--source", "inflight")
+        code, _, err = run_cli(
+            "correct",
+            str(logs / name),
+            "-o",
+            str(out),
+            "--no-plots",
+            "--quiet",
+            "--source",
+            "inflight",
+        )
         assert code == 0, (name, err)
         s = json.loads((out / "summary.json").read_text())
         assert s["source"]["source"] == "inflight", name
@@ -411,8 +485,7 @@ def test_real_flight_logs_are_corrected_without_still_segment(real_data, tmp_pat
                 assert p["gm_tau_s"] >= 1.0 - 1e-9 if "gm_tau_s" in p else True
     for name in REAL_FLIGHTS:  # auto finds no still segment there and goes in flight
         out = tmp_path / ("auto_" + name)
-        code, _, err = run_cli("correct", str(logs / name), "-o", str(out), "--no-plots",
-                                "--quiet")
+        code, _, err = run_cli("correct", str(logs / name), "-o", str(out), "--no-plots", "--quiet")
         assert code == 0, (name, err)
         s = json.loads((out / "summary.json").read_text())
         assert s["still_segments"] == [] and s["source"]["source"] == "inflight"
@@ -420,8 +493,9 @@ def test_real_flight_logs_are_corrected_without_still_segment(real_data, tmp_pat
 
 def test_inspect_prints_disjoint_still_segments(real_data, run_cli):
     """The tlog whose IMUs' detectors found 0.7-35.1, 1.0-35.1 and 1.1-35.1: one interval."""
-    code, out, _ = run_cli("inspect", str(real_data / "logs" / "bruno_20211202-132613.tlog"),
-                           "--json")
+    code, out, _ = run_cli(
+        "inspect", str(real_data / "logs" / "bruno_20211202-132613.tlog"), "--json"
+    )
     assert code == 0
     segs = json.loads(out)["still_segments"]
     assert segs
@@ -434,6 +508,7 @@ def test_inspect_prints_disjoint_still_segments(real_data, run_cli):
 
 def test_implausible_share_never_reads_zero_percent():
     from driftkf.correction._pipeline import _share
+
     mask = np.zeros(1820, bool)
     mask[:9] = True
     assert _share(mask) == "9 of 1820 (0.49%)"
@@ -443,9 +518,11 @@ def test_implausible_share_never_reads_zero_percent():
 def test_dead_autopilot_bias_is_not_scored(short_log):
     from driftkf.correction import correct_log
     from driftkf.correction._pipeline import compute_metrics
+
     r = correct_log(short_log)
-    r.log.bias = {0: {"t": np.array([1.0, 50.0, 100.0]), "values": np.zeros((3, 3)),
-                      "source": "EKF1"}}
+    r.log.bias = {
+        0: {"t": np.array([1.0, 50.0, 100.0]), "values": np.zeros((3, 3)), "source": "EKF1"}
+    }
     m = compute_metrics(r)
     assert m["autopilot_bias"] == {}
     assert any("EKF1.GX: constant (dead)" in w for w in r.warnings)
@@ -454,12 +531,25 @@ def test_dead_autopilot_bias_is_not_scored(short_log):
 def test_rate_just_below_ten_hz_is_attitude_mode():
     """A 9.99 Hz gyro is a 10 Hz gyro: the attitude mode is not refused "(needs 10 Hz)"."""
     from types import SimpleNamespace
+
     from driftkf.correction._pipeline import _choose_mode
+
     ch = SimpleNamespace(rate_hz=9.99, t0=0.0, t1=100.0)
-    att = {"ATT": {"t": np.arange(0, 100, 0.1), "roll": np.sin(np.arange(1000.0)),
-                   "pitch": np.zeros(1000), "yaw": np.zeros(1000)}}
-    log = SimpleNamespace(path="x", imus=[SimpleNamespace(gyro=[ch, ch, ch])], attitude=att,
-                          still_segments=[], time_span=(0.0, 100.0))
+    att = {
+        "ATT": {
+            "t": np.arange(0, 100, 0.1),
+            "roll": np.sin(np.arange(1000.0)),
+            "pitch": np.zeros(1000),
+            "yaw": np.zeros(1000),
+        }
+    }
+    log = SimpleNamespace(
+        path="x",
+        imus=[SimpleNamespace(gyro=[ch, ch, ch])],
+        attitude=att,
+        still_segments=[],
+        time_span=(0.0, 100.0),
+    )
     mode, ref, _ = _choose_mode(log, "auto", [])
     assert (mode, ref) == ("attitude", "ATT")
 
@@ -470,14 +560,16 @@ def test_inflight_bias_matches_the_still_mean_on_real_logs(real_data, name):
     (reference only) must equal the gyro's own mean on the still segment, computed here with
     numpy. A check of signs, units and time alignment on real data (not of forecast skill)."""
     from driftkf.correction._log_input import load_log_input
+
     log = load_log_input(str(real_data / "logs" / name))
     seg = max(log.still_segments, key=lambda s: s[1] - s[0])
     imu = log.imus[0]
     fit = I.fit_inflight(log, imu.name, axes=("x", "y"))
     for ch in imu.gyro[:2]:
         sel = (ch.times >= seg[0]) & (ch.times <= seg[1])
-        assert fit.params[ch.axis]["bias_rad_s"] == pytest.approx(np.mean(ch.values[sel]),
-                                                                   abs=3e-4), ch.name
+        assert fit.params[ch.axis]["bias_rad_s"] == pytest.approx(
+            np.mean(ch.values[sel]), abs=3e-4
+        ), ch.name
 
 
 def test_a_component_faster_than_a_second_is_not_drift(tmp_path):
@@ -485,8 +577,7 @@ def test_a_component_faster_than_a_second_is_not_drift(tmp_path):
     1 s): the likelihood wants a Gauss-Markov tau on its 1 s bound; that axis gets the offset
     model instead, flagged, and the bias stays near the true zero."""
     path = tmp_path / "lag.bin"
-    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=300.0, drift=False,
-                  ref_phi=0.9)
+    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=300.0, drift=False, ref_phi=0.9)
     fit = I.fit_inflight(_read(path), "IMU[0]", axes=("x",))
     assert fit.flags["x"][:2] == ["tau-min", "offset-fallback"]
     assert fit.axis_model["x"] == "offset"
@@ -499,10 +590,17 @@ def test_segment_given_is_a_still_segment_for_the_filter_too(tmp_path, run_cli):
     """A 2 Hz gyro (telemetry-like: no in-flight identification) with no detected still
     segment: --segment makes the interval a still segment, fitted on and measured on."""
     path = tmp_path / "slow.bin"
-    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=400.0, gyro_rate=2.0,
-                  ref_rate=2.0)
-    code, _, err = run_cli("correct", str(path), "-o", str(tmp_path / "o"), "--segment",
-                           "10:300", "--no-plots", "--quiet")
+    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=400.0, gyro_rate=2.0, ref_rate=2.0)
+    code, _, err = run_cli(
+        "correct",
+        str(path),
+        "-o",
+        str(tmp_path / "o"),
+        "--segment",
+        "10:300",
+        "--no-plots",
+        "--quiet",
+    )
     assert code == 0, err
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["source"]["source"] == "segment" and s["mode"] == "still"

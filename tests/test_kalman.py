@@ -91,8 +91,7 @@ def test_batch_filter_equals_filterpy(n, m, n_u, missing, update_first, column):
     assert_allclose(res2.x, res.x, rtol=0, atol=0)
 
 
-@pytest.mark.parametrize("n, m, n_u, missing, update_first, column",
-                         [c for c in CASES if not c[4]])
+@pytest.mark.parametrize("n, m, n_u, missing, update_first, column", [c for c in CASES if not c[4]])
 def test_rts_smoother_equals_filterpy(n, m, n_u, missing, update_first, column):
     kf = random_kf(n, m, n_u, seed=n + m, column=column)
     n_steps = 300
@@ -104,8 +103,9 @@ def test_rts_smoother_equals_filterpy(n, m, n_u, missing, update_first, column):
     Zn[miss] = np.nan
     res = batch_filter(Zn, kf, us=us)
     kf_after, mu, cov, _, _ = filterpy_run(kf, Z, miss, us)
-    xs_ref, Ps_ref, K_ref, Pp_ref = kf_after.rts_smoother(mu.reshape(mu.shape + (1,)) if column
-                                                          else mu, cov)
+    xs_ref, Ps_ref, K_ref, Pp_ref = kf_after.rts_smoother(
+        mu.reshape(mu.shape + (1,)) if column else mu, cov
+    )
     sm = rts_smoother(res)
     close(sm.x, xs_ref[:, :, 0] if column else xs_ref)
     close(sm.P, Ps_ref)
@@ -247,10 +247,12 @@ def test_periodic_model_equals_filterpy_with_per_step_F():
     res = batch_filter(Z, akf, F=Fs, Q=Qs, us=us)
     assert res.n_steady > 500
     ref = copy.deepcopy(akf)
-    mu, cov, _, _ = ref.batch_filter([None if np.isnan(z) else z for z in Z],
-                                     Fs=[Fs[i % 4] for i in range(N)],
-                                     Qs=[Qs[i % 4] for i in range(N)],
-                                     us=list(us.reshape(-1, 1, 1)))
+    mu, cov, _, _ = ref.batch_filter(
+        [None if np.isnan(z) else z for z in Z],
+        Fs=[Fs[i % 4] for i in range(N)],
+        Qs=[Qs[i % 4] for i in range(N)],
+        us=list(us.reshape(-1, 1, 1)),
+    )
     close(res.x, mu[:, :, 0])
     close(res.P, cov)
 
@@ -261,15 +263,18 @@ def test_long_run_near_unit_roots_stays_symmetric_positive_definite():
     F_d = np.array([[2 * r, -r * r], [1.0, 0.0]])
     drift = StateSpace(F_d, np.diag([1e-10, 0.0]), [1.0, 0.0], [0.0, 0.0], np.eye(2) * 1e-4, 0.01)
     host = KalmanFilter(dim_x=1, dim_z=1, dim_u=1)
-    host.B, host.Q, host.R, host.P = np.array([[0.01]]), np.array([[1e-10]]), np.array([[1e-6]]), \
-        np.array([[1e-2]])
+    host.B, host.Q, host.R, host.P = (
+        np.array([[0.01]]),
+        np.array([[1e-10]]),
+        np.array([[1e-6]]),
+        np.array([[1e-2]]),
+    )
     akf, idx = augment(host, drift, input_states=0, dt=0.01)
     rng = np.random.default_rng(12)
     x0, P0 = akf.x[:, 0], akf.P
     for chunk in range(5):  # 5 x 20,000 steps of the full recursion, checked at every step
         Z = rng.normal(size=20000) * 1e-3
-        res = batch_filter(Z, F=akf.F, H=akf.H, Q=akf.Q, R=akf.R, x0=x0, P0=P0,
-                           steady_state=False)
+        res = batch_filter(Z, F=akf.F, H=akf.H, Q=akf.Q, R=akf.R, x0=x0, P0=P0, steady_state=False)
         assert np.all(np.isfinite(res.P)) and np.all(np.isfinite(res.x))
         assert_allclose(res.P, np.transpose(res.P, (0, 2, 1)), rtol=0, atol=0)
         assert np.all(np.linalg.eigvalsh(res.P[::50]).min(axis=1) > 0)
@@ -277,13 +282,16 @@ def test_long_run_near_unit_roots_stays_symmetric_positive_definite():
     assert np.linalg.eigvalsh(P0).min() > 0
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(store="all"), "store must be"),
-    (dict(F=np.eye(2)), "F must be"),
-    (dict(H=np.ones(5)), "H must be"),
-    (dict(us=np.ones(10)), "no B"),
-    (dict(steady_tol=-1.0), "steady_tol"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(store="all"), "store must be"),
+        (dict(F=np.eye(2)), "F must be"),
+        (dict(H=np.ones(5)), "H must be"),
+        (dict(us=np.ones(10)), "no B"),
+        (dict(steady_tol=-1.0), "steady_tol"),
+    ],
+)
 def test_input_errors(kwargs, match):
     kf = random_kf(3, 1)
     with pytest.raises(InputError, match=match):
@@ -301,8 +309,15 @@ def test_missing_matrices_and_bad_measurements():
 
 def test_singular_innovation_is_a_model_error():
     with pytest.raises(ModelError, match="not positive definite at step 0"):
-        batch_filter(np.ones(5), F=np.eye(1), H=np.zeros((1, 1)), Q=np.zeros((1, 1)),
-                     R=np.zeros((1, 1)), x0=[0.0], P0=np.eye(1))
+        batch_filter(
+            np.ones(5),
+            F=np.eye(1),
+            H=np.zeros((1, 1)),
+            Q=np.zeros((1, 1)),
+            R=np.zeros((1, 1)),
+            x0=[0.0],
+            P0=np.eye(1),
+        )
 
 
 def test_smoother_needs_covariances():
@@ -338,10 +353,15 @@ def test_batch_smoother_with_a_periodic_model():
     ref = rts_smoother(batch_filter(Z, akf, F=Fs, Q=Qs, us=us), readout=idx.readout(0))
     # filterpy's smoother with the per-step matrices agrees with ours
     kf = copy.deepcopy(akf)
-    mu, cov, _, _ = kf.batch_filter(list(Z), Fs=[Fs[i % 4] for i in range(300)],
-                                    Qs=[Qs[i % 4] for i in range(300)], us=list(us.reshape(-1, 1, 1)))
-    xs_ref, _, _, _ = kf.rts_smoother(mu, cov, Fs=[Fs[i % 4] for i in range(300)],
-                                      Qs=[Qs[i % 4] for i in range(300)])
+    mu, cov, _, _ = kf.batch_filter(
+        list(Z),
+        Fs=[Fs[i % 4] for i in range(300)],
+        Qs=[Qs[i % 4] for i in range(300)],
+        us=list(us.reshape(-1, 1, 1)),
+    )
+    xs_ref, _, _, _ = kf.rts_smoother(
+        mu, cov, Fs=[Fs[i % 4] for i in range(300)], Qs=[Qs[i % 4] for i in range(300)]
+    )
     close(ref.x, xs_ref[:, :, 0])
     got = batch_smoother(Z, akf, F=Fs, Q=Qs, us=us, readout=idx.readout(0), segment=7)
     assert got.x is None
@@ -365,6 +385,7 @@ def test_empty_batch_returns_the_start():
 # trajectory computed as one joint Gaussian (no smoother recursion, no inverse of F P F' + Q),
 # and a test-local numpy RTS smoother with np.linalg.pinv.
 
+
 def joint_gaussian_posterior(F, Q, H, R, x0, P0, Z):
     """Mean and covariance of x_1..x_T given the observed z (NaN = missing), dense."""
     n, T = F.shape[0], Z.shape[0]
@@ -381,15 +402,15 @@ def joint_gaussian_posterior(F, Q, H, R, x0, P0, Z):
         diag.append(P)
     for k in range(T):
         for i in range(k + 1):
-            block = Fpow[k - i] @ diag[i]        # Cov(x_k, x_i) = F^(k-i) Cov(x_i, x_i)
-            Sig[k * n:(k + 1) * n, i * n:(i + 1) * n] = block
-            Sig[i * n:(i + 1) * n, k * n:(k + 1) * n] = block.T
+            block = Fpow[k - i] @ diag[i]  # Cov(x_k, x_i) = F^(k-i) Cov(x_i, x_i)
+            Sig[k * n : (k + 1) * n, i * n : (i + 1) * n] = block
+            Sig[i * n : (i + 1) * n, k * n : (k + 1) * n] = block.T
     obs = [(k, c) for k in range(T) for c in range(Z.shape[1]) if not np.isnan(Z[k, c])]
     Hbig = np.zeros((len(obs), T * n))
     Rbig = np.zeros((len(obs), len(obs)))
     zvec = np.empty(len(obs))
     for r, (k, c) in enumerate(obs):
-        Hbig[r, k * n:(k + 1) * n] = H[c]
+        Hbig[r, k * n : (k + 1) * n] = H[c]
         zvec[r] = Z[k, c]
         for r2, (k2, c2) in enumerate(obs):
             if k2 == k:
@@ -398,7 +419,7 @@ def joint_gaussian_posterior(F, Q, H, R, x0, P0, Z):
     G = np.linalg.solve(S, Hbig @ Sig).T
     mpost = mu.reshape(-1) + G @ (zvec - Hbig @ mu.reshape(-1))
     Ppost = Sig - G @ Hbig @ Sig
-    blocks = np.array([Ppost[k * n:(k + 1) * n, k * n:(k + 1) * n] for k in range(T)])
+    blocks = np.array([Ppost[k * n : (k + 1) * n, k * n : (k + 1) * n] for k in range(T)])
     return mpost.reshape(T, n), blocks
 
 
@@ -415,29 +436,31 @@ def numpy_rts_pinv(F, Q, Xs, Ps):
 def arima_like(kind, root=0.9):
     """(F, Q, H, x0, P0) of an ARIMA companion with a known mean state."""
     from driftkf.models._arma_ss import arima_state_space
+
     if kind == "arma11+mean":
         ss = arima_state_space([root], [0.4], 0, 2e-3, 1e-6, 0.04)
     elif kind == "arima111+mean":
         ss = arima_state_space([root], [0.4], 1, 1e-5, 1e-6, 0.04, variance_scale=1e-6)
-    else:   # an AR(3) with a root at 0.9999 (the acceptance's near-unit root) and a mean
+    else:  # an AR(3) with a root at 0.9999 (the acceptance's near-unit root) and a mean
         roots = np.array([root, 0.5, -0.3])
         ar = -np.real(np.poly(roots))[1:]
         ss = arima_state_space(ar, [], 0, 1e-3, 1e-8, 0.04, nonstationary="diffuse")
     return ss.F, ss.Q, ss.H.reshape(1, -1), ss.x0, ss.P0
 
 
-@pytest.mark.parametrize("kind, root", [("arma11+mean", 0.9), ("arima111+mean", 0.7),
-                                        ("ar3+mean", 0.9999)])
+@pytest.mark.parametrize(
+    "kind, root", [("arma11+mean", 0.9), ("arima111+mean", 0.7), ("ar3+mean", 0.9999)]
+)
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_smoother_with_singular_predicted_covariance_equals_joint_gaussian(kind, root, seed):
     F, Q, H, x0, P0 = arima_like(kind, root)
     rng = np.random.default_rng(seed)
     T = 70
     Z = (1e-3 * rng.normal(size=(T, 1))).cumsum(axis=0) * 0.1 + 2e-3
-    Z[rng.random(T) < 0.15] = np.nan          # scattered missing samples
-    Z[30:42] = np.nan                         # and a predict-only gap
+    Z[rng.random(T) < 0.15] = np.nan  # scattered missing samples
+    Z[30:42] = np.nan  # and a predict-only gap
     R = np.array([[1e-7]])
-    assert np.linalg.matrix_rank(F @ P0 @ F.T + Q) < F.shape[0]   # the case in question
+    assert np.linalg.matrix_rank(F @ P0 @ F.T + Q) < F.shape[0]  # the case in question
     filt = batch_filter(Z, F=F, H=H, Q=Q, R=R, x0=x0, P0=P0)
     sm = rts_smoother(filt)
     assert sm.n_singular > 0
@@ -454,14 +477,12 @@ def test_smoother_with_singular_predicted_covariance_equals_joint_gaussian(kind,
     assert_allclose(sm.P, P_np, rtol=1e-7, atol=1e-7 * np.max(np.abs(P_np)))
     # the checkpointed smoother takes the same path
     r = H[0]
-    bs = batch_smoother(Z, F=F, H=H, Q=Q, R=R, x0=x0, P0=P0, readout=r, store="states",
-                        segment=16)
+    bs = batch_smoother(Z, F=F, H=H, Q=Q, R=R, x0=x0, P0=P0, readout=r, store="states", segment=16)
     assert_allclose(bs.x, sm.x, rtol=1e-8, atol=1e-8 * scale_x)
     assert bs.n_singular > 0
 
 
-@pytest.mark.parametrize("n, m, n_u, missing, update_first, column",
-                         [c for c in CASES if not c[4]])
+@pytest.mark.parametrize("n, m, n_u, missing, update_first, column", [c for c in CASES if not c[4]])
 def test_nonsingular_smoother_takes_the_cholesky_path(n, m, n_u, missing, update_first, column):
     kf = random_kf(n, m, n_u, seed=n * 10 + m, column=column)
     Z = np.random.default_rng(n).normal(size=(200, m))
@@ -472,6 +493,6 @@ def test_nonsingular_smoother_takes_the_cholesky_path(n, m, n_u, missing, update
 def test_indefinite_predicted_covariance_is_a_model_error():
     F, Q = np.eye(2), np.zeros((2, 2))
     Xs = np.zeros((3, 2))
-    Ps = np.array([[[1.0, 0.0], [0.0, -1.0]]] * 3)   # not a covariance
+    Ps = np.array([[[1.0, 0.0], [0.0, -1.0]]] * 3)  # not a covariance
     with pytest.raises(ModelError, match="indefinite at step 1"):
         rts_smoother((Xs, Ps), F=F, Q=Q)

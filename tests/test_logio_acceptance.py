@@ -11,10 +11,9 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 import driftkf
-from driftkf.logio._dataflash import decode_dataflash, text
-
 from _logio_reference import reference
 from conftest import real_data_dir
+from driftkf.logio._dataflash import decode_dataflash, text
 
 pytestmark = pytest.mark.real_data
 
@@ -32,8 +31,11 @@ def logs_dir(real_data):
 
 
 def _imu_channel_names(log):
-    return {c.name for imu in log.imus for c in imu.gyro + imu.accel
-            + ([imu.temperature] if imu.temperature is not None else [])}
+    return {
+        c.name
+        for imu in log.imus
+        for c in imu.gyro + imu.accel + ([imu.temperature] if imu.temperature is not None else [])
+    }
 
 
 def test_every_shared_log_is_covered(logs_dir):
@@ -65,10 +67,14 @@ def test_dataflash_every_message_equals_pymavlink(logs_dir, name):
             if ch in "nNZ":
                 assert text(arr[col]) == expected, (mname, col)
             elif ch == "a":
-                assert_array_equal(arr[col], np.array([list(x) for x in expected]).reshape(arr[col].shape))
+                assert_array_equal(
+                    arr[col], np.array([list(x) for x in expected]).reshape(arr[col].shape)
+                )
             else:
                 got = np.asarray(arr[col]).astype(np.float64)
-                assert_array_equal(got, np.array(expected, dtype=np.float64), err_msg=f"{mname}.{col}")
+                assert_array_equal(
+                    got, np.array(expected, dtype=np.float64), err_msg=f"{mname}.{col}"
+                )
                 # exact types too: integers stay integers (pymavlink returns int)
                 if isinstance(expected[0], int):
                     assert arr[col].dtype.kind in "iu", (mname, col)
@@ -134,7 +140,9 @@ def test_tlog_channels_equal_pymavlink(logs_dir, name):
     assert log.params == ref["params"]
     for mname in ("ATTITUDE", "AHRS"):
         ms = ref["msgs"].get(mname, [])
-        cols = ("roll", "pitch", "yaw") if mname == "ATTITUDE" else ("omegaIx", "omegaIy", "omegaIz")
+        cols = (
+            ("roll", "pitch", "yaw") if mname == "ATTITUDE" else ("omegaIx", "omegaIy", "omegaIz")
+        )
         for col in cols:
             if not ms:
                 assert f"{mname}.{col}" not in log.references

@@ -11,7 +11,9 @@ from _logio_reference import reference
 pytestmark = pytest.mark.real_data
 
 
-@pytest.mark.parametrize("name", ["bruno_2021-12-08_15-42-00.bin", "codelever_2013-10-13_16-58-51.tlog"])
+@pytest.mark.parametrize(
+    "name", ["bruno_2021-12-08_15-42-00.bin", "codelever_2013-10-13_16-58-51.tlog"]
+)
 def test_inspect_json_matches_pymavlink(real_data, run_cli, name):
     path = real_data / "logs" / name
     code, out, err = run_cli("inspect", path, "--json")
@@ -51,7 +53,7 @@ def test_export_channels_csv(real_data, run_cli, tmp_path):
     for r in rows:
         got.setdefault(r["channel"], []).append(float(r["value"]))
     for n, (_, v_ref) in ref.items():
-        np.testing.assert_array_equal(got[n], v_ref)   # repr round-trips exactly
+        np.testing.assert_array_equal(got[n], v_ref)  # repr round-trips exactly
     assert rows[0]["units"] == "rad/s"
     # never overwritten without --force
     code, _, err = run_cli("export-channels", path, "-o", out)

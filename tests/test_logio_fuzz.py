@@ -30,26 +30,29 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 import driftkf
+from _logio_reference import dump_text
 from driftkf import LogError
 from driftkf.logio import _tlog
 from driftkf.logio._dataflash import decode_dataflash, decode_dataflash_data
 from driftkf.logio._dataflash_text import decode_dataflash_text_data
 from driftkf.logio._reader import read_log_bytes
 
-from _logio_reference import dump_text
-
 pytestmark = pytest.mark.real_data
 
 SEED = int(os.environ.get("DRIFTKF_FUZZ_SEED", "17"))
-N_BIN, N_TEXT, N_TLOG = 6500, 1000, 2500          # 10,000 mutations in all
-BLOCKS = 5                                          # each format's cases in 5 tests
+N_BIN, N_TEXT, N_TLOG = 6500, 1000, 2500  # 10,000 mutations in all
+BLOCKS = 5  # each format's cases in 5 tests
 BIN_PREFIX, TLOG_PREFIX = 64_000, 64_000
-TEXT_SOURCES = ["erle_pxf_copter_6-3-2014_1.BIN", "bruno_2021-12-08_15-42-00.bin",
-                "pymavlink_test.BIN", "methodic_backend_log_80k.bin"]
+TEXT_SOURCES = [
+    "erle_pxf_copter_6-3-2014_1.BIN",
+    "bruno_2021-12-08_15-42-00.bin",
+    "pymavlink_test.BIN",
+    "methodic_backend_log_80k.bin",
+]
 TEXT_PREFIX = 12_000
-DF_LOOKAHEAD = 2            # a DataFlash message may be checked against the next header
-TLOG_LOOKAHEAD = 8 + 10 + 255 + 2 + 13   # a tlog packet against the next packet's frame
-RESYNC_BOUND = 1024         # real messages after fake headers are all found past this
+DF_LOOKAHEAD = 2  # a DataFlash message may be checked against the next header
+TLOG_LOOKAHEAD = 8 + 10 + 255 + 2 + 13  # a tlog packet against the next packet's frame
+RESYNC_BOUND = 1024  # real messages after fake headers are all found past this
 BOM = b"\xef\xbb\xbf"
 HEAD = b"\xa3\x95"
 
@@ -61,6 +64,7 @@ def _nid(name):
 
 
 # ----------------------------------------------------------------------------------- corpus
+
 
 class Base:
     """One undamaged log and what the reader makes of it."""
@@ -86,8 +90,11 @@ def _df_table(df, text=None):
             else:
                 k = np.searchsorted(nl, o)
                 # a last line without its line break is not a complete line (len + 1)
-                ends.append(np.where(k < len(nl), nl[np.minimum(k, len(nl) - 1)] + 1,
-                                     len(text) + 1) if len(nl) else np.full(len(o), len(text) + 1))
+                ends.append(
+                    np.where(k < len(nl), nl[np.minimum(k, len(nl) - 1)] + 1, len(text) + 1)
+                    if len(nl)
+                    else np.full(len(o), len(text) + 1)
+                )
     if not keys:
         return np.empty(0, np.int64), np.empty(0, np.int64)
     keys, ends = np.concatenate(keys), np.concatenate(ends)
@@ -98,8 +105,12 @@ def _df_table(df, text=None):
 def _first_gyro_name(df):
     for name in ("IMU", "IMU2", "IMU3"):
         f = df.formats.get(name)
-        if f is not None and df.counts.get(name, 0) >= 8 and {"GyrX"} <= set(f.columns) \
-                and f.columns[0] in ("TimeUS", "TimeMS"):
+        if (
+            f is not None
+            and df.counts.get(name, 0) >= 8
+            and {"GyrX"} <= set(f.columns)
+            and f.columns[0] in ("TimeUS", "TimeMS")
+        ):
             return name
     return None
 
@@ -120,7 +131,7 @@ def _bin_base(name, data):
     b.types = sorted({int(data[o + 2]) for o in b.offs if data[o + 2] != 0x80})
     fmts = {}
     for o in b.df.offsets("FMT"):
-        body = bytes(data[o:o + 89])
+        body = bytes(data[o : o + 89])
         fmts[body[5:9].rstrip(b"\0").decode("ascii", "replace")] = (int(o), body)
     b.fmt_bodies = fmts
     return b
@@ -134,8 +145,9 @@ def _text_base(name, text):
     b.log = read_log_bytes(text, name)
     b.lines = text.decode().split("\n")
     # lines of decoded, non-FMT messages: models for junk lines
-    b.messages = [x for x in b.lines if x and not x.startswith("FMT, ")
-                  and x.split(", ")[0] in b.df.counts]
+    b.messages = [
+        x for x in b.lines if x and not x.startswith("FMT, ") and x.split(", ")[0] in b.df.counts
+    ]
     b.line_starts = np.concatenate(([0], np.cumsum([len(x) + 1 for x in b.lines])[:-1]))
     return b
 
@@ -148,8 +160,16 @@ def _tlog_base(name, data):
     b.mav = mav
     pos, ids, status, hlen, plen, _ = _tlog._scan(arr, *_tlog._crc_tables(mav))
     b.pos, b.ids, b.status = pos, ids, status
-    b.ends = pos + 8 + hlen.astype(np.int64) + plen + 2 + np.where(
-        (arr[pos + 8] == 0xFD) & (arr[np.minimum(pos + 10, len(arr) - 1)] & 1 == 1), 13, 0)
+    b.ends = (
+        pos
+        + 8
+        + hlen.astype(np.int64)
+        + plen
+        + 2
+        + np.where(
+            (arr[pos + 8] == 0xFD) & (arr[np.minimum(pos + 10, len(arr) - 1)] & 1 == 1), 13, 0
+        )
+    )
     b.tl = _tlog.read_tlog_data(arr, name)
     b.log = read_log_bytes(data, name)
     b.id_of = {n: getattr(mav, f"MAVLINK_MSG_ID_{n}") for n in b.tl.arrays}
@@ -170,7 +190,7 @@ def _gyro_prefix(data, df, minimum, count=40):
         return data[:minimum]
     o = df.offsets(name)
     end = int(o[min(count - 1, len(o) - 1)]) + df.formats[name].length
-    return data[:max(minimum, end + 1)]
+    return data[: max(minimum, end + 1)]
 
 
 @pytest.fixture(scope="session")
@@ -194,6 +214,7 @@ def corpus(real_data, tmp_path_factory):
 
 
 # ------------------------------------------------------------------------- generic damage
+
 
 def _generic(rng, data, allow_a3=True):
     """Truncate, flip, splice, insert or duplicate bytes: (name, damaged bytes)."""
@@ -244,6 +265,7 @@ def _read(data, name):
 
 # -------------------------------------------------------------------------------- DataFlash
 
+
 def _bin_case(rng, b):
     """(op, damaged bytes, extra check or None)."""
     ops = ("generic", "garbage", "bom", "fake_headers", "fmt_redefine", "zero_time", "nan")
@@ -257,13 +279,16 @@ def _bin_case(rng, b):
     if op == "garbage":
         at = int(rng.choice(b.boundaries))
         g = _garbage(rng, int(rng.integers(1, 400)), [0xA3])
-        return op, data[:at] + g + data[at:], lambda log, df: _check_shifted(b, df, at, len(g),
-                                                                             len(g))
+        return (
+            op,
+            data[:at] + g + data[at:],
+            lambda log, df: _check_shifted(b, df, at, len(g), len(g)),
+        )
     if op == "fake_headers":
         at = int(rng.choice(b.boundaries))
         g = bytearray(_garbage(rng, int(rng.integers(16, 600)), [0xA3]))
         for k in rng.integers(0, len(g) - 3, rng.integers(1, 8)):
-            g[k:k + 3] = HEAD + bytes([int(rng.choice(b.types))])
+            g[k : k + 3] = HEAD + bytes([int(rng.choice(b.types))])
         g = bytes(g)
         return op, data[:at] + g + data[at:], lambda log, df: _check_fake(b, df, at, len(g))
     if op == "fmt_redefine":
@@ -273,8 +298,9 @@ def _bin_case(rng, b):
         return name, out, None
     f = b.df.formats[b.imu]
     offs = b.df.offsets(b.imu)
-    rows = np.sort(rng.choice(len(offs), int(rng.integers(1, min(50, len(offs)) + 1)),
-                              replace=False))
+    rows = np.sort(
+        rng.choice(len(offs), int(rng.integers(1, min(50, len(offs)) + 1)), replace=False)
+    )
     arr = np.frombuffer(data, np.uint8).copy()
     if op == "zero_time":
         width = 8 if f.format[0] == "Q" else 4
@@ -282,8 +308,9 @@ def _bin_case(rng, b):
             arr[offs[rows] + 3 + k] = 0
         return op, arr.tobytes(), lambda log, df: _check_zero_time(b, log, df, rows)
     i = f.columns.index("GyrX")
-    start = 3 + sum(np.dtype(driftkf.logio._dataflash.FORMAT_CHARS[c][0]).itemsize
-                    for c in f.format[:i])
+    start = 3 + sum(
+        np.dtype(driftkf.logio._dataflash.FORMAT_CHARS[c][0]).itemsize for c in f.format[:i]
+    )
     for k, byte in enumerate(struct.pack("<f", float("nan"))):
         arr[offs[rows] + start + k] = byte
     return op, arr.tobytes(), lambda log, df: _check_nan(b, log, df, rows)
@@ -292,8 +319,14 @@ def _bin_case(rng, b):
 def _fmt_redefine(rng, b):
     """Insert an FMT message for a type the log uses: one column more or fewer, another
     length only, a new name, or an identical copy."""
-    names = [n for n in b.fmt_bodies if n in b.df.counts and n not in ("FMT",)
-             and b.df.formats[n].decodable and b.df.counts[n] >= 2]
+    names = [
+        n
+        for n in b.fmt_bodies
+        if n in b.df.counts
+        and n not in ("FMT",)
+        and b.df.formats[n].decodable
+        and b.df.counts[n] >= 2
+    ]
     name = names[rng.integers(len(names))]
     fmt_off, body = b.fmt_bodies[name]
     after = b.boundaries[b.boundaries > fmt_off]
@@ -311,7 +344,7 @@ def _fmt_redefine(rng, b):
         f[4] -= size
         f[9:25] = fs[:-1].ljust(16, b"\0")
         f[25:89] = cols.rsplit(b",", 1)[0].ljust(64, b"\0")
-    elif how == "length":       # stays a valid FMT (3..255), its format no longer fits
+    elif how == "length":  # stays a valid FMT (3..255), its format no longer fits
         step = int(rng.integers(1, 40))
         f[4] = f[4] + step if f[4] + step <= 255 else max(3, f[4] - step)
     elif how == "rename":
@@ -320,8 +353,7 @@ def _fmt_redefine(rng, b):
         how = "same"
     assert len(f) == 89
     damaged = b.data[:at] + bytes(f) + b.data[at:]
-    return f"fmt_redefine_{how}", damaged, lambda log, df: _check_redefined(b, df, name, at,
-                                                                            how)
+    return f"fmt_redefine_{how}", damaged, lambda log, df: _check_redefined(b, df, name, at, how)
 
 
 def _df_of(log, data, name):
@@ -348,7 +380,8 @@ def _check_bin(b, data, check, tag):
         assert_array_equal(got, expected, err_msg=f"{tag}: messages before byte {at}")
         # skipped bytes are exactly those outside every message found (decoded or not)
         covered = int(np.sum(ends - keys // 4096)) + sum(
-            len(o) * f.length for parts in df.undecoded.values() for f, o in parts)
+            len(o) * f.length for parts in df.undecoded.values() for f, o in parts
+        )
         assert df.skipped_bytes == len(data) - covered, tag
     if check is not None:
         assert df is not None, f"{tag}: nothing decoded"
@@ -417,8 +450,12 @@ def _check_zero_time(b, log, df, rows):
         zeroed = np.isin(c.rows, rows)
         assert_array_equal(c.rows, ref.rows)
         assert_allclose(c.times[zeroed] + log.time_origin, 0.0, atol=1e-9)
-        assert_allclose(c.times[~zeroed] + log.time_origin,
-                        ref.times[~zeroed] + b.log.time_origin, rtol=0, atol=1e-6)
+        assert_allclose(
+            c.times[~zeroed] + log.time_origin,
+            ref.times[~zeroed] + b.log.time_origin,
+            rtol=0,
+            atol=1e-6,
+        )
         assert_array_equal(c.values, ref.values)
     assert np.all(df.messages(b.imu)[f.columns[0]][rows] == 0)
 
@@ -455,6 +492,7 @@ def test_damaged_dataflash(corpus, block):
 
 # ------------------------------------------------------------------------------------- text
 
+
 def _text_case(rng, b):
     ops = ("generic", "garbage_lines", "bom", "fmt_redefine", "zero_time", "nan")
     op = ops[rng.integers(len(ops))]
@@ -473,41 +511,55 @@ def _text_case(rng, b):
         junk = []
         for _ in range(int(rng.integers(1, 6))):
             kind = rng.integers(4)
-            if kind == 0 and len(fields) > 2:   # a known name, too few fields
-                junk.append(", ".join(fields[:len(fields) // 2]))
-            elif kind == 1 and numeric:         # every field, one not a number
+            if kind == 0 and len(fields) > 2:  # a known name, too few fields
+                junk.append(", ".join(fields[: len(fields) // 2]))
+            elif kind == 1 and numeric:  # every field, one not a number
                 bad = list(fields)
                 bad[1 + numeric[int(rng.integers(len(numeric)))]] = "x#"
                 junk.append(", ".join(bad))
-            elif kind == 2:                     # an unknown name
+            elif kind == 2:  # an unknown name
                 junk.append("QQQQ, " + ", ".join(fields[1:]))
-            else:                               # binary junk without a line break
+            else:  # binary junk without a line break
                 junk.append("\ufffd" + rng.bytes(20).replace(b"\n", b" ").decode("latin-1"))
         junk = [j for j in junk if j.strip() and j != real]
         at = int(b.line_starts[k])
         insert = ("\n".join(junk) + "\n").encode()
-        return op, text[:at] + insert + text[at:], \
-            lambda log, df: _check_text_shifted(b, df, at, len(insert), len(junk))
+        return (
+            op,
+            text[:at] + insert + text[at:],
+            lambda log, df: _check_text_shifted(b, df, at, len(insert), len(junk)),
+        )
     if op == "fmt_redefine":
-        fmts = [i for i, x in enumerate(lines) if x.startswith("FMT, ")
-                and x.split(", ")[3] in b.df.counts and x.split(", ")[3] != "FMT"]
+        fmts = [
+            i
+            for i, x in enumerate(lines)
+            if x.startswith("FMT, ")
+            and x.split(", ")[3] in b.df.counts
+            and x.split(", ")[3] != "FMT"
+        ]
         i = fmts[int(rng.integers(len(fmts)))]
         fields = lines[i].split(", ")
         how = ("same", "more", "rename")[rng.integers(3)]
         if how == "more":
-            fields = fields[:2] + [str(int(fields[2]) + 4), fields[3], fields[4] + "f",
-                                   ", ".join(fields[5:]) + ",Z9"]
+            fields = fields[:2] + [
+                str(int(fields[2]) + 4),
+                fields[3],
+                fields[4] + "f",
+                ", ".join(fields[5:]) + ",Z9",
+            ]
         elif how == "rename":
             fields = fields[:3] + ["ZZQ9"] + fields[4:]
         k = int(rng.integers(i + 1, len(lines) - 1))
         at = int(b.line_starts[k])
         insert = (", ".join(fields) + "\n").encode()
-        return f"fmt_redefine_{how}", text[:at] + insert + text[at:], \
-            lambda log, df: _check_text_redefined(b, df, at, insert, how, lines[i].split(", ")[3])
+        return (
+            f"fmt_redefine_{how}",
+            text[:at] + insert + text[at:],
+            lambda log, df: _check_text_redefined(b, df, at, insert, how, lines[i].split(", ")[3]),
+        )
     imu = _first_gyro_name(b.df)
     idx = [i for i, x in enumerate(lines) if x.startswith(imu + ", ")]
-    rows = np.sort(rng.choice(len(idx), int(rng.integers(1, min(30, len(idx)) + 1)),
-                              replace=False))
+    rows = np.sort(rng.choice(len(idx), int(rng.integers(1, min(30, len(idx)) + 1)), replace=False))
     col = 1 if op == "zero_time" else 1 + b.df.formats[imu].columns.index("GyrX")
     new = list(lines)
     for r in rows:
@@ -534,7 +586,7 @@ def _check_text(b, data, check, tag):
         keys, ends = _df_table(df, text=data)
         assert_array_equal(keys[ends <= at], expected, err_msg=f"{tag}: lines before byte {at}")
         # every non-blank line is a message or a skipped line
-        body = data[len(BOM):] if data.startswith(BOM) else data
+        body = data[len(BOM) :] if data.startswith(BOM) else data
         nonblank = sum(1 for p in body.split(b"\n") if p.decode("utf-8", "replace").strip())
         assert df.skipped_lines == nonblank - sum(df.counts.values()), tag
     if check is not None:
@@ -567,8 +619,7 @@ def _check_text_values(b, df, imu, rows, op):
     got, ref = df.messages(imu), b.df.messages(imu)
     if op == "zero_time":
         col = b.df.formats[imu].columns[0]
-        assert_array_equal(np.flatnonzero(got[col] != ref[col]),
-                           rows[ref[col][rows] != 0])
+        assert_array_equal(np.flatnonzero(got[col] != ref[col]), rows[ref[col][rows] != 0])
         assert np.all(got[col][rows] == 0)
     else:
         assert_array_equal(np.flatnonzero(np.isnan(got["GyrX"])), rows)
@@ -582,9 +633,11 @@ def test_damaged_text_log(corpus, block):
 
 # ------------------------------------------------------------------------------------- tlog
 
+
 def _x25(data, extra):
     """X.25 checksum (pymavlink's implementation: an independent reference)."""
     from pymavlink.generator.mavcrc import x25crc
+
     crc = x25crc(data)
     crc.accumulate(bytes([extra]))
     return crc.crc
@@ -607,9 +660,9 @@ def _tlog_case(rng, b):
             # a checksum that fails (a phantom would need a 2**-16 coincidence)
             # (not at the very start: a damaged packet right at a packet boundary, whose end
             # lands on the next packet, is a bad packet, not garbage)
-            stamp = bytes(data[int(rng.choice(b.good_starts)):][:8])
+            stamp = bytes(data[int(rng.choice(b.good_starts)) :][:8])
             for k in rng.integers(1, len(g) - 20, rng.integers(1, 6)):
-                g[k:k + 8] = stamp
+                g[k : k + 8] = stamp
                 g[k + 8] = 0xFE
                 g[k + 9] = int(rng.integers(0, 40))
                 g[k + 13] = 27  # RAW_IMU's id
@@ -626,24 +679,23 @@ def _tlog_case(rng, b):
     sel = (b.status == 0) & (b.ids == mid)
     starts = b.pos[sel]
     cand = np.arange(len(starts))
-    if op == "nan":         # roll must be in the payload (MAVLink 2 drops trailing zeros)
+    if op == "nan":  # roll must be in the payload (MAVLink 2 drops trailing zeros)
         cand = cand[b.plen[sel] >= 8]
-    rows = np.sort(rng.choice(cand, int(rng.integers(1, min(20, len(cand)) + 1)),
-                              replace=False))
+    rows = np.sort(rng.choice(cand, int(rng.integers(1, min(20, len(cand)) + 1)), replace=False))
     arr = bytearray(data)
     for r in rows:
         p = int(starts[r])
         if op == "zero_time":
-            arr[p:p + 8] = bytes(8)
+            arr[p : p + 8] = bytes(8)
             continue
         # ATTITUDE roll (the first float after time_boot_ms) set to NaN, checksum redone
         v1 = arr[p + 8] == 0xFE
         hlen = 6 if v1 else 10
         plen = arr[p + 9]
         pay = p + 8 + hlen
-        arr[pay + 4:pay + 8] = struct.pack("<f", float("nan"))
-        crc = _x25(bytes(arr[p + 9:pay + plen]), b.mav.mavlink_map[mid].crc_extra)
-        arr[pay + plen:pay + plen + 2] = struct.pack("<H", crc)
+        arr[pay + 4 : pay + 8] = struct.pack("<f", float("nan"))
+        crc = _x25(bytes(arr[p + 9 : pay + plen]), b.mav.mavlink_map[mid].crc_extra)
+        arr[pay + plen : pay + plen + 2] = struct.pack("<H", crc)
     return op, bytes(arr), lambda log, tl: _check_tlog_values(b, log, tl, name, rows, op)
 
 
@@ -658,11 +710,11 @@ def _has_valid_packet(b, data, at, size):
         end = p + 8 + hlen + plen
         if end + 2 > len(data):
             continue
-        mid = data[k + 5] if hlen == 6 else int.from_bytes(data[k + 7:k + 10], "little")
+        mid = data[k + 5] if hlen == 6 else int.from_bytes(data[k + 7 : k + 10], "little")
         cls = b.mav.mavlink_map.get(mid)
         if cls is None:
-            return True     # an unknown id is judged by what follows: keep it out
-        if _x25(data[k + 1:end], cls.crc_extra) == struct.unpack("<H", data[end:end + 2])[0]:
+            return True  # an unknown id is judged by what follows: keep it out
+        if _x25(data[k + 1 : end], cls.crc_extra) == struct.unpack("<H", data[end : end + 2])[0]:
             return True
     return False
 
@@ -707,12 +759,11 @@ def _check_tlog_values(b, log, tl, name, rows, op):
         keep = np.setdiff1d(np.arange(len(ref)), rows)
         assert_array_equal(got[keep], ref[keep])
         assert log is not None
-        assert log.time_origin >= 946684800.0          # a zeroed time is never the origin
+        assert log.time_origin >= 946684800.0  # a zeroed time is never the origin
     else:
         assert_array_equal(np.flatnonzero(np.isnan(got["roll"])), rows)
         assert log is not None
-        assert_array_equal(np.flatnonzero(np.isnan(log.references["ATTITUDE.roll"].values)),
-                           rows)
+        assert_array_equal(np.flatnonzero(np.isnan(log.references["ATTITUDE.roll"].values)), rows)
 
 
 @pytest.mark.parametrize("block", range(BLOCKS))
@@ -723,9 +774,18 @@ def test_damaged_tlog(corpus, block):
 
 # ------------------------------------------------------------------------------- refusals
 
-@pytest.mark.parametrize("content", [b"", b"hello, this is not a log\n" * 100,
-                                     bytes(range(256)) * 50, b"FMT, 128, 89, FMT, BBnNZ\n",
-                                     BOM, BOM + b"FMT, 128, 89\n"])
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        b"",
+        b"hello, this is not a log\n" * 100,
+        bytes(range(256)) * 50,
+        b"FMT, 128, 89, FMT, BBnNZ\n",
+        BOM,
+        BOM + b"FMT, 128, 89\n",
+    ],
+)
 def test_not_a_log_is_a_log_error(tmp_path, content):
     path = tmp_path / "x.bin"
     path.write_bytes(content)
@@ -747,7 +807,7 @@ def test_log_without_gyro_is_a_log_error(real_data, tmp_path):
         keep += [(int(o), f.length) for o in df.offsets(mname)]
     keep.sort()
     path = tmp_path / "nogyro.bin"
-    path.write_bytes(b"".join(data[o:o + n] for o, n in keep))
+    path.write_bytes(b"".join(data[o : o + n] for o, n in keep))
     assert decode_dataflash(path).counts["PARM"] == df.counts["PARM"]
     with pytest.raises(LogError, match="no gyro"):
         driftkf.read_log(path)
@@ -764,5 +824,8 @@ def test_headers_everywhere_are_skipped_bytes(real_data):
     assert all(counts[n] - clean.counts.get(n, 0) in (0, 1) for n in counts)
     assert sum(counts.values()) - sum(clean.counts.values()) <= 1
     longest = max(f.length for f in clean.formats.values())
-    assert clean.skipped_bytes + 900_000 - longest <= log.skipped_bytes <= \
-        clean.skipped_bytes + 900_000
+    assert (
+        clean.skipped_bytes + 900_000 - longest
+        <= log.skipped_bytes
+        <= clean.skipped_bytes + 900_000
+    )

@@ -17,15 +17,14 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 import driftkf
+from _logio_reference import dump_text
 from driftkf import LogError
 from driftkf.logio._dataflash import text
 
-from _logio_reference import dump_text
-
 pytestmark = pytest.mark.real_data
 
-OLD = "erle_pxf_copter_6-3-2014_1.BIN"      # TimeMS, IMU + IMU2, no instance field
-NEW = "bruno_2021-12-08_15-42-00.bin"       # TimeUS, IMU with instance I
+OLD = "erle_pxf_copter_6-3-2014_1.BIN"  # TimeMS, IMU + IMU2, no instance field
+NEW = "bruno_2021-12-08_15-42-00.bin"  # TimeUS, IMU with instance I
 RTOL = {"repr": 0.0, "%.7g": 6e-7}
 
 
@@ -50,6 +49,7 @@ def text_logs(real_data, tmp_path_factory):
 def _pymavlink_text_messages(path):
     """Message name -> list of DFMessage, from pymavlink's text reader; and its params."""
     from pymavlink import DFReader
+
     r = DFReader.DFReader_text(str(path), zero_time_base=True)
     msgs = {}
     while True:
@@ -64,12 +64,13 @@ def _pm_column(msgs, col, char):
     vals = [getattr(m, col) for m in msgs]
     if char in "nNZ":
         return vals
-    if char == "M":      # DFReader_text leaves the mode field a string
+    if char == "M":  # DFReader_text leaves the mode field a string
         return np.array([int(v) for v in vals])
     return np.array(vals, dtype=np.float64)
 
 
 # ------------------------------------------------------------------- (a) against DFReader_text
+
 
 @pytest.mark.parametrize("precision", list(RTOL))
 @pytest.mark.parametrize("name", [OLD, NEW])
@@ -81,7 +82,7 @@ def test_every_message_equals_pymavlink_text_reader(text_logs, name, precision):
     counts = log.message_counts()
     for mname, msgs in pm.items():
         f = formats[mname]
-        if not f.decodable:      # array ('a') fields: pymavlink keeps them as a string
+        if not f.decodable:  # array ('a') fields: pymavlink keeps them as a string
             continue
         ours = log.messages(mname)
         if f.format[-1] in "nNZ" and mname != "FMT":
@@ -97,11 +98,17 @@ def test_every_message_equals_pymavlink_text_reader(text_logs, name, precision):
             elif ch in "fg":
                 # float32 storage, as the binary decoder: within float32 rounding of the
                 # double pymavlink parses (exact for repr text)
-                assert_allclose(ours[col].astype(np.float64), ref, rtol=2.0 ** -24, atol=0,
-                                err_msg=f"{mname}.{col}")
+                assert_allclose(
+                    ours[col].astype(np.float64),
+                    ref,
+                    rtol=2.0**-24,
+                    atol=0,
+                    err_msg=f"{mname}.{col}",
+                )
             else:
-                assert_array_equal(ours[col].astype(np.float64), ref.astype(np.float64),
-                                   err_msg=f"{mname}.{col}")
+                assert_array_equal(
+                    ours[col].astype(np.float64), ref.astype(np.float64), err_msg=f"{mname}.{col}"
+                )
     assert set(counts) <= set(pm) | {"UNIT"}
 
 
@@ -119,18 +126,29 @@ def test_channels_equal_pymavlink_text_reader(text_logs, name):
         label = c.name.rsplit(".", 1)[0]
         if "[" in label:
             inst_col = log.formats_info[mname].instance_field or "I"
-            inst = label[label.index("[") + 1:-1]
+            inst = label[label.index("[") + 1 : -1]
             msgs = [m for m in msgs if str(getattr(m, inst_col)) == inst]
         tcol = "SampleUS" if mname in ("GYR", "ACC") else log.formats_info[mname].columns[0]
         tscale = 1e-3 if tcol == "TimeMS" else 1e-6
         assert len(c) == len(msgs), c.name
-        assert_allclose(c.values, np.array([getattr(m, col) for m in msgs]) * c.scale,
-                        rtol=1e-15, atol=0, err_msg=c.name)
-        assert_allclose(c.times, np.array([getattr(m, tcol) for m in msgs]) * tscale
-                        - log.time_origin, rtol=0, atol=1e-9, err_msg=c.name)
+        assert_allclose(
+            c.values,
+            np.array([getattr(m, col) for m in msgs]) * c.scale,
+            rtol=1e-15,
+            atol=0,
+            err_msg=c.name,
+        )
+        assert_allclose(
+            c.times,
+            np.array([getattr(m, tcol) for m in msgs]) * tscale - log.time_origin,
+            rtol=0,
+            atol=1e-9,
+            err_msg=c.name,
+        )
 
 
 # ------------------------------------------------------------------ (b) against the binary log
+
 
 @pytest.mark.parametrize("precision", list(RTOL))
 @pytest.mark.parametrize("name", [OLD, NEW])
@@ -147,10 +165,14 @@ def test_text_log_reads_as_the_binary_log(text_logs, name, precision):
         y = b.channels.get(key) or b.references[key]
         assert (x.units, x.kind, x.axis, x.source) == (y.units, y.kind, y.axis, y.source)
         assert_array_equal(x.rows, y.rows)
-        assert_array_equal(x.times, y.times)          # integer timestamps: exact
+        assert_array_equal(x.times, y.times)  # integer timestamps: exact
         assert_allclose(x.values, y.values, rtol=rtol, atol=0, err_msg=key)
-        assert (x.dead, len(x.gaps), x.duplicates, x.backwards) == \
-            (y.dead, len(y.gaps), y.duplicates, y.backwards)
+        assert (x.dead, len(x.gaps), x.duplicates, x.backwards) == (
+            y.dead,
+            len(y.gaps),
+            y.duplicates,
+            y.backwards,
+        )
     assert t.params.keys() == b.params.keys()
     assert_allclose(list(t.params.values()), list(b.params.values()), rtol=rtol, atol=0)
     assert t.armed == b.armed
@@ -167,8 +189,9 @@ def test_text_log_reads_as_the_binary_log(text_logs, name, precision):
 
 def test_corrected_copy_of_a_text_log_is_refused_with_a_note(text_logs, tmp_path):
     from driftkf.correction import ModelSet, correct_log, fit_log, write_correction
+
     _, path = text_logs[NEW, "repr"]
-    ms = fit_log(path, method="gm", channels=["IMU[0].GyrX"])   # one fit: keeps it fast
+    ms = fit_log(path, method="gm", channels=["IMU[0].GyrX"])  # one fit: keeps it fast
     result = correct_log(path, models=ModelSet({"*": ms.models["IMU[0].GyrX"]}, {}))
     written = write_correction(result, tmp_path / "out", plots=False)
     assert "log" not in written
@@ -178,6 +201,7 @@ def test_corrected_copy_of_a_text_log_is_refused_with_a_note(text_logs, tmp_path
 
 
 # ---------------------------------------------------------------------------------- bad input
+
 
 def _lines(text_logs):
     _, path = text_logs[NEW, "repr"]
@@ -194,7 +218,7 @@ def _channels_equal(a, b):
 def test_truncated_last_line_is_skipped_and_counted(text_logs, tmp_path):
     lines = _lines(text_logs)
     last = lines[-1]
-    cut = last[:last.index(", ", len(last) // 2)]        # ends mid-line: too few fields
+    cut = last[: last.index(", ", len(last) // 2)]  # ends mid-line: too few fields
     path = tmp_path / "trunc.log"
     path.write_text("\n".join(lines[:-1] + [cut]))
     log = driftkf.read_log(path)
@@ -207,10 +231,14 @@ def test_truncated_last_line_is_skipped_and_counted(text_logs, tmp_path):
 def test_garbage_lines_are_skipped_and_counted(text_logs, tmp_path):
     lines = _lines(text_logs)
     imu = next(x for x in lines if x.startswith("IMU, "))
-    garbage = ["garbage ### line", "IMU, 1, 2",                         # too few fields
-               imu.replace(", ", ", x", 3),                             # non-numeric
-               "IMU, " + ", ".join(["99999999999999999999999"] * 20),   # out of range
-               "\ufffd\ufffd\x00\x01 binary junk", "NOPE, 1, 2, 3"]     # unknown type
+    garbage = [
+        "garbage ### line",
+        "IMU, 1, 2",  # too few fields
+        imu.replace(", ", ", x", 3),  # non-numeric
+        "IMU, " + ", ".join(["99999999999999999999999"] * 20),  # out of range
+        "\ufffd\ufffd\x00\x01 binary junk",
+        "NOPE, 1, 2, 3",
+    ]  # unknown type
     mixed = []
     step = len(lines) // (len(garbage) + 1)
     for i, line in enumerate(lines):
@@ -222,13 +250,22 @@ def test_garbage_lines_are_skipped_and_counted(text_logs, tmp_path):
     log = driftkf.read_log(path)
     _channels_equal(log, driftkf.read_log(text_logs[NEW, "repr"][1]))
     assert log._source.skipped_lines == len(garbage)
-    assert any(f"{len(garbage)} line(s) skipped (1 with too few fields, 2 with bad values"
-               in w for w in log.warnings)
+    assert any(
+        f"{len(garbage)} line(s) skipped (1 with too few fields, 2 with bad values" in w
+        for w in log.warnings
+    )
 
 
-@pytest.mark.parametrize("content", ["", "\n\n  \n", "hello, this is not a log\n" * 50,
-                                     "FMT, 128, 89\nIMU, 1, 2\n",
-                                     "FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns\n"])
+@pytest.mark.parametrize(
+    "content",
+    [
+        "",
+        "\n\n  \n",
+        "hello, this is not a log\n" * 50,
+        "FMT, 128, 89\nIMU, 1, 2\n",
+        "FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns\n",
+    ],
+)
 def test_not_a_usable_text_log_is_one_line_exit_2(tmp_path, run_cli, content):
     path = tmp_path / "bad.log"
     path.write_text(content)
@@ -254,12 +291,13 @@ def test_comma_only_delimiter_reads_the_same(text_logs, tmp_path):
 def test_text_log_detected_by_content_not_extension(text_logs, tmp_path):
     _, path = text_logs[OLD, "repr"]
     renamed = tmp_path / "flight.bin"
-    renamed.write_bytes(b"\n\n" + path.read_bytes())   # blank lines first: still detected
+    renamed.write_bytes(b"\n\n" + path.read_bytes())  # blank lines first: still detected
     assert driftkf.logio.detect_format(renamed) == "dataflash-text"
     _channels_equal(driftkf.read_log(renamed), driftkf.read_log(path))
 
 
 # ------------------------------------------------------------------ redefinition, byte order mark
+
 
 def test_second_fmt_line_keeps_the_messages_of_both_definitions(text_logs, tmp_path):
     # an IMU FMT line with one more column in the middle of the log, the IMU lines after it
@@ -270,10 +308,12 @@ def test_second_fmt_line_keeps_the_messages_of_both_definitions(text_logs, tmp_p
     fields = lines[k].split(", ")
     imu_lines = [i for i, x in enumerate(lines) if x.startswith("IMU, ")]
     at = imu_lines[len(imu_lines) // 2]
-    redef = ", ".join(fields[:2] + [str(int(fields[2]) + 4), "IMU", fields[4] + "f",
-                                    ", ".join(fields[5:]) + ",X"])
-    mixed = lines[:at] + [redef] + [x + ", 0.125" if x.startswith("IMU, ") else x
-                                    for x in lines[at:]]
+    redef = ", ".join(
+        fields[:2] + [str(int(fields[2]) + 4), "IMU", fields[4] + "f", ", ".join(fields[5:]) + ",X"]
+    )
+    mixed = (
+        lines[:at] + [redef] + [x + ", 0.125" if x.startswith("IMU, ") else x for x in lines[at:]]
+    )
     path = tmp_path / "redef.log"
     path.write_text("\n".join(mixed) + "\n")
     log = driftkf.read_log(path)
@@ -283,8 +323,11 @@ def test_second_fmt_line_keeps_the_messages_of_both_definitions(text_logs, tmp_p
     assert len(imu) == len(pm["IMU"]) == len(imu_lines)
     before = imu_lines.index(at)
     for col in ("TimeUS", "I", "GyrX", "AccZ", "T"):
-        assert_array_equal(imu[col].astype(np.float64),
-                           np.array([float(getattr(m, col)) for m in pm["IMU"]]), err_msg=col)
+        assert_array_equal(
+            imu[col].astype(np.float64),
+            np.array([float(getattr(m, col)) for m in pm["IMU"]]),
+            err_msg=col,
+        )
     assert np.isnan(imu["X"][:before]).all() and np.all(imu["X"][before:] == 0.125)
     # the channels come out in file order from both parts, as from the undamaged log
     _channels_equal(log, driftkf.read_log(text_logs[NEW, "repr"][1]))
@@ -294,7 +337,7 @@ def test_repeated_identical_fmt_line_is_no_redefinition(text_logs, tmp_path):
     lines = _lines(text_logs)
     fmt = next(x for x in lines if x.startswith("FMT, ") and x.split(", ")[3] == "IMU")
     path = tmp_path / "again.log"
-    path.write_text("\n".join(lines[:len(lines) // 2] + [fmt] + lines[len(lines) // 2:]) + "\n")
+    path.write_text("\n".join(lines[: len(lines) // 2] + [fmt] + lines[len(lines) // 2 :]) + "\n")
     log = driftkf.read_log(path)
     assert not any("redefined" in w or "layouts" in w for w in log.warnings)
     _channels_equal(log, driftkf.read_log(text_logs[NEW, "repr"][1]))
@@ -308,7 +351,7 @@ def test_text_log_with_a_utf8_byte_order_mark(text_logs, tmp_path, run_cli):
     log, ref = driftkf.read_log(bom), driftkf.read_log(path)
     _channels_equal(log, ref)
     assert log.params == ref.params and log.message_counts() == ref.message_counts()
-    assert_array_equal(log.offsets("IMU"), ref.offsets("IMU") + 3)   # offsets in the file
+    assert_array_equal(log.offsets("IMU"), ref.offsets("IMU") + 3)  # offsets in the file
     # pymavlink's text reader starts at the first "FMT, " and reads the same messages
     pm, _ = _pymavlink_text_messages(bom)
     assert len(pm["IMU"]) == log.message_counts()["IMU"]
@@ -318,10 +361,12 @@ def test_text_log_with_a_utf8_byte_order_mark(text_logs, tmp_path, run_cli):
 
 # ------------------------------------------- the vectorised reader against the per-line reader
 
+
 def _same_decode(data):
     """The fast (per-type, pyarrow) decode of ``data`` equals the per-line one in every
     array, dtype, offset, count and warning."""
     from driftkf.logio._dataflash_text import decode_dataflash_text_data
+
     fast = decode_dataflash_text_data(data, "x.log")
     slow = decode_dataflash_text_data(data, "x.log", fast=False)
     assert fast.names == slow.names
@@ -346,12 +391,32 @@ def test_vectorised_reader_equals_per_line_reader(text_logs, name, precision):
 # fields Python's float/int and pyarrow's casts may read differently, each put into one
 # IMU line: the fast path must either read them as the per-line reader does or hand the
 # lines to it
-ODD_FIELDS = ["0x10", "05", "+5", "1e2", "1.0", "-0", " 5", "5 ", "", "1_0", "nan", "-inf",
-              "infinity", ".5", "5.", "1e400", "\t5", "99999999999999999999", "-1", "１"]
+ODD_FIELDS = [
+    "0x10",
+    "05",
+    "+5",
+    "1e2",
+    "1.0",
+    "-0",
+    " 5",
+    "5 ",
+    "",
+    "1_0",
+    "nan",
+    "-inf",
+    "infinity",
+    ".5",
+    "5.",
+    "1e400",
+    "\t5",
+    "99999999999999999999",
+    "-1",
+    "１",
+]
 
 
 @pytest.mark.parametrize("field", ODD_FIELDS)
-@pytest.mark.parametrize("column", [0, 1, 3])    # TimeUS (Q), I (B), GyrX (f)
+@pytest.mark.parametrize("column", [0, 1, 3])  # TimeUS (Q), I (B), GyrX (f)
 def test_odd_field_reads_as_the_per_line_reader(text_logs, field, column):
     lines = _lines(text_logs)
     rows = [i for i, x in enumerate(lines) if x.startswith("IMU, ")]

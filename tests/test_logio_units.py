@@ -25,15 +25,19 @@ def test_timing_flags_find_gaps_duplicates_and_backward_steps(dt, expected_rate)
     t = k * dt
     f = timing_flags(t)
     assert_allclose(f["rate_hz"], expected_rate, rtol=1e-9)
-    assert f["duplicates"] == 1      # 29 twice
-    assert f["backwards"] == 1       # 59 -> 58
-    assert len(f["gaps"]) == 1       # 29 -> 36: 7 periods > 2.5
+    assert f["duplicates"] == 1  # 29 twice
+    assert f["backwards"] == 1  # 59 -> 58
+    assert len(f["gaps"]) == 1  # 29 -> 36: 7 periods > 2.5
     assert_allclose(f["gaps"][0], (29 * dt, 36 * dt))
 
 
 def test_timing_flags_of_short_series():
-    assert timing_flags([]) == {"rate_hz": pytest.approx(float("nan"), nan_ok=True), "gaps": [],
-                                "duplicates": 0, "backwards": 0}
+    assert timing_flags([]) == {
+        "rate_hz": pytest.approx(float("nan"), nan_ok=True),
+        "gaps": [],
+        "duplicates": 0,
+        "backwards": 0,
+    }
     assert math.isnan(timing_flags([1.0])["rate_hz"])
 
 
@@ -55,7 +59,7 @@ def test_dead_channel_flags():
 
 
 def test_resample_is_explicit_linear_interpolation():
-    t = np.array([0.0, 0.1, 0.3, 0.3, 0.25, 0.6])   # duplicate and backward step dropped
+    t = np.array([0.0, 0.1, 0.3, 0.3, 0.25, 0.6])  # duplicate and backward step dropped
     v = 2.0 * t + 1.0
     ch = _chan(t, v)
     grid, vals = ch.resampled(10.0)
@@ -70,21 +74,31 @@ def test_resample_is_explicit_linear_interpolation():
 
 
 def test_between_keeps_rows_aligned():
-    ch = Channel.build("IMU[0].GyrX", np.arange(10.0), np.arange(10.0) * 2, "rad/s", "gyro",
-                       source=("IMU", "GyrX"), rows=np.arange(10) * 2)
+    ch = Channel.build(
+        "IMU[0].GyrX",
+        np.arange(10.0),
+        np.arange(10.0) * 2,
+        "rad/s",
+        "gyro",
+        source=("IMU", "GyrX"),
+        rows=np.arange(10) * 2,
+    )
     part = ch.between(2.0, 4.0)
     assert_array_equal(part.values, [4.0, 6.0, 8.0])
     assert_array_equal(part.rows, [4, 6, 8])
 
 
-@pytest.mark.parametrize("events, initial, expected", [
-    (([5.0, 9.0], [True, False]), None, [(5.0, 9.0)]),
-    (([5.0], [False]), None, [(0.0, 5.0)]),            # log starts armed: disarm first
-    (([5.0], [True]), None, [(5.0, 20.0)]),            # armed to the end
-    (([], []), False, []),                             # known never armed
-    (([], []), None, None),                            # not known
-    (([3.0, 7.0], [False, True]), True, [(1.0, 3.0), (7.0, 20.0)]),
-])
+@pytest.mark.parametrize(
+    "events, initial, expected",
+    [
+        (([5.0, 9.0], [True, False]), None, [(5.0, 9.0)]),
+        (([5.0], [False]), None, [(0.0, 5.0)]),  # log starts armed: disarm first
+        (([5.0], [True]), None, [(5.0, 20.0)]),  # armed to the end
+        (([], []), False, []),  # known never armed
+        (([], []), None, None),  # not known
+        (([3.0, 7.0], [False, True]), True, [(1.0, 3.0), (7.0, 20.0)]),
+    ],
+)
 def test_armed_segments_from_events(events, initial, expected):
     got = _segments_from_events(*events, 20.0, initial=initial, t_start=1.0 if initial else 0.0)
     assert got == expected
@@ -92,6 +106,7 @@ def test_armed_segments_from_events(events, initial, expected):
 
 def _imu(t, g, a):
     from driftkf.logio import ImuChannels
+
     gyro = [Channel.build(f"S.G{k}", t, g[k], "rad/s", "gyro", axis=k) for k in range(3)]
     acc = [Channel.build(f"S.A{k}", t, a[k], "m/s^2", "accel", axis=k) for k in range(3)]
     return ImuChannels("S", gyro, acc)
@@ -145,12 +160,15 @@ def test_still_segment_parameters_are_checked():
 
 
 @pytest.mark.real_data
-@pytest.mark.parametrize("name, t_still", [
-    ("bruno_2021-12-08_15-42-00.bin", 25.0),     # README: 28 s still
-    ("bruno_00061-2021-11-21_18-03-38.bin", 25.0),
-    ("erle_pxf_copter_6-3-2014_1.BIN", 15.0),
-    ("bruno_2021-12-08-14-59-44.tlog", 250.0),   # disarmed bench
-])
+@pytest.mark.parametrize(
+    "name, t_still",
+    [
+        ("bruno_2021-12-08_15-42-00.bin", 25.0),  # README: 28 s still
+        ("bruno_00061-2021-11-21_18-03-38.bin", 25.0),
+        ("erle_pxf_copter_6-3-2014_1.BIN", 15.0),
+        ("bruno_2021-12-08-14-59-44.tlog", 250.0),  # disarmed bench
+    ],
+)
 def test_still_segments_of_still_logs(real_data, name, t_still):
     segs = driftkf.detect_still_segments(driftkf.read_log(real_data / "logs" / name))
     assert sum(b - a for a, b in segs) >= t_still
@@ -159,11 +177,11 @@ def test_still_segments_of_still_logs(real_data, name, t_still):
 @pytest.mark.real_data
 def test_still_before_and_after_a_flight(real_data):
     log = driftkf.read_log(real_data / "logs" / "codelever_2013-10-13_16-58-51.tlog")
-    (arm0, arm1), = log.armed
+    ((arm0, arm1),) = log.armed
     segs = driftkf.detect_still_segments(log)
     assert any(b <= arm0 and b - a > 30 for a, b in segs)
     assert any(a >= arm1 for a, b in segs)
-    assert not any(a < arm1 and b > arm0 for a, b in segs)   # nothing while armed
+    assert not any(a < arm1 and b > arm0 for a, b in segs)  # nothing while armed
 
 
 @pytest.mark.real_data
@@ -173,7 +191,7 @@ def test_rewrite_dataflash_replaces_only_the_given_columns(real_data, tmp_path):
     imu = log.messages("IMU")
     xkf = log.messages("XKF1")
     new_gx = imu["GyrX"].astype(np.float64) - 0.0123
-    new_bias = xkf["GX"] + 0.5                           # a 'c' column: centi-units int16
+    new_bias = xkf["GX"] + 0.5  # a 'c' column: centi-units int16
     dst = tmp_path / "corrected.bin"
     driftkf.rewrite_dataflash(src, dst, {("IMU", "GyrX"): new_gx, ("XKF1", "GX"): new_bias})
     a = np.fromfile(src, np.uint8)
@@ -181,11 +199,16 @@ def test_rewrite_dataflash_replaces_only_the_given_columns(real_data, tmp_path):
     assert a.shape == b.shape
     changed = np.flatnonzero(a != b)
     # IMU: TimeUS(8) I(1) GyrX(f4); XKF1: TimeUS(8) C(1) Roll,Pitch,Yaw(2 each) 7 floats, GX(i2)
-    allowed = np.concatenate([(log.offsets("IMU")[:, None] + 3 + 9 + np.arange(4)).ravel(),
-                              (log.offsets("XKF1")[:, None] + 3 + 9 + 6 + 28 + np.arange(2)).ravel()])
+    allowed = np.concatenate(
+        [
+            (log.offsets("IMU")[:, None] + 3 + 9 + np.arange(4)).ravel(),
+            (log.offsets("XKF1")[:, None] + 3 + 9 + 6 + 28 + np.arange(2)).ravel(),
+        ]
+    )
     assert np.isin(changed, allowed).all() and changed.size > 0
     # pymavlink reads the copy back with the new values, everything else identical
     from pymavlink import DFReader
+
     r = DFReader.DFReader_binary(str(dst), zero_time_base=True)
     got_gx, got_gy, got_bias = [], [], []
     while True:
@@ -225,8 +248,11 @@ def test_channel_rows_point_at_their_messages(real_data):
         assert ch.source == ("IMU", "GyrY")
         assert_array_equal(imu["GyrY"][ch.rows].astype(float), ch.values)
         assert np.all(imu["I"][ch.rows] == int(inst.name[4]))
-    assert log.gyro_offsets[0] == (log.params["INS_GYROFFS_X"], log.params["INS_GYROFFS_Y"],
-                                   log.params["INS_GYROFFS_Z"])
+    assert log.gyro_offsets[0] == (
+        log.params["INS_GYROFFS_X"],
+        log.params["INS_GYROFFS_Y"],
+        log.params["INS_GYROFFS_Z"],
+    )
 
 
 @pytest.mark.real_data
@@ -249,7 +275,9 @@ def test_high_rate_gyr_and_acc_messages(real_data, tmp_path):
         g = rng.normal(0, 0.01, 3)
         a = rng.normal(0, 0.1, 3) + [0, 0, -9.8]
         extra += bytes([0xA3, 0x95, gyr.type]) + struct.pack("<QBQfff", t_us + 50, inst, t_us, *g)
-        extra += bytes([0xA3, 0x95, acc.type]) + struct.pack("<QBQfff", t_us + 60, inst, t_us + 7, *a)
+        extra += bytes([0xA3, 0x95, acc.type]) + struct.pack(
+            "<QBQfff", t_us + 60, inst, t_us + 7, *a
+        )
         truth["GYR"][inst].append([t_us * 1e-6] + list(np.float32(g)))
         truth["ACC"][inst].append([(t_us + 7) * 1e-6] + list(np.float32(a)))
     path = tmp_path / "gyr.bin"
@@ -290,7 +318,7 @@ def test_high_rate_gyr_and_acc_messages(real_data, tmp_path):
 
 
 def test_to_series_is_an_explicit_resampling_of_a_rate_channel():
-    t = np.array([0.0, 0.04, 0.08, 0.12, 0.2])          # one missing sample at 0.16
+    t = np.array([0.0, 0.04, 0.08, 0.12, 0.2])  # one missing sample at 0.16
     v = np.array([1.0, 2.0, 3.0, 4.0, 6.0]) * 1e-3
     s = _chan(t, v).to_series(25.0)
     assert s.fs == 25.0 and s.values.shape == (6,)
@@ -328,6 +356,7 @@ OLD_BIN, NEW_BIN = "erle_pxf_copter_6-3-2014_1.BIN", "bruno_2021-12-08_15-42-00.
 def _pm_columns(path, mname, cols):
     """{col: float array} of every ``mname`` message pymavlink returns for ``path``."""
     from pymavlink import DFReader
+
     r = DFReader.DFReader_binary(str(path), zero_time_base=True)
     out = {c: [] for c in cols}
     while True:
@@ -347,7 +376,7 @@ def test_concatenated_logs_of_two_firmwares_keep_both_parts(real_data, tmp_path)
     log = driftkf.read_log(path)
     assert any("several layouts" in w for w in log.warnings)
     f = log.formats_info["IMU"]
-    assert len(f.layouts) == 2                      # IffffffII (TimeMS) and QBffffffIIfBBHH
+    assert len(f.layouts) == 2  # IffffffII (TimeMS) and QBffffffIIfBBHH
     imu = log.messages("IMU")
     gyr = ("GyrX", "GyrY", "GyrZ")
     ref_old = _pm_columns(old, "IMU", ("TimeMS",) + gyr)
@@ -362,7 +391,7 @@ def test_concatenated_logs_of_two_firmwares_keep_both_parts(real_data, tmp_path)
     assert_array_equal(imu["TimeMS"][:n_old], ref_old["TimeMS"])
     assert np.isnan(imu["TimeMS"][n_old:]).all() and np.isnan(imu["TimeUS"][:n_old]).all()
     assert_array_equal(imu["I"][n_old:], ref_new["I"])
-    assert np.isnan(imu["T"][:n_old]).all()         # the old layout has no temperature
+    assert np.isnan(imu["T"][:n_old]).all()  # the old layout has no temperature
     # channels: the old log's stream (no instance field, TimeMS clock) and the new log's
     # instances (TimeUS clock), each equal to the channel read from its own log
     alone_old, alone_new = driftkf.read_log(old), driftkf.read_log(new)
@@ -373,8 +402,13 @@ def test_concatenated_logs_of_two_firmwares_keep_both_parts(real_data, tmp_path)
         for name, c in alone.channels.items():
             got = log.channels[name]
             assert_array_equal(got.values, c.values, err_msg=name)
-            assert_allclose(got.times + log.time_origin, c.times + alone.time_origin,
-                            rtol=0, atol=1e-9, err_msg=name)
+            assert_allclose(
+                got.times + log.time_origin,
+                c.times + alone.time_origin,
+                rtol=0,
+                atol=1e-9,
+                err_msg=name,
+            )
 
 
 @pytest.mark.real_data
@@ -393,8 +427,8 @@ def test_concatenated_logs_of_one_firmware_equal_pymavlink(real_data, tmp_path):
 def _imu_fmt(data, df):
     """(offset, 89 bytes) of the IMU FMT message of a log."""
     for o in df.offsets("FMT"):
-        if bytes(data[o + 5:o + 9]).rstrip(b"\0") == b"IMU":
-            return int(o), bytearray(data[o:o + 89])
+        if bytes(data[o + 5 : o + 9]).rstrip(b"\0") == b"IMU":
+            return int(o), bytearray(data[o : o + 89])
     raise AssertionError("no IMU FMT")
 
 
@@ -407,9 +441,9 @@ def test_inserted_imu_fmt_keeps_the_messages_before_it(real_data, tmp_path, extr
     _, fmt = _imu_fmt(data, clean)
     fs = bytes(fmt[9:25]).rstrip(b"\0")
     cols = bytes(fmt[25:89]).rstrip(b"\0")
-    if extra is None:       # a length its format does not fill: nothing decodable after it
+    if extra is None:  # a length its format does not fill: nothing decodable after it
         fmt[4] += 4
-    else:                   # one more column
+    else:  # one more column
         fmt[4] += np.dtype(FORMAT_CHARS[extra][0]).itemsize
         fmt[9:25] = (fs + extra.encode()).ljust(16, b"\0")
         fmt[25:89] = (cols + b",X").ljust(64, b"\0")
@@ -455,8 +489,12 @@ def test_rewrite_of_a_log_with_two_layouts(real_data, tmp_path):
     a, b = np.fromfile(src, np.uint8), np.fromfile(dst, np.uint8)
     changed = np.flatnonzero(a != b)
     # GyrX sits after TimeMS (4 bytes) in the old layout, after TimeUS and I (9) in the new
-    allowed = np.concatenate([(o[:, None] + 3 + start + np.arange(4)).ravel()
-                              for (p, o), start in zip(log.layouts("IMU"), (4, 9))])
+    allowed = np.concatenate(
+        [
+            (o[:, None] + 3 + start + np.arange(4)).ravel()
+            for (p, o), start in zip(log.layouts("IMU"), (4, 9))
+        ]
+    )
     assert changed.size and np.isin(changed, allowed).all()
 
 
@@ -472,15 +510,17 @@ def test_fake_header_at_a_message_boundary_gives_no_phantom_stream(real_data, tm
     t = clean.formats["IMU2"].type
     offs = np.sort(np.concatenate([clean.offsets(n) for n in clean.names]))
     rng = np.random.default_rng(3)
-    for at in rng.choice(offs[len(offs) // 4:], 20, replace=False):
+    for at in rng.choice(offs[len(offs) // 4 :], 20, replace=False):
         body = rng.integers(1, 256, 400).astype(np.uint8)
         body[body == 0xA3] = 0xA2
         path = tmp_path / "fake.bin"
         path.write_bytes(data[:at] + bytes([0xA3, 0x95, t]) + body.tobytes() + data[at:])
         df = decode_dataflash(path)
         assert df.counts == clean.counts
-        shifted = {n: np.where(o >= at, o + 403, o) for n, o in
-                   ((n, clean.offsets(n)) for n in clean.names)}
+        shifted = {
+            n: np.where(o >= at, o + 403, o)
+            for n, o in ((n, clean.offsets(n)) for n in clean.names)
+        }
         for n, o in shifted.items():
             assert_array_equal(df.offsets(n), o, err_msg=n)
         assert df.skipped_bytes == clean.skipped_bytes + 403

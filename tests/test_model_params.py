@@ -8,9 +8,11 @@ from numpy.testing import assert_allclose
 import driftkf
 from driftkf import InputError
 
-MODELS = [lambda: driftkf.ARIMADrift(order=(1, 0, 0)),
-          lambda: driftkf.WaveletARDrift(level=2, window=64),
-          lambda: driftkf.NoiseSum("wn+gm")]
+MODELS = [
+    lambda: driftkf.ARIMADrift(order=(1, 0, 0)),
+    lambda: driftkf.WaveletARDrift(level=2, window=64),
+    lambda: driftkf.NoiseSum("wn+gm"),
+]
 
 
 def _series():
@@ -49,7 +51,6 @@ def test_set_params_round_trips_get_params(make):
     assert type(m)(**m.get_params()).get_params() == m.get_params()
 
 
-
 @pytest.mark.parametrize("order", [(2, 1, 0), (1, 0, 1), (1, 1, 1)])
 def test_arima_forecast_std_equals_statsmodels_se_mean(order):
     """forecast(steps, return_std=True) against statsmodels' SARIMAX with the same
@@ -69,12 +70,12 @@ def test_arima_forecast_std_equals_statsmodels_se_mean(order):
     # 1e-4 rad/s, where it is (the forecast std scales with the series).
     scale = 1e4
     ref = sm.SARIMAX(y * scale, order=order, trend="n")
-    params = np.r_[m.ar_, m.ma_, m.sigma2_ * scale ** 2]
+    params = np.r_[m.ar_, m.ma_, m.sigma2_ * scale**2]
     se = ref.filter(params).get_forecast(20).se_mean / scale
     assert_allclose(std, se, rtol=1e-6)
     # the pure-AR psi weights by their own recursion (a test-local reference)
     if order == (2, 1, 0):
-        phi = np.r_[m.ar_, 0.0] + np.r_[1.0, -m.ar_]   # (1 - a1 B - a2 B^2)(1 - B), negated
+        phi = np.r_[m.ar_, 0.0] + np.r_[1.0, -m.ar_]  # (1 - a1 B - a2 B^2)(1 - B), negated
         psi = [1.0]
         for j in range(1, 20):
             psi.append(sum(phi[i - 1] * psi[j - i] for i in range(1, min(j, 3) + 1)))

@@ -8,8 +8,18 @@ import pytest
 import scipy.signal
 from numpy.testing import assert_allclose
 
-from driftkf import (GaussMarkov, InputError, ModelError, NoiseSum, NotFittedError,
-                     QuantizationNoise, RandomWalk, RateRamp, WhiteNoise, model_from_dict)
+from driftkf import (
+    GaussMarkov,
+    InputError,
+    ModelError,
+    NoiseSum,
+    NotFittedError,
+    QuantizationNoise,
+    RandomWalk,
+    RateRamp,
+    WhiteNoise,
+    model_from_dict,
+)
 
 FS = 100.0
 DT = 1.0 / FS
@@ -29,7 +39,9 @@ def series():
         "gm": -0.02 + _gm(n, 0.995, 1e-8, rng),
         "ramp": 0.003 + 2e-4 * np.arange(n) * DT,
         "qn": 0.005 + np.diff(rng.normal(0, 1e-3, n + 1)),
-        "sum": 0.01 + rng.normal(0, 2e-3, n) + _gm(n, 0.999, 4e-9, rng)
+        "sum": 0.01
+        + rng.normal(0, 2e-3, n)
+        + _gm(n, 0.999, 4e-9, rng)
         + np.cumsum(rng.normal(0, 2e-6, n)),
     }
 
@@ -54,13 +66,16 @@ def test_single_term_fits_recover_parameters(series):
     w = WhiteNoise().fit(series["white"], FS)
     assert_allclose(w.sigma2_, 4e-6, rtol=4 * math.sqrt(2 / n))
     assert_allclose(w.mean_, 0.01, atol=4 * 2e-3 / math.sqrt(n))
-    assert_allclose(w.parameters()["physical"]["N_rad_per_sqrt_s"], 2e-3 * math.sqrt(DT),
-                    rtol=4 * math.sqrt(2 / n))
+    assert_allclose(
+        w.parameters()["physical"]["N_rad_per_sqrt_s"],
+        2e-3 * math.sqrt(DT),
+        rtol=4 * math.sqrt(2 / n),
+    )
     r = RandomWalk().fit(series["rw"], FS)
     assert_allclose(r.gamma2_, 1e-10, rtol=4 * math.sqrt(2 / n))
     g = GaussMarkov().fit(series["gm"], FS)
     # se(phi) = sqrt((1 - phi^2) / n); sigma2 as white noise
-    assert_allclose(g.phi_, 0.995, atol=4 * math.sqrt((1 - 0.995 ** 2) / n))
+    assert_allclose(g.phi_, 0.995, atol=4 * math.sqrt((1 - 0.995**2) / n))
     assert_allclose(g.sigma2_, 1e-8, rtol=4 * math.sqrt(2 / n))
     assert_allclose(g.tau_, -DT / math.log(g.phi_), rtol=1e-14)
     q = QuantizationNoise().fit(series["qn"], FS)
@@ -83,8 +98,7 @@ def test_gauss_markov_physical_and_per_sample_agree():
 def test_state_space_forecast_equals_model_forecast(series):
     for m in _fitted(series):
         ss = m.state_space()
-        assert_allclose(ss.forecast(25), m.forecast(25), rtol=1e-12, atol=1e-15,
-                        err_msg=m.kind)
+        assert_allclose(ss.forecast(25), m.forecast(25), rtol=1e-12, atol=1e-15, err_msg=m.kind)
         assert ss.dt == m.dt_
 
 
@@ -93,8 +107,11 @@ def test_closed_form_forecasts(series):
     z = series["gm"][-1] - g.mean_
     assert_allclose(g.forecast(3), g.mean_ + z * g.phi_ ** np.arange(1, 4), rtol=1e-12)
     h = series["gm"][:1000]
-    assert_allclose(g.forecast(2, history=h), g.mean_ + (h[-1] - g.mean_) * g.phi_ ** np.array([1, 2]),
-                    rtol=1e-12)
+    assert_allclose(
+        g.forecast(2, history=h),
+        g.mean_ + (h[-1] - g.mean_) * g.phi_ ** np.array([1, 2]),
+        rtol=1e-12,
+    )
     r = RandomWalk().fit(series["rw"], FS)
     assert_allclose(r.forecast(4), np.full(4, series["rw"][-1]), rtol=1e-15)
     ramp = RateRamp().fit(series["ramp"], FS)
@@ -105,6 +122,7 @@ def test_closed_form_forecasts(series):
 
 def test_sum_forecast_from_history_equals_filterpy(series):
     from filterpy.kalman import KalmanFilter
+
     m = NoiseSum("wn+gm+gm").fit(series["sum"], FS)
     ss = m.state_space()
     h = series["sum"][5000:5600]
@@ -136,6 +154,7 @@ def test_json_round_trip(series):
 
 def test_save_and_load(tmp_path, series):
     from driftkf import load_model
+
     m = NoiseSum("wn+gm").fit(series["sum"], FS)
     m.save(tmp_path / "m.json")
     assert_allclose(load_model(tmp_path / "m.json").forecast(3), m.forecast(3), rtol=1e-15)
@@ -167,7 +186,7 @@ def test_bias_state_and_sum_structure(series):
     assert m.components_ == [t.kind for t in m.terms_]
     assert ss.names[0] == "bias" and ss.n_states == 1 + len(gm_taus)
     assert_allclose(ss.x0[0], np.mean(series["sum"]), rtol=1e-12)
-    assert ss.R == pytest.approx(m.terms_[0].sigma2_, rel=1e-15)
+    assert pytest.approx(m.terms_[0].sigma2_, rel=1e-15) == ss.R
     assert gm_taus == sorted(gm_taus, reverse=True)
     with_level = NoiseSum("wn+rw+gm").fit(series["sum"], FS).state_space()
     assert "bias" not in with_level.names  # the random walk carries the level
@@ -207,6 +226,7 @@ def test_augment_takes_noise_models_unchanged(series):
     from filterpy.kalman import KalmanFilter
 
     from driftkf import augment
+
     model = NoiseSum("wn+gm+gm").fit(series["sum"], FS)
     host = KalmanFilter(dim_x=1, dim_z=1)  # attitude angle, measured
     host.F[:] = 1.0
@@ -234,8 +254,11 @@ def test_filter_end_state_equals_a_filterpy_loop():
     from driftkf.models._noise import kalman_filter_end
 
     rng = np.random.default_rng(7)
-    ss = NoiseSum(components=["white-noise", "gauss-markov", "random-walk"]).fit(
-        np.cumsum(rng.normal(0, 1e-5, 3000)) + rng.normal(0, 1e-3, 3000), fs=100).state_space()
+    ss = (
+        NoiseSum(components=["white-noise", "gauss-markov", "random-walk"])
+        .fit(np.cumsum(rng.normal(0, 1e-5, 3000)) + rng.normal(0, 1e-3, 3000), fs=100)
+        .state_space()
+    )
     y = rng.normal(0, 1e-3, 500)
     kf = KalmanFilter(dim_x=ss.n_states, dim_z=1)
     kf.F, kf.Q, kf.H, kf.R = ss.F, ss.Q, ss.H[None, :], np.array([[ss.R]])

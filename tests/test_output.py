@@ -19,10 +19,9 @@ def test_refuses_existing_file_without_force(tmp_path):
 
 def test_failed_write_leaves_nothing(tmp_path):
     out = tmp_path / "out"
-    with pytest.raises(RuntimeError):
-        with atomic_dir(out) as tmp:
-            (open(os.path.join(tmp, "x"), "w")).close()
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError), atomic_dir(out) as tmp:
+        (open(os.path.join(tmp, "x"), "w")).close()
+        raise RuntimeError("boom")
     assert os.listdir(tmp_path) == []
 
 
@@ -30,9 +29,8 @@ def test_dir_replaced_only_when_complete(tmp_path):
     out = tmp_path / "out"
     with atomic_dir(out) as tmp:
         open(os.path.join(tmp, "old"), "w").close()
-    with pytest.raises(OutputExistsError):
-        with atomic_dir(out):
-            pass
+    with pytest.raises(OutputExistsError), atomic_dir(out):
+        pass
     with atomic_dir(out, force=True) as tmp:
         open(os.path.join(tmp, "new"), "w").close()
     assert sorted(os.listdir(out)) == sorted([MANIFEST_NAME, "new"])
@@ -41,6 +39,7 @@ def test_dir_replaced_only_when_complete(tmp_path):
 
 def test_manifest_lists_what_was_written(tmp_path):
     import json
+
     out = tmp_path / "out"
     with atomic_dir(out) as tmp:
         os.mkdir(os.path.join(tmp, "sub"))

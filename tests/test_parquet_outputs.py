@@ -23,8 +23,9 @@ pq = pytest.importorskip("pyarrow.parquet")
 
 DEMO = REPO / "logs" / "demo.bin"
 EXPORT_LOGS = ["logs/bruno_2021-12-08_15-42-00.bin", "logs/bruno_2021-12-08-14-59-44.tlog"]
-CORRECTED_COLUMNS = ["imu", "time_s"] + [f"{a}_{part}" for a in "xyz"
-                                         for part in ("raw", "drift", "drift_std", "corrected")]
+CORRECTED_COLUMNS = ["imu", "time_s"] + [
+    f"{a}_{part}" for a in "xyz" for part in ("raw", "drift", "drift_std", "corrected")
+]
 
 
 def _read_csv_columns(path):
@@ -41,10 +42,12 @@ def _floats(strings):
 
 # --- export-channels -------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module", params=EXPORT_LOGS, ids=lambda p: p.rsplit("/", 1)[-1])
 def exported(request, real_data, tmp_path_factory):
     """A real log exported with its references to .parquet and to .csv by the CLI."""
     from driftkf.cli import main
+
     log = real_data / request.param
     if not log.exists():
         pytest.skip(f"{log} not in the real data")
@@ -86,15 +89,14 @@ def test_export_parquet_and_csv_hold_the_same_rows_exactly(exported):
 
 @pytest.mark.real_data
 @pytest.mark.parametrize("ext", ["parquet", "csv"])
-def test_export_refuses_an_existing_output_and_force_replaces_it(real_data, run_cli, tmp_path,
-                                                                 ext):
+def test_export_refuses_an_existing_output_and_force_replaces_it(real_data, run_cli, tmp_path, ext):
     log = real_data / EXPORT_LOGS[0]
     out = tmp_path / f"ch.{ext}"
     out.write_bytes(b"keep me")
     code, _, err = run_cli("export-channels", log, "-o", out)
     assert code == 2 and "exists" in err and "--force" in err
     assert out.read_bytes() == b"keep me"
-    assert [p.name for p in tmp_path.iterdir()] == [out.name]      # no temporary file left
+    assert [p.name for p in tmp_path.iterdir()] == [out.name]  # no temporary file left
     code, stdout, _ = run_cli("export-channels", log, "-o", out, "--force")
     assert code == 0 and str(out) in stdout
     n = sum(len(c) for c in driftkf.read_log(log).channels.values())
@@ -105,9 +107,8 @@ def test_export_refuses_an_existing_output_and_force_replaces_it(real_data, run_
 
 
 @pytest.mark.real_data
-def test_export_parquet_without_pyarrow_is_a_clear_error(real_data, run_cli, tmp_path,
-                                                         monkeypatch):
-    monkeypatch.setitem(sys.modules, "pyarrow", None)   # import pyarrow -> ImportError
+def test_export_parquet_without_pyarrow_is_a_clear_error(real_data, run_cli, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # import pyarrow -> ImportError
     monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
     out = tmp_path / "ch.parquet"
     code, _, err = run_cli("export-channels", real_data / EXPORT_LOGS[0], "-o", out)
@@ -117,12 +118,14 @@ def test_export_parquet_without_pyarrow_is_a_clear_error(real_data, run_cli, tmp
 
 # --- corrected.parquet -----------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def demo_correction(tmp_path_factory):
     """``driftkf correct logs/demo.bin -o OUT`` (no plots: they play no part here)."""
     if not DEMO.exists():
         pytest.skip("logs/demo.bin not generated")
     from driftkf.cli import main
+
     out = tmp_path_factory.mktemp("correct") / "out"
     assert main(["correct", str(DEMO), "-o", str(out), "--no-plots", "--quiet"]) == 0
     return out
@@ -151,11 +154,12 @@ def test_corrected_parquet_equals_corrected_csv_exactly(demo_correction):
 def test_corrected_parquet_corrected_is_raw_minus_drift(demo_correction):
     table = pq.read_table(demo_correction / "corrected.parquet")
     for a in "xyz":
-        raw, drift, corrected = (table[f"{a}_{p}"].to_numpy() for p in ("raw", "drift",
-                                                                         "corrected"))
+        raw, drift, corrected = (
+            table[f"{a}_{p}"].to_numpy() for p in ("raw", "drift", "corrected")
+        )
         assert np.isfinite(raw).all() and np.abs(drift).max() > 0
         assert_array_equal(corrected, raw - drift, err_msg=a)
-        assert_array_equal(drift, raw - corrected, err_msg=a)   # as docs/correction.md says
+        assert_array_equal(drift, raw - corrected, err_msg=a)  # as docs/correction.md says
         assert (table[f"{a}_drift_std"].to_numpy() > 0).all()
 
 

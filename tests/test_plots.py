@@ -11,32 +11,57 @@ import pytest
 from driftkf.correction import _plots
 from driftkf.correction._pipeline import ChannelCorrection, CorrectionResult
 
-UNIT = re.compile(r"[\[(][^\])]+[\])]")   # "time [s]", "Allan deviation (rad/s)"
+UNIT = re.compile(r"[\[(][^\])]+[\])]")  # "time [s]", "Allan deviation (rad/s)"
 
 
 def _channel(imu, axis, t, rng, *, observable=True, drift=2e-3):
     raw = np.sin(t) + drift + 1e-3 * rng.standard_normal(t.size)
     d = np.full(t.size, drift) if observable else np.zeros(t.size)
     s = np.full(t.size, 1e-4) if observable else np.full(t.size, np.nan)
-    return ChannelCorrection(name=f"{imu}.Gyr{axis.upper()}", imu=imu, axis=axis, times=t,
-                             raw=raw, drift=d, drift_std=s, observable=observable)
+    return ChannelCorrection(
+        name=f"{imu}.Gyr{axis.upper()}",
+        imu=imu,
+        axis=axis,
+        times=t,
+        raw=raw,
+        drift=d,
+        drift_std=s,
+        observable=observable,
+    )
 
 
 def _result(segments, *, allan=True, unobservable_z=False, missing_axis=False):
     rng = np.random.default_rng(3)
     t = np.arange(0, 200, 0.02)
-    chans = [_channel("IMU[0]", ax, t, rng, observable=not (unobservable_z and ax == "z"))
-             for ax in "xyz"]
+    chans = [
+        _channel("IMU[0]", ax, t, rng, observable=not (unobservable_z and ax == "z"))
+        for ax in "xyz"
+    ]
     chans += [_channel("IMU[1]", ax, t, rng) for ax in ("xy" if missing_axis else "xyz")]
     metrics = {"allan": {}}
     if allan:
         taus = [0.02, 0.04, 0.08]
-        for c in chans[:-1]:     # the last channel has none: its panel must say why
-            metrics["allan"][c.name] = {"tau_s": taus, "raw": [1e-3, 7e-4, 5e-4],
-                                        "corrected": [1e-3, 7e-4, 4e-4]}
+        for c in chans[:-1]:  # the last channel has none: its panel must say why
+            metrics["allan"][c.name] = {
+                "tau_s": taus,
+                "raw": [1e-3, 7e-4, 5e-4],
+                "corrected": [1e-3, 7e-4, 4e-4],
+            }
     warnings = [f"{chans[-1].name}: no Allan deviation metric: the segment is constant"]
-    return CorrectionResult("x/flight.bin", "0" * 64, "dataflash", "still", "test", None,
-                            chans, None, segments, {}, metrics=metrics, warnings=warnings)
+    return CorrectionResult(
+        "x/flight.bin",
+        "0" * 64,
+        "dataflash",
+        "still",
+        "test",
+        None,
+        chans,
+        None,
+        segments,
+        {},
+        metrics=metrics,
+        warnings=warnings,
+    )
 
 
 FIGURES = [_plots.raw_vs_corrected_figure, _plots.drift_figure, _plots.allan_figure]
@@ -58,7 +83,7 @@ def test_every_axis_has_labels_with_units(make, segments):
     for ax in fig.axes:
         for label in (ax.get_xlabel(), ax.get_ylabel()):
             assert UNIT.search(label), (ax.get_title(), label)
-        for child in ax.child_axes:       # the deg/h axis of the drift panels
+        for child in ax.child_axes:  # the deg/h axis of the drift panels
             assert UNIT.search(child.get_ylabel())
 
 
@@ -74,7 +99,7 @@ def test_legends_name_only_what_is_drawn(make, segments):
         n_legends += 1
         names = [t.get_text() for t in legend.get_texts()]
         assert len(names) == len(set(names))
-        assert set(names) == _drawn_labels(ax)    # all of what is drawn, and only that
+        assert set(names) == _drawn_labels(ax)  # all of what is drawn, and only that
     assert n_legends >= 1
     shaded = any("still segment" in _drawn_labels(ax) for ax in fig.axes)
     assert shaded == (bool(segments) and make is not _plots.allan_figure)
@@ -100,13 +125,14 @@ def test_zoom_shows_where_the_correction_is_visible():
     # a quiet stretch where the drift stands out against the signal
     c.raw[(c.times >= 150) & (c.times < 170)] = 2e-3 + 1e-5 * np.arange(1000)
     t0, t1 = _plots.zoom_window(c)
-    assert 145 <= t0 and t1 <= 175
+    assert t0 >= 145 and t1 <= 175
     assert t1 - t0 == pytest.approx(_plots.ZOOM_SECONDS, abs=0.05)
 
 
 def test_write_plots_without_a_backend_switch(tmp_path, monkeypatch):
     def refuse(*a, **k):
         raise AssertionError("matplotlib.use called")
+
     monkeypatch.setattr(matplotlib, "use", refuse)
     written = _plots.write_plots(_result([(10.0, 60.0)]), tmp_path)
     assert sorted(written.values()) == sorted(_plots.PLOT_FILES.values())
@@ -126,8 +152,7 @@ def test_evaluation_figures_have_units(tmp_path, monkeypatch):
     monkeypatch.setattr(plots, "save_png", lambda fig, path, dpi=90: figures.append(fig))
     monkeypatch.setattr(matplotlib, "use", lambda *a, **k: pytest.fail("backend switched"))
     y = np.cumsum(np.random.default_rng(1).standard_normal(600)) * 1e-5
-    ev = driftkf.evaluate(y, driftkf.ARIMADrift(order=(1, 1, 0)), horizon=5, fs=1.0,
-                          n_origins=5)
+    ev = driftkf.evaluate(y, driftkf.ARIMADrift(order=(1, 1, 0)), horizon=5, fs=1.0, n_origins=5)
     plots.plot_evaluation(ev, y, str(tmp_path))
     assert len(figures) >= 4
     for fig in figures:
@@ -141,14 +166,16 @@ def test_plot_allan_labels_and_dead_axis_note(tmp_path, monkeypatch, dead):
 
     figures = []
     real_save = allan_mod.save_png
-    monkeypatch.setattr(allan_mod, "save_png",
-                        lambda fig, path, dpi=90: (figures.append(fig), real_save(fig, path)))
+    monkeypatch.setattr(
+        allan_mod, "save_png", lambda fig, path, dpi=90: (figures.append(fig), real_save(fig, path))
+    )
     monkeypatch.setattr(matplotlib, "use", lambda *a, **k: pytest.fail("backend switched"))
     av = allan_mod.allan_variance(np.random.default_rng(0).standard_normal(4000) * 1e-3, 100.0)
-    if dead:   # allan_variance refuses a constant record; a result with nothing to draw
+    if dead:  # allan_variance refuses a constant record; a result with nothing to draw
         av = dataclasses.replace(av, avar=np.zeros_like(av.avar))
-    allan_mod.plot_allan(av, tmp_path / "a.png",
-                         coefficients=None if dead else allan_mod.noise_coefficients(av))
+    allan_mod.plot_allan(
+        av, tmp_path / "a.png", coefficients=None if dead else allan_mod.noise_coefficients(av)
+    )
     (ax,) = figures[0].axes
     assert UNIT.search(ax.get_xlabel()) and UNIT.search(ax.get_ylabel())
     if dead:

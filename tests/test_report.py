@@ -74,23 +74,34 @@ def _sha(path):
 def made(tmp_path_factory):
     base = tmp_path_factory.mktemp("report")
     before = _sha(DEMO)
-    code = main(["report", str(DEMO), "-o", str(base / "report.html"), "--keep",
-                 str(base / "corr"), "--quiet"])
+    code = main(
+        [
+            "report",
+            str(DEMO),
+            "-o",
+            str(base / "report.html"),
+            "--keep",
+            str(base / "corr"),
+            "--quiet",
+        ]
+    )
     assert code == 0
-    assert _sha(DEMO) == before                       # the input is never modified
+    assert _sha(DEMO) == before  # the input is never modified
     return base
 
 
 def _check_page(page, folder):
     summary = json.loads((folder / "summary.json").read_text())
-    assert page.external == []                        # self-contained
+    assert page.external == []  # self-contained
     plots = sorted(v for k, v in summary["outputs"].items() if k.startswith("plot_"))
     assert len(plots) == 3
     assert sorted(img["data-file"] for img in page.images) == plots
     for img in page.images:
         prefix = "data:image/png;base64,"
         assert img["src"].startswith(prefix)
-        assert base64.b64decode(img["src"][len(prefix):]) == (folder / img["data-file"]).read_bytes()
+        assert (
+            base64.b64decode(img["src"][len(prefix) :]) == (folder / img["data-file"]).read_bytes()
+        )
     assert page.numbers
     for path, unit, text in page.numbers:
         value = _at(summary, path)
@@ -107,7 +118,7 @@ def test_report_of_a_log_embeds_its_figures_and_numbers(made):
     summary = _check_page(page, made / "corr")
     shown = {tuple(p) for p, _, _ in page.numbers}
     metrics = "in_sample" if "in_sample" in summary else "metrics"
-    for name in summary[metrics]["still"]:              # every channel's still mean, raw and after
+    for name in summary[metrics]["still"]:  # every channel's still mean, raw and after
         for key in ("raw_mean", "corrected_mean"):
             assert (metrics, "still", name, key) in shown
     for name in summary[metrics]["between_imus"]:
@@ -115,7 +126,7 @@ def test_report_of_a_log_embeds_its_figures_and_numbers(made):
     units = {u for p, u, _ in page.numbers if p[-1] == "raw_mean"}
     assert {"rad/s", "deg/s", "deg/h"} <= units
     val = summary.get("metrics", {}).get("validation")
-    if isinstance(val, dict):                          # once the validation is in summary.json
+    if isinstance(val, dict):  # once the validation is in summary.json
         for i, _ in enumerate(val["comparisons"]):
             assert ("metrics", "validation", "comparisons", i, "horizon_s") in shown
 
@@ -140,8 +151,19 @@ def test_report_refuses_existing_outputs_and_the_input(made, tmp_path, capsys):
     assert "is the input" in capsys.readouterr().err
     assert _sha(DEMO) == demo
     # --keep only applies to a log; a folder without a summary is not a log either
-    assert main(["report", str(made / "corr"), "-o", str(tmp_path / "x.html"), "--keep",
-                 str(tmp_path / "k")]) == 2
+    assert (
+        main(
+            [
+                "report",
+                str(made / "corr"),
+                "-o",
+                str(tmp_path / "x.html"),
+                "--keep",
+                str(tmp_path / "k"),
+            ]
+        )
+        == 2
+    )
     assert main(["report", str(tmp_path), "-o", str(tmp_path / "y.html")]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.count("error:") == 2
@@ -158,21 +180,42 @@ def test_report_reads_the_validation_layout(tmp_path):
     folder.mkdir()
     png = b"\x89PNG\r\n\x1a\n" + b"\x00" * 16
     (folder / "drift.png").write_bytes(png)
-    comparison = {"imu": None, "horizon_s": 30.0, "metric": "attitude_deg", "method": "gm",
-                  "baseline": "offset", "best_baseline": True, "difference": -0.41,
-                  "ci_low": -0.62, "ci_high": -0.2, "n": 14, "verdict": "better"}
+    comparison = {
+        "imu": None,
+        "horizon_s": 30.0,
+        "metric": "attitude_deg",
+        "method": "gm",
+        "baseline": "offset",
+        "best_baseline": True,
+        "difference": -0.41,
+        "ci_low": -0.62,
+        "ci_high": -0.2,
+        "n": 14,
+        "verdict": "better",
+    }
     summary = {
-        "input": "/x/flight.bin", "sha256": "0" * 64, "log_format": "dataflash",
-        "mode": "still", "mode_reason": "test", "still_segments": [[1.0, 50.0]],
+        "input": "/x/flight.bin",
+        "sha256": "0" * 64,
+        "log_format": "dataflash",
+        "mode": "still",
+        "mode_reason": "test",
+        "still_segments": [[1.0, 50.0]],
         "models": {"models": {"IMU[0].GyrX": {"kind": "noise-sum", "fitted": {"dt": 0.02}}}},
-        "metrics": {"validation": {"method": "gm", "fitted_on": "data before the first origin",
-                                   "comparisons": [comparison]},
-                    "validation_reason": None},
+        "metrics": {
+            "validation": {
+                "method": "gm",
+                "fitted_on": "data before the first origin",
+                "comparisons": [comparison],
+            },
+            "validation_reason": None,
+        },
         "drift_sentence": "IMU[0]: the gyro drifts by about 0.0123 deg/s (44.3 deg/h); "
-                          "the correction helps.",
-        "in_sample": {"still": {"IMU[0].GyrX": {"samples": 2400, "raw_mean": 2.1e-4,
-                                                "corrected_mean": -3e-9}}},
-        "warnings": [], "outputs": {"plot_drift": "drift.png", "summary": "summary.json"},
+        "the correction helps.",
+        "in_sample": {
+            "still": {"IMU[0].GyrX": {"samples": 2400, "raw_mean": 2.1e-4, "corrected_mean": -3e-9}}
+        },
+        "warnings": [],
+        "outputs": {"plot_drift": "drift.png", "summary": "summary.json"},
     }
     (folder / "summary.json").write_text(json.dumps(summary))
     out = tmp_path / "r.html"

@@ -71,13 +71,16 @@ def test_block_average_drops_incomplete_tail():
         block_average(np.arange(6.0), 0)
 
 
-@pytest.mark.parametrize("bad, match", [
-    (np.array([]), "0 samples"),
-    (np.array([1.0, np.nan, 2.0]), "NaN"),
-    (np.array([1.0, np.inf, 2.0]), "NaN/inf"),
-    (np.ones(50), "constant"),
-    (np.ones((3, 3)), "1-D"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (np.array([]), "0 samples"),
+        (np.array([1.0, np.nan, 2.0]), "NaN"),
+        (np.array([1.0, np.inf, 2.0]), "NaN/inf"),
+        (np.ones(50), "constant"),
+        (np.ones((3, 3)), "1-D"),
+    ],
+)
 def test_check_series_rejects(bad, match):
     with pytest.raises(InputError, match=match):
         check_series(bad)

@@ -16,21 +16,27 @@ from driftkf import simulation as S
 from driftkf.allan import allan_variance
 
 
-@pytest.mark.parametrize("value, unit, expected", [
-    (1.0, "deg/sqrt(h)", math.pi / 180 / 60),          # deg/sqrt(h) -> rad/sqrt(s)
-    (0.3, "deg/sqrt(h)", 0.3 * 2.908882086657216e-4),
-    (0.005, "deg/s/sqrt(Hz)", 0.005 * math.pi / 180),
-    (2e-4, "rad/s/sqrt(Hz)", 2e-4),
-])
+@pytest.mark.parametrize(
+    "value, unit, expected",
+    [
+        (1.0, "deg/sqrt(h)", math.pi / 180 / 60),  # deg/sqrt(h) -> rad/sqrt(s)
+        (0.3, "deg/sqrt(h)", 0.3 * 2.908882086657216e-4),
+        (0.005, "deg/s/sqrt(Hz)", 0.005 * math.pi / 180),
+        (2e-4, "rad/s/sqrt(Hz)", 2e-4),
+    ],
+)
 def test_noise_density_units(value, unit, expected):
     assert_allclose(S.noise_density(value, unit), expected, rtol=1e-12)
 
 
-@pytest.mark.parametrize("value, unit, expected", [
-    (1.0, "deg/h/sqrt(h)", math.pi / 180 / 3600 / 60),
-    (10.0, "deg/h/sqrt(h)", 8.0808e-7),
-    (1e-5, "rad/s/sqrt(s)", 1e-5),
-])
+@pytest.mark.parametrize(
+    "value, unit, expected",
+    [
+        (1.0, "deg/h/sqrt(h)", math.pi / 180 / 3600 / 60),
+        (10.0, "deg/h/sqrt(h)", 8.0808e-7),
+        (1e-5, "rad/s/sqrt(s)", 1e-5),
+    ],
+)
 def test_rate_random_walk_units(value, unit, expected):
     assert_allclose(S.rate_random_walk(value, unit), expected, rtol=1e-4)
 
@@ -45,7 +51,7 @@ def test_gauss_markov_variance_and_correlation():
     fs, sigma, tau = 10.0, 2.0, 5.0
     x = S.gauss_markov(400_000, fs, sigma, tau, rng=1)
     # 400k samples with correlation time 50 samples: ~4000 independent values -> ~2% on variance.
-    assert_allclose(np.var(x), sigma ** 2, rtol=0.06)
+    assert_allclose(np.var(x), sigma**2, rtol=0.06)
     lag = 50
     r = np.corrcoef(x[:-lag], x[lag:])[0, 1]
     assert_allclose(r, math.exp(-lag / fs / tau), atol=0.03)
@@ -67,17 +73,22 @@ def test_random_walk_allan_slope_and_level():
     av = allan_variance(x, fs, taus=m / fs).avar
     slope = np.diff(np.log(av)) / np.diff(np.log(m))
     assert_allclose(slope, 1.0, atol=0.15)
-    assert_allclose(av[0], K ** 2 * (m[0] / fs) / 3, rtol=0.15)
+    assert_allclose(av[0], K**2 * (m[0] / fs) / 3, rtol=0.15)
 
 
 def test_white_noise_density_gives_arw_allan():
     """White noise of density N: AVAR = N^2 / tau."""
-    spec = {"seed": 4, "duration": 2000.0, "sensor": {"fs": 50.0, "noise_density": S.noise_density(0.3, "deg/sqrt(h)")},
-            "drift": [{"kind": "constant", "value": 0.0}], "motion": {"kind": "still"}}
+    spec = {
+        "seed": 4,
+        "duration": 2000.0,
+        "sensor": {"fs": 50.0, "noise_density": S.noise_density(0.3, "deg/sqrt(h)")},
+        "drift": [{"kind": "constant", "value": 0.0}],
+        "motion": {"kind": "still"},
+    }
     sim = S.simulate(spec)
     N = S.noise_density(0.3, "deg/sqrt(h)")
     av = allan_variance(sim.gyro[:, 0], sim.fs, taus=np.array([5, 50]) / sim.fs).avar
-    assert_allclose(av, N ** 2 / (np.array([5, 50]) / sim.fs), rtol=0.1)
+    assert_allclose(av, N**2 / (np.array([5, 50]) / sim.fs), rtol=0.1)
 
 
 def test_flicker_allan_is_flat_at_the_bias_instability_floor():
@@ -123,18 +134,27 @@ def test_flight_rates_reproduce_attitude_and_accel_sees_gravity():
 
 
 def test_simulate_is_seeded_and_sensor_effects():
-    spec = {"seed": 7, "duration": 60.0, "calibration": {"duration": 10.0},
-            "sensor": {"fs": 100.0, "noise_density": 1e-3, "quantisation": 1e-3,
-                       "saturation": [0.05, 1.0, 1.0], "dead_axes": [2]},
-            "drift": [{"kind": "steps", "steps": [{"time": 20.0, "size": [0.0, 0.01, 0.0]}]}],
-            "motion": {"kind": "sinusoid", "amplitude": [0.1, 0.0, 0.0], "frequency": [0.2, 0, 0]},
-            "outage": [{"start": 5.0, "end": 15.0, "what": "heading"}]}
+    spec = {
+        "seed": 7,
+        "duration": 60.0,
+        "calibration": {"duration": 10.0},
+        "sensor": {
+            "fs": 100.0,
+            "noise_density": 1e-3,
+            "quantisation": 1e-3,
+            "saturation": [0.05, 1.0, 1.0],
+            "dead_axes": [2],
+        },
+        "drift": [{"kind": "steps", "steps": [{"time": 20.0, "size": [0.0, 0.01, 0.0]}]}],
+        "motion": {"kind": "sinusoid", "amplitude": [0.1, 0.0, 0.0], "frequency": [0.2, 0, 0]},
+        "outage": [{"start": 5.0, "end": 15.0, "what": "heading"}],
+    }
     a, b = S.simulate(spec), S.simulate(spec)
     assert np.array_equal(a.gyro, b.gyro)
     assert not np.array_equal(a.gyro, S.simulate({**spec, "seed": 8}).gyro)
-    assert np.max(np.abs(a.gyro[:, 0])) <= 0.05 + 1e-15                 # saturation
+    assert np.max(np.abs(a.gyro[:, 0])) <= 0.05 + 1e-15  # saturation
     assert np.allclose(a.gyro[:, 1] / 1e-3, np.round(a.gyro[:, 1] / 1e-3))  # quantisation
-    assert np.all(a.gyro[:, 2] == 0.0)                                   # dead axis
+    assert np.all(a.gyro[:, 2] == 0.0)  # dead axis
     # Step at 20 s after the calibration (30 s on the timeline).
     assert a.drift_true[int(29.9 * 100), 1] == 0 and a.drift_true[int(30.1 * 100), 1] == 0.01
     inside = a.outage_mask()
@@ -146,17 +166,23 @@ def test_power_law_is_true_flicker():
     """1/f noise from the spectral generator: Allan deviation flat at 0.664 B over three decades
     (a Gauss-Markov sum is flat only between its correlation times), and the Welch spectrum."""
     import scipy.signal
+
     B, fs = 1e-4, 10.0
     floor = math.sqrt(2 * math.log(2) / math.pi) * B
     taus = np.array([1.0, 10.0, 100.0, 1000.0])
-    adev = np.mean([np.sqrt(allan_variance(S.power_law(200_000, fs, B, rng=s), fs, taus=taus).avar)
-                    for s in range(6)], axis=0)
+    adev = np.mean(
+        [
+            np.sqrt(allan_variance(S.power_law(200_000, fs, B, rng=s), fs, taus=taus).avar)
+            for s in range(6)
+        ],
+        axis=0,
+    )
     assert_allclose(adev / floor, 1.0, atol=0.08)
-    x = S.power_law(2 ** 18, fs, B, rng=7)
+    x = S.power_law(2**18, fs, B, rng=7)
     f, P = scipy.signal.welch(x, fs, nperseg=4096)
     band = (f > 0.01) & (f < 1.0)
     ratio = P[band] / S.power_law_psd(f[band], B)
-    assert_allclose(np.exp(np.mean(np.log(ratio))), 1.0, atol=0.1)     # geometric mean: log-chi2 bias
+    assert_allclose(np.exp(np.mean(np.log(ratio))), 1.0, atol=0.1)  # geometric mean: log-chi2 bias
     # slope -1 in log-log
     slope = np.polyfit(np.log(f[band]), np.log(P[band]), 1)[0]
     assert_allclose(slope, -1.0, atol=0.1)
@@ -172,27 +198,42 @@ def test_thermal_bias_is_the_polynomial_of_the_temperature_change():
 
 def test_replay_drift_plays_a_stretch_of_the_series():
     series = np.cumsum(np.ones((100, 3)), axis=0) * np.array([1.0, 2.0, 3.0])
-    x = S.replay_drift(series, 10.0, 2000, 10.0, rng=1)        # 200 s at 10 Hz from 10-s blocks
+    x = S.replay_drift(series, 10.0, 2000, 10.0, rng=1)  # 200 s at 10 Hz from 10-s blocks
     assert x.shape == (2000, 3)
     # Linear between block centres: constant slope of 1/10 per second on x, 2/10 on y.
-    assert_allclose(np.diff(x[100:-100], axis=0) * 10.0, np.tile([0.1, 0.2, 0.3], (1799, 1)), rtol=1e-9)
+    assert_allclose(
+        np.diff(x[100:-100], axis=0) * 10.0, np.tile([0.1, 0.2, 0.3], (1799, 1)), rtol=1e-9
+    )
     assert not np.array_equal(x, S.replay_drift(series, 10.0, 2000, 10.0, rng=2))
     with pytest.raises(InputError, match="needs"):
         S.replay_drift(series[:5], 10.0, 2000, 10.0)
 
 
 def test_simulate_with_a_shared_scene_is_the_same_simulation():
-    spec = {"seed": 3, "duration": 60.0, "calibration": {"duration": 20.0},
-            "sensor": {"fs": 50.0, "noise_density": 1e-3},
-            "drift": [{"kind": "gauss_markov", "sigma": 1e-3, "tau": 10.0},
-                      {"kind": "steps", "steps": [{"time": 5.0, "size": 0.01}]}],
-            "motion": {"kind": "flight", "start": 2.0, "turns": 1, "hover": 2.0},
-            "reference": {"kind": "heading", "sigma": 0.01},
-            "outage": [{"start": 10.0, "end": 20.0, "what": "all"}]}
+    spec = {
+        "seed": 3,
+        "duration": 60.0,
+        "calibration": {"duration": 20.0},
+        "sensor": {"fs": 50.0, "noise_density": 1e-3},
+        "drift": [
+            {"kind": "gauss_markov", "sigma": 1e-3, "tau": 10.0},
+            {"kind": "steps", "steps": [{"time": 5.0, "size": 0.01}]},
+        ],
+        "motion": {"kind": "flight", "start": 2.0, "turns": 1, "hover": 2.0},
+        "reference": {"kind": "heading", "sigma": 0.01},
+        "outage": [{"start": 10.0, "end": 20.0, "what": "all"}],
+    }
     scene = S.simulate_scene(spec)
     for seed in (3, 4):
         a, b = S.simulate(spec, seed=seed), S.simulate(spec, seed=seed, scene=scene)
-        for key in ("gyro", "accel", "drift_true", "reference_valid", "accel_usable", "reference_noise"):
+        for key in (
+            "gyro",
+            "accel",
+            "drift_true",
+            "reference_valid",
+            "accel_usable",
+            "reference_noise",
+        ):
             assert np.array_equal(getattr(a, key), getattr(b, key)), key
         idx = np.array([0, 500, 3999])
         assert np.allclose(b.reference_at(idx).as_quat(), b.reference[idx].as_quat())

@@ -28,6 +28,6 @@ def test_state_space_doc_examples_run_and_estimate_the_bias(capsys):
     assert_allclose(akf.F[0, 2], -0.01, rtol=0)
     est, sd, true_bias = ns["est"], ns["sd"], ns["true_bias"]
     assert np.all(np.abs(est - true_bias) < 4 * sd)
-    assert np.all(sd < 1e-3)          # ten minutes pin the bias down to a fraction of sigma
+    assert np.all(sd < 1e-3)  # ten minutes pin the bias down to a fraction of sigma
     # the held example: the drift block moves on every 4th step only
     assert_allclose(ns["Fs"][:, 1, 1], [1.0, 1.0, 1.0, 0.95], rtol=0)

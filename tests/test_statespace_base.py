@@ -8,8 +8,9 @@ from driftkf import ModelError, StateSpace, block_diag
 
 
 def gm(phi, q, dt=1.0):
-    return StateSpace(F=[[phi]], Q=[[q]], H=[1.0], x0=[1.0], P0=[[q / (1 - phi**2)]], dt=dt,
-                      names=["b"])
+    return StateSpace(
+        F=[[phi]], Q=[[q]], H=[1.0], x0=[1.0], P0=[[q / (1 - phi**2)]], dt=dt, names=["b"]
+    )
 
 
 def test_shapes_are_n_vectors():

@@ -21,8 +21,17 @@ def _thermal(rng):
 
 
 def _gm(phi=0.995, q=1e-8, R=1e-6):
-    return StateSpace([[phi]], [[q]], [1.0], [0.0], [[q / (1 - phi ** 2)]], DT, ["gm"], R,
-                      continuous_ar1(phi, q, DT))
+    return StateSpace(
+        [[phi]],
+        [[q]],
+        [1.0],
+        [0.0],
+        [[q / (1 - phi**2)]],
+        DT,
+        ["gm"],
+        R,
+        continuous_ar1(phi, q, DT),
+    )
 
 
 def test_thermal_plus_gm_state_space_in_filterpy_and_batch():
@@ -41,8 +50,18 @@ def test_thermal_plus_gm_state_space_in_filterpy_and_batch():
         kf.predict(u=u.reshape(4, 1))
         kf.update(z)
         xs.append(kf.x[:, 0].copy())
-    res = batch_filter(zs, F=ss.F, H=ss.H.reshape(1, 2), Q=ss.Q, R=ss.R + 9e-6, x0=ss.x0,
-                       P0=ss.P0, B=ss.B, us=U, steady_state=False)
+    res = batch_filter(
+        zs,
+        F=ss.F,
+        H=ss.H.reshape(1, 2),
+        Q=ss.Q,
+        R=ss.R + 9e-6,
+        x0=ss.x0,
+        P0=ss.P0,
+        B=ss.B,
+        us=U,
+        steady_state=False,
+    )
     assert_allclose(res.x, np.array(xs), rtol=0, atol=1e-12)
     # the thermal state is the curve itself (known input, no noise)
     assert_allclose(res.x[:, 0], th.predict(T)[:, 0], rtol=0, atol=1e-15)
@@ -84,8 +103,9 @@ def test_augment_carries_the_input_into_filterpy_and_batch():
         kf.predict(u=u.reshape(5, 1))
         kf.update(z)
         xs.append(kf.x[:, 0].copy())
-    res = batch_filter(zs, F=new.F, H=new.H, Q=new.Q, R=new.R, x0=x0, P0=P0, B=new.B, us=U,
-                       steady_state=False)
+    res = batch_filter(
+        zs, F=new.F, H=new.H, Q=new.Q, R=new.R, x0=x0, P0=P0, B=new.B, us=U, steady_state=False
+    )
     assert_allclose(res.x, np.array(xs), rtol=0, atol=1e-12)
     # the thermal state tracks the known curve, so the angle is corrected by it
     assert_allclose(res.x[:, 1], th.predict(T[:n])[:, 2], rtol=0, atol=1e-15)
@@ -109,7 +129,9 @@ def test_augment_ekf_takes_the_input():
 
 def test_to_step_with_input_is_k_held_steps():
     F = np.array([[0.9, 0.1], [0.0, 0.5]])
-    ss = StateSpace(F, np.eye(2) * 1e-3, [1.0, 0.0], [0.3, -0.2], np.eye(2), DT, B=[[1.0, 2.0], [0.5, -1.0]])
+    ss = StateSpace(
+        F, np.eye(2) * 1e-3, [1.0, 0.0], [0.3, -0.2], np.eye(2), DT, B=[[1.0, 2.0], [0.5, -1.0]]
+    )
     k = 7
     big = ss.to_step(k * DT)
     u = np.array([0.3, -0.4])
@@ -139,6 +161,7 @@ def test_coefficient_states_learn_the_curve_as_bayesian_regression():
     filterpy posterior equals the closed-form Bayesian linear regression (an independent
     reference), and the filter learns the curve causally as the log warms up."""
     from driftkf.models import thermal_coefficient_states, thermal_rows
+
     rng = np.random.default_rng(5)
     n = 4000
     T = 40 - 25 * np.exp(-np.arange(n) * DT / 40)
@@ -151,7 +174,7 @@ def test_coefficient_states_learn_the_curve_as_bayesian_regression():
     kf.F, kf.Q, kf.x, kf.P, kf.R = ss.F, ss.Q, ss.x0.reshape(4, 1), ss.P0.copy(), np.array([[r]])
     for k in range(n):
         kf.predict()
-        kf.update(z[k], H=rows[k:k + 1])
+        kf.update(z[k], H=rows[k : k + 1])
     P0i = np.linalg.inv(ss.P0)
     post_P = np.linalg.inv(P0i + rows.T @ rows / r)
     post_x = post_P @ (P0i @ ss.x0 + rows.T @ z / r)
@@ -170,9 +193,16 @@ def test_ukf_refuses_a_drift_with_an_input():
     from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
     from driftkf import InputError
+
     rng = np.random.default_rng(6)
     th, _, _ = _thermal(rng)
-    ukf = UnscentedKalmanFilter(dim_x=1, dim_z=1, dt=DT, hx=lambda x: x[:1], fx=lambda x, dt: x,
-                                points=MerweScaledSigmaPoints(1, 0.1, 2.0, 0.0))
+    ukf = UnscentedKalmanFilter(
+        dim_x=1,
+        dim_z=1,
+        dt=DT,
+        hx=lambda x: x[:1],
+        fx=lambda x, dt: x,
+        points=MerweScaledSigmaPoints(1, 0.1, 2.0, 0.0),
+    )
     with pytest.raises(InputError, match="known input"):
         augment(ukf, thermal_state_space(th, 0, DT), measurement_rows=0)

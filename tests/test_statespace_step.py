@@ -13,8 +13,16 @@ def random_model(n=3, seed=0, dt=0.5, R=0.3):
     F = rng.normal(size=(n, n))
     F *= 0.95 / np.max(np.abs(np.linalg.eigvals(F)))
     G = rng.normal(size=(n, n))
-    return StateSpace(F=F, Q=G @ G.T + 0.1 * np.eye(n), H=rng.normal(size=n), x0=rng.normal(size=n),
-                      P0=np.eye(n), dt=dt, names=[f"s{i}" for i in range(n)], R=R)
+    return StateSpace(
+        F=F,
+        Q=G @ G.T + 0.1 * np.eye(n),
+        H=rng.normal(size=n),
+        x0=rng.normal(size=n),
+        P0=np.eye(n),
+        dt=dt,
+        names=[f"s{i}" for i in range(n)],
+        R=R,
+    )
 
 
 @pytest.mark.parametrize("k", [1, 2, 3, 5, 8, 13])
@@ -29,7 +37,7 @@ def test_integer_multiple_equals_k_steps_by_hand(k):
     assert_allclose(out.F, Fk, rtol=1e-12, atol=1e-14)
     assert_allclose(out.Q, Qk, rtol=1e-12, atol=1e-14)
     assert out.dt == pytest.approx(k * ss.dt)
-    assert out.R == pytest.approx(ss.R / k, rel=1e-15)  # white part of a k-step mean
+    assert pytest.approx(ss.R / k, rel=1e-15) == out.R  # white part of a k-step mean
     assert_allclose(out.x0, ss.x0, rtol=0)
     assert out.names == ss.names
 
@@ -38,10 +46,12 @@ def test_integer_multiple_forecast_matches_every_kth_step():
     ss = random_model(seed=3)
     k = 4
     slow = ss.to_step(k * ss.dt)
-    assert_allclose(slow.forecast(5), ss.forecast(5 * k)[k - 1::k], rtol=1e-11)
+    assert_allclose(slow.forecast(5), ss.forecast(5 * k)[k - 1 :: k], rtol=1e-11)
 
 
-@pytest.mark.parametrize("tau, sigma2, dt", [(10.0, 2.0, 0.01), (0.5, 1e-6, 0.3), (100.0, 4.0, 7.0)])
+@pytest.mark.parametrize(
+    "tau, sigma2, dt", [(10.0, 2.0, 0.01), (0.5, 1e-6, 0.3), (100.0, 4.0, 7.0)]
+)
 def test_gauss_markov_closed_form(tau, sigma2, dt):
     # first-order Gauss-Markov: dx = -x/tau dt + dW, Qc = 2 sigma^2 / tau
     F, Q = discretize([[-1.0 / tau]], [[2.0 * sigma2 / tau]], dt)
@@ -49,8 +59,9 @@ def test_gauss_markov_closed_form(tau, sigma2, dt):
     assert_allclose(Q, [[sigma2 * (1.0 - np.exp(-2.0 * dt / tau))]], rtol=1e-10)
 
 
-@pytest.mark.parametrize("phi, q, dt", [(0.9, 1.0, 1.0), (0.999, 1e-8, 0.01), (1.0, 2.0, 0.1),
-                                        (1.05, 0.5, 2.0)])
+@pytest.mark.parametrize(
+    "phi, q, dt", [(0.9, 1.0, 1.0), (0.999, 1e-8, 0.01), (1.0, 2.0, 0.1), (1.05, 0.5, 2.0)]
+)
 def test_continuous_ar1_round_trip(phi, q, dt):
     A, Qc = continuous_ar1(phi, q, dt)
     F, Q = discretize(A, Qc, dt)
@@ -62,13 +73,14 @@ def test_gauss_markov_via_to_step_at_a_faster_non_integer_step():
     tau, sigma2, dt = 5.0, 3.0, 1.0
     phi = np.exp(-dt / tau)
     q = sigma2 * (1 - phi**2)
-    ss = StateSpace([[phi]], [[q]], [1.0], [0.0], [[sigma2]], dt, continuous=continuous_ar1(phi, q, dt),
-                    R=0.2)
+    ss = StateSpace(
+        [[phi]], [[q]], [1.0], [0.0], [[sigma2]], dt, continuous=continuous_ar1(phi, q, dt), R=0.2
+    )
     for new in (0.37, 0.0025, 2.5):
         out = ss.to_step(new)
         assert_allclose(out.F, [[np.exp(-new / tau)]], rtol=1e-12)
         assert_allclose(out.Q, [[sigma2 * (1 - np.exp(-2 * new / tau))]], rtol=1e-9)
-        assert out.R == pytest.approx(0.2 * dt / new, rel=1e-14)
+        assert pytest.approx(0.2 * dt / new, rel=1e-14) == out.R
 
 
 def test_random_walk_and_rate_ramp_closed_forms():
@@ -97,7 +109,7 @@ def test_hold_schedule_moves_every_kth_step():
         Qp = Fs[i] @ Qp @ Fs[i].T + Qs[i]
     assert_allclose(Fp, ss.F, rtol=0)
     assert_allclose(Qp, ss.Q, rtol=0)
-    assert sched.hold.R == pytest.approx(ss.R * 4)
+    assert pytest.approx(ss.R * 4) == sched.hold.R
 
 
 def test_hold_with_an_integer_multiple_is_exact():
@@ -107,14 +119,17 @@ def test_hold_with_an_integer_multiple_is_exact():
     assert_allclose(out.F, np.linalg.matrix_power(ss.F, 3), rtol=1e-12, atol=1e-14)
 
 
-@pytest.mark.parametrize("new, method, match", [
-    (0.7, "exact", "not an integer and the model has no continuous-time form"),
-    (0.25, "exact", "use method='hold'"),
-    (0.3, "hold", "integer multiple of the filter step"),
-    (0.0, "exact", "positive"),
-    (-1.0, "exact", "positive"),
-    (1.0, "nearest", "unknown step conversion method"),
-])
+@pytest.mark.parametrize(
+    "new, method, match",
+    [
+        (0.7, "exact", "not an integer and the model has no continuous-time form"),
+        (0.25, "exact", "use method='hold'"),
+        (0.3, "hold", "integer multiple of the filter step"),
+        (0.0, "exact", "positive"),
+        (-1.0, "exact", "positive"),
+        (1.0, "nearest", "unknown step conversion method"),
+    ],
+)
 def test_step_errors(new, method, match):
     with pytest.raises(StepError, match=match):
         random_model(dt=1.0).to_step(new, method=method)

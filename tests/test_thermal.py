@@ -11,12 +11,22 @@ import pytest
 from numpy.testing import assert_allclose
 
 from driftkf import InputError, ThermalDrift
-from driftkf._tcal_exports import (ardupilot_tcal_offset, parse_ardupilot_tcal, parse_px4_tc,
-                                   px4_tc_offset, to_ardupilot_tcal, to_px4_tc)
+from driftkf._tcal_exports import (
+    ardupilot_tcal_offset,
+    parse_ardupilot_tcal,
+    parse_px4_tc,
+    px4_tc_offset,
+    to_ardupilot_tcal,
+    to_px4_tc,
+)
 from driftkf.models import check_temperature, load_thermal, save_thermal
 from driftkf.simulation_thermal import true_curve, write_thermal_log
-from driftkf.thermal_log import (fit_thermal_difference, fit_thermal_log, imu_arrays,
-                                thermal_drift_window)
+from driftkf.thermal_log import (
+    fit_thermal_difference,
+    fit_thermal_log,
+    imu_arrays,
+    thermal_drift_window,
+)
 
 pymavlink = pytest.importorskip("pymavlink.mavutil")
 
@@ -33,11 +43,12 @@ def warmup_logs(tmp_path_factory):
 
 # ------------------------------------------------------------- tempcal_IMU.py reference
 
+
 def _running_mean(v, w):
     """tempcal_IMU.py's moving_average: the 'valid' part of a w-sample running mean."""
     s = np.cumsum(v)
     s[w:] = s[w:] - s[:-w]
-    return s[w - 1:] / w
+    return s[w - 1 :] / w
 
 
 def _tempcal_reference(path):
@@ -82,6 +93,7 @@ def test_tempcal_mode_matches_tempcal_reimplementation(warmup_logs):
 
 # ------------------------------------------------------------- truth of the simulated logs
 
+
 def _rel_curve_error(m, imu):
     TT = np.linspace(m.t_min_, m.t_max_, 400)
     truth = true_curve(imu, TT)
@@ -92,7 +104,7 @@ def _rel_curve_error(m, imu):
 def test_warmup_curve_within_5_percent_and_beats_offset_5x(warmup_logs, seed):
     path, _ = warmup_logs[seed]
     models, _ = fit_thermal_log(path, segments="all")
-    _, other = warmup_logs[1 - seed]      # held out: another seed's log
+    _, other = warmup_logs[1 - seed]  # held out: another seed's log
     for k, m in models.items():
         assert np.all(_rel_curve_error(m, k) < 0.05), (k, _rel_curve_error(m, k))
         # the constant offset a user would take from the same data (INS_GYROFFS-like)
@@ -123,6 +135,7 @@ def test_small_swing_declines_the_thermal_term_or_does_no_harm():
     no test separates them every time). The evidence must decline the term on most seeds, and
     where it keeps one, the curve must not do worse than the offset on the next 300 s."""
     from driftkf import simulation as sim
+
     fs = 25.0
     n_fit, n_all = int(fs * 900), int(fs * 1200)
     t = np.arange(n_all) / fs
@@ -130,8 +143,9 @@ def test_small_swing_declines_the_thermal_term_or_does_no_harm():
     for seed in range(10):
         rng = np.random.default_rng(seed)
         T = sim.temperature_profile(t, start=35.0, end=36.0, tau=300.0)
-        drift = (sim.gauss_markov(n_all, fs, 3e-4, 200.0, rng)
-                 + sim.random_walk(n_all, fs, sim.rate_random_walk(30.0, "deg/h/sqrt(h)"), rng))
+        drift = sim.gauss_markov(n_all, fs, 3e-4, 200.0, rng) + sim.random_walk(
+            n_all, fs, sim.rate_random_walk(30.0, "deg/h/sqrt(h)"), rng
+        )
         g = drift[:, None] + 2e-3 * rng.standard_normal((n_all, 1))
         m = ThermalDrift().fit(t[:n_fit], g[:n_fit], T[:n_fit])
         declined += int(m.is_constant)
@@ -146,6 +160,7 @@ def test_small_swing_declines_the_thermal_term_or_does_no_harm():
 
 # ------------------------------------------------------------- exports
 
+
 def test_ardupilot_tcal_round_trip(warmup_logs):
     path, _ = warmup_logs[0]
     models, _ = fit_thermal_log(path, segments="all")
@@ -155,20 +170,22 @@ def test_ardupilot_tcal_round_trip(warmup_logs):
         p = params[k]
         assert p["enable"] == 1 and m.t_min_ <= p["tmin"] < p["tmax"] <= m.t_max_
         assert p["tmin"] - m.t_min_ < 0.1 and m.t_max_ - p["tmax"] < 0.1
-        cal_temp = 20.0                               # INS_GYRn_CALTEMP: boot temperature
-        gyroffs = m.predict([cal_temp])[0]            # what INS_GYROFFS measures at boot
+        cal_temp = 20.0  # INS_GYRn_CALTEMP: boot temperature
+        gyroffs = m.predict([cal_temp])[0]  # what INS_GYROFFS measures at boot
         TT = np.linspace(p["tmin"], p["tmax"], 300)
-        assert_allclose(ardupilot_tcal_offset(p, TT, cal_temp, gyroffs), m.predict(TT),
-                        rtol=0, atol=1e-9)
+        assert_allclose(
+            ardupilot_tcal_offset(p, TT, cal_temp, gyroffs), m.predict(TT), rtol=0, atol=1e-9
+        )
         # Beyond the range both clamp; ArduPilot at the 0.1 degC-rounded edge.
         out = np.array([p["tmin"] - 5.0, p["tmax"] + 5.0])
         edge = np.array([p["tmin"], p["tmax"]])
-        assert_allclose(ardupilot_tcal_offset(p, out, cal_temp, gyroffs), m.predict(edge),
-                        rtol=0, atol=1e-9)
+        assert_allclose(
+            ardupilot_tcal_offset(p, out, cal_temp, gyroffs), m.predict(edge), rtol=0, atol=1e-9
+        )
         # Subtracting ArduPilot's offset from the held-in gyro removes the curve:
         _, g, T = imu_arrays(path, k)
         corrected = g - ardupilot_tcal_offset(p, T, cal_temp, gyroffs)
-        inside = (T > p["tmin"]) & (T < p["tmax"])
+        inside = (p["tmin"] < T) & (p["tmax"] > T)
         assert np.all(np.abs(np.polyfit(T[inside] - 35, corrected[inside], 1)[0]) < 2e-6)
 
 
@@ -195,15 +212,19 @@ def test_coefficients_about_other_reference_is_the_same_curve():
     TT = np.linspace(-10, 60, 50)
     for t0 in (0.0, 22.5, 35.0):
         a = m.coefficients_about(t0)
-        assert_allclose(np.vander(TT - t0, 4, increasing=True) @ a.T, m.predict(TT),
-                        rtol=1e-12, atol=1e-15)
+        assert_allclose(
+            np.vander(TT - t0, 4, increasing=True) @ a.T, m.predict(TT), rtol=1e-12, atol=1e-15
+        )
 
 
 def test_cli_fit_and_export(tmp_path, warmup_logs):
     path, _ = warmup_logs[0]
     model = tmp_path / "thermal.json"
-    run = lambda *a: subprocess.run([sys.executable, "-m", "driftkf", *a],  # noqa: E731
-                                    capture_output=True, text=True)
+    run = lambda *a: subprocess.run(
+        [sys.executable, "-m", "driftkf", *a],  # noqa: E731
+        capture_output=True,
+        text=True,
+    )
     r = run("fit", path, "--method", "thermal", "--thermal-samples", "all", "-o", str(model))
     assert r.returncode == 0, r.stderr
     loaded = load_thermal(str(model))
@@ -215,7 +236,7 @@ def test_cli_fit_and_export(tmp_path, warmup_logs):
     assert r.returncode == 0, r.stderr
     assert sorted(parse_ardupilot_tcal(parm.read_text())) == [0, 1]
     r = run("export", str(model), "--format", "ardupilot-tcal", "-o", str(parm))
-    assert r.returncode == 2 and "exists" in r.stderr       # no overwrite without --force
+    assert r.returncode == 2 and "exists" in r.stderr  # no overwrite without --force
     r = run("export", str(model), "--format", "px4-tc")
     assert r.returncode == 0 and "TC_G1_X3_2" in r.stdout
 
@@ -223,20 +244,37 @@ def test_cli_fit_and_export(tmp_path, warmup_logs):
 def test_cli_refuses_dead_temperature(tmp_path):
     """demo.bin logs a constant IMU.T (35 and 37 degC): one-line error, exit 2."""
     demo = os.path.join(os.path.dirname(__file__), "..", "logs", "demo.bin")
-    r = subprocess.run([sys.executable, "-m", "driftkf", "fit", demo, "--method", "thermal",
-                        "-o", str(tmp_path / "x.json")], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "driftkf",
+            "fit",
+            demo,
+            "--method",
+            "thermal",
+            "-o",
+            str(tmp_path / "x.json"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2
     assert "constant" in r.stderr and "Traceback" not in r.stderr
 
 
 # ------------------------------------------------------------- missing temperature, misc
 
-@pytest.mark.parametrize("T, what", [
-    (np.zeros(100), "0.0 throughout"),
-    (np.full(100, 41.5), "constant"),
-    (np.linspace(20, 30, 100) + np.r_[np.zeros(99), 200.0], "outside"),
-    (np.r_[np.linspace(20, 30, 99), np.nan], "non-finite"),
-])
+
+@pytest.mark.parametrize(
+    "T, what",
+    [
+        (np.zeros(100), "0.0 throughout"),
+        (np.full(100, 41.5), "constant"),
+        (np.linspace(20, 30, 100) + np.r_[np.zeros(99), 200.0], "outside"),
+        (np.r_[np.linspace(20, 30, 99), np.nan], "non-finite"),
+    ],
+)
 def test_missing_temperatures_are_refused(T, what):
     with pytest.raises(InputError, match=what):
         check_temperature(T)
@@ -287,8 +325,10 @@ def test_real_dual_imu_log(real_data):
         if p > 0:
             assert fwd[p] < fwd[0] and h["chosen"][j] < h["constant"][j]
         else:
-            assert all(fwd[q] * 1.02 >= fwd[0] or h["by_order"][j][q] * 1.02 >= h["constant"][j]
-                       for q in range(1, 4))
+            assert all(
+                fwd[q] * 1.02 >= fwd[0] or h["by_order"][j][q] * 1.02 >= h["constant"][j]
+                for q in range(1, 4)
+            )
 
 
 def test_real_log_declines_on_each_small_swing_flight(real_data):
@@ -300,7 +340,7 @@ def test_real_log_declines_on_each_small_swing_flight(real_data):
     t, g0, T = imu_arrays(str(path), 0)
     _, g1, _ = imu_arrays(str(path), 1)
     gap = int(np.argmax(np.diff(t)))
-    assert np.diff(t)[gap] > 100.0                     # two flights
+    assert np.diff(t)[gap] > 100.0  # two flights
     for sl in (slice(0, gap + 1), slice(gap + 1, None)):
         assert np.ptp(T[sl]) < 2.0
         m = ThermalDrift().fit(t[sl], g0[sl] - g1[sl], T[sl])
@@ -314,7 +354,7 @@ def test_tempcal_fit_equals_numpy_polyfit_on_narrow_and_wide_ranges(span):
     t = np.arange(0, 300, 0.01)
     T = 30 + span * (1 - np.exp(-t / 100)) + 0.01 * rng.standard_normal(t.size)
     g = 1e-4 * (T - 35)[:, None] + 1e-3 * rng.standard_normal((t.size, 3))
-    m = ThermalDrift(method="tempcal", smooth_s=0).fit(t, g, T)   # no smoothing: raw polyfit
+    m = ThermalDrift(method="tempcal", smooth_s=0).fit(t, g, T)  # no smoothing: raw polyfit
     ref = np.array([np.polyfit(T - 35, g[:, j], 3)[::-1] for j in range(3)])
     scale = np.abs(ref).max(axis=0)
     assert_allclose(m.coef_ / scale, ref / scale, rtol=0, atol=1e-9)
@@ -327,12 +367,12 @@ def test_thermal_drift_window_fits_before_an_origin_and_flags_the_rest(tmp_path)
     truth = write_thermal_log(p, "flight", seed=3)
     t, drift, outside, m = thermal_drift_window(str(p), 0, (0.0, 400.0))
     assert drift.shape == (t.size, 3) and outside.shape == (t.size,)
-    assert m.t_max_ < truth["temperature"][0].max()            # warmer later than the window
+    assert m.t_max_ < truth["temperature"][0].max()  # warmer later than the window
     _, _, T = imu_arrays(str(p), 0)
-    assert_allclose(outside, (T < m.t_min_) | (T > m.t_max_))
-    assert outside[T > m.t_max_ + 1.0].all()
-    hot = T > m.t_max_
+    assert_allclose(outside, (m.t_min_ > T) | (m.t_max_ < T))
+    assert outside[m.t_max_ + 1.0 < T].all()
+    hot = m.t_max_ < T
     assert_allclose(drift[hot], np.broadcast_to(m.predict([m.t_max_]), (hot.sum(), 3)))
-    inside = (T >= m.t_min_) & (T <= m.t_max_)
+    inside = (m.t_min_ <= T) & (m.t_max_ >= T)
     err = np.abs(drift[inside] - true_curve(0, T[inside])).max(axis=0)
     assert np.all(err < 0.1 * np.ptp(true_curve(0, T[inside]), axis=0)), err

@@ -15,12 +15,11 @@ from pyulog import ULog
 from scipy.spatial.transform import Rotation
 
 import driftkf
+from conftest import real_data_dir
 from driftkf import LogError
 from driftkf.logio import decode_ulog, detect_format, rewrite_ulog
 from driftkf.logio._reader import ULOG_DENSE_FRACTION
 from driftkf.logio._ulog import TOPICS
-
-from conftest import real_data_dir
 
 pytestmark = pytest.mark.real_data
 
@@ -40,12 +39,16 @@ def _pyulog_sets(path):
 def _expected_gyro_streams(sets):
     """The rule, recomputed: dense sensor_gyro instances, else sensor_combined."""
     n_comb = len(sets.get(("sensor_combined", 0), {}).get("timestamp", ()))
-    dense = sorted(i for (t, i), d in sets.items() if t == "sensor_gyro"
-                   and len(d["timestamp"]) >= max(2, ULOG_DENSE_FRACTION * n_comb))
+    dense = sorted(
+        i
+        for (t, i), d in sets.items()
+        if t == "sensor_gyro" and len(d["timestamp"]) >= max(2, ULOG_DENSE_FRACTION * n_comb)
+    )
     if dense:
         return {f"sensor_gyro[{i}]": (("sensor_gyro", i), ("x", "y", "z")) for i in dense}
-    return {"sensor_combined": (("sensor_combined", 0),
-                                ("gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"))}
+    return {
+        "sensor_combined": (("sensor_combined", 0), ("gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"))
+    }
 
 
 def test_every_shared_ulog_is_covered(ulog_dir):
@@ -62,8 +65,14 @@ def test_gyro_channels_equal_pyulog(ulog_dir, name):
     expected = _expected_gyro_streams(sets)
     assert [imu.name for imu in log.imus] == list(expected)
     read = {k: d for k, d in sets.items() if k[0] in TOPICS}
-    origin = min(float(d["timestamp"][d["timestamp"] > 0][0]) for d in read.values()
-                 if np.any(d["timestamp"] > 0)) * 1e-6
+    origin = (
+        min(
+            float(d["timestamp"][d["timestamp"] > 0][0])
+            for d in read.values()
+            if np.any(d["timestamp"] > 0)
+        )
+        * 1e-6
+    )
     assert log.time_origin == pytest.approx(origin, abs=1e-9)
     for imu in log.imus:
         key, fields = expected[imu.name]
@@ -176,8 +185,9 @@ def test_correct_writes_a_corrected_ulog(ulog_dir, tmp_path, run_cli):
     _assert_same_except(path, out / "corrected.ulg", {("sensor_combined", 0, f) for f in gyro})
     raw = ULog(str(path)).get_dataset("sensor_combined").data
     new = ULog(str(out / "corrected.ulg")).get_dataset("sensor_combined").data
-    table = np.genfromtxt(out / "corrected.csv", delimiter=",", names=True, dtype=None,
-                          encoding="ascii")
+    table = np.genfromtxt(
+        out / "corrected.csv", delimiter=",", names=True, dtype=None, encoding="ascii"
+    )
     assert set(table["imu"]) == {"sensor_combined"}
     for f, axis in zip(gyro, "xyz"):
         # the copy holds the corrected column exactly (float32, as logged)
@@ -189,8 +199,11 @@ def test_correct_writes_a_corrected_ulog(ulog_dir, tmp_path, run_cli):
 def test_not_a_ulog_and_damaged_ulogs_are_one_line_errors(ulog_dir, tmp_path, run_cli):
     data = (ulog_dir / "px4_sample_px4_events.ulg").read_bytes()
     rng = np.random.default_rng(0)
-    cases = {"header_only.ulg": data[:16], "magic_only.ulg": data[:7],
-             "truncated.ulg": data[: len(data) // 3]}
+    cases = {
+        "header_only.ulg": data[:16],
+        "magic_only.ulg": data[:7],
+        "truncated.ulg": data[: len(data) // 3],
+    }
     for k in range(20):  # bit flips anywhere, including the definitions section
         b = bytearray(data)
         for pos in rng.integers(0, len(b), size=8):

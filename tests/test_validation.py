@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from driftkf.correction._validation import (paired_difference, block_bootstrap_rms,
-                                            validate_log)
+from driftkf.correction._validation import block_bootstrap_rms, paired_difference, validate_log
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 JOEY = "joeydouglas_2014-10-18_20-44-05.bin"
@@ -24,9 +23,11 @@ BEAST = "beastayyg_log_0036_mechanical_failure.bin"
 
 # ------------------------------------------------------------------ independent reference
 
+
 def _pymavlink_read(path, types):
     """{type: {field: ndarray}} with ``t`` in boot seconds, read by pymavlink only."""
     from pymavlink import mavutil
+
     conn = mavutil.mavlink_connection(str(path))
     out = {t: {} for t in types}
     first = []
@@ -50,13 +51,16 @@ def _pymavlink_read(path, types):
 
 def _rotations(att):
     from scipy.spatial.transform import Rotation
-    return Rotation.from_euler("ZYX", np.radians(np.stack([att["Yaw"], att["Pitch"],
-                                                           att["Roll"]], axis=1)))
+
+    return Rotation.from_euler(
+        "ZYX", np.radians(np.stack([att["Yaw"], att["Pitch"], att["Roll"]], axis=1))
+    )
 
 
 def _independent_errors(t_imu, gyro, t_att, R_att, origins, horizon, bias):
     """Per-origin (rotation, tilt, heading) errors in degrees; ``bias(o)`` -> (3,) rad/s."""
     from scipy.spatial.transform import Rotation
+
     out = []
     for o in origins:
         i0 = int(np.argmin(np.abs(t_att - o)))
@@ -101,10 +105,12 @@ def test_raw_baseline_matches_pymavlink_on_joeydouglas(real_data):
     res = validate_log(path, horizons=[10, 30], n_origins=8, methods=["raw"])
     data, t0 = _pymavlink_read(path, ["IMU", "IMU2", "ATT"])
     from driftkf.logio import read_log
-    assert_allclose(t0, read_log(path).time_origin, atol=1e-9)   # same time axis
+
+    assert_allclose(t0, read_log(path).time_origin, atol=1e-9)  # same time axis
     for imu_type in ("IMU", "IMU2"):
-        _check_against_reference(res, data, t0, imu_type, "raw", [10, 30],
-                                 lambda o: np.zeros(3), imu_type)
+        _check_against_reference(
+            res, data, t0, imu_type, "raw", [10, 30], lambda o: np.zeros(3), imu_type
+        )
 
 
 def test_ekf_baseline_matches_pymavlink_on_beastayyg(real_data):
@@ -121,8 +127,10 @@ def test_ekf_baseline_matches_pymavlink_on_beastayyg(real_data):
 
     _check_against_reference(res, data, t0, "IMU", "ekf", [10, 30], bias, "IMU")
     # the EKF's estimate is alive on this log: it must differ from raw
-    assert res.row("ekf", 30, "tilt_deg", "IMU")["value"] != res.row("raw", 30, "tilt_deg",
-                                                                       "IMU")["value"]
+    assert (
+        res.row("ekf", 30, "tilt_deg", "IMU")["value"]
+        != res.row("raw", 30, "tilt_deg", "IMU")["value"]
+    )
     # IMU2 has no EKF core in this log: not scored, with the reason
     r = res.row("ekf", 10, "attitude_deg", "IMU2")
     assert r["value"] is None and "EKF" in r["reason"]
@@ -132,13 +140,21 @@ def _simulated_log(path, *, seed, duration, fs, drift, still=False, ekf_bias=Non
     """A DataFlash log: one IMU at ``fs`` Hz, ATT at 10 Hz from the simulated reference."""
     from driftkf import simulation as sim
     from driftkf.logio import write_dataflash
-    spec = {"seed": seed, "duration": duration,
-            "sensor": {"fs": fs, "noise_density": sim.noise_density(0.01, "deg/s/sqrt(Hz)"),
-                       "accel_noise": 0.05},
-            "calibration": {"duration": 120.0 if still else 0.0},
-            "motion": {"kind": "flight", "start": 0.0, "turns": int(duration // 60),
-                       "hover": 10.0},
-            "drift": drift, "reference": {"kind": "heading", "sigma": 0.002}, "outage": []}
+
+    spec = {
+        "seed": seed,
+        "duration": duration,
+        "sensor": {
+            "fs": fs,
+            "noise_density": sim.noise_density(0.01, "deg/s/sqrt(Hz)"),
+            "accel_noise": 0.05,
+        },
+        "calibration": {"duration": 120.0 if still else 0.0},
+        "motion": {"kind": "flight", "start": 0.0, "turns": int(duration // 60), "hover": 10.0},
+        "drift": drift,
+        "reference": {"kind": "heading", "sigma": 0.002},
+        "outage": [],
+    }
     r = sim.simulate(spec)
     t = r.t + 1.0
     step = int(round(fs / 10))
@@ -150,10 +166,17 @@ def _simulated_log(path, *, seed, duration, fs, drift, still=False, ekf_bias=Non
 
 def test_raw_baseline_matches_pymavlink_on_a_simulated_log(tmp_path):
     from driftkf import simulation as sim
+
     path = tmp_path / "sim.bin"
-    _simulated_log(path, seed=3, duration=240.0, fs=100.0,
-                   drift=[{"kind": "gauss_markov", "sigma": sim.bias_instability(200.0, "deg/h"),
-                           "tau": 100.0}])
+    _simulated_log(
+        path,
+        seed=3,
+        duration=240.0,
+        fs=100.0,
+        drift=[
+            {"kind": "gauss_markov", "sigma": sim.bias_instability(200.0, "deg/h"), "tau": 100.0}
+        ],
+    )
     res = validate_log(path, horizons=[10, 30], n_origins=6, methods=["raw", "offset"])
     data, t0 = _pymavlink_read(path, ["IMU", "ATT"])
     _check_against_reference(res, data, t0, "IMU", "raw", [10, 30], lambda o: np.zeros(3), None)
@@ -161,18 +184,17 @@ def test_raw_baseline_matches_pymavlink_on_a_simulated_log(tmp_path):
 
 # ----------------------------------------------------------------------- protocol rules
 
+
 def test_origins_follow_the_documented_rules(real_data):
-    res = validate_log(real_data / "logs" / JOEY, horizons=[10, 60], n_origins=12,
-                       methods=["raw"])
+    res = validate_log(real_data / "logs" / JOEY, horizons=[10, 60], n_origins=12, methods=["raw"])
     o = np.asarray(res.origins_s)
     assert o.size == 12 and np.all(np.diff(o) > 0)
-    assert o[0] >= 60.0                         # at least 60 s of data before the first
-    assert o[-1] + 60.0 <= 301.0                # the reference through o + h
+    assert o[0] >= 60.0  # at least 60 s of data before the first
+    assert o[-1] + 60.0 <= 301.0  # the reference through o + h
     d = res.to_dict()
     assert set(d) == {"path", "origins_s", "results"}
     for r in d["results"]:
-        assert set(r) >= {"method", "horizon_s", "metric", "value", "ci_low", "ci_high", "n",
-                          "imu"}
+        assert set(r) >= {"method", "horizon_s", "metric", "value", "ci_low", "ci_high", "n", "imu"}
         if r["value"] is not None and r["n"] >= 2:
             assert r["ci_low"] <= r["value"] <= r["ci_high"]
 
@@ -180,9 +202,11 @@ def test_origins_follow_the_documented_rules(real_data):
 def test_parameters_come_from_data_before_the_first_origin_only(tmp_path):
     """Changing the gyro after the first origin cannot change the fitted offset."""
     path = tmp_path / "a.bin"
-    _simulated_log(path, seed=1, duration=240.0, fs=50.0,
-                   drift=[{"kind": "constant", "value": 0.002}])
+    _simulated_log(
+        path, seed=1, duration=240.0, fs=50.0, drift=[{"kind": "constant", "value": 0.002}]
+    )
     from driftkf.correction._log_input import load_log_input
+
     log = load_log_input(path)
     res_a = validate_log(log, horizons=[10], n_origins=5, methods=["offset"])
     first = res_a.origins_s[0]
@@ -191,18 +215,18 @@ def test_parameters_come_from_data_before_the_first_origin_only(tmp_path):
             ch.values = np.where(ch.times > first + 1.0, ch.values + 0.01, ch.values)
     res_b = validate_log(log, horizons=[10], n_origins=5, methods=["offset"])
     assert_allclose(res_a.offsets["IMU[0]"], res_b.offsets["IMU[0]"], rtol=0, atol=0)
-    assert_allclose(res_a.offsets["IMU[0]"], 0.002, atol=3e-4)     # the constant drift
+    assert_allclose(res_a.offsets["IMU[0]"], 0.002, atol=3e-4)  # the constant drift
 
 
 def test_below_the_minimums_every_method_is_null_with_a_reason(real_data, tmp_path):
     # telemetry gyro at 2.4 Hz: integrating it is meaningless
-    res = validate_log(real_data / "logs" / "bruno_20211202-132613.tlog", horizons=[10, 30],
-                       n_origins=5)
+    res = validate_log(
+        real_data / "logs" / "bruno_20211202-132613.tlog", horizons=[10, 30], n_origins=5
+    )
     assert res.rows and all(r["value"] is None for r in res.rows)
     assert all("Hz" in r["reason"] for r in res.rows)
     methods = {r["method"] for r in res.rows}
-    assert methods == {"raw", "offset", "ekf", "rw", "gm", "noise", "arima", "wavelet-ar",
-                       "auto"}
+    assert methods == {"raw", "offset", "ekf", "rw", "gm", "noise", "arima", "wavelet-ar", "auto"}
     # too short: 50 s of flight
     path = tmp_path / "short.bin"
     _simulated_log(path, seed=0, duration=50.0, fs=50.0, drift=[])
@@ -211,37 +235,53 @@ def test_below_the_minimums_every_method_is_null_with_a_reason(real_data, tmp_pa
 
 
 def test_cli_json_and_exit_codes(real_data, run_cli, tmp_path):
-    code, out, err = run_cli("validate", real_data / "logs" / JOEY, "--horizons", "10,30",
-                             "--origins", "6", "--methods", "raw,offset", "--json",
-                             "--plot", tmp_path / "plots")
+    code, out, err = run_cli(
+        "validate",
+        real_data / "logs" / JOEY,
+        "--horizons",
+        "10,30",
+        "--origins",
+        "6",
+        "--methods",
+        "raw,offset",
+        "--json",
+        "--plot",
+        tmp_path / "plots",
+    )
     assert code == 0, err
     doc = json.loads(out)
     assert list(doc) == ["logs"] and len(doc["logs"]) == 1
     rows = doc["logs"][0]["results"]
     assert {r["method"] for r in rows} == {"raw", "offset"}
-    assert {r["metric"] for r in rows} == {"attitude_deg", "tilt_deg", "heading_deg",
-                                           "inter_imu_rms", "still_mean"}
+    assert {r["metric"] for r in rows} == {
+        "attitude_deg",
+        "tilt_deg",
+        "heading_deg",
+        "inter_imu_rms",
+        "still_mean",
+    }
     assert (tmp_path / "plots" / "joeydouglas_2014-10-18_20-44-05_validation.png").stat().st_size
     code, out, err = run_cli("validate", real_data / "logs" / JOEY, "--methods", "bogus")
-    assert code == 2 and "unknown validation method" in err and "\n" == err[-1]
+    assert code == 2 and "unknown validation method" in err and err[-1] == "\n"
     code, out, err = run_cli("validate", real_data / "logs" / JOEY, "--horizons", "-5")
     assert code == 2 and err.count("\n") == 1
 
 
 # -------------------------------------------------------------------------- statistics
 
+
 def test_block_bootstrap_and_paired_interval():
     rng = np.random.default_rng(0)
     t = np.arange(40.0) * 10.0
     a = 1.0 + 0.1 * rng.standard_normal(40)
-    b = a + 0.5                                   # b worse than a at every origin
+    b = a + 0.5  # b worse than a at every origin
     value, lo, hi, n = block_bootstrap_rms(a, t, 30.0)
     assert n == 40 and lo < value < hi
-    assert_allclose(value, np.sqrt(np.mean(a ** 2)), rtol=1e-12)
+    assert_allclose(value, np.sqrt(np.mean(a**2)), rtol=1e-12)
     p = paired_difference(a, b, t, 30.0)
-    assert p["ci_high"] < 0 and p["n"] == 40      # a better than b, beyond the interval
+    assert p["ci_high"] < 0 and p["n"] == 40  # a better than b, beyond the interval
     p = paired_difference(a, a + 0.01 * rng.standard_normal(40), t, 30.0)
-    assert p["ci_low"] < 0 < p["ci_high"]          # no difference
+    assert p["ci_low"] < 0 < p["ci_high"]  # no difference
     a[3] = np.nan
     assert block_bootstrap_rms(a, t, 30.0)[3] == 39
 
@@ -254,15 +294,19 @@ RANK_METHODS = ["raw", "offset", "rw", "gm"]
 def _rank_case(tmp_path, seed, tau):
     """400 Hz gyro, 10 Hz reference, 30 min, no still segment, Gauss-Markov drift."""
     from driftkf import simulation as sim
+
     path = tmp_path / f"gm_{seed}_{tau:g}.bin"
-    _simulated_log(path, seed=seed, duration=1800.0, fs=400.0,
-                   drift=[{"kind": "gauss_markov", "sigma": sim.bias_instability(300.0, "deg/h"),
-                           "tau": tau}])
+    _simulated_log(
+        path,
+        seed=seed,
+        duration=1800.0,
+        fs=400.0,
+        drift=[{"kind": "gauss_markov", "sigma": sim.bias_instability(300.0, "deg/h"), "tau": tau}],
+    )
     res = validate_log(path, horizons=[30], n_origins=30, methods=RANK_METHODS)
     path.unlink()
     value = {m: res.row(m, 30, "attitude_deg")["value"] for m in RANK_METHODS}
-    paired = {m: res.paired(m, "gm", 30, "attitude_deg", None) for m in RANK_METHODS
-              if m != "gm"}
+    paired = {m: res.paired(m, "gm", 30, "attitude_deg", None) for m in RANK_METHODS if m != "gm"}
     return value, paired
 
 
@@ -276,9 +320,12 @@ def test_true_model_ranks_first_at_30_s(tmp_path, tau):
     first = 0
     for seed in range(10):
         value, paired = _rank_case(tmp_path, seed, tau)
-        print(f"tau {tau:g} seed {seed}: " + ", ".join(f"{m} {v:.3f}" for m, v in value.items())
-              + " | m - gm: " + ", ".join(f"{m} [{p['ci_low']:+.3f}, {p['ci_high']:+.3f}]"
-                                          for m, p in paired.items()))
+        print(
+            f"tau {tau:g} seed {seed}: "
+            + ", ".join(f"{m} {v:.3f}" for m, v in value.items())
+            + " | m - gm: "
+            + ", ".join(f"{m} [{p['ci_low']:+.3f}, {p['ci_high']:+.3f}]" for m, p in paired.items())
+        )
         for base in ("raw", "offset"):
             assert paired[base]["ci_low"] > 0, (seed, base, paired[base])
         for m in ("raw", "offset", "rw"):
@@ -290,10 +337,11 @@ def test_true_model_ranks_first_at_30_s(tmp_path, tau):
 def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
     """The event filter (predicts merged between measurements) gives the state of
     driftkf.kalman.batch_filter run over every grid step up to each origin."""
-    from driftkf.correction._log_input import load_log_input
-    from driftkf.correction._validation import _Protocol, _causal_states
     from driftkf.correction._drift_filter import attitude_axis_filter, reference_slots
+    from driftkf.correction._log_input import load_log_input
+    from driftkf.correction._validation import _causal_states, _Protocol
     from driftkf.kalman import batch_filter
+
     demo = REPO / "logs" / "demo.bin"
     if not demo.exists():
         pytest.skip("logs/demo.bin not generated")
@@ -304,18 +352,46 @@ def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
     models, _ = proto.fit_models(imu, "gm")
     slots = imu.grid.slots[np.searchsorted(imu.times, proto.origins, side="right") - 1]
     for i, ch in enumerate(imu.channels):
-        plan, m, zs = attitude_axis_filter(imu.grid, imu.times, t_ref, z[:, i], float(r_att[i]),
-                                           ch, models[ch.axis], proto.segments)
-        x = _causal_states(m, reference_slots(imu.grid, imu.times, t_ref), z[:, i],
-                           imu.grid.slots[imu.still], ch.values[imu.still], slots)
-        ref = np.array([batch_filter(zs[:s + 1], F=m["F"], H=np.atleast_2d(m["Hm"]), Q=m["Q"],
-                                     R=m["R"], x0=m["x0"], P0=m["P0"], store="readout",
-                                     readout=m["readout"], steady_state=False).x_last
-                        for s in slots])
+        plan, m, zs = attitude_axis_filter(
+            imu.grid,
+            imu.times,
+            t_ref,
+            z[:, i],
+            float(r_att[i]),
+            ch,
+            models[ch.axis],
+            proto.segments,
+        )
+        x = _causal_states(
+            m,
+            reference_slots(imu.grid, imu.times, t_ref),
+            z[:, i],
+            imu.grid.slots[imu.still],
+            ch.values[imu.still],
+            slots,
+        )
+        ref = np.array(
+            [
+                batch_filter(
+                    zs[: s + 1],
+                    F=m["F"],
+                    H=np.atleast_2d(m["Hm"]),
+                    Q=m["Q"],
+                    R=m["R"],
+                    x0=m["x0"],
+                    P0=m["P0"],
+                    store="readout",
+                    readout=m["readout"],
+                    steady_state=False,
+                ).x_last
+                for s in slots
+            ]
+        )
         assert_allclose(x, ref, rtol=1e-9, atol=1e-12)
 
 
 # --------------------------------------------------- summary.json: out of sample only
+
 
 @pytest.fixture(scope="module")
 def demo_corrected(tmp_path_factory):
@@ -323,6 +399,7 @@ def demo_corrected(tmp_path_factory):
     if not demo.exists():
         pytest.skip("logs/demo.bin not generated")
     from driftkf.cli import main
+
     out = {}
     for name, extra in (("gm", []), ("auto", ["--fit", "auto"]), ("off", ["--no-validate"])):
         d = tmp_path_factory.mktemp(name) / "out"
@@ -348,8 +425,8 @@ def test_correct_headline_metrics_are_a_validation(demo_corrected):
     # one paired comparison per IMU, horizon and scored baseline (ekf: none in this log)
     comps = v["comparisons"]
     assert {(c["imu"], c["horizon_s"], c["baseline"]) for c in comps} == {
-        (imu, h, b) for imu in ("IMU[0]", "IMU[1]") for h in (10.0, 30.0)
-        for b in ("raw", "offset")}
+        (imu, h, b) for imu in ("IMU[0]", "IMU[1]") for h in (10.0, 30.0) for b in ("raw", "offset")
+    }
     for c in comps:
         assert c["n"] >= 10 and c["verdict"] in ("better", "worse", "no significant difference")
         assert c["ci_low"] <= c["difference"] <= c["ci_high"]
@@ -380,8 +457,13 @@ def test_fit_auto_is_never_worse_than_the_best_baseline(demo_corrected):
 
 def test_correct_reports_no_validation_with_the_reason(real_data, tmp_path, run_cli):
     """A telemetry log (2.4 Hz gyro) is corrected on its still segment; validation is null."""
-    code, out, err = run_cli("correct", real_data / "logs" / "bruno_20211202-132613.tlog",
-                             "-o", tmp_path / "o", "--no-plots")
+    code, out, err = run_cli(
+        "correct",
+        real_data / "logs" / "bruno_20211202-132613.tlog",
+        "-o",
+        tmp_path / "o",
+        "--no-plots",
+    )
     assert code == 0, err
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["metrics"]["validation"] is None
@@ -392,18 +474,22 @@ def test_correct_reports_no_validation_with_the_reason(real_data, tmp_path, run_
 
 # ------------------------------------------------------------------- every real log
 
+
 def test_every_real_log_reports_every_method_or_a_reason(real_data):
     from driftkf.correction._validation import VALIDATION_METHODS, VALIDATION_METRICS
-    logs = sorted(p for p in (real_data / "logs").iterdir()
-                  if p.suffix.lower() in (".bin", ".tlog"))
+
+    logs = sorted(
+        p for p in (real_data / "logs").iterdir() if p.suffix.lower() in (".bin", ".tlog")
+    )
     assert len(logs) >= 10
     scored_logs = 0
     for path in logs:
         res = validate_log(path, horizons=[10, 30], n_origins=6)
         keys = {(r["method"], r["horizon_s"], r["metric"]) for r in res.rows}
         metrics = [m for m in VALIDATION_METRICS if res.multi_imu or m != "inter_imu_rms"]
-        assert keys == {(m, h, k) for m in VALIDATION_METHODS for h in (10.0, 30.0)
-                        for k in metrics}, path.name
+        assert keys == {
+            (m, h, k) for m in VALIDATION_METHODS for h in (10.0, 30.0) for k in metrics
+        }, path.name
         for r in res.rows:
             assert (r["value"] is None) == bool(r.get("reason")), (path.name, r)
         if any(r["method"] == "raw" and r["value"] is not None for r in res.rows):
@@ -413,14 +499,14 @@ def test_every_real_log_reports_every_method_or_a_reason(real_data):
 
 
 def test_correct_without_still_segment_validates(real_data, tmp_path, run_cli):
-    code, out, err = run_cli("correct", real_data / "logs" / JOEY, "-o", tmp_path / "o",
-                             "--no-plots")
+    code, out, err = run_cli(
+        "correct", real_data / "logs" / JOEY, "-o", tmp_path / "o", "--no-plots"
+    )
     assert code == 0, err
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["still_segments"] == []
     v = s["metrics"]["validation"]
-    assert v is not None and {r["method"] for r in v["results"]} == {"gm", "raw", "offset",
-                                                                      "ekf"}
+    assert v is not None and {r["method"] for r in v["results"]} == {"gm", "raw", "offset", "ekf"}
     assert any(c["best_baseline"] for c in v["comparisons"])
     assert "deg/h" in s["drift_sentence"] and s["drift_sentence"] in out.replace("\n  ", " ")
 
@@ -435,6 +521,7 @@ def test_docs_worked_example_runs_verbatim(run_cli):
     if not (REPO / "logs" / "demo.bin").exists():
         pytest.skip("logs/demo.bin not generated")
     import os
+
     cwd = os.getcwd()
     os.chdir(REPO)
     try:
@@ -447,7 +534,7 @@ def test_docs_worked_example_runs_verbatim(run_cli):
         if line == "...":
             continue
         words = line.split()
-        match = [o for o in lines if o.split()[:len(words) - 5] == words[:len(words) - 5]]
+        match = [o for o in lines if o.split()[: len(words) - 5] == words[: len(words) - 5]]
         assert match, line
         got = match[0].split()
         assert len(got) == len(words), (line, match[0])
@@ -463,10 +550,15 @@ def test_auto_is_not_worse_than_the_best_baseline_on_flight_logs(real_data, name
     """Real flight logs without a still segment: auto, chosen on the data before the first
     origin, is never worse than the best of raw, offset, ekf beyond the paired interval."""
     from driftkf.correction._validation import compare_with_baselines
-    res = validate_log(real_data / "logs" / name, horizons=[10, 30], n_origins=30,
-                       methods=["auto", "raw", "offset", "ekf"])
+
+    res = validate_log(
+        real_data / "logs" / name,
+        horizons=[10, 30],
+        n_origins=30,
+        methods=["auto", "raw", "offset", "ekf"],
+    )
     best = [c for c in compare_with_baselines(res, "auto") if c["best_baseline"]]
-    assert len(best) == 4                                  # 2 IMUs x 2 horizons
+    assert len(best) == 4  # 2 IMUs x 2 horizons
     for c in best:
         assert c["n"] >= 10
         assert c["verdict"] != "worse", (c, res.chosen)

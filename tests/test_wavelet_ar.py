@@ -11,8 +11,16 @@ from driftkf import InputError, ModelError, WaveletARDrift, load_model, model_fr
 from driftkf.models import ar_ols, wavelet_parts
 
 WAVELETS = ["haar", "db3", "db8", "sym5", "coif2", "bior3.5"]
-MODES = ["symmetric", "periodization", "zero", "reflect", "periodic", "smooth", "constant",
-         "antisymmetric"]
+MODES = [
+    "symmetric",
+    "periodization",
+    "zero",
+    "reflect",
+    "periodic",
+    "smooth",
+    "constant",
+    "antisymmetric",
+]
 
 
 def drift(n=4000, seed=0):
@@ -36,7 +44,7 @@ def test_each_part_is_one_level_reconstructed_alone(wavelet):
     # equals waverec's for the periodization mode (other modes trim differently at each level)
     # away from the ends, where periodization wraps around and upcoef does not
     x = drift(2048, seed=5)
-    edge = pywt.Wavelet(wavelet).dec_len * 2 ** 4
+    edge = pywt.Wavelet(wavelet).dec_len * 2**4
     inner = slice(edge, -edge)
     coeffs = pywt.wavedec(x, wavelet, mode="periodization", level=4)
     parts = wavelet_parts(x, wavelet, 4, "periodization")
@@ -51,8 +59,9 @@ def test_stacked_series_decompose_like_single_ones():
     x = drift(1500, seed=7)
     stacked = wavelet_parts(np.stack([x, 2 * x[::-1]]), "db3", 4, "symmetric")
     assert_allclose(stacked[:, 0], wavelet_parts(x, "db3", 4, "symmetric"), rtol=1e-13, atol=1e-18)
-    assert_allclose(stacked[:, 1], wavelet_parts(2 * x[::-1], "db3", 4, "symmetric"),
-                    rtol=1e-13, atol=1e-18)
+    assert_allclose(
+        stacked[:, 1], wavelet_parts(2 * x[::-1], "db3", 4, "symmetric"), rtol=1e-13, atol=1e-18
+    )
 
 
 def test_ar_per_part_and_forecast_is_sum_of_part_forecasts():
@@ -81,7 +90,7 @@ def test_causal_forecast_ignores_samples_after_the_origin():
     f = m.forecast_origins(y, origins, 10)
     for o, fo in zip(origins, f):
         changed = y.copy()
-        changed[o + 1:] = np.random.default_rng(o).normal(0, 1, y.size - o - 1)
+        changed[o + 1 :] = np.random.default_rng(o).normal(0, 1, y.size - o - 1)
         assert_allclose(m.forecast_origins(changed, [o], 10)[0], fo, rtol=0, atol=0)
         assert_allclose(m.forecast(10, history=changed[: o + 1]), fo, rtol=1e-13)
         assert_allclose(m.forecast(10, history=changed, origin=o), fo, rtol=1e-13)
@@ -93,9 +102,13 @@ def test_whole_record_forecast_has_seen_the_future():
     m = WaveletARDrift(protocol="whole-record").fit(y[:2000], fs=1.0)
     o = 3000
     changed = y.copy()
-    changed[o + 1:] += 1e-3
-    assert not np.allclose(m.forecast(10, history=changed, origin=o),
-                           m.forecast(10, history=y, origin=o), rtol=1e-6, atol=0)
+    changed[o + 1 :] += 1e-3
+    assert not np.allclose(
+        m.forecast(10, history=changed, origin=o),
+        m.forecast(10, history=y, origin=o),
+        rtol=1e-6,
+        atol=0,
+    )
 
 
 @pytest.mark.parametrize("protocol", ["causal", "whole-record"])
@@ -153,7 +166,9 @@ def test_bad_input_raises_documented_errors():
 def test_explosive_part_gets_a_diffuse_start_not_an_error():
     from driftkf.models import DIFFUSE_FACTOR, arima_state_space
 
-    ss = arima_state_space([1.05], [], 0, 0.0, 2.0, 1.0, nonstationary="diffuse", variance_scale=3.0)
+    ss = arima_state_space(
+        [1.05], [], 0, 0.0, 2.0, 1.0, nonstationary="diffuse", variance_scale=3.0
+    )
     assert ss.P0[0, 0] == DIFFUSE_FACTOR * 3.0
     with pytest.raises(ModelError, match="not stationary"):
         arima_state_space([1.05], [], 0, 0.0, 2.0, 1.0)
@@ -164,7 +179,7 @@ def end_of_window_loop(y, window, wavelet="db3", level=4, mode="symmetric"):
     """Plain loop: decompose every window y[t-W+1 : t+1] with pywt and keep each part's last value."""
     out = []
     for t in range(window - 1, y.size):
-        w = y[t - window + 1: t + 1]
+        w = y[t - window + 1 : t + 1]
         coeffs = pywt.wavedec(w, wavelet, mode=mode, level=level)
         row = []
         for k in range(level + 1):
@@ -202,7 +217,7 @@ def test_causal_ar_is_fitted_on_end_of_window_parts(ar_order):
     total = np.zeros(6)
     for k in range(4):
         p = m.orders_[k]
-        hist = list(ref_o[k, ref_o.shape[1] - max(p, 1):] - m.means_[k])
+        hist = list(ref_o[k, ref_o.shape[1] - max(p, 1) :] - m.means_[k])
         for _ in range(6):
             hist.append(np.dot(m.ar_[k], hist[::-1][:p]) if p else 0.0)
         total += np.array(hist[-6:]) + m.means_[k]

@@ -11,8 +11,13 @@ import math
 
 import numpy as np
 
-__all__ = ["block_bootstrap_indices", "block_starts", "indices_from_starts", "default_block_length",
-           "percentile_interval"]
+__all__ = [
+    "block_bootstrap_indices",
+    "block_starts",
+    "indices_from_starts",
+    "default_block_length",
+    "percentile_interval",
+]
 
 
 def default_block_length(n, correlation_span=1):

@@ -11,8 +11,9 @@ def _finite_float(name, value, unit):
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number{' in ' + unit if unit else ''}, "
-                         f"got {value!r}") from None
+        raise InputError(
+            f"{name} must be a number{' in ' + unit if unit else ''}, got {value!r}"
+        ) from None
     return value
 
 

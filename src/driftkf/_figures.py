@@ -18,8 +18,15 @@ from __future__ import annotations
 import io
 import os
 
-__all__ = ["new_figure", "save_png", "png_bytes", "note_empty", "legend_drawn", "decimate",
-           "STILL_COLOR"]
+__all__ = [
+    "new_figure",
+    "save_png",
+    "png_bytes",
+    "note_empty",
+    "legend_drawn",
+    "decimate",
+    "STILL_COLOR",
+]
 
 #: Colour of shaded still segments.
 STILL_COLOR = "0.88"
@@ -55,8 +62,9 @@ def new_figure(nrows=1, ncols=1, *, width=9.0, row_height=3.0, sharex=False, tit
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, row_height * nrows + (0.5 if title else 0.2)),
-                 layout="constrained")
+    fig = Figure(
+        figsize=(width, row_height * nrows + (0.5 if title else 0.2)), layout="constrained"
+    )
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=sharex)
     if title:
@@ -79,8 +87,17 @@ def save_png(fig, path, *, dpi=90):
 
 def note_empty(ax, text):
     """Say in the panel why it is empty (instead of a blank or hidden panel)."""
-    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=8,
-            color="0.3", wrap=True)
+    ax.text(
+        0.5,
+        0.5,
+        text,
+        transform=ax.transAxes,
+        ha="center",
+        va="center",
+        fontsize=8,
+        color="0.3",
+        wrap=True,
+    )
 
 
 def legend_drawn(ax, **kwargs):

@@ -9,8 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["euler_to_quat", "quat_to_euler", "quat_conj_mul", "rotation_angle", "body_down",
-           "tilt_angle", "heading_difference"]
+__all__ = [
+    "euler_to_quat",
+    "quat_to_euler",
+    "quat_conj_mul",
+    "rotation_angle",
+    "body_down",
+    "tilt_angle",
+    "heading_difference",
+]
 
 
 def euler_to_quat(roll, pitch, yaw) -> np.ndarray:
@@ -18,10 +25,15 @@ def euler_to_quat(roll, pitch, yaw) -> np.ndarray:
     cr, sr = np.cos(np.asarray(roll) / 2), np.sin(np.asarray(roll) / 2)
     cp, sp = np.cos(np.asarray(pitch) / 2), np.sin(np.asarray(pitch) / 2)
     cy, sy = np.cos(np.asarray(yaw) / 2), np.sin(np.asarray(yaw) / 2)
-    return np.stack([cr * cp * cy + sr * sp * sy,
-                     sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy], axis=-1)
+    return np.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=-1,
+    )
 
 
 def quat_to_euler(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -43,10 +55,15 @@ def quat_conj_mul(a, b):
     """conj(a) * b for arrays of quaternions (w, x, y, z)."""
     aw, ax, ay, az = a[:, 0], -a[:, 1], -a[:, 2], -a[:, 3]
     bw, bx, by, bz = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
 
 
 def rotation_angle(a, b):
@@ -59,8 +76,9 @@ def body_down(q):
     """The body z axis in the navigation frame (NED) for attitudes ``q`` (w, x, y, z), (n, 3)."""
     q = np.atleast_2d(q)
     w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)],
-                    axis=-1)
+    return np.stack(
+        [2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)], axis=-1
+    )
 
 
 def tilt_angle(a, b):
@@ -68,8 +86,9 @@ def tilt_angle(a, b):
     whatever the heading."""
     da, db = body_down(a), body_down(b)
     c = np.sum(da * db, axis=1) / (np.linalg.norm(da, axis=1) * np.linalg.norm(db, axis=1))
-    s = np.linalg.norm(np.cross(da, db), axis=1) / (np.linalg.norm(da, axis=1)
-                                                    * np.linalg.norm(db, axis=1))
+    s = np.linalg.norm(np.cross(da, db), axis=1) / (
+        np.linalg.norm(da, axis=1) * np.linalg.norm(db, axis=1)
+    )
     return np.arctan2(s, c)
 
 

@@ -43,9 +43,18 @@ try:  # advisory locks tell a live temporary from a dead run's (POSIX)
 except ImportError:  # pragma: no cover - Windows: an open file cannot be removed anyway
     fcntl = None
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path", "atomic_dir", "json_ready",
-           "check_output", "refuse_input_overlap", "remove_stale_temporaries",
-           "MANIFEST_NAME", "MANIFEST_FORMAT"]
+__all__ = [
+    "atomic_write_text",
+    "atomic_write_bytes",
+    "atomic_path",
+    "atomic_dir",
+    "json_ready",
+    "check_output",
+    "refuse_input_overlap",
+    "remove_stale_temporaries",
+    "MANIFEST_NAME",
+    "MANIFEST_FORMAT",
+]
 
 #: driftkf's marker in every output folder it writes: the files it wrote and their sizes.
 MANIFEST_NAME = ".driftkf-manifest.json"
@@ -63,6 +72,7 @@ def _umask():
 
 
 # ------------------------------------------------------------------------------- the checks
+
 
 def _same(a, b):
     """True when the paths ``a`` and ``b`` name the same file (links, ``..``, hard links)."""
@@ -113,11 +123,15 @@ def refuse_input_overlap(path, inputs=()):
             continue
         inp = os.fspath(inp)
         if _same(path, inp):
-            raise UnsafeOutputError(f"output {path} is the input {inp}; refusing to overwrite "
-                                    "an input (even with --force)")
+            raise UnsafeOutputError(
+                f"output {path} is the input {inp}; refusing to overwrite "
+                "an input (even with --force)"
+            )
         if _inside(inp, path):
-            raise UnsafeOutputError(f"output {path} contains the input {inp}; refusing to "
-                                    "replace a folder holding an input (even with --force)")
+            raise UnsafeOutputError(
+                f"output {path} contains the input {inp}; refusing to "
+                "replace a folder holding an input (even with --force)"
+            )
     _check_parent(path)
 
 
@@ -130,16 +144,21 @@ def _read_manifest(folder):
         with open(os.path.join(folder, MANIFEST_NAME), encoding="utf-8") as fh:
             manifest = json.load(fh)
     except FileNotFoundError:
-        return (f"has no driftkf manifest ({MANIFEST_NAME}), so driftkf did not write it "
-                "(or an older driftkf did)")
+        return (
+            f"has no driftkf manifest ({MANIFEST_NAME}), so driftkf did not write it "
+            "(or an older driftkf did)"
+        )
     except (OSError, ValueError, RecursionError):
         manifest = None
     damaged = f"has a damaged driftkf manifest ({MANIFEST_NAME})"
     if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
         return damaged
     files, folders = manifest.get("files"), manifest.get("folders", [])
-    if not isinstance(files, dict) or not isinstance(folders, list) \
-            or not all(isinstance(f, str) for f in folders):
+    if (
+        not isinstance(files, dict)
+        or not isinstance(folders, list)
+        or not all(isinstance(f, str) for f in folders)
+    ):
         return damaged
     return files, set(folders)
 
@@ -168,8 +187,10 @@ def _manifest_problem(folder):
             elif rel not in files:
                 return f"holds {rel}, which driftkf did not write"
             elif files[rel] != st.st_size:
-                return (f"holds {rel}, changed since driftkf wrote it ({st.st_size} bytes, "
-                        f"{files[rel]} in the manifest)")
+                return (
+                    f"holds {rel}, changed since driftkf wrote it ({st.st_size} bytes, "
+                    f"{files[rel]} in the manifest)"
+                )
     return None
 
 
@@ -217,18 +238,21 @@ def check_output(path, *, inputs=(), force=False, folder=False):
     is_dir = os.path.isdir(path) and not os.path.islink(path)
     if folder:
         if not is_dir:
-            raise UnsafeOutputError(f"{path} is not a folder; --force replaces only an output "
-                                    "folder driftkf wrote")
+            raise UnsafeOutputError(
+                f"{path} is not a folder; --force replaces only an output folder driftkf wrote"
+            )
         problem = _manifest_problem(path)
         if problem:
-            raise UnsafeOutputError(f"--force refused: {path} {problem}; remove it yourself if "
-                                    "nothing in it is needed")
+            raise UnsafeOutputError(
+                f"--force refused: {path} {problem}; remove it yourself if nothing in it is needed"
+            )
     elif is_dir:
         raise UnsafeOutputError(f"{path} is a folder; --force does not replace a folder by a file")
     return path
 
 
 # ------------------------------------------------------------------------ leftovers, locks
+
 
 def _lock(fd):
     """Hold an advisory lock on ``fd`` while the temporary is being written."""
@@ -282,6 +306,7 @@ def remove_stale_temporaries(path):
 
 # -------------------------------------------------------------------------------- writers
 
+
 @contextlib.contextmanager
 def atomic_path(path, *, force=False, inputs=()):
     """Yield a temporary file name beside ``path``; rename it to ``path`` on success.
@@ -308,9 +333,8 @@ def atomic_path(path, *, force=False, inputs=()):
 
 
 def atomic_write_bytes(path, data, *, force=False, inputs=()):
-    with atomic_path(path, force=force, inputs=inputs) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
+    with atomic_path(path, force=force, inputs=inputs) as tmp, open(tmp, "wb") as fh:
+        fh.write(data)
 
 
 def atomic_write_text(path, text, *, force=False, inputs=()):
@@ -329,11 +353,14 @@ def _write_manifest(folder):
             if rel != MANIFEST_NAME and not os.path.islink(full):
                 files[rel] = os.lstat(full).st_size
     # no time stamp: the same outputs give the same manifest bytes
-    manifest = {"format": MANIFEST_FORMAT, "version": MANIFEST_VERSION,
-                "written_by": f"driftkf {__version__}",
-                "note": "driftkf --force replaces this folder only while it holds exactly "
-                        "these files",
-                "files": dict(sorted(files.items())), "folders": sorted(folders)}
+    manifest = {
+        "format": MANIFEST_FORMAT,
+        "version": MANIFEST_VERSION,
+        "written_by": f"driftkf {__version__}",
+        "note": "driftkf --force replaces this folder only while it holds exactly these files",
+        "files": dict(sorted(files.items())),
+        "folders": sorted(folders),
+    }
     with open(os.path.join(folder, MANIFEST_NAME), "w", encoding="utf-8") as fh:
         json.dump(manifest, fh, indent=1)
         fh.write("\n")

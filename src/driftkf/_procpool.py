@@ -102,6 +102,7 @@ class Interrupted(KeyboardInterrupt):
 
 # ------------------------------------------------------------------- worker side
 
+
 def _kill_me_with_parent():
     """Linux: ask the kernel for SIGKILL when the parent (thread) dies; elsewhere nothing."""
     if sys.platform.startswith("linux"):
@@ -179,6 +180,7 @@ def _worker_main(task, conn, lifeline, parent_pid):
 
 # ------------------------------------------------------------------- parent side
 
+
 class _Worker:
     __slots__ = ("proc", "conn", "lifeline", "task", "ready")
 
@@ -192,8 +194,12 @@ def _start_worker(ctx, task, pool):
     """Start one worker and add it to ``pool``."""
     conn, child_conn = ctx.Pipe(duplex=True)
     life_r, life_w = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_worker_main, args=(task, child_conn, life_r, os.getpid()),
-                       name="driftkf-worker", daemon=True)
+    proc = ctx.Process(
+        target=_worker_main,
+        args=(task, child_conn, life_r, os.getpid()),
+        name="driftkf-worker",
+        daemon=True,
+    )
     # SIGINT ignored while the child is started: an ignored signal stays ignored across
     # exec, and Python keeps it so, so a Ctrl-C during the worker's interpreter start-up
     # (a second or more, before _worker_main runs) does not print a KeyboardInterrupt
@@ -338,9 +344,11 @@ def run_tasks(task, jobs, workers, *, resubmit=1, on_finish=None, grace=2.0):
         if o.attempts <= resubmit:
             pending.appendleft(i)
         else:
-            o.lost = (f"the worker process died under it {o.attempts} times "
-                      f"({', '.join(o.deaths)}); it was resubmitted {resubmit} time"
-                      f"{'s' if resubmit != 1 else ''}, not again")
+            o.lost = (
+                f"the worker process died under it {o.attempts} times "
+                f"({', '.join(o.deaths)}); it was resubmitted {resubmit} time"
+                f"{'s' if resubmit != 1 else ''}, not again"
+            )
             finish(i)
 
     def busy():
@@ -357,12 +365,12 @@ def run_tasks(task, jobs, workers, *, resubmit=1, on_finish=None, grace=2.0):
             reap()
             if start_failures >= _MAX_START_FAILURES:
                 for i in pending:
-                    outcomes[i].lost = (f"worker processes end as they start "
-                                        f"({start_failures} in a row)")
+                    outcomes[i].lost = (
+                        f"worker processes end as they start ({start_failures} in a row)"
+                    )
                     finish(i)
                 pending.clear()  # and wait for the tasks still running, if any
-            while len(pool) < min(workers, sum(w.task is not None for w in pool)
-                                  + len(pending)):
+            while len(pool) < min(workers, sum(w.task is not None for w in pool) + len(pending)):
                 _start_worker(ctx, task, pool)
             for w in pool:
                 if w.task is None and pending and w.proc.is_alive():

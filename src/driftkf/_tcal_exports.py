@@ -38,8 +38,16 @@ import numpy as np
 from ._errors import InputError
 from .models._thermal import TEMPCAL_REF_DEGC, ThermalDrift
 
-__all__ = ["TCAL_FORMATS", "to_ardupilot_tcal", "to_px4_tc", "parse_ardupilot_tcal",
-           "parse_px4_tc", "ardupilot_tcal_offset", "px4_tc_offset", "export_thermal"]
+__all__ = [
+    "TCAL_FORMATS",
+    "to_ardupilot_tcal",
+    "to_px4_tc",
+    "parse_ardupilot_tcal",
+    "parse_px4_tc",
+    "ardupilot_tcal_offset",
+    "px4_tc_offset",
+    "export_thermal",
+]
 
 TCAL_FORMATS = ("ardupilot-tcal", "px4-tc")
 #: tempcal_IMU.py's SCALE_FACTOR.
@@ -65,17 +73,21 @@ def _range(m):
     """Fitted range rounded inwards to 0.1 degC."""
     lo, hi = math.ceil(m.t_min_ * 10 - 1e-9) / 10, math.floor(m.t_max_ * 10 + 1e-9) / 10
     if hi <= lo:
-        raise InputError(f"the fitted range {m.t_min_:.2f}..{m.t_max_:.2f} degC is narrower "
-                         f"than 0.1 degC: nothing to export")
+        raise InputError(
+            f"the fitted range {m.t_min_:.2f}..{m.t_max_:.2f} degC is narrower "
+            f"than 0.1 degC: nothing to export"
+        )
     return lo, hi
 
 
 def _header(models, what):
     lines = [f"# driftkf thermal gyro calibration: {what}"]
     for k, m in models.items():
-        lines.append(f"# IMU {k}: method {m.method}, order {m.order_.tolist()}, fitted "
-                     f"{m.t_min_:.2f}..{m.t_max_:.2f} degC"
-                     + ("  (held-out evidence declined the thermal term)" if m.is_constant else ""))
+        lines.append(
+            f"# IMU {k}: method {m.method}, order {m.order_.tolist()}, fitted "
+            f"{m.t_min_:.2f}..{m.t_max_:.2f} degC"
+            + ("  (held-out evidence declined the thermal term)" if m.is_constant else "")
+        )
     return lines
 
 
@@ -83,16 +95,24 @@ def to_ardupilot_tcal(models):
     """ArduPilot ``.parm`` text of ``{instance: ThermalDrift}``."""
     models = _check(models)
     lines = _header(models, "ArduPilot INS_TCALn_* (tempcal_IMU.py convention, 35 degC reference)")
-    lines.append("# The constant part is left to INS_GYROFFS / INS_GYRn_CALTEMP (measured at boot).")
+    lines.append(
+        "# The constant part is left to INS_GYROFFS / INS_GYRn_CALTEMP (measured at boot)."
+    )
     for k, m in models.items():
         a = m.coefficients_about(TEMPCAL_REF_DEGC)
         lo, hi = _range(m)
         n = k + 1
         offs = "INS_GYROFFS" if k == 0 else f"INS_GYR{n}OFFS"
         c35 = m.predict([TEMPCAL_REF_DEGC])[0]
-        lines.append(f"# IMU {k}: c(35 degC) = {c35[0]:.6g} {c35[1]:.6g} {c35[2]:.6g} rad/s "
-                     f"(what {offs}_X/Y/Z measure at 35 degC)")
-        lines += [f"INS_TCAL{n}_ENABLE 1", f"INS_TCAL{n}_TMIN {lo:.1f}", f"INS_TCAL{n}_TMAX {hi:.1f}"]
+        lines.append(
+            f"# IMU {k}: c(35 degC) = {c35[0]:.6g} {c35[1]:.6g} {c35[2]:.6g} rad/s "
+            f"(what {offs}_X/Y/Z measure at 35 degC)"
+        )
+        lines += [
+            f"INS_TCAL{n}_ENABLE 1",
+            f"INS_TCAL{n}_TMIN {lo:.1f}",
+            f"INS_TCAL{n}_TMAX {hi:.1f}",
+        ]
         for p in (1, 2, 3):
             for j, ax in enumerate(_AXES):
                 lines.append(f"INS_TCAL{n}_GYR{p}_{ax} {a[j, p] * ARDUPILOT_TCAL_SCALE:.9f}")
@@ -108,8 +128,11 @@ def to_px4_tc(models):
     for k, m in models.items():
         lo, hi = _range(m)
         a = m.coefficients_about(m.t_ref_)
-        lines += [f"param set TC_G{k}_TREF {m.t_ref_:.9g}", f"param set TC_G{k}_TMIN {lo:.1f}",
-                  f"param set TC_G{k}_TMAX {hi:.1f}"]
+        lines += [
+            f"param set TC_G{k}_TREF {m.t_ref_:.9g}",
+            f"param set TC_G{k}_TMIN {lo:.1f}",
+            f"param set TC_G{k}_TMAX {hi:.1f}",
+        ]
         for p in (3, 2, 1, 0):
             for j in range(3):
                 lines.append(f"param set TC_G{k}_X{p}_{j} {a[j, p]:.12g}")
@@ -143,8 +166,12 @@ def parse_ardupilot_tcal(text):
         pre = f"INS_TCAL{n}_"
         try:
             gyr = np.array([[p[f"{pre}GYR{o}_{ax}"] for ax in _AXES] for o in (1, 2, 3)])
-            out[n - 1] = {"enable": p[pre + "ENABLE"], "tmin": p[pre + "TMIN"],
-                          "tmax": p[pre + "TMAX"], "gyr": gyr / ARDUPILOT_TCAL_SCALE}
+            out[n - 1] = {
+                "enable": p[pre + "ENABLE"],
+                "tmin": p[pre + "TMIN"],
+                "tmax": p[pre + "TMAX"],
+                "gyr": gyr / ARDUPILOT_TCAL_SCALE,
+            }
         except KeyError as exc:
             raise InputError(f"INS_TCAL{n}: missing parameter {exc}") from None
     if not out:
@@ -158,11 +185,20 @@ def ardupilot_tcal_offset(params, temperature, cal_temp, gyro_offset):
     ``gyro_offset`` (3,) is INS_GYROFFS measured at ``cal_temp``; the
     temperature part is ``p(T_c - 35) - p(CAL_c - 35)``, both clipped to TMIN..TMAX.
     """
-    T = np.clip(np.asarray(temperature, dtype=np.float64).reshape(-1),
-                params["tmin"], params["tmax"])
+    T = np.clip(
+        np.asarray(temperature, dtype=np.float64).reshape(-1), params["tmin"], params["tmax"]
+    )
     cal = float(np.clip(cal_temp, params["tmin"], params["tmax"]))
-    poly = lambda x: np.vander(np.atleast_1d(x - TEMPCAL_REF_DEGC), 4,  # noqa: E731
-                               increasing=True)[:, 1:] @ params["gyr"]
+    poly = (
+        lambda x: (
+            np.vander(
+                np.atleast_1d(x - TEMPCAL_REF_DEGC),
+                4,  # noqa: E731
+                increasing=True,
+            )[:, 1:]
+            @ params["gyr"]
+        )
+    )
     if params["enable"] != 1:
         return np.broadcast_to(np.asarray(gyro_offset, dtype=np.float64), (T.size, 3)).copy()
     return np.asarray(gyro_offset, dtype=np.float64) + poly(T) - poly(cal)
@@ -176,8 +212,13 @@ def parse_px4_tc(text):
         pre = f"TC_G{i}_"
         try:
             X = np.array([[p[f"{pre}X{o}_{j}"] for j in range(3)] for o in range(4)])
-            out[i] = {"tref": p[pre + "TREF"], "tmin": p[pre + "TMIN"], "tmax": p[pre + "TMAX"],
-                      "X": X, "enable": p.get("TC_G_ENABLE", 0.0)}
+            out[i] = {
+                "tref": p[pre + "TREF"],
+                "tmin": p[pre + "TMIN"],
+                "tmax": p[pre + "TMAX"],
+                "X": X,
+                "enable": p.get("TC_G_ENABLE", 0.0),
+            }
         except KeyError as exc:
             raise InputError(f"TC_G{i}: missing parameter {exc}") from None
     if not out:
@@ -187,6 +228,7 @@ def parse_px4_tc(text):
 
 def px4_tc_offset(params, temperature):
     """PX4's offset (n, 3) rad/s: ``X0 + X1 dT + X2 dT^2 + X3 dT^3``, ``dT = clip(T) - TREF``."""
-    T = np.clip(np.asarray(temperature, dtype=np.float64).reshape(-1),
-                params["tmin"], params["tmax"])
+    T = np.clip(
+        np.asarray(temperature, dtype=np.float64).reshape(-1), params["tmin"], params["tmax"]
+    )
     return np.vander(T - params["tref"], 4, increasing=True) @ params["X"]

@@ -18,10 +18,20 @@ RATE_UNITS = {
 }
 
 _ALIASES = {
-    "rad/sec": "rad/s", "rads": "rad/s", "rad_s": "rad/s", "rps": "rad/s",
-    "mrad/sec": "mrad/s", "mrad_s": "mrad/s",
-    "deg/sec": "deg/s", "dps": "deg/s", "deg_s": "deg/s", "°/s": "deg/s",
-    "deg/hr": "deg/h", "deg_h": "deg/h", "dph": "deg/h", "°/h": "deg/h",
+    "rad/sec": "rad/s",
+    "rads": "rad/s",
+    "rad_s": "rad/s",
+    "rps": "rad/s",
+    "mrad/sec": "mrad/s",
+    "mrad_s": "mrad/s",
+    "deg/sec": "deg/s",
+    "dps": "deg/s",
+    "deg_s": "deg/s",
+    "°/s": "deg/s",
+    "deg/hr": "deg/h",
+    "deg_h": "deg/h",
+    "dph": "deg/h",
+    "°/h": "deg/h",
 }
 
 
@@ -30,9 +40,7 @@ def normalise_rate_unit(unit):
     key = str(unit).strip().lower()
     key = _ALIASES.get(key, key)
     if key not in RATE_UNITS:
-        raise InputError(
-            f"unknown angular-rate unit {unit!r}; use one of {', '.join(RATE_UNITS)}"
-        )
+        raise InputError(f"unknown angular-rate unit {unit!r}; use one of {', '.join(RATE_UNITS)}")
     return key
 
 

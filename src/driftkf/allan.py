@@ -33,9 +33,18 @@ from ._figures import legend_drawn, new_figure, note_empty, save_png
 from ._units import to_rad_s
 from .series import check_fs, check_series
 
-__all__ = ["AllanVariance", "WaveletVariance", "NoiseCoefficient", "NoiseCoefficients",
-           "allan_variance", "wavelet_variance", "noise_coefficients", "plot_allan",
-           "haar_modwt_coefficients", "biweight_tuning_constant"]
+__all__ = [
+    "AllanVariance",
+    "WaveletVariance",
+    "NoiseCoefficient",
+    "NoiseCoefficients",
+    "allan_variance",
+    "wavelet_variance",
+    "noise_coefficients",
+    "plot_allan",
+    "haar_modwt_coefficients",
+    "biweight_tuning_constant",
+]
 
 #: Largest number of (series sample x cluster time) products ``taus="all"`` accepts.
 _ALL_TAUS_WORK_LIMIT = 2e9
@@ -67,7 +76,7 @@ def _cumsum0(y):
 
 
 def _sum_sq_second_diff_py(x, m, count):
-    d = x[2 * m:2 * m + count] - 2.0 * x[m:m + count] + x[:count]
+    d = x[2 * m : 2 * m + count] - 2.0 * x[m : m + count] + x[:count]
     return float(np.dot(d, d))
 
 
@@ -109,7 +118,8 @@ def _cluster_sizes(taus, n, fs, *, min_pairs):
             if n * m_max > _ALL_TAUS_WORK_LIMIT:
                 raise InputError(
                     f"taus='all' on {n} samples means {m_max} cluster times of O(n) work each; "
-                    "use taus='octave' or give the cluster times you need")
+                    "use taus='octave' or give the cluster times you need"
+                )
             return np.arange(1, m_max + 1, dtype=np.int64)
         raise InputError(f"taus must be 'octave', 'all' or an array of seconds, got {taus!r}")
     t = np.atleast_1d(np.asarray(taus, dtype=np.float64))
@@ -120,8 +130,9 @@ def _cluster_sizes(taus, n, fs, *, min_pairs):
         raise InputError(f"every tau must be a whole number of sample periods 1/fs = {1 / fs:g} s")
     m = m.astype(np.int64)
     if np.any(m > m_max):
-        raise InputError(f"tau = {m.max() / fs:g} s is too long for {n} samples "
-                         f"(longest: {m_max / fs:g} s)")
+        raise InputError(
+            f"tau = {m.max() / fs:g} s is too long for {n} samples (longest: {m_max / fs:g} s)"
+        )
     return np.unique(m)
 
 
@@ -175,12 +186,22 @@ class AllanVariance:
         return np.sqrt(self.avar)
 
     def to_dict(self):
-        return {"taus_s": self.taus.tolist(), "m": self.m.tolist(), "avar": self.avar.tolist(),
-                "adev": self.adev.tolist(), "n_terms": self.n_terms.tolist(),
-                "edf": self.edf.tolist(), "ci_low": self.ci_low.tolist(),
-                "ci_high": self.ci_high.tolist(), "noise": list(self.noise), "fs_hz": self.fs,
-                "n": self.n, "convention": self.convention, "alpha": self.alpha,
-                "units": "(rad/s)^2"}
+        return {
+            "taus_s": self.taus.tolist(),
+            "m": self.m.tolist(),
+            "avar": self.avar.tolist(),
+            "adev": self.adev.tolist(),
+            "n_terms": self.n_terms.tolist(),
+            "edf": self.edf.tolist(),
+            "ci_low": self.ci_low.tolist(),
+            "ci_high": self.ci_high.tolist(),
+            "noise": list(self.noise),
+            "fs_hz": self.fs,
+            "n": self.n,
+            "convention": self.convention,
+            "alpha": self.alpha,
+            "units": "(rad/s)^2",
+        }
 
 
 def _edf_overlapping_avar(noise, n_phase, m):
@@ -222,8 +243,16 @@ def _chi2_interval(var, edf, alpha):
     return lo, hi
 
 
-def allan_variance(y, fs, *, taus="octave", units="rad/s", convention="standard",
-                   noise="auto", alpha=0.3173105078629141):
+def allan_variance(
+    y,
+    fs,
+    *,
+    taus="octave",
+    units="rad/s",
+    convention="standard",
+    noise="auto",
+    alpha=0.3173105078629141,
+):
     r"""Maximal-overlap Allan variance of a rate series.
 
     With the integrated rate :math:`x_k = \sum_{i<k} y_i` (k = 0..N) and the
@@ -317,8 +346,9 @@ def allan_variance(y, fs, *, taus="octave", units="rad/s", convention="standard"
     noises = _noise_from_slopes(taus_s, avar) if noise == "auto" else [noise] * m.size
     edf = np.array([_edf_overlapping_avar(nz, n + 1, mi) for nz, mi in zip(noises, m)])
     lo, hi = _chi2_interval(avar, edf, alpha)
-    return AllanVariance(taus_s, m, avar, n_terms, edf, lo, hi, noises, fs, n, convention,
-                         float(alpha))
+    return AllanVariance(
+        taus_s, m, avar, n_terms, edf, lo, hi, noises, fs, n, convention, float(alpha)
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -338,7 +368,7 @@ def haar_modwt_coefficients(y, level):
     """
     L = 2 ** int(level)
     h = L // 2
-    if L > y.size:
+    if y.size < L:
         raise InputError(f"Haar level {level} needs {L} samples; the series has {y.size}")
     c = _cumsum0(np.asarray(y, dtype=np.float64))
     return ((c[L:] - c[h:-h]) - (c[h:-h] - c[:-L])) / L
@@ -346,8 +376,9 @@ def haar_modwt_coefficients(y, level):
 
 def _biweight_a(c):
     """E[psi_c(Z)^2] for Z ~ N(0, 1) and psi_c(z) = z (1 - z^2/c^2)^2 on |z| <= c."""
-    return scipy.integrate.quad(lambda z: (z * (1 - z * z / (c * c)) ** 2) ** 2
-                                * scipy.stats.norm.pdf(z), -c, c)[0]
+    return scipy.integrate.quad(
+        lambda z: (z * (1 - z * z / (c * c)) ** 2) ** 2 * scipy.stats.norm.pdf(z), -c, c
+    )[0]
 
 
 def _biweight_efficiency(c):
@@ -363,7 +394,7 @@ def _biweight_efficiency(c):
     a = scipy.integrate.quad(lambda z: psi2(z) * pdf(z), -c, c)[0]
     e_chi2 = scipy.integrate.quad(lambda z: psi2(z) ** 2 * pdf(z), -c, c)[0] - a * a
     e_zchi = scipy.integrate.quad(lambda z: (z * z - 1) * psi2(z) * pdf(z), -c, c)[0]
-    return 0.5 * e_zchi ** 2 / e_chi2
+    return 0.5 * e_zchi**2 / e_chi2
 
 
 _TUNING_CACHE = {}
@@ -376,7 +407,8 @@ def biweight_tuning_constant(eff):
     key = round(float(eff), 12)
     if key not in _TUNING_CACHE:
         _TUNING_CACHE[key] = scipy.optimize.brentq(
-            lambda c: _biweight_efficiency(c) - eff, 0.5, 50.0, xtol=1e-12)
+            lambda c: _biweight_efficiency(c) - eff, 0.5, 50.0, xtol=1e-12
+        )
     return _TUNING_CACHE[key]
 
 
@@ -434,8 +466,9 @@ def _robust_scale2(w, c, a):
         if g(lo) > 0:
             return v0 * scipy.optimize.brentq(g, lo, hi, xtol=1e-14, rtol=1e-12)
         hi, lo = lo, lo / 2.0
-    peak = scipy.optimize.minimize_scalar(lambda s_: -g(math.exp(s_)), bounds=(-60.0, 0.0),
-                                          method="bounded", options={"xatol": 1e-10})
+    peak = scipy.optimize.minimize_scalar(
+        lambda s_: -g(math.exp(s_)), bounds=(-60.0, 0.0), method="bounded", options={"xatol": 1e-10}
+    )
     return v0 * math.exp(peak.x)
 
 
@@ -482,7 +515,7 @@ class WaveletVariance:
     @property
     def scales_samples(self):
         """Filter widths 2^j in samples."""
-        return 2.0 ** self.levels
+        return 2.0**self.levels
 
     @property
     def sd(self):
@@ -490,11 +523,21 @@ class WaveletVariance:
         return (self.ci_high - self.ci_low) / (2.0 * scipy.stats.norm.ppf(1 - self.alpha / 2))
 
     def to_dict(self):
-        return {"levels": self.levels.tolist(), "scales_s": self.scales.tolist(),
-                "variance": self.variance.tolist(), "ci_low": self.ci_low.tolist(),
-                "ci_high": self.ci_high.tolist(), "edf": self.edf.tolist(),
-                "n_coef": self.n_coef.tolist(), "robust": self.robust, "eff": self.eff,
-                "fs_hz": self.fs, "n": self.n, "alpha": self.alpha, "units": "(rad/s)^2"}
+        return {
+            "levels": self.levels.tolist(),
+            "scales_s": self.scales.tolist(),
+            "variance": self.variance.tolist(),
+            "ci_low": self.ci_low.tolist(),
+            "ci_high": self.ci_high.tolist(),
+            "edf": self.edf.tolist(),
+            "n_coef": self.n_coef.tolist(),
+            "robust": self.robust,
+            "eff": self.eff,
+            "fs_hz": self.fs,
+            "n": self.n,
+            "alpha": self.alpha,
+            "units": "(rad/s)^2",
+        }
 
 
 def wavelet_variance(y, fs, *, levels=None, units="rad/s", robust=False, eff=0.6, alpha=0.05):
@@ -563,8 +606,9 @@ def wavelet_variance(y, fs, *, levels=None, units="rad/s", robust=False, eff=0.6
     if levels is None:
         levels = max(j_max - 1, 1)
     if isinstance(levels, bool) or int(levels) != levels or not 1 <= levels <= j_max:
-        raise InputError(f"levels must be an integer from 1 to {j_max} for {n} samples, "
-                         f"got {levels!r}")
+        raise InputError(
+            f"levels must be an integer from 1 to {j_max} for {n} samples, got {levels!r}"
+        )
     js = np.arange(1, int(levels) + 1)
     if robust:
         c = biweight_tuning_constant(eff)
@@ -584,7 +628,7 @@ def wavelet_variance(y, fs, *, levels=None, units="rad/s", robust=False, eff=0.6
             var[i] = _robust_scale2(w, c, a)
         else:
             var[i] = var_classical[i]
-    edf = np.maximum(n_coef / 2.0 ** js, 1.0)
+    edf = np.maximum(n_coef / 2.0**js, 1.0)
     lo_c, hi_c = _chi2_interval(var_classical, edf, alpha)
     if robust:
         k = math.sqrt(1.0 / eff)
@@ -595,8 +639,20 @@ def wavelet_variance(y, fs, *, levels=None, units="rad/s", robust=False, eff=0.6
         lo = np.where(lo > 0, lo, var / 2.0)
     else:
         lo, hi = lo_c, hi_c
-    return WaveletVariance(js, 2.0 ** js / fs, var, lo, hi, edf, n_coef, bool(robust),
-                           float(eff) if robust else None, fs, n, float(alpha))
+    return WaveletVariance(
+        js,
+        2.0**js / fs,
+        var,
+        lo,
+        hi,
+        edf,
+        n_coef,
+        bool(robust),
+        float(eff) if robust else None,
+        fs,
+        n,
+        float(alpha),
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -607,12 +663,19 @@ def wavelet_variance(y, fs, *, levels=None, units="rad/s", robust=False, eff=0.6
 #   B: sigma = sqrt(2 ln 2 / pi) B    K: sigma = K sqrt(tau / 3)      R: sigma = R tau / sqrt(2)
 _TERMS = {
     "Q": (-1.0, lambda tau: math.sqrt(3.0) / tau, "rad", "quantisation noise"),
-    "N": (-0.5, lambda tau: 1.0 / math.sqrt(tau), "rad/sqrt(s)  (= rad/s/sqrt(Hz))",
-          "angle random walk"),
-    "B": (0.0, lambda tau: math.sqrt(2.0 * math.log(2.0) / math.pi), "rad/s",
-          "bias instability"),
-    "K": (0.5, lambda tau: math.sqrt(tau / 3.0), "rad/s/sqrt(s)  (= rad/s^2/sqrt(Hz))",
-          "rate random walk"),
+    "N": (
+        -0.5,
+        lambda tau: 1.0 / math.sqrt(tau),
+        "rad/sqrt(s)  (= rad/s/sqrt(Hz))",
+        "angle random walk",
+    ),
+    "B": (0.0, lambda tau: math.sqrt(2.0 * math.log(2.0) / math.pi), "rad/s", "bias instability"),
+    "K": (
+        0.5,
+        lambda tau: math.sqrt(tau / 3.0),
+        "rad/s/sqrt(s)  (= rad/s^2/sqrt(Hz))",
+        "rate random walk",
+    ),
     "R": (1.0, lambda tau: tau / math.sqrt(2.0), "rad/s^2", "rate ramp"),
 }
 
@@ -686,15 +749,29 @@ class NoiseCoefficients:
         return self.terms[name]
 
     def to_dict(self):
-        return {"method": self.method, "level": self.level,
-                "terms": {k: {"value": t.value, "ci_low": t.ci_low, "ci_high": t.ci_high,
-                              "edf": t.edf, "resolved": t.resolved, "upper_bound": t.upper_bound,
-                              "units": t.units, "description": t.description, "slope": t.slope,
-                              "slope_fit": t.slope_fit,
-                              "slope_ci": list(t.slope_ci) if t.slope_ci else None,
-                              "tau_range_s": list(t.tau_range) if t.tau_range else None,
-                              "n_points": t.n_points, "note": t.note}
-                          for k, t in self.terms.items()}}
+        return {
+            "method": self.method,
+            "level": self.level,
+            "terms": {
+                k: {
+                    "value": t.value,
+                    "ci_low": t.ci_low,
+                    "ci_high": t.ci_high,
+                    "edf": t.edf,
+                    "resolved": t.resolved,
+                    "upper_bound": t.upper_bound,
+                    "units": t.units,
+                    "description": t.description,
+                    "slope": t.slope,
+                    "slope_fit": t.slope_fit,
+                    "slope_ci": list(t.slope_ci) if t.slope_ci else None,
+                    "tau_range_s": list(t.tau_range) if t.tau_range else None,
+                    "n_points": t.n_points,
+                    "note": t.note,
+                }
+                for k, t in self.terms.items()
+            },
+        }
 
 
 def _one_run(sel, sig):
@@ -759,7 +836,7 @@ def _flat_region(sig_lo, sig_hi, i0, ok):
         for c in (a - 1, b + 1):
             if 0 <= c < ok.size and ok[c]:
                 lo, hi = min(a, c), max(b, c)
-                if np.max(sig_lo[lo:hi + 1]) <= np.min(sig_hi[lo:hi + 1]):
+                if np.max(sig_lo[lo : hi + 1]) <= np.min(sig_hi[lo : hi + 1]):
                     a, b, grown = lo, hi, True
         if not grown:
             return a, b
@@ -850,17 +927,24 @@ def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0, level=0.95):
     for name, (slope, f, units, desc) in _TERMS.items():
         bound = _upper_bound(taus, sig_hi, f, ok)
         if name == "B":
-            terms[name] = _bias_instability(av, sig, sig_lo, sig_hi, edf_any, ok, f, units, desc,
-                                            bound, level)
+            terms[name] = _bias_instability(
+                av, sig, sig_lo, sig_hi, edf_any, ok, f, units, desc, bound, level
+            )
             continue
         with np.errstate(invalid="ignore"):
-            near = (np.abs(left - slope) <= slope_tolerance) | (np.abs(right - slope) <= slope_tolerance)
+            near = (np.abs(left - slope) <= slope_tolerance) | (
+                np.abs(right - slope) <= slope_tolerance
+            )
         sel = _one_run(ok & near, sig)
         if sel.sum() < 2:
-            note = ("no region with this slope" if not sel.any() else
-                    "one point only: no slope can be measured")
-            terms[name] = NoiseCoefficient(name, desc, None, units, slope, None, int(sel.sum()),
-                                           upper_bound=bound, note=note)
+            note = (
+                "no region with this slope"
+                if not sel.any()
+                else "one point only: no slope can be measured"
+            )
+            terms[name] = NoiseCoefficient(
+                name, desc, None, units, slope, None, int(sel.sum()), upper_bound=bound, note=note
+            )
             continue
         # inside its region the term dominates: its own noise type gives the EDF
         t_sel, s_sel, e_sel = taus[sel], sig[sel], _term_edf(_TERM_NOISE[name], av, sel)
@@ -868,29 +952,52 @@ def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0, level=0.95):
         rng = (float(t_sel[0]), float(t_sel[-1]))
         if not _slope_resolved(slope, b_lo, b_hi, slope_tolerance):
             terms[name] = NoiseCoefficient(
-                name, desc, None, units, slope, rng, int(sel.sum()), upper_bound=bound,
-                slope_fit=b, slope_ci=(b_lo, b_hi),
+                name,
+                desc,
+                None,
+                units,
+                slope,
+                rng,
+                int(sel.sum()),
+                upper_bound=bound,
+                slope_fit=b,
+                slope_ci=(b_lo, b_hi),
                 note=f"slope not resolved: {b:.2f} [{b_lo:.2f}, {b_hi:.2f}] must contain "
-                     f"{slope:+g} and exclude {slope - 0.5:+g} and {slope + 0.5:+g}")
+                f"{slope:+g} and exclude {slope - 0.5:+g} and {slope + 0.5:+g}",
+            )
             continue
         # fixed-slope line. Q and N: each point weighted by its EDF (the inverse variance of
         # log sigma), so the short-tau end, best known and farthest from the longer-tau terms,
         # carries the value. K and R: equal weights, because their EDF grows toward the short
         # end of their region, where N and B add to the curve and would bias the value up.
         weights = e_sel if slope < 0 else None
-        value = float(math.exp(np.average(np.log(s_sel) - np.log([f(t) for t in t_sel]),
-                                          weights=weights)))
+        value = float(
+            math.exp(np.average(np.log(s_sel) - np.log([f(t) for t in t_sel]), weights=weights))
+        )
         edf = float(e_sel.max())
         c_lo, c_hi = _coefficient_interval(value, edf, level)
-        terms[name] = NoiseCoefficient(name, desc, value, units, slope, rng, int(sel.sum()),
-                                       ci_low=c_lo, ci_high=c_hi, edf=edf,
-                                       slope_fit=b, slope_ci=(b_lo, b_hi))
-    method = (f"IEEE 952 slope method: regions of neighbouring log-log slope within "
-              f"{slope_tolerance} of the term's (edf >= {min_edf}), resolved when the slope's "
-              f"{100 * level:g}% interval contains the term's slope and excludes its neighbours'; "
-              "fixed-slope least-squares line in log-log; B = min sigma / 0.664 where the curve is "
-              f"flat within its {100 * level:g}% intervals; chi-square intervals with the EDF of "
-              "the region's best point; unresolved terms: upper bounds from the curve's upper bound")
+        terms[name] = NoiseCoefficient(
+            name,
+            desc,
+            value,
+            units,
+            slope,
+            rng,
+            int(sel.sum()),
+            ci_low=c_lo,
+            ci_high=c_hi,
+            edf=edf,
+            slope_fit=b,
+            slope_ci=(b_lo, b_hi),
+        )
+    method = (
+        f"IEEE 952 slope method: regions of neighbouring log-log slope within "
+        f"{slope_tolerance} of the term's (edf >= {min_edf}), resolved when the slope's "
+        f"{100 * level:g}% interval contains the term's slope and excludes its neighbours'; "
+        "fixed-slope least-squares line in log-log; B = min sigma / 0.664 where the curve is "
+        f"flat within its {100 * level:g}% intervals; chi-square intervals with the EDF of "
+        "the region's best point; unresolved terms: upper bounds from the curve's upper bound"
+    )
     return NoiseCoefficients(terms, method, float(level))
 
 
@@ -898,23 +1005,29 @@ def _bias_instability(av, sig, sig_lo, sig_hi, edf_any, ok, f, units, desc, boun
     """B where the curve is flat within its intervals (see :func:`noise_coefficients`)."""
     taus = av.taus
     if not ok.any():
-        return NoiseCoefficient("B", desc, None, units, 0.0, None, 0, upper_bound=bound,
-                                note="no usable point")
+        return NoiseCoefficient(
+            "B", desc, None, units, 0.0, None, 0, upper_bound=bound, note="no usable point"
+        )
     usable = np.flatnonzero(ok)
     i0 = int(usable[np.argmin(sig[usable])])
     a, b = _flat_region(sig_lo, sig_hi, i0, ok)
     rng = (float(taus[a]), float(taus[b]))
     if b == a or i0 == usable[-1]:
-        why = ("the curve is still falling at its last usable point (no minimum)"
-               if i0 == usable[-1] else "the minimum is a single point: not flat within intervals")
-        return NoiseCoefficient("B", desc, None, units, 0.0, rng, int(b - a + 1),
-                                upper_bound=bound, note=why)
+        why = (
+            "the curve is still falling at its last usable point (no minimum)"
+            if i0 == usable[-1]
+            else "the minimum is a single point: not flat within intervals"
+        )
+        return NoiseCoefficient(
+            "B", desc, None, units, 0.0, rng, int(b - a + 1), upper_bound=bound, note=why
+        )
     # flicker FM dominates a flat region: its EDF at the minimum gives the interval
     edf = float(_term_edf(_TERM_NOISE["B"], av, np.arange(taus.size) == i0)[0])
     value = float(sig[i0] / f(1.0))
     c_lo, c_hi = _coefficient_interval(value, edf, level)
-    return NoiseCoefficient("B", desc, value, units, 0.0, rng, int(b - a + 1),
-                            ci_low=c_lo, ci_high=c_hi, edf=edf)
+    return NoiseCoefficient(
+        "B", desc, value, units, 0.0, rng, int(b - a + 1), ci_low=c_lo, ci_high=c_hi, edf=edf
+    )
 
 
 def draw_allan(ax, av, coefficients=None):
@@ -939,8 +1052,9 @@ def draw_allan(ax, av, coefficients=None):
             t0, t1 = term.tau_range
             t = np.geomspace(t0 / 3, t1 * 3, 20)
             t = t[(t >= av.taus[0]) & (t <= av.taus[-1])]
-            ax.loglog(t, term.line(t), "--",
-                      label=f"{name} = {term.value:.3g} {term.units.split()[0]}")
+            ax.loglog(
+                t, term.line(t), "--", label=f"{name} = {term.value:.3g} {term.units.split()[0]}"
+            )
     ax.grid(True, which="both", alpha=0.3)
     legend_drawn(ax)
 

@@ -50,7 +50,7 @@ def _exp(v):
     K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
     if th < 1e-8:
         return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / th ** 2) * (K @ K)
+    return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / th**2) * (K @ K)
 
 
 def _log(R):
@@ -122,7 +122,7 @@ def imu_blocks(gyro, accel, fs, average, accel_ok=None):
     m = (n - 1) // N
     if m < 1:
         raise InputError(f"{n} samples do not fill one filter step of {N}")
-    G = integrate_rates(gyro[: m * N + 1], fs).as_matrix()          # G[j]: attitude after j samples
+    G = integrate_rates(gyro[: m * N + 1], fs).as_matrix()  # G[j]: attitude after j samples
     starts = np.arange(m) * N
     Gs_T = np.transpose(G[starts], (0, 2, 1))
     delta = Gs_T @ G[starts + N]
@@ -134,9 +134,15 @@ def imu_blocks(gyro, accel, fs, average, accel_ok=None):
     accel_rel = np.einsum("knij,knj->ki", P, a) / N
     ok = np.ones(n, bool) if accel_ok is None else np.asarray(accel_ok, bool)
     accel_ok_b = ok[: m * N].reshape(m, N).all(axis=1)
-    return ImuBlocks(dt=N / fs, delta=delta, mean_partial=mean_partial, accel_rel=accel_rel,
-                     accel_ok=accel_ok_b, gyro_mean=gyro[: m * N].reshape(m, N, 3).mean(axis=1),
-                     end_index=starts + N)
+    return ImuBlocks(
+        dt=N / fs,
+        delta=delta,
+        mean_partial=mean_partial,
+        accel_rel=accel_rel,
+        accel_ok=accel_ok_b,
+        gyro_mean=gyro[: m * N].reshape(m, N, 3).mean(axis=1),
+        end_index=starts + N,
+    )
 
 
 @dataclass
@@ -190,8 +196,9 @@ class AttitudeEstimator:
     """
 
     #: Rows of z: tilt (2) then reference (3).
-    H_HOST = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0],
-                       [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    H_HOST = np.array(
+        [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    )
 
     def __init__(self, dt, *, gyro_noise_density, tilt_sigma, reference_sigma, angle_sigma0=0.05):
         self.dt = float(dt)
@@ -200,10 +207,10 @@ class AttitudeEstimator:
         kf = KalmanFilter(dim_x=3, dim_z=5)
         kf.x = np.zeros(3)
         kf.F = np.eye(3)
-        kf.Q = np.diag(nd ** 2 * self.dt)
+        kf.Q = np.diag(nd**2 * self.dt)
         kf.H = self.H_HOST.copy()
-        kf.R = np.diag(np.r_[tilt_sigma ** 2, tilt_sigma ** 2, rs ** 2])
-        kf.P = np.eye(3) * angle_sigma0 ** 2
+        kf.R = np.diag(np.r_[tilt_sigma**2, tilt_sigma**2, rs**2])
+        kf.P = np.eye(3) * angle_sigma0**2
         self.kf = kf
         self.index = None
         self.drift_axes = []
@@ -222,8 +229,14 @@ class AttitudeEstimator:
             raise InputError(f"{len(drift)} drift models for {len(axes)} axes")
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
-        new.kf, new.index = augment(self.kf, list(drift), input_states=[[a] for a in axes],
-                                    dt=self.dt, host_names=["psi_x", "psi_y", "psi_z"], **augment_kw)
+        new.kf, new.index = augment(
+            self.kf,
+            list(drift),
+            input_states=[[a] for a in axes],
+            dt=self.dt,
+            host_names=["psi_x", "psi_y", "psi_z"],
+            **augment_kw,
+        )
         new.drift_axes = axes
         return new
 
@@ -247,7 +260,9 @@ class AttitudeEstimator:
         AttitudeResult
         """
         if abs(blocks.dt - self.dt) > 1e-9 * self.dt:
-            raise InputError(f"IMU blocks have step {blocks.dt} s; the estimator runs at {self.dt} s")
+            raise InputError(
+                f"IMU blocks have step {blocks.dt} s; the estimator runs at {self.dt} s"
+            )
         kf = self.kf
         m = blocks.delta.shape[0]
         n = kf.dim_x
@@ -289,7 +304,7 @@ class AttitudeEstimator:
                 x, P = kf_update(x, P, z[rows], R_full[np.ix_(rows, rows)], H_full[rows])
             # Reset: fold the attitude error into the nominal attitude.
             Rn = _exp(x[:3]) @ Rn
-            if k % 1000 == 999:      # keep R orthonormal against rounding over long runs
+            if k % 1000 == 999:  # keep R orthonormal against rounding over long runs
                 u, _, vt = np.linalg.svd(Rn)
                 Rn = u @ vt
             x = x.copy()
@@ -299,8 +314,9 @@ class AttitudeEstimator:
             out_psi[k] = np.sqrt(np.diag(P)[:3])
             out_std[k] = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", readouts, P, readouts), 0.0))
         kf.x, kf.P = x, P
-        return AttitudeResult(R=out_R, x=out_x, drift=out_x @ readouts.T, drift_std=out_std,
-                              psi_std=out_psi)
+        return AttitudeResult(
+            R=out_R, x=out_x, drift=out_x @ readouts.T, drift_std=out_std, psi_std=out_psi
+        )
 
     def drift_forecast(self, states, steps):
         """Drift per axis predicted ``steps`` filter steps after each row of ``states``.

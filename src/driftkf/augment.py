@@ -122,8 +122,17 @@ class AugmentIndex:
         return Fs[j], Qs[j]
 
 
-def augment(kf, drift, *, measurement_rows=None, input_states=None, dt=None,
-            step_method="exact", add_white=True, host_names=None):
+def augment(
+    kf,
+    drift,
+    *,
+    measurement_rows=None,
+    input_states=None,
+    dt=None,
+    step_method="exact",
+    add_white=True,
+    host_names=None,
+):
     """A copy of filterpy filter ``kf`` with drift states added.
 
     Parameters
@@ -183,19 +192,25 @@ def augment(kf, drift, *, measurement_rows=None, input_states=None, dt=None,
     dim_x, dim_z = _dims(kf, kind)
     for j in range(n_d):
         if not meas[j] and not inp[j]:
-            raise InputError(f"drift model {j} is coupled to nothing: give measurement_rows or "
-                             f"input_states for it")
+            raise InputError(
+                f"drift model {j} is coupled to nothing: give measurement_rows or "
+                f"input_states for it"
+            )
         _check_range(meas[j], dim_z, f"measurement_rows for drift {j}", "measurement rows")
         _check_range(inp[j], dim_x, f"input_states for drift {j}", "host states")
     dt = _host_dt(kf, kind, dt)
     stepped = [_to_filter_step(m, dt, step_method) for m in models]
     if kind == "ukf" and any(isinstance(m, HoldSchedule) for m in stepped):
-        raise StepError("held drift models (step_method='hold') are supported for KalmanFilter and "
-                        "ExtendedKalmanFilter only; give the UKF a drift model at its own step")
+        raise StepError(
+            "held drift models (step_method='hold') are supported for KalmanFilter and "
+            "ExtendedKalmanFilter only; give the UKF a drift model at its own step"
+        )
     has_input = [not isinstance(m, HoldSchedule) and m.B is not None for m in stepped]
     if kind == "ukf" and any(has_input):
-        raise InputError("drift models with a known input (B) are supported for KalmanFilter and "
-                         "ExtendedKalmanFilter only")
+        raise InputError(
+            "drift models with a known input (B) are supported for KalmanFilter and "
+            "ExtendedKalmanFilter only"
+        )
 
     sizes = [m.n_states for m in stepped]
     starts = np.concatenate([[dim_x], dim_x + np.cumsum(sizes)]).astype(int)
@@ -246,11 +261,18 @@ def augment(kf, drift, *, measurement_rows=None, input_states=None, dt=None,
 
     x_d = np.concatenate([m.model.x0 if isinstance(m, HoldSchedule) else m.x0 for m in stepped])
     P_d = [m.model.P0 if isinstance(m, HoldSchedule) else m.P0 for m in stepped]
-    index = AugmentIndex(host=slice(0, dim_x), drifts=blocks, names=names, n_states=n, dt=dt,
-                         models=stepped, measurement_rows=meas, input_states=inp,
-                         periodic=periodic,
-                         _H_drift=[m.model.H if isinstance(m, HoldSchedule) else m.H
-                                   for m in stepped])
+    index = AugmentIndex(
+        host=slice(0, dim_x),
+        drifts=blocks,
+        names=names,
+        n_states=n,
+        dt=dt,
+        models=stepped,
+        measurement_rows=meas,
+        input_states=inp,
+        periodic=periodic,
+        _H_drift=[m.model.H if isinstance(m, HoldSchedule) else m.H for m in stepped],
+    )
     u_host = _host_inputs(kf, kind, dim_x)
     B_d, index.inputs = _drift_inputs(stepped, has_input, n - dim_x, u_host)
     index.dim_u = u_host + B_d.shape[1]
@@ -266,16 +288,20 @@ def augment(kf, drift, *, measurement_rows=None, input_states=None, dt=None,
 
 # ---------------------------------------------------------------- checks
 
+
 def _filter_kind(kf):
     from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, UnscentedKalmanFilter
+
     if isinstance(kf, UnscentedKalmanFilter):
         return "ukf"
     if isinstance(kf, ExtendedKalmanFilter):
         return "ekf"
     if isinstance(kf, KalmanFilter):
         return "kf"
-    raise InputError(f"augment needs a filterpy KalmanFilter, ExtendedKalmanFilter or "
-                     f"UnscentedKalmanFilter, got {type(kf).__name__}")
+    raise InputError(
+        f"augment needs a filterpy KalmanFilter, ExtendedKalmanFilter or "
+        f"UnscentedKalmanFilter, got {type(kf).__name__}"
+    )
 
 
 def _as_state_spaces(drift):
@@ -289,11 +315,14 @@ def _as_state_spaces(drift):
         elif hasattr(d, "state_space") and callable(d.state_space):
             ss = d.state_space()
             if not isinstance(ss, StateSpace):
-                raise InputError(f"drift {j}: state_space() returned {type(ss).__name__}, "
-                                 f"not a StateSpace")
+                raise InputError(
+                    f"drift {j}: state_space() returned {type(ss).__name__}, not a StateSpace"
+                )
             out.append(ss)
         else:
-            raise InputError(f"drift {j} is a {type(d).__name__}: give a DriftModel or a StateSpace")
+            raise InputError(
+                f"drift {j} is a {type(d).__name__}: give a DriftModel or a StateSpace"
+            )
     return out
 
 
@@ -303,8 +332,10 @@ def _per_drift(spec, n_d, what):
         return [[] for _ in range(n_d)]
     if isinstance(spec, (int, np.integer)):
         if n_d != 1:
-            raise InputError(f"{what}: a single int is only accepted with one drift model, "
-                             f"got {n_d} models; give one entry per model")
+            raise InputError(
+                f"{what}: a single int is only accepted with one drift model, "
+                f"got {n_d} models; give one entry per model"
+            )
         return [[int(spec)]]
     spec = list(spec)
     if len(spec) != n_d:
@@ -341,8 +372,10 @@ def _host_dt(kf, kind, dt):
             raise StepError(f"dt={dt} s disagrees with the UKF's own step {own} s")
         return own
     if dt is None:
-        raise StepError("augment needs the host filter's step: pass dt= in seconds "
-                        "(filterpy's KalmanFilter does not store one)")
+        raise StepError(
+            "augment needs the host filter's step: pass dt= in seconds "
+            "(filterpy's KalmanFilter does not store one)"
+        )
     dt = float(dt)
     if not dt > 0 or not math.isfinite(dt):
         raise StepError(f"dt must be a positive number of seconds, got {dt}")
@@ -400,9 +433,32 @@ def _copy_extra(src, dst, skip):
 
 # ---------------------------------------------------------------- KalmanFilter
 
-_KF_SIZED = {"dim_x", "dim_z", "dim_u", "x", "P", "Q", "B", "F", "H", "R", "M", "z", "K", "y",
-             "S", "SI", "_I", "x_prior", "P_prior", "x_post", "P_post", "_log_likelihood",
-             "_likelihood", "_mahalanobis"}
+_KF_SIZED = {
+    "dim_x",
+    "dim_z",
+    "dim_u",
+    "x",
+    "P",
+    "Q",
+    "B",
+    "F",
+    "H",
+    "R",
+    "M",
+    "z",
+    "K",
+    "y",
+    "S",
+    "SI",
+    "_I",
+    "x_prior",
+    "P_prior",
+    "x_post",
+    "P_post",
+    "_log_likelihood",
+    "_likelihood",
+    "_mahalanobis",
+}
 
 
 def _input_like_x(u, x, B):
@@ -425,15 +481,18 @@ def _input_like_x(u, x, B):
 
 def _guarded_predict(predict, default=None):
     """Wrap a filterpy predict(u=...) so that ``u`` cannot change the shape of ``x``."""
+
     def guarded(self, u=default, *args, **kwargs):
         shape = np.shape(self.x)
         B = kwargs.get("B", args[0] if args else None)
-        out = predict(self, _input_like_x(u, self.x, self.B if B is None else B), *args,
-                      **kwargs)
-        if np.shape(self.x) != shape:   # any other way filterpy could broadcast x
-            raise InputError(f"predict changed the state's shape from {shape} to "
-                             f"{np.shape(self.x)}: check the shapes of u, B and F")
+        out = predict(self, _input_like_x(u, self.x, self.B if B is None else B), *args, **kwargs)
+        if np.shape(self.x) != shape:  # any other way filterpy could broadcast x
+            raise InputError(
+                f"predict changed the state's shape from {shape} to "
+                f"{np.shape(self.x)}: check the shapes of u, B and F"
+            )
         return out
+
     guarded.__doc__ = predict.__doc__
     return guarded
 
@@ -455,7 +514,7 @@ def _drift_inputs(stepped, has_input, n_drift, u_host):
     slices, r, c = [], 0, 0
     for s, h in zip(stepped, has_input):
         if h:
-            B[r:r + s.n_states, c:c + s.B.shape[1]] = s.B
+            B[r : r + s.n_states, c : c + s.B.shape[1]] = s.B
             slices.append(slice(u_host + c, u_host + c + s.B.shape[1]))
             c += s.B.shape[1]
         else:
@@ -473,8 +532,9 @@ def _full_B(kf, parts, dim_x):
     B = np.zeros((n, u_host + B_d.shape[1]))
     if u_host:
         Bh = np.asarray(kf.B, dtype=np.float64)
-        B[:dim_x, :u_host] = np.full((dim_x, 1), float(Bh)) if Bh.ndim == 0 else \
-            Bh.reshape(dim_x, -1)
+        B[:dim_x, :u_host] = (
+            np.full((dim_x, 1), float(Bh)) if Bh.ndim == 0 else Bh.reshape(dim_x, -1)
+        )
     B[dim_x:, u_host:] = B_d
     return B
 
@@ -518,6 +578,7 @@ def _fill_linear(new, kf, parts, dim_x, dim_z):
 
 # ---------------------------------------------------------------- EKF
 
+
 def _augment_ekf(kf, parts, dim_x):
     from filterpy.kalman import ExtendedKalmanFilter
 
@@ -528,8 +589,9 @@ def _augment_ekf(kf, parts, dim_x):
         _C_meas = parts["C_meas"]
 
         def _wrap(self, HJacobian, Hx):
-            return _wrap_HJacobian(HJacobian, self._n_host, self._C_meas), \
-                _wrap_Hx(Hx, self._n_host, self._C_meas)
+            return _wrap_HJacobian(HJacobian, self._n_host, self._C_meas), _wrap_Hx(
+                Hx, self._n_host, self._C_meas
+            )
 
         def update(self, z, HJacobian, Hx, R=None, args=(), hx_args=(), residual=np.subtract):
             HJ, H = self._wrap(HJacobian, Hx)
@@ -539,8 +601,9 @@ def _augment_ekf(kf, parts, dim_x):
 
         def predict_update(self, z, HJacobian, Hx, args=(), hx_args=(), u=0):
             HJ, H = self._wrap(HJacobian, Hx)
-            return super().predict_update(z, HJ, H, args=args, hx_args=hx_args,
-                                          u=_input_like_x(u, self.x, self.B))
+            return super().predict_update(
+                z, HJ, H, args=args, hx_args=hx_args, u=_input_like_x(u, self.x, self.B)
+            )
 
         def __setattr__(self, name, value):
             # A host-sized Jacobian assigned to F replaces the host block only.
@@ -548,7 +611,7 @@ def _augment_ekf(kf, parts, dim_x):
                 value = np.asarray(value, dtype=np.float64)
                 if value.shape == (self._n_host, self._n_host):
                     full = self.__dict__["F"].copy()
-                    full[:self._n_host, :self._n_host] = value
+                    full[: self._n_host, : self._n_host] = value
                     value = full
             object.__setattr__(self, name, value)
 
@@ -573,6 +636,7 @@ def _wrap_HJacobian(HJacobian, n_host, C_meas):
         H = C_meas.copy()
         H[:, :n_host] += Hh.reshape(C_meas.shape[0], n_host)
         return H
+
     return HJacobian_augmented
 
 
@@ -581,15 +645,47 @@ def _wrap_Hx(Hx, n_host, C_meas):
         zh = np.asarray(Hx(_host_part(x, n_host), *args, **kwargs), dtype=np.float64)
         add = C_meas @ np.asarray(x, dtype=np.float64).reshape(-1)
         return zh + add.reshape(zh.shape) if zh.size == add.size else zh + add
+
     return Hx_augmented
 
 
 # ---------------------------------------------------------------- UKF
 
-_UKF_SIZED = {"x", "P", "x_prior", "P_prior", "x_post", "P_post", "Q", "R", "_dim_x", "_dim_z",
-              "points_fn", "_dt", "_num_sigmas", "hx", "fx", "x_mean", "z_mean", "msqrt",
-              "Wm", "Wc", "residual_x", "residual_z", "state_add", "sigmas_f", "sigmas_h", "K",
-              "y", "z", "S", "SI", "_log_likelihood", "_likelihood", "_mahalanobis"}
+_UKF_SIZED = {
+    "x",
+    "P",
+    "x_prior",
+    "P_prior",
+    "x_post",
+    "P_post",
+    "Q",
+    "R",
+    "_dim_x",
+    "_dim_z",
+    "points_fn",
+    "_dt",
+    "_num_sigmas",
+    "hx",
+    "fx",
+    "x_mean",
+    "z_mean",
+    "msqrt",
+    "Wm",
+    "Wc",
+    "residual_x",
+    "residual_z",
+    "state_add",
+    "sigmas_f",
+    "sigmas_h",
+    "K",
+    "y",
+    "z",
+    "S",
+    "SI",
+    "_log_likelihood",
+    "_likelihood",
+    "_mahalanobis",
+}
 
 
 def _augment_ukf(kf, parts, dim_x, stepped, C_in, dt):
@@ -603,12 +699,15 @@ def _augment_ukf(kf, parts, dim_x, stepped, C_in, dt):
     def wrap_fx(fx):
         def fx_augmented(x, step, **fx_args):
             if step_ratio(float(step), dt) != 1:
-                raise StepError(f"the augmented UKF's drift states are built for dt = {dt} s, "
-                                f"predict was called with dt = {step} s")
+                raise StepError(
+                    f"the augmented UKF's drift states are built for dt = {dt} s, "
+                    f"predict was called with dt = {step} s"
+                )
             x = np.asarray(x, dtype=np.float64)
             xh = np.asarray(fx(x[:dim_x], step, **fx_args), dtype=np.float64).reshape(dim_x)
             xd = x[dim_x:]
             return np.concatenate([xh + C_in_drift @ xd, F_drift @ xd])
+
         return fx_augmented
 
     def wrap_hx(hx):
@@ -616,6 +715,7 @@ def _augment_ukf(kf, parts, dim_x, stepped, C_in, dt):
             x = np.asarray(x, dtype=np.float64)
             zh = np.asarray(hx(x[:dim_x], **hx_args), dtype=np.float64).reshape(-1)
             return zh + C_meas @ x
+
         return hx_augmented
 
     def wrap_binary(f):
@@ -627,6 +727,7 @@ def _augment_ukf(kf, parts, dim_x, stepped, C_in, dt):
             head = np.asarray(f(a[:dim_x], b[:dim_x]), dtype=np.float64).reshape(dim_x)
             tail = a[dim_x:] - b[dim_x:] if f_is_sub[f] else a[dim_x:] + b[dim_x:]
             return np.concatenate([head, tail])
+
         return augmented
 
     f_is_sub = {kf.residual_x: True, kf.state_add: False}
@@ -650,17 +751,25 @@ def _augment_ukf(kf, parts, dim_x, stepped, C_in, dt):
         """UnscentedKalmanFilter with drift states; takes the host's fx/hx."""
 
         def predict(self, dt=None, UT=None, fx=None, **fx_args):
-            return super().predict(dt=dt, UT=UT, fx=None if fx is None else wrap_fx(fx),
-                                   **fx_args)
+            return super().predict(dt=dt, UT=UT, fx=None if fx is None else wrap_fx(fx), **fx_args)
 
         def update(self, z, R=None, UT=None, hx=None, **hx_args):
-            return super().update(z, R=R, UT=UT, hx=None if hx is None else wrap_hx(hx),
-                                  **hx_args)
+            return super().update(z, R=R, UT=UT, hx=None if hx is None else wrap_hx(hx), **hx_args)
 
-    new = AugmentedUKF(dim_x=n, dim_z=kf._dim_z, dt=dt, hx=wrap_hx(kf.hx), fx=wrap_fx(kf.fx),
-                       points=points, sqrt_fn=kf.msqrt, x_mean_fn=x_mean, z_mean_fn=kf.z_mean,
-                       residual_x=wrap_binary(kf.residual_x), residual_z=kf.residual_z,
-                       state_add=wrap_binary(kf.state_add))
+    new = AugmentedUKF(
+        dim_x=n,
+        dim_z=kf._dim_z,
+        dt=dt,
+        hx=wrap_hx(kf.hx),
+        fx=wrap_fx(kf.fx),
+        points=points,
+        sqrt_fn=kf.msqrt,
+        x_mean_fn=x_mean,
+        z_mean_fn=kf.z_mean,
+        residual_x=wrap_binary(kf.residual_x),
+        residual_z=kf.residual_z,
+        state_add=wrap_binary(kf.state_add),
+    )
     _copy_extra(kf, new, _UKF_SIZED)
     new.x = np.concatenate([np.asarray(kf.x, dtype=np.float64).reshape(-1), parts["x_d"]])
     new.P = scipy.linalg.block_diag(np.asarray(kf.P, dtype=np.float64), *parts["P_d"])

@@ -111,36 +111,57 @@ class Evaluation:
 
     def to_dict(self):
         """JSON-ready summary (no arrays but the per-step RMSE)."""
-        return {"results": self.results, "horizon": self.horizon, "dt_s": self.dt,
-                "samples": self.n, "fit_samples": self.n_fit, "origins": int(self.origins.size),
-                "first_origin": int(self.origins[0]), "last_origin": int(self.origins[-1]),
-                "best_baseline": self.best_baseline, "baselines": self.baselines,
-                "bootstrap": self.bootstrap, "units": "rad/s"}
+        return {
+            "results": self.results,
+            "horizon": self.horizon,
+            "dt_s": self.dt,
+            "samples": self.n,
+            "fit_samples": self.n_fit,
+            "origins": int(self.origins.size),
+            "first_origin": int(self.origins[0]),
+            "last_origin": int(self.origins[-1]),
+            "best_baseline": self.best_baseline,
+            "baselines": self.baselines,
+            "bootstrap": self.bootstrap,
+            "units": "rad/s",
+        }
 
     def table(self):
         """The results as a text table: RMSE in rad/s and the ratio to the best baseline,
         each with its bootstrap interval."""
         pct = f"{100 * self.bootstrap.get('level', CI_LEVEL):g}%"
-        head = (f"{'method':<14} {'protocol':<33} {'horizon':>7} {'origins':>7} "
-                f"{'rmse [rad/s]':>12} {pct + ' interval':>23} "
-                f"{'/ ' + self.best_baseline:>16} {pct + ' interval':>17}")
+        head = (
+            f"{'method':<14} {'protocol':<33} {'horizon':>7} {'origins':>7} "
+            f"{'rmse [rad/s]':>12} {pct + ' interval':>23} "
+            f"{'/ ' + self.best_baseline:>16} {pct + ' interval':>17}"
+        )
         lines = [head, "-" * len(head)]
         for r in self.results:
-            lines.append(f"{r['method']:<14} {r['label']:<33} {r['horizon']:>7d} {r['origins']:>7d} "
-                         f"{r['rmse']:>12.5g} {_interval(r['ci_low'], r['ci_high'], '.4g'):>23} "
-                         f"{r['ratio_to_best_baseline']:>16.3f} "
-                         f"{_interval(r['ratio_ci_low'], r['ratio_ci_high'], '.3f'):>17}")
-        lines.append(f"fit on the first {self.n_fit} of {self.n} steps (dt = {self.dt:g} s); "
-                     f"{self.origins.size} origins from step {self.origins[0]} to {self.origins[-1]}")
-        lines.append(f"ratios to the best baseline ({self.best_baseline}); intervals: moving-block "
-                     f"bootstrap over origins ({self.bootstrap.get('n_boot')} resamples, blocks of "
-                     f"{self.bootstrap.get('block_length')} origins), paired across methods")
+            lines.append(
+                f"{r['method']:<14} {r['label']:<33} {r['horizon']:>7d} {r['origins']:>7d} "
+                f"{r['rmse']:>12.5g} {_interval(r['ci_low'], r['ci_high'], '.4g'):>23} "
+                f"{r['ratio_to_best_baseline']:>16.3f} "
+                f"{_interval(r['ratio_ci_low'], r['ratio_ci_high'], '.3f'):>17}"
+            )
+        lines.append(
+            f"fit on the first {self.n_fit} of {self.n} steps (dt = {self.dt:g} s); "
+            f"{self.origins.size} origins from step {self.origins[0]} to {self.origins[-1]}"
+        )
+        lines.append(
+            f"ratios to the best baseline ({self.best_baseline}); intervals: moving-block "
+            f"bootstrap over origins ({self.bootstrap.get('n_boot')} resamples, blocks of "
+            f"{self.bootstrap.get('block_length')} origins), paired across methods"
+        )
         if "trailing-mean" in self.baselines:
-            lines.append(f"trailing-mean window {self.baselines['trailing-mean']['window']} steps "
-                         "(chosen on the fit part)")
+            lines.append(
+                f"trailing-mean window {self.baselines['trailing-mean']['window']} steps "
+                "(chosen on the fit part)"
+            )
         if any(r["sees_test_data"] for r in self.results):
-            lines.append("whole-record rows were fitted on the whole record, test part included: "
-                         "they have seen the data they forecast")
+            lines.append(
+                "whole-record rows were fitted on the whole record, test part included: "
+                "they have seen the data they forecast"
+            )
         return "\n".join(lines)
 
     def __str__(self):
@@ -154,8 +175,10 @@ def _interval(lo, hi, fmt):
 def _origins(n, n_fit, horizon, n_origins):
     first, last = n_fit - 1, n - 1 - horizon
     if last < first:
-        raise ModelError(f"no forecast origin: {n} steps leave nothing to forecast after the "
-                         f"{n_fit} fit steps with horizon {horizon}")
+        raise ModelError(
+            f"no forecast origin: {n} steps leave nothing to forecast after the "
+            f"{n_fit} fit steps with horizon {horizon}"
+        )
     if isinstance(n_origins, bool) or int(n_origins) != n_origins or n_origins < 1:
         raise ModelError(f"n_origins must be a positive integer, got {n_origins!r}")
     # more origins than steps in [first, last] repeat steps: bound the work by the series
@@ -191,12 +214,14 @@ def _choose_window(y_fit, horizon):
     first, last = int(windows[-1]) - 1, n - 1 - horizon
     if last < first:
         return int(windows[0])
-    origins = np.unique(np.linspace(first, last, min(_WINDOW_ORIGINS, last - first + 1))
-                        .round().astype(np.int64))
+    origins = np.unique(
+        np.linspace(first, last, min(_WINDOW_ORIGINS, last - first + 1)).round().astype(np.int64)
+    )
     truth = _truth(y_fit, origins, horizon)
     cum = np.concatenate([[0.0], np.cumsum(y_fit)])
-    scores = [np.mean((_trailing_means(cum, origins, int(w))[:, None] - truth) ** 2)
-              for w in windows]
+    scores = [
+        np.mean((_trailing_means(cum, origins, int(w))[:, None] - truth) ** 2) for w in windows
+    ]
     return int(windows[int(np.argmin(scores))])
 
 
@@ -219,8 +244,11 @@ def _baselines(y, n_fit, origins, horizon):
         "offset": np.full((origins.size, horizon), mu),
         "ar1": mu + phi ** steps[None, :] * (level - mu),
     }
-    info = {"trailing-mean": {"window": w}, "offset": {"value_rad_s": mu},
-            "ar1": {"phi": phi, "mean_rad_s": mu}}
+    info = {
+        "trailing-mean": {"window": w},
+        "offset": {"value_rad_s": mu},
+        "ar1": {"phi": phi, "mean_rad_s": mu},
+    }
     return forecasts, info
 
 
@@ -238,17 +266,34 @@ def _score(forecasts, truth, origins, horizon, n_boot, seed, baselines):
     starts = block_starts(m, block, n_boot, np.random.default_rng(seed))
     # (k, n_boot) in chunks of resamples, so memory stays ~ 2e6 values for any origin count
     chunk = max(1, int(2e6 // (mse.shape[0] * m)))
-    boot = np.concatenate([np.sqrt(mse[:, indices_from_starts(starts[i:i + chunk], block, m)]
-                                   .mean(axis=2)) for i in range(0, n_boot, chunk)], axis=1)
+    boot = np.concatenate(
+        [
+            np.sqrt(mse[:, indices_from_starts(starts[i : i + chunk], block, m)].mean(axis=2))
+            for i in range(0, n_boot, chunk)
+        ],
+        axis=1,
+    )
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = rmse / rmse[best]
         boot_ratio = boot / boot[best]
     lo, hi = percentile_interval(boot.T, CI_LEVEL)
     rlo, rhi = percentile_interval(boot_ratio.T, CI_LEVEL)
-    stats = {k: (float(rmse[i]), float(lo[i]), float(hi[i]), float(ratio[i]), float(rlo[i]),
-                 float(rhi[i])) for i, k in enumerate(keys)}
-    return stats, keys[best][0], {"n_boot": int(n_boot), "block_length": int(block),
-                                  "level": CI_LEVEL, "seed": seed}
+    stats = {
+        k: (
+            float(rmse[i]),
+            float(lo[i]),
+            float(hi[i]),
+            float(ratio[i]),
+            float(rlo[i]),
+            float(rhi[i]),
+        )
+        for i, k in enumerate(keys)
+    }
+    return (
+        stats,
+        keys[best][0],
+        {"n_boot": int(n_boot), "block_length": int(block), "level": CI_LEVEL, "seed": seed},
+    )
 
 
 def _clone(model, protocol):
@@ -278,8 +323,18 @@ def _named(models):
     return named
 
 
-def evaluate(y, models, horizon=10, fs=None, *, fit_fraction=0.5, n_origins=200, protocols=None,
-             n_boot=2000, seed=0):
+def evaluate(
+    y,
+    models,
+    horizon=10,
+    fs=None,
+    *,
+    fit_fraction=0.5,
+    n_origins=200,
+    protocols=None,
+    n_boot=2000,
+    seed=0,
+):
     """Rolling-origin k-step forecast evaluation of drift models against naive baselines.
 
     Parameters
@@ -345,10 +400,12 @@ def evaluate(y, models, horizon=10, fs=None, *, fit_fraction=0.5, n_origins=200,
         if name in BASELINES:
             raise ModelError(f"a model may not be named {name!r}: that is a baseline's name")
         if getattr(model, "average", 1) != 1:
-            raise ModelError(f"{name} has average={model.average}; evaluate block-averaged data "
-                             "with average=1 models (the step is the step of y)")
+            raise ModelError(
+                f"{name} has average={model.average}; evaluate block-averaged data "
+                "with average=1 models (the step is the step of y)"
+            )
         own = [getattr(model, "protocol", "causal")]
-        for protocol in (protocols if protocols is not None else own):
+        for protocol in protocols if protocols is not None else own:
             m = _clone(model, protocol)
             m.fit(y if protocol == "whole-record" else y[:n_fit], fs=fs)
             forecasts[(name, protocol)] = _forecast(m, y, origins, horizon)
@@ -362,12 +419,25 @@ def evaluate(y, models, horizon=10, fs=None, *, fit_fraction=0.5, n_origins=200,
     for (name, protocol), f in forecasts.items():
         rmse, lo, hi, ratio, rlo, rhi = stats[(name, protocol)]
         err2 = (f - truth) ** 2
-        results.append({"method": name, "protocol": protocol, "label": protocol_label(protocol),
-                        "sees_test_data": protocol == "whole-record",
-                        "baseline": name in BASELINES, "horizon": horizon, "rmse": rmse,
-                        "ci_low": lo, "ci_high": hi, "origins": int(origins.size),
-                        "ratio_to_best_baseline": ratio, "ratio_ci_low": rlo, "ratio_ci_high": rhi,
-                        "rmse_by_step": np.sqrt(err2.mean(axis=0)).tolist(),
-                        "relative_to_mean": rmse / rmse_mean if rmse_mean > 0 else math.inf})
-    return Evaluation(results, horizon, 1.0 / fs, n, n_fit, origins, forecasts, fitted,
-                      best, base_info, boot)
+        results.append(
+            {
+                "method": name,
+                "protocol": protocol,
+                "label": protocol_label(protocol),
+                "sees_test_data": protocol == "whole-record",
+                "baseline": name in BASELINES,
+                "horizon": horizon,
+                "rmse": rmse,
+                "ci_low": lo,
+                "ci_high": hi,
+                "origins": int(origins.size),
+                "ratio_to_best_baseline": ratio,
+                "ratio_ci_low": rlo,
+                "ratio_ci_high": rhi,
+                "rmse_by_step": np.sqrt(err2.mean(axis=0)).tolist(),
+                "relative_to_mean": rmse / rmse_mean if rmse_mean > 0 else math.inf,
+            }
+        )
+    return Evaluation(
+        results, horizon, 1.0 / fs, n, n_fit, origins, forecasts, fitted, best, base_info, boot
+    )

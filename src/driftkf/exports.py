@@ -50,9 +50,22 @@ from ._checks import nonnegative, positive
 from ._errors import InputError, ModelError
 from .models._guards import DROPPED_VARIANCE, is_drift_free
 
-__all__ = ["GyroNoiseDensities", "noise_densities", "to_kalibr", "from_kalibr", "to_ardupilot",
-           "from_ardupilot", "to_px4", "from_px4", "export_model", "parse_export",
-           "EXPORT_FORMATS", "ARDUPILOT_EKF3_DT", "PX4_EKF2_DT", "DEFAULT_GM_SPLIT_S"]
+__all__ = [
+    "GyroNoiseDensities",
+    "noise_densities",
+    "to_kalibr",
+    "from_kalibr",
+    "to_ardupilot",
+    "from_ardupilot",
+    "to_px4",
+    "from_px4",
+    "export_model",
+    "parse_export",
+    "EXPORT_FORMATS",
+    "ARDUPILOT_EKF3_DT",
+    "PX4_EKF2_DT",
+    "DEFAULT_GM_SPLIT_S",
+]
 
 EXPORT_FORMATS = ("kalibr", "ardupilot", "px4", "json")
 #: EKF3 prediction step (AP_NavEKF3_core.h: EKF_TARGET_DT = 0.012 s; slower loops use 1/loop rate).
@@ -63,8 +76,14 @@ PX4_EKF2_DT = 0.010
 DEFAULT_GM_SPLIT_S = 10.0
 
 
-_NOISE_KINDS = ("white-noise", "random-walk", "gauss-markov", "rate-ramp", "quantization-noise",
-                "noise-sum")
+_NOISE_KINDS = (
+    "white-noise",
+    "random-walk",
+    "gauss-markov",
+    "rate-ramp",
+    "quantization-noise",
+    "noise-sum",
+)
 
 
 @dataclass(frozen=True)
@@ -110,15 +129,20 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
         raise ModelError(
             f"cannot export a {kind!r} model: the Kalibr/ArduPilot/PX4 conventions need a white "
             "noise density and a random-walk density, which only the noise models "
-            f"({', '.join(_NOISE_KINDS)}) define; fit one with `driftkf fit INPUT --method gmwm`")
+            f"({', '.join(_NOISE_KINDS)}) define; fit one with `driftkf fit INPUT --method gmwm`"
+        )
     model._check_fitted()
     gm_split_s = positive("gm_split_s", gm_split_s)
     N2 = K2 = 0.0
     notes = []
     for t in _terms_of(model):
         dt = t.dt_
-        var = {"white-noise": "sigma2_", "random-walk": "gamma2_", "gauss-markov": "sigma2_",
-               "quantization-noise": "q2_"}.get(t.kind)
+        var = {
+            "white-noise": "sigma2_",
+            "random-walk": "gamma2_",
+            "gauss-markov": "sigma2_",
+            "quantization-noise": "q2_",
+        }.get(t.kind)
         if var is not None and getattr(t, var) <= DROPPED_VARIANCE:
             notes.append(f"{t.kind}: variance 0 in the fit (dropped by GMWM); contributes nothing")
             continue
@@ -135,22 +159,31 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
                 # (-> 2 sigma_b^2 tau for tau >> dt, -> sigma^2 dt for tau << dt)
                 add = s2 * dt / (1.0 - phi) ** 2
                 N2 += add
-                notes.append(f"gauss-markov tau = {tau:.4g} s <= {gm_split_s:g} s: counted as "
-                             f"white noise, N^2 += sigma^2 dt / (1 - phi)^2 = {add:.6g}")
+                notes.append(
+                    f"gauss-markov tau = {tau:.4g} s <= {gm_split_s:g} s: counted as "
+                    f"white noise, N^2 += sigma^2 dt / (1 - phi)^2 = {add:.6g}"
+                )
             else:
                 # its driving noise: sigma^2 / dt (-> 2 sigma_b^2 / tau)
                 add = s2 / dt
                 K2 += add
-                notes.append(f"gauss-markov tau = {tau:.4g} s > {gm_split_s:g} s: counted as "
-                             f"random walk, K^2 += sigma^2 / dt = {add:.6g}")
+                notes.append(
+                    f"gauss-markov tau = {tau:.4g} s > {gm_split_s:g} s: counted as "
+                    f"random walk, K^2 += sigma^2 / dt = {add:.6g}"
+                )
         elif t.kind == "rate-ramp":
-            notes.append(f"rate-ramp R = {t.slope_:.6g} rad/s^2: deterministic, no noise "
-                         "density; left out")
+            notes.append(
+                f"rate-ramp R = {t.slope_:.6g} rad/s^2: deterministic, no noise density; left out"
+            )
         elif t.kind == "quantization-noise":
-            notes.append(f"quantization-noise Q = {math.sqrt(t.q2_) * dt:.6g} rad: white angle "
-                         "noise has no rate density in this model; left out")
+            notes.append(
+                f"quantization-noise Q = {math.sqrt(t.q2_) * dt:.6g} rad: white angle "
+                "noise has no rate density in this model; left out"
+            )
     if getattr(model, "_fits_bias", lambda: False)():
-        notes.append(f"constant bias {model.mean_:.6g} rad/s: estimated by the filter, not exported")
+        notes.append(
+            f"constant bias {model.mean_:.6g} rad/s: estimated by the filter, not exported"
+        )
     return GyroNoiseDensities(math.sqrt(N2), math.sqrt(K2), getattr(model, "fs_in_", None), notes)
 
 
@@ -171,8 +204,10 @@ def to_kalibr(N, K, *, update_rate=None):
 def from_kalibr(d):
     """(N, K) from Kalibr's ``gyroscope_noise_density`` and ``gyroscope_random_walk``."""
     try:
-        return (nonnegative("gyroscope_noise_density", d["gyroscope_noise_density"]),
-                nonnegative("gyroscope_random_walk", d["gyroscope_random_walk"]))
+        return (
+            nonnegative("gyroscope_noise_density", d["gyroscope_noise_density"]),
+            nonnegative("gyroscope_random_walk", d["gyroscope_random_walk"]),
+        )
     except KeyError as exc:
         raise InputError(f"Kalibr parameters lack {exc.args[0]}") from None
 
@@ -187,8 +222,10 @@ def from_ardupilot(d, *, ekf_dt=ARDUPILOT_EKF3_DT):
     """(N, K) from EK3_GYRO_P_NSE and EK3_GBIAS_P_NSE at EKF step ``ekf_dt``."""
     dt = positive("ekf_dt", ekf_dt)
     try:
-        return (nonnegative("EK3_GYRO_P_NSE", d["EK3_GYRO_P_NSE"]) * math.sqrt(dt),
-                nonnegative("EK3_GBIAS_P_NSE", d["EK3_GBIAS_P_NSE"]) * math.sqrt(dt))
+        return (
+            nonnegative("EK3_GYRO_P_NSE", d["EK3_GYRO_P_NSE"]) * math.sqrt(dt),
+            nonnegative("EK3_GBIAS_P_NSE", d["EK3_GBIAS_P_NSE"]) * math.sqrt(dt),
+        )
     except KeyError as exc:
         raise InputError(f"ArduPilot parameters lack {exc.args[0]}") from None
 
@@ -203,8 +240,10 @@ def from_px4(d, *, ekf_dt=PX4_EKF2_DT):
     """(N, K) from EKF2_GYR_NOISE and EKF2_GYR_B_NOISE at EKF step ``ekf_dt``."""
     dt = positive("ekf_dt", ekf_dt)
     try:
-        return (nonnegative("EKF2_GYR_NOISE", d["EKF2_GYR_NOISE"]) * math.sqrt(dt),
-                nonnegative("EKF2_GYR_B_NOISE", d["EKF2_GYR_B_NOISE"]) * math.sqrt(dt))
+        return (
+            nonnegative("EKF2_GYR_NOISE", d["EKF2_GYR_NOISE"]) * math.sqrt(dt),
+            nonnegative("EKF2_GYR_B_NOISE", d["EKF2_GYR_B_NOISE"]) * math.sqrt(dt),
+        )
     except KeyError as exc:
         raise InputError(f"PX4 parameters lack {exc.args[0]}") from None
 
@@ -213,14 +252,17 @@ def from_px4(d, *, ekf_dt=PX4_EKF2_DT):
 # text files
 # ----------------------------------------------------------------------------------------------
 def _header(dens, comment):
-    lines = [f"{comment} driftkf export: gyro noise densities N = {dens.N:.9g} rad/s/sqrt(Hz), "
-             f"K = {dens.K:.9g} rad/s^2/sqrt(Hz)"]
+    lines = [
+        f"{comment} driftkf export: gyro noise densities N = {dens.N:.9g} rad/s/sqrt(Hz), "
+        f"K = {dens.K:.9g} rad/s^2/sqrt(Hz)"
+    ]
     lines += [f"{comment}   {n}" for n in dens.notes]
     return lines
 
 
-def export_model(model, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAULT_GM_SPLIT_S,
-                 allow_zero=False):
+def export_model(
+    model, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAULT_GM_SPLIT_S, allow_zero=False
+):
     """Text of a noise model in one of :data:`EXPORT_FORMATS`.
 
     Parameters
@@ -250,14 +292,18 @@ def export_model(model, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAUL
         raise InputError(f"unknown export format {fmt!r}; use one of {', '.join(EXPORT_FORMATS)}")
     dens = noise_densities(model, gm_split_s=gm_split_s)
     if dens.K <= 0.0:
-        why = ("the model has no drift term (no component with a time constant of 1 s or more)"
-               if is_drift_free(model) else
-               f"no term counts as bias random walk (Gauss-Markov terms with tau <= "
-               f"{gm_split_s:g} s count as white noise; see --gm-split)")
+        why = (
+            "the model has no drift term (no component with a time constant of 1 s or more)"
+            if is_drift_free(model)
+            else f"no term counts as bias random walk (Gauss-Markov terms with tau <= "
+            f"{gm_split_s:g} s count as white noise; see --gm-split)"
+        )
         if not allow_zero:
-            raise ModelError(f"refusing to export a zero bias noise (K = 0): {why}; an autopilot "
-                             "given it freezes its gyro bias estimate. Refit with a drift term, or "
-                             "pass --allow-zero (allow_zero=True) to write it anyway")
+            raise ModelError(
+                f"refusing to export a zero bias noise (K = 0): {why}; an autopilot "
+                "given it freezes its gyro bias estimate. Refit with a drift term, or "
+                "pass --allow-zero (allow_zero=True) to write it anyway"
+            )
         dens.notes.append(f"K = 0 exported on request (allow_zero): {why}")
     rate = update_rate if update_rate is not None else dens.fs
     if fmt == "kalibr":
@@ -296,11 +342,16 @@ def export_model(model, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAUL
         return "\n".join(lines) + "\n"
     ap_dt = ARDUPILOT_EKF3_DT if ekf_dt is None else ekf_dt
     px_dt = PX4_EKF2_DT if ekf_dt is None else ekf_dt
-    d = {"N_rad_s_per_sqrt_hz": dens.N, "K_rad_s2_per_sqrt_hz": dens.K, "fs_hz": dens.fs,
-         "notes": dens.notes, "gm_split_s": gm_split_s,
-         "kalibr": to_kalibr(dens.N, dens.K, update_rate=rate),
-         "ardupilot": {**to_ardupilot(dens.N, dens.K, ekf_dt=ap_dt), "ekf_dt_s": ap_dt},
-         "px4": {**to_px4(dens.N, dens.K, ekf_dt=px_dt), "ekf_dt_s": px_dt}}
+    d = {
+        "N_rad_s_per_sqrt_hz": dens.N,
+        "K_rad_s2_per_sqrt_hz": dens.K,
+        "fs_hz": dens.fs,
+        "notes": dens.notes,
+        "gm_split_s": gm_split_s,
+        "kalibr": to_kalibr(dens.N, dens.K, update_rate=rate),
+        "ardupilot": {**to_ardupilot(dens.N, dens.K, ekf_dt=ap_dt), "ekf_dt_s": ap_dt},
+        "px4": {**to_px4(dens.N, dens.K, ekf_dt=px_dt), "ekf_dt_s": px_dt},
+    }
     return json.dumps(d, indent=2) + "\n"
 
 
@@ -317,18 +368,27 @@ def _find(text, pattern, name):
 def parse_export(text, fmt, *, ekf_dt=None):
     """(N, K) read back from the text of :func:`export_model` (or a hand-written file)."""
     if fmt == "kalibr":
-        return from_kalibr({
-            "gyroscope_noise_density": _find(text, r"^\s*gyroscope_noise_density:\s*" + _NUMBER,
-                                             "gyroscope_noise_density"),
-            "gyroscope_random_walk": _find(text, r"^\s*gyroscope_random_walk:\s*" + _NUMBER,
-                                           "gyroscope_random_walk")})
+        return from_kalibr(
+            {
+                "gyroscope_noise_density": _find(
+                    text, r"^\s*gyroscope_noise_density:\s*" + _NUMBER, "gyroscope_noise_density"
+                ),
+                "gyroscope_random_walk": _find(
+                    text, r"^\s*gyroscope_random_walk:\s*" + _NUMBER, "gyroscope_random_walk"
+                ),
+            }
+        )
     if fmt == "ardupilot":
-        d = {n: _find(text, rf"^\s*{n}[\s,]+" + _NUMBER, n)
-             for n in ("EK3_GYRO_P_NSE", "EK3_GBIAS_P_NSE")}
+        d = {
+            n: _find(text, rf"^\s*{n}[\s,]+" + _NUMBER, n)
+            for n in ("EK3_GYRO_P_NSE", "EK3_GBIAS_P_NSE")
+        }
         return from_ardupilot(d, ekf_dt=ARDUPILOT_EKF3_DT if ekf_dt is None else ekf_dt)
     if fmt == "px4":
-        d = {n: _find(text, rf"^\s*(?:param set\s+)?{n}\s+" + _NUMBER, n)
-             for n in ("EKF2_GYR_NOISE", "EKF2_GYR_B_NOISE")}
+        d = {
+            n: _find(text, rf"^\s*(?:param set\s+)?{n}\s+" + _NUMBER, n)
+            for n in ("EKF2_GYR_NOISE", "EKF2_GYR_B_NOISE")
+        }
         return from_px4(d, ekf_dt=PX4_EKF2_DT if ekf_dt is None else ekf_dt)
     if fmt == "json":
         try:

@@ -57,13 +57,24 @@ import traceback
 from dataclasses import dataclass, field
 
 from ._errors import DriftKFError, InputError
-from ._output import (atomic_write_text, json_ready, refuse_input_overlap,
-                      remove_stale_temporaries)
+from ._output import atomic_write_text, json_ready, refuse_input_overlap, remove_stale_temporaries
 from ._procpool import Interrupted, run_tasks
 
-__all__ = ["run_fleet", "correct_one", "correct_logs", "output_names", "task_key", "FleetReport",
-           "FleetInterrupted", "check_scheduler_address", "FLEET_CSV", "FLEET_JSON",
-           "FLEET_COLUMNS", "BACKENDS", "DASK_INSTALL_HINT"]
+__all__ = [
+    "run_fleet",
+    "correct_one",
+    "correct_logs",
+    "output_names",
+    "task_key",
+    "FleetReport",
+    "FleetInterrupted",
+    "check_scheduler_address",
+    "FLEET_CSV",
+    "FLEET_JSON",
+    "FLEET_COLUMNS",
+    "BACKENDS",
+    "DASK_INSTALL_HINT",
+]
 
 FLEET_CSV = "fleet.csv"
 FLEET_JSON = "fleet.json"
@@ -72,15 +83,31 @@ BACKENDS = ("serial", "processes", "dask")
 #: The completion marker: written last inside each log's (temporary) folder.
 COMPLETE_MARKER = "summary.json"
 
-DASK_INSTALL_HINT = ("--scheduler needs Dask distributed, which is not installed: "
-                     "pip install 'driftkf[fleet]'")
+DASK_INSTALL_HINT = (
+    "--scheduler needs Dask distributed, which is not installed: pip install 'driftkf[fleet]'"
+)
 
 #: Columns of ``fleet.csv`` (and keys of each row of ``fleet.json``).
-FLEET_COLUMNS = ("log", "output", "status", "reason", "channel", "mode", "still_s",
-                 "model", "model_params", "raw_bias", "residual_bias", "inter_imu_pair",
-                 "inter_imu_before", "inter_imu_after", "seconds")
+FLEET_COLUMNS = (
+    "log",
+    "output",
+    "status",
+    "reason",
+    "channel",
+    "mode",
+    "still_s",
+    "model",
+    "model_params",
+    "raw_bias",
+    "residual_bias",
+    "inter_imu_pair",
+    "inter_imu_before",
+    "inter_imu_after",
+    "seconds",
+)
 
 # ------------------------------------------------------------------------------ names
+
 
 def _short_hash(text, n=8):
     return hashlib.sha1(text.encode("utf-8")).hexdigest()[:n]
@@ -105,18 +132,22 @@ def output_names(paths):
             s = f"{s}-{_short_hash(os.path.abspath(os.fspath(p)))}"
         names.append(s)
     if len({n.casefold() for n in names}) != len(names):
-        raise InputError("the same log is given twice: "
-                         + ", ".join(sorted({n for n in names if names.count(n) > 1})))
+        raise InputError(
+            "the same log is given twice: "
+            + ", ".join(sorted({n for n in names if names.count(n) > 1}))
+        )
     return names
 
 
 def _options_token(options):
     """Stable text of the options for task keys (model sets by their content)."""
+
     def default(obj):
         to_dict = getattr(obj, "to_dict", None)
         if to_dict is not None:
             return to_dict()
         return repr(obj)
+
     return json.dumps(options, sort_keys=True, default=default)
 
 
@@ -127,12 +158,14 @@ def task_key(path, outdir, options):
     submitted twice is computed once, and a re-run is the same task.
     """
     name = os.path.basename(outdir)
-    digest = _short_hash(os.path.abspath(path) + "\0" + os.path.abspath(outdir) + "\0"
-                         + _options_token(options), 16)
+    digest = _short_hash(
+        os.path.abspath(path) + "\0" + os.path.abspath(outdir) + "\0" + _options_token(options), 16
+    )
     return f"driftkf-correct-{name}-{digest}"
 
 
 # ------------------------------------------------------------------- one log, one task
+
 
 def _read_complete_summary(outdir, path, digest):
     """The summary of a complete output of ``path`` in ``outdir``, else None.
@@ -176,8 +209,8 @@ def correct_one(path, outdir, options):
         log's ``summary.json`` content, for ``ok`` and ``skipped``). Never
         raises for a bad log.
     """
-    from .models._modelset import sha256_file
     from .correction import correct_log, write_correction
+    from .models._modelset import sha256_file
 
     start = time.perf_counter()
     opts = dict(options)
@@ -189,8 +222,13 @@ def correct_one(path, outdir, options):
         if not force and os.path.isdir(outdir):
             summary = _read_complete_summary(outdir, path, sha256_file(path))
             if summary is not None:
-                return _finish(outcome, "skipped", start, summary=summary,
-                               reason="complete output exists (use --force to redo it)")
+                return _finish(
+                    outcome,
+                    "skipped",
+                    start,
+                    summary=summary,
+                    reason="complete output exists (use --force to redo it)",
+                )
         result = correct_log(path, progress=False, **opts)
         write_correction(result, outdir, force=force, plots=plots)
         with open(os.path.join(outdir, COMPLETE_MARKER), encoding="utf-8") as fh:
@@ -199,8 +237,13 @@ def correct_one(path, outdir, options):
     except (DriftKFError, OSError) as exc:
         return _finish(outcome, "failed", start, reason=_one_line(exc))
     except Exception as exc:  # a bug in driftkf: report it, keep the other logs going
-        return _finish(outcome, "failed", start, reason="internal error " + _one_line(exc),
-                       traceback=traceback.format_exc())
+        return _finish(
+            outcome,
+            "failed",
+            start,
+            reason="internal error " + _one_line(exc),
+            traceback=traceback.format_exc(),
+        )
 
 
 def _one_line(exc):
@@ -209,8 +252,13 @@ def _one_line(exc):
 
 
 def _finish(outcome, status, start, *, summary=None, reason="", **extra):
-    outcome.update(status=status, ok=status != "failed", reason=reason,
-                   seconds=time.perf_counter() - start, **extra)
+    outcome.update(
+        status=status,
+        ok=status != "failed",
+        reason=reason,
+        seconds=time.perf_counter() - start,
+        **extra,
+    )
     if status == "failed":
         outcome["error"] = reason
     if summary is not None:
@@ -220,6 +268,7 @@ def _finish(outcome, status, start, *, summary=None, reason="", **extra):
 
 
 # ------------------------------------------------------------------------- summary rows
+
 
 def _total_still(segments):
     return float(sum(max(0.0, b - a) for a, b in segments or ()))
@@ -240,8 +289,11 @@ def _model_params(model):
                 continue
             if isinstance(v, (int, float)) and not isinstance(v, bool):
                 pairs.append((k, v))
-            elif isinstance(v, list) and 0 < len(v) <= 8 and all(
-                    isinstance(x, (int, float)) for x in v):
+            elif (
+                isinstance(v, list)
+                and 0 < len(v) <= 8
+                and all(isinstance(x, (int, float)) for x in v)
+            ):
                 pairs.append((k, "[" + " ".join(_num(x) for x in v) + "]"))
     return "; ".join(f"{k}={_num(v) if not isinstance(v, str) else v}" for k, v in pairs)
 
@@ -265,8 +317,13 @@ def _inter_imu(between, imu, axis):
 def outcome_rows(outcome, name):
     """Fleet summary rows of one log outcome (one per channel; one row if it failed)."""
     base = {c: None for c in FLEET_COLUMNS}
-    base.update(log=outcome["input"], output=name, status=outcome["status"],
-                reason=outcome.get("reason", ""), seconds=round(outcome["seconds"], 6))
+    base.update(
+        log=outcome["input"],
+        output=name,
+        status=outcome["status"],
+        reason=outcome.get("reason", ""),
+        seconds=round(outcome["seconds"], 6),
+    )
     summary = outcome.get("summary")
     if not summary:
         return [dict(base, channel="")]
@@ -276,14 +333,24 @@ def outcome_rows(outcome, name):
     for ch, info in summary.get("channels", {}).items():
         model = models.get(ch) or models.get("*") or {}
         still = metrics.get("still", {}).get(ch, {})
-        pair, before, after = _inter_imu(metrics.get("between_imus"), info.get("imu"),
-                                         info.get("axis"))
-        rows.append(dict(base, channel=ch, mode=summary.get("mode"),
-                         still_s=_total_still(summary.get("still_segments")),
-                         model=model.get("kind"), model_params=_model_params(model),
-                         raw_bias=still.get("raw_mean"),
-                         residual_bias=still.get("corrected_mean"),
-                         inter_imu_pair=pair, inter_imu_before=before, inter_imu_after=after))
+        pair, before, after = _inter_imu(
+            metrics.get("between_imus"), info.get("imu"), info.get("axis")
+        )
+        rows.append(
+            dict(
+                base,
+                channel=ch,
+                mode=summary.get("mode"),
+                still_s=_total_still(summary.get("still_segments")),
+                model=model.get("kind"),
+                model_params=_model_params(model),
+                raw_bias=still.get("raw_mean"),
+                residual_bias=still.get("corrected_mean"),
+                inter_imu_pair=pair,
+                inter_imu_before=before,
+                inter_imu_after=after,
+            )
+        )
     return rows or [dict(base, channel="")]
 
 
@@ -292,11 +359,13 @@ def _csv_text(rows):
     writer = csv.DictWriter(buf, fieldnames=FLEET_COLUMNS, lineterminator="\n")
     writer.writeheader()
     for r in rows:
-        writer.writerow({k: (_num(v) if isinstance(v, float) else ("" if v is None else v))
-                         for k, v in r.items()})
+        writer.writerow(
+            {
+                k: (_num(v) if isinstance(v, float) else ("" if v is None else v))
+                for k, v in r.items()
+            }
+        )
     return buf.getvalue()
-
-
 
 
 @dataclass
@@ -343,32 +412,53 @@ class FleetReport:
         return c
 
     def to_dict(self):
-        return json_ready({
-            "format": "driftkf-fleet", "version": 1, "output": os.path.abspath(self.outdir),
-            "backend": dict(self.details, name=self.backend), "seconds": self.seconds,
-            "counts": self.counts(), "interrupted": self.interrupted,
-            "unfinished": list(self.unfinished),
-            "logs": [{"log": o["input"], "output": n, "status": o["status"],
-                      "reason": o.get("reason", ""), "mode": o.get("mode"),
-                      "seconds": o["seconds"], "attempts": o.get("attempts")}
-                     for o, n in zip(self.outcomes, self.names)],
-            "columns": list(FLEET_COLUMNS), "rows": self.rows,
-        })
+        return json_ready(
+            {
+                "format": "driftkf-fleet",
+                "version": 1,
+                "output": os.path.abspath(self.outdir),
+                "backend": dict(self.details, name=self.backend),
+                "seconds": self.seconds,
+                "counts": self.counts(),
+                "interrupted": self.interrupted,
+                "unfinished": list(self.unfinished),
+                "logs": [
+                    {
+                        "log": o["input"],
+                        "output": n,
+                        "status": o["status"],
+                        "reason": o.get("reason", ""),
+                        "mode": o.get("mode"),
+                        "seconds": o["seconds"],
+                        "attempts": o.get("attempts"),
+                    }
+                    for o, n in zip(self.outcomes, self.names)
+                ],
+                "columns": list(FLEET_COLUMNS),
+                "rows": self.rows,
+            }
+        )
 
     def write(self):
         """Write ``fleet.csv`` and ``fleet.json`` into ``outdir`` (atomically, replacing)."""
-        atomic_write_text(os.path.join(self.outdir, FLEET_CSV), _csv_text(self.rows),
-                          force=True)
-        atomic_write_text(os.path.join(self.outdir, FLEET_JSON),
-                          json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n",
-                          force=True)
+        atomic_write_text(os.path.join(self.outdir, FLEET_CSV), _csv_text(self.rows), force=True)
+        atomic_write_text(
+            os.path.join(self.outdir, FLEET_JSON),
+            json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n",
+            force=True,
+        )
 
 
 # ---------------------------------------------------------------------------- backends
 
+
 def _lost(path, outdir, why):
-    return _finish({"input": path, "outdir": outdir}, "failed", time.perf_counter(),
-                   reason=f"worker lost: {why}")
+    return _finish(
+        {"input": path, "outdir": outdir},
+        "failed",
+        time.perf_counter(),
+        reason=f"worker lost: {why}",
+    )
 
 
 class _Stopped(KeyboardInterrupt):
@@ -388,8 +478,10 @@ class FleetInterrupted(KeyboardInterrupt):
         self.report = report
         done, todo = len(report.outcomes), len(report.unfinished)
         where = f", listed in {os.path.join(report.outdir, FLEET_CSV)}" if written else ""
-        super().__init__(f"interrupted: {done} of {done + todo} logs finished{where}; run "
-                         f"again for the {todo} others (complete outputs are skipped)")
+        super().__init__(
+            f"interrupted: {done} of {done + todo} logs finished{where}; run "
+            f"again for the {todo} others (complete outputs are skipped)"
+        )
 
     def __str__(self):
         return self.args[0]
@@ -407,8 +499,13 @@ def _run_serial(jobs, options, tick):
 
 
 #: Thread-pool variables of the BLAS/OpenMP libraries numpy and scipy load.
-_BLAS_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                     "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+_BLAS_THREAD_VARS = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
 
 
 @contextlib.contextmanager
@@ -443,9 +540,14 @@ def _run_processes(jobs, options, workers, tick, task=None):
         path, outdir = jobs[i]
         if o.done and o.error:  # correct_one does not raise: a bug, reported per log
             last = o.error.strip().splitlines()[-1] if o.error.strip() else "error"
-            return _finish({"input": path, "outdir": outdir}, "failed", time.perf_counter(),
-                           reason="internal error " + last, traceback=o.error,
-                           attempts=o.attempts)
+            return _finish(
+                {"input": path, "outdir": outdir},
+                "failed",
+                time.perf_counter(),
+                reason="internal error " + last,
+                traceback=o.error,
+                attempts=o.attempts,
+            )
         if o.done:
             return dict(o.value, attempts=o.attempts)
         if o.lost:
@@ -454,8 +556,13 @@ def _run_processes(jobs, options, workers, tick, task=None):
 
     with _single_threaded_blas():
         try:
-            results = run_tasks(task, [(p, d, options) for p, d in jobs], workers,
-                                resubmit=1, on_finish=lambda i, o: tick())
+            results = run_tasks(
+                task,
+                [(p, d, options) for p, d in jobs],
+                workers,
+                resubmit=1,
+                on_finish=lambda i, o: tick(),
+            )
         except Interrupted as stop:
             out = [outcome(i, o) for i, o in enumerate(stop.outcomes)]
             details["resubmitted"] = sum(o.attempts > 1 for o in stop.outcomes)
@@ -506,8 +613,9 @@ def check_scheduler_address(address):
     try:
         socket.getaddrinfo(host or None, int(port), type=socket.SOCK_STREAM)
     except OSError as exc:
-        raise InputError(f"--scheduler {address!r}: cannot resolve host {host!r}: "
-                         f"{exc.strerror or exc}") from None
+        raise InputError(
+            f"--scheduler {address!r}: cannot resolve host {host!r}: {exc.strerror or exc}"
+        ) from None
 
 
 def _connect(scheduler, timeout):
@@ -516,8 +624,9 @@ def _connect(scheduler, timeout):
     try:
         return distributed.Client(scheduler, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"cannot connect to the Dask scheduler at {scheduler}: "
-                         f"{_one_line(exc)}") from None
+        raise InputError(
+            f"cannot connect to the Dask scheduler at {scheduler}: {_one_line(exc)}"
+        ) from None
 
 
 def _run_dask(jobs, options, client, scheduler, retries, tick):
@@ -526,13 +635,20 @@ def _run_dask(jobs, options, client, scheduler, retries, tick):
     futures = {}
     try:
         threads = client.nthreads()
-        details = {"scheduler": scheduler, "retries": retries, "workers": len(threads),
-                   "threads_per_worker": sorted(set(threads.values()))}
+        details = {
+            "scheduler": scheduler,
+            "retries": retries,
+            "workers": len(threads),
+            "threads_per_worker": sorted(set(threads.values())),
+        }
         # pure=False: a correction writes files, it is not a value Dask may cache
         # or deduplicate by content; the explicit key makes re-submissions the same task.
-        futures = {client.submit(correct_one, p, d, options, key=task_key(p, d, options),
-                                 pure=False, retries=retries): i
-                   for i, (p, d) in enumerate(jobs)}
+        futures = {
+            client.submit(
+                correct_one, p, d, options, key=task_key(p, d, options), pure=False, retries=retries
+            ): i
+            for i, (p, d) in enumerate(jobs)
+        }
         for fut in distributed.as_completed(list(futures), loop=client.loop):
             i = futures[fut]
             try:
@@ -555,22 +671,34 @@ def _check_output_folder(outdir):
     """OUT/ is a folder or can be made one: refuse before anything is created."""
     path = os.path.abspath(outdir)
     if os.path.lexists(path) and not os.path.isdir(path):
-        raise InputError(f"{outdir} is a file, not a folder; several logs need an output "
-                         f"folder")
+        raise InputError(f"{outdir} is a file, not a folder; several logs need an output folder")
     parent = path
     while not os.path.lexists(parent):
         parent = os.path.dirname(parent)
     if not os.path.isdir(parent):
-        raise InputError(f"cannot create the output folder {outdir}: {parent} is a file, "
-                         f"not a folder")
+        raise InputError(
+            f"cannot create the output folder {outdir}: {parent} is a file, not a folder"
+        )
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"cannot create or write the output folder {outdir}: "
-                         f"{parent} is not writable")
+        raise InputError(
+            f"cannot create or write the output folder {outdir}: {parent} is not writable"
+        )
 
 
-def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots=True,
-              progress=False, retries=2, connect_timeout=30, write_summary=True,
-              **correct_kwargs):
+def run_fleet(
+    paths,
+    outdir,
+    *,
+    workers=None,
+    scheduler=None,
+    force=False,
+    plots=True,
+    progress=False,
+    retries=2,
+    connect_timeout=30,
+    write_summary=True,
+    **correct_kwargs,
+):
     """Correct many logs, one sub-folder of ``outdir`` each, and summarise them.
 
     Parameters
@@ -638,8 +766,9 @@ def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots
     outdir = os.fspath(outdir)
     names = output_names(paths)
     _check_output_folder(outdir)
-    jobs = [(os.path.abspath(p), os.path.abspath(os.path.join(outdir, n)))
-            for p, n in zip(paths, names)]
+    jobs = [
+        (os.path.abspath(p), os.path.abspath(os.path.join(outdir, n))) for p, n in zip(paths, names)
+    ]
     # a log inside OUT/ could be replaced (--force) or overwritten: refused, as the CLI does
     refuse_input_overlap(outdir, paths)
     options = dict(correct_kwargs, force=bool(force), plots=bool(plots))
@@ -653,6 +782,7 @@ def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots
     bar = None
     if progress:
         from tqdm import tqdm
+
         bar = tqdm(total=len(jobs), desc="logs", unit="log", file=sys.stderr)
     tick = bar.update if bar is not None else (lambda n=1: None)
     start = time.perf_counter()
@@ -682,9 +812,16 @@ def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots
         if o is not None:
             o["input"] = p  # as given, not the absolute path the task saw
     done = [k for k, o in enumerate(outcomes) if o is not None]
-    report = FleetReport(outdir, backend, [outcomes[k] for k in done], [names[k] for k in done],
-                         time.perf_counter() - start, details, interrupted=stopped is not None,
-                         unfinished=[p for p, o in zip(paths, outcomes) if o is None])
+    report = FleetReport(
+        outdir,
+        backend,
+        [outcomes[k] for k in done],
+        [names[k] for k in done],
+        time.perf_counter() - start,
+        details,
+        interrupted=stopped is not None,
+        unfinished=[p for p, o in zip(paths, outcomes) if o is None],
+    )
     if write_summary:
         report.write()
     if stopped is not None:
@@ -692,12 +829,12 @@ def run_fleet(paths, outdir, *, workers=None, scheduler=None, force=False, plots
     return report
 
 
-def correct_logs(paths, outdir, *, workers=None, force=False, plots=True, progress=False,
-                 **kwargs):
+def correct_logs(paths, outdir, *, workers=None, force=False, plots=True, progress=False, **kwargs):
     """Correct several logs in parallel processes; the outcomes, one per log in input order.
 
     Same as :func:`run_fleet` (fleet summary included) but returns the list
     of outcomes (``ok``, ``status``, ``outdir``, ``mode`` or ``error``).
     """
-    return run_fleet(paths, outdir, workers=workers, force=force, plots=plots,
-                     progress=progress, **kwargs).outcomes
+    return run_fleet(
+        paths, outdir, workers=workers, force=force, plots=plots, progress=progress, **kwargs
+    ).outcomes

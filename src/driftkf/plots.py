@@ -11,14 +11,19 @@ import os
 
 import numpy as np
 
-from .evaluation import protocol_label
 from ._figures import new_figure, save_png
+from .evaluation import protocol_label
 
 __all__ = ["plot_evaluation", "FIGURES"]
 
 #: File names written by :func:`plot_evaluation`.
-FIGURES = ("raw_series.png", "differenced_series.png", "forecast_vs_measured.png",
-           "forecast_error.png", "wavelet_parts.png")
+FIGURES = (
+    "raw_series.png",
+    "differenced_series.png",
+    "forecast_vs_measured.png",
+    "forecast_error.png",
+    "wavelet_parts.png",
+)
 
 
 def _save(fig, directory, name):
@@ -81,8 +86,11 @@ def plot_evaluation(evaluation, y, directory, *, title="", wavelet_model=None):
     for (name, protocol), f in evaluation.forecasts.items():
         ax.plot(steps, f[-1], marker="o", ms=3, lw=1, label=f"{name} ({protocol_label(protocol)})")
     ax.axvline(o * dt, color="grey", ls=":", lw=0.8)
-    ax.set(title=f"{prefix}{h}-step forecasts from t = {o * dt:g} s", xlabel="time [s]",
-           ylabel="rate [rad/s]")
+    ax.set(
+        title=f"{prefix}{h}-step forecasts from t = {o * dt:g} s",
+        xlabel="time [s]",
+        ylabel="rate [rad/s]",
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     _save(fig, directory, FIGURES[2])
@@ -90,10 +98,18 @@ def plot_evaluation(evaluation, y, directory, *, title="", wavelet_model=None):
     fig, ax = _one_axes(4)
     k = np.arange(1, h + 1)
     for r in evaluation.results:
-        ax.plot(k * dt, r["rmse_by_step"], marker="o", ms=3,
-                label=f"{r['method']} ({protocol_label(r['protocol'])}): {r['rmse']:.3g}")
-    ax.set(title=f"{prefix}forecast error RMSE by lead time over {evaluation.origins.size} origins",
-           xlabel="lead time [s]", ylabel="RMSE [rad/s]")
+        ax.plot(
+            k * dt,
+            r["rmse_by_step"],
+            marker="o",
+            ms=3,
+            label=f"{r['method']} ({protocol_label(r['protocol'])}): {r['rmse']:.3g}",
+        )
+    ax.set(
+        title=f"{prefix}forecast error RMSE by lead time over {evaluation.origins.size} origins",
+        xlabel="lead time [s]",
+        ylabel="RMSE [rad/s]",
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     _save(fig, directory, FIGURES[3])
@@ -111,8 +127,10 @@ def plot_evaluation(evaluation, y, directory, *, title="", wavelet_model=None):
         for ax, name, part in zip(axes[1:], names, parts):
             ax.plot(tf, part, lw=0.6)
             ax.set_ylabel(f"{name} [rad/s]")
-        axes[0].set_title(f"{prefix}{wavelet_model.wavelet} decomposition, {wavelet_model.level} "
-                          "levels, of the fit part (x = d1 + ... + a)")
+        axes[0].set_title(
+            f"{prefix}{wavelet_model.wavelet} decomposition, {wavelet_model.level} "
+            "levels, of the fit part (x = d1 + ... + a)"
+        )
         for ax in axes:  # every panel says its time unit (shared axis: one tick labels row)
             ax.set_xlabel("time [s]")
         _save(fig, directory, FIGURES[4])

@@ -47,8 +47,13 @@ import numpy as np
 
 from ._errors import InputError, ModelError
 
-__all__ = ["pooled_wavelet_variance", "fit_pooled", "PooledSegment", "POOL_GROUPS",
-           "MIN_SEGMENT_SAMPLES"]
+__all__ = [
+    "pooled_wavelet_variance",
+    "fit_pooled",
+    "PooledSegment",
+    "POOL_GROUPS",
+    "MIN_SEGMENT_SAMPLES",
+]
 
 POOL_GROUPS = ("channel", "axis")
 
@@ -105,8 +110,9 @@ def pooled_wavelet_variance(segments, fs, *, alpha=0.05):
     segs = [np.asarray(s, dtype=np.float64) for s in segments]
     if not segs:
         raise InputError("no segment to pool")
-    per = [wavelet_variance(s, fs, levels=max(int(math.floor(math.log2(s.size))) - 1, 1))
-           for s in segs]
+    per = [
+        wavelet_variance(s, fs, levels=max(int(math.floor(math.log2(s.size))) - 1, 1)) for s in segs
+    ]
     n_levels = max(w.levels.size for w in per)
     js = np.arange(1, n_levels + 1)
     weighted = np.zeros(n_levels)
@@ -119,8 +125,20 @@ def pooled_wavelet_variance(segments, fs, *, alpha=0.05):
         edf[:k] += w.edf
     var = weighted / n_coef
     lo, hi = _chi2_interval(var, edf, alpha)
-    return WaveletVariance(js, 2.0 ** js / float(fs), var, lo, hi, edf, n_coef, False, None,
-                           float(fs), int(sum(s.size for s in segs)), float(alpha))
+    return WaveletVariance(
+        js,
+        2.0**js / float(fs),
+        var,
+        lo,
+        hi,
+        edf,
+        n_coef,
+        False,
+        None,
+        float(fs),
+        int(sum(s.size for s in segs)),
+        float(alpha),
+    )
 
 
 def _block_average(values, average):
@@ -136,8 +154,8 @@ def _group_key(channel, group):
 
 def _collect(paths, group, average, channels, report):
     """{group key: [PooledSegment]} over every still segment of every log."""
-    from .correction._log_input import load_log_input
     from .correction._log_fit import _nominal_fs
+    from .correction._log_input import load_log_input
 
     groups = {}
     for path in paths:
@@ -161,7 +179,8 @@ def _collect(paths, group, average, channels, report):
                         report["short_segments"] += 1
                         continue
                     groups.setdefault(_group_key(ch, group), []).append(
-                        PooledSegment(os.fspath(path), ch.name, float(a), float(b), values, fs))
+                        PooledSegment(os.fspath(path), ch.name, float(a), float(b), values, fs)
+                    )
     return groups
 
 
@@ -173,13 +192,20 @@ def _fit_group(key, segs, average, report):
     keep = [s for s in segs if abs(s.fs / fs - 1.0) <= RATE_TOLERANCE]
     for s in segs:
         if s not in keep:
-            report["excluded"].append({"group": key, "log": s.log, "channel": s.channel,
-                                       "reason": f"logged at {s.fs:.4g} Hz, the group at "
-                                                 f"{fs:.4g} Hz"})
+            report["excluded"].append(
+                {
+                    "group": key,
+                    "log": s.log,
+                    "channel": s.channel,
+                    "reason": f"logged at {s.fs:.4g} Hz, the group at {fs:.4g} Hz",
+                }
+            )
     n_total = sum(s.values.size for s in keep)
     if n_total < 64:
-        raise ModelError(f"{key}: {n_total} pooled still samples "
-                         f"({n_total / fs:.1f} s); a GMWM noise model needs at least 64")
+        raise ModelError(
+            f"{key}: {n_total} pooled still samples "
+            f"({n_total / fs:.1f} s); a GMWM noise model needs at least 64"
+        )
     wv = pooled_wavelet_variance([s.values - s.values.mean() for s in keep], fs)
     res = fit_gmwm_wv(wv, ["white-noise", "gauss-markov"])
     all_values = np.concatenate([s.values for s in keep])  # for the moments only
@@ -191,9 +217,14 @@ def _fit_group(key, segs, average, report):
     model.average = int(average)
     model.fs_in_ = fs * average
     model.gmwm_ = res.summary_dict()
-    pooled = {"seconds": float(sum(s.seconds for s in keep)), "samples": int(all_values.size),
-              "logs": len({s.log for s in keep}), "segments": len(keep),
-              "channels": sorted({s.channel for s in keep}), "fs": fs}
+    pooled = {
+        "seconds": float(sum(s.seconds for s in keep)),
+        "samples": int(all_values.size),
+        "logs": len({s.log for s in keep}),
+        "segments": len(keep),
+        "channels": sorted({s.channel for s in keep}),
+        "fs": fs,
+    }
     return model, pooled
 
 
@@ -240,17 +271,27 @@ def fit_pooled(paths, *, group="channel", average=1, channels=None, min_logs=1):
     report = {"logs_without_still": [], "short_segments": 0, "excluded": []}
     groups = _collect(paths, group, int(average), set(channels or ()), report)
     if not groups:
-        raise ModelError(f"no still segment of at least {MIN_SEGMENT_SAMPLES} samples in any "
-                         f"of the {len(paths)} logs: nothing to pool")
+        raise ModelError(
+            f"no still segment of at least {MIN_SEGMENT_SAMPLES} samples in any "
+            f"of the {len(paths)} logs: nothing to pool"
+        )
     models, pooled = {}, {}
     for key, segs in groups.items():
         model, info = _fit_group(key, segs, int(average), report)
         if info["logs"] < min_logs:
-            raise ModelError(f"{key}: still data from {info['logs']} logs, "
-                             f"at least {min_logs} asked")
+            raise ModelError(
+                f"{key}: still data from {info['logs']} logs, at least {min_logs} asked"
+            )
         pooled[key] = info
         for ch in info["channels"]:
             models[ch] = model
-    provenance = {"method": "gm", "pool": True, "group": group, "average": int(average),
-                  "logs": paths, "pooled": pooled, **report}
+    provenance = {
+        "method": "gm",
+        "pool": True,
+        "group": group,
+        "average": int(average),
+        "logs": paths,
+        "pooled": pooled,
+        **report,
+    }
     return ModelSet(models, provenance)

@@ -60,8 +60,13 @@ class Series:
 
     def block_averaged(self, n):
         """Return the series of non-overlapping means of ``n`` samples (tail dropped)."""
-        return Series(block_average(self.values, n), self.fs / n, self.source,
-                      self.average * int(n), dict(self.meta))
+        return Series(
+            block_average(self.values, n),
+            self.fs / n,
+            self.source,
+            self.average * int(n),
+            dict(self.meta),
+        )
 
 
 def block_average(y, n):
@@ -105,9 +110,11 @@ def check_series(y, *, name="series", min_length=2):
     big = np.abs(y) > MAX_ABS_VALUE
     if big.any():
         first = int(np.flatnonzero(big)[0])
-        raise InputError(f"{name} has {int(big.sum())} values beyond +-{MAX_ABS_VALUE:g} "
-                         f"(first {float(y[first]):g} at index {first}): not an angular rate; "
-                         "check the units")
+        raise InputError(
+            f"{name} has {int(big.sum())} values beyond +-{MAX_ABS_VALUE:g} "
+            f"(first {float(y[first]):g} at index {first}): not an angular rate; "
+            "check the units"
+        )
     if np.ptp(y) == 0.0:
         raise InputError(f"{name} is constant ({float(y[0])!r}): nothing to model (dead channel?)")
     return y
@@ -160,8 +167,7 @@ def _load_npz(path, column, key):
         arrays = [k for k in npz.files if npz[k].ndim >= 1]
         if key is None:
             if len(arrays) != 1:
-                raise InputError(
-                    f"{path} holds arrays {arrays}; choose one with --key")
+                raise InputError(f"{path} holds arrays {arrays}; choose one with --key")
             key = arrays[0]
         if key not in npz.files:
             raise InputError(f"{path} has no key {key!r} (it has {', '.join(npz.files)})")
@@ -218,7 +224,8 @@ def _load_csv(path, column):
         except (ValueError, IndexError):
             raise InputError(
                 f"{path}: row {i + 1 + (header is not None)} column {k} is not a number: "
-                f"{row[k] if k < len(row) else '<missing>'!r}") from None
+                f"{row[k] if k < len(row) else '<missing>'!r}"
+            ) from None
     return values, {}
 
 
@@ -266,7 +273,9 @@ def load_series(path, *, column=None, key=None, fs=None, units=None, average=1):
     elif ext in (".csv", ".txt"):
         raw, meta = _load_csv(path, column)
     else:
-        raise InputError(f"unknown file type {ext or '(none)'!r} for {path}; use .npy, .npz or .csv")
+        raise InputError(
+            f"unknown file type {ext or '(none)'!r} for {path}; use .npy, .npz or .csv"
+        )
     source = path + (f"[{key}]" if key else "") + (f"[{column}]" if column is not None else "")
     if fs is None and "fs" not in meta:
         raise InputError(f"{path} has no sample rate; give it with --fs HZ")
@@ -275,8 +284,14 @@ def load_series(path, *, column=None, key=None, fs=None, units=None, average=1):
         raise InputError(f"--fs {fs} disagrees with the file's fs = {file_fs}")
     fs = check_fs(fs if fs is not None else file_fs, source=source)
     if units is None and "units" not in meta:
-        raise InputError(f"{path} does not declare its units; give them with --units (e.g. rad/s, deg/s)")
-    if units is not None and "units" in meta and normalise_rate_unit(units) != normalise_rate_unit(meta["units"]):
+        raise InputError(
+            f"{path} does not declare its units; give them with --units (e.g. rad/s, deg/s)"
+        )
+    if (
+        units is not None
+        and "units" in meta
+        and normalise_rate_unit(units) != normalise_rate_unit(meta["units"])
+    ):
         raise InputError(f"--units {units} disagrees with the file's units {meta['units']!r}")
     unit = normalise_rate_unit(units if units is not None else meta["units"])
     values = to_rad_s(check_series(raw, name=source), unit)

@@ -49,14 +49,36 @@ from ._units import to_rad_s
 
 __all__ = [
     "GRAVITY",
-    "noise_density", "bias_instability", "rate_random_walk",
-    "gauss_markov", "gm_sum", "random_walk", "flicker", "flicker_terms", "arima",
-    "power_law", "power_law_psd", "replay_drift",
-    "rate_ramp", "temperature_bias", "temperature_profile", "thermal_bias", "bias_steps",
-    "gm_allan_variance", "allan_variance",
-    "integrate_rates", "rates_from_attitude",
-    "motion_still", "motion_constant_rate", "motion_sinusoid", "motion_flight",
-    "Simulation", "Scene", "simulate", "simulate_scene", "simulate_drift",
+    "noise_density",
+    "bias_instability",
+    "rate_random_walk",
+    "gauss_markov",
+    "gm_sum",
+    "random_walk",
+    "flicker",
+    "flicker_terms",
+    "arima",
+    "power_law",
+    "power_law_psd",
+    "replay_drift",
+    "rate_ramp",
+    "temperature_bias",
+    "temperature_profile",
+    "thermal_bias",
+    "bias_steps",
+    "gm_allan_variance",
+    "allan_variance",
+    "integrate_rates",
+    "rates_from_attitude",
+    "motion_still",
+    "motion_constant_rate",
+    "motion_sinusoid",
+    "motion_flight",
+    "Simulation",
+    "Scene",
+    "simulate",
+    "simulate_scene",
+    "simulate_drift",
 ]
 
 #: Standard gravity, m/s^2.
@@ -73,8 +95,8 @@ NOISE_DENSITY_UNITS = {
     "deg/s/sqrt(hz)": _DEG,
     "mdeg/s/sqrt(hz)": _DEG * 1e-3,
     "deg/sqrt(s)": _DEG,
-    "deg/sqrt(h)": _DEG / 60.0,          # 1 deg/sqrt(h) = (pi/180) rad / sqrt(3600 s)
-    "deg/h/sqrt(hz)": _DEG / 3600.0,     # deg/h per sqrt(Hz): rate unit deg/h
+    "deg/sqrt(h)": _DEG / 60.0,  # 1 deg/sqrt(h) = (pi/180) rad / sqrt(3600 s)
+    "deg/h/sqrt(hz)": _DEG / 3600.0,  # deg/h per sqrt(Hz): rate unit deg/h
 }
 
 #: Rate random walk units -> factor to rad/s/sqrt(s) (= rad/s^2/sqrt(Hz)).
@@ -82,7 +104,7 @@ RRW_UNITS = {
     "rad/s/sqrt(s)": 1.0,
     "rad/s^2/sqrt(hz)": 1.0,
     "deg/s/sqrt(s)": _DEG,
-    "deg/h/sqrt(h)": _DEG / 3600.0 / 60.0,   # (deg/h) / sqrt(3600 s)
+    "deg/h/sqrt(h)": _DEG / 3600.0 / 60.0,  # (deg/h) / sqrt(3600 s)
     "deg/s/sqrt(h)": _DEG / 60.0,
 }
 
@@ -108,8 +130,9 @@ def noise_density(value, unit):
     """
     key = _unit_key(unit)
     if key not in NOISE_DENSITY_UNITS:
-        raise InputError(f"unknown noise-density unit {unit!r}; use one of "
-                         f"{', '.join(NOISE_DENSITY_UNITS)}")
+        raise InputError(
+            f"unknown noise-density unit {unit!r}; use one of {', '.join(NOISE_DENSITY_UNITS)}"
+        )
     return np.asarray(value, dtype=np.float64) * NOISE_DENSITY_UNITS[key]
 
 
@@ -132,11 +155,14 @@ def rate_random_walk(value, unit):
     """
     key = _unit_key(unit)
     if key not in RRW_UNITS:
-        raise InputError(f"unknown rate-random-walk unit {unit!r}; use one of {', '.join(RRW_UNITS)}")
+        raise InputError(
+            f"unknown rate-random-walk unit {unit!r}; use one of {', '.join(RRW_UNITS)}"
+        )
     return np.asarray(value, dtype=np.float64) * RRW_UNITS[key]
 
 
 # ---- stochastic drift processes ------------------------------------------------------------
+
 
 def _rng(rng):
     return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
@@ -261,7 +287,9 @@ def power_law(n, fs, B, rng=None, *, alpha=1.0):
     """
     n, fs = _check_n_fs(n, fs)
     if not 0 < alpha < 2 or not B >= 0:
-        raise InputError(f"power-law noise needs 0 < alpha < 2 and B >= 0, got alpha={alpha}, B={B}")
+        raise InputError(
+            f"power-law noise needs 0 < alpha < 2 and B >= 0, got alpha={alpha}, B={B}"
+        )
     rng = _rng(rng)
     M = 2 * n
     f = np.fft.rfftfreq(M, 1.0 / fs)
@@ -269,7 +297,7 @@ def power_law(n, fs, B, rng=None, *, alpha=1.0):
     S[1:] = power_law_psd(f[1:], B, alpha)
     # E|c_k|^2 = S(f_k) fs M / 2 makes the one-sided periodogram 2 |c_k|^2 / (fs M) equal S.
     c = np.sqrt(S * fs * M / 4.0) * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size))
-    if M % 2 == 0:               # the Nyquist term of a real series is real
+    if M % 2 == 0:  # the Nyquist term of a real series is real
         c[-1] = c[-1].real * math.sqrt(2.0)
     return np.fft.irfft(c, M)[:n]
 
@@ -313,6 +341,7 @@ def arima(n_steps, ar=(), d=0, ma=(), sigma=1.0, rng=None, *, intercept=0.0, bur
 
 # ---- deterministic drift parts -----------------------------------------------------------
 
+
 def rate_ramp(t, R):
     """Rate ramp ``R t`` (R in rad/s^2)."""
     return float(R) * np.asarray(t, dtype=np.float64)
@@ -341,7 +370,7 @@ def thermal_bias(temperature, coefficients, reference=None):
     dT = temperature - (temperature[0] if reference is None else float(reference))
     out = np.zeros_like(dT)
     for i, c in enumerate(coefficients, start=1):
-        out += float(c) * dT ** i
+        out += float(c) * dT**i
     return out
 
 
@@ -356,6 +385,7 @@ def bias_steps(t, times, sizes):
 
 # ---- Allan variance (for checks) -------------------------------------------------------------
 
+
 def gm_allan_variance(tau, sigma, tau_c):
     """Allan variance of a Gauss-Markov process of std ``sigma`` and correlation time ``tau_c``.
 
@@ -363,7 +393,7 @@ def gm_allan_variance(tau, sigma, tau_c):
     """
     tau = np.asarray(tau, dtype=np.float64)
     r = tau / tau_c
-    return sigma ** 2 / r ** 2 * (2.0 * r - 3.0 + 4.0 * np.exp(-r) - np.exp(-2.0 * r))
+    return sigma**2 / r**2 * (2.0 * r - 3.0 + 4.0 * np.exp(-r) - np.exp(-2.0 * r))
 
 
 def allan_variance(y, fs, m):
@@ -377,21 +407,27 @@ def allan_variance(y, fs, m):
     out = []
     for mi in np.atleast_1d(m).astype(int):
         tau = mi / fs
-        d = theta[2 * mi:] - 2.0 * theta[mi:-mi] + theta[:-2 * mi]
-        out.append(np.mean(d ** 2) / (2.0 * tau ** 2))
+        d = theta[2 * mi :] - 2.0 * theta[mi:-mi] + theta[: -2 * mi]
+        out.append(np.mean(d**2) / (2.0 * tau**2))
     return np.asarray(out)
 
 
 # ---- attitude ---------------------------------------------------------------------------------
 
+
 def _quat_mul(p, q):
     """Hamilton product of scalar-last quaternions, vectorised over the first axis."""
     x1, y1, z1, w1 = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
     x2, y2, z2, w2 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-                     w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2], axis=-1)
+    return np.stack(
+        [
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        ],
+        axis=-1,
+    )
 
 
 def _euler_zyx(yaw, pitch, roll):
@@ -402,10 +438,15 @@ def _euler_zyx(yaw, pitch, roll):
     """
     hy, hp, hr = 0.5 * np.asarray(yaw), 0.5 * np.asarray(pitch), 0.5 * np.asarray(roll)
     cy, sy, cp, sp, cr, sr = np.cos(hy), np.sin(hy), np.cos(hp), np.sin(hp), np.cos(hr), np.sin(hr)
-    q = np.stack([cy * cp * sr - sy * sp * cr,
-                  cy * sp * cr + sy * cp * sr,
-                  sy * cp * cr - cy * sp * sr,
-                  cy * cp * cr + sy * sp * sr], axis=-1)
+    q = np.stack(
+        [
+            cy * cp * sr - sy * sp * cr,
+            cy * sp * cr + sy * cp * sr,
+            sy * cp * cr - cy * sp * sr,
+            cy * cp * cr + sy * sp * sr,
+        ],
+        axis=-1,
+    )
     return Rotation.from_quat(q)
 
 
@@ -508,8 +549,20 @@ def _smooth_steps(t, knots, values):
     return out + np.cumsum(inc)[:n]
 
 
-def motion_flight(n, fs, *, start=0.0, takeoff=10.0, climb=8.0, turns=4, turn_duration=20.0,
-                  bank=0.35, hover=15.0, yaw0=0.3, pitch_cruise=0.08):
+def motion_flight(
+    n,
+    fs,
+    *,
+    start=0.0,
+    takeoff=10.0,
+    climb=8.0,
+    turns=4,
+    turn_duration=20.0,
+    bank=0.35,
+    hover=15.0,
+    yaw0=0.3,
+    pitch_cruise=0.08,
+):
     """Flight-like profile: still, take-off and climb, banked turns, hover, landing, still.
 
     The attitude is built as smooth Euler angles (ZYX), the body rates are
@@ -541,12 +594,17 @@ def motion_flight(n, fs, *, start=0.0, takeoff=10.0, climb=8.0, turns=4, turn_du
     t = np.arange(int(n)) / fs
     turn_rate = math.pi / turn_duration
     # (duration, roll, pitch, yaw rate, label) after the still start.
-    plan = [(takeoff, 0.0, 0.0, 0.0, "takeoff"), (climb, 0.0, 0.03, 0.0, "climb"),
-            (hover, 0.0, 0.0, 0.0, "hover")]
+    plan = [
+        (takeoff, 0.0, 0.0, 0.0, "takeoff"),
+        (climb, 0.0, 0.03, 0.0, "climb"),
+        (hover, 0.0, 0.0, 0.0, "hover"),
+    ]
     for i in range(int(turns)):
         sgn = 1.0 if i % 2 == 0 else -1.0
-        plan += [(turn_duration, sgn * bank, -pitch_cruise, sgn * turn_rate, "turn"),
-                 (hover, 0.0, 0.0, 0.0, "hover")]
+        plan += [
+            (turn_duration, sgn * bank, -pitch_cruise, sgn * turn_rate, "turn"),
+            (hover, 0.0, 0.0, 0.0, "hover"),
+        ]
     plan += [(takeoff, 0.0, 0.02, 0.0, "landing")]
     k = np.r_[0.0, start + np.cumsum([0.0] + [p[0] for p in plan])]
     roll = [0.0] + [p[1] for p in plan] + [0.0]
@@ -573,12 +631,14 @@ def motion_flight(n, fs, *, start=0.0, takeoff=10.0, climb=8.0, turns=4, turn_du
         pulse = np.exp(-0.5 * ((t - t0 - 2.0) / 1.0) ** 2)
         accel_nav[:, 2] += a * pulse
     ends = list(k[1:]) + [float(t[-1]) + 1.0 / fs]
-    segments = [(float(k[i]), float(ends[i]), labels[i]) for i in range(len(labels))
-                if ends[i] > k[i]]
+    segments = [
+        (float(k[i]), float(ends[i]), labels[i]) for i in range(len(labels)) if ends[i] > k[i]
+    ]
     return omega, R, accel_nav, segments
 
 
 # ---- the whole scene -------------------------------------------------------------------------
+
 
 @dataclass
 class Simulation:
@@ -645,13 +705,17 @@ class Simulation:
     def reference(self):
         """Attitude reference ``Exp(nu) R_true`` at every sample (computed on first use)."""
         if self._reference is None:
-            self._reference = _compose(Rotation.from_rotvec(self.reference_noise), self.attitude_true)
+            self._reference = _compose(
+                Rotation.from_rotvec(self.reference_noise), self.attitude_true
+            )
         return self._reference
 
     def reference_at(self, index):
         """The reference at sample indices ``index`` only (what a filter step reads)."""
         index = np.asarray(index)
-        return _compose(Rotation.from_rotvec(self.reference_noise[index]), self.attitude_true[index])
+        return _compose(
+            Rotation.from_rotvec(self.reference_noise[index]), self.attitude_true[index]
+        )
 
     def outage_mask(self, t=None, what=None):
         """Boolean mask of ``t`` (default: sample times) inside any outage (of kind ``what``)."""
@@ -699,8 +763,15 @@ def _drift_component(comp, n, fs, t, rng, temperature):
         m = -(-n // per)
         sig = _per_axis(comp["sigma"], "arima.sigma")
         for i in range(3):
-            x = arima(m, comp.get("ar", ()), comp.get("d", 0), comp.get("ma", ()), sig[i], rng,
-                      intercept=float(comp.get("intercept", 0.0)))
+            x = arima(
+                m,
+                comp.get("ar", ()),
+                comp.get("d", 0),
+                comp.get("ma", ()),
+                sig[i],
+                rng,
+                intercept=float(comp.get("intercept", 0.0)),
+            )
             out[:, i] = np.repeat(x, per)[:n]
     elif kind == "ramp":
         R = _per_axis(comp["R"], "ramp.R")
@@ -741,10 +812,12 @@ def replay_drift(series, step, n, fs, rng=None):
     series = np.asarray(series, dtype=np.float64)
     need = int(math.ceil(n / fs / step)) + 2
     if series.shape[0] < need:
-        raise InputError(f"the replayed drift has {series.shape[0]} blocks of {step} s; "
-                         f"the scenario needs {need}")
+        raise InputError(
+            f"the replayed drift has {series.shape[0]} blocks of {step} s; "
+            f"the scenario needs {need}"
+        )
     start = int(rng.integers(0, series.shape[0] - need + 1))
-    seg = series[start:start + need]
+    seg = series[start : start + need]
     centres = (np.arange(need) - 0.5) * step
     t = np.arange(int(n)) / fs
     return np.stack([np.interp(t, centres, seg[:, i]) for i in range(3)], axis=1)
@@ -774,22 +847,37 @@ def simulate_drift(components, n, fs, rng=None, *, temperature=None):
 
 def _motion(spec, n, fs):
     kind = spec.get("kind", "still")
-    R0 = Rotation.from_euler("ZYX", [spec.get("yaw", 0.0), spec.get("pitch", 0.0), spec.get("roll", 0.0)])
+    R0 = Rotation.from_euler(
+        "ZYX", [spec.get("yaw", 0.0), spec.get("pitch", 0.0), spec.get("roll", 0.0)]
+    )
     if kind == "still":
-        om, R, a = motion_still(n, fs, roll=spec.get("roll", 0.0), pitch=spec.get("pitch", 0.0),
-                                yaw=spec.get("yaw", 0.0))
+        om, R, a = motion_still(
+            n,
+            fs,
+            roll=spec.get("roll", 0.0),
+            pitch=spec.get("pitch", 0.0),
+            yaw=spec.get("yaw", 0.0),
+        )
         return om, R, a, [(0.0, n / fs, "still")]
     if kind == "constant_rate":
         om, R, a = motion_constant_rate(n, fs, _per_axis(spec["rate"], "motion.rate"), R0=R0)
         return om, R, a, [(0.0, n / fs, "constant_rate")]
     if kind == "sinusoid":
-        om, R, a = motion_sinusoid(n, fs, _per_axis(spec["amplitude"], "motion.amplitude"),
-                                   _per_axis(spec["frequency"], "motion.frequency"),
-                                   _per_axis(spec.get("phase", 0.0), "motion.phase"), R0=R0)
+        om, R, a = motion_sinusoid(
+            n,
+            fs,
+            _per_axis(spec["amplitude"], "motion.amplitude"),
+            _per_axis(spec["frequency"], "motion.frequency"),
+            _per_axis(spec.get("phase", 0.0), "motion.phase"),
+            R0=R0,
+        )
         return om, R, a, [(0.0, n / fs, "sinusoid")]
     if kind == "flight":
-        kw = {k: spec[k] for k in ("takeoff", "climb", "turns", "turn_duration", "bank", "hover",
-                                   "pitch_cruise") if k in spec}
+        kw = {
+            k: spec[k]
+            for k in ("takeoff", "climb", "turns", "turn_duration", "bank", "hover", "pitch_cruise")
+            if k in spec
+        }
         return motion_flight(n, fs, start=spec.get("start", 0.0), yaw0=spec.get("yaw", 0.3), **kw)
     raise InputError(f"unknown motion kind {kind!r}")
 
@@ -842,13 +930,16 @@ def simulate_scene(spec):
         omega = np.vstack([om_c[:nc], om_m])
         R = Rotation.concatenate([R_c[:nc], R_m]) if nc else R_m
         accel_nav = np.vstack([a_c[:nc], a_m])
-        segments = ([(0.0, calib, "calibration")] if nc else []) + [(a + calib, b + calib, s) for a, b, s in seg_m]
+        segments = ([(0.0, calib, "calibration")] if nc else []) + [
+            (a + calib, b + calib, s) for a, b, s in seg_m
+        ]
 
     temperature = None
     if "temperature" in spec:
         tp = spec["temperature"]
-        temperature = temperature_profile(t, start=tp.get("start", 20.0), end=tp.get("end", 40.0),
-                                          tau=tp.get("tau", 600.0))
+        temperature = temperature_profile(
+            t, start=tp.get("start", 20.0), end=tp.get("end", 40.0), tau=tp.get("tau", 600.0)
+        )
     # Times in a scenario (bias steps, outages) count from the end of the calibration segment.
     comps = []
     for c in spec.get("drift", []):
@@ -878,9 +969,21 @@ def simulate_scene(spec):
             valid[inside, 2] = False
         if what in ("accel", "all"):
             accel_usable[inside] = False
-    return Scene(fs=fs, t=t, calibration=calib, omega=omega, attitude=R, accel_nav=accel_nav,
-                 specific_force=f_b, accel_usable=accel_usable, reference_valid=valid,
-                 outages=outages, segments=segments, temperature=temperature, components=comps)
+    return Scene(
+        fs=fs,
+        t=t,
+        calibration=calib,
+        omega=omega,
+        attitude=R,
+        accel_nav=accel_nav,
+        specific_force=f_b,
+        accel_usable=accel_usable,
+        reference_valid=valid,
+        outages=outages,
+        segments=segments,
+        temperature=temperature,
+        components=comps,
+    )
 
 
 def simulate(spec, *, seed=None, scene=None):
@@ -910,7 +1013,9 @@ def simulate(spec, *, seed=None, scene=None):
     n = t.size
     drift, parts = simulate_drift(sc.components, n, fs, rng, temperature=sc.temperature)
 
-    white_sigma = _per_axis(sensor.get("noise_density", 0.0), "sensor.noise_density") * math.sqrt(fs)
+    white_sigma = _per_axis(sensor.get("noise_density", 0.0), "sensor.noise_density") * math.sqrt(
+        fs
+    )
     gyro = sc.omega + drift + rng.standard_normal((n, 3)) * white_sigma[None, :]
     q = _per_axis(sensor.get("quantisation", 0.0), "sensor.quantisation")
     for i in range(3):
@@ -927,9 +1032,22 @@ def simulate(spec, *, seed=None, scene=None):
     ref = spec.get("reference", {})
     ref_sigma = _per_axis(ref.get("sigma", 0.01), "reference.sigma")
     nu = rng.standard_normal((n, 3)) * ref_sigma[None, :]
-    return Simulation(fs=fs, t=t, gyro=gyro, accel=accel, rate_true=sc.omega, drift_true=drift,
-                      attitude_true=sc.attitude, accel_usable=sc.accel_usable.copy(),
-                      reference_noise=nu, reference_valid=sc.reference_valid.copy(),
-                      outages=[dict(o) for o in sc.outages], calibration=(0.0, sc.calibration),
-                      white_sigma=white_sigma, drift_parts=parts, temperature=sc.temperature,
-                      segments=list(sc.segments), spec=spec)
+    return Simulation(
+        fs=fs,
+        t=t,
+        gyro=gyro,
+        accel=accel,
+        rate_true=sc.omega,
+        drift_true=drift,
+        attitude_true=sc.attitude,
+        accel_usable=sc.accel_usable.copy(),
+        reference_noise=nu,
+        reference_valid=sc.reference_valid.copy(),
+        outages=[dict(o) for o in sc.outages],
+        calibration=(0.0, sc.calibration),
+        white_sigma=white_sigma,
+        drift_parts=parts,
+        temperature=sc.temperature,
+        segments=list(sc.segments),
+        spec=spec,
+    )

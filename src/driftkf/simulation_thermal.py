@@ -31,12 +31,20 @@ __all__ = ["write_thermal_log", "TRUE_COEF", "true_curve", "SCENARIOS"]
 SCENARIOS = ("warmup", "flight")
 
 #: Ascending coefficients (rad/s/degC^k, in powers of T - 35) of each IMU's x, y, z curve.
-TRUE_COEF = np.array([1.0, 5.0, 5.0, 5.0])[None, None, :] * np.array([
-    [[2.0e-3, 6.0e-5, 1.2e-6, 2.0e-8], [-1.0e-3, -4.0e-5, 5.0e-7, -1.5e-8],
-     [5.0e-4, 8.0e-5, -8.0e-7, 1.0e-8]],
-    [[-1.5e-3, -5.0e-5, 9.0e-7, -1.0e-8], [8.0e-4, 7.0e-5, -6.0e-7, 2.0e-8],
-     [1.0e-3, -3.0e-5, 1.1e-6, 1.5e-8]],
-])
+TRUE_COEF = np.array([1.0, 5.0, 5.0, 5.0])[None, None, :] * np.array(
+    [
+        [
+            [2.0e-3, 6.0e-5, 1.2e-6, 2.0e-8],
+            [-1.0e-3, -4.0e-5, 5.0e-7, -1.5e-8],
+            [5.0e-4, 8.0e-5, -8.0e-7, 1.0e-8],
+        ],
+        [
+            [-1.5e-3, -5.0e-5, 9.0e-7, -1.0e-8],
+            [8.0e-4, 7.0e-5, -6.0e-7, 2.0e-8],
+            [1.0e-3, -3.0e-5, 1.1e-6, 1.5e-8],
+        ],
+    ]
+)
 _T_REF = 35.0
 
 
@@ -48,8 +56,9 @@ def true_curve(imu, temperature):
 
 def _temperature(kind, t, imu, rng):
     if kind == "warmup":
-        T = sim.temperature_profile(t, start=-15.0 + 1.5 * imu, end=45.0 - 2.0 * imu,
-                                    tau=500.0 - 40.0 * imu)
+        T = sim.temperature_profile(
+            t, start=-15.0 + 1.5 * imu, end=45.0 - 2.0 * imu, tau=500.0 - 40.0 * imu
+        )
     else:
         T = sim.temperature_profile(t, start=20.0 + imu, end=40.0 - 1.5 * imu, tau=300.0)
     # sensor read-out noise of the temperature (the log stores float32 degC)
@@ -59,18 +68,28 @@ def _temperature(kind, t, imu, rng):
 def _spec(kind, seed, fs):
     base = {
         "seed": seed,
-        "sensor": {"fs": fs, "noise_density": sim.noise_density(0.01, "deg/s/sqrt(Hz)"),
-                   "accel_noise": 0.03},
-        "drift": [{"kind": "gauss_markov", "sigma": sim.bias_instability(20.0, "deg/h"),
-                   "tau": 100.0},
-                  {"kind": "random_walk", "K": sim.rate_random_walk(20.0, "deg/h/sqrt(h)")}],
-        "reference": {"kind": "heading", "sigma": np.radians(0.5)}, "outage": [],
+        "sensor": {
+            "fs": fs,
+            "noise_density": sim.noise_density(0.01, "deg/s/sqrt(Hz)"),
+            "accel_noise": 0.03,
+        },
+        "drift": [
+            {"kind": "gauss_markov", "sigma": sim.bias_instability(20.0, "deg/h"), "tau": 100.0},
+            {"kind": "random_walk", "K": sim.rate_random_walk(20.0, "deg/h/sqrt(h)")},
+        ],
+        "reference": {"kind": "heading", "sigma": np.radians(0.5)},
+        "outage": [],
     }
     if kind == "warmup":
         base.update({"duration": 1200.0, "motion": {"kind": "still"}})
     else:
-        base.update({"duration": 720.0, "calibration": {"duration": 180.0},
-                     "motion": {"kind": "flight", "start": 0.0, "turns": 8, "hover": 20.0}})
+        base.update(
+            {
+                "duration": 720.0,
+                "calibration": {"duration": 180.0},
+                "motion": {"kind": "flight", "start": 0.0, "turns": 8, "hover": 20.0},
+            }
+        )
     return base
 
 
@@ -101,26 +120,42 @@ def write_thermal_log(path, kind="warmup", *, seed=0, fs=50.0, force=False):
     imus, truth_T, truth_c, truth_d, att, still = [], [], [], [], None, []
     step = max(int(round(fs / 10)), 1)
     for k in (0, 1):
-        r = sim.simulate(_spec(kind, 1000 * int(seed) + 17 * k + (0 if kind == "warmup" else 7),
-                               fs))
+        r = sim.simulate(
+            _spec(kind, 1000 * int(seed) + 17 * k + (0 if kind == "warmup" else 7), fs)
+        )
         rng = np.random.default_rng([int(seed), k, 12])
-        t_log = r.t + 3.0      # log time since boot
+        t_log = r.t + 3.0  # log time since boot
         T = _temperature(kind, r.t, k, rng)
         c = true_curve(k, T)
-        imus.append({"t": t_log, "gyro": r.gyro + c, "accel": r.accel, "temperature": T,
-                     "rate_hz": fs})
+        imus.append(
+            {"t": t_log, "gyro": r.gyro + c, "accel": r.accel, "temperature": T, "rate_hz": fs}
+        )
         truth_T.append(T[::step])
         truth_c.append(c[::step])
         truth_d.append((r.drift_true + c)[::step])
         if att is None:
             eul = np.degrees(r.attitude_true[::step].as_euler("ZYX"))
             att = {"t": t_log[::step], "roll": eul[:, 2], "pitch": eul[:, 1], "yaw": eul[:, 0]}
-            still = [(a + 3.0, b + 3.0) for a, b, lab in r.segments
-                     if lab in ("still", "calibration")]
+            still = [
+                (a + 3.0, b + 3.0) for a, b, lab in r.segments if lab in ("still", "calibration")
+            ]
             if kind == "warmup":
                 still = [(float(t_log[0]), float(t_log[-1]))]
-    size = write_dataflash(path, imus, attitude=att, force=force,
-                           params={"INS_TCAL1_ENABLE": 0.0, "INS_TCAL2_ENABLE": 0.0})
-    return {"t": att["t"], "temperature": np.array(truth_T), "thermal": np.array(truth_c),
-            "drift": np.array(truth_d), "coef": TRUE_COEF.copy(), "t_ref": _T_REF,
-            "still": still, "fs": fs, "bytes": size}
+    size = write_dataflash(
+        path,
+        imus,
+        attitude=att,
+        force=force,
+        params={"INS_TCAL1_ENABLE": 0.0, "INS_TCAL2_ENABLE": 0.0},
+    )
+    return {
+        "t": att["t"],
+        "temperature": np.array(truth_T),
+        "thermal": np.array(truth_c),
+        "drift": np.array(truth_d),
+        "coef": TRUE_COEF.copy(),
+        "t_ref": _T_REF,
+        "still": still,
+        "fs": fs,
+        "bytes": size,
+    }

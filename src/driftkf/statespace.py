@@ -38,17 +38,23 @@ The correlated states are point samples of a slow process, which is what
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
 
 from ._errors import ModelError, StepError
 
-__all__ = ["StateSpace", "HoldSchedule", "block_diag", "discretize", "continuous_ar1",
-           "continuous_random_walk", "step_ratio"]
+__all__ = [
+    "StateSpace",
+    "HoldSchedule",
+    "block_diag",
+    "discretize",
+    "continuous_ar1",
+    "continuous_random_walk",
+    "step_ratio",
+]
 
 
 @dataclass
@@ -117,8 +123,10 @@ class StateSpace:
             raise ModelError(f"{len(self.names)} state names for {n} states")
         if self.continuous is not None:
             A, Qc = self.continuous
-            self.continuous = (np.asarray(A, dtype=np.float64).reshape(n, n),
-                               np.asarray(Qc, dtype=np.float64).reshape(n, n))
+            self.continuous = (
+                np.asarray(A, dtype=np.float64).reshape(n, n),
+                np.asarray(Qc, dtype=np.float64).reshape(n, n),
+            )
         if self.B is not None:
             B = np.asarray(self.B, dtype=np.float64)
             if B.ndim == 1:
@@ -196,33 +204,56 @@ class StateSpace:
             return self._with(F=F, Q=Q, dt=dt, B=_accumulate_input(self.F, self.B, k))
         k_fast = step_ratio(self.dt, dt)
         if self.B is not None:
-            raise StepError(f"a model with a known input (B) converts only to integer multiples "
-                            f"of its step {self.dt} s, not to {dt} s")
+            raise StepError(
+                f"a model with a known input (B) converts only to integer multiples "
+                f"of its step {self.dt} s, not to {dt} s"
+            )
         if method == "hold":
             if k_fast is None:
                 raise StepError(
                     f"cannot hold a model of step {self.dt} s at a filter step of {dt} s: "
-                    f"the model step must be an integer multiple of the filter step")
+                    f"the model step must be an integer multiple of the filter step"
+                )
             return HoldSchedule(self, k_fast)
         if self.continuous is not None:
             F, Q = discretize(self.continuous[0], self.continuous[1], dt)
             return self._with(F=F, Q=Q, dt=dt)
-        hint = (f" (the filter runs {k_fast}x faster than the model: use method='hold')"
-                if k_fast is not None else "")
+        hint = (
+            f" (the filter runs {k_fast}x faster than the model: use method='hold')"
+            if k_fast is not None
+            else ""
+        )
         raise StepError(
             f"cannot convert a model of step {self.dt} s to {dt} s exactly: {dt / self.dt:.6g} is "
-            f"not an integer and the model has no continuous-time form{hint}")
+            f"not an integer and the model has no continuous-time form{hint}"
+        )
 
     def _with(self, F, Q, dt, B=None):
-        return StateSpace(F=F, Q=Q, H=self.H.copy(), x0=self.x0.copy(), P0=self.P0.copy(),
-                          dt=dt, names=list(self.names), R=self.R * self.dt / dt,
-                          continuous=self.continuous, B=B)
+        return StateSpace(
+            F=F,
+            Q=Q,
+            H=self.H.copy(),
+            x0=self.x0.copy(),
+            P0=self.P0.copy(),
+            dt=dt,
+            names=list(self.names),
+            R=self.R * self.dt / dt,
+            continuous=self.continuous,
+            B=B,
+        )
 
     def to_dict(self):
         """JSON-ready dict (lists of floats)."""
-        d = {"F": self.F.tolist(), "Q": self.Q.tolist(), "H": self.H.tolist(),
-             "x0": self.x0.tolist(), "P0": self.P0.tolist(), "dt": self.dt,
-             "names": list(self.names), "R": self.R}
+        d = {
+            "F": self.F.tolist(),
+            "Q": self.Q.tolist(),
+            "H": self.H.tolist(),
+            "x0": self.x0.tolist(),
+            "P0": self.P0.tolist(),
+            "dt": self.dt,
+            "names": list(self.names),
+            "R": self.R,
+        }
         if self.continuous is not None:
             d["continuous"] = {"A": self.continuous[0].tolist(), "Qc": self.continuous[1].tolist()}
         if self.B is not None:
@@ -232,8 +263,18 @@ class StateSpace:
     @classmethod
     def from_dict(cls, d):
         cont = d.get("continuous")
-        return cls(d["F"], d["Q"], d["H"], d["x0"], d["P0"], d["dt"], list(d["names"]),
-                   d.get("R", 0.0), None if cont is None else (cont["A"], cont["Qc"]), d.get("B"))
+        return cls(
+            d["F"],
+            d["Q"],
+            d["H"],
+            d["x0"],
+            d["P0"],
+            d["dt"],
+            list(d["names"]),
+            d.get("R", 0.0),
+            None if cont is None else (cont["A"], cont["Qc"]),
+            d.get("B"),
+        )
 
 
 def block_diag(*models, prefixes=None):
@@ -254,14 +295,18 @@ def block_diag(*models, prefixes=None):
         raise ModelError("block_diag needs at least one model")
     dts = {m.dt for m in models}
     if len(dts) != 1:
-        raise ModelError(f"cannot add models with different steps {sorted(dts)} s; convert them first")
+        raise ModelError(
+            f"cannot add models with different steps {sorted(dts)} s; convert them first"
+        )
     if prefixes is None:
         prefixes = [f"p{i}." if len(models) > 1 else "" for i in range(len(models))]
     names = [p + nm for p, m in zip(prefixes, models) for nm in m.names]
     cont = None
     if all(m.continuous is not None for m in models):
-        cont = (scipy.linalg.block_diag(*(m.continuous[0] for m in models)),
-                scipy.linalg.block_diag(*(m.continuous[1] for m in models)))
+        cont = (
+            scipy.linalg.block_diag(*(m.continuous[0] for m in models)),
+            scipy.linalg.block_diag(*(m.continuous[1] for m in models)),
+        )
     return StateSpace(
         F=scipy.linalg.block_diag(*(m.F for m in models)),
         Q=scipy.linalg.block_diag(*(m.Q for m in models)),
@@ -283,7 +328,7 @@ def _stack_inputs(models):
     r = c = 0
     for m in models:
         if m.B is not None:
-            B[r:r + m.n_states, c:c + m.n_inputs] = m.B
+            B[r : r + m.n_states, c : c + m.n_inputs] = m.B
             c += m.n_inputs
         r += m.n_states
     return B
@@ -429,16 +474,20 @@ class HoldSchedule:
         if self.k < 1:
             raise StepError(f"hold factor must be a positive integer, got {k}")
         if model.B is not None:
-            raise StepError("a model with a known input (B) cannot be held between its steps; "
-                            "run the filter at the model step or an integer multiple of it")
+            raise StepError(
+                "a model with a known input (B) cannot be held between its steps; "
+                "run the filter at the model step or an integer multiple of it"
+            )
         self.phase = int(phase) % self.k
         self.dt = model.dt / self.k
         n = model.n_states
         r = model.R * self.k
-        self.hold = StateSpace(np.eye(n), np.zeros((n, n)), model.H, model.x0, model.P0, self.dt,
-                               list(model.names), r)
-        self.move = StateSpace(model.F, model.Q, model.H, model.x0, model.P0, self.dt,
-                               list(model.names), r)
+        self.hold = StateSpace(
+            np.eye(n), np.zeros((n, n)), model.H, model.x0, model.P0, self.dt, list(model.names), r
+        )
+        self.move = StateSpace(
+            model.F, model.Q, model.H, model.x0, model.P0, self.dt, list(model.names), r
+        )
 
     @property
     def n_states(self):

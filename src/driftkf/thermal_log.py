@@ -147,10 +147,17 @@ def fit_thermal_log(log, *, method="select", segments="still", imus=None, **para
         models[k] = ThermalDrift(method=method, **params).fit(t, g, T, mask=mask)
         names[k] = name
     if not models:
-        raise InputError(f"{log.path}: no IMU with a usable temperature: "
-                         + "; ".join(skipped.values()))
-    prov = {"log": os.fspath(log.path), "segments": segs, "choice": choice,
-            "imus": {str(k): v for k, v in names.items()}, "skipped": skipped, "method": method}
+        raise InputError(
+            f"{log.path}: no IMU with a usable temperature: " + "; ".join(skipped.values())
+        )
+    prov = {
+        "log": os.fspath(log.path),
+        "segments": segs,
+        "choice": choice,
+        "imus": {str(k): v for k, v in names.items()},
+        "skipped": skipped,
+        "method": method,
+    }
     return models, prov
 
 

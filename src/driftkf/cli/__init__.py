@@ -46,8 +46,11 @@ class _Parser(argparse.ArgumentParser):
 def build_parser():
     from .. import __version__
 
-    parser = _Parser(prog="driftkf", description="Gyroscope random drift: models, "
-                     "Kalman-filter states and correction of MAVLink logs.")
+    parser = _Parser(
+        prog="driftkf",
+        description="Gyroscope random drift: models, "
+        "Kalman-filter states and correction of MAVLink logs.",
+    )
     parser.add_argument("--version", action="version", version=f"driftkf {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -92,13 +95,17 @@ def _notice_cold_cache(args):
     if args.command not in _KERNEL_COMMANDS or getattr(args, "quiet", False):
         return
     from ..kalman import _kernels
+
     try:
         index = _kernels.filter_kernel._cache._cache_file._index_path
     except AttributeError:  # a numba without this cache layout: say nothing
         return
     if not os.path.exists(index):
-        print("driftkf: compiling numerical kernels (first run only, ~10-20 s)...",
-              file=sys.stderr, flush=True)
+        print(
+            "driftkf: compiling numerical kernels (first run only, ~10-20 s)...",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def _broken_pipe():

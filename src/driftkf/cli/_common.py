@@ -16,11 +16,19 @@ def add_series_arguments(parser, *, average=True, input_help="series file: .npy,
     parser.add_argument("--column", help="column: index for .npy/.npz, name or index for .csv")
     parser.add_argument("--key", help="array name inside a .npz file")
     parser.add_argument("--fs", type=float, help="sample rate in Hz (when the file has none)")
-    parser.add_argument("--units", help="units of the values in the file (rad/s, deg/s, deg/h, "
-                        "mrad/s), when the file does not declare them")
+    parser.add_argument(
+        "--units",
+        help="units of the values in the file (rad/s, deg/s, deg/h, "
+        "mrad/s), when the file does not declare them",
+    )
     if average:
-        parser.add_argument("--average", type=int, default=1, metavar="N",
-                            help="block-average N samples; the model step becomes N/fs")
+        parser.add_argument(
+            "--average",
+            type=int,
+            default=1,
+            metavar="N",
+            help="block-average N samples; the model step becomes N/fs",
+        )
 
 
 def series_from_args(args, *, average=None):
@@ -28,8 +36,14 @@ def series_from_args(args, *, average=None):
     column = args.column
     if column is not None and column.lstrip("-").isdigit():
         column = int(column)
-    return load_series(args.input, column=column, key=args.key, fs=args.fs, units=args.units,
-                       average=getattr(args, "average", 1) if average is None else average)
+    return load_series(
+        args.input,
+        column=column,
+        key=args.key,
+        fs=args.fs,
+        units=args.units,
+        average=getattr(args, "average", 1) if average is None else average,
+    )
 
 
 def print_json(obj):

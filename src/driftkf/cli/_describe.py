@@ -16,11 +16,18 @@ def add_arguments(parser):
 def run(args):
     s = series_from_args(args)
     info = {
-        "source": s.source, "samples": int(s.values.size), "fs_hz": s.fs,
-        "dt_s": s.dt, "duration_s": s.duration, "average": s.average,
-        "units_in_file": s.meta.get("units_in_file"), "units": "rad/s",
-        "mean": float(np.mean(s.values)), "std": float(np.std(s.values, ddof=1)),
-        "min": float(np.min(s.values)), "max": float(np.max(s.values)),
+        "source": s.source,
+        "samples": int(s.values.size),
+        "fs_hz": s.fs,
+        "dt_s": s.dt,
+        "duration_s": s.duration,
+        "average": s.average,
+        "units_in_file": s.meta.get("units_in_file"),
+        "units": "rad/s",
+        "mean": float(np.mean(s.values)),
+        "std": float(np.std(s.values, ddof=1)),
+        "min": float(np.min(s.values)),
+        "max": float(np.max(s.values)),
     }
     if args.json:
         print_json(info)

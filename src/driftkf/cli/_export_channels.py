@@ -15,11 +15,17 @@ HELP = "write the channels of a log as a table: channel,time_s,value,units (CSV;
 
 
 def add_arguments(parser):
-    parser.add_argument("log", metavar="LOG", help="DataFlash .bin/.log, telemetry .tlog or PX4 .ulg")
-    parser.add_argument("-o", "--output", required=True,
-                        help="output .csv, or .parquet (needs pyarrow)")
-    parser.add_argument("--references", action="store_true",
-                        help="also export attitude and gyro-bias reference channels")
+    parser.add_argument(
+        "log", metavar="LOG", help="DataFlash .bin/.log, telemetry .tlog or PX4 .ulg"
+    )
+    parser.add_argument(
+        "-o", "--output", required=True, help="output .csv, or .parquet (needs pyarrow)"
+    )
+    parser.add_argument(
+        "--references",
+        action="store_true",
+        help="also export attitude and gyro-bias reference channels",
+    )
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
 
 
@@ -43,17 +49,22 @@ def _write_parquet(out, chans, force, inputs):
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
-        raise InputError("writing .parquet needs pyarrow (pip install pyarrow); "
-                         "use a .csv output") from None
+        raise InputError(
+            "writing .parquet needs pyarrow (pip install pyarrow); use a .csv output"
+        ) from None
     lengths = [len(c) for c in chans]
-    table = pa.table({
-        "channel": _labels(pa, [c.name for c in chans], lengths),
-        "time_s": pa.array(np.concatenate([c.times for c in chans] + [np.empty(0)]),
-                           pa.float64()),
-        "value": pa.array(np.concatenate([c.values for c in chans] + [np.empty(0)]),
-                          pa.float64()),
-        "units": _labels(pa, [c.units for c in chans], lengths),
-    })
+    table = pa.table(
+        {
+            "channel": _labels(pa, [c.name for c in chans], lengths),
+            "time_s": pa.array(
+                np.concatenate([c.times for c in chans] + [np.empty(0)]), pa.float64()
+            ),
+            "value": pa.array(
+                np.concatenate([c.values for c in chans] + [np.empty(0)]), pa.float64()
+            ),
+            "units": _labels(pa, [c.units for c in chans], lengths),
+        }
+    )
     with atomic_path(out, force=force, inputs=inputs) as tmp:
         pq.write_table(table, tmp)
 
@@ -63,8 +74,9 @@ def _write_csv(out, chans, force, inputs):
     buf.write("channel,time_s,value,units\n")
     for c in chans:
         # repr of a Python float round-trips exactly
-        buf.writelines(f"{c.name},{t!r},{v!r},{c.units}\n"
-                       for t, v in zip(c.times.tolist(), c.values.tolist()))
+        buf.writelines(
+            f"{c.name},{t!r},{v!r},{c.units}\n" for t, v in zip(c.times.tolist(), c.values.tolist())
+        )
     atomic_write_text(out, buf.getvalue(), force=force, inputs=inputs)
 
 

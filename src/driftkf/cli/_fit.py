@@ -13,7 +13,9 @@ from ..models import ARIMADrift, WaveletARDrift
 from ._common import add_series_arguments, print_json, series_from_args
 
 NAME = "fit"
-HELP = "fit a drift model (arima, wavelet-ar, gm, gmwm, noise) to one gyro series and save it as JSON"
+HELP = (
+    "fit a drift model (arima, wavelet-ar, gm, gmwm, noise) to one gyro series and save it as JSON"
+)
 
 
 def parse_order(text):
@@ -23,7 +25,9 @@ def parse_order(text):
     try:
         p, d, q = (int(v) for v in text.split(","))
     except ValueError:
-        raise InputError(f"--order must be 'auto' or p,d,q (three integers), got {text!r}") from None
+        raise InputError(
+            f"--order must be 'auto' or p,d,q (three integers), got {text!r}"
+        ) from None
     return (p, d, q)
 
 
@@ -37,15 +41,28 @@ def _ar_order(text):
 
 
 def build_arima(args):
-    return ARIMADrift(order=parse_order(args.order), max_ar=args.max_ar, criterion=args.criterion,
-                      method=args.ar_method, average=getattr(args, "average", 1))
+    return ARIMADrift(
+        order=parse_order(args.order),
+        max_ar=args.max_ar,
+        criterion=args.criterion,
+        method=args.ar_method,
+        average=getattr(args, "average", 1),
+    )
 
 
 def build_wavelet_ar(args, protocol=None):
-    return WaveletARDrift(wavelet=args.wavelet, level=args.level, ar_order=_ar_order(args.ar_order),
-                          protocol=protocol or args.protocol, window=args.window, mode=args.mode,
-                          max_ar=args.max_ar, criterion=args.criterion, method=args.ar_method,
-                          average=getattr(args, "average", 1))
+    return WaveletARDrift(
+        wavelet=args.wavelet,
+        level=args.level,
+        ar_order=_ar_order(args.ar_order),
+        protocol=protocol or args.protocol,
+        window=args.window,
+        mode=args.mode,
+        max_ar=args.max_ar,
+        criterion=args.criterion,
+        method=args.ar_method,
+        average=getattr(args, "average", 1),
+    )
 
 
 #: --method name -> function(args) building an unfitted model.
@@ -57,19 +74,30 @@ METHODS = {
 
 def _arima_and_wavelet_arguments(parser):
     g = parser.add_argument_group("ARIMA (--method arima)")
-    g.add_argument("--order", default="auto", help="'auto' (d by ADF/KPSS, p by the criterion) "
-                   "or p,d,q (default: auto)")
+    g.add_argument(
+        "--order",
+        default="auto",
+        help="'auto' (d by ADF/KPSS, p by the criterion) or p,d,q (default: auto)",
+    )
     g = parser.add_argument_group("AR fitting (arima and wavelet-ar)")
-    g.add_argument("--max-ar", type=int, default=20, metavar="P", help="largest AR order tried (default 20)")
+    g.add_argument(
+        "--max-ar", type=int, default=20, metavar="P", help="largest AR order tried (default 20)"
+    )
     g.add_argument("--criterion", choices=["aic", "bic"], default="aic")
-    g.add_argument("--ar-method", choices=["ols", "yule-walker", "burg"], default="ols",
-                   help="pure-AR estimator (default ols)")
+    g.add_argument(
+        "--ar-method",
+        choices=["ols", "yule-walker", "burg"],
+        default="ols",
+        help="pure-AR estimator (default ols)",
+    )
     g = parser.add_argument_group("wavelet-AR (--method wavelet-ar)")
     g.add_argument("--wavelet", default="db3", help="PyWavelets wavelet (default db3)")
     g.add_argument("--level", type=int, default=4, help="decomposition levels (default 4)")
     g.add_argument("--ar-order", default="3", help="AR order per part or 'auto' (default 3)")
     g.add_argument("--window", type=int, help="causal window in steps (default 32 * 2**level)")
-    g.add_argument("--mode", default="symmetric", help="PyWavelets extension mode (default symmetric)")
+    g.add_argument(
+        "--mode", default="symmetric", help="PyWavelets extension mode (default symmetric)"
+    )
 
 
 #: Functions adding model options to a parser (fit and evaluate share them).
@@ -88,20 +116,33 @@ def add_model_arguments(parser):
 
 
 def add_arguments(parser):
-    add_series_arguments(parser, input_help="series file (.npy, .npz, .csv: one model) or a log "
-                         "(DataFlash .bin/.log, .tlog, .ulg: one model per gyro channel)")
+    add_series_arguments(
+        parser,
+        input_help="series file (.npy, .npz, .csv: one model) or a log "
+        "(DataFlash .bin/.log, .tlog, .ulg: one model per gyro channel)",
+    )
     # A MAVLink log INPUT fits one model per gyro channel (driftkf.fit_log).
     from ._fit_log import add_log_arguments
+
     add_log_arguments(parser)
-    parser.add_argument("--method", metavar="NAME",
-                        help="model: " + ", ".join(sorted(METHODS)) + " (required for a series "
-                             "INPUT; for logs see --pool)")
-    parser.add_argument("--protocol", choices=["causal", "whole-record"], default="causal",
-                        help="wavelet-ar forecast protocol (default causal)")
+    parser.add_argument(
+        "--method",
+        metavar="NAME",
+        help="model: " + ", ".join(sorted(METHODS)) + " (required for a series "
+        "INPUT; for logs see --pool)",
+    )
+    parser.add_argument(
+        "--protocol",
+        choices=["causal", "whole-record"],
+        default="causal",
+        help="wavelet-ar forecast protocol (default causal)",
+    )
     add_model_arguments(parser)
     parser.add_argument("-o", "--output", required=True, help="model JSON file to write")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
-    parser.add_argument("--json", action="store_true", help="print the model JSON instead of a summary")
+    parser.add_argument(
+        "--json", action="store_true", help="print the model JSON instead of a summary"
+    )
 
 
 def build_model(args):
@@ -112,6 +153,7 @@ def build_model(args):
 
 def run(args):
     from ._fit_log import is_log_file, run_log_fit, run_pool_fit
+
     # before any fitting: the model file must not replace an input
     check_output(args.output, inputs=[args.input, *(args.more_logs or [])], force=args.force)
     if args.pool or args.more_logs:

@@ -30,10 +30,14 @@ def build_gm(args):
 
 
 def build_gmwm(args, components=None):
-    return NoiseSum(components=components or getattr(args, "components", "wn+rw+gm"),
-                    robust=getattr(args, "robust", False), eff=getattr(args, "eff", 0.6),
-                    levels=getattr(args, "wv_levels", None),
-                    min_scale_s=getattr(args, "wv_min_scale", None), **_common(args))
+    return NoiseSum(
+        components=components or getattr(args, "components", "wn+rw+gm"),
+        robust=getattr(args, "robust", False),
+        eff=getattr(args, "eff", 0.6),
+        levels=getattr(args, "wv_levels", None),
+        min_scale_s=getattr(args, "wv_min_scale", None),
+        **_common(args),
+    )
 
 
 def build_noise(args):
@@ -51,17 +55,38 @@ def build_noise_method(name, args):
 
 def add_noise_arguments(parser):
     g = parser.add_argument_group("noise models (--method gm, gmwm, noise)")
-    g.add_argument("--components", default="wn+rw+gm",
-                   help="GMWM sum, e.g. wn+rw+2*gm (terms: wn, rw, gm, ramp, qn; default "
-                   "wn+rw+gm)")
-    g.add_argument("--robust", action="store_true",
-                   help="fit on the robust wavelet variance (data with outliers)")
-    g.add_argument("--eff", type=float, default=0.6,
-                   help="efficiency of the robust wavelet variance (default 0.6)")
-    g.add_argument("--wv-levels", type=int, metavar="J",
-                   help="Haar levels used by GMWM (default floor(log2 n) - 1)")
-    g.add_argument("--wv-min-scale", type=float, metavar="S",
-                   help="fit only the wavelet scales of S seconds or more (default all; 0.5 "
-                   "leaves out a MEMS gyro's internal filter and quantisation)")
-    g.add_argument("--bias", choices=("fit", "none"), default="fit",
-                   help="constant bias state at the fitted mean (default) or zero mean")
+    g.add_argument(
+        "--components",
+        default="wn+rw+gm",
+        help="GMWM sum, e.g. wn+rw+2*gm (terms: wn, rw, gm, ramp, qn; default wn+rw+gm)",
+    )
+    g.add_argument(
+        "--robust",
+        action="store_true",
+        help="fit on the robust wavelet variance (data with outliers)",
+    )
+    g.add_argument(
+        "--eff",
+        type=float,
+        default=0.6,
+        help="efficiency of the robust wavelet variance (default 0.6)",
+    )
+    g.add_argument(
+        "--wv-levels",
+        type=int,
+        metavar="J",
+        help="Haar levels used by GMWM (default floor(log2 n) - 1)",
+    )
+    g.add_argument(
+        "--wv-min-scale",
+        type=float,
+        metavar="S",
+        help="fit only the wavelet scales of S seconds or more (default all; 0.5 "
+        "leaves out a MEMS gyro's internal filter and quantisation)",
+    )
+    g.add_argument(
+        "--bias",
+        choices=("fit", "none"),
+        default="fit",
+        help="constant bias state at the fitted mean (default) or zero mean",
+    )

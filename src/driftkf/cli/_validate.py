@@ -16,12 +16,15 @@ import os
 import sys
 
 NAME = "validate"
-HELP = ("validate drift correction out of sample on logs: simulated aiding outages, attitude "
-        "dead-reckoning error per method and horizon")
+HELP = (
+    "validate drift correction out of sample on logs: simulated aiding outages, attitude "
+    "dead-reckoning error per method and horizon"
+)
 
 
 def _floats(text):
     from .._errors import InputError
+
     try:
         return [float(x) for x in str(text).split(",") if x.strip()]
     except ValueError:
@@ -30,36 +33,54 @@ def _floats(text):
 
 def add_arguments(parser):
     from ..correction._validation import DEFAULT_HORIZONS, DEFAULT_ORIGINS, VALIDATION_METHODS
-    parser.add_argument("logs", nargs="+", metavar="LOG",
-                        help="DataFlash .bin/.log, telemetry .tlog or PX4 .ulg")
-    parser.add_argument("--horizons", default=",".join(f"{h:g}" for h in DEFAULT_HORIZONS),
-                        metavar="H1,H2,...",
-                        help="forecast horizons in seconds (default %(default)s)")
-    parser.add_argument("--origins", type=int, default=DEFAULT_ORIGINS, metavar="N",
-                        help="number of origins per log (default %(default)s; fewer where "
-                             "the log does not allow them)")
-    parser.add_argument("--methods", metavar="LIST",
-                        help="comma-separated, from " + ", ".join(VALIDATION_METHODS)
-                             + " (and model with --model); default all")
-    parser.add_argument("--model", metavar="FILE",
-                        help="drift models to validate as method 'model' (driftkf fit ... -o "
-                             "FILE)")
-    parser.add_argument("--reference", choices=("auto", "ATT", "AHR2", "ATTITUDE",
-                                                "vehicle_attitude"),
-                        default="auto", help="attitude reference (default: ATT, else AHR2, "
-                                             "else ATTITUDE, else vehicle_attitude)")
+
+    parser.add_argument(
+        "logs", nargs="+", metavar="LOG", help="DataFlash .bin/.log, telemetry .tlog or PX4 .ulg"
+    )
+    parser.add_argument(
+        "--horizons",
+        default=",".join(f"{h:g}" for h in DEFAULT_HORIZONS),
+        metavar="H1,H2,...",
+        help="forecast horizons in seconds (default %(default)s)",
+    )
+    parser.add_argument(
+        "--origins",
+        type=int,
+        default=DEFAULT_ORIGINS,
+        metavar="N",
+        help="number of origins per log (default %(default)s; fewer where "
+        "the log does not allow them)",
+    )
+    parser.add_argument(
+        "--methods",
+        metavar="LIST",
+        help="comma-separated, from "
+        + ", ".join(VALIDATION_METHODS)
+        + " (and model with --model); default all",
+    )
+    parser.add_argument(
+        "--model",
+        metavar="FILE",
+        help="drift models to validate as method 'model' (driftkf fit ... -o FILE)",
+    )
+    parser.add_argument(
+        "--reference",
+        choices=("auto", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude"),
+        default="auto",
+        help="attitude reference (default: ATT, else AHR2, else ATTITUDE, else vehicle_attitude)",
+    )
     parser.add_argument("--json", action="store_true", help="print JSON instead of the table")
-    parser.add_argument("--plot", metavar="DIR",
-                        help="write DIR/<log>_validation.png: error vs horizon per method")
+    parser.add_argument(
+        "--plot", metavar="DIR", help="write DIR/<log>_validation.png: error vs horizon per method"
+    )
     parser.add_argument("--force", action="store_true", help="replace existing plots")
 
 
 def run(args):
     from .._errors import DriftKFError, InputError
-    from .._output import json_ready
-    from ..correction._validation import validate_log
+    from .._output import json_ready, refuse_input_overlap
     from ..correction import load_models
-    from .._output import refuse_input_overlap
+    from ..correction._validation import validate_log
     from ._common import print_json
 
     horizons = _floats(args.horizons)
@@ -76,8 +97,14 @@ def run(args):
     entries, failed = [], 0
     for path in args.logs:
         try:
-            res = validate_log(path, horizons=horizons, n_origins=args.origins,
-                               methods=methods, models=models, reference=args.reference)
+            res = validate_log(
+                path,
+                horizons=horizons,
+                n_origins=args.origins,
+                methods=methods,
+                models=models,
+                reference=args.reference,
+            )
         except InputError:
             raise
         except (DriftKFError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
@@ -90,9 +117,11 @@ def run(args):
         entries.append(res.to_dict())
         if args.plot:
             from ..correction._plots import write_validation_plot
+
             stem = os.path.splitext(os.path.basename(path))[0]
-            write_validation_plot(res, os.path.join(args.plot, f"{stem}_validation.png"),
-                                  force=args.force)
+            write_validation_plot(
+                res, os.path.join(args.plot, f"{stem}_validation.png"), force=args.force
+            )
         if not args.json:
             print(res.table())
     if args.json:

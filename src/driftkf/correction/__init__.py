@@ -15,16 +15,38 @@
 Many logs at once: :func:`correct_logs` (:mod:`driftkf.fleet`).
 """
 
-from ._pipeline import (MODES, REFERENCES, ChannelCorrection, CorrectionResult, compute_metrics,
-                        correct_log)
-from ._log_fit import FIT_METHODS, fit_log
-from ._inflight import SOURCES, InflightFit, fit_inflight
-from ._outputs import write_correction
-from ._validation import VALIDATION_METHODS, ValidationResult, validate_log
-from ..models._modelset import ModelSet, load_models
 from ..fleet import correct_logs
+from ..models._modelset import ModelSet, load_models
+from ._inflight import SOURCES, InflightFit, fit_inflight
+from ._log_fit import FIT_METHODS, fit_log
+from ._outputs import write_correction
+from ._pipeline import (
+    MODES,
+    REFERENCES,
+    ChannelCorrection,
+    CorrectionResult,
+    compute_metrics,
+    correct_log,
+)
+from ._validation import VALIDATION_METHODS, ValidationResult, validate_log
 
-__all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metrics",
-           "write_correction", "correct_logs", "fit_log", "FIT_METHODS", "ModelSet",
-           "load_models", "MODES", "REFERENCES", "SOURCES", "fit_inflight", "InflightFit",
-           "validate_log", "ValidationResult", "VALIDATION_METHODS"]
+__all__ = [
+    "correct_log",
+    "CorrectionResult",
+    "ChannelCorrection",
+    "compute_metrics",
+    "write_correction",
+    "correct_logs",
+    "fit_log",
+    "FIT_METHODS",
+    "ModelSet",
+    "load_models",
+    "MODES",
+    "REFERENCES",
+    "SOURCES",
+    "fit_inflight",
+    "InflightFit",
+    "validate_log",
+    "ValidationResult",
+    "VALIDATION_METHODS",
+]

@@ -28,10 +28,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._geometry import euler_to_quat, quat_conj_mul as _quat_conj_mul
+from .._geometry import euler_to_quat
+from .._geometry import quat_conj_mul as _quat_conj_mul
 
-__all__ = ["euler_to_quat", "body_increments", "drift_measurements",
-           "estimate_reference_noise"]
+__all__ = ["euler_to_quat", "body_increments", "drift_measurements", "estimate_reference_noise"]
 
 
 def body_increments(q):
@@ -106,7 +106,7 @@ def estimate_reference_noise(z, *, floor=1e-4):
     """
     z = np.asarray(z, dtype=np.float64)
     if z.shape[0] < 3:
-        return floor ** 2
+        return floor**2
     d = np.diff(z, axis=0)
     mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0) * 1.4826
-    return np.maximum(mad ** 2 / 2.0, floor ** 2)
+    return np.maximum(mad**2 / 2.0, floor**2)

@@ -78,7 +78,9 @@ def _mantissa(a, e, hi, lo):
 @numba.njit(cache=True)
 def _write_value(x, out, pos, hi, lo, digits):
     if x != x:
-        out[pos] = 110; out[pos + 1] = 97; out[pos + 2] = 110  # nan
+        out[pos] = 110
+        out[pos + 1] = 97
+        out[pos + 2] = 110  # nan
         return pos + 3, True
     if x == 0.0:
         out[pos] = 48
@@ -168,7 +170,9 @@ def format_rows(label, table):
     if ok:
         return memoryview(data)
     buf = io.BytesIO()
-    np.savetxt(buf, table, fmt=label.replace("%", "%%") + "," + ",".join(["%.17g"] * table.shape[1]))
+    np.savetxt(
+        buf, table, fmt=label.replace("%", "%%") + "," + ",".join(["%.17g"] * table.shape[1])
+    )
     return buf.getvalue()
 
 

@@ -29,11 +29,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import ModelError, StepError
-from ._robust import finite_or_nan
 from ..statespace import step_ratio
+from ._robust import finite_or_nan
 
-__all__ = ["StepPlan", "plan_step", "still_model", "attitude_model", "run_readout",
-           "attitude_axis_filter", "attitude_axis_model", "reference_slots"]
+__all__ = [
+    "StepPlan",
+    "plan_step",
+    "still_model",
+    "attitude_model",
+    "run_readout",
+    "attitude_axis_filter",
+    "attitude_axis_model",
+    "reference_slots",
+]
 
 #: The host angle's initial variance (rad^2) in attitude mode: diffuse, so the
 #: first reference sample sets it.
@@ -75,8 +83,13 @@ class StepPlan:
         return self.H.shape[0]
 
     def to_dict(self):
-        return {"model_step_s": self.model_dt, "log_step_s": self.dt, "conversion": self.how,
-                "states": int(self.n_states), "estimate": self.estimate}
+        return {
+            "model_step_s": self.model_dt,
+            "log_step_s": self.dt,
+            "conversion": self.how,
+            "states": int(self.n_states),
+            "estimate": self.estimate,
+        }
 
 
 #: Relative tolerance of the step match. Two steps that agree to this are the
@@ -112,12 +125,17 @@ def plan_step(ss, dt_log):
         return StepPlan(ss.F, ss.Q, ss.H, ss.R, ss.x0, ss.P0, dt_log, ss.dt, "none (same step)")
     to_step = getattr(ss, "to_step", None)
     if to_step is None:
-        raise StepError(f"model step {ss.dt:g} s differs from the log step {dt_log:g} s and this "
-                        f"driftkf has no step conversion")
+        raise StepError(
+            f"model step {ss.dt:g} s differs from the log step {dt_log:g} s and this "
+            f"driftkf has no step conversion"
+        )
     try:
         conv = to_step(dt_log)
-        how = ("exact: integer multiple of the model step" if _is_multiple(dt_log, ss.dt)
-               else "exact: continuous-time form discretised at the log step")
+        how = (
+            "exact: integer multiple of the model step"
+            if _is_multiple(dt_log, ss.dt)
+            else "exact: continuous-time form discretised at the log step"
+        )
         return StepPlan(conv.F, conv.Q, conv.H, conv.R, conv.x0, conv.P0, dt_log, ss.dt, how)
     except StepError as exc_exact:
         try:
@@ -125,14 +143,25 @@ def plan_step(ss, dt_log):
         except StepError:
             plan = _plan_within_tolerance(ss, dt_log)
             if plan is None:
-                raise StepError(f"model step {ss.dt:g} s and log step {dt_log:g} s cannot be "
-                                f"reconciled (they differ by more than the {STEP_RTOL:.0%} "
-                                f"timestamp-jitter tolerance from an integer ratio): "
-                                f"{exc_exact}") from None
+                raise StepError(
+                    f"model step {ss.dt:g} s and log step {dt_log:g} s cannot be "
+                    f"reconciled (they differ by more than the {STEP_RTOL:.0%} "
+                    f"timestamp-jitter tolerance from an integer ratio): "
+                    f"{exc_exact}"
+                ) from None
             return plan
     Fs, Qs = sched.periodic()
-    return StepPlan(Fs, Qs, sched.move.H, sched.move.R, sched.model.x0, sched.model.P0, dt_log,
-                    ss.dt, f"hold: drift held over {sched.k} log steps per model step")
+    return StepPlan(
+        Fs,
+        Qs,
+        sched.move.H,
+        sched.move.R,
+        sched.model.x0,
+        sched.model.P0,
+        dt_log,
+        ss.dt,
+        f"hold: drift held over {sched.k} log steps per model step",
+    )
 
 
 def _plan_within_tolerance(ss, dt_log):
@@ -145,16 +174,28 @@ def _plan_within_tolerance(ss, dt_log):
     k = step_ratio(dt_log, ss.dt, rtol=STEP_RTOL)
     if k is not None:
         conv = ss if k == 1 else ss.to_step(k * ss.dt)
-        how = (f"none: model step {ss.dt:.9g} s used at the log step {dt_log:.9g} s, {jitter}"
-               if k == 1 else f"exact: {k} model steps per log step, {jitter}")
+        how = (
+            f"none: model step {ss.dt:.9g} s used at the log step {dt_log:.9g} s, {jitter}"
+            if k == 1
+            else f"exact: {k} model steps per log step, {jitter}"
+        )
         return StepPlan(conv.F, conv.Q, conv.H, conv.R, conv.x0, conv.P0, dt_log, ss.dt, how)
     k_fast = step_ratio(ss.dt, dt_log, rtol=STEP_RTOL)
     if k_fast is None:
         return None
     sched = ss.to_step(ss.dt / k_fast, method="hold")
     Fs, Qs = sched.periodic()
-    return StepPlan(Fs, Qs, sched.move.H, sched.move.R, sched.model.x0, sched.model.P0, dt_log,
-                    ss.dt, f"hold: drift held over {sched.k} log steps per model step, {jitter}")
+    return StepPlan(
+        Fs,
+        Qs,
+        sched.move.H,
+        sched.move.R,
+        sched.model.x0,
+        sched.model.P0,
+        dt_log,
+        ss.dt,
+        f"hold: drift held over {sched.k} log steps per model step, {jitter}",
+    )
 
 
 def _is_multiple(dt_big, dt_small):
@@ -171,8 +212,15 @@ def still_model(plan, r_white):
     r = float(r_white) + float(plan.R)
     if not r > 0:
         raise ModelError("still-segment filter needs a positive measurement noise variance")
-    return {"F": plan.F, "Q": plan.Q, "Hm": plan.H.copy(), "R": r, "x0": plan.x0,
-            "P0": plan.P0, "readout": plan.H.copy()}
+    return {
+        "F": plan.F,
+        "Q": plan.Q,
+        "Hm": plan.H.copy(),
+        "R": r,
+        "x0": plan.x0,
+        "P0": plan.P0,
+        "readout": plan.H.copy(),
+    }
 
 
 def attitude_model(plan, r_att, q_angle, r_still):
@@ -203,7 +251,7 @@ def attitude_model(plan, r_att, q_angle, r_still):
     p = Fd.shape[0]
     F = np.zeros((p, n + 1, n + 1))
     F[:, 0, 0] = 1.0
-    F[:, 0, 1:] = -dt * plan.H          # input coupling: angle -= dt * drift
+    F[:, 0, 1:] = -dt * plan.H  # input coupling: angle -= dt * drift
     F[:, 1:, 1:] = Fd
     Q = np.zeros((p, n + 1, n + 1))
     Q[:, 0, 0] = float(q_angle) + dt * dt * float(plan.R)
@@ -234,13 +282,24 @@ def run_readout(model, zs, *, smooth=True):
     smoothed : bool
     """
     from ._kalman_backend import filter_readout, smoother_fits
+
     smooth = bool(smooth) and smoother_fits(np.shape(zs)[0], model["x0"].shape[0])
-    mean, var = filter_readout(model["F"], model["Q"], model["Hm"], model["R"], model["x0"],
-                               model["P0"], zs, model["readout"], smooth=smooth)
+    mean, var = filter_readout(
+        model["F"],
+        model["Q"],
+        model["Hm"],
+        model["R"],
+        model["x0"],
+        model["P0"],
+        zs,
+        model["readout"],
+        smooth=smooth,
+    )
     return mean, var, smooth
 
 
 # ------------------------------------------------------------- shared by correction and validation
+
 
 def _still_mask(times, segments):
     """Samples inside any of the (sorted, disjoint) segments."""
@@ -273,7 +332,7 @@ def _white_variance_on_still(values, mask):
     """
     both = mask[1:] & mask[:-1]
     d = np.diff(values)[both]
-    d = d[np.isfinite(d)]          # a non-finite sample is missing, not noise
+    d = d[np.isfinite(d)]  # a non-finite sample is missing, not noise
     return float(np.var(d) / 2.0) if d.size >= 2 else 0.0
 
 
@@ -288,8 +347,9 @@ def attitude_axis_model(grid, channel, model, mask, r_att):
     """(plan, matrices) of the attitude-mode filter of one gyro axis (still samples ``mask``)."""
     plan = plan_step(model.state_space(), grid.dt)
     r = _r_white(channel)
-    r_still = r + (0.0 if plan.R > 0 else
-                   _white_variance_on_still(finite_or_nan(channel.values), mask))
+    r_still = r + (
+        0.0 if plan.R > 0 else _white_variance_on_still(finite_or_nan(channel.values), mask)
+    )
     return plan, attitude_model(plan, r_att, grid.dt * grid.dt * r, r_still)
 
 

@@ -94,10 +94,27 @@ from ._metrics import overlapping_adev
 from ._robust import bridge_nonfinite
 from ._timegrid import place_on_grid
 
-__all__ = ["InflightFit", "fit_inflight", "inflight_loglik", "inter_imu_check", "resolve_source",
-           "SourceChoice", "declare_still", "SOURCES", "WHAT_WOULD_WORK", "rate_at_least", "usable_reference",
-           "AUTO_REFERENCES", "MIN_GYRO_HZ", "MIN_SECONDS", "MIN_OFFSET_SECONDS",
-           "MIN_REFERENCE_SAMPLES", "BIAS_P0", "INFLIGHT_MODELS", "TAU_MIN_S"]
+__all__ = [
+    "InflightFit",
+    "fit_inflight",
+    "inflight_loglik",
+    "inter_imu_check",
+    "resolve_source",
+    "SourceChoice",
+    "declare_still",
+    "SOURCES",
+    "WHAT_WOULD_WORK",
+    "rate_at_least",
+    "usable_reference",
+    "AUTO_REFERENCES",
+    "MIN_GYRO_HZ",
+    "MIN_SECONDS",
+    "MIN_OFFSET_SECONDS",
+    "MIN_REFERENCE_SAMPLES",
+    "BIAS_P0",
+    "INFLIGHT_MODELS",
+    "TAU_MIN_S",
+]
 
 #: Slowest gyro (Hz) whose integral between reference samples means something.
 MIN_GYRO_HZ = 10.0
@@ -110,7 +127,7 @@ MIN_OFFSET_SECONDS = 10.0
 #: Fewest reference samples in the overlap (full fit).
 MIN_REFERENCE_SAMPLES = 300
 #: Prior variance (rad/s)^2 of the constant bias (or random-walk level): broad, about 1 deg/s.
-BIAS_P0 = 0.02 ** 2
+BIAS_P0 = 0.02**2
 #: No Gauss-Markov term faster than this (s): the one rule for "not drift" (models._guards).
 TAU_MIN_S = DRIFT_MIN_TAU_S
 
@@ -123,7 +140,7 @@ INFLIGHT_MODELS = ("gm", "noise", "offset")
 _S2_BOUNDS = (1e-16, 2.5e-3)
 _K2_BOUNDS = (1e-22, 1e-6)
 _REF_BOUNDS = (1e-12, 1e-2)
-_TAU_MAX_FACTOR = 20.0      # tau <= 20 x the fitted duration (beyond: a constant over this log)
+_TAU_MAX_FACTOR = 20.0  # tau <= 20 x the fitted duration (beyond: a constant over this log)
 
 
 def rate_at_least(rate_hz, need_hz, rtol=RATE_RTOL):
@@ -132,6 +149,7 @@ def rate_at_least(rate_hz, need_hz, rtol=RATE_RTOL):
 
 
 # ------------------------------------------------------------------------------ result
+
 
 @dataclass
 class InflightFit:
@@ -205,18 +223,29 @@ class InflightFit:
 
     def to_dict(self):
         """JSON-ready summary (no model objects: those go to the model file)."""
-        return {"imu": self.imu, "reference": self.reference, "method": self.method,
-                "model": self.model, "requested": self.requested,
-                "axis_model": self.axis_model,
-                "window_s": [float(self.window[0]), float(self.window[1])],
-                "n_samples": int(self.n_samples), "n_reference": int(self.n_reference),
-                "duration_s": float(self.duration_s), "step_s": float(self.dt),
-                "params": self.params, "stderr": self.stderr, "loglik": self.loglik,
-                "flags": self.flags, "white_floor": self.white_floor,
-                "warnings": list(self.warnings)}
+        return {
+            "imu": self.imu,
+            "reference": self.reference,
+            "method": self.method,
+            "model": self.model,
+            "requested": self.requested,
+            "axis_model": self.axis_model,
+            "window_s": [float(self.window[0]), float(self.window[1])],
+            "n_samples": int(self.n_samples),
+            "n_reference": int(self.n_reference),
+            "duration_s": float(self.duration_s),
+            "step_s": float(self.dt),
+            "params": self.params,
+            "stderr": self.stderr,
+            "loglik": self.loglik,
+            "flags": self.flags,
+            "white_floor": self.white_floor,
+            "warnings": list(self.warnings),
+        }
 
 
 # ---------------------------------------------------------------------- the numba kernel
+
 
 @njit(cache=True)
 def _matmul(A, B):
@@ -380,9 +409,11 @@ def _ref_rate_filter(F1, Q1, x0, P0, ks, idx, z, r):
 
 # ------------------------------------------------------------------------- the model
 
-_PARAMS = {"gm": ("N2", "s2", "tau", "r_ref"),
-           "noise": ("N2", "s2", "tau", "K2", "r_ref"),
-           "offset": ("N2", "r_ref")}
+_PARAMS = {
+    "gm": ("N2", "s2", "tau", "r_ref"),
+    "noise": ("N2", "s2", "tau", "K2", "r_ref"),
+    "offset": ("N2", "r_ref"),
+}
 
 
 def _matrices(kind, p, dt, r_q):
@@ -413,14 +444,14 @@ def _matrices(kind, p, dt, r_q):
 
 @dataclass
 class _AxisData:
-    z: np.ndarray          # (m,) measurements at the reference samples (rad)
-    ks: np.ndarray         # distinct step counts between measurements
-    idx: np.ndarray        # (m,) index into ks per measurement
-    dt: float              # gyro grid step (s)
-    r_q: float             # quantisation variance (rad/s)^2 of the logged gyro
-    floor: float           # white variance floor per sample (rad/s)^2
+    z: np.ndarray  # (m,) measurements at the reference samples (rad)
+    ks: np.ndarray  # distinct step counts between measurements
+    idx: np.ndarray  # (m,) index into ks per measurement
+    dt: float  # gyro grid step (s)
+    r_q: float  # quantisation variance (rad/s)^2 of the logged gyro
+    floor: float  # white variance floor per sample (rad/s)^2
     floor_how: str
-    var_hp: float          # variance of the high-passed gyro per sample (rad/s)^2
+    var_hp: float  # variance of the high-passed gyro per sample (rad/s)^2
     duration: float
 
 
@@ -441,8 +472,9 @@ def inflight_loglik(kind, params, data):
         Filtered state (host angle, bias or level, Gauss-Markov) after the last reference sample.
     """
     F1, Q1, x0, P0 = _matrices(kind, params, data.dt, data.r_q)
-    ll, x, P, status = _ref_rate_filter(F1, Q1, x0, P0, data.ks, data.idx, data.z,
-                                        float(params["r_ref"]))
+    ll, x, P, status = _ref_rate_filter(
+        F1, Q1, x0, P0, data.ks, data.idx, data.z, float(params["r_ref"])
+    )
     if status >= 0:
         return -math.inf, x, P
     return ll, x, P
@@ -525,10 +557,11 @@ def _prepare(imu, att, ref_name, t_start, t_end, heading):
     if np.count_nonzero(sel) < 2:
         raise ModelError(f"{imu.name}: fewer than two gyro samples in {lo:g}-{hi:g} s")
     grid = place_on_grid(times[sel])
-    times = grid.times            # corrupt stamps repaired, as the correction's filters see them
+    times = grid.times  # corrupt stamps repaired, as the correction's filters see them
     # a non-finite sample is missing: bridged in time, as the attitude mode does
-    gyro = bridge_nonfinite(times, np.stack([np.asarray(c.values, dtype=np.float64)[sel]
-                                             for c in imu.gyro], axis=1))
+    gyro = bridge_nonfinite(
+        times, np.stack([np.asarray(c.values, dtype=np.float64)[sel] for c in imu.gyro], axis=1)
+    )
     t_ref = np.asarray(att["t"], dtype=np.float64)
     inside = (t_ref >= times[0]) & (t_ref <= times[-1])
     t_ref = t_ref[inside]
@@ -547,27 +580,40 @@ def _prepare(imu, att, ref_name, t_start, t_end, heading):
     # grid slot of each reference sample, as the attitude mode places it
     slot = grid.slots[np.clip(np.searchsorted(times, t_ref), 0, times.size - 1)]
     steps = np.diff(np.concatenate([[-1], slot]))
-    keep = steps > 0                      # two reference samples in one slot: keep the first
+    keep = steps > 0  # two reference samples in one slot: keep the first
     z, steps = z[keep], steps[keep]
     ks, idx = np.unique(steps, return_inverse=True)
     duration = float(t_ref[-1] - t_ref[0])
     out = {}
     for i, ch in enumerate(imu.gyro):
         floor, how, var_hp, r_q = _white_floor(gyro[:, i], ch.quantisation)
-        out[ch.axis] = _AxisData(z=np.ascontiguousarray(z[:, i]), ks=ks.astype(np.int64),
-                                 idx=idx.astype(np.int64), dt=grid.dt, r_q=r_q,
-                                 floor=floor, floor_how=how, var_hp=var_hp, duration=duration)
-    return out, times.size, int(z.shape[0]), duration, grid.dt, (float(times[0]),
-                                                                  float(times[-1]))
+        out[ch.axis] = _AxisData(
+            z=np.ascontiguousarray(z[:, i]),
+            ks=ks.astype(np.int64),
+            idx=idx.astype(np.int64),
+            dt=grid.dt,
+            r_q=r_q,
+            floor=floor,
+            floor_how=how,
+            var_hp=var_hp,
+            duration=duration,
+        )
+    return out, times.size, int(z.shape[0]), duration, grid.dt, (float(times[0]), float(times[-1]))
 
 
 # ---------------------------------------------------------------------- optimisation
 
+
 def _bounds(kind, data):
     N2_lo = max(data.floor, 1e-30) * data.dt
     N2_hi = max(10.0 * data.var_hp * data.dt, 100.0 * N2_lo)
-    b = {"N2": (N2_lo, N2_hi), "s2": _S2_BOUNDS, "K2": _K2_BOUNDS, "r_ref": _REF_BOUNDS,
-         "tau": (TAU_MIN_S, max(_TAU_MAX_FACTOR * data.duration, 10.0 * TAU_MIN_S))}
+    b = {
+        "N2": (N2_lo, N2_hi),
+        "s2": _S2_BOUNDS,
+        "K2": _K2_BOUNDS,
+        "r_ref": _REF_BOUNDS,
+        "tau": (TAU_MIN_S, max(_TAU_MAX_FACTOR * data.duration, 10.0 * TAU_MIN_S)),
+    }
     return [b[name] for name in _PARAMS[kind]]
 
 
@@ -584,7 +630,7 @@ def _starts(kind, data, bounds):
     w = max(int(round(10.0 / max(dstep, 1e-9))), 2)
     m = data.z.size // w
     if m >= 3:
-        slopes = -(data.z[w - 1:m * w:w] - data.z[0:m * w:w]) / ((w - 1) * dstep)
+        slopes = -(data.z[w - 1 : m * w : w] - data.z[0 : m * w : w]) / ((w - 1) * dstep)
         s20 = max(float(np.var(slopes)), 1e-12)
     else:
         s20 = 1e-6
@@ -592,8 +638,14 @@ def _starts(kind, data, bounds):
     for tau0 in (20.0, 200.0, 1000.0):
         for nscale in (1.0, 0.1):
             p = {"N2": N20 * nscale, "s2": s20, "tau": tau0, "K2": 1e-12, "r_ref": r0}
-            starts.append(np.array([np.clip(math.log(p[nm]), math.log(lo), math.log(hi))
-                                    for nm, (lo, hi) in zip(names, bounds)]))
+            starts.append(
+                np.array(
+                    [
+                        np.clip(math.log(p[nm]), math.log(lo), math.log(hi))
+                        for nm, (lo, hi) in zip(names, bounds)
+                    ]
+                )
+            )
         if kind == "offset":
             break
     return starts
@@ -635,15 +687,18 @@ def _hessian(f, u, free, h=1e-2):
             j = k[b]
             e_j = np.zeros_like(u)
             e_j[j] = h
-            H[a, b] = H[b, a] = (f(u + e_i + e_j) - f(u + e_i - e_j) - f(u - e_i + e_j)
-                                 + f(u - e_i - e_j)) / (4 * h * h)
+            H[a, b] = H[b, a] = (
+                f(u + e_i + e_j) - f(u + e_i - e_j) - f(u - e_i + e_j) + f(u - e_i - e_j)
+            ) / (4 * h * h)
     return k, H
 
 
 def _log_param_cov(kind, data, names, u, free):
     """Covariance of the free log-parameters from the observed information (None: singular)."""
+
     def ll(v):
         return inflight_loglik(kind, dict(zip(names, np.exp(v))), data)[0]
+
     k, H = _hessian(ll, u, free)
     cov = np.full((len(names), len(names)), np.nan)
     if k.size == 0:
@@ -663,18 +718,27 @@ def _log_param_cov(kind, data, names, u, free):
 def _report(kind, names, u, cov, x_last, dt):
     """Physical parameters and their standard errors (delta method from log-parameters)."""
     p = dict(zip(names, np.exp(u)))
-    se_log = {nm: math.sqrt(cov[i, i]) if np.isfinite(cov[i, i]) and cov[i, i] >= 0 else None
-              for i, nm in enumerate(names)}
+    se_log = {
+        nm: math.sqrt(cov[i, i]) if np.isfinite(cov[i, i]) and cov[i, i] >= 0 else None
+        for i, nm in enumerate(names)
+    }
 
     def se_of(nm, power):
         # value = p[nm]**power -> se = |power| * value * se(log p[nm])
         s = se_log.get(nm)
         return None if s is None else float(abs(power) * p[nm] ** power * s)
 
-    params = {"white_sigma2": p["N2"] / dt, "arw_rad_s_sqrt_hz": math.sqrt(p["N2"]),
-              "ref_sigma_rad": math.sqrt(p["r_ref"]), "bias_rad_s": float(x_last[1])}
-    stderr = {"white_sigma2": se_of("N2", 1.0) and se_of("N2", 1.0) / dt,
-              "arw_rad_s_sqrt_hz": se_of("N2", 0.5), "ref_sigma_rad": se_of("r_ref", 0.5)}
+    params = {
+        "white_sigma2": p["N2"] / dt,
+        "arw_rad_s_sqrt_hz": math.sqrt(p["N2"]),
+        "ref_sigma_rad": math.sqrt(p["r_ref"]),
+        "bias_rad_s": float(x_last[1]),
+    }
+    stderr = {
+        "white_sigma2": se_of("N2", 1.0) and se_of("N2", 1.0) / dt,
+        "arw_rad_s_sqrt_hz": se_of("N2", 0.5),
+        "ref_sigma_rad": se_of("r_ref", 0.5),
+    }
     if kind in ("gm", "noise"):
         params.update({"gm_tau_s": p["tau"], "gm_sigma_rad_s": math.sqrt(p["s2"])})
         stderr.update({"gm_tau_s": se_of("tau", 1.0), "gm_sigma_rad_s": se_of("s2", 0.5)})
@@ -693,11 +757,11 @@ def _build_model(kind, p, dt, x_last):
         terms.append(rw)
     if kind in ("gm", "noise"):
         phi = math.exp(-dt / p["tau"])
-        terms.append(GaussMarkov.from_params(dt=dt, bias="none", phi=phi,
-                                             sigma2=p["s2"] * (1.0 - phi * phi)))
+        terms.append(
+            GaussMarkov.from_params(dt=dt, bias="none", phi=phi, sigma2=p["s2"] * (1.0 - phi * phi))
+        )
     bias = "none" if kind == "noise" else "fit"
-    model = NoiseSum.from_terms(terms, mean=float(x_last[1]) if bias == "fit" else 0.0,
-                                bias=bias)
+    model = NoiseSum.from_terms(terms, mean=float(x_last[1]) if bias == "fit" else 0.0, bias=bias)
     model.level_var_ = BIAS_P0
     # end state: the drift states after the last reference sample (bias is the mean)
     model._end_state_ = np.asarray(x_last[2:] if bias == "fit" else x_last[1:], dtype=np.float64)
@@ -728,19 +792,19 @@ def _fit_axis(kind, data):
 
 _FLAG_TEXT = {
     "white-floor": "white-noise variance pinned at its physical floor ({floor}): the likelihood "
-                   "wanted less, which would let the filter copy every sample into the drift",
+    "wanted less, which would let the filter copy every sample into the drift",
     "white-unidentified": "the likelihood is flat in the white-noise variance (the reference "
-                          "cannot see it): its value is a starting guess above the floor, not "
-                          "an estimate",
+    "cannot see it): its value is a starting guess above the floor, not "
+    "an estimate",
     "drift-free": "drift-free fit: no drift term (time constant of 1 s or more) beyond the "
-                  "constant bias; the correction removes a constant offset only",
+    "constant bias; the correction removes a constant offset only",
     "tau-max": "Gauss-Markov tau on its upper bound ({tau:.0f} s, 20 x the data): over this "
-               "log the drift is indistinguishable from a constant or a random walk",
+    "log the drift is indistinguishable from a constant or a random walk",
     "tau-min": "Gauss-Markov tau on its lower bound (1 s): the likelihood wanted a faster "
-               "component, which is not drift (the reference's own error or a timing offset)",
+    "component, which is not drift (the reference's own error or a timing offset)",
     "offset-fallback": "fitted with the offset model (constant bias + white noise) instead: "
-                       "beyond the constant bias, what the reference sees changes faster "
-                       "than drift",
+    "beyond the constant bias, what the reference sees changes faster "
+    "than drift",
 }
 
 
@@ -767,8 +831,9 @@ def _map_axes(kind, datas):
         return list(pool.map(lambda d: _fit_axis_guarded(kind, d), datas))
 
 
-def fit_inflight(log, imu, *, model="gm", t_start=None, t_end=None, reference="auto",
-                 progress=False, axes=None):
+def fit_inflight(
+    log, imu, *, model="gm", t_start=None, t_end=None, reference="auto", progress=False, axes=None
+):
     """Fit the drift model of one IMU from the flight itself (no still segment needed).
 
     Parameters
@@ -805,67 +870,101 @@ def fit_inflight(log, imu, *, model="gm", t_start=None, t_end=None, reference="a
         Unknown IMU, model or reference; a bad window.
     """
     if model not in INFLIGHT_MODELS + ("arima", "wavelet-ar"):
-        raise InputError(f"unknown in-flight model {model!r}; use one of "
-                         f"{', '.join(INFLIGHT_MODELS)} (arima, wavelet-ar fall back to gm)")
+        raise InputError(
+            f"unknown in-flight model {model!r}; use one of "
+            f"{', '.join(INFLIGHT_MODELS)} (arima, wavelet-ar fall back to gm)"
+        )
     sensor = _find_imu(log, imu)
     warnings = []
     kind = model
     if model in ("arima", "wavelet-ar"):
         kind = "gm"
-        warnings.append(f"{imu}: {model} cannot be fitted in flight (its likelihood needs the "
-                        f"drift observed directly, the attitude reference only sees its "
-                        f"integral): fitted gm (white noise + Gauss-Markov) in flight instead")
+        warnings.append(
+            f"{imu}: {model} cannot be fitted in flight (its likelihood needs the "
+            f"drift observed directly, the attitude reference only sees its "
+            f"integral): fitted gm (white noise + Gauss-Markov) in flight instead"
+        )
     rate = min(c.rate_hz for c in sensor.gyro)
     if not rate_at_least(rate, MIN_GYRO_HZ):
-        raise LogError(f"{log.path}: {imu}'s gyro is logged at {rate:.3g} Hz; in-flight "
-                       f"identification integrates it between attitude samples and needs "
-                       f"{MIN_GYRO_HZ:g} Hz or more (telemetry snapshots cannot be integrated)")
+        raise LogError(
+            f"{log.path}: {imu}'s gyro is logged at {rate:.3g} Hz; in-flight "
+            f"identification integrates it between attitude samples and needs "
+            f"{MIN_GYRO_HZ:g} Hz or more (telemetry snapshots cannot be integrated)"
+        )
     ref_name, att = usable_reference(_attitude_of(log), reference)
     if ref_name is None:
         raise LogError(f"{log.path}: in-flight identification needs an attitude reference: {att}")
     heading = _heading(att["yaw"])
-    data, n_samples, n_ref, duration, dt, window = _prepare(sensor, att, ref_name, t_start,
-                                                            t_end, heading)
+    data, n_samples, n_ref, duration, dt, window = _prepare(
+        sensor, att, ref_name, t_start, t_end, heading
+    )
     if duration < MIN_OFFSET_SECONDS:
-        raise ModelError(f"{imu}: {ref_name} overlaps the gyro for {duration:.1f} s only; "
-                         f"in-flight identification needs {MIN_SECONDS:g} s "
-                         f"({MIN_OFFSET_SECONDS:g} s for a constant offset)")
+        raise ModelError(
+            f"{imu}: {ref_name} overlaps the gyro for {duration:.1f} s only; "
+            f"in-flight identification needs {MIN_SECONDS:g} s "
+            f"({MIN_OFFSET_SECONDS:g} s for a constant offset)"
+        )
     if kind != "offset" and (duration < MIN_SECONDS or n_ref < MIN_REFERENCE_SAMPLES):
-        warnings.append(f"{imu}: {duration:.1f} s / {n_ref} samples of {ref_name} (the "
-                        f"{kind} fit in flight needs {MIN_SECONDS:g} s and "
-                        f"{MIN_REFERENCE_SAMPLES} samples): fitted a constant offset + white "
-                        f"noise instead")
+        warnings.append(
+            f"{imu}: {duration:.1f} s / {n_ref} samples of {ref_name} (the "
+            f"{kind} fit in flight needs {MIN_SECONDS:g} s and "
+            f"{MIN_REFERENCE_SAMPLES} samples): fitted a constant offset + white "
+            f"noise instead"
+        )
         kind = "offset"
-    fit = InflightFit(imu=imu, reference=ref_name, models={}, params={}, stderr={}, loglik={},
-                      flags={}, white_floor={}, method=f"inflight-mle {kind}", model=kind,
-                      requested=model, warnings=warnings, n_samples=n_samples,
-                      n_reference=n_ref, duration_s=duration, dt=dt, window=window)
+    fit = InflightFit(
+        imu=imu,
+        reference=ref_name,
+        models={},
+        params={},
+        stderr={},
+        loglik={},
+        flags={},
+        white_floor={},
+        method=f"inflight-mle {kind}",
+        model=kind,
+        requested=model,
+        warnings=warnings,
+        n_samples=n_samples,
+        n_reference=n_ref,
+        duration_s=duration,
+        dt=dt,
+        window=window,
+    )
     todo = []
     for ch in sensor.gyro:
         if axes is not None and ch.axis not in axes:
             continue
         if ch.axis == "z" and not heading:
-            warnings.append(f"{ch.name}: {ref_name}.yaw is constant or zero (no heading "
-                            f"reference): the z drift cannot be identified in flight")
+            warnings.append(
+                f"{ch.name}: {ref_name}.yaw is constant or zero (no heading "
+                f"reference): the z drift cannot be identified in flight"
+            )
             continue
         todo.append(ch)
-    for ch, (m, params, stderr, ll, flags, used) in zip(todo, _map_axes(kind, [data[c.axis]
-                                                                              for c in todo])):
+    for ch, (m, params, stderr, ll, flags, used) in zip(
+        todo, _map_axes(kind, [data[c.axis] for c in todo])
+    ):
         ax, d = ch.axis, data[ch.axis]
         fit.models[ax], fit.params[ax], fit.stderr[ax] = m, params, stderr
         fit.axis_model[ax] = used
         fit.loglik[ax], fit.flags[ax] = ll, flags
         fit.white_floor[ax] = {"sigma2": float(d.floor), "set_by": d.floor_how}
         for f in flags:
-            warnings.append(f"{ch.name}: " + _FLAG_TEXT[f].format(
-                floor=f"{d.floor:.3g} (rad/s)^2, {d.floor_how}",
-                tau=params.get("gm_tau_s", math.nan)))
+            warnings.append(
+                f"{ch.name}: "
+                + _FLAG_TEXT[f].format(
+                    floor=f"{d.floor:.3g} (rad/s)^2, {d.floor_how}",
+                    tau=params.get("gm_tau_s", math.nan),
+                )
+            )
         if progress:
             print(f"  {ch.name}: in-flight {kind} loglik {ll:.6g}", flush=True)
     return fit
 
 
 # ------------------------------------------------------------------ dual-IMU check
+
 
 def _model_avar(model, taus):
     """Allan variance (rad/s)^2 of a fitted NoiseSum at ``taus`` (s): twice its Haar WV."""
@@ -922,7 +1021,7 @@ def inter_imu_check(log, fits, *, taus=(1.0, 3.0, 10.0, 30.0, 100.0)):
         fs = 1.0 / float(np.median(np.diff(t)))
         span = float(t[-1] - t[0])
         tt = np.array([x for x in taus if 4.0 / fs <= x <= span / 10.0], dtype=np.float64)
-        tt = np.unique(np.round(tt * fs)) / fs      # whole numbers of sample periods
+        tt = np.unique(np.round(tt * fs)) / fs  # whole numbers of sample periods
         if tt.size == 0:
             continue
         try:
@@ -932,8 +1031,11 @@ def inter_imu_check(log, fits, *, taus=(1.0, 3.0, 10.0, 30.0, 100.0)):
         obs = np.asarray(ad, dtype=np.float64) ** 2
         pred = _model_avar(ma, np.asarray(tt_used)) + _model_avar(mb, np.asarray(tt_used))
         out[f"{a_name}-{b_name}.{ax}"] = {
-            "tau_s": [float(x) for x in tt_used], "observed_avar": obs.tolist(),
-            "predicted_avar": pred.tolist(), "ratio": (obs / pred).tolist()}
+            "tau_s": [float(x) for x in tt_used],
+            "observed_avar": obs.tolist(),
+            "predicted_avar": pred.tolist(),
+            "ratio": (obs / pred).tolist(),
+        }
     return out
 
 
@@ -949,11 +1051,17 @@ WHAT_WOULD_WORK = (
     f"the vehicle was still ({MIN_SAMPLES_OFFSET_TEXT}), or a log with an attitude reference "
     f"(ATT, AHR2, ATTITUDE, ULog vehicle_attitude) and a gyro logged at {MIN_GYRO_HZ:g} Hz or "
     f"more over {MIN_OFFSET_SECONDS:g} s or more (in-flight identification; {MIN_SECONDS:g} s "
-    f"for gm)")
+    f"for gm)"
+)
 
 #: In-flight model for each ``--fit`` (``auto`` fits gm and noise and keeps the better AIC).
-_INFLIGHT_FOR_FIT = {"gm": "gm", "noise": "noise", "offset": "offset", "arima": "arima",
-                     "wavelet-ar": "wavelet-ar"}
+_INFLIGHT_FOR_FIT = {
+    "gm": "gm",
+    "noise": "noise",
+    "offset": "offset",
+    "arima": "arima",
+    "wavelet-ar": "wavelet-ar",
+}
 
 
 @dataclass
@@ -962,8 +1070,8 @@ class SourceChoice:
 
     models: ModelSet
     info: dict
-    r_ref: dict = field(default_factory=dict)         # imu -> {axis: reference variance rad^2}
-    unobservable: set = field(default_factory=set)    # channels with no model and no way to one
+    r_ref: dict = field(default_factory=dict)  # imu -> {axis: reference variance rad^2}
+    unobservable: set = field(default_factory=set)  # channels with no model and no way to one
 
 
 def _fit_still(log, fit, average, segment, warnings):
@@ -978,8 +1086,7 @@ def _fit_still(log, fit, average, segment, warnings):
         ms = fit_log(log, method="offset", segment=segment, average=average, warnings=warnings)
     except ModelError:
         raise first from None
-    return ms, (f"{first}; fitted the offset model (constant bias + white noise) on it "
-                f"instead")
+    return ms, (f"{first}; fitted the offset model (constant bias + white noise) on it instead")
 
 
 def _aic(fit):
@@ -992,16 +1099,20 @@ def _fit_inflight_all(log, fit, reference, warnings):
     fits = {}
     for imu in log.imus:
         if fit == "auto":
-            cands = [fit_inflight(log, imu.name, model=m, reference=reference)
-                     for m in ("gm", "noise")]
+            cands = [
+                fit_inflight(log, imu.name, model=m, reference=reference) for m in ("gm", "noise")
+            ]
             best = min(cands, key=_aic)
             best.warnings.append(
                 f"{imu.name}: --fit auto in flight: {best.model} by AIC ("
-                + ", ".join(f"{c.model} {_aic(c):.6g}" for c in cands) + ")")
+                + ", ".join(f"{c.model} {_aic(c):.6g}" for c in cands)
+                + ")"
+            )
             fits[imu.name] = best
         else:
-            fits[imu.name] = fit_inflight(log, imu.name, model=_INFLIGHT_FOR_FIT[fit],
-                                          reference=reference)
+            fits[imu.name] = fit_inflight(
+                log, imu.name, model=_INFLIGHT_FOR_FIT[fit], reference=reference
+            )
         warnings.extend(fits[imu.name].warnings)
     return fits
 
@@ -1019,35 +1130,50 @@ def _inflight_choice(log, fits, fit, average, warnings):
     if missing and log.still_segments:
         # no heading reference: the z axis is fitted on the still segments where there are some
         try:
-            ms, note = _fit_still(log, "gm" if fit in ("auto", "arima", "wavelet-ar") else fit,
-                                  average, "auto", warnings)
+            ms, note = _fit_still(
+                log,
+                "gm" if fit in ("auto", "arima", "wavelet-ar") else fit,
+                average,
+                "auto",
+                warnings,
+            )
             for name in missing:
                 models[name] = ms.models[name]
                 steps[name] = ms.provenance["step"][name]
-            warnings.append(f"{', '.join(missing)}: no heading reference: fitted on the still "
-                            f"segments instead" + (f" ({note})" if note else ""))
+            warnings.append(
+                f"{', '.join(missing)}: no heading reference: fitted on the still "
+                f"segments instead" + (f" ({note})" if note else "")
+            )
             missing = []
         except ModelError as exc:
-            warnings.append(f"{', '.join(missing)}: no heading reference and no usable still "
-                            f"segment ({exc}): not corrected")
+            warnings.append(
+                f"{', '.join(missing)}: no heading reference and no usable still "
+                f"segment ({exc}): not corrected"
+            )
     unobservable.update(missing)
     check = inter_imu_check(log, fits)
     for key, c in check.items():
         r = np.asarray(c["ratio"])
         if r.size and not (1.0 / 3.0 <= float(np.median(r)) <= 3.0):
-            warnings.append(f"{key}: the difference of the two IMUs has {float(np.median(r)):.2g}"
-                            f" x the Allan variance the two in-flight models predict (median over "
-                            f"{r.size} averaging times): the fitted drift is "
-                            f"{'too small' if np.median(r) > 1 else 'too large'}, or the IMUs' "
-                            f"drifts are correlated")
+            warnings.append(
+                f"{key}: the difference of the two IMUs has {float(np.median(r)):.2g}"
+                f" x the Allan variance the two in-flight models predict (median over "
+                f"{r.size} averaging times): the fitted drift is "
+                f"{'too small' if np.median(r) > 1 else 'too large'}, or the IMUs' "
+                f"drifts are correlated"
+            )
     first = next(iter(fits.values()))
-    provenance = {"log": os.path.abspath(log.path), "sha256": sha256_file(log.path),
-                  "source": "inflight", "method": first.method, "reference": first.reference,
-                  "window": [float(first.window[0]), float(first.window[1])], "step": steps,
-                  "flags": {f"{imu}.{ax}": fl for imu, f in fits.items()
-                            for ax, fl in f.flags.items() if fl}}
-    info = {"inflight": {imu: f.to_dict() for imu, f in fits.items()},
-            "inter_imu_check": check}
+    provenance = {
+        "log": os.path.abspath(log.path),
+        "sha256": sha256_file(log.path),
+        "source": "inflight",
+        "method": first.method,
+        "reference": first.reference,
+        "window": [float(first.window[0]), float(first.window[1])],
+        "step": steps,
+        "flags": {f"{imu}.{ax}": fl for imu, f in fits.items() for ax, fl in f.flags.items() if fl},
+    }
+    info = {"inflight": {imu: f.to_dict() for imu, f in fits.items()}, "inter_imu_check": check}
     return SourceChoice(ModelSet(models, provenance), info, r_ref, unobservable)
 
 
@@ -1065,13 +1191,16 @@ def declare_still(log, segment):
 
 def _nothing_works(log, tried):
     # a ModelError, as fit_log's "no still segment": no model could be fitted from this log
-    return ModelError(f"{log.path}: the drift cannot be estimated: "
-                    + "; ".join(f"{what}: {why}" for what, why in tried)
-                    + f". {WHAT_WOULD_WORK}")
+    return ModelError(
+        f"{log.path}: the drift cannot be estimated: "
+        + "; ".join(f"{what}: {why}" for what, why in tried)
+        + f". {WHAT_WOULD_WORK}"
+    )
 
 
-def resolve_source(log, *, fit="gm", average=1, source="auto", segment=None,
-                   reference="auto", warnings=None):
+def resolve_source(
+    log, *, fit="gm", average=1, source="auto", segment=None, reference="auto", warnings=None
+):
     """Fit the drift models of a correction from the source asked for (see ``--source``).
 
     Parameters
@@ -1114,14 +1243,24 @@ def resolve_source(log, *, fit="gm", average=1, source="auto", segment=None,
         ms, note = _fit_still(log, fit, average, seg, warnings)
         if note:
             warnings.append(note)
-        return SourceChoice(ms, {"source": "segment", "reason": f"segment {seg[0]:g}-{seg[1]:g}"
-                                 f" s given" + (f"; {note}" if note else "")})
+        return SourceChoice(
+            ms,
+            {
+                "source": "segment",
+                "reason": f"segment {seg[0]:g}-{seg[1]:g} s given" + (f"; {note}" if note else ""),
+            },
+        )
     tried = []
     if source in ("still", "auto"):
         try:
             ms = fit_log(log, method=fit, average=average, warnings=warnings)
-            return SourceChoice(ms, {"source": "still", "reason": "the longest still segment "
-                                     f"is long enough for {fit}"})
+            return SourceChoice(
+                ms,
+                {
+                    "source": "still",
+                    "reason": f"the longest still segment is long enough for {fit}",
+                },
+            )
         except ModelError as exc:
             if source == "still":
                 ms, note = _fit_still(log, fit, average, "auto", warnings)
@@ -1131,9 +1270,16 @@ def resolve_source(log, *, fit="gm", average=1, source="auto", segment=None,
     try:
         fits = _fit_inflight_all(log, fit, reference, warnings)
         choice = _inflight_choice(log, fits, fit, average, warnings)
-        choice.info.update({"source": "inflight", "reason": (
-            "asked (--source inflight)" if source == "inflight" else
-            "no still segment long enough for " + fit + ": identified in flight")})
+        choice.info.update(
+            {
+                "source": "inflight",
+                "reason": (
+                    "asked (--source inflight)"
+                    if source == "inflight"
+                    else "no still segment long enough for " + fit + ": identified in flight"
+                ),
+            }
+        )
         if tried:
             choice.info["tried"] = [{"source": w, "why": y} for w, y in tried]
         return choice
@@ -1142,12 +1288,20 @@ def resolve_source(log, *, fit="gm", average=1, source="auto", segment=None,
     if source == "auto" and log.still_segments:
         try:
             ms, note = _fit_still(log, "offset", average, "auto", warnings)
-            warnings.append("fitted the offset model (constant bias + white noise) on the "
-                            "longest still segment: it was too short for " + fit
-                            + " and in-flight identification was not possible")
-            return SourceChoice(ms, {"source": "still", "reason": "offset model: the only "
-                                     "fit possible", "tried": [{"source": w, "why": y}
-                                                               for w, y in tried]})
+            warnings.append(
+                "fitted the offset model (constant bias + white noise) on the "
+                "longest still segment: it was too short for "
+                + fit
+                + " and in-flight identification was not possible"
+            )
+            return SourceChoice(
+                ms,
+                {
+                    "source": "still",
+                    "reason": "offset model: the only fit possible",
+                    "tried": [{"source": w, "why": y} for w, y in tried],
+                },
+            )
         except ModelError as exc:
             tried.append(("offset on the still segment", str(exc)))
     raise _nothing_works(log, tried)

@@ -18,7 +18,7 @@ import numpy as np
 __all__ = ["filter_readout", "smoother_fits"]
 
 #: Largest memory (bytes) the smoother's stored covariances may take.
-SMOOTHER_MEMORY_LIMIT = 768 * 2 ** 20
+SMOOTHER_MEMORY_LIMIT = 768 * 2**20
 
 
 def smoother_fits(steps, n):
@@ -51,6 +51,7 @@ def filter_readout(F, Q, H, R, x0, P0, zs, readout, *, smooth=False):
     mean, var : ndarray, shape (steps,)
     """
     from ..kalman import batch_filter, rts_smoother
+
     H = np.atleast_2d(np.asarray(H, dtype=np.float64))
     m = H.shape[0]
     R = np.asarray(R, dtype=np.float64).reshape(m, m) if np.ndim(R) else np.array([[float(R)]])
@@ -58,13 +59,23 @@ def filter_readout(F, Q, H, R, x0, P0, zs, readout, *, smooth=False):
     if zs.ndim == 1:
         zs = zs[:, None]
     readout = np.asarray(readout, dtype=np.float64)
-    res = batch_filter(zs, F=F, H=H, Q=Q, R=R, x0=np.asarray(x0, dtype=np.float64),
-                       P0=np.asarray(P0, dtype=np.float64),
-                       store="full" if smooth else "readout", readout=readout)
+    res = batch_filter(
+        zs,
+        F=F,
+        H=H,
+        Q=Q,
+        R=R,
+        x0=np.asarray(x0, dtype=np.float64),
+        P0=np.asarray(P0, dtype=np.float64),
+        store="full" if smooth else "readout",
+        readout=readout,
+    )
     if smooth:
         filtered = res
         res = rts_smoother(filtered, store="readout", readout=readout)
         del filtered
     steps = zs.shape[0]
-    return (np.asarray(res.readout_mean, dtype=np.float64).reshape(steps),
-            np.asarray(res.readout_var, dtype=np.float64).reshape(steps))
+    return (
+        np.asarray(res.readout_mean, dtype=np.float64).reshape(steps),
+        np.asarray(res.readout_var, dtype=np.float64).reshape(steps),
+    )

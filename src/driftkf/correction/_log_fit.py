@@ -52,6 +52,7 @@ AUTO_HORIZON = 10
 
 def _make_model(method, average):
     from .. import models
+
     if method == "gm":
         return models.NoiseSum(components="wn+gm", average=average)
     if method == "noise":
@@ -86,8 +87,10 @@ def _segment_for(log, segment):
     if segment is not None:
         return segment, "given"
     if not log.still_segments:
-        raise ModelError(f"{log.path}: no still segment detected to fit drift models on; give "
-                         f"one with --segment T0:T1 or fit on a stationary recording")
+        raise ModelError(
+            f"{log.path}: no still segment detected to fit drift models on; give "
+            f"one with --segment T0:T1 or fit on a stationary recording"
+        )
     seg = max(log.still_segments, key=lambda s: s[1] - s[0])
     return seg, "longest detected still segment"
 
@@ -118,7 +121,8 @@ def _check_length(method, n, dt_model, channel_name, seg):
         raise ModelError(
             f"{channel_name}: the still segment {seg[0]:.1f}-{seg[1]:.1f} s has {n} samples at "
             f"the model step {dt_model:g} s ({n * dt_model:.1f} s); method {method} needs at "
-            f"least {need} samples = {need * dt_model:.1f} s of still data")
+            f"least {need} samples = {need * dt_model:.1f} s of still data"
+        )
 
 
 def _criterion(model):
@@ -161,8 +165,14 @@ def _auto_select(values, fs, average, channel_name, seg):
     # segment is reported and skipped instead of stopping the choice.
     for method, model in candidates.items():
         try:
-            ev = evaluate(y, {method: model}, horizon=AUTO_HORIZON, fs=1.0 / dt_model,
-                          fit_fraction=2.0 / 3.0, n_origins=50)
+            ev = evaluate(
+                y,
+                {method: model},
+                horizon=AUTO_HORIZON,
+                fs=1.0 / dt_model,
+                fit_fraction=2.0 / 3.0,
+                n_origins=50,
+            )
         except (ModelError, InputError) as exc:
             skipped.append(f"{method} ({exc})")
             continue
@@ -172,21 +182,35 @@ def _auto_select(values, fs, average, channel_name, seg):
             elif math.isfinite(r["rmse"]):
                 rows.append(r)
                 crit, value = _criterion(ev.models.get((r["method"], r["protocol"])))
-                table.append({"method": method, "forecast_rmse": r["rmse"],
-                              "relative_to_mean": r["relative_to_mean"], "criterion": crit,
-                              "criterion_value": value})
+                table.append(
+                    {
+                        "method": method,
+                        "forecast_rmse": r["rmse"],
+                        "relative_to_mean": r["relative_to_mean"],
+                        "criterion": crit,
+                        "criterion_value": value,
+                    }
+                )
     if not rows:
-        raise ModelError(f"{channel_name}: no candidate model could be fitted and evaluated: "
-                         + "; ".join(skipped))
+        raise ModelError(
+            f"{channel_name}: no candidate model could be fitted and evaluated: "
+            + "; ".join(skipped)
+        )
     best = min(rows, key=lambda r: r["rmse"])
-    reason = (f"{best['method']}: smallest causal {AUTO_HORIZON}-step forecast RMSE "
-              f"({best['rmse']:.3g} rad/s, {best['relative_to_mean']:.2f} x the past-mean "
-              f"forecast) among " + ", ".join(f"{t['method']} {t['forecast_rmse']:.3g}"
-                                             for t in table))
+    reason = (
+        f"{best['method']}: smallest causal {AUTO_HORIZON}-step forecast RMSE "
+        f"({best['rmse']:.3g} rad/s, {best['relative_to_mean']:.2f} x the past-mean "
+        f"forecast) among " + ", ".join(f"{t['method']} {t['forecast_rmse']:.3g}" for t in table)
+    )
     if skipped:
         reason += "; not tried: " + "; ".join(skipped)
-    return best["method"], {"chosen": best["method"], "reason": reason, "candidates": table,
-                            "baselines": baselines, "skipped": skipped}
+    return best["method"], {
+        "chosen": best["method"],
+        "reason": reason,
+        "candidates": table,
+        "baselines": baselines,
+        "skipped": skipped,
+    }
 
 
 def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, warnings=None):
@@ -221,8 +245,8 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
     InputError
         Unknown method or channel, bad segment.
     """
-    from ._log_input import LogInput, load_log_input
     from ..models._modelset import ModelSet, sha256_file
+    from ._log_input import LogInput, load_log_input
 
     if method not in FIT_METHODS:
         raise InputError(f"unknown fit method {method!r}; use one of {', '.join(FIT_METHODS)}")
@@ -235,13 +259,14 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
     chans = [c for imu in log.imus for c in imu.gyro]
     if channels:
         wanted = set(channels)
-        chans = [c for imu in log.imus for c in imu.gyro
-                 if c.name in wanted or imu.name in wanted]
+        chans = [c for imu in log.imus for c in imu.gyro if c.name in wanted or imu.name in wanted]
         known = {c.name for imu in log.imus for c in imu.gyro} | {imu.name for imu in log.imus}
         unknown = sorted(wanted - known)
         if unknown:
-            raise InputError(f"no gyro channel {', '.join(unknown)} in {log.path}; "
-                             f"channels: {', '.join(sorted(known))}")
+            raise InputError(
+                f"no gyro channel {', '.join(unknown)} in {log.path}; "
+                f"channels: {', '.join(sorted(known))}"
+            )
     fitted, selection, steps = {}, {}, {}
     for ch in chans:
         values, times = _samples(ch, seg)
@@ -258,9 +283,15 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
         if warnings is not None:
             # what the noise-model guards folded, pinned or flagged goes into summary.json
             warnings.extend(f"{ch.name}: {w}" for w in getattr(fitted[ch.name], "warnings_", []))
-    provenance = {"log": os.path.abspath(log.path), "sha256": sha256_file(log.path),
-                  "segments": [[float(seg[0]), float(seg[1])]], "segment_choice": seg_how,
-                  "step": steps, "average": average, "method": method}
+    provenance = {
+        "log": os.path.abspath(log.path),
+        "sha256": sha256_file(log.path),
+        "segments": [[float(seg[0]), float(seg[1])]],
+        "segment_choice": seg_how,
+        "step": steps,
+        "average": average,
+        "method": method,
+    }
     if selection:
         provenance["selection"] = selection
     return ModelSet(fitted, provenance)

@@ -23,13 +23,18 @@ from .._errors import LogError
 
 __all__ = ["LogInput", "load_log_input", "union_segments", "imu_for_core"]
 
-_ATT_COLUMNS = {"ATT": ("Roll", "Pitch", "Yaw"), "AHR2": ("Roll", "Pitch", "Yaw"),
-                "ATTITUDE": ("roll", "pitch", "yaw"),
-                "vehicle_attitude": ("roll", "pitch", "yaw")}
+_ATT_COLUMNS = {
+    "ATT": ("Roll", "Pitch", "Yaw"),
+    "AHR2": ("Roll", "Pitch", "Yaw"),
+    "ATTITUDE": ("roll", "pitch", "yaw"),
+    "vehicle_attitude": ("roll", "pitch", "yaw"),
+}
 #: PX4 ULog topics carrying the estimator's gyro bias (rad/s), newest first, and their fields
-_ULOG_BIAS = (("estimator_sensor_bias", ("gyro_bias[0]", "gyro_bias[1]", "gyro_bias[2]")),
-              ("estimator_states", ("states[10]", "states[11]", "states[12]")),
-              ("estimator_status", ("states[10]", "states[11]", "states[12]")))
+_ULOG_BIAS = (
+    ("estimator_sensor_bias", ("gyro_bias[0]", "gyro_bias[1]", "gyro_bias[2]")),
+    ("estimator_states", ("states[10]", "states[11]", "states[12]")),
+    ("estimator_status", ("states[10]", "states[11]", "states[12]")),
+)
 
 
 @dataclass
@@ -57,8 +62,12 @@ def _attitude_refs(refs):
         chans = [refs.get(f"{name}.{c}") for c in cols]
         if any(c is None or len(c) < 2 for c in chans):
             continue
-        out[name] = {"t": chans[0].times, "roll": chans[0].values, "pitch": chans[1].values,
-                     "yaw": chans[2].values}
+        out[name] = {
+            "t": chans[0].times,
+            "roll": chans[0].values,
+            "pitch": chans[1].values,
+            "yaw": chans[2].values,
+        }
     return out
 
 
@@ -76,17 +85,26 @@ def _bias_refs(refs):
         chans = [refs.get(f"{prefix}.{c}") for c in ("GX", "GY", "GZ")]
         if any(c is None for c in chans) or core in out:
             continue
-        out[core] = {"t": chans[0].times, "values": np.stack([c.values for c in chans], axis=1),
-                     "source": prefix}
+        out[core] = {
+            "t": chans[0].times,
+            "values": np.stack([c.values for c in chans], axis=1),
+            "source": prefix,
+        }
     for topic, fields in _ULOG_BIAS:
         chans = [refs.get(f"{topic}.{f}") for f in fields]
         if 0 not in out and all(c is not None for c in chans):
-            out[0] = {"t": chans[0].times,
-                      "values": np.stack([c.values for c in chans], axis=1), "source": topic}
+            out[0] = {
+                "t": chans[0].times,
+                "values": np.stack([c.values for c in chans], axis=1),
+                "source": topic,
+            }
     if 0 not in out and all(f"AHRS.omegaI{a}" in refs for a in "xyz"):
         chans = [refs[f"AHRS.omegaI{a}"] for a in "xyz"]
-        out[0] = {"t": chans[0].times, "values": -np.stack([c.values for c in chans], axis=1),
-                  "source": "AHRS.omegaI (sign flipped: bias = -omegaI)"}
+        out[0] = {
+            "t": chans[0].times,
+            "values": -np.stack([c.values for c in chans], axis=1),
+            "source": "AHRS.omegaI (sign flipped: bias = -omegaI)",
+        }
     return out
 
 
@@ -115,6 +133,7 @@ STILL_EDGE_GUARD = 1.0
 
 def _still_segments(log):
     from ..logio import detect_still_segments
+
     segs = union_segments(detect_still_segments(log))
     out = []
     for a, b in segs:
@@ -137,19 +156,25 @@ def load_log_input(path):
     log = read_log(path)
     warnings = list(log.warnings)
     imus, skipped = [], {}
-    longest = max((min(len(c) for c in imu.gyro) for imu in log.imus
-                   if not imu.name.startswith("ISBD")), default=0)
+    longest = max(
+        (min(len(c) for c in imu.gyro) for imu in log.imus if not imu.name.startswith("ISBD")),
+        default=0,
+    )
     for imu in log.imus:
         n = min(len(c) for c in imu.gyro)
         if imu.name.startswith("ISBD"):
-            skipped[imu.name] = ("batch-sampled bursts (ISBH/ISBD) are not corrected: they are "
-                                 "short raw snapshots for vibration analysis")
+            skipped[imu.name] = (
+                "batch-sampled bursts (ISBH/ISBD) are not corrected: they are "
+                "short raw snapshots for vibration analysis"
+            )
         elif n < 2:
             skipped[imu.name] = f"too short to correct: {n} sample"
         elif n < PHANTOM_FRACTION * longest:
-            skipped[imu.name] = (f"too short to correct: {n} samples against {longest} of the "
-                                 f"log's longest gyro stream (a few records that damage or "
-                                 f"garbage made look like a sensor)")
+            skipped[imu.name] = (
+                f"too short to correct: {n} samples against {longest} of the "
+                f"log's longest gyro stream (a few records that damage or "
+                f"garbage made look like a sensor)"
+            )
         elif imu.dead:
             skipped[imu.name] = "dead sensor (all gyro samples zero or constant)"
         else:
@@ -158,10 +183,17 @@ def load_log_input(path):
         warnings.append(f"{name} not corrected: {why}")
     if not imus:
         raise LogError(f"{path}: no gyro sensor with usable samples to correct")
-    return LogInput(path=log.path, format=log.format, imus=imus,
-                    still_segments=_still_segments(log), attitude=_attitude_refs(log.references),
-                    bias=_bias_refs(log.references), warnings=warnings, skipped_imus=skipped,
-                    data=log)
+    return LogInput(
+        path=log.path,
+        format=log.format,
+        imus=imus,
+        still_segments=_still_segments(log),
+        attitude=_attitude_refs(log.references),
+        bias=_bias_refs(log.references),
+        warnings=warnings,
+        skipped_imus=skipped,
+        data=log,
+    )
 
 
 def imu_for_core(imus, core):
@@ -174,4 +206,3 @@ def imu_for_core(imus, core):
     if 0 < core < len(imus) and not any("[" in n for n in imus):
         return imus[core]
     return None
-

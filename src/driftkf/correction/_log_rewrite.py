@@ -61,9 +61,11 @@ def _apply_stored(result, stored_of):
     for c in result.channels:
         if not c.observable or c.rows is None:
             continue
-        stored = np.asarray(stored_of(tuple(c.source))[c.rows], dtype=np.float64) * _scale(result, c)
+        stored = np.asarray(stored_of(tuple(c.source))[c.rows], dtype=np.float64) * _scale(
+            result, c
+        )
         # A non-finite logged value stays non-finite in the copy; its drift stays the estimate.
-        with np.errstate(invalid="ignore"):          # inf - inf where the raw value is inf
+        with np.errstate(invalid="ignore"):  # inf - inf where the raw value is inf
             c.drift = np.where(np.isfinite(c.raw), c.raw - stored, c.drift)
 
 
@@ -71,6 +73,7 @@ def _stored_dataflash(fmt, column, values):
     """The values as they read back from the log: encoded with the column's type, decoded
     with its multiplier the way pymavlink (and driftkf's reader) decode them."""
     from ..logio._dataflash import FORMAT_CHARS, _encode_column
+
     ch = fmt.format[fmt.columns.index(column)]
     raw = _encode_column(values, ch, column).astype(np.float64)
     mult = FORMAT_CHARS[ch][1]
@@ -85,25 +88,31 @@ def write_corrected_log(result, outdir):
     dst = os.path.join(outdir, name)
     if result.log_format == "dataflash":
         from ..logio import rewrite_dataflash
+
         data = result.log.data
         if getattr(data._source, "is_text", False):
-            return None, ("no corrected copy: the input is a text DataFlash log, and only "
-                          "binary DataFlash (.bin) copies are written")
+            return None, (
+                "no corrected copy: the input is a text DataFlash log, and only "
+                "binary DataFlash (.bin) copies are written"
+            )
         repl = _replacements(result, lambda key: data.messages(key[0])[key[1]])
         rewrite_dataflash(result.input, dst, repl)
         formats = data._source.formats
-        stored = {key: _stored_dataflash(formats[key[0]], key[1], values)
-                  for key, values in repl.items()}
+        stored = {
+            key: _stored_dataflash(formats[key[0]], key[1], values) for key, values in repl.items()
+        }
         _apply_stored(result, lambda key: stored[key])
         return name, None
     if result.log_format == "ulog":
         from ..logio import rewrite_ulog
+
         data = result.log.data
         repl = _replacements(result, lambda key: data.ulog_messages(key[0], key[1])[key[2]])
         stored = rewrite_ulog(result.input, dst, repl)
         _apply_stored(result, lambda key: stored[key])
         return name, None
     from ._tlog_rewrite import rewrite_tlog_gyro
+
     note = rewrite_tlog_gyro(result, dst)
     if note is not None and not os.path.exists(dst):
         return None, note

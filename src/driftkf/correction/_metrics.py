@@ -21,6 +21,8 @@ import math
 import numpy as np
 import scipy.signal
 
+from ._drift_filter import _in_segments
+
 __all__ = ["still_residuals", "overlapping_adev", "inter_imu_lowpass_rms", "bias_agreement"]
 
 
@@ -38,15 +40,19 @@ def still_residuals(t, raw, corrected, segments):
         ``{"samples", "raw_mean", "corrected_mean", "raw_abs_mean_reduced"}``
         (rad/s); None when no sample is inside a segment.
     """
-    from ._pipeline import _in_segments
+
     # non-finite samples are missing measurements: not part of any mean
     mask = _in_segments(np.asarray(t), segments) & np.isfinite(raw) & np.isfinite(corrected)
     if not mask.any():
         return None
     rm = float(np.mean(raw[mask]))
     cm = float(np.mean(corrected[mask]))
-    return {"samples": int(mask.sum()), "raw_mean": rm, "corrected_mean": cm,
-            "reduced": bool(abs(cm) < abs(rm))}
+    return {
+        "samples": int(mask.sum()),
+        "raw_mean": rm,
+        "corrected_mean": cm,
+        "reduced": bool(abs(cm) < abs(rm)),
+    }
 
 
 def overlapping_adev(y, fs, taus=None):
@@ -61,8 +67,10 @@ def overlapping_adev(y, fs, taus=None):
     taus, adev : ndarray
     """
     from ..allan import allan_variance
-    av = allan_variance(np.asarray(y, dtype=np.float64), fs,
-                        taus="octave" if taus is None else np.asarray(taus))
+
+    av = allan_variance(
+        np.asarray(y, dtype=np.float64), fs, taus="octave" if taus is None else np.asarray(taus)
+    )
     return np.asarray(av.taus), np.sqrt(np.asarray(av.avar))
 
 
@@ -91,7 +99,7 @@ def inter_imu_lowpass_rms(t_a, a_raw, a_corr, t_b, b_raw, b_corr, *, cutoff=0.1)
     t_b = np.asarray(t_b, dtype=np.float64)
     lo, hi = max(t_a[0], t_b[0]), min(t_a[-1], t_b[-1])
     sel = (t_a >= lo) & (t_a <= hi) & np.isfinite(a_raw) & np.isfinite(a_corr)
-    fin_b = np.isfinite(b_raw) & np.isfinite(b_corr)    # non-finite samples are missing
+    fin_b = np.isfinite(b_raw) & np.isfinite(b_corr)  # non-finite samples are missing
     t_b, b_raw, b_corr = t_b[fin_b], np.asarray(b_raw)[fin_b], np.asarray(b_corr)[fin_b]
     if sel.sum() < 16 or t_b.size < 2:
         return None
@@ -130,7 +138,10 @@ def bias_agreement(t, drift, t_ref, bias):
     corr = None
     if np.std(ours) > 0 and np.std(theirs) > 0:
         corr = _finite_or_none(np.corrcoef(ours, theirs)[0, 1])
-    return {"samples": int(sel.sum()),
-            "rms_difference": float(np.sqrt(np.mean((ours - theirs) ** 2))),
-            "mean_ours": float(np.mean(ours)), "mean_autopilot": float(np.mean(theirs)),
-            "correlation": corr}
+    return {
+        "samples": int(sel.sum()),
+        "rms_difference": float(np.sqrt(np.mean((ours - theirs) ** 2))),
+        "mean_ours": float(np.mean(ours)),
+        "mean_autopilot": float(np.mean(theirs)),
+        "correlation": corr,
+    }

@@ -62,8 +62,9 @@ def _header():
 
 
 def _schema(header):
-    return pa.schema([pa.field("imu", pa.string())]
-                     + [pa.field(name, pa.float64()) for name in header[1:]])
+    return pa.schema(
+        [pa.field("imu", pa.string())] + [pa.field(name, pa.float64()) for name in header[1:]]
+    )
 
 
 def _batches(result, schema):
@@ -79,15 +80,25 @@ def _batches(result, schema):
             stop = min(start + _CHUNK_ROWS, times.shape[0])
             n = stop - start
             codes = pa.array(np.zeros(n, dtype=np.int32))
-            cols = [pa.DictionaryArray.from_arrays(codes, label).cast(pa.string()),
-                    pa.array(times[start:stop], pa.float64())]
+            cols = [
+                pa.DictionaryArray.from_arrays(codes, label).cast(pa.string()),
+                pa.array(times[start:stop], pa.float64()),
+            ]
             for ax in "xyz":
                 c = axes.get(ax)
-                parts = ([np.full(n, np.nan)] * 4 if c is None else
-                         [c.raw[start:stop], c.drift[start:stop], c.drift_std[start:stop],
-                          c.corrected[start:stop]])
-                cols += [pa.array(np.ascontiguousarray(v, dtype=np.float64), pa.float64())
-                         for v in parts]
+                parts = (
+                    [np.full(n, np.nan)] * 4
+                    if c is None
+                    else [
+                        c.raw[start:stop],
+                        c.drift[start:stop],
+                        c.drift_std[start:stop],
+                        c.corrected[start:stop],
+                    ]
+                )
+                cols += [
+                    pa.array(np.ascontiguousarray(v, dtype=np.float64), pa.float64()) for v in parts
+                ]
             yield pa.RecordBatch.from_arrays(cols, schema=schema)
 
 
@@ -159,11 +170,18 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
         # Arrow's writers run without the GIL: write the tables in a thread
         # while the plots are drawn (two cores: the two overlap).
         from concurrent.futures import ThreadPoolExecutor
+
         with ThreadPoolExecutor(max_workers=1) as pool:
-            table = (pool.submit(write_csv, os.path.join(tmp, CSV_NAME), result,
-                                 os.path.join(tmp, PARQUET_NAME)) if csv else None)
+            table = (
+                pool.submit(
+                    write_csv, os.path.join(tmp, CSV_NAME), result, os.path.join(tmp, PARQUET_NAME)
+                )
+                if csv
+                else None
+            )
             if plots:
                 from ._plots import write_plots
+
                 written.update(write_plots(result, tmp))
             if table is not None:
                 table.result()

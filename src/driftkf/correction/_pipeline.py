@@ -50,28 +50,58 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._attitude_ref import (drift_measurements, estimate_reference_noise, euler_to_quat)
-from ._metrics import (bias_agreement, inter_imu_lowpass_rms, overlapping_adev,
-                       still_residuals)
-from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _in_segments, _r_white, _still_mask,
-                            _white_variance_on_still, attitude_axis_filter, plan_step,
-                            run_readout, still_model)
 from .._errors import InputError, LogError
 from .._procpool import exit_with_parent
-from ._log_input import imu_for_core as _imu_for_core, load_log_input
-from ._log_fit import FIT_METHODS
-from ._inflight import WHAT_WOULD_WORK, SourceChoice, declare_still, rate_at_least, \
-    resolve_source, usable_reference
-from ._validation import (BASELINES, compare_with_baselines, drift_sentence,
-                          ekf_bias_series, headline_validation, validation_summary)
-from ..models._modelset import ModelSet, load_models, sha256_file
-from ._timegrid import place_on_grid
 from ..logio._timestamps import repair_timestamps
-from ._robust import (bridge_nonfinite, count_nonfinite, drop_short_for_fit, finite_or_nan,
-                      nonfinite_warnings)
+from ..models._modelset import ModelSet, load_models, sha256_file
+from ._attitude_ref import drift_measurements, estimate_reference_noise, euler_to_quat
+from ._drift_filter import (
+    ATTITUDE_MIN_GYRO_HZ,
+    _r_white,
+    _still_mask,
+    _white_variance_on_still,
+    attitude_axis_filter,
+    plan_step,
+    run_readout,
+    still_model,
+)
+from ._inflight import (
+    WHAT_WOULD_WORK,
+    SourceChoice,
+    declare_still,
+    rate_at_least,
+    resolve_source,
+    usable_reference,
+)
+from ._log_fit import FIT_METHODS
+from ._log_input import imu_for_core as _imu_for_core
+from ._log_input import load_log_input
+from ._metrics import bias_agreement, inter_imu_lowpass_rms, overlapping_adev, still_residuals
+from ._robust import (
+    bridge_nonfinite,
+    count_nonfinite,
+    drop_short_for_fit,
+    finite_or_nan,
+    nonfinite_warnings,
+)
+from ._timegrid import place_on_grid
+from ._validation import (
+    BASELINES,
+    compare_with_baselines,
+    drift_sentence,
+    ekf_bias_series,
+    headline_validation,
+    validation_summary,
+)
 
-__all__ = ["correct_log", "CorrectionResult", "ChannelCorrection", "compute_metrics", "MODES",
-           "REFERENCES"]
+__all__ = [
+    "correct_log",
+    "CorrectionResult",
+    "ChannelCorrection",
+    "compute_metrics",
+    "MODES",
+    "REFERENCES",
+]
 
 MODES = ("still", "attitude")
 REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude")
@@ -84,6 +114,7 @@ MOVING_FRACTION_FOR_ATTITUDE = 0.5
 #: implausible: the gyro and the reference disagree for another reason
 #: (sensor orientation, scale factor, a wrong reference).
 IMPLAUSIBLE_DRIFT = 0.05
+
 
 @dataclass
 class ChannelCorrection:
@@ -174,18 +205,24 @@ class CorrectionResult:
             "reference": self.reference,
             "still_segments": [[float(a), float(b)] for a, b in self.still_segments],
             "observability": self.observability,
-            "channels": {c.name: {"imu": c.imu, "axis": c.axis, "samples": int(c.raw.size),
-                                  "nonfinite_samples": count_nonfinite(c.raw),
-                                  "observable": c.observable, "step": c.step,
-                                  "timestamps": c.grid}
-                         for c in self.channels},
+            "channels": {
+                c.name: {
+                    "imu": c.imu,
+                    "axis": c.axis,
+                    "samples": int(c.raw.size),
+                    "nonfinite_samples": count_nonfinite(c.raw),
+                    "observable": c.observable,
+                    "step": c.step,
+                    "timestamps": c.grid,
+                }
+                for c in self.channels
+            },
             "skipped_sensors": dict(getattr(self.log, "skipped_imus", None) or {}),
             "models": self.models.to_dict(),
             "source": self.source,
             # The headline is the out-of-sample validation; what was measured on the data
             # the models were fitted on (fit segments, whole log) is labelled in_sample.
-            "metrics": {"validation": self.validation,
-                        "validation_reason": self.validation_reason},
+            "metrics": {"validation": self.validation, "validation_reason": self.validation_reason},
             "drift_sentence": self.sentence,
             "in_sample": self.metrics,
             "warnings": list(self.warnings),
@@ -193,6 +230,7 @@ class CorrectionResult:
 
 
 # ------------------------------------------------------------------------------- modes
+
 
 def _moving_fraction(t0, t1, segments):
     span = max(t1 - t0, 1e-12)
@@ -217,23 +255,29 @@ def _choose_mode(log, reference, warnings, *, prior=False):
     segments = log.still_segments
     rate = _gyro_rate(log)
     slow = not rate_at_least(rate, ATTITUDE_MIN_GYRO_HZ)
-    prior_reason = ("prior model only: no still segment and no usable attitude reference; "
-                    "the drift is the models' prediction, its std grows with time")
+    prior_reason = (
+        "prior model only: no still segment and no usable attitude reference; "
+        "the drift is the models' prediction, its std grows with time"
+    )
     if reference == "none":
         if not segments:
             if prior:
                 return "still", None, prior_reason
-            raise LogError(f"{log.path}: no still segment was detected and --reference none "
-                           f"forbids an attitude reference: the drift cannot be estimated; "
-                           f"{WHAT_WOULD_WORK}")
+            raise LogError(
+                f"{log.path}: no still segment was detected and --reference none "
+                f"forbids an attitude reference: the drift cannot be estimated; "
+                f"{WHAT_WOULD_WORK}"
+            )
         return "still", None, "reference 'none' asked: still segments only"
     if reference != "auto":
         name, why = usable_reference(log.attitude, reference)
         if name is None:
             raise LogError(f"{log.path}: {why}")
         if slow:
-            warnings.append(f"the gyro is logged at {rate:.3g} Hz only: integrating it between "
-                            f"attitude samples is unreliable below {ATTITUDE_MIN_GYRO_HZ:g} Hz")
+            warnings.append(
+                f"the gyro is logged at {rate:.3g} Hz only: integrating it between "
+                f"attitude samples is unreliable below {ATTITUDE_MIN_GYRO_HZ:g} Hz"
+            )
         return "attitude", reference, f"reference {reference} asked"
     ref, why_none = usable_reference(log.attitude, names=REFERENCES[2:])
     if ref is None and log.attitude:
@@ -241,29 +285,49 @@ def _choose_mode(log, reference, warnings, *, prior=False):
     moving = _moving_fraction(t0, t1, segments)
     if ref is not None and slow:
         if segments:
-            return "still", None, (f"still-segment mode: {ref} is logged but the gyro rate "
-                                   f"({rate:.3g} Hz) is too low to integrate between attitude "
-                                   f"samples (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz)")
+            return (
+                "still",
+                None,
+                (
+                    f"still-segment mode: {ref} is logged but the gyro rate "
+                    f"({rate:.3g} Hz) is too low to integrate between attitude "
+                    f"samples (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz)"
+                ),
+            )
         if prior:
             return "still", None, prior_reason
-        raise LogError(f"{log.path}: no still segment, and the gyro ({rate:.3g} Hz) is too "
-                       f"slow for the attitude mode (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz); "
-                       f"{WHAT_WOULD_WORK}")
+        raise LogError(
+            f"{log.path}: no still segment, and the gyro ({rate:.3g} Hz) is too "
+            f"slow for the attitude mode (needs {ATTITUDE_MIN_GYRO_HZ:g} Hz); "
+            f"{WHAT_WOULD_WORK}"
+        )
     if ref is not None and moving > MOVING_FRACTION_FOR_ATTITUDE:
-        return "attitude", ref, (f"the vehicle moves for {moving:.0%} of the log and {ref} "
-                                 f"is logged: attitude-reference mode")
+        return (
+            "attitude",
+            ref,
+            (
+                f"the vehicle moves for {moving:.0%} of the log and {ref} "
+                f"is logged: attitude-reference mode"
+            ),
+        )
     if segments:
-        return "still", None, (f"still segments cover {1 - moving:.0%} of the log: "
-                               f"still-segment mode")
+        return (
+            "still",
+            None,
+            (f"still segments cover {1 - moving:.0%} of the log: still-segment mode"),
+        )
     if ref is not None:
         return "attitude", ref, f"no still segment; {ref} is logged: attitude-reference mode"
     if prior:
         return "still", None, prior_reason
-    raise LogError(f"{log.path}: no still segment and no usable attitude reference (ATT, AHR2, "
-                   f"ATTITUDE: {why_none}): the drift cannot be estimated; {WHAT_WOULD_WORK}")
+    raise LogError(
+        f"{log.path}: no still segment and no usable attitude reference (ATT, AHR2, "
+        f"ATTITUDE: {why_none}): the drift cannot be estimated; {WHAT_WOULD_WORK}"
+    )
 
 
 # ------------------------------------------------------------------------- filtering
+
 
 def _filter_still(channel, model, segments, progress, smooth):
     grid = place_on_grid(channel.times)
@@ -285,11 +349,9 @@ def _filter_still(channel, model, segments, progress, smooth):
     return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), plan, grid
 
 
-def _filter_attitude_axis(times, t_ref, z_ref, r_att, channel, model, segments, progress,
-                          smooth):
+def _filter_attitude_axis(times, t_ref, z_ref, r_att, channel, model, segments, progress, smooth):
     grid = place_on_grid(times)
-    plan, m, zs = attitude_axis_filter(grid, times, t_ref, z_ref, r_att, channel, model,
-                                       segments)
+    plan, m, zs = attitude_axis_filter(grid, times, t_ref, z_ref, r_att, channel, model, segments)
     mean, var, smoothed = run_readout(m, zs, smooth=smooth)
     plan.estimate = "smoother" if smoothed else "filter"
     if progress is not None:
@@ -307,22 +369,32 @@ def _attitude_observability(log, ref):
     att = log.attitude[ref]
     heading = _yaw_is_heading(att["yaw"])
     still = bool(log.still_segments)
-    how = {"x": "attitude", "y": "attitude", "z": "attitude" if heading else
-           ("still" if still else None)}
-    why = {"x": f"observable: roll/pitch from {ref}" + (" and still segments" if still else ""),
-           "y": f"observable: roll/pitch from {ref}" + (" and still segments" if still else "")}
+    how = {
+        "x": "attitude",
+        "y": "attitude",
+        "z": "attitude" if heading else ("still" if still else None),
+    }
+    why = {
+        "x": f"observable: roll/pitch from {ref}" + (" and still segments" if still else ""),
+        "y": f"observable: roll/pitch from {ref}" + (" and still segments" if still else ""),
+    }
     if heading:
         why["z"] = f"observable: heading from {ref}.yaw" + (" and still segments" if still else "")
     elif still:
-        why["z"] = (f"{ref}.yaw is constant or zero (no heading reference): yaw drift estimated "
-                    f"on still segments only, predicted elsewhere")
+        why["z"] = (
+            f"{ref}.yaw is constant or zero (no heading reference): yaw drift estimated "
+            f"on still segments only, predicted elsewhere"
+        )
     else:
-        why["z"] = (f"NOT observable: {ref}.yaw is constant or zero (no heading reference) and "
-                    f"there is no still segment; z is not corrected")
+        why["z"] = (
+            f"NOT observable: {ref}.yaw is constant or zero (no heading reference) and "
+            f"there is no still segment; z is not corrected"
+        )
     return how, why
 
 
 # --------------------------------------------------------------------------- the job
+
 
 def _resolve_models(log, models, fit, average, source, segment, ref, warnings):
     """SourceChoice: the given models, or fitted from ``source`` (:func:`resolve_source`)."""
@@ -332,12 +404,30 @@ def _resolve_models(log, models, fit, average, source, segment, ref, warnings):
         return SourceChoice(models, {"source": "model", "reason": "models given"})
     if fit is None:
         raise InputError("give a model file (models=...) or fit='auto'/a fit method")
-    return resolve_source(log, fit=fit, average=average, source=source, segment=segment,
-                          reference=ref or "auto", warnings=warnings)
+    return resolve_source(
+        log,
+        fit=fit,
+        average=average,
+        source=source,
+        segment=segment,
+        reference=ref or "auto",
+        warnings=warnings,
+    )
 
 
-def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", causal=False,
-                progress=False, source="auto", segment=None, validate=True):
+def correct_log(
+    path,
+    *,
+    models=None,
+    fit="gm",
+    average=1,
+    reference="auto",
+    causal=False,
+    progress=False,
+    source="auto",
+    segment=None,
+    validate=True,
+):
     """Correct the gyro channels of one log.
 
     Parameters
@@ -409,25 +499,42 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     if validate and models is None and fit == "auto":
         vres, vreason = headline_validation(log, "auto")
         if vreason is None:
-            choice, baseline_for = _models_for_choice(log, vres.chosen, average, source,
-                                                      segment, ref, warnings)
+            choice, baseline_for = _models_for_choice(
+                log, vres.chosen, average, source, segment, ref, warnings
+            )
         else:
-            warnings.append(f"--fit auto could not choose by validation ({vreason}); chose by "
-                            f"the forecast test on the still segment instead")
+            warnings.append(
+                f"--fit auto could not choose by validation ({vreason}); chose by "
+                f"the forecast test on the still segment instead"
+            )
     if choice is None:
         choice = _resolve_models(log, models, fit, average, source, segment, ref, warnings)
     modelset = choice.models
-    missing = [c.name for imu in log.imus for c in imu.gyro
-               if modelset.for_channel(c.name) is None and c.name not in choice.unobservable]
+    missing = [
+        c.name
+        for imu in log.imus
+        for c in imu.gyro
+        if modelset.for_channel(c.name) is None and c.name not in choice.unobservable
+    ]
     if missing:
-        raise InputError(f"the model file has no model for {', '.join(missing)} (and no '*' "
-                         f"model for any channel)")
+        raise InputError(
+            f"the model file has no model for {', '.join(missing)} (and no '*' "
+            f"model for any channel)"
+        )
     total = sum(len(c) for imu in log.imus for c in imu.gyro)
-    job = {"log": log, "mode": mode, "ref": ref, "models": modelset, "smooth": smooth,
-           "path": path, "r_ref": choice.r_ref}
+    job = {
+        "log": log,
+        "mode": mode,
+        "ref": ref,
+        "models": modelset,
+        "smooth": smooth,
+        "path": path,
+        "r_ref": choice.r_ref,
+    }
     if mode == "still":
-        observability = {imu.name: {ax: "measured on still segments" for ax in "xyz"}
-                         for imu in log.imus}
+        observability = {
+            imu.name: {ax: "measured on still segments" for ax in "xyz"} for imu in log.imus
+        }
     else:
         job["how"], why = _attitude_observability(log, ref)
         observability = {imu.name: why for imu in log.imus}
@@ -441,34 +548,62 @@ def correct_log(path, *, models=None, fit="gm", average=1, reference="auto", cau
     for imu, (per_channel, imu_warnings) in zip(log.imus, estimates):
         warnings.extend(imu_warnings)
         for ch, (drift, std, observable, step, grid) in zip(imu.gyro, per_channel):
-            channels.append(ChannelCorrection(
-                name=ch.name, imu=imu.name, axis=ch.axis, times=ch.times, raw=ch.values,
-                drift=drift, drift_std=std, observable=observable, step=step, grid=grid,
-                source=tuple(ch.source), rows=ch.rows))
+            channels.append(
+                ChannelCorrection(
+                    name=ch.name,
+                    imu=imu.name,
+                    axis=ch.axis,
+                    times=ch.times,
+                    raw=ch.values,
+                    drift=drift,
+                    drift_std=std,
+                    observable=observable,
+                    step=step,
+                    grid=grid,
+                    source=tuple(ch.source),
+                    rows=ch.rows,
+                )
+            )
     for imu_name, method in baseline_for.items():
         _apply_baseline(channels, log, imu_name, method, vres)
     warnings.extend(nonfinite_warnings(channels))
     for c in channels:
         big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
         if big.any():
-            warnings.append(f"{c.name}: drift estimate reaches {np.max(np.abs(c.drift)):.3g} rad/s "
-                            f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {_share(big)} of the samples: "
-                            f"implausible for gyro drift; the gyro and the reference disagree "
-                            f"(sensor orientation, scale factor or the reference itself?)")
-    result = CorrectionResult(path, digest, log.format, mode, reason, ref, channels, modelset,
-                              list(log.still_segments), observability, warnings=warnings, log=log,
-                              source=choice.info)
+            warnings.append(
+                f"{c.name}: drift estimate reaches {np.max(np.abs(c.drift)):.3g} rad/s "
+                f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {_share(big)} of the samples: "
+                f"implausible for gyro drift; the gyro and the reference disagree "
+                f"(sensor orientation, scale factor or the reference itself?)"
+            )
+    result = CorrectionResult(
+        path,
+        digest,
+        log.format,
+        mode,
+        reason,
+        ref,
+        channels,
+        modelset,
+        list(log.still_segments),
+        observability,
+        warnings=warnings,
+        log=log,
+        source=choice.info,
+    )
     result.metrics = compute_metrics(result)
     if validate:
-        method = "auto" if (models is None and fit == "auto") else (
-            "model" if models is not None else fit)
+        method = (
+            "auto"
+            if (models is None and fit == "auto")
+            else ("model" if models is not None else fit)
+        )
         if vres is None:
             vres, vreason = headline_validation(log, method, models=modelset)
         comparisons = [] if vreason else compare_with_baselines(vres, method)
         result.validation = None if vreason else validation_summary(vres, method, comparisons)
         result.validation_reason = vreason
-        result.sentence = drift_sentence(channels, comparisons, method,
-                                         None if vreason else vres)
+        result.sentence = drift_sentence(channels, comparisons, method, None if vreason else vres)
     else:
         result.validation_reason = "not run (--no-validate)"
         result.sentence = drift_sentence(channels, [], None, None)
@@ -492,8 +627,10 @@ def _models_for_choice(log, chosen, average, source, segment, ref, warnings):
             method = "gm"
         elif method not in FIT_METHODS or method == "auto":
             if method is not None:
-                warnings.append(f"{imu.name}: validation chose {method}, which the log fit does "
-                                f"not offer; gm is used")
+                warnings.append(
+                    f"{imu.name}: validation chose {method}, which the log fit does "
+                    f"not offer; gm is used"
+                )
             method = "gm"
         per_method.setdefault(method, []).append(imu.name)
     fitted, info, unobservable, r_ref = {}, {}, set(), {}
@@ -504,13 +641,22 @@ def _models_for_choice(log, chosen, average, source, segment, ref, warnings):
         r_ref.update({k: v for k, v in c.r_ref.items() if k in imus})
         unobservable |= set(c.unobservable) & names
         info[method] = dict(c.info, imus=imus)
-    provenance = {"log": os.path.abspath(log.path), "method": "auto",
-                  "selection": {"by": "validation before the first origin", **selection}}
-    source_info = {"source": "auto by validation", "reason": "per sensor: " + "; ".join(
-        f"{', '.join(v['imus'])}: {m} ({v.get('source', '')})" for m, v in info.items()),
-        "fits": info}
-    return SourceChoice(ModelSet(fitted, provenance), source_info, r_ref,
-                        unobservable), baseline_for
+    provenance = {
+        "log": os.path.abspath(log.path),
+        "method": "auto",
+        "selection": {"by": "validation before the first origin", **selection},
+    }
+    source_info = {
+        "source": "auto by validation",
+        "reason": "per sensor: "
+        + "; ".join(
+            f"{', '.join(v['imus'])}: {m} ({v.get('source', '')})" for m, v in info.items()
+        ),
+        "fits": info,
+    }
+    return SourceChoice(
+        ModelSet(fitted, provenance), source_info, r_ref, unobservable
+    ), baseline_for
 
 
 def _apply_baseline(channels, log, imu_name, method, vres):
@@ -552,9 +698,15 @@ def _estimate_imu(job, k):
     out, warnings = [], []
 
     def done(drift, std, observable, plan, grid):
-        out.append((np.asarray(drift, dtype=np.float64), np.asarray(std, dtype=np.float64),
-                    observable, plan.to_dict() if plan is not None else {},
-                    grid.report if grid is not None else {}))
+        out.append(
+            (
+                np.asarray(drift, dtype=np.float64),
+                np.asarray(std, dtype=np.float64),
+                observable,
+                plan.to_dict() if plan is not None else {},
+                grid.report if grid is not None else {},
+            )
+        )
         if grid is not None:
             warnings.extend(f"{ch.name}: {w}" for w in grid.warnings)
 
@@ -563,20 +715,26 @@ def _estimate_imu(job, k):
             if models.for_channel(ch.name) is None:  # no model could be fitted: not corrected
                 done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
                 continue
-            drift, std, plan, grid = _filter_still(ch, models.for_channel(ch.name), segs, None,
-                                                   smooth)
+            drift, std, plan, grid = _filter_still(
+                ch, models.for_channel(ch.name), segs, None, smooth
+            )
             done(drift, std, True, plan, grid)
         return out, warnings
     how, ref = job["how"], job["ref"]
     att = log.attitude[ref]
-    q_ref = euler_to_quat(att["roll"], att["pitch"],
-                          att["yaw"] if how["z"] == "attitude" else np.zeros_like(att["yaw"]))
+    q_ref = euler_to_quat(
+        att["roll"],
+        att["pitch"],
+        att["yaw"] if how["z"] == "attitude" else np.zeros_like(att["yaw"]),
+    )
     times = imu.gyro[0].times
-    t_fixed = place_on_grid(times).times          # corrupt stamps repaired (see _timegrid)
+    t_fixed = place_on_grid(times).times  # corrupt stamps repaired (see _timegrid)
     gyro = bridge_nonfinite(t_fixed, np.stack([c.values for c in imu.gyro], axis=1))
     if not bool(np.all(np.diff(t_fixed) > 0)):
-        warnings.append(f"{imu.name}: duplicate timestamps; attitude-mode integration "
-                        f"uses them in logging order")
+        warnings.append(
+            f"{imu.name}: duplicate timestamps; attitude-mode integration "
+            f"uses them in logging order"
+        )
     t_ref, z = drift_measurements(t_fixed, gyro, att["t"], q_ref, segs)
     if t_ref.size < 2:
         raise LogError(f"{job['path']}: {ref} does not overlap {imu.name}'s samples")
@@ -588,13 +746,22 @@ def _estimate_imu(job, k):
         if how[ch.axis] is None or models.for_channel(ch.name) is None:
             done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
         elif how[ch.axis] == "still":
-            drift, std, plan, grid = _filter_still(ch, models.for_channel(ch.name), segs, None,
-                                                   smooth)
+            drift, std, plan, grid = _filter_still(
+                ch, models.for_channel(ch.name), segs, None, smooth
+            )
             done(drift, std, True, plan, grid)
         else:
             drift, std, plan, grid = _filter_attitude_axis(
-                times, t_ref, z[:, i], float(r_att[i]), ch, models.for_channel(ch.name), segs,
-                None, smooth)
+                times,
+                t_ref,
+                z[:, i],
+                float(r_att[i]),
+                ch,
+                models.for_channel(ch.name),
+                segs,
+                None,
+                smooth,
+            )
             done(drift, std, True, plan, grid)
     return out, warnings
 
@@ -607,23 +774,30 @@ def _estimate_all(job, bar):
     """_estimate_imu for every sensor: in forked processes when that pays, else in turn."""
     global _FORK_JOB
     import multiprocessing
+
     log = job["log"]
     n_imus = len(log.imus)
     total = sum(len(c) for imu in log.imus for c in imu.gyro)
     workers = min(n_imus, os.cpu_count() or 1)
-    parallel = (workers > 1 and total >= PARALLEL_MIN_SAMPLES
-                and "fork" in multiprocessing.get_all_start_methods()
-                and multiprocessing.parent_process() is None)
+    parallel = (
+        workers > 1
+        and total >= PARALLEL_MIN_SAMPLES
+        and "fork" in multiprocessing.get_all_start_methods()
+        and multiprocessing.parent_process() is None
+    )
     results = [None] * n_imus
     if parallel:
         from concurrent.futures import ProcessPoolExecutor, as_completed
+
         _FORK_JOB = job
         try:
             # exit_with_parent: a killed parent must not leave these children running
-            with ProcessPoolExecutor(max_workers=workers,
-                                     mp_context=multiprocessing.get_context("fork"),
-                                     initializer=exit_with_parent,
-                                     initargs=(os.getpid(),)) as pool:
+            with ProcessPoolExecutor(
+                max_workers=workers,
+                mp_context=multiprocessing.get_context("fork"),
+                initializer=exit_with_parent,
+                initargs=(os.getpid(),),
+            ) as pool:
                 futures = {pool.submit(_estimate_in_child, k): k for k in range(n_imus)}
                 for fut in as_completed(futures):
                     k = futures[fut]
@@ -646,11 +820,12 @@ def _progress_bar(total, enabled, desc):
     if not enabled or total <= 0:
         return None
     from tqdm import tqdm
-    return tqdm(total=total, desc=f"correct {desc}", unit="sample", unit_scale=True,
-                leave=False)
+
+    return tqdm(total=total, desc=f"correct {desc}", unit="sample", unit_scale=True, leave=False)
 
 
 # ----------------------------------------------------------------------------- metrics
+
 
 def compute_metrics(result):
     """Still-segment residuals and Allan deviation, between-IMU RMS, XKF1 agreement."""
@@ -675,9 +850,12 @@ def compute_metrics(result):
                     if note not in result.warnings:  # metrics are recomputed after writing
                         result.warnings.append(note)
                     continue
-                metrics["allan"][c.name] = {"segment": [float(longest[0]), float(longest[1])],
-                                            "tau_s": taus.tolist(), "raw": before.tolist(),
-                                            "corrected": after.tolist()}
+                metrics["allan"][c.name] = {
+                    "segment": [float(longest[0]), float(longest[1])],
+                    "tau_s": taus.tolist(),
+                    "raw": before.tolist(),
+                    "corrected": after.tolist(),
+                }
     by_imu = {}
     for c in result.channels:
         by_imu.setdefault(c.imu, {})[c.axis] = c
@@ -688,12 +866,13 @@ def compute_metrics(result):
                 a, b = by_imu[imus[i]].get(ax), by_imu[imus[j]].get(ax)
                 if a is None or b is None:
                     continue
-                r = inter_imu_lowpass_rms(_metric_times(a), a.raw, a.corrected,
-                                          _metric_times(b), b.raw, b.corrected)
+                r = inter_imu_lowpass_rms(
+                    _metric_times(a), a.raw, a.corrected, _metric_times(b), b.raw, b.corrected
+                )
                 if r is not None:
                     metrics["between_imus"][f"{imus[i]}-{imus[j]}.{ax}"] = r
     log = result.log
-    for core, bias in (log.bias.items() if log is not None else ()):
+    for core, bias in log.bias.items() if log is not None else ():
         imu = _imu_for_core(imus, core)
         if imu is None:
             continue
@@ -702,8 +881,10 @@ def compute_metrics(result):
             if c is None:
                 continue
             if np.ptp(bias["values"][:, k]) == 0:  # a dead estimate (all zeros) is not scored
-                note = (f"{bias['source']}.G{ax.upper()}: constant (dead) autopilot bias "
-                        f"estimate: not scored")
+                note = (
+                    f"{bias['source']}.G{ax.upper()}: constant (dead) autopilot bias "
+                    f"estimate: not scored"
+                )
                 if note not in result.warnings:
                     result.warnings.append(note)
                 continue
@@ -712,7 +893,6 @@ def compute_metrics(result):
                 r["source"] = bias["source"]
                 metrics["autopilot_bias"][c.name] = r
     return metrics
-
 
 
 def _metric_times(c):

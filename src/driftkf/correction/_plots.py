@@ -24,12 +24,24 @@ import numpy as np
 from .._figures import STILL_COLOR, decimate, legend_drawn, new_figure, note_empty, save_png
 from .._units import RATE_UNITS
 
-__all__ = ["write_plots", "write_validation_plot", "draw_signal", "draw_drift", "draw_zoom",
-           "draw_allan", "draw_validation", "zoom_window", "PLOT_FILES"]
+__all__ = [
+    "write_plots",
+    "write_validation_plot",
+    "draw_signal",
+    "draw_drift",
+    "draw_zoom",
+    "draw_allan",
+    "draw_validation",
+    "zoom_window",
+    "PLOT_FILES",
+]
 
 #: Output kind -> file name of the plots :func:`write_plots` writes.
-PLOT_FILES = {"plot_raw_vs_corrected": "raw_vs_corrected.png", "plot_drift": "drift.png",
-              "plot_allan": "allan.png"}
+PLOT_FILES = {
+    "plot_raw_vs_corrected": "raw_vs_corrected.png",
+    "plot_drift": "drift.png",
+    "plot_allan": "allan.png",
+}
 
 TIME_LABEL = "time [s]"
 RATE_LABEL = "gyro [rad/s]"
@@ -81,11 +93,21 @@ def draw_signal(ax, channel, segments):
     diff = np.abs(channel.raw - channel.corrected)
     diff = diff[np.isfinite(diff)]
     if diff.size:
-        ax.text(0.01, 0.97, f"max |raw - corrected| = {diff.max():.2g} rad/s",
-                transform=ax.transAxes, va="top", fontsize=7,
-                bbox=dict(facecolor="white", alpha=0.7, lw=0))
-    _style(ax, f"{channel.name}" + ("" if channel.observable else " (not observable)"),
-           TIME_LABEL, RATE_LABEL)
+        ax.text(
+            0.01,
+            0.97,
+            f"max |raw - corrected| = {diff.max():.2g} rad/s",
+            transform=ax.transAxes,
+            va="top",
+            fontsize=7,
+            bbox=dict(facecolor="white", alpha=0.7, lw=0),
+        )
+    _style(
+        ax,
+        f"{channel.name}" + ("" if channel.observable else " (not observable)"),
+        TIME_LABEL,
+        RATE_LABEL,
+    )
 
 
 def draw_drift(ax, channel, segments, *, deg_h=True):
@@ -96,8 +118,7 @@ def draw_drift(ax, channel, segments, *, deg_h=True):
         return
     t, d, s = decimate(channel.times, channel.drift, channel.drift_std)
     _shade(ax, segments, channel.times[0], channel.times[-1])
-    ax.fill_between(t, d - 2 * s, d + 2 * s, alpha=0.3, lw=0, color="C2",
-                    label="+-2 sigma")
+    ax.fill_between(t, d - 2 * s, d + 2 * s, alpha=0.3, lw=0, color="C2", label="+-2 sigma")
     ax.plot(t, d, lw=0.9, color="C2", label="drift estimate")
     if deg_h:
         _deg_h_axis(ax)
@@ -116,8 +137,7 @@ def zoom_window(channel, seconds=ZOOM_SECONDS):
     ok = np.isfinite(channel.raw) & np.isfinite(channel.drift)
     raw = np.where(ok, channel.raw, 0.0)
     drift = np.where(ok, channel.drift, 0.0)
-    c = [np.concatenate([[0.0], np.cumsum(v)]) for v in (ok.astype(float), raw, raw * raw,
-                                                          drift)]
+    c = [np.concatenate([[0.0], np.cumsum(v)]) for v in (ok.astype(float), raw, raw * raw, drift)]
     starts = np.arange(0, n - k + 1, max(1, k // 2))
     cnt, s1, s2, sd = (x[starts + k] - x[starts] for x in c)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -159,10 +179,20 @@ def draw_zoom(ax, channel, segments):
     ax.plot(t, raw, lw=0.4, color="C0", alpha=0.35, label="raw")
     ax.plot(t, cor, lw=0.4, color="C1", alpha=0.35, label="corrected")
     ts = channel.times[sel]
-    ax.plot(ts, _moving_mean(ts, channel.raw[sel], MEAN_SECONDS), lw=1.4, color="C0",
-            label=f"raw, {MEAN_SECONDS:g} s mean")
-    ax.plot(ts, _moving_mean(ts, channel.corrected[sel], MEAN_SECONDS), lw=1.4, color="C1",
-            label=f"corrected, {MEAN_SECONDS:g} s mean")
+    ax.plot(
+        ts,
+        _moving_mean(ts, channel.raw[sel], MEAN_SECONDS),
+        lw=1.4,
+        color="C0",
+        label=f"raw, {MEAN_SECONDS:g} s mean",
+    )
+    ax.plot(
+        ts,
+        _moving_mean(ts, channel.corrected[sel], MEAN_SECONDS),
+        lw=1.4,
+        color="C1",
+        label=f"corrected, {MEAN_SECONDS:g} s mean",
+    )
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlim(t0, t1)
 
@@ -198,7 +228,7 @@ def _grid_figure(result, title):
             col = "xyz".index(c.axis)
             used.add(col)
             cells.append((axes[r, col], c))
-        for col in set(range(3)) - used:          # a sensor without this axis
+        for col in set(range(3)) - used:  # a sensor without this axis
             ax = axes[r, col]
             _style(ax, f"{chans[0].imu}.{'xyz'[col]}", TIME_LABEL, RATE_LABEL)
             note_empty(ax, "axis not logged")
@@ -208,9 +238,13 @@ def _grid_figure(result, title):
 def raw_vs_corrected_figure(result):
     """The figure of ``raw_vs_corrected.png``."""
     chans = result.channels
-    fig, axes = new_figure(len(chans), 3, width=14, row_height=2.4,
-                           title=f"{os.path.basename(result.input)}: raw and corrected gyro "
-                                 f"({result.mode} mode)")
+    fig, axes = new_figure(
+        len(chans),
+        3,
+        width=14,
+        row_height=2.4,
+        title=f"{os.path.basename(result.input)}: raw and corrected gyro ({result.mode} mode)",
+    )
     for r, c in enumerate(chans):
         draw_signal(axes[r, 0], c, result.still_segments)
         draw_drift(axes[r, 1], c, result.still_segments)
@@ -222,8 +256,9 @@ def raw_vs_corrected_figure(result):
 
 def drift_figure(result):
     """The figure of ``drift.png``."""
-    fig, axes, cells = _grid_figure(result, f"{os.path.basename(result.input)}: drift estimate "
-                                            "with its +-2 sigma band")
+    fig, axes, cells = _grid_figure(
+        result, f"{os.path.basename(result.input)}: drift estimate with its +-2 sigma band"
+    )
     for ax, c in cells:
         draw_drift(ax, c, result.still_segments)
     for ax in axes[0]:
@@ -234,8 +269,9 @@ def drift_figure(result):
 def allan_figure(result):
     """The figure of ``allan.png``."""
     allan = result.metrics.get("allan", {})
-    fig, axes, cells = _grid_figure(result, f"{os.path.basename(result.input)}: Allan deviation "
-                                            "on the longest still segment")
+    fig, axes, cells = _grid_figure(
+        result, f"{os.path.basename(result.input)}: Allan deviation on the longest still segment"
+    )
     for ax, c in cells:
         draw_allan(ax, c.name, allan.get(c.name), _allan_missing(result, c.name))
     for ax in axes.ravel():
@@ -265,14 +301,16 @@ def draw_validation(ax, rows, metric, imu):
     """Error vs horizon per method for one metric and IMU: RMS over origins, 95% interval."""
     sel = [r for r in rows if r["metric"] == metric and r.get("imu") == imu]
     for method in dict.fromkeys(r["method"] for r in sel):
-        pts = sorted((r["horizon_s"], r["value"], r["ci_low"], r["ci_high"])
-                     for r in sel if r["method"] == method)
+        pts = sorted(
+            (r["horizon_s"], r["value"], r["ci_low"], r["ci_high"])
+            for r in sel
+            if r["method"] == method
+        )
         h = np.array([p[0] for p in pts])
         v = np.array([p[1] for p in pts])
         lo = np.array([p[2] if p[2] is not None else p[1] for p in pts])
         hi = np.array([p[3] if p[3] is not None else p[1] for p in pts])
-        ax.errorbar(h, v, yerr=[v - lo, hi - v], marker="o", ms=3, lw=1, capsize=2,
-                    label=method)
+        ax.errorbar(h, v, yerr=[v - lo, hi - v], marker="o", ms=3, lw=1, capsize=2, label=method)
     unit = "rad/s" if metric in ("inter_imu_rms", "still_mean") else "deg"
     _style(ax, metric + (f" {imu}" if imu else ""), "horizon [s]", f"error [{unit}]")
 
@@ -281,15 +319,21 @@ def write_validation_plot(result, path, *, force=False):
     """Error vs horizon per method (``driftkf validate --plot``): one panel per metric and IMU,
     the RMS over origins with its 95% interval. Written atomically; returns ``path``."""
     from .._output import atomic_path
+
     rows = [r for r in result.rows if r["value"] is not None]
     panels = list(dict.fromkeys((r["metric"], r.get("imu")) for r in rows))
     n = max(1, len(panels))
     cols = min(3, n)
     nrows = (n + cols - 1) // cols
-    fig, axes = new_figure(nrows, cols, width=4.4 * cols, row_height=3.0,
-                           title=f"{os.path.basename(result.path)}: error vs horizon, RMS over "
-                                 f"{len(result.origins_s)} origins (95% intervals)")
-    for ax in axes.ravel()[len(panels):]:
+    fig, axes = new_figure(
+        nrows,
+        cols,
+        width=4.4 * cols,
+        row_height=3.0,
+        title=f"{os.path.basename(result.path)}: error vs horizon, RMS over "
+        f"{len(result.origins_s)} origins (95% intervals)",
+    )
+    for ax in axes.ravel()[len(panels) :]:
         ax.set_visible(False)
     for ax, (metric, imu) in zip(axes.ravel(), panels):
         draw_validation(ax, rows, metric, imu)

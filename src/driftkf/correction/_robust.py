@@ -50,9 +50,11 @@ def nonfinite_warnings(channels):
     for c in channels:
         n = count_nonfinite(c.raw)
         if n:
-            out.append(f"{c.name}: {n} non-finite (NaN/inf) gyro samples of {c.raw.size} treated "
-                       f"as missing measurements (left out of the fit and the filter; their "
-                       f"corrected value is the logged one)")
+            out.append(
+                f"{c.name}: {n} non-finite (NaN/inf) gyro samples of {c.raw.size} treated "
+                f"as missing measurements (left out of the fit and the filter; their "
+                f"corrected value is the logged one)"
+            )
     return out
 
 
@@ -62,9 +64,10 @@ def drop_short_for_fit(log, method, average, warnings):
     ``warnings``, and the others are corrected. (When every sensor is too short the fit
     itself says how long the still segment must be.)"""
     from ._log_fit import MIN_SAMPLES
+
     need = MIN_SAMPLES.get("gm" if method == "auto" else method)
     if need is None:
-        return                         # an unknown method: fit_log names the valid ones
+        return  # an unknown method: fit_log names the valid ones
     need *= max(int(average), 1) if isinstance(average, int) else 1
     length = {imu.name: min(len(c) for c in imu.gyro) for imu in log.imus}
     keep = [imu for imu in log.imus if length[imu.name] >= need]
@@ -72,8 +75,10 @@ def drop_short_for_fit(log, method, average, warnings):
         return
     for imu in log.imus:
         if length[imu.name] < need:
-            why = (f"too short to correct with a {method} fit: {length[imu.name]} samples, "
-                   f"the fit needs {need}")
+            why = (
+                f"too short to correct with a {method} fit: {length[imu.name]} samples, "
+                f"the fit needs {need}"
+            )
             log.skipped_imus[imu.name] = why
             warnings.append(f"{imu.name} not corrected: {why}")
     log.imus[:] = keep

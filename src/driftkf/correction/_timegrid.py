@@ -176,7 +176,7 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000, missing_budget=None):
     budget = max(n, MIN_MISSING_BUDGET) if missing_budget is None else int(missing_budget)
     gap_steps, n_bounded = _bound_gaps(steps - 1, budget)
     steps = gap_steps + 1
-    n_jumps = int(np.count_nonzero(steps < natural_steps))   # gaps shortened, either way
+    n_jumps = int(np.count_nonzero(steps < natural_steps))  # gaps shortened, either way
     slots = np.zeros(n, dtype=np.int64)
     np.cumsum(steps, out=slots[1:])
     n_gaps = int(np.count_nonzero(gap_steps))
@@ -203,22 +203,32 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000, missing_budget=None):
     }
     warnings = []
     if n_repaired:
-        warnings.append(f"{n_back} backwards timestamps: {n_repaired} corrupt timestamps (out of "
-                        f"order with the rest of the log) repaired by interpolation between "
-                        f"their neighbours")
+        warnings.append(
+            f"{n_back} backwards timestamps: {n_repaired} corrupt timestamps (out of "
+            f"order with the rest of the log) repaired by interpolation between "
+            f"their neighbours"
+        )
     if n_dup:
-        warnings.append(f"{n_dup} duplicate timestamps: those samples were given the next "
-                        f"filter step, in logging order")
+        warnings.append(
+            f"{n_dup} duplicate timestamps: those samples were given the next "
+            f"filter step, in logging order"
+        )
     if report["clock_resets"]:
-        warnings.append(f"{report['clock_resets']} clock resets (the times start again and run "
-                        f"on regularly): the samples after each were given the next filter "
-                        f"steps, in logging order")
+        warnings.append(
+            f"{report['clock_resets']} clock resets (the times start again and run "
+            f"on regularly): the samples after each were given the next filter "
+            f"steps, in logging order"
+        )
     if n_clamped:
-        warnings.append(f"{n_clamped} gaps longer than {max_gap_steps} steps were shortened to "
-                        f"{max_gap_steps} predict-only steps (drift uncertainty understated there)")
+        warnings.append(
+            f"{n_clamped} gaps longer than {max_gap_steps} steps were shortened to "
+            f"{max_gap_steps} predict-only steps (drift uncertainty understated there)"
+        )
     if n_bounded:
-        warnings.append(f"{n_bounded} clock jumps (gaps adding up to more predict-only steps than "
-                        f"the {budget} the log's length allows) were shortened to "
-                        f"{int(gap_steps.max())} predict-only steps each (drift uncertainty "
-                        f"understated there)")
+        warnings.append(
+            f"{n_bounded} clock jumps (gaps adding up to more predict-only steps than "
+            f"the {budget} the log's length allows) were shortened to "
+            f"{int(gap_steps.max())} predict-only steps each (drift uncertainty "
+            f"understated there)"
+        )
     return TimeGrid(dt, float(t[0]), slots, int(slots[-1] + 1), report, warnings, t)

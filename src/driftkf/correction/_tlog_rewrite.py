@@ -71,7 +71,7 @@ def rewrite_tlog_gyro(result, dst):
     mav = mavlink.MAVLink(None)
     mav.robust_parsing = True
     counts = {}
-    stored = {}          # (msg type, packet index) -> {field: stored value}
+    stored = {}  # (msg type, packet index) -> {field: stored value}
     pieces = []
     last = 0
     signed = 0
@@ -84,7 +84,7 @@ def rewrite_tlog_gyro(result, dst):
             p += 1
             continue
         length, header, v2 = info
-        packet = data[q:q + length]
+        packet = data[q : q + length]
         try:
             msg = mav.decode(bytearray(packet))
         except Exception:  # bad CRC or unknown message: not a packet, move on one byte
@@ -107,8 +107,9 @@ def rewrite_tlog_gyro(result, dst):
                         v = float(np.float32(v))
                     setattr(msg, f, v)
                     stored.setdefault((mtype, k), {})[f] = v
-                enc = mavlink.MAVLink(None, srcSystem=msg.get_srcSystem(),
-                                      srcComponent=msg.get_srcComponent())
+                enc = mavlink.MAVLink(
+                    None, srcSystem=msg.get_srcSystem(), srcComponent=msg.get_srcComponent()
+                )
                 enc.seq = msg.get_seq()
                 new_packet = bytes(msg.pack(enc, force_mavlink1=not v2))
                 pieces.append(data[last:q])
@@ -120,26 +121,30 @@ def rewrite_tlog_gyro(result, dst):
     for mtype in new_values:
         have = len(result.log.data.tlog_messages(mtype))
         if counts.get(mtype, 0) != have:
-            return (f"tlog: no corrected copy written: the packet walk found {counts.get(mtype, 0)} "
-                    f"valid {mtype} packets where the reader has {have}, so the rows would not "
-                    f"match one to one")
-    with atomic_path(dst) as tmp:
-        with open(tmp, "wb") as fh:
-            for piece in pieces:
-                fh.write(piece)
+            return (
+                f"tlog: no corrected copy written: the packet walk found {counts.get(mtype, 0)} "
+                f"valid {mtype} packets where the reader has {have}, so the rows would not "
+                f"match one to one"
+            )
+    with atomic_path(dst) as tmp, open(tmp, "wb") as fh:
+        for piece in pieces:
+            fh.write(piece)
     # The drift reported is the one applied: raw - stored (rounded to the field's type).
     for c in result.channels:
         if not c.observable or c.rows is None:
             continue
         msg, field = c.source
         scale = _scale(result, c)
-        vals = np.array([stored.get((msg, int(r)), {}).get(field, np.nan)
-                         for r in np.asarray(c.rows).tolist()])
+        vals = np.array(
+            [stored.get((msg, int(r)), {}).get(field, np.nan) for r in np.asarray(c.rows).tolist()]
+        )
         ok = np.isfinite(vals)
         drift = np.zeros_like(c.raw)
         drift[ok] = c.raw[ok] - vals[ok] * scale
         c.drift = drift
     if signed:
-        return (f"tlog: {signed} signed MAVLink 2 packets with gyro data left as they were "
-                f"(their signature cannot be recomputed); their drift is reported as 0")
+        return (
+            f"tlog: {signed} signed MAVLink 2 packets with gyro data left as they were "
+            f"(their signature cannot be recomputed); their drift is reported as 0"
+        )
     return None

@@ -47,23 +47,29 @@ from numba import njit
 
 from .._errors import DriftKFError, InputError, ModelError
 from .._geometry import euler_to_quat, heading_difference, rotation_angle, tilt_angle
-from ._attitude_ref import drift_measurements, estimate_reference_noise
-from ._drift_filter import (ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_model,
-                            reference_slots)
-from ._inflight import _power, fit_inflight, usable_reference
 from ..kalman._filter import _sparse_F
 from ..kalman._kernels import _F_P_Ft, _F_x
+from ._attitude_ref import drift_measurements, estimate_reference_noise
+from ._drift_filter import ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_model, reference_slots
+from ._inflight import _power, fit_inflight, usable_reference
 from ._log_fit import MIN_SAMPLES
 from ._log_input import imu_for_core
 from ._robust import bridge_nonfinite
 from ._timegrid import place_on_grid
 
-__all__ = ["validate_log", "ValidationResult", "VALIDATION_METHODS", "VALIDATION_METRICS",
-           "DEFAULT_HORIZONS", "DEFAULT_ORIGINS", "MIN_FIT_S", "paired_difference",
-           "block_bootstrap_rms"]
+__all__ = [
+    "validate_log",
+    "ValidationResult",
+    "VALIDATION_METHODS",
+    "VALIDATION_METRICS",
+    "DEFAULT_HORIZONS",
+    "DEFAULT_ORIGINS",
+    "MIN_FIT_S",
+    "paired_difference",
+    "block_bootstrap_rms",
+]
 
-VALIDATION_METHODS = ("raw", "offset", "ekf", "rw", "gm", "noise", "arima", "wavelet-ar",
-                      "auto")
+VALIDATION_METHODS = ("raw", "offset", "ekf", "rw", "gm", "noise", "arima", "wavelet-ar", "auto")
 BASELINES = ("raw", "offset", "ekf")
 MODEL_METHODS = ("rw", "gm", "noise", "arima", "wavelet-ar", "model")
 VALIDATION_METRICS = ("attitude_deg", "tilt_deg", "heading_deg", "inter_imu_rms", "still_mean")
@@ -103,6 +109,7 @@ EKF3_BIAS_SIGMA0 = math.radians(2.5)
 
 
 # ------------------------------------------------------------------------------ kernels
+
 
 def _forecast_arrays(G, X):
     """Forecasts ``FC[o, k - 1, a] = G[a, k - 1] . X[a, o]`` (n_o, K, 3) for every origin
@@ -156,10 +163,12 @@ def _walk(t, gyro, slots, still, starts, start_slot, ends, q0, FC):
                     c = 1.0 - th * th / 8.0
                     s = 0.5 - th * th / 48.0
                 bw, bx, by, bz = c, s * vx, s * vy, s * vz
-                w, x, y, z = (w * bw - x * bx - y * by - z * bz,
-                              w * bx + x * bw + y * bz - z * by,
-                              w * by - x * bz + y * bw + z * bx,
-                              w * bz + x * by - y * bx + z * bw)
+                w, x, y, z = (
+                    w * bw - x * bx - y * by - z * bz,
+                    w * bx + x * bw + y * bz - z * by,
+                    w * by - x * bz + y * bw + z * bx,
+                    w * bz + x * by - y * bx + z * bw,
+                )
                 i += 1
             nrm = math.sqrt(w * w + x * x + y * y + z * z)
             q_end[o, h, 0] = w / nrm
@@ -199,6 +208,7 @@ def _pair(d_lp, slots_a, start_a, FCa, b_index, slots_b, start_b, FCb, starts, e
 
 
 # ------------------------------------------------------------------------- statistics
+
 
 def _block_length(times, horizon):
     """Origins whose windows overlap are dependent: blocks span about one horizon."""
@@ -260,11 +270,16 @@ def paired_difference(err_a, err_b, times, horizon, *, seed=BOOTSTRAP_SEED):
     diff = float(np.sqrt(np.mean(a * a)) - np.sqrt(np.mean(b * b)))
     idx = _bootstrap_indices(n, _block_length(t, horizon), np.random.default_rng(seed))
     boot = np.sqrt(np.mean(a[idx] ** 2, axis=1)) - np.sqrt(np.mean(b[idx] ** 2, axis=1))
-    return {"difference": diff, "ci_low": float(np.percentile(boot, 2.5)),
-            "ci_high": float(np.percentile(boot, 97.5)), "n": n}
+    return {
+        "difference": diff,
+        "ci_low": float(np.percentile(boot, 2.5)),
+        "ci_high": float(np.percentile(boot, 97.5)),
+        "n": n,
+    }
 
 
 # ---------------------------------------------------------------------------- results
+
 
 @dataclass
 class ValidationResult:
@@ -303,14 +318,20 @@ class ValidationResult:
 
     def to_dict(self):
         """The ``driftkf validate --json`` entry of this log."""
-        return {"path": os.path.abspath(self.path),
-                "origins_s": [float(o) for o in self.origins_s],
-                "results": [dict(r) for r in self.rows]}
+        return {
+            "path": os.path.abspath(self.path),
+            "origins_s": [float(o) for o in self.origins_s],
+            "results": [dict(r) for r in self.rows],
+        }
 
     def row(self, method, horizon, metric, imu=None):
         for r in self.rows:
-            if (r["method"] == method and r["horizon_s"] == float(horizon)
-                    and r["metric"] == metric and (imu is None or r.get("imu") == imu)):
+            if (
+                r["method"] == method
+                and r["horizon_s"] == float(horizon)
+                and r["metric"] == metric
+                and (imu is None or r.get("imu") == imu)
+            ):
                 return r
         raise KeyError((method, horizon, metric, imu))
 
@@ -343,21 +364,22 @@ class ValidationResult:
             if r.get("reason"):
                 reasons.setdefault(r["reason"], {})[r["method"]] = None
         lines += [f"  not scored ({', '.join(ms)}): {why}" for why, ms in reasons.items()]
-        lines += [f"  auto on {imu}: {c['chosen']} ({c['reason']})"
-                  for imu, c in self.chosen.items()]
+        lines += [
+            f"  auto on {imu}: {c['chosen']} ({c['reason']})" for imu, c in self.chosen.items()
+        ]
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------- the protocol
 
+
 class _Skip(DriftKFError):
     """A method or a log that the protocol cannot score; the message is the reason."""
 
 
 def _reference_name(log, reference):
-    name, why = usable_reference(log.attitude, "auto" if reference in (None, "auto")
-                                 else reference)
+    name, why = usable_reference(log.attitude, "auto" if reference in (None, "auto") else reference)
     if name is None:
         raise _Skip(f"{why}: the dead-reckoning test needs an attitude reference")
     return name
@@ -382,7 +404,7 @@ def _max_gap(times, a, b):
     i1 = int(np.searchsorted(times, b, side="left"))
     if i0 < 0 or i1 >= times.size:
         return math.inf
-    return float(np.max(np.diff(times[i0:i1 + 1])))
+    return float(np.max(np.diff(times[i0 : i1 + 1])))
 
 
 def _window_ok(o, h, t_ref, imu_times):
@@ -474,6 +496,7 @@ def _still_pieces(segments, a, b):
 def _make_model(method, average=1):
     from .. import models
     from ._log_fit import _make_model as fit_model
+
     if method == "rw":
         return models.NoiseSum(components="wn+rw", average=average)
     if method == "noise":
@@ -488,9 +511,12 @@ def _min_samples(method):
 
 def _ekf3_default_rw(dt):
     from ..models import NoiseSum, RandomWalk, WhiteNoise
-    terms = [WhiteNoise.from_params(dt=dt, bias="none", sigma2=EKF3_GYRO_NOISE ** 2),
-             RandomWalk.from_params(dt=dt, gamma2=EKF3_GBIAS_RW ** 2 * dt)]
-    terms[1].level_var_ = EKF3_BIAS_SIGMA0 ** 2
+
+    terms = [
+        WhiteNoise.from_params(dt=dt, bias="none", sigma2=EKF3_GYRO_NOISE**2),
+        RandomWalk.from_params(dt=dt, gamma2=EKF3_GBIAS_RW**2 * dt),
+    ]
+    terms[1].level_var_ = EKF3_BIAS_SIGMA0**2
     return NoiseSum.from_terms(terms)
 
 
@@ -504,39 +530,58 @@ class _Protocol:
         self.t_ref = np.asarray(att["t"], dtype=np.float64)
         self.heading = _yaw_is_heading(att["yaw"])
         self.q_ref = euler_to_quat(att["roll"], att["pitch"], att["yaw"])
-        self.q_ref_filter = self.q_ref if self.heading else euler_to_quat(
-            att["roll"], att["pitch"], np.zeros_like(att["yaw"]))
+        self.q_ref_filter = (
+            self.q_ref
+            if self.heading
+            else euler_to_quat(att["roll"], att["pitch"], np.zeros_like(att["yaw"]))
+        )
         self.horizons = [float(h) for h in horizons]
         self.models = models
         self.segments = list(log.still_segments)
         self.imus = []
         for imu in log.imus:
             grid = place_on_grid(np.asarray(imu.gyro[0].times, dtype=np.float64))
-            times = grid.times              # corrupt stamps repaired, as the filters see them
+            times = grid.times  # corrupt stamps repaired, as the filters see them
             # non-finite samples bridged as the attitude mode of correct does
-            gyro = bridge_nonfinite(times, np.stack([c.values for c in imu.gyro],
-                                                    axis=1).astype(np.float64))
-            self.imus.append(_Imu(imu.name, list(imu.gyro), times, gyro, grid,
-                                  _still_mask(times, self.segments)))
+            gyro = bridge_nonfinite(
+                times, np.stack([c.values for c in imu.gyro], axis=1).astype(np.float64)
+            )
+            self.imus.append(
+                _Imu(imu.name, list(imu.gyro), times, gyro, grid, _still_mask(times, self.segments))
+            )
         t_start = max(max(i.times[0] for i in self.imus), self.t_ref[0])
         t_end = min(min(i.times[-1] for i in self.imus), self.t_ref[-1])
         self.t_start = t_start
         if fit_window is not None:
             t_first = float(fit_window)
         else:
-            t_first = max(t_start + FIT_FRACTION * (t_end - t_start),
-                          # + 1 s: in-flight identification counts the span of the
-                          # reference samples, one reference interval less than the data
-                          _after_data(self.imus[0].times, t_start, MIN_FIT_S + 1.0))
+            t_first = max(
+                t_start + FIT_FRACTION * (t_end - t_start),
+                # + 1 s: in-flight identification counts the span of the
+                # reference samples, one reference interval less than the data
+                _after_data(self.imus[0].times, t_start, MIN_FIT_S + 1.0),
+            )
         self.origins, self.feasible = choose_origins(
-            self.t_ref, [i.times for i in self.imus], self.horizons, n_origins, t_start,
-            t_first, t_end)
+            self.t_ref,
+            [i.times for i in self.imus],
+            self.horizons,
+            n_origins,
+            t_start,
+            t_first,
+            t_end,
+        )
         self.t_fit_end = float(self.origins[0]) if self.origins.size else t_first
         span = self.t_fit_end - t_start
         self.h_auto = min(AUTO_HORIZON_S, span / 4.0)
-        inner, _ = choose_origins(self.t_ref, [i.times for i in self.imus], [self.h_auto],
-                                  AUTO_ORIGINS, t_start, t_start + AUTO_FIRST_FRACTION * span,
-                                  self.t_fit_end)
+        inner, _ = choose_origins(
+            self.t_ref,
+            [i.times for i in self.imus],
+            [self.h_auto],
+            AUTO_ORIGINS,
+            t_start,
+            t_start + AUTO_FIRST_FRACTION * span,
+            self.t_fit_end,
+        )
         self.inner = inner
         self._measurements = {}
         self.offsets = {}
@@ -548,8 +593,9 @@ class _Protocol:
         last = np.searchsorted(t, origins, side="right") - 1
         starts = last + 1
         start_slot = imu.grid.slots[np.maximum(last, 0)]
-        ends = np.stack([np.searchsorted(t, origins + h, side="right") - 1 for h in horizons],
-                        axis=1)
+        ends = np.stack(
+            [np.searchsorted(t, origins + h, side="right") - 1 for h in horizons], axis=1
+        )
         q0 = self.q_ref[_nearest(self.t_ref, origins)]
         q1 = np.stack([self.q_ref[_nearest(self.t_ref, origins + h)] for h in horizons], axis=1)
         return starts, start_slot, ends, q0, q1
@@ -557,8 +603,9 @@ class _Protocol:
     # -- measurements ------------------------------------------------------------------
     def measurements(self, imu):
         if imu.name not in self._measurements:
-            t_ref, z = drift_measurements(imu.times, imu.gyro, self.t_ref, self.q_ref_filter,
-                                          self.segments)
+            t_ref, z = drift_measurements(
+                imu.times, imu.gyro, self.t_ref, self.q_ref_filter, self.segments
+            )
             fit = t_ref <= self.t_fit_end
             r_att = estimate_reference_noise(z[fit] if fit.sum() >= 3 else z)
             self._measurements[imu.name] = (t_ref, z, r_att)
@@ -590,29 +637,46 @@ class _Protocol:
                     try:
                         out[ch.axis] = _make_model(method).fit(ch.values[sel], fs)
                     except (ModelError, InputError) as exc:
-                        raise _Skip(f"{method} fit on the still segment {best[0]:.1f}-"
-                                    f"{best[1]:.1f} s failed: {exc}") from None
+                        raise _Skip(
+                            f"{method} fit on the still segment {best[0]:.1f}-"
+                            f"{best[1]:.1f} s failed: {exc}"
+                        ) from None
                 return out, f"still segment {best[0]:.1f}-{best[1]:.1f} s before the first origin"
         if method in ("arima", "wavelet-ar"):
-            raise _Skip(f"{method} is fitted on a still segment only (the in-flight likelihood "
-                        f"cannot fit it) and the data before the first origin has none long "
-                        f"enough ({need} samples)")
+            raise _Skip(
+                f"{method} is fitted on a still segment only (the in-flight likelihood "
+                f"cannot fit it) and the data before the first origin has none long "
+                f"enough ({need} samples)"
+            )
         if method == "rw":
             # the in-flight likelihood has no random-walk-only model: EKF3's own noises
             m = _ekf3_default_rw(imu.grid.dt)
-            return ({ax: m for ax in "xyz"},
-                    "EKF3 default noises (no still segment before the first origin)")
+            return (
+                {ax: m for ax in "xyz"},
+                "EKF3 default noises (no still segment before the first origin)",
+            )
         try:
-            fit = fit_inflight(self.log, imu.name, model=method, t_start=self.t_start,
-                               t_end=self.t_fit_end, reference=self.ref)
+            fit = fit_inflight(
+                self.log,
+                imu.name,
+                model=method,
+                t_start=self.t_start,
+                t_end=self.t_fit_end,
+                reference=self.ref,
+            )
         except DriftKFError as exc:
-            raise _Skip(f"in-flight identification of {method} on the data before the first "
-                        f"origin failed: {exc}") from None
+            raise _Skip(
+                f"in-flight identification of {method} on the data before the first "
+                f"origin failed: {exc}"
+            ) from None
         if fit.model != method:
-            raise _Skip(f"in-flight identification on the data before the first origin fitted "
-                        f"{fit.model} instead of {method}: " + "; ".join(fit.warnings[:1]))
-        how = (f"in-flight identification ({fit.method}) on {self.t_start:.1f}-"
-               f"{self.t_fit_end:.1f} s")
+            raise _Skip(
+                f"in-flight identification on the data before the first origin fitted "
+                f"{fit.model} instead of {method}: " + "; ".join(fit.warnings[:1])
+            )
+        how = (
+            f"in-flight identification ({fit.method}) on {self.t_start:.1f}-{self.t_fit_end:.1f} s"
+        )
         flags = sorted({f for fl in fit.flags.values() for f in fl})
         if flags:
             how += " [" + ", ".join(flags) + "]"
@@ -667,8 +731,10 @@ class _Protocol:
         t_ref, z, r_att = self.measurements(imu)
         last = np.searchsorted(imu.times, origins, side="right") - 1
         slots = imu.grid.slots[np.maximum(last, 0)]
-        reach = np.searchsorted(imu.times, origins + max(self.horizons + [self.h_auto]),
-                                side="right") - 1
+        reach = (
+            np.searchsorted(imu.times, origins + max(self.horizons + [self.h_auto]), side="right")
+            - 1
+        )
         K = int(max(2, np.max(imu.grid.slots[np.minimum(reach, imu.times.size - 1)] - slots)))
         ref_slots = reference_slots(imu.grid, imu.times, t_ref)
         still_slots = imu.grid.slots[imu.still]
@@ -679,11 +745,12 @@ class _Protocol:
                 Gs.append(np.zeros((K, 1)))
                 Xs.append(np.zeros((origins.size, 1)))
                 continue
-            plan, m = attitude_axis_model(imu.grid, ch, models[ch.axis], imu.still,
-                                          float(r_att[i]))
+            plan, m = attitude_axis_model(imu.grid, ch, models[ch.axis], imu.still, float(r_att[i]))
             if plan.F.ndim == 3:
-                raise _Skip(f"{method}: the model step ({plan.model_dt:g} s) is held at the log "
-                            f"step; validate needs a model at the log step or a continuous form")
+                raise _Skip(
+                    f"{method}: the model step ({plan.model_dt:g} s) is held at the log "
+                    f"step; validate needs a model at the log step or a continuous form"
+                )
             # no heading: the yaw rows measure nothing, only the still rows the z drift
             z_ref = z[:, i] if (ch.axis != "z" or self.heading) else None
             x = _causal_states(m, ref_slots, z_ref, still_slots, ch.values[imu.still], slots)
@@ -693,8 +760,8 @@ class _Protocol:
         G = np.zeros((3, K, width))
         X = np.zeros((3, origins.size, width))
         for a in range(3):
-            G[a, :, :Gs[a].shape[1]] = Gs[a]
-            X[a, :, :Xs[a].shape[1]] = Xs[a]
+            G[a, :, : Gs[a].shape[1]] = Gs[a]
+            X[a, :, : Xs[a].shape[1]] = Xs[a]
         return G, X
 
 
@@ -774,8 +841,11 @@ def _event_filter(rowptr, cols, vals, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
 def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots):
     """Filtered states of the attitude-mode model ``m`` at ``origin_slots`` (one causal pass,
     the same filter as :func:`driftkf.kalman.batch_filter` on every grid step)."""
-    mark = np.zeros(int(max(still_slots.max(initial=0), origin_slots.max(initial=0),
-                            ref_slots.max(initial=0))) + 1, bool)
+    mark = np.zeros(
+        int(max(still_slots.max(initial=0), origin_slots.max(initial=0), ref_slots.max(initial=0)))
+        + 1,
+        bool,
+    )
     mark[still_slots] = True
     mark[origin_slots] = True
     if z_ref is not None:
@@ -803,13 +873,22 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
     Hm = np.ascontiguousarray(np.atleast_2d(m["Hm"]), dtype=np.float64)
     r = np.ascontiguousarray(np.diag(np.atleast_2d(m["R"])), dtype=np.float64)
     rowptr, cols, vals = _sparse_F(Fk)
-    states, status = _event_filter(rowptr, cols, vals, Qk, kidx.astype(np.int64), Z, Hm, r,
-                                   np.asarray(m["x0"], dtype=np.float64),
-                                   np.ascontiguousarray(m["P0"], dtype=np.float64), rec,
-                                   uniq.size)
+    states, status = _event_filter(
+        rowptr,
+        cols,
+        vals,
+        Qk,
+        kidx.astype(np.int64),
+        Z,
+        Hm,
+        r,
+        np.asarray(m["x0"], dtype=np.float64),
+        np.ascontiguousarray(m["P0"], dtype=np.float64),
+        rec,
+        uniq.size,
+    )
     if status >= 0:
-        raise ModelError(f"the innovation variance is not positive at grid step "
-                         f"{events[status]}")
+        raise ModelError(f"the innovation variance is not positive at grid step {events[status]}")
     # back to the caller's order of origins
     pos = np.searchsorted(uniq, origin_slots)
     return states[pos]
@@ -823,8 +902,17 @@ def _score(proto, imu, G, X, origins, horizons):
     """Per-origin errors (n_o, n_h) of one method on one IMU: attitude, tilt, heading,
     still mean."""
     starts, start_slot, ends, q0, q1 = proto.windows(imu, origins, horizons)
-    q_end, still_n, still_sum = _walk(imu.times, imu.gyro, imu.grid.slots, imu.still,
-                                      starts, start_slot, ends, q0, _forecast_arrays(G, X))
+    q_end, still_n, still_sum = _walk(
+        imu.times,
+        imu.gyro,
+        imu.grid.slots,
+        imu.still,
+        starts,
+        start_slot,
+        ends,
+        q0,
+        _forecast_arrays(G, X),
+    )
     n_o, n_h = ends.shape
     qe = q_end.reshape(-1, 4)
     qr = q1.reshape(-1, 4)
@@ -846,7 +934,7 @@ def _pair_errors(proto, a, b, fa, fb, origins, horizons):
     t = a.times
     lo, hi = max(t[0], b.times[0]), min(t[-1], b.times[-1])
     fs = 1.0 / a.grid.dt
-    if not INTER_IMU_CUTOFF_HZ < fs / 2:
+    if not fs / 2 > INTER_IMU_CUTOFF_HZ:
         return None
     diff = a.gyro - np.stack([np.interp(t, b.times, b.gyro[:, k]) for k in range(3)], axis=1)
     sel = (t >= lo) & (t <= hi)
@@ -858,8 +946,18 @@ def _pair_errors(proto, a, b, fa, fb, origins, horizons):
     b_index = np.clip(_nearest(b.times, t), 0, b.times.size - 1)
     sa, ssa, ends, _, _ = proto.windows(a, origins, horizons)
     _, ssb, _, _, _ = proto.windows(b, origins, horizons)
-    ss, cnt = _pair(d_lp, a.grid.slots, ssa, _forecast_arrays(*fa), b_index, b.grid.slots,
-                    ssb, _forecast_arrays(*fb), sa, ends)
+    ss, cnt = _pair(
+        d_lp,
+        a.grid.slots,
+        ssa,
+        _forecast_arrays(*fa),
+        b_index,
+        b.grid.slots,
+        ssb,
+        _forecast_arrays(*fb),
+        sa,
+        ends,
+    )
     with np.errstate(invalid="ignore", divide="ignore"):
         out = np.sqrt(ss / (3.0 * cnt))
     return np.where(cnt > 0, out, np.nan)
@@ -870,8 +968,16 @@ def _subset(fc, idx):
     return G, np.ascontiguousarray(X[:, idx, :])
 
 
-def validate_log(log, *, horizons=DEFAULT_HORIZONS, n_origins=DEFAULT_ORIGINS, methods=None,
-                 models=None, reference="auto", first_origin=None):
+def validate_log(
+    log,
+    *,
+    horizons=DEFAULT_HORIZONS,
+    n_origins=DEFAULT_ORIGINS,
+    methods=None,
+    models=None,
+    reference="auto",
+    first_origin=None,
+):
     """Run the validation protocol (module docstring) on one log.
 
     Parameters
@@ -896,8 +1002,8 @@ def validate_log(log, *, horizons=DEFAULT_HORIZONS, n_origins=DEFAULT_ORIGINS, m
         Methods and horizons the log does not allow are rows with ``value`` None and a
         ``reason``; the call itself only raises on bad arguments or an unreadable log.
     """
-    from ._log_input import LogInput, load_log_input
     from ..models._modelset import ModelSet, load_models
+    from ._log_input import LogInput, load_log_input
 
     horizons = [float(h) for h in horizons]
     if not horizons or any(not (math.isfinite(h) and h > 0) for h in horizons):
@@ -914,8 +1020,9 @@ def validate_log(log, *, horizons=DEFAULT_HORIZONS, n_origins=DEFAULT_ORIGINS, m
     unknown = [m for m in methods if m not in known]
     if unknown:
         extra = " (model needs --model)" if "model" in unknown else ""
-        raise InputError(f"unknown validation method {', '.join(unknown)}{extra}; use "
-                         f"{', '.join(sorted(known))}")
+        raise InputError(
+            f"unknown validation method {', '.join(unknown)}{extra}; use {', '.join(sorted(known))}"
+        )
     if not isinstance(log, LogInput):
         log = load_log_input(os.fspath(log))
     multi = len(log.imus) > 1
@@ -924,16 +1031,20 @@ def validate_log(log, *, horizons=DEFAULT_HORIZONS, n_origins=DEFAULT_ORIGINS, m
         ref = _reference_name(log, reference)
         rate = min(c.rate_hz for imu in log.imus for c in imu.gyro)
         if not rate >= ATTITUDE_MIN_GYRO_HZ * (1 - 1e-3):
-            raise _Skip(f"the gyro is logged at {rate:.3g} Hz: below "
-                        f"{ATTITUDE_MIN_GYRO_HZ:g} Hz its samples are snapshots and "
-                        f"integrating them is meaningless")
+            raise _Skip(
+                f"the gyro is logged at {rate:.3g} Hz: below "
+                f"{ATTITUDE_MIN_GYRO_HZ:g} Hz its samples are snapshots and "
+                f"integrating them is meaningless"
+            )
         proto = _Protocol(log, ref, horizons, int(n_origins), models, first_origin)
         if proto.origins.size < 2:
             span = proto.t_ref[-1] - proto.t_start
-            raise _Skip(f"log too short: validation needs at least {MIN_FIT_S:g} s of data "
-                        f"before the first origin and the reference through o + h for two "
-                        f"origins (the log has {span:.0f} s with a reference; shortest horizon "
-                        f"{min(horizons):g} s)")
+            raise _Skip(
+                f"log too short: validation needs at least {MIN_FIT_S:g} s of data "
+                f"before the first origin and the reference through o + h for two "
+                f"origins (the log has {span:.0f} s with a reference; shortest horizon "
+                f"{min(horizons):g} s)"
+            )
     except _Skip as exc:
         _all_null(result, log, methods, horizons, str(exc))
         return result
@@ -953,8 +1064,11 @@ def _all_null(result, log, methods, horizons, reason):
     for method in methods:
         for h in horizons:
             for metric in _metric_list(multi):
-                targets = ([f"{imus[0]}-{imus[1]}"] if metric == "inter_imu_rms"
-                           else imus) if multi else [None]
+                targets = (
+                    ([f"{imus[0]}-{imus[1]}"] if metric == "inter_imu_rms" else imus)
+                    if multi
+                    else [None]
+                )
                 for imu in targets:
                     _add_row(result, method, h, metric, imu, None, reason)
 
@@ -977,10 +1091,11 @@ def _add_row(result, method, h, metric, imu, errors, reason=None, chosen=None):
 
 
 def _why_empty(metric):
-    return {"still_mean": "no still segment inside (o, o + h] at any origin",
-            "heading_deg": "the reference's yaw is constant or zero: no heading reference",
-            "attitude_deg": "the reference's yaw is constant or zero: no heading reference"
-            }.get(metric, "no origin could be scored")
+    return {
+        "still_mean": "no still segment inside (o, o + h] at any origin",
+        "heading_deg": "the reference's yaw is constant or zero: no heading reference",
+        "attitude_deg": "the reference's yaw is constant or zero: no heading reference",
+    }.get(metric, "no origin could be scored")
 
 
 def _forecaster(proto, imu, method, origins, n_outer):
@@ -1020,9 +1135,13 @@ def _run(proto, result, methods):
     inner = np.arange(n_out, all_origins.size)
     candidates = [m for m in methods if m != "auto"]
     if "auto" in methods:
-        candidates = list(dict.fromkeys(candidates + [m for m in VALIDATION_METHODS
-                                                      if m != "auto"]
-                                        + (["model"] if proto.models is not None else [])))
+        candidates = list(
+            dict.fromkeys(
+                candidates
+                + [m for m in VALIDATION_METHODS if m != "auto"]
+                + (["model"] if proto.models is not None else [])
+            )
+        )
     feasible_h = [h for h, ok in zip(horizons, proto.feasible) if ok]
     short = [h for h, ok in zip(horizons, proto.feasible) if not ok]
     fc, errs, skip = {}, {}, {}
@@ -1042,52 +1161,92 @@ def _run(proto, result, methods):
                 e[k][~alive[outer]] = np.nan
             errs[(imu.name, method)] = e
         if "auto" in methods:
-            result.chosen[imu.name] = _auto_choice(proto, imu, candidates, fc, inner,
-                                                   all_origins, skip)
+            result.chosen[imu.name] = _auto_choice(
+                proto, imu, candidates, fc, inner, all_origins, skip
+            )
     pair = (proto.imus[0], proto.imus[1]) if len(proto.imus) > 1 else None
     pair_name = f"{pair[0].name}-{pair[1].name}" if pair else None
     for method in methods:
         for imu in proto.imus:
             src = result.chosen[imu.name]["chosen"] if method == "auto" else method
-            reason = (skip.get((imu.name, src)) if src else
-                      result.chosen[imu.name]["reason"])
+            reason = skip.get((imu.name, src)) if src else result.chosen[imu.name]["reason"]
             e = errs.get((imu.name, src)) if src else None
             chosen = src if method == "auto" else None
             for hi, h in enumerate(feasible_h):
                 for metric in ("attitude_deg", "tilt_deg", "heading_deg", "still_mean"):
-                    _add_row(result, method, h, metric, imu.name if result.multi_imu else None,
-                             None if e is None else e[metric][:, hi], reason, chosen)
+                    _add_row(
+                        result,
+                        method,
+                        h,
+                        metric,
+                        imu.name if result.multi_imu else None,
+                        None if e is None else e[metric][:, hi],
+                        reason,
+                        chosen,
+                    )
         if pair is not None:
-            srcs = [result.chosen[i.name]["chosen"] if method == "auto" else method
-                    for i in pair]
+            srcs = [result.chosen[i.name]["chosen"] if method == "auto" else method for i in pair]
             fa, fb = (fc.get((pair[0].name, srcs[0])), fc.get((pair[1].name, srcs[1])))
-            reason = "; ".join(dict.fromkeys(skip[(i.name, s)] for i, s in zip(pair, srcs)
-                                             if (i.name, s) in skip)) or "no auto choice"
+            reason = (
+                "; ".join(
+                    dict.fromkeys(
+                        skip[(i.name, s)] for i, s in zip(pair, srcs) if (i.name, s) in skip
+                    )
+                )
+                or "no auto choice"
+            )
             pe = None
             if fa is not None and fb is not None:
-                pe = _pair_errors(proto, pair[0], pair[1], _subset(fa[0], outer),
-                                  _subset(fb[0], outer), proto.origins, feasible_h)
+                pe = _pair_errors(
+                    proto,
+                    pair[0],
+                    pair[1],
+                    _subset(fa[0], outer),
+                    _subset(fb[0], outer),
+                    proto.origins,
+                    feasible_h,
+                )
                 if pe is not None:
                     pe[~(fa[1][outer] & fb[1][outer])] = np.nan
                 else:
                     reason = "gyro too slow for a 0.1 Hz low-pass over the IMUs' overlap"
             for hi, h in enumerate(feasible_h):
-                _add_row(result, method, h, "inter_imu_rms", pair_name,
-                         None if pe is None else pe[:, hi], reason,
-                         "+".join(dict.fromkeys(srcs)) if method == "auto" else None)
+                _add_row(
+                    result,
+                    method,
+                    h,
+                    "inter_imu_rms",
+                    pair_name,
+                    None if pe is None else pe[:, hi],
+                    reason,
+                    "+".join(dict.fromkeys(srcs)) if method == "auto" else None,
+                )
         for h in short:
-            why = (f"log too short for a {h:g} s horizon: the reference and the gyro must "
-                   f"cover (o, o + h] at two origins or more after {MIN_FIT_S:g} s of fit data")
+            why = (
+                f"log too short for a {h:g} s horizon: the reference and the gyro must "
+                f"cover (o, o + h] at two origins or more after {MIN_FIT_S:g} s of fit data"
+            )
             for metric in _metric_list(result.multi_imu):
-                targets = ([pair_name] if metric == "inter_imu_rms" else
-                           [i.name for i in proto.imus]) if result.multi_imu else [None]
+                targets = (
+                    ([pair_name] if metric == "inter_imu_rms" else [i.name for i in proto.imus])
+                    if result.multi_imu
+                    else [None]
+                )
                 for imu in targets:
                     _add_row(result, method, h, metric, imu, None, why)
-    result.rows.sort(key=lambda r: (r["horizon_s"], VALIDATION_METRICS.index(r["metric"]),
-                                    r.get("imu") or "", _method_order(r["method"])))
+    result.rows.sort(
+        key=lambda r: (
+            r["horizon_s"],
+            VALIDATION_METRICS.index(r["metric"]),
+            r.get("imu") or "",
+            _method_order(r["method"]),
+        )
+    )
     if not proto.heading:
-        result.notes.append(f"{proto.ref}.yaw is constant or zero: no heading reference, so "
-                            f"only the tilt is scored and z is corrected on still segments only")
+        result.notes.append(
+            f"{proto.ref}.yaw is constant or zero: no heading reference, so "
+            f"only the tilt is scored and z is corrected on still segments only"
+        )
 
 
 def _method_order(m):
@@ -1107,8 +1266,12 @@ def _auto_choice(proto, imu, candidates, fc, inner, all_origins, skip):
     if inner.size < 3:
         # nothing to choose on: the autopilot's own estimate, else one offset, else nothing
         fallback = next((m for m in ("ekf", "offset", "raw") if (imu.name, m) in fc), None)
-        return {"chosen": fallback, "reason": f"too few inner origins before the first origin "
-                f"({inner.size}) to choose: {fallback} by default", "candidates": {}}
+        return {
+            "chosen": fallback,
+            "reason": f"too few inner origins before the first origin "
+            f"({inner.size}) to choose: {fallback} by default",
+            "candidates": {},
+        }
     figures, errors = {}, {}
     for method in candidates:
         if (imu.name, method) not in fc:
@@ -1121,8 +1284,11 @@ def _auto_choice(proto, imu, candidates, fc, inner, all_origins, skip):
             figures[method] = float(np.sqrt(np.nanmean(e * e)))
             errors[method] = e
     if not figures:
-        return {"chosen": None, "reason": "no candidate could be scored before the first origin",
-                "candidates": {}}
+        return {
+            "chosen": None,
+            "reason": "no candidate could be scored before the first origin",
+            "candidates": {},
+        }
     models = [m for m in figures if m not in BASELINES]
     bases = [m for m in figures if m in BASELINES]
     ranked = ", ".join(f"{m} {v:.3g}" for m, v in sorted(figures.items(), key=lambda kv: kv[1]))
@@ -1135,20 +1301,31 @@ def _auto_choice(proto, imu, candidates, fc, inner, all_origins, skip):
     elif best_base is None:
         chosen, why = best_model, f"smallest {head}"
     else:
-        paired = paired_difference(errors[best_base], errors[best_model], all_origins[inner],
-                                   proto.h_auto)
+        paired = paired_difference(
+            errors[best_base], errors[best_model], all_origins[inner], proto.h_auto
+        )
         if paired["ci_high"] is not None and paired["ci_high"] < 0:
             chosen = best_base
-            why = (f"the best baseline {best_base} beats the best model {best_model} beyond the "
-                   f"paired 95% interval ({paired['ci_low']:+.3g} to {paired['ci_high']:+.3g} "
-                   f"deg) in {head}")
+            why = (
+                f"the best baseline {best_base} beats the best model {best_model} beyond the "
+                f"paired 95% interval ({paired['ci_low']:+.3g} to {paired['ci_high']:+.3g} "
+                f"deg) in {head}"
+            )
         else:
             chosen = best_model
-            why = (f"the best model {best_model} is not beaten beyond the paired 95% interval "
-                   f"by the best baseline {best_base} in {head}")
-    return {"chosen": chosen, "candidates": figures, "metric": metric,
-            "horizon_s": proto.h_auto, "n_origins": int(inner.size), "paired": paired,
-            "reason": f"{why}: {ranked}"}
+            why = (
+                f"the best model {best_model} is not beaten beyond the paired 95% interval "
+                f"by the best baseline {best_base} in {head}"
+            )
+    return {
+        "chosen": chosen,
+        "candidates": figures,
+        "metric": metric,
+        "horizon_s": proto.h_auto,
+        "n_origins": int(inner.size),
+        "paired": paired,
+        "reason": f"{why}: {ranked}",
+    }
 
 
 # ------------------------------------------------------------ the headline of correct
@@ -1180,12 +1357,17 @@ def compare_with_baselines(vres, method, *, baselines=BASELINES):
     :data:`MIN_CLAIM_ORIGINS` origins.
     """
     out = []
-    imus = list(dict.fromkeys(r.get("imu") for r in vres.rows
-                              if r["metric"] != "inter_imu_rms"))
+    imus = list(dict.fromkeys(r.get("imu") for r in vres.rows if r["metric"] != "inter_imu_rms"))
     for imu in imus:
         for h in vres.horizons_s:
-            metric = next((m for m in ("attitude_deg", "tilt_deg")
-                           if _value(vres, method, h, m, imu) is not None), None)
+            metric = next(
+                (
+                    m
+                    for m in ("attitude_deg", "tilt_deg")
+                    if _value(vres, method, h, m, imu) is not None
+                ),
+                None,
+            )
             if metric is None:
                 continue
             scored = {b: _value(vres, b, h, metric, imu) for b in baselines}
@@ -1193,9 +1375,18 @@ def compare_with_baselines(vres, method, *, baselines=BASELINES):
             best = min(scored, key=scored.get) if scored else None
             for b in scored:
                 p = vres.paired(method, b, h, metric, imu)
-                out.append({"imu": imu, "horizon_s": h, "metric": metric, "method": method,
-                            "baseline": b, "best_baseline": b == best, **p,
-                            "verdict": _verdict(p)})
+                out.append(
+                    {
+                        "imu": imu,
+                        "horizon_s": h,
+                        "metric": metric,
+                        "method": method,
+                        "baseline": b,
+                        "best_baseline": b == best,
+                        **p,
+                        "verdict": _verdict(p),
+                    }
+                )
     return out
 
 
@@ -1217,8 +1408,10 @@ def drift_sentence(channels, comparisons, method, vres):
         n = min(d.size for d in drifts)
         mag = float(np.sqrt(np.mean(np.sum([d[:n] ** 2 for d in drifts], axis=0))))
         deg_s = math.degrees(mag)
-        text = (f"{imu}: the gyro drifts by about {deg_s:.3g} deg/s ({deg_s * 3600:.3g} deg/h, "
-                f"RMS of the drift estimate)")
+        text = (
+            f"{imu}: the gyro drifts by about {deg_s:.3g} deg/s ({deg_s * 3600:.3g} deg/h, "
+            f"RMS of the drift estimate)"
+        )
         key = imu if vres is not None and vres.multi_imu else None
         rows = [c for c in comparisons if c["imu"] == key and c["best_baseline"]]
         if rows:
@@ -1226,23 +1419,30 @@ def drift_sentence(channels, comparisons, method, vres):
             own = _value(vres, method, c["horizon_s"], c["metric"], key)
             base = _value(vres, c["baseline"], c["horizon_s"], c["metric"], key)
             raw = _value(vres, "raw", c["horizon_s"], c["metric"], key)
-            helps = {"better": "the correction helps", "worse": "the correction does NOT help",
-                     "no significant difference": "the correction makes no significant "
-                     "difference"}.get(c["verdict"], f"no claim ({c['verdict']})")
-            text += (f"; after {c['horizon_s']:g} s without aiding, {method} dead-reckons to "
-                     f"{own:.3g} deg ({c['metric'][:-4]}) against {raw:.3g} deg raw and "
-                     f"{base:.3g} deg for the best baseline ({c['baseline']}): {helps}")
+            helps = {
+                "better": "the correction helps",
+                "worse": "the correction does NOT help",
+                "no significant difference": "the correction makes no significant difference",
+            }.get(c["verdict"], f"no claim ({c['verdict']})")
+            text += (
+                f"; after {c['horizon_s']:g} s without aiding, {method} dead-reckons to "
+                f"{own:.3g} deg ({c['metric'][:-4]}) against {raw:.3g} deg raw and "
+                f"{base:.3g} deg for the best baseline ({c['baseline']}): {helps}"
+            )
             if c["difference"] is not None:
-                text += (f" (paired 95% interval of the difference {c['ci_low']:+.3g} to "
-                         f"{c['ci_high']:+.3g} deg over {c['n']} origins)")
+                text += (
+                    f" (paired 95% interval of the difference {c['ci_low']:+.3g} to "
+                    f"{c['ci_high']:+.3g} deg over {c['n']} origins)"
+                )
         else:
             text += "; not validated out of sample"
         parts.append(text + ".")
     return " ".join(parts)
 
 
-def headline_validation(log, method, *, models=None, horizons=CORRECT_HORIZONS,
-                        n_origins=DEFAULT_ORIGINS):
+def headline_validation(
+    log, method, *, models=None, horizons=CORRECT_HORIZONS, n_origins=DEFAULT_ORIGINS
+):
     """The validation ``driftkf correct`` reports: ``method`` against raw, offset and ekf.
 
     Returns
@@ -1252,8 +1452,13 @@ def headline_validation(log, method, *, models=None, horizons=CORRECT_HORIZONS,
         Why there is no validation (every row null), else None.
     """
     methods = [method] + [b for b in BASELINES if b != method]
-    vres = validate_log(log, horizons=horizons, n_origins=n_origins, methods=methods,
-                        models=models if method == "model" else None)
+    vres = validate_log(
+        log,
+        horizons=horizons,
+        n_origins=n_origins,
+        methods=methods,
+        models=models if method == "model" else None,
+    )
     if all(r["value"] is None for r in vres.rows):
         reasons = list(dict.fromkeys(r["reason"] for r in vres.rows if r.get("reason")))
         return vres, "; ".join(reasons[:2]) or "no origin could be scored"
@@ -1262,10 +1467,15 @@ def headline_validation(log, method, *, models=None, horizons=CORRECT_HORIZONS,
 
 def validation_summary(vres, method, comparisons):
     """JSON-ready ``summary.json`` ``metrics.validation``."""
-    return {"method": method, "horizons_s": list(vres.horizons_s),
-            "origins_s": [float(o) for o in vres.origins_s],
-            "fitted_on": "data before the first origin only (models refitted there; "
-                         "the correction itself uses the models in 'models')",
-            "fits": vres.fits, "auto": vres.chosen or None,
-            "results": [dict(r) for r in vres.rows], "comparisons": comparisons,
-            "notes": list(vres.notes)}
+    return {
+        "method": method,
+        "horizons_s": list(vres.horizons_s),
+        "origins_s": [float(o) for o in vres.origins_s],
+        "fitted_on": "data before the first origin only (models refitted there; "
+        "the correction itself uses the models in 'models')",
+        "fits": vres.fits,
+        "auto": vres.chosen or None,
+        "results": [dict(r) for r in vres.rows],
+        "comparisons": comparisons,
+        "notes": list(vres.notes),
+    }

@@ -5,8 +5,20 @@ filter, compiled with numba (:mod:`._kernels`); the numerics and what makes them
 described in :mod:`._filter`.
 """
 
-from ._filter import (FilterResult, LinearModel, SmoothResult, batch_filter, batch_smoother,
-                      rts_smoother)
+from ._filter import (
+    FilterResult,
+    LinearModel,
+    SmoothResult,
+    batch_filter,
+    batch_smoother,
+    rts_smoother,
+)
 
-__all__ = ["batch_filter", "rts_smoother", "batch_smoother", "FilterResult", "SmoothResult",
-           "LinearModel"]
+__all__ = [
+    "batch_filter",
+    "rts_smoother",
+    "batch_smoother",
+    "FilterResult",
+    "SmoothResult",
+    "LinearModel",
+]

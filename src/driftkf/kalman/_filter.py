@@ -48,8 +48,14 @@ import numpy as np
 
 from .._errors import InputError, ModelError
 
-__all__ = ["batch_filter", "rts_smoother", "batch_smoother", "FilterResult", "SmoothResult",
-           "LinearModel"]
+__all__ = [
+    "batch_filter",
+    "rts_smoother",
+    "batch_smoother",
+    "FilterResult",
+    "SmoothResult",
+    "LinearModel",
+]
 
 _STORES = ("full", "states", "readout")
 
@@ -143,10 +149,15 @@ class FilterResult:
     n_steps: int = 0
 
     def __repr__(self):
-        stored = [k for k in ("x", "P", "x_prior", "P_prior", "readout_mean")
-                  if getattr(self, k) is not None]
-        return (f"FilterResult(n_states={self.model.n_states}, loglik={self.loglik!r}, "
-                f"n_steady={self.n_steady}, stored={stored})")
+        stored = [
+            k
+            for k in ("x", "P", "x_prior", "P_prior", "readout_mean")
+            if getattr(self, k) is not None
+        ]
+        return (
+            f"FilterResult(n_states={self.model.n_states}, loglik={self.loglik!r}, "
+            f"n_steady={self.n_steady}, stored={stored})"
+        )
 
 
 @dataclass
@@ -184,6 +195,7 @@ class SmoothResult:
 
 # ---------------------------------------------------------------- inputs
 
+
 def _as_float(a, what):
     try:
         return np.asarray(a, dtype=np.float64)
@@ -203,11 +215,16 @@ def _model_from(kf, F, H, Q, R, x0, P0, B, alpha):
         B = kf.B if B is None else B
         alpha_sq = float(getattr(kf, "_alpha_sq", 1.0)) if alpha is None else float(alpha) ** 2
     else:
-        missing = [nm for nm, v in (("F", F), ("H", H), ("Q", Q), ("R", R), ("x0", x0),
-                                    ("P0", P0)) if v is None]
+        missing = [
+            nm
+            for nm, v in (("F", F), ("H", H), ("Q", Q), ("R", R), ("x0", x0), ("P0", P0))
+            if v is None
+        ]
         if missing:
-            raise InputError(f"give a filterpy KalmanFilter or all of F, H, Q, R, x0, P0 "
-                             f"(missing: {', '.join(missing)})")
+            raise InputError(
+                f"give a filterpy KalmanFilter or all of F, H, Q, R, x0, P0 "
+                f"(missing: {', '.join(missing)})"
+            )
         alpha_sq = 1.0 if alpha is None else float(alpha) ** 2
     x0 = _as_float(x0, "x0").reshape(-1)
     n = x0.size
@@ -246,9 +263,16 @@ def _model_from(kf, F, H, Q, R, x0, P0, B, alpha):
             raise InputError(f"{nm} has NaN or infinite entries")
     if not alpha_sq > 0:
         raise InputError(f"alpha must be non-zero, got alpha**2 = {alpha_sq}")
-    return LinearModel(F=np.ascontiguousarray(F), Q=np.ascontiguousarray(Q),
-                       H=np.ascontiguousarray(H), R=np.ascontiguousarray(R), x0=x0.copy(),
-                       P0=np.ascontiguousarray(P0), B=B, alpha_sq=alpha_sq)
+    return LinearModel(
+        F=np.ascontiguousarray(F),
+        Q=np.ascontiguousarray(Q),
+        H=np.ascontiguousarray(H),
+        R=np.ascontiguousarray(R),
+        x0=x0.copy(),
+        P0=np.ascontiguousarray(P0),
+        B=B,
+        alpha_sq=alpha_sq,
+    )
 
 
 def _measurements(zs, m):
@@ -279,8 +303,10 @@ def _measurements(zs, m):
     elif Z.ndim == 3 and Z.shape[1:] == (m, 1):
         Z = Z[:, :, 0]
     if Z.ndim != 2 or Z.shape[1] != m:
-        raise InputError(f"zs must be (n_steps, {m}) (or (n_steps,) for scalar measurements), "
-                         f"got shape {Z.shape}")
+        raise InputError(
+            f"zs must be (n_steps, {m}) (or (n_steps,) for scalar measurements), "
+            f"got shape {Z.shape}"
+        )
     if np.isinf(Z).any():
         raise InputError("zs has infinite values (use NaN or None for a missing measurement)")
     return np.ascontiguousarray(Z)
@@ -324,17 +350,34 @@ def _sparse_F(F):
     cols = np.zeros((p, w), dtype=np.int64)
     vals = np.zeros((p, w))
     for k in range(p):
-        r, c = np.nonzero(F[k])          # row-major order: grouped by row
-        cols[k, :r.size], vals[k, :r.size] = c, F[k][r, c]
+        r, c = np.nonzero(F[k])  # row-major order: grouped by row
+        cols[k, : r.size], vals[k, : r.size] = c, F[k][r, c]
         rowptr[k, 1:] = np.cumsum(np.bincount(r, minlength=n))
     return rowptr, cols, vals
 
 
 # ---------------------------------------------------------------- public functions
 
-def batch_filter(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=None, B=None,
-                 us=None, alpha=None, update_first=False, store="full", readout=None,
-                 steady_state=True, steady_tol=1e-15):
+
+def batch_filter(
+    zs,
+    kf=None,
+    *,
+    F=None,
+    H=None,
+    Q=None,
+    R=None,
+    x0=None,
+    P0=None,
+    B=None,
+    us=None,
+    alpha=None,
+    update_first=False,
+    store="full",
+    readout=None,
+    steady_state=True,
+    steady_tol=1e-15,
+):
     """Run a linear Kalman filter over a batch of measurements.
 
     The same recursion as filterpy's ``KalmanFilter.batch_filter`` (predict
@@ -408,8 +451,20 @@ def batch_filter(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=Non
         raise InputError(f"steady_tol must be >= 0, got {steady_tol}")
     store_x = store in ("full", "states")
     store_P = store == "full"
-    return _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, bool(update_first),
-                       store_x, store_P, bool(steady_state), steady_tol)
+    return _run_filter(
+        model,
+        Z,
+        U,
+        has_u,
+        Rr,
+        has_ro,
+        ro_vector,
+        bool(update_first),
+        store_x,
+        store_P,
+        bool(steady_state),
+        steady_tol,
+    )
 
 
 def rts_smoother(filtered, kf=None, *, F=None, Q=None, store="full", readout=None):
@@ -464,11 +519,14 @@ def rts_smoother(filtered, kf=None, *, F=None, Q=None, store="full", readout=Non
         raise InputError(f"store must be one of {_STORES}, got {store!r}")
     if isinstance(filtered, FilterResult):
         if filtered.P is None or filtered.x is None:
-            raise InputError("rts_smoother needs the filtered covariances: run batch_filter "
-                             "with store='full'")
+            raise InputError(
+                "rts_smoother needs the filtered covariances: run batch_filter with store='full'"
+            )
         if filtered.update_first:
-            raise InputError("rts_smoother needs a predict-then-update filter "
-                             "(batch_filter with update_first=False)")
+            raise InputError(
+                "rts_smoother needs a predict-then-update filter "
+                "(batch_filter with update_first=False)"
+            )
         Xs, Ps = filtered.x, filtered.P
         F = filtered.model.F if F is None else F
         Q = filtered.model.Q if Q is None else Q
@@ -487,8 +545,9 @@ def rts_smoother(filtered, kf=None, *, F=None, Q=None, store="full", readout=Non
         Xs = Xs[:, :, 0]
     Ps = _as_float(Ps, "Ps")
     if Xs.ndim != 2 or Ps.shape != (Xs.shape[0], Xs.shape[1], Xs.shape[1]):
-        raise InputError(f"Xs must be (n_steps, n) and Ps (n_steps, n, n), got {Xs.shape} "
-                         f"and {Ps.shape}")
+        raise InputError(
+            f"Xs must be (n_steps, n) and Ps (n_steps, n, n), got {Xs.shape} and {Ps.shape}"
+        )
     n = Xs.shape[1]
     F = _as_float(F, "F")
     F = F[None] if F.ndim == 2 else F
@@ -497,14 +556,37 @@ def rts_smoother(filtered, kf=None, *, F=None, Q=None, store="full", readout=Non
     if F.ndim != 3 or F.shape[1:] != (n, n) or Q.shape != F.shape:
         raise InputError(f"F and Q must be ({n}, {n}) or (p, {n}, {n}), got {F.shape}, {Q.shape}")
     Rr, has_ro, ro_vector = _readout_rows(readout, n)
-    return _run_smoother(np.ascontiguousarray(Xs), np.ascontiguousarray(Ps),
-                         np.ascontiguousarray(F), np.ascontiguousarray(Q), store, Rr, has_ro,
-                         ro_vector)
+    return _run_smoother(
+        np.ascontiguousarray(Xs),
+        np.ascontiguousarray(Ps),
+        np.ascontiguousarray(F),
+        np.ascontiguousarray(Q),
+        store,
+        Rr,
+        has_ro,
+        ro_vector,
+    )
 
 
-def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=None, B=None,
-                   us=None, alpha=None, store="readout", readout=None, segment=None,
-                   steady_state=True, steady_tol=1e-15):
+def batch_smoother(
+    zs,
+    kf=None,
+    *,
+    F=None,
+    H=None,
+    Q=None,
+    R=None,
+    x0=None,
+    P0=None,
+    B=None,
+    us=None,
+    alpha=None,
+    store="readout",
+    readout=None,
+    segment=None,
+    steady_state=True,
+    steady_tol=1e-15,
+):
     """Filter and RTS-smooth a long batch in O(sqrt(n_steps)) memory.
 
     :func:`rts_smoother` needs every filtered covariance (``n_steps n^2``
@@ -542,8 +624,10 @@ def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=N
     from . import _kernels as kn
 
     if store not in ("states", "readout"):
-        raise InputError(f"batch_smoother keeps 'states' or 'readout', got {store!r} "
-                         f"(for covariances use rts_smoother(batch_filter(..., store='full')))")
+        raise InputError(
+            f"batch_smoother keeps 'states' or 'readout', got {store!r} "
+            f"(for covariances use rts_smoother(batch_filter(..., store='full')))"
+        )
     model = _model_from(kf, F, H, Q, R, x0, P0, B, alpha)
     m, n = model.H.shape
     Z = _measurements(zs, m)
@@ -565,8 +649,21 @@ def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=N
         checkpoints.append((x, P))
         b = min(a + segment, n_steps)
         seg_model = LinearModel(model.F, model.Q, model.H, model.R, x, P, model.B, model.alpha_sq)
-        res = _run_filter(seg_model, Z[a:b], U[a:b] if has_u else U, has_u, Rr, False, False,
-                          False, False, False, steady_state, float(steady_tol), i_offset=a)
+        res = _run_filter(
+            seg_model,
+            Z[a:b],
+            U[a:b] if has_u else U,
+            has_u,
+            Rr,
+            False,
+            False,
+            False,
+            False,
+            False,
+            steady_state,
+            float(steady_tol),
+            i_offset=a,
+        )
         x, P = res.x_last, res.P_last
     rowptr, cols, vals = _sparse_F(model.F)
     keep_x = store == "states"
@@ -590,32 +687,98 @@ def batch_smoother(zs, kf=None, *, F=None, H=None, Q=None, R=None, x0=None, P0=N
         L = b - a
         xc, Pc = checkpoints[j]
         status, _, _ = kn.filter_kernel(
-            rowptr, cols, vals, model.Q, model.H, model.R, np.ascontiguousarray(xc),
-            np.ascontiguousarray(Pc), B, U[a:b] if has_u else U, has_u, Z[a:b], model.alpha_sq,
-            False, bool(steady_state), float(steady_tol), Rr, True, True, fx[:L], fP[:L],
-            fxp[:L], fPp[:L], none2, none2, x_last, P_last, a)
+            rowptr,
+            cols,
+            vals,
+            model.Q,
+            model.H,
+            model.R,
+            np.ascontiguousarray(xc),
+            np.ascontiguousarray(Pc),
+            B,
+            U[a:b] if has_u else U,
+            has_u,
+            Z[a:b],
+            model.alpha_sq,
+            False,
+            bool(steady_state),
+            float(steady_tol),
+            Rr,
+            True,
+            True,
+            fx[:L],
+            fP[:L],
+            fxp[:L],
+            fPp[:L],
+            none2,
+            none2,
+            x_last,
+            P_last,
+            a,
+        )
         if status >= 0:
-            raise ModelError(f"the innovation covariance S is not positive definite at step "
-                             f"{status + a}")
-        status = kn.smoother_kernel(rowptr, cols, vals, model.F, model.Q, fx[:L], fP[:L], Rr,
-                                    keep_x, False, xs[a:b] if keep_x else xs, empty3, empty3,
-                                    empty3, ro_m[a:b] if has_ro else ro_m,
-                                    ro_v[a:b] if has_ro else ro_v, a, j < len(starts) - 1,
-                                    x_next, P_next, n_singular)
+            raise ModelError(
+                f"the innovation covariance S is not positive definite at step {status + a}"
+            )
+        status = kn.smoother_kernel(
+            rowptr,
+            cols,
+            vals,
+            model.F,
+            model.Q,
+            fx[:L],
+            fP[:L],
+            Rr,
+            keep_x,
+            False,
+            xs[a:b] if keep_x else xs,
+            empty3,
+            empty3,
+            empty3,
+            ro_m[a:b] if has_ro else ro_m,
+            ro_v[a:b] if has_ro else ro_v,
+            a,
+            j < len(starts) - 1,
+            x_next,
+            P_next,
+            n_singular,
+        )
         if status >= 0:
-            raise ModelError(f"the predicted covariance F P F' + Q is not finite or is "
-                             f"indefinite at step {status + a}")
+            raise ModelError(
+                f"the predicted covariance F P F' + Q is not finite or is "
+                f"indefinite at step {status + a}"
+            )
     if has_ro and ro_vector:
         ro_m, ro_v = ro_m[:, 0], ro_v[:, 0]
-    return SmoothResult(x=xs if keep_x else None, P=None, K=None, P_pred=None,
-                        readout_mean=ro_m if has_ro else None,
-                        readout_var=ro_v if has_ro else None, n_singular=int(n_singular[0]))
+    return SmoothResult(
+        x=xs if keep_x else None,
+        P=None,
+        K=None,
+        P_pred=None,
+        readout_mean=ro_m if has_ro else None,
+        readout_var=ro_v if has_ro else None,
+        n_singular=int(n_singular[0]),
+    )
 
 
 # ---------------------------------------------------------------- drivers
 
-def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x, store_P,
-                steady_state, steady_tol, i_offset=0):
+
+def _run_filter(
+    model,
+    Z,
+    U,
+    has_u,
+    Rr,
+    has_ro,
+    ro_vector,
+    update_first,
+    store_x,
+    store_P,
+    steady_state,
+    steady_tol,
+    i_offset=0,
+):
     from . import _kernels as kn
 
     n_steps, m = Z.shape
@@ -635,21 +798,58 @@ def _run_filter(model, Z, U, has_u, Rr, has_ro, ro_vector, update_first, store_x
     x_last = np.empty(n)
     P_last = np.empty((n, n))
     status, loglik, n_steady = kn.filter_kernel(
-        rowptr, cols, vals, model.Q, model.H, model.R, model.x0, model.P0, B, U, has_u, Z,
-        model.alpha_sq, update_first, steady_state, steady_tol, Rr, store_x, store_P,
-        xs, Ps, xps, Pps, ro_m, ro_v, x_last, P_last, int(i_offset))
+        rowptr,
+        cols,
+        vals,
+        model.Q,
+        model.H,
+        model.R,
+        model.x0,
+        model.P0,
+        B,
+        U,
+        has_u,
+        Z,
+        model.alpha_sq,
+        update_first,
+        steady_state,
+        steady_tol,
+        Rr,
+        store_x,
+        store_P,
+        xs,
+        Ps,
+        xps,
+        Pps,
+        ro_m,
+        ro_v,
+        x_last,
+        P_last,
+        int(i_offset),
+    )
     if status >= 0:
-        raise ModelError(f"the innovation covariance S is not positive definite at step "
-                         f"{status + i_offset}: "
-                         f"check R and P0")
+        raise ModelError(
+            f"the innovation covariance S is not positive definite at step "
+            f"{status + i_offset}: "
+            f"check R and P0"
+        )
     if has_ro and ro_vector:
         ro_m, ro_v = ro_m[:, 0], ro_v[:, 0]
-    res = FilterResult(x=xs if store_x else None, P=Ps if store_P else None,
-                       x_prior=xps if store_x else None, P_prior=Pps if store_P else None,
-                       loglik=float(loglik), readout_mean=ro_m if has_ro else None,
-                       readout_var=ro_v if has_ro else None, x_last=x_last, P_last=P_last,
-                       n_steady=int(n_steady), model=model, update_first=update_first,
-                       n_steps=n_steps)
+    res = FilterResult(
+        x=xs if store_x else None,
+        P=Ps if store_P else None,
+        x_prior=xps if store_x else None,
+        P_prior=Pps if store_P else None,
+        loglik=float(loglik),
+        readout_mean=ro_m if has_ro else None,
+        readout_var=ro_v if has_ro else None,
+        x_last=x_last,
+        P_last=P_last,
+        n_steady=int(n_steady),
+        model=model,
+        update_first=update_first,
+        n_steps=n_steps,
+    )
     return res
 
 
@@ -668,17 +868,41 @@ def _run_smoother(Xs, Ps, F, Q, store, Rr, has_ro, ro_vector):
     ro_m = np.empty((n_steps if has_ro else 0, nr))
     ro_v = np.empty_like(ro_m)
     n_singular = np.zeros(1, dtype=np.int64)
-    status = kn.smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full,
-                                xs, Pss, Ks, Pps, ro_m, ro_v, 0, False, np.empty(n),
-                                np.empty((n, n)), n_singular)
+    status = kn.smoother_kernel(
+        rowptr,
+        cols,
+        vals,
+        F,
+        Q,
+        Xs,
+        Ps,
+        Rr,
+        keep_x,
+        full,
+        xs,
+        Pss,
+        Ks,
+        Pps,
+        ro_m,
+        ro_v,
+        0,
+        False,
+        np.empty(n),
+        np.empty((n, n)),
+        n_singular,
+    )
     if status >= 0:
-        raise ModelError(f"the predicted covariance F P F' + Q is not finite or is indefinite "
-                         f"at step {status}")
+        raise ModelError(
+            f"the predicted covariance F P F' + Q is not finite or is indefinite at step {status}"
+        )
     if has_ro and ro_vector:
         ro_m, ro_v = ro_m[:, 0], ro_v[:, 0]
-    return SmoothResult(x=xs if keep_x else None, P=Pss if full else None,
-                        K=Ks if full else None, P_pred=Pps if full else None,
-                        readout_mean=ro_m if has_ro else None,
-                        readout_var=ro_v if has_ro else None, n_singular=int(n_singular[0]))
-
-
+    return SmoothResult(
+        x=xs if keep_x else None,
+        P=Pss if full else None,
+        K=Ks if full else None,
+        P_pred=Pps if full else None,
+        readout_mean=ro_m if has_ro else None,
+        readout_var=ro_v if has_ro else None,
+        n_singular=int(n_singular[0]),
+    )

@@ -62,7 +62,7 @@ def _F_x(rowptr, cols, vals, x, out):
 def _F_P_Ft(rowptr, cols, vals, P, Q, alpha_sq, tmp, out):
     """out = alpha_sq * F P F' + Q, symmetric by construction (upper triangle mirrored)."""
     n = P.shape[0]
-    for i in range(n):                     # tmp = F P
+    for i in range(n):  # tmp = F P
         for b in range(n):
             tmp[i, b] = 0.0
         for t in range(rowptr[i], rowptr[i + 1]):
@@ -70,7 +70,7 @@ def _F_P_Ft(rowptr, cols, vals, P, Q, alpha_sq, tmp, out):
             v = vals[t]
             for b in range(n):
                 tmp[i, b] += v * P[j, b]
-    for i in range(n):                     # out[a, i] = (F P F')[a, i] for a <= i
+    for i in range(n):  # out[a, i] = (F P F')[a, i] for a <= i
         for a in range(i + 1):
             s = 0.0
             for t in range(rowptr[i], rowptr[i + 1]):
@@ -309,8 +309,9 @@ def _predict_mean(rowptr, cols, vals, x, xt, B, U, i, has_u):
 
 
 @njit(cache=True)
-def _update_step(P, P_out, x, z, mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A, W, WH, KR, S, L,
-                 cLogdet, ph):
+def _update_step(
+    P, P_out, x, z, mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A, W, WH, KR, S, L, cLogdet, ph
+):
     """Update (x, P) -> (x, P_out) with the observed components of z.
 
     Returns (failed, loglik term). A fully observed step leaves its gain in
@@ -346,7 +347,12 @@ def _update_step(P, P_out, x, z, mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A, W, WH, KR
                 Hs[c, j] = Ho[c, j]
             for d in range(mo):
                 Rs[c, d] = Ro[c, d]
-        Ks, As, WHs, KRs = np.empty((n, mo)), np.empty((n, mo)), np.empty((n, mo)), np.empty((n, mo))
+        Ks, As, WHs, KRs = (
+            np.empty((n, mo)),
+            np.empty((n, mo)),
+            np.empty((n, mo)),
+            np.empty((n, mo)),
+        )
         Sis, Ss, Ls = np.empty((mo, mo)), np.empty((mo, mo)), np.empty((mo, mo))
         ys = np.empty(mo)
     logdet = _update_cov(P, Hs, Rs, P_out, Ks, Sis, As, W, WHs, KRs, Ss, Ls)
@@ -358,8 +364,28 @@ def _update_step(P, P_out, x, z, mo, H, R, Ho, Ro, zo, y, Kc, Sinv, A, W, WH, KR
 
 
 @njit(cache=True)
-def _steady_scalar_run(i0, rowptr, cols, vals, k, sinv, logdet, h, B, U, has_u, Z, x, xt,
-                       store_x, xs, xps, has_ro, Rr, ro_m):
+def _steady_scalar_run(
+    i0,
+    rowptr,
+    cols,
+    vals,
+    k,
+    sinv,
+    logdet,
+    h,
+    B,
+    U,
+    has_u,
+    Z,
+    x,
+    xt,
+    store_x,
+    xs,
+    xps,
+    has_ro,
+    Rr,
+    ro_m,
+):
     """Steady-state steps from i0 until a missing z (returned index) or the end."""
     n_steps = Z.shape[0]
     n = x.shape[0]
@@ -407,9 +433,36 @@ def _steady_scalar_run(i0, rowptr, cols, vals, k, sinv, logdet, h, B, U, has_u, 
 
 
 @njit(cache=True)
-def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
-                  update_first, steady_state, steady_tol, Rr, store_x, store_P,
-                  xs, Ps, xps, Pps, ro_m, ro_v, x_last, P_last, i_offset):
+def filter_kernel(
+    rowptr,
+    cols,
+    vals,
+    Q,
+    H,
+    R,
+    x0,
+    P0,
+    B,
+    U,
+    has_u,
+    Z,
+    alpha_sq,
+    update_first,
+    steady_state,
+    steady_tol,
+    Rr,
+    store_x,
+    store_P,
+    xs,
+    Ps,
+    xps,
+    Pps,
+    ro_m,
+    ro_v,
+    x_last,
+    P_last,
+    i_offset,
+):
     n_steps, m = Z.shape
     n = x0.shape[0]
     p = rowptr.shape[0]
@@ -421,7 +474,7 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
     xt = np.empty(n)
     P = np.empty((n, n))
     _cp2(P, P0)
-    P_a = np.empty((n, n))   # scratch covariances
+    P_a = np.empty((n, n))  # scratch covariances
     P_b = np.empty((n, n))
     tmp = np.empty((n, n))
     # per-step update scratch (full measurement size; partial steps use leading blocks)
@@ -457,9 +510,28 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
         i += 1
         if steady and p == 1 and m == 1 and not update_first and not math.isnan(Z[i, 0]):
             # the common case (time-invariant, scalar z) in a tight loop until a missing z
-            i_end, ll = _steady_scalar_run(i, rowptr[0], cols[0], vals[0], cK[0, :, 0],
-                                           cSinv[0, 0, 0], cLogdet[0], H[0], B, U, has_u, Z,
-                                           x, xt, store_x, xs, xps, has_ro, Rr, ro_m)
+            i_end, ll = _steady_scalar_run(
+                i,
+                rowptr[0],
+                cols[0],
+                vals[0],
+                cK[0, :, 0],
+                cSinv[0, 0, 0],
+                cLogdet[0],
+                H[0],
+                B,
+                U,
+                has_u,
+                Z,
+                x,
+                xt,
+                store_x,
+                xs,
+                xps,
+                has_ro,
+                Rr,
+                ro_m,
+            )
             loglik += ll
             n_steady += i_end - i
             if store_P:
@@ -522,8 +594,29 @@ def filter_kernel(rowptr, cols, vals, Q, H, R, x0, P0, B, U, has_u, Z, alpha_sq,
             src = P if half == 0 else P_a
             dst = P_a if half == 0 else P_b
             if (half == 0) == update_first:
-                status, ll = _update_step(src, dst, x, Z[i], mo, H, R, Ho, Ro, zo, y, Kc, Sinv,
-                                          A, tmp, WH, KR, S, L, cLogdet, ph)
+                status, ll = _update_step(
+                    src,
+                    dst,
+                    x,
+                    Z[i],
+                    mo,
+                    H,
+                    R,
+                    Ho,
+                    Ro,
+                    zo,
+                    y,
+                    Kc,
+                    Sinv,
+                    A,
+                    tmp,
+                    WH,
+                    KR,
+                    S,
+                    L,
+                    cLogdet,
+                    ph,
+                )
                 if status:
                     return i, loglik, n_steady
                 loglik += ll
@@ -623,12 +716,12 @@ def _chol_solve_sym(Pp, Bm, X, L):
             L[i, j] = s / L[j, j]
     kcols = Bm.shape[1]
     for c in range(kcols):
-        for i in range(n):           # forward: L w = b
+        for i in range(n):  # forward: L w = b
             s = Bm[i, c]
             for k in range(i):
                 s -= L[i, k] * X[k, c]
             X[i, c] = s / L[i, i]
-        for i in range(n - 1, -1, -1):   # backward: L' x = w
+        for i in range(n - 1, -1, -1):  # backward: L' x = w
             s = X[i, c]
             for k in range(i + 1, n):
                 s -= L[k, i] * X[k, c]
@@ -660,7 +753,7 @@ def _pinv_solve_sym(Pp, Bm, X):
     na = 0
     for j in range(n):
         if Pp[j, j] < -PSD_RTOL * dmax:
-            return False      # a negative variance: not a covariance
+            return False  # a negative variance: not a covariance
         if Pp[j, j] > 0.0:
             idx[na] = j
             na += 1
@@ -683,7 +776,7 @@ def _pinv_solve_sym(Pp, Bm, X):
     if not wmax > 0.0:
         return True
     if wmin < -PSD_RTOL * wmax:
-        return False          # indefinite, not merely singular: a broken covariance
+        return False  # indefinite, not merely singular: a broken covariance
     for e in range(na):
         if not w[e] > PINV_RCOND * wmax:
             continue
@@ -698,8 +791,29 @@ def _pinv_solve_sym(Pp, Bm, X):
 
 
 @njit(cache=True)
-def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss, Ks, Pps,
-                    ro_m, ro_v, i_offset, has_next, x_next, P_next, n_singular):
+def smoother_kernel(
+    rowptr,
+    cols,
+    vals,
+    F,
+    Q,
+    Xs,
+    Ps,
+    Rr,
+    keep_x,
+    full,
+    xs,
+    Pss,
+    Ks,
+    Pps,
+    ro_m,
+    ro_v,
+    i_offset,
+    has_next,
+    x_next,
+    P_next,
+    n_singular,
+):
     """RTS backward pass over Xs, Ps (filtered). With has_next, the step after the last one
     is (x_next, P_next), already smoothed (a later segment); i_offset is the global index of
     step 0 (for the phase of periodic models). x_next / P_next receive the smoothed mean and
@@ -711,8 +825,8 @@ def smoother_kernel(rowptr, cols, vals, F, Q, Xs, Ps, Rr, keep_x, full, xs, Pss,
     has_ro = ro_m.shape[0] > 0
     if n_steps == 0:
         return -1
-    xn = np.empty(n)                     # smoothed mean of step k+1
-    Pn = np.empty((n, n))                # smoothed covariance of step k+1
+    xn = np.empty(n)  # smoothed mean of step k+1
+    Pn = np.empty((n, n))  # smoothed covariance of step k+1
     if has_next:
         _cp1(xn, x_next)
         _cp2(Pn, P_next)

@@ -22,6 +22,23 @@ from ._still import detect_still_segments
 from ._ulog import ULogFile, decode_ulog, rewrite_ulog
 from ._writer import write_dataflash
 
-__all__ = ["read_log", "read_log_bytes", "LogData", "Channel", "ImuChannels", "resample", "timing_flags",
-           "detect_still_segments", "rewrite_dataflash", "decode_dataflash", "DataFlashLog",
-           "detect_format", "write_dataflash", "decode_dataflash_text", "DataFlashTextLog", "decode_ulog", "rewrite_ulog", "ULogFile"]
+__all__ = [
+    "read_log",
+    "read_log_bytes",
+    "LogData",
+    "Channel",
+    "ImuChannels",
+    "resample",
+    "timing_flags",
+    "detect_still_segments",
+    "rewrite_dataflash",
+    "decode_dataflash",
+    "DataFlashLog",
+    "detect_format",
+    "write_dataflash",
+    "decode_dataflash_text",
+    "DataFlashTextLog",
+    "decode_ulog",
+    "rewrite_ulog",
+    "ULogFile",
+]

@@ -14,8 +14,7 @@ import numpy as np
 
 from .._errors import InputError
 
-__all__ = ["Channel", "ImuChannels", "resample", "timing_flags", "quantisation_step",
-           "GAP_FACTOR"]
+__all__ = ["Channel", "ImuChannels", "resample", "timing_flags", "quantisation_step", "GAP_FACTOR"]
 
 #: An interval longer than GAP_FACTOR times the nominal period is a gap.
 GAP_FACTOR = 2.5
@@ -42,8 +41,12 @@ def timing_flags(times, *, gap_factor=GAP_FACTOR):
     if pos.size:
         idx = np.flatnonzero(dt > gap_factor * period)
         gaps = list(zip(t[idx].tolist(), t[idx + 1].tolist()))
-    return {"rate_hz": rate, "gaps": gaps, "duplicates": int(np.count_nonzero(dt == 0)),
-            "backwards": int(np.count_nonzero(dt < 0))}
+    return {
+        "rate_hz": rate,
+        "gaps": gaps,
+        "duplicates": int(np.count_nonzero(dt == 0)),
+        "backwards": int(np.count_nonzero(dt < 0)),
+    }
 
 
 def quantisation_step(values, *, max_levels_fraction=0.5, rtol=1e-6, sample=4096):
@@ -54,7 +57,7 @@ def quantisation_step(values, *, max_levels_fraction=0.5, rtol=1e-6, sample=4096
     on the first ``sample`` finite values (a sort of every sample of a long log costs more
     than it tells).
     """
-    v = np.asarray(values, np.float64)[:2 * sample]
+    v = np.asarray(values, np.float64)[: 2 * sample]
     v = v[np.isfinite(v)][:sample]
     if v.size < 10:
         return None
@@ -127,8 +130,21 @@ class Channel:
     backwards: int = 0
 
     @classmethod
-    def build(cls, name, times, values, units, kind, *, axis=None, source=("", ""), rows=None,
-              scale=1.0, quantisation=None, flags=None):
+    def build(
+        cls,
+        name,
+        times,
+        values,
+        units,
+        kind,
+        *,
+        axis=None,
+        source=("", ""),
+        rows=None,
+        scale=1.0,
+        quantisation=None,
+        flags=None,
+    ):
         """Channel with its timing flags and dead flag computed from the samples.
 
         ``flags``: the result of ``timing_flags(times)`` when already known (axes of one
@@ -142,11 +158,23 @@ class Channel:
         dead = bool(finite.size == 0 or np.all(finite == finite[0]))
         if quantisation is None:
             quantisation = quantisation_step(values)
-        return cls(name=name, times=times, values=values, units=units, kind=kind, axis=axis,
-                   source=tuple(source), rows=rows,
-                   scale=float(scale), quantisation=quantisation, rate_hz=flags["rate_hz"],
-                   dead=dead, gaps=list(flags["gaps"]), duplicates=flags["duplicates"],
-                   backwards=flags["backwards"])
+        return cls(
+            name=name,
+            times=times,
+            values=values,
+            units=units,
+            kind=kind,
+            axis=axis,
+            source=tuple(source),
+            rows=rows,
+            scale=float(scale),
+            quantisation=quantisation,
+            rate_hz=flags["rate_hz"],
+            dead=dead,
+            gaps=list(flags["gaps"]),
+            duplicates=flags["duplicates"],
+            backwards=flags["backwards"],
+        )
 
     def __len__(self):
         return int(self.values.shape[0])
@@ -170,16 +198,28 @@ class Channel:
     @property
     def flags(self):
         """The defects as a dict (for reports)."""
-        return {"dead": self.dead, "gaps": len(self.gaps), "duplicates": self.duplicates,
-                "backwards": self.backwards}
+        return {
+            "dead": self.dead,
+            "gaps": len(self.gaps),
+            "duplicates": self.duplicates,
+            "backwards": self.backwards,
+        }
 
     def between(self, t0, t1):
         """The samples with ``t0 <= time <= t1`` (a new Channel, flags recomputed)."""
         keep = (self.times >= t0) & (self.times <= t1)
-        return Channel.build(self.name, self.times[keep], self.values[keep], self.units,
-                             self.kind, axis=self.axis, source=self.source,
-                             rows=None if self.rows is None else self.rows[keep],
-                             scale=self.scale, quantisation=self.quantisation)
+        return Channel.build(
+            self.name,
+            self.times[keep],
+            self.values[keep],
+            self.units,
+            self.kind,
+            axis=self.axis,
+            source=self.source,
+            rows=None if self.rows is None else self.rows[keep],
+            scale=self.scale,
+            quantisation=self.quantisation,
+        )
 
     def resampled(self, fs, *, t0=None, t1=None):
         """Linear interpolation onto a uniform grid at ``fs`` Hz (explicit, never implicit).
@@ -204,13 +244,14 @@ class Channel:
         if self.units != "rad/s":
             raise InputError(f"{self.name} is in {self.units}, not an angular rate")
         _, values = resample(self, fs, t0=t0, t1=t1)
-        meta = {"channel": self.name, "resampled_from_hz": self.rate_hz,
-                "gaps": len(self.gaps)}
+        meta = {"channel": self.name, "resampled_from_hz": self.rate_hz, "gaps": len(self.gaps)}
         return Series(values, float(fs), source or self.name, 1, meta)
 
     def __repr__(self):
-        return (f"Channel({self.name!r}, n={len(self)}, rate={self.rate_hz:.4g} Hz, "
-                f"units={self.units!r}, dead={self.dead}, gaps={len(self.gaps)})")
+        return (
+            f"Channel({self.name!r}, n={len(self)}, rate={self.rate_hz:.4g} Hz, "
+            f"units={self.units!r}, dead={self.dead}, gaps={len(self.gaps)})"
+        )
 
 
 def resample(channel, fs, *, t0=None, t1=None):

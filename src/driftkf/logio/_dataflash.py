@@ -37,9 +37,18 @@ import numpy as np
 from .._errors import LogError
 from .._output import atomic_path
 
-__all__ = ["DataFlashLog", "DFFormat", "decode_dataflash", "decode_dataflash_data",
-           "rewrite_dataflash", "looks_like_dataflash", "FORMAT_CHARS", "apply_units",
-           "merged_format", "merge_values"]
+__all__ = [
+    "DataFlashLog",
+    "DFFormat",
+    "decode_dataflash",
+    "decode_dataflash_data",
+    "rewrite_dataflash",
+    "looks_like_dataflash",
+    "FORMAT_CHARS",
+    "apply_units",
+    "merged_format",
+    "merge_values",
+]
 
 HEAD1 = 0xA3
 HEAD2 = 0x95
@@ -66,7 +75,7 @@ FORMAT_CHARS = {
     "E": ("<u4", 0.01),
     "L": ("<i4", 1.0e-7),
     "d": ("<f8", None),
-    "M": ("<i1", None),   # pymavlink unpacks 'M' (flight mode) as a signed byte
+    "M": ("<i1", None),  # pymavlink unpacks 'M' (flight mode) as a signed byte
     "q": ("<i8", None),
     "Q": ("<u8", None),
 }
@@ -140,8 +149,9 @@ def _raw_dtype(fmt, columns):
         formats.append(dt)
         offsets.append(pos)
         pos += dt.itemsize
-    return np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                     "itemsize": max(pos, 0)})
+    return np.dtype(
+        {"names": names, "formats": formats, "offsets": offsets, "itemsize": max(pos, 0)}
+    )
 
 
 @functools.lru_cache(maxsize=4096)
@@ -176,6 +186,7 @@ def _unique_columns(names, count):
 
 
 # ------------------------------------------------------------------------------------- walking
+
 
 @numba.njit(cache=True, nogil=True)
 def _valid_fmt(data, i, char_sizes):
@@ -218,11 +229,11 @@ def _fmt_clock(data, i):
     """Clock of the type the FMT message at ``i`` defines: _CLOCK_US when its first column
     is ``TimeUS`` stored as Q, _CLOCK_MS for ``TimeMS`` as I, else 0."""
     c = data[i + 9]
-    if c == 0x51:       # 'Q'
-        name = (0x54, 0x69, 0x6D, 0x65, 0x55, 0x53)   # TimeUS
+    if c == 0x51:  # 'Q'
+        name = (0x54, 0x69, 0x6D, 0x65, 0x55, 0x53)  # TimeUS
         kind = 1
-    elif c == 0x49:     # 'I'
-        name = (0x54, 0x69, 0x6D, 0x65, 0x4D, 0x53)   # TimeMS
+    elif c == 0x49:  # 'I'
+        name = (0x54, 0x69, 0x6D, 0x65, 0x4D, 0x53)  # TimeMS
         kind = 2
     else:
         return 0
@@ -283,16 +294,14 @@ def _walk_chunk(data, char_sizes, lengths, clocks, i, resyncing, offsets, types)
                         good = False
                         bad_fmt += 1
                 end = i + length
-                if good and end + 2 <= n and not (data[end] == 0xA3
-                                                  and data[end + 1] == 0x95):
+                if good and end + 2 <= n and not (data[end] == 0xA3 and data[end + 1] == 0x95):
                     # not followed by a header: after skipped bytes, refused; else a real
                     # message before garbage, or a fake header at a message boundary: a
                     # timestamped one must be near the last time on its clock
                     if resyncing:
                         good = False
                     elif clocks[t] != 0:
-                        good = _plausible_time(data, i, clocks[t], clocks, offsets, types,
-                                               count)
+                        good = _plausible_time(data, i, clocks[t], clocks, offsets, types, count)
                 if good:
                     if t == 0x80:
                         lengths[data[i + 3]] = fmt_len
@@ -328,12 +337,13 @@ def _walk(data, char_sizes):
     clocks = np.zeros(256, np.int64)
     chunks_o, chunks_t = [], []
     i, skipped, bad_fmt, resyncing = 0, 0, 0, False
-    cap = max(4096, n // 24)   # real logs average 30-60 bytes a message: one chunk
+    cap = max(4096, n // 24)  # real logs average 30-60 bytes a message: one chunk
     while i + 3 <= n:
         offsets = np.empty(cap, np.int64)
         types = np.empty(cap, np.uint8)
-        i, count, sk, bf, resyncing = _walk_chunk(data, char_sizes, lengths, clocks, i,
-                                                  resyncing, offsets, types)
+        i, count, sk, bf, resyncing = _walk_chunk(
+            data, char_sizes, lengths, clocks, i, resyncing, offsets, types
+        )
         skipped += sk
         bad_fmt += bf
         chunks_o.append(offsets[:count])
@@ -381,7 +391,7 @@ def _gather(data, offsets, start, size):
     out = np.empty((offsets.shape[0], size), np.uint8)
     for r in range(offsets.shape[0]):
         o = offsets[r] + start
-        for c in range(size):   # a byte loop: slicing per row costs more for short rows
+        for c in range(size):  # a byte loop: slicing per row costs more for short rows
             out[r, c] = data[o + c]
     return out
 
@@ -392,8 +402,14 @@ def _parse_fmt(body):
     if fields is None:
         return None
     mtype, name, length, fmtstr, columns, decodable = fields
-    return DFFormat(type=mtype, name=name, length=length, format=fmtstr, columns=list(columns),
-                    decodable=decodable)
+    return DFFormat(
+        type=mtype,
+        name=name,
+        length=length,
+        format=fmtstr,
+        columns=list(columns),
+        decodable=decodable,
+    )
 
 
 @functools.lru_cache(maxsize=4096)
@@ -406,8 +422,13 @@ def _fmt_fields(body):
     name = _null_term(body[5:9])
     fmtstr = _null_term(body[9:25])
     cols = _null_term(body[25:89])
-    if length < 3 or not name or not (name.isascii() and name.isprintable()) \
-            or not fmtstr.isascii() or (mtype == FMT_TYPE and length != FMT_LENGTH):
+    if (
+        length < 3
+        or not name
+        or not (name.isascii() and name.isprintable())
+        or not fmtstr.isascii()
+        or (mtype == FMT_TYPE and length != FMT_LENGTH)
+    ):
         return None
     if any(ch not in FORMAT_CHARS for ch in fmtstr):
         return None
@@ -474,11 +495,18 @@ def merged_format(layouts):
         else:
             dt = np.result_type(*[_value_of_char(c) for c in cs])
             if dt.kind != "f" and not everywhere:
-                dt = np.dtype(np.float64)   # room for NaN in the rows that lack it
+                dt = np.dtype(np.float64)  # room for NaN in the rows that lack it
             fmt.append(_NUMBER_CHAR.get(dt, "d"))
     first = layouts[0]
-    out = DFFormat(type=first.type, name=first.name, length=first.length, format="".join(fmt),
-                   columns=names, layouts=list(layouts), sources=members)
+    out = DFFormat(
+        type=first.type,
+        name=first.name,
+        length=first.length,
+        format="".join(fmt),
+        columns=names,
+        layouts=list(layouts),
+        sources=members,
+    )
     refresh_merged_units(out)
     return out
 
@@ -557,27 +585,36 @@ def group_layouts(parts, warnings, undecoded=None):
         if left:
             if undecoded is not None:
                 undecoded[name] = left
-            warnings.append(f"{name}: {sum(len(o) for _, o in left)} message(s) under a "
-                            "definition that cannot be decoded (length disagrees with the "
-                            "format, or text array fields) are not decoded")
+            warnings.append(
+                f"{name}: {sum(len(o) for _, o in left)} message(s) under a "
+                "definition that cannot be decoded (length disagrees with the "
+                "format, or text array fields) are not decoded"
+            )
         if len(good) <= 1:
             f, o = good[0] if good else items[0]
             out[name] = (f, o, [])
             continue
-        merged_names.append(name + " (" + ", ".join(f"{len(o)} as {f.format!r}"
-                                                      for f, o in good) + ")")
-        out[name] = (merged_format([f for f, _ in good]),
-                     np.sort(np.concatenate([o for _, o in good])), [(f, o) for f, o in good])
+        merged_names.append(
+            name + " (" + ", ".join(f"{len(o)} as {f.format!r}" for f, o in good) + ")"
+        )
+        out[name] = (
+            merged_format([f for f, _ in good]),
+            np.sort(np.concatenate([o for _, o in good])),
+            [(f, o) for f, o in good],
+        )
     if merged_names:
         more = f" and {len(merged_names) - 3} more" if len(merged_names) > 3 else ""
-        warnings.append(f"{len(merged_names)} message name(s) logged under several layouts (a "
-                        "type redefined by a later FMT, or logs concatenated), their messages "
-                        "kept under each definition in file order, columns merged (NaN where a "
-                        f"layout lacks one): {'; '.join(merged_names[:3])}{more}")
+        warnings.append(
+            f"{len(merged_names)} message name(s) logged under several layouts (a "
+            "type redefined by a later FMT, or logs concatenated), their messages "
+            "kept under each definition in file order, columns merged (NaN where a "
+            f"layout lacks one): {'; '.join(merged_names[:3])}{more}"
+        )
     return out
 
 
 # ------------------------------------------------------------------------------------ the log
+
 
 def _decode_values(data, f, offs):
     """Messages of one layout at ``offs`` as values (pymavlink's scalings applied)."""
@@ -587,7 +624,7 @@ def _decode_values(data, f, offs):
     else:
         raw = _gather(data, offs, 3, size).view(f.raw_dtype).reshape(len(offs))
     if all(FORMAT_CHARS[ch][1] is None for ch in f.format):
-        return raw   # nothing to scale: the stored layout is the value layout (no copy)
+        return raw  # nothing to scale: the stored layout is the value layout (no copy)
     out = np.empty(len(raw), dtype=f.value_dtype)
     for col, ch in zip(f.columns, f.format):
         mult = FORMAT_CHARS[ch][1]
@@ -712,7 +749,7 @@ class DataFlashLog:
         """Column ``col`` of a :meth:`select` block with pymavlink's value (scaling applied)."""
         f = self.formats[name]
         if f.layouts:
-            return block[col]   # merged values are already scaled
+            return block[col]  # merged values are already scaled
         mult = FORMAT_CHARS[f.format[f.columns.index(col)]][1]
         raw = block[col]
         if mult is None:
@@ -768,8 +805,9 @@ class DataFlashLog:
         parts = self._layouts.get(name)
         if parts is not None:
             self._check_unchanged()
-            out, _ = merge_values(f, [_decode_values(self._data, p, o) for p, o in parts],
-                                  [o for _, o in parts])
+            out, _ = merge_values(
+                f, [_decode_values(self._data, p, o) for p, o in parts], [o for _, o in parts]
+            )
         elif not f.decodable:
             out = np.empty(0, dtype=f.value_dtype)
         else:
@@ -787,11 +825,11 @@ class DataFlashLog:
         if self._data is None:
             raise LogError(f"{self.path}: log closed")
         if not self._mapped:
-            return   # bytes in memory: nothing can shrink under them
+            return  # bytes in memory: nothing can shrink under them
         try:
             now = os.path.getsize(self.path)
         except OSError:
-            now = self.size   # removed or renamed: the mapping still holds the old inode
+            now = self.size  # removed or renamed: the mapping still holds the old inode
         if now < self.size:
             raise LogError(f"{self.path}: the file shrank since it was read; read it again")
 
@@ -835,8 +873,9 @@ def _finite_ints(values):
     v = np.asarray(values)
     if v.dtype.kind in "iu":
         return v.astype(np.int64).tolist()
-    return [int(x) if np.isfinite(x) and abs(x) < 2**62 else None
-            for x in v.astype(np.float64).tolist()]
+    return [
+        int(x) if np.isfinite(x) and abs(x) < 2**62 else None for x in v.astype(np.float64).tolist()
+    ]
 
 
 def apply_units(definitions, decode):
@@ -852,7 +891,7 @@ def apply_units(definitions, decode):
     got = decode("UNIT")
     if got is not None and {"Id", "Label"} <= set(got[0].dtype.names):
         for uid, label in zip(_finite_ints(got[0]["Id"]), got[0]["Label"].tolist()):
-            if uid is not None and 0 <= uid < 0x110000:   # a corrupt (negative) Id names none
+            if uid is not None and 0 <= uid < 0x110000:  # a corrupt (negative) Id names none
                 unit_lookup[chr(uid)] = _null_term(label)
     got = decode("MULT")
     if got is not None and {"Id", "Mult"} <= set(got[0].dtype.names):
@@ -873,7 +912,7 @@ def apply_units(definitions, decode):
             continue
         if len(defs) == 1:
             f = defs[0][1]
-        else:   # the definition in force where this FMTU is
+        else:  # the definition in force where this FMTU is
             k = bisect.bisect_right([o for o, _ in defs], where[r]) - 1
             f = defs[max(k, 0)][1]
         uids = _null_term(uid_col[r]) if uid_col is not None else ""
@@ -896,27 +935,42 @@ def _definitions(data, fmt_offs, warnings):
     order, the first in force from the start (-1), each later one from its FMT message."""
     defs, redefined = {}, []
     for off in fmt_offs.tolist():
-        f = _parse_fmt(data[off:off + FMT_LENGTH])
+        f = _parse_fmt(data[off : off + FMT_LENGTH])
         if f is None:  # cannot happen: the walk validated it the same way
             continue
         lst = defs.setdefault(f.type, [])
         if not lst:
             lst.append((-1, f))
             if not f.decodable:
-                warnings.append(f"{f.name}: FMT length {f.length} disagrees with format "
-                                f"{f.format!r}; its messages are not decoded")
+                warnings.append(
+                    f"{f.name}: FMT length {f.length} disagrees with format "
+                    f"{f.format!r}; its messages are not decoded"
+                )
         elif not same_layout(lst[-1][1], f):
             old = lst[-1][1]
-            redefined.append(f"type {f.type} at byte {off}: {old.name} {old.format!r} -> "
-                             f"{f.name} {f.format!r}")
+            redefined.append(
+                f"type {f.type} at byte {off}: {old.name} {old.format!r} -> {f.name} {f.format!r}"
+            )
             lst.append((off, f))
     if redefined:
         more = f" and {len(redefined) - 3} more" if len(redefined) > 3 else ""
-        warnings.append(f"{len(redefined)} message type(s) redefined by a later FMT message "
-                        f"({'; '.join(redefined[:3])}{more})")
+        warnings.append(
+            f"{len(redefined)} message type(s) redefined by a later FMT message "
+            f"({'; '.join(redefined[:3])}{more})"
+        )
     if FMT_TYPE not in defs:
-        defs[FMT_TYPE] = [(-1, DFFormat(FMT_TYPE, "FMT", FMT_LENGTH, "BBnNZ",
-                                        ["Type", "Length", "Name", "Format", "Columns"]))]
+        defs[FMT_TYPE] = [
+            (
+                -1,
+                DFFormat(
+                    FMT_TYPE,
+                    "FMT",
+                    FMT_LENGTH,
+                    "BBnNZ",
+                    ["Type", "Length", "Name", "Format", "Columns"],
+                ),
+            )
+        ]
     return defs
 
 
@@ -925,7 +979,7 @@ def _parts(definitions, offsets, types):
     grouped, bounds = _group_by_type(offsets, types)
     parts = []
     for t, defs in definitions.items():
-        offs = grouped[bounds[t]:bounds[t + 1]]
+        offs = grouped[bounds[t] : bounds[t + 1]]
         if len(defs) == 1:
             parts.append((defs[0][1], offs))
             continue
@@ -969,9 +1023,11 @@ def _decode(data, path, mapped):
     offsets, types, skipped, bad_fmt = _walk(data, _CHAR_SIZES)
     fmt_offs = offsets[types == FMT_TYPE]
     if len(fmt_offs) == 0:
-        if bytes(data[:1 << 16]).lstrip().lstrip(b"\xef\xbb\xbf").startswith(b"FMT,"):
-            raise LogError(f"{path}: a text DataFlash log: read it with read_log; only binary "
-                           "DataFlash (.bin) logs are decoded here and rewritten")
+        if bytes(data[: 1 << 16]).lstrip().lstrip(b"\xef\xbb\xbf").startswith(b"FMT,"):
+            raise LogError(
+                f"{path}: a text DataFlash log: read it with read_log; only binary "
+                "DataFlash (.bin) logs are decoded here and rewritten"
+            )
         raise LogError(f"{path}: not a DataFlash log (no valid FMT message)")
     definitions = _definitions(data, fmt_offs, warnings)
     if bad_fmt:
@@ -993,8 +1049,9 @@ def _decode(data, path, mapped):
             f, o = got[0]
             return _decode_values(data, f, o), o
         merged = merged_format([f for f, _ in got])
-        return merge_values(merged, [_decode_values(data, f, o) for f, o in got],
-                            [o for _, o in got])
+        return merge_values(
+            merged, [_decode_values(data, f, o) for f, o in got], [o for _, o in got]
+        )
 
     apply_units(definitions, decode)
     undecoded = {}
@@ -1003,6 +1060,7 @@ def _decode(data, path, mapped):
 
 
 # ---------------------------------------------------------------------------------- rewriting
+
 
 def _encode_column(values, ch, name):
     """Stored representation of new values of a column with format char ``ch``."""
@@ -1028,8 +1086,9 @@ def _column_layouts(log, name, col):
     if not f.layouts:
         return [(f, log.offsets(name), col)]
     j = f.columns.index(col)
-    return [(p, o, f.sources[j][k]) for k, (p, o) in enumerate(log.layouts(name))
-            if k in f.sources[j]]
+    return [
+        (p, o, f.sources[j][k]) for k, (p, o) in enumerate(log.layouts(name)) if k in f.sources[j]
+    ]
 
 
 def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
@@ -1092,15 +1151,13 @@ def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
                 raise LogError(f"{name}.{col}: string/array columns cannot be replaced")
             start = 3 + sum(np.dtype(FORMAT_CHARS[c][0]).itemsize for c in part.format[:i])
             rows = np.searchsorted(offs, part_offs)
-            patches.append((part_offs + start,
-                            _encode_column(values[rows], ch, f"{name}.{col}")))
+            patches.append((part_offs + start, _encode_column(values[rows], ch, f"{name}.{col}")))
     out = np.array(log._data, copy=True)
     for positions, encoded in patches:
         width = encoded.dtype.itemsize
         as_bytes = encoded.view(np.uint8).reshape(len(encoded), width)
         for b in range(width):
             out[positions + b] = as_bytes[:, b]
-    with atomic_path(dst_path, force=force) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(memoryview(out))
+    with atomic_path(dst_path, force=force) as tmp, open(tmp, "wb") as fh:
+        fh.write(memoryview(out))
     return dst_path

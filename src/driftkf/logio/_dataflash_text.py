@@ -43,14 +43,27 @@ import pyarrow.compute as pc
 import pyarrow.csv as pcsv
 
 from .._errors import LogError
-from ._dataflash import (FORMAT_CHARS, DFFormat, _layout_key, _unique_columns, apply_units,
-                         group_layouts, merge_values, refresh_merged_units, same_layout)
+from ._dataflash import (
+    FORMAT_CHARS,
+    DFFormat,
+    _layout_key,
+    _unique_columns,
+    apply_units,
+    group_layouts,
+    merge_values,
+    refresh_merged_units,
+    same_layout,
+)
 
-__all__ = ["DataFlashTextLog", "decode_dataflash_text", "decode_dataflash_text_data",
-           "looks_like_dataflash_text"]
+__all__ = [
+    "DataFlashTextLog",
+    "decode_dataflash_text",
+    "decode_dataflash_text_data",
+    "looks_like_dataflash_text",
+]
 
 _FMT_COLUMNS = "Type,Length,Name,Format,Columns"
-_BOM = b"\xef\xbb\xbf"   # UTF-8 byte order mark: some editors and Windows tools write one
+_BOM = b"\xef\xbb\xbf"  # UTF-8 byte order mark: some editors and Windows tools write one
 _STRING_CHARS = "nNZ"
 
 
@@ -59,7 +72,7 @@ def looks_like_dataflash_text(head):
     starts with ``FMT,``."""
     head = bytes(head)
     if head.startswith(_BOM):
-        head = head[len(_BOM):]
+        head = head[len(_BOM) :]
     for line in head.splitlines():
         line = line.strip()
         if line:
@@ -108,8 +121,14 @@ def _parse_fmt_fields(fields, delimiter):
     if got is None:
         return None
     mtype, name, length, fmtstr, columns = got
-    return DFFormat(type=mtype, name=name, length=length, format=fmtstr, columns=list(columns),
-                    decodable="a" not in fmtstr)
+    return DFFormat(
+        type=mtype,
+        name=name,
+        length=length,
+        format=fmtstr,
+        columns=list(columns),
+        decodable="a" not in fmtstr,
+    )
 
 
 @functools.lru_cache(maxsize=4096)
@@ -118,7 +137,7 @@ def _fmt_line(fields, delimiter):
     of one firmware repeat the same FMT lines)."""
     fields = list(fields)
     if len(fields) == 4 and fields[-1] == ",":
-        fields = fields[:3] + ["", ""]   # an empty format and columns (pymavlink's rule)
+        fields = fields[:3] + ["", ""]  # an empty format and columns (pymavlink's rule)
     if len(fields) < 5:
         return None
     if delimiter == ",":
@@ -130,7 +149,7 @@ def _fmt_line(fields, delimiter):
         return None
     name, fmtstr, cols = fields[2].strip(), fields[3].strip(), fields[4].strip()
     if name == "FMT" and cols == "Type,Length,Name,Format":
-        cols = _FMT_COLUMNS   # some text logs lack the Columns column (as pymavlink)
+        cols = _FMT_COLUMNS  # some text logs lack the Columns column (as pymavlink)
     if not name or not (name.isascii() and name.isprintable()) or "," in name:
         return None
     if not fmtstr.isascii() or any(ch not in FORMAT_CHARS for ch in fmtstr):
@@ -165,8 +184,9 @@ class DataFlashTextLog:
 
     is_text = True
 
-    def __init__(self, path, size, formats, arrays, offsets, skipped_lines, skipped_bytes,
-                 warnings):
+    def __init__(
+        self, path, size, formats, arrays, offsets, skipped_lines, skipped_bytes, warnings
+    ):
         self.path = os.fspath(path)
         self.size = int(size)
         self.formats = formats
@@ -203,7 +223,7 @@ class DataFlashTextLog:
         return a if rows is None else a[rows]
 
     def scaled(self, name, block, col):
-        return block[col]   # text values are already scaled
+        return block[col]  # text values are already scaled
 
     def column(self, name, col, rows=None):
         f = self.formats.get(name)
@@ -232,11 +252,11 @@ class _Lines:
 
     def __getitem__(self, i):
         # only the line break is cut: a trailing ", " is an empty last (string) field
-        part = self._raw[self._starts[i]:self._ends[i]]
+        part = self._raw[self._starts[i] : self._ends[i]]
         return part.decode("utf-8", "replace").lstrip().rstrip("\r\n")
 
 
-_KEY_BYTES = 7   # message names are at most 4 characters; longer ones take the slow path
+_KEY_BYTES = 7  # message names are at most 4 characters; longer ones take the slow path
 
 
 def _find_all(raw, pat):
@@ -279,16 +299,20 @@ class _Index:
         self.bare_comma = self._lines_with(bare)
         # a hexadecimal integer (pyarrow reads 0x10, Python's int does not): rare, found with
         # bytes.find
-        self.odd_field = self._lines_with(np.array(
-            [i for pat in (b"0x", b"0X") for i in _find_all(raw, pat)], np.int64))
+        self.odd_field = self._lines_with(
+            np.array([i for pat in (b"0x", b"0X") for i in _find_all(raw, pat)], np.int64)
+        )
 
     def _lines_with(self, at):
         """Per line, True if one of the byte positions ``at`` is past the line's first
         comma."""
         row = np.searchsorted(self.starts, at, side="right") - 1
         has = self.first[row] < len(self.commas)
-        name_end = self.commas[np.minimum(self.first[row], max(len(self.commas) - 1, 0))] \
-            if len(self.commas) else at
+        name_end = (
+            self.commas[np.minimum(self.first[row], max(len(self.commas) - 1, 0))]
+            if len(self.commas)
+            else at
+        )
         out = np.zeros(len(self.starts), bool)
         out[row[has & (at > name_end)]] = True
         return out
@@ -303,8 +327,11 @@ def _group_lines(ix, lines):
     arr, starts, ends = ix.arr, ix.starts, ix.ends
     n = len(starts)
     has = ix.first < len(ix.commas)
-    fc = np.where(has, ix.commas[np.minimum(ix.first, max(len(ix.commas) - 1, 0))]
-                  if len(ix.commas) else 0, ends)
+    fc = np.where(
+        has,
+        ix.commas[np.minimum(ix.first, max(len(ix.commas) - 1, 0))] if len(ix.commas) else 0,
+        ends,
+    )
     has &= fc < ends
     name_len = np.where(has, fc - starts, ends - starts)
     lead = arr[np.minimum(starts, len(arr) - 1)]
@@ -314,17 +341,18 @@ def _group_lines(ix, lines):
     if len(rows):
         take = starts[rows, None] + np.arange(_KEY_BYTES)
         key = np.zeros((len(rows), 8), np.uint8)
-        key[:, :_KEY_BYTES] = np.where(np.arange(_KEY_BYTES) < name_len[rows, None],
-                                       arr[np.minimum(take, len(arr) - 1)], 0)
-        key[:, _KEY_BYTES] = name_len[rows]   # the length keeps b"AB" and b"AB\0" apart
+        key[:, :_KEY_BYTES] = np.where(
+            np.arange(_KEY_BYTES) < name_len[rows, None], arr[np.minimum(take, len(arr) - 1)], 0
+        )
+        key[:, _KEY_BYTES] = name_len[rows]  # the length keeps b"AB" and b"AB\0" apart
         key = key.view(np.uint64).ravel()
-        order = np.argsort(key, kind="stable")   # one sort: by name, in file order within
+        order = np.argsort(key, kind="stable")  # one sort: by name, in file order within
         key = key[order]
         cut = np.flatnonzero(key[1:] != key[:-1]) + 1
         uniq = key[np.concatenate(([0], cut))]
         for u, part in zip(uniq, np.split(rows[order], cut)):
             raw_key = np.array([u], np.uint64).view(np.uint8)
-            name = bytes(raw_key[:raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
+            name = bytes(raw_key[: raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
             groups.setdefault(name, []).append(part)
     odd = [i for i in np.flatnonzero(~plain).tolist() if lines[i].strip()]
     for i in odd:
@@ -357,25 +385,34 @@ def _fast_parse(f, piece, ix, data, delimiter):
         return None
     m = len(piece)
     bounds = np.empty((m, 2), np.int64)
-    bounds[:, 0] = ix.commas[ix.first[piece]] + 1          # just after the name
-    bounds[:, 1] = np.minimum(ix.ends[piece] + 1, len(ix.arr))   # with its newline
+    bounds[:, 0] = ix.commas[ix.first[piece]] + 1  # just after the name
+    bounds[:, 1] = np.minimum(ix.ends[piece] + 1, len(ix.arr))  # with its newline
     # value 2k is line k's fields, value 2k + 1 the next name (or other lines)
     lines = pa.LargeStringArray.from_buffers(2 * m - 1, pa.py_buffer(bounds.ravel()), data)
     text = pc.take(lines, np.arange(0, 2 * m - 1, 2))
     size = int(np.frombuffer(text.buffers()[1], np.int64, m + 1, text.offset * 8)[-1])
     dt = f.value_dtype
     names = [f"c{j}" for j in range(n)]
-    types = {c: pa.float64() if dt[col].kind == "f" else
-             pa.int64() if dt[col].kind == "i" else pa.uint64()
-             for c, col in zip(names, f.columns)}
+    types = {
+        c: pa.float64()
+        if dt[col].kind == "f"
+        else pa.int64()
+        if dt[col].kind == "i"
+        else pa.uint64()
+        for c, col in zip(names, f.columns)
+    }
     try:
         table = pcsv.read_csv(
             pa.BufferReader(text.buffers()[2].slice(0, size)),
             read_options=pcsv.ReadOptions(column_names=names),
             parse_options=pcsv.ParseOptions(quote_char=False, newlines_in_values=False),
-            convert_options=pcsv.ConvertOptions(column_types=types, null_values=[],
-                                                strings_can_be_null=False,
-                                                quoted_strings_can_be_null=False))
+            convert_options=pcsv.ConvertOptions(
+                column_types=types,
+                null_values=[],
+                strings_can_be_null=False,
+                quoted_strings_can_be_null=False,
+            ),
+        )
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
         return None
     if table.num_rows != m or table.num_columns != n:
@@ -409,7 +446,7 @@ def _parse_lines(name, f, idx, lines, delimiter, counts):
     kept, keep, flat = [], [], []
     for i in idx:
         line = lines[i]
-        if name == "FMT" and delimiter == ",":   # the Columns field holds commas
+        if name == "FMT" and delimiter == ",":  # the Columns field holds commas
             fields = line.split(delimiter)
             if len(fields) < n + 1:
                 counts.short += 1
@@ -422,8 +459,8 @@ def _parse_lines(name, f, idx, lines, delimiter, counts):
         if k < n:
             counts.short += 1
             continue
-        if k > n:   # fields beyond the format are ignored, as pymavlink ignores them
-            line = delimiter.join(line.split(delimiter, n + 1)[:n + 1])
+        if k > n:  # fields beyond the format are ignored, as pymavlink ignores them
+            line = delimiter.join(line.split(delimiter, n + 1)[: n + 1])
         kept.append(line)
         keep.append(i)
     # every kept line has exactly n delimiters: one join and one split give all the
@@ -435,7 +472,7 @@ def _parse_lines(name, f, idx, lines, delimiter, counts):
     bad = np.zeros(len(kept), bool)
     if kept:
         for j, col in enumerate(f.columns):
-            vals, b = _parse_column(flat[j + 1::n + 1], dt[col])
+            vals, b = _parse_column(flat[j + 1 :: n + 1], dt[col])
             out[col] = vals
             bad |= b
     counts.nonnumeric += int(np.count_nonzero(bad))
@@ -456,17 +493,20 @@ def _definitions(groups, lines, delimiter, warnings):
         if not lst:
             lst.append((i, f))
             if not f.decodable:
-                warnings.append(f"{f.name}: array fields ('a') are not read from text logs; "
-                                "its messages are not decoded")
+                warnings.append(
+                    f"{f.name}: array fields ('a') are not read from text logs; "
+                    "its messages are not decoded"
+                )
         elif f.name != "FMT" and not same_layout(lst[-1][1], f):
             # (FMT lines are read by FMT's own rule, whatever a later FMT line says of FMT)
-            redefined.append(f"{f.name} at line {i + 1}: {lst[-1][1].format!r} -> "
-                             f"{f.format!r}")
+            redefined.append(f"{f.name} at line {i + 1}: {lst[-1][1].format!r} -> {f.format!r}")
             lst.append((i, f))
     if redefined:
         more = f" and {len(redefined) - 3} more" if len(redefined) > 3 else ""
-        warnings.append(f"{len(redefined)} message type(s) redefined by a later FMT line "
-                        f"({'; '.join(redefined[:3])}{more})")
+        warnings.append(
+            f"{len(redefined)} message type(s) redefined by a later FMT line "
+            f"({'; '.join(redefined[:3])}{more})"
+        )
     return defs, fmt_lines, bad_fmt
 
 
@@ -499,11 +539,11 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
     False reads every line one by one (the reference the fast path is tested against)."""
     raw = bytes(raw)
     size = len(raw)
-    base = len(_BOM) if raw.startswith(_BOM) else 0   # as pymavlink, which starts at "FMT,"
+    base = len(_BOM) if raw.startswith(_BOM) else 0  # as pymavlink, which starts at "FMT,"
     raw = raw[base:]
-    if not raw[:1 << 16].strip() and not raw.strip():   # (the whole file only when needed)
+    if not raw[: 1 << 16].strip() and not raw.strip():  # (the whole file only when needed)
         raise LogError(f"{path}: empty file")
-    if not looks_like_dataflash_text(raw[:1 << 16]):
+    if not looks_like_dataflash_text(raw[: 1 << 16]):
         raise LogError(f"{path}: not a text DataFlash log (no FMT line first)")
     ix = _Index(raw)
     lines = _Lines(raw, ix.starts, ix.ends)
@@ -515,9 +555,9 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
     defs, fmt_lines, bad_fmt = _definitions(groups, lines, delimiter, warnings)
     if not fmt_lines:
         raise LogError(f"{path}: no valid FMT line in this text DataFlash log")
-    if "FMT" not in defs:   # a log without FMT's own definition: pymavlink's built-in one
+    if "FMT" not in defs:  # a log without FMT's own definition: pymavlink's built-in one
         defs["FMT"] = [(-1, DFFormat(0x80, "FMT", 89, "BBnNZ", _FMT_COLUMNS.split(",")))]
-    defs["FMT"] = [(-1, defs["FMT"][0][1])]   # FMT lines define themselves
+    defs["FMT"] = [(-1, defs["FMT"][0][1])]  # FMT lines define themselves
 
     counts = _Counts()
     data = pa.py_buffer(raw)
@@ -561,14 +601,17 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
         used_rows = [np.searchsorted(starts, offsets[name]) for name in arrays]
         rest = np.setdiff1d(nonempty, np.concatenate(used_rows) if used_rows else [])
         skipped_bytes = sum(len(lines[i]) for i in rest.tolist())
-        warnings.append(f"{skipped_lines} line(s) skipped ({counts.short} with too few fields, "
-                        f"{counts.nonnumeric} with bad values, {bad_fmt} invalid FMT, the "
-                        "others garbage or of unknown or undecoded types)")
+        warnings.append(
+            f"{skipped_lines} line(s) skipped ({counts.short} with too few fields, "
+            f"{counts.nonnumeric} with bad values, {bad_fmt} invalid FMT, the "
+            "others garbage or of unknown or undecoded types)"
+        )
     last = int(nonempty[-1]) if len(nonempty) else -1
     got = offsets.get(lines[last].partition(",")[0]) if last >= 0 else None
     if not raw.endswith(b"\n") and got is not None and len(got) and got[-1] == starts[last]:
-        warnings.append("the last line has no line break (a truncated file?): its last field "
-                        "may be cut short")
+        warnings.append(
+            "the last line has no line break (a truncated file?): its last field may be cut short"
+        )
     if used == 0 or all(k == "FMT" for k in arrays if len(arrays[k])):
         raise LogError(f"{path}: no message decoded from this text DataFlash log")
 
@@ -588,5 +631,6 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
     for f in formats.values():
         if f.layouts:
             refresh_merged_units(f)
-    return DataFlashTextLog(path, size, formats, arrays, offsets, skipped_lines,
-                            skipped_bytes, warnings)
+    return DataFlashTextLog(
+        path, size, formats, arrays, offsets, skipped_lines, skipped_bytes, warnings
+    )

@@ -19,8 +19,11 @@ from .._errors import LogError
 from .._geometry import quat_to_euler
 from ._channels import Channel, ImuChannels, timing_flags
 from ._dataflash import decode_dataflash, decode_dataflash_data, looks_like_dataflash, text
-from ._dataflash_text import (decode_dataflash_text, decode_dataflash_text_data,
-                              looks_like_dataflash_text)
+from ._dataflash_text import (
+    decode_dataflash_text,
+    decode_dataflash_text_data,
+    looks_like_dataflash_text,
+)
 from ._tlog import looks_like_tlog, read_tlog, read_tlog_data
 from ._ulog import decode_ulog, looks_like_ulog
 
@@ -76,8 +79,20 @@ class LogData:
         BAD_DATA for those). DataFlash: 0.
     """
 
-    def __init__(self, path, fmt, imus, references, params, armed, time_origin, warnings,
-                 skipped_bytes=0, bad_packets=0, source=None):
+    def __init__(
+        self,
+        path,
+        fmt,
+        imus,
+        references,
+        params,
+        armed,
+        time_origin,
+        warnings,
+        skipped_bytes=0,
+        bad_packets=0,
+        source=None,
+    ):
         self.path = path
         self.format = fmt
         self.imus = imus
@@ -93,8 +108,9 @@ class LogData:
 
     @property
     def duration(self):
-        ts = [c.times for c in list(self.channels.values()) + list(self.references.values())
-              if len(c)]
+        ts = [
+            c.times for c in list(self.channels.values()) + list(self.references.values()) if len(c)
+        ]
         if not ts:
             return 0.0
         return float(max(t.max() for t in ts) - min(t.min() for t in ts))
@@ -158,8 +174,10 @@ class LogData:
         return [c for imu in self.imus for c in imu.gyro]
 
     def __repr__(self):
-        return (f"LogData({os.path.basename(self.path)!r}, format={self.format!r}, "
-                f"imus={[i.name for i in self.imus]}, duration={self.duration:.1f} s)")
+        return (
+            f"LogData({os.path.basename(self.path)!r}, format={self.format!r}, "
+            f"imus={[i.name for i in self.imus]}, duration={self.duration:.1f} s)"
+        )
 
 
 def detect_format(path):
@@ -235,8 +253,11 @@ def read_log(path, *, progress=False):
     fmt = detect_format(path)
     if fmt == "ulog":
         return _read(path, fmt, None)
-    decode = {"dataflash": decode_dataflash, "dataflash-text": decode_dataflash_text,
-              "tlog": read_tlog}[fmt]
+    decode = {
+        "dataflash": decode_dataflash,
+        "dataflash-text": decode_dataflash_text,
+        "tlog": read_tlog,
+    }[fmt]
     return _read(path, fmt, decode)
 
 
@@ -245,7 +266,7 @@ def read_log_bytes(data, name="<bytes>"):
     messages): the same LogData, without a file. Damaged-log tests read thousands of
     mutations this way. (A ULog is read through pyulog from a temporary file.)"""
     data = bytes(data)
-    fmt = _format_of(data[:1 << 16], name)
+    fmt = _format_of(data[: 1 << 16], name)
     if fmt == "ulog":
         fd, tmp = tempfile.mkstemp(suffix=".ulg")
         try:
@@ -257,9 +278,11 @@ def read_log_bytes(data, name="<bytes>"):
         log.path = name
         return log
     arr = np.frombuffer(data, np.uint8)
-    decode = {"dataflash": lambda p: decode_dataflash_data(arr, p),
-              "dataflash-text": lambda p: decode_dataflash_text_data(data, p),
-              "tlog": lambda p: read_tlog_data(arr, p)}[fmt]
+    decode = {
+        "dataflash": lambda p: decode_dataflash_data(arr, p),
+        "dataflash-text": lambda p: decode_dataflash_text_data(data, p),
+        "tlog": lambda p: read_tlog_data(arr, p),
+    }[fmt]
     return _read(name, fmt, decode)
 
 
@@ -276,6 +299,7 @@ def _read(path, fmt, decode):
 
 
 # ----------------------------------------------------------------------------------- DataFlash
+
 
 def _time_column(f):
     if f.columns and f.columns[0] == "TimeUS":
@@ -317,7 +341,7 @@ def _df_time_origin(df):
         return 0.0
     firsts.sort()
     t = np.array([v for _, v in firsts[:16]])
-    t = t[np.isfinite(t)]   # a layout without this time column (a redefined type) is NaN
+    t = t[np.isfinite(t)]  # a layout without this time column (a redefined type) is NaN
     t = t[np.abs(t - np.median(t)) < 3600.0] if len(t) else t
     return float(t.min()) if len(t) else 0.0
 
@@ -365,14 +389,23 @@ def _df_block(df, name, rows):
     return df.select(name, None if isinstance(rows, slice) else rows)
 
 
-def _df_channel(df, name, label, rows, block, col, times, units, kind, axis, scale=1.0,
-                flags=None):
+def _df_channel(df, name, label, rows, block, col, times, units, kind, axis, scale=1.0, flags=None):
     """``rows``: the instance's row indices into messages(name), shared by its channels."""
     values = np.asarray(df.scaled(name, block, col), np.float64)
     if scale != 1.0:
         values = values * scale
-    return Channel.build(f"{label}.{col}", times, values, units, kind, axis=axis,
-                         source=(name, col), rows=rows, scale=scale, flags=flags)
+    return Channel.build(
+        f"{label}.{col}",
+        times,
+        values,
+        units,
+        kind,
+        axis=axis,
+        source=(name, col),
+        rows=rows,
+        scale=scale,
+        flags=flags,
+    )
 
 
 def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=None):
@@ -391,15 +424,21 @@ def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=Non
         block = _df_block(df, name, rows)
         times = _df_times(df, name, block, tcol, tscale, origin)
         fl = timing_flags(times)
-        rows = _rows_array(df, name, rows)   # one index array, shared by the channels
-        gyro = [_df_channel(df, name, label, rows, block, c, times, "rad/s", "gyro", a,
-                            flags=fl) for c, a in zip(gyro_cols, "xyz")]
-        accel = [_df_channel(df, name, label, rows, block, c, times, "m/s^2", "accel", a,
-                             flags=fl) for c, a in zip(accel_cols, "xyz") if c in f.columns]
+        rows = _rows_array(df, name, rows)  # one index array, shared by the channels
+        gyro = [
+            _df_channel(df, name, label, rows, block, c, times, "rad/s", "gyro", a, flags=fl)
+            for c, a in zip(gyro_cols, "xyz")
+        ]
+        accel = [
+            _df_channel(df, name, label, rows, block, c, times, "m/s^2", "accel", a, flags=fl)
+            for c, a in zip(accel_cols, "xyz")
+            if c in f.columns
+        ]
         temp = None
         if temp_col and temp_col in f.columns:
-            temp = _df_channel(df, name, label, rows, block, temp_col, times, "degC",
-                               "temperature", None, flags=fl)
+            temp = _df_channel(
+                df, name, label, rows, block, temp_col, times, "degC", "temperature", None, flags=fl
+            )
         if f.layouts:
             # a name logged under several layouts: a stream whose rows' layout lacks a
             # column has it all NaN; that is no channel (an old IMU without T)
@@ -434,27 +473,40 @@ def _df_isb(df, origin, warnings):
     hdr = h[hi[rows]]
     width = d["x"].shape[1]
     k = np.arange(width)
-    t = (hdr["SampleUS"].astype(np.float64)[:, None] * 1e-6
-         + (d["seqno"][rows].astype(np.float64)[:, None] * width + k) / hdr["smp_rate"].astype(np.float64)[:, None])
+    t = (
+        hdr["SampleUS"].astype(np.float64)[:, None] * 1e-6
+        + (d["seqno"][rows].astype(np.float64)[:, None] * width + k)
+        / hdr["smp_rate"].astype(np.float64)[:, None]
+    )
     t = t - origin
     mul = hdr["mul"].astype(np.float64)[:, None]
     out = []
     for inst in np.unique(hdr["instance"]):
         label = f"ISBD[{int(inst)}]"
         chans = {}
-        for typ, kind, units, cols in ((1, "gyro", "rad/s", ("GyrX", "GyrY", "GyrZ")),
-                                       (0, "accel", "m/s^2", ("AccX", "AccY", "AccZ"))):
+        for typ, kind, units, cols in (
+            (1, "gyro", "rad/s", ("GyrX", "GyrY", "GyrZ")),
+            (0, "accel", "m/s^2", ("AccX", "AccY", "AccZ")),
+        ):
             sel = (hdr["instance"] == inst) & (hdr["type"] == typ)
             if not np.any(sel):
                 continue
             times = t[sel].ravel()
             r = np.repeat(rows[sel], width)
             chans[kind] = [
-                Channel.build(f"{label}.{c}", times,
-                              (d[src][rows[sel]].astype(np.float64) / mul[sel]).ravel(),
-                              units, kind, axis=a, source=("ISBD", src), rows=r,
-                              quantisation=float(1.0 / np.median(mul[sel])))
-                for c, src, a in zip(cols, "xyz", "xyz")]
+                Channel.build(
+                    f"{label}.{c}",
+                    times,
+                    (d[src][rows[sel]].astype(np.float64) / mul[sel]).ravel(),
+                    units,
+                    kind,
+                    axis=a,
+                    source=("ISBD", src),
+                    rows=r,
+                    quantisation=float(1.0 / np.median(mul[sel])),
+                )
+                for c, src, a in zip(cols, "xyz", "xyz")
+            ]
         if "gyro" in chans:
             out.append(ImuChannels(label, chans["gyro"], chans.get("accel", []), None))
     return out
@@ -474,10 +526,11 @@ def _df_references(df, origin):
             block = _df_block(df, name, rows)
             times = _df_times(df, name, block, tcol, tscale, origin)
             fl = timing_flags(times)
-            rows = _rows_array(df, name, rows)   # one index array, shared by the channels
+            rows = _rows_array(df, name, rows)  # one index array, shared by the channels
             for c, axis in zip(cols, ("roll", "pitch", "yaw") if kind == "attitude" else "xyz"):
-                ch = _df_channel(df, name, label, rows, block, c, times, units, kind, axis,
-                                 scale, fl)
+                ch = _df_channel(
+                    df, name, label, rows, block, c, times, units, kind, axis, scale, fl
+                )
                 refs[ch.name] = ch
 
     for name in ("ATT", "AHR2"):
@@ -516,7 +569,11 @@ def _segments_from_events(times, states, t_end, *, initial=None, t_start=0.0):
     order = np.argsort(times, kind="stable")
     times, states = times[order], states[order]
     segs = []
-    start = min(t_start, float(times[0])) if (initial and len(times)) else (t_start if initial else None)
+    start = (
+        min(t_start, float(times[0]))
+        if (initial and len(times))
+        else (t_start if initial else None)
+    )
     for t, s in zip(times, states):
         if s and start is None:
             start = float(t)
@@ -540,8 +597,9 @@ def _df_armed(df, origin, t_end):
         if tcol is not None and "Id" in e.dtype.names:
             sel = np.isin(e["Id"], (_EV_ARMED, _EV_DISARMED))
             if np.any(sel):
-                return _segments_from_events(e[tcol][sel] * tscale - origin,
-                                             e["Id"][sel] == _EV_ARMED, t_end)
+                return _segments_from_events(
+                    e[tcol][sel] * tscale - origin, e["Id"][sel] == _EV_ARMED, t_end
+                )
     return None
 
 
@@ -556,26 +614,49 @@ def _read_dataflash(path, decode):
     for name in ("IMU", "IMU2", "IMU3"):
         imus += _df_imu(df, name, origin, gyr, acc, "T")
     high = _df_imu(df, "GYR", origin, gyr, (), None, time_col="SampleUS")
-    accs = {i.name.replace("ACC", "GYR"): i for i in
-            _df_imu(df, "ACC", origin, acc, (), None, time_col="SampleUS")}
+    accs = {
+        i.name.replace("ACC", "GYR"): i
+        for i in _df_imu(df, "ACC", origin, acc, (), None, time_col="SampleUS")
+    }
     for imu in high:
         a = accs.get(imu.name)
         if a is not None:
-            imu.accel = [Channel.build(c.name, c.times, c.values, "m/s^2", "accel", axis=c.axis,
-                                       source=c.source, rows=c.rows) for c in a.gyro]
+            imu.accel = [
+                Channel.build(
+                    c.name,
+                    c.times,
+                    c.values,
+                    "m/s^2",
+                    "accel",
+                    axis=c.axis,
+                    source=c.source,
+                    rows=c.rows,
+                )
+                for c in a.gyro
+            ]
     imus += high
     imus += _df_isb(df, origin, warnings)
     refs = _df_references(df, origin)
     t_end = max([c.t1 for imu in imus for c in imu.gyro if len(c)] + [0.0])
-    return LogData(path, "dataflash", imus, refs, _df_params(df), _df_armed(df, origin, t_end),
-                   origin, warnings, skipped_bytes=df.skipped_bytes, source=df)
+    return LogData(
+        path,
+        "dataflash",
+        imus,
+        refs,
+        _df_params(df),
+        _df_armed(df, origin, t_end),
+        origin,
+        warnings,
+        skipped_bytes=df.skipped_bytes,
+        source=df,
+    )
 
 
 # ---------------------------------------------------------------------------------------- tlog
 
 # message -> (gyro scale to rad/s, accel scale to m/s^2, temperature scale to degC)
 _TLOG_IMUS = {
-    "RAW_IMU": (1e-3, GRAVITY * 1e-3, 0.01),       # ArduPilot fills RAW_IMU in mrad/s, mG, cdegC
+    "RAW_IMU": (1e-3, GRAVITY * 1e-3, 0.01),  # ArduPilot fills RAW_IMU in mrad/s, mG, cdegC
     "SCALED_IMU": (1e-3, GRAVITY * 1e-3, 0.01),
     "SCALED_IMU2": (1e-3, GRAVITY * 1e-3, 0.01),
     "SCALED_IMU3": (1e-3, GRAVITY * 1e-3, 0.01),
@@ -584,17 +665,25 @@ _TLOG_IMUS = {
 
 
 def _tlog_channel(arr, rows, label, name, col, times, units, kind, axis, scale, quant=None):
-    return Channel.build(f"{label}.{col}", times, arr[col][rows] * scale, units, kind,
-                         axis=axis, source=(name, col), rows=rows, scale=scale,
-                         quantisation=quant)
+    return Channel.build(
+        f"{label}.{col}",
+        times,
+        arr[col][rows] * scale,
+        units,
+        kind,
+        axis=axis,
+        source=(name, col),
+        rows=rows,
+        scale=scale,
+        quantisation=quant,
+    )
 
 
 def _read_tlog(path, decode):
     tl = decode(path)
     warnings = []
     if tl.bad_packets:
-        warnings.append(f"{tl.bad_packets} bad MAVLink packet(s) skipped (bad checksum or "
-                        "flags)")
+        warnings.append(f"{tl.bad_packets} bad MAVLink packet(s) skipped (bad checksum or flags)")
     if tl.skipped_bytes:
         warnings.append(f"{tl.skipped_bytes} byte(s) skipped (garbage or truncation)")
     origin = tl.first_time
@@ -611,27 +700,45 @@ def _read_tlog(path, decode):
             label = name if len(uids) == 1 else f"{name}[{int(i)}]"
             t = times_all[rows]
             gq = 1e-3 if gs == 1e-3 else None
-            gyro = [_tlog_channel(arr, rows, label, name, c, t, "rad/s", "gyro", a, gs, gq)
-                    for c, a in zip(("xgyro", "ygyro", "zgyro"), "xyz")]
-            accel = [_tlog_channel(arr, rows, label, name, c, t, "m/s^2", "accel", a, acs,
-                                   acs if gs == 1e-3 else None)
-                     for c, a in zip(("xacc", "yacc", "zacc"), "xyz")]
-            temp = _tlog_channel(arr, rows, label, name, "temperature", t, "degC",
-                                 "temperature", None, ts)
+            gyro = [
+                _tlog_channel(arr, rows, label, name, c, t, "rad/s", "gyro", a, gs, gq)
+                for c, a in zip(("xgyro", "ygyro", "zgyro"), "xyz")
+            ]
+            accel = [
+                _tlog_channel(
+                    arr,
+                    rows,
+                    label,
+                    name,
+                    c,
+                    t,
+                    "m/s^2",
+                    "accel",
+                    a,
+                    acs,
+                    acs if gs == 1e-3 else None,
+                )
+                for c, a in zip(("xacc", "yacc", "zacc"), "xyz")
+            ]
+            temp = _tlog_channel(
+                arr, rows, label, name, "temperature", t, "degC", "temperature", None, ts
+            )
             imus.append(ImuChannels(label, gyro, accel, temp))
     refs = {}
     att = tl.arrays.get("ATTITUDE")
     if att is not None and len(att):
         rows = np.arange(len(att))
         for c in ("roll", "pitch", "yaw"):
-            refs[f"ATTITUDE.{c}"] = _tlog_channel(att, rows, "ATTITUDE", "ATTITUDE", c,
-                                                  att["_t"] - origin, "rad", "attitude", c, 1.0)
+            refs[f"ATTITUDE.{c}"] = _tlog_channel(
+                att, rows, "ATTITUDE", "ATTITUDE", c, att["_t"] - origin, "rad", "attitude", c, 1.0
+            )
     ahrs = tl.arrays.get("AHRS")
     if ahrs is not None and len(ahrs):
         rows = np.arange(len(ahrs))
         for c, a in zip(("omegaIx", "omegaIy", "omegaIz"), "xyz"):
-            refs[f"AHRS.{c}"] = _tlog_channel(ahrs, rows, "AHRS", "AHRS", c,
-                                              ahrs["_t"] - origin, "rad/s", "gyro_bias", a, 1.0)
+            refs[f"AHRS.{c}"] = _tlog_channel(
+                ahrs, rows, "AHRS", "AHRS", c, ahrs["_t"] - origin, "rad/s", "gyro_bias", a, 1.0
+            )
     armed = None
     hb = tl.arrays.get("HEARTBEAT")
     t_end = max([c.t1 for imu in imus for c in imu.gyro if len(c)] + [0.0])
@@ -643,10 +750,22 @@ def _read_tlog(path, decode):
             change = np.flatnonzero(state[1:] != state[:-1]) + 1
             t_hb = hbv["_t"] - origin
             # the first heartbeat gives the initial state; later changes are the events
-            armed = _segments_from_events(t_hb[change], state[change], t_end,
-                                          initial=bool(state[0]), t_start=float(t_hb[0]))
-    return LogData(path, "tlog", imus, refs, tl.params, armed, origin, warnings,
-                   skipped_bytes=tl.skipped_bytes, bad_packets=tl.bad_packets, source=tl)
+            armed = _segments_from_events(
+                t_hb[change], state[change], t_end, initial=bool(state[0]), t_start=float(t_hb[0])
+            )
+    return LogData(
+        path,
+        "tlog",
+        imus,
+        refs,
+        tl.params,
+        armed,
+        origin,
+        warnings,
+        skipped_bytes=tl.skipped_bytes,
+        bad_packets=tl.bad_packets,
+        source=tl,
+    )
 
 
 # ---------------------------------------------------------------------------------------- ULog
@@ -663,8 +782,9 @@ _TEMPERATURE_RANGE = (-40.0, 100.0)
 
 def _ulog_time_origin(ul):
     """Boot-clock seconds of the earliest timestamp of the topics read (0 is an unset one)."""
-    firsts = [float(t[t > 0][0]) for t in (a["timestamp"] for a in ul.arrays.values())
-              if np.any(t > 0)]
+    firsts = [
+        float(t[t > 0][0]) for t in (a["timestamp"] for a in ul.arrays.values()) if np.any(t > 0)
+    ]
     return min(firsts) * 1e-6 if firsts else 0.0
 
 
@@ -674,9 +794,17 @@ def _ulog_times(arr, origin, sample_field="timestamp_sample"):
 
 
 def _ulog_channel(arr, label, topic, multi_id, fname, times, units, kind, axis, flags=None):
-    return Channel.build(f"{label}.{fname}", times, arr[fname].astype(np.float64), units, kind,
-                         axis=axis, source=(topic, multi_id, fname), rows=np.arange(len(arr)),
-                         flags=flags)
+    return Channel.build(
+        f"{label}.{fname}",
+        times,
+        arr[fname].astype(np.float64),
+        units,
+        kind,
+        axis=axis,
+        source=(topic, multi_id, fname),
+        rows=np.arange(len(arr)),
+        flags=flags,
+    )
 
 
 def _alive_temperature(ch):
@@ -692,19 +820,44 @@ def _ulog_sensor_gyro(ul, origin, multi_id):
     label = f"sensor_gyro[{multi_id}]"
     t = _ulog_times(arr, origin)
     fl = timing_flags(t)
-    gyro = [_ulog_channel(arr, label, "sensor_gyro", multi_id, c, t, "rad/s", "gyro", c, fl)
-            for c in "xyz"]
+    gyro = [
+        _ulog_channel(arr, label, "sensor_gyro", multi_id, c, t, "rad/s", "gyro", c, fl)
+        for c in "xyz"
+    ]
     temp = None
     if "temperature" in arr.dtype.names:
-        temp = _alive_temperature(_ulog_channel(arr, label, "sensor_gyro", multi_id,
-                                                "temperature", t, "degC", "temperature", None,
-                                                fl))
+        temp = _alive_temperature(
+            _ulog_channel(
+                arr,
+                label,
+                "sensor_gyro",
+                multi_id,
+                "temperature",
+                t,
+                "degC",
+                "temperature",
+                None,
+                fl,
+            )
+        )
     accel = []
     acc = ul.messages("sensor_accel", multi_id)
     if len(acc) == len(arr) and {"x", "y", "z"} <= set(acc.dtype.names):
         ta = _ulog_times(acc, origin)
-        accel = [_ulog_channel(acc, f"sensor_accel[{multi_id}]", "sensor_accel", multi_id, c, ta,
-                               "m/s^2", "accel", c) for c in "xyz"]
+        accel = [
+            _ulog_channel(
+                acc,
+                f"sensor_accel[{multi_id}]",
+                "sensor_accel",
+                multi_id,
+                c,
+                ta,
+                "m/s^2",
+                "accel",
+                c,
+            )
+            for c in "xyz"
+        ]
     return ImuChannels(label, gyro, accel, temp)
 
 
@@ -712,26 +865,60 @@ def _ulog_sensor_combined(ul, origin):
     arr = ul.messages("sensor_combined")
     t = _ulog_times(arr, origin)
     fl = timing_flags(t)
-    gyro = [_ulog_channel(arr, "sensor_combined", "sensor_combined", 0, f"gyro_rad[{k}]", t,
-                          "rad/s", "gyro", a, fl) for k, a in enumerate("xyz")]
+    gyro = [
+        _ulog_channel(
+            arr,
+            "sensor_combined",
+            "sensor_combined",
+            0,
+            f"gyro_rad[{k}]",
+            t,
+            "rad/s",
+            "gyro",
+            a,
+            fl,
+        )
+        for k, a in enumerate("xyz")
+    ]
     accel = []
     names = set(arr.dtype.names)
     if {f"accelerometer_m_s2[{k}]" for k in range(3)} <= names:
         ta = t
         if "accelerometer_timestamp_relative" in names:
             ta = t + arr["accelerometer_timestamp_relative"].astype(np.float64) * 1e-6
-        accel = [_ulog_channel(arr, "sensor_combined", "sensor_combined", 0,
-                               f"accelerometer_m_s2[{k}]", ta, "m/s^2", "accel", a)
-                 for k, a in enumerate("xyz")]
+        accel = [
+            _ulog_channel(
+                arr,
+                "sensor_combined",
+                "sensor_combined",
+                0,
+                f"accelerometer_m_s2[{k}]",
+                ta,
+                "m/s^2",
+                "accel",
+                a,
+            )
+            for k, a in enumerate("xyz")
+        ]
     temp = None
     gyros = ul.instances("sensor_gyro")
     if len(gyros) == 1 and "temperature" in ul.messages("sensor_gyro", gyros[0]).dtype.names:
         # one physical gyro: sensor_combined's samples are its samples; its (sparser)
         # temperature is that sensor's
         g = ul.messages("sensor_gyro", gyros[0])
-        temp = _alive_temperature(_ulog_channel(g, f"sensor_gyro[{gyros[0]}]", "sensor_gyro",
-                                                gyros[0], "temperature", _ulog_times(g, origin),
-                                                "degC", "temperature", None))
+        temp = _alive_temperature(
+            _ulog_channel(
+                g,
+                f"sensor_gyro[{gyros[0]}]",
+                "sensor_gyro",
+                gyros[0],
+                "temperature",
+                _ulog_times(g, origin),
+                "degC",
+                "temperature",
+                None,
+            )
+        )
     return ImuChannels("sensor_combined", gyro, accel, temp)
 
 
@@ -740,9 +927,12 @@ def _ulog_imus(ul, origin):
     densely (at least :data:`ULOG_DENSE_FRACTION` of ``sensor_combined``'s samples), else
     ``sensor_combined.gyro_rad`` (the primary gyro, as the estimator sees it)."""
     n_combined = len(ul.messages("sensor_combined"))
-    dense = [i for i in ul.instances("sensor_gyro")
-             if len(ul.messages("sensor_gyro", i)) >= max(2, ULOG_DENSE_FRACTION * n_combined)
-             and {"x", "y", "z"} <= set(ul.messages("sensor_gyro", i).dtype.names)]
+    dense = [
+        i
+        for i in ul.instances("sensor_gyro")
+        if len(ul.messages("sensor_gyro", i)) >= max(2, ULOG_DENSE_FRACTION * n_combined)
+        and {"x", "y", "z"} <= set(ul.messages("sensor_gyro", i).dtype.names)
+    ]
     if dense:
         return [_ulog_sensor_gyro(ul, origin, i) for i in dense]
     if n_combined and "gyro_rad[0]" in ul.messages("sensor_combined").dtype.names:
@@ -759,12 +949,22 @@ def _ulog_references(ul, origin):
         fl = timing_flags(t)
         for name, values in zip(("roll", "pitch", "yaw"), quat_to_euler(q)):
             refs[f"vehicle_attitude.{name}"] = Channel.build(
-                f"vehicle_attitude.{name}", t, values, "rad", "attitude", axis=name,
-                source=("vehicle_attitude", 0, "q"), rows=np.arange(len(att)), flags=fl)
+                f"vehicle_attitude.{name}",
+                t,
+                values,
+                "rad",
+                "attitude",
+                axis=name,
+                source=("vehicle_attitude", 0, "q"),
+                rows=np.arange(len(att)),
+                flags=fl,
+            )
     # the estimator's gyro bias (rad/s): the newest topic that carries it
-    for topic, fields in (("estimator_sensor_bias", [f"gyro_bias[{k}]" for k in range(3)]),
-                          ("estimator_states", [f"states[{10 + k}]" for k in range(3)]),
-                          ("estimator_status", [f"states[{10 + k}]" for k in range(3)])):
+    for topic, fields in (
+        ("estimator_sensor_bias", [f"gyro_bias[{k}]" for k in range(3)]),
+        ("estimator_states", [f"states[{10 + k}]" for k in range(3)]),
+        ("estimator_status", [f"states[{10 + k}]" for k in range(3)]),
+    ):
         arr = ul.messages(topic)
         if not len(arr) or not set(fields) <= set(arr.dtype.names):
             continue
@@ -791,8 +991,9 @@ def _ulog_armed(ul, origin, t_end):
         armed = st["armed"] != 0
     t = _ulog_times(st, origin, "timestamp")
     change = np.flatnonzero(armed[1:] != armed[:-1]) + 1
-    return _segments_from_events(t[change], armed[change], t_end, initial=bool(armed[0]),
-                                 t_start=float(t[0]))
+    return _segments_from_events(
+        t[change], armed[change], t_end, initial=bool(armed[0]), t_start=float(t[0])
+    )
 
 
 def _read_ulog(path):
@@ -801,5 +1002,14 @@ def _read_ulog(path):
     imus = _ulog_imus(ul, origin)
     t_end = max([c.t1 for imu in imus for c in imu.gyro if len(c)] + [0.0])
     params = {k: float(v) for k, v in ul.params.items()}
-    return LogData(path, "ulog", imus, _ulog_references(ul, origin), params,
-                   _ulog_armed(ul, origin, t_end), origin, list(ul.warnings), source=ul)
+    return LogData(
+        path,
+        "ulog",
+        imus,
+        _ulog_references(ul, origin),
+        params,
+        _ulog_armed(ul, origin, t_end),
+        origin,
+        list(ul.warnings),
+        source=ul,
+    )

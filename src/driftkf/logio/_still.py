@@ -29,8 +29,14 @@ from ._timestamps import repair_timestamps
 __all__ = ["detect_still_segments", "STILL_DEFAULTS"]
 
 #: Default thresholds (SI units: s, rad/s, m/s^2).
-STILL_DEFAULTS = {"window": 4.0, "gyro_std": 0.005, "gyro_mean": 0.2, "accel_std": 0.05,
-                  "min_duration": 5.0, "min_window_samples": 5}
+STILL_DEFAULTS = {
+    "window": 4.0,
+    "gyro_std": 0.005,
+    "gyro_mean": 0.2,
+    "accel_std": 0.05,
+    "min_duration": 5.0,
+    "min_window_samples": 5,
+}
 
 
 def _pieces(t, max_gap=0.0):
@@ -103,8 +109,7 @@ def _runs(t, flag, min_duration):
     f = np.concatenate([[False], flag, [False]]).astype(np.int8)
     d = np.diff(f)
     starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
-    return [(float(t[a]), float(t[b])) for a, b in zip(starts, ends)
-            if t[b] - t[a] >= min_duration]
+    return [(float(t[a]), float(t[b])) for a, b in zip(starts, ends) if t[b] - t[a] >= min_duration]
 
 
 def _subtract(segments, armed, min_duration):
@@ -134,12 +139,19 @@ def _pick_imu(log):
     raise InputError(f"{log.path}: every gyro channel is dead; no still segment can be found")
 
 
-def detect_still_segments(source, *, accel=None, armed=None, use_armed=True,
-                          window=STILL_DEFAULTS["window"], gyro_std=STILL_DEFAULTS["gyro_std"],
-                          gyro_mean=STILL_DEFAULTS["gyro_mean"],
-                          accel_std=STILL_DEFAULTS["accel_std"],
-                          min_duration=STILL_DEFAULTS["min_duration"],
-                          min_window_samples=STILL_DEFAULTS["min_window_samples"]):
+def detect_still_segments(
+    source,
+    *,
+    accel=None,
+    armed=None,
+    use_armed=True,
+    window=STILL_DEFAULTS["window"],
+    gyro_std=STILL_DEFAULTS["gyro_std"],
+    gyro_mean=STILL_DEFAULTS["gyro_mean"],
+    accel_std=STILL_DEFAULTS["accel_std"],
+    min_duration=STILL_DEFAULTS["min_duration"],
+    min_window_samples=STILL_DEFAULTS["min_window_samples"],
+):
     """Intervals during which the sensor was still.
 
     Parameters
@@ -175,8 +187,13 @@ def detect_still_segments(source, *, accel=None, armed=None, use_armed=True,
     InputError
         Bad thresholds, gyro axes of different lengths, or (LogData) every gyro dead.
     """
-    for name, v in (("window", window), ("gyro_std", gyro_std), ("gyro_mean", gyro_mean),
-                    ("accel_std", accel_std), ("min_duration", min_duration)):
+    for name, v in (
+        ("window", window),
+        ("gyro_std", gyro_std),
+        ("gyro_mean", gyro_mean),
+        ("accel_std", accel_std),
+        ("min_duration", min_duration),
+    ):
         if not (np.isfinite(v) and v >= 0):
             raise InputError(f"detect_still_segments: {name} must be >= 0, got {v!r}")
     if int(min_window_samples) < 2:

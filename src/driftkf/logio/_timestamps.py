@@ -16,11 +16,11 @@ __all__ = ["repair_timestamps"]
 def _longest_nondecreasing(t):
     """Mask of one longest non-decreasing subsequence of ``t`` (patience sorting, O(n log n))."""
     n = t.size
-    tails = np.empty(n, dtype=np.int64)     # index of the smallest tail of each length
+    tails = np.empty(n, dtype=np.int64)  # index of the smallest tail of each length
     prev = np.full(n, -1, dtype=np.int64)
     length = 0
     for i in range(n):
-        lo, hi = 0, length                  # first tail > t[i] (non-decreasing: ties extend)
+        lo, hi = 0, length  # first tail > t[i] (non-decreasing: ties extend)
         while lo < hi:
             mid = (lo + hi) // 2
             if t[tails[mid]] <= t[i]:
@@ -88,7 +88,7 @@ def repair_timestamps(t, dt=None):
     # runs of consecutive out-of-order samples: [starts, ends)
     edge = np.diff(np.concatenate([[0], bad.astype(np.int8), [0]]))
     for a, b in zip(np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)):
-        if b - a > MAX_REPAIR_RUN:           # a clock reset: its own times, repaired inside
+        if b - a > MAX_REPAIR_RUN:  # a clock reset: its own times, repaired inside
             fixed[a:b], n = repair_timestamps(t[a:b], dt)
             n_repaired += n
             bad[a:b] = False

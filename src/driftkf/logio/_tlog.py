@@ -39,16 +39,58 @@ __all__ = ["TlogData", "read_tlog", "read_tlog_data", "looks_like_tlog", "TLOG_F
 
 #: message type -> fields kept (in this order) from each packet
 TLOG_FIELDS = {
-    "RAW_IMU": ("time_usec", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "id",
-                "temperature"),
-    "SCALED_IMU": ("time_boot_ms", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro",
-                   "temperature"),
-    "SCALED_IMU2": ("time_boot_ms", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro",
-                    "temperature"),
-    "SCALED_IMU3": ("time_boot_ms", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro",
-                    "temperature"),
-    "HIGHRES_IMU": ("time_usec", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro",
-                    "temperature", "id"),
+    "RAW_IMU": (
+        "time_usec",
+        "xacc",
+        "yacc",
+        "zacc",
+        "xgyro",
+        "ygyro",
+        "zgyro",
+        "id",
+        "temperature",
+    ),
+    "SCALED_IMU": (
+        "time_boot_ms",
+        "xacc",
+        "yacc",
+        "zacc",
+        "xgyro",
+        "ygyro",
+        "zgyro",
+        "temperature",
+    ),
+    "SCALED_IMU2": (
+        "time_boot_ms",
+        "xacc",
+        "yacc",
+        "zacc",
+        "xgyro",
+        "ygyro",
+        "zgyro",
+        "temperature",
+    ),
+    "SCALED_IMU3": (
+        "time_boot_ms",
+        "xacc",
+        "yacc",
+        "zacc",
+        "xgyro",
+        "ygyro",
+        "zgyro",
+        "temperature",
+    ),
+    "HIGHRES_IMU": (
+        "time_usec",
+        "xacc",
+        "yacc",
+        "zacc",
+        "xgyro",
+        "ygyro",
+        "zgyro",
+        "temperature",
+        "id",
+    ),
     "ATTITUDE": ("time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed"),
     "AHRS": ("omegaIx", "omegaIy", "omegaIz"),
     "HEARTBEAT": ("type", "autopilot", "base_mode", "custom_mode", "system_status"),
@@ -101,13 +143,14 @@ def looks_like_tlog(head):
     head = bytes(head)
     for start in range(0, min(len(head) - 9, 512)):
         if head[start + 8] in (0xFE, 0xFD):
-            (ts,) = struct.unpack(">Q", head[start:start + 8])
+            (ts,) = struct.unpack(">Q", head[start : start + 8])
             if _TS_MIN <= ts <= _TS_MAX:
                 return True
     return False
 
 
 # -------------------------------------------------------------------------------------- framing
+
 
 @numba.njit(cache=True, nogil=True)
 def _x25(data, lo, hi, extra):
@@ -153,8 +196,11 @@ def _frame(data, pos):
         total = 8 + 10 + plen + 2 + (13 if (flags & 1) else 0)
         if pos + total > n:
             return 0, 0, 0, 0, 0
-        msgid = (np.int64(data[pos + 15]) | (np.int64(data[pos + 16]) << 8)
-                 | (np.int64(data[pos + 17]) << 16))
+        msgid = (
+            np.int64(data[pos + 15])
+            | (np.int64(data[pos + 16]) << 8)
+            | (np.int64(data[pos + 17]) << 16)
+        )
         return total, 10, plen, msgid, flags
     return 0, 0, 0, 0, 0
 
@@ -168,7 +214,7 @@ def _check(data, pos, hlen, plen, msgid, flags, crc_ids, crc_vals):
     k = np.searchsorted(crc_ids, msgid)
     if k >= crc_ids.shape[0] or crc_ids[k] != msgid:
         return 2
-    start = pos + 9                      # checksum covers header after the magic, and payload
+    start = pos + 9  # checksum covers header after the magic, and payload
     end = pos + 8 + hlen + plen
     crc = _x25(data, start, end, crc_vals[k])
     got = np.int64(data[end]) | (np.int64(data[end + 1]) << 8)
@@ -180,7 +226,7 @@ def _scan(data, crc_ids, crc_vals):
     """Walk the tlog. Returns per packet (timestamp position, msgid, status, header length,
     payload length) and the number of skipped bytes."""
     n = data.shape[0]
-    cap = n // 16 + 1   # the smallest packet with its timestamp is 16 bytes
+    cap = n // 16 + 1  # the smallest packet with its timestamp is 16 bytes
     pos_out = np.empty(cap, np.int64)
     id_out = np.empty(cap, np.int64)
     st_out = np.empty(cap, np.uint8)
@@ -199,7 +245,7 @@ def _scan(data, crc_ids, crc_vals):
             status = _check(data, pos, hlen, plen, msgid, flags, crc_ids, crc_vals)
             ts = np.int64(_timestamp(data, pos))
             if last_ts >= 0:
-                plausible = abs(ts - last_ts) <= 259200000000        # 3 days, in us
+                plausible = abs(ts - last_ts) <= 259200000000  # 3 days, in us
             else:
                 plausible = 946684800000000 <= ts <= 4102444800000000  # years 2000-2100
             if status == 1 or status == 3:
@@ -238,8 +284,14 @@ def _scan(data, crc_ids, crc_vals):
         resyncing = True
         pos += 1
     skipped += n - pos
-    return (pos_out[:count].copy(), id_out[:count].copy(), st_out[:count].copy(),
-            hl_out[:count].copy(), pl_out[:count].copy(), skipped)
+    return (
+        pos_out[:count].copy(),
+        id_out[:count].copy(),
+        st_out[:count].copy(),
+        hl_out[:count].copy(),
+        pl_out[:count].copy(),
+        skipped,
+    )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -264,11 +316,22 @@ def _timestamps(data, positions):
 
 # ------------------------------------------------------------------------------------ decoding
 
-_STRUCT_TO_NUMPY = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4",
-                    "q": "<i8", "Q": "<u8", "f": "<f4", "d": "<f8", "c": "S1"}
+_STRUCT_TO_NUMPY = {
+    "b": "i1",
+    "B": "u1",
+    "h": "<i2",
+    "H": "<u2",
+    "i": "<i4",
+    "I": "<u4",
+    "q": "<i8",
+    "Q": "<u8",
+    "f": "<f4",
+    "d": "<f8",
+    "c": "S1",
+}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _wire_dtype(cls):
     """Packed numpy dtype of a pymavlink message class's payload, fields in wire order."""
     items = re.findall(r"(\d*)([a-zA-Z])", cls.unpacker.format.lstrip("<"))
@@ -302,7 +365,7 @@ def _dialect():
     return importlib.import_module(f"pymavlink.dialects.v20.{mavutil.current_dialect}")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _crc_tables(mav):
     ids = np.array(sorted(mav.mavlink_map), dtype=np.int64)
     vals = np.array([mav.mavlink_map[i].crc_extra for i in ids], dtype=np.int64)
@@ -361,7 +424,7 @@ def read_tlog_data(data, path="<bytes>", *, progress=None):
             counts[cls.msgname if hasattr(cls, "msgname") else cls.name] = int(c)
     unknown = status == _UNKNOWN
     for mid, c in zip(*np.unique(ids[unknown], return_counts=True)):
-        counts[f"UNKNOWN_{int(mid)}"] = int(c)   # pymavlink's name for them
+        counts[f"UNKNOWN_{int(mid)}"] = int(c)  # pymavlink's name for them
     # the first packet pymavlink would return that is not BAD_DATA (unknown types included),
     # with a receive time in the years 2000-2100 when one has it (a zeroed time is no origin)
     kept = pos[(status == _OK) | (status == _UNKNOWN)]
@@ -388,9 +451,11 @@ def read_tlog_data(data, path="<bytes>", *, progress=None):
                 params[pid.split(b"\x00", 1)[0].decode("ascii", errors="replace")] = float(val)
             continue
         sys_comp = pos[sel] + 8 + np.where(hlen[sel] == 6, 3, 5)
-        out = np.zeros(len(rows), dtype=[("_t", np.float64), ("_sysid", np.int64),
-                                         ("_compid", np.int64)]
-                       + [(f, np.float64) for f in fields])
+        out = np.zeros(
+            len(rows),
+            dtype=[("_t", np.float64), ("_sysid", np.int64), ("_compid", np.int64)]
+            + [(f, np.float64) for f in fields],
+        )
         out["_t"] = t
         out["_sysid"] = data[sys_comp]
         out["_compid"] = data[sys_comp + 1]

@@ -28,14 +28,23 @@ __all__ = ["ULOG_MAGIC", "ULogFile", "decode_ulog", "looks_like_ulog", "rewrite_
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 
 #: Topics driftkf reads (pyulog decodes only these: the rest of a log is skipped unparsed).
-TOPICS = ("sensor_combined", "sensor_gyro", "sensor_accel", "vehicle_attitude",
-          "estimator_sensor_bias", "estimator_states", "estimator_status", "vehicle_status",
-          "actuator_armed", "vehicle_land_detected")
+TOPICS = (
+    "sensor_combined",
+    "sensor_gyro",
+    "sensor_accel",
+    "vehicle_attitude",
+    "estimator_sensor_bias",
+    "estimator_states",
+    "estimator_status",
+    "vehicle_status",
+    "actuator_armed",
+    "vehicle_land_detected",
+)
 
 
 def looks_like_ulog(head: bytes) -> bool:
     """True when ``head`` (the file's first bytes) starts with the ULog magic."""
-    return head[:len(ULOG_MAGIC)] == ULOG_MAGIC
+    return head[: len(ULOG_MAGIC)] == ULOG_MAGIC
 
 
 @dataclass
@@ -139,9 +148,15 @@ def decode_ulog(path, topics=TOPICS) -> ULogFile:
         warnings.append(f"{len(dropouts)} logger dropout(s), {lost:.0f} ms of data lost")
     if ulog.file_corruption:
         warnings.append("corrupt data skipped (pyulog resynchronised past it)")
-    return ULogFile(path=path, arrays=arrays, params=_final_params(ulog), dropouts=dropouts,
-                    info=dict(ulog.msg_info_dict), corrupt=bool(ulog.file_corruption),
-                    warnings=warnings)
+    return ULogFile(
+        path=path,
+        arrays=arrays,
+        params=_final_params(ulog),
+        dropouts=dropouts,
+        info=dict(ulog.msg_info_dict),
+        corrupt=bool(ulog.file_corruption),
+        warnings=warnings,
+    )
 
 
 def rewrite_ulog(src, dst, replacements: dict) -> dict:
@@ -177,8 +192,9 @@ def rewrite_ulog(src, dst, replacements: dict) -> dict:
         old = d.data[fname]
         values = np.asarray(values, np.float64)
         if values.shape != old.shape:
-            raise LogError(f"{topic}[{multi_id}].{fname}: {values.size} values for "
-                           f"{old.size} messages")
+            raise LogError(
+                f"{topic}[{multi_id}].{fname}: {values.size} values for {old.size} messages"
+            )
         new = values.astype(old.dtype)
         d.data[fname] = new
         stored[(topic, multi_id, fname)] = new.astype(np.float64)

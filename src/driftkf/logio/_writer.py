@@ -19,7 +19,6 @@ References
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from .._errors import InputError
@@ -32,9 +31,25 @@ DATAFLASH_HEAD = b"\xa3\x95"
 
 # Format character -> numpy dtype (ArduPilot's LogStructure.h table).
 _FORMAT_DTYPES = {
-    "b": "<i1", "B": "<u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4",
-    "f": "<f4", "d": "<f8", "n": "S4", "N": "S16", "Z": "S64", "c": "<i2", "C": "<u2",
-    "e": "<i4", "E": "<u4", "L": "<i4", "M": "<u1", "q": "<i8", "Q": "<u8",
+    "b": "<i1",
+    "B": "<u1",
+    "h": "<i2",
+    "H": "<u2",
+    "i": "<i4",
+    "I": "<u4",
+    "f": "<f4",
+    "d": "<f8",
+    "n": "S4",
+    "N": "S16",
+    "Z": "S64",
+    "c": "<i2",
+    "C": "<u2",
+    "e": "<i4",
+    "E": "<u4",
+    "L": "<i4",
+    "M": "<u1",
+    "q": "<i8",
+    "Q": "<u8",
 }
 
 # (type id, name, format, columns, unit ids, multiplier ids); ids as ArduPilot uses them.
@@ -43,14 +58,34 @@ _UNIT = (177, "UNIT", "QbZ", "TimeUS,Id,Label", None, None)
 _FMTU = (178, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds", None, None)
 _MULT = (179, "MULT", "Qbd", "TimeUS,Id,Mult", None, None)
 _PARM = (64, "PARM", "QNff", "TimeUS,Name,Value,Default", None, None)
-_IMU = (163, "IMU", "QBffffffIIfBBHH",
-        "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
-        "s#EEEooo--O--zz", "F-000000-----00")
-_ATT = (72, "ATT", "QffffffB", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,AEKF",
-        "sddddhh-", "F000000-")
+_IMU = (
+    163,
+    "IMU",
+    "QBffffffIIfBBHH",
+    "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
+    "s#EEEooo--O--zz",
+    "F-000000-----00",
+)
+_ATT = (
+    72,
+    "ATT",
+    "QffffffB",
+    "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,AEKF",
+    "sddddhh-",
+    "F000000-",
+)
 
-_UNITS = [("-", ""), ("#", "instance"), ("E", "rad/s"), ("o", "m/s/s"), ("O", "degC"),
-          ("z", "Hz"), ("s", "s"), ("d", "deg"), ("h", "degheading")]
+_UNITS = [
+    ("-", ""),
+    ("#", "instance"),
+    ("E", "rad/s"),
+    ("o", "m/s/s"),
+    ("O", "degC"),
+    ("z", "Hz"),
+    ("s", "s"),
+    ("d", "deg"),
+    ("h", "degheading"),
+]
 _MULTS = [("-", 0.0), ("0", 1.0), ("F", 1e-6)]
 
 
@@ -91,8 +126,10 @@ def _check_imu(k, imu, n_expected=None):
     except KeyError as exc:
         raise InputError(f"IMU {k} needs 't', 'gyro' and 'accel'; missing {exc}") from None
     if t.ndim != 1 or gyro.shape != (t.size, 3) or accel.shape != (t.size, 3):
-        raise InputError(f"IMU {k}: t must be (n,), gyro and accel (n, 3); got "
-                         f"{t.shape}, {gyro.shape}, {accel.shape}")
+        raise InputError(
+            f"IMU {k}: t must be (n,), gyro and accel (n, 3); got "
+            f"{t.shape}, {gyro.shape}, {accel.shape}"
+        )
     if t.size and (not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0) or t[0] < 0):
         raise InputError(f"IMU {k}: times must be finite, non-negative and non-decreasing")
     return t, gyro, accel
@@ -194,10 +231,9 @@ def write_dataflash(path, imus, *, attitude=None, params=None, force=False):
         streams.append(rec)
 
     head_bytes = b"".join(r.tobytes() for r in head)
-    with atomic_path(path, force=force) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(head_bytes)
-            size = len(head_bytes) + _write_interleaved(fh, streams)
+    with atomic_path(path, force=force) as tmp, open(tmp, "wb") as fh:
+        fh.write(head_bytes)
+        size = len(head_bytes) + _write_interleaved(fh, streams)
     return size
 
 
@@ -240,12 +276,12 @@ def _write_interleaved(fh, streams):
     written, prev = 0, 0
     for j, p in zip(order, pos):
         if p > prev:
-            fh.write(memoryview(raw[prev * size:p * size]))
+            fh.write(memoryview(raw[prev * size : p * size]))
             written += (p - prev) * size
             prev = int(p)
         fh.write(rows[j])
         written += len(rows[j])
     if prev < base.size:
-        fh.write(memoryview(raw[prev * size:]))
+        fh.write(memoryview(raw[prev * size :]))
         written += (base.size - prev) * size
     return written

@@ -8,7 +8,7 @@ from .._errors import ModelError
 from ._ar_ols import _check, ar_ols, ar_ols_sigma2_path
 from ._ar_result import information_criterion
 from ._burg import ar_burg, burg_path
-from ._yule_walker import autocovariance, ar_yule_walker, levinson_durbin
+from ._yule_walker import ar_yule_walker, autocovariance, levinson_durbin
 
 __all__ = ["fit_ar", "select_ar_order", "AR_METHODS"]
 

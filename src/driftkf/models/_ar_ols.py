@@ -19,8 +19,10 @@ def _check(x, order):
         raise ModelError(f"AR order must be a non-negative integer, got {order!r}")
     order = int(order)
     if x.size < 2 * order + 2:
-        raise ModelError(f"series of {x.size} samples is too short for an AR({order}) "
-                         f"(needs at least {2 * order + 2})")
+        raise ModelError(
+            f"series of {x.size} samples is too short for an AR({order}) "
+            f"(needs at least {2 * order + 2})"
+        )
     if not np.all(np.isfinite(x)):
         raise ModelError("AR estimation needs finite values (NaN/inf found)")
     return x, order
@@ -41,8 +43,8 @@ def lagged_gram(x, order):
     for i, a in enumerate(lags):
         for j, b in enumerate(lags[: i + 1]):
             k, hi = abs(a - b), max(a, b)
-            head = x[: order - hi] @ x[k: k + order - hi]           # s < order - hi
-            tail = x[n - hi: n - k] @ x[n - hi + k: n]               # s > n - 1 - hi
+            head = x[: order - hi] @ x[k : k + order - hi]  # s < order - hi
+            tail = x[n - hi : n - k] @ x[n - hi + k : n]  # s > n - 1 - hi
             G[i, j] = G[j, i] = full[k] - head - tail
     return G
 
@@ -52,14 +54,14 @@ def lagged_matvec(x, order, params):
     n = x.size
     out = np.zeros(n - order)
     for i in range(order):
-        out += params[i] * x[order - 1 - i: n - 1 - i]
+        out += params[i] * x[order - 1 - i : n - 1 - i]
     return out
 
 
 def lagged_rmatvec(x, order, r):
     """``X' r`` for the lag regressors of :func:`lagged_matvec`."""
     n = x.size
-    return np.array([x[order - 1 - i: n - 1 - i] @ r for i in range(order)])
+    return np.array([x[order - 1 - i : n - 1 - i] @ r for i in range(order)])
 
 
 def _solve_gram(G, refine=None):
@@ -76,8 +78,10 @@ def _solve_gram(G, refine=None):
             raise np.linalg.LinAlgError
         c = scipy.linalg.cho_factor(XtX)
     except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
-        raise ModelError(f"lag matrix of AR({XtX.shape[0]}) is (nearly) rank deficient: "
-                         "the series is too regular for this order") from None
+        raise ModelError(
+            f"lag matrix of AR({XtX.shape[0]}) is (nearly) rank deficient: "
+            "the series is too regular for this order"
+        ) from None
     params = scipy.linalg.cho_solve(c, Xty)
     if refine is not None:
         params = params + scipy.linalg.cho_solve(c, refine(params))
@@ -121,7 +125,9 @@ def ar_ols(x, order, *, demean=True):
         sigma2 = float(target @ target / nobs)
         return ARResult(np.empty(0), sigma2, np.empty(0), nobs, mean, "ols")
     G = lagged_gram(xc, order)
-    params, g_inv = _solve_gram(G, lambda b: lagged_rmatvec(xc, order, target - lagged_matvec(xc, order, b)))
+    params, g_inv = _solve_gram(
+        G, lambda b: lagged_rmatvec(xc, order, target - lagged_matvec(xc, order, b))
+    )
     resid = target - lagged_matvec(xc, order, params)
     sigma2 = float(resid @ resid / nobs)
     return ARResult(params, sigma2, np.sqrt(np.diag(g_inv) * sigma2), nobs, mean, "ols")
@@ -151,8 +157,10 @@ def ar_ols_sigma2_path(x, max_order, *, demean=True):
         if not np.all(np.isfinite(R)):
             raise np.linalg.LinAlgError
     except np.linalg.LinAlgError:
-        raise ModelError(f"lag matrix of AR({max_order}) is rank deficient: the series is too "
-                         "regular for this order") from None
+        raise ModelError(
+            f"lag matrix of AR({max_order}) is rank deficient: the series is too "
+            "regular for this order"
+        ) from None
     last = R[:, -1] ** 2
     ssr = np.cumsum(last[::-1])[::-1][: max_order + 1]  # ssr[p] = sum_{i>=p} R[i,-1]^2
     return ssr / nobs, nobs

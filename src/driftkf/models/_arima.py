@@ -24,11 +24,17 @@ from ._arma_ss import arima_state, arima_state_space, arma_residuals
 from ._base import DriftModel, register_model
 from ._unitroot import adf_test, kpss_test, ljung_box
 
-__all__ = ["ARIMADrift", "LevelsAR", "levels_from_differences", "differences_from_levels",
-           "select_differencing"]
+__all__ = [
+    "ARIMADrift",
+    "LevelsAR",
+    "levels_from_differences",
+    "differences_from_levels",
+    "select_differencing",
+]
 
 
 # ---- conversions between the differences form and the levels (eq. 4) form -----------------
+
 
 @dataclass(frozen=True)
 class LevelsAR:
@@ -81,7 +87,7 @@ def levels_from_differences(ar, mean, d=1, *, defects=None, ma=()):
     LevelsAR
     """
     ar = np.asarray(ar, dtype=np.float64).reshape(-1)
-    poly = np.r_[1.0, -ar]               # phi(B), ascending powers of B
+    poly = np.r_[1.0, -ar]  # phi(B), ascending powers of B
     defects = np.zeros(d) if defects is None else np.asarray(defects, dtype=np.float64)
     for j in range(d):
         poly = np.convolve(poly, [1.0, -1.0])
@@ -128,8 +134,10 @@ def differences_from_levels(coefs, intercept, d=1, *, tol=1e-3):
     for j in range(d):
         value_at_one = poly.sum()
         if abs(value_at_one) > tol:
-            raise ModelError(f"the levels AR polynomial has no unit root: A(1) = {value_at_one:.3g} "
-                             f"(coefficients sum to {1 - value_at_one:.6g}, not 1)")
+            raise ModelError(
+                f"the levels AR polynomial has no unit root: A(1) = {value_at_one:.3g} "
+                f"(coefficients sum to {1 - value_at_one:.6g}, not 1)"
+            )
         quotient = np.cumsum(poly)[:-1]  # (1 - B) q(B) = poly - A(1) B^P
         defects[j] = value_at_one
         poly = quotient
@@ -141,6 +149,7 @@ def differences_from_levels(coefs, intercept, d=1, *, tol=1e-3):
 
 
 # ---- choice of d ------------------------------------------------------------------------
+
 
 def _adf_lags(n, max_lag):
     """Schwert's rule ``12 (n/100)^(1/4)``, capped (ADF cost grows with the lag count)."""
@@ -173,19 +182,31 @@ def select_differencing(y, *, max_d=2, alpha=0.05, max_lag=20):
         if d:
             x = np.diff(x)
         if x.size < 20 or np.ptp(x) == 0.0:
-            raise ModelError(f"too few or constant values ({x.size}) to test stationarity at d = {d}")
+            raise ModelError(
+                f"too few or constant values ({x.size}) to test stationarity at d = {d}"
+            )
         lags = _adf_lags(x.size, max_lag)
         adf_stat, adf_p = adf_test(x, lags)
         kpss_stat, kpss_p, _ = kpss_test(x)
         stationary = bool(adf_p < alpha and kpss_p >= alpha)
-        tests.append({"d": d, "adf_stat": adf_stat, "adf_pvalue": adf_p, "adf_lags": int(lags),
-                      "kpss_stat": kpss_stat, "kpss_pvalue": kpss_p, "stationary": stationary})
+        tests.append(
+            {
+                "d": d,
+                "adf_stat": adf_stat,
+                "adf_pvalue": adf_p,
+                "adf_lags": int(lags),
+                "kpss_stat": kpss_stat,
+                "kpss_pvalue": kpss_p,
+                "stationary": stationary,
+            }
+        )
         if stationary:
             return d, tests
     return max_d, tests
 
 
 # ---- the model ----------------------------------------------------------------------------
+
 
 def _check_order(order):
     if isinstance(order, str):
@@ -195,7 +216,9 @@ def _check_order(order):
     try:
         p, d, q = (int(v) for v in order)
     except (TypeError, ValueError):
-        raise ModelError(f"order must be 'auto' or three integers (p, d, q), got {order!r}") from None
+        raise ModelError(
+            f"order must be 'auto' or three integers (p, d, q), got {order!r}"
+        ) from None
     if list(order) != [p, d, q] or min(p, d, q) < 0:
         raise ModelError(f"order (p, d, q) must be non-negative integers, got {order!r}")
     if d > 2:
@@ -242,8 +265,9 @@ class ARIMADrift(DriftModel):
     kind = "arima"
     min_samples = 8
 
-    def __init__(self, order="auto", max_ar=20, criterion="aic", method="ols", max_d=2,
-                 alpha=0.05, average=1):
+    def __init__(
+        self, order="auto", max_ar=20, criterion="aic", method="ols", max_d=2, alpha=0.05, average=1
+    ):
         self.order = order
         self.max_ar = max_ar
         self.criterion = criterion
@@ -262,7 +286,9 @@ class ARIMADrift(DriftModel):
     # ---- fitting --------------------------------------------------------------------------
     def _check_params(self):
         if self.method not in AR_METHODS:
-            raise ModelError(f"unknown AR method {self.method!r}; use one of {', '.join(AR_METHODS)}")
+            raise ModelError(
+                f"unknown AR method {self.method!r}; use one of {', '.join(AR_METHODS)}"
+            )
         if self.criterion not in ("aic", "bic"):
             raise ModelError(f"criterion must be 'aic' or 'bic', got {self.criterion!r}")
         if isinstance(self.max_ar, bool) or int(self.max_ar) != self.max_ar or self.max_ar < 0:
@@ -272,22 +298,26 @@ class ARIMADrift(DriftModel):
     def _fit(self, y):
         fixed = self._check_params()
         if fixed is None:
-            d, self.d_tests_ = select_differencing(y, max_d=int(self.max_d), alpha=self.alpha,
-                                                   max_lag=max(int(self.max_ar), 1))
+            d, self.d_tests_ = select_differencing(
+                y, max_d=int(self.max_d), alpha=self.alpha, max_lag=max(int(self.max_ar), 1)
+            )
         else:
             d, self.d_tests_ = fixed[1], []
         z = np.diff(y, n=d) if d else y
         if np.ptp(z) == 0.0:
-            raise ModelError(f"the {d}-times differenced series is constant (a pure ramp?): "
-                             "no random drift to model")
+            raise ModelError(
+                f"the {d}-times differenced series is constant (a pure ramp?): "
+                "no random drift to model"
+            )
         mu = float(z.mean())
         w = z - mu
         if fixed is None:
             max_p = min(int(self.max_ar), (w.size - 2) // 3)
             if max_p < 1:
                 raise ModelError(f"series of {y.size} steps is too short to choose an AR order")
-            p, table = select_ar_order(w, max_p, criterion=self.criterion, method=self.method,
-                                       demean=False)
+            p, table = select_ar_order(
+                w, max_p, criterion=self.criterion, method=self.method, demean=False
+            )
             q = 0
             self.criterion_table_ = table
         else:
@@ -295,7 +325,9 @@ class ARIMADrift(DriftModel):
             self.criterion_table_ = np.empty(0)
             need = d + 2 * (p + q) + 2
             if y.size < need:
-                raise ModelError(f"ARIMA{(p, d, q)} needs at least {need} steps to fit; got {y.size}")
+                raise ModelError(
+                    f"ARIMA{(p, d, q)} needs at least {need} steps to fit; got {y.size}"
+                )
         if q == 0:
             res = fit_ar(w, p, method=self.method, demean=False)
             ar, ma, sigma2, bse = res.params, np.empty(0), res.sigma2, res.bse
@@ -311,10 +343,10 @@ class ARIMADrift(DriftModel):
         self.bse_ = np.asarray(bse, dtype=float)
         e = arma_residuals(w, self.ar_, self.ma_)
         r = self._r
-        self.y_tail_ = y[-(r + d):].copy()
+        self.y_tail_ = y[-(r + d) :].copy()
         self.e_tail_ = e[-r:].copy()
         self.variance_scale_ = float(np.var(y))
-        self.adequacy_ = self._adequacy(e[max(p, q):])
+        self.adequacy_ = self._adequacy(e[max(p, q) :])
 
     def _fit_arma_statsmodels(self, w, p, q):
         from statsmodels.tsa.statespace.sarimax import SARIMAX
@@ -331,7 +363,7 @@ class ARIMADrift(DriftModel):
         k = p + q + 1
         self.aic_, self.bic_, self.nobs_ = -2 * llf + 2 * k, -2 * llf + math.log(nobs) * k, nobs
         bse = np.asarray(res.bse)[: p + q]
-        return res.arparams, res.maparams, float(res.params[-1]) * scale ** 2, bse
+        return res.arparams, res.maparams, float(res.params[-1]) * scale**2, bse
 
     @property
     def _r(self):
@@ -349,8 +381,13 @@ class ARIMADrift(DriftModel):
             out["ljung_box"] = {"lags": lags, "stat": stat, "pvalue": pvalue}
             out["ljung_box"]["white"] = bool(out["ljung_box"]["pvalue"] >= self.alpha)
         jb, jb_p, skew, kurt = jarque_bera(resid)
-        out["jarque_bera"] = {"stat": float(jb), "pvalue": float(jb_p), "skew": float(skew),
-                              "kurtosis": float(kurt), "normal": bool(jb_p >= self.alpha)}
+        out["jarque_bera"] = {
+            "stat": float(jb),
+            "pvalue": float(jb_p),
+            "skew": float(skew),
+            "kurtosis": float(kurt),
+            "normal": bool(jb_p >= self.alpha),
+        }
         ar_roots = np.roots(np.r_[-self.ar_[::-1], 1.0]) if p else np.empty(0)
         ma_roots = np.roots(np.r_[self.ma_[::-1], 1.0]) if q else np.empty(0)
         out["min_ar_root_modulus"] = float(np.abs(ar_roots).min()) if p else math.inf
@@ -372,9 +409,9 @@ class ARIMADrift(DriftModel):
         n0w, n0e = diffs[d].shape[1], e_tails.shape[1]
         for k in range(steps):
             t, te = n0w + k, n0e + k
-            val = w[:, t - p:t] @ self.ar_[::-1] if p else np.zeros(m)
+            val = w[:, t - p : t] @ self.ar_[::-1] if p else np.zeros(m)
             if q:
-                val = val + e[:, te - q:te] @ self.ma_[::-1]  # future innovations are 0
+                val = val + e[:, te - q : te] @ self.ma_[::-1]  # future innovations are 0
             w[:, t] = val
         out = w[:, n0w:] + self.mean_
         for j in range(d - 1, -1, -1):  # undo the differencing, innermost first
@@ -463,14 +500,16 @@ class ARIMADrift(DriftModel):
         r = self._r
         need = r + d
         if origins.size and (origins.min() < need - 1 or origins.max() >= y.size):
-            raise ModelError(f"forecast origins must leave {need} values of history "
-                             f"(index >= {need - 1}) and lie inside the series of {y.size}")
+            raise ModelError(
+                f"forecast origins must leave {need} values of history "
+                f"(index >= {need - 1}) and lie inside the series of {y.size}"
+            )
         if not np.all(np.isfinite(y[: origins.max() + 1])):
             raise InputError("forecast history has NaN/inf values")
         y_tails = sliding_window_view(y, need)[origins - need + 1]
         if q:
             z = np.diff(y[: origins.max() + 1], n=d) - self.mean_
-            e = arma_residuals(z, self.ar_, self.ma_)   # causal: e_t reads z up to t only
+            e = arma_residuals(z, self.ar_, self.ma_)  # causal: e_t reads z up to t only
             e_tails = sliding_window_view(np.r_[np.zeros(r), e], r)[origins - d + 1]
         else:
             e_tails = np.zeros((origins.size, r))
@@ -500,24 +539,43 @@ class ARIMADrift(DriftModel):
         self._check_fitted()
         _, d, _ = self.order_
         x0 = arima_state(self.y_tail_, self.ar_, self.ma_, d, self.mean_, self.e_tail_)
-        return arima_state_space(self.ar_, self.ma_, d, self.mean_, self.sigma2_, self.dt_,
-                                 x0=x0, variance_scale=self.variance_scale_)
+        return arima_state_space(
+            self.ar_,
+            self.ma_,
+            d,
+            self.mean_,
+            self.sigma2_,
+            self.dt_,
+            x0=x0,
+            variance_scale=self.variance_scale_,
+        )
 
     def summary(self):
         lines = [super().summary()]
         p, d, q = self.order_
-        how = ("auto: d by ADF/KPSS, p by " + self.criterion.upper()) if self.order == "auto" else "given"
+        how = (
+            ("auto: d by ADF/KPSS, p by " + self.criterion.upper())
+            if self.order == "auto"
+            else "given"
+        )
         lines.append(f"  ARIMA({p}, {d}, {q})  [{how}; estimator {self.fit_method_}]")
         if self.order == "auto" and p == int(self.max_ar):
-            lines.append(f"    (p = max_ar = {p}: the search limit; a larger max_ar may fit better)")
+            lines.append(
+                f"    (p = max_ar = {p}: the search limit; a larger max_ar may fit better)"
+            )
         for t in self.d_tests_:
-            lines.append(f"    d={t['d']}: ADF {t['adf_stat']:.3f} (p={t['adf_pvalue']:.3g}, "
-                         f"{t['adf_lags']} lags), KPSS {t['kpss_stat']:.3f} "
-                         f"(p={t['kpss_pvalue']:.3g}) -> {'stationary' if t['stationary'] else 'not stationary'}")
-        lines.append(f"  mean of the differences mu = {self.mean_:.6g} rad/s"
-                     + (" per step" if d else ""))
-        lines.append(f"  innovation variance sigma2 = {self.sigma2_:.6g} (rad/s)^2 "
-                     f"(sd {math.sqrt(self.sigma2_):.4g} rad/s)")
+            lines.append(
+                f"    d={t['d']}: ADF {t['adf_stat']:.3f} (p={t['adf_pvalue']:.3g}, "
+                f"{t['adf_lags']} lags), KPSS {t['kpss_stat']:.3f} "
+                f"(p={t['kpss_pvalue']:.3g}) -> {'stationary' if t['stationary'] else 'not stationary'}"
+            )
+        lines.append(
+            f"  mean of the differences mu = {self.mean_:.6g} rad/s" + (" per step" if d else "")
+        )
+        lines.append(
+            f"  innovation variance sigma2 = {self.sigma2_:.6g} (rad/s)^2 "
+            f"(sd {math.sqrt(self.sigma2_):.4g} rad/s)"
+        )
         lines.append(f"  AIC {self.aic_:.2f}  BIC {self.bic_:.2f}  nobs {self.nobs_}")
         names = [f"ar.L{i + 1}" for i in range(p)] + [f"ma.L{i + 1}" for i in range(q)]
         values = np.r_[self.ar_, self.ma_]
@@ -526,29 +584,51 @@ class ARIMADrift(DriftModel):
         a = self.adequacy_
         if "ljung_box" in a:
             lb = a["ljung_box"]
-            lines.append(f"  Ljung-Box Q({lb['lags']}) = {lb['stat']:.2f}, p = {lb['pvalue']:.3g}: "
-                         f"residuals {'white' if lb['white'] else 'NOT white'} at {a['alpha']}")
+            lines.append(
+                f"  Ljung-Box Q({lb['lags']}) = {lb['stat']:.2f}, p = {lb['pvalue']:.3g}: "
+                f"residuals {'white' if lb['white'] else 'NOT white'} at {a['alpha']}"
+            )
         jb = a["jarque_bera"]
-        lines.append(f"  Jarque-Bera = {jb['stat']:.2f}, p = {jb['pvalue']:.3g} (skew {jb['skew']:.3f}, "
-                     f"kurtosis {jb['kurtosis']:.3f}): residuals {'normal' if jb['normal'] else 'NOT normal'}")
-        lines.append(f"  AR roots: min |z| = {a['min_ar_root_modulus']:.4g} -> "
-                     f"{'stationary' if a['stationary'] else 'NOT stationary'}")
+        lines.append(
+            f"  Jarque-Bera = {jb['stat']:.2f}, p = {jb['pvalue']:.3g} (skew {jb['skew']:.3f}, "
+            f"kurtosis {jb['kurtosis']:.3f}): residuals {'normal' if jb['normal'] else 'NOT normal'}"
+        )
+        lines.append(
+            f"  AR roots: min |z| = {a['min_ar_root_modulus']:.4g} -> "
+            f"{'stationary' if a['stationary'] else 'NOT stationary'}"
+        )
         if q:
-            lines.append(f"  MA roots: min |z| = {a['min_ma_root_modulus']:.4g} -> "
-                         f"{'invertible' if a['invertible'] else 'NOT invertible'}")
+            lines.append(
+                f"  MA roots: min |z| = {a['min_ma_root_modulus']:.4g} -> "
+                f"{'invertible' if a['invertible'] else 'NOT invertible'}"
+            )
         lev = self.levels_ar()
-        lines.append(f"  levels form (eq. 4): AR({lev.coefs.size}) with intercept "
-                     f"{lev.intercept:.6g} rad/s; coefficients sum to {lev.coefs.sum():.6f}")
+        lines.append(
+            f"  levels form (eq. 4): AR({lev.coefs.size}) with intercept "
+            f"{lev.intercept:.6g} rad/s; coefficients sum to {lev.coefs.sum():.6f}"
+        )
         return "\n".join(lines)
 
     # ---- persistence ---------------------------------------------------------------------------
     def _fitted_state(self):
-        return {"order": list(self.order_), "d_tests": self.d_tests_, "mean": self.mean_,
-                "ar": self.ar_, "ma": self.ma_, "sigma2": self.sigma2_, "bse": self.bse_,
-                "aic": self.aic_, "bic": self.bic_, "nobs": self.nobs_,
-                "fit_method": self.fit_method_, "criterion_table": self.criterion_table_,
-                "y_tail": self.y_tail_, "e_tail": self.e_tail_,
-                "variance_scale": self.variance_scale_, "adequacy": self.adequacy_}
+        return {
+            "order": list(self.order_),
+            "d_tests": self.d_tests_,
+            "mean": self.mean_,
+            "ar": self.ar_,
+            "ma": self.ma_,
+            "sigma2": self.sigma2_,
+            "bse": self.bse_,
+            "aic": self.aic_,
+            "bic": self.bic_,
+            "nobs": self.nobs_,
+            "fit_method": self.fit_method_,
+            "criterion_table": self.criterion_table_,
+            "y_tail": self.y_tail_,
+            "e_tail": self.e_tail_,
+            "variance_scale": self.variance_scale_,
+            "adequacy": self.adequacy_,
+        }
 
     def _set_fitted_state(self, s):
         self.order_ = tuple(int(v) for v in s["order"])

@@ -24,8 +24,14 @@ import scipy.signal
 from .._errors import ModelError
 from ..statespace import StateSpace
 
-__all__ = ["DIFFUSE_FACTOR", "arma_harvey", "arma_state", "arma_residuals",
-           "arima_state_space", "arima_state"]
+__all__ = [
+    "DIFFUSE_FACTOR",
+    "arma_harvey",
+    "arma_state",
+    "arma_residuals",
+    "arima_state_space",
+    "arima_state",
+]
 
 #: Initial variance of the non-stationary (integrator) states, in units of the
 #: variance scale passed to :func:`arima_state_space` (the variance of the fit
@@ -52,7 +58,7 @@ def arma_harvey(ar, ma):
     T[np.arange(r - 1), np.arange(1, r)] = 1.0
     R = np.zeros(r)
     R[0] = 1.0
-    R[1: ma.size + 1] = ma
+    R[1 : ma.size + 1] = ma
     return T, R
 
 
@@ -75,11 +81,11 @@ def arma_state(w_tail, e_tail, ar, ma):
     w_tail = np.asarray(w_tail, dtype=np.float64)
     e_tail = np.asarray(e_tail, dtype=np.float64)
     phi = np.zeros(r + 1)
-    phi[1: ar.size + 1] = ar                 # phi[j] = phi_j
+    phi[1 : ar.size + 1] = ar  # phi[j] = phi_j
     theta = np.zeros(r)
     theta[0] = 1.0
-    theta[1: ma.size + 1] = ma               # theta[k] = theta_k, theta_0 = 1
-    w_lag = w_tail[..., ::-1]                # w_lag[..., j] = w_{t-j}
+    theta[1 : ma.size + 1] = ma  # theta[k] = theta_k, theta_0 = 1
+    w_lag = w_tail[..., ::-1]  # w_lag[..., j] = w_{t-j}
     e_lag = e_tail[..., ::-1]
     s = np.zeros(w_tail.shape[:-1] + (r,))
     s[..., 0] = w_lag[..., 0]
@@ -99,7 +105,9 @@ def arima_state(y_tail, ar, ma, d, mean, e_tail=None):
     r = max(ar.size, ma.size + 1)
     y_tail = np.asarray(y_tail, dtype=np.float64)
     if y_tail.shape[-1] < r + d:
-        raise ModelError(f"need the last {r + d} values for the ARIMA state, got {y_tail.shape[-1]}")
+        raise ModelError(
+            f"need the last {r + d} values for the ARIMA state, got {y_tail.shape[-1]}"
+        )
     diffs = [y_tail]
     for _ in range(d):
         diffs.append(np.diff(diffs[-1], axis=-1))
@@ -111,8 +119,19 @@ def arima_state(y_tail, ar, ma, d, mean, e_tail=None):
     return np.concatenate([np.stack(integrators, axis=-1) if d else s[..., :0], s], axis=-1)
 
 
-def arima_state_space(ar, ma, d, mean, sigma2, dt, *, x0=None, variance_scale=1.0,
-                      include_mean=None, nonstationary="raise"):
+def arima_state_space(
+    ar,
+    ma,
+    d,
+    mean,
+    sigma2,
+    dt,
+    *,
+    x0=None,
+    variance_scale=1.0,
+    include_mean=None,
+    nonstationary="raise",
+):
     """StateSpace of ARIMA(p, d, q) with mean ``mean`` of the d-th differences.
 
     Parameters
@@ -152,31 +171,33 @@ def arima_state_space(ar, ma, d, mean, sigma2, dt, *, x0=None, variance_scale=1.
     n = d + r + m
     F = np.zeros((n, n))
     F[:d, :d] = np.triu(np.ones((d, d)))
-    F[:d, d] = 1.0                       # each integrator adds w_t
-    F[d:d + r, d:d + r] = T
+    F[:d, d] = 1.0  # each integrator adds w_t
+    F[d : d + r, d : d + r] = T
     H = np.zeros(n)
     H[:d] = 1.0
     H[d] = 1.0
     Q = np.zeros((n, n))
-    Q[d:d + r, d:d + r] = sigma2 * np.outer(R, R)
+    Q[d : d + r, d : d + r] = sigma2 * np.outer(R, R)
     P0 = np.zeros((n, n))
     P0[:d, :d] = DIFFUSE_FACTOR * variance_scale * np.eye(d)
     if np.all(np.abs(np.linalg.eigvals(T)) < 1.0):
-        P0[d:d + r, d:d + r] = scipy.linalg.solve_discrete_lyapunov(T, sigma2 * np.outer(R, R))
+        P0[d : d + r, d : d + r] = scipy.linalg.solve_discrete_lyapunov(T, sigma2 * np.outer(R, R))
     elif nonstationary == "diffuse":
-        P0[d:d + r, d:d + r] = DIFFUSE_FACTOR * variance_scale * np.eye(r)
+        P0[d : d + r, d : d + r] = DIFFUSE_FACTOR * variance_scale * np.eye(r)
     else:
-        raise ModelError("the ARMA part is not stationary (an AR root on or inside the unit "
-                         "circle): no stationary initial covariance; difference once more")
+        raise ModelError(
+            "the ARMA part is not stationary (an AR root on or inside the unit "
+            "circle): no stationary initial covariance; difference once more"
+        )
     names = [("y" if j == 0 else f"diff{j}") + "[t-1]" for j in range(d)]
     names += ["w[t]"] + [f"arma{i}" for i in range(1, r)]
     state = np.zeros(n)
     if x0 is not None:
         state[: d + r] = np.asarray(x0, dtype=np.float64).reshape(d + r)
     if m:
-        F[:d, -1] = 1.0                  # the mean adds to the d-th difference
+        F[:d, -1] = 1.0  # the mean adds to the d-th difference
         F[-1, -1] = 1.0
-        H[-1] = 1.0                      # (1-B)^d y_t = mean + w_t
+        H[-1] = 1.0  # (1-B)^d y_t = mean + w_t
         state[-1] = mean
         names.append("mean")
     return StateSpace(F=F, Q=Q, H=H, x0=state, P0=P0, dt=dt, names=names)

@@ -21,8 +21,14 @@ from .._errors import InputError, ModelError, NotFittedError
 from .._units import to_rad_s
 from ..series import Series, block_average, check_fs, check_series
 
-__all__ = ["DriftModel", "register_model", "load_model", "model_from_dict",
-           "MODEL_FORMAT", "MODEL_FORMAT_VERSION"]
+__all__ = [
+    "DriftModel",
+    "register_model",
+    "load_model",
+    "model_from_dict",
+    "MODEL_FORMAT",
+    "MODEL_FORMAT_VERSION",
+]
 
 MODEL_FORMAT = "driftkf-model"
 MODEL_FORMAT_VERSION = 1
@@ -76,8 +82,11 @@ class DriftModel:
     @classmethod
     def _param_names(cls):
         sig = inspect.signature(cls.__init__)
-        return [p.name for p in sig.parameters.values()
-                if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+        return [
+            p.name
+            for p in sig.parameters.values()
+            if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+        ]
 
     def get_params(self, deep=True):
         """Hyper-parameters as a dict (the ``__init__`` arguments), as scikit-learn's.
@@ -97,8 +106,10 @@ class DriftModel:
         valid = self._param_names()
         for name, value in params.items():
             if name not in valid:
-                raise InputError(f"invalid parameter {name!r} for {type(self).__name__}; "
-                                 f"valid: {', '.join(valid)}")
+                raise InputError(
+                    f"invalid parameter {name!r} for {type(self).__name__}; "
+                    f"valid: {', '.join(valid)}"
+                )
             setattr(self, name, value)
         return self
 
@@ -139,7 +150,9 @@ class DriftModel:
         if y.size < self.min_samples:
             raise ModelError(
                 f"{type(self).__name__} needs at least {self.min_samples} samples at its step "
-                f"to fit; got {y.size}" + (f" (after averaging over {average})" if average != 1 else ""))
+                f"to fit; got {y.size}"
+                + (f" (after averaging over {average})" if average != 1 else "")
+            )
         check_series(y, name="fit series")
         self.fs_in_ = fs
         self.dt_ = average / fs
@@ -179,9 +192,11 @@ class DriftModel:
     def summary(self):
         """Readable multi-line description of the fitted model."""
         self._check_fitted()
-        lines = [f"{type(self).__name__}  ({self.kind})",
-                 f"  step dt = {self.dt_:g} s  (average {getattr(self, 'average', 1)} samples"
-                 f" at {self.fs_in_:g} Hz), fitted on {self.n_fit_} steps"]
+        lines = [
+            f"{type(self).__name__}  ({self.kind})",
+            f"  step dt = {self.dt_:g} s  (average {getattr(self, 'average', 1)} samples"
+            f" at {self.fs_in_:g} Hz), fitted on {self.n_fit_} steps",
+        ]
         return "\n".join(lines)
 
     # ---- persistence ----------------------------------------------------------------------
@@ -201,8 +216,12 @@ class DriftModel:
 
     def to_dict(self):
         """Versioned JSON-ready description: hyper-parameters and learned values."""
-        d = {"format": MODEL_FORMAT, "version": MODEL_FORMAT_VERSION, "kind": self.kind,
-             "params": _jsonable(self.get_params())}
+        d = {
+            "format": MODEL_FORMAT,
+            "version": MODEL_FORMAT_VERSION,
+            "kind": self.kind,
+            "params": _jsonable(self.get_params()),
+        }
         if hasattr(self, "dt_"):
             fitted = {"dt": self.dt_, "fs_in": self.fs_in_, "n_fit": self.n_fit_}
             fitted.update(self._fitted_state())
@@ -212,6 +231,7 @@ class DriftModel:
     def save(self, path, *, force=False):
         """Write :meth:`to_dict` as JSON to ``path`` (atomically; refuses to overwrite)."""
         from .._output import atomic_write_text
+
         atomic_write_text(path, json.dumps(self.to_dict(), indent=2) + "\n", force=force)
 
     @classmethod
@@ -238,8 +258,10 @@ def model_from_dict(d):
         raise InputError("not a driftkf model description (missing format: driftkf-model)")
     version = d.get("version")
     if not isinstance(version, int) or version > MODEL_FORMAT_VERSION:
-        raise InputError(f"model format version {version!r} is not supported "
-                         f"(this driftkf reads up to {MODEL_FORMAT_VERSION})")
+        raise InputError(
+            f"model format version {version!r} is not supported "
+            f"(this driftkf reads up to {MODEL_FORMAT_VERSION})"
+        )
     kind = d.get("kind")
     if kind not in _REGISTRY:
         raise InputError(f"unknown model kind {kind!r}; known: {', '.join(sorted(_REGISTRY))}")

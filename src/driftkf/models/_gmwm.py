@@ -68,13 +68,36 @@ from .._errors import InputError, ModelError
 from .._units import to_rad_s
 from ..allan import WaveletVariance, wavelet_variance
 from ..series import check_series
-from ._guards import (DRIFT_MIN_TAU_S, drift_free_warning, fold_fast_terms, is_drift_free,
-                      white_noise_floor, wv_adequacy)
-from ._noise import (GaussMarkov, NoiseSum, QuantizationNoise, RandomWalk, RateRamp, WhiteNoise,
-                     normalise_components)
+from ._guards import (
+    DRIFT_MIN_TAU_S,
+    drift_free_warning,
+    fold_fast_terms,
+    is_drift_free,
+    white_noise_floor,
+    wv_adequacy,
+)
+from ._noise import (
+    GaussMarkov,
+    NoiseSum,
+    QuantizationNoise,
+    RandomWalk,
+    RateRamp,
+    WhiteNoise,
+    normalise_components,
+)
 
-__all__ = ["GMWMResult", "fit_gmwm", "fit_gmwm_wv", "select_gmwm", "haar_wv_white", "haar_wv_random_walk",
-           "haar_wv_ar1", "haar_wv_drift", "haar_wv_quantization", "DEFAULT_CANDIDATES"]
+__all__ = [
+    "GMWMResult",
+    "fit_gmwm",
+    "fit_gmwm_wv",
+    "select_gmwm",
+    "haar_wv_white",
+    "haar_wv_random_walk",
+    "haar_wv_ar1",
+    "haar_wv_drift",
+    "haar_wv_quantization",
+    "DEFAULT_CANDIDATES",
+]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -144,8 +167,10 @@ def _weight_moment_polys():
         for j in range(s_ + 1):
             c = Fraction(comb(s_ + 1, j)) * bern[j] / (s_ + 1)
             p = s_ + 1 - j  # (a m + b)^p
-            poly = [Fraction(comb(p, i)) * Fraction(a_) ** i * Fraction(b_) ** (p - i)
-                    for i in range(p + 1)]
+            poly = [
+                Fraction(comb(p, i)) * Fraction(a_) ** i * Fraction(b_) ** (p - i)
+                for i in range(p + 1)
+            ]
             out = padd(out, pscale(poly, c))
         return out
 
@@ -161,7 +186,7 @@ def _weight_moment_polys():
     width = max(len(rw) for rw in rows)
     C = np.zeros((len(rows), width))
     for i, rw in enumerate(rows):
-        C[i, :len(rw)] = rw
+        C[i, : len(rw)] = rw
     _MOMENT_POLYS.append(C)
     return C
 
@@ -203,7 +228,7 @@ def haar_wv_ar1(phi, sigma2, tau):
         one_m_phim = -np.expm1(-m * ell)
     else:
         ell = np.inf
-        one_m_phim = 1.0 - phi ** m
+        one_m_phim = 1.0 - phi**m
     var_sum = g0 * (m * (1.0 + phi) / d - 2.0 * phi * one_m_phim / (d * d))
     cov_adj = g0 * phi * one_m_phim * one_m_phim / (d * d)
     out = (var_sum - cov_adj) / (2.0 * m * m)
@@ -288,14 +313,25 @@ class GMWMResult:
         return np.abs(self.theo / self.wv.variance - 1.0)
 
     def summary_dict(self):
-        return {"components": list(self.components), "params": self.params,
-                "objective": self.objective, "n_params": self.n_params,
-                "criterion_gmwm_bic": self.criterion(), "n_scales": int(self.wv.levels.size),
-                "robust": self.wv.robust, "eff": self.wv.eff, "dropped": list(self.dropped),
-                "scales_s": self.wv.scales.tolist(), "wv_empirical": self.wv.variance.tolist(),
-                "wv_model": self.theo.tolist(), "se": self.se, "warnings": list(self.warnings),
-                "adequacy": self.adequacy, "white_floor": self.white_floor,
-                "drift_free": self.drift_free}
+        return {
+            "components": list(self.components),
+            "params": self.params,
+            "objective": self.objective,
+            "n_params": self.n_params,
+            "criterion_gmwm_bic": self.criterion(),
+            "n_scales": int(self.wv.levels.size),
+            "robust": self.wv.robust,
+            "eff": self.wv.eff,
+            "dropped": list(self.dropped),
+            "scales_s": self.wv.scales.tolist(),
+            "wv_empirical": self.wv.variance.tolist(),
+            "wv_model": self.theo.tolist(),
+            "se": self.se,
+            "warnings": list(self.warnings),
+            "adequacy": self.adequacy,
+            "white_floor": self.white_floor,
+            "drift_free": self.drift_free,
+        }
 
 
 # ----------------------------------------------------------------------------------------------
@@ -366,8 +402,21 @@ def _phi_from_logT(u):
     return np.exp(-np.exp(-np.asarray(u, dtype=np.float64)))
 
 
-def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=None,
-             demean=True, n_starts=3, quant_step=None, guards=True, min_scale_s=None):
+def fit_gmwm(
+    y,
+    fs,
+    components,
+    *,
+    units="rad/s",
+    robust=False,
+    eff=0.6,
+    levels=None,
+    demean=True,
+    n_starts=3,
+    quant_step=None,
+    guards=True,
+    min_scale_s=None,
+):
     """Fit a sum of noise terms to a series by GMWM.
 
     Parameters
@@ -424,13 +473,31 @@ def fit_gmwm(y, fs, components, *, units="rad/s", robust=False, eff=0.6, levels=
         y = y - y.mean()
     wv = wavelet_variance(y, fs, levels=levels, robust=robust, eff=eff)
     ramp_sign = 1.0 if np.mean(np.diff(y)) >= 0 else -1.0
-    return fit_gmwm_wv(wv, comps, n_samples=y.size, ramp_sign=ramp_sign, n_starts=n_starts,
-                       series_variance=float(np.var(y)), quant_step=quant_step, guards=guards,
-                       min_scale_s=min_scale_s)
+    return fit_gmwm_wv(
+        wv,
+        comps,
+        n_samples=y.size,
+        ramp_sign=ramp_sign,
+        n_starts=n_starts,
+        series_variance=float(np.var(y)),
+        quant_step=quant_step,
+        guards=guards,
+        min_scale_s=min_scale_s,
+    )
 
 
-def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
-                series_variance=None, quant_step=None, guards=True, min_scale_s=None):
+def fit_gmwm_wv(
+    wv,
+    components,
+    *,
+    n_samples=None,
+    ramp_sign=1.0,
+    n_starts=3,
+    series_variance=None,
+    quant_step=None,
+    guards=True,
+    min_scale_s=None,
+):
     """Fit a sum of noise terms to an empirical wavelet variance by GMWM.
 
     What :func:`fit_gmwm` does after computing the wavelet variance, for a
@@ -478,8 +545,10 @@ def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
     n_gm = comps.count("gauss-markov")
     n_params = len(comps) + n_gm
     if n_params > wv.levels.size:
-        raise ModelError(f"{n_params} parameters but only {wv.levels.size} wavelet scales: "
-                         "use a longer series or fewer components")
+        raise ModelError(
+            f"{n_params} parameters but only {wv.levels.size} wavelet scales: "
+            "use a longer series or fewer components"
+        )
     tau = wv.scales_samples
     nu = wv.variance
     sd = wv.sd
@@ -507,10 +576,13 @@ def fit_gmwm_wv(wv, components, *, n_samples=None, ramp_sign=1.0, n_starts=3,
         objectives = _grid_objectives(comps, grid, tau, nu, sw, cache)
         starts = [(objectives[i], grid[i]) for i in np.argsort(objectives, kind="stable")]
         best_u, best_obj = None, np.inf
-        for obj0, u0 in starts[:max(1, int(n_starts))]:
+        for obj0, u0 in starts[: max(1, int(n_starts))]:
             res = scipy.optimize.minimize(
-                lambda u: outer(np.clip(u, lo, hi)), u0, method="Nelder-Mead",
-                options={"xatol": 1e-7, "fatol": 1e-10 * max(1.0, abs(obj0)), "maxiter": 4000})
+                lambda u: outer(np.clip(u, lo, hi)),
+                u0,
+                method="Nelder-Mead",
+                options={"xatol": 1e-7, "fatol": 1e-10 * max(1.0, abs(obj0)), "maxiter": 4000},
+            )
             u = np.sort(np.clip(res.x, lo, hi))[::-1]
             obj = outer(u)
             if obj < best_obj:
@@ -537,13 +609,19 @@ def _from_scale(wv, min_scale_s):
     except (TypeError, ValueError):
         raise InputError(f"min_scale_s must be a number of seconds, got {min_scale_s!r}") from None
     if not math.isfinite(min_scale_s) or min_scale_s < 0:
-        raise InputError(f"min_scale_s must be a non-negative number of seconds, got {min_scale_s!r}")
+        raise InputError(
+            f"min_scale_s must be a non-negative number of seconds, got {min_scale_s!r}"
+        )
     keep = wv.scales >= min_scale_s
     if not keep.any():
-        raise ModelError(f"no wavelet scale of {min_scale_s:g} s or more: the longest is "
-                         f"{wv.scales[-1]:g} s")
-    per_scale = {f.name: getattr(wv, f.name)[keep] for f in dataclasses.fields(wv)
-                 if isinstance(getattr(wv, f.name), np.ndarray)}
+        raise ModelError(
+            f"no wavelet scale of {min_scale_s:g} s or more: the longest is {wv.scales[-1]:g} s"
+        )
+    per_scale = {
+        f.name: getattr(wv, f.name)[keep]
+        for f in dataclasses.fields(wv)
+        if isinstance(getattr(wv, f.name), np.ndarray)
+    }
     return dataclasses.replace(wv, **per_scale)
 
 
@@ -561,15 +639,18 @@ def _rebuild(terms, res, ramp_sign, pin_white=None):
         beta[comps.index("white-noise")] = pin_white
     objective = float(np.sum(((nu - X @ beta) * sw) ** 2))
     n_params = len(comps) + comps.count("gauss-markov")
-    return _build_result(comps, phis, beta, X, res.wv, ramp_sign, 1.0 / res.dt, objective,
-                         n_params)
+    return _build_result(comps, phis, beta, X, res.wv, ramp_sign, 1.0 / res.dt, objective, n_params)
 
 
 def _variance_of(t):
     if t.kind == "rate-ramp":
         return (t.slope_ * t.dt_) ** 2  # omega^2, omega per sample
-    v = {"white-noise": "sigma2_", "random-walk": "gamma2_", "gauss-markov": "sigma2_",
-         "quantization-noise": "q2_"}[t.kind]
+    v = {
+        "white-noise": "sigma2_",
+        "random-walk": "gamma2_",
+        "gauss-markov": "sigma2_",
+        "quantization-noise": "q2_",
+    }[t.kind]
     value = getattr(t, v)
     return 0.0 if value <= np.finfo(float).tiny else value
 
@@ -584,7 +665,8 @@ def _guard(res, floor, ramp_sign):
             f"{len(folded)} Gauss-Markov term(s) with tau = "
             + ", ".join(f"{t:.3g}" for t in folded)
             + f" s < {DRIFT_MIN_TAU_S:g} s are not drift (the sensor's filter or white noise "
-            "seen at the sample rate): folded into the white noise as sigma2 / (1 - phi)^2")
+            "seen at the sample rate): folded into the white noise as sigma2 / (1 - phi)^2"
+        )
     white = next((t for t in res.terms if t.kind == "white-noise"), None)
     if white is not None and white.sigma2_ < floor:
         before = white.sigma2_
@@ -592,15 +674,21 @@ def _guard(res, floor, ramp_sign):
         warnings.append(
             f"white-noise variance {before:.3g} (rad/s)^2 per sample collapsed below the physical "
             f"floor {floor:.3g} (1e-3 of the series variance, or the quantisation step^2 / 12): "
-            "pinned at the floor, the other terms unchanged")
+            "pinned at the floor, the other terms unchanged"
+        )
     res.adequacy = wv_adequacy(res.wv, res.theo)
     if not res.adequacy["adequate"]:
         a = res.adequacy
         warnings.append(
             f"inadequate fit: the model's wavelet variance is outside the 95% interval at "
             f"{a['outside']} of {a['n_scales']} scales (more than a quarter)"
-            + ("; if the short scales carry the sensor's filter, fit only the scales that matter "
-               "for drift (min_scale_s, --wv-min-scale 0.5)" if res.wv.scales[0] < 0.5 else ""))
+            + (
+                "; if the short scales carry the sensor's filter, fit only the scales that matter "
+                "for drift (min_scale_s, --wv-min-scale 0.5)"
+                if res.wv.scales[0] < 0.5
+                else ""
+            )
+        )
     if res.drift_free:
         warnings.append(drift_free_warning(res.model))
     res.warnings = warnings
@@ -641,8 +729,9 @@ def _build_result(comps, phis, beta, X, wv, ramp_sign, fs, objective, n_params):
             params.append({"omega": omega, "omega2": b})
     theo = X @ beta
     se = _standard_errors(comps, phis, beta, wv)
-    return GMWMResult(comps, terms, params, wv, theo, theo_by_term, float(objective), n_params,
-                      dt, dropped, se)
+    return GMWMResult(
+        comps, terms, params, wv, theo, theo_by_term, float(objective), n_params, dt, dropped, se
+    )
 
 
 def _standard_errors(comps, phis, beta, wv):
@@ -680,7 +769,7 @@ def _standard_errors(comps, phis, beta, wv):
             D[:, p] = (model(tp) - model(tm)) / (2 * h)
         except ModelError:  # phi stepped out of (-1, 1)
             D[:, p] = (model(theta) - model(tm)) / h
-    W = 1.0 / wv.sd ** 2
+    W = 1.0 / wv.sd**2
     info = D.T @ (D * W[:, None])
     try:
         cov = np.linalg.inv(info)
@@ -703,8 +792,17 @@ DEFAULT_CANDIDATES = (
 )
 
 
-def select_gmwm(y, fs, candidates=DEFAULT_CANDIDATES, *, units="rad/s", robust=False, eff=0.6,
-                levels=None, min_scale_s=None):
+def select_gmwm(
+    y,
+    fs,
+    candidates=DEFAULT_CANDIDATES,
+    *,
+    units="rad/s",
+    robust=False,
+    eff=0.6,
+    levels=None,
+    min_scale_s=None,
+):
     """Fit every candidate sum by GMWM and pick the one with the smallest GMWM-BIC.
 
     Criterion: ``J + p ln(n)``, where J is the GMWM objective (a sum of squared
@@ -729,22 +827,40 @@ def select_gmwm(y, fs, candidates=DEFAULT_CANDIDATES, *, units="rad/s", robust=F
     rows, fits = [], []
     for cand in candidates:
         try:
-            res = fit_gmwm(y, fs, cand, units=units, robust=robust, eff=eff, levels=levels,
-                           min_scale_s=min_scale_s)
+            res = fit_gmwm(
+                y,
+                fs,
+                cand,
+                units=units,
+                robust=robust,
+                eff=eff,
+                levels=levels,
+                min_scale_s=min_scale_s,
+            )
         except ModelError as exc:
             rows.append({"components": list(normalise_components(cand)), "error": str(exc)})
             continue
         fits.append(res)
-        rows.append({"components": res.components, "asked": list(normalise_components(cand)),
-                     "objective": res.objective, "n_params": res.n_params,
-                     "criterion": res.criterion(), "dropped": res.dropped,
-                     "drift_free": res.drift_free, "adequate": res.adequacy["adequate"],
-                     "warnings": res.warnings})
+        rows.append(
+            {
+                "components": res.components,
+                "asked": list(normalise_components(cand)),
+                "objective": res.objective,
+                "n_params": res.n_params,
+                "criterion": res.criterion(),
+                "dropped": res.dropped,
+                "drift_free": res.drift_free,
+                "adequate": res.adequacy["adequate"],
+                "warnings": res.warnings,
+            }
+        )
     if not fits:
         raise ModelError("no candidate noise sum could be fitted")
     best = min(fits, key=lambda r: r.criterion())
     rows.sort(key=lambda r: r.get("criterion", np.inf))
     if best.drift_free:
-        best.warnings.append("selection chose a drift-free model: no candidate with a drift term "
-                             "was better by the GMWM-BIC criterion")
+        best.warnings.append(
+            "selection chose a drift-free model: no candidate with a drift term "
+            "was better by the GMWM-BIC criterion"
+        )
     return best, rows

@@ -29,9 +29,19 @@ import numpy as np
 
 from ._noise import WhiteNoise
 
-__all__ = ["DRIFT_MIN_TAU_S", "WHITE_FLOOR_FRACTION", "INADEQUATE_SCALE_FRACTION",
-           "DROPPED_VARIANCE", "term_time_constant", "is_drift_term", "is_drift_free",
-           "white_noise_floor", "wv_adequacy", "fold_fast_terms", "drift_free_warning"]
+__all__ = [
+    "DRIFT_MIN_TAU_S",
+    "WHITE_FLOOR_FRACTION",
+    "INADEQUATE_SCALE_FRACTION",
+    "DROPPED_VARIANCE",
+    "term_time_constant",
+    "is_drift_term",
+    "is_drift_free",
+    "white_noise_floor",
+    "wv_adequacy",
+    "fold_fast_terms",
+    "drift_free_warning",
+]
 
 #: A component with a time constant below this many seconds is not drift.
 DRIFT_MIN_TAU_S = 1.0
@@ -42,8 +52,12 @@ INADEQUATE_SCALE_FRACTION = 0.25
 #: Variances at or below this are a term that GMWM dropped (set to zero).
 DROPPED_VARIANCE = 1e-300
 
-_VARIANCE_ATTR = {"white-noise": "sigma2_", "random-walk": "gamma2_", "gauss-markov": "sigma2_",
-                  "quantization-noise": "q2_"}
+_VARIANCE_ATTR = {
+    "white-noise": "sigma2_",
+    "random-walk": "gamma2_",
+    "gauss-markov": "sigma2_",
+    "quantization-noise": "q2_",
+}
 
 
 def _terms(model):
@@ -80,14 +94,17 @@ def is_drift_free(model):
 
 def drift_free_warning(model):
     """The sentence said wherever a drift-free model is fitted, selected or exported."""
+
     def describe(t):
         text = f"{t.kind} (tau {t.tau_:.3g} s)" if t.kind == "gauss-markov" else t.kind
         return text + " (variance 0: dropped)" if _is_dropped(t) else text
 
     kinds = ", ".join(describe(t) for t in _terms(model))
-    return (f"no drift term: no component has a time constant of {DRIFT_MIN_TAU_S:g} s or more "
-            f"with a non-zero variance ({kinds}); the model is white noise around a constant bias "
-            "and a filter using it will not track drift")
+    return (
+        f"no drift term: no component has a time constant of {DRIFT_MIN_TAU_S:g} s or more "
+        f"with a non-zero variance ({kinds}); the model is white noise around a constant bias "
+        "and a filter using it will not track drift"
+    )
 
 
 def white_noise_floor(series_variance, quant_step=None):
@@ -121,10 +138,13 @@ def wv_adequacy(wv, model_wv):
     theo = np.asarray(model_wv, dtype=np.float64)
     out = (theo < wv.ci_low) | (theo > wv.ci_high)
     n = int(theo.size)
-    return {"outside": int(out.sum()), "n_scales": n,
-            "outside_scales_s": [float(s) for s in np.asarray(wv.scales)[out]],
-            "max_fraction": INADEQUATE_SCALE_FRACTION,
-            "adequate": bool(out.sum() <= INADEQUATE_SCALE_FRACTION * n)}
+    return {
+        "outside": int(out.sum()),
+        "n_scales": n,
+        "outside_scales_s": [float(s) for s in np.asarray(wv.scales)[out]],
+        "max_fraction": INADEQUATE_SCALE_FRACTION,
+        "adequate": bool(out.sum() <= INADEQUATE_SCALE_FRACTION * n),
+    }
 
 
 def fold_fast_terms(terms):
@@ -155,8 +175,9 @@ def fold_fast_terms(terms):
     white = next((t for t in keep if t.kind == "white-noise"), None)
     dt = terms[0].dt_
     base = 0.0 if white is None or _is_dropped(white) else white.sigma2_
-    new_white = WhiteNoise.from_params(dt=dt, bias="none", sigma2=max(base + extra,
-                                                                      np.finfo(float).tiny))
+    new_white = WhiteNoise.from_params(
+        dt=dt, bias="none", sigma2=max(base + extra, np.finfo(float).tiny)
+    )
     if white is None:
         return [new_white] + keep, folded
     return [new_white if t is white else t for t in keep], folded

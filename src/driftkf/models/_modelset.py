@@ -21,8 +21,7 @@ import json
 
 from .._errors import InputError
 from .._output import atomic_write_text
-from ._base import model_from_dict, read_json
-from ._base import MODEL_FORMAT, _jsonable
+from ._base import MODEL_FORMAT, _jsonable, model_from_dict, read_json
 
 __all__ = ["MODELSET_FORMAT", "MODELSET_VERSION", "ModelSet", "load_models", "sha256_file"]
 
@@ -64,14 +63,18 @@ class ModelSet:
         return self.models.get(ANY_CHANNEL)
 
     def to_dict(self):
-        return {"format": MODELSET_FORMAT, "version": MODELSET_VERSION,
-                "models": {k: m.to_dict() for k, m in self.models.items()},
-                "provenance": _jsonable(self.provenance)}
+        return {
+            "format": MODELSET_FORMAT,
+            "version": MODELSET_VERSION,
+            "models": {k: m.to_dict() for k, m in self.models.items()},
+            "provenance": _jsonable(self.provenance),
+        }
 
     def save(self, path, *, force=False):
         """Write as JSON atomically; refuses an existing file unless ``force``."""
-        atomic_write_text(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n",
-                          force=force)
+        atomic_write_text(
+            path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n", force=force
+        )
 
     @classmethod
     def from_dict(cls, d):
@@ -79,19 +82,23 @@ class ModelSet:
         if isinstance(d, dict) and d.get("format") == MODEL_FORMAT:
             return cls({ANY_CHANNEL: model_from_dict(d)}, {"single_model": True})
         if not isinstance(d, dict) or d.get("format") != MODELSET_FORMAT:
-            raise InputError("not a driftkf model file (format must be driftkf-models or "
-                             "driftkf-model)")
+            raise InputError(
+                "not a driftkf model file (format must be driftkf-models or driftkf-model)"
+            )
         version = d.get("version")
         if not isinstance(version, int) or version > MODELSET_VERSION:
-            raise InputError(f"driftkf-models version {version!r} is not supported "
-                             f"(this driftkf reads up to {MODELSET_VERSION})")
+            raise InputError(
+                f"driftkf-models version {version!r} is not supported "
+                f"(this driftkf reads up to {MODELSET_VERSION})"
+            )
         models = d.get("models")
         if not isinstance(models, dict) or not models:
             raise InputError("driftkf-models file has no models")
         provenance = d.get("provenance") or {}
         if not isinstance(provenance, dict):
-            raise InputError(f"driftkf-models provenance must be an object, got "
-                             f"{type(provenance).__name__}")
+            raise InputError(
+                f"driftkf-models provenance must be an object, got {type(provenance).__name__}"
+            )
         return cls({str(k): model_from_dict(v) for k, v in models.items()}, provenance)
 
 

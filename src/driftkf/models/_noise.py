@@ -43,8 +43,16 @@ from .._errors import InputError, ModelError
 from ..statespace import StateSpace, block_diag
 from ._base import DriftModel, model_from_dict, register_model
 
-__all__ = ["WhiteNoise", "RandomWalk", "GaussMarkov", "RateRamp", "QuantizationNoise",
-           "NoiseSum", "NOISE_COMPONENTS", "kalman_filter_end"]
+__all__ = [
+    "WhiteNoise",
+    "RandomWalk",
+    "GaussMarkov",
+    "RateRamp",
+    "QuantizationNoise",
+    "NoiseSum",
+    "NOISE_COMPONENTS",
+    "kalman_filter_end",
+]
 
 _BIAS_CHOICES = ("fit", "none")
 
@@ -98,8 +106,18 @@ def kalman_filter_end(ss, y, x=None, P=None):
     if y.size == 1:
         return x, P
     from ..kalman import batch_filter
-    res = batch_filter(y[1:], F=ss.F, H=ss.H[None, :], Q=ss.Q, R=[[ss.R]], x0=x, P0=P,
-                       store="readout", readout=ss.H)
+
+    res = batch_filter(
+        y[1:],
+        F=ss.F,
+        H=ss.H[None, :],
+        Q=ss.Q,
+        R=[[ss.R]],
+        x0=x,
+        P0=P,
+        store="readout",
+        readout=ss.H,
+    )
     return res.x_last, res.P_last
 
 
@@ -140,8 +158,10 @@ class _NoiseModel(DriftModel):
         model.n_fit_ = 0
         model.mean_ = float(mean) if model._fits_bias() else 0.0
         if mean and not model._fits_bias():
-            raise InputError(f"{cls.__name__} with bias='none' (or a level of its own) has no mean; "
-                             f"got mean={mean!r}")
+            raise InputError(
+                f"{cls.__name__} with bias='none' (or a level of its own) has no mean; "
+                f"got mean={mean!r}"
+            )
         learned = {k: v for k, v in params.items() if k not in init}
         model.level_var_ = 0.0
         model._set_learned(**learned)
@@ -157,8 +177,17 @@ class _NoiseModel(DriftModel):
 
     def _bias_block(self):
         var = max(self.level_var_, 0.0)
-        return StateSpace([[1.0]], [[0.0]], [1.0], [self.mean_], [[var]], self.dt_, ["bias"],
-                          0.0, ([[0.0]], [[0.0]]))
+        return StateSpace(
+            [[1.0]],
+            [[0.0]],
+            [1.0],
+            [self.mean_],
+            [[var]],
+            self.dt_,
+            ["bias"],
+            0.0,
+            ([[0.0]], [[0.0]]),
+        )
 
     def _core_state_space(self):  # pragma: no cover - abstract
         """State space of the zero-mean part, x0 = its prior mean."""
@@ -186,11 +215,23 @@ class _NoiseModel(DriftModel):
     def state_space(self):
         self._check_fitted()
         core = self._core_state_space()
-        core = StateSpace(core.F, core.Q, core.H, self._end_state_, core.P0, core.dt,
-                          core.names, core.R, core.continuous)
+        core = StateSpace(
+            core.F,
+            core.Q,
+            core.H,
+            self._end_state_,
+            core.P0,
+            core.dt,
+            core.names,
+            core.R,
+            core.continuous,
+        )
         if self._fits_bias():
-            return block_diag(self._bias_block(), core, prefixes=["", ""]) if core.n_states \
+            return (
+                block_diag(self._bias_block(), core, prefixes=["", ""])
+                if core.n_states
                 else _with_R(self._bias_block(), core.R)
+            )
         return core
 
     def forecast(self, steps, history=None):
@@ -211,8 +252,11 @@ class _NoiseModel(DriftModel):
         raise NotImplementedError
 
     def _fitted_state(self):
-        d = {"mean": self.mean_, "level_var": self.level_var_,
-             "end_state": np.asarray(self._end_state_).tolist()}
+        d = {
+            "mean": self.mean_,
+            "level_var": self.level_var_,
+            "end_state": np.asarray(self._end_state_).tolist(),
+        }
         d.update(self._learned())
         return d
 
@@ -226,27 +270,40 @@ class _NoiseModel(DriftModel):
     def _check_loaded(self):
         n = self._core_state_space().n_states
         if self._end_state_.shape != (n,):
-            raise ModelError(f"end_state has shape {self._end_state_.shape}; the model has {n} "
-                             "states")
-        if not (np.isfinite(self._end_state_).all() and math.isfinite(self.mean_)
-                and math.isfinite(self.level_var_)):
+            raise ModelError(
+                f"end_state has shape {self._end_state_.shape}; the model has {n} states"
+            )
+        if not (
+            np.isfinite(self._end_state_).all()
+            and math.isfinite(self.mean_)
+            and math.isfinite(self.level_var_)
+        ):
             raise ModelError("mean, level_var and end_state must be finite")
 
     def parameters(self):
         """Per-sample and physical parameters as a JSON-ready dict (see module docstring)."""
         self._check_fitted()
-        return {"kind": self.kind, "dt_s": self.dt_, "mean_rad_s": self.mean_,
-                "per_sample": self._learned(), "physical": self._physical()}
+        return {
+            "kind": self.kind,
+            "dt_s": self.dt_,
+            "mean_rad_s": self.mean_,
+            "per_sample": self._learned(),
+            "physical": self._physical(),
+        }
 
     def summary(self):
         lines = [super().summary()]
         p = self.parameters()
-        lines.append(f"  bias (mean) = {self.mean_:.6g} rad/s" + ("" if self._fits_bias() else
-                                                               "  (not a state)"))
-        lines.append("  per sample: " + ", ".join(f"{k} = {v:.6g}" for k, v in
-                                                  p["per_sample"].items()))
-        lines.append("  physical:   " + ", ".join(f"{k} = {v:.6g}" for k, v in
-                                                  p["physical"].items()))
+        lines.append(
+            f"  bias (mean) = {self.mean_:.6g} rad/s"
+            + ("" if self._fits_bias() else "  (not a state)")
+        )
+        lines.append(
+            "  per sample: " + ", ".join(f"{k} = {v:.6g}" for k, v in p["per_sample"].items())
+        )
+        lines.append(
+            "  physical:   " + ", ".join(f"{k} = {v:.6g}" for k, v in p["physical"].items())
+        )
         return "\n".join(lines)
 
 
@@ -302,8 +359,10 @@ class WhiteNoise(_NoiseModel):
         return {"sigma2": self.sigma2_}
 
     def _physical(self):
-        return {"sigma_rad_s": math.sqrt(self.sigma2_),
-                "N_rad_per_sqrt_s": math.sqrt(self.sigma2_ * self.dt_)}
+        return {
+            "sigma_rad_s": math.sqrt(self.sigma2_),
+            "N_rad_per_sqrt_s": math.sqrt(self.sigma2_ * self.dt_),
+        }
 
     def _core_state_space(self):
         return _empty_ss(self.dt_, self.sigma2_)
@@ -352,8 +411,17 @@ class RandomWalk(_NoiseModel):
 
     def _core_state_space(self):
         K2 = self.gamma2_ / self.dt_
-        return StateSpace([[1.0]], [[self.gamma2_]], [1.0], [0.0], [[max(self.level_var_, 0.0)]],
-                          self.dt_, ["rw"], 0.0, ([[0.0]], [[K2]]))
+        return StateSpace(
+            [[1.0]],
+            [[self.gamma2_]],
+            [1.0],
+            [0.0],
+            [[max(self.level_var_, 0.0)]],
+            self.dt_,
+            ["rw"],
+            0.0,
+            ([[0.0]], [[K2]]),
+        )
 
     def _end_state(self, z):
         return np.array([z[-1]])
@@ -398,8 +466,10 @@ class GaussMarkov(_NoiseModel):
         phi = float(np.dot(a, b) / np.dot(a, a))
         if not 0.0 < phi < 1.0:
             hint = "use WhiteNoise" if phi <= 0 else "use RandomWalk (a unit root)"
-            raise ModelError(f"Gauss-Markov fit: lag-1 coefficient {phi:.6g} is outside (0, 1); "
-                             f"the series is not a first-order Gauss-Markov process ({hint})")
+            raise ModelError(
+                f"Gauss-Markov fit: lag-1 coefficient {phi:.6g} is outside (0, 1); "
+                f"the series is not a first-order Gauss-Markov process ({hint})"
+            )
         e = b - phi * a
         self.phi_ = phi
         self.sigma2_ = float(np.dot(e, e) / e.size)
@@ -417,8 +487,9 @@ class GaussMarkov(_NoiseModel):
         """Gauss-Markov with correlation time ``tau`` s and stationary sd ``sigma_b`` rad/s."""
         tau, sigma_b = positive("tau", tau), positive("sigma_b", sigma_b)
         phi = math.exp(-positive("dt", dt) / tau)
-        return cls.from_params(dt=dt, mean=mean, bias=bias, phi=phi,
-                               sigma2=sigma_b ** 2 * (1 - phi * phi))
+        return cls.from_params(
+            dt=dt, mean=mean, bias=bias, phi=phi, sigma2=sigma_b**2 * (1 - phi * phi)
+        )
 
     def _learned(self):
         return {"phi": self.phi_, "sigma2": self.sigma2_}
@@ -431,16 +502,28 @@ class GaussMarkov(_NoiseModel):
     @property
     def sigma_b_(self):
         """Stationary standard deviation in rad/s."""
-        return math.sqrt(self.sigma2_ / (1.0 - self.phi_ ** 2))
+        return math.sqrt(self.sigma2_ / (1.0 - self.phi_**2))
 
     def _physical(self):
-        return {"tau_s": self.tau_, "sigma_b_rad_s": self.sigma_b_,
-                "q_rad_s_per_sqrt_s": self.sigma_b_ * math.sqrt(2.0 / self.tau_)}
+        return {
+            "tau_s": self.tau_,
+            "sigma_b_rad_s": self.sigma_b_,
+            "q_rad_s_per_sqrt_s": self.sigma_b_ * math.sqrt(2.0 / self.tau_),
+        }
 
     def _core_state_space(self):
-        var = self.sigma_b_ ** 2
-        return StateSpace([[self.phi_]], [[self.sigma2_]], [1.0], [0.0], [[var]], self.dt_,
-                          ["gm"], 0.0, ([[-1.0 / self.tau_]], [[2.0 * var / self.tau_]]))
+        var = self.sigma_b_**2
+        return StateSpace(
+            [[self.phi_]],
+            [[self.sigma2_]],
+            [1.0],
+            [0.0],
+            [[var]],
+            self.dt_,
+            ["gm"],
+            0.0,
+            ([[-1.0 / self.tau_]], [[2.0 * var / self.tau_]]),
+        )
 
     def _end_state(self, z):
         return np.array([z[-1]])
@@ -494,9 +577,17 @@ class RateRamp(_NoiseModel):
     def _core_state_space(self):
         dt = self.dt_
         P0 = np.diag([max(self.level_var_, 0.0), 0.0])
-        return StateSpace([[1.0, dt], [0.0, 1.0]], np.zeros((2, 2)), [1.0, 0.0],
-                          [self.level_, self.slope_], P0, dt, ["level", "rate"], 0.0,
-                          ([[0.0, 1.0], [0.0, 0.0]], np.zeros((2, 2))))
+        return StateSpace(
+            [[1.0, dt], [0.0, 1.0]],
+            np.zeros((2, 2)),
+            [1.0, 0.0],
+            [self.level_, self.slope_],
+            P0,
+            dt,
+            ["level", "rate"],
+            0.0,
+            ([[0.0, 1.0], [0.0, 0.0]], np.zeros((2, 2))),
+        )
 
     def _prior_state(self):
         return np.array([self.level_, self.slope_])
@@ -534,8 +625,10 @@ class QuantizationNoise(_NoiseModel):
         z = self._fit_common(y)
         c1 = float(np.dot(z[:-1], z[1:]) / z.size)
         if c1 >= 0:
-            raise ModelError("quantization noise fit: lag-1 autocovariance is not negative; "
-                             "the series is not differenced white noise")
+            raise ModelError(
+                "quantization noise fit: lag-1 autocovariance is not negative; "
+                "the series is not differenced white noise"
+            )
         self.q2_ = -c1
         self._finish_fit(z)
 
@@ -550,8 +643,17 @@ class QuantizationNoise(_NoiseModel):
 
     def _core_state_space(self):
         q = self.q2_
-        return StateSpace([[0.0, 0.0], [1.0, 0.0]], [[q, 0.0], [0.0, 0.0]], [1.0, -1.0],
-                          [0.0, 0.0], [[q, 0.0], [0.0, q]], self.dt_, ["e", "e_prev"], 0.0, None)
+        return StateSpace(
+            [[0.0, 0.0], [1.0, 0.0]],
+            [[q, 0.0], [0.0, 0.0]],
+            [1.0, -1.0],
+            [0.0, 0.0],
+            [[q, 0.0], [0.0, q]],
+            self.dt_,
+            ["e", "e_prev"],
+            0.0,
+            None,
+        )
 
 
 #: Component names accepted by NoiseSum / fit_gmwm, and their classes.
@@ -562,10 +664,19 @@ NOISE_COMPONENTS = {
     "rate-ramp": RateRamp,
     "quantization-noise": QuantizationNoise,
 }
-_ALIASES = {"wn": "white-noise", "white": "white-noise", "rw": "random-walk",
-            "gm": "gauss-markov", "ar1": "gauss-markov", "dr": "rate-ramp", "ramp": "rate-ramp",
-            "drift": "rate-ramp", "qn": "quantization-noise", "quantization": "quantization-noise",
-            "quantisation": "quantization-noise"}
+_ALIASES = {
+    "wn": "white-noise",
+    "white": "white-noise",
+    "rw": "random-walk",
+    "gm": "gauss-markov",
+    "ar1": "gauss-markov",
+    "dr": "rate-ramp",
+    "ramp": "rate-ramp",
+    "drift": "rate-ramp",
+    "qn": "quantization-noise",
+    "quantization": "quantization-noise",
+    "quantisation": "quantization-noise",
+}
 
 
 def normalise_components(components):
@@ -585,15 +696,19 @@ def normalise_components(components):
             c = c.strip()
         c = _ALIASES.get(c, c)
         if c not in NOISE_COMPONENTS:
-            raise InputError(f"unknown noise component {c!r}; use "
-                             f"{', '.join(NOISE_COMPONENTS)} (or wn, rw, gm, ramp, qn)")
+            raise InputError(
+                f"unknown noise component {c!r}; use "
+                f"{', '.join(NOISE_COMPONENTS)} (or wn, rw, gm, ramp, qn)"
+            )
         out.extend([c] * count)
     if not out:
         raise InputError("a noise sum needs at least one component")
     for single in ("white-noise", "random-walk", "rate-ramp", "quantization-noise"):
         if out.count(single) > 1:
-            raise InputError(f"{single} appears {out.count(single)} times: two of them are not "
-                             "identifiable (their sum is one of the same kind)")
+            raise InputError(
+                f"{single} appears {out.count(single)} times: two of them are not "
+                "identifiable (their sum is one of the same kind)"
+            )
     return out
 
 
@@ -642,8 +757,16 @@ class NoiseSum(_NoiseModel):
     min_samples = 16
     _learned_keys = ()
 
-    def __init__(self, components=("white-noise", "random-walk", "gauss-markov"), bias="fit",
-                 robust=False, eff=0.6, levels=None, average=1, min_scale_s=None):
+    def __init__(
+        self,
+        components=("white-noise", "random-walk", "gauss-markov"),
+        bias="fit",
+        robust=False,
+        eff=0.6,
+        levels=None,
+        average=1,
+        min_scale_s=None,
+    ):
         self.components = components
         self.bias = bias
         self.robust = robust
@@ -687,19 +810,34 @@ class NoiseSum(_NoiseModel):
 
     def _fit(self, y):
         from ._gmwm import fit_gmwm, select_gmwm
+
         fs = 1.0 / self.dt_
         res = rows = None
         if self._is_auto():
             # the wavelet variance ignores the mean, so select first, then set up the bias
-            res, rows = select_gmwm(y - y.mean(), fs, robust=self.robust, eff=self.eff,
-                                    levels=self.levels, min_scale_s=self.min_scale_s)
+            res, rows = select_gmwm(
+                y - y.mean(),
+                fs,
+                robust=self.robust,
+                eff=self.eff,
+                levels=self.levels,
+                min_scale_s=self.min_scale_s,
+            )
             self.components_ = list(res.components)
         else:
             self.components_ = normalise_components(self.components)
         z = self._fit_common(y)
         if res is None:
-            res = fit_gmwm(z, fs, self.components_, robust=self.robust, eff=self.eff,
-                           levels=self.levels, demean=False, min_scale_s=self.min_scale_s)
+            res = fit_gmwm(
+                z,
+                fs,
+                self.components_,
+                robust=self.robust,
+                eff=self.eff,
+                levels=self.levels,
+                demean=False,
+                min_scale_s=self.min_scale_s,
+            )
         # the guards may fold terms into the white noise: the fitted components are the result's
         self.components_ = list(res.components)
         self.terms_ = res.terms
@@ -733,21 +871,34 @@ class NoiseSum(_NoiseModel):
 
     def parameters(self):
         self._check_fitted()
-        return {"kind": self.kind, "dt_s": self.dt_, "mean_rad_s": self.mean_,
-                "terms": [t.parameters() for t in self.terms_], "gmwm": self.gmwm_}
+        return {
+            "kind": self.kind,
+            "dt_s": self.dt_,
+            "mean_rad_s": self.mean_,
+            "terms": [t.parameters() for t in self.terms_],
+            "gmwm": self.gmwm_,
+        }
 
     def summary(self):
-        lines = [DriftModel.summary(self),
-                 f"  bias (mean) = {self.mean_:.6g} rad/s" + ("" if self._fits_bias()
-                                                              else "  (level in the terms)")]
+        lines = [
+            DriftModel.summary(self),
+            f"  bias (mean) = {self.mean_:.6g} rad/s"
+            + ("" if self._fits_bias() else "  (level in the terms)"),
+        ]
         for t in self.terms_:
             p = t.parameters()
-            lines.append(f"  + {t.kind}: " + ", ".join(f"{k} = {v:.6g}" for k, v in
-                                                       {**p["per_sample"], **p["physical"]}.items()))
+            lines.append(
+                f"  + {t.kind}: "
+                + ", ".join(
+                    f"{k} = {v:.6g}" for k, v in {**p["per_sample"], **p["physical"]}.items()
+                )
+            )
         if self.gmwm_:
-            lines.append(f"  GMWM objective {self.gmwm_.get('objective', float('nan')):.6g} on "
-                         f"{self.gmwm_.get('n_scales')} scales"
-                         + (" (robust WV)" if self.gmwm_.get("robust") else ""))
+            lines.append(
+                f"  GMWM objective {self.gmwm_.get('objective', float('nan')):.6g} on "
+                f"{self.gmwm_.get('n_scales')} scales"
+                + (" (robust WV)" if self.gmwm_.get("robust") else "")
+            )
         lines += [f"  WARNING: {w}" for w in self.warnings_]
         return "\n".join(lines)
 
@@ -770,9 +921,7 @@ class NoiseSum(_NoiseModel):
         i = 0
         for t in self.terms_:
             n = t._core_state_space().n_states
-            if t.kind == "random-walk":
-                x0[i] = z[0]
-            elif t.kind == "rate-ramp":
+            if t.kind == "random-walk" or t.kind == "rate-ramp":
                 x0[i] = z[0]
             i += n
         return kalman_filter_end(ss, z, x=x0)[0]
@@ -787,11 +936,16 @@ class NoiseSum(_NoiseModel):
     def _set_fitted_state(self, d):
         terms = d["terms"]
         # the terms are the basic models, never sums (a file cannot nest sums without end)
-        bad = [t.get("kind") if isinstance(t, dict) else t for t in terms
-               if not isinstance(t, dict) or t.get("kind") not in NOISE_COMPONENTS]
+        bad = [
+            t.get("kind") if isinstance(t, dict) else t
+            for t in terms
+            if not isinstance(t, dict) or t.get("kind") not in NOISE_COMPONENTS
+        ]
         if bad:
-            raise ModelError(f"noise-sum terms must be of the kinds {', '.join(NOISE_COMPONENTS)}; "
-                             f"got {bad[0]!r}")
+            raise ModelError(
+                f"noise-sum terms must be of the kinds {', '.join(NOISE_COMPONENTS)}; "
+                f"got {bad[0]!r}"
+            )
         self.terms_ = [model_from_dict(t) for t in terms]
         self.components_ = [str(c) for c in d.get("components", [t.kind for t in self.terms_])]
         self.gmwm_ = dict(d.get("gmwm") or {})

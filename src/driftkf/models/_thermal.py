@@ -53,9 +53,20 @@ from .._errors import InputError, ModelError, NotFittedError
 from .._output import atomic_write_text, json_ready
 from ..statespace import StateSpace
 
-__all__ = ["ThermalDrift", "check_temperature", "thermal_state_space", "thermal_inputs",
-           "save_thermal", "load_thermal", "is_thermal_file", "thermal_coefficient_states",
-           "thermal_rows", "THERMAL_FORMAT", "TEMPCAL_REF_DEGC", "TEMPERATURE_RANGE_DEGC"]
+__all__ = [
+    "ThermalDrift",
+    "check_temperature",
+    "thermal_state_space",
+    "thermal_inputs",
+    "save_thermal",
+    "load_thermal",
+    "is_thermal_file",
+    "thermal_coefficient_states",
+    "thermal_rows",
+    "THERMAL_FORMAT",
+    "TEMPCAL_REF_DEGC",
+    "TEMPERATURE_RANGE_DEGC",
+]
 
 #: JSON tag of a saved set of thermal curves.
 THERMAL_FORMAT = "driftkf-thermal"
@@ -84,11 +95,15 @@ def check_temperature(temperature, n=None, *, name="temperature"):
         raise InputError(f"{name} is 0.0 throughout: the log carries no temperature")
     lo, hi = TEMPERATURE_RANGE_DEGC
     if T.min() < lo or T.max() > hi:
-        raise InputError(f"{name} spans {T.min():.1f}..{T.max():.1f} degC, outside {lo:g}..{hi:g}"
-                         f" degC: not a sensor temperature")
+        raise InputError(
+            f"{name} spans {T.min():.1f}..{T.max():.1f} degC, outside {lo:g}..{hi:g}"
+            f" degC: not a sensor temperature"
+        )
     if np.ptp(T) == 0.0:
-        raise InputError(f"{name} is constant ({T[0]:.2f} degC): a dead temperature sensor, "
-                         f"no thermal curve can be fitted")
+        raise InputError(
+            f"{name} is constant ({T[0]:.2f} degC): a dead temperature sensor, "
+            f"no thermal curve can be fitted"
+        )
     return T
 
 
@@ -157,7 +172,7 @@ def _polyfit3(x, Y):
         c, *_ = np.linalg.lstsq(V, Y, rcond=len(x) * np.finfo(np.float64).eps)
     else:
         c = np.linalg.solve(G, V.T @ Y)
-        c += np.linalg.solve(G, V.T @ (Y - V @ c))      # refinement: the residual's correction
+        c += np.linalg.solve(G, V.T @ (Y - V @ c))  # refinement: the residual's correction
     return (c.T / scale)[:, ::-1]
 
 
@@ -165,7 +180,7 @@ def _tempcal_moving_average(v, w):
     """tempcal_IMU.py's filter: the 'valid' part of a ``w``-sample running mean, by cumsum."""
     c = np.cumsum(v)
     c[w:] = c[w:] - c[:-w]
-    return c[w - 1:] / w
+    return c[w - 1 :] / w
 
 
 class ThermalDrift:
@@ -236,8 +251,19 @@ class ThermalDrift:
     (True, 35.0)
     """
 
-    def __init__(self, method="select", max_order=3, t_ref=TEMPCAL_REF_DEGC, folds=5, bin_s=1.0,
-                 block_s=30.0, holdout=0.3, tolerance=0.02, min_gain=0.1, smooth_s=2):
+    def __init__(
+        self,
+        method="select",
+        max_order=3,
+        t_ref=TEMPCAL_REF_DEGC,
+        folds=5,
+        bin_s=1.0,
+        block_s=30.0,
+        holdout=0.3,
+        tolerance=0.02,
+        min_gain=0.1,
+        smooth_s=2,
+    ):
         self.method = method
         self.max_order = max_order
         self.t_ref = t_ref
@@ -278,7 +304,9 @@ class ThermalDrift:
             Unknown method or hyper-parameters out of range, too few samples.
         """
         if self.method not in ("select", "tempcal"):
-            raise ModelError(f"unknown ThermalDrift method {self.method!r}; use 'select' or 'tempcal'")
+            raise ModelError(
+                f"unknown ThermalDrift method {self.method!r}; use 'select' or 'tempcal'"
+            )
         t = np.asarray(t, dtype=np.float64).reshape(-1)
         g = _check_gyro(gyro)
         if t.size != g.shape[0]:
@@ -325,15 +353,19 @@ class ThermalDrift:
         if int(self.folds) < 2:
             raise ModelError(f"folds must be >= 2, got {self.folds}")
         if not float(self.bin_s) > 0 or not float(self.block_s) >= float(self.bin_s):
-            raise ModelError(f"need bin_s > 0 and block_s >= bin_s, got {self.bin_s}, {self.block_s}")
+            raise ModelError(
+                f"need bin_s > 0 and block_s >= bin_s, got {self.bin_s}, {self.block_s}"
+            )
         if not 0 < float(self.holdout) < 1:
             raise ModelError(f"holdout must be in (0, 1), got {self.holdout}")
         tb, Tb, gb, wb = _bins(t, T, g, float(self.bin_s))
         p_max, K = int(self.max_order), int(self.folds)
         n_blocks = max(int(np.ceil(tb.size * float(self.bin_s) / float(self.block_s))), K)
         if tb.size < max(K * (p_max + 2), 3 * (p_max + 2)):
-            raise ModelError(f"{tb.size} bins of {self.bin_s:g} s are too few for {K}-fold "
-                             f"selection up to order {p_max}; record longer")
+            raise ModelError(
+                f"{tb.size} bins of {self.bin_s:g} s are too few for {K}-fold "
+                f"selection up to order {p_max}; record longer"
+            )
         self.t_min_, self.t_max_ = float(Tb.min()), float(Tb.max())
         # Interleaved blocks: block b (of still time) belongs to fold b % K.
         block = np.minimum((np.arange(tb.size) * n_blocks) // tb.size, n_blocks - 1)
@@ -352,11 +384,14 @@ class ThermalDrift:
             # A thermal term is kept only if it also predicts the later data better than
             # the offset: on small swings a slope fits the stochastic drift, not the curve.
             gain = 1.0 - float(self.min_gain)
-            if p > 0 and not (mse_fwd[j, p] < gain * mse_fwd[j, 0] and mse[j, p] < gain * mse[j, 0]
-                              and _significant(mse_folds[:, j, 0] - mse_folds[:, j, p])):
+            if p > 0 and not (
+                mse_fwd[j, p] < gain * mse_fwd[j, 0]
+                and mse[j, p] < gain * mse[j, 0]
+                and _significant(mse_folds[:, j, 0] - mse_folds[:, j, p])
+            ):
                 p = 0
             order[j] = p
-            coef[j, :p + 1] = _lstsq(Tb - self.t_ref_, gb[:, j], p, wb)
+            coef[j, : p + 1] = _lstsq(Tb - self.t_ref_, gb[:, j], p, wb)
         self.coef_, self.order_, self.cv_mse_, self.forward_mse_ = coef, order, mse, mse_fwd
         self.rms_constant_ = np.sqrt(mse[:, 0])
         self.rms_curve_ = np.sqrt(mse[np.arange(g.shape[1]), order])
@@ -397,7 +432,7 @@ class ThermalDrift:
         """``(T_c, outside)``: the temperature clipped to the valid range, and where it was."""
         self._check_fitted()
         T = np.asarray(temperature, dtype=np.float64)
-        return np.clip(T, self.t_min_, self.t_max_), (T < self.t_min_) | (T > self.t_max_)
+        return np.clip(T, self.t_min_, self.t_max_), (self.t_min_ > T) | (self.t_max_ < T)
 
     def predict(self, temperature, *, constant=True):
         """Thermal drift ``c(T)`` in rad/s, shape ``(n, n_axes)`` (clamped outside the range).
@@ -422,7 +457,7 @@ class ThermalDrift:
         than ``t_ref_`` (PX4's TREF, ArduPilot's fixed 35 degC).
         """
         self._check_fitted()
-        d = self.t_ref_ - float(t0)   # T - t_ref = (T - t0) - d
+        d = self.t_ref_ - float(t0)  # T - t_ref = (T - t0) - d
         out = np.zeros_like(self.coef_)
         for k in range(4):
             for i in range(k + 1):
@@ -438,27 +473,56 @@ class ThermalDrift:
     def summary(self):
         """JSON-ready dict: method, orders, range, coefficients and the held-out evidence."""
         self._check_fitted()
-        d = {"kind": "thermal", "method": self.method, "t_ref_degC": self.t_ref_,
-             "t_min_degC": self.t_min_, "t_max_degC": self.t_max_, "swing_degC": self.swing_,
-             "order": self.order_.tolist(), "coef_ascending_rad_s_per_degC_k": self.coef_.tolist(),
-             "n_samples": self.n_samples_, "declined": self.is_constant}
+        d = {
+            "kind": "thermal",
+            "method": self.method,
+            "t_ref_degC": self.t_ref_,
+            "t_min_degC": self.t_min_,
+            "t_max_degC": self.t_max_,
+            "swing_degC": self.swing_,
+            "order": self.order_.tolist(),
+            "coef_ascending_rad_s_per_degC_k": self.coef_.tolist(),
+            "n_samples": self.n_samples_,
+            "declined": self.is_constant,
+        }
         if self.cv_mse_ is not None:
-            d["heldout_rms_rad_s"] = {"constant": self.rms_constant_.tolist(),
-                                      "chosen": self.rms_curve_.tolist(),
-                                      "by_order": np.sqrt(self.cv_mse_).tolist(),
-                                      "forward_by_order": np.sqrt(self.forward_mse_).tolist()}
+            d["heldout_rms_rad_s"] = {
+                "constant": self.rms_constant_.tolist(),
+                "chosen": self.rms_curve_.tolist(),
+                "by_order": np.sqrt(self.cv_mse_).tolist(),
+                "forward_by_order": np.sqrt(self.forward_mse_).tolist(),
+            }
         return json_ready(d)
 
     # ------------------------------------------------------------------ persistence
     def to_dict(self):
         """Hyper-parameters and fitted values as a JSON-ready dict."""
         self._check_fitted()
-        params = {k: getattr(self, k) for k in ("method", "max_order", "t_ref", "folds", "bin_s",
-                                                 "block_s", "holdout", "tolerance", "min_gain",
-                                                 "smooth_s")}
-        fitted = {"coef_": self.coef_, "order_": self.order_, "t_ref_": self.t_ref_,
-                  "t_min_": self.t_min_, "t_max_": self.t_max_, "n_samples_": self.n_samples_,
-                  "cv_mse_": self.cv_mse_, "forward_mse_": self.forward_mse_}
+        params = {
+            k: getattr(self, k)
+            for k in (
+                "method",
+                "max_order",
+                "t_ref",
+                "folds",
+                "bin_s",
+                "block_s",
+                "holdout",
+                "tolerance",
+                "min_gain",
+                "smooth_s",
+            )
+        }
+        fitted = {
+            "coef_": self.coef_,
+            "order_": self.order_,
+            "t_ref_": self.t_ref_,
+            "t_min_": self.t_min_,
+            "t_max_": self.t_max_,
+            "n_samples_": self.n_samples_,
+            "cv_mse_": self.cv_mse_,
+            "forward_mse_": self.forward_mse_,
+        }
         return json_ready({"kind": "thermal", "params": params, "fitted": fitted})
 
     @classmethod
@@ -468,24 +532,34 @@ class ThermalDrift:
             f = d["fitted"]
             m.coef_ = np.asarray(f["coef_"], dtype=np.float64).reshape(-1, 4)
             m.order_ = np.asarray(f["order_"], dtype=int).reshape(-1)
-            m.t_ref_, m.t_min_, m.t_max_ = float(f["t_ref_"]), float(f["t_min_"]), float(f["t_max_"])
+            m.t_ref_, m.t_min_, m.t_max_ = (
+                float(f["t_ref_"]),
+                float(f["t_min_"]),
+                float(f["t_max_"]),
+            )
             m.n_samples_ = int(f["n_samples_"])
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"not a thermal model: {exc}") from None
         m.cv_mse_ = None if f.get("cv_mse_") is None else np.asarray(f["cv_mse_"], dtype=np.float64)
-        m.forward_mse_ = (None if f.get("forward_mse_") is None
-                          else np.asarray(f["forward_mse_"], dtype=np.float64))
+        m.forward_mse_ = (
+            None
+            if f.get("forward_mse_") is None
+            else np.asarray(f["forward_mse_"], dtype=np.float64)
+        )
         m.rms_constant_ = None if m.cv_mse_ is None else np.sqrt(m.cv_mse_[:, 0])
-        m.rms_curve_ = (None if m.cv_mse_ is None
-                        else np.sqrt(m.cv_mse_[np.arange(m.order_.size), m.order_]))
+        m.rms_curve_ = (
+            None if m.cv_mse_ is None else np.sqrt(m.cv_mse_[np.arange(m.order_.size), m.order_])
+        )
         m.swing_ = m.t_max_ - m.t_min_
         return m
 
     def __repr__(self):
         if not hasattr(self, "coef_"):
             return f"ThermalDrift(method={self.method!r})"
-        return (f"ThermalDrift(method={self.method!r}, order={self.order_.tolist()}, "
-                f"range={self.t_min_:.1f}..{self.t_max_:.1f} degC)")
+        return (
+            f"ThermalDrift(method={self.method!r}, order={self.order_.tolist()}, "
+            f"range={self.t_min_:.1f}..{self.t_max_:.1f} degC)"
+        )
 
 
 def save_thermal(path, models, *, force=False, source=None, inputs=()):
@@ -495,8 +569,12 @@ def save_thermal(path, models, *, force=False, source=None, inputs=()):
     """
     if not models:
         raise InputError("no thermal model to save")
-    d = {"format": THERMAL_FORMAT, "version": 1, "source": source,
-         "imus": {str(int(k)): m.to_dict() for k, m in models.items()}}
+    d = {
+        "format": THERMAL_FORMAT,
+        "version": 1,
+        "source": source,
+        "imus": {str(int(k)): m.to_dict() for k, m in models.items()},
+    }
     atomic_write_text(path, json.dumps(d, indent=2) + "\n", force=force, inputs=inputs)
 
 
@@ -508,7 +586,9 @@ def load_thermal(path_or_dict):
             with open(d, encoding="utf-8") as fh:
                 d = json.load(fh)
         except (OSError, ValueError) as exc:
-            raise InputError(f"cannot read thermal model {os.fspath(path_or_dict)!r}: {exc}") from None
+            raise InputError(
+                f"cannot read thermal model {os.fspath(path_or_dict)!r}: {exc}"
+            ) from None
     if not isinstance(d, dict) or d.get("format") != THERMAL_FORMAT:
         raise InputError(f"not a {THERMAL_FORMAT} file")
     return {int(k): ThermalDrift.from_dict(v) for k, v in d["imus"].items()}
@@ -548,8 +628,9 @@ def thermal_state_space(model, axis, dt):
     model._check_fitted()
     b = model.coef_[int(axis)].reshape(1, 4)
     x0 = model.predict([model.t_min_])[0, int(axis)]
-    return StateSpace(F=[[0.0]], Q=[[0.0]], H=[1.0], x0=[x0], P0=[[0.0]], dt=dt,
-                      names=["thermal"], B=b)
+    return StateSpace(
+        F=[[0.0]], Q=[[0.0]], H=[1.0], x0=[x0], P0=[[0.0]], dt=dt, names=["thermal"], B=b
+    )
 
 
 def thermal_inputs(model, temperature):
@@ -596,9 +677,16 @@ def thermal_coefficient_states(dt, *, order=3, prior_std, walk_std=0.0, x0=None)
     H = np.zeros(n)
     H[0] = 1.0
     mean = np.zeros(n) if x0 is None else np.asarray(x0, dtype=np.float64).reshape(n)
-    return StateSpace(F=np.eye(n), Q=np.diag(walk ** 2 * float(dt)), H=H, x0=mean,
-                      P0=np.diag(sd ** 2), dt=dt, names=[f"a{k}" for k in range(n)],
-                      continuous=(np.zeros((n, n)), np.diag(walk ** 2)))
+    return StateSpace(
+        F=np.eye(n),
+        Q=np.diag(walk**2 * float(dt)),
+        H=H,
+        x0=mean,
+        P0=np.diag(sd**2),
+        dt=dt,
+        names=[f"a{k}" for k in range(n)],
+        continuous=(np.zeros((n, n)), np.diag(walk**2)),
+    )
 
 
 def thermal_rows(temperature, *, order=3, t_ref=TEMPCAL_REF_DEGC, t_range=None):

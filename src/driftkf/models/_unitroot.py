@@ -17,7 +17,7 @@ from ._ar_ols import lagged_gram, lagged_rmatvec
 
 __all__ = ["adf_test", "kpss_test", "ljung_box"]
 
-_KPSS_CRIT = np.array([0.347, 0.463, 0.574, 0.739])   # KPSS (1992) table 1, level stationarity
+_KPSS_CRIT = np.array([0.347, 0.463, 0.574, 0.739])  # KPSS (1992) table 1, level stationarity
 _KPSS_PVALS = np.array([0.10, 0.05, 0.025, 0.01])
 
 
@@ -39,19 +39,22 @@ def adf_test(x, lags):
     from statsmodels.tsa.adfvalues import mackinnonp
 
     x = np.asarray(x, dtype=np.float64)
-    x = x - x.mean()                        # the constant absorbs a shift; keeps centring exact
+    x = x - x.mean()  # the constant absorbs a shift; keeps centring exact
     dx = np.diff(x)
     nobs = dx.size - lags
     # Gram of [x_{t-1}, dx_{t-1..t-lags}, dx_t] without forming the matrix
     G = np.empty((lags + 2, lags + 2))
     G[1:, 1:] = lagged_gram(dx, lags)
-    level = x[lags: lags + nobs]
+    level = x[lags : lags + nobs]
     G[0, 0] = level @ level
     G[0, 1:-1] = G[1:-1, 0] = lagged_rmatvec(dx, lags, level)
     G[0, -1] = G[-1, 0] = level @ dx[lags:]
-    sums = np.r_[level.sum(), [dx[lags - i: lags - i + nobs].sum() for i in range(1, lags + 1)],
-                 dx[lags:].sum()]
-    G -= np.outer(sums, sums) / nobs        # centre: removes the constant (Frisch-Waugh)
+    sums = np.r_[
+        level.sum(),
+        [dx[lags - i : lags - i + nobs].sum() for i in range(1, lags + 1)],
+        dx[lags:].sum(),
+    ]
+    G -= np.outer(sums, sums) / nobs  # centre: removes the constant (Frisch-Waugh)
     X = G[:-1, :-1]
     c = scipy.linalg.cho_factor(X)
     beta = scipy.linalg.cho_solve(c, G[:-1, -1])
@@ -68,7 +71,7 @@ def _autocov_sums(r, max_lag):
     if max_lag <= 64:
         return np.array([r[i:] @ r[: n - i] for i in range(max_lag + 1)])
     full = scipy.signal.fftconvolve(r, r[::-1], mode="full")
-    return full[n - 1: n + max_lag]
+    return full[n - 1 : n + max_lag]
 
 
 def kpss_test(x):
@@ -95,7 +98,7 @@ def kpss_test(x):
     sums = _autocov_sums(r, lags)
     weights = 1.0 - np.arange(1, lags + 1) / (lags + 1.0)
     s_hat = (sums[0] + 2.0 * (weights * sums[1:]).sum()) / n
-    eta = np.sum(np.cumsum(r) ** 2) / n ** 2
+    eta = np.sum(np.cumsum(r) ** 2) / n**2
     stat = float(eta / s_hat)
     return stat, float(np.interp(stat, _KPSS_CRIT, _KPSS_PVALS)), int(lags)
 
@@ -120,5 +123,5 @@ def ljung_box(resid, lags, model_df=0):
     n = r.size
     sums = _autocov_sums(r, lags)
     acf = sums[1:] / sums[0]
-    stat = float(n * (n + 2) * np.sum(acf ** 2 / (n - np.arange(1, lags + 1))))
+    stat = float(n * (n + 2) * np.sum(acf**2 / (n - np.arange(1, lags + 1))))
     return stat, float(scipy.stats.chi2.sf(stat, lags - model_df))

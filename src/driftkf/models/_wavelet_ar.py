@@ -49,7 +49,7 @@ _CAUSAL_FIT = "end-of-window"
 PROTOCOL_TEXT = {
     "causal": "causal: decomposes only a trailing window up to the forecast origin",
     "whole-record": "whole-record: decomposes the whole record; forecasts from inside it "
-                    "have seen samples after the origin (the paper's protocol)",
+    "have seen samples after the origin (the paper's protocol)",
 }
 
 
@@ -62,16 +62,22 @@ def _check_wavelet(wavelet, mode, level, n):
     try:
         w = pywt.Wavelet(wavelet)
     except (ValueError, TypeError):
-        raise ModelError(f"unknown wavelet {wavelet!r}; see pywt.wavelist(kind='discrete')") from None
+        raise ModelError(
+            f"unknown wavelet {wavelet!r}; see pywt.wavelist(kind='discrete')"
+        ) from None
     if mode not in pywt.Modes.modes:
-        raise ModelError(f"unknown extension mode {mode!r}; use one of {', '.join(pywt.Modes.modes)}")
+        raise ModelError(
+            f"unknown extension mode {mode!r}; use one of {', '.join(pywt.Modes.modes)}"
+        )
     if isinstance(level, bool) or int(level) != level or level < 1:
         raise ModelError(f"level must be a positive integer, got {level!r}")
     # Python integers: a huge level is refused here, not overflowed in PyWavelets' C code
     need = (w.dec_len - 1) * 2 ** int(level)
     if int(n) < need:
-        raise ModelError(f"{n} steps are too few for a level-{level} {wavelet} decomposition "
-                         f"(needs at least {need})")
+        raise ModelError(
+            f"{n} steps are too few for a level-{level} {wavelet} decomposition "
+            f"(needs at least {need})"
+        )
     return w
 
 
@@ -162,8 +168,19 @@ class WaveletARDrift(DriftModel):
     kind = "wavelet-ar"
     min_samples = 16
 
-    def __init__(self, wavelet="db3", level=4, ar_order=3, protocol="causal", window=None,
-                 mode="symmetric", max_ar=10, criterion="aic", method="ols", average=1):
+    def __init__(
+        self,
+        wavelet="db3",
+        level=4,
+        ar_order=3,
+        protocol="causal",
+        window=None,
+        mode="symmetric",
+        max_ar=10,
+        criterion="aic",
+        method="ols",
+        average=1,
+    ):
         self.wavelet = wavelet
         self.level = level
         self.ar_order = ar_order
@@ -185,13 +202,22 @@ class WaveletARDrift(DriftModel):
         if self.protocol not in PROTOCOLS:
             raise ModelError(f"protocol must be one of {PROTOCOLS}, got {self.protocol!r}")
         if self.method not in AR_METHODS:
-            raise ModelError(f"unknown AR method {self.method!r}; use one of {', '.join(AR_METHODS)}")
+            raise ModelError(
+                f"unknown AR method {self.method!r}; use one of {', '.join(AR_METHODS)}"
+            )
         if self.criterion not in ("aic", "bic"):
             raise ModelError(f"criterion must be 'aic' or 'bic', got {self.criterion!r}")
-        if self.ar_order != "auto" and (isinstance(self.ar_order, bool) or int(self.ar_order) != self.ar_order
-                                        or self.ar_order < 0):
-            raise ModelError(f"ar_order must be a non-negative integer or 'auto', got {self.ar_order!r}")
-        if self.window is not None and (isinstance(self.window, bool) or int(self.window) != self.window):
+        if self.ar_order != "auto" and (
+            isinstance(self.ar_order, bool)
+            or int(self.ar_order) != self.ar_order
+            or self.ar_order < 0
+        ):
+            raise ModelError(
+                f"ar_order must be a non-negative integer or 'auto', got {self.ar_order!r}"
+            )
+        if self.window is not None and (
+            isinstance(self.window, bool) or int(self.window) != self.window
+        ):
             raise ModelError(f"window must be an integer number of steps, got {self.window!r}")
         _check_wavelet(self.wavelet, self.mode, self.level, self.window_)
 
@@ -227,10 +253,12 @@ class WaveletARDrift(DriftModel):
     def _fit(self, y):
         self._check_params()
         if self.protocol == "causal" and y.size < self.window_ + self.min_samples:
-            raise ModelError(f"the causal protocol needs at least window + {self.min_samples} = "
-                             f"{self.window_ + self.min_samples} steps to fit (the AR of each part "
-                             f"is fitted on end-of-window values); got {y.size} (give a smaller "
-                             "window)")
+            raise ModelError(
+                f"the causal protocol needs at least window + {self.min_samples} = "
+                f"{self.window_ + self.min_samples} steps to fit (the AR of each part "
+                f"is fitted on end-of-window values); got {y.size} (give a smaller "
+                "window)"
+            )
         # the causal forecast reads end-of-window values: fit the AR on exactly those
         parts = self.end_of_window_parts(y) if self.protocol == "causal" else self.decompose(y)
         self.part_names_ = part_names(int(self.level))
@@ -242,8 +270,10 @@ class WaveletARDrift(DriftModel):
             else:
                 p = int(self.ar_order)
             if part.size < 3 * (p + 1):
-                raise ModelError(f"{part.size} values per part are too few for an AR({p}); "
-                                 "give a longer series or a smaller window")
+                raise ModelError(
+                    f"{part.size} values per part are too few for an AR({p}); "
+                    "give a longer series or a smaller window"
+                )
             res = fit_ar(part, p, method=self.method)
             ars.append(res.params)
             means.append(res.mean)
@@ -253,7 +283,7 @@ class WaveletARDrift(DriftModel):
         self.ar_, self.bse_ = ars, bse
         self.means_, self.sigma2_ = np.array(means), np.array(sigma2)
         self.orders_ = orders
-        self.tails_ = [parts[k][-self._r(k):].copy() for k in range(len(parts))]
+        self.tails_ = [parts[k][-self._r(k) :].copy() for k in range(len(parts))]
 
     def _r(self, k):
         return max(self.ar_[k].size, 1)
@@ -269,7 +299,7 @@ class WaveletARDrift(DriftModel):
             n0 = tail.shape[1]
             for s in range(steps):
                 t = n0 + s
-                w[:, t] = w[:, t - p:t] @ ar[::-1] if p else 0.0
+                w[:, t] = w[:, t - p : t] @ ar[::-1] if p else 0.0
             out.append(w[:, n0:] + self.means_[k])
         return np.array(out)
 
@@ -330,24 +360,28 @@ class WaveletARDrift(DriftModel):
             W = self.window_
             need = W + r_max - 2
             if origins.min() < need:
-                raise ModelError(f"the causal protocol needs window + AR order - 1 = {need + 1} "
-                                 f"steps of history up to each forecast origin; origin "
-                                 f"{origins.min()} has {origins.min() + 1}")
+                raise ModelError(
+                    f"the causal protocol needs window + AR order - 1 = {need + 1} "
+                    f"steps of history up to each forecast origin; origin "
+                    f"{origins.min()} has {origins.min() + 1}"
+                )
             if not np.all(np.isfinite(y[: origins.max() + 1])):
                 raise InputError("forecast history has NaN/inf values")
             # the end-of-window values at o - r_max + 1 .. o: windows ending there, nothing later
-            ends = origins[:, None] + np.arange(1 - r_max, 1)                   # (m, r_max)
+            ends = origins[:, None] + np.arange(1 - r_max, 1)  # (m, r_max)
             windows = sliding_window_view(y[: origins.max() + 1], W)[ends - W + 1]  # (m, r_max, W)
-            e = windows @ self.end_filters().T                                  # (m, r_max, L+1)
-            tails = [e[:, r_max - self._r(k):, k] for k in range(len(self.ar_))]
+            e = windows @ self.end_filters().T  # (m, r_max, L+1)
+            tails = [e[:, r_max - self._r(k) :, k] for k in range(len(self.ar_))]
         else:
             if origins.min() + 1 < r_max:
                 raise ModelError(f"forecast origin {origins.min()} leaves too little history")
             if not np.all(np.isfinite(y)):
                 raise InputError("series has NaN/inf values")
-            decomposed = self.decompose(y)                  # (L+1, n)
-            tails = [decomposed[k][origins[:, None] + np.arange(1 - self._r(k), 1)]
-                     for k in range(len(self.ar_))]
+            decomposed = self.decompose(y)  # (L+1, n)
+            tails = [
+                decomposed[k][origins[:, None] + np.arange(1 - self._r(k), 1)]
+                for k in range(len(self.ar_))
+            ]
         per_part = self._forecast_parts(tails, steps)
         return per_part if parts else per_part.sum(axis=0)
 
@@ -367,39 +401,67 @@ class WaveletARDrift(DriftModel):
             x0 = arima_state(self.tails_[k], self.ar_[k], [], 0, self.means_[k])
             # an OLS AR(p) on a smooth part can come out (barely) explosive: no stationary P0
             # exists then, and that part starts diffuse (1e6 x its innovation variance)
-            blocks.append(arima_state_space(self.ar_[k], [], 0, self.means_[k], self.sigma2_[k],
-                                            self.dt_, x0=x0, include_mean=True,
-                                            variance_scale=self.sigma2_[k],
-                                            nonstationary="diffuse"))
+            blocks.append(
+                arima_state_space(
+                    self.ar_[k],
+                    [],
+                    0,
+                    self.means_[k],
+                    self.sigma2_[k],
+                    self.dt_,
+                    x0=x0,
+                    include_mean=True,
+                    variance_scale=self.sigma2_[k],
+                    nonstationary="diffuse",
+                )
+            )
         return block_diag(*blocks, prefixes=[f"{name}." for name in self.part_names_])
 
     # ---- reports ----------------------------------------------------------------------------------
     def summary(self):
-        lines = [super().summary(),
-                 f"  protocol: {PROTOCOL_TEXT[self.protocol]}"
-                 + (f" (window {self.window_} steps)" if self.protocol == "causal" else ""),
-                 f"  wavelet {self.wavelet}, {self.level} levels, mode {self.mode}; "
-                 f"AR per part by {self.method}"
-                 + (f", order by {self.criterion.upper()} up to {self.max_ar}" if self.ar_order == "auto" else "")]
+        lines = [
+            super().summary(),
+            f"  protocol: {PROTOCOL_TEXT[self.protocol]}"
+            + (f" (window {self.window_} steps)" if self.protocol == "causal" else ""),
+            f"  wavelet {self.wavelet}, {self.level} levels, mode {self.mode}; "
+            f"AR per part by {self.method}"
+            + (
+                f", order by {self.criterion.upper()} up to {self.max_ar}"
+                if self.ar_order == "auto"
+                else ""
+            ),
+        ]
         for k, name in enumerate(self.part_names_):
             coefs = ", ".join(f"{c:.4f}" for c in self.ar_[k])
-            lines.append(f"    {name:>3}: AR({self.orders_[k]}) [{coefs}]  mean {self.means_[k]:.4g} rad/s, "
-                         f"sigma2 {self.sigma2_[k]:.4g} (rad/s)^2")
+            lines.append(
+                f"    {name:>3}: AR({self.orders_[k]}) [{coefs}]  mean {self.means_[k]:.4g} rad/s, "
+                f"sigma2 {self.sigma2_[k]:.4g} (rad/s)^2"
+            )
         return "\n".join(lines)
 
     def _fitted_state(self):
-        return {"protocol": self.protocol, "window": self.window_, "causal_fit": _CAUSAL_FIT,
-                "part_names": self.part_names_,
-                "orders": self.orders_, "ar": self.ar_, "bse": self.bse_, "means": self.means_,
-                "sigma2": self.sigma2_, "tails": self.tails_}
+        return {
+            "protocol": self.protocol,
+            "window": self.window_,
+            "causal_fit": _CAUSAL_FIT,
+            "part_names": self.part_names_,
+            "orders": self.orders_,
+            "ar": self.ar_,
+            "bse": self.bse_,
+            "means": self.means_,
+            "sigma2": self.sigma2_,
+            "tails": self.tails_,
+        }
 
     def _set_fitted_state(self, s):
         if s["protocol"] != self.protocol:
             raise ValueError("fitted protocol differs from the parameter")
         if self.protocol == "causal" and s.get("causal_fit") != _CAUSAL_FIT:
             # older files hold ARs fitted on interior parts: their forecasts are not this model's
-            raise ValueError("causal wavelet-AR fitted by an older driftkf (AR on interior parts, "
-                             "not end-of-window parts); refit it")
+            raise ValueError(
+                "causal wavelet-AR fitted by an older driftkf (AR on interior parts, "
+                "not end-of-window parts); refit it"
+            )
         self.part_names_ = list(s["part_names"])
         self.orders_ = [int(p) for p in s["orders"]]
         self.ar_ = [np.asarray(a, dtype=float).reshape(-1) for a in s["ar"]]

@@ -30,7 +30,7 @@ def levinson_durbin(acov, max_order):
     sigma2[0] = acov[0]
     phi = np.zeros(0)
     for m in range(1, max_order + 1):
-        k = (acov[m] - phi @ acov[m - 1:0:-1]) / sigma2[m - 1]
+        k = (acov[m] - phi @ acov[m - 1 : 0 : -1]) / sigma2[m - 1]
         phi = np.r_[phi - k * phi[::-1], k]
         sigma2[m] = sigma2[m - 1] * (1.0 - k * k)
     return sigma2, phi

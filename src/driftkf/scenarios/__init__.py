@@ -9,13 +9,41 @@ drift estimators against the known truth.
 - :mod:`driftkf.scenarios._filters` -- the compiled attitude filter, linear filter, IMU blocks.
 """
 
-from ._spec import (DRIFT_KINDS, ESTIMATORS, REAL_DATA_ENV, RealDataMissing, load_scenario,
-                    parse_scenario, real_data_dir)
-from ._runner import (EKF_DEFAULT_GBIAS_P_NSE, EKF_DT, FITTED, ScenarioReport, format_ratio,
-                      oracle_state_space, run_scenario)
+from ._runner import (
+    EKF_DEFAULT_GBIAS_P_NSE,
+    EKF_DT,
+    FITTED,
+    ScenarioReport,
+    format_ratio,
+    oracle_state_space,
+    run_scenario,
+)
+from ._spec import (
+    DRIFT_KINDS,
+    ESTIMATORS,
+    REAL_DATA_ENV,
+    RealDataMissing,
+    load_scenario,
+    parse_scenario,
+    real_data_dir,
+)
 from ._stats import METRICS, paired_ratio
 
-__all__ = ["load_scenario", "parse_scenario", "ESTIMATORS", "DRIFT_KINDS", "FITTED",
-           "run_scenario", "ScenarioReport", "oracle_state_space", "EKF_DEFAULT_GBIAS_P_NSE",
-           "EKF_DT", "RealDataMissing", "REAL_DATA_ENV", "real_data_dir", "paired_ratio",
-           "METRICS", "format_ratio"]
+__all__ = [
+    "load_scenario",
+    "parse_scenario",
+    "ESTIMATORS",
+    "DRIFT_KINDS",
+    "FITTED",
+    "run_scenario",
+    "ScenarioReport",
+    "oracle_state_space",
+    "EKF_DEFAULT_GBIAS_P_NSE",
+    "EKF_DT",
+    "RealDataMissing",
+    "REAL_DATA_ENV",
+    "real_data_dir",
+    "paired_ratio",
+    "METRICS",
+    "format_ratio",
+]

@@ -122,12 +122,18 @@ def _sample_terms(components, axis, fs, duration, T):
                     gm(float(sg), float(tau))
         elif kind == "power_law":
             if c["B"][axis] > 0:
-                sg, taus = power_law_gm_terms(float(c["B"][axis]), float(c.get("alpha", 1.0)),
-                                              1.0 / (2.0 * duration), min(fs / 2.0, 4.0 / T))
+                sg, taus = power_law_gm_terms(
+                    float(c["B"][axis]),
+                    float(c.get("alpha", 1.0)),
+                    1.0 / (2.0 * duration),
+                    min(fs / 2.0, 4.0 / T),
+                )
                 for a, b in zip(sg, taus):
                     gm(float(a), float(b))
-                notes.append(f"power-law drift approximated by {len(sg)} Gauss-Markov terms "
-                             f"fitted to its spectrum (no finite state space is exact)")
+                notes.append(
+                    f"power-law drift approximated by {len(sg)} Gauss-Markov terms "
+                    f"fitted to its spectrum (no finite state space is exact)"
+                )
         elif kind == "arima":
             arima.append(c)
         elif kind == "replay":
@@ -139,16 +145,19 @@ def _block_terms(phi, q, v0, N):
     """Exact block-level (A, Q, h, x0, P0) of diagonal sample-level terms: state [s_1..s_J, m]."""
     J = phi.size
     ell = np.arange(1, N + 1)
-    unit = phi == 1.0                    # random-walk terms (exactly 1: the sums are then counts)
+    unit = phi == 1.0  # random-walk terms (exactly 1: the sums are then counts)
     d = np.where(unit, 1.0, 1.0 - phi)
     # g_s[j, l] = phi_j^(N-l); g_m[j, l] = (1/N) sum_{i=l..N} phi_j^(i-l)
     pw = phi[:, None] ** (N - ell)[None, :]
-    gm = np.where(unit[:, None], (N - ell + 1)[None, :] / N,
-                  (1.0 - phi[:, None] ** (N - ell + 1)[None, :]) / (N * d[:, None]))
+    gm = np.where(
+        unit[:, None],
+        (N - ell + 1)[None, :] / N,
+        (1.0 - phi[:, None] ** (N - ell + 1)[None, :]) / (N * d[:, None]),
+    )
     A = np.zeros((J + 1, J + 1))
-    A[np.arange(J), np.arange(J)] = phi ** N
+    A[np.arange(J), np.arange(J)] = phi**N
     # (1/N) sum_{i=1..N} phi^i
-    A[J, :J] = np.where(unit, 1.0, phi * (1.0 - phi ** N) / (N * d))
+    A[J, :J] = np.where(unit, 1.0, phi * (1.0 - phi**N) / (N * d))
     Q = np.zeros((J + 1, J + 1))
     Q[np.arange(J), np.arange(J)] = q * np.sum(pw * pw, axis=1)
     Q[:J, J] = Q[J, :J] = q * np.sum(pw * gm, axis=1)
@@ -172,13 +181,19 @@ def exact_block_model(components, axis, fs, N, T, duration):
         parts.append(_block_terms(phi, q, v0, N))
     for c in arima:
         if abs(c["step"] - T) > 1e-9 * T:
-            raise ModelError(f"the exact oracle needs the ARIMA drift at the filter step: "
-                             f"arima.step = {c['step']} s, estimation.step = {T} s")
+            raise ModelError(
+                f"the exact oracle needs the ARIMA drift at the filter step: "
+                f"arima.step = {c['step']} s, estimation.step = {T} s"
+            )
         sig = float(c["sigma"][axis])
-        mean = (float(c.get("intercept", 0.0)) / (1.0 - sum(c["ar"])) if c["ar"]
-                else float(c.get("intercept", 0.0)))
-        ss = arima_state_space(c["ar"], c["ma"], int(c["d"]), mean, sig * sig, T,
-                               variance_scale=max(sig * sig, 1e-30))
+        mean = (
+            float(c.get("intercept", 0.0)) / (1.0 - sum(c["ar"]))
+            if c["ar"]
+            else float(c.get("intercept", 0.0))
+        )
+        ss = arima_state_space(
+            c["ar"], c["ma"], int(c["d"]), mean, sig * sig, T, variance_scale=max(sig * sig, 1e-30)
+        )
         parts.append((ss.F, ss.Q, ss.H.reshape(-1), ss.x0, ss.P0))
     if not parts:
         return None

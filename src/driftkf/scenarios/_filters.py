@@ -72,8 +72,24 @@ def _update(x, P, z, rows, H, Rm):
 
 
 @njit(cache=True)
-def attitude_filter(F0, Q, H, Rm, x0, P0, cols, coupling0, mean_partial, accel_rel, delta,
-                    accel_ok, reference, ref_valid, R0, gravity):
+def attitude_filter(
+    F0,
+    Q,
+    H,
+    Rm,
+    x0,
+    P0,
+    cols,
+    coupling0,
+    mean_partial,
+    accel_rel,
+    delta,
+    accel_ok,
+    reference,
+    ref_valid,
+    R0,
+    gravity,
+):
     """One run of the error-state attitude filter; returns (R (m,3,3), x (m,n))."""
     m = delta.shape[0]
     n = x0.size
@@ -110,7 +126,7 @@ def attitude_filter(F0, Q, H, Rm, x0, P0, cols, coupling0, mean_partial, accel_r
         if nr > 0:
             x, P = _update(x, P, z, rows[:nr].copy(), H, Rm)
         Rn = _exp_so3(x[:3]) @ Rn
-        if k % 1000 == 999:          # keep R orthonormal against rounding (as the estimator)
+        if k % 1000 == 999:  # keep R orthonormal against rounding (as the estimator)
             u, _, vt = np.linalg.svd(Rn)
             Rn = u @ vt
         x = x.copy()
@@ -236,10 +252,16 @@ def imu_blocks_fast(gyro, accel, fs, average, accel_ok=None):
     N = int(average)
     m = (n - 1) // N
     if m < 1:
-        return imu_blocks(gyro, accel, fs, N, accel_ok)     # raises the library's error
+        return imu_blocks(gyro, accel, fs, N, accel_ok)  # raises the library's error
     delta, mp, ar = _blocks_kernel(gyro, accel, float(fs), N, m)
     ok = np.ones(n, bool) if accel_ok is None else np.asarray(accel_ok, bool)
     starts = np.arange(m) * N
-    return ImuBlocks(dt=N / fs, delta=delta, mean_partial=mp, accel_rel=ar,
-                     accel_ok=ok[: m * N].reshape(m, N).all(axis=1),
-                     gyro_mean=gyro[: m * N].reshape(m, N, 3).mean(axis=1), end_index=starts + N)
+    return ImuBlocks(
+        dt=N / fs,
+        delta=delta,
+        mean_partial=mp,
+        accel_rel=ar,
+        accel_ok=ok[: m * N].reshape(m, N).all(axis=1),
+        gyro_mean=gyro[: m * N].reshape(m, N, 3).mean(axis=1),
+        end_index=starts + N,
+    )

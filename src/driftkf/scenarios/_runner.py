@@ -49,10 +49,16 @@ from ..statespace import StateSpace, block_diag
 from ._exact import exact_block_model, power_law_gm_terms
 from ._filters import attitude_filter, imu_blocks_fast, linear_filter
 from ._spec import ESTIMATORS, check_size, load_scenario
-from ._stats import pooled, paired_ratio, run_sums
+from ._stats import paired_ratio, pooled, run_sums
 
-__all__ = ["run_scenario", "ScenarioReport", "oracle_state_space", "EKF_DEFAULT_GBIAS_P_NSE",
-           "EKF_DT", "FITTED"]
+__all__ = [
+    "run_scenario",
+    "ScenarioReport",
+    "oracle_state_space",
+    "EKF_DEFAULT_GBIAS_P_NSE",
+    "EKF_DT",
+    "FITTED",
+]
 
 #: ArduPilot EK3_GBIAS_P_NSE and PX4 EKF2_GYR_B_NOISE default, rad/s^2.
 EKF_DEFAULT_GBIAS_P_NSE = 1e-3
@@ -121,25 +127,44 @@ class ScenarioReport:
         return paired_ratio(self.per_run[a], self.per_run[b], metric)
 
     def to_dict(self):
-        return {"name": self.name, "description": self.description, "step_s": self.step,
-                "forecast_steps": self.forecast_steps, "live_axes": self.live_axes,
-                "outages": self.outages, "runs": self.runs, "seeds": self.seeds,
-                "results": self.results, "notes": self.notes, "seconds": self.seconds}
+        return {
+            "name": self.name,
+            "description": self.description,
+            "step_s": self.step,
+            "forecast_steps": self.forecast_steps,
+            "live_axes": self.live_axes,
+            "outages": self.outages,
+            "runs": self.runs,
+            "seeds": self.seeds,
+            "results": self.results,
+            "notes": self.notes,
+            "seconds": self.seconds,
+        }
 
     def table(self):
-        cols = [("estimator", "estimator", "{}"), ("att_rmse_deg", "att RMSE deg", "{:.4f}"),
-                ("att_rmse_in_outage_deg", "in outage", "{:.4f}"),
-                ("att_rmse_outside_deg", "outside", "{:.4f}"),
-                ("drift_rmse_degh", "drift RMSE deg/h", "{:.3f}"),
-                ("forecast_rmse_degh", f"{self.forecast_steps}-step fc deg/h", "{:.3f}"),
-                ("vs_oracle_exact", "att / oracle-exact [95% CI]", "ratio"),
-                ("vs_rw_in_outage", "in outage / rw [95% CI]", "ratio")]
-        seeds = (f"seeds {self.seeds[0]}-{self.seeds[-1]}" if len(self.seeds) > 1
-                 else f"seed {self.seeds[0]}" if self.seeds else "")
-        lines = [f"scenario {self.name}: {self.description}",
-                 f"  {self.runs} run(s) ({seeds}), filter step {self.step:g} s, live axes "
-                 f"{self.live_axes}, outages "
-                 + ", ".join(f"{o['what']} {o['start']:g}-{o['end']:g} s" for o in self.outages)]
+        cols = [
+            ("estimator", "estimator", "{}"),
+            ("att_rmse_deg", "att RMSE deg", "{:.4f}"),
+            ("att_rmse_in_outage_deg", "in outage", "{:.4f}"),
+            ("att_rmse_outside_deg", "outside", "{:.4f}"),
+            ("drift_rmse_degh", "drift RMSE deg/h", "{:.3f}"),
+            ("forecast_rmse_degh", f"{self.forecast_steps}-step fc deg/h", "{:.3f}"),
+            ("vs_oracle_exact", "att / oracle-exact [95% CI]", "ratio"),
+            ("vs_rw_in_outage", "in outage / rw [95% CI]", "ratio"),
+        ]
+        seeds = (
+            f"seeds {self.seeds[0]}-{self.seeds[-1]}"
+            if len(self.seeds) > 1
+            else f"seed {self.seeds[0]}"
+            if self.seeds
+            else ""
+        )
+        lines = [
+            f"scenario {self.name}: {self.description}",
+            f"  {self.runs} run(s) ({seeds}), filter step {self.step:g} s, live axes "
+            f"{self.live_axes}, outages "
+            + ", ".join(f"{o['what']} {o['start']:g}-{o['end']:g} s" for o in self.outages),
+        ]
         lines += ["  " + " | ".join(c[1] for c in cols)]
         for r in self.results:
             if not r.get("ok"):
@@ -168,16 +193,32 @@ def format_ratio(c):
 
 # ---- drift models per estimator ---------------------------------------------------------------
 
+
 def _gm_ss(sigma, tau, T):
     phi = math.exp(-T / tau)
-    return StateSpace(F=[[phi]], Q=[[sigma ** 2 * (1.0 - phi * phi)]], H=[1.0], x0=[0.0],
-                      P0=[[sigma ** 2]], dt=T, names=["gm"],
-                      continuous=([[-1.0 / tau]], [[2.0 * sigma ** 2 / tau]]))
+    return StateSpace(
+        F=[[phi]],
+        Q=[[sigma**2 * (1.0 - phi * phi)]],
+        H=[1.0],
+        x0=[0.0],
+        P0=[[sigma**2]],
+        dt=T,
+        names=["gm"],
+        continuous=([[-1.0 / tau]], [[2.0 * sigma**2 / tau]]),
+    )
 
 
 def _rw_ss(q, T, x0=0.0, p0=0.0, name="rw"):
-    return StateSpace(F=[[1.0]], Q=[[q * T]], H=[1.0], x0=[x0], P0=[[max(p0, q * T)]], dt=T,
-                      names=[name], continuous=([[0.0]], [[q]]))
+    return StateSpace(
+        F=[[1.0]],
+        Q=[[q * T]],
+        H=[1.0],
+        x0=[x0],
+        P0=[[max(p0, q * T)]],
+        dt=T,
+        names=[name],
+        continuous=([[0.0]], [[q]]),
+    )
 
 
 def oracle_state_space(components, axis, T, *, duration=None, fs=None):
@@ -214,20 +255,39 @@ def oracle_state_space(components, axis, T, *, duration=None, fs=None):
             if c["B"][axis] > 0:
                 if duration is None or fs is None:
                     raise InputError("a power-law drift's oracle needs the record duration and fs")
-                sig, taus = power_law_gm_terms(float(c["B"][axis]), float(c.get("alpha", 1.0)),
-                                               1.0 / (2.0 * duration), min(fs / 2.0, 4.0 / T))
+                sig, taus = power_law_gm_terms(
+                    float(c["B"][axis]),
+                    float(c.get("alpha", 1.0)),
+                    1.0 / (2.0 * duration),
+                    min(fs / 2.0, 4.0 / T),
+                )
                 parts += [_gm_ss(float(s), float(t), T) for s, t in zip(sig, taus)]
         elif kind == "replay":
             raise ModelError("replayed real drift has no true model: no oracle")
         elif kind == "arima":
             if abs(c["step"] - T) > 1e-9 * T:
-                raise InputError(f"the oracle needs the ARIMA drift at the filter step: arima.step = "
-                                 f"{c['step']} s, estimation.step = {T} s")
+                raise InputError(
+                    f"the oracle needs the ARIMA drift at the filter step: arima.step = "
+                    f"{c['step']} s, estimation.step = {T} s"
+                )
             sig = float(c["sigma"][axis])
             # Intercept c of phi(B)(1-B)^d x = c + a: mean of the differences is c / phi(1).
-            mean = float(c.get("intercept", 0.0)) / (1.0 - sum(c["ar"])) if c["ar"] else float(c.get("intercept", 0.0))
-            parts.append(models.arima_state_space(c["ar"], c["ma"], int(c["d"]), mean, sig * sig, T,
-                                                  variance_scale=max(sig * sig, 1e-30)))
+            mean = (
+                float(c.get("intercept", 0.0)) / (1.0 - sum(c["ar"]))
+                if c["ar"]
+                else float(c.get("intercept", 0.0))
+            )
+            parts.append(
+                models.arima_state_space(
+                    c["ar"],
+                    c["ma"],
+                    int(c["d"]),
+                    mean,
+                    sig * sig,
+                    T,
+                    variance_scale=max(sig * sig, 1e-30),
+                )
+            )
     if not parts:
         return None
     return parts[0] if len(parts) == 1 else block_diag(*parts)
@@ -254,17 +314,22 @@ def _fit_models(name, z_cal, T, components, axis, duration, fs):
     """Drift StateSpace (at step T) of estimator ``name`` for one axis, and a one-line description."""
     if name == "constant":
         mean = float(z_cal.mean())
-        return StateSpace(F=[[1.0]], Q=[[0.0]], H=[1.0], x0=[mean], P0=[[0.0]], dt=T,
-                          names=["bias"]), f"constant {mean * _RAD2DEGH:.3g} deg/h"
+        return StateSpace(
+            F=[[1.0]], Q=[[0.0]], H=[1.0], x0=[mean], P0=[[0.0]], dt=T, names=["bias"]
+        ), f"constant {mean * _RAD2DEGH:.3g} deg/h"
     if name == "rw":
         q = _rw_q_from_calibration(z_cal, T)
         p_equiv = math.sqrt(q / EKF_DT)
-        return (_rw_ss(q, T, float(z_cal.mean()), float(np.var(z_cal))),
-                f"random walk q={q:.3g} (rad/s)^2/s (EK3_GBIAS_P_NSE equiv. {p_equiv:.3g} rad/s^2)")
+        return (
+            _rw_ss(q, T, float(z_cal.mean()), float(np.var(z_cal))),
+            f"random walk q={q:.3g} (rad/s)^2/s (EK3_GBIAS_P_NSE equiv. {p_equiv:.3g} rad/s^2)",
+        )
     if name == "rw-default":
-        q = EKF_DEFAULT_GBIAS_P_NSE ** 2 * EKF_DT
-        return (_rw_ss(q, T, float(z_cal.mean()), float(np.var(z_cal))),
-                f"random walk, autopilot default p={EKF_DEFAULT_GBIAS_P_NSE:g} rad/s^2 at {EKF_DT} s")
+        q = EKF_DEFAULT_GBIAS_P_NSE**2 * EKF_DT
+        return (
+            _rw_ss(q, T, float(z_cal.mean()), float(np.var(z_cal))),
+            f"random walk, autopilot default p={EKF_DEFAULT_GBIAS_P_NSE:g} rad/s^2 at {EKF_DT} s",
+        )
     if name == "oracle":
         ss = oracle_state_space(components, axis, T, duration=duration, fs=fs)
         return ss, "true process" + ("" if ss is not None else " (deterministic only)")
@@ -279,18 +344,31 @@ def _fit_library_model(name, y_cal, fs, N, est):
         p, d, q = m.order_
         return m, f"ARIMA({p},{d},{q})"
     if name == "wavelet-ar":
-        m = models.WaveletARDrift(wavelet=est["wavelet"], level=est["wavelet_level"],
-                                  ar_order=est["wavelet_ar_order"], protocol="causal", average=N)
+        m = models.WaveletARDrift(
+            wavelet=est["wavelet"],
+            level=est["wavelet_level"],
+            ar_order=est["wavelet_ar_order"],
+            protocol="causal",
+            average=N,
+        )
         m.fit(y_cal, fs)
-        return m, f"wavelet-AR {est['wavelet']} L{est['wavelet_level']} AR({est['wavelet_ar_order']}) causal"
+        return (
+            m,
+            f"wavelet-AR {est['wavelet']} L{est['wavelet_level']} AR({est['wavelet_ar_order']}) causal",
+        )
     if name == "noise":
         return _fit_noise_model(y_cal, fs, N, est["noise_model"])
     raise AssertionError(name)
 
 
 #: Scenario ``noise_model`` names -> NoiseSum components (white noise is the gyro's ARW).
-NOISE_MODELS = {"gm1": "wn+gm", "gm2": "wn+2*gm", "gm3": "wn+3*gm", "rw": "wn+rw",
-                "gm1+rw": "wn+gm+rw"}
+NOISE_MODELS = {
+    "gm1": "wn+gm",
+    "gm2": "wn+2*gm",
+    "gm3": "wn+3*gm",
+    "rw": "wn+rw",
+    "gm1+rw": "wn+gm+rw",
+}
 
 
 def _fit_noise_model(y_cal, fs, N, kind):
@@ -304,10 +382,18 @@ def _state_space_at_end_of_calibration(ss, z_cal, white_var):
     """The model's state after filtering the calibration block means (still: gyro = drift + white)."""
     # A model with its own white part says how noisy the block means are; else the gyro's ARW.
     r_meas = ss.R if ss.R > 0 else white_var
-    x, P = _filter_last(z_cal, ss.F, ss.H.reshape(1, -1), ss.Q, np.array([[r_meas]]),
-                        ss.x0, ss.P0)
-    return StateSpace(F=ss.F, Q=ss.Q, H=ss.H, x0=x, P0=0.5 * (P + P.T),
-                      dt=ss.dt, names=list(ss.names), R=ss.R, continuous=ss.continuous)
+    x, P = _filter_last(z_cal, ss.F, ss.H.reshape(1, -1), ss.Q, np.array([[r_meas]]), ss.x0, ss.P0)
+    return StateSpace(
+        F=ss.F,
+        Q=ss.Q,
+        H=ss.H,
+        x0=x,
+        P0=0.5 * (P + P.T),
+        dt=ss.dt,
+        names=list(ss.names),
+        R=ss.R,
+        continuous=ss.continuous,
+    )
 
 
 def _filter_last(z, F, H, Q, R, x0, P0):
@@ -318,13 +404,14 @@ def _filter_last(z, F, H, Q, R, x0, P0):
 
 # ---- one scenario, many runs ------------------------------------------------------------------
 
+
 def _block_means(x, N, m, offset=0):
-    return x[offset: offset + m * N].reshape(m, N, *x.shape[1:]).mean(axis=1)
+    return x[offset : offset + m * N].reshape(m, N, *x.shape[1:]).mean(axis=1)
 
 
 def _heading_error(R_est, R_true):
     """Navigation-frame z component of the attitude error rotation vector (rad)."""
-    D = np.einsum("kij,klj->kil", R_true, R_est)   # R_true R_est^T
+    D = np.einsum("kij,klj->kil", R_true, R_est)  # R_true R_est^T
     w = 0.5 * (D[:, 1, 0] - D[:, 0, 1])
     return np.arcsin(np.clip(w, -1.0, 1.0))
 
@@ -345,7 +432,7 @@ class _Context:
         self.m = (n_motion - 1) // self.N
         if self.m < 1:
             raise InputError(f"{spec['name']}: the motion does not fill one filter step")
-        self.idx = self.nc + self.N * (np.arange(self.m) + 1)   # sample at the end of each step
+        self.idx = self.nc + self.N * (np.arange(self.m) + 1)  # sample at the end of each step
         self.t_end = sc.t[self.idx]
         self.R_true = sc.attitude[self.idx].as_matrix()
         self.valid = sc.reference_valid[self.idx]
@@ -365,8 +452,8 @@ class _Context:
             tb = imu_blocks_fast(sc.omega[nc:], np.zeros((sc.t.size - nc, 3)), self.fs, N)
             starts = sc.attitude[nc + N * np.arange(m)].as_matrix()
             Rbar = starts @ tb.mean_partial[:m]
-            R_all = sc.attitude[nc: nc + m * N].as_matrix()
-            accel_ok = sc.accel_usable[nc: nc + m * N].reshape(m, N).all(axis=1)
+            R_all = sc.attitude[nc : nc + m * N].as_matrix()
+            accel_ok = sc.accel_usable[nc : nc + m * N].reshape(m, N).all(axis=1)
             self._twin = {"Rbar": Rbar, "R_all": R_all, "accel_ok": accel_ok}
         return self._twin
 
@@ -434,13 +521,24 @@ def run_scenario(scenario, *, estimators=None, runs=None, seed=None):
         if "rw" in sums and any(o for o in ctx.outages):
             row["vs_rw_in_outage"] = paired_ratio(sums[name], sums["rw"], "att_rmse_in_outage_deg")
     calib = ctx.scene.calibration
-    outs = [{"what": o["what"], "start": o["start"] - calib, "end": o["end"] - calib}
-            for o in ctx.outages]
-    return ScenarioReport(name=spec["name"], description=spec.get("description", ""),
-                          step=est_cfg["step"], forecast_steps=est_cfg["forecast_steps"],
-                          results=results, notes=notes, outages=outs, live_axes=live,
-                          seconds=round(time.perf_counter() - t_start, 3), runs=runs, seeds=seeds,
-                          per_run=sums)
+    outs = [
+        {"what": o["what"], "start": o["start"] - calib, "end": o["end"] - calib}
+        for o in ctx.outages
+    ]
+    return ScenarioReport(
+        name=spec["name"],
+        description=spec.get("description", ""),
+        step=est_cfg["step"],
+        forecast_steps=est_cfg["forecast_steps"],
+        results=results,
+        notes=notes,
+        outages=outs,
+        live_axes=live,
+        seconds=round(time.perf_counter() - t_start, 3),
+        runs=runs,
+        seeds=seeds,
+        per_run=sums,
+    )
 
 
 def _run_once(ctx, seed, names, sums, rows, notes):
@@ -454,13 +552,23 @@ def _run_once(ctx, seed, names, sums, rows, notes):
     live = [a for a in range(3) if a not in dead and (ncb == 0 or np.ptp(cal_gyro[:, a]) > 0)]
     for a in range(3):
         if a not in live:
-            notes.append(f"gyro axis {'xyz'[a]} is dead (constant output): no drift model, "
-                         f"its attitude rests on the aiding alone")
+            notes.append(
+                f"gyro axis {'xyz'[a]} is dead (constant output): no drift model, "
+                f"its attitude rests on the aiding alone"
+            )
     z_cal = _block_means(cal_gyro, N, ncb) if ncb else np.zeros((0, 3))
     # White noise of the gyro from the calibration (differences remove the slow drift).
-    white = np.array([np.std(np.diff(cal_gyro[:, a])) / math.sqrt(2.0) if a in live else 0.0
-                      for a in range(3)]) if ncb else sim.white_sigma
-    white_var_block = white ** 2 / N
+    white = (
+        np.array(
+            [
+                np.std(np.diff(cal_gyro[:, a])) / math.sqrt(2.0) if a in live else 0.0
+                for a in range(3)
+            ]
+        )
+        if ncb
+        else sim.white_sigma
+    )
+    white_var_block = white**2 / N
     noise_density = white / math.sqrt(fs)
     acc_cal = sim.accel[: max(nc, 2)]
     accel_sigma = float(np.mean(np.std(np.diff(acc_cal, axis=0), axis=0) / math.sqrt(2.0)))
@@ -474,9 +582,13 @@ def _run_once(ctx, seed, names, sums, rows, notes):
     R0 = sim.reference_at([nc])[0].as_matrix() if ctx.ref_kind != "none" else ctx.R_true[0]
     det = np.stack([_deterministic(sim, a) for a in range(3)], axis=1)
     known = _block_means(det, N, m, nc)
-    host = AttitudeEstimator(T, gyro_noise_density=noise_density, tilt_sigma=tilt_sigma,
-                             reference_sigma=np.maximum(spec["reference"]["sigma"], 1e-4),
-                             angle_sigma0=max(float(np.max(spec["reference"]["sigma"])), 1e-3))
+    host = AttitudeEstimator(
+        T,
+        gyro_noise_density=noise_density,
+        tilt_sigma=tilt_sigma,
+        reference_sigma=np.maximum(spec["reference"]["sigma"], 1e-4),
+        angle_sigma0=max(float(np.max(spec["reference"]["sigma"])), 1e-3),
+    )
     oracle_blocks = None
     for name in names:
         t0 = time.perf_counter()
@@ -490,8 +602,11 @@ def _run_once(ctx, seed, names, sums, rows, notes):
                 sums[name].append(run["sums"])
                 if run["notes"]:
                     row.setdefault("notes", run["notes"])
-                    notes.extend(f"oracle-exact: {n}" for n in run["notes"]
-                                 if f"oracle-exact: {n}" not in notes)
+                    notes.extend(
+                        f"oracle-exact: {n}"
+                        for n in run["notes"]
+                        if f"oracle-exact: {n}" not in notes
+                    )
                 row["seconds"] += time.perf_counter() - t0
                 continue
             run_blocks = blocks
@@ -504,13 +619,16 @@ def _run_once(ctx, seed, names, sums, rows, notes):
                         fitted, d = _fit_library_model(name, cal_gyro[:, a], fs, N, est_cfg)
                         ss = fitted.state_space()
                     else:
-                        ss, d = _fit_models(name, z_cal[:, a], T, spec["drift"], a,
-                                            ctx.duration, fs)
+                        ss, d = _fit_models(
+                            name, z_cal[:, a], T, spec["drift"], a, ctx.duration, fs
+                        )
                     desc.append(d)
                     if ss is None:
                         continue
                     if abs(ss.dt - T) > 1e-9 * T:
-                        raise InputError(f"{name} model step {ss.dt} s differs from the filter step {T} s")
+                        raise InputError(
+                            f"{name} model step {ss.dt} s differs from the filter step {T} s"
+                        )
                     if name != "constant":
                         src = z_cal[:, a]
                         if name == "oracle":
@@ -521,12 +639,16 @@ def _run_once(ctx, seed, names, sums, rows, notes):
                 est = host.with_drift(mods, axes=axes_used) if mods else host
                 if name == "oracle" and np.any(det):
                     if oracle_blocks is None:
-                        oracle_blocks = imu_blocks_fast(gyro_m - det[nc:], sim.accel[nc:], fs, N,
-                                                   sim.accel_usable[nc:])
+                        oracle_blocks = imu_blocks_fast(
+                            gyro_m - det[nc:], sim.accel[nc:], fs, N, sim.accel_usable[nc:]
+                        )
                     run_blocks = oracle_blocks
             R_est, X = _attitude_run(est, run_blocks, R0, reference, ctx.valid)
-            sums[name].append(_attitude_sums(ctx, est, R_est, X, drift_true, live,
-                                             known if name == "oracle" else None))
+            sums[name].append(
+                _attitude_sums(
+                    ctx, est, R_est, X, drift_true, live, known if name == "oracle" else None
+                )
+            )
             row.setdefault("models", desc)
         except DriftKFError as exc:
             row["error"] = str(exc).splitlines()[0]
@@ -545,12 +667,24 @@ def _attitude_run(est, blocks, R0, reference, valid):
     ci = np.flatnonzero(cols)
     F0 = np.array(kf.F, dtype=np.float64)
     coupling0 = np.ascontiguousarray(F0[:3, ci])
-    return attitude_filter(F0, np.array(kf.Q, dtype=np.float64), np.array(kf.H, dtype=np.float64),
-                           np.array(kf.R, dtype=np.float64), np.array(kf.x, dtype=np.float64).reshape(n),
-                           np.array(kf.P, dtype=np.float64), ci.astype(np.int64), coupling0,
-                           blocks.mean_partial, blocks.accel_rel, blocks.delta, blocks.accel_ok,
-                           reference, np.ascontiguousarray(valid), np.asarray(R0, dtype=np.float64),
-                           GRAVITY)
+    return attitude_filter(
+        F0,
+        np.array(kf.Q, dtype=np.float64),
+        np.array(kf.H, dtype=np.float64),
+        np.array(kf.R, dtype=np.float64),
+        np.array(kf.x, dtype=np.float64).reshape(n),
+        np.array(kf.P, dtype=np.float64),
+        ci.astype(np.int64),
+        coupling0,
+        blocks.mean_partial,
+        blocks.accel_rel,
+        blocks.delta,
+        blocks.accel_ok,
+        reference,
+        np.ascontiguousarray(valid),
+        np.asarray(R0, dtype=np.float64),
+        GRAVITY,
+    )
 
 
 def _readouts(est):
@@ -587,16 +721,19 @@ def _exact_oracle_run(ctx, sim, live, det, known, drift_true):
     """The true model in the exact linear filter of this run's linear twin (see :mod:`._exact`)."""
     spec, fs, N, T, nc, ncb, m = ctx.spec, ctx.fs, ctx.N, ctx.T, ctx.nc, ctx.nc_blocks, ctx.m
     if nc != ncb * N:
-        raise ModelError(f"the exact oracle needs a calibration of whole filter steps "
-                         f"({nc} samples, step {N})")
+        raise ModelError(
+            f"the exact oracle needs a calibration of whole filter steps ({nc} samples, step {N})"
+        )
     sensor = spec["sensor"]
     q_lsb = np.asarray(sensor.get("quantisation", np.zeros(3)), dtype=np.float64) * np.ones(3)
     if np.any(np.isfinite(np.asarray(sensor.get("saturation", np.inf)))):
-        notes = ["the gyro saturates: outside every linear model, the oracle-exact bound does not hold"]
+        notes = [
+            "the gyro saturates: outside every linear model, the oracle-exact bound does not hold"
+        ]
     else:
         notes = []
     # True white variance of a block mean (quantisation as uniform noise of LSB^2 / 12).
-    W = np.where(np.isin(np.arange(3), live), (sim.white_sigma ** 2 + q_lsb ** 2 / 12.0) / N, 0.0)
+    W = np.where(np.isin(np.arange(3), live), (sim.white_sigma**2 + q_lsb**2 / 12.0) / N, 0.0)
     blocks_A, blocks_Q, blocks_P, xs, hrows, desc = [], [], [], [], [], []
     for a in range(3):
         mod = exact_block_model(spec["drift"], a, fs, N, T, ctx.duration) if a in live else None
@@ -606,8 +743,16 @@ def _exact_oracle_run(ctx, sim, live, det, known, drift_true):
             continue
         notes += [n for n in mod.notes if n not in notes]
         z = _block_means(sim.gyro[: ncb * N, a] - det[: ncb * N, a], N, ncb)
-        r = batch_filter(z.reshape(-1, 1), F=mod.A, H=mod.h.reshape(1, -1), Q=mod.Q,
-                         R=np.array([[max(W[a], 1e-300)]]), x0=mod.x0, P0=mod.P0, store="states")
+        r = batch_filter(
+            z.reshape(-1, 1),
+            F=mod.A,
+            H=mod.h.reshape(1, -1),
+            Q=mod.Q,
+            R=np.array([[max(W[a], 1e-300)]]),
+            x0=mod.x0,
+            P0=mod.P0,
+            store="states",
+        )
         blocks_A.append(mod.A)
         blocks_Q.append(mod.Q)
         blocks_P.append(0.5 * (r.P_last + r.P_last.T))
@@ -625,10 +770,10 @@ def _exact_oracle_run(ctx, sim, live, det, known, drift_true):
         if hrows[a] is None:
             continue
         k = blocks_A[j].shape[0]
-        A[o:o + k, o:o + k] = blocks_A[j]
-        QZ[o:o + k, o:o + k] = blocks_Q[j]
-        PZ[o:o + k, o:o + k] = blocks_P[j]
-        HZ[a, o:o + k] = hrows[a]
+        A[o : o + k, o : o + k] = blocks_A[j]
+        QZ[o : o + k, o : o + k] = blocks_Q[j]
+        PZ[o : o + k, o : o + k] = blocks_P[j]
+        HZ[a, o : o + k] = hrows[a]
         o += k
         j += 1
     xZ = np.concatenate(xs) if xs else np.zeros(0)
@@ -637,14 +782,16 @@ def _exact_oracle_run(ctx, sim, live, det, known, drift_true):
     Rbar = tw["Rbar"]
     # The twin's data from this run's own errors and noises.
     e = _block_means(sim.gyro[nc:] - sim.rate_true[nc:] - det[nc:], N, m)
-    ref_sigma = np.maximum(np.asarray(spec["reference"]["sigma"], dtype=np.float64) * np.ones(3), 1e-4)
+    ref_sigma = np.maximum(
+        np.asarray(spec["reference"]["sigma"], dtype=np.float64) * np.ones(3), 1e-4
+    )
     if ctx.ref_kind != "none":
-        psi0 = -sim.reference_noise[nc]           # R0 = Exp(nu) R_true: psi = Log(R_true R0^T)
-        P_psi0 = np.diag(ref_sigma ** 2)
+        psi0 = -sim.reference_noise[nc]  # R0 = Exp(nu) R_true: psi = Log(R_true R0^T)
+        P_psi0 = np.diag(ref_sigma**2)
     else:
         psi0, P_psi0 = np.zeros(3), np.eye(3) * 1e-12
     psi_true = psi0 - T * np.cumsum(np.einsum("kij,kj->ki", Rbar, e), axis=0)
-    acc_noise = sim.accel[nc: nc + m * N] - ctx.scene.specific_force[nc: nc + m * N]
+    acc_noise = sim.accel[nc : nc + m * N] - ctx.scene.specific_force[nc : nc + m * N]
     v = _block_means(np.einsum("kij,kj->ki", tw["R_all"], acc_noise), N, m)[:, :2] / GRAVITY
     nu = sim.reference_noise[ctx.idx]
     z = np.empty((m, 5))
@@ -653,8 +800,8 @@ def _exact_oracle_run(ctx, sim, live, det, known, drift_true):
     z[:, 2:] = psi_true + nu
     z_ok = np.concatenate([np.repeat(tw["accel_ok"][:, None], 2, axis=1), ctx.valid], axis=1)
     accel_sigma = np.asarray(sensor.get("accel_noise", 0.02), dtype=np.float64) * np.ones(3)
-    tilt_var = float(np.mean(accel_sigma ** 2)) / (GRAVITY ** 2 * N)
-    Rm = np.diag(np.r_[tilt_var, tilt_var, ref_sigma ** 2])
+    tilt_var = float(np.mean(accel_sigma**2)) / (GRAVITY**2 * N)
+    Rm = np.diag(np.r_[tilt_var, tilt_var, ref_sigma**2])
     H = np.zeros((5, 3 + nZ))
     H[:, :3] = AttitudeEstimator.H_HOST
     x0 = np.r_[np.zeros(3), xZ]
@@ -673,8 +820,11 @@ def _exact_oracle_run(ctx, sim, live, det, known, drift_true):
         fc_err = (fc + known[h:] - drift_true[h:])[:, live] * _RAD2DEGH
     else:
         fc_err = np.zeros((0, len(live)))
-    return {"sums": run_sums(err, heading, d_err, fc_err, ctx.outage_mask, _outage_ends(ctx, err)),
-            "desc": desc, "notes": notes}
+    return {
+        "sums": run_sums(err, heading, d_err, fc_err, ctx.outage_mask, _outage_ends(ctx, err)),
+        "desc": desc,
+        "notes": notes,
+    }
 
 
 def _deterministic(sim, axis):

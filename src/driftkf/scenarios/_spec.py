@@ -28,8 +28,19 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["load_scenario", "parse_scenario", "ESTIMATORS", "DRIFT_KINDS", "RealDataMissing",
-           "REAL_DATA_ENV", "real_data_dir", "check_size", "MAX_SAMPLES_PER_RUN", "MAX_TOTAL_SAMPLES", "MAX_RUNS"]
+__all__ = [
+    "load_scenario",
+    "parse_scenario",
+    "ESTIMATORS",
+    "DRIFT_KINDS",
+    "RealDataMissing",
+    "REAL_DATA_ENV",
+    "real_data_dir",
+    "check_size",
+    "MAX_SAMPLES_PER_RUN",
+    "MAX_TOTAL_SAMPLES",
+    "MAX_RUNS",
+]
 
 #: Bounds on the work one scenario file can ask for (a run holds a few dozen float64
 #: arrays of its samples: 1e7 samples is of the order of a few GB).
@@ -38,11 +49,31 @@ MAX_TOTAL_SAMPLES = 50_000_000
 MAX_RUNS = 1000
 
 #: Estimators a scenario can compare, in report order.
-ESTIMATORS = ("none", "constant", "rw", "rw-default", "arima", "wavelet-ar", "noise", "oracle",
-              "oracle-exact")
+ESTIMATORS = (
+    "none",
+    "constant",
+    "rw",
+    "rw-default",
+    "arima",
+    "wavelet-ar",
+    "noise",
+    "oracle",
+    "oracle-exact",
+)
 
-DRIFT_KINDS = ("gauss_markov", "random_walk", "flicker", "power_law", "arima", "ramp", "temperature",
-               "thermal", "steps", "constant", "replay")
+DRIFT_KINDS = (
+    "gauss_markov",
+    "random_walk",
+    "flicker",
+    "power_law",
+    "arima",
+    "ramp",
+    "temperature",
+    "thermal",
+    "steps",
+    "constant",
+    "replay",
+)
 
 #: Environment variable naming the real-data folder (default ``../shared/data`` beside the repository).
 REAL_DATA_ENV = "DRIFTKF_REAL_DATA"
@@ -60,9 +91,11 @@ class _Table:
 
     def __init__(self, data, path, source, source_path=None):
         if not isinstance(data, dict):
-            raise InputError(f"{source}: {path or 'the file'} must be a table, got {type(data).__name__}")
+            raise InputError(
+                f"{source}: {path or 'the file'} must be a table, got {type(data).__name__}"
+            )
         self.data, self.path, self.source = data, path, source
-        self.source_path = source_path       # the file itself, for paths relative to it
+        self.source_path = source_path  # the file itself, for paths relative to it
         self.used = set()
 
     def name(self, key):
@@ -82,7 +115,9 @@ class _Table:
         self.used.add(key)
         return self.data[key]
 
-    def number(self, key, default=None, *, required=False, positive=False, nonneg=False, integer=False):
+    def number(
+        self, key, default=None, *, required=False, positive=False, nonneg=False, integer=False
+    ):
         v = self.raw(key, default, required)
         if v is None:
             return None
@@ -102,8 +137,10 @@ class _Table:
         if v is None:
             return None
         vals = v if isinstance(v, list) else [v]
-        if len(vals) not in (1, 3) or any(isinstance(x, bool) or not isinstance(x, (int, float))
-                                           or not math.isfinite(x) for x in vals):
+        if len(vals) not in (1, 3) or any(
+            isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
+            for x in vals
+        ):
             raise self.error(key, f"must be a number or a list of 3 numbers (x, y, z), got {v!r}")
         arr = np.asarray(vals if len(vals) == 3 else vals * 3, dtype=np.float64)
         if nonneg and np.any(arr < 0):
@@ -130,14 +167,19 @@ class _Table:
         v = self.raw(key, [])
         if not isinstance(v, list):
             raise self.error(key, "must be an array of tables ([[...]])")
-        return [_Table(x, f"{self.name(key)}[{i}]", self.source, self.source_path)
-                for i, x in enumerate(v)]
+        return [
+            _Table(x, f"{self.name(key)}[{i}]", self.source, self.source_path)
+            for i, x in enumerate(v)
+        ]
 
     def done(self):
         extra = sorted(set(self.data) - self.used)
         if extra:
-            raise self.error(extra[0], "is not a known field" +
-                             (f" (unknown: {', '.join(extra)})" if len(extra) > 1 else ""))
+            raise self.error(
+                extra[0],
+                "is not a known field"
+                + (f" (unknown: {', '.join(extra)})" if len(extra) > 1 else ""),
+            )
 
 
 def _rate_factor(tab, key="unit", default="rad/s"):
@@ -145,7 +187,9 @@ def _rate_factor(tab, key="unit", default="rad/s"):
     try:
         return RATE_UNITS[normalise_rate_unit(unit)]
     except InputError:
-        raise tab.error(key, f"is not an angular-rate unit: {unit!r} (use {', '.join(RATE_UNITS)})") from None
+        raise tab.error(
+            key, f"is not an angular-rate unit: {unit!r} (use {', '.join(RATE_UNITS)})"
+        ) from None
 
 
 def _per_time_factor(tab, key, default):
@@ -189,7 +233,9 @@ def _parse_drift(tab):
         f = _rate_factor(tab)
         for key in ("ar", "ma"):
             v = tab.raw(key, [])
-            if not isinstance(v, list) or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
+            if not isinstance(v, list) or any(
+                isinstance(x, bool) or not isinstance(x, (int, float)) for x in v
+            ):
                 raise tab.error(key, f"must be a list of numbers, got {v!r}")
             comp[key] = [float(x) for x in v]
         comp["d"] = tab.number("d", 0, integer=True, nonneg=True)
@@ -200,7 +246,9 @@ def _parse_drift(tab):
         comp["step"] = tab.number("step", required=True, positive=True)
         ar = np.r_[1.0, -np.asarray(comp["ar"])]
         if len(comp["ar"]) and np.any(np.abs(np.roots(ar[::-1])) <= 1.0):
-            raise tab.error("ar", "is not stationary (roots on or inside the unit circle); put unit roots in d")
+            raise tab.error(
+                "ar", "is not stationary (roots on or inside the unit circle); put unit roots in d"
+            )
     elif kind == "power_law":
         comp["B"] = tab.per_axis("B", required=True, nonneg=True) * _rate_factor(tab)
         comp["alpha"] = tab.number("alpha", 1.0, positive=True)
@@ -209,7 +257,9 @@ def _parse_drift(tab):
     elif kind == "thermal":
         v = tab.raw("coefficients", required=True)
         if not isinstance(v, list) or not v:
-            raise tab.error("coefficients", f"must be a list [c1, c2, ...] (c_i per degC^i), got {v!r}")
+            raise tab.error(
+                "coefficients", f"must be a list [c1, c2, ...] (c_i per degC^i), got {v!r}"
+            )
         f = _rate_factor(tab)
         coefs = []
         for i, c in enumerate(v):
@@ -222,13 +272,19 @@ def _parse_drift(tab):
     elif kind == "ramp":
         comp["R"] = tab.per_axis("R", required=True) * _per_time_factor(tab, "unit", "rad/s/s")
     elif kind == "temperature":
-        comp["sensitivity"] = tab.per_axis("sensitivity", required=True) * _per_time_factor(tab, "unit", "rad/s/degC")
+        comp["sensitivity"] = tab.per_axis("sensitivity", required=True) * _per_time_factor(
+            tab, "unit", "rad/s/degC"
+        )
     elif kind == "steps":
         f = _rate_factor(tab)
         steps = []
         for st in tab.tables("steps"):
-            steps.append({"time": st.number("time", required=True, nonneg=True),
-                          "size": st.per_axis("size", required=True) * f})
+            steps.append(
+                {
+                    "time": st.number("time", required=True, nonneg=True),
+                    "size": st.per_axis("size", required=True) * f,
+                }
+            )
             st.done()
         if not steps:
             raise tab.error("steps", "must list at least one {time, size}")
@@ -244,7 +300,11 @@ def real_data_dir(source=None):
     env = os.environ.get(REAL_DATA_ENV)
     if env:
         return env
-    here = os.path.dirname(os.path.abspath(source)) if source and os.path.isfile(source) else os.getcwd()
+    here = (
+        os.path.dirname(os.path.abspath(source))
+        if source and os.path.isfile(source)
+        else os.getcwd()
+    )
     return os.path.normpath(os.path.join(here, os.pardir, os.pardir, "shared", "data"))
 
 
@@ -254,17 +314,24 @@ def _parse_replay(tab, comp):
     comp["file"] = rel
     comp["block"] = tab.number("block", 10.0, positive=True)
     axes = tab.raw("axes", [0, 1, 2])
-    if (not isinstance(axes, list) or len(axes) != 3
-            or any(isinstance(a, bool) or not isinstance(a, int) or a < 0 for a in axes)):
+    if (
+        not isinstance(axes, list)
+        or len(axes) != 3
+        or any(isinstance(a, bool) or not isinstance(a, int) or a < 0 for a in axes)
+    ):
         raise tab.error("axes", f"must list 3 column indices of the record, got {axes!r}")
     comp["axes"] = [int(a) for a in axes]
     comp["scale"] = tab.number("scale", 1.0, positive=True)
     path = os.path.join(real_data_dir(tab.source_path), rel)
     comp["path"] = path
     if not os.path.isfile(path):
-        raise RealDataMissing(f"{tab.source}: {tab.name('file')}: real record {path} not found "
-                              f"(set {REAL_DATA_ENV} to the real-data folder)")
-    comp["series"], comp["series_step"] = _record_block_means(path, tuple(comp["axes"]), comp["block"])
+        raise RealDataMissing(
+            f"{tab.source}: {tab.name('file')}: real record {path} not found "
+            f"(set {REAL_DATA_ENV} to the real-data folder)"
+        )
+    comp["series"], comp["series_step"] = _record_block_means(
+        path, tuple(comp["axes"]), comp["block"]
+    )
     comp["series"] = comp["series"] * comp["scale"]
 
 
@@ -339,24 +406,33 @@ def _parse_estimation(tab, sensor_fs):
     e = {"step": tab.number("step", 1.0, positive=True)}
     per = e["step"] * sensor_fs
     if abs(per - round(per)) > 1e-9 * max(per, 1.0) or round(per) < 1:
-        raise tab.error("step", f"= {e['step']} s must be a whole number of samples at {sensor_fs} Hz")
+        raise tab.error(
+            "step", f"= {e['step']} s must be a whole number of samples at {sensor_fs} Hz"
+        )
     e["average"] = int(round(per))
     e["forecast_steps"] = tab.number("forecast_steps", 10, integer=True, positive=True)
     e["runs"] = tab.number("runs", 1, integer=True, positive=True)
     est = tab.raw("estimators", list(ESTIMATORS))
     if not isinstance(est, list) or any(x not in ESTIMATORS for x in est) or not est:
-        raise tab.error("estimators", f"must be a list drawn from {', '.join(ESTIMATORS)}; got {est!r}")
+        raise tab.error(
+            "estimators", f"must be a list drawn from {', '.join(ESTIMATORS)}; got {est!r}"
+        )
     e["estimators"] = [x for x in ESTIMATORS if x in est]
     order = tab.raw("arima_order", "auto")
-    if order != "auto" and not (isinstance(order, list) and len(order) == 3
-                                and all(isinstance(x, int) and x >= 0 for x in order)):
+    if order != "auto" and not (
+        isinstance(order, list)
+        and len(order) == 3
+        and all(isinstance(x, int) and x >= 0 for x in order)
+    ):
         raise tab.error("arima_order", f'must be "auto" or [p, d, q], got {order!r}')
     e["arima_order"] = order if order == "auto" else tuple(order)
     e["arima_max_ar"] = tab.number("arima_max_ar", 6, integer=True, positive=True)
     e["wavelet"] = tab.string("wavelet", "db3")
     e["wavelet_level"] = tab.number("wavelet_level", 3, integer=True, positive=True)
     e["wavelet_ar_order"] = tab.number("wavelet_ar_order", 2, integer=True, positive=True)
-    e["noise_model"] = tab.string("noise_model", "gm2", choices=("gm1", "gm2", "gm3", "rw", "gm1+rw"))
+    e["noise_model"] = tab.string(
+        "noise_model", "gm2", choices=("gm1", "gm2", "gm3", "rw", "gm1+rw")
+    )
     tab.done()
     return e
 
@@ -368,14 +444,18 @@ def check_size(spec, source="<scenario>", *, runs=None):
     samples = (spec["calibration"]["duration"] + spec["duration"]) * fs
     runs = spec["estimation"]["runs"] if runs is None else runs
     if samples > MAX_SAMPLES_PER_RUN:
-        raise InputError(f"{source}: (calibration.duration + duration) * sensor.fs = "
-                         f"{samples:.3g} samples per run; the limit is {MAX_SAMPLES_PER_RUN:,}")
+        raise InputError(
+            f"{source}: (calibration.duration + duration) * sensor.fs = "
+            f"{samples:.3g} samples per run; the limit is {MAX_SAMPLES_PER_RUN:,}"
+        )
     if runs > MAX_RUNS:
         raise InputError(f"{source}: runs = {runs}; the limit is {MAX_RUNS}")
     if samples * runs > MAX_TOTAL_SAMPLES:
-        raise InputError(f"{source}: {runs} runs of {samples:.3g} samples = "
-                         f"{samples * runs:.3g} samples; the limit is {MAX_TOTAL_SAMPLES:,} "
-                         "in all")
+        raise InputError(
+            f"{source}: {runs} runs of {samples:.3g} samples = "
+            f"{samples * runs:.3g} samples; the limit is {MAX_TOTAL_SAMPLES:,} "
+            "in all"
+        )
 
 
 def parse_scenario(data, *, source="<scenario>", path=None):
@@ -404,28 +484,38 @@ def parse_scenario(data, *, source="<scenario>", path=None):
         A ``replay`` drift whose real record is not on this machine.
     """
     top = _Table(data, "", source, path)
-    spec = {"name": top.string("name", os.path.splitext(os.path.basename(source))[0]),
-            "description": top.string("description", ""),
-            "seed": top.number("seed", 0, integer=True, nonneg=True),
-            "duration": top.number("duration", required=True, positive=True)}
+    spec = {
+        "name": top.string("name", os.path.splitext(os.path.basename(source))[0]),
+        "description": top.string("description", ""),
+        "seed": top.number("seed", 0, integer=True, nonneg=True),
+        "duration": top.number("duration", required=True, positive=True),
+    }
     spec["sensor"] = _parse_sensor(top.table("sensor", required=True))
     cal = top.table("calibration")
     spec["calibration"] = {"duration": cal.number("duration", 0.0, nonneg=True)}
     cal.done()
     if top.has("temperature"):
         tt = top.table("temperature")
-        spec["temperature"] = {"start": tt.number("start", 20.0), "end": tt.number("end", 40.0),
-                               "tau": tt.number("tau", 600.0, positive=True)}
+        spec["temperature"] = {
+            "start": tt.number("start", 20.0),
+            "end": tt.number("end", 40.0),
+            "tau": tt.number("tau", 600.0, positive=True),
+        }
         tt.done()
     spec["drift"] = [_parse_drift(t) for t in top.tables("drift")]
     if not spec["drift"]:
         raise top.error("drift", "must list at least one [[drift]] component")
-    if any(c["kind"] in ("temperature", "thermal") for c in spec["drift"]) and "temperature" not in spec:
+    if (
+        any(c["kind"] in ("temperature", "thermal") for c in spec["drift"])
+        and "temperature" not in spec
+    ):
         raise top.error("temperature", "is required by the temperature drift component")
     spec["motion"] = _parse_motion(top.table("motion"))
     ref = top.table("reference")
-    spec["reference"] = {"kind": ref.string("kind", "heading", choices=("heading", "attitude", "none")),
-                         "sigma": ref.per_axis("sigma", 0.5, nonneg=True) * _DEG}
+    spec["reference"] = {
+        "kind": ref.string("kind", "heading", choices=("heading", "attitude", "none")),
+        "sigma": ref.per_axis("sigma", 0.5, nonneg=True) * _DEG,
+    }
     ref.done()
     outages = []
     for o in top.tables("outage"):
@@ -434,9 +524,18 @@ def parse_scenario(data, *, source="<scenario>", path=None):
         if end <= start:
             raise o.error("end", f"must be after start = {start}")
         if end > spec["duration"]:
-            raise o.error("end", f"= {end} is after the end of the scenario (duration {spec['duration']})")
-        outages.append({"start": start, "end": end,
-                        "what": o.string("what", "reference", choices=("reference", "heading", "accel", "all"))})
+            raise o.error(
+                "end", f"= {end} is after the end of the scenario (duration {spec['duration']})"
+            )
+        outages.append(
+            {
+                "start": start,
+                "end": end,
+                "what": o.string(
+                    "what", "reference", choices=("reference", "heading", "accel", "all")
+                ),
+            }
+        )
         o.done()
     spec["outage"] = outages
     if spec["motion"]["kind"] == "flight" and not outages:
@@ -444,14 +543,17 @@ def parse_scenario(data, *, source="<scenario>", path=None):
     spec["estimation"] = _parse_estimation(top.table("estimation"), spec["sensor"]["fs"])
     check_size(spec, source)
     if spec["calibration"]["duration"] < 20 * spec["estimation"]["step"] and any(
-            e not in ("none", "oracle", "oracle-exact") for e in spec["estimation"]["estimators"]):
+        e not in ("none", "oracle", "oracle-exact") for e in spec["estimation"]["estimators"]
+    ):
         raise top.error("calibration", "duration must cover at least 20 estimation steps to fit on")
     for c in spec["drift"]:
         if c["kind"] == "arima":
             per = c["step"] * spec["sensor"]["fs"]
             if abs(per - round(per)) > 1e-9 * per or round(per) < 1:
-                raise InputError(f"{source}: drift arima.step = {c['step']} s must be a whole number "
-                                 f"of samples at {spec['sensor']['fs']} Hz")
+                raise InputError(
+                    f"{source}: drift arima.step = {c['step']} s must be a whole number "
+                    f"of samples at {spec['sensor']['fs']} Hz"
+                )
     top.done()
     return spec
 
@@ -474,8 +576,9 @@ def load_scenario(path):
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{os.path.basename(path)}: not valid TOML: {exc}") from None
     except UnicodeDecodeError as exc:
-        raise InputError(f"{os.path.basename(path)}: not UTF-8 TOML ({exc.reason} at byte "
-                         f"{exc.start})") from None
+        raise InputError(
+            f"{os.path.basename(path)}: not UTF-8 TOML ({exc.reason} at byte {exc.start})"
+        ) from None
     except RecursionError:
         raise InputError(f"{os.path.basename(path)}: nested too deeply to be a scenario") from None
     spec = parse_scenario(data, source=os.path.basename(path), path=path)

@@ -38,14 +38,21 @@ def run_sums(err, heading, d_err, fc_err, mask, ends):
     """Sums of squares and counts of one run (errors in deg and deg/h; ``mask``: steps in outages)."""
     d_in, d_out = d_err[mask], d_err[~mask]
     return {
-        "att": float(np.sum(err ** 2)), "n": int(err.size),
-        "att_in": float(np.sum(err[mask] ** 2)), "n_in": int(mask.sum()),
-        "att_out": float(np.sum(err[~mask] ** 2)), "n_out": int((~mask).sum()),
-        "heading": float(np.sum(heading ** 2)),
-        "drift": float(np.sum(d_err ** 2)), "n_drift": int(d_err.size),
-        "drift_in": float(np.sum(d_in ** 2)), "n_drift_in": int(d_in.size),
-        "drift_out": float(np.sum(d_out ** 2)), "n_drift_out": int(d_out.size),
-        "forecast": float(np.sum(fc_err ** 2)), "n_forecast": int(fc_err.size),
+        "att": float(np.sum(err**2)),
+        "n": int(err.size),
+        "att_in": float(np.sum(err[mask] ** 2)),
+        "n_in": int(mask.sum()),
+        "att_out": float(np.sum(err[~mask] ** 2)),
+        "n_out": int((~mask).sum()),
+        "heading": float(np.sum(heading**2)),
+        "drift": float(np.sum(d_err**2)),
+        "n_drift": int(d_err.size),
+        "drift_in": float(np.sum(d_in**2)),
+        "n_drift_in": int(d_in.size),
+        "drift_out": float(np.sum(d_out**2)),
+        "n_drift_out": int(d_out.size),
+        "forecast": float(np.sum(fc_err**2)),
+        "n_forecast": int(fc_err.size),
         "att_max": float(err.max()) if err.size else float("nan"),
         "ends": [float(e) for e in ends],
     }
@@ -64,7 +71,7 @@ def pooled(sums):
     out["att_max_deg"] = float(np.max(_stack(sums, "att_max")))
     ends = np.array([s["ends"] for s in sums], dtype=np.float64).reshape(len(sums), -1)
     # RMS over runs of the error at the end of each outage.
-    out["outage_end_err_deg"] = [float(v) for v in np.sqrt(np.mean(ends ** 2, axis=0))]
+    out["outage_end_err_deg"] = [float(v) for v in np.sqrt(np.mean(ends**2, axis=0))]
     return out
 
 
@@ -87,9 +94,14 @@ def paired_ratio(sums_a, sums_b, metric="att_rmse_deg", *, n_boot=N_BOOT, level=
     sq, cnt = METRICS[metric]
     a, b, n = _stack(sums_a, sq), _stack(sums_b, sq), _stack(sums_a, cnt)
     R = a.size
-    if R != b.size or R == 0 or n.sum() == 0 or b.sum() <= 0:
-        return {"metric": metric, "ratio": float("nan"), "ci_low": float("nan"),
-                "ci_high": float("nan"), "runs": int(R)}
+    if b.size != R or R == 0 or n.sum() == 0 or b.sum() <= 0:
+        return {
+            "metric": metric,
+            "ratio": float("nan"),
+            "ci_low": float("nan"),
+            "ci_high": float("nan"),
+            "runs": int(R),
+        }
     ratio = math.sqrt(a.sum() / b.sum())
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, R, size=(n_boot, R))
@@ -97,5 +109,10 @@ def paired_ratio(sums_a, sums_b, metric="att_rmse_deg", *, n_boot=N_BOOT, level=
         boot = np.sqrt(a[idx].sum(axis=1) / b[idx].sum(axis=1))
     boot = boot[np.isfinite(boot)]
     lo, hi = np.quantile(boot, [(1 - level) / 2, (1 + level) / 2])
-    return {"metric": metric, "ratio": float(ratio), "ci_low": float(lo), "ci_high": float(hi),
-            "runs": int(R)}
+    return {
+        "metric": metric,
+        "ratio": float(ratio),
+        "ci_low": float(lo),
+        "ci_high": float(hi),
+        "runs": int(R),
+    }
