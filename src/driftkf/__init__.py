@@ -45,7 +45,6 @@ from .correction import (
     ModelSet,
     ValidationResult,
     correct_log,
-    correct_logs,
     fit_log,
     load_models,
     validate_log,
@@ -63,7 +62,7 @@ from .exports import (
     to_kalibr,
     to_px4,
 )
-from .fleet import FleetReport, run_fleet
+from .fleet import FleetReport, correct_logs, run_fleet
 from .logio import (
     Channel,
     LogData,

@@ -38,6 +38,7 @@ import sys
 import threading
 import time
 import traceback
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 
@@ -249,13 +250,23 @@ def _stop(pool, *, graceful, grace):
     pool.clear()
 
 
-def run_tasks(task, jobs, workers, *, resubmit=1, on_finish=None, grace=2.0):
-    """Run ``task(*args)`` for every ``args`` in ``jobs`` on ``workers`` spawned processes.
+def run_tasks(
+    task: Callable,
+    jobs: Sequence[tuple],
+    workers: int,
+    *,
+    resubmit: int = 1,
+    on_finish: Callable[[int, TaskOutcome], None] | None = None,
+    grace: float = 2.0,
+    start_method: str = "spawn",
+) -> list[TaskOutcome]:
+    """Run ``task(*args)`` for every ``args`` in ``jobs`` on ``workers`` processes.
 
     Parameters
     ----------
     task : callable
-        Importable by name in a fresh interpreter (a module-level function).
+        Importable by name in a fresh interpreter (a module-level function), unless
+        ``start_method`` is ``"fork"``: then any callable (the workers inherit it).
     jobs : sequence of tuple
         Arguments of each task (picklable).
     workers : int
@@ -267,6 +278,9 @@ def run_tasks(task, jobs, workers, *, resubmit=1, on_finish=None, grace=2.0):
         ``on_finish(index, outcome)`` in the parent as each task finishes.
     grace : float
         Seconds a worker gets to end before it is killed.
+    start_method : {"spawn", "fork"}
+        How workers start. ``spawn`` (the fleet: no fork of a process holding threads);
+        ``fork`` for tasks on data already in this process (one log's sensors), POSIX only.
 
     Returns
     -------
@@ -278,7 +292,7 @@ def run_tasks(task, jobs, workers, *, resubmit=1, on_finish=None, grace=2.0):
     Interrupted
         On ``KeyboardInterrupt``, once the workers are stopped.
     """
-    ctx = multiprocessing.get_context("spawn")  # no fork of a process holding threads
+    ctx = multiprocessing.get_context(start_method)
     outcomes = [TaskOutcome() for _ in jobs]
     pending = collections.deque(range(len(jobs)))
     pool = []
@@ -365,9 +379,9 @@ def run_tasks(task, jobs, workers, *, resubmit=1, on_finish=None, grace=2.0):
             reap()
             if start_failures >= _MAX_START_FAILURES:
                 for i in pending:
-                    outcomes[i].lost = (
-                        f"worker processes end as they start ({start_failures} in a row)"
-                    )
+                    outcomes[
+                        i
+                    ].lost = f"worker processes end as they start ({start_failures} in a row)"
                     finish(i)
                 pending.clear()  # and wait for the tasks still running, if any
             while len(pool) < min(workers, sum(w.task is not None for w in pool) + len(pending)):

@@ -56,9 +56,13 @@ import time
 import traceback
 from dataclasses import dataclass, field
 
+from tqdm import tqdm
+
 from ._errors import DriftKFError, InputError
 from ._output import atomic_write_text, json_ready, refuse_input_overlap, remove_stale_temporaries
 from ._procpool import Interrupted, run_tasks
+from .correction import correct_log, write_correction
+from .models._modelset import sha256_file
 
 __all__ = [
     "run_fleet",
@@ -209,9 +213,6 @@ def correct_one(path, outdir, options):
         log's ``summary.json`` content, for ``ok`` and ``skipped``). Never
         raises for a bad log.
     """
-    from .correction import correct_log, write_correction
-    from .models._modelset import sha256_file
-
     start = time.perf_counter()
     opts = dict(options)
     force = bool(opts.pop("force", False))
@@ -781,8 +782,6 @@ def run_fleet(
         raise InputError(f"cannot create the output folder {outdir}: {_one_line(exc)}") from None
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(jobs), desc="logs", unit="log", file=sys.stderr)
     tick = bar.update if bar is not None else (lambda n=1: None)
     start = time.perf_counter()

@@ -4,18 +4,24 @@
   reference), run the augmented Kalman filter over every gyro channel, compute the metrics;
 - :mod:`._log_input`, :mod:`._timegrid` -- what a log gives the correction, on a uniform step;
 - :mod:`._drift_filter`, :mod:`._attitude_ref`, :mod:`._kalman_backend` -- the two filter set-ups;
+- :mod:`._log_rewrite` -- the corrected gyro rounded as the log's copy stores it
+  (the formats themselves: :mod:`driftkf.logio._corrected`);
 - :mod:`._log_fit` -- :func:`fit_log`: one drift model per gyro channel from still segments;
 - :mod:`._inflight` -- :func:`fit_inflight`: the drift model identified in flight (likelihood of
   the attitude-mode filter), and where the models of a correction come from (``--source``);
 - :mod:`._validation` -- :func:`validate_log`: the out-of-sample aiding-outage test;
 - :mod:`._metrics` -- residual bias, Allan deviation, inter-IMU and autopilot-bias agreement;
-- :mod:`._outputs`, :mod:`._csv`, :mod:`._log_rewrite`, :mod:`._tlog_rewrite`, :mod:`._plots` --
-  ``corrected.csv``, the corrected copy of the log, ``summary.json`` and the plots.
+- :mod:`._outputs`, :mod:`._plots` -- ``corrected.csv``/``.parquet``, the corrected copy of
+  the log, ``summary.json`` and the plots (:mod:`._csv`: the previous CSV formatter, kept as
+  the tests' reference).
 
-Many logs at once: :func:`correct_logs` (:mod:`driftkf.fleet`).
+Many logs at once: :func:`driftkf.correct_logs` (:mod:`driftkf.fleet`, which uses this
+package; this package does not use it). ``driftkf.correction.correct_logs`` still works,
+with a ``DeprecationWarning``.
 """
 
-from ..fleet import correct_logs
+import warnings as _warnings
+
 from ..models._modelset import ModelSet, load_models
 from ._inflight import SOURCES, InflightFit, fit_inflight
 from ._log_fit import FIT_METHODS, fit_log
@@ -36,7 +42,6 @@ __all__ = [
     "ChannelCorrection",
     "compute_metrics",
     "write_correction",
-    "correct_logs",
     "fit_log",
     "FIT_METHODS",
     "ModelSet",
@@ -50,3 +55,22 @@ __all__ = [
     "ValidationResult",
     "VALIDATION_METHODS",
 ]
+
+
+def __getattr__(name: str):
+    """``correct_logs``: deprecated here, it is :func:`driftkf.fleet.correct_logs`.
+
+    Imported when asked for, not with this package: :mod:`driftkf.fleet` imports this
+    package, so importing it here would be an import circle.
+    """
+    if name == "correct_logs":
+        _warnings.warn(
+            "driftkf.correction.correct_logs is deprecated: use driftkf.correct_logs "
+            "(driftkf.fleet.correct_logs)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        from ..fleet import correct_logs
+
+        return correct_logs
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._errors import LogError
+from ..logio import detect_still_segments, read_log
 
 __all__ = ["LogInput", "load_log_input", "union_segments", "imu_for_core"]
 
@@ -132,8 +133,6 @@ STILL_EDGE_GUARD = 1.0
 
 
 def _still_segments(log):
-    from ..logio import detect_still_segments
-
     segs = union_segments(detect_still_segments(log))
     out = []
     for a, b in segs:
@@ -151,8 +150,6 @@ def load_log_input(path):
     LogError
         Nothing to correct: no gyro sensor with live samples.
     """
-    from ..logio import read_log
-
     log = read_log(path)
     warnings = list(log.warnings)
     imus, skipped = [], {}

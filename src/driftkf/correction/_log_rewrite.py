@@ -1,119 +1,95 @@
-"""The corrected copy of a log, in the log's own format.
+"""The corrected copy of a log: the correction's side of :mod:`driftkf.logio._corrected`.
 
-DataFlash (``corrected.bin``)
-    The gyro columns of the corrected sensors' messages (``IMU``, ``IMU2``,
-    ``IMU3``, ``GYR``) are replaced through
-    :func:`driftkf.logio.rewrite_dataflash`: every other byte is identical
-    and pymavlink (so MAVExplorer and the other ArduPilot tools) reads it.
-    The corrected values are stored in the column's own type (float32 for
-    ``IMU.GyrX``); each channel's drift is then set to ``raw - stored``
-    exactly, with the stored value computed by the writer's own encoder (and
-    decoded as pymavlink decodes it): the drift reported is the one applied.
-    A text DataFlash log (``.log``) gets no copy, only a note saying so.
-ULog (``corrected.ulg``)
-    The gyro fields of the corrected topics (``sensor_combined.gyro_rad[k]`` or
-    ``sensor_gyro[i].x|y|z``) are replaced and the log re-written by pyulog
-    (:func:`driftkf.logio.rewrite_ulog`): pyulog reads every other message, parameter and
-    logged string back unchanged. Values are stored as float32, as logged.
-tlog (``corrected.tlog``)
-    See :mod:`driftkf.correction._tlog_rewrite`: packets re-encoded with their CRC
-    recomputed, where that is possible; otherwise a note says why not.
+:func:`round_to_stored` is the stage of :func:`driftkf.correct_log` between the estimate
+and the metrics: the corrected gyro as the copy of the log stores it (the column's own
+type: float32 for ``IMU.GyrX``, a scaled integer for older columns, the field's type in a
+tlog or ULog), and each channel's drift set to ``raw - stored`` exactly, so the drift
+reported is the one applied. :func:`write_corrected_log` writes that copy; the formats
+themselves live in :mod:`driftkf.logio`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
 
-__all__ = ["write_corrected_log", "corrected_log_name"]
+from ..logio._corrected import CorrectedCopy, plan_corrected_copy, write_corrected_copy
+
+__all__ = ["round_to_stored", "write_corrected_log"]
 
 
-_EXTENSIONS = {"tlog": ".tlog", "ulog": ".ulg", "dataflash": ".bin"}
-
-
-def corrected_log_name(result):
-    return "corrected" + _EXTENSIONS.get(result.log_format, ".bin")
-
-
-def _replacements(result, base_values):
-    """(message, column) -> full column of new values, for every corrected channel."""
-    repl = {}
-    for c in result.channels:
-        if not c.observable or c.rows is None:
-            continue
-        key = tuple(c.source)
-        if key not in repl:
-            repl[key] = np.array(base_values(key), dtype=np.float64)
-        # Channel values are logged value * scale; the column holds logged units.
-        scale = _scale(result, c)
-        repl[key][c.rows] = c.corrected / scale
-    return repl
-
-
-def _scale(result, c):
-    ch = result.log.data.channels.get(c.name) if result.log is not None else None
+def _scale(log, c) -> float:
+    """Channel values are logged value * scale; the log's columns hold logged units."""
+    ch = log.data.channels.get(c.name) if log is not None else None
     return float(getattr(ch, "scale", 1.0) or 1.0)
 
 
-def _apply_stored(result, stored_of):
-    """Set each channel's drift to raw - (value stored in the corrected copy)."""
-    for c in result.channels:
-        if not c.observable or c.rows is None:
-            continue
-        stored = np.asarray(stored_of(tuple(c.source))[c.rows], dtype=np.float64) * _scale(
-            result, c
-        )
-        # A non-finite logged value stays non-finite in the copy; its drift stays the estimate.
-        with np.errstate(invalid="ignore"):  # inf - inf where the raw value is inf
-            c.drift = np.where(np.isfinite(c.raw), c.raw - stored, c.drift)
+def _corrected_channels(channels) -> list:
+    """The channels the copy changes: observable ones read from a log column."""
+    return [c for c in channels if c.observable and c.rows is not None]
 
 
-def _stored_dataflash(fmt, column, values):
-    """The values as they read back from the log: encoded with the column's type, decoded
-    with its multiplier the way pymavlink (and driftkf's reader) decode them."""
-    from ..logio._dataflash import FORMAT_CHARS, _encode_column
-
-    ch = fmt.format[fmt.columns.index(column)]
-    raw = _encode_column(values, ch, column).astype(np.float64)
-    mult = FORMAT_CHARS[ch][1]
-    if mult is None:
-        return raw
-    return raw / (1.0 / mult) if 0.0 < mult < 1.0 else raw * mult
+def _columns(channels, log) -> list:
+    """(column key, rows, corrected values in logged units) per corrected channel."""
+    return [
+        (tuple(c.source), c.rows, c.corrected / _scale(log, c))
+        for c in _corrected_channels(channels)
+    ]
 
 
-def write_corrected_log(result, outdir):
-    """Write the corrected copy into ``outdir``; returns (file name or None, note or None)."""
-    name = corrected_log_name(result)
-    dst = os.path.join(outdir, name)
-    if result.log_format == "dataflash":
-        from ..logio import rewrite_dataflash
+def _applied_drift(c, stored: np.ndarray, scale: float, unstored_is_logged: bool) -> np.ndarray:
+    """raw - (value stored in the copy), for one channel."""
+    stored = np.asarray(stored, dtype=np.float64) * scale
+    if unstored_is_logged:  # tlog: a packet left as logged carries no correction
+        ok = np.isfinite(stored)
+        drift = np.zeros_like(c.raw)
+        drift[ok] = c.raw[ok] - stored[ok]
+        return drift
+    # A non-finite logged value stays non-finite in the copy; its drift stays the estimate.
+    with np.errstate(invalid="ignore"):  # inf - inf where the raw value is inf
+        return np.where(np.isfinite(c.raw), c.raw - stored, c.drift)
 
-        data = result.log.data
-        if getattr(data._source, "is_text", False):
-            return None, (
-                "no corrected copy: the input is a text DataFlash log, and only "
-                "binary DataFlash (.bin) copies are written"
-            )
-        repl = _replacements(result, lambda key: data.messages(key[0])[key[1]])
-        rewrite_dataflash(result.input, dst, repl)
-        formats = data._source.formats
-        stored = {
-            key: _stored_dataflash(formats[key[0]], key[1], values) for key, values in repl.items()
-        }
-        _apply_stored(result, lambda key: stored[key])
-        return name, None
-    if result.log_format == "ulog":
-        from ..logio import rewrite_ulog
 
-        data = result.log.data
-        repl = _replacements(result, lambda key: data.ulog_messages(key[0], key[1])[key[2]])
-        stored = rewrite_ulog(result.input, dst, repl)
-        _apply_stored(result, lambda key: stored[key])
-        return name, None
-    from ._tlog_rewrite import rewrite_tlog_gyro
+def round_to_stored(path: str, channels: list, log) -> tuple[list, CorrectedCopy]:
+    """The channels with the corrected gyro rounded as the log's copy stores it.
 
-    note = rewrite_tlog_gyro(result, dst)
-    if note is not None and not os.path.exists(dst):
-        return None, note
-    return name, note
+    Parameters
+    ----------
+    path : str
+        The log.
+    channels : list of ChannelCorrection
+        The estimate.
+    log : LogInput
+        What the correction read from ``path``.
+
+    Returns
+    -------
+    channels : list of ChannelCorrection
+        New channels (the given ones are not changed): ``drift`` is ``raw - stored``.
+        Unchanged when there is no copy (``copy.name`` is None: text DataFlash, a tlog
+        whose packets do not match the reader's).
+    copy : CorrectedCopy
+        What :func:`write_corrected_log` writes; ``copy.note`` says what it leaves out.
+    """
+    copy, stored = plan_corrected_copy(path, log.data, _columns(channels, log))
+    if copy.name is None:
+        return list(channels), copy
+    stored_of = {id(c): s for c, s in zip(_corrected_channels(channels), stored, strict=True)}
+    out = []
+    for c in channels:
+        if id(c) in stored_of:
+            drift = _applied_drift(c, stored_of[id(c)], _scale(log, c), copy.unstored_is_logged)
+            c = dataclasses.replace(c, drift=drift)
+        out.append(c)
+    return out, copy
+
+
+def write_corrected_log(result, outdir: str | os.PathLike) -> str | None:
+    """Write the corrected copy of ``result``'s log into ``outdir``; its file name or None."""
+    if result.copy is None:
+        return None
+    return write_corrected_copy(
+        result.copy, result.log.data, _columns(result.channels, result.log), outdir
+    )

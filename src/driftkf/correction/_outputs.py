@@ -12,8 +12,9 @@ reader never sees half of it; an existing OUTDIR is refused unless
 ``corrected.parquet``
     The same columns and rows (``imu`` string, the rest float64), written
     from the same record batches as the CSV.
-``corrected.bin`` / ``corrected.tlog``
-    The log with its gyro fields replaced (see :mod:`driftkf.correction._log_rewrite`).
+``corrected.bin`` / ``corrected.ulg`` / ``corrected.tlog``
+    The log with its gyro fields replaced (see :mod:`driftkf.logio._corrected`): the
+    values :func:`driftkf.correct_log` rounded to the stored type.
 ``summary.json``
     Input and its SHA-256, models, mode, observability, metrics, warnings.
 ``raw_vs_corrected.png``, ``drift.png``, ``allan.png``
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import json
 import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pyarrow as pa
@@ -31,6 +33,9 @@ import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 
 from .._output import atomic_dir, json_ready
+from ._log_rewrite import write_corrected_log
+from ._pipeline import CorrectionResult
+from ._plots import write_plots
 
 __all__ = ["write_correction", "CSV_NAME", "SUMMARY_NAME"]
 
@@ -102,7 +107,9 @@ def _batches(result, schema):
             yield pa.RecordBatch.from_arrays(cols, schema=schema)
 
 
-def write_csv(path, result, parquet_path=None):
+def write_csv(
+    path: str | os.PathLike, result: CorrectionResult, parquet_path: str | None = None
+) -> None:
     """Write ``corrected.csv`` and, if ``parquet_path``, ``corrected.parquet`` in one pass.
 
     Both tables are written from the same record batches (Arrow's compiled
@@ -127,14 +134,23 @@ def write_csv(path, result, parquet_path=None):
             pq_writer.close()
 
 
-def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_copy=True):
+def write_correction(
+    result: CorrectionResult,
+    outdir: str | os.PathLike,
+    *,
+    force: bool = False,
+    plots: bool = True,
+    csv: bool = True,
+    log_copy: bool = True,
+) -> dict:
     """Write the outputs of :func:`driftkf.correct_log` into ``outdir``.
 
     Parameters
     ----------
     result : CorrectionResult
-        Modified in place: ``drift`` becomes exactly ``raw - corrected`` as
-        stored in the corrected log, and the metrics are recomputed.
+        Written as it is (never changed): its ``drift`` is already ``raw - corrected``
+        with ``corrected`` as the corrected copy of the log stores it, and its metrics
+        are those of these values.
     outdir : str or path-like
     force : bool
         Replace an existing ``outdir``.
@@ -155,22 +171,14 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
         ``outdir`` is or contains the input log, or ``force`` would replace
         a folder driftkf did not write (see :func:`driftkf._output.check_output`).
     """
-    from ._log_rewrite import write_corrected_log
-    from ._pipeline import compute_metrics
-
     written = {}
     with atomic_dir(outdir, force=force, inputs=[result.input]) as tmp:
         if log_copy:
-            name, note = write_corrected_log(result, tmp)
+            name = write_corrected_log(result, tmp)
             if name:
                 written["log"] = name
-            if note:
-                result.warnings.append(note)
-            result.metrics = compute_metrics(result)
         # Arrow's writers run without the GIL: write the tables in a thread
         # while the plots are drawn (two cores: the two overlap).
-        from concurrent.futures import ThreadPoolExecutor
-
         with ThreadPoolExecutor(max_workers=1) as pool:
             table = (
                 pool.submit(
@@ -180,8 +188,6 @@ def write_correction(result, outdir, *, force=False, plots=True, csv=True, log_c
                 else None
             )
             if plots:
-                from ._plots import write_plots
-
                 written.update(write_plots(result, tmp))
             if table is not None:
                 table.result()

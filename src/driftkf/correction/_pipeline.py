@@ -44,14 +44,20 @@ References
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import functools
 import math
+import multiprocessing
 import os
 from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm import tqdm
 
 from .._errors import InputError, LogError
-from .._procpool import exit_with_parent
+from .._procpool import run_tasks
+from ..logio._corrected import CorrectedCopy
 from ..logio._timestamps import repair_timestamps
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._attitude_ref import drift_measurements, estimate_reference_noise, euler_to_quat
@@ -74,8 +80,9 @@ from ._inflight import (
     usable_reference,
 )
 from ._log_fit import FIT_METHODS
+from ._log_input import LogInput, load_log_input
 from ._log_input import imu_for_core as _imu_for_core
-from ._log_input import load_log_input
+from ._log_rewrite import round_to_stored
 from ._metrics import bias_agreement, inter_imu_lowpass_rms, overlapping_adev, still_residuals
 from ._robust import (
     bridge_nonfinite,
@@ -116,7 +123,7 @@ MOVING_FRACTION_FOR_ATTITUDE = 0.5
 IMPLAUSIBLE_DRIFT = 0.05
 
 
-@dataclass
+@dataclass(frozen=True)
 class ChannelCorrection:
     """Correction of one gyro channel.
 
@@ -162,13 +169,18 @@ class ChannelCorrection:
     rows: np.ndarray | None = None
 
     @property
-    def corrected(self):
+    def corrected(self) -> np.ndarray:
         return self.raw - self.drift
 
 
-@dataclass
+@dataclass(frozen=True)
 class CorrectionResult:
-    """Everything :func:`correct_log` found and computed (see :meth:`summary`)."""
+    """Everything :func:`correct_log` found and computed (see :meth:`summary`).
+
+    Never changed once made: :func:`driftkf.correction.write_correction` writes it as it
+    is. ``copy`` is the corrected copy of the log, worked out (the values it stores are
+    the channels' ``corrected``) but not written.
+    """
 
     input: str
     sha256: str
@@ -187,14 +199,15 @@ class CorrectionResult:
     validation: dict | None = None
     validation_reason: str | None = None
     sentence: str = ""
+    copy: CorrectedCopy | None = None
 
-    def channel(self, name):
+    def channel(self, name: str) -> ChannelCorrection:
         for c in self.channels:
             if c.name == name:
                 return c
         raise KeyError(name)
 
-    def summary(self):
+    def summary(self) -> dict:
         """JSON-ready dict: input and its hash, models, mode, metrics, warnings."""
         return {
             "input": os.path.abspath(self.input),
@@ -486,13 +499,14 @@ def correct_log(
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no such file: {path}")
-    smooth = not causal
+    # read
     digest = sha256_file(path)
     log = load_log_input(path)
     warnings = list(log.warnings)
     if models is None:
         drop_short_for_fit(log, fit, average, warnings)
         declare_still(log, segment)
+    # choose the mode, and the models
     mode, ref, reason = _choose_mode(log, reference, warnings, prior=models is not None)
     vres = vreason = None
     baseline_for, choice = {}, None
@@ -510,44 +524,109 @@ def correct_log(
     if choice is None:
         choice = _resolve_models(log, models, fit, average, source, segment, ref, warnings)
     modelset = choice.models
+    _check_models_cover(log, modelset, choice.unobservable)
+    if mode == "still":
+        how = None
+        observability = {
+            imu.name: {ax: "measured on still segments" for ax in "xyz"} for imu in log.imus
+        }
+    else:
+        how, why = _attitude_observability(log, ref)
+        observability = {imu.name: why for imu in log.imus}
+    # estimate
+    job = _EstimateJob(log, mode, ref, modelset, not causal, path, choice.r_ref, how)
+    channels = _estimate_channels(job, progress, warnings)
+    for imu_name, method in baseline_for.items():
+        channels = _apply_baseline(channels, log, imu_name, method, vres)
+    warnings.extend(nonfinite_warnings(channels))
+    warnings.extend(_implausible_drift_warnings(channels))
+    if validate:
+        method = (
+            "auto"
+            if (models is None and fit == "auto")
+            else ("model" if models is not None else fit)
+        )
+        if vres is None:
+            vres, vreason = headline_validation(log, method, models=modelset)
+        comparisons = [] if vreason else compare_with_baselines(vres, method)
+        validation = None if vreason else validation_summary(vres, method, comparisons)
+        sentence = drift_sentence(channels, comparisons, method, None if vreason else vres)
+    else:
+        validation, vreason = None, "not run (--no-validate)"
+        sentence = drift_sentence(channels, [], None, None)
+    # round to the stored type, then the metrics on the values as stored
+    channels, copy = round_to_stored(path, channels, log)
+    segments = list(log.still_segments)
+    metrics, notes = in_sample_metrics(channels, segments, log)
+    # listed as before the stages were in line: the metrics' notes, then the copy's
+    warnings.extend(n for n in dict.fromkeys(notes) if n not in warnings)
+    if copy.note:
+        warnings.append(copy.note)
+    return CorrectionResult(
+        path,
+        digest,
+        log.format,
+        mode,
+        reason,
+        ref,
+        channels,
+        modelset,
+        segments,
+        observability,
+        metrics=metrics,
+        warnings=warnings,
+        log=log,
+        source=choice.info,
+        validation=validation,
+        validation_reason=vreason,
+        sentence=sentence,
+        copy=copy,
+    )
+
+
+def _check_models_cover(log: LogInput, modelset: ModelSet, unobservable) -> None:
+    """InputError unless every gyro channel has a model (or is unobservable)."""
     missing = [
         c.name
         for imu in log.imus
         for c in imu.gyro
-        if modelset.for_channel(c.name) is None and c.name not in choice.unobservable
+        if modelset.for_channel(c.name) is None and c.name not in unobservable
     ]
     if missing:
         raise InputError(
             f"the model file has no model for {', '.join(missing)} (and no '*' "
             f"model for any channel)"
         )
+
+
+def _implausible_drift_warnings(channels) -> list:
+    out = []
+    for c in channels:
+        big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
+        if big.any():
+            out.append(
+                f"{c.name}: drift estimate reaches {np.max(np.abs(c.drift)):.3g} rad/s "
+                f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {_share(big)} of the samples: "
+                f"implausible for gyro drift; the gyro and the reference disagree "
+                f"(sensor orientation, scale factor or the reference itself?)"
+            )
+    return out
+
+
+def _estimate_channels(job, progress: bool, warnings: list) -> list:
+    """ChannelCorrection per gyro channel of every sensor (the estimate, before rounding)."""
+    log = job.log
     total = sum(len(c) for imu in log.imus for c in imu.gyro)
-    job = {
-        "log": log,
-        "mode": mode,
-        "ref": ref,
-        "models": modelset,
-        "smooth": smooth,
-        "path": path,
-        "r_ref": choice.r_ref,
-    }
-    if mode == "still":
-        observability = {
-            imu.name: {ax: "measured on still segments" for ax in "xyz"} for imu in log.imus
-        }
-    else:
-        job["how"], why = _attitude_observability(log, ref)
-        observability = {imu.name: why for imu in log.imus}
-    bar = _progress_bar(total, progress, os.path.basename(path))
+    bar = _progress_bar(total, progress, os.path.basename(job.path))
     try:
         estimates = _estimate_all(job, bar)
     finally:
         if bar is not None:
             bar.close()
     channels = []
-    for imu, (per_channel, imu_warnings) in zip(log.imus, estimates):
+    for imu, (per_channel, imu_warnings) in zip(log.imus, estimates, strict=True):
         warnings.extend(imu_warnings)
-        for ch, (drift, std, observable, step, grid) in zip(imu.gyro, per_channel):
+        for ch, (drift, std, observable, step, grid) in zip(imu.gyro, per_channel, strict=True):
             channels.append(
                 ChannelCorrection(
                     name=ch.name,
@@ -564,50 +643,7 @@ def correct_log(
                     rows=ch.rows,
                 )
             )
-    for imu_name, method in baseline_for.items():
-        _apply_baseline(channels, log, imu_name, method, vres)
-    warnings.extend(nonfinite_warnings(channels))
-    for c in channels:
-        big = np.abs(c.drift) > IMPLAUSIBLE_DRIFT
-        if big.any():
-            warnings.append(
-                f"{c.name}: drift estimate reaches {np.max(np.abs(c.drift)):.3g} rad/s "
-                f"(> {IMPLAUSIBLE_DRIFT} rad/s) on {_share(big)} of the samples: "
-                f"implausible for gyro drift; the gyro and the reference disagree "
-                f"(sensor orientation, scale factor or the reference itself?)"
-            )
-    result = CorrectionResult(
-        path,
-        digest,
-        log.format,
-        mode,
-        reason,
-        ref,
-        channels,
-        modelset,
-        list(log.still_segments),
-        observability,
-        warnings=warnings,
-        log=log,
-        source=choice.info,
-    )
-    result.metrics = compute_metrics(result)
-    if validate:
-        method = (
-            "auto"
-            if (models is None and fit == "auto")
-            else ("model" if models is not None else fit)
-        )
-        if vres is None:
-            vres, vreason = headline_validation(log, method, models=modelset)
-        comparisons = [] if vreason else compare_with_baselines(vres, method)
-        result.validation = None if vreason else validation_summary(vres, method, comparisons)
-        result.validation_reason = vreason
-        result.sentence = drift_sentence(channels, comparisons, method, None if vreason else vres)
-    else:
-        result.validation_reason = "not run (--no-validate)"
-        result.sentence = drift_sentence(channels, [], None, None)
-    return result
+    return channels
 
 
 def _models_for_choice(log, chosen, average, source, segment, ref, warnings):
@@ -660,20 +696,25 @@ def _models_for_choice(log, chosen, average, source, segment, ref, warnings):
 
 
 def _apply_baseline(channels, log, imu_name, method, vres):
-    """Replace the drift of sensor ``imu_name`` by the baseline ``auto`` chose for it."""
+    """The channels with sensor ``imu_name``'s drift replaced by the baseline ``auto`` chose."""
+    out = []
     for c in channels:
-        if c.imu != imu_name:
-            continue
-        k = "xyz".index(c.axis)
-        if method == "raw":
-            drift = np.zeros_like(c.raw)
-        elif method == "offset":
-            drift = np.full_like(c.raw, vres.offsets[imu_name][k])
-        else:
-            drift = ekf_bias_series(log, imu_name, c.times)[:, k]
-        c.drift = drift
-        c.drift_std = np.full_like(c.raw, np.nan)
-        c.step = dict(c.step, estimate=f"baseline {method} (chosen by validation)")
+        if c.imu == imu_name:
+            k = "xyz".index(c.axis)
+            if method == "raw":
+                drift = np.zeros_like(c.raw)
+            elif method == "offset":
+                drift = np.full_like(c.raw, vres.offsets[imu_name][k])
+            else:
+                drift = ekf_bias_series(log, imu_name, c.times)[:, k]
+            c = dataclasses.replace(
+                c,
+                drift=drift,
+                drift_std=np.full_like(c.raw, np.nan),
+                step=dict(c.step, estimate=f"baseline {method} (chosen by validation)"),
+            )
+        out.append(c)
+    return out
 
 
 def _share(mask):
@@ -687,14 +728,26 @@ def _share(mask):
 #: the number of CPUs) when a log has this many gyro samples or more.
 PARALLEL_MIN_SAMPLES = 1_000_000
 
-_FORK_JOB = None
+
+@dataclass(frozen=True)
+class _EstimateJob:
+    """What every sensor's estimate needs (inherited by forked workers, never pickled)."""
+
+    log: LogInput
+    mode: str
+    ref: str | None
+    models: ModelSet
+    smooth: bool
+    path: str
+    r_ref: dict
+    how: dict | None  # attitude mode: per axis, what observes it (_attitude_observability)
 
 
 def _estimate_imu(job, k):
     """Drift estimates of sensor ``k``: ([(drift, std, observable, step, grid)] per axis,
     warnings)."""
-    log, imu = job["log"], job["log"].imus[k]
-    models, smooth, segs = job["models"], job["smooth"], log.still_segments
+    log, imu = job.log, job.log.imus[k]
+    models, smooth, segs = job.models, job.smooth, log.still_segments
     out, warnings = [], []
 
     def done(drift, std, observable, plan, grid):
@@ -710,7 +763,7 @@ def _estimate_imu(job, k):
         if grid is not None:
             warnings.extend(f"{ch.name}: {w}" for w in grid.warnings)
 
-    if job["mode"] == "still":
+    if job.mode == "still":
         for ch in imu.gyro:
             if models.for_channel(ch.name) is None:  # no model could be fitted: not corrected
                 done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
@@ -720,7 +773,7 @@ def _estimate_imu(job, k):
             )
             done(drift, std, True, plan, grid)
         return out, warnings
-    how, ref = job["how"], job["ref"]
+    how, ref = job.how, job.ref
     att = log.attitude[ref]
     q_ref = euler_to_quat(
         att["roll"],
@@ -737,10 +790,10 @@ def _estimate_imu(job, k):
         )
     t_ref, z = drift_measurements(t_fixed, gyro, att["t"], q_ref, segs)
     if t_ref.size < 2:
-        raise LogError(f"{job['path']}: {ref} does not overlap {imu.name}'s samples")
+        raise LogError(f"{job.path}: {ref} does not overlap {imu.name}'s samples")
     r_att = estimate_reference_noise(z)
     # an in-flight fit estimated the reference noise with the drift model: use it
-    fitted = job.get("r_ref", {}).get(imu.name, {})
+    fitted = (job.r_ref or {}).get(imu.name, {})
     r_att = np.array([fitted.get(ch.axis, r_att[i]) for i, ch in enumerate(imu.gyro)])
     for i, ch in enumerate(imu.gyro):
         if how[ch.axis] is None or models.for_channel(ch.name) is None:
@@ -766,16 +819,47 @@ def _estimate_imu(job, k):
     return out, warnings
 
 
-def _estimate_in_child(k):
-    return _estimate_imu(_FORK_JOB, k)
+def _estimate_or_exception(job, k):
+    """_estimate_imu in a worker: the exception it raised is returned, to raise it here."""
+    try:
+        return True, _estimate_imu(job, k)
+    except Exception as exc:
+        return False, exc
+
+
+def _estimate_in_workers(job, workers, bar):
+    """_estimate_imu of every sensor in forked workers (:func:`driftkf._procpool.run_tasks`,
+    the fleet's pool); None for a sensor whose worker was lost (estimated in turn then)."""
+    log = job.log
+
+    def tick(k, outcome):
+        if bar is not None and outcome.done:
+            bar.update(sum(len(c) for c in log.imus[k].gyro))
+
+    # forked: the workers inherit the job (the log's arrays) instead of unpickling it
+    outcomes = run_tasks(
+        functools.partial(_estimate_or_exception, job),
+        [(k,) for k in range(len(log.imus))],
+        workers,
+        resubmit=0,
+        on_finish=tick,
+        start_method="fork",
+    )
+    results = []
+    for o in outcomes:
+        if o.done and not o.error:
+            ok, value = o.value
+            if not ok:
+                raise value
+            results.append(value)
+        else:
+            results.append(None)
+    return results
 
 
 def _estimate_all(job, bar):
     """_estimate_imu for every sensor: in forked processes when that pays, else in turn."""
-    global _FORK_JOB
-    import multiprocessing
-
-    log = job["log"]
+    log = job.log
     n_imus = len(log.imus)
     total = sum(len(c) for imu in log.imus for c in imu.gyro)
     workers = min(n_imus, os.cpu_count() or 1)
@@ -787,52 +871,46 @@ def _estimate_all(job, bar):
     )
     results = [None] * n_imus
     if parallel:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        _FORK_JOB = job
-        try:
-            # exit_with_parent: a killed parent must not leave these children running
-            with ProcessPoolExecutor(
-                max_workers=workers,
-                mp_context=multiprocessing.get_context("fork"),
-                initializer=exit_with_parent,
-                initargs=(os.getpid(),),
-            ) as pool:
-                futures = {pool.submit(_estimate_in_child, k): k for k in range(n_imus)}
-                for fut in as_completed(futures):
-                    k = futures[fut]
-                    results[k] = fut.result()
-                    if bar is not None:
-                        bar.update(sum(len(c) for c in log.imus[k].gyro))
-            return results
-        except (OSError, RuntimeError):  # no processes here (sandbox, limits): in turn
-            pass
-        finally:
-            _FORK_JOB = None
+        with contextlib.suppress(OSError):  # no processes here (sandbox, limits): in turn
+            results = _estimate_in_workers(job, workers, bar)
     for k in range(n_imus):
-        results[k] = _estimate_imu(job, k)
-        if bar is not None:
-            bar.update(sum(len(c) for c in log.imus[k].gyro))
+        if results[k] is None:  # in turn: not parallel, or no process could run it
+            results[k] = _estimate_imu(job, k)
+            if bar is not None:
+                bar.update(sum(len(c) for c in log.imus[k].gyro))
     return results
 
 
 def _progress_bar(total, enabled, desc):
     if not enabled or total <= 0:
         return None
-    from tqdm import tqdm
-
     return tqdm(total=total, desc=f"correct {desc}", unit="sample", unit_scale=True, leave=False)
 
 
 # ----------------------------------------------------------------------------- metrics
 
 
-def compute_metrics(result):
-    """Still-segment residuals and Allan deviation, between-IMU RMS, XKF1 agreement."""
+def compute_metrics(result: CorrectionResult) -> dict:
+    """Still-segment residuals and Allan deviation, between-IMU RMS, XKF1 agreement.
+
+    The in-sample metrics of ``result`` (:func:`in_sample_metrics`, as ``correct_log``
+    computed them); notes on what could not be scored are added to ``result.warnings``
+    when not there yet.
+    """
+    metrics, notes = in_sample_metrics(result.channels, result.still_segments, result.log)
+    result.warnings.extend(n for n in dict.fromkeys(notes) if n not in result.warnings)
+    return metrics
+
+
+def in_sample_metrics(channels, segments, log) -> tuple[dict, list]:
+    """(metrics, notes): still-segment residuals and Allan deviation, between-IMU RMS and
+    agreement with the autopilot's bias estimate, of the channels as given; the notes say
+    what could not be scored."""
     metrics = {"still": {}, "allan": {}, "between_imus": {}, "autopilot_bias": {}}
-    segs = result.still_segments
+    notes = []
+    segs = segments
     longest = max(segs, key=lambda s: s[1] - s[0]) if segs else None
-    for c in result.channels:
+    for c in channels:
         if segs:
             r = still_residuals(_metric_times(c), c.raw, c.corrected, segs)
             if r is not None:
@@ -846,9 +924,7 @@ def compute_metrics(result):
                     taus, before = overlapping_adev(c.raw[sel], fs)
                     _, after = overlapping_adev(c.corrected[sel], fs, taus)
                 except InputError as exc:  # e.g. a constant (quantised) still segment
-                    note = f"{c.name}: no Allan deviation metric: {exc}"
-                    if note not in result.warnings:  # metrics are recomputed after writing
-                        result.warnings.append(note)
+                    notes.append(f"{c.name}: no Allan deviation metric: {exc}")
                     continue
                 metrics["allan"][c.name] = {
                     "segment": [float(longest[0]), float(longest[1])],
@@ -857,7 +933,7 @@ def compute_metrics(result):
                     "corrected": after.tolist(),
                 }
     by_imu = {}
-    for c in result.channels:
+    for c in channels:
         by_imu.setdefault(c.imu, {})[c.axis] = c
     imus = list(by_imu)
     for i in range(len(imus)):
@@ -871,7 +947,6 @@ def compute_metrics(result):
                 )
                 if r is not None:
                     metrics["between_imus"][f"{imus[i]}-{imus[j]}.{ax}"] = r
-    log = result.log
     for core, bias in log.bias.items() if log is not None else ():
         imu = _imu_for_core(imus, core)
         if imu is None:
@@ -881,18 +956,16 @@ def compute_metrics(result):
             if c is None:
                 continue
             if np.ptp(bias["values"][:, k]) == 0:  # a dead estimate (all zeros) is not scored
-                note = (
+                notes.append(
                     f"{bias['source']}.G{ax.upper()}: constant (dead) autopilot bias "
                     f"estimate: not scored"
                 )
-                if note not in result.warnings:
-                    result.warnings.append(note)
                 continue
             r = bias_agreement(_metric_times(c), c.drift, bias["t"], bias["values"][:, k])
             if r is not None:
                 r["source"] = bias["source"]
                 metrics["autopilot_bias"][c.name] = r
-    return metrics
+    return metrics, notes
 
 
 def _metric_times(c):

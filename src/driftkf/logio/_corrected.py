@@ -1,0 +1,197 @@
+"""A copy of a log with some gyro columns replaced, in the log's own format.
+
+:func:`plan_corrected_copy` works out, without writing anything, the values the copy
+will store (the column's own type, decoded as the readers decode it), so a caller can
+report the correction actually applied; :func:`write_corrected_copy` then writes it.
+One branch per format:
+
+DataFlash (``corrected.bin``)
+    The columns are replaced through :func:`driftkf.logio.rewrite_dataflash`: every
+    other byte is identical and pymavlink (so MAVExplorer and the other ArduPilot tools)
+    reads it. Values are stored in the column's own type (float32 for ``IMU.GyrX``),
+    computed by the writer's own encoder and decoded as pymavlink decodes them. A text
+    DataFlash log (``.log``) gets no copy, only a note saying so.
+ULog (``corrected.ulg``)
+    The fields (``sensor_combined.gyro_rad[k]`` or ``sensor_gyro[i].x|y|z``) are replaced
+    and the log re-written by pyulog (:func:`driftkf.logio.rewrite_ulog`): pyulog reads
+    every other message, parameter and logged string back unchanged. Values are stored in
+    the field's type (float32, as logged).
+tlog (``corrected.tlog``)
+    See :mod:`driftkf.logio._tlog_rewrite`: packets re-encoded with their CRC recomputed,
+    where that is possible; otherwise a note says why not.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._dataflash import FORMAT_CHARS, _encode_column, rewrite_dataflash
+from ._tlog_rewrite import TlogRewrite, plan_tlog_rewrite, write_tlog_rewrite
+from ._ulog import rewrite_ulog
+
+__all__ = ["CorrectedCopy", "plan_corrected_copy", "write_corrected_copy", "corrected_copy_name"]
+
+_EXTENSIONS = {"tlog": ".tlog", "ulog": ".ulg", "dataflash": ".bin"}
+
+
+@dataclass(frozen=True)
+class CorrectedCopy:
+    """The corrected copy of one log, worked out but not written.
+
+    Attributes
+    ----------
+    source : str
+        The input log.
+    format : str
+        ``dataflash``, ``ulog`` or ``tlog``.
+    name : str or None
+        File name of the copy (``corrected.bin``...); None when no copy can be written.
+    unstored_is_logged : bool
+        tlog: a NaN among the stored values is a packet left as logged (signed MAVLink 2),
+        so the correction applied there is none. Other formats: a NaN is a non-finite value.
+    note : str or None
+        What the copy leaves out, and why.
+    tlog : TlogRewrite or None
+        The packets a tlog's copy replaces (the other formats are written from the columns
+        given to :func:`write_corrected_copy`).
+    """
+
+    source: str
+    format: str
+    name: str | None
+    unstored_is_logged: bool = False
+    note: str | None = None
+    tlog: TlogRewrite | None = None
+
+
+def corrected_copy_name(log_format: str) -> str:
+    """``corrected.bin`` / ``corrected.ulg`` / ``corrected.tlog`` for the log's format."""
+    return "corrected" + _EXTENSIONS.get(log_format, ".bin")
+
+
+def _base_column(log, key) -> np.ndarray:
+    """The logged column ``key`` (every message of it), as the reader decoded it."""
+    if log.format == "ulog":
+        return log.ulog_messages(key[0], key[1])[key[2]]
+    return log.messages(key[0])[key[1]]
+
+
+def _full_columns(log, columns: list) -> dict:
+    """Column key -> the whole column (float64) with the rows of ``columns`` replaced (one
+    column may hold several channels: DataFlash ``IMU.GyrX`` of every instance)."""
+    full = {}
+    for key, rows, values in columns:
+        if key not in full:
+            full[key] = np.array(_base_column(log, key), dtype=np.float64)
+        full[key][rows] = values
+    return full
+
+
+def _stored_dataflash(fmt, column: str, values: np.ndarray) -> np.ndarray:
+    """The values as they read back from the log: encoded with the column's type, decoded
+    with its multiplier the way pymavlink (and driftkf's reader) decode them."""
+    ch = fmt.format[fmt.columns.index(column)]
+    raw = _encode_column(values, ch, column).astype(np.float64)
+    mult = FORMAT_CHARS[ch][1]
+    if mult is None:
+        return raw
+    return raw / (1.0 / mult) if 0.0 < mult < 1.0 else raw * mult
+
+
+def _plan_dataflash(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
+    if getattr(log._source, "is_text", False):
+        note = (
+            "no corrected copy: the input is a text DataFlash log, and only "
+            "binary DataFlash (.bin) copies are written"
+        )
+        return CorrectedCopy(path, "dataflash", None, note=note), {}
+    formats = log.formats_info
+    as_stored = {
+        key: _stored_dataflash(formats[key[0]], key[1], values)
+        for key, values in _full_columns(log, columns).items()
+    }
+    stored = [as_stored[key][rows] for key, rows, _ in columns]
+    return CorrectedCopy(path, "dataflash", corrected_copy_name("dataflash")), stored
+
+
+def _plan_ulog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
+    # rewrite_ulog stores each value in the field's type, as pyulog read it
+    as_stored = {
+        key: values.astype(_base_column(log, key).dtype).astype(np.float64)
+        for key, values in _full_columns(log, columns).items()
+    }
+    stored = [as_stored[key][rows] for key, rows, _ in columns]
+    return CorrectedCopy(path, "ulog", corrected_copy_name("ulog")), stored
+
+
+def _plan_tlog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
+    rewrite = plan_tlog_rewrite(path, log, columns)
+    if not rewrite.complete:
+        return CorrectedCopy(path, "tlog", None, note=rewrite.note), {}
+    copy = CorrectedCopy(
+        path,
+        "tlog",
+        corrected_copy_name("tlog"),
+        unstored_is_logged=True,
+        note=rewrite.note,
+        tlog=rewrite,
+    )
+    return copy, rewrite.stored
+
+
+def plan_corrected_copy(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
+    """Work out the corrected copy of log ``path`` (nothing is written).
+
+    Parameters
+    ----------
+    path : str
+        The log (never modified).
+    log : LogData
+        What :func:`driftkf.logio.read_log` read from ``path``.
+    columns : list of (key, rows, values)
+        Per channel: its column's key, the message indices of that column it holds and
+        their new values (float64, logged units). Keys: ``(message, column)`` (DataFlash),
+        ``(topic, multi_id, field)`` (ULog), ``(message type, field)`` (tlog); channels
+        may share a key with different rows (the instances of DataFlash ``IMU``).
+
+    Returns
+    -------
+    copy : CorrectedCopy
+        What :func:`write_corrected_copy` writes.
+    stored : list of ndarray
+        Per entry of ``columns``: the values the copy stores at its rows (float64, logged
+        units); empty when there is no copy (``copy.name`` is None).
+
+    Raises
+    ------
+    LogError
+        A value cannot be stored in its column's type (DataFlash integer columns).
+    """
+    if log.format == "dataflash":
+        return _plan_dataflash(path, log, columns)
+    if log.format == "ulog":
+        return _plan_ulog(path, log, columns)
+    return _plan_tlog(path, log, columns)
+
+
+def write_corrected_copy(
+    copy: CorrectedCopy, log, columns: list, outdir: str | os.PathLike
+) -> str | None:
+    """Write ``copy`` into ``outdir``; returns its file name, or None when there is none.
+
+    ``log`` and ``columns`` are those :func:`plan_corrected_copy` was given, with the values
+    as stored (writing a stored value again stores the same bytes).
+    """
+    if copy.name is None:
+        return None
+    dst = os.path.join(outdir, copy.name)
+    if copy.format == "dataflash":
+        rewrite_dataflash(copy.source, dst, _full_columns(log, columns))
+    elif copy.format == "ulog":
+        rewrite_ulog(copy.source, dst, _full_columns(log, columns))
+    else:
+        write_tlog_rewrite(copy.source, copy.tlog, dst)
+    return copy.name
