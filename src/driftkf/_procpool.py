@@ -80,7 +80,7 @@ class TaskOutcome:
     deaths: list = field(default_factory=list)
 
     @property
-    def finished(self):
+    def finished(self) -> bool:
         return self.done or bool(self.lost)
 
 
@@ -95,7 +95,7 @@ class Interrupted(KeyboardInterrupt):
         Tasks that were running when the workers were stopped.
     """
 
-    def __init__(self, outcomes, running):
+    def __init__(self, outcomes: list[TaskOutcome], running: list[int]) -> None:
         super().__init__("interrupted")
         self.outcomes = outcomes
         self.running = running
@@ -134,7 +134,7 @@ def _die_with_parent(lifeline, parent_pid):
     threading.Thread(target=watch, name="driftkf-parent-watch", daemon=True).start()
 
 
-def exit_with_parent(parent_pid, poll=0.5):
+def exit_with_parent(parent_pid: int, poll: float = 0.5) -> None:
     """Initializer of a forked pool's workers (POSIX): end when ``parent_pid`` is gone.
 
     For :class:`concurrent.futures.ProcessPoolExecutor` workers, which

@@ -54,6 +54,7 @@ import socket
 import sys
 import time
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from tqdm import tqdm
@@ -80,9 +81,9 @@ __all__ = [
     "DASK_INSTALL_HINT",
 ]
 
-FLEET_CSV = "fleet.csv"
-FLEET_JSON = "fleet.json"
-BACKENDS = ("serial", "processes", "dask")
+FLEET_CSV: str = "fleet.csv"
+FLEET_JSON: str = "fleet.json"
+BACKENDS: tuple[str, ...] = ("serial", "processes", "dask")
 
 #: The completion marker: written last inside each log's (temporary) folder.
 COMPLETE_MARKER = "summary.json"
@@ -92,7 +93,7 @@ DASK_INSTALL_HINT = (
 )
 
 #: Columns of ``fleet.csv`` (and keys of each row of ``fleet.json``).
-FLEET_COLUMNS = (
+FLEET_COLUMNS: tuple[str, ...] = (
     "log",
     "output",
     "status",
@@ -117,7 +118,7 @@ def _short_hash(text, n=8):
     return hashlib.sha1(text.encode("utf-8")).hexdigest()[:n]
 
 
-def output_names(paths):
+def output_names(paths: Sequence[str | os.PathLike]) -> list[str]:
     """One output sub-folder name per log, unique within the batch.
 
     The name is the log's base name without extension (``flight.bin`` ->
@@ -155,7 +156,7 @@ def _options_token(options):
     return json.dumps(options, sort_keys=True, default=default)
 
 
-def task_key(path, outdir, options):
+def task_key(path: str | os.PathLike, outdir: str | os.PathLike, options: dict) -> str:
     """Deterministic Dask key of one log's task.
 
     The same log, output folder and options give the same key, so a task
@@ -190,7 +191,7 @@ def _read_complete_summary(outdir, path, digest):
     return summary
 
 
-def correct_one(path, outdir, options):
+def correct_one(path: str | os.PathLike, outdir: str | os.PathLike, options: dict) -> dict:
     """Correct one log into ``outdir``: the task every backend runs.
 
     Parameters
@@ -403,16 +404,16 @@ class FleetReport:
     unfinished: list = field(default_factory=list)
 
     @property
-    def rows(self):
+    def rows(self) -> list[dict]:
         return [r for o, n in zip(self.outcomes, self.names) for r in outcome_rows(o, n)]
 
-    def counts(self):
+    def counts(self) -> dict:
         c = {"ok": 0, "skipped": 0, "failed": 0}
         for o in self.outcomes:
             c[o["status"]] += 1
         return c
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         return json_ready(
             {
                 "format": "driftkf-fleet",
@@ -440,7 +441,7 @@ class FleetReport:
             }
         )
 
-    def write(self):
+    def write(self) -> None:
         """Write ``fleet.csv`` and ``fleet.json`` into ``outdir`` (atomically, replacing)."""
         atomic_write_text(os.path.join(self.outdir, FLEET_CSV), _csv_text(self.rows), force=True)
         atomic_write_text(
@@ -475,7 +476,7 @@ class FleetInterrupted(KeyboardInterrupt):
     """:func:`run_fleet` was interrupted (Ctrl-C); ``report`` holds the logs that finished
     (also written to ``fleet.csv`` / ``fleet.json``)."""
 
-    def __init__(self, report, written=True):
+    def __init__(self, report: FleetReport, written: bool = True) -> None:
         self.report = report
         done, todo = len(report.outcomes), len(report.unfinished)
         where = f", listed in {os.path.join(report.outdir, FLEET_CSV)}" if written else ""
@@ -484,7 +485,7 @@ class FleetInterrupted(KeyboardInterrupt):
             f"again for the {todo} others (complete outputs are skipped)"
         )
 
-    def __str__(self):
+    def __str__(self) -> str:
         return self.args[0]
 
 
@@ -585,7 +586,7 @@ def import_distributed():
 _HOST_PORT_SCHEMES = ("tcp", "tls", "ws", "wss")
 
 
-def check_scheduler_address(address):
+def check_scheduler_address(address: str) -> None:
     """Refuse a Dask scheduler address that cannot work, before waiting on it.
 
     Raises
@@ -687,19 +688,19 @@ def _check_output_folder(outdir):
 
 
 def run_fleet(
-    paths,
-    outdir,
+    paths: Sequence[str | os.PathLike],
+    outdir: str | os.PathLike,
     *,
-    workers=None,
-    scheduler=None,
-    force=False,
-    plots=True,
-    progress=False,
-    retries=2,
-    connect_timeout=30,
-    write_summary=True,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    force: bool = False,
+    plots: bool = True,
+    progress: bool = False,
+    retries: int = 2,
+    connect_timeout: float = 30,
+    write_summary: bool = True,
     **correct_kwargs,
-):
+) -> FleetReport:
     """Correct many logs, one sub-folder of ``outdir`` each, and summarise them.
 
     Parameters
@@ -828,7 +829,16 @@ def run_fleet(
     return report
 
 
-def correct_logs(paths, outdir, *, workers=None, force=False, plots=True, progress=False, **kwargs):
+def correct_logs(
+    paths: Sequence[str | os.PathLike],
+    outdir: str | os.PathLike,
+    *,
+    workers: int | None = None,
+    force: bool = False,
+    plots: bool = True,
+    progress: bool = False,
+    **kwargs,
+) -> list[dict]:
     """Correct several logs in parallel processes; the outcomes, one per log in input order.
 
     Same as :func:`run_fleet` (fleet summary included) but returns the list

@@ -159,7 +159,7 @@ def _format_table(prefix, table, hi, lo):
     return out[:pos], True
 
 
-def format_rows(label, table):
+def format_rows(label: str, table: np.ndarray) -> memoryview | bytes:
     """CSV rows ``label,v0,v1,...`` for a 2-D float table (a bytes-like buffer)."""
     table = np.ascontiguousarray(table, dtype=np.float64)
     if table.ndim != 2 or table.size == 0:
@@ -176,6 +176,6 @@ def format_rows(label, table):
     return buf.getvalue()
 
 
-def format_value(x):
+def format_value(x: float) -> str:
     """One value as :func:`format_rows` writes it (for tests)."""
     return bytes(format_rows("", np.array([[x]])))[1:-1].decode()

@@ -51,7 +51,7 @@ class LogInput:
     data: object = None
 
     @property
-    def time_span(self):
+    def time_span(self) -> tuple[float, float]:
         t0 = min(c.t0 for imu in self.imus for c in imu.gyro)
         t1 = max(c.t1 for imu in self.imus for c in imu.gyro)
         return t0, t1
@@ -109,7 +109,7 @@ def _bias_refs(refs):
     return out
 
 
-def union_segments(segments):
+def union_segments(segments) -> list[tuple[float, float]]:
     """Sorted, non-overlapping union of intervals."""
     out = []
     for a, b in sorted((float(a), float(b)) for a, b in segments):
@@ -142,7 +142,7 @@ def _still_segments(log):
     return out
 
 
-def load_log_input(path):
+def load_log_input(path: str) -> LogInput:
     """Read ``path`` and gather what correction needs (see the module docstring).
 
     Raises
@@ -193,7 +193,7 @@ def load_log_input(path):
     )
 
 
-def imu_for_core(imus, core):
+def imu_for_core(imus: list[str], core: int) -> str | None:
     """The IMU an EKF core's bias refers to (core k uses IMU k by ArduPilot's default)."""
     for name in imus:
         if name.endswith(f"[{core}]"):

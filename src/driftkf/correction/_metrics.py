@@ -32,7 +32,9 @@ def _finite_or_none(x):
     return x if math.isfinite(x) else None
 
 
-def still_residuals(t, raw, corrected, segments):
+def still_residuals(
+    t: np.ndarray, raw: np.ndarray, corrected: np.ndarray, segments: list
+) -> dict | None:
     """Mean of raw and corrected gyro over the samples inside ``segments``.
 
     Returns
@@ -56,7 +58,9 @@ def still_residuals(t, raw, corrected, segments):
     }
 
 
-def overlapping_adev(y, fs, taus=None):
+def overlapping_adev(
+    y: np.ndarray, fs: float, taus: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Overlapping Allan deviation of the rate series ``y`` (rad/s) at ``fs`` Hz.
 
     :func:`driftkf.allan_variance` (IEEE Std 952 maximal-overlap estimator) on
@@ -82,7 +86,16 @@ def _lowpass(y, fs, cutoff, order=4):
     return scipy.signal.sosfiltfilt(sos, y)
 
 
-def inter_imu_lowpass_rms(t_a, a_raw, a_corr, t_b, b_raw, b_corr, *, cutoff=0.1):
+def inter_imu_lowpass_rms(
+    t_a: np.ndarray,
+    a_raw: np.ndarray,
+    a_corr: np.ndarray,
+    t_b: np.ndarray,
+    b_raw: np.ndarray,
+    b_corr: np.ndarray,
+    *,
+    cutoff: float = 0.1,
+) -> dict | None:
     """RMS of (IMU A - IMU B) low-passed below ``cutoff`` Hz, before and after correction.
 
     B is interpolated linearly at A's times inside their common span; the
@@ -117,7 +130,9 @@ def inter_imu_lowpass_rms(t_a, a_raw, a_corr, t_b, b_raw, b_corr, *, cutoff=0.1)
     return res
 
 
-def bias_agreement(t, drift, t_ref, bias):
+def bias_agreement(
+    t: np.ndarray, drift: np.ndarray, t_ref: np.ndarray, bias: np.ndarray
+) -> dict | None:
     """Compare our drift estimate with an autopilot's logged bias estimate.
 
     Our drift is interpolated at ``t_ref`` inside our time span.

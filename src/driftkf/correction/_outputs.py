@@ -39,9 +39,9 @@ from ._plots import write_plots
 
 __all__ = ["write_correction", "CSV_NAME", "SUMMARY_NAME"]
 
-CSV_NAME = "corrected.csv"
-PARQUET_NAME = "corrected.parquet"
-SUMMARY_NAME = "summary.json"
+CSV_NAME: str = "corrected.csv"
+PARQUET_NAME: str = "corrected.parquet"
+SUMMARY_NAME: str = "summary.json"
 
 
 def _imu_tables(result):

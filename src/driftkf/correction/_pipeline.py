@@ -110,8 +110,8 @@ __all__ = [
     "REFERENCES",
 ]
 
-MODES = ("still", "attitude")
-REFERENCES = ("auto", "none", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude")
+MODES: tuple[str, ...] = ("still", "attitude")
+REFERENCES: tuple[str, ...] = ("auto", "none", "ATT", "AHR2", "ATTITUDE", "vehicle_attitude")
 
 #: ``auto`` picks the attitude mode when the vehicle moves for more than this
 #: fraction of the log (and an attitude reference is logged).
@@ -429,18 +429,18 @@ def _resolve_models(log, models, fit, average, source, segment, ref, warnings):
 
 
 def correct_log(
-    path,
+    path: str | os.PathLike,
     *,
-    models=None,
-    fit="gm",
-    average=1,
-    reference="auto",
-    causal=False,
-    progress=False,
-    source="auto",
-    segment=None,
-    validate=True,
-):
+    models: ModelSet | str | os.PathLike | None = None,
+    fit: str | None = "gm",
+    average: int = 1,
+    reference: str = "auto",
+    causal: bool = False,
+    progress: bool = False,
+    source: str = "auto",
+    segment: tuple[float, float] | str | None = None,
+    validate: bool = True,
+) -> CorrectionResult:
     """Correct the gyro channels of one log.
 
     Parameters
