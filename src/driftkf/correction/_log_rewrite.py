@@ -31,12 +31,11 @@ def _corrected_channels(channels) -> list:
     return [c for c in channels if c.observable and c.rows is not None]
 
 
-def _columns(channels, log) -> list:
-    """(column key, rows, corrected values in logged units) per corrected channel."""
-    return [
-        (tuple(c.source), c.rows, c.corrected / _scale(log, c))
-        for c in _corrected_channels(channels)
-    ]
+def _columns(channels, log):
+    """(column key, rows, corrected values in logged units) per corrected channel, one at a
+    time (a generator: each channel's values are made when read)."""
+    for c in _corrected_channels(channels):
+        yield tuple(c.source), c.rows, c.corrected / _scale(log, c)
 
 
 def _applied_drift(c, stored: np.ndarray, scale: float, unstored_is_logged: bool) -> np.ndarray:
@@ -73,7 +72,7 @@ def round_to_stored(path: str, channels: list, log) -> tuple[list, CorrectedCopy
     copy : CorrectedCopy
         What :func:`write_corrected_log` writes; ``copy.note`` says what it leaves out.
     """
-    copy, stored = plan_corrected_copy(path, log.data, _columns(channels, log))
+    copy, stored = plan_corrected_copy(path, log.data, list(_columns(channels, log)))
     if copy.name is None:
         return list(channels), copy
     stored_of = {id(c): s for c, s in zip(_corrected_channels(channels), stored, strict=True)}

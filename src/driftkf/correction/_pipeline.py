@@ -508,31 +508,13 @@ def correct_log(
         declare_still(log, segment)
     # choose the mode, and the models
     mode, ref, reason = _choose_mode(log, reference, warnings, prior=models is not None)
-    vres = vreason = None
-    baseline_for, choice = {}, None
-    if validate and models is None and fit == "auto":
-        vres, vreason = headline_validation(log, "auto")
-        if vreason is None:
-            choice, baseline_for = _models_for_choice(
-                log, vres.chosen, average, source, segment, ref, warnings
-            )
-        else:
-            warnings.append(
-                f"--fit auto could not choose by validation ({vreason}); chose by "
-                f"the forecast test on the still segment instead"
-            )
-    if choice is None:
-        choice = _resolve_models(log, models, fit, average, source, segment, ref, warnings)
+    by_validation = validate and models is None and fit == "auto"
+    choice, baseline_for, (vres, vreason) = _choose_models(
+        log, models, fit, average, source, segment, ref, warnings, by_validation
+    )
     modelset = choice.models
     _check_models_cover(log, modelset, choice.unobservable)
-    if mode == "still":
-        how = None
-        observability = {
-            imu.name: {ax: "measured on still segments" for ax in "xyz"} for imu in log.imus
-        }
-    else:
-        how, why = _attitude_observability(log, ref)
-        observability = {imu.name: why for imu in log.imus}
+    how, observability = _observability(log, mode, ref)
     # estimate
     job = _EstimateJob(log, mode, ref, modelset, not causal, path, choice.r_ref, how)
     channels = _estimate_channels(job, progress, warnings)
@@ -541,16 +523,10 @@ def correct_log(
     warnings.extend(nonfinite_warnings(channels))
     warnings.extend(_implausible_drift_warnings(channels))
     if validate:
-        method = (
-            "auto"
-            if (models is None and fit == "auto")
-            else ("model" if models is not None else fit)
+        method = "auto" if by_validation else ("model" if models is not None else fit)
+        validation, vreason, sentence = _validation_report(
+            log, channels, method, modelset, vres, vreason
         )
-        if vres is None:
-            vres, vreason = headline_validation(log, method, models=modelset)
-        comparisons = [] if vreason else compare_with_baselines(vres, method)
-        validation = None if vreason else validation_summary(vres, method, comparisons)
-        sentence = drift_sentence(channels, comparisons, method, None if vreason else vres)
     else:
         validation, vreason = None, "not run (--no-validate)"
         sentence = drift_sentence(channels, [], None, None)
@@ -582,6 +558,53 @@ def correct_log(
         sentence=sentence,
         copy=copy,
     )
+
+
+def _choose_models(log, models, fit, average, source, segment, ref, warnings, by_validation):
+    """(SourceChoice, {sensor: baseline method}, (validation result, reason it failed)).
+
+    ``by_validation`` (``fit="auto"`` with validation): each sensor's method is the one the
+    validation's inner test chose; otherwise, or when that validation cannot run, the
+    models given or fitted by :func:`_resolve_models`.
+    """
+    vres = vreason = None
+    if by_validation:
+        vres, vreason = headline_validation(log, "auto")
+        if vreason is None:
+            choice, baseline_for = _models_for_choice(
+                log, vres.chosen, average, source, segment, ref, warnings
+            )
+            return choice, baseline_for, (vres, vreason)
+        warnings.append(
+            f"--fit auto could not choose by validation ({vreason}); chose by "
+            f"the forecast test on the still segment instead"
+        )
+    choice = _resolve_models(log, models, fit, average, source, segment, ref, warnings)
+    return choice, {}, (vres, vreason)
+
+
+def _observability(log, mode, ref):
+    """(per axis what observes it in attitude mode or None, the report per sensor)."""
+    if mode == "still":
+        return None, {
+            imu.name: {ax: "measured on still segments" for ax in "xyz"} for imu in log.imus
+        }
+    how, why = _attitude_observability(log, ref)
+    return how, {imu.name: why for imu in log.imus}
+
+
+def _validation_report(log, channels, method, modelset, vres, vreason):
+    """(validation summary or None, why there is none, the drift sentence) of the estimate.
+
+    ``vres``/``vreason``: the validation run to choose the models (``auto``); when it gave
+    no result (``vres`` None) the validation is run here.
+    """
+    if vres is None:
+        vres, vreason = headline_validation(log, method, models=modelset)
+    comparisons = [] if vreason else compare_with_baselines(vres, method)
+    validation = None if vreason else validation_summary(vres, method, comparisons)
+    sentence = drift_sentence(channels, comparisons, method, None if vreason else vres)
+    return validation, vreason, sentence
 
 
 def _check_models_cover(log: LogInput, modelset: ModelSet, unobservable) -> None:

@@ -24,6 +24,7 @@ tlog (``corrected.tlog``)
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,9 +80,13 @@ def _base_column(log, key) -> np.ndarray:
     return log.messages(key[0])[key[1]]
 
 
-def _full_columns(log, columns: list) -> dict:
+def _full_columns(log, columns: Iterable) -> dict:
     """Column key -> the whole column (float64) with the rows of ``columns`` replaced (one
-    column may hold several channels: DataFlash ``IMU.GyrX`` of every instance)."""
+    column may hold several channels: DataFlash ``IMU.GyrX`` of every instance).
+
+    ``columns`` is read once, so it may be a generator: then only one channel's new values
+    exist at a time beside the whole columns (a one-hour log: 70 MB less at the peak).
+    """
     full = {}
     for key, rows, values in columns:
         if key not in full:
@@ -178,12 +183,13 @@ def plan_corrected_copy(path: str, log, columns: list) -> tuple[CorrectedCopy, l
 
 
 def write_corrected_copy(
-    copy: CorrectedCopy, log, columns: list, outdir: str | os.PathLike
+    copy: CorrectedCopy, log, columns: Iterable, outdir: str | os.PathLike
 ) -> str | None:
     """Write ``copy`` into ``outdir``; returns its file name, or None when there is none.
 
     ``log`` and ``columns`` are those :func:`plan_corrected_copy` was given, with the values
-    as stored (writing a stored value again stores the same bytes).
+    as stored (writing a stored value again stores the same bytes); ``columns`` may be a
+    generator (read once).
     """
     if copy.name is None:
         return None
