@@ -376,3 +376,75 @@ def test_thermal_drift_window_fits_before_an_origin_and_flags_the_rest(tmp_path)
     inside = (m.t_min_ <= T) & (m.t_max_ >= T)
     err = np.abs(drift[inside] - true_curve(0, T[inside])).max(axis=0)
     assert np.all(err < 0.1 * np.ptp(true_curve(0, T[inside]), axis=0)), err
+
+
+# ------------------------------------------------------- INS_TCAL already enabled in the log
+
+#: An INS_TCAL curve "enabled on board" for IMU 0 (ascending orders 1..3, axes x, y, z)
+_OLD_TCAL = {
+    0: {
+        "tmin": -5.0,
+        "tmax": 38.0,
+        "cal_temp": 22.0,
+        "gyr": [[2.0e-4, -1.0e-4, 3.0e-4], [3.0e-6, 2.0e-6, -4.0e-6], [5.0e-8, -2.0e-8, 1.0e-8]],
+    }
+}
+
+
+def _tempcal_reference_undoing_parm(path):
+    """tempcal_IMU.py's handling of PARM, re-implemented from its description with pymavlink:
+    with INS_TCALn_ENABLE = 1 the logged gyro had ``p(T_c - 35) - p(CAL_c - 35)`` removed
+    (np.poly1d of the INS_TCALn_GYRp_* / 1e6, both temperatures constrained to TMIN..TMAX,
+    CAL = INS_GYRn_CALTEMP); the script adds ``p(T_c) - p(CAL_c)`` back before its fit."""
+    mlog = pymavlink.mavlink_connection(path)
+    parm, data = {}, {}
+    while True:
+        msg = mlog.recv_match(type=["PARM", "IMU"])
+        if msg is None:
+            break
+        if msg.get_type() == "PARM":
+            parm[msg.Name] = msg.Value
+            continue
+        d = data.setdefault(msg.I, {"T": [], "X": [], "Y": [], "Z": [], "time": []})
+        g = [msg.GyrX, msg.GyrY, msg.GyrZ]
+        n = msg.I + 1
+        if parm.get(f"INS_TCAL{n}_ENABLE") == 1:
+            lo, hi = parm[f"INS_TCAL{n}_TMIN"], parm[f"INS_TCAL{n}_TMAX"]
+            cal = min(max(parm.get(f"INS_GYR{n}_CALTEMP", 35.0), lo), hi)
+            T = min(max(msg.T, lo), hi)
+            for j, ax in enumerate("XYZ"):
+                poly = np.poly1d([parm[f"INS_TCAL{n}_GYR{p}_{ax}"] / 1e6 for p in (3, 2, 1)] + [0])
+                g[j] -= poly(cal - 35.0) - poly(T - 35.0)
+        d["T"].append(msg.T)
+        for ax, v in zip("XYZ", g, strict=True):
+            d[ax].append(v)
+        d["time"].append(msg.TimeUS * 1.0e-6)
+    out = {}
+    for imu, d in data.items():
+        arr = {k: np.array(v, dtype=float) for k, v in d.items()}
+        w = int(len(arr["time"]) / (arr["time"][-1] - arr["time"][0])) * 2
+        arr = {k: _running_mean(v, w) for k, v in arr.items()}
+        out[imu] = np.array([np.polyfit(arr["T"] - 35.0, arr[ax], 3) for ax in "XYZ"])[:, ::-1]
+    return out
+
+
+def test_enabled_tcal_in_the_log_is_undone_before_fitting(tmp_path, warmup_logs):
+    p = tmp_path / "warmup_tcal.bin"
+    write_thermal_log(p, "warmup", seed=0, tcal=_OLD_TCAL)
+    ref = _tempcal_reference_undoing_parm(str(p))
+    models, prov = fit_thermal_log(p, method="tempcal", segments="all")
+    assert list(prov["tcal_undone"]) == ["IMU[0]"]
+    for k, m in models.items():
+        assert_allclose(m.coef_, ref[k], rtol=0, atol=1e-9)
+    # the sensor's own curve: the same as on the log of the same seed without INS_TCAL
+    # (up to the float32 storage of the corrected gyro)
+    plain, _ = fit_thermal_log(warmup_logs[0][0], method="tempcal", segments="all")
+    TT = np.linspace(models[0].t_min_, models[0].t_max_, 200)
+    assert_allclose(models[0].predict(TT), plain[0].predict(TT), rtol=0, atol=2e-7)
+    # without the undo the fit finds the sensor's curve minus the enabled one
+    kept, prov_kept = fit_thermal_log(p, method="tempcal", segments="all", undo_tcal=False)
+    assert prov_kept["tcal_undone"] == {}
+    gap = np.abs(kept[0].predict(TT) - plain[0].predict(TT)).max()
+    assert gap > 1e-3, gap
+    # IMU 1 had no enabled curve: untouched
+    assert_allclose(models[1].coef_, kept[1].coef_, rtol=0, atol=0)

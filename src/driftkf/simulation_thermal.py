@@ -93,7 +93,34 @@ def _spec(kind, seed, fs):
     return base
 
 
-def write_thermal_log(path, kind="warmup", *, seed=0, fs=50.0, force=False):
+def _tcal_params(tcal):
+    """PARM entries of enabled INS_TCAL curves ``{instance: {tmin, tmax, cal_temp, gyr}}``."""
+    params = {"INS_TCAL1_ENABLE": 0.0, "INS_TCAL2_ENABLE": 0.0}
+    for k, c in (tcal or {}).items():
+        pre = f"INS_TCAL{k + 1}_"
+        params[pre + "ENABLE"] = 1.0
+        params[pre + "TMIN"] = float(c["tmin"])
+        params[pre + "TMAX"] = float(c["tmax"])
+        params[f"INS_GYR{k + 1}_CALTEMP"] = float(c["cal_temp"])
+        for p in (1, 2, 3):
+            for j, ax in enumerate("XYZ"):
+                params[f"{pre}GYR{p}_{ax}"] = float(c["gyr"][p - 1][j]) * 1e6
+    return params
+
+
+def _firmware_tcal(c, T):
+    """What ArduPilot subtracts with an enabled INS_TCAL curve: ``p(T_c - 35) - p(CAL_c - 35)``
+    (AP_InertialSensor_tempcal, both temperatures clipped to TMIN..TMAX)."""
+    g = np.asarray(c["gyr"], dtype=np.float64)
+
+    def poly(x):
+        d = np.clip(np.atleast_1d(x), c["tmin"], c["tmax"]) - _T_REF
+        return np.column_stack([d, d**2, d**3]) @ g
+
+    return poly(T) - poly(c["cal_temp"])
+
+
+def write_thermal_log(path, kind="warmup", *, seed=0, fs=50.0, force=False, tcal=None):
     """Write a two-IMU DataFlash log with a known thermal curve; return its truth.
 
     Parameters
@@ -106,6 +133,11 @@ def write_thermal_log(path, kind="warmup", *, seed=0, fs=50.0, force=False):
     fs : float
         IMU rate in Hz.
     force : bool
+    tcal : dict, optional
+        ``{instance: {"tmin", "tmax", "cal_temp" (degC), "gyr" (3 orders, 3 axes) rad/s/degC^k}}``:
+        INS_TCAL curves enabled on board. The logged gyro of those IMUs has the firmware's
+        correction removed, and the PARM messages carry ``INS_TCALn_*`` (scaled by 1e6) and
+        ``INS_GYRn_CALTEMP``; the truth stays the sensor's own curve.
 
     Returns
     -------
@@ -127,9 +159,10 @@ def write_thermal_log(path, kind="warmup", *, seed=0, fs=50.0, force=False):
         t_log = r.t + 3.0  # log time since boot
         T = _temperature(kind, r.t, k, rng)
         c = true_curve(k, T)
-        imus.append(
-            {"t": t_log, "gyro": r.gyro + c, "accel": r.accel, "temperature": T, "rate_hz": fs}
-        )
+        gyro = r.gyro + c
+        if tcal and k in tcal:
+            gyro = gyro - _firmware_tcal(tcal[k], T)
+        imus.append({"t": t_log, "gyro": gyro, "accel": r.accel, "temperature": T, "rate_hz": fs})
         truth_T.append(T[::step])
         truth_c.append(c[::step])
         truth_d.append((r.drift_true + c)[::step])
@@ -146,7 +179,7 @@ def write_thermal_log(path, kind="warmup", *, seed=0, fs=50.0, force=False):
         imus,
         attitude=att,
         force=force,
-        params={"INS_TCAL1_ENABLE": 0.0, "INS_TCAL2_ENABLE": 0.0},
+        params=_tcal_params(tcal),
     )
     return {
         "t": att["t"],

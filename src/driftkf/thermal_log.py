@@ -16,6 +16,7 @@ References
 from __future__ import annotations
 
 import os
+import re
 
 import numpy as np
 
@@ -23,7 +24,19 @@ from ._errors import InputError, LogError, ModelError
 from .logio import LogData, detect_still_segments, read_log
 from .models._thermal import ThermalDrift, check_temperature
 
-__all__ = ["imu_arrays", "fit_thermal_log", "thermal_drift_window", "fit_thermal_difference"]
+__all__ = [
+    "imu_arrays",
+    "fit_thermal_log",
+    "thermal_drift_window",
+    "fit_thermal_difference",
+    "enabled_tcal",
+    "imu_instance",
+]
+
+#: ArduPilot's INS_TCALn_GYRp_* are the coefficients times this (tempcal_IMU.py's SCALE_FACTOR).
+_TCAL_SCALE = 1.0e6
+#: Reference temperature of ArduPilot's INS_TCAL polynomials (degC).
+_TCAL_REF = 35.0
 
 
 def _as_log(log):
@@ -43,8 +56,74 @@ def _imu_index(log, imu):
     return k
 
 
-def imu_arrays(log, imu=0):
+def imu_instance(name, index):
+    """ArduPilot's IMU instance (0-based) of an IMU named ``IMU[k]``, ``IMU``, ``IMU2``..."""
+    m = re.fullmatch(r"\w*?\[(\d+)\]", name) or re.fullmatch(r"IMU(\d?)", name)
+    if m is None:
+        return int(index)
+    k = m.group(1)
+    if "[" in name:
+        return int(k)
+    return int(k) - 1 if k else 0
+
+
+def enabled_tcal(params, instance):
+    """The INS_TCAL curve the firmware applied to IMU ``instance``, or None when not enabled.
+
+    Parameters
+    ----------
+    params : dict
+        The log's parameters (name -> last logged value).
+    instance : int
+        0-based IMU instance (``INS_TCAL{instance + 1}_*``).
+
+    Returns
+    -------
+    dict or None
+        ``tmin``, ``tmax`` (degC), ``cal_temp`` (INS_GYRn_CALTEMP, degC; 35 when not
+        logged, as tempcal_IMU.py assumes) and ``gyr`` (3 orders, 3 axes) rad/s/degC^k,
+        when ``INS_TCALn_ENABLE`` is 1 (2 is the learning mode: nothing applied).
+    """
+    pre = f"INS_TCAL{instance + 1}_"
+    if params.get(pre + "ENABLE") != 1:
+        return None
+    gyr = np.array(
+        [[float(params.get(f"{pre}GYR{p}_{ax}", 0.0)) for ax in "XYZ"] for p in (1, 2, 3)]
+    )
+    return {
+        "tmin": float(params.get(pre + "TMIN", -100.0)),
+        "tmax": float(params.get(pre + "TMAX", -100.0)),
+        "cal_temp": float(params.get(f"INS_GYR{instance + 1}_CALTEMP", _TCAL_REF)),
+        "gyr": gyr / _TCAL_SCALE,
+    }
+
+
+def tcal_applied(tcal, temperature):
+    """What the firmware subtracted from the gyro (n, 3) rad/s: ``p(T_c - 35) - p(CAL_c - 35)``.
+
+    ``p`` is the INS_TCAL polynomial without constant; both temperatures are clipped to
+    TMIN..TMAX; a calibration temperature below -80 degC (unset) applies nothing, as in
+    ArduPilot's ``tempcal_IMU.py`` ``correction()``.
+    """
+    T = np.asarray(temperature, dtype=np.float64).reshape(-1)
+    if tcal["cal_temp"] < -80:
+        return np.zeros((T.size, 3))
+    lo, hi = tcal["tmin"], tcal["tmax"]
+
+    def poly(x):
+        d = np.clip(np.atleast_1d(x), lo, hi) - _TCAL_REF
+        return np.column_stack([d, d * d, d * d * d]) @ tcal["gyr"]
+
+    return poly(T) - poly(tcal["cal_temp"])
+
+
+def imu_arrays(log, imu=0, *, undo_tcal=False):
     """``(t, gyro, temperature)`` of one IMU: (n,) s, (n, 3) rad/s, (n,) degC on the gyro's times.
+
+    ``undo_tcal``: where the log's parameters have ``INS_TCALn_ENABLE = 1``, the
+    logged gyro was already corrected by that curve; add it back (as ArduPilot's
+    ``tempcal_IMU.py`` does before fitting), so the fit finds the sensor's own curve.
+    The last logged value of each parameter is used.
 
     Raises
     ------
@@ -70,6 +149,10 @@ def imu_arrays(log, imu=0):
         o = np.argsort(tt, kind="stable")
         T = np.interp(t, tt[o], T[o])
     check_temperature(T, name=f"{ch.name} temperature")
+    if undo_tcal:
+        tcal = enabled_tcal(getattr(log, "params", None) or {}, imu_instance(ch.name, imu))
+        if tcal is not None:
+            gyro = gyro + tcal_applied(tcal, T)
     return t, gyro, T
 
 
@@ -96,7 +179,7 @@ def _segments(log, segments):
     return [(float(a), float(b)) for a, b in segments], "given segments"
 
 
-def fit_thermal_log(log, *, method="select", segments="still", imus=None, **params):
+def fit_thermal_log(log, *, method="select", segments="still", imus=None, undo_tcal=True, **params):
     """One thermal curve per IMU of a log.
 
     Parameters
@@ -110,6 +193,11 @@ def fit_thermal_log(log, *, method="select", segments="still", imus=None, **para
         (default), every sample (a bench warm-up), or given intervals.
     imus : list of int or str, optional
         IMU instances or names (default all with a usable temperature).
+    undo_tcal : bool
+        Add back the INS_TCAL curve of IMUs whose ``INS_TCALn_ENABLE`` is 1 in the
+        log's parameters before fitting (the logged gyro was corrected by it; see
+        :func:`imu_arrays`), so the fitted curve is the sensor's own and its export
+        replaces the old parameters. Default True, as tempcal_IMU.py.
     **params
         Further ThermalDrift hyper-parameters.
 
@@ -119,7 +207,8 @@ def fit_thermal_log(log, *, method="select", segments="still", imus=None, **para
         ``{instance index: ThermalDrift}``.
     provenance : dict
         ``log``, ``segments``, ``choice``, ``imus`` (names), ``skipped``
-        ({name: reason} for IMUs left out because their temperature is unusable).
+        ({name: reason} for IMUs left out because their temperature is unusable),
+        ``tcal_undone`` ({name: the enabled INS_TCAL curve added back}).
 
     Raises
     ------
@@ -131,11 +220,11 @@ def fit_thermal_log(log, *, method="select", segments="still", imus=None, **para
     log = _as_log(log)
     segs, choice = _segments(log, segments)
     wanted = range(len(log.imus)) if imus is None else [_imu_index(log, i) for i in imus]
-    models, skipped, names = {}, {}, {}
+    models, skipped, names, undone = {}, {}, {}, {}
     for k in wanted:
         name = log.imus[k].name
         try:
-            t, g, T = imu_arrays(log, k)
+            t, g, T = imu_arrays(log, k, undo_tcal=undo_tcal)
         except InputError as exc:
             if imus is not None:
                 raise
@@ -146,6 +235,15 @@ def fit_thermal_log(log, *, method="select", segments="still", imus=None, **para
             raise ModelError(f"{log.path}: no sample of {name} in the segments")
         models[k] = ThermalDrift(method=method, **params).fit(t, g, T, mask=mask)
         names[k] = name
+        tcal = enabled_tcal(getattr(log, "params", None) or {}, imu_instance(name, k))
+        if undo_tcal and tcal is not None:
+            undone[name] = {
+                "parameters": f"INS_TCAL{imu_instance(name, k) + 1}_*",
+                "tmin_degC": tcal["tmin"],
+                "tmax_degC": tcal["tmax"],
+                "cal_temp_degC": tcal["cal_temp"],
+                "gyr_rad_s_per_degC_k": tcal["gyr"].tolist(),
+            }
     if not models:
         raise InputError(
             f"{log.path}: no IMU with a usable temperature: " + "; ".join(skipped.values())
@@ -157,6 +255,7 @@ def fit_thermal_log(log, *, method="select", segments="still", imus=None, **para
         "imus": {str(k): v for k, v in names.items()},
         "skipped": skipped,
         "method": method,
+        "tcal_undone": undone,
     }
     return models, prov
 

@@ -65,5 +65,10 @@ def run_thermal_fit(args):
         print(line)
     for name, why in prov["skipped"].items():
         print(f"  skipped {name}: {why}")
+    for name, old in prov["tcal_undone"].items():
+        print(
+            f"  {name}: {old['parameters']} were enabled in the log: their correction was "
+            f"added back before fitting (the curve replaces them)"
+        )
     print(f"wrote {output}")
     return 0
