@@ -81,6 +81,15 @@ def add_arguments(parser):
         "instead of the default RTS-smoothed drift (uses the whole log)",
     )
     parser.add_argument(
+        "--temperature",
+        choices=("off", "auto", "on"),
+        default="off",
+        help="thermal term c(T) of the drift from the logged IMU temperature: off (default, "
+        "as before), auto (per channel where held-out evidence on the log keeps it; "
+        "unusable temperature counts as missing), on (every channel; error without a "
+        "usable temperature); summary.json says per channel (docs/temperature.md)",
+    )
+    parser.add_argument(
         "-o",
         "--output",
         required=True,
@@ -156,6 +165,14 @@ def _report(result, outdir, written):
             f"  in sample: between IMUs {name} (< {m['cutoff_hz']} Hz) RMS: "
             f"{m['raw_rms']:.3e} -> {m['corrected_rms']:.3e} rad/s"
         )
+    for name, th in sorted((c.name, c.thermal) for c in result.channels if c.thermal):
+        if th["used"]:
+            print(
+                f"  thermal {name}: order {th['order']} over {th['t_min_degC']:.1f}.."
+                f"{th['t_max_degC']:.1f} degC ({th['reason']})"
+            )
+        else:
+            print(f"  thermal {name}: not used ({th['reason']})")
     for w in result.warnings:
         print(f"  warning: {w}")
     print(f"  wrote {outdir}/: {', '.join(sorted(written.values()))}, summary.json")
@@ -199,6 +216,8 @@ def run(args):
         "segment": args.segment,
         "validate": not args.no_validate,
     }
+    if args.temperature != "off":  # off: the call (and the fleet's options) as before
+        kwargs["temperature"] = args.temperature
     if single:
         result = correct_log(args.logs[0], progress=not args.quiet, **kwargs)
         written = write_correction(result, args.output, force=args.force, plots=not args.no_plots)

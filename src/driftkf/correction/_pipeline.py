@@ -85,6 +85,7 @@ from ._robust import (
     nonfinite_warnings,
 )
 from ._timegrid import place_on_grid
+from ._thermal_term import thermal_terms
 from ._validation import (
     BASELINES,
     compare_with_baselines,
@@ -160,6 +161,7 @@ class ChannelCorrection:
     grid: dict = field(default_factory=dict)
     source: tuple = ("", "")
     rows: np.ndarray | None = None
+    thermal: dict | None = None
 
     @property
     def corrected(self):
@@ -187,6 +189,7 @@ class CorrectionResult:
     validation: dict | None = None
     validation_reason: str | None = None
     sentence: str = ""
+    thermal: object = None
 
     def channel(self, name):
         for c in self.channels:
@@ -214,9 +217,12 @@ class CorrectionResult:
                     "observable": c.observable,
                     "step": c.step,
                     "timestamps": c.grid,
+                    **({} if c.thermal is None else {"thermal": c.thermal}),
                 }
                 for c in self.channels
             },
+            # only with --temperature auto|on: off keeps today's summary byte for byte
+            **({} if self.thermal is None else {"temperature": self.thermal.summary()}),
             "skipped_sensors": dict(getattr(self.log, "skipped_imus", None) or {}),
             "models": self.models.to_dict(),
             "source": self.source,
@@ -427,6 +433,7 @@ def correct_log(
     source="auto",
     segment=None,
     validate=True,
+    temperature="off",
 ):
     """Correct the gyro channels of one log.
 
@@ -466,6 +473,11 @@ def correct_log(
         headline ``metrics`` of ``summary.json``. With ``fit="auto"`` the method is chosen by
         that validation's inner test on the data before its first origin (per sensor; a
         baseline may win, and is then what the correction applies).
+    temperature : {"off", "auto", "on"}
+        The thermal term ``c(T)`` of each channel's drift
+        (:mod:`driftkf.correction._thermal_term`): ``off`` (default) today's correction;
+        ``auto`` where the held-out evidence on the log keeps it; ``on`` on every channel
+        (an error without a usable temperature).
 
     Returns
     -------
@@ -522,8 +534,10 @@ def correct_log(
             f"model for any channel)"
         )
     total = sum(len(c) for imu in log.imus for c in imu.gyro)
+    thermal = thermal_terms(log, mode, ref, temperature)
     job = {
-        "log": log,
+        # the filter runs on gyro - c(T) where the thermal term is used
+        "log": thermal.log_without(log) if thermal is not None else log,
         "mode": mode,
         "ref": ref,
         "models": modelset,
@@ -564,6 +578,8 @@ def correct_log(
                     rows=ch.rows,
                 )
             )
+    if thermal is not None:
+        thermal.add_to(channels)
     for imu_name, method in baseline_for.items():
         _apply_baseline(channels, log, imu_name, method, vres)
     warnings.extend(nonfinite_warnings(channels))
@@ -590,6 +606,7 @@ def correct_log(
         warnings=warnings,
         log=log,
         source=choice.info,
+        thermal=thermal,
     )
     result.metrics = compute_metrics(result)
     if validate:
@@ -674,6 +691,8 @@ def _apply_baseline(channels, log, imu_name, method, vres):
         c.drift = drift
         c.drift_std = np.full_like(c.raw, np.nan)
         c.step = dict(c.step, estimate=f"baseline {method} (chosen by validation)")
+        if c.thermal is not None and c.thermal.get("used"):
+            c.thermal = dict(c.thermal, used=False, reason="validation chose a baseline here")
 
 
 def _share(mask):

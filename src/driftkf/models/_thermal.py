@@ -221,6 +221,10 @@ class ThermalDrift:
         errors of the per-fold gains.
     smooth_s : int
         ``"tempcal"`` moving-average width in s (tempcal_IMU.py uses 2).
+    min_order : int
+        ``"select"`` chooses among the orders ``min_order..max_order`` only; with
+        ``min_order >= 1`` the thermal term is forced (no decline): what
+        ``driftkf correct --temperature on`` asks for. Default 0.
 
     Attributes
     ----------
@@ -263,6 +267,7 @@ class ThermalDrift:
         tolerance=0.02,
         min_gain=0.1,
         smooth_s=2,
+        min_order=0,
     ):
         self.method = method
         self.max_order = max_order
@@ -274,6 +279,7 @@ class ThermalDrift:
         self.tolerance = tolerance
         self.min_gain = min_gain
         self.smooth_s = smooth_s
+        self.min_order = min_order
 
     # ------------------------------------------------------------------ fit
     def fit(self, t, gyro, temperature, *, mask=None):
@@ -350,6 +356,9 @@ class ThermalDrift:
     def _fit_select(self, t, g, T):
         if not 0 <= int(self.max_order) <= 3:
             raise ModelError(f"max_order must be 0..3, got {self.max_order}")
+        p_min = int(self.min_order)
+        if not 0 <= p_min <= int(self.max_order):
+            raise ModelError(f"min_order must be 0..max_order, got {self.min_order}")
         if int(self.folds) < 2:
             raise ModelError(f"folds must be >= 2, got {self.folds}")
         if not float(self.bin_s) > 0 or not float(self.block_s) >= float(self.bin_s):
@@ -379,12 +388,12 @@ class ThermalDrift:
         order = np.zeros(g.shape[1], dtype=int)
         coef = np.zeros((g.shape[1], 4))
         for j in range(g.shape[1]):
-            ok = np.nonzero(mse[j] <= tol * mse[j].min())[0]
-            p = int(ok[0])
+            ok = np.nonzero(mse[j, p_min:] <= tol * mse[j, p_min:].min())[0]
+            p = p_min + int(ok[0])
             # A thermal term is kept only if it also predicts the later data better than
             # the offset: on small swings a slope fits the stochastic drift, not the curve.
             gain = 1.0 - float(self.min_gain)
-            if p > 0 and not (
+            if p > 0 and p_min == 0 and not (
                 mse_fwd[j, p] < gain * mse_fwd[j, 0]
                 and mse[j, p] < gain * mse[j, 0]
                 and _significant(mse_folds[:, j, 0] - mse_folds[:, j, p])
