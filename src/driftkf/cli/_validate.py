@@ -56,7 +56,9 @@ def add_arguments(parser):
         metavar="LIST",
         help="comma-separated, from "
         + ", ".join(VALIDATION_METHODS)
-        + " (and model with --model); default all",
+        + " (and model with --model), or thermal+M (M one of offset, rw, gm, noise, arima, "
+        "wavelet-ar, model: M on gyro - c(T), the thermal curve fitted before the first "
+        "origin); default all but the thermal ones",
     )
     parser.add_argument(
         "--model",

@@ -35,7 +35,13 @@ from ._attitude_ref import drift_measurements
 from ._robust import bridge_nonfinite
 from ._timegrid import place_on_grid
 
-__all__ = ["TEMPERATURE_SETTINGS", "ThermalTerms", "thermal_terms", "imu_temperature"]
+__all__ = [
+    "TEMPERATURE_SETTINGS",
+    "ThermalTerms",
+    "thermal_terms",
+    "imu_terms",
+    "imu_temperature",
+]
 
 TEMPERATURE_SETTINGS = ("auto", "on", "off")
 
@@ -197,62 +203,71 @@ def thermal_terms(log, mode, ref, setting):
         )
     if setting == "off":
         return None
-    forced = setting == "on"
     terms = ThermalTerms(setting)
     for imu in log.imus:
-        try:
-            T_gyro = imu_temperature(imu)
-        except InputError as exc:
-            if forced:
-                raise InputError(f"--temperature on: {exc}") from None
-            for c in imu.gyro:
-                terms.channels[c.name] = {
-                    "used": False,
-                    "reason": f"no usable temperature ({exc}): counted as missing",
-                }
-            continue
-        obs = _observations(log, imu, mode, ref)
-        for ch in imu.gyro:
-            o = obs[ch.axis]
-            if o is None:
-                why = "no drift observation (no still sample, no reference for this axis)"
-                if forced:
-                    raise InputError(f"--temperature on: {ch.name}: {why}")
-                terms.channels[ch.name] = {"used": False, "reason": why}
-                continue
-            t, y, what = o
-            T = imu_temperature(imu, t)
-            try:
-                m = ThermalDrift(min_order=1 if forced else 0).fit(t, y, T)
-            except (InputError, ModelError) as exc:
-                if forced:
-                    raise InputError(f"--temperature on: {ch.name}: {exc}") from None
-                terms.channels[ch.name] = {"used": False, "reason": f"no curve fitted: {exc}"}
-                continue
-            used = int(m.order_[0]) > 0
-            terms.channels[ch.name] = {
-                "used": used,
-                "order": int(m.order_[0]),
-                "t_min_degC": m.t_min_,
-                "t_max_degC": m.t_max_,
-                "t_ref_degC": m.t_ref_,
-                "coef_ascending": m.coef_[0].tolist(),
-                "observations": f"{t.size} ({what})",
-                "evidence": _evidence(m),
-                "reason": (
-                    "forced (--temperature on)"
-                    if forced
-                    else (
-                        "held-out evidence keeps it"
-                        if used
-                        else "declined: the held-out evidence does not beat the offset"
-                    )
-                ),
-            }
-            if used:
-                T_ch = imu_temperature(imu, ch.times)
-                terms.curves[ch.name] = m.predict(T_ch)[:, 0]
-                terms.channels[ch.name]["outside_range_samples"] = int(
-                    np.count_nonzero(m.clamp(T_ch)[1])
-                )
+        imu_terms(terms, log, imu, mode, ref, forced=setting == "on")
     return terms
+
+
+def imu_terms(terms, log, imu, mode, ref, *, forced=False, t_end=None):
+    """Fit and choose the thermal term of each channel of ``imu`` into ``terms``.
+
+    ``t_end``: fit on the drift observations up to this time only (a validation's fit
+    data, before its first origin); ``c(T)`` is still evaluated at every sample (the
+    temperature is known as it is logged).
+    """
+    try:
+        imu_temperature(imu)  # raises when the temperature counts as missing
+    except InputError as exc:
+        if forced:
+            raise InputError(f"--temperature on: {exc}") from None
+        for c in imu.gyro:
+            terms.channels[c.name] = {
+                "used": False,
+                "reason": f"no usable temperature ({exc}): counted as missing",
+            }
+        return
+    obs = _observations(log, imu, mode, ref)
+    for ch in imu.gyro:
+        o = obs[ch.axis]
+        if o is not None and t_end is not None:
+            keep = o[0] <= t_end
+            o = (o[0][keep], o[1][keep], o[2]) if keep.sum() >= 2 else None
+        if o is None:
+            why = "no drift observation (no still sample, no reference for this axis)"
+            if forced:
+                raise InputError(f"--temperature on: {ch.name}: {why}")
+            terms.channels[ch.name] = {"used": False, "reason": why}
+            continue
+        t, y, what = o
+        try:
+            m = ThermalDrift(min_order=1 if forced else 0).fit(t, y, imu_temperature(imu, t))
+        except (InputError, ModelError) as exc:
+            if forced:
+                raise InputError(f"--temperature on: {ch.name}: {exc}") from None
+            terms.channels[ch.name] = {"used": False, "reason": f"no curve fitted: {exc}"}
+            continue
+        used = int(m.order_[0]) > 0
+        if forced:
+            reason = "forced (--temperature on)"
+        elif used:
+            reason = "held-out evidence keeps it"
+        else:
+            reason = "declined: the held-out evidence does not beat the offset"
+        terms.channels[ch.name] = {
+            "used": used,
+            "order": int(m.order_[0]),
+            "t_min_degC": m.t_min_,
+            "t_max_degC": m.t_max_,
+            "t_ref_degC": m.t_ref_,
+            "coef_ascending": m.coef_[0].tolist(),
+            "observations": f"{t.size} ({what})",
+            "evidence": _evidence(m),
+            "reason": reason,
+        }
+        if used:
+            T_ch = imu_temperature(imu, ch.times)
+            terms.curves[ch.name] = m.predict(T_ch)[:, 0]
+            terms.channels[ch.name]["outside_range_samples"] = int(
+                np.count_nonzero(m.clamp(T_ch)[1])
+            )

@@ -72,6 +72,10 @@ __all__ = [
 VALIDATION_METHODS = ("raw", "offset", "ekf", "rw", "gm", "noise", "arima", "wavelet-ar", "auto")
 BASELINES = ("raw", "offset", "ekf")
 MODEL_METHODS = ("rw", "gm", "noise", "arima", "wavelet-ar", "model")
+#: ``thermal+<m>``: ``m`` on ``gyro - c(T)``, the thermal curve fitted on the data before the
+#: first origin (``driftkf correct --temperature auto``'s choice there); not in the default list.
+THERMAL_BASES = ("offset", "rw", "gm", "noise", "arima", "wavelet-ar", "model")
+THERMAL_PREFIX = "thermal+"
 VALIDATION_METRICS = ("attitude_deg", "tilt_deg", "heading_deg", "inter_imu_rms", "still_mean")
 DEFAULT_HORIZONS = (10.0, 30.0, 60.0)
 DEFAULT_ORIGINS = 30
@@ -536,7 +540,9 @@ class _Protocol:
             else euler_to_quat(att["roll"], att["pitch"], np.zeros_like(att["yaw"]))
         )
         self.horizons = [float(h) for h in horizons]
+        self.n_origins = int(n_origins)
         self.models = models
+        self._thermal = None
         self.segments = list(log.still_segments)
         self.imus = []
         for imu in log.imus:
@@ -561,6 +567,7 @@ class _Protocol:
                 # reference samples, one reference interval less than the data
                 _after_data(self.imus[0].times, t_start, MIN_FIT_S + 1.0),
             )
+        self.t_first = t_first
         self.origins, self.feasible = choose_origins(
             self.t_ref,
             [i.times for i in self.imus],
@@ -585,6 +592,33 @@ class _Protocol:
         self.inner = inner
         self._measurements = {}
         self.offsets = {}
+
+    # -- thermal variant ---------------------------------------------------------------
+    def thermal(self):
+        """``(protocol, terms)``: this protocol on ``gyro - c(T)`` (``thermal+<m>``), with
+        each channel's curve fitted on the drift observations before the first origin and
+        kept where its held-out evidence there keeps it; same origins."""
+        if self._thermal is None:
+            from ._thermal_term import ThermalTerms, imu_terms
+
+            terms = ThermalTerms("auto")
+            for imu in self.log.imus:
+                imu_terms(terms, self.log, imu, "attitude", self.ref, t_end=self.t_fit_end)
+            proto = _Protocol(
+                terms.log_without(self.log),
+                self.ref,
+                self.horizons,
+                self.n_origins,
+                self.models,
+                self.t_first,
+            )
+            if not (
+                np.array_equal(proto.origins, self.origins)
+                and np.array_equal(proto.inner, self.inner)
+            ):
+                raise _Skip("the thermal variant's origins differ (internal error)")
+            self._thermal = (proto, terms)
+        return self._thermal
 
     # -- windows ---------------------------------------------------------------------
     def windows(self, imu, origins, horizons):
@@ -1017,6 +1051,7 @@ def validate_log(
         methods = list(VALIDATION_METHODS) + (["model"] if models is not None else [])
     methods = list(dict.fromkeys(methods))
     known = set(VALIDATION_METHODS) | ({"model"} if models is not None else set())
+    known |= {THERMAL_PREFIX + b for b in THERMAL_BASES if b != "model" or models is not None}
     unknown = [m for m in methods if m not in known]
     if unknown:
         extra = " (model needs --model)" if "model" in unknown else ""
@@ -1098,6 +1133,30 @@ def _why_empty(metric):
     }.get(metric, "no origin could be scored")
 
 
+def _variant(proto, imu, method):
+    """``(protocol, imu, base method)`` that score ``method``: ``thermal+<m>`` is ``m`` on the
+    thermal protocol's copy of ``imu`` (gyro - c(T)); any other method is itself."""
+    if not method.startswith(THERMAL_PREFIX):
+        return proto, imu, method
+    p, _ = proto.thermal()
+    k = [i.name for i in proto.imus].index(imu.name)
+    return p, p.imus[k], method[len(THERMAL_PREFIX) :]
+
+
+def _thermal_how(proto, imu):
+    """Where the thermal term of ``imu`` came from, per axis (for ``fits``)."""
+    _, terms = proto.thermal()
+    parts = []
+    for ch in imu.channels:
+        th = terms.channels.get(ch.name, {})
+        if th.get("used"):
+            lo, hi = th["t_min_degC"], th["t_max_degC"]
+            parts.append(f"{ch.axis} order {th['order']} ({lo:.1f}..{hi:.1f} degC)")
+        else:
+            parts.append(f"{ch.axis} none ({th.get('reason', 'no curve')})")
+    return f"thermal curve fitted before the first origin: {'; '.join(parts)}; then "
+
+
 def _forecaster(proto, imu, method, origins, n_outer):
     """(G, X) of ``method`` for ``imu`` at ``origins``, and where its parameters came from.
 
@@ -1149,14 +1208,16 @@ def _run(proto, result, methods):
         result.fits[imu.name] = {}
         for method in candidates:
             try:
-                out = _forecaster(proto, imu, method, all_origins, n_out)
+                p, v_imu, base = _variant(proto, imu, method)
+                out = _forecaster(p, v_imu, base, all_origins, n_out)
             except _Skip as exc:
                 skip[(imu.name, method)] = str(exc)
                 continue
             alive = out[2] if len(out) > 2 else np.ones(all_origins.size, bool)
             fc[(imu.name, method)] = (out[0], alive)
-            result.fits[imu.name][method] = out[1]
-            e = _score(proto, imu, *_subset(out[0], outer), proto.origins, feasible_h)
+            how = out[1] if p is proto else _thermal_how(proto, imu) + out[1]
+            result.fits[imu.name][method] = how
+            e = _score(p, v_imu, *_subset(out[0], outer), proto.origins, feasible_h)
             for k in e:
                 e[k][~alive[outer]] = np.nan
             errs[(imu.name, method)] = e
@@ -1199,8 +1260,8 @@ def _run(proto, result, methods):
             if fa is not None and fb is not None:
                 pe = _pair_errors(
                     proto,
-                    pair[0],
-                    pair[1],
+                    _variant(proto, pair[0], srcs[0])[1],
+                    _variant(proto, pair[1], srcs[1])[1],
                     _subset(fa[0], outer),
                     _subset(fb[0], outer),
                     proto.origins,
@@ -1251,6 +1312,7 @@ def _run(proto, result, methods):
 
 def _method_order(m):
     order = list(VALIDATION_METHODS) + ["model"]
+    order += [THERMAL_PREFIX + b for b in THERMAL_BASES]
     return order.index(m) if m in order else len(order)
 
 
@@ -1277,7 +1339,8 @@ def _auto_choice(proto, imu, candidates, fc, inner, all_origins, skip):
         if (imu.name, method) not in fc:
             continue
         f, alive = fc[(imu.name, method)]
-        e = _score(proto, imu, *_subset(f, inner), all_origins[inner], [proto.h_auto])[metric]
+        p, v_imu, _ = _variant(proto, imu, method)
+        e = _score(p, v_imu, *_subset(f, inner), all_origins[inner], [proto.h_auto])[metric]
         e = e[:, 0]
         e[~alive[inner]] = np.nan
         if np.isfinite(e).sum() >= 3:

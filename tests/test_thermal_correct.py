@@ -1,0 +1,107 @@
+"""driftkf correct --temperature auto|on|off: the thermal term c(T) in the correction.
+
+Truth from the simulated warming flight (driftkf.simulation_thermal); the demo log's constant
+IMU.T (a dead temperature) must count as missing."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from driftkf import InputError
+from driftkf.correction import correct_log
+from driftkf.correction._log_input import load_log_input
+from driftkf.correction._thermal_term import thermal_terms
+from driftkf.simulation_thermal import write_thermal_log
+
+DEMO = os.path.join(os.path.dirname(__file__), "..", "logs", "demo.bin")
+
+
+def _truth_rms(result, truth):
+    """Per channel RMS (rad/s) of the applied drift against the simulated total drift."""
+    out = {}
+    for c in result.channels:
+        k, j = int(c.imu[4]), "xyz".index(c.axis)
+        d = np.interp(c.times, truth["t"], truth["drift"][k][:, j])
+        out[c.name] = float(np.sqrt(np.mean((c.drift - d) ** 2)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    p = tmp_path_factory.mktemp("thermal_correct") / "flight.bin"
+    return str(p), write_thermal_log(p, "flight", seed=3)
+
+
+def test_auto_uses_the_term_and_gets_closer_to_the_true_drift(flight):
+    path, truth = flight
+    off = correct_log(path, validate=False)
+    auto = correct_log(path, validate=False, temperature="auto")
+    rms_off, rms_auto = _truth_rms(off, truth), _truth_rms(auto, truth)
+    for c in auto.channels:
+        assert c.thermal["used"], (c.name, c.thermal)
+        assert 1 <= c.thermal["order"] <= 3
+        ev = c.thermal["evidence"]
+        assert ev["heldout_rms_curve_rad_s"] < ev["heldout_rms_offset_rad_s"]
+    # the applied drift is c(T) + s: closer to the truth than today's on every channel
+    assert all(rms_auto[k] < rms_off[k] for k in rms_off), (rms_off, rms_auto)
+    assert np.mean(list(rms_auto.values())) < 0.5 * np.mean(list(rms_off.values()))
+    s = auto.summary()
+    assert s["temperature"]["setting"] == "auto"
+    assert set(s["temperature"]["used"]) == {c.name for c in auto.channels}
+    assert "temperature" not in off.summary()
+    assert all("thermal" not in v for v in off.summary()["channels"].values())
+
+
+def test_auto_chooses_the_term_on_warming_flights(tmp_path):
+    chosen = 0
+    for seed in range(10):
+        p = tmp_path / f"flight{seed}.bin"
+        write_thermal_log(p, "flight", seed=seed)
+        log = load_log_input(str(p))
+        terms = thermal_terms(log, "still", None, "auto")
+        chosen += all(v["used"] for v in terms.channels.values())
+        p.unlink()
+    assert chosen >= 9, chosen
+
+
+def test_dead_temperature_counts_as_missing_and_changes_nothing():
+    off = correct_log(DEMO, validate=False)
+    auto = correct_log(DEMO, validate=False, temperature="auto")
+    for a, b in zip(off.channels, auto.channels, strict=True):
+        assert np.array_equal(a.drift, b.drift) and np.array_equal(a.drift_std, b.drift_std)
+        assert b.thermal["used"] is False
+        assert "counted as missing" in b.thermal["reason"] and "constant" in b.thermal["reason"]
+    with pytest.raises(InputError, match="--temperature on"):
+        correct_log(DEMO, validate=False, temperature="on")
+
+
+def test_cli_on_without_usable_temperature_is_one_line_exit_2(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "driftkf", "correct", DEMO, "-o", str(tmp_path / "o")]
+        + ["--temperature", "on", "--no-plots", "--no-validate"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not os.path.exists(tmp_path / "o")
+
+
+def test_cli_auto_writes_the_evidence(tmp_path, flight):
+    path, _ = flight
+    out = tmp_path / "o"
+    r = subprocess.run(
+        [sys.executable, "-m", "driftkf", "correct", path, "-o", str(out)]
+        + ["--temperature", "auto", "--no-plots", "--no-validate"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    th = s["channels"]["IMU[0].GyrX"]["thermal"]
+    assert th["used"] and th["t_min_degC"] < th["t_max_degC"]
+    assert "thermal IMU[0].GyrX: order" in r.stdout
