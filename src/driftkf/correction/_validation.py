@@ -352,14 +352,19 @@ class ValidationResult:
         methods = list(dict.fromkeys(r["method"] for r in self.rows))
         keys = list(dict.fromkeys((r["metric"], r["horizon_s"], r.get("imu")) for r in self.rows))
         by = {(r["method"], r["metric"], r["horizon_s"], r.get("imu")): r for r in self.rows}
-        head = f"{'metric':<14}{'h(s)':>6} {'imu':<14}" + "".join(f"{m:>12}" for m in methods)
+        # 12 characters a column; wider for long names (thermal+wavelet-ar)
+        width = {m: max(12, len(m) + 1) for m in methods}
+        head = f"{'metric':<14}{'h(s)':>6} {'imu':<14}" + "".join(
+            f"{m:>{width[m]}}" for m in methods
+        )
         lines = [f"{self.path}: {len(self.origins_s)} origins", head]
         for metric, h, imu in keys:
             cells = []
             for m in methods:
                 r = by.get((m, metric, h, imu))
                 v = None if r is None else r["value"]
-                cells.append(f"{'-':>12}" if v is None else f"{v:>12.4g}")
+                w = width[m]
+                cells.append(f"{'-':>{w}}" if v is None else f"{v:>{w}.4g}")
             if all(c.strip() == "-" for c in cells):
                 continue
             lines.append(f"{metric:<14}{h:>6g} {imu or '':<14}" + "".join(cells))
@@ -1157,12 +1162,16 @@ def _thermal_how(proto, imu):
     return f"thermal curve fitted before the first origin: {'; '.join(parts)}; then "
 
 
-def _forecaster(proto, imu, method, origins, n_outer):
+def _forecaster(proto, imu, method, origins, n_outer, fit_from=None):
     """(G, X) of ``method`` for ``imu`` at ``origins``, and where its parameters came from.
 
     ``origins[n_outer:]`` are the inner origins of ``auto``'s choice, inside the fit data:
     there the offset is the one from the data before each of them, so that the constant is
     not fitted on the windows it is scored on (the models' parameters are, which is said).
+
+    ``fit_from``: ``(protocol, imu)`` the drift model is fitted on instead (``thermal+<m>``
+    fits ``m`` on the logged gyro, as ``correct --temperature`` does: the stochastic part
+    must also cover the curve's error where the temperature leaves the fitted range).
     """
     if method == "raw":
         return proto.constant(np.zeros((origins.size, 3))), "the logged gyro"
@@ -1179,7 +1188,9 @@ def _forecaster(proto, imu, method, origins, n_outer):
     if method == "ekf":
         vals, how = proto.ekf(imu, origins)
         return proto.constant(np.nan_to_num(vals)), how, np.isfinite(vals[:, 0])
-    models, how = proto.fit_models(imu, method)
+    models, how = (fit_from[0] if fit_from else proto).fit_models(
+        fit_from[1] if fit_from else imu, method
+    )
     try:
         return proto.filtered(imu, method, models, origins), how
     except ModelError as exc:
@@ -1209,7 +1220,8 @@ def _run(proto, result, methods):
         for method in candidates:
             try:
                 p, v_imu, base = _variant(proto, imu, method)
-                out = _forecaster(p, v_imu, base, all_origins, n_out)
+                fit_from = None if p is proto else (proto, imu)
+                out = _forecaster(p, v_imu, base, all_origins, n_out, fit_from)
             except _Skip as exc:
                 skip[(imu.name, method)] = str(exc)
                 continue
