@@ -105,3 +105,44 @@ def test_cli_auto_writes_the_evidence(tmp_path, flight):
     th = s["channels"]["IMU[0].GyrX"]["thermal"]
     assert th["used"] and th["t_min_degC"] < th["t_max_degC"]
     assert "thermal IMU[0].GyrX: order" in r.stdout
+
+
+# ------------------------------------------------------------------ validate thermal+<m>
+
+
+def test_validate_thermal_methods_on_a_warming_flight(flight):
+    from driftkf.correction._validation import paired_difference, validate_log
+
+    path, _ = flight
+    v = validate_log(
+        path, horizons=[10.0], methods=["offset", "gm", "thermal+offset", "thermal+gm"]
+    )
+    assert "thermal curve fitted before the first origin: x order" in v.fits["IMU[0]"]["thermal+gm"]
+    for imu in ("IMU[0]", "IMU[1]"):
+        err = {m: v.errors[(m, 10.0, "tilt_deg", imu)] for m in ("offset", "gm")}
+        err.update({f"t+{m}": v.errors[(f"thermal+{m}", 10.0, "tilt_deg", imu)] for m in err})
+        # the curve alone beats the constant offset beyond the paired 95% interval
+        d = paired_difference(err["t+offset"], err["offset"], v.origins_s, 10.0)
+        assert d["ci_high"] < 0, d
+        # with the filter: not worse than the filter without it beyond the interval
+        d = paired_difference(err["t+gm"], err["gm"], v.origins_s, 10.0)
+        assert d["ci_low"] <= 0, d
+
+
+def test_validate_thermal_without_usable_temperature_is_the_base_method():
+    from driftkf.correction._validation import validate_log
+
+    v = validate_log(DEMO, horizons=[10.0], methods=["gm", "thermal+gm"])
+    assert "counted as missing" in v.fits["IMU[0]"]["thermal+gm"]
+    for (m, h, metric, imu), e in v.errors.items():
+        if m == "gm":
+            assert np.array_equal(e, v.errors[("thermal+gm", h, metric, imu)], equal_nan=True)
+
+
+def test_validate_unknown_thermal_method_is_refused():
+    from driftkf.correction._validation import validate_log
+
+    with pytest.raises(InputError, match="thermal\\+gm"):
+        validate_log(DEMO, methods=["thermal+foo"])
+    with pytest.raises(InputError, match="model needs --model|unknown"):
+        validate_log(DEMO, methods=["thermal+model"])

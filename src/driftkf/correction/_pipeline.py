@@ -84,8 +84,8 @@ from ._robust import (
     finite_or_nan,
     nonfinite_warnings,
 )
-from ._timegrid import place_on_grid
 from ._thermal_term import thermal_terms
+from ._timegrid import place_on_grid
 from ._validation import (
     BASELINES,
     compare_with_baselines,
@@ -618,6 +618,8 @@ def correct_log(
         if vres is None:
             vres, vreason = headline_validation(log, method, models=modelset)
         comparisons = [] if vreason else compare_with_baselines(vres, method)
+        if thermal is not None:  # out-of-sample: thermal+<method> against <method>
+            thermal.validate(log, method, modelset)
         result.validation = None if vreason else validation_summary(vres, method, comparisons)
         result.validation_reason = vreason
         result.sentence = drift_sentence(channels, comparisons, method, None if vreason else vres)

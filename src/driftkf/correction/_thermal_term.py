@@ -136,6 +136,7 @@ class ThermalTerms:
     setting: str
     channels: dict = field(default_factory=dict)
     curves: dict = field(default_factory=dict)
+    validation: dict | None = None
 
     @property
     def any_used(self):
@@ -162,7 +163,16 @@ class ThermalTerms:
                 c.thermal = self.channels[c.name]
 
     def summary(self):
-        return {"setting": self.setting, "used": sorted(self.curves)}
+        out = {"setting": self.setting, "used": sorted(self.curves)}
+        if self.validation is not None:
+            out["validation"] = self.validation
+        return out
+
+    def validate(self, log, method, models=None):
+        """Out-of-sample evidence: ``thermal+<method>`` against ``method`` in the validation
+        protocol (horizons 10 and 30 s; the curve and the models fitted before the first
+        origin), into ``validation`` (see :func:`heldout_comparison`)."""
+        self.validation = heldout_comparison(log, method, self.setting, models)
 
 
 def _evidence(m):
@@ -271,3 +281,44 @@ def imu_terms(terms, log, imu, mode, ref, *, forced=False, t_end=None):
             terms.channels[ch.name]["outside_range_samples"] = int(
                 np.count_nonzero(m.clamp(T_ch)[1])
             )
+
+
+def heldout_comparison(log, method, setting="auto", models=None):
+    """Paired out-of-sample comparison of ``thermal+<method>`` with ``method``.
+
+    Returns
+    -------
+    dict
+        ``method``, ``against``, ``fits`` (per IMU: where the curve and the model came from)
+        and ``comparisons`` (per IMU and horizon: RMS difference with its paired 95%
+        interval and a verdict, :func:`~driftkf.correction._validation.compare_with_baselines`),
+        or ``reason`` when the log allows no such validation.
+    """
+    from ._validation import (
+        CORRECT_HORIZONS,
+        THERMAL_BASES,
+        THERMAL_PREFIX,
+        compare_with_baselines,
+        validate_log,
+    )
+
+    if method not in THERMAL_BASES:
+        return {"reason": f"the validation has no thermal variant of {method}"}
+    name = THERMAL_PREFIX + method
+    vres = validate_log(
+        log,
+        horizons=CORRECT_HORIZONS,
+        methods=[method, name],
+        models=models if method == "model" else None,
+        thermal=setting,
+    )
+    if all(r["value"] is None for r in vres.rows if r["method"] == name):
+        why = next((r["reason"] for r in vres.rows if r.get("reason")), "no origin scored")
+        return {"method": name, "against": method, "reason": why}
+    return {
+        "method": name,
+        "against": method,
+        "fitted_on": "data before the first origin only",
+        "fits": {imu: f.get(name) for imu, f in vres.fits.items()},
+        "comparisons": compare_with_baselines(vres, name, baselines=(method,)),
+    }

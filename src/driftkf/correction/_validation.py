@@ -548,6 +548,7 @@ class _Protocol:
         self.n_origins = int(n_origins)
         self.models = models
         self._thermal = None
+        self.thermal_setting = "auto"
         self.segments = list(log.still_segments)
         self.imus = []
         for imu in log.imus:
@@ -606,9 +607,21 @@ class _Protocol:
         if self._thermal is None:
             from ._thermal_term import ThermalTerms, imu_terms
 
-            terms = ThermalTerms("auto")
+            forced = self.thermal_setting == "on"
+            terms = ThermalTerms(self.thermal_setting)
             for imu in self.log.imus:
-                imu_terms(terms, self.log, imu, "attitude", self.ref, t_end=self.t_fit_end)
+                try:
+                    imu_terms(
+                        terms,
+                        self.log,
+                        imu,
+                        "attitude",
+                        self.ref,
+                        forced=forced,
+                        t_end=self.t_fit_end,
+                    )
+                except InputError as exc:  # forced without a usable temperature
+                    raise _Skip(str(exc)) from None
             proto = _Protocol(
                 terms.log_without(self.log),
                 self.ref,
@@ -1016,6 +1029,7 @@ def validate_log(
     models=None,
     reference="auto",
     first_origin=None,
+    thermal="auto",
 ):
     """Run the validation protocol (module docstring) on one log.
 
@@ -1034,6 +1048,9 @@ def validate_log(
     reference : {"auto", "ATT", "AHR2", "ATTITUDE"}
     first_origin : float, optional
         Time (s) of the first origin instead of the default rule.
+    thermal : {"auto", "on"}
+        The thermal term of ``thermal+<m>``: kept per axis where its held-out evidence on
+        the fit data keeps it (``auto``, default), or forced (``on``: at least order 1).
 
     Returns
     -------
@@ -1048,6 +1065,8 @@ def validate_log(
     if not horizons or any(not (math.isfinite(h) and h > 0) for h in horizons):
         raise InputError(f"horizons must be positive seconds, got {horizons!r}")
     horizons = sorted(set(horizons))
+    if thermal not in ("auto", "on"):
+        raise InputError(f"thermal must be 'auto' or 'on', got {thermal!r}")
     if isinstance(n_origins, bool) or int(n_origins) != n_origins or n_origins < 2:
         raise InputError(f"the number of origins must be an integer >= 2, got {n_origins!r}")
     if models is not None and not isinstance(models, ModelSet):
@@ -1077,6 +1096,7 @@ def validate_log(
                 f"integrating them is meaningless"
             )
         proto = _Protocol(log, ref, horizons, int(n_origins), models, first_origin)
+        proto.thermal_setting = thermal
         if proto.origins.size < 2:
             span = proto.t_ref[-1] - proto.t_start
             raise _Skip(
