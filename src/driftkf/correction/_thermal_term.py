@@ -18,8 +18,9 @@ slope over a window is the window's mean drift). The z axis without a heading re
 observed on still samples only.
 
 A temperature that is missing, 0.0 throughout, dead (constant) or outside -40..100 degC
-counts as missing: the term is off for that IMU with the reason (``auto``), or an
-:class:`~driftkf.InputError` (``on``).
+counts as missing (exact-0.0 records of an otherwise warm sensor are dropped first:
+:func:`~driftkf.models._thermal.drop_unfilled_zeros`): the term is off for that IMU with
+the reason (``auto``), or an :class:`~driftkf.InputError` (``on``).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import numpy as np
 
 from .._errors import InputError, ModelError
 from .._geometry import euler_to_quat
-from ..models._thermal import ThermalDrift, check_temperature
+from ..models._thermal import ThermalDrift, check_temperature, drop_unfilled_zeros
 from ._attitude_ref import drift_measurements
 from ._robust import bridge_nonfinite
 from ._timegrid import place_on_grid
@@ -62,8 +63,7 @@ def imu_temperature(imu, times=None):
     times = np.asarray(imu.gyro[0].times if times is None else times, dtype=np.float64)
     if imu.temperature is None or len(imu.temperature.values) < 2:
         raise InputError(f"{imu.name} has no temperature channel")
-    tt = np.asarray(imu.temperature.times, dtype=np.float64)
-    T = np.asarray(imu.temperature.values, dtype=np.float64)
+    tt, T = drop_unfilled_zeros(imu.temperature.times, imu.temperature.values)
     check_temperature(T, name=f"{imu.name} temperature")
     o = np.argsort(tt, kind="stable")
     return np.interp(times, tt[o], T[o])

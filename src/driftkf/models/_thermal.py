@@ -66,6 +66,7 @@ __all__ = [
     "THERMAL_FORMAT",
     "TEMPCAL_REF_DEGC",
     "TEMPERATURE_RANGE_DEGC",
+    "drop_unfilled_zeros",
 ]
 
 #: JSON tag of a saved set of thermal curves.
@@ -107,6 +108,27 @@ def check_temperature(temperature, n=None, *, name="temperature"):
     return T
 
 
+#: Exact 0.0 samples of a temperature whose other samples are all at least this far from 0 degC
+#: are unfilled records (telemetry packets without the field), not readings.
+UNFILLED_MARGIN_DEGC = 5.0
+
+
+def drop_unfilled_zeros(times, temperature):
+    """``(times, temperature)`` without the exact-0.0 samples that are unfilled records.
+
+    A log whose temperature is 0.0 in some records and at least
+    :data:`UNFILLED_MARGIN_DEGC` away from 0 in every other one (a real tlog:
+    ``bruno_2021-12-08-14-59-44.tlog``, 0.0 and 37-44 degC) did not measure 0 degC there;
+    those samples count as missing. A temperature near 0 degC keeps its zeros.
+    """
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    T = np.asarray(temperature, dtype=np.float64).reshape(-1)
+    zero = T == 0.0
+    if zero.any() and not zero.all() and np.min(np.abs(T[~zero])) >= UNFILLED_MARGIN_DEGC:
+        return t[~zero], T[~zero]
+    return t, T
+
+
 def _check_gyro(gyro):
     g = np.asarray(gyro, dtype=np.float64)
     if g.ndim == 1:
@@ -119,7 +141,7 @@ def _check_gyro(gyro):
 
 
 def _bins(t, T, g, bin_s):
-    """Means of time, temperature and gyro over consecutive ``bin_s`` windows (empty ones dropped)."""
+    """Means of time, temperature and gyro over consecutive ``bin_s`` windows (empty: dropped)."""
     k = np.floor((t - t[0]) / bin_s).astype(np.int64)
     idx, inv, counts = np.unique(k, return_inverse=True, return_counts=True)
     mean = lambda v: np.bincount(inv, weights=v, minlength=idx.size) / counts  # noqa: E731
@@ -249,7 +271,8 @@ class ThermalDrift:
     --------
     >>> import numpy as np
     >>> t = np.arange(0, 1200, 0.02); T = 35 - 40 * np.exp(-t / 400)
-    >>> g = 1e-4 * (T - 35)[:, None] * [1, -2, 0.5] + 1e-3 * np.random.default_rng(0).normal(size=(t.size, 3))
+    >>> noise = 1e-3 * np.random.default_rng(0).normal(size=(t.size, 3))
+    >>> g = 1e-4 * (T - 35)[:, None] * [1, -2, 0.5] + noise
     >>> m = ThermalDrift().fit(t, g, T)
     >>> bool(m.order_.min() >= 1), m.t_ref_
     (True, 35.0)
@@ -393,10 +416,14 @@ class ThermalDrift:
             # A thermal term is kept only if it also predicts the later data better than
             # the offset: on small swings a slope fits the stochastic drift, not the curve.
             gain = 1.0 - float(self.min_gain)
-            if p > 0 and p_min == 0 and not (
-                mse_fwd[j, p] < gain * mse_fwd[j, 0]
-                and mse[j, p] < gain * mse[j, 0]
-                and _significant(mse_folds[:, j, 0] - mse_folds[:, j, p])
+            if (
+                p > 0
+                and p_min == 0
+                and not (
+                    mse_fwd[j, p] < gain * mse_fwd[j, 0]
+                    and mse[j, p] < gain * mse[j, 0]
+                    and _significant(mse_folds[:, j, 0] - mse_folds[:, j, p])
+                )
             ):
                 p = 0
             order[j] = p
@@ -455,7 +482,7 @@ class ThermalDrift:
         return _vander(Tc - self.t_ref_, 3) @ c.T
 
     def thermal_drift(self, temperature):
-        """``(drift, outside)``: :meth:`predict` and the flag of samples outside the fitted range."""
+        """``(drift, outside)``: :meth:`predict` and the flags of samples outside the range."""
         T = np.asarray(temperature, dtype=np.float64).reshape(-1)
         return self.predict(T), self.clamp(T)[1]
 
@@ -643,7 +670,7 @@ def thermal_state_space(model, axis, dt):
 
 
 def thermal_inputs(model, temperature):
-    """Inputs ``u`` of :func:`thermal_state_space`, shape (n, 4): ``[1, d, d^2, d^3]``, ``d = T_c - t_ref``."""
+    """Inputs ``u`` (n, 4) of :func:`thermal_state_space`: ``[1, d, d^2, d^3]``, d = T_c - t_ref."""
     Tc, _ = model.clamp(np.asarray(temperature, dtype=np.float64).reshape(-1))
     return _vander(Tc - model.t_ref_, 3)
 
@@ -699,7 +726,7 @@ def thermal_coefficient_states(dt, *, order=3, prior_std, walk_std=0.0, x0=None)
 
 
 def thermal_rows(temperature, *, order=3, t_ref=TEMPCAL_REF_DEGC, t_range=None):
-    """Read-out rows ``[1, d, .., d^order]`` (n, order + 1), ``d = T - t_ref`` (clipped to ``t_range``)."""
+    """Read-out rows ``[1, d, .., d^order]`` (n, order + 1), ``d = T - t_ref``, T in ``t_range``."""
     T = np.asarray(temperature, dtype=np.float64).reshape(-1)
     if t_range is not None:
         T = np.clip(T, float(t_range[0]), float(t_range[1]))
