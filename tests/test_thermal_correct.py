@@ -146,3 +146,49 @@ def test_validate_unknown_thermal_method_is_refused():
         validate_log(DEMO, methods=["thermal+foo"])
     with pytest.raises(InputError, match="model needs --model|unknown"):
         validate_log(DEMO, methods=["thermal+model"])
+
+
+# ------------------------------------------------------------------ missing temperatures
+
+
+def test_unfilled_zero_records_count_as_missing():
+    from driftkf.models._thermal import drop_unfilled_zeros
+
+    t = np.arange(6.0)
+    warm = np.array([40.0, 0.0, 40.5, 41.0, 0.0, 41.5])
+    tt, T = drop_unfilled_zeros(t, warm)
+    assert tt.tolist() == [0.0, 2.0, 3.0, 5.0] and T.min() == 40.0
+    cold = np.array([-2.0, 0.0, 1.0, 2.0, 0.0, 3.0])  # a freezer warm-up passing 0 degC
+    assert np.array_equal(drop_unfilled_zeros(t, cold)[1], cold)
+    zeros = np.zeros(6)  # 0.0 throughout stays for check_temperature to refuse
+    assert np.array_equal(drop_unfilled_zeros(t, zeros)[1], zeros)
+
+
+def test_real_tlog_with_unfilled_temperature_records(real_data):
+    from driftkf.correction._thermal_term import imu_temperature
+
+    log = load_log_input(str(real_data / "logs" / "bruno_2021-12-08-14-59-44.tlog"))
+    raw = np.asarray(log.imus[0].temperature.values, dtype=np.float64)
+    assert (raw == 0).any() and raw.max() > 30  # the records this is about
+    assert imu_temperature(log.imus[0]).min() > 30
+
+
+def test_auto_is_not_worse_than_off_on_the_real_dual_imu_log(real_data):
+    """beastayyg_sample.bin: thermal+gm (correct --temperature auto --fit gm, out of sample)
+    is never worse than gm (today's correct) beyond the paired 95% interval."""
+    from driftkf.correction._validation import paired_difference, validate_log
+
+    v = validate_log(
+        str(real_data / "logs" / "beastayyg_sample.bin"),
+        horizons=[10.0],
+        methods=["gm", "thermal+gm"],
+    )
+    scored = 0
+    for (m, h, metric, imu), e in v.errors.items():
+        if m != "gm" or metric == "still_mean":
+            continue
+        d = paired_difference(v.errors[("thermal+gm", h, metric, imu)], e, v.origins_s, h)
+        if d["difference"] is not None:
+            scored += 1
+            assert d["ci_low"] <= 0, (metric, imu, d)
+    assert scored >= 3
