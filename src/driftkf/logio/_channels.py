@@ -40,7 +40,7 @@ def timing_flags(times, *, gap_factor=GAP_FACTOR):
     gaps = []
     if pos.size:
         idx = np.flatnonzero(dt > gap_factor * period)
-        gaps = list(zip(t[idx].tolist(), t[idx + 1].tolist()))
+        gaps = list(zip(t[idx].tolist(), t[idx + 1].tolist(), strict=True))
     return {
         "rate_hz": rate,
         "gaps": gaps,

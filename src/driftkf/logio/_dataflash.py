@@ -143,7 +143,7 @@ class DFFormat:
 def _raw_dtype(fmt, columns):
     names, formats, offsets = [], [], []
     pos = 0
-    for col, ch in zip(columns, fmt):
+    for col, ch in zip(columns, fmt, strict=True):
         dt = np.dtype(FORMAT_CHARS[ch][0])
         names.append(col)
         formats.append(dt)
@@ -157,7 +157,7 @@ def _raw_dtype(fmt, columns):
 @functools.lru_cache(maxsize=4096)
 def _value_dtype(fmt, columns):
     out = []
-    for col, ch in zip(columns, fmt):
+    for col, ch in zip(columns, fmt, strict=True):
         base, mult = FORMAT_CHARS[ch]
         out.append((col, np.float64 if mult is not None else base))
     return np.dtype(out)
@@ -471,7 +471,7 @@ def merged_format(layouts):
     """
     index, names, members, chars = {}, [], [], []
     for k, f in enumerate(layouts):
-        for col, ch in zip(f.columns, f.format):
+        for col, ch in zip(f.columns, f.format, strict=True):
             key = (col, _kind(ch))
             j = index.get(key)
             if j is None:
@@ -540,7 +540,7 @@ def merge_values(merged, values, offsets):
     for col in merged.columns:
         if out.dtype[col].kind == "f":
             out[col] = np.nan
-    for k, (vals, offs) in enumerate(zip(values, offsets)):
+    for k, (vals, offs) in enumerate(zip(values, offsets, strict=True)):
         rows = np.searchsorted(all_offs, offs)
         for j, col in enumerate(merged.columns):
             src = merged.sources[j].get(k)
@@ -626,7 +626,7 @@ def _decode_values(data, f, offs):
     if all(FORMAT_CHARS[ch][1] is None for ch in f.format):
         return raw  # nothing to scale: the stored layout is the value layout (no copy)
     out = np.empty(len(raw), dtype=f.value_dtype)
-    for col, ch in zip(f.columns, f.format):
+    for col, ch in zip(f.columns, f.format, strict=True):
         mult = FORMAT_CHARS[ch][1]
         if mult is None:
             out[col] = raw[col]
@@ -890,12 +890,12 @@ def apply_units(definitions, decode):
     unit_lookup, mult_lookup = {}, {}
     got = decode("UNIT")
     if got is not None and {"Id", "Label"} <= set(got[0].dtype.names):
-        for uid, label in zip(_finite_ints(got[0]["Id"]), got[0]["Label"].tolist()):
+        for uid, label in zip(_finite_ints(got[0]["Id"]), got[0]["Label"].tolist(), strict=True):
             if uid is not None and 0 <= uid < 0x110000:  # a corrupt (negative) Id names none
                 unit_lookup[chr(uid)] = _null_term(label)
     got = decode("MULT")
     if got is not None and {"Id", "Mult"} <= set(got[0].dtype.names):
-        for mid, mult in zip(_finite_ints(got[0]["Id"]), got[0]["Mult"].tolist()):
+        for mid, mult in zip(_finite_ints(got[0]["Id"]), got[0]["Mult"].tolist(), strict=True):
             if mid is not None and 0 <= mid < 0x110000 and np.isfinite(mult):
                 mult_lookup[chr(mid)] = float("%.7g" % float(mult))
     got = decode("FMTU")
@@ -921,7 +921,7 @@ def apply_units(definitions, decode):
         if 0 <= inst < len(f.columns):
             f.instance_field = f.columns[inst]
         units = f.units
-        for i, (col, ch) in enumerate(zip(f.columns, f.format)):
+        for i, (col, ch) in enumerate(zip(f.columns, f.format, strict=True)):
             unit = unit_lookup.get(uids[i], "") if i < len(uids) else ""
             if unit and i < len(mids) and FORMAT_CHARS[ch][1] is None:
                 m = mult_lookup.get(mids[i])
@@ -985,7 +985,7 @@ def _parts(definitions, offsets, types):
             continue
         starts = np.array([o for o, _ in defs], np.int64)
         cut = np.searchsorted(offs, starts[1:])
-        for (_, f), piece in zip(defs, np.split(offs, cut)):
+        for (_, f), piece in zip(defs, np.split(offs, cut), strict=True):
             parts.append((f, piece))
     return parts
 

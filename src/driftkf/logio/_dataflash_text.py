@@ -350,7 +350,7 @@ def _group_lines(ix, lines):
         key = key[order]
         cut = np.flatnonzero(key[1:] != key[:-1]) + 1
         uniq = key[np.concatenate(([0], cut))]
-        for u, part in zip(uniq, np.split(rows[order], cut)):
+        for u, part in zip(uniq, np.split(rows[order], cut), strict=True):
             raw_key = np.array([u], np.uint64).view(np.uint8)
             name = bytes(raw_key[: raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
             groups.setdefault(name, []).append(part)
@@ -399,7 +399,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
         else pa.int64()
         if dt[col].kind == "i"
         else pa.uint64()
-        for c, col in zip(names, f.columns)
+        for c, col in zip(names, f.columns, strict=True)
     }
     try:
         table = pcsv.read_csv(
@@ -418,7 +418,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
     if table.num_rows != m or table.num_columns != n:
         return None
     out = np.empty(m, dt)
-    for c, col in zip(names, f.columns):
+    for c, col in zip(names, f.columns, strict=True):
         chunked = table.column(c)
         if chunked.null_count:
             return None

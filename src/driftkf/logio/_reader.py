@@ -336,7 +336,7 @@ def _df_time_origin(df):
             continue
         offs = df.offsets(name)[:16]
         t = df.raw(name, limit=16)[col].astype(np.float64) * scale
-        firsts.extend(zip(offs.tolist(), t.tolist()))
+        firsts.extend(zip(offs.tolist(), t.tolist(), strict=True))
     if not firsts:
         return 0.0
     firsts.sort()
@@ -427,11 +427,11 @@ def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=Non
         rows = _rows_array(df, name, rows)  # one index array, shared by the channels
         gyro = [
             _df_channel(df, name, label, rows, block, c, times, "rad/s", "gyro", a, flags=fl)
-            for c, a in zip(gyro_cols, "xyz")
+            for c, a in zip(gyro_cols, "xyz", strict=True)
         ]
         accel = [
             _df_channel(df, name, label, rows, block, c, times, "m/s^2", "accel", a, flags=fl)
-            for c, a in zip(accel_cols, "xyz")
+            for c, a in zip(accel_cols, "xyz", strict=False)  # accel_cols is () for GYR/ACC
             if c in f.columns
         ]
         temp = None
@@ -505,7 +505,7 @@ def _df_isb(df, origin, warnings):
                     rows=r,
                     quantisation=float(1.0 / np.median(mul[sel])),
                 )
-                for c, src, a in zip(cols, "xyz", "xyz")
+                for c, src, a in zip(cols, "xyz", "xyz", strict=True)
             ]
         if "gyro" in chans:
             out.append(ImuChannels(label, chans["gyro"], chans.get("accel", []), None))
@@ -527,7 +527,9 @@ def _df_references(df, origin):
             times = _df_times(df, name, block, tcol, tscale, origin)
             fl = timing_flags(times)
             rows = _rows_array(df, name, rows)  # one index array, shared by the channels
-            for c, axis in zip(cols, ("roll", "pitch", "yaw") if kind == "attitude" else "xyz"):
+            for c, axis in zip(
+                cols, ("roll", "pitch", "yaw") if kind == "attitude" else "xyz", strict=True
+            ):
                 ch = _df_channel(
                     df, name, label, rows, block, c, times, units, kind, axis, scale, fl
                 )
@@ -550,8 +552,8 @@ def _df_params(df):
         return {}
     # a dict keeps the first position and the last value of each name, as pymavlink's does;
     # each distinct name is then decoded once (long logs repeat the parameter block)
-    raw = dict(zip(p["Name"].tolist(), p["Value"].tolist()))
-    out = dict(zip(text(list(raw)), (float(v) for v in raw.values())))
+    raw = dict(zip(p["Name"].tolist(), p["Value"].tolist(), strict=True))
+    out = dict(zip(text(list(raw)), (float(v) for v in raw.values()), strict=True))
     return out
 
 
@@ -574,7 +576,7 @@ def _segments_from_events(times, states, t_end, *, initial=None, t_start=0.0):
         if (initial and len(times))
         else (t_start if initial else None)
     )
-    for t, s in zip(times, states):
+    for t, s in zip(times, states, strict=True):
         if s and start is None:
             start = float(t)
         elif not s and start is not None:
@@ -702,7 +704,7 @@ def _read_tlog(path, decode):
             gq = 1e-3 if gs == 1e-3 else None
             gyro = [
                 _tlog_channel(arr, rows, label, name, c, t, "rad/s", "gyro", a, gs, gq)
-                for c, a in zip(("xgyro", "ygyro", "zgyro"), "xyz")
+                for c, a in zip(("xgyro", "ygyro", "zgyro"), "xyz", strict=True)
             ]
             accel = [
                 _tlog_channel(
@@ -718,7 +720,7 @@ def _read_tlog(path, decode):
                     acs,
                     acs if gs == 1e-3 else None,
                 )
-                for c, a in zip(("xacc", "yacc", "zacc"), "xyz")
+                for c, a in zip(("xacc", "yacc", "zacc"), "xyz", strict=True)
             ]
             temp = _tlog_channel(
                 arr, rows, label, name, "temperature", t, "degC", "temperature", None, ts
@@ -735,7 +737,7 @@ def _read_tlog(path, decode):
     ahrs = tl.arrays.get("AHRS")
     if ahrs is not None and len(ahrs):
         rows = np.arange(len(ahrs))
-        for c, a in zip(("omegaIx", "omegaIy", "omegaIz"), "xyz"):
+        for c, a in zip(("omegaIx", "omegaIy", "omegaIz"), "xyz", strict=True):
             refs[f"AHRS.{c}"] = _tlog_channel(
                 ahrs, rows, "AHRS", "AHRS", c, ahrs["_t"] - origin, "rad/s", "gyro_bias", a, 1.0
             )
@@ -947,7 +949,7 @@ def _ulog_references(ul, origin):
         t = _ulog_times(att, origin)
         q = np.stack([att[f"q[{k}]"].astype(np.float64) for k in range(4)], axis=1)
         fl = timing_flags(t)
-        for name, values in zip(("roll", "pitch", "yaw"), quat_to_euler(q)):
+        for name, values in zip(("roll", "pitch", "yaw"), quat_to_euler(q), strict=True):
             refs[f"vehicle_attitude.{name}"] = Channel.build(
                 f"vehicle_attitude.{name}",
                 t,
@@ -972,7 +974,7 @@ def _ulog_references(ul, origin):
             continue  # an estimator without gyro-bias states (states[10:13] unused)
         t = _ulog_times(arr, origin)
         fl = timing_flags(t)
-        for fname, axis in zip(fields, "xyz"):
+        for fname, axis in zip(fields, "xyz", strict=True):
             ch = _ulog_channel(arr, topic, topic, 0, fname, t, "rad/s", "gyro_bias", axis, fl)
             refs[ch.name] = ch
         break

@@ -49,7 +49,7 @@ def _pieces(t, max_gap=0.0):
     period = float(np.median(pos)) if pos.size else np.inf
     breaks = np.flatnonzero((dt <= 0) | (dt > max(GAP_FACTOR * period, max_gap))) + 1
     edges = np.concatenate([[0], breaks, [t.size]])
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
 def _bridge(x):
@@ -109,7 +109,11 @@ def _runs(t, flag, min_duration):
     f = np.concatenate([[False], flag, [False]]).astype(np.int8)
     d = np.diff(f)
     starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
-    return [(float(t[a]), float(t[b])) for a, b in zip(starts, ends) if t[b] - t[a] >= min_duration]
+    return [
+        (float(t[a]), float(t[b]))
+        for a, b in zip(starts, ends, strict=True)
+        if t[b] - t[a] >= min_duration
+    ]
 
 
 def _subtract(segments, armed, min_duration):

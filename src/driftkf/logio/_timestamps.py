@@ -87,7 +87,7 @@ def repair_timestamps(t, dt=None):
     n_repaired = 0
     # runs of consecutive out-of-order samples: [starts, ends)
     edge = np.diff(np.concatenate([[0], bad.astype(np.int8), [0]]))
-    for a, b in zip(np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)):
+    for a, b in zip(np.flatnonzero(edge == 1), np.flatnonzero(edge == -1), strict=True):
         if b - a > MAX_REPAIR_RUN:  # a clock reset: its own times, repaired inside
             fixed[a:b], n = repair_timestamps(t[a:b], dt)
             n_repaired += n

@@ -418,12 +418,12 @@ def read_tlog_data(data, path="<bytes>", *, progress=None):
     if not np.any(good):
         raise LogError(f"{path}: no valid MAVLink packet (not a tlog?)")
     counts = {}
-    for mid, c in zip(*np.unique(ids[good], return_counts=True)):
+    for mid, c in zip(*np.unique(ids[good], return_counts=True), strict=True):
         cls = mav.mavlink_map.get(int(mid))
         if cls is not None:
             counts[cls.msgname if hasattr(cls, "msgname") else cls.name] = int(c)
     unknown = status == _UNKNOWN
-    for mid, c in zip(*np.unique(ids[unknown], return_counts=True)):
+    for mid, c in zip(*np.unique(ids[unknown], return_counts=True), strict=True):
         counts[f"UNKNOWN_{int(mid)}"] = int(c)  # pymavlink's name for them
     # the first packet pymavlink would return that is not BAD_DATA (unknown types included),
     # with a receive time in the years 2000-2100 when one has it (a zeroed time is no origin)
@@ -447,7 +447,9 @@ def read_tlog_data(data, path="<bytes>", *, progress=None):
             continue
         t = _timestamps(data, pos[sel]).astype(np.float64) * 1.0e-6
         if name == "PARAM_VALUE":
-            for pid, val in zip(rows["param_id"].tolist(), rows["param_value"].tolist()):
+            for pid, val in zip(
+                rows["param_id"].tolist(), rows["param_value"].tolist(), strict=True
+            ):
                 params[pid.split(b"\x00", 1)[0].decode("ascii", errors="replace")] = float(val)
             continue
         sys_comp = pos[sel] + 8 + np.where(hlen[sel] == 6, 3, 5)

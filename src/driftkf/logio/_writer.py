@@ -91,7 +91,7 @@ _MULTS = [("-", 0.0), ("0", 1.0), ("F", 1e-6)]
 
 def _dtype(fmt, columns):
     fields = [("head", "S2"), ("msgid", "<u1")]
-    for ch, name in zip(fmt, columns.split(",")):
+    for ch, name in zip(fmt, columns.split(","), strict=True):
         if ch not in _FORMAT_DTYPES:
             raise InputError(f"format character {ch!r} is not supported by the writer")
         fields.append((name, _FORMAT_DTYPES[ch]))
@@ -274,7 +274,7 @@ def _write_interleaved(fh, streams):
     left = np.searchsorted(base_t, times[order], side="left")
     pos = np.where(keys[order] > top, right, left)
     written, prev = 0, 0
-    for j, p in zip(order, pos):
+    for j, p in zip(order, pos, strict=True):
         if p > prev:
             fh.write(memoryview(raw[prev * size : p * size]))
             written += (p - prev) * size
