@@ -127,7 +127,7 @@ def output_names(paths):
     for s in stems:
         count[s.casefold()] = count.get(s.casefold(), 0) + 1
     names = []
-    for p, s in zip(paths, stems):
+    for p, s in zip(paths, stems, strict=True):
         if count[s.casefold()] > 1:
             s = f"{s}-{_short_hash(os.path.abspath(os.fspath(p)))}"
         names.append(s)
@@ -280,7 +280,8 @@ def _model_params(model):
     gmwm = fitted.get("gmwm")
     pairs = []
     if isinstance(gmwm, dict) and gmwm.get("components"):
-        for comp, params in zip(gmwm["components"], gmwm.get("params", [])):
+        # a model file without "params" lists no parameters (not an error here)
+        for comp, params in zip(gmwm["components"], gmwm.get("params", []), strict=False):
             pairs += [(f"{comp}.{k}", v) for k, v in params.items()]
     else:
         skip = {"dt", "fs_in", "n_fit", "level_var", "end_state"}
@@ -403,7 +404,9 @@ class FleetReport:
 
     @property
     def rows(self):
-        return [r for o, n in zip(self.outcomes, self.names) for r in outcome_rows(o, n)]
+        return [
+            r for o, n in zip(self.outcomes, self.names, strict=True) for r in outcome_rows(o, n)
+        ]
 
     def counts(self):
         c = {"ok": 0, "skipped": 0, "failed": 0}
@@ -432,7 +435,7 @@ class FleetReport:
                         "seconds": o["seconds"],
                         "attempts": o.get("attempts"),
                     }
-                    for o, n in zip(self.outcomes, self.names)
+                    for o, n in zip(self.outcomes, self.names, strict=True)
                 ],
                 "columns": list(FLEET_COLUMNS),
                 "rows": self.rows,
@@ -767,7 +770,8 @@ def run_fleet(
     names = output_names(paths)
     _check_output_folder(outdir)
     jobs = [
-        (os.path.abspath(p), os.path.abspath(os.path.join(outdir, n))) for p, n in zip(paths, names)
+        (os.path.abspath(p), os.path.abspath(os.path.join(outdir, n)))
+        for p, n in zip(paths, names, strict=True)
     ]
     # a log inside OUT/ could be replaced (--force) or overwritten: refused, as the CLI does
     refuse_input_overlap(outdir, paths)
@@ -808,7 +812,7 @@ def run_fleet(
     finally:
         if bar is not None:
             bar.close()
-    for o, p in zip(outcomes, paths):
+    for o, p in zip(outcomes, paths, strict=True):
         if o is not None:
             o["input"] = p  # as given, not the absolute path the task saw
     done = [k for k, o in enumerate(outcomes) if o is not None]
@@ -820,7 +824,7 @@ def run_fleet(
         time.perf_counter() - start,
         details,
         interrupted=stopped is not None,
-        unfinished=[p for p, o in zip(paths, outcomes) if o is None],
+        unfinished=[p for p, o in zip(paths, outcomes, strict=True) if o is None],
     )
     if write_summary:
         report.write()

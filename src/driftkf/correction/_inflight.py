@@ -642,7 +642,7 @@ def _starts(kind, data, bounds):
                 np.array(
                     [
                         np.clip(math.log(p[nm]), math.log(lo), math.log(hi))
-                        for nm, (lo, hi) in zip(names, bounds)
+                        for nm, (lo, hi) in zip(names, bounds, strict=True)
                     ]
                 )
             )
@@ -659,7 +659,7 @@ def _optimise(kind, data):
     scale = max(1.0, float(data.z.size))
 
     def nll(u):
-        p = dict(zip(names, np.exp(u)))
+        p = dict(zip(names, np.exp(u), strict=True))
         ll = inflight_loglik(kind, p, data)[0]
         return -ll / scale if math.isfinite(ll) else 1e30
 
@@ -667,7 +667,7 @@ def _optimise(kind, data):
     vals = [nll(s) for s in starts]
     u0 = starts[int(np.argmin(vals))]
     opts = {"maxiter": 300, "ftol": 1e-10, "gtol": 1e-6, "eps": 1e-6}
-    res = minimize(nll, u0, method="L-BFGS-B", bounds=list(zip(lb, ub)), options=opts)
+    res = minimize(nll, u0, method="L-BFGS-B", bounds=list(zip(lb, ub, strict=True)), options=opts)
     u = np.clip(res.x, lb, ub)
     at_lo = u - lb < 1e-3
     at_hi = ub - u < 1e-3
@@ -697,7 +697,7 @@ def _log_param_cov(kind, data, names, u, free):
     """Covariance of the free log-parameters from the observed information (None: singular)."""
 
     def ll(v):
-        return inflight_loglik(kind, dict(zip(names, np.exp(v))), data)[0]
+        return inflight_loglik(kind, dict(zip(names, np.exp(v), strict=True)), data)[0]
 
     k, H = _hessian(ll, u, free)
     cov = np.full((len(names), len(names)), np.nan)
@@ -717,7 +717,7 @@ def _log_param_cov(kind, data, names, u, free):
 
 def _report(kind, names, u, cov, x_last, dt):
     """Physical parameters and their standard errors (delta method from log-parameters)."""
-    p = dict(zip(names, np.exp(u)))
+    p = dict(zip(names, np.exp(u), strict=True))
     se_log = {
         nm: math.sqrt(cov[i, i]) if np.isfinite(cov[i, i]) and cov[i, i] >= 0 else None
         for i, nm in enumerate(names)
@@ -770,7 +770,7 @@ def _build_model(kind, p, dt, x_last):
 
 def _fit_axis(kind, data):
     names, u, lb, ub, at_lo, at_hi, ll = _optimise(kind, data)
-    p = dict(zip(names, np.exp(u)))
+    p = dict(zip(names, np.exp(u), strict=True))
     _, x_last, _ = inflight_loglik(kind, p, data)
     cov = _log_param_cov(kind, data, names, u, ~(at_lo | at_hi))
     params, stderr = _report(kind, names, u, cov, x_last, data.dt)
@@ -943,7 +943,7 @@ def fit_inflight(
             continue
         todo.append(ch)
     for ch, (m, params, stderr, ll, flags, used) in zip(
-        todo, _map_axes(kind, [data[c.axis] for c in todo])
+        todo, _map_axes(kind, [data[c.axis] for c in todo]), strict=True
     ):
         ax, d = ch.axis, data[ch.axis]
         fit.models[ax], fit.params[ax], fit.stderr[ax] = m, params, stderr

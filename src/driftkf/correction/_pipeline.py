@@ -545,9 +545,9 @@ def correct_log(
         if bar is not None:
             bar.close()
     channels = []
-    for imu, (per_channel, imu_warnings) in zip(log.imus, estimates):
+    for imu, (per_channel, imu_warnings) in zip(log.imus, estimates, strict=True):
         warnings.extend(imu_warnings)
-        for ch, (drift, std, observable, step, grid) in zip(imu.gyro, per_channel):
+        for ch, (drift, std, observable, step, grid) in zip(imu.gyro, per_channel, strict=True):
             channels.append(
                 ChannelCorrection(
                     name=ch.name,

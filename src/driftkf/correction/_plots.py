@@ -335,7 +335,8 @@ def write_validation_plot(result, path, *, force=False):
     )
     for ax in axes.ravel()[len(panels) :]:
         ax.set_visible(False)
-    for ax, (metric, imu) in zip(axes.ravel(), panels):
+    # the grid can have more axes than panels (the spare ones are hidden above)
+    for ax, (metric, imu) in zip(axes.ravel(), panels, strict=False):
         draw_validation(ax, rows, metric, imu)
     if panels:
         legend_drawn(axes[0, 0])

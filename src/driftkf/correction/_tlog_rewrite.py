@@ -49,7 +49,7 @@ def _new_field_values(result):
         scale = _scale(result, c)
         per = out.setdefault(msg, {})
         new = c.corrected / scale
-        for row, v in zip(np.asarray(c.rows).tolist(), new.tolist()):
+        for row, v in zip(np.asarray(c.rows).tolist(), new.tolist(), strict=True):
             per.setdefault(row, {})[field] = v
     return out
 

@@ -1142,8 +1142,8 @@ def _run(proto, result, methods):
                 + (["model"] if proto.models is not None else [])
             )
         )
-    feasible_h = [h for h, ok in zip(horizons, proto.feasible) if ok]
-    short = [h for h, ok in zip(horizons, proto.feasible) if not ok]
+    feasible_h = [h for h, ok in zip(horizons, proto.feasible, strict=True) if ok]
+    short = [h for h, ok in zip(horizons, proto.feasible, strict=True) if not ok]
     fc, errs, skip = {}, {}, {}
     for imu in proto.imus:
         result.fits[imu.name] = {}
@@ -1190,7 +1190,9 @@ def _run(proto, result, methods):
             reason = (
                 "; ".join(
                     dict.fromkeys(
-                        skip[(i.name, s)] for i, s in zip(pair, srcs) if (i.name, s) in skip
+                        skip[(i.name, s)]
+                        for i, s in zip(pair, srcs, strict=True)
+                        if (i.name, s) in skip
                     )
                 )
                 or "no auto choice"
