@@ -77,7 +77,7 @@ def timed(label, fn):
 
 
 def same_csv(a, b):
-    for oa, ob in zip(a.outcomes, b.outcomes):
+    for oa, ob in zip(a.outcomes, b.outcomes, strict=True):
         if oa["status"] == "ok":
             pa = pathlib.Path(oa["outdir"], "corrected.csv")
             pb = pathlib.Path(ob["outdir"], "corrected.csv")

@@ -107,7 +107,7 @@ def legend_drawn(ax, **kwargs):
     """
     handles, labels = ax.get_legend_handles_labels()
     seen = {}
-    for h, lab in zip(handles, labels):
+    for h, lab in zip(handles, labels, strict=True):
         seen.setdefault(lab, h)
     if seen:
         ax.legend(list(seen.values()), list(seen), fontsize=7, **kwargs)

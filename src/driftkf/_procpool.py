@@ -364,10 +364,9 @@ def run_tasks(task, jobs, workers, *, resubmit=1, on_finish=None, grace=2.0):
         while pending or busy():
             reap()
             if start_failures >= _MAX_START_FAILURES:
+                why = f"worker processes end as they start ({start_failures} in a row)"
                 for i in pending:
-                    outcomes[i].lost = (
-                        f"worker processes end as they start ({start_failures} in a row)"
-                    )
+                    outcomes[i].lost = why
                     finish(i)
                 pending.clear()  # and wait for the tasks still running, if any
             while len(pool) < min(workers, sum(w.task is not None for w in pool) + len(pending)):

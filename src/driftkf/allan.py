@@ -344,7 +344,7 @@ def allan_variance(
         n_terms[i] = count
     taus_s = m / fs
     noises = _noise_from_slopes(taus_s, avar) if noise == "auto" else [noise] * m.size
-    edf = np.array([_edf_overlapping_avar(nz, n + 1, mi) for nz, mi in zip(noises, m)])
+    edf = np.array([_edf_overlapping_avar(nz, n + 1, mi) for nz, mi in zip(noises, m, strict=True)])
     lo, hi = _chi2_interval(avar, edf, alpha)
     return AllanVariance(
         taus_s, m, avar, n_terms, edf, lo, hi, noises, fs, n, convention, float(alpha)

@@ -509,10 +509,10 @@ def _host_inputs(kf, kind, dim_x):
 
 def _drift_inputs(stepped, has_input, n_drift, u_host):
     """Block-diagonal B of the drift states (n_drift, m) and each drift's slice of ``u``."""
-    m = sum(s.B.shape[1] for s, h in zip(stepped, has_input) if h)
+    m = sum(s.B.shape[1] for s, h in zip(stepped, has_input, strict=True) if h)
     B = np.zeros((n_drift, m))
     slices, r, c = [], 0, 0
-    for s, h in zip(stepped, has_input):
+    for s, h in zip(stepped, has_input, strict=True):
         if h:
             B[r : r + s.n_states, c : c + s.B.shape[1]] = s.B
             slices.append(slice(u_host + c, u_host + c + s.B.shape[1]))

@@ -124,7 +124,7 @@ def plot_evaluation(evaluation, y, directory, *, title="", wavelet_model=None):
         tf = t[: fit.size]
         axes[0].plot(tf, fit, lw=0.6, color="k")
         axes[0].set_ylabel("x [rad/s]")
-        for ax, name, part in zip(axes[1:], names, parts):
+        for ax, name, part in zip(axes[1:], names, parts, strict=True):
             ax.plot(tf, part, lw=0.6)
             ax.set_ylabel(f"{name} [rad/s]")
         axes[0].set_title(

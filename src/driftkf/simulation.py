@@ -215,7 +215,7 @@ def gm_sum(n, fs, sigmas, taus, rng=None):
         raise InputError(f"{sigmas.size} sigmas for {taus.size} correlation times")
     rng = _rng(rng)
     out = np.zeros(int(n))
-    for s, t in zip(sigmas, taus):
+    for s, t in zip(sigmas, taus, strict=True):
         out += gauss_markov(n, fs, float(s), float(t), rng)
     return out
 
@@ -378,7 +378,7 @@ def bias_steps(t, times, sizes):
     """Bias that jumps by ``sizes[i]`` rad/s at ``times[i]`` seconds."""
     t = np.asarray(t, dtype=np.float64)
     out = np.zeros_like(t)
-    for ti, si in zip(np.atleast_1d(times), np.atleast_1d(sizes)):
+    for ti, si in zip(np.atleast_1d(times), np.atleast_1d(sizes), strict=True):
         out[t >= ti] += float(si)
     return out
 

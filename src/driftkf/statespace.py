@@ -300,7 +300,7 @@ def block_diag(*models, prefixes=None):
         )
     if prefixes is None:
         prefixes = [f"p{i}." if len(models) > 1 else "" for i in range(len(models))]
-    names = [p + nm for p, m in zip(prefixes, models) for nm in m.names]
+    names = [p + nm for p, m in zip(prefixes, models, strict=True) for nm in m.names]
     cont = None
     if all(m.continuous is not None for m in models):
         cont = (

@@ -75,7 +75,8 @@ def _write_csv(out, chans, force, inputs):
     for c in chans:
         # repr of a Python float round-trips exactly
         buf.writelines(
-            f"{c.name},{t!r},{v!r},{c.units}\n" for t, v in zip(c.times.tolist(), c.values.tolist())
+            f"{c.name},{t!r},{v!r},{c.units}\n"
+            for t, v in zip(c.times.tolist(), c.values.tolist(), strict=True)
         )
     atomic_write_text(out, buf.getvalue(), force=force, inputs=inputs)
 

@@ -139,7 +139,7 @@ def run_pool_fit(args):
         model = models.models[info["channels"][0]]
         params = "; ".join(
             f"{c} {', '.join(f'{k}={v:.3g}' for k, v in p.items())}"
-            for c, p in zip(model.gmwm_["components"], model.gmwm_["params"])
+            for c, p in zip(model.gmwm_["components"], model.gmwm_["params"], strict=True)
         )
         print(
             f"  {key:<16} {info['seconds']:8.1f} s from {info['logs']} logs, "

@@ -579,7 +579,7 @@ class ARIMADrift(DriftModel):
         lines.append(f"  AIC {self.aic_:.2f}  BIC {self.bic_:.2f}  nobs {self.nobs_}")
         names = [f"ar.L{i + 1}" for i in range(p)] + [f"ma.L{i + 1}" for i in range(q)]
         values = np.r_[self.ar_, self.ma_]
-        for name, v, s in zip(names, values, self.bse_):
+        for name, v, s in zip(names, values, self.bse_, strict=True):
             lines.append(f"    {name:>7} = {v: .6f}  (se {s:.2g})")
         a = self.adequacy_
         if "ljung_box" in a:

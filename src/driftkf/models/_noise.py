@@ -908,7 +908,11 @@ class NoiseSum(_NoiseModel):
         with_states = [p for p in parts if p.n_states]
         if not with_states:
             return _empty_ss(self.dt_, R)
-        names = [f"{t.kind}{i}." for i, (t, p) in enumerate(zip(self.terms_, parts)) if p.n_states]
+        names = [
+            f"{t.kind}{i}."
+            for i, (t, p) in enumerate(zip(self.terms_, parts, strict=True))
+            if p.n_states
+        ]
         ss = block_diag(*with_states, prefixes=names)
         return _with_R(ss, R - ss.R)
 

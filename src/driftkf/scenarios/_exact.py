@@ -118,7 +118,9 @@ def _sample_terms(components, axis, fs, duration, T):
                 v0s.append(0.0)
         elif kind == "flicker":
             if c["B"][axis] > 0:
-                for sg, tau in zip(*flicker_terms(float(c["B"][axis]), c["tau_min"], c["tau_max"])):
+                for sg, tau in zip(
+                    *flicker_terms(float(c["B"][axis]), c["tau_min"], c["tau_max"]), strict=True
+                ):
                     gm(float(sg), float(tau))
         elif kind == "power_law":
             if c["B"][axis] > 0:
@@ -128,7 +130,7 @@ def _sample_terms(components, axis, fs, duration, T):
                     1.0 / (2.0 * duration),
                     min(fs / 2.0, 4.0 / T),
                 )
-                for a, b in zip(sg, taus):
+                for a, b in zip(sg, taus, strict=True):
                     gm(float(a), float(b))
                 notes.append(
                     f"power-law drift approximated by {len(sg)} Gauss-Markov terms "

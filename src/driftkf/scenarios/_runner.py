@@ -250,7 +250,7 @@ def oracle_state_space(components, axis, T, *, duration=None, fs=None):
         elif kind == "flicker":
             if c["B"][axis] > 0:
                 sig, taus = flicker_terms(float(c["B"][axis]), c["tau_min"], c["tau_max"])
-                parts += [_gm_ss(float(s), float(t), T) for s, t in zip(sig, taus)]
+                parts += [_gm_ss(float(s), float(t), T) for s, t in zip(sig, taus, strict=True)]
         elif kind == "power_law":
             if c["B"][axis] > 0:
                 if duration is None or fs is None:
@@ -261,7 +261,7 @@ def oracle_state_space(components, axis, T, *, duration=None, fs=None):
                     1.0 / (2.0 * duration),
                     min(fs / 2.0, 4.0 / T),
                 )
-                parts += [_gm_ss(float(s), float(t), T) for s, t in zip(sig, taus)]
+                parts += [_gm_ss(float(s), float(t), T) for s, t in zip(sig, taus, strict=True)]
         elif kind == "replay":
             raise ModelError("replayed real drift has no true model: no oracle")
         elif kind == "arima":
