@@ -102,7 +102,7 @@ def _isb_reference(msgs, channels):
         kind = {1: ("GyrX", "GyrY", "GyrZ"), 0: ("AccX", "AccY", "AccZ")}.get(h.type)
         if kind is None:
             continue
-        for axis, col in zip("xyz", kind):
+        for axis, col in zip("xyz", kind, strict=True):
             data = getattr(m, axis)
             t, v = out[f"ISBD[{h.instance}].{col}"]
             t.extend(

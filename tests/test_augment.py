@@ -176,7 +176,7 @@ def linear_problem(n_steps=60, seed=4):
 
 def run_kf(kf, zs, us):
     xs, Ps = [], []
-    for z, u in zip(zs, us):
+    for z, u in zip(zs, us, strict=True):
         kf.predict(u=np.array([[u]]))
         kf.update(np.array([[z]]))
         xs.append(np.asarray(kf.x).reshape(-1).copy())
@@ -203,7 +203,7 @@ def test_ekf_augmentation_equals_kf_augmentation():
         return np.array([[x[0, 0]]])
 
     xs, Ps = [], []
-    for z, u in zip(zs, us):
+    for z, u in zip(zs, us, strict=True):
         aekf.F = np.array([[1.0]])  # host-sized Jacobian: only the host block changes
         aekf.predict(u=np.array([[u]]))
         aekf.update(np.array([[z]]), HJacobian, Hx)
@@ -238,7 +238,7 @@ def test_ukf_augmentation_equals_kf_augmentation(points):
     aukf, idx = augment(ukf, drift, input_states=0, measurement_rows=0)
     assert aukf.points_fn.n == 3 and aukf._num_sigmas == aukf.points_fn.num_sigmas()
     xs, Ps = [], []
-    for z, u in zip(zs, us):
+    for z, u in zip(zs, us, strict=True):
         aukf.predict(u=u)
         aukf.update(np.array([z]))
         xs.append(aukf.x.copy())

@@ -173,6 +173,6 @@ def test_sensors_in_parallel_processes_give_the_same_result(monkeypatch, demo_ou
     monkeypatch.setattr(corr, "PARALLEL_MIN_SAMPLES", 10**12)
     ser = corr.correct_log(DEMO, models=serial.models)
     assert [c.name for c in par.channels] == [c.name for c in ser.channels]
-    for a, b in zip(par.channels, ser.channels):
+    for a, b in zip(par.channels, ser.channels, strict=True):
         np.testing.assert_array_equal(a.drift, b.drift)
         np.testing.assert_array_equal(a.drift_std, b.drift_std)

@@ -151,7 +151,7 @@ def test_corrected_log_matches_input_except_gyro_by_exactly_the_drift(corrected,
     corrected_imus = {c.imu for c in result.channels}
     index = {}
     n_gyro = 0
-    for ma, mb in zip(a, b):
+    for ma, mb in zip(a, b, strict=True):
         assert ma.get_type() == mb.get_type()
         da, db = ma.to_dict(), mb.to_dict()
         label = _imu_label(ma) if ma.get_type() in GYRO_MESSAGES else None
@@ -282,7 +282,7 @@ def test_corrected_tlog_reencoded_with_pymavlink(real_data, tmp_path, name):
     chans = {c.source: c for c in result.channels}
     index = {}
     n_changed = 0
-    for ma, mb in zip(a, b):
+    for ma, mb in zip(a, b, strict=True):
         t = ma.get_type()
         assert t == mb.get_type()
         da, db = ma.to_dict(), mb.to_dict()

@@ -358,7 +358,7 @@ def test_zeroed_timestamps_cost_what_the_clean_log_costs(clean, tmp_path, refere
     r = correct_log(damaged, reference=reference)
     assert r.mode == ref.mode and r.still_segments == ref.still_segments
     summary = summary_of(r, tmp_path / "out")
-    for c, c0 in zip(r.channels, ref.channels):
+    for c, c0 in zip(r.channels, ref.channels, strict=True):
         ts = summary["channels"][c.name]["timestamps"]
         assert ts["repaired"] == 300 and ts["backwards"] > 0 and ts["jumps"] == 0
         # the cost: grid steps (the filter's work and memory), not wall-clock time
@@ -381,7 +381,7 @@ def test_zeroed_timestamps_on_a_real_log(real_data, tmp_path):
     ]
     per_imu = {c.imu: c.grid["repaired"] for c in r.channels}
     assert sum(per_imu.values()) == 100
-    for c, c0 in zip(r.channels, ref.channels):
+    for c, c0 in zip(r.channels, ref.channels, strict=True):
         assert c.grid["grid_steps"] <= 1.01 * c0.grid["grid_steps"]
         diff = np.sqrt(np.mean((c.drift - c0.drift) ** 2))
         assert diff < 0.1 * np.sqrt(np.mean(c0.drift**2)), c.name
@@ -446,7 +446,7 @@ def test_nonfinite_gyro_samples_are_missing_measurements(clean, tmp_path, refere
     summary = summary_of(r, tmp_path / "out")
     counts = {name: ch["nonfinite_samples"] for name, ch in summary["channels"].items()}
     assert counts == {"IMU[0].GyrX": 25, "IMU[0].GyrY": 25, "IMU[0].GyrZ": 0}
-    for c, c0 in zip(r.channels, ref.channels):
+    for c, c0 in zip(r.channels, ref.channels, strict=True):
         assert np.isfinite(c.drift).all() and np.isfinite(c.drift_std).all(), c.name
         nonfinite = ~np.isfinite(c.raw)
         # the corrected value of a non-finite sample is the logged one; every other is finite
@@ -498,7 +498,7 @@ def test_phantom_streams_are_reported_and_skipped(clean, tmp_path, fakes, fit):
     assert set(summary["skipped_sensors"]) == phantoms
     assert all("too short to correct" in why for why in summary["skipped_sensors"].values())
     ref = correct_log(path, fit=fit)
-    for c, c0 in zip(r.channels, ref.channels):
+    for c, c0 in zip(r.channels, ref.channels, strict=True):
         assert np.isfinite(c.drift).all()
         # the real sensor's drift is the clean log's (compared at the clean log's times)
         order = np.argsort(c.times, kind="stable")

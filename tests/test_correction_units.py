@@ -186,7 +186,7 @@ def test_allan_metric_equals_a_direct_overlapping_computation():
     y = rng.normal(0, 1e-3, 4000) + np.cumsum(rng.normal(0, 1e-6, 4000))
     taus, adev = overlapping_adev(y, fs)
     theta = np.concatenate([[0.0], np.cumsum(y)]) / fs
-    for tau, a in zip(taus, adev):
+    for tau, a in zip(taus, adev, strict=True):
         m = int(round(tau * fs))
         d = theta[2 * m :] - 2 * theta[m:-m] + theta[: -2 * m]
         assert_allclose(a, np.sqrt(np.sum(d * d) / (2 * tau * tau * d.size)), rtol=1e-9)

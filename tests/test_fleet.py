@@ -67,7 +67,7 @@ def _assert_same_outputs(report_a, report_b):
     assert [o.get("reason") for o in report_a.outcomes] == [
         o.get("reason") for o in report_b.outcomes
     ]
-    for oa, ob in zip(report_a.outcomes, report_b.outcomes):
+    for oa, ob in zip(report_a.outcomes, report_b.outcomes, strict=True):
         if oa["status"] != "ok":
             continue
         fa, fb = _files(_p(oa["outdir"])), _files(_p(ob["outdir"]))
@@ -106,7 +106,7 @@ def test_output_names_unique_when_stems_collide_and_independent_of_order(tmp_pat
     names = fleet.output_names(paths)
     assert len(set(names)) == len(names)
     assert names[4] == "solo"
-    for n, p in zip(names[:4], paths[:4]):
+    for n, p in zip(names[:4], paths[:4], strict=True):
         assert n.startswith(p.stem + "-") and len(n) == len(p.stem) + 9
     rev = fleet.output_names(paths[::-1])
     assert rev[::-1] == names
@@ -134,7 +134,7 @@ def test_serial_fleet_summary_matches_each_logs_summary(serial_run, real_data):
     table = json.loads((out / fleet.FLEET_JSON).read_text())
     assert table["format"] == "driftkf-fleet" and table["counts"] == counts
     assert len(csv_rows) == len(table["rows"])
-    for o, name in zip(report.outcomes, report.names):
+    for o, name in zip(report.outcomes, report.names, strict=True):
         mine = [r for r in table["rows"] if r["output"] == name]
         mine_csv = [r for r in csv_rows if r["output"] == name]
         assert len(mine) == len(mine_csv) >= 1
@@ -145,7 +145,7 @@ def test_serial_fleet_summary_matches_each_logs_summary(serial_run, real_data):
         s = json.loads((out / name / "summary.json").read_text())
         assert [r["channel"] for r in mine] == list(s["channels"])
         still_total = sum(b - a for a, b in s["still_segments"])
-        for r, rc in zip(mine, mine_csv):
+        for r, rc in zip(mine, mine_csv, strict=True):
             ch = r["channel"]
             assert r["status"] == rc["status"] == "ok"
             assert r["still_s"] == pytest.approx(still_total, rel=1e-12)
@@ -391,7 +391,9 @@ def test_worker_killed_mid_task_is_retried_nothing_lost_or_duplicated(
     _assert_same_outputs(serial_run[1], report)
     assert not tmpdir.exists() and _leftovers(out) == []
     # exactly one folder per corrected log, nothing else
-    expected = {n for o, n in zip(report.outcomes, report.names) if o["status"] == "ok"}
+    expected = {
+        n for o, n in zip(report.outcomes, report.names, strict=True) if o["status"] == "ok"
+    }
     assert {p.name for p in out.iterdir() if p.is_dir()} == expected
 
 

@@ -253,7 +253,7 @@ def test_a_log_that_kills_its_worker_twice_is_lost_alone_and_the_queue_goes_on(t
     assert lost["status"] == "failed" and lost["attempts"] == 2
     assert lost["reason"].startswith("worker lost: the worker process died under it 2 times")
     assert "killed by SIGKILL" in lost["reason"] and "\n" not in lost["reason"]
-    for o, n in zip(outcomes, names):
+    for o, n in zip(outcomes, names, strict=True):
         if n == "doomed":
             continue
         # every other log ran once, including those queued behind the doomed one

@@ -67,7 +67,7 @@ def mtig(real_data):
 
 def _published_wv(tau):
     p = PUBLISHED_CLASSICAL
-    return sum(haar_wv_ar1(ph, s2, tau) for ph, s2 in zip(p["phi"], p["sigma2"]))
+    return sum(haar_wv_ar1(ph, s2, tau) for ph, s2 in zip(p["phi"], p["sigma2"], strict=True))
 
 
 def _gmwm_objective(wv, theo):

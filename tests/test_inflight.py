@@ -499,7 +499,7 @@ def test_inspect_prints_disjoint_still_segments(real_data, run_cli):
     assert code == 0
     segs = json.loads(out)["still_segments"]
     assert segs
-    for (a0, b0), (a1, b1) in zip(segs, segs[1:]):
+    for (a0, b0), (a1, b1) in zip(segs, segs[1:], strict=False):  # consecutive pairs
         assert b0 < a1
     code, out, _ = run_cli("inspect", str(real_data / "logs" / "bruno_20211202-132613.tlog"))
     line = next(x for x in out.splitlines() if x.startswith("still segments"))

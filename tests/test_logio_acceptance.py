@@ -53,7 +53,7 @@ def test_dataflash_every_message_equals_pymavlink(logs_dir, name):
     for mname, cols in ref["columns"].items():
         arr = df.messages(mname)
         fmt = df.formats[mname]
-        for i, (col, ch) in enumerate(zip(fmt.columns, fmt.format)):
+        for i, (col, ch) in enumerate(zip(fmt.columns, fmt.format, strict=True)):
             if col in cols:
                 expected = cols[col]
             else:

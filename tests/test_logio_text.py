@@ -91,7 +91,7 @@ def test_every_message_equals_pymavlink_text_reader(text_logs, name, precision):
             # (FMT lines with empty columns pymavlink repairs, as this reader does)
             ours = ours[ours[f.columns[-1]] != b""]
         assert len(ours) == len(msgs), mname
-        for col, ch in zip(f.columns, f.format):
+        for col, ch in zip(f.columns, f.format, strict=True):
             ref = _pm_column(msgs, col, ch)
             if ch in "nNZ":
                 assert text(ours[col]) == ref, f"{mname}.{col}"

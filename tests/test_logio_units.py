@@ -492,7 +492,7 @@ def test_rewrite_of_a_log_with_two_layouts(real_data, tmp_path):
     allowed = np.concatenate(
         [
             (o[:, None] + 3 + start + np.arange(4)).ravel()
-            for (p, o), start in zip(log.layouts("IMU"), (4, 9))
+            for (p, o), start in zip(log.layouts("IMU"), (4, 9), strict=True)
         ]
     )
     assert changed.size and np.isin(changed, allowed).all()

@@ -33,7 +33,7 @@ def _read_csv_columns(path):
     with open(path, newline="", encoding="utf-8") as fh:
         rows = list(csv.reader(fh))
     header, body = rows[0], rows[1:]
-    return header, [list(col) for col in zip(*body)] if body else [[] for _ in header]
+    return header, [list(col) for col in zip(*body, strict=True)] if body else [[] for _ in header]
 
 
 def _floats(strings):
@@ -146,7 +146,7 @@ def test_corrected_parquet_equals_corrected_csv_exactly(demo_correction):
     assert header == table.column_names == CORRECTED_COLUMNS
     assert table.num_rows == len(cols[0]) > 1000
     assert cols[0] == table["imu"].to_pylist()
-    for name, strings in zip(header[1:], cols[1:]):
+    for name, strings in zip(header[1:], cols[1:], strict=True):
         # 17 significant digits: the CSV reads back to the same float64
         assert_array_equal(_floats(strings), table[name].to_numpy(), err_msg=name)
 
@@ -170,9 +170,9 @@ def test_corrected_parquet_rows_are_the_logs_samples(demo_correction):
     before = driftkf.read_log(DEMO)
     after = driftkf.read_log(demo_correction / "corrected.bin")
     assert sorted(set(imu_col)) == sorted(imu.name for imu in before.imus)
-    for imu, imu_after in zip(before.imus, after.imus):
+    for imu, imu_after in zip(before.imus, after.imus, strict=True):
         rows = imu_col == imu.name
-        for ch, ch_after in zip(imu.gyro, imu_after.gyro):
+        for ch, ch_after in zip(imu.gyro, imu_after.gyro, strict=True):
             assert_array_equal(table["time_s"].to_numpy()[rows], ch.times)
             assert_array_equal(table[f"{ch.axis}_raw"].to_numpy()[rows], ch.values)
             assert_array_equal(table[f"{ch.axis}_corrected"].to_numpy()[rows], ch_after.values)

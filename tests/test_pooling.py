@@ -55,7 +55,7 @@ def test_per_segment_biases_do_not_leak_but_a_naive_join_would():
     rng = np.random.default_rng(3)
     segs = [_wn_gm(1500, rng)[0] for _ in range(8)]
     offsets = rng.normal(0.0, 5e-3, len(segs))  # flight-to-flight turn-on bias
-    shifted = [s + o for s, o in zip(segs, offsets)]
+    shifted = [s + o for s, o in zip(segs, offsets, strict=True)]
     a = pooled_wavelet_variance(segs, FS)
     b = pooled_wavelet_variance(shifted, FS)
     assert_allclose(b.variance, a.variance, rtol=1e-8)
@@ -66,13 +66,13 @@ def test_per_segment_biases_do_not_leak_but_a_naive_join_would():
 
 def test_pooled_gmwm_recovers_the_simulated_noise_model():
     rng = np.random.default_rng(4)
-    segs, phis = zip(*[_wn_gm(1500, rng) for _ in range(20)])  # 20 flights x 60 s
+    segs, phis = zip(*[_wn_gm(1500, rng) for _ in range(20)], strict=True)  # 20 flights x 60 s
     phi = phis[0]
     segs = [s + rng.normal(0.0, 5e-3) for s in segs]
     res = fit_gmwm_wv(
         pooled_wavelet_variance([s - s.mean() for s in segs], FS), ["white-noise", "gauss-markov"]
     )
-    params = dict(zip(res.components, res.params))
+    params = dict(zip(res.components, res.params, strict=True))
     assert_allclose(params["white-noise"]["sigma2"], 1e-6, rtol=0.1)
     assert_allclose(params["gauss-markov"]["sigma2"] / (1 - phi**2), 2.5e-7, rtol=0.35)
     tau = -1.0 / (FS * np.log(params["gauss-markov"]["phi"]))

@@ -30,7 +30,7 @@ from driftkf.statespace import StateSpace
 
 SCENARIOS = sorted(glob.glob(os.path.join(REPO, "scenarios", "*.toml")))
 NAMES = [os.path.splitext(os.path.basename(p))[0] for p in SCENARIOS]
-PATHS = dict(zip(NAMES, SCENARIOS))
+PATHS = dict(zip(NAMES, SCENARIOS, strict=True))
 
 # Scenarios whose truth no linear model contains: saturation clips the gyro (every model, the
 # oracle's included, is wrong there), and replayed real drift has no true model (no oracle).

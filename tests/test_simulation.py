@@ -95,7 +95,7 @@ def test_flicker_allan_is_flat_at_the_bias_instability_floor():
     B = 1e-4
     sig, taus = S.flicker_terms(B, 1.0, 1000.0)
     tau = np.logspace(0.3, 2.7, 8)
-    adev = np.sqrt(sum(S.gm_allan_variance(tau, s, t) for s, t in zip(sig, taus)))
+    adev = np.sqrt(sum(S.gm_allan_variance(tau, s, t) for s, t in zip(sig, taus, strict=True)))
     floor = math.sqrt(2 * math.log(2) / math.pi) * B
     assert np.all(np.abs(adev / floor - 1) < 0.25)
 

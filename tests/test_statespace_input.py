@@ -46,7 +46,7 @@ def test_thermal_plus_gm_state_space_in_filterpy_and_batch():
     kf.F, kf.Q, kf.H, kf.R = ss.F, ss.Q, ss.H.reshape(1, 2), np.array([[ss.R + 9e-6]])
     kf.x, kf.P, kf.B = ss.x0.reshape(2, 1), ss.P0.copy(), ss.B
     xs = []
-    for z, u in zip(zs, U):
+    for z, u in zip(zs, U, strict=True):
         kf.predict(u=u.reshape(4, 1))
         kf.update(z)
         xs.append(kf.x[:, 0].copy())
@@ -99,7 +99,7 @@ def test_augment_carries_the_input_into_filterpy_and_batch():
     kf = new
     xs = []
     x0, P0 = kf.x.copy(), kf.P.copy()
-    for z, u in zip(zs, U):
+    for z, u in zip(zs, U, strict=True):
         kf.predict(u=u.reshape(5, 1))
         kf.update(z)
         xs.append(kf.x[:, 0].copy())

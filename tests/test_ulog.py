@@ -78,7 +78,7 @@ def test_gyro_channels_equal_pyulog(ulog_dir, name):
         key, fields = expected[imu.name]
         data = sets[key]
         tcol = "timestamp_sample" if "timestamp_sample" in data else "timestamp"
-        for ch, f in zip(imu.gyro, fields):
+        for ch, f in zip(imu.gyro, fields, strict=True):
             assert len(ch) == len(data[f])
             assert_array_equal(ch.values, data[f].astype(np.float64))
             assert_allclose(ch.times + log.time_origin, data[tcol] * 1e-6, rtol=0, atol=1e-9)
@@ -189,7 +189,7 @@ def test_correct_writes_a_corrected_ulog(ulog_dir, tmp_path, run_cli):
         out / "corrected.csv", delimiter=",", names=True, dtype=None, encoding="ascii"
     )
     assert set(table["imu"]) == {"sensor_combined"}
-    for f, axis in zip(gyro, "xyz"):
+    for f, axis in zip(gyro, "xyz", strict=True):
         # the copy holds the corrected column exactly (float32, as logged)
         assert_array_equal(new[f].astype(np.float64), table[f"{axis}_corrected"])
         assert_array_equal(raw[f].astype(np.float64), table[f"{axis}_raw"])

@@ -538,7 +538,7 @@ def test_docs_worked_example_runs_verbatim(run_cli):
         assert match, line
         got = match[0].split()
         assert len(got) == len(words), (line, match[0])
-        for a, b in zip(words, got):
+        for a, b in zip(words, got, strict=True):
             try:
                 assert_allclose(float(b), float(a), rtol=2e-3)
             except ValueError:

@@ -88,7 +88,7 @@ def test_causal_forecast_ignores_samples_after_the_origin():
     m = WaveletARDrift(protocol="causal").fit(y[:2000], fs=1.0)
     origins = np.array([2100, 2500, 3000])
     f = m.forecast_origins(y, origins, 10)
-    for o, fo in zip(origins, f):
+    for o, fo in zip(origins, f, strict=True):
         changed = y.copy()
         changed[o + 1 :] = np.random.default_rng(o).normal(0, 1, y.size - o - 1)
         assert_allclose(m.forecast_origins(changed, [o], 10)[0], fo, rtol=0, atol=0)
