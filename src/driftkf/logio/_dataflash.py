@@ -1108,8 +1108,9 @@ def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
         with ``decode_dataflash(src_path).messages(name)`` (so with the rows of
         ``read_log(src_path).messages(name)``), in the column's logged units (e.g. rad/s for
         ``IMU.GyrX``). For a name logged under several layouts, the rows of a layout that
-        lacks the column are left as they are. Values are stored with the column's type: floats as float32/float64,
-        scaled integer columns (``c``, ``L``...) divided by their multiplier and rounded.
+        lacks the column are left as they are. Values are stored with the column's type: floats
+        as float32/float64, scaled integer columns (``c``, ``L``...) divided by their multiplier
+        and rounded.
     force : bool
         Overwrite an existing ``dst_path``.
 

@@ -9,10 +9,11 @@ FMT format chars imply (as the binary decoder, :mod:`driftkf.logio._dataflash`):
 CSV reader on the type's fields (:func:`_fast_parse`) when every line of the type is plainly
 well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
 ``float``/``int`` per field, as pymavlink converts a text field), which is the reference the
-fast path is tested against and the one that skips and counts bad lines. The values in a text log are already scaled (a
-``c`` field is written divided by 100): pymavlink's ``DFReader_text`` builds its messages with
-``apply_multiplier=False``, and nothing is multiplied here either. Everything downstream (channels,
-references, parameters) is the binary path's, through the same :class:`DataFlashTextLog`
+fast path is tested against and the one that skips and counts bad lines. The values in a text
+log are already scaled (a ``c`` field is written divided by 100): pymavlink's
+``DFReader_text`` builds its messages with ``apply_multiplier=False``, and nothing is
+multiplied here either. Everything downstream (channels, references, parameters) is the
+binary path's, through the same :class:`DataFlashTextLog`
 interface as :class:`~driftkf.logio._dataflash.DataFlashLog`.
 
 As pymavlink: a line is split by the delimiter of the first ``FMT`` line; a message before
@@ -20,9 +21,10 @@ the FMT line of its type, or of an unknown type, is skipped; fields beyond the f
 ignored; a line is read with the last FMT line of its name before it, so a second FMT line
 with another layout keeps the lines of both definitions (one array, merged columns, as the
 binary decoder's :func:`~driftkf.logio._dataflash.merged_format`); a UTF-8 byte order mark
-before the first line is skipped. Beyond pymavlink (which converts lazily and fails on access): a line with too few
-fields, a field that does not parse as its type (or is out of its integer range) is skipped
-and counted in the warnings; an FMT line with an invalid name or format chars is ignored.
+before the first line is skipped. Beyond pymavlink (which converts lazily and fails on
+access): a line with too few fields, a field that does not parse as its type (or is out of
+its integer range) is skipped and counted in the warnings; an FMT line with an invalid name
+or format chars is ignored.
 Array fields (``a``, batch samples) have no text form pymavlink reads; their messages are not
 decoded (warning).
 

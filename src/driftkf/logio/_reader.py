@@ -220,8 +220,8 @@ def read_log(path, *, progress=False):
     ----------
     path : str or path-like
         DataFlash ``.bin``, text DataFlash ``.log``, telemetry ``.tlog`` or PX4 ``.ulg``;
-        recognised by content. A text log gives ``format == 'dataflash'`` and the same channels as the
-        binary log it was dumped from.
+        recognised by content. A text log gives ``format == 'dataflash'`` and the same channels
+        as the binary log it was dumped from.
     progress : bool
         Accepted for interface stability; both formats are read in one fast pass, so
         nothing is shown.
