@@ -39,7 +39,7 @@ def block_starts(n, block_length, n_boot, rng):
 
 
 def indices_from_starts(starts, block_length, n):
-    """Resample indices ``(len(starts), n)``: the blocks of ``starts`` concatenated, cut to ``n``."""
+    """Resample indices ``(len(starts), n)``: the blocks at ``starts`` joined, cut to ``n``."""
     b = int(block_length)
     idx = (starts[:, :, None] + np.arange(b)[None, None, :]).reshape(starts.shape[0], -1)
     return idx[:, :n]

@@ -360,7 +360,9 @@ def haar_modwt_coefficients(y, level):
     The level-j Haar MODWT filter has width L = 2^j: the coefficient is half
     the difference of the means of two adjacent blocks of L/2 samples,
 
-    .. math:: W_{j,t} = \frac{1}{L}\Big(\sum_{i=0}^{L/2-1} y_{t-i} - \sum_{i=L/2}^{L-1} y_{t-i}\Big),
+    .. math::
+
+        W_{j,t} = \frac{1}{L}\Big(\sum_{i=0}^{L/2-1} y_{t-i} - \sum_{i=L/2}^{L-1} y_{t-i}\Big),
 
     for t = L-1 .. n-1 (the N - L + 1 coefficients that do not wrap around a
     periodic boundary, Percival and Walden's "brick wall"). Computed from one

@@ -191,7 +191,7 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
 # the three conventions, both ways
 # ----------------------------------------------------------------------------------------------
 def to_kalibr(N, K, *, update_rate=None):
-    """Kalibr gyroscope entries (continuous densities) and, given the IMU rate, the discrete sigmas."""
+    """Kalibr gyroscope entries (continuous densities) and, given the IMU rate, discrete sigmas."""
     N, K = nonnegative("N", N), nonnegative("K", K)
     d = {"gyroscope_noise_density": N, "gyroscope_random_walk": K}
     if update_rate is not None:

@@ -247,7 +247,8 @@ def flicker_terms(B, tau_min, tau_max, terms_per_decade=2):
         raise InputError(f"flicker needs 0 < tau_min < tau_max, got {tau_min}, {tau_max}")
     decades = math.log10(tau_max / tau_min)
     k = max(2, int(round(decades * terms_per_decade)) + 1)
-    # Allan deviation of a GM term peaks near 1.89 tau_c: place the terms so their peaks cover the range.
+    # Allan deviation of a GM term peaks near 1.89 tau_c: the terms' peaks are placed to cover the
+    # range.
     taus = np.logspace(math.log10(tau_min / 1.89), math.log10(tau_max / 1.89), k)
     tau_grid = np.logspace(math.log10(tau_min), math.log10(tau_max), 50)
     unit_avar = sum(gm_allan_variance(tau_grid, 1.0, t) for t in taus)

@@ -427,7 +427,7 @@ def continuous_ar1(phi, q, dt):
 
 
 def continuous_random_walk(q, dt):
-    """Continuous form ``(A, Qc) = ([[0]], [[q / dt]])`` of a random walk with step variance ``q``."""
+    """Continuous form ``(A, Qc) = ([[0]], [[q / dt]])`` of a random walk of step variance ``q``."""
     q, dt = float(q), float(dt)
     if not q >= 0 or not dt > 0:
         raise StepError(f"need q >= 0 and dt > 0, got q = {q}, dt = {dt}")

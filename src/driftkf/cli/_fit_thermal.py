@@ -1,4 +1,4 @@
-"""``driftkf fit LOG --method thermal``: one thermal gyro curve per IMU (see docs/temperature.md)."""
+"""``driftkf fit LOG --method thermal``: one thermal gyro curve per IMU (docs/temperature.md)."""
 
 from .._errors import InputError
 from .._output import check_output

@@ -219,7 +219,8 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
     Parameters
     ----------
     log : str, path-like or LogInput
-        The log (DataFlash or tlog), or what :func:`driftkf.correction._log_input.load_log_input` gave.
+        The log (DataFlash or tlog), or what
+        :func:`driftkf.correction._log_input.load_log_input` gave.
     method : {"auto", "gm", "noise", "offset", "arima", "wavelet-ar"}
     channels : sequence of str, optional
         Channel names (``IMU[0].GyrX``) or sensor names (``IMU[0]``) to fit;

@@ -567,7 +567,8 @@ class ARIMADrift(DriftModel):
             lines.append(
                 f"    d={t['d']}: ADF {t['adf_stat']:.3f} (p={t['adf_pvalue']:.3g}, "
                 f"{t['adf_lags']} lags), KPSS {t['kpss_stat']:.3f} "
-                f"(p={t['kpss_pvalue']:.3g}) -> {'stationary' if t['stationary'] else 'not stationary'}"
+                f"(p={t['kpss_pvalue']:.3g}) -> "
+                f"{'stationary' if t['stationary'] else 'not stationary'}"
             )
         lines.append(
             f"  mean of the differences mu = {self.mean_:.6g} rad/s" + (" per step" if d else "")
@@ -591,7 +592,8 @@ class ARIMADrift(DriftModel):
         jb = a["jarque_bera"]
         lines.append(
             f"  Jarque-Bera = {jb['stat']:.2f}, p = {jb['pvalue']:.3g} (skew {jb['skew']:.3f}, "
-            f"kurtosis {jb['kurtosis']:.3f}): residuals {'normal' if jb['normal'] else 'NOT normal'}"
+            f"kurtosis {jb['kurtosis']:.3f}): residuals "
+            f"{'normal' if jb['normal'] else 'NOT normal'}"
         )
         lines.append(
             f"  AR roots: min |z| = {a['min_ar_root_modulus']:.4g} -> "

@@ -295,7 +295,7 @@ class GMWMResult:
 
     @property
     def drift_free(self):
-        """No component is drift by the one rule (see :func:`driftkf.models._guards.is_drift_free`)."""
+        """No component is drift by the one rule (:func:`driftkf.models._guards.is_drift_free`)."""
         return is_drift_free(self.model)
 
     def criterion(self):

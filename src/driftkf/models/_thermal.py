@@ -119,7 +119,7 @@ def _check_gyro(gyro):
 
 
 def _bins(t, T, g, bin_s):
-    """Means of time, temperature and gyro over consecutive ``bin_s`` windows (empty ones dropped)."""
+    """Means of time, temperature and gyro over consecutive ``bin_s`` windows (empty: dropped)."""
     k = np.floor((t - t[0]) / bin_s).astype(np.int64)
     idx, inv, counts = np.unique(k, return_inverse=True, return_counts=True)
     mean = lambda v: np.bincount(inv, weights=v, minlength=idx.size) / counts  # noqa: E731
@@ -245,7 +245,8 @@ class ThermalDrift:
     --------
     >>> import numpy as np
     >>> t = np.arange(0, 1200, 0.02); T = 35 - 40 * np.exp(-t / 400)
-    >>> g = 1e-4 * (T - 35)[:, None] * [1, -2, 0.5] + 1e-3 * np.random.default_rng(0).normal(size=(t.size, 3))
+    >>> noise = 1e-3 * np.random.default_rng(0).normal(size=(t.size, 3))
+    >>> g = 1e-4 * (T - 35)[:, None] * [1, -2, 0.5] + noise
     >>> m = ThermalDrift().fit(t, g, T)
     >>> bool(m.order_.min() >= 1), m.t_ref_
     (True, 35.0)
@@ -446,7 +447,7 @@ class ThermalDrift:
         return _vander(Tc - self.t_ref_, 3) @ c.T
 
     def thermal_drift(self, temperature):
-        """``(drift, outside)``: :meth:`predict` and the flag of samples outside the fitted range."""
+        """``(drift, outside)``: :meth:`predict` and which samples are outside the fitted range."""
         T = np.asarray(temperature, dtype=np.float64).reshape(-1)
         return self.predict(T), self.clamp(T)[1]
 
@@ -634,7 +635,7 @@ def thermal_state_space(model, axis, dt):
 
 
 def thermal_inputs(model, temperature):
-    """Inputs ``u`` of :func:`thermal_state_space`, shape (n, 4): ``[1, d, d^2, d^3]``, ``d = T_c - t_ref``."""
+    """Inputs (n, 4) of :func:`thermal_state_space`: ``[1, d, d^2, d^3]``, ``d = T_c - t_ref``."""
     Tc, _ = model.clamp(np.asarray(temperature, dtype=np.float64).reshape(-1))
     return _vander(Tc - model.t_ref_, 3)
 
@@ -690,7 +691,7 @@ def thermal_coefficient_states(dt, *, order=3, prior_std, walk_std=0.0, x0=None)
 
 
 def thermal_rows(temperature, *, order=3, t_ref=TEMPCAL_REF_DEGC, t_range=None):
-    """Read-out rows ``[1, d, .., d^order]`` (n, order + 1), ``d = T - t_ref`` (clipped to ``t_range``)."""
+    """Read-out rows ``[1, d, .., d^order]`` (n, order + 1), ``d = T - t_ref`` (T clipped)."""
     T = np.asarray(temperature, dtype=np.float64).reshape(-1)
     if t_range is not None:
         T = np.clip(T, float(t_range[0]), float(t_range[1]))

@@ -227,7 +227,7 @@ class WaveletARDrift(DriftModel):
 
     # ---- fitting -------------------------------------------------------------------------------
     def end_filters(self):
-        """FIR filters ``(level + 1, window)``: part k's last value of a window is ``h[k] @ window``.
+        """FIR filters ``h`` (level + 1, window): the last value of part k is ``h[k] @ window``.
 
         The decomposition is linear, so the last sample of each part of a
         window is a fixed linear combination of the window's samples; its
@@ -417,7 +417,7 @@ class WaveletARDrift(DriftModel):
             )
         return block_diag(*blocks, prefixes=[f"{name}." for name in self.part_names_])
 
-    # ---- reports ----------------------------------------------------------------------------------
+    # ---- reports -------------------------------------------------------------------------------
     def summary(self):
         lines = [
             super().summary(),

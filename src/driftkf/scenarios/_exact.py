@@ -77,7 +77,7 @@ class ExactModel:
 
 
 def power_law_gm_terms(B, alpha, f_lo, f_hi, per_decade=2):
-    """Gauss-Markov terms (sigmas, taus) whose summed spectrum fits ``power_law_psd`` on [f_lo, f_hi].
+    """GM terms (sigmas, taus) whose summed spectrum fits ``power_law_psd`` on [f_lo, f_hi].
 
     Non-negative least squares on the relative spectrum at log-spaced
     frequencies; correlation times ``1 / (2 pi f_i)`` at ``per_decade`` per decade.

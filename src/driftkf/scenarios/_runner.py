@@ -311,7 +311,7 @@ def _rw_q_from_calibration(z, T):
 
 
 def _fit_models(name, z_cal, T, components, axis, duration, fs):
-    """Drift StateSpace (at step T) of estimator ``name`` for one axis, and a one-line description."""
+    """Drift StateSpace (step T) of estimator ``name`` for one axis, and a one-line description."""
     if name == "constant":
         mean = float(z_cal.mean())
         return StateSpace(
@@ -354,7 +354,8 @@ def _fit_library_model(name, y_cal, fs, N, est):
         m.fit(y_cal, fs)
         return (
             m,
-            f"wavelet-AR {est['wavelet']} L{est['wavelet_level']} AR({est['wavelet_ar_order']}) causal",
+            f"wavelet-AR {est['wavelet']} L{est['wavelet_level']} "
+            f"AR({est['wavelet_ar_order']}) causal",
         )
     if name == "noise":
         return _fit_noise_model(y_cal, fs, N, est["noise_model"])
@@ -379,7 +380,7 @@ def _fit_noise_model(y_cal, fs, N, kind):
 
 
 def _state_space_at_end_of_calibration(ss, z_cal, white_var):
-    """The model's state after filtering the calibration block means (still: gyro = drift + white)."""
+    """The model's state after filtering the calibration block means (still: drift + white)."""
     # A model with its own white part says how noisy the block means are; else the gyro's ARW.
     r_meas = ss.R if ss.R > 0 else white_var
     x, P = _filter_last(z_cal, ss.F, ss.H.reshape(1, -1), ss.Q, np.array([[r_meas]]), ss.x0, ss.P0)
@@ -657,7 +658,7 @@ def _run_once(ctx, seed, names, sums, rows, notes):
 
 
 def _attitude_run(est, blocks, R0, reference, valid):
-    """``est.run(blocks, R0, reference=..., reference_valid=...)``, compiled: (R (m,3,3), x (m,n))."""
+    """``est.run(blocks, R0, reference=..., reference_valid=...)`` compiled: R (m,3,3), x (m,n)."""
     kf = est.kf
     n = kf.dim_x
     cols = np.zeros(n, bool)

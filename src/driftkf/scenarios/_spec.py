@@ -75,7 +75,7 @@ DRIFT_KINDS = (
     "replay",
 )
 
-#: Environment variable naming the real-data folder (default ``../shared/data`` beside the repository).
+#: Environment variable naming the real-data folder (default ``shared/data`` beside the repository).
 REAL_DATA_ENV = "DRIFTKF_REAL_DATA"
 
 
@@ -296,7 +296,7 @@ def _parse_drift(tab):
 
 
 def real_data_dir(source=None):
-    """``$DRIFTKF_REAL_DATA``, else ``shared/data`` beside the repository of scenario file ``source``."""
+    """``$DRIFTKF_REAL_DATA``, else ``shared/data`` beside the repository of the scenario file."""
     env = os.environ.get(REAL_DATA_ENV)
     if env:
         return env
@@ -336,7 +336,7 @@ def _parse_replay(tab, comp):
 
 
 def _record_block_means(path, axes, block):
-    """Block means (m, 3) in rad/s of a static ``.npz`` record's ``gyro`` about its mean, and the step."""
+    """Block means (m, 3) rad/s of a static ``.npz`` record's ``gyro`` about its mean; the step."""
     try:
         with np.load(path) as d:
             gyro = np.asarray(d["gyro"], dtype=np.float64)

@@ -35,7 +35,7 @@ LEVEL = 0.95
 
 
 def run_sums(err, heading, d_err, fc_err, mask, ends):
-    """Sums of squares and counts of one run (errors in deg and deg/h; ``mask``: steps in outages)."""
+    """Sums of squares and counts of one run (errors in deg, deg/h; ``mask``: steps in outages)."""
     d_in, d_out = d_err[mask], d_err[~mask]
     return {
         "att": float(np.sum(err**2)),
