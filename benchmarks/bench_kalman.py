@@ -65,7 +65,7 @@ def ar_state_space(coefs, sigma_a, dt):
 
 
 def roots_scaled_to(coefs, largest):
-    """AR coefficients whose characteristic roots are the given ones scaled to max |root| = largest."""
+    """AR coefficients whose characteristic roots are ``roots`` scaled to max |root| = largest."""
     roots = np.roots(np.concatenate([[1.0], -coefs]))
     roots *= largest / np.max(np.abs(roots))
     return -np.real(np.poly(roots))[1:]

@@ -1,4 +1,4 @@
-"""Fit auto-order ARIMA and wavelet-AR on 1,000,000 samples; time statsmodels' ARIMA MLE beside them.
+"""Fit auto-order ARIMA and wavelet-AR on 1,000,000 samples; time statsmodels' ARIMA MLE beside.
 
 Run from the repository root::
 

@@ -1,7 +1,8 @@
 """Thermal curves of a one-hour, 400 Hz, two-IMU log with a warm-up: driftkf against a
 tempcal_IMU.py-style pymavlink loop.
 
-    python benchmarks/make_big_log.py --temperature warmup --out benchmarks/_work/big_1h_400hz_warmup.bin
+    python benchmarks/make_big_log.py --temperature warmup \
+        --out benchmarks/_work/big_1h_400hz_warmup.bin
     python benchmarks/bench_thermal.py [LOG] [--slice N]
 
 driftkf: ``fit_thermal_log(LOG, method="tempcal", segments="all")`` (read the log,

@@ -2,8 +2,8 @@
 
 Computed once per log per session (``reference(path)`` is cached). DataFlash goes through
 ``mavutil.mavlink_connection(path, zero_time_base=True)`` and ``recv_match()`` over every
-message; tlogs through ``mavutil.mavlink_connection(path)`` and ``recv_msg()``, skipping (and counting)
-pymavlink's BAD_DATA (bad checksum or framing) messages.
+message; tlogs through ``mavutil.mavlink_connection(path)`` and ``recv_msg()``, skipping (and
+counting) pymavlink's BAD_DATA (bad checksum or framing) messages.
 """
 
 import functools

@@ -214,7 +214,7 @@ def test_summary_states_units_and_adequacy():
         assert text in s
 
 
-# ---- bad input ------------------------------------------------------------------------------------
+# ---- bad input --------------------------------------------------------------------------------
 
 
 def test_bad_input_raises_documented_errors():

@@ -27,7 +27,8 @@ from driftkf import (
 )
 
 # Hand values: N = 1e-3 rad/s/sqrt(Hz), K = 2e-5 rad/s^2/sqrt(Hz).
-#   ArduPilot, dt = 0.012 s: 1e-3 / sqrt(0.012) = 0.0091287092917528; 2e-5 / sqrt(0.012) = 1.8257418583505537e-4
+#   ArduPilot, dt = 0.012 s: 1e-3 / sqrt(0.012) = 0.0091287092917528;
+#                            2e-5 / sqrt(0.012) = 1.8257418583505537e-4
 #   PX4, dt = 0.010 s:       1e-3 / 0.1 = 0.01;                        2e-5 / 0.1 = 2e-4
 #   Kalibr discrete at 200 Hz: sigma_gd = 1e-3 * sqrt(200) = 0.01414213562373095,
 #                              sigma_bgd = 2e-5 / sqrt(200) = 1.414213562373095e-6

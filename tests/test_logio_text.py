@@ -1,4 +1,4 @@
-"""Text DataFlash logs (.log): read_log against pymavlink's DFReader_text and against the binary log.
+"""Text DataFlash logs (.log): read_log against pymavlink's DFReader_text and the binary log.
 
 The text logs are made from the real binary logs in ../shared/data/logs by pymavlink itself:
 every message ``DFReader_binary`` returns is written as ``NAME, v1, v2, ...`` (the line format

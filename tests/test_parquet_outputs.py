@@ -3,8 +3,8 @@
 
 Each Parquet table is checked against the CSV the same command writes (the
 CSV's numbers round-trip exactly: ``repr`` in export-channels, formerly 17 significant
-digits in corrected.csv, now the shortest round-trip decimals, so float64 values compare with assert_array_equal)
-and against the log itself, decoded by :func:`driftkf.read_log`.
+digits in corrected.csv, now the shortest round-trip decimals, so float64 values compare with
+assert_array_equal) and against the log itself, decoded by :func:`driftkf.read_log`.
 """
 
 import csv

@@ -138,8 +138,9 @@ COLOURED = [
             strict=True,
             reason=(
                 "best fitted model (GMWM wn+gm+rw) / rw inside outages 0.980 [0.854, 1.165]: not "
-                "significant at 20 runs; two long outages per run (20 and 10 min) make the in-outage "
-                "error vary a lot between runs, so even the exact oracle wins only 0.792 [0.648, 0.977]; "
+                "significant at 20 runs; two long outages per run (20 and 10 min) make the "
+                "in-outage error vary a lot between runs, so even the exact oracle wins only "
+                "0.792 [0.648, 0.977]; "
                 "ARIMA (2.49 [1.18, 3.69]) and wavelet-AR (1.65 [1.29, 2.14]) fitted on the 1-h "
                 "calibration are mean-reverting and lose to rw on the random-walk part of the drift"
             ),
@@ -151,10 +152,11 @@ COLOURED = [
         marks=pytest.mark.xfail(
             strict=True,
             reason=(
-                "best fitted model (GMWM wn+gm) / rw inside outages 0.923 [0.849, 1.018]: the exact "
-                "oracle itself wins only 0.861 [0.787, 0.946] in the 35-40 s outages of this 240-s "
-                "flight, and the Gauss-Markov fit from a 600-s calibration (20 correlation times) "
-                "keeps 1.067 [1.014, 1.130] x the oracle's error; ARIMA and wavelet-AR on 0.2-s block "
+                "best fitted model (GMWM wn+gm) / rw inside outages 0.923 [0.849, 1.018]: the "
+                "exact oracle itself wins only 0.861 [0.787, 0.946] in the 35-40 s outages of this "
+                "240-s flight, and the Gauss-Markov fit from a 600-s calibration (20 correlation "
+                "times) keeps 1.067 [1.014, 1.130] x the oracle's error; ARIMA and wavelet-AR on "
+                "0.2-s block "
                 "means dominated by white noise are no better than rw (1.10, 1.09)"
             ),
         ),

@@ -176,7 +176,7 @@ def test_explosive_part_gets_a_diffuse_start_not_an_error():
 
 # ---- the causal fit: AR per part on the end-of-window values the causal forecast reads ----------
 def end_of_window_loop(y, window, wavelet="db3", level=4, mode="symmetric"):
-    """Plain loop: decompose every window y[t-W+1 : t+1] with pywt and keep each part's last value."""
+    """Plain loop: decompose each window y[t-W+1 : t+1] with pywt, keep each part's last value."""
     out = []
     for t in range(window - 1, y.size):
         w = y[t - window + 1 : t + 1]
