@@ -897,7 +897,7 @@ def apply_units(definitions, decode):
     if got is not None and {"Id", "Mult"} <= set(got[0].dtype.names):
         for mid, mult in zip(_finite_ints(got[0]["Id"]), got[0]["Mult"].tolist(), strict=True):
             if mid is not None and 0 <= mid < 0x110000 and np.isfinite(mult):
-                mult_lookup[chr(mid)] = float("%.7g" % float(mult))
+                mult_lookup[chr(mid)] = float(f"{float(mult):.7g}")
     got = decode("FMTU")
     if got is None or "FmtType" not in got[0].dtype.names:
         return
@@ -926,7 +926,7 @@ def apply_units(definitions, decode):
             if unit and i < len(mids) and FORMAT_CHARS[ch][1] is None:
                 m = mult_lookup.get(mids[i])
                 if m is not None and m not in (0.0, 1.0):
-                    unit = prefix.get(m, "%.4g " % m) + unit
+                    unit = prefix.get(m, f"{m:.4g} ") + unit
             units[col] = unit
 
 

@@ -327,7 +327,6 @@ def _group_lines(ix, lines):
     with a printable ASCII character and have a short name are keyed by their name's bytes at
     once; the others (blank-led, no comma, long or non-ASCII names) one by one in Python."""
     arr, starts, ends = ix.arr, ix.starts, ix.ends
-    n = len(starts)
     has = ix.first < len(ix.commas)
     fc = np.where(
         has,
@@ -618,7 +617,7 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
         raise LogError(f"{path}: no message decoded from this text DataFlash log")
 
     by_type = {}
-    for name, lst in defs.items():
+    for lst in defs.values():
         for i, f in lst:
             by_type.setdefault(f.type, []).append((-1 if i < 0 else int(starts[i]), f))
     for lst in by_type.values():
