@@ -30,6 +30,7 @@ the parent decides.
 from __future__ import annotations
 
 import collections
+import contextlib
 import ctypes
 import multiprocessing
 import os
@@ -124,10 +125,9 @@ def _die_with_parent(lifeline, parent_pid):
         os._exit(_PARENT_GONE_EXIT)  # the parent died before prctl took effect
 
     def watch():
-        try:
+        # EOFError, OSError: the writing end closed
+        with contextlib.suppress(BaseException):
             lifeline.recv()  # the parent never writes: this returns when it is gone
-        except BaseException:  # EOFError, OSError: the writing end closed
-            pass
         os._exit(_PARENT_GONE_EXIT)
 
     threading.Thread(target=watch, name="driftkf-parent-watch", daemon=True).start()
@@ -233,10 +233,8 @@ def _stop(pool, *, graceful, grace):
     """End every worker: ask (graceful) or terminate, wait ``grace`` s, then kill."""
     for w in pool:
         if graceful:
-            try:
+            with contextlib.suppress(OSError):
                 w.conn.send(None)
-            except OSError:
-                pass
         else:
             w.proc.terminate()
     for w in pool:
@@ -384,10 +382,9 @@ def run_tasks(task, jobs, workers, *, resubmit=1, on_finish=None, grace=2.0):
             reap()
     except KeyboardInterrupt:
         for w in pool:
-            try:
+            # a message cut by the interrupt: that task is unfinished
+            with contextlib.suppress(Exception):
                 receive(w)  # results already sent are kept
-            except Exception:  # a message cut by the interrupt: that task is unfinished
-                pass
         running = [w.task for w in pool if w.task is not None]
         _stop(pool, graceful=False, grace=grace)
         raise Interrupted(outcomes, running) from None
