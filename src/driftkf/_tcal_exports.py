@@ -189,16 +189,13 @@ def ardupilot_tcal_offset(params, temperature, cal_temp, gyro_offset):
         np.asarray(temperature, dtype=np.float64).reshape(-1), params["tmin"], params["tmax"]
     )
     cal = float(np.clip(cal_temp, params["tmin"], params["tmax"]))
-    poly = (
-        lambda x: (
-            np.vander(
-                np.atleast_1d(x - TEMPCAL_REF_DEGC),
-                4,  # noqa: E731
-                increasing=True,
-            )[:, 1:]
+
+    def poly(x):
+        return (
+            np.vander(np.atleast_1d(x - TEMPCAL_REF_DEGC), 4, increasing=True)[:, 1:]
             @ params["gyr"]
         )
-    )
+
     if params["enable"] != 1:
         return np.broadcast_to(np.asarray(gyro_offset, dtype=np.float64), (T.size, 3)).copy()
     return np.asarray(gyro_offset, dtype=np.float64) + poly(T) - poly(cal)

@@ -76,7 +76,7 @@ _CORE = re.compile(r"^(XKF1|NKF1|EKF1)(?:\[(\d+)\])?\.GX$")
 
 def _bias_refs(refs):
     out = {}
-    for name, ch in refs.items():
+    for name in refs:
         m = _CORE.match(name)
         if m is None:
             continue
