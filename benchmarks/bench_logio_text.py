@@ -68,7 +68,7 @@ def main():
     driftkf.read_log(path)  # warm-up (imports, numba cache)
     best = float("inf")
     for _ in range(3):
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0 = time.perf_counter()
         log = driftkf.read_log(path)
         best = min(best, time.perf_counter() - t0)
     n_ours = sum(log.message_counts().values())

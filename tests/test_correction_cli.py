@@ -99,7 +99,7 @@ def test_demo_outputs_and_summary(demo_outputs):
     assert s["in_sample"]["between_imus"]
     for m in s["in_sample"]["between_imus"].values():
         assert m["corrected_rms"] < m["raw_rms"]
-    for name, a in s["in_sample"]["allan"].items():
+    for a in s["in_sample"]["allan"].values():
         assert len(a["tau_s"]) == len(a["raw"]) == len(a["corrected"]) > 3
 
 

@@ -198,7 +198,7 @@ def corrected_still(corrected, tmp_path_factory):
 
     base = tmp_path_factory.mktemp("still")
     out = {}
-    for name, (src, result, outdir, before) in corrected.items():
+    for name, (src, result, outdir, _) in corrected.items():
         if not result.still_segments:
             continue
         if result.mode != "still":
@@ -219,9 +219,10 @@ def test_still_segment_residual_mean_is_reduced_per_axis(corrected_still):
 
     checked = 0
     assert len(corrected_still) >= 5
-    for name, (src, result, outdir) in corrected_still.items():
+    for name, (src, _, outdir) in corrected_still.items():
         segs = detect_still_segments(read_log(src))
-        rows = list(csv.DictReader(open(outdir / "corrected.csv", newline="")))
+        with open(outdir / "corrected.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
         for imu in {r["imu"] for r in rows}:
             t = np.array([float(r["time_s"]) for r in rows if r["imu"] == imu])
             mask = np.zeros(t.shape, bool)
@@ -248,7 +249,7 @@ def test_still_segment_residual_mean_is_reduced_per_axis(corrected_still):
 def test_summary_reports_input_hash_mode_and_metrics(corrected):
     import json
 
-    for name, (src, result, outdir, before) in corrected.items():
+    for _, result, outdir, before in corrected.values():
         s = json.loads((outdir / "summary.json").read_text())
         assert s["sha256"] == before
         assert s["mode"] in ("still", "attitude")

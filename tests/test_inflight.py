@@ -479,7 +479,7 @@ def test_real_flight_logs_are_corrected_without_still_segment(real_data, tmp_pat
         assert code == 0, (name, err)
         s = json.loads((out / "summary.json").read_text())
         assert s["source"]["source"] == "inflight", name
-        for imu, f in s["source"]["inflight"].items():
+        for f in s["source"]["inflight"].values():
             for ax, p in f["params"].items():
                 assert p["white_sigma2"] >= f["white_floor"][ax]["sigma2"] * (1 - 1e-6)
                 assert p["gm_tau_s"] >= 1.0 - 1e-9 if "gm_tau_s" in p else True
@@ -499,7 +499,7 @@ def test_inspect_prints_disjoint_still_segments(real_data, run_cli):
     assert code == 0
     segs = json.loads(out)["still_segments"]
     assert segs
-    for (a0, b0), (a1, b1) in zip(segs, segs[1:], strict=False):  # consecutive pairs
+    for (_, b0), (a1, _) in zip(segs, segs[1:], strict=False):  # consecutive pairs
         assert b0 < a1
     code, out, _ = run_cli("inspect", str(real_data / "logs" / "bruno_20211202-132613.tlog"))
     line = next(x for x in out.splitlines() if x.startswith("still segments"))

@@ -272,7 +272,7 @@ def test_long_run_near_unit_roots_stays_symmetric_positive_definite():
     akf, idx = augment(host, drift, input_states=0, dt=0.01)
     rng = np.random.default_rng(12)
     x0, P0 = akf.x[:, 0], akf.P
-    for chunk in range(5):  # 5 x 20,000 steps of the full recursion, checked at every step
+    for _ in range(5):  # 5 x 20,000 steps of the full recursion, checked at every step
         Z = rng.normal(size=20000) * 1e-3
         res = batch_filter(Z, F=akf.F, H=akf.H, Q=akf.Q, R=akf.R, x0=x0, P0=P0, steady_state=False)
         assert np.all(np.isfinite(res.P)) and np.all(np.isfinite(res.x))

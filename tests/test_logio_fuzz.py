@@ -79,10 +79,7 @@ def _df_table(df, text=None):
     keys, ends = [], []
     nl = None if text is None else np.flatnonzero(np.frombuffer(text, np.uint8) == 10)
     for name in df.names:
-        if text is None:
-            parts = df.layouts(name)
-        else:
-            parts = [(None, df.offsets(name))]
+        parts = df.layouts(name) if text is None else [(None, df.offsets(name))]
         for f, o in parts:
             keys.append(o * 4096 + _nid(name))
             if text is None:

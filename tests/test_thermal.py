@@ -220,11 +220,10 @@ def test_coefficients_about_other_reference_is_the_same_curve():
 def test_cli_fit_and_export(tmp_path, warmup_logs):
     path, _ = warmup_logs[0]
     model = tmp_path / "thermal.json"
-    run = lambda *a: subprocess.run(
-        [sys.executable, "-m", "driftkf", *a],  # noqa: E731
-        capture_output=True,
-        text=True,
-    )
+
+    def run(*a):
+        return subprocess.run([sys.executable, "-m", "driftkf", *a], capture_output=True, text=True)
+
     r = run("fit", path, "--method", "thermal", "--thermal-samples", "all", "-o", str(model))
     assert r.returncode == 0, r.stderr
     loaded = load_thermal(str(model))

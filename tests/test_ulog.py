@@ -5,6 +5,7 @@ reports is recomputed here from ``pyulog.ULog`` directly, and the attitude from 
 rotations.
 """
 
+import contextlib
 import json
 import os
 
@@ -217,10 +218,8 @@ def test_not_a_ulog_and_damaged_ulogs_are_one_line_errors(ulog_dir, tmp_path, ru
         assert "Traceback" not in err + out
         if code == 2:
             assert len(err.strip().splitlines()) == 1, (fname, err)
-        try:
+        with contextlib.suppress(LogError):  # the documented exception; anything else fails
             driftkf.read_log(p)
-        except LogError:
-            pass  # the documented exception; anything else fails the test
     with pytest.raises(LogError, match="ULog"):
         p = tmp_path / "fake.ulg"
         p.write_bytes(b"ULog\x01\x12\x35" + b"\x01" + b"\x00" * 8 + b"\xff" * 40)

@@ -416,7 +416,7 @@ def test_correct_headline_metrics_are_a_validation(demo_corrected):
     first = v["origins_s"][0]
     assert first >= 60.0
     # gm was refitted on data before the first origin (the demo's first still segment)
-    for imu, fits in v["fits"].items():
+    for fits in v["fits"].values():
         seg = fits["gm"].split("still segment ")[1].split(" s")[0]
         assert float(seg.split("-")[1]) <= first
     # in-sample figures are labelled so

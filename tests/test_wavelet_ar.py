@@ -78,7 +78,7 @@ def test_ar_per_part_and_forecast_is_sum_of_part_forecasts():
     # each part's forecast is its own AR recursion (eq. 8)
     for k, part in enumerate(parts):
         hist = list(part[-3:] - m.means_[k])
-        for s in range(10):
+        for _ in range(10):
             hist.append(np.dot(m.ar_[k], hist[::-1][:3]))
         assert_allclose(per_part[k], np.array(hist[3:]) + m.means_[k], rtol=1e-10, atol=1e-18)
 
