@@ -261,7 +261,7 @@ def test_bad_input_raises_documented_errors():
 def test_levels_differences_round_trip_property(roots, signs, mean, d):
     # a stationary phi(B) from real roots outside the unit circle
     poly = np.array([1.0])
-    for z, s in zip(roots, signs, strict=True):
+    for z, s in zip(roots, signs, strict=False):  # six signs drawn, one per root used
         poly = np.convolve(poly, [1.0, -1.0 / (z if s else -z)])
     ar = -poly[1:]
     lev = levels_from_differences(ar, mean, d)
