@@ -41,7 +41,7 @@ from ._errors import InputError, OutputExistsError, UnsafeOutputError
 try:  # advisory locks tell a live temporary from a dead run's (POSIX)
     import fcntl
 except ImportError:  # pragma: no cover - Windows: an open file cannot be removed anyway
-    fcntl = None
+    fcntl = None  # type: ignore[assignment]
 
 __all__ = [
     "atomic_write_text",

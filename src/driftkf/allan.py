@@ -104,7 +104,7 @@ try:  # one fused pass per tau instead of three temporaries: ~3x faster on long 
             k += 1
         return (a0 + a1) + (a2 + a3)
 except ImportError:  # pragma: no cover
-    _sum_sq_second_diff = _sum_sq_second_diff_py
+    _sum_sq_second_diff = _sum_sq_second_diff_py  # type: ignore[assignment]
 
 
 def _cluster_sizes(taus, n, fs, *, min_pairs):
@@ -399,7 +399,7 @@ def _biweight_efficiency(c):
     return 0.5 * e_zchi**2 / e_chi2
 
 
-_TUNING_CACHE = {}
+_TUNING_CACHE: dict[float, float] = {}
 
 
 def biweight_tuning_constant(eff):
@@ -434,7 +434,7 @@ try:  # one pass instead of five temporaries: the robust WV of 1e6 samples in ~0
             acc += t * u * u
         return acc
 except ImportError:  # pragma: no cover
-    _biweight_mean = _biweight_mean_py
+    _biweight_mean = _biweight_mean_py  # type: ignore[assignment]
 
 
 def _robust_scale2(w, c, a):

@@ -456,7 +456,7 @@ class _Imu:
     gyro: np.ndarray
     grid: object
     still: np.ndarray
-    q0_index: np.ndarray = None
+    q0_index: np.ndarray | None = None
 
 
 def _after_data(times, t_start, seconds):

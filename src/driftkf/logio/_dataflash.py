@@ -30,6 +30,7 @@ import functools
 import mmap
 import os
 from dataclasses import dataclass, field
+from typing import Any
 
 import numba
 import numpy as np
@@ -56,7 +57,7 @@ FMT_TYPE = 0x80
 FMT_LENGTH = 89
 
 #: format char -> (numpy dtype of the stored value, multiplier pymavlink applies or None)
-FORMAT_CHARS = {
+FORMAT_CHARS: dict[str, tuple[Any, float | None]] = {
     "a": (("<i2", (32,)), None),
     "b": ("<i1", None),
     "B": ("<u1", None),

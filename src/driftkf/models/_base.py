@@ -33,7 +33,7 @@ __all__ = [
 MODEL_FORMAT = "driftkf-model"
 MODEL_FORMAT_VERSION = 1
 
-_REGISTRY = {}
+_REGISTRY: dict[str, type] = {}
 
 
 def register_model(cls):

@@ -128,7 +128,7 @@ def haar_wv_drift(omega, tau):
 
 _SERIES_ORDER = 24
 _SERIES_LIMIT = 0.5  # use the series where m * ell < this; the closed form elsewhere
-_MOMENT_POLYS = []
+_MOMENT_POLYS: list[np.ndarray] = []  # the one coefficient table, built on first use
 
 
 def _weight_moment_polys():
