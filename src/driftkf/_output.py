@@ -32,6 +32,8 @@ import re
 import shutil
 import stat
 import tempfile
+from collections.abc import Iterable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +44,9 @@ try:  # advisory locks tell a live temporary from a dead run's (POSIX)
     import fcntl
 except ImportError:  # pragma: no cover - Windows: an open file cannot be removed anyway
     fcntl = None  # type: ignore[assignment]
+
+#: A file-system path argument.
+StrPath = str | os.PathLike[str]
 
 __all__ = [
     "atomic_write_text",
@@ -102,7 +107,7 @@ def _check_parent(path):
         raise InputError(f"cannot write {path}: {parent} is a file, not a folder")
 
 
-def refuse_input_overlap(path, inputs=()):
+def refuse_input_overlap(path: StrPath, inputs: Iterable[StrPath] = ()) -> None:
     """Refuse an output ``path`` that is one of ``inputs`` or a folder holding one.
 
     Also refuses an output whose parent path is a file. Touches nothing.
@@ -194,7 +199,9 @@ def _manifest_problem(folder):
     return None
 
 
-def check_output(path, *, inputs=(), force=False, folder=False):
+def check_output(
+    path: StrPath, *, inputs: Iterable[StrPath] = (), force: bool = False, folder: bool = False
+) -> StrPath:
     """Check that writing the output ``path`` can destroy nothing; return ``path``.
 
     Makes every check of the module docstring without writing anything: run
@@ -277,7 +284,7 @@ def _abandoned(path):
     return True
 
 
-def remove_stale_temporaries(path):
+def remove_stale_temporaries(path: StrPath) -> list[str]:
     """Remove what a killed writer of ``path`` left beside it; return the names removed.
 
     Only ``.tmp-<name>-XXXXXXXX`` and ``.old-<name>-XXXXXXXX`` (the names
@@ -308,7 +315,9 @@ def remove_stale_temporaries(path):
 
 
 @contextlib.contextmanager
-def atomic_path(path, *, force=False, inputs=()):
+def atomic_path(
+    path: StrPath, *, force: bool = False, inputs: Iterable[StrPath] = ()
+) -> Iterator[str]:
     """Yield a temporary file name beside ``path``; rename it to ``path`` on success.
 
     The checks of :func:`check_output` come first. On an exception the
@@ -332,12 +341,16 @@ def atomic_path(path, *, force=False, inputs=()):
             os.unlink(tmp)
 
 
-def atomic_write_bytes(path, data, *, force=False, inputs=()):
+def atomic_write_bytes(
+    path: StrPath, data: bytes, *, force: bool = False, inputs: Iterable[StrPath] = ()
+) -> None:
     with atomic_path(path, force=force, inputs=inputs) as tmp, open(tmp, "wb") as fh:
         fh.write(data)
 
 
-def atomic_write_text(path, text, *, force=False, inputs=()):
+def atomic_write_text(
+    path: StrPath, text: str, *, force: bool = False, inputs: Iterable[StrPath] = ()
+) -> None:
     atomic_write_bytes(path, text.encode("utf-8"), force=force, inputs=inputs)
 
 
@@ -367,7 +380,9 @@ def _write_manifest(folder):
 
 
 @contextlib.contextmanager
-def atomic_dir(path, *, force=False, inputs=()):
+def atomic_dir(
+    path: StrPath, *, force: bool = False, inputs: Iterable[StrPath] = ()
+) -> Iterator[str]:
     """Yield a temporary directory beside ``path``; it becomes ``path`` on success.
 
     The checks of :func:`check_output` (``folder=True``) come first, and
@@ -402,7 +417,7 @@ def atomic_dir(path, *, force=False, inputs=()):
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def json_ready(obj):
+def json_ready(obj: Any) -> Any:
     """Copy of ``obj`` that strict JSON takes: numpy values become Python ones, and a
     non-finite float (a metric with no sample) becomes ``None`` (null)."""
     if isinstance(obj, dict):

@@ -21,9 +21,12 @@ other units is converted with ``units=``.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import scipy.integrate
 import scipy.optimize
 import scipy.stats
@@ -181,11 +184,11 @@ class AllanVariance:
     alpha: float
 
     @property
-    def adev(self):
+    def adev(self) -> np.ndarray:
         """Allan deviation in rad/s."""
         return np.sqrt(self.avar)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         return {
             "taus_s": self.taus.tolist(),
             "m": self.m.tolist(),
@@ -244,15 +247,15 @@ def _chi2_interval(var, edf, alpha):
 
 
 def allan_variance(
-    y,
-    fs,
+    y: npt.ArrayLike,
+    fs: float,
     *,
-    taus="octave",
-    units="rad/s",
-    convention="standard",
-    noise="auto",
-    alpha=0.3173105078629141,
-):
+    taus: str | npt.ArrayLike = "octave",
+    units: str = "rad/s",
+    convention: str = "standard",
+    noise: str = "auto",
+    alpha: float = 0.3173105078629141,
+) -> AllanVariance:
     r"""Maximal-overlap Allan variance of a rate series.
 
     With the integrated rate :math:`x_k = \sum_{i<k} y_i` (k = 0..N) and the
@@ -354,7 +357,7 @@ def allan_variance(
 # ------------------------------------------------------------------------------------------
 # Haar wavelet variance
 # ------------------------------------------------------------------------------------------
-def haar_modwt_coefficients(y, level):
+def haar_modwt_coefficients(y: np.ndarray, level: int) -> np.ndarray:
     r"""Haar MODWT wavelet coefficients at ``level`` j, boundary coefficients removed.
 
     The level-j Haar MODWT filter has width L = 2^j: the coefficient is half
@@ -402,7 +405,7 @@ def _biweight_efficiency(c):
 _TUNING_CACHE: dict[float, float] = {}
 
 
-def biweight_tuning_constant(eff):
+def biweight_tuning_constant(eff: float) -> float:
     """Tuning constant c of the biweight scale estimator with Gaussian efficiency ``eff``."""
     if not 0 < eff < 0.99:
         raise InputError(f"robust efficiency must be in (0, 0.99), got {eff!r}")
@@ -515,16 +518,16 @@ class WaveletVariance:
     alpha: float
 
     @property
-    def scales_samples(self):
+    def scales_samples(self) -> np.ndarray:
         """Filter widths 2^j in samples."""
         return 2.0**self.levels
 
     @property
-    def sd(self):
+    def sd(self) -> np.ndarray:
         """Standard error of each estimate, from the interval: (hi - lo) / (2 z_{1-alpha/2})."""
         return (self.ci_high - self.ci_low) / (2.0 * scipy.stats.norm.ppf(1 - self.alpha / 2))
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         return {
             "levels": self.levels.tolist(),
             "scales_s": self.scales.tolist(),
@@ -542,7 +545,16 @@ class WaveletVariance:
         }
 
 
-def wavelet_variance(y, fs, *, levels=None, units="rad/s", robust=False, eff=0.6, alpha=0.05):
+def wavelet_variance(
+    y: npt.ArrayLike,
+    fs: float,
+    *,
+    levels: int | None = None,
+    units: str = "rad/s",
+    robust: bool = False,
+    eff: float = 0.6,
+    alpha: float = 0.05,
+) -> WaveletVariance:
     r"""Haar MODWT wavelet variance (classical or robust).
 
     The classical estimator at level j is the mean square of the M_j =
@@ -729,11 +741,11 @@ class NoiseCoefficient:
     note: str = ""
 
     @property
-    def resolved(self):
+    def resolved(self) -> bool:
         """Whether the term was resolved (``value`` set), not only bounded."""
         return self.value is not None
 
-    def line(self, taus):
+    def line(self, taus: npt.ArrayLike) -> np.ndarray:
         """The term's Allan deviation sigma(tau) in rad/s, for plotting."""
         f = _TERMS[self.name][1]
         return np.array([self.value * f(t) for t in np.atleast_1d(taus)])
@@ -750,7 +762,7 @@ class NoiseCoefficients:
     def __getitem__(self, name):
         return self.terms[name]
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         return {
             "method": self.method,
             "level": self.level,
@@ -844,7 +856,9 @@ def _flat_region(sig_lo, sig_hi, i0, ok):
             return a, b
 
 
-def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0, level=0.95):
+def noise_coefficients(
+    av: AllanVariance, *, slope_tolerance: float = 0.15, min_edf: float = 5.0, level: float = 0.95
+) -> NoiseCoefficients:
     """IEEE Std 952 noise coefficients from an Allan variance, with 95% intervals.
 
     The Allan deviation of a sum of independent terms is dominated, in some
@@ -1061,7 +1075,14 @@ def draw_allan(ax, av, coefficients=None):
     legend_drawn(ax)
 
 
-def plot_allan(av, path, *, coefficients=None, force=False, title=None):
+def plot_allan(
+    av: AllanVariance,
+    path: str | os.PathLike[str],
+    *,
+    coefficients: NoiseCoefficients | None = None,
+    force: bool = False,
+    title: str | None = None,
+) -> None:
     """Log-log plot of the Allan deviation with its interval and fitted IEEE 952 lines.
 
     Drawn by :func:`draw_allan` on a figure of :mod:`driftkf._figures` (no

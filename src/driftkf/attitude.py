@@ -32,14 +32,22 @@ References
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 from filterpy.kalman import KalmanFilter
 from filterpy.kalman import update as kf_update
 
 from ._errors import InputError
-from .simulation import GRAVITY, integrate_rates
+from .simulation import integrate_rates
+
+if TYPE_CHECKING:
+    from .models import DriftModel
+    from .statespace import StateSpace
+
 
 __all__ = ["AttitudeEstimator", "AttitudeResult", "ImuBlocks", "imu_blocks", "rotation_error"]
 
@@ -63,7 +71,7 @@ def _log(R):
     return (th / (2.0 * math.sin(th))) * w
 
 
-def rotation_error(R_est, R_true):
+def rotation_error(R_est: np.ndarray, R_true: np.ndarray) -> np.ndarray:
     """Angle in rad between stacks of rotation matrices ``(m, 3, 3)``."""
     D = np.einsum("kji,kjl->kil", R_est, R_true)
     c = np.clip(0.5 * (np.einsum("kii->k", D) - 1.0), -1.0, 1.0)
@@ -102,7 +110,13 @@ class ImuBlocks:
     end_index: np.ndarray
 
 
-def imu_blocks(gyro, accel, fs, average, accel_ok=None):
+def imu_blocks(
+    gyro: npt.ArrayLike,
+    accel: npt.ArrayLike,
+    fs: float,
+    average: int,
+    accel_ok: npt.ArrayLike | None = None,
+) -> ImuBlocks:
     """Group gyro (rad/s) and accelerometer (m/s^2) samples into filter steps.
 
     Parameters
@@ -133,7 +147,7 @@ def imu_blocks(gyro, accel, fs, average, accel_ok=None):
     a = accel[: m * N].reshape(m, N, 3)
     accel_rel = np.einsum("knij,knj->ki", P, a) / N
     ok = np.ones(n, bool) if accel_ok is None else np.asarray(accel_ok, bool)
-    accel_ok_b = ok[: m * N].reshape(m, N).all(axis=1)
+    accel_ok_b = np.asarray(ok[: m * N].reshape(m, N).all(axis=1))
     return ImuBlocks(
         dt=N / fs,
         delta=delta,
@@ -200,7 +214,15 @@ class AttitudeEstimator:
         [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     )
 
-    def __init__(self, dt, *, gyro_noise_density, tilt_sigma, reference_sigma, angle_sigma0=0.05):
+    def __init__(
+        self,
+        dt: float,
+        *,
+        gyro_noise_density: float,
+        tilt_sigma: float,
+        reference_sigma: float,
+        angle_sigma0: float = 0.05,
+    ) -> None:
         self.dt = float(dt)
         nd = np.broadcast_to(np.asarray(gyro_noise_density, dtype=np.float64), (3,))
         rs = np.broadcast_to(np.asarray(reference_sigma, dtype=np.float64), (3,))
@@ -213,9 +235,14 @@ class AttitudeEstimator:
         kf.P = np.eye(3) * angle_sigma0**2
         self.kf = kf
         self.index = None
-        self.drift_axes = []
+        self.drift_axes: list[int] = []
 
-    def with_drift(self, drift, axes=(0, 1, 2), **augment_kw):
+    def with_drift(
+        self,
+        drift: Sequence[DriftModel | StateSpace],
+        axes: Sequence[int] = (0, 1, 2),
+        **augment_kw: Any,
+    ) -> AttitudeEstimator:
         """A copy with drift states for the gyro ``axes``, added by :func:`driftkf.augment`.
 
         ``drift`` holds one model per axis (a fitted DriftModel or a
@@ -240,7 +267,15 @@ class AttitudeEstimator:
         new.drift_axes = axes
         return new
 
-    def run(self, blocks, R0, *, reference=None, reference_valid=None, gravity=GRAVITY):
+    def run(
+        self,
+        blocks: ImuBlocks,
+        R0: npt.ArrayLike,
+        *,
+        reference: np.ndarray | None = None,
+        reference_valid: np.ndarray | None = None,
+        gravity: float = 9.80665,
+    ) -> AttitudeResult:
         """Filter a whole recording.
 
         Parameters
@@ -296,7 +331,8 @@ class AttitudeEstimator:
                 rows[:2] = True
                 z[:2] = f_n[:2] / gravity
             if reference is not None:
-                valid = reference_valid[k]
+                # a reference without reference_valid is refused here (TypeError), as before
+                valid = reference_valid[k]  # type: ignore[index]
                 if valid.any():
                     rows[2:] = valid
                     z[2:] = _log(reference[k] @ Rn.T)
@@ -318,7 +354,7 @@ class AttitudeEstimator:
             R=out_R, x=out_x, drift=out_x @ readouts.T, drift_std=out_std, psi_std=out_psi
         )
 
-    def drift_forecast(self, states, steps):
+    def drift_forecast(self, states: np.ndarray, steps: int) -> np.ndarray:
         """Drift per axis predicted ``steps`` filter steps after each row of ``states``.
 
         Uses the drift blocks of the augmented ``F`` (the host rows are not

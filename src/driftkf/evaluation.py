@@ -41,13 +41,20 @@ Protocols
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ._bootstrap import block_starts, default_block_length, indices_from_starts, percentile_interval
 from ._errors import InputError, ModelError
 from .series import Series, check_fs, check_series
+
+if TYPE_CHECKING:
+    from .models import DriftModel
+
 
 __all__ = ["evaluate", "Evaluation", "BASELINES", "EVAL_PROTOCOLS", "protocol_label"]
 
@@ -59,7 +66,7 @@ PROTOCOL_LABELS = {"causal": "causal", "whole-record": "whole-record (sees the t
 CI_LEVEL = 0.95
 
 
-def protocol_label(protocol):
+def protocol_label(protocol: str) -> str:
     """The protocol's name as printed: ``whole-record`` says that it sees the test data."""
     return PROTOCOL_LABELS.get(protocol, protocol)
 
@@ -109,7 +116,7 @@ class Evaluation:
     baselines: dict = field(default_factory=dict)
     bootstrap: dict = field(default_factory=dict)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no arrays but the per-step RMSE)."""
         return {
             "results": self.results,
@@ -126,7 +133,7 @@ class Evaluation:
             "units": "rad/s",
         }
 
-    def table(self):
+    def table(self) -> str:
         """The results as a text table: RMSE in rad/s and the ratio to the best baseline,
         each with its bootstrap interval."""
         pct = f"{100 * self.bootstrap.get('level', CI_LEVEL):g}%"
@@ -324,17 +331,17 @@ def _named(models):
 
 
 def evaluate(
-    y,
-    models,
-    horizon=10,
-    fs=None,
+    y: npt.ArrayLike | Series,
+    models: DriftModel | Sequence[DriftModel] | dict[str, DriftModel],
+    horizon: int = 10,
+    fs: float | None = None,
     *,
-    fit_fraction=0.5,
-    n_origins=200,
-    protocols=None,
-    n_boot=2000,
-    seed=0,
-):
+    fit_fraction: float = 0.5,
+    n_origins: int = 200,
+    protocols: Sequence[str] | None = None,
+    n_boot: int = 2000,
+    seed: int = 0,
+) -> Evaluation:
     """Rolling-origin k-step forecast evaluation of drift models against naive baselines.
 
     Parameters

@@ -45,10 +45,15 @@ import json
 import math
 import re
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from ._checks import nonnegative, positive
 from ._errors import InputError, ModelError
 from .models._guards import DROPPED_VARIANCE, is_drift_free
+
+if TYPE_CHECKING:
+    from .models import DriftModel
+
 
 __all__ = [
     "GyroNoiseDensities",
@@ -106,7 +111,7 @@ def _terms_of(model):
     return [model]
 
 
-def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
+def noise_densities(model: DriftModel, *, gm_split_s: float = 10.0) -> GyroNoiseDensities:
     """N and K of a fitted noise model (any noise term or :class:`NoiseSum`).
 
     Parameters
@@ -182,7 +187,8 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
             )
     if getattr(model, "_fits_bias", lambda: False)():
         notes.append(
-            f"constant bias {model.mean_:.6g} rad/s: estimated by the filter, not exported"
+            # a noise model with a bias term (kind checked above) has mean_
+            f"constant bias {model.mean_:.6g} rad/s: estimated by the filter, not exported"  # type: ignore[attr-defined]
         )
     return GyroNoiseDensities(math.sqrt(N2), math.sqrt(K2), getattr(model, "fs_in_", None), notes)
 
@@ -190,7 +196,7 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
 # ----------------------------------------------------------------------------------------------
 # the three conventions, both ways
 # ----------------------------------------------------------------------------------------------
-def to_kalibr(N, K, *, update_rate=None):
+def to_kalibr(N: float, K: float, *, update_rate: float | None = None) -> dict[str, Any]:
     """Kalibr gyroscope entries (continuous densities) and, given the IMU rate, discrete sigmas."""
     N, K = nonnegative("N", N), nonnegative("K", K)
     d = {"gyroscope_noise_density": N, "gyroscope_random_walk": K}
@@ -201,7 +207,7 @@ def to_kalibr(N, K, *, update_rate=None):
     return d
 
 
-def from_kalibr(d):
+def from_kalibr(d: dict[str, Any]) -> tuple[float, float]:
     """(N, K) from Kalibr's ``gyroscope_noise_density`` and ``gyroscope_random_walk``."""
     try:
         return (
@@ -212,13 +218,13 @@ def from_kalibr(d):
         raise InputError(f"Kalibr parameters lack {exc.args[0]}") from None
 
 
-def to_ardupilot(N, K, *, ekf_dt=ARDUPILOT_EKF3_DT):
+def to_ardupilot(N: float, K: float, *, ekf_dt: float = 0.012) -> dict[str, float]:
     """EK3_GYRO_P_NSE = N / sqrt(dt) (rad/s) and EK3_GBIAS_P_NSE = K / sqrt(dt) (rad/s^2)."""
     N, K, dt = nonnegative("N", N), nonnegative("K", K), positive("ekf_dt", ekf_dt)
     return {"EK3_GYRO_P_NSE": N / math.sqrt(dt), "EK3_GBIAS_P_NSE": K / math.sqrt(dt)}
 
 
-def from_ardupilot(d, *, ekf_dt=ARDUPILOT_EKF3_DT):
+def from_ardupilot(d: dict[str, Any], *, ekf_dt: float = 0.012) -> tuple[float, float]:
     """(N, K) from EK3_GYRO_P_NSE and EK3_GBIAS_P_NSE at EKF step ``ekf_dt``."""
     dt = positive("ekf_dt", ekf_dt)
     try:
@@ -230,13 +236,13 @@ def from_ardupilot(d, *, ekf_dt=ARDUPILOT_EKF3_DT):
         raise InputError(f"ArduPilot parameters lack {exc.args[0]}") from None
 
 
-def to_px4(N, K, *, ekf_dt=PX4_EKF2_DT):
+def to_px4(N: float, K: float, *, ekf_dt: float = 0.01) -> dict[str, float]:
     """EKF2_GYR_NOISE = N / sqrt(dt) (rad/s) and EKF2_GYR_B_NOISE = K / sqrt(dt) (rad/s^2)."""
     N, K, dt = nonnegative("N", N), nonnegative("K", K), positive("ekf_dt", ekf_dt)
     return {"EKF2_GYR_NOISE": N / math.sqrt(dt), "EKF2_GYR_B_NOISE": K / math.sqrt(dt)}
 
 
-def from_px4(d, *, ekf_dt=PX4_EKF2_DT):
+def from_px4(d: dict[str, Any], *, ekf_dt: float = 0.01) -> tuple[float, float]:
     """(N, K) from EKF2_GYR_NOISE and EKF2_GYR_B_NOISE at EKF step ``ekf_dt``."""
     dt = positive("ekf_dt", ekf_dt)
     try:
@@ -261,8 +267,14 @@ def _header(dens, comment):
 
 
 def export_model(
-    model, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAULT_GM_SPLIT_S, allow_zero=False
-):
+    model: DriftModel,
+    fmt: str,
+    *,
+    ekf_dt: float | None = None,
+    update_rate: float | None = None,
+    gm_split_s: float = 10.0,
+    allow_zero: bool = False,
+) -> str:
     """Text of a noise model in one of :data:`EXPORT_FORMATS`.
 
     Parameters
@@ -365,7 +377,7 @@ def _find(text, pattern, name):
     return float(m.group(1))
 
 
-def parse_export(text, fmt, *, ekf_dt=None):
+def parse_export(text: str, fmt: str, *, ekf_dt: float | None = None) -> tuple[float, float]:
     """(N, K) read back from the text of :func:`export_model` (or a hand-written file)."""
     if fmt == "kalibr":
         return from_kalibr(

@@ -41,11 +41,19 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from ._errors import InputError, ModelError
+
+if TYPE_CHECKING:
+    from .allan import WaveletVariance
+    from .models._modelset import ModelSet
+
 
 __all__ = [
     "pooled_wavelet_variance",
@@ -76,11 +84,13 @@ class PooledSegment:
     fs: float
 
     @property
-    def seconds(self):
+    def seconds(self) -> float:
         return self.values.size / self.fs
 
 
-def pooled_wavelet_variance(segments, fs, *, alpha=0.05):
+def pooled_wavelet_variance(
+    segments: Sequence[npt.ArrayLike], fs: float, *, alpha: float = 0.05
+) -> WaveletVariance:
     """Haar wavelet variance pooled over independent segments of one process.
 
     Parameters
@@ -228,7 +238,14 @@ def _fit_group(key, segs, average, report):
     return model, pooled
 
 
-def fit_pooled(paths, *, group="channel", average=1, channels=None, min_logs=1):
+def fit_pooled(
+    paths: Sequence[str | os.PathLike[str]],
+    *,
+    group: str = "channel",
+    average: int = 1,
+    channels: Sequence[str] | None = None,
+    min_logs: int = 1,
+) -> ModelSet:
     """Fit one white noise + Gauss-Markov model per channel group from many logs.
 
     Parameters

@@ -21,6 +21,7 @@ import html
 import json
 import os
 import tempfile
+from typing import Any
 
 from ._errors import InputError
 from ._output import atomic_write_text, check_output
@@ -47,7 +48,7 @@ border:1px solid #ddd}.lead{font-size:1.1em;background:#f6f8fa;padding:0.8em;bor
 .warn{color:#8a4b00}code{background:#f2f2f2;padding:0 3px}"""
 
 
-def is_correction_folder(path):
+def is_correction_folder(path: str | os.PathLike[str]) -> bool:
     """True when ``path`` is a folder holding a correction's ``summary.json``."""
     return os.path.isdir(path) and os.path.isfile(os.path.join(path, _SUMMARY))
 
@@ -350,7 +351,7 @@ def _read_summary(folder):
     return summary
 
 
-def build_report(folder):
+def build_report(folder: str | os.PathLike[str]) -> str:
     """The HTML page of a correction output folder (a string; images embedded).
 
     Parameters
@@ -385,7 +386,14 @@ def build_report(folder):
     )
 
 
-def write_report(source, output, *, force=False, keep=None, **correct_kwargs):
+def write_report(
+    source: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    *,
+    force: bool = False,
+    keep: str | os.PathLike[str] | None = None,
+    **correct_kwargs: Any,
+) -> dict[str, Any]:
     """Write the report of ``source`` (a log, or a correction output folder) to ``output``.
 
     Parameters

@@ -11,8 +11,10 @@ import csv
 import math
 import os
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ._checks import positive
 from ._errors import InputError
@@ -49,16 +51,16 @@ class Series:
     meta: dict = field(default_factory=dict)
 
     @property
-    def dt(self):
+    def dt(self) -> float:
         """Step between values in seconds."""
         return 1.0 / self.fs
 
     @property
-    def duration(self):
+    def duration(self) -> float:
         """Length of the series in seconds."""
         return self.values.size / self.fs
 
-    def block_averaged(self, n):
+    def block_averaged(self, n: int) -> Series:
         """Return the series of non-overlapping means of ``n`` samples (tail dropped)."""
         return Series(
             block_average(self.values, n),
@@ -69,7 +71,7 @@ class Series:
         )
 
 
-def block_average(y, n):
+def block_average(y: npt.ArrayLike, n: int) -> np.ndarray:
     """Means of consecutive non-overlapping blocks of ``n`` samples.
 
     The incomplete block at the end, if any, is dropped, so every value is a
@@ -93,7 +95,7 @@ def block_average(y, n):
     return y[:m].reshape((m // n, n) + y.shape[1:]).mean(axis=1)
 
 
-def check_series(y, *, name="series", min_length=2):
+def check_series(y: npt.ArrayLike, *, name: str = "series", min_length: int = 2) -> np.ndarray:
     """Return ``y`` as a finite, non-constant 1-D float64 array or raise InputError."""
     try:
         y = np.asarray(y, dtype=np.float64)
@@ -120,7 +122,7 @@ def check_series(y, *, name="series", min_length=2):
     return y
 
 
-def check_fs(fs, *, source=None):
+def check_fs(fs: Any, *, source: str | None = None) -> float:
     """Return the sample rate ``fs`` (Hz) as a positive finite float or raise InputError."""
     return positive("fs" if source is None else f"sample rate of {source}", fs, unit="Hz")
 
@@ -229,7 +231,15 @@ def _load_csv(path, column):
     return values, {}
 
 
-def load_series(path, *, column=None, key=None, fs=None, units=None, average=1):
+def load_series(
+    path: str | os.PathLike[str],
+    *,
+    column: str | int | None = None,
+    key: str | None = None,
+    fs: float | None = None,
+    units: str | None = None,
+    average: int = 1,
+) -> Series:
     """Load one angular-rate series from a file.
 
     Parameters

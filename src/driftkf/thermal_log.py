@@ -16,6 +16,7 @@ References
 from __future__ import annotations
 
 import os
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,9 @@ def _imu_index(log, imu):
     return k
 
 
-def imu_arrays(log, imu=0):
+def imu_arrays(
+    log: LogData | str | os.PathLike[str], imu: int | str = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(t, gyro, temperature)`` of one IMU: (n,) s, (n, 3) rad/s, (n,) degC on the gyro's times.
 
     Raises
@@ -96,7 +99,14 @@ def _segments(log, segments):
     return [(float(a), float(b)) for a, b in segments], "given segments"
 
 
-def fit_thermal_log(log, *, method="select", segments="still", imus=None, **params):
+def fit_thermal_log(
+    log: LogData | str | os.PathLike[str],
+    *,
+    method: str = "select",
+    segments: str | list[tuple[float, float]] = "still",
+    imus: list[int | str] | None = None,
+    **params: Any,
+) -> tuple[dict[int, ThermalDrift], dict[str, Any]]:
     """One thermal curve per IMU of a log.
 
     Parameters
@@ -161,7 +171,15 @@ def fit_thermal_log(log, *, method="select", segments="still", imus=None, **para
     return models, prov
 
 
-def thermal_drift_window(log, imu, window, *, method="select", still=True, **params):
+def thermal_drift_window(
+    log: LogData | str | os.PathLike[str],
+    imu: int | str,
+    window: tuple[float, float],
+    *,
+    method: str = "select",
+    still: bool = True,
+    **params: Any,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, ThermalDrift]:
     """Fit the thermal curve of one IMU on a time window; its drift at every sample.
 
     Parameters
@@ -197,7 +215,9 @@ def thermal_drift_window(log, imu, window, *, method="select", still=True, **par
     return t, drift, outside, model
 
 
-def fit_thermal_difference(log, imu_a=0, imu_b=1, **params):
+def fit_thermal_difference(
+    log: LogData | str | os.PathLike[str], imu_a: int | str = 0, imu_b: int | str = 1, **params: Any
+) -> ThermalDrift:
     """The difference of two IMUs' curves, from every sample (no still data needed).
 
     ``g_a - g_b = c_a(T_a) - c_b(T_b) + noise``: the true rotation cancels, so
