@@ -38,14 +38,23 @@ References
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import scipy.signal
 from scipy.spatial.transform import Rotation
 
 from ._errors import InputError
 from ._units import to_rad_s
+
+#: A seed or generator: what numpy.random.default_rng takes.
+Rng = np.random.Generator | int | None
+#: (body rates (n, 3) rad/s, attitudes, navigation-frame specific force (n, 3) m/s^2)
+Motion = tuple[np.ndarray, Rotation, np.ndarray]
+
 
 __all__ = [
     "GRAVITY",
@@ -113,7 +122,7 @@ def _unit_key(unit):
     return str(unit).strip().lower().replace(" ", "").replace("\u221a", "sqrt").replace("**", "^")
 
 
-def noise_density(value, unit):
+def noise_density(value: npt.ArrayLike, unit: str) -> np.ndarray:
     """Angle random walk / noise density in rad/s/sqrt(Hz) (numerically rad/sqrt(s)).
 
     Parameters
@@ -136,7 +145,7 @@ def noise_density(value, unit):
     return np.asarray(value, dtype=np.float64) * NOISE_DENSITY_UNITS[key]
 
 
-def bias_instability(value, unit):
+def bias_instability(value: npt.ArrayLike, unit: str) -> np.ndarray:
     """Bias instability (the flicker floor B, IEEE 952) in rad/s.
 
     ``unit`` is any angular-rate unit of :mod:`driftkf._units` (``deg/h`` is
@@ -145,7 +154,7 @@ def bias_instability(value, unit):
     return to_rad_s(value, unit)
 
 
-def rate_random_walk(value, unit):
+def rate_random_walk(value: npt.ArrayLike, unit: str) -> np.ndarray:
     """Rate random walk K in rad/s/sqrt(s).
 
     ``unit``: ``rad/s/sqrt(s)``, ``rad/s^2/sqrt(Hz)``, ``deg/s/sqrt(s)``,
@@ -176,7 +185,9 @@ def _check_n_fs(n, fs):
     return int(n), float(fs)
 
 
-def gauss_markov(n, fs, sigma, tau, rng=None, *, stationary_start=True):
+def gauss_markov(
+    n: int, fs: float, sigma: float, tau: float, rng: Rng = None, *, stationary_start: bool = True
+) -> np.ndarray:
     """First-order Gauss-Markov process (AR(1)) sampled at ``fs``.
 
     ``x[k+1] = phi x[k] + w[k]`` with ``phi = exp(-dt / tau)`` and
@@ -208,7 +219,9 @@ def gauss_markov(n, fs, sigma, tau, rng=None, *, stationary_start=True):
     return scipy.signal.lfilter([1.0], [1.0, -phi], w)
 
 
-def gm_sum(n, fs, sigmas, taus, rng=None):
+def gm_sum(
+    n: int, fs: float, sigmas: npt.ArrayLike, taus: npt.ArrayLike, rng: Rng = None
+) -> np.ndarray:
     """Sum of independent Gauss-Markov terms (one per ``sigmas[i], taus[i]``)."""
     sigmas, taus = np.atleast_1d(sigmas), np.atleast_1d(taus)
     if sigmas.shape != taus.shape:
@@ -220,7 +233,7 @@ def gm_sum(n, fs, sigmas, taus, rng=None):
     return out
 
 
-def random_walk(n, fs, K, rng=None, *, start=0.0):
+def random_walk(n: int, fs: float, K: float, rng: Rng = None, *, start: float = 0.0) -> np.ndarray:
     """Rate random walk: cumulative sum of increments of variance ``K^2 / fs``.
 
     ``K`` in rad/s/sqrt(s) (see :func:`rate_random_walk` for datasheet units).
@@ -232,7 +245,9 @@ def random_walk(n, fs, K, rng=None, *, start=0.0):
     return np.cumsum(inc)
 
 
-def flicker_terms(B, tau_min, tau_max, terms_per_decade=2):
+def flicker_terms(
+    B: float, tau_min: float, tau_max: float, terms_per_decade: int = 2
+) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Markov terms whose Allan deviation is flat at ``0.664 B`` over [tau_min, tau_max].
 
     Correlation times are spaced evenly in log over the range; all terms have
@@ -257,13 +272,22 @@ def flicker_terms(B, tau_min, tau_max, terms_per_decade=2):
     return np.full(k, math.sqrt(scale)), taus
 
 
-def flicker(n, fs, B, tau_min, tau_max, rng=None, *, terms_per_decade=2):
+def flicker(
+    n: int,
+    fs: float,
+    B: float,
+    tau_min: float,
+    tau_max: float,
+    rng: Rng = None,
+    *,
+    terms_per_decade: int = 2,
+) -> np.ndarray:
     """Flicker-like bias instability B (rad/s) between ``tau_min`` and ``tau_max`` seconds."""
     sigmas, taus = flicker_terms(B, tau_min, tau_max, terms_per_decade)
     return gm_sum(n, fs, sigmas, taus, rng)
 
 
-def power_law(n, fs, B, rng=None, *, alpha=1.0):
+def power_law(n: int, fs: float, B: float, rng: Rng = None, *, alpha: float = 1.0) -> np.ndarray:
     """Power-law noise of two-sided spectral density ``B^2 / (2 pi) f^-alpha`` (rad/s).
 
     A spectral generator: white Gaussian noise shaped in the frequency domain
@@ -303,12 +327,22 @@ def power_law(n, fs, B, rng=None, *, alpha=1.0):
     return np.fft.irfft(c, M)[:n]
 
 
-def power_law_psd(f, B, alpha=1.0):
+def power_law_psd(f: npt.ArrayLike, B: float, alpha: float = 1.0) -> np.ndarray:
     """One-sided spectral density ``B^2 / pi f^-alpha`` of :func:`power_law`, (rad/s)^2/Hz."""
     return float(B) ** 2 / math.pi * np.asarray(f, dtype=np.float64) ** (-float(alpha))
 
 
-def arima(n_steps, ar=(), d=0, ma=(), sigma=1.0, rng=None, *, intercept=0.0, burn=500):
+def arima(
+    n_steps: int,
+    ar: Sequence[float] = (),
+    d: int = 0,
+    ma: Sequence[float] = (),
+    sigma: float = 1.0,
+    rng: Rng = None,
+    *,
+    intercept: float = 0.0,
+    burn: int = 500,
+) -> np.ndarray:
     """ARIMA(p, d, q) series: ``phi(B) (1 - B)^d x_t = c + theta(B) a_t``, ``a_t ~ N(0, sigma^2)``.
 
     Parameters
@@ -343,25 +377,31 @@ def arima(n_steps, ar=(), d=0, ma=(), sigma=1.0, rng=None, *, intercept=0.0, bur
 # ---- deterministic drift parts -----------------------------------------------------------
 
 
-def rate_ramp(t, R):
+def rate_ramp(t: npt.ArrayLike, R: float) -> np.ndarray:
     """Rate ramp ``R t`` (R in rad/s^2)."""
     return float(R) * np.asarray(t, dtype=np.float64)
 
 
-def temperature_profile(t, *, start=20.0, end=40.0, tau=600.0):
+def temperature_profile(
+    t: npt.ArrayLike, *, start: float = 20.0, end: float = 40.0, tau: float = 600.0
+) -> np.ndarray:
     """Warm-up temperature in deg C: ``end + (start - end) exp(-t / tau)``."""
     t = np.asarray(t, dtype=np.float64)
     return end + (start - end) * np.exp(-t / float(tau))
 
 
-def temperature_bias(temperature, sensitivity, reference=None):
+def temperature_bias(
+    temperature: npt.ArrayLike, sensitivity: float, reference: float | None = None
+) -> np.ndarray:
     """Bias ``sensitivity * (T - reference)`` (sensitivity in rad/s/degC; reference: T at start)."""
     temperature = np.asarray(temperature, dtype=np.float64)
     ref = temperature[0] if reference is None else float(reference)
     return float(sensitivity) * (temperature - ref)
 
 
-def thermal_bias(temperature, coefficients, reference=None):
+def thermal_bias(
+    temperature: npt.ArrayLike, coefficients: Sequence[float], reference: float | None = None
+) -> np.ndarray:
     """Bias ``sum_i c_i (T - reference)^i``, i = 1..len(coefficients) (c_i in rad/s/degC^i).
 
     A thermal curve (polynomial in the temperature change), the usual form of
@@ -375,7 +415,7 @@ def thermal_bias(temperature, coefficients, reference=None):
     return out
 
 
-def bias_steps(t, times, sizes):
+def bias_steps(t: npt.ArrayLike, times: npt.ArrayLike, sizes: npt.ArrayLike) -> np.ndarray:
     """Bias that jumps by ``sizes[i]`` rad/s at ``times[i]`` seconds."""
     t = np.asarray(t, dtype=np.float64)
     out = np.zeros_like(t)
@@ -387,7 +427,7 @@ def bias_steps(t, times, sizes):
 # ---- Allan variance (for checks) -------------------------------------------------------------
 
 
-def gm_allan_variance(tau, sigma, tau_c):
+def gm_allan_variance(tau: npt.ArrayLike, sigma: float, tau_c: float) -> np.ndarray:
     """Allan variance of a Gauss-Markov process of std ``sigma`` and correlation time ``tau_c``.
 
     ``sigma^2 tau_c^2 / tau^2 * (2 tau / tau_c - 3 + 4 e^{-tau/tau_c} - e^{-2 tau/tau_c})`` [2]_.
@@ -456,7 +496,7 @@ def _compose(A, B):
     return Rotation.from_quat(_quat_mul(A.as_quat(), B.as_quat()))
 
 
-def integrate_rates(omega, fs, R0=None):
+def integrate_rates(omega: np.ndarray, fs: float, R0: Rotation | None = None) -> Rotation:
     """Attitudes from body rates: ``R[k+1] = R[k] Exp(omega[k] / fs)``.
 
     A parallel prefix product (Hillis-Steele scan, log2(n) vectorised passes)
@@ -491,7 +531,7 @@ def integrate_rates(omega, fs, R0=None):
     return Rotation.from_quat(q)
 
 
-def rates_from_attitude(R, fs):
+def rates_from_attitude(R: Rotation, fs: float) -> np.ndarray:
     """Body rates that carry ``R[k]`` into ``R[k+1]`` in one step (last one repeated)."""
     rel = _compose(R[:-1].inv(), R[1:]).as_rotvec() * fs
     return np.vstack([rel, rel[-1:]]) if len(rel) else np.zeros((1, 3))
@@ -506,20 +546,32 @@ def _body_specific_force(R, accel_nav=None):
     return R.inv().apply(f_n)
 
 
-def motion_still(n, fs, *, roll=0.0, pitch=0.0, yaw=0.0):
+def motion_still(
+    n: int, fs: float, *, roll: float = 0.0, pitch: float = 0.0, yaw: float = 0.0
+) -> Motion:
     """Still: zero rate, constant attitude (Euler ZYX angles in rad)."""
     R0 = Rotation.from_euler("ZYX", [yaw, pitch, roll])
     R = Rotation.from_quat(np.tile(R0.as_quat(), (int(n), 1)))
     return np.zeros((int(n), 3)), R, np.zeros((int(n), 3))
 
 
-def motion_constant_rate(n, fs, rate, *, R0=None):
+def motion_constant_rate(
+    n: int, fs: float, rate: npt.ArrayLike, *, R0: Rotation | None = None
+) -> Motion:
     """Constant body rate ``rate`` (3-vector, rad/s), e.g. a turntable."""
     omega = np.tile(np.asarray(rate, dtype=np.float64).reshape(1, 3), (int(n), 1))
     return omega, integrate_rates(omega, fs, R0), np.zeros((int(n), 3))
 
 
-def motion_sinusoid(n, fs, amplitude, frequency, phase=(0.0, 0.0, 0.0), *, R0=None):
+def motion_sinusoid(
+    n: int,
+    fs: float,
+    amplitude: npt.ArrayLike,
+    frequency: npt.ArrayLike,
+    phase: npt.ArrayLike = (0.0, 0.0, 0.0),
+    *,
+    R0: Rotation | None = None,
+) -> Motion:
     """Body rates ``amplitude_i sin(2 pi f_i t + phase_i)`` (rad/s, Hz, rad) per axis."""
     t = np.arange(int(n)) / fs
     a, f, p = (np.asarray(v, dtype=np.float64).reshape(1, 3) for v in (amplitude, frequency, phase))
@@ -551,19 +603,19 @@ def _smooth_steps(t, knots, values):
 
 
 def motion_flight(
-    n,
-    fs,
+    n: int,
+    fs: float,
     *,
-    start=0.0,
-    takeoff=10.0,
-    climb=8.0,
-    turns=4,
-    turn_duration=20.0,
-    bank=0.35,
-    hover=15.0,
-    yaw0=0.3,
-    pitch_cruise=0.08,
-):
+    start: float = 0.0,
+    takeoff: float = 10.0,
+    climb: float = 8.0,
+    turns: int = 4,
+    turn_duration: float = 20.0,
+    bank: float = 0.35,
+    hover: float = 15.0,
+    yaw0: float = 0.3,
+    pitch_cruise: float = 0.08,
+) -> tuple[np.ndarray, Rotation, np.ndarray, list[tuple[float, float, str]]]:
     """Flight-like profile: still, take-off and climb, banked turns, hover, landing, still.
 
     The attitude is built as smooth Euler angles (ZYX), the body rates are
@@ -699,11 +751,11 @@ class Simulation:
     _reference: Rotation | None = field(default=None, repr=False)
 
     @property
-    def n(self):
+    def n(self) -> int:
         return self.t.size
 
     @property
-    def reference(self):
+    def reference(self) -> Rotation:
         """Attitude reference ``Exp(nu) R_true`` at every sample (computed on first use)."""
         if self._reference is None:
             self._reference = _compose(
@@ -711,14 +763,14 @@ class Simulation:
             )
         return self._reference
 
-    def reference_at(self, index):
+    def reference_at(self, index: npt.ArrayLike) -> Rotation:
         """The reference at sample indices ``index`` only (what a filter step reads)."""
         index = np.asarray(index)
         return _compose(
             Rotation.from_rotvec(self.reference_noise[index]), self.attitude_true[index]
         )
 
-    def outage_mask(self, t=None, what=None):
+    def outage_mask(self, t: npt.ArrayLike | None = None, what: str | None = None) -> np.ndarray:
         """Boolean mask of ``t`` (default: sample times) inside any outage (of kind ``what``)."""
         t = self.t if t is None else np.asarray(t)
         m = np.zeros(t.shape, bool)
@@ -802,7 +854,7 @@ def _drift_component(comp, n, fs, t, rng, temperature):
     return out
 
 
-def replay_drift(series, step, n, fs, rng=None):
+def replay_drift(series: np.ndarray, step: float, n: int, fs: float, rng: Rng = None) -> np.ndarray:
     """A stretch of a real slow drift ``series`` (m, 3) at ``step`` s, at ``fs`` for ``n`` samples.
 
     The stretch starts at a random block (drawn from ``rng``, so every seed
@@ -824,7 +876,14 @@ def replay_drift(series, step, n, fs, rng=None):
     return np.stack([np.interp(t, centres, seg[:, i]) for i in range(3)], axis=1)
 
 
-def simulate_drift(components, n, fs, rng=None, *, temperature=None):
+def simulate_drift(
+    components: Sequence[dict[str, Any]],
+    n: int,
+    fs: float,
+    rng: Rng = None,
+    *,
+    temperature: np.ndarray | None = None,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Total drift (n, 3) and the parts, for a list of component dicts (SI units).
 
     Component dicts are those of the scenario schema after unit conversion
@@ -907,7 +966,7 @@ class Scene:
     components: list
 
 
-def simulate_scene(spec):
+def simulate_scene(spec: dict[str, Any]) -> Scene:
     """The seed-independent part of :func:`simulate` for scenario dict ``spec``.
 
     Pass it to ``simulate(spec, seed=s, scene=scene)`` to simulate many runs of
@@ -987,7 +1046,9 @@ def simulate_scene(spec):
     )
 
 
-def simulate(spec, *, seed=None, scene=None):
+def simulate(
+    spec: dict[str, Any], *, seed: int | None = None, scene: Scene | None = None
+) -> Simulation:
     """Simulate a scenario dict (SI units; see :func:`driftkf.scenarios.load_scenario`).
 
     The timeline is the calibration segment (still, at the motion's initial
