@@ -36,7 +36,9 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -110,13 +112,13 @@ class ScenarioReport:
     seeds: list = field(default_factory=list)
     per_run: dict = field(default_factory=dict, repr=False)
 
-    def result(self, estimator):
+    def result(self, estimator: str) -> dict[str, Any]:
         for r in self.results:
             if r["estimator"] == estimator:
                 return r
         raise KeyError(estimator)
 
-    def compare(self, a, b, metric="att_rmse_deg"):
+    def compare(self, a: str, b: str, metric: str = "att_rmse_deg") -> dict[str, Any]:
         """Paired ratio of pooled ``metric`` A/B over the runs with its 95 % bootstrap interval.
 
         Returns ``{metric, ratio, ci_low, ci_high, runs}``; "A beats B" when ``ci_high < 1``.
@@ -126,7 +128,7 @@ class ScenarioReport:
                 raise KeyError(f"{e} did not run in {self.name}")
         return paired_ratio(self.per_run[a], self.per_run[b], metric)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "description": self.description,
@@ -141,7 +143,7 @@ class ScenarioReport:
             "seconds": self.seconds,
         }
 
-    def table(self):
+    def table(self) -> str:
         cols = [
             ("estimator", "estimator", "{}"),
             ("att_rmse_deg", "att RMSE deg", "{:.4f}"),
@@ -184,7 +186,7 @@ class ScenarioReport:
         return "\n".join(lines)
 
 
-def format_ratio(c):
+def format_ratio(c: dict[str, Any] | None) -> str:
     """``0.953 [0.921, 0.987]`` for a :func:`paired_ratio` dict ("-" when absent)."""
     if not c or not math.isfinite(c.get("ratio", float("nan"))):
         return "-"
@@ -221,14 +223,21 @@ def _rw_ss(q, T, x0=0.0, p0=0.0, name="rw"):
     )
 
 
-def oracle_state_space(components, axis, T, *, duration=None, fs=None):
+def oracle_state_space(
+    components: Sequence[dict[str, Any]],
+    axis: int,
+    T: float,
+    *,
+    duration: float | None = None,
+    fs: float | None = None,
+) -> StateSpace | None:
     """State space at step ``T`` of the stochastic part of the true drift of ``axis``.
 
     Deterministic parts (ramp, temperature, thermal, steps, constant) are not
     in it: the oracle is given them exactly (they are removed from its gyro
     input). Power-law noise has no finite state space: Gauss-Markov terms
     fitted to its spectrum between ``1 / (2 duration)`` and ``min(fs/2, 4/T)``
-    stand in for it.
+    stand in for it. None when the drift has no stochastic part.
 
     Raises
     ------
@@ -459,7 +468,13 @@ class _Context:
         return self._twin
 
 
-def run_scenario(scenario, *, estimators=None, runs=None, seed=None):
+def run_scenario(
+    scenario: str | os.PathLike[str] | dict[str, Any],
+    *,
+    estimators: Sequence[str] | None = None,
+    runs: int | None = None,
+    seed: int | None = None,
+) -> ScenarioReport:
     """Simulate a scenario over its runs and compare drift estimators.
 
     Parameters
@@ -495,9 +510,10 @@ def run_scenario(scenario, *, estimators=None, runs=None, seed=None):
         raise InputError(f"runs must be >= 1 and seed >= 0, got runs={runs}, seed={seed0}")
     check_size(spec, spec.get("name", "scenario"), runs=runs)  # --runs too is bounded
     ctx = _Context(spec)
-    sums = {name: [] for name in names}
+    sums: dict[str, list[dict[str, Any]]] = {name: [] for name in names}
     rows = {name: {"estimator": name, "seconds": 0.0} for name in names}
-    notes, live = [], []
+    notes: list[str] = []
+    live: list[Any] = []
     seeds = list(range(seed0, seed0 + runs))
     for r, s in enumerate(seeds):
         live = _run_once(ctx, s, names, sums, rows, notes if r == 0 else [])

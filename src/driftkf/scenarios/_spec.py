@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+from typing import Any
 
 import numpy as np
 
@@ -295,7 +296,7 @@ def _parse_drift(tab):
     return comp
 
 
-def real_data_dir(source=None):
+def real_data_dir(source: str | None = None) -> str:
     """``$DRIFTKF_REAL_DATA``, else ``shared/data`` beside the repository of the scenario file."""
     env = os.environ.get(REAL_DATA_ENV)
     if env:
@@ -458,7 +459,9 @@ def check_size(spec, source="<scenario>", *, runs=None):
         )
 
 
-def parse_scenario(data, *, source="<scenario>", path=None):
+def parse_scenario(
+    data: dict[str, Any], *, source: str = "<scenario>", path: str | None = None
+) -> dict[str, Any]:
     """Check a scenario dict (as read from TOML) and convert it to SI units.
 
     Parameters
@@ -558,7 +561,7 @@ def parse_scenario(data, *, source="<scenario>", path=None):
     return spec
 
 
-def load_scenario(path):
+def load_scenario(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read and check a scenario ``.toml`` file (see :func:`parse_scenario`).
 
     Raises

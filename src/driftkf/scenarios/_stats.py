@@ -12,6 +12,8 @@ kept together (paired). "A beats B" means the upper bound of A/B is below 1.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +77,15 @@ def pooled(sums):
     return out
 
 
-def paired_ratio(sums_a, sums_b, metric="att_rmse_deg", *, n_boot=N_BOOT, level=LEVEL, seed=0):
+def paired_ratio(
+    sums_a: Sequence[dict[str, Any]],
+    sums_b: Sequence[dict[str, Any]],
+    metric: str = "att_rmse_deg",
+    *,
+    n_boot: int = N_BOOT,
+    level: float = LEVEL,
+    seed: int = 0,
+) -> dict[str, Any]:
     """Ratio of pooled RMS errors A/B over the same runs, with a paired run bootstrap interval.
 
     Parameters
