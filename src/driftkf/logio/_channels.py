@@ -9,10 +9,16 @@ unless :meth:`Channel.resampled` is called.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .._errors import InputError
+
+if TYPE_CHECKING:
+    from ..series import Series
+
 
 __all__ = ["Channel", "ImuChannels", "resample", "timing_flags", "quantisation_step", "GAP_FACTOR"]
 
@@ -20,7 +26,7 @@ __all__ = ["Channel", "ImuChannels", "resample", "timing_flags", "quantisation_s
 GAP_FACTOR = 2.5
 
 
-def timing_flags(times, *, gap_factor=GAP_FACTOR):
+def timing_flags(times: npt.ArrayLike, *, gap_factor: float = GAP_FACTOR) -> dict[str, Any]:
     """Nominal rate and timing defects of a timestamp array (seconds).
 
     Returns
@@ -132,19 +138,19 @@ class Channel:
     @classmethod
     def build(
         cls,
-        name,
-        times,
-        values,
-        units,
-        kind,
+        name: str,
+        times: npt.ArrayLike,
+        values: npt.ArrayLike,
+        units: str,
+        kind: str,
         *,
-        axis=None,
-        source=("", ""),
-        rows=None,
-        scale=1.0,
-        quantisation=None,
-        flags=None,
-    ):
+        axis: str | None = None,
+        source: tuple[Any, ...] = ("", ""),
+        rows: np.ndarray | None = None,
+        scale: float = 1.0,
+        quantisation: float | None = None,
+        flags: dict[str, Any] | None = None,
+    ) -> Channel:
         """Channel with its timing flags and dead flag computed from the samples.
 
         ``flags``: the result of ``timing_flags(times)`` when already known (axes of one
@@ -180,23 +186,23 @@ class Channel:
         return int(self.values.shape[0])
 
     @property
-    def count(self):
+    def count(self) -> int:
         return len(self)
 
     @property
-    def t0(self):
+    def t0(self) -> float:
         return float(self.times[0]) if len(self) else float("nan")
 
     @property
-    def t1(self):
+    def t1(self) -> float:
         return float(self.times[-1]) if len(self) else float("nan")
 
     @property
-    def duration(self):
+    def duration(self) -> float:
         return self.t1 - self.t0 if len(self) else 0.0
 
     @property
-    def flags(self):
+    def flags(self) -> dict[str, Any]:
         """The defects as a dict (for reports)."""
         return {
             "dead": self.dead,
@@ -205,7 +211,7 @@ class Channel:
             "backwards": self.backwards,
         }
 
-    def between(self, t0, t1):
+    def between(self, t0: float, t1: float) -> Channel:
         """The samples with ``t0 <= time <= t1`` (a new Channel, flags recomputed)."""
         keep = (self.times >= t0) & (self.times <= t1)
         return Channel.build(
@@ -221,14 +227,18 @@ class Channel:
             quantisation=self.quantisation,
         )
 
-    def resampled(self, fs, *, t0=None, t1=None):
+    def resampled(
+        self, fs: float, *, t0: float | None = None, t1: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Linear interpolation onto a uniform grid at ``fs`` Hz (explicit, never implicit).
 
         See :func:`resample`.
         """
         return resample(self, fs, t0=t0, t1=t1)
 
-    def to_series(self, fs, *, t0=None, t1=None, source=""):
+    def to_series(
+        self, fs: float, *, t0: float | None = None, t1: float | None = None, source: str = ""
+    ) -> Series:
         """A :class:`driftkf.Series` for the models: this rate channel resampled at ``fs``.
 
         The resampling is :func:`resample` (explicit: ``fs`` is required). Pick a still
@@ -254,7 +264,9 @@ class Channel:
         )
 
 
-def resample(channel, fs, *, t0=None, t1=None):
+def resample(
+    channel: Channel, fs: float, *, t0: float | None = None, t1: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Interpolate a channel linearly onto the grid ``t0 + k / fs`` within [t0, t1].
 
     Samples with duplicated or backward timestamps are dropped first (the first of equal
@@ -318,14 +330,14 @@ class ImuChannels:
     temperature: Channel | None = None
 
     @property
-    def channels(self):
+    def channels(self) -> list[Channel]:
         out = list(self.gyro) + list(self.accel)
         if self.temperature is not None:
             out.append(self.temperature)
         return out
 
     @property
-    def dead(self):
+    def dead(self) -> bool:
         """All three gyro axes dead."""
         return all(c.dead for c in self.gyro)
 

@@ -30,13 +30,18 @@ import functools
 import mmap
 import os
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
+import numpy.typing as npt
 
 from .._errors import LogError
 from .._output import atomic_path
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 
 __all__ = [
     "DataFlashLog",
@@ -668,7 +673,16 @@ class DataFlashLog:
     warnings : list of str
     """
 
-    def __init__(self, path, data, skipped, names, warnings, undecoded=None, mapped=True):
+    def __init__(
+        self,
+        path: StrPath,
+        data: np.ndarray,
+        skipped: int,
+        names: dict[str, Any],
+        warnings: list[str],
+        undecoded: dict[str, Any] | None = None,
+        mapped: bool = True,
+    ) -> None:
         """``names``: message name -> (DFFormat, offsets, layouts) and ``undecoded`` as
         :func:`group_layouts` gives them; ``mapped``: ``data`` maps the file ``path``."""
         self.path = os.fspath(path)
@@ -682,18 +696,18 @@ class DataFlashLog:
         self._offsets = {name: o for name, (_, o, _) in names.items() if len(o)}
         self._layouts = {name: parts for name, (_, _, parts) in names.items() if parts}
         self.counts = {name: int(len(o)) for name, o in self._offsets.items()}
-        self._cache = {}
+        self._cache: dict[str, np.ndarray] = {}
 
     @property
-    def names(self):
+    def names(self) -> list[str]:
         """Names of the message types that occur in the log, sorted."""
         return sorted(self._offsets)
 
-    def offsets(self, name):
+    def offsets(self, name: str) -> np.ndarray:
         """File byte offsets (of the 0xA3 header byte) of every ``name`` message, in file order."""
         return self._offsets.get(name, np.empty(0, np.int64))
 
-    def layouts(self, name):
+    def layouts(self, name: str) -> list[tuple[DFFormat, np.ndarray]]:
         """[(DFFormat, offsets)] of each layout ``name`` is stored under, in file order of
         their first message (one entry for a name with a single layout)."""
         parts = self._layouts.get(name)
@@ -702,7 +716,7 @@ class DataFlashLog:
         f = self.formats.get(name)
         return [] if f is None else [(f, self.offsets(name))]
 
-    def raw(self, name, limit=None):
+    def raw(self, name: str, limit: int | None = None) -> np.ndarray:
         """Messages ``name`` as stored (packed dtype, unscaled), or an empty array.
 
         ``limit`` keeps only the first ``limit`` messages (cheap peeks at large types). A
@@ -726,7 +740,7 @@ class DataFlashLog:
         rows = _gather(self._data, offs, 3, size)
         return rows.view(f.raw_dtype).reshape(len(offs))
 
-    def select(self, name, rows=None):
+    def select(self, name: str, rows: np.ndarray | None = None) -> np.ndarray:
         """Messages ``name`` (optionally only ``rows``) as stored: packed, unscaled.
 
         One pass over those messages' bytes; take columns with :meth:`scaled`. (A name with
@@ -746,7 +760,7 @@ class DataFlashLog:
         self._check_unchanged()
         return _gather(self._data, offs, 3, f.length - 3).view(f.raw_dtype).reshape(len(offs))
 
-    def scaled(self, name, block, col):
+    def scaled(self, name: str, block: np.ndarray, col: str) -> np.ndarray:
         """Column ``col`` of a :meth:`select` block with pymavlink's value (scaling applied)."""
         f = self.formats[name]
         if f.layouts:
@@ -759,7 +773,7 @@ class DataFlashLog:
             return raw.astype(np.float64) / (1.0 / mult)
         return raw.astype(np.float64) * mult
 
-    def column(self, name, col, rows=None):
+    def column(self, name: str, col: str, rows: np.ndarray | None = None) -> np.ndarray:
         """One column of messages ``name`` (optionally only ``rows``), with pymavlink's values.
 
         Reads just that column's bytes from the file: the cheap way to get a few columns of a
@@ -789,7 +803,7 @@ class DataFlashLog:
             return raw.astype(np.float64) / (1.0 / mult)
         return raw.astype(np.float64) * mult
 
-    def messages(self, name):
+    def messages(self, name: str) -> np.ndarray:
         """Messages ``name`` as a structured array with pymavlink's values.
 
         Scaled columns (format chars ``cCeEL``) are float64 divided exactly as pymavlink
@@ -817,7 +831,7 @@ class DataFlashLog:
         self._cache[name] = out
         return out
 
-    def message_counts(self):
+    def message_counts(self) -> dict[str, int]:
         return dict(self.counts)
 
     def _check_unchanged(self):
@@ -834,9 +848,9 @@ class DataFlashLog:
         if now < self.size:
             raise LogError(f"{self.path}: the file shrank since it was read; read it again")
 
-    def close(self):
+    def close(self) -> None:
         self._cache.clear()
-        self._data = None
+        self._data = None  # type: ignore[assignment]  # closed: nothing may read it again
 
 
 def text(values):
@@ -991,7 +1005,7 @@ def _parts(definitions, offsets, types):
     return parts
 
 
-def decode_dataflash(path):
+def decode_dataflash(path: StrPath) -> DataFlashLog:
     """Index a DataFlash log and prepare its per-type arrays.
 
     Parameters
@@ -1092,7 +1106,13 @@ def _column_layouts(log, name, col):
     ]
 
 
-def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
+def rewrite_dataflash(
+    src_path: StrPath,
+    dst_path: StrPath,
+    replacements: dict[tuple[str, str], npt.ArrayLike],
+    *,
+    force: bool = False,
+) -> StrPath:
     """Write a copy of a DataFlash log with some columns replaced in place.
 
     Every byte of the copy equals the source except the bytes of the replaced columns; the
@@ -1161,5 +1181,5 @@ def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
         for b in range(width):
             out[positions + b] = as_bytes[:, b]
     with atomic_path(dst_path, force=force) as tmp, open(tmp, "wb") as fh:
-        fh.write(memoryview(out))
+        fh.write(memoryview(out))  # type: ignore[arg-type]  # an ndarray is a buffer
     return dst_path

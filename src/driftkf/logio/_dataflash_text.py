@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import functools
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
@@ -45,6 +46,10 @@ import pyarrow.compute as pc
 import pyarrow.csv as pcsv
 
 from .._errors import LogError
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 from ._dataflash import (
     FORMAT_CHARS,
     DFFormat,
@@ -187,8 +192,16 @@ class DataFlashTextLog:
     is_text = True
 
     def __init__(
-        self, path, size, formats, arrays, offsets, skipped_lines, skipped_bytes, warnings
-    ):
+        self,
+        path: StrPath,
+        size: int,
+        formats: dict[str, DFFormat],
+        arrays: dict[str, np.ndarray],
+        offsets: dict[str, np.ndarray],
+        skipped_lines: int,
+        skipped_bytes: int,
+        warnings: list[str],
+    ) -> None:
         self.path = os.fspath(path)
         self.size = int(size)
         self.formats = formats
@@ -200,13 +213,13 @@ class DataFlashTextLog:
         self.warnings = list(warnings)
 
     @property
-    def names(self):
+    def names(self) -> list[str]:
         return sorted(self.counts)
 
-    def offsets(self, name):
+    def offsets(self, name: str) -> np.ndarray:
         return self._offsets.get(name, np.empty(0, np.int64))
 
-    def messages(self, name):
+    def messages(self, name: str) -> np.ndarray:
         """Messages ``name`` as a structured array (values as written; empty if unknown)."""
         a = self._arrays.get(name)
         if a is not None:
@@ -214,30 +227,30 @@ class DataFlashTextLog:
         f = self.formats.get(name)
         return np.empty(0, dtype=[] if f is None else f.value_dtype)
 
-    def raw(self, name, limit=None):
+    def raw(self, name: str, limit: int | None = None) -> np.ndarray:
         a = self.messages(name)
         return a if limit is None else a[:limit]
 
-    def select(self, name, rows=None):
+    def select(self, name: str, rows: np.ndarray | None = None) -> np.ndarray:
         if name not in self.formats:
             raise LogError(f"{self.path}: no message {name}")
         a = self.messages(name)
         return a if rows is None else a[rows]
 
-    def scaled(self, name, block, col):
+    def scaled(self, name: str, block: np.ndarray, col: str) -> np.ndarray:
         return block[col]  # text values are already scaled
 
-    def column(self, name, col, rows=None):
+    def column(self, name: str, col: str, rows: np.ndarray | None = None) -> np.ndarray:
         f = self.formats.get(name)
         if f is None or col not in f.columns:
             raise LogError(f"{self.path}: no column {name}.{col}")
         v = self.messages(name)[col]
         return v if rows is None else v[rows]
 
-    def message_counts(self):
+    def message_counts(self) -> dict[str, int]:
         return dict(self.counts)
 
-    def close(self):
+    def close(self) -> None:
         self._arrays = {}
 
 
@@ -511,7 +524,7 @@ def _definitions(groups, lines, delimiter, warnings):
     return defs, fmt_lines, bad_fmt
 
 
-def decode_dataflash_text(path):
+def decode_dataflash_text(path: StrPath) -> DataFlashTextLog:
     """Read a text DataFlash log into per-type structured arrays.
 
     Parameters

@@ -12,11 +12,16 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._errors import LogError
 from .._geometry import quat_to_euler
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 from ._channels import Channel, ImuChannels, timing_flags
 from ._dataflash import decode_dataflash, decode_dataflash_data, looks_like_dataflash, text
 from ._dataflash_text import (
@@ -81,18 +86,18 @@ class LogData:
 
     def __init__(
         self,
-        path,
-        fmt,
-        imus,
-        references,
-        params,
-        armed,
-        time_origin,
-        warnings,
-        skipped_bytes=0,
-        bad_packets=0,
-        source=None,
-    ):
+        path: str,
+        fmt: str,
+        imus: list[ImuChannels],
+        references: dict[str, Channel],
+        params: dict[str, float],
+        armed: list[tuple[float, float]],
+        time_origin: float,
+        warnings: list[str],
+        skipped_bytes: int = 0,
+        bad_packets: int = 0,
+        source: Any = None,
+    ) -> None:
         self.path = path
         self.format = fmt
         self.imus = imus
@@ -107,7 +112,7 @@ class LogData:
         self.channels = {c.name: c for imu in imus for c in imu.channels}
 
     @property
-    def duration(self):
+    def duration(self) -> float:
         ts = [
             c.times for c in list(self.channels.values()) + list(self.references.values()) if len(c)
         ]
@@ -116,7 +121,7 @@ class LogData:
         return float(max(t.max() for t in ts) - min(t.min() for t in ts))
 
     @property
-    def gyro_offsets(self):
+    def gyro_offsets(self) -> dict[int, tuple[float, ...]]:
         """The gyro calibration offsets in the parameters, rad/s: {instance: (x, y, z)}.
 
         ArduPilot subtracts these before logging, so a still period's mean is the residual.
@@ -125,10 +130,10 @@ class LogData:
         for inst, prefix in enumerate(("INS_GYROFFS_", "INS_GYR2OFFS_", "INS_GYR3OFFS_")):
             vals = [self.params.get(prefix + a) for a in "XYZ"]
             if all(v is not None for v in vals):
-                out[inst] = tuple(float(v) for v in vals)
+                out[inst] = tuple(float(v) for v in vals)  # type: ignore[arg-type]  # no None
         return out
 
-    def messages(self, name):
+    def messages(self, name: str) -> np.ndarray:
         """DataFlash: every ``name`` message as a structured array (pymavlink's values).
 
         Raises
@@ -140,36 +145,36 @@ class LogData:
             raise LogError("messages() is for DataFlash logs; use tlog_messages() for a tlog")
         return self._source.messages(name)
 
-    def offsets(self, name):
+    def offsets(self, name: str) -> np.ndarray:
         """DataFlash: file byte offset of every ``name`` message (aligned with messages())."""
         if self.format != "dataflash":
             raise LogError("offsets() is for DataFlash logs")
         return self._source.offsets(name)
 
     @property
-    def formats_info(self):
+    def formats_info(self) -> dict[str, Any]:
         """DataFlash: message name -> DFFormat (columns, format chars, units, instance field)."""
         if self.format != "dataflash":
             raise LogError("formats_info is for DataFlash logs")
         return self._source.formats
 
-    def message_counts(self):
+    def message_counts(self) -> dict[str, int]:
         """Message type -> number of messages in the log."""
         return dict(self._source.counts)
 
-    def ulog_messages(self, topic, multi_id=0):
+    def ulog_messages(self, topic: str, multi_id: int = 0) -> np.ndarray:
         """ULog: every message of ``topic`` instance ``multi_id`` as a structured array."""
         if self.format != "ulog":
             raise LogError("ulog_messages() is for ULog files")
         return self._source.messages(topic, multi_id)
 
-    def tlog_messages(self, name):
+    def tlog_messages(self, name: str) -> np.ndarray:
         """tlog: the kept fields of message type ``name`` (``_t`` = receive time, Unix s)."""
         if self.format != "tlog":
             raise LogError("tlog_messages() is for tlogs; use messages() for DataFlash")
         return self._source.arrays.get(name, np.empty(0, dtype=[("_t", float)]))
 
-    def gyro_channels(self):
+    def gyro_channels(self) -> list[Channel]:
         """Every gyro channel (list of Channel)."""
         return [c for imu in self.imus for c in imu.gyro]
 
@@ -180,7 +185,7 @@ class LogData:
         )
 
 
-def detect_format(path):
+def detect_format(path: StrPath) -> str:
     """'dataflash', 'dataflash-text', 'tlog' or 'ulog' from the file's first bytes (the
     extension is not trusted). A text DataFlash log is one whose first non-empty line starts
     with ``FMT,`` (after a UTF-8 byte order mark, if any); a ULog file starts with the ULog
@@ -213,7 +218,7 @@ def _format_of(head, path):
     raise LogError(f"{path}: neither a DataFlash log, a MAVLink tlog nor a PX4 ULog file")
 
 
-def read_log(path, *, progress=False):
+def read_log(path: StrPath, *, progress: bool = False) -> LogData:
     """Read the gyro channels, references, parameters and armed state of a MAVLink log.
 
     Parameters
@@ -261,7 +266,7 @@ def read_log(path, *, progress=False):
     return _read(path, fmt, decode)
 
 
-def read_log_bytes(data, name="<bytes>"):
+def read_log_bytes(data: bytes | np.ndarray, name: str = "<bytes>") -> LogData:
     """:func:`read_log` of a log's bytes already in memory (``name`` labels them in
     messages): the same LogData, without a file. Damaged-log tests read thousands of
     mutations this way. (A ULog is read through pyulog from a temporary file.)"""

@@ -20,11 +20,19 @@ holds 100 samples at 25 Hz; at the 1-2 Hz of telemetry logs the 5-sample minimum
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .._errors import InputError
 from ._channels import GAP_FACTOR, ImuChannels
 from ._timestamps import repair_timestamps
+
+if TYPE_CHECKING:
+    from ._channels import Channel
+    from ._reader import LogData
+
 
 __all__ = ["detect_still_segments", "STILL_DEFAULTS"]
 
@@ -144,18 +152,18 @@ def _pick_imu(log):
 
 
 def detect_still_segments(
-    source,
+    source: LogData | ImuChannels | Sequence[Channel],
     *,
-    accel=None,
-    armed=None,
-    use_armed=True,
-    window=STILL_DEFAULTS["window"],
-    gyro_std=STILL_DEFAULTS["gyro_std"],
-    gyro_mean=STILL_DEFAULTS["gyro_mean"],
-    accel_std=STILL_DEFAULTS["accel_std"],
-    min_duration=STILL_DEFAULTS["min_duration"],
-    min_window_samples=STILL_DEFAULTS["min_window_samples"],
-):
+    accel: Sequence[Channel] | None = None,
+    armed: Sequence[tuple[float, float]] | None = None,
+    use_armed: bool = True,
+    window: float = 4.0,
+    gyro_std: float = 0.005,
+    gyro_mean: float = 0.2,
+    accel_std: float = 0.05,
+    min_duration: float = 5.0,
+    min_window_samples: int = 5,
+) -> list[tuple[float, float]]:
     """Intervals during which the sensor was still.
 
     Parameters
@@ -204,7 +212,7 @@ def detect_still_segments(
         raise InputError("detect_still_segments: min_window_samples must be >= 2")
     if hasattr(source, "imus"):
         if armed is None:
-            armed = source.armed
+            armed = source.armed  # type: ignore[union-attr]  # a LogData (it has imus)
         source = _pick_imu(source)
     if isinstance(source, ImuChannels):
         gyro, accel = source.gyro, (source.accel if accel is None else accel)

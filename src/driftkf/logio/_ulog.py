@@ -15,12 +15,18 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pyulog import ULog
 
 from .._errors import LogError
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 
 __all__ = ["ULOG_MAGIC", "ULogFile", "decode_ulog", "looks_like_ulog", "rewrite_ulog"]
 
@@ -124,7 +130,7 @@ def _final_params(ulog):
     return params
 
 
-def decode_ulog(path, topics=TOPICS) -> ULogFile:
+def decode_ulog(path: StrPath, topics: Sequence[str] | None = TOPICS) -> ULogFile:
     """Decode the ``topics`` of a ULog file (all topics with ``topics=None``).
 
     Raises
@@ -159,7 +165,7 @@ def decode_ulog(path, topics=TOPICS) -> ULogFile:
     )
 
 
-def rewrite_ulog(src, dst, replacements: dict) -> dict:
+def rewrite_ulog(src: StrPath, dst: StrPath, replacements: dict) -> dict:
     """Write a copy of ULog ``src`` to ``dst`` with some fields' values replaced.
 
     Parameters

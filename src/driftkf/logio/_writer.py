@@ -19,10 +19,17 @@ References
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from .._errors import InputError
 from .._output import atomic_path
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 
 __all__ = ["write_dataflash", "DATAFLASH_HEAD"]
 
@@ -139,7 +146,14 @@ def _time_us(t):
     return np.round(np.asarray(t, dtype=np.float64) * 1e6).astype(np.uint64)
 
 
-def write_dataflash(path, imus, *, attitude=None, params=None, force=False):
+def write_dataflash(
+    path: StrPath,
+    imus: Sequence[dict[str, Any]],
+    *,
+    attitude: dict[str, Any] | None = None,
+    params: dict[str, float] | None = None,
+    force: bool = False,
+) -> int:
     """Write a DataFlash ``.bin`` log with IMU (and ATT, PARM) messages.
 
     Parameters
