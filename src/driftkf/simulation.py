@@ -437,7 +437,7 @@ def gm_allan_variance(tau: npt.ArrayLike, sigma: float, tau_c: float) -> np.ndar
     return sigma**2 / r**2 * (2.0 * r - 3.0 + 4.0 * np.exp(-r) - np.exp(-2.0 * r))
 
 
-def allan_variance(y, fs, m):
+def allan_variance(y: npt.ArrayLike, fs: float, m: npt.ArrayLike) -> np.ndarray:
     """Overlapping Allan variance of rate ``y`` at cluster sizes ``m`` (samples).
 
     A small reference implementation used by the simulation tests; the

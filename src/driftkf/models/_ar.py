@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from .._errors import ModelError
 from ._ar_ols import _check, ar_ols, ar_ols_sigma2_path
-from ._ar_result import information_criterion
+from ._ar_result import ARResult, information_criterion
 from ._burg import ar_burg, burg_path
 from ._yule_walker import ar_yule_walker, autocovariance, levinson_durbin
 
@@ -21,12 +22,19 @@ def _method(method):
     return AR_METHODS[method]
 
 
-def fit_ar(x, order, *, method="ols", demean=True):
+def fit_ar(x: npt.ArrayLike, order: int, *, method: str = "ols", demean: bool = True) -> ARResult:
     """Fit AR(``order``) with ``method`` (``"ols"``, ``"yule-walker"`` or ``"burg"``)."""
     return _method(method)(x, order, demean=demean)
 
 
-def select_ar_order(x, max_order, *, criterion="aic", method="ols", demean=True):
+def select_ar_order(
+    x: npt.ArrayLike,
+    max_order: int,
+    *,
+    criterion: str = "aic",
+    method: str = "ols",
+    demean: bool = True,
+) -> tuple[int, np.ndarray]:
     """Choose the AR order in 0..``max_order`` minimising AIC or BIC.
 
     The criteria of all orders come from one pass: one factorisation of the

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg
 
 from .._errors import ModelError
@@ -88,7 +89,7 @@ def _solve_gram(G, refine=None):
     return params, scipy.linalg.cho_solve(c, np.eye(XtX.shape[0]))
 
 
-def ar_ols(x, order, *, demean=True):
+def ar_ols(x: npt.ArrayLike, order: int, *, demean: bool = True) -> ARResult:
     """Fit AR(``order``) by ordinary least squares on the lag matrix.
 
     Equivalent to statsmodels' ``AutoReg(x - mean, lags=order, trend="n")``:

@@ -55,28 +55,28 @@ class ARResult:
     method: str
 
     @property
-    def order(self):
+    def order(self) -> int:
         return int(self.params.size)
 
     @property
-    def llf(self):
+    def llf(self) -> float:
         return float(gaussian_llf(self.sigma2, self.nobs))
 
     @property
-    def aic(self):
+    def aic(self) -> float:
         return float(information_criterion(self.sigma2, self.nobs, self.order + 1, "aic"))
 
     @property
-    def bic(self):
+    def bic(self) -> float:
         return float(information_criterion(self.sigma2, self.nobs, self.order + 1, "bic"))
 
     @property
-    def roots(self):
+    def roots(self) -> np.ndarray:
         """Roots of ``1 - phi_1 z - ... - phi_p z^p``; stationary when all lie outside |z| = 1."""
         if self.order == 0:
             return np.empty(0, dtype=complex)
         return np.roots(np.r_[-self.params[::-1], 1.0])
 
     @property
-    def is_stationary(self):
+    def is_stationary(self) -> bool:
         return bool(np.all(np.abs(self.roots) > 1.0))

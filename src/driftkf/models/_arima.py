@@ -12,8 +12,10 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 import scipy.signal
 from numpy.lib.stride_tricks import sliding_window_view
 
@@ -23,6 +25,10 @@ from ._ar import AR_METHODS, fit_ar, select_ar_order
 from ._arma_ss import arima_state, arima_state_space, arma_residuals
 from ._base import DriftModel, register_model
 from ._unitroot import adf_test, kpss_test, ljung_box
+
+if TYPE_CHECKING:
+    from ..statespace import StateSpace
+
 
 __all__ = [
     "ARIMADrift",
@@ -55,17 +61,24 @@ class LevelsAR:
     ma: np.ndarray
 
     @property
-    def roots(self):
+    def roots(self) -> np.ndarray:
         """Roots of ``1 - sum coefs_i z^i``; a unit root per order of differencing."""
         return np.roots(np.r_[-self.coefs[::-1], 1.0])
 
-    def unit_root(self):
+    def unit_root(self) -> complex:
         """The root nearest to z = 1 (the paper's unit root when d = 1)."""
         roots = self.roots
         return complex(roots[np.argmin(np.abs(roots - 1.0))])
 
 
-def levels_from_differences(ar, mean, d=1, *, defects=None, ma=()):
+def levels_from_differences(
+    ar: npt.ArrayLike,
+    mean: float,
+    d: int = 1,
+    *,
+    defects: npt.ArrayLike | None = None,
+    ma: npt.ArrayLike = (),
+) -> LevelsAR:
     """AR(p + d) on the levels from AR(p) on the d-th differences with mean ``mean``.
 
     ``phi(B) ((1-B)^d y_t - mu) = e_t``  becomes  ``A(B) y_t = mu phi(1) + e_t``
@@ -97,7 +110,9 @@ def levels_from_differences(ar, mean, d=1, *, defects=None, ma=()):
     return LevelsAR(-poly[1:], intercept, np.asarray(ma, dtype=np.float64).reshape(-1))
 
 
-def differences_from_levels(coefs, intercept, d=1, *, tol=1e-3):
+def differences_from_levels(
+    coefs: npt.ArrayLike, intercept: float, d: int = 1, *, tol: float = 1e-3
+) -> tuple[np.ndarray, float, np.ndarray]:
     """AR(p) on the d-th differences and their mean from AR(p + d) on the levels.
 
     Synthetic division of ``A(B) = 1 - sum coefs_i B^i`` by ``(1 - B)``, d
@@ -156,7 +171,9 @@ def _adf_lags(n, max_lag):
     return int(max(1, min(max_lag, 12 * (n / 100.0) ** 0.25, n // 4)))
 
 
-def select_differencing(y, *, max_d=2, alpha=0.05, max_lag=20):
+def select_differencing(
+    y: npt.ArrayLike, *, max_d: int = 2, alpha: float = 0.05, max_lag: int = 20
+) -> tuple[int, list[dict[str, Any]]]:
     """Order of differencing by the ADF and KPSS tests.
 
     The d-th differences are accepted as stationary when ADF rejects a unit
@@ -266,8 +283,15 @@ class ARIMADrift(DriftModel):
     min_samples = 8
 
     def __init__(
-        self, order="auto", max_ar=20, criterion="aic", method="ols", max_d=2, alpha=0.05, average=1
-    ):
+        self,
+        order: str | tuple[int, int, int] = "auto",
+        max_ar: int = 20,
+        criterion: str = "aic",
+        method: str = "ols",
+        max_d: int = 2,
+        alpha: float = 0.05,
+        average: int = 1,
+    ) -> None:
         self.order = order
         self.max_ar = max_ar
         self.criterion = criterion
@@ -423,7 +447,9 @@ class ARIMADrift(DriftModel):
             raise ModelError(f"steps must be a positive integer, got {steps!r}")
         return int(steps)
 
-    def forecast(self, steps, history=None, *, return_std=False):
+    def forecast(  # type: ignore[override]  # return_std adds the (mean, std) pair
+        self, steps: int, history: npt.ArrayLike | None = None, *, return_std: bool = False
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Forecast 1..``steps`` model steps ahead (rad/s).
 
         Parameters
@@ -459,7 +485,7 @@ class ARIMADrift(DriftModel):
             return mean
         return mean, self.forecast_std(steps)
 
-    def psi_weights(self, steps):
+    def psi_weights(self, steps: int) -> np.ndarray:
         """psi_0..psi_{steps-1} of ``y_t = sum_j psi_j e_{t-j}``: the expansion of
         ``theta(B) / (phi(B) (1 - B)^d)`` (psi_0 = 1)."""
         self._check_fitted()
@@ -471,13 +497,13 @@ class ARIMADrift(DriftModel):
         impulse[0] = 1.0
         return scipy.signal.lfilter(np.r_[1.0, self.ma_], den, impulse)
 
-    def forecast_std(self, steps):
+    def forecast_std(self, steps: int) -> np.ndarray:
         """Standard deviation (rad/s) of the 1..``steps``-step forecast errors (see
         :meth:`forecast`)."""
         psi = self.psi_weights(steps)
         return np.sqrt(self.sigma2_ * np.cumsum(psi * psi))
 
-    def forecast_origins(self, y, origins, steps):
+    def forecast_origins(self, y: npt.ArrayLike, origins: npt.ArrayLike, steps: int) -> np.ndarray:
         """Forecasts from many origins of one series, each using ``y[:origin + 1]`` only.
 
         Parameters
@@ -516,7 +542,7 @@ class ARIMADrift(DriftModel):
         return self._forecast_tails(y_tails, e_tails, steps)
 
     # ---- forms -------------------------------------------------------------------------------
-    def levels_ar(self):
+    def levels_ar(self) -> LevelsAR:
         """The equivalent AR(p + d) on the original series with its intercept (the paper's eq. 4).
 
         Returns
@@ -527,7 +553,7 @@ class ARIMADrift(DriftModel):
         self._check_fitted()
         return levels_from_differences(self.ar_, self.mean_, self.order_[1], ma=self.ma_)
 
-    def state_space(self):
+    def state_space(self) -> StateSpace:
         """ARIMA in Harvey form with the differencing's unit roots kept as integrator states.
 
         ``x0`` is the state at the last fit sample, so ``state_space().forecast(k)``
@@ -550,7 +576,7 @@ class ARIMADrift(DriftModel):
             variance_scale=self.variance_scale_,
         )
 
-    def summary(self):
+    def summary(self) -> str:
         lines = [super().summary()]
         p, d, q = self.order_
         how = (

@@ -18,6 +18,7 @@ block's initial covariance solves the discrete Lyapunov equation
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg
 import scipy.signal
 
@@ -44,7 +45,7 @@ def _as_poly(coefs):
     return np.asarray(coefs, dtype=np.float64).reshape(-1)
 
 
-def arma_harvey(ar, ma):
+def arma_harvey(ar: npt.ArrayLike, ma: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Harvey-form ``T`` (r x r) and ``R`` (r,) of an ARMA(p, q), r = max(p, q + 1).
 
     ``s_{t+1} = T s_t + R e_{t+1}``, ``w_t = s_t[0]``; ``T`` has the AR
@@ -120,18 +121,18 @@ def arima_state(y_tail, ar, ma, d, mean, e_tail=None):
 
 
 def arima_state_space(
-    ar,
-    ma,
-    d,
-    mean,
-    sigma2,
-    dt,
+    ar: npt.ArrayLike,
+    ma: npt.ArrayLike,
+    d: int,
+    mean: float,
+    sigma2: float,
+    dt: float,
     *,
-    x0=None,
-    variance_scale=1.0,
-    include_mean=None,
-    nonstationary="raise",
-):
+    x0: npt.ArrayLike | None = None,
+    variance_scale: float = 1.0,
+    include_mean: bool | None = None,
+    nonstationary: str = "raise",
+) -> StateSpace:
     """StateSpace of ARIMA(p, d, q) with mean ``mean`` of the d-th differences.
 
     Parameters

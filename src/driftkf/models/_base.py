@@ -13,13 +13,21 @@ import inspect
 import json
 import math
 import os
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .._checks import positive
 from .._errors import InputError, ModelError, NotFittedError
 from .._units import to_rad_s
 from ..series import Series, block_average, check_fs, check_series
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
+
+    from ..statespace import StateSpace
+
 
 __all__ = [
     "DriftModel",
@@ -33,10 +41,10 @@ __all__ = [
 MODEL_FORMAT = "driftkf-model"
 MODEL_FORMAT_VERSION = 1
 
-_REGISTRY: dict[str, type] = {}
+_REGISTRY: dict[str, type[DriftModel]] = {}
 
 
-def register_model(cls):
+def register_model(cls: type[DriftModel]) -> type[DriftModel]:
     """Class decorator: make ``cls`` loadable from JSON under ``cls.kind``."""
     if cls.kind in _REGISTRY and _REGISTRY[cls.kind] is not cls:
         raise RuntimeError(f"model kind {cls.kind!r} registered twice")
@@ -88,7 +96,7 @@ class DriftModel:
             if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
         ]
 
-    def get_params(self, deep=True):
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
         """Hyper-parameters as a dict (the ``__init__`` arguments), as scikit-learn's.
 
         ``deep`` is accepted for scikit-learn compatibility (driftkf models hold
@@ -96,7 +104,7 @@ class DriftModel:
         """
         return {name: getattr(self, name) for name in self._param_names()}
 
-    def set_params(self, **params):
+    def set_params(self, **params: Any) -> Self:
         """Set hyper-parameters by name (scikit-learn semantics); returns ``self``.
 
         An unknown name is an :class:`InputError` naming the valid ones. As in
@@ -118,7 +126,9 @@ class DriftModel:
         return f"{type(self).__name__}({args})"
 
     # ---- fitting ------------------------------------------------------------------------
-    def fit(self, y, fs=None, *, units="rad/s"):
+    def fit(
+        self, y: npt.ArrayLike | Series, fs: float | None = None, *, units: str = "rad/s"
+    ) -> Self:
         """Fit the model to a stationary-recording series.
 
         Parameters
@@ -139,7 +149,7 @@ class DriftModel:
         if isinstance(y, Series):
             if fs is not None and not math.isclose(float(fs), y.fs, rel_tol=1e-12):
                 raise InputError(f"fs={fs} disagrees with the Series' own rate {y.fs} Hz")
-            y, fs = y.values, y.fs
+            y, fs = y.values, y.fs  # type: ignore[attr-defined]  # y is the Series here
         if fs is None:
             raise InputError("fit needs the sample rate: fit(y, fs=HZ) (or a driftkf.Series)")
         fs = check_fs(fs)
@@ -168,7 +178,7 @@ class DriftModel:
             raise NotFittedError(f"{type(self).__name__} is not fitted; call fit() first")
 
     # ---- use ----------------------------------------------------------------------------
-    def forecast(self, steps, history=None):
+    def forecast(self, steps: int, history: npt.ArrayLike | None = None) -> np.ndarray:
         """Forecast the drift 1..``steps`` model steps ahead.
 
         Parameters
@@ -185,11 +195,11 @@ class DriftModel:
         """
         raise NotImplementedError
 
-    def state_space(self):
+    def state_space(self) -> StateSpace:
         """The fitted model as a :class:`driftkf.StateSpace` at step ``dt_``."""
         raise NotImplementedError
 
-    def summary(self):
+    def summary(self) -> str:
         """Readable multi-line description of the fitted model."""
         self._check_fitted()
         lines = [
@@ -214,7 +224,7 @@ class DriftModel:
         subclasses check what their state must satisfy (lengths, counts).
         """
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Versioned JSON-ready description: hyper-parameters and learned values."""
         d = {
             "format": MODEL_FORMAT,
@@ -228,7 +238,7 @@ class DriftModel:
             d["fitted"] = _jsonable(fitted)
         return d
 
-    def save(self, path, *, force=False):
+    def save(self, path: str | os.PathLike[str], *, force: bool = False) -> None:
         """Write :meth:`to_dict` as JSON to ``path`` (atomically; refuses to overwrite)."""
         from .._output import atomic_write_text
 
@@ -239,7 +249,7 @@ class DriftModel:
         return cls(**params)
 
 
-def model_from_dict(d):
+def model_from_dict(d: dict[str, Any]) -> DriftModel:
     """Rebuild a model (fitted or not) from :meth:`DriftModel.to_dict` output.
 
     This is the one place a model file is validated against its schema:
@@ -290,7 +300,7 @@ def model_from_dict(d):
     return model
 
 
-def load_model(path):
+def load_model(path: str | os.PathLike[str]) -> DriftModel:
     """Load a model saved with :meth:`DriftModel.save` (JSON, never pickle)."""
     return model_from_dict(read_json(path))
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg
 
 from ._ar_ols import _check
@@ -47,7 +48,7 @@ def reflection_to_ar(reflection):
     return phi
 
 
-def ar_burg(x, order, *, demean=True):
+def ar_burg(x: npt.ArrayLike, order: int, *, demean: bool = True) -> ARResult:
     """Fit AR(``order``) by Burg's method.
 
     Matches statsmodels' ``burg(x, order)`` (coefficients and ``sigma2``).

@@ -58,9 +58,12 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import scipy.optimize
 import scipy.special
 
@@ -294,25 +297,25 @@ class GMWMResult:
     white_floor: float = 0.0
 
     @property
-    def drift_free(self):
+    def drift_free(self) -> bool:
         """No component is drift by the one rule (:func:`driftkf.models._guards.is_drift_free`)."""
         return is_drift_free(self.model)
 
-    def criterion(self):
+    def criterion(self) -> float:
         """GMWM-BIC: ``objective + n_params * ln(n)``, n the series length (smaller is better;
         see :func:`select_gmwm`)."""
         return self.objective + self.n_params * math.log(self.wv.n)
 
     @property
-    def model(self):
+    def model(self) -> NoiseSum:
         """The fit as a zero-mean :class:`NoiseSum` (``bias='none'``)."""
         return NoiseSum.from_terms(self.terms, bias="none")
 
-    def relative_wv_error(self):
+    def relative_wv_error(self) -> np.ndarray:
         """|theo / empirical - 1| at each scale."""
         return np.abs(self.theo / self.wv.variance - 1.0)
 
-    def summary_dict(self):
+    def summary_dict(self) -> dict[str, Any]:
         return {
             "components": list(self.components),
             "params": self.params,
@@ -403,20 +406,20 @@ def _phi_from_logT(u):
 
 
 def fit_gmwm(
-    y,
-    fs,
-    components,
+    y: npt.ArrayLike,
+    fs: float,
+    components: Sequence[str] | str,
     *,
-    units="rad/s",
-    robust=False,
-    eff=0.6,
-    levels=None,
-    demean=True,
-    n_starts=3,
-    quant_step=None,
-    guards=True,
-    min_scale_s=None,
-):
+    units: str = "rad/s",
+    robust: bool = False,
+    eff: float = 0.6,
+    levels: int | None = None,
+    demean: bool = True,
+    n_starts: int = 3,
+    quant_step: float | None = None,
+    guards: bool = True,
+    min_scale_s: float | None = None,
+) -> GMWMResult:
     """Fit a sum of noise terms to a series by GMWM.
 
     Parameters
@@ -487,17 +490,17 @@ def fit_gmwm(
 
 
 def fit_gmwm_wv(
-    wv,
-    components,
+    wv: WaveletVariance,
+    components: Sequence[str] | str,
     *,
-    n_samples=None,
-    ramp_sign=1.0,
-    n_starts=3,
-    series_variance=None,
-    quant_step=None,
-    guards=True,
-    min_scale_s=None,
-):
+    n_samples: int | None = None,
+    ramp_sign: float = 1.0,
+    n_starts: int = 3,
+    series_variance: float | None = None,
+    quant_step: float | None = None,
+    guards: bool = True,
+    min_scale_s: float | None = None,
+) -> GMWMResult:
     """Fit a sum of noise terms to an empirical wavelet variance by GMWM.
 
     What :func:`fit_gmwm` does after computing the wavelet variance, for a
@@ -554,7 +557,7 @@ def fit_gmwm_wv(
     sd = wv.sd
     sw = 1.0 / sd
 
-    cache = {}  # Gauss-Markov columns of the starting grid, computed once
+    cache: dict[Any, Any] = {}  # Gauss-Markov columns of the starting grid, computed once
 
     def inner(u):
         phis = _phi_from_logT(u)
@@ -793,16 +796,16 @@ DEFAULT_CANDIDATES = (
 
 
 def select_gmwm(
-    y,
-    fs,
-    candidates=DEFAULT_CANDIDATES,
+    y: npt.ArrayLike,
+    fs: float,
+    candidates: Sequence[Sequence[str]] = DEFAULT_CANDIDATES,
     *,
-    units="rad/s",
-    robust=False,
-    eff=0.6,
-    levels=None,
-    min_scale_s=None,
-):
+    units: str = "rad/s",
+    robust: bool = False,
+    eff: float = 0.6,
+    levels: int | None = None,
+    min_scale_s: float | None = None,
+) -> tuple[GMWMResult, list[dict[str, Any]]]:
     """Fit every candidate sum by GMWM and pick the one with the smallest GMWM-BIC.
 
     Criterion: ``J + p ln(n)``, where J is the GMWM objective (a sum of squared
@@ -824,7 +827,8 @@ def select_gmwm(
         One row per candidate: components, objective, n_params, criterion
         (or the error that made it fail), sorted by criterion.
     """
-    rows, fits = [], []
+    rows: list[dict[str, Any]] = []
+    fits: list[GMWMResult] = []
     for cand in candidates:
         try:
             res = fit_gmwm(

@@ -24,10 +24,16 @@ or exports a noise model applies the same ones:
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._noise import WhiteNoise
+
+if TYPE_CHECKING:
+    from ..allan import WaveletVariance
+    from ._base import DriftModel
+
 
 __all__ = [
     "DRIFT_MIN_TAU_S",
@@ -79,15 +85,15 @@ def term_time_constant(term):
     return 0.0
 
 
-def is_drift_term(term):
+def is_drift_term(term: DriftModel) -> bool:
     """A term that is drift by the one rule: time constant >= :data:`DRIFT_MIN_TAU_S` and not
     dropped (a zero variance, or a ramp of slope 0)."""
     if term.kind == "rate-ramp":
-        return term.slope_ != 0.0
+        return term.slope_ != 0.0  # type: ignore[attr-defined]  # a RateRamp
     return term_time_constant(term) >= DRIFT_MIN_TAU_S and not _is_dropped(term)
 
 
-def is_drift_free(model):
+def is_drift_free(model: DriftModel) -> bool:
     """True when a fitted noise model (a term or a :class:`NoiseSum`) has no drift term."""
     return not any(is_drift_term(t) for t in _terms(model))
 
@@ -107,7 +113,7 @@ def drift_free_warning(model):
     )
 
 
-def white_noise_floor(series_variance, quant_step=None):
+def white_noise_floor(series_variance: float, quant_step: float | None = None) -> float:
     """Smallest white-noise variance per sample a fit may report, (rad/s)^2.
 
     ``WHITE_FLOOR_FRACTION * series_variance``, and at least ``quant_step^2 / 12``
@@ -119,7 +125,7 @@ def white_noise_floor(series_variance, quant_step=None):
     return floor
 
 
-def wv_adequacy(wv, model_wv):
+def wv_adequacy(wv: WaveletVariance, model_wv: np.ndarray) -> dict[str, Any]:
     """Where a fit's wavelet variance leaves the empirical 95% interval.
 
     Parameters

@@ -35,6 +35,8 @@ continuous-time form (all but quantisation noise); white noise goes into ``R``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,6 +44,10 @@ from .._checks import positive
 from .._errors import InputError, ModelError
 from ..statespace import StateSpace, block_diag
 from ._base import DriftModel, model_from_dict, register_model
+
+if TYPE_CHECKING:
+    pass
+
 
 __all__ = [
     "WhiteNoise",
@@ -343,7 +349,7 @@ class WhiteNoise(_NoiseModel):
     min_samples = 3
     _learned_keys = ("sigma2",)
 
-    def __init__(self, bias="fit", average=1):
+    def __init__(self, bias: str = "fit", average: int = 1) -> None:
         self.bias = bias
         self.average = average
 
@@ -389,7 +395,7 @@ class RandomWalk(_NoiseModel):
     min_samples = 3
     _learned_keys = ("gamma2",)
 
-    def __init__(self, average=1):
+    def __init__(self, average: int = 1) -> None:
         self.average = average
 
     def _fit(self, y):
@@ -456,7 +462,7 @@ class GaussMarkov(_NoiseModel):
     min_samples = 10
     _learned_keys = ("phi", "sigma2")
 
-    def __init__(self, bias="fit", average=1):
+    def __init__(self, bias: str = "fit", average: int = 1) -> None:
         self.bias = bias
         self.average = average
 
@@ -483,7 +489,9 @@ class GaussMarkov(_NoiseModel):
         self.sigma2_ = positive("sigma2", sigma2)
 
     @classmethod
-    def from_physical(cls, *, tau, sigma_b, dt, mean=0.0, bias="none"):
+    def from_physical(
+        cls, *, tau: float, sigma_b: float, dt: float, mean: float = 0.0, bias: str = "none"
+    ) -> GaussMarkov:
         """Gauss-Markov with correlation time ``tau`` s and stationary sd ``sigma_b`` rad/s."""
         tau, sigma_b = positive("tau", tau), positive("sigma_b", sigma_b)
         phi = math.exp(-positive("dt", dt) / tau)
@@ -495,12 +503,12 @@ class GaussMarkov(_NoiseModel):
         return {"phi": self.phi_, "sigma2": self.sigma2_}
 
     @property
-    def tau_(self):
+    def tau_(self) -> float:
         """Correlation time in seconds."""
         return -self.dt_ / math.log(self.phi_)
 
     @property
-    def sigma_b_(self):
+    def sigma_b_(self) -> float:
         """Stationary standard deviation in rad/s."""
         return math.sqrt(self.sigma2_ / (1.0 - self.phi_**2))
 
@@ -549,7 +557,7 @@ class RateRamp(_NoiseModel):
     min_samples = 3
     _learned_keys = ("slope", "level")
 
-    def __init__(self, average=1):
+    def __init__(self, average: int = 1) -> None:
         self.average = average
 
     def _fit(self, y):
@@ -617,7 +625,7 @@ class QuantizationNoise(_NoiseModel):
     min_samples = 10
     _learned_keys = ("q2",)
 
-    def __init__(self, bias="fit", average=1):
+    def __init__(self, bias: str = "fit", average: int = 1) -> None:
         self.bias = bias
         self.average = average
 
@@ -759,14 +767,14 @@ class NoiseSum(_NoiseModel):
 
     def __init__(
         self,
-        components=("white-noise", "random-walk", "gauss-markov"),
-        bias="fit",
-        robust=False,
-        eff=0.6,
-        levels=None,
-        average=1,
-        min_scale_s=None,
-    ):
+        components: Sequence[str] | str = ("white-noise", "random-walk", "gauss-markov"),
+        bias: str = "fit",
+        robust: bool = False,
+        eff: float = 0.6,
+        levels: int | None = None,
+        average: int = 1,
+        min_scale_s: float | None = None,
+    ) -> None:
         self.components = components
         self.bias = bias
         self.robust = robust
@@ -779,7 +787,7 @@ class NoiseSum(_NoiseModel):
         return isinstance(self.components, str) and self.components.strip().lower() == "auto"
 
     @property
-    def has_level(self):
+    def has_level(self) -> bool:  # type: ignore[override]  # a class attribute elsewhere
         if hasattr(self, "components_"):
             comps = self.components_
         elif self._is_auto():
@@ -789,7 +797,9 @@ class NoiseSum(_NoiseModel):
         return any(t in ("random-walk", "rate-ramp") for t in comps)
 
     @classmethod
-    def from_terms(cls, terms, *, mean=0.0, bias="fit"):
+    def from_terms(
+        cls, terms: Sequence[DriftModel], *, mean: float = 0.0, bias: str = "fit"
+    ) -> NoiseSum:
         """A sum of already-built terms (e.g. from ``from_params``), as if fitted."""
         if not terms:
             raise InputError("a noise sum needs at least one term")
@@ -856,7 +866,7 @@ class NoiseSum(_NoiseModel):
                 t.level_ = float(z[0])
 
     @property
-    def warnings_(self):
+    def warnings_(self) -> list[str]:
         """What the fit's guards changed or flagged (:mod:`driftkf.models._guards`); [] if none."""
         return list(self.gmwm_.get("warnings", [])) if hasattr(self, "gmwm_") else []
 
@@ -869,7 +879,7 @@ class NoiseSum(_NoiseModel):
     def _physical(self):
         return {}
 
-    def parameters(self):
+    def parameters(self) -> dict[str, Any]:
         self._check_fitted()
         return {
             "kind": self.kind,
@@ -879,7 +889,7 @@ class NoiseSum(_NoiseModel):
             "gmwm": self.gmwm_,
         }
 
-    def summary(self):
+    def summary(self) -> str:
         lines = [
             DriftModel.summary(self),
             f"  bias (mean) = {self.mean_:.6g} rad/s"

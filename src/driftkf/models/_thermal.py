@@ -46,12 +46,19 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .._errors import InputError, ModelError, NotFittedError
 from .._output import atomic_write_text, json_ready
 from ..statespace import StateSpace
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
+
 
 __all__ = [
     "ThermalDrift",
@@ -77,7 +84,9 @@ TEMPERATURE_RANGE_DEGC = (-40.0, 100.0)
 _AXES = ("x", "y", "z")
 
 
-def check_temperature(temperature, n=None, *, name="temperature"):
+def check_temperature(
+    temperature: npt.ArrayLike, n: int | None = None, *, name: str = "temperature"
+) -> np.ndarray:
     """The temperature as a float64 ``(n,)`` array, or InputError if it is missing in effect.
 
     Real logs carry a temperature field that is 0.0 throughout (not filled),
@@ -254,17 +263,17 @@ class ThermalDrift:
 
     def __init__(
         self,
-        method="select",
-        max_order=3,
-        t_ref=TEMPCAL_REF_DEGC,
-        folds=5,
-        bin_s=1.0,
-        block_s=30.0,
-        holdout=0.3,
-        tolerance=0.02,
-        min_gain=0.1,
-        smooth_s=2,
-    ):
+        method: str = "select",
+        max_order: int = 3,
+        t_ref: float = TEMPCAL_REF_DEGC,
+        folds: int = 5,
+        bin_s: float = 1.0,
+        block_s: float = 30.0,
+        holdout: float = 0.3,
+        tolerance: float = 0.02,
+        min_gain: float = 0.1,
+        smooth_s: float = 2,
+    ) -> None:
         self.method = method
         self.max_order = max_order
         self.t_ref = t_ref
@@ -277,7 +286,14 @@ class ThermalDrift:
         self.smooth_s = smooth_s
 
     # ------------------------------------------------------------------ fit
-    def fit(self, t, gyro, temperature, *, mask=None):
+    def fit(
+        self,
+        t: npt.ArrayLike,
+        gyro: npt.ArrayLike,
+        temperature: npt.ArrayLike,
+        *,
+        mask: npt.ArrayLike | None = None,
+    ) -> Self:
         """Fit the curve(s) from a stationary recording (or its still samples).
 
         Parameters
@@ -429,13 +445,13 @@ class ThermalDrift:
         if not hasattr(self, "coef_"):
             raise NotFittedError("ThermalDrift is not fitted: call fit() first")
 
-    def clamp(self, temperature):
+    def clamp(self, temperature: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(T_c, outside)``: the temperature clipped to the valid range, and where it was."""
         self._check_fitted()
         T = np.asarray(temperature, dtype=np.float64)
         return np.clip(T, self.t_min_, self.t_max_), (self.t_min_ > T) | (self.t_max_ < T)
 
-    def predict(self, temperature, *, constant=True):
+    def predict(self, temperature: npt.ArrayLike, *, constant: bool = True) -> np.ndarray:
         """Thermal drift ``c(T)`` in rad/s, shape ``(n, n_axes)`` (clamped outside the range).
 
         ``constant=False`` leaves out ``a_0`` (the part ArduPilot leaves to INS_GYROFFS).
@@ -446,12 +462,12 @@ class ThermalDrift:
             c[:, 0] = 0.0
         return _vander(Tc - self.t_ref_, 3) @ c.T
 
-    def thermal_drift(self, temperature):
+    def thermal_drift(self, temperature: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(drift, outside)``: :meth:`predict` and which samples are outside the fitted range."""
         T = np.asarray(temperature, dtype=np.float64).reshape(-1)
         return self.predict(T), self.clamp(T)[1]
 
-    def coefficients_about(self, t0):
+    def coefficients_about(self, t0: float) -> np.ndarray:
         """Ascending coefficients, shape (n_axes, 4), of the same curves in powers of ``T - t0``.
 
         Exact re-expansion (binomial shift), used to export to a reference other
@@ -466,12 +482,12 @@ class ThermalDrift:
         return out
 
     @property
-    def is_constant(self):
+    def is_constant(self) -> bool:
         """True when every axis chose order 0: the evidence declined the thermal term."""
         self._check_fitted()
         return bool(np.all(self.order_ == 0))
 
-    def summary(self):
+    def summary(self) -> dict[str, Any]:
         """JSON-ready dict: method, orders, range, coefficients and the held-out evidence."""
         self._check_fitted()
         d = {
@@ -496,7 +512,7 @@ class ThermalDrift:
         return json_ready(d)
 
     # ------------------------------------------------------------------ persistence
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Hyper-parameters and fitted values as a JSON-ready dict."""
         self._check_fitted()
         params = {
@@ -527,7 +543,7 @@ class ThermalDrift:
         return json_ready({"kind": "thermal", "params": params, "fitted": fitted})
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: dict[str, Any]) -> ThermalDrift:
         try:
             m = cls(**d["params"])
             f = d["fitted"]
@@ -563,7 +579,14 @@ class ThermalDrift:
         )
 
 
-def save_thermal(path, models, *, force=False, source=None, inputs=()):
+def save_thermal(
+    path: str | os.PathLike[str],
+    models: dict[int, ThermalDrift],
+    *,
+    force: bool = False,
+    source: dict[str, Any] | None = None,
+    inputs: Sequence[str | os.PathLike[str]] = (),
+) -> None:
     """Write thermal curves, one per IMU instance (``{0: ThermalDrift, 1: ...}``), as JSON.
 
     ``inputs``: files the output must not overwrite (the log it was fitted on).
@@ -579,7 +602,7 @@ def save_thermal(path, models, *, force=False, source=None, inputs=()):
     atomic_write_text(path, json.dumps(d, indent=2) + "\n", force=force, inputs=inputs)
 
 
-def load_thermal(path_or_dict):
+def load_thermal(path_or_dict: str | os.PathLike[str] | dict[str, Any]) -> dict[int, ThermalDrift]:
     """``{imu instance: ThermalDrift}`` from :func:`save_thermal`'s JSON (path or parsed dict)."""
     d = path_or_dict
     if isinstance(d, (str, os.PathLike)):
@@ -588,7 +611,7 @@ def load_thermal(path_or_dict):
                 d = json.load(fh)
         except (OSError, ValueError) as exc:
             raise InputError(
-                f"cannot read thermal model {os.fspath(path_or_dict)!r}: {exc}"
+                f"cannot read thermal model {os.fspath(path_or_dict)!r}: {exc}"  # type: ignore[arg-type]
             ) from None
     if not isinstance(d, dict) or d.get("format") != THERMAL_FORMAT:
         raise InputError(f"not a {THERMAL_FORMAT} file")
@@ -604,7 +627,7 @@ def is_thermal_file(path):
         return False
 
 
-def thermal_state_space(model, axis, dt):
+def thermal_state_space(model: ThermalDrift, axis: int, dt: float) -> StateSpace:
     """The thermal part of one axis as a state space with a known input.
 
     One state ``c`` with ``F = 0``, ``Q = 0`` and input row ``B = [a_0..a_3]``:
@@ -629,18 +652,25 @@ def thermal_state_space(model, axis, dt):
     model._check_fitted()
     b = model.coef_[int(axis)].reshape(1, 4)
     x0 = model.predict([model.t_min_])[0, int(axis)]
-    return StateSpace(
-        F=[[0.0]], Q=[[0.0]], H=[1.0], x0=[x0], P0=[[0.0]], dt=dt, names=["thermal"], B=b
-    )
+    # StateSpace converts array_likes (its fields are annotated as the arrays they become)
+    given: dict[str, Any] = {"F": [[0.0]], "Q": [[0.0]], "H": [1.0], "x0": [x0], "P0": [[0.0]]}
+    return StateSpace(**given, dt=dt, names=["thermal"], B=b)
 
 
-def thermal_inputs(model, temperature):
+def thermal_inputs(model: ThermalDrift, temperature: npt.ArrayLike) -> np.ndarray:
     """Inputs (n, 4) of :func:`thermal_state_space`: ``[1, d, d^2, d^3]``, ``d = T_c - t_ref``."""
     Tc, _ = model.clamp(np.asarray(temperature, dtype=np.float64).reshape(-1))
     return _vander(Tc - model.t_ref_, 3)
 
 
-def thermal_coefficient_states(dt, *, order=3, prior_std, walk_std=0.0, x0=None):
+def thermal_coefficient_states(
+    dt: float,
+    *,
+    order: int = 3,
+    prior_std: float | npt.ArrayLike,
+    walk_std: float | npt.ArrayLike = 0.0,
+    x0: npt.ArrayLike | None = None,
+) -> StateSpace:
     """The curve's coefficients as filter states, so a filter learns ``c(T)`` causally.
 
     The states ``[a_0..a_order]`` are random constants (``walk_std = 0``) or slowly
@@ -690,7 +720,13 @@ def thermal_coefficient_states(dt, *, order=3, prior_std, walk_std=0.0, x0=None)
     )
 
 
-def thermal_rows(temperature, *, order=3, t_ref=TEMPCAL_REF_DEGC, t_range=None):
+def thermal_rows(
+    temperature: npt.ArrayLike,
+    *,
+    order: int = 3,
+    t_ref: float = TEMPCAL_REF_DEGC,
+    t_range: tuple[float, float] | None = None,
+) -> np.ndarray:
     """Read-out rows ``[1, d, .., d^order]`` (n, order + 1), ``d = T - t_ref`` (T clipped)."""
     T = np.asarray(temperature, dtype=np.float64).reshape(-1)
     if t_range is not None:

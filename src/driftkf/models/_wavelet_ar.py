@@ -29,7 +29,10 @@ Two protocols, labelled in every output:
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+import numpy.typing as npt
 import pywt
 from numpy.lib.stride_tricks import sliding_window_view
 
@@ -39,6 +42,10 @@ from ..statespace import block_diag
 from ._ar import AR_METHODS, fit_ar, select_ar_order
 from ._arma_ss import arima_state, arima_state_space
 from ._base import DriftModel, register_model
+
+if TYPE_CHECKING:
+    from ..statespace import StateSpace
+
 
 __all__ = ["WaveletARDrift", "wavelet_parts", "part_names", "PROTOCOLS"]
 
@@ -53,7 +60,7 @@ PROTOCOL_TEXT = {
 }
 
 
-def part_names(level):
+def part_names(level: int) -> list[str]:
     """``["d1", ..., "dL", "aL"]``: details from the finest, then the approximation."""
     return [f"d{j}" for j in range(1, level + 1)] + [f"a{level}"]
 
@@ -81,7 +88,9 @@ def _check_wavelet(wavelet, mode, level, n):
     return w
 
 
-def wavelet_parts(x, wavelet="db3", level=4, mode="symmetric"):
+def wavelet_parts(
+    x: npt.ArrayLike, wavelet: str = "db3", level: int = 4, mode: str = "symmetric"
+) -> np.ndarray:
     """Mallat decomposition with every level reconstructed alone to full length.
 
     Parameters
@@ -170,17 +179,17 @@ class WaveletARDrift(DriftModel):
 
     def __init__(
         self,
-        wavelet="db3",
-        level=4,
-        ar_order=3,
-        protocol="causal",
-        window=None,
-        mode="symmetric",
-        max_ar=10,
-        criterion="aic",
-        method="ols",
-        average=1,
-    ):
+        wavelet: str = "db3",
+        level: int = 4,
+        ar_order: int | str = 3,
+        protocol: str = "causal",
+        window: int | None = None,
+        mode: str = "symmetric",
+        max_ar: int = 10,
+        criterion: str = "aic",
+        method: str = "ols",
+        average: int = 1,
+    ) -> None:
         self.wavelet = wavelet
         self.level = level
         self.ar_order = ar_order
@@ -194,7 +203,7 @@ class WaveletARDrift(DriftModel):
 
     # ---- parameters --------------------------------------------------------------------------
     @property
-    def window_(self):
+    def window_(self) -> int:
         """Causal window in steps (the ``window`` parameter or its default)."""
         return int(self.window) if self.window is not None else 32 * 2 ** int(self.level)
 
@@ -221,12 +230,12 @@ class WaveletARDrift(DriftModel):
             raise ModelError(f"window must be an integer number of steps, got {self.window!r}")
         _check_wavelet(self.wavelet, self.mode, self.level, self.window_)
 
-    def decompose(self, y):
+    def decompose(self, y: npt.ArrayLike) -> np.ndarray:
         """Parts ``d1..dL, aL`` of ``y`` (shape (level + 1, n)) with this model's wavelet."""
         return wavelet_parts(y, self.wavelet, int(self.level), self.mode)
 
     # ---- fitting -------------------------------------------------------------------------------
-    def end_filters(self):
+    def end_filters(self) -> np.ndarray:
         """FIR filters ``h`` (level + 1, window): the last value of part k is ``h[k] @ window``.
 
         The decomposition is linear, so the last sample of each part of a
@@ -242,7 +251,7 @@ class WaveletARDrift(DriftModel):
             self._end_filters = cached
         return cached[1]
 
-    def end_of_window_parts(self, y):
+    def end_of_window_parts(self, y: npt.ArrayLike) -> np.ndarray:
         """Series ``e_k(t)``, shape (level + 1, n - window + 1): part k's value at the end of the
         window ``y[t - window + 1 : t + 1]``, for t = window - 1 .. n - 1 (causal in t)."""
         h = self.end_filters()
@@ -308,7 +317,14 @@ class WaveletARDrift(DriftModel):
             raise ModelError(f"steps must be a positive integer, got {steps!r}")
         return int(steps)
 
-    def forecast(self, steps, history=None, *, origin=None, parts=False):
+    def forecast(
+        self,
+        steps: int,
+        history: npt.ArrayLike | None = None,
+        *,
+        origin: int | None = None,
+        parts: bool = False,
+    ) -> np.ndarray:
         """Forecast 1..``steps`` model steps ahead (rad/s).
 
         Parameters
@@ -336,7 +352,9 @@ class WaveletARDrift(DriftModel):
             per_part = self.forecast_origins(h, [o], steps, parts=True)[:, 0]
         return per_part if parts else per_part.sum(axis=0)
 
-    def forecast_origins(self, y, origins, steps, *, parts=False):
+    def forecast_origins(
+        self, y: npt.ArrayLike, origins: npt.ArrayLike, steps: int, *, parts: bool = False
+    ) -> np.ndarray:
         """Forecasts from many origins of one series, under this model's protocol.
 
         Causal: the forecast from origin ``o`` decomposes ``y[o - window + 1 : o + 1]``
@@ -386,7 +404,7 @@ class WaveletARDrift(DriftModel):
         return per_part if parts else per_part.sum(axis=0)
 
     # ---- state space -----------------------------------------------------------------------------
-    def state_space(self):
+    def state_space(self) -> StateSpace:
         """Block diagonal of the per-part AR models; ``H`` adds the parts.
 
         Each part is an AR(p) in Harvey form plus its constant mean (see
@@ -418,7 +436,7 @@ class WaveletARDrift(DriftModel):
         return block_diag(*blocks, prefixes=[f"{name}." for name in self.part_names_])
 
     # ---- reports -------------------------------------------------------------------------------
-    def summary(self):
+    def summary(self) -> str:
         lines = [
             super().summary(),
             f"  protocol: {PROTOCOL_TEXT[self.protocol]}"

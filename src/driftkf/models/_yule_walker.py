@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg
 
 from ._ar_ols import _check
@@ -36,7 +37,7 @@ def levinson_durbin(acov, max_order):
     return sigma2, phi
 
 
-def ar_yule_walker(x, order, *, demean=True):
+def ar_yule_walker(x: npt.ArrayLike, order: int, *, demean: bool = True) -> ARResult:
     """Fit AR(``order``) by solving the Yule-Walker equations.
 
     Uses the biased (``"mle"``) autocovariances, so the fitted polynomial is
