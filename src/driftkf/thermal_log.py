@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import os
 import re
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ._errors import InputError, LogError, ModelError
 from .logio import LogData, detect_still_segments, read_log
@@ -56,7 +58,7 @@ def _imu_index(log, imu):
     return k
 
 
-def imu_instance(name, index):
+def imu_instance(name: str, index: int) -> int:
     """ArduPilot's IMU instance (0-based) of an IMU named ``IMU[k]``, ``IMU``, ``IMU2``..."""
     m = re.fullmatch(r"\w*?\[(\d+)\]", name) or re.fullmatch(r"IMU(\d?)", name)
     if m is None:
@@ -67,7 +69,7 @@ def imu_instance(name, index):
     return int(k) - 1 if k else 0
 
 
-def enabled_tcal(params, instance):
+def enabled_tcal(params: dict[str, float], instance: int) -> dict[str, Any] | None:
     """The INS_TCAL curve the firmware applied to IMU ``instance``, or None when not enabled.
 
     Parameters
@@ -98,7 +100,7 @@ def enabled_tcal(params, instance):
     }
 
 
-def tcal_applied(tcal, temperature):
+def tcal_applied(tcal: dict[str, Any], temperature: npt.ArrayLike) -> np.ndarray:
     """What the firmware subtracted from the gyro (n, 3) rad/s: ``p(T_c - 35) - p(CAL_c - 35)``.
 
     ``p`` is the INS_TCAL polynomial without constant; both temperatures are clipped to
@@ -117,7 +119,9 @@ def tcal_applied(tcal, temperature):
     return poly(T) - poly(tcal["cal_temp"])
 
 
-def imu_arrays(log, imu=0, *, undo_tcal=False):
+def imu_arrays(
+    log: LogData | str | os.PathLike[str], imu: int | str = 0, *, undo_tcal: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(t, gyro, temperature)`` of one IMU: (n,) s, (n, 3) rad/s, (n,) degC on the gyro's times.
 
     ``undo_tcal``: where the log's parameters have ``INS_TCALn_ENABLE = 1``, the
@@ -179,7 +183,15 @@ def _segments(log, segments):
     return [(float(a), float(b)) for a, b in segments], "given segments"
 
 
-def fit_thermal_log(log, *, method="select", segments="still", imus=None, undo_tcal=True, **params):
+def fit_thermal_log(
+    log: LogData | str | os.PathLike[str],
+    *,
+    method: str = "select",
+    segments: str | list[tuple[float, float]] = "still",
+    imus: list[int | str] | None = None,
+    undo_tcal: bool = True,
+    **params: Any,
+) -> tuple[dict[int, ThermalDrift], dict[str, Any]]:
     """One thermal curve per IMU of a log.
 
     Parameters
@@ -260,7 +272,15 @@ def fit_thermal_log(log, *, method="select", segments="still", imus=None, undo_t
     return models, prov
 
 
-def thermal_drift_window(log, imu, window, *, method="select", still=True, **params):
+def thermal_drift_window(
+    log: LogData | str | os.PathLike[str],
+    imu: int | str,
+    window: tuple[float, float],
+    *,
+    method: str = "select",
+    still: bool = True,
+    **params: Any,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, ThermalDrift]:
     """Fit the thermal curve of one IMU on a time window; its drift at every sample.
 
     Parameters
@@ -296,7 +316,9 @@ def thermal_drift_window(log, imu, window, *, method="select", still=True, **par
     return t, drift, outside, model
 
 
-def fit_thermal_difference(log, imu_a=0, imu_b=1, **params):
+def fit_thermal_difference(
+    log: LogData | str | os.PathLike[str], imu_a: int | str = 0, imu_b: int | str = 1, **params: Any
+) -> ThermalDrift:
     """The difference of two IMUs' curves, from every sample (no still data needed).
 
     ``g_a - g_b = c_a(T_a) - c_b(T_b) + noise``: the true rotation cancels, so

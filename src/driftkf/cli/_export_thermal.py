@@ -8,7 +8,7 @@ __all__ = ["TCAL_FORMATS", "run_thermal_export"]
 
 
 def run_thermal_export(args):
-    """Write the INS_TCALn_* / TC_G* text of a thermal file (``driftkf fit --method thermal``)."""
+    """Write the INS_TCALn_* / TC_G* text of a thermal model file (``fit --method thermal``)."""
     if args.output:
         check_output(args.output, inputs=[args.model], force=args.force)
     text = export_thermal(load_thermal(args.model), args.format)

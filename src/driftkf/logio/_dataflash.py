@@ -30,12 +30,18 @@ import functools
 import mmap
 import os
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
+import numpy.typing as npt
 
 from .._errors import LogError
 from .._output import atomic_path
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 
 __all__ = [
     "DataFlashLog",
@@ -56,7 +62,7 @@ FMT_TYPE = 0x80
 FMT_LENGTH = 89
 
 #: format char -> (numpy dtype of the stored value, multiplier pymavlink applies or None)
-FORMAT_CHARS = {
+FORMAT_CHARS: dict[str, tuple[Any, float | None]] = {
     "a": (("<i2", (32,)), None),
     "b": ("<i1", None),
     "B": ("<u1", None),
@@ -143,7 +149,7 @@ class DFFormat:
 def _raw_dtype(fmt, columns):
     names, formats, offsets = [], [], []
     pos = 0
-    for col, ch in zip(columns, fmt):
+    for col, ch in zip(columns, fmt, strict=True):
         dt = np.dtype(FORMAT_CHARS[ch][0])
         names.append(col)
         formats.append(dt)
@@ -157,7 +163,7 @@ def _raw_dtype(fmt, columns):
 @functools.lru_cache(maxsize=4096)
 def _value_dtype(fmt, columns):
     out = []
-    for col, ch in zip(columns, fmt):
+    for col, ch in zip(columns, fmt, strict=True):
         base, mult = FORMAT_CHARS[ch]
         out.append((col, np.float64 if mult is not None else base))
     return np.dtype(out)
@@ -471,7 +477,7 @@ def merged_format(layouts):
     """
     index, names, members, chars = {}, [], [], []
     for k, f in enumerate(layouts):
-        for col, ch in zip(f.columns, f.format):
+        for col, ch in zip(f.columns, f.format, strict=True):
             key = (col, _kind(ch))
             j = index.get(key)
             if j is None:
@@ -540,7 +546,7 @@ def merge_values(merged, values, offsets):
     for col in merged.columns:
         if out.dtype[col].kind == "f":
             out[col] = np.nan
-    for k, (vals, offs) in enumerate(zip(values, offsets)):
+    for k, (vals, offs) in enumerate(zip(values, offsets, strict=True)):
         rows = np.searchsorted(all_offs, offs)
         for j, col in enumerate(merged.columns):
             src = merged.sources[j].get(k)
@@ -626,7 +632,7 @@ def _decode_values(data, f, offs):
     if all(FORMAT_CHARS[ch][1] is None for ch in f.format):
         return raw  # nothing to scale: the stored layout is the value layout (no copy)
     out = np.empty(len(raw), dtype=f.value_dtype)
-    for col, ch in zip(f.columns, f.format):
+    for col, ch in zip(f.columns, f.format, strict=True):
         mult = FORMAT_CHARS[ch][1]
         if mult is None:
             out[col] = raw[col]
@@ -667,7 +673,16 @@ class DataFlashLog:
     warnings : list of str
     """
 
-    def __init__(self, path, data, skipped, names, warnings, undecoded=None, mapped=True):
+    def __init__(
+        self,
+        path: StrPath,
+        data: np.ndarray,
+        skipped: int,
+        names: dict[str, Any],
+        warnings: list[str],
+        undecoded: dict[str, Any] | None = None,
+        mapped: bool = True,
+    ) -> None:
         """``names``: message name -> (DFFormat, offsets, layouts) and ``undecoded`` as
         :func:`group_layouts` gives them; ``mapped``: ``data`` maps the file ``path``."""
         self.path = os.fspath(path)
@@ -681,18 +696,18 @@ class DataFlashLog:
         self._offsets = {name: o for name, (_, o, _) in names.items() if len(o)}
         self._layouts = {name: parts for name, (_, _, parts) in names.items() if parts}
         self.counts = {name: int(len(o)) for name, o in self._offsets.items()}
-        self._cache = {}
+        self._cache: dict[str, np.ndarray] = {}
 
     @property
-    def names(self):
+    def names(self) -> list[str]:
         """Names of the message types that occur in the log, sorted."""
         return sorted(self._offsets)
 
-    def offsets(self, name):
+    def offsets(self, name: str) -> np.ndarray:
         """File byte offsets (of the 0xA3 header byte) of every ``name`` message, in file order."""
         return self._offsets.get(name, np.empty(0, np.int64))
 
-    def layouts(self, name):
+    def layouts(self, name: str) -> list[tuple[DFFormat, np.ndarray]]:
         """[(DFFormat, offsets)] of each layout ``name`` is stored under, in file order of
         their first message (one entry for a name with a single layout)."""
         parts = self._layouts.get(name)
@@ -701,7 +716,7 @@ class DataFlashLog:
         f = self.formats.get(name)
         return [] if f is None else [(f, self.offsets(name))]
 
-    def raw(self, name, limit=None):
+    def raw(self, name: str, limit: int | None = None) -> np.ndarray:
         """Messages ``name`` as stored (packed dtype, unscaled), or an empty array.
 
         ``limit`` keeps only the first ``limit`` messages (cheap peeks at large types). A
@@ -725,7 +740,7 @@ class DataFlashLog:
         rows = _gather(self._data, offs, 3, size)
         return rows.view(f.raw_dtype).reshape(len(offs))
 
-    def select(self, name, rows=None):
+    def select(self, name: str, rows: np.ndarray | None = None) -> np.ndarray:
         """Messages ``name`` (optionally only ``rows``) as stored: packed, unscaled.
 
         One pass over those messages' bytes; take columns with :meth:`scaled`. (A name with
@@ -745,7 +760,7 @@ class DataFlashLog:
         self._check_unchanged()
         return _gather(self._data, offs, 3, f.length - 3).view(f.raw_dtype).reshape(len(offs))
 
-    def scaled(self, name, block, col):
+    def scaled(self, name: str, block: np.ndarray, col: str) -> np.ndarray:
         """Column ``col`` of a :meth:`select` block with pymavlink's value (scaling applied)."""
         f = self.formats[name]
         if f.layouts:
@@ -758,7 +773,7 @@ class DataFlashLog:
             return raw.astype(np.float64) / (1.0 / mult)
         return raw.astype(np.float64) * mult
 
-    def column(self, name, col, rows=None):
+    def column(self, name: str, col: str, rows: np.ndarray | None = None) -> np.ndarray:
         """One column of messages ``name`` (optionally only ``rows``), with pymavlink's values.
 
         Reads just that column's bytes from the file: the cheap way to get a few columns of a
@@ -788,7 +803,7 @@ class DataFlashLog:
             return raw.astype(np.float64) / (1.0 / mult)
         return raw.astype(np.float64) * mult
 
-    def messages(self, name):
+    def messages(self, name: str) -> np.ndarray:
         """Messages ``name`` as a structured array with pymavlink's values.
 
         Scaled columns (format chars ``cCeEL``) are float64 divided exactly as pymavlink
@@ -816,7 +831,7 @@ class DataFlashLog:
         self._cache[name] = out
         return out
 
-    def message_counts(self):
+    def message_counts(self) -> dict[str, int]:
         return dict(self.counts)
 
     def _check_unchanged(self):
@@ -833,9 +848,9 @@ class DataFlashLog:
         if now < self.size:
             raise LogError(f"{self.path}: the file shrank since it was read; read it again")
 
-    def close(self):
+    def close(self) -> None:
         self._cache.clear()
-        self._data = None
+        self._data = None  # type: ignore[assignment]  # closed: nothing may read it again
 
 
 def text(values):
@@ -890,14 +905,14 @@ def apply_units(definitions, decode):
     unit_lookup, mult_lookup = {}, {}
     got = decode("UNIT")
     if got is not None and {"Id", "Label"} <= set(got[0].dtype.names):
-        for uid, label in zip(_finite_ints(got[0]["Id"]), got[0]["Label"].tolist()):
+        for uid, label in zip(_finite_ints(got[0]["Id"]), got[0]["Label"].tolist(), strict=True):
             if uid is not None and 0 <= uid < 0x110000:  # a corrupt (negative) Id names none
                 unit_lookup[chr(uid)] = _null_term(label)
     got = decode("MULT")
     if got is not None and {"Id", "Mult"} <= set(got[0].dtype.names):
-        for mid, mult in zip(_finite_ints(got[0]["Id"]), got[0]["Mult"].tolist()):
+        for mid, mult in zip(_finite_ints(got[0]["Id"]), got[0]["Mult"].tolist(), strict=True):
             if mid is not None and 0 <= mid < 0x110000 and np.isfinite(mult):
-                mult_lookup[chr(mid)] = float("%.7g" % float(mult))
+                mult_lookup[chr(mid)] = float(f"{float(mult):.7g}")
     got = decode("FMTU")
     if got is None or "FmtType" not in got[0].dtype.names:
         return
@@ -921,12 +936,12 @@ def apply_units(definitions, decode):
         if 0 <= inst < len(f.columns):
             f.instance_field = f.columns[inst]
         units = f.units
-        for i, (col, ch) in enumerate(zip(f.columns, f.format)):
+        for i, (col, ch) in enumerate(zip(f.columns, f.format, strict=True)):
             unit = unit_lookup.get(uids[i], "") if i < len(uids) else ""
             if unit and i < len(mids) and FORMAT_CHARS[ch][1] is None:
                 m = mult_lookup.get(mids[i])
                 if m is not None and m not in (0.0, 1.0):
-                    unit = prefix.get(m, "%.4g " % m) + unit
+                    unit = prefix.get(m, f"{m:.4g} ") + unit
             units[col] = unit
 
 
@@ -985,12 +1000,12 @@ def _parts(definitions, offsets, types):
             continue
         starts = np.array([o for o, _ in defs], np.int64)
         cut = np.searchsorted(offs, starts[1:])
-        for (_, f), piece in zip(defs, np.split(offs, cut)):
+        for (_, f), piece in zip(defs, np.split(offs, cut), strict=True):
             parts.append((f, piece))
     return parts
 
 
-def decode_dataflash(path):
+def decode_dataflash(path: StrPath) -> DataFlashLog:
     """Index a DataFlash log and prepare its per-type arrays.
 
     Parameters
@@ -1091,7 +1106,13 @@ def _column_layouts(log, name, col):
     ]
 
 
-def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
+def rewrite_dataflash(
+    src_path: StrPath,
+    dst_path: StrPath,
+    replacements: dict[tuple[str, str], npt.ArrayLike],
+    *,
+    force: bool = False,
+) -> StrPath:
     """Write a copy of a DataFlash log with some columns replaced in place.
 
     Every byte of the copy equals the source except the bytes of the replaced columns; the
@@ -1108,8 +1129,9 @@ def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
         with ``decode_dataflash(src_path).messages(name)`` (so with the rows of
         ``read_log(src_path).messages(name)``), in the column's logged units (e.g. rad/s for
         ``IMU.GyrX``). For a name logged under several layouts, the rows of a layout that
-        lacks the column are left as they are. Values are stored with the column's type: floats as float32/float64,
-        scaled integer columns (``c``, ``L``...) divided by their multiplier and rounded.
+        lacks the column are left as they are. Values are stored with the column's type: floats
+        as float32/float64, scaled integer columns (``c``, ``L``...) divided by their multiplier
+        and rounded.
     force : bool
         Overwrite an existing ``dst_path``.
 
@@ -1159,5 +1181,5 @@ def rewrite_dataflash(src_path, dst_path, replacements, *, force=False):
         for b in range(width):
             out[positions + b] = as_bytes[:, b]
     with atomic_path(dst_path, force=force) as tmp, open(tmp, "wb") as fh:
-        fh.write(memoryview(out))
+        fh.write(memoryview(out))  # type: ignore[arg-type]  # an ndarray is a buffer
     return dst_path
