@@ -154,7 +154,8 @@ def imu_arrays(
         T = np.interp(t, tt[o], T[o])
     check_temperature(T, name=f"{ch.name} temperature")
     if undo_tcal:
-        tcal = enabled_tcal(getattr(log, "params", None) or {}, imu_instance(ch.name, imu))
+        k = _imu_index(log, imu)
+        tcal = enabled_tcal(getattr(log, "params", None) or {}, imu_instance(ch.name, k))
         if tcal is not None:
             gyro = gyro + tcal_applied(tcal, T)
     return t, gyro, T
