@@ -10,6 +10,9 @@ increasing. Then times, in the same run and on the same file:
   every message (what ``mavutil.mavlink_connection`` does for a .log), reading the IMU gyro
   fields of each IMU message.
 
+CPU time (user + sys of every thread: pyarrow's CSV reader is multi-threaded) is the fair
+comparison on a loaded machine; wall time is printed beside it, with the load average.
+
 Run:  PYTHONPATH=src python benchmarks/bench_logio_text.py [--copies 40] [--src LOG]
 """
 
@@ -66,16 +69,17 @@ def main():
     import driftkf
 
     driftkf.read_log(path)  # warm-up (imports, numba cache)
-    best = float("inf")
+    best, best_cpu = float("inf"), float("inf")
     for _ in range(3):
         t0, c0 = time.perf_counter(), time.process_time()
         log = driftkf.read_log(path)
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
     n_ours = sum(log.message_counts().values())
 
     from pymavlink import DFReader
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = DFReader.DFReader_text(str(path), zero_time_base=True)
     n_pm, gyro = 0, 0.0
     while True:
@@ -85,11 +89,12 @@ def main():
         n_pm += 1
         if m.get_type() == "IMU":
             gyro += m.GyrX + m.GyrY + m.GyrZ
-    t_pm = time.perf_counter() - t0
+    t_pm, cpu_pm = time.perf_counter() - t0, time.process_time() - c0
     print(f"text log {size:.1f} MB: driftkf {n_ours} messages, pymavlink {n_pm}")
-    print(f"driftkf read_log (best of 3): {best:.2f} s")
-    print(f"pymavlink DFReader_text recv_msg loop: {t_pm:.2f} s")
-    print(f"ratio pymavlink / driftkf: {t_pm / best:.1f}x")
+    print(f"load average (1 min) {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    print(f"driftkf read_log (best of 3): {best:.2f} s wall, {best_cpu:.2f} s CPU")
+    print(f"pymavlink DFReader_text recv_msg loop: {t_pm:.2f} s wall, {cpu_pm:.2f} s CPU")
+    print(f"ratio pymavlink / driftkf: {t_pm / best:.1f}x wall, {cpu_pm / best_cpu:.1f}x CPU")
 
 
 if __name__ == "__main__":

@@ -3,8 +3,9 @@
 A text log is what ArduPilot's tools write when a DataFlash log is dumped as text: one message
 a line, its type name first, then its fields joined by ``", "`` (or ``","``), the message types
 declared by ``FMT`` lines (``FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns``). The
-file is read once as bytes; numpy finds its line starts and commas and groups the lines by
-message name; each type's lines are parsed at once into a structured array with the dtype the
+file is read once as bytes; one numba pass over them (:func:`_scan_lines`) finds each line's
+range, first comma, comma count and name, and a counting sort groups the lines by message
+name (:func:`_group_keys`); each type's lines are parsed at once into a structured array with the dtype the
 FMT format chars imply (as the binary decoder, :mod:`driftkf.logio._dataflash`): by pyarrow's
 CSV reader on the type's fields (:func:`_fast_parse`) when every line of the type is plainly
 well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
@@ -37,6 +38,7 @@ from __future__ import annotations
 import functools
 import os
 
+import numba
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -257,18 +259,111 @@ class _Lines:
 
 
 _KEY_BYTES = 7  # message names are at most 4 characters; longer ones take the slow path
+_BARE_COMMA, _HEX_MARK = 1, 2  # per-line flags of _scan_lines
+_NEWLINE, _COMMA, _HEX = 1, 2, 3  # byte classes of _scan_lines
+_BYTE_CLASS = np.zeros(256, np.uint8)
+_BYTE_CLASS[[10, 44, 88, 120]] = [_NEWLINE, _COMMA, _HEX, _HEX]
 
 
-def _find_all(raw, pat):
-    """Every position of ``pat`` in ``raw``."""
-    i = raw.find(pat)
-    while i >= 0:
-        yield i
-        i = raw.find(pat, i + 1)
+@numba.njit(cache=True, nogil=True)
+def _count_newlines(body):
+    """Number of ``\\n`` bytes (a loop LLVM vectorises: faster than ``bytes.count``)."""
+    n = 0
+    for c in body:
+        n += c == 10
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _close_line(body, line, start, end, first, count, flag, out):
+    """Store line ``line`` (bytes ``start:end``) in ``out``; its key (the bytes of its name,
+    and the name's length in the top byte) when its name is plain: a first comma, 1 to
+    _KEY_BYTES bytes before it, the first of them printable ASCII (not a blank)."""
+    starts, ends, first_comma, ncommas, flags, key = out
+    starts[line] = start
+    ends[line] = end
+    first_comma[line] = first
+    ncommas[line] = count
+    flags[line] = flag
+    k = np.uint64(0)
+    if first > start and first - start <= _KEY_BYTES and 32 < body[start] < 127:
+        for j in range(first - start):
+            k |= np.uint64(body[start + j]) << np.uint64(8 * j)
+        k |= np.uint64(first - start) << np.uint64(8 * _KEY_BYTES)
+    key[line] = k
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan_lines(body, byte_class, out):
+    """One pass over the bytes: per line its byte range, first comma (-1: none), number of
+    commas, flags (_BARE_COMMA: a comma not followed by a blank; _HEX_MARK: an ``x`` or ``X``
+    after the first comma, as in ``0x10``, which pyarrow reads as an integer and Python's
+    ``int`` does not) and name key (0: not a plain name). ``out`` holds one entry per line
+    (newlines + 1)."""
+    n = len(body)
+    line, start, first, count, flag = 0, 0, -1, 0, 0
+    for i in range(n):
+        k = byte_class[body[i]]
+        if k == 0:
+            continue
+        if k == _NEWLINE:
+            _close_line(body, line, start, i, first, count, flag, out)
+            line += 1
+            start, first, count, flag = i + 1, -1, 0, 0
+        elif k == _COMMA:
+            if first < 0:
+                first = i
+            count += 1
+            if i + 1 >= n or body[i + 1] != 32:
+                flag |= _BARE_COMMA
+        elif first >= 0:
+            flag |= _HEX_MARK
+    _close_line(body, line, start, n, first, count, flag, out)
+
+
+@numba.njit(cache=True, nogil=True)
+def _group_keys(key):
+    """(order, bounds, keys): the lines with a nonzero key grouped by key, in file order
+    within a group (group g is ``order[bounds[g]:bounds[g + 1]]``), the groups in order of
+    first appearance; a counting sort through a small open-addressing table."""
+    size = 1 << 12  # a log has some tens of message names
+    table_key = np.zeros(size, np.uint64)
+    table_id = np.full(size, -1, np.int64)
+    ids = np.full(len(key), -1, np.int64)
+    keys = np.zeros(size, np.uint64)
+    counts = np.zeros(size + 1, np.int64)
+    n_ids = 0
+    for i in range(len(key)):
+        k = key[i]
+        if k == 0:
+            continue
+        h = (k * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(52)
+        slot = np.int64(h) & (size - 1)
+        while table_id[slot] >= 0 and table_key[slot] != k:
+            slot = (slot + 1) & (size - 1)
+        if table_id[slot] < 0:
+            if n_ids == size // 2:  # too many distinct names for the table: give up
+                return np.empty(0, np.int64), np.zeros(1, np.int64), keys[:0], False
+            table_key[slot] = k
+            table_id[slot] = n_ids
+            keys[n_ids] = k
+            n_ids += 1
+        ids[i] = table_id[slot]
+        counts[table_id[slot] + 1] += 1
+    bounds = np.cumsum(counts[: n_ids + 1])
+    fill = bounds[:n_ids].copy()
+    order = np.empty(bounds[n_ids], np.int64)
+    for i in range(len(key)):
+        g = ids[i]
+        if g >= 0:
+            order[fill[g]] = i
+            fill[g] += 1
+    return order, bounds, keys[:n_ids], True
 
 
 class _Index:
-    """Byte positions of the lines and commas of a text log, found with numpy.
+    """Byte positions of the lines of a text log, their first commas and name keys, from one
+    pass.
 
     Attributes
     ----------
@@ -276,89 +371,56 @@ class _Index:
         The bytes.
     starts, ends : ndarray of int64
         Byte range of each line (its newline excluded).
-    commas : ndarray of int64
-        Positions of every comma.
-    first : ndarray of int64
-        Per line, the index in ``commas`` of its first comma.
-    ncommas : ndarray of int64
+    first_comma : ndarray of int64
+        Per line, the position of its first comma (-1: none).
+    ncommas : ndarray of int32
         Per line, its number of commas.
+    bare_comma, odd_field : ndarray of bool
+        Per line: a comma not followed by a blank; an ``x``/``X`` after its first comma.
+    key : ndarray of uint64
+        Per line, its name's bytes and length (0: not a plain name, see _close_line).
     """
 
     def __init__(self, raw):
         self.arr = body = np.frombuffer(raw, np.uint8)
-        nl = np.flatnonzero(body == 10)
-        self.starts = np.concatenate(([0], nl + 1)).astype(np.int64)
-        self.ends = np.concatenate((nl, [len(raw)])).astype(np.int64)
-        self.commas = np.flatnonzero(body == 44).astype(np.int64)
-        self.first = np.searchsorted(self.commas, self.starts)
-        self.ncommas = np.searchsorted(self.commas, self.ends) - self.first
-        # commas not followed by a blank (only looked for when the counts say there are some)
-        bare = np.empty(0, np.int64)
-        if len(self.commas) != raw.count(b", "):
-            bare = self.commas[body[np.minimum(self.commas + 1, len(body) - 1)] != 32]
-        self.bare_comma = self._lines_with(bare)
-        # a hexadecimal integer (pyarrow reads 0x10, Python's int does not): rare, found with
-        # bytes.find
-        self.odd_field = self._lines_with(
-            np.array([i for pat in (b"0x", b"0X") for i in _find_all(raw, pat)], np.int64)
-        )
+        n = _count_newlines(body) + 1
+        self.starts = np.empty(n, np.int64)
+        self.ends = np.empty(n, np.int64)
+        self.first_comma = np.empty(n, np.int64)
+        self.ncommas = np.empty(n, np.int32)
+        flags = np.empty(n, np.uint8)
+        self.key = np.empty(n, np.uint64)
+        out = (self.starts, self.ends, self.first_comma, self.ncommas, flags, self.key)
+        _scan_lines(body, _BYTE_CLASS, out)
+        self.bare_comma = (flags & _BARE_COMMA) != 0
+        self.odd_field = (flags & _HEX_MARK) != 0
 
-    def _lines_with(self, at):
-        """Per line, True if one of the byte positions ``at`` is past the line's first
-        comma."""
-        row = np.searchsorted(self.starts, at, side="right") - 1
-        has = self.first[row] < len(self.commas)
-        name_end = (
-            self.commas[np.minimum(self.first[row], max(len(self.commas) - 1, 0))]
-            if len(self.commas)
-            else at
-        )
-        out = np.zeros(len(self.starts), bool)
-        out[row[has & (at > name_end)]] = True
-        return out
+
+def _key_name(key):
+    """The message name a _close_line key packs."""
+    raw_key = np.array([key], np.uint64).view(np.uint8)
+    return bytes(raw_key[: raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
 
 
 def _group_lines(ix, lines):
     """(message name -> line numbers, sorted; line numbers of the non-empty lines).
 
-    A name is the text before a line's first comma (after leading blanks). Lines that start
-    with a printable ASCII character and have a short name are keyed by their name's bytes at
-    once; the others (blank-led, no comma, long or non-ASCII names) one by one in Python."""
-    arr, starts, ends = ix.arr, ix.starts, ix.ends
-    n = len(starts)
-    has = ix.first < len(ix.commas)
-    fc = np.where(
-        has,
-        ix.commas[np.minimum(ix.first, max(len(ix.commas) - 1, 0))] if len(ix.commas) else 0,
-        ends,
-    )
-    has &= fc < ends
-    name_len = np.where(has, fc - starts, ends - starts)
-    lead = arr[np.minimum(starts, len(arr) - 1)]
-    plain = has & (lead > 32) & (lead < 127) & (name_len <= _KEY_BYTES) & (ends > starts)
-    rows = np.flatnonzero(plain)
+    A name is the text before a line's first comma (after leading blanks). Lines with a plain
+    name (see _close_line) are grouped by their key at once; the others (blank-led, no comma,
+    long or non-ASCII names) one by one in Python."""
+    plain = ix.key != 0
+    order, bounds, keys, ok = _group_keys(ix.key)
+    if not ok:  # thousands of distinct names: garbage; every line the Python way
+        plain[:] = False
     groups = {}
-    if len(rows):
-        take = starts[rows, None] + np.arange(_KEY_BYTES)
-        key = np.zeros((len(rows), 8), np.uint8)
-        key[:, :_KEY_BYTES] = np.where(
-            np.arange(_KEY_BYTES) < name_len[rows, None], arr[np.minimum(take, len(arr) - 1)], 0
-        )
-        key[:, _KEY_BYTES] = name_len[rows]  # the length keeps b"AB" and b"AB\0" apart
-        key = key.view(np.uint64).ravel()
-        order = np.argsort(key, kind="stable")  # one sort: by name, in file order within
-        key = key[order]
-        cut = np.flatnonzero(key[1:] != key[:-1]) + 1
-        uniq = key[np.concatenate(([0], cut))]
-        for u, part in zip(uniq, np.split(rows[order], cut)):
-            raw_key = np.array([u], np.uint64).view(np.uint8)
-            name = bytes(raw_key[: raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
-            groups.setdefault(name, []).append(part)
+    for g in range(len(keys) if ok else 0):
+        groups.setdefault(_key_name(keys[g]), []).append(order[bounds[g] : bounds[g + 1]])
     odd = [i for i in np.flatnonzero(~plain).tolist() if lines[i].strip()]
     for i in odd:
         groups.setdefault(lines[i].partition(",")[0], []).append(np.array([i], np.int64))
     groups = {k: np.sort(np.concatenate(v)) if len(v) > 1 else v[0] for k, v in groups.items()}
-    nonempty = np.sort(np.concatenate((rows, np.asarray(odd, np.int64))))
+    rows = np.flatnonzero(plain)
+    nonempty = np.sort(np.concatenate((rows, np.asarray(odd, np.int64)))) if odd else rows
     return groups, nonempty
 
 
@@ -385,7 +447,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
         return None
     m = len(piece)
     bounds = np.empty((m, 2), np.int64)
-    bounds[:, 0] = ix.commas[ix.first[piece]] + 1  # just after the name
+    bounds[:, 0] = ix.first_comma[piece] + 1  # just after the name
     bounds[:, 1] = np.minimum(ix.ends[piece] + 1, len(ix.arr))  # with its newline
     # value 2k is line k's fields, value 2k + 1 the next name (or other lines)
     lines = pa.LargeStringArray.from_buffers(2 * m - 1, pa.py_buffer(bounds.ravel()), data)
