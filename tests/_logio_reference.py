@@ -179,10 +179,24 @@ def _tlog_reference(path):
     }
 
 
+def _text_field(v, precision):
+    """A field as a text log writes it: a float with ``precision``, an array field
+    (``a``: pymavlink gives an ``array.array``) as Mission Planner writes it,
+    ``[v1 v2 ... v32]``."""
+    import array
+
+    if isinstance(v, array.array):
+        return "[" + " ".join(str(x) for x in v) + "]"
+    if isinstance(v, float) and precision != "repr":
+        return precision % v
+    return str(v)
+
+
 def dump_text(src, dst, precision="repr"):
     """Dump a binary DataFlash log as a text log (``NAME, v1, v2, ...`` lines, the format
     pymavlink's ``DFReader_text`` parses) with every message pymavlink's ``DFReader_binary``
-    returns, FMT messages included. ``precision``: ``"repr"`` (round-trip) or a %-format
+    returns, FMT messages included (array fields as Mission Planner writes them, see
+    _text_field). ``precision``: ``"repr"`` (round-trip) or a %-format
     for floats such as ``"%.7g"``. ``src`` is a path or the log's bytes."""
     import os
     import tempfile
@@ -202,10 +216,7 @@ def dump_text(src, dst, precision="repr"):
             m = r.recv_msg()
             if m is None:
                 break
-            fields = [
-                precision % v if isinstance(v, float) and precision != "repr" else str(v)
-                for v in (getattr(m, c) for c in m.fmt.columns)
-            ]
+            fields = [_text_field(v, precision) for v in (getattr(m, c) for c in m.fmt.columns)]
             lines.append(", ".join([m.get_type()] + fields))
     finally:
         if tmp is not None:

@@ -66,6 +66,8 @@ def _pm_column(msgs, col, char):
         return vals
     if char == "M":  # DFReader_text leaves the mode field a string
         return np.array([int(v) for v in vals])
+    if char == "a":  # DFReader_text leaves an array field the string the line holds
+        return np.array([[int(x) for x in v.strip()[1:-1].split()] for v in vals])
     return np.array(vals, dtype=np.float64)
 
 
@@ -82,8 +84,6 @@ def test_every_message_equals_pymavlink_text_reader(text_logs, name, precision):
     counts = log.message_counts()
     for mname, msgs in pm.items():
         f = formats[mname]
-        if not f.decodable:  # array ('a') fields: pymavlink keeps them as a string
-            continue
         ours = log.messages(mname)
         if f.format[-1] in "nNZ" and mname != "FMT":
             # pymavlink strips a line's trailing ", " and then finds a field too few (the
@@ -147,6 +147,62 @@ def test_channels_equal_pymavlink_text_reader(text_logs, name):
         )
 
 
+ISB_LOGS = ["bruno_00061-2021-11-21_18-03-38.bin", "methodic_backend_log_80k.bin"]
+
+
+@pytest.mark.parametrize("name", ISB_LOGS)
+def test_array_fields_equal_pymavlink_text_reader_and_the_binary_log(real_data, tmp_path, name):
+    # ISBD's x, y, z are 'a' fields (int16[32]): written "[v1 ... v32]" as Mission Planner
+    # does; DFReader_text returns that string, whose integers must be ours, and the binary
+    # log's own values (pymavlink's DFReader_binary) too
+    from pymavlink import DFReader
+
+    src = real_data / "logs" / name
+    path = _to_text(src, tmp_path / f"{name}.log")
+    log = driftkf.read_log(path)
+    pm, _ = _pymavlink_text_messages(path)
+    rb = DFReader.DFReader_binary(str(src), zero_time_base=True)
+    binary = []
+    while (m := rb.recv_match(type="ISBD")) is not None:
+        binary.append(m)
+    ours = log.messages("ISBD")
+    assert len(ours) == len(pm["ISBD"]) == len(binary) > 0
+    f = log.formats_info["ISBD"]
+    for col, ch in zip(f.columns, f.format, strict=True):
+        ref = _pm_column(pm["ISBD"], col, ch)
+        assert_array_equal(ours[col], ref, err_msg=col)
+        if ch == "a":
+            assert ours[col].shape == (len(binary), 32) and ours[col].dtype == np.int16
+            assert_array_equal(ours[col], np.array([list(getattr(m, col)) for m in binary]))
+    # the burst channels are the binary log's, value for value
+    b = driftkf.read_log(src)
+    isb = [k for k in b.channels if k.startswith("ISBD[")]
+    assert isb
+    for k in isb:
+        assert_array_equal(log.channels[k].values, b.channels[k].values, err_msg=k)
+        assert_array_equal(log.channels[k].times, b.channels[k].times, err_msg=k)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    ["[1 2 3]", "1 2 3", "[" + " ".join(["40000"] * 32) + "]", "[" + " ".join(["x"] * 32) + "]"],
+)
+def test_malformed_array_field_is_a_skipped_line(real_data, tmp_path, bad):
+    src = real_data / "logs" / ISB_LOGS[1]
+    lines = _to_text(src, tmp_path / "isb.log").read_text().splitlines()
+    k = next(i for i, x in enumerate(lines) if x.startswith("ISBD, "))
+    fields = lines[k].split(", ")
+    fields[4] = bad  # the x array
+    lines[k] = ", ".join(fields)
+    path = tmp_path / "bad.log"
+    path.write_text("\n".join(lines) + "\n")
+    log, full = driftkf.read_log(path), driftkf.read_log(tmp_path / "isb.log")
+    assert log.message_counts()["ISBD"] == full.message_counts()["ISBD"] - 1
+    assert any(
+        "1 line(s) skipped (0 with too few fields, 1 with bad values" in w for w in log.warnings
+    )
+
+
 # ------------------------------------------------------------------ (b) against the binary log
 
 
@@ -178,10 +234,8 @@ def test_text_log_reads_as_the_binary_log(text_logs, name, precision):
     assert t.armed == b.armed
     assert t.time_origin == b.time_origin
     assert t.gyro_offsets.keys() == b.gyro_offsets.keys()
-    # every message type the text form can hold, with the same count
-    undecoded = {n for n, f in t.formats_info.items() if not f.decodable}
-    bc = {n: k for n, k in b.message_counts().items() if n not in undecoded}
-    assert t.message_counts() == bc
+    # every message type, array fields' (ISBD) included, with the same count
+    assert t.message_counts() == b.message_counts()
     for n, f in t.formats_info.items():
         assert f.instance_field == b.formats_info[n].instance_field
         assert f.units == b.formats_info[n].units

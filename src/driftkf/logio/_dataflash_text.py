@@ -24,8 +24,10 @@ binary decoder's :func:`~driftkf.logio._dataflash.merged_format`); a UTF-8 byte 
 before the first line is skipped. Beyond pymavlink (which converts lazily and fails on access): a line with too few
 fields, a field that does not parse as its type (or is out of its integer range) is skipped
 and counted in the warnings; an FMT line with an invalid name or format chars is ignored.
-Array fields (``a``, batch samples) have no text form pymavlink reads; their messages are not
-decoded (warning).
+Array fields (``a``: int16[32], the batch samples of ISBD) are read in the form Mission Planner
+writes them, ``[v1 v2 ... v32]`` (32 integers, blank-separated, in brackets: one field, which
+pymavlink's ``DFReader_text`` returns as that string); a line whose array is not of that form
+is skipped and counted as a bad value.
 
 References
 ----------
@@ -67,6 +69,7 @@ __all__ = [
 _FMT_COLUMNS = "Type,Length,Name,Format,Columns"
 _BOM = b"\xef\xbb\xbf"  # UTF-8 byte order mark: some editors and Windows tools write one
 _STRING_CHARS = "nNZ"
+_SLOW_CHARS = _STRING_CHARS + "a"  # types read line by line (no numeric CSV form)
 
 
 def looks_like_dataflash_text(head):
@@ -82,10 +85,35 @@ def looks_like_dataflash_text(head):
     return False
 
 
+def _parse_array_column(strings, dt):
+    """(values, bad mask) for a column of array fields ``[v1 v2 ... vk]`` into the subarray
+    dtype ``dt`` (``a``: int16, k = 32): Python's ``int`` per element, as for an ``h`` field;
+    a field not of that form, or with an element out of range, is bad."""
+    base, shape = dt.subdtype
+    k = shape[0]
+    info = np.iinfo(base)
+    out = np.zeros((len(strings), k), base)
+    bad = np.zeros(len(strings), bool)
+    for i, s in enumerate(strings):
+        s = s.strip()
+        parts = s[1:-1].split() if s.startswith("[") and s.endswith("]") else []
+        try:
+            vals = [int(v) for v in parts]
+        except ValueError:
+            vals = []
+        if len(vals) != k or not all(info.min <= v <= info.max for v in vals):
+            bad[i] = True
+            continue
+        out[i] = vals
+    return out, bad
+
+
 def _parse_column(strings, dt):
     """(values, bad mask) for one column of field strings converted to dtype ``dt``."""
     n = len(strings)
     bad = np.zeros(n, bool)
+    if dt.subdtype is not None:
+        return _parse_array_column(strings, dt)
     if dt.kind == "S":
         vals = np.array([s.strip().encode("utf-8", "replace") for s in strings], dtype=dt)
         return vals, bad
@@ -129,7 +157,6 @@ def _parse_fmt_fields(fields, delimiter):
         length=length,
         format=fmtstr,
         columns=list(columns),
-        decodable="a" not in fmtstr,
     )
 
 
@@ -173,7 +200,7 @@ class DataFlashTextLog:
     path : str
     size : int
     formats : dict
-        Message name -> DFFormat (``decodable`` False for types with array fields; a merged
+        Message name -> DFFormat (a merged
         format, with ``layouts``, for a name with several layouts).
     counts : dict
         Message name -> number of messages decoded.
@@ -439,7 +466,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
     blanks, ``nan``, ``inf``, ``+5``, ``05``; pyarrow's float grammar is a subset of
     Python's)."""
     n = len(f.format)
-    if n == 0 or not len(piece) or any(ch in _STRING_CHARS for ch in f.format):
+    if n == 0 or not len(piece) or any(ch in _SLOW_CHARS for ch in f.format):
         return None
     if not np.all(ix.ncommas[piece] == n) or np.any(ix.odd_field[piece]):
         return None
@@ -554,11 +581,6 @@ def _definitions(groups, lines, delimiter, warnings):
         lst = defs.setdefault(f.name, [])
         if not lst:
             lst.append((i, f))
-            if not f.decodable:
-                warnings.append(
-                    f"{f.name}: array fields ('a') are not read from text logs; "
-                    "its messages are not decoded"
-                )
         elif f.name != "FMT" and not same_layout(lst[-1][1], f):
             # (FMT lines are read by FMT's own rule, whatever a later FMT line says of FMT)
             redefined.append(f"{f.name} at line {i + 1}: {lst[-1][1].format!r} -> {f.format!r}")
@@ -634,9 +656,6 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
         which = np.searchsorted(line_starts, idx, side="right") - 1
         for k, (_, f) in enumerate(defs[name]):
             piece = idx[which == k]
-            if not f.decodable:
-                parts.append((f, starts[piece]))
-                continue
             got = _fast_parse(f, piece, ix, data, delimiter) if fast and name != "FMT" else None
             if got is None:
                 got = _parse_lines(name, f, piece.tolist(), lines, delimiter, counts)
@@ -647,8 +666,6 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
     formats, arrays, offsets = {}, {}, {}
     for name, (f, offs, layouts) in names.items():
         formats[name] = f
-        if not f.decodable:
-            continue
         if layouts:
             vals = [np.concatenate(values[name, _layout_key(p)]) for p, _ in layouts]
             arrays[name], offsets[name] = merge_values(f, vals, [o for _, o in layouts])
