@@ -241,17 +241,101 @@ def test_text_log_reads_as_the_binary_log(text_logs, name, precision):
         assert f.units == b.formats_info[n].units
 
 
-def test_corrected_copy_of_a_text_log_is_refused_with_a_note(text_logs, tmp_path):
+@pytest.fixture(scope="module")
+def corrected_text(text_logs, tmp_path_factory):
+    """precision -> (input text log, output folder, written, result) of driftkf correct on
+    the text dump of NEW."""
     from driftkf.correction import ModelSet, correct_log, fit_log, write_correction
 
+    out = {}
+    for precision in RTOL:
+        _, path = text_logs[NEW, precision]
+        ms = fit_log(path, method="gm", channels=["IMU[0].GyrX"])  # one fit: keeps it fast
+        result = correct_log(path, models=ModelSet({"*": ms.models["IMU[0].GyrX"]}, {}))
+        folder = tmp_path_factory.mktemp("corrected") / "out"
+        written = write_correction(result, folder, plots=False)
+        out[precision] = (path, folder, written, result)
+    return out
+
+
+@pytest.mark.parametrize("precision", list(RTOL))
+def test_corrected_text_log_changes_only_the_gyro_fields(corrected_text, precision):
+    path, folder, written, result = corrected_text[precision]
+    assert written["log"] == "corrected.log"
+    src = path.read_bytes().split(b"\n")
+    dst = (folder / "corrected.log").read_bytes().split(b"\n")
+    assert len(src) == len(dst)
+    fmt = next(x for x in src if x.startswith(b"FMT, ") and x.split(b", ")[3] == b"IMU")
+    columns = b", ".join(fmt.split(b", ")[5:]).decode().split(",")
+    gyro = {columns.index(c) + 1 for c in ("GyrX", "GyrY", "GyrZ")}
+    changed = 0
+    for a, b in zip(src, dst, strict=True):
+        if a == b:
+            continue
+        fa, fb = a.split(b", "), b.split(b", ")
+        assert fa[0] == b"IMU" and len(fa) == len(fb), a
+        assert {k for k, (x, y) in enumerate(zip(fa, fb, strict=True)) if x != y} <= gyro, a
+        changed += 1
+    assert changed > 0.9 * sum(x.startswith(b"IMU, ") for x in src)
+    # the same number formatting: repr dumps stay round-trip, %.7g stays 7 digits
+    from driftkf.logio._dataflash_text_writer import _significant_digits
+
+    digits = {
+        _significant_digits(f.decode())
+        for a, b in zip(src, dst, strict=True)
+        if a != b
+        for f, g in zip(a.split(b", "), b.split(b", "), strict=True)
+        if f != g
+    }
+    assert max(digits) <= 7 if precision == "%.7g" else max(digits) >= 16
+
+
+@pytest.mark.parametrize("precision", list(RTOL))
+def test_corrected_text_log_reads_in_pymavlink_as_corrected_csv(corrected_text, precision):
+    import csv
+
+    _, folder, _, result = corrected_text[precision]
+    pm, _ = _pymavlink_text_messages(folder / "corrected.log")
+    with open(folder / "corrected.csv", newline="") as fh:
+        table = list(csv.DictReader(fh))
+    checked = 0
+    for c in result.channels:
+        if not c.observable or c.source[0] != "IMU":
+            continue
+        imu = c.name.rsplit(".", 1)[0]
+        want = np.array([float(r[f"{c.axis}_corrected"]) for r in table if r["imu"] == imu])
+        logged = np.array([getattr(m, c.source[1]) for m in pm["IMU"]])[c.rows]
+        # the text holds the value at its precision; corrected.csv the float32 it reads
+        # back as (exact for round-trip text)
+        rtol = 0.0 if precision == "repr" else 2.0**-24
+        assert_allclose(logged, want, rtol=rtol, atol=0, err_msg=c.name)
+        assert np.any(c.drift != 0), c.name
+        checked += 1
+    assert checked >= 3
+
+
+def test_binary_rewriter_refuses_a_text_log(text_logs, tmp_path):
     _, path = text_logs[NEW, "repr"]
-    ms = fit_log(path, method="gm", channels=["IMU[0].GyrX"])  # one fit: keeps it fast
-    result = correct_log(path, models=ModelSet({"*": ms.models["IMU[0].GyrX"]}, {}))
-    written = write_correction(result, tmp_path / "out", plots=False)
-    assert "log" not in written
-    assert any("only binary DataFlash" in w for w in result.warnings)
     with pytest.raises(LogError, match="text DataFlash"):
         driftkf.rewrite_dataflash(path, tmp_path / "x.bin", {})
+
+
+@pytest.mark.parametrize(
+    "repl",
+    [
+        {("IMU", "Nope"): [0.0]},
+        {("NOPE", "GyrX"): [0.0]},
+        {("IMU", "GyrX"): [0.0, 1.0]},
+        {"IMU": [0.0]},
+    ],
+)
+def test_text_rewriter_bad_replacement_is_a_log_error(text_logs, tmp_path, repl):
+    from driftkf.logio._dataflash_text_writer import rewrite_dataflash_text
+
+    _, path = text_logs[NEW, "repr"]
+    with pytest.raises(LogError):
+        rewrite_dataflash_text(path, tmp_path / "x.log", repl)
+    assert not (tmp_path / "x.log").exists()
 
 
 # ---------------------------------------------------------------------------------- bad input

@@ -9,7 +9,9 @@ DataFlash (``corrected.bin``)
     ``IMU.GyrX``); each channel's drift is then set to ``raw - stored``
     exactly, with the stored value computed by the writer's own encoder (and
     decoded as pymavlink decodes it): the drift reported is the one applied.
-    A text DataFlash log (``.log``) gets no copy, only a note saying so.
+    A text DataFlash log (``.log``) gets ``corrected.log``: only the gyro fields of the
+    corrected messages change, written in the input's number formatting
+    (:func:`driftkf.logio._dataflash_text_writer.rewrite_dataflash_text`).
 ULog (``corrected.ulg``)
     The gyro fields of the corrected topics (``sensor_combined.gyro_rad[k]`` or
     ``sensor_gyro[i].x|y|z``) are replaced and the log re-written by pyulog
@@ -33,7 +35,15 @@ _EXTENSIONS = {"tlog": ".tlog", "ulog": ".ulg", "dataflash": ".bin"}
 
 
 def corrected_log_name(result):
+    if result.log_format == "dataflash" and _is_text(result):
+        return "corrected.log"
     return "corrected" + _EXTENSIONS.get(result.log_format, ".bin")
+
+
+def _is_text(result):
+    """True when the input is a text DataFlash log."""
+    data = result.log.data if result.log is not None else None
+    return getattr(getattr(data, "_source", None), "is_text", False)
 
 
 def _replacements(result, base_values):
@@ -90,11 +100,13 @@ def write_corrected_log(result, outdir):
         from ..logio import rewrite_dataflash
 
         data = result.log.data
-        if getattr(data._source, "is_text", False):
-            return None, (
-                "no corrected copy: the input is a text DataFlash log, and only "
-                "binary DataFlash (.bin) copies are written"
-            )
+        if _is_text(result):
+            from ..logio._dataflash_text_writer import rewrite_dataflash_text
+
+            repl = _replacements(result, lambda key: data.messages(key[0])[key[1]])
+            stored = rewrite_dataflash_text(result.input, dst, repl)
+            _apply_stored(result, lambda key: stored[key])
+            return name, None
         repl = _replacements(result, lambda key: data.messages(key[0])[key[1]])
         rewrite_dataflash(result.input, dst, repl)
         formats = data._source.formats

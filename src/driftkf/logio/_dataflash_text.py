@@ -5,8 +5,8 @@ a line, its type name first, then its fields joined by ``", "`` (or ``","``), th
 declared by ``FMT`` lines (``FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns``). The
 file is read once as bytes; one numba pass over them (:func:`_scan_lines`) finds each line's
 range, first comma, comma count and name, and a counting sort groups the lines by message
-name (:func:`_group_keys`); each type's lines are parsed at once into a structured array with the dtype the
-FMT format chars imply (as the binary decoder, :mod:`driftkf.logio._dataflash`): by pyarrow's
+name (:func:`_group_keys`); each type's lines are parsed at once into a structured array
+with the dtype the FMT format chars imply (as the binary decoder, :mod:`driftkf.logio._dataflash`): by pyarrow's
 CSV reader on the type's fields (:func:`_fast_parse`) when every line of the type is plainly
 well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
 ``float``/``int`` per field, as pymavlink converts a text field), which is the reference the
@@ -209,12 +209,24 @@ class DataFlashTextLog:
     skipped_bytes : int
         Bytes of those lines.
     warnings : list of str
+    delimiter : str
+        ``", "`` or ``","``: what separates the fields (as the first FMT line has it).
     """
 
     is_text = True
 
     def __init__(
-        self, path, size, formats, arrays, offsets, skipped_lines, skipped_bytes, warnings
+        self,
+        path,
+        size,
+        formats,
+        arrays,
+        offsets,
+        skipped_lines,
+        skipped_bytes,
+        warnings,
+        delimiter=", ",
+        layouts=None,
     ):
         self.path = os.fspath(path)
         self.size = int(size)
@@ -225,6 +237,8 @@ class DataFlashTextLog:
         self.skipped_lines = int(skipped_lines)
         self.skipped_bytes = int(skipped_bytes)
         self.warnings = list(warnings)
+        self.delimiter = delimiter
+        self._layouts = dict(layouts or {})
 
     @property
     def names(self):
@@ -232,6 +246,15 @@ class DataFlashTextLog:
 
     def offsets(self, name):
         return self._offsets.get(name, np.empty(0, np.int64))
+
+    def layouts(self, name):
+        """[(DFFormat, offsets)] of each layout ``name`` is read under (several after a
+        second FMT line with another layout), in file order of their first line."""
+        parts = self._layouts.get(name)
+        if parts is not None:
+            return list(parts)
+        f = self.formats.get(name)
+        return [] if f is None else [(f, self.offsets(name))]
 
     def messages(self, name):
         """Messages ``name`` as a structured array (values as written; empty if unknown)."""
@@ -663,10 +686,11 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
             parts.append((f, starts[keep]))
             values.setdefault((name, _layout_key(f)), []).append(vals)
     names = group_layouts(parts, warnings)
-    formats, arrays, offsets = {}, {}, {}
+    formats, arrays, offsets, layouts_of = {}, {}, {}, {}
     for name, (f, offs, layouts) in names.items():
         formats[name] = f
         if layouts:
+            layouts_of[name] = list(layouts)
             vals = [np.concatenate(values[name, _layout_key(p)]) for p, _ in layouts]
             arrays[name], offsets[name] = merge_values(f, vals, [o for _, o in layouts])
         else:
@@ -711,5 +735,14 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
         if f.layouts:
             refresh_merged_units(f)
     return DataFlashTextLog(
-        path, size, formats, arrays, offsets, skipped_lines, skipped_bytes, warnings
+        path,
+        size,
+        formats,
+        arrays,
+        offsets,
+        skipped_lines,
+        skipped_bytes,
+        warnings,
+        delimiter=delimiter,
+        layouts=layouts_of,
     )
