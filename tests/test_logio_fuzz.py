@@ -829,3 +829,177 @@ def test_headers_everywhere_are_skipped_bytes(real_data):
         <= log.skipped_bytes
         <= clean.skipped_bytes + 900_000
     )
+
+
+# ------------------------------------------------------------------------------------- ULog
+
+N_ULOG = 600  # in ULOG_BLOCKS tests, on a prefix of every shared .ulg (read through pyulog)
+ULOG_BLOCKS = 3
+ULOG_PREFIX = 300_000  # a prefix is itself a truncated ULog: definitions, then data
+ULOG_HEADER = 16  # magic, version, start timestamp
+ULOG_MAGIC_BYTES = b"ULog\x01\x12\x35"
+
+
+class _ULogBase(Base):
+    kind = "ulog"
+
+    def __init__(self, name, data):
+        self.name, self.data = name, data
+        self.log = read_log_bytes(data, name)
+        self.gyro = {k: c.values for k, c in self.log.channels.items() if c.kind == "gyro"}
+        assert self.gyro, name
+
+
+@pytest.fixture(scope="session")
+def ulog_corpus(real_data):
+    folder = real_data / "ulog"
+    names = sorted(p for p in os.listdir(folder) if p.endswith(".ulg"))
+    bases = [_ULogBase(n, (folder / n).read_bytes()[:ULOG_PREFIX]) for n in names]
+    assert len(bases) >= 3
+    return bases
+
+
+def _ulog_case(rng, b):
+    """(op, damaged bytes): the generic damage, or damage aimed at the header and the
+    definitions section (format, info and parameter messages come first)."""
+    ops = ("generic", "header", "definitions", "zero_run")
+    op = ops[rng.integers(len(ops))]
+    data = b.data
+    if op == "generic":
+        return _generic(rng, data)
+    arr = bytearray(data)
+    if op == "header":  # the version byte and start timestamp (the magic is checked first)
+        for k in rng.integers(len(ULOG_MAGIC_BYTES), ULOG_HEADER, rng.integers(1, 4)):
+            arr[k] ^= int(rng.integers(1, 256))
+        return op, bytes(arr)
+    if op == "definitions":
+        for k in rng.integers(ULOG_HEADER, 4000, rng.integers(1, 9)):
+            arr[k] ^= int(rng.integers(1, 256))
+        return op, bytes(arr)
+    i = int(rng.integers(ULOG_HEADER, len(arr)))
+    j = min(len(arr), i + int(rng.integers(1, 2000)))
+    arr[i:j] = bytes(j - i)
+    return op, bytes(arr)
+
+
+def _check_ulog(b, op, data, tag):
+    """A LogData or a one-line LogError; a truncated log keeps a prefix of every gyro
+    channel's samples, value for value."""
+    try:
+        log = _read(data, b.name)  # (None for a one-line LogError)
+    except Exception as exc:  # the failure this test looks for: name the case
+        pytest.fail(f"{tag}: {type(exc).__name__}: {str(exc)[:200]}")
+    if log is None or op != "truncate":
+        return
+    for k, c in log.channels.items():
+        if k in b.gyro:
+            full = b.gyro[k]
+            assert len(c.values) <= len(full), tag
+            assert_array_equal(c.values, full[: len(c.values)], err_msg=f"{tag} {k}")
+
+
+@pytest.mark.parametrize("block", range(ULOG_BLOCKS))
+def test_damaged_ulog(ulog_corpus, block):
+    seen = {}
+    for k in range(N_ULOG // ULOG_BLOCKS):
+        rng = np.random.default_rng([SEED, block, k, 3])
+        b = ulog_corpus[int(rng.integers(len(ulog_corpus)))]
+        op, data = _ulog_case(rng, b)
+        _check_ulog(b, op, data, f"ulog {b.name} {op} (seed {SEED}, block {block}, case {k})")
+        seen[op] = seen.get(op, 0) + 1
+    assert {"truncate", "flip", "header", "definitions", "zero_run"} <= set(seen)
+
+
+def test_truncated_ulog_at_every_section_boundary(ulog_corpus):
+    # cut inside the header, inside the definitions and in the data: a one-line LogError
+    # before the definitions are complete, a partial read (a prefix of the samples) after
+    b = ulog_corpus[0]
+    outcomes = set()
+    for cut in [1, 7, 8, 15, 16, 17, 100, 1000, 3000, 10_000, 50_000, len(b.data) - 1]:
+        try:
+            log = read_log_bytes(b.data[:cut], b.name)
+        except LogError as exc:
+            assert "\n" not in str(exc) and str(exc)
+            outcomes.add("error")
+            continue
+        outcomes.add("partial")
+        for k, c in log.channels.items():
+            if k in b.gyro:
+                assert_array_equal(c.values, b.gyro[k][: len(c.values)], err_msg=f"{cut} {k}")
+    assert outcomes == {"error", "partial"}
+
+
+def test_damaged_ulog_cli_is_one_line(ulog_corpus, tmp_path, run_cli):
+    # through the CLI: exit 0 or 2, stderr at most one line, never a traceback
+    rng = np.random.default_rng([SEED, 99])
+    for k in range(12):
+        b = ulog_corpus[k % len(ulog_corpus)]
+        op, data = _ulog_case(rng, b)
+        path = tmp_path / f"damaged{k}.ulg"
+        path.write_bytes(data)
+        code, out, err = run_cli("inspect", path)
+        assert code in (0, 2), (op, code, err)
+        assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, (op, err)
+        if code == 2:
+            assert out == ""
+
+
+def test_ulog_parameter_with_a_damaged_type_is_left_out_with_a_warning(real_data):
+    # pyulog keeps a parameter whose type name is damaged with its raw bytes as value: that
+    # parameter is left out (it used to raise ValueError), every other one is pyulog's
+    import re
+
+    from pyulog import ULog
+
+    data = (real_data / "ulog" / "px4_sample_log_small.ulg").read_bytes()
+    m = re.search(rb"\x00P.float ([A-Z0-9_]+)", data, re.S)  # a parameter message's key
+    damaged = data[: m.start() + 3] + b"flxat" + data[m.start() + 8 :]
+    log = read_log_bytes(damaged, "damaged.ulg")
+    name = m.group(1).decode()
+    assert any("1 parameter(s) with a damaged definition left out" in w for w in log.warnings)
+    ref = ULog(str(real_data / "ulog" / "px4_sample_log_small.ulg"), [])
+    expected = dict(ref.initial_parameters)
+    for _, k, v in ref.changed_parameters:
+        expected[k] = v
+    del expected[name]
+    assert log.params == pytest.approx(expected, rel=0, abs=0)
+
+
+ULOG_SMALL = "px4_sample_log_small.ulg"
+
+
+@pytest.fixture(scope="module")
+def ulog_small(ulog_corpus):
+    return next(b for b in ulog_corpus if b.name == ULOG_SMALL)
+
+
+def _hypothesis_flips():
+    from hypothesis import strategies as st
+
+    return st.tuples(
+        st.integers(min_value=ULOG_HEADER, max_value=ULOG_PREFIX),  # truncation point
+        st.lists(
+            st.tuples(st.integers(0, ULOG_PREFIX - 1), st.integers(1, 255)), max_size=12
+        ),  # (position, xor) bit flips
+    )
+
+
+def test_ulog_truncated_and_bit_flipped_by_hypothesis(ulog_small):
+    from hypothesis import HealthCheck, given, settings
+
+    @settings(
+        max_examples=80,
+        deadline=None,
+        derandomize=True,
+        suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+    )
+    @given(_hypothesis_flips())
+    def check(case):
+        cut, flips = case
+        arr = bytearray(ulog_small.data[:cut])
+        for pos, xor in flips:
+            if pos < len(arr):
+                arr[pos] ^= xor
+        _check_ulog(ulog_small, "truncate" if not flips else "flip", bytes(arr), str(case))
+
+    check()

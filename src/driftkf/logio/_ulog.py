@@ -118,10 +118,18 @@ def _load(path, topics):
 
 
 def _final_params(ulog):
+    """(name -> value at the end of the log, number of parameters left out): a damaged
+    parameter definition leaves pyulog a value of an unknown type (bytes), which is not
+    a parameter value."""
     params = dict(ulog.initial_parameters)
     for _, name, value in ulog.changed_parameters:
         params[name] = value
-    return params
+    numeric = {
+        k: v
+        for k, v in params.items()
+        if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+    }
+    return numeric, len(params) - len(numeric)
 
 
 def decode_ulog(path, topics=TOPICS) -> ULogFile:
@@ -148,10 +156,13 @@ def decode_ulog(path, topics=TOPICS) -> ULogFile:
         warnings.append(f"{len(dropouts)} logger dropout(s), {lost:.0f} ms of data lost")
     if ulog.file_corruption:
         warnings.append("corrupt data skipped (pyulog resynchronised past it)")
+    params, bad_params = _final_params(ulog)
+    if bad_params:
+        warnings.append(f"{bad_params} parameter(s) with a damaged definition left out")
     return ULogFile(
         path=path,
         arrays=arrays,
-        params=_final_params(ulog),
+        params=params,
         dropouts=dropouts,
         info=dict(ulog.msg_info_dict),
         corrupt=bool(ulog.file_corruption),
