@@ -7,8 +7,8 @@ file is read once as bytes; one numba pass over them (:func:`_scan_lines`) finds
 range, first comma, comma count and name, and a counting sort groups the lines by message
 name (:func:`_group_keys`); each type's lines are parsed at once into a structured array
 with the dtype the FMT format chars imply (as the binary decoder,
-:mod:`driftkf.logio._dataflash`): by pyarrow's CSV reader on the type's fields (:func:`_fast_parse`) when every line of the type is plainly
-well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
+:mod:`driftkf.logio._dataflash`): by pyarrow's CSV reader on the type's fields
+(:func:`_fast_parse`) when every line of the type is plainly well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
 ``float``/``int`` per field, as pymavlink converts a text field), which is the reference the
 fast path is tested against and the one that skips and counts bad lines. The values in a text log are already scaled (a
 ``c`` field is written divided by 100): pymavlink's ``DFReader_text`` builds its messages with
