@@ -1,33 +1,33 @@
 """Text DataFlash (.log) decoder: ``NAME, v1, v2, ...`` lines -> numpy structured arrays.
 
-A text log is what ArduPilot's tools write when a DataFlash log is dumped as text: one message
-a line, its type name first, then its fields joined by ``", "`` (or ``","``), the message types
+A text log is what ArduPilot's tools write when a DataFlash log is dumped as text: one message a
+line, its type name first, then its fields joined by ``", "`` (or ``","``), the message types
 declared by ``FMT`` lines (``FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns``). The
 file is read once as bytes; one numba pass over them (:func:`_scan_lines`) finds each line's
-range, first comma, comma count and name, and a counting sort groups the lines by message
-name (:func:`_group_keys`); each type's lines are parsed at once into a structured array
-with the dtype the FMT format chars imply (as the binary decoder,
-:mod:`driftkf.logio._dataflash`): by pyarrow's CSV reader on the type's fields
-(:func:`_fast_parse`) when every line of the type is plainly well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
+range, first comma, comma count and name, and a counting sort groups the lines by message name
+(:func:`_group_keys`); each type's lines are parsed at once into a structured array with the
+dtype the FMT format chars imply (as the binary decoder, :mod:`driftkf.logio._dataflash`): by
+pyarrow's CSV reader on the type's fields (:func:`_fast_parse`) when every line of the type is
+plainly well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
 ``float``/``int`` per field, as pymavlink converts a text field), which is the reference the
-fast path is tested against and the one that skips and counts bad lines. The values in a text log are already scaled (a
-``c`` field is written divided by 100): pymavlink's ``DFReader_text`` builds its messages with
-``apply_multiplier=False``, and nothing is multiplied here either. Everything downstream (channels,
-references, parameters) is the binary path's, through the same :class:`DataFlashTextLog`
-interface as :class:`~driftkf.logio._dataflash.DataFlashLog`.
+fast path is tested against and the one that skips and counts bad lines. The values in a text
+log are already scaled (a ``c`` field is written divided by 100): pymavlink's ``DFReader_text``
+builds its messages with ``apply_multiplier=False``, and nothing is multiplied here either.
+Everything downstream (channels, references, parameters) is the binary path's, through the same
+:class:`DataFlashTextLog` interface as :class:`~driftkf.logio._dataflash.DataFlashLog`.
 
-As pymavlink: a line is split by the delimiter of the first ``FMT`` line; a message before
-the FMT line of its type, or of an unknown type, is skipped; fields beyond the format are
-ignored; a line is read with the last FMT line of its name before it, so a second FMT line
-with another layout keeps the lines of both definitions (one array, merged columns, as the
-binary decoder's :func:`~driftkf.logio._dataflash.merged_format`); a UTF-8 byte order mark
-before the first line is skipped. Beyond pymavlink (which converts lazily and fails on access): a line with too few
-fields, a field that does not parse as its type (or is out of its integer range) is skipped
-and counted in the warnings; an FMT line with an invalid name or format chars is ignored.
+As pymavlink: a line is split by the delimiter of the first ``FMT`` line; a message before the
+FMT line of its type, or of an unknown type, is skipped; fields beyond the format are ignored; a
+line is read with the last FMT line of its name before it, so a second FMT line with another
+layout keeps the lines of both definitions (one array, merged columns, as the binary decoder's
+:func:`~driftkf.logio._dataflash.merged_format`); a UTF-8 byte order mark before the first line
+is skipped. Beyond pymavlink (which converts lazily and fails on access): a line with too few
+fields, a field that does not parse as its type (or is out of its integer range) is skipped and
+counted in the warnings; an FMT line with an invalid name or format chars is ignored.
 Array fields (``a``: int16[32], the batch samples of ISBD) are read in the form Mission Planner
 writes them, ``[v1 v2 ... v32]`` (32 integers, blank-separated, in brackets: one field, which
-pymavlink's ``DFReader_text`` returns as that string); a line whose array is not of that form
-is skipped and counted as a bad value.
+pymavlink's ``DFReader_text`` returns as that string); a line whose array is not of that form is
+skipped and counted as a bad value.
 
 References
 ----------
