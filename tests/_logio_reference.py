@@ -2,8 +2,8 @@
 
 Computed once per log per session (``reference(path)`` is cached). DataFlash goes through
 ``mavutil.mavlink_connection(path, zero_time_base=True)`` and ``recv_match()`` over every
-message; tlogs through ``mavutil.mavlink_connection(path)`` and ``recv_msg()``, skipping (and counting)
-pymavlink's BAD_DATA (bad checksum or framing) messages.
+message; tlogs through ``mavutil.mavlink_connection(path)`` and ``recv_msg()``, skipping (and
+counting) pymavlink's BAD_DATA (bad checksum or framing) messages.
 """
 
 import functools
@@ -102,7 +102,7 @@ def _isb_reference(msgs, channels):
         kind = {1: ("GyrX", "GyrY", "GyrZ"), 0: ("AccX", "AccY", "AccZ")}.get(h.type)
         if kind is None:
             continue
-        for axis, col in zip("xyz", kind):
+        for axis, col in zip("xyz", kind, strict=True):
             data = getattr(m, axis)
             t, v = out[f"ISBD[{h.instance}].{col}"]
             t.extend(

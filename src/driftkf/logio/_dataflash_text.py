@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import functools
 import os
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -47,6 +48,10 @@ import pyarrow.compute as pc
 import pyarrow.csv as pcsv
 
 from .._errors import LogError
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 from ._dataflash import (
     FORMAT_CHARS,
     DFFormat,
@@ -217,17 +222,17 @@ class DataFlashTextLog:
 
     def __init__(
         self,
-        path,
-        size,
-        formats,
-        arrays,
-        offsets,
-        skipped_lines,
-        skipped_bytes,
-        warnings,
-        delimiter=", ",
-        layouts=None,
-    ):
+        path: StrPath,
+        size: int,
+        formats: dict[str, DFFormat],
+        arrays: dict[str, np.ndarray],
+        offsets: dict[str, np.ndarray],
+        skipped_lines: int,
+        skipped_bytes: int,
+        warnings: list[str],
+        delimiter: str = ", ",
+        layouts: dict[str, list] | None = None,
+    ) -> None:
         self.path = os.fspath(path)
         self.size = int(size)
         self.formats = formats
@@ -241,13 +246,13 @@ class DataFlashTextLog:
         self._layouts = dict(layouts or {})
 
     @property
-    def names(self):
+    def names(self) -> list[str]:
         return sorted(self.counts)
 
-    def offsets(self, name):
+    def offsets(self, name: str) -> np.ndarray:
         return self._offsets.get(name, np.empty(0, np.int64))
 
-    def layouts(self, name):
+    def layouts(self, name: str) -> list:
         """[(DFFormat, offsets)] of each layout ``name`` is read under (several after a
         second FMT line with another layout), in file order of their first line."""
         parts = self._layouts.get(name)
@@ -256,7 +261,7 @@ class DataFlashTextLog:
         f = self.formats.get(name)
         return [] if f is None else [(f, self.offsets(name))]
 
-    def messages(self, name):
+    def messages(self, name: str) -> np.ndarray:
         """Messages ``name`` as a structured array (values as written; empty if unknown)."""
         a = self._arrays.get(name)
         if a is not None:
@@ -264,30 +269,30 @@ class DataFlashTextLog:
         f = self.formats.get(name)
         return np.empty(0, dtype=[] if f is None else f.value_dtype)
 
-    def raw(self, name, limit=None):
+    def raw(self, name: str, limit: int | None = None) -> np.ndarray:
         a = self.messages(name)
         return a if limit is None else a[:limit]
 
-    def select(self, name, rows=None):
+    def select(self, name: str, rows: np.ndarray | None = None) -> np.ndarray:
         if name not in self.formats:
             raise LogError(f"{self.path}: no message {name}")
         a = self.messages(name)
         return a if rows is None else a[rows]
 
-    def scaled(self, name, block, col):
+    def scaled(self, name: str, block: np.ndarray, col: str) -> np.ndarray:
         return block[col]  # text values are already scaled
 
-    def column(self, name, col, rows=None):
+    def column(self, name: str, col: str, rows: np.ndarray | None = None) -> np.ndarray:
         f = self.formats.get(name)
         if f is None or col not in f.columns:
             raise LogError(f"{self.path}: no column {name}.{col}")
         v = self.messages(name)[col]
         return v if rows is None else v[rows]
 
-    def message_counts(self):
+    def message_counts(self) -> dict[str, int]:
         return dict(self.counts)
 
-    def close(self):
+    def close(self) -> None:
         self._arrays = {}
 
 
@@ -511,7 +516,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
         else pa.int64()
         if dt[col].kind == "i"
         else pa.uint64()
-        for c, col in zip(names, f.columns)
+        for c, col in zip(names, f.columns, strict=True)
     }
     try:
         table = pcsv.read_csv(
@@ -530,7 +535,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
     if table.num_rows != m or table.num_columns != n:
         return None
     out = np.empty(m, dt)
-    for c, col in zip(names, f.columns):
+    for c, col in zip(names, f.columns, strict=True):
         chunked = table.column(c)
         if chunked.null_count:
             return None
@@ -617,7 +622,7 @@ def _definitions(groups, lines, delimiter, warnings):
     return defs, fmt_lines, bad_fmt
 
 
-def decode_dataflash_text(path):
+def decode_dataflash_text(path: StrPath) -> DataFlashTextLog:
     """Read a text DataFlash log into per-type structured arrays.
 
     Parameters
@@ -719,7 +724,7 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
         raise LogError(f"{path}: no message decoded from this text DataFlash log")
 
     by_type = {}
-    for name, lst in defs.items():
+    for lst in defs.values():
         for i, f in lst:
             by_type.setdefault(f.type, []).append((-1 if i < 0 else int(starts[i]), f))
     for lst in by_type.values():

@@ -19,10 +19,17 @@ References
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from .._errors import InputError
 from .._output import atomic_path
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 
 __all__ = ["write_dataflash", "DATAFLASH_HEAD"]
 
@@ -91,7 +98,7 @@ _MULTS = [("-", 0.0), ("0", 1.0), ("F", 1e-6)]
 
 def _dtype(fmt, columns):
     fields = [("head", "S2"), ("msgid", "<u1")]
-    for ch, name in zip(fmt, columns.split(",")):
+    for ch, name in zip(fmt, columns.split(","), strict=True):
         if ch not in _FORMAT_DTYPES:
             raise InputError(f"format character {ch!r} is not supported by the writer")
         fields.append((name, _FORMAT_DTYPES[ch]))
@@ -139,7 +146,14 @@ def _time_us(t):
     return np.round(np.asarray(t, dtype=np.float64) * 1e6).astype(np.uint64)
 
 
-def write_dataflash(path, imus, *, attitude=None, params=None, force=False):
+def write_dataflash(
+    path: StrPath,
+    imus: Sequence[dict[str, Any]],
+    *,
+    attitude: dict[str, Any] | None = None,
+    params: dict[str, float] | None = None,
+    force: bool = False,
+) -> int:
     """Write a DataFlash ``.bin`` log with IMU (and ATT, PARM) messages.
 
     Parameters
@@ -274,7 +288,7 @@ def _write_interleaved(fh, streams):
     left = np.searchsorted(base_t, times[order], side="left")
     pos = np.where(keys[order] > top, right, left)
     written, prev = 0, 0
-    for j, p in zip(order, pos):
+    for j, p in zip(order, pos, strict=True):
         if p > prev:
             fh.write(memoryview(raw[prev * size : p * size]))
             written += (p - prev) * size
