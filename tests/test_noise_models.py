@@ -251,7 +251,7 @@ def test_filter_end_state_equals_a_filterpy_loop():
     """The end-of-history state (x0 of a fitted model's state space) is filterpy's filter."""
     from filterpy.kalman import KalmanFilter
 
-    from driftkf.models._noise import kalman_filter_end
+    from driftkf.kalman import end_state
 
     rng = np.random.default_rng(7)
     ss = (
@@ -267,6 +267,6 @@ def test_filter_end_state_equals_a_filterpy_loop():
         if k:
             kf.predict()
         kf.update(z)
-    x, P = kalman_filter_end(ss, y)
+    x, P = end_state(ss, y)
     assert_allclose(x, kf.x, rtol=1e-9, atol=1e-15)
     assert_allclose(P, kf.P, rtol=1e-9, atol=1e-30)

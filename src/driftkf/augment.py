@@ -39,15 +39,23 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg
+from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, UnscentedKalmanFilter
 
 from ._errors import InputError, StepError
+from .kalman import LinearModel
 from .statespace import HoldSchedule, StateSpace, step_ratio
 
-__all__ = ["augment", "AugmentIndex"]
+__all__ = ["augment", "augment_matrices", "AugmentIndex"]
+
+#: A coupling argument: an int (one drift model), or one entry per drift model (an int, a
+#: sequence of ints, or None).
+Coupling = int | Sequence[int | Sequence[int] | None] | None
 
 
 @dataclass
@@ -96,7 +104,7 @@ class AugmentIndex:
     dim_u: int = 0
     _H_drift: list = field(default_factory=list, repr=False)
 
-    def readout(self, i=0):
+    def readout(self, i: int = 0) -> np.ndarray:
         """Row ``r`` of shape ``(n_states,)`` with ``r @ x`` = drift ``i`` (rad/s).
 
         Pass it as ``readout=`` to :func:`driftkf.kalman.batch_filter`.
@@ -105,11 +113,11 @@ class AugmentIndex:
         r[self.drifts[i]] = self._H_drift[i]
         return r
 
-    def readouts(self):
+    def readouts(self) -> np.ndarray:
         """Matrix of shape ``(n_drifts, n_states)``: one :meth:`readout` row per drift."""
         return np.vstack([self.readout(i) for i in range(len(self.drifts))])
 
-    def step_matrices(self, i):
+    def step_matrices(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """``(F, Q)`` of the augmented model at filter step ``i``.
 
         Only needed with held drift models (:attr:`periodic`); otherwise the
@@ -123,17 +131,21 @@ class AugmentIndex:
 
 
 def augment(
-    kf,
-    drift,
+    kf: Any,
+    drift: Any,
     *,
-    measurement_rows=None,
-    input_states=None,
-    dt=None,
-    step_method="exact",
-    add_white=True,
-    host_names=None,
-):
+    measurement_rows: Coupling = None,
+    input_states: Coupling = None,
+    dt: float | None = None,
+    step_method: str = "exact",
+    add_white: bool = True,
+    host_names: Sequence[str] | None = None,
+) -> tuple[Any, AugmentIndex]:
     """A copy of filterpy filter ``kf`` with drift states added.
+
+    The matrices come from :func:`augment_matrices` (the host's F, Q, H, R, x, P, B
+    and the drift models); this function reads them from ``kf`` and puts the result
+    into a new filterpy filter of the same kind.
 
     Parameters
     ----------
@@ -185,11 +197,102 @@ def augment(
         ``dt`` missing, or a drift model that cannot be brought to ``dt``.
     """
     kind = _filter_kind(kf)
+    dim_x, dim_z = _dims(kf, kind)
+    dt = _host_dt(kf, kind, dt)
+    model, index = augment_matrices(
+        _host_model(kf, kind, dim_x, dim_z),
+        drift,
+        dt=dt,
+        measurement_rows=measurement_rows,
+        input_states=input_states,
+        step_method=step_method,
+        add_white=add_white,
+        host_names=host_names,
+    )
+    if kind == "ukf" and index.periodic is not None:
+        raise StepError(
+            "held drift models (step_method='hold') are supported for KalmanFilter and "
+            "ExtendedKalmanFilter only; give the UKF a drift model at its own step"
+        )
+    if kind == "ukf" and any(s is not None for s in index.inputs):
+        raise InputError(
+            "drift models with a known input (B) are supported for KalmanFilter and "
+            "ExtendedKalmanFilter only"
+        )
+    if kind == "kf":
+        return _augment_kf(kf, model), index
+    if kind == "ekf":
+        return _augment_ekf(kf, model, dim_x), index
+    return _augment_ukf(kf, model, dim_x, dt), index
+
+
+def augment_matrices(
+    host: LinearModel,
+    drift: Any,
+    *,
+    dt: float,
+    measurement_rows: Coupling = None,
+    input_states: Coupling = None,
+    step_method: str = "exact",
+    step_rtol: float = 1e-9,
+    add_white: bool = True,
+    host_names: Sequence[str] | None = None,
+) -> tuple[LinearModel, AugmentIndex]:
+    """The matrices of a host filter with drift states added: ``[host; drift_0; ...]``.
+
+    The one place where host and drift are coupled: :func:`augment` calls it for
+    filterpy filters, and log correction (:mod:`driftkf.correction`) builds its
+    still-segment and attitude-reference filters with it. Equations in
+    ``docs/state_space.md``; in short, with ``H_d``, ``R_d`` a drift's read-out row and
+    white part at the filter step ``dt``:
+
+    - measurement row ``r``: ``H[r, drift] = H_d``, ``R[r, r] += R_d``;
+    - input-driven host state ``s``: ``F[s, drift] = -dt H_d``, ``Q[s, s] += dt^2 R_d``;
+    - F, Q, P0 block diagonal otherwise, ``x0`` stacked, ``B = [[B_host, 0], [0, B_d]]``.
+
+    Parameters
+    ----------
+    host : LinearModel
+        The host's F, Q (time-invariant), H (``dim_z`` rows; zeros where the host has
+        no linear measurement, as an EKF), R, x0, P0 and B (or None). A host with no
+        states (``n = 0``) and only measurement rows gives the drift models alone,
+        measured by those rows.
+    drift : DriftModel, StateSpace, HoldSchedule, or list of them
+        One drift model per coupled axis; a :class:`~driftkf.statespace.HoldSchedule`
+        is taken as already at the filter step.
+    dt : float
+        The host's step in seconds.
+    measurement_rows, input_states, add_white, host_names
+        As for :func:`augment`.
+    step_method : {"exact", "hold"}
+        As for :func:`augment`.
+    step_rtol : float
+        Relative tolerance within which a drift model's step counts as the filter
+        step ``dt`` and is used as it is (the correction uses its timestamp-jitter
+        tolerance here, for models it has brought to the log step itself).
+
+    Returns
+    -------
+    model : LinearModel
+        The augmented matrices; ``F``/``Q`` are periodic (shape ``(p, n, n)``) when a
+        drift model is held between its steps.
+    index : AugmentIndex
+
+    Raises
+    ------
+    InputError
+        A drift that is not a model, couplings of the wrong length or out of range, a
+        drift coupled to nothing, a periodic host, wrong host names.
+    StepError
+        ``dt`` not positive, or a drift model that cannot be brought to ``dt``.
+    """
     models = _as_state_spaces(drift)
     n_d = len(models)
     meas = _per_drift(measurement_rows, n_d, "measurement_rows")
     inp = _per_drift(input_states, n_d, "input_states")
-    dim_x, dim_z = _dims(kf, kind)
+    dim_x, dim_z = host.n_states, host.H.shape[0]
+    if host.period != 1:
+        raise InputError(f"the host must be time-invariant, got a period of {host.period}")
     for j in range(n_d):
         if not meas[j] and not inp[j]:
             raise InputError(
@@ -198,19 +301,8 @@ def augment(
             )
         _check_range(meas[j], dim_z, f"measurement_rows for drift {j}", "measurement rows")
         _check_range(inp[j], dim_x, f"input_states for drift {j}", "host states")
-    dt = _host_dt(kf, kind, dt)
-    stepped = [_to_filter_step(m, dt, step_method) for m in models]
-    if kind == "ukf" and any(isinstance(m, HoldSchedule) for m in stepped):
-        raise StepError(
-            "held drift models (step_method='hold') are supported for KalmanFilter and "
-            "ExtendedKalmanFilter only; give the UKF a drift model at its own step"
-        )
-    has_input = [not isinstance(m, HoldSchedule) and m.B is not None for m in stepped]
-    if kind == "ukf" and any(has_input):
-        raise InputError(
-            "drift models with a known input (B) are supported for KalmanFilter and "
-            "ExtendedKalmanFilter only"
-        )
+    dt = _positive_dt(dt)
+    stepped = [_to_filter_step(m, dt, step_method, step_rtol) for m in models]
 
     sizes = [m.n_states for m in stepped]
     starts = np.concatenate([[dim_x], dim_x + np.cumsum(sizes)]).astype(int)
@@ -223,11 +315,10 @@ def augment(
     R_add = np.zeros((dim_z, dim_z))
     Q_add = np.zeros((n, n))
     for j, m in enumerate(stepped):
-        H_d = m.model.H if isinstance(m, HoldSchedule) else m.H
         for r in meas[j]:
-            C_meas[r, blocks[j]] += H_d
+            C_meas[r, blocks[j]] += m.H
         for s in inp[j]:
-            C_in[s, blocks[j]] += -dt * H_d
+            C_in[s, blocks[j]] += -dt * m.H
         if add_white:
             if meas[j]:
                 R_add[np.ix_(meas[j], meas[j])] += m.R
@@ -240,27 +331,31 @@ def augment(
     for j, m in enumerate(stepped):
         names += [f"drift{j}.{nm}" for nm in m.names]
 
-    def full_FQ(F_host, Q_host, drift_FQ):
-        F = scipy.linalg.block_diag(F_host, *(f for f, _ in drift_FQ))
+    def full_FQ(drift_FQ):
+        F = scipy.linalg.block_diag(host.F[0], *(f for f, _ in drift_FQ))
         F[:dim_x] += C_in
-        Q = scipy.linalg.block_diag(Q_host, *(q for _, q in drift_FQ)) + Q_add
+        Q = scipy.linalg.block_diag(host.Q[0], *(q for _, q in drift_FQ)) + Q_add
         return F, Q
 
-    host_F, host_Q = _host_FQ(kf, kind, dim_x)
-    periodic = None
-    if any(isinstance(m, HoldSchedule) for m in stepped):
-        period = math.lcm(*(m.k for m in stepped if isinstance(m, HoldSchedule)))
-        Fs = np.empty((period, n, n))
-        Qs = np.empty((period, n, n))
-        for i in range(period):
-            Fs[i], Qs[i] = full_FQ(host_F, host_Q, [_step_FQ(m, i) for m in stepped])
-        periodic = (Fs, Qs)
-        F_new, Q_new = Fs[0].copy(), Qs[0].copy()
-    else:
-        F_new, Q_new = full_FQ(host_F, host_Q, [(m.F, m.Q) for m in stepped])
+    period = math.lcm(*(m.k for m in stepped if isinstance(m, HoldSchedule)))
+    Fs = np.empty((period, n, n))
+    Qs = np.empty((period, n, n))
+    for i in range(period):
+        Fs[i], Qs[i] = full_FQ([_step_FQ(m, i) for m in stepped])
 
-    x_d = np.concatenate([m.model.x0 if isinstance(m, HoldSchedule) else m.x0 for m in stepped])
-    P_d = [m.model.P0 if isinstance(m, HoldSchedule) else m.P0 for m in stepped]
+    u_host = 0 if host.B is None else host.B.shape[1]
+    B_d, inputs = _drift_inputs(stepped, n - dim_x, u_host)
+    H = np.hstack([host.H, np.zeros((dim_z, n - dim_x))]) + C_meas
+    model = LinearModel(
+        F=Fs,
+        Q=Qs,
+        H=H,
+        R=host.R + R_add,
+        x0=np.concatenate([host.x0, *(m.x0 for m in stepped)]),
+        P0=scipy.linalg.block_diag(host.P0, *(m.P0 for m in stepped)),
+        B=_full_B(host.B, B_d, dim_x, n),
+        alpha_sq=host.alpha_sq,
+    )
     index = AugmentIndex(
         host=slice(0, dim_x),
         drifts=blocks,
@@ -270,28 +365,18 @@ def augment(
         models=stepped,
         measurement_rows=meas,
         input_states=inp,
-        periodic=periodic,
-        _H_drift=[m.model.H if isinstance(m, HoldSchedule) else m.H for m in stepped],
+        periodic=(Fs, Qs) if period > 1 else None,
+        inputs=inputs,
+        dim_u=u_host + B_d.shape[1],
+        _H_drift=[m.H for m in stepped],
     )
-    u_host = _host_inputs(kf, kind, dim_x)
-    B_d, index.inputs = _drift_inputs(stepped, has_input, n - dim_x, u_host)
-    index.dim_u = u_host + B_d.shape[1]
-    parts = dict(F=F_new, Q=Q_new, C_meas=C_meas, R_add=R_add, x_d=x_d, P_d=P_d, n=n, B_d=B_d)
-    if kind == "kf":
-        new = _augment_kf(kf, parts)
-    elif kind == "ekf":
-        new = _augment_ekf(kf, parts, dim_x)
-    else:
-        new = _augment_ukf(kf, parts, dim_x, stepped, C_in, dt)
-    return new, index
+    return model, index
 
 
 # ---------------------------------------------------------------- checks
 
 
 def _filter_kind(kf):
-    from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, UnscentedKalmanFilter
-
     if isinstance(kf, UnscentedKalmanFilter):
         return "ukf"
     if isinstance(kf, ExtendedKalmanFilter):
@@ -310,7 +395,7 @@ def _as_state_spaces(drift):
         raise InputError("augment needs at least one drift model")
     out = []
     for j, d in enumerate(items):
-        if isinstance(d, StateSpace):
+        if isinstance(d, (StateSpace, HoldSchedule)):
             out.append(d)
         elif hasattr(d, "state_space") and callable(d.state_space):
             ss = d.state_space()
@@ -376,15 +461,22 @@ def _host_dt(kf, kind, dt):
             "augment needs the host filter's step: pass dt= in seconds "
             "(filterpy's KalmanFilter does not store one)"
         )
+    return _positive_dt(dt)
+
+
+def _positive_dt(dt):
     dt = float(dt)
     if not dt > 0 or not math.isfinite(dt):
         raise StepError(f"dt must be a positive number of seconds, got {dt}")
     return dt
 
 
-def _to_filter_step(model, dt, step_method):
-    if step_ratio(dt, model.dt) == 1:
+def _to_filter_step(model, dt, step_method, rtol):
+    """``model`` at the filter step ``dt``: as it is when its step is ``dt`` to ``rtol``."""
+    if step_ratio(dt, model.dt, rtol=rtol) == 1:
         return model
+    if isinstance(model, HoldSchedule):
+        raise StepError(f"a drift model held at a filter step of {model.dt} s cannot run at {dt} s")
     return model.to_step(dt, method=step_method)
 
 
@@ -392,6 +484,27 @@ def _step_FQ(m, i):
     if isinstance(m, HoldSchedule):
         return m.step_matrices(i)
     return m.F, m.Q
+
+
+def _host_model(kf, kind, dim_x, dim_z):
+    """The host filter's matrices as a :class:`LinearModel` (checked against its size).
+
+    A UKF's F is the identity (its ``fx`` is wrapped instead) and a filter without a
+    linear ``H`` (EKF, UKF) gets zeros: only the drift columns are added to them.
+    """
+    F, Q = _host_FQ(kf, kind, dim_x)
+    H = np.zeros((dim_z, dim_x))
+    if hasattr(kf, "H") and not callable(kf.H):
+        H = np.asarray(kf.H, dtype=np.float64).reshape(dim_z, dim_x)
+    return LinearModel(
+        F=F,
+        Q=Q,
+        H=H,
+        R=_host_R(kf, dim_z),
+        x0=np.asarray(kf.x, dtype=np.float64).reshape(-1),
+        P0=np.asarray(kf.P, dtype=np.float64),
+        B=_host_B(kf, kind, dim_x),
+    )
 
 
 def _host_FQ(kf, kind, dim_x):
@@ -415,10 +528,9 @@ def _host_R(kf, dim_z):
     return R
 
 
-def _stack_x(x_host, x_d):
-    x_host = np.asarray(x_host, dtype=np.float64)
-    flat = np.concatenate([x_host.reshape(-1), x_d])
-    return flat.reshape(-1, 1) if x_host.ndim == 2 else flat
+def _shaped_like(x, x_host):
+    """The augmented state ``x`` (n,) as a column when the host keeps a column ``x``."""
+    return x.reshape(-1, 1) if np.ndim(x_host) == 2 else x.copy()
 
 
 def _copy_extra(src, dst, skip):
@@ -497,23 +609,23 @@ def _guarded_predict(predict, default=None):
     return guarded
 
 
-def _host_inputs(kf, kind, dim_x):
-    """Columns of the host's B (0 when it has none: KF ``None``, EKF scalar 0)."""
+def _host_B(kf, kind, dim_x):
+    """The host's B as (dim_x, n_u), or None when it has none (KF ``None``, EKF scalar 0)."""
     if kind == "ukf" or kf.B is None:
-        return 0
+        return None
     B = np.asarray(kf.B, dtype=np.float64)
     if B.ndim == 0:
-        return 1 if float(B) != 0.0 else 0
-    return B.reshape(dim_x, -1).shape[1]
+        return np.full((dim_x, 1), float(B)) if float(B) != 0.0 else None
+    return B.reshape(dim_x, -1)
 
 
-def _drift_inputs(stepped, has_input, n_drift, u_host):
+def _drift_inputs(stepped, n_drift, u_host):
     """Block-diagonal B of the drift states (n_drift, m) and each drift's slice of ``u``."""
-    m = sum(s.B.shape[1] for s, h in zip(stepped, has_input) if h)
+    m = sum(s.B.shape[1] for s in stepped if s.B is not None)
     B = np.zeros((n_drift, m))
     slices, r, c = [], 0, 0
-    for s, h in zip(stepped, has_input):
-        if h:
+    for s in stepped:
+        if s.B is not None:
             B[r : r + s.n_states, c : c + s.B.shape[1]] = s.B
             slices.append(slice(u_host + c, u_host + c + s.B.shape[1]))
             c += s.B.shape[1]
@@ -523,53 +635,46 @@ def _drift_inputs(stepped, has_input, n_drift, u_host):
     return B, slices
 
 
-def _full_B(kf, parts, dim_x):
-    """``[[B_host, 0], [0, B_drift]]``, or None / the host's own when nothing is added."""
-    n, B_d = parts["n"], parts["B_d"]
-    u_host = _host_inputs(kf, "kf", dim_x)
+def _full_B(B_host, B_d, dim_x, n):
+    """``[[B_host, 0], [0, B_drift]]``, or None when neither has an input."""
+    u_host = 0 if B_host is None else B_host.shape[1]
     if u_host == 0 and B_d.shape[1] == 0:
         return None
     B = np.zeros((n, u_host + B_d.shape[1]))
     if u_host:
-        Bh = np.asarray(kf.B, dtype=np.float64)
-        B[:dim_x, :u_host] = (
-            np.full((dim_x, 1), float(Bh)) if Bh.ndim == 0 else Bh.reshape(dim_x, -1)
-        )
+        B[:dim_x, :u_host] = B_host
     B[dim_x:, u_host:] = B_d
     return B
 
 
-def _augment_kf(kf, parts):
-    from filterpy.kalman import KalmanFilter
-
+def _augment_kf(kf, model):
     class AugmentedKF(KalmanFilter):
         """KalmanFilter with drift states; ``predict(u=...)`` takes ``u`` as (dim_u,) or
         (dim_u, 1) and never lets filterpy broadcast ``x`` to a matrix."""
 
         predict = _guarded_predict(KalmanFilter.predict)
 
-    n, dim_x, dim_z = parts["n"], kf.dim_x, kf.dim_z
-    B = _full_B(kf, parts, dim_x)
+    n, dim_x, dim_z = model.n_states, kf.dim_x, kf.dim_z
+    B = model.B
     new = AugmentedKF(dim_x=n, dim_z=dim_z, dim_u=kf.dim_u if B is None else B.shape[1])
     _copy_extra(kf, new, _KF_SIZED)
-    _fill_linear(new, kf, parts, dim_x, dim_z)
+    _fill_linear(new, kf, model)
     new.B = B
     M = np.asarray(kf.M, dtype=np.float64).reshape(dim_x, dim_z)
     new.M = np.vstack([M, np.zeros((n - dim_x, dim_z))])
     return new
 
 
-def _fill_linear(new, kf, parts, dim_x, dim_z):
+def _fill_linear(new, kf, model):
     """x, P, F, Q, H, R and the saved priors/posteriors of a KF or EKF."""
-    n = parts["n"]
-    new.x = _stack_x(kf.x, parts["x_d"])
-    new.P = scipy.linalg.block_diag(np.asarray(kf.P, dtype=np.float64), *parts["P_d"])
-    new.F = parts["F"]
-    new.Q = parts["Q"]
-    new.R = _host_R(kf, dim_z) + parts["R_add"]
+    n, dim_z = model.n_states, model.H.shape[0]
+    new.x = _shaped_like(model.x0, kf.x)
+    new.P = model.P0.copy()
+    new.F = model.F[0].copy()
+    new.Q = model.Q[0].copy()
+    new.R = model.R.copy()
     if hasattr(kf, "H") and not callable(kf.H):
-        H = np.asarray(kf.H, dtype=np.float64).reshape(dim_z, dim_x)
-        new.H = np.hstack([H, np.zeros((dim_z, n - dim_x))]) + parts["C_meas"]
+        new.H = model.H.copy()
     new._I = np.eye(n)
     new.K = np.zeros((n, dim_z))
     new.x_prior, new.P_prior = new.x.copy(), new.P.copy()
@@ -579,14 +684,19 @@ def _fill_linear(new, kf, parts, dim_x, dim_z):
 # ---------------------------------------------------------------- EKF
 
 
-def _augment_ekf(kf, parts, dim_x):
-    from filterpy.kalman import ExtendedKalmanFilter
+def _drift_columns(H, dim_x):
+    """``H`` with the host's columns zeroed: what the drift states add to the measurement."""
+    C = H.copy()
+    C[:, :dim_x] = 0.0
+    return C
 
+
+def _augment_ekf(kf, model, dim_x):
     class AugmentedEKF(ExtendedKalmanFilter):
         """ExtendedKalmanFilter with drift states; takes the host's HJacobian/Hx."""
 
         _n_host = dim_x
-        _C_meas = parts["C_meas"]
+        _C_meas = _drift_columns(model.H, dim_x)
 
         def _wrap(self, HJacobian, Hx):
             return _wrap_HJacobian(HJacobian, self._n_host, self._C_meas), _wrap_Hx(
@@ -615,11 +725,11 @@ def _augment_ekf(kf, parts, dim_x):
                     value = full
             object.__setattr__(self, name, value)
 
-    n, dim_z = parts["n"], kf.dim_z
-    B = _full_B(kf, parts, dim_x)
+    n, dim_z = model.n_states, kf.dim_z
+    B = model.B
     new = AugmentedEKF(dim_x=n, dim_z=dim_z, dim_u=kf.dim_u if B is None else B.shape[1])
     _copy_extra(kf, new, _KF_SIZED)
-    _fill_linear(new, kf, parts, dim_x, dim_z)
+    _fill_linear(new, kf, model)
     # filterpy's EKF takes a scalar 0 for "no input"
     new.B = 0 if B is None else B
     return new
@@ -688,13 +798,11 @@ _UKF_SIZED = {
 }
 
 
-def _augment_ukf(kf, parts, dim_x, stepped, C_in, dt):
-    from filterpy.kalman import UnscentedKalmanFilter
-
-    n = parts["n"]
-    F_drift = scipy.linalg.block_diag(*(m.F for m in stepped))
-    C_in_drift = C_in[:, dim_x:]
-    C_meas = parts["C_meas"]
+def _augment_ukf(kf, model, dim_x, dt):
+    n = model.n_states
+    F_drift = model.F[0][dim_x:, dim_x:].copy()
+    C_in_drift = model.F[0][:dim_x, dim_x:].copy()
+    C_meas = _drift_columns(model.H, dim_x)
 
     def wrap_fx(fx):
         def fx_augmented(x, step, **fx_args):
@@ -771,10 +879,10 @@ def _augment_ukf(kf, parts, dim_x, stepped, C_in, dt):
         state_add=wrap_binary(kf.state_add),
     )
     _copy_extra(kf, new, _UKF_SIZED)
-    new.x = np.concatenate([np.asarray(kf.x, dtype=np.float64).reshape(-1), parts["x_d"]])
-    new.P = scipy.linalg.block_diag(np.asarray(kf.P, dtype=np.float64), *parts["P_d"])
-    new.Q = parts["Q"]
-    new.R = _host_R(kf, kf._dim_z) + parts["R_add"]
+    new.x = model.x0.copy()
+    new.P = model.P0.copy()
+    new.Q = model.Q[0].copy()
+    new.R = model.R.copy()
     new.x_prior, new.P_prior = new.x.copy(), new.P.copy()
     new.x_post, new.P_post = new.x.copy(), new.P.copy()
     return new

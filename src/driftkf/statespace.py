@@ -39,10 +39,13 @@ The correlated states are point samples of a slow process, which is what
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 from ._errors import ModelError, StepError
 
@@ -96,12 +99,12 @@ class StateSpace:
     x0: np.ndarray
     P0: np.ndarray
     dt: float
-    names: list = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
     R: float = 0.0
-    continuous: tuple | None = None
+    continuous: tuple[np.ndarray, np.ndarray] | None = None
     B: np.ndarray | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.F = np.atleast_2d(np.asarray(self.F, dtype=np.float64))
         n = self.F.shape[0]
         if self.F.size == 0:
@@ -136,15 +139,16 @@ class StateSpace:
             self.B = B
 
     @property
-    def n_inputs(self):
+    def n_inputs(self) -> int:
         """Length of the known input ``u`` (0 without ``B``)."""
         return 0 if self.B is None else self.B.shape[1]
 
     @property
-    def n_states(self):
+    def n_states(self) -> int:
+        """Number of states ``n``."""
         return self.F.shape[0]
 
-    def forecast(self, steps, x=None):
+    def forecast(self, steps: int, x: ArrayLike | None = None) -> np.ndarray:
         """Drift predicted 1..``steps`` steps ahead of state ``x`` (default ``x0``).
 
         Returns
@@ -159,7 +163,7 @@ class StateSpace:
             out[k] = self.H @ x
         return out
 
-    def to_step(self, dt, method="exact"):
+    def to_step(self, dt: float, method: str = "exact") -> StateSpace | HoldSchedule:
         """The same model at step ``dt`` seconds.
 
         Parameters
@@ -242,7 +246,7 @@ class StateSpace:
             B=B,
         )
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (lists of floats)."""
         d = {
             "F": self.F.tolist(),
@@ -261,7 +265,8 @@ class StateSpace:
         return d
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Mapping[str, Any]) -> StateSpace:
+        """The model of a :meth:`to_dict` dict."""
         cont = d.get("continuous")
         return cls(
             d["F"],
@@ -277,7 +282,7 @@ class StateSpace:
         )
 
 
-def block_diag(*models, prefixes=None):
+def block_diag(*models: StateSpace, prefixes: list[str] | None = None) -> StateSpace:
     """Sum of independent drift models: block-diagonal F, Q, P0; H side by side.
 
     The drift of the result is the sum of the drifts of the parts, and the
@@ -345,7 +350,7 @@ def _accumulate_input(F, B, k):
     return out
 
 
-def step_ratio(dt_big, dt_small, rtol=1e-9):
+def step_ratio(dt_big: float, dt_small: float, rtol: float = 1e-9) -> int | None:
     """The integer ``k >= 1`` with ``dt_big = k * dt_small`` (to ``rtol``), else None."""
     r = float(dt_big) / float(dt_small)
     k = round(r)
@@ -370,7 +375,7 @@ def _power_and_accumulate(F, Q, k):
     return Fk, 0.5 * (Qk + Qk.T)
 
 
-def discretize(A, Qc, dt):
+def discretize(A: ArrayLike, Qc: ArrayLike, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact discretization of ``dx = A x dt + dW``, ``E[dW dW'] = Qc dt`` (Van Loan).
 
     Returns
@@ -398,7 +403,7 @@ def discretize(A, Qc, dt):
     return F, 0.5 * (Q + Q.T)
 
 
-def continuous_ar1(phi, q, dt):
+def continuous_ar1(phi: float, q: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Continuous form ``(A, Qc)`` of the AR(1) ``x[k+1] = phi x[k] + w``, ``var(w) = q``.
 
     For ``0 < phi < 1`` this is the Gauss-Markov process with time constant
@@ -426,8 +431,8 @@ def continuous_ar1(phi, q, dt):
     return np.array([[a]]), np.array([[qc]])
 
 
-def continuous_random_walk(q, dt):
-    """Continuous form ``(A, Qc) = ([[0]], [[q / dt]])`` of a random walk with step variance ``q``."""
+def continuous_random_walk(q: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous form ``(A, Qc) = ([[0]], [[q / dt]])`` of a random walk of step variance ``q``."""
     q, dt = float(q), float(dt)
     if not q >= 0 or not dt > 0:
         raise StepError(f"need q >= 0 and dt > 0, got q = {q}, dt = {dt}")
@@ -468,7 +473,7 @@ class HoldSchedule:
         Offset of the move steps (default 0).
     """
 
-    def __init__(self, model, k, phase=0):
+    def __init__(self, model: StateSpace, k: int, phase: int = 0) -> None:
         self.model = model
         self.k = int(k)
         if self.k < 1:
@@ -490,33 +495,50 @@ class HoldSchedule:
         )
 
     @property
-    def n_states(self):
+    def n_states(self) -> int:
+        """Number of states of the model."""
         return self.model.n_states
 
     @property
-    def H(self):
+    def H(self) -> np.ndarray:
         """Read-out row of the model."""
         return self.model.H
 
     @property
-    def R(self):
+    def R(self) -> float:
         """White part at the filter step (``model.R * k``)."""
         return self.hold.R
 
     @property
-    def names(self):
+    def x0(self) -> np.ndarray:
+        """Initial state mean of the model."""
+        return self.model.x0
+
+    @property
+    def P0(self) -> np.ndarray:
+        """Initial state covariance of the model."""
+        return self.model.P0
+
+    @property
+    def B(self) -> None:
+        """No known input: a model with ``B`` cannot be held."""
+        return None
+
+    @property
+    def names(self) -> list[str]:
+        """State names of the model."""
         return self.model.names
 
-    def is_move_step(self, i):
+    def is_move_step(self, i: int) -> bool:
         """True when filter step ``i`` advances the drift by one model step."""
         return (int(i) + 1 - self.phase) % self.k == 0
 
-    def step_matrices(self, i):
+    def step_matrices(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """``(F, Q)`` for filter step ``i``."""
         m = self.move if self.is_move_step(i) else self.hold
         return m.F, m.Q
 
-    def periodic(self):
+    def periodic(self) -> tuple[np.ndarray, np.ndarray]:
         """``(Fs, Qs)``, each of shape ``(k, n, n)``: step ``i`` uses index ``i % k``."""
         Fs = np.empty((self.k, self.n_states, self.n_states))
         Qs = np.empty_like(Fs)
@@ -524,5 +546,5 @@ class HoldSchedule:
             Fs[i], Qs[i] = self.step_matrices(i)
         return Fs, Qs
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"HoldSchedule(k={self.k}, dt={self.dt!r}, model_dt={self.model.dt!r})"

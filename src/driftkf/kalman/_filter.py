@@ -42,27 +42,47 @@ R. Labbe, FilterPy, https://github.com/rlabbe/filterpy (the reference results).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._errors import InputError, ModelError
+from . import _kernels as kn
 
 __all__ = [
     "batch_filter",
     "rts_smoother",
     "batch_smoother",
+    "filter_readout",
+    "smoother_fits",
+    "end_state",
     "FilterResult",
     "SmoothResult",
     "LinearModel",
+    "SMOOTHER_MEMORY_LIMIT",
 ]
+
+#: Largest memory (bytes) the smoother's stored covariances may take in
+#: :func:`filter_readout`; above it the filtered readout is returned instead.
+SMOOTHER_MEMORY_LIMIT = 768 * 2**20
 
 _STORES = ("full", "states", "readout")
 
 
 @dataclass
 class LinearModel:
-    """The matrices a filter ran with (all float64).
+    """The matrices of a linear Kalman filter: process and measurement model (all float64).
+
+    What :func:`batch_filter` runs and :func:`driftkf.augment.augment_matrices`
+    returns. A drift model on its own is a :class:`~driftkf.StateSpace` (one
+    read-out row, the white part a scalar, a step, state names, a continuous
+    form); a filter's model has any number of measurement rows ``H`` with
+    their covariance ``R`` and may be periodic. The constructor takes
+    ``(n, n)`` matrices for a time-invariant model, a scalar ``R`` or an
+    ``(n,)`` ``H`` for one measurement row.
 
     Attributes
     ----------
@@ -90,12 +110,31 @@ class LinearModel:
     B: np.ndarray | None = None
     alpha_sq: float = 1.0
 
+    def __post_init__(self) -> None:
+        self.F = np.asarray(self.F, dtype=np.float64)
+        if self.F.ndim == 2:
+            self.F = self.F[None]
+        self.Q = np.asarray(self.Q, dtype=np.float64)
+        if self.Q.ndim == 2:
+            self.Q = np.broadcast_to(self.Q, self.F.shape).copy()
+        self.H = np.asarray(self.H, dtype=np.float64)
+        if self.H.ndim == 1:
+            self.H = self.H.reshape(1, -1)
+        self.R = np.asarray(self.R, dtype=np.float64)
+        if self.R.ndim == 0:
+            self.R = self.R.reshape(1, 1)
+        self.x0 = np.asarray(self.x0, dtype=np.float64).reshape(-1)
+        self.P0 = np.asarray(self.P0, dtype=np.float64)
+        self.alpha_sq = float(self.alpha_sq)
+
     @property
-    def n_states(self):
+    def n_states(self) -> int:
+        """Number of states ``n``."""
         return self.F.shape[1]
 
     @property
-    def period(self):
+    def period(self) -> int:
+        """Number of distinct steps ``p`` (1 for a time-invariant model)."""
         return self.F.shape[0]
 
 
@@ -360,24 +399,24 @@ def _sparse_F(F):
 
 
 def batch_filter(
-    zs,
-    kf=None,
+    zs: ArrayLike | Sequence[Any],
+    kf: Any = None,
     *,
-    F=None,
-    H=None,
-    Q=None,
-    R=None,
-    x0=None,
-    P0=None,
-    B=None,
-    us=None,
-    alpha=None,
-    update_first=False,
-    store="full",
-    readout=None,
-    steady_state=True,
-    steady_tol=1e-15,
-):
+    F: ArrayLike | None = None,
+    H: ArrayLike | None = None,
+    Q: ArrayLike | None = None,
+    R: ArrayLike | None = None,
+    x0: ArrayLike | None = None,
+    P0: ArrayLike | None = None,
+    B: ArrayLike | None = None,
+    us: ArrayLike | None = None,
+    alpha: float | None = None,
+    update_first: bool = False,
+    store: str = "full",
+    readout: ArrayLike | None = None,
+    steady_state: bool = True,
+    steady_tol: float = 1e-15,
+) -> FilterResult:
     """Run a linear Kalman filter over a batch of measurements.
 
     The same recursion as filterpy's ``KalmanFilter.batch_filter`` (predict
@@ -467,7 +506,15 @@ def batch_filter(
     )
 
 
-def rts_smoother(filtered, kf=None, *, F=None, Q=None, store="full", readout=None):
+def rts_smoother(
+    filtered: FilterResult | tuple[ArrayLike, ArrayLike],
+    kf: Any = None,
+    *,
+    F: ArrayLike | None = None,
+    Q: ArrayLike | None = None,
+    store: str = "full",
+    readout: ArrayLike | None = None,
+) -> SmoothResult:
     """Rauch-Tung-Striebel smoother over a filtered batch.
 
     The same recursion as filterpy's ``KalmanFilter.rts_smoother`` (which
@@ -569,24 +616,24 @@ def rts_smoother(filtered, kf=None, *, F=None, Q=None, store="full", readout=Non
 
 
 def batch_smoother(
-    zs,
-    kf=None,
+    zs: ArrayLike | Sequence[Any],
+    kf: Any = None,
     *,
-    F=None,
-    H=None,
-    Q=None,
-    R=None,
-    x0=None,
-    P0=None,
-    B=None,
-    us=None,
-    alpha=None,
-    store="readout",
-    readout=None,
-    segment=None,
-    steady_state=True,
-    steady_tol=1e-15,
-):
+    F: ArrayLike | None = None,
+    H: ArrayLike | None = None,
+    Q: ArrayLike | None = None,
+    R: ArrayLike | None = None,
+    x0: ArrayLike | None = None,
+    P0: ArrayLike | None = None,
+    B: ArrayLike | None = None,
+    us: ArrayLike | None = None,
+    alpha: float | None = None,
+    store: str = "readout",
+    readout: ArrayLike | None = None,
+    segment: int | None = None,
+    steady_state: bool = True,
+    steady_tol: float = 1e-15,
+) -> SmoothResult:
     """Filter and RTS-smooth a long batch in O(sqrt(n_steps)) memory.
 
     :func:`rts_smoother` needs every filtered covariance (``n_steps n^2``
@@ -621,8 +668,6 @@ def batch_smoother(
     InputError, ModelError
         As for :func:`batch_filter` and :func:`rts_smoother`.
     """
-    from . import _kernels as kn
-
     if store not in ("states", "readout"):
         raise InputError(
             f"batch_smoother keeps 'states' or 'readout', got {store!r} "
@@ -761,6 +806,118 @@ def batch_smoother(
     )
 
 
+def smoother_fits(steps: int, n: int) -> bool:
+    """True when RTS-smoothing ``steps`` steps of an ``n``-state model keeps its stored
+    covariances (``3 * steps * n^2`` floats) under :data:`SMOOTHER_MEMORY_LIMIT` bytes."""
+    return 3 * 8 * int(steps) * int(n) * int(n) <= SMOOTHER_MEMORY_LIMIT
+
+
+def filter_readout(
+    zs: ArrayLike, model: LinearModel, readout: ArrayLike, *, smooth: bool = False
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Filtered (or smoothed) ``readout @ x`` and its variance at every step, nothing else.
+
+    The filter keeps only the readout (``store="readout"``), never the state history, so
+    an hour at 400 Hz stays small in memory. The RTS smoother needs the filtered
+    covariances of every step; it runs when ``smooth`` and :func:`smoother_fits`, else
+    the filtered readout is returned (and ``smoothed`` says so).
+
+    Parameters
+    ----------
+    zs : array_like, shape (n_steps,) or (n_steps, m)
+        Measurements, NaN where missing (per component).
+    model : LinearModel
+        E.g. the first value of :func:`driftkf.augment.augment_matrices`.
+    readout : array_like, shape (n,)
+        E.g. :meth:`driftkf.augment.AugmentIndex.readout`.
+    smooth : bool
+        RTS-smooth (every measurement, past and future, informs each step).
+
+    Returns
+    -------
+    mean, var : ndarray, shape (n_steps,)
+    smoothed : bool
+        True when the smoother ran.
+    """
+    zs = np.asarray(zs, dtype=np.float64)
+    if zs.ndim == 1:
+        zs = zs[:, None]
+    steps = zs.shape[0]
+    smooth = bool(smooth) and smoother_fits(steps, model.n_states)
+    readout = np.asarray(readout, dtype=np.float64)
+    res = batch_filter(
+        zs,
+        F=model.F,
+        H=model.H,
+        Q=model.Q,
+        R=model.R,
+        x0=model.x0,
+        P0=model.P0,
+        B=model.B,
+        store="full" if smooth else "readout",
+        readout=readout,
+    )
+    if smooth:
+        filtered = res
+        res = rts_smoother(filtered, store="readout", readout=readout)
+        del filtered
+    return (
+        np.asarray(res.readout_mean, dtype=np.float64).reshape(steps),
+        np.asarray(res.readout_var, dtype=np.float64).reshape(steps),
+        smooth,
+    )
+
+
+def end_state(
+    ss: Any, y: ArrayLike, x: ArrayLike | None = None, P: ArrayLike | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Filtered state and covariance of a drift model after the last sample of ``y``.
+
+    Runs the Kalman filter of ``ss`` (a :class:`~driftkf.StateSpace`: drift ``H x``
+    plus white ``R``) over ``y``, starting from ``x`` / ``P`` (default ``ss.x0`` /
+    ``ss.P0``) as the prior of the state at the first sample: the first sample updates
+    that prior itself (nothing is predicted before it), the rest is :func:`batch_filter`'s
+    predict-then-update recursion.
+
+    Returns
+    -------
+    x : ndarray, shape (n,)
+    P : ndarray, shape (n, n)
+    """
+    y = np.ascontiguousarray(y, dtype=np.float64)
+    x = np.array(ss.x0 if x is None else x, dtype=np.float64)
+    P = np.array(ss.P0 if P is None else P, dtype=np.float64)
+    if ss.n_states == 0 or y.size == 0:
+        return x, P
+    x, P = _scalar_update(ss, x, P, y[0])
+    if y.size == 1:
+        return x, P
+    res = batch_filter(
+        y[1:],
+        F=ss.F,
+        H=ss.H[None, :],
+        Q=ss.Q,
+        R=[[ss.R]],
+        x0=x,
+        P0=P,
+        store="readout",
+        readout=ss.H,
+    )
+    return res.x_last, res.P_last
+
+
+def _scalar_update(ss, x, P, z):
+    """Kalman update of (x, P) with one scalar drift measurement ``z`` (skipped when S = 0)."""
+    PH = P @ ss.H
+    s = ss.H @ PH + ss.R
+    if s <= 1e-300:  # no uncertainty to update (e.g. a zero prior and no white noise)
+        return x, P
+    K = PH / s
+    I_KH = np.eye(x.size) - np.outer(K, ss.H)
+    P = I_KH @ P @ I_KH.T + ss.R * np.outer(K, K)  # Joseph form, as the batch filter
+    return x + K * (z - ss.H @ x), 0.5 * (P + P.T)
+
+
 # ---------------------------------------------------------------- drivers
 
 
@@ -779,8 +936,6 @@ def _run_filter(
     steady_tol,
     i_offset=0,
 ):
-    from . import _kernels as kn
-
     n_steps, m = Z.shape
     n = model.n_states
     rowptr, cols, vals = _sparse_F(model.F)
@@ -854,8 +1009,6 @@ def _run_filter(
 
 
 def _run_smoother(Xs, Ps, F, Q, store, Rr, has_ro, ro_vector):
-    from . import _kernels as kn
-
     n_steps, n = Xs.shape
     full = store == "full"
     keep_x = store in ("full", "states")

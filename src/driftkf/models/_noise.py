@@ -40,6 +40,7 @@ import numpy as np
 
 from .._checks import positive
 from .._errors import InputError, ModelError
+from ..kalman import end_state
 from ..statespace import StateSpace, block_diag
 from ._base import DriftModel, model_from_dict, register_model
 
@@ -51,7 +52,6 @@ __all__ = [
     "QuantizationNoise",
     "NoiseSum",
     "NOISE_COMPONENTS",
-    "kalman_filter_end",
 ]
 
 _BIAS_CHOICES = ("fit", "none")
@@ -76,61 +76,6 @@ def _steps(steps):
     if isinstance(steps, bool) or int(steps) != steps or steps < 1:
         raise InputError(f"steps must be a positive integer, got {steps!r}")
     return int(steps)
-
-
-# ----------------------------------------------------------------------------------------------
-# Kalman filter to the end of a history (scalar measurement, small state)
-# ----------------------------------------------------------------------------------------------
-def kalman_filter_end(ss, y, x=None, P=None):
-    """Filtered state and covariance after the last sample of ``y``.
-
-    Runs the Kalman filter of ``ss`` (drift ``H x`` plus white ``R``) over
-    ``y``, starting from ``x`` / ``P`` (default ``ss.x0`` / ``ss.P0``) as the
-    prior of the state at the first sample.
-
-    Returns
-    -------
-    x : ndarray, shape (n,)
-    P : ndarray, shape (n, n)
-    """
-    y = np.ascontiguousarray(y, dtype=np.float64)
-    x = np.array(ss.x0 if x is None else x, dtype=np.float64)
-    P = np.array(ss.P0 if P is None else P, dtype=np.float64)
-    if ss.n_states == 0:
-        return x, P
-    if y.size == 0:
-        return x, P
-    # The first sample updates the prior itself (nothing is predicted before it); the rest is
-    # driftkf.kalman's predict-then-update recursion, which hands back the last filtered state.
-    x, P = _scalar_update(ss, x, P, y[0])
-    if y.size == 1:
-        return x, P
-    from ..kalman import batch_filter
-
-    res = batch_filter(
-        y[1:],
-        F=ss.F,
-        H=ss.H[None, :],
-        Q=ss.Q,
-        R=[[ss.R]],
-        x0=x,
-        P0=P,
-        store="readout",
-        readout=ss.H,
-    )
-    return res.x_last, res.P_last
-
-
-def _scalar_update(ss, x, P, z):
-    """Kalman update of (x, P) with one scalar drift measurement ``z`` (skipped when S = 0)."""
-    PH = P @ ss.H
-    s = ss.H @ PH + ss.R
-    if s <= 1e-300:  # no uncertainty to update (e.g. a zero prior and no white noise)
-        return x, P
-    K = PH / s
-    I_KH = np.eye(x.size) - np.outer(K, ss.H)
-    P = I_KH @ P @ I_KH.T + ss.R * np.outer(K, K)  # Joseph form, as the batch filter
-    return x + K * (z - ss.H @ x), 0.5 * (P + P.T)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -199,7 +144,7 @@ class _NoiseModel(DriftModel):
     def _end_state(self, z):
         """State of the zero-mean part after the series ``z`` (bias already removed)."""
         ss = self._core_state_space()
-        return kalman_filter_end(ss, z)[0]
+        return end_state(ss, z)[0]
 
     def _fit_common(self, y):
         """Record mean and level variance; return the series the core model is fitted on."""
@@ -924,7 +869,7 @@ class NoiseSum(_NoiseModel):
             if t.kind == "random-walk" or t.kind == "rate-ramp":
                 x0[i] = z[0]
             i += n
-        return kalman_filter_end(ss, z, x=x0)[0]
+        return end_state(ss, z, x=x0)[0]
 
     def _fitted_state(self):
         d = super()._fitted_state()
