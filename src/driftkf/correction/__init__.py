@@ -3,7 +3,8 @@
 - :mod:`._pipeline` -- :func:`correct_log`: choose the mode (still segments or attitude
   reference), run the augmented Kalman filter over every gyro channel, compute the metrics;
 - :mod:`._log_input`, :mod:`._timegrid` -- what a log gives the correction, on a uniform step;
-- :mod:`._drift_filter`, :mod:`._attitude_ref`, :mod:`._kalman_backend` -- the two filter set-ups;
+- :mod:`._drift_filter`, :mod:`._attitude_ref` -- the two filter set-ups (built by
+  :func:`driftkf.augment.augment_matrices`, run by :func:`driftkf.kalman.filter_readout`);
 - :mod:`._log_fit` -- :func:`fit_log`: one drift model per gyro channel from still segments;
 - :mod:`._inflight` -- :func:`fit_inflight`: the drift model identified in flight (likelihood of
   the attitude-mode filter), and where the models of a correction come from (``--source``);

@@ -1,43 +1,49 @@
-"""The two Kalman-filter set-ups of log correction, and the run that reads the drift out.
+"""The two Kalman-filter set-ups of log correction, built by ``augment_matrices``.
+
+Both are the drift model's state space at the log step (:func:`drift_at_log_step`) coupled
+to a host by the same function that couples a drift into a filterpy filter
+(:func:`driftkf.augment`), so the correction runs the augmentation the docs describe:
 
 Still-segment mode (measurement coupling)
-    The drift model's states ``x`` and, on still samples, the gyro as a
-    measurement of the drift: ``z = H x + v``, ``v ~ N(0, r)`` with ``r``
-    the gyro's white-noise variance at the log step. Outside still segments
-    the gyro also measures the vehicle's motion, so those steps are
+    A host with no states and one measurement row: on still samples the gyro measures
+    the drift, ``z = H x + v``, ``v ~ N(0, r)`` with ``r`` the gyro's white-noise
+    variance at the log step plus the model's white part (``R[0, 0] += R_d``). Outside
+    still segments the gyro also measures the vehicle's motion, so those steps are
     predict-only (NaN measurement).
 
 Attitude-reference mode (input coupling)
-    One host state per axis, ``a = -(integral of the drift)``, driven by the
-    gyro: ``a[k+1] = a[k] - dt * H x[k] + w`` (the drift enters the host's
-    row of F: the off-diagonal block of ``driftkf.augment``'s input
-    coupling), measured where a reference attitude sample falls:
-    ``z = a + v``. ``z`` is the integrated reference body rotation minus the
-    integrated gyro (:mod:`driftkf.correction._attitude_ref`), so the known input is
-    folded into the measurement and the model stays time-invariant.
+    One host state per axis, ``a = -(integral of the drift)``, driven by the gyro:
+    ``a[k+1] = a[k] - dt * H x[k] + w`` (``input_states=0``: ``F[0, drift] = -dt H``,
+    ``Q[0, 0] += dt^2 R_d``), measured where a reference attitude sample falls:
+    ``z = a + v``. ``z`` is the integrated reference body rotation minus the integrated
+    gyro (:mod:`driftkf.correction._attitude_ref`), so the known input is folded into the
+    measurement and the model stays time-invariant. A second host measurement row with
+    no host column is the gyro itself on still samples (``measurement_rows=1``:
+    ``z = H x + v``), so the still periods of a flight log anchor the drift as in the
+    still mode.
 
-Both run through :func:`run_readout`, which returns only the filtered drift
-``H x`` and its variance per step (the readout), never the full state
-history, so an hour at 400 Hz stays small in memory.
+Both run through :func:`driftkf.kalman.filter_readout`, which returns only the filtered
+(or smoothed) drift ``H x`` and its variance per step, never the full state history, so
+an hour at 400 Hz stays small in memory.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from .._errors import ModelError, StepError
-from ..statespace import step_ratio
+from ..augment import AugmentIndex, augment_matrices
+from ..kalman import LinearModel
+from ..statespace import HoldSchedule, StateSpace, step_ratio
 from ._robust import finite_or_nan
 
 __all__ = [
-    "StepPlan",
-    "plan_step",
-    "still_model",
-    "attitude_model",
-    "run_readout",
+    "drift_at_log_step",
+    "step_report",
+    "still_filter_model",
+    "attitude_filter_model",
     "attitude_axis_filter",
     "attitude_axis_model",
     "reference_slots",
@@ -57,41 +63,6 @@ ATTITUDE_MIN_GYRO_HZ = 10.0
 #: with no white part still has a well-posed update.
 _R_FLOOR = 1e-14
 
-
-@dataclass
-class StepPlan:
-    """A drift model made ready to run at the log's step.
-
-    ``F``/``Q`` are ``(n, n)``, or ``(k, n, n)`` for a model held between its
-    steps (step ``i`` uses index ``i % k``). ``R`` is the model's white part
-    at the log step. ``how`` says in words what was done.
-    """
-
-    F: np.ndarray
-    Q: np.ndarray
-    H: np.ndarray
-    R: float
-    x0: np.ndarray
-    P0: np.ndarray
-    dt: float
-    model_dt: float
-    how: str
-    estimate: str = "filter"
-
-    @property
-    def n_states(self):
-        return self.H.shape[0]
-
-    def to_dict(self):
-        return {
-            "model_step_s": self.model_dt,
-            "log_step_s": self.dt,
-            "conversion": self.how,
-            "states": int(self.n_states),
-            "estimate": self.estimate,
-        }
-
-
 #: Relative tolerance of the step match. Two steps that agree to this are the
 #: same step measured through different timestamp jitter (a model fitted on one
 #: 25 Hz log and a 25 Hz log whose median interval is 0.0399885 s instead of
@@ -106,66 +77,53 @@ def _same_step(a, b, rtol=1e-9):
     return math.isclose(a, b, rel_tol=rtol, abs_tol=0.0)
 
 
-def plan_step(ss, dt_log):
-    """Reconcile a drift model's step with the log's step ``dt_log`` (seconds).
+def drift_at_log_step(ss: StateSpace, dt_log: float) -> tuple[StateSpace | HoldSchedule, str]:
+    """A drift model brought to the log's step ``dt_log`` (seconds), and how, in words.
 
     - same step: used as is;
     - otherwise :meth:`StateSpace.to_step`: exact for an integer multiple of
       the model step or any step when the model has a continuous form
       (Gauss-Markov, random walk, rate ramp);
     - a log ``k`` times faster than a model without a continuous form: the
-      drift is held between model steps (``to_step(dt, method="hold")``);
+      drift is held between model steps (``to_step(dt, method="hold")``, a
+      :class:`~driftkf.statespace.HoldSchedule`);
     - a ratio within :data:`STEP_RTOL` of an integer ``k`` (timestamp
       jitter): the model is taken as ``k`` log steps per model step (``k = 1``:
-      as it is), and the plan says so;
+      as it is), and the description says so;
     - anything else: :class:`StepError`, never a silent same-rate assumption.
+
+    The result is at ``dt_log`` to :data:`STEP_RTOL`: pass that as ``step_rtol`` to
+    :func:`driftkf.augment.augment_matrices` (the filter builders here do).
     """
     dt_log = float(dt_log)
     if _same_step(ss.dt, dt_log):
-        return StepPlan(ss.F, ss.Q, ss.H, ss.R, ss.x0, ss.P0, dt_log, ss.dt, "none (same step)")
-    to_step = getattr(ss, "to_step", None)
-    if to_step is None:
-        raise StepError(
-            f"model step {ss.dt:g} s differs from the log step {dt_log:g} s and this "
-            f"driftkf has no step conversion"
-        )
+        return ss, "none (same step)"
     try:
-        conv = to_step(dt_log)
+        conv = ss.to_step(dt_log)
         how = (
             "exact: integer multiple of the model step"
             if _is_multiple(dt_log, ss.dt)
             else "exact: continuous-time form discretised at the log step"
         )
-        return StepPlan(conv.F, conv.Q, conv.H, conv.R, conv.x0, conv.P0, dt_log, ss.dt, how)
+        return conv, how
     except StepError as exc_exact:
         try:
-            sched = to_step(dt_log, method="hold")
+            sched = ss.to_step(dt_log, method="hold")
         except StepError:
-            plan = _plan_within_tolerance(ss, dt_log)
-            if plan is None:
+            near = _within_tolerance(ss, dt_log)
+            if near is None:
                 raise StepError(
                     f"model step {ss.dt:g} s and log step {dt_log:g} s cannot be "
                     f"reconciled (they differ by more than the {STEP_RTOL:.0%} "
                     f"timestamp-jitter tolerance from an integer ratio): "
                     f"{exc_exact}"
                 ) from None
-            return plan
-    Fs, Qs = sched.periodic()
-    return StepPlan(
-        Fs,
-        Qs,
-        sched.move.H,
-        sched.move.R,
-        sched.model.x0,
-        sched.model.P0,
-        dt_log,
-        ss.dt,
-        f"hold: drift held over {sched.k} log steps per model step",
-    )
+            return near
+    return sched, f"hold: drift held over {sched.k} log steps per model step"
 
 
-def _plan_within_tolerance(ss, dt_log):
-    """The plan for a log step within STEP_RTOL of k model steps or 1/k of one, else None.
+def _within_tolerance(ss, dt_log):
+    """The model for a log step within STEP_RTOL of k model steps or 1/k of one, else None.
 
     The model is converted to the nearby exact step (``k * ss.dt`` or
     ``ss.dt / k``) and then run at ``dt_log``: the step error is the jitter.
@@ -179,23 +137,12 @@ def _plan_within_tolerance(ss, dt_log):
             if k == 1
             else f"exact: {k} model steps per log step, {jitter}"
         )
-        return StepPlan(conv.F, conv.Q, conv.H, conv.R, conv.x0, conv.P0, dt_log, ss.dt, how)
+        return conv, how
     k_fast = step_ratio(ss.dt, dt_log, rtol=STEP_RTOL)
     if k_fast is None:
         return None
     sched = ss.to_step(ss.dt / k_fast, method="hold")
-    Fs, Qs = sched.periodic()
-    return StepPlan(
-        Fs,
-        Qs,
-        sched.move.H,
-        sched.move.R,
-        sched.model.x0,
-        sched.model.P0,
-        dt_log,
-        ss.dt,
-        f"hold: drift held over {sched.k} log steps per model step, {jitter}",
-    )
+    return sched, f"hold: drift held over {sched.k} log steps per model step, {jitter}"
 
 
 def _is_multiple(dt_big, dt_small):
@@ -203,38 +150,59 @@ def _is_multiple(dt_big, dt_small):
     return round(r) >= 1 and abs(r - round(r)) <= 1e-9 * r
 
 
-def still_model(plan, r_white):
-    """Matrices of the still-segment filter (measurement coupling).
-
-    ``r_white`` adds to the model's own white part ``plan.R`` (e.g. the
-    quantisation noise of the logged values).
-    """
-    r = float(r_white) + float(plan.R)
-    if not r > 0:
-        raise ModelError("still-segment filter needs a positive measurement noise variance")
+def step_report(ss: StateSpace, dt_log: float, how: str, smoothed: bool) -> dict:
+    """The ``step`` entry of a channel in ``summary.json``: model and log step, the
+    conversion (:func:`drift_at_log_step`), the number of states, filter or smoother."""
     return {
-        "F": plan.F,
-        "Q": plan.Q,
-        "Hm": plan.H.copy(),
-        "R": r,
-        "x0": plan.x0,
-        "P0": plan.P0,
-        "readout": plan.H.copy(),
+        "model_step_s": ss.dt,
+        "log_step_s": float(dt_log),
+        "conversion": how,
+        "states": int(ss.n_states),
+        "estimate": "smoother" if smoothed else "filter",
     }
 
 
-def attitude_model(plan, r_att, q_angle, r_still):
-    """Matrices of the attitude-reference filter: host angle state + drift states.
+def still_filter_model(
+    drift: StateSpace | HoldSchedule, dt_log: float, r_white: float
+) -> tuple[LinearModel, AugmentIndex]:
+    """The still-segment filter (measurement coupling) of a drift model at the log step.
+
+    ``r_white`` (rad/s)^2 is the measurement noise of the logged gyro (e.g. its
+    quantisation); the model's white part adds to it.
+    """
+    host = LinearModel(
+        F=np.zeros((0, 0)),
+        Q=np.zeros((0, 0)),
+        H=np.zeros((1, 0)),
+        R=[[float(r_white)]],
+        x0=np.zeros(0),
+        P0=np.zeros((0, 0)),
+    )
+    model, index = augment_matrices(host, drift, dt=dt_log, measurement_rows=0, step_rtol=STEP_RTOL)
+    if not model.R[0, 0] > 0:
+        raise ModelError("still-segment filter needs a positive measurement noise variance")
+    return model, index
+
+
+def attitude_filter_model(
+    drift: StateSpace | HoldSchedule,
+    dt_log: float,
+    r_att: float,
+    q_angle: float,
+    r_still: float,
+) -> tuple[LinearModel, AugmentIndex]:
+    """The attitude-reference filter: host angle state + drift states (input coupling).
 
     Two measurement rows: the reference (``z = a + v``, variance ``r_att``)
     wherever a reference sample falls, and, on still samples, the gyro itself
-    (``z = H x + v``, variance ``r_still``: the still-segment measurement),
-    so the still periods of a flight log anchor the drift as in the still
-    mode.
+    (``z = H x + v``, variance ``r_still``: the still-segment measurement).
 
     Parameters
     ----------
-    plan : StepPlan
+    drift : StateSpace or HoldSchedule
+        The drift model at the log step (:func:`drift_at_log_step`).
+    dt_log : float
+        The log step (s).
     r_att : float
         Variance (rad^2) of the reference attitude's noise.
     q_angle : float
@@ -244,58 +212,23 @@ def attitude_model(plan, r_att, q_angle, r_still):
         Variance (rad/s)^2 of the gyro measurement on still samples (the
         model's white part adds to it).
     """
-    n = plan.n_states
-    dt = plan.dt
-    Fd = plan.F if plan.F.ndim == 3 else plan.F[None]
-    Qd = plan.Q if plan.Q.ndim == 3 else plan.Q[None]
-    p = Fd.shape[0]
-    F = np.zeros((p, n + 1, n + 1))
-    F[:, 0, 0] = 1.0
-    F[:, 0, 1:] = -dt * plan.H  # input coupling: angle -= dt * drift
-    F[:, 1:, 1:] = Fd
-    Q = np.zeros((p, n + 1, n + 1))
-    Q[:, 0, 0] = float(q_angle) + dt * dt * float(plan.R)
-    Q[:, 1:, 1:] = Qd
-    Hm = np.zeros((2, n + 1))
-    Hm[0, 0] = 1.0
-    Hm[1, 1:] = plan.H
-    R = np.diag([float(r_att), float(r_still) + float(plan.R)])
-    x0 = np.concatenate([[0.0], plan.x0])
-    P0 = np.zeros((n + 1, n + 1))
-    P0[0, 0] = HOST_P0
-    P0[1:, 1:] = plan.P0
-    readout = np.concatenate([[0.0], plan.H])
-    if p == 1:
-        F, Q = F[0], Q[0]
-    return {"F": F, "Q": Q, "Hm": Hm, "R": R, "x0": x0, "P0": P0, "readout": readout}
-
-
-def run_readout(model, zs, *, smooth=True):
-    """Filter (and smooth) measurements ``zs`` (NaN = missing) and read the drift out.
-
-    Returns
-    -------
-    mean, var : ndarray, shape (n_steps,)
-        Drift ``readout @ x`` and its variance: smoothed (given every
-        measurement) when ``smooth`` and the smoother fits in memory, else
-        filtered (given the past).
-    smoothed : bool
-    """
-    from ._kalman_backend import filter_readout, smoother_fits
-
-    smooth = bool(smooth) and smoother_fits(np.shape(zs)[0], model["x0"].shape[0])
-    mean, var = filter_readout(
-        model["F"],
-        model["Q"],
-        model["Hm"],
-        model["R"],
-        model["x0"],
-        model["P0"],
-        zs,
-        model["readout"],
-        smooth=smooth,
+    host = LinearModel(
+        F=[[1.0]],
+        Q=[[float(q_angle)]],
+        H=[[1.0], [0.0]],
+        R=np.diag([float(r_att), float(r_still)]),
+        x0=[0.0],
+        P0=[[HOST_P0]],
     )
-    return mean, var, smooth
+    return augment_matrices(
+        host,
+        drift,
+        dt=dt_log,
+        measurement_rows=1,
+        input_states=0,
+        step_rtol=STEP_RTOL,
+        host_names=["angle"],
+    )
 
 
 # ------------------------------------------------------------- shared by correction and validation
@@ -343,26 +276,31 @@ def reference_slots(grid, times, t_ref):
     return grid.slots[np.clip(np.searchsorted(t, t_ref), 0, t.size - 1)]
 
 
-def attitude_axis_model(grid, channel, model, mask, r_att):
-    """(plan, matrices) of the attitude-mode filter of one gyro axis (still samples ``mask``)."""
-    plan = plan_step(model.state_space(), grid.dt)
+def attitude_axis_model(
+    grid, channel, model, mask, r_att: float
+) -> tuple[LinearModel, AugmentIndex, str]:
+    """(filter model, index, step conversion) of the attitude-mode filter of one gyro axis
+    (still samples ``mask``); ``index.models[0]`` is the drift model at the log step."""
+    drift, how = drift_at_log_step(model.state_space(), grid.dt)
     r = _r_white(channel)
     r_still = r + (
-        0.0 if plan.R > 0 else _white_variance_on_still(finite_or_nan(channel.values), mask)
+        0.0 if drift.R > 0 else _white_variance_on_still(finite_or_nan(channel.values), mask)
     )
-    return plan, attitude_model(plan, r_att, grid.dt * grid.dt * r, r_still)
+    lm, index = attitude_filter_model(drift, grid.dt, r_att, grid.dt * grid.dt * r, r_still)
+    return lm, index, how
 
 
 def attitude_axis_filter(grid, times, t_ref, z_ref, r_att, channel, model, segments):
-    """The attitude-mode filter of one gyro axis: (plan, matrices, measurements per grid step).
+    """The attitude-mode filter of one gyro axis: (filter model, index, step conversion,
+    measurements per grid step).
 
     Each reference measurement ``z_ref`` (at ``t_ref``) measures the host angle at the
     gyro step it falls in (:func:`reference_slots`); on still samples the gyro itself
     measures the drift.
     """
     mask = _still_mask(grid.times if grid.times is not None else times, segments)
-    plan, m = attitude_axis_model(grid, channel, model, mask, r_att)
+    lm, index, how = attitude_axis_model(grid, channel, model, mask, r_att)
     zs = np.full((grid.n_grid, 2), np.nan)
     zs[reference_slots(grid, times, t_ref), 0] = z_ref
     zs[grid.slots[mask], 1] = finite_or_nan(channel.values)[mask]
-    return plan, m, zs
+    return lm, index, how, zs

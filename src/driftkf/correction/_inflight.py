@@ -5,7 +5,7 @@ motion when it carries an attitude reference (``ATT``, ``AHR2``, tlog
 ``ATTITUDE``): the gyro integrated between two reference samples differs
 from the reference's own body rotation by the integral of the drift
 (:mod:`driftkf.correction._attitude_ref`). The attitude-mode filter of log
-correction (:func:`driftkf.correction._drift_filter.attitude_model`: host
+correction (:func:`driftkf.correction._drift_filter.attitude_filter_model`: host
 angle ``a = -(integral of the drift)`` + the drift model's states, the
 reference as the measurement) has an exact Gaussian likelihood; this module
 maximises it over the noise parameters of the drift model:
@@ -421,8 +421,10 @@ def _matrices(kind, p, dt, r_q):
 
     States: host angle, then bias (``gm``, ``offset``) or random-walk level
     (``noise``), then the Gauss-Markov state (``gm``, ``noise``). The same
-    model as :func:`driftkf.correction._drift_filter.attitude_model` builds
-    from the exported drift model (tested).
+    model as :func:`driftkf.correction._drift_filter.attitude_filter_model` (that is,
+    :func:`driftkf.augment.augment_matrices`) builds from the exported drift model
+    (tested); written out here because the optimiser rebuilds it at every evaluation
+    of the likelihood, where a general augmentation would cost more than the filter.
     """
     n = 2 if kind == "offset" else 3
     F = np.eye(n)

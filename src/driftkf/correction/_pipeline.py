@@ -52,6 +52,7 @@ import numpy as np
 
 from .._errors import InputError, LogError
 from .._procpool import exit_with_parent
+from ..kalman import filter_readout
 from ..logio._timestamps import repair_timestamps
 from ..models._modelset import ModelSet, load_models, sha256_file
 from ._attitude_ref import drift_measurements, estimate_reference_noise, euler_to_quat
@@ -61,9 +62,9 @@ from ._drift_filter import (
     _still_mask,
     _white_variance_on_still,
     attitude_axis_filter,
-    plan_step,
-    run_readout,
-    still_model,
+    drift_at_log_step,
+    step_report,
+    still_filter_model,
 )
 from ._inflight import (
     WHAT_WOULD_WORK,
@@ -331,32 +332,36 @@ def _choose_mode(log, reference, warnings, *, prior=False):
 
 def _filter_still(channel, model, segments, progress, smooth):
     grid = place_on_grid(channel.times)
-    plan = plan_step(model.state_space(), grid.dt)
+    ss = model.state_space()
+    drift, how = drift_at_log_step(ss, grid.dt)
     mask = _still_mask(grid.times, segments)
     values = finite_or_nan(channel.values)
     z = np.where(mask, values, np.nan)
     r = _r_white(channel)
-    if not plan.R > 0:
+    if not drift.R > 0:
         # A model without a white part (ARIMA, wavelet-AR) describes the whole
         # signal as drift; the gyro's own white noise is then estimated from
         # the still samples, so the filter does not copy every sample into
         # the drift.
         r += _white_variance_on_still(values, mask)
-    mean, var, smoothed = run_readout(still_model(plan, r), grid.scatter(z), smooth=smooth)
-    plan.estimate = "smoother" if smoothed else "filter"
+    lm, index = still_filter_model(drift, grid.dt, r)
+    mean, var, smoothed = filter_readout(grid.scatter(z), lm, index.readout(0), smooth=smooth)
+    step = step_report(ss, grid.dt, how, smoothed)
     if progress is not None:
         progress(len(channel))
-    return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), plan, grid
+    return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), step, grid
 
 
 def _filter_attitude_axis(times, t_ref, z_ref, r_att, channel, model, segments, progress, smooth):
     grid = place_on_grid(times)
-    plan, m, zs = attitude_axis_filter(grid, times, t_ref, z_ref, r_att, channel, model, segments)
-    mean, var, smoothed = run_readout(m, zs, smooth=smooth)
-    plan.estimate = "smoother" if smoothed else "filter"
+    lm, index, how, zs = attitude_axis_filter(
+        grid, times, t_ref, z_ref, r_att, channel, model, segments
+    )
+    mean, var, smoothed = filter_readout(zs, lm, index.readout(0), smooth=smooth)
+    step = step_report(model.state_space(), grid.dt, how, smoothed)
     if progress is not None:
         progress(len(channel))
-    return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), plan, grid
+    return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), step, grid
 
 
 def _yaw_is_heading(yaw):
@@ -449,7 +454,7 @@ def correct_log(
         it: what an on-board estimator has). By default the RTS-smoothed
         drift (each estimate uses the whole log: the best offline estimate),
         except where the smoother's memory would exceed
-        ``driftkf.correction._kalman_backend.SMOOTHER_MEMORY_LIMIT`` (then the filter,
+        ``driftkf.kalman.SMOOTHER_MEMORY_LIMIT`` (then the filter,
         reported per channel in ``step["estimate"]``).
     progress : bool
         Show a tqdm progress bar.
@@ -697,13 +702,13 @@ def _estimate_imu(job, k):
     models, smooth, segs = job["models"], job["smooth"], log.still_segments
     out, warnings = [], []
 
-    def done(drift, std, observable, plan, grid):
+    def done(drift, std, observable, step, grid):
         out.append(
             (
                 np.asarray(drift, dtype=np.float64),
                 np.asarray(std, dtype=np.float64),
                 observable,
-                plan.to_dict() if plan is not None else {},
+                step if step is not None else {},
                 grid.report if grid is not None else {},
             )
         )
@@ -715,10 +720,10 @@ def _estimate_imu(job, k):
             if models.for_channel(ch.name) is None:  # no model could be fitted: not corrected
                 done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
                 continue
-            drift, std, plan, grid = _filter_still(
+            drift, std, step, grid = _filter_still(
                 ch, models.for_channel(ch.name), segs, None, smooth
             )
-            done(drift, std, True, plan, grid)
+            done(drift, std, True, step, grid)
         return out, warnings
     how, ref = job["how"], job["ref"]
     att = log.attitude[ref]
@@ -746,12 +751,12 @@ def _estimate_imu(job, k):
         if how[ch.axis] is None or models.for_channel(ch.name) is None:
             done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
         elif how[ch.axis] == "still":
-            drift, std, plan, grid = _filter_still(
+            drift, std, step, grid = _filter_still(
                 ch, models.for_channel(ch.name), segs, None, smooth
             )
-            done(drift, std, True, plan, grid)
+            done(drift, std, True, step, grid)
         else:
-            drift, std, plan, grid = _filter_attitude_axis(
+            drift, std, step, grid = _filter_attitude_axis(
                 times,
                 t_ref,
                 z[:, i],
@@ -762,7 +767,7 @@ def _estimate_imu(job, k):
                 None,
                 smooth,
             )
-            done(drift, std, True, plan, grid)
+            done(drift, std, True, step, grid)
     return out, warnings
 
 

@@ -49,6 +49,7 @@ from .._errors import DriftKFError, InputError, ModelError
 from .._geometry import euler_to_quat, heading_difference, rotation_angle, tilt_angle
 from ..kalman._filter import _sparse_F
 from ..kalman._kernels import _F_P_Ft, _F_x
+from ..statespace import HoldSchedule
 from ._attitude_ref import drift_measurements, estimate_reference_noise
 from ._drift_filter import ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_model, reference_slots
 from ._inflight import _power, fit_inflight, usable_reference
@@ -745,16 +746,19 @@ class _Protocol:
                 Gs.append(np.zeros((K, 1)))
                 Xs.append(np.zeros((origins.size, 1)))
                 continue
-            plan, m = attitude_axis_model(imu.grid, ch, models[ch.axis], imu.still, float(r_att[i]))
-            if plan.F.ndim == 3:
+            m, index, _ = attitude_axis_model(
+                imu.grid, ch, models[ch.axis], imu.still, float(r_att[i])
+            )
+            drift = index.models[0]  # the drift model at the log step
+            if isinstance(drift, HoldSchedule):
                 raise _Skip(
-                    f"{method}: the model step ({plan.model_dt:g} s) is held at the log "
+                    f"{method}: the model step ({drift.model.dt:g} s) is held at the log "
                     f"step; validate needs a model at the log step or a continuous form"
                 )
             # no heading: the yaw rows measure nothing, only the still rows the z drift
             z_ref = z[:, i] if (ch.axis != "z" or self.heading) else None
             x = _causal_states(m, ref_slots, z_ref, still_slots, ch.values[imu.still], slots)
-            Gs.append(_impulse(np.ascontiguousarray(plan.F), np.ascontiguousarray(plan.H), K))
+            Gs.append(_impulse(np.ascontiguousarray(drift.F), np.ascontiguousarray(drift.H), K))
             Xs.append(x[:, 1:])
         width = max(g.shape[1] for g in Gs)
         G = np.zeros((3, K, width))
@@ -839,7 +843,8 @@ def _event_filter(rowptr, cols, vals, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
 
 
 def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots):
-    """Filtered states of the attitude-mode model ``m`` at ``origin_slots`` (one causal pass,
+    """Filtered states of the attitude-mode model ``m`` (a time-invariant
+    :class:`~driftkf.kalman.LinearModel`) at ``origin_slots`` (one causal pass,
     the same filter as :func:`driftkf.kalman.batch_filter` on every grid step)."""
     mark = np.zeros(
         int(max(still_slots.max(initial=0), origin_slots.max(initial=0), ref_slots.max(initial=0)))
@@ -860,7 +865,7 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
     lookup = np.zeros(uk[-1] + 1, dtype=np.int64)
     lookup[uk] = np.arange(uk.size)
     kidx = lookup[ks]
-    F1, Q1 = np.ascontiguousarray(m["F"]), np.ascontiguousarray(m["Q"])
+    F1, Q1 = np.ascontiguousarray(m.F[0]), np.ascontiguousarray(m.Q[0])
     n = F1.shape[0]
     Fk = np.empty((uk.size, n, n))
     Qk = np.empty((uk.size, n, n))
@@ -870,8 +875,8 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
     uniq, first = np.unique(origin_slots[order], return_index=True)
     rec = np.full(events.size, -1, dtype=np.int64)
     rec[np.searchsorted(events, uniq)] = np.arange(uniq.size)
-    Hm = np.ascontiguousarray(np.atleast_2d(m["Hm"]), dtype=np.float64)
-    r = np.ascontiguousarray(np.diag(np.atleast_2d(m["R"])), dtype=np.float64)
+    Hm = np.ascontiguousarray(m.H, dtype=np.float64)
+    r = np.ascontiguousarray(np.diag(m.R), dtype=np.float64)
     rowptr, cols, vals = _sparse_F(Fk)
     states, status = _event_filter(
         rowptr,
@@ -882,8 +887,8 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
         Z,
         Hm,
         r,
-        np.asarray(m["x0"], dtype=np.float64),
-        np.ascontiguousarray(m["P0"], dtype=np.float64),
+        np.asarray(m.x0, dtype=np.float64),
+        np.ascontiguousarray(m.P0, dtype=np.float64),
         rec,
         uniq.size,
     )
