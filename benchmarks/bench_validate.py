@@ -69,34 +69,34 @@ def run_reference(log, origins_s, n_timed=3):
     t_ref, z, r_att = proto.measurements(imu)
     models, _ = proto.fit_models(imu, "gm")
     ch = imu.channels[0]
-    plan, m, zs = attitude_axis_filter(
+    m, index, _, zs = attitude_axis_filter(
         imu.grid, imu.times, t_ref, z[:, 0], float(r_att[0]), ch, models["x"], proto.segments
     )
     picks = np.asarray(origins_s)[np.linspace(0, len(origins_s) - 1, n_timed).astype(int)]
     batch_filter(
         zs[:1000],
-        F=m["F"],
-        H=np.atleast_2d(m["Hm"]),
-        Q=m["Q"],
-        R=m["R"],
-        x0=m["x0"],
-        P0=m["P0"],
+        F=m.F,
+        H=m.H,
+        Q=m.Q,
+        R=m.R,
+        x0=m.x0,
+        P0=m.P0,
         store="readout",
-        readout=m["readout"],
+        readout=index.readout(0),
     )  # compile
     t0 = time.perf_counter()
     for o in picks:
         s = int(imu.grid.slots[np.searchsorted(imu.times, o, side="right") - 1])
         batch_filter(
             zs[: s + 1],
-            F=m["F"],
-            H=np.atleast_2d(m["Hm"]),
-            Q=m["Q"],
-            R=m["R"],
-            x0=m["x0"],
-            P0=m["P0"],
+            F=m.F,
+            H=m.H,
+            Q=m.Q,
+            R=m.R,
+            x0=m.x0,
+            P0=m.P0,
             store="readout",
-            readout=m["readout"],
+            readout=index.readout(0),
         )
     return (time.perf_counter() - t0) / n_timed
 

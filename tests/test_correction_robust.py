@@ -292,20 +292,28 @@ def test_model_from_one_log_runs_on_a_jittered_log(tmp_path):
     """A model fitted at one step runs on a log whose median step differs by 0.03 %
     (timestamp jitter, within the 1 % tolerance), and the plan says so; 5 % is refused."""
     from driftkf._errors import StepError
-    from driftkf.correction._drift_filter import STEP_RTOL, plan_step
+    from driftkf.correction._drift_filter import (
+        STEP_RTOL,
+        attitude_filter_model,
+        drift_at_log_step,
+    )
     from driftkf.models import ARIMADrift
 
     rng = np.random.default_rng(0)
     y = np.cumsum(rng.normal(size=3000)) * 1e-5 + rng.normal(size=3000) * 1e-4
     ss = ARIMADrift().fit(y, FS).state_space()
-    plan = plan_step(ss, ss.dt * 1.0003)
-    assert "tolerance" in plan.how and plan.dt == ss.dt * 1.0003
-    assert_allclose(plan.F, ss.F, rtol=0)
-    held = plan_step(ss, ss.dt / 2 * 1.002)  # 2 log steps per model step, jittered
-    assert held.F.shape[0] == 2 and "hold" in held.how
+    dt_log = ss.dt * 1.0003
+    drift, how = drift_at_log_step(ss, dt_log)
+    model, index = attitude_filter_model(drift, dt_log, 1e-6, 1e-10, 1e-6)
+    assert "tolerance" in how and index.dt == dt_log
+    assert_allclose(drift.F, ss.F, rtol=0)
+    assert_allclose(model.F[0][1:, 1:], ss.F, rtol=0)
+    held, how = drift_at_log_step(ss, ss.dt / 2 * 1.002)  # 2 log steps per model step
+    model, _ = attitude_filter_model(held, ss.dt / 2 * 1.002, 1e-6, 1e-10, 1e-6)
+    assert model.F.shape[0] == 2 and "hold" in how
     assert STEP_RTOL < 0.05
     with pytest.raises(StepError, match="cannot be reconciled"):
-        plan_step(ss, ss.dt * 1.05)
+        drift_at_log_step(ss, ss.dt * 1.05)
 
 
 # ----------------------------------------------------------------- corrupt timestamps

@@ -7,11 +7,16 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from driftkf import StateSpace, StepError
+from driftkf import HoldSchedule, StateSpace, StepError
 from driftkf.correction._attitude_ref import body_increments, drift_measurements, euler_to_quat
-from driftkf.correction._drift_filter import attitude_model, plan_step, run_readout, still_model
+from driftkf.correction._drift_filter import (
+    attitude_filter_model,
+    drift_at_log_step,
+    still_filter_model,
+)
 from driftkf.correction._metrics import inter_imu_lowpass_rms, overlapping_adev
 from driftkf.correction._timegrid import place_on_grid
+from driftkf.kalman import filter_readout
 
 # ------------------------------------------------------------------------------ time grid
 
@@ -61,15 +66,16 @@ def _gm_plus_bias(dt=0.02, tau=30.0, sigma=2e-4, bias_sd=1e-3, wn=1e-6):
     )
 
 
-def _filterpy_run(model, zs, smooth):
+def _filterpy_run(model, c, zs, smooth):
+    """filterpy's filter (and smoother) of a time-invariant LinearModel, read out by ``c``."""
     from filterpy.kalman import KalmanFilter
 
-    n = model["x0"].size
-    H = np.atleast_2d(model["Hm"])
+    n = model.x0.size
+    H = model.H
     kf = KalmanFilter(dim_x=n, dim_z=H.shape[0])
-    kf.F, kf.Q, kf.H = model["F"], model["Q"], H
-    kf.R = np.atleast_2d(model["R"])
-    kf.x, kf.P = model["x0"].reshape(n, 1).copy(), model["P0"].copy()
+    kf.F, kf.Q, kf.H = model.F[0], model.Q[0], H
+    kf.R = model.R
+    kf.x, kf.P = model.x0.reshape(n, 1).copy(), model.P0.copy()
     means, covs = [], []
     for z in zs:
         kf.predict()
@@ -85,20 +91,19 @@ def _filterpy_run(model, zs, smooth):
     if smooth:
         Xs, Ps, _, _ = kf.rts_smoother(Xs[:, :, None], Ps)
         Xs = Xs[:, :, 0]
-    c = model["readout"]
     return Xs @ c, np.einsum("i,kij,j->k", c, Ps, c)
 
 
 @pytest.mark.parametrize("smooth", [False, True])
 def test_still_filter_equals_filterpy(smooth):
     rng = np.random.default_rng(1)
-    plan = plan_step(_gm_plus_bias(), 0.02)
-    model = still_model(plan, 1e-8)
+    drift, _ = drift_at_log_step(_gm_plus_bias(), 0.02)
+    model, index = still_filter_model(drift, 0.02, 1e-8)
     zs = 3e-4 + rng.normal(0, 1e-3, 600)
     zs[200:350] = np.nan  # moving: predict only
-    mean, var, smoothed = run_readout(model, zs, smooth=smooth)
+    mean, var, smoothed = filter_readout(zs, model, index.readout(0), smooth=smooth)
     assert smoothed == smooth
-    ref_m, ref_v = _filterpy_run(model, zs, smooth)
+    ref_m, ref_v = _filterpy_run(model, index.readout(0), zs, smooth)
     assert_allclose(mean, ref_m, rtol=1e-9, atol=1e-15)
     assert_allclose(var, ref_v, rtol=1e-9, atol=1e-20)
 
@@ -106,24 +111,24 @@ def test_still_filter_equals_filterpy(smooth):
 @pytest.mark.parametrize("smooth", [False, True])
 def test_attitude_filter_with_partial_measurements_equals_filterpy(smooth):
     rng = np.random.default_rng(2)
-    plan = plan_step(_gm_plus_bias(), 0.02)
-    model = attitude_model(plan, r_att=1e-6, q_angle=1e-10, r_still=1e-6)
+    drift, _ = drift_at_log_step(_gm_plus_bias(), 0.02)
+    model, index = attitude_filter_model(drift, 0.02, r_att=1e-6, q_angle=1e-10, r_still=1e-6)
     n = 500
     zs = np.full((n, 2), np.nan)
     zs[::5, 0] = -2e-4 * np.arange(0, n, 5) * 0.02 + rng.normal(0, 1e-3, n // 5)
     zs[:100, 1] = 2e-4 + rng.normal(0, 1e-3, 100)
-    mean, var, _ = run_readout(model, zs, smooth=smooth)
-    ref_m, ref_v = _filterpy_run(model, zs, smooth)
+    mean, var, _ = filter_readout(zs, model, index.readout(0), smooth=smooth)
+    ref_m, ref_v = _filterpy_run(model, index.readout(0), zs, smooth)
     assert_allclose(mean, ref_m, rtol=1e-9, atol=1e-15)
     assert_allclose(var, ref_v, rtol=1e-9, atol=1e-20)
 
 
 def test_attitude_model_is_the_input_coupling_block():
-    plan = plan_step(_gm_plus_bias(dt=0.01), 0.01)
-    m = attitude_model(plan, 1e-6, 1e-10, 1e-6)
-    assert_allclose(m["F"][0], [1.0, -0.01, -0.01])
-    assert_allclose(m["F"][1:, 1:], plan.F)
-    assert_allclose(m["Hm"], [[1, 0, 0], [0, 1, 1]])
+    drift, _ = drift_at_log_step(_gm_plus_bias(dt=0.01), 0.01)
+    m, _ = attitude_filter_model(drift, 0.01, 1e-6, 1e-10, 1e-6)
+    assert_allclose(m.F[0][0], [1.0, -0.01, -0.01])
+    assert_allclose(m.F[0][1:, 1:], drift.F)
+    assert_allclose(m.H, [[1, 0, 0], [0, 1, 1]])
 
 
 # ----------------------------------------------------------------------- step handling
@@ -132,18 +137,19 @@ def test_attitude_model_is_the_input_coupling_block():
 def test_step_plan_same_continuous_multiple_hold_and_refusal():
     gm = _gm_plus_bias(dt=0.04)
     gm.continuous = (np.diag([0.0, -1 / 30.0]), np.diag([0.0, 2 * (2e-4) ** 2 / 30.0]))
-    assert plan_step(gm, 0.04).how.startswith("none")
-    fast = plan_step(gm, 0.02)  # continuous form: exact at any step
-    assert "continuous" in fast.how
+    assert drift_at_log_step(gm, 0.04)[1].startswith("none")
+    fast, how = drift_at_log_step(gm, 0.02)  # continuous form: exact at any step
+    assert "continuous" in how
     assert_allclose(fast.F[1, 1], np.exp(-0.02 / 30.0), rtol=1e-12)
-    slow = plan_step(gm, 0.12)  # integer multiple
-    assert "integer multiple" in slow.how
+    slow, how = drift_at_log_step(gm, 0.12)  # integer multiple
+    assert "integer multiple" in how
     assert_allclose(slow.F, np.linalg.matrix_power(gm.F, 3), rtol=1e-12)
     ar = StateSpace(F=[[0.5]], Q=[[1.0]], H=[1.0], x0=[0.0], P0=[[1.0]], dt=0.04)
-    held = plan_step(ar, 0.01)  # 4 log steps per model step: hold
-    assert held.how.startswith("hold") and held.F.shape == (4, 1, 1)
+    held, how = drift_at_log_step(ar, 0.01)  # 4 log steps per model step: hold
+    assert how.startswith("hold") and isinstance(held, HoldSchedule)
+    assert held.periodic()[0].shape == (4, 1, 1)
     with pytest.raises(StepError):
-        plan_step(ar, 0.03)  # neither: refused, never assumed equal
+        drift_at_log_step(ar, 0.03)  # neither: refused, never assumed equal
 
 
 # ------------------------------------------------------------------ attitude measurements

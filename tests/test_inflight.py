@@ -104,9 +104,10 @@ def test_power_is_the_k_step_transition():
 
 def _400hz_loglik(log, imu, axis, params, kind, t_end, use_filterpy=False):
     """The same likelihood at the gyro rate: the correction's own attitude filter, built from
-    the exported model by plan_step + attitude_model, run by batch_filter (or filterpy)."""
+    the exported model by drift_at_log_step + attitude_filter_model (augment_matrices), run by
+    batch_filter (or filterpy)."""
     from driftkf.correction._attitude_ref import drift_measurements, euler_to_quat
-    from driftkf.correction._drift_filter import attitude_model, plan_step
+    from driftkf.correction._drift_filter import attitude_filter_model, drift_at_log_step
     from driftkf.correction._timegrid import place_on_grid
     from driftkf.kalman import batch_filter
 
@@ -122,18 +123,18 @@ def _400hz_loglik(log, imu, axis, params, kind, t_end, use_filterpy=False):
     q = euler_to_quat(att["roll"], att["pitch"], att["yaw"])
     t_ref, z = drift_measurements(times, gyro, att["t"], q)
     grid = place_on_grid(times)
-    plan = plan_step(model.state_space(), grid.dt)
+    drift, _ = drift_at_log_step(model.state_space(), grid.dt)
     i = "xyz".index(axis)
     zs = np.full(grid.n_grid, np.nan)
     zs[grid.slots[np.clip(np.searchsorted(times, t_ref), 0, times.size - 1)]] = z[:, i]
-    m = attitude_model(plan, params["r_ref"], grid.dt**2 * data.r_q, 1.0)
-    H, R = m["Hm"][:1], m["R"][:1, :1]
+    m, index = attitude_filter_model(drift, grid.dt, params["r_ref"], grid.dt**2 * data.r_q, 1.0)
+    H, R = m.H[:1], m.R[:1, :1]
     if use_filterpy:
         from filterpy.kalman import KalmanFilter
 
-        kf = KalmanFilter(dim_x=m["x0"].size, dim_z=1)
-        kf.F, kf.Q, kf.H, kf.R = m["F"], m["Q"], H, R
-        kf.x, kf.P = m["x0"].reshape(-1, 1).copy(), m["P0"].copy()
+        kf = KalmanFilter(dim_x=m.x0.size, dim_z=1)
+        kf.F, kf.Q, kf.H, kf.R = m.F[0], m.Q[0], H, R
+        kf.x, kf.P = m.x0.reshape(-1, 1).copy(), m.P0.copy()
         ll = 0.0
         for zk in zs:
             kf.predict()
@@ -143,14 +144,14 @@ def _400hz_loglik(log, imu, axis, params, kind, t_end, use_filterpy=False):
         return I.inflight_loglik(kind, params, data)[0], ll
     res = batch_filter(
         zs,
-        F=m["F"],
-        Q=m["Q"],
+        F=m.F,
+        Q=m.Q,
         H=H,
         R=R,
-        x0=m["x0"],
-        P0=m["P0"],
+        x0=m.x0,
+        P0=m.P0,
         store="readout",
-        readout=m["readout"],
+        readout=index.readout(0),
     )
     return I.inflight_loglik(kind, params, data)[0], res.loglik
 

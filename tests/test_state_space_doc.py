@@ -29,5 +29,11 @@ def test_state_space_doc_examples_run_and_estimate_the_bias(capsys):
     est, sd, true_bias = ns["est"], ns["sd"], ns["true_bias"]
     assert np.all(np.abs(est - true_bias) < 4 * sd)
     assert np.all(sd < 1e-3)  # ten minutes pin the bias down to a fraction of sigma
+    # augment_matrices, the coupling the correction uses: input coupling in F, the gyro row
+    # reads the drift, the readout is the drift state
+    assert_allclose(ns["model"].F[0], [[1.0, -0.01], [0.0, 0.999]], rtol=0)
+    assert_allclose(ns["model"].H, [[1.0, 0.0], [0.0, 1.0]], rtol=0)
+    assert_allclose(ns["aidx"].readout(0), [0.0, 1.0], rtol=0)
+    assert ns["smoothed"] and ns["mean"].shape == (1000,)
     # the held example: the drift block moves on every 4th step only
     assert_allclose(ns["Fs"][:, 1, 1], [1.0, 1.0, 1.0, 0.95], rtol=0)

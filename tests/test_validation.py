@@ -352,7 +352,7 @@ def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
     models, _ = proto.fit_models(imu, "gm")
     slots = imu.grid.slots[np.searchsorted(imu.times, proto.origins, side="right") - 1]
     for i, ch in enumerate(imu.channels):
-        plan, m, zs = attitude_axis_filter(
+        m, index, _, zs = attitude_axis_filter(
             imu.grid,
             imu.times,
             t_ref,
@@ -374,14 +374,14 @@ def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
             [
                 batch_filter(
                     zs[: s + 1],
-                    F=m["F"],
-                    H=np.atleast_2d(m["Hm"]),
-                    Q=m["Q"],
-                    R=m["R"],
-                    x0=m["x0"],
-                    P0=m["P0"],
+                    F=m.F,
+                    H=m.H,
+                    Q=m.Q,
+                    R=m.R,
+                    x0=m.x0,
+                    P0=m.P0,
                     store="readout",
-                    readout=m["readout"],
+                    readout=index.readout(0),
                     steady_state=False,
                 ).x_last
                 for s in slots
