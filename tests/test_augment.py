@@ -310,3 +310,20 @@ def test_predict_with_a_flat_input_keeps_the_state_a_column():
         assert c.x.shape == (2, 2)
         with pytest.raises(InputError):
             (a.predict if cls is KalmanFilter else a.predict_x)(u=np.array([g, g]))
+
+
+def test_augment_matrices_refuses_a_periodic_host_and_a_hold_at_another_step():
+    from driftkf.augment import augment_matrices
+    from driftkf.kalman import LinearModel
+
+    host = LinearModel(F=np.ones((2, 1, 1)), Q=np.zeros((2, 1, 1)), H=[[1.0]], R=[[1.0]],
+                       x0=[0.0], P0=[[1.0]])  # fmt: skip
+    with pytest.raises(InputError, match="time-invariant"):
+        augment_matrices(host, gm_drift(), dt=DT, measurement_rows=0)
+    ar = StateSpace([[0.5]], [[1.0]], [1.0], [0.0], [[1.0]], dt=4 * DT)
+    held = ar.to_step(DT, method="hold")
+    host = LinearModel(F=[[1.0]], Q=[[0.0]], H=[[1.0]], R=[[1.0]], x0=[0.0], P0=[[1.0]])
+    model, idx = augment_matrices(host, held, dt=DT, input_states=0)
+    assert model.F.shape == (4, 2, 2) and idx.periodic is not None
+    with pytest.raises(StepError, match="held"):
+        augment_matrices(host, held, dt=2 * DT, input_states=0)

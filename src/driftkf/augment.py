@@ -7,6 +7,12 @@ drift_1; ...]`` (filterpy fixes the dimension at construction, so the host
 itself is left untouched), plus an :class:`AugmentIndex` saying where each
 block lives.
 
+The coupling itself is :func:`augment_matrices`: host matrices (a
+:class:`~driftkf.kalman.LinearModel`) and drift models in, the augmented
+:class:`~driftkf.kalman.LinearModel` and the index out. :func:`augment` reads
+the host out of the filterpy filter and writes the result into a new one; log
+correction (:mod:`driftkf.correction`) builds its filters with it directly.
+
 Two couplings, both used by real estimators (equations in
 ``docs/state_space.md``):
 
