@@ -50,7 +50,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, UnscentedKalmanFilter
 
 from ._errors import InputError, StepError
@@ -338,9 +337,9 @@ def augment_matrices(
         names += [f"drift{j}.{nm}" for nm in m.names]
 
     def full_FQ(drift_FQ):
-        F = scipy.linalg.block_diag(host.F[0], *(f for f, _ in drift_FQ))
+        F = _block_diag([host.F[0], *(f for f, _ in drift_FQ)])
         F[:dim_x] += C_in
-        Q = scipy.linalg.block_diag(host.Q[0], *(q for _, q in drift_FQ)) + Q_add
+        Q = _block_diag([host.Q[0], *(q for _, q in drift_FQ)]) + Q_add
         return F, Q
 
     period = math.lcm(*(m.k for m in stepped if isinstance(m, HoldSchedule)))
@@ -358,7 +357,7 @@ def augment_matrices(
         H=H,
         R=host.R + R_add,
         x0=np.concatenate([host.x0, *(m.x0 for m in stepped)]),
-        P0=scipy.linalg.block_diag(host.P0, *(m.P0 for m in stepped)),
+        P0=_block_diag([host.P0, *(m.P0 for m in stepped)]),
         B=_full_B(host.B, B_d, dim_x, n),
         alpha_sq=host.alpha_sq,
     )
@@ -377,6 +376,19 @@ def augment_matrices(
         _H_drift=[m.H for m in stepped],
     )
     return model, index
+
+
+def _block_diag(blocks):
+    """The block-diagonal matrix of square blocks: scipy's ``block_diag`` without its
+    array-API dispatch, which costs more than the rest of an augmentation."""
+    n = sum(b.shape[0] for b in blocks)
+    out = np.zeros((n, n))
+    i = 0
+    for b in blocks:
+        k = b.shape[0]
+        out[i : i + k, i : i + k] = b
+        i += k
+    return out
 
 
 # ---------------------------------------------------------------- checks
