@@ -298,14 +298,7 @@ def augment_matrices(
     dim_x, dim_z = host.n_states, host.H.shape[0]
     if host.period != 1:
         raise InputError(f"the host must be time-invariant, got a period of {host.period}")
-    for j in range(n_d):
-        if not meas[j] and not inp[j]:
-            raise InputError(
-                f"drift model {j} is coupled to nothing: give measurement_rows or "
-                f"input_states for it"
-            )
-        _check_range(meas[j], dim_z, f"measurement_rows for drift {j}", "measurement rows")
-        _check_range(inp[j], dim_x, f"input_states for drift {j}", "host states")
+    _check_couplings(meas, inp, dim_x, dim_z)
     dt = _positive_dt(dt)
     stepped = [_to_filter_step(m, dt, step_method, step_rtol) for m in models]
 
@@ -314,39 +307,9 @@ def augment_matrices(
     n = int(starts[-1])
     blocks = [slice(int(starts[j]), int(starts[j + 1])) for j in range(n_d)]
 
-    # Coupling matrices: C_meas (dim_z, n), C_in (dim_x, n) hold the drift columns only.
-    C_meas = np.zeros((dim_z, n))
-    C_in = np.zeros((dim_x, n))
-    R_add = np.zeros((dim_z, dim_z))
-    Q_add = np.zeros((n, n))
-    for j, m in enumerate(stepped):
-        for r in meas[j]:
-            C_meas[r, blocks[j]] += m.H
-        for s in inp[j]:
-            C_in[s, blocks[j]] += -dt * m.H
-        if add_white:
-            if meas[j]:
-                R_add[np.ix_(meas[j], meas[j])] += m.R
-            if inp[j]:
-                Q_add[np.ix_(inp[j], inp[j])] += dt * dt * m.R
-
-    names = list(host_names) if host_names is not None else [f"host.{i}" for i in range(dim_x)]
-    if len(names) != dim_x:
-        raise InputError(f"{len(names)} host_names for {dim_x} host states")
-    for j, m in enumerate(stepped):
-        names += [f"drift{j}.{nm}" for nm in m.names]
-
-    def full_FQ(drift_FQ):
-        F = _block_diag([host.F[0], *(f for f, _ in drift_FQ)])
-        F[:dim_x] += C_in
-        Q = _block_diag([host.Q[0], *(q for _, q in drift_FQ)]) + Q_add
-        return F, Q
-
-    period = math.lcm(*(m.k for m in stepped if isinstance(m, HoldSchedule)))
-    Fs = np.empty((period, n, n))
-    Qs = np.empty((period, n, n))
-    for i in range(period):
-        Fs[i], Qs[i] = full_FQ([_step_FQ(m, i) for m in stepped])
+    C_meas, C_in, R_add, Q_add = _coupling(stepped, blocks, meas, inp, dim_x, dim_z, dt, add_white)
+    names = _state_names(host_names, dim_x, stepped)
+    Fs, Qs = _transition(host, stepped, C_in, Q_add)
 
     u_host = 0 if host.B is None else host.B.shape[1]
     B_d, inputs = _drift_inputs(stepped, n - dim_x, u_host)
@@ -370,12 +333,58 @@ def augment_matrices(
         models=stepped,
         measurement_rows=meas,
         input_states=inp,
-        periodic=(Fs, Qs) if period > 1 else None,
+        periodic=(Fs, Qs) if Fs.shape[0] > 1 else None,
         inputs=inputs,
         dim_u=u_host + B_d.shape[1],
         _H_drift=[m.H for m in stepped],
     )
     return model, index
+
+
+def _coupling(stepped, blocks, meas, inp, dim_x, dim_z, dt, add_white):
+    """The coupling terms, drift columns only: ``C_meas`` (dim_z, n) added to ``H``,
+    ``C_in`` (dim_x, n) to the host rows of ``F``, and the white parts ``R_add``, ``Q_add``."""
+    n = blocks[-1].stop
+    C_meas = np.zeros((dim_z, n))
+    C_in = np.zeros((dim_x, n))
+    R_add = np.zeros((dim_z, dim_z))
+    Q_add = np.zeros((n, n))
+    for j, m in enumerate(stepped):
+        for r in meas[j]:
+            C_meas[r, blocks[j]] += m.H
+        for s in inp[j]:
+            C_in[s, blocks[j]] += -dt * m.H
+        if add_white:
+            if meas[j]:
+                R_add[np.ix_(meas[j], meas[j])] += m.R
+            if inp[j]:
+                Q_add[np.ix_(inp[j], inp[j])] += dt * dt * m.R
+    return C_meas, C_in, R_add, Q_add
+
+
+def _state_names(host_names, dim_x, stepped):
+    names = list(host_names) if host_names is not None else [f"host.{i}" for i in range(dim_x)]
+    if len(names) != dim_x:
+        raise InputError(f"{len(names)} host_names for {dim_x} host states")
+    for j, m in enumerate(stepped):
+        names += [f"drift{j}.{nm}" for nm in m.names]
+    return names
+
+
+def _transition(host, stepped, C_in, Q_add):
+    """Augmented ``(Fs, Qs)`` of shape ``(p, n, n)``: ``p`` the common period of the held
+    drift models (1 when none is held); step ``i`` uses index ``i % p``."""
+    dim_x = host.n_states
+    period = math.lcm(*(m.k for m in stepped if isinstance(m, HoldSchedule)))
+    n = Q_add.shape[0]
+    Fs = np.empty((period, n, n))
+    Qs = np.empty((period, n, n))
+    for i in range(period):
+        drift_FQ = [_step_FQ(m, i) for m in stepped]
+        Fs[i] = _block_diag([host.F[0], *(f for f, _ in drift_FQ)])
+        Fs[i, :dim_x] += C_in
+        Qs[i] = _block_diag([host.Q[0], *(q for _, q in drift_FQ)]) + Q_add
+    return Fs, Qs
 
 
 def _block_diag(blocks):
@@ -452,6 +461,17 @@ def _per_drift(spec, n_d, what):
         else:
             out.append([int(v) for v in e])
     return out
+
+
+def _check_couplings(meas, inp, dim_x, dim_z):
+    for j, (rows, states) in enumerate(zip(meas, inp, strict=True)):
+        if not rows and not states:
+            raise InputError(
+                f"drift model {j} is coupled to nothing: give measurement_rows or "
+                f"input_states for it"
+            )
+        _check_range(rows, dim_z, f"measurement_rows for drift {j}", "measurement rows")
+        _check_range(states, dim_x, f"input_states for drift {j}", "host states")
 
 
 def _check_range(idx, size, what, kind):
