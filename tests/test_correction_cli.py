@@ -99,7 +99,7 @@ def test_demo_outputs_and_summary(demo_outputs):
     assert s["in_sample"]["between_imus"]
     for m in s["in_sample"]["between_imus"].values():
         assert m["corrected_rms"] < m["raw_rms"]
-    for name, a in s["in_sample"]["allan"].items():
+    for a in s["in_sample"]["allan"].values():
         assert len(a["tau_s"]) == len(a["raw"]) == len(a["corrected"]) > 3
 
 
@@ -173,6 +173,6 @@ def test_sensors_in_parallel_processes_give_the_same_result(monkeypatch, demo_ou
     monkeypatch.setattr(corr, "PARALLEL_MIN_SAMPLES", 10**12)
     ser = corr.correct_log(DEMO, models=serial.models)
     assert [c.name for c in par.channels] == [c.name for c in ser.channels]
-    for a, b in zip(par.channels, ser.channels):
+    for a, b in zip(par.channels, ser.channels, strict=True):
         np.testing.assert_array_equal(a.drift, b.drift)
         np.testing.assert_array_equal(a.drift_std, b.drift_std)

@@ -305,12 +305,13 @@ def block_diag(*models: StateSpace, prefixes: list[str] | None = None) -> StateS
         )
     if prefixes is None:
         prefixes = [f"p{i}." if len(models) > 1 else "" for i in range(len(models))]
-    names = [p + nm for p, m in zip(prefixes, models) for nm in m.names]
+    names = [p + nm for p, m in zip(prefixes, models, strict=True) for nm in m.names]
     cont = None
-    if all(m.continuous is not None for m in models):
+    forms = [m.continuous for m in models if m.continuous is not None]
+    if len(forms) == len(models):
         cont = (
-            scipy.linalg.block_diag(*(m.continuous[0] for m in models)),
-            scipy.linalg.block_diag(*(m.continuous[1] for m in models)),
+            scipy.linalg.block_diag(*(A for A, _ in forms)),
+            scipy.linalg.block_diag(*(Qc for _, Qc in forms)),
         )
     return StateSpace(
         F=scipy.linalg.block_diag(*(m.F for m in models)),

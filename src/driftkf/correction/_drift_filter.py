@@ -119,7 +119,7 @@ def drift_at_log_step(ss: StateSpace, dt_log: float) -> tuple[StateSpace | HoldS
                     f"{exc_exact}"
                 ) from None
             return near
-    return sched, f"hold: drift held over {sched.k} log steps per model step"
+    return sched, f"hold: drift held over {_hold_factor(sched)} log steps per model step"
 
 
 def _within_tolerance(ss, dt_log):
@@ -142,7 +142,12 @@ def _within_tolerance(ss, dt_log):
     if k_fast is None:
         return None
     sched = ss.to_step(ss.dt / k_fast, method="hold")
-    return sched, f"hold: drift held over {sched.k} log steps per model step, {jitter}"
+    return sched, f"hold: drift held over {_hold_factor(sched)} log steps per model step, {jitter}"
+
+
+def _hold_factor(model):
+    """Filter steps per model step of a held model (1 for one converted exactly)."""
+    return model.k if isinstance(model, HoldSchedule) else 1
 
 
 def _is_multiple(dt_big, dt_small):
@@ -174,7 +179,7 @@ def still_filter_model(
         F=np.zeros((0, 0)),
         Q=np.zeros((0, 0)),
         H=np.zeros((1, 0)),
-        R=[[float(r_white)]],
+        R=np.array([[float(r_white)]]),
         x0=np.zeros(0),
         P0=np.zeros((0, 0)),
     )
@@ -213,12 +218,12 @@ def attitude_filter_model(
         model's white part adds to it).
     """
     host = LinearModel(
-        F=[[1.0]],
-        Q=[[float(q_angle)]],
-        H=[[1.0], [0.0]],
+        F=np.ones((1, 1)),
+        Q=np.array([[float(q_angle)]]),
+        H=np.array([[1.0], [0.0]]),
         R=np.diag([float(r_att), float(r_still)]),
-        x0=[0.0],
-        P0=[[HOST_P0]],
+        x0=np.zeros(1),
+        P0=np.array([[HOST_P0]]),
     )
     return augment_matrices(
         host,

@@ -9,10 +9,11 @@ FMT format chars imply (as the binary decoder, :mod:`driftkf.logio._dataflash`):
 CSV reader on the type's fields (:func:`_fast_parse`) when every line of the type is plainly
 well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
 ``float``/``int`` per field, as pymavlink converts a text field), which is the reference the
-fast path is tested against and the one that skips and counts bad lines. The values in a text log are already scaled (a
-``c`` field is written divided by 100): pymavlink's ``DFReader_text`` builds its messages with
-``apply_multiplier=False``, and nothing is multiplied here either. Everything downstream (channels,
-references, parameters) is the binary path's, through the same :class:`DataFlashTextLog`
+fast path is tested against and the one that skips and counts bad lines. The values in a text
+log are already scaled (a ``c`` field is written divided by 100): pymavlink's
+``DFReader_text`` builds its messages with ``apply_multiplier=False``, and nothing is
+multiplied here either. Everything downstream (channels, references, parameters) is the
+binary path's, through the same :class:`DataFlashTextLog`
 interface as :class:`~driftkf.logio._dataflash.DataFlashLog`.
 
 As pymavlink: a line is split by the delimiter of the first ``FMT`` line; a message before
@@ -20,9 +21,10 @@ the FMT line of its type, or of an unknown type, is skipped; fields beyond the f
 ignored; a line is read with the last FMT line of its name before it, so a second FMT line
 with another layout keeps the lines of both definitions (one array, merged columns, as the
 binary decoder's :func:`~driftkf.logio._dataflash.merged_format`); a UTF-8 byte order mark
-before the first line is skipped. Beyond pymavlink (which converts lazily and fails on access): a line with too few
-fields, a field that does not parse as its type (or is out of its integer range) is skipped
-and counted in the warnings; an FMT line with an invalid name or format chars is ignored.
+before the first line is skipped. Beyond pymavlink (which converts lazily and fails on
+access): a line with too few fields, a field that does not parse as its type (or is out of
+its integer range) is skipped and counted in the warnings; an FMT line with an invalid name
+or format chars is ignored.
 Array fields (``a``, batch samples) have no text form pymavlink reads; their messages are not
 decoded (warning).
 
@@ -36,6 +38,7 @@ from __future__ import annotations
 
 import functools
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
@@ -43,6 +46,10 @@ import pyarrow.compute as pc
 import pyarrow.csv as pcsv
 
 from .._errors import LogError
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 from ._dataflash import (
     FORMAT_CHARS,
     DFFormat,
@@ -185,8 +192,16 @@ class DataFlashTextLog:
     is_text = True
 
     def __init__(
-        self, path, size, formats, arrays, offsets, skipped_lines, skipped_bytes, warnings
-    ):
+        self,
+        path: StrPath,
+        size: int,
+        formats: dict[str, DFFormat],
+        arrays: dict[str, np.ndarray],
+        offsets: dict[str, np.ndarray],
+        skipped_lines: int,
+        skipped_bytes: int,
+        warnings: list[str],
+    ) -> None:
         self.path = os.fspath(path)
         self.size = int(size)
         self.formats = formats
@@ -198,13 +213,13 @@ class DataFlashTextLog:
         self.warnings = list(warnings)
 
     @property
-    def names(self):
+    def names(self) -> list[str]:
         return sorted(self.counts)
 
-    def offsets(self, name):
+    def offsets(self, name: str) -> np.ndarray:
         return self._offsets.get(name, np.empty(0, np.int64))
 
-    def messages(self, name):
+    def messages(self, name: str) -> np.ndarray:
         """Messages ``name`` as a structured array (values as written; empty if unknown)."""
         a = self._arrays.get(name)
         if a is not None:
@@ -212,30 +227,30 @@ class DataFlashTextLog:
         f = self.formats.get(name)
         return np.empty(0, dtype=[] if f is None else f.value_dtype)
 
-    def raw(self, name, limit=None):
+    def raw(self, name: str, limit: int | None = None) -> np.ndarray:
         a = self.messages(name)
         return a if limit is None else a[:limit]
 
-    def select(self, name, rows=None):
+    def select(self, name: str, rows: np.ndarray | None = None) -> np.ndarray:
         if name not in self.formats:
             raise LogError(f"{self.path}: no message {name}")
         a = self.messages(name)
         return a if rows is None else a[rows]
 
-    def scaled(self, name, block, col):
+    def scaled(self, name: str, block: np.ndarray, col: str) -> np.ndarray:
         return block[col]  # text values are already scaled
 
-    def column(self, name, col, rows=None):
+    def column(self, name: str, col: str, rows: np.ndarray | None = None) -> np.ndarray:
         f = self.formats.get(name)
         if f is None or col not in f.columns:
             raise LogError(f"{self.path}: no column {name}.{col}")
         v = self.messages(name)[col]
         return v if rows is None else v[rows]
 
-    def message_counts(self):
+    def message_counts(self) -> dict[str, int]:
         return dict(self.counts)
 
-    def close(self):
+    def close(self) -> None:
         self._arrays = {}
 
 
@@ -325,7 +340,6 @@ def _group_lines(ix, lines):
     with a printable ASCII character and have a short name are keyed by their name's bytes at
     once; the others (blank-led, no comma, long or non-ASCII names) one by one in Python."""
     arr, starts, ends = ix.arr, ix.starts, ix.ends
-    n = len(starts)
     has = ix.first < len(ix.commas)
     fc = np.where(
         has,
@@ -350,7 +364,7 @@ def _group_lines(ix, lines):
         key = key[order]
         cut = np.flatnonzero(key[1:] != key[:-1]) + 1
         uniq = key[np.concatenate(([0], cut))]
-        for u, part in zip(uniq, np.split(rows[order], cut)):
+        for u, part in zip(uniq, np.split(rows[order], cut), strict=True):
             raw_key = np.array([u], np.uint64).view(np.uint8)
             name = bytes(raw_key[: raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
             groups.setdefault(name, []).append(part)
@@ -399,7 +413,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
         else pa.int64()
         if dt[col].kind == "i"
         else pa.uint64()
-        for c, col in zip(names, f.columns)
+        for c, col in zip(names, f.columns, strict=True)
     }
     try:
         table = pcsv.read_csv(
@@ -418,7 +432,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
     if table.num_rows != m or table.num_columns != n:
         return None
     out = np.empty(m, dt)
-    for c, col in zip(names, f.columns):
+    for c, col in zip(names, f.columns, strict=True):
         chunked = table.column(c)
         if chunked.null_count:
             return None
@@ -510,7 +524,7 @@ def _definitions(groups, lines, delimiter, warnings):
     return defs, fmt_lines, bad_fmt
 
 
-def decode_dataflash_text(path):
+def decode_dataflash_text(path: StrPath) -> DataFlashTextLog:
     """Read a text DataFlash log into per-type structured arrays.
 
     Parameters
@@ -616,7 +630,7 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
         raise LogError(f"{path}: no message decoded from this text DataFlash log")
 
     by_type = {}
-    for name, lst in defs.items():
+    for lst in defs.values():
         for i, f in lst:
             by_type.setdefault(f.type, []).append((-1 if i < 0 else int(starts[i]), f))
     for lst in by_type.values():

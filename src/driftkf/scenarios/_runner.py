@@ -36,7 +36,9 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -110,13 +112,13 @@ class ScenarioReport:
     seeds: list = field(default_factory=list)
     per_run: dict = field(default_factory=dict, repr=False)
 
-    def result(self, estimator):
+    def result(self, estimator: str) -> dict[str, Any]:
         for r in self.results:
             if r["estimator"] == estimator:
                 return r
         raise KeyError(estimator)
 
-    def compare(self, a, b, metric="att_rmse_deg"):
+    def compare(self, a: str, b: str, metric: str = "att_rmse_deg") -> dict[str, Any]:
         """Paired ratio of pooled ``metric`` A/B over the runs with its 95 % bootstrap interval.
 
         Returns ``{metric, ratio, ci_low, ci_high, runs}``; "A beats B" when ``ci_high < 1``.
@@ -126,7 +128,7 @@ class ScenarioReport:
                 raise KeyError(f"{e} did not run in {self.name}")
         return paired_ratio(self.per_run[a], self.per_run[b], metric)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "description": self.description,
@@ -141,7 +143,7 @@ class ScenarioReport:
             "seconds": self.seconds,
         }
 
-    def table(self):
+    def table(self) -> str:
         cols = [
             ("estimator", "estimator", "{}"),
             ("att_rmse_deg", "att RMSE deg", "{:.4f}"),
@@ -184,7 +186,7 @@ class ScenarioReport:
         return "\n".join(lines)
 
 
-def format_ratio(c):
+def format_ratio(c: dict[str, Any] | None) -> str:
     """``0.953 [0.921, 0.987]`` for a :func:`paired_ratio` dict ("-" when absent)."""
     if not c or not math.isfinite(c.get("ratio", float("nan"))):
         return "-"
@@ -221,14 +223,21 @@ def _rw_ss(q, T, x0=0.0, p0=0.0, name="rw"):
     )
 
 
-def oracle_state_space(components, axis, T, *, duration=None, fs=None):
+def oracle_state_space(
+    components: Sequence[dict[str, Any]],
+    axis: int,
+    T: float,
+    *,
+    duration: float | None = None,
+    fs: float | None = None,
+) -> StateSpace | None:
     """State space at step ``T`` of the stochastic part of the true drift of ``axis``.
 
     Deterministic parts (ramp, temperature, thermal, steps, constant) are not
     in it: the oracle is given them exactly (they are removed from its gyro
     input). Power-law noise has no finite state space: Gauss-Markov terms
     fitted to its spectrum between ``1 / (2 duration)`` and ``min(fs/2, 4/T)``
-    stand in for it.
+    stand in for it. None when the drift has no stochastic part.
 
     Raises
     ------
@@ -250,7 +259,7 @@ def oracle_state_space(components, axis, T, *, duration=None, fs=None):
         elif kind == "flicker":
             if c["B"][axis] > 0:
                 sig, taus = flicker_terms(float(c["B"][axis]), c["tau_min"], c["tau_max"])
-                parts += [_gm_ss(float(s), float(t), T) for s, t in zip(sig, taus)]
+                parts += [_gm_ss(float(s), float(t), T) for s, t in zip(sig, taus, strict=True)]
         elif kind == "power_law":
             if c["B"][axis] > 0:
                 if duration is None or fs is None:
@@ -261,7 +270,7 @@ def oracle_state_space(components, axis, T, *, duration=None, fs=None):
                     1.0 / (2.0 * duration),
                     min(fs / 2.0, 4.0 / T),
                 )
-                parts += [_gm_ss(float(s), float(t), T) for s, t in zip(sig, taus)]
+                parts += [_gm_ss(float(s), float(t), T) for s, t in zip(sig, taus, strict=True)]
         elif kind == "replay":
             raise ModelError("replayed real drift has no true model: no oracle")
         elif kind == "arima":
@@ -311,7 +320,7 @@ def _rw_q_from_calibration(z, T):
 
 
 def _fit_models(name, z_cal, T, components, axis, duration, fs):
-    """Drift StateSpace (at step T) of estimator ``name`` for one axis, and a one-line description."""
+    """Drift StateSpace (step T) of estimator ``name`` for one axis, and a one-line description."""
     if name == "constant":
         mean = float(z_cal.mean())
         return StateSpace(
@@ -354,7 +363,8 @@ def _fit_library_model(name, y_cal, fs, N, est):
         m.fit(y_cal, fs)
         return (
             m,
-            f"wavelet-AR {est['wavelet']} L{est['wavelet_level']} AR({est['wavelet_ar_order']}) causal",
+            f"wavelet-AR {est['wavelet']} L{est['wavelet_level']} "
+            f"AR({est['wavelet_ar_order']}) causal",
         )
     if name == "noise":
         return _fit_noise_model(y_cal, fs, N, est["noise_model"])
@@ -379,7 +389,7 @@ def _fit_noise_model(y_cal, fs, N, kind):
 
 
 def _state_space_at_end_of_calibration(ss, z_cal, white_var):
-    """The model's state after filtering the calibration block means (still: gyro = drift + white)."""
+    """The model's state after filtering the calibration block means (still: drift + white)."""
     # A model with its own white part says how noisy the block means are; else the gyro's ARW.
     r_meas = ss.R if ss.R > 0 else white_var
     x, P = _filter_last(z_cal, ss.F, ss.H.reshape(1, -1), ss.Q, np.array([[r_meas]]), ss.x0, ss.P0)
@@ -458,7 +468,13 @@ class _Context:
         return self._twin
 
 
-def run_scenario(scenario, *, estimators=None, runs=None, seed=None):
+def run_scenario(
+    scenario: str | os.PathLike[str] | dict[str, Any],
+    *,
+    estimators: Sequence[str] | None = None,
+    runs: int | None = None,
+    seed: int | None = None,
+) -> ScenarioReport:
     """Simulate a scenario over its runs and compare drift estimators.
 
     Parameters
@@ -494,9 +510,10 @@ def run_scenario(scenario, *, estimators=None, runs=None, seed=None):
         raise InputError(f"runs must be >= 1 and seed >= 0, got runs={runs}, seed={seed0}")
     check_size(spec, spec.get("name", "scenario"), runs=runs)  # --runs too is bounded
     ctx = _Context(spec)
-    sums = {name: [] for name in names}
+    sums: dict[str, list[dict[str, Any]]] = {name: [] for name in names}
     rows = {name: {"estimator": name, "seconds": 0.0} for name in names}
-    notes, live = [], []
+    notes: list[str] = []
+    live: list[Any] = []
     seeds = list(range(seed0, seed0 + runs))
     for r, s in enumerate(seeds):
         live = _run_once(ctx, s, names, sums, rows, notes if r == 0 else [])
@@ -657,7 +674,7 @@ def _run_once(ctx, seed, names, sums, rows, notes):
 
 
 def _attitude_run(est, blocks, R0, reference, valid):
-    """``est.run(blocks, R0, reference=..., reference_valid=...)``, compiled: (R (m,3,3), x (m,n))."""
+    """``est.run(blocks, R0, reference=..., reference_valid=...)`` compiled: R (m,3,3), x (m,n)."""
     kf = est.kf
     n = kf.dim_x
     cols = np.zeros(n, bool)
