@@ -66,6 +66,8 @@ def _pm_column(msgs, col, char):
         return vals
     if char == "M":  # DFReader_text leaves the mode field a string
         return np.array([int(v) for v in vals])
+    if char == "a":  # DFReader_text leaves an array field the string the line holds
+        return np.array([[int(x) for x in v.strip()[1:-1].split()] for v in vals])
     return np.array(vals, dtype=np.float64)
 
 
@@ -82,8 +84,6 @@ def test_every_message_equals_pymavlink_text_reader(text_logs, name, precision):
     counts = log.message_counts()
     for mname, msgs in pm.items():
         f = formats[mname]
-        if not f.decodable:  # array ('a') fields: pymavlink keeps them as a string
-            continue
         ours = log.messages(mname)
         if f.format[-1] in "nNZ" and mname != "FMT":
             # pymavlink strips a line's trailing ", " and then finds a field too few (the
@@ -147,6 +147,62 @@ def test_channels_equal_pymavlink_text_reader(text_logs, name):
         )
 
 
+ISB_LOGS = ["bruno_00061-2021-11-21_18-03-38.bin", "methodic_backend_log_80k.bin"]
+
+
+@pytest.mark.parametrize("name", ISB_LOGS)
+def test_array_fields_equal_pymavlink_text_reader_and_the_binary_log(real_data, tmp_path, name):
+    # ISBD's x, y, z are 'a' fields (int16[32]): written "[v1 ... v32]" as Mission Planner
+    # does; DFReader_text returns that string, whose integers must be ours, and the binary
+    # log's own values (pymavlink's DFReader_binary) too
+    from pymavlink import DFReader
+
+    src = real_data / "logs" / name
+    path = _to_text(src, tmp_path / f"{name}.log")
+    log = driftkf.read_log(path)
+    pm, _ = _pymavlink_text_messages(path)
+    rb = DFReader.DFReader_binary(str(src), zero_time_base=True)
+    binary = []
+    while (m := rb.recv_match(type="ISBD")) is not None:
+        binary.append(m)
+    ours = log.messages("ISBD")
+    assert len(ours) == len(pm["ISBD"]) == len(binary) > 0
+    f = log.formats_info["ISBD"]
+    for col, ch in zip(f.columns, f.format, strict=True):
+        ref = _pm_column(pm["ISBD"], col, ch)
+        assert_array_equal(ours[col], ref, err_msg=col)
+        if ch == "a":
+            assert ours[col].shape == (len(binary), 32) and ours[col].dtype == np.int16
+            assert_array_equal(ours[col], np.array([list(getattr(m, col)) for m in binary]))
+    # the burst channels are the binary log's, value for value
+    b = driftkf.read_log(src)
+    isb = [k for k in b.channels if k.startswith("ISBD[")]
+    assert isb
+    for k in isb:
+        assert_array_equal(log.channels[k].values, b.channels[k].values, err_msg=k)
+        assert_array_equal(log.channels[k].times, b.channels[k].times, err_msg=k)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    ["[1 2 3]", "1 2 3", "[" + " ".join(["40000"] * 32) + "]", "[" + " ".join(["x"] * 32) + "]"],
+)
+def test_malformed_array_field_is_a_skipped_line(real_data, tmp_path, bad):
+    src = real_data / "logs" / ISB_LOGS[1]
+    lines = _to_text(src, tmp_path / "isb.log").read_text().splitlines()
+    k = next(i for i, x in enumerate(lines) if x.startswith("ISBD, "))
+    fields = lines[k].split(", ")
+    fields[4] = bad  # the x array
+    lines[k] = ", ".join(fields)
+    path = tmp_path / "bad.log"
+    path.write_text("\n".join(lines) + "\n")
+    log, full = driftkf.read_log(path), driftkf.read_log(tmp_path / "isb.log")
+    assert log.message_counts()["ISBD"] == full.message_counts()["ISBD"] - 1
+    assert any(
+        "1 line(s) skipped (0 with too few fields, 1 with bad values" in w for w in log.warnings
+    )
+
+
 # ------------------------------------------------------------------ (b) against the binary log
 
 
@@ -178,26 +234,108 @@ def test_text_log_reads_as_the_binary_log(text_logs, name, precision):
     assert t.armed == b.armed
     assert t.time_origin == b.time_origin
     assert t.gyro_offsets.keys() == b.gyro_offsets.keys()
-    # every message type the text form can hold, with the same count
-    undecoded = {n for n, f in t.formats_info.items() if not f.decodable}
-    bc = {n: k for n, k in b.message_counts().items() if n not in undecoded}
-    assert t.message_counts() == bc
+    # every message type, array fields' (ISBD) included, with the same count
+    assert t.message_counts() == b.message_counts()
     for n, f in t.formats_info.items():
         assert f.instance_field == b.formats_info[n].instance_field
         assert f.units == b.formats_info[n].units
 
 
-def test_corrected_copy_of_a_text_log_is_refused_with_a_note(text_logs, tmp_path):
+@pytest.fixture(scope="module")
+def corrected_text(text_logs, tmp_path_factory):
+    """precision -> (input text log, output folder, written, result) of driftkf correct on
+    the text dump of NEW."""
     from driftkf.correction import ModelSet, correct_log, fit_log, write_correction
 
+    out = {}
+    for precision in RTOL:
+        _, path = text_logs[NEW, precision]
+        ms = fit_log(path, method="gm", channels=["IMU[0].GyrX"])  # one fit: keeps it fast
+        result = correct_log(path, models=ModelSet({"*": ms.models["IMU[0].GyrX"]}, {}))
+        folder = tmp_path_factory.mktemp("corrected") / "out"
+        written = write_correction(result, folder, plots=False)
+        out[precision] = (path, folder, written, result)
+    return out
+
+
+@pytest.mark.parametrize("precision", list(RTOL))
+def test_corrected_text_log_changes_only_the_gyro_fields(corrected_text, precision):
+    path, folder, written, result = corrected_text[precision]
+    assert written["log"] == "corrected.log"
+    src = path.read_bytes().split(b"\n")
+    dst = (folder / "corrected.log").read_bytes().split(b"\n")
+    assert len(src) == len(dst)
+    fmt = next(x for x in src if x.startswith(b"FMT, ") and x.split(b", ")[3] == b"IMU")
+    columns = b", ".join(fmt.split(b", ")[5:]).decode().split(",")
+    gyro = {columns.index(c) + 1 for c in ("GyrX", "GyrY", "GyrZ")}
+    changed = 0
+    for a, b in zip(src, dst, strict=True):
+        if a == b:
+            continue
+        fa, fb = a.split(b", "), b.split(b", ")
+        assert fa[0] == b"IMU" and len(fa) == len(fb), a
+        assert {k for k, (x, y) in enumerate(zip(fa, fb, strict=True)) if x != y} <= gyro, a
+        changed += 1
+    assert changed > 0.9 * sum(x.startswith(b"IMU, ") for x in src)
+    # the same number formatting: repr dumps stay round-trip, %.7g stays 7 digits
+    from driftkf.logio._dataflash_text_writer import _significant_digits
+
+    digits = {
+        _significant_digits(f.decode())
+        for a, b in zip(src, dst, strict=True)
+        if a != b
+        for f, g in zip(a.split(b", "), b.split(b", "), strict=True)
+        if f != g
+    }
+    assert max(digits) <= 7 if precision == "%.7g" else max(digits) >= 16
+
+
+@pytest.mark.parametrize("precision", list(RTOL))
+def test_corrected_text_log_reads_in_pymavlink_as_corrected_csv(corrected_text, precision):
+    import csv
+
+    _, folder, _, result = corrected_text[precision]
+    pm, _ = _pymavlink_text_messages(folder / "corrected.log")
+    with open(folder / "corrected.csv", newline="") as fh:
+        table = list(csv.DictReader(fh))
+    checked = 0
+    for c in result.channels:
+        if not c.observable or c.source[0] != "IMU":
+            continue
+        imu = c.name.rsplit(".", 1)[0]
+        want = np.array([float(r[f"{c.axis}_corrected"]) for r in table if r["imu"] == imu])
+        logged = np.array([getattr(m, c.source[1]) for m in pm["IMU"]])[c.rows]
+        # the text holds the value at its precision; corrected.csv the float32 it reads
+        # back as (exact for round-trip text)
+        rtol = 0.0 if precision == "repr" else 2.0**-24
+        assert_allclose(logged, want, rtol=rtol, atol=0, err_msg=c.name)
+        assert np.any(c.drift != 0), c.name
+        checked += 1
+    assert checked >= 3
+
+
+def test_binary_rewriter_refuses_a_text_log(text_logs, tmp_path):
     _, path = text_logs[NEW, "repr"]
-    ms = fit_log(path, method="gm", channels=["IMU[0].GyrX"])  # one fit: keeps it fast
-    result = correct_log(path, models=ModelSet({"*": ms.models["IMU[0].GyrX"]}, {}))
-    written = write_correction(result, tmp_path / "out", plots=False)
-    assert "log" not in written
-    assert any("only binary DataFlash" in w for w in result.warnings)
     with pytest.raises(LogError, match="text DataFlash"):
         driftkf.rewrite_dataflash(path, tmp_path / "x.bin", {})
+
+
+@pytest.mark.parametrize(
+    "repl",
+    [
+        {("IMU", "Nope"): [0.0]},
+        {("NOPE", "GyrX"): [0.0]},
+        {("IMU", "GyrX"): [0.0, 1.0]},
+        {"IMU": [0.0]},
+    ],
+)
+def test_text_rewriter_bad_replacement_is_a_log_error(text_logs, tmp_path, repl):
+    from driftkf.logio._dataflash_text_writer import rewrite_dataflash_text
+
+    _, path = text_logs[NEW, "repr"]
+    with pytest.raises(LogError):
+        rewrite_dataflash_text(path, tmp_path / "x.log", repl)
+    assert not (tmp_path / "x.log").exists()
 
 
 # ---------------------------------------------------------------------------------- bad input

@@ -45,6 +45,7 @@ from ._errors import InputError
 from .simulation import integrate_rates
 
 if TYPE_CHECKING:
+    from .augment import AugmentIndex
     from .models import DriftModel
     from .statespace import StateSpace
 
@@ -234,7 +235,7 @@ class AttitudeEstimator:
         kf.R = np.diag(np.r_[tilt_sigma**2, tilt_sigma**2, rs**2])
         kf.P = np.eye(3) * angle_sigma0**2
         self.kf = kf
-        self.index = None
+        self.index: AugmentIndex | None = None
         self.drift_axes: list[int] = []
 
     def with_drift(
