@@ -16,8 +16,6 @@ The package is arranged by concern:
 - :mod:`driftkf.cli` -- the ``driftkf`` command.
 """
 
-__version__ = "0.1.0"
-
 from . import kalman, simulation
 from ._errors import (
     DriftKFError,
@@ -93,6 +91,7 @@ from .pooling import fit_pooled, pooled_wavelet_variance
 from .scenarios import ScenarioReport, load_scenario, run_scenario
 from .series import Series, block_average, load_series
 from .statespace import HoldSchedule, StateSpace, block_diag
+from ._version import __version__
 
 __all__ = [
     "__version__",

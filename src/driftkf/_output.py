@@ -35,7 +35,7 @@ import tempfile
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from ._errors import InputError, OutputExistsError, UnsafeOutputError
 
 try:  # advisory locks tell a live temporary from a dead run's (POSIX)

@@ -13,9 +13,9 @@ from ._arima import (
 from ._arma_ss import DIFFUSE_FACTOR, arima_state_space, arma_harvey
 from ._base import DriftModel, load_model, model_from_dict, register_model
 from ._burg import ar_burg
-from ._gmwm import GMWMResult, fit_gmwm, fit_gmwm_wv, select_gmwm
+from ._gmwm import GMWMResult, NoiseSum, fit_gmwm, fit_gmwm_wv, select_gmwm
 from ._guards import DRIFT_MIN_TAU_S, is_drift_free, is_drift_term, white_noise_floor, wv_adequacy
-from ._noise import GaussMarkov, NoiseSum, QuantizationNoise, RandomWalk, RateRamp, WhiteNoise
+from ._noise import GaussMarkov, QuantizationNoise, RandomWalk, RateRamp, WhiteNoise
 from ._thermal import (
     ThermalDrift,
     check_temperature,

@@ -1,5 +1,8 @@
 """GMWM: fit a sum of noise terms by matching its Haar wavelet variance to the empirical one.
 
+The model of such a sum, :class:`NoiseSum`, is here too: it is fitted by GMWM and the GMWM
+result is one (the two were an import circle in separate modules).
+
 The Generalized Method of Wavelet Moments (Guerrier et al. 2013) estimates
 the parameters theta of a composite process by
 
@@ -59,6 +62,8 @@ import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
+from fractions import Fraction
+from math import comb
 
 import numpy as np
 import scipy.optimize
@@ -68,6 +73,8 @@ from .._errors import InputError, ModelError
 from .._units import to_rad_s
 from ..allan import WaveletVariance, wavelet_variance
 from ..series import check_series
+from ..statespace import block_diag
+from ._base import DriftModel, model_from_dict, register_model
 from ._guards import (
     DRIFT_MIN_TAU_S,
     drift_free_warning,
@@ -77,17 +84,22 @@ from ._guards import (
     wv_adequacy,
 )
 from ._noise import (
+    NOISE_COMPONENTS,
     GaussMarkov,
-    NoiseSum,
     QuantizationNoise,
     RandomWalk,
     RateRamp,
     WhiteNoise,
+    _empty_ss,
+    _NoiseModel,
+    _with_R,
+    kalman_filter_end,
     normalise_components,
 )
 
 __all__ = [
     "GMWMResult",
+    "NoiseSum",
     "fit_gmwm",
     "fit_gmwm_wv",
     "select_gmwm",
@@ -142,9 +154,6 @@ def _weight_moment_polys():
     """
     if _MOMENT_POLYS:
         return _MOMENT_POLYS[0]
-    from fractions import Fraction
-    from math import comb
-
     top = _SERIES_ORDER + 2
     # Bernoulli numbers with B_1 = +1/2 (Akiyama-Tanigawa)
     bern, a = [], [Fraction(0)] * (top + 1)
@@ -864,3 +873,252 @@ def select_gmwm(
             "was better by the GMWM-BIC criterion"
         )
     return best, rows
+
+
+@register_model
+class NoiseSum(_NoiseModel):
+    """Sum of independent noise terms, fitted by GMWM (bias instability as Gauss-Markov terms).
+
+    Parameters
+    ----------
+    components : sequence of str or str
+        E.g. ``("white-noise", "random-walk", "gauss-markov", "gauss-markov")``
+        or ``"wn+rw+2*gm"``. At most one each of white noise, random walk,
+        rate ramp and quantisation noise; any number of Gauss-Markov terms.
+        ``"auto"``: choose among :data:`driftkf.models._gmwm.DEFAULT_CANDIDATES`
+        by the GMWM-BIC criterion (:func:`select_gmwm`).
+    bias : {"fit", "none"}
+        Constant bias state around the mean (ignored when a random walk or
+        rate ramp gives the sum a level of its own).
+    robust : bool
+        Fit on the robust wavelet variance (for data with outliers).
+    eff : float
+        Efficiency of the robust wavelet variance.
+    levels : int, optional
+        Haar levels used by GMWM (default: all but the last).
+    average : int
+    min_scale_s : float, optional
+        Fit only the wavelet scales of at least this many seconds (default all;
+        see :func:`driftkf.models.fit_gmwm`).
+
+    Attributes
+    ----------
+    components_ : list of str
+        The canonical components fitted (the selected ones for ``"auto"``).
+    terms_ : list of DriftModel
+        The fitted terms (zero-mean, ``bias="none"``), in ``components_`` order
+        with Gauss-Markov terms sorted by decreasing correlation time.
+    gmwm_ : dict
+        Objective value, number of parameters, criterion, wavelet variances,
+        and what the guards did (``warnings``, ``adequacy``, ``drift_free``,
+        ``white_floor``; see :func:`driftkf.models.fit_gmwm_wv`).
+    warnings_ : list of str
+        The guards' warnings, also printed by :meth:`summary`.
+    """
+
+    kind = "noise-sum"
+    min_samples = 16
+    _learned_keys = ()
+
+    def __init__(
+        self,
+        components=("white-noise", "random-walk", "gauss-markov"),
+        bias="fit",
+        robust=False,
+        eff=0.6,
+        levels=None,
+        average=1,
+        min_scale_s=None,
+    ):
+        self.components = components
+        self.bias = bias
+        self.robust = robust
+        self.eff = eff
+        self.levels = levels
+        self.average = average
+        self.min_scale_s = min_scale_s
+
+    def _is_auto(self):
+        return isinstance(self.components, str) and self.components.strip().lower() == "auto"
+
+    @property
+    def has_level(self):
+        if hasattr(self, "components_"):
+            comps = self.components_
+        elif self._is_auto():
+            return False
+        else:
+            comps = normalise_components(self.components)
+        return any(t in ("random-walk", "rate-ramp") for t in comps)
+
+    @classmethod
+    def from_terms(cls, terms, *, mean=0.0, bias="fit"):
+        """A sum of already-built terms (e.g. from ``from_params``), as if fitted."""
+        if not terms:
+            raise InputError("a noise sum needs at least one term")
+        dts = {t.dt_ for t in terms}
+        if len(dts) != 1:
+            raise ModelError(f"terms have different steps {sorted(dts)}")
+        model = cls(components=[t.kind for t in terms], bias=bias)
+        model.dt_ = terms[0].dt_
+        model.fs_in_ = 1.0 / model.dt_
+        model.n_fit_ = 0
+        model.mean_ = float(mean) if model._fits_bias() else 0.0
+        model.level_var_ = 0.0
+        model.terms_ = list(terms)
+        model.components_ = [t.kind for t in terms]
+        model.gmwm_ = {}
+        model._end_state_ = model._core_state_space().x0
+        return model
+
+    def _fit(self, y):
+        fs = 1.0 / self.dt_
+        res = rows = None
+        if self._is_auto():
+            # the wavelet variance ignores the mean, so select first, then set up the bias
+            res, rows = select_gmwm(
+                y - y.mean(),
+                fs,
+                robust=self.robust,
+                eff=self.eff,
+                levels=self.levels,
+                min_scale_s=self.min_scale_s,
+            )
+            self.components_ = list(res.components)
+        else:
+            self.components_ = normalise_components(self.components)
+        z = self._fit_common(y)
+        if res is None:
+            res = fit_gmwm(
+                z,
+                fs,
+                self.components_,
+                robust=self.robust,
+                eff=self.eff,
+                levels=self.levels,
+                demean=False,
+                min_scale_s=self.min_scale_s,
+            )
+        # the guards may fold terms into the white noise: the fitted components are the result's
+        self.components_ = list(res.components)
+        self.terms_ = res.terms
+        self.gmwm_ = res.summary_dict()
+        if rows is not None:
+            self.gmwm_["selection"] = rows
+        if any(t.kind in ("random-walk", "rate-ramp") for t in self.terms_):
+            # the level is a state of these terms: start them at the first value
+            self._seed_levels(z)
+        self._finish_fit(z)
+
+    def _seed_levels(self, z):
+        for t in self.terms_:
+            t.level_var_ = float(np.var(z))
+            if t.kind == "rate-ramp":
+                t.level_ = float(z[0])
+
+    @property
+    def warnings_(self):
+        """What the fit's guards changed or flagged (:mod:`driftkf.models._guards`); [] if none."""
+        return list(self.gmwm_.get("warnings", [])) if hasattr(self, "gmwm_") else []
+
+    def _set_learned(self, **kw):
+        pass
+
+    def _learned(self):
+        return {}
+
+    def _physical(self):
+        return {}
+
+    def parameters(self):
+        self._check_fitted()
+        return {
+            "kind": self.kind,
+            "dt_s": self.dt_,
+            "mean_rad_s": self.mean_,
+            "terms": [t.parameters() for t in self.terms_],
+            "gmwm": self.gmwm_,
+        }
+
+    def summary(self):
+        lines = [
+            DriftModel.summary(self),
+            f"  bias (mean) = {self.mean_:.6g} rad/s"
+            + ("" if self._fits_bias() else "  (level in the terms)"),
+        ]
+        for t in self.terms_:
+            p = t.parameters()
+            lines.append(
+                f"  + {t.kind}: "
+                + ", ".join(
+                    f"{k} = {v:.6g}" for k, v in {**p["per_sample"], **p["physical"]}.items()
+                )
+            )
+        if self.gmwm_:
+            lines.append(
+                f"  GMWM objective {self.gmwm_.get('objective', float('nan')):.6g} on "
+                f"{self.gmwm_.get('n_scales')} scales"
+                + (" (robust WV)" if self.gmwm_.get("robust") else "")
+            )
+        lines += [f"  WARNING: {w}" for w in self.warnings_]
+        return "\n".join(lines)
+
+    def _core_state_space(self):
+        parts = [t._core_state_space() for t in self.terms_]
+        R = sum(p.R for p in parts)
+        with_states = [p for p in parts if p.n_states]
+        if not with_states:
+            return _empty_ss(self.dt_, R)
+        names = [f"{t.kind}{i}." for i, (t, p) in enumerate(zip(self.terms_, parts)) if p.n_states]
+        ss = block_diag(*with_states, prefixes=names)
+        return _with_R(ss, R - ss.R)
+
+    def _end_state(self, z):
+        ss = self._core_state_space()
+        if ss.n_states == 0:
+            return np.zeros(0)
+        x0 = ss.x0.copy()
+        # random-walk / ramp levels start at the first value
+        i = 0
+        for t in self.terms_:
+            n = t._core_state_space().n_states
+            if t.kind == "random-walk" or t.kind == "rate-ramp":
+                x0[i] = z[0]
+            i += n
+        return kalman_filter_end(ss, z, x=x0)[0]
+
+    def _fitted_state(self):
+        d = super()._fitted_state()
+        d["terms"] = [t.to_dict() for t in self.terms_]
+        d["components"] = list(self.components_)
+        d["gmwm"] = self.gmwm_
+        return d
+
+    def _set_fitted_state(self, d):
+        terms = d["terms"]
+        # the terms are the basic models, never sums (a file cannot nest sums without end)
+        bad = [
+            t.get("kind") if isinstance(t, dict) else t
+            for t in terms
+            if not isinstance(t, dict) or t.get("kind") not in NOISE_COMPONENTS
+        ]
+        if bad:
+            raise ModelError(
+                f"noise-sum terms must be of the kinds {', '.join(NOISE_COMPONENTS)}; "
+                f"got {bad[0]!r}"
+            )
+        self.terms_ = [model_from_dict(t) for t in terms]
+        self.components_ = [str(c) for c in d.get("components", [t.kind for t in self.terms_])]
+        self.gmwm_ = dict(d.get("gmwm") or {})
+        super()._set_fitted_state(d)
+
+    def _check_loaded(self):
+        if not self.terms_:
+            raise ModelError("a noise sum needs at least one term; this one has none")
+        kinds = [t.kind for t in self.terms_]
+        if self.components_ != kinds:
+            raise ModelError(f"components {self.components_} do not match the terms {kinds}")
+        steps = sorted({t.dt_ for t in self.terms_})
+        if any(not math.isclose(s, self.dt_, rel_tol=1e-9) for s in steps):
+            raise ModelError(f"terms have steps {steps} s; the sum has {self.dt_} s")
+        super()._check_loaded()
