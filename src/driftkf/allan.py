@@ -30,6 +30,7 @@ import scipy.stats
 
 from ._errors import InputError
 from ._figures import legend_drawn, new_figure, note_empty, save_png
+from ._output import atomic_path
 from ._units import to_rad_s
 from .series import check_fs, check_series
 
@@ -1074,8 +1075,6 @@ def plot_allan(av, path, *, coefficients=None, force=False, title=None):
         Lines of the terms that were found, each drawn over its tau region
         extended a little.
     """
-    from ._output import atomic_path
-
     fig, axes = new_figure(1, 1, width=7, row_height=4.8)
     ax = axes[0, 0]
     draw_allan(ax, av, coefficients)

@@ -39,6 +39,7 @@ from filterpy.kalman import KalmanFilter
 from filterpy.kalman import update as kf_update
 
 from ._errors import InputError
+from .augment import augment
 from .simulation import GRAVITY, integrate_rates
 
 __all__ = ["AttitudeEstimator", "AttitudeResult", "ImuBlocks", "imu_blocks", "rotation_error"]
@@ -222,8 +223,6 @@ class AttitudeEstimator:
         StateSpace at any step ``augment`` can convert to ``dt``). The
         estimator itself never looks inside them.
         """
-        from .augment import augment
-
         axes = [int(a) for a in axes]
         if len(drift) != len(axes):
             raise InputError(f"{len(drift)} drift models for {len(axes)} axes")

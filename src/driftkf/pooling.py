@@ -46,6 +46,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._errors import InputError, ModelError
+from .allan import WaveletVariance, _chi2_interval, wavelet_variance
+from .correction._log_fit import _nominal_fs
+from .correction._log_input import load_log_input
+from .models import NoiseSum
+from .models._gmwm import fit_gmwm_wv
+from .models._modelset import ModelSet
 
 __all__ = [
     "pooled_wavelet_variance",
@@ -105,8 +111,6 @@ def pooled_wavelet_variance(segments, fs, *, alpha=0.05):
     InputError
         No segment, or a bad one.
     """
-    from .allan import WaveletVariance, _chi2_interval, wavelet_variance
-
     segs = [np.asarray(s, dtype=np.float64) for s in segments]
     if not segs:
         raise InputError("no segment to pool")
@@ -154,9 +158,6 @@ def _group_key(channel, group):
 
 def _collect(paths, group, average, channels, report):
     """{group key: [PooledSegment]} over every still segment of every log."""
-    from .correction._log_fit import _nominal_fs
-    from .correction._log_input import load_log_input
-
     groups = {}
     for path in paths:
         log = load_log_input(os.fspath(path))
@@ -185,9 +186,6 @@ def _collect(paths, group, average, channels, report):
 
 
 def _fit_group(key, segs, average, report):
-    from .models import NoiseSum
-    from .models._gmwm import fit_gmwm_wv
-
     fs = float(np.median([s.fs for s in segs]))
     keep = [s for s in segs if abs(s.fs / fs - 1.0) <= RATE_TOLERANCE]
     for s in segs:
@@ -259,8 +257,6 @@ def fit_pooled(paths, *, group="channel", average=1, channels=None, min_logs=1):
         No still segment long enough in any log, or too little data for a
         group.
     """
-    from .models._modelset import ModelSet
-
     if group not in POOL_GROUPS:
         raise InputError(f"unknown group {group!r}; use one of {', '.join(POOL_GROUPS)}")
     if isinstance(average, bool) or int(average) != average or average < 1:

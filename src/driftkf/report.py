@@ -25,6 +25,7 @@ import tempfile
 from ._errors import InputError
 from ._output import atomic_write_text, check_output
 from ._units import RATE_UNITS
+from .correction import correct_log, write_correction
 
 __all__ = ["build_report", "write_report", "is_correction_folder"]
 
@@ -418,7 +419,6 @@ def write_report(source, output, *, force=False, keep=None, **correct_kwargs):
             )
         atomic_write_text(output, build_report(source), force=force, inputs=[source])
         return _read_summary(source)
-    from .correction import correct_log, write_correction
 
     result = correct_log(source, **correct_kwargs)
     if keep is not None:

@@ -16,7 +16,9 @@ import importlib
 import os
 import sys
 
+from .. import __version__
 from .._errors import DriftKFError
+from ..kalman import _kernels
 
 __all__ = ["main", "build_parser"]
 
@@ -44,8 +46,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser():
-    from .. import __version__
-
     parser = _Parser(
         prog="driftkf",
         description="Gyroscope random drift: models, "
@@ -94,7 +94,6 @@ def _notice_cold_cache(args):
     """
     if args.command not in _KERNEL_COMMANDS or getattr(args, "quiet", False):
         return
-    from ..kalman import _kernels
 
     try:
         index = _kernels.filter_kernel._cache._cache_file._index_path

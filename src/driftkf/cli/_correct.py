@@ -15,6 +15,18 @@ from __future__ import annotations
 import os
 import sys
 
+from .._errors import InputError
+from .._output import check_output, refuse_input_overlap
+from ..correction import (
+    FIT_METHODS,
+    REFERENCES,
+    SOURCES,
+    correct_log,
+    load_models,
+    write_correction,
+)
+from ..fleet import FleetInterrupted, run_fleet
+
 NAME = "correct"
 HELP = (
     "correct the gyro channels of DataFlash/tlog/ULog logs: drift estimate, its std and "
@@ -23,8 +35,6 @@ HELP = (
 
 
 def add_arguments(parser):
-    from ..correction import FIT_METHODS, REFERENCES, SOURCES
-
     parser.add_argument(
         "logs",
         nargs="+",
@@ -162,11 +172,6 @@ def _report(result, outdir, written):
 
 
 def run(args):
-    from .._errors import InputError
-    from .._output import check_output, refuse_input_overlap
-    from ..correction import correct_log, load_models, write_correction
-    from ..fleet import FleetInterrupted, run_fleet
-
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers must be at least 1")
     if args.average < 1:

@@ -7,6 +7,7 @@ import argparse
 from .._errors import InputError
 from .._output import atomic_dir, check_output
 from ..evaluation import EVAL_PROTOCOLS, evaluate
+from ..plots import plot_evaluation
 from ._common import add_series_arguments, print_json, series_from_args
 from ._fit import METHODS, add_model_arguments
 
@@ -85,8 +86,6 @@ def run(args):
         n_boot=args.bootstrap,
     )
     if args.plot:
-        from ..plots import plot_evaluation
-
         wavelet = next(
             (m for (name, proto), m in ev.models.items() if m.kind == "wavelet-ar"), None
         )

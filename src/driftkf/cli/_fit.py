@@ -11,6 +11,7 @@ from .._errors import InputError
 from .._output import check_output
 from ..models import ARIMADrift, WaveletARDrift
 from ._common import add_series_arguments, print_json, series_from_args
+from ._fit_log import add_log_arguments, is_log_file, run_log_fit, run_pool_fit
 
 NAME = "fit"
 HELP = (
@@ -122,7 +123,6 @@ def add_arguments(parser):
         "(DataFlash .bin/.log, .tlog, .ulg: one model per gyro channel)",
     )
     # A MAVLink log INPUT fits one model per gyro channel (driftkf.fit_log).
-    from ._fit_log import add_log_arguments
 
     add_log_arguments(parser)
     parser.add_argument(
@@ -152,8 +152,6 @@ def build_model(args):
 
 
 def run(args):
-    from ._fit_log import is_log_file, run_log_fit, run_pool_fit
-
     # before any fitting: the model file must not replace an input
     check_output(args.output, inputs=[args.input, *(args.more_logs or [])], force=args.force)
     if args.pool or args.more_logs:

@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import os
 
+from .._errors import InputError, LogError
+from ..correction import FIT_METHODS, fit_log
+from ..logio import detect_format
+from ..pooling import fit_pooled
 from ._fit_thermal import add_thermal_arguments, run_thermal_fit
 
 __all__ = ["is_log_file", "add_log_arguments", "run_log_fit", "run_pool_fit"]
@@ -19,9 +23,6 @@ LOG_EXTENSIONS = (".bin", ".log", ".tlog")
 
 def is_log_file(path):
     """True when ``path`` is a DataFlash or tlog file (by content; extension as a hint)."""
-    from .._errors import LogError
-    from ..logio import detect_format
-
     path = os.fspath(path)
     if not os.path.isfile(path):
         return os.path.splitext(path)[1].lower() in LOG_EXTENSIONS
@@ -72,9 +73,6 @@ def add_log_arguments(parser):
 
 def run_log_fit(args):
     """Fit models by channel from the log ``args.input``; write ``args.output``."""
-    from .._errors import InputError
-    from ..correction import FIT_METHODS, fit_log
-
     method = getattr(args, "method", None) or "auto"
     if method == "thermal":
         return run_thermal_fit(args)
@@ -113,9 +111,6 @@ def run_log_fit(args):
 
 def run_pool_fit(args):
     """``driftkf fit LOG... --pool``: one model per channel group from many logs."""
-    from .._errors import InputError
-    from ..pooling import fit_pooled
-
     logs = [args.input, *args.more_logs]
     if not args.pool:
         raise InputError(f"{len(logs)} inputs given: several logs need --pool (a fleet model)")

@@ -7,6 +7,10 @@ nothing is recomputed). See :mod:`driftkf.report` and docs/report.md.
 
 from __future__ import annotations
 
+from .._errors import InputError
+from ..correction import FIT_METHODS, REFERENCES, load_models
+from ..report import is_correction_folder, write_report
+
 NAME = "report"
 HELP = (
     "one self-contained HTML page (figures embedded) with the plain-language drift summary "
@@ -15,8 +19,6 @@ HELP = (
 
 
 def add_arguments(parser):
-    from ..correction import FIT_METHODS, REFERENCES
-
     parser.add_argument(
         "input",
         metavar="INPUT",
@@ -67,10 +69,6 @@ def add_arguments(parser):
 
 
 def run(args):
-    from .._errors import InputError
-    from ..correction import load_models
-    from ..report import is_correction_folder, write_report
-
     if args.average < 1:
         raise InputError("--average must be at least 1")
     kwargs = {}

@@ -15,6 +15,18 @@ from __future__ import annotations
 import os
 import sys
 
+from .._errors import DriftKFError, InputError
+from .._output import json_ready, refuse_input_overlap
+from ..correction import load_models
+from ..correction._plots import write_validation_plot
+from ..correction._validation import (
+    DEFAULT_HORIZONS,
+    DEFAULT_ORIGINS,
+    VALIDATION_METHODS,
+    validate_log,
+)
+from ._common import print_json
+
 NAME = "validate"
 HELP = (
     "validate drift correction out of sample on logs: simulated aiding outages, attitude "
@@ -23,8 +35,6 @@ HELP = (
 
 
 def _floats(text):
-    from .._errors import InputError
-
     try:
         return [float(x) for x in str(text).split(",") if x.strip()]
     except ValueError:
@@ -32,8 +42,6 @@ def _floats(text):
 
 
 def add_arguments(parser):
-    from ..correction._validation import DEFAULT_HORIZONS, DEFAULT_ORIGINS, VALIDATION_METHODS
-
     parser.add_argument(
         "logs", nargs="+", metavar="LOG", help="DataFlash .bin/.log, telemetry .tlog or PX4 .ulg"
     )
@@ -77,12 +85,6 @@ def add_arguments(parser):
 
 
 def run(args):
-    from .._errors import DriftKFError, InputError
-    from .._output import json_ready, refuse_input_overlap
-    from ..correction import load_models
-    from ..correction._validation import validate_log
-    from ._common import print_json
-
     horizons = _floats(args.horizons)
     if not horizons:
         raise InputError("--horizons needs at least one horizon")
@@ -116,8 +118,6 @@ def run(args):
             continue
         entries.append(res.to_dict())
         if args.plot:
-            from ..correction._plots import write_validation_plot
-
             stem = os.path.splitext(os.path.basename(path))[0]
             write_validation_plot(
                 res, os.path.join(args.plot, f"{stem}_validation.png"), force=args.force

@@ -36,7 +36,11 @@ import os
 
 import numpy as np
 
+from .. import models
 from .._errors import InputError, ModelError
+from ..evaluation import evaluate
+from ..models._modelset import ModelSet, sha256_file
+from ._log_input import LogInput, load_log_input
 from ._timegrid import nominal_step
 
 __all__ = ["fit_log", "FIT_METHODS", "MIN_SAMPLES", "parse_segment"]
@@ -51,8 +55,6 @@ AUTO_HORIZON = 10
 
 
 def _make_model(method, average):
-    from .. import models
-
     if method == "gm":
         return models.NoiseSum(components="wn+gm", average=average)
     if method == "noise":
@@ -146,8 +148,6 @@ def _auto_select(values, fs, average, channel_name, seg):
     information criteria are reported beside it (they are not comparable
     across model families, so they rank within a family only).
     """
-    from ..evaluation import evaluate
-
     n_model = values.size // average
     dt_model = average / fs
     y = values[: n_model * average].reshape(n_model, average).mean(axis=1)
@@ -245,9 +245,6 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
     InputError
         Unknown method or channel, bad segment.
     """
-    from ..models._modelset import ModelSet, sha256_file
-    from ._log_input import LogInput, load_log_input
-
     if method not in FIT_METHODS:
         raise InputError(f"unknown fit method {method!r}; use one of {', '.join(FIT_METHODS)}")
     if isinstance(average, bool) or int(average) != average or average < 1:

@@ -21,6 +21,7 @@ import math
 import numpy as np
 import scipy.signal
 
+from ..allan import allan_variance
 from ._drift_filter import _in_segments
 
 __all__ = ["still_residuals", "overlapping_adev", "inter_imu_lowpass_rms", "bias_agreement"]
@@ -66,8 +67,6 @@ def overlapping_adev(y, fs, taus=None):
     -------
     taus, adev : ndarray
     """
-    from ..allan import allan_variance
-
     av = allan_variance(
         np.asarray(y, dtype=np.float64), fs, taus="octave" if taus is None else np.asarray(taus)
     )

@@ -22,6 +22,7 @@ import os
 import numpy as np
 
 from .._figures import STILL_COLOR, decimate, legend_drawn, new_figure, note_empty, save_png
+from .._output import atomic_path
 from .._units import RATE_UNITS
 
 __all__ = [
@@ -318,8 +319,6 @@ def draw_validation(ax, rows, metric, imu):
 def write_validation_plot(result, path, *, force=False):
     """Error vs horizon per method (``driftkf validate --plot``): one panel per metric and IMU,
     the RMS over origins with its 95% interval. Written atomically; returns ``path``."""
-    from .._output import atomic_path
-
     rows = [r for r in result.rows if r["value"] is not None]
     panels = list(dict.fromkeys((r["metric"], r.get("imu")) for r in rows))
     n = max(1, len(panels))

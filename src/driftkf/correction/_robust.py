@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._log_fit import MIN_SAMPLES
+
 __all__ = ["finite_or_nan", "count_nonfinite", "bridge_nonfinite", "nonfinite_warnings"]
 
 
@@ -63,8 +65,6 @@ def drop_short_for_fit(log, method, average, warnings):
     when another sensor of the log is long enough: reported in ``log.skipped_imus`` and
     ``warnings``, and the others are corrected. (When every sensor is too short the fit
     itself says how long the still segment must be.)"""
-    from ._log_fit import MIN_SAMPLES
-
     need = MIN_SAMPLES.get("gm" if method == "auto" else method)
     if need is None:
         return  # an unknown method: fit_log names the valid ones

@@ -45,15 +45,19 @@ import numpy as np
 import scipy.signal
 from numba import njit
 
+from .. import models
 from .._errors import DriftKFError, InputError, ModelError
 from .._geometry import euler_to_quat, heading_difference, rotation_angle, tilt_angle
 from ..kalman._filter import _sparse_F
 from ..kalman._kernels import _F_P_Ft, _F_x
+from ..models import NoiseSum, RandomWalk, WhiteNoise
+from ..models._modelset import ModelSet, load_models
 from ._attitude_ref import drift_measurements, estimate_reference_noise
 from ._drift_filter import ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_model, reference_slots
 from ._inflight import _power, fit_inflight, usable_reference
 from ._log_fit import MIN_SAMPLES
-from ._log_input import imu_for_core
+from ._log_fit import _make_model as fit_model
+from ._log_input import LogInput, imu_for_core, load_log_input
 from ._robust import bridge_nonfinite
 from ._timegrid import place_on_grid
 
@@ -494,9 +498,6 @@ def _still_pieces(segments, a, b):
 
 
 def _make_model(method, average=1):
-    from .. import models
-    from ._log_fit import _make_model as fit_model
-
     if method == "rw":
         return models.NoiseSum(components="wn+rw", average=average)
     if method == "noise":
@@ -510,8 +511,6 @@ def _min_samples(method):
 
 
 def _ekf3_default_rw(dt):
-    from ..models import NoiseSum, RandomWalk, WhiteNoise
-
     terms = [
         WhiteNoise.from_params(dt=dt, bias="none", sigma2=EKF3_GYRO_NOISE**2),
         RandomWalk.from_params(dt=dt, gamma2=EKF3_GBIAS_RW**2 * dt),
@@ -1002,9 +1001,6 @@ def validate_log(
         Methods and horizons the log does not allow are rows with ``value`` None and a
         ``reason``; the call itself only raises on bad arguments or an unreadable log.
     """
-    from ..models._modelset import ModelSet, load_models
-    from ._log_input import LogInput, load_log_input
-
     horizons = [float(h) for h in horizons]
     if not horizons or any(not (math.isfinite(h) and h > 0) for h in horizons):
         raise InputError(f"horizons must be positive seconds, got {horizons!r}")

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._errors import InputError
+from ..series import Series
 
 __all__ = ["Channel", "ImuChannels", "resample", "timing_flags", "quantisation_step", "GAP_FACTOR"]
 
@@ -239,8 +240,6 @@ class Channel:
         InputError
             The channel is not an angular rate (gyro or gyro bias), or :func:`resample`'s.
         """
-        from ..series import Series
-
         if self.units != "rad/s":
             raise InputError(f"{self.name} is in {self.units}, not an angular rate")
         _, values = resample(self, fs, t0=t0, t1=t1)

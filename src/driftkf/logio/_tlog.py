@@ -25,6 +25,7 @@ References
 from __future__ import annotations
 
 import functools
+import importlib
 import os
 import re
 import struct
@@ -358,8 +359,6 @@ def _dialect():
     on what was opened before. The MAVLink 2 module knows every message id and extension
     field, so it is used always.
     """
-    import importlib
-
     from pymavlink import mavutil
 
     return importlib.import_module(f"pymavlink.dialects.v20.{mavutil.current_dialect}")

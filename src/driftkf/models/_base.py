@@ -18,6 +18,7 @@ import numpy as np
 
 from .._checks import positive
 from .._errors import InputError, ModelError, NotFittedError
+from .._output import atomic_write_text
 from .._units import to_rad_s
 from ..series import Series, block_average, check_fs, check_series
 
@@ -230,8 +231,6 @@ class DriftModel:
 
     def save(self, path, *, force=False):
         """Write :meth:`to_dict` as JSON to ``path`` (atomically; refuses to overwrite)."""
-        from .._output import atomic_write_text
-
         atomic_write_text(path, json.dumps(self.to_dict(), indent=2) + "\n", force=force)
 
     @classmethod

@@ -41,6 +41,7 @@ import numpy as np
 
 from .._checks import positive
 from .._errors import InputError, ModelError
+from ..kalman import batch_filter
 from ..statespace import StateSpace, block_diag
 from ._base import DriftModel, register_model
 
@@ -105,7 +106,6 @@ def kalman_filter_end(ss, y, x=None, P=None):
     x, P = _scalar_update(ss, x, P, y[0])
     if y.size == 1:
         return x, P
-    from ..kalman import batch_filter
 
     res = batch_filter(
         y[1:],

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 import scipy.signal
+import scipy.stats
 
 from ._ar_ols import lagged_gram, lagged_rmatvec
 
@@ -116,8 +117,6 @@ def ljung_box(resid, lags, model_df=0):
     -------
     stat, pvalue : float
     """
-    import scipy.stats
-
     r = np.asarray(resid, dtype=np.float64)
     r = r - r.mean()
     n = r.size
