@@ -80,6 +80,16 @@ def _targets(node, module, is_package, modules):
     return out
 
 
+def _loaded(target, importer):
+    """The modules that importing ``target`` from ``importer`` runs: the target and the
+    packages above it (their ``__init__`` runs first), except the importer's own packages,
+    which are already being imported when it runs."""
+    parts = target.split(".")
+    own = {".".join(importer.split(".")[:k]) for k in range(1, importer.count(".") + 2)}
+    chain = {".".join(parts[:k]) for k in range(1, len(parts) + 1)}
+    return sorted(chain - own)
+
+
 def _module_level_statements(tree):
     """Statements run when the module is imported: the body and the bodies of top-level
     ``if`` / ``try`` blocks (``if TYPE_CHECKING``, optional-import fallbacks)."""
@@ -109,7 +119,9 @@ def _scan():
                 continue
             targets = _targets(node, module, is_package, modules)
             if id(node) in top:
-                graph[module].update(t for t in targets if t in modules and t != module)
+                graph[module].update(
+                    dep for t in targets for dep in _loaded(t, module) if dep in modules
+                )
             else:
                 rel = path.relative_to(PACKAGE).as_posix()
                 local.extend((rel, node.lineno, t) for t in targets)
@@ -193,10 +205,16 @@ def test_relative_imports_resolve(source, module, expected):
     assert _targets(node, module, False, _modules()) == expected
 
 
+def test_importing_a_submodule_runs_its_packages():
+    assert _loaded("driftkf.correction._log_fit", "driftkf.pooling") == [
+        "driftkf.correction",
+        "driftkf.correction._log_fit",
+    ]
+    assert _loaded("driftkf._errors", "driftkf.models._base") == ["driftkf._errors"]
+
+
 def test_local_import_scan_sees_imports_in_functions():
     tree = ast.parse("import os\ndef f():\n    import json\n")
     top = {id(n) for n in _module_level_statements(tree)}
-    kinds = [
-        (n.names[0].name, id(n) in top) for n in ast.walk(tree) if isinstance(n, ast.Import)
-    ]
+    kinds = [(n.names[0].name, id(n) in top) for n in ast.walk(tree) if isinstance(n, ast.Import)]
     assert sorted(kinds) == [("json", False), ("os", True)]

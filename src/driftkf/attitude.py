@@ -31,7 +31,6 @@ References
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,36 +38,16 @@ from filterpy.kalman import KalmanFilter
 from filterpy.kalman import update as kf_update
 
 from ._errors import InputError
+from ._geometry import GRAVITY, matrix_angle, matrix_to_rotvec, rotvec_to_matrix
 from .augment import augment
-from .simulation import GRAVITY, integrate_rates
+from .simulation import integrate_rates
 
 __all__ = ["AttitudeEstimator", "AttitudeResult", "ImuBlocks", "imu_blocks", "rotation_error"]
 
 
-def _exp(v):
-    """Rotation matrix of rotation vector ``v`` (Rodrigues)."""
-    th = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    if th < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / th**2) * (K @ K)
-
-
-def _log(R):
-    """Rotation vector of rotation matrix ``R`` (angles below pi)."""
-    c = max(-1.0, min(1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
-    th = math.acos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if th < 1e-8:
-        return 0.5 * w
-    return (th / (2.0 * math.sin(th))) * w
-
-
 def rotation_error(R_est, R_true):
     """Angle in rad between stacks of rotation matrices ``(m, 3, 3)``."""
-    D = np.einsum("kji,kjl->kil", R_est, R_true)
-    c = np.clip(0.5 * (np.einsum("kii->k", D) - 1.0), -1.0, 1.0)
-    return np.arccos(c)
+    return matrix_angle(R_est, R_true)
 
 
 @dataclass
@@ -298,11 +277,11 @@ class AttitudeEstimator:
                 valid = reference_valid[k]
                 if valid.any():
                     rows[2:] = valid
-                    z[2:] = _log(reference[k] @ Rn.T)
+                    z[2:] = matrix_to_rotvec(reference[k] @ Rn.T)
             if rows.any():
                 x, P = kf_update(x, P, z[rows], R_full[np.ix_(rows, rows)], H_full[rows])
             # Reset: fold the attitude error into the nominal attitude.
-            Rn = _exp(x[:3]) @ Rn
+            Rn = rotvec_to_matrix(x[:3]) @ Rn
             if k % 1000 == 999:  # keep R orthonormal against rounding over long runs
                 u, _, vt = np.linalg.svd(Rn)
                 Rn = u @ vt

@@ -45,7 +45,8 @@ import scipy.signal
 from scipy.spatial.transform import Rotation
 
 from ._errors import InputError
-from ._units import to_rad_s
+from ._geometry import GRAVITY, euler_to_quat, quat_mul
+from ._units import bias_instability, noise_density, rate_random_walk
 
 __all__ = [
     "GRAVITY",
@@ -67,7 +68,6 @@ __all__ = [
     "thermal_bias",
     "bias_steps",
     "gm_allan_variance",
-    "allan_variance",
     "integrate_rates",
     "rates_from_attitude",
     "motion_still",
@@ -80,86 +80,6 @@ __all__ = [
     "simulate_scene",
     "simulate_drift",
 ]
-
-#: Standard gravity, m/s^2.
-GRAVITY = 9.80665
-
-_DEG = math.pi / 180.0
-
-# ---- datasheet units -----------------------------------------------------------------
-
-#: Noise density (angle random walk) units -> factor to rad/s/sqrt(Hz) (= rad/sqrt(s)).
-NOISE_DENSITY_UNITS = {
-    "rad/s/sqrt(hz)": 1.0,
-    "rad/sqrt(s)": 1.0,
-    "deg/s/sqrt(hz)": _DEG,
-    "mdeg/s/sqrt(hz)": _DEG * 1e-3,
-    "deg/sqrt(s)": _DEG,
-    "deg/sqrt(h)": _DEG / 60.0,  # 1 deg/sqrt(h) = (pi/180) rad / sqrt(3600 s)
-    "deg/h/sqrt(hz)": _DEG / 3600.0,  # deg/h per sqrt(Hz): rate unit deg/h
-}
-
-#: Rate random walk units -> factor to rad/s/sqrt(s) (= rad/s^2/sqrt(Hz)).
-RRW_UNITS = {
-    "rad/s/sqrt(s)": 1.0,
-    "rad/s^2/sqrt(hz)": 1.0,
-    "deg/s/sqrt(s)": _DEG,
-    "deg/h/sqrt(h)": _DEG / 3600.0 / 60.0,  # (deg/h) / sqrt(3600 s)
-    "deg/s/sqrt(h)": _DEG / 60.0,
-}
-
-
-def _unit_key(unit):
-    return str(unit).strip().lower().replace(" ", "").replace("\u221a", "sqrt").replace("**", "^")
-
-
-def noise_density(value, unit):
-    """Angle random walk / noise density in rad/s/sqrt(Hz) (numerically rad/sqrt(s)).
-
-    Parameters
-    ----------
-    value : float or array_like
-    unit : str
-        One of ``rad/s/sqrt(Hz)``, ``rad/sqrt(s)``, ``deg/s/sqrt(Hz)``,
-        ``mdeg/s/sqrt(Hz)``, ``deg/sqrt(s)``, ``deg/sqrt(h)``, ``deg/h/sqrt(Hz)``.
-
-    Notes
-    -----
-    ``1 deg/sqrt(h) = (pi/180) / 60 rad/sqrt(s) = 2.909e-4 rad/s/sqrt(Hz)``.
-    The standard deviation of one sample at ``fs`` Hz is ``N * sqrt(fs)``.
-    """
-    key = _unit_key(unit)
-    if key not in NOISE_DENSITY_UNITS:
-        raise InputError(
-            f"unknown noise-density unit {unit!r}; use one of {', '.join(NOISE_DENSITY_UNITS)}"
-        )
-    return np.asarray(value, dtype=np.float64) * NOISE_DENSITY_UNITS[key]
-
-
-def bias_instability(value, unit):
-    """Bias instability (the flicker floor B, IEEE 952) in rad/s.
-
-    ``unit`` is any angular-rate unit of :mod:`driftkf._units` (``deg/h`` is
-    the datasheet one: ``1 deg/h = 4.848e-6 rad/s``).
-    """
-    return to_rad_s(value, unit)
-
-
-def rate_random_walk(value, unit):
-    """Rate random walk K in rad/s/sqrt(s).
-
-    ``unit``: ``rad/s/sqrt(s)``, ``rad/s^2/sqrt(Hz)``, ``deg/s/sqrt(s)``,
-    ``deg/s/sqrt(h)`` or ``deg/h/sqrt(h)`` (``1 deg/h/sqrt(h) = 8.081e-8
-    rad/s/sqrt(s)``). A random walk with this K has increments of variance
-    ``K^2 dt`` over ``dt`` seconds.
-    """
-    key = _unit_key(unit)
-    if key not in RRW_UNITS:
-        raise InputError(
-            f"unknown rate-random-walk unit {unit!r}; use one of {', '.join(RRW_UNITS)}"
-        )
-    return np.asarray(value, dtype=np.float64) * RRW_UNITS[key]
-
 
 # ---- stochastic drift processes ------------------------------------------------------------
 
@@ -383,7 +303,7 @@ def bias_steps(t, times, sizes):
     return out
 
 
-# ---- Allan variance (for checks) -------------------------------------------------------------
+# ---- Allan variance of a Gauss-Markov process (closed form, for checks) ------------------
 
 
 def gm_allan_variance(tau, sigma, tau_c):
@@ -396,38 +316,7 @@ def gm_allan_variance(tau, sigma, tau_c):
     return sigma**2 / r**2 * (2.0 * r - 3.0 + 4.0 * np.exp(-r) - np.exp(-2.0 * r))
 
 
-def allan_variance(y, fs, m):
-    """Overlapping Allan variance of rate ``y`` at cluster sizes ``m`` (samples).
-
-    A small reference implementation used by the simulation tests; the
-    library's full Allan analysis lives with the noise models.
-    """
-    y = np.asarray(y, dtype=np.float64)
-    theta = np.r_[0.0, np.cumsum(y)] / fs
-    out = []
-    for mi in np.atleast_1d(m).astype(int):
-        tau = mi / fs
-        d = theta[2 * mi :] - 2.0 * theta[mi:-mi] + theta[: -2 * mi]
-        out.append(np.mean(d**2) / (2.0 * tau**2))
-    return np.asarray(out)
-
-
 # ---- attitude ---------------------------------------------------------------------------------
-
-
-def _quat_mul(p, q):
-    """Hamilton product of scalar-last quaternions, vectorised over the first axis."""
-    x1, y1, z1, w1 = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
-    x2, y2, z2, w2 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
-        [
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        ],
-        axis=-1,
-    )
 
 
 def _euler_zyx(yaw, pitch, roll):
@@ -436,23 +325,14 @@ def _euler_zyx(yaw, pitch, roll):
     Equals ``Rotation.from_euler("ZYX", [yaw, pitch, roll])`` and is several times faster
     on long arrays (scipy's general routine handles any axis sequence).
     """
-    hy, hp, hr = 0.5 * np.asarray(yaw), 0.5 * np.asarray(pitch), 0.5 * np.asarray(roll)
-    cy, sy, cp, sp, cr, sr = np.cos(hy), np.sin(hy), np.cos(hp), np.sin(hp), np.cos(hr), np.sin(hr)
-    q = np.stack(
-        [
-            cy * cp * sr - sy * sp * cr,
-            cy * sp * cr + sy * cp * sr,
-            sy * cp * cr - cy * sp * sr,
-            cy * cp * cr + sy * sp * sr,
-        ],
-        axis=-1,
-    )
-    return Rotation.from_quat(q)
+    return Rotation.from_quat(euler_to_quat(roll, pitch, yaw), scalar_first=True)
 
 
 def _compose(A, B):
     """``A * B`` for equal-length Rotation stacks, via the quaternion product (fast)."""
-    return Rotation.from_quat(_quat_mul(A.as_quat(), B.as_quat()))
+    return Rotation.from_quat(
+        quat_mul(A.as_quat(scalar_first=True), B.as_quat(scalar_first=True)), scalar_first=True
+    )
 
 
 def integrate_rates(omega, fs, R0=None):
@@ -478,16 +358,16 @@ def integrate_rates(omega, fs, R0=None):
     omega = np.asarray(omega, dtype=np.float64)
     n = omega.shape[0]
     q = np.empty((n, 4))
-    q[0] = (R0 if R0 is not None else Rotation.identity()).as_quat()
+    q[0] = (R0 if R0 is not None else Rotation.identity()).as_quat(scalar_first=True)
     if n > 1:
-        q[1:] = Rotation.from_rotvec(omega[:-1] / fs).as_quat()
+        q[1:] = Rotation.from_rotvec(omega[:-1] / fs).as_quat(scalar_first=True)
     shift = 1
     while shift < n:
-        q[shift:] = _quat_mul(q[:-shift].copy(), q[shift:])
+        q[shift:] = quat_mul(q[:-shift].copy(), q[shift:])
         shift *= 2
         if shift & (shift - 1) == 0 and shift >= 64:
             q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return Rotation.from_quat(q)
+    return Rotation.from_quat(q, scalar_first=True)
 
 
 def rates_from_attitude(R, fs):

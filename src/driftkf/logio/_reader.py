@@ -16,7 +16,7 @@ import tempfile
 import numpy as np
 
 from .._errors import LogError
-from .._geometry import quat_to_euler
+from .._geometry import GRAVITY, quat_to_euler
 from ._channels import Channel, ImuChannels, timing_flags
 from ._dataflash import decode_dataflash, decode_dataflash_data, looks_like_dataflash, text
 from ._dataflash_text import (
@@ -29,7 +29,6 @@ from ._ulog import decode_ulog, looks_like_ulog
 
 __all__ = ["LogData", "read_log", "read_log_bytes", "detect_format"]
 
-GRAVITY = 9.80665
 _DEG = math.pi / 180.0
 # ArduPilot's LogEvent ids for arming
 _EV_ARMED, _EV_DISARMED = 10, 11
