@@ -207,6 +207,33 @@ def test_json_round_trip(tmp_path):
         assert json.loads(json.dumps(back.to_dict())) == m.to_dict()
 
 
+def _strict_json(text):
+    """json.loads that refuses the non-standard NaN / Infinity literals."""
+
+    def refuse(name):
+        raise ValueError(f"not strict JSON: {name}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_model_file_is_strict_json_with_infinity_as_null(tmp_path):
+    """An ARIMA without MA part has no MA root: its minimum root modulus is infinite, stored
+    as null (issue 14: the model writer agreed with summary.json's strict JSON), and read back
+    as infinity; an older file with the string "inf" still loads."""
+    y = simulate([0.5], [], 1, 2000, seed=35)
+    m = ARIMADrift(order=(1, 1, 0)).fit(y, fs=1.0)
+    assert m.adequacy_["min_ma_root_modulus"] == float("inf")
+    path = tmp_path / "m.json"
+    m.save(path)
+    doc = _strict_json(path.read_text())
+    assert doc["fitted"]["adequacy"]["min_ma_root_modulus"] is None
+    assert load_model(path).adequacy_["min_ma_root_modulus"] == float("inf")
+    doc["fitted"]["adequacy"]["min_ma_root_modulus"] = "inf"
+    old = model_from_dict(doc)
+    assert old.adequacy_["min_ma_root_modulus"] == float("inf")
+    assert_allclose(old.forecast(5), m.forecast(5), rtol=0)
+
+
 def test_summary_states_units_and_adequacy():
     y = simulate([0.5], [], 1, 2000, seed=35)
     s = ARIMADrift(order=(1, 1, 0)).fit(y, fs=1.0).summary()

@@ -25,6 +25,7 @@ The rules every command and API writer follows (docs/user_guide.md, "Outputs"):
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -35,8 +36,8 @@ import tempfile
 
 import numpy as np
 
-from ._version import __version__
 from ._errors import InputError, OutputExistsError, UnsafeOutputError
+from ._version import __version__
 
 try:  # advisory locks tell a live temporary from a dead run's (POSIX)
     import fcntl
@@ -49,6 +50,7 @@ __all__ = [
     "atomic_path",
     "atomic_dir",
     "json_ready",
+    "sha256_file",
     "check_output",
     "refuse_input_overlap",
     "remove_stale_temporaries",
@@ -416,3 +418,15 @@ def json_ready(obj):
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
+
+
+def sha256_file(path, *, chunk=1 << 20):
+    """Hex SHA-256 of a file, read in chunks (bounded memory)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while True:
+            block = fh.read(chunk)
+            if not block:
+                break
+            h.update(block)
+    return h.hexdigest()

@@ -209,8 +209,8 @@ def correct_one(path, outdir, options):
         log's ``summary.json`` content, for ``ok`` and ``skipped``). Never
         raises for a bad log.
     """
+    from ._output import sha256_file
     from .correction import correct_log, write_correction
-    from .models._modelset import sha256_file
 
     start = time.perf_counter()
     opts = dict(options)

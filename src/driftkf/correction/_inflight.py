@@ -82,10 +82,11 @@ from numba import njit
 from scipy.optimize import minimize
 
 from .._errors import InputError, LogError, ModelError
+from .._output import sha256_file
 from ..models import GaussMarkov, NoiseSum, RandomWalk, WhiteNoise
 from ..models._gmwm import haar_wv_ar1, haar_wv_random_walk, haar_wv_white
 from ..models._guards import DRIFT_MIN_TAU_S, WHITE_FLOOR_FRACTION, white_noise_floor
-from ..models._modelset import ModelSet, sha256_file
+from ..models._modelset import ModelSet
 from ._attitude_ref import body_increments, euler_to_quat
 from ._drift_filter import HOST_P0
 from ._log_fit import fit_log, parse_segment

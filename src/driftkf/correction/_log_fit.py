@@ -38,8 +38,9 @@ import numpy as np
 
 from .. import models
 from .._errors import InputError, ModelError
+from .._output import sha256_file
 from ..evaluation import evaluate
-from ..models._modelset import ModelSet, sha256_file
+from ..models._modelset import ModelSet
 from ._log_input import LogInput, load_log_input
 from ._timegrid import nominal_step
 

@@ -51,9 +51,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._errors import InputError, LogError
+from .._output import sha256_file
 from .._procpool import exit_with_parent
 from ..logio._timestamps import repair_timestamps
-from ..models._modelset import ModelSet, load_models, sha256_file
+from ..models._modelset import ModelSet, load_models
 from ._attitude_ref import drift_measurements, estimate_reference_noise, euler_to_quat
 from ._drift_filter import (
     ATTITUDE_MIN_GYRO_HZ,

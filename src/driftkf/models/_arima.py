@@ -645,8 +645,10 @@ class ARIMADrift(DriftModel):
         self.e_tail_ = np.asarray(s["e_tail"], dtype=float).reshape(-1)
         self.variance_scale_ = float(s["variance_scale"])
         adequacy = dict(s["adequacy"])
+        # no AR (MA) root: the minimum over none is infinite, stored as null (strict JSON);
+        # files written before issue 14 hold the string "inf"
         for key in ("min_ar_root_modulus", "min_ma_root_modulus"):
-            if adequacy.get(key) == "inf":
+            if key in adequacy and adequacy[key] in (None, "inf"):
                 adequacy[key] = math.inf
         self.adequacy_ = adequacy
         p, d, q = self.order_

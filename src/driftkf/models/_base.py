@@ -14,11 +14,9 @@ import json
 import math
 import os
 
-import numpy as np
-
 from .._checks import positive
 from .._errors import InputError, ModelError, NotFittedError
-from .._output import atomic_write_text
+from .._output import atomic_write_text, json_ready
 from .._units import to_rad_s
 from ..series import Series, block_average, check_fs, check_series
 
@@ -43,21 +41,6 @@ def register_model(cls):
         raise RuntimeError(f"model kind {cls.kind!r} registered twice")
     _REGISTRY[cls.kind] = cls
     return cls
-
-
-def _jsonable(value):
-    """Convert numpy values (arrays, scalars) in nested containers to plain Python."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    return value
 
 
 class DriftModel:
@@ -221,12 +204,12 @@ class DriftModel:
             "format": MODEL_FORMAT,
             "version": MODEL_FORMAT_VERSION,
             "kind": self.kind,
-            "params": _jsonable(self.get_params()),
+            "params": json_ready(self.get_params()),
         }
         if hasattr(self, "dt_"):
             fitted = {"dt": self.dt_, "fs_in": self.fs_in_, "n_fit": self.n_fit_}
             fitted.update(self._fitted_state())
-            d["fitted"] = _jsonable(fitted)
+            d["fitted"] = json_ready(fitted)
         return d
 
     def save(self, path, *, force=False):

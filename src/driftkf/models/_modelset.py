@@ -16,30 +16,17 @@ model set is expected and then applies to every gyro channel.
 
 from __future__ import annotations
 
-import hashlib
 import json
 
 from .._errors import InputError
-from .._output import atomic_write_text
-from ._base import MODEL_FORMAT, _jsonable, model_from_dict, read_json
+from .._output import atomic_write_text, json_ready
+from ._base import MODEL_FORMAT, model_from_dict, read_json
 
-__all__ = ["MODELSET_FORMAT", "MODELSET_VERSION", "ModelSet", "load_models", "sha256_file"]
+__all__ = ["MODELSET_FORMAT", "MODELSET_VERSION", "ModelSet", "load_models"]
 
 MODELSET_FORMAT = "driftkf-models"
 MODELSET_VERSION = 1
 ANY_CHANNEL = "*"
-
-
-def sha256_file(path, *, chunk=1 << 20):
-    """Hex SHA-256 of a file, read in chunks (bounded memory)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while True:
-            block = fh.read(chunk)
-            if not block:
-                break
-            h.update(block)
-    return h.hexdigest()
 
 
 class ModelSet:
@@ -67,7 +54,7 @@ class ModelSet:
             "format": MODELSET_FORMAT,
             "version": MODELSET_VERSION,
             "models": {k: m.to_dict() for k, m in self.models.items()},
-            "provenance": _jsonable(self.provenance),
+            "provenance": json_ready(self.provenance),
         }
 
     def save(self, path, *, force=False):
