@@ -152,6 +152,9 @@ def test_faster_filter_needs_continuous_form_or_hold():
         (dict(measurement_rows=[0, 0], dt=DT), InputError, "one entry per drift"),
         (dict(measurement_rows=0), StepError, "pass dt="),
         (dict(measurement_rows=0, dt=0.015), StepError, "cannot convert"),
+        # the one step check (issue 14): InputError, a StepError before
+        (dict(measurement_rows=0, dt=0.0), InputError, "dt must be positive and finite"),
+        (dict(measurement_rows=0, dt=float("inf")), InputError, "dt must be positive"),
     ],
 )
 def test_augment_errors(kwargs, err, match):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from driftkf import HoldSchedule, StateSpace, StepError
+from driftkf import HoldSchedule, InputError, StateSpace, StepError
 from driftkf.statespace import continuous_ar1, continuous_random_walk, discretize, step_ratio
 
 
@@ -125,14 +125,20 @@ def test_hold_with_an_integer_multiple_is_exact():
         (0.7, "exact", "not an integer and the model has no continuous-time form"),
         (0.25, "exact", "use method='hold'"),
         (0.3, "hold", "integer multiple of the filter step"),
-        (0.0, "exact", "positive"),
-        (-1.0, "exact", "positive"),
         (1.0, "nearest", "unknown step conversion method"),
     ],
 )
 def test_step_errors(new, method, match):
     with pytest.raises(StepError, match=match):
         random_model(dt=1.0).to_step(new, method=method)
+
+
+@pytest.mark.parametrize("new", [0.0, -1.0, float("inf"), float("nan"), "a"])
+def test_step_that_is_not_a_positive_number_is_an_input_error(new):
+    """The one step check (driftkf._checks.positive): InputError, as the correction's time
+    grid raised; to_step and augment raised StepError before issue 14."""
+    with pytest.raises(InputError, match="positive and finite|must be a number"):
+        random_model(dt=1.0).to_step(new)
 
 
 def test_ar1_without_continuous_form():

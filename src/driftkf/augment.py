@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
+from ._checks import positive
 from ._errors import InputError, StepError
 from .statespace import HoldSchedule, StateSpace, step_ratio
 
@@ -180,7 +181,8 @@ def augment(
     ------
     InputError
         Unknown filter type, a drift that is not a model, couplings of the
-        wrong length or out of range, a drift coupled to nothing.
+        wrong length or out of range, a drift coupled to nothing, a ``dt`` that is not a
+        positive finite number of seconds (a StepError before issue 14).
     StepError
         ``dt`` missing, or a drift model that cannot be brought to ``dt``.
     """
@@ -376,10 +378,7 @@ def _host_dt(kf, kind, dt):
             "augment needs the host filter's step: pass dt= in seconds "
             "(filterpy's KalmanFilter does not store one)"
         )
-    dt = float(dt)
-    if not dt > 0 or not math.isfinite(dt):
-        raise StepError(f"dt must be a positive number of seconds, got {dt}")
-    return dt
+    return positive("dt", dt, unit="s")
 
 
 def _to_filter_step(model, dt, step_method):

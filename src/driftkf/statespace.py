@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
+from ._checks import positive
 from ._errors import ModelError, StepError
 
 __all__ = [
@@ -188,16 +189,17 @@ class StateSpace:
 
         Raises
         ------
+        InputError
+            ``dt`` not a positive finite number (the package's one step check,
+            :func:`driftkf._checks.positive`; a StepError before issue 14).
         StepError
-            ``dt`` not positive, an unknown method, or a ``dt`` that is neither
+            An unknown method, or a ``dt`` that is neither
             an integer multiple of ``self.dt`` nor reachable through a
             continuous form (nor, with ``"hold"``, an integer fraction).
         """
         if method not in ("exact", "hold"):
             raise StepError(f"unknown step conversion method {method!r}; use 'exact' or 'hold'")
-        dt = float(dt)
-        if not dt > 0 or not math.isfinite(dt):
-            raise StepError(f"the new step must be a positive number of seconds, got {dt}")
+        dt = positive("the new step", dt, unit="s")
         k = step_ratio(dt, self.dt)
         if k is not None:
             F, Q = _power_and_accumulate(self.F, self.Q, k)

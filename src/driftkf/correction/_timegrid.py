@@ -40,8 +40,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._checks import positive
 from .._errors import InputError
-from ..logio._timestamps import repair_timestamps
+from ..logio._timestamps import median_step, repair_timestamps
 
 __all__ = ["TimeGrid", "place_on_grid", "nominal_step", "repair_timestamps"]
 
@@ -93,12 +94,10 @@ class TimeGrid:
 
 def nominal_step(t):
     """Median of the positive differences of ``t`` (seconds); InputError if none."""
-    t = np.asarray(t, dtype=np.float64)
-    d = np.diff(t)
-    d = d[d > 0]
-    if d.size == 0:
+    step = median_step(t)
+    if np.isnan(step):
         raise InputError("cannot find a sample step: fewer than two distinct timestamps")
-    return float(np.median(d))
+    return step
 
 
 def _bound_gaps(gap_steps, budget):
@@ -160,9 +159,7 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000, missing_budget=None):
         raise InputError("sample times contain NaN or inf")
     if dt is None:
         dt = nominal_step(t) if t.size > 1 else 1.0
-    dt = float(dt)
-    if not dt > 0:
-        raise InputError(f"grid step must be positive, got {dt}")
+    dt = positive("grid step", dt, unit="s")
     n = t.size
     n_back = int(np.count_nonzero(np.diff(t) < 0))
     t, n_repaired = repair_timestamps(t, dt)

@@ -14,6 +14,7 @@ import numpy as np
 
 from .._errors import InputError
 from ..series import Series
+from ._timestamps import median_step
 
 __all__ = ["Channel", "ImuChannels", "resample", "timing_flags", "quantisation_step", "GAP_FACTOR"]
 
@@ -36,7 +37,7 @@ def timing_flags(times, *, gap_factor=GAP_FACTOR):
         return {"rate_hz": float("nan"), "gaps": [], "duplicates": 0, "backwards": 0}
     dt = np.diff(t)
     pos = dt[dt > 0]
-    period = float(np.median(pos)) if pos.size else float("nan")
+    period = median_step(t)
     rate = 1.0 / period if pos.size else float("nan")
     gaps = []
     if pos.size:

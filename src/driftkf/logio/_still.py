@@ -24,7 +24,7 @@ import numpy as np
 
 from .._errors import InputError
 from ._channels import GAP_FACTOR, ImuChannels
-from ._timestamps import repair_timestamps
+from ._timestamps import median_step, repair_timestamps
 
 __all__ = ["detect_still_segments", "STILL_DEFAULTS"]
 
@@ -45,8 +45,8 @@ def _pieces(t, max_gap=0.0):
     if t.size < 2:
         return [(0, t.size)] if t.size else []
     dt = np.diff(t)
-    pos = dt[dt > 0]
-    period = float(np.median(pos)) if pos.size else np.inf
+    period = median_step(t)
+    period = np.inf if np.isnan(period) else period  # no step known: no gap either
     breaks = np.flatnonzero((dt <= 0) | (dt > max(GAP_FACTOR * period, max_gap))) + 1
     edges = np.concatenate([[0], breaks, [t.size]])
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]

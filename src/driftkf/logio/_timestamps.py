@@ -9,10 +9,19 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["repair_timestamps"]
+__all__ = ["repair_timestamps", "median_step"]
 
 
 @njit(cache=True)
+def median_step(t) -> float:
+    """Nominal sample step (s) of times ``t``: the median of their positive differences, so
+    jitter, repeated and backward timestamps do not move it; nan when no difference is
+    positive. The one definition of a log's step (readers, still segments, time grid)."""
+    d = np.diff(np.asarray(t, dtype=np.float64))
+    d = d[d > 0]
+    return float(np.median(d)) if d.size else float("nan")
+
+
 def _longest_nondecreasing(t):
     """Mask of one longest non-decreasing subsequence of ``t`` (patience sorting, O(n log n))."""
     n = t.size
@@ -78,9 +87,8 @@ def repair_timestamps(t, dt=None):
     if t.size < 2 or not np.all(np.isfinite(t)) or not np.any(np.diff(t) < 0):
         return t, 0
     if dt is None:
-        d = np.diff(t)
-        d = d[d > 0]
-        dt = float(np.median(d)) if d.size else 1.0
+        dt = median_step(t)
+        dt = 1.0 if np.isnan(dt) else dt
     keep = _longest_nondecreasing(t)
     fixed = t.copy()
     bad = ~keep
