@@ -16,15 +16,10 @@ from driftkf import (
     RateRamp,
     WhiteNoise,
     export_model,
-    from_ardupilot,
-    from_kalibr,
-    from_px4,
     noise_densities,
     parse_export,
-    to_ardupilot,
-    to_kalibr,
-    to_px4,
 )
+from driftkf.exports import from_ardupilot, from_kalibr, from_px4, to_ardupilot, to_kalibr, to_px4
 
 # Hand values: N = 1e-3 rad/s/sqrt(Hz), K = 2e-5 rad/s^2/sqrt(Hz).
 #   ArduPilot, dt = 0.012 s: 1e-3 / sqrt(0.012) = 0.0091287092917528; 2e-5 / sqrt(0.012) = 1.8257418583505537e-4

@@ -197,7 +197,7 @@ def test_corrected_copy_of_a_text_log_is_refused_with_a_note(text_logs, tmp_path
     assert "log" not in written
     assert any("only binary DataFlash" in w for w in result.warnings)
     with pytest.raises(LogError, match="text DataFlash"):
-        driftkf.rewrite_dataflash(path, tmp_path / "x.bin", {})
+        driftkf.logio.rewrite_dataflash(path, tmp_path / "x.bin", {})
 
 
 # ---------------------------------------------------------------------------------- bad input

@@ -193,7 +193,7 @@ def test_rewrite_dataflash_replaces_only_the_given_columns(real_data, tmp_path):
     new_gx = imu["GyrX"].astype(np.float64) - 0.0123
     new_bias = xkf["GX"] + 0.5  # a 'c' column: centi-units int16
     dst = tmp_path / "corrected.bin"
-    driftkf.rewrite_dataflash(src, dst, {("IMU", "GyrX"): new_gx, ("XKF1", "GX"): new_bias})
+    driftkf.logio.rewrite_dataflash(src, dst, {("IMU", "GyrX"): new_gx, ("XKF1", "GX"): new_bias})
     a = np.fromfile(src, np.uint8)
     b = np.fromfile(dst, np.uint8)
     assert a.shape == b.shape
@@ -225,17 +225,17 @@ def test_rewrite_dataflash_replaces_only_the_given_columns(real_data, tmp_path):
     assert_allclose(got_bias, new_bias, atol=0.005 + 1e-12)
     # refused without force; never over its input; bad keys and lengths are LogError
     with pytest.raises(OutputExistsError):
-        driftkf.rewrite_dataflash(src, dst, {("IMU", "GyrX"): new_gx})
-    driftkf.rewrite_dataflash(src, dst, {("IMU", "GyrX"): imu["GyrX"]}, force=True)
+        driftkf.logio.rewrite_dataflash(src, dst, {("IMU", "GyrX"): new_gx})
+    driftkf.logio.rewrite_dataflash(src, dst, {("IMU", "GyrX"): imu["GyrX"]}, force=True)
     assert np.array_equal(np.fromfile(dst, np.uint8), a)
     with pytest.raises(LogError):
-        driftkf.rewrite_dataflash(src, src, {}, force=True)
+        driftkf.logio.rewrite_dataflash(src, src, {}, force=True)
     with pytest.raises(LogError):
-        driftkf.rewrite_dataflash(src, tmp_path / "x.bin", {("IMU", "Nope"): new_gx})
+        driftkf.logio.rewrite_dataflash(src, tmp_path / "x.bin", {("IMU", "Nope"): new_gx})
     with pytest.raises(LogError):
-        driftkf.rewrite_dataflash(src, tmp_path / "x.bin", {("IMU", "GyrX"): new_gx[:-1]})
+        driftkf.logio.rewrite_dataflash(src, tmp_path / "x.bin", {("IMU", "GyrX"): new_gx[:-1]})
     with pytest.raises(LogError):
-        driftkf.rewrite_dataflash(src, tmp_path / "x.bin", {("XKF1", "GX"): new_bias + 1e6})
+        driftkf.logio.rewrite_dataflash(src, tmp_path / "x.bin", {("XKF1", "GX"): new_bias + 1e6})
     assert not (tmp_path / "x.bin").exists()
 
 
@@ -483,7 +483,7 @@ def test_rewrite_of_a_log_with_two_layouts(real_data, tmp_path):
     log = decode_dataflash(src)
     gx = log.messages("IMU")["GyrX"].astype(np.float64) + 0.25
     dst = tmp_path / "out.bin"
-    driftkf.rewrite_dataflash(src, dst, {("IMU", "GyrX"): gx})
+    driftkf.logio.rewrite_dataflash(src, dst, {("IMU", "GyrX"): gx})
     back = decode_dataflash(dst)
     assert_array_equal(back.messages("IMU")["GyrX"], gx.astype(np.float32))
     a, b = np.fromfile(src, np.uint8), np.fromfile(dst, np.uint8)

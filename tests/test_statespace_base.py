@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from driftkf import ModelError, StateSpace, block_diag
+from driftkf import ModelError, StateSpace
+from driftkf.statespace import block_diag
 
 
 def gm(phi, q, dt=1.0):

@@ -5,10 +5,10 @@ import pytest
 from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
 from numpy.testing import assert_allclose
 
-from driftkf import StateSpace, StepError, ThermalDrift, augment, block_diag
+from driftkf import StateSpace, StepError, ThermalDrift, augment
 from driftkf.kalman import batch_filter
 from driftkf.models import thermal_inputs, thermal_state_space
-from driftkf.statespace import continuous_ar1
+from driftkf.statespace import block_diag, continuous_ar1
 
 DT = 0.04
 

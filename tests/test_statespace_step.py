@@ -4,8 +4,14 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from driftkf import HoldSchedule, InputError, StateSpace, StepError
-from driftkf.statespace import continuous_ar1, continuous_random_walk, discretize, step_ratio
+from driftkf import InputError, StateSpace, StepError
+from driftkf.statespace import (
+    HoldSchedule,
+    continuous_ar1,
+    continuous_random_walk,
+    discretize,
+    step_ratio,
+)
 
 
 def random_model(n=3, seed=0, dt=0.5, R=0.3):

@@ -16,7 +16,9 @@ The package is arranged by concern:
 - :mod:`driftkf.cli` -- the ``driftkf`` command.
 """
 
-from . import kalman, simulation
+import warnings
+
+from . import exports, fleet, kalman, logio, pooling, simulation, statespace
 from ._errors import (
     DriftKFError,
     InputError,
@@ -27,6 +29,7 @@ from ._errors import (
     StepError,
     UnsafeOutputError,
 )
+from ._version import __version__
 from .allan import (
     AllanVariance,
     WaveletVariance,
@@ -43,33 +46,14 @@ from .correction import (
     ModelSet,
     ValidationResult,
     correct_log,
-    correct_logs,
     fit_log,
-    load_models,
     validate_log,
     write_correction,
 )
 from .evaluation import Evaluation, evaluate
-from .exports import (
-    export_model,
-    from_ardupilot,
-    from_kalibr,
-    from_px4,
-    noise_densities,
-    parse_export,
-    to_ardupilot,
-    to_kalibr,
-    to_px4,
-)
+from .exports import export_model, noise_densities, parse_export
 from .fleet import FleetReport, run_fleet
-from .logio import (
-    Channel,
-    LogData,
-    detect_still_segments,
-    read_log,
-    rewrite_dataflash,
-    write_dataflash,
-)
+from .logio import Channel, LogData, detect_still_segments, read_log
 from .models import (
     ARIMADrift,
     DriftModel,
@@ -82,16 +66,16 @@ from .models import (
     ThermalDrift,
     WaveletARDrift,
     WhiteNoise,
+    _modelset,
     fit_gmwm,
     load_model,
     model_from_dict,
     select_gmwm,
 )
-from .pooling import fit_pooled, pooled_wavelet_variance
+from .pooling import fit_pooled
 from .scenarios import ScenarioReport, load_scenario, run_scenario
 from .series import Series, block_average, load_series
-from .statespace import HoldSchedule, StateSpace, block_diag
-from ._version import __version__
+from .statespace import StateSpace
 
 __all__ = [
     "__version__",
@@ -114,8 +98,6 @@ __all__ = [
     "block_average",
     "load_series",
     "StateSpace",
-    "HoldSchedule",
-    "block_diag",
     "augment",
     "AugmentIndex",
     "kalman",
@@ -123,7 +105,6 @@ __all__ = [
     "LogData",
     "Channel",
     "detect_still_segments",
-    "rewrite_dataflash",
     "WhiteNoise",
     "RandomWalk",
     "GaussMarkov",
@@ -143,24 +124,15 @@ __all__ = [
     "noise_densities",
     "export_model",
     "parse_export",
-    "to_kalibr",
-    "from_kalibr",
-    "to_ardupilot",
-    "from_ardupilot",
-    "to_px4",
-    "from_px4",
     "simulation",
     "AttitudeEstimator",
     "load_scenario",
     "run_scenario",
     "ScenarioReport",
-    "write_dataflash",
     "correct_log",
-    "correct_logs",
     "write_correction",
     "fit_log",
     "ModelSet",
-    "load_models",
     "validate_log",
     "ValidationResult",
     "CorrectionResult",
@@ -168,5 +140,43 @@ __all__ = [
     "run_fleet",
     "FleetReport",
     "fit_pooled",
-    "pooled_wavelet_variance",
 ]
+
+#: Names that left the top level (issue 14: the public API made smaller): where each lives now.
+#: ``driftkf.<name>`` still works for them, with a DeprecationWarning.
+_MOVED = {
+    "correct_logs": ("fleet", "driftkf.run_fleet(paths, outdir, ...).outcomes (the same job)"),
+    "load_models": ("models._modelset", "driftkf.ModelSet.load(path)"),
+    "pooled_wavelet_variance": ("pooling", "driftkf.pooling.pooled_wavelet_variance"),
+    "block_diag": ("statespace", "driftkf.statespace.block_diag"),
+    "HoldSchedule": ("statespace", "driftkf.statespace.HoldSchedule"),
+    "rewrite_dataflash": ("logio", "driftkf.logio.rewrite_dataflash"),
+    "write_dataflash": ("logio", "driftkf.logio.write_dataflash"),
+}
+# (N, K) <-> autopilot parameter dicts: driftkf.export_model / parse_export do the whole job
+for _target in ("kalibr", "ardupilot", "px4"):
+    _MOVED[f"to_{_target}"] = ("exports", f"driftkf.exports.to_{_target} (or export_model)")
+    _MOVED[f"from_{_target}"] = ("exports", f"driftkf.exports.from_{_target} (or parse_export)")
+del _target
+_HOMES = {
+    "exports": exports,
+    "fleet": fleet,
+    "logio": logio,
+    "models._modelset": _modelset,
+    "pooling": pooling,
+    "statespace": statespace,
+}
+
+
+def __getattr__(name):
+    """The deprecated top-level names (module ``__getattr__``, PEP 562): the same object as
+    before, from its home module, with a DeprecationWarning that says what to use."""
+    if name in _MOVED:
+        home, advice = _MOVED[name]
+        warnings.warn(
+            f"driftkf.{name} is deprecated and will be removed; use {advice}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(_HOMES[home], name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -64,6 +64,18 @@ class ModelSet:
         )
 
     @classmethod
+    def load(cls, path):
+        """Load a ``driftkf-models`` (or single ``driftkf-model``) JSON file.
+
+        Raises
+        ------
+        InputError
+            Not JSON, not a driftkf model file, or a model that does not load.
+        FileNotFoundError
+        """
+        return cls.from_dict(read_json(path))
+
+    @classmethod
     def from_dict(cls, d):
         """Rebuild from :meth:`to_dict` output, or from a single-model dict (applies to all)."""
         if isinstance(d, dict) and d.get("format") == MODEL_FORMAT:
@@ -90,12 +102,7 @@ class ModelSet:
 
 
 def load_models(path):
-    """Load a ``driftkf-models`` (or single ``driftkf-model``) JSON file.
-
-    Raises
-    ------
-    InputError
-        Not JSON, not a driftkf model file, or a model that does not load.
-    FileNotFoundError
-    """
-    return ModelSet.from_dict(read_json(path))
+    """Load a ``driftkf-models`` (or single ``driftkf-model``) JSON file: :meth:`ModelSet.load`
+    (kept for the correction modules that call it; the top-level ``driftkf.load_models`` is
+    deprecated)."""
+    return ModelSet.load(path)
