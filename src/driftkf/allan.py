@@ -45,6 +45,7 @@ __all__ = [
     "plot_allan",
     "haar_modwt_coefficients",
     "biweight_tuning_constant",
+    "chi2_interval",
 ]
 
 #: Largest number of (series sample x cluster time) products ``taus="all"`` accepts.
@@ -237,7 +238,9 @@ def _noise_from_slopes(taus, var):
     return [_NOISE_BY_SLOPE[int(k)] for k in mu]
 
 
-def _chi2_interval(var, edf, alpha):
+def chi2_interval(var, edf, alpha):
+    """Two-sided ``1 - alpha`` chi-square confidence interval (lo, hi) of variances ``var``
+    with ``edf`` equivalent degrees of freedom (EDF below 1e-3 is taken as 1e-3)."""
     edf = np.maximum(edf, 1e-3)
     lo = var * edf / scipy.stats.chi2.ppf(1 - alpha / 2, edf)
     hi = var * edf / scipy.stats.chi2.ppf(alpha / 2, edf)
@@ -346,7 +349,7 @@ def allan_variance(
     taus_s = m / fs
     noises = _noise_from_slopes(taus_s, avar) if noise == "auto" else [noise] * m.size
     edf = np.array([_edf_overlapping_avar(nz, n + 1, mi) for nz, mi in zip(noises, m)])
-    lo, hi = _chi2_interval(avar, edf, alpha)
+    lo, hi = chi2_interval(avar, edf, alpha)
     return AllanVariance(
         taus_s, m, avar, n_terms, edf, lo, hi, noises, fs, n, convention, float(alpha)
     )
@@ -630,7 +633,7 @@ def wavelet_variance(y, fs, *, levels=None, units="rad/s", robust=False, eff=0.6
         else:
             var[i] = var_classical[i]
     edf = np.maximum(n_coef / 2.0**js, 1.0)
-    lo_c, hi_c = _chi2_interval(var_classical, edf, alpha)
+    lo_c, hi_c = chi2_interval(var_classical, edf, alpha)
     if robust:
         k = math.sqrt(1.0 / eff)
         rel_lo = (var_classical - lo_c) / var_classical
@@ -914,7 +917,7 @@ def noise_coefficients(av, *, slope_tolerance=0.15, min_edf=5.0, level=0.95):
     taus, sig = av.taus, av.adev
     edf_any = _conservative_edf(av)
     ok = (edf_any >= min_edf) & (sig > 0)
-    lo_var, hi_var = _chi2_interval(av.avar, edf_any, 1.0 - level)
+    lo_var, hi_var = chi2_interval(av.avar, edf_any, 1.0 - level)
     sig_lo, sig_hi = np.sqrt(lo_var), np.sqrt(hi_var)
     z = float(scipy.stats.norm.ppf(0.5 + level / 2))
     nan = np.full(taus.size, np.nan)

@@ -46,8 +46,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._errors import InputError, ModelError
-from .allan import WaveletVariance, _chi2_interval, wavelet_variance
-from .correction._log_fit import _nominal_fs
+from .allan import WaveletVariance, chi2_interval, wavelet_variance
+from .correction._log_fit import nominal_fs
 from .correction._log_input import load_log_input
 from .models import NoiseSum
 from .models._gmwm import fit_gmwm_wv
@@ -128,7 +128,7 @@ def pooled_wavelet_variance(segments, fs, *, alpha=0.05):
         n_coef[:k] += w.n_coef
         edf[:k] += w.edf
     var = weighted / n_coef
-    lo, hi = _chi2_interval(var, edf, alpha)
+    lo, hi = chi2_interval(var, edf, alpha)
     return WaveletVariance(
         js,
         2.0**js / float(fs),
@@ -169,7 +169,7 @@ def _collect(paths, group, average, channels, report):
                 if channels and ch.name not in channels and imu.name not in channels:
                     continue
                 # the log's nominal rate, as a single-log fit uses (a model runs on its log)
-                fs_log = _nominal_fs(ch)
+                fs_log = nominal_fs(ch)
                 for a, b in log.still_segments:
                     sel = (ch.times >= a) & (ch.times <= b) & np.isfinite(ch.values)
                     if sel.sum() < 2:

@@ -44,7 +44,7 @@ from ..models._modelset import ModelSet
 from ._log_input import LogInput, load_log_input
 from ._timegrid import nominal_step
 
-__all__ = ["fit_log", "FIT_METHODS", "MIN_SAMPLES", "parse_segment"]
+__all__ = ["fit_log", "FIT_METHODS", "MIN_SAMPLES", "parse_segment", "nominal_fs"]
 
 #: Smallest number of samples at the model step each method is fitted on.
 MIN_SAMPLES = {"gm": 64, "noise": 128, "offset": 16, "arima": 128, "wavelet-ar": 640}
@@ -105,7 +105,7 @@ def _samples(channel, seg):
     return channel.values[sel], channel.times[sel]
 
 
-def _nominal_fs(channel):
+def nominal_fs(channel):
     """1 / the channel's nominal step over the whole log: the step its correction grid
     runs at (:func:`driftkf.correction._timegrid.nominal_step`), so a model fitted on a
     log's own samples always runs on that log. The segment's own median interval can
@@ -270,7 +270,7 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
         values, times = _samples(ch, seg)
         if values.size < 2:
             raise ModelError(f"{ch.name}: no samples in the segment {seg[0]:.1f}-{seg[1]:.1f} s")
-        fs = _nominal_fs(ch)
+        fs = nominal_fs(ch)
         dt_model = average / fs
         chosen = method
         if method == "auto":
