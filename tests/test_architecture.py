@@ -218,3 +218,28 @@ def test_local_import_scan_sees_imports_in_functions():
     top = {id(n) for n in _module_level_statements(tree)}
     kinds = [(n.names[0].name, id(n) in top) for n in ast.walk(tree) if isinstance(n, ast.Import)]
     assert sorted(kinds) == [("json", False), ("os", True)]
+
+
+def test_figures_only_through_the_figure_helper():
+    """Every figure is made by driftkf._figures (a Figure with its own Agg canvas): no module
+    imports pyplot or switches the backend, which would change a user's matplotlib session."""
+    offenders = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        text = path.read_text(encoding="utf-8")
+        for node in ast.walk(ast.parse(text)):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""] + [f"{node.module}.{a.name}" for a in node.names]
+            if any(n == "matplotlib.pyplot" for n in names):
+                offenders.append(f"{path.relative_to(PACKAGE)}:{node.lineno} imports pyplot")
+            if (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "use"
+                and isinstance(node.func.value, ast.Name)
+                and node.func.value.id in {"matplotlib", "mpl"}
+            ):
+                offenders.append(f"{path.relative_to(PACKAGE)}:{node.lineno} switches the backend")
+    assert not offenders, "\n".join(offenders)
