@@ -81,13 +81,14 @@ def _targets(node, module, is_package, modules):
 
 
 def _loaded(target, importer):
-    """The modules that importing ``target`` from ``importer`` runs: the target and the
-    packages above it (their ``__init__`` runs first), except the importer's own packages,
-    which are already being imported when it runs."""
+    """The modules whose code importing ``target`` from ``importer`` needs: the target itself
+    (a name taken from a package, ``from . import x``, needs that package's ``__init__``) and
+    the packages above it, whose ``__init__`` runs first -- except the importer's own
+    packages, which are already being imported when it runs."""
     parts = target.split(".")
     own = {".".join(importer.split(".")[:k]) for k in range(1, importer.count(".") + 2)}
-    chain = {".".join(parts[:k]) for k in range(1, len(parts) + 1)}
-    return sorted(chain - own)
+    above = {".".join(parts[:k]) for k in range(1, len(parts))}
+    return sorted(((above - own) | {target}) - {importer})
 
 
 def _module_level_statements(tree):
@@ -211,6 +212,8 @@ def test_importing_a_submodule_runs_its_packages():
         "driftkf.correction._log_fit",
     ]
     assert _loaded("driftkf._errors", "driftkf.models._base") == ["driftkf._errors"]
+    # `from . import __version__` in driftkf/_output.py needs driftkf/__init__.py: a circle
+    assert _loaded("driftkf", "driftkf._output") == ["driftkf"]
 
 
 def test_local_import_scan_sees_imports_in_functions():
