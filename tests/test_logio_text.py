@@ -1,4 +1,4 @@
-"""Text DataFlash logs (.log): read_log against pymavlink's DFReader_text and against the binary log.
+"""Text DataFlash logs (.log): read_log against pymavlink's DFReader_text and the binary log.
 
 The text logs are made from the real binary logs in ../shared/data/logs by pymavlink itself:
 every message ``DFReader_binary`` returns is written as ``NAME, v1, v2, ...`` (the line format
@@ -91,7 +91,7 @@ def test_every_message_equals_pymavlink_text_reader(text_logs, name, precision):
             # (FMT lines with empty columns pymavlink repairs, as this reader does)
             ours = ours[ours[f.columns[-1]] != b""]
         assert len(ours) == len(msgs), mname
-        for col, ch in zip(f.columns, f.format):
+        for col, ch in zip(f.columns, f.format, strict=True):
             ref = _pm_column(msgs, col, ch)
             if ch in "nNZ":
                 assert text(ours[col]) == ref, f"{mname}.{col}"

@@ -4,6 +4,7 @@ rad/s and seconds."""
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 from ._errors import InputError
 
@@ -94,7 +95,7 @@ def _unit_key(unit):
     return str(unit).strip().lower().replace(" ", "").replace("\u221a", "sqrt").replace("**", "^")
 
 
-def noise_density(value, unit):
+def noise_density(value: npt.ArrayLike, unit: str) -> np.ndarray:
     """Angle random walk / noise density in rad/s/sqrt(Hz) (numerically rad/sqrt(s)).
 
     Parameters
@@ -117,7 +118,7 @@ def noise_density(value, unit):
     return np.asarray(value, dtype=np.float64) * NOISE_DENSITY_UNITS[key]
 
 
-def bias_instability(value, unit):
+def bias_instability(value: npt.ArrayLike, unit: str) -> np.ndarray:
     """Bias instability (the flicker floor B, IEEE 952) in rad/s.
 
     ``unit`` is any angular-rate unit of :mod:`driftkf._units` (``deg/h`` is
@@ -126,7 +127,7 @@ def bias_instability(value, unit):
     return to_rad_s(value, unit)
 
 
-def rate_random_walk(value, unit):
+def rate_random_walk(value: npt.ArrayLike, unit: str) -> np.ndarray:
     """Rate random walk K in rad/s/sqrt(s).
 
     ``unit``: ``rad/s/sqrt(s)``, ``rad/s^2/sqrt(Hz)``, ``deg/s/sqrt(s)``,

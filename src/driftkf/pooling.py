@@ -41,9 +41,12 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from ._errors import InputError, ModelError
 from .allan import WaveletVariance, chi2_interval, wavelet_variance
@@ -52,6 +55,11 @@ from .correction._log_input import load_log_input
 from .models import NoiseSum
 from .models._gmwm import fit_gmwm_wv
 from .models._modelset import ModelSet
+
+if TYPE_CHECKING:
+    from .allan import WaveletVariance
+    from .models._modelset import ModelSet
+
 
 __all__ = [
     "pooled_wavelet_variance",
@@ -82,11 +90,13 @@ class PooledSegment:
     fs: float
 
     @property
-    def seconds(self):
+    def seconds(self) -> float:
         return self.values.size / self.fs
 
 
-def pooled_wavelet_variance(segments, fs, *, alpha=0.05):
+def pooled_wavelet_variance(
+    segments: Sequence[npt.ArrayLike], fs: float, *, alpha: float = 0.05
+) -> WaveletVariance:
     """Haar wavelet variance pooled over independent segments of one process.
 
     Parameters
@@ -226,7 +236,14 @@ def _fit_group(key, segs, average, report):
     return model, pooled
 
 
-def fit_pooled(paths, *, group="channel", average=1, channels=None, min_logs=1):
+def fit_pooled(
+    paths: Sequence[str | os.PathLike[str]],
+    *,
+    group: str = "channel",
+    average: int = 1,
+    channels: Sequence[str] | None = None,
+    min_logs: int = 1,
+) -> ModelSet:
     """Fit one white noise + Gauss-Markov model per channel group from many logs.
 
     Parameters

@@ -302,7 +302,7 @@ def block_diag(*models, prefixes=None):
         )
     if prefixes is None:
         prefixes = [f"p{i}." if len(models) > 1 else "" for i in range(len(models))]
-    names = [p + nm for p, m in zip(prefixes, models) for nm in m.names]
+    names = [p + nm for p, m in zip(prefixes, models, strict=True) for nm in m.names]
     cont = None
     if all(m.continuous is not None for m in models):
         cont = (
@@ -429,7 +429,7 @@ def continuous_ar1(phi, q, dt):
 
 
 def continuous_random_walk(q, dt):
-    """Continuous form ``(A, Qc) = ([[0]], [[q / dt]])`` of a random walk with step variance ``q``."""
+    """Continuous form ``(A, Qc) = ([[0]], [[q / dt]])`` of a random walk of step variance ``q``."""
     q, dt = float(q), float(dt)
     if not q >= 0 or not dt > 0:
         raise StepError(f"need q >= 0 and dt > 0, got q = {q}, dt = {dt}")

@@ -12,11 +12,16 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._errors import LogError
 from .._geometry import GRAVITY, quat_to_euler
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 from ._channels import Channel, ImuChannels, timing_flags
 from ._dataflash import decode_dataflash, decode_dataflash_data, looks_like_dataflash, text
 from ._dataflash_text import (
@@ -80,18 +85,18 @@ class LogData:
 
     def __init__(
         self,
-        path,
-        fmt,
-        imus,
-        references,
-        params,
-        armed,
-        time_origin,
-        warnings,
-        skipped_bytes=0,
-        bad_packets=0,
-        source=None,
-    ):
+        path: str,
+        fmt: str,
+        imus: list[ImuChannels],
+        references: dict[str, Channel],
+        params: dict[str, float],
+        armed: list[tuple[float, float]],
+        time_origin: float,
+        warnings: list[str],
+        skipped_bytes: int = 0,
+        bad_packets: int = 0,
+        source: Any = None,
+    ) -> None:
         self.path = path
         self.format = fmt
         self.imus = imus
@@ -106,7 +111,7 @@ class LogData:
         self.channels = {c.name: c for imu in imus for c in imu.channels}
 
     @property
-    def duration(self):
+    def duration(self) -> float:
         ts = [
             c.times for c in list(self.channels.values()) + list(self.references.values()) if len(c)
         ]
@@ -115,7 +120,7 @@ class LogData:
         return float(max(t.max() for t in ts) - min(t.min() for t in ts))
 
     @property
-    def gyro_offsets(self):
+    def gyro_offsets(self) -> dict[int, tuple[float, ...]]:
         """The gyro calibration offsets in the parameters, rad/s: {instance: (x, y, z)}.
 
         ArduPilot subtracts these before logging, so a still period's mean is the residual.
@@ -124,10 +129,10 @@ class LogData:
         for inst, prefix in enumerate(("INS_GYROFFS_", "INS_GYR2OFFS_", "INS_GYR3OFFS_")):
             vals = [self.params.get(prefix + a) for a in "XYZ"]
             if all(v is not None for v in vals):
-                out[inst] = tuple(float(v) for v in vals)
+                out[inst] = tuple(float(v) for v in vals)  # type: ignore[arg-type]  # no None
         return out
 
-    def messages(self, name):
+    def messages(self, name: str) -> np.ndarray:
         """DataFlash: every ``name`` message as a structured array (pymavlink's values).
 
         Raises
@@ -139,36 +144,36 @@ class LogData:
             raise LogError("messages() is for DataFlash logs; use tlog_messages() for a tlog")
         return self._source.messages(name)
 
-    def offsets(self, name):
+    def offsets(self, name: str) -> np.ndarray:
         """DataFlash: file byte offset of every ``name`` message (aligned with messages())."""
         if self.format != "dataflash":
             raise LogError("offsets() is for DataFlash logs")
         return self._source.offsets(name)
 
     @property
-    def formats_info(self):
+    def formats_info(self) -> dict[str, Any]:
         """DataFlash: message name -> DFFormat (columns, format chars, units, instance field)."""
         if self.format != "dataflash":
             raise LogError("formats_info is for DataFlash logs")
         return self._source.formats
 
-    def message_counts(self):
+    def message_counts(self) -> dict[str, int]:
         """Message type -> number of messages in the log."""
         return dict(self._source.counts)
 
-    def ulog_messages(self, topic, multi_id=0):
+    def ulog_messages(self, topic: str, multi_id: int = 0) -> np.ndarray:
         """ULog: every message of ``topic`` instance ``multi_id`` as a structured array."""
         if self.format != "ulog":
             raise LogError("ulog_messages() is for ULog files")
         return self._source.messages(topic, multi_id)
 
-    def tlog_messages(self, name):
+    def tlog_messages(self, name: str) -> np.ndarray:
         """tlog: the kept fields of message type ``name`` (``_t`` = receive time, Unix s)."""
         if self.format != "tlog":
             raise LogError("tlog_messages() is for tlogs; use messages() for DataFlash")
         return self._source.arrays.get(name, np.empty(0, dtype=[("_t", float)]))
 
-    def gyro_channels(self):
+    def gyro_channels(self) -> list[Channel]:
         """Every gyro channel (list of Channel)."""
         return [c for imu in self.imus for c in imu.gyro]
 
@@ -179,7 +184,7 @@ class LogData:
         )
 
 
-def detect_format(path):
+def detect_format(path: StrPath) -> str:
     """'dataflash', 'dataflash-text', 'tlog' or 'ulog' from the file's first bytes (the
     extension is not trusted). A text DataFlash log is one whose first non-empty line starts
     with ``FMT,`` (after a UTF-8 byte order mark, if any); a ULog file starts with the ULog
@@ -212,15 +217,15 @@ def _format_of(head, path):
     raise LogError(f"{path}: neither a DataFlash log, a MAVLink tlog nor a PX4 ULog file")
 
 
-def read_log(path, *, progress=False):
+def read_log(path: StrPath, *, progress: bool = False) -> LogData:
     """Read the gyro channels, references, parameters and armed state of a MAVLink log.
 
     Parameters
     ----------
     path : str or path-like
         DataFlash ``.bin``, text DataFlash ``.log``, telemetry ``.tlog`` or PX4 ``.ulg``;
-        recognised by content. A text log gives ``format == 'dataflash'`` and the same channels as the
-        binary log it was dumped from.
+        recognised by content. A text log gives ``format == 'dataflash'`` and the same channels
+        as the binary log it was dumped from.
     progress : bool
         Accepted for interface stability; both formats are read in one fast pass, so
         nothing is shown.
@@ -260,7 +265,7 @@ def read_log(path, *, progress=False):
     return _read(path, fmt, decode)
 
 
-def read_log_bytes(data, name="<bytes>"):
+def read_log_bytes(data: bytes | np.ndarray, name: str = "<bytes>") -> LogData:
     """:func:`read_log` of a log's bytes already in memory (``name`` labels them in
     messages): the same LogData, without a file. Damaged-log tests read thousands of
     mutations this way. (A ULog is read through pyulog from a temporary file.)"""
@@ -335,7 +340,7 @@ def _df_time_origin(df):
             continue
         offs = df.offsets(name)[:16]
         t = df.raw(name, limit=16)[col].astype(np.float64) * scale
-        firsts.extend(zip(offs.tolist(), t.tolist()))
+        firsts.extend(zip(offs.tolist(), t.tolist(), strict=True))
     if not firsts:
         return 0.0
     firsts.sort()
@@ -426,11 +431,11 @@ def _df_imu(df, name, origin, gyro_cols, accel_cols, temp_col=None, time_col=Non
         rows = _rows_array(df, name, rows)  # one index array, shared by the channels
         gyro = [
             _df_channel(df, name, label, rows, block, c, times, "rad/s", "gyro", a, flags=fl)
-            for c, a in zip(gyro_cols, "xyz")
+            for c, a in zip(gyro_cols, "xyz", strict=True)
         ]
         accel = [
             _df_channel(df, name, label, rows, block, c, times, "m/s^2", "accel", a, flags=fl)
-            for c, a in zip(accel_cols, "xyz")
+            for c, a in zip(accel_cols, "xyz", strict=False)  # accel_cols is () for GYR/ACC
             if c in f.columns
         ]
         temp = None
@@ -504,7 +509,7 @@ def _df_isb(df, origin, warnings):
                     rows=r,
                     quantisation=float(1.0 / np.median(mul[sel])),
                 )
-                for c, src, a in zip(cols, "xyz", "xyz")
+                for c, src, a in zip(cols, "xyz", "xyz", strict=True)
             ]
         if "gyro" in chans:
             out.append(ImuChannels(label, chans["gyro"], chans.get("accel", []), None))
@@ -526,7 +531,9 @@ def _df_references(df, origin):
             times = _df_times(df, name, block, tcol, tscale, origin)
             fl = timing_flags(times)
             rows = _rows_array(df, name, rows)  # one index array, shared by the channels
-            for c, axis in zip(cols, ("roll", "pitch", "yaw") if kind == "attitude" else "xyz"):
+            for c, axis in zip(
+                cols, ("roll", "pitch", "yaw") if kind == "attitude" else "xyz", strict=True
+            ):
                 ch = _df_channel(
                     df, name, label, rows, block, c, times, units, kind, axis, scale, fl
                 )
@@ -549,8 +556,8 @@ def _df_params(df):
         return {}
     # a dict keeps the first position and the last value of each name, as pymavlink's does;
     # each distinct name is then decoded once (long logs repeat the parameter block)
-    raw = dict(zip(p["Name"].tolist(), p["Value"].tolist()))
-    out = dict(zip(text(list(raw)), (float(v) for v in raw.values())))
+    raw = dict(zip(p["Name"].tolist(), p["Value"].tolist(), strict=True))
+    out = dict(zip(text(list(raw)), (float(v) for v in raw.values()), strict=True))
     return out
 
 
@@ -573,7 +580,7 @@ def _segments_from_events(times, states, t_end, *, initial=None, t_start=0.0):
         if (initial and len(times))
         else (t_start if initial else None)
     )
-    for t, s in zip(times, states):
+    for t, s in zip(times, states, strict=True):
         if s and start is None:
             start = float(t)
         elif not s and start is not None:
@@ -701,7 +708,7 @@ def _read_tlog(path, decode):
             gq = 1e-3 if gs == 1e-3 else None
             gyro = [
                 _tlog_channel(arr, rows, label, name, c, t, "rad/s", "gyro", a, gs, gq)
-                for c, a in zip(("xgyro", "ygyro", "zgyro"), "xyz")
+                for c, a in zip(("xgyro", "ygyro", "zgyro"), "xyz", strict=True)
             ]
             accel = [
                 _tlog_channel(
@@ -717,7 +724,7 @@ def _read_tlog(path, decode):
                     acs,
                     acs if gs == 1e-3 else None,
                 )
-                for c, a in zip(("xacc", "yacc", "zacc"), "xyz")
+                for c, a in zip(("xacc", "yacc", "zacc"), "xyz", strict=True)
             ]
             temp = _tlog_channel(
                 arr, rows, label, name, "temperature", t, "degC", "temperature", None, ts
@@ -734,7 +741,7 @@ def _read_tlog(path, decode):
     ahrs = tl.arrays.get("AHRS")
     if ahrs is not None and len(ahrs):
         rows = np.arange(len(ahrs))
-        for c, a in zip(("omegaIx", "omegaIy", "omegaIz"), "xyz"):
+        for c, a in zip(("omegaIx", "omegaIy", "omegaIz"), "xyz", strict=True):
             refs[f"AHRS.{c}"] = _tlog_channel(
                 ahrs, rows, "AHRS", "AHRS", c, ahrs["_t"] - origin, "rad/s", "gyro_bias", a, 1.0
             )
@@ -946,7 +953,7 @@ def _ulog_references(ul, origin):
         t = _ulog_times(att, origin)
         q = np.stack([att[f"q[{k}]"].astype(np.float64) for k in range(4)], axis=1)
         fl = timing_flags(t)
-        for name, values in zip(("roll", "pitch", "yaw"), quat_to_euler(q)):
+        for name, values in zip(("roll", "pitch", "yaw"), quat_to_euler(q), strict=True):
             refs[f"vehicle_attitude.{name}"] = Channel.build(
                 f"vehicle_attitude.{name}",
                 t,
@@ -971,7 +978,7 @@ def _ulog_references(ul, origin):
             continue  # an estimator without gyro-bias states (states[10:13] unused)
         t = _ulog_times(arr, origin)
         fl = timing_flags(t)
-        for fname, axis in zip(fields, "xyz"):
+        for fname, axis in zip(fields, "xyz", strict=True):
             ch = _ulog_channel(arr, topic, topic, 0, fname, t, "rad/s", "gyro_bias", axis, fl)
             refs[ch.name] = ch
         break

@@ -61,11 +61,14 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from math import comb
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import scipy.optimize
 import scipy.special
 
@@ -140,7 +143,7 @@ def haar_wv_drift(omega, tau):
 
 _SERIES_ORDER = 24
 _SERIES_LIMIT = 0.5  # use the series where m * ell < this; the closed form elsewhere
-_MOMENT_POLYS = []
+_MOMENT_POLYS: list[np.ndarray] = []  # the one coefficient table, built on first use
 
 
 def _weight_moment_polys():
@@ -303,25 +306,25 @@ class GMWMResult:
     white_floor: float = 0.0
 
     @property
-    def drift_free(self):
-        """No component is drift by the one rule (see :func:`driftkf.models._guards.is_drift_free`)."""
+    def drift_free(self) -> bool:
+        """No component is drift by the one rule (:func:`driftkf.models._guards.is_drift_free`)."""
         return is_drift_free(self.model)
 
-    def criterion(self):
+    def criterion(self) -> float:
         """GMWM-BIC: ``objective + n_params * ln(n)``, n the series length (smaller is better;
         see :func:`select_gmwm`)."""
         return self.objective + self.n_params * math.log(self.wv.n)
 
     @property
-    def model(self):
+    def model(self) -> NoiseSum:
         """The fit as a zero-mean :class:`NoiseSum` (``bias='none'``)."""
         return NoiseSum.from_terms(self.terms, bias="none")
 
-    def relative_wv_error(self):
+    def relative_wv_error(self) -> np.ndarray:
         """|theo / empirical - 1| at each scale."""
         return np.abs(self.theo / self.wv.variance - 1.0)
 
-    def summary_dict(self):
+    def summary_dict(self) -> dict[str, Any]:
         return {
             "components": list(self.components),
             "params": self.params,
@@ -412,20 +415,20 @@ def _phi_from_logT(u):
 
 
 def fit_gmwm(
-    y,
-    fs,
-    components,
+    y: npt.ArrayLike,
+    fs: float,
+    components: Sequence[str] | str,
     *,
-    units="rad/s",
-    robust=False,
-    eff=0.6,
-    levels=None,
-    demean=True,
-    n_starts=3,
-    quant_step=None,
-    guards=True,
-    min_scale_s=None,
-):
+    units: str = "rad/s",
+    robust: bool = False,
+    eff: float = 0.6,
+    levels: int | None = None,
+    demean: bool = True,
+    n_starts: int = 3,
+    quant_step: float | None = None,
+    guards: bool = True,
+    min_scale_s: float | None = None,
+) -> GMWMResult:
     """Fit a sum of noise terms to a series by GMWM.
 
     Parameters
@@ -496,17 +499,17 @@ def fit_gmwm(
 
 
 def fit_gmwm_wv(
-    wv,
-    components,
+    wv: WaveletVariance,
+    components: Sequence[str] | str,
     *,
-    n_samples=None,
-    ramp_sign=1.0,
-    n_starts=3,
-    series_variance=None,
-    quant_step=None,
-    guards=True,
-    min_scale_s=None,
-):
+    n_samples: int | None = None,
+    ramp_sign: float = 1.0,
+    n_starts: int = 3,
+    series_variance: float | None = None,
+    quant_step: float | None = None,
+    guards: bool = True,
+    min_scale_s: float | None = None,
+) -> GMWMResult:
     """Fit a sum of noise terms to an empirical wavelet variance by GMWM.
 
     What :func:`fit_gmwm` does after computing the wavelet variance, for a
@@ -563,7 +566,7 @@ def fit_gmwm_wv(
     sd = wv.sd
     sw = 1.0 / sd
 
-    cache = {}  # Gauss-Markov columns of the starting grid, computed once
+    cache: dict[Any, Any] = {}  # Gauss-Markov columns of the starting grid, computed once
 
     def inner(u):
         phis = _phi_from_logT(u)
@@ -802,16 +805,16 @@ DEFAULT_CANDIDATES = (
 
 
 def select_gmwm(
-    y,
-    fs,
-    candidates=DEFAULT_CANDIDATES,
+    y: npt.ArrayLike,
+    fs: float,
+    candidates: Sequence[Sequence[str]] = DEFAULT_CANDIDATES,
     *,
-    units="rad/s",
-    robust=False,
-    eff=0.6,
-    levels=None,
-    min_scale_s=None,
-):
+    units: str = "rad/s",
+    robust: bool = False,
+    eff: float = 0.6,
+    levels: int | None = None,
+    min_scale_s: float | None = None,
+) -> tuple[GMWMResult, list[dict[str, Any]]]:
     """Fit every candidate sum by GMWM and pick the one with the smallest GMWM-BIC.
 
     Criterion: ``J + p ln(n)``, where J is the GMWM objective (a sum of squared
@@ -833,7 +836,8 @@ def select_gmwm(
         One row per candidate: components, objective, n_params, criterion
         (or the error that made it fail), sorted by criterion.
     """
-    rows, fits = [], []
+    rows: list[dict[str, Any]] = []
+    fits: list[GMWMResult] = []
     for cand in candidates:
         try:
             res = fit_gmwm(
@@ -922,14 +926,14 @@ class NoiseSum(_NoiseModel):
 
     def __init__(
         self,
-        components=("white-noise", "random-walk", "gauss-markov"),
-        bias="fit",
-        robust=False,
-        eff=0.6,
-        levels=None,
-        average=1,
-        min_scale_s=None,
-    ):
+        components: Sequence[str] | str = ("white-noise", "random-walk", "gauss-markov"),
+        bias: str = "fit",
+        robust: bool = False,
+        eff: float = 0.6,
+        levels: int | None = None,
+        average: int = 1,
+        min_scale_s: float | None = None,
+    ) -> None:
         self.components = components
         self.bias = bias
         self.robust = robust
@@ -942,7 +946,7 @@ class NoiseSum(_NoiseModel):
         return isinstance(self.components, str) and self.components.strip().lower() == "auto"
 
     @property
-    def has_level(self):
+    def has_level(self) -> bool:  # type: ignore[override]  # a class attribute elsewhere
         if hasattr(self, "components_"):
             comps = self.components_
         elif self._is_auto():
@@ -952,7 +956,9 @@ class NoiseSum(_NoiseModel):
         return any(t in ("random-walk", "rate-ramp") for t in comps)
 
     @classmethod
-    def from_terms(cls, terms, *, mean=0.0, bias="fit"):
+    def from_terms(
+        cls, terms: Sequence[DriftModel], *, mean: float = 0.0, bias: str = "fit"
+    ) -> NoiseSum:
         """A sum of already-built terms (e.g. from ``from_params``), as if fitted."""
         if not terms:
             raise InputError("a noise sum needs at least one term")
@@ -1017,7 +1023,7 @@ class NoiseSum(_NoiseModel):
                 t.level_ = float(z[0])
 
     @property
-    def warnings_(self):
+    def warnings_(self) -> list[str]:
         """What the fit's guards changed or flagged (:mod:`driftkf.models._guards`); [] if none."""
         return list(self.gmwm_.get("warnings", [])) if hasattr(self, "gmwm_") else []
 
@@ -1030,7 +1036,7 @@ class NoiseSum(_NoiseModel):
     def _physical(self):
         return {}
 
-    def parameters(self):
+    def parameters(self) -> dict[str, Any]:
         self._check_fitted()
         return {
             "kind": self.kind,
@@ -1040,7 +1046,7 @@ class NoiseSum(_NoiseModel):
             "gmwm": self.gmwm_,
         }
 
-    def summary(self):
+    def summary(self) -> str:
         lines = [
             DriftModel.summary(self),
             f"  bias (mean) = {self.mean_:.6g} rad/s"
@@ -1069,7 +1075,11 @@ class NoiseSum(_NoiseModel):
         with_states = [p for p in parts if p.n_states]
         if not with_states:
             return _empty_ss(self.dt_, R)
-        names = [f"{t.kind}{i}." for i, (t, p) in enumerate(zip(self.terms_, parts)) if p.n_states]
+        names = [
+            f"{t.kind}{i}."
+            for i, (t, p) in enumerate(zip(self.terms_, parts, strict=True))
+            if p.n_states
+        ]
         ss = block_diag(*with_states, prefixes=names)
         return _with_R(ss, R - ss.R)
 

@@ -36,6 +36,7 @@ continuous-time form (all but quantisation noise); white noise goes into ``R``.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -44,6 +45,10 @@ from .._errors import InputError, ModelError
 from ..kalman import batch_filter
 from ..statespace import StateSpace, block_diag
 from ._base import DriftModel, register_model
+
+if TYPE_CHECKING:
+    pass
+
 
 __all__ = [
     "WhiteNoise",
@@ -343,7 +348,7 @@ class WhiteNoise(_NoiseModel):
     min_samples = 3
     _learned_keys = ("sigma2",)
 
-    def __init__(self, bias="fit", average=1):
+    def __init__(self, bias: str = "fit", average: int = 1) -> None:
         self.bias = bias
         self.average = average
 
@@ -389,7 +394,7 @@ class RandomWalk(_NoiseModel):
     min_samples = 3
     _learned_keys = ("gamma2",)
 
-    def __init__(self, average=1):
+    def __init__(self, average: int = 1) -> None:
         self.average = average
 
     def _fit(self, y):
@@ -456,7 +461,7 @@ class GaussMarkov(_NoiseModel):
     min_samples = 10
     _learned_keys = ("phi", "sigma2")
 
-    def __init__(self, bias="fit", average=1):
+    def __init__(self, bias: str = "fit", average: int = 1) -> None:
         self.bias = bias
         self.average = average
 
@@ -483,7 +488,9 @@ class GaussMarkov(_NoiseModel):
         self.sigma2_ = positive("sigma2", sigma2)
 
     @classmethod
-    def from_physical(cls, *, tau, sigma_b, dt, mean=0.0, bias="none"):
+    def from_physical(
+        cls, *, tau: float, sigma_b: float, dt: float, mean: float = 0.0, bias: str = "none"
+    ) -> GaussMarkov:
         """Gauss-Markov with correlation time ``tau`` s and stationary sd ``sigma_b`` rad/s."""
         tau, sigma_b = positive("tau", tau), positive("sigma_b", sigma_b)
         phi = math.exp(-positive("dt", dt) / tau)
@@ -495,12 +502,12 @@ class GaussMarkov(_NoiseModel):
         return {"phi": self.phi_, "sigma2": self.sigma2_}
 
     @property
-    def tau_(self):
+    def tau_(self) -> float:
         """Correlation time in seconds."""
         return -self.dt_ / math.log(self.phi_)
 
     @property
-    def sigma_b_(self):
+    def sigma_b_(self) -> float:
         """Stationary standard deviation in rad/s."""
         return math.sqrt(self.sigma2_ / (1.0 - self.phi_**2))
 
@@ -549,7 +556,7 @@ class RateRamp(_NoiseModel):
     min_samples = 3
     _learned_keys = ("slope", "level")
 
-    def __init__(self, average=1):
+    def __init__(self, average: int = 1) -> None:
         self.average = average
 
     def _fit(self, y):
@@ -617,7 +624,7 @@ class QuantizationNoise(_NoiseModel):
     min_samples = 10
     _learned_keys = ("q2",)
 
-    def __init__(self, bias="fit", average=1):
+    def __init__(self, bias: str = "fit", average: int = 1) -> None:
         self.bias = bias
         self.average = average
 
