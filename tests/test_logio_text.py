@@ -317,7 +317,7 @@ def test_corrected_text_log_reads_in_pymavlink_as_corrected_csv(corrected_text, 
 def test_binary_rewriter_refuses_a_text_log(text_logs, tmp_path):
     _, path = text_logs[NEW, "repr"]
     with pytest.raises(LogError, match="text DataFlash"):
-        driftkf.rewrite_dataflash(path, tmp_path / "x.bin", {})
+        driftkf.logio.rewrite_dataflash(path, tmp_path / "x.bin", {})
 
 
 @pytest.mark.parametrize(

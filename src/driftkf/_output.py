@@ -25,6 +25,7 @@ The rules every command and API writer follows (docs/user_guide.md, "Outputs"):
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -37,8 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
 from ._errors import InputError, OutputExistsError, UnsafeOutputError
+from ._version import __version__
 
 try:  # advisory locks tell a live temporary from a dead run's (POSIX)
     import fcntl
@@ -54,6 +55,7 @@ __all__ = [
     "atomic_path",
     "atomic_dir",
     "json_ready",
+    "sha256_file",
     "check_output",
     "refuse_input_overlap",
     "remove_stale_temporaries",
@@ -431,3 +433,15 @@ def json_ready(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
+
+
+def sha256_file(path: StrPath, *, chunk: int = 1 << 20) -> str:
+    """Hex SHA-256 of a file, read in chunks (bounded memory)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while True:
+            block = fh.read(chunk)
+            if not block:
+                break
+            h.update(block)
+    return h.hexdigest()

@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, UnscentedKalmanFilter
 
+from ._checks import positive
 from ._errors import InputError, StepError
 from .kalman import LinearModel
 from .statespace import HoldSchedule, StateSpace, step_ratio
@@ -197,7 +198,8 @@ def augment(
     ------
     InputError
         Unknown filter type, a drift that is not a model, couplings of the
-        wrong length or out of range, a drift coupled to nothing.
+        wrong length or out of range, a drift coupled to nothing, a ``dt`` that is not a
+        positive finite number of seconds (a StepError before issue 14).
     StepError
         ``dt`` missing, or a drift model that cannot be brought to ``dt``.
     """
@@ -299,7 +301,7 @@ def augment_matrices(
     if host.period != 1:
         raise InputError(f"the host must be time-invariant, got a period of {host.period}")
     _check_couplings(meas, inp, dim_x, dim_z)
-    dt = _positive_dt(dt)
+    dt = positive("dt", dt, unit="s")
     stepped = [_to_filter_step(m, dt, step_method, step_rtol) for m in models]
 
     sizes = [m.n_states for m in stepped]
@@ -499,14 +501,7 @@ def _host_dt(kf, kind, dt):
             "augment needs the host filter's step: pass dt= in seconds "
             "(filterpy's KalmanFilter does not store one)"
         )
-    return _positive_dt(dt)
-
-
-def _positive_dt(dt):
-    dt = float(dt)
-    if not dt > 0 or not math.isfinite(dt):
-        raise StepError(f"dt must be a positive number of seconds, got {dt}")
-    return dt
+    return positive("dt", dt, unit="s")
 
 
 def _to_filter_step(model, dt, step_method, rtol):

@@ -49,6 +49,12 @@ import numpy as np
 import numpy.typing as npt
 
 from ._errors import InputError, ModelError
+from .allan import WaveletVariance, chi2_interval, wavelet_variance
+from .correction._log_fit import nominal_fs
+from .correction._log_input import load_log_input
+from .models import NoiseSum
+from .models._gmwm import fit_gmwm_wv
+from .models._modelset import ModelSet
 
 if TYPE_CHECKING:
     from .allan import WaveletVariance
@@ -115,8 +121,6 @@ def pooled_wavelet_variance(
     InputError
         No segment, or a bad one.
     """
-    from .allan import WaveletVariance, _chi2_interval, wavelet_variance
-
     segs = [np.asarray(s, dtype=np.float64) for s in segments]
     if not segs:
         raise InputError("no segment to pool")
@@ -134,7 +138,7 @@ def pooled_wavelet_variance(
         n_coef[:k] += w.n_coef
         edf[:k] += w.edf
     var = weighted / n_coef
-    lo, hi = _chi2_interval(var, edf, alpha)
+    lo, hi = chi2_interval(var, edf, alpha)
     return WaveletVariance(
         js,
         2.0**js / float(fs),
@@ -164,9 +168,6 @@ def _group_key(channel, group):
 
 def _collect(paths, group, average, channels, report):
     """{group key: [PooledSegment]} over every still segment of every log."""
-    from .correction._log_fit import _nominal_fs
-    from .correction._log_input import load_log_input
-
     groups = {}
     for path in paths:
         log = load_log_input(os.fspath(path))
@@ -178,7 +179,7 @@ def _collect(paths, group, average, channels, report):
                 if channels and ch.name not in channels and imu.name not in channels:
                     continue
                 # the log's nominal rate, as a single-log fit uses (a model runs on its log)
-                fs_log = _nominal_fs(ch)
+                fs_log = nominal_fs(ch)
                 for a, b in log.still_segments:
                     sel = (ch.times >= a) & (ch.times <= b) & np.isfinite(ch.values)
                     if sel.sum() < 2:
@@ -195,9 +196,6 @@ def _collect(paths, group, average, channels, report):
 
 
 def _fit_group(key, segs, average, report):
-    from .models import NoiseSum
-    from .models._gmwm import fit_gmwm_wv
-
     fs = float(np.median([s.fs for s in segs]))
     keep = [s for s in segs if abs(s.fs / fs - 1.0) <= RATE_TOLERANCE]
     for s in segs:
@@ -276,8 +274,6 @@ def fit_pooled(
         No still segment long enough in any log, or too little data for a
         group.
     """
-    from .models._modelset import ModelSet
-
     if group not in POOL_GROUPS:
         raise InputError(f"unknown group {group!r}; use one of {', '.join(POOL_GROUPS)}")
     if isinstance(average, bool) or int(average) != average or average < 1:

@@ -26,6 +26,7 @@ from typing import Any
 from ._errors import InputError
 from ._output import atomic_write_text, check_output
 from ._units import RATE_UNITS
+from .correction import correct_log, write_correction
 
 __all__ = ["build_report", "write_report", "is_correction_folder"]
 
@@ -426,7 +427,6 @@ def write_report(
             )
         atomic_write_text(output, build_report(source), force=force, inputs=[source])
         return _read_summary(source)
-    from .correction import correct_log, write_correction
 
     result = correct_log(source, **correct_kwargs)
     if keep is not None:

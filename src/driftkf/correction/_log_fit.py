@@ -36,10 +36,15 @@ import os
 
 import numpy as np
 
+from .. import models
 from .._errors import InputError, ModelError
+from .._output import sha256_file
+from ..evaluation import evaluate
+from ..models._modelset import ModelSet
+from ._log_input import LogInput, load_log_input
 from ._timegrid import nominal_step
 
-__all__ = ["fit_log", "FIT_METHODS", "MIN_SAMPLES", "parse_segment"]
+__all__ = ["fit_log", "FIT_METHODS", "MIN_SAMPLES", "parse_segment", "nominal_fs"]
 
 #: Smallest number of samples at the model step each method is fitted on.
 MIN_SAMPLES = {"gm": 64, "noise": 128, "offset": 16, "arima": 128, "wavelet-ar": 640}
@@ -51,8 +56,6 @@ AUTO_HORIZON = 10
 
 
 def _make_model(method, average):
-    from .. import models
-
     if method == "gm":
         return models.NoiseSum(components="wn+gm", average=average)
     if method == "noise":
@@ -102,7 +105,7 @@ def _samples(channel, seg):
     return channel.values[sel], channel.times[sel]
 
 
-def _nominal_fs(channel):
+def nominal_fs(channel):
     """1 / the channel's nominal step over the whole log: the step its correction grid
     runs at (:func:`driftkf.correction._timegrid.nominal_step`), so a model fitted on a
     log's own samples always runs on that log. The segment's own median interval can
@@ -146,8 +149,6 @@ def _auto_select(values, fs, average, channel_name, seg):
     information criteria are reported beside it (they are not comparable
     across model families, so they rank within a family only).
     """
-    from ..evaluation import evaluate
-
     n_model = values.size // average
     dt_model = average / fs
     y = values[: n_model * average].reshape(n_model, average).mean(axis=1)
@@ -246,9 +247,6 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
     InputError
         Unknown method or channel, bad segment.
     """
-    from ..models._modelset import ModelSet, sha256_file
-    from ._log_input import LogInput, load_log_input
-
     if method not in FIT_METHODS:
         raise InputError(f"unknown fit method {method!r}; use one of {', '.join(FIT_METHODS)}")
     if isinstance(average, bool) or int(average) != average or average < 1:
@@ -273,7 +271,7 @@ def fit_log(log, *, method="auto", channels=None, segment="auto", average=1, war
         values, times = _samples(ch, seg)
         if values.size < 2:
             raise ModelError(f"{ch.name}: no samples in the segment {seg[0]:.1f}-{seg[1]:.1f} s")
-        fs = _nominal_fs(ch)
+        fs = nominal_fs(ch)
         dt_model = average / fs
         chosen = method
         if method == "auto":

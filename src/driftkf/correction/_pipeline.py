@@ -51,10 +51,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._errors import InputError, LogError
+from .._output import sha256_file
 from .._procpool import exit_with_parent
 from ..kalman import filter_readout
 from ..logio._timestamps import repair_timestamps
-from ..models._modelset import ModelSet, load_models, sha256_file
+from ..models._modelset import ModelSet, load_models
 from ._attitude_ref import drift_measurements, estimate_reference_noise, euler_to_quat
 from ._drift_filter import (
     ATTITUDE_MIN_GYRO_HZ,
@@ -93,6 +94,7 @@ from ._validation import (
     drift_sentence,
     ekf_bias_series,
     headline_validation,
+    heldout_comparison,
     validation_summary,
 )
 
@@ -624,7 +626,7 @@ def correct_log(
             vres, vreason = headline_validation(log, method, models=modelset)
         comparisons = [] if vreason else compare_with_baselines(vres, method)
         if thermal is not None:  # out-of-sample: thermal+<method> against <method>
-            thermal.validate(log, method, modelset)
+            thermal.validation = heldout_comparison(log, method, thermal.setting, modelset)
         result.validation = None if vreason else validation_summary(vres, method, comparisons)
         result.validation_reason = vreason
         result.sentence = drift_sentence(channels, comparisons, method, None if vreason else vres)

@@ -45,17 +45,22 @@ import numpy as np
 import scipy.signal
 from numba import njit
 
+from .. import models
 from .._errors import DriftKFError, InputError, ModelError
 from .._geometry import euler_to_quat, heading_difference, rotation_angle, tilt_angle
 from ..kalman._filter import _sparse_F
 from ..kalman._kernels import _F_P_Ft, _F_x
+from ..models import NoiseSum, RandomWalk, WhiteNoise
+from ..models._modelset import ModelSet, load_models
 from ..statespace import HoldSchedule
 from ._attitude_ref import drift_measurements, estimate_reference_noise
 from ._drift_filter import ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_model, reference_slots
 from ._inflight import _power, fit_inflight, usable_reference
 from ._log_fit import MIN_SAMPLES
-from ._log_input import imu_for_core
+from ._log_fit import _make_model as fit_model
+from ._log_input import LogInput, imu_for_core, load_log_input
 from ._robust import bridge_nonfinite
+from ._thermal_term import ThermalTerms, imu_terms
 from ._timegrid import place_on_grid
 
 __all__ = [
@@ -504,9 +509,6 @@ def _still_pieces(segments, a, b):
 
 
 def _make_model(method, average=1):
-    from .. import models
-    from ._log_fit import _make_model as fit_model
-
     if method == "rw":
         return models.NoiseSum(components="wn+rw", average=average)
     if method == "noise":
@@ -520,8 +522,6 @@ def _min_samples(method):
 
 
 def _ekf3_default_rw(dt):
-    from ..models import NoiseSum, RandomWalk, WhiteNoise
-
     terms = [
         WhiteNoise.from_params(dt=dt, bias="none", sigma2=EKF3_GYRO_NOISE**2),
         RandomWalk.from_params(dt=dt, gamma2=EKF3_GBIAS_RW**2 * dt),
@@ -606,8 +606,6 @@ class _Protocol:
         each channel's curve fitted on the drift observations before the first origin and
         kept where its held-out evidence there keeps it; same origins."""
         if self._thermal is None:
-            from ._thermal_term import ThermalTerms, imu_terms
-
             forced = self.thermal_setting == "on"
             terms = ThermalTerms(self.thermal_setting)
             for imu in self.log.imus:
@@ -1063,9 +1061,6 @@ def validate_log(
         Methods and horizons the log does not allow are rows with ``value`` None and a
         ``reason``; the call itself only raises on bad arguments or an unreadable log.
     """
-    from ..models._modelset import ModelSet, load_models
-    from ._log_input import LogInput, load_log_input
-
     horizons = [float(h) for h in horizons]
     if not horizons or any(not (math.isfinite(h) and h > 0) for h in horizons):
         raise InputError(f"horizons must be positive seconds, got {horizons!r}")
@@ -1580,4 +1575,37 @@ def validation_summary(vres, method, comparisons):
         "results": [dict(r) for r in vres.rows],
         "comparisons": comparisons,
         "notes": list(vres.notes),
+    }
+
+
+def heldout_comparison(log, method, setting="auto", models=None):
+    """Paired out-of-sample comparison of ``thermal+<method>`` with ``method``.
+
+    Returns
+    -------
+    dict
+        ``method``, ``against``, ``fits`` (per IMU: where the curve and the model came from)
+        and ``comparisons`` (per IMU and horizon: RMS difference with its paired 95%
+        interval and a verdict, :func:`~driftkf.correction._validation.compare_with_baselines`),
+        or ``reason`` when the log allows no such validation.
+    """
+    if method not in THERMAL_BASES:
+        return {"reason": f"the validation has no thermal variant of {method}"}
+    name = THERMAL_PREFIX + method
+    vres = validate_log(
+        log,
+        horizons=CORRECT_HORIZONS,
+        methods=[method, name],
+        models=models if method == "model" else None,
+        thermal=setting,
+    )
+    if all(r["value"] is None for r in vres.rows if r["method"] == name):
+        why = next((r["reason"] for r in vres.rows if r.get("reason")), "no origin scored")
+        return {"method": name, "against": method, "reason": why}
+    return {
+        "method": name,
+        "against": method,
+        "fitted_on": "data before the first origin only",
+        "fits": {imu: f.get(name) for imu, f in vres.fits.items()},
+        "comparisons": compare_with_baselines(vres, name, baselines=(method,)),
     }

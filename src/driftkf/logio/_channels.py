@@ -15,6 +15,8 @@ import numpy as np
 import numpy.typing as npt
 
 from .._errors import InputError
+from ..series import Series
+from ._timestamps import median_step
 
 if TYPE_CHECKING:
     from ..series import Series
@@ -41,7 +43,7 @@ def timing_flags(times: npt.ArrayLike, *, gap_factor: float = GAP_FACTOR) -> dic
         return {"rate_hz": float("nan"), "gaps": [], "duplicates": 0, "backwards": 0}
     dt = np.diff(t)
     pos = dt[dt > 0]
-    period = float(np.median(pos)) if pos.size else float("nan")
+    period = median_step(t)
     rate = 1.0 / period if pos.size else float("nan")
     gaps = []
     if pos.size:
@@ -249,8 +251,6 @@ class Channel:
         InputError
             The channel is not an angular rate (gyro or gyro bias), or :func:`resample`'s.
         """
-        from ..series import Series
-
         if self.units != "rad/s":
             raise InputError(f"{self.name} is in {self.units}, not an angular rate")
         _, values = resample(self, fs, t0=t0, t1=t1)

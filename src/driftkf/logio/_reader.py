@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._errors import LogError
-from .._geometry import quat_to_euler
+from .._geometry import GRAVITY, quat_to_euler
 
 if TYPE_CHECKING:
     from .._output import StrPath
@@ -34,7 +34,6 @@ from ._ulog import decode_ulog, looks_like_ulog
 
 __all__ = ["LogData", "read_log", "read_log_bytes", "detect_format"]
 
-GRAVITY = 9.80665
 _DEG = math.pi / 180.0
 # ArduPilot's LogEvent ids for arming
 _EV_ARMED, _EV_DISARMED = 10, 11
