@@ -208,3 +208,77 @@ def test_bad_input_is_one_line_exit_2(run_cli, tmp_path, ncol, extra, words):
     code, out, err = run_cli("allan", p, "--fs", "100", *extra, "--kalibr", tmp_path / "k.yaml")
     assert code == 2 and words in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "k.yaml").exists()
+
+
+# ---- driftkf fit IMU --method noise, driftkf export of driftkf-models files ----------------
+def test_fit_whole_imu_then_export_equals_allan_kalibr(run_cli, record, tmp_path):
+    """fit --method gm on the 6 columns records each axis's Allan N and K; export --combine
+    worst writes the same four densities as `driftkf allan --kalibr` (read back as YAML)."""
+    d, _data = record
+    models = tmp_path / "imu_models.json"
+    code, out, err = run_cli("fit", d / "imu.npy", *IMU, "--method", "gm", "-o", models)
+    assert code == 0, err
+    saved = json.loads(models.read_text())
+    assert saved["format"] == "driftkf-models" and len(saved["models"]) == 6
+    allan_yaml, export_yaml = tmp_path / "allan.yaml", tmp_path / "export.yaml"
+    code, out, err = run_cli(
+        "allan", d / "imu.npy", *IMU, "--no-gauss-markov", "--kalibr", allan_yaml
+    )
+    assert code == 0, err
+    code, out, err = run_cli(
+        "export", models, "--format", "kalibr", "--combine", "worst", "-o", export_yaml
+    )
+    assert code == 0, err
+    a, b = yaml.safe_load(allan_yaml.read_text()), yaml.safe_load(export_yaml.read_text())
+    assert set(b) == set(KALIBR_KEYS) and a == b
+    # the model's own densities, on request: the Gauss-Markov K, not the slope line's
+    code, out, err = run_cli(
+        "export", models, "--format", "json", "--combine", "worst", "--densities", "model"
+    )
+    assert code == 0, err
+    from driftkf import load_models, noise_densities
+
+    ms = load_models(models)
+    gyro_k = max(noise_densities(ms.models[f"gyro_{a}"]).K for a in "xyz")
+    assert_allclose(json.loads(out)["K_rad_s2_per_sqrt_hz"], gyro_k, rtol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def log_models(tmp_path_factory):
+    """driftkf fit logs/demo.bin --method gm: one model per gyro channel of two IMUs."""
+    from driftkf.cli import main
+
+    path = tmp_path_factory.mktemp("logfit") / "models.json"
+    assert main(["fit", str(REPO / "logs" / "demo.bin"), "--method", "gm", "-o", str(path)]) == 0
+    return path
+
+
+def test_export_reads_fit_log_models_per_channel_and_combined(run_cli, log_models):
+    from driftkf import export_model, load_models, noise_densities, parse_export
+
+    ms = load_models(log_models)
+    with_k = [n for n, m in ms.models.items() if noise_densities(m).K > 0]
+    name = with_k[0]
+    # one channel: the same text as the single model's export
+    code, out, err = run_cli("export", log_models, "--format", "px4", "--channel", name)
+    assert code == 0, err
+    assert out == export_model(ms.models[name], "px4")
+    # several channels in a text format need --channel or --combine: one line, exit 2
+    code, out, err = run_cli("export", log_models, "--format", "ardupilot")
+    assert code == 2 and "--combine" in err and len(err.strip().splitlines()) == 1
+    for how, pick in (("worst", max), ("mean", lambda v: sum(v) / len(v))):
+        code, out, err = run_cli("export", log_models, "--format", "ardupilot", "--combine", how)
+        assert code == 0, err
+        N, K = parse_export(out, "ardupilot")
+        dens = [noise_densities(m) for m in ms.models.values()]
+        assert_allclose(N, pick([x.N for x in dens]), rtol=1e-8)
+        assert_allclose(K, pick([x.K for x in dens]), rtol=1e-8)
+    # per channel as JSON, with the zero-K channels written on request
+    code, out, err = run_cli("export", log_models, "--format", "json", "--allow-zero")
+    assert code == 0, err
+    per = json.loads(out)["channels"]
+    assert set(per) == set(ms.models)
+    for n, m in ms.models.items():
+        assert_allclose(per[n]["N_rad_s_per_sqrt_hz"], noise_densities(m).N, rtol=1e-12)
+    code, out, err = run_cli("export", log_models, "--format", "kalibr", "--channel", "IMU[9].GyrQ")
+    assert code == 2 and "no channel" in err

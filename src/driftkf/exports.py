@@ -60,6 +60,8 @@ __all__ = [
     "to_px4",
     "from_px4",
     "export_model",
+    "export_model_set",
+    "render_densities",
     "parse_export",
     "EXPORT_FORMATS",
     "ARDUPILOT_EKF3_DT",
@@ -251,17 +253,37 @@ def from_px4(d, *, ekf_dt=PX4_EKF2_DT):
 # ----------------------------------------------------------------------------------------------
 # text files
 # ----------------------------------------------------------------------------------------------
-def _header(dens, comment):
-    lines = [
-        f"{comment} driftkf export: gyro noise densities N = {dens.N:.9g} rad/s/sqrt(Hz), "
-        f"K = {dens.K:.9g} rad/s^2/sqrt(Hz)"
-    ]
-    lines += [f"{comment}   {n}" for n in dens.notes]
-    return lines
+def _check_zero_k(dens, model_kind_why, allow_zero):
+    """Refuse a zero bias noise (see :func:`export_model`) or note that it was asked for."""
+    if dens.K > 0.0:
+        return
+    if not allow_zero:
+        raise ModelError(
+            f"refusing to export a zero bias noise (K = 0): {model_kind_why}; an autopilot "
+            "given it freezes its gyro bias estimate. Refit with a drift term, or "
+            "pass --allow-zero (allow_zero=True) to write it anyway"
+        )
+    dens.notes.append(f"K = 0 exported on request (allow_zero): {model_kind_why}")
+
+
+def _zero_k_why(model, gm_split_s):
+    if is_drift_free(model):
+        return "the model has no drift term (no component with a time constant of 1 s or more)"
+    return (
+        f"no term counts as bias random walk (Gauss-Markov terms with tau <= "
+        f"{gm_split_s:g} s count as white noise; see --gm-split)"
+    )
 
 
 def export_model(
-    model, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAULT_GM_SPLIT_S, allow_zero=False
+    model,
+    fmt,
+    *,
+    ekf_dt=None,
+    update_rate=None,
+    gm_split_s=DEFAULT_GM_SPLIT_S,
+    allow_zero=False,
+    rostopic="/imu0",
 ):
     """Text of a noise model in one of :data:`EXPORT_FORMATS`.
 
@@ -279,80 +301,321 @@ def export_model(
         Export a zero bias noise (K = 0). Refused by default: an autopilot
         given ``EK3_GBIAS_P_NSE 0`` (or ``EKF2_GYR_B_NOISE 0``) freezes its gyro
         bias estimate, which is never what a drift fit should say.
+    rostopic : str
+        Kalibr's ``rostopic``.
 
     Returns
     -------
     str
-        Kalibr: YAML (gyroscope entries; accelerometer entries left for the
-        user, commented). ArduPilot: a ``.parm`` file (``NAME VALUE``).
-        PX4: ``param set NAME VALUE`` lines. json: all of them with N, K and
-        the notes.
+        Kalibr: YAML (gyroscope entries, ``rostopic``, ``update_rate``; a gyro
+        model has no accelerometer entries, so those two lines stay commented).
+        ArduPilot: a ``.parm`` file (``NAME VALUE``). PX4: ``param set NAME
+        VALUE`` lines. json: all of them with N, K and the notes.
     """
     if fmt not in EXPORT_FORMATS:
         raise InputError(f"unknown export format {fmt!r}; use one of {', '.join(EXPORT_FORMATS)}")
     dens = noise_densities(model, gm_split_s=gm_split_s)
-    if dens.K <= 0.0:
-        why = (
-            "the model has no drift term (no component with a time constant of 1 s or more)"
-            if is_drift_free(model)
-            else f"no term counts as bias random walk (Gauss-Markov terms with tau <= "
-            f"{gm_split_s:g} s count as white noise; see --gm-split)"
+    _check_zero_k(dens, _zero_k_why(model, gm_split_s), allow_zero)
+    return render_densities(
+        {"gyro": dens},
+        fmt,
+        ekf_dt=ekf_dt,
+        update_rate=update_rate,
+        gm_split_s=gm_split_s,
+        rostopic=rostopic,
+    )
+
+
+#: Per sensor: (Kalibr N key, Kalibr K key, ArduPilot N, K, PX4 N, K, N unit, K unit).
+_SENSOR_KEYS = {
+    "gyro": (
+        "gyroscope_noise_density",
+        "gyroscope_random_walk",
+        "EK3_GYRO_P_NSE",
+        "EK3_GBIAS_P_NSE",
+        "EKF2_GYR_NOISE",
+        "EKF2_GYR_B_NOISE",
+        "rad/s/sqrt(Hz)",
+        "rad/s^2/sqrt(Hz)",
+    ),
+    "accel": (
+        "accelerometer_noise_density",
+        "accelerometer_random_walk",
+        "EK3_ACC_P_NSE",
+        "EK3_ABIAS_P_NSE",
+        "EKF2_ACC_NOISE",
+        "EKF2_ACC_B_NOISE",
+        "m/s^2/sqrt(Hz)",
+        "m/s^3/sqrt(Hz)",
+    ),
+}
+
+
+def _yaml_float(v):
+    # PyYAML (YAML 1.1) reads 1e-05 as a string: the mantissa needs a point
+    return f"{v:.9e}"
+
+
+def _header_lines(groups, comment):
+    lines = []
+    for sensor, dens in groups.items():
+        if dens is None:
+            continue
+        n_unit, k_unit = _SENSOR_KEYS[sensor][6:]
+        lines.append(
+            f"{comment} driftkf export: {sensor} noise densities N = {dens.N:.9g} {n_unit}, "
+            f"K = {dens.K:.9g} {k_unit}"
         )
-        if not allow_zero:
-            raise ModelError(
-                f"refusing to export a zero bias noise (K = 0): {why}; an autopilot "
-                "given it freezes its gyro bias estimate. Refit with a drift term, or "
-                "pass --allow-zero (allow_zero=True) to write it anyway"
-            )
-        dens.notes.append(f"K = 0 exported on request (allow_zero): {why}")
-    rate = update_rate if update_rate is not None else dens.fs
+        lines += [f"{comment}   {n}" for n in dens.notes]
+    return lines
+
+
+def _kalibr_lines(groups, rate, rostopic):
+    lines = [
+        "# Kalibr IMU noise model (ethz-asl/kalibr wiki 'IMU Noise Model'): continuous-time",
+        "# densities; Kalibr discretises them as sigma_d = N sqrt(update_rate),",
+        "# sigma_bd = K / sqrt(update_rate).",
+    ]
+    for sensor in ("accel", "gyro"):
+        dens = groups.get(sensor)
+        n_key, k_key, *_rest, n_unit, k_unit = _SENSOR_KEYS[sensor]
+        if dens is None:
+            lines += [
+                f"#{n_key}: <{n_unit}>  # no {sensor} model in the input",
+                f"#{k_key}: <{k_unit}>",
+            ]
+            continue
+        lines += [
+            f"{n_key}: {_yaml_float(nonnegative('N', dens.N))}  # {n_unit}",
+            f"{k_key}: {_yaml_float(nonnegative('K', dens.K))}  # {k_unit}",
+        ]
+    lines.append("rostopic: '" + str(rostopic).replace("'", "''") + "'")
+    if rate is not None:
+        lines.append(f"update_rate: {_yaml_float(positive('update_rate', rate))}  # Hz")
+    return lines
+
+
+def render_densities(
+    groups, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAULT_GM_SPLIT_S, rostopic="/imu0"
+):
+    """Text of N and K by sensor (``{"gyro": GyroNoiseDensities, "accel": ... or None}``) in
+    one of :data:`EXPORT_FORMATS`; the accelerometer's in the same conventions
+    (EK3_ACC_P_NSE / EK3_ABIAS_P_NSE, EKF2_ACC_NOISE / EKF2_ACC_B_NOISE, Kalibr's
+    accelerometer entries)."""
+    if fmt not in EXPORT_FORMATS:
+        raise InputError(f"unknown export format {fmt!r}; use one of {', '.join(EXPORT_FORMATS)}")
+    groups = {k: v for k, v in groups.items() if v is not None}
+    gyro = groups.get("gyro") or next(iter(groups.values()))
+    rate = update_rate if update_rate is not None else gyro.fs
     if fmt == "kalibr":
-        k = to_kalibr(dens.N, dens.K, update_rate=rate)
-        lines = _header(dens, "#") + [
-            "# Kalibr IMU noise model (ethz-asl/kalibr wiki 'IMU Noise Model'): continuous-time",
-            "# densities; Kalibr discretises them as sigma_gd = N sqrt(update_rate),",
-            "# sigma_bgd = K / sqrt(update_rate). Fill in the accelerometer entries yourself.",
-            "#accelerometer_noise_density: <m/s^2/sqrt(Hz)>",
-            "#accelerometer_random_walk: <m/s^3/sqrt(Hz)>",
-            f"gyroscope_noise_density: {k['gyroscope_noise_density']:.9g}",
-            f"gyroscope_random_walk: {k['gyroscope_random_walk']:.9g}",
-        ]
-        if rate is not None:
-            lines.append(f"update_rate: {float(rate):.9g}")
-        return "\n".join(lines) + "\n"
-    if fmt == "ardupilot":
-        dt = ARDUPILOT_EKF3_DT if ekf_dt is None else ekf_dt
-        a = to_ardupilot(dens.N, dens.K, ekf_dt=dt)
-        lines = _header(dens, "#") + [
-            f"# ArduPilot EKF3 at prediction step dt = {dt:g} s: GYRO_P_NSE = N / sqrt(dt), "
-            "GBIAS_P_NSE = K / sqrt(dt)",
-            f"EK3_GYRO_P_NSE {a['EK3_GYRO_P_NSE']:.9g}",
-            f"EK3_GBIAS_P_NSE {a['EK3_GBIAS_P_NSE']:.9g}",
-        ]
-        return "\n".join(lines) + "\n"
-    if fmt == "px4":
-        dt = PX4_EKF2_DT if ekf_dt is None else ekf_dt
-        p = to_px4(dens.N, dens.K, ekf_dt=dt)
-        lines = _header(dens, "#") + [
-            f"# PX4 EKF2 at prediction step dt = {dt:g} s: GYR_NOISE = N / sqrt(dt), "
-            "GYR_B_NOISE = K / sqrt(dt)",
-            f"param set EKF2_GYR_NOISE {p['EKF2_GYR_NOISE']:.9g}",
-            f"param set EKF2_GYR_B_NOISE {p['EKF2_GYR_B_NOISE']:.9g}",
-        ]
-        return "\n".join(lines) + "\n"
+        return "\n".join(_header_lines(groups, "#") + _kalibr_lines(groups, rate, rostopic)) + "\n"
     ap_dt = ARDUPILOT_EKF3_DT if ekf_dt is None else ekf_dt
     px_dt = PX4_EKF2_DT if ekf_dt is None else ekf_dt
+    if fmt == "ardupilot":
+        lines = _header_lines(groups, "#") + [
+            f"# ArduPilot EKF3 at prediction step dt = {ap_dt:g} s: *_P_NSE = N / sqrt(dt), "
+            "*BIAS_P_NSE = K / sqrt(dt)"
+        ]
+        for sensor, dens in groups.items():
+            a = to_ardupilot(dens.N, dens.K, ekf_dt=ap_dt)
+            n_key, k_key = _SENSOR_KEYS[sensor][2:4]
+            lines += [
+                f"{n_key} {a['EK3_GYRO_P_NSE']:.9g}",
+                f"{k_key} {a['EK3_GBIAS_P_NSE']:.9g}",
+            ]
+        return "\n".join(lines) + "\n"
+    if fmt == "px4":
+        lines = _header_lines(groups, "#") + [
+            f"# PX4 EKF2 at prediction step dt = {px_dt:g} s: *_NOISE = N / sqrt(dt), "
+            "*_B_NOISE = K / sqrt(dt)"
+        ]
+        for sensor, dens in groups.items():
+            p = to_px4(dens.N, dens.K, ekf_dt=px_dt)
+            n_key, k_key = _SENSOR_KEYS[sensor][4:6]
+            lines += [
+                f"param set {n_key} {p['EKF2_GYR_NOISE']:.9g}",
+                f"param set {k_key} {p['EKF2_GYR_B_NOISE']:.9g}",
+            ]
+        return "\n".join(lines) + "\n"
     d = {
-        "N_rad_s_per_sqrt_hz": dens.N,
-        "K_rad_s2_per_sqrt_hz": dens.K,
-        "fs_hz": dens.fs,
-        "notes": dens.notes,
+        "N_rad_s_per_sqrt_hz": gyro.N,
+        "K_rad_s2_per_sqrt_hz": gyro.K,
+        "fs_hz": gyro.fs,
+        "notes": gyro.notes,
         "gm_split_s": gm_split_s,
-        "kalibr": to_kalibr(dens.N, dens.K, update_rate=rate),
-        "ardupilot": {**to_ardupilot(dens.N, dens.K, ekf_dt=ap_dt), "ekf_dt_s": ap_dt},
-        "px4": {**to_px4(dens.N, dens.K, ekf_dt=px_dt), "ekf_dt_s": px_dt},
+        "kalibr": {**to_kalibr(gyro.N, gyro.K, update_rate=rate), "rostopic": rostopic},
+        "ardupilot": {**to_ardupilot(gyro.N, gyro.K, ekf_dt=ap_dt), "ekf_dt_s": ap_dt},
+        "px4": {**to_px4(gyro.N, gyro.K, ekf_dt=px_dt), "ekf_dt_s": px_dt},
     }
+    if "accel" in groups:
+        acc = groups["accel"]
+        a = to_ardupilot(acc.N, acc.K, ekf_dt=ap_dt)
+        p = to_px4(acc.N, acc.K, ekf_dt=px_dt)
+        d["accel"] = {
+            "N_m_s2_per_sqrt_hz": acc.N,
+            "K_m_s3_per_sqrt_hz": acc.K,
+            "notes": acc.notes,
+            "kalibr": {"accelerometer_noise_density": acc.N, "accelerometer_random_walk": acc.K},
+            "ardupilot": {
+                "EK3_ACC_P_NSE": a["EK3_GYRO_P_NSE"],
+                "EK3_ABIAS_P_NSE": a["EK3_GBIAS_P_NSE"],
+            },
+            "px4": {
+                "EKF2_ACC_NOISE": p["EKF2_GYR_NOISE"],
+                "EKF2_ACC_B_NOISE": p["EKF2_GYR_B_NOISE"],
+            },
+        }
     return json.dumps(d, indent=2) + "\n"
+
+
+# ----------------------------------------------------------------------------------------------
+# model sets (driftkf fit LOG, driftkf fit IMU --method noise): per channel or combined
+# ----------------------------------------------------------------------------------------------
+COMBINE = ("worst", "mean")
+K_SOURCES = ("auto", "allan", "model")
+
+
+def _channel_densities(name, model, prov, *, gm_split_s, k_source):
+    """(sensor, densities, why K = 0 or "") of one channel of a model set.
+
+    With ``k_source`` allan (or auto when the set holds the channel's Allan estimates, as
+    ``driftkf fit`` writes them for a whole IMU) N and K are the Allan curve's (slope lines
+    or their bounds), the model's beside them in the notes.
+    """
+    sensor = (prov.get("sensors") or {}).get(name, "gyro")
+    try:
+        dens = noise_densities(model, gm_split_s=gm_split_s)
+    except ModelError as exc:
+        raise ModelError(f"channel {name}: {exc}") from None
+    allan = (prov.get("allan") or {}).get(name)
+    if k_source == "allan" and allan is None:
+        raise InputError(
+            f"channel {name} has no Allan estimates in the model file (only a whole-IMU "
+            "`driftkf fit` records them); use --densities model"
+        )
+    if allan is not None and k_source in ("auto", "allan"):
+        notes = [
+            f"N = {allan['N']:.6g} ({allan['N_how']}) and K = {allan['K']:.6g} "
+            f"({allan['K_how']}) from the Allan curve; the model's N = {dens.N:.6g}, "
+            f"K = {dens.K:.6g}"
+        ]
+        if dens.K > 0 and not 0.5 <= dens.K / allan["K"] <= 2.0:
+            notes.append(
+                f"WARNING: the model's K is {dens.K / allan['K']:.2g} x the Allan curve's "
+                "(more than 2x apart)"
+            )
+        dens = GyroNoiseDensities(float(allan["N"]), float(allan["K"]), dens.fs, notes)
+    why = f"channel {name}: {_zero_k_why(model, gm_split_s)}" if dens.K <= 0 else ""
+    return sensor, dens, why
+
+
+def _combined(channels, how):
+    """One GyroNoiseDensities from several channels' (worst: the largest N and K; mean)."""
+    pick = max if how == "worst" else (lambda v: float(sum(v) / len(v)))
+    names = list(channels)
+    dens = list(channels.values())
+    fs = {d.fs for d in dens}
+    notes = [f"{how} of {len(names)} channels: {', '.join(names)}"]
+    notes += [f"{n}: N = {d.N:.6g}, K = {d.K:.6g}" for n, d in channels.items()]
+    if len(fs) > 1:
+        notes.append(f"the channels were fitted at different rates {sorted(fs)} Hz")
+    return GyroNoiseDensities(
+        pick([d.N for d in dens]), pick([d.K for d in dens]), dens[0].fs, notes
+    )
+
+
+def export_model_set(
+    models,
+    fmt,
+    *,
+    channels=None,
+    combine=None,
+    ekf_dt=None,
+    update_rate=None,
+    gm_split_s=DEFAULT_GM_SPLIT_S,
+    allow_zero=False,
+    rostopic="/imu0",
+    k_source="auto",
+):
+    """Text of a :class:`driftkf.models.ModelSet` (a ``driftkf-models`` file).
+
+    Parameters
+    ----------
+    models : ModelSet
+    fmt : {"kalibr", "ardupilot", "px4", "json"}
+    channels : sequence of str, optional
+        The channels to export (default all).
+    combine : {"worst", "mean"}, optional
+        One parameter set per sensor (gyro, accel) from its channels: the largest
+        N and K (worst, the conservative choice for an EKF) or their mean. Without
+        it one channel is exported as it is, several only as JSON (per channel).
+    k_source : {"auto", "allan", "model"}
+        Where N and K come from: the Allan curve's estimates the file records
+        (``driftkf fit`` of a whole IMU), the model (:func:`noise_densities`),
+        or ``auto`` (Allan where recorded).
+    ekf_dt, update_rate, gm_split_s, allow_zero, rostopic
+        As :func:`export_model`.
+
+    Raises
+    ------
+    InputError
+        Unknown channel, several channels in a text format without ``combine``.
+    ModelError
+        A channel's model is not a noise model, or has K = 0 (see ``allow_zero``).
+    """
+    if combine is not None and combine not in COMBINE:
+        raise InputError(f"combine must be one of {', '.join(COMBINE)}, got {combine!r}")
+    if k_source not in K_SOURCES:
+        raise InputError(f"densities must be one of {', '.join(K_SOURCES)}, got {k_source!r}")
+    names = list(models.models) if not channels else list(channels)
+    unknown = [n for n in names if n not in models.models]
+    if unknown:
+        raise InputError(
+            f"no channel {', '.join(unknown)} in the model file; channels: "
+            f"{', '.join(models.models)}"
+        )
+    if combine is None and len(names) > 1 and fmt != "json":
+        raise InputError(
+            f"the model file holds {len(names)} channels ({', '.join(names)}): choose one "
+            "with --channel NAME, combine them with --combine worst|mean, or use "
+            "--format json (per channel)"
+        )
+    prov = models.provenance
+    per, why = {}, {}
+    for n in names:
+        sensor, dens, why[n] = _channel_densities(
+            n, models.models[n], prov, gm_split_s=gm_split_s, k_source=k_source
+        )
+        per[n] = (sensor, dens)
+    opts = {
+        "ekf_dt": ekf_dt,
+        "update_rate": update_rate,
+        "gm_split_s": gm_split_s,
+        "rostopic": rostopic,
+    }
+    if combine is None:
+        for n, (_sensor, dens) in per.items():
+            _check_zero_k(dens, why[n], allow_zero)
+        if len(per) == 1:
+            ((sensor, dens),) = per.values()
+            return render_densities({sensor: dens}, fmt, **opts)
+        out = {
+            n: json.loads(render_densities({sensor: dens}, "json", **opts))
+            for n, (sensor, dens) in per.items()
+        }
+        return json.dumps({"channels": out}, indent=2) + "\n"
+    groups = {}
+    for sensor in ("gyro", "accel"):
+        chans = {n: d for n, (s, d) in per.items() if s == sensor}
+        if not chans:
+            groups[sensor] = None
+            continue
+        groups[sensor] = _combined(chans, combine)
+        zero = "; ".join(why[n] for n in chans if why[n])
+        _check_zero_k(groups[sensor], f"{combine} of the {sensor} channels ({zero})", allow_zero)
+    if groups["gyro"] is None:
+        raise InputError("the channels chosen hold no gyro model to export")
+    return render_densities(groups, fmt, **opts)
 
 
 _NUMBER = r"([-+0-9.eE]+)"

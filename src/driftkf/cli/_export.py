@@ -1,8 +1,21 @@
-"""``driftkf export``: a fitted noise model as Kalibr, ArduPilot EKF3 or PX4 EKF2 parameters."""
+"""``driftkf export``: a fitted noise model as Kalibr, ArduPilot EKF3 or PX4 EKF2 parameters.
+
+MODEL.json is one model (``driftkf fit SERIES``) or a ``driftkf-models`` file (``driftkf fit
+LOG``, or ``driftkf fit IMU --method noise`` on a whole IMU): one channel with ``--channel``,
+all of them combined with ``--combine worst|mean``, or all per channel as JSON.
+"""
 
 from .._output import atomic_write_text, check_output
-from ..exports import DEFAULT_GM_SPLIT_S, EXPORT_FORMATS, export_model
-from ..models import load_model
+from ..exports import (
+    COMBINE,
+    DEFAULT_GM_SPLIT_S,
+    EXPORT_FORMATS,
+    K_SOURCES,
+    export_model,
+    export_model_set,
+)
+from ..models._base import model_from_dict, read_json
+from ..models._modelset import MODELSET_FORMAT, ModelSet
 from ._export_thermal import TCAL_FORMATS, run_thermal_export
 
 NAME = "export"
@@ -13,7 +26,11 @@ HELP = (
 
 
 def add_arguments(parser):
-    parser.add_argument("model", metavar="MODEL.json", help="model saved by driftkf fit")
+    parser.add_argument(
+        "model",
+        metavar="MODEL.json",
+        help="model or driftkf-models file saved by driftkf fit (a series, a log, an IMU)",
+    )
     parser.add_argument(
         "--format",
         required=True,
@@ -48,6 +65,26 @@ def add_arguments(parser):
         help="write a zero bias noise (K = 0) instead of refusing it (an autopilot "
         "given it freezes its gyro bias estimate)",
     )
+    parser.add_argument("--rostopic", default="/imu0", help="Kalibr rostopic (default /imu0)")
+    g = parser.add_argument_group("driftkf-models files (several channels)")
+    g.add_argument(
+        "--channel",
+        action="append",
+        metavar="NAME",
+        help="export this channel (repeatable; default all)",
+    )
+    g.add_argument(
+        "--combine",
+        choices=COMBINE,
+        help="one parameter set per sensor from the channels: worst (largest N and K) or mean",
+    )
+    g.add_argument(
+        "--densities",
+        choices=K_SOURCES,
+        default="auto",
+        help="N and K from the Allan curve recorded by a whole-IMU fit, from the model, or "
+        "auto (Allan where recorded; default)",
+    )
 
 
 def run(args):
@@ -55,15 +92,29 @@ def run(args):
         return run_thermal_export(args)
     if args.output:
         check_output(args.output, inputs=[args.model], force=args.force)
-    model = load_model(args.model)
-    text = export_model(
-        model,
-        args.format,
-        ekf_dt=args.ekf_dt,
-        update_rate=args.update_rate,
-        gm_split_s=args.gm_split,
-        allow_zero=args.allow_zero,
-    )
+    opts = {
+        "ekf_dt": args.ekf_dt,
+        "update_rate": args.update_rate,
+        "gm_split_s": args.gm_split,
+        "allow_zero": args.allow_zero,
+        "rostopic": args.rostopic,
+    }
+    d = read_json(args.model)
+    if isinstance(d, dict) and d.get("format") == MODELSET_FORMAT:
+        text = export_model_set(
+            ModelSet.from_dict(d),
+            args.format,
+            channels=args.channel,
+            combine=args.combine,
+            k_source=args.densities,
+            **opts,
+        )
+    else:
+        if args.channel or args.combine:
+            from .._errors import InputError
+
+            raise InputError(f"{args.model} holds one model: --channel/--combine need a model set")
+        text = export_model(model_from_dict(d), args.format, **opts)
     if args.output:
         atomic_write_text(args.output, text, force=args.force, inputs=[args.model])
         print(f"wrote {args.output} ({args.format})")

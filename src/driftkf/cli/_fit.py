@@ -138,6 +138,14 @@ def add_arguments(parser):
         help="wavelet-ar forecast protocol (default causal)",
     )
     add_model_arguments(parser)
+    g = parser.add_argument_group(
+        "whole IMU (--method gm|gmwm|noise on a multi-column .npy/.csv or gyro/accel .npz)"
+    )
+    g.add_argument("--gyro-columns", metavar="LIST", help="gyro columns (default 3/6 cols: 0,1,2)")
+    g.add_argument(
+        "--accel-columns", metavar="LIST", help="accelerometer columns (default 6 cols: 3,4,5)"
+    )
+    g.add_argument("--accel-units", metavar="UNIT", help="accelerometer units (m/s^2, g, mg)")
     parser.add_argument("-o", "--output", required=True, help="model JSON file to write")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
     parser.add_argument(
@@ -162,6 +170,8 @@ def run(args):
         return run_log_fit(args)
     if args.method is None:
         raise InputError("--method is required for a series INPUT")
+    if _is_whole_imu(args):
+        return run_imu_fit(args)
     model = build_model(args)
     # the model averages the raw series itself, so it records its own step average / fs
     series = series_from_args(args, average=1)
@@ -172,4 +182,67 @@ def run(args):
     else:
         print(model.summary())
         print(f"wrote {args.output}")
+    return 0
+
+
+def _is_whole_imu(args):
+    from ._allan import _columns_of
+
+    if args.gyro_columns or args.accel_columns:
+        return True
+    if args.column is not None:
+        return False
+    n = _columns_of(args.input, args.key)
+    return n is not None and n > 1
+
+
+def run_imu_fit(args):
+    """One noise model per gyro and accelerometer axis, with each axis's Allan N and K
+    recorded beside it (``driftkf export`` takes them by default), as a driftkf-models file."""
+    from ..imu_allan import axis_noise, load_imu_file, parse_columns
+    from ..models._modelset import ModelSet, sha256_file
+    from ._noise_methods import NOISE_METHODS
+
+    if args.method not in NOISE_METHODS:
+        raise InputError(
+            f"a whole IMU is fitted with --method {'|'.join(NOISE_METHODS)} (noise models "
+            f"that export to Kalibr/EKF parameters), not {args.method!r}; or pick one "
+            "series with --column K"
+        )
+    if getattr(args, "average", 1) != 1:
+        raise InputError("--average is for one series; a whole IMU is fitted at its own rate")
+    columns, fs = load_imu_file(
+        args.input,
+        fs=args.fs,
+        units=args.units,
+        accel_units=args.accel_units,
+        gyro_columns=parse_columns(args.gyro_columns, "--gyro-columns"),
+        accel_columns=parse_columns(args.accel_columns, "--accel-columns"),
+    )
+    models, sensors, allan = {}, {}, {}
+    for name, sensor, values in columns:
+        models[name] = build_model(args).fit(values, fs=fs)
+        sensors[name] = sensor
+        axis = axis_noise(values, fs, name=name, sensor=sensor, gauss_markov=False)
+        (n, n_how), (k, k_how) = axis.estimate("N"), axis.estimate("K")
+        if n is not None and k is not None:
+            allan[name] = {"N": n, "N_how": n_how, "K": k, "K_how": k_how}
+    provenance = {
+        "source": args.input,
+        "sha256": sha256_file(args.input),
+        "method": args.method,
+        "fs_hz": fs,
+        "sensors": sensors,
+        "units": {"gyro": "rad/s", "accel": "m/s^2"},
+        "allan": allan,
+    }
+    ModelSet(models, provenance).save(args.output, force=args.force)
+    print(f"{args.input}: {len(models)} axes at {fs:g} Hz, method {args.method}")
+    for name, m in models.items():
+        a = allan.get(name)
+        extra = f"  Allan N {a['N']:.4g} ({a['N_how']}), K {a['K']:.4g} ({a['K_how']})" if a else ""
+        print(f"  {name:<8} {m.kind:<10}{extra}")
+        for w in m.warnings_:
+            print(f"    WARNING: {w}")
+    print(f"wrote {args.output}")
     return 0
