@@ -234,18 +234,69 @@ class _NoiseModel(DriftModel):
             )
         return core
 
-    def forecast(self, steps, history=None):
+    def forecast(self, steps, history=None, *, return_std=False):
+        """Forecast 1..``steps`` model steps ahead (rad/s).
+
+        Parameters
+        ----------
+        steps : int
+        history : array_like, optional
+            Series at the model step, newest last; the forecast starts after it.
+            Default: the end of the fit data.
+        return_std : bool
+            Also return the standard deviation of the forecast error of the
+            observed rate at each lead (see :meth:`forecast_std`).
+
+        Returns
+        -------
+        forecast : ndarray, shape (steps,)
+        std : ndarray, shape (steps,)
+            Only with ``return_std``.
+        """
         self._check_fitted()
         steps = _steps(steps)
         h = _history(self, history)
         ss = self.state_space()
         if ss.n_states == 0:
-            return np.full(steps, self.mean_)
-        if h is None:
-            return ss.forecast(steps)
-        x_end = self._end_state(h - self.mean_)
-        x = np.concatenate([[self.mean_], x_end]) if self._fits_bias() else x_end
-        return ss.forecast(steps, x)
+            mean = np.full(steps, self.mean_)
+        elif h is None:
+            mean = ss.forecast(steps)
+        else:
+            x_end = self._end_state(h - self.mean_)
+            x = np.concatenate([[self.mean_], x_end]) if self._fits_bias() else x_end
+            mean = ss.forecast(steps, x)
+        if not return_std:
+            return mean
+        return mean, self.forecast_std(steps, None if h is None else h.size)
+
+    def forecast_std(self, steps, n_history=None):
+        """Standard deviation (rad/s) of the 1..``steps``-step forecast errors.
+
+        The Kalman filter's closed form for the observed rate ``y = H x + v``:
+        ``sqrt(H P_k H' + R)`` with ``P_k = F P_k-1 F' + Q`` from ``P_0``, the
+        filtered covariance after the history (its recursion does not depend on
+        the values, only on their number: ``n_history``, default the fit data's
+        ``n_fit_``; 0 gives the prior ``P0``). The parameters and the mean
+        (the bias) are taken as known, as statsmodels' ``se_mean`` does.
+        Examples: white noise ``sqrt(sigma2)`` at every lead; a Gauss-Markov term
+        observed alone ``sigma_b sqrt(1 - phi^(2k))``; a random walk ``sqrt(k gamma2)``;
+        a rate ramp (deterministic) 0.
+        """
+        self._check_fitted()
+        steps = _steps(steps)
+        n = self.n_fit_ if n_history is None else int(n_history)
+        core = self._core_state_space()
+        if core.n_states == 0:
+            return np.full(steps, math.sqrt(max(core.R, 0.0)))
+        F, Q, H = core.F, core.Q, core.H
+        if not np.any(Q) and core.R <= 0.0:
+            return np.zeros(steps)  # deterministic (a rate ramp alone): no forecast error
+        P = kalman_filter_end(core, np.zeros(n))[1] if n > 0 else np.array(core.P0, dtype=float)
+        var = np.empty(steps)
+        for k in range(steps):
+            P = F @ P @ F.T + Q
+            var[k] = H @ P @ H + core.R
+        return np.sqrt(np.maximum(var, 0.0))
 
     # persistence -------------------------------------------------------------------------
     def _learned(self):  # pragma: no cover - abstract

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 import pywt
+import scipy.signal
 from numpy.lib.stride_tricks import sliding_window_view
 
 from .._errors import InputError, ModelError
@@ -308,7 +309,7 @@ class WaveletARDrift(DriftModel):
             raise ModelError(f"steps must be a positive integer, got {steps!r}")
         return int(steps)
 
-    def forecast(self, steps, history=None, *, origin=None, parts=False):
+    def forecast(self, steps, history=None, *, origin=None, parts=False, return_std=False):
         """Forecast 1..``steps`` model steps ahead (rad/s).
 
         Parameters
@@ -323,7 +324,44 @@ class WaveletARDrift(DriftModel):
             an origin inside it has seen the samples after it.
         parts : bool
             Return the per-part forecasts, shape (level + 1, steps), instead of their sum.
+        return_std : bool
+            Also return the forecast standard deviation at each lead
+            (:meth:`forecast_std`; with ``parts``, per part, shape (level + 1, steps)).
         """
+        mean = self._forecast_mean(steps, history, origin, parts)
+        if not return_std:
+            return mean
+        std = self.part_forecast_std(steps)
+        return mean, (std if parts else self.forecast_std(steps))
+
+    def part_forecast_std(self, steps):
+        """Per-part forecast standard deviations (level + 1, steps): part k's AR(p) with
+        innovation variance ``sigma2_k``, ``sqrt(sigma2_k sum_{j<h} psi_kj^2)`` from the
+        psi-weights of ``1 / phi_k(B)`` (the fitted parameters taken as known)."""
+        self._check_fitted()
+        steps = self._check_steps(steps)
+        impulse = np.zeros(steps)
+        impulse[0] = 1.0
+        out = []
+        for ar, s2 in zip(self.ar_, self.sigma2_, strict=True):
+            psi = scipy.signal.lfilter([1.0], np.r_[1.0, -ar], impulse)
+            out.append(np.sqrt(s2 * np.cumsum(psi * psi)))
+        return np.array(out)
+
+    def forecast_std(self, steps):
+        """Standard deviation (rad/s) of the summed forecast at leads 1..``steps``.
+
+        What it means here: the parts' ARs are taken as **independent** processes
+        with their fitted innovation variances, so the variance is the sum of
+        the parts' AR forecast-error variances (:meth:`part_forecast_std`). The
+        parts of one series are not independent (neighbouring wavelet bands
+        overlap, and the causal end-of-window parts of one window share its
+        samples), so this is the model's own statement of uncertainty, not the
+        forecast error of the rate itself; :func:`driftkf.evaluate` measures that.
+        """
+        return np.sqrt(np.sum(self.part_forecast_std(steps) ** 2, axis=0))
+
+    def _forecast_mean(self, steps, history, origin, parts):
         self._check_fitted()
         steps = self._check_steps(steps)
         if history is None:
