@@ -282,3 +282,26 @@ def test_export_reads_fit_log_models_per_channel_and_combined(run_cli, log_model
         assert_allclose(per[n]["N_rad_s_per_sqrt_hz"], noise_densities(m).N, rtol=1e-12)
     code, out, err = run_cli("export", log_models, "--format", "kalibr", "--channel", "IMU[9].GyrQ")
     assert code == 2 and "no channel" in err
+
+
+def test_export_and_fit_print_the_field_units(run_cli, tmp_path):
+    """deg/sqrt(h) and deg/h/sqrt(h) beside the SI densities (1 deg/sqrt(h) = pi/180/60
+    rad/sqrt(s); 1 deg/h/sqrt(h) = pi/180/3600/60 rad/s/sqrt(s))."""
+    import re
+
+    from driftkf import parse_export
+
+    model = tmp_path / "m.json"
+    code, out, err = run_cli(
+        "fit", REPO / "logs" / "demo_drift.npz", "--key", "gyro", "--method", "gm", "-o", model
+    )
+    assert code == 0, err
+    assert re.search(r"angle random walk [0-9.e+-]+ deg/sqrt\(h\)", out)
+    assert re.search(r"sigma_b [0-9.e+-]+ deg/h", out)
+    code, out, err = run_cli("export", model, "--format", "ardupilot", "--gm-split", "1")
+    assert code == 0, err
+    N, K = parse_export(out, "ardupilot")
+    arw = float(re.search(r"angle random walk ([0-9.e+-]+) deg/sqrt\(h\)", out).group(1))
+    rrw = float(re.search(r"rate random walk ([0-9.e+-]+) deg/h/sqrt\(h\)", out).group(1))
+    assert_allclose(arw * math.pi / 180 / 60, N, rtol=1e-3)
+    assert_allclose(rrw * math.pi / 180 / 3600 / 60, K, rtol=1e-3)

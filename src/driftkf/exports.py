@@ -356,6 +356,17 @@ def _yaml_float(v):
     return f"{v:.9e}"
 
 
+def _field_text(sensor, N, K):
+    """N and K in the units the field reads (deg/sqrt(h), deg/h/sqrt(h); m/s/sqrt(h) ...)."""
+    from .imu_allan import TERM_DESCRIPTIONS, TERM_UNITS
+
+    parts = []
+    for term, v in (("N", N), ("K", K)):
+        _si, unit, factor = TERM_UNITS[sensor][term]
+        parts.append(f"{TERM_DESCRIPTIONS[sensor][term]} {v * factor:.4g} {unit}")
+    return ", ".join(parts)
+
+
 def _header_lines(groups, comment):
     lines = []
     for sensor, dens in groups.items():
@@ -366,6 +377,7 @@ def _header_lines(groups, comment):
             f"{comment} driftkf export: {sensor} noise densities N = {dens.N:.9g} {n_unit}, "
             f"K = {dens.K:.9g} {k_unit}"
         )
+        lines.append(f"{comment}   in the field's units: {_field_text(sensor, dens.N, dens.K)}")
         lines += [f"{comment}   {n}" for n in dens.notes]
     return lines
 

@@ -7,6 +7,8 @@ other modules add their methods to it (and their options with
 
 from __future__ import annotations
 
+import math
+
 from .._errors import InputError
 from .._output import check_output
 from ..models import ARIMADrift, WaveletARDrift
@@ -181,8 +183,29 @@ def run(args):
         print_json(model.to_dict())
     else:
         print(model.summary())
+        field = _field_units_line(model)
+        if field:
+            print(field)
         print(f"wrote {args.output}")
     return 0
+
+
+def _field_units_line(model):
+    """N and K of a noise model in deg/sqrt(h) and deg/h/sqrt(h) (the export's densities), and
+    each Gauss-Markov term's sigma_b in deg/h; "" for other models."""
+    from .._errors import ModelError
+    from ..exports import _field_text, noise_densities
+
+    try:
+        dens = noise_densities(model)
+    except ModelError:
+        return ""
+    text = f"  in the field's units: {_field_text('gyro', dens.N, dens.K)}"
+    gms = [t for t in getattr(model, "terms_", [model]) if t.kind == "gauss-markov"]
+    for t in gms:
+        sigma_b_deg_h = math.degrees(t.sigma_b_) * 3600.0
+        text += f"; Gauss-Markov tau {t.tau_:.4g} s, sigma_b {sigma_b_deg_h:.4g} deg/h"
+    return text
 
 
 def _is_whole_imu(args):
