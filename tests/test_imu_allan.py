@@ -305,3 +305,19 @@ def test_export_and_fit_print_the_field_units(run_cli, tmp_path):
     rrw = float(re.search(r"rate random walk ([0-9.e+-]+) deg/h/sqrt\(h\)", out).group(1))
     assert_allclose(arw * math.pi / 180 / 60, N, rtol=1e-3)
     assert_allclose(rrw * math.pi / 180 / 3600 / 60, K, rtol=1e-3)
+
+
+def test_whole_imu_plot_and_refusals(run_cli, record, tmp_path):
+    d, _data = record
+    png = tmp_path / "adev.png"
+    code, out, err = run_cli("allan", d / "imu.npy", *IMU, "--no-gauss-markov", "--plot", png)
+    assert code == 0, err
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    for args, words in (
+        (["allan", d / "imu.npy", *IMU, "--average", "4"], "--average"),
+        (["allan", d / "imu.npy", *IMU, "--wavelet"], "--wavelet"),
+        (["fit", d / "imu.npy", *IMU, "--method", "arima", "-o", tmp_path / "m.json"], "arima"),
+    ):
+        code, out, err = run_cli(*args)
+        assert code == 2 and words in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "m.json").exists()

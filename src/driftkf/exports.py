@@ -48,6 +48,9 @@ from dataclasses import dataclass, field
 
 from ._checks import nonnegative, positive
 from ._errors import InputError, ModelError
+from ._yaml import yaml_float as _yaml_float
+from ._yaml import yaml_string as _yaml_string
+from .imu_allan import COMBINE, TERM_DESCRIPTIONS, TERM_UNITS
 from .models._guards import DROPPED_VARIANCE, is_drift_free
 
 __all__ = [
@@ -351,15 +354,8 @@ _SENSOR_KEYS = {
 }
 
 
-def _yaml_float(v):
-    # PyYAML (YAML 1.1) reads 1e-05 as a string: the mantissa needs a point
-    return f"{v:.9e}"
-
-
 def _field_text(sensor, N, K):
     """N and K in the units the field reads (deg/sqrt(h), deg/h/sqrt(h); m/s/sqrt(h) ...)."""
-    from .imu_allan import TERM_DESCRIPTIONS, TERM_UNITS
-
     parts = []
     for term, v in (("N", N), ("K", K)):
         _si, unit, factor = TERM_UNITS[sensor][term]
@@ -401,7 +397,7 @@ def _kalibr_lines(groups, rate, rostopic):
             f"{n_key}: {_yaml_float(nonnegative('N', dens.N))}  # {n_unit}",
             f"{k_key}: {_yaml_float(nonnegative('K', dens.K))}  # {k_unit}",
         ]
-    lines.append("rostopic: '" + str(rostopic).replace("'", "''") + "'")
+    lines.append(f"rostopic: {_yaml_string(rostopic)}")
     if rate is not None:
         lines.append(f"update_rate: {_yaml_float(positive('update_rate', rate))}  # Hz")
     return lines
@@ -483,7 +479,7 @@ def render_densities(
 # ----------------------------------------------------------------------------------------------
 # model sets (driftkf fit LOG, driftkf fit IMU --method noise): per channel or combined
 # ----------------------------------------------------------------------------------------------
-COMBINE = ("worst", "mean")
+
 K_SOURCES = ("auto", "allan", "model")
 
 

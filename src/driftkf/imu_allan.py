@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._errors import InputError, ModelError
+from ._yaml import yaml_float as _yaml_float
+from ._yaml import yaml_string as _yaml_string
 from .allan import AllanVariance, NoiseCoefficients, allan_variance, noise_coefficients
 
 __all__ = [
@@ -313,21 +315,13 @@ def imu_noise(columns, fs: float, *, source: str = "", **kwargs) -> ImuNoise:
     return ImuNoise(axes, source, float(axes[0].fs))
 
 
-def _yaml_float(v):
-    # PyYAML (YAML 1.1) reads 1e-05 as a string: the mantissa needs a point
-    return f"{v:.9e}"
-
-
-def _yaml_string(s):
-    return "'" + str(s).replace("'", "''") + "'"
-
-
 _KALIBR_ENTRY = {
     ("gyro", "N"): ("gyroscope_noise_density", "rad/s/sqrt(Hz)"),
     ("gyro", "K"): ("gyroscope_random_walk", "rad/s^2/sqrt(Hz)"),
     ("accel", "N"): ("accelerometer_noise_density", "m/s^2/sqrt(Hz)"),
     ("accel", "K"): ("accelerometer_random_walk", "m/s^3/sqrt(Hz)"),
 }
+#: How the Kalibr value of a sensor comes from its axes: the largest, or the mean.
 COMBINE = ("worst", "mean")
 
 
@@ -495,6 +489,36 @@ def _csv_columns(path):
             raise
         return int(m.group(1))
     return 1
+
+
+def column_count(path, key: str | None = None) -> int | None:
+    """Number of columns of a series file (1 for a 1-D array; an .npz with a 2-D ``gyro`` or an
+    ``accel`` array counts as 2), None when it is not such a file or cannot be read (the
+    series reader then says what is wrong)."""
+    ext = os.path.splitext(path)[1].lower()
+    if not os.path.isfile(path):
+        return None
+    if ext == ".npy":
+        try:
+            arr = np.load(path, allow_pickle=False, mmap_mode="r")
+        except (ValueError, OSError, EOFError):
+            return None  # the series reader says what is wrong
+        return 1 if arr.ndim != 2 else int(arr.shape[1])
+    if ext == ".npz":
+        try:
+            with np.load(path, allow_pickle=False) as npz:
+                if key is not None or "gyro" not in npz.files:
+                    return None
+                multi = npz["gyro"].ndim == 2 or "accel" in npz.files
+                return 2 if multi else 1
+        except (ValueError, OSError, EOFError):
+            return None
+    if ext in (".csv", ".txt"):
+        try:
+            return _csv_columns(path)
+        except InputError:
+            return None
+    return None
 
 
 def _npz_meta(npz, name):

@@ -18,6 +18,7 @@ from ..imu_allan import (
     COMBINE,
     TERM_DESCRIPTIONS,
     TERM_UNITS,
+    column_count,
     field_value,
     imu_noise,
     load_imu_file,
@@ -120,36 +121,6 @@ def _fmt(v):
     return "-" if v is None else f"{v:.4g}"
 
 
-def _columns_of(path, key):
-    """Number of columns of a series file (1 for a 1-D array), None if not a table."""
-    from ..imu_allan import _csv_columns
-
-    ext = os.path.splitext(path)[1].lower()
-    if not os.path.isfile(path):
-        return None
-    if ext == ".npy":
-        try:
-            arr = np.load(path, allow_pickle=False, mmap_mode="r")
-        except (ValueError, OSError, EOFError):
-            return None  # the series reader says what is wrong
-        return 1 if arr.ndim != 2 else int(arr.shape[1])
-    if ext == ".npz":
-        try:
-            with np.load(path, allow_pickle=False) as npz:
-                if key is not None or "gyro" not in npz.files:
-                    return None
-                multi = npz["gyro"].ndim == 2 or "accel" in npz.files
-                return 2 if multi else 1
-        except (ValueError, OSError, EOFError):
-            return None
-    if ext in (".csv", ".txt"):
-        try:
-            return _csv_columns(path)
-        except InputError:
-            return None
-    return None
-
-
 def _whole_imu(args):
     """Whether INPUT is read as a whole IMU (see the module docstring)."""
     from ._fit_log import is_log_file
@@ -160,7 +131,7 @@ def _whole_imu(args):
         return False
     if is_log_file(args.input):
         return True
-    n = _columns_of(args.input, args.key)
+    n = column_count(args.input, args.key)
     return n is not None and n > 1
 
 
@@ -170,6 +141,8 @@ def run(args):
     if args.kalibr:
         check_output(args.kalibr, inputs=[args.input], force=args.force)
     if _whole_imu(args):
+        if getattr(args, "average", 1) != 1:
+            raise InputError("--average is for one series (--column K), not a whole IMU")
         return run_imu(args)
     if args.kalibr:
         raise InputError("--kalibr needs a whole IMU (several columns or a log), not one series")

@@ -209,13 +209,13 @@ def _field_units_line(model):
 
 
 def _is_whole_imu(args):
-    from ._allan import _columns_of
+    from ..imu_allan import column_count
 
     if args.gyro_columns or args.accel_columns:
         return True
     if args.column is not None:
         return False
-    n = _columns_of(args.input, args.key)
+    n = column_count(args.input, args.key)
     return n is not None and n > 1
 
 
