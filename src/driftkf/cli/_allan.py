@@ -114,7 +114,9 @@ def add_arguments(parser):
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="FILE", help="write a log-log PNG with the fitted lines")
-    parser.add_argument("--force", action="store_true", help="overwrite the --plot file")
+    parser.add_argument(
+        "--force", action="store_true", help="overwrite the --plot and --kalibr files"
+    )
 
 
 def _fmt(v):
