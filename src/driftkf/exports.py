@@ -45,6 +45,7 @@ import json
 import math
 import re
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from ._checks import nonnegative, positive
 from ._errors import InputError, ModelError
@@ -52,6 +53,11 @@ from ._yaml import yaml_float as _yaml_float
 from ._yaml import yaml_string as _yaml_string
 from .imu_allan import COMBINE, TERM_DESCRIPTIONS, TERM_UNITS
 from .models._guards import DROPPED_VARIANCE, is_drift_free
+
+if TYPE_CHECKING:
+    from .models import DriftModel
+    from .models._modelset import ModelSet
+
 
 __all__ = [
     "GyroNoiseDensities",
@@ -111,7 +117,7 @@ def _terms_of(model):
     return [model]
 
 
-def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
+def noise_densities(model: DriftModel, *, gm_split_s: float = 10.0) -> GyroNoiseDensities:
     """N and K of a fitted noise model (any noise term or :class:`NoiseSum`).
 
     Parameters
@@ -187,7 +193,8 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
             )
     if getattr(model, "_fits_bias", lambda: False)():
         notes.append(
-            f"constant bias {model.mean_:.6g} rad/s: estimated by the filter, not exported"
+            # a noise model with a bias term (kind checked above) has mean_
+            f"constant bias {model.mean_:.6g} rad/s: estimated by the filter, not exported"  # type: ignore[attr-defined]
         )
     return GyroNoiseDensities(math.sqrt(N2), math.sqrt(K2), getattr(model, "fs_in_", None), notes)
 
@@ -195,8 +202,8 @@ def noise_densities(model, *, gm_split_s=DEFAULT_GM_SPLIT_S):
 # ----------------------------------------------------------------------------------------------
 # the three conventions, both ways
 # ----------------------------------------------------------------------------------------------
-def to_kalibr(N, K, *, update_rate=None):
-    """Kalibr gyroscope entries (continuous densities) and, given the IMU rate, the discrete sigmas."""
+def to_kalibr(N: float, K: float, *, update_rate: float | None = None) -> dict[str, Any]:
+    """Kalibr gyroscope entries (continuous densities) and, given the IMU rate, discrete sigmas."""
     N, K = nonnegative("N", N), nonnegative("K", K)
     d = {"gyroscope_noise_density": N, "gyroscope_random_walk": K}
     if update_rate is not None:
@@ -206,7 +213,7 @@ def to_kalibr(N, K, *, update_rate=None):
     return d
 
 
-def from_kalibr(d):
+def from_kalibr(d: dict[str, Any]) -> tuple[float, float]:
     """(N, K) from Kalibr's ``gyroscope_noise_density`` and ``gyroscope_random_walk``."""
     try:
         return (
@@ -217,13 +224,13 @@ def from_kalibr(d):
         raise InputError(f"Kalibr parameters lack {exc.args[0]}") from None
 
 
-def to_ardupilot(N, K, *, ekf_dt=ARDUPILOT_EKF3_DT):
+def to_ardupilot(N: float, K: float, *, ekf_dt: float = 0.012) -> dict[str, float]:
     """EK3_GYRO_P_NSE = N / sqrt(dt) (rad/s) and EK3_GBIAS_P_NSE = K / sqrt(dt) (rad/s^2)."""
     N, K, dt = nonnegative("N", N), nonnegative("K", K), positive("ekf_dt", ekf_dt)
     return {"EK3_GYRO_P_NSE": N / math.sqrt(dt), "EK3_GBIAS_P_NSE": K / math.sqrt(dt)}
 
 
-def from_ardupilot(d, *, ekf_dt=ARDUPILOT_EKF3_DT):
+def from_ardupilot(d: dict[str, Any], *, ekf_dt: float = 0.012) -> tuple[float, float]:
     """(N, K) from EK3_GYRO_P_NSE and EK3_GBIAS_P_NSE at EKF step ``ekf_dt``."""
     dt = positive("ekf_dt", ekf_dt)
     try:
@@ -235,13 +242,13 @@ def from_ardupilot(d, *, ekf_dt=ARDUPILOT_EKF3_DT):
         raise InputError(f"ArduPilot parameters lack {exc.args[0]}") from None
 
 
-def to_px4(N, K, *, ekf_dt=PX4_EKF2_DT):
+def to_px4(N: float, K: float, *, ekf_dt: float = 0.01) -> dict[str, float]:
     """EKF2_GYR_NOISE = N / sqrt(dt) (rad/s) and EKF2_GYR_B_NOISE = K / sqrt(dt) (rad/s^2)."""
     N, K, dt = nonnegative("N", N), nonnegative("K", K), positive("ekf_dt", ekf_dt)
     return {"EKF2_GYR_NOISE": N / math.sqrt(dt), "EKF2_GYR_B_NOISE": K / math.sqrt(dt)}
 
 
-def from_px4(d, *, ekf_dt=PX4_EKF2_DT):
+def from_px4(d: dict[str, Any], *, ekf_dt: float = 0.01) -> tuple[float, float]:
     """(N, K) from EKF2_GYR_NOISE and EKF2_GYR_B_NOISE at EKF step ``ekf_dt``."""
     dt = positive("ekf_dt", ekf_dt)
     try:
@@ -279,15 +286,15 @@ def _zero_k_why(model, gm_split_s):
 
 
 def export_model(
-    model,
-    fmt,
+    model: DriftModel,
+    fmt: str,
     *,
-    ekf_dt=None,
-    update_rate=None,
-    gm_split_s=DEFAULT_GM_SPLIT_S,
-    allow_zero=False,
-    rostopic="/imu0",
-):
+    ekf_dt: float | None = None,
+    update_rate: float | None = None,
+    gm_split_s: float = 10.0,
+    allow_zero: bool = False,
+    rostopic: str = "/imu0",
+) -> str:
     """Text of a noise model in one of :data:`EXPORT_FORMATS`.
 
     Parameters
@@ -404,8 +411,14 @@ def _kalibr_lines(groups, rate, rostopic):
 
 
 def render_densities(
-    groups, fmt, *, ekf_dt=None, update_rate=None, gm_split_s=DEFAULT_GM_SPLIT_S, rostopic="/imu0"
-):
+    groups: dict[str, GyroNoiseDensities | None],
+    fmt: str,
+    *,
+    ekf_dt: float | None = None,
+    update_rate: float | None = None,
+    gm_split_s: float = DEFAULT_GM_SPLIT_S,
+    rostopic: str = "/imu0",
+) -> str:
     """Text of N and K by sensor (``{"gyro": GyroNoiseDensities, "accel": ... or None}``) in
     one of :data:`EXPORT_FORMATS`; the accelerometer's in the same conventions
     (EK3_ACC_P_NSE / EK3_ABIAS_P_NSE, EKF2_ACC_NOISE / EKF2_ACC_B_NOISE, Kalibr's
@@ -533,18 +546,18 @@ def _combined(channels, how):
 
 
 def export_model_set(
-    models,
-    fmt,
+    models: ModelSet,
+    fmt: str,
     *,
-    channels=None,
-    combine=None,
-    ekf_dt=None,
-    update_rate=None,
-    gm_split_s=DEFAULT_GM_SPLIT_S,
-    allow_zero=False,
-    rostopic="/imu0",
-    k_source="auto",
-):
+    channels: list[str] | None = None,
+    combine: str | None = None,
+    ekf_dt: float | None = None,
+    update_rate: float | None = None,
+    gm_split_s: float = DEFAULT_GM_SPLIT_S,
+    allow_zero: bool = False,
+    rostopic: str = "/imu0",
+    k_source: str = "auto",
+) -> str:
     """Text of a :class:`driftkf.models.ModelSet` (a ``driftkf-models`` file).
 
     Parameters
@@ -636,7 +649,7 @@ def _find(text, pattern, name):
     return float(m.group(1))
 
 
-def parse_export(text, fmt, *, ekf_dt=None):
+def parse_export(text: str, fmt: str, *, ekf_dt: float | None = None) -> tuple[float, float]:
     """(N, K) read back from the text of :func:`export_model` (or a hand-written file)."""
     if fmt == "kalibr":
         return from_kalibr(
