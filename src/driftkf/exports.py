@@ -425,19 +425,21 @@ def render_densities(
     accelerometer entries)."""
     if fmt not in EXPORT_FORMATS:
         raise InputError(f"unknown export format {fmt!r}; use one of {', '.join(EXPORT_FORMATS)}")
-    groups = {k: v for k, v in groups.items() if v is not None}
-    gyro = groups.get("gyro") or next(iter(groups.values()))
+    present: dict[str, GyroNoiseDensities] = {k: v for k, v in groups.items() if v is not None}
+    gyro = present.get("gyro") or next(iter(present.values()))
     rate = update_rate if update_rate is not None else gyro.fs
     if fmt == "kalibr":
-        return "\n".join(_header_lines(groups, "#") + _kalibr_lines(groups, rate, rostopic)) + "\n"
+        return (
+            "\n".join(_header_lines(present, "#") + _kalibr_lines(present, rate, rostopic)) + "\n"
+        )
     ap_dt = ARDUPILOT_EKF3_DT if ekf_dt is None else ekf_dt
     px_dt = PX4_EKF2_DT if ekf_dt is None else ekf_dt
     if fmt == "ardupilot":
-        lines = _header_lines(groups, "#") + [
+        lines = _header_lines(present, "#") + [
             f"# ArduPilot EKF3 at prediction step dt = {ap_dt:g} s: *_P_NSE = N / sqrt(dt), "
             "*BIAS_P_NSE = K / sqrt(dt)"
         ]
-        for sensor, dens in groups.items():
+        for sensor, dens in present.items():
             a = to_ardupilot(dens.N, dens.K, ekf_dt=ap_dt)
             n_key, k_key = _SENSOR_KEYS[sensor][2:4]
             lines += [
@@ -446,11 +448,11 @@ def render_densities(
             ]
         return "\n".join(lines) + "\n"
     if fmt == "px4":
-        lines = _header_lines(groups, "#") + [
+        lines = _header_lines(present, "#") + [
             f"# PX4 EKF2 at prediction step dt = {px_dt:g} s: *_NOISE = N / sqrt(dt), "
             "*_B_NOISE = K / sqrt(dt)"
         ]
-        for sensor, dens in groups.items():
+        for sensor, dens in present.items():
             p = to_px4(dens.N, dens.K, ekf_dt=px_dt)
             n_key, k_key = _SENSOR_KEYS[sensor][4:6]
             lines += [
@@ -468,8 +470,8 @@ def render_densities(
         "ardupilot": {**to_ardupilot(gyro.N, gyro.K, ekf_dt=ap_dt), "ekf_dt_s": ap_dt},
         "px4": {**to_px4(gyro.N, gyro.K, ekf_dt=px_dt), "ekf_dt_s": px_dt},
     }
-    if "accel" in groups:
-        acc = groups["accel"]
+    if "accel" in present:
+        acc = present["accel"]
         a = to_ardupilot(acc.N, acc.K, ekf_dt=ap_dt)
         p = to_px4(acc.N, acc.K, ekf_dt=px_dt)
         d["accel"] = {
@@ -608,7 +610,7 @@ def export_model_set(
             n, models.models[n], prov, gm_split_s=gm_split_s, k_source=k_source
         )
         per[n] = (sensor, dens)
-    opts = {
+    opts: dict[str, Any] = {
         "ekf_dt": ekf_dt,
         "update_rate": update_rate,
         "gm_split_s": gm_split_s,

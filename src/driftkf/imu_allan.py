@@ -284,7 +284,8 @@ def axis_noise(
     _check_sensor(sensor)
     av = allan_variance(values, fs, taus=taus, convention=convention)
     coef = noise_coefficients(av)
-    k_gm = tau = None
+    k_gm: float | None = None
+    tau: float | None = None
     note = "not computed"
     if gauss_markov:
         k_gm, tau, note = _gauss_markov_k(np.asarray(values, dtype=np.float64), av.fs)
@@ -350,7 +351,8 @@ class ImuNoise:
         """
         if combine not in COMBINE:
             raise InputError(f"combine must be one of {', '.join(COMBINE)}, got {combine!r}")
-        out, how = {}, {}
+        out: dict[str, float | None] = {}
+        how: dict[str, str] = {}
         for (sensor, term), (key, _unit) in _KALIBR_ENTRY.items():
             axes = self.sensor_axes(sensor)
             est = [(a.name, *a.estimate(term)) for a in axes]
@@ -643,7 +645,7 @@ def load_imu_file(
         counts[sensor] += 1
         name = f"{sensor}_{AXES[i]}" if i < len(AXES) else f"{sensor}_{i}"
         v = check_series(values, name=f"{path} {name}")
-        si = to_rad_s(v, gyro_unit) if sensor == "gyro" else v * ACCEL_UNITS[accel_unit]
+        si = to_rad_s(v, gyro_unit) if sensor == "gyro" else v * ACCEL_UNITS[str(accel_unit)]
         columns.append((name, sensor, si))
     return columns, rate
 
@@ -701,5 +703,7 @@ def load_imu_log(path, *, segment="auto", imu: str | None = None) -> tuple[list,
                     "per IMU is needed"
                 )
             columns.append((ch.name, sensor, values))
+    if fs is None:
+        raise InputError(f"{path}: {chosen.name} has no gyro or accelerometer channel")
     source = f"{path} {chosen.name} still {seg[0]:.2f}-{seg[1]:.2f} s"
     return columns, fs, source

@@ -240,7 +240,7 @@ class _NoiseModel(DriftModel):
             )
         return core
 
-    def forecast(
+    def forecast(  # type: ignore[override]  # return_std adds the (mean, std) pair
         self, steps: int, history: Any = None, *, return_std: bool = False
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Forecast 1..``steps`` model steps ahead (rad/s).

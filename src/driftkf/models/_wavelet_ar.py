@@ -318,7 +318,7 @@ class WaveletARDrift(DriftModel):
             raise ModelError(f"steps must be a positive integer, got {steps!r}")
         return int(steps)
 
-    def forecast(
+    def forecast(  # type: ignore[override]  # return_std adds the (mean, std) pair
         self,
         steps: int,
         history: npt.ArrayLike | None = None,
