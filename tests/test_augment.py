@@ -152,6 +152,9 @@ def test_faster_filter_needs_continuous_form_or_hold():
         (dict(measurement_rows=[0, 0], dt=DT), InputError, "one entry per drift"),
         (dict(measurement_rows=0), StepError, "pass dt="),
         (dict(measurement_rows=0, dt=0.015), StepError, "cannot convert"),
+        # the one step check (issue 14): InputError, a StepError before
+        (dict(measurement_rows=0, dt=0.0), InputError, "dt must be positive and finite"),
+        (dict(measurement_rows=0, dt=float("inf")), InputError, "dt must be positive"),
     ],
 )
 def test_augment_errors(kwargs, err, match):
@@ -176,7 +179,7 @@ def linear_problem(n_steps=60, seed=4):
 
 def run_kf(kf, zs, us):
     xs, Ps = [], []
-    for z, u in zip(zs, us):
+    for z, u in zip(zs, us, strict=True):
         kf.predict(u=np.array([[u]]))
         kf.update(np.array([[z]]))
         xs.append(np.asarray(kf.x).reshape(-1).copy())
@@ -203,7 +206,7 @@ def test_ekf_augmentation_equals_kf_augmentation():
         return np.array([[x[0, 0]]])
 
     xs, Ps = [], []
-    for z, u in zip(zs, us):
+    for z, u in zip(zs, us, strict=True):
         aekf.F = np.array([[1.0]])  # host-sized Jacobian: only the host block changes
         aekf.predict(u=np.array([[u]]))
         aekf.update(np.array([[z]]), HJacobian, Hx)
@@ -238,7 +241,7 @@ def test_ukf_augmentation_equals_kf_augmentation(points):
     aukf, idx = augment(ukf, drift, input_states=0, measurement_rows=0)
     assert aukf.points_fn.n == 3 and aukf._num_sigmas == aukf.points_fn.num_sigmas()
     xs, Ps = [], []
-    for z, u in zip(zs, us):
+    for z, u in zip(zs, us, strict=True):
         aukf.predict(u=u)
         aukf.update(np.array([z]))
         xs.append(aukf.x.copy())
@@ -310,3 +313,20 @@ def test_predict_with_a_flat_input_keeps_the_state_a_column():
         assert c.x.shape == (2, 2)
         with pytest.raises(InputError):
             (a.predict if cls is KalmanFilter else a.predict_x)(u=np.array([g, g]))
+
+
+def test_augment_matrices_refuses_a_periodic_host_and_a_hold_at_another_step():
+    from driftkf.augment import augment_matrices
+    from driftkf.kalman import LinearModel
+
+    host = LinearModel(F=np.ones((2, 1, 1)), Q=np.zeros((2, 1, 1)), H=[[1.0]], R=[[1.0]],
+                       x0=[0.0], P0=[[1.0]])  # fmt: skip
+    with pytest.raises(InputError, match="time-invariant"):
+        augment_matrices(host, gm_drift(), dt=DT, measurement_rows=0)
+    ar = StateSpace([[0.5]], [[1.0]], [1.0], [0.0], [[1.0]], dt=4 * DT)
+    held = ar.to_step(DT, method="hold")
+    host = LinearModel(F=[[1.0]], Q=[[0.0]], H=[[1.0]], R=[[1.0]], x0=[0.0], P0=[[1.0]])
+    model, idx = augment_matrices(host, held, dt=DT, input_states=0)
+    assert model.F.shape == (4, 2, 2) and idx.periodic is not None
+    with pytest.raises(StepError, match="held"):
+        augment_matrices(host, held, dt=2 * DT, input_states=0)

@@ -292,20 +292,28 @@ def test_model_from_one_log_runs_on_a_jittered_log(tmp_path):
     """A model fitted at one step runs on a log whose median step differs by 0.03 %
     (timestamp jitter, within the 1 % tolerance), and the plan says so; 5 % is refused."""
     from driftkf._errors import StepError
-    from driftkf.correction._drift_filter import STEP_RTOL, plan_step
+    from driftkf.correction._drift_filter import (
+        STEP_RTOL,
+        attitude_filter_model,
+        drift_at_log_step,
+    )
     from driftkf.models import ARIMADrift
 
     rng = np.random.default_rng(0)
     y = np.cumsum(rng.normal(size=3000)) * 1e-5 + rng.normal(size=3000) * 1e-4
     ss = ARIMADrift().fit(y, FS).state_space()
-    plan = plan_step(ss, ss.dt * 1.0003)
-    assert "tolerance" in plan.how and plan.dt == ss.dt * 1.0003
-    assert_allclose(plan.F, ss.F, rtol=0)
-    held = plan_step(ss, ss.dt / 2 * 1.002)  # 2 log steps per model step, jittered
-    assert held.F.shape[0] == 2 and "hold" in held.how
+    dt_log = ss.dt * 1.0003
+    drift, how = drift_at_log_step(ss, dt_log)
+    model, index = attitude_filter_model(drift, dt_log, 1e-6, 1e-10, 1e-6)
+    assert "tolerance" in how and index.dt == dt_log
+    assert_allclose(drift.F, ss.F, rtol=0)
+    assert_allclose(model.F[0][1:, 1:], ss.F, rtol=0)
+    held, how = drift_at_log_step(ss, ss.dt / 2 * 1.002)  # 2 log steps per model step
+    model, _ = attitude_filter_model(held, ss.dt / 2 * 1.002, 1e-6, 1e-10, 1e-6)
+    assert model.F.shape[0] == 2 and "hold" in how
     assert STEP_RTOL < 0.05
     with pytest.raises(StepError, match="cannot be reconciled"):
-        plan_step(ss, ss.dt * 1.05)
+        drift_at_log_step(ss, ss.dt * 1.05)
 
 
 # ----------------------------------------------------------------- corrupt timestamps
@@ -358,7 +366,7 @@ def test_zeroed_timestamps_cost_what_the_clean_log_costs(clean, tmp_path, refere
     r = correct_log(damaged, reference=reference)
     assert r.mode == ref.mode and r.still_segments == ref.still_segments
     summary = summary_of(r, tmp_path / "out")
-    for c, c0 in zip(r.channels, ref.channels):
+    for c, c0 in zip(r.channels, ref.channels, strict=True):
         ts = summary["channels"][c.name]["timestamps"]
         assert ts["repaired"] == 300 and ts["backwards"] > 0 and ts["jumps"] == 0
         # the cost: grid steps (the filter's work and memory), not wall-clock time
@@ -381,7 +389,7 @@ def test_zeroed_timestamps_on_a_real_log(real_data, tmp_path):
     ]
     per_imu = {c.imu: c.grid["repaired"] for c in r.channels}
     assert sum(per_imu.values()) == 100
-    for c, c0 in zip(r.channels, ref.channels):
+    for c, c0 in zip(r.channels, ref.channels, strict=True):
         assert c.grid["grid_steps"] <= 1.01 * c0.grid["grid_steps"]
         diff = np.sqrt(np.mean((c.drift - c0.drift) ** 2))
         assert diff < 0.1 * np.sqrt(np.mean(c0.drift**2)), c.name
@@ -446,7 +454,7 @@ def test_nonfinite_gyro_samples_are_missing_measurements(clean, tmp_path, refere
     summary = summary_of(r, tmp_path / "out")
     counts = {name: ch["nonfinite_samples"] for name, ch in summary["channels"].items()}
     assert counts == {"IMU[0].GyrX": 25, "IMU[0].GyrY": 25, "IMU[0].GyrZ": 0}
-    for c, c0 in zip(r.channels, ref.channels):
+    for c, c0 in zip(r.channels, ref.channels, strict=True):
         assert np.isfinite(c.drift).all() and np.isfinite(c.drift_std).all(), c.name
         nonfinite = ~np.isfinite(c.raw)
         # the corrected value of a non-finite sample is the logged one; every other is finite
@@ -498,7 +506,7 @@ def test_phantom_streams_are_reported_and_skipped(clean, tmp_path, fakes, fit):
     assert set(summary["skipped_sensors"]) == phantoms
     assert all("too short to correct" in why for why in summary["skipped_sensors"].values())
     ref = correct_log(path, fit=fit)
-    for c, c0 in zip(r.channels, ref.channels):
+    for c, c0 in zip(r.channels, ref.channels, strict=True):
         assert np.isfinite(c.drift).all()
         # the real sensor's drift is the clean log's (compared at the clean log's times)
         order = np.argsort(c.times, kind="stable")

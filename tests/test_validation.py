@@ -352,7 +352,7 @@ def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
     models, _ = proto.fit_models(imu, "gm")
     slots = imu.grid.slots[np.searchsorted(imu.times, proto.origins, side="right") - 1]
     for i, ch in enumerate(imu.channels):
-        plan, m, zs = attitude_axis_filter(
+        m, index, _, zs = attitude_axis_filter(
             imu.grid,
             imu.times,
             t_ref,
@@ -374,14 +374,14 @@ def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
             [
                 batch_filter(
                     zs[: s + 1],
-                    F=m["F"],
-                    H=np.atleast_2d(m["Hm"]),
-                    Q=m["Q"],
-                    R=m["R"],
-                    x0=m["x0"],
-                    P0=m["P0"],
+                    F=m.F,
+                    H=m.H,
+                    Q=m.Q,
+                    R=m.R,
+                    x0=m.x0,
+                    P0=m.P0,
                     store="readout",
-                    readout=m["readout"],
+                    readout=index.readout(0),
                     steady_state=False,
                 ).x_last
                 for s in slots
@@ -416,7 +416,7 @@ def test_correct_headline_metrics_are_a_validation(demo_corrected):
     first = v["origins_s"][0]
     assert first >= 60.0
     # gm was refitted on data before the first origin (the demo's first still segment)
-    for imu, fits in v["fits"].items():
+    for fits in v["fits"].values():
         seg = fits["gm"].split("still segment ")[1].split(" s")[0]
         assert float(seg.split("-")[1]) <= first
     # in-sample figures are labelled so
@@ -538,7 +538,7 @@ def test_docs_worked_example_runs_verbatim(run_cli):
         assert match, line
         got = match[0].split()
         assert len(got) == len(words), (line, match[0])
-        for a, b in zip(words, got):
+        for a, b in zip(words, got, strict=True):
             try:
                 assert_allclose(float(b), float(a), rtol=2e-3)
             except ValueError:

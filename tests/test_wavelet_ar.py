@@ -78,7 +78,7 @@ def test_ar_per_part_and_forecast_is_sum_of_part_forecasts():
     # each part's forecast is its own AR recursion (eq. 8)
     for k, part in enumerate(parts):
         hist = list(part[-3:] - m.means_[k])
-        for s in range(10):
+        for _ in range(10):
             hist.append(np.dot(m.ar_[k], hist[::-1][:3]))
         assert_allclose(per_part[k], np.array(hist[3:]) + m.means_[k], rtol=1e-10, atol=1e-18)
 
@@ -88,7 +88,7 @@ def test_causal_forecast_ignores_samples_after_the_origin():
     m = WaveletARDrift(protocol="causal").fit(y[:2000], fs=1.0)
     origins = np.array([2100, 2500, 3000])
     f = m.forecast_origins(y, origins, 10)
-    for o, fo in zip(origins, f):
+    for o, fo in zip(origins, f, strict=True):
         changed = y.copy()
         changed[o + 1 :] = np.random.default_rng(o).normal(0, 1, y.size - o - 1)
         assert_allclose(m.forecast_origins(changed, [o], 10)[0], fo, rtol=0, atol=0)
@@ -176,7 +176,7 @@ def test_explosive_part_gets_a_diffuse_start_not_an_error():
 
 # ---- the causal fit: AR per part on the end-of-window values the causal forecast reads ----------
 def end_of_window_loop(y, window, wavelet="db3", level=4, mode="symmetric"):
-    """Plain loop: decompose every window y[t-W+1 : t+1] with pywt and keep each part's last value."""
+    """Plain loop: decompose each window y[t-W+1 : t+1] with pywt, keep each part's last value."""
     out = []
     for t in range(window - 1, y.size):
         w = y[t - window + 1 : t + 1]

@@ -21,10 +21,12 @@ import html
 import json
 import os
 import tempfile
+from typing import Any
 
 from ._errors import InputError
 from ._output import atomic_write_text, check_output
 from ._units import RATE_UNITS
+from .correction import correct_log, write_correction
 
 __all__ = ["build_report", "write_report", "is_correction_folder"]
 
@@ -47,7 +49,7 @@ border:1px solid #ddd}.lead{font-size:1.1em;background:#f6f8fa;padding:0.8em;bor
 .warn{color:#8a4b00}code{background:#f2f2f2;padding:0 3px}"""
 
 
-def is_correction_folder(path):
+def is_correction_folder(path: str | os.PathLike[str]) -> bool:
     """True when ``path`` is a folder holding a correction's ``summary.json``."""
     return os.path.isdir(path) and os.path.isfile(os.path.join(path, _SUMMARY))
 
@@ -350,7 +352,7 @@ def _read_summary(folder):
     return summary
 
 
-def build_report(folder):
+def build_report(folder: str | os.PathLike[str]) -> str:
     """The HTML page of a correction output folder (a string; images embedded).
 
     Parameters
@@ -385,7 +387,14 @@ def build_report(folder):
     )
 
 
-def write_report(source, output, *, force=False, keep=None, **correct_kwargs):
+def write_report(
+    source: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    *,
+    force: bool = False,
+    keep: str | os.PathLike[str] | None = None,
+    **correct_kwargs: Any,
+) -> dict[str, Any]:
     """Write the report of ``source`` (a log, or a correction output folder) to ``output``.
 
     Parameters
@@ -418,7 +427,6 @@ def write_report(source, output, *, force=False, keep=None, **correct_kwargs):
             )
         atomic_write_text(output, build_report(source), force=force, inputs=[source])
         return _read_summary(source)
-    from .correction import correct_log, write_correction
 
     result = correct_log(source, **correct_kwargs)
     if keep is not None:

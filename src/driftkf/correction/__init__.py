@@ -3,7 +3,9 @@
 - :mod:`._pipeline` -- :func:`correct_log`: choose the mode (still segments or attitude
   reference), run the augmented Kalman filter over every gyro channel, compute the metrics;
 - :mod:`._log_input`, :mod:`._timegrid` -- what a log gives the correction, on a uniform step;
-- :mod:`._drift_filter`, :mod:`._attitude_ref`, :mod:`._kalman_backend` -- the two filter set-ups;
+- :mod:`._drift_filter`, :mod:`._attitude_ref` -- the two filter set-ups (built by
+  :func:`driftkf.augment.augment_matrices`, run by :func:`driftkf.kalman.filter_readout`);
+- :mod:`._thermal_term` -- the thermal term ``c(T)`` of the drift (``temperature=``);
 - :mod:`._log_rewrite` -- the corrected gyro rounded as the log's copy stores it
   (the formats themselves: :mod:`driftkf.logio._corrected`);
 - :mod:`._log_fit` -- :func:`fit_log`: one drift model per gyro channel from still segments;
@@ -15,11 +17,12 @@
   the log, ``summary.json`` and the plots (:mod:`._csv`: the previous CSV formatter, kept as
   the tests' reference).
 
-Many logs at once: :func:`driftkf.correct_logs` (:mod:`driftkf.fleet`, which uses this
+Many logs at once: :func:`driftkf.run_fleet` (:mod:`driftkf.fleet`, which uses this
 package; this package does not use it). ``driftkf.correction.correct_logs`` still works,
 with a ``DeprecationWarning``.
 """
 
+import importlib as _importlib
 import warnings as _warnings
 
 from ..models._modelset import ModelSet, load_models
@@ -60,17 +63,16 @@ __all__ = [
 def __getattr__(name: str):
     """``correct_logs``: deprecated here, it is :func:`driftkf.fleet.correct_logs`.
 
-    Imported when asked for, not with this package: :mod:`driftkf.fleet` imports this
-    package, so importing it here would be an import circle.
+    Looked up when asked for (:func:`importlib.import_module`), not imported with this
+    package: :mod:`driftkf.fleet` imports this package, so importing it here would be an
+    import circle.
     """
     if name == "correct_logs":
         _warnings.warn(
-            "driftkf.correction.correct_logs is deprecated: use driftkf.correct_logs "
-            "(driftkf.fleet.correct_logs)",
+            "driftkf.correction.correct_logs is deprecated: use "
+            "driftkf.run_fleet(paths, outdir, ...).outcomes (the same job)",
             DeprecationWarning,
             stacklevel=2,
         )
-        from ..fleet import correct_logs
-
-        return correct_logs
+        return _importlib.import_module("driftkf.fleet").correct_logs
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

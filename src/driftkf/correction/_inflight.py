@@ -5,7 +5,7 @@ motion when it carries an attitude reference (``ATT``, ``AHR2``, tlog
 ``ATTITUDE``): the gyro integrated between two reference samples differs
 from the reference's own body rotation by the integral of the drift
 (:mod:`driftkf.correction._attitude_ref`). The attitude-mode filter of log
-correction (:func:`driftkf.correction._drift_filter.attitude_model`: host
+correction (:func:`driftkf.correction._drift_filter.attitude_filter_model`: host
 angle ``a = -(integral of the drift)`` + the drift model's states, the
 reference as the measurement) has an exact Gaussian likelihood; this module
 maximises it over the noise parameters of the drift model:
@@ -82,10 +82,11 @@ from numba import njit
 from scipy.optimize import minimize
 
 from .._errors import InputError, LogError, ModelError
+from .._output import sha256_file
 from ..models import GaussMarkov, NoiseSum, RandomWalk, WhiteNoise
 from ..models._gmwm import haar_wv_ar1, haar_wv_random_walk, haar_wv_white
 from ..models._guards import DRIFT_MIN_TAU_S, WHITE_FLOOR_FRACTION, white_noise_floor
-from ..models._modelset import ModelSet, sha256_file
+from ..models._modelset import ModelSet
 from ._attitude_ref import body_increments, euler_to_quat
 from ._drift_filter import HOST_P0
 from ._log_fit import fit_log, parse_segment
@@ -421,8 +422,10 @@ def _matrices(kind, p, dt, r_q):
 
     States: host angle, then bias (``gm``, ``offset``) or random-walk level
     (``noise``), then the Gauss-Markov state (``gm``, ``noise``). The same
-    model as :func:`driftkf.correction._drift_filter.attitude_model` builds
-    from the exported drift model (tested).
+    model as :func:`driftkf.correction._drift_filter.attitude_filter_model` (that is,
+    :func:`driftkf.augment.augment_matrices`) builds from the exported drift model
+    (tested); written out here because the optimiser rebuilds it at every evaluation
+    of the likelihood, where a general augmentation would cost more than the filter.
     """
     n = 2 if kind == "offset" else 3
     F = np.eye(n)
@@ -642,7 +645,7 @@ def _starts(kind, data, bounds):
                 np.array(
                     [
                         np.clip(math.log(p[nm]), math.log(lo), math.log(hi))
-                        for nm, (lo, hi) in zip(names, bounds)
+                        for nm, (lo, hi) in zip(names, bounds, strict=True)
                     ]
                 )
             )
@@ -659,7 +662,7 @@ def _optimise(kind, data):
     scale = max(1.0, float(data.z.size))
 
     def nll(u):
-        p = dict(zip(names, np.exp(u)))
+        p = dict(zip(names, np.exp(u), strict=True))
         ll = inflight_loglik(kind, p, data)[0]
         return -ll / scale if math.isfinite(ll) else 1e30
 
@@ -667,7 +670,7 @@ def _optimise(kind, data):
     vals = [nll(s) for s in starts]
     u0 = starts[int(np.argmin(vals))]
     opts = {"maxiter": 300, "ftol": 1e-10, "gtol": 1e-6, "eps": 1e-6}
-    res = minimize(nll, u0, method="L-BFGS-B", bounds=list(zip(lb, ub)), options=opts)
+    res = minimize(nll, u0, method="L-BFGS-B", bounds=list(zip(lb, ub, strict=True)), options=opts)
     u = np.clip(res.x, lb, ub)
     at_lo = u - lb < 1e-3
     at_hi = ub - u < 1e-3
@@ -697,7 +700,7 @@ def _log_param_cov(kind, data, names, u, free):
     """Covariance of the free log-parameters from the observed information (None: singular)."""
 
     def ll(v):
-        return inflight_loglik(kind, dict(zip(names, np.exp(v))), data)[0]
+        return inflight_loglik(kind, dict(zip(names, np.exp(v), strict=True)), data)[0]
 
     k, H = _hessian(ll, u, free)
     cov = np.full((len(names), len(names)), np.nan)
@@ -717,7 +720,7 @@ def _log_param_cov(kind, data, names, u, free):
 
 def _report(kind, names, u, cov, x_last, dt):
     """Physical parameters and their standard errors (delta method from log-parameters)."""
-    p = dict(zip(names, np.exp(u)))
+    p = dict(zip(names, np.exp(u), strict=True))
     se_log = {
         nm: math.sqrt(cov[i, i]) if np.isfinite(cov[i, i]) and cov[i, i] >= 0 else None
         for i, nm in enumerate(names)
@@ -770,7 +773,7 @@ def _build_model(kind, p, dt, x_last):
 
 def _fit_axis(kind, data):
     names, u, lb, ub, at_lo, at_hi, ll = _optimise(kind, data)
-    p = dict(zip(names, np.exp(u)))
+    p = dict(zip(names, np.exp(u), strict=True))
     _, x_last, _ = inflight_loglik(kind, p, data)
     cov = _log_param_cov(kind, data, names, u, ~(at_lo | at_hi))
     params, stderr = _report(kind, names, u, cov, x_last, data.dt)
@@ -943,7 +946,7 @@ def fit_inflight(
             continue
         todo.append(ch)
     for ch, (m, params, stderr, ll, flags, used) in zip(
-        todo, _map_axes(kind, [data[c.axis] for c in todo])
+        todo, _map_axes(kind, [data[c.axis] for c in todo]), strict=True
     ):
         ax, d = ch.axis, data[ch.axis]
         fit.models[ax], fit.params[ax], fit.stderr[ax] = m, params, stderr

@@ -71,7 +71,6 @@ def overlapping_adev(
     -------
     taus, adev : ndarray
     """
-
     av = allan_variance(
         np.asarray(y, dtype=np.float64), fs, taus="octave" if taus is None else np.asarray(taus)
     )

@@ -56,10 +56,12 @@ import numpy as np
 from tqdm import tqdm
 
 from .._errors import InputError, LogError
+from .._output import sha256_file
 from .._procpool import run_tasks
+from ..kalman import filter_readout
 from ..logio._corrected import CorrectedCopy
 from ..logio._timestamps import repair_timestamps
-from ..models._modelset import ModelSet, load_models, sha256_file
+from ..models._modelset import ModelSet, load_models
 from ._attitude_ref import drift_measurements, estimate_reference_noise, euler_to_quat
 from ._drift_filter import (
     ATTITUDE_MIN_GYRO_HZ,
@@ -67,9 +69,9 @@ from ._drift_filter import (
     _still_mask,
     _white_variance_on_still,
     attitude_axis_filter,
-    plan_step,
-    run_readout,
-    still_model,
+    drift_at_log_step,
+    step_report,
+    still_filter_model,
 )
 from ._inflight import (
     WHAT_WOULD_WORK,
@@ -91,6 +93,7 @@ from ._robust import (
     finite_or_nan,
     nonfinite_warnings,
 )
+from ._thermal_term import ThermalTerms, thermal_terms
 from ._timegrid import place_on_grid
 from ._validation import (
     BASELINES,
@@ -98,6 +101,7 @@ from ._validation import (
     drift_sentence,
     ekf_bias_series,
     headline_validation,
+    heldout_comparison,
     validation_summary,
 )
 
@@ -167,6 +171,7 @@ class ChannelCorrection:
     grid: dict = field(default_factory=dict)
     source: tuple = ("", "")
     rows: np.ndarray | None = None
+    thermal: dict | None = None
 
     @property
     def corrected(self) -> np.ndarray:
@@ -200,6 +205,7 @@ class CorrectionResult:
     validation_reason: str | None = None
     sentence: str = ""
     copy: CorrectedCopy | None = None
+    thermal: ThermalTerms | None = None
 
     def channel(self, name: str) -> ChannelCorrection:
         for c in self.channels:
@@ -227,9 +233,12 @@ class CorrectionResult:
                     "observable": c.observable,
                     "step": c.step,
                     "timestamps": c.grid,
+                    **({} if c.thermal is None else {"thermal": c.thermal}),
                 }
                 for c in self.channels
             },
+            # only with --temperature auto|on: off keeps today's summary byte for byte
+            **({} if self.thermal is None else {"temperature": self.thermal.summary()}),
             "skipped_sensors": dict(getattr(self.log, "skipped_imus", None) or {}),
             "models": self.models.to_dict(),
             "source": self.source,
@@ -344,32 +353,36 @@ def _choose_mode(log, reference, warnings, *, prior=False):
 
 def _filter_still(channel, model, segments, progress, smooth):
     grid = place_on_grid(channel.times)
-    plan = plan_step(model.state_space(), grid.dt)
+    ss = model.state_space()
+    drift, how = drift_at_log_step(ss, grid.dt)
     mask = _still_mask(grid.times, segments)
     values = finite_or_nan(channel.values)
     z = np.where(mask, values, np.nan)
     r = _r_white(channel)
-    if not plan.R > 0:
+    if not drift.R > 0:
         # A model without a white part (ARIMA, wavelet-AR) describes the whole
         # signal as drift; the gyro's own white noise is then estimated from
         # the still samples, so the filter does not copy every sample into
         # the drift.
         r += _white_variance_on_still(values, mask)
-    mean, var, smoothed = run_readout(still_model(plan, r), grid.scatter(z), smooth=smooth)
-    plan.estimate = "smoother" if smoothed else "filter"
+    lm, index = still_filter_model(drift, grid.dt, r)
+    mean, var, smoothed = filter_readout(grid.scatter(z), lm, index.readout(0), smooth=smooth)
+    step = step_report(ss, grid.dt, how, smoothed)
     if progress is not None:
         progress(len(channel))
-    return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), plan, grid
+    return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), step, grid
 
 
 def _filter_attitude_axis(times, t_ref, z_ref, r_att, channel, model, segments, progress, smooth):
     grid = place_on_grid(times)
-    plan, m, zs = attitude_axis_filter(grid, times, t_ref, z_ref, r_att, channel, model, segments)
-    mean, var, smoothed = run_readout(m, zs, smooth=smooth)
-    plan.estimate = "smoother" if smoothed else "filter"
+    lm, index, how, zs = attitude_axis_filter(
+        grid, times, t_ref, z_ref, r_att, channel, model, segments
+    )
+    mean, var, smoothed = filter_readout(zs, lm, index.readout(0), smooth=smooth)
+    step = step_report(model.state_space(), grid.dt, how, smoothed)
     if progress is not None:
         progress(len(channel))
-    return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), plan, grid
+    return grid.gather(mean), np.sqrt(np.maximum(grid.gather(var), 0.0)), step, grid
 
 
 def _yaw_is_heading(yaw):
@@ -440,6 +453,7 @@ def correct_log(
     source: str = "auto",
     segment: tuple[float, float] | str | None = None,
     validate: bool = True,
+    temperature: str = "off",
 ) -> CorrectionResult:
     """Correct the gyro channels of one log.
 
@@ -462,7 +476,7 @@ def correct_log(
         it: what an on-board estimator has). By default the RTS-smoothed
         drift (each estimate uses the whole log: the best offline estimate),
         except where the smoother's memory would exceed
-        ``driftkf.correction._kalman_backend.SMOOTHER_MEMORY_LIMIT`` (then the filter,
+        ``driftkf.kalman.SMOOTHER_MEMORY_LIMIT`` (then the filter,
         reported per channel in ``step["estimate"]``).
     progress : bool
         Show a tqdm progress bar.
@@ -479,6 +493,11 @@ def correct_log(
         headline ``metrics`` of ``summary.json``. With ``fit="auto"`` the method is chosen by
         that validation's inner test on the data before its first origin (per sensor; a
         baseline may win, and is then what the correction applies).
+    temperature : {"off", "auto", "on"}
+        The thermal term ``c(T)`` of each channel's drift
+        (:mod:`driftkf.correction._thermal_term`): ``off`` (default) today's correction;
+        ``auto`` where the held-out evidence on the log keeps it; ``on`` on every channel
+        (an error without a usable temperature).
 
     Returns
     -------
@@ -515,9 +534,13 @@ def correct_log(
     modelset = choice.models
     _check_models_cover(log, modelset, choice.unobservable)
     how, observability = _observability(log, mode, ref)
-    # estimate
-    job = _EstimateJob(log, mode, ref, modelset, not causal, path, choice.r_ref, how)
-    channels = _estimate_channels(job, progress, warnings)
+    thermal = thermal_terms(log, mode, ref, temperature)
+    # estimate: the filter runs on gyro - c(T) where the thermal term is used
+    filtered = thermal.log_without(log) if thermal is not None else log
+    job = _EstimateJob(filtered, mode, ref, modelset, not causal, path, choice.r_ref, how)
+    channels = _estimate_channels(job, log, progress, warnings)
+    if thermal is not None:
+        channels = thermal.applied_to(channels)  # drift = c(T) + s
     for imu_name, method in baseline_for.items():
         channels = _apply_baseline(channels, log, imu_name, method, vres)
     warnings.extend(nonfinite_warnings(channels))
@@ -527,6 +550,10 @@ def correct_log(
         validation, vreason, sentence = _validation_report(
             log, channels, method, modelset, vres, vreason
         )
+        if thermal is not None:  # out-of-sample: thermal+<method> against <method>
+            thermal = thermal.with_validation(
+                heldout_comparison(log, method, thermal.setting, modelset)
+            )
     else:
         validation, vreason = None, "not run (--no-validate)"
         sentence = drift_sentence(channels, [], None, None)
@@ -557,6 +584,7 @@ def correct_log(
         validation_reason=vreason,
         sentence=sentence,
         copy=copy,
+        thermal=thermal,
     )
 
 
@@ -636,9 +664,12 @@ def _implausible_drift_warnings(channels) -> list:
     return out
 
 
-def _estimate_channels(job, progress: bool, warnings: list) -> list:
-    """ChannelCorrection per gyro channel of every sensor (the estimate, before rounding)."""
-    log = job.log
+def _estimate_channels(job, log: LogInput, progress: bool, warnings: list) -> list:
+    """ChannelCorrection per gyro channel of every sensor (the estimate, before rounding).
+
+    ``log``: the log as read (the channels' ``raw``); ``job.log`` is what the filter runs
+    on (the same, or with the thermal term removed).
+    """
     total = sum(len(c) for imu in log.imus for c in imu.gyro)
     bar = _progress_bar(total, progress, os.path.basename(job.path))
     try:
@@ -736,6 +767,11 @@ def _apply_baseline(channels, log, imu_name, method, vres):
                 drift_std=np.full_like(c.raw, np.nan),
                 step=dict(c.step, estimate=f"baseline {method} (chosen by validation)"),
             )
+            if c.thermal is not None and c.thermal.get("used"):
+                c = dataclasses.replace(
+                    c,
+                    thermal=dict(c.thermal, used=False, reason="validation chose a baseline here"),
+                )
         out.append(c)
     return out
 
@@ -773,13 +809,13 @@ def _estimate_imu(job, k):
     models, smooth, segs = job.models, job.smooth, log.still_segments
     out, warnings = [], []
 
-    def done(drift, std, observable, plan, grid):
+    def done(drift, std, observable, step, grid):
         out.append(
             (
                 np.asarray(drift, dtype=np.float64),
                 np.asarray(std, dtype=np.float64),
                 observable,
-                plan.to_dict() if plan is not None else {},
+                step if step is not None else {},
                 grid.report if grid is not None else {},
             )
         )
@@ -791,10 +827,10 @@ def _estimate_imu(job, k):
             if models.for_channel(ch.name) is None:  # no model could be fitted: not corrected
                 done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
                 continue
-            drift, std, plan, grid = _filter_still(
+            drift, std, step, grid = _filter_still(
                 ch, models.for_channel(ch.name), segs, None, smooth
             )
-            done(drift, std, True, plan, grid)
+            done(drift, std, True, step, grid)
         return out, warnings
     how, ref = job.how, job.ref
     att = log.attitude[ref]
@@ -822,12 +858,12 @@ def _estimate_imu(job, k):
         if how[ch.axis] is None or models.for_channel(ch.name) is None:
             done(np.zeros(len(ch)), np.full(len(ch), np.nan), False, None, None)
         elif how[ch.axis] == "still":
-            drift, std, plan, grid = _filter_still(
+            drift, std, step, grid = _filter_still(
                 ch, models.for_channel(ch.name), segs, None, smooth
             )
-            done(drift, std, True, plan, grid)
+            done(drift, std, True, step, grid)
         else:
-            drift, std, plan, grid = _filter_attitude_axis(
+            drift, std, step, grid = _filter_attitude_axis(
                 times,
                 t_ref,
                 z[:, i],
@@ -838,7 +874,7 @@ def _estimate_imu(job, k):
                 None,
                 smooth,
             )
-            done(drift, std, True, plan, grid)
+            done(drift, std, True, step, grid)
     return out, warnings
 
 

@@ -45,16 +45,22 @@ import numpy as np
 import scipy.signal
 from numba import njit
 
+from .. import models
 from .._errors import DriftKFError, InputError, ModelError
 from .._geometry import euler_to_quat, heading_difference, rotation_angle, tilt_angle
 from ..kalman._filter import _sparse_F
 from ..kalman._kernels import _F_P_Ft, _F_x
+from ..models import NoiseSum, RandomWalk, WhiteNoise
+from ..models._modelset import ModelSet, load_models
+from ..statespace import HoldSchedule
 from ._attitude_ref import drift_measurements, estimate_reference_noise
 from ._drift_filter import ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_model, reference_slots
 from ._inflight import _power, fit_inflight, usable_reference
 from ._log_fit import MIN_SAMPLES
-from ._log_input import imu_for_core
+from ._log_fit import _make_model as fit_model
+from ._log_input import LogInput, imu_for_core, load_log_input
 from ._robust import bridge_nonfinite
+from ._thermal_term import ThermalTerms, imu_terms
 from ._timegrid import place_on_grid
 
 __all__ = [
@@ -72,6 +78,10 @@ __all__ = [
 VALIDATION_METHODS = ("raw", "offset", "ekf", "rw", "gm", "noise", "arima", "wavelet-ar", "auto")
 BASELINES = ("raw", "offset", "ekf")
 MODEL_METHODS = ("rw", "gm", "noise", "arima", "wavelet-ar", "model")
+#: ``thermal+<m>``: ``m`` on ``gyro - c(T)``, the thermal curve fitted on the data before the
+#: first origin (``driftkf correct --temperature auto``'s choice there); not in the default list.
+THERMAL_BASES = ("offset", "rw", "gm", "noise", "arima", "wavelet-ar", "model")
+THERMAL_PREFIX = "thermal+"
 VALIDATION_METRICS = ("attitude_deg", "tilt_deg", "heading_deg", "inter_imu_rms", "still_mean")
 DEFAULT_HORIZONS = (10.0, 30.0, 60.0)
 DEFAULT_ORIGINS = 30
@@ -348,14 +358,19 @@ class ValidationResult:
         methods = list(dict.fromkeys(r["method"] for r in self.rows))
         keys = list(dict.fromkeys((r["metric"], r["horizon_s"], r.get("imu")) for r in self.rows))
         by = {(r["method"], r["metric"], r["horizon_s"], r.get("imu")): r for r in self.rows}
-        head = f"{'metric':<14}{'h(s)':>6} {'imu':<14}" + "".join(f"{m:>12}" for m in methods)
+        # 12 characters a column; wider for long names (thermal+wavelet-ar)
+        width = {m: max(12, len(m) + 1) for m in methods}
+        head = f"{'metric':<14}{'h(s)':>6} {'imu':<14}" + "".join(
+            f"{m:>{width[m]}}" for m in methods
+        )
         lines = [f"{self.path}: {len(self.origins_s)} origins", head]
         for metric, h, imu in keys:
             cells = []
             for m in methods:
                 r = by.get((m, metric, h, imu))
                 v = None if r is None else r["value"]
-                cells.append(f"{'-':>12}" if v is None else f"{v:>12.4g}")
+                w = width[m]
+                cells.append(f"{'-':>{w}}" if v is None else f"{v:>{w}.4g}")
             if all(c.strip() == "-" for c in cells):
                 continue
             lines.append(f"{metric:<14}{h:>6g} {imu or '':<14}" + "".join(cells))
@@ -456,7 +471,7 @@ class _Imu:
     gyro: np.ndarray
     grid: object
     still: np.ndarray
-    q0_index: np.ndarray = None
+    q0_index: np.ndarray | None = None
 
 
 def _after_data(times, t_start, seconds):
@@ -494,9 +509,6 @@ def _still_pieces(segments, a, b):
 
 
 def _make_model(method, average=1):
-    from .. import models
-    from ._log_fit import _make_model as fit_model
-
     if method == "rw":
         return models.NoiseSum(components="wn+rw", average=average)
     if method == "noise":
@@ -510,8 +522,6 @@ def _min_samples(method):
 
 
 def _ekf3_default_rw(dt):
-    from ..models import NoiseSum, RandomWalk, WhiteNoise
-
     terms = [
         WhiteNoise.from_params(dt=dt, bias="none", sigma2=EKF3_GYRO_NOISE**2),
         RandomWalk.from_params(dt=dt, gamma2=EKF3_GBIAS_RW**2 * dt),
@@ -536,7 +546,10 @@ class _Protocol:
             else euler_to_quat(att["roll"], att["pitch"], np.zeros_like(att["yaw"]))
         )
         self.horizons = [float(h) for h in horizons]
+        self.n_origins = int(n_origins)
         self.models = models
+        self._thermal = None
+        self.thermal_setting = "auto"
         self.segments = list(log.still_segments)
         self.imus = []
         for imu in log.imus:
@@ -561,6 +574,7 @@ class _Protocol:
                 # reference samples, one reference interval less than the data
                 _after_data(self.imus[0].times, t_start, MIN_FIT_S + 1.0),
             )
+        self.t_first = t_first
         self.origins, self.feasible = choose_origins(
             self.t_ref,
             [i.times for i in self.imus],
@@ -585,6 +599,43 @@ class _Protocol:
         self.inner = inner
         self._measurements = {}
         self.offsets = {}
+
+    # -- thermal variant ---------------------------------------------------------------
+    def thermal(self):
+        """``(protocol, terms)``: this protocol on ``gyro - c(T)`` (``thermal+<m>``), with
+        each channel's curve fitted on the drift observations before the first origin and
+        kept where its held-out evidence there keeps it; same origins."""
+        if self._thermal is None:
+            forced = self.thermal_setting == "on"
+            terms = ThermalTerms(self.thermal_setting)
+            for imu in self.log.imus:
+                try:
+                    imu_terms(
+                        terms,
+                        self.log,
+                        imu,
+                        "attitude",
+                        self.ref,
+                        forced=forced,
+                        t_end=self.t_fit_end,
+                    )
+                except InputError as exc:  # forced without a usable temperature
+                    raise _Skip(str(exc)) from None
+            proto = _Protocol(
+                terms.log_without(self.log),
+                self.ref,
+                self.horizons,
+                self.n_origins,
+                self.models,
+                self.t_first,
+            )
+            if not (
+                np.array_equal(proto.origins, self.origins)
+                and np.array_equal(proto.inner, self.inner)
+            ):
+                raise _Skip("the thermal variant's origins differ (internal error)")
+            self._thermal = (proto, terms)
+        return self._thermal
 
     # -- windows ---------------------------------------------------------------------
     def windows(self, imu, origins, horizons):
@@ -745,16 +796,19 @@ class _Protocol:
                 Gs.append(np.zeros((K, 1)))
                 Xs.append(np.zeros((origins.size, 1)))
                 continue
-            plan, m = attitude_axis_model(imu.grid, ch, models[ch.axis], imu.still, float(r_att[i]))
-            if plan.F.ndim == 3:
+            m, index, _ = attitude_axis_model(
+                imu.grid, ch, models[ch.axis], imu.still, float(r_att[i])
+            )
+            drift = index.models[0]  # the drift model at the log step
+            if isinstance(drift, HoldSchedule):
                 raise _Skip(
-                    f"{method}: the model step ({plan.model_dt:g} s) is held at the log "
+                    f"{method}: the model step ({drift.model.dt:g} s) is held at the log "
                     f"step; validate needs a model at the log step or a continuous form"
                 )
             # no heading: the yaw rows measure nothing, only the still rows the z drift
             z_ref = z[:, i] if (ch.axis != "z" or self.heading) else None
             x = _causal_states(m, ref_slots, z_ref, still_slots, ch.values[imu.still], slots)
-            Gs.append(_impulse(np.ascontiguousarray(plan.F), np.ascontiguousarray(plan.H), K))
+            Gs.append(_impulse(np.ascontiguousarray(drift.F), np.ascontiguousarray(drift.H), K))
             Xs.append(x[:, 1:])
         width = max(g.shape[1] for g in Gs)
         G = np.zeros((3, K, width))
@@ -839,7 +893,8 @@ def _event_filter(rowptr, cols, vals, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
 
 
 def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots):
-    """Filtered states of the attitude-mode model ``m`` at ``origin_slots`` (one causal pass,
+    """Filtered states of the attitude-mode model ``m`` (a time-invariant
+    :class:`~driftkf.kalman.LinearModel`) at ``origin_slots`` (one causal pass,
     the same filter as :func:`driftkf.kalman.batch_filter` on every grid step)."""
     mark = np.zeros(
         int(max(still_slots.max(initial=0), origin_slots.max(initial=0), ref_slots.max(initial=0)))
@@ -860,7 +915,7 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
     lookup = np.zeros(uk[-1] + 1, dtype=np.int64)
     lookup[uk] = np.arange(uk.size)
     kidx = lookup[ks]
-    F1, Q1 = np.ascontiguousarray(m["F"]), np.ascontiguousarray(m["Q"])
+    F1, Q1 = np.ascontiguousarray(m.F[0]), np.ascontiguousarray(m.Q[0])
     n = F1.shape[0]
     Fk = np.empty((uk.size, n, n))
     Qk = np.empty((uk.size, n, n))
@@ -870,8 +925,8 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
     uniq, first = np.unique(origin_slots[order], return_index=True)
     rec = np.full(events.size, -1, dtype=np.int64)
     rec[np.searchsorted(events, uniq)] = np.arange(uniq.size)
-    Hm = np.ascontiguousarray(np.atleast_2d(m["Hm"]), dtype=np.float64)
-    r = np.ascontiguousarray(np.diag(np.atleast_2d(m["R"])), dtype=np.float64)
+    Hm = np.ascontiguousarray(m.H, dtype=np.float64)
+    r = np.ascontiguousarray(np.diag(m.R), dtype=np.float64)
     rowptr, cols, vals = _sparse_F(Fk)
     states, status = _event_filter(
         rowptr,
@@ -882,8 +937,8 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
         Z,
         Hm,
         r,
-        np.asarray(m["x0"], dtype=np.float64),
-        np.ascontiguousarray(m["P0"], dtype=np.float64),
+        np.asarray(m.x0, dtype=np.float64),
+        np.ascontiguousarray(m.P0, dtype=np.float64),
         rec,
         uniq.size,
     )
@@ -977,6 +1032,7 @@ def validate_log(
     models=None,
     reference="auto",
     first_origin=None,
+    thermal="auto",
 ):
     """Run the validation protocol (module docstring) on one log.
 
@@ -995,6 +1051,9 @@ def validate_log(
     reference : {"auto", "ATT", "AHR2", "ATTITUDE"}
     first_origin : float, optional
         Time (s) of the first origin instead of the default rule.
+    thermal : {"auto", "on"}
+        The thermal term of ``thermal+<m>``: kept per axis where its held-out evidence on
+        the fit data keeps it (``auto``, default), or forced (``on``: at least order 1).
 
     Returns
     -------
@@ -1002,13 +1061,12 @@ def validate_log(
         Methods and horizons the log does not allow are rows with ``value`` None and a
         ``reason``; the call itself only raises on bad arguments or an unreadable log.
     """
-    from ..models._modelset import ModelSet, load_models
-    from ._log_input import LogInput, load_log_input
-
     horizons = [float(h) for h in horizons]
     if not horizons or any(not (math.isfinite(h) and h > 0) for h in horizons):
         raise InputError(f"horizons must be positive seconds, got {horizons!r}")
     horizons = sorted(set(horizons))
+    if thermal not in ("auto", "on"):
+        raise InputError(f"thermal must be 'auto' or 'on', got {thermal!r}")
     if isinstance(n_origins, bool) or int(n_origins) != n_origins or n_origins < 2:
         raise InputError(f"the number of origins must be an integer >= 2, got {n_origins!r}")
     if models is not None and not isinstance(models, ModelSet):
@@ -1017,6 +1075,7 @@ def validate_log(
         methods = list(VALIDATION_METHODS) + (["model"] if models is not None else [])
     methods = list(dict.fromkeys(methods))
     known = set(VALIDATION_METHODS) | ({"model"} if models is not None else set())
+    known |= {THERMAL_PREFIX + b for b in THERMAL_BASES if b != "model" or models is not None}
     unknown = [m for m in methods if m not in known]
     if unknown:
         extra = " (model needs --model)" if "model" in unknown else ""
@@ -1037,6 +1096,7 @@ def validate_log(
                 f"integrating them is meaningless"
             )
         proto = _Protocol(log, ref, horizons, int(n_origins), models, first_origin)
+        proto.thermal_setting = thermal
         if proto.origins.size < 2:
             span = proto.t_ref[-1] - proto.t_start
             raise _Skip(
@@ -1098,12 +1158,40 @@ def _why_empty(metric):
     }.get(metric, "no origin could be scored")
 
 
-def _forecaster(proto, imu, method, origins, n_outer):
+def _variant(proto, imu, method):
+    """``(protocol, imu, base method)`` that score ``method``: ``thermal+<m>`` is ``m`` on the
+    thermal protocol's copy of ``imu`` (gyro - c(T)); any other method is itself."""
+    if not method.startswith(THERMAL_PREFIX):
+        return proto, imu, method
+    p, _ = proto.thermal()
+    k = [i.name for i in proto.imus].index(imu.name)
+    return p, p.imus[k], method[len(THERMAL_PREFIX) :]
+
+
+def _thermal_how(proto, imu):
+    """Where the thermal term of ``imu`` came from, per axis (for ``fits``)."""
+    _, terms = proto.thermal()
+    parts = []
+    for ch in imu.channels:
+        th = terms.channels.get(ch.name, {})
+        if th.get("used"):
+            lo, hi = th["t_min_degC"], th["t_max_degC"]
+            parts.append(f"{ch.axis} order {th['order']} ({lo:.1f}..{hi:.1f} degC)")
+        else:
+            parts.append(f"{ch.axis} none ({th.get('reason', 'no curve')})")
+    return f"thermal curve fitted before the first origin: {'; '.join(parts)}; then "
+
+
+def _forecaster(proto, imu, method, origins, n_outer, fit_from=None):
     """(G, X) of ``method`` for ``imu`` at ``origins``, and where its parameters came from.
 
     ``origins[n_outer:]`` are the inner origins of ``auto``'s choice, inside the fit data:
     there the offset is the one from the data before each of them, so that the constant is
     not fitted on the windows it is scored on (the models' parameters are, which is said).
+
+    ``fit_from``: ``(protocol, imu)`` the drift model is fitted on instead (``thermal+<m>``
+    fits ``m`` on the logged gyro, as ``correct --temperature`` does: the stochastic part
+    must also cover the curve's error where the temperature leaves the fitted range).
     """
     if method == "raw":
         return proto.constant(np.zeros((origins.size, 3))), "the logged gyro"
@@ -1120,7 +1208,9 @@ def _forecaster(proto, imu, method, origins, n_outer):
     if method == "ekf":
         vals, how = proto.ekf(imu, origins)
         return proto.constant(np.nan_to_num(vals)), how, np.isfinite(vals[:, 0])
-    models, how = proto.fit_models(imu, method)
+    models, how = (fit_from[0] if fit_from else proto).fit_models(
+        fit_from[1] if fit_from else imu, method
+    )
     try:
         return proto.filtered(imu, method, models, origins), how
     except ModelError as exc:
@@ -1142,21 +1232,24 @@ def _run(proto, result, methods):
                 + (["model"] if proto.models is not None else [])
             )
         )
-    feasible_h = [h for h, ok in zip(horizons, proto.feasible) if ok]
-    short = [h for h, ok in zip(horizons, proto.feasible) if not ok]
+    feasible_h = [h for h, ok in zip(horizons, proto.feasible, strict=True) if ok]
+    short = [h for h, ok in zip(horizons, proto.feasible, strict=True) if not ok]
     fc, errs, skip = {}, {}, {}
     for imu in proto.imus:
         result.fits[imu.name] = {}
         for method in candidates:
             try:
-                out = _forecaster(proto, imu, method, all_origins, n_out)
+                p, v_imu, base = _variant(proto, imu, method)
+                fit_from = None if p is proto else (proto, imu)
+                out = _forecaster(p, v_imu, base, all_origins, n_out, fit_from)
             except _Skip as exc:
                 skip[(imu.name, method)] = str(exc)
                 continue
             alive = out[2] if len(out) > 2 else np.ones(all_origins.size, bool)
             fc[(imu.name, method)] = (out[0], alive)
-            result.fits[imu.name][method] = out[1]
-            e = _score(proto, imu, *_subset(out[0], outer), proto.origins, feasible_h)
+            how = out[1] if p is proto else _thermal_how(proto, imu) + out[1]
+            result.fits[imu.name][method] = how
+            e = _score(p, v_imu, *_subset(out[0], outer), proto.origins, feasible_h)
             for k in e:
                 e[k][~alive[outer]] = np.nan
             errs[(imu.name, method)] = e
@@ -1190,7 +1283,9 @@ def _run(proto, result, methods):
             reason = (
                 "; ".join(
                     dict.fromkeys(
-                        skip[(i.name, s)] for i, s in zip(pair, srcs) if (i.name, s) in skip
+                        skip[(i.name, s)]
+                        for i, s in zip(pair, srcs, strict=True)
+                        if (i.name, s) in skip
                     )
                 )
                 or "no auto choice"
@@ -1199,8 +1294,8 @@ def _run(proto, result, methods):
             if fa is not None and fb is not None:
                 pe = _pair_errors(
                     proto,
-                    pair[0],
-                    pair[1],
+                    _variant(proto, pair[0], srcs[0])[1],
+                    _variant(proto, pair[1], srcs[1])[1],
                     _subset(fa[0], outer),
                     _subset(fb[0], outer),
                     proto.origins,
@@ -1251,6 +1346,7 @@ def _run(proto, result, methods):
 
 def _method_order(m):
     order = list(VALIDATION_METHODS) + ["model"]
+    order += [THERMAL_PREFIX + b for b in THERMAL_BASES]
     return order.index(m) if m in order else len(order)
 
 
@@ -1277,7 +1373,8 @@ def _auto_choice(proto, imu, candidates, fc, inner, all_origins, skip):
         if (imu.name, method) not in fc:
             continue
         f, alive = fc[(imu.name, method)]
-        e = _score(proto, imu, *_subset(f, inner), all_origins[inner], [proto.h_auto])[metric]
+        p, v_imu, _ = _variant(proto, imu, method)
+        e = _score(p, v_imu, *_subset(f, inner), all_origins[inner], [proto.h_auto])[metric]
         e = e[:, 0]
         e[~alive[inner]] = np.nan
         if np.isfinite(e).sum() >= 3:
@@ -1478,4 +1575,37 @@ def validation_summary(vres, method, comparisons):
         "results": [dict(r) for r in vres.rows],
         "comparisons": comparisons,
         "notes": list(vres.notes),
+    }
+
+
+def heldout_comparison(log, method, setting="auto", models=None):
+    """Paired out-of-sample comparison of ``thermal+<method>`` with ``method``.
+
+    Returns
+    -------
+    dict
+        ``method``, ``against``, ``fits`` (per IMU: where the curve and the model came from)
+        and ``comparisons`` (per IMU and horizon: RMS difference with its paired 95%
+        interval and a verdict, :func:`~driftkf.correction._validation.compare_with_baselines`),
+        or ``reason`` when the log allows no such validation.
+    """
+    if method not in THERMAL_BASES:
+        return {"reason": f"the validation has no thermal variant of {method}"}
+    name = THERMAL_PREFIX + method
+    vres = validate_log(
+        log,
+        horizons=CORRECT_HORIZONS,
+        methods=[method, name],
+        models=models if method == "model" else None,
+        thermal=setting,
+    )
+    if all(r["value"] is None for r in vres.rows if r["method"] == name):
+        why = next((r["reason"] for r in vres.rows if r.get("reason")), "no origin scored")
+        return {"method": name, "against": method, "reason": why}
+    return {
+        "method": name,
+        "against": method,
+        "fitted_on": "data before the first origin only",
+        "fits": {imu: f.get(name) for imu, f in vres.fits.items()},
+        "comparisons": compare_with_baselines(vres, name, baselines=(method,)),
     }

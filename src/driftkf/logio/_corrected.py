@@ -9,8 +9,11 @@ DataFlash (``corrected.bin``)
     The columns are replaced through :func:`driftkf.logio.rewrite_dataflash`: every
     other byte is identical and pymavlink (so MAVExplorer and the other ArduPilot tools)
     reads it. Values are stored in the column's own type (float32 for ``IMU.GyrX``),
-    computed by the writer's own encoder and decoded as pymavlink decodes them. A text
-    DataFlash log (``.log``) gets no copy, only a note saying so.
+    computed by the writer's own encoder and decoded as pymavlink decodes them.
+Text DataFlash (``corrected.log``)
+    Only the replaced fields change, written in the input's number formatting
+    (:mod:`driftkf.logio._dataflash_text_writer`); the values stored are the text read
+    back as the text reader reads it.
 ULog (``corrected.ulg``)
     The fields (``sensor_combined.gyro_rad[k]`` or ``sensor_gyro[i].x|y|z``) are replaced
     and the log re-written by pyulog (:func:`driftkf.logio.rewrite_ulog`): pyulog reads
@@ -30,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._dataflash import FORMAT_CHARS, _encode_column, rewrite_dataflash
+from ._dataflash_text_writer import TextEdits, plan_dataflash_text, write_dataflash_text
 from ._tlog_rewrite import TlogRewrite, plan_tlog_rewrite, write_tlog_rewrite
 from ._ulog import rewrite_ulog
 
@@ -56,8 +60,10 @@ class CorrectedCopy:
     note : str or None
         What the copy leaves out, and why.
     tlog : TlogRewrite or None
-        The packets a tlog's copy replaces (the other formats are written from the columns
-        given to :func:`write_corrected_copy`).
+        The packets a tlog's copy replaces.
+    text : TextEdits or None
+        The fields a text DataFlash copy replaces (the binary formats are written from the
+        columns given to :func:`write_corrected_copy`).
     """
 
     source: str
@@ -66,10 +72,14 @@ class CorrectedCopy:
     unstored_is_logged: bool = False
     note: str | None = None
     tlog: TlogRewrite | None = None
+    text: TextEdits | None = None
 
 
-def corrected_copy_name(log_format: str) -> str:
-    """``corrected.bin`` / ``corrected.ulg`` / ``corrected.tlog`` for the log's format."""
+def corrected_copy_name(log_format: str, *, text: bool = False) -> str:
+    """``corrected.bin`` / ``corrected.ulg`` / ``corrected.tlog`` for the log's format
+    (``corrected.log`` for a text DataFlash log)."""
+    if log_format == "dataflash" and text:
+        return "corrected.log"
     return "corrected" + _EXTENSIONS.get(log_format, ".bin")
 
 
@@ -108,11 +118,10 @@ def _stored_dataflash(fmt, column: str, values: np.ndarray) -> np.ndarray:
 
 def _plan_dataflash(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
     if getattr(log._source, "is_text", False):
-        note = (
-            "no corrected copy: the input is a text DataFlash log, and only "
-            "binary DataFlash (.bin) copies are written"
-        )
-        return CorrectedCopy(path, "dataflash", None, note=note), {}
+        text = plan_dataflash_text(path, _full_columns(log, columns))
+        stored = [text.stored[key][rows] for key, rows, _ in columns]
+        name = corrected_copy_name("dataflash", text=True)
+        return CorrectedCopy(path, "dataflash", name, text=text), stored
     formats = log.formats_info
     as_stored = {
         key: _stored_dataflash(formats[key[0]], key[1], values)
@@ -194,7 +203,9 @@ def write_corrected_copy(
     if copy.name is None:
         return None
     dst = os.path.join(outdir, copy.name)
-    if copy.format == "dataflash":
+    if copy.text is not None:  # the edits were worked out with the stored values
+        write_dataflash_text(copy.source, dst, copy.text)
+    elif copy.format == "dataflash":
         rewrite_dataflash(copy.source, dst, _full_columns(log, columns))
     elif copy.format == "ulog":
         rewrite_ulog(copy.source, dst, _full_columns(log, columns))

@@ -1,30 +1,33 @@
 """Text DataFlash (.log) decoder: ``NAME, v1, v2, ...`` lines -> numpy structured arrays.
 
-A text log is what ArduPilot's tools write when a DataFlash log is dumped as text: one message
-a line, its type name first, then its fields joined by ``", "`` (or ``","``), the message types
+A text log is what ArduPilot's tools write when a DataFlash log is dumped as text: one message a
+line, its type name first, then its fields joined by ``", "`` (or ``","``), the message types
 declared by ``FMT`` lines (``FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns``). The
-file is read once as bytes; numpy finds its line starts and commas and groups the lines by
-message name; each type's lines are parsed at once into a structured array with the dtype the
-FMT format chars imply (as the binary decoder, :mod:`driftkf.logio._dataflash`): by pyarrow's
-CSV reader on the type's fields (:func:`_fast_parse`) when every line of the type is plainly
-well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
+file is read once as bytes; one numba pass over them (:func:`_scan_lines`) finds each line's
+range, first comma, comma count and name, and a counting sort groups the lines by message name
+(:func:`_group_keys`); each type's lines are parsed at once into a structured array with the
+dtype the FMT format chars imply (as the binary decoder, :mod:`driftkf.logio._dataflash`): by
+pyarrow's CSV reader on the type's fields (:func:`_fast_parse`) when every line of the type is
+plainly well formed, else line by line (:func:`_parse_lines`: one split per line, Python's
 ``float``/``int`` per field, as pymavlink converts a text field), which is the reference the
-fast path is tested against and the one that skips and counts bad lines. The values in a text log are already scaled (a
-``c`` field is written divided by 100): pymavlink's ``DFReader_text`` builds its messages with
-``apply_multiplier=False``, and nothing is multiplied here either. Everything downstream (channels,
-references, parameters) is the binary path's, through the same :class:`DataFlashTextLog`
-interface as :class:`~driftkf.logio._dataflash.DataFlashLog`.
+fast path is tested against and the one that skips and counts bad lines. The values in a text
+log are already scaled (a ``c`` field is written divided by 100): pymavlink's ``DFReader_text``
+builds its messages with ``apply_multiplier=False``, and nothing is multiplied here either.
+Everything downstream (channels, references, parameters) is the binary path's, through the same
+:class:`DataFlashTextLog` interface as :class:`~driftkf.logio._dataflash.DataFlashLog`.
 
-As pymavlink: a line is split by the delimiter of the first ``FMT`` line; a message before
-the FMT line of its type, or of an unknown type, is skipped; fields beyond the format are
-ignored; a line is read with the last FMT line of its name before it, so a second FMT line
-with another layout keeps the lines of both definitions (one array, merged columns, as the
-binary decoder's :func:`~driftkf.logio._dataflash.merged_format`); a UTF-8 byte order mark
-before the first line is skipped. Beyond pymavlink (which converts lazily and fails on access): a line with too few
-fields, a field that does not parse as its type (or is out of its integer range) is skipped
-and counted in the warnings; an FMT line with an invalid name or format chars is ignored.
-Array fields (``a``, batch samples) have no text form pymavlink reads; their messages are not
-decoded (warning).
+As pymavlink: a line is split by the delimiter of the first ``FMT`` line; a message before the
+FMT line of its type, or of an unknown type, is skipped; fields beyond the format are ignored; a
+line is read with the last FMT line of its name before it, so a second FMT line with another
+layout keeps the lines of both definitions (one array, merged columns, as the binary decoder's
+:func:`~driftkf.logio._dataflash.merged_format`); a UTF-8 byte order mark before the first line
+is skipped. Beyond pymavlink (which converts lazily and fails on access): a line with too few
+fields, a field that does not parse as its type (or is out of its integer range) is skipped and
+counted in the warnings; an FMT line with an invalid name or format chars is ignored.
+Array fields (``a``: int16[32], the batch samples of ISBD) are read in the form Mission Planner
+writes them, ``[v1 v2 ... v32]`` (32 integers, blank-separated, in brackets: one field, which
+pymavlink's ``DFReader_text`` returns as that string); a line whose array is not of that form is
+skipped and counted as a bad value.
 
 References
 ----------
@@ -36,13 +39,19 @@ from __future__ import annotations
 
 import functools
 import os
+from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.csv as pcsv
 
 from .._errors import LogError
+
+if TYPE_CHECKING:
+    from .._output import StrPath
+
 from ._dataflash import (
     FORMAT_CHARS,
     DFFormat,
@@ -65,6 +74,7 @@ __all__ = [
 _FMT_COLUMNS = "Type,Length,Name,Format,Columns"
 _BOM = b"\xef\xbb\xbf"  # UTF-8 byte order mark: some editors and Windows tools write one
 _STRING_CHARS = "nNZ"
+_SLOW_CHARS = _STRING_CHARS + "a"  # types read line by line (no numeric CSV form)
 
 
 def looks_like_dataflash_text(head):
@@ -80,10 +90,35 @@ def looks_like_dataflash_text(head):
     return False
 
 
+def _parse_array_column(strings, dt):
+    """(values, bad mask) for a column of array fields ``[v1 v2 ... vk]`` into the subarray
+    dtype ``dt`` (``a``: int16, k = 32): Python's ``int`` per element, as for an ``h`` field;
+    a field not of that form, or with an element out of range, is bad."""
+    base, shape = dt.subdtype
+    k = shape[0]
+    info = np.iinfo(base)
+    out = np.zeros((len(strings), k), base)
+    bad = np.zeros(len(strings), bool)
+    for i, s in enumerate(strings):
+        s = s.strip()
+        parts = s[1:-1].split() if s.startswith("[") and s.endswith("]") else []
+        try:
+            vals = [int(v) for v in parts]
+        except ValueError:
+            vals = []
+        if len(vals) != k or not all(info.min <= v <= info.max for v in vals):
+            bad[i] = True
+            continue
+        out[i] = vals
+    return out, bad
+
+
 def _parse_column(strings, dt):
     """(values, bad mask) for one column of field strings converted to dtype ``dt``."""
     n = len(strings)
     bad = np.zeros(n, bool)
+    if dt.subdtype is not None:
+        return _parse_array_column(strings, dt)
     if dt.kind == "S":
         vals = np.array([s.strip().encode("utf-8", "replace") for s in strings], dtype=dt)
         return vals, bad
@@ -127,7 +162,6 @@ def _parse_fmt_fields(fields, delimiter):
         length=length,
         format=fmtstr,
         columns=list(columns),
-        decodable="a" not in fmtstr,
     )
 
 
@@ -171,7 +205,7 @@ class DataFlashTextLog:
     path : str
     size : int
     formats : dict
-        Message name -> DFFormat (``decodable`` False for types with array fields; a merged
+        Message name -> DFFormat (a merged
         format, with ``layouts``, for a name with several layouts).
     counts : dict
         Message name -> number of messages decoded.
@@ -180,13 +214,25 @@ class DataFlashTextLog:
     skipped_bytes : int
         Bytes of those lines.
     warnings : list of str
+    delimiter : str
+        ``", "`` or ``","``: what separates the fields (as the first FMT line has it).
     """
 
     is_text = True
 
     def __init__(
-        self, path, size, formats, arrays, offsets, skipped_lines, skipped_bytes, warnings
-    ):
+        self,
+        path: StrPath,
+        size: int,
+        formats: dict[str, DFFormat],
+        arrays: dict[str, np.ndarray],
+        offsets: dict[str, np.ndarray],
+        skipped_lines: int,
+        skipped_bytes: int,
+        warnings: list[str],
+        delimiter: str = ", ",
+        layouts: dict[str, list] | None = None,
+    ) -> None:
         self.path = os.fspath(path)
         self.size = int(size)
         self.formats = formats
@@ -196,15 +242,26 @@ class DataFlashTextLog:
         self.skipped_lines = int(skipped_lines)
         self.skipped_bytes = int(skipped_bytes)
         self.warnings = list(warnings)
+        self.delimiter = delimiter
+        self._layouts = dict(layouts or {})
 
     @property
-    def names(self):
+    def names(self) -> list[str]:
         return sorted(self.counts)
 
-    def offsets(self, name):
+    def offsets(self, name: str) -> np.ndarray:
         return self._offsets.get(name, np.empty(0, np.int64))
 
-    def messages(self, name):
+    def layouts(self, name: str) -> list:
+        """[(DFFormat, offsets)] of each layout ``name`` is read under (several after a
+        second FMT line with another layout), in file order of their first line."""
+        parts = self._layouts.get(name)
+        if parts is not None:
+            return list(parts)
+        f = self.formats.get(name)
+        return [] if f is None else [(f, self.offsets(name))]
+
+    def messages(self, name: str) -> np.ndarray:
         """Messages ``name`` as a structured array (values as written; empty if unknown)."""
         a = self._arrays.get(name)
         if a is not None:
@@ -212,30 +269,30 @@ class DataFlashTextLog:
         f = self.formats.get(name)
         return np.empty(0, dtype=[] if f is None else f.value_dtype)
 
-    def raw(self, name, limit=None):
+    def raw(self, name: str, limit: int | None = None) -> np.ndarray:
         a = self.messages(name)
         return a if limit is None else a[:limit]
 
-    def select(self, name, rows=None):
+    def select(self, name: str, rows: np.ndarray | None = None) -> np.ndarray:
         if name not in self.formats:
             raise LogError(f"{self.path}: no message {name}")
         a = self.messages(name)
         return a if rows is None else a[rows]
 
-    def scaled(self, name, block, col):
+    def scaled(self, name: str, block: np.ndarray, col: str) -> np.ndarray:
         return block[col]  # text values are already scaled
 
-    def column(self, name, col, rows=None):
+    def column(self, name: str, col: str, rows: np.ndarray | None = None) -> np.ndarray:
         f = self.formats.get(name)
         if f is None or col not in f.columns:
             raise LogError(f"{self.path}: no column {name}.{col}")
         v = self.messages(name)[col]
         return v if rows is None else v[rows]
 
-    def message_counts(self):
+    def message_counts(self) -> dict[str, int]:
         return dict(self.counts)
 
-    def close(self):
+    def close(self) -> None:
         self._arrays = {}
 
 
@@ -257,18 +314,111 @@ class _Lines:
 
 
 _KEY_BYTES = 7  # message names are at most 4 characters; longer ones take the slow path
+_BARE_COMMA, _HEX_MARK = 1, 2  # per-line flags of _scan_lines
+_NEWLINE, _COMMA, _HEX = 1, 2, 3  # byte classes of _scan_lines
+_BYTE_CLASS = np.zeros(256, np.uint8)
+_BYTE_CLASS[[10, 44, 88, 120]] = [_NEWLINE, _COMMA, _HEX, _HEX]
 
 
-def _find_all(raw, pat):
-    """Every position of ``pat`` in ``raw``."""
-    i = raw.find(pat)
-    while i >= 0:
-        yield i
-        i = raw.find(pat, i + 1)
+@numba.njit(cache=True, nogil=True)
+def _count_newlines(body):
+    """Number of ``\\n`` bytes (a loop LLVM vectorises: faster than ``bytes.count``)."""
+    n = 0
+    for c in body:
+        n += c == 10
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _close_line(body, line, start, end, first, count, flag, out):
+    """Store line ``line`` (bytes ``start:end``) in ``out``; its key (the bytes of its name,
+    and the name's length in the top byte) when its name is plain: a first comma, 1 to
+    _KEY_BYTES bytes before it, the first of them printable ASCII (not a blank)."""
+    starts, ends, first_comma, ncommas, flags, key = out
+    starts[line] = start
+    ends[line] = end
+    first_comma[line] = first
+    ncommas[line] = count
+    flags[line] = flag
+    k = np.uint64(0)
+    if first > start and first - start <= _KEY_BYTES and 32 < body[start] < 127:
+        for j in range(first - start):
+            k |= np.uint64(body[start + j]) << np.uint64(8 * j)
+        k |= np.uint64(first - start) << np.uint64(8 * _KEY_BYTES)
+    key[line] = k
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan_lines(body, byte_class, out):
+    """One pass over the bytes: per line its byte range, first comma (-1: none), number of
+    commas, flags (_BARE_COMMA: a comma not followed by a blank; _HEX_MARK: an ``x`` or ``X``
+    after the first comma, as in ``0x10``, which pyarrow reads as an integer and Python's
+    ``int`` does not) and name key (0: not a plain name). ``out`` holds one entry per line
+    (newlines + 1)."""
+    n = len(body)
+    line, start, first, count, flag = 0, 0, -1, 0, 0
+    for i in range(n):
+        k = byte_class[body[i]]
+        if k == 0:
+            continue
+        if k == _NEWLINE:
+            _close_line(body, line, start, i, first, count, flag, out)
+            line += 1
+            start, first, count, flag = i + 1, -1, 0, 0
+        elif k == _COMMA:
+            if first < 0:
+                first = i
+            count += 1
+            if i + 1 >= n or body[i + 1] != 32:
+                flag |= _BARE_COMMA
+        elif first >= 0:
+            flag |= _HEX_MARK
+    _close_line(body, line, start, n, first, count, flag, out)
+
+
+@numba.njit(cache=True, nogil=True)
+def _group_keys(key):
+    """(order, bounds, keys): the lines with a nonzero key grouped by key, in file order
+    within a group (group g is ``order[bounds[g]:bounds[g + 1]]``), the groups in order of
+    first appearance; a counting sort through a small open-addressing table."""
+    size = 1 << 12  # a log has some tens of message names
+    table_key = np.zeros(size, np.uint64)
+    table_id = np.full(size, -1, np.int64)
+    ids = np.full(len(key), -1, np.int64)
+    keys = np.zeros(size, np.uint64)
+    counts = np.zeros(size + 1, np.int64)
+    n_ids = 0
+    for i in range(len(key)):
+        k = key[i]
+        if k == 0:
+            continue
+        h = (k * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(52)
+        slot = np.int64(h) & (size - 1)
+        while table_id[slot] >= 0 and table_key[slot] != k:
+            slot = (slot + 1) & (size - 1)
+        if table_id[slot] < 0:
+            if n_ids == size // 2:  # too many distinct names for the table: give up
+                return np.empty(0, np.int64), np.zeros(1, np.int64), keys[:0], False
+            table_key[slot] = k
+            table_id[slot] = n_ids
+            keys[n_ids] = k
+            n_ids += 1
+        ids[i] = table_id[slot]
+        counts[table_id[slot] + 1] += 1
+    bounds = np.cumsum(counts[: n_ids + 1])
+    fill = bounds[:n_ids].copy()
+    order = np.empty(bounds[n_ids], np.int64)
+    for i in range(len(key)):
+        g = ids[i]
+        if g >= 0:
+            order[fill[g]] = i
+            fill[g] += 1
+    return order, bounds, keys[:n_ids], True
 
 
 class _Index:
-    """Byte positions of the lines and commas of a text log, found with numpy.
+    """Byte positions of the lines of a text log, their first commas and name keys, from one
+    pass.
 
     Attributes
     ----------
@@ -276,89 +426,56 @@ class _Index:
         The bytes.
     starts, ends : ndarray of int64
         Byte range of each line (its newline excluded).
-    commas : ndarray of int64
-        Positions of every comma.
-    first : ndarray of int64
-        Per line, the index in ``commas`` of its first comma.
-    ncommas : ndarray of int64
+    first_comma : ndarray of int64
+        Per line, the position of its first comma (-1: none).
+    ncommas : ndarray of int32
         Per line, its number of commas.
+    bare_comma, odd_field : ndarray of bool
+        Per line: a comma not followed by a blank; an ``x``/``X`` after its first comma.
+    key : ndarray of uint64
+        Per line, its name's bytes and length (0: not a plain name, see _close_line).
     """
 
     def __init__(self, raw):
         self.arr = body = np.frombuffer(raw, np.uint8)
-        nl = np.flatnonzero(body == 10)
-        self.starts = np.concatenate(([0], nl + 1)).astype(np.int64)
-        self.ends = np.concatenate((nl, [len(raw)])).astype(np.int64)
-        self.commas = np.flatnonzero(body == 44).astype(np.int64)
-        self.first = np.searchsorted(self.commas, self.starts)
-        self.ncommas = np.searchsorted(self.commas, self.ends) - self.first
-        # commas not followed by a blank (only looked for when the counts say there are some)
-        bare = np.empty(0, np.int64)
-        if len(self.commas) != raw.count(b", "):
-            bare = self.commas[body[np.minimum(self.commas + 1, len(body) - 1)] != 32]
-        self.bare_comma = self._lines_with(bare)
-        # a hexadecimal integer (pyarrow reads 0x10, Python's int does not): rare, found with
-        # bytes.find
-        self.odd_field = self._lines_with(
-            np.array([i for pat in (b"0x", b"0X") for i in _find_all(raw, pat)], np.int64)
-        )
+        n = _count_newlines(body) + 1
+        self.starts = np.empty(n, np.int64)
+        self.ends = np.empty(n, np.int64)
+        self.first_comma = np.empty(n, np.int64)
+        self.ncommas = np.empty(n, np.int32)
+        flags = np.empty(n, np.uint8)
+        self.key = np.empty(n, np.uint64)
+        out = (self.starts, self.ends, self.first_comma, self.ncommas, flags, self.key)
+        _scan_lines(body, _BYTE_CLASS, out)
+        self.bare_comma = (flags & _BARE_COMMA) != 0
+        self.odd_field = (flags & _HEX_MARK) != 0
 
-    def _lines_with(self, at):
-        """Per line, True if one of the byte positions ``at`` is past the line's first
-        comma."""
-        row = np.searchsorted(self.starts, at, side="right") - 1
-        has = self.first[row] < len(self.commas)
-        name_end = (
-            self.commas[np.minimum(self.first[row], max(len(self.commas) - 1, 0))]
-            if len(self.commas)
-            else at
-        )
-        out = np.zeros(len(self.starts), bool)
-        out[row[has & (at > name_end)]] = True
-        return out
+
+def _key_name(key):
+    """The message name a _close_line key packs."""
+    raw_key = np.array([key], np.uint64).view(np.uint8)
+    return bytes(raw_key[: raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
 
 
 def _group_lines(ix, lines):
     """(message name -> line numbers, sorted; line numbers of the non-empty lines).
 
-    A name is the text before a line's first comma (after leading blanks). Lines that start
-    with a printable ASCII character and have a short name are keyed by their name's bytes at
-    once; the others (blank-led, no comma, long or non-ASCII names) one by one in Python."""
-    arr, starts, ends = ix.arr, ix.starts, ix.ends
-    n = len(starts)
-    has = ix.first < len(ix.commas)
-    fc = np.where(
-        has,
-        ix.commas[np.minimum(ix.first, max(len(ix.commas) - 1, 0))] if len(ix.commas) else 0,
-        ends,
-    )
-    has &= fc < ends
-    name_len = np.where(has, fc - starts, ends - starts)
-    lead = arr[np.minimum(starts, len(arr) - 1)]
-    plain = has & (lead > 32) & (lead < 127) & (name_len <= _KEY_BYTES) & (ends > starts)
-    rows = np.flatnonzero(plain)
+    A name is the text before a line's first comma (after leading blanks). Lines with a plain
+    name (see _close_line) are grouped by their key at once; the others (blank-led, no comma,
+    long or non-ASCII names) one by one in Python."""
+    plain = ix.key != 0
+    order, bounds, keys, ok = _group_keys(ix.key)
+    if not ok:  # thousands of distinct names: garbage; every line the Python way
+        plain[:] = False
     groups = {}
-    if len(rows):
-        take = starts[rows, None] + np.arange(_KEY_BYTES)
-        key = np.zeros((len(rows), 8), np.uint8)
-        key[:, :_KEY_BYTES] = np.where(
-            np.arange(_KEY_BYTES) < name_len[rows, None], arr[np.minimum(take, len(arr) - 1)], 0
-        )
-        key[:, _KEY_BYTES] = name_len[rows]  # the length keeps b"AB" and b"AB\0" apart
-        key = key.view(np.uint64).ravel()
-        order = np.argsort(key, kind="stable")  # one sort: by name, in file order within
-        key = key[order]
-        cut = np.flatnonzero(key[1:] != key[:-1]) + 1
-        uniq = key[np.concatenate(([0], cut))]
-        for u, part in zip(uniq, np.split(rows[order], cut)):
-            raw_key = np.array([u], np.uint64).view(np.uint8)
-            name = bytes(raw_key[: raw_key[_KEY_BYTES]]).decode("utf-8", "replace")
-            groups.setdefault(name, []).append(part)
+    for g in range(len(keys) if ok else 0):
+        groups.setdefault(_key_name(keys[g]), []).append(order[bounds[g] : bounds[g + 1]])
     odd = [i for i in np.flatnonzero(~plain).tolist() if lines[i].strip()]
     for i in odd:
         groups.setdefault(lines[i].partition(",")[0], []).append(np.array([i], np.int64))
     groups = {k: np.sort(np.concatenate(v)) if len(v) > 1 else v[0] for k, v in groups.items()}
-    nonempty = np.sort(np.concatenate((rows, np.asarray(odd, np.int64))))
+    rows = np.flatnonzero(plain)
+    nonempty = np.sort(np.concatenate((rows, np.asarray(odd, np.int64)))) if odd else rows
     return groups, nonempty
 
 
@@ -377,7 +494,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
     blanks, ``nan``, ``inf``, ``+5``, ``05``; pyarrow's float grammar is a subset of
     Python's)."""
     n = len(f.format)
-    if n == 0 or not len(piece) or any(ch in _STRING_CHARS for ch in f.format):
+    if n == 0 or not len(piece) or any(ch in _SLOW_CHARS for ch in f.format):
         return None
     if not np.all(ix.ncommas[piece] == n) or np.any(ix.odd_field[piece]):
         return None
@@ -385,7 +502,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
         return None
     m = len(piece)
     bounds = np.empty((m, 2), np.int64)
-    bounds[:, 0] = ix.commas[ix.first[piece]] + 1  # just after the name
+    bounds[:, 0] = ix.first_comma[piece] + 1  # just after the name
     bounds[:, 1] = np.minimum(ix.ends[piece] + 1, len(ix.arr))  # with its newline
     # value 2k is line k's fields, value 2k + 1 the next name (or other lines)
     lines = pa.LargeStringArray.from_buffers(2 * m - 1, pa.py_buffer(bounds.ravel()), data)
@@ -399,7 +516,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
         else pa.int64()
         if dt[col].kind == "i"
         else pa.uint64()
-        for c, col in zip(names, f.columns)
+        for c, col in zip(names, f.columns, strict=True)
     }
     try:
         table = pcsv.read_csv(
@@ -418,7 +535,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
     if table.num_rows != m or table.num_columns != n:
         return None
     out = np.empty(m, dt)
-    for c, col in zip(names, f.columns):
+    for c, col in zip(names, f.columns, strict=True):
         chunked = table.column(c)
         if chunked.null_count:
             return None
@@ -492,11 +609,6 @@ def _definitions(groups, lines, delimiter, warnings):
         lst = defs.setdefault(f.name, [])
         if not lst:
             lst.append((i, f))
-            if not f.decodable:
-                warnings.append(
-                    f"{f.name}: array fields ('a') are not read from text logs; "
-                    "its messages are not decoded"
-                )
         elif f.name != "FMT" and not same_layout(lst[-1][1], f):
             # (FMT lines are read by FMT's own rule, whatever a later FMT line says of FMT)
             redefined.append(f"{f.name} at line {i + 1}: {lst[-1][1].format!r} -> {f.format!r}")
@@ -510,7 +622,7 @@ def _definitions(groups, lines, delimiter, warnings):
     return defs, fmt_lines, bad_fmt
 
 
-def decode_dataflash_text(path):
+def decode_dataflash_text(path: StrPath) -> DataFlashTextLog:
     """Read a text DataFlash log into per-type structured arrays.
 
     Parameters
@@ -572,9 +684,6 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
         which = np.searchsorted(line_starts, idx, side="right") - 1
         for k, (_, f) in enumerate(defs[name]):
             piece = idx[which == k]
-            if not f.decodable:
-                parts.append((f, starts[piece]))
-                continue
             got = _fast_parse(f, piece, ix, data, delimiter) if fast and name != "FMT" else None
             if got is None:
                 got = _parse_lines(name, f, piece.tolist(), lines, delimiter, counts)
@@ -582,12 +691,11 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
             parts.append((f, starts[keep]))
             values.setdefault((name, _layout_key(f)), []).append(vals)
     names = group_layouts(parts, warnings)
-    formats, arrays, offsets = {}, {}, {}
+    formats, arrays, offsets, layouts_of = {}, {}, {}, {}
     for name, (f, offs, layouts) in names.items():
         formats[name] = f
-        if not f.decodable:
-            continue
         if layouts:
+            layouts_of[name] = list(layouts)
             vals = [np.concatenate(values[name, _layout_key(p)]) for p, _ in layouts]
             arrays[name], offsets[name] = merge_values(f, vals, [o for _, o in layouts])
         else:
@@ -616,7 +724,7 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
         raise LogError(f"{path}: no message decoded from this text DataFlash log")
 
     by_type = {}
-    for name, lst in defs.items():
+    for lst in defs.values():
         for i, f in lst:
             by_type.setdefault(f.type, []).append((-1 if i < 0 else int(starts[i]), f))
     for lst in by_type.values():
@@ -632,5 +740,14 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
         if f.layouts:
             refresh_merged_units(f)
     return DataFlashTextLog(
-        path, size, formats, arrays, offsets, skipped_lines, skipped_bytes, warnings
+        path,
+        size,
+        formats,
+        arrays,
+        offsets,
+        skipped_lines,
+        skipped_bytes,
+        warnings,
+        delimiter=delimiter,
+        layouts=layouts_of,
     )

@@ -1,5 +1,6 @@
 """Classical gyro noise models: white noise, random walk, Gauss-Markov, rate ramp,
-quantisation noise, and sums of them.
+quantisation noise (their sums, :class:`NoiseSum`, live with their estimator in
+:mod:`driftkf.models._gmwm`).
 
 Every model is a :class:`~driftkf.models.DriftModel` (fit, forecast,
 state_space, JSON), so it plugs into the same filters as the ARIMA and
@@ -35,13 +36,19 @@ continuous-time form (all but quantisation noise); white noise goes into ``R``.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._checks import positive
 from .._errors import InputError, ModelError
+from ..kalman import end_state
 from ..statespace import StateSpace, block_diag
-from ._base import DriftModel, model_from_dict, register_model
+from ._base import DriftModel, register_model
+
+if TYPE_CHECKING:
+    pass
+
 
 __all__ = [
     "WhiteNoise",
@@ -49,9 +56,7 @@ __all__ = [
     "GaussMarkov",
     "RateRamp",
     "QuantizationNoise",
-    "NoiseSum",
     "NOISE_COMPONENTS",
-    "kalman_filter_end",
 ]
 
 _BIAS_CHOICES = ("fit", "none")
@@ -76,61 +81,6 @@ def _steps(steps):
     if isinstance(steps, bool) or int(steps) != steps or steps < 1:
         raise InputError(f"steps must be a positive integer, got {steps!r}")
     return int(steps)
-
-
-# ----------------------------------------------------------------------------------------------
-# Kalman filter to the end of a history (scalar measurement, small state)
-# ----------------------------------------------------------------------------------------------
-def kalman_filter_end(ss, y, x=None, P=None):
-    """Filtered state and covariance after the last sample of ``y``.
-
-    Runs the Kalman filter of ``ss`` (drift ``H x`` plus white ``R``) over
-    ``y``, starting from ``x`` / ``P`` (default ``ss.x0`` / ``ss.P0``) as the
-    prior of the state at the first sample.
-
-    Returns
-    -------
-    x : ndarray, shape (n,)
-    P : ndarray, shape (n, n)
-    """
-    y = np.ascontiguousarray(y, dtype=np.float64)
-    x = np.array(ss.x0 if x is None else x, dtype=np.float64)
-    P = np.array(ss.P0 if P is None else P, dtype=np.float64)
-    if ss.n_states == 0:
-        return x, P
-    if y.size == 0:
-        return x, P
-    # The first sample updates the prior itself (nothing is predicted before it); the rest is
-    # driftkf.kalman's predict-then-update recursion, which hands back the last filtered state.
-    x, P = _scalar_update(ss, x, P, y[0])
-    if y.size == 1:
-        return x, P
-    from ..kalman import batch_filter
-
-    res = batch_filter(
-        y[1:],
-        F=ss.F,
-        H=ss.H[None, :],
-        Q=ss.Q,
-        R=[[ss.R]],
-        x0=x,
-        P0=P,
-        store="readout",
-        readout=ss.H,
-    )
-    return res.x_last, res.P_last
-
-
-def _scalar_update(ss, x, P, z):
-    """Kalman update of (x, P) with one scalar drift measurement ``z`` (skipped when S = 0)."""
-    PH = P @ ss.H
-    s = ss.H @ PH + ss.R
-    if s <= 1e-300:  # no uncertainty to update (e.g. a zero prior and no white noise)
-        return x, P
-    K = PH / s
-    I_KH = np.eye(x.size) - np.outer(K, ss.H)
-    P = I_KH @ P @ I_KH.T + ss.R * np.outer(K, K)  # Joseph form, as the batch filter
-    return x + K * (z - ss.H @ x), 0.5 * (P + P.T)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -199,7 +149,7 @@ class _NoiseModel(DriftModel):
     def _end_state(self, z):
         """State of the zero-mean part after the series ``z`` (bias already removed)."""
         ss = self._core_state_space()
-        return kalman_filter_end(ss, z)[0]
+        return end_state(ss, z)[0]
 
     def _fit_common(self, y):
         """Record mean and level variance; return the series the core model is fitted on."""
@@ -234,18 +184,71 @@ class _NoiseModel(DriftModel):
             )
         return core
 
-    def forecast(self, steps, history=None):
+    def forecast(  # type: ignore[override]  # return_std adds the (mean, std) pair
+        self, steps: int, history: Any = None, *, return_std: bool = False
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Forecast 1..``steps`` model steps ahead (rad/s).
+
+        Parameters
+        ----------
+        steps : int
+        history : array_like, optional
+            Series at the model step, newest last; the forecast starts after it.
+            Default: the end of the fit data.
+        return_std : bool
+            Also return the standard deviation of the forecast error of the
+            observed rate at each lead (see :meth:`forecast_std`).
+
+        Returns
+        -------
+        forecast : ndarray, shape (steps,)
+        std : ndarray, shape (steps,)
+            Only with ``return_std``.
+        """
         self._check_fitted()
         steps = _steps(steps)
         h = _history(self, history)
         ss = self.state_space()
         if ss.n_states == 0:
-            return np.full(steps, self.mean_)
-        if h is None:
-            return ss.forecast(steps)
-        x_end = self._end_state(h - self.mean_)
-        x = np.concatenate([[self.mean_], x_end]) if self._fits_bias() else x_end
-        return ss.forecast(steps, x)
+            mean = np.full(steps, self.mean_)
+        elif h is None:
+            mean = ss.forecast(steps)
+        else:
+            x_end = self._end_state(h - self.mean_)
+            x = np.concatenate([[self.mean_], x_end]) if self._fits_bias() else x_end
+            mean = ss.forecast(steps, x)
+        if not return_std:
+            return mean
+        return mean, self.forecast_std(steps, None if h is None else h.size)
+
+    def forecast_std(self, steps: int, n_history: int | None = None) -> np.ndarray:
+        """Standard deviation (rad/s) of the 1..``steps``-step forecast errors.
+
+        The Kalman filter's closed form for the observed rate ``y = H x + v``:
+        ``sqrt(H P_k H' + R)`` with ``P_k = F P_k-1 F' + Q`` from ``P_0``, the
+        filtered covariance after the history (its recursion does not depend on
+        the values, only on their number: ``n_history``, default the fit data's
+        ``n_fit_``; 0 gives the prior ``P0``). The parameters and the mean
+        (the bias) are taken as known, as statsmodels' ``se_mean`` does.
+        Examples: white noise ``sqrt(sigma2)`` at every lead; a Gauss-Markov term
+        observed alone ``sigma_b sqrt(1 - phi^(2k))``; a random walk ``sqrt(k gamma2)``;
+        a rate ramp (deterministic) 0.
+        """
+        self._check_fitted()
+        steps = _steps(steps)
+        n = self.n_fit_ if n_history is None else int(n_history)
+        core = self._core_state_space()
+        if core.n_states == 0:
+            return np.full(steps, math.sqrt(max(core.R, 0.0)))
+        F, Q, H = core.F, core.Q, core.H
+        if not np.any(Q) and core.R <= 0.0:
+            return np.zeros(steps)  # deterministic (a rate ramp alone): no forecast error
+        P = kalman_filter_end(core, np.zeros(n))[1] if n > 0 else np.array(core.P0, dtype=float)
+        var = np.empty(steps)
+        for k in range(steps):
+            P = F @ P @ F.T + Q
+            var[k] = H @ P @ H + core.R
+        return np.sqrt(np.maximum(var, 0.0))
 
     # persistence -------------------------------------------------------------------------
     def _learned(self):  # pragma: no cover - abstract
@@ -343,7 +346,7 @@ class WhiteNoise(_NoiseModel):
     min_samples = 3
     _learned_keys = ("sigma2",)
 
-    def __init__(self, bias="fit", average=1):
+    def __init__(self, bias: str = "fit", average: int = 1) -> None:
         self.bias = bias
         self.average = average
 
@@ -389,7 +392,7 @@ class RandomWalk(_NoiseModel):
     min_samples = 3
     _learned_keys = ("gamma2",)
 
-    def __init__(self, average=1):
+    def __init__(self, average: int = 1) -> None:
         self.average = average
 
     def _fit(self, y):
@@ -456,7 +459,7 @@ class GaussMarkov(_NoiseModel):
     min_samples = 10
     _learned_keys = ("phi", "sigma2")
 
-    def __init__(self, bias="fit", average=1):
+    def __init__(self, bias: str = "fit", average: int = 1) -> None:
         self.bias = bias
         self.average = average
 
@@ -483,7 +486,9 @@ class GaussMarkov(_NoiseModel):
         self.sigma2_ = positive("sigma2", sigma2)
 
     @classmethod
-    def from_physical(cls, *, tau, sigma_b, dt, mean=0.0, bias="none"):
+    def from_physical(
+        cls, *, tau: float, sigma_b: float, dt: float, mean: float = 0.0, bias: str = "none"
+    ) -> GaussMarkov:
         """Gauss-Markov with correlation time ``tau`` s and stationary sd ``sigma_b`` rad/s."""
         tau, sigma_b = positive("tau", tau), positive("sigma_b", sigma_b)
         phi = math.exp(-positive("dt", dt) / tau)
@@ -495,12 +500,12 @@ class GaussMarkov(_NoiseModel):
         return {"phi": self.phi_, "sigma2": self.sigma2_}
 
     @property
-    def tau_(self):
+    def tau_(self) -> float:
         """Correlation time in seconds."""
         return -self.dt_ / math.log(self.phi_)
 
     @property
-    def sigma_b_(self):
+    def sigma_b_(self) -> float:
         """Stationary standard deviation in rad/s."""
         return math.sqrt(self.sigma2_ / (1.0 - self.phi_**2))
 
@@ -549,7 +554,7 @@ class RateRamp(_NoiseModel):
     min_samples = 3
     _learned_keys = ("slope", "level")
 
-    def __init__(self, average=1):
+    def __init__(self, average: int = 1) -> None:
         self.average = average
 
     def _fit(self, y):
@@ -617,7 +622,7 @@ class QuantizationNoise(_NoiseModel):
     min_samples = 10
     _learned_keys = ("q2",)
 
-    def __init__(self, bias="fit", average=1):
+    def __init__(self, bias: str = "fit", average: int = 1) -> None:
         self.bias = bias
         self.average = average
 
@@ -710,254 +715,3 @@ def normalise_components(components):
                 "identifiable (their sum is one of the same kind)"
             )
     return out
-
-
-@register_model
-class NoiseSum(_NoiseModel):
-    """Sum of independent noise terms, fitted by GMWM (bias instability as Gauss-Markov terms).
-
-    Parameters
-    ----------
-    components : sequence of str or str
-        E.g. ``("white-noise", "random-walk", "gauss-markov", "gauss-markov")``
-        or ``"wn+rw+2*gm"``. At most one each of white noise, random walk,
-        rate ramp and quantisation noise; any number of Gauss-Markov terms.
-        ``"auto"``: choose among :data:`driftkf.models._gmwm.DEFAULT_CANDIDATES`
-        by the GMWM-BIC criterion (:func:`select_gmwm`).
-    bias : {"fit", "none"}
-        Constant bias state around the mean (ignored when a random walk or
-        rate ramp gives the sum a level of its own).
-    robust : bool
-        Fit on the robust wavelet variance (for data with outliers).
-    eff : float
-        Efficiency of the robust wavelet variance.
-    levels : int, optional
-        Haar levels used by GMWM (default: all but the last).
-    average : int
-    min_scale_s : float, optional
-        Fit only the wavelet scales of at least this many seconds (default all;
-        see :func:`driftkf.models.fit_gmwm`).
-
-    Attributes
-    ----------
-    components_ : list of str
-        The canonical components fitted (the selected ones for ``"auto"``).
-    terms_ : list of DriftModel
-        The fitted terms (zero-mean, ``bias="none"``), in ``components_`` order
-        with Gauss-Markov terms sorted by decreasing correlation time.
-    gmwm_ : dict
-        Objective value, number of parameters, criterion, wavelet variances,
-        and what the guards did (``warnings``, ``adequacy``, ``drift_free``,
-        ``white_floor``; see :func:`driftkf.models.fit_gmwm_wv`).
-    warnings_ : list of str
-        The guards' warnings, also printed by :meth:`summary`.
-    """
-
-    kind = "noise-sum"
-    min_samples = 16
-    _learned_keys = ()
-
-    def __init__(
-        self,
-        components=("white-noise", "random-walk", "gauss-markov"),
-        bias="fit",
-        robust=False,
-        eff=0.6,
-        levels=None,
-        average=1,
-        min_scale_s=None,
-    ):
-        self.components = components
-        self.bias = bias
-        self.robust = robust
-        self.eff = eff
-        self.levels = levels
-        self.average = average
-        self.min_scale_s = min_scale_s
-
-    def _is_auto(self):
-        return isinstance(self.components, str) and self.components.strip().lower() == "auto"
-
-    @property
-    def has_level(self):
-        if hasattr(self, "components_"):
-            comps = self.components_
-        elif self._is_auto():
-            return False
-        else:
-            comps = normalise_components(self.components)
-        return any(t in ("random-walk", "rate-ramp") for t in comps)
-
-    @classmethod
-    def from_terms(cls, terms, *, mean=0.0, bias="fit"):
-        """A sum of already-built terms (e.g. from ``from_params``), as if fitted."""
-        if not terms:
-            raise InputError("a noise sum needs at least one term")
-        dts = {t.dt_ for t in terms}
-        if len(dts) != 1:
-            raise ModelError(f"terms have different steps {sorted(dts)}")
-        model = cls(components=[t.kind for t in terms], bias=bias)
-        model.dt_ = terms[0].dt_
-        model.fs_in_ = 1.0 / model.dt_
-        model.n_fit_ = 0
-        model.mean_ = float(mean) if model._fits_bias() else 0.0
-        model.level_var_ = 0.0
-        model.terms_ = list(terms)
-        model.components_ = [t.kind for t in terms]
-        model.gmwm_ = {}
-        model._end_state_ = model._core_state_space().x0
-        return model
-
-    def _fit(self, y):
-        from ._gmwm import fit_gmwm, select_gmwm
-
-        fs = 1.0 / self.dt_
-        res = rows = None
-        if self._is_auto():
-            # the wavelet variance ignores the mean, so select first, then set up the bias
-            res, rows = select_gmwm(
-                y - y.mean(),
-                fs,
-                robust=self.robust,
-                eff=self.eff,
-                levels=self.levels,
-                min_scale_s=self.min_scale_s,
-            )
-            self.components_ = list(res.components)
-        else:
-            self.components_ = normalise_components(self.components)
-        z = self._fit_common(y)
-        if res is None:
-            res = fit_gmwm(
-                z,
-                fs,
-                self.components_,
-                robust=self.robust,
-                eff=self.eff,
-                levels=self.levels,
-                demean=False,
-                min_scale_s=self.min_scale_s,
-            )
-        # the guards may fold terms into the white noise: the fitted components are the result's
-        self.components_ = list(res.components)
-        self.terms_ = res.terms
-        self.gmwm_ = res.summary_dict()
-        if rows is not None:
-            self.gmwm_["selection"] = rows
-        if any(t.kind in ("random-walk", "rate-ramp") for t in self.terms_):
-            # the level is a state of these terms: start them at the first value
-            self._seed_levels(z)
-        self._finish_fit(z)
-
-    def _seed_levels(self, z):
-        for t in self.terms_:
-            t.level_var_ = float(np.var(z))
-            if t.kind == "rate-ramp":
-                t.level_ = float(z[0])
-
-    @property
-    def warnings_(self):
-        """What the fit's guards changed or flagged (:mod:`driftkf.models._guards`); [] if none."""
-        return list(self.gmwm_.get("warnings", [])) if hasattr(self, "gmwm_") else []
-
-    def _set_learned(self, **kw):
-        pass
-
-    def _learned(self):
-        return {}
-
-    def _physical(self):
-        return {}
-
-    def parameters(self):
-        self._check_fitted()
-        return {
-            "kind": self.kind,
-            "dt_s": self.dt_,
-            "mean_rad_s": self.mean_,
-            "terms": [t.parameters() for t in self.terms_],
-            "gmwm": self.gmwm_,
-        }
-
-    def summary(self):
-        lines = [
-            DriftModel.summary(self),
-            f"  bias (mean) = {self.mean_:.6g} rad/s"
-            + ("" if self._fits_bias() else "  (level in the terms)"),
-        ]
-        for t in self.terms_:
-            p = t.parameters()
-            lines.append(
-                f"  + {t.kind}: "
-                + ", ".join(
-                    f"{k} = {v:.6g}" for k, v in {**p["per_sample"], **p["physical"]}.items()
-                )
-            )
-        if self.gmwm_:
-            lines.append(
-                f"  GMWM objective {self.gmwm_.get('objective', float('nan')):.6g} on "
-                f"{self.gmwm_.get('n_scales')} scales"
-                + (" (robust WV)" if self.gmwm_.get("robust") else "")
-            )
-        lines += [f"  WARNING: {w}" for w in self.warnings_]
-        return "\n".join(lines)
-
-    def _core_state_space(self):
-        parts = [t._core_state_space() for t in self.terms_]
-        R = sum(p.R for p in parts)
-        with_states = [p for p in parts if p.n_states]
-        if not with_states:
-            return _empty_ss(self.dt_, R)
-        names = [f"{t.kind}{i}." for i, (t, p) in enumerate(zip(self.terms_, parts)) if p.n_states]
-        ss = block_diag(*with_states, prefixes=names)
-        return _with_R(ss, R - ss.R)
-
-    def _end_state(self, z):
-        ss = self._core_state_space()
-        if ss.n_states == 0:
-            return np.zeros(0)
-        x0 = ss.x0.copy()
-        # random-walk / ramp levels start at the first value
-        i = 0
-        for t in self.terms_:
-            n = t._core_state_space().n_states
-            if t.kind == "random-walk" or t.kind == "rate-ramp":
-                x0[i] = z[0]
-            i += n
-        return kalman_filter_end(ss, z, x=x0)[0]
-
-    def _fitted_state(self):
-        d = super()._fitted_state()
-        d["terms"] = [t.to_dict() for t in self.terms_]
-        d["components"] = list(self.components_)
-        d["gmwm"] = self.gmwm_
-        return d
-
-    def _set_fitted_state(self, d):
-        terms = d["terms"]
-        # the terms are the basic models, never sums (a file cannot nest sums without end)
-        bad = [
-            t.get("kind") if isinstance(t, dict) else t
-            for t in terms
-            if not isinstance(t, dict) or t.get("kind") not in NOISE_COMPONENTS
-        ]
-        if bad:
-            raise ModelError(
-                f"noise-sum terms must be of the kinds {', '.join(NOISE_COMPONENTS)}; "
-                f"got {bad[0]!r}"
-            )
-        self.terms_ = [model_from_dict(t) for t in terms]
-        self.components_ = [str(c) for c in d.get("components", [t.kind for t in self.terms_])]
-        self.gmwm_ = dict(d.get("gmwm") or {})
-        super()._set_fitted_state(d)
-
-    def _check_loaded(self):
-        if not self.terms_:
-            raise ModelError("a noise sum needs at least one term; this one has none")
-        kinds = [t.kind for t in self.terms_]
-        if self.components_ != kinds:
-            raise ModelError(f"components {self.components_} do not match the terms {kinds}")
-        steps = sorted({t.dt_ for t in self.terms_})
-        if any(not math.isclose(s, self.dt_, rel_tol=1e-9) for s in steps):
-            raise ModelError(f"terms have steps {steps} s; the sum has {self.dt_} s")
-        super()._check_loaded()

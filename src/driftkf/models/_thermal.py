@@ -46,12 +46,19 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .._errors import InputError, ModelError, NotFittedError
 from .._output import atomic_write_text, json_ready
 from ..statespace import StateSpace
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
+
 
 __all__ = [
     "ThermalDrift",
@@ -66,6 +73,7 @@ __all__ = [
     "THERMAL_FORMAT",
     "TEMPCAL_REF_DEGC",
     "TEMPERATURE_RANGE_DEGC",
+    "drop_unfilled_zeros",
 ]
 
 #: JSON tag of a saved set of thermal curves.
@@ -77,7 +85,9 @@ TEMPERATURE_RANGE_DEGC = (-40.0, 100.0)
 _AXES = ("x", "y", "z")
 
 
-def check_temperature(temperature, n=None, *, name="temperature"):
+def check_temperature(
+    temperature: npt.ArrayLike, n: int | None = None, *, name: str = "temperature"
+) -> np.ndarray:
     """The temperature as a float64 ``(n,)`` array, or InputError if it is missing in effect.
 
     Real logs carry a temperature field that is 0.0 throughout (not filled),
@@ -107,6 +117,29 @@ def check_temperature(temperature, n=None, *, name="temperature"):
     return T
 
 
+#: Exact 0.0 samples of a temperature whose other samples are all at least this far from 0 degC
+#: are unfilled records (telemetry packets without the field), not readings.
+UNFILLED_MARGIN_DEGC = 5.0
+
+
+def drop_unfilled_zeros(
+    times: npt.ArrayLike, temperature: npt.ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(times, temperature)`` without the exact-0.0 samples that are unfilled records.
+
+    A log whose temperature is 0.0 in some records and at least
+    :data:`UNFILLED_MARGIN_DEGC` away from 0 in every other one (a real tlog:
+    ``bruno_2021-12-08-14-59-44.tlog``, 0.0 and 37-44 degC) did not measure 0 degC there;
+    those samples count as missing. A temperature near 0 degC keeps its zeros.
+    """
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    T = np.asarray(temperature, dtype=np.float64).reshape(-1)
+    zero = T == 0.0
+    if zero.any() and not zero.all() and np.min(np.abs(T[~zero])) >= UNFILLED_MARGIN_DEGC:
+        return t[~zero], T[~zero]
+    return t, T
+
+
 def _check_gyro(gyro):
     g = np.asarray(gyro, dtype=np.float64)
     if g.ndim == 1:
@@ -119,7 +152,7 @@ def _check_gyro(gyro):
 
 
 def _bins(t, T, g, bin_s):
-    """Means of time, temperature and gyro over consecutive ``bin_s`` windows (empty ones dropped)."""
+    """Means of time, temperature and gyro over consecutive ``bin_s`` windows (empty: dropped)."""
     k = np.floor((t - t[0]) / bin_s).astype(np.int64)
     idx, inv, counts = np.unique(k, return_inverse=True, return_counts=True)
     mean = lambda v: np.bincount(inv, weights=v, minlength=idx.size) / counts  # noqa: E731
@@ -221,6 +254,10 @@ class ThermalDrift:
         errors of the per-fold gains.
     smooth_s : int
         ``"tempcal"`` moving-average width in s (tempcal_IMU.py uses 2).
+    min_order : int
+        ``"select"`` chooses among the orders ``min_order..max_order`` only; with
+        ``min_order >= 1`` the thermal term is forced (no decline): what
+        ``driftkf correct --temperature on`` asks for. Default 0.
 
     Attributes
     ----------
@@ -245,7 +282,8 @@ class ThermalDrift:
     --------
     >>> import numpy as np
     >>> t = np.arange(0, 1200, 0.02); T = 35 - 40 * np.exp(-t / 400)
-    >>> g = 1e-4 * (T - 35)[:, None] * [1, -2, 0.5] + 1e-3 * np.random.default_rng(0).normal(size=(t.size, 3))
+    >>> noise = 1e-3 * np.random.default_rng(0).normal(size=(t.size, 3))
+    >>> g = 1e-4 * (T - 35)[:, None] * [1, -2, 0.5] + noise
     >>> m = ThermalDrift().fit(t, g, T)
     >>> bool(m.order_.min() >= 1), m.t_ref_
     (True, 35.0)
@@ -253,17 +291,18 @@ class ThermalDrift:
 
     def __init__(
         self,
-        method="select",
-        max_order=3,
-        t_ref=TEMPCAL_REF_DEGC,
-        folds=5,
-        bin_s=1.0,
-        block_s=30.0,
-        holdout=0.3,
-        tolerance=0.02,
-        min_gain=0.1,
-        smooth_s=2,
-    ):
+        method: str = "select",
+        max_order: int = 3,
+        t_ref: float = TEMPCAL_REF_DEGC,
+        folds: int = 5,
+        bin_s: float = 1.0,
+        block_s: float = 30.0,
+        holdout: float = 0.3,
+        tolerance: float = 0.02,
+        min_gain: float = 0.1,
+        smooth_s: float = 2,
+        min_order: int = 0,
+    ) -> None:
         self.method = method
         self.max_order = max_order
         self.t_ref = t_ref
@@ -274,9 +313,17 @@ class ThermalDrift:
         self.tolerance = tolerance
         self.min_gain = min_gain
         self.smooth_s = smooth_s
+        self.min_order = min_order
 
     # ------------------------------------------------------------------ fit
-    def fit(self, t, gyro, temperature, *, mask=None):
+    def fit(
+        self,
+        t: npt.ArrayLike,
+        gyro: npt.ArrayLike,
+        temperature: npt.ArrayLike,
+        *,
+        mask: npt.ArrayLike | None = None,
+    ) -> Self:
         """Fit the curve(s) from a stationary recording (or its still samples).
 
         Parameters
@@ -350,6 +397,9 @@ class ThermalDrift:
     def _fit_select(self, t, g, T):
         if not 0 <= int(self.max_order) <= 3:
             raise ModelError(f"max_order must be 0..3, got {self.max_order}")
+        p_min = int(self.min_order)
+        if not 0 <= p_min <= int(self.max_order):
+            raise ModelError(f"min_order must be 0..max_order, got {self.min_order}")
         if int(self.folds) < 2:
             raise ModelError(f"folds must be >= 2, got {self.folds}")
         if not float(self.bin_s) > 0 or not float(self.block_s) >= float(self.bin_s):
@@ -379,15 +429,19 @@ class ThermalDrift:
         order = np.zeros(g.shape[1], dtype=int)
         coef = np.zeros((g.shape[1], 4))
         for j in range(g.shape[1]):
-            ok = np.nonzero(mse[j] <= tol * mse[j].min())[0]
-            p = int(ok[0])
+            ok = np.nonzero(mse[j, p_min:] <= tol * mse[j, p_min:].min())[0]
+            p = p_min + int(ok[0])
             # A thermal term is kept only if it also predicts the later data better than
             # the offset: on small swings a slope fits the stochastic drift, not the curve.
             gain = 1.0 - float(self.min_gain)
-            if p > 0 and not (
-                mse_fwd[j, p] < gain * mse_fwd[j, 0]
-                and mse[j, p] < gain * mse[j, 0]
-                and _significant(mse_folds[:, j, 0] - mse_folds[:, j, p])
+            if (
+                p > 0
+                and p_min == 0
+                and not (
+                    mse_fwd[j, p] < gain * mse_fwd[j, 0]
+                    and mse[j, p] < gain * mse[j, 0]
+                    and _significant(mse_folds[:, j, 0] - mse_folds[:, j, p])
+                )
             ):
                 p = 0
             order[j] = p
@@ -428,13 +482,13 @@ class ThermalDrift:
         if not hasattr(self, "coef_"):
             raise NotFittedError("ThermalDrift is not fitted: call fit() first")
 
-    def clamp(self, temperature):
+    def clamp(self, temperature: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(T_c, outside)``: the temperature clipped to the valid range, and where it was."""
         self._check_fitted()
         T = np.asarray(temperature, dtype=np.float64)
         return np.clip(T, self.t_min_, self.t_max_), (self.t_min_ > T) | (self.t_max_ < T)
 
-    def predict(self, temperature, *, constant=True):
+    def predict(self, temperature: npt.ArrayLike, *, constant: bool = True) -> np.ndarray:
         """Thermal drift ``c(T)`` in rad/s, shape ``(n, n_axes)`` (clamped outside the range).
 
         ``constant=False`` leaves out ``a_0`` (the part ArduPilot leaves to INS_GYROFFS).
@@ -445,12 +499,12 @@ class ThermalDrift:
             c[:, 0] = 0.0
         return _vander(Tc - self.t_ref_, 3) @ c.T
 
-    def thermal_drift(self, temperature):
-        """``(drift, outside)``: :meth:`predict` and the flag of samples outside the fitted range."""
+    def thermal_drift(self, temperature: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """``(drift, outside)``: :meth:`predict` and which samples are outside the fitted range."""
         T = np.asarray(temperature, dtype=np.float64).reshape(-1)
         return self.predict(T), self.clamp(T)[1]
 
-    def coefficients_about(self, t0):
+    def coefficients_about(self, t0: float) -> np.ndarray:
         """Ascending coefficients, shape (n_axes, 4), of the same curves in powers of ``T - t0``.
 
         Exact re-expansion (binomial shift), used to export to a reference other
@@ -465,12 +519,12 @@ class ThermalDrift:
         return out
 
     @property
-    def is_constant(self):
+    def is_constant(self) -> bool:
         """True when every axis chose order 0: the evidence declined the thermal term."""
         self._check_fitted()
         return bool(np.all(self.order_ == 0))
 
-    def summary(self):
+    def summary(self) -> dict[str, Any]:
         """JSON-ready dict: method, orders, range, coefficients and the held-out evidence."""
         self._check_fitted()
         d = {
@@ -495,7 +549,7 @@ class ThermalDrift:
         return json_ready(d)
 
     # ------------------------------------------------------------------ persistence
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Hyper-parameters and fitted values as a JSON-ready dict."""
         self._check_fitted()
         params = {
@@ -526,7 +580,7 @@ class ThermalDrift:
         return json_ready({"kind": "thermal", "params": params, "fitted": fitted})
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: dict[str, Any]) -> ThermalDrift:
         try:
             m = cls(**d["params"])
             f = d["fitted"]
@@ -562,7 +616,14 @@ class ThermalDrift:
         )
 
 
-def save_thermal(path, models, *, force=False, source=None, inputs=()):
+def save_thermal(
+    path: str | os.PathLike[str],
+    models: dict[int, ThermalDrift],
+    *,
+    force: bool = False,
+    source: dict[str, Any] | None = None,
+    inputs: Sequence[str | os.PathLike[str]] = (),
+) -> None:
     """Write thermal curves, one per IMU instance (``{0: ThermalDrift, 1: ...}``), as JSON.
 
     ``inputs``: files the output must not overwrite (the log it was fitted on).
@@ -578,7 +639,7 @@ def save_thermal(path, models, *, force=False, source=None, inputs=()):
     atomic_write_text(path, json.dumps(d, indent=2) + "\n", force=force, inputs=inputs)
 
 
-def load_thermal(path_or_dict):
+def load_thermal(path_or_dict: str | os.PathLike[str] | dict[str, Any]) -> dict[int, ThermalDrift]:
     """``{imu instance: ThermalDrift}`` from :func:`save_thermal`'s JSON (path or parsed dict)."""
     d = path_or_dict
     if isinstance(d, (str, os.PathLike)):
@@ -587,7 +648,7 @@ def load_thermal(path_or_dict):
                 d = json.load(fh)
         except (OSError, ValueError) as exc:
             raise InputError(
-                f"cannot read thermal model {os.fspath(path_or_dict)!r}: {exc}"
+                f"cannot read thermal model {os.fspath(path_or_dict)!r}: {exc}"  # type: ignore[arg-type]
             ) from None
     if not isinstance(d, dict) or d.get("format") != THERMAL_FORMAT:
         raise InputError(f"not a {THERMAL_FORMAT} file")
@@ -603,7 +664,7 @@ def is_thermal_file(path):
         return False
 
 
-def thermal_state_space(model, axis, dt):
+def thermal_state_space(model: ThermalDrift, axis: int, dt: float) -> StateSpace:
     """The thermal part of one axis as a state space with a known input.
 
     One state ``c`` with ``F = 0``, ``Q = 0`` and input row ``B = [a_0..a_3]``:
@@ -628,18 +689,25 @@ def thermal_state_space(model, axis, dt):
     model._check_fitted()
     b = model.coef_[int(axis)].reshape(1, 4)
     x0 = model.predict([model.t_min_])[0, int(axis)]
-    return StateSpace(
-        F=[[0.0]], Q=[[0.0]], H=[1.0], x0=[x0], P0=[[0.0]], dt=dt, names=["thermal"], B=b
-    )
+    # StateSpace converts array_likes (its fields are annotated as the arrays they become)
+    given: dict[str, Any] = {"F": [[0.0]], "Q": [[0.0]], "H": [1.0], "x0": [x0], "P0": [[0.0]]}
+    return StateSpace(**given, dt=dt, names=["thermal"], B=b)
 
 
-def thermal_inputs(model, temperature):
-    """Inputs ``u`` of :func:`thermal_state_space`, shape (n, 4): ``[1, d, d^2, d^3]``, ``d = T_c - t_ref``."""
+def thermal_inputs(model: ThermalDrift, temperature: npt.ArrayLike) -> np.ndarray:
+    """Inputs (n, 4) of :func:`thermal_state_space`: ``[1, d, d^2, d^3]``, ``d = T_c - t_ref``."""
     Tc, _ = model.clamp(np.asarray(temperature, dtype=np.float64).reshape(-1))
     return _vander(Tc - model.t_ref_, 3)
 
 
-def thermal_coefficient_states(dt, *, order=3, prior_std, walk_std=0.0, x0=None):
+def thermal_coefficient_states(
+    dt: float,
+    *,
+    order: int = 3,
+    prior_std: float | npt.ArrayLike,
+    walk_std: float | npt.ArrayLike = 0.0,
+    x0: npt.ArrayLike | None = None,
+) -> StateSpace:
     """The curve's coefficients as filter states, so a filter learns ``c(T)`` causally.
 
     The states ``[a_0..a_order]`` are random constants (``walk_std = 0``) or slowly
@@ -689,8 +757,14 @@ def thermal_coefficient_states(dt, *, order=3, prior_std, walk_std=0.0, x0=None)
     )
 
 
-def thermal_rows(temperature, *, order=3, t_ref=TEMPCAL_REF_DEGC, t_range=None):
-    """Read-out rows ``[1, d, .., d^order]`` (n, order + 1), ``d = T - t_ref`` (clipped to ``t_range``)."""
+def thermal_rows(
+    temperature: npt.ArrayLike,
+    *,
+    order: int = 3,
+    t_ref: float = TEMPCAL_REF_DEGC,
+    t_range: tuple[float, float] | None = None,
+) -> np.ndarray:
+    """Read-out rows ``[1, d, .., d^order]`` (n, order + 1), ``d = T - t_ref`` (T clipped)."""
     T = np.asarray(temperature, dtype=np.float64).reshape(-1)
     if t_range is not None:
         T = np.clip(T, float(t_range[0]), float(t_range[1]))

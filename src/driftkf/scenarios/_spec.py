@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +76,7 @@ DRIFT_KINDS = (
     "replay",
 )
 
-#: Environment variable naming the real-data folder (default ``../shared/data`` beside the repository).
+#: Environment variable naming the real-data folder (default ``shared/data`` beside the repository).
 REAL_DATA_ENV = "DRIFTKF_REAL_DATA"
 
 
@@ -295,8 +296,8 @@ def _parse_drift(tab):
     return comp
 
 
-def real_data_dir(source=None):
-    """``$DRIFTKF_REAL_DATA``, else ``shared/data`` beside the repository of scenario file ``source``."""
+def real_data_dir(source: str | None = None) -> str:
+    """``$DRIFTKF_REAL_DATA``, else ``shared/data`` beside the repository of the scenario file."""
     env = os.environ.get(REAL_DATA_ENV)
     if env:
         return env
@@ -336,7 +337,7 @@ def _parse_replay(tab, comp):
 
 
 def _record_block_means(path, axes, block):
-    """Block means (m, 3) in rad/s of a static ``.npz`` record's ``gyro`` about its mean, and the step."""
+    """Block means (m, 3) rad/s of a static ``.npz`` record's ``gyro`` about its mean; the step."""
     try:
         with np.load(path) as d:
             gyro = np.asarray(d["gyro"], dtype=np.float64)
@@ -458,7 +459,9 @@ def check_size(spec, source="<scenario>", *, runs=None):
         )
 
 
-def parse_scenario(data, *, source="<scenario>", path=None):
+def parse_scenario(
+    data: dict[str, Any], *, source: str = "<scenario>", path: str | None = None
+) -> dict[str, Any]:
     """Check a scenario dict (as read from TOML) and convert it to SI units.
 
     Parameters
@@ -558,7 +561,7 @@ def parse_scenario(data, *, source="<scenario>", path=None):
     return spec
 
 
-def load_scenario(path):
+def load_scenario(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read and check a scenario ``.toml`` file (see :func:`parse_scenario`).
 
     Raises
