@@ -236,9 +236,9 @@ def test_fit_whole_imu_then_export_equals_allan_kalibr(run_cli, record, tmp_path
         "export", models, "--format", "json", "--combine", "worst", "--densities", "model"
     )
     assert code == 0, err
-    from driftkf import load_models, noise_densities
+    from driftkf import ModelSet, noise_densities
 
-    ms = load_models(models)
+    ms = ModelSet.load(models)
     gyro_k = max(noise_densities(ms.models[f"gyro_{a}"]).K for a in "xyz")
     assert_allclose(json.loads(out)["K_rad_s2_per_sqrt_hz"], gyro_k, rtol=1e-12)
 
@@ -254,9 +254,9 @@ def log_models(tmp_path_factory):
 
 
 def test_export_reads_fit_log_models_per_channel_and_combined(run_cli, log_models):
-    from driftkf import export_model, load_models, noise_densities, parse_export
+    from driftkf import ModelSet, export_model, noise_densities, parse_export
 
-    ms = load_models(log_models)
+    ms = ModelSet.load(log_models)
     with_k = [n for n, m in ms.models.items() if noise_densities(m).K > 0]
     name = with_k[0]
     # one channel: the same text as the single model's export

@@ -27,9 +27,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._errors import InputError, ModelError
+from ._units import normalise_rate_unit, to_rad_s
 from ._yaml import yaml_float as _yaml_float
 from ._yaml import yaml_string as _yaml_string
 from .allan import AllanVariance, NoiseCoefficients, allan_variance, noise_coefficients
+from .correction._log_fit import _samples, _segment_for, nominal_fs, parse_segment
+from .correction._log_input import load_log_input
+from .models import NoiseSum
+from .models._guards import DROPPED_VARIANCE
+from .series import _load_csv, check_fs, check_series
 
 __all__ = [
     "ACCEL_UNITS",
@@ -218,9 +224,6 @@ class AxisNoise:
 def _gauss_markov_k(values, fs):
     """(K, tau, note) of a white noise + Gauss-Markov GMWM fit: the driving density
     sigma_b sqrt(2 / tau) of its longest-lived Gauss-Markov term."""
-    from .models import NoiseSum
-    from .models._guards import DROPPED_VARIANCE
-
     try:
         model = NoiseSum(components="wn+gm").fit(values, fs=fs)
     except (ModelError, InputError) as exc:
@@ -481,8 +484,6 @@ def _pick(arr, col, path):
 
 def _csv_columns(path):
     """Number of columns of a CSV file (its first data row), reading it once."""
-    from .series import _load_csv
-
     try:
         _load_csv(path, None)
     except InputError as exc:
@@ -529,8 +530,6 @@ def _npz_meta(npz, name):
 
 def _file_axes(path, gyro_columns, accel_columns):
     """[(sensor, raw values)] of the IMU file and its metadata (fs, units by sensor)."""
-    from .series import _load_csv
-
     ext = os.path.splitext(path)[1].lower()
     if ext == ".npz":
         try:
@@ -615,9 +614,6 @@ def load_imu_file(
         Wrong column count, unknown unit, missing rate or units, bad values.
     FileNotFoundError
     """
-    from ._units import normalise_rate_unit, to_rad_s
-    from .series import check_fs, check_series
-
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no such file: {path}")
@@ -673,9 +669,6 @@ def load_imu_log(path, *, segment="auto", imu: str | None = None) -> tuple[list,
     source : str
         ``path`` with the IMU and the segment.
     """
-    from .correction._log_fit import _nominal_fs, _samples, _segment_for, parse_segment
-    from .correction._log_input import load_log_input
-
     log = load_log_input(os.fspath(path))
     names = [i.name for i in log.imus]
     if imu is None:
@@ -694,7 +687,7 @@ def load_imu_log(path, *, segment="auto", imu: str | None = None) -> tuple[list,
                 raise ModelError(
                     f"{ch.name}: no samples in the segment {seg[0]:.1f}-{seg[1]:.1f} s"
                 )
-            rate = _nominal_fs(ch)
+            rate = nominal_fs(ch)
             if fs is None:
                 fs = rate
             elif not math.isclose(rate, fs, rel_tol=1e-3):

@@ -11,21 +11,27 @@ import os
 import numpy as np
 
 from .._errors import InputError
-from .._output import atomic_write_text, check_output
+from .._figures import new_figure, save_png
+from .._output import atomic_path, atomic_write_text, check_output
 from ..allan import plot_allan, wavelet_variance
 from ..imu_allan import (
     ACCEL_UNITS,
     COMBINE,
     TERM_DESCRIPTIONS,
     TERM_UNITS,
+    axis_noise,
     column_count,
     field_value,
     imu_noise,
     load_imu_file,
     load_imu_log,
+    normalise_accel_unit,
     parse_columns,
+    si_units,
 )
+from ..series import load_series
 from ._common import add_series_arguments, print_json, series_from_args
+from ._fit_log import is_log_file
 
 NAME = "allan"
 HELP = (
@@ -125,8 +131,6 @@ def _fmt(v):
 
 def _whole_imu(args):
     """Whether INPUT is read as a whole IMU (see the module docstring)."""
-    from ._fit_log import is_log_file
-
     if args.gyro_columns or args.accel_columns:
         return True
     if args.column is not None:
@@ -156,9 +160,6 @@ def run(args):
 
 def _accel_series(args):
     """(values in m/s^2, fs, source) of one accelerometer column."""
-    from ..imu_allan import normalise_accel_unit
-    from ..series import load_series
-
     column = args.column
     if column is not None and column.lstrip("-").isdigit():
         column = int(column)
@@ -189,8 +190,6 @@ def run_one_accel(args):
 
 def _report_one(args, values, fs, source, sensor):
     """The single-series output (text or JSON), for a gyro or an accelerometer axis."""
-    from ..imu_allan import axis_noise
-
     axis = axis_noise(
         values,
         fs,
@@ -230,8 +229,6 @@ def _report_one(args, values, fs, source, sensor):
 
 
 def _print_one(args, axis, source, wv):
-    from ..imu_allan import si_units
-
     av, coef, sensor = axis.allan, axis.coefficients, axis.sensor
     unit = si_units(sensor, "rad/s")
     print(
@@ -295,8 +292,6 @@ def _fmt_field(d, resolved):
 
 def run_imu(args):
     """Every axis of a whole IMU: the summary (or JSON) and, with --kalibr, imu.yaml."""
-    from ._fit_log import is_log_file
-
     if args.wavelet or args.robust:
         raise InputError("--wavelet/--robust take one series (--column K), not a whole IMU")
     if is_log_file(args.input):
@@ -342,10 +337,6 @@ def run_imu(args):
 
 def _plot_imu(result, args):
     """One log-log panel per sensor with every axis's Allan deviation (atomic PNG)."""
-    from .._figures import new_figure, save_png
-    from .._output import atomic_path
-    from ..imu_allan import si_units
-
     sensors = [s for s in ("gyro", "accel") if result.sensor_axes(s)]
     fig, axes = new_figure(
         1, len(sensors), width=6.0 * len(sensors), row_height=4.5, title=result.source

@@ -5,6 +5,7 @@ LOG``, or ``driftkf fit IMU --method noise`` on a whole IMU): one channel with `
 all of them combined with ``--combine worst|mean``, or all per channel as JSON.
 """
 
+from .._errors import InputError
 from .._output import atomic_write_text, check_output
 from ..exports import (
     COMBINE,
@@ -111,8 +112,6 @@ def run(args):
         )
     else:
         if args.channel or args.combine:
-            from .._errors import InputError
-
             raise InputError(f"{args.model} holds one model: --channel/--combine need a model set")
         text = export_model(model_from_dict(d), args.format, **opts)
     if args.output:

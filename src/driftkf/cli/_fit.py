@@ -9,11 +9,15 @@ from __future__ import annotations
 
 import math
 
-from .._errors import InputError
-from .._output import check_output
+from .._errors import InputError, ModelError
+from .._output import check_output, sha256_file
+from ..exports import _field_text, noise_densities
+from ..imu_allan import axis_noise, column_count, load_imu_file, parse_columns
 from ..models import ARIMADrift, WaveletARDrift
+from ..models._modelset import ModelSet
 from ._common import add_series_arguments, print_json, series_from_args
 from ._fit_log import add_log_arguments, is_log_file, run_log_fit, run_pool_fit
+from ._noise_methods import NOISE_METHODS
 
 NAME = "fit"
 HELP = (
@@ -107,7 +111,7 @@ def _arima_and_wavelet_arguments(parser):
 MODEL_ARGUMENTS = [_arima_and_wavelet_arguments]
 
 # the classical gyro noise models: gm, gmwm, noise
-from ._noise_methods import NOISE_METHODS, add_noise_arguments  # noqa: E402
+from ._noise_methods import add_noise_arguments  # noqa: E402
 
 METHODS.update(NOISE_METHODS)
 MODEL_ARGUMENTS.append(add_noise_arguments)
@@ -191,9 +195,6 @@ def run(args):
 def _field_units_line(model):
     """N and K of a noise model in deg/sqrt(h) and deg/h/sqrt(h) (the export's densities), and
     each Gauss-Markov term's sigma_b in deg/h; "" for other models."""
-    from .._errors import ModelError
-    from ..exports import _field_text, noise_densities
-
     try:
         dens = noise_densities(model)
     except ModelError:
@@ -207,8 +208,6 @@ def _field_units_line(model):
 
 
 def _is_whole_imu(args):
-    from ..imu_allan import column_count
-
     if args.gyro_columns or args.accel_columns:
         return True
     if args.column is not None:
@@ -220,10 +219,6 @@ def _is_whole_imu(args):
 def run_imu_fit(args):
     """One noise model per gyro and accelerometer axis, with each axis's Allan N and K
     recorded beside it (``driftkf export`` takes them by default), as a driftkf-models file."""
-    from ..imu_allan import axis_noise, load_imu_file, parse_columns
-    from ..models._modelset import ModelSet, sha256_file
-    from ._noise_methods import NOISE_METHODS
-
     if args.method not in NOISE_METHODS:
         raise InputError(
             f"a whole IMU is fitted with --method {'|'.join(NOISE_METHODS)} (noise models "

@@ -36,7 +36,7 @@ continuous-time form (all but quantisation noise); white noise goes into ``R``.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -243,7 +243,7 @@ class _NoiseModel(DriftModel):
         F, Q, H = core.F, core.Q, core.H
         if not np.any(Q) and core.R <= 0.0:
             return np.zeros(steps)  # deterministic (a rate ramp alone): no forecast error
-        P = kalman_filter_end(core, np.zeros(n))[1] if n > 0 else np.array(core.P0, dtype=float)
+        P = end_state(core, np.zeros(n))[1] if n > 0 else np.array(core.P0, dtype=float)
         var = np.empty(steps)
         for k in range(steps):
             P = F @ P @ F.T + Q
