@@ -10,6 +10,7 @@ import hashlib
 import os
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -306,6 +307,25 @@ def test_check_output_rules(tmp_path):
         with pytest.raises(UnsafeOutputError, match="damaged driftkf manifest"):
             check_output(d, force=True, folder=True)
     assert _sha(f) == hashlib.sha256(b"log").hexdigest()
+
+
+def test_force_never_replaces_a_device_or_a_pipe(tmp_path):
+    # renaming the finished file over /dev/stdout (a link to a device) replaced the link for
+    # every later process of the machine; a named pipe would be replaced the same way
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    link = tmp_path / "stdout"
+    os.symlink("/dev/null", link)
+    for special in (fifo, link, "/dev/null"):
+        with pytest.raises(UnsafeOutputError, match="not a regular file"):
+            check_output(special, force=True)
+    with pytest.raises(UnsafeOutputError, match="not a regular file"):
+        atomic_write_text(link, "x", force=True)
+    assert os.path.islink(link) and os.readlink(link) == "/dev/null"
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    dangling = tmp_path / "dangling"
+    os.symlink(tmp_path / "nowhere", dangling)
+    assert check_output(dangling, force=True) == str(dangling)  # only the link is at stake
 
 
 # ------------------------------------------------------------- leftovers of a killed writer

@@ -257,7 +257,23 @@ def check_output(
             )
     elif is_dir:
         raise UnsafeOutputError(f"{path} is a folder; --force does not replace a folder by a file")
+    elif _special_file(path):
+        # renaming a finished file over /dev/stdout (a link to a device) or a named pipe would
+        # replace the device node or pipe itself, not write to it
+        raise UnsafeOutputError(
+            f"{path} is not a regular file (a device, pipe or socket); --force replaces only "
+            "files and folders driftkf wrote"
+        )
     return path
+
+
+def _special_file(path):
+    """``path`` (or what its symbolic link points to) exists and is not a file or folder."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:  # a dangling link: replacing it destroys nothing but the link
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
 
 
 # ------------------------------------------------------------------------ leftovers, locks
