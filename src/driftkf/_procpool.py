@@ -293,7 +293,7 @@ def run_tasks(
     ctx = multiprocessing.get_context(start_method)
     outcomes = [TaskOutcome() for _ in jobs]
     pending = collections.deque(range(len(jobs)))
-    pool = []
+    pool: list[_Worker] = []
     start_failures = 0
     on_finish = on_finish or (lambda i, o: None)
 

@@ -133,7 +133,7 @@ def output_names(paths: Sequence[str | os.PathLike]) -> list[str]:
     absolute path>`` instead, which does not depend on the order of the logs.
     """
     stems = [os.path.splitext(os.path.basename(os.fspath(p)))[0] or "log" for p in paths]
-    count = {}
+    count: dict[str, int] = {}
     for s in stems:
         count[s.casefold()] = count.get(s.casefold(), 0) + 1
     names = []

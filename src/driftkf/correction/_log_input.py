@@ -111,7 +111,7 @@ def _bias_refs(refs):
 
 def union_segments(segments) -> list[tuple[float, float]]:
     """Sorted, non-overlapping union of intervals."""
-    out = []
+    out: list = []
     for a, b in sorted((float(a), float(b)) for a, b in segments):
         if out and a <= out[-1][1]:
             out[-1] = (out[-1][0], max(out[-1][1], b))

@@ -965,7 +965,7 @@ def in_sample_metrics(channels, segments, log) -> tuple[dict, list]:
     """(metrics, notes): still-segment residuals and Allan deviation, between-IMU RMS and
     agreement with the autopilot's bias estimate, of the channels as given; the notes say
     what could not be scored."""
-    metrics = {"still": {}, "allan": {}, "between_imus": {}, "autopilot_bias": {}}
+    metrics: dict[str, dict] = {"still": {}, "allan": {}, "between_imus": {}, "autopilot_bias": {}}
     notes = []
     segs = segments
     longest = max(segs, key=lambda s: s[1] - s[0]) if segs else None
@@ -991,7 +991,7 @@ def in_sample_metrics(channels, segments, log) -> tuple[dict, list]:
                     "raw": before.tolist(),
                     "corrected": after.tolist(),
                 }
-    by_imu = {}
+    by_imu: dict = {}
     for c in channels:
         by_imu.setdefault(c.imu, {})[c.axis] = c
     imus = list(by_imu)

@@ -144,7 +144,7 @@ def _plan_ulog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
 def _plan_tlog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
     rewrite = plan_tlog_rewrite(path, log, columns)
     if not rewrite.complete:
-        return CorrectedCopy(path, "tlog", None, note=rewrite.note), {}
+        return CorrectedCopy(path, "tlog", None, note=rewrite.note), []
     copy = CorrectedCopy(
         path,
         "tlog",
@@ -209,6 +209,8 @@ def write_corrected_copy(
         rewrite_dataflash(copy.source, dst, _full_columns(log, columns))
     elif copy.format == "ulog":
         rewrite_ulog(copy.source, dst, _full_columns(log, columns))
-    else:
+    elif copy.tlog is not None:
         write_tlog_rewrite(copy.source, copy.tlog, dst)
+    else:
+        raise ValueError(f"a {copy.format} copy without its plan: {copy.name}")
     return copy.name

@@ -80,7 +80,9 @@ def _walk(data: bytes, new_values: dict):
     frame_bytes = np.frombuffer(data, dtype=np.uint8)
     mav = mavlink.MAVLink(None)
     mav.robust_parsing = True
-    counts, stored, splices = {}, {}, []
+    counts: dict = {}
+    stored: dict = {}
+    splices: list = []
     signed = 0
     p, n = 0, len(data)
     while p + 8 < n:
@@ -128,7 +130,7 @@ def plan_tlog_rewrite(path: str, log, columns: list) -> TlogRewrite:
     -------
     TlogRewrite
     """
-    new_values = {}
+    new_values: dict = {}
     for (mtype, field), rows, values in columns:
         per = new_values.setdefault(mtype, {})
         for row, v in zip(np.asarray(rows).tolist(), np.asarray(values).tolist(), strict=True):
