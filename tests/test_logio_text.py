@@ -338,6 +338,33 @@ def test_text_rewriter_bad_replacement_is_a_log_error(text_logs, tmp_path, repl)
     assert not (tmp_path / "x.log").exists()
 
 
+@pytest.mark.parametrize("precision", list(RTOL))
+def test_text_copy_planned_without_writing_then_written_as_planned(text_logs, tmp_path, precision):
+    """plan_dataflash_text writes nothing; writing its plan gives rewrite_dataflash_text's
+    bytes, and pymavlink reads the planned stored values back from the copy."""
+    from driftkf.logio._dataflash_text_writer import (
+        plan_dataflash_text,
+        rewrite_dataflash_text,
+        write_dataflash_text,
+    )
+
+    _, path = text_logs[NEW, precision]
+    gyr = driftkf.read_log(path).messages("IMU")["GyrX"].astype(np.float64)
+    repl = {("IMU", "GyrX"): gyr + 1.234567e-3}
+    before = sorted(tmp_path.iterdir())
+    plan = plan_dataflash_text(path, repl)
+    assert sorted(tmp_path.iterdir()) == before
+    write_dataflash_text(path, tmp_path / "planned.log", plan)
+    stored = rewrite_dataflash_text(path, tmp_path / "whole.log", repl)
+    assert (tmp_path / "planned.log").read_bytes() == (tmp_path / "whole.log").read_bytes()
+    assert_array_equal(stored[("IMU", "GyrX")], plan.stored[("IMU", "GyrX")])
+    pm, _ = _pymavlink_text_messages(tmp_path / "planned.log")
+    read_back = np.array([m.GyrX for m in pm["IMU"]])
+    # pymavlink reads the text as a double; the plan holds it cast to the column's float32
+    assert_array_equal(read_back.astype(np.float32), plan.stored[("IMU", "GyrX")])
+    assert np.any(plan.stored[("IMU", "GyrX")] != gyr)
+
+
 # ---------------------------------------------------------------------------------- bad input
 
 

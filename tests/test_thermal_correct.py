@@ -68,6 +68,21 @@ def test_auto_chooses_the_term_on_warming_flights(tmp_path):
     assert chosen >= 9, chosen
 
 
+def test_thermal_stage_returns_new_channels_and_leaves_its_input(flight):
+    """ThermalTerms.applied_to: drift + c(T) on new channels; the given ones unchanged."""
+    path, _ = flight
+    off = correct_log(path, validate=False)
+    terms = thermal_terms(load_log_input(path), off.mode, off.reference, "auto")
+    before = [c.drift.copy() for c in off.channels]
+    out = terms.applied_to(off.channels)
+    for c, b, n in zip(off.channels, before, out, strict=True):
+        np.testing.assert_array_equal(c.drift, b)
+        assert c.thermal is None
+        assert n is not c and n.thermal is terms.channels[c.name]
+        np.testing.assert_array_equal(n.drift, b + terms.curves[c.name])
+    assert terms.curves  # the warming flight keeps the term: the check above ran on it
+
+
 def test_dead_temperature_counts_as_missing_and_changes_nothing():
     off = correct_log(DEMO, validate=False)
     auto = correct_log(DEMO, validate=False, temperature="auto")

@@ -67,7 +67,7 @@ def round_to_stored(path: str, channels: list, log) -> tuple[list, CorrectedCopy
     -------
     channels : list of ChannelCorrection
         New channels (the given ones are not changed): ``drift`` is ``raw - stored``.
-        Unchanged when there is no copy (``copy.name`` is None: text DataFlash, a tlog
+        Unchanged when there is no copy (``copy.name`` is None: a tlog
         whose packets do not match the reader's).
     copy : CorrectedCopy
         What :func:`write_corrected_log` writes; ``copy.note`` says what it leaves out.
