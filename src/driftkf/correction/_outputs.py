@@ -12,7 +12,7 @@ reader never sees half of it; an existing OUTDIR is refused unless
 ``corrected.parquet``
     The same columns and rows (``imu`` string, the rest float64), written
     from the same record batches as the CSV.
-``corrected.bin`` / ``corrected.ulg`` / ``corrected.tlog``
+``corrected.bin`` / ``corrected.log`` / ``corrected.ulg`` / ``corrected.tlog``
     The log with its gyro fields replaced (see :mod:`driftkf.logio._corrected`): the
     values :func:`driftkf.correct_log` rounded to the stored type.
 ``summary.json``
