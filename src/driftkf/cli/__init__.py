@@ -85,26 +85,14 @@ _KERNEL_COMMANDS = {"correct", "validate", "evaluate", "scenario", "report"}
 
 
 def _notice_cold_cache(args):
-    """One line on stderr when numba's on-disk cache has no Kalman filter kernel yet.
+    """Ask for one line on stderr if this command compiles numba's Kalman kernels.
 
-    On the first run after an install numba compiles the kernels (tens of
-    seconds on two cores); later runs load them from the cache. The check is
-    one ``stat`` of the filter kernel's cache index, where numba keeps it
-    (``__pycache__`` or ``$NUMBA_CACHE_DIR``).
+    The line comes just before the first kernel call, and only when numba's on-disk cache has
+    no filter kernel yet (:func:`driftkf.kalman._kernels.announce_compilation`), so that bad
+    input still gives its one-line error alone.
     """
-    if args.command not in _KERNEL_COMMANDS or getattr(args, "quiet", False):
-        return
-
-    try:
-        index = _kernels.filter_kernel._cache._cache_file._index_path
-    except AttributeError:  # a numba without this cache layout: say nothing
-        return
-    if not os.path.exists(index):
-        print(
-            "driftkf: compiling numerical kernels (first run only, ~10-20 s)...",
-            file=sys.stderr,
-            flush=True,
-        )
+    quiet = args.command not in _KERNEL_COMMANDS or getattr(args, "quiet", False)
+    _kernels.announce_compilation(None if quiet else sys.stderr)
 
 
 def _broken_pipe():

@@ -731,6 +731,7 @@ def batch_smoother(
         b = min(a + segment, n_steps)
         L = b - a
         xc, Pc = checkpoints[j]
+        kn.before_kernel_call()
         status, _, _ = kn.filter_kernel(
             rowptr,
             cols,
@@ -765,6 +766,7 @@ def batch_smoother(
             raise ModelError(
                 f"the innovation covariance S is not positive definite at step {status + a}"
             )
+        kn.before_kernel_call()
         status = kn.smoother_kernel(
             rowptr,
             cols,
@@ -952,6 +954,7 @@ def _run_filter(
     ro_v = np.empty_like(ro_m)
     x_last = np.empty(n)
     P_last = np.empty((n, n))
+    kn.before_kernel_call()
     status, loglik, n_steady = kn.filter_kernel(
         rowptr,
         cols,
@@ -1021,6 +1024,7 @@ def _run_smoother(Xs, Ps, F, Q, store, Rr, has_ro, ro_vector):
     ro_m = np.empty((n_steps if has_ro else 0, nr))
     ro_v = np.empty_like(ro_m)
     n_singular = np.zeros(1, dtype=np.int64)
+    kn.before_kernel_call()
     status = kn.smoother_kernel(
         rowptr,
         cols,

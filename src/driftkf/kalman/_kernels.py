@@ -8,11 +8,13 @@ covariance that must be positive definite was not.
 """
 
 import math
+import os
+from typing import TextIO
 
 import numpy as np
 from numba import njit
 
-__all__ = ["filter_kernel", "smoother_kernel"]
+__all__ = ["filter_kernel", "smoother_kernel", "announce_compilation", "before_kernel_call"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -945,3 +947,38 @@ def smoother_kernel(
     _cp1(x_next, xn)
     _cp2(P_next, Pn)
     return -1
+
+
+# ---------------------------------------------------------------------- the first-run notice
+# The stream the command line asked to be told on, once, that the kernels are being compiled.
+# A list so that the notice is consumed by the first kernel call of the process.
+_notice_stream: list[TextIO] = []
+
+
+def announce_compilation(stream: TextIO | None) -> None:
+    """Write one line on ``stream`` before the first kernel call compiles the kernels.
+
+    On the first run after an install numba compiles the kernels (tens of seconds on two
+    cores); later runs load them from numba's on-disk cache (``__pycache__`` or
+    ``$NUMBA_CACHE_DIR``). The line is written only when that cache has no filter kernel yet,
+    and only when a kernel is about to run: a command that stops on bad input first prints its
+    one-line error alone. ``None`` cancels a pending notice.
+    """
+    _notice_stream[:] = [] if stream is None else [stream]
+
+
+def before_kernel_call() -> None:
+    """Called before each kernel call: writes the pending notice if the cache is cold."""
+    if not _notice_stream:
+        return
+    stream = _notice_stream.pop()
+    try:
+        index = filter_kernel._cache._cache_file._index_path
+    except AttributeError:  # a numba without this cache layout: say nothing
+        return
+    if not os.path.exists(index):
+        print(
+            "driftkf: compiling numerical kernels (first run only, ~10-20 s)...",
+            file=stream,
+            flush=True,
+        )
