@@ -973,7 +973,7 @@ def before_kernel_call() -> None:
         return
     stream = _notice_stream.pop()
     try:
-        index = filter_kernel._cache._cache_file._index_path
+        index = filter_kernel._cache._cache_file._index_path  # type: ignore[attr-defined]  # numba private
     except AttributeError:  # a numba without this cache layout: say nothing
         return
     if not os.path.exists(index):
