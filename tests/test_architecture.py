@@ -31,18 +31,6 @@ DEFERRED_OK = {
     "pymavlink": "loaded by the tlog reader only",
 }
 
-#: Files whose function-local imports are being removed on another branch (issue 14 §1-2);
-#: owned by another branch -- the lead removes this allow-list after merging.
-OWNED_ELSEWHERE = {
-    "statespace.py",
-    "augment.py",
-    "kalman/__init__.py",
-    "kalman/_filter.py",
-    "kalman/_kernels.py",
-    "correction/_drift_filter.py",
-    "correction/_kalman_backend.py",
-}
-
 
 def _module_name(path):
     parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
@@ -173,7 +161,7 @@ def test_no_function_local_import():
     bad = [
         f"{path}:{line} imports {target}"
         for path, line, target in local
-        if path not in OWNED_ELSEWHERE and target.split(".")[0] not in DEFERRED_OK
+        if target.split(".")[0] not in DEFERRED_OK
     ]
     assert not bad, "function-local imports:\n" + "\n".join(bad)
 
