@@ -17,6 +17,13 @@ import sys
 
 import pytest
 
+import driftkf
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the tomli backport (a dependency there)
+    import tomli as tomllib
+
 PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "src" / "driftkf"
 
 #: Top-level names of modules that may be imported inside a function, and why.
@@ -226,3 +233,20 @@ def test_figures_only_through_the_figure_helper():
             ):
                 offenders.append(f"{path.relative_to(PACKAGE)}:{node.lineno} switches the backend")
     assert not offenders, "\n".join(offenders)
+
+
+def test_version_is_read_without_importing_the_package():
+    """pip builds in an environment without numpy: setuptools must find the version by parsing
+    the file pyproject names (a literal assignment), not by importing ``driftkf``."""
+    root = PACKAGE.parent.parent
+    attr = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["dynamic"]
+    module, name = attr["version"]["attr"].rsplit(".", 1)
+    path = root / "src" / (module.replace(".", "/") + ".py")
+    literals = {
+        t.id: node.value.value
+        for node in ast.parse(path.read_text()).body
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant)
+        for t in node.targets
+        if isinstance(t, ast.Name)
+    }
+    assert literals.get(name) == driftkf.__version__
