@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from driftkf import HoldSchedule, StateSpace, StepError
+from driftkf import StateSpace, StepError
 from driftkf.correction._attitude_ref import body_increments, drift_measurements, euler_to_quat
 from driftkf.correction._drift_filter import (
     attitude_filter_model,
@@ -17,6 +17,7 @@ from driftkf.correction._drift_filter import (
 from driftkf.correction._metrics import inter_imu_lowpass_rms, overlapping_adev
 from driftkf.correction._timegrid import place_on_grid
 from driftkf.kalman import filter_readout
+from driftkf.statespace import HoldSchedule
 
 # ------------------------------------------------------------------------------ time grid
 

@@ -53,10 +53,12 @@ def quat_to_euler(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Quaternions ``(w, x, y, z)``, shape (n, 4), -> ZYX Euler angles (roll, pitch, yaw) in rad.
 
     The quaternions need not be exactly unit (logged float32 ones are not): they are
-    normalised first. Pitch is clipped to [-pi/2, pi/2] where rounding puts ``sin`` past 1.
+    normalised first; a zero (or non-finite) quaternion, as a damaged log holds, gives NaN
+    angles. Pitch is clipped to [-pi/2, pi/2] where rounding puts ``sin`` past 1.
     """
     q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):  # 0/0 -> NaN: no attitude there
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
