@@ -27,28 +27,8 @@ from filterpy.kalman import KalmanFilter
 
 from driftkf import StateSpace, augment
 from driftkf.kalman import batch_filter, batch_smoother, rts_smoother
+from driftkf.models._paper import PAPER_AR16  # eq. (4); its intercept is dropped (zero mean)
 
-# The paper's AR(16), eq. (4) (METHOD.md); the constant is dropped (zero-mean drift).
-PAPER_AR16 = np.array(
-    [
-        0.2997,
-        0.14496,
-        0.13799,
-        -0.10757,
-        -0.042046,
-        0.020433,
-        -0.023312,
-        0.016167,
-        0.10329,
-        0.077241,
-        0.062641,
-        0.027448,
-        -0.081581,
-        0.15623,
-        0.069783,
-        0.13863,
-    ]
-)
 DT = 0.01
 
 

@@ -13,29 +13,7 @@ from statsmodels.tsa.statespace.sarimax import SARIMAX
 
 from driftkf import ARIMADrift, InputError, ModelError, NotFittedError, load_model, model_from_dict
 from driftkf.models import differences_from_levels, levels_from_differences
-
-# The paper's eq. (4): AR(16) on the levels with its intercept (METHOD.md).
-PAPER_INTERCEPT = 0.0029
-PAPER_LEVELS = np.array(
-    [
-        0.2997,
-        0.14496,
-        0.13799,
-        -0.10757,
-        -0.042046,
-        0.020433,
-        -0.023312,
-        0.016167,
-        0.10329,
-        0.077241,
-        0.062641,
-        0.027448,
-        -0.081581,
-        0.15623,
-        0.069783,
-        0.13863,
-    ]
-)
+from driftkf.models._paper import PAPER_AR16, PAPER_INTERCEPT
 
 SCALE = 1e-4  # rad/s: the size of a MEMS gyro drift at 1 s
 
@@ -58,13 +36,13 @@ def simulate(ar, ma, d, n, seed, mean=0.0):
 
 
 def test_paper_levels_round_trip_to_1e12():
-    ar, mean, defects = differences_from_levels(PAPER_LEVELS, PAPER_INTERCEPT, d=1)
+    ar, mean, defects = differences_from_levels(PAPER_AR16, PAPER_INTERCEPT, d=1)
     assert ar.size == 15
     back = levels_from_differences(ar, mean, 1, defects=defects)
-    assert_allclose(back.coefs, PAPER_LEVELS, rtol=0, atol=1e-12)
+    assert_allclose(back.coefs, PAPER_AR16, rtol=0, atol=1e-12)
     assert_allclose(back.intercept, PAPER_INTERCEPT, rtol=1e-12)
     # the printed coefficients sum to 1.000004: the defect is exactly that rounding
-    assert_allclose(defects[0], 1.0 - PAPER_LEVELS.sum(), rtol=1e-10)
+    assert_allclose(defects[0], 1.0 - PAPER_AR16.sum(), rtol=1e-10)
     # differences -> levels -> differences is exact too
     ar2, mean2, defects2 = differences_from_levels(back.coefs, back.intercept, d=1)
     assert_allclose(ar2, ar, rtol=0, atol=1e-12)
@@ -72,11 +50,11 @@ def test_paper_levels_round_trip_to_1e12():
 
 
 def test_paper_unit_root_found():
-    lev = levels_from_differences(*differences_from_levels(PAPER_LEVELS, PAPER_INTERCEPT)[:2], 1)
+    lev = levels_from_differences(*differences_from_levels(PAPER_AR16, PAPER_INTERCEPT)[:2], 1)
     root = lev.unit_root()
     # the exact-unit-root version has its root at 1; the printed one within rounding of it
     assert abs(root - 1.0) < 1e-10
-    printed_roots = np.roots(np.r_[-PAPER_LEVELS[::-1], 1.0])
+    printed_roots = np.roots(np.r_[-PAPER_AR16[::-1], 1.0])
     assert np.min(np.abs(printed_roots - 1.0)) < 1e-4
     # the other 15 roots (the AR(15) on the differences) are stationary
     others = np.delete(printed_roots, np.argmin(np.abs(printed_roots - 1.0)))

@@ -15,9 +15,9 @@ from statsmodels.tsa.arima_process import arma_generate_sample
 from statsmodels.tsa.statespace.sarimax import SARIMAX
 
 from driftkf.models import DIFFUSE_FACTOR, arima_state_space, differences_from_levels
-from test_arima import PAPER_INTERCEPT, PAPER_LEVELS
+from driftkf.models._paper import PAPER_AR16, PAPER_INTERCEPT
 
-PAPER_AR15 = differences_from_levels(PAPER_LEVELS, PAPER_INTERCEPT)[0]
+PAPER_AR15 = differences_from_levels(PAPER_AR16, PAPER_INTERCEPT)[0]
 
 CASES = {  # name: (ar, ma, d, seed)
     "AR(3)": ([0.5, -0.2, 0.1], [], 0, 1),
