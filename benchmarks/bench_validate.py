@@ -9,8 +9,10 @@
    still metrics, bootstrap intervals); wall time, CPU time and peak memory of the child.
 2. reference: what one writes without the one-pass design: for each origin, run
    ``driftkf.kalman.batch_filter`` (the project's fast filter) over the log up to the origin
-   and take its last state. Timed on one axis of the ``gm`` model for a few origins,
-   extrapolated to every origin, axis and filter method of the run; the ratio is printed.
+   and take its last state (``driftkf.correction._rerun_reference``: the oracle that
+   tests/test_validation.py checks the one-pass states against). Timed on one axis of the
+   ``gm`` model for a few origins, extrapolated to every origin, axis and filter method of
+   the run; the ratio is printed.
 
 Target (issue 11): under 60 s.
 """
@@ -60,8 +62,8 @@ def run_reference(log, origins_s, n_timed=3):
     """Seconds per origin of re-running batch_filter from the log's start to the origin."""
     from driftkf.correction._drift_filter import attitude_axis_filter
     from driftkf.correction._log_input import load_log_input
+    from driftkf.correction._rerun_reference import origin_slots, states_rerun_to_each_origin
     from driftkf.correction._validation import _Protocol
-    from driftkf.kalman import batch_filter
 
     li = load_log_input(log)
     proto = _Protocol(li, "ATT", [10.0], 10, None, None)
@@ -73,31 +75,11 @@ def run_reference(log, origins_s, n_timed=3):
         imu.grid, imu.times, t_ref, z[:, 0], float(r_att[0]), ch, models["x"], proto.segments
     )
     picks = np.asarray(origins_s)[np.linspace(0, len(origins_s) - 1, n_timed).astype(int)]
-    batch_filter(
-        zs[:1000],
-        F=m.F,
-        H=m.H,
-        Q=m.Q,
-        R=m.R,
-        x0=m.x0,
-        P0=m.P0,
-        store="readout",
-        readout=index.readout(0),
-    )  # compile
+    slots = origin_slots(imu.grid, imu.times, picks)
+    # steady_state=True: the reference at its fastest (the gain frozen once it has converged)
+    states_rerun_to_each_origin(m, index, zs[:1000], [999], steady_state=True)  # compile
     t0 = time.perf_counter()
-    for o in picks:
-        s = int(imu.grid.slots[np.searchsorted(imu.times, o, side="right") - 1])
-        batch_filter(
-            zs[: s + 1],
-            F=m.F,
-            H=m.H,
-            Q=m.Q,
-            R=m.R,
-            x0=m.x0,
-            P0=m.P0,
-            store="readout",
-            readout=index.readout(0),
-        )
+    states_rerun_to_each_origin(m, index, zs, slots, steady_state=True)
     return (time.perf_counter() - t0) / n_timed
 
 

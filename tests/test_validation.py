@@ -339,8 +339,8 @@ def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
     driftkf.kalman.batch_filter run over every grid step up to each origin."""
     from driftkf.correction._drift_filter import attitude_axis_filter, reference_slots
     from driftkf.correction._log_input import load_log_input
+    from driftkf.correction._rerun_reference import origin_slots, states_rerun_to_each_origin
     from driftkf.correction._validation import _causal_states, _Protocol
-    from driftkf.kalman import batch_filter
 
     demo = REPO / "logs" / "demo.bin"
     if not demo.exists():
@@ -350,7 +350,7 @@ def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
     imu = proto.imus[0]
     t_ref, z, r_att = proto.measurements(imu)
     models, _ = proto.fit_models(imu, "gm")
-    slots = imu.grid.slots[np.searchsorted(imu.times, proto.origins, side="right") - 1]
+    slots = origin_slots(imu.grid, imu.times, proto.origins)
     for i, ch in enumerate(imu.channels):
         m, index, _, zs = attitude_axis_filter(
             imu.grid,
@@ -370,23 +370,7 @@ def test_one_causal_pass_equals_the_batch_filter_at_every_origin():
             ch.values[imu.still],
             slots,
         )
-        ref = np.array(
-            [
-                batch_filter(
-                    zs[: s + 1],
-                    F=m.F,
-                    H=m.H,
-                    Q=m.Q,
-                    R=m.R,
-                    x0=m.x0,
-                    P0=m.P0,
-                    store="readout",
-                    readout=index.readout(0),
-                    steady_state=False,
-                ).x_last
-                for s in slots
-            ]
-        )
+        ref = states_rerun_to_each_origin(m, index, zs, slots, steady_state=False)
         assert_allclose(x, ref, rtol=1e-9, atol=1e-12)
 
 
