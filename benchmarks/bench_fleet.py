@@ -14,8 +14,10 @@ draw the PNGs, off by default) through :func:`driftkf.fleet.run_fleet`:
 The three runs must produce the same ``corrected.csv`` bytes for every log
 (checked). Printed: wall time, logs/s, the sum of the tasks' own times (it
 grows with the workers when the cores are busy with other work), speed-up
-against serial, and the
-peak resident memory of the serial process and of the largest Dask worker.
+against serial, and the peak resident memory of the serial process and of the
+largest Dask worker. First, the time ``run_fleet`` takes to refuse scheduler
+addresses that cannot work (it must not wait on them;
+tests/test_fleet_robust.py checks only that no connection is tried).
 
 Run:  PYTHONPATH=src /work/venv/bin/python benchmarks/bench_fleet.py [--copies 20] [--plots]
 """
@@ -86,6 +88,31 @@ def same_csv(a, b):
     return True
 
 
+#: Scheduler addresses that cannot work (tests/test_fleet_robust.py checks that each is one
+#: error line with no connection tried); the benchmark times their refusal.
+BAD_SCHEDULERS = ("not a url", "tcp://127.0.0.1:99999", "nope://x:1")
+
+
+def time_bad_schedulers(paths, out):
+    """Seconds ``run_fleet`` takes to refuse each of :data:`BAD_SCHEDULERS` (the largest);
+    a refusal must not wait on a scheduler that cannot be reached."""
+    from driftkf import InputError
+    from driftkf.fleet import import_distributed, run_fleet
+
+    import_distributed()  # its import (a second or more) is not the refusal
+    worst = 0.0
+    for address in BAD_SCHEDULERS:
+        t = time.perf_counter()
+        try:
+            run_fleet(paths[:2], out, scheduler=address, plots=False)
+        except InputError:
+            pass
+        else:
+            sys.exit(f"run_fleet accepted the scheduler address {address!r}")
+        worst = max(worst, time.perf_counter() - t)
+    return worst
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--copies", type=int, default=20)
@@ -105,6 +132,12 @@ def main():
         shutil.rmtree(o, ignore_errors=True)
     # warm the numba cache and imports once, outside the timings
     run_fleet(paths[: len(LOGS)], WORK / "fleet_out_warm", workers=1, plots=args.plots, force=True)
+
+    worst = time_bad_schedulers(paths, WORK / "fleet_out_refused")
+    print(
+        f"bad --scheduler address refused in {1e3 * worst:.1f} ms at most "
+        f"({len(BAD_SCHEDULERS)} addresses, no connection tried)"
+    )
 
     t_serial, r_serial = timed(
         "serial (workers=1)", lambda: run_fleet(paths, outs["serial"], workers=1, plots=args.plots)

@@ -348,8 +348,17 @@ def _tree(path):
 
 
 def test_bad_output_folders_and_addresses_are_one_line_errors_before_anything_is_made(
-    run_cli, logs, tmp_path
+    run_cli, logs, tmp_path, monkeypatch
 ):
+    # no wait on a scheduler that cannot be: a bad address is refused before any connection
+    # is tried (how long the refusal takes is benchmarks/bench_fleet.py's)
+    connects = []
+
+    def connect(scheduler, timeout):
+        connects.append(scheduler)
+        raise AssertionError(f"a connection to {scheduler!r} was tried")
+
+    monkeypatch.setattr(fleet, "_connect", connect)
     two = logs[:2]
     hashes = {p: _sha(p) for p in two}
     afile = tmp_path / "afile.txt"
@@ -367,11 +376,10 @@ def test_bad_output_folders_and_addresses_are_one_line_errors_before_anything_is
         (["-o", tmp_path / "o3", "--scheduler", "nope://x:1"], "not a Dask scheduler address"),
     ]
     for args, what in cases:
-        t0 = time.monotonic()
         code, _, err = run_cli("correct", *two, *args, "--no-plots", "--quiet")
         assert code == 2, (args, err)
         assert err.count("\n") == 1 and what in err and "Traceback" not in err, (args, err)
-        assert time.monotonic() - t0 < 10, args  # no wait on a scheduler that cannot be
+        assert connects == [], args
     code, _, err = run_cli("correct", two[0], two[0], "-o", tmp_path / "o4", "--quiet")
     assert code == 2 and "twice" in err and err.count("\n") == 1
     assert _tree(tmp_path) == before  # no output folder left behind, the file untouched
