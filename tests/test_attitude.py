@@ -79,3 +79,62 @@ def test_step_mismatch_and_model_count_are_errors():
         host.run(blocks, np.eye(3))
     with pytest.raises(InputError, match="2 drift models for 3 axes"):
         host.with_drift([None, None])
+
+
+def _reference_case():
+    """(run, m): ``run(**kwargs)`` filters the same still recording with a fresh estimator
+    (``run`` leaves its final state in the estimator's filter), ``kwargs`` given
+    ``reference`` as ``ref`` or a function of it."""
+    sim = _still_sim(2e-3)
+    N = 10
+    blocks = imu_blocks(sim.gyro, sim.accel, sim.fs, N, sim.accel_usable)
+    R0, ref = sim.reference[0].as_matrix(), sim.reference[blocks.end_index].as_matrix()
+    rw = StateSpace(F=[[1.0]], Q=[[1e-12]], H=[1.0], x0=[0.0], P0=[[1e-4]], dt=N / sim.fs)
+
+    def run(**kwargs):
+        host = AttitudeEstimator(
+            N / sim.fs, gyro_noise_density=1e-4, tilt_sigma=1e-3, reference_sigma=0.002
+        )
+        return host.with_drift([rw, rw, rw]).run(blocks, R0, **kwargs)
+
+    return run, ref
+
+
+def _same_result(a, b):
+    for name in ("R", "x", "drift", "drift_std", "psi_std"):
+        assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=0, err_msg=name)
+
+
+def test_reference_without_valid_is_used_where_it_is_finite():
+    """No reference_valid: the steps whose matrix is finite are used, whole; the others are
+    not, exactly as with a mask that says so (the NaN never reaches the filter)."""
+    run, ref = _reference_case()
+    m = ref.shape[0]
+    gaps = np.zeros(m, bool)
+    gaps[20:60] = True  # a reference outage
+    gaps[75] = True
+    with_nan = ref.copy()
+    with_nan[20:60] = np.nan
+    with_nan[75, 1, 2] = np.inf  # one bad entry voids the step
+    res = run(reference=with_nan)
+    _same_result(res, run(reference=ref, reference_valid=np.repeat(~gaps[:, None], 3, 1)))
+    assert np.all(np.isfinite(res.R)) and np.all(np.isfinite(res.x))
+    # the outage shows: the reference is not used there (the attitude error grows)
+    assert not np.allclose(res.R, run(reference=ref).R)
+    # a fully finite reference without the mask is the all-True mask
+    _same_result(run(reference=ref), run(reference=ref, reference_valid=np.ones((m, 3), bool)))
+
+
+def test_reference_of_the_wrong_shape_is_an_input_error():
+    run, ref = _reference_case()
+    m = ref.shape[0]
+    ok = np.ones((m, 3), bool)
+    cases = [
+        ({"reference": ref[:-1]}, rf"reference has shape \({m - 1}, 3, 3\).*\({m}, 3, 3\)"),
+        ({"reference": ref[:, :2]}, r"reference has shape"),
+        ({"reference": ref, "reference_valid": ok[:, 0]}, rf"reference_valid .*\({m}, 3\)"),
+        ({"reference": ref, "reference_valid": ok[1:]}, r"reference_valid has shape"),
+    ]
+    for kwargs, match in cases:
+        with pytest.raises(InputError, match=match):
+            run(**kwargs)

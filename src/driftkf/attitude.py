@@ -165,6 +165,28 @@ class AttitudeResult:
     psi_std: np.ndarray
 
 
+def _checked_reference(
+    reference: npt.ArrayLike | None, reference_valid: npt.ArrayLike | None, m: int
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The reference of :meth:`AttitudeEstimator.run` as ``(m, 3, 3)`` floats and its use
+    mask as ``(m, 3)`` bools (default: every axis where the matrix is finite), or
+    ``(None, None)`` without a reference; InputError on any other shape."""
+    if reference is None:
+        return None, None
+    ref = np.asarray(reference, dtype=np.float64)
+    if ref.shape != (m, 3, 3):
+        raise InputError(f"reference has shape {ref.shape}; the {m} filter steps need ({m}, 3, 3)")
+    if reference_valid is None:
+        # a rotation is measured whole or not at all: one non-finite entry voids the step
+        return ref, np.repeat(np.isfinite(ref).all(axis=(1, 2))[:, None], 3, axis=1)
+    valid = np.asarray(reference_valid)
+    if valid.shape != (m, 3):
+        raise InputError(
+            f"reference_valid has shape {valid.shape}; the {m} filter steps need ({m}, 3)"
+        )
+    return ref, valid.astype(bool)
+
+
 class AttitudeEstimator:
     """Error-state 3-axis attitude filter on filterpy (gyro input, tilt + reference updates).
 
@@ -267,11 +289,19 @@ class AttitudeEstimator:
             Attitude reference at the end of each step.
         reference_valid : ndarray (m, 3) bool, optional
             Which navigation axes of the reference to use at each step
-            (z alone: a heading reference).
+            (z alone: a heading reference). Default: every axis of the steps
+            whose reference is finite (a NaN matrix is a step without one).
 
         Returns
         -------
         AttitudeResult
+
+        Raises
+        ------
+        InputError
+            The blocks' step is not the estimator's, or ``reference`` is not
+            ``(m, 3, 3)`` or ``reference_valid`` not ``(m, 3)`` for the ``m``
+            steps of ``blocks``.
         """
         if abs(blocks.dt - self.dt) > 1e-9 * self.dt:
             raise InputError(
@@ -279,6 +309,7 @@ class AttitudeEstimator:
             )
         kf = self.kf
         m = blocks.delta.shape[0]
+        reference, reference_valid = _checked_reference(reference, reference_valid, m)
         n = kf.dim_x
         F = kf.F.copy()
         cols = np.zeros(n, bool)
@@ -309,9 +340,8 @@ class AttitudeEstimator:
             if blocks.accel_ok[k]:
                 rows[:2] = True
                 z[:2] = f_n[:2] / gravity
-            if reference is not None:
-                # a reference without reference_valid is refused here (TypeError), as before
-                valid = reference_valid[k]  # type: ignore[index]
+            if reference is not None and reference_valid is not None:
+                valid = reference_valid[k]
                 if valid.any():
                     rows[2:] = valid
                     z[2:] = matrix_to_rotvec(reference[k] @ Rn.T)
