@@ -46,6 +46,7 @@ import scipy.signal
 from numba import njit
 
 from .. import models
+from .._bootstrap import block_bootstrap_indices
 from .._errors import DriftKFError, InputError, ModelError
 from .._geometry import euler_to_quat, heading_difference, rotation_angle, tilt_angle
 from ..kalman._filter import _sparse_F
@@ -229,14 +230,6 @@ def _block_length(times, horizon):
     return max(1, min(L, times.size // 2 if times.size >= 4 else 1))
 
 
-def _bootstrap_indices(n, L, rng, resamples=BOOTSTRAP_RESAMPLES):
-    """Moving-block bootstrap: (resamples, n) indices of blocks of ``L`` consecutive origins."""
-    n_blocks = int(math.ceil(n / L))
-    starts = rng.integers(0, n - L + 1, size=(resamples, n_blocks))
-    idx = (starts[:, :, None] + np.arange(L)[None, None, :]).reshape(resamples, -1)[:, :n]
-    return idx
-
-
 def block_bootstrap_rms(errors, times, horizon, *, seed=BOOTSTRAP_SEED):
     """RMS of per-origin ``errors`` (NaN = not scored) and its 95% block-bootstrap interval.
 
@@ -254,7 +247,9 @@ def block_bootstrap_rms(errors, times, horizon, *, seed=BOOTSTRAP_SEED):
     value = float(np.sqrt(np.mean(e * e)))
     if n < 2:
         return value, None, None, n
-    idx = _bootstrap_indices(n, _block_length(t, horizon), np.random.default_rng(seed))
+    idx = block_bootstrap_indices(
+        n, _block_length(t, horizon), BOOTSTRAP_RESAMPLES, np.random.default_rng(seed)
+    )
     boot = np.sqrt(np.mean(e[idx] ** 2, axis=1))
     return value, float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5)), n
 
@@ -278,7 +273,9 @@ def paired_difference(err_a, err_b, times, horizon, *, seed=BOOTSTRAP_SEED):
         return {"difference": None, "ci_low": None, "ci_high": None, "n": n}
     a, b, t = a[ok], b[ok], np.asarray(times, dtype=np.float64)[ok]
     diff = float(np.sqrt(np.mean(a * a)) - np.sqrt(np.mean(b * b)))
-    idx = _bootstrap_indices(n, _block_length(t, horizon), np.random.default_rng(seed))
+    idx = block_bootstrap_indices(
+        n, _block_length(t, horizon), BOOTSTRAP_RESAMPLES, np.random.default_rng(seed)
+    )
     boot = np.sqrt(np.mean(a[idx] ** 2, axis=1)) - np.sqrt(np.mean(b[idx] ** 2, axis=1))
     return {
         "difference": diff,

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from .._bootstrap import block_bootstrap_indices
+
 __all__ = ["METRICS", "run_sums", "pooled", "paired_ratio", "N_BOOT", "LEVEL"]
 
 #: Metric name -> (sum of squares key, count key) of :func:`run_sums`.
@@ -113,8 +115,8 @@ def paired_ratio(
             "runs": int(R),
         }
     ratio = math.sqrt(a.sum() / b.sum())
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, R, size=(n_boot, R))
+    # the runs are independent: the moving-block bootstrap with blocks of one run
+    idx = block_bootstrap_indices(R, 1, n_boot, np.random.default_rng(seed))
     with np.errstate(divide="ignore", invalid="ignore"):
         boot = np.sqrt(a[idx].sum(axis=1) / b[idx].sum(axis=1))
     boot = boot[np.isfinite(boot)]
