@@ -267,6 +267,8 @@ def _score(forecasts, truth, origins, horizon, n_boot, seed, baselines):
     base = [i for i, k in enumerate(keys) if k[0] in baselines and k[1] == "causal"]
     best = min(base, key=lambda i: rmse[i])
     m = origins.size
+    # the spacing of the forecast origins, not a log's sample step (logio's median_step):
+    # the origins are distinct and increasing, so every difference is a spacing
     spacing = float(np.median(np.diff(origins))) if m > 1 else 1.0
     # forecasts from origins closer than the horizon share truth samples: keep them in one block
     block = default_block_length(m, math.ceil(horizon / max(spacing, 1.0)))

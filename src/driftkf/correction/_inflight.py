@@ -83,6 +83,7 @@ from scipy.optimize import minimize
 
 from .._errors import InputError, LogError, ModelError
 from .._output import sha256_file
+from ..logio._timestamps import median_step
 from ..models import GaussMarkov, NoiseSum, RandomWalk, WhiteNoise
 from ..models._gmwm import haar_wv_ar1, haar_wv_random_walk, haar_wv_white
 from ..models._guards import DRIFT_MIN_TAU_S, WHITE_FLOOR_FRACTION, white_noise_floor
@@ -1021,7 +1022,7 @@ def inter_imu_check(log, fits, *, taus=(1.0, 3.0, 10.0, 30.0, 100.0)):
             continue
         t = ca.times[sel]
         diff = ca.values[sel] - np.interp(t, cb.times, cb.values)
-        fs = 1.0 / float(np.median(np.diff(t)))
+        fs = 1.0 / median_step(t)  # nan (no step): no tau passes below
         span = float(t[-1] - t[0])
         tt = np.array([x for x in taus if 4.0 / fs <= x <= span / 10.0], dtype=np.float64)
         tt = np.unique(np.round(tt * fs)) / fs  # whole numbers of sample periods

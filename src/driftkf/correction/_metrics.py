@@ -22,6 +22,7 @@ import numpy as np
 import scipy.signal
 
 from ..allan import allan_variance
+from ..logio._timestamps import median_step
 from ._drift_filter import _in_segments
 
 __all__ = ["still_residuals", "overlapping_adev", "inter_imu_lowpass_rms", "bias_agreement"]
@@ -116,8 +117,8 @@ def inter_imu_lowpass_rms(
     if sel.sum() < 16 or t_b.size < 2:
         return None
     t = t_a[sel]
-    fs = 1.0 / float(np.median(np.diff(t)))
-    if not cutoff < fs / 2:
+    fs = 1.0 / median_step(t)
+    if not cutoff < fs / 2:  # also no step at all (fs nan)
         return None
     res = {"cutoff_hz": cutoff, "samples": int(sel.sum())}
     for key, a, b in (("raw_rms", a_raw, b_raw), ("corrected_rms", a_corr, b_corr)):

@@ -60,7 +60,7 @@ from .._output import sha256_file
 from .._procpool import run_tasks
 from ..kalman import filter_readout
 from ..logio._corrected import CorrectedCopy
-from ..logio._timestamps import repair_timestamps
+from ..logio._timestamps import median_step, repair_timestamps
 from ..models._modelset import ModelSet, load_models
 from ._attitude_ref import drift_measurements, estimate_reference_noise, euler_to_quat
 from ._drift_filter import (
@@ -978,7 +978,7 @@ def in_sample_metrics(channels, segments, log) -> tuple[dict, list]:
             t = _metric_times(c)
             sel = (t >= longest[0]) & (t <= longest[1]) & np.isfinite(c.raw)
             if sel.sum() >= 8:
-                fs = 1.0 / float(np.median(np.diff(t[sel])))
+                fs = 1.0 / median_step(t[sel])  # nan (no step): an InputError below
                 try:
                     taus, before = overlapping_adev(c.raw[sel], fs)
                     _, after = overlapping_adev(c.corrected[sel], fs, taus)

@@ -24,6 +24,7 @@ import numpy as np
 from .._figures import STILL_COLOR, decimate, legend_drawn, new_figure, note_empty, save_png
 from .._output import atomic_path
 from .._units import RATE_UNITS
+from ..logio._timestamps import median_step
 
 __all__ = [
     "write_plots",
@@ -133,7 +134,7 @@ def zoom_window(channel, seconds=ZOOM_SECONDS):
     n = t.size
     if n < 4:
         return float(t[0]), float(t[-1])
-    dt = float(np.median(np.diff(t)))
+    dt = median_step(t)  # nan when no step: `dt > 0` is then False
     k = int(min(n, max(4, round(seconds / dt)))) if dt > 0 else n
     ok = np.isfinite(channel.raw) & np.isfinite(channel.drift)
     raw = np.where(ok, channel.raw, 0.0)
@@ -157,7 +158,7 @@ def _moving_mean(t, y, seconds):
     """Mean of ``y`` over ``seconds`` around each sample (finite samples only)."""
     if t.size < 2:
         return y
-    dt = float(np.median(np.diff(t)))
+    dt = median_step(t)  # nan when no step: `dt > 0` is then False
     k = max(1, int(round(seconds / dt))) if dt > 0 else 1
     ok = np.isfinite(y)
     kernel = np.ones(k)

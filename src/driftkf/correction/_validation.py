@@ -225,6 +225,8 @@ def _block_length(times, horizon):
     """Origins whose windows overlap are dependent: blocks span about one horizon."""
     if times.size < 2:
         return 1
+    # the spacing of the origins, not a log's sample step (logio's median_step): the
+    # origins are distinct, so every difference of the sorted times is a spacing
     spacing = float(np.median(np.diff(np.sort(times))))
     L = int(math.ceil(horizon / spacing)) if spacing > 0 else 1
     return max(1, min(L, times.size // 2 if times.size >= 4 else 1))

@@ -26,6 +26,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._output import atomic_path
+from ._timestamps import median_step
 
 if TYPE_CHECKING:
     from .._output import StrPath
@@ -225,7 +226,8 @@ def write_dataflash(
         rec["AH"] = 1
         rate = imu.get("rate_hz")
         if rate is None:
-            rate = 1.0 / np.median(np.diff(t)) if t.size > 1 else 0.0
+            step = median_step(t)
+            rate = 1.0 / step if step > 0 else 0.0  # 0: no step (one sample, one time)
         rec["GHz"] = rec["AHz"] = int(round(float(rate)))
         streams.append(rec)
     if attitude is not None:
