@@ -118,9 +118,10 @@ def _complete(out):
     )
 
 
-def _wait_first_output(proc, out):
+def _wait_first_output(proc, out, count=1):
+    """Wait (bounded) until ``count`` logs' outputs are complete."""
     deadline = time.monotonic() + RUN_TIMEOUT_S
-    while not _complete(out):
+    while len(_complete(out)) < count:
         if proc.poll() is not None:
             raise AssertionError(f"the run ended first: {proc.communicate()}")
         if time.monotonic() > deadline:
@@ -322,6 +323,49 @@ def test_sigint_stops_promptly_writes_what_finished_and_leaves_no_child(logs, tm
     assert set(listed) <= set(complete) and len(complete) <= len(listed) + 2
     assert [p.name for p in out.iterdir() if p.name.startswith((".tmp-", ".old-"))] == []
     assert not list(out.glob(".tmp-fleet*"))
+
+
+def test_sigterm_writes_what_finished_exits_143_and_leaves_no_child(logs, tmp_path):
+    """``kill PID`` (a supervisor's stop): the run stops as on Ctrl-C, with the summary of
+    what finished written and marked interrupted by SIGTERM."""
+    out = tmp_path / "out"
+    proc = _start_cli(logs, out)
+    try:
+        # Three complete outputs mean the parent has received at least one result: it gives
+        # a third log to a worker only once that worker has reported the one before.
+        _wait_first_output(proc, out, count=3)
+        kids, workers = _workers(proc)
+        assert len(workers) == 2, kids
+        proc.send_signal(signal.SIGTERM)  # the parent alone, as `kill PID` sends it
+        _, stderr = proc.communicate(timeout=RUN_TIMEOUT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, stderr
+    assert stderr.count("\n") == 1 and "Traceback" not in stderr, stderr
+    assert "terminated (SIGTERM)" in stderr and "fleet.csv" in stderr, stderr
+    _assert_gone_within(kids, ORPHAN_S)
+    with open(out / fleet.FLEET_CSV, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    table = json.loads((out / fleet.FLEET_JSON).read_text())
+    assert table["interrupted"] is True and table["interrupted_by"] == "SIGTERM"
+    listed = sorted({r["output"] for r in rows})
+    assert 1 <= len(listed) < N_LOGS, listed
+    assert sorted(e["output"] for e in table["logs"]) == listed
+    assert sorted(table["unfinished"]) == sorted(str(p) for p in logs if p.stem not in listed)
+    assert all(r["status"] == "ok" for r in rows)
+    assert set(listed) <= set(_complete(out))
+    assert [p.name for p in out.iterdir() if p.name.startswith((".tmp-", ".old-"))] == []
+    assert not list(out.glob(".tmp-fleet*"))
+
+
+def test_sigterm_handler_is_the_callers_again_after_a_run(logs, tmp_path):
+    """run_fleet turns SIGTERM into a stop only while it runs; then the handler is back."""
+    before = signal.getsignal(signal.SIGTERM)
+    report = fleet.run_fleet(logs[:1], tmp_path / "out", workers=1, plots=False)
+    assert report.interrupted_by is None and not report.interrupted
+    assert json.loads((tmp_path / "out" / fleet.FLEET_JSON).read_text())["interrupted_by"] is None
+    assert signal.getsignal(signal.SIGTERM) is before
 
 
 def test_sigkill_of_the_parent_leaves_no_child(logs, tmp_path):

@@ -35,10 +35,11 @@ duplicated.
 A log that fails (unreadable, no still segment, ...) gets a ``failed`` row
 with the one-line reason; it never stops the others.
 
-Interrupted (Ctrl-C), a run stops the work at once (local workers are
-terminated, pending Dask tasks cancelled), writes ``fleet.csv`` and
-``fleet.json`` for the logs that finished and raises
-:class:`FleetInterrupted` (the command line exits 130).
+Interrupted (Ctrl-C, or SIGTERM while :func:`run_fleet` runs in the main thread), a run
+stops the work at once (local workers are terminated, pending Dask tasks cancelled),
+writes ``fleet.csv`` and ``fleet.json`` for the logs that finished (``fleet.json`` says
+``"interrupted": true`` and by what) and raises :class:`FleetInterrupted` (the command line
+exits 130 on Ctrl-C, 143 on SIGTERM).
 """
 
 from __future__ import annotations
@@ -50,8 +51,10 @@ import io
 import json
 import math
 import os
+import signal
 import socket
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Sequence
@@ -398,6 +401,9 @@ class FleetReport:
     interrupted : bool
         The run was interrupted: ``outcomes`` hold only the logs that
         finished, and ``unfinished`` the others (as given).
+    interrupted_by : str or None
+        What interrupted it: ``"SIGTERM"``, or ``"KeyboardInterrupt"``
+        (Ctrl-C); None when it was not.
     """
 
     outdir: str
@@ -408,6 +414,7 @@ class FleetReport:
     details: dict = field(default_factory=dict)
     interrupted: bool = False
     unfinished: list = field(default_factory=list)
+    interrupted_by: str | None = None
 
     @property
     def rows(self) -> list[dict]:
@@ -431,6 +438,7 @@ class FleetReport:
                 "seconds": self.seconds,
                 "counts": self.counts(),
                 "interrupted": self.interrupted,
+                "interrupted_by": self.interrupted_by,
                 "unfinished": list(self.unfinished),
                 "logs": [
                     {
@@ -481,20 +489,62 @@ class _Stopped(KeyboardInterrupt):
 
 
 class FleetInterrupted(KeyboardInterrupt):
-    """:func:`run_fleet` was interrupted (Ctrl-C); ``report`` holds the logs that finished
-    (also written to ``fleet.csv`` / ``fleet.json``)."""
+    """:func:`run_fleet` was interrupted (Ctrl-C or SIGTERM, ``report.interrupted_by``);
+    ``report`` holds the logs that finished (also written to ``fleet.csv`` / ``fleet.json``)."""
 
     def __init__(self, report: FleetReport, written: bool = True) -> None:
         self.report = report
         done, todo = len(report.outcomes), len(report.unfinished)
         where = f", listed in {os.path.join(report.outdir, FLEET_CSV)}" if written else ""
+        how = "terminated (SIGTERM)" if report.interrupted_by == "SIGTERM" else "interrupted"
         super().__init__(
-            f"interrupted: {done} of {done + todo} logs finished{where}; run "
+            f"{how}: {done} of {done + todo} logs finished{where}; run "
             f"again for the {todo} others (complete outputs are skipped)"
         )
 
     def __str__(self) -> str:
         return self.args[0]
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM during a run: it stops the run as Ctrl-C does (:func:`_sigterm_stops`)."""
+
+
+@dataclass
+class _SigtermWatch:
+    """``armed``: a SIGTERM raises :class:`_Terminated`; ``received``: one did."""
+
+    armed: bool = True
+    received: bool = False
+
+
+@contextlib.contextmanager
+def _sigterm_stops():
+    """While the block runs, SIGTERM raises :class:`_Terminated` in the main thread, so that
+    a run stopped by a supervisor (``kill``, systemd, a batch scheduler) stops its workers
+    and writes the summary of what finished, as on Ctrl-C, instead of dying without one.
+
+    After the first SIGTERM, or once the watch is disarmed (the work is over and the summary
+    being written), SIGTERM is ignored until the block ends: the stop and the summary are not
+    cut half-way (SIGKILL still ends the process). Outside the main thread, where Python
+    cannot take signals, nothing changes. The previous handler is restored at the end.
+    """
+    watch = _SigtermWatch()
+    if threading.current_thread() is not threading.main_thread():
+        yield watch
+        return
+
+    def on_sigterm(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if watch.armed:
+            watch.armed, watch.received = False, True
+            raise _Terminated("SIGTERM")
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        yield watch
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _run_serial(jobs, options, tick):
@@ -758,9 +808,9 @@ def run_fleet(
         A log lies inside ``outdir`` (where the run writes, and replaces
         folders with ``force``), checked before ``outdir`` is created.
     FleetInterrupted
-        On Ctrl-C (a ``KeyboardInterrupt``), once the work is stopped and
-        the summary of the logs that finished is written; its ``report``
-        is that summary.
+        On Ctrl-C (a ``KeyboardInterrupt``), or SIGTERM when called from
+        the main thread, once the work is stopped and the summary of the
+        logs that finished is written; its ``report`` is that summary.
     """
     paths = [os.fspath(p) for p in paths]
     if not paths:
@@ -795,10 +845,45 @@ def run_fleet(
         bar = tqdm(total=len(jobs), desc="logs", unit="log", file=sys.stderr)
     tick = bar.update if bar is not None else (lambda n=1: None)
     start = time.perf_counter()
-    stopped = None
+    with _sigterm_stops() as sigterm:
+        try:
+            stopped, backend, outcomes, details = _run_backend(
+                jobs, options, client, scheduler, workers, retries, tick, sigterm
+            )
+        finally:
+            sigterm.armed = False  # the work is over: the summary is not cut
+            if bar is not None:
+                bar.close()
+        for o, p in zip(outcomes, paths, strict=True):
+            if o is not None:
+                o["input"] = p  # as given, not the absolute path the task saw
+        done = [k for k, o in enumerate(outcomes) if o is not None]
+        report = FleetReport(
+            outdir,
+            backend,
+            [outcomes[k] for k in done],
+            [names[k] for k in done],
+            time.perf_counter() - start,
+            details,
+            interrupted=stopped is not None,
+            unfinished=[p for p, o in zip(paths, outcomes, strict=True) if o is None],
+            interrupted_by=None
+            if stopped is None
+            else ("SIGTERM" if sigterm.received else "KeyboardInterrupt"),
+        )
+        if write_summary:
+            report.write()
+    if stopped is not None:
+        raise FleetInterrupted(report, written=write_summary) from None
+    return report
+
+
+def _run_backend(jobs, options, client, scheduler, workers, retries, tick, sigterm):
+    """(the _Stopped interrupt or None, backend name, outcomes, details) of one run; the
+    SIGTERM ``sigterm`` watch is disarmed as soon as the work is stopped."""
+    backend = "dask" if client is not None else "serial"
     try:
         if client is not None:
-            backend = "dask"
             outcomes, details = _run_dask(jobs, options, client, scheduler, int(retries), tick)
         else:
             if workers is None:
@@ -810,32 +895,12 @@ def run_fleet(
             else:
                 outcomes, details = _run_processes(jobs, options, workers, tick)
     except _Stopped as stop:
-        stopped, outcomes, details = stop, stop.outcomes, stop.details
+        sigterm.armed = False
         if backend != "dask":  # the workers are gone: their half-written folders go too
             for i in stop.running:
                 remove_stale_temporaries(jobs[i][1])
-    finally:
-        if bar is not None:
-            bar.close()
-    for o, p in zip(outcomes, paths, strict=True):
-        if o is not None:
-            o["input"] = p  # as given, not the absolute path the task saw
-    done = [k for k, o in enumerate(outcomes) if o is not None]
-    report = FleetReport(
-        outdir,
-        backend,
-        [outcomes[k] for k in done],
-        [names[k] for k in done],
-        time.perf_counter() - start,
-        details,
-        interrupted=stopped is not None,
-        unfinished=[p for p, o in zip(paths, outcomes, strict=True) if o is None],
-    )
-    if write_summary:
-        report.write()
-    if stopped is not None:
-        raise FleetInterrupted(report, written=write_summary) from None
-    return report
+        return stop, backend, stop.outcomes, stop.details
+    return None, backend, outcomes, details
 
 
 def correct_logs(

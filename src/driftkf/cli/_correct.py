@@ -241,9 +241,10 @@ def run(args):
             progress=not args.quiet,
             **kwargs,
         )
-    except FleetInterrupted as stop:  # Ctrl-C: the summary of what finished is written
+    except FleetInterrupted as stop:  # Ctrl-C, SIGTERM: the summary of what finished is written
         print(f"driftkf correct: {stop}", file=sys.stderr)
-        return 130
+        # the shell's code of a command ended by the signal: 128 + its number
+        return 143 if stop.report.interrupted_by == "SIGTERM" else 130
     for o in report.outcomes:
         if o["status"] == "failed":
             print(f"driftkf correct: error: {o['input']}: {o['reason']}", file=sys.stderr)
