@@ -562,3 +562,21 @@ def test_auto_is_not_worse_than_the_best_baseline_on_flight_logs(real_data, name
     for c in best:
         assert c["n"] >= 10
         assert c["verdict"] != "worse", (c, res.chosen)
+
+
+@pytest.mark.parametrize("shuffle", [False, True])
+def test_still_piece_mask_equals_the_comparison_mask(shuffle):
+    """The binary-search mask of validation's offset equals comparing every sample, on sorted
+    times with repeated stamps and piece edges on samples, and on unsorted times."""
+    from driftkf.correction._validation import _in_pieces
+
+    rng = np.random.default_rng(3)
+    t = np.sort(np.round(rng.uniform(0.0, 100.0, 5000), 1))  # rounding repeats stamps
+    if shuffle:
+        t = rng.permutation(t)
+    pieces = [(2.0, 7.5), (7.5, 9.0), (t[10], t[10]), (50.05, 60.0), (99.0, 120.0)]
+    expected = np.zeros(t.size, bool)
+    for a, b in pieces:
+        expected |= (t >= a) & (t <= b)
+    np.testing.assert_array_equal(_in_pieces(t, pieces), expected)
+    assert not _in_pieces(t, []).any()

@@ -508,6 +508,24 @@ def _still_pieces(segments, a, b):
     return [(max(s, a), min(e, b)) for s, e in segments if min(e, b) > max(s, a)]
 
 
+def _in_pieces(times, pieces):
+    """Mask of the samples in any closed interval ``[a, b]`` of ``pieces``.
+
+    Sorted times (the usual case) take two binary searches per piece instead of two
+    comparisons of every sample: validation asks this once per origin.
+    """
+    sel = np.zeros(times.size, bool)
+    if not pieces:
+        return sel
+    if times.size and np.all(times[1:] >= times[:-1]):
+        for a, b in pieces:
+            sel[np.searchsorted(times, a, "left") : np.searchsorted(times, b, "right")] = True
+        return sel
+    for a, b in pieces:
+        sel |= (times >= a) & (times <= b)
+    return sel
+
+
 def _make_model(method, average=1):
     if method == "rw":
         return models.NoiseSum(components="wn+rw", average=average)
@@ -746,10 +764,7 @@ class _Protocol:
         data, before the first origin), and how it was found."""
         fit_data = t_end is None
         t_end = self.t_fit_end if fit_data else float(t_end)
-        pieces = _still_pieces(self.segments, self.t_start, t_end)
-        sel = np.zeros(imu.times.size, bool)
-        for a, b in pieces:
-            sel |= (imu.times >= a) & (imu.times <= b)
+        sel = _in_pieces(imu.times, _still_pieces(self.segments, self.t_start, t_end))
         before = "before the first origin" if fit_data else "before the origin"
         if sel.sum() * imu.grid.dt >= OFFSET_MIN_STILL_S:
             c, how = imu.gyro[sel].mean(axis=0), f"mean of the still samples {before}"
