@@ -11,7 +11,13 @@ import numpy as np
 import pytest
 
 from conftest import REPO
+from driftkf.models import differences_from_levels
 from driftkf.models._paper import PAPER_AR16, PAPER_INTERCEPT
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 PAPER_DIR = REPO.parent / "shared" / "paper"
 
@@ -58,3 +64,13 @@ def test_paper_ar16_is_read_only():
     """Shared by the tests and the benchmarks: nobody may change it in place."""
     with pytest.raises(ValueError, match="read-only"):
         PAPER_AR16[0] = 0.0
+
+
+def test_the_paper_scenario_drifts_with_equation_4():
+    """scenarios/arima_paper.toml writes the AR(15) of the differences out (a data file
+    cannot import): it must be what eq. (4) gives with its unit root factored out."""
+    spec = tomllib.loads((REPO / "scenarios" / "arima_paper.toml").read_text())
+    (drift,) = spec["drift"]
+    ar15 = differences_from_levels(PAPER_AR16, PAPER_INTERCEPT, d=1)[0]
+    assert drift["kind"] == "arima" and drift["d"] == 1
+    np.testing.assert_allclose(drift["ar"], ar15, rtol=0, atol=1e-12)
