@@ -368,6 +368,43 @@ def test_sigterm_handler_is_the_callers_again_after_a_run(logs, tmp_path):
     assert signal.getsignal(signal.SIGTERM) is before
 
 
+def test_sigterm_during_a_run_is_an_interrupt_once_then_ignored():
+    """The watch run_fleet runs under: the first SIGTERM is an interrupt, a second one
+    (while the run stops and writes its summary) is ignored, the old handler comes back."""
+    before = signal.getsignal(signal.SIGTERM)
+    with fleet._sigterm_stops() as watch:
+        with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
+            signal.raise_signal(signal.SIGTERM)
+        assert watch.received and not watch.armed
+        signal.raise_signal(signal.SIGTERM)  # ignored: this process goes on
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def _ready_then_sleep(ready):
+    ready.set()
+    time.sleep(120)
+
+
+def test_a_process_forked_during_a_run_still_ends_on_sigterm():
+    """The per-sensor pool of a big log forks inside the run: its workers inherit the
+    handler, and must still end on the SIGTERM their pool stops them with (not raise)."""
+    ctx = multiprocessing.get_context("fork")
+    ready = ctx.Event()
+    with fleet._sigterm_stops():
+        child = ctx.Process(target=_ready_then_sleep, args=(ready,))
+        child.start()
+        try:
+            # a signal that reaches a child before Python's after-fork set-up is dropped:
+            # the stop is sent once the child runs its task, as a pool's stop is
+            assert ready.wait(RUN_TIMEOUT_S)
+            child.terminate()
+            child.join(RUN_TIMEOUT_S)
+        finally:
+            if child.is_alive():
+                child.kill()
+    assert child.exitcode == -signal.SIGTERM
+
+
 def test_sigkill_of_the_parent_leaves_no_child(logs, tmp_path):
     out = tmp_path / "out"
     proc = _start_cli(logs, out)

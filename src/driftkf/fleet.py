@@ -533,8 +533,15 @@ def _sigterm_stops():
     if threading.current_thread() is not threading.main_thread():
         yield watch
         return
+    owner = os.getpid()
 
     def on_sigterm(signum, frame):
+        if os.getpid() != owner:
+            # a process forked during the run (the per-sensor pool of a big log) inherits
+            # this handler: there SIGTERM is its parent's stop, and ends it as by default
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if watch.armed:
             watch.armed, watch.received = False, True
