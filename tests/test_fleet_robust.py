@@ -292,10 +292,10 @@ def test_sigint_stops_promptly_writes_what_finished_and_leaves_no_child(logs, tm
     out = tmp_path / "out"
     proc = _start_cli(logs, out)
     try:
-        _wait_first_output(proc, out)
+        # three complete outputs: the parent has received a result (see the SIGTERM test)
+        _wait_first_output(proc, out, count=3)
         kids, workers = _workers(proc)
         assert len(workers) == 2, kids
-        time.sleep(0.3)  # the parent has received the first result
         # Ctrl-C in a terminal: SIGINT to the parent and its workers alike (the workers
         # ignore it, the parent stops them; a worker's traceback would show on stderr)
         os.killpg(proc.pid, signal.SIGINT)
