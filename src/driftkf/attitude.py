@@ -178,7 +178,8 @@ def _checked_reference(
         raise InputError(f"reference has shape {ref.shape}; the {m} filter steps need ({m}, 3, 3)")
     if reference_valid is None:
         # a rotation is measured whole or not at all: one non-finite entry voids the step
-        return ref, np.repeat(np.isfinite(ref).all(axis=(1, 2))[:, None], 3, axis=1)
+        finite = np.asarray(np.isfinite(ref).all(axis=(1, 2)))
+        return ref, np.repeat(finite[:, None], 3, axis=1)
     valid = np.asarray(reference_valid)
     if valid.shape != (m, 3):
         raise InputError(
