@@ -51,6 +51,8 @@ from numpy.typing import ArrayLike
 
 from .._errors import InputError, ModelError
 from . import _kernels as kn
+from ._events import event_readout
+from ._events import sparse_csr as _sparse_F
 
 __all__ = [
     "batch_filter",
@@ -378,21 +380,6 @@ def _readout_rows(readout, n):
     if r.ndim != 2 or r.shape[1] != n:
         raise InputError(f"readout must be ({n},) or (n_readout, {n}), got shape {r.shape}")
     return np.ascontiguousarray(r), True, vector
-
-
-def _sparse_F(F):
-    """Each F[phase] in CSR form: (rowptr (p, n+1), cols (p, w), vals (p, w)), zero padded."""
-    p, n, _ = F.shape
-    nnz = [np.count_nonzero(F[k]) for k in range(p)]
-    w = max(max(nnz), 1)
-    rowptr = np.zeros((p, n + 1), dtype=np.int64)
-    cols = np.zeros((p, w), dtype=np.int64)
-    vals = np.zeros((p, w))
-    for k in range(p):
-        r, c = np.nonzero(F[k])  # row-major order: grouped by row
-        cols[k, : r.size], vals[k, : r.size] = c, F[k][r, c]
-        rowptr[k, 1:] = np.cumsum(np.bincount(r, minlength=n))
-    return rowptr, cols, vals
 
 
 # ---------------------------------------------------------------- public functions
@@ -810,8 +797,28 @@ def batch_smoother(
 
 def smoother_fits(steps: int, n: int) -> bool:
     """True when RTS-smoothing ``steps`` steps of an ``n``-state model keeps its stored
-    covariances (``3 * steps * n^2`` floats) under :data:`SMOOTHER_MEMORY_LIMIT` bytes."""
+    covariances (``3 * steps * n^2`` floats) under :data:`SMOOTHER_MEMORY_LIMIT` bytes.
+
+    The per-step smoother's budget: :func:`filter_readout` only uses it for periodic models
+    (a time-invariant one is smoothed over its events, :func:`event_smoother_fits`)."""
     return 3 * 8 * int(steps) * int(n) * int(n) <= SMOOTHER_MEMORY_LIMIT
+
+
+def event_smoother_fits(n_events: int, n: int) -> bool:
+    """True when the event smoother's stored filtered states (``n_events (n^2 + n)`` floats,
+    one per step with a measurement) stay under :data:`SMOOTHER_MEMORY_LIMIT` bytes."""
+    return 8 * int(n_events) * (int(n) * int(n) + int(n)) <= SMOOTHER_MEMORY_LIMIT
+
+
+def _runs_on_events(model: LinearModel) -> bool:
+    """The event filter applies: one F and Q (time-invariant), a diagonal R, no fading."""
+    R = model.R
+    return (
+        model.period == 1
+        and model.alpha_sq == 1.0
+        and np.array_equal(R, np.diag(np.diag(R)))
+        and model.n_states > 0
+    )
 
 
 def filter_readout(
@@ -819,10 +826,19 @@ def filter_readout(
 ) -> tuple[np.ndarray, np.ndarray, bool]:
     """Filtered (or smoothed) ``readout @ x`` and its variance at every step, nothing else.
 
-    The filter keeps only the readout (``store="readout"``), never the state history, so
-    an hour at 400 Hz stays small in memory. The RTS smoother needs the filtered
-    covariances of every step; it runs when ``smooth`` and :func:`smoother_fits`, else
-    the filtered readout is returned (and ``smoothed`` says so).
+    A time-invariant model (one ``F`` and ``Q``, a diagonal ``R``) runs on its events only
+    (:mod:`._events`): the steps with a measurement, joined by exact multi-step predicts,
+    with the readout of the steps in between interpolated exactly; the same numbers as
+    :func:`batch_filter` / :func:`rts_smoother` on every step (to rounding, tested to
+    1e-9 relative). The smoother keeps the filtered state of each event (``n^2 + n``
+    floats), so it runs unless that exceeds :data:`SMOOTHER_MEMORY_LIMIT`
+    (:func:`event_smoother_fits`), which a 400 Hz log only reaches with hundreds of
+    thousands of measured steps of a large model.
+
+    A periodic model (a :class:`~driftkf.statespace.HoldSchedule`'s ``F`` with a period
+    axis) or a correlated ``R`` runs the full per-step recursion (:func:`batch_filter`
+    with ``store="readout"``, and for the smoother ``store="full"`` and
+    :func:`rts_smoother`, when :func:`smoother_fits`).
 
     Parameters
     ----------
@@ -840,7 +856,49 @@ def filter_readout(
     mean, var : ndarray, shape (n_steps,)
     smoothed : bool
         True when the smoother ran.
+
+    Raises
+    ------
+    InputError
+        Inconsistent shapes, infinite measurements.
+    ModelError
+        An innovation variance that is not positive, a predicted covariance that is not
+        finite or is indefinite.
     """
+    zs = np.asarray(zs, dtype=np.float64)
+    if zs.ndim == 1:
+        zs = zs[:, None]
+    if not _runs_on_events(model):
+        return _per_step_readout(zs, model, readout, smooth=smooth)
+    Z = _measurements(zs, model.H.shape[0])
+    n = model.n_states
+    readout = _as_float(readout, "readout").reshape(-1)
+    if readout.shape != (n,):
+        raise InputError(f"readout must be ({n},), got shape {readout.shape}")
+    n_events = int(np.count_nonzero(np.isfinite(Z).any(axis=1))) + 2
+    smooth = bool(smooth) and event_smoother_fits(n_events, n)
+    mean, var, failed = event_readout(
+        model.F[0], model.Q[0], model.H, np.diag(model.R), model.x0, model.P0, Z, readout, smooth
+    )
+    if failed is not None:
+        what, step = failed
+        if what == "filter":
+            raise ModelError(
+                f"the innovation covariance S is not positive definite at step {step}: "
+                f"check R and P0"
+            )
+        raise ModelError(
+            f"the predicted covariance F P F' + Q is not finite or is indefinite at step {step}"
+        )
+    return mean, var, smooth
+
+
+def _per_step_readout(
+    zs: ArrayLike, model: LinearModel, readout: ArrayLike, *, smooth: bool = False
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:func:`filter_readout` by the full per-step recursion (every step predicted and
+    updated, :func:`batch_filter` then :func:`rts_smoother`): periodic models, and the
+    reference the event path is tested against."""
     zs = np.asarray(zs, dtype=np.float64)
     if zs.ndim == 1:
         zs = zs[:, None]

@@ -1,0 +1,722 @@
+"""The Kalman filter and RTS smoother at the rate of the information (private).
+
+In log correction most grid steps carry no measurement: in attitude mode the reference
+arrives at ~10 Hz against a 400 Hz gyro, in still mode only still samples are measured. Between
+two *events* (steps with at least one finite measurement row, plus the first and last step)
+``k`` steps apart the filter only predicts, so one predict with
+
+    F_k = F^k,    Q_k = sum_{i<k} F^i Q F^i'
+
+is exact (:func:`step_power`, binary doubling; reference jitter gives a few distinct ``k``).
+The update at an event is a sequence of scalar updates of its finite rows (``R`` diagonal:
+the same as the joint update), in the expanded Joseph form of :mod:`._kernels`.
+
+The RTS smoother runs over the events only, and the readout ``h' x`` / ``h' P h`` of every
+grid step is interpolated exactly from them, without an ``n x n`` matrix per step:
+
+- filter, step ``j = e + i`` (``0 < i < k``) after event ``e``: mean ``g_i' x_f(e)``,
+  variance ``g_i' P_f(e) g_i + q_i`` with ``g_i = (F^i)' h`` (``g_{i+1} = F' g_i``) and
+  ``q_i = h' Q_i h = sum_{l<i} g_l' Q g_l``;
+- smoother: with ``u = P_p(e')^- (x_s(e') - x_p(e'))`` and
+  ``D = P_p(e')^- (P_s(e') - P_p(e')) P_p(e')^-`` at the next event ``e' = e + k``
+  (``^-`` a generalised inverse where ``P_p`` is singular, as the per-step smoother),
+  ``x_s(j) = x_f(j) + P_f(j) b_j`` and ``P_s(j) = P_f(j) + P_f(j) B_j P_f(j)`` with
+  ``b_j = (F^{k-i})' u`` and ``B_j = (F^{k-i})' D F^{k-i}`` carried backwards through the gap;
+  the readout needs only ``w_j = P_f(j) h``: mean ``h' x_f(j) + w_j' b_j``, variance
+  ``h' w_j + w_j' B_j w_j``. The events themselves are smoothed with the same ``u`` and ``D``:
+  ``x_s(e) = x_f(e) + M' u``, ``P_s(e) = P_f(e) + M' D M``, ``M = F^k P_f(e)`` (the RTS
+  gain ``J_e = P_f(e) F^k' P_p(e')^-1 = M' P_p(e')^-1``).
+
+These are the per-step recursions of :func:`driftkf.kalman.batch_filter` and
+:func:`driftkf.kalman.rts_smoother` rearranged, not approximations: the results agree to
+rounding (tested to 1e-9 relative in ``tests/test_kalman_events.py``). The filter keeps
+``x_f`` and ``P_f`` of the events only; a gap keeps ``n`` floats per step while it is
+smoothed.
+
+References
+----------
+H. E. Rauch, F. Tung, C. T. Striebel, "Maximum likelihood estimates of linear dynamic
+systems", AIAA Journal 3(8), 1965 (the smoother).
+G. J. Bierman, "Fixed interval smoothing with discrete measurements", Int. J. Control
+18(1), 1973 (the smoother in the adjoint form ``x_s = x_f + P_f b`` used between events).
+A. Gelb (ed.), *Applied Optimal Estimation*, MIT Press 1974, ch. 4-5 (sequential scalar
+updates with a diagonal ``R``; multi-step prediction).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ._kernels import (
+    _chol_solve_sym,
+    _F_P_Ft,
+    _F_x,
+    _pinv_solve_sym,
+    _update_cov_scalar,
+    before_kernel_call,
+)
+
+__all__ = [
+    "step_power",
+    "sparse_csr",
+    "event_steps",
+    "step_powers",
+    "event_forward",
+    "event_smoother",
+    "event_readout",
+]
+
+
+# ------------------------------------------------------------------ F^k and Q_k
+
+
+@njit(cache=True)
+def _matmul(A, B):
+    n, m, p = A.shape[0], B.shape[1], A.shape[1]
+    C = np.zeros((n, m))
+    for i in range(n):
+        for k in range(p):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(m):
+                    C[i, j] += a * B[k, j]
+    return C
+
+
+@njit(cache=True)
+def _sandwich(F, P, Q):
+    """F P F' + Q."""
+    FP = _matmul(F, P)
+    n = F.shape[0]
+    out = Q.copy()
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += FP[i, k] * F[j, k]
+            out[i, j] += s
+    return out
+
+
+@njit(cache=True)
+def step_power(F, Q, k):
+    """``(F^k, Q_k)`` with ``Q_k = sum_{i<k} F^i Q F^i'``: ``k`` predict-only steps as one.
+
+    Binary doubling, ``log2(k)`` products: ``(F_2m, Q_2m) = (F_m F_m, F_m Q_m F_m' + Q_m)``
+    and one more step ``(F F_m, F Q_m F' + Q)``. ``k = 1`` returns ``F`` and ``Q`` exactly.
+
+    Parameters
+    ----------
+    F, Q : ndarray, shape (n, n)
+        One step's transition and process-noise covariance.
+    k : int
+        Number of steps (>= 0; 0 gives the identity and zero).
+
+    Returns
+    -------
+    Fk, Qk : ndarray, shape (n, n)
+    """
+    n = F.shape[0]
+    Fr = np.eye(n)
+    Qr = np.zeros((n, n))
+    Fb = F.copy()
+    Qb = Q.copy()
+    while k > 0:
+        if k & 1:
+            Qr = _sandwich(Fb, Qr, Qb)
+            Fr = _matmul(Fb, Fr)
+        k >>= 1
+        if k:
+            Qb = _sandwich(Fb, Qb, Qb)
+            Fb = _matmul(Fb, Fb)
+    return Fr, Qr
+
+
+def sparse_csr(F: np.ndarray):
+    """Each ``F[phase]`` in CSR form: (rowptr (p, n+1), cols (p, w), vals (p, w)), zero padded.
+
+    Applying ``F`` as its non-zero entries makes ``F P F'`` cost ``2 nnz(F) n`` instead of
+    ``2 n^3`` (companion and block-diagonal drift models are mostly zeros).
+    """
+    p, n, _ = F.shape
+    nnz = [np.count_nonzero(F[k]) for k in range(p)]
+    w = max(max(nnz), 1)
+    rowptr = np.zeros((p, n + 1), dtype=np.int64)
+    cols = np.zeros((p, w), dtype=np.int64)
+    vals = np.zeros((p, w))
+    for k in range(p):
+        r, c = np.nonzero(F[k])  # row-major order: grouped by row
+        cols[k, : r.size], vals[k, : r.size] = c, F[k][r, c]
+        rowptr[k, 1:] = np.cumsum(np.bincount(r, minlength=n))
+    return rowptr, cols, vals
+
+
+def event_steps(Z: np.ndarray) -> np.ndarray:
+    """Grid steps with at least one finite measurement row, plus the first and the last.
+
+    Parameters
+    ----------
+    Z : ndarray, shape (n_steps, m)
+        Measurements per grid step, NaN where missing.
+
+    Returns
+    -------
+    ndarray of int64, shape (n_events,)
+        Sorted, unique.
+    """
+    mark = np.isfinite(Z).any(axis=1)
+    if mark.size:
+        mark[0] = mark[-1] = True
+    return np.flatnonzero(mark).astype(np.int64)
+
+
+def step_powers(F1: np.ndarray, Q1: np.ndarray, events: np.ndarray):
+    """The predict of each event from the one before: distinct step counts and their powers.
+
+    The first event is ``events[0] + 1`` steps after the prior (``x0``, ``P0`` is the state
+    before step 0's predict, as in :func:`driftkf.kalman.batch_filter`).
+
+    Returns
+    -------
+    kidx : ndarray of int64, shape (n_events,)
+        Index of each event's step count in ``Fk`` / ``Qk``.
+    Fk, Qk : ndarray, shape (n_distinct, n, n)
+        :func:`step_power` of each distinct step count.
+    """
+    ks = np.diff(np.concatenate([[-1], np.asarray(events, dtype=np.int64)]))
+    uk, kidx = np.unique(ks, return_inverse=True)
+    n = F1.shape[0]
+    Fk = np.empty((uk.size, n, n))
+    Qk = np.empty((uk.size, n, n))
+    F1 = np.ascontiguousarray(F1, dtype=np.float64)
+    Q1 = np.ascontiguousarray(Q1, dtype=np.float64)
+    for j, k in enumerate(uk):
+        Fk[j], Qk[j] = step_power(F1, Q1, int(k))
+    return kidx.astype(np.int64).reshape(-1), Fk, Qk
+
+
+# ------------------------------------------------------------------ sparse helpers
+
+
+@njit(cache=True)
+def _Ft_x(rowptr, cols, vals, x, out):
+    """out = F' x with F in CSR form."""
+    n = x.shape[0]
+    for c in range(n):
+        out[c] = 0.0
+    for i in range(n):
+        xi = x[i]
+        for t in range(rowptr[i], rowptr[i + 1]):
+            out[cols[t]] += vals[t] * xi
+    return out
+
+
+@njit(cache=True)
+def _Ft_B_F(rowptr, cols, vals, B, tmp, out):
+    """out = F' B F (B symmetric), upper triangle mirrored."""
+    n = B.shape[0]
+    for a in range(n):  # tmp = B F
+        for c in range(n):
+            tmp[a, c] = 0.0
+        for i in range(n):
+            bai = B[a, i]
+            if bai != 0.0:
+                for t in range(rowptr[i], rowptr[i + 1]):
+                    tmp[a, cols[t]] += bai * vals[t]
+    for c in range(n):  # out = F' tmp
+        for b in range(n):
+            out[c, b] = 0.0
+    for i in range(n):
+        for t in range(rowptr[i], rowptr[i + 1]):
+            c = cols[t]
+            v = vals[t]
+            for b in range(c, n):
+                out[c, b] += v * tmp[i, b]
+    for c in range(n):
+        for b in range(c + 1, n):
+            out[b, c] = out[c, b]
+
+
+@njit(cache=True)
+def _F_M(rowptr, cols, vals, M, out):
+    """out = F M with F in CSR form."""
+    n = M.shape[0]
+    for i in range(n):
+        for b in range(n):
+            out[i, b] = 0.0
+        for t in range(rowptr[i], rowptr[i + 1]):
+            j = cols[t]
+            v = vals[t]
+            for b in range(n):
+                out[i, b] += v * M[j, b]
+
+
+@njit(cache=True)
+def _quad(h, P):
+    """h' P h."""
+    n = h.shape[0]
+    v = 0.0
+    for a in range(n):
+        t = 0.0
+        for b in range(n):
+            t += P[a, b] * h[b]
+        v += h[a] * t
+    return v
+
+
+@njit(cache=True)
+def _dot(a, b):
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
+
+
+# ------------------------------------------------------------------ the forward pass
+
+
+@njit(cache=True)
+def _update_event(x, P, z, Hm, r, Pn, kvec, avec, Sinv):
+    """Sequential scalar updates of (x, P) with the finite entries of ``z``; False when an
+    innovation variance is not positive."""
+    n = x.shape[0]
+    for c in range(z.shape[0]):
+        zc = z[c]
+        if math.isnan(zc):
+            continue
+        h = Hm[c]
+        y = zc
+        for a in range(n):
+            y -= h[a] * x[a]
+        if math.isnan(_update_cov_scalar(P, h, r[c], Pn, kvec, Sinv, avec)):
+            return False
+        for a in range(n):
+            x[a] += kvec[a] * y
+            for b in range(n):
+                P[a, b] = Pn[a, b]
+    return True
+
+
+@njit(cache=True)
+def _gap_filter_readout(f_rowptr, f_cols, f_vals, Q1, h, x, P, k, j0, ro_m, ro_v, g, gn):
+    """Filtered readout of the k - 1 predict-only steps after an event at grid step j0:
+    mean g_i' x, variance g_i' P g_i + q_i (g_i = F^i' h, q_i = sum_{l<i} g_l' Q g_l)."""
+    for a in range(h.shape[0]):
+        g[a] = h[a]
+    q = 0.0
+    for i in range(1, k):
+        q += _quad(g, Q1)
+        _Ft_x(f_rowptr, f_cols, f_vals, g, gn)
+        for a in range(g.shape[0]):
+            g[a] = gn[a]
+        ro_m[j0 + i] = _dot(g, x)
+        ro_v[j0 + i] = _quad(g, P) + q
+
+
+@njit(cache=True)
+def event_forward(
+    rowptr,
+    cols,
+    vals,
+    Qk,
+    kidx,
+    Z,
+    Hm,
+    r,
+    x0,
+    P0,
+    rec,
+    xs_keep,
+    Ps_keep,
+    events,
+    f_rowptr,
+    f_cols,
+    f_vals,
+    Q1,
+    h,
+    ro_m,
+    ro_v,
+):
+    """Kalman filter over the events only.
+
+    Event ``e`` is predicted from the one before with ``F^k`` (``rowptr[u], cols[u],
+    vals[u]``: the CSR form of ``Fk[u]``, ``u = kidx[e]``) and ``Qk[u]``, then updated with
+    the finite entries of ``Z[e]`` one row at a time (``Hm`` rows, variances ``r``). The
+    filtered state (and covariance, when ``Ps_keep`` has rows) of event ``e`` goes to row
+    ``rec[e]`` of ``xs_keep`` when ``rec[e] >= 0``. When ``ro_m`` has entries, the filtered
+    readout ``h' x`` / ``h' P h`` of every grid step from ``events[0]`` to ``events[-1]`` is
+    written to ``ro_m`` / ``ro_v`` (``f_rowptr, f_cols, f_vals``: the CSR form of ``F``,
+    ``Q1``: ``Q``).
+
+    Returns
+    -------
+    int
+        -1 on success, else the event where an innovation variance was not positive.
+    """
+    n = x0.shape[0]
+    n_ev = kidx.shape[0]
+    x = x0.copy()
+    P = P0.copy()
+    xn = np.empty(n)
+    tmp = np.empty((n, n))
+    Pn = np.empty((n, n))
+    kvec = np.empty(n)
+    avec = np.empty(n)
+    Sinv = np.empty((1, 1))
+    g = np.empty(n)
+    gn = np.empty(n)
+    readout = ro_m.shape[0] > 0
+    keep_P = Ps_keep.shape[0] > 0
+    for e in range(n_ev):
+        u = kidx[e]
+        _F_x(rowptr[u], cols[u], vals[u], x, xn)
+        for a in range(n):
+            x[a] = xn[a]
+        _F_P_Ft(rowptr[u], cols[u], vals[u], P, Qk[u], 1.0, tmp, Pn)
+        for a in range(n):
+            for b in range(n):
+                P[a, b] = Pn[a, b]
+        if not _update_event(x, P, Z[e], Hm, r, Pn, kvec, avec, Sinv):
+            return e
+        if rec[e] >= 0:
+            for a in range(n):
+                xs_keep[rec[e], a] = x[a]
+            if keep_P:
+                for a in range(n):
+                    for b in range(n):
+                        Ps_keep[rec[e], a, b] = P[a, b]
+        if readout:
+            j = events[e]
+            ro_m[j] = _dot(h, x)
+            ro_v[j] = _quad(h, P)
+            if e + 1 < n_ev:
+                k = events[e + 1] - j
+                _gap_filter_readout(f_rowptr, f_cols, f_vals, Q1, h, x, P, k, j, ro_m, ro_v, g, gn)
+    return -1
+
+
+# ------------------------------------------------------------------ the smoother
+
+
+@njit(cache=True)
+def _adjoint(Pp, d, Dm, u, D, L, X, Xt, col, colx):
+    """u = G d and D = G Dm G for a generalised inverse G of Pp (the Cholesky inverse when
+    Pp is positive definite). Returns 0 (Cholesky), 1 (generalised inverse) or -1 (Pp not
+    finite or indefinite)."""
+    n = Pp.shape[0]
+    for a in range(n):
+        col[a, 0] = d[a]
+    if _chol_solve_sym(Pp, Dm, X, L):
+        _chol_solve_sym(Pp, col, colx, L)
+        for a in range(n):
+            u[a] = colx[a, 0]
+        for a in range(n):  # X' = Dm G
+            for b in range(n):
+                Xt[a, b] = X[b, a]
+        _chol_solve_sym(Pp, Xt, D, L)
+        kind = 0
+    else:
+        for a in range(n):
+            for b in range(n):
+                if not math.isfinite(Pp[a, b]):
+                    return -1
+        if not _pinv_solve_sym(Pp, Dm, X):
+            return -1
+        _pinv_solve_sym(Pp, col, colx)
+        for a in range(n):
+            u[a] = colx[a, 0]
+        for a in range(n):
+            for b in range(n):
+                Xt[a, b] = X[b, a]
+        _pinv_solve_sym(Pp, Xt, D)
+        kind = 1
+    for a in range(n):  # symmetric up to rounding
+        for b in range(a + 1, n):
+            v = 0.5 * (D[a, b] + D[b, a])
+            D[a, b] = v
+            D[b, a] = v
+    return kind
+
+
+@njit(cache=True)
+def _gap_smoothed_readout(
+    f_rowptr, f_cols, f_vals, Q1, h, xf, Pf, u, D, k, j0, sm, sv, W, wm, wv, x, P, tmp, Pn, b, bn, B
+):
+    """Smoothed readout of the k - 1 predict-only steps after the event at grid step j0,
+    from its filtered (xf, Pf) and the next event's u and D (adjoint form)."""
+    n = h.shape[0]
+    for a in range(n):
+        x[a] = xf[a]
+        for c in range(n):
+            P[a, c] = Pf[a, c]
+    for i in range(1, k):  # forward: x_f(j), w_j = P_f(j) h
+        _F_x(f_rowptr, f_cols, f_vals, x, bn)
+        for a in range(n):
+            x[a] = bn[a]
+        _F_P_Ft(f_rowptr, f_cols, f_vals, P, Q1, 1.0, tmp, Pn)
+        for a in range(n):
+            for c in range(n):
+                P[a, c] = Pn[a, c]
+        s = 0.0
+        for a in range(n):
+            t = 0.0
+            for c in range(n):
+                t += P[a, c] * h[c]
+            W[i, a] = t
+            s += h[a] * t
+        wm[i] = _dot(h, x)
+        wv[i] = s
+    for a in range(n):
+        b[a] = u[a]
+        for c in range(n):
+            B[a, c] = D[a, c]
+    for i in range(k - 1, 0, -1):  # backward: b_j = F^{k-i}' u, B_j = F^{k-i}' D F^{k-i}
+        _Ft_x(f_rowptr, f_cols, f_vals, b, bn)
+        for a in range(n):
+            b[a] = bn[a]
+        _Ft_B_F(f_rowptr, f_cols, f_vals, B, tmp, Pn)
+        for a in range(n):
+            for c in range(n):
+                B[a, c] = Pn[a, c]
+        w = W[i]
+        sm[j0 + i] = wm[i] + _dot(w, b)
+        sv[j0 + i] = wv[i] + _quad(w, B)
+
+
+@njit(cache=True)
+def event_smoother(
+    rowptr,
+    cols,
+    vals,
+    Qk,
+    kidx,
+    events,
+    xf,
+    Pf,
+    f_rowptr,
+    f_cols,
+    f_vals,
+    Q1,
+    h,
+    sm,
+    sv,
+    n_singular,
+):
+    """RTS smoother over the events and the smoothed readout of every grid step.
+
+    ``xf`` / ``Pf``: the filtered states and covariances of every event
+    (:func:`event_forward` with ``rec = arange(n_events)``); the other arguments as there.
+    Writes ``h' x_s`` and ``h' P_s h`` of every grid step from ``events[0]`` to
+    ``events[-1]`` to ``sm`` / ``sv``; ``n_singular[0]`` counts the events whose predicted
+    covariance was singular (generalised-inverse gain, as :func:`driftkf.kalman.rts_smoother`).
+
+    Returns
+    -------
+    int
+        -1 on success, else the event whose predicted covariance was not finite or was
+        indefinite.
+    """
+    n_ev, n = xf.shape
+    if n_ev == 0:
+        return -1
+    k_max = 1
+    for e in range(n_ev - 1):
+        k_max = max(k_max, events[e + 1] - events[e])
+    W = np.empty((k_max, n))
+    wm = np.empty(k_max)
+    wv = np.empty(k_max)
+    xs = xf[n_ev - 1].copy()
+    Ps = Pf[n_ev - 1].copy()
+    sm[events[n_ev - 1]] = _dot(h, xs)
+    sv[events[n_ev - 1]] = _quad(h, Ps)
+    xp = np.empty(n)
+    Pp = np.empty((n, n))
+    M = np.empty((n, n))
+    d = np.empty(n)
+    Dm = np.empty((n, n))
+    u = np.empty(n)
+    D = np.empty((n, n))
+    L = np.empty((n, n))
+    X = np.empty((n, n))
+    Xt = np.empty((n, n))
+    col = np.empty((n, 1))
+    colx = np.empty((n, 1))
+    tmp = np.empty((n, n))
+    x = np.empty(n)
+    P = np.empty((n, n))
+    Pn = np.empty((n, n))
+    b = np.empty(n)
+    bn = np.empty(n)
+    B = np.empty((n, n))
+    Mu = np.empty(n)
+    for e in range(n_ev - 2, -1, -1):
+        q = kidx[e + 1]
+        # the prediction of event e + 1 from event e, and its smoothed correction
+        _F_x(rowptr[q], cols[q], vals[q], xf[e], xp)
+        _F_P_Ft(rowptr[q], cols[q], vals[q], Pf[e], Qk[q], 1.0, tmp, Pp)
+        for a in range(n):
+            d[a] = xs[a] - xp[a]
+            for c in range(n):
+                Dm[a, c] = Ps[a, c] - Pp[a, c]
+        kind = _adjoint(Pp, d, Dm, u, D, L, X, Xt, col, colx)
+        if kind < 0:
+            return e + 1
+        n_singular[0] += kind
+        k = events[e + 1] - events[e]
+        if k > 1:
+            _gap_smoothed_readout(
+                f_rowptr,
+                f_cols,
+                f_vals,
+                Q1,
+                h,
+                xf[e],
+                Pf[e],
+                u,
+                D,
+                k,
+                events[e],
+                sm,
+                sv,
+                W,
+                wm,
+                wv,
+                x,
+                P,
+                tmp,
+                Pn,
+                b,
+                bn,
+                B,
+            )
+        # event e: x_s = x_f + M' u, P_s = P_f + M' D M with M = F^k P_f
+        _F_M(rowptr[q], cols[q], vals[q], Pf[e], M)
+        for a in range(n):
+            s = 0.0
+            for c in range(n):
+                s += M[c, a] * u[c]
+            Mu[a] = s
+        for a in range(n):  # tmp = D M
+            for c in range(n):
+                s = 0.0
+                for t in range(n):
+                    s += D[a, t] * M[t, c]
+                tmp[a, c] = s
+        for a in range(n):
+            xs[a] = xf[e, a] + Mu[a]
+            for c in range(a, n):
+                s = 0.0
+                for t in range(n):
+                    s += M[t, a] * tmp[t, c]
+                v = Pf[e, a, c] + s
+                Ps[a, c] = v
+                Ps[c, a] = v
+        sm[events[e]] = _dot(h, xs)
+        sv[events[e]] = _quad(h, Ps)
+    return -1
+
+
+# ------------------------------------------------------------------ the driver
+
+
+def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
+    """Filtered or smoothed ``h' x`` and ``h' P h`` at every step of a time-invariant model.
+
+    The same numbers as :func:`driftkf.kalman.batch_filter` (and
+    :func:`driftkf.kalman.rts_smoother`) with ``store="readout"`` on every step, computed
+    from the events only (module notes).
+
+    Parameters
+    ----------
+    F1, Q1 : ndarray, shape (n, n)
+        Transition and process noise of one step.
+    H : ndarray, shape (m, n)
+    r : ndarray, shape (m,)
+        Measurement variances (``R`` is diagonal).
+    x0 : ndarray, shape (n,)
+        State before step 0's predict.
+    P0 : ndarray, shape (n, n)
+    Z : ndarray, shape (n_steps, m)
+        Measurements, NaN where missing.
+    h : ndarray, shape (n,)
+        Readout row.
+    smooth : bool
+
+    Returns
+    -------
+    mean, var : ndarray, shape (n_steps,)
+    status : tuple (str, int) or None
+        ``("filter", grid step)`` where an innovation variance was not positive,
+        ``("smoother", grid step)`` where a predicted covariance was not finite or was
+        indefinite, else None.
+    """
+    n_steps, m = Z.shape
+    n = F1.shape[0]
+    mean = np.empty(n_steps)
+    var = np.empty(n_steps)
+    if n_steps == 0:
+        return mean, var, None
+    F1 = np.ascontiguousarray(F1, dtype=np.float64)
+    Q1 = np.ascontiguousarray(Q1, dtype=np.float64)
+    h = np.ascontiguousarray(h, dtype=np.float64)
+    events = event_steps(Z)
+    kidx, Fk, Qk = step_powers(F1, Q1, events)
+    rowptr, cols, vals = sparse_csr(Fk)
+    f_rowptr, f_cols, f_vals = (a[0] for a in sparse_csr(F1[None]))
+    Ze = np.ascontiguousarray(Z[events])
+    n_keep = events.size if smooth else 0
+    xs_keep = np.empty((n_keep, n))
+    Ps_keep = np.empty((n_keep, n, n))
+    rec = np.arange(events.size, dtype=np.int64) if smooth else np.full(events.size, -1)
+    before_kernel_call()
+    status = event_forward(
+        rowptr,
+        cols,
+        vals,
+        Qk,
+        kidx,
+        Ze,
+        np.ascontiguousarray(H, dtype=np.float64),
+        np.ascontiguousarray(r, dtype=np.float64),
+        np.ascontiguousarray(x0, dtype=np.float64),
+        np.ascontiguousarray(P0, dtype=np.float64),
+        rec,
+        xs_keep,
+        Ps_keep,
+        events,
+        f_rowptr,
+        f_cols,
+        f_vals,
+        Q1,
+        h,
+        np.empty(0) if smooth else mean,
+        np.empty(0) if smooth else var,
+    )
+    if status >= 0:
+        return mean, var, ("filter", int(events[status]))
+    if smooth:
+        n_singular = np.zeros(1, dtype=np.int64)
+        status = event_smoother(
+            rowptr,
+            cols,
+            vals,
+            Qk,
+            kidx,
+            events,
+            xs_keep,
+            Ps_keep,
+            f_rowptr,
+            f_cols,
+            f_vals,
+            Q1,
+            h,
+            mean,
+            var,
+            n_singular,
+        )
+        if status >= 0:
+            return mean, var, ("smoother", int(events[status]))
+    return mean, var, None
