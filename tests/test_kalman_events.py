@@ -1,0 +1,272 @@
+"""The event filter and smoother (driftkf.kalman._events) against the per-step recursion.
+
+``filter_readout`` runs a time-invariant model on its events only (steps with a
+measurement) and interpolates the readout of the steps in between; these tests compare its
+filtered and smoothed drift mean and variance at every step with the full per-step
+recursion (``batch_filter`` + ``rts_smoother``, ``_per_step_readout``) on the filter models
+``driftkf correct`` builds (``correction._drift_filter``), in attitude and still mode, for a
+Gauss-Markov drift, a several-state noise model and ARIMA/AR companion forms; with filterpy
+directly on a short case; and end to end through ``driftkf correct``.
+"""
+
+import csv
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from driftkf import StateSpace
+from driftkf import simulation as sim
+from driftkf.correction._drift_filter import (
+    attitude_filter_model,
+    drift_at_log_step,
+    still_filter_model,
+)
+from driftkf.kalman import _filter, filter_readout
+from driftkf.kalman._events import event_steps, step_power, step_powers
+from driftkf.logio import write_dataflash
+from driftkf.models import GaussMarkov, arima_state_space
+
+FS = 400.0
+DT = 1.0 / FS
+RTOL = 1e-9
+
+
+# ------------------------------------------------------------------------------ models
+
+
+def _gm():
+    """Gauss-Markov drift: one state (two with the attitude host)."""
+    return GaussMarkov.from_physical(tau=40.0, sigma_b=3e-4, dt=DT).state_space()
+
+
+def _noise_sum():
+    """Bias + random walk + two Gauss-Markov terms + white: a NoiseSum's structure."""
+    phi1, phi2 = np.exp(-DT / 5.0), np.exp(-DT / 200.0)
+    s1, s2, rw = 2e-4, 4e-4, 1e-9
+    return StateSpace(
+        F=np.diag([1.0, 1.0, phi1, phi2]),
+        Q=np.diag([0.0, rw * DT, s1**2 * (1 - phi1**2), s2**2 * (1 - phi2**2)]),
+        H=[1.0, 1.0, 1.0, 1.0],
+        x0=[1e-4, 0.0, 0.0, 0.0],
+        P0=np.diag([1e-6, 1e-8, s1**2, s2**2]),
+        dt=DT,
+        R=1e-7,
+    )
+
+
+def _arima():
+    """ARIMA(2,1,1) companion form with a diffuse integrator; the variance scale is that of a
+    400 Hz gyro series (what ARIMADrift passes: the variance of its fit series)."""
+    return arima_state_space([0.5, 0.2], [-0.3], 1, 0.0, 1e-10, DT, variance_scale=1e-6)
+
+
+def _ar3():
+    """Stationary AR(3) companion form."""
+    return arima_state_space([0.6, 0.2, 0.1], [], 0, 0.0, 1e-9, DT)
+
+
+MODELS = {"gm": _gm, "noise_sum": _noise_sum, "arima211": _arima, "ar3": _ar3}
+
+#: Models with a diffuse initial state (ARIMA's integrator, P0 = 1e6 x the series variance),
+#: and the number of measurements that resolve it (the integrated rate needs two angle
+#: references): before them the smoothed variance is a difference of numbers ~1e6 times
+#: larger, and the per-step recursion itself agrees with filterpy only to ~2e-5 there.
+DIFFUSE = {"arima211": 2}
+DIFFUSE_RTOL = 1e-4
+
+
+# ------------------------------------------------------------------------ measurements
+
+
+def _attitude_case(ss, seed):
+    """30 s at 400 Hz: reference at 10 Hz with timestamp jitter (+-3 steps), a 4 s reference
+    dropout, a 3 s still segment (gyro row); an attitude-mode filter model."""
+    rng = np.random.default_rng(seed)
+    n = int(30 * FS)
+    drift, _ = drift_at_log_step(ss, DT)
+    model, index = attitude_filter_model(drift, DT, r_att=1e-6, q_angle=DT**2 * 1e-6, r_still=1e-6)
+    zs = np.full((n, 2), np.nan)
+    slots = np.arange(20, n - 5, 40) + rng.integers(-3, 4, size=np.arange(20, n - 5, 40).size)
+    slots = slots[(slots < int(10 * FS)) | (slots > int(14 * FS))]  # dropout 10-14 s
+    t = slots * DT
+    zs[slots, 0] = -2e-4 * t + 1e-5 * np.sin(t) + rng.normal(0, 1e-3, slots.size)
+    still = slice(int(20 * FS), int(23 * FS))
+    zs[still, 1] = 2e-4 + rng.normal(0, 1e-3, int(3 * FS))
+    return model, index.readout(0), zs
+
+
+def _still_case(ss, seed):
+    """40 s at 400 Hz: three 2 s still segments separated by 15 s of predict-only steps."""
+    rng = np.random.default_rng(seed)
+    n = int(40 * FS)
+    drift, _ = drift_at_log_step(ss, DT)
+    model, index = still_filter_model(drift, DT, 1e-7)
+    zs = np.full(n, np.nan)
+    for a in (0.0, 17.0, 34.0):
+        i = int(a * FS)
+        zs[i : i + int(2 * FS)] = 3e-4 + a * 1e-6 + rng.normal(0, 1e-3, int(2 * FS))
+    return model, index.readout(0), zs
+
+
+CASES = {"attitude": _attitude_case, "still": _still_case}
+
+
+def _close(actual, desired):
+    """rtol 1e-9 per element; the absolute floor is the rounding of the largest value
+    (a mean crossing zero has no relative precision), far below 1e-9 of the signal."""
+    assert_allclose(actual, desired, rtol=RTOL, atol=1e-13 * np.max(np.abs(desired)))
+
+
+@pytest.mark.parametrize("smooth", [False, True], ids=["filter", "smoother"])
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("name", list(MODELS))
+def test_event_readout_equals_the_per_step_recursion(name, case, smooth):
+    model, h, zs = CASES[case](MODELS[name](), seed=len(name))
+    mean, var, smoothed = filter_readout(zs, model, h, smooth=smooth)
+    ref_m, ref_v, ref_smoothed = _filter._per_step_readout(zs, model, h, smooth=smooth)
+    assert smoothed == ref_smoothed == smooth
+    assert np.isfinite(mean).all() and np.isfinite(var).all()
+    _close(mean, ref_m)
+    if name in DIFFUSE and smooth:
+        measured = np.flatnonzero(np.isfinite(zs.reshape(zs.shape[0], -1)).any(axis=1))
+        first = measured[DIFFUSE[name] - 1]
+        assert_allclose(var[:first], ref_v[:first], rtol=DIFFUSE_RTOL)
+        var, ref_v = var[first:], ref_v[first:]
+    assert_allclose(var, ref_v, rtol=RTOL)  # variances are positive: relative only
+
+
+def test_the_event_path_is_taken_and_the_periodic_model_is_not():
+    """The test above compares two different computations: the event path only visits the
+    measured steps (a handful here), a held (periodic) model takes the per-step path."""
+    model, h, zs = _still_case(_gm(), seed=0)
+    assert _filter._runs_on_events(model)
+    assert event_steps(zs[:, None]).size < 0.2 * zs.size
+    held, _ = drift_at_log_step(_ar3(), DT / 2)  # a model without continuous form, held
+    pmodel, pindex = still_filter_model(held, DT / 2, 1e-7)
+    assert pmodel.F.shape[0] == 2 and not _filter._runs_on_events(pmodel)
+    m1, v1, _ = filter_readout(zs, pmodel, pindex.readout(0), smooth=True)
+    m2, v2, _ = _filter._per_step_readout(zs, pmodel, pindex.readout(0), smooth=True)
+    assert_allclose(m1, m2, rtol=0) and assert_allclose(v1, v2, rtol=0)
+
+
+def test_step_power_equals_repeated_steps():
+    ss = _arima()
+    F, Q = np.asarray(ss.F), np.asarray(ss.Q)
+    Fk, Qk = F.copy(), Q.copy()
+    for k in range(1, 70):
+        Fp, Qp = step_power(F, Q, k)
+        assert_allclose(Fp, Fk, rtol=1e-12, atol=1e-14)
+        assert_allclose(Qp, Qk, rtol=1e-12, atol=1e-14 * np.abs(Qk).max())
+        Qk = F @ Qk @ F.T + Q
+        Fk = F @ Fk
+    events = np.array([0, 3, 5, 45, 49])
+    kidx, Fs, _ = step_powers(F, Q, events)
+    ks = np.diff(np.concatenate([[-1], events]))
+    for e, k in enumerate(ks):  # each event's predict has its own step count
+        assert_allclose(Fs[kidx[e]], np.linalg.matrix_power(F, k), rtol=1e-12, atol=1e-14)
+
+
+# ------------------------------------------------------------------------- filterpy
+
+
+def _filterpy(model, h, zs, smooth):
+    from filterpy.kalman import KalmanFilter
+
+    n = model.n_states
+    kf = KalmanFilter(dim_x=n, dim_z=model.H.shape[0])
+    kf.F, kf.Q, kf.H, kf.R = model.F[0], model.Q[0], model.H, model.R
+    kf.x, kf.P = model.x0.reshape(n, 1).copy(), model.P0.copy()
+    xs, Ps = [], []
+    for z in zs:
+        kf.predict()
+        obs = np.isfinite(z)
+        if obs.all():
+            kf.update(z.reshape(-1, 1))
+        elif obs.any():
+            kf.update(z[obs].reshape(-1, 1), R=model.R[np.ix_(obs, obs)], H=model.H[obs])
+        xs.append(kf.x[:, 0].copy())
+        Ps.append(kf.P.copy())
+    Xs, Ps = np.array(xs), np.array(Ps)
+    if smooth:
+        Xs, Ps, _, _ = kf.rts_smoother(Xs[:, :, None], Ps)
+        Xs = Xs[:, :, 0]
+    return Xs @ h, np.einsum("i,kij,j->k", h, Ps, h)
+
+
+@pytest.mark.parametrize("smooth", [False, True], ids=["filter", "smoother"])
+def test_event_readout_equals_filterpy(smooth):
+    """An independent reference: filterpy's KalmanFilter and rts_smoother on every step
+    (attitude mode, 2 s: reference at 10 Hz with jitter, a still stretch)."""
+    rng = np.random.default_rng(5)
+    drift, _ = drift_at_log_step(_noise_sum(), DT)
+    model, index = attitude_filter_model(drift, DT, r_att=1e-6, q_angle=1e-12, r_still=1e-6)
+    n = 800
+    zs = np.full((n, 2), np.nan)
+    slots = np.arange(10, n, 40) + rng.integers(-2, 3, size=np.arange(10, n, 40).size)
+    zs[slots, 0] = -1e-4 * slots * DT + rng.normal(0, 1e-3, slots.size)
+    zs[300:420, 1] = 1e-4 + rng.normal(0, 1e-3, 120)
+    mean, var, _ = filter_readout(zs, model, index.readout(0), smooth=smooth)
+    ref_m, ref_v = _filterpy(model, index.readout(0), zs, smooth)
+    _close(mean, ref_m)
+    assert_allclose(var, ref_v, rtol=RTOL)
+
+
+# ------------------------------------------------------------------------ end to end
+
+
+def _sim_log(path, seed=0):
+    """60 s still then 60 s of flight at 400 Hz, ATT at 10 Hz (attitude mode with a still
+    segment: both measurement rows)."""
+    spec = {
+        "seed": seed,
+        "duration": 60.0,
+        "sensor": {
+            "fs": FS,
+            "noise_density": sim.noise_density(0.3, "deg/sqrt(h)"),
+            "accel_noise": 0.03,
+        },
+        "calibration": {"duration": 60.0},
+        "motion": {"kind": "flight", "start": 0.0, "turns": 2, "hover": 10.0, "yaw": 0.3},
+        "drift": [{"kind": "gauss_markov", "sigma": 3e-4, "tau": 60.0}],
+        "reference": {"kind": "heading", "sigma": np.radians(0.5)},
+        "outage": [],
+    }
+    run = sim.simulate(spec)
+    t = run.t + 5.0
+    step = int(FS / 10)
+    eul = np.degrees(run.attitude_true[::step].as_euler("ZYX"))
+    att = {"t": t[::step], "roll": eul[:, 2], "pitch": eul[:, 1], "yaw": eul[:, 0]}
+    write_dataflash(path, [{"t": t, "gyro": run.gyro, "accel": run.accel}], attitude=att)
+
+
+def _drift_columns(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    head = rows[0]
+    cols = [i for i, c in enumerate(head) if "drift" in c]
+    assert cols, head
+    return [head[i] for i in cols], np.array([[float(r[i]) for i in cols] for r in rows[1:]])
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [[], ["--reference", "none"], ["--causal"]],
+    ids=["attitude", "still", "attitude-causal"],
+)
+def test_correct_equals_the_per_step_recursion(tmp_path, run_cli, monkeypatch, extra):
+    """``driftkf correct`` writes the same drift columns with the event filter as with the
+    per-step recursion forced (``_runs_on_events`` patched to False)."""
+    log = tmp_path / "sim.bin"
+    _sim_log(log)
+    args = ["correct", log, "--no-plots", "--force", "--quiet", *extra]
+    code, _, err = run_cli(*args, "-o", tmp_path / "events")
+    assert code == 0, err
+    monkeypatch.setattr(_filter, "_runs_on_events", lambda model: False)
+    code, _, err = run_cli(*args, "-o", tmp_path / "steps")
+    assert code == 0, err
+    names, events = _drift_columns(tmp_path / "events" / "corrected.csv")
+    names_ref, steps = _drift_columns(tmp_path / "steps" / "corrected.csv")
+    assert names == names_ref
+    assert np.ptp(steps, axis=0).min() > 0  # a drift estimate, not a constant
+    assert_allclose(events, steps, rtol=RTOL, atol=1e-13 * np.abs(steps).max())
