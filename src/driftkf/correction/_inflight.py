@@ -83,6 +83,7 @@ from scipy.optimize import minimize
 
 from .._errors import InputError, LogError, ModelError
 from .._output import sha256_file
+from ..kalman._events import step_power
 from ..models import GaussMarkov, NoiseSum, RandomWalk, WhiteNoise
 from ..models._gmwm import haar_wv_ar1, haar_wv_random_walk, haar_wv_white
 from ..models._guards import DRIFT_MIN_TAU_S, WHITE_FLOOR_FRACTION, white_noise_floor
@@ -248,51 +249,8 @@ class InflightFit:
 # ---------------------------------------------------------------------- the numba kernel
 
 
-@njit(cache=True)
-def _matmul(A, B):
-    n, m, p = A.shape[0], B.shape[1], A.shape[1]
-    C = np.zeros((n, m))
-    for i in range(n):
-        for k in range(p):
-            a = A[i, k]
-            if a != 0.0:
-                for j in range(m):
-                    C[i, j] += a * B[k, j]
-    return C
-
-
-@njit(cache=True)
-def _sandwich(F, P, Q):
-    """F P F' + Q."""
-    FP = _matmul(F, P)
-    n = F.shape[0]
-    out = Q.copy()
-    for i in range(n):
-        for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += FP[i, k] * F[j, k]
-            out[i, j] += s
-    return out
-
-
-@njit(cache=True)
-def _power(F, Q, k):
-    """(F^k, sum_{i<k} F^i Q F^i') by binary doubling."""
-    n = F.shape[0]
-    Fr = np.eye(n)
-    Qr = np.zeros((n, n))
-    Fb = F.copy()
-    Qb = Q.copy()
-    while k > 0:
-        if k & 1:
-            Qr = _sandwich(Fb, Qr, Qb)
-            Fr = _matmul(Fb, Fr)
-        k >>= 1
-        if k:
-            Qb = _sandwich(Fb, Qb, Qb)
-            Fb = _matmul(Fb, Fb)
-    return Fr, Qr
+#: ``(F^k, Q_k)`` of ``k`` predict-only steps (binary doubling): the kalman package's.
+_power = step_power
 
 
 #: Relative change of the posterior covariance below which the filter is in steady state.

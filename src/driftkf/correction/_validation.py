@@ -48,14 +48,13 @@ from numba import njit
 from .. import models
 from .._errors import DriftKFError, InputError, ModelError
 from .._geometry import euler_to_quat, heading_difference, rotation_angle, tilt_angle
-from ..kalman._filter import _sparse_F
-from ..kalman._kernels import _F_P_Ft, _F_x
+from ..kalman._events import event_forward, sparse_csr, step_powers
 from ..models import NoiseSum, RandomWalk, WhiteNoise
 from ..models._modelset import ModelSet, load_models
 from ..statespace import HoldSchedule
 from ._attitude_ref import drift_measurements, estimate_reference_noise
 from ._drift_filter import ATTITUDE_MIN_GYRO_HZ, _still_mask, attitude_axis_model, reference_slots
-from ._inflight import _power, fit_inflight, usable_reference
+from ._inflight import fit_inflight, usable_reference
 from ._log_fit import MIN_SAMPLES
 from ._log_fit import _make_model as fit_model
 from ._log_input import LogInput, imu_for_core, load_log_input
@@ -835,67 +834,12 @@ def _impulse(F, H, K):
     return g
 
 
-@njit(cache=True)
-def _event_filter(rowptr, cols, vals, Qk, kidx, Z, Hm, r, x0, P0, rec, n_rec):
-    """Kalman filter over the grid steps that matter (measurements, origins) only.
-
-    Between two of them ``k`` steps apart the filter only predicts, so one predict with
-    ``F^k`` and ``Q_k = sum_{i<k} F^i Q F^i'`` is exact; each ``F^k`` is applied as its list
-    of non-zero entries (``rowptr``, ``cols``, ``vals`` per distinct ``k``, as
-    :mod:`driftkf.kalman` does: ``F P F'`` costs ``2 nnz n``, and companion-form drift models
-    are mostly zeros). Rows of ``Z`` are updated one after the other (``R`` is diagonal, so
-    this equals the joint update). The filtered state after event ``e`` is recorded in row
-    ``rec[e]`` (when >= 0). Returns (states, status): status -1, or the event where an
-    innovation variance was not positive.
-    """
-    n = x0.size
-    x = x0.copy()
-    P = P0.copy()
-    xn = np.empty(n)
-    FP = np.empty((n, n))
-    Pn = np.empty((n, n))
-    Ph = np.empty(n)
-    out = np.zeros((n_rec, n))
-    for e in range(kidx.size):
-        u = kidx[e]
-        # one exact predict over the k grid steps since the last event (the batch filter's
-        # sparse kernels: x = F^k x, P = F^k P F^k' + Q_k)
-        _F_x(rowptr[u], cols[u], vals[u], x, xn)
-        x, xn = xn, x
-        _F_P_Ft(rowptr[u], cols[u], vals[u], P, Qk[u], 1.0, FP, Pn)
-        P, Pn = Pn, P
-        for m in range(Z.shape[1]):
-            zm = Z[e, m]
-            if math.isnan(zm):
-                continue
-            S = r[m]
-            y = zm
-            for a in range(n):
-                s = 0.0
-                for b in range(n):
-                    s += P[a, b] * Hm[m, b]
-                Ph[a] = s
-                S += Hm[m, a] * s
-                y -= Hm[m, a] * x[a]
-            if not S > 0.0:
-                return out, e
-            for a in range(n):
-                x[a] += Ph[a] / S * y
-            for a in range(n):
-                for b in range(a, n):
-                    v = P[a, b] - Ph[a] * Ph[b] / S
-                    P[a, b] = v
-                    P[b, a] = v
-        if rec[e] >= 0:
-            for a in range(n):
-                out[rec[e], a] = x[a]
-    return out, -1
-
-
 def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots):
     """Filtered states of the attitude-mode model ``m`` (a time-invariant
-    :class:`~driftkf.kalman.LinearModel`) at ``origin_slots`` (one causal pass,
-    the same filter as :func:`driftkf.kalman.batch_filter` on every grid step)."""
+    :class:`~driftkf.kalman.LinearModel`) at ``origin_slots``: one causal pass of the event
+    filter (:func:`driftkf.kalman._events.event_forward`, the same filter as
+    :func:`driftkf.kalman.batch_filter` on every grid step) over the measured steps and the
+    origins."""
     mark = np.zeros(
         int(max(still_slots.max(initial=0), origin_slots.max(initial=0), ref_slots.max(initial=0)))
         + 1,
@@ -910,37 +854,37 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
     if z_ref is not None:
         Z[np.searchsorted(events, ref_slots), 0] = z_ref
     Z[np.searchsorted(events, still_slots), 1] = still_values
-    ks = np.diff(np.concatenate([[-1], events]))
-    uk = np.flatnonzero(np.bincount(ks))
-    lookup = np.zeros(uk[-1] + 1, dtype=np.int64)
-    lookup[uk] = np.arange(uk.size)
-    kidx = lookup[ks]
     F1, Q1 = np.ascontiguousarray(m.F[0]), np.ascontiguousarray(m.Q[0])
     n = F1.shape[0]
-    Fk = np.empty((uk.size, n, n))
-    Qk = np.empty((uk.size, n, n))
-    for j, k in enumerate(uk):
-        Fk[j], Qk[j] = _power(F1, Q1, int(k))
-    order = np.argsort(origin_slots, kind="stable")
-    uniq, first = np.unique(origin_slots[order], return_index=True)
+    kidx, Fk, Qk = step_powers(F1, Q1, events)
+    uniq = np.unique(origin_slots)
     rec = np.full(events.size, -1, dtype=np.int64)
     rec[np.searchsorted(events, uniq)] = np.arange(uniq.size)
-    Hm = np.ascontiguousarray(m.H, dtype=np.float64)
-    r = np.ascontiguousarray(np.diag(m.R), dtype=np.float64)
-    rowptr, cols, vals = _sparse_F(Fk)
-    states, status = _event_filter(
+    states = np.zeros((uniq.size, n))
+    rowptr, cols, vals = sparse_csr(Fk)
+    no_readout = np.empty(0)
+    status = event_forward(
         rowptr,
         cols,
         vals,
         Qk,
-        kidx.astype(np.int64),
+        kidx,
         Z,
-        Hm,
-        r,
+        np.ascontiguousarray(m.H, dtype=np.float64),
+        np.ascontiguousarray(np.diag(m.R), dtype=np.float64),
         np.asarray(m.x0, dtype=np.float64),
         np.ascontiguousarray(m.P0, dtype=np.float64),
         rec,
-        uniq.size,
+        states,
+        np.empty((0, n, n)),
+        events,
+        rowptr[0],
+        cols[0],
+        vals[0],
+        Q1,
+        np.zeros(n),
+        no_readout,
+        no_readout,
     )
     if status >= 0:
         raise ModelError(f"the innovation variance is not positive at grid step {events[status]}")
