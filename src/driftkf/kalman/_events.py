@@ -56,7 +56,6 @@ from ._kernels import (
     _F_x,
     _pinv_solve_sym,
     _update_cov_scalar,
-    before_kernel_call,
 )
 
 __all__ = [
@@ -671,7 +670,8 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
     xs_keep = np.empty((n_keep, n))
     Ps_keep = np.empty((n_keep, n, n))
     rec = np.arange(events.size, dtype=np.int64) if smooth else np.full(events.size, -1)
-    before_kernel_call()
+    # no kalman._kernels.before_kernel_call() here: its first-run notice tests the cache of
+    # filter_kernel, which this path does not compile (the notice would show on every run)
     status = event_forward(
         rowptr,
         cols,
