@@ -147,7 +147,8 @@ def test_the_event_path_is_taken_and_the_periodic_model_is_not():
     assert pmodel.F.shape[0] == 2 and not _filter._runs_on_events(pmodel)
     m1, v1, _ = filter_readout(zs, pmodel, pindex.readout(0), smooth=True)
     m2, v2, _ = _filter._per_step_readout(zs, pmodel, pindex.readout(0), smooth=True)
-    assert_allclose(m1, m2, rtol=0) and assert_allclose(v1, v2, rtol=0)
+    assert_allclose(m1, m2, rtol=0)
+    assert_allclose(v1, v2, rtol=0)
 
 
 def test_step_power_equals_repeated_steps():
