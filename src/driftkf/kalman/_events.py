@@ -66,6 +66,7 @@ __all__ = [
     "event_forward",
     "event_smoother",
     "event_readout",
+    "event_end_state",
 ]
 
 
@@ -720,3 +721,54 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
         if status >= 0:
             return mean, var, ("smoother", int(events[status]))
     return mean, var, None
+
+
+def event_end_state(F1, Q1, H, r, x0, P0, Z):
+    """Filtered state and covariance after the last row of ``Z`` (the forward pass only).
+
+    Parameters as for :func:`event_readout`; every row is an event (a NaN row only
+    predicts).
+
+    Returns
+    -------
+    x : ndarray, shape (n,)
+    P : ndarray, shape (n, n)
+    failed : int or None
+        The step where an innovation variance was not positive, else None.
+    """
+    n_steps = Z.shape[0]
+    n = F1.shape[0]
+    F1 = np.ascontiguousarray(F1, dtype=np.float64)
+    Q1 = np.ascontiguousarray(Q1, dtype=np.float64)
+    events = np.arange(n_steps, dtype=np.int64)
+    kidx, Fk, Qk = step_powers(F1, Q1, events)
+    rowptr, cols, vals = sparse_csr(Fk)
+    rec = np.full(n_steps, -1, dtype=np.int64)
+    rec[-1] = 0
+    x = np.empty((1, n))
+    P = np.empty((1, n, n))
+    no_readout = np.empty(0)
+    status = event_forward(
+        rowptr,
+        cols,
+        vals,
+        Qk,
+        kidx,
+        np.ascontiguousarray(Z, dtype=np.float64),
+        np.ascontiguousarray(H, dtype=np.float64),
+        np.ascontiguousarray(r, dtype=np.float64),
+        np.ascontiguousarray(x0, dtype=np.float64),
+        np.ascontiguousarray(P0, dtype=np.float64),
+        rec,
+        x,
+        P,
+        events,
+        rowptr[0],
+        cols[0],
+        vals[0],
+        Q1,
+        np.zeros(n),
+        no_readout,
+        no_readout,
+    )
+    return x[0], P[0], (int(status) if status >= 0 else None)

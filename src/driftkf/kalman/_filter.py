@@ -51,7 +51,7 @@ from numpy.typing import ArrayLike
 
 from .._errors import InputError, ModelError
 from . import _kernels as kn
-from ._events import event_readout
+from ._events import event_end_state, event_readout
 from ._events import sparse_csr as _sparse_F
 
 __all__ = [
@@ -952,18 +952,24 @@ def end_state(
     x, P = _scalar_update(ss, x, P, y[0])
     if y.size == 1:
         return x, P
-    res = batch_filter(
-        y[1:],
-        F=ss.F,
-        H=ss.H[None, :],
-        Q=ss.Q,
-        R=[[ss.R]],
-        x0=x,
-        P0=P,
-        store="readout",
-        readout=ss.H,
+    # the forward pass of the event filter (every sample is an event): the same filter as
+    # batch_filter without its steady-state freeze, and the kernel the correction runs
+    # (batch_filter's kernel is then not compiled on the correction's path)
+    x, P, failed = event_end_state(
+        np.asarray(ss.F, dtype=np.float64),
+        np.asarray(ss.Q, dtype=np.float64),
+        np.asarray(ss.H, dtype=np.float64).reshape(1, -1),
+        np.array([float(ss.R)]),
+        x,
+        P,
+        y[1:].reshape(-1, 1),
     )
-    return res.x_last, res.P_last
+    if failed is not None:
+        raise ModelError(
+            f"the innovation covariance S is not positive definite at step {failed + 1}: "
+            f"check R and P0"
+        )
+    return x, P
 
 
 def _scalar_update(ss, x, P, z):
