@@ -10,6 +10,9 @@ directly on a short case; and end to end through ``driftkf correct``.
 """
 
 import csv
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -271,3 +274,27 @@ def test_correct_equals_the_per_step_recursion(tmp_path, run_cli, monkeypatch, e
     assert names == names_ref
     assert np.ptp(steps, axis=0).min() > 0  # a drift estimate, not a constant
     assert_allclose(events, steps, rtol=RTOL, atol=1e-13 * np.abs(steps).max())
+
+
+_NOTICE_PROBE = """
+import sys
+import numpy as np
+from driftkf.kalman import _kernels, filter_readout, LinearModel
+_kernels.announce_compilation(sys.stderr)
+m = LinearModel(F=[[1.0]], Q=[[1e-6]], H=[[1.0]], R=[[1.0]], x0=[0.0], P0=[[1.0]])
+filter_readout(np.array([0.0, np.nan, 1.0]), m, [1.0])
+"""
+
+
+def test_first_run_notice_on_the_event_path(tmp_path):
+    """The correction's filter is the event filter: its first call with a cold numba cache
+    prints the one-line first-run notice, a warm one does not."""
+    src = os.path.join(os.path.dirname(__file__), "..", "src")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=src)
+    runs = [
+        subprocess.run([sys.executable, "-c", _NOTICE_PROBE], env=env, capture_output=True)
+        for _ in range(2)
+    ]
+    assert [r.returncode for r in runs] == [0, 0], runs[0].stderr
+    assert b"compiling numerical kernels" in runs[0].stderr
+    assert b"compiling" not in runs[1].stderr
