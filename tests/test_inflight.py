@@ -329,10 +329,45 @@ def test_short_log_gets_the_offset_model(tmp_path):
     fit = I.fit_inflight(_read(path), "IMU[0]", axes=("x",))
     assert fit.model == "offset"
     assert [t.kind for t in fit.models["x"].terms_] == ["white-noise"]
-    path2 = tmp_path / "5s.bin"
-    write_sim_log(path2, seed=0, tau=50.0, sigma=1e-3, duration=5.0)
-    with pytest.raises(I.ModelError, match="needs 60 s"):
+    path2 = tmp_path / "4s.bin"
+    write_sim_log(path2, seed=0, tau=50.0, sigma=1e-3, duration=4.0)
+    with pytest.raises(I.ModelError, match=r"needs 60 s \(5 s and 20 samples for a constant"):
         I.fit_inflight(_read(path2), "IMU[0]")
+
+
+def test_offset_minimum_counts_reference_samples(tmp_path):
+    """8 s with a 2 Hz reference: long enough in seconds, 17 reference samples (< 20)."""
+    path = tmp_path / "sparse.bin"
+    write_sim_log(path, seed=0, tau=50.0, sigma=1e-3, duration=8.0, ref_rate=2.0)
+    log = _read(path)
+    n_ref = len(log.references["ATT.Roll"])
+    assert n_ref < I.MIN_OFFSET_REFERENCE_SAMPLES
+    with pytest.raises(I.ModelError, match=f"\\({n_ref} samples\\)"):
+        I.fit_inflight(log, "IMU[0]")
+
+
+def test_offset_from_a_short_flight_has_the_documented_standard_error(tmp_path):
+    """Flights of 6 s (just above MIN_OFFSET_SECONDS) with a constant bias per axis: the
+    in-flight offset's errors over 16 flights have the spread the documented formula
+    se = sqrt(N^2/T + 12 sigma_r^2/(f_r T^3)) gives (chi-square bounds at 16 x 2 axes), and
+    the bias is recovered far better than it is large."""
+    T, f_r = 6.0, 10.0
+    se = math.sqrt(ARW**2 / T + 12.0 * REF_SIGMA**2 / (f_r * T**3))
+    errs = []
+    for seed in range(16):
+        path = tmp_path / f"f{seed}.bin"
+        # tau 1e9 s: a Gauss-Markov drift that is a constant (its N(0, sigma) start) over 6 s
+        drift = write_sim_log(path, seed=seed, tau=1e9, sigma=3e-3, duration=T, ref_rate=f_r)[0]
+        fit = I.fit_inflight(_read(path), "IMU[0]", model="offset", axes=("x", "y"))
+        assert fit.model == "offset" and fit.duration_s >= I.MIN_OFFSET_SECONDS
+        for k, ax in enumerate("xy"):
+            errs.append(fit.params[ax]["bias_rad_s"] - float(drift[:, k].mean()))
+    errs = np.asarray(errs)
+    ratio = float(np.sqrt(np.mean(errs**2))) / se
+    # 32 errors: RMS/se within the chi-square 99.9% bounds (0.61, 1.45), a little widened
+    # for the approximation (within 10% of the exact GLS value)
+    print(f"RMS error / documented se: {ratio:.3f} (se {se:.3g} rad/s)")
+    assert 0.55 < ratio < 1.6, (ratio, se, errs)
 
 
 def test_gyro_rate_minimum_with_a_tolerance(tmp_path):
@@ -431,7 +466,8 @@ REAL_FLIGHTS = [
 
 def _qualifying_real_logs(folder):
     """Every DataFlash log with a live attitude reference, a gyro of 10 Hz or more and the
-    documented minimum length of in-flight identification (10 s): (qualifying, too short)."""
+    documented minimum length of in-flight identification (MIN_OFFSET_SECONDS):
+    (qualifying, too short)."""
     from driftkf.correction._log_input import load_log_input
 
     out, short = [], []

@@ -224,3 +224,64 @@ def test_not_a_ulog_and_damaged_ulogs_are_one_line_errors(ulog_dir, tmp_path, ru
         p = tmp_path / "fake.ulg"
         p.write_bytes(b"ULog\x01\x12\x35" + b"\x01" + b"\x00" * 8 + b"\xff" * 40)
         decode_ulog(p)
+
+
+def _gyro_attitude_overlap_s(sets):
+    """Seconds during which sensor_combined and vehicle_attitude are both logged (pyulog)."""
+    g = sets[("sensor_combined", 0)]["timestamp"]
+    a = sets[("vehicle_attitude", 0)]["timestamp"]
+    return (min(g[-1], a[-1]) - max(g[0], a[0])) * 1e-6
+
+
+@pytest.mark.parametrize("name", ULOGS)
+def test_every_shared_ulog_is_corrected(ulog_dir, name, tmp_path, run_cli):
+    """Exit 0 and a corrected.ulg that pyulog reads, equal to the input but for the gyro; a
+    flight whose gyro and attitude overlap for less than the in-flight minimum of the models
+    with a time constant (px4_sample_log_small: 6.5 s) gets the offset alone, and says so."""
+    from driftkf.correction import _inflight as I
+
+    path = ulog_dir / name
+    sets = _pyulog_sets(path)
+    out = tmp_path / "out"
+    code, _, err = run_cli("correct", path, "-o", out, "--no-plots", "--quiet")
+    assert code == 0, err
+    gyro = {imu.gyro[0].source[:2] for imu in driftkf.read_log(path).imus}
+    changed = {(t, i, f) for t, i in gyro for f in sets[(t, i)]}  # a gyro topic's fields
+    _assert_same_except(path, out / "corrected.ulg", changed)
+    summary = json.loads((out / "summary.json").read_text())
+    overlap = _gyro_attitude_overlap_s(sets)
+    assert overlap >= I.MIN_OFFSET_SECONDS
+    if summary["source"]["source"] != "inflight" or overlap >= I.MIN_SECONDS:
+        return
+    (fit,) = summary["source"]["inflight"].values()
+    assert fit["model"] == "offset" and fit["requested"] == "gm"
+    assert fit["duration_s"] == pytest.approx(overlap, abs=0.1)
+    assert any(
+        f"{fit['duration_s']:.1f} s" in w and "fitted a constant offset" in w
+        for w in summary["warnings"]
+    ), summary["warnings"]
+    if overlap < 60.0:  # validation's own minimum of fit data (docs/validation.md)
+        assert summary["metrics"]["validation"] is None
+        assert summary["metrics"]["validation_reason"].startswith("log too short")
+
+
+def test_short_ulog_with_fit_auto_falls_back_to_the_offset(ulog_dir, tmp_path, run_cli):
+    """--fit auto on a 6.5 s flight: validation cannot choose (too short), in-flight gm and
+    noise cannot be fitted: one offset fit, with the warnings saying both."""
+    from driftkf.correction import _inflight as I
+
+    path = ulog_dir / "px4_sample_log_small.ulg"
+    overlap = _gyro_attitude_overlap_s(_pyulog_sets(path))
+    assert I.MIN_OFFSET_SECONDS <= overlap < I.MIN_SECONDS
+    out = tmp_path / "auto"
+    code, _, err = run_cli("correct", path, "-o", out, "--no-plots", "--quiet", "--fit", "auto")
+    assert code == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    (fit,) = summary["source"]["inflight"].values()
+    assert fit["model"] == "offset" and set(fit["axis_model"].values()) == {"offset"}
+    assert summary["metrics"]["validation"] is None
+    warnings = summary["warnings"]
+    assert any(w.startswith("--fit auto could not choose by validation (log too") for w in warnings)
+    assert any("fitted a constant offset" in w for w in warnings)
+    assert not any("--fit auto in flight:" in w for w in warnings)  # no AIC of offset vs offset
+    ULog(str(out / "corrected.ulg"))

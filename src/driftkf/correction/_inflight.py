@@ -66,8 +66,11 @@ by temperature).
 Minimums (:data:`MIN_GYRO_HZ`, :data:`MIN_SECONDS`, :data:`MIN_REFERENCE_SAMPLES`):
 the gyro must be logged at 10 Hz or more (telemetry snapshots at 1-2.4 Hz
 cannot be integrated), the reference must overlap the gyro for 60 s and
-300 samples. Between :data:`MIN_OFFSET_SECONDS` and :data:`MIN_SECONDS`
-only the constant bias + white noise (``offset`` model) is fitted in flight.
+300 samples. Between :data:`MIN_OFFSET_SECONDS` (5 s, and
+:data:`MIN_OFFSET_REFERENCE_SAMPLES` reference samples) and :data:`MIN_SECONDS`
+only the constant bias + white noise (``offset`` model) is fitted in flight;
+the comment at the constants derives the offset's standard error for an
+overlap of T seconds and why 5 s.
 """
 
 from __future__ import annotations
@@ -111,6 +114,7 @@ __all__ = [
     "MIN_GYRO_HZ",
     "MIN_SECONDS",
     "MIN_OFFSET_SECONDS",
+    "MIN_OFFSET_REFERENCE_SAMPLES",
     "MIN_REFERENCE_SAMPLES",
     "BIAS_P0",
     "INFLIGHT_MODELS",
@@ -123,10 +127,32 @@ MIN_GYRO_HZ = 10.0
 RATE_RTOL = 0.02
 #: Shortest reference overlap (s) for the full in-flight fit (white + Gauss-Markov).
 MIN_SECONDS = 60.0
-#: Shortest overlap (s) for the offset-only in-flight fit (white noise + constant bias).
-MIN_OFFSET_SECONDS = 10.0
 #: Fewest reference samples in the overlap (full fit).
 MIN_REFERENCE_SAMPLES = 300
+# The offset-only fit needs far less than the models with a time constant (which must see the
+# drift change: several tau, hence MIN_SECONDS). Its only drift parameter is the bias b, the
+# slope of the gyro-minus-reference angle. Over an overlap of T s with reference samples at
+# f_r Hz, reference noise sigma_r (rad) and gyro white noise N (rad/s/sqrt(Hz)), its standard
+# error is about
+#     se(b) = sqrt(N^2 / T + 12 sigma_r^2 / (f_r T^3))
+# (the white noise integrates to an angle random walk, whose slope over T has variance N^2/T;
+# the reference noise gives the least-squares slope of f_r T points, 12 sigma_r^2/(f_r T^3);
+# the exact GLS value is within 10% of this on the shared logs' fitted values). The reference
+# term falls as T^-3/2 and drops below the white term beyond T_x = (sigma_r/N) sqrt(12/f_r),
+# at most 1.9 s in the shared flight logs (px4_sample_px4_events' z axis); beyond it the
+# offset is as precise as the mean of a still segment of the same length (N/sqrt(T)), which
+# detect_still_segments accepts from 5 s (its min_duration). At 5 s the reference noise adds
+# at most 7% to se(b), and se(b) is 3.7e-5 rad/s (a PX4 log at 200 Hz) to 5e-3 rad/s (a
+# vibrating copter's 25 Hz IMU): sqrt(2) more than at 10 s. Shorter is not allowed: the
+# reference term takes over (x2.8 per halving), and an error of the reference that changes
+# slowly over the window (the heading of an EKF converging after start-up) is taken for bias
+# as (change)/T, e.g. 0.01 rad over 5 s is 2e-3 rad/s. docs/correction.md has the table.
+#: Shortest overlap (s) for the offset-only in-flight fit (white noise + constant bias).
+MIN_OFFSET_SECONDS = 5.0
+#: Fewest reference samples for the offset-only fit: the white and reference variances are
+#: estimated beside the bias (the relative error of a variance from n samples is sqrt(2/n):
+#: 32% at 20); a reference at 10 Hz has 50 in 5 s, one at 1 Hz needs 20 s.
+MIN_OFFSET_REFERENCE_SAMPLES = 20
 #: Prior variance (rad/s)^2 of the constant bias (or random-walk level): broad, about 1 deg/s.
 BIAS_P0 = 0.02**2
 #: No Gauss-Markov term faster than this (s): the one rule for "not drift" (models._guards).
@@ -901,11 +927,12 @@ def fit_inflight(
     data, n_samples, n_ref, duration, dt, window = _prepare(
         sensor, att, ref_name, t_start, t_end, heading
     )
-    if duration < MIN_OFFSET_SECONDS:
+    if duration < MIN_OFFSET_SECONDS or n_ref < MIN_OFFSET_REFERENCE_SAMPLES:
         raise ModelError(
-            f"{imu}: {ref_name} overlaps the gyro for {duration:.1f} s only; "
-            f"in-flight identification needs {MIN_SECONDS:g} s "
-            f"({MIN_OFFSET_SECONDS:g} s for a constant offset)"
+            f"{imu}: {ref_name} overlaps the gyro for {duration:.1f} s ({n_ref} samples) "
+            f"only; in-flight identification needs {MIN_SECONDS:g} s "
+            f"({MIN_OFFSET_SECONDS:g} s and {MIN_OFFSET_REFERENCE_SAMPLES} samples for a "
+            f"constant offset)"
         )
     if kind != "offset" and (duration < MIN_SECONDS or n_ref < MIN_REFERENCE_SAMPLES):
         warnings.append(
@@ -1102,15 +1129,16 @@ def _fit_inflight_all(log, fit, reference, warnings):
     fits = {}
     for imu in log.imus:
         if fit == "auto":
-            cands = [
-                fit_inflight(log, imu.name, model=m, reference=reference) for m in ("gm", "noise")
-            ]
+            cands = [fit_inflight(log, imu.name, model="gm", reference=reference)]
+            if cands[0].model == "gm":  # else too short for gm, and so for noise: one offset
+                cands.append(fit_inflight(log, imu.name, model="noise", reference=reference))
             best = min(cands, key=_aic)
-            best.warnings.append(
-                f"{imu.name}: --fit auto in flight: {best.model} by AIC ("
-                + ", ".join(f"{c.model} {_aic(c):.6g}" for c in cands)
-                + ")"
-            )
+            if len(cands) > 1:
+                best.warnings.append(
+                    f"{imu.name}: --fit auto in flight: {best.model} by AIC ("
+                    + ", ".join(f"{c.model} {_aic(c):.6g}" for c in cands)
+                    + ")"
+                )
             fits[imu.name] = best
         else:
             fits[imu.name] = fit_inflight(

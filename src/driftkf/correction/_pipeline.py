@@ -605,7 +605,8 @@ def _choose_models(log, models, fit, average, source, segment, ref, warnings, by
             return choice, baseline_for, (vres, vreason)
         warnings.append(
             f"--fit auto could not choose by validation ({vreason}); chose by "
-            f"the forecast test on the still segment instead"
+            f"the forecast test on the still segment (without one: in flight, by AIC, or "
+            f"the offset alone on a short flight) instead"
         )
     choice = _resolve_models(log, models, fit, average, source, segment, ref, warnings)
     return choice, {}, (vres, vreason)
