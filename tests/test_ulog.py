@@ -6,8 +6,10 @@ rotations.
 """
 
 import contextlib
+import io
 import json
 import os
+import struct
 
 import numpy as np
 import pytest
@@ -285,3 +287,64 @@ def test_short_ulog_with_fit_auto_falls_back_to_the_offset(ulog_dir, tmp_path, r
     assert any("fitted a constant offset" in w for w in warnings)
     assert not any("--fit auto in flight:" in w for w in warnings)  # no AIC of offset vs offset
     ULog(str(out / "corrected.ulg"))
+
+
+def _with_unsubscribed_ids(data, ids):
+    """The ULog ``data`` with the msg_id of its first data messages set to ``ids`` (ids no
+    subscription has): pyulog prints "no subscription found" for each and goes on."""
+    out = bytearray(data)
+    pos, header = 16, True  # after the file header: [uint16 size][uint8 type][payload]...
+    todo = list(ids)
+    while todo and pos + 3 <= len(out):
+        size, kind = struct.unpack_from("<HB", out, pos)
+        if kind == ord("A"):  # the first subscription ends the definitions section
+            header = False
+        if kind == ord("D") and not header:
+            struct.pack_into("<H", out, pos + 3, todo.pop(0))
+        pos += 3 + size
+    assert not todo, "no data messages found"
+    return bytes(out)
+
+
+def test_pyulog_prints_become_warnings_on_stderr_not_stdout(ulog_dir, tmp_path, run_cli):
+    src = (ulog_dir / "px4_sample_px4_events.ulg").read_bytes()
+    path = tmp_path / "unsubscribed.ulg"
+    path.write_bytes(_with_unsubscribed_ids(src, [0xFFF0, 0xFFF0, 0xFFF1]))
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):  # pyulog itself, as the reference
+        ULog(str(path))
+    lines = [ln for ln in printed.getvalue().splitlines() if ln.strip()]
+    assert len(lines) == 2 and all("no subscription found" in ln for ln in lines), lines
+    code, out, err = run_cli("inspect", path, "--json")
+    assert code == 0, err
+    doc = json.loads(out)  # stdout is the JSON alone
+    expected = f"pyulog: {lines[0]} (and 1 more like it)"  # the two ids are one kind of line
+    assert doc["warnings"].count(expected) == 1
+    assert f"driftkf inspect: warning: {expected}" in err.splitlines()
+    assert not any("0xFFF1" in w or "65521" in w for w in doc["warnings"])
+    # through the API: the same warning, nothing on stdout
+    log = driftkf.read_log(path)
+    assert expected in log.warnings
+
+
+def test_damaged_ulogs_keep_stdout_json(ulog_dir, tmp_path, run_cli):
+    """Bit flips anywhere: ``inspect --json`` prints JSON (exit 0) or nothing (exit 2)."""
+    data = (ulog_dir / "px4_sample_px4_events.ulg").read_bytes()
+    rng = np.random.default_rng(0)
+    pyulog_warned = 0
+    for k in range(12):
+        b = bytearray(data)
+        for pos in rng.integers(0, len(b), size=8):
+            b[pos] ^= 1 << int(rng.integers(0, 8))
+        p = tmp_path / f"flipped{k}.ulg"
+        p.write_bytes(bytes(b))
+        code, out, err = run_cli("inspect", p, "--json")
+        assert "Traceback" not in err
+        if code == 2:
+            assert out == "" and len(err.strip().splitlines()) == 1, err
+            continue
+        assert code == 0
+        warnings = json.loads(out)["warnings"]
+        assert err.splitlines() == [f"driftkf inspect: warning: {w}" for w in warnings]
+        pyulog_warned += any(w.startswith("pyulog: ") for w in warnings)
+    assert pyulog_warned  # seed 0 damages some files pyulog warns about

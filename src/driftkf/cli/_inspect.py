@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 from ..correction._log_input import union_segments
 from ..logio import detect_still_segments, read_log
@@ -73,6 +74,9 @@ def run(args):
                 "warnings": log.warnings,
             }
         )
+        # stdout is the JSON alone; a reader of the terminal sees the warnings here
+        for w in log.warnings:
+            print(f"driftkf inspect: warning: {w}", file=sys.stderr)
         return 0
     print(f"{log.path}: {log.format}, {log.duration:.1f} s, {len(log.imus)} IMU stream(s)")
     w = max(

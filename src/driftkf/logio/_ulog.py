@@ -13,7 +13,10 @@ References
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
+import re
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -111,8 +114,19 @@ def _structured(data: dict) -> np.ndarray:
 
 
 def _load(path, topics):
+    """(pyulog's ULog of ``path``, the lines pyulog printed while parsing it).
+
+    pyulog reports damage with ``print`` ("Warning: no subscription found for message id
+    ..."), on stdout, which is where ``driftkf inspect --json`` writes its JSON: the prints
+    are captured here and become warnings (:func:`_printed_warnings`). The capture swaps
+    ``sys.stdout`` for the whole process while pyulog parses, so another thread's prints in
+    that time are caught too; driftkf reads logs in parallel in processes, not threads.
+    """
+    printed = io.StringIO()
     try:
-        return ULog(path, message_name_filter_list=None if topics is None else list(topics))
+        with contextlib.redirect_stdout(printed):
+            ulog = ULog(path, message_name_filter_list=None if topics is None else list(topics))
+        return ulog, printed.getvalue().splitlines()
     except MemoryError:
         raise
     except Exception as exc:
@@ -121,6 +135,24 @@ def _load(path, topics):
         # the start) on corrupt definitions
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise LogError(f"{path}: not a readable ULog file ({msg})") from None
+
+
+_NUMBER = re.compile(r"\d+")
+
+
+def _printed_warnings(lines):
+    """pyulog's printed lines as warnings: one per kind of line (lines that differ only in
+    their numbers, such as the message id or file offset, are one kind), the first of each
+    kind with the count of the others, in the order printed."""
+    kinds: dict[str, list[str]] = {}
+    for line in lines:
+        line = line.strip()
+        if line:
+            kinds.setdefault(_NUMBER.sub("#", line), []).append(line)
+    return [
+        f"pyulog: {same[0]}" + (f" (and {len(same) - 1} more like it)" if len(same) > 1 else "")
+        for same in kinds.values()
+    ]
 
 
 def _final_params(ulog):
@@ -150,8 +182,8 @@ def decode_ulog(path: StrPath, topics: Sequence[str] | None = TOPICS) -> ULogFil
     with open(path, "rb") as fh:
         if not looks_like_ulog(fh.read(len(ULOG_MAGIC))):
             raise LogError(f"{path}: not a ULog file (no ULog magic)")
-    ulog = _load(path, topics)
-    arrays, warnings = {}, []
+    ulog, printed = _load(path, topics)
+    arrays, warnings = {}, _printed_warnings(printed)
     for d in ulog.data_list:
         if not d.data or len(d.data.get("timestamp", ())) == 0:
             continue
@@ -199,7 +231,8 @@ def rewrite_ulog(src: StrPath, dst: StrPath, replacements: dict) -> dict:
     parameter, info and logged string round-trips as pyulog reads it; the byte layout may
     differ from the input's (pyulog re-serialises the data section in timestamp order).
     """
-    ulog = _load(os.fspath(src), None)
+    # what pyulog prints parsing the source was reported when it was read (decode_ulog)
+    ulog, _ = _load(os.fspath(src), None)
     sets = {(d.name, int(d.multi_id)): d for d in ulog.data_list}
     stored = {}
     for (topic, multi_id, fname), values in replacements.items():
