@@ -430,8 +430,9 @@ class _Index:
         Per line, the position of its first comma (-1: none).
     ncommas : ndarray of int32
         Per line, its number of commas.
-    bare_comma, odd_field : ndarray of bool
-        Per line: a comma not followed by a blank; an ``x``/``X`` after its first comma.
+    flags : ndarray of uint8
+        Per line, _BARE_COMMA (a comma not followed by a blank) and _HEX_MARK (an ``x``/``X``
+        after its first comma).
     key : ndarray of uint64
         Per line, its name's bytes and length (0: not a plain name, see _close_line).
     """
@@ -447,8 +448,11 @@ class _Index:
         self.key = np.empty(n, np.uint64)
         out = (self.starts, self.ends, self.first_comma, self.ncommas, flags, self.key)
         _scan_lines(body, _BYTE_CLASS, out)
-        self.bare_comma = (flags & _BARE_COMMA) != 0
-        self.odd_field = (flags & _HEX_MARK) != 0
+        self.flags = flags
+
+    #: per delimiter, the flags that keep a line off the fast path (a bare comma is one only
+    #: for the ``", "`` delimiter)
+    odd_flags = {", ": _BARE_COMMA | _HEX_MARK, ",": _HEX_MARK}
 
 
 def _key_name(key):
@@ -496,9 +500,7 @@ def _fast_parse(f, piece, ix, data, delimiter):
     n = len(f.format)
     if n == 0 or not len(piece) or any(ch in _SLOW_CHARS for ch in f.format):
         return None
-    if not np.all(ix.ncommas[piece] == n) or np.any(ix.odd_field[piece]):
-        return None
-    if delimiter == ", " and np.any(ix.bare_comma[piece]):
+    if not np.all(ix.ncommas[piece] == n) or np.any(ix.flags[piece] & ix.odd_flags[delimiter]):
         return None
     m = len(piece)
     bounds = np.empty((m, 2), np.int64)
@@ -539,13 +541,18 @@ def _fast_parse(f, piece, ix, data, delimiter):
         chunked = table.column(c)
         if chunked.null_count:
             return None
-        v = chunked.to_numpy()
         cdt = dt[col]
-        if cdt.kind != "f":
+        if cdt.kind != "f" and cdt.itemsize < 8:  # (64-bit ones were parsed as their type)
             info = np.iinfo(cdt)
-            if v.min() < info.min or v.max() > info.max:
+            lo, hi = pc.min_max(chunked).values()
+            if lo.as_py() < info.min or hi.as_py() > info.max:
                 return None
-        out[col] = v.astype(cdt)
+        # chunk by chunk (no concatenated copy); the assignment casts float64 to float32
+        # as astype does
+        dst, at = out[col], 0
+        for chunk in chunked.chunks:
+            dst[at : at + len(chunk)] = chunk.to_numpy()
+            at += len(chunk)
     return out, piece
 
 
@@ -699,7 +706,8 @@ def decode_dataflash_text_data(raw, path="<bytes>", fast=True):
             vals = [np.concatenate(values[name, _layout_key(p)]) for p, _ in layouts]
             arrays[name], offsets[name] = merge_values(f, vals, [o for _, o in layouts])
         else:
-            arrays[name] = np.concatenate(values[name, _layout_key(f)])
+            vals = values[name, _layout_key(f)]
+            arrays[name] = vals[0] if len(vals) == 1 else np.concatenate(vals)  # (no copy)
             offsets[name] = offs
     used = sum(len(a) for a in arrays.values())
 
