@@ -72,17 +72,16 @@ def round_to_stored(path: str, channels: list, log) -> tuple[list, CorrectedCopy
     copy : CorrectedCopy
         What :func:`write_corrected_log` writes; ``copy.note`` says what it leaves out.
     """
-    copy, stored = plan_corrected_copy(path, log.data, list(_columns(channels, log)))
+    # channel by channel (binary DataFlash: ``stored`` is made as it is read, from the
+    # generator's values), so one channel's corrected and stored values exist at a time
+    copy, stored = plan_corrected_copy(path, log.data, _columns(channels, log))
     if copy.name is None:
         return list(channels), copy
-    stored_of = {id(c): s for c, s in zip(_corrected_channels(channels), stored, strict=True)}
-    out = []
-    for c in channels:
-        if id(c) in stored_of:
-            drift = _applied_drift(c, stored_of[id(c)], _scale(log, c), copy.unstored_is_logged)
-            c = dataclasses.replace(c, drift=drift)
-        out.append(c)
-    return out, copy
+    rounded = {}
+    for c, s in zip(_corrected_channels(channels), stored, strict=True):
+        drift = _applied_drift(c, s, _scale(log, c), copy.unstored_is_logged)
+        rounded[id(c)] = dataclasses.replace(c, drift=drift)
+    return [rounded.get(id(c), c) for c in channels], copy
 
 
 def write_corrected_log(result, outdir: str | os.PathLike) -> str | None:

@@ -6,10 +6,13 @@ report the correction actually applied; :func:`write_corrected_copy` then writes
 One branch per format:
 
 DataFlash (``corrected.bin``)
-    The columns are replaced through :func:`driftkf.logio.rewrite_dataflash`: every
-    other byte is identical and pymavlink (so MAVExplorer and the other ArduPilot tools)
-    reads it. Values are stored in the column's own type (float32 for ``IMU.GyrX``),
-    computed by the writer's own encoder and decoded as pymavlink decodes them.
+    The input file copied and its gyro fields patched in place
+    (:func:`driftkf.logio._dataflash.write_patched_copy`, what
+    :func:`driftkf.logio.rewrite_dataflash` does), one channel at a time: every other byte
+    is identical and pymavlink (so MAVExplorer and the other ArduPilot tools) reads it.
+    Values are stored in the column's own type (float32 for ``IMU.GyrX``), computed by the
+    writer's own encoder and decoded as pymavlink decodes them; neither the log, its copy
+    nor a whole column is held in memory (planning and writing go channel by channel).
 Text DataFlash (``corrected.log``)
     Only the replaced fields change, written in the input's number formatting
     (:mod:`driftkf.logio._dataflash_text_writer`); the values stored are the text read
@@ -32,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._dataflash import FORMAT_CHARS, _encode_column, rewrite_dataflash
+from ._dataflash import FORMAT_CHARS, _encode_column, write_patched_copy
 from ._dataflash_text_writer import TextEdits, plan_dataflash_text, write_dataflash_text
 from ._tlog_rewrite import TlogRewrite, plan_tlog_rewrite, write_tlog_rewrite
 from ._ulog import rewrite_ulog
@@ -116,23 +119,28 @@ def _stored_dataflash(fmt, column: str, values: np.ndarray) -> np.ndarray:
     return raw / (1.0 / mult) if 0.0 < mult < 1.0 else raw * mult
 
 
-def _plan_dataflash(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
+def _plan_dataflash(path: str, log, columns: Iterable) -> tuple[CorrectedCopy, Iterable]:
     if getattr(log._source, "is_text", False):
+        columns = list(columns)
         text = plan_dataflash_text(path, _full_columns(log, columns))
         stored = [text.stored[key][rows] for key, rows, _ in columns]
         name = corrected_copy_name("dataflash", text=True)
         return CorrectedCopy(path, "dataflash", name, text=text), stored
-    formats = log.formats_info
-    as_stored = {
-        key: _stored_dataflash(formats[key[0]], key[1], values)
-        for key, values in _full_columns(log, columns).items()
-    }
-    stored = [as_stored[key][rows] for key, rows, _ in columns]
-    return CorrectedCopy(path, "dataflash", corrected_copy_name("dataflash")), stored
+    copy = CorrectedCopy(path, "dataflash", corrected_copy_name("dataflash"))
+    return copy, _stored_by_channel(log.formats_info, columns)
+
+
+def _stored_by_channel(formats: dict, columns: Iterable):
+    """Per entry of ``columns``, the values the binary copy stores at its rows (a generator:
+    one channel's values at a time; the encoding is element by element, so a channel's
+    stored values do not depend on the rest of its column)."""
+    for (name, column), _, values in columns:
+        yield _stored_dataflash(formats[name], column, values)
 
 
 def _plan_ulog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
     # rewrite_ulog stores each value in the field's type, as pyulog read it
+    columns = list(columns)
     as_stored = {
         key: values.astype(_base_column(log, key).dtype).astype(np.float64)
         for key, values in _full_columns(log, columns).items()
@@ -142,7 +150,7 @@ def _plan_ulog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
 
 
 def _plan_tlog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
-    rewrite = plan_tlog_rewrite(path, log, columns)
+    rewrite = plan_tlog_rewrite(path, log, list(columns))
     if not rewrite.complete:
         return CorrectedCopy(path, "tlog", None, note=rewrite.note), []
     copy = CorrectedCopy(
@@ -156,7 +164,7 @@ def _plan_tlog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
     return copy, rewrite.stored
 
 
-def plan_corrected_copy(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
+def plan_corrected_copy(path: str, log, columns: Iterable) -> tuple[CorrectedCopy, Iterable]:
     """Work out the corrected copy of log ``path`` (nothing is written).
 
     Parameters
@@ -165,24 +173,29 @@ def plan_corrected_copy(path: str, log, columns: list) -> tuple[CorrectedCopy, l
         The log (never modified).
     log : LogData
         What :func:`driftkf.logio.read_log` read from ``path``.
-    columns : list of (key, rows, values)
+    columns : iterable of (key, rows, values)
         Per channel: its column's key, the message indices of that column it holds and
         their new values (float64, logged units). Keys: ``(message, column)`` (DataFlash),
         ``(topic, multi_id, field)`` (ULog), ``(message type, field)`` (tlog); channels
-        may share a key with different rows (the instances of DataFlash ``IMU``).
+        may share a key with different rows (the instances of DataFlash ``IMU``). Read
+        once; a generator is read as ``stored`` is (binary DataFlash), so only one
+        channel's values need exist at a time.
 
     Returns
     -------
     copy : CorrectedCopy
         What :func:`write_corrected_copy` writes.
-    stored : list of ndarray
-        Per entry of ``columns``: the values the copy stores at its rows (float64, logged
-        units); empty when there is no copy (``copy.name`` is None).
+    stored : iterable of ndarray
+        Per entry of ``columns``, in order: the values the copy stores at its rows
+        (float64, logged units); empty when there is no copy (``copy.name`` is None). For
+        a binary DataFlash log a generator that computes each channel's values when it is
+        read (read it once, in step with ``columns``).
 
     Raises
     ------
     LogError
-        A value cannot be stored in its column's type (DataFlash integer columns).
+        A value cannot be stored in its column's type (DataFlash integer columns); for a
+        binary DataFlash log, raised while ``stored`` is read.
     """
     if log.format == "dataflash":
         return _plan_dataflash(path, log, columns)
@@ -205,8 +218,8 @@ def write_corrected_copy(
     dst = os.path.join(outdir, copy.name)
     if copy.text is not None:  # the edits were worked out with the stored values
         write_dataflash_text(copy.source, dst, copy.text)
-    elif copy.format == "dataflash":
-        rewrite_dataflash(copy.source, dst, _full_columns(log, columns))
+    elif copy.format == "dataflash":  # patched in place, one channel at a time
+        write_patched_copy(log._source, dst, columns)
     elif copy.format == "ulog":
         rewrite_ulog(copy.source, dst, _full_columns(log, columns))
     elif copy.tlog is not None:

@@ -29,6 +29,8 @@ import bisect
 import functools
 import mmap
 import os
+import shutil
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -36,8 +38,8 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from .._errors import LogError
-from .._output import atomic_path
+from .._errors import LogError, UnsafeOutputError
+from .._output import atomic_path, refuse_input_overlap
 
 if TYPE_CHECKING:
     from .._output import StrPath
@@ -1106,6 +1108,138 @@ def _column_layouts(log, name, col):
     ]
 
 
+#: Messages whose replaced fields are written through one mapped window of the copy at a
+#: time: the pages written count in this process's resident memory only while their window
+#: is mapped (a window spans about 2 MB of an IMU log: 16,384 messages of ~100 bytes apart).
+_PATCH_FIELDS = 16_384
+
+
+def _field_patches(log, name, col, rows, values):
+    """[(byte positions of column ``col`` in messages ``rows`` of ``name``, their new values
+    encoded)] per stored layout of ``name`` that holds the column.
+
+    ``rows`` index ``log.offsets(name)`` (None: every message); ``values`` are aligned with
+    ``rows``. Rows whose layout lacks the column are left out (their bytes stay as logged).
+    """
+    f = log.formats.get(name)
+    if f is None or not f.decodable or col not in f.columns:
+        raise LogError(f"{name}.{col}: no such message column in {log.path}")
+    offs = log.offsets(name)
+    rows = np.arange(len(offs)) if rows is None else np.asarray(rows, dtype=np.int64)
+    values = np.asarray(values)
+    if values.shape != rows.shape:
+        raise LogError(f"{name}.{col}: {values.shape} values for {len(rows)} messages")
+    patches = []
+    for part, part_offs, part_col in _column_layouts(log, name, col):
+        i = part.columns.index(part_col)
+        ch = part.format[i]
+        if ch in "nNZa":
+            raise LogError(f"{name}.{col}: string/array columns cannot be replaced")
+        start = 3 + sum(np.dtype(FORMAT_CHARS[c][0]).itemsize for c in part.format[:i])
+        if len(part_offs) == len(offs):  # the name's only layout
+            mine, part_values = rows, values
+        else:  # several layouts: the rows stored under this one
+            in_part = np.isin(offs[rows], part_offs)
+            mine, part_values = rows[in_part], values[in_part]
+        patches.append((offs[mine] + start, _encode_column(part_values, ch, f"{name}.{col}")))
+    return patches
+
+
+def _patch_file(path, size, positions, encoded):
+    """Write ``encoded`` (one stored value per position) at the byte ``positions`` of file
+    ``path`` (``size`` bytes), through mapped windows of at most :data:`_PATCH_FIELDS` fields.
+    """
+    if positions.size == 0:
+        return
+    if np.any(np.diff(positions) < 0):  # windows take fields in file order
+        order = np.argsort(positions, kind="stable")
+        positions, encoded = positions[order], encoded[order]
+    width = encoded.dtype.itemsize
+    as_bytes = encoded.view(np.uint8).reshape(len(encoded), width)
+    grain = mmap.ALLOCATIONGRANULARITY
+    with open(path, "r+b") as fh:
+        for a in range(0, positions.size, _PATCH_FIELDS):
+            b = min(a + _PATCH_FIELDS, positions.size)
+            base = int(positions[a]) // grain * grain  # a mapping starts on a page boundary
+            end = min(int(positions[b - 1]) + width, size)
+            window = mmap.mmap(fh.fileno(), end - base, offset=base)
+            try:
+                view = np.frombuffer(window, dtype=np.uint8)
+                view[(positions[a:b] - base)[:, None] + np.arange(width)] = as_bytes[a:b]
+                del view  # the buffer must be released before the window is closed
+            finally:
+                window.close()
+
+
+def write_patched_copy(
+    log: DataFlashLog,
+    dst_path: StrPath,
+    patches: Iterable[tuple[tuple[str, str], npt.ArrayLike | None, npt.ArrayLike]],
+    *,
+    force: bool = False,
+) -> StrPath:
+    """Write a copy of the decoded log ``log`` with some fields replaced, patched in place.
+
+    The input file is copied as it is (by the kernel where it can: no copy of the log in this
+    process), then each patch is written at its fields' byte offsets through small mapped
+    windows of the copy (:func:`_patch_file`), one patch at a time: at no point is the log,
+    its copy or a whole column held in memory. The output is written atomically
+    (:func:`driftkf._output.atomic_path`: a temporary file beside it, renamed when complete;
+    on an error nothing is left) and is never ``log``'s own file, whatever links or relative
+    paths name it.
+
+    Parameters
+    ----------
+    log : DataFlashLog
+        The log, as :func:`decode_dataflash` decoded it from its file (the file must not have
+        changed size since).
+    dst_path : str or path-like
+        Where to write the copy.
+    patches : iterable of ((message name, column), rows, values)
+        Read once (a generator may make each patch's values when it is reached). ``rows``
+        index ``log.offsets(name)`` (None: every message of ``name``); ``values`` are
+        aligned with ``rows``, in the column's logged units (see :func:`rewrite_dataflash`).
+        Patches of one column must not share rows.
+    force : bool
+        Overwrite an existing ``dst_path``.
+
+    Returns
+    -------
+    str or path-like
+        ``dst_path``.
+
+    Raises
+    ------
+    LogError
+        ``dst_path`` is the input, a message or column is unknown, values and rows differ
+        in length, values cannot be stored in the column's type, or the file's size
+        changed since it was decoded.
+    OutputExistsError
+        ``dst_path`` exists and ``force`` is false.
+    """
+    src_path = os.fspath(log.path)
+    try:
+        refuse_input_overlap(dst_path, [src_path])
+    except UnsafeOutputError as exc:
+        raise LogError(f"the output must not be the input log: {exc}") from None
+    with atomic_path(dst_path, force=force, inputs=[src_path]) as tmp:
+        shutil.copyfile(src_path, tmp)  # os.sendfile on Linux: the bytes never enter Python
+        size = os.path.getsize(tmp)
+        if size != log.size:
+            raise LogError(
+                f"{src_path}: the file changed since it was read ({size} bytes, "
+                f"{log.size} when read); read it again"
+            )
+        for key, rows, values in patches:
+            try:
+                name, col = key
+            except (TypeError, ValueError):
+                raise LogError(f"replacement key {key!r} is not (message name, column)") from None
+            for positions, encoded in _field_patches(log, name, col, rows, values):
+                _patch_file(tmp, size, positions, encoded)
+    return dst_path
+
+
 def rewrite_dataflash(
     src_path: StrPath,
     dst_path: StrPath,
@@ -1117,6 +1251,9 @@ def rewrite_dataflash(
 
     Every byte of the copy equals the source except the bytes of the replaced columns; the
     output is written atomically and an existing ``dst_path`` is refused unless ``force``.
+    The file is copied by the kernel and the new values written at their fields' byte
+    offsets through small mapped windows of the copy (:func:`write_patched_copy` does the same
+    for a log already decoded): the log is never held in memory, nor its copy.
 
     Parameters
     ----------
@@ -1144,13 +1281,16 @@ def rewrite_dataflash(
     ------
     LogError
         The source is not a DataFlash log, a message or column is unknown, a values array does
-        not have one value per message, or values cannot be stored in the column's type.
+        not have one value per message, values cannot be stored in the column's type, or
+        ``dst_path`` names the source (through a symbolic or hard link too).
     OutputExistsError
         ``dst_path`` exists and ``force`` is false.
     """
-    src_path, dst_path = os.fspath(src_path), os.fspath(dst_path)
-    if os.path.abspath(src_path) == os.path.abspath(dst_path):
-        raise LogError("rewrite_dataflash: the output must not be the input log")
+    src_path = os.fspath(src_path)
+    try:  # links, relative paths and hard links resolved, as every output of driftkf
+        refuse_input_overlap(dst_path, [src_path])
+    except UnsafeOutputError as exc:
+        raise LogError(f"rewrite_dataflash: the output must not be the input log: {exc}") from None
     log = decode_dataflash(src_path)
     patches = []
     for key, values in replacements.items():
@@ -1158,28 +1298,13 @@ def rewrite_dataflash(
             name, col = key
         except (TypeError, ValueError):
             raise LogError(f"replacement key {key!r} is not (message name, column)") from None
-        f = log.formats.get(name)
-        if f is None or not f.decodable or col not in f.columns:
-            raise LogError(f"{name}.{col}: no such message column in {src_path}")
-        offs = log.offsets(name)
-        values = np.asarray(values)
-        if values.shape != (len(offs),):
-            raise LogError(f"{name}.{col}: {values.shape} values for {len(offs)} messages")
-        for part, part_offs, part_col in _column_layouts(log, name, col):
-            # rows of a layout without this column keep their bytes: nothing to write
-            i = part.columns.index(part_col)
-            ch = part.format[i]
-            if ch in "nNZa":
-                raise LogError(f"{name}.{col}: string/array columns cannot be replaced")
-            start = 3 + sum(np.dtype(FORMAT_CHARS[c][0]).itemsize for c in part.format[:i])
-            rows = np.searchsorted(offs, part_offs)
-            patches.append((part_offs + start, _encode_column(values[rows], ch, f"{name}.{col}")))
-    out = np.array(log._data, copy=True)
-    for positions, encoded in patches:
-        width = encoded.dtype.itemsize
-        as_bytes = encoded.view(np.uint8).reshape(len(encoded), width)
-        for b in range(width):
-            out[positions + b] = as_bytes[:, b]
-    with atomic_path(dst_path, force=force) as tmp, open(tmp, "wb") as fh:
-        fh.write(memoryview(out))  # type: ignore[arg-type]  # an ndarray is a buffer
+        # every column checked and encoded before anything is written
+        patches += _field_patches(log, name, col, None, values)
+    with atomic_path(dst_path, force=force, inputs=[src_path]) as tmp:
+        shutil.copyfile(src_path, tmp)  # os.sendfile on Linux: the bytes never enter Python
+        size = os.path.getsize(tmp)
+        if size != log.size:
+            raise LogError(f"{src_path}: the file changed while it was copied; try again")
+        for positions, encoded in patches:
+            _patch_file(tmp, size, positions, encoded)
     return dst_path
