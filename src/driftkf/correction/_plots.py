@@ -13,6 +13,15 @@ switch, no display needed).
 
 Still segments are shaded, and named in a legend, only where there are any.
 Each ``draw_*`` function draws one panel on a given ``ax``.
+
+Long series are drawn from their envelope, not from every sample nor from every k-th one
+(which would hide spikes between the samples kept): a line of more than
+:data:`PLOT_BINS` samples is cut into that many bins of ``k`` consecutive samples and drawn
+through the smallest and the largest value of each bin (the +-2 sigma band from the
+smallest lower and the largest upper edge), so every excursion of the full series shows.
+The figure title says so (``min/max envelope of k-sample bins``). The envelope is computed a
+block of bins at a time: no full-length copy of a channel (``corrected``, ``d - 2 s``) is
+made.
 """
 
 from __future__ import annotations
@@ -52,6 +61,57 @@ DRIFT_LABEL = "drift [rad/s]"
 ZOOM_SECONDS = 20.0
 MEAN_SECONDS = 1.0
 
+#: A line of more samples than this is drawn as the min/max envelope of this many bins
+#: (two points per bin: 4,000 points, more than the pixels of a panel).
+PLOT_BINS = 2_000
+
+# bins reduced per block: a block's temporaries are ~64 bins of samples, not a channel
+_BLOCK_BINS = 64
+
+
+def bin_length(n: int) -> int:
+    """Samples per envelope bin for a line of ``n`` samples (1: every sample is drawn)."""
+    return max(1, -(-n // PLOT_BINS)) if n > PLOT_BINS else 1
+
+
+def _envelope(t, k, values_of):
+    """(x, lower, upper) per bin of ``k`` consecutive samples: ``x`` the bin's first time,
+    ``lower``/``upper`` the NaN-ignoring min/max of each series ``values_of(a, b)`` gives
+    for the samples ``a:b`` (called a block of bins at a time; it returns a tuple of
+    arrays). A bin with no finite value gives NaN (a gap in the line)."""
+    n = t.size
+    lows, highs = [], []
+    for a in range(0, n, k * _BLOCK_BINS):
+        b = min(n, a + k * _BLOCK_BINS)
+        m = -(-(b - a) // k)
+        lo, hi = [], []
+        for v in values_of(a, b):
+            block = np.full(m * k, np.nan)  # the last bin padded with NaN
+            block[: b - a] = v
+            block = block.reshape(m, k)
+            lo.append(np.fmin.reduce(block, axis=1))  # fmin/fmax: NaN ignored, no warning
+            hi.append(np.fmax.reduce(block, axis=1))
+        lows.append(lo)
+        highs.append(hi)
+    x = t[::k]
+    lower = [np.concatenate(parts) for parts in zip(*lows, strict=True)]
+    upper = [np.concatenate(parts) for parts in zip(*highs, strict=True)]
+    return x, lower, upper
+
+
+def _as_line(x, lower, upper):
+    """Points of a line through each bin's min and max (both at the bin's time)."""
+    return np.repeat(x, 2), np.column_stack([lower, upper]).ravel()
+
+
+def _envelope_note(channels):
+    """The title's line saying how long series are drawn ('' when every sample is)."""
+    k = max((bin_length(c.times.size) for c in channels), default=1)
+    if k == 1:
+        return ""
+    n = max(c.times.size for c in channels)
+    return f"\nlines: min/max envelope of {k}-sample bins ({PLOT_BINS} bins of {n:,} samples)"
+
 
 def _by_imu(result):
     out = {}
@@ -87,17 +147,24 @@ def _style(ax, title, xlabel, ylabel):
 
 def draw_signal(ax, channel, segments):
     """Raw and corrected gyro at full scale; the largest difference written in the panel."""
-    t, raw, cor = decimate(channel.times, channel.raw, channel.corrected)
-    _shade(ax, segments, channel.times[0], channel.times[-1])
-    ax.plot(t, raw, lw=0.8, color="C0", label="raw")
-    ax.plot(t, cor, lw=0.5, ls="--", color="C1", label="corrected")
-    diff = np.abs(channel.raw - channel.corrected)
-    diff = diff[np.isfinite(diff)]
-    if diff.size:
+    raw, drift = channel.raw, channel.drift
+    t = channel.times
+    k = bin_length(t.size)
+    # corrected = raw - drift, made a block at a time (no full-length copy)
+    x, lo, hi = _envelope(t, k, lambda a, b: (raw[a:b], raw[a:b] - drift[a:b]))
+    _shade(ax, segments, t[0], t[-1])
+    if k == 1:
+        ax.plot(t, lo[0], lw=0.8, color="C0", label="raw")
+        ax.plot(t, lo[1], lw=0.5, ls="--", color="C1", label="corrected")
+    else:
+        ax.plot(*_as_line(x, lo[0], hi[0]), lw=0.8, color="C0", label="raw")
+        ax.plot(*_as_line(x, lo[1], hi[1]), lw=0.5, ls="--", color="C1", label="corrected")
+    largest = _largest_difference(raw, drift)
+    if largest is not None:
         ax.text(
             0.01,
             0.97,
-            f"max |raw - corrected| = {diff.max():.2g} rad/s",
+            f"max |raw - corrected| = {largest:.2g} rad/s",
             transform=ax.transAxes,
             va="top",
             fontsize=7,
@@ -111,16 +178,35 @@ def draw_signal(ax, channel, segments):
     )
 
 
+def _largest_difference(raw, drift, block=1 << 16):
+    """max |raw - corrected| over the finite values (None when none is), a block at a time."""
+    best = None
+    for a in range(0, raw.size, block):
+        r = raw[a : a + block]
+        d = np.abs(r - (r - drift[a : a + block]))  # as ``channel.corrected`` gives it
+        d = d[np.isfinite(d)]
+        if d.size:
+            m = float(d.max())
+            best = m if best is None else max(best, m)
+    return best
+
+
 def draw_drift(ax, channel, segments, *, deg_h=True):
     """The correction: the drift estimate with its +-2 sigma band."""
     _style(ax, f"{channel.name}: drift estimate", TIME_LABEL, DRIFT_LABEL)
     if not channel.observable:
         note_empty(ax, "not observable in this mode:\nnot corrected (drift 0)")
         return
-    t, d, s = decimate(channel.times, channel.drift, channel.drift_std)
-    _shade(ax, segments, channel.times[0], channel.times[-1])
-    ax.fill_between(t, d - 2 * s, d + 2 * s, alpha=0.3, lw=0, color="C2", label="+-2 sigma")
-    ax.plot(t, d, lw=0.9, color="C2", label="drift estimate")
+    d, s, t = channel.drift, channel.drift_std, channel.times
+    k = bin_length(t.size)
+    x, lo, hi = _envelope(t, k, lambda a, b: (d[a:b], d[a:b] - 2 * s[a:b], d[a:b] + 2 * s[a:b]))
+    _shade(ax, segments, t[0], t[-1])
+    # the band: from each bin's lowest lower edge to its highest upper edge
+    ax.fill_between(x, lo[1], hi[2], alpha=0.3, lw=0, color="C2", label="+-2 sigma")
+    if k == 1:
+        ax.plot(t, d, lw=0.9, color="C2", label="drift estimate")
+    else:
+        ax.plot(*_as_line(x, lo[0], hi[0]), lw=0.9, color="C2", label="drift estimate")
     if deg_h:
         _deg_h_axis(ax)
 
@@ -137,10 +223,18 @@ def zoom_window(channel, seconds=ZOOM_SECONDS):
     k = int(min(n, max(4, round(seconds / dt)))) if dt > 0 else n
     ok = np.isfinite(channel.raw) & np.isfinite(channel.drift)
     raw = np.where(ok, channel.raw, 0.0)
-    drift = np.where(ok, channel.drift, 0.0)
-    c = [np.concatenate([[0.0], np.cumsum(v)]) for v in (ok.astype(float), raw, raw * raw, drift)]
     starts = np.arange(0, n - k + 1, max(1, k // 2))
-    cnt, s1, s2, sd = (x[starts + k] - x[starts] for x in c)
+
+    def window_sums(v):
+        # one running sum at a time: only its values at the windows' ends are kept
+        c = np.concatenate([[0.0], np.cumsum(v)])
+        return c[starts + k] - c[starts]
+
+    cnt = window_sums(ok.astype(float))
+    s1 = window_sums(raw)
+    s2 = window_sums(raw * raw)
+    del raw
+    sd = window_sums(np.where(ok, channel.drift, 0.0))
     with np.errstate(invalid="ignore", divide="ignore"):
         std = np.sqrt(np.maximum(s2 / cnt - (s1 / cnt) ** 2, 0.0))
         score = np.abs(sd / cnt) / (std + 1e-12)
@@ -175,21 +269,22 @@ def draw_zoom(ax, channel, segments):
     if sel.sum() < 2:
         note_empty(ax, "fewer than 2 samples in the zoom window")
         return
-    t, raw, cor = decimate(channel.times[sel], channel.raw[sel], channel.corrected[sel])
+    ts, raw_sel = channel.times[sel], channel.raw[sel]
+    cor_sel = raw_sel - channel.drift[sel]  # ``channel.corrected`` of the window only
+    t, raw, cor = decimate(ts, raw_sel, cor_sel)
     _shade(ax, segments, t0, t1)
     ax.plot(t, raw, lw=0.4, color="C0", alpha=0.35, label="raw")
     ax.plot(t, cor, lw=0.4, color="C1", alpha=0.35, label="corrected")
-    ts = channel.times[sel]
     ax.plot(
         ts,
-        _moving_mean(ts, channel.raw[sel], MEAN_SECONDS),
+        _moving_mean(ts, raw_sel, MEAN_SECONDS),
         lw=1.4,
         color="C0",
         label=f"raw, {MEAN_SECONDS:g} s mean",
     )
     ax.plot(
         ts,
-        _moving_mean(ts, channel.corrected[sel], MEAN_SECONDS),
+        _moving_mean(ts, cor_sel, MEAN_SECONDS),
         lw=1.4,
         color="C1",
         label=f"corrected, {MEAN_SECONDS:g} s mean",
@@ -244,7 +339,8 @@ def raw_vs_corrected_figure(result):
         3,
         width=14,
         row_height=2.4,
-        title=f"{os.path.basename(result.input)}: raw and corrected gyro ({result.mode} mode)",
+        title=f"{os.path.basename(result.input)}: raw and corrected gyro ({result.mode} mode)"
+        + _envelope_note(chans),
     )
     for r, c in enumerate(chans):
         draw_signal(axes[r, 0], c, result.still_segments)
@@ -258,7 +354,9 @@ def raw_vs_corrected_figure(result):
 def drift_figure(result):
     """The figure of ``drift.png``."""
     fig, axes, cells = _grid_figure(
-        result, f"{os.path.basename(result.input)}: drift estimate with its +-2 sigma band"
+        result,
+        f"{os.path.basename(result.input)}: drift estimate with its +-2 sigma band"
+        + _envelope_note(result.channels),
     )
     for ax, c in cells:
         draw_drift(ax, c, result.still_segments)

@@ -26,6 +26,7 @@ References
 from __future__ import annotations
 
 import bisect
+import contextlib
 import functools
 import mmap
 import os
@@ -849,6 +850,21 @@ class DataFlashLog:
             now = self.size  # removed or renamed: the mapping still holds the old inode
         if now < self.size:
             raise LogError(f"{self.path}: the file shrank since it was read; read it again")
+
+    def release_pages(self) -> None:
+        """Drop the mapped file's pages from this process's resident memory.
+
+        Decoding walks every message, so every page of the file ends up mapped and counted
+        in the process's resident set (157 MB for an hour of two 400 Hz IMUs), although the
+        decoded arrays are copies. The pages stay in the system's page cache: a later read
+        of the log faults them back in, so nothing changes for the caller. Nothing is done
+        for bytes in memory, or where the platform has no ``madvise``.
+        """
+        buf = getattr(self._data, "base", None) if self._mapped else None
+        mapping = getattr(buf, "obj", None)  # np.frombuffer(mmap) -> memoryview -> mmap
+        if isinstance(mapping, mmap.mmap) and hasattr(mmap, "MADV_DONTNEED"):
+            with contextlib.suppress(OSError, ValueError):  # closed, or refused: no harm
+                mapping.madvise(mmap.MADV_DONTNEED)
 
     def close(self) -> None:
         self._cache.clear()

@@ -644,13 +644,16 @@ def _read_dataflash(path, decode):
     imus += _df_isb(df, origin, warnings)
     refs = _df_references(df, origin)
     t_end = max([c.t1 for imu in imus for c in imu.gyro if len(c)] + [0.0])
+    params, armed = _df_params(df), _df_armed(df, origin, t_end)
+    if hasattr(df, "release_pages"):  # binary: everything read is copied out of the mapping
+        df.release_pages()
     return LogData(
         path,
         "dataflash",
         imus,
         refs,
-        _df_params(df),
-        _df_armed(df, origin, t_end),
+        params,
+        armed,
         origin,
         warnings,
         skipped_bytes=df.skipped_bytes,
