@@ -253,6 +253,7 @@ def _moving_mean(t, y, seconds):
         return y
     dt = float(np.median(np.diff(t)))
     k = max(1, int(round(seconds / dt))) if dt > 0 else 1
+    k = min(k, t.size)  # a kernel longer than the series: np.convolve("same") would lengthen it
     ok = np.isfinite(y)
     kernel = np.ones(k)
     num = np.convolve(np.where(ok, y, 0.0), kernel, mode="same")

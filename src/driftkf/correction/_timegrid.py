@@ -161,29 +161,44 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000, missing_budget=None):
         dt = nominal_step(t) if t.size > 1 else 1.0
     dt = positive("grid step", dt, unit="s")
     n = t.size
-    n_back = int(np.count_nonzero(np.diff(t) < 0))
-    t, n_repaired = repair_timestamps(t, dt)
+    # Arrays of n samples are made one or two at a time, in place where the values allow
+    # (an hour at 400 Hz: 11.5 MB each; the filters call this per channel).
     d = np.diff(t)
+    n_back = int(np.count_nonzero(d < 0))
+    logged = t
+    t, n_repaired = repair_timestamps(t, dt)
+    if t is not logged:
+        d = np.diff(t)
     n_dup = int(np.count_nonzero(d == 0))
+    n_resets = int(np.count_nonzero(d < 0))
     # Step count between consecutive samples: at least 1 (duplicates and clock
     # resets take the next slot), at most max_gap_steps + 1.
-    natural_steps = np.maximum(np.rint(d / dt), 1.0)
+    natural_steps = np.divide(d, dt, out=d)  # d is not needed any more
+    np.rint(natural_steps, out=natural_steps)
+    np.maximum(natural_steps, 1.0, out=natural_steps)
     n_clamped = int(np.count_nonzero(natural_steps > max_gap_steps + 1))
     steps = np.minimum(natural_steps, max_gap_steps + 1).astype(np.int64)
     budget = max(n, MIN_MISSING_BUDGET) if missing_budget is None else int(missing_budget)
-    gap_steps, n_bounded = _bound_gaps(steps - 1, budget)
+    steps -= 1  # the predict-only steps of each gap
+    gap_steps, n_bounded = _bound_gaps(steps, budget)
     steps = gap_steps + 1
     n_jumps = int(np.count_nonzero(steps < natural_steps))  # gaps shortened, either way
+    del natural_steps
     slots = np.zeros(n, dtype=np.int64)
     np.cumsum(steps, out=slots[1:])
+    del steps
     n_gaps = int(np.count_nonzero(gap_steps))
     # Jitter: distance of each sample from its slot's time, only where the
     # slot is the natural one (not after duplicates/clamped gaps).
-    ideal = np.empty(n)
-    ideal[0] = 0.0
-    ideal[1:] = (t[1:] - t[0]) / dt
-    natural = np.abs(ideal - slots) < 0.5
-    jitter = float(np.max(np.abs(ideal - slots)[natural]) * dt) if natural.any() else 0.0
+    off = np.empty(n)  # the ideal (fractional) slot, then its distance from the slot
+    off[0] = 0.0
+    np.subtract(t[1:], t[0], out=off[1:])
+    off[1:] /= dt
+    off -= slots
+    np.abs(off, out=off)
+    natural = off < 0.5
+    jitter = float(np.max(off[natural]) * dt) if natural.any() else 0.0
+    del off, natural
     report = {
         "dt": dt,
         "samples": n,
@@ -194,7 +209,7 @@ def place_on_grid(t, dt=None, *, max_gap_steps=100_000, missing_budget=None):
         "duplicates": n_dup,
         "backwards": n_back,
         "repaired": n_repaired,
-        "clock_resets": int(np.count_nonzero(d < 0)),
+        "clock_resets": n_resets,
         "jumps": n_jumps,
         "clamped_gaps": n_clamped,
     }

@@ -556,8 +556,8 @@ class _Protocol:
             grid = place_on_grid(np.asarray(imu.gyro[0].times, dtype=np.float64))
             times = grid.times  # corrupt stamps repaired, as the filters see them
             # non-finite samples bridged as the attitude mode of correct does
-            gyro = bridge_nonfinite(
-                times, np.stack([c.values for c in imu.gyro], axis=1).astype(np.float64)
+            gyro = bridge_nonfinite(  # copies: the (n, 3) stack need not be float64 twice
+                times, np.stack([c.values for c in imu.gyro], axis=1).astype(np.float64, copy=False)
             )
             self.imus.append(
                 _Imu(imu.name, list(imu.gyro), times, gyro, grid, _still_mask(times, self.segments))
@@ -991,13 +991,19 @@ def _pair_errors(proto, a, b, fa, fb, origins, horizons):
     fs = 1.0 / a.grid.dt
     if not fs / 2 > INTER_IMU_CUTOFF_HZ:
         return None
-    diff = a.gyro - np.stack([np.interp(t, b.times, b.gyro[:, k]) for k in range(3)], axis=1)
     sel = (t >= lo) & (t <= hi)
     sos = scipy.signal.butter(4, INTER_IMU_CUTOFF_HZ, btype="low", fs=fs, output="sos")
-    d_lp = np.full_like(diff, np.nan)
     if sel.sum() <= 3 * (2 * len(sos) + 1):
         return None
-    d_lp[sel] = scipy.signal.sosfiltfilt(sos, diff[sel], axis=0)
+    # a.gyro - b.gyro at a's times, one interpolated axis at a time (no (n, 3) stack of them)
+    diff = a.gyro[sel]
+    for k in range(3):
+        diff[:, k] -= np.interp(t[sel], b.times, b.gyro[:, k])
+    low = scipy.signal.sosfiltfilt(sos, diff, axis=0)
+    del diff
+    d_lp = np.full_like(a.gyro, np.nan)
+    d_lp[sel] = low
+    del low
     b_index = np.clip(_nearest(b.times, t), 0, b.times.size - 1)
     sa, ssa, ends, _, _ = proto.windows(a, origins, horizons)
     _, ssb, _, _, _ = proto.windows(b, origins, horizons)
