@@ -30,7 +30,7 @@ tlog (``corrected.tlog``)
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -130,7 +130,7 @@ def _plan_dataflash(path: str, log, columns: Iterable) -> tuple[CorrectedCopy, I
     return copy, _stored_by_channel(log.formats_info, columns)
 
 
-def _stored_by_channel(formats: dict, columns: Iterable):
+def _stored_by_channel(formats: dict, columns: Iterable) -> Iterator[np.ndarray]:
     """Per entry of ``columns``, the values the binary copy stores at its rows (a generator:
     one channel's values at a time; the encoding is element by element, so a channel's
     stored values do not depend on the rest of its column)."""
@@ -138,7 +138,7 @@ def _stored_by_channel(formats: dict, columns: Iterable):
         yield _stored_dataflash(formats[name], column, values)
 
 
-def _plan_ulog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
+def _plan_ulog(path: str, log, columns: Iterable) -> tuple[CorrectedCopy, list]:
     # rewrite_ulog stores each value in the field's type, as pyulog read it
     columns = list(columns)
     as_stored = {
@@ -149,7 +149,7 @@ def _plan_ulog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
     return CorrectedCopy(path, "ulog", corrected_copy_name("ulog")), stored
 
 
-def _plan_tlog(path: str, log, columns: list) -> tuple[CorrectedCopy, list]:
+def _plan_tlog(path: str, log, columns: Iterable) -> tuple[CorrectedCopy, list]:
     rewrite = plan_tlog_rewrite(path, log, list(columns))
     if not rewrite.complete:
         return CorrectedCopy(path, "tlog", None, note=rewrite.note), []
