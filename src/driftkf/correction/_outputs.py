@@ -23,8 +23,11 @@ reader never sees half of it; an existing OUTDIR is refused unless
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import json
 import os
+import sys
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -134,6 +137,20 @@ def write_csv(
             pq_writer.close()
 
 
+def _return_freed_memory() -> None:
+    """Give the memory freed so far back to the system (glibc's ``malloc_trim``).
+
+    glibc keeps freed heap blocks for reuse: after the estimate's stages an hour of 400 Hz
+    IMUs leaves ~90 MB of freed arrays counted in the resident set. Handing them back before
+    the outputs (whose writers and plots then allocate) keeps the run's peak that much lower.
+    Linux with glibc only; elsewhere, or when the call is unavailable, nothing is done.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    with contextlib.suppress(OSError, AttributeError):  # musl and others: no malloc_trim
+        ctypes.CDLL(None).malloc_trim(0)  # this process's symbols: libc's too
+
+
 def write_correction(
     result: CorrectionResult,
     outdir: str | os.PathLike,
@@ -172,6 +189,7 @@ def write_correction(
         a folder driftkf did not write (see :func:`driftkf._output.check_output`).
     """
     written = {}
+    _return_freed_memory()
     with atomic_dir(outdir, force=force, inputs=[result.input]) as tmp:
         if log_copy:
             name = write_corrected_log(result, tmp)
