@@ -144,8 +144,7 @@ def sparse_csr(F: np.ndarray):
     ``2 n^3`` (companion and block-diagonal drift models are mostly zeros).
     """
     p, n, _ = F.shape
-    nnz = [np.count_nonzero(F[k]) for k in range(p)]
-    w = max(max(nnz), 1)
+    w = max([int(np.count_nonzero(F[k])) for k in range(p)] + [1])
     rowptr = np.zeros((p, n + 1), dtype=np.int64)
     cols = np.zeros((p, w), dtype=np.int64)
     vals = np.zeros((p, w))
