@@ -7,16 +7,19 @@ see the same times. See :func:`repair_timestamps`.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+import numpy.typing as npt
 
 __all__ = ["repair_timestamps", "median_step"]
 
 
-@njit(cache=True)
-def median_step(t) -> float:
+def median_step(t: npt.ArrayLike) -> float:
     """Nominal sample step (s) of times ``t``: the median of their positive differences, so
     jitter, repeated and backward timestamps do not move it; nan when no difference is
-    positive. The one definition of a log's step (readers, still segments, time grid)."""
+    positive. The one definition of a log's step (readers, still segments, time grid).
+
+    Plain numpy: no caller is compiled, and numba's ``np.diff`` and ``np.median`` cost
+    about 6 s of compilation on the first run for a millisecond of work.
+    """
     d = np.diff(np.asarray(t, dtype=np.float64))
     d = d[d > 0]
     return float(np.median(d)) if d.size else float("nan")
