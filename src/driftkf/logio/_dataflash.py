@@ -284,7 +284,8 @@ def _walk_chunk(data, char_sizes, lengths, clocks, i, resyncing, offsets, types)
     """
     n = data.shape[0]
     cap = offsets.shape[0]
-    count = 0
+    # np.int64(0), not the literal 0: numba would also compile _plausible_time for Literal[int]
+    count = np.int64(0)
     skipped = 0
     bad_fmt = 0
     while i + 3 <= n and count < cap:
