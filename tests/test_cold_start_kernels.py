@@ -31,7 +31,7 @@ ALLOWED = {
         "_fmt_clock",
         "_stamp",
         "_plausible_time",
-        "_group_by_type",
+        "_counting_sort",
         "_gather",
     },
     "driftkf.allan": {"_sum_sq_second_diff"},

@@ -374,22 +374,30 @@ def _char_sizes():
 _CHAR_SIZES = _char_sizes()
 
 
-@numba.njit(cache=True, nogil=True)
 def _group_by_type(offsets, types):
     """Offsets grouped by type, file order kept within a type (a counting sort), and the
     bounds: type t's offsets are ``grouped[bounds[t]:bounds[t + 1]]``."""
+    # the arrays are made here, not in the kernel: numba's np.zeros and copy would be compiled
+    # for it alone on the first run (about 0.4 s)
     bounds = np.zeros(257, np.int64)
+    fill = np.zeros(256, np.int64)
+    grouped = np.empty(offsets.shape[0], np.int64)
+    _counting_sort(offsets, types, grouped, bounds, fill)
+    return grouped, bounds
+
+
+@numba.njit(cache=True, nogil=True)
+def _counting_sort(offsets, types, grouped, bounds, fill):
+    """Fill :func:`_group_by_type`'s ``grouped`` and ``bounds`` (zeros), ``fill`` (scratch)."""
     for t in types:
         bounds[t + 1] += 1
     for t in range(256):
         bounds[t + 1] += bounds[t]
-    fill = bounds[:256].copy()
-    grouped = np.empty(offsets.shape[0], np.int64)
+        fill[t] = bounds[t]
     for r in range(offsets.shape[0]):
         t = types[r]
         grouped[fill[t]] = offsets[r]
         fill[t] += 1
-    return grouped, bounds
 
 
 @numba.njit(cache=True, nogil=True)
