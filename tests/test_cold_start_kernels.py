@@ -35,30 +35,31 @@ ALLOWED = {
         "_gather",
     },
     "driftkf.allan": {"_sum_sq_second_diff"},
-    "driftkf.correction._inflight": {"_power", "_sandwich", "_matmul"},
-    "driftkf.correction._validation": {"_walk", "_pair", "_impulse", "_event_filter"},
+    "driftkf.correction._validation": {"_walk", "_pair", "_impulse"},
+    "driftkf.kalman._events": {
+        "event_forward",
+        "event_smoother",
+        "step_power",
+        "_matmul",
+        "_sandwich",
+        "_Ft_x",
+        "_Ft_B_F",
+        "_F_M",
+        "_quad",
+        "_dot",
+        "_update_event",
+        "_gap_filter_readout",
+        "_gap_smoothed_readout",
+        "_adjoint",
+    },
     "driftkf.kalman._kernels": {
-        "filter_kernel",
-        "smoother_kernel",
-        "_cp1",
-        "_cp2",
-        "_fill2",
-        "_sym",
-        "_F_x",
         "_F_P_Ft",
-        "_cholesky_inverse",
-        "_update_cov_scalar",
-        "_update_cov",
-        "_update_mean",
-        "_update_step",
-        "_predict_mean",
-        "_readout",
-        "_readout_mean",
-        "_readout_var",
-        "_converged",
-        "_steady_scalar_run",
+        "_F_x",
         "_chol_solve_sym",
+        "_fill2",
         "_pinv_solve_sym",
+        "_sym",
+        "_update_cov_scalar",
     },
 }
 
@@ -166,7 +167,7 @@ def test_only_the_listed_driftkf_kernels_are_compiled(compiled):
     # the list is not a blank cheque: the path does compile the kernels it names in the reader
     # and the filter (a test that saw no compilation at all would pass the check above)
     assert ("driftkf.logio._dataflash", "_walk_chunk") in ours
-    assert any(m == "driftkf.kalman._kernels" for m, _ in ours)
+    assert ("driftkf.kalman._events", "event_forward") in ours
 
 
 def test_each_driftkf_kernel_is_compiled_once(compiled):
