@@ -46,7 +46,6 @@ updates with a diagonal ``R``; multi-step prediction).
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 from numba import njit
@@ -623,26 +622,6 @@ def event_smoother(
 # ------------------------------------------------------------------ the driver
 
 
-def _before_event_kernels() -> None:
-    """The first-run notice of :func:`driftkf.kalman._kernels.announce_compilation`, tested
-    on the cache of :func:`event_forward` (the correction's path compiles the event kernels,
-    not ``filter_kernel``, whose cache ``_kernels.before_kernel_call`` looks at)."""
-    pending = _kernels._notice_stream
-    if not pending:
-        return
-    stream = pending.pop()
-    try:
-        index = event_forward._cache._cache_file._index_path  # type: ignore[attr-defined]  # numba private
-    except AttributeError:  # a numba without this cache layout: say nothing
-        return
-    if not os.path.exists(index):
-        print(
-            "driftkf: compiling numerical kernels (first run only, ~10-20 s)...",
-            file=stream,
-            flush=True,
-        )
-
-
 def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
     """Filtered or smoothed ``h' x`` and ``h' P h`` at every step of a time-invariant model.
 
@@ -692,7 +671,7 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
     xs_keep = np.empty((n_keep, n))
     Ps_keep = np.empty((n_keep, n, n))
     rec = np.arange(events.size, dtype=np.int64) if smooth else np.full(events.size, -1)
-    _before_event_kernels()
+    _kernels.before_kernel_call(event_forward)
     status = event_forward(
         rowptr,
         cols,
@@ -768,7 +747,7 @@ def event_end_state(F1, Q1, H, r, x0, P0, Z):
     x = np.empty((1, n))
     P = np.empty((1, n, n))
     no_readout = np.empty(0)
-    _before_event_kernels()
+    _kernels.before_kernel_call(event_forward)
     status = event_forward(
         rowptr,
         cols,

@@ -9,7 +9,7 @@ covariance that must be positive definite was not.
 
 import math
 import os
-from typing import TextIO
+from typing import Any, TextIO
 
 import numpy as np
 from numba import njit
@@ -967,13 +967,19 @@ def announce_compilation(stream: TextIO | None) -> None:
     _notice_stream[:] = [] if stream is None else [stream]
 
 
-def before_kernel_call() -> None:
-    """Called before each kernel call: writes the pending notice if the cache is cold."""
+def before_kernel_call(kernel: Any = None) -> None:
+    """Called before each kernel call: writes the pending notice if the cache is cold.
+
+    ``kernel`` is the dispatcher about to run (default :func:`filter_kernel`): its on-disk
+    cache is the one tested, so a path that compiles other kernels (the event filter of
+    :mod:`._events`) says so on its own first run.
+    """
     if not _notice_stream:
         return
     stream = _notice_stream.pop()
+    kernel = filter_kernel if kernel is None else kernel
     try:
-        index = filter_kernel._cache._cache_file._index_path  # type: ignore[attr-defined]  # numba private
+        index = kernel._cache._cache_file._index_path  # type: ignore[union-attr]  # numba private
     except AttributeError:  # a numba without this cache layout: say nothing
         return
     if not os.path.exists(index):
