@@ -184,3 +184,29 @@ def test_plot_allan_labels_and_dead_axis_note(tmp_path, monkeypatch, dead):
         names = [t.get_text() for t in ax.get_legend().get_texts()]
         assert set(names) == _drawn_labels(ax)
     assert (tmp_path / "a.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("make", FIGURES)
+@pytest.mark.parametrize("drift,std", [(2e-3, 1e-4), (-4.2418e-4, 3e-6)])
+def test_fixed_layout_keeps_panels_apart_and_inside(make, drift, std):
+    # the fixed layout reserves margins in inches: with long tick labels (-0.000424 and the
+    # deg/h axis) a panel's drawn texts (title, labels, tick labels: its tight box) may not
+    # run into another panel's or off the figure
+    result = _result([(10.0, 60.0)])
+    result.channels[:] = [
+        dataclasses.replace(
+            c, drift=np.full(c.times.size, drift), drift_std=np.full(c.times.size, std)
+        )
+        for c in result.channels
+    ]
+    fig = make(result)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = [ax.get_tightbbox(renderer) for ax in fig.axes if ax.get_visible()]
+    title = fig._suptitle.get_window_extent(renderer)
+    for i, box in enumerate(boxes):
+        assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1
+        assert fig.bbox.y0 <= box.y0 and box.y1 <= fig.bbox.y1
+        assert not box.overlaps(title)
+        for other in boxes[i + 1 :]:
+            assert not box.overlaps(other), (box, other)

@@ -36,11 +36,30 @@ STILL_COLOR = "0.88"
 _MAX_POINTS = 4_000
 
 
-def new_figure(nrows=1, ncols=1, *, width=9.0, row_height=3.0, sharex=False, title=None):
-    """A Figure with an Agg canvas and a grid of axes (constrained layout).
+# The fixed layout's margins, inches: room for the labels of this package's conventions
+# (panel titles 9 pt, axis labels 8 pt, tick labels 7 pt, figure titles 11 pt).
+_LEFT_IN = 0.9  # tick labels such as -0.000424 and the y label
+_RIGHT_IN = 0.2
+_RIGHT_AXIS_IN = 0.75  # a secondary y axis (deg/h) with its label
+_BOTTOM_IN = 0.5  # tick labels and the x label
+_ROW_GAP_IN = 0.75  # the x label of one row and the panel title of the next
+_PANEL_TITLE_IN = 0.3
+_TITLE_LINE_IN = 0.22
+_PAD_IN = 0.1
 
-    The constrained layout keeps the figure title, panel titles, tick and
-    axis labels apart whatever the number of rows.
+
+def new_figure(
+    nrows=1,
+    ncols=1,
+    *,
+    width=9.0,
+    row_height=3.0,
+    sharex=False,
+    title=None,
+    layout="constrained",
+    right_axis=False,
+):
+    """A Figure with an Agg canvas and a grid of axes.
 
     Parameters
     ----------
@@ -53,6 +72,14 @@ def new_figure(nrows=1, ncols=1, *, width=9.0, row_height=3.0, sharex=False, tit
         As for :meth:`matplotlib.figure.Figure.subplots`.
     title : str, optional
         Figure title (``suptitle``).
+    layout : {"constrained", "fixed"}
+        ``"constrained"``: matplotlib's constrained layout keeps the titles, tick and axis
+        labels apart whatever they hold, by measuring every text at each draw. ``"fixed"``:
+        margins and gaps of a fixed size in inches, room for the labels of this package's
+        conventions; it costs nothing at draw time, where the constrained layout is half of
+        the time of saving a figure of many panels (the 18 of a two-IMU correction).
+    right_axis : bool
+        With ``layout="fixed"``: leave room right of every column for a secondary y axis.
 
     Returns
     -------
@@ -62,14 +89,47 @@ def new_figure(nrows=1, ncols=1, *, width=9.0, row_height=3.0, sharex=False, tit
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(
-        figsize=(width, row_height * nrows + (0.5 if title else 0.2)), layout="constrained"
-    )
+    if layout not in ("constrained", "fixed"):
+        raise ValueError(f"layout must be 'constrained' or 'fixed', not {layout!r}")
+    if layout == "constrained":
+        fig = Figure(
+            figsize=(width, row_height * nrows + (0.5 if title else 0.2)), layout="constrained"
+        )
+    else:
+        title_lines = title.count("\n") + 1 if title else 0
+        top = _PAD_IN + title_lines * _TITLE_LINE_IN + _PANEL_TITLE_IN
+        height = row_height * nrows + top - _PANEL_TITLE_IN + _PAD_IN
+        fig = Figure(figsize=(width, height))
+        _fixed_grid(fig, nrows, ncols, top, _RIGHT_AXIS_IN if right_axis else _RIGHT_IN)
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=sharex)
-    if title:
-        fig.suptitle(title, fontsize=11)
+    if title and layout == "constrained":
+        fig.suptitle(title, fontsize=11)  # placed by the layout
+    elif title:
+        fig.suptitle(title, fontsize=11, y=1 - _PAD_IN / fig.get_figheight(), va="top")
     return fig, axes
+
+
+def _fixed_grid(fig, nrows, ncols, top, right):
+    """Place the subplot grid with margins and gaps given in inches (``top``, ``right``;
+    the rest are the module's constants): ``subplots_adjust`` wants fractions of the figure
+    and, for the gaps, of the average panel."""
+    width, height = fig.get_size_inches()
+    col_gap = _LEFT_IN + right
+    panel_w = (width - col_gap * ncols) / ncols
+    panel_h = (height - top - _BOTTOM_IN - (nrows - 1) * _ROW_GAP_IN) / nrows
+    if panel_w <= 0 or panel_h <= 0:
+        raise ValueError(
+            f"a {width:g} x {height:g} in figure has no room for {nrows}x{ncols} panels"
+        )
+    fig.subplots_adjust(
+        left=_LEFT_IN / width,
+        right=1 - right / width,
+        bottom=_BOTTOM_IN / height,
+        top=1 - top / height,
+        wspace=col_gap / panel_w,
+        hspace=_ROW_GAP_IN / panel_h,
+    )
 
 
 def png_bytes(fig, *, dpi=90):

@@ -122,12 +122,27 @@ def _by_imu(result):
 
 
 def _shade(ax, segments, t0, t1):
-    """Shade the still segments that overlap [t0, t1]; labelled once, and only if any."""
-    label = "still segment"
-    for a, b in segments:
-        if b >= t0 and a <= t1:
-            ax.axvspan(max(a, t0), min(b, t1), color=STILL_COLOR, zorder=0, lw=0, label=label)
-            label = None
+    """Shade the still segments that overlap [t0, t1], as one collection labelled once (and
+    only if any): a log has hundreds of still segments, and one patch each (``axvspan``)
+    made the shading a tenth of the time of drawing a figure."""
+    from matplotlib.collections import PolyCollection
+
+    spans = [(max(a, t0), min(b, t1)) for a, b in segments if b >= t0 and a <= t1]
+    if not spans:
+        return
+    # x in data units, y from the bottom (0) to the top (1) of the axes, as axvspan
+    rects = [[(a, 0.0), (a, 1.0), (b, 1.0), (b, 0.0)] for a, b in spans]
+    ax.add_collection(
+        PolyCollection(
+            rects,
+            facecolors=STILL_COLOR,
+            edgecolors="none",
+            zorder=0,
+            label="still segment",
+            transform=ax.get_xaxis_transform(),
+        ),
+        autolim=False,
+    )
 
 
 def _deg_h_axis(ax):
@@ -316,9 +331,11 @@ def _allan_missing(result, name):
     return "too few samples on the longest\nstill segment for an Allan deviation"
 
 
-def _grid_figure(result, title):
+def _grid_figure(result, title, *, right_axis):
     imus = _by_imu(result)
-    fig, axes = new_figure(len(imus), 3, width=13, row_height=3.0, title=title)
+    fig, axes = new_figure(
+        len(imus), 3, width=13, row_height=3.0, title=title, layout="fixed", right_axis=right_axis
+    )
     cells = []
     for r, chans in enumerate(imus.values()):
         used = set()
@@ -341,6 +358,8 @@ def raw_vs_corrected_figure(result):
         3,
         width=14,
         row_height=2.4,
+        layout="fixed",
+        right_axis=True,  # the drift column's deg/h axis
         title=f"{os.path.basename(result.input)}: raw and corrected gyro ({result.mode} mode)"
         + _envelope_note(chans),
     )
@@ -359,6 +378,7 @@ def drift_figure(result):
         result,
         f"{os.path.basename(result.input)}: drift estimate with its +-2 sigma band"
         + _envelope_note(result.channels),
+        right_axis=True,
     )
     for ax, c in cells:
         draw_drift(ax, c, result.still_segments)
@@ -371,7 +391,9 @@ def allan_figure(result):
     """The figure of ``allan.png``."""
     allan = result.metrics.get("allan", {})
     fig, axes, cells = _grid_figure(
-        result, f"{os.path.basename(result.input)}: Allan deviation on the longest still segment"
+        result,
+        f"{os.path.basename(result.input)}: Allan deviation on the longest still segment",
+        right_axis=False,
     )
     for ax, c in cells:
         draw_allan(ax, c.name, allan.get(c.name), _allan_missing(result, c.name))
