@@ -511,7 +511,7 @@ def run_scenario(
     check_size(spec, spec.get("name", "scenario"), runs=runs)  # --runs too is bounded
     ctx = _Context(spec)
     sums: dict[str, list[dict[str, Any]]] = {name: [] for name in names}
-    rows = {name: {"estimator": name, "seconds": 0.0} for name in names}
+    rows: dict[str, dict[str, Any]] = {name: {"estimator": name, "seconds": 0.0} for name in names}
     notes: list[str] = []
     live: list[Any] = []
     seeds = list(range(seed0, seed0 + runs))
