@@ -13,6 +13,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from driftkf.correction import _outputs
 from driftkf.correction._csv import format_rows
 from driftkf.correction._outputs import _header, write_csv
 
@@ -105,8 +106,13 @@ def _same_bits(a, b):
     )
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_csv_values_round_trip_bit_exactly_on_random_doubles(tmp_path, seed):
+@pytest.mark.parametrize("seed,chunk_rows", [(0, None), (1, None), (2, None), (5, 257)])
+def test_csv_values_round_trip_bit_exactly_on_random_doubles(
+    tmp_path, monkeypatch, seed, chunk_rows
+):
+    # chunk_rows: many batches, formatted in threads and written in order
+    if chunk_rows is not None:
+        monkeypatch.setattr(_outputs, "_CHUNK_ROWS", chunk_rows)
     rng = np.random.default_rng(seed)
     result = _result(rng, 3000, _random_doubles)
     write_csv(tmp_path / "c.csv", result, tmp_path / "c.parquet")

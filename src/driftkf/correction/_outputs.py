@@ -23,6 +23,7 @@ reader never sees half of it; an existing OUTDIR is refused unless
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import ctypes
 import json
@@ -84,6 +85,8 @@ def _batches(result, schema):
     """
     for imu, times, axes in _imu_tables(result):
         label = pa.array([str(imu).replace(",", "_")], pa.string())
+        # made once per sensor: ``corrected`` is a property that makes the whole channel
+        corrected = {ax: c.corrected for ax, c in axes.items()}
         for start in range(0, times.shape[0], _CHUNK_ROWS):
             stop = min(start + _CHUNK_ROWS, times.shape[0])
             n = stop - start
@@ -101,13 +104,24 @@ def _batches(result, schema):
                         c.raw[start:stop],
                         c.drift[start:stop],
                         c.drift_std[start:stop],
-                        c.corrected[start:stop],
+                        corrected[ax][start:stop],
                     ]
                 )
                 cols += [
                     pa.array(np.ascontiguousarray(v, dtype=np.float64), pa.float64()) for v in parts
                 ]
             yield pa.RecordBatch.from_arrays(cols, schema=schema)
+
+
+#: Threads formatting CSV batches (Arrow formats one batch in one thread, without the GIL).
+CSV_THREADS = 2
+
+
+def _csv_bytes(batch, options):
+    """One record batch formatted as CSV rows (no header)."""
+    out = pa.BufferOutputStream()
+    pa_csv.write_csv(batch, out, write_options=options)
+    return out.getvalue()
 
 
 def write_csv(
@@ -119,19 +133,31 @@ def write_csv(
     writers, no Python loop per value). CSV values are the shortest decimal
     strings that read back to the same float64 (``0.1``, ``1.5e-05``,
     ``-0``, ``nan``, ``inf``): every value round-trips exactly.
+
+    Formatting the CSV is most of the cost (833 MB of text for an hour of two 400 Hz
+    IMUs, 5 s in one thread): :data:`CSV_THREADS` batches are formatted at once, in
+    threads, and written in order; at most that many formatted batches (about 37 MB
+    each) are held at a time.
     """
     header = _header()
     schema = _schema(header)
     options = pa_csv.WriteOptions(include_header=False, quoting_style="none")
     pq_writer = pq.ParquetWriter(parquet_path, schema) if parquet_path is not None else None
     try:
-        with pa.OSFile(os.fspath(path), "wb") as sink:
+        with (
+            pa.OSFile(os.fspath(path), "wb") as sink,
+            ThreadPoolExecutor(max_workers=CSV_THREADS) as pool,
+        ):
             sink.write((",".join(header) + "\n").encode())
-            with pa_csv.CSVWriter(sink, schema, write_options=options) as csv_writer:
-                for batch in _batches(result, schema):
-                    csv_writer.write_batch(batch)
-                    if pq_writer is not None:
-                        pq_writer.write_batch(batch)
+            pending: collections.deque = collections.deque()
+            for batch in _batches(result, schema):
+                pending.append(pool.submit(_csv_bytes, batch, options))
+                if pq_writer is not None:
+                    pq_writer.write_batch(batch)
+                while len(pending) >= CSV_THREADS:
+                    sink.write(pending.popleft().result())
+            while pending:
+                sink.write(pending.popleft().result())
     finally:
         if pq_writer is not None:
             pq_writer.close()
