@@ -39,17 +39,10 @@ ALLOWED = {
     "driftkf.kalman._events": {
         "event_forward",
         "event_smoother",
-        "step_power",
-        "_matmul",
-        "_sandwich",
-        "_Ft_x",
-        "_Ft_B_F",
         "_F_M",
         "_quad",
         "_dot",
         "_update_event",
-        "_gap_filter_readout",
-        "_gap_smoothed_readout",
         "_adjoint",
     },
     "driftkf.kalman._kernels": {

@@ -16,6 +16,7 @@ import pytest
 import scipy.signal
 
 from driftkf.correction import _inflight as I
+from driftkf.kalman._events import power_table
 
 FS = 400.0
 ARW = 1.75e-4  # rad/s/sqrt(Hz) (0.01 deg/s/sqrt(Hz))
@@ -91,8 +92,10 @@ def test_power_is_the_k_step_transition():
     F = np.eye(3) + 0.01 * rng.standard_normal((3, 3))
     B = rng.standard_normal((3, 3))
     Q = B @ B.T
-    for k in (1, 2, 7, 40, 41, 1000):
-        Fk, Qk = I._power(F, Q, k)
+    ks = (1, 2, 7, 40, 41, 1000)
+    table = power_table(F, Q, np.array(ks))  # all counts at once, as the likelihood does
+    for u, k in enumerate(ks):
+        Fk, Qk = table[0][u], table[1][u]
         ref_Q = np.zeros((3, 3))
         Fi = np.eye(3)
         for _ in range(k):

@@ -26,7 +26,14 @@ from driftkf.correction._drift_filter import (
     still_filter_model,
 )
 from driftkf.kalman import _filter, filter_readout
-from driftkf.kalman._events import event_steps, step_power, step_powers
+from driftkf.kalman._events import (
+    MAX_GAP,
+    event_steps,
+    gap_tables,
+    step_counts,
+    step_power,
+    step_powers,
+)
 from driftkf.logio import write_dataflash
 from driftkf.models import GaussMarkov, arima_state_space
 
@@ -169,6 +176,40 @@ def test_step_power_equals_repeated_steps():
     ks = np.diff(np.concatenate([[-1], events]))
     for e, k in enumerate(ks):  # each event's predict has its own step count
         assert_allclose(Fs[kidx[e]], np.linalg.matrix_power(F, k), rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_no_gap_between_events_is_longer_than_max_gap(seed):
+    rng = np.random.default_rng(seed)
+    Z = np.full((5000, 2), np.nan)
+    Z[rng.choice(5000, 12, replace=False), rng.integers(0, 2, 12)] = 1.0
+    plain, cut = event_steps(Z), event_steps(Z, MAX_GAP)
+    assert set(plain) <= set(cut)  # every measured step is still an event
+    assert cut[0] == 0 and cut[-1] == Z.shape[0] - 1
+    assert np.diff(cut).max() <= MAX_GAP
+    assert np.isfinite(Z[np.setdiff1d(cut, plain)]).sum() == 0  # the added ones are empty
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_gap_tables_equal_matrix_powers(name):
+    # g_i = (F^i)' h, q_i = h' Q_i h, c_{k,i} = F^{k-i} Q_i h from matrix_power and the
+    # step-by-step sum Q_{i+1} = F Q_i F' + Q
+    ss = MODELS[name]()
+    F, Q = np.asarray(ss.F), np.asarray(ss.Q)
+    h = np.asarray(ss.H, dtype=float).reshape(-1)
+    counts, _ = step_counts(np.array([0, 1, 41, 80, 121, 161]))
+    G, qv, ctab, coff = gap_tables(F, Q, h, counts, True)
+    Qi = np.zeros_like(Q)
+    for i in range(int(counts.max())):
+        Fi = np.linalg.matrix_power(F, i)
+        assert_allclose(G[i], Fi.T @ h, rtol=1e-12, atol=1e-15 * np.abs(h).max())
+        assert_allclose(qv[i], h @ Qi @ h, rtol=1e-12, atol=1e-300)
+        for u, k in enumerate(counts):
+            if 0 < i < k:
+                want = np.linalg.matrix_power(F, k - i) @ Qi @ h
+                scale = 1e-13 * max(np.abs(want).max(), 1e-300)
+                assert_allclose(ctab[coff[u] + i - 1], want, rtol=1e-10, atol=scale)
+        Qi = F @ Qi @ F.T + Q
 
 
 # ------------------------------------------------------------------------- filterpy

@@ -86,7 +86,7 @@ from scipy.optimize import minimize
 
 from .._errors import InputError, LogError, ModelError
 from .._output import sha256_file
-from ..kalman._events import step_power
+from ..kalman._events import power_table
 from ..logio._timestamps import median_step
 from ..models import GaussMarkov, NoiseSum, RandomWalk, WhiteNoise
 from ..models._gmwm import haar_wv_ar1, haar_wv_random_walk, haar_wv_white
@@ -276,17 +276,14 @@ class InflightFit:
 # ---------------------------------------------------------------------- the numba kernel
 
 
-#: ``(F^k, Q_k)`` of ``k`` predict-only steps (binary doubling): the kalman package's.
-_power = step_power
-
-
 #: Relative change of the posterior covariance below which the filter is in steady state.
 _STEADY_TOL = 1e-13
 
 
 @njit(cache=True, nogil=True)
-def _ref_rate_filter(F1, Q1, x0, P0, ks, idx, z, r):
-    """Log-likelihood of scalar measurements ``z`` of state 0, ``k = ks[idx[j]]`` steps apart.
+def _ref_rate_filter(Fk, Qk, x0, P0, idx, z, r):
+    """Log-likelihood of scalar measurements ``z`` of state 0, ``k = ks[idx[j]]`` steps apart
+    (``Fk[u], Qk[u]``: ``(F^k, Q_k)`` of ``ks[u]``, :func:`~driftkf.kalman._events.power_table`).
 
     Once the posterior covariance repeats (to ``_STEADY_TOL``) between two
     steps with the same ``k``, the gain is frozen until ``k`` changes (as
@@ -296,14 +293,7 @@ def _ref_rate_filter(F1, Q1, x0, P0, ks, idx, z, r):
     Returns (loglik, x_last, P_last, status): status -1 on success, else the
     step where the innovation variance was not positive.
     """
-    n = F1.shape[0]
-    U = ks.size
-    Fk = np.empty((U, n, n))
-    Qk = np.empty((U, n, n))
-    for u in range(U):
-        Fu, Qu = _power(F1, Q1, ks[u])
-        Fk[u] = Fu
-        Qk[u] = Qu
+    n = x0.shape[0]
     x = x0.copy()
     xn = np.empty(n)
     P = P0.copy()
@@ -460,9 +450,8 @@ def inflight_loglik(kind, params, data):
         Filtered state (host angle, bias or level, Gauss-Markov) after the last reference sample.
     """
     F1, Q1, x0, P0 = _matrices(kind, params, data.dt, data.r_q)
-    ll, x, P, status = _ref_rate_filter(
-        F1, Q1, x0, P0, data.ks, data.idx, data.z, float(params["r_ref"])
-    )
+    Fk, Qk = power_table(F1, Q1, data.ks)
+    ll, x, P, status = _ref_rate_filter(Fk, Qk, x0, P0, data.idx, data.z, float(params["r_ref"]))
     if status >= 0:
         return -math.inf, x, P
     return ll, x, P

@@ -892,11 +892,8 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
         states,
         np.empty((0, n, n)),
         events,
-        rowptr[0],
-        cols[0],
-        vals[0],
-        Q1,
-        np.zeros(n),
+        np.empty((0, n)),  # no readout: no gap tables
+        no_readout,
         no_readout,
         no_readout,
     )

@@ -12,26 +12,29 @@ The update at an event is a sequence of scalar updates of its finite rows (``R``
 the same as the joint update), in the expanded Joseph form of :mod:`._kernels`.
 
 The RTS smoother runs over the events only, and the readout ``h' x`` / ``h' P h`` of every
-grid step is interpolated exactly from them, without an ``n x n`` matrix per step:
+grid step is interpolated exactly from them, without an ``n x n`` matrix per step. A step
+``j = e + i`` (``0 < i < k``) inside the gap after event ``e`` (the next event ``e' = e + k``)
+only predicts, so with ``g_i = (F^i)' h``, ``q_i = h' Q_i h`` and ``c_{k,i} = F^{k-i} Q_i h``
+(:func:`gap_tables`: they depend on ``i`` and ``k`` only, not on the event, so they are
+tabulated once per log; every gap is at most :data:`MAX_GAP` steps, a longer one being cut
+by empty events):
 
-- filter, step ``j = e + i`` (``0 < i < k``) after event ``e``: mean ``g_i' x_f(e)``,
-  variance ``g_i' P_f(e) g_i + q_i`` with ``g_i = (F^i)' h`` (``g_{i+1} = F' g_i``) and
-  ``q_i = h' Q_i h = sum_{l<i} g_l' Q g_l``;
+- filter: mean ``g_i' x_f(e)``, variance ``g_i' P_f(e) g_i + q_i``;
 - smoother: with ``u = P_p(e')^- (x_s(e') - x_p(e'))`` and
-  ``D = P_p(e')^- (P_s(e') - P_p(e')) P_p(e')^-`` at the next event ``e' = e + k``
-  (``^-`` a generalised inverse where ``P_p`` is singular, as the per-step smoother),
-  ``x_s(j) = x_f(j) + P_f(j) b_j`` and ``P_s(j) = P_f(j) + P_f(j) B_j P_f(j)`` with
-  ``b_j = (F^{k-i})' u`` and ``B_j = (F^{k-i})' D F^{k-i}`` carried backwards through the gap;
-  the readout needs only ``w_j = P_f(j) h``: mean ``h' x_f(j) + w_j' b_j``, variance
-  ``h' w_j + w_j' B_j w_j``. The events themselves are smoothed with the same ``u`` and ``D``:
-  ``x_s(e) = x_f(e) + M' u``, ``P_s(e) = P_f(e) + M' D M``, ``M = F^k P_f(e)`` (the RTS
-  gain ``J_e = P_f(e) F^k' P_p(e')^-1 = M' P_p(e')^-1``).
+  ``D = P_p(e')^- (P_s(e') - P_p(e')) P_p(e')^-`` at the next event (``^-`` a generalised
+  inverse where ``P_p`` is singular, as the per-step smoother), the RTS recursion through the
+  gap gives ``x_s(j) = x_f(j) + P_f(j) (F^{k-i})' u`` and
+  ``P_s(j) = P_f(j) + P_f(j) (F^{k-i})' D F^{k-i} P_f(j)``; the readout needs only
+  ``v = F^{k-i} P_f(j) h = M g_i + c_{k,i}`` with ``M = F^k P_f(e)``: mean
+  ``g_i' x_f(e) + v' u``, variance ``g_i' P_f(e) g_i + q_i + v' D v``. The events
+  themselves are smoothed with the same ``u``, ``D`` and ``M``: ``x_s(e) = x_f(e) + M' u``,
+  ``P_s(e) = P_f(e) + M' D M`` (the RTS gain ``J_e = P_f(e) F^k' P_p(e')^-1 = M'
+  P_p(e')^-1``).
 
 These are the per-step recursions of :func:`driftkf.kalman.batch_filter` and
 :func:`driftkf.kalman.rts_smoother` rearranged, not approximations: the results agree to
 rounding (tested to 1e-9 relative in ``tests/test_kalman_events.py``). The filter keeps
-``x_f`` and ``P_f`` of the events only; a gap keeps ``n`` floats per step while it is
-smoothed.
+``x_f`` and ``P_f`` of the events only; per grid step the readout costs ``O(n^2)``.
 
 References
 ----------
@@ -61,9 +64,13 @@ from ._kernels import (
 
 __all__ = [
     "step_power",
+    "power_table",
     "sparse_csr",
     "event_steps",
     "step_powers",
+    "step_counts",
+    "gap_tables",
+    "MAX_GAP",
     "event_forward",
     "event_smoother",
     "event_readout",
@@ -73,37 +80,14 @@ __all__ = [
 
 # ------------------------------------------------------------------ F^k and Q_k
 
-
-@njit(cache=True)
-def _matmul(A, B):
-    n, m, p = A.shape[0], B.shape[1], A.shape[1]
-    C = np.zeros((n, m))
-    for i in range(n):
-        for k in range(p):
-            a = A[i, k]
-            if a != 0.0:
-                for j in range(m):
-                    C[i, j] += a * B[k, j]
-    return C
+#: Longest gap between two events, in grid steps: a longer one gets an empty event (it
+#: only predicts) every ``MAX_GAP`` steps. It bounds the gap tables (:func:`gap_tables`:
+#: ``MAX_GAP`` powers of ``F``, and at most ``MAX_GAP - 1`` rows per distinct step count);
+#: at 400 Hz it is one more event per 1.28 s of a long outage.
+MAX_GAP = 512
 
 
-@njit(cache=True)
-def _sandwich(F, P, Q):
-    """F P F' + Q."""
-    FP = _matmul(F, P)
-    n = F.shape[0]
-    out = Q.copy()
-    for i in range(n):
-        for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += FP[i, k] * F[j, k]
-            out[i, j] += s
-    return out
-
-
-@njit(cache=True)
-def step_power(F, Q, k):
+def step_power(F: np.ndarray, Q: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """``(F^k, Q_k)`` with ``Q_k = sum_{i<k} F^i Q F^i'``: ``k`` predict-only steps as one.
 
     Binary doubling, ``log2(k)`` products: ``(F_2m, Q_2m) = (F_m F_m, F_m Q_m F_m' + Q_m)``
@@ -120,19 +104,35 @@ def step_power(F, Q, k):
     -------
     Fk, Qk : ndarray, shape (n, n)
     """
+    Fk, Qk = power_table(F, Q, np.array([k], dtype=np.int64))
+    return Fk[0], Qk[0]
+
+
+def power_table(F: np.ndarray, Q: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`step_power` of every step count in ``counts``, stacked: the doubling runs once
+    for all of them (numpy's stacked products; a log has a few to a few hundred distinct
+    counts, so a compiled version would cost more to compile than it saves).
+
+    Returns
+    -------
+    Fk, Qk : ndarray, shape (len(counts), n, n)
+    """
     n = F.shape[0]
-    Fr = np.eye(n)
-    Qr = np.zeros((n, n))
-    Fb = F.copy()
-    Qb = Q.copy()
-    while k > 0:
-        if k & 1:
-            Qr = _sandwich(Fb, Qr, Qb)
-            Fr = _matmul(Fb, Fr)
+    k = np.array(counts, dtype=np.int64).reshape(-1)
+    if (k < 0).any():
+        raise ValueError("step counts must be >= 0")
+    Fr = np.repeat(np.eye(n)[None], k.size, axis=0)
+    Qr = np.zeros((k.size, n, n))
+    Fb, Qb = np.array(F, dtype=np.float64), np.array(Q, dtype=np.float64)
+    while k.any():
+        odd = (k & 1).astype(bool)
+        if odd.any():
+            Qr[odd] = Fb @ Qr[odd] @ Fb.T + Qb
+            Fr[odd] = Fb @ Fr[odd]
         k >>= 1
-        if k:
-            Qb = _sandwich(Fb, Qb, Qb)
-            Fb = _matmul(Fb, Fb)
+        if k.any():
+            Qb = Fb @ Qb @ Fb.T + Qb
+            Fb = Fb @ Fb
     return Fr, Qr
 
 
@@ -154,13 +154,16 @@ def sparse_csr(F: np.ndarray):
     return rowptr, cols, vals
 
 
-def event_steps(Z: np.ndarray) -> np.ndarray:
+def event_steps(Z: np.ndarray, max_gap: int | None = None) -> np.ndarray:
     """Grid steps with at least one finite measurement row, plus the first and the last.
 
     Parameters
     ----------
     Z : ndarray, shape (n_steps, m)
         Measurements per grid step, NaN where missing.
+    max_gap : int, optional
+        Also every ``max_gap``-th step (an empty event: it only predicts), so that no two
+        events are more than ``max_gap`` steps apart.
 
     Returns
     -------
@@ -170,74 +173,96 @@ def event_steps(Z: np.ndarray) -> np.ndarray:
     mark = np.isfinite(Z).any(axis=1)
     if mark.size:
         mark[0] = mark[-1] = True
+        if max_gap is not None:
+            mark[::max_gap] = True
     return np.flatnonzero(mark).astype(np.int64)
 
 
-def step_powers(F1: np.ndarray, Q1: np.ndarray, events: np.ndarray):
-    """The predict of each event from the one before: distinct step counts and their powers.
+def step_counts(events: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct step counts between events and the index of each event's count.
 
     The first event is ``events[0] + 1`` steps after the prior (``x0``, ``P0`` is the state
     before step 0's predict, as in :func:`driftkf.kalman.batch_filter`).
 
     Returns
     -------
+    counts : ndarray of int64, shape (n_distinct,)
+        Sorted.
     kidx : ndarray of int64, shape (n_events,)
-        Index of each event's step count in ``Fk`` / ``Qk``.
+    """
+    ks = np.diff(np.concatenate([[-1], np.asarray(events, dtype=np.int64)]))
+    counts, kidx = np.unique(ks, return_inverse=True)
+    return counts.astype(np.int64), kidx.astype(np.int64).reshape(-1)
+
+
+def step_powers(F1: np.ndarray, Q1: np.ndarray, events: np.ndarray):
+    """The predict of each event from the one before: distinct step counts and their powers.
+
+    Returns
+    -------
+    kidx : ndarray of int64, shape (n_events,)
+        Index of each event's step count (:func:`step_counts`) in ``Fk`` / ``Qk``.
     Fk, Qk : ndarray, shape (n_distinct, n, n)
         :func:`step_power` of each distinct step count.
     """
-    ks = np.diff(np.concatenate([[-1], np.asarray(events, dtype=np.int64)]))
-    uk, kidx = np.unique(ks, return_inverse=True)
+    counts, kidx = step_counts(events)
+    Fk, Qk = power_table(F1, Q1, counts)
+    return kidx, Fk, Qk
+
+
+def gap_tables(F1: np.ndarray, Q1: np.ndarray, h: np.ndarray, counts: np.ndarray, smooth: bool):
+    """The readout of the predict-only steps inside a gap, as tables (module notes).
+
+    Parameters
+    ----------
+    F1, Q1 : ndarray, shape (n, n)
+        One step's transition and process noise.
+    h : ndarray, shape (n,)
+        Readout row.
+    counts : ndarray of int64
+        The distinct step counts between events (:func:`step_counts`; at most
+        :data:`MAX_GAP` each).
+    smooth : bool
+        Also the smoother's table ``c``.
+
+    Returns
+    -------
+    G : ndarray, shape (k_max, n)
+        ``G[i] = (F^i)' h``, ``i < k_max`` (the longest count).
+    qv : ndarray, shape (k_max,)
+        ``qv[i] = h' Q_i h``.
+    ctab : ndarray, shape (rows, n)
+        ``F^{k-i} Q_i h`` for ``i = 1 .. k-1``, the rows of count ``counts[u]`` from
+        ``coff[u]`` on (no rows without ``smooth``).
+    coff : ndarray of int64, shape (n_distinct,)
+    """
     n = F1.shape[0]
-    Fk = np.empty((uk.size, n, n))
-    Qk = np.empty((uk.size, n, n))
-    F1 = np.ascontiguousarray(F1, dtype=np.float64)
-    Q1 = np.ascontiguousarray(Q1, dtype=np.float64)
-    for j, k in enumerate(uk):
-        Fk[j], Qk[j] = step_power(F1, Q1, int(k))
-    return kidx.astype(np.int64).reshape(-1), Fk, Qk
+    k_max = max(1, int(np.max(counts, initial=1)))
+    Fp = np.empty((k_max, n, n))  # F^i
+    Fp[0] = np.eye(n)
+    for i in range(1, k_max):
+        Fp[i] = F1 @ Fp[i - 1]
+    G = np.ascontiguousarray(np.einsum("iab,a->ib", Fp, h))
+    # h' Q_i h = sum_{l<i} g_l' Q g_l, and Q_i h = sum_{l<i} F^l Q g_l
+    qv = np.zeros(k_max)
+    np.cumsum(np.einsum("ia,ab,ib->i", G, Q1, G)[:-1], out=qv[1:])
+    coff = np.zeros(counts.size, dtype=np.int64)
+    if not smooth:
+        return G, qv, np.empty((0, n)), coff
+    s = np.zeros((k_max, n))
+    np.cumsum(np.einsum("lab,bc,lc->la", Fp, Q1, G)[:-1], axis=0, out=s[1:])
+    blocks, rows = [], 0
+    for u, k in enumerate(counts):
+        coff[u] = rows
+        if k > 1:
+            i = np.arange(1, k)
+            blocks.append(np.einsum("iab,ib->ia", Fp[k - i], s[i]))  # F^{k-i} Q_i h
+            rows += int(k) - 1
+    ctab = np.concatenate(blocks) if blocks else np.empty((0, n))
+    return G, qv, ctab, coff
 
 
 # ------------------------------------------------------------------ sparse helpers
-
-
-@njit(cache=True)
-def _Ft_x(rowptr, cols, vals, x, out):
-    """out = F' x with F in CSR form."""
-    n = x.shape[0]
-    for c in range(n):
-        out[c] = 0.0
-    for i in range(n):
-        xi = x[i]
-        for t in range(rowptr[i], rowptr[i + 1]):
-            out[cols[t]] += vals[t] * xi
-    return out
-
-
-@njit(cache=True)
-def _Ft_B_F(rowptr, cols, vals, B, tmp, out):
-    """out = F' B F (B symmetric), upper triangle mirrored."""
-    n = B.shape[0]
-    for a in range(n):  # tmp = B F
-        for c in range(n):
-            tmp[a, c] = 0.0
-        for i in range(n):
-            bai = B[a, i]
-            if bai != 0.0:
-                for t in range(rowptr[i], rowptr[i + 1]):
-                    tmp[a, cols[t]] += bai * vals[t]
-    for c in range(n):  # out = F' tmp
-        for b in range(n):
-            out[c, b] = 0.0
-    for i in range(n):
-        for t in range(rowptr[i], rowptr[i + 1]):
-            c = cols[t]
-            v = vals[t]
-            for b in range(c, n):
-                out[c, b] += v * tmp[i, b]
-    for c in range(n):
-        for b in range(c + 1, n):
-            out[b, c] = out[c, b]
 
 
 @njit(cache=True)
@@ -301,22 +326,6 @@ def _update_event(x, P, z, Hm, r, Pn, kvec, avec, Sinv):
 
 
 @njit(cache=True)
-def _gap_filter_readout(f_rowptr, f_cols, f_vals, Q1, h, x, P, k, j0, ro_m, ro_v, g, gn):
-    """Filtered readout of the k - 1 predict-only steps after an event at grid step j0:
-    mean g_i' x, variance g_i' P g_i + q_i (g_i = F^i' h, q_i = sum_{l<i} g_l' Q g_l)."""
-    for a in range(h.shape[0]):
-        g[a] = h[a]
-    q = 0.0
-    for i in range(1, k):
-        q += _quad(g, Q1)
-        _Ft_x(f_rowptr, f_cols, f_vals, g, gn)
-        for a in range(g.shape[0]):
-            g[a] = gn[a]
-        ro_m[j0 + i] = _dot(g, x)
-        ro_v[j0 + i] = _quad(g, P) + q
-
-
-@njit(cache=True)
 def event_forward(
     rowptr,
     cols,
@@ -332,11 +341,8 @@ def event_forward(
     xs_keep,
     Ps_keep,
     events,
-    f_rowptr,
-    f_cols,
-    f_vals,
-    Q1,
-    h,
+    G,
+    qv,
     ro_m,
     ro_v,
 ):
@@ -348,8 +354,7 @@ def event_forward(
     filtered state (and covariance, when ``Ps_keep`` has rows) of event ``e`` goes to row
     ``rec[e]`` of ``xs_keep`` when ``rec[e] >= 0``. When ``ro_m`` has entries, the filtered
     readout ``h' x`` / ``h' P h`` of every grid step from ``events[0]`` to ``events[-1]`` is
-    written to ``ro_m`` / ``ro_v`` (``f_rowptr, f_cols, f_vals``: the CSR form of ``F``,
-    ``Q1``: ``Q``).
+    written to ``ro_m`` / ``ro_v`` (``G``, ``qv``: :func:`gap_tables`, ``h = G[0]``).
 
     Returns
     -------
@@ -366,8 +371,6 @@ def event_forward(
     kvec = np.empty(n)
     avec = np.empty(n)
     Sinv = np.empty((1, 1))
-    g = np.empty(n)
-    gn = np.empty(n)
     readout = ro_m.shape[0] > 0
     keep_P = Ps_keep.shape[0] > 0
     for e in range(n_ev):
@@ -390,11 +393,13 @@ def event_forward(
                         Ps_keep[rec[e], a, b] = P[a, b]
         if readout:
             j = events[e]
-            ro_m[j] = _dot(h, x)
-            ro_v[j] = _quad(h, P)
-            if e + 1 < n_ev:
-                k = events[e + 1] - j
-                _gap_filter_readout(f_rowptr, f_cols, f_vals, Q1, h, x, P, k, j, ro_m, ro_v, g, gn)
+            ro_m[j] = _dot(G[0], x)
+            ro_v[j] = _quad(G[0], P)
+            if e + 1 < n_ev:  # the predict-only steps up to the next event
+                for i in range(1, events[e + 1] - j):
+                    g = G[i]
+                    ro_m[j + i] = _dot(g, x)
+                    ro_v[j + i] = _quad(g, P) + qv[i]
     return -1
 
 
@@ -442,76 +447,18 @@ def _adjoint(Pp, d, Dm, u, D, L, X, Xt, col, colx):
 
 
 @njit(cache=True)
-def _gap_smoothed_readout(
-    f_rowptr, f_cols, f_vals, Q1, h, xf, Pf, u, D, k, j0, sm, sv, W, wm, wv, x, P, tmp, Pn, b, bn, B
-):
-    """Smoothed readout of the k - 1 predict-only steps after the event at grid step j0,
-    from its filtered (xf, Pf) and the next event's u and D (adjoint form)."""
-    n = h.shape[0]
-    for a in range(n):
-        x[a] = xf[a]
-        for c in range(n):
-            P[a, c] = Pf[a, c]
-    for i in range(1, k):  # forward: x_f(j), w_j = P_f(j) h
-        _F_x(f_rowptr, f_cols, f_vals, x, bn)
-        for a in range(n):
-            x[a] = bn[a]
-        _F_P_Ft(f_rowptr, f_cols, f_vals, P, Q1, 1.0, tmp, Pn)
-        for a in range(n):
-            for c in range(n):
-                P[a, c] = Pn[a, c]
-        s = 0.0
-        for a in range(n):
-            t = 0.0
-            for c in range(n):
-                t += P[a, c] * h[c]
-            W[i, a] = t
-            s += h[a] * t
-        wm[i] = _dot(h, x)
-        wv[i] = s
-    for a in range(n):
-        b[a] = u[a]
-        for c in range(n):
-            B[a, c] = D[a, c]
-    for i in range(k - 1, 0, -1):  # backward: b_j = F^{k-i}' u, B_j = F^{k-i}' D F^{k-i}
-        _Ft_x(f_rowptr, f_cols, f_vals, b, bn)
-        for a in range(n):
-            b[a] = bn[a]
-        _Ft_B_F(f_rowptr, f_cols, f_vals, B, tmp, Pn)
-        for a in range(n):
-            for c in range(n):
-                B[a, c] = Pn[a, c]
-        w = W[i]
-        sm[j0 + i] = wm[i] + _dot(w, b)
-        sv[j0 + i] = wv[i] + _quad(w, B)
-
-
-@njit(cache=True)
 def event_smoother(
-    rowptr,
-    cols,
-    vals,
-    Qk,
-    kidx,
-    events,
-    xf,
-    Pf,
-    f_rowptr,
-    f_cols,
-    f_vals,
-    Q1,
-    h,
-    sm,
-    sv,
-    n_singular,
+    rowptr, cols, vals, Qk, kidx, events, xf, Pf, G, qv, ctab, coff, sm, sv, n_singular
 ):
     """RTS smoother over the events and the smoothed readout of every grid step.
 
     ``xf`` / ``Pf``: the filtered states and covariances of every event
-    (:func:`event_forward` with ``rec = arange(n_events)``); the other arguments as there.
-    Writes ``h' x_s`` and ``h' P_s h`` of every grid step from ``events[0]`` to
-    ``events[-1]`` to ``sm`` / ``sv``; ``n_singular[0]`` counts the events whose predicted
-    covariance was singular (generalised-inverse gain, as :func:`driftkf.kalman.rts_smoother`).
+    (:func:`event_forward` with ``rec = arange(n_events)``); ``G``, ``qv``, ``ctab``,
+    ``coff``: :func:`gap_tables` (``h = G[0]``); the other arguments as for
+    :func:`event_forward`. Writes ``h' x_s`` and ``h' P_s h`` of every grid step from
+    ``events[0]`` to ``events[-1]`` to ``sm`` / ``sv``; ``n_singular[0]`` counts the events
+    whose predicted covariance was singular (generalised-inverse gain, as
+    :func:`driftkf.kalman.rts_smoother`).
 
     Returns
     -------
@@ -522,12 +469,7 @@ def event_smoother(
     n_ev, n = xf.shape
     if n_ev == 0:
         return -1
-    k_max = 1
-    for e in range(n_ev - 1):
-        k_max = max(k_max, events[e + 1] - events[e])
-    W = np.empty((k_max, n))
-    wm = np.empty(k_max)
-    wv = np.empty(k_max)
+    h = G[0]
     xs = xf[n_ev - 1].copy()
     Ps = Pf[n_ev - 1].copy()
     sm[events[n_ev - 1]] = _dot(h, xs)
@@ -545,12 +487,7 @@ def event_smoother(
     col = np.empty((n, 1))
     colx = np.empty((n, 1))
     tmp = np.empty((n, n))
-    x = np.empty(n)
-    P = np.empty((n, n))
-    Pn = np.empty((n, n))
-    b = np.empty(n)
-    bn = np.empty(n)
-    B = np.empty((n, n))
+    v = np.empty(n)
     Mu = np.empty(n)
     for e in range(n_ev - 2, -1, -1):
         q = kidx[e + 1]
@@ -565,35 +502,21 @@ def event_smoother(
         if kind < 0:
             return e + 1
         n_singular[0] += kind
-        k = events[e + 1] - events[e]
-        if k > 1:
-            _gap_smoothed_readout(
-                f_rowptr,
-                f_cols,
-                f_vals,
-                Q1,
-                h,
-                xf[e],
-                Pf[e],
-                u,
-                D,
-                k,
-                events[e],
-                sm,
-                sv,
-                W,
-                wm,
-                wv,
-                x,
-                P,
-                tmp,
-                Pn,
-                b,
-                bn,
-                B,
-            )
-        # event e: x_s = x_f + M' u, P_s = P_f + M' D M with M = F^k P_f
-        _F_M(rowptr[q], cols[q], vals[q], Pf[e], M)
+        _F_M(rowptr[q], cols[q], vals[q], Pf[e], M)  # M = F^k P_f(e)
+        # the gap: step j = e + i has v = F^{k-i} P_f(j) h = M g_i + c_{k,i}
+        j0 = events[e]
+        base = coff[q] - 1
+        for i in range(1, events[e + 1] - j0):
+            g = G[i]
+            c_ki = ctab[base + i]
+            for a in range(n):
+                t = c_ki[a]
+                for c in range(n):
+                    t += M[a, c] * g[c]
+                v[a] = t
+            sm[j0 + i] = _dot(g, xf[e]) + _dot(v, u)
+            sv[j0 + i] = _quad(g, Pf[e]) + qv[i] + _quad(v, D)
+        # event e: x_s = x_f + M' u, P_s = P_f + M' D M
         for a in range(n):
             s = 0.0
             for c in range(n):
@@ -611,11 +534,11 @@ def event_smoother(
                 s = 0.0
                 for t in range(n):
                     s += M[t, a] * tmp[t, c]
-                v = Pf[e, a, c] + s
-                Ps[a, c] = v
-                Ps[c, a] = v
-        sm[events[e]] = _dot(h, xs)
-        sv[events[e]] = _quad(h, Ps)
+                v_ac = Pf[e, a, c] + s
+                Ps[a, c] = v_ac
+                Ps[c, a] = v_ac
+        sm[j0] = _dot(h, xs)
+        sv[j0] = _quad(h, Ps)
     return -1
 
 
@@ -662,10 +585,10 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
     F1 = np.ascontiguousarray(F1, dtype=np.float64)
     Q1 = np.ascontiguousarray(Q1, dtype=np.float64)
     h = np.ascontiguousarray(h, dtype=np.float64)
-    events = event_steps(Z)
+    events = event_steps(Z, MAX_GAP)
     kidx, Fk, Qk = step_powers(F1, Q1, events)
     rowptr, cols, vals = sparse_csr(Fk)
-    f_rowptr, f_cols, f_vals = (a[0] for a in sparse_csr(F1[None]))
+    G, qv, ctab, coff = gap_tables(F1, Q1, h, step_counts(events)[0], smooth)
     Ze = np.ascontiguousarray(Z[events])
     n_keep = events.size if smooth else 0
     xs_keep = np.empty((n_keep, n))
@@ -687,11 +610,8 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
         xs_keep,
         Ps_keep,
         events,
-        f_rowptr,
-        f_cols,
-        f_vals,
-        Q1,
-        h,
+        G,
+        qv,
         np.empty(0) if smooth else mean,
         np.empty(0) if smooth else var,
     )
@@ -708,11 +628,10 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
             events,
             xs_keep,
             Ps_keep,
-            f_rowptr,
-            f_cols,
-            f_vals,
-            Q1,
-            h,
+            G,
+            qv,
+            ctab,
+            coff,
             mean,
             var,
             n_singular,
@@ -763,11 +682,8 @@ def event_end_state(F1, Q1, H, r, x0, P0, Z):
         x,
         P,
         events,
-        rowptr[0],
-        cols[0],
-        vals[0],
-        Q1,
-        np.zeros(n),
+        np.empty((0, n)),  # no readout: no gap tables
+        np.empty(0),
         no_readout,
         no_readout,
     )
