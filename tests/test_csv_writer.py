@@ -110,7 +110,7 @@ def _same_bits(a, b):
 def test_csv_values_round_trip_bit_exactly_on_random_doubles(
     tmp_path, monkeypatch, seed, chunk_rows
 ):
-    # chunk_rows: many batches, formatted in threads and written in order
+    # chunk_rows: many batches, written in order
     if chunk_rows is not None:
         monkeypatch.setattr(_outputs, "_CHUNK_ROWS", chunk_rows)
     rng = np.random.default_rng(seed)

@@ -23,7 +23,6 @@ reader never sees half of it; an existing OUTDIR is refused unless
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import ctypes
 import json
@@ -113,17 +112,6 @@ def _batches(result, schema):
             yield pa.RecordBatch.from_arrays(cols, schema=schema)
 
 
-#: Threads formatting CSV batches (Arrow formats one batch in one thread, without the GIL).
-CSV_THREADS = 2
-
-
-def _csv_bytes(batch, options):
-    """One record batch formatted as CSV rows (no header)."""
-    out = pa.BufferOutputStream()
-    pa_csv.write_csv(batch, out, write_options=options)
-    return out.getvalue()
-
-
 def write_csv(
     path: str | os.PathLike, result: CorrectionResult, parquet_path: str | None = None
 ) -> None:
@@ -133,31 +121,22 @@ def write_csv(
     writers, no Python loop per value). CSV values are the shortest decimal
     strings that read back to the same float64 (``0.1``, ``1.5e-05``,
     ``-0``, ``nan``, ``inf``): every value round-trips exactly.
-
-    Formatting the CSV is most of the cost (833 MB of text for an hour of two 400 Hz
-    IMUs, 5 s in one thread): :data:`CSV_THREADS` batches are formatted at once, in
-    threads, and written in order; at most that many formatted batches (about 37 MB
-    each) are held at a time.
     """
+    # Formatting batches in two threads into memory buffers, written in order, was tried
+    # (Dec 2026): as fast within 10 % on two cores, 4 s more system time (page faults of
+    # the ~40 MB buffers) and 340 MB more resident memory. The streamed writer stays.
     header = _header()
     schema = _schema(header)
     options = pa_csv.WriteOptions(include_header=False, quoting_style="none")
     pq_writer = pq.ParquetWriter(parquet_path, schema) if parquet_path is not None else None
     try:
-        with (
-            pa.OSFile(os.fspath(path), "wb") as sink,
-            ThreadPoolExecutor(max_workers=CSV_THREADS) as pool,
-        ):
+        with pa.OSFile(os.fspath(path), "wb") as sink:
             sink.write((",".join(header) + "\n").encode())
-            pending: collections.deque = collections.deque()
-            for batch in _batches(result, schema):
-                pending.append(pool.submit(_csv_bytes, batch, options))
-                if pq_writer is not None:
-                    pq_writer.write_batch(batch)
-                while len(pending) >= CSV_THREADS:
-                    sink.write(pending.popleft().result())
-            while pending:
-                sink.write(pending.popleft().result())
+            with pa_csv.CSVWriter(sink, schema, write_options=options) as csv_writer:
+                for batch in _batches(result, schema):
+                    csv_writer.write_batch(batch)
+                    if pq_writer is not None:
+                        pq_writer.write_batch(batch)
     finally:
         if pq_writer is not None:
             pq_writer.close()
