@@ -158,6 +158,9 @@ def _style(ax, title, xlabel, ylabel):
     ax.set_xlabel(xlabel, fontsize=8)
     ax.set_ylabel(ylabel, fontsize=8)
     ax.tick_params(labelsize=7)
+    # at most 5 intervals per axis: legible in these small panels, and every tick (its
+    # lines, label and grid line) is a third of the time of drawing a figure of 18 panels
+    ax.locator_params(nbins=5)
     ax.grid(alpha=0.3)
 
 
@@ -320,6 +323,13 @@ def draw_allan(ax, channel_name, allan, why_missing):
     ax.loglog(tau, allan["raw"], "o-", ms=3, label="raw")
     ax.loglog(tau, allan["corrected"], "s-", ms=3, label="corrected")
     ax.grid(True, which="major", alpha=0.3)
+    from matplotlib.ticker import LogLocator, NullFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        # minor ticks at 2 and 5 of each decade, unlabelled: the default 8 per decade
+        # were two thirds of the time of drawing the figure
+        axis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
+        axis.set_minor_formatter(NullFormatter())
 
 
 def _allan_missing(result, name):
