@@ -154,7 +154,10 @@ def _deg_h_axis(ax):
 
 
 def _style(ax, title, xlabel, ylabel):
-    ax.set_title(title, fontsize=9)
+    # y given: matplotlib then does not move the title above top-side tick labels (there
+    # are none here), a search through every axis' tight box at each draw (a quarter of
+    # the time of drawing a figure of 18 panels)
+    ax.set_title(title, fontsize=9, y=1.0)
     ax.set_xlabel(xlabel, fontsize=8)
     ax.set_ylabel(ylabel, fontsize=8)
     ax.tick_params(labelsize=7)
