@@ -7,11 +7,14 @@ bit for bit wherever that formatter was exact (it wrote -0.0 as ``0``).
 """
 
 import csv
+import subprocess
+import sys
 from types import SimpleNamespace
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from numpy.testing import assert_allclose
 
 from driftkf.correction import _outputs
 from driftkf.correction._csv import format_rows
@@ -144,3 +147,23 @@ def test_new_csv_parses_equal_to_the_previous_formatter(tmp_path, seed):
     h_old, imu_old, v_old = _parse(tmp_path / "old.csv")
     assert h_new == h_old and imu_new == imu_old
     assert _same_bits(v_new, v_old)
+
+
+def test_writing_the_tables_does_not_import_pandas(tmp_path):
+    # pa.array imports pandas on its first call (0.9 s of every `driftkf correct`); the
+    # columns are made from their buffers instead
+    code = f"""
+import sys
+import numpy as np
+from types import SimpleNamespace
+from driftkf.correction._outputs import write_csv
+t = np.arange(5.0)
+c = SimpleNamespace(imu="IMU[0]", axis="x", times=t, raw=t, drift=t, drift_std=t, corrected=t)
+write_csv({str(tmp_path / "c.csv")!r}, SimpleNamespace(channels=[c]), {str(tmp_path / "c.pq")!r})
+print("pandas" in sys.modules)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    header, imus, values = _parse(tmp_path / "c.csv")
+    assert imus == ["IMU[0]"] * 5
+    assert_allclose(values[:, 0], np.arange(5.0))

@@ -75,6 +75,25 @@ def _schema(header):
     )
 
 
+# The columns are made from their buffers: ``pa.array`` imports pandas the first time it is
+# called (to recognise pandas objects), 0.9 s of a two-second command.
+
+
+def _float_column(values):
+    """A float64 Arrow array over ``values`` (no copy when they are contiguous float64)."""
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    return pa.Array.from_buffers(pa.float64(), v.size, [None, pa.py_buffer(v)])
+
+
+def _label_column(label, n):
+    """A string Arrow array of ``n`` times ``label``."""
+    data = label.encode()
+    offsets = np.arange(n + 1, dtype=np.int32) * len(data)
+    return pa.Array.from_buffers(
+        pa.string(), n, [None, pa.py_buffer(offsets), pa.py_buffer(data * n)]
+    )
+
+
 def _batches(result, schema):
     """Record batches of the table, one sensor and ``_CHUNK_ROWS`` rows at a time.
 
@@ -83,17 +102,13 @@ def _batches(result, schema):
     table is ever made.
     """
     for imu, times, axes in _imu_tables(result):
-        label = pa.array([str(imu).replace(",", "_")], pa.string())
+        label = str(imu).replace(",", "_")
         # made once per sensor: ``corrected`` is a property that makes the whole channel
         corrected = {ax: c.corrected for ax, c in axes.items()}
         for start in range(0, times.shape[0], _CHUNK_ROWS):
             stop = min(start + _CHUNK_ROWS, times.shape[0])
             n = stop - start
-            codes = pa.array(np.zeros(n, dtype=np.int32))
-            cols = [
-                pa.DictionaryArray.from_arrays(codes, label).cast(pa.string()),
-                pa.array(times[start:stop], pa.float64()),
-            ]
+            cols = [_label_column(label, n), _float_column(times[start:stop])]
             for ax in "xyz":
                 c = axes.get(ax)
                 parts = (
@@ -106,9 +121,7 @@ def _batches(result, schema):
                         corrected[ax][start:stop],
                     ]
                 )
-                cols += [
-                    pa.array(np.ascontiguousarray(v, dtype=np.float64), pa.float64()) for v in parts
-                ]
+                cols += [_float_column(v) for v in parts]
             yield pa.RecordBatch.from_arrays(cols, schema=schema)
 
 
