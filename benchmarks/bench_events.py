@@ -1,10 +1,12 @@
 """The drift filter of ``driftkf correct`` on its events against the per-step recursion.
 
     PYTHONPATH=src python benchmarks/bench_events.py [--minutes 60] [--model gm|noise|ar3]
+                                                     [--still-minutes 10]
 
 One gyro axis of an hour at 400 Hz in attitude mode, as ``correct`` builds it
 (``correction._drift_filter.attitude_filter_model``): the reference at 10 Hz with +-3 steps of
-timestamp jitter, a 10 min still segment at each end (the gyro row on every sample there).
+timestamp jitter, a 10 min still segment at each end (the gyro row on every sample there;
+``--still-minutes 0``: none, so nearly every step is inside a gap between two references).
 ``kalman.filter_readout`` (the event path) against ``kalman._filter._per_step_readout`` (the
 full per-step recursion it replaced), filter and smoother: CPU time (process time, best of
 ``--repeat``), and the largest difference of the drift (relative to its largest value: it
@@ -29,7 +31,7 @@ FS = 400.0
 DT = 1.0 / FS
 
 
-def attitude_axis(ss, minutes, seed=0):
+def attitude_axis(ss, minutes, still_minutes=10.0, seed=0):
     rng = np.random.default_rng(seed)
     n = int(minutes * 60 * FS)
     drift, _ = drift_at_log_step(ss, DT)
@@ -38,9 +40,10 @@ def attitude_axis(ss, minutes, seed=0):
     slots = np.arange(20, n - 5, 40)
     slots = slots + rng.integers(-3, 4, size=slots.size)
     zs[slots, 0] = -2e-4 * slots * DT + rng.normal(0, 1e-3, slots.size)
-    still = int(min(10 * 60, minutes * 60 / 6) * FS)
-    zs[:still, 1] = 2e-4 + rng.normal(0, 1e-3, still)
-    zs[n - still :, 1] = 2e-4 + rng.normal(0, 1e-3, still)
+    still = int(min(still_minutes * 60, minutes * 60 / 6) * FS)
+    if still:
+        zs[:still, 1] = 2e-4 + rng.normal(0, 1e-3, still)
+        zs[n - still :, 1] = 2e-4 + rng.normal(0, 1e-3, still)
     return model, index.readout(0), zs
 
 
@@ -58,8 +61,9 @@ def main():
     p.add_argument("--minutes", type=float, default=60.0)
     p.add_argument("--model", default="gm", choices=sorted(MODELS))
     p.add_argument("--repeat", type=int, default=2)
+    p.add_argument("--still-minutes", type=float, default=10.0)
     args = p.parse_args()
-    model, h, zs = attitude_axis(MODELS[args.model](), args.minutes)
+    model, h, zs = attitude_axis(MODELS[args.model](), args.minutes, args.still_minutes)
     events = int(np.isfinite(zs).any(axis=1).sum())
     print(
         f"{args.model}: {model.n_states} states, {zs.shape[0]} steps, {events} with a "
