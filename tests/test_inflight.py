@@ -645,3 +645,22 @@ def test_segment_given_is_a_still_segment_for_the_filter_too(tmp_path, run_cli):
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["source"]["source"] == "segment" and s["mode"] == "still"
     assert [10.0, 300.0] in s["still_segments"]
+
+
+def test_the_source_reason_names_the_model_fitted_in_flight():
+    from types import SimpleNamespace as NS
+
+    gm = NS(imu="IMU", model="gm", requested="gm", duration_s=300.0, n_reference=3000)
+    short = NS(imu="IMU2", model="offset", requested="gm", duration_s=6.5, n_reference=65)
+    sparse = NS(imu="IMU3", model="offset", requested="noise", duration_s=90.0, n_reference=40)
+    assert I._inflight_reason("auto", "gm", {"IMU": gm}) == (
+        "no still segment long enough for gm: identified in flight"
+    )
+    reason = I._inflight_reason("inflight", "gm", {"IMU": gm, "IMU2": short, "IMU3": sparse})
+    assert reason.startswith("asked (--source inflight): identified in flight; ")
+    assert f"IMU2: the offset only, 6.5 s of flight (gm needs {I.MIN_SECONDS:g} s)" in reason
+    assert (
+        f"IMU3: the offset only, 40 reference samples (noise needs {I.MIN_REFERENCE_SAMPLES})"
+        in (reason)
+    )
+    assert "IMU:" not in reason  # the sensor that got what was asked is not listed

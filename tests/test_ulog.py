@@ -258,6 +258,9 @@ def test_every_shared_ulog_is_corrected(ulog_dir, name, tmp_path, run_cli):
     (fit,) = summary["source"]["inflight"].values()
     assert fit["model"] == "offset" and fit["requested"] == "gm"
     assert fit["duration_s"] == pytest.approx(overlap, abs=0.1)
+    # the reason names the model fitted, not the one asked for
+    reason = summary["source"]["reason"]
+    assert f"the offset only, {fit['duration_s']:.1f} s of flight (gm needs 60 s)" in reason
     assert any(
         f"{fit['duration_s']:.1f} s" in w and "fitted a constant offset" in w
         for w in summary["warnings"]

@@ -1156,6 +1156,34 @@ def _inflight_choice(log, fits, fit, average, warnings):
     return SourceChoice(ModelSet(models, provenance), info, r_ref, unobservable)
 
 
+def _inflight_reason(source, fit, fits):
+    """Why the models come from the flight, and which ones were fitted where a sensor got
+    another than the one asked for (a flight too short for ``gm`` gets the offset: the
+    reason says so, not that ``gm`` was identified)."""
+    why = (
+        "asked (--source inflight)"
+        if source == "inflight"
+        else f"no still segment long enough for {fit}"
+    )
+    notes = []
+    for f in fits.values():
+        if f.model == f.requested:
+            continue
+        if f.model != "offset":
+            notes.append(f"{f.imu}: {f.model} instead of {f.requested}")
+        elif f.duration_s < MIN_SECONDS:
+            notes.append(
+                f"{f.imu}: the offset only, {f.duration_s:.1f} s of flight "
+                f"({f.requested} needs {MIN_SECONDS:g} s)"
+            )
+        else:
+            notes.append(
+                f"{f.imu}: the offset only, {f.n_reference} reference samples "
+                f"({f.requested} needs {MIN_REFERENCE_SAMPLES})"
+            )
+    return "; ".join([f"{why}: identified in flight", *notes])
+
+
 def declare_still(log, segment):
     """Add a still interval the user gave (``--segment``) to the log's still segments.
 
@@ -1249,16 +1277,7 @@ def resolve_source(
     try:
         fits = _fit_inflight_all(log, fit, reference, warnings)
         choice = _inflight_choice(log, fits, fit, average, warnings)
-        choice.info.update(
-            {
-                "source": "inflight",
-                "reason": (
-                    "asked (--source inflight)"
-                    if source == "inflight"
-                    else "no still segment long enough for " + fit + ": identified in flight"
-                ),
-            }
-        )
+        choice.info.update({"source": "inflight", "reason": _inflight_reason(source, fit, fits)})
         if tried:
             choice.info["tried"] = [{"source": w, "why": y} for w, y in tried]
         return choice
