@@ -12,6 +12,8 @@ every message ``DFReader_binary`` returns is written as ``NAME, v1, v2, ...`` (t
   float32 column (2**-24 relative): rtol 6e-7. Zero stays zero, so no atol is needed.
 """
 
+import os
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
@@ -336,6 +338,26 @@ def test_text_rewriter_bad_replacement_is_a_log_error(text_logs, tmp_path, repl)
     with pytest.raises(LogError):
         rewrite_dataflash_text(path, tmp_path / "x.log", repl)
     assert not (tmp_path / "x.log").exists()
+
+
+@pytest.mark.parametrize("link", ["same", "symlink", "hardlink"])
+def test_text_rewriter_refuses_to_write_over_its_input(text_logs, tmp_path, link):
+    # the output may name the input through a link: refused, and the input unchanged
+    from driftkf.logio._dataflash_text_writer import rewrite_dataflash_text
+
+    _, src = text_logs[NEW, "repr"]
+    path = tmp_path / "in.log"
+    path.write_bytes(src.read_bytes())
+    before = path.read_bytes()
+    dst = {"same": path, "symlink": tmp_path / "sym.log", "hardlink": tmp_path / "hard.log"}[link]
+    if link == "symlink":
+        dst.symlink_to(path)
+    elif link == "hardlink":
+        os.link(path, dst)
+    gyr = driftkf.read_log(path).messages("IMU")["GyrX"].astype(np.float64)
+    with pytest.raises(LogError, match="must not be the input"):
+        rewrite_dataflash_text(path, dst, {("IMU", "GyrX"): gyr + 1e-3}, force=True)
+    assert path.read_bytes() == before
 
 
 @pytest.mark.parametrize("precision", list(RTOL))

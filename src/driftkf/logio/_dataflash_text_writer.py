@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._errors import LogError
-from .._output import atomic_path
+from .._errors import LogError, UnsafeOutputError
+from .._output import atomic_path, refuse_input_overlap
 from ._dataflash import _column_layouts
 from ._dataflash_text import decode_dataflash_text_data
 
@@ -189,13 +189,17 @@ def write_dataflash_text(src_path, dst_path, plan: TextEdits, *, force=False) ->
     Raises
     ------
     LogError
-        ``dst_path`` is the input.
+        ``dst_path`` names the input (through a symbolic or hard link too).
     OutputExistsError
         ``dst_path`` exists and ``force`` is false.
     """
     src_path, dst_path = os.fspath(src_path), os.fspath(dst_path)
-    if os.path.abspath(src_path) == os.path.abspath(dst_path):
-        raise LogError("rewrite_dataflash_text: the output must not be the input log")
+    try:  # links, relative paths and hard links resolved, as every output of driftkf
+        refuse_input_overlap(dst_path, [src_path])
+    except UnsafeOutputError as exc:
+        raise LogError(
+            f"rewrite_dataflash_text: the output must not be the input log: {exc}"
+        ) from None
     with open(src_path, "rb") as fh:
         raw = fh.read()
     pieces, pos = [], 0
