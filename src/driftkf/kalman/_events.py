@@ -586,9 +586,10 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
     Q1 = np.ascontiguousarray(Q1, dtype=np.float64)
     h = np.ascontiguousarray(h, dtype=np.float64)
     events = event_steps(Z, MAX_GAP)
-    kidx, Fk, Qk = step_powers(F1, Q1, events)
+    counts, kidx = step_counts(events)  # once: the powers and the gap tables share them
+    Fk, Qk = power_table(F1, Q1, counts)
     rowptr, cols, vals = sparse_csr(Fk)
-    G, qv, ctab, coff = gap_tables(F1, Q1, h, step_counts(events)[0], smooth)
+    G, qv, ctab, coff = gap_tables(F1, Q1, h, counts, smooth)
     Ze = np.ascontiguousarray(Z[events])
     n_keep = events.size if smooth else 0
     xs_keep = np.empty((n_keep, n))

@@ -1196,6 +1196,16 @@ def _patch_file(path, size, positions, encoded):
                 window.close()
 
 
+def _refuse_writing_over_input(dst_path, src_path, who=""):
+    """:class:`LogError` when ``dst_path`` names the log ``src_path``: symbolic links,
+    relative paths and hard links resolved, as for every output of driftkf
+    (:func:`driftkf._output.refuse_input_overlap`). ``who`` prefixes the message."""
+    try:
+        refuse_input_overlap(dst_path, [src_path])
+    except UnsafeOutputError as exc:
+        raise LogError(f"{who}the output must not be the input log: {exc}") from None
+
+
 def write_patched_copy(
     log: DataFlashLog,
     dst_path: StrPath,
@@ -1243,10 +1253,7 @@ def write_patched_copy(
         ``dst_path`` exists and ``force`` is false.
     """
     src_path = os.fspath(log.path)
-    try:
-        refuse_input_overlap(dst_path, [src_path])
-    except UnsafeOutputError as exc:
-        raise LogError(f"the output must not be the input log: {exc}") from None
+    _refuse_writing_over_input(dst_path, src_path)
     with atomic_path(dst_path, force=force, inputs=[src_path]) as tmp:
         shutil.copyfile(src_path, tmp)  # os.sendfile on Linux: the bytes never enter Python
         size = os.path.getsize(tmp)
@@ -1312,10 +1319,7 @@ def rewrite_dataflash(
         ``dst_path`` exists and ``force`` is false.
     """
     src_path = os.fspath(src_path)
-    try:  # links, relative paths and hard links resolved, as every output of driftkf
-        refuse_input_overlap(dst_path, [src_path])
-    except UnsafeOutputError as exc:
-        raise LogError(f"rewrite_dataflash: the output must not be the input log: {exc}") from None
+    _refuse_writing_over_input(dst_path, src_path, "rewrite_dataflash: ")
     log = decode_dataflash(src_path)
     patches = []
     for key, values in replacements.items():

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._errors import LogError, UnsafeOutputError
-from .._output import atomic_path, refuse_input_overlap
-from ._dataflash import _column_layouts
+from .._errors import LogError
+from .._output import atomic_path
+from ._dataflash import _column_layouts, _refuse_writing_over_input
 from ._dataflash_text import decode_dataflash_text_data
 
 __all__ = [
@@ -194,12 +194,7 @@ def write_dataflash_text(src_path, dst_path, plan: TextEdits, *, force=False) ->
         ``dst_path`` exists and ``force`` is false.
     """
     src_path, dst_path = os.fspath(src_path), os.fspath(dst_path)
-    try:  # links, relative paths and hard links resolved, as every output of driftkf
-        refuse_input_overlap(dst_path, [src_path])
-    except UnsafeOutputError as exc:
-        raise LogError(
-            f"rewrite_dataflash_text: the output must not be the input log: {exc}"
-        ) from None
+    _refuse_writing_over_input(dst_path, src_path, "rewrite_dataflash_text: ")
     with open(src_path, "rb") as fh:
         raw = fh.read()
     pieces, pos = [], 0
