@@ -50,8 +50,6 @@ ALLOWED = {
         "_F_x",
         "_chol_solve_sym",
         "_fill2",
-        "_pinv_solve_sym",
-        "_sym",
         "_update_cov_scalar",
     },
 }
@@ -59,7 +57,8 @@ ALLOWED = {
 #: numba's own implementations that cost seconds to compile and are never needed on the main
 #: path: string formatting (a ``raise`` with a formatted message, the shape-mismatch error of
 #: an array assignment or of ``np.diff``), and sorting/selection (``np.median``,
-#: ``np.sort``, ``np.percentile``: numpy does them outside the kernels).
+#: ``np.sort``, ``np.percentile``: numpy does them outside the kernels), and LAPACK's bindings
+#: (``np.linalg.eigh`` for a generalised inverse: numpy computes those when needed).
 HEAVY = (
     "numba.cpython.unicode.",
     "numba.cpython.builtins.ol_str_generic",
@@ -71,6 +70,7 @@ HEAVY = (
     "numba.np.arraymath.np_percentile",
     "numba.np.arrayobj.array_sort",
     "numba.np.arraymath.np_sort",
+    "numba.np.linalg.",
 )
 
 # In the child: record every compilation while the command lines run, then dump them.

@@ -30,6 +30,7 @@ from driftkf.kalman._events import (
     MAX_GAP,
     event_steps,
     gap_tables,
+    generalised_inverses,
     step_counts,
     step_power,
     step_powers,
@@ -76,7 +77,20 @@ def _ar3():
     return arima_state_space([0.6, 0.2, 0.1], [], 0, 0.0, 1e-9, DT)
 
 
-MODELS = {"gm": _gm, "noise_sum": _noise_sum, "arima211": _arima, "ar3": _ar3}
+def _arma11_mean():
+    """ARMA(1,1) with a fitted mean: the mean is a state known exactly (no variance, no
+    noise), so every predicted covariance is singular and the smoother's gain takes the
+    generalised inverse (:func:`driftkf.kalman._events.generalised_inverses`)."""
+    return arima_state_space([0.9], [0.4], 0, 2e-3, 1e-9, DT)
+
+
+MODELS = {
+    "gm": _gm,
+    "noise_sum": _noise_sum,
+    "arima211": _arima,
+    "ar3": _ar3,
+    "arma11_mean": _arma11_mean,
+}
 
 #: Models with a diffuse initial state (ARIMA's integrator, P0 = 1e6 x the series variance),
 #: and the number of measurements that resolve it (the integrated rate needs two angle
@@ -210,6 +224,63 @@ def test_gap_tables_equal_matrix_powers(name):
                 scale = 1e-13 * max(np.abs(want).max(), 1e-300)
                 assert_allclose(ctab[coff[u] + i - 1], want, rtol=1e-10, atol=scale)
         Qi = F @ Qi @ F.T + Q
+
+
+def _singular_covariances(rng, m, n):
+    """PSD (n, n) matrices of rank < n, in mixed units, some with states of zero variance."""
+    out = []
+    for k in range(m):
+        rank = 1 + k % (n - 1)
+        A = rng.standard_normal((n, rank)) * np.logspace(-6, 0, n)[:, None]
+        P = A @ A.T
+        if k % 3 == 0:  # a state known exactly: a fitted mean
+            j = k % n
+            P[j, :] = P[:, j] = 0.0
+        out.append(P)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("n", [2, 4, 6])
+def test_generalised_inverses_equal_the_per_step_kernel(n):
+    # the per-step smoother's compiled rule (_kernels._pinv_solve_sym) on the same matrices,
+    # positive definite, singular and with zero-variance states
+    from driftkf.kalman._kernels import _pinv_solve_sym
+
+    rng = np.random.default_rng(n)
+    B = rng.standard_normal((n, n))
+    P = np.concatenate([_singular_covariances(rng, 12, n), [B @ B.T + np.eye(n)]])
+    G, valid = generalised_inverses(P)
+    assert valid.all()
+    for Pk, Gk in zip(P, G, strict=True):
+        want = np.empty((n, n))
+        assert _pinv_solve_sym(Pk, B, want)
+        assert_allclose(Gk @ B, want, rtol=1e-8, atol=1e-10 * np.abs(want).max())
+        assert_allclose(Pk @ Gk @ Pk, Pk, rtol=1e-7, atol=1e-9 * np.abs(Pk).max())
+
+
+def test_generalised_inverse_of_the_states_with_a_variance_is_their_inverse():
+    # zero-variance states get no gain; on the others, a positive-definite block, G is the
+    # ordinary inverse (numpy's, on the block)
+    rng = np.random.default_rng(7)
+    A = rng.standard_normal((3, 3))
+    P = np.zeros((5, 5))
+    live = np.array([0, 2, 3])
+    P[np.ix_(live, live)] = A @ A.T + 0.1 * np.eye(3)
+    G, valid = generalised_inverses(P[None])
+    assert valid[0]
+    want = np.zeros((5, 5))
+    want[np.ix_(live, live)] = np.linalg.inv(P[np.ix_(live, live)])
+    assert_allclose(G[0], want, rtol=1e-10, atol=1e-12 * np.abs(want).max())
+
+
+def test_generalised_inverses_flag_what_is_not_a_covariance():
+    P = np.array([np.eye(3)] * 4)
+    P[1, 0, 0] = -1.0  # a negative variance
+    P[2] = [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]  # indefinite
+    P[3, 1, 2] = P[3, 2, 1] = np.nan
+    G, valid = generalised_inverses(P)
+    assert valid.tolist() == [True, False, False, False]
+    assert_allclose(G[0], np.eye(3), rtol=1e-14)
 
 
 # ------------------------------------------------------------------------- filterpy

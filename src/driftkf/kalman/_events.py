@@ -55,10 +55,11 @@ from numba import njit
 
 from . import _kernels
 from ._kernels import (
+    PINV_RCOND,
+    PSD_RTOL,
     _chol_solve_sym,
     _F_P_Ft,
     _F_x,
-    _pinv_solve_sym,
     _update_cov_scalar,
 )
 
@@ -70,7 +71,9 @@ __all__ = [
     "step_powers",
     "step_counts",
     "gap_tables",
+    "generalised_inverses",
     "MAX_GAP",
+    "NEEDS_GINV",
     "event_forward",
     "event_smoother",
     "event_readout",
@@ -85,6 +88,10 @@ __all__ = [
 #: ``MAX_GAP`` powers of ``F``, and at most ``MAX_GAP - 1`` rows per distinct step count);
 #: at 400 Hz it is one more event per 1.28 s of a long outage.
 MAX_GAP = 512
+
+#: What :func:`event_smoother` returns when an event's predicted covariance is singular and
+#: no generalised inverses were given.
+NEEDS_GINV = -2
 
 
 def step_power(F: np.ndarray, Q: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -262,6 +269,58 @@ def gap_tables(F1: np.ndarray, Q1: np.ndarray, h: np.ndarray, counts: np.ndarray
     return G, qv, ctab, coff
 
 
+def generalised_inverses(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised inverses of a stack of predicted covariances, for the smoother's gain.
+
+    The rule of the per-step smoother (:func:`driftkf.kalman._kernels._pinv_solve_sym`):
+    ``G = S C^+ S`` with ``S = diag(P)^-1/2`` over the states with a positive variance (zero
+    elsewhere: a state known exactly gets no gain) and ``C^+`` the eigen pseudo-inverse of
+    the correlation matrix ``C = S P S`` with cut-off ``PINV_RCOND`` times its largest
+    eigenvalue. The states with zero variance add zero rows and columns to ``C``, whose
+    eigenvalues are cut off, so the whole stack goes through one batched ``eigh``.
+
+    Parameters
+    ----------
+    P : ndarray, shape (m, n, n)
+        Symmetric matrices.
+
+    Returns
+    -------
+    G : ndarray, shape (m, n, n)
+    valid : ndarray of bool, shape (m,)
+        False where ``P`` is not finite or is indefinite beyond rounding (an eigenvalue of
+        ``C``, or a variance, below ``-PSD_RTOL`` times the largest): not a covariance.
+    """
+    P = np.asarray(P, dtype=np.float64)
+    finite = np.isfinite(P).all(axis=(1, 2))
+    P = np.where(finite[:, None, None], P, 0.0)
+    diag = np.diagonal(P, axis1=1, axis2=2)
+    dmax = np.maximum(diag.max(axis=1, initial=0.0), 0.0)
+    valid = finite & ~(diag < -PSD_RTOL * dmax[:, None]).any(axis=1)
+    scale = np.zeros_like(diag)
+    active = diag > 0.0
+    scale[active] = 1.0 / np.sqrt(diag[active])
+    C = scale[:, :, None] * P * scale[:, None, :]
+    C = 0.5 * (C + np.swapaxes(C, 1, 2))
+    w, V = np.linalg.eigh(C)
+    wmax = np.maximum(w.max(axis=1, initial=0.0), 0.0)
+    valid &= ~(w.min(axis=1, initial=0.0) < -PSD_RTOL * wmax)
+    keep = (w > PINV_RCOND * wmax[:, None]) & (wmax[:, None] > 0.0)
+    winv = np.divide(1.0, w, out=np.zeros_like(w), where=keep)
+    SV = scale[:, :, None] * V
+    G = np.einsum("mak,mk,mbk->mab", SV, winv, SV)
+    return G, valid
+
+
+def _predicted_covariances(Fk, Qk, kidx, Pf):
+    """``F^k P_f(e - 1) F^k' + Q_k`` at every event after the first (row ``e``; row 0 is
+    zero): the matrices :func:`event_smoother` inverts."""
+    Fe = Fk[kidx[1:]]
+    Pp = np.zeros_like(Pf)
+    Pp[1:] = Fe @ Pf[:-1] @ np.swapaxes(Fe, 1, 2) + Qk[kidx[1:]]
+    return Pp
+
+
 # ------------------------------------------------------------------ sparse helpers
 
 
@@ -407,14 +466,14 @@ def event_forward(
 
 
 @njit(cache=True)
-def _adjoint(Pp, d, Dm, u, D, L, X, Xt, col, colx):
-    """u = G d and D = G Dm G for a generalised inverse G of Pp (the Cholesky inverse when
-    Pp is positive definite). Returns 0 (Cholesky), 1 (generalised inverse) or -1 (Pp not
-    finite or indefinite)."""
+def _adjoint(Pp, d, Dm, Gi, u, D, L, X, Xt, col, colx):
+    """u = G d and D = G Dm G with G the inverse of Pp by Cholesky when Pp is positive
+    definite, else ``Gi`` (its generalised inverse, :func:`generalised_inverses`) when it
+    has rows. Returns False when Pp is not positive definite and no ``Gi`` is given."""
     n = Pp.shape[0]
-    for a in range(n):
-        col[a, 0] = d[a]
     if _chol_solve_sym(Pp, Dm, X, L):
+        for a in range(n):
+            col[a, 0] = d[a]
         _chol_solve_sym(Pp, col, colx, L)
         for a in range(n):
             u[a] = colx[a, 0]
@@ -422,49 +481,45 @@ def _adjoint(Pp, d, Dm, u, D, L, X, Xt, col, colx):
             for b in range(n):
                 Xt[a, b] = X[b, a]
         _chol_solve_sym(Pp, Xt, D, L)
-        kind = 0
+    elif Gi.shape[0] > 0:
+        for a in range(n):
+            u[a] = _dot(Gi[a], d)
+            for b in range(n):  # X = Gi Dm
+                t = 0.0
+                for c in range(n):
+                    t += Gi[a, c] * Dm[c, b]
+                X[a, b] = t
+        for a in range(n):  # D = X Gi (Gi symmetric)
+            for b in range(n):
+                D[a, b] = _dot(X[a], Gi[b])
     else:
-        for a in range(n):
-            for b in range(n):
-                if not math.isfinite(Pp[a, b]):
-                    return -1
-        if not _pinv_solve_sym(Pp, Dm, X):
-            return -1
-        _pinv_solve_sym(Pp, col, colx)
-        for a in range(n):
-            u[a] = colx[a, 0]
-        for a in range(n):
-            for b in range(n):
-                Xt[a, b] = X[b, a]
-        _pinv_solve_sym(Pp, Xt, D)
-        kind = 1
+        return False
     for a in range(n):  # symmetric up to rounding
         for b in range(a + 1, n):
             v = 0.5 * (D[a, b] + D[b, a])
             D[a, b] = v
             D[b, a] = v
-    return kind
+    return True
 
 
 @njit(cache=True)
-def event_smoother(
-    rowptr, cols, vals, Qk, kidx, events, xf, Pf, G, qv, ctab, coff, sm, sv, n_singular
-):
+def event_smoother(rowptr, cols, vals, Qk, kidx, events, xf, Pf, G, qv, ctab, coff, Ginv, sm, sv):
     """RTS smoother over the events and the smoothed readout of every grid step.
 
     ``xf`` / ``Pf``: the filtered states and covariances of every event
     (:func:`event_forward` with ``rec = arange(n_events)``); ``G``, ``qv``, ``ctab``,
     ``coff``: :func:`gap_tables` (``h = G[0]``); the other arguments as for
     :func:`event_forward`. Writes ``h' x_s`` and ``h' P_s h`` of every grid step from
-    ``events[0]`` to ``events[-1]`` to ``sm`` / ``sv``; ``n_singular[0]`` counts the events
-    whose predicted covariance was singular (generalised-inverse gain, as
-    :func:`driftkf.kalman.rts_smoother`).
+    ``events[0]`` to ``events[-1]`` to ``sm`` / ``sv``. The gain at an event whose
+    predicted covariance is not positive definite takes its generalised inverse from
+    ``Ginv[e]`` (:func:`generalised_inverses`); with an empty ``Ginv`` the smoother stops
+    there. Computing those in numpy only when needed keeps LAPACK's eigensolver out of the
+    compiled kernel: compiling it cost a second on every first run.
 
     Returns
     -------
     int
-        -1 on success, else the event whose predicted covariance was not finite or was
-        indefinite.
+        -1 on success, :data:`NEEDS_GINV` when an event needs ``Ginv`` and none was given.
     """
     n_ev, n = xf.shape
     if n_ev == 0:
@@ -489,6 +544,7 @@ def event_smoother(
     tmp = np.empty((n, n))
     v = np.empty(n)
     Mu = np.empty(n)
+    no_ginv = np.empty((0, n))
     for e in range(n_ev - 2, -1, -1):
         q = kidx[e + 1]
         # the prediction of event e + 1 from event e, and its smoothed correction
@@ -498,10 +554,9 @@ def event_smoother(
             d[a] = xs[a] - xp[a]
             for c in range(n):
                 Dm[a, c] = Ps[a, c] - Pp[a, c]
-        kind = _adjoint(Pp, d, Dm, u, D, L, X, Xt, col, colx)
-        if kind < 0:
-            return e + 1
-        n_singular[0] += kind
+        Gi = Ginv[e + 1] if Ginv.shape[0] > 0 else no_ginv
+        if not _adjoint(Pp, d, Dm, Gi, u, D, L, X, Xt, col, colx):
+            return NEEDS_GINV
         _F_M(rowptr[q], cols[q], vals[q], Pf[e], M)  # M = F^k P_f(e)
         # the gap: step j = e + i has v = F^{k-i} P_f(j) h = M g_i + c_{k,i}
         j0 = events[e]
@@ -619,26 +674,13 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
     if status >= 0:
         return mean, var, ("filter", int(events[status]))
     if smooth:
-        n_singular = np.zeros(1, dtype=np.int64)
-        status = event_smoother(
-            rowptr,
-            cols,
-            vals,
-            Qk,
-            kidx,
-            events,
-            xs_keep,
-            Ps_keep,
-            G,
-            qv,
-            ctab,
-            coff,
-            mean,
-            var,
-            n_singular,
-        )
-        if status >= 0:
-            return mean, var, ("smoother", int(events[status]))
+        smoother_args = (rowptr, cols, vals, Qk, kidx, events, xs_keep, Ps_keep, G, qv, ctab, coff)
+        status = event_smoother(*smoother_args, np.empty((0, n, n)), mean, var)
+        if status == NEEDS_GINV:  # a singular predicted covariance: again, with the inverses
+            Ginv, valid = generalised_inverses(_predicted_covariances(Fk, Qk, kidx, Ps_keep))
+            if not valid.all():  # the last one: where the backward pass would stop
+                return mean, var, ("smoother", int(events[np.flatnonzero(~valid)[-1]]))
+            event_smoother(*smoother_args, Ginv, mean, var)
     return mean, var, None
 
 
