@@ -4,17 +4,20 @@
 
 1. cold: ``driftkf correct LOG -o OUT --force`` in a subprocess whose ``NUMBA_CACHE_DIR`` is a
    new empty directory (what the first run after an install sees: numba compiles every kernel
-   on the path and writes its cache);
-2. warm: the same command again with the same cache directory (kernels loaded from it).
+   on the path and writes its cache), as a user runs it (the event kernels compiled in a
+   background process meanwhile, :mod:`driftkf._background_compile`);
+2. cold again, with a new empty cache and ``DRIFTKF_BACKGROUND_COMPILE=0`` (every kernel
+   compiled in turn in the command's process: where the compile time goes);
+3. warm: the first command again with its cache directory (kernels loaded from it).
 
-Each run's wall time and CPU time (user + system of the child, ``getrusage``) is printed, with
-the ratio of the cold wall time to the issue's 21.6 s (issue 18: the first run must take at
-most half of it, measured on a quiet two-core machine; compare CPU times on a loaded one) and
-the load average. The child registers a listener on numba's ``numba:compile`` events
-(:mod:`numba.core.event`) and reports where the cold run's compile time went: the kernels
-called from Python (inclusive of the callees compiled for them) and the largest exclusive
-costs, numba's own overloads (``np.zeros``, string formatting, ...) included. It also checks
-that the first-run notice is printed on the cold run only.
+Each run's wall time and CPU time (user + system of the child and of its children,
+``getrusage``) is printed, with the ratio of the cold wall time to the issue's 21.6 s (issue
+18: the first run must take at most half of it, measured on a quiet two-core machine; compare
+CPU times on a loaded one) and the load average. The child registers a listener on numba's
+``numba:compile`` events (:mod:`numba.core.event`) and reports where the second cold run's
+compile time went: the kernels called from Python (inclusive of the callees compiled for them)
+and the largest exclusive costs, numba's own overloads (``np.zeros``, string formatting, ...)
+included. It also checks that the first-run notice is printed on the cold runs only.
 """
 
 import argparse
@@ -73,12 +76,13 @@ sys.exit(rc)
 """
 
 
-def run_correct(log, outdir, cache_dir, events_path):
+def run_correct(log, outdir, cache_dir, events_path, background=True):
     """One ``driftkf correct`` in a child process; (wall s, CPU s, stderr, compile events)."""
     env = dict(
         os.environ,
         NUMBA_CACHE_DIR=cache_dir,
         PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""),
+        DRIFTKF_BACKGROUND_COMPILE="1" if background else "0",
     )
     cmd = [sys.executable, "-c", _CHILD, events_path, "correct", log, "-o", outdir, "--force"]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -123,18 +127,26 @@ def main(argv=None):
     ap.add_argument("--warm-runs", type=int, default=1, help="warm runs, the best is kept")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="driftkf_cold_") as tmp:
-        cache = os.path.join(tmp, "numba_cache")
+        cache, cache_in_turn = os.path.join(tmp, "numba_cache"), os.path.join(tmp, "in_turn")
         os.mkdir(cache)
+        os.mkdir(cache_in_turn)
         out = os.path.join(tmp, "out")
         events_path = os.path.join(tmp, "events.json")
         load0 = os.getloadavg()[0]
-        cold_wall, cold_cpu, cold_err, events = run_correct(args.log, out, cache, events_path)
+        cold_wall, cold_cpu, cold_err, _ = run_correct(args.log, out, cache, events_path)
+        turn_wall, turn_cpu, turn_err, events = run_correct(
+            args.log, out, cache_in_turn, events_path, background=False
+        )
         warm = [run_correct(args.log, out, cache, events_path) for _ in range(args.warm_runs)]
         load1 = os.getloadavg()[0]
     warm_wall = min(w[0] for w in warm)
     warm_cpu = min(w[1] for w in warm)
     print(f"driftkf correct {os.path.relpath(args.log, REPO)} -o OUT --force")
     print(f"cold: wall {cold_wall:6.1f} s  CPU {cold_cpu:6.1f} s  notice: {NOTICE in cold_err}")
+    print(
+        f"cold, compiled in turn: wall {turn_wall:6.1f} s  CPU {turn_cpu:6.1f} s  "
+        f"notice: {NOTICE in turn_err}"
+    )
     print(
         f"warm: wall {warm_wall:6.1f} s  CPU {warm_cpu:6.1f} s  "
         f"notice: {any(NOTICE in w[2] for w in warm)}"
@@ -144,6 +156,7 @@ def main(argv=None):
         f"(target <= 0.5 on a quiet machine); cold / warm CPU: {cold_cpu / warm_cpu:.2f}"
     )
     print(f"load average (1 min): {load0:.1f} at the start, {load1:.1f} at the end")
+    print("where the compile time goes (the run compiled in turn):")
     for line in summarise(events, args.top):
         print(line)
     compiled_warm = sum(len(w[3]) for w in warm)

@@ -4,11 +4,16 @@ Every kernel is cached on disk, so the first run pays numba's compilation of eve
 its path. A kernel dragged onto the path (numba's ``np.median`` in a helper, a formatted
 ``raise`` in a kernel, a second specialisation of a kernel) costs seconds on every first run
 without changing any output or any warm timing. These tests run the still-mode and the
-attitude-mode correction of a tiny simulated log in a child process with an empty numba
-cache and record numba's ``numba:compile`` events (:mod:`numba.core.event`): every driftkf
-function compiled must be in the explicit list below, each compiled once, and none of
-numba's heavy overloads may be compiled at all. No time is measured (``NUMBA_OPT=0`` makes
-LLVM quick: it compiles the same functions). ``benchmarks/bench_cold_start.py`` measures.
+attitude-mode correction of a tiny simulated two-IMU log in a child process with an empty
+numba cache and record numba's ``numba:compile`` events (:mod:`numba.core.event`): every
+driftkf function compiled must be in the explicit list below, each compiled once, and none of
+numba's heavy overloads may be compiled at all. That run has the background compilation off
+(it would hide the event kernels from the record); a second run with it on checks that the
+command then compiles none of the kernels left to the background process, and each other
+kernel once: the tiny inputs of ``compile_kernels`` have the types of the real ones. No time
+is measured (``NUMBA_OPT=0`` makes LLVM quick in the first run: it compiles the same
+functions).
+``benchmarks/bench_cold_start.py`` measures.
 """
 
 import json
@@ -20,6 +25,7 @@ import numpy as np
 import pytest
 
 from driftkf import simulation as sim
+from driftkf._background_compile import ENV as BACKGROUND_ENV
 from driftkf.logio import write_dataflash
 
 #: The numba kernels the correction of a DataFlash log may compile, by module. Adding one
@@ -107,7 +113,7 @@ FS = 25.0
 
 
 def _tiny_log(path):
-    """A simulated one-IMU log: 150 s still on the ground, a 90 s flight, ATT at 5 Hz."""
+    """A simulated two-IMU log: 150 s still on the ground, a 90 s flight, ATT at 5 Hz."""
     spec = {
         "seed": 3,
         "duration": 90.0,
@@ -123,13 +129,14 @@ def _tiny_log(path):
     step = int(FS / 5)
     eul = np.degrees(run.attitude_true[::step].as_euler("ZYX"))
     att = {"t": t[::step], "roll": eul[:, 2], "pitch": eul[:, 1], "yaw": eul[:, 0]}
-    write_dataflash(path, [{"t": t, "gyro": run.gyro, "accel": run.accel}], attitude=att)
+    second = run.gyro + np.random.default_rng(4).normal(0.0, 1e-3, run.gyro.shape)
+    imus = [{"t": t, "gyro": g, "accel": run.accel} for g in (run.gyro, second)]
+    write_dataflash(path, imus, attitude=att)
 
 
-@pytest.fixture(scope="module")
-def compiled(tmp_path_factory):
-    """(module, name) of every compilation of the still- and attitude-mode corrections."""
-    tmp = tmp_path_factory.mktemp("cold")
+def _compile_record(tmp, background):
+    """(module, name) of every compilation the still- and attitude-mode corrections of the
+    tiny log make in the command's own process, from an empty cache."""
     log = tmp / "tiny.bin"
     _tiny_log(log)
     runs = [
@@ -139,9 +146,14 @@ def compiled(tmp_path_factory):
     env = dict(
         os.environ,
         NUMBA_CACHE_DIR=str(tmp / "numba_cache"),
-        NUMBA_OPT="0",
         PYTHONPATH=_SRC + os.pathsep + os.environ.get("PYTHONPATH", ""),
     )
+    env[BACKGROUND_ENV] = "1" if background else "0"
+    if not background:
+        # LLVM quick, the same functions compiled; but the kernels it compiles keep pointers
+        # that numba refuses to cache ("dynamic globals"): a cache is what the background
+        # process is for
+        env["NUMBA_OPT"] = "0"
     out = tmp / "compiled.json"
     subprocess.run(
         [sys.executable, "-c", _CHILD, str(out), json.dumps(runs)],
@@ -151,6 +163,18 @@ def compiled(tmp_path_factory):
         text=True,
     )
     return [tuple(x) for x in json.loads(out.read_text())]
+
+
+@pytest.fixture(scope="module")
+def compiled(tmp_path_factory):
+    """The compilations of the corrections, background compilation off."""
+    return _compile_record(tmp_path_factory.mktemp("cold"), background=False)
+
+
+@pytest.fixture(scope="module")
+def compiled_with_background(tmp_path_factory):
+    """The compilations of the corrections in the command's process, background on."""
+    return _compile_record(tmp_path_factory.mktemp("cold_bg"), background=True)
 
 
 def test_only_the_listed_driftkf_kernels_are_compiled(compiled):
@@ -172,3 +196,24 @@ def test_each_driftkf_kernel_is_compiled_once(compiled):
 def test_no_heavy_numba_overload_is_compiled(compiled):
     heavy = sorted({f"{m}.{n}" for m, n in compiled if f"{m}.{n}".startswith(HEAVY)})
     assert not heavy, f"heavy numba implementations compiled on the first run: {heavy}"
+
+
+def test_the_background_process_compiles_the_event_kernels(compiled, compiled_with_background):
+    ours = {(m, n) for m, n in compiled_with_background if m.startswith("driftkf")}
+    # compile_kernels gave the event filter and smoother the argument types of the real run:
+    # the command loaded them from the cache instead of compiling them
+    events = sorted(n for m, n in ours if m == "driftkf.kalman._events")
+    assert not events, f"event kernels compiled by the command despite the background: {events}"
+    # the control: without the background the same run compiles them
+    assert ("driftkf.kalman._events", "event_smoother") in set(compiled)
+
+
+def test_the_kernels_compiled_here_are_compiled_once(compiled_with_background):
+    # the validation's kernels are compiled by the command while it waits for the background
+    # process (compile_kernels): a second specialisation means its tiny inputs had other
+    # types than the real ones (the two-IMU log reaches the inter-IMU kernel too)
+    ours = [f"{m}.{n}" for m, n in compiled_with_background if m.startswith("driftkf")]
+    twice = sorted({k for k in ours if ours.count(k) > 1})
+    assert not twice, f"kernels compiled for more than one signature: {twice}"
+    for name in ("_walk", "_pair", "_impulse"):
+        assert f"driftkf.correction._validation.{name}" in ours

@@ -12,13 +12,15 @@ command quietly with exit code 141 (128 + SIGPIPE).
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import os
 import sys
 
-from .. import __version__
+from .. import __version__, _background_compile
 from .._errors import DriftKFError
-from ..kalman import _kernels
+from ..correction import _validation
+from ..kalman import _events, _kernels
 
 __all__ = ["main", "build_parser"]
 
@@ -66,6 +68,7 @@ def main(argv=None):
     """Entry point of the ``driftkf`` console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _compile_in_background(args)
     _notice_cold_cache(args)
     try:
         return int(args._run(args) or 0)
@@ -78,10 +81,29 @@ def main(argv=None):
         return 130
     except BrokenPipeError:
         return _broken_pipe()
+    finally:
+        _background_compile.stop()  # a command that ended before its kernels: not left running
 
 
 # Commands whose main path runs the numba Kalman kernels.
 _KERNEL_COMMANDS = {"correct", "validate", "evaluate", "scenario", "report"}
+
+
+# Commands that run the event filter and the validation, whose kernels are compiled in the
+# background on a cold cache while the log is read and the models chosen.
+_EVENT_COMMANDS = {"correct", "validate"}
+
+
+def _compile_in_background(args):
+    """On the first run (no cached event filter yet), compile the event filter (and the
+    smoother, unless the run is causal) in a forked process while the log is read and the
+    models chosen, and the validation's kernels here once that is done
+    (:mod:`driftkf._background_compile`)."""
+    if args.command in _EVENT_COMMANDS and _kernels.cache_is_cold(_events.event_forward):
+        smooth = args.command == "correct" and not getattr(args, "causal", False)
+        validates = not getattr(args, "no_validate", False)
+        here = [_validation.compile_kernels] if validates else []
+        _background_compile.start([functools.partial(_events.compile_kernels, smooth)], here)
 
 
 def _notice_cold_cache(args):

@@ -59,6 +59,8 @@ from .._errors import InputError, LogError
 from .._output import sha256_file
 from .._procpool import run_tasks
 from ..kalman import filter_readout
+from ..kalman._events import event_forward
+from ..kalman._kernels import before_kernel_call
 from ..logio._corrected import CorrectedCopy
 from ..logio._timestamps import median_step, repair_timestamps
 from ..models._modelset import ModelSet, load_models
@@ -896,7 +898,10 @@ def _estimate_in_workers(job, workers, bar):
         if bar is not None and outcome.done:
             bar.update(sum(len(c) for c in log.imus[k].gyro))
 
-    # forked: the workers inherit the job (the log's arrays) instead of unpickling it
+    # forked: the workers inherit the job (the log's arrays) instead of unpickling it, and
+    # the kernels being compiled in the background, once they are (each worker would compile
+    # them again otherwise; the first-run notice is written here, not by both workers)
+    before_kernel_call(event_forward)
     outcomes = run_tasks(
         functools.partial(_estimate_or_exception, job),
         [(k,) for k in range(len(log.imus))],

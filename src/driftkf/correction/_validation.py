@@ -49,7 +49,8 @@ from .. import models
 from .._bootstrap import block_bootstrap_indices
 from .._errors import DriftKFError, InputError, ModelError
 from .._geometry import euler_to_quat, heading_difference, rotation_angle, tilt_angle
-from ..kalman._events import event_forward, sparse_csr, step_powers
+from ..kalman import _kernels
+from ..kalman._events import event_forward, kernel_array, sparse_csr, step_powers
 from ..models import NoiseSum, RandomWalk, WhiteNoise
 from ..models._modelset import ModelSet, load_models
 from ..statespace import HoldSchedule
@@ -129,6 +130,32 @@ def _forecast_arrays(G, X):
     for a in range(3):
         FC[:, :, a] = X[a] @ G[a].T
     return FC
+
+
+def _call(kernel, *args):
+    """``kernel(*args)`` with every array argument C-contiguous, once the background
+    compilation is over (:func:`driftkf.kalman._kernels.before_kernel_call`): numba compiles
+    one specialisation per array layout, and :func:`compile_kernels` compiles the
+    C-contiguous one."""
+    _kernels.before_kernel_call(kernel)
+    return kernel(*(np.ascontiguousarray(a) if isinstance(a, np.ndarray) else a for a in args))
+
+
+def compile_kernels() -> None:
+    """Run the dead reckoning, the inter-IMU sums and the impulse rows on tiny inputs of the
+    types the validation gives them: numba compiles (or loads) them
+    (:mod:`driftkf._background_compile`)."""
+    n, n_o, n_h, K = 6, 2, 2, 3
+    t = np.arange(n, dtype=np.float64)
+    gyro = np.zeros((n, 3))
+    slots = np.arange(n, dtype=np.int64)
+    starts = np.ones(n_o, dtype=np.int64)
+    ends = np.full((n_o, n_h), n - 1, dtype=np.int64)
+    q0 = np.tile([1.0, 0.0, 0.0, 0.0], (n_o, 1))
+    FC = np.zeros((n_o, K, 3))
+    _call(_walk, t, gyro, slots, np.ones(n, dtype=bool), starts, starts, ends, q0, FC)
+    _call(_pair, gyro, slots, starts, FC, slots, slots, starts, FC, starts, ends)
+    _call(_impulse, np.eye(2), np.ones(2), K)
 
 
 @njit(cache=True)
@@ -821,7 +848,7 @@ class _Protocol:
             # no heading: the yaw rows measure nothing, only the still rows the z drift
             z_ref = z[:, i] if (ch.axis != "z" or self.heading) else None
             x = _causal_states(m, ref_slots, z_ref, still_slots, ch.values[imu.still], slots)
-            Gs.append(_impulse(np.ascontiguousarray(drift.F), np.ascontiguousarray(drift.H), K))
+            Gs.append(_call(_impulse, drift.F, drift.H, K))
             Xs.append(x[:, 1:])
         width = max(g.shape[1] for g in Gs)
         G = np.zeros((3, K, width))
@@ -877,6 +904,7 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
     states = np.zeros((uniq.size, n))
     rowptr, cols, vals = sparse_csr(Fk)
     no_readout = np.empty(0)
+    _kernels.before_kernel_call(event_forward)
     status = event_forward(
         rowptr,
         cols,
@@ -884,10 +912,10 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
         Qk,
         kidx,
         Z,
-        np.array(m.H, dtype=np.float64),
-        np.array(np.diag(m.R), dtype=np.float64),  # writable: np.diag gives a read-only view
-        np.array(m.x0, dtype=np.float64),
-        np.array(m.P0, dtype=np.float64),
+        kernel_array(m.H),
+        kernel_array(np.diag(m.R)),
+        kernel_array(m.x0),
+        kernel_array(m.P0),
         rec,
         states,
         np.empty((0, n, n)),
@@ -912,7 +940,8 @@ def _score(proto, imu, G, X, origins, horizons):
     """Per-origin errors (n_o, n_h) of one method on one IMU: attitude, tilt, heading,
     still mean."""
     starts, start_slot, ends, q0, q1 = proto.windows(imu, origins, horizons)
-    q_end, still_n, still_sum = _walk(
+    q_end, still_n, still_sum = _call(
+        _walk,
         imu.times,
         imu.gyro,
         imu.grid.slots,
@@ -962,7 +991,8 @@ def _pair_errors(proto, a, b, fa, fb, origins, horizons):
     b_index = np.clip(_nearest(b.times, t), 0, b.times.size - 1)
     sa, ssa, ends, _, _ = proto.windows(a, origins, horizons)
     _, ssb, _, _, _ = proto.windows(b, origins, horizons)
-    ss, cnt = _pair(
+    ss, cnt = _call(
+        _pair,
         d_lp,
         a.grid.slots,
         ssa,

@@ -72,11 +72,14 @@ __all__ = [
     "step_counts",
     "gap_tables",
     "generalised_inverses",
+    "predicted_covariances",
     "MAX_GAP",
     "NEEDS_GINV",
     "event_forward",
     "event_smoother",
     "event_readout",
+    "compile_kernels",
+    "kernel_array",
     "event_end_state",
 ]
 
@@ -275,9 +278,9 @@ def generalised_inverses(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     The rule of the per-step smoother (:func:`driftkf.kalman._kernels._pinv_solve_sym`):
     ``G = S C^+ S`` with ``S = diag(P)^-1/2`` over the states with a positive variance (zero
     elsewhere: a state known exactly gets no gain) and ``C^+`` the eigen pseudo-inverse of
-    the correlation matrix ``C = S P S`` with cut-off ``PINV_RCOND`` times its largest
-    eigenvalue. The states with zero variance add zero rows and columns to ``C``, whose
-    eigenvalues are cut off, so the whole stack goes through one batched ``eigh``.
+    the correlation matrix ``C = S P S`` of those states, with cut-off ``PINV_RCOND`` times
+    its largest eigenvalue. The matrices with the same states of positive variance (usually
+    all of them) go through one batched ``eigh``.
 
     Parameters
     ----------
@@ -292,33 +295,50 @@ def generalised_inverses(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ``C``, or a variance, below ``-PSD_RTOL`` times the largest): not a covariance.
     """
     P = np.asarray(P, dtype=np.float64)
-    finite = np.isfinite(P).all(axis=(1, 2))
-    P = np.where(finite[:, None, None], P, 0.0)
+    G = np.zeros_like(P)
+    valid = np.isfinite(P).all(axis=(1, 2))
     diag = np.diagonal(P, axis1=1, axis2=2)
-    dmax = np.maximum(diag.max(axis=1, initial=0.0), 0.0)
-    valid = finite & ~(diag < -PSD_RTOL * dmax[:, None]).any(axis=1)
-    scale = np.zeros_like(diag)
-    active = diag > 0.0
-    scale[active] = 1.0 / np.sqrt(diag[active])
-    C = scale[:, :, None] * P * scale[:, None, :]
-    C = 0.5 * (C + np.swapaxes(C, 1, 2))
-    w, V = np.linalg.eigh(C)
-    wmax = np.maximum(w.max(axis=1, initial=0.0), 0.0)
-    valid &= ~(w.min(axis=1, initial=0.0) < -PSD_RTOL * wmax)
-    keep = (w > PINV_RCOND * wmax[:, None]) & (wmax[:, None] > 0.0)
-    winv = np.divide(1.0, w, out=np.zeros_like(w), where=keep)
-    SV = scale[:, :, None] * V
-    G = np.einsum("mak,mk,mbk->mab", SV, winv, SV)
+    dmax = np.maximum(np.where(valid[:, None], diag, 0.0).max(axis=1, initial=0.0), 0.0)
+    valid &= ~(diag < -PSD_RTOL * dmax[:, None]).any(axis=1)
+    active = valid[:, None] & (diag > 0.0)
+    patterns, which = np.unique(active, axis=0, return_inverse=True)
+    for p, live in enumerate(patterns):
+        rows = np.flatnonzero((which.reshape(-1) == p) & valid)
+        if rows.size == 0 or not live.any():
+            continue  # nothing has a variance: no gain
+        Pa = P[np.ix_(rows, live, live)]
+        scale = 1.0 / np.sqrt(np.diagonal(Pa, axis1=1, axis2=2))
+        C = scale[:, :, None] * Pa * scale[:, None, :]
+        w, V = np.linalg.eigh(0.5 * (C + np.swapaxes(C, 1, 2)))
+        wmax = w[:, -1]  # ascending
+        ok = wmax > 0.0
+        valid[rows[ok & (w[:, 0] < -PSD_RTOL * wmax)]] = False
+        keep = (w > PINV_RCOND * wmax[:, None]) & ok[:, None]
+        winv = np.divide(1.0, w, out=np.zeros_like(w), where=keep)
+        SV = scale[:, :, None] * V
+        G[np.ix_(rows, live, live)] = np.einsum("mak,mk,mbk->mab", SV, winv, SV)
+    G[~valid] = 0.0
     return G, valid
 
 
-def _predicted_covariances(Fk, Qk, kidx, Pf):
-    """``F^k P_f(e - 1) F^k' + Q_k`` at every event after the first (row ``e``; row 0 is
-    zero): the matrices :func:`event_smoother` inverts."""
-    Fe = Fk[kidx[1:]]
-    Pp = np.zeros_like(Pf)
-    Pp[1:] = Fe @ Pf[:-1] @ np.swapaxes(Fe, 1, 2) + Qk[kidx[1:]]
-    return Pp
+@njit(cache=True)
+def predicted_covariances(rowptr, cols, vals, Qk, kidx, Pf, out):
+    """``out[e] = F^k P_f(e - 1) F^k' + Q_k`` for every event after the first: the matrices
+    :func:`event_smoother` inverts, by the same arithmetic (its generalised inverses must
+    be those of its own matrices: they are ill-conditioned by definition). Compiled only
+    when a log needs them."""
+    n = Pf.shape[1]
+    tmp = np.empty((n, n))
+    for e in range(1, Pf.shape[0]):
+        q = kidx[e]
+        _F_P_Ft(rowptr[q], cols[q], vals[q], Pf[e - 1], Qk[q], 1.0, tmp, out[e])
+
+
+def kernel_array(a):
+    """``a`` as a writable C-contiguous float64 copy: numba compiles a kernel once per array
+    layout and again for read-only views (``np.diag``), and :func:`compile_kernels` compiles
+    the C-contiguous writable one."""
+    return np.array(a, dtype=np.float64, order="C")
 
 
 # ------------------------------------------------------------------ sparse helpers
@@ -658,10 +678,10 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
         Qk,
         kidx,
         Ze,
-        np.array(H, dtype=np.float64),
-        np.array(r, dtype=np.float64),  # a writable copy: numba compiles read-only views apart
-        np.array(x0, dtype=np.float64),
-        np.array(P0, dtype=np.float64),
+        kernel_array(H),
+        kernel_array(r),
+        kernel_array(x0),
+        kernel_array(P0),
         rec,
         xs_keep,
         Ps_keep,
@@ -677,7 +697,9 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
         smoother_args = (rowptr, cols, vals, Qk, kidx, events, xs_keep, Ps_keep, G, qv, ctab, coff)
         status = event_smoother(*smoother_args, np.empty((0, n, n)), mean, var)
         if status == NEEDS_GINV:  # a singular predicted covariance: again, with the inverses
-            Ginv, valid = generalised_inverses(_predicted_covariances(Fk, Qk, kidx, Ps_keep))
+            Pp = np.zeros_like(Ps_keep)
+            predicted_covariances(rowptr, cols, vals, Qk, kidx, Ps_keep, Pp)
+            Ginv, valid = generalised_inverses(Pp)
             if not valid.all():  # the last one: where the backward pass would stop
                 return mean, var, ("smoother", int(events[np.flatnonzero(~valid)[-1]]))
             event_smoother(*smoother_args, Ginv, mean, var)
@@ -717,10 +739,10 @@ def event_end_state(F1, Q1, H, r, x0, P0, Z):
         Qk,
         kidx,
         np.ascontiguousarray(Z, dtype=np.float64),
-        np.array(H, dtype=np.float64),
-        np.array(r, dtype=np.float64),  # a writable copy: numba compiles read-only views apart
-        np.array(x0, dtype=np.float64),
-        np.array(P0, dtype=np.float64),
+        kernel_array(H),
+        kernel_array(r),
+        kernel_array(x0),
+        kernel_array(P0),
         rec,
         x,
         P,
@@ -731,3 +753,15 @@ def event_end_state(F1, Q1, H, r, x0, P0, Z):
         no_readout,
     )
     return x[0], P[0], (int(status) if status >= 0 else None)
+
+
+def compile_kernels(smooth: bool = True) -> None:
+    """Run the event filter (and the smoother) once on a two-state toy model: numba compiles
+    (or loads) them for the argument types :func:`event_readout` builds, whatever its inputs
+    (:mod:`driftkf._background_compile`)."""
+    F = np.array([[1.0, 1e-3], [0.0, 0.99]])
+    Z = np.full((12, 2), np.nan)
+    Z[::3, 0] = 0.0
+    Z[:4, 1] = 0.0
+    H, r, h = np.eye(2), np.full(2, 1e-4), np.array([0.0, 1.0])
+    event_readout(F, np.diag([1e-8, 1e-6]), H, r, np.zeros(2), np.eye(2), Z, h, smooth)

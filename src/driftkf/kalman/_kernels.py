@@ -14,7 +14,15 @@ from typing import Any, TextIO
 import numpy as np
 from numba import njit
 
-__all__ = ["filter_kernel", "smoother_kernel", "announce_compilation", "before_kernel_call"]
+from .. import _background_compile
+
+__all__ = [
+    "filter_kernel",
+    "smoother_kernel",
+    "announce_compilation",
+    "before_kernel_call",
+    "cache_is_cold",
+]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -967,24 +975,32 @@ def announce_compilation(stream: TextIO | None) -> None:
     _notice_stream[:] = [] if stream is None else [stream]
 
 
+def cache_is_cold(kernel: Any) -> bool:
+    """Whether numba's on-disk cache holds nothing yet for the dispatcher ``kernel`` (False
+    when this numba has another cache layout: nothing is known)."""
+    try:
+        index = kernel._cache._cache_file._index_path  # numba private
+    except AttributeError:
+        return False
+    return not os.path.exists(index)
+
+
 def before_kernel_call(kernel: Any = None) -> None:
-    """Called before each kernel call: writes the pending notice if the cache is cold.
+    """Called before each kernel call: writes the pending notice if the cache is cold, and
+    waits for the kernels being compiled in the background (:mod:`driftkf._background_compile`).
 
     ``kernel`` is the dispatcher about to run (default :func:`filter_kernel`): its on-disk
     cache is the one tested, so a path that compiles other kernels (the event filter of
-    :mod:`._events`) says so on its own first run.
+    :mod:`._events`) says so on its own first run. A run that compiles in the background
+    says so too, whether or not the background process has finished by then.
     """
-    if not _notice_stream:
-        return
-    stream = _notice_stream.pop()
-    kernel = filter_kernel if kernel is None else kernel
-    try:
-        index = kernel._cache._cache_file._index_path  # type: ignore[union-attr]  # numba private
-    except AttributeError:  # a numba without this cache layout: say nothing
-        return
-    if not os.path.exists(index):
-        print(
-            "driftkf: compiling numerical kernels (first run only, ~10-20 s)...",
-            file=stream,
-            flush=True,
-        )
+    if _notice_stream:
+        stream = _notice_stream.pop()
+        kernel = filter_kernel if kernel is None else kernel
+        if _background_compile.running() or cache_is_cold(kernel):
+            print(
+                "driftkf: compiling numerical kernels (first run only, ~10-20 s)...",
+                file=stream,
+                flush=True,
+            )
+    _background_compile.wait()
