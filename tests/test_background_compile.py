@@ -128,3 +128,27 @@ def test_a_command_stopped_by_bad_input_leaves_no_compilation_running(tmp_path, 
     assert main(["correct", str(missing), "-o", str(tmp_path / "out"), "--quiet"]) == 2
     assert started == [True]
     assert not bc.running() and bc._running is None
+
+
+@pytest.mark.parametrize(
+    ("options", "left_here"),
+    [
+        (["correct"], {"compile_kernels", "import_matplotlib"}),
+        (["correct", "--no-plots"], {"compile_kernels"}),
+        (["correct", "--no-plots", "--no-validate"], set()),
+        (["validate"], {"compile_kernels"}),
+    ],
+)
+def test_what_the_command_does_itself_while_it_waits(tmp_path, monkeypatch, options, left_here):
+    # the validation's kernels unless it is turned off, matplotlib's import if plots are drawn
+    from driftkf.cli import main
+    from driftkf.kalman import _kernels
+
+    calls = []
+    monkeypatch.setattr(_kernels, "cache_is_cold", lambda kernel: True)
+    monkeypatch.setattr(bc, "start", lambda background, here=(): calls.append(here) or False)
+    command, *flags = options
+    out = ["-o", str(tmp_path / "out"), "--quiet"] if command == "correct" else []
+    assert main([command, str(tmp_path / "missing.bin"), *out, *flags]) == 2
+    assert len(calls) == 1
+    assert {f.__name__ for f in calls[0]} == left_here

@@ -6,9 +6,9 @@ needs only once it has read its log, found the still segments and chosen the mod
 :func:`start` forks a process that compiles those kernels meanwhile, on the other core, into
 numba's cache; :func:`wait`, called before the first of them runs
 (:func:`driftkf.kalman._kernels.before_kernel_call`, also before forking workers that would
-run them), first compiles the kernels left to the command's own process (the validation's:
-it is idle until the background process ends), then waits for it, after which numba loads
-the background's kernels from the cache instead of compiling them.
+run them), first does what was left to the command's own process (the validation's kernels,
+matplotlib's import: it is idle until the background process ends), then waits for it,
+after which numba loads the background's kernels from the cache instead of compiling them.
 
 The background process only compiles. A kernel it did not compile (it failed, or it was
 compiled for other argument types) is compiled by the command itself, as without it: the
@@ -47,9 +47,9 @@ def start(
     background: Sequence[Callable[[], None]], here: Sequence[Callable[[], None]] = ()
 ) -> bool:
     """Run each of ``background`` (functions that call kernels on tiny inputs) in a forked
-    process, and each of ``here`` in this one when it first waits for them: the command is
-    idle then, and two processes compile in the time of the longer. True if the process was
-    started (not while another one runs)."""
+    process, and each of ``here`` (kernels to compile, modules to import) in this one when
+    it first waits for them: the command is idle then, and two processes compile in the
+    time of the longer. True if the process was started (not while another one runs)."""
     global _running
     if _running is not None or not enabled():
         return False
@@ -85,9 +85,9 @@ def wait() -> None:
     _running = None  # first: the compilers below call kernels, which call wait()
     if owner != os.getpid():
         return
-    for compile_kernels in here:
-        with contextlib.suppress(Exception):  # compiled again at its first real call
-            compile_kernels()
+    for prepare in here:
+        with contextlib.suppress(Exception):  # done again where it is first needed
+            prepare()
     proc.join()
 
 

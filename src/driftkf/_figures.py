@@ -19,6 +19,7 @@ import io
 import os
 
 __all__ = [
+    "import_matplotlib",
     "new_figure",
     "save_png",
     "png_bytes",
@@ -46,6 +47,14 @@ _ROW_GAP_IN = 0.75  # the x label of one row and the panel title of the next
 _PANEL_TITLE_IN = 0.3
 _TITLE_LINE_IN = 0.22
 _PAD_IN = 0.1
+
+
+def import_matplotlib() -> None:
+    """Import what :func:`new_figure` needs (0.5-1 s): matplotlib is imported only when a
+    figure is made, and a command that will make some can import it while it waits for
+    something else (:func:`driftkf._background_compile.start`)."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
 
 
 def new_figure(

@@ -17,7 +17,7 @@ import importlib
 import os
 import sys
 
-from .. import __version__, _background_compile
+from .. import __version__, _background_compile, _figures
 from .._errors import DriftKFError
 from ..correction import _validation
 from ..kalman import _events, _kernels
@@ -97,12 +97,16 @@ _EVENT_COMMANDS = {"correct", "validate"}
 def _compile_in_background(args):
     """On the first run (no cached event filter yet), compile the event filter (and the
     smoother, unless the run is causal) in a forked process while the log is read and the
-    models chosen, and the validation's kernels here once that is done
-    (:mod:`driftkf._background_compile`)."""
+    models chosen, and, once that is done and this process waits for it, the validation's
+    kernels and matplotlib's import here (:mod:`driftkf._background_compile`)."""
     if args.command in _EVENT_COMMANDS and _kernels.cache_is_cold(_events.event_forward):
-        smooth = args.command == "correct" and not getattr(args, "causal", False)
-        validates = not getattr(args, "no_validate", False)
-        here = [_validation.compile_kernels] if validates else []
+        correct = args.command == "correct"
+        smooth = correct and not getattr(args, "causal", False)
+        here = []
+        if not getattr(args, "no_validate", False):
+            here.append(_validation.compile_kernels)
+        if correct and not getattr(args, "no_plots", False):
+            here.append(_figures.import_matplotlib)
         _background_compile.start([functools.partial(_events.compile_kernels, smooth)], here)
 
 

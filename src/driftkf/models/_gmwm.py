@@ -177,13 +177,10 @@ def _weight_moment_polys():
         """P_s(a m + b) as coefficients in m."""
         out = [Fraction(0)]
         for j in range(s_ + 1):
-            c = Fraction(comb(s_ + 1, j)) * bern[j] / (s_ + 1)
-            p = s_ + 1 - j  # (a m + b)^p
-            poly = [
-                Fraction(comb(p, i)) * Fraction(a_) ** i * Fraction(b_) ** (p - i)
-                for i in range(p + 1)
-            ]
-            out = padd(out, pscale(poly, c))
+            c = comb(s_ + 1, j) * bern[j] / (s_ + 1)
+            p = s_ + 1 - j  # c (a m + b)^p; the binomial terms are integers
+            poly = [c * (comb(p, i) * a_**i * b_ ** (p - i)) for i in range(p + 1)]
+            out = padd(out, poly)
         return out
 
     rows = []
