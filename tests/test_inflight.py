@@ -16,7 +16,7 @@ import pytest
 import scipy.signal
 
 from driftkf.correction import _inflight as I
-from driftkf.kalman._events import power_table
+from driftkf.statespace import power_table
 
 FS = 400.0
 ARW = 1.75e-4  # rad/s/sqrt(Hz) (0.01 deg/s/sqrt(Hz))

@@ -32,11 +32,11 @@ from driftkf.kalman._events import (
     gap_tables,
     generalised_inverses,
     step_counts,
-    step_power,
     step_powers,
 )
 from driftkf.logio import write_dataflash
 from driftkf.models import GaussMarkov, arima_state_space
+from driftkf.statespace import step_power
 
 FS = 400.0
 DT = 1.0 / FS

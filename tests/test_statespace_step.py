@@ -10,6 +10,8 @@ from driftkf.statespace import (
     continuous_ar1,
     continuous_random_walk,
     discretize,
+    power_table,
+    step_power,
     step_ratio,
 )
 
@@ -155,3 +157,18 @@ def test_ar1_without_continuous_form():
 def test_step_ratio_tolerates_float_steps():
     assert step_ratio(0.03, 0.01) == 3 and step_ratio(1.0, 1 / 400) == 400
     assert step_ratio(0.025, 0.01) is None
+
+
+def test_power_table_is_step_power_of_each_count():
+    # the stacked doubling (one run for all counts) against one count at a time
+    ss = random_model()
+    counts = np.array([0, 1, 7, 64, 1000])
+    Fs, Qs = power_table(ss.F, ss.Q, counts)
+    for k, Fk, Qk in zip(counts, Fs, Qs, strict=True):
+        F1, Q1 = step_power(ss.F, ss.Q, int(k))
+        assert_allclose(Fk, F1, rtol=1e-13, atol=1e-15)
+        assert_allclose(Qk, Q1, rtol=1e-13, atol=1e-15)
+    assert_allclose(Fs[0], np.eye(3), rtol=0)
+    assert_allclose(Qs[0], 0.0, atol=0)
+    with pytest.raises(StepError, match=">= 0"):
+        power_table(ss.F, ss.Q, np.array([3, -1]))

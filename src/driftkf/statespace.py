@@ -58,6 +58,8 @@ __all__ = [
     "continuous_ar1",
     "continuous_random_walk",
     "step_ratio",
+    "step_power",
+    "power_table",
 ]
 
 
@@ -206,7 +208,8 @@ class StateSpace:
         dt = positive("the new step", dt, unit="s")
         k = step_ratio(dt, self.dt)
         if k is not None:
-            F, Q = _power_and_accumulate(self.F, self.Q, k)
+            F, Q = step_power(self.F, self.Q, k)
+            Q = 0.5 * (Q + Q.T)
             return self._with(F=F, Q=Q, dt=dt, B=_accumulate_input(self.F, self.B, k))
         k_fast = step_ratio(self.dt, dt)
         if self.B is not None:
@@ -362,20 +365,58 @@ def step_ratio(dt_big: float, dt_small: float, rtol: float = 1e-9) -> int | None
     return None
 
 
-def _power_and_accumulate(F, Q, k):
-    """``F^k`` and ``sum_{i<k} F^i Q F^i'`` by repeated doubling (log2(k) products).
+def step_power(F: np.ndarray, Q: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(F^k, Q_k)`` with ``Q_k = sum_{i<k} F^i Q F^i'``: ``k`` predict-only steps as one.
 
-    Doubling uses ``(F_2m, Q_2m) = (F_m F_m, F_m Q_m F_m' + Q_m)`` and adding one
-    step ``(F_{m+1}, Q_{m+1}) = (F F_m, F Q_m F' + Q)``.
+    Binary doubling, ``log2(k)`` products: ``(F_2m, Q_2m) = (F_m F_m, F_m Q_m F_m' + Q_m)``
+    and one more step ``(F F_m, F Q_m F' + Q)``. ``k = 1`` returns ``F`` and ``Q`` exactly.
+
+    Parameters
+    ----------
+    F, Q : ndarray, shape (n, n)
+        One step's transition and process-noise covariance.
+    k : int
+        Number of steps (>= 0; 0 gives the identity and zero).
+
+    Returns
+    -------
+    Fk, Qk : ndarray, shape (n, n)
     """
-    Fk, Qk = np.eye(F.shape[0]), np.zeros_like(Q)
-    for bit in bin(int(k))[2:]:
-        Qk = Fk @ Qk @ Fk.T + Qk
-        Fk = Fk @ Fk
-        if bit == "1":
-            Qk = F @ Qk @ F.T + Q
-            Fk = F @ Fk
-    return Fk, 0.5 * (Qk + Qk.T)
+    Fk, Qk = power_table(F, Q, np.array([k], dtype=np.int64))
+    return Fk[0], Qk[0]
+
+
+def power_table(F: np.ndarray, Q: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`step_power` of every step count in ``counts``, stacked: the doubling runs once
+    for all of them (numpy's stacked products; a log has a few to a few hundred distinct
+    counts, so a compiled version would cost more to compile than it saves).
+
+    Returns
+    -------
+    Fk, Qk : ndarray, shape (len(counts), n, n)
+
+    Raises
+    ------
+    StepError
+        A negative step count.
+    """
+    n = F.shape[0]
+    k = np.array(counts, dtype=np.int64).reshape(-1)
+    if (k < 0).any():
+        raise StepError("step counts must be >= 0")
+    Fr = np.repeat(np.eye(n)[None], k.size, axis=0)
+    Qr = np.zeros((k.size, n, n))
+    Fb, Qb = np.array(F, dtype=np.float64), np.array(Q, dtype=np.float64)
+    while k.any():
+        odd = (k & 1).astype(bool)
+        if odd.any():
+            Qr[odd] = Fb @ Qr[odd] @ Fb.T + Qb
+            Fr[odd] = Fb @ Fr[odd]
+        k >>= 1
+        if k.any():
+            Qb = Fb @ Qb @ Fb.T + Qb
+            Fb = Fb @ Fb
+    return Fr, Qr
 
 
 def discretize(A: ArrayLike, Qc: ArrayLike, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -86,12 +86,12 @@ from scipy.optimize import minimize
 
 from .._errors import InputError, LogError, ModelError
 from .._output import sha256_file
-from ..kalman._events import power_table
 from ..logio._timestamps import median_step
 from ..models import GaussMarkov, NoiseSum, RandomWalk, WhiteNoise
 from ..models._gmwm import haar_wv_ar1, haar_wv_random_walk, haar_wv_white
 from ..models._guards import DRIFT_MIN_TAU_S, WHITE_FLOOR_FRACTION, white_noise_floor
 from ..models._modelset import ModelSet
+from ..statespace import power_table
 from ._attitude_ref import body_increments, euler_to_quat
 from ._drift_filter import HOST_P0
 from ._log_fit import fit_log, parse_segment
@@ -283,7 +283,7 @@ _STEADY_TOL = 1e-13
 @njit(cache=True, nogil=True)
 def _ref_rate_filter(Fk, Qk, x0, P0, idx, z, r):
     """Log-likelihood of scalar measurements ``z`` of state 0, ``k = ks[idx[j]]`` steps apart
-    (``Fk[u], Qk[u]``: ``(F^k, Q_k)`` of ``ks[u]``, :func:`~driftkf.kalman._events.power_table`).
+    (``Fk[u], Qk[u]``: ``(F^k, Q_k)`` of ``ks[u]``, :func:`~driftkf.statespace.power_table`).
 
     Once the posterior covariance repeats (to ``_STEADY_TOL``) between two
     steps with the same ``k``, the gain is frozen until ``k`` changes (as

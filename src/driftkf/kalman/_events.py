@@ -7,7 +7,8 @@ two *events* (steps with at least one finite measurement row, plus the first and
 
     F_k = F^k,    Q_k = sum_{i<k} F^i Q F^i'
 
-is exact (:func:`step_power`, binary doubling; reference jitter gives a few distinct ``k``).
+is exact (:func:`~driftkf.statespace.step_power`, binary doubling; reference jitter gives a few
+distinct ``k``).
 The update at an event is a sequence of scalar updates of its finite rows (``R`` diagonal:
 the same as the joint update), in the expanded Joseph form of :mod:`._kernels`.
 
@@ -53,6 +54,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..statespace import power_table
 from . import _kernels
 from ._kernels import (
     PINV_RCOND,
@@ -64,8 +66,6 @@ from ._kernels import (
 )
 
 __all__ = [
-    "step_power",
-    "power_table",
     "sparse_csr",
     "event_steps",
     "step_powers",
@@ -95,55 +95,6 @@ MAX_GAP = 512
 #: What :func:`event_smoother` returns when an event's predicted covariance is singular and
 #: no generalised inverses were given.
 NEEDS_GINV = -2
-
-
-def step_power(F: np.ndarray, Q: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(F^k, Q_k)`` with ``Q_k = sum_{i<k} F^i Q F^i'``: ``k`` predict-only steps as one.
-
-    Binary doubling, ``log2(k)`` products: ``(F_2m, Q_2m) = (F_m F_m, F_m Q_m F_m' + Q_m)``
-    and one more step ``(F F_m, F Q_m F' + Q)``. ``k = 1`` returns ``F`` and ``Q`` exactly.
-
-    Parameters
-    ----------
-    F, Q : ndarray, shape (n, n)
-        One step's transition and process-noise covariance.
-    k : int
-        Number of steps (>= 0; 0 gives the identity and zero).
-
-    Returns
-    -------
-    Fk, Qk : ndarray, shape (n, n)
-    """
-    Fk, Qk = power_table(F, Q, np.array([k], dtype=np.int64))
-    return Fk[0], Qk[0]
-
-
-def power_table(F: np.ndarray, Q: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`step_power` of every step count in ``counts``, stacked: the doubling runs once
-    for all of them (numpy's stacked products; a log has a few to a few hundred distinct
-    counts, so a compiled version would cost more to compile than it saves).
-
-    Returns
-    -------
-    Fk, Qk : ndarray, shape (len(counts), n, n)
-    """
-    n = F.shape[0]
-    k = np.array(counts, dtype=np.int64).reshape(-1)
-    if (k < 0).any():
-        raise ValueError("step counts must be >= 0")
-    Fr = np.repeat(np.eye(n)[None], k.size, axis=0)
-    Qr = np.zeros((k.size, n, n))
-    Fb, Qb = np.array(F, dtype=np.float64), np.array(Q, dtype=np.float64)
-    while k.any():
-        odd = (k & 1).astype(bool)
-        if odd.any():
-            Qr[odd] = Fb @ Qr[odd] @ Fb.T + Qb
-            Fr[odd] = Fb @ Fr[odd]
-        k >>= 1
-        if k.any():
-            Qb = Fb @ Qb @ Fb.T + Qb
-            Fb = Fb @ Fb
-    return Fr, Qr
 
 
 def sparse_csr(F: np.ndarray):
@@ -213,7 +164,7 @@ def step_powers(F1: np.ndarray, Q1: np.ndarray, events: np.ndarray):
     kidx : ndarray of int64, shape (n_events,)
         Index of each event's step count (:func:`step_counts`) in ``Fk`` / ``Qk``.
     Fk, Qk : ndarray, shape (n_distinct, n, n)
-        :func:`step_power` of each distinct step count.
+        :func:`~driftkf.statespace.step_power` of each distinct step count.
     """
     counts, kidx = step_counts(events)
     Fk, Qk = power_table(F1, Q1, counts)
