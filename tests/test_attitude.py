@@ -1,5 +1,6 @@
 """The attitude estimator plug-in: the documented example runs, and the filter behaves."""
 
+import dataclasses
 import re
 
 import numpy as np
@@ -138,3 +139,53 @@ def test_reference_of_the_wrong_shape_is_an_input_error():
     for kwargs, match in cases:
         with pytest.raises(InputError, match=match):
             run(**kwargs)
+
+
+def _slice_blocks(blocks, start, stop):
+    """The filter steps ``start:stop`` of ``blocks``, as a recording cut in two gives them."""
+    return dataclasses.replace(
+        blocks,
+        **{
+            f.name: getattr(blocks, f.name)[start:stop]
+            for f in dataclasses.fields(blocks)
+            if f.name != "dt"
+        },
+    )
+
+
+def test_a_recording_filtered_in_two_runs_equals_one_run():
+    # run() leaves the final state in the estimator's filter, so that the next chunk of a
+    # recording continues from it: the model itself (the coupling of the drift states to
+    # the attitude, rotated at every step) must come out as it went in
+    spec = {
+        "seed": 5,
+        "duration": 60.0,
+        "sensor": {"fs": 50.0, "noise_density": 1e-4},
+        "drift": [{"kind": "constant", "value": 1e-3}],
+        "motion": {"kind": "sinusoid", "amplitude": [0.4, 0.3, 0.6], "frequency": [0.2, 0.1, 0.05]},
+        "reference": {"kind": "attitude", "sigma": 0.002},
+    }
+    sim = S.simulate(spec)
+    N = 5
+    blocks = imu_blocks(sim.gyro, sim.accel, sim.fs, N, sim.accel_usable)
+    ref = sim.reference[blocks.end_index].as_matrix()
+    R0 = sim.reference[0].as_matrix()
+    T = N / sim.fs
+    gm = StateSpace(F=[[np.exp(-T / 100.0)]], Q=[[1e-10]], H=[1.0], x0=[0.0], P0=[[1e-6]], dt=T)
+
+    def estimator():
+        host = AttitudeEstimator(
+            N / sim.fs, gyro_noise_density=1e-4, tilt_sigma=1e-3, reference_sigma=0.002
+        )
+        return host.with_drift([gm, gm, gm])
+
+    whole = estimator().run(blocks, R0, reference=ref)
+    est = estimator()
+    F_before = est.kf.F.copy()
+    cut = blocks.delta.shape[0] // 2
+    first = est.run(_slice_blocks(blocks, 0, cut), R0, reference=ref[:cut])
+    assert_allclose(est.kf.F, F_before, rtol=0, atol=0)
+    second = est.run(_slice_blocks(blocks, cut, None), first.R[-1], reference=ref[cut:])
+    for name in ("R", "x", "drift", "drift_std", "psi_std"):
+        joined = np.concatenate([getattr(first, name), getattr(second, name)])
+        assert_allclose(joined, getattr(whole, name), rtol=1e-12, atol=1e-15, err_msg=name)

@@ -297,6 +297,12 @@ class AttitudeEstimator:
         -------
         AttitudeResult
 
+        Notes
+        -----
+        The filter's state and covariance after the last step stay in ``self.kf``: a
+        recording cut in chunks and run chunk after chunk (each from the previous chunk's
+        last attitude) gives the numbers of one run over the whole.
+
         Raises
         ------
         InputError
@@ -359,7 +365,10 @@ class AttitudeEstimator:
             out_x[k] = x
             out_psi[k] = np.sqrt(np.diag(P)[:3])
             out_std[k] = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", readouts, P, readouts), 0.0))
-        kf.x, kf.P = x, P
+        # The final state stays in the filter (the next chunk of a recording continues from
+        # it); its model goes back to the unrotated coupling that the next run rotates.
+        F[:3, cols] = coupling0
+        kf.x, kf.P, kf.F = x, P, F
         return AttitudeResult(
             R=out_R, x=out_x, drift=out_x @ readouts.T, drift_std=out_std, psi_std=out_psi
         )
