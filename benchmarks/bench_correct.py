@@ -14,7 +14,9 @@
    sample is extrapolated to the whole log and the ratio printed.
 
 The log is written by ``benchmarks/make_big_log.py`` (run here if missing).
-Targets (issue 5): under 20 s and under 2 GB on this machine.
+Targets: issue 5, under 20 s and under 2 GB on this machine; issue 18, at least 200 times
+the reference in the same run and at most 1 GB. The reference is pure Python and slows
+more than driftkf when the machine is loaded: compare ratios measured at similar loads.
 """
 
 import argparse
@@ -141,10 +143,16 @@ def main(argv=None):
         f"({args.slice_seconds:g} s slice) = {per_sample * 1e6:.1f} us/sample; "
         f"extrapolated to the whole log: {ref_full:.0f} s"
     )
-    print(f"ratio (reference / driftkf, wall): {ref_full / wall:.1f}x")
+    ratio = ref_full / wall
+    print(f"ratio (reference / driftkf, wall): {ratio:.1f}x")
+
+    def verdict(ok):
+        return "met" if ok else "NOT met"
+
     print(
-        f"targets: < 20 s -> {'met' if wall < 20 else 'NOT met'}; < 2048 MB -> "
-        f"{'met' if rss < 2048 else 'NOT met'}"
+        f"targets: issue 5: < 20 s -> {verdict(wall < 20)}, < 2048 MB -> {verdict(rss < 2048)}; "
+        f"issue 18: ratio >= 200x -> {verdict(ratio >= 200)}, <= 1024 MB -> "
+        f"{verdict(rss <= 1024)}"
     )
 
 
