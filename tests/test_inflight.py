@@ -664,3 +664,20 @@ def test_the_source_reason_names_the_model_fitted_in_flight():
         in (reason)
     )
     assert "IMU:" not in reason  # the sensor that got what was asked is not listed
+
+
+def test_a_tau_the_log_cannot_pin_is_flagged(tmp_path):
+    # the flag follows the reported standard error: absent where tau is known to better than
+    # a factor e, raised on a log shorter than tau (tau inside its bounds: no tau-max)
+    cases = {"pinned": (60.0, 900.0), "flat": (1000.0, 300.0)}  # tau, duration (s)
+    for name, (tau, duration) in cases.items():
+        path = tmp_path / f"{name}.bin"
+        write_sim_log(path, seed=4, tau=tau, sigma=1e-3, duration=duration)
+        fit = I.fit_inflight(_read(path), "IMU[0]", axes=("y",))
+        flags, p, se = fit.flags["y"], fit.params["y"], fit.stderr["y"]
+        rel = se["gm_tau_s"] / p["gm_tau_s"] if se["gm_tau_s"] is not None else math.inf
+        if name == "pinned":
+            assert "tau-unidentified" not in flags and rel < 1.0
+        else:
+            assert flags == ["tau-unidentified"] and rel > 1.0
+            assert any("tau not identified" in w for w in fit.warnings)

@@ -206,7 +206,9 @@ class InflightFit:
         ``white-unidentified`` (the likelihood is flat in it: not an estimate),
         ``tau-min`` + ``offset-fallback`` (a component faster than 1 s: not drift, the axis
         gets the offset model),
-        ``drift-free`` (no drift term left), ``tau-max`` (tau on its upper bound).
+        ``drift-free`` (no drift term left), ``tau-max`` (tau on its upper bound),
+        ``tau-unidentified`` (the standard error of log tau is 1 or more: the likelihood is
+        nearly flat in tau, whose value is not a measurement).
     white_floor : dict
         Axis -> the white-noise floor (rad/s)^2 per sample and how it was set.
     method : str
@@ -755,7 +757,7 @@ def _fit_axis(kind, data):
     pos = {nm: i for i, nm in enumerate(names)}
     if at_lo[pos["N2"]]:
         flags.append("white-floor")
-    elif not (np.isfinite(cov[pos["N2"], pos["N2"]]) and cov[pos["N2"], pos["N2"]] < 1.0):
+    elif not _identified(cov, pos["N2"]):
         flags.append("white-unidentified")
     drift_terms = [nm for nm in ("s2", "K2") if nm in pos]
     if drift_terms and all(at_lo[pos[nm]] for nm in drift_terms):
@@ -764,7 +766,21 @@ def _fit_axis(kind, data):
         flags.append("tau-max")
     if "tau" in pos and at_lo[pos["tau"]]:
         flags.append("tau-min")
+    on_bound = at_lo | at_hi  # tau-min, tau-max
+    if (
+        "tau" in pos
+        and not on_bound[pos["tau"]]
+        and "drift-free" not in flags  # no drift term: no time constant to identify
+        and not _identified(cov, pos["tau"])
+    ):
+        flags.append("tau-unidentified")
     return _build_model(kind, p, data.dt, x_last), params, stderr, float(ll), flags
+
+
+def _identified(cov, i):
+    """Whether the likelihood pins log-parameter ``i`` to better than a factor e (the
+    standard error of its log below 1)."""
+    return bool(np.isfinite(cov[i, i]) and cov[i, i] < 1.0)
 
 
 _FLAG_TEXT = {
@@ -777,12 +793,19 @@ _FLAG_TEXT = {
     "constant bias; the correction removes a constant offset only",
     "tau-max": "Gauss-Markov tau on its upper bound ({tau:.0f} s, 20 x the data): over this "
     "log the drift is indistinguishable from a constant or a random walk",
+    "tau-unidentified": "Gauss-Markov tau not identified ({tau:.3g} s, standard error "
+    "{tau_se}): the likelihood is nearly flat in it over this log, so the value is where "
+    "the optimiser stopped, not a measured time constant",
     "tau-min": "Gauss-Markov tau on its lower bound (1 s): the likelihood wanted a faster "
     "component, which is not drift (the reference's own error or a timing offset)",
     "offset-fallback": "fitted with the offset model (constant bias + white noise) instead: "
     "beyond the constant bias, what the reference sees changes faster "
     "than drift",
 }
+
+
+def _se_text(se):
+    return "none: the information matrix is singular there" if se is None else f"{se:.3g} s"
 
 
 def _fit_axis_guarded(kind, data):
@@ -934,6 +957,7 @@ def fit_inflight(
                 + _FLAG_TEXT[f].format(
                     floor=f"{d.floor:.3g} (rad/s)^2, {d.floor_how}",
                     tau=params.get("gm_tau_s", math.nan),
+                    tau_se=_se_text(stderr.get("gm_tau_s")),
                 )
             )
         if progress:
