@@ -137,6 +137,7 @@ def test_a_command_stopped_by_bad_input_leaves_no_compilation_running(tmp_path, 
         (["correct", "--no-plots"], {"compile_kernels"}),
         (["correct", "--no-plots", "--no-validate"], set()),
         (["validate"], {"compile_kernels"}),
+        (["validate", "--plot", "PLOTS"], {"compile_kernels", "import_matplotlib"}),
     ],
 )
 def test_what_the_command_does_itself_while_it_waits(tmp_path, monkeypatch, options, left_here):
@@ -147,7 +148,7 @@ def test_what_the_command_does_itself_while_it_waits(tmp_path, monkeypatch, opti
     calls = []
     monkeypatch.setattr(_kernels, "cache_is_cold", lambda kernel: True)
     monkeypatch.setattr(bc, "start", lambda background, here=(): calls.append(here) or False)
-    command, *flags = options
+    command, *flags = (str(tmp_path / o) if o == "PLOTS" else o for o in options)
     out = ["-o", str(tmp_path / "out"), "--quiet"] if command == "correct" else []
     assert main([command, str(tmp_path / "missing.bin"), *out, *flags]) == 2
     assert len(calls) == 1

@@ -105,7 +105,8 @@ def _compile_in_background(args):
         here = []
         if not getattr(args, "no_validate", False):
             here.append(_validation.compile_kernels)
-        if correct and not getattr(args, "no_plots", False):
+        plots = not args.no_plots if correct else args.plot is not None
+        if plots:
             here.append(_figures.import_matplotlib)
         _background_compile.start([functools.partial(_events.compile_kernels, smooth)], here)
 
