@@ -50,6 +50,7 @@ ALLOWED = {
         "_dot",
         "_update_event",
         "_adjoint",
+        "_apply_factored",  # the generalised inverse's factor: two loops, compiled with _adjoint
     },
     "driftkf.kalman._kernels": {
         "_F_P_Ft",

@@ -30,7 +30,7 @@ from driftkf.kalman._events import (
     MAX_GAP,
     event_steps,
     gap_tables,
-    generalised_inverses,
+    generalised_inverse_factors,
     step_counts,
     step_powers,
 )
@@ -80,7 +80,7 @@ def _ar3():
 def _arma11_mean():
     """ARMA(1,1) with a fitted mean: the mean is a state known exactly (no variance, no
     noise), so every predicted covariance is singular and the smoother's gain takes the
-    generalised inverse (:func:`driftkf.kalman._events.generalised_inverses`)."""
+    generalised inverse (:func:`driftkf.kalman._events.generalised_inverse_factors`)."""
     return arima_state_space([0.9], [0.4], 0, 2e-3, 1e-9, DT)
 
 
@@ -240,6 +240,12 @@ def _singular_covariances(rng, m, n):
     return np.array(out)
 
 
+def _generalised_inverses(P):
+    """G = W W' from the factors the smoother applies."""
+    W, valid = generalised_inverse_factors(P)
+    return W @ np.swapaxes(W, 1, 2), valid
+
+
 @pytest.mark.parametrize("n", [2, 4, 6])
 def test_generalised_inverses_equal_the_per_step_kernel(n):
     # the per-step smoother's compiled rule (_kernels._pinv_solve_sym) on the same matrices,
@@ -249,7 +255,7 @@ def test_generalised_inverses_equal_the_per_step_kernel(n):
     rng = np.random.default_rng(n)
     B = rng.standard_normal((n, n))
     P = np.concatenate([_singular_covariances(rng, 12, n), [B @ B.T + np.eye(n)]])
-    G, valid = generalised_inverses(P)
+    G, valid = _generalised_inverses(P)
     assert valid.all()
     for Pk, Gk in zip(P, G, strict=True):
         want = np.empty((n, n))
@@ -266,7 +272,7 @@ def test_generalised_inverse_of_the_states_with_a_variance_is_their_inverse():
     P = np.zeros((5, 5))
     live = np.array([0, 2, 3])
     P[np.ix_(live, live)] = A @ A.T + 0.1 * np.eye(3)
-    G, valid = generalised_inverses(P[None])
+    G, valid = _generalised_inverses(P[None])
     assert valid[0]
     want = np.zeros((5, 5))
     want[np.ix_(live, live)] = np.linalg.inv(P[np.ix_(live, live)])
@@ -278,7 +284,7 @@ def test_generalised_inverses_flag_what_is_not_a_covariance():
     P[1, 0, 0] = -1.0  # a negative variance
     P[2] = [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]  # indefinite
     P[3, 1, 2] = P[3, 2, 1] = np.nan
-    G, valid = generalised_inverses(P)
+    G, valid = _generalised_inverses(P)
     assert valid.tolist() == [True, False, False, False]
     assert_allclose(G[0], np.eye(3), rtol=1e-14)
 
@@ -410,3 +416,81 @@ def test_first_run_notice_on_the_event_path(tmp_path):
     assert [r.returncode for r in runs] == [0, 0], runs[0].stderr
     assert b"compiling numerical kernels" in runs[0].stderr
     assert b"compiling" not in runs[1].stderr
+
+
+def _mbf_smoothed_readout(zs, model, h):
+    """An independent smoother: the modified Bryson-Frazier recursion, per step, with scalar
+    updates. It inverts no predicted covariance (only the scalar innovation variances), so a
+    singular one needs no generalised inverse: x_s = x_p - P_p lam, P_s = P_p - P_p Lam P_p,
+    with lam and Lam carried backwards through each update and predict.
+
+    References: G. J. Bierman, Factorization Methods for Discrete Sequential Estimation
+    (1977), ch. X; Bierman, "Fixed interval smoothing with discrete measurements",
+    Int. J. Control 18(1), 1973.
+    """
+    F, Q, H, R = (np.asarray(a, dtype=np.float64) for a in (model.F, model.Q, model.H, model.R))
+    if F.ndim == 3:  # a time-invariant model in the periodic form: one phase
+        (F,), (Q,) = F, Q
+    zs = zs.reshape(zs.shape[0], -1)
+    n = F.shape[0]
+    x, P = np.asarray(model.x0, dtype=np.float64), np.asarray(model.P0, dtype=np.float64)
+    predicted, updates = [], []
+    for z in zs:
+        x, P = F @ x, F @ P @ F.T + Q
+        predicted.append((x, P))
+        rows = []
+        for j in np.flatnonzero(np.isfinite(z)):
+            S = H[j] @ P @ H[j] + R[j, j]
+            K = P @ H[j] / S
+            nu = z[j] - H[j] @ x
+            rows.append((H[j], S, K, nu))
+            A = np.eye(n) - np.outer(K, H[j])
+            x, P = x + K * nu, A @ P @ A.T + np.outer(K, K) * R[j, j]
+        updates.append(rows)
+    lam, Lam = np.zeros(n), np.zeros((n, n))
+    mean, var = np.empty(len(zs)), np.empty(len(zs))
+    for k in range(len(zs) - 1, -1, -1):
+        for Hj, S, K, nu in reversed(updates[k]):
+            A = np.eye(n) - np.outer(K, Hj)
+            lam, Lam = A.T @ lam - Hj * (nu / S), A.T @ Lam @ A + np.outer(Hj, Hj) / S
+        xp, Pp = predicted[k]
+        mean[k] = h @ (xp - Pp @ lam)
+        var[k] = h @ (Pp - Pp @ Lam @ Pp) @ h
+        lam, Lam = F.T @ lam, F.T @ Lam @ F
+    return mean, var
+
+
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("name", ["arma11_mean", "ar3"])
+def test_event_smoother_equals_a_smoother_that_inverts_no_covariance(name, case):
+    # arma11_mean: every predicted covariance singular (the event smoother's generalised
+    # inverses); ar3: a companion form whose process noise has rank one
+    model, h, zs = CASES[case](MODELS[name](), seed=7)
+    mean, var, smoothed = filter_readout(zs, model, h, smooth=True)
+    assert smoothed
+    ref_mean, ref_var = _mbf_smoothed_readout(zs, model, h)
+    _close(mean, ref_mean)
+    assert_allclose(var, ref_var, rtol=RTOL)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the event smoother's backward step forms G (P_s - P_p) G, which squares the "
+    "condition number of P_p (docs/benchmarks.md, issue 18 fourth part): not fixed yet",
+)
+def test_event_smoother_on_an_ill_conditioned_stationary_model():
+    # AR(12) with every root at radius 0.95: a stationary model whose predicted covariances
+    # are positive definite but ill-conditioned; the per-step recursion agrees with the
+    # Bryson-Frazier smoother to 1e-5 here (checked below), the event smoother does not
+    rng = np.random.default_rng(12)
+    angles = rng.uniform(0.05, 3.0, 6)
+    roots = 0.95 * np.exp(1j * np.concatenate([angles, -angles]))
+    ar = -np.real(np.poly(roots))[1:]
+    model, h, zs = _attitude_case(arima_state_space(list(ar), [], 0, 5e-4, 1.8e-7, DT), seed=3)
+    ref_mean, ref_var = _mbf_smoothed_readout(zs, model, h)
+    step_mean, step_var, _ = _filter._per_step_readout(zs, model, h, smooth=True)
+    assert_allclose(step_mean, ref_mean, rtol=0, atol=1e-5 * np.abs(ref_mean).max())
+    assert_allclose(step_var, ref_var, rtol=1e-4)
+    mean, var, _ = filter_readout(zs, model, h, smooth=True)
+    assert_allclose(mean, ref_mean, rtol=0, atol=1e-5 * np.abs(ref_mean).max())
+    assert_allclose(var, ref_var, rtol=1e-4)

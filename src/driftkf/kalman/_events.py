@@ -71,7 +71,7 @@ __all__ = [
     "step_powers",
     "step_counts",
     "gap_tables",
-    "generalised_inverses",
+    "generalised_inverse_factors",
     "predicted_covariances",
     "MAX_GAP",
     "NEEDS_GINV",
@@ -223,15 +223,21 @@ def gap_tables(F1: np.ndarray, Q1: np.ndarray, h: np.ndarray, counts: np.ndarray
     return G, qv, ctab, coff
 
 
-def generalised_inverses(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Generalised inverses of a stack of predicted covariances, for the smoother's gain.
+def generalised_inverse_factors(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised inverses of a stack of predicted covariances, for the smoother's gain, as
+    factors ``W`` with ``G = W W'``.
 
     The rule of the per-step smoother (:func:`driftkf.kalman._kernels._pinv_solve_sym`):
     ``G = S C^+ S`` with ``S = diag(P)^-1/2`` over the states with a positive variance (zero
     elsewhere: a state known exactly gets no gain) and ``C^+`` the eigen pseudo-inverse of
     the correlation matrix ``C = S P S`` of those states, with cut-off ``PINV_RCOND`` times
-    its largest eigenvalue. The matrices with the same states of positive variance (usually
-    all of them) go through one batched ``eigh``.
+    its largest eigenvalue; ``W = S V diag(w^-1/2)`` over the eigenpairs ``(w, V)`` kept.
+    The smoother applies ``G`` as ``W (W' B)``, projecting on the eigenvectors first as the
+    per-step kernel does: ``G`` formed explicitly has entries up to ``1 / PINV_RCOND``
+    times those of ``P^-1``'s well-conditioned part, and a product with it loses as many
+    digits (500 times the per-step recursion's error on a 19-state ARIMA model of a real
+    log). The matrices with the same states of positive variance (usually all of them) go
+    through one batched ``eigh``.
 
     Parameters
     ----------
@@ -240,13 +246,15 @@ def generalised_inverses(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
-    G : ndarray, shape (m, n, n)
+    W : ndarray, shape (m, n, n)
+        Zero columns for the eigenvalues cut off, zero rows for the states known exactly.
     valid : ndarray of bool, shape (m,)
         False where ``P`` is not finite or is indefinite beyond rounding (an eigenvalue of
         ``C``, or a variance, below ``-PSD_RTOL`` times the largest): not a covariance.
     """
     P = np.asarray(P, dtype=np.float64)
-    G = np.zeros_like(P)
+    n = P.shape[-1]
+    W = np.zeros_like(P)
     valid = np.isfinite(P).all(axis=(1, 2))
     diag = np.diagonal(P, axis1=1, axis2=2)
     dmax = np.maximum(np.where(valid[:, None], diag, 0.0).max(axis=1, initial=0.0), 0.0)
@@ -265,11 +273,13 @@ def generalised_inverses(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ok = wmax > 0.0
         valid[rows[ok & (w[:, 0] < -PSD_RTOL * wmax)]] = False
         keep = (w > PINV_RCOND * wmax[:, None]) & ok[:, None]
-        winv = np.divide(1.0, w, out=np.zeros_like(w), where=keep)
-        SV = scale[:, :, None] * V
-        G[np.ix_(rows, live, live)] = np.einsum("mak,mk,mbk->mab", SV, winv, SV)
-    G[~valid] = 0.0
-    return G, valid
+        root = np.sqrt(np.divide(1.0, w, out=np.zeros_like(w), where=keep))
+        # the live states' rows, their eigenvectors' columns (the first live.sum() of n)
+        Wa = np.zeros((rows.size, int(live.sum()), n))
+        Wa[:, :, : w.shape[1]] = scale[:, :, None] * V * root[:, None, :]
+        W[np.ix_(rows, live, np.arange(n))] = Wa
+    W[~valid] = 0.0
+    return W, valid
 
 
 @njit(cache=True)
@@ -437,10 +447,11 @@ def event_forward(
 
 
 @njit(cache=True)
-def _adjoint(Pp, d, Dm, Gi, u, D, L, X, Xt, col, colx):
+def _adjoint(Pp, d, Dm, W, u, D, L, X, Xt, col, colx):
     """u = G d and D = G Dm G with G the inverse of Pp by Cholesky when Pp is positive
-    definite, else ``Gi`` (its generalised inverse, :func:`generalised_inverses`) when it
-    has rows. Returns False when Pp is not positive definite and no ``Gi`` is given."""
+    definite, else ``G = W W'`` (``W`` its generalised inverse's factor,
+    :func:`generalised_inverse_factors`, applied as ``W (W' B)``) when ``W`` has rows.
+    Returns False when Pp is not positive definite and no ``W`` is given."""
     n = Pp.shape[0]
     if _chol_solve_sym(Pp, Dm, X, L):
         for a in range(n):
@@ -452,17 +463,18 @@ def _adjoint(Pp, d, Dm, Gi, u, D, L, X, Xt, col, colx):
             for b in range(n):
                 Xt[a, b] = X[b, a]
         _chol_solve_sym(Pp, Xt, D, L)
-    elif Gi.shape[0] > 0:
+    elif W.shape[0] > 0:
+        # the Cholesky factor failed: L is free to hold the projections W' B
         for a in range(n):
-            u[a] = _dot(Gi[a], d)
-            for b in range(n):  # X = Gi Dm
-                t = 0.0
-                for c in range(n):
-                    t += Gi[a, c] * Dm[c, b]
-                X[a, b] = t
-        for a in range(n):  # D = X Gi (Gi symmetric)
+            col[a, 0] = d[a]
+        _apply_factored(W, col, L, colx)
+        for a in range(n):
+            u[a] = colx[a, 0]
+        _apply_factored(W, Dm, L, X)  # X = G Dm
+        for a in range(n):  # X' = Dm G
             for b in range(n):
-                D[a, b] = _dot(X[a], Gi[b])
+                Xt[a, b] = X[b, a]
+        _apply_factored(W, Xt, L, D)  # D = G Dm G
     else:
         return False
     for a in range(n):  # symmetric up to rounding
@@ -474,7 +486,25 @@ def _adjoint(Pp, d, Dm, Gi, u, D, L, X, Xt, col, colx):
 
 
 @njit(cache=True)
-def event_smoother(rowptr, cols, vals, Qk, kidx, events, xf, Pf, G, qv, ctab, coff, Ginv, sm, sv):
+def _apply_factored(W, B, Y, out):
+    """out = W (W' B), through Y = W' B: the projection on the kept eigenvectors first."""
+    n, k = B.shape
+    for a in range(n):
+        for b in range(k):
+            t = 0.0
+            for c in range(n):
+                t += W[c, a] * B[c, b]
+            Y[a, b] = t
+    for a in range(n):
+        for b in range(k):
+            t = 0.0
+            for c in range(n):
+                t += W[a, c] * Y[c, b]
+            out[a, b] = t
+
+
+@njit(cache=True)
+def event_smoother(rowptr, cols, vals, Qk, kidx, events, xf, Pf, G, qv, ctab, coff, Wg, sm, sv):
     """RTS smoother over the events and the smoothed readout of every grid step.
 
     ``xf`` / ``Pf``: the filtered states and covariances of every event
@@ -482,15 +512,15 @@ def event_smoother(rowptr, cols, vals, Qk, kidx, events, xf, Pf, G, qv, ctab, co
     ``coff``: :func:`gap_tables` (``h = G[0]``); the other arguments as for
     :func:`event_forward`. Writes ``h' x_s`` and ``h' P_s h`` of every grid step from
     ``events[0]`` to ``events[-1]`` to ``sm`` / ``sv``. The gain at an event whose
-    predicted covariance is not positive definite takes its generalised inverse from
-    ``Ginv[e]`` (:func:`generalised_inverses`); with an empty ``Ginv`` the smoother stops
-    there. Computing those in numpy only when needed keeps LAPACK's eigensolver out of the
-    compiled kernel: compiling it cost a second on every first run.
+    predicted covariance is not positive definite takes its generalised inverse from the
+    factor ``Wg[e]`` (:func:`generalised_inverse_factors`); with an empty ``Wg`` the
+    smoother stops there. Computing those in numpy only when needed keeps LAPACK's
+    eigensolver out of the compiled kernel: compiling it cost a second on every first run.
 
     Returns
     -------
     int
-        -1 on success, :data:`NEEDS_GINV` when an event needs ``Ginv`` and none was given.
+        -1 on success, :data:`NEEDS_GINV` when an event needs ``Wg`` and none was given.
     """
     n_ev, n = xf.shape
     if n_ev == 0:
@@ -515,7 +545,7 @@ def event_smoother(rowptr, cols, vals, Qk, kidx, events, xf, Pf, G, qv, ctab, co
     tmp = np.empty((n, n))
     v = np.empty(n)
     Mu = np.empty(n)
-    no_ginv = np.empty((0, n))
+    no_factor = np.empty((0, n))
     for e in range(n_ev - 2, -1, -1):
         q = kidx[e + 1]
         # the prediction of event e + 1 from event e, and its smoothed correction
@@ -525,8 +555,8 @@ def event_smoother(rowptr, cols, vals, Qk, kidx, events, xf, Pf, G, qv, ctab, co
             d[a] = xs[a] - xp[a]
             for c in range(n):
                 Dm[a, c] = Ps[a, c] - Pp[a, c]
-        Gi = Ginv[e + 1] if Ginv.shape[0] > 0 else no_ginv
-        if not _adjoint(Pp, d, Dm, Gi, u, D, L, X, Xt, col, colx):
+        We = Wg[e + 1] if Wg.shape[0] > 0 else no_factor
+        if not _adjoint(Pp, d, Dm, We, u, D, L, X, Xt, col, colx):
             return NEEDS_GINV
         _F_M(rowptr[q], cols[q], vals[q], Pf[e], M)  # M = F^k P_f(e)
         # the gap: step j = e + i has v = F^{k-i} P_f(j) h = M g_i + c_{k,i}
@@ -650,10 +680,10 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
         if status == NEEDS_GINV:  # a singular predicted covariance: again, with the inverses
             Pp = np.zeros_like(Ps_keep)
             predicted_covariances(rowptr, cols, vals, Qk, kidx, Ps_keep, Pp)
-            Ginv, valid = generalised_inverses(Pp)
+            Wg, valid = generalised_inverse_factors(Pp)
             if not valid.all():  # the last one: where the backward pass would stop
                 return mean, var, ("smoother", int(events[np.flatnonzero(~valid)[-1]]))
-            event_smoother(*smoother_args, Ginv, mean, var)
+            event_smoother(*smoother_args, Wg, mean, var)
     return mean, var, None
 
 
