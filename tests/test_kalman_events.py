@@ -475,13 +475,15 @@ def test_event_smoother_equals_a_smoother_that_inverts_no_covariance(name, case)
 
 @pytest.mark.xfail(
     strict=True,
-    reason="the event smoother's backward step forms G (P_s - P_p) G, which squares the "
-    "condition number of P_p (docs/benchmarks.md, issue 18 fourth part): not fixed yet",
+    reason="the event path's multi-step powers F^k of a strongly non-normal companion "
+    "matrix lose the digits the filter needs (docs/benchmarks.md, issue 18 fourth part): "
+    "not fixed yet",
 )
 def test_event_smoother_on_an_ill_conditioned_stationary_model():
-    # AR(12) with every root at radius 0.95: a stationary model whose predicted covariances
-    # are positive definite but ill-conditioned; the per-step recursion agrees with the
-    # Bryson-Frazier smoother to 1e-5 here (checked below), the event smoother does not
+    # AR(12) with every root at radius 0.95 at 400 Hz: F^40 has entries 100 times F's, and
+    # the powers by doubling and by repeated products differ by 2e-9; the per-step recursion
+    # agrees with the Bryson-Frazier smoother to 1e-5 here (checked below), the event path
+    # does not (its filter is off by 0.6 % of the drift, its smoother by 6 %)
     rng = np.random.default_rng(12)
     angles = rng.uniform(0.05, 3.0, 6)
     roots = 0.95 * np.exp(1j * np.concatenate([angles, -angles]))
