@@ -49,13 +49,11 @@ ALLOWED = {
         "_quad",
         "_dot",
         "_update_event",
-        "_adjoint",
-        "_apply_factored",  # the generalised inverse's factor: two loops, compiled with _adjoint
+        "_undo_update",
     },
     "driftkf.kalman._kernels": {
         "_F_P_Ft",
         "_F_x",
-        "_chol_solve_sym",
         "_fill2",
         "_update_cov_scalar",
     },

@@ -28,15 +28,16 @@ from driftkf.correction._drift_filter import (
 from driftkf.kalman import _filter, filter_readout
 from driftkf.kalman._events import (
     MAX_GAP,
+    POWER_RTOL,
+    event_plan,
     event_steps,
     gap_tables,
-    generalised_inverse_factors,
+    power_table_error,
     step_counts,
-    step_powers,
 )
 from driftkf.logio import write_dataflash
 from driftkf.models import GaussMarkov, arima_state_space
-from driftkf.statespace import step_power
+from driftkf.statespace import power_table, step_power
 
 FS = 400.0
 DT = 1.0 / FS
@@ -79,8 +80,8 @@ def _ar3():
 
 def _arma11_mean():
     """ARMA(1,1) with a fitted mean: the mean is a state known exactly (no variance, no
-    noise), so every predicted covariance is singular and the smoother's gain takes the
-    generalised inverse (:func:`driftkf.kalman._events.generalised_inverse_factors`)."""
+    noise), so every predicted covariance is singular (the per-step smoother's gain takes a
+    generalised inverse; the event smoother inverts none)."""
     return arima_state_space([0.9], [0.4], 0, 2e-3, 1e-9, DT)
 
 
@@ -186,7 +187,9 @@ def test_step_power_equals_repeated_steps():
         Qk = F @ Qk @ F.T + Q
         Fk = F @ Fk
     events = np.array([0, 3, 5, 45, 49])
-    kidx, Fs, _ = step_powers(F, Q, events)
+    plan = event_plan(F, Q, events)
+    kidx, Fs = plan.kidx, plan.Fk
+    np.testing.assert_array_equal(plan.events, events)  # powers exact: the events kept
     ks = np.diff(np.concatenate([[-1], events]))
     for e, k in enumerate(ks):  # each event's predict has its own step count
         assert_allclose(Fs[kidx[e]], np.linalg.matrix_power(F, k), rtol=1e-12, atol=1e-14)
@@ -224,69 +227,6 @@ def test_gap_tables_equal_matrix_powers(name):
                 scale = 1e-13 * max(np.abs(want).max(), 1e-300)
                 assert_allclose(ctab[coff[u] + i - 1], want, rtol=1e-10, atol=scale)
         Qi = F @ Qi @ F.T + Q
-
-
-def _singular_covariances(rng, m, n):
-    """PSD (n, n) matrices of rank < n, in mixed units, some with states of zero variance."""
-    out = []
-    for k in range(m):
-        rank = 1 + k % (n - 1)
-        A = rng.standard_normal((n, rank)) * np.logspace(-6, 0, n)[:, None]
-        P = A @ A.T
-        if k % 3 == 0:  # a state known exactly: a fitted mean
-            j = k % n
-            P[j, :] = P[:, j] = 0.0
-        out.append(P)
-    return np.array(out)
-
-
-def _generalised_inverses(P):
-    """G = W W' from the factors the smoother applies."""
-    W, valid = generalised_inverse_factors(P)
-    return W @ np.swapaxes(W, 1, 2), valid
-
-
-@pytest.mark.parametrize("n", [2, 4, 6])
-def test_generalised_inverses_equal_the_per_step_kernel(n):
-    # the per-step smoother's compiled rule (_kernels._pinv_solve_sym) on the same matrices,
-    # positive definite, singular and with zero-variance states
-    from driftkf.kalman._kernels import _pinv_solve_sym
-
-    rng = np.random.default_rng(n)
-    B = rng.standard_normal((n, n))
-    P = np.concatenate([_singular_covariances(rng, 12, n), [B @ B.T + np.eye(n)]])
-    G, valid = _generalised_inverses(P)
-    assert valid.all()
-    for Pk, Gk in zip(P, G, strict=True):
-        want = np.empty((n, n))
-        assert _pinv_solve_sym(Pk, B, want)
-        assert_allclose(Gk @ B, want, rtol=1e-8, atol=1e-10 * np.abs(want).max())
-        assert_allclose(Pk @ Gk @ Pk, Pk, rtol=1e-7, atol=1e-9 * np.abs(Pk).max())
-
-
-def test_generalised_inverse_of_the_states_with_a_variance_is_their_inverse():
-    # zero-variance states get no gain; on the others, a positive-definite block, G is the
-    # ordinary inverse (numpy's, on the block)
-    rng = np.random.default_rng(7)
-    A = rng.standard_normal((3, 3))
-    P = np.zeros((5, 5))
-    live = np.array([0, 2, 3])
-    P[np.ix_(live, live)] = A @ A.T + 0.1 * np.eye(3)
-    G, valid = _generalised_inverses(P[None])
-    assert valid[0]
-    want = np.zeros((5, 5))
-    want[np.ix_(live, live)] = np.linalg.inv(P[np.ix_(live, live)])
-    assert_allclose(G[0], want, rtol=1e-10, atol=1e-12 * np.abs(want).max())
-
-
-def test_generalised_inverses_flag_what_is_not_a_covariance():
-    P = np.array([np.eye(3)] * 4)
-    P[1, 0, 0] = -1.0  # a negative variance
-    P[2] = [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]  # indefinite
-    P[3, 1, 2] = P[3, 2, 1] = np.nan
-    G, valid = _generalised_inverses(P)
-    assert valid.tolist() == [True, False, False, False]
-    assert_allclose(G[0], np.eye(3), rtol=1e-14)
 
 
 # ------------------------------------------------------------------------- filterpy
@@ -473,26 +413,88 @@ def test_event_smoother_equals_a_smoother_that_inverts_no_covariance(name, case)
     assert_allclose(var, ref_var, rtol=RTOL)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the event path's multi-step powers F^k of a strongly non-normal companion "
-    "matrix lose the digits the filter needs (docs/benchmarks.md, issue 18 fourth part): "
-    "not fixed yet",
-)
-def test_event_smoother_on_an_ill_conditioned_stationary_model():
-    # AR(12) with every root at radius 0.95 at 400 Hz: F^40 has entries 100 times F's, and
-    # the powers by doubling and by repeated products differ by 2e-9; the per-step recursion
-    # agrees with the Bryson-Frazier smoother to 1e-5 here (checked below), the event path
-    # does not (its filter is off by 0.6 % of the drift, its smoother by 6 %)
-    rng = np.random.default_rng(12)
-    angles = rng.uniform(0.05, 3.0, 6)
-    roots = 0.95 * np.exp(1j * np.concatenate([angles, -angles]))
+def _ar12_roots_at(radius, seed=12):
+    """AR(12) with every root at ``radius``: a companion matrix that is strongly non-normal
+    (F^40 has entries 100 times F's at radius 0.95), in the attitude case."""
+    angles = np.random.default_rng(seed).uniform(0.05, 3.0, 6)
+    roots = radius * np.exp(1j * np.concatenate([angles, -angles]))
     ar = -np.real(np.poly(roots))[1:]
-    model, h, zs = _attitude_case(arima_state_space(list(ar), [], 0, 5e-4, 1.8e-7, DT), seed=3)
+    return _attitude_case(arima_state_space(list(ar), [], 0, 5e-4, 1.8e-7, DT), seed=3)
+
+
+def _all_counts_error(F, Q):
+    counts = np.arange(1, MAX_GAP + 1)
+    Fk, Qk = power_table(F, Q, counts)
+    return power_table_error(F, Q, counts, Fk, Qk)
+
+
+@pytest.mark.parametrize("radius", [0.5, 0.6])
+def test_event_smoother_equals_bryson_frazier_on_a_non_normal_model(radius):
+    # the event smoother undoes the filter's updates (no inverse), so it stays as accurate
+    # as its filter where the per-step RTS smoother's generalised inverses of ill-conditioned
+    # predicted covariances lose digits (5e-7 of the drift here); the RTS form the event
+    # smoother had before (P_p^-1 (P_s - P_p) P_p^-1 formed) gave NaN variances at 0.5
+    model, h, zs = _ar12_roots_at(radius)
+    assert _all_counts_error(model.F[0], model.Q[0]) < POWER_RTOL  # the event path runs
     ref_mean, ref_var = _mbf_smoothed_readout(zs, model, h)
-    step_mean, step_var, _ = _filter._per_step_readout(zs, model, h, smooth=True)
-    assert_allclose(step_mean, ref_mean, rtol=0, atol=1e-5 * np.abs(ref_mean).max())
-    assert_allclose(step_var, ref_var, rtol=1e-4)
-    mean, var, _ = filter_readout(zs, model, h, smooth=True)
-    assert_allclose(mean, ref_mean, rtol=0, atol=1e-5 * np.abs(ref_mean).max())
-    assert_allclose(var, ref_var, rtol=1e-4)
+    mean, var, smoothed = filter_readout(zs, model, h, smooth=True)
+    assert smoothed
+    assert_allclose(mean, ref_mean, rtol=0, atol=1e-9 * np.abs(ref_mean).max())
+    assert_allclose(var, ref_var, rtol=0, atol=1e-9 * ref_var.max())
+
+
+def test_powers_that_lose_digits_make_every_step_an_event():
+    # at radius 0.95 the doubled powers differ from step-by-step products by 1e-4, and the
+    # event filter was off by 0.6 % of the drift: every step becomes an event (one-step
+    # predicts), the per-step recursion's filter, and the smoother inverts nothing there too.
+    # The model is so ill-conditioned that per-step filters differ by their rounding: this
+    # one, the per-step recursion and filterpy agree to 5e-9 - 9e-9 of the drift, and the
+    # smoother with the Bryson-Frazier reference to 1.1e-8 (the per-step RTS: 4.5e-7)
+    model, h, zs = _ar12_roots_at(0.95)
+    F, Q = model.F[0], model.Q[0]
+    assert _all_counts_error(F, Q) > 1e3 * POWER_RTOL
+    plan = event_plan(F, Q, event_steps(zs, MAX_GAP))
+    np.testing.assert_array_equal(plan.events, np.arange(len(zs)))
+    tol = 1e-7
+    mean, var, _ = filter_readout(zs, model, h)
+    for ref_mean, ref_var in (
+        _filter._per_step_readout(zs, model, h)[:2],
+        _filterpy(model, h, zs, False),
+    ):
+        assert_allclose(mean, ref_mean, rtol=0, atol=tol * np.abs(ref_mean).max())
+        assert_allclose(var, ref_var, rtol=0, atol=tol * ref_var.max())
+    ref_mean, ref_var = _mbf_smoothed_readout(zs, model, h)
+    mean, var, smoothed = filter_readout(zs, model, h, smooth=True)
+    assert smoothed
+    assert_allclose(mean, ref_mean, rtol=0, atol=tol * np.abs(ref_mean).max())
+    assert_allclose(var, ref_var, rtol=0, atol=tol * ref_var.max())
+
+
+@pytest.mark.parametrize("radius, every_step", [(0.5, False), (0.95, True)])
+def test_event_plan_checks_gaps_longer_than_max_gap(radius, every_step):
+    # validation's events are not cut at MAX_GAP: the counts up to MAX_GAP are checked
+    model, _, _ = _ar12_roots_at(radius)
+    events = np.array([0, 3, 3 + 5 * MAX_GAP, 4 + 9 * MAX_GAP])
+    plan = event_plan(model.F[0], model.Q[0], events)
+    want = np.arange(events[-1] + 1) if every_step else events
+    np.testing.assert_array_equal(plan.events, want)
+    assert plan.Fk.shape[0] == plan.counts.size and plan.kidx.size == want.size
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_power_table_error_is_rounding_on_near_normal_models(name):
+    model, _, _ = _attitude_case(MODELS[name](), seed=1)
+    assert _all_counts_error(model.F[0], model.Q[0]) < 1e-13
+
+
+@pytest.mark.parametrize("radius", [0.8, 0.95])
+@pytest.mark.parametrize("decades", [(-6, 3), (3, -6), (-2, 2)])
+def test_power_table_error_does_not_depend_on_the_states_units(radius, decades):
+    # a diagonal change of units (rad next to rad/s next to a bias in 1e-6 rad/s) scales
+    # F's entries by up to 1e9; measured on the balanced matrix, the error moves with the
+    # rounding of the other floats (up to 20x here), not with the units (16000x without)
+    model, _, _ = _ar12_roots_at(radius)
+    F, Q = model.F[0], model.Q[0]
+    d = np.logspace(*decades, F.shape[0])
+    scaled = _all_counts_error(F * (d[None, :] / d[:, None]), Q / np.outer(d, d))
+    assert 0.01 < scaled / _all_counts_error(F, Q) < 100.0

@@ -50,7 +50,7 @@ from .._bootstrap import block_bootstrap_indices
 from .._errors import DriftKFError, InputError, ModelError
 from .._geometry import euler_to_quat, heading_difference, rotation_angle, tilt_angle
 from ..kalman import _kernels
-from ..kalman._events import event_forward, kernel_array, sparse_csr, step_powers
+from ..kalman._events import event_forward, event_plan, kernel_array, sparse_csr
 from ..models import NoiseSum, RandomWalk, WhiteNoise
 from ..models._modelset import ModelSet, load_models
 from ..statespace import HoldSchedule
@@ -890,14 +890,13 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
     mark[origin_slots] = True
     if z_ref is not None:
         mark[ref_slots] = True
-    events = np.flatnonzero(mark)
+    F1, Q1 = np.ascontiguousarray(m.F[0]), np.ascontiguousarray(m.Q[0])
+    n = F1.shape[0]
+    events, _, kidx, Fk, Qk = event_plan(F1, Q1, np.flatnonzero(mark))
     Z = np.full((events.size, 2), np.nan)
     if z_ref is not None:
         Z[np.searchsorted(events, ref_slots), 0] = z_ref
     Z[np.searchsorted(events, still_slots), 1] = still_values
-    F1, Q1 = np.ascontiguousarray(m.F[0]), np.ascontiguousarray(m.Q[0])
-    n = F1.shape[0]
-    kidx, Fk, Qk = step_powers(F1, Q1, events)
     uniq = np.unique(origin_slots)
     rec = np.full(events.size, -1, dtype=np.int64)
     rec[np.searchsorted(events, uniq)] = np.arange(uniq.size)
@@ -919,6 +918,8 @@ def _causal_states(m, ref_slots, z_ref, still_slots, still_values, origin_slots)
         rec,
         states,
         np.empty((0, n, n)),
+        np.empty((0, 2, n)),  # no covariances kept: no smoother gains either
+        np.empty((0, 2, 2)),
         events,
         np.empty((0, n)),  # no readout: no gap tables
         no_readout,

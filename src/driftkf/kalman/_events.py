@@ -1,4 +1,4 @@
-"""The Kalman filter and RTS smoother at the rate of the information (private).
+"""The Kalman filter and fixed-interval smoother at the rate of the information (private).
 
 In log correction most grid steps carry no measurement: in attitude mode the reference
 arrives at ~10 Hz against a 400 Hz gyro, in still mode only still samples are measured. Between
@@ -12,7 +12,7 @@ distinct ``k``).
 The update at an event is a sequence of scalar updates of its finite rows (``R`` diagonal:
 the same as the joint update), in the expanded Joseph form of :mod:`._kernels`.
 
-The RTS smoother runs over the events only, and the readout ``h' x`` / ``h' P h`` of every
+The smoother runs over the events only, and the readout ``h' x`` / ``h' P h`` of every
 grid step is interpolated exactly from them, without an ``n x n`` matrix per step. A step
 ``j = e + i`` (``0 < i < k``) inside the gap after event ``e`` (the next event ``e' = e + k``)
 only predicts, so with ``g_i = (F^i)' h``, ``q_i = h' Q_i h`` and ``c_{k,i} = F^{k-i} Q_i h``
@@ -21,28 +21,34 @@ tabulated once per log; every gap is at most :data:`MAX_GAP` steps, a longer one
 by empty events):
 
 - filter: mean ``g_i' x_f(e)``, variance ``g_i' P_f(e) g_i + q_i``;
-- smoother: with ``u = P_p(e')^- (x_s(e') - x_p(e'))`` and
-  ``D = P_p(e')^- (P_s(e') - P_p(e')) P_p(e')^-`` at the next event (``^-`` a generalised
-  inverse where ``P_p`` is singular, as the per-step smoother), the RTS recursion through the
-  gap gives ``x_s(j) = x_f(j) + P_f(j) (F^{k-i})' u`` and
-  ``P_s(j) = P_f(j) + P_f(j) (F^{k-i})' D F^{k-i} P_f(j)``; the readout needs only
-  ``v = F^{k-i} P_f(j) h = M g_i + c_{k,i}`` with ``M = F^k P_f(e)``: mean
-  ``g_i' x_f(e) + v' u``, variance ``g_i' P_f(e) g_i + q_i + v' D v``. The events
-  themselves are smoothed with the same ``u``, ``D`` and ``M``: ``x_s(e) = x_f(e) + M' u``,
-  ``P_s(e) = P_f(e) + M' D M`` (the RTS gain ``J_e = P_f(e) F^k' P_p(e')^-1 = M'
-  P_p(e')^-1``).
+- smoother, in the modified Bryson-Frazier form (no covariance is inverted): backward from
+  the last event, the adjoint after event ``e``'s updates is ``lam+(e) = F^k' lam~(e')``,
+  ``Lam+(e) = F^k' Lam~(e') F^k`` (zero after the last event), and undoing ``e``'s scalar
+  updates (:func:`_undo_update`, the last one first) gives the adjoint before them,
+  ``lam~(e)``, ``Lam~(e)``. The event: ``x_s(e) = x_f(e) - P_f(e) lam+(e)``,
+  ``P_s(e) = P_f(e) - P_f(e) Lam+(e) P_f(e)``. Inside the gap the adjoint is
+  ``(F^{k-i})' lam~(e')``, so the readout needs only ``v = F^{k-i} P_f(j) h = M g_i +
+  c_{k,i}`` with ``M = F^k P_f(e)``: mean ``g_i' x_f(e) - v' lam~(e')``, variance
+  ``g_i' P_f(e) g_i + q_i - v' Lam~(e') v``.
 
-These are the per-step recursions of :func:`driftkf.kalman.batch_filter` and
-:func:`driftkf.kalman.rts_smoother` rearranged, not approximations: the results agree to
-rounding (tested to 1e-9 relative in ``tests/test_kalman_events.py``). The filter keeps
-``x_f`` and ``P_f`` of the events only; per grid step the readout costs ``O(n^2)``.
+These are the per-step recursions of :func:`driftkf.kalman.batch_filter` and of a
+fixed-interval smoother rearranged, not approximations: the results agree to rounding with
+:func:`driftkf.kalman.batch_filter` and :func:`driftkf.kalman.rts_smoother` where the RTS
+gain is well-conditioned, and with a per-step Bryson-Frazier smoother everywhere (tested to
+1e-9 relative in ``tests/test_kalman_events.py``). The RTS form inverts the predicted
+covariance, which companion models with a rank-one ``Q`` make nearly singular; the
+Bryson-Frazier form needs only the gains the filter computed. Where the powers ``F^k``
+themselves lose digits (:func:`power_table_error`), every step is made an event
+(:func:`event_plan`).
+The filter keeps ``x_f``, ``P_f`` and the updates' gains of the events only; per grid step
+the readout costs ``O(n^2)``.
 
 References
 ----------
 H. E. Rauch, F. Tung, C. T. Striebel, "Maximum likelihood estimates of linear dynamic
-systems", AIAA Journal 3(8), 1965 (the smoother).
+systems", AIAA Journal 3(8), 1965 (the per-step path's smoother).
 G. J. Bierman, "Fixed interval smoothing with discrete measurements", Int. J. Control
-18(1), 1973 (the smoother in the adjoint form ``x_s = x_f + P_f b`` used between events).
+18(1), 1973 (the modified Bryson-Frazier smoother: the adjoint form used here).
 A. Gelb (ed.), *Applied Optimal Estimation*, MIT Press 1974, ch. 4-5 (sequential scalar
 updates with a diagonal ``R``; multi-step prediction).
 """
@@ -50,31 +56,26 @@ updates with a diagonal ``R``; multi-step prediction).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
+import scipy.linalg
 from numba import njit
 
 from ..statespace import power_table
 from . import _kernels
-from ._kernels import (
-    PINV_RCOND,
-    PSD_RTOL,
-    _chol_solve_sym,
-    _F_P_Ft,
-    _F_x,
-    _update_cov_scalar,
-)
+from ._kernels import _F_P_Ft, _F_x, _update_cov_scalar
 
 __all__ = [
     "sparse_csr",
     "event_steps",
-    "step_powers",
+    "EventPlan",
+    "event_plan",
+    "power_table_error",
+    "POWER_RTOL",
     "step_counts",
     "gap_tables",
-    "generalised_inverse_factors",
-    "predicted_covariances",
     "MAX_GAP",
-    "NEEDS_GINV",
     "event_forward",
     "event_smoother",
     "event_readout",
@@ -91,10 +92,6 @@ __all__ = [
 #: ``MAX_GAP`` powers of ``F``, and at most ``MAX_GAP - 1`` rows per distinct step count);
 #: at 400 Hz it is one more event per 1.28 s of a long outage.
 MAX_GAP = 512
-
-#: What :func:`event_smoother` returns when an event's predicted covariance is singular and
-#: no generalised inverses were given.
-NEEDS_GINV = -2
 
 
 def sparse_csr(F: np.ndarray):
@@ -156,19 +153,107 @@ def step_counts(events: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return counts.astype(np.int64), kidx.astype(np.int64).reshape(-1)
 
 
-def step_powers(F1: np.ndarray, Q1: np.ndarray, events: np.ndarray):
-    """The predict of each event from the one before: distinct step counts and their powers.
+#: Largest :func:`power_table_error` the event path accepts. The filter's relative error
+#: follows the powers' (6.7e-10 against 7.9e-10 on an AR(12) model whose roots all have
+#: radius 0.8; under 1e-13 on the models of the tests), so this keeps the event path within
+#: the 1e-9 of the per-step recursion with a margin of 100.
+#: Largest :func:`power_table_error` the event path accepts. The near-normal models of drift
+#: stay at rounding (1e-15 - 1e-13); past 1e-11 the filter's variances lose digits the
+#: per-step recursion keeps (the AR(12) models of ``tests/test_kalman_events.py``).
+POWER_RTOL = 1e-11
+
+
+def power_table_error(
+    F1: np.ndarray, Q1: np.ndarray, counts: np.ndarray, Fk: np.ndarray, Qk: np.ndarray
+) -> float:
+    """How far the doubled powers ``(F^k, Q_k)`` of ``counts`` are from ``k`` single steps.
+
+    The largest entry of the difference, relative to the largest entry of the power, over
+    every count, after a diagonal similarity that balances ``F`` (LAPACK's ``gebal``: the
+    states' units do not matter). Small (1e-15) where ``F`` is close to normal; a strongly
+    non-normal ``F`` (a companion matrix whose roots cluster near the unit circle) has
+    powers with entries far larger than the power of its largest root, whose rounding the
+    doubling and the step-by-step product make differently: then the event path loses
+    digits the per-step recursion keeps. One product per step up to ``max(counts)``.
+
+    Parameters
+    ----------
+    F1, Q1 : ndarray, shape (n, n)
+    counts : ndarray of int64, shape (n_distinct,)
+        Sorted step counts (:func:`step_counts`).
+    Fk, Qk : ndarray, shape (n_distinct, n, n)
+        :func:`~driftkf.statespace.power_table` of ``counts``.
 
     Returns
     -------
-    kidx : ndarray of int64, shape (n_events,)
-        Index of each event's step count (:func:`step_counts`) in ``Fk`` / ``Qk``.
-    Fk, Qk : ndarray, shape (n_distinct, n, n)
-        :func:`~driftkf.statespace.step_power` of each distinct step count.
+    float
     """
+    _, (d, _) = scipy.linalg.matrix_balance(F1, permute=False, separate=True)
+    Fb, Qb = F1 * (d[None, :] / d[:, None]), Q1 / np.outer(d, d)
+    Fkb, Qkb = Fk * (d[None, None, :] / d[None, :, None]), Qk / np.outer(d, d)[None]
+    worst = 0.0
+    P, S = np.eye(F1.shape[0]), np.zeros_like(Fb)
+    step = 0
+    for u, k in enumerate(np.asarray(counts, dtype=np.int64)):
+        while step < k:
+            P, S, step = Fb @ P, Fb @ S @ Fb.T + Qb, step + 1
+        for got, want in ((Fkb[u], P), (Qkb[u], S)):
+            size = np.abs(want).max()
+            if size > 0.0:
+                worst = max(worst, float(np.abs(got - want).max() / size))
+    return worst
+
+
+class EventPlan(NamedTuple):
+    """The events of a log and the predicts between them (:func:`event_plan`)."""
+
+    #: Sorted grid steps of the events.
+    events: np.ndarray
+    #: The distinct step counts between events (:func:`step_counts`).
+    counts: np.ndarray
+    #: Index of each event's count in ``counts``, ``Fk``, ``Qk``.
+    kidx: np.ndarray
+    #: :func:`~driftkf.statespace.power_table` of ``counts``, shape (n_distinct, n, n).
+    Fk: np.ndarray
+    Qk: np.ndarray
+
+
+def event_plan(F1: np.ndarray, Q1: np.ndarray, events: np.ndarray) -> EventPlan:
+    """The predict of each event from the one before: step counts and their powers.
+
+    Where the doubled powers lose digits (:func:`power_table_error` above
+    :data:`POWER_RTOL`: a strongly non-normal ``F``), every step from 0 to the last event is
+    made an event instead: the filter then predicts one step at a time, as the per-step
+    recursion does, and its results are that recursion's. The check costs one product per
+    step up to the longest count (at most :data:`MAX_GAP`).
+
+    Parameters
+    ----------
+    F1, Q1 : ndarray, shape (n, n)
+    events : ndarray of int64
+        Sorted grid steps with a measurement (:func:`event_steps`).
+
+    Returns
+    -------
+    EventPlan
+    """
+    events = np.asarray(events, dtype=np.int64)
     counts, kidx = step_counts(events)
     Fk, Qk = power_table(F1, Q1, counts)
-    return kidx, Fk, Qk
+    if events.size == 0:
+        return EventPlan(events, counts, kidx, Fk, Qk)
+    if counts[-1] <= MAX_GAP:
+        error = power_table_error(F1, Q1, counts, Fk, Qk)
+    else:  # longer gaps (validation's): every count up to MAX_GAP stands for them, as a
+        # non-normal F's powers grow, and lose their digits, in its first steps (within 60
+        # steps on the AR(12) models of the tests)
+        probe = np.arange(1, MAX_GAP + 1)
+        error = power_table_error(F1, Q1, probe, *power_table(F1, Q1, probe))
+    if error > POWER_RTOL:
+        events = np.arange(events[-1] + 1, dtype=np.int64)
+        counts, kidx = step_counts(events)
+        Fk, Qk = power_table(F1, Q1, counts)
+    return EventPlan(events, counts, kidx, Fk, Qk)
 
 
 def gap_tables(F1: np.ndarray, Q1: np.ndarray, h: np.ndarray, counts: np.ndarray, smooth: bool):
@@ -223,78 +308,6 @@ def gap_tables(F1: np.ndarray, Q1: np.ndarray, h: np.ndarray, counts: np.ndarray
     return G, qv, ctab, coff
 
 
-def generalised_inverse_factors(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Generalised inverses of a stack of predicted covariances, for the smoother's gain, as
-    factors ``W`` with ``G = W W'``.
-
-    The rule of the per-step smoother (:func:`driftkf.kalman._kernels._pinv_solve_sym`):
-    ``G = S C^+ S`` with ``S = diag(P)^-1/2`` over the states with a positive variance (zero
-    elsewhere: a state known exactly gets no gain) and ``C^+`` the eigen pseudo-inverse of
-    the correlation matrix ``C = S P S`` of those states, with cut-off ``PINV_RCOND`` times
-    its largest eigenvalue; ``W = S V diag(w^-1/2)`` over the eigenpairs ``(w, V)`` kept.
-    The smoother applies ``G`` as ``W (W' B)``, projecting on the eigenvectors first as the
-    per-step kernel does: ``G`` formed explicitly has entries up to ``1 / PINV_RCOND``
-    times those of ``P^-1``'s well-conditioned part, and a product with it loses as many
-    digits (500 times the per-step recursion's error on a 19-state ARIMA model of a real
-    log). The matrices with the same states of positive variance (usually all of them) go
-    through one batched ``eigh``.
-
-    Parameters
-    ----------
-    P : ndarray, shape (m, n, n)
-        Symmetric matrices.
-
-    Returns
-    -------
-    W : ndarray, shape (m, n, n)
-        Zero columns for the eigenvalues cut off, zero rows for the states known exactly.
-    valid : ndarray of bool, shape (m,)
-        False where ``P`` is not finite or is indefinite beyond rounding (an eigenvalue of
-        ``C``, or a variance, below ``-PSD_RTOL`` times the largest): not a covariance.
-    """
-    P = np.asarray(P, dtype=np.float64)
-    n = P.shape[-1]
-    W = np.zeros_like(P)
-    valid = np.isfinite(P).all(axis=(1, 2))
-    diag = np.diagonal(P, axis1=1, axis2=2)
-    dmax = np.maximum(np.where(valid[:, None], diag, 0.0).max(axis=1, initial=0.0), 0.0)
-    valid &= ~(diag < -PSD_RTOL * dmax[:, None]).any(axis=1)
-    active = valid[:, None] & (diag > 0.0)
-    patterns, which = np.unique(active, axis=0, return_inverse=True)
-    for p, live in enumerate(patterns):
-        rows = np.flatnonzero((which.reshape(-1) == p) & valid)
-        if rows.size == 0 or not live.any():
-            continue  # nothing has a variance: no gain
-        Pa = P[np.ix_(rows, live, live)]
-        scale = 1.0 / np.sqrt(np.diagonal(Pa, axis1=1, axis2=2))
-        C = scale[:, :, None] * Pa * scale[:, None, :]
-        w, V = np.linalg.eigh(0.5 * (C + np.swapaxes(C, 1, 2)))
-        wmax = w[:, -1]  # ascending
-        ok = wmax > 0.0
-        valid[rows[ok & (w[:, 0] < -PSD_RTOL * wmax)]] = False
-        keep = (w > PINV_RCOND * wmax[:, None]) & ok[:, None]
-        root = np.sqrt(np.divide(1.0, w, out=np.zeros_like(w), where=keep))
-        # the live states' rows, their eigenvectors' columns (the first live.sum() of n)
-        Wa = np.zeros((rows.size, int(live.sum()), n))
-        Wa[:, :, : w.shape[1]] = scale[:, :, None] * V * root[:, None, :]
-        W[np.ix_(rows, live, np.arange(n))] = Wa
-    W[~valid] = 0.0
-    return W, valid
-
-
-@njit(cache=True)
-def predicted_covariances(rowptr, cols, vals, Qk, kidx, Pf, out):
-    """``out[e] = F^k P_f(e - 1) F^k' + Q_k`` for every event after the first: the matrices
-    :func:`event_smoother` inverts, by the same arithmetic (its generalised inverses must
-    be those of its own matrices: they are ill-conditioned by definition). Compiled only
-    when a log needs them."""
-    n = Pf.shape[1]
-    tmp = np.empty((n, n))
-    for e in range(1, Pf.shape[0]):
-        q = kidx[e]
-        _F_P_Ft(rowptr[q], cols[q], vals[q], Pf[e - 1], Qk[q], 1.0, tmp, out[e])
-
-
 def kernel_array(a):
     """``a`` as a writable C-contiguous float64 copy: numba compiles a kernel once per array
     layout and again for read-only views (``np.diag``), and :func:`compile_kernels` compiles
@@ -344,9 +357,11 @@ def _dot(a, b):
 
 
 @njit(cache=True)
-def _update_event(x, P, z, Hm, r, Pn, kvec, avec, Sinv):
+def _update_event(x, P, z, Hm, r, Pn, kvec, avec, Sinv, Kr, sr):
     """Sequential scalar updates of (x, P) with the finite entries of ``z``; False when an
-    innovation variance is not positive."""
+    innovation variance is not positive. Row ``c``'s gain goes to ``Kr[c]`` and its
+    ``(nu / S, 1 / S)`` (innovation over its variance, inverse variance) to ``sr[c]``: what
+    the smoother needs to undo the update."""
     n = x.shape[0]
     for c in range(z.shape[0]):
         zc = z[c]
@@ -360,8 +375,11 @@ def _update_event(x, P, z, Hm, r, Pn, kvec, avec, Sinv):
             return False
         for a in range(n):
             x[a] += kvec[a] * y
+            Kr[c, a] = kvec[a]
             for b in range(n):
                 P[a, b] = Pn[a, b]
+        sr[c, 0] = y * Sinv[0, 0]
+        sr[c, 1] = Sinv[0, 0]
     return True
 
 
@@ -380,6 +398,8 @@ def event_forward(
     rec,
     xs_keep,
     Ps_keep,
+    K_keep,
+    s_keep,
     events,
     G,
     qv,
@@ -391,10 +411,12 @@ def event_forward(
     Event ``e`` is predicted from the one before with ``F^k`` (``rowptr[u], cols[u],
     vals[u]``: the CSR form of ``Fk[u]``, ``u = kidx[e]``) and ``Qk[u]``, then updated with
     the finite entries of ``Z[e]`` one row at a time (``Hm`` rows, variances ``r``). The
-    filtered state (and covariance, when ``Ps_keep`` has rows) of event ``e`` goes to row
-    ``rec[e]`` of ``xs_keep`` when ``rec[e] >= 0``. When ``ro_m`` has entries, the filtered
-    readout ``h' x`` / ``h' P h`` of every grid step from ``events[0]`` to ``events[-1]`` is
-    written to ``ro_m`` / ``ro_v`` (``G``, ``qv``: :func:`gap_tables`, ``h = G[0]``).
+    filtered state (and covariance, when ``Ps_keep`` has rows, with its updates' gains and
+    innovations in ``K_keep`` (.., m, n) and ``s_keep`` (.., m, 2), :func:`_update_event`)
+    of event ``e`` goes to row ``rec[e]`` of ``xs_keep`` when ``rec[e] >= 0``. When ``ro_m``
+    has entries, the filtered readout ``h' x`` / ``h' P h`` of every grid step from
+    ``events[0]`` to ``events[-1]`` is written to ``ro_m`` / ``ro_v`` (``G``, ``qv``:
+    :func:`gap_tables`, ``h = G[0]``).
 
     Returns
     -------
@@ -411,6 +433,9 @@ def event_forward(
     kvec = np.empty(n)
     avec = np.empty(n)
     Sinv = np.empty((1, 1))
+    m = Hm.shape[0]
+    K_scratch = np.empty((m, n))
+    s_scratch = np.empty((m, 2))
     readout = ro_m.shape[0] > 0
     keep_P = Ps_keep.shape[0] > 0
     for e in range(n_ev):
@@ -422,7 +447,11 @@ def event_forward(
         for a in range(n):
             for b in range(n):
                 P[a, b] = Pn[a, b]
-        if not _update_event(x, P, Z[e], Hm, r, Pn, kvec, avec, Sinv):
+        if keep_P and rec[e] >= 0:
+            Kr, sr = K_keep[rec[e]], s_keep[rec[e]]
+        else:
+            Kr, sr = K_scratch, s_scratch
+        if not _update_event(x, P, Z[e], Hm, r, Pn, kvec, avec, Sinv, Kr, sr):
             return e
         if rec[e] >= 0:
             for a in range(n):
@@ -447,166 +476,128 @@ def event_forward(
 
 
 @njit(cache=True)
-def _adjoint(Pp, d, Dm, W, u, D, L, X, Xt, col, colx):
-    """u = G d and D = G Dm G with G the inverse of Pp by Cholesky when Pp is positive
-    definite, else ``G = W W'`` (``W`` its generalised inverse's factor,
-    :func:`generalised_inverse_factors`, applied as ``W (W' B)``) when ``W`` has rows.
-    Returns False when Pp is not positive definite and no ``W`` is given."""
-    n = Pp.shape[0]
-    if _chol_solve_sym(Pp, Dm, X, L):
-        for a in range(n):
-            col[a, 0] = d[a]
-        _chol_solve_sym(Pp, col, colx, L)
-        for a in range(n):
-            u[a] = colx[a, 0]
-        for a in range(n):  # X' = Dm G
-            for b in range(n):
-                Xt[a, b] = X[b, a]
-        _chol_solve_sym(Pp, Xt, D, L)
-    elif W.shape[0] > 0:
-        # the Cholesky factor failed: L is free to hold the projections W' B
-        for a in range(n):
-            col[a, 0] = d[a]
-        _apply_factored(W, col, L, colx)
-        for a in range(n):
-            u[a] = colx[a, 0]
-        _apply_factored(W, Dm, L, X)  # X = G Dm
-        for a in range(n):  # X' = Dm G
-            for b in range(n):
-                Xt[a, b] = X[b, a]
-        _apply_factored(W, Xt, L, D)  # D = G Dm G
-    else:
-        return False
-    for a in range(n):  # symmetric up to rounding
-        for b in range(a + 1, n):
-            v = 0.5 * (D[a, b] + D[b, a])
-            D[a, b] = v
-            D[b, a] = v
-    return True
+def _undo_update(lam, Lam, h, K, nu_s, s_inv, t):
+    """The adjoint before one scalar update from the one after it (Bierman 1973):
+    ``lam <- A' lam - h nu / S`` and ``Lam <- A' Lam A + h h' / S`` with ``A = I - K h'``,
+    ``Lam`` rank-two corrected in ``O(n^2)`` (``t``: scratch)."""
+    n = lam.shape[0]
+    kl = _dot(K, lam)
+    for a in range(n):
+        lam[a] -= h[a] * (kl + nu_s)
+    for a in range(n):  # t = Lam K
+        v = 0.0
+        for b in range(n):
+            v += Lam[a, b] * K[b]
+        t[a] = v
+    w = _dot(K, t) + s_inv
+    for a in range(n):  # A' Lam A = Lam - h t' - t h' + (K' Lam K) h h'
+        for b in range(a, n):
+            v = Lam[a, b] - h[a] * t[b] - t[a] * h[b] + w * h[a] * h[b]
+            Lam[a, b] = v
+            Lam[b, a] = v
 
 
 @njit(cache=True)
-def _apply_factored(W, B, Y, out):
-    """out = W (W' B), through Y = W' B: the projection on the kept eigenvectors first."""
-    n, k = B.shape
-    for a in range(n):
-        for b in range(k):
-            t = 0.0
-            for c in range(n):
-                t += W[c, a] * B[c, b]
-            Y[a, b] = t
-    for a in range(n):
-        for b in range(k):
-            t = 0.0
-            for c in range(n):
-                t += W[a, c] * Y[c, b]
-            out[a, b] = t
+def event_smoother(
+    rowptr,
+    cols,
+    vals,
+    rowptr_t,
+    cols_t,
+    vals_t,
+    kidx,
+    events,
+    Z,
+    Hm,
+    xf,
+    Pf,
+    K_keep,
+    s_keep,
+    G,
+    qv,
+    ctab,
+    coff,
+    sm,
+    sv,
+):
+    """Fixed-interval smoother over the events (the modified Bryson-Frazier form: no
+    covariance is inverted) and the smoothed readout of every grid step.
 
-
-@njit(cache=True)
-def event_smoother(rowptr, cols, vals, Qk, kidx, events, xf, Pf, G, qv, ctab, coff, Wg, sm, sv):
-    """RTS smoother over the events and the smoothed readout of every grid step.
-
-    ``xf`` / ``Pf``: the filtered states and covariances of every event
-    (:func:`event_forward` with ``rec = arange(n_events)``); ``G``, ``qv``, ``ctab``,
-    ``coff``: :func:`gap_tables` (``h = G[0]``); the other arguments as for
-    :func:`event_forward`. Writes ``h' x_s`` and ``h' P_s h`` of every grid step from
-    ``events[0]`` to ``events[-1]`` to ``sm`` / ``sv``. The gain at an event whose
-    predicted covariance is not positive definite takes its generalised inverse from the
-    factor ``Wg[e]`` (:func:`generalised_inverse_factors`); with an empty ``Wg`` the
-    smoother stops there. Computing those in numpy only when needed keeps LAPACK's
-    eigensolver out of the compiled kernel: compiling it cost a second on every first run.
+    ``xf``, ``Pf``, ``K_keep``, ``s_keep``: the filtered states and covariances of every event
+    and its updates' gains and innovations (:func:`event_forward` with ``rec =
+    arange(n_events)``); ``rowptr_t``, ``cols_t``, ``vals_t``: the CSR form of each
+    ``(F^k)'``; ``G``, ``qv``, ``ctab``, ``coff``: :func:`gap_tables` (``h = G[0]``); the
+    other arguments as for :func:`event_forward`. Writes ``h' x_s`` and ``h' P_s h`` of every
+    grid step from ``events[0]`` to ``events[-1]`` to ``sm`` / ``sv``.
 
     Returns
     -------
     int
-        -1 on success, :data:`NEEDS_GINV` when an event needs ``Wg`` and none was given.
+        -1 on success, else the event whose smoothed variance is not finite.
     """
     n_ev, n = xf.shape
-    if n_ev == 0:
-        return -1
+    m = Hm.shape[0]
     h = G[0]
-    xs = xf[n_ev - 1].copy()
-    Ps = Pf[n_ev - 1].copy()
-    sm[events[n_ev - 1]] = _dot(h, xs)
-    sv[events[n_ev - 1]] = _quad(h, Ps)
-    xp = np.empty(n)
-    Pp = np.empty((n, n))
+    lam = np.zeros(n)  # the adjoint after event e's updates: lam+ (module notes)
+    Lam = np.zeros((n, n))
+    lam_n = np.zeros(n)  # ... and before event e + 1's: lam~
+    Lam_n = np.zeros((n, n))
+    zero = np.zeros((n, n))
     M = np.empty((n, n))
-    d = np.empty(n)
-    Dm = np.empty((n, n))
-    u = np.empty(n)
-    D = np.empty((n, n))
-    L = np.empty((n, n))
-    X = np.empty((n, n))
-    Xt = np.empty((n, n))
-    col = np.empty((n, 1))
-    colx = np.empty((n, 1))
     tmp = np.empty((n, n))
+    a_ = np.empty(n)
     v = np.empty(n)
-    Mu = np.empty(n)
-    no_factor = np.empty((0, n))
-    for e in range(n_ev - 2, -1, -1):
-        q = kidx[e + 1]
-        # the prediction of event e + 1 from event e, and its smoothed correction
-        _F_x(rowptr[q], cols[q], vals[q], xf[e], xp)
-        _F_P_Ft(rowptr[q], cols[q], vals[q], Pf[e], Qk[q], 1.0, tmp, Pp)
-        for a in range(n):
-            d[a] = xs[a] - xp[a]
-            for c in range(n):
-                Dm[a, c] = Ps[a, c] - Pp[a, c]
-        We = Wg[e + 1] if Wg.shape[0] > 0 else no_factor
-        if not _adjoint(Pp, d, Dm, We, u, D, L, X, Xt, col, colx):
-            return NEEDS_GINV
-        _F_M(rowptr[q], cols[q], vals[q], Pf[e], M)  # M = F^k P_f(e)
-        # the gap: step j = e + i has v = F^{k-i} P_f(j) h = M g_i + c_{k,i}
+    for e in range(n_ev - 1, -1, -1):
         j0 = events[e]
-        base = coff[q] - 1
-        for i in range(1, events[e + 1] - j0):
-            g = G[i]
-            c_ki = ctab[base + i]
-            for a in range(n):
-                t = c_ki[a]
-                for c in range(n):
-                    t += M[a, c] * g[c]
-                v[a] = t
-            sm[j0 + i] = _dot(g, xf[e]) + _dot(v, u)
-            sv[j0 + i] = _quad(g, Pf[e]) + qv[i] + _quad(v, D)
-        # event e: x_s = x_f + M' u, P_s = P_f + M' D M
+        if e + 1 < n_ev:
+            q = kidx[e + 1]
+            _F_x(rowptr_t[q], cols_t[q], vals_t[q], lam_n, lam)  # lam+ = F^k' lam~
+            _F_P_Ft(rowptr_t[q], cols_t[q], vals_t[q], Lam_n, zero, 1.0, tmp, Lam)
+            if events[e + 1] - j0 > 1:
+                # the gap: step j = e + i has v = F^{k-i} P_f(j) h = M g_i + c_{k,i}
+                _F_M(rowptr[q], cols[q], vals[q], Pf[e], M)  # M = F^k P_f(e)
+                base = coff[q] - 1
+                for i in range(1, events[e + 1] - j0):
+                    g = G[i]
+                    c_ki = ctab[base + i]
+                    for a in range(n):
+                        t = c_ki[a]
+                        for c in range(n):
+                            t += M[a, c] * g[c]
+                        v[a] = t
+                    sm[j0 + i] = _dot(g, xf[e]) - _dot(v, lam_n)
+                    sv[j0 + i] = _quad(g, Pf[e]) + qv[i] - _quad(v, Lam_n)
+        # event e: x_s = x_f - P_f lam+, P_s = P_f - P_f Lam+ P_f
         for a in range(n):
-            s = 0.0
+            t = 0.0
             for c in range(n):
-                s += M[c, a] * u[c]
-            Mu[a] = s
-        for a in range(n):  # tmp = D M
-            for c in range(n):
-                s = 0.0
-                for t in range(n):
-                    s += D[a, t] * M[t, c]
-                tmp[a, c] = s
+                t += Pf[e, a, c] * h[c]
+            a_[a] = t
+        sm[j0] = _dot(h, xf[e]) - _dot(a_, lam)
+        sv[j0] = _dot(h, a_) - _quad(a_, Lam)
+        if not math.isfinite(sv[j0]):
+            return e
+        # lam~ of event e: its scalar updates undone, the last first
         for a in range(n):
-            xs[a] = xf[e, a] + Mu[a]
-            for c in range(a, n):
-                s = 0.0
-                for t in range(n):
-                    s += M[t, a] * tmp[t, c]
-                v_ac = Pf[e, a, c] + s
-                Ps[a, c] = v_ac
-                Ps[c, a] = v_ac
-        sm[j0] = _dot(h, xs)
-        sv[j0] = _quad(h, Ps)
+            lam_n[a] = lam[a]
+            for c in range(n):
+                Lam_n[a, c] = Lam[a, c]
+        for c in range(m - 1, -1, -1):
+            if not math.isnan(Z[e, c]):
+                _undo_update(lam_n, Lam_n, Hm[c], K_keep[e, c], s_keep[e, c, 0], s_keep[e, c, 1], v)
     return -1
 
 
 # ------------------------------------------------------------------ the driver
 
 
-def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
+def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth, plan=None):
     """Filtered or smoothed ``h' x`` and ``h' P h`` at every step of a time-invariant model.
 
-    The same numbers as :func:`driftkf.kalman.batch_filter` (and
-    :func:`driftkf.kalman.rts_smoother`) with ``store="readout"`` on every step, computed
-    from the events only (module notes).
+    The same numbers as :func:`driftkf.kalman.batch_filter` (and a fixed-interval
+    smoother: :func:`driftkf.kalman.rts_smoother` to rounding, where its gains are
+    well-conditioned) with ``store="readout"`` on every step, computed from the events only
+    (module notes).
 
     Parameters
     ----------
@@ -623,14 +614,15 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
     h : ndarray, shape (n,)
         Readout row.
     smooth : bool
+    plan : EventPlan, optional
+        :func:`event_plan` of ``event_steps(Z, MAX_GAP)``, when the caller has it.
 
     Returns
     -------
     mean, var : ndarray, shape (n_steps,)
     status : tuple (str, int) or None
         ``("filter", grid step)`` where an innovation variance was not positive,
-        ``("smoother", grid step)`` where a predicted covariance was not finite or was
-        indefinite, else None.
+        ``("smoother", grid step)`` where a smoothed variance was not finite, else None.
     """
     n_steps, m = Z.shape
     n = F1.shape[0]
@@ -641,15 +633,17 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
     F1 = np.ascontiguousarray(F1, dtype=np.float64)
     Q1 = np.ascontiguousarray(Q1, dtype=np.float64)
     h = np.ascontiguousarray(h, dtype=np.float64)
-    events = event_steps(Z, MAX_GAP)
-    counts, kidx = step_counts(events)  # once: the powers and the gap tables share them
-    Fk, Qk = power_table(F1, Q1, counts)
+    if plan is None:
+        plan = event_plan(F1, Q1, event_steps(Z, MAX_GAP))
+    events, counts, kidx, Fk, Qk = plan  # the powers and the gap tables share the counts
     rowptr, cols, vals = sparse_csr(Fk)
     G, qv, ctab, coff = gap_tables(F1, Q1, h, counts, smooth)
     Ze = np.ascontiguousarray(Z[events])
     n_keep = events.size if smooth else 0
     xs_keep = np.empty((n_keep, n))
     Ps_keep = np.empty((n_keep, n, n))
+    K_keep = np.empty((n_keep, m, n))
+    s_keep = np.empty((n_keep, m, 2))
     rec = np.arange(events.size, dtype=np.int64) if smooth else np.full(events.size, -1)
     _kernels.before_kernel_call(event_forward)
     status = event_forward(
@@ -666,6 +660,8 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
         rec,
         xs_keep,
         Ps_keep,
+        K_keep,
+        s_keep,
         events,
         G,
         qv,
@@ -675,15 +671,31 @@ def event_readout(F1, Q1, H, r, x0, P0, Z, h, smooth):
     if status >= 0:
         return mean, var, ("filter", int(events[status]))
     if smooth:
-        smoother_args = (rowptr, cols, vals, Qk, kidx, events, xs_keep, Ps_keep, G, qv, ctab, coff)
-        status = event_smoother(*smoother_args, np.empty((0, n, n)), mean, var)
-        if status == NEEDS_GINV:  # a singular predicted covariance: again, with the inverses
-            Pp = np.zeros_like(Ps_keep)
-            predicted_covariances(rowptr, cols, vals, Qk, kidx, Ps_keep, Pp)
-            Wg, valid = generalised_inverse_factors(Pp)
-            if not valid.all():  # the last one: where the backward pass would stop
-                return mean, var, ("smoother", int(events[np.flatnonzero(~valid)[-1]]))
-            event_smoother(*smoother_args, Wg, mean, var)
+        rowptr_t, cols_t, vals_t = sparse_csr(np.ascontiguousarray(np.swapaxes(Fk, 1, 2)))
+        status = event_smoother(
+            rowptr,
+            cols,
+            vals,
+            rowptr_t,
+            cols_t,
+            vals_t,
+            kidx,
+            events,
+            Ze,
+            kernel_array(H),
+            xs_keep,
+            Ps_keep,
+            K_keep,
+            s_keep,
+            G,
+            qv,
+            ctab,
+            coff,
+            mean,
+            var,
+        )
+        if status >= 0:
+            return mean, var, ("smoother", int(events[status]))
     return mean, var, None
 
 
@@ -705,7 +717,7 @@ def event_end_state(F1, Q1, H, r, x0, P0, Z):
     F1 = np.ascontiguousarray(F1, dtype=np.float64)
     Q1 = np.ascontiguousarray(Q1, dtype=np.float64)
     events = np.arange(n_steps, dtype=np.int64)
-    kidx, Fk, Qk = step_powers(F1, Q1, events)
+    _, _, kidx, Fk, Qk = event_plan(F1, Q1, events)  # one-step predicts: exact powers
     rowptr, cols, vals = sparse_csr(Fk)
     rec = np.full(n_steps, -1, dtype=np.int64)
     rec[-1] = 0
@@ -727,6 +739,8 @@ def event_end_state(F1, Q1, H, r, x0, P0, Z):
         rec,
         x,
         P,
+        np.empty((1, Z.shape[1], n)),  # no smoother: its gains are not kept
+        np.empty((1, Z.shape[1], 2)),
         events,
         np.empty((0, n)),  # no readout: no gap tables
         np.empty(0),

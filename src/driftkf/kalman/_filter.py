@@ -51,7 +51,7 @@ from numpy.typing import ArrayLike
 
 from .._errors import InputError, ModelError
 from . import _kernels as kn
-from ._events import event_end_state, event_readout
+from ._events import MAX_GAP, event_end_state, event_plan, event_readout, event_steps
 from ._events import sparse_csr as _sparse_F
 
 __all__ = [
@@ -804,10 +804,12 @@ def smoother_fits(steps: int, n: int) -> bool:
     return 3 * 8 * int(steps) * int(n) * int(n) <= SMOOTHER_MEMORY_LIMIT
 
 
-def event_smoother_fits(n_events: int, n: int) -> bool:
-    """True when the event smoother's stored filtered states (``n_events (n^2 + n)`` floats,
-    one per step with a measurement) stay under :data:`SMOOTHER_MEMORY_LIMIT` bytes."""
-    return 8 * int(n_events) * (int(n) * int(n) + int(n)) <= SMOOTHER_MEMORY_LIMIT
+def event_smoother_fits(n_events: int, n: int, m: int = 1) -> bool:
+    """True when the event smoother's stored filtered states and gains (``n_events (n^2 + n
+    + m (n + 2))`` floats, one per step with a measurement, ``m`` measurement rows) stay
+    under :data:`SMOOTHER_MEMORY_LIMIT` bytes."""
+    n, m = int(n), int(m)
+    return 8 * int(n_events) * (n * n + n + m * (n + 2)) <= SMOOTHER_MEMORY_LIMIT
 
 
 def _runs_on_events(model: LinearModel) -> bool:
@@ -829,11 +831,17 @@ def filter_readout(
     A time-invariant model (one ``F`` and ``Q``, a diagonal ``R``) runs on its events only
     (:mod:`._events`): the steps with a measurement, joined by exact multi-step predicts,
     with the readout of the steps in between interpolated exactly; the same numbers as
-    :func:`batch_filter` / :func:`rts_smoother` on every step (to rounding, tested to
-    1e-9 relative). The smoother keeps the filtered state of each event (``n^2 + n``
-    floats), so it runs unless that exceeds :data:`SMOOTHER_MEMORY_LIMIT`
-    (:func:`event_smoother_fits`), which a 400 Hz log only reaches with hundreds of
-    thousands of measured steps of a large model.
+    :func:`batch_filter` on every step (to rounding, tested to 1e-9 relative), and for the
+    smoother those of a fixed-interval smoother that inverts no covariance (the modified
+    Bryson-Frazier form), which :func:`rts_smoother` equals where its gains are
+    well-conditioned. The smoother keeps the filtered state of each event and its
+    updates' gains (``n^2 + n + m (n + 2)`` floats), so it runs unless that exceeds
+    :data:`SMOOTHER_MEMORY_LIMIT` (:func:`event_smoother_fits`), which a 400 Hz log only
+    reaches with hundreds of thousands of measured steps of a large model.
+
+    Where ``F``'s multi-step powers lose digits (strongly non-normal:
+    :func:`._events.power_table_error` above :data:`._events.POWER_RTOL`), every step is an
+    event: one-step predicts, the per-step recursion's filter, with the same smoother.
 
     A periodic model (a :class:`~driftkf.statespace.HoldSchedule`'s ``F`` with a period
     axis) or a correlated ``R`` runs the full per-step recursion (:func:`batch_filter`
@@ -862,8 +870,8 @@ def filter_readout(
     InputError
         Inconsistent shapes, infinite measurements.
     ModelError
-        An innovation variance that is not positive, a predicted covariance that is not
-        finite or is indefinite.
+        An innovation variance that is not positive, a smoothed covariance that is not
+        finite (the per-step smoother: a predicted covariance that is indefinite).
     """
     zs = np.asarray(zs, dtype=np.float64)
     if zs.ndim == 1:
@@ -875,10 +883,11 @@ def filter_readout(
     readout = _as_float(readout, "readout").reshape(-1)
     if readout.shape != (n,):
         raise InputError(f"readout must be ({n},), got shape {readout.shape}")
-    n_events = int(np.count_nonzero(np.isfinite(Z).any(axis=1))) + 2
-    smooth = bool(smooth) and event_smoother_fits(n_events, n)
+    F1, Q1 = np.ascontiguousarray(model.F[0]), np.ascontiguousarray(model.Q[0])
+    plan = event_plan(F1, Q1, event_steps(Z, MAX_GAP))
+    smooth = bool(smooth) and event_smoother_fits(plan.events.size, n, Z.shape[1])
     mean, var, failed = event_readout(
-        model.F[0], model.Q[0], model.H, np.diag(model.R), model.x0, model.P0, Z, readout, smooth
+        F1, Q1, model.H, np.diag(model.R), model.x0, model.P0, Z, readout, smooth, plan
     )
     if failed is not None:
         what, step = failed
@@ -887,9 +896,7 @@ def filter_readout(
                 f"the innovation covariance S is not positive definite at step {step}: "
                 f"check R and P0"
             )
-        raise ModelError(
-            f"the predicted covariance F P F' + Q is not finite or is indefinite at step {step}"
-        )
+        raise ModelError(f"the smoothed covariance is not finite at step {step}")
     return mean, var, smooth
 
 
