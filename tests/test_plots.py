@@ -210,3 +210,35 @@ def test_fixed_layout_keeps_panels_apart_and_inside(make, drift, std):
         assert not box.overlaps(title)
         for other in boxes[i + 1 :]:
             assert not box.overlaps(other), (box, other)
+
+
+def _in_process(monkeypatch):
+    monkeypatch.setattr(_plots, "_plot_workers", lambda n: 0)
+
+
+@pytest.mark.skipif(_plots._plot_workers(3) == 0, reason="one core or no fork: no plot workers")
+def test_plots_drawn_in_workers_are_the_plots_drawn_here(tmp_path, monkeypatch):
+    result = _result([(10.0, 60.0)])
+    calls = []
+    (tmp_path / "w").mkdir()
+    workers = _plots.write_plots(result, tmp_path / "w", on_start=lambda: calls.append(1))
+    _in_process(monkeypatch)
+    (tmp_path / "h").mkdir()
+    here = _plots.write_plots(result, tmp_path / "h", on_start=lambda: calls.append(2))
+    assert calls == [1, 2]  # once each, in workers or not
+    assert workers == here
+    for name in here.values():
+        assert (tmp_path / "w" / name).read_bytes() == (tmp_path / "h" / name).read_bytes()
+
+
+def test_a_plot_whose_worker_fails_is_drawn_here_and_raises_as_itself(tmp_path, monkeypatch):
+    def broken(result):
+        raise ValueError("no figure today")
+
+    # in a forked worker (two cores) the error is a traceback string: drawn again here, the
+    # ValueError itself reaches the caller; with one core it is drawn here at once
+    monkeypatch.setattr(_plots, "drift_figure", broken)
+    calls = []
+    with pytest.raises(ValueError, match="no figure today"):
+        _plots.write_plots(_result([]), tmp_path, on_start=lambda: calls.append(1))
+    assert calls == [1]

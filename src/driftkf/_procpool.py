@@ -255,6 +255,7 @@ def run_tasks(
     *,
     resubmit: int = 1,
     on_finish: Callable[[int, TaskOutcome], None] | None = None,
+    on_start: Callable[[], None] | None = None,
     grace: float = 2.0,
     start_method: str = "spawn",
 ) -> list[TaskOutcome]:
@@ -274,6 +275,11 @@ def run_tasks(
         after that it is ``lost``.
     on_finish : callable, optional
         ``on_finish(index, outcome)`` in the parent as each task finishes.
+    on_start : callable, optional
+        ``on_start()`` in the parent once the first workers are started, before any result
+        is waited for: a thread the caller starts there runs alongside the tasks without
+        being in a forked worker (workers are forked again only to replace one that died
+        before it was ready).
     grace : float
         Seconds a worker gets to end before it is killed.
     start_method : {"spawn", "fork"}
@@ -296,6 +302,7 @@ def run_tasks(
     pool: list[_Worker] = []
     start_failures = 0
     on_finish = on_finish or (lambda i, o: None)
+    started = on_start is None
 
     def finish(i):
         on_finish(i, outcomes[i])
@@ -386,6 +393,9 @@ def run_tasks(
             for w in pool:
                 if w.task is None and pending and w.proc.is_alive():
                     give(w)
+            if not started:
+                started = True
+                on_start()
             if not busy():
                 continue
             ready = set(wait([w.conn for w in pool] + [w.proc.sentinel for w in pool]))

@@ -213,20 +213,25 @@ def write_correction(
             name = write_corrected_log(result, tmp)
             if name:
                 written["log"] = name
-        # Arrow's writers run without the GIL: write the tables in a thread
-        # while the plots are drawn (two cores: the two overlap).
+        # Arrow's writers run without the GIL: write the tables in a thread while the
+        # plots are drawn (two cores: the two overlap), started once the plots' worker
+        # processes are forked (a process holding a running thread is not forked)
         with ThreadPoolExecutor(max_workers=1) as pool:
-            table = (
-                pool.submit(
-                    write_csv, os.path.join(tmp, CSV_NAME), result, os.path.join(tmp, PARQUET_NAME)
-                )
-                if csv
-                else None
-            )
+            table = []
+
+            def start_tables():
+                if csv and not table:
+                    csv_path, parquet_path = (
+                        os.path.join(tmp, CSV_NAME),
+                        os.path.join(tmp, PARQUET_NAME),
+                    )
+                    table.append(pool.submit(write_csv, csv_path, result, parquet_path))
+
             if plots:
-                written.update(write_plots(result, tmp))
-            if table is not None:
-                table.result()
+                written.update(write_plots(result, tmp, on_start=start_tables))
+            start_tables()
+            if table:
+                table[0].result()
                 written["csv"] = CSV_NAME
                 written["parquet"] = PARQUET_NAME
         summary = result.summary()

@@ -26,12 +26,16 @@ made.
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import multiprocessing
 import os
 
 import numpy as np
 
 from .._figures import STILL_COLOR, decimate, legend_drawn, new_figure, note_empty, save_png
 from .._output import atomic_path
+from .._procpool import run_tasks
 from .._units import RATE_UNITS
 from ..logio._timestamps import median_step
 
@@ -417,20 +421,81 @@ def allan_figure(result):
     return fig
 
 
-def write_plots(result, outdir):
+def _plot_makers(result):
+    """{output kind: function drawing its figure} of the plots :func:`write_plots` writes."""
+    figures = {"plot_raw_vs_corrected": raw_vs_corrected_figure, "plot_drift": drift_figure}
+    if result.metrics.get("allan"):
+        figures["plot_allan"] = allan_figure
+    return figures
+
+
+def _draw_plot(result, outdir, kind):
+    """Draw the plot ``kind`` of ``result`` into ``outdir``; returns its file name."""
+    save_png(_plot_makers(result)[kind](result), os.path.join(outdir, PLOT_FILES[kind]))
+    return PLOT_FILES[kind]
+
+
+def _plot_workers(n_plots):
+    """Forked processes to draw ``n_plots`` figures in (0: draw them in this process)."""
+    workers = min(n_plots, os.cpu_count() or 1)
+    if (
+        workers < 2
+        or "fork" not in multiprocessing.get_all_start_methods()
+        or multiprocessing.parent_process() is not None  # a worker already: no nesting
+    ):
+        return 0
+    return workers
+
+
+def _draw_in_workers(result, outdir, kinds, workers, on_start):
+    """{kind: file name} of the plots drawn in forked workers; a plot whose worker failed
+    or was lost is missing (the caller draws it again in this process, where an error is
+    raised as itself)."""
+    outcomes = run_tasks(
+        functools.partial(_draw_plot, result, outdir),
+        [(kind,) for kind in kinds],
+        workers,
+        resubmit=0,
+        on_start=on_start,
+        start_method="fork",
+    )
+    return {
+        kind: o.value for kind, o in zip(kinds, outcomes, strict=True) if o.done and not o.error
+    }
+
+
+def write_plots(result, outdir, *, on_start=None):
     """Write the three plots into ``outdir``; returns {kind: file name}.
 
     ``allan.png`` is written when at least one channel has an Allan
     deviation metric (every panel without one says why).
+
+    Matplotlib draws in one thread (most of a figure's time is Python), so with two cores
+    or more the figures are drawn in forked worker processes, two at once
+    (:func:`driftkf._procpool.run_tasks`: the workers end with this process). ``on_start()``,
+    when given, is called once: as soon as the workers are started, or at once when the
+    figures are drawn here. A thread the caller starts from it (the tables' writer) is
+    then not in a forked process.
     """
-    figures = {"plot_raw_vs_corrected": raw_vs_corrected_figure, "plot_drift": drift_figure}
-    if result.metrics.get("allan"):
-        figures["plot_allan"] = allan_figure
+    kinds = list(_plot_makers(result))
+    workers = _plot_workers(len(kinds))
+    started = on_start is None
+
+    def start():
+        nonlocal started
+        if not started:
+            started = True
+            on_start()
+
     out = {}
-    for kind, make in figures.items():
-        save_png(make(result), os.path.join(outdir, PLOT_FILES[kind]))
-        out[kind] = PLOT_FILES[kind]
-    return out
+    if workers:
+        with contextlib.suppress(OSError):  # no processes here (sandbox, limits): in turn
+            out = _draw_in_workers(result, outdir, kinds, workers, start)
+    start()
+    for kind in kinds:
+        if kind not in out:
+            out[kind] = _draw_plot(result, outdir, kind)
+    return {kind: out[kind] for kind in kinds}
 
 
 def draw_validation(ax, rows, metric, imu):
