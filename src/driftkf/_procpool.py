@@ -302,7 +302,7 @@ def run_tasks(
     pool: list[_Worker] = []
     start_failures = 0
     on_finish = on_finish or (lambda i, o: None)
-    started = on_start is None
+    started = False  # on_start called
 
     def finish(i):
         on_finish(i, outcomes[i])
@@ -393,7 +393,7 @@ def run_tasks(
             for w in pool:
                 if w.task is None and pending and w.proc.is_alive():
                     give(w)
-            if not started:
+            if on_start is not None and not started:
                 started = True
                 on_start()
             if not busy():

@@ -28,7 +28,7 @@ import ctypes
 import json
 import os
 import sys
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 import pyarrow as pa
@@ -217,7 +217,7 @@ def write_correction(
         # plots are drawn (two cores: the two overlap), started once the plots' worker
         # processes are forked (a process holding a running thread is not forked)
         with ThreadPoolExecutor(max_workers=1) as pool:
-            table = []
+            table: list[Future] = []  # the writer's, once started
 
             def start_tables():
                 if csv and not table:
