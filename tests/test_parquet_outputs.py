@@ -151,6 +151,30 @@ def test_corrected_parquet_equals_corrected_csv_exactly(demo_correction):
         assert_array_equal(_floats(strings), table[name].to_numpy(), err_msg=name)
 
 
+def _dictionary_encoded(path):
+    """{column: whether its first row group's chunk has a dictionary page}."""
+    meta = pq.ParquetFile(path).metadata
+    group = meta.row_group(0)
+    return {
+        group.column(i).path_in_schema: group.column(i).has_dictionary_page
+        for i in range(meta.num_columns)
+    }
+
+
+def test_corrected_parquet_has_a_dictionary_for_the_labels_only(demo_correction):
+    # the floats written plain: a dictionary on nearly distinct values is dropped at its
+    # page limit after costing 3.5 times the plain encoding's CPU
+    encoded = _dictionary_encoded(demo_correction / "corrected.parquet")
+    assert encoded == {name: name == "imu" for name in CORRECTED_COLUMNS}
+
+
+@pytest.mark.real_data
+def test_export_parquet_has_a_dictionary_for_the_labels_only(exported):
+    encoded = _dictionary_encoded(exported[1]["parquet"])
+    assert encoded == {name: name in ("channel", "units") for name in encoded}
+    assert set(encoded) == {"channel", "time_s", "value", "units"}
+
+
 def test_corrected_parquet_corrected_is_raw_minus_drift(demo_correction):
     table = pq.read_table(demo_correction / "corrected.parquet")
     for a in "xyz":

@@ -66,7 +66,8 @@ def _write_parquet(out, chans, force, inputs):
         }
     )
     with atomic_path(out, force=force, inputs=inputs) as tmp:
-        pq.write_table(table, tmp)
+        # a dictionary for the labels only: on the values it is dropped after costing CPU
+        pq.write_table(table, tmp, use_dictionary=["channel", "units"])
 
 
 def _write_csv(out, chans, force, inputs):
