@@ -403,8 +403,8 @@ def _mbf_smoothed_readout(zs, model, h):
 @pytest.mark.parametrize("case", list(CASES))
 @pytest.mark.parametrize("name", ["arma11_mean", "ar3"])
 def test_event_smoother_equals_a_smoother_that_inverts_no_covariance(name, case):
-    # arma11_mean: every predicted covariance singular (the event smoother's generalised
-    # inverses); ar3: a companion form whose process noise has rank one
+    # arma11_mean: every predicted covariance singular (an RTS gain would need a generalised
+    # inverse); ar3: a companion form whose process noise has rank one
     model, h, zs = CASES[case](MODELS[name](), seed=7)
     mean, var, smoothed = filter_readout(zs, model, h, smooth=True)
     assert smoothed

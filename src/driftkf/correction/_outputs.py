@@ -227,21 +227,23 @@ def write_correction(
         # plots are drawn (two cores: the two overlap), started once the plots' worker
         # processes are forked (a process holding a running thread is not forked)
         with ThreadPoolExecutor(max_workers=1) as pool:
-            table: list[Future] = []  # the writer's, once started
+            table: Future | None = None  # the writer's, once started
 
             def start_tables():
-                if csv and not table:
+                nonlocal table
+                if csv:
                     csv_path, parquet_path = (
                         os.path.join(tmp, CSV_NAME),
                         os.path.join(tmp, PARQUET_NAME),
                     )
-                    table.append(pool.submit(write_csv, csv_path, result, parquet_path))
+                    table = pool.submit(write_csv, csv_path, result, parquet_path)
 
-            if plots:
+            if plots:  # write_plots calls start_tables once
                 written.update(write_plots(result, tmp, on_start=start_tables))
-            start_tables()
-            if table:
-                table[0].result()
+            else:
+                start_tables()
+            if table is not None:
+                table.result()
                 written["csv"] = CSV_NAME
                 written["parquet"] = PARQUET_NAME
         summary = result.summary()

@@ -155,11 +155,8 @@ def step_counts(events: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 #: Largest :func:`power_table_error` the event path accepts. The filter's relative error
 #: follows the powers' (6.7e-10 against 7.9e-10 on an AR(12) model whose roots all have
-#: radius 0.8; under 1e-13 on the models of the tests), so this keeps the event path within
-#: the 1e-9 of the per-step recursion with a margin of 100.
-#: Largest :func:`power_table_error` the event path accepts. The near-normal models of drift
-#: stay at rounding (1e-15 - 1e-13); past 1e-11 the filter's variances lose digits the
-#: per-step recursion keeps (the AR(12) models of ``tests/test_kalman_events.py``).
+#: radius 0.8; under 1e-13 on the near-normal models of the tests), so this keeps the event
+#: path within the 1e-9 of the per-step recursion with a margin of 100.
 POWER_RTOL = 1e-11
 
 
@@ -739,7 +736,7 @@ def event_end_state(F1, Q1, H, r, x0, P0, Z):
         rec,
         x,
         P,
-        np.empty((1, Z.shape[1], n)),  # no smoother: its gains are not kept
+        np.empty((1, Z.shape[1], n)),  # the last update's gains land here, unused: no smoother
         np.empty((1, Z.shape[1], 2)),
         events,
         np.empty((0, n)),  # no readout: no gap tables
